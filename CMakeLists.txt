@@ -1,0 +1,56 @@
+cmake_minimum_required(VERSION 3.25)
+project(panconvert VERSION 0.1.0 LANGUAGES C CXX)
+
+# Layers (dependencies point down only): core <- formats <- converters <- tools.
+# See docs/architecture.md.
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(PANCONVERT_TESTS "Build the unit and integration tests" ON)
+option(PANCONVERT_BENCHMARKS "Build the Google Benchmark programs" ON)
+option(PANCONVERT_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(PANCONVERT_FUZZERS "Build the libFuzzer harnesses (clang only)" OFF)
+option(PANCONVERT_WERROR "Treat warnings in our code as errors" OFF)
+
+list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
+include(PanconvertHelpers)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(OpenCVModules REQUIRED COMPONENTS core imgproc imgcodecs video calib3d dnn)
+find_package(TBB REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(OpenEXR REQUIRED)
+find_package(HDF5 REQUIRED COMPONENTS C CXX)
+find_package(Threads REQUIRED)
+
+if(PANCONVERT_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer
+                      -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+if(PANCONVERT_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  # Shared test main (tests/gtest_main.cc); unit tests beside their sources link it.
+  add_library(panconvert_gtest_main STATIC tests/gtest_main.cc)
+  target_link_libraries(panconvert_gtest_main PUBLIC GTest::gtest GTest::gmock)
+endif()
+
+include_directories(${CMAKE_CURRENT_SOURCE_DIR})
+
+add_subdirectory(core)
+add_subdirectory(formats)
+add_subdirectory(converters)
+add_subdirectory(tools)
+if(PANCONVERT_TESTS)
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,1 @@
+#include "converters/dataset_registry.h"

@@ -1,0 +1,3 @@
+#include "converters/dataset_registry.h"
+
+#include <gtest/gtest.h>

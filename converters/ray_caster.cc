@@ -1,0 +1,1 @@
+#include "converters/ray_caster.h"

@@ -1,0 +1,3 @@
+#include "converters/ray_caster.h"
+
+#include <gtest/gtest.h>

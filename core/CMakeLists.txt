@@ -1,0 +1,24 @@
+# core/: pure math and data types. No file I/O, no logging, no CLI.
+panconvert_add_library(panconvert_core
+  SRCS
+    augment.h augment.cc
+    camera.h camera.cc
+    check.h check.cc
+    depth_flow.h depth_flow.cc
+    disparity.h disparity.cc
+    flow_color.h flow_color.cc
+    metrics.h metrics.cc
+    pose.h pose.cc
+    random.h random.cc
+    sha256.h sha256.cc
+    types.h
+    warp.h warp.cc
+  PUBLIC_LINK_LIBS
+    Eigen3::Eigen opencv_core opencv_imgproc TBB::tbb
+)
+
+if(PANCONVERT_TESTS)
+  foreach(name augment camera depth_flow disparity flow_color metrics pose random sha256 warp)
+    panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_core)
+  endforeach()
+endif()

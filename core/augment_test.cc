@@ -1,0 +1,3 @@
+#include "core/augment.h"
+
+#include <gtest/gtest.h>

@@ -1,0 +1,3 @@
+#include "core/camera.h"
+
+#include <gtest/gtest.h>

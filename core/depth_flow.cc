@@ -1,0 +1,1 @@
+#include "core/depth_flow.h"

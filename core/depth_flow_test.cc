@@ -1,0 +1,3 @@
+#include "core/depth_flow.h"
+
+#include <gtest/gtest.h>

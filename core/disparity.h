@@ -1,0 +1,38 @@
+#pragma once
+
+// Rectified stereo: disparity <-> flow (DESIGN.md §2).
+//
+//   Left reference, disparity d >= 0:  x_right = x_left - d,  F = (-d, 0), d = -u.
+//   Right reference, positive right disparity: x_left = x_right + d,
+//                                      F = (+d, 0), d = +u.
+
+#include "core/types.h"
+
+namespace panconvert {
+
+enum class StereoReference {
+  kLeft,   // img0 = left image, img1 = right image
+  kRight,  // img0 = right image, img1 = left image
+};
+
+struct DisparityToFlowOptions {
+  // Datasets where d = 0 is a real measurement (Spring: sky at infinity) set
+  // this; elsewhere 0 marks "no disparity" (KITTI, CREStereo, FallingThings).
+  bool zero_is_valid = false;
+  // Disparities >= this are invalid (as RAFT drops |flow| >= 1000).
+  double max_disparity = 1000.0;
+};
+
+// disparity: CV_32FC1 or CV_64FC1 (or CV_16FC1), one value per img0 pixel.
+// Valid where finite, > 0 (>= 0 with zero_is_valid) and < max_disparity.
+// Negative disparities are invalid: they contradict the reference side.
+// Throws std::invalid_argument on an empty or multi-channel input.
+FlowField DisparityToFlow(const cv::Mat& disparity,
+                          StereoReference reference,
+                          const DisparityToFlowOptions& options = {});
+
+// Disparity (CV_32FC1) from the u component of a flow field: d = -u for a left
+// reference, d = +u for a right one. The v component is ignored.
+cv::Mat FlowToDisparity(const cv::Mat& flow, StereoReference reference);
+
+}  // namespace panconvert

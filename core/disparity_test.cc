@@ -1,0 +1,3 @@
+#include "core/disparity.h"
+
+#include <gtest/gtest.h>

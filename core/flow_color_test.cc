@@ -1,0 +1,3 @@
+#include "core/flow_color.h"
+
+#include <gtest/gtest.h>

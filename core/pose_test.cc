@@ -1,0 +1,3 @@
+#include "core/pose.h"
+
+#include <gtest/gtest.h>

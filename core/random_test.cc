@@ -1,0 +1,3 @@
+#include "core/random.h"
+
+#include <gtest/gtest.h>

@@ -1,0 +1,3 @@
+#include "core/sha256.h"
+
+#include <gtest/gtest.h>

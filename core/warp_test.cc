@@ -1,0 +1,3 @@
+#include "core/warp.h"
+
+#include <gtest/gtest.h>

@@ -1,0 +1,8 @@
+#include "formats/file_error.h"
+
+namespace panconvert {
+
+FileError::FileError(const std::filesystem::path& path, const std::string& reason)
+    : std::runtime_error(path.string() + ": " + reason), path_(path), reason_(reason) {}
+
+}  // namespace panconvert

@@ -1,0 +1,10 @@
+# tools/: the panconvert binary (a table of CLI11 subcommands) and benchmarks.
+add_executable(panconvert main.cc)
+target_compile_options(panconvert PRIVATE ${PANCONVERT_WARNING_FLAGS})
+target_link_libraries(panconvert PRIVATE panconvert_converters CLI11::CLI11
+                                         nlohmann_json::nlohmann_json)
+target_compile_definitions(panconvert PRIVATE PANCONVERT_VERSION="${PROJECT_VERSION}")
+
+if(PANCONVERT_BENCHMARKS)
+  add_subdirectory(bench)
+endif()
