@@ -6,6 +6,7 @@ panconvert_add_library(panconvert_core
     check.h check.cc
     depth_flow.h depth_flow.cc
     disparity.h disparity.cc
+    float_image.h float_image.cc
     flow_color.h flow_color.cc
     metrics.h metrics.cc
     pose.h pose.cc

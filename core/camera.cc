@@ -1,11 +1,11 @@
 #include "core/camera.h"
 
-#include <cmath>
+#include "core/check.h"
 
 #include <Eigen/Geometry>
 #include <Eigen/LU>
 
-#include "core/check.h"
+#include <cmath>
 
 namespace panconvert {
 namespace {
@@ -45,7 +45,8 @@ std::string_view CameraModelName(CameraModelId id) {
     PANCONVERT_CAMERA_MODELS(PANCONVERT_CAMERA_NAME)
 #undef PANCONVERT_CAMERA_NAME
   }
-  PANCONVERT_CHECK_MSG(false, "unknown camera model id " << static_cast<int>(id));
+  PANCONVERT_CHECK_MSG(false,
+                       "unknown camera model id " << static_cast<int>(id));
 }
 
 CameraModelId CameraModelFromName(std::string_view name) {
@@ -57,8 +58,8 @@ CameraModelId CameraModelFromName(std::string_view name) {
 #define PANCONVERT_CAMERA_LIST(enum_name, id, str) known += " " str;
   PANCONVERT_CAMERA_MODELS(PANCONVERT_CAMERA_LIST)
 #undef PANCONVERT_CAMERA_LIST
-  PANCONVERT_CHECK_MSG(false,
-                       "unknown camera model '" << name << "'; known:" << known);
+  PANCONVERT_CHECK_MSG(
+      false, "unknown camera model '" << name << "'; known:" << known);
 }
 
 Matrix3d PinholeCamera::K() const {
@@ -70,7 +71,8 @@ Matrix3d PinholeCamera::K() const {
 PinholeCamera PinholeCamera::FromK(const Matrix3d& K, int width, int height) {
   PANCONVERT_CHECK_MSG(K(0, 1) == 0.0 && K(1, 0) == 0.0 && K(2, 0) == 0.0 &&
                            K(2, 1) == 0.0 && K(2, 2) == 1.0,
-                       "K must be [fx 0 cx; 0 fy cy; 0 0 1], got\n" << K);
+                       "K must be [fx 0 cx; 0 fy cy; 0 0 1], got\n"
+                           << K);
   PinholeCamera camera;
   camera.width = width;
   camera.height = height;
@@ -97,41 +99,42 @@ int Height(const Camera& camera) {
 void CheckCamera(const Camera& camera) {
   const int width = Width(camera);
   const int height = Height(camera);
-  PANCONVERT_CHECK_MSG(width > 0 && height > 0,
-                       "camera size must be positive, got " << width << "x"
-                                                            << height);
-  std::visit(
-      Overloaded{
-          [](const PinholeCamera& c) {
-            PANCONVERT_CHECK_MSG(std::isfinite(c.fx) && std::isfinite(c.fy) &&
-                                     std::isfinite(c.cx) && std::isfinite(c.cy),
-                                 "pinhole parameters must be finite");
-            PANCONVERT_CHECK_MSG(c.fx != 0.0 && c.fy != 0.0,
-                                 "singular K: fx = " << c.fx << ", fy = " << c.fy);
-          },
-          [](const HypersimCamera& c) {
-            PANCONVERT_CHECK_MSG(c.cam_from_uv.allFinite(),
-                                 "M_cam_from_uv must be finite");
-            const double det = c.cam_from_uv.determinant();
-            PANCONVERT_CHECK_MSG(std::abs(det) > 1e-12,
-                                 "singular M_cam_from_uv (det " << det << ")");
-          }},
-      camera);
+  PANCONVERT_CHECK_MSG(
+      width > 0 && height > 0,
+      "camera size must be positive, got " << width << "x" << height);
+  std::visit(Overloaded{[](const PinholeCamera& c) {
+                          PANCONVERT_CHECK_MSG(
+                              std::isfinite(c.fx) && std::isfinite(c.fy) &&
+                                  std::isfinite(c.cx) && std::isfinite(c.cy),
+                              "pinhole parameters must be finite");
+                          PANCONVERT_CHECK_MSG(
+                              c.fx != 0.0 && c.fy != 0.0,
+                              "singular K: fx = " << c.fx << ", fy = " << c.fy);
+                        },
+                        [](const HypersimCamera& c) {
+                          PANCONVERT_CHECK_MSG(c.cam_from_uv.allFinite(),
+                                               "M_cam_from_uv must be finite");
+                          const double det = c.cam_from_uv.determinant();
+                          PANCONVERT_CHECK_MSG(
+                              std::abs(det) > 1e-12,
+                              "singular M_cam_from_uv (det " << det << ")");
+                        }},
+             camera);
 }
 
 Matrix3d RayFromPixelMatrix(const Camera& camera) {
-  return std::visit(
-      Overloaded{[](const PinholeCamera& c) -> Matrix3d {
-                   Matrix3d a;
-                   a << 1.0 / c.fx, 0.0, -c.cx / c.fx, 0.0, 1.0 / c.fy,
-                       -c.cy / c.fy, 0.0, 0.0, 1.0;
-                   return a;
-                 },
-                 [](const HypersimCamera& c) -> Matrix3d {
-                   return OpenCVFromHypersimAxes() * c.cam_from_uv *
-                          HypersimUvFromPixel(c.width, c.height);
-                 }},
-      camera);
+  return std::visit(Overloaded{[](const PinholeCamera& c) -> Matrix3d {
+                                 Matrix3d a;
+                                 a << 1.0 / c.fx, 0.0, -c.cx / c.fx, 0.0,
+                                     1.0 / c.fy, -c.cy / c.fy, 0.0, 0.0, 1.0;
+                                 return a;
+                               },
+                               [](const HypersimCamera& c) -> Matrix3d {
+                                 return OpenCVFromHypersimAxes() *
+                                        c.cam_from_uv *
+                                        HypersimUvFromPixel(c.width, c.height);
+                               }},
+                    camera);
 }
 
 Matrix3d PixelFromRayMatrix(const Camera& camera) {

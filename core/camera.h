@@ -5,9 +5,9 @@
 // Every model maps a pixel centre (x, y) (integer-centre convention: pixel
 // (row i, column j) is at (x, y) = (j, i)) to a ray in the OpenCV camera frame
 // (x right, y down, z forward). Both models are linear in homogeneous pixel
-// coordinates: ray = RayFromPixelMatrix(camera) * [x, y, 1]^T, and projection is
-// the inverse map followed by the perspective division. Dense kernels use the
-// two 3x3 matrices directly.
+// coordinates: ray = RayFromPixelMatrix(camera) * [x, y, 1]^T, and projection
+// is the inverse map followed by the perspective division. Dense kernels use
+// the two 3x3 matrices directly.
 //
 //  - kPinhole: K = [fx 0 cx; 0 fy cy; 0 0 1], ray = K^-1 [x, y, 1].
 //  - kHypersimProjective: Hypersim's per-scene M_cam_from_uv (apple/ml-hypersim
@@ -18,12 +18,12 @@
 //    Tilt-shift scenes (third row of M not (0, 0, -1)) are exact here, unlike
 //    any K approximation.
 
+#include "core/types.h"
+
 #include <optional>
 #include <string>
 #include <string_view>
 #include <variant>
-
-#include "core/types.h"
 
 namespace panconvert {
 

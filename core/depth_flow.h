@@ -3,9 +3,9 @@
 // Posed depth <-> flow, written through the camera model (DESIGN.md §2,
 // PanMatch eq. 4-7).
 //
-// DepthPoseToFlow: X0 = Unproject(cam0, p0, depth0(p0)); X1 = cam1_from_cam0 X0;
-// p1 = Project(cam1, X1); F = p1 - p0. A pixel is invalid when depth0 is not
-// finite or <= 0, X1 is not in front of camera 1, p1 is out of view, or the
+// DepthPoseToFlow: X0 = Unproject(cam0, p0, depth0(p0)); X1 = cam1_from_cam0
+// X0; p1 = Project(cam1, X1); F = p1 - p0. A pixel is invalid when depth0 is
+// not finite or <= 0, X1 is not in front of camera 1, p1 is out of view, or the
 // target depth map disagrees (occlusion).
 //
 // FlowPoseToDepth: per pixel least squares over the two linear equations that
@@ -13,13 +13,14 @@
 // eq. 5-7): with g = H p0 / (A0 p0).z, H = B1 R A0 (A0 = cam0's ray matrix,
 // B1 = cam1's pixel-from-ray matrix, so H = K1 R K0^-1 for pinholes) and
 // b = B1 t, the equations are z (x1 g_z - g_x) = b_x - x1 b_z and
-// z (y1 g_z - g_y) = b_y - y1 b_z, so z = (A_u b_u + A_v b_v) / (A_u^2 + A_v^2).
-
-#include <cstdint>
+// z (y1 g_z - g_y) = b_y - y1 b_z, so z = (A_u b_u + A_v b_v) / (A_u^2 +
+// A_v^2).
 
 #include "core/camera.h"
 #include "core/pose.h"
 #include "core/types.h"
+
+#include <cstdint>
 
 namespace panconvert {
 
@@ -29,12 +30,13 @@ enum class CorrespondenceStatus : uint8_t {
   kNoDepth = 1,       // depth0 not finite or <= 0
   kBehindTarget = 2,  // X1 not in front of camera 1
   kOutOfView = 3,     // p1 outside img1 (in-view rule of DESIGN.md §2)
-  kOccluded = 4,      // target depth disagrees, or no valid target depth near p1
+  kOccluded = 4,  // target depth disagrees, or no valid target depth near p1
 };
 
 struct DepthToFlowOptions {
   // Relative depth tolerance of the occlusion test |z1_map - z1| / z1_map.
-  // 0.01 suits rendered depth; use 0.05 for multi-view stereo depth (MegaDepth).
+  // 0.01 suits rendered depth; use 0.05 for multi-view stereo depth
+  // (MegaDepth).
   double occlusion_threshold = 0.01;
 };
 

@@ -2,8 +2,8 @@
 
 // Rectified stereo: disparity <-> flow (DESIGN.md §2).
 //
-//   Left reference, disparity d >= 0:  x_right = x_left - d,  F = (-d, 0), d = -u.
-//   Right reference, positive right disparity: x_left = x_right + d,
+//   Left reference, disparity d >= 0:  x_right = x_left - d,  F = (-d, 0), d =
+//   -u. Right reference, positive right disparity: x_left = x_right + d,
 //                                      F = (+d, 0), d = +u.
 
 #include "core/types.h"

@@ -1,3 +1,68 @@
 #include "core/disparity.h"
 
 #include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+
+namespace panconvert {
+namespace {
+
+cv::Mat Disparity1x5() {
+  cv::Mat d(1, 5, CV_32FC1);
+  d.at<float>(0) = 12.5f;
+  d.at<float>(1) = 0.0f;
+  d.at<float>(2) = -3.0f;
+  d.at<float>(3) = std::numeric_limits<float>::quiet_NaN();
+  d.at<float>(4) = std::numeric_limits<float>::infinity();
+  return d;
+}
+
+TEST(DisparityToFlow, LeftReference) {
+  const FlowField f = DisparityToFlow(Disparity1x5(), StereoReference::kLeft);
+  EXPECT_EQ(f.flow.at<cv::Vec2f>(0), cv::Vec2f(-12.5f, 0.0f));
+  EXPECT_EQ(f.valid.at<uint8_t>(0), kValid);
+  for (int x = 1; x < 5; ++x) {
+    EXPECT_EQ(f.valid.at<uint8_t>(x), kInvalid) << "x = " << x;
+    EXPECT_EQ(f.flow.at<cv::Vec2f>(x), cv::Vec2f(0.0f, 0.0f)) << "x = " << x;
+  }
+}
+
+TEST(DisparityToFlow, RightReferenceAndZeroValid) {
+  DisparityToFlowOptions options;
+  options.zero_is_valid = true;
+  const FlowField f =
+      DisparityToFlow(Disparity1x5(), StereoReference::kRight, options);
+  EXPECT_EQ(f.flow.at<cv::Vec2f>(0), cv::Vec2f(12.5f, 0.0f));
+  EXPECT_EQ(f.valid.at<uint8_t>(1), kValid);
+  EXPECT_EQ(f.valid.at<uint8_t>(2), kInvalid);
+}
+
+TEST(DisparityToFlow, RoundTripIsExact) {
+  cv::Mat d(7, 9, CV_32FC1);
+  cv::randu(d, 0.01, 400.0);
+  for (StereoReference ref :
+       {StereoReference::kLeft, StereoReference::kRight}) {
+    const FlowField f = DisparityToFlow(d, ref);
+    const cv::Mat back = FlowToDisparity(f.flow, ref);
+    EXPECT_EQ(cv::norm(back, d, cv::NORM_INF), 0.0);
+  }
+}
+
+TEST(DisparityToFlow, AcceptsFloat64AndRejectsBadInput) {
+  cv::Mat d64(2, 2, CV_64FC1, cv::Scalar(3.25));
+  EXPECT_EQ(
+      DisparityToFlow(d64, StereoReference::kLeft).flow.at<cv::Vec2f>(1, 1),
+      cv::Vec2f(-3.25f, 0.0f));
+  EXPECT_THROW(DisparityToFlow(cv::Mat(), StereoReference::kLeft),
+               std::invalid_argument);
+  EXPECT_THROW(DisparityToFlow(cv::Mat(2, 2, CV_32FC2), StereoReference::kLeft),
+               std::invalid_argument);
+  EXPECT_THROW(DisparityToFlow(cv::Mat(2, 2, CV_16UC1), StereoReference::kLeft),
+               std::invalid_argument);
+  EXPECT_THROW(FlowToDisparity(cv::Mat(2, 2, CV_32FC1), StereoReference::kLeft),
+               std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace panconvert

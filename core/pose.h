@@ -8,9 +8,9 @@
 // with a hand-worked test (core/pose_test.cc). The world frame itself is left
 // as the dataset defines it: relative poses cam1_from_cam0 do not depend on it.
 
-#include <Eigen/Geometry>
-
 #include "core/types.h"
+
+#include <Eigen/Geometry>
 
 namespace panconvert {
 
@@ -25,7 +25,8 @@ struct Rigid3d {
   }
   // (a_from_b * b_from_c) = a_from_c.
   Rigid3d operator*(const Rigid3d& other) const {
-    return {rotation * other.rotation, rotation * other.translation + translation};
+    return {rotation * other.rotation,
+            rotation * other.translation + translation};
   }
   Rigid3d Inverse() const;
   Matrix4d ToMatrix() const;

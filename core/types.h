@@ -2,9 +2,9 @@
 
 // Project-wide aliases and the dense ground-truth containers.
 //
-// Conventions (docs/conventions.md, DESIGN.md §2): pixel (row i, column j) has its
-// centre at (x, y) = (j, i); flow F(x, y) = (u, v) maps img0 pixel (x, y) to
-// (x + u, y + v) in img1; invalid pixels hold flow (0, 0), never NaN.
+// Conventions (docs/conventions.md, DESIGN.md §2): pixel (row i, column j) has
+// its centre at (x, y) = (j, i); flow F(x, y) = (u, v) maps img0 pixel (x, y)
+// to (x + u, y + v) in img1; invalid pixels hold flow (0, 0), never NaN.
 
 #include <Eigen/Core>
 #include <opencv2/core.hpp>

@@ -2,7 +2,10 @@
 
 namespace panconvert {
 
-FileError::FileError(const std::filesystem::path& path, const std::string& reason)
-    : std::runtime_error(path.string() + ": " + reason), path_(path), reason_(reason) {}
+FileError::FileError(const std::filesystem::path& path,
+                     const std::string& reason)
+    : std::runtime_error(path.string() + ": " + reason),
+      path_(path),
+      reason_(reason) {}
 
 }  // namespace panconvert
