@@ -1,1 +1,206 @@
 #include "converters/dataset_registry.h"
+
+#include <stdexcept>
+#include <string>
+
+namespace panconvert {
+namespace {
+
+using enum TaskKind;
+constexpr auto kTrain = DatasetRole::kTraining;
+constexpr auto kEval = DatasetRole::kEvaluation;
+constexpr auto kPlanned = ReaderStatus::kPlanned;
+
+// The one list. Native layouts: ../shared/docs/datasets.md and docs/datasets/.
+const std::vector<DatasetInfo>& Registry() {
+  static const std::vector<DatasetInfo> registry = {
+      {"flyingchairs",
+       "FlyingChairs",
+       kTrain,
+       {kFlow},
+       "data/NNNNN_img1.ppm, _img2.ppm, _flow.flo; FlyingChairs_train_val.txt "
+       "split",
+       kPlanned,
+       "issue 6"},
+      {"flyingthings3d",
+       "FlyingThings3D",
+       kTrain,
+       {kFlow, kStereo},
+       "SceneFlow frames_cleanpass/finalpass PNG, optical_flow and disparity "
+       "PFM",
+       kPlanned,
+       "issue 6"},
+      {"monkaa",
+       "Monkaa",
+       kTrain,
+       {kFlow, kStereo},
+       "SceneFlow layout per scene: frames, optical_flow and disparity PFM",
+       kPlanned,
+       "issue 6"},
+      {"autoflow",
+       "AutoFlow",
+       kTrain,
+       {kFlow},
+       "static_40k/<table>/<id>/im0.png, im1.png, forward.flo",
+       kPlanned,
+       "issue 8"},
+      {"dynamic_replica",
+       "Dynamic Replica",
+       kTrain,
+       {kFlow, kStereo, kPosed},
+       "per-sequence left/right images, float16-in-PNG depth and flow, "
+       "PyTorch3D cameras in frame_annotations",
+       kPlanned,
+       "issue 8"},
+      {"tartanair",
+       "TartanAir",
+       kTrain,
+       {kFlow, kStereo, kPosed},
+       "<env>/<Easy|Hard>/PNNN: image_left/right PNG, depth_left .npy, "
+       "flow .npy + mask, pose_left.txt (NED)",
+       kPlanned,
+       "issue 6"},
+      {"kubric",
+       "Kubric",
+       kTrain,
+       {kFlow, kPosed},
+       "MOVi-style exported frames: rgba PNG, uint16 flow PNG with "
+       "data_ranges.json, distance depth, Blender cameras",
+       kPlanned,
+       "issue 8"},
+      {"cvo",
+       "CVO",
+       kTrain,
+       {kFlow},
+       "LMDB with {idx}_imgs / _fflows / _bflows values",
+       kPlanned,
+       "issue 8"},
+      {"vkitti2",
+       "Virtual KITTI 2",
+       kTrain,
+       {kFlow, kStereo, kPosed},
+       "SceneXX/<variation>/frames: rgb JPG, depth PNG (cm), flow PNG, "
+       "intrinsic.txt, extrinsic.txt",
+       kPlanned,
+       "issue 6"},
+      {"hypersim",
+       "Hypersim",
+       kTrain,
+       {kPosed},
+       "ai_VVV_NNN: distance depth HDF5 (float16), keyframe poses HDF5, "
+       "per-scene M_cam_from_uv, tonemap JPG",
+       kPlanned,
+       "issue 7"},
+      {"megadepth",
+       "MegaDepth",
+       kTrain,
+       {kPosed},
+       "undistorted COLMAP models, depth .h5, images",
+       kPlanned,
+       "issue 7"},
+      {"crestereo",
+       "CREStereo",
+       kTrain,
+       {kStereo},
+       "<subset>/NAME_left.jpg, _right.jpg, _left.disp.png (uint16 / 32)",
+       kPlanned,
+       "issue 6"},
+      {"fallingthings",
+       "FallingThings",
+       kTrain,
+       {kStereo},
+       "<scene>/NNNNNN.left.jpg, .right.jpg, .left.depth.png, "
+       "_camera_settings.json",
+       kPlanned,
+       "issue 6"},
+      {"sintel",
+       "MPI Sintel",
+       kEval,
+       {kFlow},
+       "training/<clean|final>/<scene>/frame_NNNN.png, flow .flo, occlusions",
+       kPlanned,
+       "issue 10"},
+      {"kitti2012",
+       "KITTI 2012",
+       kEval,
+       {kFlow, kStereo},
+       "training/colored_0, flow_occ, disp_occ 16-bit PNG",
+       kPlanned,
+       "issue 10"},
+      {"kitti2015",
+       "KITTI 2015",
+       kEval,
+       {kFlow, kStereo},
+       "training/image_2, flow_occ, disp_occ_0 16-bit PNG",
+       kPlanned,
+       "issue 10"},
+      {"middlebury2014",
+       "Middlebury 2014",
+       kEval,
+       {kStereo},
+       "trainingQ/H/<scene>/im0.png, im1.png, disp0GT.pfm, mask0nocc.png, "
+       "calib.txt",
+       kPlanned,
+       "issue 10"},
+      {"eth3d",
+       "ETH3D two-view",
+       kEval,
+       {kStereo},
+       "two_view_training/<scene>/im0.png, im1.png, disp0GT.pfm, mask0nocc.png",
+       kPlanned,
+       "issue 10"},
+      {"spring",
+       "Spring",
+       kEval,
+       {kFlow, kStereo},
+       "train/<scene>/frame_left, flow_FW_left .flo5, disp1_left .dsp5 "
+       "(GT at 2x resolution)",
+       kPlanned,
+       "issue 10"},
+      {"booster",
+       "Booster",
+       kEval,
+       {kStereo},
+       "train/balanced/<scene>/camera_00, camera_02, disp_00.npy, mask_00.png",
+       kPlanned,
+       "issue 10"},
+  };
+  return registry;
+}
+
+}  // namespace
+
+std::string_view TaskKindName(TaskKind kind) {
+  switch (kind) {
+    case kFlow:
+      return "flow";
+    case kStereo:
+      return "stereo";
+    case kPosed:
+      return "posed";
+  }
+  throw std::invalid_argument("unknown TaskKind " +
+                              std::to_string(static_cast<int>(kind)));
+}
+
+std::span<const DatasetInfo> Datasets() { return Registry(); }
+
+const DatasetInfo* FindDataset(std::string_view name) {
+  for (const DatasetInfo& info : Registry()) {
+    if (info.name == name) return &info;
+  }
+  return nullptr;
+}
+
+const DatasetInfo& GetDataset(std::string_view name) {
+  if (const DatasetInfo* info = FindDataset(name)) return *info;
+  std::string known;
+  for (const DatasetInfo& info : Registry()) {
+    known += known.empty() ? "" : ", ";
+    known += info.name;
+  }
+  throw std::invalid_argument("unknown dataset '" + std::string(name) +
+                              "'; known: " + known);
+}
+
+}  // namespace panconvert

@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Installs the dependencies (idempotent), builds and runs every test:
+#  1. formatting check (clang-format 14),
+#  2. GCC Release build, all ctest tests (the heavy label excluded),
+#  3. Clang 14 ASan + UBSan build with the libFuzzer harnesses, all tests again
+#     and a short fuzz smoke run (ctest label "fuzz").
+# PANCONVERT_SKIP_SANITIZER=1 skips step 3 for a quick local run.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PANCONVERT_DEV_TOOLS=1 scripts/install_deps.sh
+start=$(date +%s)
+stamp() { echo "== [$(($(date +%s) - start)) s] $*"; }
+
+stamp "format check"
+scripts/check_format.sh
+
+stamp "gcc release build"
+cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release -DPANCONVERT_WERROR=ON >/dev/null
+cmake --build build -j2
+stamp "gcc tests"
+ctest --test-dir build -j2 --output-on-failure --label-exclude 'heavy|fuzz'
+
+if [[ ${PANCONVERT_SKIP_SANITIZER:-0} != 1 ]]; then
+  stamp "clang asan+ubsan build (with fuzzers)"
+  cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+    -DCMAKE_C_COMPILER=clang-14 -DCMAKE_CXX_COMPILER=clang++-14 \
+    -DPANCONVERT_SANITIZE=ON -DPANCONVERT_FUZZERS=ON -DPANCONVERT_BENCHMARKS=OFF >/dev/null
+  cmake --build build-asan -j2
+  stamp "asan+ubsan tests"
+  export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1
+  export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
+  ctest --test-dir build-asan -j2 --output-on-failure --label-exclude 'heavy|fuzz'
+  stamp "fuzz smoke"
+  ctest --test-dir build-asan -j1 --output-on-failure --label-regex fuzz
+fi
+stamp "done"
