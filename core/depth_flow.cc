@@ -64,9 +64,9 @@ DepthToFlowResult DepthPoseToFlow(const Camera& camera0,
                                   const DepthToFlowOptions& options) {
   CheckCamera(camera0);
   CheckCamera(camera1);
-  PANCONVERT_CHECK_MSG(cam1_from_cam0.rotation.allFinite() &&
-                           cam1_from_cam0.translation.allFinite(),
-                       "cam1_from_cam0 is not finite");
+  CheckRotation(cam1_from_cam0.rotation);
+  PANCONVERT_CHECK_MSG(cam1_from_cam0.translation.allFinite(),
+                       "cam1_from_cam0 translation is not finite");
   const cv::Mat d0 = SingleChannelAsFloat32(depth0, "depth0");
   PANCONVERT_CHECK_MSG(d0.cols == Width(camera0) && d0.rows == Height(camera0),
                        "depth0 is " << d0.cols << "x" << d0.rows
@@ -199,6 +199,9 @@ FlowToDepthResult FlowPoseToDepth(const cv::Mat& flow,
   PANCONVERT_CHECK_MSG(
       valid.empty() || (valid.type() == CV_8UC1 && valid.size() == flow.size()),
       "valid mask must be empty or a CV_8UC1 matrix of the flow's size");
+  CheckRotation(cam1_from_cam0.rotation);
+  PANCONVERT_CHECK_MSG(cam1_from_cam0.translation.allFinite(),
+                       "cam1_from_cam0 translation is not finite");
   PANCONVERT_CHECK_MSG(options.min_parallax_factor >= 0.0,
                        "min_parallax_factor must be >= 0");
 

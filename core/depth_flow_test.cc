@@ -137,6 +137,17 @@ TEST(DepthPoseToFlow, RejectsBadArguments) {
                                DepthKind::kPlanarZ,
                                cv::Mat(3, 3, CV_32FC1)),
                std::invalid_argument);
+  Rigid3d not_rigid;
+  not_rigid.rotation(0, 0) = 2.0;
+  EXPECT_THROW(DepthPoseToFlow(kCamera,
+                               ConstantDepth(1.0f),
+                               kCamera,
+                               not_rigid,
+                               DepthKind::kPlanarZ),
+               std::invalid_argument);
+  cv::Mat flow(48, 64, CV_32FC2, cv::Scalar(0.0f, 0.0f));
+  EXPECT_THROW(FlowPoseToDepth(flow, cv::Mat(), kCamera, kCamera, not_rigid),
+               std::invalid_argument);
   PinholeCamera singular = kCamera;
   singular.fy = 0.0;
   EXPECT_THROW(DepthPoseToFlow(singular,

@@ -1,7 +1,12 @@
 # tools/: the panconvert binary (a table of CLI11 subcommands) and benchmarks.
-add_executable(panconvert main.cc)
+add_executable(panconvert
+  main.cc
+  commands.h
+  demo_command.cc
+  list_command.cc
+)
 target_compile_options(panconvert PRIVATE ${PANCONVERT_WARNING_FLAGS})
-target_link_libraries(panconvert PRIVATE panconvert_converters CLI11::CLI11
+target_link_libraries(panconvert PRIVATE panconvert_converters opencv_imgcodecs CLI11::CLI11
                                          nlohmann_json::nlohmann_json)
 target_compile_definitions(panconvert PRIVATE PANCONVERT_VERSION="${PROJECT_VERSION}")
 

@@ -1,1 +1,51 @@
-int main() { return 0; }
+// panconvert: one binary, a table of subcommands (tools/commands.h).
+
+#include "formats/file_error.h"
+#include "tools/commands.h"
+
+#include <exception>
+#include <iostream>
+
+namespace {
+
+using namespace panconvert::tools;  // NOLINT(google-build-using-namespace)
+
+struct CommandEntry {
+  CLI::App* (*add)(CLI::App&, int*);
+};
+
+// Every subcommand, in the order `--help` lists them.
+constexpr CommandEntry kCommands[] = {
+    {AddListCommand},
+    {AddDemoCommand},
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "panconvert: converts stereo, optical-flow and posed-depth datasets into "
+      "one optical-flow corpus with exact geometry"};
+  app.set_version_flag("--version",
+                       std::string("panconvert ") + PANCONVERT_VERSION);
+  app.require_subcommand(1);
+  int exit_code = kExitOk;
+  for (const CommandEntry& entry : kCommands) entry.add(app, &exit_code);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    // --help and --version are "errors" with exit code 0.
+    const int code = app.exit(e);
+    return code == 0 ? kExitOk : kExitUsage;
+  } catch (const panconvert::FileError& e) {
+    std::cerr << "error: " << e.what() << "\n";
+    return kExitDataError;
+  } catch (const std::invalid_argument& e) {
+    std::cerr << "error: " << e.what() << "\n";
+    return kExitUsage;
+  } catch (const std::exception& e) {
+    std::cerr << "error: " << e.what() << "\n";
+    return kExitIoError;
+  }
+  return exit_code;
+}

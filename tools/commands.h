@@ -1,0 +1,22 @@
+#pragma once
+
+// The subcommands of the panconvert binary. Each Add*Command registers its
+// CLI11 subcommand, fills an Options struct from the flags, calls the library
+// and prints the Summary. Exit codes (DESIGN.md §4): 0 ok, 1 usage, 2 input
+// data error, 3 I/O or environment failure, 4 a check failed.
+
+#include <CLI/CLI.hpp>
+
+namespace panconvert::tools {
+
+inline constexpr int kExitOk = 0;
+inline constexpr int kExitUsage = 1;
+inline constexpr int kExitDataError = 2;
+inline constexpr int kExitIoError = 3;
+inline constexpr int kExitCheckFailed = 4;
+
+// Each returns the subcommand; its callback stores the exit code in *exit_code.
+CLI::App* AddListCommand(CLI::App& app, int* exit_code);
+CLI::App* AddDemoCommand(CLI::App& app, int* exit_code);
+
+}  // namespace panconvert::tools
