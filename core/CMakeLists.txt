@@ -18,6 +18,10 @@ panconvert_add_library(panconvert_core
     Eigen3::Eigen opencv_core opencv_imgproc TBB::tbb
 )
 
+# Math functions never report through errno here, which lets the compiler
+# vectorise loops that call std::sqrt (the ray-distance kernels).
+target_compile_options(panconvert_core PRIVATE -fno-math-errno)
+
 if(PANCONVERT_TESTS)
   foreach(name augment camera depth_flow disparity flow_color metrics pose random sha256 warp)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_core)

@@ -1,0 +1,277 @@
+// Google Benchmark: posed depth -> flow with the occlusion test
+// (panconvert::DepthPoseToFlow, core/depth_flow.h) at 1024x768 on a
+// deterministic analytic scene, inside a tbb::task_arena of 1 or 2 threads.
+//
+// The scene, in camera 0's frame (OpenCV axes, metres): a slanted plane
+// n . X = d behind a sphere (the "bump"), seen by two pinhole cameras
+// (fx = fy = 886.8, as Hypersim's 60 degree field of view at 1024 px) with a
+// relative pose of a few degrees and ~0.3 m. depth0 and depth1 are the exact
+// ray-cast planar depths (float32); a 64x48 block of depth0 is missing
+// (depth 0) and a few pixels of depth1 are NaN.
+//
+// --write_inputs=DIR (or env PANCONVERT_BENCH_DIR=DIR) writes, before the
+// benchmarks run: depth0.npy, depth1.npy (float32, H x W), scene.json
+// (cameras, cam1_from_cam0, occlusion threshold) and the C++ result
+// cpp_flow.npy (float32, H x W x 2) and cpp_valid.npy (uint8, H x W), so that
+// tools/bench/depth_flow_numpy.py computes on the same inputs and compares.
+
+#include "core/camera.h"
+#include "core/depth_flow.h"
+#include "core/pose.h"
+
+#include <Eigen/Geometry>
+#include <benchmark/benchmark.h>
+#include <opencv2/core.hpp>
+#include <tbb/task_arena.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace panconvert {
+namespace {
+
+constexpr int kWidth = 1024;
+constexpr int kHeight = 768;
+constexpr double kFocal = 886.8;
+constexpr double kOcclusionThreshold = 0.01;
+
+struct Scene {
+  PinholeCamera camera0;
+  PinholeCamera camera1;
+  Rigid3d cam1_from_cam0;
+  cv::Mat depth0;  // CV_32FC1
+  cv::Mat depth1;  // CV_32FC1
+};
+
+// Geometry in camera 0's frame.
+const Vector3d kPlaneNormal(-0.15, 0.25, 1.0);  // n . X = kPlaneOffset
+constexpr double kPlaneOffset = 6.0;
+const Vector3d kSphereCentre(0.4, 0.2, 3.5);
+constexpr double kSphereRadius = 0.8;
+
+// Smallest s > 0 with origin + s * dir on the plane or the sphere; +inf when
+// the ray hits neither.
+double CastRay(const Vector3d& origin, const Vector3d& dir) {
+  double best = std::numeric_limits<double>::infinity();
+  const double denom = kPlaneNormal.dot(dir);
+  if (denom != 0.0) {
+    const double s = (kPlaneOffset - kPlaneNormal.dot(origin)) / denom;
+    if (s > 0.0) best = s;
+  }
+  // |origin + s dir - c|^2 = r^2.
+  const Vector3d oc = origin - kSphereCentre;
+  const double a = dir.squaredNorm();
+  const double b = oc.dot(dir);
+  const double c = oc.squaredNorm() - kSphereRadius * kSphereRadius;
+  const double disc = b * b - a * c;
+  if (disc >= 0.0) {
+    const double s = (-b - std::sqrt(disc)) / a;
+    if (s > 0.0) best = std::min(best, s);
+  }
+  return best;
+}
+
+// Planar depth map of the scene seen by `camera` with pose cam_from_scene.
+cv::Mat RenderDepth(const PinholeCamera& camera,
+                    const Rigid3d& cam_from_scene) {
+  const Rigid3d scene_from_cam = cam_from_scene.Inverse();
+  const Matrix3d ray_from_pixel = RayFromPixelMatrix(camera);
+  cv::Mat depth(camera.height, camera.width, CV_32FC1);
+  for (int y = 0; y < camera.height; ++y) {
+    float* row = depth.ptr<float>(y);
+    for (int x = 0; x < camera.width; ++x) {
+      const Vector3d ray = ray_from_pixel * Vector3d(x, y, 1.0);  // z = 1
+      const double s =
+          CastRay(scene_from_cam.translation, scene_from_cam.rotation * ray);
+      // Planar depth of the hit point origin + s R ray is s * ray.z = s.
+      row[x] = std::isfinite(s) ? static_cast<float>(s * ray.z()) : 0.0f;
+    }
+  }
+  return depth;
+}
+
+Scene MakeScene() {
+  Scene scene;
+  scene.camera0 = PinholeCamera{
+      kWidth, kHeight, kFocal, kFocal, (kWidth - 1) / 2.0, (kHeight - 1) / 2.0};
+  scene.camera1 = scene.camera0;
+  const Eigen::AngleAxisd yaw(4.0 * M_PI / 180.0, Vector3d::UnitY());
+  const Eigen::AngleAxisd pitch(-1.5 * M_PI / 180.0, Vector3d::UnitX());
+  const Eigen::AngleAxisd roll(1.0 * M_PI / 180.0, Vector3d::UnitZ());
+  scene.cam1_from_cam0.rotation = (roll * pitch * yaw).toRotationMatrix();
+  scene.cam1_from_cam0.translation = Vector3d(-0.30, 0.05, -0.10);
+  scene.depth0 = RenderDepth(scene.camera0, Rigid3d());
+  scene.depth1 = RenderDepth(scene.camera1, scene.cam1_from_cam0);
+  // Missing depth: a block in depth0, scattered NaNs in depth1.
+  scene.depth0(cv::Rect(700, 100, 64, 48)).setTo(0.0f);
+  for (int i = 0; i < 2000; ++i) {
+    const int x = (i * 7919) % kWidth;
+    const int y = (i * 104729) % kHeight;
+    scene.depth1.at<float>(y, x) = std::numeric_limits<float>::quiet_NaN();
+  }
+  return scene;
+}
+
+const Scene& GetScene() {
+  static const Scene scene = MakeScene();
+  return scene;
+}
+
+DepthToFlowResult Run(const Scene& scene) {
+  DepthToFlowOptions options;
+  options.occlusion_threshold = kOcclusionThreshold;
+  return DepthPoseToFlow(scene.camera0,
+                         scene.depth0,
+                         scene.camera1,
+                         scene.cam1_from_cam0,
+                         DepthKind::kPlanarZ,
+                         scene.depth1,
+                         options);
+}
+
+void BM_DepthPoseToFlow(benchmark::State& state) {
+  const Scene& scene = GetScene();
+  const int threads = static_cast<int>(state.range(0));
+  tbb::task_arena arena(threads);
+  for (auto _ : state) {
+    arena.execute([&] {
+      DepthToFlowResult result = Run(scene);
+      benchmark::DoNotOptimize(result.flow.flow.data);
+      benchmark::ClobberMemory();
+    });
+  }
+  const DepthToFlowResult result = Run(scene);
+  state.SetItemsProcessed(state.iterations() * kWidth * kHeight);
+  state.counters["threads"] = threads;
+  state.counters["valid_fraction"] =
+      static_cast<double>(cv::countNonZero(result.flow.valid)) /
+      (kWidth * kHeight);
+}
+BENCHMARK(BM_DepthPoseToFlow)
+    ->ArgName("threads")
+    ->Arg(1)
+    ->Arg(2)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+// --- Inputs for the numpy reference -------------------------------------
+
+// Writes a C-order .npy file (format version 1.0).
+void WriteNpy(const std::filesystem::path& path,
+              const char* descr,
+              const std::vector<int>& shape,
+              const void* data,
+              size_t bytes) {
+  std::ostringstream header;
+  header << "{'descr': '" << descr << "', 'fortran_order': False, 'shape': (";
+  for (int dim : shape) header << dim << ", ";
+  header << "), }";
+  std::string text = header.str();
+  // magic (6) + version (2) + length (2) + text + '\n', padded to 64 bytes.
+  const size_t unpadded = 10 + text.size() + 1;
+  text.append((64 - unpadded % 64) % 64, ' ');
+  text.push_back('\n');
+  std::ofstream out(path, std::ios::binary);
+  const uint16_t length = static_cast<uint16_t>(text.size());
+  const char preamble[8] = {'\x93', 'N', 'U', 'M', 'P', 'Y', 1, 0};
+  out.write(preamble, sizeof(preamble));
+  const char length_le[2] = {static_cast<char>(length & 0xff),
+                             static_cast<char>(length >> 8)};
+  out.write(length_le, 2);
+  out.write(text.data(), static_cast<std::streamsize>(text.size()));
+  out.write(static_cast<const char*>(data),
+            static_cast<std::streamsize>(bytes));
+  if (!out) throw std::runtime_error("cannot write " + path.string());
+}
+
+void WriteMat(const std::filesystem::path& path, const cv::Mat& mat) {
+  const cv::Mat m = mat.isContinuous() ? mat : mat.clone();
+  std::vector<int> shape = {m.rows, m.cols};
+  if (m.channels() > 1) shape.push_back(m.channels());
+  const char* descr = m.depth() == CV_32F ? "<f4" : "|u1";
+  WriteNpy(path, descr, shape, m.data, m.total() * m.elemSize());
+}
+
+std::string CameraJson(const PinholeCamera& c) {
+  char buffer[256];
+  std::snprintf(buffer,
+                sizeof(buffer),
+                "{\"model\": \"pinhole\", \"width\": %d, \"height\": %d, "
+                "\"fx\": %.17g, \"fy\": %.17g, \"cx\": %.17g, \"cy\": %.17g}",
+                c.width,
+                c.height,
+                c.fx,
+                c.fy,
+                c.cx,
+                c.cy);
+  return buffer;
+}
+
+void WriteInputs(const std::filesystem::path& dir) {
+  std::filesystem::create_directories(dir);
+  const Scene& scene = GetScene();
+  WriteMat(dir / "depth0.npy", scene.depth0);
+  WriteMat(dir / "depth1.npy", scene.depth1);
+  const DepthToFlowResult result = Run(scene);
+  WriteMat(dir / "cpp_flow.npy", result.flow.flow);
+  WriteMat(dir / "cpp_valid.npy", result.flow.valid);
+
+  std::ofstream json(dir / "scene.json");
+  char number[32];
+  auto num = [&number](double value) {
+    std::snprintf(number, sizeof(number), "%.17g", value);
+    return std::string(number);
+  };
+  const Rigid3d& pose = scene.cam1_from_cam0;
+  json << "{\n  \"camera0\": " << CameraJson(scene.camera0)
+       << ",\n  \"camera1\": " << CameraJson(scene.camera1)
+       << ",\n  \"cam1_from_cam0\": {\"rotation\": [";
+  for (int r = 0; r < 3; ++r) {
+    json << (r ? ", " : "") << "[" << num(pose.rotation(r, 0)) << ", "
+         << num(pose.rotation(r, 1)) << ", " << num(pose.rotation(r, 2)) << "]";
+  }
+  json << "], \"translation\": [" << num(pose.translation.x()) << ", "
+       << num(pose.translation.y()) << ", " << num(pose.translation.z())
+       << "]},\n  \"depth_kind\": \"planar_z\",\n  \"occlusion_threshold\": "
+       << num(kOcclusionThreshold) << "\n}\n";
+  if (!json) throw std::runtime_error("cannot write scene.json");
+  std::fprintf(stderr,
+               "depth_flow_benchmark: wrote inputs to %s\n",
+               dir.string().c_str());
+}
+
+}  // namespace
+}  // namespace panconvert
+
+int main(int argc, char** argv) {
+  // Our own flag, removed before Google Benchmark parses the rest.
+  std::string inputs_dir;
+  if (const char* env = std::getenv("PANCONVERT_BENCH_DIR")) inputs_dir = env;
+  const std::string flag = "--write_inputs=";
+  int kept = 1;
+  for (int i = 1; i < argc; ++i) {
+    if (std::strncmp(argv[i], flag.c_str(), flag.size()) == 0) {
+      inputs_dir = argv[i] + flag.size();
+    } else {
+      argv[kept++] = argv[i];
+    }
+  }
+  argc = kept;
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  if (!inputs_dir.empty()) panconvert::WriteInputs(inputs_dir);
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
