@@ -1,7 +1,41 @@
 # formats/: strict readers and writers of file formats. Throw FileError (path + reason).
 panconvert_add_library(panconvert_formats
   SRCS
+    array.h array.cc
+    binary_io.h binary_io.cc
+    camera_text.h camera_text.cc
+    colmap_model.h colmap_model.cc
+    exr.h exr.cc
     file_error.h file_error.cc
+    flo.h flo.cc
+    format_registry.h format_registry.cc
+    half.h half.cc
+    hdf5_dataset.h hdf5_dataset.cc
+    hypersim_csv.h hypersim_csv.cc
+    image.h image.cc
+    info.h info.cc
+    json_metadata.h json_metadata.cc
+    npy.h npy.cc
+    pfm.h pfm.cc
+    png16.h png16.cc
+    scalar_field.h
+    sintel.h sintel.cc
+    text_util.h text_util.cc
   PUBLIC_LINK_LIBS
-    panconvert_core
+    panconvert_core opencv_core opencv_imgcodecs nlohmann_json::nlohmann_json
+  PRIVATE_LINK_LIBS
+    hdf5::hdf5 OpenEXR::OpenEXR
 )
+
+if(PANCONVERT_TESTS)
+  foreach(name
+      camera_text colmap_model corrupt_input exr flo format_registry half hdf5_dataset
+      hypersim_csv image json_metadata npy pfm png16 sintel)
+    panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_formats)
+  endforeach()
+endif()
+include(shards.cmake)
+
+if(PANCONVERT_FUZZERS)
+  add_subdirectory(fuzz)
+endif()

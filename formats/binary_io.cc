@@ -1,0 +1,169 @@
+#include "formats/binary_io.h"
+
+#include <cerrno>
+#include <cstring>
+#include <locale>
+#include <system_error>
+
+namespace panconvert {
+
+namespace fs = std::filesystem;
+
+void CheckRegularFile(const fs::path& path) {
+  std::error_code ec;
+  const fs::file_status status = fs::status(path, ec);
+  if (ec || !fs::exists(status)) {
+    throw FileError(path, "no such file");
+  }
+  if (fs::is_directory(status)) {
+    throw FileError(path, "is a directory, expected a file");
+  }
+  if (!fs::is_regular_file(status)) {
+    throw FileError(path, "not a regular file");
+  }
+}
+
+Bytes ReadFileBytes(const fs::path& path) {
+  CheckRegularFile(path);
+  std::error_code ec;
+  const uintmax_t size = fs::file_size(path, ec);
+  if (ec) {
+    throw FileError(path, "cannot determine file size: " + ec.message());
+  }
+  if (size > kMaxFileBytes) {
+    throw FileError(path,
+                    "file has " + std::to_string(size) +
+                        " bytes, more than the reader limit of " +
+                        std::to_string(kMaxFileBytes));
+  }
+  std::ifstream in(path, std::ios::binary);
+  if (!in) {
+    throw FileError(
+        path, std::string("cannot open for reading: ") + std::strerror(errno));
+  }
+  Bytes bytes(static_cast<size_t>(size));
+  if (size > 0) {
+    in.read(reinterpret_cast<char*>(bytes.data()),
+            static_cast<std::streamsize>(size));
+    if (static_cast<uintmax_t>(in.gcount()) != size) {
+      throw FileError(path, "read error (file shrank while reading?)");
+    }
+  }
+  return bytes;
+}
+
+void WriteFileBytes(const fs::path& path, ByteSpan bytes) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  if (!out) {
+    throw FileError(
+        path, std::string("cannot open for writing: ") + std::strerror(errno));
+  }
+  out.write(reinterpret_cast<const char*>(bytes.data()),
+            static_cast<std::streamsize>(bytes.size()));
+  out.close();
+  if (!out) {
+    throw FileError(path, "write failed");
+  }
+}
+
+std::ifstream OpenTextFile(const fs::path& path) {
+  CheckRegularFile(path);
+  std::ifstream in(path);
+  if (!in) {
+    throw FileError(
+        path, std::string("cannot open for reading: ") + std::strerror(errno));
+  }
+  in.imbue(std::locale::classic());
+  return in;
+}
+
+void CheckImageSize(const fs::path& name,
+                    int64_t width,
+                    int64_t height,
+                    const std::string& what) {
+  if (width < 1 || height < 1 || width > kMaxImageSide ||
+      height > kMaxImageSide) {
+    throw FileError(name,
+                    what + " declares size " + std::to_string(width) + "x" +
+                        std::to_string(height) + ", outside 1.." +
+                        std::to_string(kMaxImageSide) + " per side");
+  }
+}
+
+void ByteReader::Fail(const std::string& reason) const {
+  throw FileError(name_, reason);
+}
+
+void ByteReader::Need(uint64_t count, const std::string& what) const {
+  if (count > remaining()) {
+    Fail("truncated: " + what + " needs " + std::to_string(count) +
+         " bytes at offset " + std::to_string(offset_) + ", file has " +
+         std::to_string(data_.size()) + " bytes");
+  }
+}
+
+ByteSpan ByteReader::Take(uint64_t count, const std::string& what) {
+  Need(count, what);
+  ByteSpan out = data_.subspan(offset_, static_cast<size_t>(count));
+  offset_ += static_cast<size_t>(count);
+  return out;
+}
+
+void ByteReader::Seek(uint64_t offset, const std::string& what) {
+  if (offset > data_.size()) {
+    Fail("truncated: " + what + " at offset " + std::to_string(offset) +
+         ", file has " + std::to_string(data_.size()) + " bytes");
+  }
+  offset_ = static_cast<size_t>(offset);
+}
+
+uint8_t ByteReader::U8(const std::string& what) { return Take(1, what)[0]; }
+
+uint16_t ByteReader::U16LE(const std::string& what) {
+  ByteSpan b = Take(2, what);
+  return static_cast<uint16_t>(b[0] | (b[1] << 8));
+}
+
+uint16_t ByteReader::U16BE(const std::string& what) {
+  ByteSpan b = Take(2, what);
+  return static_cast<uint16_t>((b[0] << 8) | b[1]);
+}
+
+uint32_t ByteReader::U32LE(const std::string& what) {
+  ByteSpan b = Take(4, what);
+  return uint32_t{b[0]} | (uint32_t{b[1]} << 8) | (uint32_t{b[2]} << 16) |
+         (uint32_t{b[3]} << 24);
+}
+
+uint32_t ByteReader::U32BE(const std::string& what) {
+  ByteSpan b = Take(4, what);
+  return uint32_t{b[3]} | (uint32_t{b[2]} << 8) | (uint32_t{b[1]} << 16) |
+         (uint32_t{b[0]} << 24);
+}
+
+uint64_t ByteReader::U64LE(const std::string& what) {
+  const uint64_t lo = U32LE(what);
+  const uint64_t hi = U32LE(what);
+  return lo | (hi << 32);
+}
+
+void AppendU16LE(Bytes& out, uint16_t value) {
+  out.push_back(static_cast<uint8_t>(value));
+  out.push_back(static_cast<uint8_t>(value >> 8));
+}
+
+void AppendU32LE(Bytes& out, uint32_t value) {
+  for (int i = 0; i < 4; ++i)
+    out.push_back(static_cast<uint8_t>(value >> (8 * i)));
+}
+
+void AppendU64LE(Bytes& out, uint64_t value) {
+  for (int i = 0; i < 8; ++i)
+    out.push_back(static_cast<uint8_t>(value >> (8 * i)));
+}
+
+void AppendString(Bytes& out, const std::string& s) {
+  out.insert(out.end(), s.begin(), s.end());
+}
+
+}  // namespace panconvert

@@ -1,0 +1,322 @@
+#include "formats/camera_text.h"
+
+#include "formats/binary_io.h"
+#include "formats/text_util.h"
+
+#include <cmath>
+#include <locale>
+
+namespace panconvert {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+// "[a b c; d e f; g h i]" -> 3x3.
+Matrix3d ParseBracketMatrix(std::string_view text,
+                            const fs::path& name,
+                            size_t line,
+                            const std::string& key) {
+  text = Trim(text);
+  if (text.size() < 2 || text.front() != '[' || text.back() != ']') {
+    FailAtLine(
+        name,
+        line,
+        key + " must be a bracketed 3x3 matrix \"[a b c; d e f; g h i]\"");
+  }
+  text = text.substr(1, text.size() - 2);
+  Matrix3d m;
+  int row = 0;
+  size_t start = 0;
+  while (true) {
+    const size_t end = text.find(';', start);
+    const std::string_view part = text.substr(
+        start,
+        end == std::string_view::npos ? std::string_view::npos : end - start);
+    const std::vector<std::string_view> values = SplitWhitespace(part);
+    if (row >= 3 || values.size() != 3) {
+      FailAtLine(name, line, key + " must be a 3x3 matrix");
+    }
+    for (int c = 0; c < 3; ++c) {
+      m(row, c) = ParseDouble(values[c], name, line, key);
+      if (!std::isfinite(m(row, c)))
+        FailAtLine(name, line, key + " is not finite");
+    }
+    ++row;
+    if (end == std::string_view::npos) break;
+    start = end + 1;
+  }
+  if (row != 3) FailAtLine(name, line, key + " must be a 3x3 matrix");
+  return m;
+}
+
+std::string MatrixText(const Matrix3d& m) {
+  std::string s = "[";
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) {
+      s += FormatDouble(m(r, c));
+      if (c < 2) s += " ";
+    }
+    if (r < 2) s += "; ";
+  }
+  return s + "]";
+}
+
+void CheckFinite(double v,
+                 const fs::path& name,
+                 size_t line,
+                 const std::string& what) {
+  if (!std::isfinite(v)) FailAtLine(name, line, what + " is not finite");
+}
+
+}  // namespace
+
+MiddleburyCalib ReadMiddleburyCalib(std::istream& in, const fs::path& name) {
+  in.imbue(std::locale::classic());
+  MiddleburyCalib calib;
+  std::map<std::string, size_t> key_lines;
+  std::string line;
+  size_t line_number = 0;
+  while (ReadTextLine(in, name, line_number, line)) {
+    const std::string_view text = Trim(line);
+    if (text.empty() || text.front() == '#') continue;
+    const size_t eq = text.find('=');
+    if (eq == std::string_view::npos) {
+      FailAtLine(name, line_number, "expected key=value");
+    }
+    const std::string key(Trim(text.substr(0, eq)));
+    if (calib.entries.count(key))
+      FailAtLine(name, line_number, "duplicate key '" + key + "'");
+    calib.entries[key] = std::string(Trim(text.substr(eq + 1)));
+    key_lines[key] = line_number;
+  }
+  for (const char* required :
+       {"cam0", "cam1", "doffs", "baseline", "width", "height"}) {
+    if (!calib.entries.count(required)) {
+      throw FileError(name,
+                      std::string("calib.txt has no '") + required + "' entry");
+    }
+  }
+  calib.cam0 = ParseBracketMatrix(
+      calib.entries["cam0"], name, key_lines["cam0"], "cam0");
+  calib.cam1 = ParseBracketMatrix(
+      calib.entries["cam1"], name, key_lines["cam1"], "cam1");
+  calib.doffs =
+      ParseDouble(calib.entries["doffs"], name, key_lines["doffs"], "doffs");
+  CheckFinite(calib.doffs, name, key_lines["doffs"], "doffs");
+  calib.baseline = ParseDouble(
+      calib.entries["baseline"], name, key_lines["baseline"], "baseline");
+  CheckFinite(calib.baseline, name, key_lines["baseline"], "baseline");
+  const int64_t w =
+      ParseInt64(calib.entries["width"], name, key_lines["width"], "width");
+  const int64_t h =
+      ParseInt64(calib.entries["height"], name, key_lines["height"], "height");
+  CheckImageSize(name, w, h, "calib.txt");
+  calib.width = static_cast<int>(w);
+  calib.height = static_cast<int>(h);
+  if (calib.entries.count("ndisp")) {
+    const int64_t n =
+        ParseInt64(calib.entries["ndisp"], name, key_lines["ndisp"], "ndisp");
+    if (n < 0 || n > kMaxImageSide)
+      FailAtLine(name, key_lines["ndisp"], "ndisp out of range");
+    calib.ndisp = static_cast<int>(n);
+  }
+  return calib;
+}
+
+MiddleburyCalib ReadMiddleburyCalib(const fs::path& path) {
+  std::ifstream in = OpenTextFile(path);
+  return ReadMiddleburyCalib(in, path);
+}
+
+void WriteMiddleburyCalib(std::ostream& out, const MiddleburyCalib& calib) {
+  out.imbue(std::locale::classic());
+  std::map<std::string, std::string> entries = calib.entries;
+  entries["cam0"] = MatrixText(calib.cam0);
+  entries["cam1"] = MatrixText(calib.cam1);
+  entries["doffs"] = FormatDouble(calib.doffs);
+  entries["baseline"] = FormatDouble(calib.baseline);
+  entries["width"] = std::to_string(calib.width);
+  entries["height"] = std::to_string(calib.height);
+  if (calib.ndisp) entries["ndisp"] = std::to_string(*calib.ndisp);
+  for (const char* key :
+       {"cam0", "cam1", "doffs", "baseline", "width", "height"}) {
+    out << key << "=" << entries[key] << "\n";
+    entries.erase(key);
+  }
+  for (const auto& [key, value] : entries) out << key << "=" << value << "\n";
+}
+
+Rigid3d TartanAirPose::WorldFromCamNed() const {
+  Rigid3d pose;
+  pose.rotation =
+      QuaternionFromCoefficients(quaternion_xyzw, QuaternionOrder::kXYZW)
+          .toRotationMatrix();
+  pose.translation = position;
+  return pose;
+}
+
+Rigid3d TartanAirPose::CamFromWorld() const {
+  return CamFromWorldFromNative(
+      WorldFromCamNed(), PoseDirection::kWorldFromCam, CameraAxes::kNED);
+}
+
+std::vector<TartanAirPose> ReadTartanAirPoses(std::istream& in,
+                                              const fs::path& name) {
+  in.imbue(std::locale::classic());
+  std::vector<TartanAirPose> poses;
+  std::string line;
+  size_t line_number = 0;
+  while (ReadTextLine(in, name, line_number, line)) {
+    if (Trim(line).empty()) continue;
+    const std::vector<std::string_view> values = SplitWhitespace(line);
+    if (values.size() != 7) {
+      FailAtLine(name,
+                 line_number,
+                 "expected 7 numbers (tx ty tz qx qy qz qw), found " +
+                     std::to_string(values.size()));
+    }
+    double v[7];
+    for (int i = 0; i < 7; ++i) {
+      v[i] = ParseDouble(values[i], name, line_number, "pose value");
+      CheckFinite(v[i], name, line_number, "pose value");
+    }
+    TartanAirPose pose;
+    pose.position = Vector3d(v[0], v[1], v[2]);
+    pose.quaternion_xyzw = Vector4d(v[3], v[4], v[5], v[6]);
+    const double norm = pose.quaternion_xyzw.norm();
+    if (std::fabs(norm - 1.0) > 1e-3) {
+      FailAtLine(name,
+                 line_number,
+                 "quaternion norm " + FormatDouble(norm) + " is not 1");
+    }
+    poses.push_back(pose);
+  }
+  if (poses.empty()) throw FileError(name, "pose file holds no poses");
+  return poses;
+}
+
+std::vector<TartanAirPose> ReadTartanAirPoses(const fs::path& path) {
+  std::ifstream in = OpenTextFile(path);
+  return ReadTartanAirPoses(in, path);
+}
+
+void WriteTartanAirPoses(std::ostream& out,
+                         const std::vector<TartanAirPose>& poses) {
+  out.imbue(std::locale::classic());
+  for (const TartanAirPose& p : poses) {
+    out << FormatDouble(p.position.x()) << " " << FormatDouble(p.position.y())
+        << " " << FormatDouble(p.position.z());
+    for (int i = 0; i < 4; ++i)
+      out << " " << FormatDouble(p.quaternion_xyzw[i]);
+    out << "\n";
+  }
+}
+
+namespace {
+
+// Reads "frame cameraID v0 .. v(n-1)" rows after one header line.
+template <typename Row, typename Fill>
+std::vector<Row> ReadVkittiTable(std::istream& in,
+                                 const fs::path& name,
+                                 size_t values_per_row,
+                                 Fill fill) {
+  in.imbue(std::locale::classic());
+  std::vector<Row> rows;
+  std::string line;
+  size_t line_number = 0;
+  if (!ReadTextLine(in, name, line_number, line)) {
+    throw FileError(name, "empty file, expected a header line");
+  }
+  const std::vector<std::string_view> header = SplitWhitespace(line);
+  if (header.size() != values_per_row + 2 || header[0] != "frame") {
+    FailAtLine(name,
+               line_number,
+               "expected a header 'frame cameraID ...' with " +
+                   std::to_string(values_per_row + 2) + " columns");
+  }
+  while (ReadTextLine(in, name, line_number, line)) {
+    if (Trim(line).empty()) continue;
+    const std::vector<std::string_view> values = SplitWhitespace(line);
+    if (values.size() != values_per_row + 2) {
+      FailAtLine(name,
+                 line_number,
+                 "expected " + std::to_string(values_per_row + 2) +
+                     " columns, found " + std::to_string(values.size()));
+    }
+    Row row;
+    const int64_t frame = ParseInt64(values[0], name, line_number, "frame");
+    const int64_t camera = ParseInt64(values[1], name, line_number, "cameraID");
+    if (frame < 0 || frame > 10000000 || camera < 0 || camera > 1000) {
+      FailAtLine(name, line_number, "frame or cameraID out of range");
+    }
+    row.frame = static_cast<int>(frame);
+    row.camera = static_cast<int>(camera);
+    std::vector<double> v(values_per_row);
+    for (size_t i = 0; i < values_per_row; ++i) {
+      v[i] = ParseDouble(values[i + 2], name, line_number, "value");
+      CheckFinite(v[i], name, line_number, "value");
+    }
+    fill(row, v);
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+}  // namespace
+
+std::vector<Vkitti2Intrinsics> ReadVkitti2Intrinsics(std::istream& in,
+                                                     const fs::path& name) {
+  return ReadVkittiTable<Vkitti2Intrinsics>(
+      in, name, 4, [](Vkitti2Intrinsics& r, const std::vector<double>& v) {
+        r.fx = v[0];
+        r.fy = v[1];
+        r.cx = v[2];
+        r.cy = v[3];
+      });
+}
+
+std::vector<Vkitti2Intrinsics> ReadVkitti2Intrinsics(const fs::path& path) {
+  std::ifstream in = OpenTextFile(path);
+  return ReadVkitti2Intrinsics(in, path);
+}
+
+void WriteVkitti2Intrinsics(std::ostream& out,
+                            const std::vector<Vkitti2Intrinsics>& rows) {
+  out.imbue(std::locale::classic());
+  out << "frame cameraID K[0,0] K[1,1] K[0,2] K[1,2]\n";
+  for (const Vkitti2Intrinsics& r : rows) {
+    out << r.frame << " " << r.camera << " " << FormatDouble(r.fx) << " "
+        << FormatDouble(r.fy) << " " << FormatDouble(r.cx) << " "
+        << FormatDouble(r.cy) << "\n";
+  }
+}
+
+std::vector<Vkitti2Extrinsics> ReadVkitti2Extrinsics(std::istream& in,
+                                                     const fs::path& name) {
+  return ReadVkittiTable<Vkitti2Extrinsics>(
+      in, name, 16, [](Vkitti2Extrinsics& r, const std::vector<double>& v) {
+        for (int i = 0; i < 16; ++i) r.matrix(i / 4, i % 4) = v[i];
+      });
+}
+
+std::vector<Vkitti2Extrinsics> ReadVkitti2Extrinsics(const fs::path& path) {
+  std::ifstream in = OpenTextFile(path);
+  return ReadVkitti2Extrinsics(in, path);
+}
+
+void WriteVkitti2Extrinsics(std::ostream& out,
+                            const std::vector<Vkitti2Extrinsics>& rows) {
+  out.imbue(std::locale::classic());
+  out << "frame cameraID";
+  for (int i = 0; i < 16; ++i) out << " r" << i / 4 + 1 << "," << i % 4 + 1;
+  out << "\n";
+  for (const Vkitti2Extrinsics& r : rows) {
+    out << r.frame << " " << r.camera;
+    for (int i = 0; i < 16; ++i)
+      out << " " << FormatDouble(r.matrix(i / 4, i % 4));
+    out << "\n";
+  }
+}
+
+}  // namespace panconvert

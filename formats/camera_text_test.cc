@@ -1,0 +1,193 @@
+#include "formats/camera_text.h"
+
+#include "formats/test_util.h"
+
+#include <gtest/gtest.h>
+
+#include <clocale>
+#include <sstream>
+
+namespace panconvert {
+namespace {
+
+using testing::ExpectFileError;
+
+const char kCalib[] =
+    "cam0=[999.421 0 294.182; 0 999.421 252.932; 0 0 1]\n"
+    "cam1=[999.421 0 326.96; 0 999.421 252.932; 0 0 1]\n"
+    "doffs=32.778\nbaseline=193.001\nwidth=741\nheight=497\nndisp=70\nvmin=7\n";
+
+TEST(MiddleburyCalib, ParseAndRoundTrip) {
+  std::istringstream in(kCalib);
+  const MiddleburyCalib c = ReadMiddleburyCalib(in, "calib.txt");
+  EXPECT_EQ(c.cam0(0, 0), 999.421);
+  EXPECT_EQ(c.cam0(0, 2), 294.182);
+  EXPECT_EQ(c.cam1(0, 2), 326.96);
+  EXPECT_EQ(c.doffs, 32.778);
+  EXPECT_EQ(c.baseline, 193.001);
+  EXPECT_EQ(c.width, 741);
+  EXPECT_EQ(c.height, 497);
+  EXPECT_EQ(c.ndisp, 70);
+  EXPECT_EQ(c.entries.at("vmin"), "7");
+  std::ostringstream out;
+  WriteMiddleburyCalib(out, c);
+  std::istringstream again(out.str());
+  const MiddleburyCalib d = ReadMiddleburyCalib(again, "calib.txt");
+  EXPECT_EQ(d.cam0, c.cam0);
+  EXPECT_EQ(d.cam1, c.cam1);
+  EXPECT_EQ(d.doffs, c.doffs);
+  EXPECT_EQ(d.entries, c.entries);
+}
+
+TEST(MiddleburyCalib, Errors) {
+  auto parse = [](const std::string& text) {
+    std::istringstream in(text);
+    ReadMiddleburyCalib(in, "calib.txt");
+  };
+  ExpectFileError([&] { parse(""); }, "calib.txt", "no 'cam0'");
+  std::string two_rows = kCalib;
+  two_rows.erase(two_rows.find("; 0 0 1]"), 7);
+  ExpectFileError(
+      [&] { parse(two_rows); }, "calib.txt", "line 1: cam0 must be a 3x3");
+  ExpectFileError(
+      [&] { parse("garbage\n"); }, "calib.txt", "line 1: expected key=value");
+  std::string bad = kCalib;
+  bad.replace(bad.find("32.778"), 6, "3,2778");
+  ExpectFileError(
+      [&] { parse(bad); }, "calib.txt", "doffs '3,2778' is not a number");
+  std::string big = kCalib;
+  big.replace(big.find("width=741"), 9, "width=99999999");
+  ExpectFileError([&] { parse(big); }, "calib.txt", "outside 1..");
+  ExpectFileError(
+      [&] { parse(std::string("cam0=\0x", 7)); }, "calib.txt", "NUL byte");
+  std::string dup = kCalib;
+  dup += "doffs=1\n";
+  ExpectFileError([&] { parse(dup); }, "calib.txt", "duplicate key 'doffs'");
+}
+
+TEST(MiddleburyCalib, LocaleIndependent) {
+  const char* old = std::setlocale(LC_ALL, nullptr);
+  const std::string saved = old ? old : "C";
+  if (std::setlocale(LC_ALL, "de_DE.UTF-8") == nullptr) {
+    std::setlocale(LC_ALL, "C");
+  }
+  std::istringstream in(kCalib);
+  EXPECT_EQ(ReadMiddleburyCalib(in, "calib.txt").doffs, 32.778);
+  std::setlocale(LC_ALL, saved.c_str());
+}
+
+TEST(MiddleburyCalib, RealMotorcycle) {
+  PANCONVERT_REAL_SAMPLE(path, "middlebury2014/trainingQ/Motorcycle/calib.txt");
+  const MiddleburyCalib c = ReadMiddleburyCalib(path);
+  EXPECT_EQ(c.cam0(0, 0), 999.421);
+  EXPECT_EQ(c.cam0(1, 2), 252.932);
+  EXPECT_EQ(c.cam1(0, 2), 326.96);
+  EXPECT_EQ(c.doffs, 32.778);  // = cx1 - cx0 = 326.96 - 294.182
+  EXPECT_NEAR(c.cam1(0, 2) - c.cam0(0, 2), c.doffs, 1e-9);
+  EXPECT_EQ(c.baseline, 193.001);
+  EXPECT_EQ(c.width, 741);
+  EXPECT_EQ(c.height, 497);
+  EXPECT_EQ(c.ndisp, 70);
+  EXPECT_EQ(c.entries.size(), 12u);
+}
+
+TEST(TartanAirPoses, ParseRoundTripAndConvert) {
+  std::istringstream in(
+      "1 2 3 0 0 0 1\n\n4 5 6 0 0 0.7071067811865476 0.7071067811865476\n");
+  const auto poses = ReadTartanAirPoses(in, "pose_left.txt");
+  ASSERT_EQ(poses.size(), 2u);
+  EXPECT_EQ(poses[0].position, Vector3d(1, 2, 3));
+  EXPECT_EQ(poses[1].quaternion_xyzw[3], 0.7071067811865476);
+  // Identity NED pose: camera x (forward) is OpenCV z. The camera centre maps
+  // to the origin of cam_from_world.
+  const Rigid3d cam_from_world = poses[0].CamFromWorld();
+  EXPECT_NEAR((cam_from_world * Vector3d(1, 2, 3)).norm(), 0.0, 1e-12);
+  std::ostringstream out;
+  WriteTartanAirPoses(out, poses);
+  std::istringstream again(out.str());
+  const auto back = ReadTartanAirPoses(again, "pose_left.txt");
+  EXPECT_EQ(back[1].position, poses[1].position);
+  EXPECT_EQ(back[1].quaternion_xyzw, poses[1].quaternion_xyzw);
+}
+
+TEST(TartanAirPoses, Errors) {
+  auto parse = [](const std::string& text) {
+    std::istringstream in(text);
+    ReadTartanAirPoses(in, "pose_left.txt");
+  };
+  ExpectFileError([&] { parse(""); }, "pose_left.txt", "no poses");
+  ExpectFileError([&] { parse("1 2 3 0 0 0\n"); },
+                  "pose_left.txt",
+                  "line 1: expected 7 numbers");
+  ExpectFileError(
+      [&] { parse("1 2 3 0 0 0 2\n"); }, "pose_left.txt", "quaternion norm");
+  ExpectFileError([&] { parse("1 2 3 0 0 0 1\n1 2 x 0 0 0 1\n"); },
+                  "pose_left.txt",
+                  "line 2: pose value 'x'");
+  ExpectFileError(
+      [&] { parse("nan 2 3 0 0 0 1\n"); }, "pose_left.txt", "not finite");
+  ExpectFileError(
+      [&] { ReadTartanAirPoses(testing::TestDir() / "pose_left.txt"); },
+      "pose_left.txt",
+      "no such file");
+}
+
+// Facts: SOURCES.md and python3 (189 non-empty lines, first line values).
+TEST(TartanAirPoses, RealTrajectory) {
+  PANCONVERT_REAL_SAMPLE(path, "tartanair_seq/pose_left.txt");
+  const auto poses = ReadTartanAirPoses(path);
+  ASSERT_EQ(poses.size(), 189u);
+  EXPECT_EQ(poses[0].position.x(), -1.284026908874511719e+01);
+  EXPECT_EQ(poses[0].quaternion_xyzw[3], 3.151265680789947510e-01);
+  EXPECT_EQ(poses[188].position.y(), 2.674341583251953125e+01);
+  for (const TartanAirPose& p : poses) {
+    const Rigid3d c = p.CamFromWorld();
+    EXPECT_NEAR(c.rotation.determinant(), 1.0, 1e-6);
+  }
+}
+
+TEST(Vkitti2Text, IntrinsicsAndExtrinsicsRoundTrip) {
+  std::istringstream in(
+      "frame cameraID K[0,0] K[1,1] K[0,2] K[1,2]\n0 0 725.0087 725.0087 620.5 "
+      "187\n"
+      "0 1 725.0087 725.0087 620.5 187\n");
+  const auto intr = ReadVkitti2Intrinsics(in, "intrinsic.txt");
+  ASSERT_EQ(intr.size(), 2u);
+  EXPECT_EQ(intr[1].camera, 1);
+  EXPECT_EQ(intr[0].fx, 725.0087);
+  EXPECT_EQ(intr[0].cy, 187.0);
+  std::ostringstream out;
+  WriteVkitti2Intrinsics(out, intr);
+  std::istringstream again(out.str());
+  EXPECT_EQ(ReadVkitti2Intrinsics(again, "intrinsic.txt")[1].cx, 620.5);
+
+  std::vector<Vkitti2Extrinsics> ext(1);
+  ext[0].frame = 3;
+  ext[0].camera = 1;
+  ext[0].matrix << 1, 0, 0, 0.5, 0, 1, 0, -0.25, 0, 0, 1, 10, 0, 0, 0, 1;
+  std::ostringstream eout;
+  WriteVkitti2Extrinsics(eout, ext);
+  std::istringstream ein(eout.str());
+  const auto eback = ReadVkitti2Extrinsics(ein, "extrinsic.txt");
+  ASSERT_EQ(eback.size(), 1u);
+  EXPECT_EQ(eback[0].frame, 3);
+  EXPECT_EQ(eback[0].matrix, ext[0].matrix);
+}
+
+TEST(Vkitti2Text, Errors) {
+  auto intr = [](const std::string& text) {
+    std::istringstream in(text);
+    ReadVkitti2Intrinsics(in, "intrinsic.txt");
+  };
+  ExpectFileError([&] { intr(""); }, "intrinsic.txt", "empty file");
+  ExpectFileError([&] { intr("a b c\n"); }, "intrinsic.txt", "header");
+  ExpectFileError([&] { intr("frame cameraID a b c d\n0 0 1 2 3\n"); },
+                  "intrinsic.txt",
+                  "line 2: expected 6 columns");
+  ExpectFileError([&] { intr("frame cameraID a b c d\n-1 0 1 2 3 4\n"); },
+                  "intrinsic.txt",
+                  "out of range");
+}
+
+}  // namespace
+}  // namespace panconvert

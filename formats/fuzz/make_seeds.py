@@ -1,0 +1,114 @@
+#!/usr/bin/env python3
+"""Writes the small synthetic fuzz seeds under formats/fuzz/corpus/<parser>/.
+
+Standard library only. Run from anywhere: python3 formats/fuzz/make_seeds.py
+corpus/exr/small.exr is not written here: it was produced once by
+panconvert::EncodeExr (a 4x3 image with one half and one float channel).
+The seeds are tiny valid files of each format (plus a few edge cases); they
+are committed so the fuzz smoke run works without ../shared/realdata.
+"""
+import os
+import struct
+import zlib
+
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "corpus")
+
+
+def put(parser, name, data):
+    folder = os.path.join(ROOT, parser)
+    os.makedirs(folder, exist_ok=True)
+    if isinstance(data, str):
+        data = data.encode()
+    with open(os.path.join(folder, name), "wb") as f:
+        f.write(data)
+
+
+def png(width, height, bit_depth, colour_type, rows):
+    def chunk(kind, payload):
+        body = kind + payload
+        return struct.pack(">I", len(payload)) + body + struct.pack(">I", zlib.crc32(body))
+    raw = b"".join(b"\x00" + row for row in rows)
+    return (b"\x89PNG\r\n\x1a\n" +
+            chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, bit_depth, colour_type, 0, 0, 0)) +
+            chunk(b"IDAT", zlib.compress(raw, 9)) + chunk(b"IEND", b""))
+
+
+def main():
+    tag = struct.pack("<f", 202021.25)
+    put("flo", "2x2.flo", tag + struct.pack("<ii", 2, 2) +
+        struct.pack("<8f", 1.5, -2.0, 0.0, 0.25, 1e10, 1e10, -3.0, 4.0))
+    put("flo", "1x1_nan.flo", tag + struct.pack("<ii", 1, 1) + struct.pack("<I", 0x7fc00000) * 2)
+    put("sintel", "2x1.dpt", tag + struct.pack("<ii", 2, 1) + struct.pack("<2f", 1.0, 2.5))
+    put("sintel", "identity.cam", tag + struct.pack("<21d", *([1, 0, 0, 0, 1, 0, 0, 0, 1] +
+                                                        [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0])))
+    put("pfm", "gray_le.pfm", b"Pf\n2 2\n-1.0\n" + struct.pack("<4f", 1, 2, 3, float("inf")))
+    put("pfm", "color_be.pfm", b"PF\n1 2\n1.0\n" + struct.pack(">6f", 1, 2, 0, 3, 4, 0))
+
+    def npy(descr, shape, payload, fortran=False, version=1):
+        header = "{'descr': '%s', 'fortran_order': %s, 'shape': %s, }" % (
+            descr, "True" if fortran else "False", shape)
+        length_size = 2 if version == 1 else 4
+        pad = (64 - (6 + 2 + length_size + len(header) + 1) % 64) % 64
+        header = header + " " * pad + "\n"
+        size = struct.pack("<H" if version == 1 else "<I", len(header))
+        return b"\x93NUMPY" + bytes([version, 0]) + size + header.encode() + payload
+    put("npy", "f4_2x2x2.npy", npy("<f4", "(2, 2, 2)", struct.pack("<8f", *range(8))))
+    put("npy", "u1_2x3.npy", npy("|u1", "(2, 3)", bytes(range(6))))
+    put("npy", "i2_be_fortran.npy", npy(">i2", "(2, 2)", struct.pack(">4h", 1, -2, 3, -4), True, 2))
+    put("npy", "f2_v3.npy", npy("<f2", "(3,)", struct.pack("<3H", 0x3c00, 0x7e00, 0x0001), False, 3))
+
+    gray16 = [struct.pack(">2H", 0, 5000), struct.pack(">2H", 256, 65535)]
+    rgb16 = [struct.pack(">6H", 32768 + 64, 32768 - 32, 1, 32768, 32768, 0)]
+    put("png16", "gray16.png", png(2, 2, 16, 0, gray16))
+    put("png16", "rgb16.png", png(2, 1, 16, 2, rgb16))
+    put("image", "gray8.png", png(2, 2, 8, 0, [b"\x00\xff", b"\x10\x20"]))
+    put("image", "rgba8.png", png(1, 1, 8, 6, [b"\x01\x02\x03\x04"]))
+    put("image", "rgb16.png", png(2, 1, 16, 2, rgb16))
+    put("image", "2x2.ppm", b"P6\n# seed\n2 2\n255\n" + bytes(range(12)))
+    put("image", "2x1.pgm", b"P5 2 1 65535\n" + struct.pack(">2H", 1, 65535))
+    # A minimal baseline JPEG would need a real encoder; SOI..EOI structure only:
+    put("image", "markers.jpg", b"\xff\xd8\xff\xe0\x00\x04ab\xff\xd9")
+
+    put("camera_text", "synthetic_calib.txt",
+        "cam0=[100 0 50; 0 100 40; 0 0 1]\ncam1=[100 0 60; 0 100 40; 0 0 1]\n"
+        "doffs=10\nbaseline=120.5\nwidth=100\nheight=80\nndisp=64\n")
+    put("camera_text", "synthetic_pose_left.txt", "1 2 3 0 0 0 1\n-1.5e+00 2 3 0.5 0.5 0.5 0.5\n")
+    put("camera_text", "intrinsic.txt",
+        "frame cameraID K[0,0] K[1,1] K[0,2] K[1,2]\n0 0 725.0087 725.0087 620.5 187\n")
+    put("camera_text", "extrinsic.txt",
+        "frame cameraID r1,1 r1,2 r1,3 t1 r2,1 r2,2 r2,3 t2 r3,1 r3,2 r3,3 t3 0 0 0 1\n"
+        "0 0 1 0 0 0 0 1 0 0 0 0 1 0 0 0 0 1\n")
+    cols = ["scene_name", "settings_output_img_height", "settings_output_img_width",
+            "settings_units_info_meters_scale"]
+    cols += ["M_cam_from_uv_%d%d" % (i, j) for i in range(3) for j in range(3)]
+    cols += ["M_proj_%d%d" % (i, j) for i in range(4) for j in range(4)]
+    values = ["ai_001_001", "768.0", "1024.0", "0.0254"] + ["0.5", "0", "0", "0", "0.4", "0",
+                                                             "-0.0", "0", "-1"] + ["1"] * 16
+    put("hypersim_csv", "cameras.csv", ",".join(cols) + "\n" + ",".join(values) + "\n")
+    put("hypersim_csv", "metadata_scene.csv",
+        "parameter_name,parameter_value\nmeters_per_asset_unit,0.0254\n")
+    put("hypersim_csv", "quoted.csv", 'a,b\n"x, ""y""",2\n')
+    put("json_metadata", "_camera_settings.json",
+        '{"camera_settings": [{"name": "L", "intrinsic_settings": {"fx": 768.2, "fy": 768.2, '
+        '"cx": 480, "cy": 270}, "captured_image_size": {"width": 960, "height": 540}}]}')
+    put("json_metadata", "data_ranges.json",
+        '{"forward_flow": {"min": -2.5, "max": 3.0}, "backward_flow": {"min": -1, "max": 1}}')
+    cams = struct.pack("<Q", 1) + struct.pack("<IiQQ", 1, 1, 640, 480) + struct.pack("<4d", 500, 500, 320, 240)
+    put("colmap_model", "cameras.bin", cams)
+    img = (struct.pack("<Q", 1) + struct.pack("<I", 3) + struct.pack("<7d", 1, 0, 0, 0, 0.5, 0, 1) +
+           struct.pack("<I", 1) + b"a.jpg\x00" + struct.pack("<Q", 1) + struct.pack("<2dQ", 10.5, 3.0, 9))
+    put("colmap_model", "images.bin", img)
+    pts = (struct.pack("<Q", 1) + struct.pack("<Q", 9) + struct.pack("<3d", 1, 2, 3) + bytes([1, 2, 3]) +
+           struct.pack("<d", 0.5) + struct.pack("<Q", 1) + struct.pack("<II", 3, 0))
+    put("colmap_model", "points3D.bin", pts)
+    put("colmap_model", "cameras.txt", "# c\n1 PINHOLE 640 480 500 500 320 240\n2 SIMPLE_RADIAL 64 48 50 32 24 0.01\n")
+    put("colmap_model", "images.txt", "# i\n3 1 0 0 0 0.5 0 1 1 a.jpg\n10.5 3 9 1 2 -1\n4 1 0 0 0 0 0 0 2 b.jpg\n\n")
+    put("colmap_model", "points3D.txt", "# p\n9 1 2 3 1 2 3 0.5 3 0 4 1\n")
+    # HDF5 seeds need libhdf5 to write; the smoke run adds the real Hypersim
+    # files when ../shared/realdata exists. A signature-only seed keeps the
+    # folder non-empty.
+    put("hdf5", "signature_only.h5", b"\x89HDF\r\n\x1a\n" + b"\x00" * 56)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,53 @@
+#!/bin/sh
+# Smoke run of one libFuzzer harness (ctest label "fuzz"); see docs/fuzzing.md.
+# usage: run_fuzzer.sh FUZZER NAME SECONDS SOURCE_DIR WORK_CORPUS_DIR
+# Seeds: the committed synthetic corpus formats/fuzz/corpus/NAME plus, when
+# ../shared/realdata exists beside the source tree, the real samples of the
+# matching kinds (copied to a temporary seed folder; never into the repo).
+set -eu
+fuzzer=$1
+name=$2
+seconds=$3
+source_dir=$4
+work=$5
+seeds=$work.seeds
+mkdir -p "$work" "$seeds"
+realdata="$source_dir/../shared/realdata"
+case "$name" in
+  flo) patterns='*.flo' ;;
+  pfm) patterns='*.pfm' ;;
+  npy) patterns='*.npy' ;;
+  image) patterns='*.png *.ppm *.jpg' ;;
+  png16) patterns='flow_gt.png 000046_10.png' ;;
+  sintel) patterns='*.dpt *.cam' ;;
+  camera_text) patterns='calib.txt pose_left.txt' ;;
+  hypersim_csv) patterns='*.csv' ;;
+  hdf5) patterns='*.hdf5 *.h5' ;;
+  exr) patterns='*.exr' ;;
+  colmap_model) patterns='cameras.txt images.txt points3D.txt *.bin' ;;
+  *) patterns='' ;;
+esac
+if [ -d "$realdata" ] && [ -n "$patterns" ]; then
+  for pattern in $patterns; do
+    # Real samples up to 4 MiB; the fuzzer's -max_len keeps mutations short.
+    find "$realdata" -name "$pattern" -size -4096k -type f 2>/dev/null |
+      while read -r file; do
+        cp "$file" "$seeds/$(echo "$file" | tr '/' '_')"
+      done
+  done
+fi
+limits="-malloc_limit_mb=1024 -rss_limit_mb=2560"
+if [ "$name" = hdf5 ]; then
+  # libhdf5 (uninstrumented, not ours) sizes metadata-cache buffers from the
+  # file and relies on malloc returning NULL for absurd requests, which it then
+  # reports as an error. Let the allocator do that instead of aborting; our
+  # reader bounds its own buffer explicitly (hdf5_dataset.cc).
+  ASAN_OPTIONS="allocator_may_return_null=1:detect_leaks=0${ASAN_OPTIONS:+:$ASAN_OPTIONS}"
+  export ASAN_OPTIONS
+  # It also leaks on some error paths (LeakSanitizer reports inside libhdf5).
+  limits="-malloc_limit_mb=0 -rss_limit_mb=0 -detect_leaks=0"
+fi
+# shellcheck disable=SC2086
+exec "$fuzzer" -max_total_time="$seconds" $limits \
+  -timeout=20 -max_len=65536 -print_final_stats=1 \
+  "$work" "$seeds" "$source_dir/formats/fuzz/corpus/$name"

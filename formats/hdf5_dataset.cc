@@ -1,0 +1,367 @@
+#include "formats/hdf5_dataset.h"
+
+#include <hdf5.h>
+
+#include <algorithm>
+#include <mutex>
+#include <stdexcept>
+
+namespace panconvert {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr int kMaxRank = 8;
+constexpr uint64_t kMaxExpansion = 1100;
+constexpr uint64_t kMaxArrayBytes = uint64_t{2} << 30;
+
+// The HDF5 library is not thread-safe in Debian's serial build; serialise.
+std::mutex& Hdf5Mutex() {
+  static std::mutex mutex;
+  return mutex;
+}
+
+void SilenceHdf5() {
+  static std::once_flag once;
+  std::call_once(once, [] { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); });
+}
+
+// RAII for hid_t.
+class Handle {
+ public:
+  Handle(hid_t id, herr_t (*close)(hid_t)) : id_(id), close_(close) {}
+  ~Handle() {
+    if (id_ >= 0) close_(id_);
+  }
+  Handle(const Handle&) = delete;
+  Handle& operator=(const Handle&) = delete;
+  hid_t get() const { return id_; }
+  bool ok() const { return id_ >= 0; }
+
+ private:
+  hid_t id_;
+  herr_t (*close_)(hid_t);
+};
+
+bool IsIeeeHalf(hid_t type) {
+  size_t spos, epos, esize, mpos, msize;
+  if (H5Tget_fields(type, &spos, &epos, &esize, &mpos, &msize) < 0)
+    return false;
+  return spos == 15 && epos == 10 && esize == 5 && mpos == 0 && msize == 10 &&
+         H5Tget_ebias(type) == 15;
+}
+
+bool IsIeeeFloat(hid_t type, size_t size) {
+  size_t spos, epos, esize, mpos, msize;
+  if (H5Tget_fields(type, &spos, &epos, &esize, &mpos, &msize) < 0)
+    return false;
+  if (size == 4) return spos == 31 && esize == 8 && msize == 23;
+  if (size == 8) return spos == 63 && esize == 11 && msize == 52;
+  return false;
+}
+
+Array ReadFromFile(hid_t file,
+                   const fs::path& name,
+                   const std::string& dataset,
+                   uint64_t file_size) {
+  if (H5Lexists(file, dataset.c_str(), H5P_DEFAULT) <= 0) {
+    throw FileError(name, "HDF5 file has no dataset '" + dataset + "'");
+  }
+  Handle dset(H5Dopen2(file, dataset.c_str(), H5P_DEFAULT), H5Dclose);
+  if (!dset.ok()) {
+    throw FileError(name, "cannot open HDF5 dataset '" + dataset + "'");
+  }
+  Handle type(H5Dget_type(dset.get()), H5Tclose);
+  Handle space(H5Dget_space(dset.get()), H5Sclose);
+  if (!type.ok() || !space.ok()) {
+    throw FileError(name,
+                    "HDF5 dataset '" + dataset + "': unreadable type or shape");
+  }
+  const H5T_class_t type_class = H5Tget_class(type.get());
+  const size_t size = H5Tget_size(type.get());
+  Array array;
+  std::optional<DType> dtype;
+  if (type_class == H5T_INTEGER) {
+    const bool is_signed = H5Tget_sign(type.get()) == H5T_SGN_2;
+    dtype = DTypeFromKind(is_signed ? 'i' : 'u', size);
+  } else if (type_class == H5T_FLOAT) {
+    if ((size == 2 && IsIeeeHalf(type.get())) ||
+        ((size == 4 || size == 8) && IsIeeeFloat(type.get(), size))) {
+      dtype = DTypeFromKind('f', size);
+    }
+  }
+  if (!dtype) {
+    throw FileError(name,
+                    "HDF5 dataset '" + dataset +
+                        "' has an unsupported element type (class " +
+                        std::to_string(static_cast<int>(type_class)) + ", " +
+                        std::to_string(size) + " bytes)");
+  }
+  array.dtype = *dtype;
+  const int rank = H5Sget_simple_extent_ndims(space.get());
+  if (rank < 0 || rank > kMaxRank) {
+    throw FileError(name,
+                    "HDF5 dataset '" + dataset + "' has rank " +
+                        std::to_string(rank) + ", at most 8 supported");
+  }
+  std::vector<hsize_t> dims(static_cast<size_t>(rank));
+  if (rank > 0 &&
+      H5Sget_simple_extent_dims(space.get(), dims.data(), nullptr) < 0) {
+    throw FileError(name, "HDF5 dataset '" + dataset + "': unreadable shape");
+  }
+  uint64_t bytes = size;
+  for (hsize_t d : dims) {
+    if (d != 0 && bytes > kMaxArrayBytes / d) {
+      bytes = kMaxArrayBytes + 1;
+      break;
+    }
+    bytes *= d;
+    array.shape.push_back(static_cast<int64_t>(d));
+  }
+  const uint64_t stored = H5Dget_storage_size(dset.get());
+  const uint64_t justified = std::min(stored, file_size) * kMaxExpansion + 4096;
+  if (bytes > kMaxArrayBytes || bytes > justified) {
+    std::string shape;
+    for (size_t i = 0; i < dims.size(); ++i) {
+      if (i > 0) shape += "x";
+      shape += std::to_string(dims[i]);
+    }
+    throw FileError(name,
+                    "HDF5 dataset '" + dataset + "' declares shape " + shape +
+                        " (" + std::to_string(bytes) +
+                        " bytes), more than its " + std::to_string(stored) +
+                        " stored bytes can hold");
+  }
+  // Memory type = the stored type in little-endian order: no value conversion.
+  Handle mem_type(H5Tcopy(type.get()), H5Tclose);
+  if (!mem_type.ok() || H5Tset_order(mem_type.get(), H5T_ORDER_LE) < 0) {
+    throw FileError(name,
+                    "HDF5 dataset '" + dataset + "': cannot set memory type");
+  }
+  array.data.resize(static_cast<size_t>(bytes));
+  if (bytes > 0 && H5Dread(dset.get(),
+                           mem_type.get(),
+                           H5S_ALL,
+                           H5S_ALL,
+                           H5P_DEFAULT,
+                           array.data.data()) < 0) {
+    throw FileError(name,
+                    "HDF5 dataset '" + dataset +
+                        "': read failed (corrupt or truncated data, or a "
+                        "missing filter)");
+  }
+  return array;
+}
+
+cv::Mat ToMatChecked(const Array& array,
+                     const fs::path& name,
+                     const std::string& dataset,
+                     size_t rank,
+                     int64_t channels,
+                     bool require_float16) {
+  if (array.shape.size() != rank || (rank == 3 && array.shape[2] != channels)) {
+    throw FileError(name,
+                    "dataset '" + dataset + "' has shape " +
+                        array.ShapeString() + ", expected " +
+                        (rank == 2 ? std::string("HxW")
+                                   : "HxWx" + std::to_string(channels)));
+  }
+  if (require_float16 && array.dtype != DType::kFloat16) {
+    throw FileError(name,
+                    "dataset '" + dataset + "' is " +
+                        std::string(DTypeName(array.dtype)) +
+                        ", expected float16");
+  }
+  if (DTypeKind(array.dtype) != 'f') {
+    throw FileError(name,
+                    "dataset '" + dataset + "' is " +
+                        std::string(DTypeName(array.dtype)) +
+                        ", expected a floating-point type");
+  }
+  return ArrayToMat(array, name, CV_32F);
+}
+
+herr_t CollectDataset(hid_t,
+                      const char* obj_name,
+                      const H5O_info_t* info,
+                      void* out) {
+  if (info->type == H5O_TYPE_DATASET && std::string(obj_name) != ".") {
+    static_cast<std::vector<std::string>*>(out)->push_back(obj_name);
+  }
+  return 0;
+}
+
+}  // namespace
+
+bool HasHdf5Signature(ByteSpan bytes) {
+  static constexpr uint8_t kSig[8] = {
+      0x89, 'H', 'D', 'F', '\r', '\n', 0x1a, '\n'};
+  return bytes.size() >= 8 && std::equal(kSig, kSig + 8, bytes.begin());
+}
+
+Array ReadHdf5Dataset(const fs::path& path, const std::string& dataset) {
+  CheckRegularFile(path);
+  std::error_code ec;
+  const uint64_t file_size = fs::file_size(path, ec);
+  std::lock_guard<std::mutex> lock(Hdf5Mutex());
+  SilenceHdf5();
+  if (H5Fis_hdf5(path.c_str()) <= 0) {
+    throw FileError(path, "bad magic: not an HDF5 file");
+  }
+  Handle file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+  if (!file.ok())
+    throw FileError(path, "cannot open HDF5 file (corrupt or truncated)");
+  return ReadFromFile(file.get(), path, dataset, file_size);
+}
+
+Array ReadHdf5Dataset(ByteSpan bytes,
+                      const fs::path& name,
+                      const std::string& dataset) {
+  if (bytes.empty()) throw FileError(name, "empty file, expected HDF5");
+  if (!HasHdf5Signature(bytes))
+    throw FileError(name, "bad magic: not an HDF5 file");
+  std::lock_guard<std::mutex> lock(Hdf5Mutex());
+  SilenceHdf5();
+  Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+  if (!fapl.ok() || H5Pset_fapl_core(fapl.get(), 1 << 16, false) < 0 ||
+      H5Pset_file_image(
+          fapl.get(), const_cast<uint8_t*>(bytes.data()), bytes.size()) < 0) {
+    throw FileError(name, "cannot set up an in-memory HDF5 file");
+  }
+  Handle file(H5Fopen("panconvert-memory-image", H5F_ACC_RDONLY, fapl.get()),
+              H5Fclose);
+  if (!file.ok())
+    throw FileError(name, "cannot open HDF5 file (corrupt or truncated)");
+  return ReadFromFile(file.get(), name, dataset, bytes.size());
+}
+
+std::vector<std::string> ListHdf5Datasets(const fs::path& path) {
+  CheckRegularFile(path);
+  std::lock_guard<std::mutex> lock(Hdf5Mutex());
+  SilenceHdf5();
+  if (H5Fis_hdf5(path.c_str()) <= 0) {
+    throw FileError(path, "bad magic: not an HDF5 file");
+  }
+  Handle file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+  if (!file.ok())
+    throw FileError(path, "cannot open HDF5 file (corrupt or truncated)");
+  std::vector<std::string> names;
+  if (H5Ovisit(file.get(), H5_INDEX_NAME, H5_ITER_INC, CollectDataset, &names) <
+      0) {
+    throw FileError(path, "cannot list HDF5 objects (corrupt file)");
+  }
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+void WriteHdf5Dataset(const fs::path& path,
+                      const std::string& dataset,
+                      const Array& array,
+                      int gzip_level) {
+  if (array.data.size() !=
+      static_cast<size_t>(array.NumElements()) * DTypeSize(array.dtype)) {
+    throw std::invalid_argument(
+        "WriteHdf5Dataset: data size does not match shape");
+  }
+  std::lock_guard<std::mutex> lock(Hdf5Mutex());
+  SilenceHdf5();
+  Handle file(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT),
+              H5Fclose);
+  if (!file.ok()) throw FileError(path, "cannot create HDF5 file");
+  hid_t base = H5T_STD_U8LE;
+  switch (array.dtype) {
+    case DType::kBool:
+    case DType::kUInt8:
+      base = H5T_STD_U8LE;
+      break;
+    case DType::kInt8:
+      base = H5T_STD_I8LE;
+      break;
+    case DType::kUInt16:
+      base = H5T_STD_U16LE;
+      break;
+    case DType::kInt16:
+      base = H5T_STD_I16LE;
+      break;
+    case DType::kUInt32:
+      base = H5T_STD_U32LE;
+      break;
+    case DType::kInt32:
+      base = H5T_STD_I32LE;
+      break;
+    case DType::kUInt64:
+      base = H5T_STD_U64LE;
+      break;
+    case DType::kInt64:
+      base = H5T_STD_I64LE;
+      break;
+    case DType::kFloat16:
+    case DType::kFloat32:
+      base = H5T_IEEE_F32LE;
+      break;
+    case DType::kFloat64:
+      base = H5T_IEEE_F64LE;
+      break;
+  }
+  Handle type(H5Tcopy(base), H5Tclose);
+  if (array.dtype == DType::kFloat16) {
+    // IEEE binary16: sign 15, exponent 10..14 (bias 15), mantissa 0..9.
+    H5Tset_fields(type.get(), 15, 10, 5, 0, 10);
+    H5Tset_size(type.get(), 2);
+    H5Tset_ebias(type.get(), 15);
+  }
+  std::vector<hsize_t> dims(array.shape.begin(), array.shape.end());
+  Handle space(
+      H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr),
+      H5Sclose);
+  Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
+  if (gzip_level > 0 && !dims.empty()) {
+    std::vector<hsize_t> chunk = dims;
+    for (hsize_t& c : chunk)
+      c = std::max<hsize_t>(1, std::min<hsize_t>(c, 256));
+    H5Pset_chunk(dcpl.get(), static_cast<int>(chunk.size()), chunk.data());
+    H5Pset_deflate(dcpl.get(), static_cast<unsigned>(gzip_level));
+  }
+  Handle dset(H5Dcreate2(file.get(),
+                         dataset.c_str(),
+                         type.get(),
+                         space.get(),
+                         H5P_DEFAULT,
+                         dcpl.get(),
+                         H5P_DEFAULT),
+              H5Dclose);
+  if (!dset.ok() || H5Dwrite(dset.get(),
+                             type.get(),
+                             H5S_ALL,
+                             H5S_ALL,
+                             H5P_DEFAULT,
+                             array.data.data()) < 0) {
+    throw FileError(path, "cannot write HDF5 dataset '" + dataset + "'");
+  }
+}
+
+cv::Mat ReadHypersimDepth(const fs::path& path) {
+  return ToMatChecked(ReadHdf5Dataset(path, "dataset"),
+                      path,
+                      "dataset",
+                      2,
+                      1,
+                      /*require_float16=*/true);
+}
+
+cv::Mat ReadMegaDepthDepth(const fs::path& path) {
+  return ToMatChecked(
+      ReadHdf5Dataset(path, "depth"), path, "depth", 2, 1, false);
+}
+
+cv::Mat ReadSpringFlow(const fs::path& path) {
+  return ToMatChecked(ReadHdf5Dataset(path, "flow"), path, "flow", 3, 2, false);
+}
+
+cv::Mat ReadSpringDisparity(const fs::path& path) {
+  return ToMatChecked(
+      ReadHdf5Dataset(path, "disparity"), path, "disparity", 2, 1, false);
+}
+
+}  // namespace panconvert

@@ -1,0 +1,426 @@
+#include "formats/image.h"
+
+#include <opencv2/imgcodecs.hpp>
+
+#include <array>
+#include <string>
+
+namespace panconvert {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+// Deflate and JPEG cannot expand data by more than about 1:1032; anything
+// claiming a larger decoded size than this many bytes per file byte (plus a
+// small allowance) is refused before decoding.
+constexpr uint64_t kMaxExpansion = 1100;
+constexpr uint64_t kExpansionAllowance = uint64_t{1} << 22;
+
+const std::array<uint8_t, 8> kPngSignature = {
+    0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+
+uint32_t Crc32(ByteSpan data) {
+  static const std::array<uint32_t, 256> table = [] {
+    std::array<uint32_t, 256> t{};
+    for (uint32_t n = 0; n < 256; ++n) {
+      uint32_t c = n;
+      for (int k = 0; k < 8; ++k) c = (c & 1) ? 0xedb88320u ^ (c >> 1) : c >> 1;
+      t[n] = c;
+    }
+    return t;
+  }();
+  uint32_t crc = 0xffffffffu;
+  for (uint8_t b : data) crc = table[(crc ^ b) & 0xff] ^ (crc >> 8);
+  return crc ^ 0xffffffffu;
+}
+
+void CheckDecodedSize(const fs::path& name,
+                      const ImageHeader& h,
+                      size_t file_size) {
+  CheckImageSize(name,
+                 h.width,
+                 h.height,
+                 std::string(ImageCodecName(h.codec)) + " header");
+  const uint64_t decoded = static_cast<uint64_t>(h.width) * h.height *
+                           std::max(h.channels, 1) * (h.bit_depth > 8 ? 2 : 1);
+  if (decoded > kMaxExpansion * file_size + kExpansionAllowance) {
+    throw FileError(name,
+                    std::string(ImageCodecName(h.codec)) + " header declares " +
+                        std::to_string(h.width) + "x" +
+                        std::to_string(h.height) + ", more than a file of " +
+                        std::to_string(file_size) + " bytes can hold");
+  }
+}
+
+ImageHeader CheckPng(ByteSpan bytes, const fs::path& name) {
+  ByteReader in(bytes, name);
+  in.Skip(8, "PNG signature");
+  ImageHeader h;
+  h.codec = ImageCodec::kPng;
+  bool seen_ihdr = false;
+  bool seen_idat = false;
+  while (true) {
+    const uint32_t length = in.U32BE("PNG chunk length");
+    if (length > 0x7fffffffu)
+      in.Fail("bad PNG chunk length " + std::to_string(length));
+    const size_t type_offset = in.offset();
+    ByteSpan type = in.Take(4, "PNG chunk type");
+    const std::string type_name(type.begin(), type.end());
+    ByteSpan data = in.Take(length, "PNG chunk '" + type_name + "'");
+    const uint32_t stored_crc = in.U32BE("PNG chunk '" + type_name + "' CRC");
+    if (Crc32(bytes.subspan(type_offset, 4 + length)) != stored_crc) {
+      in.Fail("corrupt PNG: CRC mismatch in chunk '" + type_name +
+              "' at offset " + std::to_string(type_offset - 4));
+    }
+    if (!seen_ihdr) {
+      if (type_name != "IHDR" || length != 13) {
+        in.Fail("corrupt PNG: first chunk must be a 13-byte IHDR");
+      }
+      ByteReader ihdr(data, name);
+      h.width =
+          static_cast<int>(std::min<uint32_t>(ihdr.U32BE("width"), 1u << 30));
+      h.height =
+          static_cast<int>(std::min<uint32_t>(ihdr.U32BE("height"), 1u << 30));
+      h.bit_depth = ihdr.U8("bit depth");
+      const uint8_t colour_type = ihdr.U8("colour type");
+      switch (colour_type) {
+        case 0:
+          h.channels = 1;
+          break;
+        case 2:
+          h.channels = 3;
+          break;
+        case 3:
+          h.channels = 3;
+          break;  // palette, decoded to colour
+        case 4:
+          h.channels = 2;
+          break;
+        case 6:
+          h.channels = 4;
+          break;
+        default:
+          in.Fail("corrupt PNG: colour type " + std::to_string(colour_type));
+      }
+      if (h.bit_depth != 1 && h.bit_depth != 2 && h.bit_depth != 4 &&
+          h.bit_depth != 8 && h.bit_depth != 16) {
+        in.Fail("corrupt PNG: bit depth " + std::to_string(h.bit_depth));
+      }
+      CheckDecodedSize(name, h, bytes.size());
+      seen_ihdr = true;
+      continue;
+    }
+    if (type_name == "IDAT") seen_idat = true;
+    if (type_name == "IEND") break;
+  }
+  if (!seen_idat) in.Fail("corrupt PNG: no IDAT chunk");
+  return h;
+}
+
+bool IsSof(uint8_t marker) {
+  return marker >= 0xc0 && marker <= 0xcf && marker != 0xc4 && marker != 0xc8 &&
+         marker != 0xcc;
+}
+
+ImageHeader CheckJpeg(ByteSpan bytes, const fs::path& name) {
+  ByteReader in(bytes, name);
+  in.Skip(2, "JPEG SOI");
+  ImageHeader h;
+  h.codec = ImageCodec::kJpeg;
+  bool seen_sof = false;
+  bool seen_sos = false;
+  while (true) {
+    // Next marker: 0xFF (fill bytes allowed) then a code.
+    if (in.U8("JPEG marker") != 0xff) {
+      in.Fail("corrupt JPEG: expected a marker at offset " +
+              std::to_string(in.offset() - 1));
+    }
+    uint8_t code = in.U8("JPEG marker");
+    while (code == 0xff) code = in.U8("JPEG marker");
+    if (code == 0xd9) break;                                       // EOI
+    if (code == 0x01 || (code >= 0xd0 && code <= 0xd7)) continue;  // no length
+    const uint16_t length = in.U16BE("JPEG segment length");
+    if (length < 2) in.Fail("corrupt JPEG: segment length < 2");
+    ByteSpan segment = in.Take(length - 2u, "JPEG segment");
+    if (IsSof(code)) {
+      ByteReader sof(segment, name);
+      h.bit_depth = sof.U8("JPEG precision");
+      h.height = sof.U16BE("JPEG height");
+      h.width = sof.U16BE("JPEG width");
+      h.channels = sof.U8("JPEG components");
+      if (h.height == 0) in.Fail("unsupported JPEG: height 0 (DNL marker)");
+      CheckDecodedSize(name, h, bytes.size());
+      seen_sof = true;
+    }
+    if (code == 0xda) {  // SOS: entropy-coded data follows until a marker.
+      if (!seen_sof) in.Fail("corrupt JPEG: scan before frame header");
+      seen_sos = true;
+      // Scan the entropy-coded data directly (this loop sees every byte).
+      size_t pos = in.offset();
+      const size_t end = bytes.size();
+      while (true) {
+        if (pos + 1 >= end) {
+          in.Fail(
+              "truncated: JPEG scan data ends without an EOI marker (file "
+              "has " +
+              std::to_string(end) + " bytes)");
+        }
+        if (bytes[pos] != 0xff) {
+          ++pos;
+          continue;
+        }
+        const uint8_t next = bytes[pos + 1];
+        if (next == 0x00 || (next >= 0xd0 && next <= 0xd7)) {
+          pos += 2;  // stuffed byte or restart marker
+        } else if (next == 0xff) {
+          ++pos;  // fill byte
+        } else {
+          break;  // a marker: the outer loop reads it
+        }
+      }
+      in.Seek(pos, "JPEG marker");
+    }
+  }
+  if (!seen_sof || !seen_sos)
+    in.Fail("corrupt JPEG: no frame or scan before EOI");
+  return h;
+}
+
+bool IsSpace(uint8_t c) {
+  return c == ' ' || c == '\t' || c == '\n' || c == '\r' || c == '\v' ||
+         c == '\f';
+}
+
+int64_t PnmNumber(ByteReader& in, const std::string& what) {
+  while (true) {
+    const uint8_t c = in.Peek("PNM " + what);
+    if (IsSpace(c)) {
+      in.Skip(1, what);
+    } else if (c == '#') {
+      while (in.U8("PNM comment") != '\n') {
+      }
+    } else {
+      break;
+    }
+  }
+  int64_t value = 0;
+  int digits = 0;
+  while (in.remaining() > 0 && in.Peek(what) >= '0' && in.Peek(what) <= '9') {
+    value = value * 10 + (in.U8(what) - '0');
+    if (++digits > 9) in.Fail("bad PNM header: " + what + " is too large");
+  }
+  if (digits == 0) in.Fail("bad PNM header: " + what + " is not a number");
+  return value;
+}
+
+ImageHeader CheckPnm(ByteSpan bytes, const fs::path& name) {
+  ByteReader in(bytes, name);
+  in.Skip(1, "PNM magic");
+  const uint8_t kind = in.U8("PNM magic");
+  ImageHeader h;
+  h.codec = ImageCodec::kPnm;
+  h.channels = kind == '6' ? 3 : 1;
+  const int64_t width = PnmNumber(in, "width");
+  const int64_t height = PnmNumber(in, "height");
+  CheckImageSize(name, width, height, "PNM header");
+  const int64_t maxval = PnmNumber(in, "maxval");
+  if (maxval < 1 || maxval > 65535) {
+    in.Fail("bad PNM header: maxval " + std::to_string(maxval));
+  }
+  if (!IsSpace(in.U8("PNM header end"))) in.Fail("bad PNM header end");
+  h.width = static_cast<int>(width);
+  h.height = static_cast<int>(height);
+  h.bit_depth = maxval < 256 ? 8 : 16;
+  const uint64_t payload =
+      static_cast<uint64_t>(width) * height * h.channels * (h.bit_depth / 8);
+  if (in.remaining() < payload) {
+    in.Fail("truncated: PNM header declares " + std::to_string(width) + "x" +
+            std::to_string(height) + "x" + std::to_string(h.channels) + " (" +
+            std::to_string(payload) + " bytes), file has " +
+            std::to_string(in.remaining()) + " bytes after the header");
+  }
+  return h;
+}
+
+ImageHeader CheckWebp(ByteSpan bytes, const fs::path& name) {
+  ByteReader in(bytes, name);
+  in.Skip(4, "RIFF");
+  const uint32_t riff_size = in.U32LE("RIFF size");
+  if (riff_size < 4 || uint64_t{riff_size} + 8 > bytes.size()) {
+    in.Fail("truncated: RIFF header declares " +
+            std::to_string(riff_size + 8ull) + " bytes, file has " +
+            std::to_string(bytes.size()));
+  }
+  in.Skip(4, "WEBP tag");
+  ImageHeader h;
+  h.codec = ImageCodec::kWebp;
+  h.bit_depth = 8;
+  ByteSpan fourcc = in.Take(4, "WebP chunk");
+  const std::string chunk(fourcc.begin(), fourcc.end());
+  const uint32_t chunk_size = in.U32LE("WebP chunk size");
+  ByteSpan data = in.Take(chunk_size, "WebP chunk '" + chunk + "'");
+  ByteReader c(data, name);
+  if (chunk == "VP8 ") {
+    c.Skip(6, "VP8 frame tag");
+    h.width = c.U16LE("VP8 width") & 0x3fff;
+    h.height = c.U16LE("VP8 height") & 0x3fff;
+    h.channels = 3;
+  } else if (chunk == "VP8L") {
+    if (c.U8("VP8L signature") != 0x2f) in.Fail("corrupt WebP: VP8L signature");
+    const uint32_t bits = c.U32LE("VP8L size");
+    h.width = static_cast<int>((bits & 0x3fff) + 1);
+    h.height = static_cast<int>(((bits >> 14) & 0x3fff) + 1);
+    h.channels = (bits >> 28) & 1 ? 4 : 3;
+  } else if (chunk == "VP8X") {
+    const uint8_t flags = c.U8("VP8X flags");
+    c.Skip(3, "VP8X reserved");
+    ByteSpan w = c.Take(3, "VP8X width");
+    ByteSpan hh = c.Take(3, "VP8X height");
+    h.width = static_cast<int>((w[0] | (w[1] << 8) | (w[2] << 16)) + 1);
+    h.height = static_cast<int>((hh[0] | (hh[1] << 8) | (hh[2] << 16)) + 1);
+    h.channels = (flags & 0x10) ? 4 : 3;
+  } else {
+    in.Fail("corrupt WebP: unknown first chunk '" + chunk + "'");
+  }
+  CheckDecodedSize(name, h, bytes.size());
+  return h;
+}
+
+}  // namespace
+
+std::string_view ImageCodecName(ImageCodec codec) {
+  switch (codec) {
+    case ImageCodec::kPng:
+      return "PNG";
+    case ImageCodec::kJpeg:
+      return "JPEG";
+    case ImageCodec::kPnm:
+      return "PNM";
+    case ImageCodec::kWebp:
+      return "WebP";
+  }
+  return "?";
+}
+
+ImageCodec DetectImageCodec(ByteSpan bytes, const fs::path& name) {
+  if (bytes.empty()) throw FileError(name, "empty file, expected an image");
+  if (bytes.size() >= 8 &&
+      std::equal(kPngSignature.begin(), kPngSignature.end(), bytes.begin())) {
+    return ImageCodec::kPng;
+  }
+  if (bytes.size() >= 3 && bytes[0] == 0xff && bytes[1] == 0xd8 &&
+      bytes[2] == 0xff) {
+    return ImageCodec::kJpeg;
+  }
+  if (bytes.size() >= 3 && bytes[0] == 'P' &&
+      (bytes[1] == '5' || bytes[1] == '6') && IsSpace(bytes[2])) {
+    return ImageCodec::kPnm;
+  }
+  if (bytes.size() >= 12 &&
+      std::equal(bytes.begin(), bytes.begin() + 4, "RIFF") &&
+      std::equal(bytes.begin() + 8, bytes.begin() + 12, "WEBP")) {
+    return ImageCodec::kWebp;
+  }
+  throw FileError(name,
+                  "bad magic: not a PNG, JPEG, binary PPM/PGM or WebP image");
+}
+
+ImageHeader CheckImage(ByteSpan bytes, const fs::path& name) {
+  switch (DetectImageCodec(bytes, name)) {
+    case ImageCodec::kPng:
+      return CheckPng(bytes, name);
+    case ImageCodec::kJpeg:
+      return CheckJpeg(bytes, name);
+    case ImageCodec::kPnm:
+      return CheckPnm(bytes, name);
+    case ImageCodec::kWebp:
+      return CheckWebp(bytes, name);
+  }
+  throw FileError(name, "unsupported image codec");
+}
+
+cv::Mat DecodeImage(ByteSpan bytes, const fs::path& name, int flags) {
+  const ImageHeader header = CheckImage(bytes, name);
+  cv::Mat image;
+  try {
+    const cv::Mat buffer(1,
+                         static_cast<int>(bytes.size()),
+                         CV_8UC1,
+                         const_cast<uint8_t*>(bytes.data()));
+    image = cv::imdecode(buffer, flags);
+  } catch (const cv::Exception& e) {
+    throw FileError(name,
+                    std::string(ImageCodecName(header.codec)) +
+                        " decoder failed: " + e.what());
+  }
+  if (image.empty()) {
+    throw FileError(name,
+                    std::string(ImageCodecName(header.codec)) +
+                        " decoder failed (corrupt image data)");
+  }
+  if (image.cols != header.width || image.rows != header.height) {
+    throw FileError(name, "decoded size differs from the header");
+  }
+  return image;
+}
+
+cv::Mat ReadImage(const fs::path& path, int flags) {
+  const Bytes bytes = ReadFileBytes(path);
+  return DecodeImage(bytes, path, flags);
+}
+
+Bytes EncodePng(const cv::Mat& image, int compression_level) {
+  if (image.empty() || (image.depth() != CV_8U && image.depth() != CV_16U) ||
+      (image.channels() != 1 && image.channels() != 3 &&
+       image.channels() != 4)) {
+    throw std::invalid_argument(
+        "EncodePng needs CV_8U/CV_16U with 1, 3 or 4 channels");
+  }
+  std::vector<uchar> buffer;
+  const std::vector<int> params = {cv::IMWRITE_PNG_COMPRESSION,
+                                   compression_level};
+  if (!cv::imencode(".png", image, buffer, params)) {
+    throw std::runtime_error("PNG encoding failed");
+  }
+  return Bytes(buffer.begin(), buffer.end());
+}
+
+void WritePng(const fs::path& path,
+              const cv::Mat& image,
+              int compression_level) {
+  WriteFileBytes(path, EncodePng(image, compression_level));
+}
+
+Bytes EncodePnm(const cv::Mat& image) {
+  if (image.empty() || (image.depth() != CV_8U && image.depth() != CV_16U) ||
+      (image.channels() != 1 && image.channels() != 3)) {
+    throw std::invalid_argument(
+        "EncodePnm needs CV_8U/CV_16U with 1 or 3 channels");
+  }
+  const bool wide = image.depth() == CV_16U;
+  Bytes out;
+  AppendString(out,
+               std::string(image.channels() == 3 ? "P6" : "P5") + "\n" +
+                   std::to_string(image.cols) + " " +
+                   std::to_string(image.rows) + "\n" +
+                   (wide ? "65535" : "255") + "\n");
+  for (int y = 0; y < image.rows; ++y) {
+    for (int x = 0; x < image.cols; ++x) {
+      for (int c = image.channels() - 1; c >= 0; --c) {  // BGR -> RGB
+        const int ch = image.channels() == 3 ? c : 0;
+        if (wide) {
+          const uint16_t v = image.ptr<uint16_t>(y)[x * image.channels() + ch];
+          out.push_back(static_cast<uint8_t>(v >> 8));  // PNM is big-endian
+          out.push_back(static_cast<uint8_t>(v));
+        } else {
+          out.push_back(image.ptr<uint8_t>(y)[x * image.channels() + ch]);
+        }
+        if (image.channels() == 1) break;
+      }
+    }
+  }
+  return out;
+}
+
+}  // namespace panconvert

@@ -1,0 +1,221 @@
+#include "formats/image.h"
+
+#include "formats/test_util.h"
+
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+
+#include <cstring>
+
+namespace panconvert {
+namespace {
+
+using testing::ExpectFileError;
+
+cv::Mat Pattern(int w, int h, int type) {
+  cv::Mat m(h, w, type);
+  cv::randu(m, 0, type == CV_16UC1 || type == CV_16UC3 ? 65535 : 255);
+  return m;
+}
+
+bool SameBits(const cv::Mat& a, const cv::Mat& b) {
+  return a.size() == b.size() && a.type() == b.type() &&
+         std::memcmp(a.data, b.data, a.total() * a.elemSize()) == 0;
+}
+
+Bytes EncodeJpeg(const cv::Mat& image) {
+  std::vector<uchar> buffer;
+  cv::imencode(".jpg", image, buffer, {cv::IMWRITE_JPEG_QUALITY, 90});
+  return Bytes(buffer.begin(), buffer.end());
+}
+
+TEST(Image, PngRoundTripBitExact) {
+  for (int type : {CV_8UC1, CV_8UC3, CV_8UC4, CV_16UC1, CV_16UC3}) {
+    const cv::Mat image = Pattern(13, 7, type);
+    const Bytes bytes = EncodePng(image);
+    const ImageHeader h = CheckImage(bytes, "x.png");
+    EXPECT_EQ(h.codec, ImageCodec::kPng);
+    EXPECT_EQ(h.width, 13);
+    EXPECT_EQ(h.height, 7);
+    EXPECT_EQ(h.bit_depth, CV_MAT_DEPTH(type) == CV_16U ? 16 : 8);
+    EXPECT_TRUE(SameBits(image, DecodeImage(bytes, "x.png")));
+    EXPECT_EQ(EncodePng(image), bytes);  // deterministic
+  }
+}
+
+TEST(Image, PnmRoundTripBitExact) {
+  for (int type : {CV_8UC1, CV_8UC3, CV_16UC1, CV_16UC3}) {
+    const cv::Mat image = Pattern(6, 5, type);
+    const Bytes bytes = EncodePnm(image);
+    EXPECT_EQ(CheckImage(bytes, "x.ppm").codec, ImageCodec::kPnm);
+    EXPECT_TRUE(SameBits(image, DecodeImage(bytes, "x.ppm")));
+  }
+}
+
+TEST(Image, OpenCvAloneAcceptsTruncatedJpegButWeReject) {
+  const cv::Mat image = Pattern(64, 48, CV_8UC3);
+  const Bytes jpeg = EncodeJpeg(image);
+  EXPECT_EQ(CheckImage(jpeg, "x.jpg").width, 64);
+  EXPECT_EQ(DecodeImage(jpeg, "x.jpg").size(), cv::Size(64, 48));
+  const Bytes cut(jpeg.begin(), jpeg.begin() + jpeg.size() * 3 / 4);
+  // The measured OpenCV behaviour that motivates the check: a full image.
+  const cv::Mat opencv = cv::imdecode(cv::Mat(1,
+                                              static_cast<int>(cut.size()),
+                                              CV_8UC1,
+                                              const_cast<uint8_t*>(cut.data())),
+                                      cv::IMREAD_UNCHANGED);
+  EXPECT_EQ(opencv.size(), cv::Size(64, 48));
+  ExpectFileError([&] { DecodeImage(cut, "cut.jpg"); }, "cut.jpg", "truncated");
+  for (size_t n : {size_t{2},
+                   size_t{3},
+                   size_t{20},
+                   jpeg.size() / 2,
+                   jpeg.size() - 2,
+                   jpeg.size() - 1}) {
+    const Bytes b(jpeg.begin(), jpeg.begin() + n);
+    EXPECT_THROW(DecodeImage(b, "c.jpg"), FileError) << n;
+  }
+}
+
+TEST(Image, TruncatedAndCorruptPng) {
+  const Bytes png = EncodePng(Pattern(32, 32, CV_8UC3));
+  for (size_t n : {size_t{8},
+                   size_t{12},
+                   size_t{33},
+                   png.size() / 2,
+                   png.size() - 4,
+                   png.size() - 1}) {
+    const Bytes b(png.begin(), png.begin() + n);
+    ExpectFileError([&] { DecodeImage(b, "c.png"); }, "c.png", "truncated");
+  }
+  Bytes flipped = png;
+  flipped[png.size() / 2] ^= 0x55;
+  ExpectFileError(
+      [&] { DecodeImage(flipped, "f.png"); }, "f.png", "CRC mismatch");
+  Bytes magic = png;
+  magic[1] = 'X';
+  ExpectFileError([&] { DecodeImage(magic, "m.png"); }, "m.png", "bad magic");
+}
+
+TEST(Image, AbsurdPngSizeRefusedBeforeDecoding) {
+  Bytes png = EncodePng(Pattern(4, 4, CV_8UC1));
+  // IHDR width/height at bytes 16..23; patch and fix the CRC.
+  const uint32_t big = 30000;
+  for (int i = 0; i < 4; ++i) {
+    png[16 + i] = static_cast<uint8_t>(big >> (24 - 8 * i));
+    png[20 + i] = static_cast<uint8_t>(big >> (24 - 8 * i));
+  }
+  uint32_t crc = 0xffffffffu;
+  for (size_t i = 12; i < 29; ++i) {
+    crc ^= png[i];
+    for (int k = 0; k < 8; ++k)
+      crc = (crc & 1) ? 0xedb88320u ^ (crc >> 1) : crc >> 1;
+  }
+  crc ^= 0xffffffffu;
+  for (int i = 0; i < 4; ++i)
+    png[29 + i] = static_cast<uint8_t>(crc >> (24 - 8 * i));
+  ExpectFileError(
+      [&] { CheckImage(png, "big.png"); }, "big.png", "more than a file");
+  const std::string pnm = "P6\n100000 100000\n255\n";
+  ExpectFileError(
+      [&] { CheckImage(AsBytes(pnm), "big.ppm"); }, "big.ppm", "outside 1..");
+}
+
+TEST(Image, PnmErrors) {
+  const Bytes good = EncodePnm(Pattern(8, 8, CV_8UC3));
+  const Bytes cut(good.begin(), good.end() - 1);
+  ExpectFileError([&] { DecodeImage(cut, "c.ppm"); }, "c.ppm", "truncated");
+  ExpectFileError([&] { DecodeImage(AsBytes("P6\n# x\n8 8\n0\n"), "z.ppm"); },
+                  "z.ppm",
+                  "maxval");
+}
+
+TEST(Image, EmptyMissingDirectory) {
+  ExpectFileError(
+      [&] { DecodeImage(Bytes{}, "e.png"); }, "e.png", "empty file");
+  const auto dir = testing::TestDir();
+  ExpectFileError(
+      [&] { ReadImage(dir / "gone.png"); }, "gone.png", "no such file");
+  ExpectFileError(
+      [&] { ReadImage(dir); }, dir.filename().string(), "is a directory");
+}
+
+TEST(Image, WebpIfAvailable) {
+  if (!cv::haveImageWriter(".webp"))
+    GTEST_SKIP() << "OpenCV built without WebP";
+  std::vector<uchar> buffer;
+  const cv::Mat image = Pattern(20, 10, CV_8UC3);
+  cv::imencode(".webp", image, buffer, {cv::IMWRITE_WEBP_QUALITY, 101});
+  const Bytes webp(buffer.begin(), buffer.end());
+  const ImageHeader h = CheckImage(webp, "x.webp");
+  EXPECT_EQ(h.width, 20);
+  EXPECT_EQ(h.height, 10);
+  EXPECT_TRUE(SameBits(image, DecodeImage(webp, "x.webp")));  // lossless mode
+  const Bytes cut(webp.begin(), webp.end() - 3);
+  ExpectFileError([&] { DecodeImage(cut, "c.webp"); }, "c.webp", "truncated");
+}
+
+// Sizes/modes as listed by SOURCES.md (Pillow, `file`) for each sample.
+TEST(Image, RealSamples) {
+  struct Case {
+    const char* path;
+    ImageCodec codec;
+    int width, height, channels, bit_depth;
+  };
+  const Case cases[] = {
+      {"flyingchairs/0000000-img0.ppm", ImageCodec::kPnm, 512, 384, 3, 8},
+      {"sceneflow/RGB_cleanpass/left/A-0032-0006.png",
+       ImageCodec::kPng,
+       960,
+       540,
+       4,
+       8},
+      {"sceneflow/occlusion/left/A-0032-0006.png",
+       ImageCodec::kPng,
+       960,
+       540,
+       1,
+       1},
+      {"kitti2015/training/image_2/000046_10.png",
+       ImageCodec::kPng,
+       1242,
+       375,
+       3,
+       8},
+      {"middlebury2014/trainingQ/Motorcycle/mask0nocc.png",
+       ImageCodec::kPng,
+       741,
+       497,
+       1,
+       8},
+      {"tartanair/image_left/000380_left.png",
+       ImageCodec::kPng,
+       640,
+       480,
+       3,
+       8},
+  };
+  int found = 0;
+  for (const Case& c : cases) {
+    const auto path = testing::RealDataDir() / c.path;
+    if (!std::filesystem::exists(path)) continue;
+    ++found;
+    const Bytes bytes = ReadFileBytes(path);
+    const ImageHeader h = CheckImage(bytes, path);
+    EXPECT_EQ(h.codec, c.codec) << c.path;
+    EXPECT_EQ(h.width, c.width) << c.path;
+    EXPECT_EQ(h.height, c.height) << c.path;
+    EXPECT_EQ(h.channels, c.channels) << c.path;
+    EXPECT_EQ(h.bit_depth, c.bit_depth) << c.path;
+    const cv::Mat image = DecodeImage(bytes, path);
+    EXPECT_EQ(image.cols, c.width);
+    // Truncating a real file by one byte is caught.
+    const Bytes cut(bytes.begin(), bytes.end() - 1);
+    EXPECT_THROW(DecodeImage(cut, path), FileError) << c.path;
+  }
+  if (found == 0)
+    GTEST_SKIP() << "no real image samples under ../shared/realdata";
+}
+
+}  // namespace
+}  // namespace panconvert
