@@ -1,3 +1,18 @@
 # Integration and end-to-end tests.
 panconvert_add_test(geometry_exactness_test SRCS geometry_exactness_test.cc
                     LINK_LIBS panconvert_converters)
+
+# The binary: version, help of every command, list, the main job, usage errors.
+add_test(NAME cli/version COMMAND panconvert --version)
+set_tests_properties(cli/version PROPERTIES PASS_REGULAR_EXPRESSION "panconvert [0-9]+\\.[0-9]+")
+foreach(command list demo info verify inspect)
+  add_test(NAME cli/help_${command} COMMAND panconvert ${command} --help)
+  set_tests_properties(cli/help_${command} PROPERTIES PASS_REGULAR_EXPRESSION "Usage")
+endforeach()
+add_test(NAME cli/list_json COMMAND panconvert list --json)
+set_tests_properties(cli/list_json PROPERTIES PASS_REGULAR_EXPRESSION "\"name\": \"hypersim\"")
+add_test(NAME cli/demo COMMAND panconvert demo --json)
+set_tests_properties(cli/demo PROPERTIES PASS_REGULAR_EXPRESSION "\"passed\": true")
+add_test(NAME cli/unknown_command COMMAND panconvert frobnicate)
+set_tests_properties(cli/unknown_command PROPERTIES WILL_FAIL TRUE)
+include(shards.cmake)

@@ -3,7 +3,9 @@ add_executable(panconvert
   main.cc
   commands.h
   demo_command.cc
+  info_command.cc
   list_command.cc
+  shard_commands.cc
 )
 target_compile_options(panconvert PRIVATE ${PANCONVERT_WARNING_FLAGS})
 target_link_libraries(panconvert PRIVATE panconvert_converters opencv_imgcodecs CLI11::CLI11

@@ -18,5 +18,8 @@ inline constexpr int kExitCheckFailed = 4;
 // Each returns the subcommand; its callback stores the exit code in *exit_code.
 CLI::App* AddListCommand(CLI::App& app, int* exit_code);
 CLI::App* AddDemoCommand(CLI::App& app, int* exit_code);
+CLI::App* AddInfoCommand(CLI::App& app, int* exit_code);
+CLI::App* AddVerifyCommand(CLI::App& app, int* exit_code);
+CLI::App* AddInspectCommand(CLI::App& app, int* exit_code);
 
 }  // namespace panconvert::tools

@@ -18,6 +18,9 @@ struct CommandEntry {
 constexpr CommandEntry kCommands[] = {
     {AddListCommand},
     {AddDemoCommand},
+    {AddInfoCommand},
+    {AddVerifyCommand},
+    {AddInspectCommand},
 };
 
 }  // namespace

@@ -1,0 +1,652 @@
+#include "converters/shard_pipeline.h"
+
+#include "core/sha256.h"
+#include "formats/file_error.h"
+#include "formats/hdf5_shard.h"
+#include "formats/tar.h"
+
+#include <opencv2/core/version.hpp>
+#include <tbb/parallel_pipeline.h>
+#include <tbb/task_arena.h>
+
+#include <chrono>
+#include <cstdio>
+#include <memory>
+#include <optional>
+#include <set>
+#include <sstream>
+#include <system_error>
+#include <unordered_set>
+
+#if __has_include(<zlib.h>)
+#include <zlib.h>
+#endif
+
+#ifndef PANCONVERT_VERSION
+#define PANCONVERT_VERSION "unknown"
+#endif
+
+namespace panconvert {
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr int kPlanVersion = 1;
+constexpr int kRecordVersion = 1;
+constexpr int kIndexVersion = 1;
+constexpr const char* kPlanFile = "plan.json";
+constexpr const char* kIndexFile = "index.json";
+constexpr const char* kRejectsFile = "rejects.jsonl";
+constexpr const char* kRecordSuffix = ".record.json";
+
+std::string ShardUrl(const PipelineOptions& options, uint64_t index) {
+  char digits[16];
+  std::snprintf(
+      digits, sizeof(digits), "%06llu", static_cast<unsigned long long>(index));
+  return options.prefix + "-" + digits +
+         std::string(ShardFileExtension(options.format));
+}
+
+fs::path RecordPath(const fs::path& dir, const std::string& url) {
+  return dir / (url + kRecordSuffix);
+}
+
+std::string Sha256Of(const std::string& text) { return Sha256Hex(text); }
+
+std::string FileSha256(const fs::path& path, uint64_t* size) {
+  RandomAccessFile file(path);
+  *size = file.size();
+  Sha256 hasher;
+  std::vector<uint8_t> buffer(
+      std::min<uint64_t>(std::max<uint64_t>(file.size(), 1), 4u << 20));
+  for (uint64_t offset = 0; offset < file.size();) {
+    const size_t n = static_cast<size_t>(
+        std::min<uint64_t>(buffer.size(), file.size() - offset));
+    file.ReadAt(offset, buffer.data(), n);
+    hasher.Update(buffer.data(), n);
+    offset += n;
+  }
+  return Sha256DigestHex(hasher.Finish());
+}
+
+std::optional<std::string> ReadTextIfPresent(const fs::path& path) {
+  std::error_code error;
+  if (!fs::is_regular_file(path, error)) return std::nullopt;
+  try {
+    const Bytes bytes = ReadFileBytes(path);
+    return std::string(bytes.begin(), bytes.end());
+  } catch (const FileError&) {
+    return std::nullopt;
+  }
+}
+
+void WriteTextAtomically(const fs::path& path, const std::string& text) {
+  WriteFileAtomically(path, AsBytes(text));
+}
+
+nlohmann::json ByteOptionsJson(const SampleSource& source,
+                               const PipelineOptions& options) {
+  return {{"prefix", options.prefix},
+          {"format", ShardFormatName(options.format)},
+          {"flow_codec", FlowCodecName(options.flow_codec)},
+          {"shard_samples", options.shard_samples},
+          {"shard_bytes", options.shard_bytes},
+          {"source", source.ByteOptions()},
+          {"extra", options.extra_options}};
+}
+
+nlohmann::json RejectJson(const PlannedSample& planned,
+                          const std::string& reason) {
+  return {{"key", planned.key},
+          {"dataset", planned.dataset},
+          {"task", TaskKindName(planned.task)},
+          {"source_paths", planned.source_paths},
+          {"reason", reason}};
+}
+
+// What the conversion filter hands to the writer.
+struct Item {
+  uint64_t shard = 0;   // position in ShardPlan::shards
+  uint64_t sample = 0;  // sample index
+  std::optional<Sample> sample_data;
+  std::vector<ShardMember> members;  // tar only
+  std::string error;                 // non-empty: rejected
+  std::exception_ptr data_error;     // the original data error (kFail)
+};
+
+// The shard being written by the serial output stage.
+class ShardInProgress {
+ public:
+  ShardInProgress(const fs::path& dir,
+                  const PlannedShard& shard,
+                  const PipelineOptions& options)
+      : dir_(dir),
+        shard_(shard),
+        format_(options.format),
+        path_(dir / shard.url) {
+    if (format_ == ShardFormat::kTar) {
+      file_ = std::make_unique<AtomicFileWriter>(path_);
+      tar_ = std::make_unique<TarWriter>([this](ByteSpan bytes) {
+        hasher_.Update(bytes.data(), bytes.size());
+        file_->Write(bytes);
+      });
+    } else {
+      temp_ = TempPathFor(path_);
+      hdf5_ = std::make_unique<Hdf5ShardWriter>(temp_);
+    }
+  }
+
+  ~ShardInProgress() {
+    if (!published_ && !temp_.empty()) {
+      hdf5_.reset();
+      std::error_code ignored;
+      fs::remove(temp_, ignored);
+    }
+  }
+
+  // Appends one converted sample; SampleError when the HDF5 writer refuses it.
+  void Add(const Item& item) {
+    if (tar_) {
+      for (const ShardMember& m : item.members) tar_->AddMember(m.name, m.data);
+    } else {
+      hdf5_->Add(*item.sample_data);
+    }
+  }
+
+  // Publishes the shard; returns (sha256, bytes).
+  std::pair<std::string, uint64_t> Publish() {
+    if (tar_) {
+      tar_->Finish();
+      const uint64_t bytes = tar_->bytes_written();
+      file_->Publish();
+      published_ = true;
+      return {Sha256DigestHex(hasher_.Finish()), bytes};
+    }
+    hdf5_->Close();
+    hdf5_.reset();
+    uint64_t bytes = 0;
+    const std::string sha = FileSha256(temp_, &bytes);
+    FsyncFile(temp_);
+    if (std::rename(temp_.c_str(), path_.c_str()) != 0) {
+      throw IoError(path_,
+                    "rename from " + temp_.filename().string() + " failed");
+    }
+    published_ = true;
+    FsyncDirectory(dir_);
+    return {sha, bytes};
+  }
+
+ private:
+  fs::path dir_;
+  PlannedShard shard_;
+  ShardFormat format_;
+  fs::path path_;
+  Sha256 hasher_;
+  std::unique_ptr<AtomicFileWriter> file_;
+  std::unique_ptr<TarWriter> tar_;
+  fs::path temp_;
+  std::unique_ptr<Hdf5ShardWriter> hdf5_;
+  bool published_ = false;
+};
+
+// Verifies a published shard against its record and the plan.
+bool ShardVerifies(const fs::path& dir,
+                   const PlannedShard& shard,
+                   const std::string& plan_sha) {
+  const auto text = ReadTextIfPresent(RecordPath(dir, shard.url));
+  if (!text) return false;
+  try {
+    const nlohmann::json record = nlohmann::json::parse(*text);
+    if (record.at("record_version") != kRecordVersion ||
+        record.at("plan_sha256") != plan_sha || record.at("url") != shard.url ||
+        record.at("shard") != shard.index ||
+        record.at("first") != shard.first ||
+        record.at("count") != shard.count) {
+      return false;
+    }
+    const fs::path file = dir / shard.url;
+    std::error_code error;
+    if (!fs::is_regular_file(file, error)) return false;
+    if (fs::file_size(file, error) != record.at("bytes").get<uint64_t>() ||
+        error)
+      return false;
+    uint64_t size = 0;
+    return FileSha256(file, &size) == record.at("sha256").get<std::string>();
+  } catch (const std::exception&) {
+    return false;
+  }
+}
+
+// True for names this pipeline writes for `prefix` (shards of either format,
+// their records), used to remove files that are not in the current plan.
+bool IsOwnShardName(const std::string& name, const std::string& prefix) {
+  // PREFIX-DDDDDD.(tar|h5)[.record.json]
+  if (name.size() < prefix.size() + 8 ||
+      name.compare(0, prefix.size(), prefix) != 0 ||
+      name[prefix.size()] != '-') {
+    return false;
+  }
+  for (size_t i = prefix.size() + 1; i < prefix.size() + 7; ++i) {
+    if (name[i] < '0' || name[i] > '9') return false;
+  }
+  std::string rest = name.substr(prefix.size() + 7);
+  if (rest.ends_with(kRecordSuffix)) {
+    rest.resize(rest.size() - std::string_view(kRecordSuffix).size());
+  }
+  return rest == ".tar" || rest == ".h5";
+}
+
+}  // namespace
+
+std::string_view OnErrorName(OnError on_error) {
+  return on_error == OnError::kSkip ? "skip" : "fail";
+}
+
+OnError ParseOnError(std::string_view name) {
+  if (name == "skip") return OnError::kSkip;
+  if (name == "fail") return OnError::kFail;
+  throw std::invalid_argument("--on-error must be skip or fail, not '" +
+                              std::string(name) + "'");
+}
+
+std::string PipelineOptions::Check() const {
+  if (out_dir.empty()) return "out_dir: must be set";
+  for (char c : prefix) {
+    if (!((c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_' ||
+          c == '-')) {
+      return "prefix: '" + prefix + "' may hold only [a-z0-9_-]";
+    }
+  }
+  if (prefix.empty()) return "prefix: must not be empty";
+  if (shard_samples < 1) return "shard_samples: must be >= 1, got 0";
+  if (threads < 0)
+    return "threads: must be >= 0, got " + std::to_string(threads);
+  if (format == ShardFormat::kHdf5 && flow_codec != FlowCodec::kNpy) {
+    return "flow_codec: kitti16 is for tar shards only; HDF5 shards store "
+           "float32 flow";
+  }
+  return "";
+}
+
+ShardPlan PlanShards(const SampleSource& source,
+                     const PipelineOptions& options) {
+  const std::string problem = options.Check();
+  if (!problem.empty())
+    throw std::invalid_argument("pipeline options: " + problem);
+  ShardPlan plan;
+  const size_t n = source.NumSamples();
+  std::unordered_set<std::string> keys;
+  Sha256 all_keys;
+  Sha256 shard_keys;
+  nlohmann::json shards = nlohmann::json::array();
+  std::string group;
+  uint64_t shard_bytes = 0;
+  auto close_shard = [&] {
+    PlannedShard& s = plan.shards.back();
+    shards.push_back({{"index", s.index},
+                      {"url", s.url},
+                      {"first", s.first},
+                      {"count", s.count},
+                      {"keys_sha256", Sha256DigestHex(shard_keys.Finish())}});
+  };
+  for (size_t i = 0; i < n; ++i) {
+    const PlannedSample planned = source.Describe(i);
+    if (!IsValidSampleKey(planned.key)) {
+      throw std::invalid_argument("sample " + std::to_string(i) + ": key '" +
+                                  planned.key +
+                                  "' is not 1-90 characters of [a-z0-9_]");
+    }
+    if (!keys.insert(planned.key).second) {
+      throw std::invalid_argument("sample key '" + planned.key +
+                                  "' appears twice");
+    }
+    const bool full =
+        !plan.shards.empty() &&
+        (plan.shards.back().count >= options.shard_samples ||
+         (options.shard_bytes > 0 &&
+          shard_bytes + planned.estimated_bytes > options.shard_bytes) ||
+         planned.group != group);
+    if (plan.shards.empty() || full) {
+      if (!plan.shards.empty()) close_shard();
+      PlannedShard shard;
+      shard.index = plan.shards.size();
+      shard.url = ShardUrl(options, shard.index);
+      shard.first = i;
+      plan.shards.push_back(shard);
+      group = planned.group;
+      shard_bytes = 0;
+    }
+    ++plan.shards.back().count;
+    shard_bytes += planned.estimated_bytes;
+    shard_keys.Update(planned.key);
+    shard_keys.Update("\n");
+    all_keys.Update(planned.key);
+    all_keys.Update("\n");
+  }
+  if (!plan.shards.empty()) close_shard();
+  plan.json = {{"plan_version", kPlanVersion},
+               {"options", ByteOptionsJson(source, options)},
+               {"versions", ShardLibraryVersions()},
+               {"num_samples", n},
+               {"keys_sha256", Sha256DigestHex(all_keys.Finish())},
+               {"shards", shards}};
+  plan.text = plan.json.dump(1) + "\n";
+  plan.sha256 = Sha256Of(plan.text);
+  return plan;
+}
+
+nlohmann::json PipelineSummary::ToJson() const {
+  return {{"planned_samples", planned_samples},
+          {"written_samples", written_samples},
+          {"rejected_samples", rejected_samples},
+          {"shards", shards},
+          {"shards_kept", shards_kept},
+          {"shards_written", shards_written},
+          {"seconds", seconds},
+          {"index", index_path.string()}};
+}
+
+std::string PipelineSummary::BriefReport() const {
+  std::ostringstream out;
+  out << shards << " shards (" << shards_kept << " kept, " << shards_written
+      << " written), " << written_samples << " samples, " << rejected_samples
+      << " rejected";
+  return out.str();
+}
+
+nlohmann::json ShardLibraryVersions() {
+  nlohmann::json versions = {
+      {"panconvert", PANCONVERT_VERSION},
+      {"opencv", CV_VERSION},
+      {"hdf5", Hdf5LibraryVersion()},
+      {"nlohmann_json",
+       std::to_string(NLOHMANN_JSON_VERSION_MAJOR) + "." +
+           std::to_string(NLOHMANN_JSON_VERSION_MINOR) + "." +
+           std::to_string(NLOHMANN_JSON_VERSION_PATCH)}};
+#ifdef ZLIB_VERSION
+  versions["zlib"] = ZLIB_VERSION;  // headers the build used
+#endif
+  return versions;
+}
+
+PipelineSummary RunShardPipeline(const SampleSource& source,
+                                 const PipelineOptions& options) {
+  const auto start = std::chrono::steady_clock::now();
+  const ShardPlan plan = PlanShards(source, options);
+  const fs::path& dir = options.out_dir;
+  {
+    std::error_code error;
+    fs::create_directories(dir, error);
+    if (error || !fs::is_directory(dir)) {
+      throw IoError(dir, "cannot create the output folder: " + error.message());
+    }
+  }
+  PipelineSummary summary;
+  summary.planned_samples = source.NumSamples();
+  summary.shards = plan.shards.size();
+
+  // 1. Which shards survive from an earlier run.
+  const bool same_plan = ReadTextIfPresent(dir / kPlanFile) == plan.text;
+  std::vector<bool> keep(plan.shards.size(), false);
+  if (same_plan && !options.force) {
+    for (size_t s = 0; s < plan.shards.size(); ++s) {
+      keep[s] = ShardVerifies(dir, plan.shards[s], plan.sha256);
+    }
+  }
+  // 2. Invalidate the index before anything changes, then the plan, stale
+  // temp files, files outside the plan, and the shards to rewrite.
+  RemoveFileDurably(dir / kIndexFile);
+  if (!same_plan) WriteTextAtomically(dir / kPlanFile, plan.text);
+  std::set<std::string> planned_names;
+  for (const PlannedShard& shard : plan.shards) {
+    planned_names.insert(shard.url);
+    planned_names.insert(shard.url + kRecordSuffix);
+  }
+  {
+    std::vector<fs::path> stale;
+    std::error_code error;
+    for (const auto& entry : fs::directory_iterator(dir, error)) {
+      const std::string name = entry.path().filename().string();
+      const bool own_temp =
+          IsTempFileName(name) &&
+          (name.compare(1, options.prefix.size() + 1, options.prefix + "-") ==
+               0 ||
+           name.compare(1, 10, "index.json") == 0 ||
+           name.compare(1, 9, "plan.json") == 0 ||
+           name.compare(1, 13, "rejects.jsonl") == 0);
+      if (own_temp || (IsOwnShardName(name, options.prefix) &&
+                       !planned_names.count(name))) {
+        stale.push_back(entry.path());
+      }
+    }
+    if (error)
+      throw IoError(dir, "cannot list the output folder: " + error.message());
+    for (const fs::path& path : stale) RemoveFileDurably(path);
+  }
+  std::vector<size_t> to_write;
+  for (size_t s = 0; s < plan.shards.size(); ++s) {
+    if (keep[s]) {
+      ++summary.shards_kept;
+      continue;
+    }
+    to_write.push_back(s);
+    RemoveFileDurably(RecordPath(dir, plan.shards[s].url));
+    RemoveFileDurably(dir / plan.shards[s].url);
+  }
+
+  // 3. Convert and write, in plan order, converting in parallel.
+  std::vector<std::pair<uint64_t, uint64_t>> work;  // (shard position, sample)
+  for (size_t s : to_write) {
+    for (uint64_t i = 0; i < plan.shards[s].count; ++i) {
+      work.emplace_back(s, plan.shards[s].first + i);
+    }
+  }
+  uint64_t done = 0;
+  uint64_t total = 0;
+  for (const PlannedShard& shard : plan.shards) total += shard.count;
+  for (size_t s = 0; s < plan.shards.size(); ++s) {
+    if (keep[s]) done += plan.shards[s].count;
+  }
+  if (options.progress && !options.progress(done, total)) {
+    throw PipelineCancelled("cancelled");
+  }
+  // Tokens are raw pointers into `items` (owned here, so nothing leaks when
+  // the pipeline is cancelled by an exception).
+  std::vector<Item> items(work.size());
+  std::unique_ptr<ShardInProgress> open;
+  nlohmann::json rejects = nlohmann::json::array();
+  std::map<std::string, std::map<std::string, uint64_t>> counts;
+  uint64_t written_in_shard = 0;
+  size_t next = 0;
+  const int threads = options.threads > 0
+                          ? options.threads
+                          : tbb::this_task_arena::max_concurrency();
+  tbb::task_arena arena(threads);
+  arena.execute([&] {
+    tbb::parallel_pipeline(
+        static_cast<size_t>(2 * threads + 1),
+        tbb::make_filter<void, Item*>(tbb::filter_mode::serial_in_order,
+                                      [&](tbb::flow_control& control) -> Item* {
+                                        if (next >= work.size()) {
+                                          control.stop();
+                                          return nullptr;
+                                        }
+                                        Item* item = &items[next];
+                                        item->shard = work[next].first;
+                                        item->sample = work[next].second;
+                                        ++next;
+                                        return item;
+                                      }) &
+            tbb::make_filter<Item*, Item*>(
+                tbb::filter_mode::parallel,
+                [&](Item* item) {
+                  try {
+                    Sample sample = source.Convert(item->sample);
+                    const std::string expected =
+                        source.Describe(item->sample).key;
+                    if (sample.key != expected) {
+                      throw SampleError("converted sample has key '" +
+                                        sample.key + "', planned '" + expected +
+                                        "'");
+                    }
+                    if (options.format == ShardFormat::kTar) {
+                      item->members =
+                          EncodeSampleMembers(sample, options.flow_codec);
+                    } else {
+                      item->sample_data = std::move(sample);
+                    }
+                  } catch (const FileError& e) {
+                    item->error = e.what();
+                    item->data_error = std::current_exception();
+                  } catch (const SampleError& e) {
+                    item->error = e.what();
+                    item->data_error = std::current_exception();
+                  }
+                  return item;
+                }) &
+            tbb::make_filter<Item*, void>(
+                tbb::filter_mode::serial_in_order, [&](Item* item) {
+                  const PlannedShard& shard = plan.shards[item->shard];
+                  if (!open) {
+                    open =
+                        std::make_unique<ShardInProgress>(dir, shard, options);
+                    rejects = nlohmann::json::array();
+                    counts.clear();
+                    written_in_shard = 0;
+                  }
+                  const PlannedSample planned = source.Describe(item->sample);
+                  if (item->error.empty()) {
+                    try {
+                      open->Add(*item);
+                    } catch (const SampleError& e) {
+                      item->error = e.what();
+                      item->data_error = std::current_exception();
+                    }
+                  }
+                  if (!item->error.empty()) {
+                    if (options.on_error == OnError::kFail) {
+                      // A data error (exit code 2) that names the file, or
+                      // the sample when no file is to blame.
+                      try {
+                        std::rethrow_exception(item->data_error);
+                      } catch (const SampleError& e) {
+                        throw FileError(planned.source_paths.empty()
+                                            ? fs::path(planned.key)
+                                            : fs::path(planned.source_paths[0]),
+                                        std::string("sample '") + planned.key +
+                                            "': " + e.what());
+                      }
+                    }
+                    rejects.push_back(RejectJson(planned, item->error));
+                    ++summary.rejected_samples;
+                  } else {
+                    ++counts[planned.dataset]
+                            [std::string(TaskKindName(planned.task))];
+                    ++written_in_shard;
+                    ++summary.written_samples;
+                  }
+                  *item = Item();  // release the sample's memory
+                  if (options.progress && !options.progress(++done, total)) {
+                    throw PipelineCancelled("cancelled");
+                  }
+                  if (written_in_shard + rejects.size() == shard.count) {
+                    const auto [sha, bytes] = open->Publish();
+                    open.reset();
+                    const nlohmann::json record = {
+                        {"record_version", kRecordVersion},
+                        {"plan_sha256", plan.sha256},
+                        {"shard", shard.index},
+                        {"url", shard.url},
+                        {"first", shard.first},
+                        {"count", shard.count},
+                        {"bytes", bytes},
+                        {"sha256", sha},
+                        {"nsamples", written_in_shard},
+                        {"samples", counts},
+                        {"rejects", rejects}};
+                    WriteTextAtomically(RecordPath(dir, shard.url),
+                                        record.dump(1) + "\n");
+                    ++summary.shards_written;
+                  }
+                }));
+  });
+
+  // 4. rejects.jsonl, then index.json, from the records on disk.
+  nlohmann::json shardlist = nlohmann::json::array();
+  struct DatasetTotals {
+    uint64_t samples = 0;
+    uint64_t rejects = 0;
+    std::map<std::string, uint64_t> tasks;
+  };
+  std::map<std::string, DatasetTotals> totals;
+  std::map<std::string, uint64_t> task_totals;
+  std::string rejects_text;
+  uint64_t num_samples = 0;
+  uint64_t num_rejects = 0;
+  for (const PlannedShard& shard : plan.shards) {
+    const fs::path record_path = RecordPath(dir, shard.url);
+    const auto text = ReadTextIfPresent(record_path);
+    if (!text)
+      throw IoError(record_path, "shard record vanished during the run");
+    nlohmann::json record;
+    try {
+      record = nlohmann::json::parse(*text);
+    } catch (const nlohmann::json::exception& e) {
+      throw IoError(record_path,
+                    std::string("shard record does not parse: ") + e.what());
+    }
+    const uint64_t nsamples = record.at("nsamples").get<uint64_t>();
+    shardlist.push_back({{"url", shard.url},
+                         {"nsamples", nsamples},
+                         {"filesize", record.at("bytes")},
+                         {"bytes", record.at("bytes")},
+                         {"sha256", record.at("sha256")}});
+    num_samples += nsamples;
+    for (const auto& [dataset, tasks] : record.at("samples").items()) {
+      for (const auto& [task, n] : tasks.items()) {
+        const uint64_t count = n.get<uint64_t>();
+        totals[dataset].tasks[task] += count;
+        totals[dataset].samples += count;
+        task_totals[task] += count;
+      }
+    }
+    for (const nlohmann::json& reject : record.at("rejects")) {
+      rejects_text += reject.dump() + "\n";
+      ++num_rejects;
+      ++totals[reject.at("dataset").get<std::string>()].rejects;
+    }
+  }
+  nlohmann::json datasets = nlohmann::json::object();
+  for (const auto& [name, total] : totals) {
+    datasets[name] = {{"samples", total.samples},
+                      {"rejects", total.rejects},
+                      {"tasks", total.tasks}};
+  }
+  WriteTextAtomically(dir / kRejectsFile, rejects_text);
+  const nlohmann::json index = {{"__kind__", "wids-shard-index-v1"},
+                                {"wids_version", 1},
+                                {"index_version", kIndexVersion},
+                                {"name", options.prefix},
+                                {"format", ShardFormatName(options.format)},
+                                {"shardlist", shardlist},
+                                {"num_samples", num_samples},
+                                {"num_rejects", num_rejects},
+                                {"num_planned", summary.planned_samples},
+                                {"datasets", datasets},
+                                {"tasks", task_totals},
+                                {"options", ByteOptionsJson(source, options)},
+                                {"versions", ShardLibraryVersions()},
+                                {"plan_sha256", plan.sha256},
+                                {"rejects", kRejectsFile},
+                                {"rejects_sha256", Sha256Of(rejects_text)}};
+  summary.written_samples = num_samples;
+  summary.rejected_samples = num_rejects;
+  summary.index_path = dir / kIndexFile;
+  WriteTextAtomically(summary.index_path, index.dump(1) + "\n");
+  summary.seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+          .count();
+  return summary;
+}
+
+}  // namespace panconvert

@@ -1,0 +1,156 @@
+#pragma once
+
+// The conversion driver: planned samples -> deterministic shards, published
+// atomically, resumable, with index.json written last (DESIGN.md §3,
+// docs/shards.md). It knows nothing about datasets: a SampleSource lists the
+// samples and converts one on request.
+//
+// Output folder (prefix P, format tar; .h5 instead of .tar for hdf5):
+//   plan.json                 the plan: options that change bytes, samples
+//                             per shard and a hash of their keys
+//   P-000000.tar ...          shards (published by temp + fsync + rename)
+//   P-000000.tar.record.json  per shard: plan hash, sha256, bytes, samples,
+//                             counts, rejects; written after its shard
+//   rejects.jsonl             every rejected sample, in plan order
+//   index.json                wids-compatible index, written last
+//
+// Resume: a shard is kept when its record matches the current plan hash and
+// the shard's size and sha256 match the record; every other shard of the
+// plan is rewritten, stale temp files and shard files outside the plan are
+// removed, and index.json is removed before the first change. The same
+// source, options and plan give byte-identical files for any thread count and
+// for interrupted-and-resumed runs.
+
+#include "converters/dataset_registry.h"
+#include "formats/shard_reader.h"
+#include "formats/shard_sample.h"
+
+#include <nlohmann/json.hpp>
+
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <vector>
+
+namespace panconvert {
+
+// What a source knows about one sample before converting it.
+struct PlannedSample {
+  std::string key;      // valid sample key (IsValidSampleKey)
+  std::string dataset;  // registry name, e.g. "hypersim"
+  TaskKind task = TaskKind::kFlow;
+  // Source files, relative to the dataset root (reported with rejects).
+  std::vector<std::string> source_paths;
+  // Samples of different groups never share a shard (e.g. split or
+  // resolution); empty = one group.
+  std::string group;
+  // Expected encoded bytes (for --shard-bytes); 0 = unknown.
+  uint64_t estimated_bytes = 0;
+};
+
+// A list of samples that can be converted independently and concurrently.
+class SampleSource {
+ public:
+  virtual ~SampleSource() = default;
+
+  // Number of samples, fixed for the source's lifetime.
+  virtual size_t NumSamples() const = 0;
+  // Cheap description of sample i, deterministic; called concurrently.
+  virtual PlannedSample Describe(size_t i) const = 0;
+  // Converts sample i; called concurrently from several threads. Throws
+  // FileError or SampleError for bad input data (the sample is rejected);
+  // any other exception aborts the run.
+  virtual Sample Convert(size_t i) const = 0;
+  // Options of the source that change the bytes (seed, tasks, thresholds);
+  // recorded in plan.json and index.json.
+  virtual nlohmann::json ByteOptions() const {
+    return nlohmann::json::object();
+  }
+};
+
+enum class OnError {
+  kSkip,  // record the sample in rejects.jsonl and go on
+  kFail,  // stop at the first bad sample (exit code 2 in the CLI)
+};
+
+// "skip" / "fail" <-> OnError; ParseOnError throws std::invalid_argument.
+std::string_view OnErrorName(OnError on_error);
+OnError ParseOnError(std::string_view name);
+
+struct PipelineOptions {
+  std::filesystem::path out_dir;           // created when missing
+  std::string prefix = "shard";            // shard names P-000000.tar
+  ShardFormat format = ShardFormat::kTar;  // tar or hdf5
+  FlowCodec flow_codec = FlowCodec::kNpy;  // kitti16: tar only
+  uint64_t shard_samples = 1000;           // samples per shard (>= 1)
+  uint64_t shard_bytes = 0;                // byte budget (estimate), 0 = none
+  int threads = 0;                         // 0 = all cores
+  OnError on_error = OnError::kSkip;
+  // Rewrite every shard even when it verifies.
+  bool force = false;
+  // Caller options that change bytes, recorded in plan.json and index.json.
+  nlohmann::json extra_options = nlohmann::json::object();
+  // Called after each sample is written or rejected (serially); returning
+  // false cancels the run (PipelineCancelled).
+  std::function<bool(uint64_t done, uint64_t total)> progress;
+
+  // Empty when valid, else the first problem naming the field.
+  std::string Check() const;
+};
+
+// Thrown when the progress callback asks to stop.
+class PipelineCancelled : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+// One shard of the plan.
+struct PlannedShard {
+  uint64_t index = 0;
+  std::string url;     // file name, relative to out_dir
+  uint64_t first = 0;  // first sample index
+  uint64_t count = 0;  // number of planned samples
+};
+
+struct ShardPlan {
+  std::vector<PlannedShard> shards;
+  nlohmann::json json;  // the plan.json document
+  std::string text;     // its exact bytes
+  std::string sha256;   // SHA-256 of text
+};
+
+// Assigns samples, in source order, to shards: a new shard starts when the
+// current one holds shard_samples samples, when adding the next sample's
+// estimate would pass shard_bytes, or when the group changes. Throws
+// std::invalid_argument on invalid or duplicate keys.
+ShardPlan PlanShards(const SampleSource& source,
+                     const PipelineOptions& options);
+
+struct PipelineSummary {
+  uint64_t planned_samples = 0;
+  uint64_t written_samples = 0;
+  uint64_t rejected_samples = 0;
+  uint64_t shards = 0;
+  uint64_t shards_kept = 0;     // verified and kept from an earlier run
+  uint64_t shards_written = 0;  // written by this run
+  double seconds = 0.0;
+  std::filesystem::path index_path;
+
+  nlohmann::json ToJson() const;
+  // One line: "12 shards (3 kept, 9 written), 1000 samples, 2 rejected".
+  std::string BriefReport() const;
+};
+
+// Plans, converts, publishes and indexes. Throws std::invalid_argument for
+// bad options, IoError (exit 3) for I/O failures naming the path, the data
+// error under OnError::kFail as a FileError (exit 2; a SampleError is
+// rethrown as FileError naming the first source path), PipelineCancelled.
+PipelineSummary RunShardPipeline(const SampleSource& source,
+                                 const PipelineOptions& options);
+
+// Library versions recorded in index.json (panconvert, OpenCV, HDF5,
+// nlohmann-json, zlib where known).
+nlohmann::json ShardLibraryVersions();
+
+}  // namespace panconvert

@@ -1,0 +1,413 @@
+#include "formats/shard_reader.h"
+
+#include "core/sha256.h"
+#include "formats/file_error.h"
+#include "formats/hdf5_shard.h"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <iomanip>
+#include <sstream>
+
+namespace panconvert {
+namespace fs = std::filesystem;
+
+namespace {
+
+// Histogram resolution of InspectReport's magnitude percentiles.
+constexpr double kBinsPerPixel = 64.0;
+constexpr double kMaxHistogramPixels = 2048.0;
+
+std::string FileSha256(const fs::path& path, uint64_t* size) {
+  RandomAccessFile file(path);
+  *size = file.size();
+  Sha256 hasher;
+  std::vector<uint8_t> buffer(std::min<uint64_t>(file.size(), 4u << 20));
+  for (uint64_t offset = 0; offset < file.size();) {
+    const size_t n = static_cast<size_t>(
+        std::min<uint64_t>(buffer.size(), file.size() - offset));
+    file.ReadAt(offset, buffer.data(), n);
+    hasher.Update(buffer.data(), n);
+    offset += n;
+  }
+  return Sha256DigestHex(hasher.Finish());
+}
+
+// Subfolders holding an index.json, sorted, when `path` is a folder without
+// one (a corpus folder: DIR/<dataset>/index.json); empty otherwise.
+std::vector<fs::path> IndexedSubfolders(const fs::path& path) {
+  std::vector<fs::path> out;
+  std::error_code error;
+  if (!fs::is_directory(path, error) ||
+      fs::exists(path / "index.json", error)) {
+    return out;
+  }
+  for (const auto& entry : fs::directory_iterator(path, error)) {
+    if (entry.is_directory(error) &&
+        fs::exists(entry.path() / "index.json", error)) {
+      out.push_back(entry.path());
+    }
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+}  // namespace
+
+std::string_view ShardFormatName(ShardFormat format) {
+  return format == ShardFormat::kTar ? "tar" : "hdf5";
+}
+
+ShardFormat ParseShardFormat(std::string_view name) {
+  if (name == "tar" || name == "webdataset") return ShardFormat::kTar;
+  if (name == "hdf5") return ShardFormat::kHdf5;
+  throw std::invalid_argument("unknown shard format '" + std::string(name) +
+                              "' (expected tar or hdf5)");
+}
+
+std::string_view ShardFileExtension(ShardFormat format) {
+  return format == ShardFormat::kTar ? ".tar" : ".h5";
+}
+
+bool ShardReader::Contains(std::string_view key) const {
+  const auto& k = keys();
+  return std::find(k.begin(), k.end(), key) != k.end();
+}
+
+TarShardReader::TarShardReader(const fs::path& path) : file_(path) {
+  std::string previous;
+  for (const TarEntry& entry : IndexTar(file_)) {
+    std::string key, ext;
+    if (!SplitMemberName(entry.name, &key, &ext) ||
+        key.find('/') != std::string::npos) {
+      throw FileError(path,
+                      "tar member '" + entry.name +
+                          "' is not KEY.ext with a flat, dot-free key");
+    }
+    if (key != previous) {
+      if (members_.count(key)) {
+        throw FileError(path,
+                        "sample '" + key +
+                            "': members are not consecutive (member '" +
+                            entry.name + "')");
+      }
+      keys_.push_back(key);
+      previous = key;
+    }
+    members_[key].push_back(entry);
+  }
+}
+
+const std::vector<TarEntry>& TarShardReader::Members(
+    std::string_view key) const {
+  const auto it = members_.find(std::string(key));
+  if (it == members_.end()) {
+    throw FileError(file_.path(), "no sample '" + std::string(key) + "'");
+  }
+  return it->second;
+}
+
+Bytes TarShardReader::ReadMember(const TarEntry& entry) const {
+  return file_.ReadAt(entry.data_offset, static_cast<size_t>(entry.size));
+}
+
+std::map<std::string, Bytes> TarShardReader::ReadMembers(
+    std::string_view key) const {
+  std::map<std::string, Bytes> out;
+  for (const TarEntry& entry : Members(key)) {
+    std::string k, ext;
+    SplitMemberName(entry.name, &k, &ext);
+    out[ext] = ReadMember(entry);
+  }
+  return out;
+}
+
+Sample TarShardReader::GetSample(std::string_view key) const {
+  return DecodeSampleMembers(std::string(key), ReadMembers(key), file_.path());
+}
+
+std::unique_ptr<ShardReader> OpenShard(const fs::path& path) {
+  const std::string ext = path.extension().string();
+  if (ext == ".tar") return std::make_unique<TarShardReader>(path);
+  if (ext == ".h5" || ext == ".hdf5") return OpenHdf5Shard(path);
+  throw FileError(path, "not a shard (expected .tar or .h5)");
+}
+
+ShardIndex ReadShardIndex(const fs::path& path) {
+  const fs::path file = fs::is_directory(path) ? path / "index.json" : path;
+  ShardIndex index;
+  index.dir = file.parent_path();
+  std::ifstream in = OpenTextFile(file);
+  try {
+    index.json = nlohmann::json::parse(in);
+  } catch (const nlohmann::json::exception& e) {
+    throw FileError(file, std::string("does not parse as JSON: ") + e.what());
+  }
+  if (!index.json.is_object() || !index.json.contains("wids_version") ||
+      !index.json.contains("shardlist") ||
+      !index.json["shardlist"].is_array()) {
+    throw FileError(
+        file, "not a shard index (needs wids_version and a shardlist array)");
+  }
+  for (const nlohmann::json& item : index.json["shardlist"]) {
+    ShardIndexEntry entry;
+    try {
+      entry.url = item.at("url").get<std::string>();
+      entry.nsamples = item.at("nsamples").get<uint64_t>();
+      if (item.contains("bytes")) entry.bytes = item["bytes"].get<uint64_t>();
+      if (item.contains("sha256"))
+        entry.sha256 = item["sha256"].get<std::string>();
+    } catch (const nlohmann::json::exception& e) {
+      throw FileError(
+          file,
+          std::string("bad shardlist entry ") + item.dump() + ": " + e.what());
+    }
+    const fs::path url(entry.url);
+    if (entry.url.empty() || url.is_absolute() ||
+        std::any_of(url.begin(), url.end(), [](const fs::path& p) {
+          return p == "..";
+        })) {
+      throw FileError(file,
+                      "shard url '" + entry.url +
+                          "' must be a relative path inside the folder");
+    }
+    index.num_samples += entry.nsamples;
+    index.shards.push_back(entry);
+  }
+  return index;
+}
+
+ShardDataset::ShardDataset(const fs::path& path)
+    : index_(ReadShardIndex(path)) {
+  for (const ShardIndexEntry& entry : index_.shards) {
+    shards_.push_back(OpenShard(index_.dir / entry.url));
+    for (const std::string& key : shards_.back()->keys()) {
+      if (!shard_of_key_.emplace(key, shards_.size() - 1).second) {
+        throw FileError(
+            index_.dir / entry.url,
+            "sample '" + key + "' also appears in an earlier shard");
+      }
+      keys_.push_back(key);
+    }
+  }
+}
+
+bool ShardDataset::Contains(std::string_view key) const {
+  return shard_of_key_.count(std::string(key)) > 0;
+}
+
+Sample ShardDataset::GetSample(std::string_view key) const {
+  const auto it = shard_of_key_.find(std::string(key));
+  if (it == shard_of_key_.end()) {
+    throw FileError(index_.dir,
+                    "no sample '" + std::string(key) + "' in these shards");
+  }
+  return shards_[it->second]->GetSample(key);
+}
+
+bool VerifyReport::ok() const {
+  return index_error.empty() &&
+         std::all_of(shards.begin(), shards.end(), [](const ShardCheck& c) {
+           return c.ok;
+         });
+}
+
+nlohmann::json VerifyReport::ToJson() const {
+  nlohmann::json doc;
+  doc["ok"] = ok();
+  doc["dir"] = dir.string();
+  if (!index_error.empty()) doc["index_error"] = index_error;
+  doc["shards"] = nlohmann::json::array();
+  uint64_t bad = 0;
+  for (const ShardCheck& check : shards) {
+    nlohmann::json item = {{"url", check.url}, {"ok", check.ok}};
+    if (!check.ok) {
+      item["reason"] = check.reason;
+      ++bad;
+    }
+    doc["shards"].push_back(item);
+  }
+  doc["bad"] = bad;
+  return doc;
+}
+
+VerifyReport VerifyShards(const fs::path& path, bool structure) {
+  const std::vector<fs::path> folders = IndexedSubfolders(path);
+  if (!folders.empty()) {
+    VerifyReport report;
+    report.dir = path;
+    for (const fs::path& folder : folders) {
+      const VerifyReport sub = VerifyShards(folder, structure);
+      const std::string name = folder.filename().string();
+      if (!sub.index_error.empty()) {
+        report.shards.push_back({name + "/index.json", false, sub.index_error});
+      }
+      for (ShardCheck check : sub.shards) {
+        check.url = name + "/" + check.url;
+        report.shards.push_back(check);
+      }
+    }
+    return report;
+  }
+  VerifyReport report;
+  report.dir = fs::is_directory(path) ? path : path.parent_path();
+  ShardIndex index;
+  try {
+    index = ReadShardIndex(path);
+  } catch (const std::exception& e) {
+    report.index_error = e.what();
+    return report;
+  }
+  for (const ShardIndexEntry& entry : index.shards) {
+    ShardCheck check;
+    check.url = entry.url;
+    const fs::path file = index.dir / entry.url;
+    try {
+      uint64_t size = 0;
+      if (!fs::exists(file)) throw FileError(file, "missing");
+      const std::string sha = FileSha256(file, &size);
+      if (entry.sha256.empty())
+        throw FileError(file, "index.json has no sha256 for this shard");
+      if (size != entry.bytes) {
+        throw FileError(
+            file,
+            "size " + std::to_string(size) + " bytes, index.json says " +
+                std::to_string(entry.bytes) + " (truncated or appended)");
+      }
+      if (sha != entry.sha256) {
+        throw FileError(file,
+                        "sha256 " + sha + " does not match index.json (" +
+                            entry.sha256 + "): the file is corrupt");
+      }
+      if (structure) {
+        const auto reader = OpenShard(file);
+        if (reader->size() != entry.nsamples) {
+          throw FileError(file,
+                          "holds " + std::to_string(reader->size()) +
+                              " samples, index.json says " +
+                              std::to_string(entry.nsamples));
+        }
+      }
+      check.ok = true;
+    } catch (const std::exception& e) {
+      check.ok = false;
+      check.reason = e.what();
+    }
+    report.shards.push_back(check);
+  }
+  return report;
+}
+
+double InspectReport::valid_fraction() const {
+  return total_pixels ? static_cast<double>(valid_pixels) /
+                            static_cast<double>(total_pixels)
+                      : 0.0;
+}
+
+nlohmann::json InspectReport::ToJson() const {
+  nlohmann::json doc;
+  doc["num_samples"] = num_samples;
+  doc["num_shards"] = num_shards;
+  doc["samples"] = samples;
+  doc["image_sizes"] = image_sizes;
+  doc["total_pixels"] = total_pixels;
+  doc["valid_pixels"] = valid_pixels;
+  doc["valid_fraction"] = valid_fraction();
+  doc["flow_magnitude_percentiles"] = magnitude_percentiles;
+  doc["flow_codecs"] = flow_codecs;
+  return doc;
+}
+
+std::string InspectReport::Report() const {
+  std::ostringstream out;
+  out << num_samples << " samples in " << num_shards << " shards\n";
+  for (const auto& [dataset, tasks] : samples) {
+    out << "  " << dataset << ":";
+    for (const auto& [task, n] : tasks) out << " " << task << "=" << n;
+    out << "\n";
+  }
+  out << "image sizes:";
+  for (const auto& [size, n] : image_sizes)
+    out << " " << size << " (" << n << ")";
+  out << "\nvalid fraction: " << std::fixed << std::setprecision(4)
+      << valid_fraction() << "\n";
+  out << "flow magnitude (px) percentiles:";
+  for (const auto& [p, value] : magnitude_percentiles) {
+    out << " p" << p << "=" << std::setprecision(3) << value;
+  }
+  out << "\n";
+  return out.str();
+}
+
+InspectReport InspectShards(const fs::path& path, uint64_t limit) {
+  std::vector<fs::path> folders = IndexedSubfolders(path);
+  if (folders.empty()) folders.push_back(path);
+  InspectReport report;
+  const size_t num_bins =
+      static_cast<size_t>(kBinsPerPixel * kMaxHistogramPixels) + 1;
+  std::vector<uint64_t> histogram(num_bins, 0);
+  double max_magnitude = 0.0;
+  for (const fs::path& folder : folders) {
+    const ShardDataset dataset(folder);
+    report.num_shards += dataset.shards().size();
+    for (const auto& shard : dataset.shards()) {
+      for (const std::string& key : shard->keys()) {
+        if (limit && report.num_samples >= limit) break;
+        const Sample sample = shard->GetSample(key);
+        ++report.num_samples;
+        const std::string name =
+            sample.meta.value("dataset", std::string("unknown"));
+        const std::string task =
+            sample.meta.value("task", std::string("unknown"));
+        ++report.samples[name][task];
+        ++report.image_sizes[std::to_string(sample.flow.width()) + "x" +
+                             std::to_string(sample.flow.height())];
+        const auto* tar = dynamic_cast<const TarShardReader*>(shard.get());
+        std::string codec = tar ? "npy" : "hdf5_float32";
+        if (tar) {
+          for (const TarEntry& e : tar->Members(key)) {
+            if (e.name.ends_with(".flow.png")) codec = "kitti16";
+          }
+        }
+        ++report.flow_codecs[codec];
+        report.total_pixels += static_cast<uint64_t>(sample.flow.flow.total());
+        for (int y = 0; y < sample.flow.flow.rows; ++y) {
+          const cv::Vec2f* uv = sample.flow.flow.ptr<cv::Vec2f>(y);
+          const uint8_t* valid = sample.flow.valid.ptr<uint8_t>(y);
+          for (int x = 0; x < sample.flow.flow.cols; ++x) {
+            if (!valid[x]) continue;
+            ++report.valid_pixels;
+            const double m = std::hypot(static_cast<double>(uv[x][0]),
+                                        static_cast<double>(uv[x][1]));
+            max_magnitude = std::max(max_magnitude, m);
+            const size_t bin = static_cast<size_t>(
+                std::min(std::ceil(m * kBinsPerPixel),
+                         static_cast<double>(num_bins - 1)));
+            ++histogram[bin];
+          }
+        }
+      }
+    }
+  }
+  if (report.valid_pixels) {
+    for (const double p : {50.0, 90.0, 99.0, 99.9}) {
+      const double target =
+          p / 100.0 * static_cast<double>(report.valid_pixels);
+      uint64_t cumulative = 0;
+      size_t bin = 0;
+      for (; bin < num_bins; ++bin) {
+        cumulative += histogram[bin];
+        if (static_cast<double>(cumulative) >= target) break;
+      }
+      std::ostringstream label;
+      label << p;
+      report.magnitude_percentiles[label.str()] =
+          std::min(static_cast<double>(bin) / kBinsPerPixel, max_magnitude);
+    }
+    report.magnitude_percentiles["100"] = max_magnitude;
+  }
+  return report;
+}
+
+}  // namespace panconvert

@@ -1,0 +1,182 @@
+#include "formats/shard_reader.h"
+
+#include "core/sha256.h"
+#include "formats/file_error.h"
+#include "formats/image.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <unistd.h>
+
+namespace panconvert {
+namespace {
+
+namespace fs = std::filesystem;
+
+// A scratch path named after the process, so concurrent runs do not collide.
+fs::path TempPath(const std::string& name) {
+  return fs::temp_directory_path() / (name + "_" + std::to_string(::getpid()));
+}
+
+Sample MakeSample(const std::string& key, int width, int height, float scale) {
+  Sample s;
+  s.key = key;
+  cv::Mat image(height, width, CV_8UC3, cv::Scalar(10, 20, 30));
+  s.image0 = EncodePng(image);
+  s.image1 = EncodePng(image + cv::Scalar(1, 1, 1));
+  s.flow.flow.create(height, width, CV_32FC2);
+  s.flow.valid.create(height, width, CV_8UC1);
+  for (int y = 0; y < height; ++y) {
+    for (int x = 0; x < width; ++x) {
+      const bool ok = x > 0;
+      s.flow.valid.at<uint8_t>(y, x) = ok ? kValid : kInvalid;
+      s.flow.flow.at<cv::Vec2f>(y, x) =
+          ok ? cv::Vec2f(scale * x, 0.5f) : cv::Vec2f(0, 0);
+    }
+  }
+  s.meta = {{"dataset", "test"}, {"task", "flow"}, {"key", key}};
+  return s;
+}
+
+class ShardFolder : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = TempPath(
+        "panconvert_shard_reader_" +
+        std::string(
+            ::testing::UnitTest::GetInstance()->current_test_info()->name()));
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+    nlohmann::json shardlist = nlohmann::json::array();
+    for (int shard = 0; shard < 2; ++shard) {
+      std::vector<std::pair<std::string, Bytes>> members;
+      for (int i = 0; i < 3; ++i) {
+        const Sample s =
+            MakeSample("k" + std::to_string(shard) + "_" + std::to_string(i),
+                       6 + i,
+                       4,
+                       1.0f + shard);
+        for (ShardMember& m : EncodeSampleMembers(
+                 s, shard == 0 ? FlowCodec::kNpy : FlowCodec::kKitti16)) {
+          members.emplace_back(m.name, std::move(m.data));
+        }
+      }
+      const Bytes tar = MakeTar(members);
+      const std::string url = "t-00000" + std::to_string(shard) + ".tar";
+      WriteFileAtomically(dir_ / url, tar);
+      shardlist.push_back(
+          {{"url", url},
+           {"nsamples", 3},
+           {"bytes", tar.size()},
+           {"sha256",
+            Sha256Hex(std::string_view(
+                reinterpret_cast<const char*>(tar.data()), tar.size()))}});
+    }
+    const std::string index =
+        nlohmann::json{{"wids_version", 1}, {"shardlist", shardlist}}.dump();
+    WriteFileAtomically(dir_ / "index.json", AsBytes(index));
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  fs::path dir_;
+};
+
+TEST_F(ShardFolder, RandomAccessByKey) {
+  TarShardReader reader(dir_ / "t-000000.tar");
+  EXPECT_EQ(reader.keys(), (std::vector<std::string>{"k0_0", "k0_1", "k0_2"}));
+  const Sample s = reader.GetSample("k0_2");
+  EXPECT_EQ(s.flow.width(), 8);
+  EXPECT_EQ(s.flow.flow.at<cv::Vec2f>(1, 3), cv::Vec2f(3.0f, 0.5f));
+  EXPECT_EQ(s.meta["key"], "k0_2");
+  EXPECT_TRUE(reader.Contains("k0_1"));
+  EXPECT_THROW(reader.GetSample("nope"), FileError);
+  EXPECT_EQ(reader.Members("k0_0").size(), 5u);
+
+  ShardDataset dataset(dir_);
+  EXPECT_EQ(dataset.size(), 6u);
+  const Sample k = dataset.GetSample("k1_1");  // kitti16 shard
+  EXPECT_NEAR(k.flow.flow.at<cv::Vec2f>(2, 5)[0], 10.0f, 1.0 / 64);
+  EXPECT_EQ(k.flow.valid.at<uint8_t>(2, 0), kInvalid);
+}
+
+TEST_F(ShardFolder, VerifyPassesAndNamesCorruptShards) {
+  EXPECT_TRUE(VerifyShards(dir_).ok()) << VerifyShards(dir_).ToJson().dump();
+  // Flip one byte of the second shard.
+  {
+    std::fstream f(dir_ / "t-000001.tar",
+                   std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(700);
+    char c = 0;
+    f.read(&c, 1);
+    f.seekp(700);
+    c ^= 0x10;
+    f.write(&c, 1);
+  }
+  VerifyReport report = VerifyShards(dir_);
+  EXPECT_FALSE(report.ok());
+  ASSERT_EQ(report.shards.size(), 2u);
+  EXPECT_TRUE(report.shards[0].ok);
+  EXPECT_FALSE(report.shards[1].ok);
+  EXPECT_NE(report.shards[1].reason.find("t-000001.tar"), std::string::npos);
+  EXPECT_NE(report.shards[1].reason.find("sha256"), std::string::npos);
+  // Truncate the first.
+  fs::resize_file(dir_ / "t-000000.tar", 1024);
+  report = VerifyShards(dir_);
+  EXPECT_FALSE(report.shards[0].ok);
+  EXPECT_NE(report.shards[0].reason.find("truncated"), std::string::npos)
+      << report.shards[0].reason;
+  EXPECT_EQ(report.ToJson()["bad"], 2);
+  fs::remove(dir_ / "index.json");
+  EXPECT_FALSE(VerifyShards(dir_).index_error.empty());
+}
+
+TEST_F(ShardFolder, Inspect) {
+  const InspectReport report = InspectShards(dir_);
+  EXPECT_EQ(report.num_samples, 6u);
+  EXPECT_EQ(report.num_shards, 2u);
+  EXPECT_EQ(report.samples.at("test").at("flow"), 6u);
+  EXPECT_EQ(report.image_sizes.at("7x4"), 2u);
+  EXPECT_EQ(report.flow_codecs.at("kitti16"), 3u);
+  // x = 0 is invalid: 3 of 24, 28, 32 pixels... per sample 4 invalid of 4 W.
+  EXPECT_EQ(report.total_pixels, 2u * 4 * (6 + 7 + 8));
+  EXPECT_EQ(report.valid_pixels, 2u * 4 * (5 + 6 + 7));
+  EXPECT_GT(report.magnitude_percentiles.at("100"), 13.9);
+  const nlohmann::json json = report.ToJson();
+  EXPECT_TRUE(json.contains("valid_fraction"));
+}
+
+TEST_F(ShardFolder, CorpusFolderOfDatasets) {
+  const fs::path corpus = dir_ / "corpus";
+  for (const char* name : {"alpha", "beta"}) {
+    fs::create_directories(corpus / name);
+    for (const char* file : {"index.json", "t-000000.tar", "t-000001.tar"}) {
+      fs::copy_file(dir_ / file, corpus / name / file);
+    }
+  }
+  VerifyReport report = VerifyShards(corpus);
+  EXPECT_TRUE(report.ok());
+  ASSERT_EQ(report.shards.size(), 4u);
+  EXPECT_EQ(report.shards[2].url, "beta/t-000000.tar");
+  EXPECT_EQ(InspectShards(corpus).num_samples, 12u);
+  fs::resize_file(corpus / "beta" / "t-000001.tar", 512);
+  report = VerifyShards(corpus);
+  EXPECT_FALSE(report.ok());
+  EXPECT_FALSE(report.shards[3].ok);
+  EXPECT_NE(report.shards[3].reason.find("beta"), std::string::npos);
+}
+
+TEST(ShardIndex, RefusesEscapingUrls) {
+  const fs::path dir = TempPath("panconvert_shard_index_test");
+  fs::create_directories(dir);
+  WriteFileAtomically(
+      dir / "index.json",
+      AsBytes(std::string(
+          R"({"wids_version":1,"shardlist":[{"url":"../x.tar","nsamples":1}]})")));
+  EXPECT_THROW(ReadShardIndex(dir), FileError);
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace panconvert

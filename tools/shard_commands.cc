@@ -1,0 +1,80 @@
+// panconvert verify / inspect: checksums and contents of a shard folder
+// (formats/shard_reader.h, docs/shards.md).
+
+#include "formats/shard_reader.h"
+#include "tools/commands.h"
+
+#include <nlohmann/json.hpp>
+
+#include <cstdint>
+#include <iostream>
+#include <memory>
+#include <string>
+
+namespace panconvert::tools {
+
+CLI::App* AddVerifyCommand(CLI::App& app, int* exit_code) {
+  CLI::App* cmd =
+      app.add_subcommand("verify",
+                         "Check every shard listed in SHARDS/index.json: size, "
+                         "sha256 and structure "
+                         "(exit 4 names the bad shards)");
+  auto dir = std::make_shared<std::string>();
+  auto json = std::make_shared<bool>(false);
+  auto quick = std::make_shared<bool>(false);
+  cmd->add_option("SHARDS", *dir, "Shard folder (or its index.json)")
+      ->required();
+  cmd->add_flag("--json", *json, "Print one JSON document");
+  cmd->add_flag("--checksums-only",
+                *quick,
+                "Skip the structural check (sha256 and size only)");
+  cmd->callback([dir, json, quick, exit_code] {
+    const VerifyReport report = VerifyShards(*dir, !*quick);
+    if (*json) {
+      std::cout << report.ToJson().dump(2) << "\n";
+    } else {
+      if (!report.index_error.empty())
+        std::cout << "BAD index: " << report.index_error << "\n";
+      uint64_t bad = 0;
+      for (const ShardCheck& check : report.shards) {
+        if (check.ok) {
+          std::cout << "ok   " << check.url << "\n";
+        } else {
+          ++bad;
+          std::cout << "BAD  " << check.url << ": " << check.reason << "\n";
+        }
+      }
+      std::cout << report.shards.size() - bad << " of " << report.shards.size()
+                << " shards verified"
+                << (report.ok() ? "" : "; verification FAILED") << "\n";
+    }
+    *exit_code = report.ok() ? kExitOk : kExitCheckFailed;
+  });
+  return cmd;
+}
+
+CLI::App* AddInspectCommand(CLI::App& app, int* exit_code) {
+  CLI::App* cmd = app.add_subcommand("inspect",
+                                     "What a shard folder holds: samples per "
+                                     "dataset and task, image sizes, flow "
+                                     "magnitude percentiles, valid fraction");
+  auto dir = std::make_shared<std::string>();
+  auto json = std::make_shared<bool>(false);
+  auto limit = std::make_shared<uint64_t>(0);
+  cmd->add_option("SHARDS", *dir, "Shard folder (or its index.json)")
+      ->required();
+  cmd->add_flag("--json", *json, "Print one JSON document");
+  cmd->add_option("--limit", *limit, "Decode at most N samples (0 = all)");
+  cmd->callback([dir, json, limit, exit_code] {
+    const InspectReport report = InspectShards(*dir, *limit);
+    if (*json) {
+      std::cout << report.ToJson().dump(2) << "\n";
+    } else {
+      std::cout << report.Report();
+    }
+    *exit_code = kExitOk;
+  });
+  return cmd;
+}
+
+}  // namespace panconvert::tools
