@@ -10,6 +10,7 @@
 #include <tbb/parallel_for.h>
 
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <vector>
 
@@ -225,18 +226,24 @@ __attribute__((target("avx2"))) inline __m256d GapAvx2(__m256d v, __m256d z) {
 
 // OcclusionRowScalar for four pixels at a time with AVX2 gathers; the same
 // operations in the same order, so the result is bit-identical.
-__attribute__((target("avx2"))) void OcclusionRowAvx2(
+__attribute__((target("avx2"))) int OcclusionRowAvx2(
     const float* __restrict depth1,
     int depth1_step,
     int width1,
     int height1,
     double threshold,
     int width,
+    int y,
     const double* __restrict x1,
     const double* __restrict y1,
     const double* __restrict predicted,
     const double* __restrict code,
-    double* __restrict code_out) {
+    double* __restrict code_out,
+    float* __restrict flow,
+    uint8_t* __restrict valid,
+    uint8_t* __restrict status) {
+  const __m256d row = _mm256_set1_pd(y);
+  const __m256d lane = _mm256_set_pd(3.0, 2.0, 1.0, 0.0);
   const __m256d zero = _mm256_setzero_pd();
   const __m256d inf = _mm256_set1_pd(std::numeric_limits<double>::infinity());
   const __m256d occluded =
@@ -282,7 +289,25 @@ __attribute__((target("avx2"))) void OcclusionRowAvx2(
         _mm256_cmp_pd(best_gap, inf, _CMP_LT_OQ),
         _mm256_cmp_pd(best_gap, _mm256_mul_pd(thr, best), _CMP_LE_OQ));
     const __m256d hidden = _mm256_andnot_pd(visible, candidate);
-    _mm256_storeu_pd(code_out + x, _mm256_blendv_pd(code_in, occluded, hidden));
+    const __m256d final_code = _mm256_blendv_pd(code_in, occluded, hidden);
+    _mm256_storeu_pd(code_out + x, final_code);
+    // Outputs of the four pixels, as WriteFlowRow computes them.
+    const __m256d ok = _mm256_cmp_pd(final_code, zero, _CMP_EQ_OQ);
+    const __m256d column = _mm256_add_pd(_mm256_set1_pd(x), lane);
+    const __m128 u = _mm256_cvtpd_ps(
+        _mm256_and_pd(ok, _mm256_sub_pd(_mm256_loadu_pd(x1 + x), column)));
+    const __m128 v = _mm256_cvtpd_ps(
+        _mm256_and_pd(ok, _mm256_sub_pd(_mm256_loadu_pd(y1 + x), row)));
+    _mm_storeu_ps(flow + 2 * x, _mm_unpacklo_ps(u, v));
+    _mm_storeu_ps(flow + 2 * x + 4, _mm_unpackhi_ps(u, v));
+    const __m128i codes = _mm256_cvttpd_epi32(final_code);
+    const __m128i code_bytes =
+        _mm_packus_epi16(_mm_packus_epi32(codes, codes), _mm_setzero_si128());
+    const __m128i valid_bytes = _mm_cmpeq_epi8(code_bytes, _mm_setzero_si128());
+    const int status4 = _mm_cvtsi128_si32(code_bytes);
+    const int valid4 = _mm_cvtsi128_si32(valid_bytes);
+    std::memcpy(status + x, &status4, 4);
+    std::memcpy(valid + x, &valid4, 4);
   }
   OcclusionRowScalar(depth1,
                      depth1_step,
@@ -296,12 +321,14 @@ __attribute__((target("avx2"))) void OcclusionRowAvx2(
                      predicted,
                      code,
                      code_out);
+  return x;
 }
 #endif
 
 // Last pass of DepthPoseToFlow over one row: flow (u, v) = (x1 - x, y1 - y)
 // where the code is kValid, (0, 0) elsewhere; the mask; the status map.
-PANCONVERT_TARGET_CLONES void WriteFlowRow(int width,
+PANCONVERT_TARGET_CLONES void WriteFlowRow(int begin,
+                                           int width,
                                            int y,
                                            const double* __restrict x1,
                                            const double* __restrict y1,
@@ -310,7 +337,7 @@ PANCONVERT_TARGET_CLONES void WriteFlowRow(int width,
                                            uint8_t* __restrict valid,
                                            uint8_t* __restrict status) {
   const double yd = y;
-  for (int x = 0; x < width; ++x) {
+  for (int x = begin; x < width; ++x) {
     const bool ok = code[x] == 0.0;
     const float u = static_cast<float>(x1[x] - x);
     const float v = static_cast<float>(y1[x] - yd);
@@ -322,34 +349,48 @@ PANCONVERT_TARGET_CLONES void WriteFlowRow(int width,
 }
 
 // Runs the AVX2 kernel where the processor has it (and the build is not
-// instrumented), the scalar one elsewhere.
-void OcclusionRow(const float* depth1,
-                  int depth1_step,
-                  int width1,
-                  int height1,
-                  double threshold,
-                  int width,
-                  const double* x1,
-                  const double* y1,
-                  const double* predicted,
-                  const double* code,
-                  double* code_out) {
+// instrumented), the scalar one elsewhere. Every pixel gets its final code in
+// code_out; the AVX2 kernel also writes the outputs of the leading pixels it
+// handled and returns how many they are (the scalar kernel: 0).
+int OcclusionRow(const float* depth1,
+                 int depth1_step,
+                 int width1,
+                 int height1,
+                 double threshold,
+                 int width,
+                 int y,
+                 const double* x1,
+                 const double* y1,
+                 const double* predicted,
+                 const double* code,
+                 double* code_out,
+                 float* flow,
+                 uint8_t* valid,
+                 uint8_t* status) {
 #if defined(PANCONVERT_HAVE_AVX2_KERNELS) && !defined(__SANITIZE_ADDRESS__)
   static const bool has_avx2 = __builtin_cpu_supports("avx2");
   if (has_avx2) {
-    OcclusionRowAvx2(depth1,
-                     depth1_step,
-                     width1,
-                     height1,
-                     threshold,
-                     width,
-                     x1,
-                     y1,
-                     predicted,
-                     code,
-                     code_out);
-    return;
+    return OcclusionRowAvx2(depth1,
+                            depth1_step,
+                            width1,
+                            height1,
+                            threshold,
+                            width,
+                            y,
+                            x1,
+                            y1,
+                            predicted,
+                            code,
+                            code_out,
+                            flow,
+                            valid,
+                            status);
   }
+#else
+  (void)y;
+  (void)flow;
+  (void)valid;
+  (void)status;
 #endif
   OcclusionRowScalar(depth1,
                      depth1_step,
@@ -363,6 +404,18 @@ void OcclusionRow(const float* depth1,
                      predicted,
                      code,
                      code_out);
+  return 0;
+}
+
+// Arguments shared by both directions: two valid cameras and a rigid pose.
+void CheckPosedPair(const Camera& camera0,
+                    const Camera& camera1,
+                    const Rigid3d& cam1_from_cam0) {
+  CheckCamera(camera0);
+  CheckCamera(camera1);
+  CheckRotation(cam1_from_cam0.rotation);
+  PANCONVERT_CHECK_MSG(cam1_from_cam0.translation.allFinite(),
+                       "cam1_from_cam0 translation is not finite");
 }
 
 }  // namespace
@@ -374,11 +427,7 @@ DepthToFlowResult DepthPoseToFlow(const Camera& camera0,
                                   DepthKind kind,
                                   const cv::Mat& depth1,
                                   const DepthToFlowOptions& options) {
-  CheckCamera(camera0);
-  CheckCamera(camera1);
-  CheckRotation(cam1_from_cam0.rotation);
-  PANCONVERT_CHECK_MSG(cam1_from_cam0.translation.allFinite(),
-                       "cam1_from_cam0 translation is not finite");
+  CheckPosedPair(camera0, camera1, cam1_from_cam0);
   const cv::Mat d0 = SingleChannelAsFloat32(depth0, "depth0");
   PANCONVERT_CHECK_MSG(d0.cols == Width(camera0) && d0.rows == Height(camera0),
                        "depth0 is " << d0.cols << "x" << d0.rows
@@ -442,28 +491,30 @@ DepthToFlowResult DepthPoseToFlow(const Camera& camera0,
           (planar ? ProjectRowPlanar : ProjectRowDistance)(
               depth_row, width, c, x1, y1, predicted, code);
 
+          float* flow_row = result.flow.flow.ptr<float>(y);
+          uint8_t* valid_row = result.flow.valid.ptr<uint8_t>(y);
+          uint8_t* status_row = result.status.ptr<uint8_t>(y);
+          int written = 0;
           if (occlusion_test) {
-            OcclusionRow(d1.ptr<float>(0),
-                         static_cast<int>(d1.step1()),
-                         d1.cols,
-                         d1.rows,
-                         threshold,
-                         width,
-                         x1,
-                         y1,
-                         predicted,
-                         code,
-                         final_code);
+            written = OcclusionRow(d1.ptr<float>(0),
+                                   static_cast<int>(d1.step1()),
+                                   d1.cols,
+                                   d1.rows,
+                                   threshold,
+                                   width,
+                                   y,
+                                   x1,
+                                   y1,
+                                   predicted,
+                                   code,
+                                   final_code,
+                                   flow_row,
+                                   valid_row,
+                                   status_row);
             std::swap(code, final_code);
           }
-          WriteFlowRow(width,
-                       y,
-                       x1,
-                       y1,
-                       code,
-                       result.flow.flow.ptr<float>(y),
-                       result.flow.valid.ptr<uint8_t>(y),
-                       result.status.ptr<uint8_t>(y));
+          WriteFlowRow(
+              written, width, y, x1, y1, code, flow_row, valid_row, status_row);
         }
       });
   return result;
@@ -500,8 +551,7 @@ FlowToDepthResult FlowPoseToDepth(const cv::Mat& flow,
                                   const Camera& camera1,
                                   const Rigid3d& cam1_from_cam0,
                                   const FlowToDepthOptions& options) {
-  CheckCamera(camera0);
-  CheckCamera(camera1);
+  CheckPosedPair(camera0, camera1, cam1_from_cam0);
   PANCONVERT_CHECK_MSG(!flow.empty() && flow.type() == CV_32FC2,
                        "flow must be a non-empty CV_32FC2 matrix");
   PANCONVERT_CHECK_MSG(
@@ -511,9 +561,6 @@ FlowToDepthResult FlowPoseToDepth(const cv::Mat& flow,
   PANCONVERT_CHECK_MSG(
       valid.empty() || (valid.type() == CV_8UC1 && valid.size() == flow.size()),
       "valid mask must be empty or a CV_8UC1 matrix of the flow's size");
-  CheckRotation(cam1_from_cam0.rotation);
-  PANCONVERT_CHECK_MSG(cam1_from_cam0.translation.allFinite(),
-                       "cam1_from_cam0 translation is not finite");
   PANCONVERT_CHECK_MSG(options.min_parallax_factor >= 0.0,
                        "min_parallax_factor must be >= 0");
 

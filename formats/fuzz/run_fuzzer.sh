@@ -42,7 +42,9 @@ if [ "$name" = hdf5 ]; then
   # file and relies on malloc returning NULL for absurd requests, which it then
   # reports as an error. Let the allocator do that instead of aborting; our
   # reader bounds its own buffer explicitly (hdf5_dataset.cc).
-  ASAN_OPTIONS="allocator_may_return_null=1:detect_leaks=0${ASAN_OPTIONS:+:$ASAN_OPTIONS}"
+  # Appended last: in ASAN_OPTIONS the last setting of a flag wins, and the
+  # test command exports detect_leaks=1 for everything else.
+  ASAN_OPTIONS="${ASAN_OPTIONS:+$ASAN_OPTIONS:}allocator_may_return_null=1:detect_leaks=0"
   export ASAN_OPTIONS
   # It also leaks on some error paths (LeakSanitizer reports inside libhdf5).
   limits="-malloc_limit_mb=0 -rss_limit_mb=0 -detect_leaks=0"
