@@ -9,6 +9,7 @@
 #endif
 #include <tbb/parallel_for.h>
 
+#include <atomic>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -57,6 +58,8 @@ struct RowLinear {
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
 #define PANCONVERT_HAVE_AVX2_KERNELS 1
 #endif
+
+std::atomic<bool> force_scalar_kernels{false};
 
 static_assert(static_cast<int>(CorrespondenceStatus::kNoDepth) == 1 &&
                   static_cast<int>(CorrespondenceStatus::kBehindTarget) == 2 &&
@@ -369,7 +372,7 @@ int OcclusionRow(const float* depth1,
                  uint8_t* status) {
 #if defined(PANCONVERT_HAVE_AVX2_KERNELS) && !defined(__SANITIZE_ADDRESS__)
   static const bool has_avx2 = __builtin_cpu_supports("avx2");
-  if (has_avx2) {
+  if (has_avx2 && !force_scalar_kernels.load(std::memory_order_relaxed)) {
     return OcclusionRowAvx2(depth1,
                             depth1_step,
                             width1,
@@ -606,5 +609,13 @@ FlowToDepthResult FlowPoseToDepth(const cv::Mat& flow,
       });
   return result;
 }
+
+namespace internal {
+
+void ForceScalarKernelsForTesting(bool force) {
+  force_scalar_kernels.store(force, std::memory_order_relaxed);
+}
+
+}  // namespace internal
 
 }  // namespace panconvert

@@ -85,4 +85,13 @@ FlowToDepthResult FlowPoseToDepth(const cv::Mat& flow,
                                   const Rigid3d& cam1_from_cam0,
                                   const FlowToDepthOptions& options = {});
 
+namespace internal {
+
+// Tests only: when true, DepthPoseToFlow uses the portable scalar occlusion
+// kernel even where the AVX2 one would run, so that a test can check the two
+// give byte-identical results.
+void ForceScalarKernelsForTesting(bool force);
+
+}  // namespace internal
+
 }  // namespace panconvert

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <limits>
 
 namespace panconvert {
@@ -203,6 +204,44 @@ TEST(FlowPoseToDepth, ZeroBaselineIsDegenerate) {
   cv::Mat flow(48, 64, CV_32FC2, cv::Scalar(0.0f, 0.0f));
   const auto r = FlowPoseToDepth(flow, cv::Mat(), kCamera, kCamera, Rigid3d());
   EXPECT_EQ(cv::countNonZero(r.valid), 0);
+}
+
+TEST(DepthPoseToFlow, VectorAndScalarKernelsAreByteIdentical) {
+  // Random depth maps (holes, NaNs, infinities, many occlusions), a generic
+  // pose and a width that leaves a tail after the 4-pixel blocks. Where the
+  // processor has no AVX2 both runs take the scalar path and this still holds.
+  const PinholeCamera camera0{37, 29, 40.0, 42.0, 18.3, 13.9};
+  const PinholeCamera camera1{41, 23, 39.0, 41.0, 20.1, 11.2};
+  cv::RNG rng(12345);
+  cv::Mat depth0(29, 37, CV_32FC1), depth1(23, 41, CV_32FC1);
+  rng.fill(depth0, cv::RNG::UNIFORM, 1.0, 4.0);
+  rng.fill(depth1, cv::RNG::UNIFORM, 1.0, 4.0);
+  depth0.at<float>(3, 4) = std::numeric_limits<float>::quiet_NaN();
+  depth0.at<float>(5, 6) = 0.0f;
+  depth1.at<float>(7, 8) = std::numeric_limits<float>::infinity();
+  depth1.row(22).setTo(std::numeric_limits<float>::quiet_NaN());
+  const Rigid3d cam1_from_cam0{
+      Eigen::AngleAxisd(0.05, Vector3d(0.2, 1.0, 0.1).normalized())
+          .toRotationMatrix(),
+      Vector3d(-0.2, 0.05, 0.1)};
+  for (DepthKind kind : {DepthKind::kPlanarZ, DepthKind::kRayDistance}) {
+    DepthToFlowOptions options;
+    options.occlusion_threshold = 0.2;
+    const auto vector = DepthPoseToFlow(
+        camera0, depth0, camera1, cam1_from_cam0, kind, depth1, options);
+    internal::ForceScalarKernelsForTesting(true);
+    const auto scalar = DepthPoseToFlow(
+        camera0, depth0, camera1, cam1_from_cam0, kind, depth1, options);
+    internal::ForceScalarKernelsForTesting(false);
+    EXPECT_GT(cv::countNonZero(scalar.flow.valid), 50);
+    EXPECT_GT(CountStatus(scalar.status, CorrespondenceStatus::kOccluded), 50);
+    EXPECT_EQ(cv::norm(vector.status, scalar.status, cv::NORM_INF), 0.0);
+    EXPECT_EQ(cv::norm(vector.flow.valid, scalar.flow.valid, cv::NORM_INF),
+              0.0);
+    const size_t bytes = scalar.flow.flow.total() * scalar.flow.flow.elemSize();
+    EXPECT_EQ(std::memcmp(vector.flow.flow.data, scalar.flow.flow.data, bytes),
+              0);
+  }
 }
 
 }  // namespace
