@@ -10,13 +10,6 @@
 namespace panconvert {
 namespace {
 
-template <class... Ts>
-struct Overloaded : Ts... {
-  using Ts::operator()...;
-};
-template <class... Ts>
-Overloaded(Ts...) -> Overloaded<Ts...>;
-
 // Hypersim's pixel-centre normalisation: [u, v, 1] = N [x, y, 1] with
 // u = (2x + 1) / W - 1 and v = 1 - (2y + 1) / H.
 Matrix3d HypersimUvFromPixel(int width, int height) {

@@ -69,6 +69,14 @@ struct HypersimCamera {
 
 using Camera = std::variant<PinholeCamera, HypersimCamera>;
 
+// Visitor built from lambdas, for std::visit over Camera.
+template <class... Ts>
+struct Overloaded : Ts... {
+  using Ts::operator()...;
+};
+template <class... Ts>
+Overloaded(Ts...) -> Overloaded<Ts...>;
+
 // What a depth map's values measure.
 enum class DepthKind {
   kPlanarZ,      // distance along the optical axis (z in the OpenCV frame)
