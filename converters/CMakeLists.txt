@@ -16,7 +16,10 @@ target_compile_definitions(panconvert_converters PRIVATE
 # One reader + synthetic generator per dataset (the list the registry attaches
 # in dataset_registry.cc); each has a test on its synthetic native layout.
 set(PANCONVERT_DATASET_READERS
-  flyingchairs sceneflow tartanair vkitti2 crestereo fallingthings hypersim megadepth)
+  flyingchairs sceneflow tartanair vkitti2 crestereo fallingthings hypersim megadepth
+  autoflow dynamic_replica kubric cvo
+  # evaluation sets (issue 10)
+  sintel kitti middlebury2014 eth3d)
 foreach(name ${PANCONVERT_DATASET_READERS})
   target_sources(panconvert_converters PRIVATE ${name}.h ${name}.cc)
 endforeach()
@@ -29,5 +32,10 @@ if(PANCONVERT_TESTS)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_converters)
   endforeach()
 endif()
+# CVO ships as an LMDB database: read natively through liblmdb (Debian liblmdb-dev).
+find_path(LMDB_INCLUDE_DIR lmdb.h REQUIRED)
+find_library(LMDB_LIBRARY lmdb REQUIRED)
+target_include_directories(panconvert_converters PRIVATE ${LMDB_INCLUDE_DIR})
+target_link_libraries(panconvert_converters PRIVATE ${LMDB_LIBRARY})
 include(shards.cmake)
 include(validation.cmake)

@@ -1,12 +1,20 @@
 #include "converters/dataset_registry.h"
 
+#include "converters/autoflow.h"
 #include "converters/crestereo.h"
+#include "converters/cvo.h"
 #include "converters/dataset_reader.h"
+#include "converters/dynamic_replica.h"
+#include "converters/eth3d.h"
 #include "converters/fallingthings.h"
 #include "converters/flyingchairs.h"
 #include "converters/hypersim.h"
+#include "converters/kitti.h"
+#include "converters/kubric.h"
 #include "converters/megadepth.h"
+#include "converters/middlebury2014.h"
 #include "converters/sceneflow.h"
+#include "converters/sintel.h"
 #include "converters/tartanair.h"
 #include "converters/vkitti2.h"
 
@@ -192,8 +200,18 @@ std::vector<DatasetInfo> AttachReaders(std::vector<DatasetInfo> registry) {
       {"megadepth", &MegaDepthReader()},
       {"crestereo", &CreStereoReader()},
       {"fallingthings", &FallingThingsReader()},
+      {"autoflow", &AutoFlowReader()},
+      {"dynamic_replica", &DynamicReplicaReader()},
+      {"kubric", &KubricReader()},
+      {"cvo", &CvoReader()},
+      {"sintel", &SintelReader()},
+      {"kitti2012", &Kitti2012Reader()},
+      {"kitti2015", &Kitti2015Reader()},
+      {"middlebury2014", &Middlebury2014Reader()},
+      {"eth3d", &Eth3dReader()},
   };
   for (const auto& [name, reader] : readers) {
+    if (reader->open == nullptr) continue;  // declared, not written yet
     for (DatasetInfo& info : registry) {
       if (info.name != name) continue;
       info.reader = reader;

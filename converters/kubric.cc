@@ -1,0 +1,11 @@
+#include "converters/kubric.h"
+
+namespace panconvert {
+
+// PLACEHOLDER (issue 8): no open/synth yet, so the registry keeps it planned.
+const DatasetReader& KubricReader() {
+  static const DatasetReader reader{};
+  return reader;
+}
+
+}  // namespace panconvert

@@ -1,0 +1,3 @@
+#include "core/matcher.h"
+
+// PLACEHOLDER (issue 10): backends are being written.
