@@ -385,35 +385,80 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
   summary.planned_samples = source.NumSamples();
   summary.shards = plan.shards.size();
 
+  summary.plan_sha256 = plan.sha256;
+  using IndexStep = PipelineOptions::IndexStep;
+  const auto owns = [&](size_t s) {
+    return options.index_step != IndexStep::kOnly &&
+           (!options.owns_shard || options.owns_shard(plan.shards[s].index));
+  };
+
   // 1. Which shards survive from an earlier run.
   const bool same_plan = ReadTextIfPresent(dir / kPlanFile) == plan.text;
   std::vector<bool> keep(plan.shards.size(), false);
-  if (same_plan && !options.force) {
+  if (options.index_step == IndexStep::kOnly) {
+    std::string missing;
+    size_t num_missing = 0;
     for (size_t s = 0; s < plan.shards.size(); ++s) {
-      keep[s] = ShardVerifies(dir, plan.shards[s], plan.sha256);
+      keep[s] = same_plan && ShardVerifies(dir, plan.shards[s], plan.sha256);
+      if (!keep[s] && num_missing++ < 8) {
+        missing += (missing.empty() ? "" : ", ") + plan.shards[s].url;
+      }
+    }
+    if (num_missing > 0) {
+      throw IoError(dir,
+                    std::to_string(num_missing) + " of " +
+                        std::to_string(plan.shards.size()) +
+                        " planned shards are not published or do not "
+                        "verify (" +
+                        missing + (num_missing > 8 ? ", ..." : "") +
+                        "); run the missing workers first");
+    }
+  } else if (same_plan && !options.force) {
+    for (size_t s = 0; s < plan.shards.size(); ++s) {
+      if (owns(s)) keep[s] = ShardVerifies(dir, plan.shards[s], plan.sha256);
     }
   }
   // 2. Invalidate the index before anything changes, then the plan, stale
   // temp files, files outside the plan, and the shards to rewrite.
-  RemoveFileDurably(dir / kIndexFile);
+  // A split worker writes the plan only when it differs (identical bytes from
+  // every worker) and removes only its own shards' temp files: the others
+  // may be in the middle of writing theirs.
+  const bool split = static_cast<bool>(options.owns_shard) ||
+                     options.index_step == IndexStep::kOnly;
+  if (options.index_step != IndexStep::kOnly) {
+    RemoveFileDurably(dir / kIndexFile);
+  }
   if (!same_plan) WriteTextAtomically(dir / kPlanFile, plan.text);
   std::set<std::string> planned_names;
-  for (const PlannedShard& shard : plan.shards) {
-    planned_names.insert(shard.url);
-    planned_names.insert(shard.url + kRecordSuffix);
+  std::set<std::string> owned_names;
+  for (size_t s = 0; s < plan.shards.size(); ++s) {
+    planned_names.insert(plan.shards[s].url);
+    planned_names.insert(plan.shards[s].url + kRecordSuffix);
+    if (owns(s)) {
+      owned_names.insert(plan.shards[s].url);
+      owned_names.insert(plan.shards[s].url + kRecordSuffix);
+    }
   }
+  // ".P-000003.tar.tmp-123" -> "P-000003.tar"
+  const auto temp_target = [](const std::string& name) {
+    return name.substr(1, name.rfind(".tmp-") - 1);
+  };
   {
     std::vector<fs::path> stale;
     std::error_code error;
     for (const auto& entry : fs::directory_iterator(dir, error)) {
       const std::string name = entry.path().filename().string();
-      const bool own_temp =
+      bool own_temp =
           IsTempFileName(name) &&
           (name.compare(1, options.prefix.size() + 1, options.prefix + "-") ==
                0 ||
            name.compare(1, 10, "index.json") == 0 ||
            name.compare(1, 9, "plan.json") == 0 ||
            name.compare(1, 13, "rejects.jsonl") == 0);
+      // The index step runs after every worker: all temp files are stale.
+      if (own_temp && split && options.index_step != IndexStep::kOnly) {
+        own_temp = owned_names.count(temp_target(name)) > 0;
+      }
       if (own_temp || (IsOwnShardName(name, options.prefix) &&
                        !planned_names.count(name))) {
         stale.push_back(entry.path());
@@ -429,6 +474,7 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
       ++summary.shards_kept;
       continue;
     }
+    if (!owns(s)) continue;
     to_write.push_back(s);
     RemoveFileDurably(RecordPath(dir, plan.shards[s].url));
     RemoveFileDurably(dir / plan.shards[s].url);
@@ -443,8 +489,9 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
   }
   uint64_t done = 0;
   uint64_t total = 0;
-  for (const PlannedShard& shard : plan.shards) total += shard.count;
   for (size_t s = 0; s < plan.shards.size(); ++s) {
+    if (!owns(s) && !keep[s]) continue;
+    total += plan.shards[s].count;
     if (keep[s]) done += plan.shards[s].count;
   }
   if (options.progress && !options.progress(done, total)) {
@@ -570,6 +617,13 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
                   }
                 }));
   });
+
+  if (options.index_step == IndexStep::kSkip) {
+    summary.seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+            .count();
+    return summary;
+  }
 
   // 4. rejects.jsonl, then index.json, from the records on disk.
   nlohmann::json shardlist = nlohmann::json::array();

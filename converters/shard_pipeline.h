@@ -91,6 +91,16 @@ struct PipelineOptions {
   bool force = false;
   // Caller options that change bytes, recorded in plan.json and index.json.
   nlohmann::json extra_options = nlohmann::json::object();
+  // Worker split (corpus builds, DESIGN.md §3): when set, this process only
+  // verifies, converts and cleans up the shards for which it returns true;
+  // the other shards of the plan are left alone (another worker owns them).
+  std::function<bool(uint64_t shard_index)> owns_shard;
+  // What happens after converting: kWrite writes rejects.jsonl and index.json;
+  // kSkip writes neither (a worker of a split build); kOnly converts nothing,
+  // requires every shard of the plan to verify (IoError listing the missing
+  // ones otherwise) and writes them (the index step after all workers).
+  enum class IndexStep { kWrite, kSkip, kOnly };
+  IndexStep index_step = IndexStep::kWrite;
   // Called after each sample is written or rejected (serially); returning
   // false cancels the run (PipelineCancelled).
   std::function<bool(uint64_t done, uint64_t total)> progress;
@@ -128,6 +138,7 @@ ShardPlan PlanShards(const SampleSource& source,
                      const PipelineOptions& options);
 
 struct PipelineSummary {
+  std::string plan_sha256;
   uint64_t planned_samples = 0;
   uint64_t written_samples = 0;
   uint64_t rejected_samples = 0;

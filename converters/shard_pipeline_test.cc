@@ -295,3 +295,57 @@ TEST(RunShardPipeline, IoErrorNamesPath) {
 
 }  // namespace
 }  // namespace panconvert
+
+namespace panconvert {
+namespace {
+
+// Three workers, each converting every third shard, then the index step:
+// byte-identical to one process; the index step refuses a missing worker.
+TEST(RunShardPipeline, WorkerSplitThenIndexStepMatchesOneProcess) {
+  TinySource source(23, 5);
+  const fs::path single = TestDir("single"), split = TestDir("split");
+  RunShardPipeline(source, Options(single, 2));
+
+  using IndexStep = PipelineOptions::IndexStep;
+  const auto worker = [&](uint64_t index, uint64_t count) {
+    PipelineOptions options = Options(split, 1);
+    options.owns_shard = [=](uint64_t s) { return s % count == index; };
+    options.index_step = IndexStep::kSkip;
+    return RunShardPipeline(source, options);
+  };
+  PipelineOptions index_only = Options(split, 1);
+  index_only.index_step = IndexStep::kOnly;
+
+  const PipelineSummary w0 = worker(0, 3);
+  EXPECT_EQ(w0.shards_written, 2u);  // shards 0 and 3 of 6
+  EXPECT_FALSE(fs::exists(split / "index.json"));
+  worker(2, 3);
+  try {
+    RunShardPipeline(source, index_only);
+    ADD_FAILURE() << "index step ran with worker 1 missing";
+  } catch (const IoError& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("2 of 6 planned shards"), std::string::npos) << what;
+    EXPECT_NE(what.find("tiny-000001.tar"), std::string::npos) << what;
+    EXPECT_NE(what.find("tiny-000004.tar"), std::string::npos) << what;
+  }
+  // A temp file of worker 1's shard (as if worker 1 were writing it now)
+  // survives worker 0's rerun, which keeps its verified shards.
+  const fs::path busy = split / ".tiny-000001.tar.tmp-999999";
+  std::ofstream(busy) << "partial";
+  const PipelineSummary again = worker(0, 3);
+  EXPECT_EQ(again.shards_written, 0u);
+  EXPECT_EQ(again.shards_kept, 2u);
+  EXPECT_TRUE(fs::exists(busy));
+  worker(1, 3);
+  const PipelineSummary indexed = RunShardPipeline(source, index_only);
+  EXPECT_EQ(indexed.shards_written, 0u);
+  EXPECT_EQ(indexed.written_samples, 19u);
+  EXPECT_FALSE(fs::exists(busy));  // stale once every worker is done
+  EXPECT_EQ(HashFolder(single), HashFolder(split));
+  fs::remove_all(single);
+  fs::remove_all(split);
+}
+
+}  // namespace
+}  // namespace panconvert
