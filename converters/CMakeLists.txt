@@ -7,6 +7,9 @@ panconvert_add_library(panconvert_converters
     ray_caster.h ray_caster.cc
     synth_scene.h synth_scene.cc
     synthetic_check.h synthetic_check.cc
+    recipe.h recipe.cc
+    stereo_augmentation.h stereo_augmentation.cc
+    corpus_build.h corpus_build.cc
   PUBLIC_LINK_LIBS
     panconvert_formats panconvert_core opencv_imgcodecs
 )
@@ -25,7 +28,8 @@ foreach(name ${PANCONVERT_DATASET_READERS})
 endforeach()
 
 if(PANCONVERT_TESTS)
-  foreach(name dataset_registry dataset_reader ray_caster synthetic_check)
+  foreach(name dataset_registry dataset_reader ray_caster synthetic_check
+               recipe stereo_augmentation corpus_build)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_converters)
   endforeach()
   foreach(name ${PANCONVERT_DATASET_READERS})
@@ -37,5 +41,9 @@ find_path(LMDB_INCLUDE_DIR lmdb.h REQUIRED)
 find_library(LMDB_LIBRARY lmdb REQUIRED)
 target_include_directories(panconvert_converters PRIVATE ${LMDB_INCLUDE_DIR})
 target_link_libraries(panconvert_converters PRIVATE ${LMDB_LIBRARY})
+# Dynamic Replica's frame_annotations_<split>.jgz is gzip JSON: read through
+# zlib (Debian zlib1g-dev).
+find_package(ZLIB REQUIRED)
+target_link_libraries(panconvert_converters PRIVATE ZLIB::ZLIB)
 include(shards.cmake)
 include(validation.cmake)

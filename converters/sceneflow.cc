@@ -1,8 +1,11 @@
 #include "converters/sceneflow.h"
 
 #include "converters/synth_scene.h"
+#include "core/depth_flow.h"
 #include "core/disparity.h"
+#include "core/pair_selection.h"
 #include "core/sha256.h"
+#include "formats/camera_text.h"
 #include "formats/file_error.h"
 #include "formats/image.h"
 #include "formats/pfm.h"
@@ -16,6 +19,7 @@
 #include <limits>
 #include <map>
 #include <set>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 #include <system_error>
@@ -56,6 +60,19 @@ constexpr std::string_view kStereoValidRule =
     "(+d, 0) from the right); invalid where the optional "
     "disparity_occlusions PNG of img0's view is nonzero";
 
+constexpr std::string_view kPosedValidRule =
+    "posed (one camera): depth = 1050 px x 1 unit / disparity (PFM) + "
+    "camera_data.txt (c2w, Blender camera axes) -> flow by reprojection; "
+    "invalid where the disparity is not finite or <= 0, the point is behind "
+    "camera 1 or out of view, or the target depth disagrees by more than 1 % "
+    "(occlusion). Moving objects are not modelled: FlyingThings3D objects "
+    "and Monkaa characters move, so their posed flow is wrong";
+constexpr std::string_view kCameraDataFolder = "camera_data";
+constexpr std::string_view kCameraDataName = "camera_data.txt";
+// Relative depth tolerance of the posed occlusion test: rendered depth
+// (DESIGN.md §2).
+constexpr double kPosedOcclusionThreshold = 0.01;
+
 // One scene: its path below frames_<pass>pass/ ("TRAIN/A/0000" or
 // "<scene>"), the split it belongs to and the key parts naming it.
 struct SceneDir {
@@ -64,7 +81,7 @@ struct SceneDir {
   std::string key_parts;  // "train_a_0000" / "<scene>"
 };
 
-enum class SampleKind { kTemporalFlow, kStereo };
+enum class SampleKind { kTemporalFlow, kStereo, kPosed };
 
 struct SceneFlowEntry {
   PlannedSample planned;
@@ -77,6 +94,10 @@ struct SceneFlowEntry {
   std::string direction;  // "into_future" / "into_past" (temporal flow)
   fs::path image0, image1, ground_truth;
   fs::path occlusion;  // stereo: the view's occlusion map, empty when absent
+  fs::path ground_truth1;     // posed: img1's disparity
+  fs::path camera_data;       // posed: camera_data.txt
+  Rigid3d cam1_from_cam0;     // posed
+  double covisibility = 0.0;  // posed: pair selection score
   std::string reverse_key;
 };
 
@@ -290,18 +311,75 @@ void ApplyOcclusionMap(const fs::path& path, FlowField& field) {
   }
 }
 
+PinholeCamera SceneFlowCamera() {
+  PinholeCamera camera;
+  camera.width = kSceneFlowWidth;
+  camera.height = kSceneFlowHeight;
+  camera.fx = camera.fy = kSceneFlowFocalPx;
+  camera.cx = kSceneFlowCx;
+  camera.cy = kSceneFlowCy;
+  return camera;
+}
+
+// Planar depth (CV_32F, scene units) Z = f B / d from a disparity PFM; 0
+// (no depth) where d is not finite or <= 0. The posed pairs rely on the
+// fixed intrinsics, so the map must have the native size.
+cv::Mat ReadDepthFromDisparity(const fs::path& path) {
+  const PfmImage pfm = ReadPfm(path);
+  if (pfm.data.channels() != 1) {
+    throw FileError(path,
+                    "disparity PFM holds " +
+                        std::to_string(pfm.data.channels()) +
+                        " channels; expected a 1-channel 'Pf' file");
+  }
+  if (pfm.data.size() != cv::Size(kSceneFlowWidth, kSceneFlowHeight)) {
+    throw FileError(path,
+                    "disparity is " + std::to_string(pfm.data.cols) + "x" +
+                        std::to_string(pfm.data.rows) +
+                        "; posed pairs use the fixed intrinsics of the "
+                        "960x540 renders");
+  }
+  cv::Mat depth(pfm.data.size(), CV_32FC1);
+  const double focal_baseline = kSceneFlowFocalPx * kSceneFlowBaseline;
+  for (int y = 0; y < depth.rows; ++y) {
+    const float* d = pfm.data.ptr<float>(y);
+    float* z = depth.ptr<float>(y);
+    for (int x = 0; x < depth.cols; ++x) {
+      z[x] = std::isfinite(d[x]) && d[x] > 0.0f
+                 ? static_cast<float>(focal_baseline / d[x])
+                 : 0.0f;
+    }
+  }
+  return depth;
+}
+
 Sample SceneFlowSource::ConvertEntry(const SceneFlowEntry& entry) const {
   const SampleImage image0 = ReadPngImage(entry.image0);
   const SampleImage image1 = ReadPngImage(entry.image1);
-  const PfmImage pfm = ReadPfm(entry.ground_truth);
   FlowField field;
   const StereoReference reference =
       entry.camera == "left" ? StereoReference::kLeft : StereoReference::kRight;
-  if (entry.kind == SampleKind::kTemporalFlow) {
+  if (entry.kind == SampleKind::kPosed) {
+    const cv::Mat depth0 = ReadDepthFromDisparity(entry.ground_truth);
+    const cv::Mat depth1 = ReadDepthFromDisparity(entry.ground_truth1);
+    DepthToFlowOptions flow_options;
+    flow_options.occlusion_threshold = kPosedOcclusionThreshold;
+    const PinholeCamera camera = SceneFlowCamera();
+    field = DepthPoseToFlow(camera,
+                            depth0,
+                            camera,
+                            entry.cam1_from_cam0,
+                            DepthKind::kPlanarZ,
+                            depth1,
+                            flow_options)
+                .flow;
+  } else if (entry.kind == SampleKind::kTemporalFlow) {
+    const PfmImage pfm = ReadPfm(entry.ground_truth);
     // "PF" with a dummy third channel; PfmToFlow reads channels 0, 1 and
     // rejects a 1-channel file.
     field = PfmToFlow(pfm, entry.ground_truth);
   } else {
+    const PfmImage pfm = ReadPfm(entry.ground_truth);
     if (pfm.data.channels() != 1) {
       throw FileError(entry.ground_truth,
                       "disparity PFM holds " +
@@ -344,13 +422,14 @@ Sample SceneFlowSource::ConvertEntry(const SceneFlowEntry& entry) const {
   sample.image1_ext = image1.ext;
   sample.flow = std::move(field);
   const bool stereo = entry.kind == SampleKind::kStereo;
-  nlohmann::json meta =
-      BaseSampleMeta(entry.planned,
-                     entry.split,
-                     entry.reverse_key,
-                     image0.size,
-                     image1.size,
-                     stereo ? kStereoValidRule : kFlowValidRule);
+  const bool posed = entry.kind == SampleKind::kPosed;
+  nlohmann::json meta = BaseSampleMeta(
+      entry.planned,
+      entry.split,
+      entry.reverse_key,
+      image0.size,
+      image1.size,
+      stereo ? kStereoValidRule : (posed ? kPosedValidRule : kFlowValidRule));
   meta["pass"] = entry.pass;
   meta["scene"] = entry.scene;
   meta["camera"] = entry.camera;
@@ -377,6 +456,20 @@ Sample SceneFlowSource::ConvertEntry(const SceneFlowEntry& entry) const {
     if (!entry.occlusion.empty()) {
       meta["occlusion_source"] = RelativeToRoot(root_, entry.occlusion);
     }
+  } else if (posed) {
+    meta["T_10"] = PoseMatrixJson(entry.cam1_from_cam0);
+    meta["depth_unit"] = "scene unit";
+    meta["pose_unit"] = "scene unit";
+    meta["depth_kind"] = "planar_z";
+    meta["depth_source"] = "disparity (Z = 1050 px x 1 unit / d)";
+    meta["pose_convention"] =
+        "camera_data.txt camera-to-world, Blender camera axes (x right, y up, "
+        "z backward)";
+    // Established from the geometry of a shipped camera_data.txt (Driving)
+    // and the RAFT-3D loader, not from the dataset page.
+    meta["pose_convention_confirmed"] = false;
+    meta["covisibility"] = entry.covisibility;
+    meta["occlusion_threshold"] = kPosedOcclusionThreshold;
   } else {
     meta["direction"] = entry.direction;
   }
@@ -398,11 +491,6 @@ std::unique_ptr<SampleSource> OpenSceneFlow(const SceneFlowLayout& layout,
                                             const ReaderOptions& options) {
   const std::string dataset(layout.dataset);
   CheckDatasetRoot(options.root, dataset);
-  if (options.tasks.count(TaskKind::kPosed) > 0) {
-    throw std::invalid_argument("posed pairs for " + dataset +
-                                " come with pair selection (issue 7); use "
-                                "--tasks flow,stereo");
-  }
   // The folder names are upper case (TRAIN/TEST); both spellings select.
   const std::string split = ToLower(options.split);
   CheckChoice(dataset, "split", split, reader.splits);
@@ -415,10 +503,11 @@ std::unique_ptr<SampleSource> OpenSceneFlow(const SceneFlowLayout& layout,
       cameras.emplace_back(camera);
     }
   }
-  const std::set<TaskKind> tasks =
-      options.tasks.empty()
-          ? std::set<TaskKind>{TaskKind::kFlow, TaskKind::kStereo}
-          : options.tasks;
+  const std::set<TaskKind> tasks = options.tasks.empty()
+                                       ? std::set<TaskKind>{TaskKind::kFlow,
+                                                            TaskKind::kStereo,
+                                                            TaskKind::kPosed}
+                                       : options.tasks;
 
   const fs::path& root = options.root;
   const std::string frames_folder = "frames_" + pass + "pass";
@@ -479,12 +568,19 @@ std::unique_ptr<SampleSource> OpenSceneFlow(const SceneFlowLayout& layout,
         entry.planned.source_paths.push_back(
             RelativeToRoot(root, entry.occlusion));
       }
+      if (entry.kind == SampleKind::kPosed) {
+        entry.planned.source_paths.push_back(
+            RelativeToRoot(root, entry.ground_truth1));
+        entry.planned.source_paths.push_back(
+            RelativeToRoot(root, entry.camera_data));
+      }
       // PNG bytes as shipped + float32 flow (8 bytes/px) and its mask; the
       // ground truth file holds 4 (disparity) or 12 (flow) bytes/px.
       const uint64_t gt_bytes = FileSizeOrZero(entry.ground_truth);
       entry.planned.estimated_bytes =
           FileSizeOrZero(entry.image0) + FileSizeOrZero(entry.image1) +
-          (entry.kind == SampleKind::kStereo ? 2 * gt_bytes : 2 * gt_bytes / 3);
+          (entry.kind == SampleKind::kTemporalFlow ? 2 * gt_bytes / 3
+                                                   : 2 * gt_bytes);
       entry.split = scene.split;
       entry.pass = pass;
       entry.scene = scene.relative;
@@ -518,6 +614,72 @@ std::unique_ptr<SampleSource> OpenSceneFlow(const SceneFlowLayout& layout,
           if (IsRegularFile(occlusion)) entry.occlusion = occlusion;
           add(std::move(entry),
               key_prefix + frame + (camera == "left" ? "_l2r" : "_r2l"));
+        }
+      }
+    }
+
+    // Posed pairs of each camera: depth from the disparity of both frames +
+    // camera_data.txt, chosen by covisibility (core/pair_selection.h
+    // defaults, DESIGN.md §5). Frames missing from camera_data.txt (some
+    // FlyingThings3D sequences) and excluded images take no part.
+    const fs::path camera_data = root / std::string(kCameraDataFolder) /
+                                 scene.relative / std::string(kCameraDataName);
+    if (tasks.count(TaskKind::kPosed) > 0 && IsRegularFile(camera_data)) {
+      std::map<int, SceneFlowCameraFrame> poses;
+      for (const SceneFlowCameraFrame& f : ReadSceneFlowCameraData(camera_data))
+        poses.emplace(f.frame, f);
+      for (const std::string& camera : cameras) {
+        std::vector<std::string> views;
+        std::vector<Rigid3d> cam_from_world;
+        for (const std::string& frame : frames[camera]) {
+          const auto pose = poses.find(std::stoi(frame));
+          if (pose == poses.end() ||
+              !IsRegularFile(root / "disparity" / scene.relative / camera /
+                             (frame + ".pfm"))) {
+            continue;
+          }
+          if (excluded(camera, frame)) {
+            ++counts.excluded;
+            continue;
+          }
+          views.push_back(frame);
+          cam_from_world.push_back(camera == "left"
+                                       ? pose->second.LeftCamFromWorld()
+                                       : pose->second.RightCamFromWorld());
+        }
+        auto disparity_path = [&](int i) {
+          return root / "disparity" / scene.relative / camera /
+                 (views[i] + ".pfm");
+        };
+        const PinholeCamera view_camera = SceneFlowCamera();
+        const std::vector<ScoredPair> pairs =
+            SelectPosedPairs(static_cast<int>(views.size()), [&](int i) {
+              return PosedView{view_camera,
+                               cam_from_world[i],
+                               ReadDepthFromDisparity(disparity_path(i)),
+                               DepthKind::kPlanarZ};
+            });
+        for (const ScoredPair& pair : pairs) {
+          for (const bool forward : {true, false}) {
+            const int i0 = forward ? pair.frame0 : pair.frame1;
+            const int i1 = forward ? pair.frame1 : pair.frame0;
+            SceneFlowEntry entry;
+            entry.planned.task = TaskKind::kPosed;
+            entry.kind = SampleKind::kPosed;
+            entry.camera = camera;
+            entry.frame0 = views[i0];
+            entry.frame1 = views[i1];
+            entry.image0 = image_path(camera, views[i0]);
+            entry.image1 = image_path(camera, views[i1]);
+            entry.ground_truth = disparity_path(i0);
+            entry.ground_truth1 = disparity_path(i1);
+            entry.camera_data = camera_data;
+            entry.cam1_from_cam0 =
+                cam_from_world[i1] * cam_from_world[i0].Inverse();
+            entry.covisibility = pair.covisibility;
+            add(std::move(entry),
+                key_prefix + camera + "_posed_" + views[i0] + "_" + views[i1]);
+          }
         }
       }
     }
@@ -608,8 +770,15 @@ std::unique_ptr<SampleSource> OpenSceneFlow(const SceneFlowLayout& layout,
                         " flows without a shipped target image)");
   }
   ApplyLimit(entries, options.limit);
+  const PairSelectionOptions selection;
   nlohmann::json byte_options = {
       {"dataset", dataset},
+      {"posed",
+       {{"window", selection.window},
+        {"min_covisibility", selection.min_covisibility},
+        {"max_covisibility", selection.max_covisibility},
+        {"pairs_per_frame", selection.pairs_per_frame},
+        {"occlusion_threshold", kPosedOcclusionThreshold}}},
       {"tasks", TaskListName(tasks)},
       {"split", split},
       {"pass", pass},
@@ -639,8 +808,11 @@ std::unique_ptr<SampleSource> OpenSceneFlow(const SceneFlowLayout& layout,
 // range of real FlyingThings3D frames (the real sample A-0032-0006: 1.2-130).
 constexpr double kSynthDistanceScale = 3.0;
 // Per-frame camera motion, larger than the demo default so that flows at
-// the larger distance stay several to tens of pixels.
-constexpr double kSynthStep = 0.3;
+// the larger distance are tens of pixels and consecutive frames overlap by
+// less than the pair selection's upper covisibility bound (0.95: a step of
+// 0.3 gave 0.967), so posed pairs exist between neighbouring frames.
+constexpr double kSynthStep = 1.3;
+constexpr double kSynthTurnDegrees = 2.0;
 
 std::string FrameName(int frame) {
   char text[16];
@@ -707,6 +879,7 @@ void SynthSceneFlow(const SceneFlowLayout& layout,
   SynthTrajectoryOptions trajectory;
   trajectory.distance_scale = kSynthDistanceScale;
   trajectory.step = kSynthStep;
+  trajectory.turn_degrees = kSynthTurnDegrees;
   const fs::path& out = options.out;
   for (int s = 0; s < options.sequences; ++s) {
     const std::string scene_dir =
@@ -729,6 +902,35 @@ void SynthSceneFlow(const SceneFlowLayout& layout,
         CreateDirectories(out / "optical_flow" / scene_dir / direction /
                           camera_name);
       }
+    }
+    // camera_data.txt: c2w with Blender camera axes for each shipped frame
+    // (X_opencv = S X_blender, so world_from_blender = world_from_opencv S).
+    std::vector<SceneFlowCameraFrame> camera_frames;
+    const Matrix3d opencv_from_blender =
+        OpenCVFromCameraAxes(CameraAxes::kOpenGL);
+    auto blender_c2w = [&](const RayCastCamera& view) {
+      const Rigid3d world_from_cam = view.cam_from_world().Inverse();
+      Matrix4d m = Matrix4d::Identity();
+      m.topLeftCorner<3, 3>() = world_from_cam.rotation * opencv_from_blender;
+      m.topRightCorner<3, 1>() = world_from_cam.translation;
+      return m;
+    };
+    for (int i = 0; i < options.frames; ++i) {
+      const StereoRig rig = rig_at(i + 1);
+      SceneFlowCameraFrame f;
+      f.frame = layout.synth_first_frame + i;
+      f.left = blender_c2w(rig.Left());
+      f.right = blender_c2w(rig.Right());
+      camera_frames.push_back(f);
+    }
+    {
+      const fs::path camera_dir =
+          out / std::string(kCameraDataFolder) / scene_dir;
+      CreateDirectories(camera_dir);
+      std::ostringstream text;
+      WriteSceneFlowCameraData(text, camera_frames);
+      const std::string bytes = text.str();
+      WriteFileBytes(camera_dir / std::string(kCameraDataName), AsBytes(bytes));
     }
     for (int i = 0; i < options.frames; ++i) {
       const std::string frame = FrameName(layout.synth_first_frame + i);
@@ -786,7 +988,7 @@ const DatasetReader& FlyingThings3DReader() {
       {"clean", "final"},
       {"left", "right"},
       "docs/datasets/flyingthings3d.md",
-      {TaskKind::kFlow, TaskKind::kStereo}};
+      {TaskKind::kFlow, TaskKind::kStereo, TaskKind::kPosed}};
   return reader;
 }
 
@@ -800,7 +1002,7 @@ const DatasetReader& MonkaaReader() {
       {"clean", "final"},
       {"left", "right"},
       "docs/datasets/monkaa.md",
-      {TaskKind::kFlow, TaskKind::kStereo}};
+      {TaskKind::kFlow, TaskKind::kStereo, TaskKind::kPosed}};
   return reader;
 }
 

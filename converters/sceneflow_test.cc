@@ -18,6 +18,7 @@
 #include <cstring>
 #include <fstream>
 #include <limits>
+#include <map>
 #include <set>
 #include <string>
 #include <vector>
@@ -88,9 +89,12 @@ size_t IndexOf(const SampleSource& source, const std::string& key) {
   return 0;
 }
 
+// Most tests here were written for the flow and stereo samples; posed
+// samples (which need pair selection) are asked for explicitly.
 ReaderOptions Options(const fs::path& root) {
   ReaderOptions options;
   options.root = root;
+  options.tasks = {TaskKind::kFlow, TaskKind::kStereo};
   return options;
 }
 
@@ -140,7 +144,8 @@ StereoRig SynthRig(int pose_index) {
   camera.cy = kSceneFlowCy;
   SynthTrajectoryOptions trajectory;
   trajectory.distance_scale = 3.0;
-  trajectory.step = 0.3;
+  trajectory.step = 1.3;
+  trajectory.turn_degrees = 2.0;
   const std::vector<Rigid3d> poses = SynthTrajectory(0, 0, 4, trajectory);
   return StereoRig{camera, poses.at(pose_index), kSceneFlowBaseline};
 }
@@ -209,9 +214,7 @@ TEST_F(SceneFlowSynth, OptionsSelectTasksSplitsPassesCamerasAndLimit) {
   EXPECT_EQ(reader.open(options)->NumSamples(), 4u);
   options.tasks = {TaskKind::kStereo};
   EXPECT_EQ(reader.open(options)->NumSamples(), 4u);
-  options.tasks = {TaskKind::kPosed};
-  EXPECT_THROW(reader.open(options), std::invalid_argument);
-  options.tasks = {};
+  options.tasks = {TaskKind::kFlow, TaskKind::kStereo};
   options.camera = "right";
   {
     const auto source = reader.open(options);
@@ -467,6 +470,202 @@ TEST_F(SceneFlowSynth, ConvertedFlowMatchesStoredValuesAndRayCastGeometry) {
     ++checked_geometry;
   }
   EXPECT_EQ(checked_geometry, 2u);
+}
+
+// camera_data.txt parsed here by stream extraction (not formats/
+// camera_text): per frame the L and R c2w matrices with Blender camera axes,
+// converted by hand to cam_from_world in OpenCV axes (flip camera y and z:
+// R_cv = R_blender diag(1, -1, -1); cam_from_world = (R_cv^T, -R_cv^T C)).
+std::map<int, std::pair<Rigid3d, Rigid3d>> CameraDataIndependently(
+    const fs::path& path) {
+  std::ifstream in(path);
+  EXPECT_TRUE(in.good()) << path;
+  std::map<int, std::pair<Rigid3d, Rigid3d>> poses;
+  std::string word;
+  int frame = 0;
+  while (in >> word >> frame) {
+    EXPECT_EQ(word, "Frame");
+    Rigid3d views[2];
+    for (int v = 0; v < 2; ++v) {
+      std::string tag;
+      double m[16];
+      in >> tag;
+      EXPECT_EQ(tag, v == 0 ? "L" : "R");
+      for (double& value : m) in >> value;
+      Matrix3d r;
+      r << m[0], -m[1], -m[2], m[4], -m[5], -m[6], m[8], -m[9], -m[10];
+      const Vector3d centre(m[3], m[7], m[11]);
+      views[v].rotation = r.transpose();
+      views[v].translation = -(r.transpose() * centre);
+    }
+    poses[frame] = {views[0], views[1]};
+  }
+  return poses;
+}
+
+// Posed pairs (one camera, frames chosen by pair selection, both
+// directions): flow from depth = 1050 / stored disparity + camera_data.txt
+// against the ray caster's projection of that depth (disparity parsed here)
+// between the cameras of the stored poses, to 1e-4 px; valid only where the
+// projection is in view and in front. Against the exact geometry (ray-cast
+// Correspondence of the generator's rig) within the propagated float32
+// bound: the stored disparity and the reader's float32 depth each round by
+// at most 2^-24 relative, so the depth is within (1 +- 2^-23) of the exact
+// one; the projection is monotonic in depth, so |error| <= max of
+// |p(Z (1 +- 2^-23)) - p(Z)| (projected per pixel) + 1e-4 px.
+TEST_F(SceneFlowSynth, PosedPairsMatchTheProjectionOfTheStoredDisparity) {
+  ReaderOptions options = Options(*things_);
+  options.tasks = {TaskKind::kPosed};
+  options.camera = "left";
+  const auto source = FlyingThings3DReader().open(options);
+  ASSERT_EQ(source->NumSamples(), 2u);
+  EXPECT_EQ(Keys(*source),
+            (std::vector<std::string>{
+                "flyingthings3d_train_a_0000_clean_left_posed_0006_0007",
+                "flyingthings3d_train_a_0000_clean_left_posed_0007_0006"}));
+  const auto poses = CameraDataIndependently(
+      *things_ / "camera_data/TRAIN/A/0000/camera_data.txt");
+  ASSERT_EQ(poses.size(), 2u);
+  const Scene scene = MakeSynthScene(0);
+  const PinholeCamera camera = SynthRig(1).camera;
+  for (size_t i = 0; i < source->NumSamples(); ++i) {
+    const PlannedSample planned = source->Describe(i);
+    EXPECT_EQ(planned.task, TaskKind::kPosed);
+    EXPECT_EQ(planned.source_paths[2],
+              "disparity/TRAIN/A/0000/left/" +
+                  std::string(i == 0 ? "0006" : "0007") + ".pfm");
+    EXPECT_EQ(planned.source_paths.back(),
+              "camera_data/TRAIN/A/0000/camera_data.txt");
+    const Sample sample = source->Convert(i);
+    EXPECT_EQ(sample.meta["reverse_key"], Keys(*source)[1 - i]);
+    EXPECT_EQ(sample.meta["pose_convention_confirmed"], false);
+    EXPECT_EQ(sample.meta["K0"][0][2], 479.5);
+    const int f0 = i == 0 ? 6 : 7;
+    const int f1 = i == 0 ? 7 : 6;
+    const cv::Mat disparity =
+        ParsePfmIndependently(*things_ / planned.source_paths[2]);
+    auto depth_scaled = [&](double factor) {
+      cv::Mat depth(disparity.size(), CV_64FC1);
+      for (int y = 0; y < depth.rows; ++y) {
+        for (int x = 0; x < depth.cols; ++x) {
+          const double d = disparity.at<float>(y, x);
+          depth.at<double>(y, x) =
+              std::isfinite(d) && d > 0
+                  ? factor * 1050.0 / d
+                  : std::numeric_limits<double>::quiet_NaN();
+        }
+      }
+      return depth;
+    };
+    const RayCastCamera camera0(camera, poses.at(f0).first);
+    const RayCastCamera camera1(camera, poses.at(f1).first);
+    const double relative = std::ldexp(1.0, -23);
+    const DepthProjectionResult stored = ProjectDepthMap(
+        camera0, depth_scaled(1.0), DepthKind::kPlanarZ, camera1);
+    const DepthProjectionResult nearer = ProjectDepthMap(
+        camera0, depth_scaled(1.0 - relative), DepthKind::kPlanarZ, camera1);
+    const DepthProjectionResult farther = ProjectDepthMap(
+        camera0, depth_scaled(1.0 + relative), DepthKind::kPlanarZ, camera1);
+    const CorrespondenceResult exact =
+        Correspondence(scene, SynthRig(f0 - 5).Left(), SynthRig(f1 - 5).Left());
+    double max_stored = 0.0, max_exact = 0.0, max_excess = -1.0;
+    int64_t valid = 0, compared = 0;
+    for (int y = 0; y < disparity.rows; ++y) {
+      for (int x = 0; x < disparity.cols; ++x) {
+        if (sample.flow.valid.at<uint8_t>(y, x) != kValid) continue;
+        ++valid;
+        ASSERT_EQ(
+            static_cast<CorrespondenceStatus>(stored.status.at<uint8_t>(y, x)),
+            CorrespondenceStatus::kValid)
+            << x << "," << y;
+        const cv::Vec2f got = sample.flow.flow.at<cv::Vec2f>(y, x);
+        const cv::Vec2d want = stored.flow.at<cv::Vec2d>(y, x);
+        max_stored = std::max({max_stored,
+                               std::abs(got[0] - want[0]),
+                               std::abs(got[1] - want[1])});
+        if (static_cast<CorrespondenceStatus>(exact.status.at<uint8_t>(y, x)) !=
+            CorrespondenceStatus::kValid) {
+          continue;
+        }
+        ++compared;
+        const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
+        const double bound =
+            std::max(cv::norm(nearer.flow.at<cv::Vec2d>(y, x) - want),
+                     cv::norm(farther.flow.at<cv::Vec2d>(y, x) - want)) +
+            1e-4;
+        const double error = std::hypot(got[0] - e[0], got[1] - e[1]);
+        max_exact = std::max(max_exact, error);
+        max_excess = std::max(max_excess, error - bound);
+      }
+    }
+    EXPECT_GT(valid, kSceneFlowWidth * kSceneFlowHeight / 3) << planned.key;
+    EXPECT_GT(compared, valid / 2) << planned.key;
+    EXPECT_LE(max_stored, 1e-4) << planned.key;
+    EXPECT_LE(max_excess, 0.0) << planned.key;
+    std::printf(
+        "%s: covisibility %.3f, max |error| %.3g px vs stored, %.3g "
+        "px vs exact\n",
+        planned.key.c_str(),
+        sample.meta["covisibility"].get<double>(),
+        max_stored,
+        max_exact);
+  }
+}
+
+// Posed enumeration: every task by default, cameras, Monkaa's
+// camera_data/<scene>/camera_data.txt, frames missing from the camera file,
+// and a bad camera file as a FileError naming it.
+TEST_F(SceneFlowSynth, PosedEnumerationAndBadCameraData) {
+  ReaderOptions every;
+  every.root = *things_;
+  const auto all = FlyingThings3DReader().open(every);
+  EXPECT_EQ(all->NumSamples(), 8u + 4u);
+  EXPECT_EQ(all->ByteOptions()["tasks"], "flow,stereo,posed");
+  const std::vector<std::string> keys = Keys(*all);
+  EXPECT_TRUE(Contains(
+      keys, "flyingthings3d_train_a_0000_clean_right_posed_0007_0006"));
+  every.root = *monkaa_;
+  every.tasks = {TaskKind::kPosed};
+  const auto monkaa = MonkaaReader().open(every);
+  EXPECT_EQ(Keys(*monkaa),
+            (std::vector<std::string>{
+                "monkaa_synth_scene_0_x2_clean_left_posed_0000_0001",
+                "monkaa_synth_scene_0_x2_clean_left_posed_0001_0000",
+                "monkaa_synth_scene_0_x2_clean_right_posed_0000_0001",
+                "monkaa_synth_scene_0_x2_clean_right_posed_0001_0000"}));
+  EXPECT_EQ(monkaa->Describe(0).source_paths.back(),
+            "camera_data/synth_scene_0_x2/camera_data.txt");
+
+  const fs::path root = TempDir("posed_camera_data");
+  fs::copy(*things_, root, fs::copy_options::recursive);
+  const fs::path camera_file =
+      root / "camera_data/TRAIN/A/0000/camera_data.txt";
+  std::string text;
+  {
+    std::ifstream in(camera_file);
+    text.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  ReaderOptions options = Options(root);
+  options.tasks = {TaskKind::kPosed};
+  // Frame 7 missing from the camera file: no pair is left.
+  std::ofstream(camera_file, std::ios::trunc)
+      << text.substr(0, text.find("Frame 7")) << std::flush;
+  testing::ExpectFileError([&] { FlyingThings3DReader().open(options); },
+                           root.string(),
+                           "holds no flyingthings3d sample");
+  // A truncated R row.
+  std::string bad = text;
+  const size_t r_row = bad.find("\nR ") + 1;
+  bad.erase(bad.rfind(' ', bad.find('\n', r_row)),
+            bad.find('\n', r_row) - bad.rfind(' ', bad.find('\n', r_row)));
+  std::ofstream(camera_file, std::ios::trunc) << bad << std::flush;
+  testing::ExpectFileError([&] { FlyingThings3DReader().open(options); },
+                           "camera_data.txt",
+                           "line 3: expected 'R' and 16 numbers for frame 6");
+  // Flow and stereo do not read it.
+  options.tasks = {TaskKind::kFlow, TaskKind::kStereo};
+  EXPECT_EQ(FlyingThings3DReader().open(options)->NumSamples(), 8u);
+  fs::remove_all(root);
 }
 
 TEST_F(SceneFlowSynth, MonkaaEnumeratesScenesFromFrameZero) {

@@ -494,7 +494,7 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
     total += plan.shards[s].count;
     if (keep[s]) done += plan.shards[s].count;
   }
-  if (options.progress && !options.progress(done, total)) {
+  if (options.progress && !options.progress({done, total, 0})) {
     throw PipelineCancelled("cancelled");
   }
   // Tokens are raw pointers into `items` (owned here, so nothing leaks when
@@ -593,7 +593,9 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
                     ++summary.written_samples;
                   }
                   *item = Item();  // release the sample's memory
-                  if (options.progress && !options.progress(++done, total)) {
+                  if (options.progress &&
+                      !options.progress(
+                          {++done, total, summary.rejected_samples})) {
                     throw PipelineCancelled("cancelled");
                   }
                   if (written_in_shard + rejects.size() == shard.count) {

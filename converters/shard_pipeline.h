@@ -78,6 +78,14 @@ enum class OnError {
 std::string_view OnErrorName(OnError on_error);
 OnError ParseOnError(std::string_view name);
 
+// Where a run is: samples done (written, rejected or kept from an earlier
+// run) of the samples this process handles, and the rejects of this run.
+struct PipelineProgress {
+  uint64_t done = 0;
+  uint64_t total = 0;
+  uint64_t rejected = 0;
+};
+
 struct PipelineOptions {
   std::filesystem::path out_dir;           // created when missing
   std::string prefix = "shard";            // shard names P-000000.tar
@@ -101,9 +109,9 @@ struct PipelineOptions {
   // ones otherwise) and writes them (the index step after all workers).
   enum class IndexStep { kWrite, kSkip, kOnly };
   IndexStep index_step = IndexStep::kWrite;
-  // Called after each sample is written or rejected (serially); returning
-  // false cancels the run (PipelineCancelled).
-  std::function<bool(uint64_t done, uint64_t total)> progress;
+  // Called once before converting and after each sample is written or
+  // rejected (serially); returning false cancels the run (PipelineCancelled).
+  std::function<bool(const PipelineProgress& progress)> progress;
 
   // Empty when valid, else the first problem naming the field.
   std::string Check() const;

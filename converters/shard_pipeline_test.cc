@@ -217,7 +217,7 @@ TEST(RunShardPipeline, CancelViaProgress) {
   TinySource source(10, 0);
   const fs::path dir = TestDir("cancel");
   PipelineOptions options = Options(dir, 2);
-  options.progress = [](uint64_t done, uint64_t) { return done < 5; };
+  options.progress = [](const PipelineProgress& p) { return p.done < 5; };
   EXPECT_THROW(RunShardPipeline(source, options), PipelineCancelled);
   EXPECT_FALSE(fs::exists(dir / "index.json"));
   options.progress = nullptr;

@@ -2,7 +2,9 @@
 
 #include "converters/ray_caster.h"
 #include "converters/synth_scene.h"
+#include "core/depth_flow.h"
 #include "core/disparity.h"
+#include "core/pair_selection.h"
 #include "formats/camera_text.h"
 #include "formats/file_error.h"
 #include "formats/image.h"
@@ -63,7 +65,18 @@ constexpr const char* kValidRuleStereo =
     "where 0 < raw < 65535 (65535 = sky / far clip at 655.35 m) and d < "
     "1000; the target may be occluded or out of view in the other image";
 
-enum class PairKind { kForward, kBackward, kLeftToRight, kRightToLeft };
+constexpr const char* kValidRulePosed =
+    "posed (one camera): depth PNG (cm, planar) + extrinsic.txt (w2c, OpenCV "
+    "axes) + intrinsic.txt -> flow by reprojection; invalid where raw depth "
+    "is 0 or 65535 (sky), the point is behind camera 1 or out of view, or "
+    "the target depth disagrees by more than 1 % (occlusion). Moving "
+    "vehicles are not modelled: their flow is wrong in posed samples";
+
+// Relative depth tolerance of the posed occlusion test: rendered depth
+// (DESIGN.md §2). Centimetre rounding is below 1 % beyond 0.5 m.
+constexpr double kPosedOcclusionThreshold = 0.01;
+
+enum class PairKind { kForward, kBackward, kLeftToRight, kRightToLeft, kPosed };
 
 // intrinsic.txt of one scene/variation, parsed once when the source opens;
 // a broken file is reported by every sample that needs it.
@@ -81,8 +94,11 @@ struct Vkitti2Entry {
   int camera0 = 0, camera1 = 0;  // Camera_k of img0 / img1
   int frame0 = 0, frame1 = 0;
   fs::path image0, image1;
-  fs::path flow;   // flow pairs
-  fs::path depth;  // stereo: depth of img0's camera
+  fs::path flow;              // flow pairs
+  fs::path depth;             // stereo and posed: depth of img0's camera
+  fs::path depth1;            // posed: depth of img1's camera
+  Rigid3d cam1_from_cam0;     // posed
+  double covisibility = 0.0;  // posed: pair selection score
   std::string reverse_key;
   std::shared_ptr<const IntrinsicsTable> intrinsics;
 };
@@ -168,6 +184,35 @@ const Vkitti2Intrinsics* FindIntrinsics(const IntrinsicsTable& table,
   return &it->second;
 }
 
+// Depth in metres (CV_32F), 0 where the PNG holds 0 or the sky code.
+cv::Mat ReadDepthMetres(const fs::path& path) {
+  const cv::Mat raw =
+      DecodePng16(ReadFileBytes(path), path, 1, "Virtual KITTI 2 depth PNG");
+  cv::Mat depth(raw.size(), CV_32FC1);
+  for (int y = 0; y < raw.rows; ++y) {
+    const uint16_t* r = raw.ptr<uint16_t>(y);
+    float* z = depth.ptr<float>(y);
+    for (int x = 0; x < raw.cols; ++x) {
+      z[x] = r[x] == kSkyRaw || r[x] == 0
+                 ? 0.0f
+                 : static_cast<float>(r[x] * kMetresPerRaw);
+    }
+  }
+  return depth;
+}
+
+PinholeCamera IntrinsicsCamera(const Vkitti2Intrinsics& k,
+                               const cv::Size& size) {
+  PinholeCamera camera;
+  camera.width = size.width;
+  camera.height = size.height;
+  camera.fx = k.fx;
+  camera.fy = k.fy;
+  camera.cx = k.cx;
+  camera.cy = k.cy;
+  return camera;
+}
+
 class Vkitti2Source : public EntrySampleSource<Vkitti2Entry> {
  public:
   Vkitti2Source(fs::path root,
@@ -183,10 +228,13 @@ class Vkitti2Source : public EntrySampleSource<Vkitti2Entry> {
     const IntrinsicsTable& table = *entry.intrinsics;
     const bool stereo = entry.kind == PairKind::kLeftToRight ||
                         entry.kind == PairKind::kRightToLeft;
-    if (stereo && !table.present) {
+    const bool posed = entry.kind == PairKind::kPosed;
+    if ((stereo || posed) && !table.present) {
       throw FileError(table.path,
-                      "is missing: stereo needs fx from intrinsic.txt "
-                      "(vkitti_2.0.3_textgt)");
+                      stereo ? "is missing: stereo needs fx from intrinsic.txt "
+                               "(vkitti_2.0.3_textgt)"
+                             : "is missing: posed pairs need the intrinsics "
+                               "of intrinsic.txt (vkitti_2.0.3_textgt)");
     }
     const Vkitti2Intrinsics* k0 =
         FindIntrinsics(table, entry.frame0, entry.camera0);
@@ -196,7 +244,32 @@ class Vkitti2Source : public EntrySampleSource<Vkitti2Entry> {
     sample.key = entry.planned.key;
     nlohmann::json extra;
     std::string rule;
-    if (!stereo) {
+    if (posed) {
+      const cv::Mat depth0 = ReadDepthMetres(entry.depth);
+      const cv::Mat depth1 = ReadDepthMetres(entry.depth1);
+      CheckSameSize(image0.size, depth0.size(), entry.depth.string());
+      CheckSameSize(image1.size, depth1.size(), entry.depth1.string());
+      DepthToFlowOptions flow_options;
+      flow_options.occlusion_threshold = kPosedOcclusionThreshold;
+      sample.flow = DepthPoseToFlow(IntrinsicsCamera(*k0, depth0.size()),
+                                    depth0,
+                                    IntrinsicsCamera(*k1, depth1.size()),
+                                    entry.cam1_from_cam0,
+                                    DepthKind::kPlanarZ,
+                                    depth1,
+                                    flow_options)
+                        .flow;
+      rule = kValidRulePosed;
+      extra["T_10"] = PoseMatrixJson(entry.cam1_from_cam0);
+      extra["depth_unit"] = "cm";
+      extra["pose_unit"] = "m";
+      extra["depth_kind"] = "planar_z";
+      extra["pose_convention"] = "extrinsic.txt world-to-camera, OpenCV axes";
+      extra["pose_convention_confirmed"] = false;
+      extra["covisibility"] = entry.covisibility;
+      extra["occlusion_threshold"] = kPosedOcclusionThreshold;
+      extra["moving_objects"] = "not modelled (vehicles move)";
+    } else if (!stereo) {
       sample.flow = ReadVkitti2FlowPng(entry.flow);
       rule = kValidRuleFlow;
       extra["direction"] =
@@ -271,11 +344,6 @@ std::unique_ptr<SampleSource> OpenVkitti2(const ReaderOptions& options) {
   CheckChoice(kDataset, "split", options.split, reader.splits);
   CheckChoice(kDataset, "pass", options.pass, reader.passes);
   CheckChoice(kDataset, "camera", options.camera, reader.cameras);
-  if (options.tasks.count(TaskKind::kPosed) > 0) {
-    throw std::invalid_argument(
-        "posed pairs for vkitti2 come with pair selection (issue 7); use "
-        "--tasks flow,stereo");
-  }
   const fs::path& root = options.root;
   const std::string variation =
       options.pass.empty() ? std::string(reader.passes.front()) : options.pass;
@@ -375,8 +443,109 @@ std::unique_ptr<SampleSource> OpenVkitti2(const ReaderOptions& options) {
         }
       }
     }
-    if (!options.WantsTask(TaskKind::kStereo)) continue;
     const fs::path depth_root = depth_base / sequence / "frames" / "depth";
+    // Posed pairs of each camera: depth + extrinsic.txt + intrinsic.txt,
+    // chosen by covisibility (core/pair_selection.h defaults, DESIGN.md §5).
+    const fs::path extrinsic_path = textgt_base / sequence / "extrinsic.txt";
+    if (options.WantsTask(TaskKind::kPosed) && intrinsics->present &&
+        IsRegularFile(extrinsic_path)) {
+      std::map<std::pair<int, int>, Rigid3d> poses;  // (frame, camera)
+      for (const Vkitti2Extrinsics& row :
+           ReadVkitti2Extrinsics(extrinsic_path)) {
+        Rigid3d cam_from_world;
+        try {
+          cam_from_world = row.CamFromWorld();
+        } catch (const std::invalid_argument& e) {
+          throw FileError(extrinsic_path,
+                          "frame " + std::to_string(row.frame) + " camera " +
+                              std::to_string(row.camera) +
+                              ": not a rigid world-to-camera matrix (" +
+                              e.what() + ")");
+        }
+        if (!poses
+                 .emplace(std::make_pair(row.frame, row.camera), cam_from_world)
+                 .second) {
+          throw FileError(extrinsic_path,
+                          "frame " + std::to_string(row.frame) + " camera " +
+                              std::to_string(row.camera) + " is listed twice");
+        }
+      }
+      for (int camera = 0; camera < 2; ++camera) {
+        const std::string camera_folder = "Camera_" + std::to_string(camera);
+        if (!options.camera.empty() && options.camera != camera_folder) {
+          continue;
+        }
+        const fs::path depth_dir = depth_root / camera_folder;
+        std::vector<std::pair<int, int>> frames;
+        for (const auto& [f, width] : ListFrames(depth_dir, "depth_", ".png")) {
+          if (IsRegularFile(rgb(camera, f, width)))
+            frames.emplace_back(f, width);
+        }
+        std::vector<Rigid3d> cam_from_world;
+        std::vector<const Vkitti2Intrinsics*> ks;
+        for (const auto& [f, width] : frames) {
+          const auto it = poses.find({f, camera});
+          if (it == poses.end()) {
+            throw FileError(extrinsic_path,
+                            "has no row for frame " + std::to_string(f) +
+                                " camera " + std::to_string(camera) +
+                                ", which has a depth map");
+          }
+          cam_from_world.push_back(it->second);
+          ks.push_back(FindIntrinsics(*intrinsics, f, camera));
+        }
+        auto depth_path = [&](int i) {
+          return depth_dir /
+                 ("depth_" + Number(frames[i].first, frames[i].second) +
+                  ".png");
+        };
+        const std::vector<ScoredPair> pairs =
+            SelectPosedPairs(static_cast<int>(frames.size()), [&](int i) {
+              cv::Mat depth = ReadDepthMetres(depth_path(i));
+              const PinholeCamera view_camera =
+                  IntrinsicsCamera(*ks[i], depth.size());
+              return PosedView{view_camera,
+                               cam_from_world[i],
+                               std::move(depth),
+                               DepthKind::kPlanarZ};
+            });
+        const std::string camera_prefix =
+            prefix + "_" + camera_folder + "_posed_";
+        for (const ScoredPair& pair : pairs) {
+          const auto& [a, wa] = frames[pair.frame0];
+          const auto& [b, wb] = frames[pair.frame1];
+          const std::string key_ab = MakeSampleKey(
+              camera_prefix + Number(a, wa) + "_" + Number(b, wb));
+          const std::string key_ba = MakeSampleKey(
+              camera_prefix + Number(b, wb) + "_" + Number(a, wa));
+          for (const bool forward : {true, false}) {
+            const int i0 = forward ? pair.frame0 : pair.frame1;
+            const int i1 = forward ? pair.frame1 : pair.frame0;
+            Vkitti2Entry e = base_entry(PairKind::kPosed, TaskKind::kPosed);
+            e.camera0 = e.camera1 = camera;
+            e.frame0 = frames[i0].first;
+            e.frame1 = frames[i1].first;
+            e.image0 = rgb(camera, frames[i0].first, frames[i0].second);
+            e.image1 = rgb(camera, frames[i1].first, frames[i1].second);
+            e.depth = depth_path(i0);
+            e.depth1 = depth_path(i1);
+            e.cam1_from_cam0 =
+                cam_from_world[i1] * cam_from_world[i0].Inverse();
+            e.covisibility = pair.covisibility;
+            e.planned.key = forward ? key_ab : key_ba;
+            e.reverse_key = forward ? key_ba : key_ab;
+            e.planned.source_paths = {relative(e.image0),
+                                      relative(e.image1),
+                                      relative(e.depth),
+                                      relative(e.depth1),
+                                      relative(extrinsic_path),
+                                      relative(intrinsics->path)};
+            entries.push_back(std::move(e));
+          }
+        }
+      }
+    }
+    if (!options.WantsTask(TaskKind::kStereo)) continue;
     const auto left_depth =
         ListFrames(depth_root / "Camera_0", "depth_", ".png");
     const auto right_depth =
@@ -431,18 +600,27 @@ std::unique_ptr<SampleSource> OpenVkitti2(const ReaderOptions& options) {
                         variation +
                         "' and the selected tasks, scene and camera (flow "
                         "needs frames/forwardFlow or frames/backwardFlow, "
-                        "stereo frames/depth)");
+                        "stereo frames/depth, posed frames/depth with "
+                        "intrinsic.txt and extrinsic.txt)");
   }
   ApplyLimit(entries, options.limit);
   nlohmann::json tasks = nlohmann::json::array();
-  for (const TaskKind kind : {TaskKind::kFlow, TaskKind::kStereo}) {
+  for (const TaskKind kind :
+       {TaskKind::kFlow, TaskKind::kStereo, TaskKind::kPosed}) {
     if (options.WantsTask(kind)) tasks.push_back(TaskKindName(kind));
   }
+  const PairSelectionOptions selection;
   nlohmann::json byte_options = {
       {"tasks", tasks},
       {"split", options.split},
       {"pass", variation},
       {"camera", options.camera},
+      {"posed",
+       {{"window", selection.window},
+        {"min_covisibility", selection.min_covisibility},
+        {"max_covisibility", selection.max_covisibility},
+        {"pairs_per_frame", selection.pairs_per_frame},
+        {"occlusion_threshold", kPosedOcclusionThreshold}}},
   };
   return std::make_unique<Vkitti2Source>(
       root, std::move(entries), std::move(byte_options));
@@ -494,6 +672,17 @@ void WriteFile(const fs::path& path, const Bytes& bytes) {
   WriteFileBytes(path, bytes);
 }
 
+}  // namespace
+
+SynthTrajectoryOptions Vkitti2SynthMotion() {
+  SynthTrajectoryOptions motion;
+  motion.step = 0.25;
+  motion.turn_degrees = 2.0;
+  return motion;
+}
+
+namespace {
+
 void SynthVkitti2(const SynthOptions& options) {
   if (options.sequences < 1 || options.frames < 2) {
     throw std::invalid_argument(
@@ -517,8 +706,11 @@ void SynthVkitti2(const SynthOptions& options) {
     auto frames_dir = [&](const std::string& kind) {
       return out / (kVersionedPrefix + kind) / sequence / "frames" / kind;
     };
+    // Steps of 0.25 m and 2 degrees: flows of tens of pixels, and frames far
+    // enough apart that posed pairs have covisibility inside the default
+    // selection range [0.4, 0.95].
     const std::vector<Rigid3d> poses =
-        SynthTrajectory(options.seed, s, options.frames);
+        SynthTrajectory(options.seed, s, options.frames, Vkitti2SynthMotion());
     std::vector<std::vector<RayCastCamera>> cameras(2);  // [Camera_k][frame]
     std::vector<Vkitti2Intrinsics> intrinsic_rows;
     std::vector<Vkitti2Extrinsics> extrinsic_rows;
@@ -564,13 +756,7 @@ void SynthVkitti2(const SynthOptions& options) {
     WriteFileBytes(textgt / "intrinsic.txt", AsBytes(intrinsic.str()));
     std::ostringstream extrinsic;
     WriteVkitti2Extrinsics(extrinsic, extrinsic_rows);
-    // The shipped header names the translation column and the last row.
-    std::string text = extrinsic.str();
-    text =
-        "frame cameraID r1,1 r1,2 r1,3 t1 r2,1 r2,2 r2,3 t2 r3,1 r3,2 "
-        "r3,3 t3 0 0 0 1" +
-        text.substr(text.find('\n'));
-    WriteFileBytes(textgt / "extrinsic.txt", AsBytes(text));
+    WriteFileBytes(textgt / "extrinsic.txt", AsBytes(extrinsic.str()));
   }
 }
 
@@ -593,7 +779,7 @@ const DatasetReader& Vkitti2Reader() {
        "sunset"},
       {"Camera_0", "Camera_1"},
       "docs/datasets/vkitti2.md",
-      {TaskKind::kFlow, TaskKind::kStereo}};
+      {TaskKind::kFlow, TaskKind::kStereo, TaskKind::kPosed}};
   return reader;
 }
 

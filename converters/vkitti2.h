@@ -4,9 +4,14 @@
 // (docs/datasets/vkitti2.md).
 
 #include "converters/dataset_reader.h"
+#include "converters/synth_scene.h"
 
 namespace panconvert {
 
 const DatasetReader& Vkitti2Reader();
+
+// The camera motion `synth vkitti2` uses between frames (0.25 m and 2
+// degrees per frame), for tests that recompute the exact trajectory.
+SynthTrajectoryOptions Vkitti2SynthMotion();
 
 }  // namespace panconvert

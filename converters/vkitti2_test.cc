@@ -13,6 +13,10 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <limits>
+#include <map>
+#include <regex>
+#include <set>
 #include <sstream>
 
 namespace panconvert {
@@ -40,7 +44,8 @@ PinholeCamera Vkitti2Camera() {
 RayCastCamera ExactCamera(int camera, int frame) {
   StereoRig rig;
   rig.camera = Vkitti2Camera();
-  rig.left_from_world = SynthTrajectory(kSeed, 0, 3)[frame];
+  rig.left_from_world =
+      SynthTrajectory(kSeed, 0, 3, Vkitti2SynthMotion())[frame];
   rig.baseline = kBaseline;
   return camera == 0 ? rig.Left() : rig.Right();
 }
@@ -85,7 +90,11 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
                                    uint64_t limit = 0) {
   ReaderOptions options;
   options.root = root;
-  options.tasks = std::move(tasks);
+  // Most tests here were written for the flow and stereo samples; posed
+  // samples (which need pair selection) are opened explicitly.
+  options.tasks = tasks.empty()
+                      ? std::set<TaskKind>{TaskKind::kFlow, TaskKind::kStereo}
+                      : std::move(tasks);
   options.split = split;
   options.pass = pass;
   options.camera = camera;
@@ -245,7 +254,8 @@ TEST_F(Vkitti2, SynthConvertsToTheStoredAndTheExactGeometry) {
           ProjectDepthMap(ref, depth, DepthKind::kPlanarZ, other);
       StereoRig rig;
       rig.camera = Vkitti2Camera();
-      rig.left_from_world = SynthTrajectory(kSeed, 0, 3)[f];
+      rig.left_from_world =
+          SynthTrajectory(kSeed, 0, 3, Vkitti2SynthMotion())[f];
       rig.baseline = kBaseline;
       const StereoResult truth = StereoDisparity(
           scene,
@@ -288,6 +298,126 @@ TEST_F(Vkitti2, SynthConvertsToTheStoredAndTheExactGeometry) {
                   max_exact);
     }
   }
+}
+
+// Stored depth decoded independently of the reader (OpenCV imread): metres,
+// NaN for the sky code and 0; `offset` metres added to every valid pixel.
+cv::Mat StoredDepth(const fs::path& png, double offset = 0.0) {
+  const cv::Mat raw = cv::imread(png.string(), cv::IMREAD_UNCHANGED);
+  EXPECT_EQ(raw.type(), CV_16UC1) << png;
+  cv::Mat depth(raw.size(), CV_64FC1);
+  for (int y = 0; y < raw.rows; ++y) {
+    for (int x = 0; x < raw.cols; ++x) {
+      const uint16_t r = raw.at<uint16_t>(y, x);
+      depth.at<double>(y, x) = r == 65535 || r == 0
+                                   ? std::numeric_limits<double>::quiet_NaN()
+                                   : r * 0.01 + offset;
+    }
+  }
+  return depth;
+}
+
+// Posed pairs (per camera, frames chosen by pair selection, both
+// directions): the flow from the stored centimetre depth + extrinsic.txt +
+// intrinsic.txt against the ray caster's projection of the same stored depth
+// (decoded here) between the cameras of the extrinsics as stored (w2c,
+// OpenCV axes, read back by formats/camera_text), to 1e-4 px; valid only
+// where that projection is in view and in front. Against the exact geometry
+// (ray-cast Correspondence) where both are valid, within the propagated
+// quantisation bound: the exact depth lies within 0.005 m of the stored one
+// and the projection is monotonic in depth along the epipolar line, so
+// |error| <= max over z +- 0.005 m of |p(z +- 0.005) - p(z)| (computed per
+// pixel by projecting the shifted maps) + 1e-4 px of float32 rendering.
+TEST_F(Vkitti2, PosedPairsMatchTheProjectionOfTheStoredDepth) {
+  const fs::path root = SynthRoot();
+  // Camera_0 only (Camera_1 is the same code on other files; the
+  // enumeration test covers its keys): the projections dominate the time.
+  const auto source = Open(root, {TaskKind::kPosed}, "", "", "Camera_0");
+  ASSERT_GE(source->NumSamples(), 4u);
+  const fs::path textgt = root / "vkitti_2.0.3_textgt" / kSequence;
+  std::map<std::pair<int, int>, Rigid3d> stored_poses;
+  for (const Vkitti2Extrinsics& row :
+       ReadVkitti2Extrinsics(textgt / "extrinsic.txt")) {
+    stored_poses[{row.frame, row.camera}] =
+        Rigid3d::FromMatrix(row.matrix);  // w2c, OpenCV axes, as stored
+  }
+  const Scene scene = MakeSynthScene(kSeed);
+  const std::regex pattern(
+      "vkitti2_scene01_clone_camera_([01])_posed_([0-9]{5})_([0-9]{5})");
+  int64_t compared = 0;
+  double worst_exact = 0.0;
+  for (size_t i = 0; i < source->NumSamples(); ++i) {
+    const PlannedSample planned = source->Describe(i);
+    std::smatch match;
+    ASSERT_TRUE(std::regex_match(planned.key, match, pattern)) << planned.key;
+    EXPECT_EQ(planned.task, TaskKind::kPosed);
+    const int camera = std::stoi(match[1]);
+    const int f0 = std::stoi(match[2]);
+    const int f1 = std::stoi(match[3]);
+    const Sample sample = source->Convert(i);
+    EXPECT_EQ(sample.meta["reverse_key"],
+              "vkitti2_scene01_clone_camera_" + std::to_string(camera) +
+                  "_posed_" + Frame(f1) + "_" + Frame(f0));
+    EXPECT_EQ(sample.meta["depth_unit"], "cm");
+    EXPECT_EQ(sample.meta["K0"][0][0], kFocal);
+    ASSERT_TRUE(sample.meta.contains("T_10"));
+    const fs::path depth_dir =
+        FramesDir(root, "depth") / ("Camera_" + std::to_string(camera));
+    const fs::path png0 = depth_dir / ("depth_" + Frame(f0) + ".png");
+    const RayCastCamera camera0(Vkitti2Camera(), stored_poses.at({f0, camera}));
+    const RayCastCamera camera1(Vkitti2Camera(), stored_poses.at({f1, camera}));
+    const DepthProjectionResult stored = ProjectDepthMap(
+        camera0, StoredDepth(png0), DepthKind::kPlanarZ, camera1);
+    const DepthProjectionResult nearer = ProjectDepthMap(
+        camera0, StoredDepth(png0, -0.005), DepthKind::kPlanarZ, camera1);
+    const DepthProjectionResult farther = ProjectDepthMap(
+        camera0, StoredDepth(png0, 0.005), DepthKind::kPlanarZ, camera1);
+    const CorrespondenceResult exact =
+        Correspondence(scene, ExactCamera(camera, f0), ExactCamera(camera, f1));
+    double max_stored = 0.0, max_excess = -1.0, max_exact = 0.0;
+    int64_t valid = 0;
+    for (int y = 0; y < sample.flow.flow.rows; ++y) {
+      for (int x = 0; x < sample.flow.flow.cols; ++x) {
+        if (sample.flow.valid.at<uint8_t>(y, x) != kValid) continue;
+        ++valid;
+        ASSERT_EQ(
+            static_cast<CorrespondenceStatus>(stored.status.at<uint8_t>(y, x)),
+            CorrespondenceStatus::kValid)
+            << x << "," << y;
+        const cv::Vec2f got = sample.flow.flow.at<cv::Vec2f>(y, x);
+        const cv::Vec2d want = stored.flow.at<cv::Vec2d>(y, x);
+        max_stored = std::max({max_stored,
+                               std::abs(got[0] - want[0]),
+                               std::abs(got[1] - want[1])});
+        if (static_cast<CorrespondenceStatus>(exact.status.at<uint8_t>(y, x)) !=
+            CorrespondenceStatus::kValid) {
+          continue;
+        }
+        const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
+        const cv::Vec2d n = nearer.flow.at<cv::Vec2d>(y, x);
+        const cv::Vec2d f = farther.flow.at<cv::Vec2d>(y, x);
+        const double bound =
+            std::max(cv::norm(n - want), cv::norm(f - want)) + 1e-4;
+        const double error = std::hypot(got[0] - e[0], got[1] - e[1]);
+        max_exact = std::max(max_exact, error);
+        max_excess = std::max(max_excess, error - bound);
+        ++compared;
+      }
+    }
+    EXPECT_GT(valid, 1242 * 375 / 3) << planned.key;
+    EXPECT_LE(max_stored, 1e-4) << planned.key;
+    EXPECT_LE(max_excess, 0.0) << planned.key;
+    worst_exact = std::max(worst_exact, max_exact);
+    std::printf(
+        "%s: covisibility %.3f, max |error| %.3g px vs stored, %.3g "
+        "px vs exact\n",
+        planned.key.c_str(),
+        sample.meta["covisibility"].get<double>(),
+        max_stored,
+        max_exact);
+  }
+  EXPECT_GT(compared, 0);
+  EXPECT_GT(worst_exact, 0.0);  // the centimetre rounding is visible
 }
 
 // intrinsic.txt / extrinsic.txt in the shipped text layout; extrinsic rows
@@ -357,7 +487,6 @@ TEST_F(Vkitti2, EnumeratesKeysPassesScenesCamerasAndLayouts) {
   EXPECT_THROW(Open(root, {}, "Scene03"), std::invalid_argument);
   EXPECT_THROW(Open(root, {}, "", "night"), std::invalid_argument);
   EXPECT_THROW(Open(root, {}, "", "", "left"), std::invalid_argument);
-  EXPECT_THROW(Open(root, {TaskKind::kPosed}), std::invalid_argument);
   // Scenes or variations not under the root: nothing to convert.
   ExpectFileError([&] { Open(root, {}, "Scene02"); },
                   root.string(),
@@ -392,6 +521,92 @@ TEST_F(Vkitti2, EnumeratesKeysPassesScenesCamerasAndLayouts) {
   EXPECT_EQ(flat->Describe(0).source_paths[2],
             "Scene01/clone/frames/forwardFlow/Camera_0/flow_00000.png");
   EXPECT_EQ(flat->Convert(8).meta["focal_px"], kFocal);
+}
+
+TEST_F(Vkitti2, PosedEnumerationKeysCamerasAndBadExtrinsics) {
+  const fs::path root = SynthRoot();
+  const auto posed = Open(root, {TaskKind::kPosed});
+  const std::vector<std::string> keys = Keys(*posed);
+  ASSERT_EQ(keys.size() % 2, 0u);
+  std::set<std::string> unique(keys.begin(), keys.end());
+  EXPECT_EQ(unique.size(), keys.size());
+  size_t camera1 = 0;
+  for (size_t i = 0; i < posed->NumSamples(); ++i) {
+    const PlannedSample planned = posed->Describe(i);
+    EXPECT_EQ(planned.task, TaskKind::kPosed);
+    camera1 += planned.key.find("_camera_1_") != std::string::npos;
+    // Both directions of every selected pair are samples.
+    const std::string& key = planned.key;
+    const std::string reverse = key.substr(0, key.size() - 11) +
+                                key.substr(key.size() - 5) + "_" +
+                                key.substr(key.size() - 11, 5);
+    EXPECT_EQ(unique.count(reverse), 1u) << key;
+    EXPECT_EQ(planned.source_paths.size(), 6u);
+    EXPECT_EQ(planned.source_paths[4],
+              "vkitti_2.0.3_textgt/Scene01/clone/extrinsic.txt");
+  }
+  EXPECT_EQ(keys[0], "vkitti2_scene01_clone_camera_0_posed_00000_00001");
+  EXPECT_EQ(camera1 * 2, keys.size());
+  EXPECT_EQ(Open(root, {TaskKind::kPosed}, "", "", "Camera_1")->NumSamples(),
+            camera1);
+  // Every task: flow (8) + stereo (6) + posed.
+  ReaderOptions every;
+  every.root = root;
+  EXPECT_EQ(Vkitti2Reader().open(every)->NumSamples(), 14u + keys.size());
+  EXPECT_EQ(Vkitti2Reader().open(every)->ByteOptions()["tasks"],
+            nlohmann::json({"flow", "stereo", "posed"}));
+
+  const fs::path extrinsic =
+      root / "vkitti_2.0.3_textgt" / kSequence / "extrinsic.txt";
+  std::string text;
+  {
+    std::ifstream in(extrinsic);
+    text.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  // A row with a missing value (line 3: the second data row).
+  {
+    std::vector<std::string> lines;
+    std::istringstream in(text);
+    for (std::string line; std::getline(in, line);) lines.push_back(line);
+    lines[2] = lines[2].substr(0, lines[2].rfind(' '));
+    std::ofstream out(extrinsic, std::ios::trunc);
+    for (const std::string& line : lines) out << line << "\n";
+    out.close();
+    ExpectFileError([&] { Open(root, {TaskKind::kPosed}); },
+                    "extrinsic.txt",
+                    "line 3: expected 18 columns, found 17");
+  }
+  // A row whose matrix is not rigid.
+  {
+    std::istringstream in(text);
+    std::vector<Vkitti2Extrinsics> rows = ReadVkitti2Extrinsics(in, extrinsic);
+    rows[2].matrix(0, 0) *= 2.0;
+    std::ostringstream out;
+    WriteVkitti2Extrinsics(out, rows);
+    std::ofstream(extrinsic, std::ios::trunc) << out.str() << std::flush;
+    ExpectFileError([&] { Open(root, {TaskKind::kPosed}); },
+                    "extrinsic.txt",
+                    "frame 1 camera 0: not a rigid world-to-camera matrix");
+    // Flow and stereo do not read extrinsic.txt.
+    EXPECT_EQ(Open(root)->NumSamples(), 14u);
+  }
+  // A frame without a row.
+  {
+    std::istringstream in(text);
+    std::vector<Vkitti2Extrinsics> rows = ReadVkitti2Extrinsics(in, extrinsic);
+    rows.pop_back();
+    std::ostringstream out;
+    WriteVkitti2Extrinsics(out, rows);
+    std::ofstream(extrinsic, std::ios::trunc) << out.str() << std::flush;
+    ExpectFileError([&] { Open(root, {TaskKind::kPosed}); },
+                    "extrinsic.txt",
+                    "has no row for frame 2 camera 1");
+  }
+  // Without extrinsic.txt there are no posed pairs.
+  fs::remove(extrinsic);
+  ExpectFileError([&] { Open(root, {TaskKind::kPosed}); },
+                  root.string(),
+                  "holds no Virtual KITTI 2 sample");
 }
 
 TEST_F(Vkitti2, BadInputGivesFileErrorsNamingTheFile) {

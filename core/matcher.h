@@ -1,12 +1,13 @@
 #pragma once
 
-// Reference matchers (issue 10, DESIGN.md §6): one interface, three backends.
-// core/ reads no files: an ONNX model comes in as bytes.
+// Reference matchers (issue 10, DESIGN.md §6, docs/inference.md): one
+// interface, three backends. core/ reads no files: an ONNX model comes in as
+// bytes.
 //
 // Every matcher returns a FlowField on img0's grid in the canonical convention
 // (DESIGN.md §2: the point at (x, y) of img0 is at (x + u, y + v) in img1);
-// valid = where the backend defines a prediction (e.g. SGBM's invalid
-// disparities are invalid, DIS and ONNX are dense).
+// valid = where the backend defines a prediction (SGBM's invalid disparities
+// are invalid; DIS and ONNX are dense, minus non-finite outputs).
 
 #include "core/types.h"
 
@@ -28,38 +29,70 @@ class Matcher {
   virtual FlowField Match(const cv::Mat& img0, const cv::Mat& img1) const = 0;
 };
 
-// OpenCV DIS optical flow on gray images (cv::DISOpticalFlow).
+// OpenCV DIS optical flow (cv::DISOpticalFlow) on the gray images
+// (cv::COLOR_BGR2GRAY). Dense: every pixel with a finite flow is valid.
 struct DisMatcherOptions {
-  // cv::DISOpticalFlow::PRESET_FAST / MEDIUM / ULTRAFAST = 1 / 2 / 0.
+  // cv::DISOpticalFlow::PRESET_ULTRAFAST / FAST / MEDIUM = 0 / 1 / 2.
   int preset = 2;
 };
+// Throws std::invalid_argument for an unknown preset.
 std::unique_ptr<Matcher> MakeDisMatcher(const DisMatcherOptions& options = {});
 
-// OpenCV semi-global block matching for rectified stereo. Left reference:
-// flow = (-d, 0). For a pair whose img0 is the right view, the matcher runs on
-// the horizontally mirrored images and returns (+d, 0): `reference` says which.
+// OpenCV semi-global block matching (cv::StereoSGBM, MODE_SGBM_3WAY, P1 =
+// 8 * 3 * block^2, P2 = 32 * 3 * block^2 as in OpenCV's stereo_match sample)
+// for rectified stereo. Left reference (img0 = left, img1 = right): flow =
+// (-d, 0). Right reference (img0 = right, img1 = left): the matcher runs on
+// the horizontally mirrored images, where the right view plays the left one,
+// mirrors the disparity back and returns (+d, 0). Invalid where SGBM reports
+// no disparity (uniqueness/speckle filters, the first num_disparities columns
+// of the reference view).
 enum class StereoSide { kLeftReference, kRightReference };
 struct SgbmMatcherOptions {
-  int num_disparities = 192;  // multiple of 16
-  int block_size = 5;
+  int num_disparities = 192;  // > 0, multiple of 16
+  int block_size = 5;         // odd, >= 1
   StereoSide reference = StereoSide::kLeftReference;
 };
+// Throws std::invalid_argument for options SGBM rejects.
 std::unique_ptr<Matcher> MakeSgbmMatcher(
     const SgbmMatcherOptions& options = {});
 
-// An ONNX network through OpenCV DNN, with the contract of DESIGN.md §6: two
-// inputs image0, image1, float32 (1, 3, H, W), RGB 0-255; each padded by edge
-// replication to a multiple of `size_multiple`, padding cropped from output 0
-// = flow (1, 2, H, W) in input pixels. tile > 0: overlapping tiles of
-// tile x tile with `tile_overlap`, blended with weights falling off toward tile
-// edges (PanMatch demo: 448 / 224).
+// An ONNX network through OpenCV DNN, with the contract of DESIGN.md §6:
+//  - inputs `input0_name`, `input1_name` (image0, image1), each float32
+//    (1, 3, H, W), RGB, values 0-255;
+//  - each image is padded by edge replication to a multiple of
+//    `size_multiple`, the padding split as RAFT's InputPadder does
+//    (floor(pad / 2) left / top, the rest right / bottom), and the padding is
+//    cropped from the output;
+//  - output `output_name` (empty = the network's first unconnected output) is
+//    the flow (1, 2, H, W) in input pixels;
+//  - tile > 0: the padded image is covered by tile x tile windows (or the
+//    whole extent along a side shorter than the tile) whose starts step by
+//    tile - tile_overlap from 0, the last one flush with the far edge (as
+//    PanMatch's src/Models/tile.py), and the tile predictions are blended
+//    with the Gaussian weights exp(-r^2 / (2 sigma^2)), r = distance to the
+//    tile centre in tile-normalised units (PanMatch demo: sigma 0.05).
+//    Blending is in double precision: a network whose output at a pixel does
+//    not depend on the window gives exactly its untiled output.
+//  - scale != 1: both images are first resized by `scale` (cv::resize,
+//    INTER_AREA when shrinking, INTER_LINEAR when enlarging; W' =
+//    round(scale W)), the steps above run at that size, and the flow is
+//    resized back bilinearly with u multiplied by W / W' and v by H / H'
+//    (cv::resize maps pixel centres affinely, so displacements scale so);
+//    a pixel is valid when all the low-resolution pixels it reads are.
+// Valid where both flow components are finite.
 struct OnnxMatcherOptions {
-  int size_multiple = 8;
-  int tile = 0;
-  int tile_overlap = 224;
+  int size_multiple = 8;     // >= 1
+  int tile = 0;              // 0 = no tiling, else a multiple of size_multiple
+  int tile_overlap = 224;    // 0 <= overlap < tile
+  double tile_sigma = 0.05;  // > 0
+  double scale = 1.0;        // in (0, 8]
+  std::string input0_name = "image0";
+  std::string input1_name = "image1";
+  std::string output_name;
 };
-// Throws std::invalid_argument when OpenCV cannot load the model (the message
-// says which layer/operator failed where OpenCV reports it).
+// Throws std::invalid_argument when the options are inconsistent or OpenCV
+// cannot load the model (the message carries OpenCV's, which names the node
+// and operator, e.g. "Can't create layer ... of type GridSample").
 std::unique_ptr<Matcher> MakeOnnxMatcher(
     std::span<const uint8_t> model_bytes,
     const OnnxMatcherOptions& options = {});

@@ -251,4 +251,40 @@ DepthMetrics EvaluateDepth(const cv::Mat& pred,
   return accumulator.Result();
 }
 
+double PoseAuc(const std::vector<double>& pose_errors_deg,
+               double threshold_deg) {
+  PANCONVERT_CHECK_MSG(
+      std::isfinite(threshold_deg) && threshold_deg > 0.0,
+      "pose AUC threshold must be finite and > 0, got " << threshold_deg);
+  if (pose_errors_deg.empty()) return std::numeric_limits<double>::quiet_NaN();
+  std::vector<double> errors;
+  errors.reserve(pose_errors_deg.size());
+  for (double e : pose_errors_deg) {
+    PANCONVERT_CHECK_MSG(!(e < 0.0), "pose errors must be >= 0, got " << e);
+    errors.push_back(std::isnan(e) ? kInfinity : e);
+  }
+  std::sort(errors.begin(), errors.end());
+  const double n = static_cast<double>(errors.size());
+  double area = 0.0;
+  double previous_error = 0.0;
+  double previous_recall = 0.0;
+  for (size_t k = 0; k < errors.size() && errors[k] < threshold_deg; ++k) {
+    const double recall = static_cast<double>(k + 1) / n;
+    area += 0.5 * (previous_recall + recall) * (errors[k] - previous_error);
+    previous_error = errors[k];
+    previous_recall = recall;
+  }
+  area += previous_recall * (threshold_deg - previous_error);
+  return area / threshold_deg;
+}
+
+PoseAucMetrics EvaluatePoseAuc(const std::vector<double>& pose_errors_deg) {
+  PoseAucMetrics metrics;
+  metrics.count = static_cast<int64_t>(pose_errors_deg.size());
+  metrics.auc_5 = PoseAuc(pose_errors_deg, 5.0);
+  metrics.auc_10 = PoseAuc(pose_errors_deg, 10.0);
+  metrics.auc_20 = PoseAuc(pose_errors_deg, 20.0);
+  return metrics;
+}
+
 }  // namespace panconvert

@@ -20,6 +20,7 @@
 
 #include <cstdint>
 #include <limits>
+#include <vector>
 
 namespace panconvert {
 
@@ -171,5 +172,27 @@ DepthMetrics EvaluateDepth(const cv::Mat& pred,
                            const cv::Mat& gt,
                            const cv::Mat& valid = cv::Mat(),
                            const DepthMetricsOptions& options = {});
+
+// Pose AUC (SuperGlue / LoFTR relative-pose evaluation): the area under the
+// recall-vs-error curve up to `threshold_deg`, divided by the threshold, in
+// [0, 1]. With the n pose errors (degrees; one per pair, e.g.
+// RelativePoseError::max_deg) sorted, e_1 <= ... <= e_n, the curve runs
+// through (0, 0) and (e_k, k / n) for every e_k below the threshold, linear in
+// between (trapezoids), then flat at the last recall up to the threshold. A
+// perfect estimator gives 1. A failed estimate counts as an infinite (or NaN)
+// error. Empty input gives NaN.
+// Throws std::invalid_argument for a negative error or a threshold that is not
+// finite and > 0.
+double PoseAuc(const std::vector<double>& pose_errors_deg,
+               double threshold_deg);
+
+// AUC at the customary thresholds 5, 10 and 20 degrees.
+struct PoseAucMetrics {
+  int64_t count = 0;  // pairs
+  double auc_5 = std::numeric_limits<double>::quiet_NaN();
+  double auc_10 = std::numeric_limits<double>::quiet_NaN();
+  double auc_20 = std::numeric_limits<double>::quiet_NaN();
+};
+PoseAucMetrics EvaluatePoseAuc(const std::vector<double>& pose_errors_deg);
 
 }  // namespace panconvert

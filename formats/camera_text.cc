@@ -3,8 +3,11 @@
 #include "formats/binary_io.h"
 #include "formats/text_util.h"
 
+#include <Eigen/SVD>
+
 #include <cmath>
 #include <locale>
+#include <stdexcept>
 
 namespace panconvert {
 
@@ -305,16 +308,154 @@ std::vector<Vkitti2Extrinsics> ReadVkitti2Extrinsics(const fs::path& path) {
   return ReadVkitti2Extrinsics(in, path);
 }
 
+Rigid3d Vkitti2Extrinsics::CamFromWorld() const {
+  return CamFromWorldFromNative(Rigid3d::FromMatrix(matrix),
+                                PoseDirection::kCamFromWorld,
+                                CameraAxes::kOpenCV);
+}
+
 void WriteVkitti2Extrinsics(std::ostream& out,
                             const std::vector<Vkitti2Extrinsics>& rows) {
   out.imbue(std::locale::classic());
-  out << "frame cameraID";
-  for (int i = 0; i < 16; ++i) out << " r" << i / 4 + 1 << "," << i % 4 + 1;
-  out << "\n";
+  // The header of the shipped files, as quoted by public loaders.
+  out << "frame cameraID r1,1 r1,2 r1,3 t1 r2,1 r2,2 r2,3 t2 r3,1 r3,2 r3,3 t3 "
+         "0 0 0 1\n";
   for (const Vkitti2Extrinsics& r : rows) {
     out << r.frame << " " << r.camera;
     for (int i = 0; i < 16; ++i)
       out << " " << FormatDouble(r.matrix(i / 4, i % 4));
+    out << "\n";
+  }
+}
+
+namespace {
+
+// Nearest rotation (SVD) of a stored c2w matrix with Blender camera axes,
+// converted to cam_from_world in OpenCV axes.
+Rigid3d SceneFlowCamFromWorld(const Matrix4d& world_from_cam) {
+  const Eigen::JacobiSVD<Matrix3d> svd(
+      world_from_cam.topLeftCorner<3, 3>(),
+      Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Rigid3d pose;
+  pose.rotation = svd.matrixU() * svd.matrixV().transpose();
+  pose.translation = world_from_cam.topRightCorner<3, 1>();
+  return CamFromWorldFromNative(
+      pose, PoseDirection::kWorldFromCam, CameraAxes::kOpenGL);
+}
+
+// "L v0 .. v15" / "R v0 .. v15".
+Matrix4d ParseSceneFlowMatrix(const std::string& line,
+                              const fs::path& name,
+                              size_t line_number,
+                              const char* tag,
+                              int frame) {
+  const std::vector<std::string_view> values = SplitWhitespace(line);
+  if (values.size() != 17 || values[0] != tag) {
+    FailAtLine(
+        name,
+        line_number,
+        std::string("expected '") + tag + "' and 16 numbers for frame " +
+            std::to_string(frame) + ", found " + std::to_string(values.size()) +
+            " fields" +
+            (values.empty() ? ""
+                            : " starting '" + std::string(values[0]) + "'"));
+  }
+  Matrix4d m;
+  for (int i = 0; i < 16; ++i) {
+    m(i / 4, i % 4) = ParseDouble(values[i + 1], name, line_number, "value");
+    CheckFinite(m(i / 4, i % 4), name, line_number, "value");
+  }
+  if (m.row(3) != Eigen::RowVector4d(0.0, 0.0, 0.0, 1.0)) {
+    FailAtLine(name, line_number, "last matrix row is not 0 0 0 1");
+  }
+  try {
+    CheckRotation(m.topLeftCorner<3, 3>(), 1e-3);
+  } catch (const std::invalid_argument&) {
+    FailAtLine(name, line_number, "rotation block is not a rotation");
+  }
+  return m;
+}
+
+}  // namespace
+
+Rigid3d SceneFlowCameraFrame::LeftCamFromWorld() const {
+  return SceneFlowCamFromWorld(left);
+}
+
+Rigid3d SceneFlowCameraFrame::RightCamFromWorld() const {
+  return SceneFlowCamFromWorld(right);
+}
+
+std::vector<SceneFlowCameraFrame> ReadSceneFlowCameraData(
+    std::istream& in, const fs::path& name) {
+  in.imbue(std::locale::classic());
+  std::vector<SceneFlowCameraFrame> frames;
+  std::map<int, size_t> frame_lines;
+  std::string line;
+  size_t line_number = 0;
+  // 0: expecting "Frame", 1: expecting "L", 2: expecting "R".
+  int state = 0;
+  while (ReadTextLine(in, name, line_number, line)) {
+    if (Trim(line).empty()) continue;
+    if (state == 0) {
+      const std::vector<std::string_view> values = SplitWhitespace(line);
+      if (values.size() != 2 || values[0] != "Frame") {
+        FailAtLine(name, line_number, "expected 'Frame <number>'");
+      }
+      const int64_t frame =
+          ParseInt64(values[1], name, line_number, "frame number");
+      if (frame < 0 || frame > 10000000) {
+        FailAtLine(name, line_number, "frame number out of range");
+      }
+      const auto [previous, inserted] =
+          frame_lines.emplace(static_cast<int>(frame), line_number);
+      if (!inserted) {
+        FailAtLine(name,
+                   line_number,
+                   "frame " + std::to_string(frame) +
+                       " is listed again (first at line " +
+                       std::to_string(previous->second) + ")");
+      }
+      frames.emplace_back();
+      frames.back().frame = static_cast<int>(frame);
+      state = 1;
+    } else if (state == 1) {
+      frames.back().left = ParseSceneFlowMatrix(
+          line, name, line_number, "L", frames.back().frame);
+      state = 2;
+    } else {
+      frames.back().right = ParseSceneFlowMatrix(
+          line, name, line_number, "R", frames.back().frame);
+      state = 0;
+    }
+  }
+  if (state != 0) {
+    throw FileError(name,
+                    "ends inside the block of frame " +
+                        std::to_string(frames.back().frame) +
+                        " (expected an 'L' and an 'R' line)");
+  }
+  if (frames.empty()) throw FileError(name, "camera file holds no frames");
+  return frames;
+}
+
+std::vector<SceneFlowCameraFrame> ReadSceneFlowCameraData(
+    const fs::path& path) {
+  std::ifstream in = OpenTextFile(path);
+  return ReadSceneFlowCameraData(in, path);
+}
+
+void WriteSceneFlowCameraData(std::ostream& out,
+                              const std::vector<SceneFlowCameraFrame>& frames) {
+  out.imbue(std::locale::classic());
+  for (const SceneFlowCameraFrame& f : frames) {
+    out << "Frame " << f.frame << "\n";
+    for (const bool left : {true, false}) {
+      const Matrix4d& m = left ? f.left : f.right;
+      out << (left ? "L" : "R");
+      for (int i = 0; i < 16; ++i) out << " " << FormatDouble(m(i / 4, i % 4));
+      out << "\n";
+    }
     out << "\n";
   }
 }

@@ -189,5 +189,127 @@ TEST(Vkitti2Text, Errors) {
                   "out of range");
 }
 
+TEST(Vkitti2Text, ExtrinsicsHeaderAndCamFromWorld) {
+  std::vector<Vkitti2Extrinsics> ext(1);
+  ext[0].matrix << 0, 0, 1, 2, 0, 1, 0, -1.5, -1, 0, 0, 4, 0, 0, 0, 1;
+  std::ostringstream out;
+  WriteVkitti2Extrinsics(out, ext);
+  const std::string text = out.str();
+  EXPECT_EQ(text.substr(0, text.find('\n')),
+            "frame cameraID r1,1 r1,2 r1,3 t1 r2,1 r2,2 r2,3 t2 r3,1 r3,2 "
+            "r3,3 t3 0 0 0 1");
+  // w2c in OpenCV axes: the world point (0, 0, 0) is at t in the camera.
+  const Rigid3d cam_from_world = ext[0].CamFromWorld();
+  EXPECT_EQ(cam_from_world * Vector3d::Zero(), Vector3d(2, -1.5, 4));
+  Vkitti2Extrinsics skewed = ext[0];
+  skewed.matrix(0, 0) = 2.0;
+  EXPECT_THROW(skewed.CamFromWorld(), std::invalid_argument);
+  ExpectFileError(
+      [] {
+        std::istringstream in(
+            "frame cameraID r1,1 r1,2 r1,3 t1 r2,1 r2,2 r2,3 t2 r3,1 r3,2 "
+            "r3,3 t3 0 0 0 1\n0 0 1 0 0 0 0 1 0 0 0 0 1 0 0 0 0\n");
+        ReadVkitti2Extrinsics(in, "extrinsic.txt");
+      },
+      "extrinsic.txt",
+      "line 2: expected 18 columns, found 17");
+}
+
+// A c2w matrix with Blender camera axes: identity means the camera looks
+// along world -z with its y axis along world +y (up in the image), so the
+// world point (1, 2, -5) is at OpenCV (1, -2, 5): right, up, 5 in front.
+TEST(SceneFlowCameraData, ParseConvertAndRoundTrip) {
+  std::ostringstream text;
+  text << "Frame 6\n"
+          "L 1 0 0 0 0 1 0 0 0 0 1 0 0 0 0 1\n"
+          "R 1 0 0 1 0 1 0 0 0 0 1 0 0 0 0 1\n"
+          "\n"
+          "Frame 7\n"
+          "L 0 -1 0 10 1 0 0 20 0 0 1 30 0.0 0.0 0.0 1.0\n"
+          "R 0 -1 0 10 1 0 0 21 0 0 1 30 0.0 0.0 0.0 1.0\n";
+  std::istringstream in(text.str());
+  const auto frames = ReadSceneFlowCameraData(in, "camera_data.txt");
+  ASSERT_EQ(frames.size(), 2u);
+  EXPECT_EQ(frames[0].frame, 6);
+  EXPECT_EQ(frames[1].frame, 7);
+  EXPECT_EQ(frames[1].left(1, 3), 20.0);
+  const Rigid3d left = frames[0].LeftCamFromWorld();
+  EXPECT_LT((left * Vector3d(1, 2, -5) - Vector3d(1, -2, 5)).norm(), 1e-12);
+  // R is 1 unit along the left camera's x axis: -1 in its own x.
+  const Rigid3d right = frames[0].RightCamFromWorld();
+  EXPECT_LT((right * Vector3d(0, 0, -5) - Vector3d(-1, 0, 5)).norm(), 1e-12);
+  // Frame 7: camera x axis = world +y; its centre (10, 21, 30) for R.
+  const Rigid3d right7 = frames[1].RightCamFromWorld();
+  EXPECT_LT((right7 * Vector3d(10, 21, 30)).norm(), 1e-12);
+  EXPECT_LT((right7 * Vector3d(10, 22, 30) - Vector3d(1, 0, 0)).norm(), 1e-12);
+
+  std::ostringstream out;
+  WriteSceneFlowCameraData(out, frames);
+  std::istringstream again(out.str());
+  const auto back = ReadSceneFlowCameraData(again, "camera_data.txt");
+  ASSERT_EQ(back.size(), 2u);
+  EXPECT_EQ(back[1].frame, 7);
+  EXPECT_EQ(back[1].left, frames[1].left);
+  EXPECT_EQ(back[0].right, frames[0].right);
+}
+
+// Rotations printed from float32 (as in the shipped files, e.g. a diagonal
+// of 1.00000011921) are accepted and projected onto the nearest rotation.
+TEST(SceneFlowCameraData, Float32RotationsAreProjected) {
+  std::istringstream in(
+      "Frame 0\n"
+      "L 1.00000011921 0 0 0 0 0.999999940395 0 0 0 0 1 0 0 0 0 1\n"
+      "R 1 0 0 1 0 1 0 0 0 0 1 0 0 0 0 1\n");
+  const auto frames = ReadSceneFlowCameraData(in, "camera_data.txt");
+  const Rigid3d pose = frames[0].LeftCamFromWorld();
+  EXPECT_LT(
+      (pose.rotation * pose.rotation.transpose() - Matrix3d::Identity()).norm(),
+      1e-12);
+}
+
+TEST(SceneFlowCameraData, Errors) {
+  auto parse = [](const std::string& text) {
+    std::istringstream in(text);
+    ReadSceneFlowCameraData(in, "camera_data.txt");
+  };
+  const std::string l = "L 1 0 0 0 0 1 0 0 0 0 1 0 0 0 0 1\n";
+  const std::string r = "R 1 0 0 1 0 1 0 0 0 0 1 0 0 0 0 1\n";
+  ExpectFileError([&] { parse(""); }, "camera_data.txt", "holds no frames");
+  ExpectFileError([&] { parse("L 1 2\n"); },
+                  "camera_data.txt",
+                  "line 1: expected 'Frame <number>'");
+  ExpectFileError([&] { parse("Frame x\n"); },
+                  "camera_data.txt",
+                  "line 1: frame number 'x'");
+  ExpectFileError([&] { parse("Frame 1\n" + r); },
+                  "camera_data.txt",
+                  "line 2: expected 'L' and 16 numbers for frame 1");
+  ExpectFileError([&] { parse("Frame 1\nL 1 0 0 0 0 1 0 0 0 0 1 0 0 0 0\n"); },
+                  "camera_data.txt",
+                  "line 2: expected 'L' and 16 numbers for frame 1, found 16");
+  ExpectFileError([&] { parse("Frame 1\n" + l); },
+                  "camera_data.txt",
+                  "ends inside the block of frame 1");
+  ExpectFileError(
+      [&] { parse("Frame 1\n" + l + "R 1 0 0 1 0 1 0 0 0 0 1 0 0 0 1 1\n"); },
+      "camera_data.txt",
+      "line 3: last matrix row is not 0 0 0 1");
+  ExpectFileError(
+      [&] { parse("Frame 1\nL 2 0 0 0 0 1 0 0 0 0 1 0 0 0 0 1\n" + r); },
+      "camera_data.txt",
+      "line 2: rotation block is not a rotation");
+  ExpectFileError(
+      [&] { parse("Frame 1\nL 1 0 0 nan 0 1 0 0 0 0 1 0 0 0 0 1\n" + r); },
+      "camera_data.txt",
+      "line 2: value is not finite");
+  ExpectFileError([&] { parse("Frame 1\n" + l + r + "\nFrame 1\n" + l + r); },
+                  "camera_data.txt",
+                  "line 5: frame 1 is listed again (first at line 1)");
+  ExpectFileError(
+      [&] { ReadSceneFlowCameraData(testing::TestDir() / "camera_data.txt"); },
+      "camera_data.txt",
+      "no such file");
+}
+
 }  // namespace
 }  // namespace panconvert

@@ -1,9 +1,12 @@
 #!/usr/bin/env bash
 # Installs the dependencies (idempotent), builds panconvert (Release) and runs the
-# main job on its embedded default: synthetic native-layout datasets (written by
-# `panconvert synth`, rendered by the ray caster with exact ground truth) are
-# converted into shards, verified, validated by warping and summarised; then the
-# geometry core is checked against ray-cast ground truth (`panconvert demo`).
+# main job on its embedded default: every training dataset of
+# manifests/synthetic-mini.json is written in its exact native layout by
+# `panconvert synth` (rendered by the ray caster, so the ground truth is exact),
+# the recipe is built into one corpus (`panconvert build`: plan, convert with the
+# stereo augmentation, index), each dataset's shards are verified and validated by
+# warping, the corpus is summarised, and the geometry core is checked against
+# ray-cast ground truth (`panconvert demo`).
 # Exit code: 0 when every step passes, else the failing step's code.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -12,20 +15,35 @@ cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release -DPANCONVERT_TESTS=OFF >
 cmake --build build -j2 --target panconvert
 pc=build/tools/panconvert
 out=${PANCONVERT_MAIN_OUT:-build/main_job}
-datasets=${PANCONVERT_MAIN_DATASETS:-"flyingthings3d tartanair hypersim"}
+recipe=${PANCONVERT_MAIN_RECIPE:-manifests/synthetic-mini.json}
 mkdir -p "$out"
+export PANCONVERT_DATA="$out/data"
+datasets=$($pc build "$recipe" --out "$out/corpus" --check --json |
+  python3 -c 'import json, sys; print(" ".join(json.load(sys.stdin)["datasets"]))')
+echo "== synth: $(echo $datasets | wc -w) datasets in their native layouts"
 for ds in $datasets; do
-  echo "== $ds: synth -> convert -> verify -> validate"
-  rm -rf "$out/data/$ds"
-  $pc synth "$ds" --out "$out/data/$ds" --seed 1
-  $pc "$ds" --root "$out/data/$ds" --out "$out/shards/$ds" --progress none
-  $pc verify "$out/shards/$ds" | tail -n 1
-  $pc validate "$out/shards/$ds" --report "$out/report/$ds"
+  rm -rf "$PANCONVERT_DATA/$ds"
+  $pc synth "$ds" --out "$PANCONVERT_DATA/$ds" --seed 1 >/dev/null
 done
-echo "== what the shards hold"
+echo "== build $recipe -> $out/corpus"
+$pc build "$recipe" --out "$out/corpus" --progress none
 for ds in $datasets; do
-  $pc inspect "$out/shards/$ds"
+  echo "== $ds: verify, validate"
+  $pc verify "$out/corpus/$ds" | tail -n 1
+  $pc validate "$out/corpus/$ds" --report "$out/report/$ds" | tail -n +1
 done
+echo "== what the corpus holds"
+/usr/bin/env python3 - "$out/corpus/corpus.json" <<'PY'
+import json, sys
+corpus = json.load(open(sys.argv[1]))
+for d in corpus["datasets"]:
+    tasks = ", ".join(f"{k} {v}" for k, v in sorted(d["tasks"].items()))
+    print(f'  {d["name"]:16s} {d["num_samples"]:4d} samples ({tasks}), {len(d["shardlist"])} shards, '
+          f'stages {",".join(d["stages"])}')
+for name, stage in corpus["stages"].items():
+    print(f'  {name}: {stage["num_samples"]} samples from {len(stage["datasets"])} datasets')
+print(f'  total: {corpus["num_samples"]} samples, {corpus["num_rejects"]} rejected')
+PY
 echo "== geometry core against ray-cast ground truth"
 $pc demo --out "$out/demo"
-echo "shards: $out/shards   validation reports: $out/report/<dataset>/index.html"
+echo "corpus: $out/corpus/corpus.json   validation reports: $out/report/<dataset>/index.html"

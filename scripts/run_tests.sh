@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Installs the dependencies (idempotent), builds and runs every test:
 #  1. formatting check (clang-format 14),
-#  2. GCC Release build, all ctest tests (the heavy label excluded),
-#  3. Clang 14 ASan + UBSan build with the libFuzzer harnesses, all tests again
-#     and a short fuzz smoke run (ctest label "fuzz").
+#  2. GCC Release build, all ctest tests (the heavy label excluded), then the
+#     Slurm job-array test on a real one-node cluster (label slurm),
+#  3. Clang 14 ASan + UBSan build with the libFuzzer harnesses, all unit tests
+#     again (not the end-to-end scripts) and a short fuzz smoke run (label fuzz).
 # PANCONVERT_SKIP_SANITIZER=1 skips step 3 for a quick local run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -18,7 +19,9 @@ stamp "gcc release build"
 cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release -DPANCONVERT_WERROR=ON >/dev/null
 cmake --build build -j2
 stamp "gcc tests"
-ctest --test-dir build -j2 --output-on-failure --label-exclude 'heavy|fuzz'
+ctest --test-dir build -j2 --output-on-failure --label-exclude 'heavy|fuzz|slurm'
+stamp "slurm: a real one-node cluster runs a 3-task job array (docs/slurm.md)"
+ctest --test-dir build --output-on-failure --label-regex slurm
 
 if [[ ${PANCONVERT_SKIP_SANITIZER:-0} != 1 ]]; then
   stamp "clang asan+ubsan build (with fuzzers)"
@@ -29,7 +32,10 @@ if [[ ${PANCONVERT_SKIP_SANITIZER:-0} != 1 ]]; then
   stamp "asan+ubsan tests"
   export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1
   export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
-  ctest --test-dir build-asan -j2 --output-on-failure --label-exclude 'heavy|fuzz'
+  # The end-to-end scripts (label e2e) drive the binary over the same library
+  # code the unit tests cover; under the sanitizers they would take most of
+  # CI's time budget, so they run in the GCC build only.
+  ctest --test-dir build-asan -j2 --output-on-failure --label-exclude 'heavy|fuzz|slurm|e2e'
   stamp "fuzz smoke"
   ctest --test-dir build-asan -j1 --output-on-failure --label-regex fuzz
 fi

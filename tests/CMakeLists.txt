@@ -16,6 +16,7 @@ set_tests_properties(cli/demo PROPERTIES PASS_REGULAR_EXPRESSION "\"passed\": tr
 add_test(NAME cli/unknown_command COMMAND panconvert frobnicate)
 set_tests_properties(cli/unknown_command PROPERTIES WILL_FAIL TRUE)
 include(shards.cmake)
+include(slurm.cmake)
 
 # Every dataset reader through the binary: synth -> convert -> verify ->
 # validate -> resume, and the CLI's exit codes.
@@ -34,3 +35,20 @@ foreach(command validate show)
   add_test(NAME cli/help_${command} COMMAND panconvert ${command} --help)
   set_tests_properties(cli/help_${command} PROPERTIES PASS_REGULAR_EXPRESSION "Usage")
 endforeach()
+
+# A corpus build from manifests/synthetic-mini.json through the binary: one
+# process = 3 workers + index, kill -9 and resume, augmentation validates,
+# the PyTorch loader example (docs/recipes.md, docs/tutorial_training.md).
+if(PANCONVERT_SYSTEM_PYTHON)
+  add_test(NAME tests/build_e2e
+           COMMAND ${PANCONVERT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/build_e2e_test.py
+                   --panconvert $<TARGET_FILE:panconvert> --source ${PROJECT_SOURCE_DIR})
+  set_tests_properties(tests/build_e2e PROPERTIES TIMEOUT 900 LABELS "e2e")
+endif()
+add_test(NAME cli/help_build COMMAND panconvert build --help)
+set_tests_properties(cli/help_build PROPERTIES PASS_REGULAR_EXPRESSION "Usage")
+
+# Reference matchers on the real KITTI 2015 / Middlebury samples (issue 10,
+# docs/inference.md).
+panconvert_add_test(inference_realdata_test SRCS inference_realdata_test.cc
+                    LINK_LIBS panconvert_formats)

@@ -10,6 +10,8 @@ add_executable(panconvert
   synth_command.cc
   dataset_commands.cc
   pairs_command.cc
+  build_command.cc
+  progress.h progress.cc
 )
 target_compile_options(panconvert PRIVATE ${PANCONVERT_WARNING_FLAGS})
 target_link_libraries(panconvert PRIVATE panconvert_converters opencv_imgcodecs CLI11::CLI11

@@ -25,6 +25,7 @@ CLI::App* AddValidateCommand(CLI::App& app, int* exit_code);
 CLI::App* AddShowCommand(CLI::App& app, int* exit_code);
 CLI::App* AddSynthCommand(CLI::App& app, int* exit_code);
 CLI::App* AddPairsCommand(CLI::App& app, int* exit_code);
+CLI::App* AddBuildCommand(CLI::App& app, int* exit_code);
 // One `panconvert <dataset>` subcommand per registered reader; returns the
 // last one added.
 CLI::App* AddDatasetCommands(CLI::App& app, int* exit_code);

@@ -8,6 +8,7 @@
 #include "converters/megadepth.h"
 #include "converters/shard_pipeline.h"
 #include "tools/commands.h"
+#include "tools/progress.h"
 
 #include <nlohmann/json.hpp>
 
@@ -50,36 +51,6 @@ struct DatasetCommandOptions {
   MegaDepthPairOptions megadepth;
 };
 
-// Progress on stderr: a line per percent (bar) or a JSON line per percent.
-std::function<bool(uint64_t, uint64_t)> MakeProgress(const std::string& mode,
-                                                     const std::string& name) {
-  if (mode != "auto" && mode != "bar" && mode != "json" && mode != "none") {
-    throw std::invalid_argument("--progress must be auto, bar, json or none");
-  }
-  const bool tty = isatty(STDERR_FILENO) != 0;
-  if (mode == "none" || (mode == "auto" && !tty)) return {};
-  const bool as_json = mode == "json";
-  auto last = std::make_shared<int64_t>(-1);
-  return [as_json, last, name, tty](uint64_t done, uint64_t total) {
-    const int64_t percent =
-        total == 0 ? 100 : static_cast<int64_t>(100 * done / total);
-    if (percent == *last) return true;
-    *last = percent;
-    if (as_json) {
-      std::cerr << nlohmann::json{{"dataset", name},
-                                  {"done", done},
-                                  {"total", total}}
-                       .dump()
-                << "\n";
-    } else {
-      std::cerr << (tty ? "\r" : "") << name << ": " << done << "/" << total
-                << " (" << percent << "%)" << (tty ? "" : "\n");
-      if (tty && done == total) std::cerr << "\n";
-    }
-    return true;
-  };
-}
-
 void RunDatasetCommand(const DatasetInfo& info,
                        const DatasetCommandOptions& o,
                        int* exit_code) {
@@ -104,7 +75,7 @@ void RunDatasetCommand(const DatasetInfo& info,
   pipeline.threads = o.threads;
   pipeline.on_error = ParseOnError(o.on_error);
   pipeline.force = o.force;
-  pipeline.progress = MakeProgress(o.progress, std::string(info.name));
+  pipeline.progress = MakeProgressReporter(o.progress, std::string(info.name));
   if (const std::string problem = pipeline.Check(); !problem.empty()) {
     throw std::invalid_argument(problem);
   }

@@ -25,6 +25,7 @@ constexpr CommandEntry kCommands[] = {
     {AddShowCommand},
     {AddSynthCommand},
     {AddPairsCommand},
+    {AddBuildCommand},
     {AddDatasetCommands},
 };
 

@@ -1,0 +1,138 @@
+// `panconvert build RECIPE --out DIR`: a training corpus from a recipe, on one
+// machine or as one worker of a split build (docs/recipes.md, docs/slurm.md).
+
+#include "converters/corpus_build.h"
+#include "converters/recipe.h"
+#include "tools/commands.h"
+#include "tools/progress.h"
+
+#include <nlohmann/json.hpp>
+
+#include <iostream>
+#include <memory>
+#include <string>
+
+namespace panconvert::tools {
+namespace {
+
+struct BuildCommandOptions {
+  std::string recipe;
+  std::string out;
+  int64_t worker_index = -1;
+  uint64_t num_workers = 1;
+  bool index = false;
+  bool check_only = false;
+  int threads = 0;
+  std::string on_error = "skip";
+  std::string progress = "auto";
+  bool force = false;
+  bool json = false;
+};
+
+void PrintHuman(const nlohmann::json& summary) {
+  for (const nlohmann::json& d : summary["datasets"]) {
+    std::cout << d["dataset"].get<std::string>() << ": " << d["shards"]
+              << " shards (" << d["shards_kept"] << " kept, "
+              << d["shards_written"] << " written), " << d["written_samples"]
+              << " samples written, " << d["rejected_samples"] << " rejected\n";
+  }
+  if (summary.contains("corpus")) {
+    std::cout << "corpus: " << summary["num_samples"] << " samples ("
+              << summary["num_rejects"] << " rejected; recipe targets "
+              << summary["target_samples"] << ") -> "
+              << summary["corpus"].get<std::string>() << "\n";
+  } else {
+    std::cout << "worker " << summary["worker_index"] << " of "
+              << summary["num_workers"]
+              << " done; run `panconvert build RECIPE --out DIR --index` once "
+                 "every worker has finished\n";
+  }
+}
+
+}  // namespace
+
+CLI::App* AddBuildCommand(CLI::App& app, int* exit_code) {
+  auto o = std::make_shared<BuildCommandOptions>();
+  CLI::App* cmd = app.add_subcommand(
+      "build",
+      "Build a training corpus from a recipe (manifests/panmatch.json): plan "
+      "every dataset, convert its shards (all, or one worker's share), write "
+      "DIR/<dataset>/index.json and DIR/corpus.json; see docs/recipes.md");
+  cmd->add_option("recipe", o->recipe, "Recipe JSON (manifests/*.json)")
+      ->required();
+  cmd->add_option("--out", o->out, "Output folder of the corpus")->required();
+  cmd->add_option("--worker-index",
+                  o->worker_index,
+                  "Convert only this worker's shards (0-based; with "
+                  "--num-workers; no index is written)");
+  cmd->add_option("--num-workers",
+                  o->num_workers,
+                  "Number of workers sharing the build (global shard g goes "
+                  "to worker g mod N)");
+  cmd->add_flag("--index",
+                o->index,
+                "After every worker: check that each planned shard is "
+                "published and write the indexes (exit 3 naming missing "
+                "shards)");
+  cmd->add_flag("--check",
+                o->check_only,
+                "Only load and check the recipe (fields, datasets, options)");
+  cmd->add_option("--threads", o->threads, "Threads (0 = all cores)");
+  cmd->add_option("--on-error",
+                  o->on_error,
+                  "skip: bad samples go to rejects.jsonl; fail: stop at the "
+                  "first (exit 2)");
+  cmd->add_option("--progress", o->progress, "auto, bar, json or none");
+  cmd->add_flag("--force", o->force, "Rewrite shards that verify");
+  cmd->add_flag("--json", o->json, "Print the summary as one JSON document");
+  cmd->callback([o, exit_code] {
+    const Recipe recipe = LoadRecipe(o->recipe);
+    if (o->check_only) {
+      if (o->json) {
+        nlohmann::json names = nlohmann::json::array();
+        for (const RecipeDataset& d : recipe.datasets) names.push_back(d.name);
+        std::cout << nlohmann::json{{"recipe", recipe.name},
+                                    {"datasets", names},
+                                    {"ok", true}}
+                         .dump(2)
+                  << "\n";
+      } else {
+        std::cout << o->recipe << ": recipe '" << recipe.name << "' is valid ("
+                  << recipe.datasets.size() << " datasets)\n";
+      }
+      *exit_code = kExitOk;
+      return;
+    }
+    CorpusBuildOptions options;
+    options.out_dir = o->out;
+    if (o->index && o->worker_index >= 0) {
+      throw std::invalid_argument(
+          "--index and --worker-index exclude each other");
+    }
+    if (o->index) {
+      options.step = CorpusBuildOptions::Step::kIndex;
+    } else if (o->worker_index >= 0) {
+      options.step = CorpusBuildOptions::Step::kWorker;
+      options.worker_index = static_cast<uint64_t>(o->worker_index);
+    }
+    options.num_workers = o->num_workers;
+    options.threads = o->threads;
+    options.on_error = ParseOnError(o->on_error);
+    options.force = o->force;
+    const std::string progress = o->progress;
+    MakeProgressReporter(progress, "check");  // rejects a bad mode early
+    options.make_progress = [progress](const std::string& dataset) {
+      return MakeProgressReporter(progress, dataset);
+    };
+    const nlohmann::json summary = BuildCorpus(recipe, options);
+    if (o->json) {
+      std::cout << summary.dump(2) << "\n";
+    } else {
+      PrintHuman(summary);
+    }
+    *exit_code = kExitOk;
+  });
+  return cmd;
+}
+
+}  // namespace panconvert::tools
