@@ -311,9 +311,32 @@ ConventionCheck CheckConventions(const cv::Mat& image0,
       r.gt_error = check.gt_error;
       r.difference_px = kNaN;
       SetRatio(&r);
+      // Sparse GT (KITTI's lidar): the invalid pixels are gaps among valid
+      // ones, not occluded regions, so the nearest valid flow fits them and
+      // the test says nothing about the mask. Where invalid pixels form
+      // regions, the band (<= mask_band_px from a valid pixel) is a thin
+      // edge of them: of the invalid pixels within 10 px of a valid one,
+      // about 3 in 10 lie in the band; among gaps almost all do.
+      cv::Mat distance;
+      cv::distanceTransform(valid == 0, distance, cv::DIST_L2, 3);
+      const int64_t near = cv::countNonZero((distance > 0) & (distance <= 10));
+      const int64_t in_band =
+          cv::countNonZero((distance > 0) & (distance <= options.mask_band_px));
+      const double interleaved =
+          near > 0 ? static_cast<double>(in_band) / static_cast<double>(near)
+                   : 0.0;
       if (r.pixels < options.min_mask_pixels ||
           check.tested_pixels < options.min_mask_pixels) {
         r.reason = "too few invalid pixels near valid ones";
+      } else if (interleaved > options.mask_sparse_fraction) {
+        char reason[128];
+        std::snprintf(reason,
+                      sizeof(reason),
+                      "sparse mask: invalid pixels lie among valid ones "
+                      "(%.0f %% of those within 10 px are within %d px)",
+                      100.0 * interleaved,
+                      options.mask_band_px);
+        r.reason = reason;
       } else {
         Decide(options, &r);
       }

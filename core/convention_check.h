@@ -123,6 +123,10 @@ struct ConventionCheckOptions {
   int64_t min_pixels = 1000;        // fewer test pixels: undecided
   int64_t min_mask_pixels = 300;    // fewer invalid band pixels: undecided
   int mask_band_px = 3;             // invalid band tested by mask inverted
+  // Mask inverted is undecided for sparse GT (lidar): when more than this
+  // fraction of the invalid pixels within 10 px of a valid pixel lie within
+  // mask_band_px of one (invalid regions give about mask_band_px / 10).
+  double mask_sparse_fraction = 0.8;
 };
 
 // Empty when valid, else the first problem.

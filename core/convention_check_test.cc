@@ -152,6 +152,29 @@ TEST(ConventionCheckTest, InvertedMaskIsNamed) {
       << AlternativeName(*check.most_likely);
 }
 
+// Sparse GT (lidar-like: 1 pixel in 3 valid, scattered): its invalid pixels
+// are gaps the nearest valid flow fills well, so the mask test must not
+// claim the mask is inverted; the coarse alternatives still decide.
+TEST(ConventionCheckTest, SparseMaskLeavesMaskTestUndecided) {
+  const Pair pair = MakePair();
+  FlowField sparse;
+  sparse.valid = pair.flow.valid.clone();
+  cv::RNG rng(3);
+  for (int y = 0; y < sparse.valid.rows; ++y) {
+    for (int x = 0; x < sparse.valid.cols; ++x) {
+      if (rng.uniform(0, 3) != 0) sparse.valid.at<uint8_t>(y, x) = 0;
+    }
+  }
+  sparse.flow = pair.dense_flow.clone();
+  sparse.flow.setTo(cv::Scalar(0, 0), sparse.valid == 0);
+  const ConventionCheck check =
+      CheckConventions(pair.image0, pair.image1, sparse);
+  const AlternativeResult& mask = Find(check, Alternative::kMaskInverted);
+  EXPECT_EQ(mask.verdict, Verdict::kUndecided);
+  EXPECT_NE(mask.reason.find("sparse mask"), std::string::npos) << mask.reason;
+  EXPECT_EQ(check.verdict, Verdict::kPass) << check.reason;
+}
+
 TEST(ConventionCheckTest, SmallFlowIsUndecided) {
   // An exact pair with a 0.22 px motion: too small to vouch for, and the
   // sign, swap and scale alternatives move it by less than 0.5 px.
