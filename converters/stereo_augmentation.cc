@@ -152,6 +152,13 @@ Sample AugmentStereoSample(const Sample& sample,
     }
     meta["T_10"] = rows;
   }
+  // The reverse sample got its own crop, shift and turn: it is no longer
+  // this sample's reverse on a common grid (forward-backward checks and
+  // losses must not pair them).
+  if (meta.contains("reverse_key")) {
+    meta["reverse_key_before_augmentation"] = meta["reverse_key"];
+    meta.erase("reverse_key");
+  }
   json record = draw.ToJson();
   record["seed"] = seed;
   record["source_size"] = {width, height};

@@ -46,8 +46,10 @@ AugmentationDraw DrawAugmentation(const StereoAugmentation& augmentation,
 // Applies `draw` to a converted stereo sample: images decoded, cropped,
 // rotated and encoded as PNG; flow and valid mask exact (core/augment.h);
 // meta updated: size0/size1, K0/K1 (crop then turns), T_10 (turned with the
-// cameras) where present, and "augmentation" (crop windows, dy, k, order,
-// seed). Throws SampleError when the images differ in size.
+// cameras) where present, "augmentation" (crop windows, dy, k, order,
+// seed), and reverse_key renamed reverse_key_before_augmentation (the
+// reverse sample has its own draws, so the two no longer share a grid). Throws
+// SampleError when the images differ in size.
 Sample AugmentStereoSample(const Sample& sample,
                            const AugmentationDraw& draw,
                            uint64_t seed);

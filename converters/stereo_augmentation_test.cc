@@ -43,6 +43,7 @@ Sample IntegerStereoSample(int width, int height) {
   s.image1 = EncodePng(img1);
   s.meta = {{"key", s.key},
             {"task", "stereo"},
+            {"reverse_key", "test_pair_0001_r2l"},
             {"K0", {{100.0, 0.0, 40.0}, {0.0, 100.0, 30.0}, {0.0, 0.0, 1.0}}},
             {"K1", {{100.0, 0.0, 40.0}, {0.0, 100.0, 30.0}, {0.0, 0.0, 1.0}}}};
   return s;
@@ -123,6 +124,9 @@ TEST(AugmentStereoSample, ExactOnIntegerDisparity) {
       }
       EXPECT_GT(valid, a.rows * a.cols / 2) << "k " << k << " dy " << dy;
       EXPECT_EQ(out.image0_ext, "png");
+      EXPECT_FALSE(out.meta.contains("reverse_key"));
+      EXPECT_EQ(out.meta["reverse_key_before_augmentation"],
+                "test_pair_0001_r2l");
       const nlohmann::json& rec = out.meta["augmentation"];
       EXPECT_EQ(rec["dy"], dy);
       EXPECT_EQ(rec["k"], k);
