@@ -1,0 +1,586 @@
+#include "converters/inference.h"
+
+#include "converters/validation.h"
+#include "core/disparity.h"
+#include "formats/file_error.h"
+
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <sstream>
+#include <stdexcept>
+#include <utility>
+
+namespace panconvert {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string StringField(const nlohmann::json& meta,
+                        const char* name,
+                        const std::string& fallback) {
+  if (meta.is_object() && meta.contains(name) && meta[name].is_string())
+    return meta[name].get<std::string>();
+  return fallback;
+}
+
+nlohmann::json NumberOrNull(double value) {
+  return std::isfinite(value) ? nlohmann::json(value) : nlohmann::json();
+}
+
+// Reads a rows x cols matrix of finite numbers from nested JSON arrays.
+template <int Rows, int Cols>
+Eigen::Matrix<double, Rows, Cols> MatrixField(const nlohmann::json& meta,
+                                              const char* name) {
+  const nlohmann::json& value = meta.at(name);
+  if (!value.is_array() || value.size() != Rows) {
+    throw std::invalid_argument(std::string(name) + " is not a " +
+                                std::to_string(Rows) + "x" +
+                                std::to_string(Cols) + " matrix");
+  }
+  Eigen::Matrix<double, Rows, Cols> m;
+  for (int r = 0; r < Rows; ++r) {
+    const nlohmann::json& row = value[static_cast<size_t>(r)];
+    if (!row.is_array() || row.size() != Cols) {
+      throw std::invalid_argument(std::string(name) + " row " +
+                                  std::to_string(r) + " does not have " +
+                                  std::to_string(Cols) + " numbers");
+    }
+    for (int c = 0; c < Cols; ++c) {
+      const nlohmann::json& x = row[static_cast<size_t>(c)];
+      if (!x.is_number() || !std::isfinite(x.get<double>())) {
+        throw std::invalid_argument(std::string(name) +
+                                    " holds a value that is not a finite "
+                                    "number");
+      }
+      m(r, c) = x.get<double>();
+    }
+  }
+  return m;
+}
+
+cv::Size SizeField(const nlohmann::json& meta, const char* name) {
+  const nlohmann::json& value = meta.at(name);
+  if (!value.is_array() || value.size() != 2 || !value[0].is_number_integer() ||
+      !value[1].is_number_integer() || value[0].get<int64_t>() <= 0 ||
+      value[1].get<int64_t>() <= 0 || value[0].get<int64_t>() > 1 << 20 ||
+      value[1].get<int64_t>() > 1 << 20) {
+    throw std::invalid_argument(std::string(name) +
+                                " is not [W, H] with positive integers");
+  }
+  return cv::Size(value[0].get<int>(), value[1].get<int>());
+}
+
+// The matcher's size rule, checked here to name both sizes.
+void CheckSameImageSize(const DecodedPair& images) {
+  if (images.image0.size() != images.image1.size()) {
+    throw SampleError("img0 is " + std::to_string(images.image0.cols) + "x" +
+                      std::to_string(images.image0.rows) + " and img1 " +
+                      std::to_string(images.image1.cols) + "x" +
+                      std::to_string(images.image1.rows) +
+                      ": the matchers need images of one size");
+  }
+}
+
+// Evaluates one sample; fills *prediction when not null and the sample could
+// be matched.
+SampleInference EvaluateOne(const ShardSamples& store,
+                            const std::string& key,
+                            const Matcher& matcher,
+                            const InferenceOptions& options,
+                            Sample* prediction) {
+  SampleInference result;
+  result.key = key;
+  result.depth = DepthMetricsAccumulator(options.depth);
+  try {
+    Sample sample = store.GetSample(key);
+    result.dataset = StringField(sample.meta, "dataset", "unknown");
+    result.task = StringField(sample.meta, "task", "");
+    const DecodedPair images = DecodeSampleImages(sample);
+    CheckSameImageSize(images);
+
+    const Matcher* chosen = &matcher;
+    StereoReference reference = StereoReference::kLeft;
+    const bool stereo = result.task == "stereo";
+    if (stereo) {
+      const std::string side = StringField(sample.meta, "reference", "");
+      if (side == "right") {
+        reference = StereoReference::kRight;
+        if (options.right_reference_matcher != nullptr)
+          chosen = options.right_reference_matcher;
+      } else if (side != "left") {
+        throw SampleError(
+            "stereo sample without \"reference\": \"left\" or \"right\" in " +
+            key + ".json (the disparity sign depends on it)");
+      }
+    }
+
+    FlowField predicted = chosen->Match(images.image0, images.image1);
+    const FlowField& gt = sample.flow;
+    result.gt_pixels = cv::countNonZero(gt.valid);
+    cv::Mat mask;
+    cv::bitwise_and(gt.valid, predicted.valid, mask);
+    result.flow.Add(predicted.flow, gt.flow, mask);
+    if (stereo) {
+      result.disparity.Add(FlowToDisparity(predicted.flow, reference),
+                           FlowToDisparity(gt.flow, reference),
+                           mask);
+    }
+
+    if (result.task == "posed") {
+      const std::optional<Camera> camera0 =
+          CameraFromSampleMeta(sample.meta, 0);
+      const std::optional<Camera> camera1 =
+          CameraFromSampleMeta(sample.meta, 1);
+      const std::optional<Rigid3d> pose = PoseFromSampleMeta(sample.meta);
+      if (camera0 && camera1 && pose) {
+        result.has_geometry = true;
+        const FlowToDepthResult gt_depth =
+            FlowPoseToDepth(gt.flow,
+                            gt.valid,
+                            *camera0,
+                            *camera1,
+                            *pose,
+                            options.flow_to_depth);
+        // An invalid predicted depth (0) where the prediction is defined is an
+        // error of the prediction: the metrics clamp it to min_depth.
+        const FlowToDepthResult predicted_depth =
+            FlowPoseToDepth(predicted.flow,
+                            predicted.valid,
+                            *camera0,
+                            *camera1,
+                            *pose,
+                            options.flow_to_depth);
+        cv::Mat depth_mask;
+        cv::bitwise_and(gt_depth.valid, predicted.valid, depth_mask);
+        result.depth.Add(predicted_depth.depth, gt_depth.depth, depth_mask);
+
+        // The reverse prediction: the matcher on the swapped images (what the
+        // reverse sample, KEY.json reverse_key, holds as its images).
+        const FlowField backward = chosen->Match(images.image1, images.image0);
+        const SparseMatches matches =
+            ExtractSparseMatches(predicted, backward, options.sparse_matches);
+        result.pose_matches = static_cast<int>(matches.size());
+        if (pose->translation.norm() == 0.0) {
+          result.pose_error_deg = std::numeric_limits<double>::quiet_NaN();
+        } else {
+          const RelativePoseResult estimate = EstimateRelativePose(
+              matches, *camera0, *camera1, options.relative_pose);
+          result.pose_error_deg =
+              estimate.success
+                  ? ComputeRelativePoseError(estimate.cam1_from_cam0, *pose)
+                        .max_deg()
+                  : std::numeric_limits<double>::infinity();
+        }
+      }
+    }
+
+    if (prediction != nullptr) {
+      prediction->key = sample.key;
+      prediction->image0 = std::move(sample.image0);
+      prediction->image1 = std::move(sample.image1);
+      prediction->image0_ext = sample.image0_ext;
+      prediction->image1_ext = sample.image1_ext;
+      // FlowField rule: invalid pixels hold (0, 0).
+      predicted.flow.setTo(cv::Scalar(0, 0), predicted.valid == 0);
+      prediction->flow = std::move(predicted);
+      prediction->meta = std::move(sample.meta);
+      prediction->meta["valid_rule"] =
+          "where the matcher's prediction is defined";
+      prediction->meta["prediction"] = {
+          {"matcher", std::string(chosen->Name())},
+          {"model_sha256",
+           options.model_sha256.empty() ? nlohmann::json()
+                                        : nlohmann::json(options.model_sha256)},
+      };
+    }
+  } catch (const FileError& e) {
+    result.error = e.what();
+  } catch (const SampleError& e) {
+    result.error = e.what();
+  } catch (const std::invalid_argument& e) {
+    // Matchers and the geometry refuse malformed input this way.
+    result.error = e.what();
+  } catch (const nlohmann::json::exception& e) {
+    result.error = key + ".json: " + e.what();
+  }
+  return result;
+}
+
+TaskKind TaskKindOf(const std::string& task) {
+  if (task == "stereo") return TaskKind::kStereo;
+  if (task == "posed") return TaskKind::kPosed;
+  return TaskKind::kFlow;
+}
+
+// The predictions as a sample source: Convert(i) evaluates sample i, keeps its
+// metrics in results[i] and returns the prediction.
+class PredictionSource : public SampleSource {
+ public:
+  PredictionSource(const ShardSamples& store,
+                   const std::vector<std::string>& keys,
+                   const std::vector<nlohmann::json>& metas,
+                   const Matcher& matcher,
+                   const InferenceOptions& options,
+                   std::vector<SampleInference>* results)
+      : store_(store),
+        keys_(keys),
+        metas_(metas),
+        matcher_(matcher),
+        options_(options),
+        results_(results) {}
+
+  size_t NumSamples() const override { return keys_.size(); }
+  PlannedSample Describe(size_t i) const override {
+    PlannedSample planned;
+    planned.key = keys_[i];
+    planned.dataset = StringField(metas_[i], "dataset", "unknown");
+    planned.task = TaskKindOf(StringField(metas_[i], "task", ""));
+    planned.source_paths = {keys_[i]};
+    return planned;
+  }
+  Sample Convert(size_t i) const override {
+    Sample prediction;
+    (*results_)[i] =
+        EvaluateOne(store_, keys_[i], matcher_, options_, &prediction);
+    if (!(*results_)[i].error.empty()) throw SampleError((*results_)[i].error);
+    return prediction;
+  }
+  nlohmann::json ByteOptions() const override {
+    return {{"matcher", std::string(matcher_.Name())},
+            {"model_sha256", options_.model_sha256}};
+  }
+
+ private:
+  const ShardSamples& store_;
+  const std::vector<std::string>& keys_;
+  const std::vector<nlohmann::json>& metas_;
+  const Matcher& matcher_;
+  const InferenceOptions& options_;
+  std::vector<SampleInference>* results_;
+};
+
+std::string Percent(double fraction) {
+  if (!std::isfinite(fraction)) return "-";
+  char buffer[32];
+  std::snprintf(buffer, sizeof(buffer), "%.2f %%", 100.0 * fraction);
+  return buffer;
+}
+
+std::string Number(double value, const char* format = "%.4f") {
+  if (std::isnan(value)) return "-";
+  if (std::isinf(value)) return "inf";
+  char buffer[32];
+  std::snprintf(buffer, sizeof(buffer), format, value);
+  return buffer;
+}
+
+}  // namespace
+
+std::string InferenceOptions::Check() const {
+  if (threads < 0) return "threads must be >= 0";
+  if (!(depth.min_depth > 0.0 && std::isfinite(depth.min_depth) &&
+        depth.max_depth > depth.min_depth))
+    return "depth range must satisfy 0 < min_depth < max_depth";
+  return "";
+}
+
+std::optional<Camera> CameraFromSampleMeta(const nlohmann::json& meta,
+                                           int view) {
+  if (view != 0 && view != 1)
+    throw std::invalid_argument("camera view must be 0 or 1");
+  const char* size_name = view == 0 ? "size0" : "size1";
+  if (!meta.is_object() || !meta.contains(size_name)) return std::nullopt;
+  const std::string model = StringField(meta, "camera_model", "pinhole");
+  const cv::Size size = SizeField(meta, size_name);
+  if (model == "hypersim_projective") {
+    if (!meta.contains("M_cam_from_uv")) return std::nullopt;
+    HypersimCamera camera;
+    camera.width = size.width;
+    camera.height = size.height;
+    camera.cam_from_uv = MatrixField<3, 3>(meta, "M_cam_from_uv");
+    CheckCamera(camera);
+    return camera;
+  }
+  if (model != "pinhole") {
+    throw std::invalid_argument("camera_model \"" + model +
+                                "\" is not pinhole or hypersim_projective");
+  }
+  const char* k_name = view == 0 ? "K0" : "K1";
+  if (!meta.contains(k_name)) return std::nullopt;
+  const Matrix3d k = MatrixField<3, 3>(meta, k_name);
+  if (k(0, 1) != 0.0 || k(1, 0) != 0.0 || k(2, 0) != 0.0 || k(2, 1) != 0.0 ||
+      k(2, 2) != 1.0) {
+    throw std::invalid_argument(
+        std::string(k_name) + " is not [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]");
+  }
+  const PinholeCamera camera = PinholeCamera::FromK(k, size.width, size.height);
+  CheckCamera(camera);
+  return camera;
+}
+
+std::optional<Rigid3d> PoseFromSampleMeta(const nlohmann::json& meta) {
+  if (!meta.is_object() || !meta.contains("T_10")) return std::nullopt;
+  return Rigid3d::FromMatrix(MatrixField<4, 4>(meta, "T_10"));
+}
+
+uint64_t InferenceReport::errors() const {
+  uint64_t n = 0;
+  for (const SampleInference& s : samples) n += s.error.empty() ? 0 : 1;
+  return n;
+}
+
+InferenceReport EvaluateShards(const fs::path& path,
+                               const Matcher& matcher,
+                               const InferenceOptions& options) {
+  if (const std::string problem = options.Check(); !problem.empty())
+    throw std::invalid_argument("infer: " + problem);
+  const auto start = std::chrono::steady_clock::now();
+  const ShardSamples store(path);
+  const std::vector<std::string>& all_keys = store.keys();
+  tbb::task_arena arena(options.threads > 0 ? options.threads
+                                            : tbb::task_arena::automatic);
+
+  // KEY.json of every key (cheap), to choose the first `limit` per dataset.
+  std::vector<nlohmann::json> all_metas(all_keys.size());
+  arena.execute([&] {
+    tbb::parallel_for(size_t{0}, all_keys.size(), [&](size_t i) {
+      try {
+        all_metas[i] = store.GetMeta(all_keys[i]);
+      } catch (const FileError&) {
+        // Recorded as this sample's error when it is evaluated.
+        all_metas[i] = nlohmann::json::object();
+      }
+    });
+  });
+  std::vector<std::string> keys;
+  std::vector<nlohmann::json> metas;
+  std::map<std::string, uint64_t> taken;
+  for (size_t i = 0; i < all_keys.size(); ++i) {
+    const std::string dataset = StringField(all_metas[i], "dataset", "unknown");
+    if (options.limit > 0 && taken[dataset] >= options.limit) continue;
+    ++taken[dataset];
+    keys.push_back(all_keys[i]);
+    metas.push_back(std::move(all_metas[i]));
+  }
+
+  InferenceReport report;
+  report.path = path;
+  report.matcher = std::string(matcher.Name());
+  report.model_sha256 = options.model_sha256;
+  report.samples.resize(keys.size());
+  if (options.out_dir.empty()) {
+    arena.execute([&] {
+      tbb::parallel_for(size_t{0}, keys.size(), [&](size_t i) {
+        report.samples[i] =
+            EvaluateOne(store, keys[i], matcher, options, nullptr);
+      });
+    });
+  } else {
+    const PredictionSource source(
+        store, keys, metas, matcher, options, &report.samples);
+    PipelineOptions pipeline;
+    pipeline.out_dir = options.out_dir;
+    pipeline.prefix = "pred";
+    pipeline.threads = options.threads;
+    pipeline.on_error = OnError::kSkip;
+    // Every sample must be evaluated, so nothing is kept from an earlier run.
+    pipeline.force = true;
+    report.predictions = RunShardPipeline(source, pipeline);
+  }
+  for (size_t i = 0; i < keys.size(); ++i) {
+    SampleInference& s = report.samples[i];
+    if (s.dataset.empty())
+      s.dataset = StringField(metas[i], "dataset", "unknown");
+    if (s.task.empty()) s.task = StringField(metas[i], "task", "");
+  }
+
+  // Aggregate in key order (deterministic sums).
+  struct Accumulators {
+    GroupInference group;
+    FlowMetricsAccumulator flow;
+    DisparityMetricsAccumulator disparity;
+    DepthMetricsAccumulator depth;
+    std::vector<double> pose_errors;
+  };
+  std::map<std::pair<std::string, std::string>, Accumulators> groups;
+  for (const SampleInference& s : report.samples) {
+    auto [it, inserted] = groups.try_emplace({s.dataset, s.task});
+    Accumulators& a = it->second;
+    if (inserted) {
+      a.group.dataset = s.dataset;
+      a.group.task = s.task;
+      a.depth = DepthMetricsAccumulator(options.depth);
+    }
+    ++a.group.samples;
+    if (!s.error.empty()) {
+      ++a.group.errors;
+      continue;
+    }
+    a.group.gt_pixels += s.gt_pixels;
+    a.flow.Merge(s.flow);
+    a.disparity.Merge(s.disparity);
+    if (s.task == "posed") {
+      if (!s.has_geometry) {
+        ++a.group.without_geometry;
+        continue;
+      }
+      a.depth.Merge(s.depth);
+      if (std::isnan(s.pose_error_deg)) {
+        ++a.group.pose_undefined;
+      } else {
+        if (std::isinf(s.pose_error_deg)) ++a.group.pose_failures;
+        a.pose_errors.push_back(s.pose_error_deg);
+      }
+    }
+  }
+  for (auto& [id, a] : groups) {
+    GroupInference& g = a.group;
+    g.flow = a.flow.Result();
+    if (g.gt_pixels > 0)
+      g.density = static_cast<double>(a.flow.count()) /
+                  static_cast<double>(g.gt_pixels);
+    if (g.task == "stereo") g.disparity = a.disparity.Result();
+    if (g.task == "posed") {
+      g.depth = a.depth.Result();
+      g.pose = EvaluatePoseAuc(a.pose_errors);
+    }
+    report.groups.push_back(std::move(g));
+  }
+  report.seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+          .count();
+  return report;
+}
+
+nlohmann::json InferenceReport::ToJson() const {
+  nlohmann::json groups_json = nlohmann::json::array();
+  for (const GroupInference& g : groups) {
+    nlohmann::json j = {
+        {"dataset", g.dataset},
+        {"task", g.task},
+        {"samples", g.samples},
+        {"errors", g.errors},
+        {"gt_pixels", g.gt_pixels},
+        {"density", NumberOrNull(g.density)},
+        {"flow",
+         {{"pixels", g.flow.count},
+          {"epe", NumberOrNull(g.flow.epe)},
+          {"fl_all", NumberOrNull(g.flow.fl_all)},
+          {"accuracy_1px", NumberOrNull(g.flow.accuracy_1px)},
+          {"outlier_1px", NumberOrNull(g.flow.outlier_1px)},
+          {"outlier_3px", NumberOrNull(g.flow.outlier_3px)},
+          {"outlier_5px", NumberOrNull(g.flow.outlier_5px)}}},
+    };
+    if (g.disparity) {
+      const DisparityMetrics& d = *g.disparity;
+      j["disparity"] = {{"pixels", d.count},
+                        {"epe", NumberOrNull(d.epe)},
+                        {"d1", NumberOrNull(d.d1)},
+                        {"bad_1", NumberOrNull(d.bad_1)},
+                        {"bad_2", NumberOrNull(d.bad_2)},
+                        {"bad_3", NumberOrNull(d.bad_3)}};
+    }
+    if (g.depth) {
+      const DepthMetrics& d = *g.depth;
+      j["depth"] = {{"pixels", d.count},
+                    {"reference", "depth triangulated from the GT flow"},
+                    {"abs_rel", NumberOrNull(d.abs_rel)},
+                    {"sq_rel", NumberOrNull(d.sq_rel)},
+                    {"rmse", NumberOrNull(d.rmse)},
+                    {"rmse_log", NumberOrNull(d.rmse_log)},
+                    {"delta_1", NumberOrNull(d.delta_1)},
+                    {"delta_2", NumberOrNull(d.delta_2)},
+                    {"delta_3", NumberOrNull(d.delta_3)}};
+      j["without_geometry"] = g.without_geometry;
+    }
+    if (g.pose) {
+      j["pose"] = {{"pairs", g.pose->count},
+                   {"auc_5", NumberOrNull(g.pose->auc_5)},
+                   {"auc_10", NumberOrNull(g.pose->auc_10)},
+                   {"auc_20", NumberOrNull(g.pose->auc_20)},
+                   {"failures", g.pose_failures},
+                   {"undefined", g.pose_undefined}};
+    }
+    groups_json.push_back(std::move(j));
+  }
+  nlohmann::json errors_json = nlohmann::json::array();
+  for (const SampleInference& s : samples) {
+    if (!s.error.empty())
+      errors_json.push_back({{"key", s.key}, {"error", s.error}});
+  }
+  nlohmann::json j = {
+      {"path", path.string()},
+      {"matcher", matcher},
+      {"model_sha256",
+       model_sha256.empty() ? nlohmann::json() : nlohmann::json(model_sha256)},
+      {"samples", samples.size()},
+      {"groups", groups_json},
+      {"errors", errors_json},
+      {"seconds", seconds},
+  };
+  if (predictions) j["predictions"] = predictions->ToJson();
+  return j;
+}
+
+std::string InferenceReport::Text() const {
+  std::ostringstream out;
+  out << "matcher " << matcher;
+  if (!model_sha256.empty()) out << " (model sha256 " << model_sha256 << ")";
+  out << " on " << path.string() << ": " << samples.size() << " samples\n";
+  for (const GroupInference& g : groups) {
+    out << g.dataset << " / " << (g.task.empty() ? "?" : g.task) << ": "
+        << g.samples << " samples";
+    if (g.errors > 0) out << " (" << g.errors << " not evaluated)";
+    out << ", density " << Number(g.density, "%.3f") << "\n";
+    out << "  flow: EPE " << Number(g.flow.epe) << " px, Fl-all "
+        << Percent(g.flow.fl_all) << ", 1px accuracy "
+        << Percent(g.flow.accuracy_1px) << "\n";
+    if (g.disparity) {
+      out << "  disparity: EPE " << Number(g.disparity->epe) << " px, D1 "
+          << Percent(g.disparity->d1) << ", bad-1 "
+          << Percent(g.disparity->bad_1) << ", bad-2 "
+          << Percent(g.disparity->bad_2) << ", bad-3 "
+          << Percent(g.disparity->bad_3) << "\n";
+    }
+    if (g.depth) {
+      out << "  depth (vs depth from the GT flow): AbsRel "
+          << Number(g.depth->abs_rel) << ", SqRel " << Number(g.depth->sq_rel)
+          << ", RMSE " << Number(g.depth->rmse) << ", RMSE log "
+          << Number(g.depth->rmse_log);
+      if (g.without_geometry > 0)
+        out << " (" << g.without_geometry << " samples without K / T_10)";
+      out << "\n";
+    }
+    if (g.pose) {
+      out << "  pose: AUC@5 " << Percent(g.pose->auc_5) << ", AUC@10 "
+          << Percent(g.pose->auc_10) << ", AUC@20 " << Percent(g.pose->auc_20)
+          << " (" << g.pose->count << " pairs, " << g.pose_failures
+          << " failed";
+      if (g.pose_undefined > 0)
+        out << ", " << g.pose_undefined << " without translation left out";
+      out << ")\n";
+    }
+  }
+  const uint64_t n_errors = errors();
+  if (n_errors > 0) {
+    out << n_errors << " samples not evaluated:\n";
+    uint64_t shown = 0;
+    for (const SampleInference& s : samples) {
+      if (s.error.empty()) continue;
+      if (++shown > 10) {
+        out << "  ...\n";
+        break;
+      }
+      out << "  " << s.key << ": " << s.error << "\n";
+    }
+  }
+  if (predictions) out << "predictions: " << predictions->BriefReport() << "\n";
+  return out.str();
+}
+
+}  // namespace panconvert
