@@ -31,7 +31,7 @@ endif()
 # validate/show commands.
 panconvert_add_test(validate_realdata_test SRCS validate_realdata_test.cc
                     LINK_LIBS panconvert_converters)
-foreach(command validate show)
+foreach(command validate show infer)
   add_test(NAME cli/help_${command} COMMAND panconvert ${command} --help)
   set_tests_properties(cli/help_${command} PROPERTIES PASS_REGULAR_EXPRESSION "Usage")
 endforeach()

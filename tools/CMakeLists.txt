@@ -11,6 +11,7 @@ add_executable(panconvert
   dataset_commands.cc
   pairs_command.cc
   build_command.cc
+  infer_command.cc
   progress.h progress.cc
 )
 target_compile_options(panconvert PRIVATE ${PANCONVERT_WARNING_FLAGS})

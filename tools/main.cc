@@ -26,6 +26,7 @@ constexpr CommandEntry kCommands[] = {
     {AddSynthCommand},
     {AddPairsCommand},
     {AddBuildCommand},
+    {AddInferCommand},
     {AddDatasetCommands},
 };
 
