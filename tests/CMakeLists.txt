@@ -48,6 +48,16 @@ endif()
 add_test(NAME cli/help_build COMMAND panconvert build --help)
 set_tests_properties(cli/help_build PROPERTIES PASS_REGULAR_EXPRESSION "Usage")
 
+# panconvert infer through the binary: a constant-flow ONNX network's metrics
+# equal numpy's on the stored GT, predictions as shards verify, DIS / SGBM,
+# exit codes (docs/inference.md).
+if(PANCONVERT_SYSTEM_PYTHON)
+  add_test(NAME tests/infer_e2e
+           COMMAND ${PANCONVERT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/infer_e2e_test.py
+                   --panconvert $<TARGET_FILE:panconvert>)
+  set_tests_properties(tests/infer_e2e PROPERTIES TIMEOUT 300 LABELS "e2e" SKIP_RETURN_CODE 77)
+endif()
+
 # Reference matchers on the real KITTI 2015 / Middlebury samples (issue 10,
 # docs/inference.md).
 panconvert_add_test(inference_realdata_test SRCS inference_realdata_test.cc

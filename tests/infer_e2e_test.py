@@ -1,0 +1,256 @@
+#!/usr/bin/env python3
+"""`panconvert infer` end to end, through the binary (issue 10).
+
+`panconvert synth kitti2015` + `panconvert kitti2015` give stereo and flow
+shards; `panconvert infer --matcher onnx` with a network written here that
+outputs the constant flow (1.5, -0.5) must report exactly the metrics numpy
+computes from the stored GT (flow EPE, Fl-all, 1 px accuracy; disparity EPE
+and bad-1 of d = -u); `--out` writes predictions that verify and hold that
+constant flow; `show` reads them; DIS and SGBM run; the documented exit codes
+hold.
+
+    python3 tests/infer_e2e_test.py --panconvert build/tools/panconvert
+"""
+
+import argparse
+import hashlib
+import io
+import json
+import os
+import shutil
+import struct
+import subprocess
+import sys
+import tarfile
+import tempfile
+import unittest
+import zlib
+
+try:
+    import numpy as np
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+except ImportError as e:  # pragma: no cover
+    print("missing python module:", e)
+    sys.exit(77)
+
+PANCONVERT = None
+CONSTANT_FLOW = (1.5, -0.5)
+
+
+def run(*args, expect=0):
+    proc = subprocess.run([PANCONVERT, *map(str, args)], capture_output=True,
+                          text=True, timeout=600)
+    if expect is not None and proc.returncode != expect:
+        raise AssertionError(
+            f"panconvert {' '.join(map(str, args))}: exit {proc.returncode}, "
+            f"expected {expect}\nstdout:\n{proc.stdout[-3000:]}\n"
+            f"stderr:\n{proc.stderr[-3000:]}")
+    return proc
+
+
+def decode_gray_png(data):
+    """8-bit grayscale, non-interlaced PNG -> (H, W) uint8 (PNG spec 1.2)."""
+    assert data[:8] == b"\x89PNG\r\n\x1a\n", "not a PNG"
+    pos, idat, width, height = 8, b"", 0, 0
+    while pos < len(data):
+        (length,) = struct.unpack(">I", data[pos:pos + 4])
+        kind = data[pos + 4:pos + 8]
+        body = data[pos + 8:pos + 8 + length]
+        if kind == b"IHDR":
+            width, height, depth, colour, _, _, interlace = struct.unpack(
+                ">IIBBBBB", body)
+            assert depth == 8 and colour == 0 and interlace == 0, "not gray8"
+        elif kind == b"IDAT":
+            idat += body
+        pos += 12 + length
+    raw = zlib.decompress(idat)
+    out = np.zeros((height, width), np.uint8)
+    prev = np.zeros(width, np.int32)
+    stride = width + 1
+    for y in range(height):
+        ftype = raw[y * stride]
+        line = np.frombuffer(raw, np.uint8, width, y * stride + 1).astype(
+            np.int32)
+        if ftype == 0:
+            cur = line
+        elif ftype == 1:  # Sub: a running sum along the row
+            cur = np.cumsum(line) & 0xFF
+        elif ftype == 2:  # Up
+            cur = (line + prev) & 0xFF
+        else:  # Average, Paeth: sequential along the row
+            cur = np.zeros(width, np.int32)
+            for x in range(width):
+                a = cur[x - 1] if x > 0 else 0
+                b = prev[x]
+                if ftype == 3:
+                    pred = (a + b) // 2
+                else:
+                    c = prev[x - 1] if x > 0 else 0
+                    p = a + b - c
+                    pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
+                    pred = a if pa <= pb and pa <= pc else (
+                        b if pb <= pc else c)
+                cur[x] = (line[x] + pred) & 0xFF
+        out[y] = cur
+        prev = cur
+    return out
+
+
+def read_samples(folder):
+    """key -> {"flow": (H, W, 2) float32, "valid": (H, W) bool, "meta"}."""
+    with open(os.path.join(folder, "index.json")) as f:
+        index = json.load(f)
+    samples = {}
+    for shard in index["shardlist"]:
+        with tarfile.open(os.path.join(folder, shard["url"])) as tar:
+            for member in tar.getmembers():
+                key, ext = member.name.split(".", 1)
+                data = tar.extractfile(member).read()
+                entry = samples.setdefault(key, {})
+                if ext == "flow.npy":
+                    entry["flow"] = np.load(io.BytesIO(data))
+                elif ext == "valid.png":
+                    entry["valid"] = decode_gray_png(data) == 255
+                elif ext == "json":
+                    entry["meta"] = json.loads(data)
+    return samples
+
+
+def write_constant_model(path):
+    # flow = Conv1x1(Concat(image0, image1)) with zero weights and the
+    # constant as bias: (1.5, -0.5) at every pixel.
+    def value(name, channels):
+        return helper.make_tensor_value_info(name, TensorProto.FLOAT,
+                                             [1, channels, "H", "W"])
+    w = np.zeros((2, 6, 1, 1), np.float32)
+    b = np.array(CONSTANT_FLOW, np.float32)
+    nodes = [
+        helper.make_node("Concat", ["image0", "image1"], ["both"], axis=1),
+        helper.make_node("Conv", ["both", "w", "b"], ["flow"],
+                         kernel_shape=[1, 1]),
+    ]
+    graph = helper.make_graph(nodes, "constant",
+                              [value("image0", 3), value("image1", 3)],
+                              [value("flow", 2)],
+                              [numpy_helper.from_array(w, "w"),
+                               numpy_helper.from_array(b, "b")])
+    model = helper.make_model(graph,
+                              opset_imports=[helper.make_opsetid("", 13)])
+    model.ir_version = 7
+    onnx.checker.check_model(model)
+    onnx.save(model, path)
+
+
+class InferEndToEnd(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.tmp = tempfile.mkdtemp(prefix="panconvert_infer_e2e_")
+        root = os.path.join(cls.tmp, "native")
+        cls.shards = os.path.join(cls.tmp, "shards")
+        run("synth", "kitti2015", "--out", root, "--sequences", "1",
+            "--frames", "2")
+        run("kitti2015", "--root", root, "--out", cls.shards, "--limit", "3",
+            "--threads", "2")
+        cls.model = os.path.join(cls.tmp, "constant.onnx")
+        write_constant_model(cls.model)
+
+    @classmethod
+    def tearDownClass(cls):
+        shutil.rmtree(cls.tmp, ignore_errors=True)
+
+    def test_onnx_metrics_equal_numpy_and_predictions_verify(self):
+        out = os.path.join(self.tmp, "pred")
+        doc = json.loads(run("infer", self.shards, "--matcher", "onnx",
+                             "--model", self.model, "--out", out, "--json",
+                             "--threads", "2").stdout)
+        with open(self.model, "rb") as f:
+            self.assertEqual(doc["model_sha256"],
+                             hashlib.sha256(f.read()).hexdigest())
+        self.assertEqual(doc["matcher"], "onnx")
+        self.assertEqual(doc["errors"], [])
+
+        gt = read_samples(self.shards)
+        constant = np.array(CONSTANT_FLOW, np.float64)
+        by_task = {}
+        for s in gt.values():
+            by_task.setdefault(s["meta"]["task"], []).append(s)
+        groups = {(g["dataset"], g["task"]): g for g in doc["groups"]}
+        self.assertEqual(set(by_task), {"flow", "stereo"})
+        for task, samples in by_task.items():
+            g = groups[("kitti2015", task)]
+            flows = np.concatenate(
+                [s["flow"][s["valid"]].astype(np.float64) for s in samples])
+            err = np.linalg.norm(flows - constant, axis=1)
+            mag = np.linalg.norm(flows, axis=1)
+            self.assertEqual(g["flow"]["pixels"], len(err))
+            self.assertAlmostEqual(g["flow"]["epe"], err.mean(), places=5)
+            self.assertAlmostEqual(g["flow"]["fl_all"],
+                                   np.mean((err > 3) & (err > 0.05 * mag)),
+                                   places=9)
+            self.assertAlmostEqual(g["flow"]["accuracy_1px"],
+                                   np.mean(err < 1), places=9)
+            self.assertEqual(g["density"], 1.0)
+            if task == "stereo":
+                # Left reference: d = -u for both prediction and GT.
+                derr = np.abs(-flows[:, 0] - (-constant[0]))
+                self.assertAlmostEqual(g["disparity"]["epe"], derr.mean(),
+                                       places=5)
+                self.assertAlmostEqual(g["disparity"]["bad_1"],
+                                       np.mean(derr > 1), places=9)
+            else:
+                self.assertNotIn("disparity", g)
+
+        run("verify", out)
+        predicted = read_samples(out)
+        self.assertEqual(set(predicted), set(gt))
+        for key, p in predicted.items():
+            self.assertTrue(p["valid"].all(), key)
+            self.assertTrue((p["flow"] == np.float32(CONSTANT_FLOW)).all(),
+                            key)
+            self.assertEqual(p["meta"]["prediction"]["matcher"], "onnx")
+            self.assertEqual(p["meta"]["dataset"], gt[key]["meta"]["dataset"])
+        key = sorted(predicted)[0]
+        run("show", out, key, "--out", os.path.join(self.tmp, "panel.png"))
+
+    def test_dis_and_sgbm_run(self):
+        for matcher in ("dis", "sgbm"):
+            with self.subTest(matcher=matcher):
+                doc = json.loads(run("infer", self.shards, "--matcher",
+                                     matcher, "--json", "--limit", "1",
+                                     "--num-disparities", "64").stdout)
+                self.assertEqual(doc["matcher"], matcher)
+                self.assertEqual(doc["samples"], 1)
+                self.assertIsNone(doc["model_sha256"])
+                self.assertGreater(doc["groups"][0]["flow"]["pixels"], 0)
+        text = run("infer", self.shards, "--matcher", "dis").stdout
+        self.assertIn("flow: EPE", text)
+
+    def test_exit_codes(self):
+        run("infer", self.shards, expect=1)  # --matcher missing
+        run("infer", self.shards, "--matcher", "raft", expect=1)
+        run("infer", self.shards, "--matcher", "onnx", expect=1)  # no model
+        run("infer", self.shards, "--matcher", "dis", "--model", self.model,
+            expect=1)
+        garbage = os.path.join(self.tmp, "garbage.onnx")
+        with open(garbage, "wb") as f:
+            f.write(b"not a model")
+        run("infer", self.shards, "--matcher", "onnx", "--model", garbage,
+            expect=1)
+        run("infer", self.shards, "--matcher", "onnx", "--model",
+            os.path.join(self.tmp, "missing.onnx"), expect=2)
+        run("infer", os.path.join(self.tmp, "missing"), "--matcher", "dis",
+            expect=2)
+
+
+def main():
+    global PANCONVERT
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--panconvert", required=True)
+    args, rest = parser.parse_known_args()
+    PANCONVERT = os.path.abspath(args.panconvert)
+    unittest.main(argv=[sys.argv[0], *rest])
+
+
+if __name__ == "__main__":
+    main()
