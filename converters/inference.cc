@@ -7,6 +7,7 @@
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -75,15 +76,34 @@ cv::Size SizeField(const nlohmann::json& meta, const char* name) {
   return cv::Size(value[0].get<int>(), value[1].get<int>());
 }
 
-// The matcher's size rule, checked here to name both sizes.
-void CheckSameImageSize(const DecodedPair& images) {
-  if (images.image0.size() != images.image1.size()) {
-    throw SampleError("img0 is " + std::to_string(images.image0.cols) + "x" +
-                      std::to_string(images.image0.rows) + " and img1 " +
-                      std::to_string(images.image1.cols) + "x" +
-                      std::to_string(images.image1.rows) +
-                      ": the matchers need images of one size");
-  }
+// The matchers need two images of one size. Posed pairs may have two sizes
+// (MegaDepth): both are then extended by edge replication to the larger width
+// and height on the right and bottom, which moves no pixel (pixel (x, y) stays
+// (x, y)), and the prediction is cropped back to img0's grid.
+FlowField MatchOnCommonCanvas(const Matcher& matcher,
+                              const cv::Mat& image0,
+                              const cv::Mat& image1) {
+  if (image0.size() == image1.size()) return matcher.Match(image0, image1);
+  const int width = std::max(image0.cols, image1.cols);
+  const int height = std::max(image0.rows, image1.rows);
+  cv::Mat canvas0, canvas1;
+  cv::copyMakeBorder(image0,
+                     canvas0,
+                     0,
+                     height - image0.rows,
+                     0,
+                     width - image0.cols,
+                     cv::BORDER_REPLICATE);
+  cv::copyMakeBorder(image1,
+                     canvas1,
+                     0,
+                     height - image1.rows,
+                     0,
+                     width - image1.cols,
+                     cv::BORDER_REPLICATE);
+  const FlowField full = matcher.Match(canvas0, canvas1);
+  const cv::Rect grid(0, 0, image0.cols, image0.rows);
+  return FlowField{full.flow(grid).clone(), full.valid(grid).clone()};
 }
 
 // Evaluates one sample; fills *prediction when not null and the sample could
@@ -101,7 +121,6 @@ SampleInference EvaluateOne(const ShardSamples& store,
     result.dataset = StringField(sample.meta, "dataset", "unknown");
     result.task = StringField(sample.meta, "task", "");
     const DecodedPair images = DecodeSampleImages(sample);
-    CheckSameImageSize(images);
 
     const Matcher* chosen = &matcher;
     StereoReference reference = StereoReference::kLeft;
@@ -119,7 +138,8 @@ SampleInference EvaluateOne(const ShardSamples& store,
       }
     }
 
-    FlowField predicted = chosen->Match(images.image0, images.image1);
+    FlowField predicted =
+        MatchOnCommonCanvas(*chosen, images.image0, images.image1);
     const FlowField& gt = sample.flow;
     result.gt_pixels = cv::countNonZero(gt.valid);
     cv::Mat mask;
@@ -161,7 +181,8 @@ SampleInference EvaluateOne(const ShardSamples& store,
 
         // The reverse prediction: the matcher on the swapped images (what the
         // reverse sample, KEY.json reverse_key, holds as its images).
-        const FlowField backward = chosen->Match(images.image1, images.image0);
+        const FlowField backward =
+            MatchOnCommonCanvas(*chosen, images.image1, images.image0);
         const SparseMatches matches =
             ExtractSparseMatches(predicted, backward, options.sparse_matches);
         result.pose_matches = static_cast<int>(matches.size());

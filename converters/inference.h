@@ -115,9 +115,11 @@ struct InferenceReport {
 };
 
 // Evaluates the shard folder (index.json, a folder holding one, or one shard
-// file) at `path`. A sample that cannot be read or matched (e.g. images of
-// different sizes, which the matchers refuse) is recorded with its error and
-// left out of the metrics. Throws std::invalid_argument for bad options,
+// file) at `path`. Images of two sizes (MegaDepth) are both extended on the
+// right and bottom by edge replication to a common size before matching
+// (which moves no pixel) and the prediction is cropped to img0's grid. A
+// sample that cannot be read or matched is recorded with its error and left
+// out of the metrics. Throws std::invalid_argument for bad options,
 // FileError when the store is unreadable, IoError when predictions cannot be
 // written.
 InferenceReport EvaluateShards(const std::filesystem::path& path,

@@ -7,6 +7,7 @@
 #include "formats/shard_reader.h"
 
 #include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
 
 #include <cmath>
 #include <filesystem>
@@ -380,15 +381,14 @@ TEST(Inference, SgbmUsesTheReferenceSideOfEachStereoSample) {
 TEST(Inference, PredictionsAreShardsThatVerify) {
   const SyntheticStore& store = Store();
   std::vector<Sample> samples = store.samples;
-  // A sample the matchers cannot take: img1 of another size.
+  // A sample that cannot be decoded: img1 is a truncated PNG.
   Sample odd = samples.front();
   odd.key = "synth_flow_odd";
   odd.meta["key"] = odd.key;
   odd.meta["dataset"] = "synth_flow";
   odd.meta["task"] = "flow";
   odd.meta.erase("reverse_key");
-  odd.image1 = EncodePng(
-      cv::Mat(kHeight / 2, kWidth / 2, CV_8UC3, cv::Scalar(10, 20, 30)));
+  odd.image1.resize(64);
   samples.push_back(odd);
   const fs::path dir = WriteStore("pred_in", samples);
   const fs::path out = fs::path(::testing::TempDir()) / "inference_pred_out";
@@ -399,9 +399,10 @@ TEST(Inference, PredictionsAreShardsThatVerify) {
   options.model_sha256 = "00ff";
   const InferenceReport report = EvaluateShards(dir, store.exact, options);
   ASSERT_EQ(report.errors(), 1u);
-  EXPECT_NE(
-      report.ToJson()["errors"][0]["error"].get<std::string>().find("one size"),
-      std::string::npos);
+  const std::string error =
+      report.ToJson()["errors"][0]["error"].get<std::string>();
+  EXPECT_NE(error.find("synth_flow_odd.img1.png"), std::string::npos)
+      << error;
   ASSERT_TRUE(report.predictions.has_value());
   EXPECT_EQ(report.predictions->written_samples, store.samples.size());
   EXPECT_EQ(report.predictions->rejected_samples, 1u);
@@ -449,6 +450,44 @@ TEST(Inference, StereoWithoutReferenceAndLimit) {
   const GroupInference& stereo = Group(report, "synth_stereo");
   EXPECT_EQ(stereo.errors, 1u);
   EXPECT_NE(report.Text().find("reference"), std::string::npos);
+}
+
+// Matches only images of one size, as the real matchers, and returns the
+// constant flow (0.25, 0).
+class SameSizeMatcher : public Matcher {
+ public:
+  std::string_view Name() const override { return "same_size"; }
+  FlowField Match(const cv::Mat& image0, const cv::Mat& image1) const override {
+    if (image0.size() != image1.size())
+      throw std::invalid_argument("SameSizeMatcher: two sizes");
+    return FlowField{cv::Mat(image0.size(), CV_32FC2, cv::Scalar(0.25, 0)),
+                     cv::Mat(image0.size(), CV_8UC1, cv::Scalar(255))};
+  }
+};
+
+TEST(Inference, ImagesOfTwoSizesAreMatchedOnACommonCanvas) {
+  const SyntheticStore& store = Store();
+  // The first posed pair with img1 cropped on the right and bottom (its
+  // pixels keep their coordinates, so the GT flow stays right where it lands
+  // inside the crop).
+  Sample sample = store.samples.front();
+  const cv::Mat image1 = DecodeImage(sample.image1, "img1", cv::IMREAD_COLOR);
+  sample.image1 = EncodePng(image1(cv::Rect(0, 0, kWidth - 30, kHeight - 20)));
+  sample.meta["size1"] = {kWidth - 30, kHeight - 20};
+  sample.meta.erase("reverse_key");
+  const fs::path dir = WriteStore("sizes", {sample});
+  const fs::path out = fs::path(::testing::TempDir()) / "inference_sizes_out";
+  fs::remove_all(out);
+  InferenceOptions options;
+  options.out_dir = out;
+  const InferenceReport report =
+      EvaluateShards(dir, SameSizeMatcher(), options);
+  ASSERT_EQ(report.errors(), 0u) << report.Text();
+  const GroupInference& g = report.groups.at(0);
+  EXPECT_EQ(g.flow.count, cv::countNonZero(sample.flow.valid));
+  const Sample p = ShardDataset(out).GetSample(sample.key);
+  EXPECT_EQ(p.flow.flow.size(), cv::Size(kWidth, kHeight));
+  EXPECT_EQ(p.flow.flow.at<cv::Vec2f>(5, 7), cv::Vec2f(0.25f, 0.0f));
 }
 
 TEST(Inference, CameraAndPoseFromMeta) {
