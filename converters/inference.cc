@@ -530,9 +530,32 @@ nlohmann::json InferenceReport::ToJson() const {
     groups_json.push_back(std::move(j));
   }
   nlohmann::json errors_json = nlohmann::json::array();
+  nlohmann::json per_sample = nlohmann::json::array();
   for (const SampleInference& s : samples) {
-    if (!s.error.empty())
+    if (!s.error.empty()) {
       errors_json.push_back({{"key", s.key}, {"error", s.error}});
+      continue;
+    }
+    const FlowMetrics flow = s.flow.Result();
+    nlohmann::json row = {{"key", s.key},
+                          {"dataset", s.dataset},
+                          {"task", s.task},
+                          {"pixels", flow.count},
+                          {"epe", NumberOrNull(flow.epe)},
+                          {"fl_all", NumberOrNull(flow.fl_all)}};
+    if (s.task == "stereo") {
+      const DisparityMetrics d = s.disparity.Result();
+      row["disparity_epe"] = NumberOrNull(d.epe);
+      row["d1"] = NumberOrNull(d.d1);
+    }
+    if (s.has_geometry) {
+      row["abs_rel"] = NumberOrNull(s.depth.Result().abs_rel);
+      // null: undefined (no GT translation) or failed (+inf).
+      row["pose_error_deg"] = NumberOrNull(s.pose_error_deg);
+      row["pose_failed"] = std::isinf(s.pose_error_deg);
+      row["pose_matches"] = s.pose_matches;
+    }
+    per_sample.push_back(std::move(row));
   }
   nlohmann::json j = {
       {"path", path.string()},
@@ -542,6 +565,7 @@ nlohmann::json InferenceReport::ToJson() const {
       {"samples", samples.size()},
       {"groups", groups_json},
       {"errors", errors_json},
+      {"per_sample", per_sample},
       {"seconds", seconds},
   };
   if (predictions) j["predictions"] = predictions->ToJson();

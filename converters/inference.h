@@ -107,8 +107,11 @@ struct InferenceReport {
   std::optional<PipelineSummary> predictions;  // when out_dir was set
   double seconds = 0.0;
   uint64_t errors() const;
-  // {"path", "matcher", "model_sha256", "groups": [...], "errors": [{key,
-  // error}], "predictions"?, "seconds"}; NaN as null.
+  // {"path", "matcher", "model_sha256", "samples", "groups": [...],
+  // "errors": [{key, error}], "per_sample": [{key, dataset, task, pixels,
+  // epe, fl_all, disparity_epe / d1 (stereo), abs_rel / pose_error_deg /
+  // pose_failed / pose_matches (posed)}], "predictions"?, "seconds"}; NaN and
+  // infinity as null.
   nlohmann::json ToJson() const;
   // One block of lines per group.
   std::string Text() const;

@@ -260,6 +260,9 @@ TEST(Inference, GroundTruthMatcherGivesExactMetrics) {
   ASSERT_TRUE(posed.depth.has_value());
   EXPECT_GT(posed.depth->count, 4 * 5000);
   EXPECT_LT(posed.depth->abs_rel, 1e-4);
+  std::cout << "GT matcher: AbsRel " << posed.depth->abs_rel << ", AUC@5 "
+            << posed.pose->auc_5 << "; depth from the stored GT flow vs the "
+            << "rendered depth: see below\n";
   ASSERT_TRUE(posed.pose.has_value());
   EXPECT_EQ(posed.pose->count, 4);
   EXPECT_EQ(posed.pose_failures, 0u);
@@ -292,10 +295,21 @@ TEST(Inference, GroundTruthMatcherGivesExactMetrics) {
       EvaluateDepth(gt_depth.depth, store.true_depth, gt_depth.valid);
   EXPECT_GT(check.count, 5000);
   EXPECT_LT(check.abs_rel, 1e-4);
+  std::cout << "triangulated GT depth vs rendered: AbsRel " << check.abs_rel
+            << " over " << check.count << " pixels\n";
 
   const nlohmann::json json = report.ToJson();
   EXPECT_EQ(json["matcher"], "gt");
   EXPECT_EQ(json["groups"].size(), 3u);
+  ASSERT_EQ(json["per_sample"].size(), store.samples.size());
+  for (const nlohmann::json& row : json["per_sample"]) {
+    EXPECT_EQ(row["epe"], 0.0) << row.dump();
+    if (row["task"] == "posed") {
+      std::cout << row.dump() << "\n";
+      EXPECT_LT(row["pose_error_deg"].get<double>(), 0.1) << row.dump();
+      EXPECT_GT(row["pose_matches"].get<int>(), 50) << row.dump();
+    }
+  }
 }
 
 TEST(Inference, OffsetPredictionGivesItsError) {
@@ -401,8 +415,7 @@ TEST(Inference, PredictionsAreShardsThatVerify) {
   ASSERT_EQ(report.errors(), 1u);
   const std::string error =
       report.ToJson()["errors"][0]["error"].get<std::string>();
-  EXPECT_NE(error.find("synth_flow_odd.img1.png"), std::string::npos)
-      << error;
+  EXPECT_NE(error.find("synth_flow_odd.img1.png"), std::string::npos) << error;
   ASSERT_TRUE(report.predictions.has_value());
   EXPECT_EQ(report.predictions->written_samples, store.samples.size());
   EXPECT_EQ(report.predictions->rejected_samples, 1u);
