@@ -76,6 +76,18 @@ cv::Size SizeField(const nlohmann::json& meta, const char* name) {
   return cv::Size(value[0].get<int>(), value[1].get<int>());
 }
 
+// KEY.json augmentation.k (quarter turns of a materialised stereo
+// augmentation, converters/stereo_augmentation.h), 0 when absent.
+int QuarterTurns(const nlohmann::json& meta) {
+  if (!meta.contains("augmentation") || !meta["augmentation"].is_object())
+    return 0;
+  const nlohmann::json& record = meta["augmentation"];
+  if (!record.contains("k")) return 0;
+  if (!record["k"].is_number_integer())
+    throw std::invalid_argument("augmentation.k is not an integer");
+  return static_cast<int>(((record["k"].get<int64_t>() % 4) + 4) % 4);
+}
+
 // The matchers need two images of one size. Posed pairs may have two sizes
 // (MegaDepth): both are then extended by edge replication to the larger width
 // and height on the right and bottom, which moves no pixel (pixel (x, y) stays
@@ -146,9 +158,20 @@ SampleInference EvaluateOne(const ShardSamples& store,
     cv::bitwise_and(gt.valid, predicted.valid, mask);
     result.flow.Add(predicted.flow, gt.flow, mask);
     if (stereo) {
-      result.disparity.Add(FlowToDisparity(predicted.flow, reference),
-                           FlowToDisparity(gt.flow, reference),
-                           mask);
+      // A quarter-turned augmented sample (KEY.json augmentation.k odd)
+      // carries the disparity in v. Its sign then depends on the turn, but
+      // the metrics use only |d_pred - d_gt| and |d_gt|, which the sign does
+      // not change.
+      if (QuarterTurns(sample.meta) % 2 == 1) {
+        cv::Mat predicted_v, gt_v;
+        cv::extractChannel(predicted.flow, predicted_v, 1);
+        cv::extractChannel(gt.flow, gt_v, 1);
+        result.disparity.Add(predicted_v, gt_v, mask);
+      } else {
+        result.disparity.Add(FlowToDisparity(predicted.flow, reference),
+                             FlowToDisparity(gt.flow, reference),
+                             mask);
+      }
     }
 
     if (result.task == "posed") {

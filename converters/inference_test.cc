@@ -7,6 +7,7 @@
 #include "formats/shard_reader.h"
 
 #include <gtest/gtest.h>
+#include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
 #include <cmath>
@@ -501,6 +502,53 @@ TEST(Inference, ImagesOfTwoSizesAreMatchedOnACommonCanvas) {
   const Sample p = ShardDataset(out).GetSample(sample.key);
   EXPECT_EQ(p.flow.flow.size(), cv::Size(kWidth, kHeight));
   EXPECT_EQ(p.flow.flow.at<cv::Vec2f>(5, 7), cv::Vec2f(0.25f, 0.0f));
+}
+
+// A quarter-turned stereo sample (augmentation.k = 1) carries its disparity
+// in v: an error of the prediction in u (across the baseline after the turn)
+// is then no disparity error.
+TEST(Inference, QuarterTurnedStereoTakesTheDisparityFromV) {
+  const SyntheticStore& store = Store();
+  Sample turned;
+  for (const Sample& s : store.samples)
+    if (s.key == "synth_stereo_lr_fw") turned = s;
+  ASSERT_FALSE(turned.key.empty());
+  const cv::Mat image0 = DecodeImage(turned.image0, "img0", cv::IMREAD_COLOR);
+  const cv::Mat image1 = DecodeImage(turned.image1, "img1", cv::IMREAD_COLOR);
+  cv::Mat rotated0, rotated1, flow, valid;
+  cv::rotate(image0, rotated0, cv::ROTATE_90_COUNTERCLOCKWISE);
+  cv::rotate(image1, rotated1, cv::ROTATE_90_COUNTERCLOCKWISE);
+  cv::rotate(turned.flow.flow, flow, cv::ROTATE_90_COUNTERCLOCKWISE);
+  cv::rotate(turned.flow.valid, valid, cv::ROTATE_90_COUNTERCLOCKWISE);
+  // Counter-clockwise: (x, y) -> (y, W - 1 - x), so (u, v) -> (v, -u).
+  flow.forEach<cv::Vec2f>([](cv::Vec2f& f, const int*) {
+    f = cv::Vec2f(f[1], f[0] == 0.0f ? 0.0f : -f[0]);
+  });
+  turned.image0 = EncodePng(rotated0);
+  turned.image1 = EncodePng(rotated1);
+  turned.flow = FlowField{flow, valid};
+  turned.meta["size0"] = {kHeight, kWidth};
+  turned.meta["size1"] = {kHeight, kWidth};
+  turned.meta["augmentation"] = {{"k", 1}, {"dy", 0}};
+  turned.meta.erase("reverse_key");
+  turned.meta.erase("K0");
+  turned.meta.erase("K1");
+  const fs::path dir = WriteStore("turned", {turned});
+  GroundTruthMatcher offset(0.5f);
+  offset.Add(rotated0, rotated1, turned.flow);
+  const InferenceReport report = EvaluateShards(dir, offset);
+  ASSERT_EQ(report.errors(), 0u) << report.Text();
+  const GroupInference& g = report.groups.at(0);
+  EXPECT_NEAR(g.flow.epe, 0.5, 1e-6);
+  ASSERT_TRUE(g.disparity.has_value());
+  EXPECT_GT(g.disparity->count, 10000);
+  EXPECT_EQ(g.disparity->epe, 0.0);
+  // The GT disparity really is in v: u is the unturned v (0 up to rounding).
+  cv::Mat u, v;
+  cv::extractChannel(flow, u, 0);
+  cv::extractChannel(flow, v, 1);
+  EXPECT_LT(cv::norm(u, cv::NORM_INF), 1e-9);
+  EXPECT_GT(cv::norm(v, cv::NORM_INF), 1.0);
 }
 
 TEST(Inference, CameraAndPoseFromMeta) {
