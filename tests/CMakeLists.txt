@@ -31,7 +31,7 @@ endif()
 # validate/show commands.
 panconvert_add_test(validate_realdata_test SRCS validate_realdata_test.cc
                     LINK_LIBS panconvert_converters)
-foreach(command validate show)
+foreach(command validate show infer)
   add_test(NAME cli/help_${command} COMMAND panconvert ${command} --help)
   set_tests_properties(cli/help_${command} PROPERTIES PASS_REGULAR_EXPRESSION "Usage")
 endforeach()
@@ -47,6 +47,16 @@ if(PANCONVERT_SYSTEM_PYTHON)
 endif()
 add_test(NAME cli/help_build COMMAND panconvert build --help)
 set_tests_properties(cli/help_build PROPERTIES PASS_REGULAR_EXPRESSION "Usage")
+
+# panconvert infer through the binary: a constant-flow ONNX network's metrics
+# equal numpy's on the stored GT, predictions as shards verify, DIS / SGBM,
+# exit codes (docs/inference.md).
+if(PANCONVERT_SYSTEM_PYTHON)
+  add_test(NAME tests/infer_e2e
+           COMMAND ${PANCONVERT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/infer_e2e_test.py
+                   --panconvert $<TARGET_FILE:panconvert>)
+  set_tests_properties(tests/infer_e2e PROPERTIES TIMEOUT 300 LABELS "e2e" SKIP_RETURN_CODE 77)
+endif()
 
 # Reference matchers on the real KITTI 2015 / Middlebury samples (issue 10,
 # docs/inference.md).
