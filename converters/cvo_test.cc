@@ -111,8 +111,9 @@ TEST(CvoLegacyFormat, RoundTripsEveryDTypeAndLists) {
     Bytes data(static_cast<size_t>(3 * 2 * LegacyDTypeSize(dtype)));
     for (size_t i = 0; i < data.size(); ++i)
       data[i] = static_cast<uint8_t>(i * 31);
-    const LegacyNdarray array =
-        ParseLegacyNdarray(SerializeLegacyNdarray(dtype, {3, 2}, data));
+    // The parsed array is a view into the serialised bytes: keep them.
+    const Bytes serialized = SerializeLegacyNdarray(dtype, {3, 2}, data);
+    const LegacyNdarray array = ParseLegacyNdarray(serialized);
     EXPECT_EQ(array.dtype, dtype) << LegacyDTypeName(dtype);
     EXPECT_EQ(array.shape, (std::vector<int64_t>{3, 2}));
     EXPECT_TRUE(std::equal(
