@@ -177,38 +177,6 @@ std::unique_ptr<SampleSource> OpenEth3d(const ReaderOptions& options) {
                                        std::move(byte_options));
 }
 
-// Disparity PFM and mask of one view: the value where the correspondence
-// lands in the other view (visible: mask 255; occluded or out of view: 128),
-// +inf and mask 0 elsewhere.
-void WriteGroundTruth(const StereoResult& stereo,
-                      StereoReference reference,
-                      const fs::path& pfm,
-                      const fs::path& mask_png) {
-  const cv::Mat& flow = stereo.correspondence.flow;
-  const cv::Mat& status = stereo.correspondence.status;
-  cv::Mat disparity(flow.size(),
-                    CV_32FC1,
-                    cv::Scalar(std::numeric_limits<float>::infinity()));
-  cv::Mat mask(flow.size(), CV_8UC1, cv::Scalar(0));
-  for (int y = 0; y < flow.rows; ++y) {
-    for (int x = 0; x < flow.cols; ++x) {
-      const auto s =
-          static_cast<CorrespondenceStatus>(status.at<uint8_t>(y, x));
-      if (s != CorrespondenceStatus::kValid &&
-          s != CorrespondenceStatus::kOccluded &&
-          s != CorrespondenceStatus::kOutOfView) {
-        continue;
-      }
-      const double u = flow.at<cv::Vec2d>(y, x)[0];
-      disparity.at<float>(y, x) =
-          static_cast<float>(reference == StereoReference::kLeft ? -u : u);
-      mask.at<uint8_t>(y, x) = s == CorrespondenceStatus::kValid ? 255 : 128;
-    }
-  }
-  WritePfm(pfm, disparity);
-  WritePng(mask_png, mask);
-}
-
 void SynthEth3d(const SynthOptions& options) {
   if (options.out.empty()) {
     throw std::invalid_argument("synth eth3d: --out is required");
@@ -248,10 +216,10 @@ void SynthEth3d(const SynthOptions& options) {
     WritePng(dir / "im1.png", grey1);
     const StereoResult stereo =
         StereoDisparity(scene, rig, StereoReference::kLeft);
-    WriteGroundTruth(stereo,
-                     StereoReference::kLeft,
-                     gt / "disp0GT.pfm",
-                     gt / "mask0nocc.png");
+    WriteMiddleburyStyleGroundTruth(stereo,
+                                    StereoReference::kLeft,
+                                    gt / "disp0GT.pfm",
+                                    gt / "mask0nocc.png");
     MiddleburyCalib calib;
     calib.cam0 = rig.camera.K();
     calib.cam1 = rig.camera.K();

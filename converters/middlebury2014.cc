@@ -197,38 +197,6 @@ std::unique_ptr<SampleSource> OpenMiddlebury(const ReaderOptions& options) {
       std::move(entries), std::move(byte_options), pass);
 }
 
-// Disparity PFM and mask of one view: the value where the correspondence
-// lands in the other view (visible: mask 255; occluded or out of view: 128),
-// +inf and mask 0 elsewhere.
-void WriteGroundTruth(const StereoResult& stereo,
-                      StereoReference reference,
-                      const fs::path& pfm,
-                      const fs::path& mask_png) {
-  const cv::Mat& flow = stereo.correspondence.flow;
-  const cv::Mat& status = stereo.correspondence.status;
-  cv::Mat disparity(flow.size(),
-                    CV_32FC1,
-                    cv::Scalar(std::numeric_limits<float>::infinity()));
-  cv::Mat mask(flow.size(), CV_8UC1, cv::Scalar(0));
-  for (int y = 0; y < flow.rows; ++y) {
-    for (int x = 0; x < flow.cols; ++x) {
-      const auto s =
-          static_cast<CorrespondenceStatus>(status.at<uint8_t>(y, x));
-      if (s != CorrespondenceStatus::kValid &&
-          s != CorrespondenceStatus::kOccluded &&
-          s != CorrespondenceStatus::kOutOfView) {
-        continue;
-      }
-      const double u = flow.at<cv::Vec2d>(y, x)[0];
-      disparity.at<float>(y, x) =
-          static_cast<float>(reference == StereoReference::kLeft ? -u : u);
-      mask.at<uint8_t>(y, x) = s == CorrespondenceStatus::kValid ? 255 : 128;
-    }
-  }
-  WritePfm(pfm, disparity);
-  WritePng(mask_png, mask);
-}
-
 void SynthMiddlebury(const SynthOptions& options) {
   if (options.out.empty()) {
     throw std::invalid_argument("synth middlebury2014: --out is required");
@@ -257,14 +225,16 @@ void SynthMiddlebury(const SynthOptions& options) {
     rig.left_from_world = SynthTrajectory(options.seed, i, 1)[0];
     WritePng(dir / "im0.png", Render(scene, rig.Left()).image);
     WritePng(dir / "im1.png", Render(scene, rig.Right()).image);
-    WriteGroundTruth(StereoDisparity(scene, rig, StereoReference::kLeft),
-                     StereoReference::kLeft,
-                     dir / "disp0GT.pfm",
-                     dir / "mask0nocc.png");
-    WriteGroundTruth(StereoDisparity(scene, rig, StereoReference::kRight),
-                     StereoReference::kRight,
-                     dir / "disp1GT.pfm",
-                     dir / "mask1nocc.png");
+    WriteMiddleburyStyleGroundTruth(
+        StereoDisparity(scene, rig, StereoReference::kLeft),
+        StereoReference::kLeft,
+        dir / "disp0GT.pfm",
+        dir / "mask0nocc.png");
+    WriteMiddleburyStyleGroundTruth(
+        StereoDisparity(scene, rig, StereoReference::kRight),
+        StereoReference::kRight,
+        dir / "disp1GT.pfm",
+        dir / "mask1nocc.png");
     MiddleburyCalib calib;
     calib.cam0 = rig.camera.K();
     calib.cam1 = rig.camera.K();

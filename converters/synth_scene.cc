@@ -2,10 +2,13 @@
 
 #include "core/check.h"
 #include "core/random.h"
+#include "formats/image.h"
+#include "formats/pfm.h"
 
 #include <opencv2/imgcodecs.hpp>
 
 #include <cmath>
+#include <limits>
 #include <string>
 
 namespace panconvert {
@@ -53,6 +56,35 @@ Bytes EncodeJpeg(const cv::Mat& image, int quality) {
   PANCONVERT_CHECK_MSG(cv::imencode(".jpg", image, buffer, params),
                        "EncodeJpeg: OpenCV failed to encode");
   return Bytes(buffer.begin(), buffer.end());
+}
+
+void WriteMiddleburyStyleGroundTruth(const StereoResult& stereo,
+                                     StereoReference reference,
+                                     const std::filesystem::path& pfm,
+                                     const std::filesystem::path& mask_png) {
+  const cv::Mat& flow = stereo.correspondence.flow;
+  const cv::Mat& status = stereo.correspondence.status;
+  cv::Mat disparity(flow.size(),
+                    CV_32FC1,
+                    cv::Scalar(std::numeric_limits<float>::infinity()));
+  cv::Mat mask(flow.size(), CV_8UC1, cv::Scalar(0));
+  for (int y = 0; y < flow.rows; ++y) {
+    for (int x = 0; x < flow.cols; ++x) {
+      const auto s =
+          static_cast<CorrespondenceStatus>(status.at<uint8_t>(y, x));
+      if (s != CorrespondenceStatus::kValid &&
+          s != CorrespondenceStatus::kOccluded &&
+          s != CorrespondenceStatus::kOutOfView) {
+        continue;
+      }
+      const double u = flow.at<cv::Vec2d>(y, x)[0];
+      disparity.at<float>(y, x) =
+          static_cast<float>(reference == StereoReference::kLeft ? -u : u);
+      mask.at<uint8_t>(y, x) = s == CorrespondenceStatus::kValid ? 255 : 128;
+    }
+  }
+  WritePfm(pfm, disparity);
+  WritePng(mask_png, mask);
 }
 
 }  // namespace panconvert

@@ -7,10 +7,12 @@
 // exact up to the dataset's own quantisation.
 
 #include "converters/ray_caster.h"
+#include "core/disparity.h"
 #include "core/pose.h"
 #include "formats/binary_io.h"
 
 #include <cstdint>
+#include <filesystem>
 #include <vector>
 
 namespace panconvert {
@@ -41,5 +43,14 @@ std::vector<Rigid3d> SynthTrajectory(
 // JPEG with a fixed quality and no metadata (deterministic bytes for a given
 // libjpeg); `image` CV_8UC3 BGR.
 Bytes EncodeJpeg(const cv::Mat& image, int quality = 95);
+
+// Middlebury 2014 / ETH3D ground truth of one view of a synthetic rig:
+// disparity PFM holding the value where the correspondence lands in the
+// other view (mask 255 where visible, 128 where occluded or out of view),
+// +inf and mask 0 elsewhere; `reference` says which view's disparity.
+void WriteMiddleburyStyleGroundTruth(const StereoResult& stereo,
+                                     StereoReference reference,
+                                     const std::filesystem::path& pfm,
+                                     const std::filesystem::path& mask_png);
 
 }  // namespace panconvert
