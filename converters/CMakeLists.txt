@@ -22,7 +22,7 @@ set(PANCONVERT_DATASET_READERS
   flyingchairs sceneflow tartanair vkitti2 crestereo fallingthings hypersim megadepth
   autoflow dynamic_replica kubric cvo
   # evaluation sets (issue 10)
-  sintel kitti middlebury2014 eth3d)
+  sintel kitti middlebury2014 eth3d spring booster)
 foreach(name ${PANCONVERT_DATASET_READERS})
   target_sources(panconvert_converters PRIVATE ${name}.h ${name}.cc)
 endforeach()

@@ -1,6 +1,7 @@
 #include "converters/dataset_registry.h"
 
 #include "converters/autoflow.h"
+#include "converters/booster.h"
 #include "converters/crestereo.h"
 #include "converters/cvo.h"
 #include "converters/dataset_reader.h"
@@ -15,6 +16,7 @@
 #include "converters/middlebury2014.h"
 #include "converters/sceneflow.h"
 #include "converters/sintel.h"
+#include "converters/spring.h"
 #include "converters/tartanair.h"
 #include "converters/vkitti2.h"
 
@@ -211,6 +213,8 @@ std::vector<DatasetInfo> AttachReaders(std::vector<DatasetInfo> registry) {
       {"kitti2015", &Kitti2015Reader()},
       {"middlebury2014", &Middlebury2014Reader()},
       {"eth3d", &Eth3dReader()},
+      {"spring", &SpringReader()},
+      {"booster", &BoosterReader()},
   };
   for (const auto& [name, reader] : readers) {
     if (reader->open == nullptr) continue;  // declared, not written yet

@@ -1,0 +1,10 @@
+#include "converters/booster.h"
+
+namespace panconvert {
+
+const DatasetReader& BoosterReader() {
+  static const DatasetReader reader{};
+  return reader;
+}
+
+}  // namespace panconvert
