@@ -1,8 +1,10 @@
 #pragma once
 
-// Booster as an evaluation reader (docs/datasets/booster.md). Placeholder: the
-// reader is being written (issue 10); open == nullptr keeps it out of the
-// registry.
+// Booster (CVLAB-Unibo) as an evaluation reader: the train/balanced stereo
+// scenes, every illumination image im<k> of a scene paired with the scene's
+// one ground truth (disp_00.npy for left -> right, disp_02.npy for right ->
+// left where shipped), calibration from calib_00-02.xml. See
+// docs/datasets/booster.md.
 
 #include "converters/dataset_reader.h"
 

@@ -194,6 +194,8 @@ std::unique_ptr<SampleSource> OpenRecipeDataset(const Recipe& recipe,
     }
     source = info.reader->open(reader);
   }
+  // The root rule of `panconvert <dataset>` (no recipe field relaxes it).
+  source = ConfineToRoot(std::move(source), reader);
   if (dataset.stereo_augmentation) {
     source = AugmentStereoSamples(
         std::move(source), *dataset.stereo_augmentation, recipe.seed);

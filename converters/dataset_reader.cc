@@ -106,6 +106,72 @@ std::vector<fs::path> ListDirectory(
   return entries;
 }
 
+namespace {
+
+// The real path of an existing root (FileError when it cannot be resolved).
+fs::path RealRoot(const fs::path& root) {
+  std::error_code error;
+  fs::path real = fs::canonical(root, error);
+  if (error) {
+    throw FileError(root,
+                    "cannot resolve the dataset root: " + error.message());
+  }
+  return real;
+}
+
+void CheckInsideRealRoot(const fs::path& real_root, const fs::path& path) {
+  std::error_code error;
+  const fs::path real = fs::weakly_canonical(path, error);
+  if (error) throw FileError(path, "cannot resolve: " + error.message());
+  const auto mismatch = std::mismatch(
+      real_root.begin(), real_root.end(), real.begin(), real.end());
+  if (mismatch.first != real_root.end()) {
+    throw FileError(path,
+                    "resolves to " + real.string() +
+                        ", outside the dataset root " + real_root.string() +
+                        " (a symbolic link?); pass --follow-symlinks to read "
+                        "files outside the root");
+  }
+}
+
+// ConfineToRoot's wrapper: checks a sample's source files, then converts.
+class RootConfinedSource : public SampleSource {
+ public:
+  RootConfinedSource(std::unique_ptr<SampleSource> source, fs::path root)
+      : source_(std::move(source)),
+        root_(std::move(root)),
+        real_root_(RealRoot(root_)) {}
+
+  size_t NumSamples() const override { return source_->NumSamples(); }
+  PlannedSample Describe(size_t i) const override {
+    return source_->Describe(i);
+  }
+  Sample Convert(size_t i) const override {
+    for (const std::string& relative : source_->Describe(i).source_paths) {
+      CheckInsideRealRoot(real_root_, root_ / relative);
+    }
+    return source_->Convert(i);
+  }
+  nlohmann::json ByteOptions() const override { return source_->ByteOptions(); }
+
+ private:
+  std::unique_ptr<SampleSource> source_;
+  fs::path root_;
+  fs::path real_root_;
+};
+
+}  // namespace
+
+void CheckInsideRoot(const fs::path& root, const fs::path& path) {
+  CheckInsideRealRoot(RealRoot(root), path);
+}
+
+std::unique_ptr<SampleSource> ConfineToRoot(
+    std::unique_ptr<SampleSource> source, const ReaderOptions& options) {
+  if (options.follow_symlinks || source == nullptr) return source;
+  return std::make_unique<RootConfinedSource>(std::move(source), options.root);
+}
+
 void CheckDatasetRoot(const fs::path& root, std::string_view dataset) {
   std::error_code error;
   if (root.empty()) {

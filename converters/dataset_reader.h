@@ -47,6 +47,11 @@ struct ReaderOptions {
   // (saying so in its ByteOptions).
   std::filesystem::path exclusion_file;
   std::filesystem::path split_file;
+  // --follow-symlinks: read sample files whose real path (symbolic links
+  // resolved) lies outside the root. Off by default: ConfineToRoot rejects
+  // such samples, so a link planted in a downloaded dataset cannot make a
+  // conversion read and publish files from elsewhere (~/.ssh, /etc).
+  bool follow_symlinks = false;
 
   // True when `kind` is selected (empty tasks = all).
   bool WantsTask(TaskKind kind) const {
@@ -157,6 +162,22 @@ std::string RelativeToRoot(const std::filesystem::path& root,
 std::vector<std::filesystem::path> ListDirectory(
     const std::filesystem::path& dir,
     const std::function<bool(const std::string& name)>& keep = {});
+
+// Throws FileError naming `path` unless its real path (every symbolic link
+// resolved; missing trailing parts allowed) lies inside the real path of
+// `root`. The reason says where it resolves and names --follow-symlinks.
+void CheckInsideRoot(const std::filesystem::path& root,
+                     const std::filesystem::path& path);
+
+// The root rule of every reader (docs/cli.md, --follow-symlinks): returns
+// `source` itself when options.follow_symlinks is set; otherwise a source
+// whose Convert(i) first checks each of Describe(i).source_paths (relative
+// to options.root) with CheckInsideRoot, so a sample that would read a file
+// outside the root is rejected with a FileError naming that file (a reject,
+// or exit 2 with --on-error fail) instead of being read. Enumeration is not
+// affected: listing a linked folder reads names only.
+std::unique_ptr<SampleSource> ConfineToRoot(
+    std::unique_ptr<SampleSource> source, const ReaderOptions& options);
 
 // Throws FileError naming `root` unless it is an existing folder.
 void CheckDatasetRoot(const std::filesystem::path& root,

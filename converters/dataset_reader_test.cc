@@ -1,12 +1,18 @@
 #include "converters/dataset_reader.h"
 
+#include "converters/dynamic_replica.h"
+#include "converters/flyingchairs.h"
 #include "formats/file_error.h"
 #include "formats/image.h"
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <memory>
+#include <string>
+#include <vector>
 
 namespace panconvert {
 namespace {
@@ -97,6 +103,202 @@ TEST(DatasetReader, ListsFoldersSortedAndChecksRoots) {
   EXPECT_THROW(CheckDatasetRoot("", "x"), std::invalid_argument);
   EXPECT_NO_THROW(CheckDatasetRoot(dir, "x"));
   fs::remove_all(dir);
+}
+
+// The root rule (issue 12, --follow-symlinks): a dataset tree with a link to
+// a file and a link to a folder outside it, and harmless links inside it.
+struct LinkedTree {
+  fs::path root, outside;
+  explicit LinkedTree(const fs::path& base)
+      : root(base / "root"), outside(base / "outside") {
+    fs::create_directories(root / "sub");
+    fs::create_directories(outside / "dir");
+    std::ofstream(root / "inside.txt") << "x";
+    std::ofstream(outside / "secret.txt") << "secret";
+    std::ofstream(outside / "dir" / "f.txt") << "secret";
+    fs::create_symlink(outside / "secret.txt", root / "link_file");
+    fs::create_symlink(outside / "dir", root / "link_dir");
+    fs::create_symlink("../inside.txt", root / "sub" / "link_inside");
+    fs::create_directory_symlink("sub", root / "link_sub");
+  }
+};
+
+std::string InsideRootError(const fs::path& root, const fs::path& path) {
+  try {
+    CheckInsideRoot(root, path);
+  } catch (const FileError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(DatasetReader, RootRuleRefusesLinksThatLeaveTheRoot) {
+  const fs::path base = TempDir("links");
+  const LinkedTree tree(base);
+  // The directory walk lists names only: links are listed like any entry.
+  const auto entries = ListDirectory(tree.root);
+  ASSERT_EQ(entries.size(), 5u);
+  EXPECT_EQ(entries[1].filename(), "link_dir");
+
+  for (const fs::path& ok : {tree.root / "inside.txt",
+                             tree.root / "sub" / "link_inside",
+                             tree.root / "link_sub" / "link_inside",
+                             tree.root / "not_there.png",
+                             tree.root / "sub" / ".." / "inside.txt"}) {
+    EXPECT_EQ(InsideRootError(tree.root, ok), "") << ok;
+  }
+  for (const fs::path& bad : {tree.root / "link_file",
+                              tree.root / "link_dir" / "f.txt",
+                              tree.root / "link_dir" / "missing.txt",
+                              tree.root / ".." / "outside" / "secret.txt",
+                              fs::path("/etc/passwd")}) {
+    const std::string error = InsideRootError(tree.root, bad);
+    EXPECT_NE(error.find(bad.string()), std::string::npos) << error;
+    EXPECT_NE(error.find("outside the dataset root " +
+                         fs::canonical(tree.root).string()),
+              std::string::npos)
+        << error;
+    EXPECT_NE(error.find("--follow-symlinks"), std::string::npos) << error;
+  }
+  // A linked root is resolved first: its own files are inside it.
+  fs::create_directory_symlink(tree.root, base / "root_link");
+  EXPECT_EQ(
+      InsideRootError(base / "root_link", base / "root_link" / "inside.txt"),
+      "");
+  EXPECT_NE(
+      InsideRootError(base / "root_link", base / "root_link" / "link_file"),
+      "");
+  fs::remove_all(base);
+}
+
+// Samples whose source files are given; Convert returns an empty sample.
+class ListedSource : public SampleSource {
+ public:
+  explicit ListedSource(std::vector<std::string> files)
+      : files_(std::move(files)) {}
+  size_t NumSamples() const override { return files_.size(); }
+  PlannedSample Describe(size_t i) const override {
+    PlannedSample planned;
+    planned.key = "s" + std::to_string(i);
+    planned.source_paths = {files_.at(i)};
+    return planned;
+  }
+  Sample Convert(size_t i) const override {
+    Sample sample;
+    sample.key = Describe(i).key;
+    return sample;
+  }
+
+ private:
+  std::vector<std::string> files_;
+};
+
+TEST(DatasetReader, ConfineToRootRejectsSamplesThatReadOutside) {
+  const fs::path base = TempDir("confine");
+  const LinkedTree tree(base);
+  ReaderOptions options;
+  options.root = tree.root;
+  const auto source = ConfineToRoot(
+      std::make_unique<ListedSource>(std::vector<std::string>{
+          "inside.txt", "link_file", "link_dir/f.txt", "sub/link_inside"}),
+      options);
+  ASSERT_EQ(source->NumSamples(), 4u);
+  EXPECT_EQ(source->Describe(1).key, "s1");  // enumeration is unaffected
+  EXPECT_EQ(source->Convert(0).key, "s0");
+  EXPECT_EQ(source->Convert(3).key, "s3");
+  for (const size_t i : {size_t{1}, size_t{2}}) {
+    try {
+      (void)source->Convert(i);
+      ADD_FAILURE() << "sample " << i << " read outside the root";
+    } catch (const FileError& e) {
+      EXPECT_EQ(e.path(), tree.root / source->Describe(i).source_paths[0]);
+    }
+  }
+  // --follow-symlinks: the reader's own source, unchanged.
+  options.follow_symlinks = true;
+  auto raw =
+      std::make_unique<ListedSource>(std::vector<std::string>{"link_file"});
+  const SampleSource* raw_pointer = raw.get();
+  const auto followed = ConfineToRoot(std::move(raw), options);
+  EXPECT_EQ(followed.get(), raw_pointer);
+  EXPECT_EQ(followed->Convert(0).key, "s0");
+  fs::remove_all(base);
+}
+
+// Two real readers on their synthetic layouts: FlyingChairs (a flat data/
+// folder and its split list) with data/ linked in from elsewhere, and Dynamic
+// Replica (image paths listed in frame_annotations_<split>.jgz) with one
+// listed image linked to a file outside.
+TEST(DatasetReader, ReadersRejectSamplesLinkedFromOutsideTheRoot) {
+  const fs::path base = TempDir("readers");
+  {
+    const fs::path root = base / "chairs" / "FlyingChairs_release";
+    SynthOptions synth;
+    synth.out = root;
+    synth.frames = 2;
+    FlyingChairsReader().synth(synth);
+    fs::create_directories(base / "elsewhere");
+    fs::rename(root / "data", base / "elsewhere" / "data");
+    fs::create_directory_symlink(base / "elsewhere" / "data", root / "data");
+    ReaderOptions options;
+    options.root = base / "chairs";
+    const auto source =
+        ConfineToRoot(FlyingChairsReader().open(options), options);
+    ASSERT_GT(source->NumSamples(), 0u);
+    for (size_t i = 0; i < source->NumSamples(); ++i) {
+      try {
+        (void)source->Convert(i);
+        ADD_FAILURE() << "flyingchairs sample " << i << " was read";
+      } catch (const FileError& e) {
+        EXPECT_NE(std::string(e.what()).find("outside the dataset root"),
+                  std::string::npos)
+            << e.what();
+        EXPECT_NE(e.path().string().find("FlyingChairs_release/data/"),
+                  std::string::npos)
+            << e.path();
+      }
+    }
+    options.follow_symlinks = true;
+    const auto followed =
+        ConfineToRoot(FlyingChairsReader().open(options), options);
+    EXPECT_NO_THROW((void)followed->Convert(0));
+  }
+  {
+    const fs::path root = base / "dynamic_replica";
+    SynthOptions synth;
+    synth.out = root;
+    synth.frames = 2;
+    DynamicReplicaReader().synth(synth);
+    ReaderOptions options;
+    options.root = root;
+    auto source = DynamicReplicaReader().open(options);
+    ASSERT_GT(source->NumSamples(), 1u);
+    const std::string linked = source->Describe(0).source_paths.at(0);
+    fs::create_directories(base / "elsewhere_dr");
+    const fs::path target = base / "elsewhere_dr" / "image.png";
+    fs::rename(root / linked, target);
+    fs::create_symlink(target, root / linked);
+    source = ConfineToRoot(std::move(source), options);
+    size_t refused = 0;
+    for (size_t i = 0; i < source->NumSamples(); ++i) {
+      const auto& paths = source->Describe(i).source_paths;
+      if (std::find(paths.begin(), paths.end(), linked) == paths.end()) {
+        continue;
+      }
+      try {
+        (void)source->Convert(i);
+        ADD_FAILURE() << "dynamic_replica sample " << i << " was read";
+      } catch (const FileError& e) {
+        EXPECT_EQ(e.path(), root / linked);
+        EXPECT_NE(std::string(e.what()).find(target.string()),
+                  std::string::npos)
+            << e.what();
+        ++refused;
+      }
+    }
+    EXPECT_GE(refused, 1u);
+  }
+  fs::remove_all(base);
 }
 
 TEST(DatasetReader, FinalizeMarksNonFiniteAndLargeFlowInvalid) {

@@ -148,14 +148,16 @@ std::vector<DatasetInfo> DeclaredDatasets() {
        "KITTI 2012",
        kEval,
        {kFlow, kStereo},
-       "training/colored_0, flow_occ, disp_occ 16-bit PNG",
+       "training/colored_0, flow_occ, disp_occ 16-bit PNG, calib/NNNNNN.txt "
+       "(optional)",
        kPlanned,
        "issue 10"},
       {"kitti2015",
        "KITTI 2015",
        kEval,
        {kFlow, kStereo},
-       "training/image_2, flow_occ, disp_occ_0 16-bit PNG",
+       "training/image_2, flow_occ, disp_occ_0 16-bit PNG, "
+       "calib_cam_to_cam/NNNNNN.txt (optional)",
        kPlanned,
        "issue 10"},
       {"middlebury2014",
@@ -177,15 +179,16 @@ std::vector<DatasetInfo> DeclaredDatasets() {
        "Spring",
        kEval,
        {kFlow, kStereo},
-       "train/<scene>/frame_left, flow_FW_left .flo5, disp1_left .dsp5 "
-       "(GT at 2x resolution)",
+       "train/<scene>/frame_{left,right}, flow_{FW,BW}_<cam> .flo5, "
+       "disp1_<cam> .dsp5 (GT at 2x, [::2, ::2]), cam_data/intrinsics.txt",
        kPlanned,
        "issue 10"},
       {"booster",
        "Booster",
        kEval,
        {kStereo},
-       "train/balanced/<scene>/camera_00, camera_02, disp_00.npy, mask_00.png",
+       "train/balanced/<scene>/camera_00|02/im<k>.png, disp_00.npy, "
+       "disp_02.npy, mask_00.png, calib_00-02.xml",
        kPlanned,
        "issue 10"},
   };

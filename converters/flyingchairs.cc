@@ -6,6 +6,8 @@
 #include "formats/flo.h"
 #include "formats/image.h"
 
+#include <opencv2/core.hpp>
+
 #include <algorithm>
 #include <cctype>
 #include <cmath>
@@ -44,6 +46,26 @@ bool IsFlowName(const std::string& name) {
   return std::all_of(stem.begin(), stem.end(), [](unsigned char c) {
     return std::isdigit(c) != 0;
   });
+}
+
+// The pair number of "NNNNN_img1.ppm", "NNNNN_img2.ppm" or "NNNNN_flow.flo";
+// empty for any other name.
+std::string PairNumberOf(const std::string& name) {
+  for (std::string_view suffix : {kFlowSuffix,
+                                  std::string_view("_img1.ppm"),
+                                  std::string_view("_img2.ppm")}) {
+    if (name.size() <= suffix.size() ||
+        name.compare(name.size() - suffix.size(), suffix.size(), suffix) != 0) {
+      continue;
+    }
+    const std::string stem = name.substr(0, name.size() - suffix.size());
+    if (std::all_of(stem.begin(), stem.end(), [](unsigned char c) {
+          return std::isdigit(c) != 0;
+        })) {
+      return stem;
+    }
+  }
+  return {};
 }
 
 bool HoldsChairsData(const fs::path& release) {
@@ -96,9 +118,25 @@ class FlyingChairsSource : public EntrySampleSource<ChairsEntry> {
     SampleImage image0 = ReadSampleImage(entry.image1);
     SampleImage image1 = ReadSampleImage(entry.image2);
     const cv::Size size = field.flow.size();
-    CheckSameSize(image0.size, size, entry.planned.key + " img1");
-    CheckSameSize(image1.size, size, entry.planned.key + " img2");
+    // The reasons name both files: either may be the wrong one.
+    CheckSameSize(
+        image0.size,
+        size,
+        entry.planned.source_paths[0] + " vs " + entry.planned.source_paths[2]);
+    CheckSameSize(
+        image1.size,
+        size,
+        entry.planned.source_paths[1] + " vs " + entry.planned.source_paths[2]);
     FinalizeFlowField(field);
+    // FlyingChairs flow is dense (rendered; the real pairs hold no unknowns):
+    // a file without a single defined vector is damaged ground truth, not a
+    // sample to train on. Isolated unknowns stay invalid pixels (kValidRule).
+    if (cv::countNonZero(field.valid) == 0) {
+      throw FileError(entry.flow,
+                      "no pixel holds a defined flow vector (all NaN, "
+                      "Middlebury unknowns or >= 1000 px); FlyingChairs flow "
+                      "is dense");
+    }
 
     Sample sample;
     sample.key = entry.planned.key;
@@ -157,12 +195,26 @@ std::unique_ptr<SampleSource> OpenFlyingChairs(const ReaderOptions& options) {
   std::vector<int> split_values;
   if (!split_path.empty()) split_values = ReadSplitFile(split_path);
 
-  const std::vector<fs::path> flows = ListDirectory(data, IsFlowName);
+  // A pair is enumerated when any of its three files is present, so that a
+  // pair with a missing flow or image is rejected naming the missing file
+  // instead of vanishing from the count. Order: the flow files' names.
+  std::vector<std::string> numbers;
+  for (const fs::path& file : ListDirectory(data, [](const std::string& name) {
+         return !PairNumberOf(name).empty();
+       })) {
+    numbers.push_back(PairNumberOf(file.filename().string()));
+  }
+  std::sort(numbers.begin(),
+            numbers.end(),
+            [](const std::string& a, const std::string& b) {
+              return a + std::string(kFlowSuffix) <
+                     b + std::string(kFlowSuffix);
+            });
+  numbers.erase(std::unique(numbers.begin(), numbers.end()), numbers.end());
   std::vector<ChairsEntry> entries;
-  entries.reserve(flows.size());
-  for (const fs::path& flow : flows) {
-    const std::string name = flow.filename().string();
-    const std::string number = name.substr(0, name.size() - kFlowSuffix.size());
+  entries.reserve(numbers.size());
+  for (const std::string& number : numbers) {
+    const fs::path flow = data / (number + std::string(kFlowSuffix));
     std::string split = "unsplit";
     if (!split_values.empty()) {
       // Pair numbers start at 1; a number beyond the file is an error of the

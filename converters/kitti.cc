@@ -3,6 +3,7 @@
 #include "converters/ray_caster.h"
 #include "converters/synth_scene.h"
 #include "core/disparity.h"
+#include "formats/camera_text.h"
 #include "formats/file_error.h"
 #include "formats/image.h"
 #include "formats/png16.h"
@@ -11,6 +12,7 @@
 #include <cctype>
 #include <cmath>
 #include <cstdio>
+#include <fstream>
 #include <stdexcept>
 #include <string>
 #include <system_error>
@@ -28,6 +30,12 @@ struct KittiLayout {
   std::string_view right_folder;  // right colour camera
   std::string_view disp_occ;      // left disparity, every pixel with GT
   std::string_view disp_noc;      // left disparity, non-occluded pixels
+  // Calibration that ships with the benchmark (its own archive, unpacked
+  // into the same root): training/<calib_folder>/NNNNNN.txt with the
+  // rectified projection matrices of the left and right colour cameras.
+  std::string_view calib_folder;
+  std::string_view left_projection;
+  std::string_view right_projection;
   // Synth camera: a typical calibration of the benchmark (calib files of
   // sequence 000000: P2 of KITTI 2015, P0 of KITTI 2012), image size of its
   // first frame, colour-camera baseline about 0.54 m.
@@ -43,6 +51,9 @@ constexpr KittiLayout kKitti2015{"kitti2015",
                                  "image_3",
                                  "disp_occ_0",
                                  "disp_noc_0",
+                                 "calib_cam_to_cam",
+                                 "P_rect_02",
+                                 "P_rect_03",
                                  1242,
                                  375,
                                  721.5377,
@@ -53,6 +64,9 @@ constexpr KittiLayout kKitti2012{"kitti2012",
                                  "colored_1",
                                  "disp_occ",
                                  "disp_noc",
+                                 "calib",
+                                 "P2",
+                                 "P3",
                                  1241,
                                  376,
                                  707.0912,
@@ -93,16 +107,51 @@ std::string FrameOfGroundTruth(const std::string& name) {
 struct KittiEntry {
   PlannedSample planned;
   fs::path image0, image1, ground_truth;
+  fs::path calib;     // empty when the calibration archive is absent
   std::string frame;  // "000046"
 };
+
+// The rectified colour pair of a KITTI calibration file.
+struct KittiColourPair {
+  KittiRectifiedCamera left, right;
+  // Along the rectified x axis: Z = f B / d.
+  double baseline = 0.0;
+  // cam1_from_cam0 of the left -> right pair: X_right = X_left + (t_right -
+  // t_left), both cameras sharing the rectified orientation.
+  Rigid3d right_from_left;
+};
+
+KittiColourPair ReadColourPair(const KittiLayout& layout,
+                               const fs::path& path) {
+  const KittiCalib calib = ReadKittiCalib(path);
+  KittiColourPair pair;
+  pair.left =
+      KittiCameraFromProjection(calib, std::string(layout.left_projection));
+  pair.right =
+      KittiCameraFromProjection(calib, std::string(layout.right_projection));
+  pair.baseline = pair.left.t.x() - pair.right.t.x();
+  if (!(pair.baseline > 0.0)) {
+    throw FileError(path,
+                    std::string(layout.right_projection) +
+                        " is not to the right of " +
+                        std::string(layout.left_projection) + " (baseline " +
+                        std::to_string(pair.baseline) + " m)");
+  }
+  pair.right_from_left.translation = pair.right.t - pair.left.t;
+  return pair;
+}
 
 class KittiSource : public EntrySampleSource<KittiEntry> {
  public:
   KittiSource(std::vector<KittiEntry> entries,
               nlohmann::json byte_options,
-              std::string pass)
+              std::string pass,
+              const KittiLayout& layout,
+              fs::path root)
       : EntrySampleSource(std::move(entries), std::move(byte_options)),
-        pass_(std::move(pass)) {}
+        pass_(std::move(pass)),
+        layout_(layout),
+        root_(std::move(root)) {}
 
  protected:
   Sample ConvertEntry(const KittiEntry& entry) const override {
@@ -139,6 +188,27 @@ class KittiSource : public EntrySampleSource<KittiEntry> {
     sample.meta["pass"] = pass_;
     sample.meta["frame"] = entry.frame;
     sample.meta["camera_model"] = "pinhole";
+    if (!entry.calib.empty()) {
+      const KittiColourPair pair = ReadColourPair(layout_, entry.calib);
+      const Matrix3d& k0 = pair.left.K;
+      const Matrix3d& k1 = stereo ? pair.right.K : pair.left.K;
+      sample.meta["K0"] =
+          CameraMatrixJson(k0(0, 0), k0(1, 1), k0(0, 2), k0(1, 2));
+      sample.meta["K1"] =
+          CameraMatrixJson(k1(0, 0), k1(1, 1), k1(0, 2), k1(1, 2));
+      sample.meta["calib_source"] = RelativeToRoot(root_, entry.calib);
+      if (stereo) {
+        sample.meta["focal_px"] = k0(0, 0);
+        sample.meta["baseline"] = pair.baseline;
+        sample.meta["baseline_unit"] = "m";
+        sample.meta["T_10"] = PoseMatrixJson(pair.right_from_left);
+        sample.meta["pose_unit"] = "m";
+      }
+    } else {
+      sample.meta["calibration"] =
+          "absent: training/" + std::string(layout_.calib_folder) + "/" +
+          entry.frame + ".txt not found, no K0/K1/baseline";
+    }
     if (stereo) {
       sample.meta["camera"] = "left";
       sample.meta["reference"] = "left";
@@ -158,6 +228,8 @@ class KittiSource : public EntrySampleSource<KittiEntry> {
 
  private:
   std::string pass_;
+  const KittiLayout& layout_;
+  fs::path root_;
 };
 
 std::unique_ptr<SampleSource> OpenKitti(const KittiLayout& layout,
@@ -202,6 +274,7 @@ std::unique_ptr<SampleSource> OpenKitti(const KittiLayout& layout,
   };
   const bool want_flow = use(TaskKind::kFlow, flow_dir);
   const bool want_stereo = use(TaskKind::kStereo, disp_dir);
+  const fs::path calib_dir = training / layout.calib_folder;
 
   auto frames_in = [&](const fs::path& dir) {
     std::vector<std::string> frames;
@@ -239,6 +312,12 @@ std::unique_ptr<SampleSource> OpenKitti(const KittiLayout& layout,
       entry.planned.source_paths = {RelativeToRoot(options.root, image0),
                                     RelativeToRoot(options.root, image1),
                                     RelativeToRoot(options.root, gt)};
+      const fs::path calib = calib_dir / (frame + ".txt");
+      if (IsRegularFile(calib)) {
+        entry.calib = calib;
+        entry.planned.source_paths.push_back(
+            RelativeToRoot(options.root, calib));
+      }
       // Two ~0.9 MB PNGs + float32 flow + mask of a 1242x375 frame.
       entry.planned.estimated_bytes = 1800000 + 1242ull * 375 * 9;
       entries.push_back(std::move(entry));
@@ -276,7 +355,7 @@ std::unique_ptr<SampleSource> OpenKitti(const KittiLayout& layout,
       {"limit", options.limit},
   };
   return std::make_unique<KittiSource>(
-      std::move(entries), std::move(byte_options), pass);
+      std::move(entries), std::move(byte_options), pass, layout, options.root);
 }
 
 std::unique_ptr<SampleSource> OpenKitti2012(const ReaderOptions& options) {
@@ -341,6 +420,50 @@ cv::Mat KittiDisparityGroundTruth(const StereoResult& stereo,
   return raw;
 }
 
+// The synth rig's calibration file: P = K [I | t] for the grey cameras 0/1
+// and the colour cameras 2/3, with KITTI-like offsets of the colour cameras
+// from the rectified camera-0 frame (t_2 ~ (0.06, 3e-4, 2.7e-3) m) and camera
+// 3 exactly the baseline to the right of camera 2, as the rig renders them.
+void WriteSynthCalib(const KittiLayout& layout,
+                     const PinholeCamera& camera,
+                     const fs::path& path) {
+  auto projection = [&](const Vector3d& t) {
+    const Vector3d p4 = camera.K() * t;
+    return std::vector<double>{camera.fx,
+                               0.0,
+                               camera.cx,
+                               p4.x(),
+                               0.0,
+                               camera.fy,
+                               camera.cy,
+                               p4.y(),
+                               0.0,
+                               0.0,
+                               1.0,
+                               p4.z()};
+  };
+  const Vector3d t2(0.06, 3e-4, 2.7e-3);
+  const Vector3d t3 = t2 - Vector3d(kSynthBaseline, 0.0, 0.0);
+  const Vector3d t1(-kSynthBaseline, 0.0, 0.0);
+  std::ofstream out(path);
+  if (layout.dataset == "kitti2015") {
+    out << "calib_time: 09-Jan-2012 13:57:47\n";
+    out << "corner_dist: 9.950000e-02\n";
+    WriteKittiCalibRow(
+        out, "S_rect_02", {double(camera.width), double(camera.height)});
+    WriteKittiCalibRow(out, "P_rect_00", projection(Vector3d::Zero()));
+    WriteKittiCalibRow(out, "P_rect_01", projection(t1));
+    WriteKittiCalibRow(out, "P_rect_02", projection(t2));
+    WriteKittiCalibRow(out, "P_rect_03", projection(t3));
+  } else {
+    WriteKittiCalibRow(out, "P0", projection(Vector3d::Zero()));
+    WriteKittiCalibRow(out, "P1", projection(t1));
+    WriteKittiCalibRow(out, "P2", projection(t2));
+    WriteKittiCalibRow(out, "P3", projection(t3));
+  }
+  if (!out) throw FileError(path, "cannot write");
+}
+
 void SynthKitti(const KittiLayout& layout, const SynthOptions& options) {
   const std::string dataset(layout.dataset);
   if (options.out.empty()) {
@@ -372,7 +495,8 @@ void SynthKitti(const KittiLayout& layout, const SynthOptions& options) {
                               training / "flow_occ",
                               training / "flow_noc",
                               training / layout.disp_occ,
-                              training / layout.disp_noc}) {
+                              training / layout.disp_noc,
+                              training / layout.calib_folder}) {
     CreateFolder(dir);
   }
   int index = 0;
@@ -397,6 +521,10 @@ void SynthKitti(const KittiLayout& layout, const SynthOptions& options) {
                      EncodeKittiFlowPng(KittiFlowGroundTruth(flow, true)));
       WriteFileBytes(training / "flow_noc" / name10,
                      EncodeKittiFlowPng(KittiFlowGroundTruth(flow, false)));
+      WriteSynthCalib(
+          layout,
+          rig.camera,
+          training / layout.calib_folder / (std::string(frame) + ".txt"));
       const StereoResult stereo =
           StereoDisparity(scene, rig10, StereoReference::kLeft);
       WritePng(training / layout.disp_occ / name10,

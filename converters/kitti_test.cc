@@ -3,6 +3,7 @@
 #include "converters/ray_caster.h"
 #include "converters/synth_scene.h"
 #include "converters/validation.h"
+#include "formats/camera_text.h"
 #include "formats/image.h"
 #include "formats/png16.h"
 #include "formats/shard_reader.h"
@@ -14,6 +15,8 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <fstream>
+#include <iterator>
 
 namespace panconvert {
 namespace {
@@ -126,6 +129,40 @@ bool Has(const cv::Mat& status, int y, int x, CorrespondenceStatus s) {
   return static_cast<CorrespondenceStatus>(status.at<uint8_t>(y, x)) == s;
 }
 
+// Calibration of the synth (kitti.cc WriteSynthCalib): the colour cameras'
+// P_rect_02/03 (2015) or P2/P3 (2012) with a KITTI-like offset (t_z != 0).
+// Stereo samples carry K0, K1, the baseline t_2.x - t_3.x and T_10 = t_3 -
+// t_2, recovered to the %e rounding of the file (<= 1e-6); flow samples
+// K0 = K1 = camera 2.
+void CheckCalibMeta(const Variant& v,
+                    const PlannedSample& planned,
+                    const nlohmann::json& meta) {
+  const std::string calib = std::string("training/") +
+                            (&v == &k2015 ? "calib_cam_to_cam" : "calib") +
+                            "/000000.txt";
+  ASSERT_EQ(planned.source_paths.size(), 4u);
+  EXPECT_EQ(planned.source_paths[3], calib);
+  EXPECT_EQ(meta["calib_source"], calib);
+  EXPECT_FALSE(meta.contains("calibration"));
+  for (const char* k : {"K0", "K1"}) {
+    EXPECT_NEAR(meta[k][0][0].get<double>(), v.focal, 1e-4) << k;
+    EXPECT_NEAR(meta[k][0][2].get<double>(), v.cx, 1e-4) << k;
+    EXPECT_NEAR(meta[k][1][2].get<double>(), v.cy, 1e-4) << k;
+    EXPECT_EQ(meta[k][0][1].get<double>(), 0.0) << k;
+  }
+  if (planned.task != TaskKind::kStereo) {
+    EXPECT_FALSE(meta.contains("baseline"));
+    return;
+  }
+  EXPECT_NEAR(meta["baseline"].get<double>(), 0.54, 1e-6);
+  EXPECT_EQ(meta["baseline_unit"], "m");
+  EXPECT_NEAR(meta["T_10"][0][3].get<double>(), -0.54, 1e-6);
+  EXPECT_NEAR(meta["T_10"][1][3].get<double>(), 0.0, 1e-6);
+  EXPECT_NEAR(meta["T_10"][2][3].get<double>(), 0.0, 1e-6);
+  EXPECT_EQ(meta["T_10"][0][0].get<double>(), 1.0);
+  EXPECT_NEAR(meta["focal_px"].get<double>(), v.focal, 1e-4);
+}
+
 // Converts both tasks of both passes of a one-pair synth tree and checks them
 // (a) against the values stored in the PNGs, decoded here by cv::imread
 // (KITTI devkit: u = (R - 2^15) / 64, v = (G - 2^15) / 64, valid = B > 0;
@@ -155,6 +192,7 @@ void CheckSynth(const Variant& v, const fs::path& root) {
       EXPECT_EQ(sample.meta["role"], "evaluation");
       EXPECT_EQ(sample.meta["pass"], pass);
       EXPECT_FALSE(sample.meta.contains("reverse_key"));
+      CheckCalibMeta(v, planned, sample.meta);
       EXPECT_EQ(sample.image0, ReadFileBytes(root / planned.source_paths[0]))
           << "PNG bytes are kept as shipped";
       const cv::Mat raw = cv::imread((root / planned.source_paths[2]).string(),
@@ -375,6 +413,58 @@ TEST(Kitti, BadInputNamesTheFile) {
   EXPECT_THROW(source->Convert(1), SampleError);
   fs::remove(root / source->Describe(1).source_paths[1]);
   ExpectFileError([&] { source->Convert(1); }, "image_3/000000_10.png", "");
+}
+
+// Calibration files are optional: without one the samples carry no K and
+// say so; a malformed one is a FileError naming the file and line; a right
+// camera that is not to the right of the left one is rejected.
+TEST(Kitti, CalibrationIsOptionalAndCheckedWhenPresent) {
+  const fs::path root = TinyRoot();
+  const Sample bare = Open(k2015, root)->Convert(1);
+  EXPECT_FALSE(bare.meta.contains("K0"));
+  EXPECT_FALSE(bare.meta.contains("baseline"));
+  EXPECT_NE(bare.meta["calibration"].get<std::string>().find(
+                "calib_cam_to_cam/000000.txt not found"),
+            std::string::npos);
+  const fs::path dir = root / "training" / "calib_cam_to_cam";
+  fs::create_directories(dir);
+  const fs::path calib = dir / "000000.txt";
+  auto write = [&](const std::vector<double>& p2,
+                   const std::vector<double>& p3) {
+    std::ofstream out(calib);
+    out << "calib_time: 09-Jan-2012 13:57:47\n";
+    WriteKittiCalibRow(out, "P_rect_02", p2);
+    WriteKittiCalibRow(out, "P_rect_03", p3);
+  };
+  const std::vector<double> p2 = {10, 0, 4, 1, 0, 10, 3, 0, 0, 0, 1, 0};
+  const std::vector<double> p3 = {10, 0, 4, -4, 0, 10, 3, 0, 0, 0, 1, 0};
+  write(p2, p3);
+  const auto source = Open(k2015, root);
+  const Sample stereo = source->Convert(1);
+  EXPECT_EQ(source->Describe(1).source_paths.size(), 4u);
+  EXPECT_DOUBLE_EQ(stereo.meta["baseline"].get<double>(), 0.5);
+  EXPECT_DOUBLE_EQ(stereo.meta["T_10"][0][3].get<double>(), -0.5);
+  EXPECT_EQ(stereo.meta["K1"][0][2].get<double>(), 4.0);
+  write(p3, p2);
+  ExpectFileError(
+      [&] { source->Convert(1); }, "000000.txt", "is not to the right");
+  write(p2, {10, 0, 4, -4, 0, 10, 3, 0, 0, 0, 1});
+  ExpectFileError(
+      [&] { source->Convert(1); },
+      "000000.txt",
+      "line 3: P_rect_03 must hold 12 numbers (3x4 row-major), found 11");
+  {
+    std::ofstream out(calib);
+    out << "P_rect_02 1 2 3\n";
+  }
+  ExpectFileError(
+      [&] { source->Convert(0); }, "000000.txt", "line 1: expected");
+  {
+    std::ofstream out(calib);
+    WriteKittiCalibRow(out, "P_rect_02", p2);
+  }
+  ExpectFileError(
+      [&] { source->Convert(1); }, "000000.txt", "has no 'P_rect_03' row");
 }
 
 // The real KITTI 2015 files of ../shared/realdata, laid out natively: pair

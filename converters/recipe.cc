@@ -15,6 +15,23 @@ namespace {
 namespace fs = std::filesystem;
 using json = nlohmann::json;
 
+// An integer JSON value in [lo, hi] (hi >= 0), read without
+// wrapping: get<int>() would turn 4294967304 into 8 and 2^64 - 1 into -1.
+bool IntegerIn(const json& value, int64_t lo, int64_t hi, int* out) {
+  if (!value.is_number_integer()) return false;
+  int64_t v = 0;
+  if (value.is_number_unsigned()) {
+    const uint64_t u = value.get<uint64_t>();
+    if (u > static_cast<uint64_t>(hi)) return false;
+    v = static_cast<int64_t>(u);
+  } else {
+    v = value.get<int64_t>();
+  }
+  if (v < lo || v > hi) return false;
+  *out = static_cast<int>(v);
+  return true;
+}
+
 // Every error of one recipe names its origin and the field path.
 class FieldChecker {
  public:
@@ -87,9 +104,10 @@ class FieldChecker {
     const json& value = object.at(name);
     if (!value.is_number_integer())
       Fail(Join(field, name), "must be an integer");
-    const int64_t v = value.get<int64_t>();
-    if (v < -100000 || v > 100000) Fail(Join(field, name), "out of range");
-    return static_cast<int>(v);
+    int v = 0;
+    if (!IntegerIn(value, -100000, 100000, &v))
+      Fail(Join(field, name), "out of range");
+    return v;
   }
 
   double Number(const json& object,
@@ -186,10 +204,8 @@ StereoAugmentation ParseAugmentation(const FieldChecker& check,
         !crop[1].is_number_integer()) {
       check.Fail(field + ".crop", "must be [height, width] in pixels");
     }
-    a.crop_height = crop[0].get<int>();
-    a.crop_width = crop[1].get<int>();
-    if (a.crop_height < 8 || a.crop_width < 8 || a.crop_height > 16384 ||
-        a.crop_width > 16384) {
+    if (!IntegerIn(crop[0], 8, 16384, &a.crop_height) ||
+        !IntegerIn(crop[1], 8, 16384, &a.crop_width)) {
       check.Fail(field + ".crop", "sizes must be in [8, 16384]");
     }
   }
@@ -207,12 +223,12 @@ StereoAugmentation ParseAugmentation(const FieldChecker& check,
     }
     a.rotation_k.clear();
     for (size_t i = 0; i < ks.size(); ++i) {
-      if (!ks[i].is_number_integer() || ks[i].get<int>() < 1 ||
-          ks[i].get<int>() > 3) {
+      int k = 0;
+      if (!IntegerIn(ks[i], 1, 3, &k)) {
         check.Fail(field + ".rotation_k[" + std::to_string(i) + "]",
                    "must be 1, 2 or 3 (quarter turns)");
       }
-      a.rotation_k.push_back(ks[i].get<int>());
+      a.rotation_k.push_back(k);
     }
   }
   return a;

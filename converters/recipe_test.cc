@@ -131,6 +131,52 @@ TEST(Recipe, ErrorsNameTheField) {
   expect(doc, "datasets[1].pairs_file", "only hypersim and megadepth");
 }
 
+TEST(Recipe, HostileValuesAreRefusedNotWrapped) {
+  const auto expect = [](json doc,
+                         const std::string& field,
+                         const std::string& reason) {
+    const std::string what = ErrorOf(doc);
+    EXPECT_NE(what.find("r.json: " + field + ": "), std::string::npos) << what;
+    EXPECT_NE(what.find(reason), std::string::npos) << what;
+  };
+  // Integers that a plain get<int>() would wrap into accepted values:
+  // 2^32 + 8 -> 8 (a valid crop), 2^64 - 1 -> -1 (a valid dy), 2^32 + 1 -> 1.
+  const json wraps_to_8 = json::parse("4294967304");
+  const json wraps_to_minus_1 = json::parse("18446744073709551615");
+  json doc = Minimal();
+  doc["augmentation"]["stereo"]["crop"] = {wraps_to_8, 64};
+  expect(doc, "augmentation.stereo.crop", "[8, 16384]");
+  doc = Minimal();
+  doc["augmentation"]["stereo"]["dy_min"] = wraps_to_minus_1;
+  expect(doc, "augmentation.stereo.dy_min", "out of range");
+  doc = Minimal();
+  doc["augmentation"]["stereo"]["rotation_k"] = {json::parse("4294967297")};
+  expect(doc, "augmentation.stereo.rotation_k[0]", "1, 2 or 3");
+  // Negative counts, and a number beyond uint64 (parsed as floating point).
+  doc = Minimal();
+  doc["shard_samples"] = -5;
+  expect(doc, "shard_samples", "non-negative integer");
+  doc = Minimal();
+  doc["shard_samples"] = 0;
+  expect(doc, "shard_samples", ">= 1");
+  doc = Minimal();
+  doc["seed"] = json::parse("184467440737095516160");
+  expect(doc, "seed", "non-negative integer");
+  doc = Minimal();
+  doc["datasets"][0]["limit"] = -1;
+  expect(doc, "datasets[0].limit", "non-negative integer");
+  doc = Minimal();
+  doc["datasets"][0]["weight"] = 1e308;
+  expect(doc, "datasets[0].weight", "must be in");
+  // Dataset names become output folders (OUT/<name>): only registry names.
+  for (const std::string name :
+       {"../tartanair", "/tmp/x", "tartanair/../../x", "tartanair/", "."}) {
+    doc = Minimal();
+    doc["datasets"][1]["name"] = name;
+    expect(doc, "datasets[1].name", "unknown dataset '" + name + "'");
+  }
+}
+
 TEST(Recipe, LoadNamesTheFile) {
   const fs::path path =
       fs::temp_directory_path() / "panconvert_bad_recipe.json";

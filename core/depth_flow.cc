@@ -33,6 +33,32 @@ struct RowLinear {
   Vector3d At(double x) const { return base + x * dx; }
 };
 
+// One row of DistanceToPlanarDepth: z = r * ray.z / |ray| with ray = base +
+// x * dx, in double (the same operations as RowLinear::At and Eigen's
+// norm). Cloned for AVX-512 and AVX2 so that the compiler's vectorised
+// division and square root run where the processor has them; with
+// -ffp-contract=off and -fno-math-errno (core/CMakeLists.txt) every clone
+// rounds as the scalar code does (core/depth_flow_test.cc compares them).
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+__attribute__((target_clones("avx512f", "avx2", "default")))
+#endif
+void DistanceToPlanarRow(const float* src,
+                         float* dst,
+                         int n,
+                         const double* base,
+                         const double* dx) {
+  const double b0 = base[0], b1 = base[1], b2 = base[2];
+  const double d0 = dx[0], d1 = dx[1], d2 = dx[2];
+  for (int x = 0; x < n; ++x) {
+    const double xd = x;
+    const double rx = b0 + xd * d0;
+    const double ry = b1 + xd * d1;
+    const double rz = b2 + xd * d2;
+    const double norm = std::sqrt(rx * rx + ry * ry + rz * rz);
+    dst[x] = static_cast<float>(static_cast<double>(src[x]) * (rz / norm));
+  }
+}
+
 // The vector row kernels (AVX2, AVX-512) run on x86-64 processors that have
 // those instruction sets, except in sanitizer builds (which run the scalar
 // twin, so that it stays tested).
@@ -872,13 +898,11 @@ cv::Mat DistanceToPlanarDepth(const Camera& camera, const cv::Mat& distance) {
                     [&](const tbb::blocked_range<int>& rows) {
                       for (int y = rows.begin(); y < rows.end(); ++y) {
                         const RowLinear ray(ray_from_pixel, y);
-                        const float* src = r.ptr<float>(y);
-                        float* dst = z.ptr<float>(y);
-                        for (int x = 0; x < r.cols; ++x) {
-                          const Vector3d d = ray.At(x);
-                          dst[x] =
-                              static_cast<float>(src[x] * (d.z() / d.norm()));
-                        }
+                        DistanceToPlanarRow(r.ptr<float>(y),
+                                            z.ptr<float>(y),
+                                            r.cols,
+                                            ray.base.data(),
+                                            ray.dx.data());
                       }
                     });
   return z;

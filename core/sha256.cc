@@ -3,6 +3,11 @@
 #include <algorithm>
 #include <cstring>
 
+#if defined(__x86_64__)
+#include <cpuid.h>
+#include <immintrin.h>
+#endif
+
 namespace panconvert {
 namespace {
 
@@ -68,7 +73,103 @@ inline uint32_t Majority(uint32_t x, uint32_t y, uint32_t z) {
   return (x & y) | (z & (x | y));  // (x & y) ^ (x & z) ^ (y & z)
 }
 
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#define PANCONVERT_HAVE_SHA_NI 1
+
+// The SHA extensions (SHA-NI: Intel since Goldmont / Ice Lake, AMD since
+// Zen): two rounds per SHA256RNDS2 on the state held as ABEF / CDGH, and the
+// message schedule by SHA256MSG1 / MSG2 (Intel, "New Instructions
+// Supporting the Secure Hash Algorithm on Intel Architecture Processors",
+// 2013). About 4x the portable code; the digests are the same (checked
+// against it on random messages in sha256_test.cc).
+__attribute__((target("sha,sse4.1"))) void CompressShaNi(uint32_t* state,
+                                                         const uint8_t* blocks,
+                                                         size_t num_blocks) {
+  // Byte order: each 32-bit word of the block is big-endian.
+  const __m128i byte_swap =
+      _mm_set_epi64x(0x0c0d0e0f08090a0bULL, 0x0405060700010203ULL);
+  __m128i tmp = _mm_loadu_si128(reinterpret_cast<const __m128i*>(state));
+  __m128i state1 = _mm_loadu_si128(reinterpret_cast<const __m128i*>(state + 4));
+  tmp = _mm_shuffle_epi32(tmp, 0xB1);                // CDAB
+  state1 = _mm_shuffle_epi32(state1, 0x1B);          // EFGH
+  __m128i state0 = _mm_alignr_epi8(tmp, state1, 8);  // ABEF
+  state1 = _mm_blend_epi16(state1, tmp, 0xF0);       // CDGH
+
+  for (size_t block = 0; block < num_blocks; ++block, blocks += 64) {
+    const __m128i abef_save = state0;
+    const __m128i cdgh_save = state1;
+    __m128i msg[4];
+    // 16 groups of 4 rounds; msg[g % 4] holds W[4g .. 4g + 3].
+    for (int g = 0; g < 16; ++g) {
+      __m128i& cur = msg[g % 4];
+      if (g < 4) {
+        cur = _mm_shuffle_epi8(
+            _mm_loadu_si128(reinterpret_cast<const __m128i*>(blocks + 16 * g)),
+            byte_swap);
+      }
+      __m128i m = _mm_add_epi32(
+          cur,
+          _mm_loadu_si128(
+              reinterpret_cast<const __m128i*>(kRoundConstants + 4 * g)));
+      state1 = _mm_sha256rnds2_epu32(state1, state0, m);
+      if (g >= 3 && g <= 14) {
+        // W[4g + 4 .. 4g + 7] from W[4g + 4 - 16 ..] (msg1 done two groups
+        // earlier), W[4g + 4 - 7 ..] (alignr) and W[4g ..] (msg2).
+        __m128i& next = msg[(g + 1) % 4];
+        const __m128i& prev = msg[(g + 3) % 4];
+        next = _mm_add_epi32(next, _mm_alignr_epi8(cur, prev, 4));
+        next = _mm_sha256msg2_epu32(next, cur);
+      }
+      m = _mm_shuffle_epi32(m, 0x0E);
+      state0 = _mm_sha256rnds2_epu32(state0, state1, m);
+      if (g >= 1 && g <= 12) {
+        __m128i& prev = msg[(g + 3) % 4];
+        prev = _mm_sha256msg1_epu32(prev, cur);
+      }
+    }
+    state0 = _mm_add_epi32(state0, abef_save);
+    state1 = _mm_add_epi32(state1, cdgh_save);
+  }
+  tmp = _mm_shuffle_epi32(state0, 0x1B);        // FEBA
+  state1 = _mm_shuffle_epi32(state1, 0xB1);     // DCHG
+  state0 = _mm_blend_epi16(tmp, state1, 0xF0);  // DCBA
+  state1 = _mm_alignr_epi8(state1, tmp, 8);     // HGFE
+  _mm_storeu_si128(reinterpret_cast<__m128i*>(state), state0);
+  _mm_storeu_si128(reinterpret_cast<__m128i*>(state + 4), state1);
+}
+
+bool CpuHasShaNi() {
+  unsigned eax = 0, ebx = 0, ecx = 0, edx = 0;
+  if (!__get_cpuid(1, &eax, &ebx, &ecx, &edx)) return false;
+  const bool ssse3 = ecx & (1u << 9);
+  const bool sse41 = ecx & (1u << 19);
+  if (!__get_cpuid_count(7, 0, &eax, &ebx, &ecx, &edx)) return false;
+  const bool sha = ebx & (1u << 29);
+  return ssse3 && sse41 && sha;
+}
+
+bool& UseShaNi() {
+  static bool use = CpuHasShaNi();
+  return use;
+}
+#endif
+
 }  // namespace
+
+namespace internal {
+
+bool UseShaExtensionsForTesting(bool use) {
+#ifdef PANCONVERT_HAVE_SHA_NI
+  static const bool available = CpuHasShaNi();
+  UseShaNi() = use && available;
+  return UseShaNi();
+#else
+  (void)use;
+  return false;
+#endif
+}
+
+}  // namespace internal
 
 Sha256::Sha256() { Reset(); }
 
@@ -82,6 +183,12 @@ void Sha256::Reset() {
 // round loop is unrolled by 8 so that the variable renaming a..h is done by
 // the compiler instead of by moves.
 void Sha256::Compress(const uint8_t* blocks, size_t num_blocks) {
+#ifdef PANCONVERT_HAVE_SHA_NI
+  if (UseShaNi()) {
+    CompressShaNi(state_.data(), blocks, num_blocks);
+    return;
+  }
+#endif
   uint32_t s0 = state_[0], s1 = state_[1], s2 = state_[2], s3 = state_[3];
   uint32_t s4 = state_[4], s5 = state_[5], s6 = state_[6], s7 = state_[7];
   for (size_t block = 0; block < num_blocks; ++block, blocks += 64) {

@@ -51,4 +51,10 @@ std::string Sha256DigestHex(const Sha256Digest& digest);
 // Lowercase hexadecimal SHA-256 of `bytes`.
 std::string Sha256Hex(std::string_view bytes);
 
+namespace internal {
+// Tests only: use the SHA extensions (when the processor has them) or the
+// portable code; returns whether the extensions are now in use.
+bool UseShaExtensionsForTesting(bool use);
+}  // namespace internal
+
 }  // namespace panconvert

@@ -4,6 +4,8 @@
 
 #include <cstring>
 #include <stdexcept>
+#include <type_traits>
+#include <vector>
 
 namespace panconvert {
 
@@ -174,6 +176,69 @@ cv::Mat ArrayToMat(const Array& array,
   cv::Mat out(static_cast<int>(h),
               static_cast<int>(w),
               CV_MAKETYPE(cv_depth, static_cast<int>(c)));
+  if (array.data.size() !=
+      static_cast<size_t>(array.NumElements()) * DTypeSize(array.dtype)) {
+    throw FileError(name,
+                    "array " + array.ShapeString() + " of " +
+                        std::string(DTypeName(array.dtype)) + " holds " +
+                        std::to_string(array.data.size()) + " bytes");
+  }
+  const size_t n = static_cast<size_t>(w * c);
+  // Typed loops the compiler vectorises (and F16C for float16): every value
+  // is the same as GetAsDouble's narrowed to the output type, since each of
+  // these source types widens to double exactly.
+  const auto typed = [&](auto tag) -> bool {
+    using T = decltype(tag);
+    for (int y = 0; y < out.rows; ++y) {
+      const uint8_t* src = array.data.data() + y * n * sizeof(T);
+      const auto convert = [&](auto* dst) {
+        using Out = std::remove_pointer_t<decltype(dst)>;
+        for (size_t i = 0; i < n; ++i) {
+          T v;
+          std::memcpy(&v, src + i * sizeof(T), sizeof(T));
+          dst[i] = static_cast<Out>(v);
+        }
+      };
+      if (cv_depth == CV_32F) {
+        convert(out.ptr<float>(y));
+      } else {
+        convert(out.ptr<double>(y));
+      }
+    }
+    return true;
+  };
+  switch (array.dtype) {
+    case DType::kFloat16:
+      if (cv_depth == CV_32F) {
+        std::vector<uint16_t> bits(n);
+        for (int y = 0; y < out.rows; ++y) {
+          std::memcpy(bits.data(), array.data.data() + y * n * 2, n * 2);
+          HalfToFloat(bits.data(), out.ptr<float>(y), n);
+        }
+        return out;
+      }
+      break;
+    case DType::kFloat32:
+      typed(float{});
+      return out;
+    case DType::kFloat64:
+      typed(double{});
+      return out;
+    case DType::kUInt8:
+      typed(uint8_t{});
+      return out;
+    case DType::kUInt16:
+      typed(uint16_t{});
+      return out;
+    case DType::kInt16:
+      typed(int16_t{});
+      return out;
+    case DType::kInt32:
+      typed(int32_t{});
+      return out;
+    default:  // bool, int8, uint32, 64-bit integers: element by element
+      break;
+  }
   int64_t index = 0;
   for (int y = 0; y < out.rows; ++y) {
     if (cv_depth == CV_32F) {

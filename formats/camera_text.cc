@@ -6,6 +6,7 @@
 #include <Eigen/SVD>
 
 #include <cmath>
+#include <cstdio>
 #include <locale>
 #include <stdexcept>
 
@@ -458,6 +459,138 @@ void WriteSceneFlowCameraData(std::ostream& out,
     }
     out << "\n";
   }
+}
+
+}  // namespace panconvert
+
+namespace panconvert {
+
+std::vector<SpringIntrinsics> ReadSpringIntrinsics(std::istream& in,
+                                                   const fs::path& name) {
+  in.imbue(std::locale::classic());
+  std::vector<SpringIntrinsics> rows;
+  std::string line;
+  size_t line_number = 0;
+  while (ReadTextLine(in, name, line_number, line)) {
+    if (Trim(line).empty()) continue;
+    const std::vector<std::string_view> values = SplitWhitespace(line);
+    if (values.size() != 4) {
+      FailAtLine(name,
+                 line_number,
+                 "expected 4 numbers (fx fy cx cy), found " +
+                     std::to_string(values.size()));
+    }
+    double v[4];
+    for (int i = 0; i < 4; ++i) {
+      v[i] = ParseDouble(values[i], name, line_number, "intrinsic");
+      CheckFinite(v[i], name, line_number, "intrinsic");
+    }
+    if (v[0] <= 0.0 || v[1] <= 0.0) {
+      FailAtLine(name, line_number, "focal lengths must be positive");
+    }
+    rows.push_back({v[0], v[1], v[2], v[3]});
+  }
+  if (rows.empty()) throw FileError(name, "intrinsics file holds no rows");
+  return rows;
+}
+
+std::vector<SpringIntrinsics> ReadSpringIntrinsics(const fs::path& path) {
+  std::ifstream in = OpenTextFile(path);
+  return ReadSpringIntrinsics(in, path);
+}
+
+void WriteSpringIntrinsics(std::ostream& out,
+                           const std::vector<SpringIntrinsics>& rows) {
+  out.imbue(std::locale::classic());
+  for (const SpringIntrinsics& r : rows) {
+    out << FormatDouble(r.fx) << " " << FormatDouble(r.fy) << " "
+        << FormatDouble(r.cx) << " " << FormatDouble(r.cy) << "\n";
+  }
+}
+
+KittiCalib ReadKittiCalib(std::istream& in, const fs::path& name) {
+  in.imbue(std::locale::classic());
+  KittiCalib calib;
+  calib.name = name;
+  std::string line;
+  size_t line_number = 0;
+  while (ReadTextLine(in, name, line_number, line)) {
+    const std::string_view text = Trim(line);
+    if (text.empty()) continue;
+    const size_t colon = text.find(':');
+    if (colon == std::string_view::npos || colon == 0) {
+      FailAtLine(name, line_number, "expected 'key: values'");
+    }
+    const std::string key(Trim(text.substr(0, colon)));
+    if (calib.line_of.count(key)) {
+      FailAtLine(name, line_number, "duplicate key '" + key + "'");
+    }
+    calib.line_of[key] = line_number;
+    calib.rows.emplace_back(key, std::string(Trim(text.substr(colon + 1))));
+  }
+  if (calib.rows.empty()) throw FileError(name, "calibration file is empty");
+  return calib;
+}
+
+KittiCalib ReadKittiCalib(const fs::path& path) {
+  std::ifstream in = OpenTextFile(path);
+  return ReadKittiCalib(in, path);
+}
+
+Matrix3x4d KittiCalib::Matrix3x4(const std::string& key) const {
+  const auto line = line_of.find(key);
+  if (line == line_of.end()) {
+    throw FileError(name, "has no '" + key + "' row");
+  }
+  std::string_view value;
+  for (const auto& [k, v] : rows) {
+    if (k == key) value = v;
+  }
+  const std::vector<std::string_view> values = SplitWhitespace(value);
+  if (values.size() != 12) {
+    FailAtLine(name,
+               line->second,
+               key + " must hold 12 numbers (3x4 row-major), found " +
+                   std::to_string(values.size()));
+  }
+  Matrix3x4d m;
+  for (int i = 0; i < 12; ++i) {
+    m(i / 4, i % 4) = ParseDouble(values[i], name, line->second, key);
+    CheckFinite(m(i / 4, i % 4), name, line->second, key);
+  }
+  return m;
+}
+
+void WriteKittiCalibRow(std::ostream& out,
+                        const std::string& key,
+                        const std::vector<double>& values) {
+  out << key << ":";
+  char buffer[32];
+  for (double v : values) {
+    std::snprintf(buffer, sizeof(buffer), " %.6e", v);
+    out << buffer;
+  }
+  out << "\n";
+}
+
+KittiRectifiedCamera KittiCameraFromProjection(const KittiCalib& calib,
+                                               const std::string& key) {
+  const Matrix3x4d p = calib.Matrix3x4(key);
+  const Matrix3d k = p.leftCols<3>();
+  if (!(k(0, 0) > 0.0) || !(k(1, 1) > 0.0) || k(0, 1) != 0.0 ||
+      k(1, 0) != 0.0 || k(2, 0) != 0.0 || k(2, 1) != 0.0 || k(2, 2) != 1.0) {
+    FailAtLine(calib.name,
+               calib.line_of.at(key),
+               key + " is not K [I | t] with K = [fx 0 cx; 0 fy cy; 0 0 1]");
+  }
+  KittiRectifiedCamera camera;
+  camera.K = k;
+  // K upper triangular: solve K t = p4 by back substitution.
+  const Vector3d p4 = p.col(3);
+  camera.t.z() = p4.z();
+  camera.t.y() = (p4.y() - k(1, 2) * camera.t.z()) / k(1, 1);
+  camera.t.x() = (p4.x() - k(0, 2) * camera.t.z()) / k(0, 0);
+  return camera;
 }
 
 }  // namespace panconvert

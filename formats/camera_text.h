@@ -16,6 +16,14 @@
 //    lines; each 16-number list a row-major 4x4 camera-to-world matrix with
 //    Blender camera axes (x right, y up, z backward); see
 //    docs/datasets/flyingthings3d.md for how that was established.
+//  - Spring cam_data/intrinsics.txt: one row per frame (row i = frame i+1),
+//    "fx fy cx cy" in pixels of the 1920x1080 images (read with np.loadtxt by
+//    cv-stuttgart/spring_utils:pointcloud.py).
+//  - KITTI calibration rows "key: v1 v2 ...": KITTI 2015
+//    training/calib_cam_to_cam/NNNNNN.txt (calib_time, corner_dist, S_xx,
+//    K_xx, D_xx, R_xx, T_xx, S_rect_xx, R_rect_xx, P_rect_xx) and KITTI 2012
+//    training/calib/NNNNNN.txt (P0..P3, 3x4 row-major). Values that are not
+//    numbers (calib_time's date) are kept as text.
 // Each reader has a stream overload (parsing, classic locale) and a path
 // overload. Values are returned as stored; conventions are converted by the
 // dataset readers with the named functions of core/pose.h. See
@@ -30,6 +38,7 @@
 #include <optional>
 #include <ostream>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace panconvert {
@@ -124,5 +133,56 @@ std::vector<SceneFlowCameraFrame> ReadSceneFlowCameraData(
     const std::filesystem::path& path);
 void WriteSceneFlowCameraData(std::ostream& out,
                               const std::vector<SceneFlowCameraFrame>& frames);
+
+// One row of Spring's intrinsics.txt.
+struct SpringIntrinsics {
+  double fx = 0.0, fy = 0.0, cx = 0.0, cy = 0.0;
+};
+
+// Rows in file order (row i = frame i + 1). Throws FileError (name, line) on
+// a row without exactly 4 numbers, a non-finite value, fx or fy <= 0, or a
+// file without rows.
+std::vector<SpringIntrinsics> ReadSpringIntrinsics(
+    std::istream& in, const std::filesystem::path& name);
+std::vector<SpringIntrinsics> ReadSpringIntrinsics(
+    const std::filesystem::path& path);
+void WriteSpringIntrinsics(std::ostream& out,
+                           const std::vector<SpringIntrinsics>& rows);
+
+// A KITTI calibration file: its "key: value" rows as stored.
+struct KittiCalib {
+  std::filesystem::path name;
+  std::vector<std::pair<std::string, std::string>> rows;  // file order
+  std::map<std::string, size_t> line_of;                  // key -> line
+
+  bool Has(const std::string& key) const { return line_of.count(key) > 0; }
+  // Row `key` as a 3x4 row-major matrix (12 finite numbers). Throws
+  // FileError naming the file (and line) when the row is missing or is not
+  // 12 finite numbers.
+  Matrix3x4d Matrix3x4(const std::string& key) const;
+};
+
+// Throws FileError (name, line) on a non-empty row without "key:" or a
+// repeated key, and on a file without rows.
+KittiCalib ReadKittiCalib(std::istream& in, const std::filesystem::path& name);
+KittiCalib ReadKittiCalib(const std::filesystem::path& path);
+// "key: v1 v2 ..." with %e-style values as KITTI writes them (6 decimals).
+void WriteKittiCalibRow(std::ostream& out,
+                        const std::string& key,
+                        const std::vector<double>& values);
+
+// A rectified KITTI camera from its projection matrix P_rect = K [I | t]
+// (the rectified frame of camera 0, where P_rect_00 has t = 0).
+struct KittiRectifiedCamera {
+  Matrix3d K = Matrix3d::Identity();
+  // t = K^-1 P[:, 3]: a point X in rectified camera-0 coordinates is X + t in
+  // this camera's coordinates (the rotation is the identity after
+  // rectification).
+  Vector3d t = Vector3d::Zero();
+};
+// Throws FileError (file, line) unless P's left 3x3 block is [fx 0 cx; 0 fy
+// cy; 0 0 1] with fx, fy > 0.
+KittiRectifiedCamera KittiCameraFromProjection(const KittiCalib& calib,
+                                               const std::string& key);
 
 }  // namespace panconvert

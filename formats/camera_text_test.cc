@@ -311,5 +311,135 @@ TEST(SceneFlowCameraData, Errors) {
       "no such file");
 }
 
+TEST(SpringIntrinsics, ParseAndRoundTrip) {
+  std::istringstream in(
+      "1402.5 1402.5 960 540\n\n1.4e+03 1400.25 959.5 539.5\n");
+  const std::vector<SpringIntrinsics> rows =
+      ReadSpringIntrinsics(in, "intrinsics.txt");
+  ASSERT_EQ(rows.size(), 2u);
+  EXPECT_EQ(rows[0].fx, 1402.5);
+  EXPECT_EQ(rows[1].fx, 1400.0);
+  EXPECT_EQ(rows[1].fy, 1400.25);
+  EXPECT_EQ(rows[1].cx, 959.5);
+  EXPECT_EQ(rows[1].cy, 539.5);
+  std::ostringstream out;
+  WriteSpringIntrinsics(out, rows);
+  std::istringstream again(out.str());
+  const std::vector<SpringIntrinsics> back =
+      ReadSpringIntrinsics(again, "intrinsics.txt");
+  ASSERT_EQ(back.size(), 2u);
+  EXPECT_EQ(back[1].fy, rows[1].fy);
+  EXPECT_EQ(back[0].cx, rows[0].cx);
+}
+
+TEST(SpringIntrinsics, Errors) {
+  auto parse = [](const std::string& text) {
+    std::istringstream in(text);
+    ReadSpringIntrinsics(in, "intrinsics.txt");
+  };
+  ExpectFileError([&] { parse(""); }, "intrinsics.txt", "holds no rows");
+  ExpectFileError([&] { parse("1 1 2 2\n1 2 3\n"); },
+                  "intrinsics.txt",
+                  "line 2: expected 4 numbers (fx fy cx cy), found 3");
+  ExpectFileError(
+      [&] { parse("1 1 x 2\n"); }, "intrinsics.txt", "'x' is not a number");
+  ExpectFileError(
+      [&] { parse("0 1 2 2\n"); }, "intrinsics.txt", "line 1: focal lengths");
+  ExpectFileError(
+      [&] { parse("1 1 nan 2\n"); }, "intrinsics.txt", "not finite");
+}
+
+// Rows of a KITTI 2015 calib_cam_to_cam file (sequence 000000 values).
+const char kKittiCamToCam[] =
+    "calib_time: 09-Jan-2012 13:57:47\n"
+    "corner_dist: 9.950000e-02\n"
+    "P_rect_02: 7.215377e+02 0.000000e+00 6.095593e+02 4.485728e+01 "
+    "0.000000e+00 7.215377e+02 1.728540e+02 2.163791e-01 0.000000e+00 "
+    "0.000000e+00 1.000000e+00 2.745884e-03\n"
+    "P_rect_03: 7.215377e+02 0.000000e+00 6.095593e+02 -3.395242e+02 "
+    "0.000000e+00 7.215377e+02 1.728540e+02 2.199936e+00 0.000000e+00 "
+    "0.000000e+00 1.000000e+00 2.729905e-03\n";
+
+TEST(KittiCalib, ParsesRowsAndRectifiedCameras) {
+  std::istringstream in(kKittiCamToCam);
+  const KittiCalib calib = ReadKittiCalib(in, "000000.txt");
+  ASSERT_EQ(calib.rows.size(), 4u);
+  EXPECT_EQ(calib.rows[0].second, "09-Jan-2012 13:57:47");
+  EXPECT_EQ(calib.line_of.at("P_rect_03"), 4u);
+  EXPECT_TRUE(calib.Has("corner_dist"));
+  const Matrix3x4d p2 = calib.Matrix3x4("P_rect_02");
+  EXPECT_EQ(p2(0, 3), 44.85728);
+  EXPECT_EQ(p2(2, 3), 2.745884e-03);
+  const KittiRectifiedCamera c2 = KittiCameraFromProjection(calib, "P_rect_02");
+  const KittiRectifiedCamera c3 = KittiCameraFromProjection(calib, "P_rect_03");
+  EXPECT_EQ(c2.K(0, 0), 721.5377);
+  EXPECT_EQ(c2.K(1, 2), 172.854);
+  // K t must give back the stored last column.
+  EXPECT_LT((c2.K * c2.t - p2.col(3)).norm(), 1e-12);
+  EXPECT_NEAR(c2.t.z(), 2.745884e-03, 1e-15);
+  // Camera 2 (left colour) sits ~6 cm left of camera 0, camera 3 ~47 cm
+  // right: the colour baseline is t2.x - t3.x ~ 0.53 m.
+  EXPECT_NEAR(c2.t.x(), (44.85728 - 609.5593 * 2.745884e-03) / 721.5377, 1e-12);
+  EXPECT_NEAR(c2.t.x() - c3.t.x(), 0.5327, 1e-3);
+}
+
+TEST(KittiCalib, WriteRowRoundTrips) {
+  std::ostringstream out;
+  WriteKittiCalibRow(out,
+                     "P2",
+                     {707.0912,
+                      0,
+                      601.8873,
+                      46.88783,
+                      0,
+                      707.0912,
+                      183.1104,
+                      0.1178601,
+                      0,
+                      0,
+                      1,
+                      6.203223e-03});
+  EXPECT_EQ(out.str().substr(0, 18), "P2: 7.070912e+02 0");
+  std::istringstream in(out.str());
+  const KittiCalib calib = ReadKittiCalib(in, "calib.txt");
+  EXPECT_EQ(calib.Matrix3x4("P2")(1, 2), 183.1104);
+  EXPECT_EQ(calib.Matrix3x4("P2")(2, 3), 6.203223e-03);
+}
+
+TEST(KittiCalib, Errors) {
+  auto parse = [](const std::string& text) {
+    std::istringstream in(text);
+    return ReadKittiCalib(in, "000000.txt");
+  };
+  ExpectFileError([&] { parse(""); }, "000000.txt", "empty");
+  ExpectFileError(
+      [&] { parse("P0: 1\nno colon\n"); }, "000000.txt", "line 2: expected");
+  ExpectFileError(
+      [&] { parse("P0: 1\nP0: 2\n"); }, "000000.txt", "line 2: duplicate key");
+  ExpectFileError([&] { parse("P0: 1 2 3\n").Matrix3x4("P2"); },
+                  "000000.txt",
+                  "has no 'P2' row");
+  ExpectFileError([&] { parse("a: 1\nP2: 1 2 3\n").Matrix3x4("P2"); },
+                  "000000.txt",
+                  "line 2: P2 must hold 12 numbers");
+  ExpectFileError(
+      [&] { parse("P2: 1 0 0 0 0 1 0 0 0 0 1 y\n").Matrix3x4("P2"); },
+      "000000.txt",
+      "'y' is not a number");
+  ExpectFileError(
+      [&] {
+        KittiCameraFromProjection(parse("P2: 1 0 0 0 0 1 0 0 0 0 2 0\n"), "P2");
+      },
+      "000000.txt",
+      "line 1: P2 is not K [I | t]");
+  ExpectFileError(
+      [&] {
+        KittiCameraFromProjection(parse("P2: -1 0 0 0 0 1 0 0 0 0 1 0\n"),
+                                  "P2");
+      },
+      "000000.txt",
+      "is not K [I | t]");
+}
+
 }  // namespace
 }  // namespace panconvert

@@ -4,6 +4,8 @@
 
 #include <bit>
 #include <cmath>
+#include <cstdint>
+#include <vector>
 
 namespace panconvert {
 namespace {
@@ -38,6 +40,24 @@ TEST(Half, RoundsToNearestEven) {
   EXPECT_EQ(FloatToHalf(70000.0f), 0x7c00);
   EXPECT_EQ(FloatToHalf(-1e-10f), 0x8000);
   EXPECT_EQ(FloatToHalf(std::ldexp(1.0f, -25) * 3), 0x0002);  // 1.5 ulp -> 2
+}
+
+// The batch conversion (F16C where available) gives the scalar function's
+// bits for every one of the 65536 halves, NaNs included, at every offset of
+// the 8-wide loop.
+TEST(Half, BatchMatchesScalarBitForBit) {
+  std::vector<uint16_t> all(65536 + 5);
+  for (size_t i = 0; i < all.size(); ++i) all[i] = static_cast<uint16_t>(i);
+  for (size_t start : {size_t{0}, size_t{3}}) {
+    std::vector<float> out(all.size() - start);
+    HalfToFloat(all.data() + start, out.data(), out.size());
+    for (size_t i = 0; i < out.size(); ++i) {
+      const float scalar = HalfToFloat(all[start + i]);
+      ASSERT_EQ(std::bit_cast<uint32_t>(out[i]),
+                std::bit_cast<uint32_t>(scalar))
+          << "half bits 0x" << std::hex << all[start + i];
+    }
+  }
 }
 
 }  // namespace

@@ -53,6 +53,18 @@ std::vector<fs::path> IndexedSubfolders(const fs::path& path) {
   return out;
 }
 
+// "img0.png", "json", ...: dot-separated parts of [a-z0-9].
+bool IsMemberExtension(const std::string& ext) {
+  if (ext.empty() || ext.front() == '.' || ext.back() == '.') return false;
+  for (size_t i = 0; i < ext.size(); ++i) {
+    const char c = ext[i];
+    const bool ok = (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') ||
+                    (c == '.' && ext[i - 1] != '.');
+    if (!ok) return false;
+  }
+  return true;
+}
+
 }  // namespace
 
 std::string_view ShardFormatName(ShardFormat format) {
@@ -78,19 +90,24 @@ bool ShardReader::Contains(std::string_view key) const {
 TarShardReader::TarShardReader(const fs::path& path) : file_(path) {
   std::string previous;
   for (const TarEntry& entry : IndexTar(file_)) {
+    // Keys and extensions are what the writer produces (IsValidSampleKey,
+    // [a-z0-9.] extensions), so nothing read from a hostile shard can name a
+    // folder or carry bytes that are not plain ASCII into a path or report.
     std::string key, ext;
     if (!SplitMemberName(entry.name, &key, &ext) ||
-        key.find('/') != std::string::npos) {
+        entry.name.find('/') != std::string::npos || !IsValidSampleKey(key) ||
+        !IsMemberExtension(ext)) {
       throw FileError(path,
-                      "tar member '" + entry.name +
-                          "' is not KEY.ext with a flat, dot-free key");
+                      "tar member '" + QuotedTarName(entry.name) +
+                          "' is not KEY.ext (a flat name; key of 1-90 "
+                          "characters [a-z0-9_], extension of [a-z0-9.])");
     }
     if (key != previous) {
       if (members_.count(key)) {
         throw FileError(path,
                         "sample '" + key +
                             "': members are not consecutive (member '" +
-                            entry.name + "')");
+                            entry.name + "' follows another key's members)");
       }
       keys_.push_back(key);
       previous = key;

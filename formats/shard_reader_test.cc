@@ -167,6 +167,110 @@ TEST_F(ShardFolder, CorpusFolderOfDatasets) {
   EXPECT_NE(report.shards[3].reason.find("beta"), std::string::npos);
 }
 
+// Writes `members` as a tar shard at a scratch path; returns the path.
+fs::path WriteShard(const std::string& name,
+                    const std::vector<std::pair<std::string, Bytes>>& members) {
+  const fs::path dir = TempPath("panconvert_hostile_shard");
+  fs::create_directories(dir);
+  const fs::path path = dir / name;
+  WriteFileAtomically(path, MakeTar(members));
+  return path;
+}
+
+std::string OpenError(const fs::path& path) {
+  try {
+    TarShardReader reader(path);
+  } catch (const FileError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(TarShardReader, RefusesAKeyThatChangesInsideASample) {
+  std::vector<std::pair<std::string, Bytes>> members;
+  for (ShardMember& m :
+       EncodeSampleMembers(MakeSample("k0", 4, 3, 1.0f), FlowCodec::kNpy)) {
+    members.emplace_back(m.name, std::move(m.data));
+  }
+  // k0's members with one of k1 in the middle: k0 would be split in two.
+  std::vector<std::pair<std::string, Bytes>> split = members;
+  split.insert(split.begin() + 2, std::make_pair("k1.json", Bytes{'{', '}'}));
+  const fs::path path = WriteShard("split.tar", split);
+  const std::string error = OpenError(path);
+  EXPECT_NE(error.find(path.string()), std::string::npos) << error;
+  EXPECT_NE(error.find("sample 'k0': members are not consecutive"),
+            std::string::npos)
+      << error;
+
+  // k0's json renamed to k1's: both keys are incomplete samples, and reading
+  // either names the shard, the key and the missing member.
+  std::vector<std::pair<std::string, Bytes>> renamed = members;
+  ASSERT_EQ(renamed.back().first, "k0.json");
+  renamed.back().first = "k1.json";
+  const fs::path renamed_path = WriteShard("renamed.tar", renamed);
+  const TarShardReader reader(renamed_path);
+  EXPECT_EQ(reader.keys(), (std::vector<std::string>{"k0", "k1"}));
+  try {
+    (void)reader.GetSample("k0");
+    ADD_FAILURE() << "k0 without json was accepted";
+  } catch (const FileError& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find(renamed_path.string()), std::string::npos) << what;
+    EXPECT_NE(what.find("sample 'k0': no json member"), std::string::npos)
+        << what;
+  }
+  EXPECT_THROW((void)reader.GetSample("k1"), FileError);
+  fs::remove_all(path.parent_path());
+}
+
+TEST(TarShardReader, RefusesKeysAndExtensionsTheWriterCannotProduce) {
+  const std::vector<std::string> names = {
+      "a/b.json",                      // a folder
+      "k.x/y.json",                    // a folder hidden in the extension
+      "Up.json",                       // not [a-z0-9_]
+      "k\xff\xfe.json",                // not UTF-8
+      "k\x1b[2J.json",                 // a terminal escape
+      std::string(91, 'k') + ".json",  // longer than 90
+      "k.JSON",
+      "k.json.",
+      "k..json",
+      ".json",
+      "nodot",
+  };
+  for (const std::string& name : names) {
+    const fs::path path =
+        WriteShard("hostile.tar", {std::make_pair(name, Bytes{'{', '}'})});
+    const std::string error = OpenError(path);
+    EXPECT_NE(error.find(path.string()), std::string::npos) << name;
+    EXPECT_NE(error.find("is not KEY.ext"), std::string::npos)
+        << name << ": " << error;
+    // The reason is plain ASCII, whatever the name held.
+    for (const char c : error) {
+      EXPECT_TRUE(c >= 0x20 && c < 0x7f) << name << ": " << error;
+    }
+    // verify reports it per shard; its JSON serialises.
+    const Bytes tar = ReadFileBytes(path);
+    const nlohmann::json shard = {
+        {"url", "hostile.tar"},
+        {"nsamples", 1},
+        {"bytes", tar.size()},
+        {"sha256",
+         Sha256Hex(std::string_view(reinterpret_cast<const char*>(tar.data()),
+                                    tar.size()))}};
+    WriteFileAtomically(
+        path.parent_path() / "index.json",
+        AsBytes(nlohmann::json{{"wids_version", 1}, {"shardlist", {shard}}}
+                    .dump()));
+    const VerifyReport report = VerifyShards(path.parent_path());
+    ASSERT_EQ(report.shards.size(), 1u);
+    EXPECT_FALSE(report.ok());
+    EXPECT_NE(report.shards[0].reason.find("is not KEY.ext"), std::string::npos)
+        << report.shards[0].reason;
+    EXPECT_NO_THROW((void)report.ToJson().dump()) << name;
+    fs::remove_all(path.parent_path());
+  }
+}
+
 TEST(ShardIndex, RefusesEscapingUrls) {
   const fs::path dir = TempPath("panconvert_shard_index_test");
   fs::create_directories(dir);

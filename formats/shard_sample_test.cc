@@ -3,6 +3,7 @@
 #include "formats/file_error.h"
 #include "formats/image.h"
 #include "formats/npy.h"
+#include "formats/tar.h"
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
@@ -74,6 +75,46 @@ TEST(SampleKey, MakeSampleKeyShortensWithHash) {
   EXPECT_TRUE(IsValidSampleKey(long_a));
   EXPECT_NE(long_a, long_b);
   EXPECT_EQ(long_a, MakeSampleKey(std::string(120, 'a')));
+}
+
+TEST(SampleKey, HostileTextBecomesAFlatKey) {
+  const auto keyed = [](const std::string& key) {
+    Sample s = MakeSample(4, 3);
+    s.key = key;
+    s.meta.erase("key");
+    return s;
+  };
+  // Texts a dataset path or list file could hold: MakeSampleKey never lets
+  // '/', '.', NUL, non-UTF-8 or overlong text through into a member name.
+  const std::vector<std::string> texts = {"../../etc/passwd",
+                                          "/abs/path",
+                                          "a/../b",
+                                          std::string("nul\0byte", 8),
+                                          "\xff\xfe\x80",
+                                          "caf\xc3\xa9",
+                                          "..",
+                                          ".",
+                                          "",
+                                          std::string(5000, '/')};
+  for (const std::string& text : texts) {
+    const std::string key = MakeSampleKey(text);
+    EXPECT_TRUE(IsValidSampleKey(key)) << key;
+    for (const ShardMember& m :
+         EncodeSampleMembers(keyed(key), FlowCodec::kNpy)) {
+      EXPECT_EQ(m.name.find('/'), std::string::npos) << m.name;
+      EXPECT_LE(m.name.size(), kTarMaxNameLength) << m.name;
+    }
+  }
+  EXPECT_EQ(MakeSampleKey("../../etc/passwd"), "______etc_passwd");
+  EXPECT_EQ(MakeSampleKey(std::string("a\0b", 3)), "a_b");
+  // A source that hands over an unsanitised key is refused, not written.
+  for (const std::string bad : {"../x", "a/b", "A", "k.json", ""}) {
+    EXPECT_FALSE(IsValidSampleKey(bad)) << bad;
+    EXPECT_THROW(EncodeSampleMembers(keyed(bad), FlowCodec::kNpy), SampleError)
+        << bad;
+  }
+  EXPECT_FALSE(IsValidSampleKey(std::string("a\0b", 3)));
+  EXPECT_FALSE(IsValidSampleKey("k\xff"));
 }
 
 TEST(SampleMembers, OrderAndNames) {

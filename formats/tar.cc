@@ -35,12 +35,35 @@ uint32_t HeaderChecksum(const uint8_t* header) {
   return sum;
 }
 
+}  // namespace
+
+std::string QuotedTarName(std::string_view name) {
+  static const char kHex[] = "0123456789abcdef";
+  std::string out;
+  out.reserve(name.size());
+  for (const char c : name) {
+    const auto byte = static_cast<unsigned char>(c);
+    if (byte >= 0x20 && byte < 0x7f && byte != '\\') {
+      out.push_back(c);
+    } else {
+      out += "\\x";
+      out.push_back(kHex[byte >> 4]);
+      out.push_back(kHex[byte & 15]);
+    }
+  }
+  return out;
+}
+
+namespace {
+
 void CheckMemberName(std::string_view name,
                      bool from_archive,
                      const fs::path& archive) {
   auto fail = [&](const std::string& reason) {
     const std::string message =
-        "tar member '" + std::string(name) + "': " + reason;
+        "tar member '" +
+        (from_archive ? QuotedTarName(name) : std::string(name)) +
+        "': " + reason;
     if (from_archive) throw FileError(archive, message);
     throw std::invalid_argument(message);
   };
@@ -54,6 +77,8 @@ void CheckMemberName(std::string_view name,
     if (name.substr(start, end - start) == "..") fail("'..' in path");
     start = end + 1;
   }
+  // A trailing '/' marks a folder in pre-POSIX archives (typeflag '0').
+  if (from_archive && name.back() == '/') fail("folder (name ends in '/')");
 }
 
 // Parses an octal numeric field: optional leading spaces, octal digits, then
@@ -110,8 +135,9 @@ std::vector<TarEntry> IndexTarImpl(uint64_t file_size,
           name,
           "truncated tar: no end marker after " +
               std::to_string(entries.size()) + " members" +
-              (entries.empty() ? std::string()
-                               : " (last '" + entries.back().name + "')"));
+              (entries.empty()
+                   ? std::string()
+                   : " (last '" + QuotedTarName(entries.back().name) + "')"));
     }
     read(offset, header, kTarBlockSize);
     if (IsZeroBlock(header)) {
@@ -144,7 +170,7 @@ std::vector<TarEntry> IndexTarImpl(uint64_t file_size,
     }
     const std::string member_name_field = FieldString(header, 100);
     const std::string where = "tar member at offset " + std::to_string(offset) +
-                              " ('" + member_name_field + "')";
+                              " ('" + QuotedTarName(member_name_field) + "')";
     uint64_t stored_checksum = 0;
     if (!ParseOctal(header + 148, 8, &stored_checksum) ||
         stored_checksum != HeaderChecksum(header)) {
@@ -158,11 +184,17 @@ std::vector<TarEntry> IndexTarImpl(uint64_t file_size,
     if (!posix && !gnu) throw FileError(name, where + ": not a ustar header");
     const uint8_t type = header[156];
     if (type != '0' && type != 0) {
+      // Refused, not interpreted: hard and symbolic links ('1', '2'),
+      // devices and FIFOs ('3', '4', '6'), folders ('5'), and the extension
+      // headers that would rename the next member ('L'/'K' GNU long names,
+      // 'x'/'g' pax headers), so no name can be smuggled past the checks.
       throw FileError(
           name,
-          where + ": type '" + std::string(1, static_cast<char>(type)) +
+          where + ": type '" +
+              QuotedTarName(std::string(1, static_cast<char>(type))) +
               "' is not a regular file (links, devices, folders and "
-              "extension headers are refused)");
+              "extension headers such as GNU long names and pax headers are "
+              "refused)");
     }
     std::string member_name = member_name_field;
     if (posix) {
@@ -172,19 +204,27 @@ std::vector<TarEntry> IndexTarImpl(uint64_t file_size,
     CheckMemberName(member_name, true, name);
     uint64_t size = 0;
     if (!ParseOctal(header + 124, 12, &size)) {
-      throw FileError(name, where + ": bad size field");
+      // Also base-256 sizes (GNU, first byte 0x80 or 0xff for negative).
+      throw FileError(
+          name,
+          where + ": bad size field (not octal digits: '" +
+              QuotedTarName(std::string_view(
+                  reinterpret_cast<const char*>(header + 124), 12)) +
+              "')");
     }
     const uint64_t data_offset = offset + kTarBlockSize;
     if (size > file_size - data_offset ||
         PaddedSize(size) > file_size - data_offset) {
       throw FileError(name,
-                      "tar member '" + member_name + "': size " +
+                      "tar member '" + QuotedTarName(member_name) + "': size " +
                           std::to_string(size) +
                           " runs past the end of the file (" +
                           std::to_string(file_size) + " bytes; truncated?)");
     }
     if (!seen.insert(member_name).second) {
-      throw FileError(name, "tar member '" + member_name + "' appears twice");
+      throw FileError(
+          name,
+          "tar member '" + QuotedTarName(member_name) + "' appears twice");
     }
     entries.push_back({member_name, offset, data_offset, size});
     offset = data_offset + PaddedSize(size);
@@ -364,7 +404,18 @@ void AtomicFileWriter::Write(ByteSpan bytes) {
   while (done < bytes.size()) {
     const ssize_t n = ::write(fd_, bytes.data() + done, bytes.size() - done);
     if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) throw IoError(temp_path_, "write failed: " + ErrnoText());
+    if (n <= 0) {
+      // ENOSPC / EFBIG / EIO: say which file this was for and that nothing
+      // was published (the destructor removes the temporary file).
+      const std::string reason =
+          n == 0 ? std::string("no progress") : ErrnoText();
+      throw IoError(temp_path_,
+                    "write failed after " +
+                        std::to_string(bytes_written_ + done) +
+                        " bytes: " + reason + " (temporary file of " +
+                        final_path_.filename().string() +
+                        "; nothing was published under that name)");
+    }
     done += static_cast<size_t>(n);
   }
   bytes_written_ += bytes.size();

@@ -13,7 +13,8 @@
 //
 // Reader (IndexTar): strict. It refuses bad checksums, magics other than
 // ustar (POSIX "ustar\0" "00" or GNU "ustar  \0"), every typeflag but regular
-// files, empty or absolute names, ".." components, duplicate names, sizes
+// files (so links, devices, GNU long names and pax headers too), empty or
+// absolute names, ".." components, names ending in '/', duplicate names, sizes
 // that run past the end of the file, a missing end marker and non-zero bytes
 // after it. Errors are FileError naming the file and the member.
 
@@ -107,6 +108,12 @@ class RandomAccessFile {
   int fd_ = -1;
   uint64_t size_ = 0;
 };
+
+// A member name as the reader's error messages quote it: bytes outside
+// printable ASCII (control characters, non-UTF-8 bytes of a hostile archive)
+// and the backslash become \xNN, so messages stay one readable line and
+// valid UTF-8 for JSON reports (verify --json, rejects).
+std::string QuotedTarName(std::string_view name);
 
 // Indexes every member of a tar archive by reading its headers only.
 std::vector<TarEntry> IndexTar(const RandomAccessFile& file);

@@ -3,11 +3,13 @@
 #include "formats/file_error.h"
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <cstring>
 #include <filesystem>
 #include <string>
 #include <unistd.h>
+#include <vector>
 
 namespace panconvert {
 namespace {
@@ -129,6 +131,7 @@ TEST(IndexTar, RejectsLinksDevicesAndFolders) {
     FixChecksum(tar, 0);
     EXPECT_NE(ErrorOf(tar).find("not a regular file"), std::string::npos)
         << type;
+    EXPECT_NE(ErrorOf(tar).find("x.tar"), std::string::npos) << type;
   }
 }
 
@@ -159,6 +162,139 @@ TEST(IndexTar, RejectsDuplicatesAndTrailingGarbage) {
   tar.back() = 1;
   EXPECT_NE(ErrorOf(tar).find("after the end marker"), std::string::npos)
       << ErrorOf(tar);
+}
+
+// Hostile archives (issue 12): each refusal is a FileError naming the archive
+// and saying why.
+
+bool Contains(const std::string& text, const std::string& part) {
+  return text.find(part) != std::string::npos;
+}
+
+TEST(IndexTar, RefusesLinksAndDevicesWithAnyTarget) {
+  // A symlink / hard link to a system file, a character device, a FIFO.
+  for (const char type : {'1', '2', '3', '4', '6'}) {
+    Bytes tar = MakeTar({{"k.json", {}}});
+    const std::string target = "/etc/shadow";
+    std::memcpy(tar.data() + 157, target.data(), target.size());  // linkname
+    tar[156] = static_cast<uint8_t>(type);
+    FixChecksum(tar, 0);
+    const std::string error = ErrorOf(tar);
+    EXPECT_TRUE(Contains(error, "x.tar")) << error;
+    EXPECT_TRUE(Contains(error, "k.json")) << error;
+    EXPECT_TRUE(Contains(error, std::string("type '") + type + "'")) << error;
+    EXPECT_TRUE(Contains(error, "not a regular file")) << error;
+  }
+}
+
+TEST(IndexTar, RefusesGnuLongNamesAndPaxHeadersInsteadOfApplyingThem) {
+  // GNU: a "././@LongLink" member of type 'L' whose data is the next
+  // member's real name; pax: 'x' (next member) / 'g' (global) records
+  // "path=...". A reader that applied them would rename the harmless second
+  // member to an escaping path, so the extension header itself is refused.
+  struct Case {
+    char type;
+    std::string magic;
+    std::string payload;
+  };
+  const std::vector<Case> cases = {
+      {'L', std::string("ustar  \0", 8), "../../etc/cron.d/x"},
+      {'K', std::string("ustar  \0", 8), "/etc/passwd"},
+      {'x',
+       std::string("ustar\0"
+                   "00",
+                   8),
+       "30 path=../../etc/cron.d/x\n"},
+      {'g',
+       std::string("ustar\0"
+                   "00",
+                   8),
+       "25 path=/etc/cron.d/x\n"},
+  };
+  for (const Case& c : cases) {
+    Bytes tar = MakeTar(
+        {{"placeholder", ToBytes(c.payload)}, {"k.json", ToBytes("{}")}});
+    std::memset(tar.data(), 0, 100);
+    const std::string name = c.type == 'L' || c.type == 'K'
+                                 ? "././@LongLink"
+                                 : "PaxHeaders.0/k.json";
+    std::memcpy(tar.data(), name.data(), name.size());
+    tar[156] = static_cast<uint8_t>(c.type);
+    std::memcpy(tar.data() + 257, c.magic.data(), 8);
+    FixChecksum(tar, 0);
+    const std::string error = ErrorOf(tar);
+    EXPECT_TRUE(Contains(error, "x.tar")) << c.type << ": " << error;
+    EXPECT_TRUE(Contains(error, "offset 0")) << c.type << ": " << error;
+    EXPECT_TRUE(Contains(error, std::string("type '") + c.type + "'"))
+        << c.type << ": " << error;
+    EXPECT_TRUE(Contains(error, "GNU long names and pax headers"))
+        << c.type << ": " << error;
+  }
+}
+
+TEST(IndexTar, RefusesEscapingNamesBuiltFromThePrefixField) {
+  // POSIX ustar joins prefix (bytes 345..499) + '/' + name: the escape can
+  // hide in the prefix while the name field looks harmless.
+  for (const std::string prefix : {"/etc", "..", "a/../.."}) {
+    Bytes tar = MakeTar({{"k.json", ToBytes("{}")}});
+    std::memcpy(tar.data() + 345, prefix.data(), prefix.size());
+    FixChecksum(tar, 0);
+    const std::string error = ErrorOf(tar);
+    EXPECT_TRUE(Contains(error, "x.tar")) << error;
+    EXPECT_TRUE(Contains(error, prefix + "/k.json")) << error;
+    EXPECT_TRUE(Contains(error, prefix == "/etc" ? "absolute path" : "'..'"))
+        << error;
+  }
+}
+
+TEST(IndexTar, RefusesFolderNamesAndQuotesUnprintableBytes) {
+  Bytes tar = MakeTar({{"placeholder", {}}});
+  std::memset(tar.data(), 0, 100);
+  std::memcpy(tar.data(), "dir/", 4);
+  FixChecksum(tar, 0);
+  EXPECT_TRUE(Contains(ErrorOf(tar), "'dir/': folder")) << ErrorOf(tar);
+
+  // A duplicate made of non-UTF-8 and control bytes: the message quotes them
+  // as \xNN, so it is one line and serialises as JSON (verify --json).
+  const std::string hostile = "k\xff\x1b[2J.json";
+  Bytes dup = MakeTar({{"a", {}}, {"b", {}}});
+  for (const size_t offset : {size_t{0}, size_t{512}}) {
+    std::memset(dup.data() + offset, 0, 100);
+    std::memcpy(dup.data() + offset, hostile.data(), hostile.size());
+    FixChecksum(dup, offset);
+  }
+  const std::string error = ErrorOf(dup);
+  EXPECT_TRUE(Contains(error, "'k\\xff\\x1b[2J.json' appears twice")) << error;
+  EXPECT_FALSE(Contains(error, "\x1b")) << error;
+  EXPECT_NO_THROW((void)nlohmann::json(error).dump());
+  EXPECT_EQ(QuotedTarName("a\\b\n"), "a\\x5cb\\x0a");
+}
+
+TEST(IndexTar, RefusesNegativeBase256AndOverflowingSizes) {
+  struct Case {
+    std::string field;  // the 12 bytes of the size field
+    std::string reason;
+  };
+  const std::vector<Case> cases = {
+      {std::string("-0000000001\0", 12), "bad size field"},
+      {std::string("0000000001 8", 12), "bad size field"},
+      {std::string(12, '\0'), "bad size field"},
+      // GNU base-256: 0x80 then a big-endian magnitude; 0xff.. is negative.
+      {std::string("\x80\0\0\0\0\0\0\0\0\0\0\x02", 12), "bad size field"},
+      {std::string(12, '\xff'), "bad size field"},
+      // The largest octal values: 8 GiB - 1 and 64 GiB - 1 (no terminator).
+      {std::string("77777777777\0", 12), "size 8589934591 runs past the end"},
+      {std::string("777777777777", 12), "size 68719476735 runs past the end"},
+  };
+  for (const Case& c : cases) {
+    Bytes tar = MakeTar({{"k.json", ToBytes("{}")}});
+    std::memcpy(tar.data() + 124, c.field.data(), 12);
+    FixChecksum(tar, 0);
+    const std::string error = ErrorOf(tar);
+    EXPECT_TRUE(Contains(error, "x.tar")) << error;
+    EXPECT_TRUE(Contains(error, "k.json")) << error;
+    EXPECT_TRUE(Contains(error, c.reason)) << error;
+  }
 }
 
 TEST(AtomicFileWriter, UnpublishedLeavesNothing) {

@@ -3,8 +3,9 @@
 #  1. formatting check (clang-format 14),
 #  2. GCC Release build, all ctest tests (the heavy label excluded), then the
 #     Slurm job-array test on a real one-node cluster (label slurm),
-#  3. Clang 14 ASan + UBSan build with the libFuzzer harnesses, all unit tests
-#     again (not the end-to-end scripts) and a short fuzz smoke run (label fuzz).
+#  3. Clang 14 ASan + UBSan build with the libFuzzer harnesses, the whole test
+#     suite again (end-to-end scripts included) and a short fuzz smoke run
+#     (label fuzz).
 # PANCONVERT_SKIP_SANITIZER=1 skips step 3 for a quick local run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -32,10 +33,12 @@ if [[ ${PANCONVERT_SKIP_SANITIZER:-0} != 1 ]]; then
   stamp "asan+ubsan tests"
   export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1
   export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
-  # The end-to-end scripts (label e2e) drive the binary over the same library
-  # code the unit tests cover; under the sanitizers they would take most of
-  # CI's time budget, so they run in the GCC build only.
-  ctest --test-dir build-asan -j2 --output-on-failure --label-exclude 'heavy|fuzz|slurm|e2e'
+  # The whole suite, end-to-end scripts included; their `panconvert synth`
+  # calls (test inputs from the ray caster, the slowest part under the
+  # sanitizers) use the GCC build's binary, every command under test the
+  # sanitized one.
+  export PANCONVERT_SYNTH_TOOL=$PWD/build/tools/panconvert
+  ctest --test-dir build-asan -j2 --output-on-failure --label-exclude 'heavy|fuzz|slurm'
   stamp "fuzz smoke"
   ctest --test-dir build-asan -j1 --output-on-failure --label-regex fuzz
 fi

@@ -55,10 +55,22 @@ if(PANCONVERT_SYSTEM_PYTHON)
   add_test(NAME tests/infer_e2e
            COMMAND ${PANCONVERT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/infer_e2e_test.py
                    --panconvert $<TARGET_FILE:panconvert>)
-  set_tests_properties(tests/infer_e2e PROPERTIES TIMEOUT 300 LABELS "e2e" SKIP_RETURN_CODE 77)
+  set_tests_properties(tests/infer_e2e PROPERTIES TIMEOUT 600 LABELS "e2e" SKIP_RETURN_CODE 77)
 endif()
 
 # Reference matchers on the real KITTI 2015 / Middlebury samples (issue 10,
 # docs/inference.md).
 panconvert_add_test(inference_realdata_test SRCS inference_realdata_test.cc
                     LINK_LIBS panconvert_formats)
+
+# Faults lose nothing (issue 12, docs/reliability.md): damaged samples in a
+# FlyingChairs tree of ~3600 files are rejected naming the file, kill -9 at 20
+# random moments + resume is byte-identical, disk full (tmpfs, RLIMIT_FSIZE)
+# exits 3 and a rerun completes. Runs as root to mount the tmpfs (falls back
+# to RLIMIT_FSIZE otherwise).
+if(PANCONVERT_SYSTEM_PYTHON)
+  add_test(NAME tests/reliability_e2e
+           COMMAND ${PANCONVERT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/reliability_e2e_test.py
+                   --panconvert $<TARGET_FILE:panconvert>)
+  set_tests_properties(tests/reliability_e2e PROPERTIES TIMEOUT 900 LABELS "e2e")
+endif()

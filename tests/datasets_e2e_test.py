@@ -23,8 +23,17 @@ PANCONVERT = None
 ONLY = None
 
 
+
+def tool_for(args):
+    """The binary for a command: `synth` only writes test inputs (the ray
+    caster), so a sanitizer run may take it from PANCONVERT_SYNTH_TOOL (the
+    optimised build) and spend its time on the commands under test."""
+    if args and args[0] == "synth" and os.environ.get("PANCONVERT_SYNTH_TOOL"):
+        return os.environ["PANCONVERT_SYNTH_TOOL"]
+    return PANCONVERT
+
 def run(*args, expect=0):
-    proc = subprocess.run([PANCONVERT, *map(str, args)], capture_output=True,
+    proc = subprocess.run([tool_for(args), *map(str, args)], capture_output=True,
                           text=True, timeout=600)
     if expect is not None and proc.returncode != expect:
         raise AssertionError(

@@ -1,4 +1,17 @@
 # tools/: the panconvert binary (a table of CLI11 subcommands) and benchmarks.
+
+# The measurements behind `panconvert bench` (docs/benchmarks.md): kernels vs
+# numpy, conversions vs the I/O floor, peak memory.
+add_library(panconvert_bench STATIC
+  bench/bench_scene.h bench/bench_scene.cc
+  bench/kernel_bench.h bench/kernel_bench.cc
+  bench/pipeline_bench.h bench/pipeline_bench.cc
+  bench/subprocess.h bench/subprocess.cc
+)
+target_compile_options(panconvert_bench PRIVATE ${PANCONVERT_WARNING_FLAGS})
+target_include_directories(panconvert_bench PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(panconvert_bench PUBLIC panconvert_converters TBB::tbb
+                                              nlohmann_json::nlohmann_json)
 add_executable(panconvert
   main.cc
   commands.h
@@ -13,12 +26,30 @@ add_executable(panconvert
   build_command.cc
   infer_command.cc
   progress.h progress.cc
+  bench_command.cc
 )
 target_compile_options(panconvert PRIVATE ${PANCONVERT_WARNING_FLAGS})
-target_link_libraries(panconvert PRIVATE panconvert_converters opencv_imgcodecs CLI11::CLI11
+target_link_libraries(panconvert PRIVATE panconvert_bench panconvert_converters opencv_imgcodecs CLI11::CLI11
                                          nlohmann_json::nlohmann_json)
-target_compile_definitions(panconvert PRIVATE PANCONVERT_VERSION="${PROJECT_VERSION}")
+target_compile_definitions(panconvert PRIVATE PANCONVERT_VERSION="${PROJECT_VERSION}"
+                                              PANCONVERT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 if(PANCONVERT_BENCHMARKS)
   add_subdirectory(bench)
 endif()
+
+# `panconvert bench --quick`: the numpy references compute what the kernels
+# compute (agreement within the documented tolerances) and the command runs
+# end to end; timings at these sizes mean nothing and are not checked.
+find_program(PANCONVERT_SYSTEM_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(PANCONVERT_TESTS AND PANCONVERT_SYSTEM_PYTHON)
+  add_test(NAME cli/bench_quick
+           COMMAND panconvert bench --quick --only kernels --json
+                   --python ${PANCONVERT_SYSTEM_PYTHON}
+                   --work-dir ${CMAKE_CURRENT_BINARY_DIR}/bench_quick)
+  set_tests_properties(cli/bench_quick PROPERTIES
+    PASS_REGULAR_EXPRESSION "\"agrees\": true"
+    FAIL_REGULAR_EXPRESSION "\"agrees\": false;numpy did not run")
+endif()
+add_test(NAME cli/help_bench COMMAND panconvert bench --help)
+set_tests_properties(cli/help_bench PROPERTIES PASS_REGULAR_EXPRESSION "Usage")

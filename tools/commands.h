@@ -27,6 +27,7 @@ CLI::App* AddSynthCommand(CLI::App& app, int* exit_code);
 CLI::App* AddPairsCommand(CLI::App& app, int* exit_code);
 CLI::App* AddBuildCommand(CLI::App& app, int* exit_code);
 CLI::App* AddInferCommand(CLI::App& app, int* exit_code);
+CLI::App* AddBenchCommand(CLI::App& app, int* exit_code);
 // One `panconvert <dataset>` subcommand per registered reader; returns the
 // last one added.
 CLI::App* AddDatasetCommands(CLI::App& app, int* exit_code);

@@ -31,6 +31,7 @@ struct DatasetCommandOptions {
   std::string camera;
   std::string exclusion_file;
   std::string split_file;
+  bool follow_symlinks = false;
   uint64_t limit = 0;
   uint64_t seed = 0;
   int threads = 0;
@@ -64,6 +65,7 @@ void RunDatasetCommand(const DatasetInfo& info,
   reader_options.seed = o.seed;
   reader_options.exclusion_file = o.exclusion_file;
   reader_options.split_file = o.split_file;
+  reader_options.follow_symlinks = o.follow_symlinks;
 
   PipelineOptions pipeline;
   pipeline.out_dir = o.out;
@@ -99,6 +101,7 @@ void RunDatasetCommand(const DatasetInfo& info,
   } else {
     source = info.reader->open(reader_options);
   }
+  source = ConfineToRoot(std::move(source), reader_options);
   const double enumerate_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
           .count();
@@ -159,6 +162,10 @@ CLI::App* AddDatasetCommand(CLI::App& app,
                   o->split_file,
                   "The authors' split file (default: its documented place "
                   "under --root)");
+  cmd->add_flag("--follow-symlinks",
+                o->follow_symlinks,
+                "Read sample files whose real path lies outside --root "
+                "(default: such samples are rejected)");
   cmd->add_option("--limit",
                   o->limit,
                   "Convert only the first N enumerated samples (0 = all)");

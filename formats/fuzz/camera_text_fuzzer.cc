@@ -1,4 +1,5 @@
-// libFuzzer harness: calib.txt, TartanAir poses, Virtual KITTI 2 text files.
+// libFuzzer harness: calib.txt, TartanAir poses, Virtual KITTI 2 text files,
+// Spring intrinsics.txt, KITTI calibration rows.
 #include "formats/camera_text.h"
 #include "formats/fuzz/fuzz_util.h"
 
@@ -22,6 +23,22 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   {
     std::istringstream in(text);
     PANCONVERT_FUZZ_TRY((void)ReadVkitti2Extrinsics(in, "extrinsic.txt"));
+  }
+  {
+    std::istringstream in(text);
+    PANCONVERT_FUZZ_TRY((void)ReadSpringIntrinsics(in, "intrinsics.txt"));
+  }
+  {
+    std::istringstream in(text);
+    PANCONVERT_FUZZ_TRY({
+      const KittiCalib calib = ReadKittiCalib(in, "000000.txt");
+      for (const auto& row : calib.rows) {
+        try {
+          (void)KittiCameraFromProjection(calib, row.first);
+        } catch (const FileError&) {
+        }
+      }
+    });
   }
   return 0;
 }

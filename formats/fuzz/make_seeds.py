@@ -4,6 +4,12 @@
 Standard library only. Run from anywhere: python3 formats/fuzz/make_seeds.py
 corpus/exr/small.exr is not written here: it was produced once by
 panconvert::EncodeExr (a 4x3 image with one half and one float channel).
+Likewise corpus/cvo_legacy/* were written once by SerializeLegacyNdarray /
+SerializeLegacyIntList / SerializeLegacyStringList (converters/cvo.h; a 2x3x3
+uint8 and a 2x2x2 float32 array, [0, 1, 2, 1000000], three keys), and
+corpus/recipe/panmatch.json and synthetic-mini.json are copies of manifests/.
+The files with 40-hex-digit names are fuzzer-generated inputs kept by the
+minimised long runs of issue 12 (docs/fuzzing.md), from these seeds only.
 The seeds are tiny valid files of each format (plus a few edge cases); they
 are committed so the fuzz smoke run works without ../shared/realdata.
 """
@@ -78,6 +84,13 @@ def main():
     put("camera_text", "extrinsic.txt",
         "frame cameraID r1,1 r1,2 r1,3 t1 r2,1 r2,2 r2,3 t2 r3,1 r3,2 r3,3 t3 0 0 0 1\n"
         "0 0 1 0 0 0 0 1 0 0 0 0 1 0 0 0 0 1\n")
+    put("camera_text", "spring_intrinsics.txt",
+        "1.4e+03 1.4e+03 960 540\n1402.5 1402.5 960 540\n")
+    put("camera_text", "kitti_calib_cam_to_cam.txt",
+        "calib_time: 09-Jan-2012 13:57:47\ncorner_dist: 9.950000e-02\n"
+        "P_rect_02: 7.215377e+02 0.000000e+00 6.095593e+02 4.485728e+01 0.000000e+00 "
+        "7.215377e+02 1.728540e+02 2.163791e-01 0.000000e+00 0.000000e+00 1.000000e+00 "
+        "2.745884e-03\n")
     cols = ["scene_name", "settings_output_img_height", "settings_output_img_width",
             "settings_units_info_meters_scale"]
     cols += ["M_cam_from_uv_%d%d" % (i, j) for i in range(3) for j in range(3)]
@@ -108,6 +121,72 @@ def main():
     # files when ../shared/realdata exists. A signature-only seed keeps the
     # folder non-empty.
     put("hdf5", "signature_only.h5", b"\x89HDF\r\n\x1a\n" + b"\x00" * 56)
+
+    # Tar shards (DESIGN.md section 3): one npy-codec sample and one
+    # kitti16-codec sample, 2x2 pixels, written as the shard writer does.
+    def tar_member(name, data):
+        header = bytearray(512)
+        header[0:len(name)] = name.encode()
+        header[100:108] = b"0000644\x00"
+        header[108:116] = b"0000000\x00"
+        header[116:124] = b"0000000\x00"
+        header[124:136] = b"%011o\x00" % len(data)
+        header[136:148] = b"00000000000\x00"
+        header[148:156] = b" " * 8
+        header[156:157] = b"0"
+        header[257:265] = b"ustar\x0000"
+        header[329:337] = b"0000000\x00"
+        header[337:345] = b"0000000\x00"
+        header[148:156] = b"%06o\x00 " % sum(header)
+        return bytes(header) + data + b"\x00" * ((512 - len(data) % 512) % 512)
+
+    def tar(members):
+        return b"".join(tar_member(n, d) for n, d in members) + b"\x00" * 1024
+    rgb = png(2, 2, 8, 2, [bytes(range(6)), bytes(range(6, 12))])
+    valid = png(2, 2, 8, 0, [b"\xff\x00", b"\xff\xff"])
+    flow = npy("<f4", "(2, 2, 2)", struct.pack("<8f", 0.5, -1, 0, 0, 2, 3, -4.25, 1))
+    meta = b'{"dataset": "synthetic", "key": "k0", "task": "flow"}'
+    put("tar", "npy_sample.tar", tar([("k0.img0.png", rgb), ("k0.img1.png", rgb),
+                                      ("k0.flow.npy", flow), ("k0.valid.png", valid),
+                                      ("k0.json", meta)]))
+    kitti = png(2, 1, 16, 2, rgb16)
+    put("tar", "kitti16_sample.tar", tar([("k1.img0.png", rgb), ("k1.img1.png", rgb),
+                                          ("k1.flow.png", kitti), ("k1.json", b"{}")]))
+    put("tar", "empty.tar", b"\x00" * 1024)
+
+    # Dynamic Replica frame annotations (the JSON text; the harness gzips it):
+    # two left frames of one sequence as the synth generator writes them.
+    import json
+    records = []
+    for f in range(2):
+        d = "seq_0-left"
+        frame = "%04d" % f
+        records.append({
+            "sequence_name": "seq_0", "frame_number": f, "frame_timestamp": f / 30.0,
+            "image": {"path": d + "/images/" + d + "-" + frame + ".png", "size": [360, 640]},
+            "depth": {"path": d + "/depths/" + d + "-" + frame + ".geometric.png",
+                      "scale_adjustment": 1.0, "mask_path": None},
+            "mask": {"path": d + "/masks/" + d + "-" + frame + ".png", "mass": 0.0},
+            "viewpoint": {"R": [[-1, 0, 0], [0, -1, 0], [0, 0, 1]], "T": [0.1 * f, 0, 2.0],
+                          "focal_length": [1.5, 1.5], "principal_point": [-0.0027, -0.0027],
+                          "intrinsics_format": "ndc_isotropic"},
+            "meta": None, "camera_name": "left", "instance_id_map_path": None,
+            "flow_forward": {"path": d + "/flow_forward/" + d + "_" + frame + ".png"} if f == 0 else None,
+            "flow_forward_mask": None, "flow_backward": None, "flow_backward_mask": None,
+            "trajectories": None})
+    put("dynamic_replica", "two_frames.json", json.dumps(records))
+    put("dynamic_replica", "empty_list.json", "[]")
+
+    # Recipes: the shipped ones are added by hand (copies of manifests/*.json);
+    # a minimal one here.
+    put("recipe", "minimal.json", json.dumps({
+        "recipe_version": 1, "name": "t", "stages": ["stage2"],
+        "augmentation": {"stereo": {"crop": [64, 96], "dy_min": -4, "dy_max": 4,
+                                    "rotation_k": [1, 3]}},
+        "datasets": [{"name": "tartanair", "root": "${DATA}/tartanair",
+                      "tasks": ["flow", "stereo"], "split": "Easy", "stages": ["stage2"],
+                      "augmentation": "stereo", "target_samples": 10, "weight": 2.5},
+                     {"name": "flyingchairs", "root": "/x$$y", "limit": 3}]}))
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ endif()
 
 add_executable(depth_flow_benchmark depth_flow_benchmark.cc)
 target_compile_options(depth_flow_benchmark PRIVATE ${PANCONVERT_WARNING_FLAGS})
-target_link_libraries(depth_flow_benchmark PRIVATE panconvert_core
+target_link_libraries(depth_flow_benchmark PRIVATE panconvert_bench panconvert_core
                                                    benchmark::benchmark TBB::tbb)
 
 find_package(Python3 COMPONENTS Interpreter)

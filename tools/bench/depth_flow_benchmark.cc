@@ -2,12 +2,8 @@
 // (panconvert::DepthPoseToFlow, core/depth_flow.h) at 1024x768 on a
 // deterministic analytic scene, inside a tbb::task_arena of 1 or 2 threads.
 //
-// The scene, in camera 0's frame (OpenCV axes, metres): a slanted plane
-// n . X = d behind a sphere (the "bump"), seen by two pinhole cameras
-// (fx = fy = 886.8, as Hypersim's 60 degree field of view at 1024 px) with a
-// relative pose of a few degrees and ~0.3 m. depth0 and depth1 are the exact
-// ray-cast planar depths (float32); a 64x48 block of depth0 is missing
-// (depth 0) and a few pixels of depth1 are NaN.
+// The scene is tools/bench/bench_scene.h's (the one `panconvert bench`
+// uses).
 //
 // --kernel_level=N caps the row kernel DepthPoseToFlow uses (0 scalar,
 // 1 AVX2, 2 AVX-512; internal::LimitKernelsForTesting), to compare them.
@@ -20,6 +16,7 @@
 #include "core/camera.h"
 #include "core/depth_flow.h"
 #include "core/pose.h"
+#include "tools/bench/bench_scene.h"
 
 #include <Eigen/Geometry>
 #include <benchmark/benchmark.h>
@@ -45,88 +42,13 @@ namespace {
 
 constexpr int kWidth = 1024;
 constexpr int kHeight = 768;
-constexpr double kFocal = 886.8;
 constexpr double kOcclusionThreshold = 0.01;
 
-struct Scene {
-  PinholeCamera camera0;
-  PinholeCamera camera1;
-  Rigid3d cam1_from_cam0;
-  cv::Mat depth0;  // CV_32FC1
-  cv::Mat depth1;  // CV_32FC1
-};
-
-// Geometry in camera 0's frame.
-const Vector3d kPlaneNormal(-0.15, 0.25, 1.0);  // n . X = kPlaneOffset
-constexpr double kPlaneOffset = 6.0;
-const Vector3d kSphereCentre(0.4, 0.2, 3.5);
-constexpr double kSphereRadius = 0.8;
-
-// Smallest s > 0 with origin + s * dir on the plane or the sphere; +inf when
-// the ray hits neither.
-double CastRay(const Vector3d& origin, const Vector3d& dir) {
-  double best = std::numeric_limits<double>::infinity();
-  const double denom = kPlaneNormal.dot(dir);
-  if (denom != 0.0) {
-    const double s = (kPlaneOffset - kPlaneNormal.dot(origin)) / denom;
-    if (s > 0.0) best = s;
-  }
-  // |origin + s dir - c|^2 = r^2.
-  const Vector3d oc = origin - kSphereCentre;
-  const double a = dir.squaredNorm();
-  const double b = oc.dot(dir);
-  const double c = oc.squaredNorm() - kSphereRadius * kSphereRadius;
-  const double disc = b * b - a * c;
-  if (disc >= 0.0) {
-    const double s = (-b - std::sqrt(disc)) / a;
-    if (s > 0.0) best = std::min(best, s);
-  }
-  return best;
-}
-
-// Planar depth map of the scene seen by `camera` with pose cam_from_scene.
-cv::Mat RenderDepth(const PinholeCamera& camera,
-                    const Rigid3d& cam_from_scene) {
-  const Rigid3d scene_from_cam = cam_from_scene.Inverse();
-  const Matrix3d ray_from_pixel = RayFromPixelMatrix(camera);
-  cv::Mat depth(camera.height, camera.width, CV_32FC1);
-  for (int y = 0; y < camera.height; ++y) {
-    float* row = depth.ptr<float>(y);
-    for (int x = 0; x < camera.width; ++x) {
-      const Vector3d ray = ray_from_pixel * Vector3d(x, y, 1.0);  // z = 1
-      const double s =
-          CastRay(scene_from_cam.translation, scene_from_cam.rotation * ray);
-      // Planar depth of the hit point origin + s R ray is s * ray.z = s.
-      row[x] = std::isfinite(s) ? static_cast<float>(s * ray.z()) : 0.0f;
-    }
-  }
-  return depth;
-}
-
-Scene MakeScene() {
-  Scene scene;
-  scene.camera0 = PinholeCamera{
-      kWidth, kHeight, kFocal, kFocal, (kWidth - 1) / 2.0, (kHeight - 1) / 2.0};
-  scene.camera1 = scene.camera0;
-  const Eigen::AngleAxisd yaw(4.0 * M_PI / 180.0, Vector3d::UnitY());
-  const Eigen::AngleAxisd pitch(-1.5 * M_PI / 180.0, Vector3d::UnitX());
-  const Eigen::AngleAxisd roll(1.0 * M_PI / 180.0, Vector3d::UnitZ());
-  scene.cam1_from_cam0.rotation = (roll * pitch * yaw).toRotationMatrix();
-  scene.cam1_from_cam0.translation = Vector3d(-0.30, 0.05, -0.10);
-  scene.depth0 = RenderDepth(scene.camera0, Rigid3d());
-  scene.depth1 = RenderDepth(scene.camera1, scene.cam1_from_cam0);
-  // Missing depth: a block in depth0, scattered NaNs in depth1.
-  scene.depth0(cv::Rect(700, 100, 64, 48)).setTo(0.0f);
-  for (int i = 0; i < 2000; ++i) {
-    const int x = (i * 7919) % kWidth;
-    const int y = (i * 104729) % kHeight;
-    scene.depth1.at<float>(y, x) = std::numeric_limits<float>::quiet_NaN();
-  }
-  return scene;
-}
+// The scene of `panconvert bench` (tools/bench/bench_scene.h).
+using Scene = bench::BenchScene;
 
 const Scene& GetScene() {
-  static const Scene scene = MakeScene();
+  static const Scene scene = bench::MakeBenchScene(kWidth, kHeight);
   return scene;
 }
 

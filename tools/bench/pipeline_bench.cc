@@ -1,0 +1,413 @@
+#include "tools/bench/pipeline_bench.h"
+
+#include "core/sha256.h"
+#include "formats/binary_io.h"
+#include "formats/flo.h"
+#include "formats/hdf5_dataset.h"
+#include "formats/npy.h"
+#include "formats/pfm.h"
+#include "formats/shard_reader.h"
+#include "formats/tar.h"
+#include "tools/bench/subprocess.h"
+
+#include <opencv2/imgcodecs.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <map>
+#include <set>
+#include <stdexcept>
+
+namespace panconvert::bench {
+namespace fs = std::filesystem;
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Since(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+// Runs `panconvert args...`; throws with its stderr unless it exits 0.
+ProcessResult RunTool(const PipelineBenchOptions& options,
+                      const std::vector<std::string>& args,
+                      const fs::path& scratch) {
+  std::vector<std::string> argv = {options.panconvert.string()};
+  argv.insert(argv.end(), args.begin(), args.end());
+  ProcessResult r = RunProcess(argv, scratch);
+  if (r.exit_code != 0) {
+    std::string command;
+    for (const std::string& a : argv) command += " " + a;
+    throw std::runtime_error("bench: `" + command.substr(1) +
+                             "` failed (exit " + std::to_string(r.exit_code) +
+                             "): " + r.err);
+  }
+  return r;
+}
+
+void Synth(const PipelineBenchOptions& options,
+           const std::string& dataset,
+           int sequences,
+           int frames,
+           const fs::path& root) {
+  if (fs::exists(root / ".bench-complete")) return;  // reuse across runs
+  fs::remove_all(root);
+  RunTool(options,
+          {"synth",
+           dataset,
+           "--out",
+           root.string(),
+           "--sequences",
+           std::to_string(sequences),
+           "--frames",
+           std::to_string(frames)},
+          root.parent_path() / (root.filename().string() + "-synth-log"));
+  WriteFileBytes(root / ".bench-complete", Bytes{});
+}
+
+ProcessResult Convert(const PipelineBenchOptions& options,
+                      const EndToEndCase& c,
+                      const fs::path& root,
+                      const fs::path& out,
+                      int threads) {
+  fs::remove_all(out);
+  std::vector<std::string> args = {c.dataset,
+                                   "--root",
+                                   root.string(),
+                                   "--out",
+                                   out.string(),
+                                   "--threads",
+                                   std::to_string(threads),
+                                   "--progress",
+                                   "none"};
+  args.insert(args.end(), c.convert_args.begin(), c.convert_args.end());
+  return RunTool(
+      options, args, out.parent_path() / (out.filename().string() + "-log"));
+}
+
+std::string Lower(std::string s) {
+  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char ch) {
+    return static_cast<char>(std::tolower(ch));
+  });
+  return s;
+}
+
+// Decodes a source file the way its content must be decoded at least once
+// to convert it; returns false for content that is only read (text, images
+// stored as they are).
+bool IsHdf5(const fs::path& path) {
+  const std::string ext = Lower(path.extension().string());
+  return ext == ".hdf5" || ext == ".h5" || ext == ".flo5" || ext == ".dsp5";
+}
+
+// A source to decode; for HDF5 the dataset names, listed when planning.
+struct DecodeItem {
+  fs::path path;
+  std::vector<std::string> hdf5_datasets;
+};
+
+bool DecodeSource(const Bytes& bytes, const DecodeItem& item) {
+  const fs::path& path = item.path;
+  const std::string ext = Lower(path.extension().string());
+  if (IsHdf5(path)) {
+    // Every dataset of the file, in its stored type.
+    for (const std::string& name : item.hdf5_datasets) {
+      const Array a = ReadHdf5Dataset(bytes, path, name);
+      if (a.data.empty() && a.NumElements() != 0) return false;
+    }
+    return true;
+  }
+  if (ext == ".pfm") return !ReadPfm(bytes, path).data.empty();
+  if (ext == ".flo") return !ReadFlo(bytes, path).flow.empty();
+  if (ext == ".npy") return !ReadNpy(bytes, path).data.empty();
+  if (ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".ppm" ||
+      ext == ".pgm" || ext == ".tif" || ext == ".tiff" || ext == ".exr") {
+    const cv::Mat buffer(1,
+                         static_cast<int>(bytes.size()),
+                         CV_8UC1,
+                         const_cast<uint8_t*>(bytes.data()));
+    return !cv::imdecode(buffer, cv::IMREAD_UNCHANGED | cv::IMREAD_ANYDEPTH)
+                .empty();
+  }
+  return false;  // text / JSON / CSV metadata: read only
+}
+
+// One converted sample's sources, and which of them pass through unchanged.
+struct FloorSample {
+  std::vector<fs::path> read_only;  // stored as is (images)
+  std::vector<DecodeItem> decode;   // ground truth and binary metadata
+};
+
+// Plans the floor from the conversion's output (not timed).
+std::vector<FloorSample> PlanFloor(const fs::path& root,
+                                   const fs::path& out,
+                                   uint64_t* input_bytes) {
+  const ShardIndex index = ReadShardIndex(out / "index.json");
+  std::vector<FloorSample> samples;
+  *input_bytes = 0;
+  for (const ShardIndexEntry& entry : index.shards) {
+    const TarShardReader shard(out / entry.url);
+    for (const std::string& key : shard.keys()) {
+      const std::map<std::string, Bytes> members = shard.ReadMembers(key);
+      const nlohmann::json meta = nlohmann::json::parse(members.at("json"));
+      std::set<uint64_t> image_sizes;
+      std::vector<const Bytes*> images;
+      for (const auto& [name, bytes] : members) {
+        if (name.rfind("img", 0) == 0) images.push_back(&bytes);
+      }
+      FloorSample s;
+      for (const auto& source : meta.at("sources")) {
+        const fs::path path = root / source.get<std::string>();
+        const Bytes bytes = ReadFileBytes(path);
+        *input_bytes += bytes.size();
+        const bool stored_as_is =
+            std::any_of(images.begin(), images.end(), [&](const Bytes* img) {
+              return *img == bytes;
+            });
+        if (stored_as_is) {
+          s.read_only.push_back(path);
+        } else {
+          s.decode.push_back({path,
+                              IsHdf5(path) ? ListHdf5Datasets(path)
+                                           : std::vector<std::string>{}});
+        }
+      }
+      samples.push_back(std::move(s));
+    }
+  }
+  return samples;
+}
+
+struct FloorTiming {
+  double read = 0.0;
+  double decode = 0.0;
+  double write = 0.0;
+  uint64_t output_bytes = 0;
+};
+
+FloorTiming RunFloor(const std::vector<FloorSample>& samples,
+                     const fs::path& out,
+                     const fs::path& floor_dir) {
+  // The conversion's output files, loaded before the clock starts.
+  std::vector<std::pair<fs::path, Bytes>> outputs;
+  for (const auto& entry : fs::directory_iterator(out)) {
+    if (!entry.is_regular_file()) continue;
+    outputs.emplace_back(floor_dir / entry.path().filename(),
+                         ReadFileBytes(entry.path()));
+  }
+  std::sort(outputs.begin(), outputs.end());
+  fs::remove_all(floor_dir);
+  fs::create_directories(floor_dir);
+
+  FloorTiming t;
+  for (const FloorSample& s : samples) {
+    auto start = Clock::now();
+    std::vector<Bytes> decode_bytes;
+    for (const fs::path& p : s.read_only) {
+      const Bytes b = ReadFileBytes(p);
+      if (b.empty()) throw std::runtime_error("empty source " + p.string());
+    }
+    for (const DecodeItem& d : s.decode) {
+      decode_bytes.push_back(ReadFileBytes(d.path));
+    }
+    t.read += Since(start);
+    start = Clock::now();
+    for (size_t i = 0; i < s.decode.size(); ++i) {
+      DecodeSource(decode_bytes[i], s.decode[i]);
+    }
+    t.decode += Since(start);
+  }
+  const auto start = Clock::now();
+  Sha256 hasher;
+  constexpr size_t kChunk = 1 << 20;
+  for (const auto& [path, bytes] : outputs) {
+    AtomicFileWriter writer(path);
+    for (size_t offset = 0; offset < bytes.size(); offset += kChunk) {
+      const size_t n = std::min(kChunk, bytes.size() - offset);
+      hasher.Update(bytes.data() + offset, n);
+      writer.Write(ByteSpan(bytes.data() + offset, n));
+    }
+    hasher.Finish();
+    writer.Publish();
+    t.output_bytes += bytes.size();
+  }
+  t.write = Since(start);
+  return t;
+}
+
+uint64_t CountSamples(const fs::path& out) {
+  return ReadShardIndex(out / "index.json").num_samples;
+}
+
+}  // namespace
+
+std::vector<EndToEndCase> DefaultEndToEndCases(bool quick) {
+  // flow: FlyingThings3D's PFM flow (960x540), the largest flow set;
+  // stereo: CREStereo's 16-bit PNG disparity (1920x1080 native; the synth
+  // writes 640x360); posed: Hypersim's float16 HDF5 depth at 1024x768, the
+  // main use case (pair selection included: it is part of the command).
+  return {
+      {"flow", "flyingthings3d", {"--tasks", "flow"}, 1, quick ? 3 : 8},
+      {"stereo", "crestereo", {}, quick ? 2 : 12, 3},
+      {"posed", "hypersim", {}, 1, quick ? 3 : 10},
+  };
+}
+
+double EndToEndResult::Ratio() const {
+  return floor_seconds > 0.0 ? convert_seconds / floor_seconds : -1.0;
+}
+
+double EndToEndResult::NetRatio() const {
+  return floor_seconds > 0.0
+             ? std::max(0.0, convert_seconds - startup_seconds) / floor_seconds
+             : -1.0;
+}
+
+nlohmann::json EndToEndResult::ToJson() const {
+  const double mb = 1e-6;
+  return {
+      {"kind", c.kind},
+      {"dataset", c.dataset},
+      {"threads", threads},
+      {"samples", samples},
+      {"input_mb", input_bytes * mb},
+      {"output_mb", output_bytes * mb},
+      {"convert_s", convert_seconds},
+      {"convert_cpu_s", convert_cpu_seconds},
+      {"convert_max_rss_mib", convert_max_rss_kib / 1024.0},
+      {"convert_samples_per_s", samples / convert_seconds},
+      {"convert_mb_per_s", (input_bytes + output_bytes) * mb / convert_seconds},
+      {"floor_s", floor_seconds},
+      {"floor_read_s", floor_read_seconds},
+      {"floor_decode_s", floor_decode_seconds},
+      {"floor_write_sha256_s", floor_write_seconds},
+      {"floor_samples_per_s", samples / floor_seconds},
+      {"startup_s", startup_seconds},
+      {"ratio_convert_over_floor", Ratio()},
+      {"net_ratio_convert_over_floor", NetRatio()}};
+}
+
+nlohmann::json MemoryResult::ToJson() const {
+  return {{"dataset", dataset},
+          {"small_samples", small_samples},
+          {"large_samples", large_samples},
+          {"small_max_rss_mib", small_max_rss_kib / 1024.0},
+          {"large_max_rss_mib", large_max_rss_kib / 1024.0},
+          {"large_convert_s", large_seconds},
+          {"rss_growth",
+           large_max_rss_kib /
+               static_cast<double>(std::max(1L, small_max_rss_kib))}};
+}
+
+std::vector<EndToEndResult> RunEndToEndBench(
+    const PipelineBenchOptions& options) {
+  // Startup: median of 5 runs of `panconvert --version`.
+  std::vector<double> startups;
+  for (int i = 0; i < 5; ++i) {
+    startups.push_back(
+        RunTool(options, {"--version"}, options.work_dir / "startup-log")
+            .seconds);
+  }
+  std::sort(startups.begin(), startups.end());
+  const double startup = startups[2];
+  std::vector<EndToEndResult> results;
+  for (const EndToEndCase& c : DefaultEndToEndCases(options.quick)) {
+    const fs::path dir = options.work_dir / ("e2e-" + c.kind);
+    fs::create_directories(dir);
+    const fs::path root = dir / ("synth-" + std::to_string(c.sequences) + "x" +
+                                 std::to_string(c.frames));
+    Synth(options, c.dataset, c.sequences, c.frames, root);
+    const fs::path out = dir / "converted";
+    // A warm-up conversion puts the inputs in the page cache (the floor
+    // reads them warm too) and is discarded.
+    Convert(options, c, root, out, options.threads);
+    const ProcessResult run = Convert(options, c, root, out, options.threads);
+    EndToEndResult r;
+    r.c = c;
+    r.threads = options.threads;
+    r.samples = CountSamples(out);
+    r.convert_seconds = run.seconds;
+    r.convert_cpu_seconds = run.cpu_seconds;
+    r.convert_max_rss_kib = run.max_rss_kib;
+    r.startup_seconds = startup;
+    const std::vector<FloorSample> plan = PlanFloor(root, out, &r.input_bytes);
+    const FloorTiming floor = RunFloor(plan, out, dir / "floor");
+    r.output_bytes = floor.output_bytes;
+    r.floor_read_seconds = floor.read;
+    r.floor_decode_seconds = floor.decode;
+    r.floor_write_seconds = floor.write;
+    r.floor_seconds = floor.read + floor.decode + floor.write;
+    fs::remove_all(dir / "floor");
+    results.push_back(r);
+  }
+  return results;
+}
+
+namespace {
+
+// Grows a synthetic CREStereo tree to `copies` times its samples with hard
+// links under new stems (the reader sees distinct files; nothing is
+// rendered again).
+void Replicate(const fs::path& source, const fs::path& target, int copies) {
+  if (fs::exists(target / ".bench-complete")) return;
+  fs::remove_all(target);
+  for (const auto& entry : fs::recursive_directory_iterator(source)) {
+    if (!entry.is_regular_file()) continue;
+    const fs::path rel = fs::relative(entry.path(), source);
+    if (rel.filename().string().front() == '.') continue;
+    const std::string name = rel.filename().string();
+    const size_t cut = name.find('_');
+    fs::create_directories(target / rel.parent_path());
+    for (int k = 0; k < copies; ++k) {
+      const std::string stem = cut == std::string::npos
+                                   ? name
+                                   : name.substr(0, cut) + "-" +
+                                         std::to_string(k) + name.substr(cut);
+      fs::create_hard_link(entry.path(), target / rel.parent_path() / stem);
+    }
+  }
+  WriteFileBytes(target / ".bench-complete", Bytes{});
+}
+
+}  // namespace
+
+MemoryResult RunMemoryBench(const PipelineBenchOptions& options) {
+  const fs::path dir = options.work_dir / "memory";
+  fs::create_directories(dir);
+  const EndToEndCase c{"stereo", "crestereo", {}, 1, 3};
+  const int base_sequences = options.quick ? 2 : 4;
+  const fs::path base = dir / ("synth-" + std::to_string(base_sequences));
+  Synth(options, c.dataset, base_sequences, 3, base);
+  // Copies of the base tree so that the trees hold about the asked numbers
+  // of stereo pairs (each left image is one pair).
+  int base_pairs = 0;
+  for (const auto& entry : fs::recursive_directory_iterator(base)) {
+    const std::string name = entry.path().filename().string();
+    if (name.size() > 9 && name.ends_with("_left.jpg")) ++base_pairs;
+  }
+  base_pairs = std::max(base_pairs, 1);
+  const int small_copies =
+      std::max(1, options.memory_small_sequences / base_pairs);
+  const int large_copies =
+      std::max(1, options.memory_large_sequences / base_pairs);
+  const fs::path small = dir / ("tree-x" + std::to_string(small_copies));
+  const fs::path large = dir / ("tree-x" + std::to_string(large_copies));
+  Replicate(base, small, small_copies);
+  Replicate(base, large, large_copies);
+  MemoryResult m;
+  m.dataset = c.dataset;
+  const ProcessResult s =
+      Convert(options, c, small, dir / "out-small", options.threads);
+  m.small_samples = CountSamples(dir / "out-small");
+  m.small_max_rss_kib = s.max_rss_kib;
+  const ProcessResult l =
+      Convert(options, c, large, dir / "out-large", options.threads);
+  m.large_samples = CountSamples(dir / "out-large");
+  m.large_max_rss_kib = l.max_rss_kib;
+  m.large_seconds = l.seconds;
+  fs::remove_all(dir / "out-small");
+  fs::remove_all(dir / "out-large");
+  return m;
+}
+
+}  // namespace panconvert::bench

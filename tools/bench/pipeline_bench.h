@@ -1,0 +1,85 @@
+#pragma once
+
+// End-to-end and memory benchmarks of `panconvert bench` (docs/benchmarks.md).
+//
+// End to end, per dataset kind (flow, stereo, posed): a synthetic dataset in
+// its native layout (written once, not timed) is converted by the real
+// command (`panconvert <dataset> --root R --out O`, a child process, so wall
+// time, CPU time and peak RSS are the command's own), then the I/O floor of
+// the same work is measured in this process: read every source file of every
+// converted sample (the "sources" of its JSON), decode the ones whose content
+// is not stored as is (ground truth: HDF5 in its stored type, PFM, .flo,
+// .npy, 16-bit PNG; images that pass through unchanged are only read), and
+// write the conversion's output files with the same bytes (fsync + rename,
+// as the pipeline publishes) while hashing them with SHA-256. The ratio
+// conversion / floor is what the conversion costs beyond moving the bytes.
+//
+// Memory: the same command on a small and a large synthetic dataset (the
+// large one has thousands of samples); peak RSS should not grow with it.
+
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace panconvert::bench {
+
+struct EndToEndCase {
+  std::string kind;                       // "flow", "stereo", "posed"
+  std::string dataset;                    // registry name
+  std::vector<std::string> convert_args;  // extra arguments (--tasks ...)
+  int sequences = 1;                      // synth size
+  int frames = 3;
+};
+
+// The cases `panconvert bench` runs (one per kind).
+std::vector<EndToEndCase> DefaultEndToEndCases(bool quick);
+
+struct EndToEndResult {
+  EndToEndCase c;
+  int threads = 1;
+  uint64_t samples = 0;
+  uint64_t input_bytes = 0;          // bytes of the sources read (per sample)
+  uint64_t output_bytes = 0;         // bytes of the files written
+  double convert_seconds = 0.0;      // wall time of the command
+  double convert_cpu_seconds = 0.0;  // its user + system time
+  long convert_max_rss_kib = 0;
+  // Wall time of `panconvert --version` (loading the binary and its shared
+  // libraries), paid once per command: subtracted for the net ratio.
+  double startup_seconds = 0.0;
+  double floor_seconds = 0.0;  // wall time of the floor (read+decode+write)
+  double floor_read_seconds = 0.0;
+  double floor_decode_seconds = 0.0;
+  double floor_write_seconds = 0.0;
+  double Ratio() const;     // convert_seconds / floor_seconds
+  double NetRatio() const;  // (convert_seconds - startup) / floor_seconds
+  nlohmann::json ToJson() const;
+};
+
+struct MemoryResult {
+  std::string dataset;
+  uint64_t small_samples = 0;
+  uint64_t large_samples = 0;
+  long small_max_rss_kib = 0;
+  long large_max_rss_kib = 0;
+  double large_seconds = 0.0;
+  nlohmann::json ToJson() const;
+};
+
+struct PipelineBenchOptions {
+  std::filesystem::path work_dir;    // synth trees and outputs (created)
+  std::filesystem::path panconvert;  // the binary (SelfExecutable())
+  int threads = 1;                   // conversion threads (floor: 1)
+  bool quick = false;                // tiny sizes (tests)
+  int memory_small_sequences = 100;
+  int memory_large_sequences = 2000;
+};
+
+// Throws std::runtime_error when a synth or conversion command fails (its
+// stderr is in the message).
+std::vector<EndToEndResult> RunEndToEndBench(
+    const PipelineBenchOptions& options);
+MemoryResult RunMemoryBench(const PipelineBenchOptions& options);
+
+}  // namespace panconvert::bench

@@ -1,0 +1,32 @@
+#pragma once
+
+// Runs a program and waits for it, for the benchmarks: the numpy reference
+// and the conversions whose peak memory is measured (wait4's ru_maxrss is
+// the child's own peak RSS, unaffected by this process).
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace panconvert::bench {
+
+struct ProcessResult {
+  int exit_code = -1;        // -1 when killed by a signal
+  int term_signal = 0;       // the signal, when killed
+  std::string out;           // stdout
+  std::string err;           // stderr
+  double seconds = 0.0;      // wall time
+  double cpu_seconds = 0.0;  // user + system time of the child
+  long max_rss_kib = 0;      // peak resident set size of the child
+};
+
+// argv[0] is looked up in PATH. stdout and stderr go to files in
+// `scratch_dir` (created), read back after the child exits. Throws
+// std::runtime_error when the program cannot be started.
+ProcessResult RunProcess(const std::vector<std::string>& argv,
+                         const std::filesystem::path& scratch_dir);
+
+// The running executable (/proc/self/exe).
+std::filesystem::path SelfExecutable();
+
+}  // namespace panconvert::bench

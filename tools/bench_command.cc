@@ -1,0 +1,304 @@
+// `panconvert bench [--json] [--check]`: kernels against numpy, conversions
+// against the I/O floor, peak memory against dataset size, side by side in
+// one run on this machine (docs/benchmarks.md).
+
+#include "core/depth_flow.h"
+#include "tools/bench/kernel_bench.h"
+#include "tools/bench/pipeline_bench.h"
+#include "tools/bench/subprocess.h"
+#include "tools/commands.h"
+
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <memory>
+#include <set>
+#include <sstream>
+#include <string>
+#include <thread>
+
+namespace panconvert::tools {
+namespace fs = std::filesystem;
+namespace {
+
+// The bars of issue 11 (docs/benchmarks.md); --check exits 4 when one is
+// missed or could not be measured.
+constexpr double kMinSpeedupVsNumpy = 5.0;  // one core
+constexpr double kMinThreadScaling = 1.8;   // 1 -> 2 threads
+constexpr double kMaxRatioToFloor = 1.3;    // conversion / I/O floor
+constexpr double kMaxRssGrowth = 1.25;      // large / small dataset
+
+struct BenchCommandOptions {
+  bool json = false;
+  bool check = false;
+  bool quick = false;
+  std::string only = "kernels,e2e,memory";
+  std::string work_dir;
+  std::string python;
+  std::string numpy_script;
+  int repeats = 15;
+  int threads = 1;
+  int memory_samples = 2000;
+};
+
+std::string ReadFirstLine(const fs::path& path) {
+  std::ifstream in(path);
+  std::string line;
+  std::getline(in, line);
+  return line;
+}
+
+std::string CpuModel() {
+  std::ifstream in("/proc/cpuinfo");
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind("model name", 0) == 0) {
+      return line.substr(line.find(':') + 2);
+    }
+  }
+  return "unknown";
+}
+
+std::string DefaultPython() {
+  // Debian's interpreter has python3-numpy; a python3 earlier on PATH (a
+  // virtualenv) may not.
+  return fs::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
+}
+
+fs::path DefaultNumpyScript() {
+  const fs::path in_source =
+      fs::path(PANCONVERT_SOURCE_DIR) / "tools/bench/kernels_numpy.py";
+  if (fs::exists(in_source)) return in_source;
+  return bench::SelfExecutable().parent_path() / "kernels_numpy.py";
+}
+
+struct Bar {
+  std::string what;
+  double value;
+  double limit;
+  bool higher_is_better;
+  bool measured = true;
+  bool Met() const {
+    return measured && (higher_is_better ? value >= limit : value <= limit);
+  }
+};
+
+std::string Fixed(double v, int digits = 2) {
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(digits) << v;
+  return s.str();
+}
+
+}  // namespace
+
+CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
+  auto o = std::make_shared<BenchCommandOptions>();
+  CLI::App* cmd = app.add_subcommand(
+      "bench",
+      "Measure speed side by side in one run: geometry kernels at 1024x768 "
+      "vs float32 and naive float64 numpy (1 and 2 threads), conversion per "
+      "dataset kind vs the I/O floor (read + decode + write with SHA-256), "
+      "peak RSS on a small vs a large dataset; see docs/benchmarks.md");
+  cmd->add_flag("--json", o->json, "Print one JSON document");
+  cmd->add_flag("--check",
+                o->check,
+                "Exit 4 when a bar of docs/benchmarks.md is missed (or "
+                "cannot be measured)");
+  cmd->add_flag("--quick",
+                o->quick,
+                "Tiny sizes and few repeats (a smoke run: the numbers are "
+                "not meaningful)");
+  cmd->add_option("--only", o->only, "Comma list of kernels, e2e, memory");
+  cmd->add_option("--work-dir",
+                  o->work_dir,
+                  "Scratch folder (synthetic datasets are kept there and "
+                  "reused; default: <tmp>/panconvert-bench)");
+  cmd->add_option("--python",
+                  o->python,
+                  "Interpreter with numpy (default /usr/bin/python3)");
+  cmd->add_option("--numpy-script",
+                  o->numpy_script,
+                  "tools/bench/kernels_numpy.py (default: found in the "
+                  "source tree)");
+  cmd->add_option("--repeats", o->repeats, "Timed calls per kernel and side")
+      ->check(CLI::Range(1, 1000));
+  cmd->add_option("--threads",
+                  o->threads,
+                  "Threads of the end-to-end conversions (the floor runs on "
+                  "one)")
+      ->check(CLI::Range(1, 256));
+  cmd->add_option("--memory-samples",
+                  o->memory_samples,
+                  "Stereo pairs of the large memory dataset")
+      ->check(CLI::Range(20, 1000000));
+  cmd->callback([o, exit_code] {
+    std::set<std::string> parts;
+    std::stringstream list(o->only);
+    for (std::string part; std::getline(list, part, ',');) {
+      if (part != "kernels" && part != "e2e" && part != "memory") {
+        throw std::invalid_argument("--only: unknown part '" + part +
+                                    "' (kernels, e2e, memory)");
+      }
+      parts.insert(part);
+    }
+    const fs::path work = o->work_dir.empty()
+                              ? fs::temp_directory_path() / "panconvert-bench"
+                              : fs::path(o->work_dir);
+    fs::create_directories(work);
+    nlohmann::json report = {
+        {"machine",
+         {{"cpu", CpuModel()},
+          {"hardware_threads", std::thread::hardware_concurrency()},
+          {"loadavg_before", ReadFirstLine("/proc/loadavg")},
+          {"depth_flow_kernel_level", internal::LimitKernelsForTesting(2)}}},
+        {"quick", o->quick}};
+    std::vector<Bar> bars;
+
+    if (parts.count("kernels")) {
+      bench::KernelBenchOptions k;
+      if (o->quick) {
+        k.width = 256;
+        k.height = 192;
+      }
+      k.repeats = o->quick ? 3 : o->repeats;
+      k.work_dir = work / "kernels";
+      k.python = o->python.empty() ? DefaultPython() : o->python;
+      k.numpy_script = o->numpy_script.empty() ? DefaultNumpyScript()
+                                               : fs::path(o->numpy_script);
+      const bench::KernelBenchResult r = bench::RunKernelBench(k);
+      report["kernels"] = r.ToJson();
+      report["kernels"]["size"] = {k.width, k.height};
+      for (const bench::KernelTiming& t : r.kernels) {
+        const bool numpy_ran = t.numpy_fast_ms > 0.0;
+        bars.push_back({t.name + ": speedup vs float32 numpy, 1 thread",
+                        t.SpeedupVsNumpy(),
+                        kMinSpeedupVsNumpy,
+                        true,
+                        numpy_ran});
+        bars.push_back({t.name + ": 1 -> 2 threads",
+                        t.ThreadScaling(),
+                        kMinThreadScaling,
+                        true});
+        bars.push_back({t.name + ": agrees with numpy",
+                        t.agrees ? 1.0 : 0.0,
+                        1.0,
+                        true,
+                        numpy_ran});
+      }
+    }
+    bench::PipelineBenchOptions p;
+    p.work_dir = work;
+    p.panconvert = bench::SelfExecutable();
+    p.threads = o->threads;
+    p.quick = o->quick;
+    if (parts.count("e2e")) {
+      nlohmann::json cases = nlohmann::json::array();
+      for (const bench::EndToEndResult& r : bench::RunEndToEndBench(p)) {
+        cases.push_back(r.ToJson());
+        bars.push_back({r.c.kind + " (" + r.c.dataset +
+                            "): conversion (net of startup) / I/O floor",
+                        r.NetRatio(),
+                        kMaxRatioToFloor,
+                        false});
+      }
+      report["end_to_end"] = cases;
+    }
+    if (parts.count("memory")) {
+      p.memory_large_sequences = o->quick ? 40 : o->memory_samples;
+      p.memory_small_sequences = o->quick ? 4 : o->memory_samples / 20;
+      const bench::MemoryResult m = bench::RunMemoryBench(p);
+      report["memory"] = m.ToJson();
+      bars.push_back({"peak RSS, " + std::to_string(m.large_samples) + " vs " +
+                          std::to_string(m.small_samples) + " samples",
+                      m.large_max_rss_kib / static_cast<double>(std::max(
+                                                1L, m.small_max_rss_kib)),
+                      kMaxRssGrowth,
+                      false});
+    }
+    report["machine"]["loadavg_after"] = ReadFirstLine("/proc/loadavg");
+    bool all_met = true;
+    nlohmann::json bar_json = nlohmann::json::array();
+    for (const Bar& b : bars) {
+      all_met = all_met && b.Met();
+      bar_json.push_back(
+          {{"bar", b.what},
+           {"value",
+            b.measured ? nlohmann::json(b.value) : nlohmann::json(nullptr)},
+           {"limit", b.limit},
+           {"higher_is_better", b.higher_is_better},
+           {"met", b.Met()}});
+    }
+    report["bars"] = bar_json;
+    report["all_bars_met"] = all_met;
+
+    if (o->json) {
+      std::cout << report.dump(2) << "\n";
+    } else {
+      const nlohmann::json& m = report["machine"];
+      std::cout << "machine: " << m["cpu"].get<std::string>() << ", "
+                << m["hardware_threads"] << " threads, load "
+                << m["loadavg_before"].get<std::string>() << "\n";
+      if (report.contains("kernels")) {
+        std::cout << "kernels at " << report["kernels"]["size"][0] << "x"
+                  << report["kernels"]["size"][1]
+                  << " (ms, median; numpy single-threaded):\n";
+        for (const auto& k : report["kernels"]["kernels"]) {
+          std::cout << "  " << std::left << std::setw(20)
+                    << k["name"].get<std::string>() << " C++ "
+                    << Fixed(k["cpp_ms_1_thread"]) << " (2 threads "
+                    << Fixed(k["cpp_ms_2_threads"]) << ")  numpy f32 "
+                    << Fixed(k["numpy_float32_ms"]) << "  naive f64 "
+                    << Fixed(k["numpy_naive_float64_ms"]) << "  -> "
+                    << Fixed(k["speedup_vs_numpy"], 1) << "x numpy, "
+                    << Fixed(k["thread_scaling"]) << "x on 2 threads"
+                    << (k["agrees"].get<bool>() ? "" : "  [DISAGREES]") << "\n";
+        }
+        if (!report["kernels"]["numpy"].value("ran", false)) {
+          std::cout << "  numpy did not run: "
+                    << report["kernels"]["numpy"].value("reason", "") << "\n";
+        }
+      }
+      if (report.contains("end_to_end")) {
+        std::cout << "end to end (" << o->threads << " thread"
+                  << (o->threads > 1 ? "s" : "") << "):\n";
+        for (const auto& e : report["end_to_end"]) {
+          std::cout << "  " << std::left << std::setw(7)
+                    << e["kind"].get<std::string>() << std::setw(15)
+                    << e["dataset"].get<std::string>() << e["samples"]
+                    << " samples: " << Fixed(e["convert_samples_per_s"], 1)
+                    << " samples/s, " << Fixed(e["convert_mb_per_s"], 0)
+                    << " MB/s; floor " << Fixed(e["floor_samples_per_s"], 1)
+                    << " samples/s (read " << Fixed(e["floor_read_s"], 3)
+                    << " s, decode " << Fixed(e["floor_decode_s"], 3)
+                    << " s, write+sha256 "
+                    << Fixed(e["floor_write_sha256_s"], 3) << " s) -> "
+                    << Fixed(e["ratio_convert_over_floor"]) << "x floor, "
+                    << Fixed(e["net_ratio_convert_over_floor"])
+                    << "x net of the " << Fixed(e["startup_s"], 2)
+                    << " s startup\n";
+        }
+      }
+      if (report.contains("memory")) {
+        const auto& mem = report["memory"];
+        std::cout << "memory: peak RSS " << Fixed(mem["small_max_rss_mib"], 1)
+                  << " MiB (" << mem["small_samples"] << " samples) vs "
+                  << Fixed(mem["large_max_rss_mib"], 1) << " MiB ("
+                  << mem["large_samples"] << " samples)\n";
+      }
+      for (const auto& b : report["bars"]) {
+        std::cout << (b["met"].get<bool>() ? "  ok    " : "  MISSED ")
+                  << b["bar"].get<std::string>() << ": "
+                  << (b["value"].is_null() ? std::string("not measured")
+                                           : Fixed(b["value"]))
+                  << (b["higher_is_better"].get<bool>() ? " >= " : " <= ")
+                  << Fixed(b["limit"]) << "\n";
+      }
+    }
+    *exit_code = o->check && !all_met ? kExitCheckFailed : kExitOk;
+  });
+  return cmd;
+}
+
+}  // namespace panconvert::tools
