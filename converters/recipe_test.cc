@@ -150,7 +150,10 @@ TEST(Recipe, HostileValuesAreRefusedNotWrapped) {
   doc["augmentation"]["stereo"]["dy_min"] = wraps_to_minus_1;
   expect(doc, "augmentation.stereo.dy_min", "out of range");
   doc = Minimal();
-  doc["augmentation"]["stereo"]["rotation_k"] = {json::parse("4294967297")};
+  // json::array: a braced list of one json is a copy under Clang, an array
+  // under GCC.
+  doc["augmentation"]["stereo"]["rotation_k"] =
+      json::array({json::parse("4294967297")});
   expect(doc, "augmentation.stereo.rotation_k[0]", "1, 2 or 3");
   // Negative counts, and a number beyond uint64 (parsed as floating point).
   doc = Minimal();
