@@ -675,7 +675,16 @@ std::vector<PyValue> DecodeSequence(const Column& list,
          ") of a child of length " + std::to_string(values.length));
   }
   std::vector<PyValue> items;
-  items.reserve(static_cast<size_t>(end - begin));
+  // The child's length is declared, not yet checked against its buffers
+  // (each element's type id is, when it is decoded): reserve no more than
+  // the type-id buffer can hold (one byte per element), so a forged length
+  // cannot drive the allocation (found by panconvert_cvo_legacy_fuzzer: a
+  // 128 GB reserve).
+  const size_t type_id_bytes =
+      values.buffers.size() >= 2
+          ? values.buffers[values.buffers.size() - 2].size()
+          : 0;
+  items.reserve(std::min(static_cast<size_t>(end - begin), type_id_bytes));
   for (int32_t i = begin; i < end; ++i) {
     items.push_back(DecodeUnionElement(values, i, depth + 1));
   }
@@ -931,7 +940,14 @@ LegacyNdarray ReadTensorMessage(ByteSpan bytes, size_t pos) {
       if (array.shape[k] > 1 && stride != expected) {
         Fail("tensor is not row-major (numpy C order); strides differ");
       }
-      expected *= std::max<int64_t>(array.shape[k], 1);
+      // A zero-sized dimension lets the others be huge (no bytes needed):
+      // refuse products that overflow instead of computing them (UBSan,
+      // found by panconvert_cvo_legacy_fuzzer).
+      const int64_t dim = std::max<int64_t>(array.shape[k], 1);
+      if (expected > std::numeric_limits<int64_t>::max() / dim) {
+        Fail("tensor strides overflow for its shape");
+      }
+      expected *= dim;
     }
   }
   const size_t data_pos = fbuf.FieldPos(tensor, fb::kTensorData, 16);

@@ -12,9 +12,12 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <functional>
+#include <iterator>
 #include <lmdb.h>
 #include <map>
 #include <random>
@@ -456,6 +459,22 @@ TEST(Cvo, PipelineWritesReadableShards) {
   EXPECT_EQ(cv::norm(back.flow.flow, direct.flow.flow, cv::NORM_INF), 0.0);
   EXPECT_EQ(back.meta["split"], "test");
   EXPECT_EQ(back.meta["reverse_key"], direct.meta["reverse_key"]);
+}
+
+// Found by panconvert_cvo_legacy_fuzzer: a list whose child declares a huge
+// length made DecodeSequence reserve 128 GB before any element was checked.
+// The input (kept in the fuzz corpus) must now fail cleanly.
+TEST(CvoLegacy, ForgedChildLengthDoesNotDriveAllocation) {
+  const char* source = std::getenv("PANCONVERT_SOURCE_DIR");
+  if (source == nullptr) GTEST_SKIP() << "PANCONVERT_SOURCE_DIR is not set";
+  const std::filesystem::path path =
+      std::filesystem::path(source) /
+      "formats/fuzz/corpus/cvo_legacy/regression-reserve-forged-length";
+  std::ifstream in(path, std::ios::binary);
+  ASSERT_TRUE(in) << path;
+  const std::vector<uint8_t> bytes((std::istreambuf_iterator<char>(in)),
+                                   std::istreambuf_iterator<char>());
+  EXPECT_THROW(ParseLegacyNdarray(bytes), LegacyFormatError);
 }
 
 }  // namespace
