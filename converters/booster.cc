@@ -165,19 +165,13 @@ class BoosterSource : public EntrySampleSource<BoosterEntry> {
     const Matrix3d& k0 = left ? calib.k0 : calib.k1;
     const Matrix3d& k1 = left ? calib.k1 : calib.k0;
     const double baseline = calib.baseline_mm / 1000.0;
-    Sample sample;
-    sample.key = entry.planned.key;
-    sample.image0 = std::move(image0.bytes);
-    sample.image1 = std::move(image1.bytes);
-    sample.image0_ext = image0.ext;
-    sample.image1_ext = image1.ext;
-    sample.flow = std::move(field);
-    sample.meta = BaseSampleMeta(entry.planned,
-                                 "train",
-                                 entry.reverse_key,
-                                 image0.size,
-                                 image1.size,
-                                 kValidRule);
+    Sample sample = MakeSample(entry.planned,
+                               "train",
+                               entry.reverse_key,
+                               std::move(image0),
+                               std::move(image1),
+                               std::move(field),
+                               kValidRule);
     nlohmann::json& meta = sample.meta;
     meta["role"] = "evaluation";
     meta["scene"] = entry.scene;

@@ -73,19 +73,13 @@ class CreStereoSource : public EntrySampleSource<CreStereoEntry> {
     FinalizeFlowField(field);
 
     const bool left = entry.reference == StereoReference::kLeft;
-    Sample sample;
-    sample.key = entry.planned.key;
-    sample.image0 = std::move(image0.bytes);
-    sample.image1 = std::move(image1.bytes);
-    sample.image0_ext = image0.ext;
-    sample.image1_ext = image1.ext;
-    sample.flow = std::move(field);
-    sample.meta = BaseSampleMeta(entry.planned,
-                                 entry.subset,
-                                 entry.reverse_key,
-                                 image0.size,
-                                 image1.size,
-                                 kValidRule);
+    Sample sample = MakeSample(entry.planned,
+                               entry.subset,
+                               entry.reverse_key,
+                               std::move(image0),
+                               std::move(image1),
+                               std::move(field),
+                               kValidRule);
     sample.meta["subset"] = entry.subset;
     sample.meta["camera"] = left ? "left" : "right";
     sample.meta["reference"] = left ? "left" : "right";

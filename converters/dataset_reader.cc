@@ -244,6 +244,25 @@ nlohmann::json BaseSampleMeta(const PlannedSample& planned,
   return meta;
 }
 
+Sample MakeSample(const PlannedSample& planned,
+                  std::string_view split,
+                  std::string_view reverse_key,
+                  SampleImage image0,
+                  SampleImage image1,
+                  FlowField flow,
+                  std::string_view valid_rule) {
+  Sample sample;
+  sample.key = planned.key;
+  sample.image0 = std::move(image0.bytes);
+  sample.image1 = std::move(image1.bytes);
+  sample.image0_ext = image0.ext;
+  sample.image1_ext = image1.ext;
+  sample.flow = std::move(flow);
+  sample.meta = BaseSampleMeta(
+      planned, split, reverse_key, image0.size, image1.size, valid_rule);
+  return sample;
+}
+
 nlohmann::json PoseMatrixJson(const Rigid3d& pose) {
   const Matrix4d m = pose.ToMatrix();
   nlohmann::json rows = nlohmann::json::array();

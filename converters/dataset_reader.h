@@ -205,6 +205,18 @@ nlohmann::json BaseSampleMeta(const PlannedSample& planned,
                               const cv::Size& size1,
                               std::string_view valid_rule);
 
+// A sample from its two images as ReadSampleImage gave them (bytes kept,
+// moved in), its flow field and BaseSampleMeta(planned, split, reverse_key,
+// image0.size, image1.size, valid_rule); readers then add their fields to
+// meta.
+Sample MakeSample(const PlannedSample& planned,
+                  std::string_view split,
+                  std::string_view reverse_key,
+                  SampleImage image0,
+                  SampleImage image1,
+                  FlowField flow,
+                  std::string_view valid_rule);
+
 // A pose (e.g. T_10 = cam1_from_cam0) as its 4x4 matrix, row-major nested
 // JSON arrays.
 nlohmann::json PoseMatrixJson(const Rigid3d& pose);

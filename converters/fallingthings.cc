@@ -171,19 +171,13 @@ class FallingThingsSource : public EntrySampleSource<FatEntry> {
         DisparityToFlow(DisparityFromDepth(raw, camera0.fx), entry.reference);
     FinalizeFlowField(field);
 
-    Sample sample;
-    sample.key = entry.planned.key;
-    sample.image0 = std::move(image0.bytes);
-    sample.image1 = std::move(image1.bytes);
-    sample.image0_ext = image0.ext;
-    sample.image1_ext = image1.ext;
-    sample.flow = std::move(field);
-    sample.meta = BaseSampleMeta(entry.planned,
-                                 entry.split,
-                                 entry.reverse_key,
-                                 image0.size,
-                                 image1.size,
-                                 kValidRule);
+    Sample sample = MakeSample(entry.planned,
+                               entry.split,
+                               entry.reverse_key,
+                               std::move(image0),
+                               std::move(image1),
+                               std::move(field),
+                               kValidRule);
     sample.meta["camera"] = left ? "left" : "right";
     sample.meta["reference"] = left ? "left" : "right";
     sample.meta["disparity_source"] = "depth";

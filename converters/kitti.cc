@@ -171,19 +171,13 @@ class KittiSource : public EntrySampleSource<KittiEntry> {
     CheckSameSize(image0.size, size, entry.planned.key + " img0");
     CheckSameSize(image1.size, size, entry.planned.key + " img1");
 
-    Sample sample;
-    sample.key = entry.planned.key;
-    sample.image0 = std::move(image0.bytes);
-    sample.image1 = std::move(image1.bytes);
-    sample.image0_ext = image0.ext;
-    sample.image1_ext = image1.ext;
-    sample.flow = std::move(field);
-    sample.meta = BaseSampleMeta(entry.planned,
-                                 "training",
-                                 "",
-                                 image0.size,
-                                 image1.size,
-                                 stereo ? kStereoValidRule : kFlowValidRule);
+    Sample sample = MakeSample(entry.planned,
+                               "training",
+                               "",
+                               std::move(image0),
+                               std::move(image1),
+                               std::move(field),
+                               stereo ? kStereoValidRule : kFlowValidRule);
     sample.meta["role"] = "evaluation";
     sample.meta["pass"] = pass_;
     sample.meta["frame"] = entry.frame;

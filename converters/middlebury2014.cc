@@ -80,19 +80,13 @@ class MiddleburySource : public EntrySampleSource<MiddleburyEntry> {
     const bool left = entry.reference == StereoReference::kLeft;
     const Matrix3d& k0 = left ? calib.cam0 : calib.cam1;
     const Matrix3d& k1 = left ? calib.cam1 : calib.cam0;
-    Sample sample;
-    sample.key = entry.planned.key;
-    sample.image0 = std::move(image0.bytes);
-    sample.image1 = std::move(image1.bytes);
-    sample.image0_ext = image0.ext;
-    sample.image1_ext = image1.ext;
-    sample.flow = std::move(field);
-    sample.meta = BaseSampleMeta(entry.planned,
-                                 "training",
-                                 entry.reverse_key,
-                                 image0.size,
-                                 image1.size,
-                                 kValidRule);
+    Sample sample = MakeSample(entry.planned,
+                               "training",
+                               entry.reverse_key,
+                               std::move(image0),
+                               std::move(image1),
+                               std::move(field),
+                               kValidRule);
     sample.meta["role"] = "evaluation";
     sample.meta["pass"] = pass_;
     sample.meta["scene"] = entry.scene;

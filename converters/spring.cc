@@ -174,19 +174,13 @@ class SpringSource : public EntrySampleSource<SpringEntry> {
     // NaN (no ground truth) and |u|, |v| >= 1000 become invalid here.
     FinalizeFlowField(field);
 
-    Sample sample;
-    sample.key = entry.planned.key;
-    sample.image0 = std::move(image0.bytes);
-    sample.image1 = std::move(image1.bytes);
-    sample.image0_ext = image0.ext;
-    sample.image1_ext = image1.ext;
-    sample.flow = std::move(field);
-    sample.meta = BaseSampleMeta(entry.planned,
-                                 "train",
-                                 entry.reverse_key,
-                                 image0.size,
-                                 image1.size,
-                                 stereo ? kStereoValidRule : kFlowValidRule);
+    Sample sample = MakeSample(entry.planned,
+                               "train",
+                               entry.reverse_key,
+                               std::move(image0),
+                               std::move(image1),
+                               std::move(field),
+                               stereo ? kStereoValidRule : kFlowValidRule);
     nlohmann::json& meta = sample.meta;
     meta["role"] = "evaluation";
     meta["scene"] = entry.scene;

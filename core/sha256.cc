@@ -148,8 +148,13 @@ bool CpuHasShaNi() {
   return ssse3 && sse41 && sha;
 }
 
+bool ShaNiAvailable() {
+  static const bool available = CpuHasShaNi();
+  return available;
+}
+
 bool& UseShaNi() {
-  static bool use = CpuHasShaNi();
+  static bool use = ShaNiAvailable();
   return use;
 }
 #endif
@@ -160,8 +165,7 @@ namespace internal {
 
 bool UseShaExtensionsForTesting(bool use) {
 #ifdef PANCONVERT_HAVE_SHA_NI
-  static const bool available = CpuHasShaNi();
-  UseShaNi() = use && available;
+  UseShaNi() = use && ShaNiAvailable();
   return UseShaNi();
 #else
   (void)use;

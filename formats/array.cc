@@ -187,7 +187,7 @@ cv::Mat ArrayToMat(const Array& array,
   // Typed loops the compiler vectorises (and F16C for float16): every value
   // is the same as GetAsDouble's narrowed to the output type, since each of
   // these source types widens to double exactly.
-  const auto typed = [&](auto tag) -> bool {
+  const auto typed = [&](auto tag) {
     using T = decltype(tag);
     for (int y = 0; y < out.rows; ++y) {
       const uint8_t* src = array.data.data() + y * n * sizeof(T);
@@ -205,7 +205,6 @@ cv::Mat ArrayToMat(const Array& array,
         convert(out.ptr<double>(y));
       }
     }
-    return true;
   };
   switch (array.dtype) {
     case DType::kFloat16:

@@ -15,7 +15,6 @@
 #include <algorithm>
 #include <chrono>
 #include <map>
-#include <set>
 #include <stdexcept>
 
 namespace panconvert::bench {
@@ -106,30 +105,34 @@ struct DecodeItem {
   std::vector<std::string> hdf5_datasets;
 };
 
-bool DecodeSource(const Bytes& bytes, const DecodeItem& item) {
+// Text / JSON / CSV metadata is only read; the parsers throw on what they
+// cannot decode.
+void DecodeSource(const Bytes& bytes, const DecodeItem& item) {
   const fs::path& path = item.path;
   const std::string ext = Lower(path.extension().string());
   if (IsHdf5(path)) {
     // Every dataset of the file, in its stored type.
     for (const std::string& name : item.hdf5_datasets) {
-      const Array a = ReadHdf5Dataset(bytes, path, name);
-      if (a.data.empty() && a.NumElements() != 0) return false;
+      ReadHdf5Dataset(bytes, path, name);
     }
-    return true;
-  }
-  if (ext == ".pfm") return !ReadPfm(bytes, path).data.empty();
-  if (ext == ".flo") return !ReadFlo(bytes, path).flow.empty();
-  if (ext == ".npy") return !ReadNpy(bytes, path).data.empty();
-  if (ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".ppm" ||
-      ext == ".pgm" || ext == ".tif" || ext == ".tiff" || ext == ".exr") {
+  } else if (ext == ".pfm") {
+    ReadPfm(bytes, path);
+  } else if (ext == ".flo") {
+    ReadFlo(bytes, path);
+  } else if (ext == ".npy") {
+    ReadNpy(bytes, path);
+  } else if (ext == ".png" || ext == ".jpg" || ext == ".jpeg" ||
+             ext == ".ppm" || ext == ".pgm" || ext == ".tif" ||
+             ext == ".tiff" || ext == ".exr") {
     const cv::Mat buffer(1,
                          static_cast<int>(bytes.size()),
                          CV_8UC1,
                          const_cast<uint8_t*>(bytes.data()));
-    return !cv::imdecode(buffer, cv::IMREAD_UNCHANGED | cv::IMREAD_ANYDEPTH)
-                .empty();
+    if (cv::imdecode(buffer, cv::IMREAD_UNCHANGED | cv::IMREAD_ANYDEPTH)
+            .empty()) {
+      throw std::runtime_error("bench floor: cannot decode " + path.string());
+    }
   }
-  return false;  // text / JSON / CSV metadata: read only
 }
 
 // One converted sample's sources, and which of them pass through unchanged.
@@ -150,7 +153,6 @@ std::vector<FloorSample> PlanFloor(const fs::path& root,
     for (const std::string& key : shard.keys()) {
       const std::map<std::string, Bytes> members = shard.ReadMembers(key);
       const nlohmann::json meta = nlohmann::json::parse(members.at("json"));
-      std::set<uint64_t> image_sizes;
       std::vector<const Bytes*> images;
       for (const auto& [name, bytes] : members) {
         if (name.rfind("img", 0) == 0) images.push_back(&bytes);
