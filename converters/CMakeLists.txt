@@ -4,6 +4,7 @@ panconvert_add_library(panconvert_converters
   SRCS
     dataset_registry.h dataset_registry.cc
     dataset_reader.h dataset_reader.cc
+    decoded_map_cache.h decoded_map_cache.cc
     ray_caster.h ray_caster.cc
     synth_scene.h synth_scene.cc
     synthetic_check.h synthetic_check.cc
@@ -28,7 +29,7 @@ foreach(name ${PANCONVERT_DATASET_READERS})
 endforeach()
 
 if(PANCONVERT_TESTS)
-  foreach(name dataset_registry dataset_reader ray_caster synthetic_check
+  foreach(name dataset_registry dataset_reader decoded_map_cache ray_caster synthetic_check
                recipe stereo_augmentation corpus_build)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_converters)
   endforeach()

@@ -1,5 +1,6 @@
 #include "converters/hypersim.h"
 
+#include "converters/decoded_map_cache.h"
 #include "converters/ray_caster.h"
 #include "converters/synth_scene.h"
 #include "core/depth_flow.h"
@@ -459,8 +460,8 @@ class HypersimSource : public EntrySampleSource<HypersimEntry> {
     const int frame1 = t.frames[entry.index1];
     const fs::path depth0_path = DepthPath(t.scene_dir, t.camera, frame0);
     const fs::path depth1_path = DepthPath(t.scene_dir, t.camera, frame1);
-    const cv::Mat depth0 = ReadHypersimDepth(depth0_path);
-    const cv::Mat depth1 = ReadHypersimDepth(depth1_path);
+    const cv::Mat depth0 = depth_cache_.Get(depth0_path);
+    const cv::Mat depth1 = depth_cache_.Get(depth1_path);
     SampleImage image0 =
         ReadSampleImage(ImagePath(t.scene_dir, t.camera, frame0));
     SampleImage image1 =
@@ -529,6 +530,10 @@ class HypersimSource : public EntrySampleSource<HypersimEntry> {
  private:
   std::shared_ptr<const std::vector<Trajectory>> trajectories_;
   double occlusion_threshold_;
+  // Both directions of a pair, and neighbouring pairs, read the same depth
+  // files; 8 maps (24 MB at 1024x768) cover the workers' neighbourhood.
+  mutable DecodedMapCache depth_cache_{
+      8, [](const fs::path& path) { return ReadHypersimDepth(path); }};
 };
 
 // ---------------------------------------------------------------------------

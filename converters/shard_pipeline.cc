@@ -537,8 +537,8 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
                                         "'");
                     }
                     if (options.format == ShardFormat::kTar) {
-                      item->members =
-                          EncodeSampleMembers(sample, options.flow_codec);
+                      item->members = EncodeSampleMembers(std::move(sample),
+                                                          options.flow_codec);
                     } else {
                       item->sample_data = std::move(sample);
                     }

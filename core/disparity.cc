@@ -7,34 +7,139 @@
 #include <tbb/parallel_for.h>
 
 #include <cmath>
+#include <cstdint>
+
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
 
 namespace panconvert {
 namespace {
 
 // One row: flow (sign * d, 0) and mask 255 where d is valid, else (0, 0) and
-// 0. Cloned for AVX-512 and AVX2: the kernel reads 4 bytes and writes 9 per
-// pixel, so wider stores are what helps; every clone computes the same
-// values (compares and a sign flip).
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
-__attribute__((target_clones("avx512f", "avx2", "default")))
-#endif
-void DisparityRow(const float* src,
-                  float* flow,
-                  uint8_t* valid,
-                  int n,
-                  float sign,
-                  float max_disparity,
-                  bool zero_is_valid) {
-  const float lowest = zero_is_valid ? 0.0f : std::nextafter(0.0f, 1.0f);
+// 0. NaN fails every comparison, so it lands in the invalid branch; d >=
+// lowest is d > 0 (or d >= 0 with zero_is_valid) without a branch.
+struct DisparityRowParams {
+  float sign;
+  float lowest;
+  float max_disparity;
+};
+
+void DisparityRowPortable(const float* src,
+                          float* flow,
+                          uint8_t* valid,
+                          int n,
+                          const DisparityRowParams& p) {
   for (int x = 0; x < n; ++x) {
     const float value = src[x];
-    // NaN fails every comparison, so it lands in the invalid branch; d >=
-    // lowest is d > 0 (or d >= 0 with zero_is_valid) without a branch.
-    const bool ok = value >= lowest && value < max_disparity;
-    flow[2 * x] = ok ? sign * value : 0.0f;
+    const bool ok = value >= p.lowest && value < p.max_disparity;
+    flow[2 * x] = ok ? p.sign * value : 0.0f;
     flow[2 * x + 1] = 0.0f;
     valid[x] = ok ? kValid : kInvalid;
   }
+}
+
+#if defined(__x86_64__) && !defined(PANCONVERT_NO_SIMD_KERNELS)
+#define PANCONVERT_HAVE_SIMD_DISPARITY 1
+
+// The kernel reads 4 bytes and writes 9 per pixel; GCC does not vectorise the
+// interleaved (u, 0) store together with the byte mask (measured 0.55 ms per
+// 1024x768 map, against 0.13 ms here, which is memcpy speed). Same compares
+// and the same multiply as the portable row, so the bits are identical.
+__attribute__((target("avx512f"))) void DisparityRowAvx512(
+    const float* src,
+    float* flow,
+    uint8_t* valid,
+    int n,
+    const DisparityRowParams& p) {
+  const __m512 lowest = _mm512_set1_ps(p.lowest);
+  const __m512 highest = _mm512_set1_ps(p.max_disparity);
+  const __m512 sign = _mm512_set1_ps(p.sign);
+  const __m512 zero = _mm512_setzero_ps();
+  // u_i from the first operand, 0 from the second, alternating.
+  const __m512i first_half =
+      _mm512_set_epi32(23, 7, 22, 6, 21, 5, 20, 4, 19, 3, 18, 2, 17, 1, 16, 0);
+  const __m512i second_half = _mm512_set_epi32(
+      31, 15, 30, 14, 29, 13, 28, 12, 27, 11, 26, 10, 25, 9, 24, 8);
+  // Plain stores: non-temporal ones were slower in the bench (0.16 -> 0.26
+  // ms), the output stays in the shared cache for the shard writer.
+  int x = 0;
+  for (; x + 16 <= n; x += 16) {
+    const __m512 d = _mm512_loadu_ps(src + x);
+    const __mmask16 ok = _mm512_cmp_ps_mask(d, lowest, _CMP_GE_OQ) &
+                         _mm512_cmp_ps_mask(d, highest, _CMP_LT_OQ);
+    const __m512 u = _mm512_maskz_mul_ps(ok, d, sign);
+    const __m512 pixels_0_7 = _mm512_permutex2var_ps(u, first_half, zero);
+    const __m512 pixels_8_15 = _mm512_permutex2var_ps(u, second_half, zero);
+    _mm512_storeu_ps(flow + 2 * x, pixels_0_7);
+    _mm512_storeu_ps(flow + 2 * x + 16, pixels_8_15);
+    // The storing form of vpmovdb (GCC 12 warns on the register form's
+    // _mm_undefined_si128).
+    _mm512_mask_cvtepi32_storeu_epi8(
+        valid + x, 0xffff, _mm512_maskz_set1_epi32(ok, kValid));
+  }
+  DisparityRowPortable(src + x, flow + 2 * x, valid + x, n - x, p);
+}
+
+__attribute__((target("avx2"))) void DisparityRowAvx2(
+    const float* src,
+    float* flow,
+    uint8_t* valid,
+    int n,
+    const DisparityRowParams& p) {
+  const __m256 lowest = _mm256_set1_ps(p.lowest);
+  const __m256 highest = _mm256_set1_ps(p.max_disparity);
+  const __m256 sign = _mm256_set1_ps(p.sign);
+  const __m256 zero = _mm256_setzero_ps();
+  int x = 0;
+  for (; x + 8 <= n; x += 8) {
+    const __m256 d = _mm256_loadu_ps(src + x);
+    const __m256 ok = _mm256_and_ps(_mm256_cmp_ps(d, lowest, _CMP_GE_OQ),
+                                    _mm256_cmp_ps(d, highest, _CMP_LT_OQ));
+    const __m256 u = _mm256_and_ps(ok, _mm256_mul_ps(d, sign));
+    const __m256 low = _mm256_unpacklo_ps(u, zero);   // u0 0 u1 0 | u4 0 u5 0
+    const __m256 high = _mm256_unpackhi_ps(u, zero);  // u2 0 u3 0 | u6 0 u7 0
+    _mm256_storeu_ps(flow + 2 * x, _mm256_permute2f128_ps(low, high, 0x20));
+    _mm256_storeu_ps(flow + 2 * x + 8, _mm256_permute2f128_ps(low, high, 0x31));
+    // All-ones lanes saturate to 0xff (kValid) through both packs.
+    const __m256i lanes = _mm256_castps_si256(ok);
+    const __m128i words = _mm_packs_epi32(_mm256_castsi256_si128(lanes),
+                                          _mm256_extracti128_si256(lanes, 1));
+    _mm_storel_epi64(reinterpret_cast<__m128i*>(valid + x),
+                     _mm_packs_epi16(words, words));
+  }
+  DisparityRowPortable(src + x, flow + 2 * x, valid + x, n - x, p);
+}
+#endif
+
+using DisparityRowFn =
+    void (*)(const float*, float*, uint8_t*, int, const DisparityRowParams&);
+
+// Widest row function this CPU runs, by level: 2 AVX-512, 1 AVX2, 0 portable.
+DisparityRowFn RowForLevel(int level) {
+#ifdef PANCONVERT_HAVE_SIMD_DISPARITY
+  if (level >= 2 && __builtin_cpu_supports("avx512f")) {
+    return DisparityRowAvx512;
+  }
+  if (level >= 1 && __builtin_cpu_supports("avx2")) return DisparityRowAvx2;
+#else
+  (void)level;
+#endif
+  return DisparityRowPortable;
+}
+
+int LevelOf(DisparityRowFn row) {
+#ifdef PANCONVERT_HAVE_SIMD_DISPARITY
+  if (row == DisparityRowAvx512) return 2;
+  if (row == DisparityRowAvx2) return 1;
+#endif
+  (void)row;
+  return 0;
+}
+
+DisparityRowFn& ActiveRow() {
+  static DisparityRowFn row = RowForLevel(2);
+  return row;
 }
 
 }  // namespace
@@ -44,19 +149,21 @@ FlowField DisparityToFlow(const cv::Mat& disparity,
                           const DisparityToFlowOptions& options) {
   const cv::Mat d = SingleChannelAsFloat32(disparity, "disparity");
   const float sign = reference == StereoReference::kLeft ? -1.0f : 1.0f;
-  const float max_disparity = static_cast<float>(options.max_disparity);
   FlowField out{cv::Mat(d.size(), CV_32FC2), cv::Mat(d.size(), CV_8UC1)};
+  const DisparityRowParams params{
+      sign,
+      options.zero_is_valid ? 0.0f : std::nextafter(0.0f, 1.0f),
+      static_cast<float>(options.max_disparity)};
+  const DisparityRowFn row = ActiveRow();
   // Rows in parallel (memory-bound).
   tbb::parallel_for(tbb::blocked_range<int>(0, d.rows, 16),
                     [&](const tbb::blocked_range<int>& rows) {
                       for (int y = rows.begin(); y < rows.end(); ++y) {
-                        DisparityRow(d.ptr<float>(y),
-                                     out.flow.ptr<float>(y),
-                                     out.valid.ptr<uint8_t>(y),
-                                     d.cols,
-                                     sign,
-                                     max_disparity,
-                                     options.zero_is_valid);
+                        row(d.ptr<float>(y),
+                            out.flow.ptr<float>(y),
+                            out.valid.ptr<uint8_t>(y),
+                            d.cols,
+                            params);
                       }
                     });
   return out;
@@ -75,4 +182,12 @@ cv::Mat FlowToDisparity(const cv::Mat& flow, StereoReference reference) {
   return disparity;
 }
 
+namespace internal {
+
+int UseDisparitySimdLevelForTesting(int level) {
+  ActiveRow() = RowForLevel(level);
+  return LevelOf(ActiveRow());
+}
+
+}  // namespace internal
 }  // namespace panconvert

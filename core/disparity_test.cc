@@ -2,7 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <iterator>
 #include <limits>
 
 namespace panconvert {
@@ -62,6 +65,59 @@ TEST(DisparityToFlow, AcceptsFloat64AndRejectsBadInput) {
                std::invalid_argument);
   EXPECT_THROW(FlowToDisparity(cv::Mat(2, 2, CV_32FC1), StereoReference::kLeft),
                std::invalid_argument);
+}
+
+// The SIMD rows must give the portable row's bits, including the row tails
+// (widths that are not multiples of 8 or 16) and every special value.
+TEST(DisparityToFlow, SimdRowsMatchThePortableRowBitForBit) {
+  const float specials[] = {0.0f,
+                            -0.0f,
+                            std::nextafter(0.0f, 1.0f),
+                            -1.0f,
+                            999.99994f,
+                            1000.0f,
+                            1e30f,
+                            std::numeric_limits<float>::quiet_NaN(),
+                            -std::numeric_limits<float>::quiet_NaN(),
+                            std::numeric_limits<float>::infinity(),
+                            -std::numeric_limits<float>::infinity(),
+                            std::numeric_limits<float>::denorm_min()};
+  // 7x53: row tails; 640x1000: rows at every alignment the SIMD loads and
+  // stores meet (8000-byte flow rows).
+  for (const cv::Size size : {cv::Size(53, 7), cv::Size(1000, 640)}) {
+    cv::Mat d(size, CV_32FC1);
+    cv::RNG rng(11);
+    for (int i = 0; i < d.rows * d.cols; ++i) {
+      d.at<float>(i) = rng.uniform(0, 4) == 0
+                           ? specials[rng.uniform(0, std::size(specials))]
+                           : rng.uniform(-50.0f, 1100.0f);
+    }
+    const auto same_bits = [](const cv::Mat& a, const cv::Mat& b) {
+      return a.size() == b.size() && a.type() == b.type() &&
+             std::equal(a.datastart, a.dataend, b.datastart);
+    };
+    for (const StereoReference reference :
+         {StereoReference::kLeft, StereoReference::kRight}) {
+      for (const bool zero_is_valid : {false, true}) {
+        DisparityToFlowOptions options;
+        options.zero_is_valid = zero_is_valid;
+        ASSERT_EQ(internal::UseDisparitySimdLevelForTesting(0), 0);
+        const FlowField portable = DisparityToFlow(d, reference, options);
+        for (const int level : {1, 2}) {
+          const int used = internal::UseDisparitySimdLevelForTesting(level);
+          if (used != level) {
+            std::printf(
+                "level %d not available on this CPU (using %d)\n", level, used);
+          }
+          const FlowField simd = DisparityToFlow(d, reference, options);
+          EXPECT_TRUE(same_bits(portable.flow, simd.flow)) << "level " << used;
+          EXPECT_TRUE(same_bits(portable.valid, simd.valid))
+              << "level " << used;
+        }
+      }
+    }
+  }
+  internal::UseDisparitySimdLevelForTesting(2);
 }
 
 }  // namespace

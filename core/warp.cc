@@ -18,8 +18,10 @@ namespace {
 // and y = H - 1 never touch memory past the last column or row.
 template <typename T, int C>
 void SampleBilinear(const cv::Mat& image, double x, double y, double* out) {
-  const int x0 = static_cast<int>(std::floor(x));
-  const int y0 = static_cast<int>(std::floor(y));
+  // The in-view rule gives x, y >= 0, where truncation is floor (std::floor
+  // is a libm call without SSE4.1, two per pixel were most of the warp).
+  const int x0 = static_cast<int>(x);
+  const int y0 = static_cast<int>(y);
   const double ax = x - x0;
   const double ay = y - y0;
   // ax > 0 implies x0 < x <= W - 1, so column x0 + 1 exists (same for rows).

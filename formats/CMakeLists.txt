@@ -1,4 +1,5 @@
 # formats/: strict readers and writers of file formats. Throw FileError (path + reason).
+find_package(ZLIB REQUIRED)  # PNG chunk CRCs (Debian zlib1g-dev)
 panconvert_add_library(panconvert_formats
   SRCS
     array.h array.cc
@@ -24,7 +25,7 @@ panconvert_add_library(panconvert_formats
   PUBLIC_LINK_LIBS
     panconvert_core opencv_core opencv_imgcodecs nlohmann_json::nlohmann_json
   PRIVATE_LINK_LIBS
-    hdf5::hdf5 OpenEXR::OpenEXR
+    hdf5::hdf5 OpenEXR::OpenEXR ZLIB::ZLIB
 )
 
 if(PANCONVERT_TESTS)

@@ -39,6 +39,13 @@ ImageCodec DetectImageCodec(ByteSpan bytes, const std::filesystem::path& name);
 // FileError("truncated ...", "bad CRC ...", ...) naming the file.
 ImageHeader CheckImage(ByteSpan bytes, const std::filesystem::path& name);
 
+// The header of bytes that CheckImage accepted before (the shard encoder's
+// size check of images a reader already checked): for PNG the IHDR alone,
+// without another CRC pass over the file; other codecs go through CheckImage.
+// Throws FileError when the header is malformed.
+ImageHeader ReadCheckedImageHeader(ByteSpan bytes,
+                                   const std::filesystem::path& name);
+
 // CheckImage, then cv::imdecode(flags). Colour images come back in OpenCV's
 // BGR(A) order; 16-bit PNGs keep 16 bits with IMREAD_UNCHANGED.
 cv::Mat DecodeImage(ByteSpan bytes,
@@ -50,6 +57,10 @@ cv::Mat ReadImage(const std::filesystem::path& path,
 // PNG encoding with a fixed zlib level (deterministic bytes, no timestamps).
 // Accepts CV_8U / CV_16U with 1, 3 or 4 channels (BGR order).
 Bytes EncodePng(const cv::Mat& image, int compression_level = 6);
+// PNG of a CV_8UC1 mask or label map: zlib level 1 with the run-length
+// strategy (deterministic too). On a 960x540 valid mask it takes 1.3 ms and
+// 11 KB against 6.4 ms and 14 KB for EncodePng's level 6 (long runs).
+Bytes EncodeMaskPng(const cv::Mat& mask);
 void WritePng(const std::filesystem::path& path,
               const cv::Mat& image,
               int compression_level = 6);

@@ -43,6 +43,35 @@ TEST(Image, PngRoundTripBitExact) {
   }
 }
 
+// Our own mask encoder: libpng (through cv::imdecode) and CheckImage must
+// read it back exactly, for masks of runs, of noise, of one row or column and
+// of a row wider than zlib's window.
+TEST(Image, MaskPngDecodesExactlyAndIsDeterministic) {
+  cv::Mat runs(540, 960, CV_8UC1, cv::Scalar(255));
+  runs(cv::Rect(100, 50, 300, 200)).setTo(0);
+  cv::Mat noise(37, 53, CV_8UC1);
+  cv::randu(noise, 0, 2);
+  noise *= 255;
+  cv::Mat full_range = Pattern(33, 7, CV_8UC1);  // any byte values
+  const cv::Mat one_row(1, 32768, CV_8UC1, cv::Scalar(255));
+  const cv::Mat one_column(300, 1, CV_8UC1, cv::Scalar(0));
+  for (const cv::Mat& mask : {runs, noise, full_range, one_row, one_column}) {
+    const Bytes png = EncodeMaskPng(mask);
+    const ImageHeader header = CheckImage(png, "mask.png");
+    EXPECT_EQ(header.width, mask.cols);
+    EXPECT_EQ(header.height, mask.rows);
+    EXPECT_EQ(header.channels, 1);
+    EXPECT_EQ(header.bit_depth, 8);
+    EXPECT_TRUE(SameBits(DecodeImage(png, "mask.png"), mask));
+    EXPECT_EQ(EncodeMaskPng(mask), png);
+  }
+  // Runs compress to almost nothing.
+  EXPECT_LT(EncodeMaskPng(runs).size(), 4000u);
+  EXPECT_THROW(EncodeMaskPng(cv::Mat()), std::invalid_argument);
+  EXPECT_THROW(EncodeMaskPng(cv::Mat(2, 2, CV_16UC1)), std::invalid_argument);
+  EXPECT_THROW(EncodeMaskPng(cv::Mat(2, 2, CV_8UC3)), std::invalid_argument);
+}
+
 TEST(Image, PnmRoundTripBitExact) {
   for (int type : {CV_8UC1, CV_8UC3, CV_16UC1, CV_16UC3}) {
     const cv::Mat image = Pattern(6, 5, type);

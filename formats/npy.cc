@@ -240,22 +240,20 @@ Array ReadNpy(const fs::path& path) {
   return ReadNpy(bytes, path);
 }
 
-Bytes EncodeNpy(const Array& array) {
-  const size_t item = DTypeSize(array.dtype);
-  if (array.data.size() != static_cast<size_t>(array.NumElements()) * item) {
-    throw std::invalid_argument("EncodeNpy: data size does not match shape");
+Bytes EncodeNpyHeader(DType dtype, const std::vector<int64_t>& shape) {
+  const size_t item = DTypeSize(dtype);
+  std::string shape_text = "(";
+  for (size_t i = 0; i < shape.size(); ++i) {
+    if (i) shape_text += ", ";
+    shape_text += std::to_string(shape[i]);
   }
-  std::string shape = "(";
-  for (size_t i = 0; i < array.shape.size(); ++i) {
-    if (i) shape += ", ";
-    shape += std::to_string(array.shape[i]);
-  }
-  if (array.shape.size() == 1) shape += ",";
-  shape += ")";
+  if (shape.size() == 1) shape_text += ",";
+  shape_text += ")";
   const std::string descr = std::string(item == 1 ? "|" : "<") +
-                            DTypeKind(array.dtype) + std::to_string(item);
+                            DTypeKind(dtype) + std::to_string(item);
   std::string header = "{'descr': '" + descr +
-                       "', 'fortran_order': False, 'shape': " + shape + ", }";
+                       "', 'fortran_order': False, 'shape': " + shape_text +
+                       ", }";
   const size_t unpadded = 10 + header.size() + 1;
   header.append((64 - unpadded % 64) % 64, ' ');
   header.push_back('\n');
@@ -265,6 +263,15 @@ Bytes EncodeNpy(const Array& array) {
   Bytes out = {0x93, 'N', 'U', 'M', 'P', 'Y', 1, 0};
   AppendU16LE(out, static_cast<uint16_t>(header.size()));
   AppendString(out, header);
+  return out;
+}
+
+Bytes EncodeNpy(const Array& array) {
+  const size_t item = DTypeSize(array.dtype);
+  if (array.data.size() != static_cast<size_t>(array.NumElements()) * item) {
+    throw std::invalid_argument("EncodeNpy: data size does not match shape");
+  }
+  Bytes out = EncodeNpyHeader(array.dtype, array.shape);
   out.insert(out.end(), array.data.begin(), array.data.end());
   return out;
 }

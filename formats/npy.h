@@ -33,6 +33,9 @@ NpyHeader ReadNpyHeader(ByteSpan bytes, const std::filesystem::path& name);
 Array ReadNpy(ByteSpan bytes, const std::filesystem::path& name);
 Array ReadNpy(const std::filesystem::path& path);
 
+// The .npy v1.0 header (magic, version, padded dict) of a C-order array of
+// this dtype and shape; the little-endian payload follows it.
+Bytes EncodeNpyHeader(DType dtype, const std::vector<int64_t>& shape);
 Bytes EncodeNpy(const Array& array);
 void WriteNpy(const std::filesystem::path& path, const Array& array);
 

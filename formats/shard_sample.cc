@@ -17,11 +17,29 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// Fixed zlib level of the valid.png member (deterministic bytes).
-constexpr int kValidPngLevel = 6;
-
 std::string_view FlowMemberExt(FlowCodec codec) {
   return codec == FlowCodec::kNpy ? "flow.npy" : "flow.png";
+}
+
+// Whether any pixel of a row breaks the sample rules (mask 0/255, finite
+// flow, (0, 0) where invalid), on the bit patterns and without branches so
+// that it vectorises: the common all-good row costs one fast pass.
+bool RowBreaksFlowRules(const uint32_t* uv_bits, const uint8_t* valid, int n) {
+  constexpr uint32_t kExponent = 0x7f800000u;   // all ones: inf or NaN
+  constexpr uint32_t kMagnitude = 0x7fffffffu;  // zero for +0 and -0
+  uint32_t bad = 0;
+  for (int x = 0; x < n; ++x) {
+    const uint32_t u = uv_bits[2 * x];
+    const uint32_t v = uv_bits[2 * x + 1];
+    const uint32_t m = valid[x];
+    bad |= static_cast<uint32_t>(m != kValid) &
+           static_cast<uint32_t>(m != kInvalid);
+    bad |= static_cast<uint32_t>((u & kExponent) == kExponent) |
+           static_cast<uint32_t>((v & kExponent) == kExponent);
+    bad |= static_cast<uint32_t>(m == kInvalid) &
+           static_cast<uint32_t>(((u | v) & kMagnitude) != 0);
+  }
+  return bad != 0;
 }
 
 void CheckFlowField(const Sample& sample) {
@@ -38,6 +56,10 @@ void CheckFlowField(const Sample& sample) {
   for (int y = 0; y < f.flow.rows; ++y) {
     const cv::Vec2f* uv = f.flow.ptr<cv::Vec2f>(y);
     const uint8_t* valid = f.valid.ptr<uint8_t>(y);
+    if (!RowBreaksFlowRules(f.flow.ptr<uint32_t>(y), valid, f.flow.cols)) {
+      continue;
+    }
+    // Find the first offending pixel for the message.
     for (int x = 0; x < f.flow.cols; ++x) {
       if (valid[x] != kValid && valid[x] != kInvalid) {
         throw SampleError("sample '" + sample.key + "': valid mask holds " +
@@ -72,7 +94,8 @@ void CheckSampleImage(const Sample& sample,
   if (!check_size) return;
   ImageHeader header;
   try {
-    header = panconvert::CheckImage(bytes, which);
+    // The reader checked the whole file (CRCs included) when it read it.
+    header = ReadCheckedImageHeader(bytes, which);
   } catch (const FileError& e) {
     throw SampleError(what + ": " + e.reason());
   }
@@ -85,16 +108,17 @@ void CheckSampleImage(const Sample& sample,
   }
 }
 
+// Header and rows appended into one buffer: one pass over the flow (an Array
+// first cost a zero fill and two copies of 4 - 6 MB per sample).
 Bytes EncodeFlowNpy(const cv::Mat& flow) {
-  Array array;
-  array.dtype = DType::kFloat32;
-  array.shape = {flow.rows, flow.cols, 2};
+  Bytes out = EncodeNpyHeader(DType::kFloat32, {flow.rows, flow.cols, 2});
   const size_t row_bytes = static_cast<size_t>(flow.cols) * 2 * sizeof(float);
-  array.data.resize(row_bytes * flow.rows);
+  out.reserve(out.size() + row_bytes * flow.rows);  // insert: no zero fill
   for (int y = 0; y < flow.rows; ++y) {
-    std::memcpy(array.data.data() + y * row_bytes, flow.ptr(y), row_bytes);
+    const uint8_t* row = flow.ptr(y);
+    out.insert(out.end(), row, row + row_bytes);
   }
-  return EncodeNpy(array);
+  return out;
 }
 
 }  // namespace
@@ -163,8 +187,14 @@ std::vector<std::string> SampleMemberNames(const Sample& sample,
   return names;
 }
 
-std::vector<ShardMember> EncodeSampleMembers(const Sample& sample,
-                                             FlowCodec codec) {
+namespace {
+
+// image0/image1: the sample's image bytes, copied or moved by the caller
+// (the checks below read them from `sample` before they move).
+std::vector<ShardMember> EncodeMembers(const Sample& sample,
+                                       FlowCodec codec,
+                                       Bytes& image0,
+                                       Bytes& image1) {
   if (!IsValidSampleKey(sample.key)) {
     throw SampleError(
         "sample key '" + sample.key +
@@ -185,11 +215,11 @@ std::vector<ShardMember> EncodeSampleMembers(const Sample& sample,
   const std::vector<std::string> names = SampleMemberNames(sample, codec);
   std::vector<ShardMember> members;
   members.reserve(names.size());
-  members.push_back({names[0], sample.image0});
-  members.push_back({names[1], sample.image1});
+  members.push_back({names[0], std::move(image0)});
+  members.push_back({names[1], std::move(image1)});
   if (codec == FlowCodec::kNpy) {
     members.push_back({names[2], EncodeFlowNpy(sample.flow.flow)});
-    members.push_back({names[3], EncodePng(sample.flow.valid, kValidPngLevel)});
+    members.push_back({names[3], EncodeMaskPng(sample.flow.valid)});
   } else {
     members.push_back({names[2], EncodeKittiFlowPng(sample.flow)});
   }
@@ -197,6 +227,19 @@ std::vector<ShardMember> EncodeSampleMembers(const Sample& sample,
       sample.meta.dump();  // compact; std::map: sorted keys
   members.push_back({names.back(), Bytes(json.begin(), json.end())});
   return members;
+}
+
+}  // namespace
+
+std::vector<ShardMember> EncodeSampleMembers(const Sample& sample,
+                                             FlowCodec codec) {
+  Bytes image0 = sample.image0;
+  Bytes image1 = sample.image1;
+  return EncodeMembers(sample, codec, image0, image1);
+}
+
+std::vector<ShardMember> EncodeSampleMembers(Sample&& sample, FlowCodec codec) {
+  return EncodeMembers(sample, codec, sample.image0, sample.image1);
 }
 
 bool SplitMemberName(std::string_view name,

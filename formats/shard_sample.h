@@ -83,6 +83,8 @@ std::string ImageExtension(ByteSpan bytes, const std::string& what);
 // pixels) and encodes its members in the fixed order. Throws SampleError.
 std::vector<ShardMember> EncodeSampleMembers(const Sample& sample,
                                              FlowCodec codec);
+// The same, moving the image bytes into the members instead of copying them.
+std::vector<ShardMember> EncodeSampleMembers(Sample&& sample, FlowCodec codec);
 
 // Member names of a sample in the order EncodeSampleMembers writes them.
 std::vector<std::string> SampleMemberNames(const Sample& sample,

@@ -10,6 +10,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <limits>
 
 namespace panconvert {
 namespace {
@@ -197,6 +198,45 @@ TEST(SampleMembers, RejectsBadSamples) {
   s = MakeSample(8, 6);
   s.image1 = Bytes{1, 2, 3};
   EXPECT_THROW(EncodeSampleMembers(s, FlowCodec::kNpy), SampleError);
+}
+
+// The row pre-check must let through what the rules allow (-0 at invalid
+// pixels) and catch every kind of breach at any position, with the message
+// naming the first offending pixel.
+TEST(SampleMembers, FlowRulesCheckedAtEveryPosition) {
+  Sample ok = MakeSample(37, 5);
+  ok.flow.flow.at<cv::Vec2f>(0, 0) = cv::Vec2f(-0.0f, -0.0f);  // invalid
+  EXPECT_NO_THROW(EncodeSampleMembers(ok, FlowCodec::kNpy));
+  const float inf = std::numeric_limits<float>::infinity();
+  for (const cv::Point p : {cv::Point(36, 4), cv::Point(17, 2)}) {
+    for (int kind = 0; kind < 4; ++kind) {
+      Sample s = MakeSample(37, 5);
+      s.flow.valid.at<uint8_t>(p) = kValid;
+      switch (kind) {
+        case 0:
+          s.flow.flow.at<cv::Vec2f>(p) = cv::Vec2f(0.0f, inf);
+          break;
+        case 1:
+          s.flow.flow.at<cv::Vec2f>(p) = cv::Vec2f(-NAN, 1.0f);
+          break;
+        case 2:
+          s.flow.valid.at<uint8_t>(p) = 7;
+          break;
+        default:
+          s.flow.valid.at<uint8_t>(p) = kInvalid;
+          s.flow.flow.at<cv::Vec2f>(p) = cv::Vec2f(0.0f, 1e-30f);
+      }
+      try {
+        EncodeSampleMembers(s, FlowCodec::kNpy);
+        ADD_FAILURE() << "kind " << kind << " at " << p << " accepted";
+      } catch (const SampleError& e) {
+        EXPECT_NE(std::string(e.what()).find("(" + std::to_string(p.x) + ", " +
+                                             std::to_string(p.y) + ")"),
+                  std::string::npos)
+            << e.what();
+      }
+    }
+  }
 }
 
 TEST(SampleMembers, DecodeNamesShardAndKey) {

@@ -419,6 +419,16 @@ void AtomicFileWriter::Write(ByteSpan bytes) {
     done += static_cast<size_t>(n);
   }
   bytes_written_ += bytes.size();
+  // Start the disk writing every few MB instead of leaving it all to
+  // Publish's fsync: the device then works while the next samples convert,
+  // and dirty pages do not pile up. Advisory: errors surface at fsync.
+  if (bytes_written_ - writeback_started_ >= kWritebackChunk) {
+    ::sync_file_range(fd_,
+                      static_cast<off_t>(writeback_started_),
+                      static_cast<off_t>(bytes_written_ - writeback_started_),
+                      SYNC_FILE_RANGE_WRITE);
+    writeback_started_ = bytes_written_;
+  }
 }
 
 void AtomicFileWriter::Publish() {

@@ -143,8 +143,10 @@ class AtomicFileWriter {
  private:
   std::filesystem::path final_path_;
   std::filesystem::path temp_path_;
+  static constexpr uint64_t kWritebackChunk = uint64_t{8} << 20;
   int fd_ = -1;
   uint64_t bytes_written_ = 0;
+  uint64_t writeback_started_ = 0;  // bytes handed to sync_file_range
   bool published_ = false;
 };
 

@@ -39,7 +39,7 @@ struct BenchCommandOptions {
   std::string work_dir;
   std::string python;
   std::string numpy_script;
-  int repeats = 15;
+  int repeats = 25;
   int threads = 1;
   int memory_samples = 2000;
 };
@@ -193,6 +193,7 @@ CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
     p.panconvert = bench::SelfExecutable();
     p.threads = o->threads;
     p.quick = o->quick;
+    p.e2e_repeats = o->quick ? 1 : 3;
     if (parts.count("e2e")) {
       nlohmann::json cases = nlohmann::json::array();
       for (const bench::EndToEndResult& r : bench::RunEndToEndBench(p)) {
@@ -243,7 +244,7 @@ CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
       if (report.contains("kernels")) {
         std::cout << "kernels at " << report["kernels"]["size"][0] << "x"
                   << report["kernels"]["size"][1]
-                  << " (ms, median; numpy single-threaded):\n";
+                  << " (ms, fastest call; numpy single-threaded):\n";
         for (const auto& k : report["kernels"]["kernels"]) {
           std::cout << "  " << std::left << std::setw(20)
                     << k["name"].get<std::string>() << " C++ "

@@ -32,13 +32,16 @@ double Median(std::vector<double> v) {
 }
 
 struct Timing {
-  double wall_ms = 0.0;
-  double cpu_ms = 0.0;
+  double wall_ms = 0.0;  // fastest call
+  double median_wall_ms = 0.0;
+  double cpu_ms = 0.0;  // median
 };
 
-// Median over `repeats` calls of `fn` in an arena of `threads` threads, after
-// one warm-up call (first-touch page faults of the allocator are part of
-// every call on both sides: each call allocates its outputs).
+// `repeats` calls of `fn` in an arena of `threads` threads, after one warm-up
+// call (first-touch page faults of the allocator are part of every call on
+// both sides: each call allocates its outputs). Ratios use the fastest call
+// on both sides, as timeit advises: on this shared VM slower calls measure
+// other tenants (medians of one kernel varied by 30 % between runs).
 Timing TimeKernel(const std::function<void()>& fn, int threads, int repeats) {
   tbb::task_arena arena(threads);
   std::vector<double> wall;
@@ -54,7 +57,8 @@ Timing TimeKernel(const std::function<void()>& fn, int threads, int repeats) {
       wall.push_back(1e3 * std::chrono::duration<double>(t1 - t0).count());
     }
   });
-  return {Median(wall), Median(cpu)};
+  return {
+      *std::min_element(wall.begin(), wall.end()), Median(wall), Median(cpu)};
 }
 
 void Save(const std::filesystem::path& path, const cv::Mat& mat) {
@@ -114,9 +118,11 @@ nlohmann::json KernelBenchResult::ToJson() const {
     out["kernels"].push_back({
         {"name", k.name},
         {"cpp_ms_1_thread", k.cpp_ms_1},
+        {"cpp_median_ms_1_thread", k.cpp_median_ms_1},
         {"cpp_cpu_ms_1_thread", k.cpp_cpu_ms_1},
         {"cpp_ms_2_threads", k.cpp_ms_2},
         {"numpy_float32_ms", k.numpy_fast_ms},
+        {"numpy_float32_median_ms", k.numpy_fast_median_ms},
         {"numpy_float32_cpu_ms", k.numpy_fast_cpu_ms},
         {"numpy_naive_float64_ms", k.numpy_naive_ms},
         {"speedup_vs_numpy", k.SpeedupVsNumpy()},
@@ -175,6 +181,7 @@ KernelBenchResult RunKernelBench(const KernelBenchOptions& options) {
     const Timing one = TimeKernel(k.run, 1, options.repeats);
     const Timing two = TimeKernel(k.run, 2, options.repeats);
     t.cpp_ms_1 = one.wall_ms;
+    t.cpp_median_ms_1 = one.median_wall_ms;
     t.cpp_cpu_ms_1 = one.cpu_ms;
     t.cpp_ms_2 = two.wall_ms;
     result.kernels.push_back(t);
@@ -250,9 +257,10 @@ KernelBenchResult RunKernelBench(const KernelBenchOptions& options) {
   result.numpy_info["ran"] = true;
   for (KernelTiming& t : result.kernels) {
     const nlohmann::json& k = report.at("kernels").at(t.name);
-    t.numpy_fast_ms = k.at("fast").at("median_ms");
+    t.numpy_fast_ms = k.at("fast").at("min_ms");
+    t.numpy_fast_median_ms = k.at("fast").at("median_ms");
     t.numpy_fast_cpu_ms = k.at("fast").at("cpu_median_ms");
-    t.numpy_naive_ms = k.at("naive").at("median_ms");
+    t.numpy_naive_ms = k.at("naive").at("min_ms");
     t.agreement = k.at("agreement");
     t.agrees = Agrees(t.name, t.agreement);
   }

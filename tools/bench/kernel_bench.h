@@ -19,7 +19,7 @@ namespace panconvert::bench {
 struct KernelBenchOptions {
   int width = 1024;
   int height = 768;
-  int repeats = 15;                    // timed calls per side (median kept)
+  int repeats = 25;                    // timed calls per side (fastest kept)
   std::filesystem::path work_dir;      // inputs/outputs for numpy (created)
   std::string python = "python3";      // interpreter that can import numpy
   std::filesystem::path numpy_script;  // tools/bench/kernels_numpy.py
@@ -28,11 +28,13 @@ struct KernelBenchOptions {
 
 struct KernelTiming {
   std::string name;
-  double cpp_ms_1 = 0.0;      // median wall time, 1 thread
-  double cpp_cpu_ms_1 = 0.0;  // median process CPU time, 1 thread
-  double cpp_ms_2 = 0.0;      // median wall time, 2 threads
+  double cpp_ms_1 = 0.0;         // fastest call's wall time, 1 thread
+  double cpp_median_ms_1 = 0.0;  // median wall time, 1 thread
+  double cpp_cpu_ms_1 = 0.0;     // median process CPU time, 1 thread
+  double cpp_ms_2 = 0.0;         // fastest call's wall time, 2 threads
   // numpy (negative when not measured).
-  double numpy_fast_ms = -1.0;
+  double numpy_fast_ms = -1.0;  // fastest call
+  double numpy_fast_median_ms = -1.0;
   double numpy_fast_cpu_ms = -1.0;
   double numpy_naive_ms = -1.0;
   // Agreement of numpy's fast result with ours (kernel-specific fields) and

@@ -14,7 +14,9 @@
 
 #include <algorithm>
 #include <chrono>
+#include <limits>
 #include <map>
+#include <set>
 #include <stdexcept>
 
 namespace panconvert::bench {
@@ -141,12 +143,16 @@ struct FloorSample {
   std::vector<DecodeItem> decode;   // ground truth and binary metadata
 };
 
-// Plans the floor from the conversion's output (not timed).
+// Plans the floor from the conversion's output (not timed). Each distinct
+// source file is read (and decoded) once, for the first sample that names it:
+// the least any conversion of these samples must do (a posed pair's two
+// directions, and neighbouring pairs, share depth files).
 std::vector<FloorSample> PlanFloor(const fs::path& root,
                                    const fs::path& out,
                                    uint64_t* input_bytes) {
   const ShardIndex index = ReadShardIndex(out / "index.json");
   std::vector<FloorSample> samples;
+  std::set<fs::path> planned;
   *input_bytes = 0;
   for (const ShardIndexEntry& entry : index.shards) {
     const TarShardReader shard(out / entry.url);
@@ -160,6 +166,7 @@ std::vector<FloorSample> PlanFloor(const fs::path& root,
       FloorSample s;
       for (const auto& source : meta.at("sources")) {
         const fs::path path = root / source.get<std::string>();
+        if (!planned.insert(path).second) continue;
         const Bytes bytes = ReadFileBytes(path);
         *input_bytes += bytes.size();
         const bool stored_as_is =
@@ -303,15 +310,18 @@ nlohmann::json MemoryResult::ToJson() const {
 
 std::vector<EndToEndResult> RunEndToEndBench(
     const PipelineBenchOptions& options) {
-  // Startup: median of 5 runs of `panconvert --version`.
-  std::vector<double> startups;
+  if (options.e2e_repeats < 1) {
+    throw std::invalid_argument("e2e_repeats must be >= 1");
+  }
+  // Startup: the fastest of 5 runs of `panconvert --version` (the smallest
+  // amount to subtract, as the conversions' fastest runs are kept).
+  double startup = std::numeric_limits<double>::infinity();
   for (int i = 0; i < 5; ++i) {
-    startups.push_back(
+    startup = std::min(
+        startup,
         RunTool(options, {"--version"}, options.work_dir / "startup-log")
             .seconds);
   }
-  std::sort(startups.begin(), startups.end());
-  const double startup = startups[2];
   std::vector<EndToEndResult> results;
   for (const EndToEndCase& c : DefaultEndToEndCases(options.quick)) {
     const fs::path dir = options.work_dir / ("e2e-" + c.kind);
@@ -323,23 +333,32 @@ std::vector<EndToEndResult> RunEndToEndBench(
     // A warm-up conversion puts the inputs in the page cache (the floor
     // reads them warm too) and is discarded.
     Convert(options, c, root, out, options.threads);
-    const ProcessResult run = Convert(options, c, root, out, options.threads);
     EndToEndResult r;
     r.c = c;
     r.threads = options.threads;
     r.samples = CountSamples(out);
-    r.convert_seconds = run.seconds;
-    r.convert_cpu_seconds = run.cpu_seconds;
-    r.convert_max_rss_kib = run.max_rss_kib;
     r.startup_seconds = startup;
+    r.convert_seconds = std::numeric_limits<double>::infinity();
+    r.floor_seconds = std::numeric_limits<double>::infinity();
     const std::vector<FloorSample> plan = PlanFloor(root, out, &r.input_bytes);
-    const FloorTiming floor = RunFloor(plan, out, dir / "floor");
-    r.output_bytes = floor.output_bytes;
-    r.floor_read_seconds = floor.read;
-    r.floor_decode_seconds = floor.decode;
-    r.floor_write_seconds = floor.write;
-    r.floor_seconds = floor.read + floor.decode + floor.write;
-    fs::remove_all(dir / "floor");
+    for (int rep = 0; rep < options.e2e_repeats; ++rep) {
+      const ProcessResult run = Convert(options, c, root, out, options.threads);
+      if (run.seconds < r.convert_seconds) {
+        r.convert_seconds = run.seconds;
+        r.convert_cpu_seconds = run.cpu_seconds;
+        r.convert_max_rss_kib = run.max_rss_kib;
+      }
+      const FloorTiming floor = RunFloor(plan, out, dir / "floor");
+      const double floor_seconds = floor.read + floor.decode + floor.write;
+      if (floor_seconds < r.floor_seconds) {
+        r.output_bytes = floor.output_bytes;
+        r.floor_read_seconds = floor.read;
+        r.floor_decode_seconds = floor.decode;
+        r.floor_write_seconds = floor.write;
+        r.floor_seconds = floor_seconds;
+      }
+      fs::remove_all(dir / "floor");
+    }
     results.push_back(r);
   }
   return results;

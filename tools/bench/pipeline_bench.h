@@ -72,6 +72,9 @@ struct PipelineBenchOptions {
   std::filesystem::path panconvert;  // the binary (SelfExecutable())
   int threads = 1;                   // conversion threads (floor: 1)
   bool quick = false;                // tiny sizes (tests)
+  // Timed conversions and floors per case, interleaved; the fastest of each
+  // is kept (on a shared VM slower runs measure the neighbours).
+  int e2e_repeats = 3;
   int memory_small_sequences = 100;
   int memory_large_sequences = 2000;
 };
