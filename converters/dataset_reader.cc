@@ -199,6 +199,32 @@ void CheckSameSize(const cv::Size& image,
   }
 }
 
+namespace {
+
+// One row of FinalizeFlowField without branches, so that it vectorises
+// (cloned for AVX-512 / AVX2 like the core kernels). |u| < max is false for
+// NaN and for infinities, so it also tests finiteness.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+__attribute__((target_clones("avx512f", "avx2", "default")))
+#endif
+void FinalizeFlowRow(float* __restrict flow,
+                     uint8_t* __restrict valid,
+                     int n,
+                     float max_abs_component) {
+  for (int x = 0; x < n; ++x) {
+    const float u = flow[2 * x];
+    const float v = flow[2 * x + 1];
+    const bool ok = (valid[x] != kInvalid) &
+                    (std::fabs(u) < max_abs_component) &
+                    (std::fabs(v) < max_abs_component);
+    valid[x] = ok ? kValid : kInvalid;
+    flow[2 * x] = ok ? u : 0.0f;
+    flow[2 * x + 1] = ok ? v : 0.0f;
+  }
+}
+
+}  // namespace
+
 void FinalizeFlowField(FlowField& field, float max_abs_component) {
   PANCONVERT_CHECK_MSG(field.flow.type() == CV_32FC2,
                        "FinalizeFlowField: flow must be CV_32FC2");
@@ -209,17 +235,10 @@ void FinalizeFlowField(FlowField& field, float max_abs_component) {
       field.valid.type() == CV_8UC1 && field.valid.size() == field.flow.size(),
       "FinalizeFlowField: valid must be CV_8UC1 of the flow's size");
   for (int y = 0; y < field.flow.rows; ++y) {
-    auto* flow = field.flow.ptr<cv::Vec2f>(y);
-    uint8_t* valid = field.valid.ptr<uint8_t>(y);
-    for (int x = 0; x < field.flow.cols; ++x) {
-      const float u = flow[x][0];
-      const float v = flow[x][1];
-      const bool ok = valid[x] != kInvalid && std::isfinite(u) &&
-                      std::isfinite(v) && std::abs(u) < max_abs_component &&
-                      std::abs(v) < max_abs_component;
-      valid[x] = ok ? kValid : kInvalid;
-      if (!ok) flow[x] = cv::Vec2f(0.0f, 0.0f);
-    }
+    FinalizeFlowRow(field.flow.ptr<float>(y),
+                    field.valid.ptr<uint8_t>(y),
+                    field.flow.cols,
+                    max_abs_component);
   }
 }
 

@@ -24,20 +24,25 @@ std::string_view FlowMemberExt(FlowCodec codec) {
 // Whether any pixel of a row breaks the sample rules (mask 0/255, finite
 // flow, (0, 0) where invalid), on the bit patterns and without branches so
 // that it vectorises: the common all-good row costs one fast pass.
-bool RowBreaksFlowRules(const uint32_t* uv_bits, const uint8_t* valid, int n) {
-  constexpr uint32_t kExponent = 0x7f800000u;   // all ones: inf or NaN
-  constexpr uint32_t kMagnitude = 0x7fffffffu;  // zero for +0 and -0
-  uint32_t bad = 0;
+// (64-bit compares need AVX2 to vectorise: cloned like the core kernels.)
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+__attribute__((target_clones("avx512f", "avx2", "default")))
+#endif
+bool RowBreaksFlowRules(const uint64_t* uv_bits, const uint8_t* valid, int n) {
+  // One pixel = u in the low half, v in the high half (little endian).
+  constexpr uint64_t kExponent = 0x7f8000007f800000u;   // inf/NaN: all ones
+  constexpr uint64_t kMagnitude = 0x7fffffff7fffffffu;  // 0 for +0 and -0
+  uint64_t bad = 0;
   for (int x = 0; x < n; ++x) {
-    const uint32_t u = uv_bits[2 * x];
-    const uint32_t v = uv_bits[2 * x + 1];
-    const uint32_t m = valid[x];
-    bad |= static_cast<uint32_t>(m != kValid) &
-           static_cast<uint32_t>(m != kInvalid);
-    bad |= static_cast<uint32_t>((u & kExponent) == kExponent) |
-           static_cast<uint32_t>((v & kExponent) == kExponent);
-    bad |= static_cast<uint32_t>(m == kInvalid) &
-           static_cast<uint32_t>(((u | v) & kMagnitude) != 0);
+    const uint64_t uv = uv_bits[x];
+    const uint64_t m = valid[x];
+    const uint64_t exponent = uv & kExponent;
+    bad |= static_cast<uint64_t>(m != kValid) &
+           static_cast<uint64_t>(m != kInvalid);
+    bad |= static_cast<uint64_t>((exponent & 0xffffffffu) == 0x7f800000u) |
+           static_cast<uint64_t>((exponent >> 32) == 0x7f800000u);
+    bad |= static_cast<uint64_t>(m == kInvalid) &
+           static_cast<uint64_t>((uv & kMagnitude) != 0);
   }
   return bad != 0;
 }
@@ -56,7 +61,7 @@ void CheckFlowField(const Sample& sample) {
   for (int y = 0; y < f.flow.rows; ++y) {
     const cv::Vec2f* uv = f.flow.ptr<cv::Vec2f>(y);
     const uint8_t* valid = f.valid.ptr<uint8_t>(y);
-    if (!RowBreaksFlowRules(f.flow.ptr<uint32_t>(y), valid, f.flow.cols)) {
+    if (!RowBreaksFlowRules(f.flow.ptr<uint64_t>(y), valid, f.flow.cols)) {
       continue;
     }
     // Find the first offending pixel for the message.

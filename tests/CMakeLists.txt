@@ -19,12 +19,19 @@ include(shards.cmake)
 include(slurm.cmake)
 
 # Every dataset reader through the binary: synth -> convert -> verify ->
-# validate -> resume, and the CLI's exit codes.
+# validate -> resume, and the CLI's exit codes. In three parts (every third
+# reader) so that ctest -j runs them side by side: one test was the longest
+# step of CI under the sanitizers.
 if(PANCONVERT_SYSTEM_PYTHON)
-  add_test(NAME tests/datasets_e2e
-           COMMAND ${PANCONVERT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/datasets_e2e_test.py
-                   --panconvert $<TARGET_FILE:panconvert>)
-  set_tests_properties(tests/datasets_e2e PROPERTIES TIMEOUT 900 LABELS "e2e")
+  foreach(part 0 1 2)
+    add_test(NAME tests/datasets_e2e_${part}
+             COMMAND ${PANCONVERT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/datasets_e2e_test.py
+                     --panconvert $<TARGET_FILE:panconvert> --part ${part}/3)
+    # COST: ctest -j starts the long tests first (a clean clone has no timing
+    # history, and unit tests would otherwise fill the start).
+    set_tests_properties(tests/datasets_e2e_${part} PROPERTIES TIMEOUT 900 LABELS "e2e"
+                         COST 100)
+  endforeach()
 endif()
 
 # Validation by warping on the real samples (docs/validation.md), and the
@@ -43,7 +50,7 @@ if(PANCONVERT_SYSTEM_PYTHON)
   add_test(NAME tests/build_e2e
            COMMAND ${PANCONVERT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/build_e2e_test.py
                    --panconvert $<TARGET_FILE:panconvert> --source ${PROJECT_SOURCE_DIR})
-  set_tests_properties(tests/build_e2e PROPERTIES TIMEOUT 900 LABELS "e2e")
+  set_tests_properties(tests/build_e2e PROPERTIES TIMEOUT 900 LABELS "e2e" COST 200)
 endif()
 add_test(NAME cli/help_build COMMAND panconvert build --help)
 set_tests_properties(cli/help_build PROPERTIES PASS_REGULAR_EXPRESSION "Usage")

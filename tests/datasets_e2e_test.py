@@ -7,7 +7,11 @@ converts it, `panconvert verify` checks the shards, `panconvert validate`
 checks the ground truth by warping (exit 0: no dataset fails), a rerun keeps
 every shard, and the CLI's errors have the documented exit codes.
 
-    python3 tests/datasets_e2e_test.py --panconvert build/tools/panconvert
+    python3 tests/datasets_e2e_test.py --panconvert build/tools/panconvert \
+        [--only NAME ...] [--part K/N]
+
+ctest registers it as three tests, --part 0/3, 1/3 and 2/3 (every third reader
+of the sorted list), so that they run side by side.
 """
 
 import argparse
@@ -21,6 +25,7 @@ import unittest
 
 PANCONVERT = None
 ONLY = None
+PART = (0, 1)  # (k, n): readers k, k + n, k + 2n, ... of the sorted list
 
 
 
@@ -45,11 +50,12 @@ def run(*args, expect=0):
 
 def readers():
     doc = json.loads(run("list", "--json").stdout)
-    names = [d["name"] for d in doc
-             if d.get("reader", {}).get("synth")]
+    names = sorted(d["name"] for d in doc
+                   if d.get("reader", {}).get("synth"))
     if ONLY:
         names = [n for n in names if n in ONLY]
-    return names
+    k, n = PART
+    return names[k::n]
 
 
 class DatasetsEndToEnd(unittest.TestCase):
@@ -135,6 +141,8 @@ class DatasetsEndToEnd(unittest.TestCase):
                 self.assertIn("_bad_pairs.jsonl", proc.stderr)
 
     def test_usage_and_data_errors(self):
+        if PART[0] != 0:
+            self.skipTest("run by part 0")
         names = readers()
         if not names:
             self.skipTest("no reader")
@@ -153,13 +161,23 @@ class DatasetsEndToEnd(unittest.TestCase):
 
 
 def main():
-    global PANCONVERT, ONLY
+    global PANCONVERT, ONLY, PART
     parser = argparse.ArgumentParser()
     parser.add_argument("--panconvert", required=True)
     parser.add_argument("--only", nargs="*", help="dataset names")
+    parser.add_argument("--part", default="0/1",
+                        help="K/N: every N-th reader from the K-th (ctest "
+                             "runs the parts in parallel)")
     args, rest = parser.parse_known_args()
     PANCONVERT = os.path.abspath(args.panconvert)
     ONLY = args.only
+    try:
+        k, n = (int(v) for v in args.part.split("/"))
+    except ValueError:
+        parser.error(f"--part {args.part}: expected K/N")
+    if not 0 <= k < n:
+        parser.error(f"--part {args.part}: need 0 <= K < N")
+    PART = (k, n)
     unittest.main(argv=[sys.argv[0], "-v", *rest])
 
 
