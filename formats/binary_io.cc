@@ -157,6 +157,11 @@ void AppendU32LE(Bytes& out, uint32_t value) {
     out.push_back(static_cast<uint8_t>(value >> (8 * i)));
 }
 
+void AppendU32BE(Bytes& out, uint32_t value) {
+  for (int shift = 24; shift >= 0; shift -= 8)
+    out.push_back(static_cast<uint8_t>(value >> shift));
+}
+
 void AppendU64LE(Bytes& out, uint64_t value) {
   for (int i = 0; i < 8; ++i)
     out.push_back(static_cast<uint8_t>(value >> (8 * i)));

@@ -104,6 +104,7 @@ class ByteReader {
 void AppendU16LE(Bytes& out, uint16_t value);
 void AppendU32LE(Bytes& out, uint32_t value);
 void AppendU64LE(Bytes& out, uint64_t value);
+void AppendU32BE(Bytes& out, uint32_t value);  // PNG's byte order
 inline void AppendF32LE(Bytes& out, float value) {
   AppendU32LE(out, std::bit_cast<uint32_t>(value));
 }

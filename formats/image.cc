@@ -46,6 +46,42 @@ void CheckDecodedSize(const fs::path& name,
   }
 }
 
+// The 13 bytes of a PNG IHDR chunk: size, bit depth and colour type checked.
+ImageHeader ParsePngIhdr(ByteSpan ihdr_data, const fs::path& name) {
+  ByteReader ihdr(ihdr_data, name);
+  ImageHeader h;
+  h.codec = ImageCodec::kPng;
+  h.width = static_cast<int>(std::min<uint32_t>(ihdr.U32BE("width"), 1u << 30));
+  h.height =
+      static_cast<int>(std::min<uint32_t>(ihdr.U32BE("height"), 1u << 30));
+  h.bit_depth = ihdr.U8("bit depth");
+  const uint8_t colour_type = ihdr.U8("colour type");
+  switch (colour_type) {
+    case 0:
+      h.channels = 1;
+      break;
+    case 2:
+      h.channels = 3;
+      break;
+    case 3:
+      h.channels = 3;
+      break;  // palette, decoded to colour
+    case 4:
+      h.channels = 2;
+      break;
+    case 6:
+      h.channels = 4;
+      break;
+    default:
+      ihdr.Fail("corrupt PNG: colour type " + std::to_string(colour_type));
+  }
+  if (h.bit_depth != 1 && h.bit_depth != 2 && h.bit_depth != 4 &&
+      h.bit_depth != 8 && h.bit_depth != 16) {
+    ihdr.Fail("corrupt PNG: bit depth " + std::to_string(h.bit_depth));
+  }
+  return h;
+}
+
 ImageHeader CheckPng(ByteSpan bytes, const fs::path& name) {
   ByteReader in(bytes, name);
   in.Skip(8, "PNG signature");
@@ -70,36 +106,7 @@ ImageHeader CheckPng(ByteSpan bytes, const fs::path& name) {
       if (type_name != "IHDR" || length != 13) {
         in.Fail("corrupt PNG: first chunk must be a 13-byte IHDR");
       }
-      ByteReader ihdr(data, name);
-      h.width =
-          static_cast<int>(std::min<uint32_t>(ihdr.U32BE("width"), 1u << 30));
-      h.height =
-          static_cast<int>(std::min<uint32_t>(ihdr.U32BE("height"), 1u << 30));
-      h.bit_depth = ihdr.U8("bit depth");
-      const uint8_t colour_type = ihdr.U8("colour type");
-      switch (colour_type) {
-        case 0:
-          h.channels = 1;
-          break;
-        case 2:
-          h.channels = 3;
-          break;
-        case 3:
-          h.channels = 3;
-          break;  // palette, decoded to colour
-        case 4:
-          h.channels = 2;
-          break;
-        case 6:
-          h.channels = 4;
-          break;
-        default:
-          in.Fail("corrupt PNG: colour type " + std::to_string(colour_type));
-      }
-      if (h.bit_depth != 1 && h.bit_depth != 2 && h.bit_depth != 4 &&
-          h.bit_depth != 8 && h.bit_depth != 16) {
-        in.Fail("corrupt PNG: bit depth " + std::to_string(h.bit_depth));
-      }
+      h = ParsePngIhdr(data, name);
       CheckDecodedSize(name, h, bytes.size());
       seen_ihdr = true;
       continue;
@@ -326,24 +333,12 @@ ImageHeader ReadCheckedImageHeader(ByteSpan bytes, const fs::path& name) {
   // Signature, IHDR length and type, then the 13 bytes of IHDR.
   ByteReader in(bytes, name);
   in.Skip(8, "PNG signature");
-  if (in.U32BE("PNG chunk length") != 13) {
-    in.Fail("corrupt PNG: first chunk must be a 13-byte IHDR");
-  }
+  const uint32_t length = in.U32BE("PNG chunk length");
   const ByteSpan type = in.Take(4, "PNG chunk type");
-  if (!std::equal(type.begin(), type.end(), "IHDR")) {
+  if (length != 13 || !std::equal(type.begin(), type.end(), "IHDR")) {
     in.Fail("corrupt PNG: first chunk must be a 13-byte IHDR");
   }
-  ImageHeader h;
-  h.codec = ImageCodec::kPng;
-  h.width = static_cast<int>(std::min<uint32_t>(in.U32BE("width"), 1u << 30));
-  h.height = static_cast<int>(std::min<uint32_t>(in.U32BE("height"), 1u << 30));
-  h.bit_depth = in.U8("bit depth");
-  const uint8_t colour_type = in.U8("colour type");
-  h.channels = colour_type == 0   ? 1
-               : colour_type == 4 ? 2
-               : colour_type == 6 ? 4
-                                  : 3;
-  return h;
+  return ParsePngIhdr(in.Take(13, "PNG chunk 'IHDR'"), name);
 }
 
 ImageHeader CheckImage(ByteSpan bytes, const fs::path& name) {
@@ -407,12 +402,6 @@ Bytes EncodePng(const cv::Mat& image, int compression_level) {
 }
 
 namespace {
-
-void AppendU32BE(Bytes& out, uint32_t value) {
-  for (int shift = 24; shift >= 0; shift -= 8) {
-    out.push_back(static_cast<uint8_t>(value >> shift));
-  }
-}
 
 void AppendPngChunk(Bytes& out, const char (&type)[5], ByteSpan data) {
   AppendU32BE(out, static_cast<uint32_t>(data.size()));
