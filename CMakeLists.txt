@@ -31,6 +31,12 @@ find_package(OpenEXR REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS C CXX)
 find_package(Threads REQUIRED)
 
+# Math functions never report through errno here (nothing reads errno after
+# them), which lets the compiler vectorise loops that call std::sqrt (the
+# ray-distance kernels in core/). Project-wide, so that every target can
+# reuse one precompiled header (cmake/PanconvertHelpers.cmake).
+add_compile_options(-fno-math-errno)
+
 if(PANCONVERT_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer
                       -fno-sanitize-recover=undefined)
@@ -46,6 +52,7 @@ if(PANCONVERT_TESTS)
 endif()
 
 include_directories(${CMAKE_CURRENT_SOURCE_DIR})
+panconvert_add_pch_targets()
 
 add_subdirectory(core)
 add_subdirectory(formats)

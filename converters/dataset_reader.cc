@@ -214,9 +214,10 @@ void FinalizeFlowRow(float* __restrict flow,
   for (int x = 0; x < n; ++x) {
     const float u = flow[2 * x];
     const float v = flow[2 * x + 1];
-    const bool ok = (valid[x] != kInvalid) &
-                    (std::fabs(u) < max_abs_component) &
-                    (std::fabs(v) < max_abs_component);
+    // int operands: '&' keeps the test branch-free ('&&' would not).
+    const bool ok = static_cast<int>(valid[x] != kInvalid) &
+                    static_cast<int>(std::fabs(u) < max_abs_component) &
+                    static_cast<int>(std::fabs(v) < max_abs_component);
     valid[x] = ok ? kValid : kInvalid;
     flow[2 * x] = ok ? u : 0.0f;
     flow[2 * x + 1] = ok ? v : 0.0f;

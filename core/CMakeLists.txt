@@ -20,9 +20,9 @@ panconvert_add_library(panconvert_core
     Eigen3::Eigen opencv_core opencv_imgproc TBB::tbb
 )
 
-# Math functions never report through errno here, which lets the compiler
-# vectorise loops that call std::sqrt (the ray-distance kernels).
-target_compile_options(panconvert_core PRIVATE -fno-math-errno)
+# -fno-math-errno (the ray-distance kernels' std::sqrt loops vectorise) is
+# set for the whole project in the top-level CMakeLists.txt: one precompiled
+# header serves every target, and Clang refuses it across that option.
 # depth_flow.cc's vector and scalar kernels must round identically: no fused
 # multiply-adds (also not under -march=native or Clang's default contraction).
 set_source_files_properties(depth_flow.cc PROPERTIES COMPILE_OPTIONS

@@ -9,6 +9,7 @@ add_library(panconvert_bench STATIC
   bench/subprocess.h bench/subprocess.cc
 )
 target_compile_options(panconvert_bench PRIVATE ${PANCONVERT_WARNING_FLAGS})
+panconvert_use_pch(panconvert_bench)
 target_include_directories(panconvert_bench PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(panconvert_bench PUBLIC panconvert_converters TBB::tbb
                                               nlohmann_json::nlohmann_json)
@@ -29,6 +30,7 @@ add_executable(panconvert
   bench_command.cc
 )
 target_compile_options(panconvert PRIVATE ${PANCONVERT_WARNING_FLAGS})
+panconvert_use_pch(panconvert)
 target_link_libraries(panconvert PRIVATE panconvert_bench panconvert_converters opencv_imgcodecs CLI11::CLI11
                                          nlohmann_json::nlohmann_json)
 target_compile_definitions(panconvert PRIVATE PANCONVERT_VERSION="${PROJECT_VERSION}"
@@ -50,6 +52,15 @@ if(PANCONVERT_TESTS AND PANCONVERT_SYSTEM_PYTHON)
   set_tests_properties(cli/bench_quick PROPERTIES
     PASS_REGULAR_EXPRESSION "\"agrees\": true"
     FAIL_REGULAR_EXPRESSION "\"agrees\": false;numpy did not run")
+endif()
+# The end-to-end part at toy sizes: synth, conversions on 1 thread and on
+# every core against one floor, the JSON report (timings not checked).
+if(PANCONVERT_TESTS)
+  add_test(NAME cli/bench_quick_e2e
+           COMMAND panconvert bench --quick --only e2e --json
+                   --work-dir ${CMAKE_CURRENT_BINARY_DIR}/bench_quick_e2e)
+  set_tests_properties(cli/bench_quick_e2e PROPERTIES
+    PASS_REGULAR_EXPRESSION "\"bar\": true,[^}]*\"net_ratio_convert_over_floor\"")
 endif()
 add_test(NAME cli/help_bench COMMAND panconvert bench --help)
 set_tests_properties(cli/help_bench PROPERTIES PASS_REGULAR_EXPRESSION "Usage")

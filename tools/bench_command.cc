@@ -10,6 +10,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
@@ -40,7 +41,7 @@ struct BenchCommandOptions {
   std::string python;
   std::string numpy_script;
   int repeats = 25;
-  int threads = 1;
+  int threads = 0;  // 0: the e2e cases on 1 thread and on every core
   int memory_samples = 2000;
 };
 
@@ -126,9 +127,10 @@ CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
       ->check(CLI::Range(1, 1000));
   cmd->add_option("--threads",
                   o->threads,
-                  "Threads of the end-to-end conversions (the floor runs on "
-                  "one)")
-      ->check(CLI::Range(1, 256));
+                  "Threads of the end-to-end conversions (the floor is one "
+                  "serial stream); default 0: 1 thread and every core, the "
+                  "bar on every core, as the command runs by default")
+      ->check(CLI::Range(0, 256));
   cmd->add_option("--memory-samples",
                   o->memory_samples,
                   "Stereo pairs of the large memory dataset")
@@ -191,15 +193,30 @@ CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
     bench::PipelineBenchOptions p;
     p.work_dir = work;
     p.panconvert = bench::SelfExecutable();
-    p.threads = o->threads;
+    const int cores =
+        static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    // The bar is on the conversion as it runs by default (every core): the
+    // floor is one serial stream (a shard's SHA-256 and writes are), and
+    // the point is that converting costs storage bandwidth, not compute.
+    // One thread is measured beside it (informative, no bar) unless
+    // --threads names one count.
+    const int bar_threads = o->threads > 0 ? o->threads : cores;
+    p.threads = o->threads > 0 ? o->threads : 1;
+    p.e2e_threads = {bar_threads};
+    if (o->threads == 0 && cores > 1) p.e2e_threads.push_back(1);
     p.quick = o->quick;
     p.e2e_repeats = o->quick ? 1 : 3;
     if (parts.count("e2e")) {
       nlohmann::json cases = nlohmann::json::array();
       for (const bench::EndToEndResult& r : bench::RunEndToEndBench(p)) {
-        cases.push_back(r.ToJson());
-        bars.push_back({r.c.kind + " (" + r.c.dataset +
-                            "): conversion (net of startup) / I/O floor",
+        nlohmann::json c = r.ToJson();
+        c["bar"] = r.threads == bar_threads;
+        cases.push_back(c);
+        if (r.threads != bar_threads) continue;
+        bars.push_back({r.c.kind + " (" + r.c.dataset + ", " +
+                            std::to_string(r.threads) +
+                            " threads): conversion (net of startup) / I/O "
+                            "floor",
                         r.NetRatio(),
                         kMaxRatioToFloor,
                         false});
@@ -262,12 +279,13 @@ CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
         }
       }
       if (report.contains("end_to_end")) {
-        std::cout << "end to end (" << o->threads << " thread"
-                  << (o->threads > 1 ? "s" : "") << "):\n";
+        std::cout << "end to end (threads of the conversion; the floor is "
+                     "one serial stream):\n";
         for (const auto& e : report["end_to_end"]) {
           std::cout << "  " << std::left << std::setw(7)
                     << e["kind"].get<std::string>() << std::setw(15)
-                    << e["dataset"].get<std::string>() << e["samples"]
+                    << e["dataset"].get<std::string>() << e["threads"]
+                    << " thread(s), " << e["samples"]
                     << " samples: " << Fixed(e["convert_samples_per_s"], 1)
                     << " samples/s, " << Fixed(e["convert_mb_per_s"], 0)
                     << " MB/s; floor " << Fixed(e["floor_samples_per_s"], 1)

@@ -17,6 +17,10 @@ foreach(_source ${_formats_sources})
 endforeach()
 add_library(panconvert_formats_fuzz STATIC ${_fuzz_sources})
 target_compile_options(panconvert_formats_fuzz PRIVATE -fsanitize=fuzzer-no-link)
+if(PANCONVERT_PCH)
+  # Its own precompiled header: the coverage flag differs from the libraries'.
+  target_precompile_headers(panconvert_formats_fuzz PRIVATE ${PANCONVERT_PCH_HEADERS})
+endif()
 target_include_directories(panconvert_formats_fuzz PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(panconvert_formats_fuzz
   PUBLIC panconvert_core opencv_core opencv_imgcodecs nlohmann_json::nlohmann_json

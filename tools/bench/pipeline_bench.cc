@@ -18,6 +18,7 @@
 #include <map>
 #include <set>
 #include <stdexcept>
+#include <thread>
 
 namespace panconvert::bench {
 namespace fs = std::filesystem;
@@ -226,20 +227,33 @@ FloorTiming RunFloor(const std::vector<FloorSample>& samples,
     }
     t.decode += Since(start);
   }
+  // Hashing and writing overlap (a second thread hashes the bytes while
+  // this one writes them), so the floor is max(SHA-256, fsynced writes)
+  // rather than their sum: the least a conversion can spend on its output.
   const auto start = Clock::now();
-  Sha256 hasher;
-  constexpr size_t kChunk = 1 << 20;
-  for (const auto& [path, bytes] : outputs) {
-    AtomicFileWriter writer(path);
-    for (size_t offset = 0; offset < bytes.size(); offset += kChunk) {
-      const size_t n = std::min(kChunk, bytes.size() - offset);
-      hasher.Update(bytes.data() + offset, n);
-      writer.Write(ByteSpan(bytes.data() + offset, n));
+  std::thread hashing([&outputs] {
+    for (const auto& output : outputs) {
+      Sha256 hasher;
+      hasher.Update(output.second.data(), output.second.size());
+      hasher.Finish();
     }
-    hasher.Finish();
-    writer.Publish();
-    t.output_bytes += bytes.size();
+  });
+  constexpr size_t kChunk = 1 << 20;
+  try {
+    for (const auto& [path, bytes] : outputs) {
+      AtomicFileWriter writer(path);
+      for (size_t offset = 0; offset < bytes.size(); offset += kChunk) {
+        const size_t n = std::min(kChunk, bytes.size() - offset);
+        writer.Write(ByteSpan(bytes.data() + offset, n));
+      }
+      writer.Publish();
+      t.output_bytes += bytes.size();
+    }
+  } catch (...) {
+    hashing.join();
+    throw;
   }
+  hashing.join();
   t.write = Since(start);
   return t;
 }
@@ -256,9 +270,13 @@ std::vector<EndToEndCase> DefaultEndToEndCases(bool quick) {
   // writes 640x360); posed: Hypersim's float16 HDF5 depth at 1024x768, the
   // main use case (pair selection included: it is part of the command).
   return {
-      {"flow", "flyingthings3d", {"--tasks", "flow"}, 1, quick ? 3 : 8},
-      {"stereo", "crestereo", {}, quick ? 2 : 12, 3},
-      {"posed", "hypersim", {}, 1, quick ? 3 : 10},
+      {"flow",
+       "flyingthings3d",
+       {"--tasks", "flow"},
+       quick ? 1 : 3,
+       quick ? 3 : 8},
+      {"stereo", "crestereo", {}, quick ? 2 : 36, 3},
+      {"posed", "hypersim", {}, quick ? 1 : 3, quick ? 3 : 10},
   };
 }
 
@@ -313,6 +331,9 @@ std::vector<EndToEndResult> RunEndToEndBench(
   if (options.e2e_repeats < 1) {
     throw std::invalid_argument("e2e_repeats must be >= 1");
   }
+  if (options.e2e_threads.empty()) {
+    throw std::invalid_argument("e2e_threads must not be empty");
+  }
   // Startup: the fastest of 5 runs of `panconvert --version` (the smallest
   // amount to subtract, as the conversions' fastest runs are kept).
   double startup = std::numeric_limits<double>::infinity();
@@ -332,34 +353,59 @@ std::vector<EndToEndResult> RunEndToEndBench(
     const fs::path out = dir / "converted";
     // A warm-up conversion puts the inputs in the page cache (the floor
     // reads them warm too) and is discarded.
-    Convert(options, c, root, out, options.threads);
-    EndToEndResult r;
-    r.c = c;
-    r.threads = options.threads;
-    r.samples = CountSamples(out);
-    r.startup_seconds = startup;
-    r.convert_seconds = std::numeric_limits<double>::infinity();
-    r.floor_seconds = std::numeric_limits<double>::infinity();
-    const std::vector<FloorSample> plan = PlanFloor(root, out, &r.input_bytes);
-    for (int rep = 0; rep < options.e2e_repeats; ++rep) {
-      const ProcessResult run = Convert(options, c, root, out, options.threads);
-      if (run.seconds < r.convert_seconds) {
-        r.convert_seconds = run.seconds;
-        r.convert_cpu_seconds = run.cpu_seconds;
-        r.convert_max_rss_kib = run.max_rss_kib;
-      }
-      const FloorTiming floor = RunFloor(plan, out, dir / "floor");
-      const double floor_seconds = floor.read + floor.decode + floor.write;
-      if (floor_seconds < r.floor_seconds) {
-        r.output_bytes = floor.output_bytes;
-        r.floor_read_seconds = floor.read;
-        r.floor_decode_seconds = floor.decode;
-        r.floor_write_seconds = floor.write;
-        r.floor_seconds = floor_seconds;
-      }
-      fs::remove_all(dir / "floor");
+    Convert(options, c, root, out, options.e2e_threads.front());
+    EndToEndResult first;
+    first.c = c;
+    first.samples = CountSamples(out);
+    first.startup_seconds = startup;
+    first.convert_seconds = std::numeric_limits<double>::infinity();
+    first.floor_seconds = std::numeric_limits<double>::infinity();
+    const std::vector<FloorSample> plan =
+        PlanFloor(root, out, &first.input_bytes);
+    // One result per thread count, all against the same floor runs.
+    std::vector<EndToEndResult> by_threads;
+    for (const int threads : options.e2e_threads) {
+      by_threads.push_back(first);
+      by_threads.back().threads = threads;
     }
-    results.push_back(r);
+    FloorTiming best_floor;
+    double best_floor_seconds = std::numeric_limits<double>::infinity();
+    // Each repeat runs the floor and every conversion once, in an order
+    // that rotates: the virtual disk is slower right after a burst of
+    // writes, and a fixed order would hand that to the same side each time.
+    // The floor needs the conversion's output files, so it runs first only
+    // once they exist (the warm-up left them).
+    const size_t runs = by_threads.size() + 1;  // conversions, then the floor
+    for (int rep = 0; rep < options.e2e_repeats; ++rep) {
+      for (size_t k = 0; k < runs; ++k) {
+        const size_t which = (k + static_cast<size_t>(rep)) % runs;
+        if (which < by_threads.size()) {
+          EndToEndResult& r = by_threads[which];
+          const ProcessResult run = Convert(options, c, root, out, r.threads);
+          if (run.seconds < r.convert_seconds) {
+            r.convert_seconds = run.seconds;
+            r.convert_cpu_seconds = run.cpu_seconds;
+            r.convert_max_rss_kib = run.max_rss_kib;
+          }
+          continue;
+        }
+        const FloorTiming floor = RunFloor(plan, out, dir / "floor");
+        const double floor_seconds = floor.read + floor.decode + floor.write;
+        if (floor_seconds < best_floor_seconds) {
+          best_floor_seconds = floor_seconds;
+          best_floor = floor;
+        }
+        fs::remove_all(dir / "floor");
+      }
+    }
+    for (EndToEndResult& r : by_threads) {
+      r.output_bytes = best_floor.output_bytes;
+      r.floor_read_seconds = best_floor.read;
+      r.floor_decode_seconds = best_floor.decode;
+      r.floor_write_seconds = best_floor.write;
+      r.floor_seconds = best_floor_seconds;
+      results.push_back(r);
+    }
   }
   return results;
 }

@@ -70,8 +70,11 @@ struct MemoryResult {
 struct PipelineBenchOptions {
   std::filesystem::path work_dir;    // synth trees and outputs (created)
   std::filesystem::path panconvert;  // the binary (SelfExecutable())
-  int threads = 1;                   // conversion threads (floor: 1)
-  bool quick = false;                // tiny sizes (tests)
+  int threads = 1;                   // memory bench conversion threads
+  // Conversion threads of the end-to-end cases, each timed against the same
+  // floor runs (the floor is one serial stream); the first also warms up.
+  std::vector<int> e2e_threads = {1};
+  bool quick = false;  // tiny sizes (tests)
   // Timed conversions and floors per case, interleaved; the fastest of each
   // is kept (on a shared VM slower runs measure the neighbours).
   int e2e_repeats = 3;
