@@ -10,12 +10,15 @@
 #include <tbb/task_arena.h>
 
 #include <chrono>
+#include <condition_variable>
 #include <cstdio>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <set>
 #include <sstream>
 #include <system_error>
+#include <thread>
 #include <unordered_set>
 
 #if __has_include(<zlib.h>)
@@ -114,6 +117,68 @@ struct Item {
   std::exception_ptr data_error;     // the original data error (kFail)
 };
 
+// Hashes byte spans on its own thread while the caller writes them. A tar
+// shard's SHA-256 and its writes (the kernel's copy into the page cache) are
+// both serial in shard order and were the pipeline's critical path: done one
+// after the other they cost their sum per sample, overlapped the longer of
+// the two (docs/benchmarks.md, third round).
+class OverlappedSha256 {
+ public:
+  OverlappedSha256() : thread_([this] { Run(); }) {}
+  ~OverlappedSha256() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stop_ = true;
+    }
+    wake_.notify_all();
+    thread_.join();
+  }
+  OverlappedSha256(const OverlappedSha256&) = delete;
+  OverlappedSha256& operator=(const OverlappedSha256&) = delete;
+
+  // Starts hashing `spans` (in order, after everything hashed before); they
+  // must stay valid and unchanged until Wait() returns.
+  void Start(const std::vector<ByteSpan>* spans) {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      job_ = spans;
+    }
+    wake_.notify_all();
+  }
+  // Blocks until the started spans are hashed.
+  void Wait() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    done_.wait(lock, [this] { return job_ == nullptr; });
+  }
+  // The digest of everything hashed (call after Wait).
+  Sha256Digest Finish() { return hasher_.Finish(); }
+
+ private:
+  void Run() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    while (true) {
+      wake_.wait(lock, [this] { return stop_ || job_ != nullptr; });
+      if (job_ == nullptr) return;  // stop, nothing pending
+      const std::vector<ByteSpan>* spans = job_;
+      lock.unlock();
+      for (const ByteSpan& span : *spans) {
+        hasher_.Update(span.data(), span.size());
+      }
+      lock.lock();
+      job_ = nullptr;
+      done_.notify_all();
+    }
+  }
+
+  Sha256 hasher_;
+  std::mutex mutex_;
+  std::condition_variable wake_;
+  std::condition_variable done_;
+  const std::vector<ByteSpan>* job_ = nullptr;
+  bool stop_ = false;
+  std::thread thread_;  // last: starts after the members above exist
+};
+
 // The shard being written by the serial output stage.
 class ShardInProgress {
  public:
@@ -126,9 +191,18 @@ class ShardInProgress {
         path_(dir / shard.url) {
     if (format_ == ShardFormat::kTar) {
       file_ = std::make_unique<AtomicFileWriter>(path_);
+      hasher_ = std::make_unique<OverlappedSha256>();
+      // The tar writer's pieces are collected, then hashed and written
+      // together (HashAndWrite). Member data is referenced (it lives in the
+      // item until Add returns); headers, padding and the end marker are
+      // small and copied.
       tar_ = std::make_unique<TarWriter>([this](ByteSpan bytes) {
-        hasher_.Update(bytes.data(), bytes.size());
-        file_->Write(bytes);
+        if (bytes.size() <= kCopyBelow) {
+          copies_.emplace_back(bytes.begin(), bytes.end());
+          pending_.emplace_back(copies_.back().data(), copies_.back().size());
+        } else {
+          pending_.push_back(bytes);
+        }
       });
     } else {
       temp_ = TempPathFor(path_);
@@ -148,6 +222,7 @@ class ShardInProgress {
   void Add(const Item& item) {
     if (tar_) {
       for (const ShardMember& m : item.members) tar_->AddMember(m.name, m.data);
+      HashAndWrite();
     } else {
       hdf5_->Add(*item.sample_data);
     }
@@ -157,10 +232,11 @@ class ShardInProgress {
   std::pair<std::string, uint64_t> Publish() {
     if (tar_) {
       tar_->Finish();
+      HashAndWrite();
       const uint64_t bytes = tar_->bytes_written();
       file_->Publish();
       published_ = true;
-      return {Sha256DigestHex(hasher_.Finish()), bytes};
+      return {Sha256DigestHex(hasher_->Finish()), bytes};
     }
     hdf5_->Close();
     hdf5_.reset();
@@ -177,11 +253,32 @@ class ShardInProgress {
   }
 
  private:
+  // Hashes the collected pieces on the hashing thread while writing them
+  // here; returns once both are done (the pieces may then be released).
+  void HashAndWrite() {
+    hasher_->Start(&pending_);
+    try {
+      for (const ByteSpan& bytes : pending_) file_->Write(bytes);
+    } catch (...) {
+      hasher_->Wait();
+      throw;
+    }
+    hasher_->Wait();
+    pending_.clear();
+    copies_.clear();
+  }
+
+  // Pieces up to this size are copied rather than referenced (tar headers
+  // and padding are 512 bytes, the end marker 1024).
+  static constexpr size_t kCopyBelow = 4096;
+
   fs::path dir_;
   PlannedShard shard_;
   ShardFormat format_;
   fs::path path_;
-  Sha256 hasher_;
+  std::unique_ptr<OverlappedSha256> hasher_;
+  std::vector<ByteSpan> pending_;  // pieces of the tar stream, in order
+  std::vector<Bytes> copies_;      // owners of the copied pieces
   std::unique_ptr<AtomicFileWriter> file_;
   std::unique_ptr<TarWriter> tar_;
   fs::path temp_;
