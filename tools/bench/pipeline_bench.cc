@@ -14,6 +14,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdlib>
 #include <limits>
 #include <map>
 #include <set>
@@ -54,7 +55,15 @@ void Synth(const PipelineBenchOptions& options,
            const fs::path& root) {
   if (fs::exists(root / ".bench-complete")) return;  // reuse across runs
   fs::remove_all(root);
-  RunTool(options,
+  // The inputs only: a sanitizer test run may render them with an
+  // uninstrumented build (PANCONVERT_SYNTH_TOOL, as the e2e test scripts
+  // do); every timed command is this binary.
+  PipelineBenchOptions synth_options = options;
+  if (const char* tool = std::getenv("PANCONVERT_SYNTH_TOOL");
+      tool != nullptr && *tool != '\0') {
+    synth_options.panconvert = tool;
+  }
+  RunTool(synth_options,
           {"synth",
            dataset,
            "--out",
