@@ -7,9 +7,9 @@ if(PANCONVERT_WERROR)
 endif()
 
 # Precompiled headers. Nearly every file includes OpenCV's core, Eigen and
-# (through the sample and registry headers) nlohmann/json; parsing them took
-# most of each file's compile time (4 - 6 s each, measured with
-# -fsyntax-only), and the build is most of CI. One header set for the
+# (through the sample and registry headers) nlohmann/json (4 - 6 s each with
+# -fsyntax-only); as code generation dominates at -O3 and under the
+# sanitizers, the saving is 10 - 15 % per file (docs/ci.md). One header set for the
 # libraries and tools, one with GoogleTest added for the tests, each compiled
 # once and reused by every target (REUSE_FROM: the targets share the warning
 # flags and language level). A file whose options make the compiler refuse
@@ -20,6 +20,8 @@ set(PANCONVERT_PCH_HEADERS
   <algorithm> <array> <cstdint> <filesystem> <functional> <map> <memory> <optional>
   <stdexcept> <string> <string_view> <utility> <vector>
   <Eigen/Core> <Eigen/Geometry> <opencv2/core.hpp> <nlohmann/json.hpp>)
+# The packages those headers come from (their include paths).
+set(PANCONVERT_PCH_LINK_LIBS Eigen3::Eigen opencv_core nlohmann_json::nlohmann_json)
 
 # Test code (not the libraries it tests) is compiled at -O1 in Release
 # builds: a test file took 17 s at -O3 and 13 s at -O1, and the tests' own
@@ -47,11 +49,11 @@ function(panconvert_add_pch_targets)
     return()
   endif()
   panconvert_pch_target(panconvert_pch HEADERS ${PANCONVERT_PCH_HEADERS}
-    LINK_LIBS Eigen3::Eigen opencv_core nlohmann_json::nlohmann_json)
+    LINK_LIBS ${PANCONVERT_PCH_LINK_LIBS})
   if(PANCONVERT_TESTS)
     panconvert_pch_target(panconvert_test_pch
       HEADERS ${PANCONVERT_PCH_HEADERS} <gtest/gtest.h> <gmock/gmock.h>
-      LINK_LIBS Eigen3::Eigen opencv_core nlohmann_json::nlohmann_json GTest::gtest GTest::gmock
+      LINK_LIBS ${PANCONVERT_PCH_LINK_LIBS} GTest::gtest GTest::gmock
       OPTIONS ${PANCONVERT_TEST_OPT_FLAGS})
   endif()
 endfunction()
@@ -68,7 +70,7 @@ function(panconvert_use_pch TARGET)
   endif()
   # The precompiled header's include paths, for the compilers that need them
   # to check it.
-  target_link_libraries(${TARGET} PRIVATE Eigen3::Eigen opencv_core nlohmann_json::nlohmann_json)
+  target_link_libraries(${TARGET} PRIVATE ${PANCONVERT_PCH_LINK_LIBS})
   target_precompile_headers(${TARGET} REUSE_FROM ${pch})
 endfunction()
 

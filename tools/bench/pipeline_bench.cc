@@ -368,7 +368,6 @@ std::vector<EndToEndResult> RunEndToEndBench(
     first.samples = CountSamples(out);
     first.startup_seconds = startup;
     first.convert_seconds = std::numeric_limits<double>::infinity();
-    first.floor_seconds = std::numeric_limits<double>::infinity();
     const std::vector<FloorSample> plan =
         PlanFloor(root, out, &first.input_bytes);
     // One result per thread count, all against the same floor runs.
