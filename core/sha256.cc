@@ -99,7 +99,11 @@ __attribute__((target("sha,sse4.1"))) void CompressShaNi(uint32_t* state,
     const __m128i abef_save = state0;
     const __m128i cdgh_save = state1;
     __m128i msg[4];
-    // 16 groups of 4 rounds; msg[g % 4] holds W[4g .. 4g + 3].
+    // 16 groups of 4 rounds; msg[g % 4] holds W[4g .. 4g + 3]. Fully
+    // unrolled, the indices are constants and msg lives in registers; as a
+    // loop, msg went through the stack on the SHA256RNDS2 dependency chain
+    // (900 MB/s instead of 1.5 GB/s).
+#pragma GCC unroll 16
     for (int g = 0; g < 16; ++g) {
       __m128i& cur = msg[g % 4];
       if (g < 4) {
