@@ -221,7 +221,10 @@ class ShardInProgress {
   // Appends one converted sample; SampleError when the HDF5 writer refuses it.
   void Add(const Item& item) {
     if (tar_) {
-      for (const ShardMember& m : item.members) tar_->AddMember(m.name, m.data);
+      for (const ShardMember& m : item.members) {
+        const ByteSpan pieces[] = {m.data, m.tail_bytes()};
+        tar_->AddMember(m.name, pieces);
+      }
       HashAndWrite();
     } else {
       hdf5_->Add(*item.sample_data);

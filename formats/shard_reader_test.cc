@@ -60,7 +60,7 @@ class ShardFolder : public ::testing::Test {
                        1.0f + shard);
         for (ShardMember& m : EncodeSampleMembers(
                  s, shard == 0 ? FlowCodec::kNpy : FlowCodec::kKitti16)) {
-          members.emplace_back(m.name, std::move(m.data));
+          members.emplace_back(m.name, m.Contents());
         }
       }
       const Bytes tar = MakeTar(members);
@@ -190,7 +190,7 @@ TEST(TarShardReader, RefusesAKeyThatChangesInsideASample) {
   std::vector<std::pair<std::string, Bytes>> members;
   for (ShardMember& m :
        EncodeSampleMembers(MakeSample("k0", 4, 3, 1.0f), FlowCodec::kNpy)) {
-    members.emplace_back(m.name, std::move(m.data));
+    members.emplace_back(m.name, m.Contents());
   }
   // k0's members with one of k1 in the middle: k0 would be split in two.
   std::vector<std::pair<std::string, Bytes>> split = members;

@@ -115,15 +115,13 @@ void CheckSampleImage(const Sample& sample,
 
 // Header and rows appended into one buffer: one pass over the flow (an Array
 // first cost a zero fill and two copies of 4 - 6 MB per sample).
-Bytes EncodeFlowNpy(const cv::Mat& flow) {
-  Bytes out = EncodeNpyHeader(DType::kFloat32, {flow.rows, flow.cols, 2});
-  const size_t row_bytes = static_cast<size_t>(flow.cols) * 2 * sizeof(float);
-  out.reserve(out.size() + row_bytes * flow.rows);  // insert: no zero fill
-  for (int y = 0; y < flow.rows; ++y) {
-    const uint8_t* row = flow.ptr(y);
-    out.insert(out.end(), row, row + row_bytes);
-  }
-  return out;
+// The .npy member of a continuous CV_32FC2 field: the header, then the
+// field's own buffer (C order, little-endian float32, as the header says).
+ShardMember FlowNpyMember(std::string name, const cv::Mat& continuous_flow) {
+  return {std::move(name),
+          EncodeNpyHeader(DType::kFloat32,
+                          {continuous_flow.rows, continuous_flow.cols, 2}),
+          continuous_flow};
 }
 
 }  // namespace
@@ -196,10 +194,13 @@ namespace {
 
 // image0/image1: the sample's image bytes, copied or moved by the caller
 // (the checks below read them from `sample` before they move).
+// `flow` is the sample's field when it may be shared (continuous, and the
+// caller gives the sample up), else a continuous copy of it.
 std::vector<ShardMember> EncodeMembers(const Sample& sample,
                                        FlowCodec codec,
                                        Bytes& image0,
-                                       Bytes& image1) {
+                                       Bytes& image1,
+                                       bool share_flow) {
   if (!IsValidSampleKey(sample.key)) {
     throw SampleError(
         "sample key '" + sample.key +
@@ -223,7 +224,9 @@ std::vector<ShardMember> EncodeMembers(const Sample& sample,
   members.push_back({names[0], std::move(image0)});
   members.push_back({names[1], std::move(image1)});
   if (codec == FlowCodec::kNpy) {
-    members.push_back({names[2], EncodeFlowNpy(sample.flow.flow)});
+    const cv::Mat& flow = sample.flow.flow;
+    members.push_back(FlowNpyMember(
+        names[2], share_flow && flow.isContinuous() ? flow : flow.clone()));
     members.push_back({names[3], EncodeMaskPng(sample.flow.valid)});
   } else {
     members.push_back({names[2], EncodeKittiFlowPng(sample.flow)});
@@ -240,11 +243,21 @@ std::vector<ShardMember> EncodeSampleMembers(const Sample& sample,
                                              FlowCodec codec) {
   Bytes image0 = sample.image0;
   Bytes image1 = sample.image1;
-  return EncodeMembers(sample, codec, image0, image1);
+  // A copy of the field: the caller keeps the sample and may change it.
+  return EncodeMembers(sample, codec, image0, image1, false);
 }
 
 std::vector<ShardMember> EncodeSampleMembers(Sample&& sample, FlowCodec codec) {
-  return EncodeMembers(sample, codec, sample.image0, sample.image1);
+  return EncodeMembers(sample, codec, sample.image0, sample.image1, true);
+}
+
+Bytes ShardMember::Contents() const {
+  Bytes out;
+  out.reserve(size());
+  out.insert(out.end(), data.begin(), data.end());
+  const ByteSpan rest = tail_bytes();
+  out.insert(out.end(), rest.begin(), rest.end());
+  return out;
 }
 
 bool SplitMemberName(std::string_view name,

@@ -59,10 +59,23 @@ struct Sample {
   nlohmann::json meta = nlohmann::json::object();  // KEY.json
 };
 
-// One tar member: its full name ("KEY.img0.png") and bytes.
+// One tar member: its full name ("KEY.img0.png") and bytes. The bytes are
+// `data` followed by the pixels of `tail` when it is not empty: the flow
+// field behind its .npy header, shared instead of copied (a 1024x768 field
+// is 6.3 MB per sample; the copy and its fresh pages were ~6 % of a posed
+// conversion's CPU time, docs/benchmarks.md).
 struct ShardMember {
   std::string name;
   Bytes data;
+  cv::Mat tail = cv::Mat();  // empty, or continuous
+
+  ByteSpan tail_bytes() const {
+    return tail.empty() ? ByteSpan()
+                        : ByteSpan(tail.data, tail.total() * tail.elemSize());
+  }
+  uint64_t size() const { return data.size() + tail_bytes().size(); }
+  // data + tail as one buffer (tests, small writers).
+  Bytes Contents() const;
 };
 
 // True when `key` has 1..90 characters, all in [a-z0-9_].
@@ -83,7 +96,8 @@ std::string ImageExtension(ByteSpan bytes, const std::string& what);
 // pixels) and encodes its members in the fixed order. Throws SampleError.
 std::vector<ShardMember> EncodeSampleMembers(const Sample& sample,
                                              FlowCodec codec);
-// The same, moving the image bytes into the members instead of copying them.
+// The same, moving the image bytes into the members and sharing the flow
+// field (ShardMember::tail) instead of copying them.
 std::vector<ShardMember> EncodeSampleMembers(Sample&& sample, FlowCodec codec);
 
 // Member names of a sample in the order EncodeSampleMembers writes them.

@@ -54,7 +54,7 @@ std::map<std::string, Bytes> ByExtension(
   for (const ShardMember& m : members) {
     std::string key, ext;
     EXPECT_TRUE(SplitMemberName(m.name, &key, &ext));
-    out[ext] = m.data;
+    out[ext] = m.Contents();
   }
   return out;
 }
@@ -133,7 +133,7 @@ TEST(SampleMembers, OrderAndNames) {
       "{\"a\":2,\"b\":1,\"dataset\":\"test\",\"key\":\"test_scene_0001_0002\","
       "\"task\":\"flow\"}");
   // npy: v1.0, data 64-byte aligned, '<f4', (H, W, 2).
-  const NpyHeader header = ReadNpyHeader(members[2].data, "flow.npy");
+  const NpyHeader header = ReadNpyHeader(members[2].Contents(), "flow.npy");
   EXPECT_EQ(header.descr, "<f4");
   EXPECT_EQ(header.data_offset % 64, 0u);
   EXPECT_EQ(header.shape, (std::vector<int64_t>{12, 16, 2}));
@@ -153,6 +153,25 @@ TEST(SampleMembers, NpyRoundtripIsExact) {
   EXPECT_EQ(back.meta, s.meta);
   EXPECT_EQ(cv::norm(back.flow.flow, s.flow.flow, cv::NORM_INF), 0.0);
   EXPECT_EQ(cv::norm(back.flow.valid, s.flow.valid, cv::NORM_INF), 0.0);
+}
+
+TEST(SampleMembers, NpyMemberSharesTheFieldOnlyWhenTheSampleIsGivenUp) {
+  Sample s = MakeSample(16, 12);
+  const uint8_t* field = s.flow.flow.data;
+  // Kept by the caller: the member holds its own copy of the field.
+  const auto copied = EncodeSampleMembers(s, FlowCodec::kNpy);
+  ASSERT_FALSE(copied[2].tail.empty());
+  EXPECT_NE(copied[2].tail.data, field);
+  // Given up: the member points at the field's buffer, no copy.
+  const auto shared = EncodeSampleMembers(std::move(s), FlowCodec::kNpy);
+  EXPECT_EQ(shared[2].tail.data, field);
+  EXPECT_EQ(shared[2].Contents(), copied[2].Contents());
+  EXPECT_EQ(shared[2].size(),
+            shared[2].data.size() + 16u * 12u * 2u * sizeof(float));
+  // Header and pixels read back as the field.
+  const Array array = ReadNpy(shared[2].Contents(), "flow.npy");
+  ASSERT_EQ(array.data.size(), 16u * 12u * 2u * sizeof(float));
+  EXPECT_EQ(std::memcmp(array.data.data(), field, array.data.size()), 0);
 }
 
 TEST(SampleMembers, Kitti16RoundtripWithinQuantisation) {

@@ -274,12 +274,21 @@ void TarWriter::Emit(ByteSpan bytes) {
 }
 
 void TarWriter::AddMember(std::string_view name, ByteSpan data) {
+  AddMember(name, std::span<const ByteSpan>(&data, 1));
+}
+
+void TarWriter::AddMember(std::string_view name,
+                          std::span<const ByteSpan> pieces) {
   if (finished_) throw std::logic_error("TarWriter: member after Finish()");
-  const auto header = MakeTarHeader(name, data.size());
+  uint64_t size = 0;
+  for (const ByteSpan& piece : pieces) size += piece.size();
+  const auto header = MakeTarHeader(name, size);
   Emit(header);
-  Emit(data);
+  for (const ByteSpan& piece : pieces) {
+    if (!piece.empty()) Emit(piece);
+  }
   static const uint8_t kZeros[kTarBlockSize] = {};
-  const size_t padding = PaddedSize(data.size()) - data.size();
+  const uint64_t padding = PaddedSize(size) - size;
   if (padding) Emit(ByteSpan(kZeros, padding));
   ++num_members_;
 }

@@ -24,6 +24,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <span>
 #include <stdexcept>
 #include <string>
 #include <string_view>
@@ -62,6 +63,8 @@ class TarWriter {
 
   // Appends one member: header, data, zero padding.
   void AddMember(std::string_view name, ByteSpan data);
+  // The same for a member whose data is `pieces` one after the other.
+  void AddMember(std::string_view name, std::span<const ByteSpan> pieces);
   // Appends the end marker (two zero blocks). No members may follow.
   void Finish();
 

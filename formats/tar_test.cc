@@ -67,6 +67,24 @@ TEST(TarWriter, DeterministicUstarHeader) {
   EXPECT_EQ(MakeTar({{"a_b.json", ToBytes("{}")}}), tar);
 }
 
+TEST(TarWriter, PiecesAreOneMember) {
+  // A member given as pieces (header bytes + a shared buffer, as the shard
+  // writer's .npy members) is the member of their concatenation.
+  const Bytes head = ToBytes("head-");
+  Bytes body(700, 0);
+  for (size_t i = 0; i < body.size(); ++i) body[i] = static_cast<uint8_t>(i);
+  Bytes whole = head;
+  whole.insert(whole.end(), body.begin(), body.end());
+  Bytes pieced;
+  TarWriter writer(
+      [&](ByteSpan b) { pieced.insert(pieced.end(), b.begin(), b.end()); });
+  const ByteSpan pieces[] = {head, ByteSpan(), body};
+  writer.AddMember("k.flow.npy", pieces);
+  writer.Finish();
+  EXPECT_EQ(pieced, MakeTar({{"k.flow.npy", whole}}));
+  EXPECT_EQ(writer.bytes_written(), pieced.size());
+}
+
 TEST(TarWriter, RejectsBadNames) {
   EXPECT_THROW(MakeTarHeader("", 0), std::invalid_argument);
   EXPECT_THROW(MakeTarHeader("/abs", 0), std::invalid_argument);
