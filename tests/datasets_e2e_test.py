@@ -86,6 +86,10 @@ class DatasetsEndToEnd(unittest.TestCase):
                                      os.path.join(out, "rejects.jsonl"))
                                  else "")
                 self.assertEqual(summary["written_samples"], planned)
+                # The process's own peak (VmHWM), a few MiB at least and far
+                # below this machine's memory for these small trees.
+                self.assertGreater(summary["peak_rss_mib"], 4.0)
+                self.assertLess(summary["peak_rss_mib"], 4096.0)
                 run("verify", out)
                 validation = run("validate", out, "--json", expect=None)
                 self.assertEqual(

@@ -165,6 +165,7 @@ CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
         k.height = 192;
       }
       k.repeats = o->quick ? 3 : o->repeats;
+      if (o->quick) k.min_seconds = 0.0;
       k.work_dir = work / "kernels";
       k.python = o->python.empty() ? DefaultPython() : o->python;
       k.numpy_script = o->numpy_script.empty() ? DefaultNumpyScript()

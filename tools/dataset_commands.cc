@@ -14,6 +14,7 @@
 
 #include <chrono>
 #include <cstdint>
+#include <fstream>
 #include <iostream>
 #include <memory>
 #include <string>
@@ -21,6 +22,25 @@
 
 namespace panconvert::tools {
 namespace {
+
+// This process's peak resident memory (VmHWM of /proc/self/status) in MiB,
+// or -1 where that is not readable. Not getrusage's ru_maxrss: after
+// posix_spawn (vfork + exec) that is at least the parent's peak, so a
+// parent holding gigabytes would make every conversion look that large.
+double PeakResidentMib() {
+  std::ifstream status("/proc/self/status");
+  std::string line;
+  while (std::getline(status, line)) {
+    if (line.rfind("VmHWM:", 0) == 0) {
+      try {
+        return std::stod(line.substr(6)) / 1024.0;  // "VmHWM:   1234 kB"
+      } catch (const std::exception&) {
+        return -1.0;
+      }
+    }
+  }
+  return -1.0;
+}
 
 struct DatasetCommandOptions {
   std::string root;
@@ -110,6 +130,9 @@ void RunDatasetCommand(const DatasetInfo& info,
     nlohmann::json doc = summary.ToJson();
     doc["dataset"] = info.name;
     doc["enumerate_seconds"] = enumerate_seconds;
+    if (const double peak = PeakResidentMib(); peak >= 0.0) {
+      doc["peak_rss_mib"] = peak;
+    }
     std::cout << doc.dump(2) << "\n";
   } else {
     std::cout << info.name << ": " << summary.BriefReport() << " in "

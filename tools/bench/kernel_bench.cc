@@ -37,24 +37,36 @@ struct Timing {
   double cpu_ms = 0.0;  // median
 };
 
-// `repeats` calls of `fn` in an arena of `threads` threads, after one warm-up
-// call (first-touch page faults of the allocator are part of every call on
-// both sides: each call allocates its outputs). Ratios use the fastest call
-// on both sides, as timeit advises: on this shared VM slower calls measure
-// other tenants (medians of one kernel varied by 30 % between runs).
-Timing TimeKernel(const std::function<void()>& fn, int threads, int repeats) {
+// Timed calls per side: at least `repeats`, and more (up to kMaxCalls) until
+// they add up to `min_seconds`, as timeit's autorange; kernels_numpy.py
+// applies the same rule.
+constexpr int kMaxCalls = 5000;
+
+// Calls of `fn` in an arena of `threads` threads, after one warm-up call
+// (first-touch page faults of the allocator are part of every call on both
+// sides: each call allocates its outputs). Ratios use the fastest call on
+// both sides, as timeit advises: on this shared VM slower calls measure other
+// tenants (medians of one kernel varied by 30 % between runs).
+Timing TimeKernel(const std::function<void()>& fn,
+                  int threads,
+                  int repeats,
+                  double min_seconds) {
   tbb::task_arena arena(threads);
   std::vector<double> wall;
   std::vector<double> cpu;
   arena.execute([&] {
     fn();
-    for (int i = 0; i < repeats; ++i) {
+    double total_ms = 0.0;
+    for (int i = 0;
+         i < repeats || (total_ms < 1e3 * min_seconds && i < kMaxCalls);
+         ++i) {
       const double c0 = ProcessCpuSeconds();
       const auto t0 = std::chrono::steady_clock::now();
       fn();
       const auto t1 = std::chrono::steady_clock::now();
       cpu.push_back(1e3 * (ProcessCpuSeconds() - c0));
       wall.push_back(1e3 * std::chrono::duration<double>(t1 - t0).count());
+      total_ms += wall.back();
     }
   });
   return {
@@ -178,8 +190,10 @@ KernelBenchResult RunKernelBench(const KernelBenchOptions& options) {
   for (const Kernel& k : kernels) {
     KernelTiming t;
     t.name = k.name;
-    const Timing one = TimeKernel(k.run, 1, options.repeats);
-    const Timing two = TimeKernel(k.run, 2, options.repeats);
+    const Timing one =
+        TimeKernel(k.run, 1, options.repeats, options.min_seconds);
+    const Timing two =
+        TimeKernel(k.run, 2, options.repeats, options.min_seconds);
     t.cpp_ms_1 = one.wall_ms;
     t.cpp_median_ms_1 = one.median_wall_ms;
     t.cpp_cpu_ms_1 = one.cpu_ms;
@@ -237,7 +251,9 @@ KernelBenchResult RunKernelBench(const KernelBenchOptions& options) {
                      "--inputs",
                      dir.string(),
                      "--repeats",
-                     std::to_string(options.repeats)},
+                     std::to_string(options.repeats),
+                     "--min-seconds",
+                     std::to_string(options.min_seconds)},
                     dir / "numpy_run");
   } catch (const std::exception& e) {
     result.numpy_info = {{"ran", false}, {"reason", e.what()}};

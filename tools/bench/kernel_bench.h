@@ -19,7 +19,10 @@ namespace panconvert::bench {
 struct KernelBenchOptions {
   int width = 1024;
   int height = 768;
-  int repeats = 25;                    // timed calls per side (fastest kept)
+  int repeats = 25;  // timed calls per side (fastest kept)
+  // ... and more until the timed calls add up to this much (both sides):
+  // best-of-25 of a 0.15 ms kernel still sat 20-30 % above its steady state.
+  double min_seconds = 0.25;
   std::filesystem::path work_dir;      // inputs/outputs for numpy (created)
   std::string python = "python3";      // interpreter that can import numpy
   std::filesystem::path numpy_script;  // tools/bench/kernels_numpy.py

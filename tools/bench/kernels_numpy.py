@@ -12,7 +12,7 @@ from the camera's ray_from_pixel matrix, computed per call on both sides),
 disparity_to_flow (left reference: flow (-d, 0), valid where 0 < d < max),
 backward_warp (img1 sampled bilinearly at p + F(p), 0 out of view).
 
-Usage: kernels_numpy.py --inputs DIR [--repeats N]
+Usage: kernels_numpy.py --inputs DIR [--repeats N] [--min-seconds S]
 DIR is written by `panconvert bench` (inputs, scene.json and the C++ outputs
 cpp_*.npy for the agreement check). Prints one JSON document. Exit 77 when
 numpy cannot be imported.
@@ -43,10 +43,16 @@ from depth_flow_numpy import DepthToFlow  # noqa: E402
 F32 = np.float32
 
 
-def timed(fn, repeats):
+MAX_CALLS = 5000  # as kMaxCalls in kernel_bench.cc
+
+
+def timed(fn, repeats, min_seconds):
+    """At least `repeats` calls, and more until they add up to
+    `min_seconds` (the C++ side's rule, as timeit's autorange)."""
     fn()  # warm-up
     wall, cpu = [], []
-    for _ in range(repeats):
+    while len(wall) < repeats or (sum(wall) < min_seconds
+                                  and len(wall) < MAX_CALLS):
         c0, t0 = time.process_time(), time.perf_counter()
         fn()
         wall.append(time.perf_counter() - t0)
@@ -241,6 +247,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--inputs", required=True)
     parser.add_argument("--repeats", type=int, default=15)
+    parser.add_argument("--min-seconds", type=float, default=0.0)
     args = parser.parse_args()
     d = args.inputs
 
@@ -253,6 +260,7 @@ def main():
     distance, disparity = load("distance.npy"), load("disparity.npy")
     image1, warp_flow = load("image1.npy"), load("warp_flow.npy")
     n = args.repeats
+    min_s = args.min_seconds
     kernels = {}
 
     fast = DepthToFlow(depth_flow_scene(scene))
@@ -260,8 +268,9 @@ def main():
     naive_flow, naive_valid = depth_flow_naive(scene, depth0, depth1)
     cpp_flow, cpp_valid = load("cpp_flow.npy"), load("cpp_valid.npy") != 0
     kernels["depth_pose_to_flow"] = {
-        "fast": timed(lambda: fast(depth0, depth1), n),
-        "naive": timed(lambda: depth_flow_naive(scene, depth0, depth1), n),
+        "fast": timed(lambda: fast(depth0, depth1), n, min_s),
+        "naive": timed(lambda: depth_flow_naive(scene, depth0, depth1),
+                       n, min_s),
         "agreement": compare(flow, cpp_flow, valid, cpp_valid),
         "naive_agreement": compare(naive_flow, cpp_flow, naive_valid, cpp_valid),
     }
@@ -269,8 +278,9 @@ def main():
     planar = DistanceToPlanar(scene, distance.shape)
     cpp_planar = load("cpp_planar.npy")
     kernels["distance_to_planar"] = {
-        "fast": timed(lambda: planar(distance), n),
-        "naive": timed(lambda: distance_to_planar_naive(scene, distance), n),
+        "fast": timed(lambda: planar(distance), n, min_s),
+        "naive": timed(lambda: distance_to_planar_naive(scene, distance),
+                       n, min_s),
         "agreement": compare(planar(distance), cpp_planar, relative=True),
         "naive_agreement": compare(distance_to_planar_naive(scene, distance),
                                    cpp_planar, relative=True),
@@ -282,8 +292,8 @@ def main():
     f_flow, f_valid = disparity_flow_fast(disparity, max_d)
     n_flow, n_valid = disparity_flow_naive(disparity, max_d)
     kernels["disparity_to_flow"] = {
-        "fast": timed(lambda: disparity_flow_fast(disparity, max_d), n),
-        "naive": timed(lambda: disparity_flow_naive(disparity, max_d), n),
+        "fast": timed(lambda: disparity_flow_fast(disparity, max_d), n, min_s),
+        "naive": timed(lambda: disparity_flow_naive(disparity, max_d), n, min_s),
         "agreement": compare(f_flow, cpp_dflow, f_valid, cpp_dvalid),
         "naive_agreement": compare(n_flow, cpp_dflow, n_valid, cpp_dvalid),
     }
@@ -294,8 +304,8 @@ def main():
     w_img, w_in = warp(image1, warp_flow)
     nw_img, nw_in = warp_naive(image1, warp_flow)
     kernels["backward_warp"] = {
-        "fast": timed(lambda: warp(image1, warp_flow), n),
-        "naive": timed(lambda: warp_naive(image1, warp_flow), n),
+        "fast": timed(lambda: warp(image1, warp_flow), n, min_s),
+        "naive": timed(lambda: warp_naive(image1, warp_flow), n, min_s),
         "agreement": compare(w_img, cpp_warp, w_in, cpp_in_view),
         "naive_agreement": compare(nw_img, cpp_warp, nw_in, cpp_in_view),
     }
@@ -303,7 +313,8 @@ def main():
     print(json.dumps({"info": {"numpy_version": np.__version__,
                                "python": sys.version.split()[0],
                                "executable": sys.executable,
-                               "repeats": n},
+                               "repeats": n,
+                               "min_seconds": min_s},
                       "kernels": kernels}, indent=1))
 
 

@@ -14,6 +14,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdlib>
 #include <limits>
 #include <map>
@@ -90,10 +91,27 @@ ProcessResult Convert(const PipelineBenchOptions& options,
                                    "--threads",
                                    std::to_string(threads),
                                    "--progress",
-                                   "none"};
+                                   "none",
+                                   "--json"};
   args.insert(args.end(), c.convert_args.begin(), c.convert_args.end());
-  return RunTool(
+  ProcessResult r = RunTool(
       options, args, out.parent_path() / (out.filename().string() + "-log"));
+  // The conversion's own peak (VmHWM): wait4's ru_maxrss of a child started
+  // by posix_spawn also counts this process's peak (the floor holds the
+  // whole output in memory), which made the memory bench report 744 MiB
+  // for both dataset sizes.
+  try {
+    const nlohmann::json summary = nlohmann::json::parse(r.out);
+    if (summary.contains("peak_rss_mib")) {
+      r.max_rss_kib =
+          std::lround(1024.0 * summary.at("peak_rss_mib").get<double>());
+    }
+  } catch (const nlohmann::json::exception& e) {
+    throw std::runtime_error(
+        "the conversion's --json summary does not parse: " +
+        std::string(e.what()));
+  }
+  return r;
 }
 
 std::string Lower(std::string s) {

@@ -17,7 +17,10 @@ struct ProcessResult {
   std::string err;           // stderr
   double seconds = 0.0;      // wall time
   double cpu_seconds = 0.0;  // user + system time of the child
-  long max_rss_kib = 0;      // peak resident set size of the child
+  // wait4's ru_maxrss of the child. Linux records the peak of the address
+  // space an exec replaces, which for posix_spawn (vfork) is this process's:
+  // the value is max(our peak, the child's). Conversions report their own.
+  long max_rss_kib = 0;
 };
 
 // argv[0] is looked up in PATH. stdout and stderr go to files in
