@@ -24,6 +24,12 @@ void CheckRegularFile(const fs::path& path) {
 }
 
 Bytes ReadFileBytes(const fs::path& path) {
+  Bytes bytes;
+  ReadFileBytesInto(path, &bytes);
+  return bytes;
+}
+
+void ReadFileBytesInto(const fs::path& path, Bytes* buffer) {
   CheckRegularFile(path);
   std::error_code ec;
   const uintmax_t size = fs::file_size(path, ec);
@@ -41,15 +47,14 @@ Bytes ReadFileBytes(const fs::path& path) {
     throw FileError(
         path, std::string("cannot open for reading: ") + std::strerror(errno));
   }
-  Bytes bytes(static_cast<size_t>(size));
+  buffer->resize(static_cast<size_t>(size));
   if (size > 0) {
-    in.read(reinterpret_cast<char*>(bytes.data()),
+    in.read(reinterpret_cast<char*>(buffer->data()),
             static_cast<std::streamsize>(size));
     if (static_cast<uintmax_t>(in.gcount()) != size) {
       throw FileError(path, "read error (file shrank while reading?)");
     }
   }
-  return bytes;
 }
 
 void WriteFileBytes(const fs::path& path, ByteSpan bytes) {

@@ -34,6 +34,10 @@ void CheckRegularFile(const std::filesystem::path& path);
 // Reads the whole file. Throws FileError naming the path when it is missing,
 // a directory, unreadable or larger than kMaxFileBytes.
 Bytes ReadFileBytes(const std::filesystem::path& path);
+// The same into `buffer` (resized to the file's size), reusing its memory: a
+// reader that decodes each file and drops the bytes keeps one buffer per
+// thread instead of zero-filling and first-touching a fresh one per file.
+void ReadFileBytesInto(const std::filesystem::path& path, Bytes* buffer);
 
 // Writes `bytes` to `path` (truncating). Throws FileError on failure.
 void WriteFileBytes(const std::filesystem::path& path, ByteSpan bytes);

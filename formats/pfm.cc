@@ -139,8 +139,46 @@ FlowField PfmToFlow(const PfmImage& image, const fs::path& name) {
   return out;
 }
 
+FlowField DecodePfmFlow(ByteSpan bytes, const fs::path& name) {
+  const PfmHeader h = ReadPfmHeader(bytes, name);
+  if (h.channels != 3) {
+    throw FileError(name,
+                    "PFM holds " + std::to_string(h.channels) +
+                        " channel(s); flow needs a 3-channel 'PF' file");
+  }
+  FlowField out;
+  out.flow.create(h.height, h.width, CV_32FC2);
+  out.valid.create(h.height, h.width, CV_8UC1);
+  const size_t row_bytes = static_cast<size_t>(h.width) * 3 * sizeof(float);
+  const bool swap = h.byte_order == PfmByteOrder::kBigEndian;
+  for (int y = 0; y < h.height; ++y) {
+    // Stored row y is image row H-1-y.
+    const uint8_t* src = bytes.data() + h.data_offset + y * row_bytes;
+    const int row = h.height - 1 - y;
+    float* dst = out.flow.ptr<float>(row);
+    uint8_t* valid = out.valid.ptr<uint8_t>(row);
+    for (int x = 0; x < h.width; ++x) {
+      uint32_t words[2];
+      std::memcpy(words, src + 12 * static_cast<size_t>(x), 8);
+      if (swap) {
+        words[0] = __builtin_bswap32(words[0]);
+        words[1] = __builtin_bswap32(words[1]);
+      }
+      float u, v;
+      std::memcpy(&u, &words[0], 4);
+      std::memcpy(&v, &words[1], 4);
+      const bool ok = std::isfinite(u) && std::isfinite(v);
+      dst[2 * x] = ok ? u : 0.0f;
+      dst[2 * x + 1] = ok ? v : 0.0f;
+      valid[x] = ok ? kValid : kInvalid;
+    }
+  }
+  return out;
+}
+
 FlowField ReadPfmFlow(const fs::path& path) {
-  return PfmToFlow(ReadPfm(path), path);
+  const Bytes bytes = ReadFileBytes(path);
+  return DecodePfmFlow(bytes, path);
 }
 
 Bytes EncodePfm(const cv::Mat& image, PfmByteOrder order) {

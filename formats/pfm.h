@@ -41,6 +41,9 @@ PfmImage ReadPfm(const std::filesystem::path& path);
 // Flow from a "PF" file: channels 0, 1 = (u, v); the third channel is ignored.
 // Invalid where u or v is not finite (such pixels get flow (0, 0)).
 FlowField PfmToFlow(const PfmImage& image, const std::filesystem::path& name);
+// The same straight from the file's bytes, in one pass (row flip, byte
+// order, channel drop and mask together) without the 3-channel image.
+FlowField DecodePfmFlow(ByteSpan bytes, const std::filesystem::path& name);
 FlowField ReadPfmFlow(const std::filesystem::path& path);
 
 // Writes a CV_32FC1 ("Pf") or CV_32FC3 ("PF") image; a CV_32FC2 image is

@@ -72,6 +72,62 @@ TEST(Pfm, FlowFromThreeChannels) {
       "3-channel");
 }
 
+TEST(Pfm, OnePassFlowDecodeMatchesImageThenFlow) {
+  // Random values with NaN / inf scattered in u or v, both byte orders, an
+  // odd width: the fused decoder gives the same bits as ReadPfm + PfmToFlow.
+  cv::Mat image(7, 13, CV_32FC3);
+  cv::RNG rng(11);
+  rng.fill(image, cv::RNG::UNIFORM, -300.0, 300.0);
+  image.at<cv::Vec3f>(0, 0)[0] = std::numeric_limits<float>::quiet_NaN();
+  image.at<cv::Vec3f>(3, 12)[1] = std::numeric_limits<float>::infinity();
+  image.at<cv::Vec3f>(6, 5)[2] = std::numeric_limits<float>::quiet_NaN();
+  for (const PfmByteOrder order :
+       {PfmByteOrder::kLittleEndian, PfmByteOrder::kBigEndian}) {
+    const Bytes bytes = EncodePfm(image, order);
+    const FlowField fused = DecodePfmFlow(bytes, "f.pfm");
+    const FlowField staged = PfmToFlow(ReadPfm(bytes, "f.pfm"), "f.pfm");
+    ASSERT_EQ(fused.flow.size(), staged.flow.size());
+    EXPECT_EQ(std::memcmp(fused.flow.data,
+                          staged.flow.data,
+                          fused.flow.total() * fused.flow.elemSize()),
+              0);
+    EXPECT_EQ(cv::norm(fused.valid, staged.valid, cv::NORM_INF), 0.0);
+    EXPECT_EQ(fused.valid.at<uint8_t>(0, 0), kInvalid);
+    EXPECT_EQ(fused.valid.at<uint8_t>(3, 12), kInvalid);
+    EXPECT_EQ(fused.valid.at<uint8_t>(6, 5), kValid);  // third channel
+    // Bottom-up rows: image row 0 is the file's last row.
+    EXPECT_EQ(
+        fused.flow.at<cv::Vec2f>(1, 2),
+        cv::Vec2f(image.at<cv::Vec3f>(1, 2)[0], image.at<cv::Vec3f>(1, 2)[1]));
+  }
+  ExpectFileError([&] { DecodePfmFlow(EncodePfm(Ramp(2, 2, 1)), "d.pfm"); },
+                  "d.pfm",
+                  "3-channel");
+  const Bytes good = EncodePfm(Ramp(4, 3, 3));
+  const Bytes cut(good.begin(), good.end() - 1);
+  ExpectFileError([&] { DecodePfmFlow(cut, "t.pfm"); }, "t.pfm", "truncated");
+}
+
+TEST(Pfm, ReadFileBytesIntoReusesTheBuffer) {
+  const std::filesystem::path dir = testing::TestDir();
+  const Bytes big = EncodePfm(Ramp(40, 30, 3));
+  const Bytes small = EncodePfm(Ramp(4, 3, 3));
+  WriteFileBytes(dir / "big.pfm", big);
+  WriteFileBytes(dir / "small.pfm", small);
+  Bytes buffer;
+  ReadFileBytesInto(dir / "big.pfm", &buffer);
+  EXPECT_EQ(buffer, big);
+  const uint8_t* storage = buffer.data();
+  ReadFileBytesInto(dir / "small.pfm", &buffer);
+  EXPECT_EQ(buffer, small);
+  EXPECT_EQ(buffer.data(), storage);  // shrinking keeps the allocation
+  ReadFileBytesInto(dir / "big.pfm", &buffer);
+  EXPECT_EQ(buffer, big);
+  ExpectFileError([&] { ReadFileBytesInto(dir / "none.pfm", &buffer); },
+                  "none.pfm",
+                  "no such file");
+}
+
 TEST(Pfm, LenientHeaderWhitespace) {
   std::string text = "Pf \n2   1 \n-1.0\n";
   Bytes bytes(text.begin(), text.end());

@@ -8,5 +8,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     const PfmImage image = ReadPfm(fuzz::AsSpan(data, size), "fuzz.pfm");
     if (image.data.channels() == 3) (void)PfmToFlow(image, "fuzz.pfm");
   });
+  PANCONVERT_FUZZ_TRY(
+      { (void)DecodePfmFlow(fuzz::AsSpan(data, size), "fuzz.pfm"); });
   return 0;
 }
