@@ -12,6 +12,8 @@
 #include <chrono>
 #include <condition_variable>
 #include <cstdio>
+#include <deque>
+#include <future>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -20,6 +22,7 @@
 #include <system_error>
 #include <thread>
 #include <unordered_set>
+#include <utility>
 
 #if __has_include(<zlib.h>)
 #include <zlib.h>
@@ -117,13 +120,23 @@ struct Item {
   std::exception_ptr data_error;     // the original data error (kFail)
 };
 
-// Hashes byte spans on its own thread while the caller writes them. A tar
+// Hashes a tar stream on its own thread while the caller writes it. A tar
 // shard's SHA-256 and its writes (the kernel's copy into the page cache) are
 // both serial in shard order and were the pipeline's critical path: done one
 // after the other they cost their sum per sample, overlapped the longer of
-// the two (docs/benchmarks.md, third round).
+// the two (docs/benchmarks.md, third round). The writer does not wait for
+// each sample's hash either: a piece list goes to a short queue together
+// with the memory it points into, which the hashing thread releases. (When
+// the writer waited per sample, the pipeline ran at 1.3 of 2 cores.)
 class OverlappedSha256 {
  public:
+  // One sample's pieces of the tar stream, in order, and their owners.
+  struct Job {
+    std::vector<ByteSpan> spans;
+    std::vector<Bytes> copies;
+    std::vector<ShardMember> members;
+  };
+
   OverlappedSha256() : thread_([this] { Run(); }) {}
   ~OverlappedSha256() {
     {
@@ -136,45 +149,49 @@ class OverlappedSha256 {
   OverlappedSha256(const OverlappedSha256&) = delete;
   OverlappedSha256& operator=(const OverlappedSha256&) = delete;
 
-  // Starts hashing `spans` (in order, after everything hashed before); they
-  // must stay valid and unchanged until Wait() returns.
-  void Start(const std::vector<ByteSpan>* spans) {
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      job_ = spans;
-    }
+  // Queues `job` after everything queued before; blocks while kMaxQueued
+  // jobs wait (bounded memory: their samples are still alive).
+  void Push(Job job) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    room_.wait(lock, [this] { return queue_.size() < kMaxQueued; });
+    queue_.push_back(std::move(job));
     wake_.notify_all();
   }
-  // Blocks until the started spans are hashed.
-  void Wait() {
+  // The digest of everything queued (waits for the queue to drain).
+  Sha256Digest Finish() {
     std::unique_lock<std::mutex> lock(mutex_);
-    done_.wait(lock, [this] { return job_ == nullptr; });
+    room_.wait(lock, [this] { return queue_.empty() && !busy_; });
+    return hasher_.Finish();
   }
-  // The digest of everything hashed (call after Wait).
-  Sha256Digest Finish() { return hasher_.Finish(); }
 
  private:
+  static constexpr size_t kMaxQueued = 4;
+
   void Run() {
     std::unique_lock<std::mutex> lock(mutex_);
     while (true) {
-      wake_.wait(lock, [this] { return stop_ || job_ != nullptr; });
-      if (job_ == nullptr) return;  // stop, nothing pending
-      const std::vector<ByteSpan>* spans = job_;
+      wake_.wait(lock, [this] { return stop_ || !queue_.empty(); });
+      if (queue_.empty()) return;  // stop, nothing pending
+      Job job = std::move(queue_.front());
+      queue_.pop_front();
+      busy_ = true;
       lock.unlock();
-      for (const ByteSpan& span : *spans) {
+      for (const ByteSpan& span : job.spans) {
         hasher_.Update(span.data(), span.size());
       }
+      job = Job();  // the sample's memory goes here, off the writer
       lock.lock();
-      job_ = nullptr;
-      done_.notify_all();
+      busy_ = false;
+      room_.notify_all();
     }
   }
 
   Sha256 hasher_;
   std::mutex mutex_;
-  std::condition_variable wake_;
-  std::condition_variable done_;
-  const std::vector<ByteSpan>* job_ = nullptr;
+  std::condition_variable wake_;  // a job or stop for the thread
+  std::condition_variable room_;  // the queue shrank or drained
+  std::deque<Job> queue_;
+  bool busy_ = false;
   bool stop_ = false;
   std::thread thread_;  // last: starts after the members above exist
 };
@@ -218,14 +235,15 @@ class ShardInProgress {
     }
   }
 
-  // Appends one converted sample; SampleError when the HDF5 writer refuses it.
-  void Add(const Item& item) {
+  // Appends one converted sample (its tar members move to the hashing
+  // thread); SampleError when the HDF5 writer refuses it.
+  void Add(Item& item) {
     if (tar_) {
       for (const ShardMember& m : item.members) {
         const ByteSpan pieces[] = {m.data, m.tail_bytes()};
         tar_->AddMember(m.name, pieces);
       }
-      HashAndWrite();
+      HashAndWrite(std::move(item.members));
     } else {
       hdf5_->Add(*item.sample_data);
     }
@@ -256,19 +274,13 @@ class ShardInProgress {
   }
 
  private:
-  // Hashes the collected pieces on the hashing thread while writing them
-  // here; returns once both are done (the pieces may then be released).
-  void HashAndWrite() {
-    hasher_->Start(&pending_);
-    try {
-      for (const ByteSpan& bytes : pending_) file_->Write(bytes);
-    } catch (...) {
-      hasher_->Wait();
-      throw;
-    }
-    hasher_->Wait();
-    pending_.clear();
-    copies_.clear();
+  // Writes the collected pieces, then queues them for hashing with their
+  // owners (`members`, copies_), which the hashing thread releases.
+  void HashAndWrite(std::vector<ShardMember> members = {}) {
+    for (const ByteSpan& bytes : pending_) file_->Write(bytes);
+    hasher_->Push({std::exchange(pending_, {}),
+                   std::exchange(copies_, {}),
+                   std::move(members)});
   }
 
   // Pieces up to this size are copied rather than referenced (tar headers
@@ -600,6 +612,10 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
   // Tokens are raw pointers into `items` (owned here, so nothing leaks when
   // the pipeline is cancelled by an exception).
   std::vector<Item> items(work.size());
+  // The shard being published, if any. Its destructor waits for the
+  // publication when an exception unwinds this function (it refers to
+  // `dir` and `plan`, which outlive it).
+  std::future<void> publishing;
   std::unique_ptr<ShardInProgress> open;
   nlohmann::json rejects = nlohmann::json::array();
   std::map<std::string, std::map<std::string, uint64_t>> counts;
@@ -699,26 +715,44 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
                     throw PipelineCancelled("cancelled");
                   }
                   if (written_in_shard + rejects.size() == shard.count) {
-                    const auto [sha, bytes] = open->Publish();
+                    // The shard is published (hash, fsync, rename, folder
+                    // fsync, then its record) on another thread while the
+                    // next shard is written; one at a time, so a record
+                    // still never exists before its shard is durable.
+                    // Waiting for the disk here stalled the whole pipeline
+                    // once per shard.
+                    if (publishing.valid()) publishing.get();
+                    publishing = std::async(
+                        std::launch::async,
+                        [&dir,
+                         &plan,
+                         &shard,
+                         shard_file = std::move(open),
+                         nsamples = written_in_shard,
+                         shard_counts = std::move(counts),
+                         shard_rejects = std::move(rejects)]() {
+                          const auto [sha, bytes] = shard_file->Publish();
+                          const nlohmann::json record = {
+                              {"record_version", kRecordVersion},
+                              {"plan_sha256", plan.sha256},
+                              {"shard", shard.index},
+                              {"url", shard.url},
+                              {"first", shard.first},
+                              {"count", shard.count},
+                              {"bytes", bytes},
+                              {"sha256", sha},
+                              {"nsamples", nsamples},
+                              {"samples", shard_counts},
+                              {"rejects", shard_rejects}};
+                          WriteTextAtomically(RecordPath(dir, shard.url),
+                                              record.dump(1) + "\n");
+                        });
                     open.reset();
-                    const nlohmann::json record = {
-                        {"record_version", kRecordVersion},
-                        {"plan_sha256", plan.sha256},
-                        {"shard", shard.index},
-                        {"url", shard.url},
-                        {"first", shard.first},
-                        {"count", shard.count},
-                        {"bytes", bytes},
-                        {"sha256", sha},
-                        {"nsamples", written_in_shard},
-                        {"samples", counts},
-                        {"rejects", rejects}};
-                    WriteTextAtomically(RecordPath(dir, shard.url),
-                                        record.dump(1) + "\n");
                     ++summary.shards_written;
                   }
                 }));
   });
+  if (publishing.valid()) publishing.get();
 
   if (options.index_step == IndexStep::kSkip) {
     summary.seconds =

@@ -127,9 +127,10 @@ CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
       ->check(CLI::Range(1, 1000));
   cmd->add_option("--threads",
                   o->threads,
-                  "Threads of the end-to-end conversions (the floor is one "
-                  "serial stream); default 0: 1 thread and every core, the "
-                  "bar on every core, as the command runs by default")
+                  "Threads of the end-to-end conversions (the floor overlaps "
+                  "reading, hashing and writing); default 0: 1 thread and "
+                  "every core, the bar on every core, as the command runs by "
+                  "default")
       ->check(CLI::Range(0, 256));
   cmd->add_option("--memory-samples",
                   o->memory_samples,
@@ -197,8 +198,8 @@ CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
     const int cores =
         static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
     // The bar is on the conversion as it runs by default (every core): the
-    // floor is one serial stream (a shard's SHA-256 and writes are), and
-    // the point is that converting costs storage bandwidth, not compute.
+    // floor overlaps its three streams (sources, SHA-256, writes), and the
+    // point is that converting costs storage bandwidth, not compute.
     // One thread is measured beside it (informative, no bar) unless
     // --threads names one count.
     const int bar_threads = o->threads > 0 ? o->threads : cores;
@@ -280,8 +281,8 @@ CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
         }
       }
       if (report.contains("end_to_end")) {
-        std::cout << "end to end (threads of the conversion; the floor is "
-                     "one serial stream):\n";
+        std::cout << "end to end (threads of the conversion; the floor "
+                     "overlaps reading + decoding, SHA-256 and writing):\n";
         for (const auto& e : report["end_to_end"]) {
           std::cout << "  " << std::left << std::setw(7)
                     << e["kind"].get<std::string>() << std::setw(15)

@@ -16,11 +16,13 @@
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <exception>
 #include <limits>
 #include <map>
 #include <set>
 #include <stdexcept>
 #include <thread>
+#include <unistd.h>
 
 namespace panconvert::bench {
 namespace fs = std::filesystem;
@@ -77,12 +79,19 @@ void Synth(const PipelineBenchOptions& options,
   WriteFileBytes(root / ".bench-complete", Bytes{});
 }
 
+// Flushes the file systems before a timed run. Removing the previous run's
+// ~500 MB of output leaves the disk busy (journal, freed extents) for about
+// a second, and the next run, conversion or floor, paid for it: the second
+// of two back-to-back runs was 5-20 % slower, whichever came second.
+void QuietDisk() { ::sync(); }
+
 ProcessResult Convert(const PipelineBenchOptions& options,
                       const EndToEndCase& c,
                       const fs::path& root,
                       const fs::path& out,
                       int threads) {
   fs::remove_all(out);
+  QuietDisk();
   std::vector<std::string> args = {c.dataset,
                                    "--root",
                                    root.string(),
@@ -218,7 +227,8 @@ std::vector<FloorSample> PlanFloor(const fs::path& root,
 struct FloorTiming {
   double read = 0.0;
   double decode = 0.0;
-  double write = 0.0;
+  double write = 0.0;  // hashing and writing, overlapped
+  double total = 0.0;  // wall time: sources, hashing and writing overlapped
   uint64_t output_bytes = 0;
 };
 
@@ -235,29 +245,42 @@ FloorTiming RunFloor(const std::vector<FloorSample>& samples,
   std::sort(outputs.begin(), outputs.end());
   fs::remove_all(floor_dir);
   fs::create_directories(floor_dir);
+  QuietDisk();
 
+  // Three streams at once, as a pipelined conversion can run them: one
+  // thread reads and decodes the sources, one hashes the outputs and this
+  // one writes them (fsynced). The floor is the wall time of all three, so
+  // about the longest of them rather than their sum: the least a conversion
+  // can spend. (Run one after the other, a conversion that overlaps its
+  // writes with its decoding came out faster than the floor.)
   FloorTiming t;
-  for (const FloorSample& s : samples) {
-    auto start = Clock::now();
-    std::vector<Bytes> decode_bytes;
-    for (const fs::path& p : s.read_only) {
-      const Bytes b = ReadFileBytes(p);
-      if (b.empty()) throw std::runtime_error("empty source " + p.string());
-    }
-    for (const DecodeItem& d : s.decode) {
-      decode_bytes.push_back(ReadFileBytes(d.path));
-    }
-    t.read += Since(start);
-    start = Clock::now();
-    for (size_t i = 0; i < s.decode.size(); ++i) {
-      DecodeSource(decode_bytes[i], s.decode[i]);
-    }
-    t.decode += Since(start);
-  }
-  // Hashing and writing overlap (a second thread hashes the bytes while
-  // this one writes them), so the floor is max(SHA-256, fsynced writes)
-  // rather than their sum: the least a conversion can spend on its output.
   const auto start = Clock::now();
+  std::exception_ptr sourcing_error;
+  std::thread sourcing([&] {
+    try {
+      for (const FloorSample& s : samples) {
+        auto begin = Clock::now();
+        std::vector<Bytes> decode_bytes;
+        for (const fs::path& p : s.read_only) {
+          const Bytes b = ReadFileBytes(p);
+          if (b.empty()) {
+            throw std::runtime_error("empty source " + p.string());
+          }
+        }
+        for (const DecodeItem& d : s.decode) {
+          decode_bytes.push_back(ReadFileBytes(d.path));
+        }
+        t.read += Since(begin);
+        begin = Clock::now();
+        for (size_t i = 0; i < s.decode.size(); ++i) {
+          DecodeSource(decode_bytes[i], s.decode[i]);
+        }
+        t.decode += Since(begin);
+      }
+    } catch (...) {
+      sourcing_error = std::current_exception();
+    }
+  });
   std::thread hashing([&outputs] {
     for (const auto& output : outputs) {
       Sha256 hasher;
@@ -278,10 +301,14 @@ FloorTiming RunFloor(const std::vector<FloorSample>& samples,
     }
   } catch (...) {
     hashing.join();
+    sourcing.join();
     throw;
   }
   hashing.join();
   t.write = Since(start);
+  sourcing.join();
+  t.total = Since(start);
+  if (sourcing_error) std::rethrow_exception(sourcing_error);
   return t;
 }
 
@@ -416,7 +443,7 @@ std::vector<EndToEndResult> RunEndToEndBench(
           continue;
         }
         const FloorTiming floor = RunFloor(plan, out, dir / "floor");
-        const double floor_seconds = floor.read + floor.decode + floor.write;
+        const double floor_seconds = floor.total;
         if (floor_seconds < best_floor_seconds) {
           best_floor_seconds = floor_seconds;
           best_floor = floor;
