@@ -6,6 +6,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstring>
 
 namespace panconvert {
@@ -88,6 +89,33 @@ TEST(ScaledPng, RoundTripEveryPreset) {
                     static_cast<float>(3001 * e->scale));
     const Bytes again = EncodeScaledPng(field, *e);
     EXPECT_TRUE(SameBits(DecodeImage(again, "s.png"), raw)) << e->unit;
+  }
+}
+
+TEST(ScaledPng, EveryRawValueWithZeroToThreeInvalidCodes) {
+  // All 65536 raw values, against the definition (value = raw * scale in
+  // double, then float; invalid where raw is one of the codes), for the
+  // two-constant fast path (0 - 2 codes) and the general one (3).
+  cv::Mat raw(256, 256, CV_16UC1);
+  for (int i = 0; i < 65536; ++i) {
+    raw.at<uint16_t>(i / 256, i % 256) = static_cast<uint16_t>(i);
+  }
+  const Bytes png = EncodePng(raw);
+  const std::vector<std::vector<uint16_t>> code_sets = {
+      {}, {0}, {65535}, {0, 65535}, {0, 7, 65535}};
+  for (const auto& codes : code_sets) {
+    const Uint16Encoding e{1.0 / 32.0, codes, "px"};
+    const ScalarField field = ReadScaledPng(png, "s.png", e);
+    for (int i = 0; i < 65536; ++i) {
+      const bool invalid =
+          std::find(codes.begin(), codes.end(), i) != codes.end();
+      const int y = i / 256, x = i % 256;
+      ASSERT_EQ(field.valid.at<uint8_t>(y, x), invalid ? kInvalid : kValid)
+          << i << " with " << codes.size() << " codes";
+      ASSERT_EQ(field.values.at<float>(y, x),
+                invalid ? 0.0f : static_cast<float>(i * e.scale))
+          << i;
+    }
   }
 }
 
