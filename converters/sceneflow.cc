@@ -374,12 +374,9 @@ Sample SceneFlowSource::ConvertEntry(const SceneFlowEntry& entry) const {
                             flow_options)
                 .flow;
   } else if (entry.kind == SampleKind::kTemporalFlow) {
-    // "PF" with a dummy third channel; DecodePfmFlow reads channels 0, 1
-    // and rejects a 1-channel file. The file's bytes (6.2 MB at 960x540) go
-    // to one buffer per thread, reused for every sample.
-    thread_local Bytes pfm_bytes;
-    ReadFileBytesInto(entry.ground_truth, &pfm_bytes);
-    field = DecodePfmFlow(pfm_bytes, entry.ground_truth);
+    // "PF" with a dummy third channel; ReadPfmFlow reads channels 0, 1 in
+    // one pass and rejects a 1-channel file.
+    field = ReadPfmFlow(entry.ground_truth);
   } else {
     const PfmImage pfm = ReadPfm(entry.ground_truth);
     if (pfm.data.channels() != 1) {

@@ -42,6 +42,15 @@ int64_t ParseInt(ByteReader& in,
   return value;
 }
 
+// The bytes of the PFM file being read, one buffer per thread reused for
+// every file: the readers decode each file and drop its bytes, so a fresh
+// zero-filled buffer per file (6.2 MB for a 960x540 flow) was only page
+// faults and memset. The decoded images own their own memory.
+Bytes& FileBytesScratch() {
+  thread_local Bytes bytes;
+  return bytes;
+}
+
 }  // namespace
 
 PfmHeader ReadPfmHeader(ByteSpan bytes, const fs::path& name) {
@@ -113,7 +122,8 @@ PfmImage ReadPfm(ByteSpan bytes, const fs::path& name) {
 }
 
 PfmImage ReadPfm(const fs::path& path) {
-  const Bytes bytes = ReadFileBytes(path);
+  Bytes& bytes = FileBytesScratch();
+  ReadFileBytesInto(path, &bytes);
   return ReadPfm(bytes, path);
 }
 
@@ -177,7 +187,8 @@ FlowField DecodePfmFlow(ByteSpan bytes, const fs::path& name) {
 }
 
 FlowField ReadPfmFlow(const fs::path& path) {
-  const Bytes bytes = ReadFileBytes(path);
+  Bytes& bytes = FileBytesScratch();
+  ReadFileBytesInto(path, &bytes);
   return DecodePfmFlow(bytes, path);
 }
 

@@ -44,6 +44,7 @@ FlowField PfmToFlow(const PfmImage& image, const std::filesystem::path& name);
 // The same straight from the file's bytes, in one pass (row flip, byte
 // order, channel drop and mask together) without the 3-channel image.
 FlowField DecodePfmFlow(ByteSpan bytes, const std::filesystem::path& name);
+// The path forms read the file into a buffer kept per thread and reused.
 FlowField ReadPfmFlow(const std::filesystem::path& path);
 
 // Writes a CV_32FC1 ("Pf") or CV_32FC3 ("PF") image; a CV_32FC2 image is

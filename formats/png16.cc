@@ -18,6 +18,25 @@ uint16_t ToRaw(double value) {
   return static_cast<uint16_t>(std::clamp(std::lround(value), 0l, 65535l));
 }
 
+// values = raw * scale (in double, then float) where is_valid(raw), else 0.
+template <typename IsValid>
+void ScaleRaw(const cv::Mat& image,
+              double scale,
+              ScalarField& out,
+              IsValid is_valid) {
+  for (int y = 0; y < image.rows; ++y) {
+    const uint16_t* src = image.ptr<uint16_t>(y);
+    float* values = out.values.ptr<float>(y);
+    uint8_t* valid = out.valid.ptr<uint8_t>(y);
+    for (int x = 0; x < image.cols; ++x) {
+      const int raw = src[x];
+      const bool ok = is_valid(raw);
+      values[x] = ok ? static_cast<float>(raw * scale) : 0.0f;
+      valid[x] = ok ? kValid : kInvalid;
+    }
+  }
+}
+
 }  // namespace
 
 cv::Mat DecodePng16(ByteSpan bytes,
@@ -103,38 +122,21 @@ ScalarField ReadScaledPng(ByteSpan bytes,
   ScalarField out;
   out.values.create(image.rows, image.cols, CV_32FC1);
   out.valid.create(image.rows, image.cols, CV_8UC1);
-  const double scale = encoding.scale;
   const std::vector<uint16_t>& invalid = encoding.invalid_raw;
   if (invalid.size() <= 2) {
-    // Every encoding in use has one invalid code (or none): compares
-    // against two constants instead of a search per pixel, so that the
-    // loop vectorises (5 % of a CREStereo conversion's CPU before). A
-    // missing code is a repeat, or a value no raw pixel can hold (-1).
+    // Every encoding in use has one invalid code (or none): two constant
+    // compares instead of a search per pixel, so that the loop vectorises
+    // (5 % of a CREStereo conversion's CPU before). A missing code is a
+    // repeat, or a value no raw pixel can hold (-1).
     const int code0 = invalid.empty() ? -1 : invalid[0];
     const int code1 = invalid.size() < 2 ? code0 : invalid[1];
-    for (int y = 0; y < image.rows; ++y) {
-      const uint16_t* src = image.ptr<uint16_t>(y);
-      float* values = out.values.ptr<float>(y);
-      uint8_t* valid = out.valid.ptr<uint8_t>(y);
-      for (int x = 0; x < image.cols; ++x) {
-        const int raw = src[x];
-        const bool ok = (raw != code0) & (raw != code1);
-        values[x] = ok ? static_cast<float>(raw * scale) : 0.0f;
-        valid[x] = ok ? kValid : kInvalid;
-      }
-    }
-    return out;
-  }
-  for (int y = 0; y < image.rows; ++y) {
-    const uint16_t* src = image.ptr<uint16_t>(y);
-    float* values = out.values.ptr<float>(y);
-    uint8_t* valid = out.valid.ptr<uint8_t>(y);
-    for (int x = 0; x < image.cols; ++x) {
-      const bool ok =
-          std::find(invalid.begin(), invalid.end(), src[x]) == invalid.end();
-      values[x] = ok ? static_cast<float>(src[x] * scale) : 0.0f;
-      valid[x] = ok ? kValid : kInvalid;
-    }
+    ScaleRaw(image, encoding.scale, out, [code0, code1](int raw) {
+      return (raw != code0) & (raw != code1);
+    });
+  } else {
+    ScaleRaw(image, encoding.scale, out, [&invalid](int raw) {
+      return std::find(invalid.begin(), invalid.end(), raw) == invalid.end();
+    });
   }
   return out;
 }

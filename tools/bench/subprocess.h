@@ -1,8 +1,8 @@
 #pragma once
 
 // Runs a program and waits for it, for the benchmarks: the numpy reference
-// and the conversions whose peak memory is measured (wait4's ru_maxrss is
-// the child's own peak RSS, unaffected by this process).
+// and the conversions (which report their own peak memory; see
+// ProcessResult::max_rss_kib for why wait4's is not it).
 
 #include <filesystem>
 #include <string>
