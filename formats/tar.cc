@@ -2,11 +2,14 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <condition_variable>
 #include <cstring>
 #include <fcntl.h>
+#include <mutex>
 #include <set>
 #include <sys/stat.h>
 #include <system_error>
+#include <thread>
 #include <unistd.h>
 
 namespace panconvert {
@@ -391,6 +394,59 @@ bool IsTempFileName(std::string_view file_name) {
          file_name.find(".tmp-") != std::string_view::npos;
 }
 
+// The helper thread of a large AtomicFileWriter: it fdatasyncs the file
+// whenever the writer is a step ahead of what it last synced. fdatasync on an
+// fd that another thread writes is safe; it makes durable at least what was
+// written before the call.
+struct AtomicFileWriter::DurableSync {
+  std::mutex mutex;
+  std::condition_variable wake;
+  uint64_t written = 0;  // guarded by mutex
+  uint64_t synced = 0;   // guarded by mutex
+  bool stop = false;     // guarded by mutex
+  std::string error;     // the first fdatasync failure; read after join
+  std::thread thread;
+
+  DurableSync(int fd, uint64_t step) {
+    thread = std::thread([this, fd, step] {
+      std::unique_lock<std::mutex> lock(mutex);
+      while (true) {
+        wake.wait(lock, [&] { return stop || written - synced >= step; });
+        if (stop) return;
+        const uint64_t target = written;
+        lock.unlock();
+        // An error is kept for Publish: since Linux 4.13 a writeback error
+        // is reported once per file description, so the final fsync on the
+        // same fd would not see it again.
+        const bool ok = ::fdatasync(fd) == 0;
+        const std::string reason = ok ? std::string() : ErrnoText();
+        lock.lock();
+        if (!ok && error.empty()) error = reason;
+        synced = target;
+      }
+    });
+  }
+};
+
+uint64_t AtomicFileWriter::bytes_synced_early() const {
+  if (!durable_) return 0;
+  std::lock_guard<std::mutex> lock(durable_->mutex);
+  return durable_->synced;
+}
+
+std::string AtomicFileWriter::StopDurableSync() {
+  if (!durable_) return {};
+  {
+    std::lock_guard<std::mutex> lock(durable_->mutex);
+    durable_->stop = true;
+  }
+  durable_->wake.notify_one();
+  durable_->thread.join();
+  std::string error = std::move(durable_->error);
+  durable_.reset();
+  return error;
+}
+
 AtomicFileWriter::AtomicFileWriter(const fs::path& final_path)
     : final_path_(final_path), temp_path_(TempPathFor(final_path)) {
   fd_ = ::open(
@@ -399,6 +455,7 @@ AtomicFileWriter::AtomicFileWriter(const fs::path& final_path)
 }
 
 AtomicFileWriter::~AtomicFileWriter() {
+  StopDurableSync();  // before the fd it syncs is closed
   if (fd_ >= 0) ::close(fd_);
   if (!published_) {
     std::error_code ignored;
@@ -438,10 +495,23 @@ void AtomicFileWriter::Write(ByteSpan bytes) {
                       SYNC_FILE_RANGE_WRITE);
     writeback_started_ = bytes_written_;
   }
+  if (bytes_written_ >= kDurableStep) {
+    if (!durable_) {
+      durable_ = std::make_unique<DurableSync>(fd_, kDurableStep);
+    }
+    {
+      std::lock_guard<std::mutex> lock(durable_->mutex);
+      durable_->written = bytes_written_;
+    }
+    durable_->wake.notify_one();
+  }
 }
 
 void AtomicFileWriter::Publish() {
   if (fd_ < 0) throw std::logic_error("AtomicFileWriter: Publish() twice");
+  if (const std::string error = StopDurableSync(); !error.empty()) {
+    throw IoError(temp_path_, "fdatasync failed: " + error);
+  }
   if (::fsync(fd_) != 0)
     throw IoError(temp_path_, "fsync failed: " + ErrnoText());
   const int fd = fd_;

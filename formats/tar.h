@@ -24,6 +24,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <memory>
 #include <span>
 #include <stdexcept>
 #include <string>
@@ -128,6 +129,14 @@ std::vector<TarEntry> IndexTar(ByteSpan bytes,
 // Writes a file under a temporary name in the same folder and publishes it
 // with fsync + rename + folder fsync. Destroying an unpublished writer
 // removes the temporary file. Throws IoError naming the path.
+//
+// A large file is made durable while it is written: past kDurableStep bytes
+// a helper thread fdatasyncs what has been written so far, again after each
+// further step, so Publish's fsync waits for the last step only. The flush
+// of the whole file at the end was a third of a conversion's wall time on a
+// virtual disk (0.28 s for a 452 MB shard, whatever the write rate, with
+// writeback started every 8 MB: it is the device's cache flush, not the data
+// transfer, that the fsync waits for).
 class AtomicFileWriter {
  public:
   explicit AtomicFileWriter(const std::filesystem::path& final_path);
@@ -142,14 +151,22 @@ class AtomicFileWriter {
   const std::filesystem::path& temp_path() const { return temp_path_; }
   const std::filesystem::path& final_path() const { return final_path_; }
   uint64_t bytes_written() const { return bytes_written_; }
+  // Bytes the helper thread has fdatasynced so far (0 for a small file).
+  uint64_t bytes_synced_early() const;
 
  private:
+  struct DurableSync;  // the helper thread and what it has synced
+  // Stops the helper thread; its first fdatasync error, if any, as text.
+  std::string StopDurableSync();
+
   std::filesystem::path final_path_;
   std::filesystem::path temp_path_;
   static constexpr uint64_t kWritebackChunk = uint64_t{8} << 20;
+  static constexpr uint64_t kDurableStep = uint64_t{32} << 20;
   int fd_ = -1;
   uint64_t bytes_written_ = 0;
-  uint64_t writeback_started_ = 0;  // bytes handed to sync_file_range
+  uint64_t writeback_started_ = 0;        // bytes handed to sync_file_range
+  std::unique_ptr<DurableSync> durable_;  // started past the first step
   bool published_ = false;
 };
 

@@ -332,5 +332,46 @@ TEST(AtomicFileWriter, UnpublishedLeavesNothing) {
   fs::remove_all(dir);
 }
 
+// A file of several durable steps: the helper thread syncs while it is
+// written, and the published bytes are exactly those written.
+TEST(AtomicFileWriter, LargeFileIsSyncedWhileWritten) {
+  const fs::path dir = TempPath("panconvert_atomic_large_test");
+  fs::create_directories(dir);
+  constexpr size_t kChunk = size_t{1} << 20;
+  constexpr size_t kChunks = 80;  // two and a half 32 MiB steps
+  Bytes expected;
+  expected.reserve(kChunk * kChunks);
+  {
+    AtomicFileWriter writer(dir / "big.tar");
+    Bytes chunk(kChunk);
+    for (size_t i = 0; i < kChunks; ++i) {
+      for (size_t j = 0; j < kChunk; ++j) {
+        chunk[j] = static_cast<uint8_t>((i * 131 + j * 7) & 0xff);
+      }
+      writer.Write(chunk);
+      expected.insert(expected.end(), chunk.begin(), chunk.end());
+    }
+    // The helper runs on its own; give it up to 20 s to reach a step.
+    for (int wait = 0; wait < 2000 && writer.bytes_synced_early() == 0;
+         ++wait) {
+      ::usleep(10000);
+    }
+    EXPECT_GE(writer.bytes_synced_early(), uint64_t{32} << 20);
+    EXPECT_LE(writer.bytes_synced_early(), writer.bytes_written());
+    writer.Publish();
+  }
+  EXPECT_EQ(ReadFileBytes(dir / "big.tar"), expected);
+  {
+    // Destroyed unpublished while the helper may be syncing: nothing left.
+    AtomicFileWriter writer(dir / "abandoned.tar");
+    const Bytes chunk(kChunk, 0x5a);
+    for (size_t i = 0; i < 40; ++i) writer.Write(chunk);
+  }
+  EXPECT_FALSE(fs::exists(dir / "abandoned.tar"));
+  EXPECT_EQ(
+      std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 1);
+  fs::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace panconvert
