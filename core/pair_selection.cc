@@ -1,8 +1,11 @@
 #include "core/pair_selection.h"
 
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <cmath>
 #include <deque>
+#include <exception>
 #include <limits>
 #include <stdexcept>
 #include <string>
@@ -71,11 +74,21 @@ SampledView SampleView(const PosedView& view, int stride) {
   const int cols = (width - sampled.offset + stride - 1) / stride;
   const int rows = (height - sampled.offset + stride - 1) / stride;
   sampled.samples.create(rows, cols, CV_32FC1);
+  sampled.rays.create(rows, cols, CV_64FC4);
+  const Matrix3d ray_from_pixel = RayFromPixelMatrix(view.camera);
   for (int r = 0; r < rows; ++r) {
     for (int c = 0; c < cols; ++c) {
       const float d = DepthAt(
           view.depth, sampled.offset + stride * r, sampled.offset + stride * c);
       sampled.samples.at<float>(r, c) = std::isfinite(d) && d > 0.0f ? d : 0.0f;
+      const Vector3d ray =
+          ray_from_pixel * Vector3d(sampled.offset + stride * c,
+                                    sampled.offset + stride * r,
+                                    1.0);
+      const double scale =
+          view.kind == DepthKind::kPlanarZ ? ray.z() : ray.norm();
+      sampled.rays.at<cv::Vec4d>(r, c) =
+          cv::Vec4d(ray.x(), ray.y(), ray.z(), scale);
     }
   }
   return sampled;
@@ -86,8 +99,8 @@ double Covisibility(const SampledView& source,
                     double depth_tolerance) {
   const Rigid3d target_from_source =
       RelativePose(target.cam_from_world, source.cam_from_world);
-  // The kernels of core/camera.h, with their matrices hoisted out of the loop.
-  const Matrix3d ray_from_pixel = RayFromPixelMatrix(source.camera);
+  // The kernels of core/camera.h, with their matrices hoisted out of the loop
+  // (the source's rays come with its samples).
   const Matrix3d pixel_from_ray = PixelFromRayMatrix(target.camera);
   const int target_width = Width(target.camera);
   const int target_height = Height(target.camera);
@@ -100,12 +113,9 @@ double Covisibility(const SampledView& source,
       const float d = source.samples.at<float>(r, c);
       if (!(d > 0.0f)) continue;
       ++valid;
-      const Vector3d ray =
-          ray_from_pixel * Vector3d(source.offset + source.stride * c,
-                                    source.offset + source.stride * r,
-                                    1.0);
-      const double scale =
-          source.kind == DepthKind::kPlanarZ ? ray.z() : ray.norm();
+      const cv::Vec4d& ray_and_scale = source.rays.at<cv::Vec4d>(r, c);
+      const Vector3d ray(ray_and_scale[0], ray_and_scale[1], ray_and_scale[2]);
+      const double scale = ray_and_scale[3];
       const Vector3d point = target_from_source * ((d / scale) * ray);
       if (!(point.z() > 0.0)) continue;
       const Vector3d h = pixel_from_ray * point;
@@ -149,16 +159,34 @@ std::vector<ScoredPair> ScorePosedPairs(
     throw std::invalid_argument("ScorePosedPairs: num_frames must be >= 0");
   }
   std::vector<ScoredPair> pairs;
-  // views[k] is frame (first + k); frames enter in increasing order and leave
-  // once no later candidate needs them.
+  // views[k] is frame (first + k); frames enter in increasing order, a batch
+  // of window + 1 at a time loaded in parallel, and leave once no later
+  // candidate needs them. Loading (decoding a depth map) and scoring were
+  // one frame and one candidate at a time, and pair selection took a third
+  // of a Hypersim conversion's wall time before the first sample.
   std::deque<SampledView> views;
   int first = 0;
-  auto view = [&](int frame) -> const SampledView& {
-    while (first + static_cast<int>(views.size()) <= frame) {
-      views.push_back(
-          SampleView(load_view(first + static_cast<int>(views.size())),
-                     options.sample_stride));
+  auto ensure_loaded = [&](int frame) {
+    const int loaded_end = first + static_cast<int>(views.size());
+    if (frame < loaded_end) return;
+    const int batch_end = std::min(num_frames, frame + options.window + 1);
+    std::vector<SampledView> batch(static_cast<size_t>(batch_end - loaded_end));
+    std::vector<std::exception_ptr> errors(batch.size());
+    tbb::parallel_for(size_t{0}, batch.size(), [&](size_t k) {
+      try {
+        batch[k] = SampleView(load_view(loaded_end + static_cast<int>(k)),
+                              options.sample_stride);
+      } catch (...) {
+        errors[k] = std::current_exception();
+      }
+    });
+    // The first failing frame's error, whatever the thread timing.
+    for (const std::exception_ptr& error : errors) {
+      if (error) std::rethrow_exception(error);
     }
+    for (SampledView& v : batch) views.push_back(std::move(v));
+  };
+  auto view = [&](int frame) -> const SampledView& {
     return views[static_cast<size_t>(frame - first)];
   };
   for (int i = 0; i < num_frames; ++i) {
@@ -167,11 +195,14 @@ std::vector<ScoredPair> ScorePosedPairs(
       ++first;
     }
     const int last = std::min(num_frames - 1, i + options.window);
-    std::vector<ScoredPair> candidates;
-    for (int j = i + 1; j <= last; ++j) {
+    ensure_loaded(last);
+    std::vector<ScoredPair> candidates(static_cast<size_t>(last - i));
+    // Each candidate's score depends on its two views only.
+    tbb::parallel_for(size_t{0}, candidates.size(), [&](size_t k) {
+      const int j = i + 1 + static_cast<int>(k);
       const SampledView& view0 = view(i);
       const SampledView& view1 = view(j);
-      ScoredPair pair;
+      ScoredPair& pair = candidates[k];
       pair.frame0 = i;
       pair.frame1 = j;
       const Rigid3d cam1_from_cam0 =
@@ -190,8 +221,7 @@ std::vector<ScoredPair> ScorePosedPairs(
         pair.selected = pair.covisibility >= options.min_covisibility &&
                         pair.covisibility <= options.max_covisibility;
       }
-      candidates.push_back(pair);
-    }
+    });
     // Keep at most pairs_per_frame of the passing candidates: the lowest
     // covisibility first, then the nearer partner.
     std::vector<size_t> order;

@@ -10,8 +10,10 @@
 // is the smaller of its two directions, since both directions become samples.
 // Scores come from depth sampled on a regular grid (every `sample_stride`-th
 // pixel), and only the views of the current window are held, so memory is
-// bounded by (window + 1) sampled depth maps whatever the sequence length,
+// bounded by 2 (window + 1) sampled depth maps whatever the sequence length,
 // and time by frames * window * (W / stride) * (H / stride) reprojections.
+// Views are loaded a batch at a time and candidates scored in parallel (TBB),
+// so load_view must be safe to call from several threads at once.
 //
 // Selection is deterministic: a pair is kept when its rotation angle, its
 // baseline and its covisibility pass the options; each frame then keeps at
@@ -77,6 +79,11 @@ struct SampledView {
   int stride = 1;
   int offset = 0;
   cv::Mat samples;  // CV_32FC1, ceil((W - offset) / stride) columns
+  // Per sample, the camera ray through its pixel and the ray's scale (its z
+  // for planar depth, its length for ray distance), CV_64FC4 of samples'
+  // size: a view is scored against up to 2 window others, so these are
+  // computed once here rather than in every Covisibility call.
+  cv::Mat rays;
 };
 
 // Throws std::invalid_argument when the depth is not camera-sized or not a

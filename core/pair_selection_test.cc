@@ -2,8 +2,12 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
+#include <mutex>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 namespace panconvert {
@@ -116,6 +120,64 @@ TEST(PairSelection, DepthTestRejectsOccludedSamples) {
   EXPECT_EQ(Covisibility(SampleView(empty, 1), view1, 0.05), 0.0);
 }
 
+// A window shorter than the sequence: views are loaded in several batches
+// and dropped behind the window, and every candidate still gets its score.
+TEST(PairSelection, ShortWindowLoadsEachViewOnceInBatches) {
+  PairSelectionOptions options;
+  options.sample_stride = 1;
+  options.window = 3;
+  options.pairs_per_frame = 100;
+  const int frames = 20;
+  std::vector<int> loaded;
+  std::mutex loaded_mutex;
+  auto load = [&](int frame) {
+    {
+      std::lock_guard<std::mutex> lock(loaded_mutex);
+      loaded.push_back(frame);
+    }
+    return WallView(frame);
+  };
+  const std::vector<ScoredPair> scored = ScorePosedPairs(frames, load, options);
+  std::sort(loaded.begin(), loaded.end());
+  ASSERT_EQ(loaded.size(), static_cast<size_t>(frames));
+  for (int k = 0; k < frames; ++k) EXPECT_EQ(loaded[k], k);
+  size_t next = 0;
+  for (int i = 0; i < frames; ++i) {
+    for (int j = i + 1; j <= std::min(frames - 1, i + 3); ++j, ++next) {
+      ASSERT_LT(next, scored.size());
+      EXPECT_EQ(scored[next].frame0, i);
+      EXPECT_EQ(scored[next].frame1, j);
+      EXPECT_DOUBLE_EQ(scored[next].covisibility,
+                       (64.0 - std::ceil(5.37 * (j - i))) / 64.0);
+    }
+  }
+  EXPECT_EQ(next, scored.size());
+}
+
+// Two unreadable views in one batch: the error of the first is reported,
+// whichever thread fails first.
+TEST(PairSelection, FirstFailingViewsErrorIsReported) {
+  PairSelectionOptions options;
+  options.sample_stride = 4;
+  options.window = 4;
+  for (int attempt = 0; attempt < 20; ++attempt) {
+    try {
+      ScorePosedPairs(
+          10,
+          [](int frame) {
+            if (frame == 2 || frame == 3) {
+              throw std::runtime_error("frame " + std::to_string(frame));
+            }
+            return WallView(frame);
+          },
+          options);
+      FAIL() << "no error";
+    } catch (const std::runtime_error& e) {
+      EXPECT_STREQ(e.what(), "frame 2");
+    }
+  }
+}
+
 TEST(PairSelection, RotationAngle) {
   EXPECT_NEAR(RotationAngleDegrees(Matrix3d::Identity()), 0.0, 1e-12);
   const Matrix3d r =
@@ -135,12 +197,17 @@ TEST(PairSelection, SelectsWithinWindowRangeAndPerFrameCap) {
   options.pairs_per_frame = 100;
   const int frames = 12;
   std::vector<int> loaded;
+  std::mutex loaded_mutex;  // views are loaded a batch at a time, in parallel
   auto load = [&](int frame) {
-    loaded.push_back(frame);
+    {
+      std::lock_guard<std::mutex> lock(loaded_mutex);
+      loaded.push_back(frame);
+    }
     return WallView(frame);
   };
   const std::vector<ScoredPair> scored = ScorePosedPairs(frames, load, options);
-  // Each view is loaded once, in order (the window cache).
+  // Each view is loaded once (the window cache), in whatever thread order.
+  std::sort(loaded.begin(), loaded.end());
   ASSERT_EQ(loaded.size(), static_cast<size_t>(frames));
   for (int k = 0; k < frames; ++k) EXPECT_EQ(loaded[k], k);
   size_t expected_candidates = 0;
