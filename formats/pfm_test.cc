@@ -81,6 +81,17 @@ TEST(Pfm, OnePassFlowDecodeMatchesImageThenFlow) {
   image.at<cv::Vec3f>(0, 0)[0] = std::numeric_limits<float>::quiet_NaN();
   image.at<cv::Vec3f>(3, 12)[1] = std::numeric_limits<float>::infinity();
   image.at<cv::Vec3f>(6, 5)[2] = std::numeric_limits<float>::quiet_NaN();
+  // Every position of a 4-pixel block (the vector loop), in u and in v, with
+  // NaN, +-inf, -0.0 (kept as is) and the largest finite value.
+  const float specials[] = {std::numeric_limits<float>::quiet_NaN(),
+                            std::numeric_limits<float>::infinity(),
+                            -std::numeric_limits<float>::infinity(),
+                            -0.0f,
+                            std::numeric_limits<float>::max()};
+  for (int k = 0; k < 8; ++k) {
+    image.at<cv::Vec3f>(1 + k % 5, 4 + k % 4)[k / 4] = specials[k % 5];
+  }
+  image.at<cv::Vec3f>(5, 1)[1] = -0.0f;
   for (const PfmByteOrder order :
        {PfmByteOrder::kLittleEndian, PfmByteOrder::kBigEndian}) {
     const Bytes bytes = EncodePfm(image, order);
