@@ -227,7 +227,12 @@ CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
     }
     if (parts.count("memory")) {
       p.memory_large_sequences = o->quick ? 40 : o->memory_samples;
-      p.memory_small_sequences = o->quick ? 4 : o->memory_samples / 20;
+      // A quarter of the large tree: a run of ~200 pairs ends (in ~1 s) while
+      // the pipeline and the allocator are still filling to their steady
+      // state (anonymous RSS climbs 42 -> 53 MB over the first ~600 pairs,
+      // then stays flat for the next 3,400), so it measured warm-up rather
+      // than dependence on the dataset's size.
+      p.memory_small_sequences = o->quick ? 4 : o->memory_samples / 4;
       const bench::MemoryResult m = bench::RunMemoryBench(p);
       report["memory"] = m.ToJson();
       bars.push_back({"peak RSS, " + std::to_string(m.large_samples) + " vs " +
