@@ -495,7 +495,9 @@ void AtomicFileWriter::Write(ByteSpan bytes) {
                       SYNC_FILE_RANGE_WRITE);
     writeback_started_ = bytes_written_;
   }
-  if (bytes_written_ >= kDurableStep) {
+  // The helper hears of progress once per step, not on every write (a
+  // shard is thousands of writes; each would wake it to find nothing to do).
+  if (bytes_written_ - durable_announced_ >= kDurableStep) {
     if (!durable_) {
       durable_ = std::make_unique<DurableSync>(fd_, kDurableStep);
     }
@@ -504,6 +506,7 @@ void AtomicFileWriter::Write(ByteSpan bytes) {
       durable_->written = bytes_written_;
     }
     durable_->wake.notify_one();
+    durable_announced_ = bytes_written_;
   }
 }
 

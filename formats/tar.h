@@ -166,6 +166,7 @@ class AtomicFileWriter {
   int fd_ = -1;
   uint64_t bytes_written_ = 0;
   uint64_t writeback_started_ = 0;        // bytes handed to sync_file_range
+  uint64_t durable_announced_ = 0;        // bytes last told to the helper
   std::unique_ptr<DurableSync> durable_;  // started past the first step
   bool published_ = false;
 };
