@@ -162,8 +162,8 @@ std::vector<ScoredPair> ScorePosedPairs(
   // views[k] is frame (first + k); frames enter in increasing order, a batch
   // of window + 1 at a time loaded in parallel, and leave once no later
   // candidate needs them. Loading (decoding a depth map) and scoring were
-  // one frame and one candidate at a time, and pair selection took a third
-  // of a Hypersim conversion's wall time before the first sample.
+  // one frame and one candidate at a time: the readers run sequences in
+  // parallel, so a dataset with fewer sequences than cores left cores idle.
   std::deque<SampledView> views;
   int first = 0;
   auto ensure_loaded = [&](int frame) {
