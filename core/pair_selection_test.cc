@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <mutex>
 #include <stdexcept>
@@ -55,6 +56,31 @@ double ExpectedWallCovisibility(int stride, double shift) {
   }
   return static_cast<double>(seen) / total;
 }
+
+// WallView that records which frames were loaded; views are loaded a batch
+// at a time on several threads, hence the lock.
+class RecordingWallLoader {
+ public:
+  PosedView operator()(int frame) {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      loaded_.push_back(frame);
+    }
+    return WallView(frame);
+  }
+  // Each of frames 0 .. frames - 1 loaded exactly once, in any order.
+  void ExpectEachFrameOnce(int frames) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    std::vector<int> sorted = loaded_;
+    std::sort(sorted.begin(), sorted.end());
+    ASSERT_EQ(sorted.size(), static_cast<size_t>(frames));
+    for (int k = 0; k < frames; ++k) EXPECT_EQ(sorted[k], k);
+  }
+
+ private:
+  std::mutex mutex_;
+  std::vector<int> loaded_;
+};
 
 TEST(PairSelection, SampleViewPicksTheGridPixels) {
   PosedView view = WallView(0);
@@ -128,19 +154,10 @@ TEST(PairSelection, ShortWindowLoadsEachViewOnceInBatches) {
   options.window = 3;
   options.pairs_per_frame = 100;
   const int frames = 20;
-  std::vector<int> loaded;
-  std::mutex loaded_mutex;
-  auto load = [&](int frame) {
-    {
-      std::lock_guard<std::mutex> lock(loaded_mutex);
-      loaded.push_back(frame);
-    }
-    return WallView(frame);
-  };
-  const std::vector<ScoredPair> scored = ScorePosedPairs(frames, load, options);
-  std::sort(loaded.begin(), loaded.end());
-  ASSERT_EQ(loaded.size(), static_cast<size_t>(frames));
-  for (int k = 0; k < frames; ++k) EXPECT_EQ(loaded[k], k);
+  RecordingWallLoader load;
+  const std::vector<ScoredPair> scored =
+      ScorePosedPairs(frames, std::ref(load), options);
+  load.ExpectEachFrameOnce(frames);
   size_t next = 0;
   for (int i = 0; i < frames; ++i) {
     for (int j = i + 1; j <= std::min(frames - 1, i + 3); ++j, ++next) {
@@ -196,20 +213,10 @@ TEST(PairSelection, SelectsWithinWindowRangeAndPerFrameCap) {
   options.window = 10;
   options.pairs_per_frame = 100;
   const int frames = 12;
-  std::vector<int> loaded;
-  std::mutex loaded_mutex;  // views are loaded a batch at a time, in parallel
-  auto load = [&](int frame) {
-    {
-      std::lock_guard<std::mutex> lock(loaded_mutex);
-      loaded.push_back(frame);
-    }
-    return WallView(frame);
-  };
-  const std::vector<ScoredPair> scored = ScorePosedPairs(frames, load, options);
-  // Each view is loaded once (the window cache), in whatever thread order.
-  std::sort(loaded.begin(), loaded.end());
-  ASSERT_EQ(loaded.size(), static_cast<size_t>(frames));
-  for (int k = 0; k < frames; ++k) EXPECT_EQ(loaded[k], k);
+  RecordingWallLoader load;
+  const std::vector<ScoredPair> scored =
+      ScorePosedPairs(frames, std::ref(load), options);
+  load.ExpectEachFrameOnce(frames);  // the window cache
   size_t expected_candidates = 0;
   for (int i = 0; i < frames; ++i)
     expected_candidates += std::min(10, frames - 1 - i);
