@@ -55,6 +55,74 @@ Bytes& FileBytesScratch() {
   return bytes;
 }
 
+// One row of a 3-channel PFM (u, v, unused) as flow: (u, v) and valid where
+// both are finite, (0, 0) and invalid elsewhere. `src` holds the row's
+// 3 * width floats in the file's byte order (swap: a big-endian file on this
+// little-endian host).
+void FlowRowFromPfm(
+    const uint8_t* src, int width, bool swap, float* dst, uint8_t* valid) {
+  int x = 0;
+#ifdef __SSE2__
+  // Little-endian files (all of FlyingThings3D, Monkaa, Driving): four
+  // pixels at a time, the same bits as the loop below. The scalar loop
+  // was 12 % of a FlyingThings3D flow conversion's CPU.
+  if (!swap) {
+    const __m128i exponent = _mm_set1_epi32(0x7f800000);
+    for (; x + 4 <= width; x += 4) {
+      const uint8_t* p = src + 12 * static_cast<size_t>(x);
+      // a = u0 v0 w0 u1, b = v1 w1 u2 v2, c = w2 u3 v3 w3.
+      const __m128 a = _mm_loadu_ps(reinterpret_cast<const float*>(p));
+      const __m128 b = _mm_loadu_ps(reinterpret_cast<const float*>(p + 16));
+      const __m128 c = _mm_loadu_ps(reinterpret_cast<const float*>(p + 32));
+      const __m128 a3b0 = _mm_shuffle_ps(a, b, _MM_SHUFFLE(0, 0, 3, 3));
+      const __m128 uv01 = _mm_shuffle_ps(a, a3b0, _MM_SHUFFLE(2, 0, 1, 0));
+      const __m128 uv23 = _mm_shuffle_ps(b, c, _MM_SHUFFLE(2, 1, 3, 2));
+      // A lane is not finite when its exponent bits are all ones; a pixel
+      // is invalid when either of its two lanes is.
+      auto invalid_pairs = [&](__m128 uv) {
+        const __m128i bits = _mm_castps_si128(uv);
+        const __m128i not_finite =
+            _mm_cmpeq_epi32(_mm_and_si128(bits, exponent), exponent);
+        return _mm_castsi128_ps(_mm_or_si128(
+            not_finite,
+            _mm_shuffle_epi32(not_finite, _MM_SHUFFLE(2, 3, 0, 1))));
+      };
+      const __m128 bad01 = invalid_pairs(uv01);
+      const __m128 bad23 = invalid_pairs(uv23);
+      _mm_storeu_ps(dst + 2 * x, _mm_andnot_ps(bad01, uv01));
+      _mm_storeu_ps(dst + 2 * x + 4, _mm_andnot_ps(bad23, uv23));
+      const int bad = _mm_movemask_ps(bad01) | (_mm_movemask_ps(bad23) << 4);
+      for (int k = 0; k < 4; ++k) {
+        valid[x + k] = (bad >> (2 * k)) & 1 ? kInvalid : kValid;
+      }
+    }
+  }
+#endif
+  for (; x < width; ++x) {
+    uint32_t words[2];
+    std::memcpy(words, src + 12 * static_cast<size_t>(x), 8);
+    if (swap) {
+      words[0] = __builtin_bswap32(words[0]);
+      words[1] = __builtin_bswap32(words[1]);
+    }
+    float u, v;
+    std::memcpy(&u, &words[0], 4);
+    std::memcpy(&v, &words[1], 4);
+    const bool ok = std::isfinite(u) && std::isfinite(v);
+    dst[2 * x] = ok ? u : 0.0f;
+    dst[2 * x + 1] = ok ? v : 0.0f;
+    valid[x] = ok ? kValid : kInvalid;
+  }
+}
+
+void CheckFlowChannels(int channels, const fs::path& name) {
+  if (channels != 3) {
+    throw FileError(name,
+                    "PFM holds " + std::to_string(channels) +
+                        " channel(s); flow needs a 3-channel 'PF' file");
+  }
+}
+
 }  // namespace
 
 PfmHeader ReadPfmHeader(ByteSpan bytes, const fs::path& name) {
@@ -132,34 +200,24 @@ PfmImage ReadPfm(const fs::path& path) {
 }
 
 FlowField PfmToFlow(const PfmImage& image, const fs::path& name) {
-  if (image.data.channels() != 3) {
-    throw FileError(name,
-                    "PFM holds " + std::to_string(image.data.channels()) +
-                        " channel(s); flow needs a 3-channel 'PF' file");
-  }
+  CheckFlowChannels(image.data.channels(), name);
   FlowField out;
   out.flow.create(image.data.rows, image.data.cols, CV_32FC2);
   out.valid.create(image.data.rows, image.data.cols, CV_8UC1);
   for (int y = 0; y < image.data.rows; ++y) {
-    const cv::Vec3f* src = image.data.ptr<cv::Vec3f>(y);
-    cv::Vec2f* dst = out.flow.ptr<cv::Vec2f>(y);
-    uint8_t* valid = out.valid.ptr<uint8_t>(y);
-    for (int x = 0; x < image.data.cols; ++x) {
-      const bool ok = std::isfinite(src[x][0]) && std::isfinite(src[x][1]);
-      dst[x] = ok ? cv::Vec2f(src[x][0], src[x][1]) : cv::Vec2f(0.f, 0.f);
-      valid[x] = ok ? kValid : kInvalid;
-    }
+    // Decoded floats are in host order.
+    FlowRowFromPfm(image.data.ptr<uint8_t>(y),
+                   image.data.cols,
+                   /*swap=*/false,
+                   out.flow.ptr<float>(y),
+                   out.valid.ptr<uint8_t>(y));
   }
   return out;
 }
 
 FlowField DecodePfmFlow(ByteSpan bytes, const fs::path& name) {
   const PfmHeader h = ReadPfmHeader(bytes, name);
-  if (h.channels != 3) {
-    throw FileError(name,
-                    "PFM holds " + std::to_string(h.channels) +
-                        " channel(s); flow needs a 3-channel 'PF' file");
-  }
+  CheckFlowChannels(h.channels, name);
   FlowField out;
   out.flow.create(h.height, h.width, CV_32FC2);
   out.valid.create(h.height, h.width, CV_8UC1);
@@ -169,60 +227,11 @@ FlowField DecodePfmFlow(ByteSpan bytes, const fs::path& name) {
     // Stored row y is image row H-1-y.
     const uint8_t* src = bytes.data() + h.data_offset + y * row_bytes;
     const int row = h.height - 1 - y;
-    float* dst = out.flow.ptr<float>(row);
-    uint8_t* valid = out.valid.ptr<uint8_t>(row);
-    int x = 0;
-#ifdef __SSE2__
-    // Little-endian files (all of FlyingThings3D, Monkaa, Driving): four
-    // pixels at a time, the same bits as the loop below. The scalar loop
-    // was 12 % of a FlyingThings3D flow conversion's CPU.
-    if (!swap) {
-      const __m128i exponent = _mm_set1_epi32(0x7f800000);
-      for (; x + 4 <= h.width; x += 4) {
-        const uint8_t* p = src + 12 * static_cast<size_t>(x);
-        // a = u0 v0 w0 u1, b = v1 w1 u2 v2, c = w2 u3 v3 w3.
-        const __m128 a = _mm_loadu_ps(reinterpret_cast<const float*>(p));
-        const __m128 b = _mm_loadu_ps(reinterpret_cast<const float*>(p + 16));
-        const __m128 c = _mm_loadu_ps(reinterpret_cast<const float*>(p + 32));
-        const __m128 a3b0 = _mm_shuffle_ps(a, b, _MM_SHUFFLE(0, 0, 3, 3));
-        const __m128 uv01 = _mm_shuffle_ps(a, a3b0, _MM_SHUFFLE(2, 0, 1, 0));
-        const __m128 uv23 = _mm_shuffle_ps(b, c, _MM_SHUFFLE(2, 1, 3, 2));
-        // A lane is not finite when its exponent bits are all ones; a pixel
-        // is invalid when either of its two lanes is.
-        auto invalid_pairs = [&](__m128 uv) {
-          const __m128i bits = _mm_castps_si128(uv);
-          const __m128i not_finite =
-              _mm_cmpeq_epi32(_mm_and_si128(bits, exponent), exponent);
-          return _mm_castsi128_ps(_mm_or_si128(
-              not_finite,
-              _mm_shuffle_epi32(not_finite, _MM_SHUFFLE(2, 3, 0, 1))));
-        };
-        const __m128 bad01 = invalid_pairs(uv01);
-        const __m128 bad23 = invalid_pairs(uv23);
-        _mm_storeu_ps(dst + 2 * x, _mm_andnot_ps(bad01, uv01));
-        _mm_storeu_ps(dst + 2 * x + 4, _mm_andnot_ps(bad23, uv23));
-        const int bad = _mm_movemask_ps(bad01) | (_mm_movemask_ps(bad23) << 4);
-        for (int k = 0; k < 4; ++k) {
-          valid[x + k] = (bad >> (2 * k)) & 1 ? kInvalid : kValid;
-        }
-      }
-    }
-#endif
-    for (; x < h.width; ++x) {
-      uint32_t words[2];
-      std::memcpy(words, src + 12 * static_cast<size_t>(x), 8);
-      if (swap) {
-        words[0] = __builtin_bswap32(words[0]);
-        words[1] = __builtin_bswap32(words[1]);
-      }
-      float u, v;
-      std::memcpy(&u, &words[0], 4);
-      std::memcpy(&v, &words[1], 4);
-      const bool ok = std::isfinite(u) && std::isfinite(v);
-      dst[2 * x] = ok ? u : 0.0f;
-      dst[2 * x + 1] = ok ? v : 0.0f;
-      valid[x] = ok ? kValid : kInvalid;
-    }
+    FlowRowFromPfm(src,
+                   h.width,
+                   swap,
+                   out.flow.ptr<float>(row),
+                   out.valid.ptr<uint8_t>(row));
   }
   return out;
 }

@@ -395,8 +395,8 @@ bool IsTempFileName(std::string_view file_name) {
 }
 
 // The helper thread of a large AtomicFileWriter: it fdatasyncs the file
-// whenever the writer is a step ahead of what it last synced. fdatasync on an
-// fd that another thread writes is safe; it makes durable at least what was
+// whenever the writer announces progress (once per kDurableStep). fdatasync on
+// an fd that another thread writes is safe; it makes durable at least what was
 // written before the call.
 struct AtomicFileWriter::DurableSync {
   std::mutex mutex;
@@ -407,11 +407,11 @@ struct AtomicFileWriter::DurableSync {
   std::string error;     // the first fdatasync failure; read after join
   std::thread thread;
 
-  DurableSync(int fd, uint64_t step) {
-    thread = std::thread([this, fd, step] {
+  explicit DurableSync(int fd) {
+    thread = std::thread([this, fd] {
       std::unique_lock<std::mutex> lock(mutex);
       while (true) {
-        wake.wait(lock, [&] { return stop || written - synced >= step; });
+        wake.wait(lock, [&] { return stop || written != synced; });
         if (stop) return;
         const uint64_t target = written;
         lock.unlock();
@@ -499,7 +499,7 @@ void AtomicFileWriter::Write(ByteSpan bytes) {
   // shard is thousands of writes; each would wake it to find nothing to do).
   if (bytes_written_ - durable_announced_ >= kDurableStep) {
     if (!durable_) {
-      durable_ = std::make_unique<DurableSync>(fd_, kDurableStep);
+      durable_ = std::make_unique<DurableSync>(fd_);
     }
     {
       std::lock_guard<std::mutex> lock(durable_->mutex);
