@@ -16,6 +16,16 @@ panconvert_add_library(panconvert_converters
 )
 target_compile_definitions(panconvert_converters PRIVATE
   PANCONVERT_CONVERTER_VERSION="panconvert ${PROJECT_VERSION}")
+# The ray caster renders the synthetic scenes that the tests check conversions
+# against; under the sanitizers at -O1 it was two thirds of the converter tests'
+# time (Eigen's 3-vector products left as calls, each access checked). It reads
+# no input from outside, so the sanitizer build compiles it uninstrumented and
+# optimised; the GCC build tests it as it is (ray_caster_test).
+if(PANCONVERT_SANITIZE)
+  set_source_files_properties(ray_caster.cc PROPERTIES
+    SKIP_PRECOMPILE_HEADERS ON
+    COMPILE_OPTIONS "-O2;-fno-sanitize=address,undefined")
+endif()
 
 # One reader + synthetic generator per dataset (the list the registry attaches
 # in dataset_registry.cc); each has a test on its synthetic native layout.
