@@ -15,6 +15,7 @@ target_link_libraries(panconvert_bench PUBLIC panconvert_converters TBB::tbb
                                               nlohmann_json::nlohmann_json)
 add_executable(panconvert
   main.cc
+  allocator.h allocator.cc
   commands.h
   demo_command.cc
   info_command.cc
@@ -35,6 +36,10 @@ target_link_libraries(panconvert PRIVATE panconvert_bench panconvert_converters 
                                          nlohmann_json::nlohmann_json)
 target_compile_definitions(panconvert PRIVATE PANCONVERT_VERSION="${PROJECT_VERSION}"
                                               PANCONVERT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+if(PANCONVERT_TESTS)
+  panconvert_add_test(allocator_test SRCS allocator_test.cc allocator.cc)
+endif()
 
 if(PANCONVERT_BENCHMARKS)
   add_subdirectory(bench)

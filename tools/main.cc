@@ -1,11 +1,11 @@
 // panconvert: one binary, a table of subcommands (tools/commands.h).
 
 #include "formats/file_error.h"
+#include "tools/allocator.h"
 #include "tools/commands.h"
 
 #include <exception>
 #include <iostream>
-#include <malloc.h>
 
 namespace {
 
@@ -34,25 +34,8 @@ constexpr CommandEntry kCommands[] = {
 
 }  // namespace
 
-namespace {
-
-// Keeps freed blocks for reuse instead of returning them to the kernel: a
-// conversion allocates and frees the same few-megabyte buffers (images,
-// depth, flow, shard members) for every sample, and glibc's defaults give
-// each of them fresh pages (mmap above a threshold, heap trimming), so the
-// run spent about half its CPU time in page faults (perf: 38k faults for 6
-// Hypersim samples, 10.7k with these settings, and 1.2 s -> 0.64 s of CPU).
-// Peak RSS stays bounded by the pipeline's bounded queue (docs/benchmarks.md
-// measures it against dataset size).
-void TuneAllocator() {
-  mallopt(M_MMAP_THRESHOLD, 256 << 20);
-  mallopt(M_TRIM_THRESHOLD, 512 << 20);
-}
-
-}  // namespace
-
 int main(int argc, char** argv) {
-  TuneAllocator();
+  TuneAllocator();  // before any thread exists
   CLI::App app{
       "panconvert: converts stereo, optical-flow and posed-depth datasets into "
       "one optical-flow corpus with exact geometry"};

@@ -1,0 +1,62 @@
+#include "tools/allocator.h"
+
+#include <malloc.h>
+#include <sys/mman.h>
+
+#include <cstdint>
+#include <cstdlib>
+#include <cstring>
+
+namespace panconvert::tools {
+namespace {
+
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kSanitizedAllocator = true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+constexpr bool kSanitizedAllocator = true;
+#else
+constexpr bool kSanitizedAllocator = false;
+#endif
+#else
+constexpr bool kSanitizedAllocator = false;
+#endif
+
+constexpr uintptr_t kHugePage = uintptr_t{2} << 20;
+
+}  // namespace
+
+AllocatorTuning TuneAllocator() {
+  AllocatorTuning tuning;
+  const char* defaults = std::getenv("PANCONVERT_MALLOC_DEFAULTS");
+  if (kSanitizedAllocator ||
+      (defaults != nullptr && std::strcmp(defaults, "1") == 0)) {
+    return tuning;
+  }
+  // With glibc's defaults every buffer above a (dynamic) threshold was a
+  // fresh mmap and the heap was trimmed, so a conversion spent about half
+  // its CPU time in page faults (38k faults for 6 Hypersim samples, 10.7k
+  // with these two settings).
+  tuning.keeps_freed_memory = mallopt(M_MMAP_THRESHOLD, 256 << 20) == 1 &&
+                              mallopt(M_TRIM_THRESHOLD, 512 << 20) == 1;
+  // Each thread's own arena would be a heap this advice does not cover.
+  // Large buffers are a few per sample, and small blocks mostly come from
+  // each thread's cache (tcache) without the arena's lock.
+  mallopt(M_ARENA_MAX, 1);
+  // The reserve is carved from the top of the main heap (below the mmap
+  // threshold) and given back at once: the heap keeps it (below the trim
+  // threshold) as its free top, advised, and later blocks come from there.
+  // Pages fault in only when a buffer touches them.
+  void* block = std::malloc(kHugePageReserve);
+  if (block == nullptr) return tuning;
+  const uintptr_t at = reinterpret_cast<uintptr_t>(block);
+  const uintptr_t begin = (at + kHugePage - 1) & ~(kHugePage - 1);
+  const uintptr_t end = (at + kHugePageReserve) & ~(kHugePage - 1);
+  tuning.huge_pages_advised =
+      end > begin &&
+      madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE) == 0;
+  std::free(block);
+  return tuning;
+}
+
+}  // namespace panconvert::tools
