@@ -1,11 +1,10 @@
 #include "tools/allocator.h"
 
-#include <malloc.h>
-#include <sys/mman.h>
-
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
+#include <malloc.h>
+#include <sys/mman.h>
 
 namespace panconvert::tools {
 namespace {
