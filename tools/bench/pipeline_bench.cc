@@ -427,8 +427,14 @@ std::vector<EndToEndResult> RunEndToEndBench(
     // that rotates: the virtual disk is slower right after a burst of
     // writes, and a fixed order would hand that to the same side each time.
     // The floor needs the conversion's output files, so it runs first only
-    // once they exist (the warm-up left them).
-    const size_t runs = by_threads.size() + 1;  // conversions, then the floor
+    // once they exist (the warm-up left them). It runs twice per repeat: it
+    // is a burst of writes with nothing else to do, and this virtual disk
+    // sometimes takes twice as long for one (0.41 - 0.91 s for the same 474
+    // MB of flow shards, 2026-12-20), so the fastest of more runs is a
+    // truer floor (and the bar a stricter one). A floor run costs about a
+    // second.
+    constexpr size_t kFloorRunsPerRepeat = 2;
+    const size_t runs = by_threads.size() + kFloorRunsPerRepeat;
     for (int rep = 0; rep < options.e2e_repeats; ++rep) {
       for (size_t k = 0; k < runs; ++k) {
         const size_t which = (k + static_cast<size_t>(rep)) % runs;
