@@ -9,26 +9,28 @@
 namespace panconvert::tools {
 namespace {
 
-#if defined(__SANITIZE_ADDRESS__)
-constexpr bool kSanitizedAllocator = true;
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer)
-constexpr bool kSanitizedAllocator = true;
-#else
-constexpr bool kSanitizedAllocator = false;
-#endif
-#else
-constexpr bool kSanitizedAllocator = false;
-#endif
-
 constexpr uintptr_t kHugePage = uintptr_t{2} << 20;
 
 }  // namespace
 
+bool SanitizerOwnsAllocator() {
+#if defined(__SANITIZE_ADDRESS__)
+  return true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+  return true;
+#else
+  return false;
+#endif
+#else
+  return false;
+#endif
+}
+
 AllocatorTuning TuneAllocator() {
   AllocatorTuning tuning;
   const char* defaults = std::getenv("PANCONVERT_MALLOC_DEFAULTS");
-  if (kSanitizedAllocator ||
+  if (SanitizerOwnsAllocator() ||
       (defaults != nullptr && std::strcmp(defaults, "1") == 0)) {
     return tuning;
   }

@@ -19,6 +19,10 @@ struct AllocatorTuning {
 // advised for huge pages.
 inline constexpr unsigned long long kHugePageReserve = 192ull << 20;
 
+// Whether this build's malloc is a sanitizer's (AddressSanitizer replaces
+// glibc's allocator, and mallopt / the heap advice mean nothing there).
+bool SanitizerOwnsAllocator();
+
 // Tunes glibc malloc for a conversion's few-megabyte buffers (source bytes,
 // decoded maps, flow, shard members), allocated and freed for every sample:
 //  - no mmap below 256 MiB and no heap trimming below 512 MiB free, so freed

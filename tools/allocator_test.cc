@@ -11,18 +11,6 @@
 namespace panconvert::tools {
 namespace {
 
-#if defined(__SANITIZE_ADDRESS__)
-constexpr bool kSanitized = true;
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer)
-constexpr bool kSanitized = true;
-#else
-constexpr bool kSanitized = false;
-#endif
-#else
-constexpr bool kSanitized = false;
-#endif
-
 // The kernel's transparent huge page mode: "always", "madvise", "never", or
 // "" when the kernel has no such setting.
 std::string TransparentHugePageMode() {
@@ -67,7 +55,8 @@ TEST(Allocator, DefaultsLeaveGlibcAlone) {
 }
 
 TEST(Allocator, LaterBuffersAreOnHugePageAdvisedHeap) {
-  if (kSanitized) GTEST_SKIP() << "the sanitizer's allocator is not glibc's";
+  if (SanitizerOwnsAllocator())
+    GTEST_SKIP() << "the sanitizer's allocator is not glibc's";
   const std::string mode = TransparentHugePageMode();
   const AllocatorTuning tuning = TuneAllocator();
   EXPECT_TRUE(tuning.keeps_freed_memory);
