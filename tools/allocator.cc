@@ -10,6 +10,12 @@ namespace panconvert::tools {
 namespace {
 
 constexpr uintptr_t kHugePage = uintptr_t{2} << 20;
+constexpr size_t kMmapThreshold = size_t{256} << 20;
+constexpr size_t kTrimThreshold = size_t{512} << 20;
+// The reserve must come from the heap (not a mapping of its own, which free()
+// would unmap) and stay there when freed (not trimmed away).
+static_assert(kHugePageReserve < kMmapThreshold &&
+              kHugePageReserve < kTrimThreshold);
 
 }  // namespace
 
@@ -38,8 +44,12 @@ AllocatorTuning TuneAllocator() {
   // fresh mmap and the heap was trimmed, so a conversion spent about half
   // its CPU time in page faults (38k faults for 6 Hypersim samples, 10.7k
   // with these two settings).
-  tuning.keeps_freed_memory = mallopt(M_MMAP_THRESHOLD, 256 << 20) == 1 &&
-                              mallopt(M_TRIM_THRESHOLD, 512 << 20) == 1;
+  tuning.keeps_freed_memory =
+      mallopt(M_MMAP_THRESHOLD, static_cast<int>(kMmapThreshold)) == 1 &&
+      mallopt(M_TRIM_THRESHOLD, static_cast<int>(kTrimThreshold)) == 1;
+  // Without both thresholds the reserve below would be a mapping of its own,
+  // unmapped again by free(), and the advice would cover nothing.
+  if (!tuning.keeps_freed_memory) return tuning;
   // Each thread's own arena would be a heap this advice does not cover.
   // Large buffers are a few per sample, and small blocks mostly come from
   // each thread's cache (tcache) without the arena's lock.

@@ -1,5 +1,7 @@
 #pragma once
 
+#include <cstddef>
+
 // The process's allocator settings for conversions (docs/benchmarks.md,
 // "Sixth round"). Called once, first thing in main(), before any thread
 // exists.
@@ -17,7 +19,7 @@ struct AllocatorTuning {
 
 // Bytes of heap reserved (address space only; nothing is touched) and
 // advised for huge pages.
-inline constexpr unsigned long long kHugePageReserve = 192ull << 20;
+inline constexpr size_t kHugePageReserve = size_t{192} << 20;
 
 // Whether this build's malloc is a sanitizer's (AddressSanitizer replaces
 // glibc's allocator, and mallopt / the heap advice mean nothing there).
