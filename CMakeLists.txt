@@ -30,6 +30,9 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(OpenEXR REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS C CXX)
 find_package(Threads REQUIRED)
+# libdeflate (Debian libdeflate-dev) inflates HDF5 chunks, ~3x zlib's speed.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBDEFLATE REQUIRED IMPORTED_TARGET libdeflate)
 
 # Math functions never report through errno here (nothing reads errno after
 # them), which lets the compiler vectorise loops that call std::sqrt (the

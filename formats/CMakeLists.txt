@@ -25,15 +25,18 @@ panconvert_add_library(panconvert_formats
   PUBLIC_LINK_LIBS
     panconvert_core opencv_core opencv_imgcodecs nlohmann_json::nlohmann_json
   PRIVATE_LINK_LIBS
-    hdf5::hdf5 OpenEXR::OpenEXR ZLIB::ZLIB
+    hdf5::hdf5 OpenEXR::OpenEXR ZLIB::ZLIB PkgConfig::LIBDEFLATE TBB::tbb
 )
 
 if(PANCONVERT_TESTS)
   foreach(name
-      camera_text colmap_model corrupt_input exr flo format_registry half hdf5_dataset
+      camera_text colmap_model corrupt_input exr flo format_registry half
       hypersim_csv image json_metadata npy pfm png16 sintel)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_formats)
   endforeach()
+  # Writes chunk layouts with the HDF5 API itself.
+  panconvert_add_test(hdf5_dataset_test SRCS hdf5_dataset_test.cc
+    LINK_LIBS panconvert_formats hdf5::hdf5)
 endif()
 include(shards.cmake)
 

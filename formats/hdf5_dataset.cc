@@ -1,8 +1,13 @@
 #include "formats/hdf5_dataset.h"
 
 #include <hdf5.h>
+#include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <atomic>
+#include <cstring>
+#include <libdeflate.h>
+#include <memory>
 #include <mutex>
 #include <stdexcept>
 
@@ -15,6 +20,12 @@ namespace {
 constexpr int kMaxRank = 8;
 constexpr uint64_t kMaxExpansion = 1100;
 constexpr uint64_t kMaxArrayBytes = uint64_t{2} << 30;
+// Direct chunk reads: at most this many chunks, each at most this large (or
+// the dataset's size); anything else goes through H5Dread.
+constexpr uint64_t kMaxDirectChunks = uint64_t{1} << 20;
+constexpr uint64_t kMaxDirectChunkBytes = uint64_t{64} << 20;
+
+std::atomic<bool> direct_chunk_reads{true};
 
 // The HDF5 library is not thread-safe in Debian's serial build; serialise.
 std::mutex& Hdf5Mutex() {
@@ -61,10 +72,220 @@ bool IsIeeeFloat(hid_t type, size_t size) {
   return false;
 }
 
+// The stored chunks of a dataset whose only filter is deflate, read under the
+// library's lock, to be inflated after it (InflateChunks). Hypersim's maps
+// are 64 such chunks: H5Dread inflated them with zlib while holding the lock,
+// which made every thread wait for every other thread's depth maps (4.4 ms
+// each, ~1.2 ms with libdeflate), and the lock is still needed because
+// Debian's HDF5 is not thread-safe.
+struct RawChunks {
+  std::vector<hsize_t> dims;   // dataset shape
+  std::vector<hsize_t> chunk;  // chunk shape
+  size_t element_size = 0;
+  uint64_t chunk_bytes = 0;      // an inflated chunk (edges included)
+  std::vector<hsize_t> offsets;  // rank coordinates per chunk
+  std::vector<Bytes> stored;     // as stored (deflated unless masked)
+  std::vector<uint32_t> filter_masks;
+};
+
+std::string ChunkName(const RawChunks& raw, size_t index) {
+  const size_t rank = raw.dims.size();
+  std::string text = "chunk at (";
+  for (size_t d = 0; d < rank; ++d) {
+    if (d > 0) text += ", ";
+    text += std::to_string(raw.offsets[index * rank + d]);
+  }
+  return text + ")";
+}
+
+// Reads the raw chunks into *raw when the dataset is chunked with deflate as
+// its only filter, stored little-endian (the memory order: the bytes need no
+// conversion) and has every chunk allocated (no fill values to supply).
+// Returns false, touching nothing, where H5Dread must do the work.
+bool ReadRawChunks(hid_t dset,
+                   hid_t type,
+                   const std::vector<hsize_t>& dims,
+                   uint64_t array_bytes,
+                   uint64_t file_size,
+                   const fs::path& name,
+                   const std::string& dataset,
+                   RawChunks* raw) {
+  if (!direct_chunk_reads.load(std::memory_order_relaxed) || dims.empty() ||
+      array_bytes == 0) {
+    return false;
+  }
+  const size_t element_size = H5Tget_size(type);
+  if (element_size > 1 && H5Tget_order(type) != H5T_ORDER_LE) return false;
+  Handle dcpl(H5Dget_create_plist(dset), H5Pclose);
+  if (!dcpl.ok() || H5Pget_layout(dcpl.get()) != H5D_CHUNKED ||
+      H5Pget_nfilters(dcpl.get()) != 1) {
+    return false;
+  }
+  unsigned flags = 0;
+  size_t n_values = 0;
+  unsigned filter_config = 0;
+  if (H5Pget_filter2(dcpl.get(),
+                     0,
+                     &flags,
+                     &n_values,
+                     nullptr,
+                     0,
+                     nullptr,
+                     &filter_config) != H5Z_FILTER_DEFLATE) {
+    return false;
+  }
+  const size_t rank = dims.size();
+  std::vector<hsize_t> chunk(rank);
+  if (H5Pget_chunk(dcpl.get(), static_cast<int>(rank), chunk.data()) !=
+      static_cast<int>(rank)) {
+    return false;
+  }
+  uint64_t chunk_bytes = element_size;
+  uint64_t n_chunks = 1;
+  for (size_t d = 0; d < rank; ++d) {
+    if (chunk[d] == 0 || chunk[d] > kMaxDirectChunkBytes) return false;
+    chunk_bytes *= chunk[d];
+    n_chunks *= (dims[d] + chunk[d] - 1) / chunk[d];
+    if (chunk_bytes > kMaxDirectChunkBytes || n_chunks > kMaxDirectChunks) {
+      return false;
+    }
+  }
+  if (chunk_bytes > std::max<uint64_t>(array_bytes, uint64_t{1} << 20)) {
+    return false;
+  }
+  RawChunks r;
+  r.dims = dims;
+  r.chunk = chunk;
+  r.element_size = element_size;
+  r.chunk_bytes = chunk_bytes;
+  r.offsets.reserve(n_chunks * rank);
+  r.stored.reserve(n_chunks);
+  r.filter_masks.reserve(n_chunks);
+  std::vector<hsize_t> offset(rank, 0);
+  uint64_t stored_total = 0;
+  for (uint64_t i = 0; i < n_chunks; ++i) {
+    hsize_t size = 0;
+    if (H5Dget_chunk_storage_size(dset, offset.data(), &size) < 0 ||
+        size == 0) {
+      return false;  // unallocated (fill value) or unknown: the library's job
+    }
+    stored_total += size;
+    if (stored_total > file_size) {
+      throw FileError(name,
+                      "HDF5 dataset '" + dataset +
+                          "': its chunks claim more bytes than the file has");
+    }
+    Bytes bytes(static_cast<size_t>(size));
+    uint32_t mask = 0;
+    if (H5Dread_chunk(dset, H5P_DEFAULT, offset.data(), &mask, bytes.data()) <
+        0) {
+      throw FileError(name,
+                      "HDF5 dataset '" + dataset +
+                          "': cannot read a stored chunk (corrupt or "
+                          "truncated)");
+    }
+    r.offsets.insert(r.offsets.end(), offset.begin(), offset.end());
+    r.stored.push_back(std::move(bytes));
+    r.filter_masks.push_back(mask);
+    // Next chunk in C order.
+    for (size_t d = rank; d-- > 0;) {
+      offset[d] += chunk[d];
+      if (offset[d] < dims[d]) break;
+      offset[d] = 0;
+    }
+  }
+  *raw = std::move(r);
+  return true;
+}
+
+// Inflates the chunks (in parallel) into array.data, C order. Throws
+// FileError naming the chunk that does not inflate to its size.
+void InflateChunks(const fs::path& name,
+                   const std::string& dataset,
+                   const RawChunks& raw,
+                   Array& array) {
+  const size_t rank = raw.dims.size();
+  if (raw.stored.empty()) return;
+  // Strides in elements: the array's and a chunk's.
+  std::vector<uint64_t> array_stride(rank, 1), chunk_stride(rank, 1);
+  for (size_t d = rank - 1; d-- > 0;) {
+    array_stride[d] = array_stride[d + 1] * raw.dims[d + 1];
+    chunk_stride[d] = chunk_stride[d + 1] * raw.chunk[d + 1];
+  }
+  using Decompressor = std::unique_ptr<libdeflate_decompressor,
+                                       decltype(&libdeflate_free_decompressor)>;
+  tbb::parallel_for(
+      tbb::blocked_range<size_t>(0, raw.stored.size()),
+      [&](const tbb::blocked_range<size_t>& range) {
+        const Decompressor decompressor(libdeflate_alloc_decompressor(),
+                                        &libdeflate_free_decompressor);
+        if (!decompressor) throw std::bad_alloc();
+        Bytes inflated(static_cast<size_t>(raw.chunk_bytes));
+        std::vector<hsize_t> extent(rank), index(rank);
+        for (size_t c = range.begin(); c != range.end(); ++c) {
+          const Bytes& stored = raw.stored[c];
+          const uint8_t* source = inflated.data();
+          if (raw.filter_masks[c] & 1u) {
+            // The deflate filter was skipped for this chunk: stored as is.
+            if (stored.size() != raw.chunk_bytes) {
+              throw FileError(name,
+                              "HDF5 dataset '" + dataset +
+                                  "': " + ChunkName(raw, c) +
+                                  " is stored unfiltered "
+                                  "with the wrong size");
+            }
+            source = stored.data();
+          } else {
+            size_t actual = 0;
+            const libdeflate_result result =
+                libdeflate_zlib_decompress(decompressor.get(),
+                                           stored.data(),
+                                           stored.size(),
+                                           inflated.data(),
+                                           inflated.size(),
+                                           &actual);
+            if (result != LIBDEFLATE_SUCCESS || actual != inflated.size()) {
+              throw FileError(name,
+                              "HDF5 dataset '" + dataset + "': " +
+                                  ChunkName(raw, c) + " does not inflate to " +
+                                  std::to_string(inflated.size()) +
+                                  " bytes (corrupt deflate stream)");
+            }
+          }
+          // Copy the chunk's part inside the dataset, one innermost run at
+          // a time (edge chunks are stored whole and clipped here).
+          const hsize_t* offset = raw.offsets.data() + c * rank;
+          for (size_t d = 0; d < rank; ++d) {
+            extent[d] = std::min(raw.chunk[d], raw.dims[d] - offset[d]);
+            index[d] = 0;
+          }
+          const size_t run =
+              static_cast<size_t>(extent[rank - 1]) * raw.element_size;
+          while (true) {
+            uint64_t from = 0, to = 0;
+            for (size_t d = 0; d < rank; ++d) {
+              from += index[d] * chunk_stride[d];
+              to += (offset[d] + index[d]) * array_stride[d];
+            }
+            std::memcpy(array.data.data() + to * raw.element_size,
+                        source + from * raw.element_size,
+                        run);
+            size_t d = rank - 1;
+            while (d-- > 0) {
+              if (++index[d] < extent[d]) break;
+              index[d] = 0;
+            }
+            if (d == static_cast<size_t>(-1)) break;
+          }
+        }
+      });
+}
+
 Array ReadFromFile(hid_t file,
                    const fs::path& name,
                    const std::string& dataset,
-                   uint64_t file_size) {
+                   uint64_t file_size,
+                   RawChunks* raw) {
   if (H5Lexists(file, dataset.c_str(), H5P_DEFAULT) <= 0) {
     throw FileError(name, "HDF5 file has no dataset '" + dataset + "'");
   }
@@ -140,6 +361,10 @@ Array ReadFromFile(hid_t file,
                     "HDF5 dataset '" + dataset + "': cannot set memory type");
   }
   array.data.resize(static_cast<size_t>(bytes));
+  if (ReadRawChunks(
+          dset.get(), type.get(), dims, bytes, file_size, name, dataset, raw)) {
+    return array;  // the caller inflates, after the lock
+  }
   if (bytes > 0 && H5Dread(dset.get(),
                            mem_type.get(),
                            H5S_ALL,
@@ -204,15 +429,21 @@ Array ReadHdf5Dataset(const fs::path& path, const std::string& dataset) {
   CheckRegularFile(path);
   std::error_code ec;
   const uint64_t file_size = fs::file_size(path, ec);
-  std::lock_guard<std::mutex> lock(Hdf5Mutex());
-  SilenceHdf5();
-  if (H5Fis_hdf5(path.c_str()) <= 0) {
-    throw FileError(path, "bad magic: not an HDF5 file");
+  RawChunks raw;
+  Array array;
+  {
+    std::lock_guard<std::mutex> lock(Hdf5Mutex());
+    SilenceHdf5();
+    if (H5Fis_hdf5(path.c_str()) <= 0) {
+      throw FileError(path, "bad magic: not an HDF5 file");
+    }
+    Handle file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+    if (!file.ok())
+      throw FileError(path, "cannot open HDF5 file (corrupt or truncated)");
+    array = ReadFromFile(file.get(), path, dataset, file_size, &raw);
   }
-  Handle file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
-  if (!file.ok())
-    throw FileError(path, "cannot open HDF5 file (corrupt or truncated)");
-  return ReadFromFile(file.get(), path, dataset, file_size);
+  InflateChunks(path, dataset, raw, array);
+  return array;
 }
 
 Array ReadHdf5Dataset(ByteSpan bytes,
@@ -221,19 +452,25 @@ Array ReadHdf5Dataset(ByteSpan bytes,
   if (bytes.empty()) throw FileError(name, "empty file, expected HDF5");
   if (!HasHdf5Signature(bytes))
     throw FileError(name, "bad magic: not an HDF5 file");
-  std::lock_guard<std::mutex> lock(Hdf5Mutex());
-  SilenceHdf5();
-  Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
-  if (!fapl.ok() || H5Pset_fapl_core(fapl.get(), 1 << 16, false) < 0 ||
-      H5Pset_file_image(
-          fapl.get(), const_cast<uint8_t*>(bytes.data()), bytes.size()) < 0) {
-    throw FileError(name, "cannot set up an in-memory HDF5 file");
+  RawChunks raw;
+  Array array;
+  {
+    std::lock_guard<std::mutex> lock(Hdf5Mutex());
+    SilenceHdf5();
+    Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+    if (!fapl.ok() || H5Pset_fapl_core(fapl.get(), 1 << 16, false) < 0 ||
+        H5Pset_file_image(
+            fapl.get(), const_cast<uint8_t*>(bytes.data()), bytes.size()) < 0) {
+      throw FileError(name, "cannot set up an in-memory HDF5 file");
+    }
+    Handle file(H5Fopen("panconvert-memory-image", H5F_ACC_RDONLY, fapl.get()),
+                H5Fclose);
+    if (!file.ok())
+      throw FileError(name, "cannot open HDF5 file (corrupt or truncated)");
+    array = ReadFromFile(file.get(), name, dataset, bytes.size(), &raw);
   }
-  Handle file(H5Fopen("panconvert-memory-image", H5F_ACC_RDONLY, fapl.get()),
-              H5Fclose);
-  if (!file.ok())
-    throw FileError(name, "cannot open HDF5 file (corrupt or truncated)");
-  return ReadFromFile(file.get(), name, dataset, bytes.size());
+  InflateChunks(name, dataset, raw, array);
+  return array;
 }
 
 std::vector<std::string> ListHdf5Datasets(const fs::path& path) {
@@ -340,6 +577,12 @@ void WriteHdf5Dataset(const fs::path& path,
     throw FileError(path, "cannot write HDF5 dataset '" + dataset + "'");
   }
 }
+
+namespace internal {
+void EnableDirectChunkReadsForTesting(bool enable) {
+  direct_chunk_reads.store(enable);
+}
+}  // namespace internal
 
 cv::Mat ReadHypersimDepth(const fs::path& path) {
   return ToMatChecked(ReadHdf5Dataset(path, "dataset"),

@@ -7,6 +7,9 @@
 // and converted by our own code (Array -> cv::Mat). Declared sizes are checked
 // before any allocation: rank <= 8, and the logical size must be justified by
 // the bytes actually stored (at most 1100x for compressed chunks).
+// Chunks whose only filter is deflate (Hypersim's, h5py's gzip) are read raw
+// under the library's lock and inflated after it, in parallel, with
+// libdeflate; other layouts and filters go through H5Dread.
 // See docs/formats.md#hdf5.
 
 #include "core/types.h"
@@ -50,5 +53,10 @@ cv::Mat ReadMegaDepthDepth(const std::filesystem::path& path);
 // Spring .flo5: (H, W, 2) flow; .dsp5: (H, W) disparity (GT at 2x resolution).
 cv::Mat ReadSpringFlow(const std::filesystem::path& path);
 cv::Mat ReadSpringDisparity(const std::filesystem::path& path);
+
+namespace internal {
+// false: every read goes through H5Dread (tests compare the two paths).
+void EnableDirectChunkReadsForTesting(bool enable);
+}  // namespace internal
 
 }  // namespace panconvert

@@ -4,7 +4,9 @@
 #include "formats/test_util.h"
 
 #include <gtest/gtest.h>
+#include <hdf5.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 
@@ -54,6 +56,139 @@ TEST(Hdf5Dataset, RoundTripStoredTypesBitExact) {
       EXPECT_EQ(ReadHdf5Dataset(bytes, path, "dataset").data, a.data);
     }
   }
+}
+
+// Reads through H5Dread alone (no direct chunk reads), to compare with.
+Array ReadThroughLibrary(const std::filesystem::path& path,
+                         const std::string& dataset) {
+  internal::EnableDirectChunkReadsForTesting(false);
+  Array a;
+  try {
+    a = ReadHdf5Dataset(path, dataset);
+  } catch (...) {
+    internal::EnableDirectChunkReadsForTesting(true);
+    throw;
+  }
+  internal::EnableDirectChunkReadsForTesting(true);
+  return a;
+}
+
+// Writes `a` (uint16, rank 2) with the HDF5 API itself: chunk shape, filters
+// and byte order that WriteHdf5Dataset does not offer. rows_written < rows
+// leaves the chunks below unallocated (fill value 0).
+void WriteUint16WithApi(const std::filesystem::path& path,
+                        const Array& a,
+                        const std::vector<hsize_t>& chunk,
+                        bool shuffle,
+                        bool big_endian,
+                        hsize_t rows_written) {
+  const hsize_t dims[2] = {static_cast<hsize_t>(a.shape[0]),
+                           static_cast<hsize_t>(a.shape[1])};
+  const hid_t file =
+      H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  const hid_t space = H5Screate_simple(2, dims, nullptr);
+  const hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
+  H5Pset_chunk(dcpl, 2, chunk.data());
+  if (shuffle) H5Pset_shuffle(dcpl);
+  H5Pset_deflate(dcpl, 6);
+  const hid_t dset = H5Dcreate2(file,
+                                "dataset",
+                                big_endian ? H5T_STD_U16BE : H5T_STD_U16LE,
+                                space,
+                                H5P_DEFAULT,
+                                dcpl,
+                                H5P_DEFAULT);
+  const hsize_t start[2] = {0, 0};
+  const hsize_t count[2] = {rows_written, dims[1]};
+  const hid_t file_part = H5Dget_space(dset);
+  H5Sselect_hyperslab(
+      file_part, H5S_SELECT_SET, start, nullptr, count, nullptr);
+  const hid_t mem = H5Screate_simple(2, count, nullptr);
+  ASSERT_GE(
+      H5Dwrite(dset, H5T_STD_U16LE, mem, file_part, H5P_DEFAULT, a.data.data()),
+      0);
+  H5Sclose(mem);
+  H5Sclose(file_part);
+  H5Dclose(dset);
+  H5Pclose(dcpl);
+  H5Sclose(space);
+  H5Fclose(file);
+}
+
+// Multi-chunk datasets whose edges cut chunks: the direct chunk reads give
+// the written bytes and the same bytes as H5Dread, from a file and from
+// memory, in every rank and element size.
+TEST(Hdf5Dataset, DirectChunkReadsMatchTheLibrary) {
+  const auto dir = testing::TestDir();
+  for (const auto& [dtype, shape] :
+       std::vector<std::pair<DType, std::vector<int64_t>>>{
+           {DType::kUInt16, {300, 520}},
+           {DType::kFloat32, {257, 3}},
+           {DType::kFloat16, {70, 300, 3}},
+           {DType::kUInt8, {1000}},
+           {DType::kFloat64, {2, 513, 2, 2}}}) {
+    const Array a = Sequence(dtype, shape);
+    const auto path = dir / ("multi_" + a.ShapeString() + ".h5");
+    WriteHdf5Dataset(path, "dataset", a, 4);  // chunks of at most 256
+    const Array direct = ReadHdf5Dataset(path, "dataset");
+    EXPECT_EQ(direct.shape, a.shape);
+    EXPECT_EQ(direct.data, a.data) << a.ShapeString();
+    EXPECT_EQ(ReadThroughLibrary(path, "dataset").data, a.data);
+    EXPECT_EQ(ReadHdf5Dataset(ReadFileBytes(path), path, "dataset").data,
+              a.data);
+  }
+}
+
+// Layouts the direct reads leave to H5Dread: shuffle before deflate, a
+// big-endian stored type, unallocated chunks (fill value 0).
+TEST(Hdf5Dataset, OtherChunkLayoutsGoThroughTheLibrary) {
+  const auto dir = testing::TestDir();
+  const Array a = Sequence(DType::kUInt16, {100, 90});
+  WriteUint16WithApi(dir / "shuffle.h5", a, {32, 40}, true, false, 100);
+  EXPECT_EQ(ReadHdf5Dataset(dir / "shuffle.h5", "dataset").data, a.data);
+  WriteUint16WithApi(dir / "be.h5", a, {32, 40}, false, true, 100);
+  EXPECT_EQ(ReadHdf5Dataset(dir / "be.h5", "dataset").data, a.data);
+  WriteUint16WithApi(dir / "part.h5", a, {32, 40}, false, false, 40);
+  Array expected = a;
+  std::fill(expected.data.begin() + 40 * 90 * 2, expected.data.end(), 0);
+  EXPECT_EQ(ReadHdf5Dataset(dir / "part.h5", "dataset").data, expected.data);
+}
+
+// A damaged deflate stream inside one chunk is an error naming the file and
+// the chunk (the zlib stream's Adler-32 catches what decodes to the right
+// size).
+TEST(Hdf5Dataset, CorruptChunkNamesTheChunk) {
+  const auto dir = testing::TestDir();
+  const Array a = Sequence(DType::kUInt16, {300, 300});
+  const auto path = dir / "chunks.h5";
+  WriteHdf5Dataset(path, "dataset", a, 1);
+  // The stored bytes of chunk (256, 0), as the library returns them.
+  Bytes stored;
+  {
+    const hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+    const hid_t dset = H5Dopen2(file, "dataset", H5P_DEFAULT);
+    const hsize_t offset[2] = {256, 0};
+    hsize_t size = 0;
+    ASSERT_GE(H5Dget_chunk_storage_size(dset, offset, &size), 0);
+    stored.resize(size);
+    uint32_t mask = 0;
+    ASSERT_GE(H5Dread_chunk(dset, H5P_DEFAULT, offset, &mask, stored.data()),
+              0);
+    H5Dclose(dset);
+    H5Fclose(file);
+  }
+  Bytes file = ReadFileBytes(path);
+  const auto at =
+      std::search(file.begin(), file.end(), stored.begin(), stored.end());
+  ASSERT_NE(at, file.end());
+  at[static_cast<std::ptrdiff_t>(stored.size() / 2)] ^= 0x5a;
+  WriteFileBytes(dir / "bad.h5", file);
+  ExpectFileError([&] { ReadHdf5Dataset(dir / "bad.h5", "dataset"); },
+                  "bad.h5",
+                  "chunk at (256, 0) does not inflate");
+  ExpectFileError([&] { ReadHdf5Dataset(file, "mem.h5", "dataset"); },
+                  "mem.h5",
+                  "chunk at (256, 0)");
 }
 
 TEST(Hdf5Dataset, TypedHelpersConvertInOurCode) {
@@ -154,6 +289,8 @@ TEST(Hdf5Dataset, RealHypersimDepth) {
   EXPECT_EQ(static_cast<float>(lo), HalfToFloat(FloatToHalf(2.96f)));
   EXPECT_EQ(static_cast<float>(hi), HalfToFloat(FloatToHalf(13.234f)));
   EXPECT_EQ(cv::countNonZero(depth != depth), 0);  // no NaN in this frame
+  // Its 64 deflated chunks, read directly, give H5Dread's bytes.
+  EXPECT_EQ(raw.data, ReadThroughLibrary(path, "dataset").data);
 }
 
 TEST(Hdf5Dataset, RealHypersimCameraTrajectory) {

@@ -24,7 +24,7 @@ endif()
 target_include_directories(panconvert_formats_fuzz PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(panconvert_formats_fuzz
   PUBLIC panconvert_core opencv_core opencv_imgcodecs nlohmann_json::nlohmann_json
-  PRIVATE hdf5::hdf5 OpenEXR::OpenEXR)
+  PRIVATE hdf5::hdf5 OpenEXR::OpenEXR ZLIB::ZLIB PkgConfig::LIBDEFLATE TBB::tbb)
 
 set(PANCONVERT_FUZZ_SECONDS 5 CACHE STRING "Seconds per harness in the ctest fuzz smoke run")
 
