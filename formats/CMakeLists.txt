@@ -19,6 +19,7 @@ panconvert_add_library(panconvert_formats
     npy.h npy.cc
     pfm.h pfm.cc
     png16.h png16.cc
+    png_decode.h png_decode.cc
     scalar_field.h
     sintel.h sintel.cc
     text_util.h text_util.cc
@@ -31,7 +32,7 @@ panconvert_add_library(panconvert_formats
 if(PANCONVERT_TESTS)
   foreach(name
       camera_text colmap_model corrupt_input exr flo format_registry half
-      hypersim_csv image json_metadata npy pfm png16 sintel)
+      hypersim_csv image json_metadata npy pfm png16 png_decode sintel)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_formats)
   endforeach()
   # Writes chunk layouts with the HDF5 API itself.

@@ -1,5 +1,7 @@
 #include "formats/image.h"
 
+#include "formats/png_decode.h"
+
 #include <opencv2/imgcodecs.hpp>
 
 #include <array>
@@ -358,6 +360,11 @@ ImageHeader CheckImage(ByteSpan bytes, const fs::path& name) {
 cv::Mat DecodeImage(ByteSpan bytes, const fs::path& name, int flags) {
   const ImageHeader header = CheckImage(bytes, name);
   cv::Mat image;
+  if (header.codec == ImageCodec::kPng) {
+    if (std::optional<cv::Mat> direct = DecodePngDirect(bytes, flags)) {
+      return *std::move(direct);  // size as declared by the IHDR checked
+    }
+  }
   try {
     const cv::Mat buffer(1,
                          static_cast<int>(bytes.size()),

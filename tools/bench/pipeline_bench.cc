@@ -4,6 +4,7 @@
 #include "formats/binary_io.h"
 #include "formats/flo.h"
 #include "formats/hdf5_dataset.h"
+#include "formats/image.h"
 #include "formats/npy.h"
 #include "formats/pfm.h"
 #include "formats/shard_reader.h"
@@ -163,14 +164,10 @@ void DecodeSource(const Bytes& bytes, const DecodeItem& item) {
   } else if (ext == ".png" || ext == ".jpg" || ext == ".jpeg" ||
              ext == ".ppm" || ext == ".pgm" || ext == ".tif" ||
              ext == ".tiff" || ext == ".exr") {
-    const cv::Mat buffer(1,
-                         static_cast<int>(bytes.size()),
-                         CV_8UC1,
-                         const_cast<uint8_t*>(bytes.data()));
-    if (cv::imdecode(buffer, cv::IMREAD_UNCHANGED | cv::IMREAD_ANYDEPTH)
-            .empty()) {
-      throw std::runtime_error("bench floor: cannot decode " + path.string());
-    }
+    // The conversion's own decoder (formats/image.h: the container check,
+    // then the direct PNG decoder or OpenCV): the floor must not decode
+    // slower than a conversion can.
+    (void)DecodeImage(bytes, path, cv::IMREAD_UNCHANGED);
   }
 }
 

@@ -1,0 +1,41 @@
+#pragma once
+
+// PNG decoding without libpng for the files every dataset here uses:
+// non-interlaced 8- or 16-bit greyscale, RGB or RGBA. The image data is
+// inflated with libdeflate and unfiltered by our code, and the result is the
+// Mat cv::imdecode returns for the same flags (BGR(A) order, 16 bits kept
+// with IMREAD_UNCHANGED).
+//
+// Why: a CREStereo 640x360 16-bit disparity PNG took 1.8 ms in cv::imdecode,
+// 0.53 ms of it in zlib's inflate; inflating takes 0.06 ms with libdeflate,
+// and the Paeth filter, which most rows use, is computed with one sign
+// change and three compares instead of three absolute differences. See
+// docs/formats.md#images.
+//
+// Anything else (palette, bit depths below 8, grey + alpha, interlacing, a
+// tRNS or eXIf chunk or any chunk outside a list that cannot change the
+// decoded samples, other flags, a stream that does not inflate to exactly the
+// image size) returns nullopt, and the caller decodes through OpenCV, which
+// then reports what is wrong. So this decoder never changes what a file
+// decodes to; the fuzzer checks that against cv::imdecode.
+
+#include "formats/binary_io.h"
+
+#include <opencv2/core.hpp>
+
+#include <optional>
+
+namespace panconvert {
+
+// `bytes` must have passed CheckImage as a PNG (chunk structure and CRCs are
+// not checked again). `flags` as for cv::imdecode: IMREAD_UNCHANGED (-1) for
+// every supported type; IMREAD_COLOR (1) for 8-bit RGB and IMREAD_GRAYSCALE
+// (0) for 8-bit greyscale, where OpenCV returns the stored samples as well.
+std::optional<cv::Mat> DecodePngDirect(ByteSpan bytes, int flags);
+
+namespace internal {
+// The Paeth predictor as the decoder computes it (for the exhaustive test).
+int PngPaeth(int a, int b, int c);
+}  // namespace internal
+
+}  // namespace panconvert
