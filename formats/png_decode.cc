@@ -1,10 +1,10 @@
 #include "formats/png_decode.h"
 
-#include <libdeflate.h>
 #include <opencv2/imgcodecs.hpp>
 
 #include <algorithm>
 #include <cstring>
+#include <libdeflate.h>
 #include <memory>
 #include <string_view>
 

@@ -5,10 +5,10 @@
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
-#include <zlib.h>
 
 #include <cstdlib>
 #include <random>
+#include <zlib.h>
 
 namespace panconvert {
 namespace {
@@ -68,11 +68,10 @@ TEST(PngDecode, MatchesOpenCvOnOpenCvEncodedImages) {
         for (const int strategy : {cv::IMWRITE_PNG_STRATEGY_DEFAULT,
                                    cv::IMWRITE_PNG_STRATEGY_FILTERED,
                                    cv::IMWRITE_PNG_STRATEGY_RLE}) {
-          const cv::Mat image =
-              RandomImage(size.height,
-                          size.width,
-                          CV_MAKETYPE(depth, channels),
-                          static_cast<uint32_t>(decoded + 1));
+          const cv::Mat image = RandomImage(size.height,
+                                            size.width,
+                                            CV_MAKETYPE(depth, channels),
+                                            static_cast<uint32_t>(decoded + 1));
           std::vector<uchar> png;
           ASSERT_TRUE(cv::imencode(".png",
                                    image,
@@ -96,9 +95,9 @@ TEST(PngDecode, MatchesOpenCvOnOpenCvEncodedImages) {
             ExpectSame(*direct, reference, what);
             ++decoded;
           }
-          EXPECT_TRUE(
-              cv::norm(DecodeImage(Span(png), "x.png"), image, cv::NORM_INF) ==
-              0.0)
+          EXPECT_TRUE(cv::norm(DecodeImage(Span(png), "x.png"),
+                               image,
+                               cv::NORM_INF) == 0.0)
               << what;
         }
       }
@@ -191,9 +190,9 @@ std::vector<uchar> WritePngForTest(const PngSpec& spec,
   for (size_t at = 0; at < stream.size(); at += part) {
     AppendChunk(out,
                 "IDAT",
-                std::vector<uchar>(stream.begin() + at,
-                                   stream.begin() +
-                                       std::min(stream.size(), at + part)));
+                std::vector<uchar>(
+                    stream.begin() + at,
+                    stream.begin() + std::min(stream.size(), at + part)));
   }
   AppendChunk(out, "IEND", {});
   return out;
@@ -213,8 +212,7 @@ std::vector<uchar> RandomSamples(size_t n, uint32_t seed) {
 // size (1, 2, 3, 4, 6, 8 bytes), in one or several IDAT chunks, with inert
 // ancillary chunks: identical to cv::imdecode, for each flag that applies.
 TEST(PngDecode, EveryFilterTypeAndPixelSize) {
-  for (const auto& [bit_depth, colour_type] :
-       std::vector<std::pair<int, int>>{
+  for (const auto& [bit_depth, colour_type] : std::vector<std::pair<int, int>>{
            {8, 0}, {16, 0}, {8, 2}, {16, 2}, {8, 6}, {16, 6}}) {
     for (int filter = 0; filter <= 5; ++filter) {
       PngSpec spec;
@@ -237,7 +235,7 @@ TEST(PngDecode, EveryFilterTypeAndPixelSize) {
       const std::optional<cv::Mat> direct = DecodePngDirect(Span(png), -1);
       ASSERT_TRUE(direct.has_value()) << what;
       ExpectSame(*direct, cv::imdecode(png, cv::IMREAD_UNCHANGED), what);
-      const int same_flag = colour_type == 0 ? cv::IMREAD_GRAYSCALE
+      const int same_flag = colour_type == 0   ? cv::IMREAD_GRAYSCALE
                             : colour_type == 2 ? cv::IMREAD_COLOR
                                                : -2;
       if (bit_depth == 8 && same_flag != -2) {
