@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <stdexcept>
 
 namespace panconvert {
@@ -19,20 +20,29 @@ uint16_t ToRaw(double value) {
 }
 
 // values = raw * scale (in double, then float) where is_valid(raw), else 0.
+// Branch-free, so that GCC vectorises it: the product is computed for every
+// pixel and masked by bits (a select of floats stayed a branch: 8.5 % of a
+// CREStereo conversion's CPU in scalar code). +0.0 where invalid, as before.
 template <typename IsValid>
 void ScaleRaw(const cv::Mat& image,
               double scale,
               ScalarField& out,
               IsValid is_valid) {
+  const int cols = image.cols;
   for (int y = 0; y < image.rows; ++y) {
-    const uint16_t* src = image.ptr<uint16_t>(y);
-    float* values = out.values.ptr<float>(y);
-    uint8_t* valid = out.valid.ptr<uint8_t>(y);
-    for (int x = 0; x < image.cols; ++x) {
+    const uint16_t* __restrict src = image.ptr<uint16_t>(y);
+    float* __restrict values = out.values.ptr<float>(y);
+    uint8_t* __restrict valid = out.valid.ptr<uint8_t>(y);
+    for (int x = 0; x < cols; ++x) {
       const int raw = src[x];
-      const bool ok = is_valid(raw);
-      values[x] = ok ? static_cast<float>(raw * scale) : 0.0f;
-      valid[x] = ok ? kValid : kInvalid;
+      const uint32_t ok = is_valid(raw) ? 1u : 0u;
+      const float value = static_cast<float>(raw * scale);
+      uint32_t bits;
+      std::memcpy(&bits, &value, sizeof(bits));
+      bits &= 0u - ok;
+      std::memcpy(values + x, &bits, sizeof(bits));
+      static_assert(kValid == 255 && kInvalid == 0);
+      valid[x] = static_cast<uint8_t>(0u - ok);
     }
   }
 }
