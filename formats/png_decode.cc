@@ -180,6 +180,9 @@ std::optional<cv::Mat> DecodePngDirect(ByteSpan bytes, int flags) {
           data[10] != 0 || data[11] != 0 || data[12] != 0) {
         return std::nullopt;
       }
+      // cv::imdecode refuses images over 2^30 pixels (CV_IO_MAX_IMAGE_PIXELS):
+      // leave them to it rather than allocate for them here.
+      if (uint64_t{w} * h > (uint64_t{1} << 30)) return std::nullopt;
       width = static_cast<int>(w);
       height = static_cast<int>(h);
       bit_depth = data[8];
