@@ -10,6 +10,7 @@
 #include <memory>
 #include <mutex>
 #include <stdexcept>
+#include <utility>
 
 namespace panconvert {
 
@@ -45,6 +46,8 @@ class Handle {
   ~Handle() {
     if (id_ >= 0) close_(id_);
   }
+  Handle(Handle&& other) noexcept
+      : id_(std::exchange(other.id_, -1)), close_(other.close_) {}
   Handle(const Handle&) = delete;
   Handle& operator=(const Handle&) = delete;
   hid_t get() const { return id_; }
@@ -417,6 +420,18 @@ herr_t CollectDataset(hid_t,
   return 0;
 }
 
+// Opens `path` read-only; the caller holds Hdf5Mutex().
+Handle OpenHdf5File(const fs::path& path) {
+  SilenceHdf5();
+  if (H5Fis_hdf5(path.c_str()) <= 0) {
+    throw FileError(path, "bad magic: not an HDF5 file");
+  }
+  Handle file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+  if (!file.ok())
+    throw FileError(path, "cannot open HDF5 file (corrupt or truncated)");
+  return file;
+}
+
 }  // namespace
 
 bool HasHdf5Signature(ByteSpan bytes) {
@@ -433,13 +448,7 @@ Array ReadHdf5Dataset(const fs::path& path, const std::string& dataset) {
   Array array;
   {
     std::lock_guard<std::mutex> lock(Hdf5Mutex());
-    SilenceHdf5();
-    if (H5Fis_hdf5(path.c_str()) <= 0) {
-      throw FileError(path, "bad magic: not an HDF5 file");
-    }
-    Handle file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
-    if (!file.ok())
-      throw FileError(path, "cannot open HDF5 file (corrupt or truncated)");
+    const Handle file = OpenHdf5File(path);
     array = ReadFromFile(file.get(), path, dataset, file_size, &raw);
   }
   InflateChunks(path, dataset, raw, array);
@@ -476,13 +485,7 @@ Array ReadHdf5Dataset(ByteSpan bytes,
 std::vector<std::string> ListHdf5Datasets(const fs::path& path) {
   CheckRegularFile(path);
   std::lock_guard<std::mutex> lock(Hdf5Mutex());
-  SilenceHdf5();
-  if (H5Fis_hdf5(path.c_str()) <= 0) {
-    throw FileError(path, "bad magic: not an HDF5 file");
-  }
-  Handle file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
-  if (!file.ok())
-    throw FileError(path, "cannot open HDF5 file (corrupt or truncated)");
+  const Handle file = OpenHdf5File(path);
   std::vector<std::string> names;
   if (H5Ovisit(file.get(), H5_INDEX_NAME, H5_ITER_INC, CollectDataset, &names) <
       0) {
