@@ -420,6 +420,11 @@ struct AtomicFileWriter::DurableSync {
         // same fd would not see it again.
         const bool ok = ::fdatasync(fd) == 0;
         const std::string reason = ok ? std::string() : ErrnoText();
+        if (ok) {
+          // Clean now: let the writer's next pages be these (advisory).
+          ::posix_fadvise(
+              fd, 0, static_cast<off_t>(target), POSIX_FADV_DONTNEED);
+        }
         lock.lock();
         if (!ok && error.empty()) error = reason;
         synced = target;
@@ -512,11 +517,13 @@ void AtomicFileWriter::Write(ByteSpan bytes) {
 
 void AtomicFileWriter::Publish() {
   if (fd_ < 0) throw std::logic_error("AtomicFileWriter: Publish() twice");
+  const bool large = durable_ != nullptr;
   if (const std::string error = StopDurableSync(); !error.empty()) {
     throw IoError(temp_path_, "fdatasync failed: " + error);
   }
   if (::fsync(fd_) != 0)
     throw IoError(temp_path_, "fsync failed: " + ErrnoText());
+  if (large) ::posix_fadvise(fd_, 0, 0, POSIX_FADV_DONTNEED);
   const int fd = fd_;
   fd_ = -1;
   if (::close(fd) != 0)

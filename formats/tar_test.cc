@@ -6,8 +6,11 @@
 #include <nlohmann/json.hpp>
 
 #include <cstring>
+#include <fcntl.h>
 #include <filesystem>
 #include <string>
+#include <sys/mman.h>
+#include <sys/vfs.h>
 #include <unistd.h>
 #include <vector>
 
@@ -332,8 +335,35 @@ TEST(AtomicFileWriter, UnpublishedLeavesNothing) {
   fs::remove_all(dir);
 }
 
+// Fraction of the file's pages in the page cache (mincore of a mapping), or
+// -1 where that says nothing: tmpfs keeps its files in those pages.
+double ResidentFraction(const fs::path& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return -1.0;
+  struct statfs fs_info {};
+  const size_t size = fs::file_size(path);
+  constexpr long kTmpfsMagic = 0x01021994;
+  if (::fstatfs(fd, &fs_info) != 0 || fs_info.f_type == kTmpfsMagic ||
+      size == 0) {
+    ::close(fd);
+    return -1.0;
+  }
+  void* map = ::mmap(nullptr, size, PROT_READ, MAP_SHARED, fd, 0);
+  ::close(fd);
+  if (map == MAP_FAILED) return -1.0;
+  const size_t page = static_cast<size_t>(::sysconf(_SC_PAGESIZE));
+  std::vector<unsigned char> resident((size + page - 1) / page);
+  const bool ok = ::mincore(map, size, resident.data()) == 0;
+  ::munmap(map, size);
+  if (!ok) return -1.0;
+  size_t count = 0;
+  for (unsigned char r : resident) count += r & 1;
+  return static_cast<double>(count) / resident.size();
+}
+
 // A file of several durable steps: the helper thread syncs while it is
-// written, and the published bytes are exactly those written.
+// written, the published bytes are exactly those written, and what is
+// durable has left the page cache.
 TEST(AtomicFileWriter, LargeFileIsSyncedWhileWritten) {
   const fs::path dir = TempPath("panconvert_atomic_large_test");
   fs::create_directories(dir);
@@ -359,6 +389,10 @@ TEST(AtomicFileWriter, LargeFileIsSyncedWhileWritten) {
     EXPECT_GE(writer.bytes_synced_early(), uint64_t{32} << 20);
     EXPECT_LE(writer.bytes_synced_early(), writer.bytes_written());
     writer.Publish();
+  }
+  const double resident = ResidentFraction(dir / "big.tar");
+  if (resident >= 0.0) {
+    EXPECT_LT(resident, 0.05) << "published pages still cached";
   }
   EXPECT_EQ(ReadFileBytes(dir / "big.tar"), expected);
   {
