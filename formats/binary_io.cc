@@ -2,7 +2,10 @@
 
 #include <cerrno>
 #include <cstring>
+#include <libdeflate.h>
 #include <locale>
+#include <memory>
+#include <new>
 #include <system_error>
 
 namespace panconvert {
@@ -165,6 +168,23 @@ void AppendU32LE(Bytes& out, uint32_t value) {
 void AppendU32BE(Bytes& out, uint32_t value) {
   for (int shift = 24; shift >= 0; shift -= 8)
     out.push_back(static_cast<uint8_t>(value >> shift));
+}
+
+bool InflateZlibExact(ByteSpan stream, uint8_t* out, size_t size) {
+  // One decompressor per thread, kept: it is ~32 KB of tables.
+  thread_local const std::unique_ptr<libdeflate_decompressor,
+                                     decltype(&libdeflate_free_decompressor)>
+      decompressor(libdeflate_alloc_decompressor(),
+                   &libdeflate_free_decompressor);
+  if (!decompressor) throw std::bad_alloc();
+  size_t actual = 0;
+  return libdeflate_zlib_decompress(decompressor.get(),
+                                    stream.data(),
+                                    stream.size(),
+                                    out,
+                                    size,
+                                    &actual) == LIBDEFLATE_SUCCESS &&
+         actual == size;
 }
 
 void AppendU64LE(Bytes& out, uint64_t value) {

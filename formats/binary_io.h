@@ -109,6 +109,16 @@ void AppendU16LE(Bytes& out, uint16_t value);
 void AppendU32LE(Bytes& out, uint32_t value);
 void AppendU64LE(Bytes& out, uint64_t value);
 void AppendU32BE(Bytes& out, uint32_t value);  // PNG's byte order
+// The big-endian uint32 at p (the caller has checked the 4 bytes exist).
+inline uint32_t LoadU32BE(const uint8_t* p) {
+  return (uint32_t{p[0]} << 24) | (uint32_t{p[1]} << 16) |
+         (uint32_t{p[2]} << 8) | uint32_t{p[3]};
+}
+
+// Inflates a zlib stream (RFC 1950, Adler-32 checked) into out[0, size) with
+// libdeflate; true only when it holds exactly `size` bytes. HDF5 deflate
+// chunks and PNG image data both use this format.
+bool InflateZlibExact(ByteSpan stream, uint8_t* out, size_t size);
 inline void AppendF32LE(Bytes& out, float value) {
   AppendU32LE(out, std::bit_cast<uint32_t>(value));
 }

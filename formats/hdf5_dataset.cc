@@ -6,7 +6,6 @@
 #include <algorithm>
 #include <atomic>
 #include <cstring>
-#include <libdeflate.h>
 #include <memory>
 #include <mutex>
 #include <stdexcept>
@@ -215,14 +214,9 @@ void InflateChunks(const fs::path& name,
     array_stride[d] = array_stride[d + 1] * raw.dims[d + 1];
     chunk_stride[d] = chunk_stride[d + 1] * raw.chunk[d + 1];
   }
-  using Decompressor = std::unique_ptr<libdeflate_decompressor,
-                                       decltype(&libdeflate_free_decompressor)>;
   tbb::parallel_for(
       tbb::blocked_range<size_t>(0, raw.stored.size()),
       [&](const tbb::blocked_range<size_t>& range) {
-        const Decompressor decompressor(libdeflate_alloc_decompressor(),
-                                        &libdeflate_free_decompressor);
-        if (!decompressor) throw std::bad_alloc();
         Bytes inflated(static_cast<size_t>(raw.chunk_bytes));
         std::vector<hsize_t> extent(rank), index(rank);
         for (size_t c = range.begin(); c != range.end(); ++c) {
@@ -239,15 +233,7 @@ void InflateChunks(const fs::path& name,
             }
             source = stored.data();
           } else {
-            size_t actual = 0;
-            const libdeflate_result result =
-                libdeflate_zlib_decompress(decompressor.get(),
-                                           stored.data(),
-                                           stored.size(),
-                                           inflated.data(),
-                                           inflated.size(),
-                                           &actual);
-            if (result != LIBDEFLATE_SUCCESS || actual != inflated.size()) {
+            if (!InflateZlibExact(stored, inflated.data(), inflated.size())) {
               throw FileError(name,
                               "HDF5 dataset '" + dataset + "': " +
                                   ChunkName(raw, c) + " does not inflate to " +

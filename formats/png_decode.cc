@@ -4,18 +4,12 @@
 
 #include <algorithm>
 #include <cstring>
-#include <libdeflate.h>
 #include <memory>
 #include <string_view>
 
 namespace panconvert {
 
 namespace {
-
-uint32_t LoadU32BE(const uint8_t* p) {
-  return (uint32_t{p[0]} << 24) | (uint32_t{p[1]} << 16) |
-         (uint32_t{p[2]} << 8) | uint32_t{p[3]};
-}
 
 // Ancillary chunks that libpng parses but OpenCV never applies to the
 // samples (no gamma, colour management, background or significant-bit
@@ -237,24 +231,7 @@ std::optional<cv::Mat> DecodePngDirect(ByteSpan bytes, int flags) {
   // Every byte is written by the inflate: no zero fill.
   const size_t raw_size = stride * static_cast<size_t>(height);
   const std::unique_ptr<uint8_t[]> raw(new uint8_t[raw_size]);
-  {
-    using Decompressor =
-        std::unique_ptr<libdeflate_decompressor,
-                        decltype(&libdeflate_free_decompressor)>;
-    const Decompressor decompressor(libdeflate_alloc_decompressor(),
-                                    &libdeflate_free_decompressor);
-    if (!decompressor) throw std::bad_alloc();
-    size_t actual = 0;
-    if (libdeflate_zlib_decompress(decompressor.get(),
-                                   stream.data(),
-                                   stream.size(),
-                                   raw.get(),
-                                   raw_size,
-                                   &actual) != LIBDEFLATE_SUCCESS ||
-        actual != raw_size) {
-      return std::nullopt;
-    }
-  }
+  if (!InflateZlibExact(stream, raw.get(), raw_size)) return std::nullopt;
   if (!Unfilter(bpp, raw.get(), stride, height)) return std::nullopt;
 
   const int depth = bit_depth == 16 ? CV_16U : CV_8U;

@@ -118,18 +118,14 @@ struct PngSpec {
   std::vector<std::pair<std::string, std::string>> extra_chunks;
 };
 
-void AppendU32(std::vector<uchar>& out, uint32_t v) {
-  for (int shift = 24; shift >= 0; shift -= 8) out.push_back(v >> shift);
-}
-
 void AppendChunk(std::vector<uchar>& out,
                  const std::string& type,
                  const std::vector<uchar>& data) {
-  AppendU32(out, static_cast<uint32_t>(data.size()));
+  AppendU32BE(out, static_cast<uint32_t>(data.size()));
   std::vector<uchar> body(type.begin(), type.end());
   body.insert(body.end(), data.begin(), data.end());
   out.insert(out.end(), body.begin(), body.end());
-  AppendU32(out, static_cast<uint32_t>(crc32(0, body.data(), body.size())));
+  AppendU32BE(out, static_cast<uint32_t>(crc32(0, body.data(), body.size())));
 }
 
 // `samples`: rows of big-endian sample bytes in PNG order (RGB(A)).
@@ -174,8 +170,8 @@ std::vector<uchar> WritePngForTest(const PngSpec& spec,
 
   std::vector<uchar> out = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
   std::vector<uchar> ihdr;
-  AppendU32(ihdr, spec.width);
-  AppendU32(ihdr, spec.height);
+  AppendU32BE(ihdr, spec.width);
+  AppendU32BE(ihdr, spec.height);
   ihdr.insert(ihdr.end(),
               {static_cast<uchar>(spec.bit_depth),
                static_cast<uchar>(spec.colour_type),

@@ -18,9 +18,7 @@ namespace {
 void RepairPngCrcs(std::vector<uint8_t>& png) {
   size_t at = 8;
   while (at + 12 <= png.size()) {
-    const uint32_t length = (uint32_t{png[at]} << 24) |
-                            (uint32_t{png[at + 1]} << 16) |
-                            (uint32_t{png[at + 2]} << 8) | png[at + 3];
+    const uint32_t length = panconvert::LoadU32BE(png.data() + at);
     if (length > png.size() - at - 12) return;
     const uint32_t crc = static_cast<uint32_t>(
         crc32(0, png.data() + at + 4, static_cast<uInt>(length) + 4));
