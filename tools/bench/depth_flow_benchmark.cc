@@ -52,14 +52,16 @@ const Scene& GetScene() {
   return scene;
 }
 
-DepthToFlowResult Run(const Scene& scene, bool occlusion_test = true) {
+DepthToFlowResult Run(const Scene& scene,
+                      bool occlusion_test = true,
+                      DepthKind kind = DepthKind::kPlanarZ) {
   DepthToFlowOptions options;
   options.occlusion_threshold = kOcclusionThreshold;
   return DepthPoseToFlow(scene.camera0,
                          scene.depth0,
                          scene.camera1,
                          scene.cam1_from_cam0,
-                         DepthKind::kPlanarZ,
+                         kind,
                          occlusion_test ? scene.depth1 : cv::Mat(),
                          options);
 }
@@ -104,6 +106,25 @@ void BM_DepthPoseToFlowNoOcclusion(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * kWidth * kHeight);
 }
 BENCHMARK(BM_DepthPoseToFlowNoOcclusion)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+// The same maps read as distances along the ray (Hypersim's and Kubric's
+// depth): the kernel's kDistance geometry, which takes two square roots per
+// pixel where the planar one takes none.
+void BM_DepthPoseToFlowRayDistance(benchmark::State& state) {
+  const Scene& scene = GetScene();
+  tbb::task_arena arena(1);
+  for (auto _ : state) {
+    arena.execute([&] {
+      DepthToFlowResult result = Run(scene, true, DepthKind::kRayDistance);
+      benchmark::DoNotOptimize(result.flow.flow.data);
+      benchmark::ClobberMemory();
+    });
+  }
+  state.SetItemsProcessed(state.iterations() * kWidth * kHeight);
+}
+BENCHMARK(BM_DepthPoseToFlowRayDistance)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
