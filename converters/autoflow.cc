@@ -39,7 +39,7 @@ bool IsPartName(const std::string& name) {
 
 struct AutoFlowEntry {
   PlannedSample planned;
-  fs::path image0, image1, flow;
+  SourcePath image0, image1, flow;
   std::string split;  // "train", "val" or "unsplit"
 };
 
@@ -72,7 +72,7 @@ class AutoFlowSource : public EntrySampleSource<AutoFlowEntry> {
         entry.planned, entry.split, "", image0.size, image1.size, kValidRule);
     sample.meta["direction"] = "forward";
     sample.meta["part"] =
-        entry.image0.parent_path().parent_path().filename().string();
+        entry.image0.path().parent_path().parent_path().filename().string();
     return sample;
   }
 

@@ -124,7 +124,7 @@ BoosterCalib ReadBoosterCalib(const fs::path& path) {
 
 struct BoosterEntry {
   PlannedSample planned;
-  fs::path image0, image1, disparity, mask, calib;  // mask may be empty
+  SourcePath image0, image1, disparity, mask, calib;  // mask may be empty
   StereoReference reference = StereoReference::kLeft;
   std::string scene;
   int illumination = 0;

@@ -48,7 +48,7 @@ bool HoldsSubsets(const fs::path& folder) {
 
 struct CreStereoEntry {
   PlannedSample planned;
-  fs::path image0, image1, disparity;
+  SourcePath image0, image1, disparity;
   StereoReference reference = StereoReference::kLeft;
   std::string subset;
   std::string reverse_key;

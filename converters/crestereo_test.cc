@@ -10,6 +10,8 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include <cmath>
+#include <fstream>
+#include <malloc.h>
 
 namespace panconvert {
 namespace {
@@ -238,6 +240,40 @@ TEST(CreStereo, PipelineWritesReadableShards) {
   EXPECT_EQ(cv::norm(diff, cv::NORM_INF), 0.0);
   EXPECT_EQ(back.meta["subset"], "shapenet");
   EXPECT_EQ(back.meta["reference"], "right");
+}
+
+// A reader holds its entry list for the whole run, so what an entry costs
+// is what a conversion's memory grows by per sample (DESIGN: bounded
+// memory). Paths of a real tree's depth; with std::filesystem::path members
+// an entry took ~3 KB, with SourcePath ~1 KB.
+TEST(CreStereo, EntriesHoldLittleMemoryPerSample) {
+#if defined(__SANITIZE_ADDRESS__)
+  GTEST_SKIP() << "the sanitizer's allocator does not report mallinfo2";
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+  GTEST_SKIP() << "the sanitizer's allocator does not report mallinfo2";
+#endif
+#endif
+  const fs::path root = TestDir() / "crestereo_memory";
+  const fs::path dir = root / "shapenet" / "part_0000";
+  fs::create_directories(dir);
+  constexpr int kLefts = 1000;
+  for (int i = 0; i < kLefts; ++i) {
+    char name[64];
+    std::snprintf(name,
+                  sizeof(name),
+                  "%08x-1f2e-4d3c-8b4a-%012x_left.jpg",
+                  0x9e3779b9u * static_cast<unsigned>(i + 1),
+                  static_cast<unsigned>(i));
+    std::ofstream(dir / name).put('\0');
+  }
+  const size_t before = mallinfo2().uordblks;
+  const auto source = Open(root);
+  const size_t after = mallinfo2().uordblks;
+  ASSERT_EQ(source->NumSamples(), 2u * kLefts);
+  const double per_sample =
+      static_cast<double>(after - before) / source->NumSamples();
+  EXPECT_LT(per_sample, 1500.0) << "heap bytes per enumerated sample";
 }
 
 }  // namespace

@@ -99,6 +99,28 @@ void CheckChoice(std::string_view dataset,
                  const std::string& value,
                  const std::vector<std::string_view>& accepted);
 
+// The path of one source file of an entry, held as its string alone. A
+// std::filesystem::path also keeps its parsed components: 560 heap bytes for
+// a 90-character path against 96 for the string. Entry lists hold several
+// paths per sample for the whole run, so with std::filesystem::path members
+// they were most of the memory that grows with a dataset (CREStereo: 3.4 KB
+// per sample). Converts to and from std::filesystem::path implicitly, so it
+// passes to every function that takes one.
+class SourcePath {
+ public:
+  SourcePath() = default;
+  SourcePath(const std::filesystem::path& path)  // NOLINT: implicit
+      : text_(path.native()) {}
+  operator std::filesystem::path() const { return path(); }  // NOLINT
+
+  std::filesystem::path path() const { return text_; }
+  const std::string& string() const { return text_; }
+  bool empty() const { return text_.empty(); }
+
+ private:
+  std::string text_;
+};
+
 // ---------------------------------------------------------------------------
 // A SampleSource over a vector of reader-specific entries. Entry must have a
 // member `PlannedSample planned`; the reader implements ConvertEntry.

@@ -132,10 +132,10 @@ struct DynamicReplicaEntry {
   PairKind kind = PairKind::kFlow;
   std::string split;
   std::string camera;  // img0's camera
-  fs::path index;      // the .jgz (named in rig errors)
-  fs::path image0, image1;
-  fs::path flow, mask;  // kFlow; mask empty when the record has none
-  fs::path depth0, depth1;
+  SourcePath index;    // the .jgz (named in rig errors)
+  SourcePath image0, image1;
+  SourcePath flow, mask;  // kFlow; mask empty when the record has none
+  SourcePath depth0, depth1;
   double depth_scale0 = 1.0, depth_scale1 = 1.0;
   cv::Size size0, size1;     // image.size of the two records
   bool has_cameras = false;  // both records have a viewpoint

@@ -37,7 +37,7 @@ const std::vector<std::string_view>& Splits() {
 
 struct Eth3dEntry {
   PlannedSample planned;
-  fs::path image0, image1, disparity, mask, calib;  // mask may be empty
+  SourcePath image0, image1, disparity, mask, calib;  // mask may be empty
   StereoReference reference = StereoReference::kLeft;
   std::string scene;
   std::string reverse_key;

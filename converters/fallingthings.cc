@@ -137,7 +137,7 @@ cv::Mat DisparityFromDepth(const cv::Mat& raw, double fx) {
 
 struct FatEntry {
   PlannedSample planned;
-  fs::path image0, image1, depth, settings;
+  SourcePath image0, image1, depth, settings;
   StereoReference reference = StereoReference::kLeft;
   std::string split;
   std::string reverse_key;
@@ -164,7 +164,8 @@ class FallingThingsSource : public EntrySampleSource<FatEntry> {
         throw FileError(entry.settings,
                         "captured_image_size " + std::to_string(camera->width) +
                             "x" + std::to_string(camera->height) +
-                            " differs from " + entry.depth.filename().string());
+                            " differs from " +
+                            entry.depth.path().filename().string());
       }
     }
     FlowField field =

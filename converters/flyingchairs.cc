@@ -104,7 +104,7 @@ std::vector<int> ReadSplitFile(const fs::path& path) {
 
 struct ChairsEntry {
   PlannedSample planned;
-  fs::path image1, image2, flow;
+  SourcePath image1, image2, flow;
   std::string split;  // "train", "val" or "unsplit"
 };
 

@@ -106,8 +106,8 @@ std::string FrameOfGroundTruth(const std::string& name) {
 
 struct KittiEntry {
   PlannedSample planned;
-  fs::path image0, image1, ground_truth;
-  fs::path calib;     // empty when the calibration archive is absent
+  SourcePath image0, image1, ground_truth;
+  SourcePath calib;   // empty when the calibration archive is absent
   std::string frame;  // "000046"
 };
 

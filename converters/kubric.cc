@@ -78,13 +78,13 @@ struct KubricCamera {
 struct KubricEntry {
   PlannedSample planned;
   PairKind kind = PairKind::kForward;
-  fs::path image0, image1;
-  fs::path flow;      // forward / backward
+  SourcePath image0, image1;
+  SourcePath flow;    // forward / backward
   KubricRange range;  // of `flow`
   FlowUnit unit = FlowUnit::kPixels;
-  std::string unit_source;  // how the unit was decided
-  fs::path depth0, depth1;  // depth of img0's (and img1's) frame; may be
-                            // empty for flow when not shipped
+  std::string unit_source;    // how the unit was decided
+  SourcePath depth0, depth1;  // depth of img0's (and img1's) frame; may be
+                              // empty for flow when not shipped
   std::optional<KubricCamera> camera;  // intrinsics for K0/K1 when known
   Rigid3d cam1_from_cam0;              // posed
   double covisibility = 0.0;           // posed

@@ -94,7 +94,7 @@ struct MegaDepthEntry {
   std::string reverse_key;
   PinholeCamera camera0, camera1;
   Rigid3d cam1_from_cam0;
-  fs::path image0, image1, depth0, depth1;
+  SourcePath image0, image1, depth0, depth1;
   int64_t shared_points = 0, points0 = 0, points1 = 0;
   double overlap_01 = 0.0, overlap_10 = 0.0, score = 0.0;
 };

@@ -39,7 +39,7 @@ const std::vector<std::string_view>& Splits() {
 
 struct MiddleburyEntry {
   PlannedSample planned;
-  fs::path image0, image1, disparity, mask, calib;  // mask may be empty
+  SourcePath image0, image1, disparity, mask, calib;  // mask may be empty
   StereoReference reference = StereoReference::kLeft;
   std::string scene;
   std::string reverse_key;

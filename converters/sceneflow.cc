@@ -92,10 +92,10 @@ struct SceneFlowEntry {
   std::string camera;  // img0's view: "left" / "right"
   std::string frame0, frame1;
   std::string direction;  // "into_future" / "into_past" (temporal flow)
-  fs::path image0, image1, ground_truth;
-  fs::path occlusion;  // stereo: the view's occlusion map, empty when absent
-  fs::path ground_truth1;     // posed: img1's disparity
-  fs::path camera_data;       // posed: camera_data.txt
+  SourcePath image0, image1, ground_truth;
+  SourcePath occlusion;  // stereo: the view's occlusion map, empty when absent
+  SourcePath ground_truth1;   // posed: img1's disparity
+  SourcePath camera_data;     // posed: camera_data.txt
   Rigid3d cam1_from_cam0;     // posed
   double covisibility = 0.0;  // posed: pair selection score
   std::string reverse_key;

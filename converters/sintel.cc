@@ -61,7 +61,7 @@ std::string FrameName(int number, std::string_view extension) {
 
 struct SintelEntry {
   PlannedSample planned;
-  fs::path image0, image1, flow, occlusions, invalid;  // invalid may be empty
+  SourcePath image0, image1, flow, occlusions, invalid;  // invalid may be empty
   std::string scene;
   int frame = 0;
 };

@@ -55,8 +55,8 @@ enum class SpringKind { kForward, kBackward, kStereo };
 struct SpringEntry {
   PlannedSample planned;
   SpringKind kind = SpringKind::kForward;
-  fs::path image0, image1, ground_truth;
-  fs::path intrinsics;  // empty when cam_data/intrinsics.txt is absent
+  SourcePath image0, image1, ground_truth;
+  SourcePath intrinsics;  // empty when cam_data/intrinsics.txt is absent
   std::string scene, camera;
   int frame0 = 0, frame1 = 0;
   std::string reverse_key;

@@ -92,10 +92,10 @@ struct TartanAirEntry {
   PlannedSample planned;
   PairKind kind = PairKind::kFlow;
   std::string split;  // "Easy" / "Hard"
-  fs::path image0, image1;
-  fs::path flow, mask;        // kFlow; mask empty when the file is absent
-  fs::path depth;             // stereo and posed: depth of img0's camera
-  fs::path depth1;            // posed: depth of img1's camera
+  SourcePath image0, image1;
+  SourcePath flow, mask;      // kFlow; mask empty when the file is absent
+  SourcePath depth;           // stereo and posed: depth of img0's camera
+  SourcePath depth1;          // posed: depth of img1's camera
   Rigid3d cam1_from_cam0;     // posed
   double covisibility = 0.0;  // posed: pair selection score
   std::string reverse_key;

@@ -93,10 +93,10 @@ struct Vkitti2Entry {
   std::string scene, variation;
   int camera0 = 0, camera1 = 0;  // Camera_k of img0 / img1
   int frame0 = 0, frame1 = 0;
-  fs::path image0, image1;
-  fs::path flow;              // flow pairs
-  fs::path depth;             // stereo and posed: depth of img0's camera
-  fs::path depth1;            // posed: depth of img1's camera
+  SourcePath image0, image1;
+  SourcePath flow;            // flow pairs
+  SourcePath depth;           // stereo and posed: depth of img0's camera
+  SourcePath depth1;          // posed: depth of img1's camera
   Rigid3d cam1_from_cam0;     // posed
   double covisibility = 0.0;  // posed: pair selection score
   std::string reverse_key;

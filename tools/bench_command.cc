@@ -311,7 +311,11 @@ CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
         std::cout << "memory: peak RSS " << Fixed(mem["small_max_rss_mib"], 1)
                   << " MiB (" << mem["small_samples"] << " samples) vs "
                   << Fixed(mem["large_max_rss_mib"], 1) << " MiB ("
-                  << mem["large_samples"] << " samples)\n";
+                  << mem["large_samples"]
+                  << " samples): " << Fixed(mem["rss_bytes_per_sample"], 0)
+                  << " bytes per sample, "
+                  << Fixed(mem["projected_peak_rss_mib_1m_samples"], 0)
+                  << " MiB projected for 1M samples\n";
       }
       for (const auto& b : report["bars"]) {
         std::cout << (b["met"].get<bool>() ? "  ok    " : "  MISSED ")

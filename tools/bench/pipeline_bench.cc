@@ -374,7 +374,24 @@ nlohmann::json MemoryResult::ToJson() const {
           {"large_convert_s", large_seconds},
           {"rss_growth",
            large_max_rss_kib /
-               static_cast<double>(std::max(1L, small_max_rss_kib))}};
+               static_cast<double>(std::max(1L, small_max_rss_kib))},
+          // What each further sample costs, and where that line puts a
+          // conversion of a million samples (CREStereo's 200k pairs in both
+          // directions are 400k): the ratio alone hides a slope behind the
+          // libraries' fixed ~70 MiB.
+          {"rss_bytes_per_sample", BytesPerSample()},
+          {"projected_peak_rss_mib_1m_samples",
+           (small_max_rss_kib * 1024.0 +
+            BytesPerSample() * (1e6 - static_cast<double>(small_samples))) /
+               (1024.0 * 1024.0)}};
+}
+
+double MemoryResult::BytesPerSample() const {
+  return large_samples > small_samples
+             ? 1024.0 *
+                   static_cast<double>(large_max_rss_kib - small_max_rss_kib) /
+                   static_cast<double>(large_samples - small_samples)
+             : 0.0;
 }
 
 std::vector<EndToEndResult> RunEndToEndBench(

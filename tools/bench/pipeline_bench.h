@@ -64,6 +64,8 @@ struct MemoryResult {
   long small_max_rss_kib = 0;
   long large_max_rss_kib = 0;
   double large_seconds = 0.0;
+  // Peak RSS added per sample from the small run to the large one.
+  double BytesPerSample() const;
   nlohmann::json ToJson() const;
 };
 
