@@ -3,9 +3,18 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include <algorithm>
+#include <atomic>
+#include <cstdint>
 #include <cstring>
 #include <memory>
+#include <numeric>
 #include <string_view>
+#include <vector>
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#define PANCONVERT_HAVE_PNG_WAVEFRONT 1
+#include <immintrin.h>
+#endif
 
 namespace panconvert {
 
@@ -127,20 +136,258 @@ void StoreRow(const uint8_t* line, int width, int channels, T* out) {
   }
 }
 
+// Bytes readable before the first row and after the last one of the buffer
+// the unfilterer works on: the wavefront's skewed loads reach up to 15
+// pixels (<= 120 bytes) before a row and <= 150 bytes past its end.
+constexpr size_t kUnfilterPad = 256;
+
+// Which unfilterer runs: the wavefront where the processor has AVX2 (and
+// the build has it), else the row loop. Tests switch between them.
+std::atomic<bool> use_wavefront{true};
+
+#ifdef PANCONVERT_HAVE_PNG_WAVEFRONT
+// The wavefront unfilterer (AVX2). Each filtered byte depends on the byte
+// bpp to its left in the same row, so a row is one dependency chain (Paeth:
+// ~10 operations per link, 0.6 ms for a 640x360 16-bit image, most of the
+// decode). But row y's byte x also needs only row y - 1's bytes x and
+// x - bpp, so 15 rows can advance together, each one pixel behind the row
+// above: 16-bit lane k of a register holds row k of a batch at
+// x = t - k * bpp in step t, and lane 0 carries the row before the batch
+// (already unfiltered; filter type None returns it as it is). Then the left
+// byte of every lane is the result of step t - bpp, the upper one the same
+// result moved up by one lane, the upper-left one that of step t - 2 bpp
+// moved up: one register per step, 15 rows at once. The rows go in and out
+// through 16x16 byte transposes of the skewed layout. Same integer
+// arithmetic as the row loop, so the same bytes (png_decode_test compares
+// the two on random rows of every filter type and pixel size).
+
+// v[j] byte k <- v[k] byte j: four rounds of interleaving v[i] with v[i + 8].
+__attribute__((target("avx2"))) inline void Transpose16x16(__m128i* v) {
+  for (int round = 0; round < 4; ++round) {
+    __m128i t[16];
+    for (int i = 0; i < 8; ++i) {
+      t[2 * i] = _mm_unpacklo_epi8(v[i], v[i + 8]);
+      t[2 * i + 1] = _mm_unpackhi_epi8(v[i], v[i + 8]);
+    }
+    std::copy(t, t + 16, v);
+  }
+}
+
+// 16-bit lane k <- lane k - 1, lane 0 <- 0.
+__attribute__((target("avx2"))) inline __m256i FromLaneAbove(__m256i v) {
+  return _mm256_alignr_epi8(v, _mm256_permute2x128_si256(v, v, 0x08), 14);
+}
+
+// Rows [0, height) of raw (each a filter byte and n bytes, stride = n + 1),
+// in place; kUnfilterPad bytes before raw and after its end must be
+// readable, and `zero_line` must hold n + 2 kUnfilterPad zeros.
+template <int kBpp>
+__attribute__((target("avx2"))) void UnfilterWavefront(
+    uint8_t* raw, size_t stride, int height, const uint8_t* zero_line) {
+  constexpr int kRows = 15;  // lane 0 carries the row above the batch
+  // Batches with fewer Avg or Paeth rows than this go row by row; with 6
+  // or 8 bytes per pixel even Sub rows are faster in the wavefront (KITTI's
+  // 16-bit RGB flow: 3.72 ms per decode row by row, 2.43 all in the
+  // wavefront, 2.84 with 4 here).
+  constexpr int kMinSerialRows = kBpp >= 6 ? 0 : 4;
+  const size_t n = stride - 1;
+  // A multiple of 16 (the transposes) and of 2 bpp (the register ring).
+  constexpr size_t kStepBlock = std::lcm(size_t{16}, size_t{2 * kBpp});
+  const size_t steps =
+      (n + kRows * kBpp + kStepBlock - 1) / kStepBlock * kStepBlock;
+  // Registers wrapped for new[] (a template argument drops their
+  // alignment attribute).
+  struct Column {
+    __m128i bytes;
+  };
+  struct Lanes {
+    __m256i words;
+  };
+  const std::unique_ptr<Column[]> in(new Column[steps]);
+  // Step t's result at out[t + 2 kBpp]; the first 2 kBpp are the zeros of
+  // steps before 0.
+  const std::unique_ptr<Lanes[]> out(new Lanes[steps + 2 * kBpp]);
+  for (int i = 0; i < 2 * kBpp; ++i) out[i].words = _mm256_setzero_si256();
+  const __m256i lane_x_bpp = _mm256_setr_epi16(0 * kBpp,
+                                               1 * kBpp,
+                                               2 * kBpp,
+                                               3 * kBpp,
+                                               4 * kBpp,
+                                               5 * kBpp,
+                                               6 * kBpp,
+                                               7 * kBpp,
+                                               8 * kBpp,
+                                               9 * kBpp,
+                                               10 * kBpp,
+                                               11 * kBpp,
+                                               12 * kBpp,
+                                               13 * kBpp,
+                                               14 * kBpp,
+                                               15 * kBpp);
+  const __m256i low_byte = _mm256_set1_epi16(0xff);
+  const uint8_t* zeros = zero_line + kUnfilterPad;
+  for (int y0 = 0; y0 < height; y0 += kRows) {
+    const int rows = std::min(kRows, height - y0);
+    const uint8_t* source[16];
+    int16_t type[16] = {};
+    source[0] = y0 == 0 ? zeros : raw + (y0 - 1) * stride + 1;
+    for (int k = 1; k < 16; ++k) {
+      if (k <= rows) {
+        uint8_t* line = raw + (y0 + k - 1) * stride;
+        type[k] = line[0];
+        source[k] = line + 1;
+      } else {
+        source[k] = zeros;
+      }
+    }
+    // Sub, Up and None rows are fast one at a time (Up and None vectorise,
+    // Sub is one addition per link), Avg and Paeth rows are long chains: a
+    // batch with few of them goes row by row (KITTI's images are all Sub:
+    // 3.59 ms per decode row by row, 3.78 in the wavefront).
+    int serial_rows = 0;
+    for (int k = 1; k <= rows; ++k) serial_rows += type[k] >= 3;
+    if (serial_rows < kMinSerialRows) {
+      const uint8_t* prior = source[0];
+      for (int k = 1; k <= rows; ++k) {
+        uint8_t* line = raw + (y0 + k - 1) * stride + 1;
+        UnfilterRow<kBpp>(type[k], line, prior, n);
+        prior = line;
+      }
+      continue;
+    }
+    const __m256i types =
+        _mm256_loadu_si256(reinterpret_cast<const __m256i*>(type));
+    const __m256i is_sub = _mm256_cmpeq_epi16(types, _mm256_set1_epi16(1));
+    const __m256i is_up = _mm256_cmpeq_epi16(types, _mm256_set1_epi16(2));
+    const __m256i is_avg = _mm256_cmpeq_epi16(types, _mm256_set1_epi16(3));
+    const __m256i is_paeth = _mm256_cmpeq_epi16(types, _mm256_set1_epi16(4));
+
+    // Skewed columns: in[t] byte k = row k's byte t - k * bpp.
+    for (size_t t0 = 0; t0 < steps; t0 += 16) {
+      __m128i v[16];
+      for (int k = 0; k < 16; ++k) {
+        v[k] = _mm_loadu_si128(reinterpret_cast<const __m128i*>(
+            source[k] + static_cast<ptrdiff_t>(t0) - k * kBpp));
+      }
+      Transpose16x16(v);
+      for (int j = 0; j < 16; ++j) in[t0 + j].bytes = v[j];
+    }
+
+    // The last 2 bpp results stay in registers (hist[i] = step
+    // t - 2 bpp + i at the top of each round); through memory, each link
+    // of the chain also waited for a store to forward (bpp 1: 0.40 ->
+    // 0.28 ms for 1242x375).
+    __m256i hist[2 * kBpp];
+    for (int i = 0; i < 2 * kBpp; ++i) hist[i] = _mm256_setzero_si256();
+    for (size_t t0 = 0; t0 < steps; t0 += 2 * kBpp) {
+#pragma GCC unroll 16
+      for (int j = 0; j < 2 * kBpp; ++j) {
+        const size_t t = t0 + j;
+        const __m256i a = hist[(j + kBpp) % (2 * kBpp)];  // step t - bpp
+        const __m256i b = FromLaneAbove(a);
+        const __m256i c = FromLaneAbove(hist[j]);  // step t - 2 bpp
+        const __m256i filtered = _mm256_cvtepu8_epi16(in[t].bytes);
+        // Paeth as the specification states it, with p = a + b - c:
+        // pa = |p - a| = |b - c|, pb = |a - c|, pc = |(a - c) + (b - c)|;
+        // the closest of a, b, c to p, ties in that order.
+        const __m256i b_c = _mm256_sub_epi16(b, c);
+        const __m256i a_c = _mm256_sub_epi16(a, c);
+        const __m256i pa = _mm256_abs_epi16(b_c);
+        const __m256i pb = _mm256_abs_epi16(a_c);
+        const __m256i pc = _mm256_abs_epi16(_mm256_add_epi16(a_c, b_c));
+        const __m256i not_a = _mm256_or_si256(_mm256_cmpgt_epi16(pa, pb),
+                                              _mm256_cmpgt_epi16(pa, pc));
+        const __m256i b_or_c =
+            _mm256_blendv_epi8(b, c, _mm256_cmpgt_epi16(pb, pc));
+        const __m256i paeth = _mm256_blendv_epi8(a, b_or_c, not_a);
+        const __m256i average = _mm256_srli_epi16(_mm256_add_epi16(a, b), 1);
+        const __m256i predicted =
+            _mm256_or_si256(_mm256_or_si256(_mm256_and_si256(is_sub, a),
+                                            _mm256_and_si256(is_up, b)),
+                            _mm256_or_si256(_mm256_and_si256(is_avg, average),
+                                            _mm256_and_si256(is_paeth, paeth)));
+        __m256i result =
+            _mm256_and_si256(_mm256_add_epi16(filtered, predicted), low_byte);
+        if (t < static_cast<size_t>(16 * kBpp)) {
+          // Lanes still left of their row's start hold 0: they are the
+          // left and upper-left neighbours of the first pixels.
+          result = _mm256_and_si256(
+              result,
+              _mm256_cmpgt_epi16(_mm256_set1_epi16(static_cast<int16_t>(t + 1)),
+                                 lane_x_bpp));
+        }
+        hist[j] = result;
+        out[t + 2 * kBpp].words = result;
+      }
+    }
+
+    // Back to rows: the transposed columns t0 .. t0 + 15 are row k's bytes
+    // x0 = t0 - k * bpp onwards.
+    for (size_t t0 = 0; t0 < steps; t0 += 16) {
+      __m128i v[16];
+      for (int j = 0; j < 16; j += 2) {
+        const __m256i packed = _mm256_permute4x64_epi64(
+            _mm256_packus_epi16(out[t0 + 2 * kBpp + j].words,
+                                out[t0 + 2 * kBpp + j + 1].words),
+            0xd8);
+        v[j] = _mm256_castsi256_si128(packed);
+        v[j + 1] = _mm256_extracti128_si256(packed, 1);
+      }
+      Transpose16x16(v);
+      for (int k = 1; k <= rows; ++k) {
+        const ptrdiff_t x0 = static_cast<ptrdiff_t>(t0) - k * kBpp;
+        uint8_t* line = raw + (y0 + k - 1) * stride + 1;
+        if (x0 >= 0 && x0 + 16 <= static_cast<ptrdiff_t>(n)) {
+          _mm_storeu_si128(reinterpret_cast<__m128i*>(line + x0), v[k]);
+        } else {
+          alignas(16) uint8_t bytes[16];
+          _mm_store_si128(reinterpret_cast<__m128i*>(bytes), v[k]);
+          const ptrdiff_t begin = std::max<ptrdiff_t>(0, x0);
+          const ptrdiff_t end =
+              std::min<ptrdiff_t>(static_cast<ptrdiff_t>(n), x0 + 16);
+          if (end > begin) {
+            std::memcpy(line + begin, bytes + (begin - x0), end - begin);
+          }
+        }
+      }
+    }
+  }
+}
+#endif
+
+// Unfilters the rows with the wavefront where it runs; false (for OpenCV
+// to report) when a row's filter type is not 0 - 4. The padding is
+// kUnfilterPad, as UnfilterWavefront needs.
+template <int kBpp>
+bool UnfilterPadded(uint8_t* raw, size_t stride, int height) {
+#ifdef PANCONVERT_HAVE_PNG_WAVEFRONT
+  if (use_wavefront.load(std::memory_order_relaxed) &&
+      __builtin_cpu_supports("avx2")) {
+    for (int y = 0; y < height; ++y) {
+      if (raw[static_cast<size_t>(y) * stride] > 4) return false;
+    }
+    const std::vector<uint8_t> zero_line(stride - 1 + 2 * kUnfilterPad, 0);
+    UnfilterWavefront<kBpp>(raw, stride, height, zero_line.data());
+    return true;
+  }
+#endif
+  return UnfilterImage<kBpp>(raw, stride, height);
+}
+
 bool Unfilter(int bpp, uint8_t* raw, size_t stride, int height) {
   switch (bpp) {
     case 1:
-      return UnfilterImage<1>(raw, stride, height);
+      return UnfilterPadded<1>(raw, stride, height);
     case 2:
-      return UnfilterImage<2>(raw, stride, height);
+      return UnfilterPadded<2>(raw, stride, height);
     case 3:
-      return UnfilterImage<3>(raw, stride, height);
+      return UnfilterPadded<3>(raw, stride, height);
     case 4:
-      return UnfilterImage<4>(raw, stride, height);
+      return UnfilterPadded<4>(raw, stride, height);
     case 6:
-      return UnfilterImage<6>(raw, stride, height);
+      return UnfilterPadded<6>(raw, stride, height);
     case 8:
-      return UnfilterImage<8>(raw, stride, height);
+      return UnfilterPadded<8>(raw, stride, height);
     default:
       return false;
   }
@@ -230,14 +477,18 @@ std::optional<cv::Mat> DecodePngDirect(ByteSpan bytes, int flags) {
   const size_t stride = 1 + static_cast<size_t>(width) * bpp;
   // Every byte is written by the inflate: no zero fill.
   const size_t raw_size = stride * static_cast<size_t>(height);
-  const std::unique_ptr<uint8_t[]> raw(new uint8_t[raw_size]);
-  if (!InflateZlibExact(stream, raw.get(), raw_size)) return std::nullopt;
-  if (!Unfilter(bpp, raw.get(), stride, height)) return std::nullopt;
+  const std::unique_ptr<uint8_t[]> buffer(
+      new uint8_t[raw_size + 2 * kUnfilterPad]);
+  std::memset(buffer.get(), 0, kUnfilterPad);
+  std::memset(buffer.get() + kUnfilterPad + raw_size, 0, kUnfilterPad);
+  uint8_t* const raw = buffer.get() + kUnfilterPad;
+  if (!InflateZlibExact(stream, raw, raw_size)) return std::nullopt;
+  if (!Unfilter(bpp, raw, stride, height)) return std::nullopt;
 
   const int depth = bit_depth == 16 ? CV_16U : CV_8U;
   cv::Mat image(height, width, CV_MAKETYPE(depth, channels));
   for (int y = 0; y < height; ++y) {
-    const uint8_t* line = raw.get() + static_cast<size_t>(y) * stride + 1;
+    const uint8_t* line = raw + static_cast<size_t>(y) * stride + 1;
     if (bit_depth == 16) {
       StoreRow<uint16_t>(line, width, channels, image.ptr<uint16_t>(y));
     } else {
@@ -247,4 +498,29 @@ std::optional<cv::Mat> DecodePngDirect(ByteSpan bytes, int flags) {
   return image;
 }
 
+namespace internal {
+
+bool UsePngWavefrontForTesting(bool use) { return use_wavefront.exchange(use); }
+
+std::optional<std::vector<uint8_t>> UnfilterPngForTesting(
+    int bpp, const std::vector<uint8_t>& rows, int height) {
+  if (height < 1 || rows.size() % static_cast<size_t>(height) != 0) {
+    return std::nullopt;
+  }
+  const size_t stride = rows.size() / static_cast<size_t>(height);
+  if (stride < 2) return std::nullopt;
+  std::vector<uint8_t> buffer(rows.size() + 2 * kUnfilterPad, 0);
+  std::copy(rows.begin(), rows.end(), buffer.begin() + kUnfilterPad);
+  uint8_t* raw = buffer.data() + kUnfilterPad;
+  if (!Unfilter(bpp, raw, stride, height)) return std::nullopt;
+  std::vector<uint8_t> result;
+  result.reserve(rows.size() - static_cast<size_t>(height));
+  for (int y = 0; y < height; ++y) {
+    const uint8_t* line = raw + static_cast<size_t>(y) * stride;
+    result.insert(result.end(), line + 1, line + stride);
+  }
+  return result;
+}
+
+}  // namespace internal
 }  // namespace panconvert

@@ -292,6 +292,65 @@ TEST(PngDecode, LeavesTheRestToOpenCv) {
   EXPECT_THROW(DecodeImage(Span(taller), "taller.png"), FileError);
 }
 
+// The wavefront unfilterer (AVX2, 15 rows at once) against the row loop on
+// random rows: every filter type mixed row by row, every pixel size, widths
+// across the 16-byte blocks and the 15-row batches' edges, heights that
+// leave partial batches. Random bytes reach every branch of Paeth.
+TEST(PngDecode, WavefrontUnfilterEqualsTheRowLoop) {
+#if defined(__x86_64__)
+  if (!__builtin_cpu_supports("avx2")) {
+    GTEST_SKIP() << "the processor has no AVX2: the wavefront does not run";
+  }
+#else
+  GTEST_SKIP() << "not x86-64: the wavefront is not built";
+#endif
+  std::mt19937 random(11);
+  int compared = 0;
+  for (const int bpp : {1, 2, 3, 4, 6, 8}) {
+    for (const int width : {1, 2, 3, 7, 15, 16, 17, 31, 33, 100, 641}) {
+      for (const int height : {1, 2, 14, 15, 16, 31, 47}) {
+        const size_t stride = 1 + static_cast<size_t>(width) * bpp;
+        std::vector<uint8_t> rows(stride * height);
+        for (size_t i = 0; i < rows.size(); ++i) rows[i] = random() & 0xff;
+        for (int y = 0; y < height; ++y) rows[y * stride] = random() % 5;
+        internal::UsePngWavefrontForTesting(false);
+        const auto expected =
+            internal::UnfilterPngForTesting(bpp, rows, height);
+        internal::UsePngWavefrontForTesting(true);
+        const auto actual = internal::UnfilterPngForTesting(bpp, rows, height);
+        ASSERT_TRUE(expected.has_value());
+        ASSERT_TRUE(actual.has_value());
+        ASSERT_EQ(*actual, *expected)
+            << "bpp " << bpp << ", " << width << "x" << height;
+        ++compared;
+      }
+    }
+  }
+  EXPECT_EQ(compared, 6 * 11 * 7);
+  // One filter type (every row the same), as most encoders write.
+  for (int type = 0; type <= 4; ++type) {
+    const int width = 640, height = 37, bpp = 2;
+    const size_t stride = 1 + static_cast<size_t>(width) * bpp;
+    std::vector<uint8_t> rows(stride * height);
+    for (size_t i = 0; i < rows.size(); ++i) rows[i] = random() & 0xff;
+    for (int y = 0; y < height; ++y) rows[y * stride] = type;
+    internal::UsePngWavefrontForTesting(false);
+    const auto expected = internal::UnfilterPngForTesting(bpp, rows, height);
+    internal::UsePngWavefrontForTesting(true);
+    EXPECT_EQ(internal::UnfilterPngForTesting(bpp, rows, height), expected)
+        << "filter type " << type;
+  }
+  // A filter type above 4 is left to OpenCV (libpng reports it), with
+  // either unfilterer.
+  std::vector<uint8_t> bad(3 * 20, 1);
+  bad[2 * 20] = 5;
+  for (const bool wavefront : {false, true}) {
+    internal::UsePngWavefrontForTesting(wavefront);
+    EXPECT_FALSE(internal::UnfilterPngForTesting(1, bad, 3).has_value());
+  }
+  internal::UsePngWavefrontForTesting(true);
+}
+
 // Real dataset PNGs (16-bit KITTI flow and disparity, 8-bit images): the
 // direct decoder takes them and gives cv::imdecode's Mat.
 TEST(PngDecode, RealPngsMatchOpenCv) {
