@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <bit>
 #include <cstdint>
 #include <cstring>
 #include <memory>
@@ -119,11 +120,32 @@ T LoadSample(const uint8_t* p) {
   }
 }
 
+// PNG's big-endian 16-bit samples in host order; written so that the
+// compiler vectorises it (a byte shuffle): the row-by-row shifts and ors
+// took twice as long as unfiltering a CREStereo disparity.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+__attribute__((target_clones("avx2", "default")))
+#endif
+void LoadBigEndian16(const uint8_t* in, size_t n, uint16_t* out) {
+  for (size_t i = 0; i < n; ++i) {
+    uint16_t v;
+    std::memcpy(&v, in + 2 * i, sizeof(v));
+    if constexpr (std::endian::native == std::endian::little) {
+      v = __builtin_bswap16(v);
+    }
+    out[i] = v;
+  }
+}
+
 template <typename T>
 void StoreRow(const uint8_t* line, int width, int channels, T* out) {
   constexpr size_t kSize = sizeof(T);
   if (channels == 1) {
-    for (int x = 0; x < width; ++x) out[x] = LoadSample<T>(line + x * kSize);
+    if constexpr (kSize == 1) {
+      std::memcpy(out, line, static_cast<size_t>(width));
+    } else {
+      LoadBigEndian16(line, static_cast<size_t>(width), out);
+    }
     return;
   }
   const size_t c = static_cast<size_t>(channels);
