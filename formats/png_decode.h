@@ -8,9 +8,10 @@
 //
 // Why: a CREStereo 640x360 16-bit disparity PNG took 1.8 ms in cv::imdecode,
 // 0.53 ms of it in zlib's inflate; inflating takes 0.06 ms with libdeflate,
-// and the Paeth filter, which most rows use, is computed with one sign
-// change and three compares instead of three absolute differences. See
-// docs/formats.md#images.
+// and the rows are unfiltered 15 at a time in one vector register per step
+// (a wavefront: each row one pixel behind the row above), where libpng
+// follows one row's chain of Paeth predictions byte by byte: 0.23 ms in
+// all. See docs/formats.md#images.
 //
 // Anything else (palette, bit depths below 8, grey + alpha, interlacing, a
 // tRNS or eXIf chunk or any chunk outside a list that cannot change the

@@ -536,15 +536,22 @@ MemoryResult RunMemoryBench(const PipelineBenchOptions& options) {
   Replicate(base, large, large_copies);
   MemoryResult m;
   m.dataset = c.dataset;
-  const ProcessResult s =
-      Convert(options, c, small, dir / "out-small", options.threads);
-  m.small_samples = CountSamples(dir / "out-small");
-  m.small_max_rss_kib = s.max_rss_kib;
-  const ProcessResult l =
-      Convert(options, c, large, dir / "out-large", options.threads);
-  m.large_samples = CountSamples(dir / "out-large");
-  m.large_max_rss_kib = l.max_rss_kib;
-  m.large_seconds = l.seconds;
+  // The smaller peak of two runs each: a peak moves by whole 2 MiB huge
+  // pages of the heap (tools/allocator.cc) from run to run, which is ~0.7 KB
+  // per sample between the two trees.
+  m.small_max_rss_kib = std::numeric_limits<long>::max();
+  m.large_max_rss_kib = std::numeric_limits<long>::max();
+  for (int run = 0; run < 2; ++run) {
+    const ProcessResult s =
+        Convert(options, c, small, dir / "out-small", options.threads);
+    m.small_samples = CountSamples(dir / "out-small");
+    m.small_max_rss_kib = std::min(m.small_max_rss_kib, s.max_rss_kib);
+    const ProcessResult l =
+        Convert(options, c, large, dir / "out-large", options.threads);
+    m.large_samples = CountSamples(dir / "out-large");
+    m.large_max_rss_kib = std::min(m.large_max_rss_kib, l.max_rss_kib);
+    m.large_seconds = l.seconds;
+  }
   fs::remove_all(dir / "out-small");
   fs::remove_all(dir / "out-large");
   return m;
