@@ -168,6 +168,9 @@ constexpr size_t kUnfilterPad = 256;
 std::atomic<bool> use_wavefront{true};
 
 #ifdef PANCONVERT_HAVE_PNG_WAVEFRONT
+// The longest row the wavefront unfilters (see UnfilterPadded).
+constexpr size_t kMaxWavefrontRowBytes = size_t{1} << 20;
+
 // The wavefront unfilterer (AVX2). Each filtered byte depends on the byte
 // bpp to its left in the same row, so a row is one dependency chain (Paeth:
 // ~10 operations per link, 0.6 ms for a 640x360 16-bit image, most of the
@@ -383,8 +386,12 @@ __attribute__((target("avx2"))) void UnfilterWavefront(
 template <int kBpp>
 bool UnfilterPadded(uint8_t* raw, size_t stride, int height) {
 #ifdef PANCONVERT_HAVE_PNG_WAVEFRONT
+  // Its buffers take 48 bytes per byte of a row: rows beyond 1 MiB (a
+  // 65536-pixel 16-bit RGBA row; no dataset comes near) go row by row, so a
+  // small file that declares a very wide image cannot make it allocate
+  // gigabytes.
   if (use_wavefront.load(std::memory_order_relaxed) &&
-      __builtin_cpu_supports("avx2")) {
+      stride - 1 <= kMaxWavefrontRowBytes && __builtin_cpu_supports("avx2")) {
     for (int y = 0; y < height; ++y) {
       if (raw[static_cast<size_t>(y) * stride] > 4) return false;
     }
