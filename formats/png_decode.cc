@@ -229,10 +229,7 @@ __attribute__((target("avx2"))) void UnfilterWavefront(
     __m256i words;
   };
   const std::unique_ptr<Column[]> in(new Column[steps]);
-  // Step t's result at out[t + 2 kBpp]; the first 2 kBpp are the zeros of
-  // steps before 0.
-  const std::unique_ptr<Lanes[]> out(new Lanes[steps + 2 * kBpp]);
-  for (int i = 0; i < 2 * kBpp; ++i) out[i].words = _mm256_setzero_si256();
+  const std::unique_ptr<Lanes[]> out(new Lanes[steps]);  // step t's result
   const __m256i lane_x_bpp = _mm256_setr_epi16(0 * kBpp,
                                                1 * kBpp,
                                                2 * kBpp,
@@ -342,7 +339,7 @@ __attribute__((target("avx2"))) void UnfilterWavefront(
                                  lane_x_bpp));
         }
         hist[j] = result;
-        out[t + 2 * kBpp].words = result;
+        out[t].words = result;
       }
     }
 
@@ -352,8 +349,7 @@ __attribute__((target("avx2"))) void UnfilterWavefront(
       __m128i v[16];
       for (int j = 0; j < 16; j += 2) {
         const __m256i packed = _mm256_permute4x64_epi64(
-            _mm256_packus_epi16(out[t0 + 2 * kBpp + j].words,
-                                out[t0 + 2 * kBpp + j + 1].words),
+            _mm256_packus_epi16(out[t0 + j].words, out[t0 + j + 1].words),
             0xd8);
         v[j] = _mm256_castsi256_si128(packed);
         v[j + 1] = _mm256_extracti128_si256(packed, 1);
