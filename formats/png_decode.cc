@@ -96,17 +96,24 @@ bool UnfilterRow(int type, uint8_t* row, const uint8_t* prior, size_t n) {
   }
 }
 
+// Rows [first, first + count) one at a time; `prior` is the unfiltered row
+// above the first (zeros above row 0).
 template <int kBpp>
-bool UnfilterImage(uint8_t* raw, size_t stride, int height) {
+bool UnfilterRows(
+    uint8_t* raw, size_t stride, int first, int count, const uint8_t* prior) {
   const size_t n = stride - 1;
-  const std::vector<uint8_t> zeros(n, 0);
-  const uint8_t* prior = zeros.data();
-  for (int y = 0; y < height; ++y) {
+  for (int y = first; y < first + count; ++y) {
     uint8_t* line = raw + static_cast<size_t>(y) * stride;
     if (!UnfilterRow<kBpp>(line[0], line + 1, prior, n)) return false;
     prior = line + 1;
   }
   return true;
+}
+
+template <int kBpp>
+bool UnfilterImage(uint8_t* raw, size_t stride, int height) {
+  const std::vector<uint8_t> zeros(stride - 1, 0);
+  return UnfilterRows<kBpp>(raw, stride, 0, height, zeros.data());
 }
 
 // One unfiltered row in OpenCV's layout: host-endian samples (PNG's are
@@ -269,12 +276,8 @@ __attribute__((target("avx2"))) void UnfilterWavefront(
     int serial_rows = 0;
     for (int k = 1; k <= rows; ++k) serial_rows += type[k] >= 3;
     if (serial_rows < kMinSerialRows) {
-      const uint8_t* prior = source[0];
-      for (int k = 1; k <= rows; ++k) {
-        uint8_t* line = raw + (y0 + k - 1) * stride + 1;
-        UnfilterRow<kBpp>(type[k], line, prior, n);
-        prior = line;
-      }
+      // The filter types were checked before: this cannot fail.
+      UnfilterRows<kBpp>(raw, stride, y0, rows, source[0]);
       continue;
     }
     const __m256i types =

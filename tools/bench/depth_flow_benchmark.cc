@@ -91,40 +91,35 @@ BENCHMARK(BM_DepthPoseToFlow)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
-// Without the occlusion test (no depth1): the cost of the projection and
-// output passes alone, to see what the occlusion test adds.
-void BM_DepthPoseToFlowNoOcclusion(benchmark::State& state) {
+// One thread, to see what parts of the kernel cost: without the occlusion
+// test (no depth1), the projection and output passes alone; with the maps
+// read as distances along the ray (Hypersim's and Kubric's depth), the
+// kDistance geometry, which takes two square roots per pixel where the
+// planar one takes none.
+void BM_DepthPoseToFlowOneThread(benchmark::State& state,
+                                 bool occlusion_test,
+                                 DepthKind kind) {
   const Scene& scene = GetScene();
   tbb::task_arena arena(1);
   for (auto _ : state) {
     arena.execute([&] {
-      DepthToFlowResult result = Run(scene, /*occlusion_test=*/false);
+      DepthToFlowResult result = Run(scene, occlusion_test, kind);
       benchmark::DoNotOptimize(result.flow.flow.data);
       benchmark::ClobberMemory();
     });
   }
   state.SetItemsProcessed(state.iterations() * kWidth * kHeight);
 }
-BENCHMARK(BM_DepthPoseToFlowNoOcclusion)
+BENCHMARK_CAPTURE(BM_DepthPoseToFlowOneThread,
+                  NoOcclusion,
+                  false,
+                  DepthKind::kPlanarZ)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
-
-// The same maps read as distances along the ray (Hypersim's and Kubric's
-// depth): the kernel's kDistance geometry, which takes two square roots per
-// pixel where the planar one takes none.
-void BM_DepthPoseToFlowRayDistance(benchmark::State& state) {
-  const Scene& scene = GetScene();
-  tbb::task_arena arena(1);
-  for (auto _ : state) {
-    arena.execute([&] {
-      DepthToFlowResult result = Run(scene, true, DepthKind::kRayDistance);
-      benchmark::DoNotOptimize(result.flow.flow.data);
-      benchmark::ClobberMemory();
-    });
-  }
-  state.SetItemsProcessed(state.iterations() * kWidth * kHeight);
-}
-BENCHMARK(BM_DepthPoseToFlowRayDistance)
+BENCHMARK_CAPTURE(BM_DepthPoseToFlowOneThread,
+                  RayDistance,
+                  true,
+                  DepthKind::kRayDistance)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
