@@ -147,7 +147,7 @@ class BoosterSource : public EntrySampleSource<BoosterEntry> {
     // CV_64F keeps float32 and float64 values exactly.
     const cv::Mat disparity = ArrayToMat(array, entry.disparity, CV_64F);
     FlowField field = DisparityToFlow(disparity, entry.reference);
-    FinalizeFlowField(field);
+    // Already final (DisparityToFlow holds FinalizeFlowField's rules).
     const cv::Size size = field.flow.size();
     const BoosterCalib calib = ReadBoosterCalib(entry.calib);
     SampleImage image0 = ReadSampleImage(entry.image0);

@@ -70,7 +70,7 @@ class CreStereoSource : public EntrySampleSource<CreStereoEntry> {
     // Both maps hold positive disparities: the left one F = (-d, 0), the
     // right one F = (+d, 0) (DESIGN.md §2); 0 decodes as invalid.
     FlowField field = DisparityToFlow(disparity.values, entry.reference);
-    FinalizeFlowField(field);
+    // Already final (DisparityToFlow holds FinalizeFlowField's rules).
 
     const bool left = entry.reference == StereoReference::kLeft;
     Sample sample = MakeSample(entry.planned,

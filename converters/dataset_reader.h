@@ -214,7 +214,10 @@ void CheckSameSize(const cv::Size& image,
 // flow is not finite or has |u| or |v| >= max_abs_component (RAFT drops |flow|
 // >= 1000), then sets the flow to (0, 0) at every invalid pixel, as a
 // FlowField must hold. Throws std::invalid_argument on a malformed field.
-void FinalizeFlowField(FlowField& field, float max_abs_component = 1000.0f);
+// DisparityToFlow's output with its default bound needs no call: it already
+// holds these rules (core/disparity.h).
+void FinalizeFlowField(FlowField& field,
+                       float max_abs_component = kMaxFlowComponent);
 
 // The metadata every sample carries (DESIGN.md §3): dataset, split, task,
 // key, reverse_key (omitted when empty), source paths, size0 / size1 ([W,

@@ -2,14 +2,18 @@
 
 #include "converters/dynamic_replica.h"
 #include "converters/flyingchairs.h"
+#include "core/disparity.h"
 #include "formats/file_error.h"
 #include "formats/image.h"
 
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -320,6 +324,58 @@ TEST(DatasetReader, FinalizeMarksNonFiniteAndLargeFlowInvalid) {
     }
   }
   EXPECT_EQ(field.flow.at<cv::Vec2f>(0, 0), cv::Vec2f(1.5f, -2.0f));
+}
+
+// The stereo readers skip FinalizeFlowField after DisparityToFlow: on every
+// kind of value, at every SIMD level, it must not change a bit.
+TEST(DatasetReader, DisparityFlowIsAlreadyFinal) {
+  const double below = std::nextafter(1000.0f, 0.0f);
+  std::vector<double> values = {0.0,
+                                -0.0,
+                                std::numeric_limits<float>::denorm_min(),
+                                -1.0,
+                                NAN,
+                                INFINITY,
+                                -INFINITY,
+                                below,
+                                1000.0,
+                                std::nextafter(1000.0f, 2000.0f),
+                                999.99999999,  // float32 rounds it to 1000
+                                1e30,
+                                1e300};  // beyond float32: inf
+  uint32_t state = 12345;
+  while (values.size() < 1000) {
+    state = state * 1664525u + 1013904223u;
+    values.push_back((state >> 8) * (2000.0 / (1 << 24)) - 100.0);
+  }
+  const cv::Mat as_double(
+      1, static_cast<int>(values.size()), CV_64F, values.data());
+  cv::Mat as_float;
+  as_double.convertTo(as_float, CV_32F);
+  for (int level : {0, 1, 2}) {
+    internal::UseDisparitySimdLevelForTesting(level);
+    for (const cv::Mat& disparity : {as_double, as_float}) {
+      for (StereoReference reference :
+           {StereoReference::kLeft, StereoReference::kRight}) {
+        for (bool zero_is_valid : {false, true}) {
+          DisparityToFlowOptions options;
+          options.zero_is_valid = zero_is_valid;
+          const FlowField converted =
+              DisparityToFlow(disparity, reference, options);
+          FlowField finalized{converted.flow.clone(), converted.valid.clone()};
+          FinalizeFlowField(finalized);
+          EXPECT_EQ(std::memcmp(converted.flow.data,
+                                finalized.flow.data,
+                                converted.flow.total() * 8),
+                    0)
+              << "level " << level << ", " << disparity.depth();
+          EXPECT_EQ(cv::countNonZero(converted.valid != finalized.valid), 0)
+              << "level " << level << ", " << disparity.depth();
+        }
+      }
+    }
+  }
+  internal::UseDisparitySimdLevelForTesting(2);
 }
 
 TEST(DatasetReader, BaseMetadataHasTheDesignFields) {

@@ -170,7 +170,7 @@ class FallingThingsSource : public EntrySampleSource<FatEntry> {
     }
     FlowField field =
         DisparityToFlow(DisparityFromDepth(raw, camera0.fx), entry.reference);
-    FinalizeFlowField(field);
+    // Already final (DisparityToFlow holds FinalizeFlowField's rules).
 
     Sample sample = MakeSample(entry.planned,
                                entry.split,

@@ -64,7 +64,7 @@ class MiddleburySource : public EntrySampleSource<MiddleburyEntry> {
     const MiddleburyCalib calib = ReadMiddleburyCalib(entry.calib);
     // Unknown = +inf: DisparityToFlow marks non-finite and d <= 0 invalid.
     FlowField field = DisparityToFlow(disparity.data, entry.reference);
-    FinalizeFlowField(field);
+    // Already final (DisparityToFlow holds FinalizeFlowField's rules).
     const cv::Size size = field.flow.size();
     int64_t occluded = -1;
     if (!entry.mask.empty()) {

@@ -20,13 +20,17 @@ struct DisparityToFlowOptions {
   // this; elsewhere 0 marks "no disparity" (KITTI, CREStereo, FallingThings).
   bool zero_is_valid = false;
   // Disparities >= this are invalid (as RAFT drops |flow| >= 1000).
-  double max_disparity = 1000.0;
+  double max_disparity = kMaxFlowComponent;
 };
 
 // disparity: CV_32FC1 or CV_64FC1 (or CV_16FC1), one value per img0 pixel.
 // Valid where finite, > 0 (>= 0 with zero_is_valid) and < max_disparity.
 // Negative disparities are invalid: they contradict the reference side.
 // Throws std::invalid_argument on an empty or multi-channel input.
+// The result holds a 0/255 mask, finite flow, (0, 0) at invalid pixels and
+// |u| < max_disparity (the test is on the float32 value that u negates), so
+// with max_disparity <= kMaxFlowComponent it already is what
+// FinalizeFlowField makes of it: readers need no second pass over it.
 FlowField DisparityToFlow(const cv::Mat& disparity,
                           StereoReference reference,
                           const DisparityToFlowOptions& options = {});

@@ -33,4 +33,8 @@ struct FlowField {
 inline constexpr uint8_t kValid = 255;
 inline constexpr uint8_t kInvalid = 0;
 
+// Flow components at or beyond this many pixels are invalid in every sample,
+// as RAFT drops |flow| >= 1000 (FinalizeFlowField, DisparityToFlow).
+inline constexpr float kMaxFlowComponent = 1000.0f;
+
 }  // namespace panconvert

@@ -5,6 +5,8 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include <array>
+#include <cstring>
+#include <libdeflate.h>
 #include <string>
 #include <zlib.h>
 
@@ -23,11 +25,12 @@ constexpr uint64_t kExpansionAllowance = uint64_t{1} << 22;
 const std::array<uint8_t, 8> kPngSignature = {
     0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
 
-// zlib's CRC-32 is the PNG chunk CRC (ISO 3309, as the PNG specification
-// says); its word-at-a-time code runs at ~5.5 GB/s here against 0.4 GB/s for
-// a byte table, and every passed-through PNG is checked.
+// The PNG chunk CRC is the CRC-32 of ISO 3309 (as the PNG specification
+// says), zlib's and libdeflate's. Every passed-through PNG is checked, and
+// libdeflate's carry-less multiply code runs at ~14 GB/s here against ~6 GB/s
+// for zlib 1.2.13's word-at-a-time one (0.4 GB/s for a byte table).
 uint32_t Crc32(ByteSpan data) {
-  return static_cast<uint32_t>(crc32_z(0, data.data(), data.size()));
+  return libdeflate_crc32(0, data.data(), data.size());
 }
 
 void CheckDecodedSize(const fs::path& name,
@@ -169,7 +172,14 @@ ImageHeader CheckJpeg(ByteSpan bytes, const fs::path& name) {
               std::to_string(end) + " bytes)");
         }
         if (bytes[pos] != 0xff) {
-          ++pos;
+          // Entropy-coded bytes are 0xFF about once in 256: memchr's vector
+          // search skips to the next one (the byte loop was 1.6 % of a
+          // CREStereo conversion's CPU).
+          const void* ff = std::memchr(&bytes[pos], 0xff, end - pos);
+          pos = ff == nullptr
+                    ? end - 1
+                    : static_cast<size_t>(static_cast<const uint8_t*>(ff) -
+                                          bytes.data());
           continue;
         }
         const uint8_t next = bytes[pos + 1];
@@ -427,34 +437,49 @@ Bytes EncodeMaskPng(const cv::Mat& mask) {
   if (mask.empty() || mask.type() != CV_8UC1) {
     throw std::invalid_argument("EncodeMaskPng needs a non-empty CV_8UC1 mask");
   }
+  // zlib deflates the rows raw (window bits -15) and the zlib wrapper
+  // (RFC 1950) is written here, with libdeflate's Adler-32: zlib 1.2.13's
+  // ran at 3.6 GB/s against 65 GB/s, and was half of the mask's encoding
+  // time. The deflate stream does not depend on the wrapper, so the bytes
+  // are those zlib's own wrapper gives.
   z_stream z{};
-  if (deflateInit2(&z, 1, Z_DEFLATED, 15, 8, Z_RLE) != Z_OK) {
+  if (deflateInit2(&z, 1, Z_DEFLATED, -15, 8, Z_RLE) != Z_OK) {
     throw std::runtime_error("EncodeMaskPng: deflateInit2 failed");
   }
   const size_t raw = static_cast<size_t>(mask.rows) * (mask.cols + 1);
-  Bytes idat(deflateBound(&z, static_cast<uLong>(raw)));
-  z.next_out = idat.data();
-  z.avail_out = static_cast<uInt>(idat.size());
+  // CMF 0x78: deflate, 32 KiB window; FLG 0x01: level flags 0 (zlib's for
+  // level 1 and for Z_RLE) and the check bits that make 0x7801 % 31 == 0.
+  constexpr size_t kHeader = 2, kTrailer = 4;
+  Bytes idat(kHeader + deflateBound(&z, static_cast<uLong>(raw)) + kTrailer);
+  idat[0] = 0x78;
+  idat[1] = 0x01;
+  z.next_out = idat.data() + kHeader;
+  z.avail_out = static_cast<uInt>(idat.size() - kHeader - kTrailer);
   // deflateBound covers the whole stream, so every call finds room and the
   // last one must end it.
-  uint8_t filter_none = 0;
+  const uint8_t filter_none = 0;
+  uint32_t adler = 1;
   int status = Z_OK;
   for (int y = 0; y < mask.rows && status == Z_OK; ++y) {
-    z.next_in = &filter_none;
+    const uint8_t* row = mask.ptr<uint8_t>(y);
+    adler = libdeflate_adler32(adler, &filter_none, 1);
+    adler = libdeflate_adler32(adler, row, mask.cols);
+    z.next_in = const_cast<uint8_t*>(&filter_none);
     z.avail_in = 1;
     status = deflate(&z, Z_NO_FLUSH);
     if (status != Z_OK) break;
-    z.next_in = const_cast<uint8_t*>(mask.ptr<uint8_t>(y));
+    z.next_in = const_cast<uint8_t*>(row);
     z.avail_in = static_cast<uInt>(mask.cols);
     status = deflate(&z, y + 1 == mask.rows ? Z_FINISH : Z_NO_FLUSH);
   }
-  const uLong written = z.total_out;
+  const size_t written = z.total_out;
   deflateEnd(&z);
   if (status != Z_STREAM_END) {
     throw std::runtime_error("EncodeMaskPng: deflate failed (status " +
                              std::to_string(status) + ")");
   }
-  idat.resize(written);
+  idat.resize(kHeader + written);
+  AppendU32BE(idat, adler);
 
   Bytes ihdr;
   AppendU32BE(ihdr, static_cast<uint32_t>(mask.cols));

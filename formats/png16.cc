@@ -24,27 +24,41 @@ uint16_t ToRaw(double value) {
 // pixel and masked by bits (a select of floats stayed a branch: 8.5 % of a
 // CREStereo conversion's CPU in scalar code). +0.0 where invalid, as before.
 template <typename IsValid>
-void ScaleRaw(const cv::Mat& image,
-              double scale,
-              ScalarField& out,
-              IsValid is_valid) {
-  const int cols = image.cols;
-  for (int y = 0; y < image.rows; ++y) {
-    const uint16_t* __restrict src = image.ptr<uint16_t>(y);
-    float* __restrict values = out.values.ptr<float>(y);
-    uint8_t* __restrict valid = out.valid.ptr<uint8_t>(y);
-    for (int x = 0; x < cols; ++x) {
-      const int raw = src[x];
-      const uint32_t ok = is_valid(raw) ? 1u : 0u;
-      const float value = static_cast<float>(raw * scale);
-      uint32_t bits;
-      std::memcpy(&bits, &value, sizeof(bits));
-      bits &= 0u - ok;
-      std::memcpy(values + x, &bits, sizeof(bits));
-      static_assert(kValid == 255 && kInvalid == 0);
-      valid[x] = static_cast<uint8_t>(0u - ok);
-    }
+inline void ScaleRawRow(const uint16_t* __restrict src,
+                        float* __restrict values,
+                        uint8_t* __restrict valid,
+                        int cols,
+                        double scale,
+                        IsValid is_valid) {
+  for (int x = 0; x < cols; ++x) {
+    const int raw = src[x];
+    const uint32_t ok = is_valid(raw) ? 1u : 0u;
+    const float value = static_cast<float>(raw * scale);
+    uint32_t bits;
+    std::memcpy(&bits, &value, sizeof(bits));
+    bits &= 0u - ok;
+    std::memcpy(values + x, &bits, sizeof(bits));
+    static_assert(kValid == 255 && kInvalid == 0);
+    valid[x] = static_cast<uint8_t>(0u - ok);
   }
+}
+
+// The row for up to two invalid codes. Cloned for AVX-512 / AVX2 like the
+// core kernels: the int -> double -> float conversions of the baseline
+// build's SSE2 code were 2.5 % of a CREStereo conversion's CPU.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+__attribute__((target_clones("avx512f", "avx2", "default")))
+#endif
+void ScaleRawRowTwoCodes(const uint16_t* __restrict src,
+                         float* __restrict values,
+                         uint8_t* __restrict valid,
+                         int cols,
+                         double scale,
+                         int code0,
+                         int code1) {
+  ScaleRawRow(src, values, valid, cols, scale, [code0, code1](int raw) {
+    return (raw != code0) & (raw != code1);
+  });
 }
 
 }  // namespace
@@ -140,13 +154,27 @@ ScalarField ReadScaledPng(ByteSpan bytes,
     // repeat, or a value no raw pixel can hold (-1).
     const int code0 = invalid.empty() ? -1 : invalid[0];
     const int code1 = invalid.size() < 2 ? code0 : invalid[1];
-    ScaleRaw(image, encoding.scale, out, [code0, code1](int raw) {
-      return (raw != code0) & (raw != code1);
-    });
+    for (int y = 0; y < image.rows; ++y) {
+      ScaleRawRowTwoCodes(image.ptr<uint16_t>(y),
+                          out.values.ptr<float>(y),
+                          out.valid.ptr<uint8_t>(y),
+                          image.cols,
+                          encoding.scale,
+                          code0,
+                          code1);
+    }
   } else {
-    ScaleRaw(image, encoding.scale, out, [&invalid](int raw) {
-      return std::find(invalid.begin(), invalid.end(), raw) == invalid.end();
-    });
+    for (int y = 0; y < image.rows; ++y) {
+      ScaleRawRow(image.ptr<uint16_t>(y),
+                  out.values.ptr<float>(y),
+                  out.valid.ptr<uint8_t>(y),
+                  image.cols,
+                  encoding.scale,
+                  [&invalid](int raw) {
+                    return std::find(invalid.begin(), invalid.end(), raw) ==
+                           invalid.end();
+                  });
+    }
   }
   return out;
 }
