@@ -110,7 +110,29 @@ nlohmann::json RejectJson(const PlannedSample& planned,
           {"reason", reason}};
 }
 
-// What the conversion filter hands to the writer.
+class ShardInProgress;
+
+// One sample's pieces of a tar stream, in order, and the memory they point
+// into: written by the write stage, then hashed and released by the hash
+// stage.
+struct HashJob {
+  std::vector<ByteSpan> spans;
+  std::vector<Bytes> copies;
+  std::vector<ShardMember> members;
+};
+
+// A shard whose last sample the write stage has handled: the hash stage
+// publishes it once it has hashed everything before.
+struct CompletedShard {
+  std::unique_ptr<ShardInProgress> file;
+  const PlannedShard* shard = nullptr;
+  uint64_t nsamples = 0;
+  std::map<std::string, std::map<std::string, uint64_t>> counts;
+  nlohmann::json rejects;
+};
+
+// What the conversion filter hands to the write stage, and the write stage
+// to the hash stage.
 struct Item {
   uint64_t shard = 0;   // position in ShardPlan::shards
   uint64_t sample = 0;  // sample index
@@ -118,82 +140,12 @@ struct Item {
   std::vector<ShardMember> members;  // tar only
   std::string error;                 // non-empty: rejected
   std::exception_ptr data_error;     // the original data error (kFail)
-};
-
-// Hashes a tar stream on its own thread while the caller writes it. A tar
-// shard's SHA-256 and its writes (the kernel's copy into the page cache) are
-// both serial in shard order and were the pipeline's critical path: done one
-// after the other they cost their sum per sample, overlapped the longer of
-// the two (docs/benchmarks.md, third round). The writer does not wait for
-// each sample's hash either: a piece list goes to a short queue together
-// with the memory it points into, which the hashing thread releases. (When
-// the writer waited per sample, the pipeline ran at 1.3 of 2 cores.)
-class OverlappedSha256 {
- public:
-  // One sample's pieces of the tar stream, in order, and their owners.
-  struct Job {
-    std::vector<ByteSpan> spans;
-    std::vector<Bytes> copies;
-    std::vector<ShardMember> members;
-  };
-
-  OverlappedSha256() : thread_([this] { Run(); }) {}
-  ~OverlappedSha256() {
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      stop_ = true;
-    }
-    wake_.notify_all();
-    thread_.join();
-  }
-  OverlappedSha256(const OverlappedSha256&) = delete;
-  OverlappedSha256& operator=(const OverlappedSha256&) = delete;
-
-  // Queues `job` after everything queued before; blocks while kMaxQueued
-  // jobs wait (bounded memory: their samples are still alive).
-  void Push(Job job) {
-    std::unique_lock<std::mutex> lock(mutex_);
-    room_.wait(lock, [this] { return queue_.size() < kMaxQueued; });
-    queue_.push_back(std::move(job));
-    wake_.notify_all();
-  }
-  // The digest of everything queued (waits for the queue to drain).
-  Sha256Digest Finish() {
-    std::unique_lock<std::mutex> lock(mutex_);
-    room_.wait(lock, [this] { return queue_.empty() && !busy_; });
-    return hasher_.Finish();
-  }
-
- private:
-  static constexpr size_t kMaxQueued = 4;
-
-  void Run() {
-    std::unique_lock<std::mutex> lock(mutex_);
-    while (true) {
-      wake_.wait(lock, [this] { return stop_ || !queue_.empty(); });
-      if (queue_.empty()) return;  // stop, nothing pending
-      Job job = std::move(queue_.front());
-      queue_.pop_front();
-      busy_ = true;
-      lock.unlock();
-      for (const ByteSpan& span : job.spans) {
-        hasher_.Update(span.data(), span.size());
-      }
-      job = Job();  // the sample's memory goes here, off the writer
-      lock.lock();
-      busy_ = false;
-      room_.notify_all();
-    }
-  }
-
-  Sha256 hasher_;
-  std::mutex mutex_;
-  std::condition_variable wake_;  // a job or stop for the thread
-  std::condition_variable room_;  // the queue shrank or drained
-  std::deque<Job> queue_;
-  bool busy_ = false;
-  bool stop_ = false;
-  std::thread thread_;  // last: starts after the members above exist
+  // Set by the write stage: the tar bytes it wrote for this item and the
+  // shard whose hash takes them (null for HDF5), and the shard this item
+  // completed, if any.
+  ShardInProgress* hashed_into = nullptr;
+  HashJob hash;
+  std::optional<CompletedShard> completed;
 };
 
 // The shard being written by the serial output stage.
@@ -208,10 +160,9 @@ class ShardInProgress {
         path_(dir / shard.url) {
     if (format_ == ShardFormat::kTar) {
       file_ = std::make_unique<AtomicFileWriter>(path_);
-      hasher_ = std::make_unique<OverlappedSha256>();
-      // The tar writer's pieces are collected, then hashed and written
-      // together (HashAndWrite). Member data is referenced (it lives in the
-      // item until Add returns); headers, padding and the end marker are
+      // The tar writer's pieces are collected and written (TakeWritten),
+      // then hashed by the hash stage. Member data is referenced (the
+      // item's hash job owns it); headers, padding and the end marker are
       // small and copied.
       tar_ = std::make_unique<TarWriter>([this](ByteSpan bytes) {
         if (bytes.size() <= kCopyBelow) {
@@ -235,29 +186,54 @@ class ShardInProgress {
     }
   }
 
-  // Appends one converted sample (its tar members move to the hashing
-  // thread); SampleError when the HDF5 writer refuses it.
+  // Appends one converted sample (the write stage). Tar: its members move
+  // to item.hash with the bytes written, for Hash. SampleError when the
+  // HDF5 writer refuses it.
   void Add(Item& item) {
     if (tar_) {
       for (const ShardMember& m : item.members) {
         const ByteSpan pieces[] = {m.data, m.tail_bytes()};
         tar_->AddMember(m.name, pieces);
       }
-      HashAndWrite(std::move(item.members));
+      item.hash = TakeWritten(std::move(item.members));
+      item.hashed_into = this;
     } else {
       hdf5_->Add(*item.sample_data);
     }
   }
 
-  // Publishes the shard; returns (sha256, bytes).
+  // Ends the tar stream (the write stage, after the shard's last sample):
+  // the end marker's bytes go to `item` for Hash like a sample's.
+  void FinishWriting(Item& item) {
+    if (!tar_) return;
+    tar_->Finish();
+    HashJob end = TakeWritten();
+    if (item.hashed_into == nullptr) {
+      item.hash = std::move(end);
+      item.hashed_into = this;
+      return;
+    }
+    item.hash.spans.insert(
+        item.hash.spans.end(), end.spans.begin(), end.spans.end());
+    for (Bytes& copy : end.copies) item.hash.copies.push_back(std::move(copy));
+  }
+
+  // Hashes what the write stage wrote (the hash stage: serial, in order,
+  // alone in touching the hasher while the write stage goes on with the
+  // file).
+  void Hash(const HashJob& job) {
+    for (const ByteSpan& span : job.spans) {
+      hasher_.Update(span.data(), span.size());
+    }
+  }
+
+  // Publishes the shard once written and hashed; returns (sha256, bytes).
   std::pair<std::string, uint64_t> Publish() {
     if (tar_) {
-      tar_->Finish();
-      HashAndWrite();
       const uint64_t bytes = tar_->bytes_written();
       file_->Publish();
       published_ = true;
-      return {Sha256DigestHex(hasher_->Finish()), bytes};
+      return {Sha256DigestHex(hasher_.Finish()), bytes};
     }
     hdf5_->Close();
     hdf5_.reset();
@@ -274,13 +250,13 @@ class ShardInProgress {
   }
 
  private:
-  // Writes the collected pieces, then queues them for hashing with their
-  // owners (`members`, copies_), which the hashing thread releases.
-  void HashAndWrite(std::vector<ShardMember> members = {}) {
+  // Writes the collected pieces and returns them with their owners
+  // (`members`, copies_) for the hash stage.
+  HashJob TakeWritten(std::vector<ShardMember> members = {}) {
     for (const ByteSpan& bytes : pending_) file_->Write(bytes);
-    hasher_->Push({std::exchange(pending_, {}),
-                   std::exchange(copies_, {}),
-                   std::move(members)});
+    return {std::exchange(pending_, {}),
+            std::exchange(copies_, {}),
+            std::move(members)};
   }
 
   // Pieces up to this size are copied rather than referenced (tar headers
@@ -291,7 +267,7 @@ class ShardInProgress {
   PlannedShard shard_;
   ShardFormat format_;
   fs::path path_;
-  std::unique_ptr<OverlappedSha256> hasher_;
+  Sha256 hasher_;                  // the hash stage's alone
   std::vector<ByteSpan> pending_;  // pieces of the tar stream, in order
   std::vector<Bytes> copies_;      // owners of the copied pieces
   std::unique_ptr<AtomicFileWriter> file_;
@@ -667,8 +643,16 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
                   }
                   return item;
                 }) &
-            tbb::make_filter<Item*, void>(
-                tbb::filter_mode::serial_in_order, [&](Item* item) {
+            // The write stage: the shard's bytes go to its file in plan
+            // order. Then the hash stage (serial too, so in order) hashes
+            // them: the two run at once on different items, so a sample
+            // costs the longer of the two, not their sum. (A hashing thread
+            // of its own was one busy thread more than --threads, which the
+            // pipeline's threads waited for when it fell behind;
+            // docs/benchmarks.md, ninth round.)
+            tbb::make_filter<Item*, Item*>(
+                tbb::filter_mode::serial_in_order,
+                [&](Item* item) {
                   const PlannedShard& shard = plan.shards[item->shard];
                   if (!open) {
                     open =
@@ -708,48 +692,65 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
                     ++written_in_shard;
                     ++summary.written_samples;
                   }
-                  *item = Item();  // release the sample's memory
+                  // Release the sample's memory, except the bytes the hash
+                  // stage still reads.
+                  item->sample_data.reset();
+                  item->members.clear();
+                  item->error.clear();
+                  item->data_error = nullptr;
                   if (options.progress &&
                       !options.progress(
                           {++done, total, summary.rejected_samples})) {
                     throw PipelineCancelled("cancelled");
                   }
                   if (written_in_shard + rejects.size() == shard.count) {
-                    // The shard is published (hash, fsync, rename, folder
-                    // fsync, then its record) on another thread while the
-                    // next shard is written; one at a time, so a record
-                    // still never exists before its shard is durable.
-                    // Waiting for the disk here stalled the whole pipeline
-                    // once per shard.
-                    if (publishing.valid()) publishing.get();
-                    publishing = std::async(
-                        std::launch::async,
-                        [&dir,
-                         &plan,
-                         &shard,
-                         shard_file = std::move(open),
-                         nsamples = written_in_shard,
-                         shard_counts = std::move(counts),
-                         shard_rejects = std::move(rejects)]() {
-                          const auto [sha, bytes] = shard_file->Publish();
-                          const nlohmann::json record = {
-                              {"record_version", kRecordVersion},
-                              {"plan_sha256", plan.sha256},
-                              {"shard", shard.index},
-                              {"url", shard.url},
-                              {"first", shard.first},
-                              {"count", shard.count},
-                              {"bytes", bytes},
-                              {"sha256", sha},
-                              {"nsamples", nsamples},
-                              {"samples", shard_counts},
-                              {"rejects", shard_rejects}};
-                          WriteTextAtomically(RecordPath(dir, shard.url),
-                                              record.dump(1) + "\n");
-                        });
+                    open->FinishWriting(*item);
+                    item->completed = CompletedShard{std::move(open),
+                                                     &shard,
+                                                     written_in_shard,
+                                                     std::move(counts),
+                                                     std::move(rejects)};
                     open.reset();
                     ++summary.shards_written;
                   }
+                  return item;
+                }) &
+            tbb::make_filter<Item*, void>(
+                tbb::filter_mode::serial_in_order, [&](Item* item) {
+                  if (item->hashed_into != nullptr) {
+                    item->hashed_into->Hash(item->hash);
+                  }
+                  item->hash = HashJob();
+                  item->hashed_into = nullptr;
+                  if (!item->completed) return;
+                  CompletedShard completed = std::move(*item->completed);
+                  item->completed.reset();
+                  // The shard is published (fsync, rename, folder fsync,
+                  // then its record) on another thread while the next shard
+                  // is written; one at a time, so a record still never
+                  // exists before its shard is durable. Waiting for the disk
+                  // here stalled the whole pipeline once per shard.
+                  if (publishing.valid()) publishing.get();
+                  publishing = std::async(
+                      std::launch::async,
+                      [&dir, &plan, completed = std::move(completed)]() {
+                        const PlannedShard& shard = *completed.shard;
+                        const auto [sha, bytes] = completed.file->Publish();
+                        const nlohmann::json record = {
+                            {"record_version", kRecordVersion},
+                            {"plan_sha256", plan.sha256},
+                            {"shard", shard.index},
+                            {"url", shard.url},
+                            {"first", shard.first},
+                            {"count", shard.count},
+                            {"bytes", bytes},
+                            {"sha256", sha},
+                            {"nsamples", completed.nsamples},
+                            {"samples", completed.counts},
+                            {"rejects", completed.rejects}};
+                        WriteTextAtomically(RecordPath(dir, shard.url),
+                                            record.dump(1) + "\n");
+                      });
                 }));
   });
   if (publishing.valid()) publishing.get();

@@ -136,8 +136,9 @@ TEST(RunShardPipeline, WritesIndexRejectsAndIsThreadIndependent) {
   EXPECT_EQ(index.json["datasets"]["alpha"]["rejects"], 1);
   EXPECT_FALSE(index.json["options"].contains("threads"));
   EXPECT_TRUE(VerifyShards(one).ok());
-  // The recorded SHA-256 (computed on the writer's hashing thread while the
-  // same bytes were written) is that of the file on disk, hashed here anew.
+  // The recorded SHA-256 (computed by the pipeline's hash stage while the
+  // write stage went on with later samples) is that of the file on disk,
+  // hashed here anew.
   const std::map<std::string, std::string> files = HashFolder(one);
   for (const nlohmann::json& shard : index.json["shardlist"]) {
     EXPECT_EQ(shard["sha256"].get<std::string>(),
