@@ -303,7 +303,10 @@ CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
                     << Fixed(e["ratio_convert_over_floor"]) << "x floor, "
                     << Fixed(e["net_ratio_convert_over_floor"])
                     << "x net of the " << Fixed(e["startup_s"], 2)
-                    << " s startup\n";
+                    << " s startup; CPU " << Fixed(e["convert_cpu_s"], 2)
+                    << " s vs the floor's " << Fixed(e["floor_cpu_s"], 2)
+                    << " s -> " << Fixed(e["net_cpu_ratio_convert_over_floor"])
+                    << "x net\n";
         }
       }
       if (report.contains("memory")) {

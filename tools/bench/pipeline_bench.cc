@@ -22,6 +22,7 @@
 #include <map>
 #include <set>
 #include <stdexcept>
+#include <sys/resource.h>
 #include <thread>
 #include <unistd.h>
 
@@ -226,8 +227,17 @@ struct FloorTiming {
   double decode = 0.0;
   double write = 0.0;  // hashing and writing, overlapped
   double total = 0.0;  // wall time: sources, hashing and writing overlapped
+  double cpu = 0.0;    // user + system time of this process meanwhile
   uint64_t output_bytes = 0;
 };
+
+// User + system time of this process (all its threads) so far.
+double ProcessCpuSeconds() {
+  rusage usage{};
+  ::getrusage(RUSAGE_SELF, &usage);
+  auto seconds = [](const timeval& t) { return t.tv_sec + t.tv_usec * 1e-6; };
+  return seconds(usage.ru_utime) + seconds(usage.ru_stime);
+}
 
 FloorTiming RunFloor(const std::vector<FloorSample>& samples,
                      const fs::path& out,
@@ -251,6 +261,8 @@ FloorTiming RunFloor(const std::vector<FloorSample>& samples,
   // can spend. (Run one after the other, a conversion that overlaps its
   // writes with its decoding came out faster than the floor.)
   FloorTiming t;
+  // Nothing else of this process runs meanwhile: its CPU time is the floor's.
+  const double cpu_start = ProcessCpuSeconds();
   const auto start = Clock::now();
   std::exception_ptr sourcing_error;
   std::thread sourcing([&] {
@@ -305,6 +317,7 @@ FloorTiming RunFloor(const std::vector<FloorSample>& samples,
   t.write = Since(start);
   sourcing.join();
   t.total = Since(start);
+  t.cpu = ProcessCpuSeconds() - cpu_start;
   if (sourcing_error) std::rethrow_exception(sourcing_error);
   return t;
 }
@@ -341,6 +354,13 @@ double EndToEndResult::NetRatio() const {
              : -1.0;
 }
 
+double EndToEndResult::NetCpuRatio() const {
+  return floor_cpu_seconds > 0.0
+             ? std::max(0.0, convert_cpu_seconds - startup_cpu_seconds) /
+                   floor_cpu_seconds
+             : -1.0;
+}
+
 nlohmann::json EndToEndResult::ToJson() const {
   const double mb = 1e-6;
   return {
@@ -356,13 +376,16 @@ nlohmann::json EndToEndResult::ToJson() const {
       {"convert_samples_per_s", samples / convert_seconds},
       {"convert_mb_per_s", (input_bytes + output_bytes) * mb / convert_seconds},
       {"floor_s", floor_seconds},
+      {"floor_cpu_s", floor_cpu_seconds},
       {"floor_read_s", floor_read_seconds},
       {"floor_decode_s", floor_decode_seconds},
       {"floor_write_sha256_s", floor_write_seconds},
       {"floor_samples_per_s", samples / floor_seconds},
       {"startup_s", startup_seconds},
+      {"startup_cpu_s", startup_cpu_seconds},
       {"ratio_convert_over_floor", Ratio()},
-      {"net_ratio_convert_over_floor", NetRatio()}};
+      {"net_ratio_convert_over_floor", NetRatio()},
+      {"net_cpu_ratio_convert_over_floor", NetCpuRatio()}};
 }
 
 nlohmann::json MemoryResult::ToJson() const {
@@ -405,11 +428,14 @@ std::vector<EndToEndResult> RunEndToEndBench(
   // Startup: the fastest of 5 runs of `panconvert --version` (the smallest
   // amount to subtract, as the conversions' fastest runs are kept).
   double startup = std::numeric_limits<double>::infinity();
+  double startup_cpu = 0.0;  // of the fastest run
   for (int i = 0; i < 5; ++i) {
-    startup = std::min(
-        startup,
-        RunTool(options, {"--version"}, options.work_dir / "startup-log")
-            .seconds);
+    const ProcessResult run =
+        RunTool(options, {"--version"}, options.work_dir / "startup-log");
+    if (run.seconds < startup) {
+      startup = run.seconds;
+      startup_cpu = run.cpu_seconds;
+    }
   }
   std::vector<EndToEndResult> results;
   for (const EndToEndCase& c : DefaultEndToEndCases(options.quick)) {
@@ -426,6 +452,7 @@ std::vector<EndToEndResult> RunEndToEndBench(
     first.c = c;
     first.samples = CountSamples(out);
     first.startup_seconds = startup;
+    first.startup_cpu_seconds = startup_cpu;
     first.convert_seconds = std::numeric_limits<double>::infinity();
     const std::vector<FloorSample> plan =
         PlanFloor(root, out, &first.input_bytes);
@@ -477,6 +504,7 @@ std::vector<EndToEndResult> RunEndToEndBench(
       r.floor_decode_seconds = best_floor.decode;
       r.floor_write_seconds = best_floor.write;
       r.floor_seconds = best_floor_seconds;
+      r.floor_cpu_seconds = best_floor.cpu;
       results.push_back(r);
     }
   }

@@ -48,12 +48,18 @@ struct EndToEndResult {
   // Wall time of `panconvert --version` (loading the binary and its shared
   // libraries), paid once per command: subtracted for the net ratio.
   double startup_seconds = 0.0;
-  double floor_seconds = 0.0;  // wall time of the floor (read+decode+write)
+  double startup_cpu_seconds = 0.0;  // user + system time of that run
+  double floor_seconds = 0.0;      // wall time of the floor (read+decode+write)
+  double floor_cpu_seconds = 0.0;  // user + system time of its threads
   double floor_read_seconds = 0.0;
   double floor_decode_seconds = 0.0;
   double floor_write_seconds = 0.0;
   double Ratio() const;     // convert_seconds / floor_seconds
   double NetRatio() const;  // (convert_seconds - startup) / floor_seconds
+  // (convert CPU - startup CPU) / floor CPU: where the floor's wall time is
+  // bound by its CPU (one SHA-256 stream on few cores), the wall ratio can
+  // only reach the bar if the conversion's own work costs this little.
+  double NetCpuRatio() const;
   nlohmann::json ToJson() const;
 };
 
