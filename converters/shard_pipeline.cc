@@ -10,17 +10,14 @@
 #include <tbb/task_arena.h>
 
 #include <chrono>
-#include <condition_variable>
 #include <cstdio>
-#include <deque>
 #include <future>
+#include <map>
 #include <memory>
-#include <mutex>
 #include <optional>
 #include <set>
 #include <sstream>
 #include <system_error>
-#include <thread>
 #include <unordered_set>
 #include <utility>
 

@@ -6,6 +6,8 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include <cstring>
+#include <vector>
+#include <zlib.h>
 
 namespace panconvert {
 namespace {
@@ -46,6 +48,42 @@ TEST(Image, PngRoundTripBitExact) {
 // Our own mask encoder: libpng (through cv::imdecode) and CheckImage must
 // read it back exactly, for masks of runs, of noise, of one row or column and
 // of a row wider than zlib's window.
+// EncodeMaskPng writes the zlib wrapper itself around a raw deflate: its
+// IDAT must be what zlib's own wrapper makes of the same rows (level 1,
+// Z_RLE), Adler-32 included.
+TEST(Image, MaskPngIdatIsZlibsOwnStream) {
+  cv::Mat mask(97, 131, CV_8UC1);
+  cv::randu(mask, 0, 2);
+  mask *= 255;
+  mask(cv::Rect(10, 10, 80, 40)).setTo(255);
+  std::vector<uint8_t> rows;
+  for (int y = 0; y < mask.rows; ++y) {
+    rows.push_back(0);  // filter type None
+    rows.insert(
+        rows.end(), mask.ptr<uint8_t>(y), mask.ptr<uint8_t>(y) + mask.cols);
+  }
+  z_stream z{};
+  ASSERT_EQ(deflateInit2(&z, 1, Z_DEFLATED, 15, 8, Z_RLE), Z_OK);
+  std::vector<uint8_t> expected(deflateBound(&z, rows.size()));
+  z.next_in = rows.data();
+  z.avail_in = static_cast<uInt>(rows.size());
+  z.next_out = expected.data();
+  z.avail_out = static_cast<uInt>(expected.size());
+  ASSERT_EQ(deflate(&z, Z_FINISH), Z_STREAM_END);
+  expected.resize(z.total_out);
+  deflateEnd(&z);
+  const Bytes png = EncodeMaskPng(mask);
+  // Signature (8), IHDR (12 + 13), then the IDAT chunk: length, type, data.
+  const size_t idat = 8 + 25;
+  ASSERT_GT(png.size(), idat + 8);
+  const uint32_t length = (uint32_t{png[idat]} << 24) |
+                          (uint32_t{png[idat + 1]} << 16) |
+                          (uint32_t{png[idat + 2]} << 8) | png[idat + 3];
+  ASSERT_EQ(std::memcmp(png.data() + idat + 4, "IDAT", 4), 0);
+  ASSERT_EQ(length, expected.size());
+  EXPECT_EQ(std::memcmp(png.data() + idat + 8, expected.data(), length), 0);
+}
+
 TEST(Image, MaskPngDecodesExactlyAndIsDeterministic) {
   cv::Mat runs(540, 960, CV_8UC1, cv::Scalar(255));
   runs(cv::Rect(100, 50, 300, 200)).setTo(0);
