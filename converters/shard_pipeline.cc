@@ -138,8 +138,8 @@ struct Item {
   std::string error;                 // non-empty: rejected
   std::exception_ptr data_error;     // the original data error (kFail)
   // Set by the write stage: the tar bytes it wrote for this item and the
-  // shard whose hash takes them (null for HDF5), and the shard this item
-  // completed, if any.
+  // shard whose hash takes them (null when it wrote none: HDF5, or a
+  // rejected sample), and the shard this item completed, if any.
   ShardInProgress* hashed_into = nullptr;
   HashJob hash;
   std::optional<CompletedShard> completed;
@@ -205,14 +205,10 @@ class ShardInProgress {
     if (!tar_) return;
     tar_->Finish();
     HashJob end = TakeWritten();
-    if (item.hashed_into == nullptr) {
-      item.hash = std::move(end);
-      item.hashed_into = this;
-      return;
-    }
     item.hash.spans.insert(
         item.hash.spans.end(), end.spans.begin(), end.spans.end());
     for (Bytes& copy : end.copies) item.hash.copies.push_back(std::move(copy));
+    item.hashed_into = this;
   }
 
   // Hashes what the write stage wrote (the hash stage: serial, in order,

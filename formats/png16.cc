@@ -147,33 +147,26 @@ ScalarField ReadScaledPng(ByteSpan bytes,
   out.values.create(image.rows, image.cols, CV_32FC1);
   out.valid.create(image.rows, image.cols, CV_8UC1);
   const std::vector<uint16_t>& invalid = encoding.invalid_raw;
-  if (invalid.size() <= 2) {
-    // Every encoding in use has one invalid code (or none): two constant
-    // compares instead of a search per pixel, so that the loop vectorises
-    // (5 % of a CREStereo conversion's CPU before). A missing code is a
-    // repeat, or a value no raw pixel can hold (-1).
-    const int code0 = invalid.empty() ? -1 : invalid[0];
-    const int code1 = invalid.size() < 2 ? code0 : invalid[1];
-    for (int y = 0; y < image.rows; ++y) {
-      ScaleRawRowTwoCodes(image.ptr<uint16_t>(y),
-                          out.values.ptr<float>(y),
-                          out.valid.ptr<uint8_t>(y),
-                          image.cols,
-                          encoding.scale,
-                          code0,
-                          code1);
-    }
-  } else {
-    for (int y = 0; y < image.rows; ++y) {
-      ScaleRawRow(image.ptr<uint16_t>(y),
-                  out.values.ptr<float>(y),
-                  out.valid.ptr<uint8_t>(y),
-                  image.cols,
-                  encoding.scale,
-                  [&invalid](int raw) {
-                    return std::find(invalid.begin(), invalid.end(), raw) ==
-                           invalid.end();
-                  });
+  // Every encoding in use has one invalid code (or none): two constant
+  // compares instead of a search per pixel, so that the loop vectorises
+  // (5 % of a CREStereo conversion's CPU before). A missing code is a
+  // repeat, or a value no raw pixel can hold (-1).
+  const bool two_codes = invalid.size() <= 2;
+  const int code0 = invalid.empty() ? -1 : invalid[0];
+  const int code1 = invalid.size() < 2 ? code0 : invalid[1];
+  for (int y = 0; y < image.rows; ++y) {
+    const uint16_t* src = image.ptr<uint16_t>(y);
+    float* values = out.values.ptr<float>(y);
+    uint8_t* valid = out.valid.ptr<uint8_t>(y);
+    if (two_codes) {
+      ScaleRawRowTwoCodes(
+          src, values, valid, image.cols, encoding.scale, code0, code1);
+    } else {
+      ScaleRawRow(
+          src, values, valid, image.cols, encoding.scale, [&invalid](int raw) {
+            return std::find(invalid.begin(), invalid.end(), raw) ==
+                   invalid.end();
+          });
     }
   }
   return out;

@@ -22,7 +22,6 @@
 #include <map>
 #include <set>
 #include <stdexcept>
-#include <sys/resource.h>
 #include <thread>
 #include <unistd.h>
 
@@ -230,14 +229,6 @@ struct FloorTiming {
   double cpu = 0.0;    // user + system time of this process meanwhile
   uint64_t output_bytes = 0;
 };
-
-// User + system time of this process (all its threads) so far.
-double ProcessCpuSeconds() {
-  rusage usage{};
-  ::getrusage(RUSAGE_SELF, &usage);
-  auto seconds = [](const timeval& t) { return t.tv_sec + t.tv_usec * 1e-6; };
-  return seconds(usage.ru_utime) + seconds(usage.ru_stime);
-}
 
 FloorTiming RunFloor(const std::vector<FloorSample>& samples,
                      const fs::path& out,

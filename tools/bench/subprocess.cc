@@ -3,6 +3,7 @@
 #include <cerrno>
 #include <chrono>
 #include <cstring>
+#include <ctime>
 #include <fcntl.h>
 #include <fstream>
 #include <spawn.h>
@@ -82,6 +83,12 @@ ProcessResult RunProcess(const std::vector<std::string>& argv,
   result.out = ReadText(out_path);
   result.err = ReadText(err_path);
   return result;
+}
+
+double ProcessCpuSeconds() {
+  timespec t{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return t.tv_sec + 1e-9 * t.tv_nsec;
 }
 
 std::filesystem::path SelfExecutable() {

@@ -29,6 +29,9 @@ struct ProcessResult {
 ProcessResult RunProcess(const std::vector<std::string>& argv,
                          const std::filesystem::path& scratch_dir);
 
+// CPU time of this process (all its threads) so far, in seconds.
+double ProcessCpuSeconds();
+
 // The running executable (/proc/self/exe).
 std::filesystem::path SelfExecutable();
 
