@@ -17,6 +17,7 @@ add_executable(panconvert
   main.cc
   allocator.h allocator.cc
   commands.h
+  interrupt.h interrupt.cc
   demo_command.cc
   info_command.cc
   list_command.cc

@@ -3,6 +3,7 @@
 #include "formats/file_error.h"
 #include "tools/allocator.h"
 #include "tools/commands.h"
+#include "tools/interrupt.h"
 
 #include <exception>
 #include <iostream>
@@ -36,6 +37,7 @@ constexpr CommandEntry kCommands[] = {
 
 int main(int argc, char** argv) {
   TuneAllocator();  // before any thread exists
+  InstallInterruptHandlers();
   CLI::App app{
       "panconvert: converts stereo, optical-flow and posed-depth datasets into "
       "one optical-flow corpus with exact geometry"};
@@ -50,6 +52,9 @@ int main(int argc, char** argv) {
     // --help and --version are "errors" with exit code 0.
     const int code = app.exit(e);
     return code == 0 ? kExitOk : kExitUsage;
+  } catch (const Interrupted& e) {
+    std::cerr << "interrupted: " << e.what() << "\n";
+    return InterruptExitCode();
   } catch (const panconvert::FileError& e) {
     std::cerr << "error: " << e.what() << "\n";
     return kExitDataError;
