@@ -323,6 +323,56 @@ std::string Number(double value, const char* format = "%.4f") {
   return buffer;
 }
 
+// The samples a run takes: the first `limit` of each (dataset, task) in the
+// store's key order, split into those the matcher estimates and the
+// not-applicable rest.
+struct Selection {
+  std::vector<std::string> keys;  // to evaluate, in key order
+  std::vector<nlohmann::json> metas;
+  std::vector<NotApplicableGroup> not_applicable;
+};
+
+Selection SelectSamples(const ShardSamples& store,
+                        tbb::task_arena& arena,
+                        const MatcherTasks& tasks,
+                        uint64_t limit) {
+  const std::vector<std::string>& all_keys = store.keys();
+  // KEY.json of every key (cheap: one tar member each).
+  std::vector<nlohmann::json> all_metas(all_keys.size());
+  std::vector<uint8_t> readable(all_keys.size(), 1);
+  arena.execute([&] {
+    tbb::parallel_for(size_t{0}, all_keys.size(), [&](size_t i) {
+      try {
+        all_metas[i] = store.GetMeta(all_keys[i]);
+      } catch (const FileError&) {
+        // Recorded as this sample's error when it is evaluated.
+        all_metas[i] = nlohmann::json::object();
+        readable[i] = 0;
+      }
+    });
+  });
+  Selection selection;
+  std::map<std::pair<std::string, std::string>, uint64_t> taken, skipped;
+  for (size_t i = 0; i < all_keys.size(); ++i) {
+    const std::pair<std::string, std::string> group(
+        StringField(all_metas[i], "dataset", "unknown"),
+        StringField(all_metas[i], "task", ""));
+    if (limit > 0 && taken[group] >= limit) continue;
+    ++taken[group];
+    // A sample whose KEY.json does not read is evaluated, so that its error
+    // is reported instead of hidden among the not-applicable ones.
+    if (readable[i] != 0 && !tasks.Estimates(group.second)) {
+      ++skipped[group];
+      continue;
+    }
+    selection.keys.push_back(all_keys[i]);
+    selection.metas.push_back(std::move(all_metas[i]));
+  }
+  for (const auto& [group, count] : skipped)
+    selection.not_applicable.push_back({group.first, group.second, count});
+  return selection;
+}
+
 }  // namespace
 
 std::string InferenceOptions::Check() const {
@@ -378,6 +428,44 @@ uint64_t InferenceReport::errors() const {
   return n;
 }
 
+uint64_t InferenceReport::evaluated() const {
+  return samples.size() - errors();
+}
+
+uint64_t InferenceReport::not_applicable_samples() const {
+  uint64_t n = 0;
+  for (const NotApplicableGroup& g : not_applicable) n += g.samples;
+  return n;
+}
+
+std::string InferenceReport::NothingEvaluatedReason() const {
+  if (evaluated() > 0) return "";
+  if (samples.empty() && not_applicable.empty())
+    return path.string() + " holds no sample";
+  if (samples.empty()) {
+    std::string groups;
+    for (const NotApplicableGroup& g : not_applicable) {
+      groups += groups.empty() ? "" : ", ";
+      groups += g.dataset + " / " + (g.task.empty() ? "?" : g.task) + " " +
+                std::to_string(g.samples);
+    }
+    return "no sample of a task " + matcher + " estimates (" +
+           estimates.ToString() + ") in " + path.string() + ": all " +
+           std::to_string(not_applicable_samples()) +
+           " samples are not applicable (" + groups + ")";
+  }
+  const SampleInference& first = samples.front();
+  std::string reason = "none of the " + std::to_string(samples.size()) +
+                       " samples of " + path.string() +
+                       " could be read or matched (first: " + first.key + ": " +
+                       first.error + ")";
+  if (!not_applicable.empty()) {
+    reason += "; " + std::to_string(not_applicable_samples()) +
+              " more are of tasks " + matcher + " does not estimate";
+  }
+  return reason;
+}
+
 InferenceReport EvaluateShards(const fs::path& path,
                                const Matcher& matcher,
                                const InferenceOptions& options) {
@@ -385,39 +473,23 @@ InferenceReport EvaluateShards(const fs::path& path,
     throw std::invalid_argument("infer: " + problem);
   const auto start = std::chrono::steady_clock::now();
   const ShardSamples store(path);
-  const std::vector<std::string>& all_keys = store.keys();
   tbb::task_arena arena(options.threads > 0 ? options.threads
                                             : tbb::task_arena::automatic);
-
-  // KEY.json of every key (cheap), to choose the first `limit` per dataset.
-  std::vector<nlohmann::json> all_metas(all_keys.size());
-  arena.execute([&] {
-    tbb::parallel_for(size_t{0}, all_keys.size(), [&](size_t i) {
-      try {
-        all_metas[i] = store.GetMeta(all_keys[i]);
-      } catch (const FileError&) {
-        // Recorded as this sample's error when it is evaluated.
-        all_metas[i] = nlohmann::json::object();
-      }
-    });
-  });
-  std::vector<std::string> keys;
-  std::vector<nlohmann::json> metas;
-  std::map<std::string, uint64_t> taken;
-  for (size_t i = 0; i < all_keys.size(); ++i) {
-    const std::string dataset = StringField(all_metas[i], "dataset", "unknown");
-    if (options.limit > 0 && taken[dataset] >= options.limit) continue;
-    ++taken[dataset];
-    keys.push_back(all_keys[i]);
-    metas.push_back(std::move(all_metas[i]));
-  }
+  Selection selection =
+      SelectSamples(store, arena, matcher.Tasks(), options.limit);
+  const std::vector<std::string>& keys = selection.keys;
+  const std::vector<nlohmann::json>& metas = selection.metas;
 
   InferenceReport report;
   report.path = path;
   report.matcher = std::string(matcher.Name());
   report.model_sha256 = options.model_sha256;
+  report.estimates = matcher.Tasks();
+  report.not_applicable = std::move(selection.not_applicable);
   report.samples.resize(keys.size());
-  if (options.out_dir.empty()) {
+  if (keys.empty()) {
+    // Nothing to match: no prediction folder is started.
+  } else if (options.out_dir.empty()) {
     arena.execute([&] {
       tbb::parallel_for(size_t{0}, keys.size(), [&](size_t i) {
         report.samples[i] =
@@ -580,13 +652,24 @@ nlohmann::json InferenceReport::ToJson() const {
     }
     per_sample.push_back(std::move(row));
   }
+  nlohmann::json estimates_json = nlohmann::json::array();
+  for (const char* task : {"flow", "stereo", "posed"})
+    if (estimates.Estimates(task)) estimates_json.push_back(task);
+  nlohmann::json not_applicable_json = nlohmann::json::array();
+  for (const NotApplicableGroup& g : not_applicable) {
+    not_applicable_json.push_back(
+        {{"dataset", g.dataset}, {"task", g.task}, {"samples", g.samples}});
+  }
   nlohmann::json j = {
       {"path", path.string()},
       {"matcher", matcher},
       {"model_sha256",
        model_sha256.empty() ? nlohmann::json() : nlohmann::json(model_sha256)},
+      {"estimates", estimates_json},
       {"samples", samples.size()},
+      {"evaluated", evaluated()},
       {"groups", groups_json},
+      {"not_applicable", not_applicable_json},
       {"errors", errors_json},
       {"per_sample", per_sample},
       {"seconds", seconds},
@@ -599,7 +682,10 @@ std::string InferenceReport::Text() const {
   std::ostringstream out;
   out << "matcher " << matcher;
   if (!model_sha256.empty()) out << " (model sha256 " << model_sha256 << ")";
-  out << " on " << path.string() << ": " << samples.size() << " samples\n";
+  out << " on " << path.string() << ": " << samples.size() << " samples";
+  if (!not_applicable.empty())
+    out << " (" << not_applicable_samples() << " more not applicable)";
+  out << "; estimates " << estimates.ToString() << "\n";
   for (const GroupInference& g : groups) {
     out << g.dataset << " / " << (g.task.empty() ? "?" : g.task) << ": "
         << g.samples << " samples";
@@ -632,6 +718,15 @@ std::string InferenceReport::Text() const {
       if (g.pose_undefined > 0)
         out << ", " << g.pose_undefined << " without translation left out";
       out << ")\n";
+    }
+  }
+  if (!not_applicable.empty()) {
+    out << "not applicable (" << matcher << " estimates "
+        << estimates.ToString() << " only; no metrics):\n";
+    for (const NotApplicableGroup& g : not_applicable) {
+      out << "  " << g.dataset << " / " << (g.task.empty() ? "?" : g.task)
+          << ": " << g.samples << (g.samples == 1 ? " sample" : " samples")
+          << "\n";
     }
   }
   const uint64_t n_errors = errors();

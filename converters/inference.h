@@ -1,11 +1,12 @@
 #pragma once
 
-// `panconvert infer`: reference inference on shards (issue 10, DESIGN.md §6,
+// `panconvert infer`: reference inference on shards (DESIGN.md §6,
 // docs/inference.md). Runs a matcher (core/matcher.h) on every sample of a
-// shard folder and reports, per dataset and task kind, the paper's metrics
-// against the stored ground truth; optionally writes the predictions as shards
-// of the same format (converters/shard_pipeline.h), which verify, validate and
-// show read like any other.
+// shard folder whose task it estimates (Matcher::Tasks()) and reports, per
+// dataset and task kind, the paper's metrics against the stored ground truth;
+// optionally writes the predictions as shards of the same format
+// (converters/shard_pipeline.h), which verify, validate and show read like any
+// other.
 //
 // What is compared with what (the shards store flow, not disparity or depth):
 //  - every sample: flow EPE, Fl-all, 1/3/5 px outliers and 1 px accuracy of
@@ -45,8 +46,8 @@
 namespace panconvert {
 
 struct InferenceOptions {
-  // Evaluate the first `limit` samples of each dataset, in the store's key
-  // order (0 = all).
+  // Take the first `limit` samples of each (dataset, task), in the store's
+  // key order (0 = all).
   uint64_t limit = 0;
   int threads = 0;  // 0 = all cores
   // Used instead of the main matcher for stereo samples whose meta says
@@ -98,22 +99,40 @@ struct GroupInference {
   uint64_t without_geometry = 0;  // posed samples lacking K0 / K1 / T_10
 };
 
+// Samples of a task the matcher does not estimate (Matcher::Tasks()): taken
+// by the selection, never matched, never given metrics.
+struct NotApplicableGroup {
+  std::string dataset;
+  std::string task;
+  uint64_t samples = 0;
+};
+
 struct InferenceReport {
   std::filesystem::path path;
-  std::string matcher;                         // "dis", "sgbm", "onnx"
-  std::string model_sha256;                    // onnx only
-  std::vector<GroupInference> groups;          // sorted by dataset, then task
-  std::vector<SampleInference> samples;        // in the store's key order
-  std::optional<PipelineSummary> predictions;  // when out_dir was set
+  std::string matcher;                   // "dis", "sgbm", "onnx"
+  std::string model_sha256;              // onnx only
+  MatcherTasks estimates;                // the matcher's tasks
+  std::vector<GroupInference> groups;    // sorted by dataset, then task
+  std::vector<SampleInference> samples;  // in the store's key order
+  std::vector<NotApplicableGroup> not_applicable;  // sorted like groups
+  std::optional<PipelineSummary> predictions;      // when out_dir was set
   double seconds = 0.0;
   uint64_t errors() const;
-  // {"path", "matcher", "model_sha256", "samples", "groups": [...],
-  // "errors": [{key, error}], "per_sample": [{key, dataset, task, pixels,
-  // epe, fl_all, disparity_epe / d1 (stereo), abs_rel / pose_error_deg /
-  // pose_failed / pose_matches (posed)}], "predictions"?, "seconds"}; NaN and
-  // infinity as null.
+  // Samples evaluated (matched and compared): samples minus errors.
+  uint64_t evaluated() const;
+  uint64_t not_applicable_samples() const;
+  // Empty when a sample was evaluated, else why none was (no sample in the
+  // store, every sample of a task the matcher does not estimate, every
+  // sample unreadable), for the exit-2 message.
+  std::string NothingEvaluatedReason() const;
+  // {"path", "matcher", "model_sha256", "estimates": [tasks], "samples",
+  // "evaluated", "groups": [...], "not_applicable": [{dataset, task,
+  // samples}], "errors": [{key, error}], "per_sample": [{key, dataset, task,
+  // pixels, epe, fl_all, disparity_epe / d1 (stereo), abs_rel /
+  // pose_error_deg / pose_failed / pose_matches (posed)}], "predictions"?,
+  // "seconds"}; NaN and infinity as null.
   nlohmann::json ToJson() const;
-  // One block of lines per group.
+  // One block of lines per group, then the not-applicable samples.
   std::string Text() const;
 };
 
@@ -122,7 +141,9 @@ struct InferenceReport {
 // right and bottom by edge replication to a common size before matching
 // (which moves no pixel) and the prediction is cropped to img0's grid. A
 // sample that cannot be read or matched is recorded with its error and left
-// out of the metrics. Throws std::invalid_argument for bad options,
+// out of the metrics. Samples of tasks the matcher does not estimate
+// (Matcher::Tasks()) are counted in `not_applicable` and neither matched nor
+// written to out_dir. Throws std::invalid_argument for bad options,
 // FileError when the store is unreadable, IoError when predictions cannot be
 // written.
 InferenceReport EvaluateShards(const std::filesystem::path& path,

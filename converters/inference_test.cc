@@ -10,6 +10,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include <atomic>
 #include <cmath>
 #include <filesystem>
 #include <iostream>
@@ -464,6 +465,112 @@ TEST(Inference, StereoWithoutReferenceAndLimit) {
   const GroupInference& stereo = Group(report, "synth_stereo");
   EXPECT_EQ(stereo.errors, 1u);
   EXPECT_NE(report.Text().find("reference"), std::string::npos);
+}
+
+// Another matcher with the tasks of a row of the table, e.g. SGBM's.
+class TaskRestrictedMatcher : public Matcher {
+ public:
+  TaskRestrictedMatcher(const Matcher& inner, MatcherTasks tasks)
+      : inner_(inner), tasks_(tasks) {}
+  std::string_view Name() const override { return "restricted"; }
+  MatcherTasks Tasks() const override { return tasks_; }
+  FlowField Match(const cv::Mat& image0, const cv::Mat& image1) const override {
+    ++calls_;
+    return inner_.Match(image0, image1);
+  }
+  int calls() const { return calls_; }
+
+ private:
+  const Matcher& inner_;
+  MatcherTasks tasks_;
+  mutable std::atomic<int> calls_{0};
+};
+
+// Every sample in one dataset "mixed": 2 flow, 2 stereo, 4 posed.
+std::vector<Sample> MixedSamples() {
+  std::vector<Sample> samples = Store().samples;
+  for (Sample& s : samples) s.meta["dataset"] = "mixed";
+  return samples;
+}
+
+TEST(Inference, OnlyTheEstimatedTasksAreEvaluated) {
+  const SyntheticStore& store = Store();
+  const fs::path dir = WriteStore("mixed", MixedSamples());
+  const TaskRestrictedMatcher stereo_only(store.exact,
+                                          MatcherTasks{false, true, false});
+  const fs::path out = fs::path(::testing::TempDir()) / "inference_mixed_out";
+  fs::remove_all(out);
+  InferenceOptions options;
+  options.out_dir = out;
+  const InferenceReport report = EvaluateShards(dir, stereo_only, options);
+  // Only the stereo pair was matched (both directions), nothing else.
+  EXPECT_EQ(stereo_only.calls(), 2);
+  ASSERT_EQ(report.groups.size(), 1u);
+  EXPECT_EQ(report.groups[0].task, "stereo");
+  EXPECT_EQ(report.groups[0].samples, 2u);
+  ASSERT_EQ(report.not_applicable.size(), 2u);
+  EXPECT_EQ(report.not_applicable[0].task, "flow");
+  EXPECT_EQ(report.not_applicable[0].samples, 2u);
+  EXPECT_EQ(report.not_applicable[1].task, "posed");
+  EXPECT_EQ(report.not_applicable[1].samples, 4u);
+  EXPECT_EQ(report.NothingEvaluatedReason(), "");
+  const nlohmann::json json = report.ToJson();
+  EXPECT_EQ(json["estimates"], nlohmann::json::array({"stereo"}));
+  EXPECT_EQ(json["not_applicable"][1]["samples"], 4);
+  EXPECT_EQ(json["per_sample"].size(), 2u);
+  EXPECT_NE(report.Text().find("not applicable"), std::string::npos);
+  // The predictions hold the evaluated samples only.
+  ASSERT_TRUE(report.predictions.has_value());
+  EXPECT_EQ(ShardDataset(out).size(), 2u);
+}
+
+TEST(Inference, LimitIsPerDatasetAndTask) {
+  const SyntheticStore& store = Store();
+  const fs::path dir = WriteStore("mixed_limit", MixedSamples());
+  InferenceOptions options;
+  options.limit = 1;
+  const InferenceReport all_tasks = EvaluateShards(dir, store.exact, options);
+  ASSERT_EQ(all_tasks.groups.size(), 3u);
+  for (const GroupInference& g : all_tasks.groups)
+    EXPECT_EQ(g.samples, 1u) << g.task;
+  const TaskRestrictedMatcher flow_only(store.exact,
+                                        MatcherTasks{true, false, false});
+  const InferenceReport flow = EvaluateShards(dir, flow_only, options);
+  ASSERT_EQ(flow.groups.size(), 1u);
+  EXPECT_EQ(flow.groups[0].samples, 1u);
+  ASSERT_EQ(flow.not_applicable.size(), 2u);
+  EXPECT_EQ(flow.not_applicable[0].samples, 1u);
+  EXPECT_EQ(flow.not_applicable[1].samples, 1u);
+}
+
+TEST(Inference, NothingEvaluatedSaysWhy) {
+  const SyntheticStore& store = Store();
+  std::vector<Sample> flow_samples;
+  for (const Sample& s : store.samples)
+    if (s.meta.at("task") == "flow") flow_samples.push_back(s);
+  const fs::path dir = WriteStore("flow_only", flow_samples);
+  const TaskRestrictedMatcher stereo_only(store.exact,
+                                          MatcherTasks{false, true, false});
+  const fs::path out = fs::path(::testing::TempDir()) / "inference_none_out";
+  fs::remove_all(out);
+  InferenceOptions options;
+  options.out_dir = out;
+  const InferenceReport none = EvaluateShards(dir, stereo_only, options);
+  EXPECT_EQ(stereo_only.calls(), 0);
+  EXPECT_EQ(none.evaluated(), 0u);
+  const std::string reason = none.NothingEvaluatedReason();
+  EXPECT_NE(reason.find("not applicable"), std::string::npos) << reason;
+  EXPECT_NE(reason.find("synth_flow / flow 2"), std::string::npos) << reason;
+  EXPECT_FALSE(fs::exists(out));  // no prediction folder started
+
+  // Every sample unreadable: img1 truncated.
+  for (Sample& s : flow_samples) s.image1.resize(64);
+  const fs::path broken = WriteStore("flow_broken", flow_samples);
+  const InferenceReport unreadable = EvaluateShards(broken, store.exact);
+  EXPECT_EQ(unreadable.errors(), 2u);
+  const std::string why = unreadable.NothingEvaluatedReason();
+  EXPECT_NE(why.find("could be read or matched"), std::string::npos) << why;
+  EXPECT_NE(why.find("img1.png"), std::string::npos) << why;
 }
 
 // Matches only images of one size, as the real matchers, and returns the

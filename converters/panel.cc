@@ -1,12 +1,14 @@
 #include "converters/panel.h"
 
 #include "core/flow_color.h"
+#include "core/metrics.h"
 
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <stdexcept>
 
 namespace panconvert {
@@ -18,6 +20,7 @@ const cv::Scalar kBackground(40, 40, 40);
 const cv::Scalar kText(235, 235, 235);
 // Census distance shown at the top of the error colour bar.
 constexpr double kMaxShownError = 0.5;
+constexpr int kLegendHeight = 190;
 
 cv::Mat ToBgr(const cv::Mat& image) {
   cv::Mat out;
@@ -124,30 +127,16 @@ std::string Image1Caption(const cv::Size& size0, const cv::Size& size1) {
   return caption;
 }
 
-}  // namespace
+// 1, 2 or 5 x 10^k, the smallest >= value, at least 1 (px).
+double NiceScale(double value) {
+  if (!(value > 1.0)) return 1.0;
+  double step = std::pow(10.0, std::floor(std::log10(value)));
+  for (const double m : {1.0, 2.0, 5.0, 10.0})
+    if (m * step >= value) return m * step;
+  return 10.0 * step;
+}
 
-cv::Mat MakeSamplePanel(const cv::Mat& image0,
-                        const cv::Mat& image1,
-                        const FlowField& flow,
-                        const ConventionCheck& check,
-                        const std::string& title,
-                        const PanelOptions& options) {
-  if (image0.empty() || image1.empty() || flow.flow.size() != image0.size() ||
-      check.error_map.size() != image0.size() ||
-      check.warped_gray.size() != image0.size()) {
-    throw std::invalid_argument(
-        "MakeSamplePanel: images, flow and check maps must match img0");
-  }
-  if (options.tile_width < 64) {
-    throw std::invalid_argument("MakeSamplePanel: tile_width must be >= 64");
-  }
-  const int tw = options.tile_width;
-  const int th =
-      std::max(1,
-               static_cast<int>(std::lround(static_cast<double>(tw) *
-                                            image0.rows / image0.cols)));
-  const cv::Size size(tw, th);
-
+double MaxValidFlow(const FlowField& flow) {
   double max_flow = 0.0;
   for (int y = 0; y < flow.flow.rows; ++y)
     for (int x = 0; x < flow.flow.cols; ++x)
@@ -155,6 +144,11 @@ cv::Mat MakeSamplePanel(const cv::Mat& image0,
         const cv::Vec2f f = flow.flow.at<cv::Vec2f>(y, x);
         max_flow = std::max(max_flow, std::hypot(double{f[0]}, double{f[1]}));
       }
+  return max_flow;
+}
+
+// White where the census test ran, gray where valid but out of view.
+cv::Mat TestedMask(const FlowField& flow, const ConventionCheck& check) {
   cv::Mat mask(flow.valid.size(), CV_8UC3, cv::Scalar(0, 0, 0));
   for (int y = 0; y < mask.rows; ++y)
     for (int x = 0; x < mask.cols; ++x) {
@@ -163,32 +157,59 @@ cv::Mat MakeSamplePanel(const cv::Mat& image0,
                                      ? cv::Vec3b(255, 255, 255)
                                      : cv::Vec3b(110, 110, 110);
     }
+  return mask;
+}
 
-  const cv::Mat tiles[6] = {
-      Tile(image0, size, "img0 (reference)"),
-      Tile(image1, size, Image1Caption(image0.size(), image1.size())),
-      Tile(FlowToColor(flow.flow, flow.valid, max_flow > 0 ? max_flow : 1.0),
-           size,
-           "GT flow (colour wheel, invalid black)"),
-      Tile(check.warped_gray, size, "img1 warped into img0 with GT (gray)"),
-      Tile(ErrorToColor(check.error_map, kMaxShownError),
-           size,
-           "census error (gray = not tested)"),
-      Tile(mask, size, "valid: white tested, gray out of view"),
-  };
-  const int tile_h = th + kCaptionHeight;
-  const int legend_h = 190;
-  const int width = 3 * tw + 4 * kGap;
-  const int height = 2 * tile_h + 3 * kGap + legend_h;
-  cv::Mat canvas(height, width, CV_8UC3, kBackground);
-  for (int i = 0; i < 6; ++i) {
-    const int col = i % 3, row = i / 3;
-    tiles[i].copyTo(canvas(cv::Rect(
-        kGap + col * (tw + kGap), kGap + row * (tile_h + kGap), tw, tile_h)));
-  }
+// A horizontal colour bar of ErrorToColor from 0 to max_error at (x, y).
+void DrawErrorBar(cv::Mat& canvas, int x, int y, int width, double max_error) {
+  cv::Mat ramp(1, width, CV_32FC1);
+  for (int i = 0; i < width; ++i)
+    ramp.at<float>(0, i) = static_cast<float>(max_error * i / (width - 1));
+  cv::Mat bar;
+  cv::resize(ErrorToColor(ramp, max_error),
+             bar,
+             cv::Size(width, 18),
+             0,
+             0,
+             cv::INTER_NEAREST);
+  bar.copyTo(canvas(cv::Rect(x, y, width, 18)));
+}
 
-  // Legend: colour wheel, error bar, verdict and ratios.
-  const int top = 2 * tile_h + 3 * kGap;
+// Beside the end-point error tile: its colour bar in px and the mean.
+void DrawEndPointErrorLegend(cv::Mat& canvas,
+                             const EndPointError& epe,
+                             cv::Point origin) {
+  const int bar_w = 240;
+  PutText(canvas,
+          "end-point error |predicted - GT| (px)",
+          cv::Point(origin.x, origin.y + 18),
+          0.5);
+  DrawErrorBar(canvas, origin.x, origin.y + 28, bar_w, epe.scale_px);
+  PutText(canvas, "0 px", cv::Point(origin.x, origin.y + 64), 0.45);
+  PutText(canvas,
+          Fixed(">= %g px", epe.scale_px),
+          cv::Point(origin.x + bar_w - 70, origin.y + 64),
+          0.45);
+  const double density = epe.gt_pixels > 0
+                             ? 100.0 * static_cast<double>(epe.pixels) /
+                                   static_cast<double>(epe.gt_pixels)
+                             : 0.0;
+  PutText(canvas,
+          "mean EPE " + Fixed("%.3f px", epe.mean) + " over " +
+              std::to_string(epe.pixels) + " pixels (" +
+              Fixed("%.1f", density) + " % of GT-valid)",
+          cv::Point(origin.x, origin.y + 92),
+          0.5);
+}
+
+// The legend strip at `top`: colour wheel, census error bar, verdict and
+// ratios.
+void DrawLegend(cv::Mat& canvas,
+                const ConventionCheck& check,
+                const std::string& title,
+                double max_flow,
+                int top) {
+  const int width = canvas.cols;
   const int wheel = 110;
   FlowColorLegend(wheel).copyTo(canvas(cv::Rect(kGap, top + 4, wheel, wheel)));
   PutText(canvas, "flow: full colour", cv::Point(kGap, top + wheel + 20), 0.4);
@@ -198,18 +219,8 @@ cv::Mat MakeSamplePanel(const cv::Mat& image0,
           0.4);
   const int bar_x = kGap + wheel + 16;
   const int bar_w = 180;
-  cv::Mat ramp(1, bar_w, CV_32FC1);
-  for (int x = 0; x < bar_w; ++x)
-    ramp.at<float>(0, x) = static_cast<float>(kMaxShownError * x / (bar_w - 1));
-  cv::Mat bar;
-  cv::resize(ErrorToColor(ramp, kMaxShownError),
-             bar,
-             cv::Size(bar_w, 18),
-             0,
-             0,
-             cv::INTER_NEAREST);
   PutText(canvas, "census error", cv::Point(bar_x, top + 18), 0.45);
-  bar.copyTo(canvas(cv::Rect(bar_x, top + 26, bar_w, 18)));
+  DrawErrorBar(canvas, bar_x, top + 26, bar_w, kMaxShownError);
   PutText(canvas, "0", cv::Point(bar_x, top + 60), 0.4);
   PutText(canvas,
           Fixed(">= %.1f", kMaxShownError),
@@ -249,6 +260,128 @@ cv::Mat MakeSamplePanel(const cv::Mat& image0,
     if (x < width - 40) PutText(canvas, text, cv::Point(x, y), 0.4, colour);
     ++line;
   }
+}
+
+}  // namespace
+
+EndPointError ComputeEndPointError(const FlowField& flow,
+                                   const FlowField& ground_truth) {
+  if (flow.flow.size() != ground_truth.flow.size() ||
+      flow.valid.size() != flow.flow.size() ||
+      ground_truth.valid.size() != ground_truth.flow.size()) {
+    throw std::invalid_argument(
+        "ComputeEndPointError: flow and ground truth differ in size");
+  }
+  EndPointError result;
+  result.map = cv::Mat(flow.flow.size(),
+                       CV_32FC1,
+                       cv::Scalar(std::numeric_limits<float>::quiet_NaN()));
+  cv::Mat compared;
+  cv::bitwise_and(flow.valid, ground_truth.valid, compared);
+  std::vector<float> errors;
+  for (int y = 0; y < compared.rows; ++y) {
+    const cv::Vec2f* f = flow.flow.ptr<cv::Vec2f>(y);
+    const cv::Vec2f* g = ground_truth.flow.ptr<cv::Vec2f>(y);
+    const uint8_t* c = compared.ptr<uint8_t>(y);
+    float* e = result.map.ptr<float>(y);
+    for (int x = 0; x < compared.cols; ++x) {
+      if (c[x] == 0) continue;
+      e[x] = static_cast<float>(
+          std::hypot(double{f[x][0]} - g[x][0], double{f[x][1]} - g[x][1]));
+      errors.push_back(e[x]);
+    }
+  }
+  // The mean as `infer` takes it (core/metrics.h), so the two agree.
+  FlowMetricsAccumulator metrics;
+  metrics.Add(flow.flow, ground_truth.flow, compared);
+  result.pixels = metrics.count();
+  result.mean = metrics.Result().epe;
+  result.gt_pixels = cv::countNonZero(ground_truth.valid);
+  if (!errors.empty()) {
+    const size_t k = (errors.size() * 95) / 100;
+    std::nth_element(errors.begin(),
+                     errors.begin() + static_cast<std::ptrdiff_t>(k),
+                     errors.end());
+    result.scale_px = NiceScale(errors[std::min(k, errors.size() - 1)]);
+  }
+  return result;
+}
+
+std::vector<std::string> SamplePanelTiles(const PanelOptions& options) {
+  const bool predicted = options.predicted_flow;
+  std::vector<std::string> tiles = {
+      "img0 (reference)",
+      "img1 (target)",
+      predicted ? "predicted flow (colour wheel, undefined black)"
+                : "GT flow (colour wheel, invalid black)",
+      predicted ? "img1 warped into img0 with the prediction (gray)"
+                : "img1 warped into img0 with GT (gray)",
+      "census error (gray = not tested)",
+      predicted ? "defined: white tested, gray out of view"
+                : "valid: white tested, gray out of view",
+  };
+  if (options.ground_truth)
+    tiles.push_back("end-point error vs GT (gray = not compared)");
+  return tiles;
+}
+
+cv::Mat MakeSamplePanel(const cv::Mat& image0,
+                        const cv::Mat& image1,
+                        const FlowField& flow,
+                        const ConventionCheck& check,
+                        const std::string& title,
+                        const PanelOptions& options) {
+  if (image0.empty() || image1.empty() || flow.flow.size() != image0.size() ||
+      check.error_map.size() != image0.size() ||
+      check.warped_gray.size() != image0.size()) {
+    throw std::invalid_argument(
+        "MakeSamplePanel: images, flow and check maps must match img0");
+  }
+  if (options.tile_width < 64) {
+    throw std::invalid_argument("MakeSamplePanel: tile_width must be >= 64");
+  }
+  if (options.ground_truth &&
+      options.ground_truth->flow.size() != image0.size()) {
+    throw std::invalid_argument(
+        "MakeSamplePanel: the ground truth must match img0");
+  }
+  const int tw = options.tile_width;
+  const int th =
+      std::max(1,
+               static_cast<int>(std::lround(static_cast<double>(tw) *
+                                            image0.rows / image0.cols)));
+  const cv::Size size(tw, th);
+  const double max_flow = MaxValidFlow(flow);
+  const std::vector<std::string> captions = SamplePanelTiles(options);
+  const cv::Mat tiles[6] = {
+      Tile(image0, size, captions[0]),
+      Tile(image1, size, Image1Caption(image0.size(), image1.size())),
+      Tile(FlowToColor(flow.flow, flow.valid, max_flow > 0 ? max_flow : 1.0),
+           size,
+           captions[2]),
+      Tile(check.warped_gray, size, captions[3]),
+      Tile(ErrorToColor(check.error_map, kMaxShownError), size, captions[4]),
+      Tile(TestedMask(flow, check), size, captions[5]),
+  };
+  const int tile_h = th + kCaptionHeight;
+  const int rows = options.ground_truth ? 3 : 2;
+  const int width = 3 * tw + 4 * kGap;
+  const int height = rows * tile_h + (rows + 1) * kGap + kLegendHeight;
+  cv::Mat canvas(height, width, CV_8UC3, kBackground);
+  for (int i = 0; i < 6; ++i) {
+    const int col = i % 3, row = i / 3;
+    tiles[i].copyTo(canvas(cv::Rect(
+        kGap + col * (tw + kGap), kGap + row * (tile_h + kGap), tw, tile_h)));
+  }
+  if (options.ground_truth) {
+    const EndPointError epe = ComputeEndPointError(flow, *options.ground_truth);
+    const int top = kGap + 2 * (tile_h + kGap);
+    Tile(ErrorToColor(epe.map, epe.scale_px), size, captions[6])
+        .copyTo(canvas(cv::Rect(kGap, top, tw, tile_h)));
+    DrawEndPointErrorLegend(
+        canvas, epe, cv::Point(2 * kGap + tw + 12, top + kCaptionHeight));
+  }
+  DrawLegend(canvas, check, title, max_flow, rows * tile_h + (rows + 1) * kGap);
   return canvas;
 }
 

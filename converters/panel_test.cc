@@ -46,6 +46,50 @@ TEST(PanelTest, LayoutHasSixTilesAndALegend) {
   EXPECT_EQ(shown, e.image0.at<cv::Vec3b>(40, 50));
 }
 
+TEST(PanelTest, PredictionWithGroundTruthAddsTheEndPointErrorRow) {
+  const Example e = MakeExample();
+  const ConventionCheck check = CheckConventions(e.image0, e.image1, e.flow);
+  PanelOptions options;
+  options.tile_width = 240;
+  const cv::Mat plain =
+      MakeSamplePanel(e.image0, e.image1, e.flow, check, "gt", options);
+  options.predicted_flow = true;
+  const std::vector<std::string> predicted_tiles = SamplePanelTiles(options);
+  ASSERT_EQ(predicted_tiles.size(), 6u);
+  EXPECT_EQ(predicted_tiles[2].rfind("predicted flow", 0), 0u);
+  EXPECT_EQ(SamplePanelTiles(PanelOptions{})[2].rfind("GT flow", 0), 0u);
+
+  // The ground truth is the flow minus (3, 4) px: EPE 5 wherever both are
+  // valid.
+  FlowField truth{e.flow.flow.clone(), e.flow.valid.clone()};
+  truth.flow -= cv::Scalar(3.0f, 4.0f);
+  truth.valid(cv::Rect(0, 0, 10, 90)).setTo(0);
+  options.ground_truth = truth;
+  const cv::Mat with_epe =
+      MakeSamplePanel(e.image0, e.image1, e.flow, check, "pred", options);
+  EXPECT_EQ(with_epe.cols, plain.cols);
+  // One more row of 180-px tiles with its caption, and a gap.
+  EXPECT_EQ(with_epe.rows, plain.rows + 180 + 26 + 4);
+  EXPECT_EQ(SamplePanelTiles(options).size(), 7u);
+
+  const EndPointError epe = ComputeEndPointError(e.flow, truth);
+  cv::Mat both;
+  cv::bitwise_and(e.flow.valid, truth.valid, both);
+  EXPECT_EQ(epe.pixels, cv::countNonZero(both));
+  EXPECT_EQ(epe.gt_pixels, cv::countNonZero(truth.valid));
+  EXPECT_NEAR(epe.mean, 5.0, 1e-5);
+  EXPECT_EQ(epe.scale_px, 5.0);
+  EXPECT_TRUE(std::isnan(epe.map.at<float>(45, 5)));  // GT invalid there
+  EXPECT_NEAR(epe.map.at<float>(45, 60), 5.0f, 1e-5f);
+
+  FlowField small{cv::Mat(10, 10, CV_32FC2), cv::Mat(10, 10, CV_8UC1)};
+  EXPECT_THROW(ComputeEndPointError(e.flow, small), std::invalid_argument);
+  options.ground_truth = small;
+  EXPECT_THROW(
+      MakeSamplePanel(e.image0, e.image1, e.flow, check, "pred", options),
+      std::invalid_argument);
+}
+
 TEST(PanelTest, ErrorColoursAndBadInput) {
   cv::Mat error = (cv::Mat_<float>(1, 3) << 0.0f, 10.0f, NAN);
   const cv::Mat colour = ErrorToColor(error, 0.5);

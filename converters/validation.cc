@@ -108,6 +108,7 @@ SampleValidation ValidateOne(const ShardSamples& store,
     const Sample sample = store.GetSample(key);
     result.dataset = StringField(sample.meta, "dataset", "unknown");
     result.task = StringField(sample.meta, "task", "");
+    result.predicted_by = PredictingMatcher(sample.meta);
     const DecodedPair images = DecodeSampleImages(sample);
     result.check = CheckConventions(
         images.image0, images.image1, sample.flow, options.check);
@@ -357,6 +358,34 @@ std::string ValidationOptions::Check() const {
   return "";
 }
 
+std::string PredictingMatcher(const nlohmann::json& meta) {
+  if (!meta.is_object() || !meta.contains("prediction") ||
+      !meta["prediction"].is_object())
+    return "";
+  return StringField(meta["prediction"], "matcher", "unknown");
+}
+
+std::vector<std::string> ValidationReport::PredictionMatchers() const {
+  std::vector<std::string> names;
+  for (const SampleValidation& s : samples)
+    if (!s.predicted_by.empty()) names.push_back(s.predicted_by);
+  std::sort(names.begin(), names.end());
+  names.erase(std::unique(names.begin(), names.end()), names.end());
+  return names;
+}
+
+uint64_t ValidationReport::predicted_samples() const {
+  uint64_t n = 0;
+  for (const SampleValidation& s : samples) n += s.predicted_by.empty() ? 0 : 1;
+  return n;
+}
+
+std::string ValidationReport::FlowSource() const {
+  const uint64_t predicted = predicted_samples();
+  if (predicted == 0) return "ground truth";
+  return predicted == samples.size() ? "predicted" : "mixed";
+}
+
 bool ValidationReport::any_failed() const {
   for (const DatasetValidation& d : datasets)
     if (d.verdict == Verdict::kFail) return true;
@@ -457,6 +486,8 @@ nlohmann::json ValidationReport::ToJson() const {
   const ConventionCheckOptions& c = options.check;
   return {
       {"path", path.string()},
+      {"flow", FlowSource()},
+      {"prediction_matchers", PredictionMatchers()},
       {"ok", !any_failed()},
       {"seconds", seconds},
       {"samples_per_second",
@@ -480,6 +511,15 @@ nlohmann::json ValidationReport::ToJson() const {
 
 std::string ValidationReport::Text() const {
   std::ostringstream out;
+  if (const uint64_t predicted = predicted_samples(); predicted > 0) {
+    std::string matchers;
+    for (const std::string& name : PredictionMatchers())
+      matchers += (matchers.empty() ? "" : ", ") + name;
+    out << "checking predicted flow (matcher " << matchers << ", " << predicted
+        << " of " << samples.size()
+        << " samples): how well the prediction explains the images, not "
+           "the ground truth\n";
+  }
   for (const DatasetValidation& d : datasets) {
     out << d.name << ": " << VerdictName(d.verdict) << " - " << d.verdict_text
         << "\n  checked " << d.checked << " of " << d.samples << ": pass "
@@ -541,6 +581,12 @@ void WriteValidationReport(const ValidationReport& report,
        << " s. Ratio = census error under the alternative / under the ground "
           "truth on the same pixels; the ground truth passes a test when the "
           "ratio reaches the margin (see docs/validation.md).</p>\n";
+  if (report.predicted_samples() > 0) {
+    html << "<p><b>Checking predicted flow</b> (" << report.predicted_samples()
+         << " of " << report.samples.size()
+         << " samples are a matcher's predictions): the ratios say how well "
+            "the prediction explains the images, not the ground truth.</p>\n";
+  }
   std::map<std::string, const SampleValidation*> by_key;
   for (const SampleValidation& s : report.samples) by_key[s.key] = &s;
   for (const DatasetValidation& d : report.datasets) {
@@ -587,11 +633,14 @@ void WriteValidationReport(const ValidationReport& report,
         const DecodedPair images = DecodeSampleImages(sample);
         const ConventionCheck check = CheckConventions(
             images.image0, images.image1, sample.flow, report.options.check);
+        PanelOptions panel_options;
+        panel_options.predicted_flow = !s->predicted_by.empty();
         const cv::Mat panel = MakeSamplePanel(images.image0,
                                               images.image1,
                                               sample.flow,
                                               check,
-                                              key + "  (" + d.name + ")");
+                                              key + "  (" + d.name + ")",
+                                              panel_options);
         WriteFileBytes(dir / "panels" / (key + ".png"), EncodePng(panel));
         html << "<img src=\"panels/" << HtmlEscape(key) << ".png\" alt=\""
              << HtmlEscape(key) << "\">\n";

@@ -50,6 +50,11 @@ struct DecodedPair {
 // img0 does not match the flow's size.
 DecodedPair DecodeSampleImages(const Sample& sample);
 
+// The matcher named by KEY.json "prediction" (written by `panconvert infer
+// --out`): the sample's flow is that matcher's prediction. Empty when the
+// flow is ground truth.
+std::string PredictingMatcher(const nlohmann::json& meta);
+
 struct ValidationOptions {
   // Samples checked per dataset, chosen at random with `seed` (0 = all).
   uint64_t samples_per_dataset = 0;
@@ -73,8 +78,9 @@ struct SampleValidation {
   std::string key;
   std::string dataset;
   std::string task;
-  ConventionCheck check;  // maps released (empty) after aggregation
-  std::string error;      // decode failure: the sample counts as fail
+  ConventionCheck check;     // maps released (empty) after aggregation
+  std::string error;         // decode failure: the sample counts as fail
+  std::string predicted_by;  // PredictingMatcher of its KEY.json
   // Forward-backward consistency with reverse_key, when both exist.
   std::string reverse_key;
   std::optional<double> fb_consistent_fraction;
@@ -111,6 +117,12 @@ struct ValidationReport {
   ValidationOptions options;
 
   bool any_failed() const;
+  // The matchers whose predictions were checked (sorted), empty for ground
+  // truth; predicted_samples() of samples().size() samples were predictions.
+  std::vector<std::string> PredictionMatchers() const;
+  uint64_t predicted_samples() const;
+  // "ground truth", "predicted" or "mixed" (some of each).
+  std::string FlowSource() const;
   nlohmann::json ToJson() const;
   // A table per dataset, human-readable.
   std::string Text() const;

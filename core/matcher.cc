@@ -168,6 +168,7 @@ class OnnxMatcher final : public Matcher {
   }
 
   std::string_view Name() const override { return "onnx"; }
+  MatcherTasks Tasks() const override { return options_.tasks; }
 
   FlowField Match(const cv::Mat& img0, const cv::Mat& img1) const override {
     CheckImagePair(img0, img1);
@@ -334,7 +335,66 @@ class OnnxMatcher final : public Matcher {
   std::string output_name_;
 };
 
+// The table of core/matcher.h.
+constexpr MatcherTaskRow kMatcherTasks[] = {
+    {"dis", {true, true, true}, "dense 2-D flow between any two images"},
+    {"sgbm",
+     {false, true, false},
+     "a disparity along the rows of a rectified pair (v = 0)"},
+    {"onnx",
+     {true, true, true},
+     "the model contract's default; --model-tasks narrows it"},
+};
+
 }  // namespace
+
+bool MatcherTasks::Estimates(std::string_view task) const {
+  if (task == "stereo") return stereo;
+  if (task == "posed") return posed;
+  return flow;
+}
+
+std::string MatcherTasks::ToString() const {
+  std::string text;
+  const auto add = [&text](bool on, const char* name) {
+    if (!on) return;
+    if (!text.empty()) text += ", ";
+    text += name;
+  };
+  add(flow, "flow");
+  add(stereo, "stereo");
+  add(posed, "posed");
+  return text;
+}
+
+MatcherTasks ParseMatcherTasks(std::string_view list) {
+  MatcherTasks tasks{false, false, false};
+  size_t begin = 0;
+  while (begin <= list.size()) {
+    const size_t end = std::min(list.find(',', begin), list.size());
+    const std::string_view name = list.substr(begin, end - begin);
+    if (name == "flow") {
+      tasks.flow = true;
+    } else if (name == "stereo") {
+      tasks.stereo = true;
+    } else if (name == "posed") {
+      tasks.posed = true;
+    } else {
+      throw std::invalid_argument("unknown task '" + std::string(name) +
+                                  "' (tasks: flow, stereo, posed)");
+    }
+    begin = end + 1;
+  }
+  return tasks;
+}
+
+std::span<const MatcherTaskRow> MatcherTaskTable() { return kMatcherTasks; }
+
+MatcherTasks Matcher::Tasks() const {
+  for (const MatcherTaskRow& row : kMatcherTasks)
+    if (row.matcher == Name()) return row.tasks;
+  return MatcherTasks{};
+}
 
 std::unique_ptr<Matcher> MakeDisMatcher(const DisMatcherOptions& options) {
   PANCONVERT_CHECK_MSG(options.preset >= cv::DISOpticalFlow::PRESET_ULTRAFAST &&
@@ -374,6 +434,9 @@ std::unique_ptr<Matcher> MakeOnnxMatcher(std::span<const uint8_t> model_bytes,
   PANCONVERT_CHECK_MSG(std::isfinite(options.scale) && options.scale > 0.0 &&
                            options.scale <= 8.0,
                        "scale must be in (0, 8], got " << options.scale);
+  PANCONVERT_CHECK_MSG(
+      options.tasks.flow || options.tasks.stereo || options.tasks.posed,
+      "the ONNX model must estimate at least one task");
   PANCONVERT_CHECK_MSG(!model_bytes.empty(), "the ONNX model is empty");
   cv::dnn::Net net;
   try {

@@ -1,6 +1,6 @@
 #pragma once
 
-// Reference matchers (issue 10, DESIGN.md §6, docs/inference.md): one
+// Reference matchers (DESIGN.md §6, docs/inference.md): one
 // interface, three backends. core/ reads no files: an ONNX model comes in as
 // bytes.
 //
@@ -19,11 +19,50 @@
 
 namespace panconvert {
 
+// The sample tasks (KEY.json "task") a matcher estimates. Its prediction is
+// evaluated only on samples of those tasks; on the others it would be scored
+// for something it does not try to do (SGBM searches along the rows only, so
+// on a flow pair its "flow" is a disparity and its EPE meaningless).
+struct MatcherTasks {
+  bool flow = true;
+  bool stereo = true;
+  bool posed = true;
+  // "flow", "stereo" or "posed"; any other task name is treated as "flow" (a
+  // bare image pair with a flow between them).
+  bool Estimates(std::string_view task) const;
+  // "flow, stereo, posed" (the estimated ones, in that order).
+  std::string ToString() const;
+  bool operator==(const MatcherTasks&) const = default;
+};
+
+// "flow,stereo" (comma-separated, any order, at least one) -> MatcherTasks.
+// Throws std::invalid_argument naming an unknown or missing task.
+MatcherTasks ParseMatcherTasks(std::string_view list);
+
+// What each matcher estimates, in one table (docs/inference.md "Which tasks
+// a matcher is evaluated on"):
+//
+//   matcher  flow  stereo  posed  why
+//   dis      yes   yes     yes    dense 2-D flow between any two images
+//   sgbm     -     yes     -      a disparity along the rows of a rectified
+//                                 pair: flow (-d, 0) / (+d, 0), never v
+//   onnx     yes   yes     yes    the model contract's default (DESIGN.md
+//                                 §6); OnnxMatcherOptions::tasks narrows it
+struct MatcherTaskRow {
+  std::string_view matcher;
+  MatcherTasks tasks;
+  std::string_view why;
+};
+std::span<const MatcherTaskRow> MatcherTaskTable();
+
 class Matcher {
  public:
   virtual ~Matcher() = default;
   // "dis", "sgbm", "onnx".
   virtual std::string_view Name() const = 0;
+  // The tasks this matcher estimates: its row of MatcherTaskTable(), or
+  // every task for a name the table does not hold (test matchers).
+  virtual MatcherTasks Tasks() const;
   // img0, img1: CV_8UC3 BGR (as cv::imdecode gives), same size. Throws
   // std::invalid_argument for empty images, other types or different sizes.
   virtual FlowField Match(const cv::Mat& img0, const cv::Mat& img1) const = 0;
@@ -89,6 +128,8 @@ struct OnnxMatcherOptions {
   std::string input0_name = "image0";
   std::string input1_name = "image1";
   std::string output_name;
+  // The tasks the model was made for (default: all, MatcherTaskTable()).
+  MatcherTasks tasks;
 };
 // Throws std::invalid_argument when the options are inconsistent or OpenCV
 // cannot load the model (the message carries OpenCV's, which names the node

@@ -89,6 +89,30 @@ TEST(Matcher, RejectsBadImagesAndOptions) {
   EXPECT_EQ(MakeSgbmMatcher()->Name(), "sgbm");
 }
 
+TEST(Matcher, TasksFollowTheTable) {
+  const MatcherTasks all;
+  const MatcherTasks stereo_only{false, true, false};
+  EXPECT_EQ(MakeDisMatcher()->Tasks(), all);
+  EXPECT_EQ(MakeSgbmMatcher()->Tasks(), stereo_only);
+  EXPECT_TRUE(stereo_only.Estimates("stereo"));
+  EXPECT_FALSE(stereo_only.Estimates("flow"));
+  EXPECT_FALSE(stereo_only.Estimates("posed"));
+  // An unknown task is a bare pair with a flow: what "flow" says.
+  EXPECT_FALSE(stereo_only.Estimates(""));
+  EXPECT_TRUE(all.Estimates("something"));
+  EXPECT_EQ(stereo_only.ToString(), "stereo");
+  EXPECT_EQ(all.ToString(), "flow, stereo, posed");
+  ASSERT_EQ(MatcherTaskTable().size(), 3u);
+  for (const MatcherTaskRow& row : MatcherTaskTable())
+    EXPECT_FALSE(row.why.empty()) << row.matcher;
+
+  EXPECT_EQ(ParseMatcherTasks("posed,flow"), (MatcherTasks{true, false, true}));
+  EXPECT_EQ(ParseMatcherTasks("stereo"), stereo_only);
+  EXPECT_THROW(ParseMatcherTasks(""), std::invalid_argument);
+  EXPECT_THROW(ParseMatcherTasks("flow,"), std::invalid_argument);
+  EXPECT_THROW(ParseMatcherTasks("depth"), std::invalid_argument);
+}
+
 // DIS on an analytic texture moved by a known affine flow: a 1 % zoom about
 // the image centre plus a (2.6, -1.4) px shift.
 TEST(Matcher, DisRecoversAffineFlowOnTexturedPair) {
@@ -328,6 +352,11 @@ OnnxMatcherOptions Options(int size_multiple,
 TEST_F(OnnxMatcherTest, PixelwiseNetworkIsExactWithPadding) {
   const auto matcher = MakeOnnxMatcher(Model("pixelwise"));
   EXPECT_EQ(matcher->Name(), "onnx");
+  EXPECT_EQ(matcher->Tasks(), MatcherTasks{});
+  OnnxMatcherOptions flow_only;
+  flow_only.tasks = ParseMatcherTasks("flow");
+  EXPECT_EQ(MakeOnnxMatcher(Model("pixelwise"), flow_only)->Tasks(),
+            flow_only.tasks);
   const cv::Mat img0 = RandomImage(61, 45, 3), img1 = RandomImage(61, 45, 4);
   ExpectPixelwise(matcher->Match(img0, img1), img0, img1);
 }
@@ -432,6 +461,9 @@ TEST_F(OnnxMatcherTest, RejectsBadOptions) {
                std::invalid_argument);
   EXPECT_THROW(MakeOnnxMatcher(model, Options(8, 64, 32, 0.0)),
                std::invalid_argument);
+  OnnxMatcherOptions no_task;
+  no_task.tasks = MatcherTasks{false, false, false};
+  EXPECT_THROW(MakeOnnxMatcher(model, no_task), std::invalid_argument);
 }
 
 // docs/inference.md: OpenCV 4.6's ONNX importer has no GridSample (opset 16),

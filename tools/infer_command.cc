@@ -43,9 +43,10 @@ CLI::App* AddInferCommand(CLI::App& app, int* exit_code) {
                   "Write the predictions as shards to DIR (img0, img1, "
                   "predicted flow, valid = where defined)");
   cmd->add_flag("--json", *json, "Print one JSON document");
-  cmd->add_option("--limit",
-                  options->limit,
-                  "Evaluate the first N samples of each dataset (0 = all)");
+  cmd->add_option(
+      "--limit",
+      options->limit,
+      "Take the first N samples of each dataset and task (0 = all)");
   cmd->add_option("--threads", options->threads, "Worker threads (0 = all)");
   cmd->add_option("--dis-preset",
                   dis->preset,
@@ -67,6 +68,12 @@ CLI::App* AddInferCommand(CLI::App& app, int* exit_code) {
       ->capture_default_str();
   cmd->add_option("--scale", onnx->scale, "ONNX: resize the images by S first")
       ->capture_default_str();
+  auto model_tasks = std::make_shared<std::string>("flow,stereo,posed");
+  cmd->add_option("--model-tasks",
+                  *model_tasks,
+                  "ONNX: the tasks the model estimates (comma-separated); "
+                  "samples of other tasks are not applicable")
+      ->capture_default_str();
   cmd->add_option("--min-depth",
                   options->depth.min_depth,
                   "Depth metrics: evaluate GT depths above this")
@@ -80,6 +87,10 @@ CLI::App* AddInferCommand(CLI::App& app, int* exit_code) {
     std::unique_ptr<Matcher> right_matcher;
     if (*matcher_name != "onnx" && !model->empty())
       throw std::invalid_argument("--model is for --matcher onnx only");
+    if (*matcher_name != "onnx" && cmd->count("--model-tasks") > 0)
+      throw std::invalid_argument(
+          "--model-tasks is for --matcher onnx only (what dis and sgbm "
+          "estimate is fixed: docs/inference.md)");
     if (*matcher_name == "dis") {
       matcher = MakeDisMatcher(*dis);
     } else if (*matcher_name == "sgbm") {
@@ -97,6 +108,7 @@ CLI::App* AddInferCommand(CLI::App& app, int* exit_code) {
       Sha256 hasher;
       hasher.Update(bytes.data(), bytes.size());
       options->model_sha256 = Sha256DigestHex(hasher.Finish());
+      onnx->tasks = ParseMatcherTasks(*model_tasks);
       matcher = MakeOnnxMatcher(bytes, *onnx);
     }
     InferenceOptions run = *options;
@@ -107,6 +119,13 @@ CLI::App* AddInferCommand(CLI::App& app, int* exit_code) {
       std::cout << report.ToJson().dump(2) << "\n";
     } else {
       std::cout << report.Text();
+    }
+    // Not one metric to report is an input problem, not a result.
+    if (const std::string reason = report.NothingEvaluatedReason();
+        !reason.empty()) {
+      std::cerr << "error: nothing evaluated: " << reason << "\n";
+      *exit_code = kExitDataError;
+      return;
     }
     *exit_code = kExitOk;
   });
