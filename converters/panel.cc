@@ -208,6 +208,7 @@ void DrawLegend(cv::Mat& canvas,
                 const ConventionCheck& check,
                 const std::string& title,
                 double max_flow,
+                bool predicted,
                 int top) {
   const int width = canvas.cols;
   const int wheel = 110;
@@ -239,8 +240,10 @@ void DrawLegend(cv::Mat& canvas,
           0.5,
           verdict_colour);
   PutText(canvas,
-          "GT error " + Fixed("%.3f", check.gt_error) + ", median |flow| " +
-              Fixed("%.2f px", check.median_flow_px) + ", ratios alt/GT:",
+          std::string(predicted ? "prediction" : "GT") + " error " +
+              Fixed("%.3f", check.gt_error) + ", median |flow| " +
+              Fixed("%.2f px", check.median_flow_px) +
+              (predicted ? ", ratios alt/prediction:" : ", ratios alt/GT:"),
           cv::Point(text_x, top + 62),
           0.45);
   int line = 0;
@@ -381,7 +384,12 @@ cv::Mat MakeSamplePanel(const cv::Mat& image0,
     DrawEndPointErrorLegend(
         canvas, epe, cv::Point(2 * kGap + tw + 12, top + kCaptionHeight));
   }
-  DrawLegend(canvas, check, title, max_flow, rows * tile_h + (rows + 1) * kGap);
+  DrawLegend(canvas,
+             check,
+             title,
+             max_flow,
+             options.predicted_flow,
+             rows * tile_h + (rows + 1) * kGap);
   return canvas;
 }
 

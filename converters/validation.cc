@@ -193,9 +193,14 @@ DatasetValidation Aggregate(const std::string& name,
                      " of " + std::to_string(d.checked) + " fail)";
   } else if (d.passed > 0) {
     d.verdict = Verdict::kPass;
-    d.verdict_text = "ground truth clearly beats the alternatives (" +
-                     std::to_string(d.passed) + " of " +
-                     std::to_string(d.checked) + " pass)";
+    const bool predicted =
+        std::any_of(rows.begin(), rows.end(), [](const SampleValidation* s) {
+          return !s->predicted_by.empty();
+        });
+    d.verdict_text =
+        std::string(predicted ? "the predicted flow" : "ground truth") +
+        " clearly beats the alternatives (" + std::to_string(d.passed) +
+        " of " + std::to_string(d.checked) + " pass)";
   } else {
     d.verdict = Verdict::kUndecided;
     d.verdict_text = "no sample could decide (small flow or few pixels)";

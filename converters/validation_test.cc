@@ -242,6 +242,29 @@ TEST_F(ValidationTest, JsonTextAndSampling) {
     EXPECT_EQ(again.samples[i].key, sampled.samples[i].key);
 }
 
+TEST(ValidationPredictionTest, PredictedFlowIsNamed) {
+  EXPECT_EQ(PredictingMatcher({{"dataset", "x"}}), "");
+  EXPECT_EQ(
+      PredictingMatcher(
+          {{"prediction", {{"matcher", "dis"}, {"model_sha256", nullptr}}}}),
+      "dis");
+  EXPECT_EQ(PredictingMatcher({{"prediction", nullptr}}), "");
+  ValidationReport report;
+  report.samples.resize(2);
+  EXPECT_EQ(report.FlowSource(), "ground truth");
+  EXPECT_EQ(report.Text().find("predicted"), std::string::npos);
+  report.samples[0].predicted_by = "sgbm";
+  EXPECT_EQ(report.FlowSource(), "mixed");
+  report.samples[1].predicted_by = "sgbm";
+  EXPECT_EQ(report.FlowSource(), "predicted");
+  EXPECT_EQ(report.PredictionMatchers(), std::vector<std::string>{"sgbm"});
+  EXPECT_EQ(report.Text().rfind("checking predicted flow (matcher sgbm, 2 of "
+                                "2 samples)",
+                                0),
+            0u);
+  EXPECT_EQ(report.ToJson()["flow"], "predicted");
+}
+
 TEST_F(ValidationTest, HtmlReportWithPanels) {
   const fs::path out = dir_.string() + "_report";
   fs::remove_all(out);

@@ -253,7 +253,7 @@ class InferEndToEnd(unittest.TestCase):
         run("infer", self.shards, "--matcher", "dis", "--dis-preset", "0",
             "--out", out, "--threads", "2")
         predicted = read_samples(out)
-        self.assertEqual(len(predicted), 3)
+        self.assertEqual(set(predicted), set(read_samples(self.shards)))
         for key, p in predicted.items():
             self.assertEqual(p["meta"]["prediction"],
                              {"matcher": "dis", "model_sha256": None}, key)
@@ -300,9 +300,11 @@ class InferEndToEnd(unittest.TestCase):
         self.assertIn(key, proc.stderr)
 
     def test_validate_says_it_checks_predicted_flow(self):
+        n = len(read_samples(self.pred))
         text = run("validate", self.pred, expect=None).stdout
-        self.assertTrue(text.startswith("checking predicted flow (matcher "
-                                        "onnx, 3 of 3 samples)"), text[:200])
+        self.assertTrue(text.startswith(f"checking predicted flow (matcher "
+                                        f"onnx, {n} of {n} samples)"),
+                        text[:200])
         doc = json.loads(run("validate", self.pred, "--json",
                              expect=None).stdout)
         self.assertEqual(doc["flow"], "predicted")
@@ -346,7 +348,11 @@ class InferEndToEnd(unittest.TestCase):
 
     def test_limit_takes_n_per_dataset_and_task(self):
         counts = self.mixed_counts()
-        self.assertTrue(all(n > 2 for n in counts.values()), counts)
+        # Every task has 2 samples or more, and the first 2 of the folder are
+        # not 2 of each (the stereo and posed tasks have more).
+        self.assertTrue(all(n >= 2 for n in counts.values()), counts)
+        self.assertGreater(counts["stereo"], 2)
+        self.assertGreater(counts["posed"], 2)
         doc = json.loads(run("infer", self.mixed, "--matcher", "dis",
                              "--dis-preset", "0", "--limit", "2", "--json",
                              "--threads", "2").stdout)
@@ -365,7 +371,8 @@ class InferEndToEnd(unittest.TestCase):
                    "--num-disparities", "64", expect=2)
         self.assertIn("nothing evaluated", proc.stderr)
         self.assertIn("not applicable", proc.stderr)
-        self.assertIn("kitti2015 / flow 2", proc.stderr)
+        self.assertIn(f"kitti2015 / flow {len(read_samples(self.flow_only))}",
+                      proc.stderr)
         # The report still lists what was skipped.
         self.assertIn("not applicable", proc.stdout)
         # An ONNX model declared for stereo only, the same.
@@ -375,7 +382,7 @@ class InferEndToEnd(unittest.TestCase):
                              "--model", self.model, "--model-tasks",
                              "flow", "--json").stdout)
         self.assertEqual(doc["estimates"], ["flow"])
-        self.assertEqual(doc["evaluated"], 2)
+        self.assertEqual(doc["evaluated"], len(read_samples(self.flow_only)))
 
     def test_dis_and_sgbm_run(self):
         for matcher in ("dis", "sgbm"):
