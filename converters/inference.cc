@@ -373,6 +373,66 @@ Selection SelectSamples(const ShardSamples& store,
   return selection;
 }
 
+// The metrics of each (dataset, task) group, summed in key order
+// (deterministic sums).
+std::vector<GroupInference> AggregateGroups(
+    const std::vector<SampleInference>& samples,
+    const DepthMetricsOptions& depth_options) {
+  struct Accumulators {
+    GroupInference group;
+    FlowMetricsAccumulator flow;
+    DisparityMetricsAccumulator disparity;
+    DepthMetricsAccumulator depth;
+    std::vector<double> pose_errors;
+  };
+  std::map<std::pair<std::string, std::string>, Accumulators> groups;
+  std::vector<GroupInference> result;
+  for (const SampleInference& s : samples) {
+    auto [it, inserted] = groups.try_emplace({s.dataset, s.task});
+    Accumulators& a = it->second;
+    if (inserted) {
+      a.group.dataset = s.dataset;
+      a.group.task = s.task;
+      a.depth = DepthMetricsAccumulator(depth_options);
+    }
+    ++a.group.samples;
+    if (!s.error.empty()) {
+      ++a.group.errors;
+      continue;
+    }
+    a.group.gt_pixels += s.gt_pixels;
+    a.flow.Merge(s.flow);
+    a.disparity.Merge(s.disparity);
+    if (s.task == "posed") {
+      if (!s.has_geometry) {
+        ++a.group.without_geometry;
+        continue;
+      }
+      a.depth.Merge(s.depth);
+      if (std::isnan(s.pose_error_deg)) {
+        ++a.group.pose_undefined;
+      } else {
+        if (std::isinf(s.pose_error_deg)) ++a.group.pose_failures;
+        a.pose_errors.push_back(s.pose_error_deg);
+      }
+    }
+  }
+  for (auto& [id, a] : groups) {
+    GroupInference& g = a.group;
+    g.flow = a.flow.Result();
+    if (g.gt_pixels > 0)
+      g.density = static_cast<double>(a.flow.count()) /
+                  static_cast<double>(g.gt_pixels);
+    if (g.task == "stereo") g.disparity = a.disparity.Result();
+    if (g.task == "posed") {
+      g.depth = a.depth.Result();
+      g.pose = EvaluatePoseAuc(a.pose_errors);
+    }
+    result.push_back(std::move(g));
+  }
+  return result;
+}
+
 }  // namespace
 
 std::string InferenceOptions::Check() const {
@@ -515,58 +575,7 @@ InferenceReport EvaluateShards(const fs::path& path,
     if (s.task.empty()) s.task = StringField(metas[i], "task", "");
   }
 
-  // Aggregate in key order (deterministic sums).
-  struct Accumulators {
-    GroupInference group;
-    FlowMetricsAccumulator flow;
-    DisparityMetricsAccumulator disparity;
-    DepthMetricsAccumulator depth;
-    std::vector<double> pose_errors;
-  };
-  std::map<std::pair<std::string, std::string>, Accumulators> groups;
-  for (const SampleInference& s : report.samples) {
-    auto [it, inserted] = groups.try_emplace({s.dataset, s.task});
-    Accumulators& a = it->second;
-    if (inserted) {
-      a.group.dataset = s.dataset;
-      a.group.task = s.task;
-      a.depth = DepthMetricsAccumulator(options.depth);
-    }
-    ++a.group.samples;
-    if (!s.error.empty()) {
-      ++a.group.errors;
-      continue;
-    }
-    a.group.gt_pixels += s.gt_pixels;
-    a.flow.Merge(s.flow);
-    a.disparity.Merge(s.disparity);
-    if (s.task == "posed") {
-      if (!s.has_geometry) {
-        ++a.group.without_geometry;
-        continue;
-      }
-      a.depth.Merge(s.depth);
-      if (std::isnan(s.pose_error_deg)) {
-        ++a.group.pose_undefined;
-      } else {
-        if (std::isinf(s.pose_error_deg)) ++a.group.pose_failures;
-        a.pose_errors.push_back(s.pose_error_deg);
-      }
-    }
-  }
-  for (auto& [id, a] : groups) {
-    GroupInference& g = a.group;
-    g.flow = a.flow.Result();
-    if (g.gt_pixels > 0)
-      g.density = static_cast<double>(a.flow.count()) /
-                  static_cast<double>(g.gt_pixels);
-    if (g.task == "stereo") g.disparity = a.disparity.Result();
-    if (g.task == "posed") {
-      g.depth = a.depth.Result();
-      g.pose = EvaluatePoseAuc(a.pose_errors);
-    }
-    report.groups.push_back(std::move(g));
-  }
+  report.groups = AggregateGroups(report.samples, options.depth);
   report.seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
           .count();

@@ -571,6 +571,12 @@ TEST(Inference, NothingEvaluatedSaysWhy) {
   const std::string why = unreadable.NothingEvaluatedReason();
   EXPECT_NE(why.find("could be read or matched"), std::string::npos) << why;
   EXPECT_NE(why.find("img1.png"), std::string::npos) << why;
+
+  const fs::path empty = WriteStore("empty", {});
+  const InferenceReport nothing = EvaluateShards(empty, store.exact);
+  EXPECT_NE(nothing.NothingEvaluatedReason().find("holds no sample"),
+            std::string::npos)
+      << nothing.NothingEvaluatedReason();
 }
 
 // Matches only images of one size, as the real matchers, and returns the
