@@ -64,3 +64,15 @@ add_subdirectory(tools)
 if(PANCONVERT_TESTS)
   add_subdirectory(tests)
 endif()
+
+# `cmake --install build --prefix PREFIX` (README, docs/tutorial_training.md):
+# PREFIX/bin/panconvert, and under PREFIX/share/panconvert the PyTorch loader
+# example and the recipes. Every library of the build is static, so the
+# binary needs nothing else of the build tree.
+include(GNUInstallDirs)
+install(TARGETS panconvert RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(FILES examples/corpus_loader.py
+        DESTINATION ${CMAKE_INSTALL_DATADIR}/panconvert)
+install(FILES manifests/panmatch.json manifests/synthetic-mini.json
+              manifests/recipe.schema.json
+        DESTINATION ${CMAKE_INSTALL_DATADIR}/panconvert/manifests)

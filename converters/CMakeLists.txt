@@ -11,6 +11,7 @@ panconvert_add_library(panconvert_converters
     recipe.h recipe.cc
     stereo_augmentation.h stereo_augmentation.cc
     corpus_build.h corpus_build.cc
+    recipe_check.h recipe_check.cc
   PUBLIC_LINK_LIBS
     panconvert_formats panconvert_core opencv_imgcodecs
 )
@@ -40,7 +41,7 @@ endforeach()
 
 if(PANCONVERT_TESTS)
   foreach(name dataset_registry dataset_reader decoded_map_cache ray_caster synthetic_check
-               recipe stereo_augmentation corpus_build)
+               recipe stereo_augmentation corpus_build recipe_check)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_converters)
   endforeach()
   foreach(name ${PANCONVERT_DATASET_READERS})

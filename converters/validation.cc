@@ -6,6 +6,7 @@
 #include "formats/file_error.h"
 #include "formats/image.h"
 #include "formats/tar.h"
+#include "formats/text_util.h"
 
 #include <opencv2/imgcodecs.hpp>
 #include <tbb/parallel_for.h>
@@ -278,22 +279,18 @@ std::string HtmlEscape(const std::string& text) {
 // ---------------------------------------------------------------------------
 // ShardSamples.
 
-ShardSamples::ShardSamples(const fs::path& path) {
-  std::error_code ec;
-  if (fs::is_regular_file(path, ec) && path.filename() != "index.json") {
-    shard_ = OpenShard(path);
-    for (const std::string& key : shard_->keys())
-      reader_of_key_[key] = shard_.get();
-  } else {
-    dataset_ = std::make_unique<ShardDataset>(path);
-    for (const auto& reader : dataset_->shards())
-      for (const std::string& key : reader->keys())
-        reader_of_key_[key] = reader.get();
+ShardSamples::ShardSamples(const fs::path& path)
+    : target_(ResolveShardTarget(path)), shards_(OpenShards(target_)) {
+  for (const auto& shard : shards_) {
+    for (const std::string& key : shard->keys()) {
+      if (!reader_of_key_.emplace(key, shard.get()).second) {
+        throw FileError(
+            shard->path(),
+            "sample '" + key + "' also appears in an earlier shard");
+      }
+      keys_.push_back(key);
+    }
   }
-}
-
-const std::vector<std::string>& ShardSamples::keys() const {
-  return dataset_ ? dataset_->keys() : shard_->keys();
 }
 
 bool ShardSamples::Contains(const std::string& key) const {
@@ -303,8 +300,16 @@ bool ShardSamples::Contains(const std::string& key) const {
 Sample ShardSamples::GetSample(const std::string& key) const {
   const auto it = reader_of_key_.find(key);
   if (it == reader_of_key_.end()) {
-    throw FileError(dataset_ ? dataset_->index().dir : shard_->path(),
-                    "no sample with key '" + key + "'");
+    std::string reason = "no sample with key '" + key + "'";
+    const std::vector<std::string> near = NearestStrings(keys_, key, 5);
+    for (size_t i = 0; i < near.size(); ++i) {
+      reason += (i == 0 ? "; nearest keys: " : ", ") + near[i];
+    }
+    if (near.empty()) {
+      reason += " (none is near; `panconvert inspect " + target_.path.string() +
+                " --keys` lists all " + std::to_string(keys_.size()) + ")";
+    }
+    throw FileError(target_.path, reason);
   }
   return it->second->GetSample(key);
 }
@@ -402,6 +407,7 @@ ValidationReport ValidateShards(const fs::path& path,
 
   ValidationReport report;
   report.path = path;
+  report.target_kind = store.target().kind;
   report.options = options;
   report.samples.resize(chosen.size());
   arena.execute([&] {
@@ -512,6 +518,22 @@ std::string ValidationReport::Text() const {
   out << samples.size() << " samples in " << Format("%.2f", seconds) << " s ("
       << Format("%.1f", seconds > 0 ? samples.size() / seconds : 0.0)
       << " samples/s); " << (any_failed() ? "a dataset FAILED" : "ok") << "\n";
+  return out.str();
+}
+
+std::string ValidationReport::Summary() const {
+  std::ostringstream out;
+  for (const DatasetValidation& d : datasets) {
+    out << d.name << ": " << VerdictName(d.verdict) << " - checked "
+        << d.checked << " of " << d.samples << ": pass " << d.passed
+        << ", fail " << d.failed << ", undecided " << d.undecided;
+    if (d.errors > 0) out << " (" << d.errors << " unreadable)";
+    if (!d.verdict_text.empty()) out << "; " << d.verdict_text;
+    out << "\n";
+  }
+  out << datasets.size() << " datasets, " << samples.size() << " samples in "
+      << Format("%.2f", seconds) << " s; "
+      << (any_failed() ? "a dataset FAILED" : "ok") << "\n";
   return out.str();
 }
 

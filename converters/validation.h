@@ -23,21 +23,27 @@
 
 namespace panconvert {
 
-// A shard folder (index.json, or a folder holding one) or one shard file.
+// The samples of what a path names (ResolveShardTarget): one shard file, a
+// dataset folder or every dataset of a corpus.
 class ShardSamples {
  public:
-  // Throws FileError when the path is neither.
+  // Throws FileError when the path is none of these, a shard does not open
+  // or a key appears twice.
   explicit ShardSamples(const std::filesystem::path& path);
 
-  const std::vector<std::string>& keys() const;
+  const ShardTarget& target() const { return target_; }
+  // Keys in shard order.
+  const std::vector<std::string>& keys() const { return keys_; }
   bool Contains(const std::string& key) const;
+  // FileError for an unknown key, naming up to 5 nearest keys.
   Sample GetSample(const std::string& key) const;
   // KEY.json only (cheap for tar shards: one member is read).
   nlohmann::json GetMeta(const std::string& key) const;
 
  private:
-  std::unique_ptr<ShardDataset> dataset_;
-  std::unique_ptr<ShardReader> shard_;
+  ShardTarget target_;
+  std::vector<std::unique_ptr<ShardReader>> shards_;
+  std::vector<std::string> keys_;
   std::map<std::string, const ShardReader*> reader_of_key_;
 };
 
@@ -105,6 +111,7 @@ struct DatasetValidation {
 
 struct ValidationReport {
   std::filesystem::path path;
+  ShardTargetKind target_kind = ShardTargetKind::kDataset;
   std::vector<DatasetValidation> datasets;
   std::vector<SampleValidation> samples;
   double seconds = 0.0;
@@ -114,6 +121,8 @@ struct ValidationReport {
   nlohmann::json ToJson() const;
   // A table per dataset, human-readable.
   std::string Text() const;
+  // One line per dataset and a total (`validate CORPUS`).
+  std::string Summary() const;
 };
 
 // Validates the shards at `path`. Throws FileError when the shards cannot be

@@ -34,16 +34,11 @@ std::string FileSha256(const fs::path& path, uint64_t* size) {
   return Sha256DigestHex(hasher.Finish());
 }
 
-// Subfolders holding an index.json, sorted, when `path` is a folder without
-// one (a corpus folder: DIR/<dataset>/index.json); empty otherwise.
-std::vector<fs::path> IndexedSubfolders(const fs::path& path) {
+// Subfolders of `dir` holding an index.json, sorted.
+std::vector<fs::path> IndexedSubfolders(const fs::path& dir) {
   std::vector<fs::path> out;
   std::error_code error;
-  if (!fs::is_directory(path, error) ||
-      fs::exists(path / "index.json", error)) {
-    return out;
-  }
-  for (const auto& entry : fs::directory_iterator(path, error)) {
+  for (const auto& entry : fs::directory_iterator(dir, error)) {
     if (entry.is_directory(error) &&
         fs::exists(entry.path() / "index.json", error)) {
       out.push_back(entry.path());
@@ -51,6 +46,56 @@ std::vector<fs::path> IndexedSubfolders(const fs::path& path) {
   }
   std::sort(out.begin(), out.end());
   return out;
+}
+
+// A url or index path of a shard / corpus index: relative, no "..".
+bool IsRelativeInside(const std::string& text) {
+  const fs::path path(text);
+  return !text.empty() && !path.is_absolute() &&
+         std::none_of(path.begin(), path.end(), [](const fs::path& p) {
+           return p == "..";
+         });
+}
+
+nlohmann::json ReadJsonFile(const fs::path& file) {
+  std::ifstream in = OpenTextFile(file);
+  try {
+    return nlohmann::json::parse(in);
+  } catch (const nlohmann::json::exception& e) {
+    throw FileError(file, std::string("does not parse as JSON: ") + e.what());
+  }
+}
+
+// The dataset folders corpus.json lists (datasets[].index).
+std::vector<fs::path> CorpusDatasetFolders(const fs::path& dir) {
+  const fs::path file = dir / "corpus.json";
+  const nlohmann::json doc = ReadJsonFile(file);
+  if (!doc.is_object() || !doc.contains("datasets") ||
+      !doc["datasets"].is_array()) {
+    throw FileError(file, "not a corpus index (needs a datasets array)");
+  }
+  std::vector<fs::path> out;
+  for (const nlohmann::json& item : doc["datasets"]) {
+    const nlohmann::json* index =
+        item.is_object() && item.contains("index") ? &item["index"] : nullptr;
+    if (index == nullptr || !index->is_string() ||
+        !IsRelativeInside(index->get<std::string>())) {
+      throw FileError(file,
+                      "dataset entry " + item.dump() +
+                          " needs an index path relative to the corpus");
+    }
+    out.push_back(dir / fs::path(index->get<std::string>()).parent_path());
+  }
+  return out;
+}
+
+fs::path FolderOf(const fs::path& file) {
+  return file.has_parent_path() ? file.parent_path() : fs::path(".");
+}
+
+bool IsShardFileName(const fs::path& path) {
+  const std::string ext = path.extension().string();
+  return ext == ".tar" || ext == ".h5" || ext == ".hdf5";
 }
 
 // "img0.png", "json", ...: dot-separated parts of [a-z0-9].
@@ -155,12 +200,7 @@ ShardIndex ReadShardIndex(const fs::path& path) {
   const fs::path file = fs::is_directory(path) ? path / "index.json" : path;
   ShardIndex index;
   index.dir = file.parent_path();
-  std::ifstream in = OpenTextFile(file);
-  try {
-    index.json = nlohmann::json::parse(in);
-  } catch (const nlohmann::json::exception& e) {
-    throw FileError(file, std::string("does not parse as JSON: ") + e.what());
-  }
+  index.json = ReadJsonFile(file);
   if (!index.json.is_object() || !index.json.contains("wids_version") ||
       !index.json.contains("shardlist") ||
       !index.json["shardlist"].is_array()) {
@@ -180,11 +220,7 @@ ShardIndex ReadShardIndex(const fs::path& path) {
           file,
           std::string("bad shardlist entry ") + item.dump() + ": " + e.what());
     }
-    const fs::path url(entry.url);
-    if (entry.url.empty() || url.is_absolute() ||
-        std::any_of(url.begin(), url.end(), [](const fs::path& p) {
-          return p == "..";
-        })) {
+    if (!IsRelativeInside(entry.url)) {
       throw FileError(file,
                       "shard url '" + entry.url +
                           "' must be a relative path inside the folder");
@@ -193,6 +229,72 @@ ShardIndex ReadShardIndex(const fs::path& path) {
     index.shards.push_back(entry);
   }
   return index;
+}
+
+ShardTarget ResolveShardTarget(const fs::path& path) {
+  std::error_code error;
+  const fs::file_status status = fs::status(path, error);
+  if (status.type() == fs::file_type::not_found) {
+    throw FileError(path, "no such file or folder");
+  }
+  if (error) throw FileError(path, "cannot be read: " + error.message());
+  ShardTarget target;
+  if (fs::is_regular_file(status)) {
+    const fs::path name = path.filename();
+    if (name == "index.json") {
+      target.kind = ShardTargetKind::kDataset;
+      target.path = FolderOf(path);
+      target.datasets = {target.path};
+    } else if (name == "corpus.json") {
+      target.kind = ShardTargetKind::kCorpus;
+      target.path = FolderOf(path);
+      target.datasets = CorpusDatasetFolders(target.path);
+    } else if (IsShardFileName(path)) {
+      target.kind = ShardTargetKind::kShardFile;
+      target.path = path;
+    } else {
+      throw FileError(path,
+                      "not a shard file (.tar, .h5), index.json or "
+                      "corpus.json");
+    }
+    return target;
+  }
+  if (!fs::is_directory(status)) {
+    throw FileError(path, "neither a regular file nor a folder");
+  }
+  target.path = path;
+  if (fs::exists(path / "index.json", error)) {
+    target.kind = ShardTargetKind::kDataset;
+    target.datasets = {path};
+  } else if (fs::exists(path / "corpus.json", error)) {
+    target.kind = ShardTargetKind::kCorpus;
+    target.datasets = CorpusDatasetFolders(path);
+  } else {
+    target.kind = ShardTargetKind::kCorpus;
+    target.datasets = IndexedSubfolders(path);
+    if (target.datasets.empty()) {
+      throw FileError(path,
+                      "not a shard folder: holds no index.json, no "
+                      "corpus.json and no DIR/<dataset>/index.json");
+    }
+  }
+  return target;
+}
+
+std::vector<std::unique_ptr<ShardReader>> OpenShards(
+    const ShardTarget& target) {
+  std::vector<std::unique_ptr<ShardReader>> out;
+  if (target.kind == ShardTargetKind::kShardFile) {
+    out.push_back(OpenShard(target.path));
+    return out;
+  }
+  for (const fs::path& folder : target.datasets) {
+    const ShardIndex index = ReadShardIndex(folder);
+    for (const ShardIndexEntry& entry : index.shards) {
+      out.push_back(OpenShard(index.dir / entry.url));
+    }
+  }
+  return out;
 }
 
 ShardDataset::ShardDataset(const fs::path& path)
@@ -249,71 +351,125 @@ nlohmann::json VerifyReport::ToJson() const {
   return doc;
 }
 
-VerifyReport VerifyShards(const fs::path& path, bool structure) {
-  const std::vector<fs::path> folders = IndexedSubfolders(path);
-  if (!folders.empty()) {
-    VerifyReport report;
-    report.dir = path;
-    for (const fs::path& folder : folders) {
-      const VerifyReport sub = VerifyShards(folder, structure);
-      const std::string name = folder.filename().string();
-      if (!sub.index_error.empty()) {
-        report.shards.push_back({name + "/index.json", false, sub.index_error});
+namespace {
+
+// Checks one shard file against its index entry (size, sha256, sample count)
+// or, without one, that it parses.
+ShardCheck CheckShard(const fs::path& file,
+                      const ShardIndexEntry* entry,
+                      bool structure) {
+  ShardCheck check;
+  check.url = entry ? entry->url : file.filename().string();
+  try {
+    if (!fs::exists(file)) throw FileError(file, "missing");
+    if (entry != nullptr) {
+      uint64_t size = 0;
+      const std::string sha = FileSha256(file, &size);
+      if (entry->sha256.empty())
+        throw FileError(file, "index.json has no sha256 for this shard");
+      if (size != entry->bytes) {
+        throw FileError(
+            file,
+            "size " + std::to_string(size) + " bytes, index.json says " +
+                std::to_string(entry->bytes) + " (truncated or appended)");
       }
-      for (ShardCheck check : sub.shards) {
-        check.url = name + "/" + check.url;
-        report.shards.push_back(check);
+      if (sha != entry->sha256) {
+        throw FileError(file,
+                        "sha256 " + sha + " does not match index.json (" +
+                            entry->sha256 + "): the file is corrupt");
       }
     }
-    return report;
+    if (structure || entry == nullptr) {
+      const auto reader = OpenShard(file);
+      if (entry != nullptr && reader->size() != entry->nsamples) {
+        throw FileError(file,
+                        "holds " + std::to_string(reader->size()) +
+                            " samples, index.json says " +
+                            std::to_string(entry->nsamples));
+      }
+    }
+    check.ok = true;
+  } catch (const std::exception& e) {
+    check.ok = false;
+    check.reason = e.what();
   }
+  return check;
+}
+
+// Every shard of one dataset folder; `only_url` (when set) picks one.
+VerifyReport VerifyDataset(const fs::path& folder,
+                           bool structure,
+                           const std::string* only_url = nullptr) {
   VerifyReport report;
-  report.dir = fs::is_directory(path) ? path : path.parent_path();
+  report.dir = folder;
   ShardIndex index;
   try {
-    index = ReadShardIndex(path);
+    index = ReadShardIndex(folder);
   } catch (const std::exception& e) {
     report.index_error = e.what();
     return report;
   }
   for (const ShardIndexEntry& entry : index.shards) {
-    ShardCheck check;
-    check.url = entry.url;
-    const fs::path file = index.dir / entry.url;
-    try {
-      uint64_t size = 0;
-      if (!fs::exists(file)) throw FileError(file, "missing");
-      const std::string sha = FileSha256(file, &size);
-      if (entry.sha256.empty())
-        throw FileError(file, "index.json has no sha256 for this shard");
-      if (size != entry.bytes) {
-        throw FileError(
-            file,
-            "size " + std::to_string(size) + " bytes, index.json says " +
-                std::to_string(entry.bytes) + " (truncated or appended)");
-      }
-      if (sha != entry.sha256) {
-        throw FileError(file,
-                        "sha256 " + sha + " does not match index.json (" +
-                            entry.sha256 + "): the file is corrupt");
-      }
-      if (structure) {
-        const auto reader = OpenShard(file);
-        if (reader->size() != entry.nsamples) {
-          throw FileError(file,
-                          "holds " + std::to_string(reader->size()) +
-                              " samples, index.json says " +
-                              std::to_string(entry.nsamples));
-        }
-      }
-      check.ok = true;
-    } catch (const std::exception& e) {
-      check.ok = false;
-      check.reason = e.what();
-    }
-    report.shards.push_back(check);
+    if (only_url != nullptr && entry.url != *only_url) continue;
+    report.shards.push_back(
+        CheckShard(index.dir / entry.url, &entry, structure));
   }
   return report;
+}
+
+VerifyReport VerifyShardFile(const fs::path& file, bool structure) {
+  const fs::path folder = FolderOf(file);
+  const std::string url = file.filename().string();
+  std::error_code error;
+  if (fs::exists(folder / "index.json", error)) {
+    VerifyReport report = VerifyDataset(folder, structure, &url);
+    if (!report.index_error.empty() || !report.shards.empty()) return report;
+  }
+  VerifyReport report;  // not listed by an index: its structure alone
+  report.dir = folder;
+  report.shards.push_back(CheckShard(file, nullptr, structure));
+  return report;
+}
+
+}  // namespace
+
+VerifyReport VerifyShards(const ShardTarget& target, bool structure) {
+  if (target.kind == ShardTargetKind::kShardFile) {
+    return VerifyShardFile(target.path, structure);
+  }
+  if (target.kind == ShardTargetKind::kDataset) {
+    return VerifyDataset(target.path, structure);
+  }
+  VerifyReport report;
+  report.dir = target.path;
+  for (const fs::path& folder : target.datasets) {
+    const VerifyReport sub = VerifyDataset(folder, structure);
+    const std::string name =
+        folder.lexically_relative(target.path).generic_string();
+    if (!sub.index_error.empty()) {
+      report.shards.push_back({name + "/index.json", false, sub.index_error});
+      report.index_error += (report.index_error.empty() ? "" : "; ") + name +
+                            "/index.json: " + sub.index_error;
+    }
+    for (ShardCheck check : sub.shards) {
+      check.url = name + "/" + check.url;
+      report.shards.push_back(check);
+    }
+  }
+  return report;
+}
+
+VerifyReport VerifyShards(const fs::path& path, bool structure) {
+  ShardTarget target;
+  try {
+    target = ResolveShardTarget(path);
+  } catch (const std::exception& e) {
+    VerifyReport report;
+    report.dir = path;
+    report.index_error = e.what();
+    return report;
+  }
+  return VerifyShards(target, structure);
 }
 
 double InspectReport::valid_fraction() const {
@@ -358,51 +514,50 @@ std::string InspectReport::Report() const {
 }
 
 InspectReport InspectShards(const fs::path& path, uint64_t limit) {
-  std::vector<fs::path> folders = IndexedSubfolders(path);
-  if (folders.empty()) folders.push_back(path);
+  return InspectShards(ResolveShardTarget(path), limit);
+}
+
+InspectReport InspectShards(const ShardTarget& target, uint64_t limit) {
   InspectReport report;
   const size_t num_bins =
       static_cast<size_t>(kBinsPerPixel * kMaxHistogramPixels) + 1;
   std::vector<uint64_t> histogram(num_bins, 0);
   double max_magnitude = 0.0;
-  for (const fs::path& folder : folders) {
-    const ShardDataset dataset(folder);
-    report.num_shards += dataset.shards().size();
-    for (const auto& shard : dataset.shards()) {
-      for (const std::string& key : shard->keys()) {
-        if (limit && report.num_samples >= limit) break;
-        const Sample sample = shard->GetSample(key);
-        ++report.num_samples;
-        const std::string name =
-            sample.meta.value("dataset", std::string("unknown"));
-        const std::string task =
-            sample.meta.value("task", std::string("unknown"));
-        ++report.samples[name][task];
-        ++report.image_sizes[std::to_string(sample.flow.width()) + "x" +
-                             std::to_string(sample.flow.height())];
-        const auto* tar = dynamic_cast<const TarShardReader*>(shard.get());
-        std::string codec = tar ? "npy" : "hdf5_float32";
-        if (tar) {
-          for (const TarEntry& e : tar->Members(key)) {
-            if (e.name.ends_with(".flow.png")) codec = "kitti16";
-          }
+  const std::vector<std::unique_ptr<ShardReader>> shards = OpenShards(target);
+  report.num_shards = shards.size();
+  for (const auto& shard : shards) {
+    for (const std::string& key : shard->keys()) {
+      if (limit && report.num_samples >= limit) break;
+      const Sample sample = shard->GetSample(key);
+      ++report.num_samples;
+      const std::string name =
+          sample.meta.value("dataset", std::string("unknown"));
+      const std::string task =
+          sample.meta.value("task", std::string("unknown"));
+      ++report.samples[name][task];
+      ++report.image_sizes[std::to_string(sample.flow.width()) + "x" +
+                           std::to_string(sample.flow.height())];
+      const auto* tar = dynamic_cast<const TarShardReader*>(shard.get());
+      std::string codec = tar ? "npy" : "hdf5_float32";
+      if (tar) {
+        for (const TarEntry& e : tar->Members(key)) {
+          if (e.name.ends_with(".flow.png")) codec = "kitti16";
         }
-        ++report.flow_codecs[codec];
-        report.total_pixels += static_cast<uint64_t>(sample.flow.flow.total());
-        for (int y = 0; y < sample.flow.flow.rows; ++y) {
-          const cv::Vec2f* uv = sample.flow.flow.ptr<cv::Vec2f>(y);
-          const uint8_t* valid = sample.flow.valid.ptr<uint8_t>(y);
-          for (int x = 0; x < sample.flow.flow.cols; ++x) {
-            if (!valid[x]) continue;
-            ++report.valid_pixels;
-            const double m = std::hypot(static_cast<double>(uv[x][0]),
-                                        static_cast<double>(uv[x][1]));
-            max_magnitude = std::max(max_magnitude, m);
-            const size_t bin = static_cast<size_t>(
-                std::min(std::ceil(m * kBinsPerPixel),
-                         static_cast<double>(num_bins - 1)));
-            ++histogram[bin];
-          }
+      }
+      ++report.flow_codecs[codec];
+      report.total_pixels += static_cast<uint64_t>(sample.flow.flow.total());
+      for (int y = 0; y < sample.flow.flow.rows; ++y) {
+        const cv::Vec2f* uv = sample.flow.flow.ptr<cv::Vec2f>(y);
+        const uint8_t* valid = sample.flow.valid.ptr<uint8_t>(y);
+        for (int x = 0; x < sample.flow.flow.cols; ++x) {
+          if (!valid[x]) continue;
+          ++report.valid_pixels;
+          const double m = std::hypot(static_cast<double>(uv[x][0]),
+                                      static_cast<double>(uv[x][1]));
+          max_magnitude = std::max(max_magnitude, m);
+          const size_t bin = static_cast<size_t>(std::min(
+              std::ceil(m * kBinsPerPixel), static_cast<double>(num_bins - 1)));
+          ++histogram[bin];
         }
       }
     }

@@ -103,6 +103,34 @@ struct ShardIndex {
 // file when it is missing, does not parse, or lacks the wids fields.
 ShardIndex ReadShardIndex(const std::filesystem::path& path);
 
+// What a path given to verify, inspect, validate, show or infer names.
+enum class ShardTargetKind {
+  kShardFile,  // one shard file (.tar, .h5)
+  kDataset,    // a folder holding index.json (or that index.json)
+  kCorpus,     // a corpus folder: DIR/corpus.json, or DIR/<dataset>/index.json
+};
+
+struct ShardTarget {
+  ShardTargetKind kind = ShardTargetKind::kDataset;
+  // The shard file, the dataset folder or the corpus folder.
+  std::filesystem::path path;
+  // kCorpus: its dataset folders, in corpus.json's order (sorted subfolders
+  // holding an index.json while the corpus has no corpus.json yet).
+  // kDataset: {path}. kShardFile: empty.
+  std::vector<std::filesystem::path> datasets;
+};
+
+// Resolves what the user pointed at: a shard file, index.json or a folder
+// holding one, corpus.json or a corpus folder. Throws FileError naming the
+// path when it does not exist, is none of these, or corpus.json does not
+// parse.
+ShardTarget ResolveShardTarget(const std::filesystem::path& path);
+
+// Opens every shard of `target` (a corpus: every dataset's, in order).
+// FileError naming an index that does not parse or a shard that does not
+// open.
+std::vector<std::unique_ptr<ShardReader>> OpenShards(const ShardTarget& target);
+
 // All samples of a shard folder, by key, through its index.json.
 class ShardDataset {
  public:
@@ -149,9 +177,12 @@ struct VerifyReport {
 
 // Checks every shard listed by index.json: present, size == bytes, sha256
 // matches, and (when `structure` is set) the shard parses and holds nsamples
-// samples. Never throws for bad data: problems are reported per shard. A
-// corpus folder without index.json is checked subfolder by subfolder
-// (DIR/<dataset>/index.json; urls then read "<dataset>/<url>").
+// samples. Never throws for bad data: problems are reported per shard, an
+// unusable index (or path) in index_error. A corpus is checked dataset by
+// dataset (urls then read "<dataset>/<url>"); a shard file against its
+// folder's index.json when that lists it, else for its structure alone.
+VerifyReport VerifyShards(const ShardTarget& target, bool structure = true);
+// Resolves `path` first (ResolveShardTarget; its error goes to index_error).
 VerifyReport VerifyShards(const std::filesystem::path& path,
                           bool structure = true);
 
@@ -178,8 +209,10 @@ struct InspectReport {
   std::string Report() const;
 };
 
-// Decodes every sample of the folder (`limit` > 0 stops after that many); a
-// corpus folder without index.json aggregates its subfolders' indexes.
+// Decodes every sample of the target (`limit` > 0 stops after that many); a
+// corpus aggregates its datasets.
+InspectReport InspectShards(const ShardTarget& target, uint64_t limit = 0);
+// Resolves `path` first (FileError as ResolveShardTarget).
 InspectReport InspectShards(const std::filesystem::path& path,
                             uint64_t limit = 0);
 

@@ -167,6 +167,91 @@ TEST_F(ShardFolder, CorpusFolderOfDatasets) {
   EXPECT_NE(report.shards[3].reason.find("beta"), std::string::npos);
 }
 
+TEST_F(ShardFolder, ResolvesWhatThePathNames) {
+  EXPECT_EQ(ResolveShardTarget(dir_).kind, ShardTargetKind::kDataset);
+  const ShardTarget index = ResolveShardTarget(dir_ / "index.json");
+  EXPECT_EQ(index.kind, ShardTargetKind::kDataset);
+  EXPECT_EQ(index.datasets, std::vector<fs::path>{dir_});
+  EXPECT_EQ(ResolveShardTarget(dir_ / "t-000001.tar").kind,
+            ShardTargetKind::kShardFile);
+  // Missing paths and files that are no shards are input errors naming them.
+  for (const fs::path& bad :
+       {dir_ / "absent", dir_ / "absent.tar", dir_ / "notes.txt"}) {
+    if (bad.extension() == ".txt") WriteFileAtomically(bad, AsBytes("x"));
+    try {
+      (void)ResolveShardTarget(bad);
+      ADD_FAILURE() << bad;
+    } catch (const FileError& e) {
+      EXPECT_EQ(e.path(), bad);
+    }
+  }
+  fs::create_directories(dir_ / "plain");
+  EXPECT_THROW((void)ResolveShardTarget(dir_ / "plain"), FileError);
+  EXPECT_FALSE(VerifyShards(dir_ / "absent").index_error.empty());
+}
+
+TEST_F(ShardFolder, ShardFileVerifiesAgainstItsIndexAndInspects) {
+  const fs::path shard = dir_ / "t-000001.tar";
+  VerifyReport report = VerifyShards(shard);
+  EXPECT_TRUE(report.ok()) << report.ToJson().dump();
+  ASSERT_EQ(report.shards.size(), 1u);
+  EXPECT_EQ(report.shards[0].url, "t-000001.tar");
+  const InspectReport inspect = InspectShards(shard);
+  EXPECT_EQ(inspect.num_samples, 3u);
+  EXPECT_EQ(inspect.num_shards, 1u);
+  EXPECT_EQ(inspect.flow_codecs.at("kitti16"), 3u);
+  // The index's sha256 catches a changed shard file; without an index the
+  // file is checked for its structure alone.
+  const fs::path copy = dir_ / "alone" / "t-000001.tar";
+  fs::create_directories(copy.parent_path());
+  fs::copy_file(shard, copy);
+  EXPECT_TRUE(VerifyShards(copy).ok());
+  fs::resize_file(copy, 700);
+  report = VerifyShards(copy);
+  EXPECT_FALSE(report.ok());
+  EXPECT_TRUE(report.index_error.empty());
+  fs::resize_file(shard, 1024);
+  EXPECT_NE(VerifyShards(shard).shards.at(0).reason.find("truncated"),
+            std::string::npos);
+}
+
+TEST_F(ShardFolder, CorpusJsonListsTheDatasetsInItsOrder) {
+  const fs::path corpus = dir_ / "corpus";
+  for (const char* name : {"alpha", "beta"}) {
+    fs::create_directories(corpus / name);
+    for (const char* file : {"index.json", "t-000000.tar", "t-000001.tar"}) {
+      fs::copy_file(dir_ / file, corpus / name / file);
+    }
+  }
+  // Without corpus.json: the sorted subfolders with an index.
+  EXPECT_EQ(ResolveShardTarget(corpus).datasets,
+            (std::vector<fs::path>{corpus / "alpha", corpus / "beta"}));
+  WriteFileAtomically(
+      corpus / "corpus.json",
+      AsBytes(
+          nlohmann::json{{"datasets",
+                          {{{"name", "beta"}, {"index", "beta/index.json"}},
+                           {{"name", "alpha"}, {"index", "alpha/index.json"}}}}}
+              .dump()));
+  for (const fs::path& path : {corpus, corpus / "corpus.json"}) {
+    const ShardTarget target = ResolveShardTarget(path);
+    EXPECT_EQ(target.kind, ShardTargetKind::kCorpus);
+    EXPECT_EQ(target.datasets,
+              (std::vector<fs::path>{corpus / "beta", corpus / "alpha"}));
+  }
+  EXPECT_EQ(OpenShards(ResolveShardTarget(corpus)).size(), 4u);
+  // A corpus whose dataset index is unusable: named, an index error.
+  fs::remove(corpus / "alpha" / "index.json");
+  const VerifyReport report = VerifyShards(corpus);
+  EXPECT_NE(report.index_error.find("alpha/index.json"), std::string::npos)
+      << report.index_error;
+  WriteFileAtomically(
+      corpus / "corpus.json",
+      AsBytes(nlohmann::json{{"datasets", {{{"index", "../x/index.json"}}}}}
+                  .dump()));
+  EXPECT_THROW((void)ResolveShardTarget(corpus), FileError);
+}
+
 // Writes `members` as a tar shard at a scratch path; returns the path.
 fs::path WriteShard(const std::string& name,
                     const std::vector<std::pair<std::string, Bytes>>& members) {

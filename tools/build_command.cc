@@ -3,7 +3,9 @@
 
 #include "converters/corpus_build.h"
 #include "converters/recipe.h"
+#include "converters/recipe_check.h"
 #include "tools/commands.h"
+#include "tools/interrupt.h"
 #include "tools/progress.h"
 
 #include <nlohmann/json.hpp>
@@ -49,6 +51,28 @@ void PrintHuman(const nlohmann::json& summary) {
   }
 }
 
+// `--check`: every dataset enumerated as the build would open it; exit 2
+// when a root is missing or empty (all are listed).
+int CheckOnly(const Recipe& recipe, const BuildCommandOptions& o) {
+  const RecipeCheck check =
+      CheckRecipeOnDisk(recipe, o.out, [] { return !InterruptRequested(); });
+  if (!check.complete) {
+    throw Interrupted(std::to_string(check.datasets.size()) + " of " +
+                      std::to_string(recipe.datasets.size()) +
+                      " datasets checked; nothing was written");
+  }
+  if (o.json) {
+    std::cout << check.ToJson().dump(2) << "\n";
+  } else {
+    std::cout << o.recipe << ": recipe '" << recipe.name << "'\n"
+              << check.Table();
+    if (check.ok()) {
+      std::cout << "every dataset's root enumerates; ready to build\n";
+    }
+  }
+  return check.ok() ? kExitOk : kExitDataError;
+}
+
 }  // namespace
 
 CLI::App* AddBuildCommand(CLI::App& app, int* exit_code) {
@@ -76,7 +100,10 @@ CLI::App* AddBuildCommand(CLI::App& app, int* exit_code) {
                 "shards)");
   cmd->add_flag("--check",
                 o->check_only,
-                "Only load and check the recipe (fields, datasets, options)");
+                "Only check: load the recipe, open and enumerate every "
+                "dataset on disk as the build would (no conversion), print "
+                "samples per task and rejects so far, list every missing or "
+                "empty root (exit 2)");
   cmd->add_option("--threads", o->threads, "Threads (0 = all cores)");
   cmd->add_option("--on-error",
                   o->on_error,
@@ -88,19 +115,7 @@ CLI::App* AddBuildCommand(CLI::App& app, int* exit_code) {
   cmd->callback([o, exit_code] {
     const Recipe recipe = LoadRecipe(o->recipe);
     if (o->check_only) {
-      if (o->json) {
-        nlohmann::json names = nlohmann::json::array();
-        for (const RecipeDataset& d : recipe.datasets) names.push_back(d.name);
-        std::cout << nlohmann::json{{"recipe", recipe.name},
-                                    {"datasets", names},
-                                    {"ok", true}}
-                         .dump(2)
-                  << "\n";
-      } else {
-        std::cout << o->recipe << ": recipe '" << recipe.name << "' is valid ("
-                  << recipe.datasets.size() << " datasets)\n";
-      }
-      *exit_code = kExitOk;
+      *exit_code = CheckOnly(recipe, *o);
       return;
     }
     CorpusBuildOptions options;

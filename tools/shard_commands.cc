@@ -1,5 +1,5 @@
-// panconvert verify / inspect: checksums and contents of a shard folder
-// (formats/shard_reader.h, docs/shards.md).
+// panconvert verify / inspect: checksums and contents of shards: a shard
+// file, a dataset folder or a corpus (formats/shard_reader.h, docs/shards.md).
 
 #include "formats/shard_reader.h"
 #include "tools/commands.h"
@@ -12,6 +12,24 @@
 #include <string>
 
 namespace panconvert::tools {
+namespace {
+
+// `inspect --keys`: reads only the shards' headers.
+void PrintKeys(const ShardTarget& target, bool json) {
+  nlohmann::json all = nlohmann::json::array();
+  for (const auto& shard : OpenShards(target)) {
+    for (const std::string& key : shard->keys()) {
+      if (json) {
+        all.push_back(key);
+      } else {
+        std::cout << key << "\n";
+      }
+    }
+  }
+  if (json) std::cout << all.dump(2) << "\n";
+}
+
+}  // namespace
 
 CLI::App* AddVerifyCommand(CLI::App& app, int* exit_code) {
   CLI::App* cmd =
@@ -22,14 +40,19 @@ CLI::App* AddVerifyCommand(CLI::App& app, int* exit_code) {
   auto dir = std::make_shared<std::string>();
   auto json = std::make_shared<bool>(false);
   auto quick = std::make_shared<bool>(false);
-  cmd->add_option("SHARDS", *dir, "Shard folder (or its index.json)")
+  cmd->add_option("SHARDS",
+                  *dir,
+                  "Shard folder (or its index.json), corpus folder or one "
+                  "shard file")
       ->required();
   cmd->add_flag("--json", *json, "Print one JSON document");
   cmd->add_flag("--checksums-only",
                 *quick,
                 "Skip the structural check (sha256 and size only)");
   cmd->callback([dir, json, quick, exit_code] {
-    const VerifyReport report = VerifyShards(*dir, !*quick);
+    // A path that names no shards is an input error (exit 2), as in every
+    // command; a shard that fails its check is exit 4.
+    const VerifyReport report = VerifyShards(ResolveShardTarget(*dir), !*quick);
     if (*json) {
       std::cout << report.ToJson().dump(2) << "\n";
     } else {
@@ -48,7 +71,9 @@ CLI::App* AddVerifyCommand(CLI::App& app, int* exit_code) {
                 << " shards verified"
                 << (report.ok() ? "" : "; verification FAILED") << "\n";
     }
-    *exit_code = report.ok() ? kExitOk : kExitCheckFailed;
+    *exit_code = !report.index_error.empty() ? kExitDataError
+                 : report.ok()               ? kExitOk
+                                             : kExitCheckFailed;
   });
   return cmd;
 }
@@ -61,12 +86,26 @@ CLI::App* AddInspectCommand(CLI::App& app, int* exit_code) {
   auto dir = std::make_shared<std::string>();
   auto json = std::make_shared<bool>(false);
   auto limit = std::make_shared<uint64_t>(0);
-  cmd->add_option("SHARDS", *dir, "Shard folder (or its index.json)")
+  auto keys = std::make_shared<bool>(false);
+  cmd->add_option("SHARDS",
+                  *dir,
+                  "Shard folder (or its index.json), corpus folder or one "
+                  "shard file")
       ->required();
   cmd->add_flag("--json", *json, "Print one JSON document");
   cmd->add_option("--limit", *limit, "Decode at most N samples (0 = all)");
-  cmd->callback([dir, json, limit, exit_code] {
-    const InspectReport report = InspectShards(*dir, *limit);
+  cmd->add_flag("--keys",
+                *keys,
+                "List every sample key instead, in shard order (one per "
+                "line; with --json an array); nothing is decoded");
+  cmd->callback([dir, json, limit, keys, exit_code] {
+    const ShardTarget target = ResolveShardTarget(*dir);
+    if (*keys) {
+      PrintKeys(target, *json);
+      *exit_code = kExitOk;
+      return;
+    }
+    const InspectReport report = InspectShards(target, *limit);
     if (*json) {
       std::cout << report.ToJson().dump(2) << "\n";
     } else {

@@ -26,8 +26,10 @@ CLI::App* AddValidateCommand(CLI::App& app, int* exit_code) {
   auto report_dir = std::make_shared<std::string>();
   auto json = std::make_shared<bool>(false);
   auto options = std::make_shared<ValidationOptions>();
-  cmd->add_option(
-         "SHARDS", *path, "Shard folder (with index.json) or one shard file")
+  cmd->add_option("SHARDS",
+                  *path,
+                  "Shard folder (with index.json), corpus folder (every "
+                  "dataset; one line each) or one shard file")
       ->required();
   cmd->add_option("--report",
                   *report_dir,
@@ -46,7 +48,9 @@ CLI::App* AddValidateCommand(CLI::App& app, int* exit_code) {
     if (*json) {
       std::cout << report.ToJson().dump(2) << "\n";
     } else {
-      std::cout << report.Text();
+      std::cout << (report.target_kind == ShardTargetKind::kCorpus
+                        ? report.Summary()
+                        : report.Text());
       if (!report_dir->empty())
         std::cout << "report: " << *report_dir << "/index.html\n";
     }
@@ -63,10 +67,16 @@ CLI::App* AddShowCommand(CLI::App& app, int* exit_code) {
   auto path = std::make_shared<std::string>();
   auto key = std::make_shared<std::string>();
   auto out = std::make_shared<std::string>();
-  cmd->add_option(
-         "SHARDS", *path, "Shard folder (with index.json) or one shard file")
+  cmd->add_option("SHARDS",
+                  *path,
+                  "Shard folder (with index.json), corpus folder or one "
+                  "shard file")
       ->required();
-  cmd->add_option("KEY", *key, "Sample key")->required();
+  cmd->add_option("KEY",
+                  *key,
+                  "Sample key (`panconvert inspect SHARDS --keys` lists them; "
+                  "an unknown key exits 2 naming the nearest)")
+      ->required();
   cmd->add_option("--out", *out, "Output PNG")->required();
   cmd->callback([=] {
     const ShardSamples samples(*path);
