@@ -18,8 +18,7 @@ out=${PANCONVERT_MAIN_OUT:-build/main_job}
 recipe=${PANCONVERT_MAIN_RECIPE:-manifests/synthetic-mini.json}
 mkdir -p "$out"
 export PANCONVERT_DATA="$out/data"
-datasets=$($pc build "$recipe" --out "$out/corpus" --check --json |
-  python3 -c 'import json, sys; print(" ".join(json.load(sys.stdin)["datasets"]))')
+datasets=$(python3 -c 'import json, sys; print(" ".join(d["name"] for d in json.load(open(sys.argv[1]))["datasets"]))' "$recipe")
 echo "== synth: $(echo $datasets | wc -w) datasets in their native layouts"
 for ds in $datasets; do
   rm -rf "$PANCONVERT_DATA/$ds"

@@ -81,3 +81,14 @@ if(PANCONVERT_SYSTEM_PYTHON)
                    --panconvert $<TARGET_FILE:panconvert>)
   set_tests_properties(tests/reliability_e2e PROPERTIES TIMEOUT 900 LABELS "e2e")
 endif()
+
+# Commands behave like their siblings (docs/cli.md): build --check on a recipe
+# with missing and empty roots, verify / inspect / validate / show on a corpus,
+# a dataset folder and a shard file, inspect --keys, show's nearest keys, and
+# exit 2 for a missing input path in every command.
+if(PANCONVERT_SYSTEM_PYTHON)
+  add_test(NAME tests/commands_e2e
+           COMMAND ${PANCONVERT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/commands_e2e_test.py
+                   --panconvert $<TARGET_FILE:panconvert>)
+  set_tests_properties(tests/commands_e2e PROPERTIES TIMEOUT 300 LABELS "e2e")
+endif()
