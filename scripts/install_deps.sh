@@ -14,8 +14,10 @@ packages=(
 )
 if [[ ${PANCONVERT_DEV_TOOLS:-0} == 1 ]]; then
   # Only the test/CI path needs the clang toolchain (sanitizers, libFuzzer,
-  # clang-format) and the Python consumers of the shards (torch, h5py).
+  # clang-format) and the Python consumers of the shards (torch, h5py, Pillow
+  # for examples/corpus_loader.py without OpenCV).
   packages+=(clang-14 clang-format-14 libclang-rt-14-dev python3-torch python3-h5py python3-onnx
+    python3-pil
     slurm-wlm munge)
 fi
 missing=()

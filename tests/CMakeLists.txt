@@ -92,3 +92,16 @@ if(PANCONVERT_SYSTEM_PYTHON)
                    --panconvert $<TARGET_FILE:panconvert>)
   set_tests_properties(tests/commands_e2e PROPERTIES TIMEOUT 300 LABELS "e2e")
 endif()
+
+# docs/tutorial_training.md as written: `cmake --install` into a temporary
+# prefix (PREFIX/bin/panconvert --version, list), then the tutorial's Python
+# snippet on corpora (npy and kitti16 flow codecs, RGBA and grey sources)
+# converted by the installed binary, with OpenCV blocked so that the loader
+# decodes with Pillow; every sample checked against its shard members.
+if(PANCONVERT_SYSTEM_PYTHON)
+  add_test(NAME tests/tutorial_e2e
+           COMMAND ${PANCONVERT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/tutorial_e2e_test.py
+                   --build-dir ${PROJECT_BINARY_DIR} --source ${PROJECT_SOURCE_DIR}
+                   --cmake ${CMAKE_COMMAND})
+  set_tests_properties(tests/tutorial_e2e PROPERTIES TIMEOUT 600 LABELS "e2e")
+endif()
