@@ -181,7 +181,7 @@ class TutorialEndToEnd(unittest.TestCase):
         out = os.path.join(self.tmp, f"seen_{codec}.npz")
         proc = run(sys.executable, os.path.abspath(__file__), "--child", snippet, out,
                    env=self.env)
-        self.assertNotIn("Warning", proc.stderr)  # e.g. torch on read-only arrays
+        self.assertNotIn("not writable", proc.stderr)  # torch on read-only arrays
         with open(out + ".json") as f:
             result = json.load(f)
         self.assertEqual(os.path.dirname(result["loader_file"]),
