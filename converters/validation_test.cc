@@ -264,6 +264,42 @@ TEST_F(ValidationTest, SingleShardFileAndMissingInput) {
   EXPECT_THROW(samples.GetSample("no_such_key"), FileError);
 }
 
+TEST_F(ValidationTest, CorpusOfTwoDatasetsAndNearestKeys) {
+  // The same shards as two datasets of a corpus: keys would repeat, which is
+  // refused; one dataset alone validates per dataset with one line each.
+  const fs::path corpus = dir_.string() + "_corpus";
+  fs::remove_all(corpus);
+  fs::create_directories(corpus);
+  fs::copy(dir_, corpus / "a");
+  fs::copy(dir_, corpus / "b");
+  EXPECT_THROW(ShardSamples{corpus}, FileError);
+  fs::remove_all(corpus / "b");
+  const ShardSamples samples(corpus);
+  EXPECT_EQ(samples.target().kind, ShardTargetKind::kCorpus);
+  EXPECT_EQ(samples.keys(), ShardSamples(dir_).keys());
+  ValidationOptions options;
+  options.samples_per_dataset = 1;
+  const ValidationReport report = ValidateShards(corpus, options);
+  EXPECT_EQ(report.target_kind, ShardTargetKind::kCorpus);
+  const std::string summary = report.Summary();
+  EXPECT_EQ(
+      static_cast<size_t>(std::count(summary.begin(), summary.end(), '\n')),
+      report.datasets.size() + 1)
+      << summary;
+  EXPECT_NE(summary.find("synth: pass - checked 1 of 3"), std::string::npos)
+      << summary;
+  const std::string key = samples.keys().front();
+  try {
+    (void)samples.GetSample(key + "x");
+    ADD_FAILURE() << "no error";
+  } catch (const FileError& e) {
+    EXPECT_NE(std::string(e.what()).find("nearest keys: " + key),
+              std::string::npos)
+        << e.what();
+  }
+  fs::remove_all(corpus);
+}
+
 TEST(ValidationSpeedTest, ReportsSamplesPerSecondAt640x480) {
   const fs::path dir =
       fs::temp_directory_path() /
