@@ -3,6 +3,7 @@
 #include "converters/dataset_reader.h"
 #include "converters/hypersim.h"
 #include "converters/megadepth.h"
+#include "converters/output_folder.h"
 #include "converters/stereo_augmentation.h"
 #include "core/sha256.h"
 #include "formats/file_error.h"
@@ -10,6 +11,7 @@
 
 #include <fstream>
 #include <map>
+#include <optional>
 #include <sstream>
 #include <stdexcept>
 
@@ -36,6 +38,21 @@ void WriteAtomically(const fs::path& path, const std::string& text) {
   writer.Publish();
 }
 
+ReaderOptions RecipeReaderOptions(const Recipe& recipe,
+                                  const RecipeDataset& dataset) {
+  ReaderOptions reader;
+  reader.root = dataset.root;
+  reader.tasks = dataset.tasks;
+  reader.split = dataset.split;
+  reader.pass = dataset.pass;
+  reader.camera = dataset.camera;
+  reader.limit = dataset.limit;
+  reader.seed = recipe.seed;
+  reader.exclusion_file = dataset.exclusion_file;
+  reader.split_file = dataset.split_file;
+  return reader;
+}
+
 PipelineOptions DatasetPipelineOptions(const Recipe& recipe,
                                        const RecipeDataset& dataset,
                                        const CorpusBuildOptions& options) {
@@ -47,8 +64,12 @@ PipelineOptions DatasetPipelineOptions(const Recipe& recipe,
   pipeline.threads = options.threads;
   pipeline.on_error = options.on_error;
   pipeline.force = options.force;
+  pipeline.take_over = options.force;
+  pipeline.cancelled = options.cancelled;
   pipeline.extra_options = {{"recipe", recipe.name},
                             {"recipe_seed", recipe.seed}};
+  pipeline.selection_options = ReaderIdentityJson(
+      RecipeReaderOptions(recipe, dataset), dataset.pairs_file);
   if (const std::string problem = pipeline.Check(); !problem.empty()) {
     throw std::invalid_argument(problem);
   }
@@ -151,6 +172,33 @@ json CorpusIndex(const Recipe& recipe,
           {"target_samples", total_target}};
 }
 
+// corpus.json or build_plan.json as panconvert wrote it (nullopt when
+// absent); FolderConflict naming the file for anything else.
+std::optional<json> ReadOwnCorpusFile(const fs::path& path) {
+  std::error_code error;
+  if (!fs::exists(fs::symlink_status(path, error))) return std::nullopt;
+  try {
+    json doc = json::parse(ReadText(path));
+    doc.at("corpus_version").get<int>();
+    doc.at("recipe").get<std::string>();
+    return doc;
+  } catch (const std::exception& e) {
+    ThrowForeignFile(path, std::string("not a corpus file: ") + e.what());
+  }
+}
+
+// Shards of `d` that this step converts (all, or the worker's share).
+uint64_t ShardsHandled(const PlannedDataset& d,
+                       const CorpusBuildOptions& options) {
+  if (options.step != CorpusBuildOptions::Step::kWorker) return d.shards;
+  uint64_t n = 0;
+  for (uint64_t s = 0; s < d.shards; ++s) {
+    n += (d.first_global_shard + s) % options.num_workers ==
+         options.worker_index;
+  }
+  return n;
+}
+
 }  // namespace
 
 std::string CorpusBuildOptions::Check() const {
@@ -169,16 +217,7 @@ std::string CorpusBuildOptions::Check() const {
 std::unique_ptr<SampleSource> OpenRecipeDataset(const Recipe& recipe,
                                                 const RecipeDataset& dataset) {
   const DatasetInfo& info = GetDataset(dataset.name);
-  ReaderOptions reader;
-  reader.root = dataset.root;
-  reader.tasks = dataset.tasks;
-  reader.split = dataset.split;
-  reader.pass = dataset.pass;
-  reader.camera = dataset.camera;
-  reader.limit = dataset.limit;
-  reader.seed = recipe.seed;
-  reader.exclusion_file = dataset.exclusion_file;
-  reader.split_file = dataset.split_file;
+  const ReaderOptions reader = RecipeReaderOptions(recipe, dataset);
   std::unique_ptr<SampleSource> source;
   if (dataset.name == "hypersim" && !dataset.pairs_file.empty()) {
     const std::vector<HypersimPair> pairs =
@@ -210,12 +249,40 @@ nlohmann::json BuildCorpus(const Recipe& recipe,
   }
   using Step = CorpusBuildOptions::Step;
   using IndexStep = PipelineOptions::IndexStep;
+  OutputFolderLock lock(options.out_dir,
+                        options.step == Step::kWorker
+                            ? OutputFolderLock::Mode::kShared
+                            : OutputFolderLock::Mode::kExclusive);
+  if (options.step == Step::kWorker) {
+    lock.LockWorkerSlot(options.worker_index);
+  }
+  const fs::path plan_path = options.out_dir / "build_plan.json";
+  const fs::path corpus_path = options.out_dir / "corpus.json";
+  const std::optional<json> earlier_plan = ReadOwnCorpusFile(plan_path);
+  ReadOwnCorpusFile(corpus_path);
+  if (earlier_plan && earlier_plan->at("recipe") != recipe.name &&
+      !options.force) {
+    throw FolderConflict(
+        options.out_dir.string() + " holds the corpus of recipe '" +
+        earlier_plan->at("recipe").get<std::string>() + "' (asked: '" +
+        recipe.name + "'); use another --out, or --force to replace it");
+  }
+  const auto cancelled = [&] {
+    return options.cancelled && options.cancelled();
+  };
 
   // 1. Plan: every dataset enumerated, shards counted, global numbers.
   std::vector<PlannedDataset> planned;
   uint64_t global = 0;
   json plan_datasets = json::array();
   for (const RecipeDataset& entry : recipe.datasets) {
+    if (cancelled()) {
+      throw PipelineCancelled(
+          "stopped while planning (" + std::to_string(planned.size()) + " of " +
+          std::to_string(recipe.datasets.size()) +
+          " datasets planned, nothing written yet); run the same command "
+          "again to resume");
+    }
     PlannedDataset d;
     d.entry = &entry;
     d.source = OpenRecipeDataset(recipe, entry);
@@ -231,13 +298,6 @@ nlohmann::json BuildCorpus(const Recipe& recipe,
                              {"plan_sha256", plan.sha256}});
     planned.push_back(std::move(d));
   }
-  {
-    std::error_code error;
-    fs::create_directories(options.out_dir, error);
-    if (error) {
-      throw IoError(options.out_dir, "cannot create: " + error.message());
-    }
-  }
   const json build_plan = {{"corpus_version", kCorpusVersion},
                            {"recipe", recipe.name},
                            {"recipe_seed", recipe.seed},
@@ -245,8 +305,6 @@ nlohmann::json BuildCorpus(const Recipe& recipe,
                            {"shards", global},
                            {"assignment", "global shard g -> worker g mod N"}};
   const std::string plan_text = build_plan.dump(1) + "\n";
-  const fs::path plan_path = options.out_dir / "build_plan.json";
-  const fs::path corpus_path = options.out_dir / "corpus.json";
   {
     std::ifstream existing(plan_path, std::ios::binary);
     std::ostringstream text;
@@ -262,6 +320,10 @@ nlohmann::json BuildCorpus(const Recipe& recipe,
 
   // 2. Convert (or check, for the index step) dataset by dataset.
   json summary_datasets = json::array();
+  uint64_t shards_total = 0;
+  for (const PlannedDataset& d : planned)
+    shards_total += ShardsHandled(d, options);
+  uint64_t shards_done = 0;  // of the datasets finished so far
   for (PlannedDataset& d : planned) {
     PipelineOptions pipeline = d.pipeline;
     if (options.step == Step::kWorker) {
@@ -277,7 +339,13 @@ nlohmann::json BuildCorpus(const Recipe& recipe,
     if (options.make_progress && options.step != Step::kIndex) {
       pipeline.progress = options.make_progress(d.entry->name);
     }
-    const PipelineSummary s = RunShardPipeline(*d.source, pipeline);
+    PipelineSummary s;
+    try {
+      s = RunShardPipeline(*d.source, pipeline);
+    } catch (const PipelineCancelled& e) {
+      throw PipelineCancelled(shards_done + e.shards_complete(), shards_total);
+    }
+    shards_done += ShardsHandled(d, options);
     json item = s.ToJson();
     item["dataset"] = d.entry->name;
     summary_datasets.push_back(item);

@@ -42,7 +42,12 @@ struct CorpusBuildOptions {
   uint64_t num_workers = 1;
   int threads = 0;
   OnError on_error = OnError::kSkip;
+  // Rewrite shards that verify, and replace the output of another recipe or
+  // conversion that the folder holds (PipelineOptions::take_over).
   bool force = false;
+  // Polled while planning and converting (PipelineOptions::cancelled); true
+  // stops the build with PipelineCancelled counting the corpus's shards.
+  std::function<bool()> cancelled;
   // Per dataset progress (label = dataset name); may be empty.
   std::function<std::function<bool(const PipelineProgress&)>(
       const std::string& dataset)>
@@ -59,9 +64,13 @@ std::unique_ptr<SampleSource> OpenRecipeDataset(const Recipe& recipe,
                                                 const RecipeDataset& dataset);
 
 // Runs one step of a build; returns a summary (per dataset: shards, written,
-// kept, rejected; the corpus index path for kAll/kIndex). Throws as
+// kept, rejected; the corpus index path for kAll/kIndex). Locks the corpus
+// folder first (converters/output_folder.h): exclusively for kAll and
+// kIndex; shared for kWorker, plus worker_index's own slot. Throws as
 // RunShardPipeline does (IoError exit 3, FileError exit 2 under
-// OnError::kFail, std::invalid_argument for bad options).
+// OnError::kFail, std::invalid_argument for bad options, FolderConflict for
+// a corpus.json / build_plan.json panconvert did not write or one of another
+// recipe without force, FolderLocked, PipelineCancelled).
 nlohmann::json BuildCorpus(const Recipe& recipe,
                            const CorpusBuildOptions& options);
 

@@ -1,6 +1,7 @@
 #include "converters/dataset_reader.h"
 
 #include "core/check.h"
+#include "core/sha256.h"
 #include "formats/file_error.h"
 #include "formats/image.h"
 
@@ -170,6 +171,37 @@ std::unique_ptr<SampleSource> ConfineToRoot(
     std::unique_ptr<SampleSource> source, const ReaderOptions& options) {
   if (options.follow_symlinks || source == nullptr) return source;
   return std::make_unique<RootConfinedSource>(std::move(source), options.root);
+}
+
+namespace {
+
+// {"file": its name, "sha256": of its bytes}, or "" for none (where it lies
+// does not matter, what it holds does).
+nlohmann::json FileIdentityJson(const fs::path& path) {
+  if (path.empty()) return "";
+  const Bytes bytes = ReadFileBytes(path);
+  Sha256 hasher;
+  hasher.Update(bytes.data(), bytes.size());
+  return {{"file", path.filename().generic_string()},
+          {"sha256", Sha256DigestHex(hasher.Finish())}};
+}
+
+}  // namespace
+
+nlohmann::json ReaderIdentityJson(const ReaderOptions& options,
+                                  const fs::path& pairs_file) {
+  nlohmann::json tasks = nlohmann::json::array();
+  for (TaskKind task : options.tasks) tasks.push_back(TaskKindName(task));
+  return {{"follow_symlinks", options.follow_symlinks},
+          {"tasks", tasks},
+          {"split", options.split},
+          {"pass", options.pass},
+          {"camera", options.camera},
+          {"limit", options.limit},
+          {"seed", options.seed},
+          {"exclusion_file", FileIdentityJson(options.exclusion_file)},
+          {"split_file", FileIdentityJson(options.split_file)},
+          {"pairs_file", FileIdentityJson(pairs_file)}};
 }
 
 void CheckDatasetRoot(const fs::path& root, std::string_view dataset) {

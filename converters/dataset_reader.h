@@ -59,6 +59,18 @@ struct ReaderOptions {
   }
 };
 
+// The reader's options as a plan records them
+// (PipelineOptions::selection_options): every option that changes which
+// samples are converted or what they hold (root rule, tasks, split, pass,
+// camera, limit, seed, the exclusion / split / pairs files with the SHA-256
+// of their content), so that a resume under other options re-plans instead
+// of keeping shards converted under these. The root's path is not part of
+// it: a moved dataset resumes. `pairs_file`: hypersim / megadepth
+// --pairs-file ("" = none). Throws FileError when a named file cannot be
+// read.
+nlohmann::json ReaderIdentityJson(const ReaderOptions& options,
+                                  const std::filesystem::path& pairs_file = {});
+
 // Options of `panconvert synth <dataset> --out DIR`.
 struct SynthOptions {
   std::filesystem::path out;  // created; the dataset root as the reader wants

@@ -1,5 +1,6 @@
 #include "converters/shard_pipeline.h"
 
+#include "converters/output_folder.h"
 #include "core/sha256.h"
 #include "formats/file_error.h"
 #include "formats/hdf5_shard.h"
@@ -9,6 +10,7 @@
 #include <tbb/parallel_pipeline.h>
 #include <tbb/task_arena.h>
 
+#include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <future>
@@ -95,7 +97,8 @@ nlohmann::json ByteOptionsJson(const SampleSource& source,
           {"shard_samples", options.shard_samples},
           {"shard_bytes", options.shard_bytes},
           {"source", source.ByteOptions()},
-          {"extra", options.extra_options}};
+          {"extra", options.extra_options},
+          {"selection", options.selection_options}};
 }
 
 nlohmann::json RejectJson(const PlannedSample& planned,
@@ -317,7 +320,157 @@ bool IsOwnShardName(const std::string& name, const std::string& prefix) {
   return rest == ".tar" || rest == ".h5";
 }
 
+// What the folder holds from earlier runs, as its own records say.
+struct EarlierOutput {
+  std::optional<nlohmann::json> plan;
+  std::optional<nlohmann::json> index;
+  // Shard urls that plan.json or index.json list, and their records.
+  std::set<std::string> listed;
+
+  bool ours() const { return plan.has_value() || index.has_value(); }
+};
+
+// A name inside the folder (no separator, not "." or ".."): a crafted
+// plan.json must not make the pipeline remove files elsewhere.
+bool IsPlainFileName(const std::string& name) {
+  return !name.empty() && name != "." && name != ".." &&
+         name.find('/') == std::string::npos &&
+         name.find('\0') == std::string::npos;
+}
+
+// The JSON document at `path`, nullopt when absent; FolderConflict naming it
+// when it is there but `urls_of` (which lists the shard urls of a document
+// panconvert wrote, and throws for anything else) refuses it.
+std::optional<nlohmann::json> ReadOwnDocument(
+    const fs::path& path,
+    const std::function<std::vector<std::string>(const nlohmann::json&)>&
+        urls_of,
+    std::set<std::string>* listed) {
+  std::error_code error;
+  const fs::file_status status = fs::symlink_status(path, error);
+  if (!fs::exists(status)) return std::nullopt;
+  if (!fs::is_regular_file(status)) ThrowForeignFile(path, "not a file");
+  const auto text = ReadTextIfPresent(path);
+  try {
+    if (!text) throw std::runtime_error("unreadable");
+    nlohmann::json doc = nlohmann::json::parse(*text);
+    if (!doc.at("options").is_object()) {
+      throw std::runtime_error("options is not an object");
+    }
+    for (const std::string& url : urls_of(doc)) {
+      if (!IsPlainFileName(url)) continue;
+      listed->insert(url);
+      listed->insert(url + kRecordSuffix);
+    }
+    return doc;
+  } catch (const std::exception& e) {
+    ThrowForeignFile(path, std::string("not a panconvert record: ") + e.what());
+  }
+}
+
+EarlierOutput ReadEarlierOutput(const fs::path& dir) {
+  EarlierOutput earlier;
+  const auto urls = [](const nlohmann::json& list) {
+    std::vector<std::string> out;
+    for (const nlohmann::json& shard : list) {
+      out.push_back(shard.at("url").get<std::string>());
+    }
+    return out;
+  };
+  earlier.plan = ReadOwnDocument(
+      dir / kPlanFile,
+      [&](const nlohmann::json& doc) {
+        doc.at("plan_version").get<int>();
+        return urls(doc.at("shards"));
+      },
+      &earlier.listed);
+  earlier.index = ReadOwnDocument(
+      dir / kIndexFile,
+      [&](const nlohmann::json& doc) {
+        if (doc.at("__kind__") != "wids-shard-index-v1") {
+          throw std::runtime_error("__kind__ is not wids-shard-index-v1");
+        }
+        doc.at("index_version").get<int>();
+        return urls(doc.at("shardlist"));
+      },
+      &earlier.listed);
+  return earlier;
+}
+
+// Throws FolderConflict naming both identities when the folder holds
+// another conversion (unless take_over).
+void CheckSameConversion(const fs::path& dir,
+                         const EarlierOutput& earlier,
+                         const ShardPlan& plan,
+                         const PipelineOptions& options) {
+  if (!earlier.ours() || options.take_over) return;
+  const nlohmann::json& doc = earlier.plan ? *earlier.plan : *earlier.index;
+  nlohmann::json held_datasets;
+  if (earlier.plan) {
+    held_datasets = doc.value("datasets", nlohmann::json());
+  } else if (doc.contains("datasets") && doc.at("datasets").is_object()) {
+    held_datasets = nlohmann::json::array();
+    for (const auto& [name, totals] : doc.at("datasets").items()) {
+      held_datasets.push_back(name);
+    }
+  }
+  nlohmann::json held = FolderIdentity(doc.at("options"), held_datasets);
+  nlohmann::json asked =
+      FolderIdentity(plan.json.at("options"), plan.json.at("datasets"));
+  if (held_datasets.is_null()) {  // a plan that did not record them
+    held.erase("datasets");
+    asked.erase("datasets");
+  }
+  const std::string difference = DescribeDifference(held, asked);
+  if (!difference.empty()) {
+    throw FolderConflict(
+        dir.string() + " holds the output of another conversion: " +
+        difference + "; use another --out, or --force to replace it");
+  }
+}
+
+// Throws FolderConflict naming the first of `names` that exists in `dir` but
+// is not listed by the folder's records.
+void CheckNothingForeignInTheWay(const fs::path& dir,
+                                 const EarlierOutput& earlier,
+                                 const std::set<std::string>& names) {
+  for (const std::string& name : names) {
+    std::error_code error;
+    if (fs::exists(fs::symlink_status(dir / name, error)) &&
+        !earlier.listed.count(name)) {
+      ThrowForeignFile(dir / name,
+                       "no plan.json or index.json of this folder lists it");
+    }
+  }
+}
+
 }  // namespace
+
+PipelineCancelled::PipelineCancelled(uint64_t shards_complete,
+                                     uint64_t shards_total)
+    : std::runtime_error(std::to_string(shards_complete) + " of " +
+                         std::to_string(shards_total) +
+                         " shards complete; run the same command again to "
+                         "resume"),
+      shards_complete_(shards_complete),
+      shards_total_(shards_total) {}
+
+PipelineCancelled::PipelineCancelled(const std::string& what)
+    : std::runtime_error(what) {}
+
+nlohmann::json FolderIdentity(const nlohmann::json& options,
+                              const nlohmann::json& datasets) {
+  nlohmann::json identity = {{"datasets", datasets}};
+  for (const char* key : {"prefix",
+                          "format",
+                          "flow_codec",
+                          "shard_samples",
+                          "shard_bytes",
+                          "extra"}) {
+    identity[key] = options.value(key, nlohmann::json());
+  }
+  return identity;
+}
 
 std::string_view OnErrorName(OnError on_error) {
   return on_error == OnError::kSkip ? "skip" : "fail";
@@ -362,6 +515,7 @@ ShardPlan PlanShards(const SampleSource& source,
   nlohmann::json shards = nlohmann::json::array();
   std::string group;
   uint64_t shard_bytes = 0;
+  std::set<std::string> datasets;
   auto close_shard = [&] {
     PlannedShard& s = plan.shards.back();
     shards.push_back({{"index", s.index},
@@ -398,6 +552,7 @@ ShardPlan PlanShards(const SampleSource& source,
       shard_bytes = 0;
     }
     ++plan.shards.back().count;
+    datasets.insert(planned.dataset);
     shard_bytes += planned.estimated_bytes;
     shard_keys.Update(planned.key);
     shard_keys.Update("\n");
@@ -408,6 +563,7 @@ ShardPlan PlanShards(const SampleSource& source,
   plan.json = {{"plan_version", kPlanVersion},
                {"options", ByteOptionsJson(source, options)},
                {"versions", ShardLibraryVersions()},
+               {"datasets", datasets},
                {"num_samples", n},
                {"keys_sha256", Sha256DigestHex(all_keys.Finish())},
                {"shards", shards}};
@@ -455,31 +611,59 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
   const auto start = std::chrono::steady_clock::now();
   const ShardPlan plan = PlanShards(source, options);
   const fs::path& dir = options.out_dir;
-  {
-    std::error_code error;
-    fs::create_directories(dir, error);
-    if (error || !fs::is_directory(dir)) {
-      throw IoError(dir, "cannot create the output folder: " + error.message());
-    }
-  }
+  using IndexStep = PipelineOptions::IndexStep;
+  // A split worker shares the folder with the other workers; everyone else
+  // (the index step too) has it alone.
+  const bool split = static_cast<bool>(options.owns_shard) ||
+                     options.index_step == IndexStep::kOnly;
+  const OutputFolderLock lock(dir,
+                              options.owns_shard
+                                  ? OutputFolderLock::Mode::kShared
+                                  : OutputFolderLock::Mode::kExclusive);
   PipelineSummary summary;
   summary.planned_samples = source.NumSamples();
   summary.shards = plan.shards.size();
 
   summary.plan_sha256 = plan.sha256;
-  using IndexStep = PipelineOptions::IndexStep;
   const auto owns = [&](size_t s) {
     return options.index_step != IndexStep::kOnly &&
            (!options.owns_shard || options.owns_shard(plan.shards[s].index));
   };
+  const auto cancelled = [&] {
+    return options.cancelled && options.cancelled();
+  };
+  uint64_t shards_handled = 0;  // kept or written by this process
+  for (size_t s = 0; s < plan.shards.size(); ++s) shards_handled += owns(s);
 
-  // 1. Which shards survive from an earlier run.
-  const bool same_plan = ReadTextIfPresent(dir / kPlanFile) == plan.text;
+  // 1. What the folder holds: only another conversion's output (refused) or
+  // files no record lists in the way (never touched) stop the run here.
+  const EarlierOutput earlier = ReadEarlierOutput(dir);
+  CheckSameConversion(dir, earlier, plan, options);
+  std::set<std::string> planned_names;
+  std::set<std::string> owned_names;
+  for (size_t s = 0; s < plan.shards.size(); ++s) {
+    planned_names.insert(plan.shards[s].url);
+    planned_names.insert(plan.shards[s].url + kRecordSuffix);
+    if (owns(s)) {
+      owned_names.insert(plan.shards[s].url);
+      owned_names.insert(plan.shards[s].url + kRecordSuffix);
+    }
+  }
+  CheckNothingForeignInTheWay(dir, earlier, owned_names);
+  if (options.index_step != IndexStep::kSkip && !earlier.ours()) {
+    CheckNothingForeignInTheWay(dir, earlier, {kRejectsFile});
+  }
+
+  // 2. Which shards survive from an earlier run.
+  const bool same_plan =
+      earlier.plan && ReadTextIfPresent(dir / kPlanFile) == plan.text;
   std::vector<bool> keep(plan.shards.size(), false);
+  uint64_t verified = 0;
   if (options.index_step == IndexStep::kOnly) {
     std::string missing;
     size_t num_missing = 0;
     for (size_t s = 0; s < plan.shards.size(); ++s) {
+      if (cancelled()) throw PipelineCancelled(0, plan.shards.size());
       keep[s] = same_plan && ShardVerifies(dir, plan.shards[s], plan.sha256);
       if (!keep[s] && num_missing++ < 8) {
         missing += (missing.empty() ? "" : ", ") + plan.shards[s].url;
@@ -496,52 +680,49 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
     }
   } else if (same_plan && !options.force) {
     for (size_t s = 0; s < plan.shards.size(); ++s) {
-      if (owns(s)) keep[s] = ShardVerifies(dir, plan.shards[s], plan.sha256);
+      if (cancelled()) throw PipelineCancelled(verified, shards_handled);
+      if (owns(s)) {
+        keep[s] = ShardVerifies(dir, plan.shards[s], plan.sha256);
+        verified += keep[s];
+      }
     }
   }
-  // 2. Invalidate the index before anything changes, then the plan, stale
-  // temp files, files outside the plan, and the shards to rewrite.
+  if (cancelled()) throw PipelineCancelled(verified, shards_handled);
+  // 3. Invalidate the index before anything changes; remove what the earlier
+  // records list and this plan does not (before the plan that lists them is
+  // replaced, so a crash in between orphans nothing) and stale temporary
+  // files; then the plan; then the shards to rewrite.
   // A split worker writes the plan only when it differs (identical bytes from
   // every worker) and removes only its own shards' temp files: the others
   // may be in the middle of writing theirs.
-  const bool split = static_cast<bool>(options.owns_shard) ||
-                     options.index_step == IndexStep::kOnly;
   if (options.index_step != IndexStep::kOnly) {
     RemoveFileDurably(dir / kIndexFile);
   }
-  if (!same_plan) WriteTextAtomically(dir / kPlanFile, plan.text);
-  std::set<std::string> planned_names;
-  std::set<std::string> owned_names;
-  for (size_t s = 0; s < plan.shards.size(); ++s) {
-    planned_names.insert(plan.shards[s].url);
-    planned_names.insert(plan.shards[s].url + kRecordSuffix);
-    if (owns(s)) {
-      owned_names.insert(plan.shards[s].url);
-      owned_names.insert(plan.shards[s].url + kRecordSuffix);
+  for (const std::string& name : earlier.listed) {
+    std::error_code error;
+    const fs::file_status status = fs::symlink_status(dir / name, error);
+    if (!planned_names.count(name) &&
+        (fs::is_regular_file(status) || fs::is_symlink(status))) {
+      RemoveFileDurably(dir / name);
     }
   }
-  // ".P-000003.tar.tmp-123" -> "P-000003.tar"
-  const auto temp_target = [](const std::string& name) {
-    return name.substr(1, name.rfind(".tmp-") - 1);
-  };
   {
+    const auto own_temp = [&](const std::string& name) {
+      const std::optional<std::string> target = TempFileTarget(name);
+      if (!target) return false;
+      // The index step runs after every worker: all temp files are stale.
+      if (split && options.index_step != IndexStep::kOnly) {
+        return owned_names.count(*target) > 0;
+      }
+      return *target == kIndexFile || *target == kPlanFile ||
+             *target == kRejectsFile || planned_names.count(*target) > 0 ||
+             earlier.listed.count(*target) > 0 ||
+             IsOwnShardName(*target, options.prefix);
+    };
     std::vector<fs::path> stale;
     std::error_code error;
     for (const auto& entry : fs::directory_iterator(dir, error)) {
-      const std::string name = entry.path().filename().string();
-      bool own_temp =
-          IsTempFileName(name) &&
-          (name.compare(1, options.prefix.size() + 1, options.prefix + "-") ==
-               0 ||
-           name.compare(1, 10, "index.json") == 0 ||
-           name.compare(1, 9, "plan.json") == 0 ||
-           name.compare(1, 13, "rejects.jsonl") == 0);
-      // The index step runs after every worker: all temp files are stale.
-      if (own_temp && split && options.index_step != IndexStep::kOnly) {
-        own_temp = owned_names.count(temp_target(name)) > 0;
-      }
-      if (own_temp || (IsOwnShardName(name, options.prefix) &&
-                       !planned_names.count(name))) {
+      if (own_temp(entry.path().filename().string())) {
         stale.push_back(entry.path());
       }
     }
@@ -549,6 +730,7 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
       throw IoError(dir, "cannot list the output folder: " + error.message());
     for (const fs::path& path : stale) RemoveFileDurably(path);
   }
+  if (!same_plan) WriteTextAtomically(dir / kPlanFile, plan.text);
   std::vector<size_t> to_write;
   for (size_t s = 0; s < plan.shards.size(); ++s) {
     if (keep[s]) {
@@ -561,7 +743,7 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
     RemoveFileDurably(dir / plan.shards[s].url);
   }
 
-  // 3. Convert and write, in plan order, converting in parallel.
+  // 4. Convert and write, in plan order, converting in parallel.
   std::vector<std::pair<uint64_t, uint64_t>> work;  // (shard position, sample)
   for (size_t s : to_write) {
     for (uint64_t i = 0; i < plan.shards[s].count; ++i) {
@@ -575,9 +757,15 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
     total += plan.shards[s].count;
     if (keep[s]) done += plan.shards[s].count;
   }
-  if (options.progress && !options.progress({done, total, 0})) {
-    throw PipelineCancelled("cancelled");
+  if ((options.progress && !options.progress({done, total, 0})) ||
+      cancelled()) {
+    throw PipelineCancelled(summary.shards_kept, shards_handled);
   }
+  // Set once the run is to stop: the input stage feeds nothing more, the
+  // other stages pass the items in flight through untouched, and the shards
+  // completed before are still published.
+  std::atomic<bool> stopping{false};
+  std::atomic<uint64_t> published{0};
   // Tokens are raw pointers into `items` (owned here, so nothing leaks when
   // the pipeline is cancelled by an exception).
   std::vector<Item> items(work.size());
@@ -599,7 +787,10 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
         static_cast<size_t>(2 * threads + 1),
         tbb::make_filter<void, Item*>(tbb::filter_mode::serial_in_order,
                                       [&](tbb::flow_control& control) -> Item* {
-                                        if (next >= work.size()) {
+                                        if (!stopping && cancelled()) {
+                                          stopping = true;
+                                        }
+                                        if (next >= work.size() || stopping) {
                                           control.stop();
                                           return nullptr;
                                         }
@@ -612,6 +803,7 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
             tbb::make_filter<Item*, Item*>(
                 tbb::filter_mode::parallel,
                 [&](Item* item) {
+                  if (stopping) return item;
                   try {
                     Sample sample = source.Convert(item->sample);
                     const std::string expected =
@@ -646,6 +838,7 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
             tbb::make_filter<Item*, Item*>(
                 tbb::filter_mode::serial_in_order,
                 [&](Item* item) {
+                  if (stopping) return item;
                   const PlannedShard& shard = plan.shards[item->shard];
                   if (!open) {
                     open =
@@ -694,7 +887,7 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
                   if (options.progress &&
                       !options.progress(
                           {++done, total, summary.rejected_samples})) {
-                    throw PipelineCancelled("cancelled");
+                    stopping = true;
                   }
                   if (written_in_shard + rejects.size() == shard.count) {
                     open->FinishWriting(*item);
@@ -726,7 +919,10 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
                   if (publishing.valid()) publishing.get();
                   publishing = std::async(
                       std::launch::async,
-                      [&dir, &plan, completed = std::move(completed)]() {
+                      [&dir,
+                       &plan,
+                       &published,
+                       completed = std::move(completed)]() {
                         const PlannedShard& shard = *completed.shard;
                         const auto [sha, bytes] = completed.file->Publish();
                         const nlohmann::json record = {
@@ -743,10 +939,15 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
                             {"rejects", completed.rejects}};
                         WriteTextAtomically(RecordPath(dir, shard.url),
                                             record.dump(1) + "\n");
+                        ++published;
                       });
                 }));
   });
   if (publishing.valid()) publishing.get();
+  if (stopping) {
+    open.reset();  // the shard being written, and its temporary file
+    throw PipelineCancelled(summary.shards_kept + published, shards_handled);
+  }
 
   if (options.index_step == IndexStep::kSkip) {
     summary.seconds =
@@ -755,7 +956,7 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
     return summary;
   }
 
-  // 4. rejects.jsonl, then index.json, from the records on disk.
+  // 5. rejects.jsonl, then index.json, from the records on disk.
   nlohmann::json shardlist = nlohmann::json::array();
   struct DatasetTotals {
     uint64_t samples = 0;

@@ -16,8 +16,10 @@
 //
 // Resume: a shard is kept when its record matches the current plan hash and
 // the shard's size and sha256 match the record; every other shard of the
-// plan is rewritten, stale temp files and shard files outside the plan are
-// removed, and index.json is removed before the first change. The same
+// plan is rewritten, stale temp files and the files of an earlier plan that
+// the current one does not list are removed, and index.json is removed
+// before the first change. Files that no plan or index of the folder lists
+// are never removed or replaced. The same
 // source, options and plan give byte-identical files for any thread count and
 // for interrupted-and-resumed runs.
 
@@ -97,8 +99,19 @@ struct PipelineOptions {
   OnError on_error = OnError::kSkip;
   // Rewrite every shard even when it verifies.
   bool force = false;
-  // Caller options that change bytes, recorded in plan.json and index.json.
+  // Replace the output of another conversion that the folder holds (another
+  // dataset, prefix, format, flow codec, shard size or extra options; see
+  // FolderIdentity): the files its plan and index list may then be removed.
+  // Without it such a folder is refused (FolderConflict, exit 1).
+  bool take_over = false;
+  // Caller options that change bytes, recorded in plan.json and index.json;
+  // part of the folder's identity.
   nlohmann::json extra_options = nlohmann::json::object();
+  // Caller options that select samples or change what they hold (the
+  // reader's options: root rules, tasks, split, limits, files and their
+  // content hashes), recorded in plan.json and index.json: a change re-plans
+  // and keeps no shard.
+  nlohmann::json selection_options = nlohmann::json::object();
   // Worker split (corpus builds, DESIGN.md §3): when set, this process only
   // verifies, converts and cleans up the shards for which it returns true;
   // the other shards of the plan are left alone (another worker owns them).
@@ -112,15 +125,32 @@ struct PipelineOptions {
   // Called once before converting and after each sample is written or
   // rejected (serially); returning false cancels the run (PipelineCancelled).
   std::function<bool(const PipelineProgress& progress)> progress;
+  // Polled while verifying kept shards and before each sample (from the
+  // pipeline's threads, so it must be thread-safe); returning true stops the
+  // run there: the shards published so far stay, the one being written is
+  // discarded with its temporary file, and PipelineCancelled says how many
+  // are complete.
+  std::function<bool()> cancelled;
 
   // Empty when valid, else the first problem naming the field.
   std::string Check() const;
 };
 
-// Thrown when the progress callback asks to stop.
+// Thrown when the progress callback or `cancelled` asks to stop: "N of M
+// shards complete; run the same command again to resume", where M counts
+// the shards this process handles (kept or to write).
 class PipelineCancelled : public std::runtime_error {
  public:
-  using std::runtime_error::runtime_error;
+  PipelineCancelled(uint64_t shards_complete, uint64_t shards_total);
+  // A stop before shards were counted (e.g. while planning a corpus).
+  explicit PipelineCancelled(const std::string& what);
+
+  uint64_t shards_complete() const { return shards_complete_; }
+  uint64_t shards_total() const { return shards_total_; }
+
+ private:
+  uint64_t shards_complete_ = 0;
+  uint64_t shards_total_ = 0;
 };
 
 // One shard of the plan.
@@ -161,10 +191,24 @@ struct PipelineSummary {
   std::string BriefReport() const;
 };
 
-// Plans, converts, publishes and indexes. Throws std::invalid_argument for
-// bad options, IoError (exit 3) for I/O failures naming the path, the data
-// error under OnError::kFail as a FileError (exit 2; a SampleError is
-// rethrown as FileError naming the first source path), PipelineCancelled.
+// The part of a plan's (or index's) recorded options that says which
+// conversion a folder holds: datasets (the plan's), prefix, format,
+// flow_codec, shard_samples, shard_bytes, extra. A run whose identity
+// differs from the folder's is refused unless take_over; the other options
+// (the source's and selection) only re-plan.
+nlohmann::json FolderIdentity(const nlohmann::json& options,
+                              const nlohmann::json& datasets);
+
+// Plans, converts, publishes and indexes. Takes the folder's lock first
+// (converters/output_folder.h: exclusive, or shared for a worker with
+// owns_shard), then removes or replaces only files that the folder's own
+// plan.json / index.json list and its own temporary files. Throws
+// std::invalid_argument for bad options, FolderConflict (exit 1) for a folder
+// of another conversion (without take_over) or a foreign file in the way,
+// FolderLocked (exit 3), IoError (exit 3) for I/O failures naming the path,
+// the data error under OnError::kFail as a FileError (exit 2; a SampleError
+// is rethrown as FileError naming the first source path),
+// PipelineCancelled.
 PipelineSummary RunShardPipeline(const SampleSource& source,
                                  const PipelineOptions& options);
 

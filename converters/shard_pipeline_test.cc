@@ -1,5 +1,6 @@
 #include "converters/shard_pipeline.h"
 
+#include "converters/output_folder.h"
 #include "core/sha256.h"
 #include "formats/file_error.h"
 #include "formats/image.h"
@@ -7,6 +8,7 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -185,20 +187,139 @@ TEST(RunShardPipeline, ResumeKeepsVerifiedShardsAndRewritesTheRest) {
   }
   fs::remove(dir / "tiny-000002.tar.record.json");
   WriteFileBytes(dir / ".tiny-000000.tar.tmp-999", Bytes(10, 1));
+  // A file named like a shard that no record lists is not ours: left alone.
   WriteFileBytes(dir / "tiny-000009.tar", Bytes(10, 1));
   again = RunShardPipeline(source, Options(dir, 2));
   EXPECT_EQ(again.shards_kept, 1u);
   EXPECT_EQ(again.shards_written, 2u);
+  EXPECT_EQ(ReadFileBytes(dir / "tiny-000009.tar"), Bytes(10, 1));
+  fs::remove(dir / "tiny-000009.tar");
   EXPECT_EQ(HashFolder(dir), reference);
-  // Different options: a new plan, everything rewritten.
+  // Other options that select samples: a new plan, everything rewritten.
+  PipelineOptions selected = Options(dir, 2);
+  selected.selection_options = {{"follow_symlinks", true}};
+  again = RunShardPipeline(source, selected);
+  EXPECT_EQ(again.shards_kept, 0u);
+  EXPECT_EQ(again.shards_written, 3u);
+  // Another shard size is another conversion: refused naming both, unless
+  // taken over; then the earlier plan's shards that the new one does not
+  // list are removed.
   PipelineOptions other = Options(dir, 2);
   other.shard_samples = 5;
+  const auto before = HashFolder(dir);
+  try {
+    RunShardPipeline(source, other);
+    ADD_FAILURE() << "another shard size was accepted";
+  } catch (const FolderConflict& e) {
+    EXPECT_NE(std::string(e.what()).find("shard_samples 4 (asked: 5)"),
+              std::string::npos)
+        << e.what();
+  }
+  EXPECT_EQ(HashFolder(dir), before);
+  other.take_over = true;
   again = RunShardPipeline(source, other);
   EXPECT_EQ(again.shards_kept, 0u);
   EXPECT_EQ(again.shards, 2u);
   EXPECT_FALSE(fs::exists(dir / "tiny-000002.tar"));
+  EXPECT_FALSE(fs::exists(dir / "tiny-000002.tar.record.json"));
   EXPECT_TRUE(VerifyShards(dir).ok());
   fs::remove_all(dir);
+}
+
+TEST(RunShardPipeline, FilesItDidNotWriteAreNeverReplaced) {
+  TinySource source(10, 0);
+  const fs::path dir = TestDir("foreign");
+  fs::create_directories(dir);
+  WriteFileBytes(dir / "tiny-000001.tar", Bytes(7, 2));
+  PipelineOptions options = Options(dir, 1);
+  options.force = true;
+  options.take_over = true;
+  try {
+    RunShardPipeline(source, options);
+    ADD_FAILURE() << "a foreign file in the way was accepted";
+  } catch (const FolderConflict& e) {
+    EXPECT_NE(std::string(e.what()).find((dir / "tiny-000001.tar").string() +
+                                         " is in the way"),
+              std::string::npos)
+        << e.what();
+  }
+  EXPECT_EQ(ReadFileBytes(dir / "tiny-000001.tar"), Bytes(7, 2));
+  EXPECT_FALSE(fs::exists(dir / "plan.json"));
+  fs::remove(dir / "tiny-000001.tar");
+  // A plan.json or index.json that panconvert did not write, likewise.
+  const Bytes mine(5, 'x');
+  for (const char* name : {"plan.json", "index.json"}) {
+    WriteFileBytes(dir / name, mine);
+    EXPECT_THROW(RunShardPipeline(source, options), FolderConflict) << name;
+    EXPECT_EQ(ReadFileBytes(dir / name), mine);
+    fs::remove(dir / name);
+  }
+  fs::remove_all(dir);
+}
+
+TEST(RunShardPipeline, AnotherPrefixIsAnotherConversion) {
+  TinySource source(6, 0);
+  const fs::path dir = TestDir("prefix");
+  RunShardPipeline(source, Options(dir, 1));
+  PipelineOptions other = Options(dir, 1);
+  other.prefix = "other";
+  try {
+    RunShardPipeline(source, other);
+    ADD_FAILURE();
+  } catch (const FolderConflict& e) {
+    EXPECT_NE(std::string(e.what()).find("prefix tiny (asked: other)"),
+              std::string::npos)
+        << e.what();
+  }
+  EXPECT_TRUE(VerifyShards(dir).ok());  // the folder's index is untouched
+  other.take_over = true;
+  RunShardPipeline(source, other);
+  EXPECT_FALSE(fs::exists(dir / "tiny-000000.tar"));
+  EXPECT_TRUE(fs::exists(dir / "other-000000.tar"));
+  fs::remove_all(dir);
+}
+
+TEST(RunShardPipeline, LockedFolderIsRefusedAtOnce) {
+  TinySource source(2, 0);
+  const fs::path dir = TestDir("locked");
+  const OutputFolderLock other_run(dir, OutputFolderLock::Mode::kExclusive);
+  EXPECT_THROW(RunShardPipeline(source, Options(dir, 1)), FolderLocked);
+  EXPECT_FALSE(fs::exists(dir / "plan.json"));
+  fs::remove_all(dir);
+}
+
+TEST(RunShardPipeline, CancelledKeepsPublishedShardsAndResumesIdentically) {
+  TinySource source(19, 4);
+  const fs::path reference = TestDir("cancel_reference");
+  RunShardPipeline(source, Options(reference, 2));
+  const fs::path dir = TestDir("cancelled");
+  PipelineOptions options = Options(dir, 2);
+  std::atomic<int> polls{0};
+  options.cancelled = [&] { return ++polls > 10; };
+  try {
+    RunShardPipeline(source, options);
+    ADD_FAILURE() << "not cancelled";
+  } catch (const PipelineCancelled& e) {
+    EXPECT_EQ(e.shards_total(), 5u);
+    uint64_t records = 0;
+    for (const auto& entry : fs::directory_iterator(dir)) {
+      const std::string name = entry.path().filename().string();
+      EXPECT_FALSE(IsTempFileName(name)) << name;
+      records += name.ends_with(".record.json");
+    }
+    EXPECT_EQ(e.shards_complete(), records);
+    EXPECT_LT(records, 5u);
+    EXPECT_EQ(std::string(e.what()),
+              std::to_string(records) +
+                  " of 5 shards complete; run the same command again to "
+                  "resume");
+  }
+  EXPECT_FALSE(fs::exists(dir / "index.json"));
+  options.cancelled = nullptr;
+  RunShardPipeline(source, options);
+  EXPECT_EQ(HashFolder(dir), HashFolder(reference));
+  fs::remove_all(dir);
+  fs::remove_all(reference);
 }
 
 TEST(RunShardPipeline, FailModeStopsAtFirstBadSampleAndCleansUp) {

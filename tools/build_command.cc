@@ -4,6 +4,7 @@
 #include "converters/corpus_build.h"
 #include "converters/recipe.h"
 #include "tools/commands.h"
+#include "tools/interrupt.h"
 #include "tools/progress.h"
 
 #include <nlohmann/json.hpp>
@@ -83,7 +84,10 @@ CLI::App* AddBuildCommand(CLI::App& app, int* exit_code) {
                   "skip: bad samples go to rejects.jsonl; fail: stop at the "
                   "first (exit 2)");
   cmd->add_option("--progress", o->progress, "auto, bar, json or none");
-  cmd->add_flag("--force", o->force, "Rewrite shards that verify");
+  cmd->add_flag("--force",
+                o->force,
+                "Rewrite shards that verify, and replace the output of "
+                "another recipe or conversion that --out holds");
   cmd->add_flag("--json", o->json, "Print the summary as one JSON document");
   cmd->callback([o, exit_code] {
     const Recipe recipe = LoadRecipe(o->recipe);
@@ -119,12 +123,18 @@ CLI::App* AddBuildCommand(CLI::App& app, int* exit_code) {
     options.threads = o->threads;
     options.on_error = ParseOnError(o->on_error);
     options.force = o->force;
+    options.cancelled = [] { return InterruptRequested(); };
     const std::string progress = o->progress;
     MakeProgressReporter(progress, "check");  // rejects a bad mode early
     options.make_progress = [progress](const std::string& dataset) {
       return MakeProgressReporter(progress, dataset);
     };
-    const nlohmann::json summary = BuildCorpus(recipe, options);
+    nlohmann::json summary;
+    try {
+      summary = BuildCorpus(recipe, options);
+    } catch (const PipelineCancelled& e) {
+      throw Interrupted(e.what());
+    }
     if (o->json) {
       std::cout << summary.dump(2) << "\n";
     } else {

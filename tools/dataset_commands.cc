@@ -8,6 +8,7 @@
 #include "converters/megadepth.h"
 #include "converters/shard_pipeline.h"
 #include "tools/commands.h"
+#include "tools/interrupt.h"
 #include "tools/progress.h"
 
 #include <nlohmann/json.hpp>
@@ -97,6 +98,9 @@ void RunDatasetCommand(const DatasetInfo& info,
   pipeline.threads = o.threads;
   pipeline.on_error = ParseOnError(o.on_error);
   pipeline.force = o.force;
+  pipeline.take_over = o.force;
+  pipeline.selection_options = ReaderIdentityJson(reader_options, o.pairs_file);
+  pipeline.cancelled = [] { return InterruptRequested(); };
   pipeline.progress = MakeProgressReporter(o.progress, std::string(info.name));
   if (const std::string problem = pipeline.Check(); !problem.empty()) {
     throw std::invalid_argument(problem);
@@ -125,7 +129,12 @@ void RunDatasetCommand(const DatasetInfo& info,
   const double enumerate_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
           .count();
-  const PipelineSummary summary = RunShardPipeline(*source, pipeline);
+  PipelineSummary summary;
+  try {
+    summary = RunShardPipeline(*source, pipeline);
+  } catch (const PipelineCancelled& e) {
+    throw Interrupted(e.what());
+  }
   if (o.json) {
     nlohmann::json doc = summary.ToJson();
     doc["dataset"] = info.name;
@@ -212,7 +221,10 @@ CLI::App* AddDatasetCommand(CLI::App& app,
                   "only)");
   cmd->add_option(
       "--prefix", o->prefix, "Shard name prefix (default: the dataset name)");
-  cmd->add_flag("--force", o->force, "Rewrite every shard, even verified ones");
+  cmd->add_flag("--force",
+                o->force,
+                "Rewrite every shard, even verified ones, and replace the "
+                "output of another conversion that --out holds");
   cmd->add_option("--progress",
                   o->progress,
                   "auto (a bar on a terminal), bar, json or none; on stderr");

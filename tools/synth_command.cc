@@ -4,7 +4,9 @@
 
 #include "converters/dataset_reader.h"
 #include "converters/dataset_registry.h"
+#include "converters/output_folder.h"
 #include "tools/commands.h"
+#include "tools/interrupt.h"
 
 #include <nlohmann/json.hpp>
 
@@ -22,6 +24,7 @@ struct SynthCommandOptions {
   uint64_t seed = 0;
   int sequences = 1;
   int frames = 3;
+  bool force = false;
   bool json = false;
 };
 
@@ -59,6 +62,11 @@ CLI::App* AddSynthCommand(CLI::App& app, int* exit_code) {
   cmd->add_option(
       "--sequences", o->sequences, "Sequences / scenes to write (>= 1)");
   cmd->add_option("--frames", o->frames, "Frames per sequence (>= 2)");
+  cmd->add_flag("--force",
+                o->force,
+                "Write into a folder that is not empty and holds no synthetic "
+                "tree of DATASET (files synth did not write are never "
+                "replaced)");
   cmd->add_flag("--json", o->json, "Print one JSON document");
   cmd->callback([o, exit_code] {
     const DatasetInfo& info = GetDataset(o->dataset);
@@ -77,7 +85,24 @@ CLI::App* AddSynthCommand(CLI::App& app, int* exit_code) {
     options.seed = o->seed;
     options.sequences = o->sequences;
     options.frames = o->frames;
-    info.reader->synth(options);
+    SynthMarker marker;
+    marker.dataset = std::string(info.name);
+    marker.options = {
+        {"seed", o->seed}, {"sequences", o->sequences}, {"frames", o->frames}};
+    const bool published = PublishSynthTree(
+        options.out,
+        marker,
+        o->force,
+        [&](const std::filesystem::path& staging) {
+          SynthOptions staged = options;
+          staged.out = staging;
+          info.reader->synth(staged);
+        },
+        [] { return InterruptRequested(); });
+    if (!published) {
+      throw Interrupted("nothing written to " + options.out.string() +
+                        "; run the same command again");
+    }
     uint64_t bytes = 0;
     const uint64_t files = CountFiles(options.out, &bytes);
     if (o->json) {
