@@ -81,3 +81,16 @@ if(PANCONVERT_SYSTEM_PYTHON)
                    --panconvert $<TARGET_FILE:panconvert>)
   set_tests_properties(tests/reliability_e2e PROPERTIES TIMEOUT 900 LABELS "e2e")
 endif()
+
+# Output folders are never clobbered and resume never keeps stale results
+# (docs/cli.md "Output folders", "Interrupts"; docs/shards.md "Identity"):
+# another dataset or codec refused naming both, foreign files never deleted,
+# a second run exits 3 on the lock, SIGINT / SIGTERM exit 130 / 143 and resume
+# byte-identically (dataset command and build), synth refuses folders it does
+# not own, every option class that selects samples re-plans.
+if(PANCONVERT_SYSTEM_PYTHON)
+  add_test(NAME tests/output_folder_e2e
+           COMMAND ${PANCONVERT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/output_folder_e2e_test.py
+                   --panconvert $<TARGET_FILE:panconvert>)
+  set_tests_properties(tests/output_folder_e2e PROPERTIES TIMEOUT 600 LABELS "e2e")
+endif()

@@ -52,6 +52,8 @@ def tree_hashes(root):
     out = {}
     for folder, _, files in os.walk(root):
         for name in files:
+            if name == ".panconvert.lock":  # holds the running pid
+                continue
             path = os.path.join(folder, name)
             with open(path, "rb") as f:
                 out[os.path.relpath(path, root)] = hashlib.sha256(f.read()).hexdigest()

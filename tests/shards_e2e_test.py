@@ -57,8 +57,11 @@ def convert(out, threads=1, extra=(), dump=None):
 
 
 def hash_folder(folder):
+    """sha256 per file, except the folder's lock (it holds the running pid)."""
     out = {}
     for name in sorted(os.listdir(folder)):
+        if name == ".panconvert.lock":
+            continue
         with open(os.path.join(folder, name), "rb") as f:
             out[name] = hashlib.sha256(f.read()).hexdigest()
     return out
