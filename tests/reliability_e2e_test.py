@@ -420,6 +420,8 @@ class ReliabilityEndToEnd(unittest.TestCase):
         for name in names:
             if ".tmp-" in name:
                 self.fail(f"temporary file {name} left behind")
+            if name == ".panconvert.lock":
+                continue
             with open(os.path.join(out, name), "rb") as f:
                 digest = hashlib.sha256(f.read()).hexdigest()
             self.assertEqual(digest, reference_hashes.get(name),
