@@ -18,6 +18,9 @@ What it proves:
   * SIGINT / SIGTERM mid-run: exit 130 / 143, "interrupted: N of M shards complete; run
     the same command again to resume", no temporary file left, and the rerun gives files
     byte-identical to an uninterrupted run; the same for build;
+  * concurrent workers of a split build share the corpus folder (same index twice:
+    exit 3) and give the single-process bytes; infer --out refuses a folder of another
+    conversion and never replaces a file it did not write;
   * synth --out refuses a non-empty folder that is not its own output of the same
     dataset, and with --force never replaces a file it did not write;
   * identity: a change of root rule (--follow-symlinks), split, limit, pair options, a
@@ -241,6 +244,49 @@ class OutputFolderEndToEnd(unittest.TestCase):
         proc = run("build", other, "--out", out, "--progress", "none", expect=1)
         self.assertIn("holds the corpus of recipe 'slow' (asked: 'other')", proc.stderr)
         self.assertEqual(tree_hashes(out), tree_hashes(reference))
+
+    def test_concurrent_workers_share_the_corpus(self):
+        recipe = self.recipe("workers", self.slow, SLOW_PAIRS)
+        reference = self.dir("workers_reference")
+        run("build", recipe, "--out", reference, "--threads", 1, "--progress", "none")
+        out = self.dir("workers_out")
+        workers = [subprocess.Popen(
+            [PANCONVERT, "build", recipe, "--out", out, "--threads", "1", "--progress",
+             "none", "--worker-index", str(i), "--num-workers", "2"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in (0, 1)]
+        self.assertTrue(wait_for(lambda: records_in(os.path.join(out, "flyingchairs")),
+                                 workers[0]))
+        # The same worker index twice is refused; the two workers run side by side.
+        twin = run("build", recipe, "--out", out, "--worker-index", 1, "--num-workers", 2,
+                   "--progress", "none", expect=None)
+        for worker in workers:
+            _, stderr = worker.communicate(timeout=120)
+            self.assertEqual(worker.returncode, 0, stderr)
+        if twin.returncode != 0:  # it may also have started after worker 1 ended
+            self.assertEqual(twin.returncode, 3, twin.stderr)
+            self.assertIn("(worker 1 of a split build)", twin.stderr)
+        run("build", recipe, "--out", out, "--index", "--progress", "none")
+        self.assertEqual(tree_hashes(out), tree_hashes(reference))
+
+    def test_infer_out_never_replaces_what_it_did_not_write(self):
+        shards = self.dir("infer_shards")
+        run(*chairs(self.small, shards, "--limit", 4))
+        proc = run("infer", shards, "--matcher", "dis", "--out", shards, expect=1)
+        self.assertIn("prefix flyingchairs (asked: pred)", proc.stderr)
+        run("verify", shards)
+        out = self.dir("infer_out")
+        os.makedirs(out)
+        mine = os.path.join(out, "pred-000000.tar")
+        with open(mine, "wb") as f:
+            f.write(b"mine")
+        proc = run("infer", shards, "--matcher", "dis", "--out", out, expect=1)
+        self.assertIn(f"{mine} is in the way", proc.stderr)
+        with open(mine, "rb") as f:
+            self.assertEqual(f.read(), b"mine")
+        os.remove(mine)
+        run("infer", shards, "--matcher", "dis", "--out", out)
+        run("infer", shards, "--matcher", "dis", "--out", out)  # its own: rewritten
+        run("verify", out)
 
     # --- synth -----------------------------------------------------------------
 
