@@ -60,7 +60,7 @@ def run(*args, expect=0):
     return proc
 
 
-def chairs(root, out, *extra, shard_samples=20, threads=1):
+def chairs(root, out, *extra, shard_samples=50, threads=1):
     return ["flyingchairs", "--root", root, "--out", out, "--threads", threads,
             "--shard-samples", shard_samples, "--progress", "none", "--json", *extra]
 
@@ -89,6 +89,18 @@ def wait_for(predicate, proc, seconds=60):
     return False
 
 
+def write_recipe(folder, name, root, samples):
+    """A one-dataset recipe over a FlyingChairs tree."""
+    path = os.path.join(folder, name + ".json")
+    with open(path, "w") as f:
+        json.dump({"recipe_version": 1, "name": name, "seed": 0, "shard_samples": 50,
+                   "flow_codec": "npy", "stages": ["s"],
+                   "datasets": [{"name": "flyingchairs", "root": root, "tasks": ["flow"],
+                                 "target_samples": samples, "weight": 1.0,
+                                 "stages": ["s"]}]}, f)
+    return path
+
+
 def records_in(folder):
     try:
         return [n for n in os.listdir(folder) if n.endswith(".record.json")]
@@ -105,7 +117,11 @@ class OutputFolderEndToEnd(unittest.TestCase):
         cls.slow = os.path.join(cls.tmp, "slow_tree")
         write_tree(cls.slow, SLOW_PAIRS, SLOW_SIZE, 2)
         cls.slow_reference = os.path.join(cls.tmp, "slow_reference")
-        run(*chairs(cls.slow, cls.slow_reference))
+        run(*chairs(cls.slow, cls.slow_reference, threads=2))
+        cls.slow_recipe = write_recipe(cls.tmp, "slow", cls.slow, SLOW_PAIRS)
+        cls.build_reference = os.path.join(cls.tmp, "build_reference")
+        run("build", cls.slow_recipe, "--out", cls.build_reference, "--threads", 2,
+            "--progress", "none")
 
     @classmethod
     def tearDownClass(cls):
@@ -205,20 +221,8 @@ class OutputFolderEndToEnd(unittest.TestCase):
             self.assertEqual(summary["shards_kept"], complete)
             self.assertEqual(tree_hashes(out), reference, sig)
 
-    def recipe(self, name, root, samples):
-        path = os.path.join(self.tmp, name + ".json")
-        with open(path, "w") as f:
-            json.dump({"recipe_version": 1, "name": name, "seed": 0, "shard_samples": 20,
-                       "flow_codec": "npy", "stages": ["s"],
-                       "datasets": [{"name": "flyingchairs", "root": root,
-                                     "tasks": ["flow"], "target_samples": samples,
-                                     "weight": 1.0, "stages": ["s"]}]}, f)
-        return path
-
     def test_build_lock_interrupt_and_recipe_ownership(self):
-        recipe = self.recipe("slow", self.slow, SLOW_PAIRS)
-        reference = self.dir("build_reference")
-        run("build", recipe, "--out", reference, "--threads", 1, "--progress", "none")
+        recipe, reference = self.slow_recipe, self.build_reference
         out = self.dir("build_interrupted")
         first = subprocess.Popen(
             [PANCONVERT, "build", recipe, "--out", out, "--threads", "1", "--progress",
@@ -240,15 +244,13 @@ class OutputFolderEndToEnd(unittest.TestCase):
         run("build", recipe, "--out", out, "--threads", 1, "--progress", "none")
         self.assertEqual(tree_hashes(out), tree_hashes(reference))
         # Another recipe into the same corpus folder: refused naming both.
-        other = self.recipe("other", self.slow, 10)
+        other = write_recipe(self.tmp, "other", self.slow, 10)
         proc = run("build", other, "--out", out, "--progress", "none", expect=1)
         self.assertIn("holds the corpus of recipe 'slow' (asked: 'other')", proc.stderr)
         self.assertEqual(tree_hashes(out), tree_hashes(reference))
 
     def test_concurrent_workers_share_the_corpus(self):
-        recipe = self.recipe("workers", self.slow, SLOW_PAIRS)
-        reference = self.dir("workers_reference")
-        run("build", recipe, "--out", reference, "--threads", 1, "--progress", "none")
+        recipe, reference = self.slow_recipe, self.build_reference
         out = self.dir("workers_out")
         workers = [subprocess.Popen(
             [PANCONVERT, "build", recipe, "--out", out, "--threads", "1", "--progress",
