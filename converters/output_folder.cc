@@ -68,7 +68,8 @@ OutputFolderLock::OutputFolderLock(const fs::path& dir, Mode mode)
                       (error ? error.message() : "not a folder"));
   }
   const fs::path path = dir / kLockFileName;
-  fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  // O_NOFOLLOW: a planted link must not make the lock truncate another file.
+  fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC | O_NOFOLLOW, 0644);
   if (fd_ < 0) throw IoError(path, "cannot open the lock file: " + ErrnoText());
   const bool exclusive = mode == Mode::kExclusive;
   bool locked = false;

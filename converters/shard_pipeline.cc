@@ -444,6 +444,43 @@ void CheckNothingForeignInTheWay(const fs::path& dir,
   }
 }
 
+// Removes the files `earlier` lists that `planned` does not, and our stale
+// temporary files: only those of `only_temps_of` when set (a split worker:
+// the others may be writing theirs), else every ".NAME.tmp-PID" of a name
+// this folder's pipeline writes.
+void RemoveStaleFiles(const fs::path& dir,
+                      const EarlierOutput& earlier,
+                      const std::set<std::string>& planned,
+                      const std::set<std::string>* only_temps_of,
+                      const std::string& prefix) {
+  for (const std::string& name : earlier.listed) {
+    std::error_code error;
+    const fs::file_status status = fs::symlink_status(dir / name, error);
+    if (!planned.count(name) &&
+        (fs::is_regular_file(status) || fs::is_symlink(status))) {
+      RemoveFileDurably(dir / name);
+    }
+  }
+  const auto own_temp = [&](const std::string& name) {
+    const std::optional<std::string> target = TempFileTarget(name);
+    if (!target) return false;
+    if (only_temps_of != nullptr) return only_temps_of->count(*target) > 0;
+    return *target == kIndexFile || *target == kPlanFile ||
+           *target == kRejectsFile || planned.count(*target) > 0 ||
+           earlier.listed.count(*target) > 0 || IsOwnShardName(*target, prefix);
+  };
+  std::vector<fs::path> stale;
+  std::error_code error;
+  for (const auto& entry : fs::directory_iterator(dir, error)) {
+    if (own_temp(entry.path().filename().string())) {
+      stale.push_back(entry.path());
+    }
+  }
+  if (error)
+    throw IoError(dir, "cannot list the output folder: " + error.message());
+  for (const fs::path& path : stale) RemoveFileDurably(path);
+}
+
 }  // namespace
 
 PipelineCancelled::PipelineCancelled(uint64_t shards_complete,
@@ -693,43 +730,17 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
   // replaced, so a crash in between orphans nothing) and stale temporary
   // files; then the plan; then the shards to rewrite.
   // A split worker writes the plan only when it differs (identical bytes from
-  // every worker) and removes only its own shards' temp files: the others
-  // may be in the middle of writing theirs.
+  // every worker) and removes only its own shards' temp files; the index
+  // step runs after every worker, so all temp files are stale then.
   if (options.index_step != IndexStep::kOnly) {
     RemoveFileDurably(dir / kIndexFile);
   }
-  for (const std::string& name : earlier.listed) {
-    std::error_code error;
-    const fs::file_status status = fs::symlink_status(dir / name, error);
-    if (!planned_names.count(name) &&
-        (fs::is_regular_file(status) || fs::is_symlink(status))) {
-      RemoveFileDurably(dir / name);
-    }
-  }
-  {
-    const auto own_temp = [&](const std::string& name) {
-      const std::optional<std::string> target = TempFileTarget(name);
-      if (!target) return false;
-      // The index step runs after every worker: all temp files are stale.
-      if (split && options.index_step != IndexStep::kOnly) {
-        return owned_names.count(*target) > 0;
-      }
-      return *target == kIndexFile || *target == kPlanFile ||
-             *target == kRejectsFile || planned_names.count(*target) > 0 ||
-             earlier.listed.count(*target) > 0 ||
-             IsOwnShardName(*target, options.prefix);
-    };
-    std::vector<fs::path> stale;
-    std::error_code error;
-    for (const auto& entry : fs::directory_iterator(dir, error)) {
-      if (own_temp(entry.path().filename().string())) {
-        stale.push_back(entry.path());
-      }
-    }
-    if (error)
-      throw IoError(dir, "cannot list the output folder: " + error.message());
-    for (const fs::path& path : stale) RemoveFileDurably(path);
-  }
+  RemoveStaleFiles(
+      dir,
+      earlier,
+      planned_names,
+      split && options.index_step != IndexStep::kOnly ? &owned_names : nullptr,
+      options.prefix);
   if (!same_plan) WriteTextAtomically(dir / kPlanFile, plan.text);
   std::vector<size_t> to_write;
   for (size_t s = 0; s < plan.shards.size(); ++s) {
