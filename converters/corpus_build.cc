@@ -187,6 +187,31 @@ std::optional<json> ReadOwnCorpusFile(const fs::path& path) {
   }
 }
 
+// Locks the corpus folder (shared plus the worker's own slot for a worker)
+// and checks that its build_plan.json and corpus.json, where present, are
+// panconvert's and of this recipe (unless force).
+OutputFolderLock LockCorpusFolder(const Recipe& recipe,
+                                  const CorpusBuildOptions& options) {
+  using Step = CorpusBuildOptions::Step;
+  OutputFolderLock lock(options.out_dir,
+                        options.step == Step::kWorker
+                            ? OutputFolderLock::Mode::kShared
+                            : OutputFolderLock::Mode::kExclusive);
+  if (options.step == Step::kWorker) {
+    lock.LockWorkerSlot(options.worker_index);
+  }
+  const std::optional<json> earlier =
+      ReadOwnCorpusFile(options.out_dir / "build_plan.json");
+  ReadOwnCorpusFile(options.out_dir / "corpus.json");
+  if (earlier && earlier->at("recipe") != recipe.name && !options.force) {
+    throw FolderConflict(
+        options.out_dir.string() + " holds the corpus of recipe '" +
+        earlier->at("recipe").get<std::string>() + "' (asked: '" + recipe.name +
+        "'); use another --out, or --force to replace it");
+  }
+  return lock;
+}
+
 // Shards of `d` that this step converts (all, or the worker's share).
 uint64_t ShardsHandled(const PlannedDataset& d,
                        const CorpusBuildOptions& options) {
@@ -249,24 +274,9 @@ nlohmann::json BuildCorpus(const Recipe& recipe,
   }
   using Step = CorpusBuildOptions::Step;
   using IndexStep = PipelineOptions::IndexStep;
-  OutputFolderLock lock(options.out_dir,
-                        options.step == Step::kWorker
-                            ? OutputFolderLock::Mode::kShared
-                            : OutputFolderLock::Mode::kExclusive);
-  if (options.step == Step::kWorker) {
-    lock.LockWorkerSlot(options.worker_index);
-  }
+  const OutputFolderLock lock = LockCorpusFolder(recipe, options);
   const fs::path plan_path = options.out_dir / "build_plan.json";
   const fs::path corpus_path = options.out_dir / "corpus.json";
-  const std::optional<json> earlier_plan = ReadOwnCorpusFile(plan_path);
-  ReadOwnCorpusFile(corpus_path);
-  if (earlier_plan && earlier_plan->at("recipe") != recipe.name &&
-      !options.force) {
-    throw FolderConflict(
-        options.out_dir.string() + " holds the corpus of recipe '" +
-        earlier_plan->at("recipe").get<std::string>() + "' (asked: '" +
-        recipe.name + "'); use another --out, or --force to replace it");
-  }
   const auto cancelled = [&] {
     return options.cancelled && options.cancelled();
   };
