@@ -2,6 +2,7 @@
 
 #include "converters/crestereo.h"
 #include "converters/flyingchairs.h"
+#include "converters/output_folder.h"
 #include "converters/validation.h"
 #include "core/sha256.h"
 #include "formats/file_error.h"
@@ -182,6 +183,50 @@ TEST_F(CorpusBuildTest, BadOptions) {
   options.step = CorpusBuildOptions::Step::kAll;
   options.worker_index = 0;
   EXPECT_THROW(BuildCorpus(recipe, options), std::invalid_argument);
+}
+
+TEST_F(CorpusBuildTest, FolderIsLockedOwnedAndCancellable) {
+  const Recipe recipe = MakeRecipe();
+  CorpusBuildOptions options;
+  options.out_dir = Out("owned");
+  {
+    const OutputFolderLock other_run(options.out_dir,
+                                     OutputFolderLock::Mode::kExclusive);
+    EXPECT_THROW(BuildCorpus(recipe, options), FolderLocked);
+  }
+  {
+    // Workers share the folder, but each index has one process.
+    const OutputFolderLock worker(options.out_dir,
+                                  OutputFolderLock::Mode::kShared);
+    OutputFolderLock slot(options.out_dir, OutputFolderLock::Mode::kShared);
+    slot.LockWorkerSlot(1);
+    CorpusBuildOptions second = options;
+    second.step = CorpusBuildOptions::Step::kWorker;
+    second.num_workers = 2;
+    second.worker_index = 1;
+    EXPECT_THROW(BuildCorpus(recipe, second), FolderLocked);
+    EXPECT_THROW(BuildCorpus(recipe, options), FolderLocked);
+  }
+  // A corpus.json panconvert did not write is never replaced.
+  const std::string mine = "my corpus";
+  std::ofstream(options.out_dir / "corpus.json") << mine;
+  EXPECT_THROW(BuildCorpus(recipe, options), FolderConflict);
+  std::ifstream in(options.out_dir / "corpus.json");
+  std::string text((std::istreambuf_iterator<char>(in)),
+                   std::istreambuf_iterator<char>());
+  EXPECT_EQ(text, mine);
+  fs::remove(options.out_dir / "corpus.json");
+  // Cancelled while planning: nothing written.
+  options.cancelled = [] { return true; };
+  try {
+    BuildCorpus(recipe, options);
+    ADD_FAILURE() << "not cancelled";
+  } catch (const PipelineCancelled& e) {
+    EXPECT_NE(std::string(e.what()).find("0 of 2 datasets planned"),
+              std::string::npos)
+        << e.what();
+  }
+  EXPECT_FALSE(fs::exists(options.out_dir / "build_plan.json"));
 }
 
 }  // namespace

@@ -305,6 +305,44 @@ TEST(DatasetReader, ReadersRejectSamplesLinkedFromOutsideTheRoot) {
   fs::remove_all(base);
 }
 
+// Every reader option that selects samples is in the identity a plan
+// records, files by the hash of their content (not where they lie).
+TEST(DatasetReader, IdentityRecordsEveryOptionAndFileContent) {
+  const fs::path dir = TempDir("identity");
+  fs::create_directories(dir / "a");
+  fs::create_directories(dir / "b");
+  std::ofstream(dir / "a" / "split.txt") << "1\n2\n";
+  std::ofstream(dir / "b" / "split.txt") << "1\n2\n";
+  ReaderOptions options;
+  options.split_file = dir / "a" / "split.txt";
+  const nlohmann::json base = ReaderIdentityJson(options);
+  EXPECT_EQ(base["follow_symlinks"], false);
+  EXPECT_EQ(base["split_file"]["file"], "split.txt");
+  EXPECT_EQ(base["pairs_file"], "");
+  options.split_file = dir / "b" / "split.txt";
+  EXPECT_EQ(ReaderIdentityJson(options), base);  // same content elsewhere
+  const auto differs = [&](auto change) {
+    ReaderOptions changed = options;
+    change(changed);
+    return ReaderIdentityJson(changed) != base;
+  };
+  EXPECT_TRUE(differs([](ReaderOptions& o) { o.follow_symlinks = true; }));
+  EXPECT_TRUE(differs([](ReaderOptions& o) { o.tasks = {TaskKind::kFlow}; }));
+  EXPECT_TRUE(differs([](ReaderOptions& o) { o.split = "val"; }));
+  EXPECT_TRUE(differs([](ReaderOptions& o) { o.pass = "final"; }));
+  EXPECT_TRUE(differs([](ReaderOptions& o) { o.camera = "left"; }));
+  EXPECT_TRUE(differs([](ReaderOptions& o) { o.limit = 3; }));
+  EXPECT_TRUE(differs([](ReaderOptions& o) { o.seed = 1; }));
+  EXPECT_TRUE(differs(
+      [&](ReaderOptions& o) { o.exclusion_file = dir / "a" / "split.txt"; }));
+  EXPECT_FALSE(differs([](ReaderOptions& o) { o.root = "/elsewhere"; }));
+  EXPECT_NE(ReaderIdentityJson(options, dir / "a" / "split.txt"), base);
+  std::ofstream(dir / "b" / "split.txt") << "1\n1\n";
+  EXPECT_NE(ReaderIdentityJson(options), base);  // other content
+  EXPECT_THROW(ReaderIdentityJson(options, dir / "missing.jsonl"), FileError);
+  fs::remove_all(dir);
+}
+
 TEST(DatasetReader, FinalizeMarksNonFiniteAndLargeFlowInvalid) {
   FlowField field;
   field.flow = cv::Mat(1, 5, CV_32FC2);
