@@ -434,6 +434,7 @@ InferenceReport EvaluateShards(const fs::path& path,
     pipeline.on_error = OnError::kSkip;
     // Every sample must be evaluated, so nothing is kept from an earlier run.
     pipeline.force = true;
+    pipeline.take_over = options.replace_output;
     report.predictions = RunShardPipeline(source, pipeline);
   }
   for (size_t i = 0; i < keys.size(); ++i) {

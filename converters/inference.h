@@ -56,6 +56,9 @@ struct InferenceOptions {
   std::string model_sha256;
   // When set, the predictions are written there as shards (prefix "pred").
   std::filesystem::path out_dir;
+  // Replace another conversion's output in out_dir (PipelineOptions::
+  // take_over); files panconvert did not write are never replaced.
+  bool replace_output = false;
   DepthMetricsOptions depth;
   FlowToDepthOptions flow_to_depth;
   SparseMatchOptions sparse_matches;

@@ -289,6 +289,16 @@ class OutputFolderEndToEnd(unittest.TestCase):
         run("infer", shards, "--matcher", "dis", "--out", out)
         run("infer", shards, "--matcher", "dis", "--out", out)  # its own: rewritten
         run("verify", out)
+        # Predictions of other shards (another dataset) replace these only with
+        # --force.
+        autoflow = self.dir("infer_autoflow_tree")
+        run("synth", "autoflow", "--out", autoflow)
+        other = self.dir("infer_autoflow_shards")
+        run("autoflow", "--root", autoflow, "--out", other, "--progress", "none")
+        proc = run("infer", other, "--matcher", "dis", "--out", out, expect=1)
+        self.assertIn('datasets ["flyingchairs"] (asked: ["autoflow"])', proc.stderr)
+        run("infer", other, "--matcher", "dis", "--out", out, "--force")
+        run("verify", out)
 
     # --- synth -----------------------------------------------------------------
 

@@ -42,6 +42,10 @@ CLI::App* AddInferCommand(CLI::App& app, int* exit_code) {
                   *out,
                   "Write the predictions as shards to DIR (img0, img1, "
                   "predicted flow, valid = where defined)");
+  cmd->add_flag("--force",
+                options->replace_output,
+                "Replace the output of another conversion that --out holds "
+                "(files panconvert did not write are never replaced)");
   cmd->add_flag("--json", *json, "Print one JSON document");
   cmd->add_option("--limit",
                   options->limit,
