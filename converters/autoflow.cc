@@ -228,6 +228,7 @@ void SynthAutoFlow(const SynthOptions& options) {
   motion.turn_degrees = 1.5;
   const int pairs = options.sequences * options.frames;
   std::string val_text;
+  SynthFrames frames_written(options, static_cast<uint64_t>(pairs));
   for (int i = 0; i < pairs; ++i) {
     const std::vector<Rigid3d> poses =
         SynthTrajectory(options.seed, i, 2, motion);
@@ -266,6 +267,7 @@ void SynthAutoFlow(const SynthOptions& options) {
     WriteFileBytes(dir / "im1.png", EncodePng(render1.image));
     WriteFlo(dir / "forward.flo", flo);
     if (i % 3 == 2) val_text += std::string(name) + "\n";
+    frames_written.Written();
   }
   if (val_text.empty()) val_text = "table_0_batch_0\n";  // a name not shipped
   WriteFileBytes(options.out / kSplitFileName, AsBytes(val_text));
@@ -280,7 +282,9 @@ const DatasetReader& AutoFlowReader() {
                                     {},
                                     {},
                                     "docs/datasets/autoflow.md",
-                                    {TaskKind::kFlow}};
+                                    {TaskKind::kFlow},
+                                    /*exclusion_file=*/false,
+                                    /*split_file=*/true};
   return reader;
 }
 

@@ -348,6 +348,7 @@ void SynthBooster(const SynthOptions& options) {
   rig.camera.cy = 23.5;
   rig.baseline = 0.08;
   const Scene scene = MakeSynthScene(options.seed);
+  SynthFrames frames_written(options, static_cast<uint64_t>(scenes));
   for (int i = 0; i < scenes; ++i) {
     const fs::path dir =
         options.out / "train" / "balanced" / ("Synth" + std::to_string(i));
@@ -393,6 +394,7 @@ void SynthBooster(const SynthOptions& options) {
     storage << "proj_matR" << proj_right;
     storage << "baselineLR" << rig.baseline * 1000.0;
     storage.release();
+    frames_written.Written();
   }
 }
 

@@ -215,7 +215,9 @@ nlohmann::json BuildCorpus(const Recipe& recipe,
   std::vector<PlannedDataset> planned;
   uint64_t global = 0;
   json plan_datasets = json::array();
+  ProgressCounter planning(options.plan_progress, recipe.datasets.size());
   for (const RecipeDataset& entry : recipe.datasets) {
+    planning.ThrowIfStopped();
     PlannedDataset d;
     d.entry = &entry;
     d.source = OpenRecipeDataset(recipe, entry);
@@ -230,7 +232,9 @@ nlohmann::json BuildCorpus(const Recipe& recipe,
                              {"first_global_shard", d.first_global_shard},
                              {"plan_sha256", plan.sha256}});
     planned.push_back(std::move(d));
+    planning.Advance();
   }
+  planning.ThrowIfStopped();
   {
     std::error_code error;
     fs::create_directories(options.out_dir, error);

@@ -47,6 +47,9 @@ struct CorpusBuildOptions {
   std::function<std::function<bool(const PipelineProgress&)>(
       const std::string& dataset)>
       make_progress;
+  // Planning: called after each dataset of the recipe is enumerated and
+  // planned; returning false stops the build (ProgressCancelled).
+  ProgressCallback plan_progress;
 
   // Empty when valid, else the first problem naming the option.
   std::string Check() const;

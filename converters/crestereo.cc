@@ -254,6 +254,7 @@ void SynthCreStereo(const SynthOptions& options) {
   rig.baseline = 0.25;
   const Scene scene = MakeSynthScene(options.seed);
   const int pairs = options.sequences * options.frames;
+  SynthFrames frames_written(options, static_cast<uint64_t>(pairs));
   for (int i = 0; i < pairs; ++i) {
     const fs::path subset_dir =
         options.out / std::string(Subsets()[static_cast<size_t>(i) % 4]);
@@ -278,6 +279,7 @@ void SynthCreStereo(const SynthOptions& options) {
     WriteFileBytes(
         base + "_right.disp.png",
         EncodePng(QuantisedDisparity(from_right, StereoReference::kRight)));
+    frames_written.Written();
   }
 }
 

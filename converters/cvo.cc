@@ -1710,9 +1710,13 @@ void SynthCvo(const SynthOptions& options) {
   }
   // Videos always have CVO's 7 frames (the layout fixes them); --frames does
   // not apply. Train: `sequences` videos; test: one.
+  // Progress by database (a video is written in one go).
+  SynthFrames frames_written(options, 2);
   WriteCvoLmdb(
       options.out / "cvo_train.lmdb", "train", options.sequences, options.seed);
+  frames_written.Written();
   WriteCvoLmdb(options.out / "cvo_test.lmdb", "test", 1, options.seed);
+  frames_written.Written();
 }
 
 }  // namespace

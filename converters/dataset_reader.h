@@ -68,6 +68,27 @@ struct SynthOptions {
   // fixed intrinsics.
   int sequences = 1;
   int frames = 3;
+  // Called as the generator writes its frames (SynthFrames); returning false
+  // stops it (ProgressCancelled), leaving a partial dataset in `out`.
+  ProgressCallback progress;
+};
+
+// A generator's progress in frames: one time step of a sequence, or one
+// pair / scene of a dataset made of those. Constructed with the number of
+// frames the generator writes (reports 0 of them); Written() after each
+// throws ProgressCancelled once the callback has asked to stop.
+class SynthFrames {
+ public:
+  SynthFrames(const SynthOptions& options, uint64_t total)
+      : counter_(options.progress, total), total_(total) {}
+  void Written() {
+    counter_.Advance();
+    if (counter_.done() < total_) counter_.ThrowIfStopped();
+  }
+
+ private:
+  ProgressCounter counter_;
+  uint64_t total_;
 };
 
 // A dataset reader: its entry in the registry (dataset_registry.cc).
@@ -86,6 +107,11 @@ struct DatasetReader {
   // Tasks the reader emits today (a subset of DatasetInfo::tasks); empty =
   // all of them.
   std::vector<TaskKind> tasks;
+  // Whether ReaderOptions::exclusion_file / split_file apply (the authors'
+  // exclusion list or split file; `panconvert <dataset>` offers the flag only
+  // then).
+  bool exclusion_file = false;
+  bool split_file = false;
 };
 
 // Parses "flow,stereo,posed" (any subset, comma separated); throws

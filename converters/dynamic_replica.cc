@@ -1054,6 +1054,9 @@ void SynthDynamicReplica(const SynthOptions& options) {
   const std::string split = "valid";
   const fs::path split_dir = options.out / split;
   json records = json::array();
+  SynthFrames frames_written(options,
+                             2 * static_cast<uint64_t>(options.sequences) *
+                                 static_cast<uint64_t>(options.frames));
   for (int s = 0; s < options.sequences; ++s) {
     char name[32];
     std::snprintf(name, sizeof(name), "raycast%03d-3_obj", s);
@@ -1140,6 +1143,7 @@ void SynthDynamicReplica(const SynthOptions& options) {
           record[folder + "_mask"] = {{"path", flow_mask}};
         }
         records.push_back(std::move(record));
+        frames_written.Written();
       }
     }
   }

@@ -190,6 +190,7 @@ void SynthEth3d(const SynthOptions& options) {
   rig.baseline = 0.06;
   const Scene scene = MakeSynthScene(options.seed);
   const int scenes = options.sequences * options.frames;
+  SynthFrames frames_written(options, static_cast<uint64_t>(scenes));
   for (int i = 0; i < scenes; ++i) {
     const std::string name = "synth_" + std::to_string(i);
     const fs::path dir = options.out / "two_view_training" / name;
@@ -225,6 +226,7 @@ void SynthEth3d(const SynthOptions& options) {
     std::ofstream out(dir / "calib.txt");
     WriteMiddleburyCalib(out, calib);
     if (!out) throw FileError(dir / "calib.txt", "cannot write");
+    frames_written.Written();
   }
 }
 

@@ -392,6 +392,9 @@ void SynthFallingThings(const SynthOptions& options) {
   SynthTrajectoryOptions motion;
   motion.distance_scale = 0.75;
   const std::string settings = CameraSettingsJson();
+  SynthFrames frames_written(options,
+                             static_cast<uint64_t>(options.sequences) *
+                                 static_cast<uint64_t>(options.frames));
   for (int s = 0; s < options.sequences; ++s) {
     // Even sequences go to mixed/, odd ones to single/<object>/.
     const fs::path folder =
@@ -420,6 +423,7 @@ void SynthFallingThings(const SynthOptions& options) {
                      EncodePng(QuantisedDepth(left.depth64)));
       WriteFileBytes(base + ".right.depth.png",
                      EncodePng(QuantisedDepth(right.depth64)));
+      frames_written.Written();
     }
   }
 }

@@ -303,6 +303,7 @@ void SynthFlyingChairs(const SynthOptions& options) {
 
   const int pairs = options.sequences * options.frames;
   std::string split_text;
+  SynthFrames frames_written(options, static_cast<uint64_t>(pairs));
   for (int i = 0; i < pairs; ++i) {
     const std::vector<Rigid3d> poses =
         SynthTrajectory(options.seed, i, 2, motion);
@@ -342,6 +343,7 @@ void SynthFlyingChairs(const SynthOptions& options) {
     // Every third pair is validation, as a small stand-in for the 640 / 22872
     // of the authors' file.
     split_text += (i % 3 == 2) ? "2\n" : "1\n";
+    frames_written.Written();
   }
   WriteFileBytes(options.out / kSplitFileName, AsBytes(split_text));
 }
@@ -365,7 +367,9 @@ const DatasetReader& FlyingChairsReader() {
                                     {},
                                     {},
                                     "docs/datasets/flyingchairs.md",
-                                    {TaskKind::kFlow}};
+                                    {TaskKind::kFlow},
+                                    /*exclusion_file=*/false,
+                                    /*split_file=*/true};
   return reader;
 }
 

@@ -13,6 +13,7 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cctype>
 #include <cmath>
 #include <cstdio>
@@ -355,12 +356,21 @@ Enumeration EnumerateTrajectories(const ReaderOptions& options,
 // Pair selection over every trajectory (in parallel over trajectories; the
 // result order is the enumeration order).
 std::vector<HypersimPair> SelectPairs(const Enumeration& enumeration,
-                                      const HypersimOptions& hypersim) {
+                                      const HypersimOptions& hypersim,
+                                      const ProgressCallback& on_view = {}) {
   std::vector<std::vector<HypersimPair>> per_trajectory(
       enumeration.trajectories.size());
+  uint64_t views = 0;
+  for (const Trajectory& trajectory : enumeration.trajectories)
+    views += trajectory.frames.size();
+  ProgressCounter progress(on_view, views);
   tbb::parallel_for(size_t{0}, enumeration.trajectories.size(), [&](size_t t) {
     const Trajectory& trajectory = enumeration.trajectories[t];
+    std::atomic<uint64_t> loaded{0};  // views are read in parallel
     auto load = [&](int k) {
+      // Stops the whole selection (tbb rethrows in the caller).
+      progress.ThrowIfStopped();
+      if (++loaded <= trajectory.frames.size()) progress.Advance();
       PosedView view;
       view.camera = trajectory.model;
       view.cam_from_world = trajectory.poses[static_cast<size_t>(k)];
@@ -398,6 +408,9 @@ std::vector<HypersimPair> SelectPairs(const Enumeration& enumeration,
       pair.split = trajectory.splits[static_cast<size_t>(score.frame0)];
       per_trajectory[t].push_back(pair);
     }
+    // Views the selection never needed to read count as done.
+    if (loaded.load() < trajectory.frames.size())
+      progress.Advance(trajectory.frames.size() - loaded.load());
   });
   std::vector<HypersimPair> pairs;
   for (auto& list : per_trajectory) {
@@ -645,6 +658,9 @@ void SynthHypersim(const SynthOptions& options) {
       "scene_name,camera_name,frame_id,included_in_public_release,"
       "exclude_reason,split_partition_name\n";
 
+  SynthFrames frames_written(options,
+                             static_cast<uint64_t>(options.sequences) *
+                                 static_cast<uint64_t>(options.frames));
   for (int s = 0; s < options.sequences; ++s) {
     char name[32];
     std::snprintf(name, sizeof(name), "ai_001_%03d", s + 1);
@@ -706,6 +722,7 @@ void SynthHypersim(const SynthOptions& options) {
                      EncodeJpeg(render.image));
       split_csv += std::string(name) + "," + camera + "," + std::to_string(f) +
                    ",True,," + std::string(kSplits[s % 3]) + "\n";
+      frames_written.Written();
     }
     WriteHdf5Dataset(detail / camera / "camera_keyframe_orientations.hdf5",
                      "dataset",
@@ -853,8 +870,10 @@ HypersimFrame ReadHypersimFrame(const fs::path& root,
 }
 
 std::vector<HypersimPair> SelectHypersimPairs(const ReaderOptions& options,
-                                              const HypersimOptions& hypersim) {
-  return SelectPairs(EnumerateTrajectories(options, hypersim), hypersim);
+                                              const HypersimOptions& hypersim,
+                                              const ProgressCallback& on_view) {
+  return SelectPairs(
+      EnumerateTrajectories(options, hypersim), hypersim, on_view);
 }
 
 nlohmann::json HypersimPairJson(const HypersimPair& pair) {

@@ -18,6 +18,7 @@
 
 #include "converters/dataset_reader.h"
 #include "core/pair_selection.h"
+#include "core/progress.h"
 
 #include <nlohmann/json.hpp>
 
@@ -71,8 +72,12 @@ struct HypersimPair {
 // exclusions as the reader does) and selects pairs per trajectory. Reads
 // every enumerated depth map once (sampled for scoring; at most window + 1
 // sampled maps held per trajectory). options.limit is ignored here.
+// `on_view` is called after each view (frame) is scored; returning false
+// stops the selection (ProgressCancelled).
 std::vector<HypersimPair> SelectHypersimPairs(
-    const ReaderOptions& options, const HypersimOptions& hypersim = {});
+    const ReaderOptions& options,
+    const HypersimOptions& hypersim = {},
+    const ProgressCallback& on_view = {});
 
 // One JSON object per pair: dataset, scene, camera, frame0, frame1, split,
 // covisibility, covisibility_01, covisibility_10, rotation_degrees and

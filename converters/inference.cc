@@ -2,6 +2,7 @@
 
 #include "converters/validation.h"
 #include "core/disparity.h"
+#include "core/text.h"
 #include "formats/file_error.h"
 
 #include <tbb/parallel_for.h>
@@ -418,12 +419,16 @@ InferenceReport EvaluateShards(const fs::path& path,
   report.model_sha256 = options.model_sha256;
   report.samples.resize(keys.size());
   if (options.out_dir.empty()) {
+    ProgressCounter progress(options.progress, keys.size());
     arena.execute([&] {
       tbb::parallel_for(size_t{0}, keys.size(), [&](size_t i) {
+        if (progress.Stopped()) return;
         report.samples[i] =
             EvaluateOne(store, keys[i], matcher, options, nullptr);
+        progress.Advance(1, report.samples[i].error.empty() ? 0 : 1);
       });
     });
+    progress.ThrowIfStopped();
   } else {
     const PredictionSource source(
         store, keys, metas, matcher, options, &report.samples);
@@ -434,6 +439,7 @@ InferenceReport EvaluateShards(const fs::path& path,
     pipeline.on_error = OnError::kSkip;
     // Every sample must be evaluated, so nothing is kept from an earlier run.
     pipeline.force = true;
+    pipeline.progress = options.progress;
     report.predictions = RunShardPipeline(source, pipeline);
   }
   for (size_t i = 0; i < keys.size(); ++i) {
@@ -599,7 +605,8 @@ std::string InferenceReport::Text() const {
   std::ostringstream out;
   out << "matcher " << matcher;
   if (!model_sha256.empty()) out << " (model sha256 " << model_sha256 << ")";
-  out << " on " << path.string() << ": " << samples.size() << " samples\n";
+  out << " on " << path.string() << ": " << CountOf(samples.size(), "sample")
+      << "\n";
   for (const GroupInference& g : groups) {
     out << g.dataset << " / " << (g.task.empty() ? "?" : g.task) << ": "
         << g.samples << " samples";

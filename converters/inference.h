@@ -60,6 +60,10 @@ struct InferenceOptions {
   FlowToDepthOptions flow_to_depth;
   SparseMatchOptions sparse_matches;
   RelativePoseOptions relative_pose;
+  // After each evaluated sample (rejected = could not be evaluated; with
+  // out_dir, the shard pipeline's progress); returning false stops the run
+  // (ProgressCancelled; the pipeline removes its temporary files).
+  ProgressCallback progress;
   // Empty when valid, else the first problem naming the field.
   std::string Check() const;
 };

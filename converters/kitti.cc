@@ -494,6 +494,7 @@ void SynthKitti(const KittiLayout& layout, const SynthOptions& options) {
     CreateFolder(dir);
   }
   int index = 0;
+  SynthFrames frames_written(options, static_cast<uint64_t>(pairs));
   for (int s = 0; s < options.sequences; ++s) {
     const std::vector<Rigid3d> poses =
         SynthTrajectory(options.seed, s, options.frames);
@@ -525,6 +526,7 @@ void SynthKitti(const KittiLayout& layout, const SynthOptions& options) {
                KittiDisparityGroundTruth(stereo, true));
       WritePng(training / layout.disp_noc / name10,
                KittiDisparityGroundTruth(stereo, false));
+      frames_written.Written();
     }
   }
 }

@@ -856,6 +856,9 @@ void SynthKubric(const SynthOptions& options) {
   SynthTrajectoryOptions motion;
   motion.step = 0.15;
   motion.turn_degrees = 1.5;
+  SynthFrames frames_written(options,
+                             static_cast<uint64_t>(options.sequences) *
+                                 static_cast<uint64_t>(options.frames));
   for (int s = 0; s < options.sequences; ++s) {
     // Odd videos use the normalised flow unit of 2021-09 .. 2022-02 renders.
     const bool normalized = s % 2 == 1;
@@ -913,6 +916,7 @@ void SynthKubric(const SynthOptions& options) {
                              pose.quaternion[1],
                              pose.quaternion[2],
                              pose.quaternion[3]});
+      frames_written.Written();
     }
     json ranges = json::object();
     WriteFlowBatch(dir, "forward_flow", forward, ranges);

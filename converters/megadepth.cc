@@ -335,6 +335,9 @@ void SynthMegaDepth(const SynthOptions& options) {
   constexpr double kMaxMatchDegrees = 40.0;
   const Scene scene = MakeSynthScene(options.seed);
 
+  SynthFrames frames_written(options,
+                             static_cast<uint64_t>(options.sequences) *
+                                 static_cast<uint64_t>(options.frames + 1));
   for (int s = 0; s < options.sequences; ++s) {
     char scene_name[16];
     std::snprintf(scene_name, sizeof(scene_name), "%04d", s);
@@ -405,6 +408,7 @@ void SynthMegaDepth(const SynthOptions& options) {
       renders.push_back(Render(scene, ray_cameras.back()));
       cameras.push_back(camera);
       images.push_back(image);
+      frames_written.Written();
     }
 
     // SfM points: hit points on a 20 px grid of every view, observed by every
@@ -741,10 +745,14 @@ std::vector<MegaDepthPair> SelectPairsByOverlap(
 }
 
 std::vector<MegaDepthPair> MegaDepthPairs(const fs::path& root,
-                                          const MegaDepthPairOptions& options) {
+                                          const MegaDepthPairOptions& options,
+                                          const ProgressCallback& on_scene) {
   CheckPairOptions(options);
   std::vector<MegaDepthPair> all;
-  for (const std::string& name : ListMegaDepthScenes(root)) {
+  const std::vector<std::string> names = ListMegaDepthScenes(root);
+  ProgressCounter progress(on_scene, names.size());
+  for (const std::string& name : names) {
+    progress.ThrowIfStopped();
     const MegaDepthScene scene = ReadMegaDepthScene(root, name);
     std::vector<ColmapImage> images;
     images.reserve(scene.images.size());
@@ -756,7 +764,9 @@ std::vector<MegaDepthPair> MegaDepthPairs(const fs::path& root,
       pair.scene = name;
       all.push_back(std::move(pair));
     }
+    progress.Advance();
   }
+  progress.ThrowIfStopped();
   return all;
 }
 

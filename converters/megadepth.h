@@ -18,6 +18,7 @@
 #include "converters/dataset_reader.h"
 #include "core/camera.h"
 #include "core/pose.h"
+#include "core/progress.h"
 #include "formats/colmap_model.h"
 
 #include <cstdint>
@@ -110,9 +111,12 @@ std::vector<MegaDepthPair> SelectPairsByOverlap(
 
 // The selected pairs of every scene under root (what `panconvert pairs
 // megadepth` writes; the reader converts exactly these, both directions).
+// `on_scene` is called after each scene; returning false stops the
+// selection (ProgressCancelled).
 std::vector<MegaDepthPair> MegaDepthPairs(
     const std::filesystem::path& root,
-    const MegaDepthPairOptions& options = {});
+    const MegaDepthPairOptions& options = {},
+    const ProgressCallback& on_scene = {});
 
 // The reader's open() with explicit pair-selection options (open() uses the
 // defaults): both directions of every pair MegaDepthPairs selects.

@@ -210,6 +210,7 @@ void SynthMiddlebury(const SynthOptions& options) {
   rig.baseline = 0.193001;
   const Scene scene = MakeSynthScene(options.seed);
   const int scenes = options.sequences * options.frames;
+  SynthFrames frames_written(options, static_cast<uint64_t>(scenes));
   for (int i = 0; i < scenes; ++i) {
     const fs::path dir =
         options.out / "trainingQ" / ("Synth" + std::to_string(i) + "");
@@ -240,6 +241,7 @@ void SynthMiddlebury(const SynthOptions& options) {
     std::ofstream out(dir / "calib.txt");
     WriteMiddleburyCalib(out, calib);
     if (!out) throw FileError(dir / "calib.txt", "cannot write");
+    frames_written.Written();
   }
 }
 

@@ -987,7 +987,8 @@ const DatasetReader& FlyingThings3DReader() {
       {"clean", "final"},
       {"left", "right"},
       "docs/datasets/flyingthings3d.md",
-      {TaskKind::kFlow, TaskKind::kStereo, TaskKind::kPosed}};
+      {TaskKind::kFlow, TaskKind::kStereo, TaskKind::kPosed},
+      /*exclusion_file=*/true};
   return reader;
 }
 

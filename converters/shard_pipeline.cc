@@ -1,6 +1,7 @@
 #include "converters/shard_pipeline.h"
 
 #include "core/sha256.h"
+#include "core/text.h"
 #include "formats/file_error.h"
 #include "formats/hdf5_shard.h"
 #include "formats/tar.h"
@@ -419,6 +420,7 @@ ShardPlan PlanShards(const SampleSource& source,
 nlohmann::json PipelineSummary::ToJson() const {
   return {{"planned_samples", planned_samples},
           {"written_samples", written_samples},
+          {"kept_samples", kept_samples},
           {"rejected_samples", rejected_samples},
           {"shards", shards},
           {"shards_kept", shards_kept},
@@ -429,9 +431,11 @@ nlohmann::json PipelineSummary::ToJson() const {
 
 std::string PipelineSummary::BriefReport() const {
   std::ostringstream out;
-  out << shards << " shards (" << shards_kept << " kept, " << shards_written
-      << " written), " << written_samples << " samples, " << rejected_samples
-      << " rejected";
+  out << CountOf(shards, "shard") << " (" << shards_kept << " kept, "
+      << shards_written << " written), "
+      << CountOf(written_samples + kept_samples, "sample") << " ("
+      << written_samples << " written, " << kept_samples << " kept), "
+      << rejected_samples << " rejected in " << Seconds(seconds);
   return out.str();
 }
 
@@ -786,6 +790,7 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
                          {"bytes", record.at("bytes")},
                          {"sha256", record.at("sha256")}});
     num_samples += nsamples;
+    if (keep[shard.index]) summary.kept_samples += nsamples;
     for (const auto& [dataset, tasks] : record.at("samples").items()) {
       for (const auto& [task, n] : tasks.items()) {
         const uint64_t count = n.get<uint64_t>();
@@ -823,7 +828,6 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
                                 {"plan_sha256", plan.sha256},
                                 {"rejects", kRejectsFile},
                                 {"rejects_sha256", Sha256Of(rejects_text)}};
-  summary.written_samples = num_samples;
   summary.rejected_samples = num_rejects;
   summary.index_path = dir / kIndexFile;
   WriteTextAtomically(summary.index_path, index.dump(1) + "\n");

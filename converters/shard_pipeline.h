@@ -22,6 +22,7 @@
 // for interrupted-and-resumed runs.
 
 #include "converters/dataset_registry.h"
+#include "core/progress.h"
 #include "formats/shard_reader.h"
 #include "formats/shard_sample.h"
 
@@ -80,11 +81,7 @@ OnError ParseOnError(std::string_view name);
 
 // Where a run is: samples done (written, rejected or kept from an earlier
 // run) of the samples this process handles, and the rejects of this run.
-struct PipelineProgress {
-  uint64_t done = 0;
-  uint64_t total = 0;
-  uint64_t rejected = 0;
-};
+using PipelineProgress = ProgressUpdate;
 
 struct PipelineOptions {
   std::filesystem::path out_dir;           // created when missing
@@ -118,9 +115,9 @@ struct PipelineOptions {
 };
 
 // Thrown when the progress callback asks to stop.
-class PipelineCancelled : public std::runtime_error {
+class PipelineCancelled : public ProgressCancelled {
  public:
-  using std::runtime_error::runtime_error;
+  using ProgressCancelled::ProgressCancelled;
 };
 
 // One shard of the plan.
@@ -148,7 +145,10 @@ ShardPlan PlanShards(const SampleSource& source,
 struct PipelineSummary {
   std::string plan_sha256;
   uint64_t planned_samples = 0;
-  uint64_t written_samples = 0;
+  uint64_t written_samples = 0;  // converted and written by this run
+  // In shards kept from an earlier run (counted when the index is written;
+  // 0 for a split build's worker).
+  uint64_t kept_samples = 0;
   uint64_t rejected_samples = 0;
   uint64_t shards = 0;
   uint64_t shards_kept = 0;     // verified and kept from an earlier run
@@ -157,7 +157,8 @@ struct PipelineSummary {
   std::filesystem::path index_path;
 
   nlohmann::json ToJson() const;
-  // One line: "12 shards (3 kept, 9 written), 1000 samples, 2 rejected".
+  // One line: "12 shards (3 kept, 9 written), 1000 samples (700 written,
+  // 300 kept), 2 rejected in 1.25 s".
   std::string BriefReport() const;
 };
 

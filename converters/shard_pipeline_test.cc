@@ -348,7 +348,8 @@ TEST(RunShardPipeline, WorkerSplitThenIndexStepMatchesOneProcess) {
   worker(1, 3);
   const PipelineSummary indexed = RunShardPipeline(source, index_only);
   EXPECT_EQ(indexed.shards_written, 0u);
-  EXPECT_EQ(indexed.written_samples, 19u);
+  EXPECT_EQ(indexed.written_samples, 0u);  // every shard was a worker's
+  EXPECT_EQ(indexed.kept_samples, 19u);
   EXPECT_FALSE(fs::exists(busy));  // stale once every worker is done
   EXPECT_EQ(HashFolder(single), HashFolder(split));
   fs::remove_all(single);

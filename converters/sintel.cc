@@ -235,6 +235,9 @@ void SynthSintel(const SynthOptions& options) {
   camera.cy = 217.5;
   const Scene scene = MakeSynthScene(options.seed);
   const fs::path training = options.out / "training";
+  SynthFrames frames_written(options,
+                             static_cast<uint64_t>(options.sequences) *
+                                 static_cast<uint64_t>(options.frames));
   for (int s = 0; s < options.sequences; ++s) {
     const std::string name = kScenes[s];
     for (const char* folder :
@@ -253,6 +256,7 @@ void SynthSintel(const SynthOptions& options) {
       WritePng(training / "clean" / name / FrameName(f + 1, ".png"), clean);
       WritePng(training / "final" / name / FrameName(f + 1, ".png"),
                final_image);
+      frames_written.Written();
     }
     for (int f = 0; f + 1 < options.frames; ++f) {
       const CorrespondenceResult result =

@@ -493,6 +493,9 @@ void SynthSpring(const SynthOptions& options) {
   image_rig.baseline = kBaseline;
   gt_rig.camera = GroundTruthCamera(image_camera);
   gt_rig.baseline = kBaseline;
+  SynthFrames frames_written(options,
+                             static_cast<uint64_t>(options.sequences) *
+                                 static_cast<uint64_t>(options.frames));
   for (int s = 0; s < options.sequences; ++s) {
     const fs::path dir = options.out / "train" / Frame4(s + 1);
     const std::vector<Rigid3d> poses =
@@ -553,6 +556,7 @@ void SynthSpring(const SynthOptions& options) {
                            5);
         }
       }
+      frames_written.Written();
     }
     const std::vector<SpringIntrinsics> rows(
         options.frames,

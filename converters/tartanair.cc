@@ -709,6 +709,9 @@ void SynthTartanAir(const SynthOptions& options) {
   camera.fx = camera.fy = kFocal;
   camera.cx = kCx;
   camera.cy = kCy;
+  SynthFrames frames_written(options,
+                             static_cast<uint64_t>(options.sequences) *
+                                 static_cast<uint64_t>(options.frames));
   for (int s = 0; s < options.sequences; ++s) {
     // Even sequences go to Easy/, odd ones to Hard/, so both splits exist.
     const fs::path dir = options.out / "raycastdemo" /
@@ -746,6 +749,7 @@ void SynthTartanAir(const SynthOptions& options) {
       pose_left += PoseLine(left.cam_from_world());
       pose_right += PoseLine(right.cam_from_world());
       lefts.push_back(left);
+      frames_written.Written();
     }
     WriteText(dir / "pose_left.txt", pose_left);
     WriteText(dir / "pose_right.txt", pose_right);

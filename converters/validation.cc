@@ -1,6 +1,7 @@
 #include "converters/validation.h"
 
 #include "converters/panel.h"
+#include "core/text.h"
 #include "core/warp.h"
 #include "formats/binary_io.h"
 #include "formats/file_error.h"
@@ -404,13 +405,17 @@ ValidationReport ValidateShards(const fs::path& path,
   report.path = path;
   report.options = options;
   report.samples.resize(chosen.size());
+  ProgressCounter progress(options.progress, chosen.size());
   arena.execute([&] {
     tbb::parallel_for(size_t{0}, chosen.size(), [&](size_t i) {
+      if (progress.Stopped()) return;
       report.samples[i] = ValidateOne(store, keys[chosen[i]], options);
       if (report.samples[i].dataset.empty())
         report.samples[i].dataset = dataset_of[chosen[i]];
+      progress.Advance(1, report.samples[i].error.empty() ? 0 : 1);
     });
   });
+  progress.ThrowIfStopped();
 
   std::map<std::string, std::vector<const SampleValidation*>> rows;
   for (const SampleValidation& s : report.samples)
@@ -509,7 +514,7 @@ std::string ValidationReport::Text() const {
       }
     }
   }
-  out << samples.size() << " samples in " << Format("%.2f", seconds) << " s ("
+  out << CountOf(samples.size(), "sample") << " in " << Seconds(seconds) << " ("
       << Format("%.1f", seconds > 0 ? samples.size() / seconds : 0.0)
       << " samples/s); " << (any_failed() ? "a dataset FAILED" : "ok") << "\n";
   return out.str();

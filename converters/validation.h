@@ -8,6 +8,7 @@
 // alternative and a verdict naming the most likely convention error.
 
 #include "core/convention_check.h"
+#include "core/progress.h"
 #include "formats/shard_reader.h"
 #include "formats/shard_sample.h"
 
@@ -65,6 +66,9 @@ struct ValidationOptions {
   double fb_relative = 0.05;
   // Panels of the worst samples per dataset in the HTML report.
   int panels_per_dataset = 4;
+  // After each checked sample (rejected = could not be decoded); returning
+  // false stops the run (ProgressCancelled).
+  ProgressCallback progress;
 
   std::string Check() const;
 };

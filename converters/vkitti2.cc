@@ -700,6 +700,9 @@ void SynthVkitti2(const SynthOptions& options) {
   camera.cx = kCx;
   camera.cy = kCy;
   const fs::path& out = options.out;
+  SynthFrames frames_written(options,
+                             static_cast<uint64_t>(options.sequences) *
+                                 static_cast<uint64_t>(options.frames));
   for (int s = 0; s < options.sequences; ++s) {
     const fs::path sequence =
         fs::path(kScenes[s % 5]) / kVariations[(s / 5) % 10];
@@ -733,6 +736,7 @@ void SynthVkitti2(const SynthOptions& options) {
         intrinsic_rows.push_back({f, k, kFocal, kFocal, kCx, kCy});
         extrinsic_rows.push_back({f, k, cam.cam_from_world().ToMatrix()});
       }
+      frames_written.Written();
     }
     for (int k = 0; k < 2; ++k) {
       const std::string folder = "Camera_" + std::to_string(k);

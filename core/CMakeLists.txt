@@ -11,9 +11,11 @@ panconvert_add_library(panconvert_core
     flow_color.h flow_color.cc
     metrics.h metrics.cc
     photometric.h photometric.cc
+    progress.h progress.cc
     pose.h pose.cc
     random.h random.cc
     sha256.h sha256.cc
+    text.h text.cc
     types.h
     warp.h warp.cc
   PUBLIC_LINK_LIBS
@@ -29,7 +31,7 @@ set_source_files_properties(depth_flow.cc PROPERTIES COMPILE_OPTIONS
                             -ffp-contract=off)
 
 if(PANCONVERT_TESTS)
-  foreach(name augment camera depth_flow disparity flow_color metrics pose random sha256 warp)
+  foreach(name augment camera depth_flow disparity flow_color metrics pose progress random sha256 text warp)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_core)
   endforeach()
   # Validation by warping (docs/validation.md).

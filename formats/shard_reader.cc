@@ -1,6 +1,7 @@
 #include "formats/shard_reader.h"
 
 #include "core/sha256.h"
+#include "core/text.h"
 #include "formats/file_error.h"
 #include "formats/hdf5_shard.h"
 
@@ -9,6 +10,7 @@
 #include <fstream>
 #include <iomanip>
 #include <sstream>
+#include <utility>
 
 namespace panconvert {
 namespace fs = std::filesystem;
@@ -249,70 +251,106 @@ nlohmann::json VerifyReport::ToJson() const {
   return doc;
 }
 
-VerifyReport VerifyShards(const fs::path& path, bool structure) {
-  const std::vector<fs::path> folders = IndexedSubfolders(path);
-  if (!folders.empty()) {
-    VerifyReport report;
-    report.dir = path;
-    for (const fs::path& folder : folders) {
-      const VerifyReport sub = VerifyShards(folder, structure);
-      const std::string name = folder.filename().string();
-      if (!sub.index_error.empty()) {
-        report.shards.push_back({name + "/index.json", false, sub.index_error});
-      }
-      for (ShardCheck check : sub.shards) {
-        check.url = name + "/" + check.url;
-        report.shards.push_back(check);
-      }
-    }
-    return report;
-  }
-  VerifyReport report;
-  report.dir = fs::is_directory(path) ? path : path.parent_path();
+namespace {
+
+// One folder's index for VerifyShards, or why it is unusable; `prefix` goes
+// before its urls ("<dataset>/" in a corpus).
+struct FolderToVerify {
+  std::string prefix;
   ShardIndex index;
+  std::string index_error;
+};
+
+FolderToVerify ReadFolderToVerify(const fs::path& path, std::string prefix) {
+  FolderToVerify folder;
+  folder.prefix = std::move(prefix);
   try {
-    index = ReadShardIndex(path);
+    folder.index = ReadShardIndex(path);
   } catch (const std::exception& e) {
-    report.index_error = e.what();
-    return report;
+    folder.index_error = e.what();
   }
-  for (const ShardIndexEntry& entry : index.shards) {
-    ShardCheck check;
-    check.url = entry.url;
-    const fs::path file = index.dir / entry.url;
-    try {
-      uint64_t size = 0;
-      if (!fs::exists(file)) throw FileError(file, "missing");
-      const std::string sha = FileSha256(file, &size);
-      if (entry.sha256.empty())
-        throw FileError(file, "index.json has no sha256 for this shard");
-      if (size != entry.bytes) {
-        throw FileError(
-            file,
-            "size " + std::to_string(size) + " bytes, index.json says " +
-                std::to_string(entry.bytes) + " (truncated or appended)");
-      }
-      if (sha != entry.sha256) {
-        throw FileError(file,
-                        "sha256 " + sha + " does not match index.json (" +
-                            entry.sha256 + "): the file is corrupt");
-      }
-      if (structure) {
-        const auto reader = OpenShard(file);
-        if (reader->size() != entry.nsamples) {
-          throw FileError(file,
-                          "holds " + std::to_string(reader->size()) +
-                              " samples, index.json says " +
-                              std::to_string(entry.nsamples));
-        }
-      }
-      check.ok = true;
-    } catch (const std::exception& e) {
-      check.ok = false;
-      check.reason = e.what();
+  return folder;
+}
+
+ShardCheck VerifyShard(const ShardIndex& index,
+                       const ShardIndexEntry& entry,
+                       bool structure) {
+  ShardCheck check;
+  check.url = entry.url;
+  const fs::path file = index.dir / entry.url;
+  try {
+    uint64_t size = 0;
+    if (!fs::exists(file)) throw FileError(file, "missing");
+    const std::string sha = FileSha256(file, &size);
+    if (entry.sha256.empty())
+      throw FileError(file, "index.json has no sha256 for this shard");
+    if (size != entry.bytes) {
+      throw FileError(
+          file,
+          "size " + std::to_string(size) + " bytes, index.json says " +
+              std::to_string(entry.bytes) + " (truncated or appended)");
     }
-    report.shards.push_back(check);
+    if (sha != entry.sha256) {
+      throw FileError(file,
+                      "sha256 " + sha + " does not match index.json (" +
+                          entry.sha256 + "): the file is corrupt");
+    }
+    if (structure) {
+      const auto reader = OpenShard(file);
+      if (reader->size() != entry.nsamples) {
+        throw FileError(file,
+                        "holds " + std::to_string(reader->size()) +
+                            " samples, index.json says " +
+                            std::to_string(entry.nsamples));
+      }
+    }
+    check.ok = true;
+  } catch (const std::exception& e) {
+    check.ok = false;
+    check.reason = e.what();
   }
+  return check;
+}
+
+}  // namespace
+
+VerifyReport VerifyShards(const fs::path& path,
+                          bool structure,
+                          const ProgressCallback& progress) {
+  const std::vector<fs::path> subfolders = IndexedSubfolders(path);
+  const bool corpus = !subfolders.empty();
+  std::vector<FolderToVerify> folders;
+  if (!corpus) folders.push_back(ReadFolderToVerify(path, ""));
+  for (const fs::path& folder : subfolders) {
+    folders.push_back(
+        ReadFolderToVerify(folder, folder.filename().string() + "/"));
+  }
+  uint64_t total = 0;
+  for (const FolderToVerify& folder : folders)
+    total += folder.index.shards.size();
+  ProgressCounter counter(progress, total);
+
+  VerifyReport report;
+  report.dir = corpus || fs::is_directory(path) ? path : path.parent_path();
+  for (const FolderToVerify& folder : folders) {
+    if (!folder.index_error.empty()) {
+      if (!corpus) {
+        report.index_error = folder.index_error;
+      } else {
+        report.shards.push_back(
+            {folder.prefix + "index.json", false, folder.index_error});
+      }
+      continue;
+    }
+    for (const ShardIndexEntry& entry : folder.index.shards) {
+      if (counter.Stopped()) break;
+      ShardCheck check = VerifyShard(folder.index, entry, structure);
+      check.url = folder.prefix + check.url;
+      counter.Advance(1, check.ok ? 0 : 1);
+      report.shards.push_back(std::move(check));
+    }
+  }
+  counter.ThrowIfStopped();
   return report;
 }
 
@@ -338,7 +376,8 @@ nlohmann::json InspectReport::ToJson() const {
 
 std::string InspectReport::Report() const {
   std::ostringstream out;
-  out << num_samples << " samples in " << num_shards << " shards\n";
+  out << CountOf(num_samples, "sample") << " in "
+      << CountOf(num_shards, "shard") << "\n";
   for (const auto& [dataset, tasks] : samples) {
     out << "  " << dataset << ":";
     for (const auto& [task, n] : tasks) out << " " << task << "=" << n;
@@ -350,14 +389,24 @@ std::string InspectReport::Report() const {
   out << "\nvalid fraction: " << std::fixed << std::setprecision(4)
       << valid_fraction() << "\n";
   out << "flow magnitude (px) percentiles:";
-  for (const auto& [p, value] : magnitude_percentiles) {
-    out << " p" << p << "=" << std::setprecision(3) << value;
+  // In increasing order ("99.9" sorts before "100" only as a number).
+  for (const auto& [key, label] :
+       {std::pair<const char*, const char*>{"50", "p50"},
+        {"90", "p90"},
+        {"99", "p99"},
+        {"99.9", "p99.9"},
+        {"100", "max"}}) {
+    const auto it = magnitude_percentiles.find(key);
+    if (it == magnitude_percentiles.end()) continue;
+    out << " " << label << "=" << std::setprecision(3) << it->second;
   }
   out << "\n";
   return out.str();
 }
 
-InspectReport InspectShards(const fs::path& path, uint64_t limit) {
+InspectReport InspectShards(const fs::path& path,
+                            uint64_t limit,
+                            const ProgressCallback& progress) {
   std::vector<fs::path> folders = IndexedSubfolders(path);
   if (folders.empty()) folders.push_back(path);
   InspectReport report;
@@ -365,14 +414,22 @@ InspectReport InspectShards(const fs::path& path, uint64_t limit) {
       static_cast<size_t>(kBinsPerPixel * kMaxHistogramPixels) + 1;
   std::vector<uint64_t> histogram(num_bins, 0);
   double max_magnitude = 0.0;
+  std::vector<std::unique_ptr<ShardDataset>> datasets;
+  uint64_t total = 0;
   for (const fs::path& folder : folders) {
-    const ShardDataset dataset(folder);
-    report.num_shards += dataset.shards().size();
-    for (const auto& shard : dataset.shards()) {
+    datasets.push_back(std::make_unique<ShardDataset>(folder));
+    total += datasets.back()->keys().size();
+  }
+  ProgressCounter counter(progress, limit ? std::min(limit, total) : total);
+  for (const auto& dataset : datasets) {
+    report.num_shards += dataset->shards().size();
+    for (const auto& shard : dataset->shards()) {
       for (const std::string& key : shard->keys()) {
         if (limit && report.num_samples >= limit) break;
+        if (counter.Stopped()) break;
         const Sample sample = shard->GetSample(key);
         ++report.num_samples;
+        counter.Advance();
         const std::string name =
             sample.meta.value("dataset", std::string("unknown"));
         const std::string task =
@@ -424,6 +481,7 @@ InspectReport InspectShards(const fs::path& path, uint64_t limit) {
     }
     report.magnitude_percentiles["100"] = max_magnitude;
   }
+  counter.ThrowIfStopped();
   return report;
 }
 

@@ -5,6 +5,7 @@
 // verification against that index, and the statistics `panconvert inspect`
 // prints. See docs/shards.md.
 
+#include "core/progress.h"
 #include "formats/shard_sample.h"
 #include "formats/tar.h"
 
@@ -152,8 +153,11 @@ struct VerifyReport {
 // samples. Never throws for bad data: problems are reported per shard. A
 // corpus folder without index.json is checked subfolder by subfolder
 // (DIR/<dataset>/index.json; urls then read "<dataset>/<url>").
+// `progress` is called after each shard (rejected = bad); returning false
+// stops the check (ProgressCancelled).
 VerifyReport VerifyShards(const std::filesystem::path& path,
-                          bool structure = true);
+                          bool structure = true,
+                          const ProgressCallback& progress = {});
 
 // What a shard folder holds, for `panconvert inspect`.
 struct InspectReport {
@@ -180,7 +184,10 @@ struct InspectReport {
 
 // Decodes every sample of the folder (`limit` > 0 stops after that many); a
 // corpus folder without index.json aggregates its subfolders' indexes.
+// `progress` is called after each decoded sample; returning false stops
+// (ProgressCancelled).
 InspectReport InspectShards(const std::filesystem::path& path,
-                            uint64_t limit = 0);
+                            uint64_t limit = 0,
+                            const ProgressCallback& progress = {});
 
 }  // namespace panconvert

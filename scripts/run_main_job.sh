@@ -7,32 +7,53 @@
 # stereo augmentation, index), each dataset's shards are verified and validated by
 # warping, the corpus is summarised, and the geometry core is checked against
 # ray-cast ground truth (`panconvert demo`).
+# Every step is printed with the seconds since the start; the package manager's
+# and the compiler's output go to a log file (its path is printed first, and
+# its last lines when a step fails).
 # Exit code: 0 when every step passes, else the failing step's code.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-scripts/install_deps.sh
-cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release -DPANCONVERT_TESTS=OFF >/dev/null
-cmake --build build -j2 --target panconvert
-pc=build/tools/panconvert
 out=${PANCONVERT_MAIN_OUT:-build/main_job}
 recipe=${PANCONVERT_MAIN_RECIPE:-manifests/synthetic-mini.json}
 mkdir -p "$out"
+log=$(realpath "$out")/setup.log
+: >"$log"
+start=$(date +%s)
+step() { echo "== [$(($(date +%s) - start)) s] $*"; }
+# Runs a command with its output appended to $log; on failure shows the log's
+# tail and exits with the command's code.
+logged() {
+  local code=0
+  "$@" >>"$log" 2>&1 || code=$?
+  if ((code != 0)); then
+    echo "failed (exit $code): $*; the last lines of $log:" >&2
+    tail -n 40 "$log" >&2
+    exit "$code"
+  fi
+}
+echo "package manager and compiler output: $log"
+step "install the dependencies (Debian 12 packages; skipped when present)"
+logged scripts/install_deps.sh
+step "build panconvert (Release)"
+logged cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release -DPANCONVERT_TESTS=OFF
+logged cmake --build build -j2 --target panconvert
+pc=build/tools/panconvert
 export PANCONVERT_DATA="$out/data"
 datasets=$($pc build "$recipe" --out "$out/corpus" --check --json |
   python3 -c 'import json, sys; print(" ".join(json.load(sys.stdin)["datasets"]))')
-echo "== synth: $(echo $datasets | wc -w) datasets in their native layouts"
+step "synth: $(echo $datasets | wc -w) datasets in their native layouts"
 for ds in $datasets; do
   rm -rf "$PANCONVERT_DATA/$ds"
   $pc synth "$ds" --out "$PANCONVERT_DATA/$ds" --seed 1 >/dev/null
 done
-echo "== build $recipe -> $out/corpus"
-$pc build "$recipe" --out "$out/corpus" --progress none
+step "build $recipe -> $out/corpus"
+$pc build "$recipe" --out "$out/corpus"
 for ds in $datasets; do
-  echo "== $ds: verify, validate"
+  step "$ds: verify, validate"
   $pc verify "$out/corpus/$ds" | tail -n 1
   $pc validate "$out/corpus/$ds" --report "$out/report/$ds" | tail -n +1
 done
-echo "== what the corpus holds"
+step "what the corpus holds"
 /usr/bin/env python3 - "$out/corpus/corpus.json" <<'PY'
 import json, sys
 corpus = json.load(open(sys.argv[1]))
@@ -44,6 +65,7 @@ for name, stage in corpus["stages"].items():
     print(f'  {name}: {stage["num_samples"]} samples from {len(stage["datasets"])} datasets')
 print(f'  total: {corpus["num_samples"]} samples, {corpus["num_rejects"]} rejected')
 PY
-echo "== geometry core against ray-cast ground truth"
+step "geometry core against ray-cast ground truth"
 $pc demo --out "$out/demo"
+step "done"
 echo "corpus: $out/corpus/corpus.json   validation reports: $out/report/<dataset>/index.html"

@@ -9,9 +9,17 @@
 # PANCONVERT_SKIP_SANITIZER=1 skips step 3 for a quick local run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-PANCONVERT_DEV_TOOLS=1 scripts/install_deps.sh
 start=$(date +%s)
 stamp() { echo "== [$(($(date +%s) - start)) s] $*"; }
+# The package manager's output goes to a log (the compiler's and the tests'
+# stay on the console: CI reads them).
+mkdir -p build
+deps_log=$PWD/build/install_deps.log
+stamp "install the dependencies (package manager output: $deps_log)"
+if ! PANCONVERT_DEV_TOOLS=1 scripts/install_deps.sh >"$deps_log" 2>&1; then
+  tail -n 40 "$deps_log" >&2
+  exit 1
+fi
 
 stamp "format check"
 scripts/check_format.sh

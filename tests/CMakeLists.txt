@@ -52,6 +52,14 @@ if(PANCONVERT_SYSTEM_PYTHON)
                    --panconvert $<TARGET_FILE:panconvert> --source ${PROJECT_SOURCE_DIR})
   set_tests_properties(tests/build_e2e PROPERTIES TIMEOUT 900 LABELS "e2e" COST 200)
 endif()
+# The command line through the binary: progress of every long command,
+# Ctrl-C, typos and invalid values, help texts, summaries (docs/cli.md).
+if(PANCONVERT_SYSTEM_PYTHON)
+  add_test(NAME tests/cli_e2e
+           COMMAND ${PANCONVERT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli_e2e_test.py
+                   --panconvert $<TARGET_FILE:panconvert>)
+  set_tests_properties(tests/cli_e2e PROPERTIES TIMEOUT 300 LABELS "e2e")
+endif()
 add_test(NAME cli/help_build COMMAND panconvert build --help)
 set_tests_properties(cli/help_build PROPERTIES PASS_REGULAR_EXPRESSION "Usage")
 

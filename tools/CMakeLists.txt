@@ -16,7 +16,7 @@ target_link_libraries(panconvert_bench PUBLIC panconvert_converters TBB::tbb
 add_executable(panconvert
   main.cc
   allocator.h allocator.cc
-  commands.h
+  commands.h commands.cc
   interrupt.h interrupt.cc
   demo_command.cc
   info_command.cc
@@ -29,6 +29,7 @@ add_executable(panconvert
   build_command.cc
   infer_command.cc
   progress.h progress.cc
+  unknown_words.h unknown_words.cc
   bench_command.cc
 )
 target_compile_options(panconvert PRIVATE ${PANCONVERT_WARNING_FLAGS})
@@ -40,6 +41,9 @@ target_compile_definitions(panconvert PRIVATE PANCONVERT_VERSION="${PROJECT_VERS
 
 if(PANCONVERT_TESTS)
   panconvert_add_test(allocator_test SRCS allocator_test.cc allocator.cc)
+  panconvert_add_test(unknown_words_test
+    SRCS unknown_words_test.cc unknown_words.cc
+    LINK_LIBS panconvert_core CLI11::CLI11)
 endif()
 
 if(PANCONVERT_BENCHMARKS)

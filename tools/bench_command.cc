@@ -7,6 +7,7 @@
 #include "tools/bench/pipeline_bench.h"
 #include "tools/bench/subprocess.h"
 #include "tools/commands.h"
+#include "tools/progress.h"
 
 #include <nlohmann/json.hpp>
 
@@ -32,6 +33,10 @@ constexpr double kMinThreadScaling = 1.8;   // 1 -> 2 threads
 constexpr double kMaxRatioToFloor = 1.3;    // conversion / I/O floor
 constexpr double kMaxRssGrowth = 1.25;      // large / small dataset
 
+constexpr const char* kQuickNote =
+    "quick run: tiny sizes and few repeats check that every part runs; its "
+    "timings are not measurements and no bar is judged";
+
 struct BenchCommandOptions {
   bool json = false;
   bool check = false;
@@ -43,6 +48,7 @@ struct BenchCommandOptions {
   int repeats = 25;
   int threads = 0;  // 0: the e2e cases on 1 thread and on every core
   int memory_samples = 2000;
+  std::string progress = "auto";
 };
 
 std::string ReadFirstLine(const fs::path& path) {
@@ -86,6 +92,21 @@ struct Bar {
   }
 };
 
+// Runs one part of the bench. Ctrl-C reaches the tools it runs (one process
+// group) first, and a tool that exits 130 is a failed run to the bench: with
+// a signal pending, that failure is the interruption.
+template <typename Part, typename Options>
+auto Interruptible(Part part, const Options& options) {
+  try {
+    return part(options);
+  } catch (const ProgressCancelled&) {
+    throw;
+  } catch (const std::exception&) {
+    if (InterruptRequested()) throw ProgressCancelled("interrupted");
+    throw;
+  }
+}
+
 std::string Fixed(double v, int digits = 2) {
   std::ostringstream s;
   s << std::fixed << std::setprecision(digits) << v;
@@ -102,6 +123,10 @@ CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
       "vs float32 and naive float64 numpy (1 and 2 threads), conversion per "
       "dataset kind vs the I/O floor (read + decode + write with SHA-256), "
       "peak RSS on a small vs a large dataset; see docs/benchmarks.md");
+  AddExamples(
+      cmd,
+      "Examples:\n  panconvert bench --quick\n  panconvert bench --check "
+      "--json > bench.json");
   cmd->add_flag("--json", o->json, "Print one JSON document");
   cmd->add_flag("--check",
                 o->check,
@@ -136,7 +161,12 @@ CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
                   o->memory_samples,
                   "Stereo pairs of the large memory dataset")
       ->check(CLI::Range(20, 1000000));
+  AddProgressOption(cmd, &o->progress);
   cmd->callback([o, exit_code] {
+    if (o->quick && o->check) {
+      throw std::invalid_argument(
+          "--check needs measurements; a --quick run makes none");
+    }
     std::set<std::string> parts;
     std::stringstream list(o->only);
     for (std::string part; std::getline(list, part, ',');) {
@@ -171,7 +201,11 @@ CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
       k.python = o->python.empty() ? DefaultPython() : o->python;
       k.numpy_script = o->numpy_script.empty() ? DefaultNumpyScript()
                                                : fs::path(o->numpy_script);
-      const bench::KernelBenchResult r = bench::RunKernelBench(k);
+      const CommandProgress progress(
+          o->progress, "bench kernels", "kernel", "timed");
+      k.progress = progress.Callback();
+      const bench::KernelBenchResult r =
+          progress.Run([&] { return Interruptible(bench::RunKernelBench, k); });
       report["kernels"] = r.ToJson();
       report["kernels"]["size"] = {k.width, k.height};
       for (const bench::KernelTiming& t : r.kernels) {
@@ -210,7 +244,12 @@ CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
     p.e2e_repeats = o->quick ? 1 : 3;
     if (parts.count("e2e")) {
       nlohmann::json cases = nlohmann::json::array();
-      for (const bench::EndToEndResult& r : bench::RunEndToEndBench(p)) {
+      const CommandProgress progress(
+          o->progress, "bench end to end", "case", "measured");
+      p.progress = progress.Callback();
+      const std::vector<bench::EndToEndResult> results = progress.Run(
+          [&] { return Interruptible(bench::RunEndToEndBench, p); });
+      for (const bench::EndToEndResult& r : results) {
         nlohmann::json c = r.ToJson();
         c["bar"] = r.threads == bar_threads;
         cases.push_back(c);
@@ -233,7 +272,11 @@ CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
       // then stays flat for the next 3,400), so it measured warm-up rather
       // than dependence on the dataset's size.
       p.memory_small_sequences = o->quick ? 4 : o->memory_samples / 4;
-      const bench::MemoryResult m = bench::RunMemoryBench(p);
+      const CommandProgress progress(
+          o->progress, "bench memory", "conversion", "measured");
+      p.progress = progress.Callback();
+      const bench::MemoryResult m =
+          progress.Run([&] { return Interruptible(bench::RunMemoryBench, p); });
       report["memory"] = m.ToJson();
       bars.push_back({"peak RSS, " + std::to_string(m.large_samples) + " vs " +
                           std::to_string(m.small_samples) + " samples",
@@ -255,12 +298,18 @@ CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
            {"higher_is_better", b.higher_is_better},
            {"met", b.Met()}});
     }
-    report["bars"] = bar_json;
-    report["all_bars_met"] = all_met;
+    if (o->quick) {
+      // Nothing of a smoke run is a measurement: no bar is judged.
+      report["note"] = kQuickNote;
+    } else {
+      report["bars"] = bar_json;
+      report["all_bars_met"] = all_met;
+    }
 
     if (o->json) {
       std::cout << report.dump(2) << "\n";
     } else {
+      if (o->quick) std::cout << kQuickNote << "\n";
       const nlohmann::json& m = report["machine"];
       std::cout << "machine: " << m["cpu"].get<std::string>() << ", "
                 << m["hardware_threads"] << " threads, load "
@@ -296,10 +345,10 @@ CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
                     << " samples: " << Fixed(e["convert_samples_per_s"], 1)
                     << " samples/s, " << Fixed(e["convert_mb_per_s"], 0)
                     << " MB/s; floor " << Fixed(e["floor_samples_per_s"], 1)
-                    << " samples/s (read " << Fixed(e["floor_read_s"], 3)
-                    << " s, decode " << Fixed(e["floor_decode_s"], 3)
+                    << " samples/s (read " << Fixed(e["floor_read_s"], 2)
+                    << " s, decode " << Fixed(e["floor_decode_s"], 2)
                     << " s, write+sha256 "
-                    << Fixed(e["floor_write_sha256_s"], 3) << " s) -> "
+                    << Fixed(e["floor_write_sha256_s"], 2) << " s) -> "
                     << Fixed(e["ratio_convert_over_floor"]) << "x floor, "
                     << Fixed(e["net_ratio_convert_over_floor"])
                     << "x net of the " << Fixed(e["startup_s"], 2)
@@ -320,7 +369,7 @@ CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
                   << Fixed(mem["projected_peak_rss_mib_1m_samples"], 0)
                   << " MiB projected for 1M samples\n";
       }
-      for (const auto& b : report["bars"]) {
+      for (const auto& b : report.value("bars", nlohmann::json::array())) {
         std::cout << (b["met"].get<bool>() ? "  ok    " : "  MISSED ")
                   << b["bar"].get<std::string>() << ": "
                   << (b["value"].is_null() ? std::string("not measured")

@@ -3,6 +3,7 @@
 
 #include "converters/corpus_build.h"
 #include "converters/recipe.h"
+#include "core/text.h"
 #include "tools/commands.h"
 #include "tools/progress.h"
 
@@ -30,15 +31,22 @@ struct BuildCommandOptions {
 };
 
 void PrintHuman(const nlohmann::json& summary) {
+  const auto count = [](const nlohmann::json& n, const char* unit) {
+    return CountOf(n.get<uint64_t>(), unit);
+  };
   for (const nlohmann::json& d : summary["datasets"]) {
-    std::cout << d["dataset"].get<std::string>() << ": " << d["shards"]
-              << " shards (" << d["shards_kept"] << " kept, "
-              << d["shards_written"] << " written), " << d["written_samples"]
-              << " samples written, " << d["rejected_samples"] << " rejected\n";
+    std::cout << d["dataset"].get<std::string>() << ": "
+              << count(d["shards"], "shard") << " (" << d["shards_kept"]
+              << " kept, " << d["shards_written"] << " written), "
+              << d["written_samples"] << " samples written, "
+              << d["kept_samples"] << " kept, " << d["rejected_samples"]
+              << " rejected\n";
   }
   if (summary.contains("corpus")) {
-    std::cout << "corpus: " << summary["num_samples"] << " samples ("
-              << summary["num_rejects"] << " rejected; recipe targets "
+    // target_samples is what the recipe reports against, never a limit.
+    std::cout << "corpus: " << count(summary["num_samples"], "sample") << " ("
+              << summary["num_rejects"]
+              << " rejected; the recipe's target_samples add up to "
               << summary["target_samples"] << ") -> "
               << summary["corpus"].get<std::string>() << "\n";
   } else {
@@ -58,17 +66,25 @@ CLI::App* AddBuildCommand(CLI::App& app, int* exit_code) {
       "Build a training corpus from a recipe (manifests/panmatch.json): plan "
       "every dataset, convert its shards (all, or one worker's share), write "
       "DIR/<dataset>/index.json and DIR/corpus.json; see docs/recipes.md");
+  AddExamples(
+      cmd,
+      "Examples:\n  panconvert build manifests/panmatch.json --out "
+      "/data/corpus --check\n  panconvert build manifests/panmatch.json "
+      "--out /data/corpus\n  panconvert build manifests/panmatch.json --out "
+      "/data/corpus --worker-index 0 --num-workers 8  (docs/slurm.md)");
   cmd->add_option("recipe", o->recipe, "Recipe JSON (manifests/*.json)")
       ->required();
   cmd->add_option("--out", o->out, "Output folder of the corpus")->required();
   cmd->add_option("--worker-index",
                   o->worker_index,
                   "Convert only this worker's shards (0-based; with "
-                  "--num-workers; no index is written)");
+                  "--num-workers; no index is written)")
+      ->check(NonNegative());
   cmd->add_option("--num-workers",
                   o->num_workers,
                   "Number of workers sharing the build (global shard g goes "
-                  "to worker g mod N)");
+                  "to worker g mod N)")
+      ->check(Positive());
   cmd->add_flag("--index",
                 o->index,
                 "After every worker: check that each planned shard is "
@@ -77,12 +93,14 @@ CLI::App* AddBuildCommand(CLI::App& app, int* exit_code) {
   cmd->add_flag("--check",
                 o->check_only,
                 "Only load and check the recipe (fields, datasets, options)");
-  cmd->add_option("--threads", o->threads, "Threads (0 = all cores)");
+  cmd->add_option("--threads", o->threads, "Threads (0 = all cores)")
+      ->check(NonNegative());
   cmd->add_option("--on-error",
                   o->on_error,
                   "skip: bad samples go to rejects.jsonl; fail: stop at the "
-                  "first (exit 2)");
-  cmd->add_option("--progress", o->progress, "auto, bar, json or none");
+                  "first (exit 2)")
+      ->check(CLI::IsMember({"skip", "fail"}));
+  AddProgressOption(cmd, &o->progress);
   cmd->add_flag("--force", o->force, "Rewrite shards that verify");
   cmd->add_flag("--json", o->json, "Print the summary as one JSON document");
   cmd->callback([o, exit_code] {
@@ -120,11 +138,19 @@ CLI::App* AddBuildCommand(CLI::App& app, int* exit_code) {
     options.on_error = ParseOnError(o->on_error);
     options.force = o->force;
     const std::string progress = o->progress;
-    MakeProgressReporter(progress, "check");  // rejects a bad mode early
+    const CommandProgress planning(progress, "plan", "dataset", "planned");
+    options.plan_progress = planning.Callback();
     options.make_progress = [progress](const std::string& dataset) {
       return MakeProgressReporter(progress, dataset);
     };
-    const nlohmann::json summary = BuildCorpus(recipe, options);
+    nlohmann::json summary;
+    try {
+      summary = BuildCorpus(recipe, options);
+    } catch (const PipelineCancelled&) {
+      throw;  // a conversion stopped: the conversion says how far
+    } catch (const ProgressCancelled&) {
+      throw Interrupted(planning.HowFar() + "; nothing converted yet");
+    }
     if (o->json) {
       std::cout << summary.dump(2) << "\n";
     } else {

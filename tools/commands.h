@@ -7,6 +7,8 @@
 
 #include <CLI/CLI.hpp>
 
+#include <string>
+
 namespace panconvert::tools {
 
 inline constexpr int kExitOk = 0;
@@ -14,6 +16,15 @@ inline constexpr int kExitUsage = 1;
 inline constexpr int kExitDataError = 2;
 inline constexpr int kExitIoError = 3;
 inline constexpr int kExitCheckFailed = 4;
+
+// Validators for counts and sizes, with a message that names the rule
+// ("--limit: must be >= 0, not -1"; CLI11's own Range prints its bounds as
+// 300-digit numbers).
+CLI::Validator NonNegative();
+CLI::Validator Positive();
+
+// The help footer of a command: its examples, one command per line.
+void AddExamples(CLI::App* cmd, const std::string& examples);
 
 // Each returns the subcommand; its callback stores the exit code in *exit_code.
 CLI::App* AddListCommand(CLI::App& app, int* exit_code);

@@ -135,9 +135,8 @@ void RunDatasetCommand(const DatasetInfo& info,
     }
     std::cout << doc.dump(2) << "\n";
   } else {
-    std::cout << info.name << ": " << summary.BriefReport() << " in "
-              << summary.seconds << " s -> " << summary.index_path.string()
-              << "\n";
+    std::cout << info.name << ": " << summary.BriefReport() << " -> "
+              << summary.index_path.string() << "\n";
     if (summary.rejected_samples > 0) {
       std::cout << "rejected samples are listed in "
                 << (std::filesystem::path(o.out) / "rejects.jsonl").string()
@@ -156,6 +155,14 @@ CLI::App* AddDatasetCommand(CLI::App& app,
                      std::string(info.description) + ")";
   if (!reader.docs.empty()) help += "; see " + std::string(reader.docs);
   CLI::App* cmd = app.add_subcommand(std::string(info.name), help);
+  const std::string name(info.name);
+  AddExamples(cmd,
+              reader.synth != nullptr
+                  ? "Examples:\n  panconvert synth " + name + " --out /tmp/" +
+                        name + "\n  panconvert " + name + " --root /tmp/" +
+                        name + " --out /tmp/" + name + "-shards"
+                  : "Example:\n  panconvert " + name + " --root /data/" + name +
+                        " --out /data/" + name + "-shards");
   auto o = std::make_shared<DatasetCommandOptions>();
   auto list = [](const std::vector<std::string_view>& values) {
     std::string text;
@@ -170,52 +177,72 @@ CLI::App* AddDatasetCommand(CLI::App& app,
                   o->tasks,
                   "Comma-separated subset of flow,stereo,posed (default: all "
                   "the reader supports)");
-  cmd->add_option("--split", o->split, "Split (" + list(reader.splits) + ")");
-  cmd->add_option(
-      "--pass",
-      o->pass,
-      "Render pass (" + list(reader.passes) + "; default: the first)");
-  cmd->add_option(
-      "--camera", o->camera, "Camera (" + list(reader.cameras) + ")");
-  cmd->add_option("--exclusion-file",
-                  o->exclusion_file,
-                  "The authors' exclusion list (default: its documented "
-                  "place under --root)");
-  cmd->add_option("--split-file",
-                  o->split_file,
-                  "The authors' split file (default: its documented place "
-                  "under --root)");
+  // Only the choices this reader has (converters/dataset_registry.cc).
+  if (!reader.splits.empty()) {
+    cmd->add_option("--split",
+                    o->split,
+                    "Split: " + list(reader.splits) + " (default: all)");
+  }
+  if (!reader.passes.empty()) {
+    cmd->add_option(
+        "--pass",
+        o->pass,
+        "Render pass: " + list(reader.passes) + " (default: the first)");
+  }
+  if (!reader.cameras.empty()) {
+    cmd->add_option("--camera",
+                    o->camera,
+                    "Camera: " + list(reader.cameras) + " (default: all)");
+  }
+  if (reader.exclusion_file) {
+    cmd->add_option("--exclusion-file",
+                    o->exclusion_file,
+                    "The authors' exclusion list (default: its documented "
+                    "place under --root)");
+  }
+  if (reader.split_file) {
+    cmd->add_option("--split-file",
+                    o->split_file,
+                    "The authors' split file (default: its documented place "
+                    "under --root)");
+  }
   cmd->add_flag("--follow-symlinks",
                 o->follow_symlinks,
                 "Read sample files whose real path lies outside --root "
                 "(default: such samples are rejected)");
   cmd->add_option("--limit",
                   o->limit,
-                  "Convert only the first N enumerated samples (0 = all)");
+                  "Convert only the first N enumerated samples (0 = all)")
+      ->check(NonNegative());
   cmd->add_option("--seed",
                   o->seed,
                   "Seed (recorded; changes bytes where "
-                  "the reader samples)");
-  cmd->add_option("--threads", o->threads, "Worker threads (0 = all cores)");
+                  "the reader samples)")
+      ->check(NonNegative());
+  cmd->add_option("--threads", o->threads, "Worker threads (0 = all cores)")
+      ->check(NonNegative());
   cmd->add_option("--on-error",
                   o->on_error,
                   "skip: record bad samples in rejects.jsonl; fail: stop at "
-                  "the first (exit 2)");
-  cmd->add_option("--shard-samples", o->shard_samples, "Samples per shard");
+                  "the first (exit 2)")
+      ->check(CLI::IsMember({"skip", "fail"}));
+  cmd->add_option("--shard-samples", o->shard_samples, "Samples per shard")
+      ->check(Positive());
   cmd->add_option("--shard-bytes",
                   o->shard_bytes,
-                  "Byte budget per shard, estimated at planning (0 = none)");
-  cmd->add_option("--format", o->format, "Shard format: tar or hdf5");
+                  "Byte budget per shard, estimated at planning (0 = none)")
+      ->check(NonNegative());
+  cmd->add_option("--format", o->format, "Shard format: tar or hdf5")
+      ->check(CLI::IsMember({"tar", "hdf5"}));
   cmd->add_option("--flow-codec",
                   o->flow_codec,
                   "Flow member: npy (lossless) or kitti16 (1/64 px, tar "
-                  "only)");
+                  "only)")
+      ->check(CLI::IsMember({"npy", "kitti16"}));
   cmd->add_option(
       "--prefix", o->prefix, "Shard name prefix (default: the dataset name)");
   cmd->add_flag("--force", o->force, "Rewrite every shard, even verified ones");
-  cmd->add_option("--progress",
-                  o->progress,
-                  "auto (a bar on a terminal), bar, json or none; on stderr");
+  AddProgressOption(cmd, &o->progress);
   cmd->add_flag("--json", o->json, "Print one JSON document");
   if (info.name == "hypersim") {
     PairSelectionOptions& pairs = o->hypersim.pairs;
@@ -227,33 +254,43 @@ CLI::App* AddDatasetCommand(CLI::App& app,
                     o->pairs_file,
                     "Convert exactly these pairs (from `panconvert pairs "
                     "hypersim`), both directions");
-    cmd->add_option("--window", pairs.window, "Candidate frames within +-N");
+    cmd->add_option("--window", pairs.window, "Candidate frames within +-N")
+        ->check(Positive());
     cmd->add_option("--min-covisibility",
                     pairs.min_covisibility,
-                    "Lower end of the covisibility range");
+                    "Lower end of the covisibility range")
+        ->check(CLI::Range(0.0, 1.0));
     cmd->add_option("--max-covisibility",
                     pairs.max_covisibility,
-                    "Upper end of the covisibility range");
+                    "Upper end of the covisibility range")
+        ->check(CLI::Range(0.0, 1.0));
     cmd->add_option("--max-rotation",
                     pairs.max_rotation_degrees,
-                    "Largest relative rotation, degrees");
+                    "Largest relative rotation, degrees")
+        ->check(NonNegative());
     cmd->add_option(
-        "--min-baseline", pairs.min_baseline, "Smallest baseline, metres");
+           "--min-baseline", pairs.min_baseline, "Smallest baseline, metres")
+        ->check(NonNegative());
     cmd->add_option(
-        "--pairs-per-frame", pairs.pairs_per_frame, "Pairs kept per frame");
+           "--pairs-per-frame", pairs.pairs_per_frame, "Pairs kept per frame")
+        ->check(Positive());
     cmd->add_option("--occlusion-threshold",
                     o->hypersim.occlusion_threshold,
-                    "Relative depth tolerance of the occlusion test");
+                    "Relative depth tolerance of the occlusion test")
+        ->check(NonNegative());
   } else if (info.name == "megadepth") {
     cmd->add_option("--min-overlap",
                     o->megadepth.min_overlap,
-                    "Lower end of the D2-Net SfM overlap range");
+                    "Lower end of the D2-Net SfM overlap range")
+        ->check(CLI::Range(0.0, 1.0));
     cmd->add_option("--max-overlap",
                     o->megadepth.max_overlap,
-                    "Upper end of the D2-Net SfM overlap range");
+                    "Upper end of the D2-Net SfM overlap range")
+        ->check(CLI::Range(0.0, 1.0));
     cmd->add_option("--pairs-per-image",
                     o->megadepth.max_pairs_per_image,
-                    "Pairs kept per image (0 = no cap)");
+                    "Pairs kept per image (0 = no cap)")
+        ->check(NonNegative());
     cmd->add_option("--pairs-file",
                     o->pairs_file,
                     "Convert exactly these pairs (from `panconvert pairs "

@@ -31,6 +31,7 @@ CLI::App* AddDemoCommand(CLI::App& app, int* exit_code) {
       "Render a synthetic scene, convert it (depth+pose->flow, "
       "disparity->flow, "
       "flow->depth) and check it against ray-cast ground truth");
+  AddExamples(cmd, "Example:\n  panconvert demo --out /tmp/demo");
   // Flag storage shared with the callback, alive as long as the app.
   auto options = std::make_shared<SyntheticCheckOptions>();
   auto out_dir = std::make_shared<std::string>();

@@ -7,6 +7,7 @@
 #include "core/sha256.h"
 #include "formats/binary_io.h"
 #include "tools/commands.h"
+#include "tools/progress.h"
 
 #include <iostream>
 #include <memory>
@@ -22,12 +23,18 @@ CLI::App* AddInferCommand(CLI::App& app, int* exit_code) {
       "report per dataset and task: flow EPE / Fl-all / 1px accuracy, "
       "disparity EPE / D1 / bad-1,2,3, depth AbsRel / SqRel / RMSE / RMSE "
       "log, pose AUC@5/10/20; --out writes the predictions as shards");
+  AddExamples(
+      cmd,
+      "Examples:\n  panconvert infer /tmp/sintel-shards --matcher dis "
+      "--limit 20\n  panconvert infer /tmp/kitti-shards --matcher sgbm --out "
+      "/tmp/kitti-predictions");
   auto path = std::make_shared<std::string>();
   auto matcher_name = std::make_shared<std::string>();
   auto model = std::make_shared<std::string>();
   auto out = std::make_shared<std::string>();
   auto json = std::make_shared<bool>(false);
   auto options = std::make_shared<InferenceOptions>();
+  auto progress_mode = std::make_shared<std::string>("auto");
   auto dis = std::make_shared<DisMatcherOptions>();
   auto sgbm = std::make_shared<SgbmMatcherOptions>();
   auto onnx = std::make_shared<OnnxMatcherOptions>();
@@ -45,36 +52,39 @@ CLI::App* AddInferCommand(CLI::App& app, int* exit_code) {
   cmd->add_flag("--json", *json, "Print one JSON document");
   cmd->add_option("--limit",
                   options->limit,
-                  "Evaluate the first N samples of each dataset (0 = all)");
-  cmd->add_option("--threads", options->threads, "Worker threads (0 = all)");
+                  "Evaluate the first N samples of each dataset (0 = all)")
+      ->check(NonNegative());
+  cmd->add_option("--threads", options->threads, "Worker threads (0 = all)")
+      ->check(NonNegative());
   cmd->add_option("--dis-preset",
                   dis->preset,
                   "DIS preset: 0 ultrafast, 1 fast, 2 medium")
-      ->capture_default_str();
+      ->check(CLI::Range(0, 2));
   cmd->add_option("--num-disparities",
                   sgbm->num_disparities,
                   "SGBM disparity range (multiple of 16)")
-      ->capture_default_str();
+      ->check(Positive());
   cmd->add_option("--block-size", sgbm->block_size, "SGBM block size (odd)")
-      ->capture_default_str();
+      ->check(Positive());
   cmd->add_option("--size-multiple",
                   onnx->size_multiple,
                   "ONNX: pad the images to a multiple of N")
-      ->capture_default_str();
+      ->check(Positive());
   cmd->add_option("--tile", onnx->tile, "ONNX: tile size (0 = no tiling)")
-      ->capture_default_str();
+      ->check(NonNegative());
   cmd->add_option("--tile-overlap", onnx->tile_overlap, "ONNX: tile overlap")
-      ->capture_default_str();
+      ->check(NonNegative());
   cmd->add_option("--scale", onnx->scale, "ONNX: resize the images by S first")
-      ->capture_default_str();
+      ->check(Positive());
   cmd->add_option("--min-depth",
                   options->depth.min_depth,
                   "Depth metrics: evaluate GT depths above this")
-      ->capture_default_str();
+      ->check(NonNegative());
   cmd->add_option("--max-depth",
                   options->depth.max_depth,
                   "Depth metrics: evaluate GT depths below this (default: no "
                   "limit)");
+  AddProgressOption(cmd, progress_mode.get());
   cmd->callback([=] {
     std::unique_ptr<Matcher> matcher;
     std::unique_ptr<Matcher> right_matcher;
@@ -102,7 +112,11 @@ CLI::App* AddInferCommand(CLI::App& app, int* exit_code) {
     InferenceOptions run = *options;
     run.right_reference_matcher = right_matcher.get();
     run.out_dir = *out;
-    const InferenceReport report = EvaluateShards(*path, *matcher, run);
+    const CommandProgress progress(
+        *progress_mode, "infer", "sample", "evaluated");
+    run.progress = progress.Callback();
+    const InferenceReport report =
+        progress.Run([&] { return EvaluateShards(*path, *matcher, run); });
     if (*json) {
       std::cout << report.ToJson().dump(2) << "\n";
     } else {

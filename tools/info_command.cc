@@ -18,6 +18,9 @@ CLI::App* AddInfoCommand(CLI::App& app, int* exit_code) {
       "info",
       "Print what a file holds: format, dimensions, channels, dtype, value "
       "range, invalid/NaN/Inf counts, parsed cameras (docs/formats.md)");
+  AddExamples(cmd,
+              "Examples:\n  panconvert info frame_0001.flo\n  panconvert info "
+              "depth.pfm --json");
   auto file = std::make_shared<std::string>();
   auto format = std::make_shared<std::string>();
   auto json = std::make_shared<bool>(false);

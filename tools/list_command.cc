@@ -72,6 +72,7 @@ std::string StatusText(const DatasetInfo& info) {
 CLI::App* AddListCommand(CLI::App& app, int* exit_code) {
   CLI::App* cmd = app.add_subcommand(
       "list", "List every registered dataset with its tasks and reader status");
+  AddExamples(cmd, "Examples:\n  panconvert list\n  panconvert list --json");
   auto json = std::make_shared<bool>(false);
   cmd->add_flag("--json", *json, "Print one JSON document");
   cmd->callback([json, exit_code] {

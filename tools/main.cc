@@ -4,9 +4,12 @@
 #include "tools/allocator.h"
 #include "tools/commands.h"
 #include "tools/interrupt.h"
+#include "tools/unknown_words.h"
 
 #include <exception>
 #include <iostream>
+#include <string>
+#include <vector>
 
 namespace {
 
@@ -44,8 +47,24 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version",
                        std::string("panconvert ") + PANCONVERT_VERSION);
   app.require_subcommand(1);
+  // Every --help shows each option's default (subcommands inherit this).
+  app.option_defaults()->always_capture_default();
+  AddExamples(
+      &app,
+      "Examples:\n"
+      "  panconvert list\n"
+      "  panconvert synth sintel --out /tmp/sintel\n"
+      "  panconvert sintel --root /tmp/sintel --out /tmp/sintel-shards\n"
+      "  panconvert validate /tmp/sintel-shards\n"
+      "panconvert COMMAND --help shows a command's options.");
   int exit_code = kExitOk;
   for (const CommandEntry& entry : kCommands) entry.add(app, &exit_code);
+  const std::string unknown =
+      FindUnknownWord(app, std::vector<std::string>(argv + 1, argv + argc));
+  if (!unknown.empty()) {
+    std::cerr << "error: " << unknown << "\n";
+    return kExitUsage;
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

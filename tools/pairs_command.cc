@@ -7,6 +7,7 @@
 #include "converters/megadepth.h"
 #include "formats/file_error.h"
 #include "tools/commands.h"
+#include "tools/progress.h"
 
 #include <nlohmann/json.hpp>
 
@@ -33,6 +34,7 @@ struct PairsCommandOptions {
   // MegaDepth SfM overlap.
   MegaDepthPairOptions overlap;
   bool json = false;
+  std::string progress = "auto";
 };
 
 std::string MegaDepthPairJson(const MegaDepthPair& pair) {
@@ -69,6 +71,11 @@ CLI::App* AddPairsCommand(CLI::App& app, int* exit_code) {
       "Select pairs among posed views (hypersim: covisibility within a frame "
       "window; megadepth: D2-Net SfM overlap) and write them with their "
       "scores as JSON lines (docs/pair_selection.md)");
+  AddExamples(
+      cmd,
+      "Examples:\n  panconvert pairs hypersim --root /data/hypersim --out "
+      "pairs.jsonl\n  panconvert hypersim --root /data/hypersim "
+      "--pairs-file pairs.jsonl --out /data/hypersim-shards");
   auto o = std::make_shared<PairsCommandOptions>();
   cmd->add_option("DATASET", o->dataset, "hypersim or megadepth")->required();
   cmd->add_option("--root", o->root, "Dataset root folder")->required();
@@ -79,34 +86,46 @@ CLI::App* AddPairsCommand(CLI::App& app, int* exit_code) {
                   o->camera_parameters,
                   "hypersim: metadata_camera_parameters.csv (default: "
                   "<root>/metadata_camera_parameters.csv)");
-  cmd->add_option("--limit", o->limit, "Keep the first N pairs (0 = all)");
-  cmd->add_option(
-      "--window", o->sequence.window, "hypersim: candidate frames within +-N");
+  cmd->add_option("--limit", o->limit, "Keep the first N pairs (0 = all)")
+      ->check(NonNegative());
+  cmd->add_option("--window",
+                  o->sequence.window,
+                  "hypersim: candidate frames within +-N")
+      ->check(Positive());
   cmd->add_option("--min-covisibility",
                   o->sequence.min_covisibility,
-                  "hypersim: lower end of the covisibility range");
+                  "hypersim: lower end of the covisibility range")
+      ->check(CLI::Range(0.0, 1.0));
   cmd->add_option("--max-covisibility",
                   o->sequence.max_covisibility,
-                  "hypersim: upper end of the covisibility range");
+                  "hypersim: upper end of the covisibility range")
+      ->check(CLI::Range(0.0, 1.0));
   cmd->add_option("--max-rotation",
                   o->sequence.max_rotation_degrees,
-                  "hypersim: largest relative rotation, degrees");
+                  "hypersim: largest relative rotation, degrees")
+      ->check(NonNegative());
   cmd->add_option("--min-baseline",
                   o->sequence.min_baseline,
-                  "hypersim: smallest baseline, metres");
+                  "hypersim: smallest baseline, metres")
+      ->check(NonNegative());
   cmd->add_option("--pairs-per-frame",
                   o->sequence.pairs_per_frame,
-                  "hypersim: pairs kept per frame");
+                  "hypersim: pairs kept per frame")
+      ->check(Positive());
   cmd->add_option("--min-overlap",
                   o->overlap.min_overlap,
-                  "megadepth: lower end of the SfM overlap range");
+                  "megadepth: lower end of the SfM overlap range")
+      ->check(CLI::Range(0.0, 1.0));
   cmd->add_option("--max-overlap",
                   o->overlap.max_overlap,
-                  "megadepth: upper end of the SfM overlap range");
+                  "megadepth: upper end of the SfM overlap range")
+      ->check(CLI::Range(0.0, 1.0));
   cmd->add_option("--pairs-per-image",
                   o->overlap.max_pairs_per_image,
-                  "megadepth: pairs kept per image (0 = no cap)");
+                  "megadepth: pairs kept per image (0 = no cap)")
+      ->check(NonNegative());
   cmd->add_flag("--json", o->json, "Print a JSON summary");
+  AddProgressOption(cmd, &o->progress);
   cmd->callback([o, exit_code] {
     std::ostringstream lines;
     size_t count = 0;
@@ -118,7 +137,10 @@ CLI::App* AddPairsCommand(CLI::App& app, int* exit_code) {
       HypersimOptions hypersim;
       hypersim.pairs = o->sequence;
       hypersim.camera_parameters = o->camera_parameters;
-      std::vector<HypersimPair> pairs = SelectHypersimPairs(options, hypersim);
+      const CommandProgress progress(o->progress, "pairs", "view", "scored");
+      std::vector<HypersimPair> pairs = progress.Run([&] {
+        return SelectHypersimPairs(options, hypersim, progress.Callback());
+      });
       ApplyLimit(pairs, o->limit);
       for (const HypersimPair& pair : pairs) {
         lines << HypersimPairJson(pair).dump() << "\n";
@@ -126,7 +148,10 @@ CLI::App* AddPairsCommand(CLI::App& app, int* exit_code) {
       count = pairs.size();
     } else if (o->dataset == "megadepth") {
       CheckDatasetRoot(o->root, "megadepth");
-      std::vector<MegaDepthPair> pairs = MegaDepthPairs(o->root, o->overlap);
+      const CommandProgress progress(o->progress, "pairs", "scene", "scored");
+      std::vector<MegaDepthPair> pairs = progress.Run([&] {
+        return MegaDepthPairs(o->root, o->overlap, progress.Callback());
+      });
       ApplyLimit(pairs, o->limit);
       for (const MegaDepthPair& pair : pairs) {
         lines << MegaDepthPairJson(pair) << "\n";

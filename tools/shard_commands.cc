@@ -3,6 +3,7 @@
 
 #include "formats/shard_reader.h"
 #include "tools/commands.h"
+#include "tools/progress.h"
 
 #include <nlohmann/json.hpp>
 
@@ -19,17 +20,25 @@ CLI::App* AddVerifyCommand(CLI::App& app, int* exit_code) {
                          "Check every shard listed in SHARDS/index.json: size, "
                          "sha256 and structure "
                          "(exit 4 names the bad shards)");
+  AddExamples(cmd,
+              "Examples:\n  panconvert verify /tmp/sintel-shards\n  panconvert "
+              "verify /data/corpus --checksums-only --json");
   auto dir = std::make_shared<std::string>();
   auto json = std::make_shared<bool>(false);
   auto quick = std::make_shared<bool>(false);
+  auto progress_mode = std::make_shared<std::string>("auto");
   cmd->add_option("SHARDS", *dir, "Shard folder (or its index.json)")
       ->required();
   cmd->add_flag("--json", *json, "Print one JSON document");
   cmd->add_flag("--checksums-only",
                 *quick,
                 "Skip the structural check (sha256 and size only)");
-  cmd->callback([dir, json, quick, exit_code] {
-    const VerifyReport report = VerifyShards(*dir, !*quick);
+  AddProgressOption(cmd, progress_mode.get());
+  cmd->callback([dir, json, quick, progress_mode, exit_code] {
+    const CommandProgress progress(
+        *progress_mode, "verify", "shard", "verified");
+    const VerifyReport report = progress.Run(
+        [&] { return VerifyShards(*dir, !*quick, progress.Callback()); });
     if (*json) {
       std::cout << report.ToJson().dump(2) << "\n";
     } else {
@@ -58,15 +67,25 @@ CLI::App* AddInspectCommand(CLI::App& app, int* exit_code) {
                                      "What a shard folder holds: samples per "
                                      "dataset and task, image sizes, flow "
                                      "magnitude percentiles, valid fraction");
+  AddExamples(
+      cmd,
+      "Examples:\n  panconvert inspect /tmp/sintel-shards\n  panconvert "
+      "inspect /data/corpus --limit 1000 --json");
   auto dir = std::make_shared<std::string>();
   auto json = std::make_shared<bool>(false);
   auto limit = std::make_shared<uint64_t>(0);
+  auto progress_mode = std::make_shared<std::string>("auto");
   cmd->add_option("SHARDS", *dir, "Shard folder (or its index.json)")
       ->required();
   cmd->add_flag("--json", *json, "Print one JSON document");
-  cmd->add_option("--limit", *limit, "Decode at most N samples (0 = all)");
-  cmd->callback([dir, json, limit, exit_code] {
-    const InspectReport report = InspectShards(*dir, *limit);
+  cmd->add_option("--limit", *limit, "Decode at most N samples (0 = all)")
+      ->check(NonNegative());
+  AddProgressOption(cmd, progress_mode.get());
+  cmd->callback([dir, json, limit, progress_mode, exit_code] {
+    const CommandProgress progress(
+        *progress_mode, "inspect", "sample", "decoded");
+    const InspectReport report = progress.Run(
+        [&] { return InspectShards(*dir, *limit, progress.Callback()); });
     if (*json) {
       std::cout << report.ToJson().dump(2) << "\n";
     } else {

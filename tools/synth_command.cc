@@ -5,6 +5,7 @@
 #include "converters/dataset_reader.h"
 #include "converters/dataset_registry.h"
 #include "tools/commands.h"
+#include "tools/progress.h"
 
 #include <nlohmann/json.hpp>
 
@@ -23,6 +24,7 @@ struct SynthCommandOptions {
   int sequences = 1;
   int frames = 3;
   bool json = false;
+  std::string progress = "auto";
 };
 
 uint64_t CountFiles(const std::filesystem::path& dir, uint64_t* bytes) {
@@ -50,16 +52,24 @@ CLI::App* AddSynthCommand(CLI::App& app, int* exit_code) {
       "encodings, rendered by the ray caster (exact ground truth); then "
       "`panconvert <dataset> --root DIR` reads it. Datasets: " +
           names);
+  AddExamples(
+      cmd,
+      "Examples:\n  panconvert synth sintel --out /tmp/sintel\n  panconvert "
+      "synth tartanair --out /tmp/tartanair --sequences 2 --frames 5");
   auto o = std::make_shared<SynthCommandOptions>();
   cmd->add_option("DATASET", o->dataset, "Registry name (panconvert list)")
       ->required();
   cmd->add_option("--out", o->out, "Folder to write (the dataset root)")
       ->required();
-  cmd->add_option("--seed", o->seed, "Seed of the camera trajectories");
+  cmd->add_option("--seed", o->seed, "Seed of the camera trajectories")
+      ->check(NonNegative());
   cmd->add_option(
-      "--sequences", o->sequences, "Sequences / scenes to write (>= 1)");
-  cmd->add_option("--frames", o->frames, "Frames per sequence (>= 2)");
+         "--sequences", o->sequences, "Sequences / scenes to write (>= 1)")
+      ->check(Positive());
+  cmd->add_option("--frames", o->frames, "Frames per sequence (>= 2)")
+      ->check(Positive());
   cmd->add_flag("--json", o->json, "Print one JSON document");
+  AddProgressOption(cmd, &o->progress);
   cmd->callback([o, exit_code] {
     const DatasetInfo& info = GetDataset(o->dataset);
     if (info.reader == nullptr || info.reader->synth == nullptr) {
@@ -77,7 +87,21 @@ CLI::App* AddSynthCommand(CLI::App& app, int* exit_code) {
     options.seed = o->seed;
     options.sequences = o->sequences;
     options.frames = o->frames;
-    info.reader->synth(options);
+    const CommandProgress progress(
+        o->progress, "synth " + o->dataset, "frame", "written");
+    options.progress = progress.Callback();
+    std::error_code error;
+    const bool existed = std::filesystem::exists(options.out, error);
+    try {
+      info.reader->synth(options);
+    } catch (const ProgressCancelled&) {
+      // Everything under a folder this run created is this run's.
+      if (!existed) std::filesystem::remove_all(options.out, error);
+      throw Interrupted(
+          progress.HowFar() +
+          (existed ? "; " + options.out.string() + " holds a partial dataset"
+                   : "; the partial dataset was removed"));
+    }
     uint64_t bytes = 0;
     const uint64_t files = CountFiles(options.out, &bytes);
     if (o->json) {

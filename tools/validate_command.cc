@@ -6,6 +6,7 @@
 #include "formats/binary_io.h"
 #include "formats/image.h"
 #include "tools/commands.h"
+#include "tools/progress.h"
 
 #include <nlohmann/json.hpp>
 
@@ -22,10 +23,15 @@ CLI::App* AddValidateCommand(CLI::App& app, int* exit_code) {
       "Check ground truth by warping: per dataset, does the stored flow "
       "explain the images better than zero flow and the plausible wrong "
       "conventions? (exit 4 when a dataset fails)");
+  AddExamples(
+      cmd,
+      "Examples:\n  panconvert validate /tmp/sintel-shards --sample 100\n"
+      "  panconvert validate /tmp/sintel-shards --report /tmp/report");
   auto path = std::make_shared<std::string>();
   auto report_dir = std::make_shared<std::string>();
   auto json = std::make_shared<bool>(false);
   auto options = std::make_shared<ValidationOptions>();
+  auto progress_mode = std::make_shared<std::string>("auto");
   cmd->add_option(
          "SHARDS", *path, "Shard folder (with index.json) or one shard file")
       ->required();
@@ -35,11 +41,20 @@ CLI::App* AddValidateCommand(CLI::App& app, int* exit_code) {
   cmd->add_flag("--json", *json, "Print one JSON document");
   cmd->add_option("--sample",
                   options->samples_per_dataset,
-                  "Check N random samples per dataset (0 = all)");
-  cmd->add_option("--seed", options->seed, "Seed of the --sample choice");
-  cmd->add_option("--threads", options->threads, "Worker threads (0 = all)");
+                  "Check N random samples per dataset (0 = all)")
+      ->check(NonNegative());
+  cmd->add_option("--seed", options->seed, "Seed of the --sample choice")
+      ->check(NonNegative());
+  cmd->add_option("--threads", options->threads, "Worker threads (0 = all)")
+      ->check(NonNegative());
+  AddProgressOption(cmd, progress_mode.get());
   cmd->callback([=] {
-    const ValidationReport report = ValidateShards(*path, *options);
+    const CommandProgress progress(
+        *progress_mode, "validate", "sample", "validated");
+    ValidationOptions run = *options;
+    run.progress = progress.Callback();
+    const ValidationReport report =
+        progress.Run([&] { return ValidateShards(*path, run); });
     if (!report_dir->empty()) {
       WriteValidationReport(report, ShardSamples(*path), *report_dir);
     }
@@ -60,6 +75,9 @@ CLI::App* AddShowCommand(CLI::App& app, int* exit_code) {
       "show",
       "Write one sample's panel: img0, img1, flow colour, img1 warped into "
       "img0, census error, valid mask, with a legend");
+  AddExamples(
+      cmd,
+      "Example:\n  panconvert show /tmp/sintel-shards KEY --out panel.png");
   auto path = std::make_shared<std::string>();
   auto key = std::make_shared<std::string>();
   auto out = std::make_shared<std::string>();

@@ -181,7 +181,9 @@ KernelBenchResult RunKernelBench(const KernelBenchOptions& options) {
   };
 
   KernelBenchResult result;
+  ProgressCounter progress(options.progress, kernels.size());
   for (const Kernel& k : kernels) {
+    progress.ThrowIfStopped();
     KernelTiming t;
     t.name = k.name;
     const Timing one =
@@ -193,7 +195,9 @@ KernelBenchResult RunKernelBench(const KernelBenchOptions& options) {
     t.cpp_cpu_ms_1 = one.cpu_ms;
     t.cpp_ms_2 = two.wall_ms;
     result.kernels.push_back(t);
+    progress.Advance();
   }
+  progress.ThrowIfStopped();
   if (!options.run_numpy) {
     result.numpy_info = {{"ran", false}, {"reason", "--no-numpy"}};
     return result;

@@ -8,6 +8,8 @@
 // both sides are compared, so that a ratio is only reported for the same
 // result.
 
+#include "core/progress.h"
+
 #include <nlohmann/json.hpp>
 
 #include <filesystem>
@@ -27,6 +29,8 @@ struct KernelBenchOptions {
   std::string python = "python3";      // interpreter that can import numpy
   std::filesystem::path numpy_script;  // tools/bench/kernels_numpy.py
   bool run_numpy = true;
+  // After each kernel's C++ timing; returning false stops (ProgressCancelled).
+  ProgressCallback progress;
 };
 
 struct KernelTiming {

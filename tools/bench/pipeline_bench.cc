@@ -429,7 +429,10 @@ std::vector<EndToEndResult> RunEndToEndBench(
     }
   }
   std::vector<EndToEndResult> results;
-  for (const EndToEndCase& c : DefaultEndToEndCases(options.quick)) {
+  const std::vector<EndToEndCase> cases = DefaultEndToEndCases(options.quick);
+  ProgressCounter progress(options.progress, cases.size());
+  for (const EndToEndCase& c : cases) {
+    progress.ThrowIfStopped();
     const fs::path dir = options.work_dir / ("e2e-" + c.kind);
     fs::create_directories(dir);
     const fs::path root = dir / ("synth-" + std::to_string(c.sequences) + "x" +
@@ -498,7 +501,9 @@ std::vector<EndToEndResult> RunEndToEndBench(
       r.floor_cpu_seconds = best_floor.cpu;
       results.push_back(r);
     }
+    progress.Advance();
   }
+  progress.ThrowIfStopped();
   return results;
 }
 
@@ -560,9 +565,14 @@ MemoryResult RunMemoryBench(const PipelineBenchOptions& options) {
   // per sample between the two trees.
   m.small_max_rss_kib = std::numeric_limits<long>::max();
   m.large_max_rss_kib = std::numeric_limits<long>::max();
-  for (int run = 0; run < 2; ++run) {
+  constexpr int kRuns = 2;
+  ProgressCounter progress(options.progress, 2 * kRuns);
+  for (int run = 0; run < kRuns; ++run) {
+    progress.ThrowIfStopped();
     const ProcessResult s =
         Convert(options, c, small, dir / "out-small", options.threads);
+    progress.Advance();
+    progress.ThrowIfStopped();
     m.small_samples = CountSamples(dir / "out-small");
     m.small_max_rss_kib = std::min(m.small_max_rss_kib, s.max_rss_kib);
     const ProcessResult l =
@@ -570,6 +580,7 @@ MemoryResult RunMemoryBench(const PipelineBenchOptions& options) {
     m.large_samples = CountSamples(dir / "out-large");
     m.large_max_rss_kib = std::min(m.large_max_rss_kib, l.max_rss_kib);
     m.large_seconds = l.seconds;
+    progress.Advance();
   }
   fs::remove_all(dir / "out-small");
   fs::remove_all(dir / "out-large");

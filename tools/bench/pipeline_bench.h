@@ -17,6 +17,8 @@
 // Memory: the same command on a small and a large synthetic dataset (the
 // large one has thousands of samples); peak RSS should not grow with it.
 
+#include "core/progress.h"
+
 #include <nlohmann/json.hpp>
 
 #include <filesystem>
@@ -88,6 +90,9 @@ struct PipelineBenchOptions {
   int e2e_repeats = 3;
   int memory_small_sequences = 100;
   int memory_large_sequences = 2000;
+  // After each end-to-end case, or each memory conversion; returning false
+  // stops (ProgressCancelled).
+  ProgressCallback progress;
 };
 
 // Throws std::runtime_error when a synth or conversion command fails (its

@@ -1,0 +1,231 @@
+#!/usr/bin/env python3
+"""The command line as a user meets it, through the binary: progress of every
+long command (`--progress json` lines ending at done == total, nothing off a
+terminal with `auto`), Ctrl-C during `validate` and `synth` (exit 130, how far
+it got, no leftovers), typos and invalid values named with the nearest valid
+word, help texts with defaults and examples, and summaries that read well
+(docs/cli.md).
+
+    python3 tests/cli_e2e_test.py --panconvert build/tools/panconvert
+"""
+
+import argparse
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import unittest
+
+PANCONVERT = None
+
+
+def tool_for(args):
+    """`synth` only writes test inputs; a sanitizer run may take it from
+    PANCONVERT_SYNTH_TOOL (the optimised build)."""
+    if args and args[0] == "synth" and os.environ.get("PANCONVERT_SYNTH_TOOL"):
+        return os.environ["PANCONVERT_SYNTH_TOOL"]
+    return PANCONVERT
+
+
+def run(*args, expect=0):
+    proc = subprocess.run([tool_for(args), *map(str, args)], capture_output=True,
+                          text=True, timeout=300)
+    if expect is not None and proc.returncode != expect:
+        raise AssertionError(
+            f"panconvert {' '.join(map(str, args))}: exit {proc.returncode}, "
+            f"expected {expect}\nstdout:\n{proc.stdout[-3000:]}\n"
+            f"stderr:\n{proc.stderr[-3000:]}")
+    return proc
+
+
+def progress_lines(stderr):
+    """The --progress json lines of stderr (every line must be one)."""
+    lines = [json.loads(line) for line in stderr.splitlines() if line.strip()]
+    for line in lines:
+        for key in ("label", "unit", "done", "total", "rejects", "per_second",
+                    "eta_seconds", "elapsed_seconds"):
+            assert key in line, f"{key} missing from {line}"
+    return lines
+
+
+def interrupt_at_first_progress(args):
+    """Starts panconvert ARGS --progress json, sends SIGINT once the first
+    progress line arrives; returns (exit code, stderr)."""
+    proc = subprocess.Popen([tool_for(args), *map(str, args), "--progress", "json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    first = proc.stderr.readline()
+    assert first.startswith("{"), first
+    proc.send_signal(signal.SIGINT)
+    rest = proc.stderr.read()
+    proc.stdout.read()
+    return proc.wait(timeout=120), first + rest
+
+
+class Cli(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.tmp = tempfile.mkdtemp(prefix="panconvert-cli-e2e-")
+        cls.root = os.path.join(cls.tmp, "chairs")
+        run("synth", "flyingchairs", "--out", cls.root, "--sequences", 4,
+            "--frames", 4)
+        cls.shards = os.path.join(cls.tmp, "shards")
+        run("flyingchairs", "--root", cls.root, "--out", cls.shards,
+            "--shard-samples", 4, "--progress", "none")
+
+    @classmethod
+    def tearDownClass(cls):
+        shutil.rmtree(cls.tmp, ignore_errors=True)
+
+    def assert_progress(self, args, unit):
+        lines = progress_lines(run(*args, "--progress", "json").stderr)
+        self.assertTrue(lines, f"no progress from {args}")
+        self.assertEqual({line["unit"] for line in lines}, {unit}, args)
+        self.assertEqual(lines[-1]["done"], lines[-1]["total"], args)
+        self.assertGreater(lines[-1]["total"], 0, args)
+        done = [line["done"] for line in lines]
+        self.assertEqual(done, sorted(done), args)
+        return lines
+
+    def test_every_long_command_reports_json_progress(self):
+        self.assert_progress(["validate", self.shards], "samples")
+        self.assert_progress(["infer", self.shards, "--matcher", "dis",
+                              "--limit", 2], "samples")
+        lines = self.assert_progress(["verify", self.shards], "shards")
+        self.assertEqual(lines[-1]["total"], 4)  # 16 samples, 4 per shard
+        self.assert_progress(["inspect", self.shards], "samples")
+        self.assert_progress(["synth", "flyingchairs", "--out",
+                              os.path.join(self.tmp, "synth-progress")],
+                             "frames")
+        self.assert_progress(["flyingchairs", "--root", self.root, "--out",
+                              os.path.join(self.tmp, "convert-progress")],
+                             "samples")
+
+    def test_pairs_and_build_planning_report_progress(self):
+        mega = os.path.join(self.tmp, "megadepth")
+        run("synth", "megadepth", "--out", mega, "--sequences", 2)
+        self.assert_progress(["pairs", "megadepth", "--root", mega, "--out",
+                              os.path.join(self.tmp, "pairs.jsonl")], "scenes")
+        recipe = os.path.join(self.tmp, "recipe.json")
+        with open(recipe, "w") as f:
+            json.dump({"recipe_version": 1, "name": "cli", "seed": 0,
+                       "shard_samples": 8,
+                       "datasets": [{"name": "flyingchairs", "root": self.root,
+                                     "tasks": ["flow"]}]}, f)
+        stderr = run("build", recipe, "--out", os.path.join(self.tmp, "corpus"),
+                     "--progress", "json").stderr
+        lines = progress_lines(stderr)
+        plan = [line for line in lines if line["label"] == "plan"]
+        self.assertEqual(plan[-1]["unit"], "datasets")
+        self.assertEqual((plan[-1]["done"], plan[-1]["total"]), (1, 1))
+        convert = [line for line in lines if line["label"] == "flyingchairs"]
+        self.assertEqual(convert[-1]["done"], convert[-1]["total"])
+
+    def test_auto_progress_off_a_terminal_prints_nothing(self):
+        for args in (["validate", self.shards], ["verify", self.shards],
+                     ["inspect", self.shards]):
+            proc = run(*args, "--progress", "auto")
+            self.assertEqual(proc.stderr, "", args)
+
+    def test_sigint_during_validate_stops_with_130_and_says_how_far(self):
+        code, stderr = interrupt_at_first_progress(
+            ["validate", self.shards, "--threads", 1])
+        self.assertEqual(code, 130, stderr)
+        match = re.search(r"interrupted: (\d+) of 16 samples validated", stderr)
+        self.assertTrue(match, stderr)
+        self.assertLess(int(match.group(1)), 16)
+
+    def test_sigint_during_synth_removes_the_folder_it_created(self):
+        out = os.path.join(self.tmp, "synth-interrupted")
+        code, stderr = interrupt_at_first_progress(
+            ["synth", "flyingchairs", "--out", out, "--sequences", 4,
+             "--frames", 4])
+        self.assertEqual(code, 130, stderr)
+        self.assertRegex(stderr, r"interrupted: \d+ of 16 frames written; the "
+                                 r"partial dataset was removed")
+        self.assertFalse(os.path.exists(out))
+
+    def test_typos_name_the_unknown_word_and_the_nearest_valid_one(self):
+        proc = run("flyingchair", "--root", self.root, "--out", "x", expect=1)
+        self.assertIn("unknown command 'flyingchair'; did you mean "
+                      "'flyingchairs'?", proc.stderr)
+        proc = run("flyingchairs", "--root", self.root, "--outt", "x", expect=1)
+        self.assertIn("unknown option '--outt' for 'flyingchairs'; did you "
+                      "mean '--out'?", proc.stderr)
+        proc = run("validate", self.shards, "--sampel", 3, expect=1)
+        self.assertIn("did you mean '--sample'?", proc.stderr)
+
+    def test_negative_counts_are_rejected_naming_the_option(self):
+        out = os.path.join(self.tmp, "never")
+        for args, option in (
+                (["flyingchairs", "--root", self.root, "--out", out,
+                  "--limit", -1], "--limit"),
+                (["flyingchairs", "--root", self.root, "--out", out,
+                  "--shard-samples", 0], "--shard-samples"),
+                (["validate", self.shards, "--sample", -1], "--sample"),
+                (["inspect", self.shards, "--limit", -1], "--limit"),
+                (["infer", self.shards, "--matcher", "dis", "--limit", -2],
+                 "--limit"),
+                (["synth", "flyingchairs", "--out", out, "--frames", -3],
+                 "--frames")):
+            proc = run(*args, expect=1)
+            self.assertIn(option, proc.stderr, args)
+        self.assertFalse(os.path.exists(out))
+
+    def test_help_shows_defaults_examples_and_only_the_readers_options(self):
+        chairs = run("flyingchairs", "--help").stdout
+        self.assertRegex(chairs, r"--shard-samples\s+UINT\s+\[1000\]")
+        self.assertRegex(chairs, r"--progress\s+TEXT.*\[auto\]")
+        self.assertIn("Examples:\n  panconvert synth flyingchairs", chairs)
+        self.assertIn("--split-file", chairs)
+        for absent in ("--pass", "--camera", "--exclusion-file"):
+            self.assertNotIn(absent, chairs)
+        things = run("flyingthings3d", "--help").stdout
+        self.assertIn("--exclusion-file", things)
+        self.assertIn("--pass", things)
+        self.assertNotIn("--split-file", things)
+        for command in ("validate", "verify", "inspect", "infer", "synth",
+                        "pairs", "build", "bench", "list", "info", "show"):
+            text = run(command, "--help").stdout
+            self.assertIn("Example", text, command)
+
+    def test_summaries_read_well(self):
+        out = os.path.join(self.tmp, "one-shard")
+        first = run("flyingchairs", "--root", self.root, "--out", out,
+                    "--shard-samples", 100, "--progress", "none").stdout
+        self.assertIn(": 1 shard (0 kept, 1 written), 16 samples (16 written, "
+                      "0 kept), 0 rejected in ", first)
+        self.assertRegex(first, r" in \d+\.\d\d s -> ")
+        again = run("flyingchairs", "--root", self.root, "--out", out,
+                    "--shard-samples", 100, "--progress", "none").stdout
+        self.assertIn("1 shard (1 kept, 0 written), 16 samples (0 written, 16 "
+                      "kept)", again)
+        inspect = run("inspect", self.shards).stdout
+        self.assertIn("16 samples in 4 shards", inspect)
+        order = re.findall(r" (p50|p90|p99|p99\.9|max)=", inspect)
+        self.assertEqual(order, ["p50", "p90", "p99", "p99.9", "max"])
+
+    def test_bench_quick_says_its_timings_are_not_measurements(self):
+        proc = run("bench", "--quick", "--only", "kernels", "--python",
+                   "/nonexistent/python3", "--work-dir",
+                   os.path.join(self.tmp, "bench"))
+        self.assertIn("timings are not measurements", proc.stdout)
+        self.assertNotIn("MISSED", proc.stdout)
+        run("bench", "--quick", "--check", expect=1)
+
+
+def main():
+    global PANCONVERT
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--panconvert", required=True)
+    args, rest = parser.parse_known_args()
+    PANCONVERT = os.path.abspath(args.panconvert)
+    unittest.main(argv=[sys.argv[0], *rest])
+
+
+if __name__ == "__main__":
+    main()
