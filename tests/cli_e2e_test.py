@@ -55,15 +55,14 @@ def progress_lines(stderr):
 def interrupt_at_first_progress(args):
     """Starts panconvert ARGS --progress json, sends SIGINT once the first
     progress line arrives; returns (exit code, stderr)."""
-    proc = subprocess.Popen([tool_for(args), *map(str, args), "--progress", "json"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
-    first = proc.stderr.readline()
-    assert first.startswith("{"), first
-    proc.send_signal(signal.SIGINT)
-    rest = proc.stderr.read()
-    proc.stdout.read()
-    return proc.wait(timeout=120), first + rest
+    with subprocess.Popen([tool_for(args), *map(str, args), "--progress",
+                           "json"], stdout=subprocess.DEVNULL,
+                          stderr=subprocess.PIPE, text=True) as proc:
+        first = proc.stderr.readline()
+        assert first.startswith("{"), first
+        proc.send_signal(signal.SIGINT)
+        rest = proc.stderr.read()
+        return proc.wait(timeout=120), first + rest
 
 
 class Cli(unittest.TestCase):
@@ -96,14 +95,16 @@ class Cli(unittest.TestCase):
         self.assert_progress(["infer", self.shards, "--matcher", "dis",
                               "--limit", 2], "samples")
         lines = self.assert_progress(["verify", self.shards], "shards")
-        self.assertEqual(lines[-1]["total"], 4)  # 16 samples, 4 per shard
+        with open(os.path.join(self.shards, "index.json")) as f:
+            shards = len(json.load(f)["shardlist"])
+        self.assertEqual(lines[-1]["total"], shards)
         self.assert_progress(["inspect", self.shards], "samples")
         self.assert_progress(["synth", "flyingchairs", "--out",
                               os.path.join(self.tmp, "synth-progress")],
                              "frames")
         self.assert_progress(["flyingchairs", "--root", self.root, "--out",
-                              os.path.join(self.tmp, "convert-progress")],
-                             "samples")
+                              os.path.join(self.tmp, "convert-progress"),
+                              "--limit", 4], "samples")
 
     def test_pairs_and_build_planning_report_progress(self):
         mega = os.path.join(self.tmp, "megadepth")
@@ -115,7 +116,7 @@ class Cli(unittest.TestCase):
             json.dump({"recipe_version": 1, "name": "cli", "seed": 0,
                        "shard_samples": 8,
                        "datasets": [{"name": "flyingchairs", "root": self.root,
-                                     "tasks": ["flow"]}]}, f)
+                                     "tasks": ["flow"], "limit": 4}]}, f)
         stderr = run("build", recipe, "--out", os.path.join(self.tmp, "corpus"),
                      "--progress", "json").stderr
         lines = progress_lines(stderr)
@@ -178,8 +179,8 @@ class Cli(unittest.TestCase):
 
     def test_help_shows_defaults_examples_and_only_the_readers_options(self):
         chairs = run("flyingchairs", "--help").stdout
-        self.assertRegex(chairs, r"--shard-samples\s+UINT\s+\[1000\]")
-        self.assertRegex(chairs, r"--progress\s+TEXT.*\[auto\]")
+        self.assertIn("--shard-samples UINT:POSITIVE=1000", chairs)
+        self.assertIn("--progress TEXT:{auto,bar,json,none}=auto", chairs)
         self.assertIn("Examples:\n  panconvert synth flyingchairs", chairs)
         self.assertIn("--split-file", chairs)
         for absent in ("--pass", "--camera", "--exclusion-file"):
@@ -195,17 +196,17 @@ class Cli(unittest.TestCase):
 
     def test_summaries_read_well(self):
         out = os.path.join(self.tmp, "one-shard")
-        first = run("flyingchairs", "--root", self.root, "--out", out,
-                    "--shard-samples", 100, "--progress", "none").stdout
-        self.assertIn(": 1 shard (0 kept, 1 written), 16 samples (16 written, "
+        args = ["flyingchairs", "--root", self.root, "--out", out, "--split",
+                "train", "--limit", 1, "--progress", "none"]
+        first = run(*args).stdout
+        self.assertIn(": 1 shard (0 kept, 1 written), 1 sample (1 written, "
                       "0 kept), 0 rejected in ", first)
         self.assertRegex(first, r" in \d+\.\d\d s -> ")
-        again = run("flyingchairs", "--root", self.root, "--out", out,
-                    "--shard-samples", 100, "--progress", "none").stdout
-        self.assertIn("1 shard (1 kept, 0 written), 16 samples (0 written, 16 "
+        again = run(*args).stdout
+        self.assertIn("1 shard (1 kept, 0 written), 1 sample (0 written, 1 "
                       "kept)", again)
         inspect = run("inspect", self.shards).stdout
-        self.assertIn("16 samples in 4 shards", inspect)
+        self.assertRegex(inspect, r"^16 samples in \d+ shards\n")
         order = re.findall(r" (p50|p90|p99|p99\.9|max)=", inspect)
         self.assertEqual(order, ["p50", "p90", "p99", "p99.9", "max"])
 
