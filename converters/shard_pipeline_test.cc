@@ -123,7 +123,13 @@ TEST(RunShardPipeline, WritesIndexRejectsAndIsThreadIndependent) {
   const PipelineSummary s2 = RunShardPipeline(source, Options(two, 2));
   EXPECT_EQ(s1.shards, 3u);
   EXPECT_EQ(s1.written_samples, 9u);
+  EXPECT_EQ(s1.kept_samples, 0u);
   EXPECT_EQ(s1.rejected_samples, 2u);
+  EXPECT_EQ(HashFolder(one), HashFolder(two));
+  // A resumed run writes nothing: its samples are kept, not written.
+  const PipelineSummary resumed = RunShardPipeline(source, Options(one, 1));
+  EXPECT_EQ(resumed.written_samples, 0u);
+  EXPECT_EQ(resumed.kept_samples, 9u);
   EXPECT_EQ(HashFolder(one), HashFolder(two));
 
   const ShardIndex index = ReadShardIndex(one);

@@ -167,6 +167,31 @@ TEST_F(ShardFolder, CorpusFolderOfDatasets) {
   EXPECT_NE(report.shards[3].reason.find("beta"), std::string::npos);
 }
 
+TEST_F(ShardFolder, VerifyAndInspectReportProgressAndStopWhenAsked) {
+  std::vector<ProgressUpdate> seen;
+  const auto record = [&seen](const ProgressUpdate& u) {
+    seen.push_back(u);
+    return true;
+  };
+  const auto stop_after_one = [](const ProgressUpdate& u) {
+    return u.done < 1;
+  };
+  InspectShards(dir_, 4, record);
+  ASSERT_EQ(seen.size(), 5u);  // 0 of 4, then each sample
+  EXPECT_EQ(seen.back().done, 4u);
+  EXPECT_EQ(seen.back().total, 4u);  // --limit 4 of 6
+  EXPECT_THROW(InspectShards(dir_, 0, stop_after_one), ProgressCancelled);
+
+  seen.clear();
+  fs::resize_file(dir_ / "t-000001.tar", 512);  // a bad shard is a reject
+  VerifyShards(dir_, true, record);
+  ASSERT_EQ(seen.size(), 3u);  // 0 of 2, then each shard
+  EXPECT_EQ(seen.back().done, 2u);
+  EXPECT_EQ(seen.back().total, 2u);
+  EXPECT_EQ(seen.back().rejected, 1u);
+  EXPECT_THROW(VerifyShards(dir_, true, stop_after_one), ProgressCancelled);
+}
+
 // Writes `members` as a tar shard at a scratch path; returns the path.
 fs::path WriteShard(const std::string& name,
                     const std::vector<std::pair<std::string, Bytes>>& members) {

@@ -111,6 +111,11 @@ class Cli(unittest.TestCase):
         run("synth", "megadepth", "--out", mega, "--sequences", 2)
         self.assert_progress(["pairs", "megadepth", "--root", mega, "--out",
                               os.path.join(self.tmp, "pairs.jsonl")], "scenes")
+        hypersim = os.path.join(self.tmp, "hypersim")
+        run("synth", "hypersim", "--out", hypersim)
+        self.assert_progress(["pairs", "hypersim", "--root", hypersim, "--out",
+                              os.path.join(self.tmp, "hypersim.jsonl")],
+                             "views")
         recipe = os.path.join(self.tmp, "recipe.json")
         with open(recipe, "w") as f:
             json.dump({"recipe_version": 1, "name": "cli", "seed": 0,
