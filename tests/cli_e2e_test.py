@@ -218,9 +218,12 @@ class Cli(unittest.TestCase):
     def test_bench_quick_says_its_timings_are_not_measurements(self):
         proc = run("bench", "--quick", "--only", "kernels", "--python",
                    "/nonexistent/python3", "--work-dir",
-                   os.path.join(self.tmp, "bench"))
+                   os.path.join(self.tmp, "bench"), "--progress", "json")
         self.assertIn("timings are not measurements", proc.stdout)
         self.assertNotIn("MISSED", proc.stdout)
+        lines = progress_lines(proc.stderr)
+        self.assertEqual(lines[-1]["unit"], "kernels")
+        self.assertEqual(lines[-1]["done"], lines[-1]["total"])
         run("bench", "--quick", "--check", expect=1)
 
 
