@@ -609,7 +609,7 @@ std::string InferenceReport::Text() const {
       << "\n";
   for (const GroupInference& g : groups) {
     out << g.dataset << " / " << (g.task.empty() ? "?" : g.task) << ": "
-        << g.samples << " samples";
+        << CountOf(g.samples, "sample");
     if (g.errors > 0) out << " (" << g.errors << " not evaluated)";
     out << ", density " << Number(g.density, "%.3f") << "\n";
     out << "  flow: EPE " << Number(g.flow.epe) << " px, Fl-all "

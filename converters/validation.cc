@@ -541,9 +541,10 @@ void WriteValidationReport(const ValidationReport& report,
           ".undecided{color:#850}img{max-width:100%;border:1px solid #999}"
           "</style></head><body>\n";
   html << "<h1>Validation by warping</h1>\n<p>"
-       << HtmlEscape(report.path.string()) << ": " << report.samples.size()
-       << " samples checked in " << Format("%.1f", report.seconds)
-       << " s. Ratio = census error under the alternative / under the ground "
+       << HtmlEscape(report.path.string()) << ": "
+       << CountOf(report.samples.size(), "sample") << " checked in "
+       << Seconds(report.seconds)
+       << ". Ratio = census error under the alternative / under the ground "
           "truth on the same pixels; the ground truth passes a test when the "
           "ratio reaches the margin (see docs/validation.md).</p>\n";
   std::map<std::string, const SampleValidation*> by_key;

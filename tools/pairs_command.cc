@@ -5,6 +5,7 @@
 #include "converters/dataset_reader.h"
 #include "converters/hypersim.h"
 #include "converters/megadepth.h"
+#include "core/text.h"
 #include "formats/file_error.h"
 #include "tools/commands.h"
 #include "tools/progress.h"
@@ -172,8 +173,8 @@ CLI::App* AddPairsCommand(CLI::App& app, int* exit_code) {
                        .dump(2)
                 << "\n";
     } else {
-      std::cout << o->dataset << ": " << count << " pairs -> " << o->out
-                << "\n";
+      std::cout << o->dataset << ": " << CountOf(count, "pair") << " -> "
+                << o->out << "\n";
     }
     *exit_code = kExitOk;
   });

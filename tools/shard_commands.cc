@@ -1,6 +1,7 @@
 // panconvert verify / inspect: checksums and contents of a shard folder
 // (formats/shard_reader.h, docs/shards.md).
 
+#include "core/text.h"
 #include "formats/shard_reader.h"
 #include "tools/commands.h"
 #include "tools/progress.h"
@@ -53,8 +54,8 @@ CLI::App* AddVerifyCommand(CLI::App& app, int* exit_code) {
           std::cout << "BAD  " << check.url << ": " << check.reason << "\n";
         }
       }
-      std::cout << report.shards.size() - bad << " of " << report.shards.size()
-                << " shards verified"
+      std::cout << report.shards.size() - bad << " of "
+                << CountOf(report.shards.size(), "shard") << " verified"
                 << (report.ok() ? "" : "; verification FAILED") << "\n";
     }
     *exit_code = report.ok() ? kExitOk : kExitCheckFailed;
