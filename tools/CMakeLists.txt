@@ -41,6 +41,9 @@ target_compile_definitions(panconvert PRIVATE PANCONVERT_VERSION="${PROJECT_VERS
 
 if(PANCONVERT_TESTS)
   panconvert_add_test(allocator_test SRCS allocator_test.cc allocator.cc)
+  panconvert_add_test(progress_test
+    SRCS progress_test.cc progress.cc interrupt.cc
+    LINK_LIBS panconvert_core CLI11::CLI11 nlohmann_json::nlohmann_json)
   panconvert_add_test(unknown_words_test
     SRCS unknown_words_test.cc unknown_words.cc
     LINK_LIBS panconvert_core CLI11::CLI11)
