@@ -13,11 +13,22 @@ panconvert_use_pch(panconvert_bench)
 target_include_directories(panconvert_bench PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(panconvert_bench PUBLIC panconvert_converters TBB::tbb
                                               nlohmann_json::nlohmann_json)
+# What every command shares (validators, help examples, progress and
+# interrupts, typo detection); also linked by tests/shard_pipeline_tool.
+add_library(panconvert_cli STATIC
+  commands.h commands.cc
+  interrupt.h interrupt.cc
+  progress.h progress.cc
+  unknown_words.h unknown_words.cc
+)
+target_compile_options(panconvert_cli PRIVATE ${PANCONVERT_WARNING_FLAGS})
+panconvert_use_pch(panconvert_cli)
+target_include_directories(panconvert_cli PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(panconvert_cli PUBLIC panconvert_core CLI11::CLI11
+                                            nlohmann_json::nlohmann_json)
 add_executable(panconvert
   main.cc
   allocator.h allocator.cc
-  commands.h commands.cc
-  interrupt.h interrupt.cc
   demo_command.cc
   info_command.cc
   list_command.cc
@@ -28,25 +39,20 @@ add_executable(panconvert
   pairs_command.cc
   build_command.cc
   infer_command.cc
-  progress.h progress.cc
-  unknown_words.h unknown_words.cc
   bench_command.cc
 )
 target_compile_options(panconvert PRIVATE ${PANCONVERT_WARNING_FLAGS})
 panconvert_use_pch(panconvert)
-target_link_libraries(panconvert PRIVATE panconvert_bench panconvert_converters opencv_imgcodecs CLI11::CLI11
+target_link_libraries(panconvert PRIVATE panconvert_cli panconvert_bench panconvert_converters opencv_imgcodecs CLI11::CLI11
                                          nlohmann_json::nlohmann_json)
 target_compile_definitions(panconvert PRIVATE PANCONVERT_VERSION="${PROJECT_VERSION}"
                                               PANCONVERT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 if(PANCONVERT_TESTS)
   panconvert_add_test(allocator_test SRCS allocator_test.cc allocator.cc)
-  panconvert_add_test(progress_test
-    SRCS progress_test.cc progress.cc interrupt.cc
-    LINK_LIBS panconvert_core CLI11::CLI11 nlohmann_json::nlohmann_json)
-  panconvert_add_test(unknown_words_test
-    SRCS unknown_words_test.cc unknown_words.cc
-    LINK_LIBS panconvert_core CLI11::CLI11)
+  panconvert_add_test(progress_test SRCS progress_test.cc LINK_LIBS panconvert_cli)
+  panconvert_add_test(unknown_words_test SRCS unknown_words_test.cc
+                      LINK_LIBS panconvert_cli)
 endif()
 
 if(PANCONVERT_BENCHMARKS)
