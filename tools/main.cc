@@ -1,5 +1,6 @@
 // panconvert: one binary, a table of subcommands (tools/commands.h).
 
+#include "core/progress.h"
 #include "formats/file_error.h"
 #include "tools/allocator.h"
 #include "tools/commands.h"
@@ -72,6 +73,11 @@ int main(int argc, char** argv) {
     const int code = app.exit(e);
     return code == 0 ? kExitOk : kExitUsage;
   } catch (const Interrupted& e) {
+    std::cerr << "interrupted: " << e.what() << "\n";
+    return InterruptExitCode();
+  } catch (const panconvert::ProgressCancelled& e) {
+    // A library loop stopped by a signal whose command did not say how far
+    // (a command normally turns this into Interrupted first).
     std::cerr << "interrupted: " << e.what() << "\n";
     return InterruptExitCode();
   } catch (const panconvert::FileError& e) {
