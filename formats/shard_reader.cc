@@ -414,16 +414,17 @@ InspectReport InspectShards(const fs::path& path,
       static_cast<size_t>(kBinsPerPixel * kMaxHistogramPixels) + 1;
   std::vector<uint64_t> histogram(num_bins, 0);
   double max_magnitude = 0.0;
-  std::vector<std::unique_ptr<ShardDataset>> datasets;
+  // Totals from the indexes: the shards are opened one folder at a time.
   uint64_t total = 0;
   for (const fs::path& folder : folders) {
-    datasets.push_back(std::make_unique<ShardDataset>(folder));
-    total += datasets.back()->keys().size();
+    for (const ShardIndexEntry& entry : ReadShardIndex(folder).shards)
+      total += entry.nsamples;
   }
   ProgressCounter counter(progress, limit ? std::min(limit, total) : total);
-  for (const auto& dataset : datasets) {
-    report.num_shards += dataset->shards().size();
-    for (const auto& shard : dataset->shards()) {
+  for (const fs::path& folder : folders) {
+    const ShardDataset dataset(folder);
+    report.num_shards += dataset.shards().size();
+    for (const auto& shard : dataset.shards()) {
       for (const std::string& key : shard->keys()) {
         if (limit && report.num_samples >= limit) break;
         if (counter.Stopped()) break;
