@@ -880,6 +880,9 @@ void SynthSceneFlow(const SceneFlowLayout& layout,
   trajectory.step = kSynthStep;
   trajectory.turn_degrees = kSynthTurnDegrees;
   const fs::path& out = options.out;
+  SynthFrames frames_written(options,
+                             static_cast<uint64_t>(options.sequences) *
+                                 static_cast<uint64_t>(options.frames));
   for (int s = 0; s < options.sequences; ++s) {
     const std::string scene_dir =
         layout.nesting == SceneNesting::kSplitLetterSequence
@@ -969,6 +972,7 @@ void SynthSceneFlow(const SceneFlowLayout& layout,
                    GeometricFlow(Correspondence(scene, view, target)));
         }
       }
+      frames_written.Written();
     }
   }
 }

@@ -74,7 +74,13 @@ class DatasetsEndToEnd(unittest.TestCase):
             with self.subTest(dataset=name):
                 root = os.path.join(self.tmp, name)
                 out = os.path.join(self.tmp, name + "_shards")
-                run("synth", name, "--out", root, "--seed", 3)
+                synth = run("synth", name, "--out", root, "--seed", 3,
+                            "--progress", "json")
+                # Every generator reports its frames, the last line at the
+                # total (docs/cli.md, "Progress and interrupts").
+                last = json.loads(synth.stderr.strip().splitlines()[-1])
+                self.assertEqual((last["unit"], last["done"]),
+                                 ("frames", last["total"]), name)
                 summary = json.loads(
                     run(name, "--root", root, "--out", out, "--json",
                         "--shard-samples", 4, "--progress", "none").stdout)
