@@ -285,6 +285,7 @@ nlohmann::json BuildCorpus(const Recipe& recipe,
   std::vector<PlannedDataset> planned;
   uint64_t global = 0;
   json plan_datasets = json::array();
+  ProgressCounter planning(options.plan_progress, recipe.datasets.size());
   for (const RecipeDataset& entry : recipe.datasets) {
     if (cancelled()) {
       throw PipelineCancelled(
@@ -293,6 +294,7 @@ nlohmann::json BuildCorpus(const Recipe& recipe,
           " datasets planned, nothing written yet); run the same command "
           "again to resume");
     }
+    planning.ThrowIfStopped();
     PlannedDataset d;
     d.entry = &entry;
     d.source = OpenRecipeDataset(recipe, entry);
@@ -307,7 +309,9 @@ nlohmann::json BuildCorpus(const Recipe& recipe,
                              {"first_global_shard", d.first_global_shard},
                              {"plan_sha256", plan.sha256}});
     planned.push_back(std::move(d));
+    planning.Advance();
   }
+  planning.ThrowIfStopped();
   const json build_plan = {{"corpus_version", kCorpusVersion},
                            {"recipe", recipe.name},
                            {"recipe_seed", recipe.seed},

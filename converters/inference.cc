@@ -2,6 +2,7 @@
 
 #include "converters/validation.h"
 #include "core/disparity.h"
+#include "core/text.h"
 #include "formats/file_error.h"
 
 #include <tbb/parallel_for.h>
@@ -550,12 +551,16 @@ InferenceReport EvaluateShards(const fs::path& path,
   if (keys.empty()) {
     // Nothing to match: no prediction folder is started.
   } else if (options.out_dir.empty()) {
+    ProgressCounter progress(options.progress, keys.size());
     arena.execute([&] {
       tbb::parallel_for(size_t{0}, keys.size(), [&](size_t i) {
+        if (progress.Stopped()) return;
         report.samples[i] =
             EvaluateOne(store, keys[i], matcher, options, nullptr);
+        progress.Advance(1, report.samples[i].error.empty() ? 0 : 1);
       });
     });
+    progress.ThrowIfStopped();
   } else {
     const PredictionSource source(
         store, keys, metas, matcher, options, &report.samples);
@@ -567,6 +572,7 @@ InferenceReport EvaluateShards(const fs::path& path,
     // Every sample must be evaluated, so nothing is kept from an earlier run.
     pipeline.force = true;
     pipeline.take_over = options.replace_output;
+    pipeline.progress = options.progress;
     report.predictions = RunShardPipeline(source, pipeline);
   }
   for (size_t i = 0; i < keys.size(); ++i) {
@@ -692,13 +698,13 @@ std::string InferenceReport::Text() const {
   std::ostringstream out;
   out << "matcher " << matcher;
   if (!model_sha256.empty()) out << " (model sha256 " << model_sha256 << ")";
-  out << " on " << path.string() << ": " << samples.size() << " samples";
+  out << " on " << path.string() << ": " << CountOf(samples.size(), "sample");
   if (!not_applicable.empty())
     out << " (" << not_applicable_samples() << " more not applicable)";
   out << "; estimates " << estimates.ToString() << "\n";
   for (const GroupInference& g : groups) {
     out << g.dataset << " / " << (g.task.empty() ? "?" : g.task) << ": "
-        << g.samples << " samples";
+        << CountOf(g.samples, "sample");
     if (g.errors > 0) out << " (" << g.errors << " not evaluated)";
     out << ", density " << Number(g.density, "%.3f") << "\n";
     out << "  flow: EPE " << Number(g.flow.epe) << " px, Fl-all "

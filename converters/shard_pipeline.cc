@@ -2,6 +2,7 @@
 
 #include "converters/output_folder.h"
 #include "core/sha256.h"
+#include "core/text.h"
 #include "formats/file_error.h"
 #include "formats/hdf5_shard.h"
 #include "formats/tar.h"
@@ -485,7 +486,7 @@ void RemoveStaleFiles(const fs::path& dir,
 
 PipelineCancelled::PipelineCancelled(uint64_t shards_complete,
                                      uint64_t shards_total)
-    : std::runtime_error(std::to_string(shards_complete) + " of " +
+    : ProgressCancelled(std::to_string(shards_complete) + " of " +
                          std::to_string(shards_total) +
                          " shards complete; run the same command again to "
                          "resume"),
@@ -493,7 +494,7 @@ PipelineCancelled::PipelineCancelled(uint64_t shards_complete,
       shards_total_(shards_total) {}
 
 PipelineCancelled::PipelineCancelled(const std::string& what)
-    : std::runtime_error(what) {}
+    : ProgressCancelled(what) {}
 
 nlohmann::json FolderIdentity(const nlohmann::json& options,
                               const nlohmann::json& datasets) {
@@ -612,6 +613,7 @@ ShardPlan PlanShards(const SampleSource& source,
 nlohmann::json PipelineSummary::ToJson() const {
   return {{"planned_samples", planned_samples},
           {"written_samples", written_samples},
+          {"kept_samples", kept_samples},
           {"rejected_samples", rejected_samples},
           {"shards", shards},
           {"shards_kept", shards_kept},
@@ -622,9 +624,11 @@ nlohmann::json PipelineSummary::ToJson() const {
 
 std::string PipelineSummary::BriefReport() const {
   std::ostringstream out;
-  out << shards << " shards (" << shards_kept << " kept, " << shards_written
-      << " written), " << written_samples << " samples, " << rejected_samples
-      << " rejected";
+  out << CountOf(shards, "shard") << " (" << shards_kept << " kept, "
+      << shards_written << " written), "
+      << CountOf(written_samples + kept_samples, "sample") << " ("
+      << written_samples << " written, " << kept_samples << " kept), "
+      << rejected_samples << " rejected in " << Seconds(seconds);
   return out.str();
 }
 
@@ -998,6 +1002,7 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
                          {"bytes", record.at("bytes")},
                          {"sha256", record.at("sha256")}});
     num_samples += nsamples;
+    if (keep[shard.index]) summary.kept_samples += nsamples;
     for (const auto& [dataset, tasks] : record.at("samples").items()) {
       for (const auto& [task, n] : tasks.items()) {
         const uint64_t count = n.get<uint64_t>();
@@ -1035,7 +1040,6 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
                                 {"plan_sha256", plan.sha256},
                                 {"rejects", kRejectsFile},
                                 {"rejects_sha256", Sha256Of(rejects_text)}};
-  summary.written_samples = num_samples;
   summary.rejected_samples = num_rejects;
   summary.index_path = dir / kIndexFile;
   WriteTextAtomically(summary.index_path, index.dump(1) + "\n");

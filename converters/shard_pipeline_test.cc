@@ -125,7 +125,13 @@ TEST(RunShardPipeline, WritesIndexRejectsAndIsThreadIndependent) {
   const PipelineSummary s2 = RunShardPipeline(source, Options(two, 2));
   EXPECT_EQ(s1.shards, 3u);
   EXPECT_EQ(s1.written_samples, 9u);
+  EXPECT_EQ(s1.kept_samples, 0u);
   EXPECT_EQ(s1.rejected_samples, 2u);
+  EXPECT_EQ(HashFolder(one), HashFolder(two));
+  // A resumed run writes nothing: its samples are kept, not written.
+  const PipelineSummary resumed = RunShardPipeline(source, Options(one, 1));
+  EXPECT_EQ(resumed.written_samples, 0u);
+  EXPECT_EQ(resumed.kept_samples, 9u);
   EXPECT_EQ(HashFolder(one), HashFolder(two));
 
   const ShardIndex index = ReadShardIndex(one);
@@ -469,7 +475,8 @@ TEST(RunShardPipeline, WorkerSplitThenIndexStepMatchesOneProcess) {
   worker(1, 3);
   const PipelineSummary indexed = RunShardPipeline(source, index_only);
   EXPECT_EQ(indexed.shards_written, 0u);
-  EXPECT_EQ(indexed.written_samples, 19u);
+  EXPECT_EQ(indexed.written_samples, 0u);  // every shard was a worker's
+  EXPECT_EQ(indexed.kept_samples, 19u);
   EXPECT_FALSE(fs::exists(busy));  // stale once every worker is done
   EXPECT_EQ(HashFolder(single), HashFolder(split));
   fs::remove_all(single);

@@ -1,5 +1,6 @@
 #include "formats/shard_reader.h"
 
+#include "core/text.h"
 #include "core/sha256.h"
 #include "formats/file_error.h"
 #include "formats/hdf5_shard.h"
@@ -9,6 +10,7 @@
 #include <fstream>
 #include <iomanip>
 #include <sstream>
+#include <utility>
 
 namespace panconvert {
 namespace fs = std::filesystem;
@@ -397,8 +399,19 @@ ShardCheck CheckShard(const fs::path& file,
 }
 
 // Every shard of one dataset folder; `only_url` (when set) picks one.
+// Shards of the dataset folder that VerifyDataset checks (0 when its index
+// is unusable), for the progress total.
+uint64_t CountIndexedShards(const fs::path& folder) {
+  try {
+    return ReadShardIndex(folder).shards.size();
+  } catch (const std::exception&) {
+    return 0;
+  }
+}
+
 VerifyReport VerifyDataset(const fs::path& folder,
                            bool structure,
+                           ProgressCounter& counter,
                            const std::string* only_url = nullptr) {
   VerifyReport report;
   report.dir = folder;
@@ -411,39 +424,44 @@ VerifyReport VerifyDataset(const fs::path& folder,
   }
   for (const ShardIndexEntry& entry : index.shards) {
     if (only_url != nullptr && entry.url != *only_url) continue;
+    if (counter.Stopped()) break;
     report.shards.push_back(
         CheckShard(index.dir / entry.url, &entry, structure));
+    counter.Advance(1, report.shards.back().ok ? 0 : 1);
   }
   return report;
 }
 
-VerifyReport VerifyShardFile(const fs::path& file, bool structure) {
+VerifyReport VerifyShardFile(const fs::path& file,
+                             bool structure,
+                             ProgressCounter& counter) {
   const fs::path folder = FolderOf(file);
   const std::string url = file.filename().string();
   std::error_code error;
   if (fs::exists(folder / "index.json", error)) {
-    VerifyReport report = VerifyDataset(folder, structure, &url);
+    VerifyReport report = VerifyDataset(folder, structure, counter, &url);
     if (!report.index_error.empty() || !report.shards.empty()) return report;
   }
   VerifyReport report;  // not listed by an index: its structure alone
   report.dir = folder;
   report.shards.push_back(CheckShard(file, nullptr, structure));
+  counter.Advance(1, report.shards.back().ok ? 0 : 1);
   return report;
 }
 
-}  // namespace
-
-VerifyReport VerifyShards(const ShardTarget& target, bool structure) {
+VerifyReport VerifyTarget(const ShardTarget& target,
+                          bool structure,
+                          ProgressCounter& counter) {
   if (target.kind == ShardTargetKind::kShardFile) {
-    return VerifyShardFile(target.path, structure);
+    return VerifyShardFile(target.path, structure, counter);
   }
   if (target.kind == ShardTargetKind::kDataset) {
-    return VerifyDataset(target.path, structure);
+    return VerifyDataset(target.path, structure, counter);
   }
   VerifyReport report;
   report.dir = target.path;
   for (const fs::path& folder : target.datasets) {
-    const VerifyReport sub = VerifyDataset(folder, structure);
+    const VerifyReport sub = VerifyDataset(folder, structure, counter);
     const std::string name =
         folder.lexically_relative(target.path).generic_string();
     if (!sub.index_error.empty()) {
@@ -459,7 +477,28 @@ VerifyReport VerifyShards(const ShardTarget& target, bool structure) {
   return report;
 }
 
-VerifyReport VerifyShards(const fs::path& path, bool structure) {
+}  // namespace
+
+VerifyReport VerifyShards(const ShardTarget& target,
+                          bool structure,
+                          const ProgressCallback& progress) {
+  uint64_t total = 1;  // a shard file
+  if (target.kind == ShardTargetKind::kDataset) {
+    total = CountIndexedShards(target.path);
+  } else if (target.kind == ShardTargetKind::kCorpus) {
+    total = 0;
+    for (const fs::path& folder : target.datasets)
+      total += CountIndexedShards(folder);
+  }
+  ProgressCounter counter(progress, total);
+  VerifyReport report = VerifyTarget(target, structure, counter);
+  counter.ThrowIfStopped();
+  return report;
+}
+
+VerifyReport VerifyShards(const fs::path& path,
+                          bool structure,
+                          const ProgressCallback& progress) {
   ShardTarget target;
   try {
     target = ResolveShardTarget(path);
@@ -469,8 +508,9 @@ VerifyReport VerifyShards(const fs::path& path, bool structure) {
     report.index_error = e.what();
     return report;
   }
-  return VerifyShards(target, structure);
+  return VerifyShards(target, structure, progress);
 }
+
 
 double InspectReport::valid_fraction() const {
   return total_pixels ? static_cast<double>(valid_pixels) /
@@ -494,7 +534,8 @@ nlohmann::json InspectReport::ToJson() const {
 
 std::string InspectReport::Report() const {
   std::ostringstream out;
-  out << num_samples << " samples in " << num_shards << " shards\n";
+  out << CountOf(num_samples, "sample") << " in "
+      << CountOf(num_shards, "shard") << "\n";
   for (const auto& [dataset, tasks] : samples) {
     out << "  " << dataset << ":";
     for (const auto& [task, n] : tasks) out << " " << task << "=" << n;
@@ -506,18 +547,30 @@ std::string InspectReport::Report() const {
   out << "\nvalid fraction: " << std::fixed << std::setprecision(4)
       << valid_fraction() << "\n";
   out << "flow magnitude (px) percentiles:";
-  for (const auto& [p, value] : magnitude_percentiles) {
-    out << " p" << p << "=" << std::setprecision(3) << value;
+  // In increasing order ("99.9" sorts before "100" only as a number).
+  for (const auto& [key, label] :
+       {std::pair<const char*, const char*>{"50", "p50"},
+        {"90", "p90"},
+        {"99", "p99"},
+        {"99.9", "p99.9"},
+        {"100", "max"}}) {
+    const auto it = magnitude_percentiles.find(key);
+    if (it == magnitude_percentiles.end()) continue;
+    out << " " << label << "=" << std::setprecision(3) << it->second;
   }
   out << "\n";
   return out.str();
 }
 
-InspectReport InspectShards(const fs::path& path, uint64_t limit) {
-  return InspectShards(ResolveShardTarget(path), limit);
+InspectReport InspectShards(const fs::path& path,
+                            uint64_t limit,
+                            const ProgressCallback& progress) {
+  return InspectShards(ResolveShardTarget(path), limit, progress);
 }
 
-InspectReport InspectShards(const ShardTarget& target, uint64_t limit) {
+InspectReport InspectShards(const ShardTarget& target,
+                            uint64_t limit,
+                            const ProgressCallback& progress) {
   InspectReport report;
   const size_t num_bins =
       static_cast<size_t>(kBinsPerPixel * kMaxHistogramPixels) + 1;
@@ -525,11 +578,16 @@ InspectReport InspectShards(const ShardTarget& target, uint64_t limit) {
   double max_magnitude = 0.0;
   const std::vector<std::unique_ptr<ShardReader>> shards = OpenShards(target);
   report.num_shards = shards.size();
+  uint64_t total = 0;
+  for (const auto& shard : shards) total += shard->size();
+  ProgressCounter counter(progress, limit ? std::min(limit, total) : total);
   for (const auto& shard : shards) {
     for (const std::string& key : shard->keys()) {
       if (limit && report.num_samples >= limit) break;
+      if (counter.Stopped()) break;
       const Sample sample = shard->GetSample(key);
       ++report.num_samples;
+      counter.Advance();
       const std::string name =
           sample.meta.value("dataset", std::string("unknown"));
       const std::string task =
@@ -579,6 +637,7 @@ InspectReport InspectShards(const ShardTarget& target, uint64_t limit) {
     }
     report.magnitude_percentiles["100"] = max_magnitude;
   }
+  counter.ThrowIfStopped();
   return report;
 }
 

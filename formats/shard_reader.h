@@ -5,6 +5,7 @@
 // verification against that index, and the statistics `panconvert inspect`
 // prints. See docs/shards.md.
 
+#include "core/progress.h"
 #include "formats/shard_sample.h"
 #include "formats/tar.h"
 
@@ -181,10 +182,15 @@ struct VerifyReport {
 // unusable index (or path) in index_error. A corpus is checked dataset by
 // dataset (urls then read "<dataset>/<url>"); a shard file against its
 // folder's index.json when that lists it, else for its structure alone.
-VerifyReport VerifyShards(const ShardTarget& target, bool structure = true);
+// `progress` is called after each shard (rejected = bad); returning false
+// stops the check (ProgressCancelled).
+VerifyReport VerifyShards(const ShardTarget& target,
+                          bool structure = true,
+                          const ProgressCallback& progress = {});
 // Resolves `path` first (ResolveShardTarget; its error goes to index_error).
 VerifyReport VerifyShards(const std::filesystem::path& path,
-                          bool structure = true);
+                          bool structure = true,
+                          const ProgressCallback& progress = {});
 
 // What a shard folder holds, for `panconvert inspect`.
 struct InspectReport {
@@ -210,10 +216,14 @@ struct InspectReport {
 };
 
 // Decodes every sample of the target (`limit` > 0 stops after that many); a
-// corpus aggregates its datasets.
-InspectReport InspectShards(const ShardTarget& target, uint64_t limit = 0);
+// corpus aggregates its datasets. `progress` is called after each decoded
+// sample; returning false stops (ProgressCancelled).
+InspectReport InspectShards(const ShardTarget& target,
+                            uint64_t limit = 0,
+                            const ProgressCallback& progress = {});
 // Resolves `path` first (FileError as ResolveShardTarget).
 InspectReport InspectShards(const std::filesystem::path& path,
-                            uint64_t limit = 0);
+                            uint64_t limit = 0,
+                            const ProgressCallback& progress = {});
 
 }  // namespace panconvert

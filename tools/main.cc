@@ -1,12 +1,16 @@
 // panconvert: one binary, a table of subcommands (tools/commands.h).
 
+#include "core/progress.h"
 #include "formats/file_error.h"
 #include "tools/allocator.h"
 #include "tools/commands.h"
 #include "tools/interrupt.h"
+#include "tools/unknown_words.h"
 
 #include <exception>
 #include <iostream>
+#include <string>
+#include <vector>
 
 namespace {
 
@@ -44,8 +48,24 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version",
                        std::string("panconvert ") + PANCONVERT_VERSION);
   app.require_subcommand(1);
+  // Every --help shows each option's default (subcommands inherit this).
+  app.option_defaults()->always_capture_default();
+  AddExamples(
+      &app,
+      "Examples:\n"
+      "  panconvert list\n"
+      "  panconvert synth sintel --out /tmp/sintel\n"
+      "  panconvert sintel --root /tmp/sintel --out /tmp/sintel-shards\n"
+      "  panconvert validate /tmp/sintel-shards\n"
+      "panconvert COMMAND --help shows a command's options.");
   int exit_code = kExitOk;
   for (const CommandEntry& entry : kCommands) entry.add(app, &exit_code);
+  const std::string unknown =
+      FindUnknownWord(app, std::vector<std::string>(argv + 1, argv + argc));
+  if (!unknown.empty()) {
+    std::cerr << "error: " << unknown << "\n";
+    return kExitUsage;
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -53,6 +73,11 @@ int main(int argc, char** argv) {
     const int code = app.exit(e);
     return code == 0 ? kExitOk : kExitUsage;
   } catch (const Interrupted& e) {
+    std::cerr << "interrupted: " << e.what() << "\n";
+    return InterruptExitCode();
+  } catch (const panconvert::ProgressCancelled& e) {
+    // A library loop stopped by a signal whose command did not say how far
+    // (a command normally turns this into Interrupted first).
     std::cerr << "interrupted: " << e.what() << "\n";
     return InterruptExitCode();
   } catch (const panconvert::FileError& e) {

@@ -7,6 +7,7 @@
 #include "converters/output_folder.h"
 #include "tools/commands.h"
 #include "tools/interrupt.h"
+#include "tools/progress.h"
 
 #include <nlohmann/json.hpp>
 
@@ -26,6 +27,7 @@ struct SynthCommandOptions {
   int frames = 3;
   bool force = false;
   bool json = false;
+  std::string progress = "auto";
 };
 
 uint64_t CountFiles(const std::filesystem::path& dir, uint64_t* bytes) {
@@ -53,21 +55,29 @@ CLI::App* AddSynthCommand(CLI::App& app, int* exit_code) {
       "encodings, rendered by the ray caster (exact ground truth); then "
       "`panconvert <dataset> --root DIR` reads it. Datasets: " +
           names);
+  AddExamples(
+      cmd,
+      "Examples:\n  panconvert synth sintel --out /tmp/sintel\n  panconvert "
+      "synth tartanair --out /tmp/tartanair --sequences 2 --frames 5");
   auto o = std::make_shared<SynthCommandOptions>();
   cmd->add_option("DATASET", o->dataset, "Registry name (panconvert list)")
       ->required();
   cmd->add_option("--out", o->out, "Folder to write (the dataset root)")
       ->required();
-  cmd->add_option("--seed", o->seed, "Seed of the camera trajectories");
+  cmd->add_option("--seed", o->seed, "Seed of the camera trajectories")
+      ->check(NonNegative());
   cmd->add_option(
-      "--sequences", o->sequences, "Sequences / scenes to write (>= 1)");
-  cmd->add_option("--frames", o->frames, "Frames per sequence (>= 2)");
+      "--sequences", o->sequences, "Sequences / scenes to write (>= 1)")
+      ->check(Positive());
+  cmd->add_option("--frames", o->frames, "Frames per sequence (>= 2)")
+      ->check(Positive());
   cmd->add_flag("--force",
                 o->force,
                 "Write into a folder that is not empty and holds no synthetic "
                 "tree of DATASET (files synth did not write are never "
                 "replaced)");
   cmd->add_flag("--json", o->json, "Print one JSON document");
+  AddProgressOption(cmd, &o->progress);
   cmd->callback([o, exit_code] {
     const DatasetInfo& info = GetDataset(o->dataset);
     if (info.reader == nullptr || info.reader->synth == nullptr) {
@@ -89,19 +99,30 @@ CLI::App* AddSynthCommand(CLI::App& app, int* exit_code) {
     marker.dataset = std::string(info.name);
     marker.options = {
         {"seed", o->seed}, {"sequences", o->sequences}, {"frames", o->frames}};
-    const bool published = PublishSynthTree(
-        options.out,
-        marker,
-        o->force,
-        [&](const std::filesystem::path& staging) {
-          SynthOptions staged = options;
-          staged.out = staging;
-          info.reader->synth(staged);
-        },
-        [] { return InterruptRequested(); });
+    const CommandProgress progress(
+        o->progress, "synth " + o->dataset, "frame", "written");
+    // The generator writes into a staging folder inside --out that
+    // PublishSynthTree removes however it ends: an interrupted synth leaves
+    // nothing behind.
+    bool published = false;
+    try {
+      published = PublishSynthTree(
+          options.out,
+          marker,
+          o->force,
+          [&](const std::filesystem::path& staging) {
+            SynthOptions staged = options;
+            staged.out = staging;
+            staged.progress = progress.Callback();
+            info.reader->synth(staged);
+          },
+          [] { return InterruptRequested(); });
+    } catch (const ProgressCancelled&) {
+      published = false;
+    }
     if (!published) {
-      throw Interrupted("nothing written to " + options.out.string() +
-                        "; run the same command again");
+      throw Interrupted(progress.HowFar() + "; nothing written to " +
+                        options.out.string() + "; run the same command again");
     }
     uint64_t bytes = 0;
     const uint64_t files = CountFiles(options.out, &bytes);
