@@ -487,9 +487,9 @@ void RemoveStaleFiles(const fs::path& dir,
 PipelineCancelled::PipelineCancelled(uint64_t shards_complete,
                                      uint64_t shards_total)
     : ProgressCancelled(std::to_string(shards_complete) + " of " +
-                         std::to_string(shards_total) +
-                         " shards complete; run the same command again to "
-                         "resume"),
+                        std::to_string(shards_total) +
+                        " shards complete; run the same command again to "
+                        "resume"),
       shards_complete_(shards_complete),
       shards_total_(shards_total) {}
 

@@ -1,7 +1,7 @@
 #include "formats/shard_reader.h"
 
-#include "core/text.h"
 #include "core/sha256.h"
+#include "core/text.h"
 #include "formats/file_error.h"
 #include "formats/hdf5_shard.h"
 
@@ -510,7 +510,6 @@ VerifyReport VerifyShards(const fs::path& path,
   }
   return VerifyShards(target, structure, progress);
 }
-
 
 double InspectReport::valid_fraction() const {
   return total_pixels ? static_cast<double>(valid_pixels) /

@@ -145,15 +145,17 @@ class Cli(unittest.TestCase):
         self.assertTrue(match, stderr)
         self.assertLess(int(match.group(1)), 16)
 
-    def test_sigint_during_synth_removes_the_folder_it_created(self):
+    def test_sigint_during_synth_leaves_no_dataset_file(self):
         out = os.path.join(self.tmp, "synth-interrupted")
         code, stderr = interrupt_at_first_progress(
             ["synth", "flyingchairs", "--out", out, "--sequences", 4,
              "--frames", 4])
         self.assertEqual(code, 130, stderr)
-        self.assertRegex(stderr, r"interrupted: \d+ of 16 frames written; the "
-                                 r"partial dataset was removed")
-        self.assertFalse(os.path.exists(out))
+        self.assertRegex(stderr, r"interrupted: \d+ of 16 frames written; "
+                                 r"nothing written to ")
+        # The generator wrote into a staging folder that is gone; only the
+        # folder's lock file remains.
+        self.assertEqual(os.listdir(out), [".panconvert.lock"])
 
     def test_typos_name_the_unknown_word_and_the_nearest_valid_one(self):
         proc = run("flyingchair", "--root", self.root, "--out", "x", expect=1)

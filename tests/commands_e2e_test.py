@@ -159,7 +159,7 @@ class CommandsEndToEnd(unittest.TestCase):
 
     def test_verify_and_inspect_take_a_shard_file(self):
         proc = run("verify", self.shard)
-        self.assertIn("1 of 1 shards verified", proc.stdout)
+        self.assertIn("1 of 1 shard verified", proc.stdout)
         report = json.loads(run("inspect", self.shard, "--json").stdout)
         self.assertEqual(report["num_shards"], 1)
         self.assertEqual(list(report["samples"]), ["flyingchairs"])

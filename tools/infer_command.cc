@@ -54,10 +54,9 @@ CLI::App* AddInferCommand(CLI::App& app, int* exit_code) {
                 "Replace the output of another conversion that --out holds "
                 "(files panconvert did not write are never replaced)");
   cmd->add_flag("--json", *json, "Print one JSON document");
-  cmd->add_option(
-         "--limit",
-         options->limit,
-         "Take the first N samples of each dataset and task (0 = all)")
+  cmd->add_option("--limit",
+                  options->limit,
+                  "Take the first N samples of each dataset and task (0 = all)")
       ->check(NonNegative());
   cmd->add_option("--threads", options->threads, "Worker threads (0 = all)")
       ->check(NonNegative());

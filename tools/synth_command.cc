@@ -67,7 +67,7 @@ CLI::App* AddSynthCommand(CLI::App& app, int* exit_code) {
   cmd->add_option("--seed", o->seed, "Seed of the camera trajectories")
       ->check(NonNegative());
   cmd->add_option(
-      "--sequences", o->sequences, "Sequences / scenes to write (>= 1)")
+         "--sequences", o->sequences, "Sequences / scenes to write (>= 1)")
       ->check(Positive());
   cmd->add_option("--frames", o->frames, "Frames per sequence (>= 2)")
       ->check(Positive());
