@@ -28,7 +28,7 @@ constexpr std::string_view kDataset = "autoflow";
 constexpr std::string_view kSplitFileName = "AutoFlow_val.txt";
 constexpr const char* kValidRule =
     "shipped dense forward.flo: every pixel valid except Middlebury unknowns "
-    "(|u| or |v| > 1e9, NaN) and |u| or |v| >= 1000";
+    "(|u| or |v| > 1e9, NaN) and |u| or |v| >= flow_bound_px";
 
 // The four release archives extract to static_40k_png_<k>_of_4/
 // (hmorimitsu/ptlflow AutoFlowDataset).

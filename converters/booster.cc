@@ -27,7 +27,8 @@ namespace fs = std::filesystem;
 constexpr std::string_view kDataset = "booster";
 constexpr std::string_view kValidRule =
     "disparity .npy finite and > 0 (0 = no ground truth, as the authors' "
-    "evaluation keeps gt > 0) and < 1000 px; occluded pixels (mask_00.png = "
+    "evaluation keeps gt > 0) and < flow_bound_px; occluded pixels "
+    "(mask_00.png = "
     "0) stay valid and are counted in nonoccluded_pixels";
 
 const std::vector<std::string_view>& Splits() {

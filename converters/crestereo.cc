@@ -31,7 +31,7 @@ const std::vector<std::string_view>& Subsets() {
 }
 constexpr std::string_view kLeftSuffix = "_left.jpg";
 constexpr std::string_view kValidRule =
-    "disparity value / 32 > 0 (0 = no disparity) and < 1000 px";
+    "disparity value / 32 > 0 (0 = no disparity) and < flow_bound_px";
 
 bool EndsWith(const std::string& text, std::string_view suffix) {
   return text.size() > suffix.size() &&

@@ -1280,7 +1280,7 @@ constexpr std::string_view kDataset = "cvo";
 constexpr std::string_view kValidRule =
     "CVO flows are dense: every pixel valid, except saturated uint16 codes "
     "(0 or 65535 in u or v: the true flow lies beyond [-256, 256) px) and "
-    "|u| or |v| >= 1000";
+    "|u| or |v| >= flow_bound_px";
 constexpr int kFlowCodeZero = 32768;  // (v - 2**15) / 128, data/dataset.py
 constexpr double kFlowCodeScale = 128.0;
 

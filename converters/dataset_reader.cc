@@ -6,6 +6,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <optional>
 #include <stdexcept>
 #include <system_error>
 
@@ -203,25 +205,33 @@ namespace {
 
 // One row of FinalizeFlowField without branches, so that it vectorises
 // (cloned for AVX-512 / AVX2 like the core kernels). |u| < max is false for
-// NaN and for infinities, so it also tests finiteness.
+// NaN and for infinities, so it also tests finiteness. Returns how many
+// pixels valid before and finite it invalidated (the bound's count).
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
 __attribute__((target_clones("avx512f", "avx2", "default")))
 #endif
-void FinalizeFlowRow(float* __restrict flow,
-                     uint8_t* __restrict valid,
-                     int n,
-                     float max_abs_component) {
+int FinalizeFlowRow(float* __restrict flow,
+                    uint8_t* __restrict valid,
+                    int n,
+                    float max_abs_component) {
+  constexpr float kInfinity = std::numeric_limits<float>::infinity();
+  int beyond = 0;
   for (int x = 0; x < n; ++x) {
     const float u = flow[2 * x];
     const float v = flow[2 * x + 1];
     // int operands: '&' keeps the test branch-free ('&&' would not).
-    const bool ok = static_cast<int>(valid[x] != kInvalid) &
-                    static_cast<int>(std::fabs(u) < max_abs_component) &
-                    static_cast<int>(std::fabs(v) < max_abs_component);
+    const int was_valid = static_cast<int>(valid[x] != kInvalid);
+    const int finite = static_cast<int>(std::fabs(u) < kInfinity) &
+                       static_cast<int>(std::fabs(v) < kInfinity);
+    const int within = static_cast<int>(std::fabs(u) < max_abs_component) &
+                       static_cast<int>(std::fabs(v) < max_abs_component);
+    const bool ok = (was_valid & within) != 0;
+    beyond += was_valid & finite & (within ^ 1);
     valid[x] = ok ? kValid : kInvalid;
     flow[2 * x] = ok ? u : 0.0f;
     flow[2 * x + 1] = ok ? v : 0.0f;
   }
+  return beyond;
 }
 
 }  // namespace
@@ -235,11 +245,15 @@ void FinalizeFlowField(FlowField& field, float max_abs_component) {
   PANCONVERT_CHECK_MSG(
       field.valid.type() == CV_8UC1 && field.valid.size() == field.flow.size(),
       "FinalizeFlowField: valid must be CV_8UC1 of the flow's size");
+  const float bound = max_abs_component > 0.0f
+                          ? max_abs_component
+                          : FlowValidityBound(field.flow.cols, field.flow.rows);
   for (int y = 0; y < field.flow.rows; ++y) {
-    FinalizeFlowRow(field.flow.ptr<float>(y),
-                    field.valid.ptr<uint8_t>(y),
-                    field.flow.cols,
-                    max_abs_component);
+    field.bound_invalidated +=
+        static_cast<uint64_t>(FinalizeFlowRow(field.flow.ptr<float>(y),
+                                              field.valid.ptr<uint8_t>(y),
+                                              field.flow.cols,
+                                              bound));
   }
 }
 
@@ -262,6 +276,12 @@ nlohmann::json BaseSampleMeta(const PlannedSample& planned,
   };
   if (!reverse_key.empty()) meta["reverse_key"] = reverse_key;
   return meta;
+}
+
+void RecordFlowBound(Sample& sample) {
+  sample.meta["flow_bound_px"] =
+      FlowValidityBound(sample.flow.flow.cols, sample.flow.flow.rows);
+  sample.meta["flow_bound_invalidated"] = sample.flow.bound_invalidated;
 }
 
 Sample MakeSample(const PlannedSample& planned,
@@ -304,6 +324,92 @@ bool IsRegularFile(const fs::path& path) {
 
 nlohmann::json CameraMatrixJson(double fx, double fy, double cx, double cy) {
   return {{fx, 0.0, cx}, {0.0, fy, cy}, {0.0, 0.0, 1.0}};
+}
+
+}  // namespace panconvert
+
+namespace panconvert {
+
+namespace fs = std::filesystem;
+
+PlannedSample PlanningReject(PlannedSample planned,
+                             const FileError& error,
+                             std::string_view consequence) {
+  planned.planning_error = std::make_shared<const FileError>(
+      consequence.empty()
+          ? error
+          : FileError(error.path(),
+                      error.reason() + "; " + std::string(consequence)));
+  return planned;
+}
+
+PosedPairSelection SelectPosedPairsOfReadableViews(
+    int num_frames,
+    const std::function<PosedView(int frame)>& load_view,
+    const PairSelectionOptions& options) {
+  // Each frame is loaded once (core/pair_selection.h), so frame i's slot is
+  // written by one thread only.
+  std::vector<std::optional<FileError>> errors(
+      static_cast<size_t>(std::max(num_frames, 0)));
+  PosedPairSelection selection;
+  selection.pairs = SelectPosedPairs(
+      num_frames,
+      [&](int frame) {
+        try {
+          return load_view(frame);
+        } catch (const FileError& e) {
+          errors[static_cast<size_t>(frame)] = e;
+          return PosedView();  // empty depth: takes no part
+        }
+      },
+      options);
+  for (int frame = 0; frame < num_frames; ++frame) {
+    if (errors[static_cast<size_t>(frame)]) {
+      selection.dropped.push_back(
+          {frame, std::move(*errors[static_cast<size_t>(frame)])});
+    }
+  }
+  return selection;
+}
+
+std::vector<PlannedSample> DroppedViewRejects(
+    const PosedPairSelection& selection,
+    const PlannedSample& base,
+    const fs::path& root,
+    std::string_view key_prefix,
+    int num_frames,
+    const std::function<std::string(int frame)>& frame_name,
+    int window) {
+  std::vector<PlannedSample> rejects;
+  for (const DroppedView& view : selection.dropped) {
+    std::string partners;
+    const int first = std::max(0, view.frame - window);
+    const int last = std::min(num_frames - 1, view.frame + window);
+    for (int frame = first; frame <= last; ++frame) {
+      if (frame == view.frame) continue;
+      partners += (partners.empty() ? "" : ", ") + frame_name(frame);
+    }
+    PlannedSample planned = base;
+    planned.key = MakeSampleKey(std::string(key_prefix) +
+                                frame_name(view.frame) + "_unreadable");
+    planned.source_paths = {SourcePathForReject(root, view.error.path())};
+    rejects.push_back(PlanningReject(
+        std::move(planned),
+        view.error,
+        "pair selection dropped frame " + frame_name(view.frame) +
+            ": the posed pairs it would have fed cannot be known without its "
+            "depth, so this one reject stands for them (candidate partners: " +
+            (partners.empty() ? std::string("none") : partners) + ")"));
+  }
+  return rejects;
+}
+
+std::string SourcePathForReject(const fs::path& root, const fs::path& path) {
+  try {
+    return RelativeToRoot(root, path);
+  } catch (const FileError&) {
+    return path.generic_string();  // a file given outside the root
+  }
 }
 
 }  // namespace panconvert

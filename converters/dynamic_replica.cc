@@ -94,9 +94,9 @@ constexpr double kRotationTolerance = 1e-4;
 
 constexpr const char* kValidRuleFlow =
     "flow_<direction>_mask PNG != 0 (the notebook multiplies the flow by the "
-    "mask); finite; |u|, |v| < 1000";
+    "mask); finite; |u|, |v| < flow_bound_px";
 constexpr const char* kValidRuleFlowNoMask =
-    "record has no flow mask: finite; |u|, |v| < 1000";
+    "record has no flow mask: finite; |u|, |v| < flow_bound_px";
 constexpr const char* kValidRuleStereo =
     "d = fx * baseline / depth (planar depth of img0's camera, baseline = "
     "distance of the converted left/right optical centres): valid where "
@@ -820,8 +820,8 @@ void AppendPosedEntries(const fs::path& root,
     if (v.has_viewpoint && !v.depth.empty()) frames.push_back(&v);
   }
   if (frames.size() < 2) return;
-  const std::vector<ScoredPair> pairs =
-      SelectPosedPairs(static_cast<int>(frames.size()), [&](int i) {
+  const PosedPairSelection selection = SelectPosedPairsOfReadableViews(
+      static_cast<int>(frames.size()), [&](int i) {
         const ViewRecord& v = *frames[i];
         return PosedView{
             v.camera,
@@ -829,7 +829,7 @@ void AppendPosedEntries(const fs::path& root,
             ApplyDepthEps(ReadDepth(v.depth, v.depth_scale, v.size)),
             DepthKind::kPlanarZ};
       });
-  for (const ScoredPair& pair : pairs) {
+  for (const ScoredPair& pair : selection.pairs) {
     const ViewRecord& a = *frames[pair.frame0];
     const ViewRecord& b = *frames[pair.frame1];
     const std::string prefix =
@@ -875,6 +875,48 @@ void AppendPosedEntries(const fs::path& root,
       entries.push_back(std::move(e));
     }
   }
+  const ViewRecord& first = *frames.front();
+  PlannedSample base;
+  base.dataset = std::string(kDataset);
+  base.task = TaskKind::kPosed;
+  base.estimated_bytes = EstimatedBytes(first.size);
+  AppendPlanningRejects(
+      entries,
+      DroppedViewRejects(
+          selection,
+          base,
+          root,
+          KeyPrefix(first.sequence) + "_" + first.camera_name + "_posed_",
+          static_cast<int>(frames.size()),
+          [&](int i) { return Frame(frames[i]->frame); }));
+}
+
+// One planned reject per wanted task of a split whose annotation index
+// cannot be read: its samples cannot be known without it.
+std::vector<PlannedSample> UnreadableIndexRejects(const fs::path& root,
+                                                  const std::string& split,
+                                                  const ReaderOptions& options,
+                                                  const FileError& error) {
+  std::vector<PlannedSample> rejects;
+  for (const TaskKind task :
+       {TaskKind::kFlow, TaskKind::kStereo, TaskKind::kPosed}) {
+    if (!options.WantsTask(task)) continue;
+    PlannedSample planned;
+    planned.key =
+        MakeSampleKey(std::string(kDataset) + "_" + split + "_" +
+                      std::string(TaskKindName(task)) + "_unreadable");
+    planned.dataset = std::string(kDataset);
+    planned.task = task;
+    planned.source_paths = {SourcePathForReject(root, error.path())};
+    rejects.push_back(PlanningReject(
+        std::move(planned),
+        error,
+        "every " + std::string(TaskKindName(task)) + " sample of split " +
+            split +
+            " is dropped: they cannot be known without the index, so this "
+            "one reject stands for them"));
+  }
+  return rejects;
 }
 
 std::unique_ptr<SampleSource> OpenDynamicReplica(const ReaderOptions& options) {
@@ -905,7 +947,14 @@ std::unique_ptr<SampleSource> OpenDynamicReplica(const ReaderOptions& options) {
   const bool want_right = options.camera.empty() || options.camera == "right";
   std::vector<DynamicReplicaEntry> entries;
   for (const std::string& split : splits) {
-    const SequenceViews views = ReadIndex(root, split);
+    SequenceViews views;
+    try {
+      views = ReadIndex(root, split);
+    } catch (const FileError& e) {
+      AppendPlanningRejects(entries,
+                            UnreadableIndexRejects(root, split, options, e));
+      continue;
+    }
     std::map<std::string,
              std::pair<const std::vector<ViewRecord>*,
                        const std::vector<ViewRecord>*>>

@@ -26,7 +26,8 @@ namespace fs = std::filesystem;
 
 constexpr std::string_view kDataset = "eth3d";
 constexpr std::string_view kValidRule =
-    "disparity finite (inf = unknown) and 0 < d < 1000 px; occluded pixels "
+    "disparity finite (inf = unknown) and 0 < d < flow_bound_px; occluded "
+    "pixels "
     "stay valid, mask0nocc.png 255 (non-occluded) counted in "
     "nonoccluded_pixels";
 

@@ -31,7 +31,7 @@ constexpr std::string_view kLeftImageSuffix = ".left.jpg";
 constexpr uint16_t kSaturatedDepth = 65535;
 constexpr std::string_view kValidRule =
     "d = fx * 0.06 m / (raw * 1e-4 m) from the view's uint16 depth; invalid "
-    "where raw = 0 (no depth) or 65535 (saturated) or d >= 1000 px";
+    "where raw = 0 (no depth) or 65535 (saturated) or d >= flow_bound_px";
 
 bool EndsWith(const std::string& text, std::string_view suffix) {
   return text.size() > suffix.size() &&

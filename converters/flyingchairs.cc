@@ -29,7 +29,7 @@ constexpr std::string_view kSplitFileName = "FlyingChairs_train_val.txt";
 constexpr std::string_view kFlowSuffix = "_flow.flo";
 constexpr std::string_view kValidRule =
     "shipped dense .flo: every pixel valid except Middlebury unknowns "
-    "(|u| or |v| > 1e9, NaN) and |u| or |v| >= 1000";
+    "(|u| or |v| > 1e9, NaN) and |u| or |v| >= flow_bound_px";
 // Native size (FlowNet paper; the real pairs in ../shared/realdata agree).
 constexpr int kWidth = 512;
 constexpr int kHeight = 384;
@@ -132,10 +132,11 @@ class FlyingChairsSource : public EntrySampleSource<ChairsEntry> {
     // a file without a single defined vector is damaged ground truth, not a
     // sample to train on. Isolated unknowns stay invalid pixels (kValidRule).
     if (cv::countNonZero(field.valid) == 0) {
-      throw FileError(entry.flow,
-                      "no pixel holds a defined flow vector (all NaN, "
-                      "Middlebury unknowns or >= 1000 px); FlyingChairs flow "
-                      "is dense");
+      throw FileError(
+          entry.flow,
+          "no pixel holds a defined flow vector (all NaN, "
+          "Middlebury unknowns or >= flow_bound_px); FlyingChairs flow "
+          "is dense");
     }
 
     Sample sample;

@@ -22,6 +22,7 @@
 #include <map>
 #include <memory>
 #include <optional>
+#include <set>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -44,7 +45,8 @@ constexpr std::string_view kValidRule =
     "posed (depth + pose): distance depth0 finite and > 0 (NaN = no "
     "geometry), the point in front of camera 1, its projection in view "
     "(0 <= x <= W-1, 0 <= y <= H-1), and the target distance map within the "
-    "relative occlusion threshold (occlusion_threshold); |u|, |v| < 1000";
+    "relative occlusion threshold (occlusion_threshold); |u|, |v| < "
+    "flow_bound_px";
 constexpr std::string_view kSplits[] = {"train", "val", "test"};
 
 bool AllDigits(std::string_view text) {
@@ -223,9 +225,81 @@ std::vector<std::optional<Rigid3d>> ReadKeyframePoses(
 
 struct Enumeration {
   std::vector<Trajectory> trajectories;
+  // Trajectories whose scene metadata or keyframe poses cannot be read: one
+  // planned reject each (their pairs cannot be known), in enumeration order.
+  std::vector<PlannedSample> rejects;
+  std::set<std::pair<std::string, std::string>> rejected;  // (scene, camera)
   fs::path camera_parameters;
   fs::path split_file;  // empty when absent
 };
+
+// The planned reject of a trajectory that cannot be read (`error` names the
+// file): it stands for every posed pair of the trajectory.
+PlannedSample TrajectoryReject(const fs::path& root,
+                               const Trajectory& trajectory,
+                               const std::string& split,
+                               size_t num_frames,
+                               const FileError& error) {
+  PlannedSample planned;
+  planned.key = MakeSampleKey("hypersim_" + trajectory.scene + "_" +
+                              trajectory.camera + "_unreadable");
+  planned.dataset = std::string(kDataset);
+  planned.task = TaskKind::kPosed;
+  planned.group = split;
+  planned.source_paths = {SourcePathForReject(root, error.path())};
+  return PlanningReject(
+      std::move(planned),
+      error,
+      "every posed pair of " + trajectory.scene + " " + trajectory.camera +
+          " (" + std::to_string(num_frames) +
+          " frames) is dropped: its pairs cannot be known without this "
+          "file, so this one reject stands for them");
+}
+
+// The camera model and scale of a scene; FileError naming the file that
+// lacks them.
+void ReadSceneCamera(const std::map<std::string, HypersimSceneCamera>& cameras,
+                     const fs::path& camera_parameters,
+                     const std::string& scene,
+                     const fs::path& scene_metadata,
+                     Trajectory& trajectory) {
+  const auto row = cameras.find(scene);
+  if (row == cameras.end()) {
+    throw FileError(camera_parameters, "has no row for scene " + scene);
+  }
+  trajectory.model = row->second.Camera();
+  trajectory.meters_per_asset_unit = HypersimMetersPerAssetUnit(
+      ReadHypersimSceneMetadata(scene_metadata), scene_metadata);
+}
+
+// Fills trajectory.frames / poses / splits from the keyframe pose files for
+// the enumerated `frames`; FileError when they cannot be read.
+void ReadTrajectoryPoses(const fs::path& root,
+                         const std::vector<int>& frames,
+                         const std::vector<std::string>& splits,
+                         Trajectory& trajectory) {
+  const std::vector<std::optional<Rigid3d>> poses =
+      ReadKeyframePoses(trajectory.orientations,
+                        trajectory.positions,
+                        trajectory.meters_per_asset_unit);
+  for (size_t i = 0; i < frames.size(); ++i) {
+    const size_t frame = static_cast<size_t>(frames[i]);
+    if (frame >= poses.size()) {
+      throw FileError(
+          trajectory.positions,
+          "holds " + std::to_string(poses.size()) + " keyframes but " +
+              RelativeToRoot(
+                  root,
+                  DepthPath(
+                      trajectory.scene_dir, trajectory.camera, frames[i])) +
+              " exists");
+    }
+    if (!poses[frame]) continue;  // non-finite pose
+    trajectory.frames.push_back(frames[i]);
+    trajectory.poses.push_back(*poses[frame]);
+    trajectory.splits.push_back(splits[i]);
+  }
+}
 
 Enumeration EnumerateTrajectories(const ReaderOptions& options,
                                   const HypersimOptions& hypersim) {
@@ -267,6 +341,8 @@ Enumeration EnumerateTrajectories(const ReaderOptions& options,
                     "are required; a fixed pinhole is wrong for tilt-shift "
                     "scenes");
   }
+  // The camera table and the split file serve every scene: without them
+  // nothing can be enumerated, so their errors end the run.
   const auto cameras = ReadHypersimCameraParameters(out.camera_parameters);
 
   fs::path split_path = options.split_file;
@@ -292,23 +368,12 @@ Enumeration EnumerateTrajectories(const ReaderOptions& options,
                (options.camera.empty() || name == options.camera);
       });
     }
-    if (camera_dirs.empty()) continue;
-    const auto row = cameras.find(scene);
-    if (row == cameras.end()) {
-      throw FileError(out.camera_parameters, "has no row for scene " + scene);
-    }
-    const fs::path scene_metadata = detail / "metadata_scene.csv";
-    const double meters_per_asset_unit = HypersimMetersPerAssetUnit(
-        ReadHypersimSceneMetadata(scene_metadata), scene_metadata);
-
     for (const fs::path& camera_dir : camera_dirs) {
       Trajectory trajectory;
       trajectory.scene = scene;
       trajectory.camera = camera_dir.filename().string();
       trajectory.scene_dir = scene_dir;
-      trajectory.model = row->second.Camera();
-      trajectory.meters_per_asset_unit = meters_per_asset_unit;
-      trajectory.scene_metadata = scene_metadata;
+      trajectory.scene_metadata = detail / "metadata_scene.csv";
       trajectory.orientations =
           camera_dir / "camera_keyframe_orientations.hdf5";
       trajectory.positions = camera_dir / "camera_keyframe_positions.hdf5";
@@ -316,21 +381,12 @@ Enumeration EnumerateTrajectories(const ReaderOptions& options,
           scene_dir / "images" /
           ("scene_" + trajectory.camera + "_geometry_hdf5");
       if (!fs::is_directory(depth_dir, error)) continue;
-      const std::vector<fs::path> depth_files = ListDirectory(
-          depth_dir,
-          [](const std::string& name) { return DepthFrameId(name) >= 0; });
-      if (depth_files.empty()) continue;
-      const std::vector<std::optional<Rigid3d>> poses = ReadKeyframePoses(
-          trajectory.orientations, trajectory.positions, meters_per_asset_unit);
-      for (const fs::path& depth : depth_files) {
+      // The frames the split rules keep, from file names alone.
+      std::vector<int> frames;
+      std::vector<std::string> splits;
+      for (const fs::path& depth : ListDirectory(depth_dir)) {
         const int frame = DepthFrameId(depth.filename().string());
-        if (static_cast<size_t>(frame) >= poses.size()) {
-          throw FileError(trajectory.positions,
-                          "holds " + std::to_string(poses.size()) +
-                              " keyframes but " +
-                              RelativeToRoot(options.root, depth) + " exists");
-        }
-        if (!poses[static_cast<size_t>(frame)]) continue;  // non-finite pose
+        if (frame < 0) continue;
         std::string split = "unsplit";
         if (!split_path.empty()) {
           const auto it = split_table.find({scene, trajectory.camera, frame});
@@ -340,9 +396,22 @@ Enumeration EnumerateTrajectories(const ReaderOptions& options,
           split = it->second.partition;
         }
         if (!options.split.empty() && split != options.split) continue;
-        trajectory.frames.push_back(frame);
-        trajectory.poses.push_back(*poses[static_cast<size_t>(frame)]);
-        trajectory.splits.push_back(split);
+        frames.push_back(frame);
+        splits.push_back(split);
+      }
+      if (frames.size() < 2) continue;
+      try {
+        ReadSceneCamera(cameras,
+                        out.camera_parameters,
+                        scene,
+                        trajectory.scene_metadata,
+                        trajectory);
+        ReadTrajectoryPoses(options.root, frames, splits, trajectory);
+      } catch (const FileError& e) {
+        out.rejects.push_back(TrajectoryReject(
+            options.root, trajectory, splits.front(), frames.size(), e));
+        out.rejected.insert({scene, trajectory.camera});
+        continue;
       }
       if (trajectory.frames.size() >= 2) {
         out.trajectories.push_back(std::move(trajectory));
@@ -352,27 +421,35 @@ Enumeration EnumerateTrajectories(const ReaderOptions& options,
   return out;
 }
 
+// What pair selection made of one trajectory: its pairs, and one planned
+// reject per view whose depth could not be read.
+struct TrajectorySelection {
+  std::vector<HypersimPair> pairs;
+  std::vector<PlannedSample> rejects;
+};
+
 // Pair selection over every trajectory (in parallel over trajectories; the
 // result order is the enumeration order).
-std::vector<HypersimPair> SelectPairs(const Enumeration& enumeration,
-                                      const HypersimOptions& hypersim) {
-  std::vector<std::vector<HypersimPair>> per_trajectory(
+std::vector<TrajectorySelection> SelectPairs(const fs::path& root,
+                                             const Enumeration& enumeration,
+                                             const HypersimOptions& hypersim) {
+  std::vector<TrajectorySelection> per_trajectory(
       enumeration.trajectories.size());
   tbb::parallel_for(size_t{0}, enumeration.trajectories.size(), [&](size_t t) {
     const Trajectory& trajectory = enumeration.trajectories[t];
+    auto depth_path = [&](int k) {
+      return DepthPath(trajectory.scene_dir,
+                       trajectory.camera,
+                       trajectory.frames[static_cast<size_t>(k)]);
+    };
     auto load = [&](int k) {
       PosedView view;
       view.camera = trajectory.model;
       view.cam_from_world = trajectory.poses[static_cast<size_t>(k)];
-      view.depth = ReadHypersimDepth(
-          DepthPath(trajectory.scene_dir,
-                    trajectory.camera,
-                    trajectory.frames[static_cast<size_t>(k)]));
+      view.depth = ReadHypersimDepth(depth_path(k));
       if (view.depth.cols != trajectory.model.width ||
           view.depth.rows != trajectory.model.height) {
-        throw FileError(DepthPath(trajectory.scene_dir,
-                                  trajectory.camera,
-                                  trajectory.frames[static_cast<size_t>(k)]),
+        throw FileError(depth_path(k),
                         "depth is " + std::to_string(view.depth.cols) + "x" +
                             std::to_string(view.depth.rows) +
                             " but the scene's camera "
@@ -383,10 +460,10 @@ std::vector<HypersimPair> SelectPairs(const Enumeration& enumeration,
       view.kind = DepthKind::kRayDistance;
       return view;
     };
-    for (const ScoredPair& score :
-         SelectPosedPairs(static_cast<int>(trajectory.frames.size()),
-                          load,
-                          hypersim.pairs)) {
+    const int num_frames = static_cast<int>(trajectory.frames.size());
+    const PosedPairSelection selection =
+        SelectPosedPairsOfReadableViews(num_frames, load, hypersim.pairs);
+    for (const ScoredPair& score : selection.pairs) {
       HypersimPair pair;
       pair.scene = trajectory.scene;
       pair.camera = trajectory.camera;
@@ -396,14 +473,25 @@ std::vector<HypersimPair> SelectPairs(const Enumeration& enumeration,
       // A pair across partitions cannot occur with the official file (one
       // partition per scene); name the first frame's.
       pair.split = trajectory.splits[static_cast<size_t>(score.frame0)];
-      per_trajectory[t].push_back(pair);
+      per_trajectory[t].pairs.push_back(pair);
     }
+    // One partition per scene in the official file: the first frame's.
+    PlannedSample base;
+    base.dataset = std::string(kDataset);
+    base.task = TaskKind::kPosed;
+    base.group = trajectory.splits.front();
+    per_trajectory[t].rejects = DroppedViewRejects(
+        selection,
+        base,
+        root,
+        "hypersim_" + trajectory.scene + "_" + trajectory.camera + "_",
+        num_frames,
+        [&](int k) {
+          return FrameName(trajectory.frames[static_cast<size_t>(k)]);
+        },
+        hypersim.pairs.window);
   });
-  std::vector<HypersimPair> pairs;
-  for (auto& list : per_trajectory) {
-    pairs.insert(pairs.end(), list.begin(), list.end());
-  }
-  return pairs;
+  return per_trajectory;
 }
 
 nlohmann::json MatrixJson(const Eigen::MatrixXd& m) {
@@ -730,9 +818,10 @@ std::unique_ptr<SampleSource> OpenHypersim(
         "hypersim: occlusion_threshold must be finite and > 0");
   }
   Enumeration enumeration = EnumerateTrajectories(options, hypersim);
-  const std::vector<HypersimPair> pairs =
-      given_pairs == nullptr ? SelectPairs(enumeration, hypersim)
-                             : *given_pairs;
+  std::vector<TrajectorySelection> selections;
+  if (given_pairs == nullptr) {
+    selections = SelectPairs(options.root, enumeration, hypersim);
+  }
   const auto trajectories = std::make_shared<const std::vector<Trajectory>>(
       std::move(enumeration.trajectories));
 
@@ -741,9 +830,11 @@ std::unique_ptr<SampleSource> OpenHypersim(
   for (size_t t = 0; t < trajectories->size(); ++t) {
     trajectory_index[{(*trajectories)[t].scene, (*trajectories)[t].camera}] = t;
   }
+  // Planned rejects first: unreadable trajectories, then per trajectory its
+  // pairs and its dropped views.
   std::vector<HypersimEntry> entries;
-  entries.reserve(2 * pairs.size());
-  for (const HypersimPair& pair : pairs) {
+  AppendPlanningRejects(entries, std::move(enumeration.rejects));
+  const auto add_pair = [&](const HypersimPair& pair) {
     const auto it = trajectory_index.find({pair.scene, pair.camera});
     const Trajectory* trajectory =
         it == trajectory_index.end() ? nullptr : &(*trajectories)[it->second];
@@ -792,6 +883,17 @@ std::unique_ptr<SampleSource> OpenHypersim(
           2 * 150000 + uint64_t{1024} * 768 * 8 + 20000;
       entries.push_back(std::move(entry));
     }
+  };
+  if (given_pairs != nullptr) {
+    for (const HypersimPair& pair : *given_pairs) {
+      // A pair of an unreadable trajectory: its reject stands for it.
+      if (enumeration.rejected.count({pair.scene, pair.camera}) > 0) continue;
+      add_pair(pair);
+    }
+  }
+  for (TrajectorySelection& selection : selections) {
+    for (const HypersimPair& pair : selection.pairs) add_pair(pair);
+    AppendPlanningRejects(entries, std::move(selection.rejects));
   }
   ApplyLimit(entries, options.limit);
 
@@ -852,9 +954,22 @@ HypersimFrame ReadHypersimFrame(const fs::path& root,
   return out;
 }
 
-std::vector<HypersimPair> SelectHypersimPairs(const ReaderOptions& options,
-                                              const HypersimOptions& hypersim) {
-  return SelectPairs(EnumerateTrajectories(options, hypersim), hypersim);
+std::vector<HypersimPair> SelectHypersimPairs(
+    const ReaderOptions& options,
+    const HypersimOptions& hypersim,
+    std::vector<std::string>* dropped) {
+  const Enumeration enumeration = EnumerateTrajectories(options, hypersim);
+  std::vector<HypersimPair> pairs;
+  const auto note = [&](const PlannedSample& reject) {
+    if (dropped != nullptr) dropped->push_back(reject.planning_error->what());
+  };
+  for (const PlannedSample& reject : enumeration.rejects) note(reject);
+  for (const TrajectorySelection& selection :
+       SelectPairs(options.root, enumeration, hypersim)) {
+    pairs.insert(pairs.end(), selection.pairs.begin(), selection.pairs.end());
+    for (const PlannedSample& reject : selection.rejects) note(reject);
+  }
+  return pairs;
 }
 
 nlohmann::json HypersimPairJson(const HypersimPair& pair) {

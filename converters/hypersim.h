@@ -70,9 +70,14 @@ struct HypersimPair {
 // Enumerates the scenes / cameras / frames of `options` (split, camera,
 // exclusions as the reader does) and selects pairs per trajectory. Reads
 // every enumerated depth map once (sampled for scoring; at most window + 1
-// sampled maps held per trajectory). options.limit is ignored here.
+// sampled maps held per trajectory). options.limit is ignored here. A view
+// or trajectory whose file cannot be read is left out; when `dropped` is
+// given, it receives one message per such view or trajectory, naming the
+// file (the conversion records them as rejects).
 std::vector<HypersimPair> SelectHypersimPairs(
-    const ReaderOptions& options, const HypersimOptions& hypersim = {});
+    const ReaderOptions& options,
+    const HypersimOptions& hypersim = {},
+    std::vector<std::string>* dropped = nullptr);
 
 // One JSON object per pair: dataset, scene, camera, frame0, frame1, split,
 // covisibility, covisibility_01, covisibility_10, rotation_degrees and

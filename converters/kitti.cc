@@ -87,9 +87,10 @@ const std::vector<std::string_view>& Splits() {
 
 constexpr std::string_view kFlowValidRule =
     "KITTI flow PNG B != 0 (flow_occ: every pixel with ground truth, "
-    "flow_noc: non-occluded pixels only) and |u|, |v| < 1000 px";
+    "flow_noc: non-occluded pixels only) and |u|, |v| < flow_bound_px";
 constexpr std::string_view kStereoValidRule =
-    "KITTI disparity PNG value / 256 > 0 (0 = no ground truth) and < 1000 px "
+    "KITTI disparity PNG value / 256 > 0 (0 = no ground truth) and < "
+    "flow_bound_px "
     "(disp_occ: every pixel with ground truth, disp_noc: non-occluded only)";
 
 // "NNNNNN_10.png" -> "NNNNNN"; "" for any other name (KITTI's GT folders

@@ -58,7 +58,7 @@ constexpr const char* kValidRuleFlow =
     "Kubric flow is dense (Blender vector pass, every pixel): valid except "
     "where depth_<img0 frame>.tiff is not finite or >= 1e9 (Blender's "
     "background: no surface; applied when the depth file exists); finite; "
-    "|u|, |v| < 1000";
+    "|u|, |v| < flow_bound_px";
 constexpr const char* kValidRulePosed =
     "posed: depth_*.tiff (Euclidean distance) + metadata.json camera "
     "(c2w, Blender axes) -> flow by reprojection; invalid where distance0 is "
@@ -533,8 +533,8 @@ void AppendPosedEntries(const fs::path& root,
     }
   }
   const PinholeCamera camera = PixelCamera(kubric_camera, size);
-  const std::vector<ScoredPair> pairs =
-      SelectPosedPairs(static_cast<int>(posed.size()), [&](int i) {
+  const PosedPairSelection selection = SelectPosedPairsOfReadableViews(
+      static_cast<int>(posed.size()), [&](int i) {
         return PosedView{
             camera,
             kubric_camera.cam_from_world[posed[i]],
@@ -542,7 +542,7 @@ void AppendPosedEntries(const fs::path& root,
             DepthKind::kRayDistance};
       });
   const std::string prefix = std::string(kDataset) + "_" + video.name;
-  for (const ScoredPair& pair : pairs) {
+  for (const ScoredPair& pair : selection.pairs) {
     const int a = posed[pair.frame0];
     const int b = posed[pair.frame1];
     const std::string key_ab =
@@ -576,6 +576,19 @@ void AppendPosedEntries(const fs::path& root,
       entries.push_back(std::move(e));
     }
   }
+  PlannedSample base;
+  base.dataset = std::string(kDataset);
+  base.task = TaskKind::kPosed;
+  base.group = video.name;
+  base.estimated_bytes = EstimatedBytes(size);
+  AppendPlanningRejects(
+      entries,
+      DroppedViewRejects(selection,
+                         base,
+                         root,
+                         prefix + "_posed_",
+                         static_cast<int>(posed.size()),
+                         [&](int i) { return Frame(posed[i]); }));
 }
 
 std::unique_ptr<SampleSource> OpenKubric(const ReaderOptions& options) {
@@ -605,10 +618,19 @@ std::unique_ptr<SampleSource> OpenKubric(const ReaderOptions& options) {
                       "has the same key name as " + previous->second.string());
     }
     const std::vector<int> frames = ListFrames(video.dir);
-    const cv::Size size = ImageSize(RgbaPath(video.dir, frames.front()));
     const fs::path metadata = video.dir / "metadata.json";
+    // Files every sample of the video shares: an unreadable one turns the
+    // samples that need it into rejects naming it, not the run into a stop.
+    std::optional<FileError> camera_error;  // the camera or the image size
+    cv::Size size;
     std::optional<KubricCamera> camera;
-    if (IsRegularFile(metadata)) camera = ReadKubricCamera(metadata);
+    try {
+      size = ImageSize(RgbaPath(video.dir, frames.front()));
+      if (IsRegularFile(metadata)) camera = ReadKubricCamera(metadata);
+    } catch (const FileError& e) {
+      camera_error = e;
+      camera.reset();
+    }
     const std::string prefix = std::string(kDataset) + "_" + video.name;
     auto relative = [&](const fs::path& path) {
       return RelativeToRoot(root, path);
@@ -631,20 +653,30 @@ std::unique_ptr<SampleSource> OpenKubric(const ReaderOptions& options) {
       }
       if (any_flow) {
         const fs::path ranges_path = video.dir / "data_ranges.json";
-        const std::map<std::string, KubricRange> ranges =
-            ReadKubricDataRanges(ranges_path);
+        std::optional<FileError> flow_error = camera_error;
+        std::map<std::string, KubricRange> ranges;
         std::string unit_source;
-        const FlowUnit unit =
-            DecideFlowUnit(ranges, ranges_path, options.pass, unit_source);
+        FlowUnit unit{};
+        try {
+          ranges = ReadKubricDataRanges(ranges_path);
+          unit = DecideFlowUnit(ranges, ranges_path, options.pass, unit_source);
+        } catch (const FileError& e) {
+          if (!flow_error) flow_error = e;
+        }
         auto range_of = [&](const char* name) {
           const auto it = ranges.find(name);
           if (it == ranges.end()) {
-            throw FileError(ranges_path,
+            if (!flow_error) {
+              flow_error =
+                  FileError(ranges_path,
                             std::string("has no \"") + name + "\" range but " +
                                 name + "_*.png files exist");
+            }
+            return KubricRange();
           }
           return it->second;
         };
+        const size_t first_flow = entries.size();
         for (const auto& [a, b] : consecutive) {
           const bool has_forward = IsRegularFile(ForwardFlowPath(video.dir, a));
           const bool has_backward =
@@ -688,9 +720,33 @@ std::unique_ptr<SampleSource> OpenKubric(const ReaderOptions& options) {
             entries.push_back(std::move(e));
           }
         }
+        if (flow_error) {
+          RejectEntriesFrom(
+              entries,
+              first_flow,
+              *flow_error,
+              SourcePathForReject(root, flow_error->path()),
+              "the flow of " + video.name + " cannot be decoded without it");
+        }
       }
     }
-    if (options.WantsTask(TaskKind::kPosed)) {
+    if (options.WantsTask(TaskKind::kPosed) && camera_error) {
+      // No camera, no posed pair of this video: one reject stands for them.
+      PlannedSample planned;
+      planned.key = MakeSampleKey(prefix + "_posed_unreadable");
+      planned.dataset = std::string(kDataset);
+      planned.task = TaskKind::kPosed;
+      planned.group = video.name;
+      planned.source_paths = {SourcePathForReject(root, camera_error->path())};
+      AppendPlanningRejects(
+          entries,
+          {PlanningReject(std::move(planned),
+                          *camera_error,
+                          "every posed pair of " + video.name +
+                              " is dropped: its pairs cannot be known "
+                              "without it, so this one reject stands for "
+                              "them")});
+    } else if (options.WantsTask(TaskKind::kPosed)) {
       if (!camera) {
         if (options.tasks.count(TaskKind::kPosed) > 0) {
           throw FileError(metadata,

@@ -40,7 +40,7 @@ constexpr std::string_view kValidRule =
     "depth0 > 0 and finite (0 = MegaDepth hole); X in front of camera 1; p1 "
     "inside img1 (0 <= x <= W-1, 0 <= y <= H-1); among the up to 4 img1 "
     "pixels around p1 with depth > 0, the closest to z1 within "
-    "|z_map - z1| / z_map <= 0.05; |u|, |v| < 1000";
+    "|z_map - z1| / z_map <= 0.05; |u|, |v| < flow_bound_px";
 
 fs::path ModelFile(const MegaDepthScene& scene, const std::string& stem) {
   return scene.model_dir / (stem + (scene.binary_model ? ".bin" : ".txt"));
@@ -805,7 +805,27 @@ std::unique_ptr<SampleSource> OpenMegaDepth(
   CheckPairOptions(pair_options);
   std::vector<MegaDepthEntry> entries;
   for (const std::string& name : ListMegaDepthScenes(options.root)) {
-    const MegaDepthScene scene = ReadMegaDepthScene(options.root, name);
+    MegaDepthScene scene;
+    try {
+      scene = ReadMegaDepthScene(options.root, name);
+    } catch (const FileError& e) {
+      // No model, no pair of this scene: one reject stands for them.
+      PlannedSample planned;
+      planned.key =
+          MakeSampleKey(std::string(kDataset) + "_" + name + "_unreadable");
+      planned.dataset = std::string(kDataset);
+      planned.task = TaskKind::kPosed;
+      planned.source_paths = {SourcePathForReject(options.root, e.path())};
+      AppendPlanningRejects(
+          entries,
+          {PlanningReject(std::move(planned),
+                          e,
+                          "every posed pair of scene " + name +
+                              " is dropped: its pairs cannot be known "
+                              "without its SfM model, so this one reject "
+                              "stands for them")});
+      continue;
+    }
     std::vector<ColmapImage> images;
     images.reserve(scene.images.size());
     for (const MegaDepthImage& image : scene.images) {

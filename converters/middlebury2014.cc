@@ -25,7 +25,8 @@ namespace fs = std::filesystem;
 
 constexpr std::string_view kDataset = "middlebury2014";
 constexpr std::string_view kValidRule =
-    "disparity finite (inf = unknown) and 0 < d < 1000 px; occluded pixels "
+    "disparity finite (inf = unknown) and 0 < d < flow_bound_px; occluded "
+    "pixels "
     "(mask0nocc.png 128) stay valid, see occluded_pixels";
 
 const std::vector<std::string_view>& Passes() {

@@ -54,9 +54,10 @@ constexpr SceneFlowLayout kMonkaa{"monkaa", SceneNesting::kSceneName, false, 0};
 constexpr std::string_view kExclusionListName = "all_unused_files.txt";
 constexpr std::string_view kOcclusionFolder = "disparity_occlusions";
 constexpr std::string_view kFlowValidRule =
-    "u, v finite and |u|, |v| < 1000 (RAFT)";
+    "u, v finite and |u|, |v| < flow_bound_px (RAFT)";
 constexpr std::string_view kStereoValidRule =
-    "disparity finite, > 0 and < 1000 (flow (-d, 0) from the left view, "
+    "disparity finite, > 0 and < flow_bound_px (flow (-d, 0) from the left "
+    "view, "
     "(+d, 0) from the right); invalid where the optional "
     "disparity_occlusions PNG of img0's view is nonzero";
 
@@ -625,8 +626,28 @@ std::unique_ptr<SampleSource> OpenSceneFlow(const SceneFlowLayout& layout,
                                  scene.relative / std::string(kCameraDataName);
     if (tasks.count(TaskKind::kPosed) > 0 && IsRegularFile(camera_data)) {
       std::map<int, SceneFlowCameraFrame> poses;
-      for (const SceneFlowCameraFrame& f : ReadSceneFlowCameraData(camera_data))
-        poses.emplace(f.frame, f);
+      PlannedSample base;
+      base.dataset = dataset;
+      base.task = TaskKind::kPosed;
+      base.group = scene.split;
+      try {
+        for (const SceneFlowCameraFrame& f :
+             ReadSceneFlowCameraData(camera_data))
+          poses.emplace(f.frame, f);
+      } catch (const FileError& e) {
+        // No pose, no posed pair of this scene: one reject stands for them.
+        PlannedSample planned = base;
+        planned.key = MakeSampleKey(key_prefix + "posed_unreadable");
+        planned.source_paths = {RelativeToRoot(root, camera_data)};
+        AppendPlanningRejects(
+            entries,
+            {PlanningReject(std::move(planned),
+                            e,
+                            "every posed pair of " + scene.relative +
+                                " is dropped: its pairs cannot be known "
+                                "without the poses, so this one reject "
+                                "stands for them")});
+      }
       for (const std::string& camera : cameras) {
         std::vector<std::string> views;
         std::vector<Rigid3d> cam_from_world;
@@ -651,14 +672,14 @@ std::unique_ptr<SampleSource> OpenSceneFlow(const SceneFlowLayout& layout,
                  (views[i] + ".pfm");
         };
         const PinholeCamera view_camera = SceneFlowCamera();
-        const std::vector<ScoredPair> pairs =
-            SelectPosedPairs(static_cast<int>(views.size()), [&](int i) {
+        const PosedPairSelection selection = SelectPosedPairsOfReadableViews(
+            static_cast<int>(views.size()), [&](int i) {
               return PosedView{view_camera,
                                cam_from_world[i],
                                ReadDepthFromDisparity(disparity_path(i)),
                                DepthKind::kPlanarZ};
             });
-        for (const ScoredPair& pair : pairs) {
+        for (const ScoredPair& pair : selection.pairs) {
           for (const bool forward : {true, false}) {
             const int i0 = forward ? pair.frame0 : pair.frame1;
             const int i1 = forward ? pair.frame1 : pair.frame0;
@@ -680,6 +701,14 @@ std::unique_ptr<SampleSource> OpenSceneFlow(const SceneFlowLayout& layout,
                 key_prefix + camera + "_posed_" + views[i0] + "_" + views[i1]);
           }
         }
+        AppendPlanningRejects(
+            entries,
+            DroppedViewRejects(selection,
+                               base,
+                               root,
+                               key_prefix + camera + "_posed_",
+                               static_cast<int>(views.size()),
+                               [&](int i) { return views[i]; }));
       }
     }
 
@@ -745,6 +774,7 @@ std::unique_ptr<SampleSource> OpenSceneFlow(const SceneFlowLayout& layout,
     }
   }
   for (SceneFlowEntry& entry : entries) {
+    if (entry.planned.planning_error) continue;
     std::string reverse;
     const std::string& key = entry.planned.key;
     if (entry.kind == SampleKind::kStereo) {
@@ -782,8 +812,8 @@ std::unique_ptr<SampleSource> OpenSceneFlow(const SceneFlowLayout& layout,
       {"split", split},
       {"pass", pass},
       {"camera", options.camera},
-      {"max_abs_flow", 1000.0},
-      {"max_disparity", 1000.0},
+      {"max_abs_flow", "flow_bound_px = 2 max(W, H)"},
+      {"max_disparity", "flow_bound_px = 2 max(W, H)"},
       {"occlusion_maps", std::string(kOcclusionFolder) + " where present"},
   };
   if (layout.has_exclusion_list) {

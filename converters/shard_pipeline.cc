@@ -126,6 +126,7 @@ struct CompletedShard {
   uint64_t nsamples = 0;
   std::map<std::string, std::map<std::string, uint64_t>> counts;
   nlohmann::json rejects;
+  uint64_t flow_bound_invalidated = 0;
 };
 
 // What the conversion filter hands to the write stage, and the write stage
@@ -134,9 +135,10 @@ struct Item {
   uint64_t shard = 0;   // position in ShardPlan::shards
   uint64_t sample = 0;  // sample index
   std::optional<Sample> sample_data;
-  std::vector<ShardMember> members;  // tar only
-  std::string error;                 // non-empty: rejected
-  std::exception_ptr data_error;     // the original data error (kFail)
+  std::vector<ShardMember> members;     // tar only
+  std::string error;                    // non-empty: rejected
+  uint64_t flow_bound_invalidated = 0;  // the sample's JSON count
+  std::exception_ptr data_error;        // the original data error (kFail)
   // Set by the write stage: the tar bytes it wrote for this item and the
   // shard whose hash takes them (null when it wrote none: HDF5, or a
   // rejected sample), and the shard this item completed, if any.
@@ -423,6 +425,7 @@ nlohmann::json PipelineSummary::ToJson() const {
           {"shards", shards},
           {"shards_kept", shards_kept},
           {"shards_written", shards_written},
+          {"flow_bound_invalidated", flow_bound_invalidated},
           {"seconds", seconds},
           {"index", index_path.string()}};
 }
@@ -589,6 +592,7 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
   nlohmann::json rejects = nlohmann::json::array();
   std::map<std::string, std::map<std::string, uint64_t>> counts;
   uint64_t written_in_shard = 0;
+  uint64_t bound_invalidated_in_shard = 0;
   size_t next = 0;
   const int threads = options.threads > 0
                           ? options.threads
@@ -621,6 +625,8 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
                                         sample.key + "', planned '" + expected +
                                         "'");
                     }
+                    item->flow_bound_invalidated = sample.meta.value(
+                        "flow_bound_invalidated", uint64_t{0});
                     if (options.format == ShardFormat::kTar) {
                       item->members = EncodeSampleMembers(std::move(sample),
                                                           options.flow_codec);
@@ -653,6 +659,7 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
                     rejects = nlohmann::json::array();
                     counts.clear();
                     written_in_shard = 0;
+                    bound_invalidated_in_shard = 0;
                   }
                   const PlannedSample planned = source.Describe(item->sample);
                   if (item->error.empty()) {
@@ -684,6 +691,7 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
                             [std::string(TaskKindName(planned.task))];
                     ++written_in_shard;
                     ++summary.written_samples;
+                    bound_invalidated_in_shard += item->flow_bound_invalidated;
                   }
                   // Release the sample's memory, except the bytes the hash
                   // stage still reads.
@@ -698,11 +706,13 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
                   }
                   if (written_in_shard + rejects.size() == shard.count) {
                     open->FinishWriting(*item);
-                    item->completed = CompletedShard{std::move(open),
-                                                     &shard,
-                                                     written_in_shard,
-                                                     std::move(counts),
-                                                     std::move(rejects)};
+                    item->completed =
+                        CompletedShard{std::move(open),
+                                       &shard,
+                                       written_in_shard,
+                                       std::move(counts),
+                                       std::move(rejects),
+                                       bound_invalidated_in_shard};
                     open.reset();
                     ++summary.shards_written;
                   }
@@ -740,7 +750,9 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
                             {"sha256", sha},
                             {"nsamples", completed.nsamples},
                             {"samples", completed.counts},
-                            {"rejects", completed.rejects}};
+                            {"rejects", completed.rejects},
+                            {"flow_bound_invalidated",
+                             completed.flow_bound_invalidated}};
                         WriteTextAtomically(RecordPath(dir, shard.url),
                                             record.dump(1) + "\n");
                       });
@@ -767,6 +779,7 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
   std::string rejects_text;
   uint64_t num_samples = 0;
   uint64_t num_rejects = 0;
+  uint64_t flow_bound_invalidated = 0;
   for (const PlannedShard& shard : plan.shards) {
     const fs::path record_path = RecordPath(dir, shard.url);
     const auto text = ReadTextIfPresent(record_path);
@@ -786,6 +799,8 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
                          {"bytes", record.at("bytes")},
                          {"sha256", record.at("sha256")}});
     num_samples += nsamples;
+    flow_bound_invalidated +=
+        record.value("flow_bound_invalidated", uint64_t{0});
     for (const auto& [dataset, tasks] : record.at("samples").items()) {
       for (const auto& [task, n] : tasks.items()) {
         const uint64_t count = n.get<uint64_t>();
@@ -807,24 +822,27 @@ PipelineSummary RunShardPipeline(const SampleSource& source,
                       {"tasks", total.tasks}};
   }
   WriteTextAtomically(dir / kRejectsFile, rejects_text);
-  const nlohmann::json index = {{"__kind__", "wids-shard-index-v1"},
-                                {"wids_version", 1},
-                                {"index_version", kIndexVersion},
-                                {"name", options.prefix},
-                                {"format", ShardFormatName(options.format)},
-                                {"shardlist", shardlist},
-                                {"num_samples", num_samples},
-                                {"num_rejects", num_rejects},
-                                {"num_planned", summary.planned_samples},
-                                {"datasets", datasets},
-                                {"tasks", task_totals},
-                                {"options", ByteOptionsJson(source, options)},
-                                {"versions", ShardLibraryVersions()},
-                                {"plan_sha256", plan.sha256},
-                                {"rejects", kRejectsFile},
-                                {"rejects_sha256", Sha256Of(rejects_text)}};
+  const nlohmann::json index = {
+      {"__kind__", "wids-shard-index-v1"},
+      {"wids_version", 1},
+      {"index_version", kIndexVersion},
+      {"name", options.prefix},
+      {"format", ShardFormatName(options.format)},
+      {"shardlist", shardlist},
+      {"num_samples", num_samples},
+      {"num_rejects", num_rejects},
+      {"num_planned", summary.planned_samples},
+      {"flow_bound_invalidated", flow_bound_invalidated},
+      {"datasets", datasets},
+      {"tasks", task_totals},
+      {"options", ByteOptionsJson(source, options)},
+      {"versions", ShardLibraryVersions()},
+      {"plan_sha256", plan.sha256},
+      {"rejects", kRejectsFile},
+      {"rejects_sha256", Sha256Of(rejects_text)}};
   summary.written_samples = num_samples;
   summary.rejected_samples = num_rejects;
+  summary.flow_bound_invalidated = flow_bound_invalidated;
   summary.index_path = dir / kIndexFile;
   WriteTextAtomically(summary.index_path, index.dump(1) + "\n");
   summary.seconds =

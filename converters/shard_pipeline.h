@@ -30,10 +30,13 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
 namespace panconvert {
+
+class FileError;
 
 // What a source knows about one sample before converting it.
 struct PlannedSample {
@@ -47,6 +50,10 @@ struct PlannedSample {
   std::string group;
   // Expected encoded bytes (for --shard-bytes); 0 = unknown.
   uint64_t estimated_bytes = 0;
+  // Set when planning already found that this entry cannot be converted (a
+  // file read while planning failed): the reader's Convert throws it, so it
+  // is rejected like any other sample (PlanningReject, dataset_reader.h).
+  std::shared_ptr<const FileError> planning_error;
 };
 
 // A list of samples that can be converted independently and concurrently.
@@ -153,6 +160,9 @@ struct PipelineSummary {
   uint64_t shards = 0;
   uint64_t shards_kept = 0;     // verified and kept from an earlier run
   uint64_t shards_written = 0;  // written by this run
+  // Pixels of the written samples that the flow validity bound invalidated
+  // (their JSON's flow_bound_invalidated, summed; kept shards included).
+  uint64_t flow_bound_invalidated = 0;
   double seconds = 0.0;
   std::filesystem::path index_path;
 

@@ -24,7 +24,7 @@ namespace fs = std::filesystem;
 
 constexpr std::string_view kDataset = "sintel";
 constexpr std::string_view kValidRule =
-    "flo value known (|u|, |v| <= 1e9, not NaN) and |u|, |v| < 1000 px, "
+    "flo value known (|u|, |v| <= 1e9, not NaN) and |u|, |v| < flow_bound_px, "
     "minus training/invalid/ mask pixels != 0 where shipped; occluded pixels "
     "stay valid (see occluded_pixels)";
 

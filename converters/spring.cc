@@ -35,7 +35,8 @@ constexpr double kBaseline = 0.065;
 constexpr std::string_view kFlowValidRule =
     "flow of GT pixel (2x, 2y) of the 2x-resolution .flo5 (the authors' "
     "[::2, ::2]) finite (NaN = no ground truth, a Blender artefact) and |u|, "
-    "|v| < 1000 px; occluded and out-of-view pixels keep their (dense) flow";
+    "|v| < flow_bound_px; occluded and out-of-view pixels keep their (dense) "
+    "flow";
 constexpr std::string_view kStereoValidRule =
     "disparity of GT pixel (2x, 2y) of the 2x-resolution .dsp5 finite (NaN = "
     "no ground truth) and >= 0; d = 0 is sky at infinite depth and is valid "
@@ -171,7 +172,7 @@ class SpringSource : public EntrySampleSource<SpringEntry> {
           ReadSpringFlow(entry.ground_truth), image0.size, entry.ground_truth);
       field.valid = cv::Mat(image0.size, CV_8UC1, cv::Scalar(kValid));
     }
-    // NaN (no ground truth) and |u|, |v| >= 1000 become invalid here.
+    // NaN (no ground truth) and |u|, |v| >= flow_bound_px become invalid here.
     FinalizeFlowField(field);
 
     Sample sample = MakeSample(entry.planned,

@@ -65,14 +65,15 @@ constexpr const char* kValidRuleMask =
     "flow/<a>_<b>_mask.npy == 0 (1 = occluded by another surface, 10 = "
     "self-occlusion, 100 = out of view or behind the camera, as "
     "tartanair_tools flow_and_warping_error.py writes them); finite; |u|, "
-    "|v| < 1000";
+    "|v| < flow_bound_px";
 constexpr const char* kValidRuleNoMask =
     "no mask file: invalid where the target is out of view by the authors' "
     "test (round(x + u), round(y + v) outside the image), occlusions are not "
-    "marked; finite; |u|, |v| < 1000";
+    "marked; finite; |u|, |v| < flow_bound_px";
 constexpr const char* kValidRuleStereo =
     "d = 80 / depth (fx 320 px x baseline 0.25 m, planar depth in metres): "
-    "valid where depth is finite and > 0 and 0 < d < 1000 (sky at ~10000 m "
+    "valid where depth is finite and > 0 and 0 < d < flow_bound_px (sky at "
+    "~10000 m "
     "gives d ~ 0.008 px, kept: geometrically right); the target may be "
     "occluded or out of view in the other image";
 
@@ -433,35 +434,56 @@ void AppendPosedEntries(const fs::path& root,
                         uint64_t estimated_bytes,
                         std::vector<TartanAirEntry>& entries) {
   const fs::path pose_path = t.dir / "pose_left.txt";
-  const std::vector<TartanAirPose> poses = ReadTartanAirPoses(pose_path);
   std::vector<std::string> frames;
   for (const std::string& f : ListDepthFrames(t.dir / "depth_left", "left")) {
     if (IsRegularFile(t.dir / "image_left" / (f + "_left.png"))) {
       frames.push_back(f);
     }
   }
+  PlannedSample base;
+  base.dataset = std::string(kDataset);
+  base.task = TaskKind::kPosed;
+  base.estimated_bytes = estimated_bytes;
   std::vector<Rigid3d> cam_from_world;
-  for (const std::string& f : frames) {
-    const size_t index = std::stoul(f);
-    if (index >= poses.size()) {
-      throw FileError(pose_path,
-                      "has " + std::to_string(poses.size()) +
-                          " poses but frame " + f + " has a depth map");
+  try {
+    const std::vector<TartanAirPose> poses = ReadTartanAirPoses(pose_path);
+    for (const std::string& f : frames) {
+      const size_t index = std::stoul(f);
+      if (index >= poses.size()) {
+        throw FileError(pose_path,
+                        "has " + std::to_string(poses.size()) +
+                            " poses but frame " + f + " has a depth map");
+      }
+      cam_from_world.push_back(poses[index].CamFromWorld());
     }
-    cam_from_world.push_back(poses[index].CamFromWorld());
+  } catch (const FileError& e) {
+    // No poses, no posed pair of this trajectory: one reject stands for them.
+    PlannedSample planned = base;
+    planned.key = MakeSampleKey(prefix + "_posed_unreadable");
+    planned.source_paths = {RelativeToRoot(root, pose_path)};
+    AppendPlanningRejects(
+        entries,
+        {PlanningReject(std::move(planned),
+                        e,
+                        "every posed pair of " + prefix + " (" +
+                            std::to_string(frames.size()) +
+                            " frames) is dropped: its pairs cannot be known "
+                            "without the poses, so this one reject stands "
+                            "for them")});
+    return;
   }
   const Camera camera = TartanAirCamera();
   auto depth_path = [&](int i) {
     return t.dir / "depth_left" / (frames[i] + "_left_depth.npy");
   };
-  const std::vector<ScoredPair> pairs =
-      SelectPosedPairs(static_cast<int>(frames.size()), [&](int i) {
+  const PosedPairSelection selection = SelectPosedPairsOfReadableViews(
+      static_cast<int>(frames.size()), [&](int i) {
         return PosedView{camera,
                          cam_from_world[i],
                          ReadDepthArray(depth_path(i)),
                          DepthKind::kPlanarZ};
       });
-  for (const ScoredPair& pair : pairs) {
+  for (const ScoredPair& pair : selection.pairs) {
     const std::string& a = frames[pair.frame0];
     const std::string& b = frames[pair.frame1];
     const std::string key_ab = MakeSampleKey(prefix + "_posed_" + a + "_" + b);
@@ -491,6 +513,13 @@ void AppendPosedEntries(const fs::path& root,
       entries.push_back(std::move(e));
     }
   }
+  AppendPlanningRejects(entries,
+                        DroppedViewRejects(selection,
+                                           base,
+                                           root,
+                                           prefix + "_posed_",
+                                           static_cast<int>(frames.size()),
+                                           [&](int i) { return frames[i]; }));
 }
 
 std::unique_ptr<SampleSource> OpenTartanAir(const ReaderOptions& options) {

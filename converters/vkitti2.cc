@@ -14,6 +14,7 @@
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <optional>
 #include <regex>
 #include <set>
 #include <sstream>
@@ -59,11 +60,12 @@ const char* const kVariations[] = {"clone",
 
 constexpr const char* kValidRuleFlow =
     "B != 0 (Virtual KITTI 2 marks pixels without flow, e.g. sky, with B = "
-    "0); finite; |u|, |v| < 1000";
+    "0); finite; |u|, |v| < flow_bound_px";
 constexpr const char* kValidRuleStereo =
     "d = fx * 0.532725 m / (raw * 0.01 m), fx from intrinsic.txt: valid "
     "where 0 < raw < 65535 (65535 = sky / far clip at 655.35 m) and d < "
-    "1000; the target may be occluded or out of view in the other image";
+    "flow_bound_px; the target may be occluded or out of view in the other "
+    "image";
 
 constexpr const char* kValidRulePosed =
     "posed (one camera): depth PNG (cm, planar) + extrinsic.txt (w2c, OpenCV "
@@ -338,6 +340,31 @@ class Vkitti2Source : public EntrySampleSource<Vkitti2Entry> {
   fs::path root_;
 };
 
+// cam_from_world per (frame, camera) of extrinsic.txt; FileError naming it.
+std::map<std::pair<int, int>, Rigid3d> ReadPoses(
+    const fs::path& extrinsic_path) {
+  std::map<std::pair<int, int>, Rigid3d> poses;
+  for (const Vkitti2Extrinsics& row : ReadVkitti2Extrinsics(extrinsic_path)) {
+    Rigid3d cam_from_world;
+    try {
+      cam_from_world = row.CamFromWorld();
+    } catch (const std::invalid_argument& e) {
+      throw FileError(extrinsic_path,
+                      "frame " + std::to_string(row.frame) + " camera " +
+                          std::to_string(row.camera) +
+                          ": not a rigid world-to-camera matrix (" + e.what() +
+                          ")");
+    }
+    if (!poses.emplace(std::make_pair(row.frame, row.camera), cam_from_world)
+             .second) {
+      throw FileError(extrinsic_path,
+                      "frame " + std::to_string(row.frame) + " camera " +
+                          std::to_string(row.camera) + " is listed twice");
+    }
+  }
+  return poses;
+}
+
 std::unique_ptr<SampleSource> OpenVkitti2(const ReaderOptions& options) {
   CheckDatasetRoot(options.root, kDataset);
   const DatasetReader& reader = Vkitti2Reader();
@@ -450,25 +477,11 @@ std::unique_ptr<SampleSource> OpenVkitti2(const ReaderOptions& options) {
     if (options.WantsTask(TaskKind::kPosed) && intrinsics->present &&
         IsRegularFile(extrinsic_path)) {
       std::map<std::pair<int, int>, Rigid3d> poses;  // (frame, camera)
-      for (const Vkitti2Extrinsics& row :
-           ReadVkitti2Extrinsics(extrinsic_path)) {
-        Rigid3d cam_from_world;
-        try {
-          cam_from_world = row.CamFromWorld();
-        } catch (const std::invalid_argument& e) {
-          throw FileError(extrinsic_path,
-                          "frame " + std::to_string(row.frame) + " camera " +
-                              std::to_string(row.camera) +
-                              ": not a rigid world-to-camera matrix (" +
-                              e.what() + ")");
-        }
-        if (!poses
-                 .emplace(std::make_pair(row.frame, row.camera), cam_from_world)
-                 .second) {
-          throw FileError(extrinsic_path,
-                          "frame " + std::to_string(row.frame) + " camera " +
-                              std::to_string(row.camera) + " is listed twice");
-        }
+      std::optional<FileError> poses_error;
+      try {
+        poses = ReadPoses(extrinsic_path);
+      } catch (const FileError& e) {
+        poses_error = e;
       }
       for (int camera = 0; camera < 2; ++camera) {
         const std::string camera_folder = "Camera_" + std::to_string(camera);
@@ -481,26 +494,49 @@ std::unique_ptr<SampleSource> OpenVkitti2(const ReaderOptions& options) {
           if (IsRegularFile(rgb(camera, f, width)))
             frames.emplace_back(f, width);
         }
+        const std::string camera_prefix =
+            prefix + "_" + camera_folder + "_posed_";
+        PlannedSample base =
+            base_entry(PairKind::kPosed, TaskKind::kPosed).planned;
         std::vector<Rigid3d> cam_from_world;
         std::vector<const Vkitti2Intrinsics*> ks;
-        for (const auto& [f, width] : frames) {
-          const auto it = poses.find({f, camera});
-          if (it == poses.end()) {
-            throw FileError(extrinsic_path,
-                            "has no row for frame " + std::to_string(f) +
-                                " camera " + std::to_string(camera) +
-                                ", which has a depth map");
+        try {
+          if (poses_error) throw *poses_error;
+          for (const auto& [f, width] : frames) {
+            const auto it = poses.find({f, camera});
+            if (it == poses.end()) {
+              throw FileError(extrinsic_path,
+                              "has no row for frame " + std::to_string(f) +
+                                  " camera " + std::to_string(camera) +
+                                  ", which has a depth map");
+            }
+            cam_from_world.push_back(it->second);
+            ks.push_back(FindIntrinsics(*intrinsics, f, camera));
           }
-          cam_from_world.push_back(it->second);
-          ks.push_back(FindIntrinsics(*intrinsics, f, camera));
+        } catch (const FileError& e) {
+          // No pose or camera, no posed pair of this camera: one reject
+          // stands for them.
+          PlannedSample planned = base;
+          planned.key = MakeSampleKey(camera_prefix + "unreadable");
+          planned.source_paths = {SourcePathForReject(root, e.path())};
+          AppendPlanningRejects(
+              entries,
+              {PlanningReject(std::move(planned),
+                              e,
+                              "every posed pair of " + scene + "/" + variation +
+                                  " " + camera_folder +
+                                  " is dropped: its pairs cannot be known "
+                                  "without this file, so this one reject "
+                                  "stands for them")});
+          continue;
         }
         auto depth_path = [&](int i) {
           return depth_dir /
                  ("depth_" + Number(frames[i].first, frames[i].second) +
                   ".png");
         };
-        const std::vector<ScoredPair> pairs =
-            SelectPosedPairs(static_cast<int>(frames.size()), [&](int i) {
+        const PosedPairSelection selection = SelectPosedPairsOfReadableViews(
+            static_cast<int>(frames.size()), [&](int i) {
               cv::Mat depth = ReadDepthMetres(depth_path(i));
               const PinholeCamera view_camera =
                   IntrinsicsCamera(*ks[i], depth.size());
@@ -509,9 +545,7 @@ std::unique_ptr<SampleSource> OpenVkitti2(const ReaderOptions& options) {
                                std::move(depth),
                                DepthKind::kPlanarZ};
             });
-        const std::string camera_prefix =
-            prefix + "_" + camera_folder + "_posed_";
-        for (const ScoredPair& pair : pairs) {
+        for (const ScoredPair& pair : selection.pairs) {
           const auto& [a, wa] = frames[pair.frame0];
           const auto& [b, wb] = frames[pair.frame1];
           const std::string key_ab = MakeSampleKey(
@@ -543,6 +577,17 @@ std::unique_ptr<SampleSource> OpenVkitti2(const ReaderOptions& options) {
             entries.push_back(std::move(e));
           }
         }
+        AppendPlanningRejects(
+            entries,
+            DroppedViewRejects(selection,
+                               base,
+                               root,
+                               camera_prefix,
+                               static_cast<int>(frames.size()),
+                               [&](int i) {
+                                 return Number(frames[i].first,
+                                               frames[i].second);
+                               }));
       }
     }
     if (!options.WantsTask(TaskKind::kStereo)) continue;

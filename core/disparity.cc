@@ -6,8 +6,10 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include <atomic>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 
 #if defined(__x86_64__)
 #include <immintrin.h>
@@ -19,24 +21,33 @@ namespace {
 // One row: flow (sign * d, 0) and mask 255 where d is valid, else (0, 0) and
 // 0. NaN fails every comparison, so it lands in the invalid branch; d >=
 // lowest is d > 0 (or d >= 0 with zero_is_valid) without a branch.
+constexpr float kInfinity = std::numeric_limits<float>::infinity();
+
 struct DisparityRowParams {
   float sign;
   float lowest;
   float max_disparity;
 };
 
-void DisparityRowPortable(const float* src,
-                          float* flow,
-                          uint8_t* valid,
-                          int n,
-                          const DisparityRowParams& p) {
+// Each row function returns how many finite disparities it invalidated for
+// being >= max_disparity alone (max_disparity > lowest, so they pass the
+// lower test).
+int DisparityRowPortable(const float* src,
+                         float* flow,
+                         uint8_t* valid,
+                         int n,
+                         const DisparityRowParams& p) {
+  int beyond = 0;
   for (int x = 0; x < n; ++x) {
     const float value = src[x];
     const bool ok = value >= p.lowest && value < p.max_disparity;
+    beyond += static_cast<int>(value >= p.max_disparity) &
+              static_cast<int>(value < kInfinity);
     flow[2 * x] = ok ? p.sign * value : 0.0f;
     flow[2 * x + 1] = 0.0f;
     valid[x] = ok ? kValid : kInvalid;
   }
+  return beyond;
 }
 
 #if defined(__x86_64__) && !defined(PANCONVERT_NO_SIMD_KERNELS)
@@ -46,7 +57,7 @@ void DisparityRowPortable(const float* src,
 // interleaved (u, 0) store together with the byte mask (measured 0.55 ms per
 // 1024x768 map, against 0.13 ms here, which is memcpy speed). Same compares
 // and the same multiply as the portable row, so the bits are identical.
-__attribute__((target("avx512f"))) void DisparityRowAvx512(
+__attribute__((target("avx512f"))) int DisparityRowAvx512(
     const float* src,
     float* flow,
     uint8_t* valid,
@@ -56,6 +67,8 @@ __attribute__((target("avx512f"))) void DisparityRowAvx512(
   const __m512 highest = _mm512_set1_ps(p.max_disparity);
   const __m512 sign = _mm512_set1_ps(p.sign);
   const __m512 zero = _mm512_setzero_ps();
+  const __m512 infinity = _mm512_set1_ps(kInfinity);
+  int beyond = 0;
   // u_i from the first operand, 0 from the second, alternating.
   const __m512i first_half =
       _mm512_set_epi32(23, 7, 22, 6, 21, 5, 20, 4, 19, 3, 18, 2, 17, 1, 16, 0);
@@ -68,6 +81,8 @@ __attribute__((target("avx512f"))) void DisparityRowAvx512(
     const __m512 d = _mm512_loadu_ps(src + x);
     const __mmask16 ok = _mm512_cmp_ps_mask(d, lowest, _CMP_GE_OQ) &
                          _mm512_cmp_ps_mask(d, highest, _CMP_LT_OQ);
+    beyond += __builtin_popcount(_mm512_cmp_ps_mask(d, highest, _CMP_GE_OQ) &
+                                 _mm512_cmp_ps_mask(d, infinity, _CMP_LT_OQ));
     const __m512 u = _mm512_maskz_mul_ps(ok, d, sign);
     const __m512 pixels_0_7 = _mm512_permutex2var_ps(u, first_half, zero);
     const __m512 pixels_8_15 = _mm512_permutex2var_ps(u, second_half, zero);
@@ -78,10 +93,11 @@ __attribute__((target("avx512f"))) void DisparityRowAvx512(
     _mm512_mask_cvtepi32_storeu_epi8(
         valid + x, 0xffff, _mm512_maskz_set1_epi32(ok, kValid));
   }
-  DisparityRowPortable(src + x, flow + 2 * x, valid + x, n - x, p);
+  return beyond +
+         DisparityRowPortable(src + x, flow + 2 * x, valid + x, n - x, p);
 }
 
-__attribute__((target("avx2"))) void DisparityRowAvx2(
+__attribute__((target("avx2"))) int DisparityRowAvx2(
     const float* src,
     float* flow,
     uint8_t* valid,
@@ -91,11 +107,16 @@ __attribute__((target("avx2"))) void DisparityRowAvx2(
   const __m256 highest = _mm256_set1_ps(p.max_disparity);
   const __m256 sign = _mm256_set1_ps(p.sign);
   const __m256 zero = _mm256_setzero_ps();
+  const __m256 infinity = _mm256_set1_ps(kInfinity);
+  int beyond = 0;
   int x = 0;
   for (; x + 8 <= n; x += 8) {
     const __m256 d = _mm256_loadu_ps(src + x);
     const __m256 ok = _mm256_and_ps(_mm256_cmp_ps(d, lowest, _CMP_GE_OQ),
                                     _mm256_cmp_ps(d, highest, _CMP_LT_OQ));
+    beyond += __builtin_popcount(static_cast<unsigned>(_mm256_movemask_ps(
+        _mm256_and_ps(_mm256_cmp_ps(d, highest, _CMP_GE_OQ),
+                      _mm256_cmp_ps(d, infinity, _CMP_LT_OQ)))));
     const __m256 u = _mm256_and_ps(ok, _mm256_mul_ps(d, sign));
     const __m256 low = _mm256_unpacklo_ps(u, zero);   // u0 0 u1 0 | u4 0 u5 0
     const __m256 high = _mm256_unpackhi_ps(u, zero);  // u2 0 u3 0 | u6 0 u7 0
@@ -108,12 +129,13 @@ __attribute__((target("avx2"))) void DisparityRowAvx2(
     _mm_storel_epi64(reinterpret_cast<__m128i*>(valid + x),
                      _mm_packs_epi16(words, words));
   }
-  DisparityRowPortable(src + x, flow + 2 * x, valid + x, n - x, p);
+  return beyond +
+         DisparityRowPortable(src + x, flow + 2 * x, valid + x, n - x, p);
 }
 #endif
 
 using DisparityRowFn =
-    void (*)(const float*, float*, uint8_t*, int, const DisparityRowParams&);
+    int (*)(const float*, float*, uint8_t*, int, const DisparityRowParams&);
 
 // Widest row function this CPU runs, by level: 2 AVX-512, 1 AVX2, 0 portable.
 DisparityRowFn RowForLevel(int level) {
@@ -153,19 +175,25 @@ FlowField DisparityToFlow(const cv::Mat& disparity,
   const DisparityRowParams params{
       sign,
       options.zero_is_valid ? 0.0f : std::nextafter(0.0f, 1.0f),
-      static_cast<float>(options.max_disparity)};
+      options.max_disparity > 0.0 ? static_cast<float>(options.max_disparity)
+                                  : FlowValidityBound(d.cols, d.rows)};
   const DisparityRowFn row = ActiveRow();
+  std::atomic<uint64_t> beyond{0};
   // Rows in parallel (memory-bound).
   tbb::parallel_for(tbb::blocked_range<int>(0, d.rows, 16),
                     [&](const tbb::blocked_range<int>& rows) {
+                      uint64_t count = 0;
                       for (int y = rows.begin(); y < rows.end(); ++y) {
-                        row(d.ptr<float>(y),
-                            out.flow.ptr<float>(y),
-                            out.valid.ptr<uint8_t>(y),
-                            d.cols,
-                            params);
+                        count +=
+                            static_cast<uint64_t>(row(d.ptr<float>(y),
+                                                      out.flow.ptr<float>(y),
+                                                      out.valid.ptr<uint8_t>(y),
+                                                      d.cols,
+                                                      params));
                       }
+                      beyond += count;
                     });
+  out.bound_invalidated = beyond.load();
   return out;
 }
 

@@ -19,8 +19,10 @@ struct DisparityToFlowOptions {
   // Datasets where d = 0 is a real measurement (Spring: sky at infinity) set
   // this; elsewhere 0 marks "no disparity" (KITTI, CREStereo, FallingThings).
   bool zero_is_valid = false;
-  // Disparities >= this are invalid (as RAFT drops |flow| >= 1000).
-  double max_disparity = kMaxFlowComponent;
+  // Disparities >= this are invalid; 0 = the flow validity bound of the
+  // map's size (FlowValidityBound, core/types.h). A reader's own lower
+  // ceiling (Dynamic Replica stereo: 512) replaces it.
+  double max_disparity = 0.0;
 };
 
 // disparity: CV_32FC1 or CV_64FC1 (or CV_16FC1), one value per img0 pixel.
@@ -29,8 +31,10 @@ struct DisparityToFlowOptions {
 // Throws std::invalid_argument on an empty or multi-channel input.
 // The result holds a 0/255 mask, finite flow, (0, 0) at invalid pixels and
 // |u| < max_disparity (the test is on the float32 value that u negates), so
-// with max_disparity <= kMaxFlowComponent it already is what
-// FinalizeFlowField makes of it: readers need no second pass over it.
+// with max_disparity <= the flow validity bound it already is what
+// FinalizeFlowField makes of it: readers need no second pass over it. Its
+// bound_invalidated counts the finite disparities > 0 (>= 0) that were
+// invalid for being >= max_disparity alone.
 FlowField DisparityToFlow(const cv::Mat& disparity,
                           StereoReference reference,
                           const DisparityToFlowOptions& options = {});

@@ -50,6 +50,15 @@ void PairSelectionOptions::Check() const {
 SampledView SampleView(const PosedView& view, int stride) {
   if (stride < 1)
     throw std::invalid_argument("SampleView: stride must be >= 1");
+  if (view.depth.empty()) {
+    // A view without depth (unreadable): it keeps its pose, no samples.
+    SampledView sampled;
+    sampled.camera = view.camera;
+    sampled.cam_from_world = view.cam_from_world;
+    sampled.kind = view.kind;
+    sampled.stride = stride;
+    return sampled;
+  }
   CheckCamera(view.camera);
   const int width = Width(view.camera);
   const int height = Height(view.camera);
@@ -211,7 +220,8 @@ std::vector<ScoredPair> ScorePosedPairs(
       // Centre of camera 0 in camera 1's frame is t_10: the baseline.
       pair.baseline = cam1_from_cam0.translation.norm();
       if (pair.rotation_degrees <= options.max_rotation_degrees &&
-          pair.baseline >= options.min_baseline) {
+          pair.baseline >= options.min_baseline && !view0.samples.empty() &&
+          !view1.samples.empty()) {
         pair.covisibility_01 =
             Covisibility(view0, view1, options.depth_tolerance);
         pair.covisibility_10 =

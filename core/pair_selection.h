@@ -87,7 +87,8 @@ struct SampledView {
 };
 
 // Throws std::invalid_argument when the depth is not camera-sized or not a
-// one-channel float map, or when the stride is < 1.
+// one-channel float map, or when the stride is < 1. An empty depth map gives
+// a view without samples (a view whose depth could not be read).
 SampledView SampleView(const PosedView& view, int stride);
 
 // Fraction of the valid samples of `source` whose point lands in front of and
@@ -116,7 +117,10 @@ double RotationAngleDegrees(const Matrix3d& rotation);
 // is called once per frame, in increasing order; at most window + 1 sampled
 // views are held at a time. The rotation and baseline gates are applied
 // before scoring, so candidates they reject cost no reprojection (their
-// covisibility is left at 0). Exceptions from `load_view` propagate.
+// covisibility is left at 0). A view that `load_view` returns with an empty
+// depth map takes no part: no candidate with it is scored or selected (the
+// readers' SelectPosedPairsOfReadableViews drops unreadable views so).
+// Exceptions from `load_view` propagate.
 std::vector<ScoredPair> ScorePosedPairs(
     int num_frames,
     const std::function<PosedView(int frame)>& load_view,

@@ -9,6 +9,8 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
+#include <cstdint>
+
 namespace panconvert {
 
 using Eigen::Matrix3d;
@@ -24,6 +26,10 @@ using Matrix3x4d = Eigen::Matrix<double, 3, 4>;
 struct FlowField {
   cv::Mat flow;
   cv::Mat valid;
+  // Pixels that were valid by every other rule and that the flow validity
+  // bound (FlowValidityBound) invalidated, as FinalizeFlowField and
+  // DisparityToFlow count them; recorded per sample and summed per run.
+  uint64_t bound_invalidated = 0;
 
   int width() const { return flow.cols; }
   int height() const { return flow.rows; }
@@ -33,8 +39,14 @@ struct FlowField {
 inline constexpr uint8_t kValid = 255;
 inline constexpr uint8_t kInvalid = 0;
 
-// Flow components at or beyond this many pixels are invalid in every sample,
-// as RAFT drops |flow| >= 1000 (FinalizeFlowField, DisparityToFlow).
-inline constexpr float kMaxFlowComponent = 1000.0f;
+// The flow validity bound of a sample whose img0 is width x height pixels:
+// flow components (and disparities) at or beyond it are invalid. RAFT's
+// fixed |flow| < 1000 would drop legitimate close-range disparities of
+// large images (Booster's 4112x3008, CREStereo's 1920x1080), while a
+// displacement more than twice the image's extent is never usable ground
+// truth; so the bound is 2 max(W, H) (docs/conventions.md).
+inline float FlowValidityBound(int width, int height) {
+  return 2.0f * static_cast<float>(width > height ? width : height);
+}
 
 }  // namespace panconvert

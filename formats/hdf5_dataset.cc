@@ -1,5 +1,7 @@
 #include "formats/hdf5_dataset.h"
 
+#include "formats/hdf5_errors.h"
+
 #include <hdf5.h>
 #include <tbb/parallel_for.h>
 
@@ -31,11 +33,6 @@ std::atomic<bool> direct_chunk_reads{true};
 std::mutex& Hdf5Mutex() {
   static std::mutex mutex;
   return mutex;
-}
-
-void SilenceHdf5() {
-  static std::once_flag once;
-  std::call_once(once, [] { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); });
 }
 
 // RAII for hid_t.
@@ -280,7 +277,8 @@ Array ReadFromFile(hid_t file,
   }
   Handle dset(H5Dopen2(file, dataset.c_str(), H5P_DEFAULT), H5Dclose);
   if (!dset.ok()) {
-    throw FileError(name, "cannot open HDF5 dataset '" + dataset + "'");
+    throw FileError(
+        name, WithHdf5Error("cannot open HDF5 dataset '" + dataset + "'"));
   }
   Handle type(H5Dget_type(dset.get()), H5Tclose);
   Handle space(H5Dget_space(dset.get()), H5Sclose);
@@ -361,9 +359,9 @@ Array ReadFromFile(hid_t file,
                            H5P_DEFAULT,
                            array.data.data()) < 0) {
     throw FileError(name,
-                    "HDF5 dataset '" + dataset +
-                        "': read failed (corrupt or truncated data, or a "
-                        "missing filter)");
+                    WithHdf5Error("HDF5 dataset '" + dataset +
+                                  "': read failed (corrupt or truncated "
+                                  "data, or a missing filter)"));
   }
   return array;
 }
@@ -408,13 +406,16 @@ herr_t CollectDataset(hid_t,
 
 // Opens `path` read-only; the caller holds Hdf5Mutex().
 Handle OpenHdf5File(const fs::path& path) {
-  SilenceHdf5();
+  SilenceHdf5Errors();
   if (H5Fis_hdf5(path.c_str()) <= 0) {
     throw FileError(path, "bad magic: not an HDF5 file");
   }
   Handle file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
-  if (!file.ok())
-    throw FileError(path, "cannot open HDF5 file (corrupt or truncated)");
+  if (!file.ok()) {
+    throw FileError(path,
+                    WithHdf5Error("cannot open HDF5 file (corrupt or "
+                                  "truncated)"));
+  }
   return file;
 }
 
@@ -451,7 +452,7 @@ Array ReadHdf5Dataset(ByteSpan bytes,
   Array array;
   {
     std::lock_guard<std::mutex> lock(Hdf5Mutex());
-    SilenceHdf5();
+    SilenceHdf5Errors();
     Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
     if (!fapl.ok() || H5Pset_fapl_core(fapl.get(), 1 << 16, false) < 0 ||
         H5Pset_file_image(
@@ -460,8 +461,11 @@ Array ReadHdf5Dataset(ByteSpan bytes,
     }
     Handle file(H5Fopen("panconvert-memory-image", H5F_ACC_RDONLY, fapl.get()),
                 H5Fclose);
-    if (!file.ok())
-      throw FileError(name, "cannot open HDF5 file (corrupt or truncated)");
+    if (!file.ok()) {
+      throw FileError(name,
+                      WithHdf5Error("cannot open HDF5 file (corrupt or "
+                                    "truncated)"));
+    }
     array = ReadFromFile(file.get(), name, dataset, bytes.size(), &raw);
   }
   InflateChunks(name, dataset, raw, array);
@@ -491,7 +495,7 @@ void WriteHdf5Dataset(const fs::path& path,
         "WriteHdf5Dataset: data size does not match shape");
   }
   std::lock_guard<std::mutex> lock(Hdf5Mutex());
-  SilenceHdf5();
+  SilenceHdf5Errors();
   Handle file(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT),
               H5Fclose);
   if (!file.ok()) throw FileError(path, "cannot create HDF5 file");

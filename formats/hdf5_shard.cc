@@ -1,6 +1,7 @@
 #include "formats/hdf5_shard.h"
 
 #include "formats/file_error.h"
+#include "formats/hdf5_errors.h"
 #include "formats/tar.h"
 
 #include <hdf5.h>
@@ -25,11 +26,6 @@ constexpr hsize_t kListChunk = 64;  // elements per chunk of the (N,) lists
 std::recursive_mutex& Hdf5ShardMutex() {
   static std::recursive_mutex mutex;
   return mutex;
-}
-
-void SilenceHdf5Errors() {
-  static std::once_flag once;
-  std::call_once(once, [] { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); });
 }
 
 // Owns one hid_t and closes it with the matching H5*close.
@@ -81,7 +77,8 @@ void CheckW(herr_t status, const fs::path& path, const std::string& what, int) {
 
 hid_t CheckR(hid_t id, const fs::path& path, const std::string& what) {
   if (id < 0)
-    throw FileError(path, "not a panconvert HDF5 shard: cannot " + what);
+    throw FileError(
+        path, WithHdf5Error("not a panconvert HDF5 shard: cannot " + what));
   return id;
 }
 

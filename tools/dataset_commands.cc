@@ -138,6 +138,11 @@ void RunDatasetCommand(const DatasetInfo& info,
     std::cout << info.name << ": " << summary.BriefReport() << " in "
               << summary.seconds << " s -> " << summary.index_path.string()
               << "\n";
+    if (summary.flow_bound_invalidated > 0) {
+      std::cout << summary.flow_bound_invalidated
+                << " flow pixels invalid for reaching the flow bound (2 "
+                   "max(W, H) of img0; flow_bound_px in each sample's JSON)\n";
+    }
     if (summary.rejected_samples > 0) {
       std::cout << "rejected samples are listed in "
                 << (std::filesystem::path(o.out) / "rejects.jsonl").string()

@@ -118,7 +118,12 @@ CLI::App* AddPairsCommand(CLI::App& app, int* exit_code) {
       HypersimOptions hypersim;
       hypersim.pairs = o->sequence;
       hypersim.camera_parameters = o->camera_parameters;
-      std::vector<HypersimPair> pairs = SelectHypersimPairs(options, hypersim);
+      std::vector<std::string> dropped;
+      std::vector<HypersimPair> pairs =
+          SelectHypersimPairs(options, hypersim, &dropped);
+      for (const std::string& message : dropped) {
+        std::cerr << "warning: " << message << "\n";
+      }
       ApplyLimit(pairs, o->limit);
       for (const HypersimPair& pair : pairs) {
         lines << HypersimPairJson(pair).dump() << "\n";
