@@ -5,6 +5,7 @@
 #include "core/disparity.h"
 #include "formats/file_error.h"
 #include "formats/image.h"
+#include "formats/test_util.h"
 
 #include <gtest/gtest.h>
 
@@ -305,31 +306,52 @@ TEST(DatasetReader, ReadersRejectSamplesLinkedFromOutsideTheRoot) {
   fs::remove_all(base);
 }
 
+// The bound of a 1x600 field is 1200 px: 1100 stays valid (RAFT's 1000
+// would drop it), 1200 and beyond are invalid and counted; NaN and pixels
+// invalid before are invalid but not the bound's.
 TEST(DatasetReader, FinalizeMarksNonFiniteAndLargeFlowInvalid) {
   FlowField field;
-  field.flow = cv::Mat(1, 5, CV_32FC2);
+  field.flow = cv::Mat(1, 600, CV_32FC2, cv::Scalar(0.5f, 0.5f));
   field.flow.at<cv::Vec2f>(0, 0) = {1.5f, -2.0f};
   field.flow.at<cv::Vec2f>(0, 1) = {NAN, 0.0f};
-  field.flow.at<cv::Vec2f>(0, 2) = {999.0f, -999.0f};
-  field.flow.at<cv::Vec2f>(0, 3) = {0.0f, -1000.0f};
+  field.flow.at<cv::Vec2f>(0, 2) = {1100.0f, -1199.0f};
+  field.flow.at<cv::Vec2f>(0, 3) = {0.0f, -1200.0f};
   field.flow.at<cv::Vec2f>(0, 4) = {3.0f, 4.0f};
-  field.valid = cv::Mat(1, 5, CV_8UC1, cv::Scalar(kValid));
+  field.flow.at<cv::Vec2f>(0, 5) = {5000.0f, 0.0f};
+  field.flow.at<cv::Vec2f>(0, 6) = {INFINITY, 0.0f};
+  field.flow.at<cv::Vec2f>(0, 7) = {3000.0f, 0.0f};
+  field.valid = cv::Mat(1, 600, CV_8UC1, cv::Scalar(kValid));
   field.valid.at<uint8_t>(0, 4) = kInvalid;
+  field.valid.at<uint8_t>(0, 7) = kInvalid;
   FinalizeFlowField(field);
-  const uint8_t expected[] = {kValid, kInvalid, kValid, kInvalid, kInvalid};
-  for (int x = 0; x < 5; ++x) {
+  const uint8_t expected[] = {kValid,
+                              kInvalid,
+                              kValid,
+                              kInvalid,
+                              kInvalid,
+                              kInvalid,
+                              kInvalid,
+                              kInvalid};
+  for (int x = 0; x < 8; ++x) {
     EXPECT_EQ(field.valid.at<uint8_t>(0, x), expected[x]) << x;
     if (expected[x] == kInvalid) {
       EXPECT_EQ(field.flow.at<cv::Vec2f>(0, x), cv::Vec2f(0.0f, 0.0f)) << x;
     }
   }
   EXPECT_EQ(field.flow.at<cv::Vec2f>(0, 0), cv::Vec2f(1.5f, -2.0f));
+  EXPECT_EQ(field.bound_invalidated, 2u);  // x = 3 and x = 5
+  Sample sample;
+  sample.flow = field;
+  RecordFlowBound(sample);
+  EXPECT_EQ(sample.meta["flow_bound_px"], 1200.0);
+  EXPECT_EQ(sample.meta["flow_bound_invalidated"], 2);
 }
 
 // The stereo readers skip FinalizeFlowField after DisparityToFlow: on every
 // kind of value, at every SIMD level, it must not change a bit.
 TEST(DatasetReader, DisparityFlowIsAlreadyFinal) {
-  const double below = std::nextafter(1000.0f, 0.0f);
+  // A 1 x 1000 map: the bound is 2000 px.
+  const double below = std::nextafter(2000.0f, 0.0f);
   std::vector<double> values = {0.0,
                                 -0.0,
                                 std::numeric_limits<float>::denorm_min(),
@@ -338,15 +360,15 @@ TEST(DatasetReader, DisparityFlowIsAlreadyFinal) {
                                 INFINITY,
                                 -INFINITY,
                                 below,
-                                1000.0,
-                                std::nextafter(1000.0f, 2000.0f),
-                                999.99999999,  // float32 rounds it to 1000
+                                2000.0,
+                                std::nextafter(2000.0f, 4000.0f),
+                                1999.9999999,  // float32 rounds it to 2000
                                 1e30,
                                 1e300};  // beyond float32: inf
   uint32_t state = 12345;
   while (values.size() < 1000) {
     state = state * 1664525u + 1013904223u;
-    values.push_back((state >> 8) * (2000.0 / (1 << 24)) - 100.0);
+    values.push_back((state >> 8) * (4000.0 / (1 << 24)) - 100.0);
   }
   const cv::Mat as_double(
       1, static_cast<int>(values.size()), CV_64F, values.data());
@@ -371,11 +393,107 @@ TEST(DatasetReader, DisparityFlowIsAlreadyFinal) {
               << "level " << level << ", " << disparity.depth();
           EXPECT_EQ(cv::countNonZero(converted.valid != finalized.valid), 0)
               << "level " << level << ", " << disparity.depth();
+          EXPECT_EQ(finalized.bound_invalidated, 0u);
+          EXPECT_GT(converted.bound_invalidated, 0u);
         }
       }
     }
   }
   internal::UseDisparitySimdLevelForTesting(2);
+}
+
+// An entry made a planned reject converts by throwing the recorded error,
+// with the consequence appended; the others convert and record the bound.
+TEST(DatasetReader, PlanningRejectsThrowTheirRecordedError) {
+  struct Entry {
+    PlannedSample planned;
+  };
+  class Source : public EntrySampleSource<Entry> {
+   public:
+    using EntrySampleSource::EntrySampleSource;
+
+   protected:
+    Sample ConvertEntry(const Entry& entry) const override {
+      Sample sample;
+      sample.key = entry.planned.key;
+      sample.flow.flow = cv::Mat(4, 3, CV_32FC2, cv::Scalar(0.0f, 0.0f));
+      return sample;
+    }
+  };
+  std::vector<Entry> entries(3);
+  entries[0].planned.key = "a";
+  entries[1].planned.key = "b";
+  entries[2].planned.key = "c";
+  RejectEntriesFrom(entries, 2, FileError("x/calib.txt", "bad"), "calib.txt");
+  PlannedSample lost;
+  lost.key = "d_unreadable";
+  AppendPlanningRejects(
+      entries,
+      {PlanningReject(lost, FileError("x/pose.txt", "truncated"), "lost")});
+  const Source source(std::move(entries), nlohmann::json::object());
+  const Sample a = source.Convert(0);
+  EXPECT_EQ(a.meta["flow_bound_px"], 8.0);
+  EXPECT_EQ(a.meta["flow_bound_invalidated"], 0);
+  EXPECT_NO_THROW(source.Convert(1));
+  testing::ExpectFileError([&] { source.Convert(2); }, "x/calib.txt", "bad");
+  EXPECT_EQ(source.Describe(2).key, "c");
+  EXPECT_EQ(source.Describe(2).source_paths,
+            std::vector<std::string>{"calib.txt"});
+  testing::ExpectFileError(
+      [&] { source.Convert(3); }, "x/pose.txt", "truncated; lost");
+}
+
+// A view whose load throws FileError takes no part in pair selection; its
+// reject names the file and the frames it could have been paired with.
+TEST(DatasetReader, PairSelectionDropsUnreadableViews) {
+  PinholeCamera camera;
+  camera.width = 32;
+  camera.height = 24;
+  camera.fx = camera.fy = 30.0;
+  camera.cx = 15.5;
+  camera.cy = 11.5;
+  auto load = [&](int frame) {
+    if (frame == 2) throw FileError("seq/depth_2.npy", "truncated");
+    PosedView view;
+    view.camera = camera;
+    view.cam_from_world.translation = Vector3d(0.02 * frame, 0.0, 0.0);
+    view.depth = cv::Mat(24, 32, CV_32FC1, cv::Scalar(2.0f));
+    return view;
+  };
+  PairSelectionOptions options;
+  options.window = 2;
+  options.max_covisibility = 1.0;
+  options.sample_stride = 4;
+  const PosedPairSelection selection =
+      SelectPosedPairsOfReadableViews(5, load, options);
+  ASSERT_EQ(selection.dropped.size(), 1u);
+  EXPECT_EQ(selection.dropped[0].frame, 2);
+  EXPECT_FALSE(selection.pairs.empty());
+  for (const ScoredPair& pair : selection.pairs) {
+    EXPECT_NE(pair.frame0, 2);
+    EXPECT_NE(pair.frame1, 2);
+  }
+  PlannedSample base;
+  base.dataset = "tartanair";
+  base.task = TaskKind::kPosed;
+  const std::vector<PlannedSample> rejects = DroppedViewRejects(
+      selection,
+      base,
+      "seq",
+      "p_",
+      5,
+      [](int frame) { return "f" + std::to_string(frame); },
+      options.window);
+  ASSERT_EQ(rejects.size(), 1u);
+  EXPECT_EQ(rejects[0].key, "p_f2_unreadable");
+  EXPECT_EQ(rejects[0].source_paths, std::vector<std::string>{"depth_2.npy"});
+  ASSERT_TRUE(rejects[0].planning_error);
+  EXPECT_NE(std::string(rejects[0].planning_error->what())
+                .find("truncated; pair selection dropped frame f2"),
+            std::string::npos);
+  EXPECT_NE(std::string(rejects[0].planning_error->what())
+                .find("(candidate partners: f0, f1, f3, f4)"),
+            std::string::npos);
 }
 
 TEST(DatasetReader, BaseMetadataHasTheDesignFields) {

@@ -11,9 +11,10 @@
 namespace panconvert {
 namespace {
 
+// 1x5: the flow bound is 10 px (FlowValidityBound).
 cv::Mat Disparity1x5() {
   cv::Mat d(1, 5, CV_32FC1);
-  d.at<float>(0) = 12.5f;
+  d.at<float>(0) = 2.5f;
   d.at<float>(1) = 0.0f;
   d.at<float>(2) = -3.0f;
   d.at<float>(3) = std::numeric_limits<float>::quiet_NaN();
@@ -23,7 +24,7 @@ cv::Mat Disparity1x5() {
 
 TEST(DisparityToFlow, LeftReference) {
   const FlowField f = DisparityToFlow(Disparity1x5(), StereoReference::kLeft);
-  EXPECT_EQ(f.flow.at<cv::Vec2f>(0), cv::Vec2f(-12.5f, 0.0f));
+  EXPECT_EQ(f.flow.at<cv::Vec2f>(0), cv::Vec2f(-2.5f, 0.0f));
   EXPECT_EQ(f.valid.at<uint8_t>(0), kValid);
   for (int x = 1; x < 5; ++x) {
     EXPECT_EQ(f.valid.at<uint8_t>(x), kInvalid) << "x = " << x;
@@ -36,13 +37,13 @@ TEST(DisparityToFlow, RightReferenceAndZeroValid) {
   options.zero_is_valid = true;
   const FlowField f =
       DisparityToFlow(Disparity1x5(), StereoReference::kRight, options);
-  EXPECT_EQ(f.flow.at<cv::Vec2f>(0), cv::Vec2f(12.5f, 0.0f));
+  EXPECT_EQ(f.flow.at<cv::Vec2f>(0), cv::Vec2f(2.5f, 0.0f));
   EXPECT_EQ(f.valid.at<uint8_t>(1), kValid);
   EXPECT_EQ(f.valid.at<uint8_t>(2), kInvalid);
 }
 
 TEST(DisparityToFlow, RoundTripIsExact) {
-  cv::Mat d(7, 9, CV_32FC1);
+  cv::Mat d(7, 201, CV_32FC1);  // bound 402 px
   cv::randu(d, 0.01, 400.0);
   for (StereoReference ref :
        {StereoReference::kLeft, StereoReference::kRight}) {
@@ -113,9 +114,51 @@ TEST(DisparityToFlow, SimdRowsMatchThePortableRowBitForBit) {
           EXPECT_TRUE(same_bits(portable.flow, simd.flow)) << "level " << used;
           EXPECT_TRUE(same_bits(portable.valid, simd.valid))
               << "level " << used;
+          EXPECT_EQ(portable.bound_invalidated, simd.bound_invalidated)
+              << "level " << used;
         }
       }
     }
+  }
+  internal::UseDisparitySimdLevelForTesting(2);
+}
+
+// The bound is 2 max(W, H) of the map: at 1920x1080 a close object's 1500
+// px disparity stays valid (RAFT's 1000 px would drop it), one of 3840 px or
+// more is invalid and counted, at every SIMD level; NaN, infinities and
+// non-positive values are invalid but not the bound's.
+TEST(DisparityToFlow, BoundIsTwiceTheLargerSideAndCountsWhatItDrops) {
+  EXPECT_EQ(FlowValidityBound(1920, 1080), 3840.0f);
+  EXPECT_EQ(FlowValidityBound(480, 640), 1280.0f);
+  cv::Mat d(1080, 1920, CV_32FC1, cv::Scalar(20.0f));
+  d.at<float>(0, 0) = 1500.0f;
+  d.at<float>(5, 17) = std::nextafter(3840.0f, 0.0f);
+  d.at<float>(7, 100) = 3840.0f;   // counted
+  d.at<float>(9, 1919) = 5000.0f;  // counted
+  d.at<float>(1079, 33) = 1e30f;   // counted
+  d.at<float>(3, 3) = std::numeric_limits<float>::infinity();
+  d.at<float>(3, 4) = std::numeric_limits<float>::quiet_NaN();
+  d.at<float>(3, 5) = -2.0f;
+  for (const int level : {0, 1, 2}) {
+    internal::UseDisparitySimdLevelForTesting(level);
+    const FlowField f = DisparityToFlow(d, StereoReference::kLeft);
+    EXPECT_EQ(f.valid.at<uint8_t>(0, 0), kValid);
+    EXPECT_EQ(f.flow.at<cv::Vec2f>(0, 0)[0], -1500.0f);
+    EXPECT_EQ(f.valid.at<uint8_t>(5, 17), kValid);
+    for (const cv::Point p : {cv::Point(100, 7),
+                              cv::Point(1919, 9),
+                              cv::Point(33, 1079),
+                              cv::Point(3, 3),
+                              cv::Point(4, 3),
+                              cv::Point(5, 3)}) {
+      EXPECT_EQ(f.valid.at<uint8_t>(p), kInvalid) << p;
+    }
+    EXPECT_EQ(f.bound_invalidated, 3u) << "level " << level;
+    DisparityToFlowOptions capped;
+    capped.max_disparity = 1000.0;  // a reader's own ceiling replaces it
+    EXPECT_EQ(
+        DisparityToFlow(d, StereoReference::kLeft, capped).bound_invalidated,
+        4u);
   }
   internal::UseDisparitySimdLevelForTesting(2);
 }
