@@ -158,7 +158,7 @@ TEST(DisparityToFlow, BoundIsTwiceTheLargerSideAndCountsWhatItDrops) {
     capped.max_disparity = 1000.0;  // a reader's own ceiling replaces it
     EXPECT_EQ(
         DisparityToFlow(d, StereoReference::kLeft, capped).bound_invalidated,
-        4u);
+        5u);  // 1500 and 3840 - 1 ulp as well
   }
   internal::UseDisparitySimdLevelForTesting(2);
 }
