@@ -15,11 +15,13 @@ of the sorted list), so that they run side by side.
 """
 
 import argparse
+import io
 import json
 import os
 import shutil
 import subprocess
 import sys
+import tarfile
 import tempfile
 import unittest
 
@@ -143,6 +145,59 @@ class DatasetsEndToEnd(unittest.TestCase):
                 proc = run(name, "--root", root, "--out", out + "_bad",
                            "--pairs-file", bad, expect=2)
                 self.assertIn("_bad_pairs.jsonl", proc.stderr)
+
+    def test_flow_bound_is_relative_to_the_image_size(self):
+        # CREStereo layout written here: a 1920x1080 pair whose 1500 px
+        # disparity stays valid (bound 3840 px), and a 64x48 pair (bound 128
+        # px) with 100 pixels of 200 px per view, invalid and counted.
+        if PART[0] != 0:
+            self.skipTest("run by part 0")
+        try:
+            import numpy as np
+            from PIL import Image
+        except ImportError as e:
+            self.skipTest(f"needs numpy and PIL ({e})")
+        root = os.path.join(self.tmp, "bound_crestereo")
+        tree = os.path.join(root, "tree")
+        os.makedirs(tree)
+        for name, (w, h), disparity in (("big", (1920, 1080), 1500.0),
+                                        ("small", (64, 48), 10.0)):
+            for side in ("left", "right"):
+                Image.new("RGB", (w, h), (90, 120, 150)).save(
+                    os.path.join(tree, f"{name}_{side}.jpg"), quality=90)
+                d = np.full((h, w), disparity * 32, np.uint16)
+                if name == "small":
+                    d[5:15, 20:30] = 200 * 32
+                Image.fromarray(d).save(os.path.join(tree, f"{name}_{side}.disp.png"))
+        out = os.path.join(self.tmp, "bound_shards")
+        summary = json.loads(run("crestereo", "--root", root, "--out", out, "--json",
+                                 "--progress", "none").stdout)
+        self.assertEqual(summary["written_samples"], 4)
+        self.assertEqual(summary["flow_bound_invalidated"], 200)
+        text = run("crestereo", "--root", root, "--out", out + "_text",
+                   "--progress", "none").stdout
+        self.assertIn("200 flow pixels invalid for reaching the flow bound", text)
+        with open(os.path.join(out, "index.json")) as f:
+            index = json.load(f)
+        self.assertEqual(index["flow_bound_invalidated"], 200)
+        seen = {}
+        for shard in index["shardlist"]:
+            with tarfile.open(os.path.join(out, shard["url"])) as tar:
+                for member in tar.getmembers():
+                    data = tar.extractfile(member).read()
+                    key, _, ext = member.name.partition(".")
+                    if ext == "json":
+                        seen.setdefault(key, {})["meta"] = json.loads(data)
+                    elif ext == "valid.png":
+                        valid = np.array(Image.open(io.BytesIO(data)))
+                        seen.setdefault(key, {})["invalid"] = int((valid == 0).sum())
+        self.assertEqual(len(seen), 4)
+        for key, sample in seen.items():
+            meta = sample["meta"]
+            big = meta["size0"] == [1920, 1080]
+            self.assertEqual(meta["flow_bound_px"], 3840 if big else 128, key)
+            self.assertEqual(meta["flow_bound_invalidated"], 0 if big else 100, key)
+            self.assertEqual(sample["invalid"], 0 if big else 100, key)
 
     def test_usage_and_data_errors(self):
         if PART[0] != 0:

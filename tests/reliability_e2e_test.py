@@ -479,6 +479,63 @@ class ReliabilityEndToEnd(unittest.TestCase):
         self.figures["disk_full"] = figures
 
 
+    # --- 4. Files read while planning ------------------------------------------
+
+    def check_planning_damage(self, dataset, damaged, keep_bytes, *args, synth=()):
+        """Synth `dataset`, truncate `damaged` (relative to the root) to
+        `keep_bytes` and convert: the run completes, the rejects name the file,
+        converted + rejected = enumerated; --on-error fail exits 2 naming it;
+        no HDF5 diagnostic reaches stderr."""
+        root = self.dir(dataset + "_planning_tree")
+        run("synth", dataset, "--out", root, "--seed", 7, *synth)
+        path = os.path.join(root, damaged)
+        self.assertTrue(os.path.isfile(path), damaged)
+        os.truncate(path, keep_bytes)
+        out = self.dir(dataset + "_planning_out")
+        proc = run(dataset, "--root", root, "--out", out, "--json", "--progress", "none",
+                   *args)
+        self.assertNotIn("HDF5-DIAG", proc.stderr)
+        summary = json.loads(proc.stdout)
+        self.assertGreater(summary["written_samples"], 0)
+        self.assertGreater(summary["rejected_samples"], 0)
+        with open(os.path.join(out, "index.json")) as f:
+            index = json.load(f)
+        self.assertEqual(index["num_samples"] + index["num_rejects"], index["num_planned"])
+        with open(os.path.join(out, "rejects.jsonl")) as f:
+            rejects = [json.loads(line) for line in f]
+        naming = [r for r in rejects if damaged in r["reason"]]
+        self.assertGreater(len(naming), 0, rejects)
+        fail = run(dataset, "--root", root, "--out", self.dir(dataset + "_planning_fail"),
+                   "--on-error", "fail", "--progress", "none", *args, expect=2)
+        self.assertIn(damaged, fail.stderr)
+        self.assertNotIn("HDF5-DIAG", fail.stderr)
+        self.figures.setdefault("planning", {})[dataset] = {
+            "damaged": damaged, "written": summary["written_samples"],
+            "rejected": summary["rejected_samples"],
+            "reason": naming[0]["reason"][:300]}
+
+    def test_truncated_hypersim_depth_drops_one_view(self):
+        self.check_planning_damage(
+            "hypersim",
+            "ai_001_001/images/scene_cam_00_geometry_hdf5/frame.0001.depth_meters.hdf5",
+            3000, synth=("--frames", 4))
+
+    def test_truncated_flyingthings3d_disparity_with_posed_drops_one_view(self):
+        self.check_planning_damage("flyingthings3d", "disparity/TRAIN/A/0000/left/0007.pfm",
+                                   40, "--tasks", "posed", synth=("--frames", 4))
+
+    def test_truncated_megadepth_depth_prints_no_hdf5_diagnostics(self):
+        root = self.dir("megadepth_probe")
+        run("synth", "megadepth", "--out", root, "--seed", 7)
+        depths = sorted(
+            os.path.relpath(os.path.join(d, f), root)
+            for d, _, files in os.walk(root) for f in files if f.endswith(".h5"))
+        # The largest: files under 100 KiB are ordinal maps the reader skips.
+        largest = max(depths, key=lambda p: os.path.getsize(os.path.join(root, p)))
+        size = os.path.getsize(os.path.join(root, largest))
+        self.check_planning_damage("megadepth", largest, size // 2)
+
+
 def main():
     global PANCONVERT, LARGE
     parser = argparse.ArgumentParser()
