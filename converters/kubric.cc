@@ -721,12 +721,11 @@ std::unique_ptr<SampleSource> OpenKubric(const ReaderOptions& options) {
           }
         }
         if (flow_error) {
-          RejectEntriesFrom(
-              entries,
-              first_flow,
-              *flow_error,
-              SourcePathForReject(root, flow_error->path()),
-              "the flow of " + video.name + " cannot be decoded without it");
+          RejectEntriesFrom(entries,
+                            first_flow,
+                            *flow_error,
+                            SourcePathForReject(root, flow_error->path()),
+                            "every flow pair of " + video.name + " needs it");
         }
       }
     }
