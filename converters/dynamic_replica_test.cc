@@ -1,6 +1,7 @@
 #include "converters/dynamic_replica.h"
 
 #include "converters/ray_caster.h"
+#include "converters/reader_test_util.h"
 #include "converters/synth_scene.h"
 #include "core/pose.h"
 #include "formats/file_error.h"
@@ -586,46 +587,51 @@ TEST_F(DynamicReplica, BadInputGivesFileErrorsNamingTheFile) {
   json broken = index;
   broken[1]["viewpoint"].erase("R");
   WriteIndex(index_path, broken);
-  ExpectFileError([&] { Open(root); },
-                  "frame_annotations_valid.jgz",
-                  "record 1 (sequence raycast000-3_obj frame 1 left): missing "
-                  "field viewpoint.R");
+  testing::ExpectPlanningReject(
+      [&] { return Open(root); },
+      "frame_annotations_valid.jgz",
+      "record 1 (sequence raycast000-3_obj frame 1 left): missing "
+      "field viewpoint.R");
   broken = index;
   broken[0]["viewpoint"]["intrinsics_format"] = "screen";
   WriteIndex(index_path, broken);
-  ExpectFileError([&] { Open(root); },
-                  "frame_annotations_valid.jgz",
-                  "unknown intrinsics_format 'screen'");
+  testing::ExpectPlanningReject([&] { return Open(root); },
+                                "frame_annotations_valid.jgz",
+                                "unknown intrinsics_format 'screen'");
   broken = index;
   broken[0]["viewpoint"]["R"][0][0] = 2.0;
   WriteIndex(index_path, broken);
-  ExpectFileError(
-      [&] { Open(root); }, "frame_annotations_valid.jgz", "is not a rotation");
+  testing::ExpectPlanningReject([&] { return Open(root); },
+                                "frame_annotations_valid.jgz",
+                                "is not a rotation");
   broken = index;
   broken[0]["image"]["path"] = "../../etc/passwd";
   WriteIndex(index_path, broken);
-  ExpectFileError(
-      [&] { Open(root); }, "frame_annotations_valid.jgz", "leaves the split");
+  testing::ExpectPlanningReject([&] { return Open(root); },
+                                "frame_annotations_valid.jgz",
+                                "leaves the split");
   broken = index;
   broken[3] = broken[0];
   WriteIndex(index_path, broken);
-  ExpectFileError([&] { Open(root); },
-                  "frame_annotations_valid.jgz",
-                  "are both sequence raycast000-3_obj frame 0 left");
+  testing::ExpectPlanningReject(
+      [&] { return Open(root); },
+      "frame_annotations_valid.jgz",
+      "are both sequence raycast000-3_obj frame 0 left");
   // Truncated gzip, and gzip of something that is not JSON.
   WriteIndex(index_path, index);
   const uint64_t size = fs::file_size(index_path);
   fs::resize_file(index_path, size / 2);
-  ExpectFileError([&] { Open(root); },
-                  "frame_annotations_valid.jgz",
-                  "gzip stream is truncated");
+  testing::ExpectPlanningReject([&] { return Open(root); },
+                                "frame_annotations_valid.jgz",
+                                "gzip stream is truncated");
   {
     gzFile file = gzopen(index_path.c_str(), "wb");
     gzputs(file, "{not json");
     gzclose(file);
   }
-  ExpectFileError(
-      [&] { Open(root); }, "frame_annotations_valid.jgz", "is not valid JSON");
+  testing::ExpectPlanningReject([&] { return Open(root); },
+                                "frame_annotations_valid.jgz",
+                                "is not valid JSON");
 
   // Through Convert: truncated flow PNG, a mask of the wrong size, a missing
   // right image, a non-rectified rig.

@@ -1,6 +1,7 @@
 #include "converters/hypersim.h"
 
 #include "converters/ray_caster.h"
+#include "converters/reader_test_util.h"
 #include "converters/synth_scene.h"
 #include "core/depth_flow.h"
 #include "formats/half.h"
@@ -527,15 +528,15 @@ TEST(Hypersim, BadInputNamesTheFile) {
     std::string text = ReadFileText(csv);
     text.erase(text.find("ai_001_002"));
     WriteFileBytes(csv, AsBytes(text));
-    ExpectFileError([&] { Open(root); },
-                    "metadata_camera_parameters.csv",
-                    "no row for scene ai_001_002");
+    testing::ExpectPlanningReject([&] { return Open(root); },
+                                  "metadata_camera_parameters.csv",
+                                  "no row for scene ai_001_002");
   }
 
   root = SynthRoot();
   fs::remove(root / "ai_001_002/_detail/metadata_scene.csv");
-  ExpectFileError(
-      [&] { Open(root); }, "ai_001_002/_detail/metadata_scene.csv", "");
+  testing::ExpectPlanningReject(
+      [&] { return Open(root); }, "ai_001_002/_detail/metadata_scene.csv", "");
 
   root = SynthRoot();
   {
@@ -546,8 +547,9 @@ TEST(Hypersim, BadInputNamesTheFile) {
     array.shape[0] = 2;
     array.data.resize(2 * 3 * 8);
     WriteHdf5Dataset(positions, "dataset", array);
-    ExpectFileError(
-        [&] { Open(root); }, "camera_keyframe_positions.hdf5", "orientations");
+    testing::ExpectPlanningReject([&] { return Open(root); },
+                                  "camera_keyframe_positions.hdf5",
+                                  "orientations");
   }
 
   root = SynthRoot();
@@ -571,8 +573,9 @@ TEST(Hypersim, BadInputNamesTheFile) {
     const double scaled = 1.5 * array.GetAsDouble(9 * 2);
     std::memcpy(array.data.data() + 9 * 2 * 8, &scaled, 8);
     WriteHdf5Dataset(orientations, "dataset", array);
-    ExpectFileError(
-        [&] { Open(root); }, "camera_keyframe_orientations.hdf5", "row 2");
+    testing::ExpectPlanningReject([&] { return Open(root); },
+                                  "camera_keyframe_orientations.hdf5",
+                                  "row 2");
   }
 
   root = SynthRoot();

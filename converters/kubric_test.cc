@@ -1,6 +1,7 @@
 #include "converters/kubric.h"
 
 #include "converters/ray_caster.h"
+#include "converters/reader_test_util.h"
 #include "converters/synth_scene.h"
 #include "formats/file_error.h"
 #include "formats/shard_reader.h"
@@ -396,9 +397,9 @@ TEST_F(Kubric, AmbiguousFlowUnitNeedsPass) {
   const json ranges = {{"forward_flow", {{"min", -2.5}, {"max", 2.0}}},
                        {"backward_flow", {{"min", -1.5}, {"max", 1.5}}}};
   std::ofstream(root / "video_0000" / "data_ranges.json") << ranges.dump();
-  ExpectFileError([&] { Open(root, {TaskKind::kFlow}); },
-                  "data_ranges.json",
-                  "--pass pixels or --pass normalized");
+  testing::ExpectPlanningReject([&] { return Open(root, {TaskKind::kFlow}); },
+                                "data_ranges.json",
+                                "--pass pixels or --pass normalized");
   const auto source = Open(root, {TaskKind::kFlow}, "pixels");
   const Sample sample = source->Convert(0);
   EXPECT_EQ(sample.meta["flow_unit_source"], "--pass pixels");
@@ -461,12 +462,13 @@ TEST_F(Kubric, BadInputNamesTheFile) {
 
   std::ofstream(video / "data_ranges.json")
       << "{\"forward_flow\": {\"min\": 1}}";
-  ExpectFileError(
-      [&] { Open(root, {TaskKind::kFlow}); }, "data_ranges.json", "");
+  testing::ExpectPlanningReject(
+      [&] { return Open(root, {TaskKind::kFlow}); }, "data_ranges.json", "");
 
   std::ofstream(video / "metadata.json") << "{\"flags\": {}}";
-  ExpectFileError(
-      [&] { Open(root, {TaskKind::kPosed}); }, "metadata.json", "camera");
+  testing::ExpectPlanningReject([&] { return Open(root, {TaskKind::kPosed}); },
+                                "metadata.json",
+                                "camera");
 }
 
 TEST_F(Kubric, PipelineWritesReadableShards) {

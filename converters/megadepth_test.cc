@@ -1,6 +1,7 @@
 #include "converters/megadepth.h"
 
 #include "converters/ray_caster.h"
+#include "converters/reader_test_util.h"
 #include "converters/synth_scene.h"
 #include "formats/colmap_model.h"
 #include "formats/shard_reader.h"
@@ -598,7 +599,8 @@ TEST(MegaDepth, BadInputIsAFileErrorNamingTheFile) {
   const fs::path images_bin = root / "Undistorted_SfM/0000/sparse/images.bin";
   const uintmax_t size = fs::file_size(images_bin);
   fs::resize_file(images_bin, size / 2);
-  ExpectFileError([&] { MegaDepthReader().open(options); }, "images.bin", "");
+  testing::ExpectPlanningReject(
+      [&] { return MegaDepthReader().open(options); }, "images.bin", "");
   fs::remove_all(root / "Undistorted_SfM/0000");
   // A distorted camera in the text model.
   const fs::path cameras_txt =
@@ -615,8 +617,9 @@ TEST(MegaDepth, BadInputIsAFileErrorNamingTheFile) {
   const size_t eol = content.find('\n', at);
   content.insert(eol, " 0 0 0 0");
   std::ofstream(cameras_txt) << content;
-  ExpectFileError(
-      [&] { MegaDepthReader().open(options); }, "cameras.txt", "PINHOLE");
+  testing::ExpectPlanningReject([&] { return MegaDepthReader().open(options); },
+                                "cameras.txt",
+                                "PINHOLE");
 }
 
 TEST(MegaDepth, PipelineWritesReadableShards) {

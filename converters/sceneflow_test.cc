@@ -1,6 +1,7 @@
 #include "converters/sceneflow.h"
 
 #include "converters/ray_caster.h"
+#include "converters/reader_test_util.h"
 #include "converters/shard_pipeline.h"
 #include "converters/synth_scene.h"
 #include "converters/validation.h"
@@ -659,9 +660,10 @@ TEST_F(SceneFlowSynth, PosedEnumerationAndBadCameraData) {
   bad.erase(bad.rfind(' ', bad.find('\n', r_row)),
             bad.find('\n', r_row) - bad.rfind(' ', bad.find('\n', r_row)));
   std::ofstream(camera_file, std::ios::trunc) << bad << std::flush;
-  testing::ExpectFileError([&] { FlyingThings3DReader().open(options); },
-                           "camera_data.txt",
-                           "line 3: expected 'R' and 16 numbers for frame 6");
+  testing::ExpectPlanningReject(
+      [&] { return FlyingThings3DReader().open(options); },
+      "camera_data.txt",
+      "line 3: expected 'R' and 16 numbers for frame 6");
   // Flow and stereo do not read it.
   options.tasks = {TaskKind::kFlow, TaskKind::kStereo};
   EXPECT_EQ(FlyingThings3DReader().open(options)->NumSamples(), 8u);

@@ -1,6 +1,7 @@
 #include "converters/vkitti2.h"
 
 #include "converters/ray_caster.h"
+#include "converters/reader_test_util.h"
 #include "converters/synth_scene.h"
 #include "formats/camera_text.h"
 #include "formats/image.h"
@@ -572,9 +573,10 @@ TEST_F(Vkitti2, PosedEnumerationKeysCamerasAndBadExtrinsics) {
     std::ofstream out(extrinsic, std::ios::trunc);
     for (const std::string& line : lines) out << line << "\n";
     out.close();
-    ExpectFileError([&] { Open(root, {TaskKind::kPosed}); },
-                    "extrinsic.txt",
-                    "line 3: expected 18 columns, found 17");
+    testing::ExpectPlanningReject(
+        [&] { return Open(root, {TaskKind::kPosed}); },
+        "extrinsic.txt",
+        "line 3: expected 18 columns, found 17");
   }
   // A row whose matrix is not rigid.
   {
@@ -584,9 +586,10 @@ TEST_F(Vkitti2, PosedEnumerationKeysCamerasAndBadExtrinsics) {
     std::ostringstream out;
     WriteVkitti2Extrinsics(out, rows);
     std::ofstream(extrinsic, std::ios::trunc) << out.str() << std::flush;
-    ExpectFileError([&] { Open(root, {TaskKind::kPosed}); },
-                    "extrinsic.txt",
-                    "frame 1 camera 0: not a rigid world-to-camera matrix");
+    testing::ExpectPlanningReject(
+        [&] { return Open(root, {TaskKind::kPosed}); },
+        "extrinsic.txt",
+        "frame 1 camera 0: not a rigid world-to-camera matrix");
     // Flow and stereo do not read extrinsic.txt.
     EXPECT_EQ(Open(root)->NumSamples(), 14u);
   }
@@ -598,9 +601,10 @@ TEST_F(Vkitti2, PosedEnumerationKeysCamerasAndBadExtrinsics) {
     std::ostringstream out;
     WriteVkitti2Extrinsics(out, rows);
     std::ofstream(extrinsic, std::ios::trunc) << out.str() << std::flush;
-    ExpectFileError([&] { Open(root, {TaskKind::kPosed}); },
-                    "extrinsic.txt",
-                    "has no row for frame 2 camera 1");
+    testing::ExpectPlanningReject(
+        [&] { return Open(root, {TaskKind::kPosed}); },
+        "extrinsic.txt",
+        "has no row for frame 2 camera 1");
   }
   // Without extrinsic.txt there are no posed pairs.
   fs::remove(extrinsic);
@@ -656,14 +660,16 @@ TEST_F(Vkitti2, BadInputGivesFileErrorsNamingTheFile) {
 }
 
 // Depth codes: 65535 (sky) and 0 give no disparity; 1 m gives f B = 386.2 px;
-// 0.3 m gives 1287 px >= 1000 and is dropped as RAFT does.
+// 0.15 m gives 2575 px, at or beyond the flow bound 2 max(1242, 375) = 2484,
+// and is dropped (0.3 m, 1287 px, is valid: RAFT's 1000 px would drop it).
 TEST_F(Vkitti2, DepthCodes) {
   const fs::path root = SynthRoot();
   cv::Mat raw(375, 1242, CV_16UC1, cv::Scalar(400));
   raw.at<uint16_t>(0, 0) = 65535;
   raw.at<uint16_t>(0, 1) = 0;
   raw.at<uint16_t>(0, 2) = 100;
-  raw.at<uint16_t>(0, 3) = 30;
+  raw.at<uint16_t>(0, 3) = 15;
+  raw.at<uint16_t>(0, 5) = 30;
   raw.at<uint16_t>(0, 4) = 65534;
   WriteFileBytes(FramesDir(root, "depth") / "Camera_0" / "depth_00000.png",
                  EncodePng(raw));
@@ -677,6 +683,9 @@ TEST_F(Vkitti2, DepthCodes) {
   EXPECT_FLOAT_EQ(sample.flow.flow.at<cv::Vec2f>(0, 2)[0],
                   static_cast<float>(-kFocal * kBaseline / 1.0));
   EXPECT_EQ(valid.at<uint8_t>(0, 3), kInvalid);
+  EXPECT_EQ(valid.at<uint8_t>(0, 5), kValid);
+  EXPECT_EQ(sample.meta["flow_bound_px"], 2484.0);
+  EXPECT_EQ(sample.meta["flow_bound_invalidated"], 1);
   EXPECT_EQ(valid.at<uint8_t>(0, 4), kValid);  // 655.34 m: real geometry
   EXPECT_FLOAT_EQ(sample.flow.flow.at<cv::Vec2f>(5, 5)[0],
                   static_cast<float>(-kFocal * kBaseline / 4.0));
