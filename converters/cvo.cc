@@ -1463,6 +1463,38 @@ class CvoSource : public EntrySampleSource<CvoEntry> {
 
 constexpr std::string_view kSplits[] = {"train", "test"};
 
+// The sample count of a CVO database (its "__samples__" key): FileError
+// naming the file when the database or the key cannot be read.
+std::vector<int64_t> ReadSampleList(const LmdbFile& lmdb_file,
+                                    const fs::path& path) {
+  std::vector<int64_t> samples;
+  {
+    const LmdbRead read(lmdb_file);
+    const ByteSpan value = read.Get("__samples__");
+    try {
+      samples = ParseLegacyIntList(value);
+    } catch (const LegacyFormatError& e) {
+      // The README shows a list of ints; a 1-D integer numpy array would
+      // serve data/dataset.py's len() the same way.
+      try {
+        const LegacyNdarray array = ParseLegacyNdarray(value);
+        if (array.shape.size() != 1 || array.dtype == LegacyDType::kFloat16 ||
+            array.dtype == LegacyDType::kFloat32 ||
+            array.dtype == LegacyDType::kFloat64) {
+          throw LegacyFormatError("not a 1-D integer array");
+        }
+        samples.resize(static_cast<size_t>(array.shape[0]));
+      } catch (const LegacyFormatError&) {
+        throw FileError(path,
+                        std::string("key '__samples__' is not a "
+                                    "pa.serialize list of ints: ") +
+                            e.what());
+      }
+    }
+  }
+  return samples;
+}
+
 std::unique_ptr<SampleSource> OpenCvo(const ReaderOptions& options) {
   CheckDatasetRoot(options.root, kDataset);
   if (options.tasks.count(TaskKind::kPosed) > 0 ||
@@ -1487,31 +1519,30 @@ std::unique_ptr<SampleSource> OpenCvo(const ReaderOptions& options) {
     const fs::path path = options.root / ("cvo_" + split + ".lmdb");
     std::error_code error;
     if (!fs::exists(path, error)) continue;
-    auto lmdb = std::make_shared<const LmdbFile>(path);
+    std::shared_ptr<const LmdbFile> lmdb;
     std::vector<int64_t> samples;
-    {
-      const LmdbRead read(*lmdb);
-      const ByteSpan value = read.Get("__samples__");
-      try {
-        samples = ParseLegacyIntList(value);
-      } catch (const LegacyFormatError& e) {
-        // The README shows a list of ints; a 1-D integer numpy array would
-        // serve data/dataset.py's len() the same way.
-        try {
-          const LegacyNdarray array = ParseLegacyNdarray(value);
-          if (array.shape.size() != 1 || array.dtype == LegacyDType::kFloat16 ||
-              array.dtype == LegacyDType::kFloat32 ||
-              array.dtype == LegacyDType::kFloat64) {
-            throw LegacyFormatError("not a 1-D integer array");
-          }
-          samples.resize(static_cast<size_t>(array.shape[0]));
-        } catch (const LegacyFormatError&) {
-          throw FileError(path,
-                          std::string("key '__samples__' is not a "
-                                      "pa.serialize list of ints: ") +
-                              e.what());
-        }
-      }
+    try {
+      lmdb = std::make_shared<const LmdbFile>(path);
+      samples = ReadSampleList(*lmdb, path);
+    } catch (const FileError& e) {
+      // Without the list no sample of the split can be known: one reject
+      // stands for them.
+      PlannedSample planned;
+      planned.key = MakeSampleKey(std::string(kDataset) + "_" + split +
+                                  "_flow_unreadable");
+      planned.dataset = std::string(kDataset);
+      planned.task = TaskKind::kFlow;
+      planned.group = split;
+      planned.source_paths = {SourcePathForReject(options.root, path)};
+      AppendPlanningRejects(
+          entries,
+          {PlanningReject(std::move(planned),
+                          e,
+                          "every sample of " + path.filename().string() +
+                              " is dropped: they cannot be known without "
+                              "it, so this one reject stands for them")});
+      found.push_back(path.filename().string());
+      continue;
     }
     found.push_back(path.filename().string());
     // data/dataset.py reads key "{index:05d}_..." for index in

@@ -1,6 +1,7 @@
 #include "converters/cvo.h"
 
 #include "converters/ray_caster.h"
+#include "converters/reader_test_util.h"
 #include "converters/shard_pipeline.h"
 #include "formats/file_error.h"
 #include "formats/image.h"
@@ -388,6 +389,20 @@ void ExpectFileError(const std::function<void()>& run,
   }
 }
 
+// A database whose sample list cannot be read drops its split: one planned
+// reject names the file; the other split converts.
+TEST(Cvo, UnreadableDatabaseIsOneRejectOfItsSplit) {
+  const fs::path root = SynthRoot("unreadable", 1);
+  const fs::path train = root / "cvo_train.lmdb";
+  ASSERT_TRUE(fs::exists(train));
+  const size_t test_samples = Open(root, "test")->NumSamples();
+  WriteFileBytes(train, Bytes(8192, 0));
+  testing::ExpectPlanningReject(
+      [&] { return Open(root); }, "cvo_train.lmdb", "");
+  EXPECT_EQ(Open(root)->NumSamples(), test_samples + 1);
+  EXPECT_EQ(Open(root, "train")->Describe(0).key, "cvo_train_flow_unreadable");
+}
+
 TEST(Cvo, BadInputNamesFileAndKey) {
   const fs::path missing = TempDir("missing") / "nothing";
   ExpectFileError([&] { Open(missing); }, "nothing", "");
@@ -433,12 +448,14 @@ TEST(Cvo, BadInputNamesFileAndKey) {
              "__samples__",
              SerializeLegacyNdarray(LegacyDType::kInt64, {1}, one));
   EXPECT_EQ(Open(root, "train")->NumSamples(), 22u);
+  // Unreadable bookkeeping or database: the split is one planned reject.
   RewriteKey(train, "__samples__", Bytes(40, 0xEE));
-  ExpectFileError(
-      [&] { Open(root, "train"); }, "cvo_train.lmdb", "__samples__");
+  testing::ExpectPlanningReject(
+      [&] { return Open(root, "train"); }, "cvo_train.lmdb", "__samples__");
   // Not an LMDB file at all.
   WriteFileBytes(root / "cvo_test.lmdb", AsBytes(std::string(5000, 'x')));
-  ExpectFileError([&] { Open(root, "test"); }, "cvo_test.lmdb", "LMDB");
+  testing::ExpectPlanningReject(
+      [&] { return Open(root, "test"); }, "cvo_test.lmdb", "LMDB");
 }
 
 TEST(Cvo, PipelineWritesReadableShards) {

@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <thread>
 
 namespace panconvert {
 namespace {
@@ -264,6 +265,33 @@ TEST(Hdf5Dataset, CorruptInputs) {
   ExpectFileError([&] { ReadHdf5Dataset(dir / "text.h5", "dataset"); },
                   "text.h5",
                   "not an HDF5 file");
+}
+
+// libhdf5 is thread-safe here, so its error printing is per thread: a
+// truncated file read from a fresh thread prints no HDF5-DIAG stack, and the
+// FileError carries HDF5's innermost message instead.
+TEST(Hdf5Dataset, TruncatedFilePrintsNothingAndNamesHdf5sReason) {
+  const auto dir = testing::TestDir();
+  const auto path = dir / "t.h5";
+  WriteHdf5Dataset(path, "dataset", Sequence(DType::kFloat32, {64, 64}), 6);
+  Bytes bytes = ReadFileBytes(path);
+  bytes.resize(bytes.size() / 2);
+  WriteFileBytes(path, bytes);
+  std::string message;
+  ::testing::internal::CaptureStderr();
+  std::thread reader([&] {
+    try {
+      ReadHdf5Dataset(path, "dataset");
+    } catch (const FileError& e) {
+      message = e.what();
+    }
+  });
+  reader.join();
+  const std::string printed = ::testing::internal::GetCapturedStderr();
+  EXPECT_EQ(printed.find("HDF5-DIAG"), std::string::npos) << printed;
+  EXPECT_NE(message.find("t.h5"), std::string::npos) << message;
+  EXPECT_NE(message.find("(HDF5: truncated file: eof = "), std::string::npos)
+      << message;
 }
 
 // Facts derived with python3 + h5py on the same file: dataset 'dataset',
