@@ -806,6 +806,64 @@ void SynthHypersim(const SynthOptions& options) {
   WriteFileBytes(options.out / kSplitFileName, AsBytes(split_csv));
 }
 
+// The two entries (both directions) of `pair`; std::invalid_argument when it
+// does not name two enumerated frames of one trajectory.
+void AppendPairEntries(const fs::path& root,
+                       const std::vector<Trajectory>& trajectories,
+                       const std::map<std::pair<std::string, std::string>,
+                                      size_t>& trajectory_index,
+                       const HypersimPair& pair,
+                       std::vector<HypersimEntry>& entries) {
+  const auto it = trajectory_index.find({pair.scene, pair.camera});
+  const Trajectory* trajectory =
+      it == trajectory_index.end() ? nullptr : &trajectories[it->second];
+  auto position = [&](int frame) -> std::optional<size_t> {
+    if (trajectory == nullptr) return std::nullopt;
+    const std::vector<int>& frames = trajectory->frames;
+    const auto f = std::lower_bound(frames.begin(), frames.end(), frame);
+    if (f == frames.end() || *f != frame) return std::nullopt;
+    return static_cast<size_t>(f - frames.begin());
+  };
+  const std::optional<size_t> a = position(pair.frame0);
+  const std::optional<size_t> b = position(pair.frame1);
+  if (!a || !b || *a == *b) {
+    throw std::invalid_argument(
+        "hypersim: pair " + pair.scene + " " + pair.camera + " " +
+        FrameName(pair.frame0) + "-" + FrameName(pair.frame1) +
+        " does not name two enumerated frames (split, camera or exclusions "
+        "differ from the run that wrote the pairs?)");
+  }
+  for (const bool forward : {true, false}) {
+    HypersimEntry entry;
+    entry.trajectory = trajectory;
+    entry.index0 = forward ? *a : *b;
+    entry.index1 = forward ? *b : *a;
+    const int frame0 = trajectory->frames[entry.index0];
+    const int frame1 = trajectory->frames[entry.index1];
+    entry.planned.key = PairKey(*trajectory, frame0, frame1);
+    entry.reverse_key = PairKey(*trajectory, frame1, frame0);
+    entry.planned.dataset = std::string(kDataset);
+    entry.planned.task = TaskKind::kPosed;
+    entry.split = trajectory->splits[std::min(*a, *b)];
+    entry.planned.group = entry.split;
+    entry.covisibility = pair.score.covisibility;
+    const fs::path& dir = trajectory->scene_dir;
+    const std::string& camera = trajectory->camera;
+    entry.planned.source_paths = {
+        RelativeToRoot(root, ImagePath(dir, camera, frame0)),
+        RelativeToRoot(root, ImagePath(dir, camera, frame1)),
+        RelativeToRoot(root, DepthPath(dir, camera, frame0)),
+        RelativeToRoot(root, DepthPath(dir, camera, frame1)),
+        RelativeToRoot(root, trajectory->orientations),
+        RelativeToRoot(root, trajectory->positions),
+        RelativeToRoot(root, trajectory->scene_metadata)};
+    // Two tonemap JPEGs (~150 kB each) + float32 flow + valid PNG.
+    entry.planned.estimated_bytes =
+        2 * 150000 + uint64_t{1024} * 768 * 8 + 20000;
+    entries.push_back(std::move(entry));
+  }
+}
+
 }  // namespace
 
 std::unique_ptr<SampleSource> OpenHypersim(
@@ -834,65 +892,19 @@ std::unique_ptr<SampleSource> OpenHypersim(
   // pairs and its dropped views.
   std::vector<HypersimEntry> entries;
   AppendPlanningRejects(entries, std::move(enumeration.rejects));
-  const auto add_pair = [&](const HypersimPair& pair) {
-    const auto it = trajectory_index.find({pair.scene, pair.camera});
-    const Trajectory* trajectory =
-        it == trajectory_index.end() ? nullptr : &(*trajectories)[it->second];
-    auto position = [&](int frame) -> std::optional<size_t> {
-      if (trajectory == nullptr) return std::nullopt;
-      const std::vector<int>& frames = trajectory->frames;
-      const auto f = std::lower_bound(frames.begin(), frames.end(), frame);
-      if (f == frames.end() || *f != frame) return std::nullopt;
-      return static_cast<size_t>(f - frames.begin());
-    };
-    const std::optional<size_t> a = position(pair.frame0);
-    const std::optional<size_t> b = position(pair.frame1);
-    if (!a || !b || *a == *b) {
-      throw std::invalid_argument(
-          "hypersim: pair " + pair.scene + " " + pair.camera + " " +
-          FrameName(pair.frame0) + "-" + FrameName(pair.frame1) +
-          " does not name two enumerated frames (split, camera or exclusions "
-          "differ from the run that wrote the pairs?)");
-    }
-    for (const bool forward : {true, false}) {
-      HypersimEntry entry;
-      entry.trajectory = trajectory;
-      entry.index0 = forward ? *a : *b;
-      entry.index1 = forward ? *b : *a;
-      const int frame0 = trajectory->frames[entry.index0];
-      const int frame1 = trajectory->frames[entry.index1];
-      entry.planned.key = PairKey(*trajectory, frame0, frame1);
-      entry.reverse_key = PairKey(*trajectory, frame1, frame0);
-      entry.planned.dataset = std::string(kDataset);
-      entry.planned.task = TaskKind::kPosed;
-      entry.split = trajectory->splits[std::min(*a, *b)];
-      entry.planned.group = entry.split;
-      entry.covisibility = pair.score.covisibility;
-      const fs::path& dir = trajectory->scene_dir;
-      const std::string& camera = trajectory->camera;
-      entry.planned.source_paths = {
-          RelativeToRoot(options.root, ImagePath(dir, camera, frame0)),
-          RelativeToRoot(options.root, ImagePath(dir, camera, frame1)),
-          RelativeToRoot(options.root, DepthPath(dir, camera, frame0)),
-          RelativeToRoot(options.root, DepthPath(dir, camera, frame1)),
-          RelativeToRoot(options.root, trajectory->orientations),
-          RelativeToRoot(options.root, trajectory->positions),
-          RelativeToRoot(options.root, trajectory->scene_metadata)};
-      // Two tonemap JPEGs (~150 kB each) + float32 flow + valid PNG.
-      entry.planned.estimated_bytes =
-          2 * 150000 + uint64_t{1024} * 768 * 8 + 20000;
-      entries.push_back(std::move(entry));
-    }
-  };
   if (given_pairs != nullptr) {
     for (const HypersimPair& pair : *given_pairs) {
       // A pair of an unreadable trajectory: its reject stands for it.
       if (enumeration.rejected.count({pair.scene, pair.camera}) > 0) continue;
-      add_pair(pair);
+      AppendPairEntries(
+          options.root, *trajectories, trajectory_index, pair, entries);
     }
   }
   for (TrajectorySelection& selection : selections) {
-    for (const HypersimPair& pair : selection.pairs) add_pair(pair);
+    for (const HypersimPair& pair : selection.pairs) {
+      AppendPairEntries(
+          options.root, *trajectories, trajectory_index, pair, entries);
+    }
     AppendPlanningRejects(entries, std::move(selection.rejects));
   }
   ApplyLimit(entries, options.limit);

@@ -62,8 +62,10 @@ class TinySource : public SampleSource {
       }
     }
     const PlannedSample p = Describe(i);
-    s.meta = {
-        {"key", s.key}, {"dataset", p.dataset}, {"task", TaskKindName(p.task)}};
+    s.meta = {{"key", s.key},
+              {"dataset", p.dataset},
+              {"task", TaskKindName(p.task)},
+              {"flow_bound_invalidated", i}};
     return s;
   }
   nlohmann::json ByteOptions() const override { return {{"n", n_}}; }
@@ -175,6 +177,10 @@ TEST(RunShardPipeline, ResumeKeepsVerifiedShardsAndRewritesTheRest) {
   EXPECT_EQ(again.shards_kept, 3u);
   EXPECT_EQ(again.shards_written, 0u);
   EXPECT_EQ(HashFolder(dir), reference);
+  // The samples' flow_bound_invalidated (i), summed from the records of kept
+  // shards too.
+  EXPECT_EQ(again.flow_bound_invalidated, 45u);
+  EXPECT_EQ(again.ToJson()["flow_bound_invalidated"], 45u);
   // Corrupt one shard, drop another's record, leave a stale temp file and a
   // shard outside the plan.
   {

@@ -515,10 +515,19 @@ class ReliabilityEndToEnd(unittest.TestCase):
             "reason": naming[0]["reason"][:300]}
 
     def test_truncated_hypersim_depth_drops_one_view(self):
-        self.check_planning_damage(
-            "hypersim",
-            "ai_001_001/images/scene_cam_00_geometry_hdf5/frame.0001.depth_meters.hdf5",
-            3000, synth=("--frames", 4))
+        damaged = "ai_001_001/images/scene_cam_00_geometry_hdf5/frame.0001.depth_meters.hdf5"
+        self.check_planning_damage("hypersim", damaged, 3000, synth=("--frames", 4))
+        # `pairs` leaves the view out and says so, naming the file.
+        pairs = os.path.join(self.tmp, "hypersim_planning_pairs.jsonl")
+        proc = run("pairs", "hypersim", "--root",
+                   os.path.join(self.tmp, "hypersim_planning_tree"), "--out", pairs)
+        self.assertIn("warning: ", proc.stderr)
+        self.assertIn(damaged, proc.stderr)
+        self.assertNotIn("HDF5-DIAG", proc.stderr)
+        with open(pairs) as f:
+            lines = [json.loads(line) for line in f if line.strip()]
+        self.assertGreater(len(lines), 0)
+        self.assertFalse([p for p in lines if 1 in (p["frame0"], p["frame1"])])
 
     def test_truncated_flyingthings3d_disparity_with_posed_drops_one_view(self):
         self.check_planning_damage("flyingthings3d", "disparity/TRAIN/A/0000/left/0007.pfm",
