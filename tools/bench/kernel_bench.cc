@@ -234,7 +234,9 @@ KernelBenchResult RunKernelBench(const KernelBenchOptions& options) {
       {"occlusion_threshold", scene.occlusion_threshold},
       {"hypersim_ray_from_pixel",
        MatrixJson(RayFromPixelMatrix(scene.hypersim_camera))},
-      {"max_disparity", DisparityToFlowOptions{}.max_disparity},
+      // DisparityToFlow's default ceiling: the flow bound of the map.
+      {"max_disparity",
+       FlowValidityBound(scene.disparity.cols, scene.disparity.rows)},
   };
   std::ofstream(dir / "scene.json") << scene_json.dump(2);
 
