@@ -149,7 +149,10 @@ class RootConfinedSource : public SampleSource {
     return source_->Describe(i);
   }
   Sample Convert(size_t i) const override {
-    for (const std::string& relative : source_->Describe(i).source_paths) {
+    const PlannedSample planned = source_->Describe(i);
+    // A planned reject reads nothing: its own error is the reason.
+    if (planned.planning_error) throw *planned.planning_error;
+    for (const std::string& relative : planned.source_paths) {
       CheckInsideRealRoot(real_root_, root_ / relative);
     }
     return source_->Convert(i);

@@ -427,9 +427,11 @@ TEST(DatasetReader, PlanningRejectsThrowTheirRecordedError) {
   RejectEntriesFrom(entries, 2, FileError("x/calib.txt", "bad"), "calib.txt");
   PlannedSample lost;
   lost.key = "d_unreadable";
+  lost.source_paths = {"/elsewhere/pose.txt"};  // given outside the root
   AppendPlanningRejects(
       entries,
       {PlanningReject(lost, FileError("x/pose.txt", "truncated"), "lost")});
+  const std::vector<Entry> copy = entries;
   const Source source(std::move(entries), nlohmann::json::object());
   const Sample a = source.Convert(0);
   EXPECT_EQ(a.meta["flow_bound_px"], 8.0);
@@ -441,6 +443,13 @@ TEST(DatasetReader, PlanningRejectsThrowTheirRecordedError) {
             std::vector<std::string>{"calib.txt"});
   testing::ExpectFileError(
       [&] { source.Convert(3); }, "x/pose.txt", "truncated; lost");
+  // The root rule does not mask a planned reject's own reason.
+  ReaderOptions options;
+  options.root = fs::temp_directory_path();
+  const auto confined = ConfineToRoot(
+      std::make_unique<Source>(copy, nlohmann::json::object()), options);
+  testing::ExpectFileError(
+      [&] { confined->Convert(3); }, "x/pose.txt", "truncated; lost");
 }
 
 // A view whose load throws FileError takes no part in pair selection; its
