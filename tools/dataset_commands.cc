@@ -146,6 +146,11 @@ void RunDatasetCommand(const DatasetInfo& info,
   } else {
     std::cout << info.name << ": " << summary.BriefReport() << " -> "
               << summary.index_path.string() << "\n";
+    if (summary.flow_bound_invalidated > 0) {
+      std::cout << CountOf(summary.flow_bound_invalidated, "flow pixel")
+                << " invalid for reaching the flow bound (2 max(W, H) of "
+                   "img0; flow_bound_px in each sample's JSON)\n";
+    }
     if (summary.rejected_samples > 0) {
       std::cout << "rejected samples are listed in "
                 << (std::filesystem::path(o.out) / "rejects.jsonl").string()

@@ -139,9 +139,14 @@ CLI::App* AddPairsCommand(CLI::App& app, int* exit_code) {
       hypersim.pairs = o->sequence;
       hypersim.camera_parameters = o->camera_parameters;
       const CommandProgress progress(o->progress, "pairs", "view", "scored");
+      std::vector<std::string> dropped;
       std::vector<HypersimPair> pairs = progress.Run([&] {
-        return SelectHypersimPairs(options, hypersim, progress.Callback());
+        return SelectHypersimPairs(
+            options, hypersim, &dropped, progress.Callback());
       });
+      for (const std::string& message : dropped) {
+        std::cerr << "warning: " << message << "\n";
+      }
       ApplyLimit(pairs, o->limit);
       for (const HypersimPair& pair : pairs) {
         lines << HypersimPairJson(pair).dump() << "\n";
