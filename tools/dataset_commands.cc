@@ -7,6 +7,7 @@
 #include "converters/hypersim.h"
 #include "converters/megadepth.h"
 #include "converters/shard_pipeline.h"
+#include "core/text.h"
 #include "tools/commands.h"
 #include "tools/interrupt.h"
 #include "tools/progress.h"
