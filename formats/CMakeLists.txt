@@ -33,7 +33,7 @@ panconvert_add_library(panconvert_formats
 if(PANCONVERT_TESTS)
   foreach(name
       camera_text colmap_model corrupt_input exr flo format_registry half
-      hypersim_csv image json_metadata npy pfm png16 png_decode sintel text_util)
+      hypersim_csv image json_metadata npy pfm png16 png_decode sintel)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_formats)
   endforeach()
   # Writes chunk layouts with the HDF5 API itself.

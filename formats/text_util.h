@@ -45,20 +45,4 @@ int64_t ParseInt64(std::string_view text,
 // Formats a double so that parsing it back gives the same value (%.17g).
 std::string FormatDouble(double value);
 
-// Levenshtein distance (insertions, deletions, substitutions; bytes). Stops
-// early and returns a value > `bound` once the distance must exceed `bound`.
-size_t EditDistance(std::string_view a,
-                    std::string_view b,
-                    size_t bound = static_cast<size_t>(-1));
-
-// Up to `max_count` of `candidates` nearest to `word`, for "did you mean"
-// messages: fewest edits first, then longest common prefix (keys that share a
-// long prefix with a typo are usually what was meant), then candidate order.
-// Candidates further than half of max(|word|, |candidate|) edits away are
-// left out unless they start with at least half of `word`.
-std::vector<std::string> NearestStrings(
-    const std::vector<std::string>& candidates,
-    std::string_view word,
-    size_t max_count = 5);
-
 }  // namespace panconvert
