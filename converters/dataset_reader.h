@@ -15,6 +15,7 @@
 #include "converters/shard_pipeline.h"
 #include "core/pair_selection.h"
 #include "core/pose.h"
+#include "core/progress.h"
 #include "formats/binary_io.h"
 #include "formats/file_error.h"
 #include "formats/shard_sample.h"
@@ -55,6 +56,10 @@ struct ReaderOptions {
   // such samples, so a link planted in a downloaded dataset cannot make a
   // conversion read and publish files from elsewhere (~/.ssh, /etc).
   bool follow_symlinks = false;
+  // Progress of the planning that reads files (Hypersim's pair selection reads
+  // every depth map: hours on the real dataset), by view; returning false
+  // stops the open with ProgressCancelled. Not part of the plan's identity.
+  ProgressCallback planning_progress;
 
   // True when `kind` is selected (empty tasks = all).
   bool WantsTask(TaskKind kind) const {

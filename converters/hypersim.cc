@@ -897,7 +897,8 @@ std::unique_ptr<SampleSource> OpenHypersim(
   Enumeration enumeration = EnumerateTrajectories(options, hypersim);
   std::vector<TrajectorySelection> selections;
   if (given_pairs == nullptr) {
-    selections = SelectPairs(options.root, enumeration, hypersim);
+    selections = SelectPairs(
+        options.root, enumeration, hypersim, options.planning_progress);
   }
   const auto trajectories = std::make_shared<const std::vector<Trajectory>>(
       std::move(enumeration.trajectories));

@@ -512,6 +512,37 @@ TEST(Hypersim, PairsFileRoundTrip) {
   ExpectFileError([&] { ReadHypersimPairs(file); }, "pairs.jsonl", "line 1");
 }
 
+// Pair selection reads every depth map (hours on the real dataset): it
+// reports each view and stops when asked, before anything is converted.
+TEST(Hypersim, PlanningReportsViewsAndStopsWhenAsked) {
+  ReaderOptions options;
+  options.root = SynthRoot();
+  std::vector<ProgressUpdate> seen;
+  options.planning_progress = [&seen](const ProgressUpdate& update) {
+    seen.push_back(update);
+    return true;
+  };
+  const size_t samples = OpenHypersim(options, {})->NumSamples();
+  EXPECT_GT(samples, 0u);
+  ASSERT_FALSE(seen.empty());
+  EXPECT_EQ(seen.front().done, 0u);
+  EXPECT_EQ(seen.back().done, seen.back().total);
+  EXPECT_GT(seen.back().total, 0u);
+  options.planning_progress = [](const ProgressUpdate& update) {
+    return update.done < 1;
+  };
+  EXPECT_THROW(OpenHypersim(options, {}), ProgressCancelled);
+  // A pairs file needs no selection: nothing to report.
+  seen.clear();
+  options.planning_progress = [&seen](const ProgressUpdate& update) {
+    seen.push_back(update);
+    return true;
+  };
+  const std::vector<HypersimPair> none;
+  EXPECT_EQ(OpenHypersim(options, {}, &none)->NumSamples(), 0u);
+  EXPECT_TRUE(seen.empty());
+}
+
 TEST(Hypersim, BadInputNamesTheFile) {
   const fs::path dir = TestDir();
   ExpectFileError([&] { Open(dir / "missing"); }, "missing", "does not exist");

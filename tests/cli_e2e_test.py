@@ -116,6 +116,19 @@ class Cli(unittest.TestCase):
         self.assert_progress(["pairs", "hypersim", "--root", hypersim, "--out",
                               os.path.join(self.tmp, "hypersim.jsonl")],
                              "views")
+        # A conversion's pair selection reports views and stops on SIGINT.
+        # The signal may land after every view was scored: then the
+        # conversion stops instead; either way nothing is published.
+        out = os.path.join(self.tmp, "hypersim-interrupted")
+        code, stderr = interrupt_at_first_progress(
+            ["hypersim", "--root", hypersim, "--out", out, "--threads", 1])
+        self.assertEqual(code, 130, stderr)
+        self.assertIn('"label":"hypersim planning"', stderr)
+        self.assertRegex(stderr, r"interrupted: (\d+ of \d+ views scored while "
+                                 r"planning; nothing written|0 of \d+ shards "
+                                 r"complete)")
+        published = os.listdir(out) if os.path.isdir(out) else []
+        self.assertFalse([n for n in published if n.endswith(".tar")])
         recipe = os.path.join(self.tmp, "recipe.json")
         with open(recipe, "w") as f:
             json.dump({"recipe_version": 1, "name": "cli", "seed": 0,

@@ -74,6 +74,29 @@ struct DatasetCommandOptions {
   MegaDepthPairOptions megadepth;
 };
 
+// The posed readers take their pair-selection options; the others are
+// opened through the registry.
+std::unique_ptr<SampleSource> OpenDatasetSource(
+    const DatasetInfo& info,
+    const DatasetCommandOptions& o,
+    const ReaderOptions& reader_options) {
+  if (info.name == "hypersim") {
+    HypersimOptions hypersim = o.hypersim;
+    hypersim.camera_parameters = o.camera_parameters;
+    std::vector<HypersimPair> pairs;
+    if (!o.pairs_file.empty()) pairs = ReadHypersimPairs(o.pairs_file);
+    return OpenHypersim(
+        reader_options, hypersim, o.pairs_file.empty() ? nullptr : &pairs);
+  }
+  if (info.name == "megadepth") {
+    std::vector<MegaDepthListedPair> pairs;
+    if (!o.pairs_file.empty()) pairs = ReadMegaDepthPairsFile(o.pairs_file);
+    return OpenMegaDepth(
+        reader_options, o.megadepth, o.pairs_file.empty() ? nullptr : &pairs);
+  }
+  return info.reader->open(reader_options);
+}
+
 void RunDatasetCommand(const DatasetInfo& info,
                        const DatasetCommandOptions& o,
                        int* exit_code) {
@@ -107,25 +130,14 @@ void RunDatasetCommand(const DatasetInfo& info,
     throw std::invalid_argument(problem);
   }
 
+  // Readers that read files to plan (pair selection) report it by view.
+  const CommandProgress planning(
+      o.progress, std::string(info.name) + " planning", "view", "scored");
+  reader_options.planning_progress = planning.Callback();
   const auto start = std::chrono::steady_clock::now();
-  // The posed readers take their pair-selection options; the others are
-  // opened through the registry.
-  std::unique_ptr<SampleSource> source;
-  if (info.name == "hypersim") {
-    HypersimOptions hypersim = o.hypersim;
-    hypersim.camera_parameters = o.camera_parameters;
-    std::vector<HypersimPair> pairs;
-    if (!o.pairs_file.empty()) pairs = ReadHypersimPairs(o.pairs_file);
-    source = OpenHypersim(
-        reader_options, hypersim, o.pairs_file.empty() ? nullptr : &pairs);
-  } else if (info.name == "megadepth") {
-    std::vector<MegaDepthListedPair> pairs;
-    if (!o.pairs_file.empty()) pairs = ReadMegaDepthPairsFile(o.pairs_file);
-    source = OpenMegaDepth(
-        reader_options, o.megadepth, o.pairs_file.empty() ? nullptr : &pairs);
-  } else {
-    source = info.reader->open(reader_options);
-  }
+  std::unique_ptr<SampleSource> source = planning.Run(
+      [&] { return OpenDatasetSource(info, o, reader_options); },
+      " while planning; nothing written, run the same command again");
   source = ConfineToRoot(std::move(source), reader_options);
   const double enumerate_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
