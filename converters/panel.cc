@@ -324,7 +324,7 @@ std::vector<std::string> SamplePanelTiles(const PanelOptions& options) {
                 : "valid: white tested, gray out of view",
   };
   if (options.ground_truth)
-    tiles.push_back("end-point error vs GT (gray = not compared)");
+    tiles.emplace_back("end-point error vs GT (gray = not compared)");
   return tiles;
 }
 
