@@ -34,6 +34,10 @@ void SilenceHdf5Errors() {
 std::string Hdf5ErrorMessage() {
   std::string message;
   H5Ewalk2(H5E_DEFAULT, H5E_WALK_UPWARD, KeepInnermost, &message);
+  // The entries' strings are the library's copies: cleared here, they cannot
+  // outlive a thread that ends after its error (the library frees a thread's
+  // stack, not the strings it holds).
+  H5Eclear2(H5E_DEFAULT);
   return message;
 }
 

@@ -18,8 +18,9 @@ void SilenceHdf5Errors();
 
 // The innermost message of the calling thread's HDF5 error stack (where the
 // library found the problem, e.g. "truncated file: eof = 1024, ..."), "" when
-// the stack is empty. Read it right after the failing call: the next HDF5
-// call clears the stack.
+// the stack is empty. Read it right after the failing call (the next HDF5
+// call clears the stack); reading it clears the stack too, so that a thread
+// that ends after its error leaves none of the library's strings behind.
 std::string Hdf5ErrorMessage();
 
 // `reason` followed by " (HDF5: <innermost message>)" when there is one.
