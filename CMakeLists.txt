@@ -1,8 +1,8 @@
 cmake_minimum_required(VERSION 3.25)
 project(panconvert VERSION 0.1.0 LANGUAGES C CXX)
 
-# Layers (dependencies point down only): core <- formats <- converters <- tools.
-# See docs/architecture.md.
+# Layers (dependencies point down only, docs/architecture.md):
+# core <- formats <- pipeline <- synth <- readers <- corpus, evaluate <- tools.
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -59,7 +59,11 @@ panconvert_add_pch_targets()
 
 add_subdirectory(core)
 add_subdirectory(formats)
-add_subdirectory(converters)
+add_subdirectory(pipeline)
+add_subdirectory(synth)
+add_subdirectory(readers)
+add_subdirectory(corpus)
+add_subdirectory(evaluate)
 add_subdirectory(tools)
 if(PANCONVERT_TESTS)
   add_subdirectory(tests)

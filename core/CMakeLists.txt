@@ -12,14 +12,17 @@ panconvert_add_library(panconvert_core
     metrics.h metrics.cc
     photometric.h photometric.cc
     progress.h progress.cc
+    pair_selection.h pair_selection.cc
     pose.h pose.cc
     random.h random.cc
+    relative_pose.h relative_pose.cc
     sha256.h sha256.cc
+    sparse_matches.h sparse_matches.cc
     text.h text.cc
     types.h
     warp.h warp.cc
   PUBLIC_LINK_LIBS
-    Eigen3::Eigen opencv_core opencv_imgproc TBB::tbb
+    Eigen3::Eigen opencv_core opencv_imgproc opencv_calib3d TBB::tbb
 )
 
 # -fno-math-errno (the ray-distance kernels' std::sqrt loops vectorise) is
@@ -31,7 +34,8 @@ set_source_files_properties(depth_flow.cc PROPERTIES COMPILE_OPTIONS
                             -ffp-contract=off)
 
 if(PANCONVERT_TESTS)
-  foreach(name augment camera depth_flow disparity flow_color metrics pose progress random sha256 text warp)
+  foreach(name augment camera depth_flow disparity flow_color metrics pair_selection pose progress random relative_pose sha256
+               sparse_matches text warp)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_core)
   endforeach()
   # Validation by warping (docs/validation.md).
@@ -39,5 +43,3 @@ if(PANCONVERT_TESTS)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_core)
   endforeach()
 endif()
-include(pairs.cmake)
-include(inference.cmake)

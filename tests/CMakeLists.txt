@@ -1,6 +1,6 @@
 # Integration and end-to-end tests.
 panconvert_add_test(geometry_exactness_test SRCS geometry_exactness_test.cc
-                    LINK_LIBS panconvert_converters)
+                    LINK_LIBS panconvert_readers panconvert_evaluate)
 
 # The binary: version, help of every command, list, the main job, usage errors.
 add_test(NAME cli/version COMMAND panconvert --version)
@@ -17,6 +17,18 @@ add_test(NAME cli/unknown_command COMMAND panconvert frobnicate)
 set_tests_properties(cli/unknown_command PROPERTIES WILL_FAIL TRUE)
 include(shards.cmake)
 include(slurm.cmake)
+
+# Includes point down the layers only (docs/architecture.md).
+if(PANCONVERT_SYSTEM_PYTHON)
+  foreach(mode check self-test)
+    set(args ${PROJECT_SOURCE_DIR})
+    if(mode STREQUAL "self-test")
+      set(args --self-test)
+    endif()
+    add_test(NAME tests/layers_${mode}
+             COMMAND ${PANCONVERT_SYSTEM_PYTHON} ${PROJECT_SOURCE_DIR}/scripts/check_layers.py ${args})
+  endforeach()
+endif()
 
 # Every dataset reader through the binary: synth -> convert -> verify ->
 # validate -> resume, and the CLI's exit codes. In three parts (every third
@@ -37,7 +49,7 @@ endif()
 # Validation by warping on the real samples (docs/validation.md), and the
 # validate/show commands.
 panconvert_add_test(validate_realdata_test SRCS validate_realdata_test.cc
-                    LINK_LIBS panconvert_converters)
+                    LINK_LIBS panconvert_readers panconvert_evaluate)
 foreach(command validate show infer)
   add_test(NAME cli/help_${command} COMMAND panconvert ${command} --help)
   set_tests_properties(cli/help_${command} PROPERTIES PASS_REGULAR_EXPRESSION "Usage")
@@ -73,10 +85,10 @@ if(PANCONVERT_SYSTEM_PYTHON)
   set_tests_properties(tests/infer_e2e PROPERTIES TIMEOUT 600 LABELS "e2e" SKIP_RETURN_CODE 77)
 endif()
 
-# Reference matchers on the real KITTI 2015 / Middlebury samples (issue 10,
-# docs/inference.md).
+# Reference matchers on the real KITTI 2015 / Middlebury samples
+# (docs/inference.md).
 panconvert_add_test(inference_realdata_test SRCS inference_realdata_test.cc
-                    LINK_LIBS panconvert_formats)
+                    LINK_LIBS panconvert_evaluate)
 
 # Faults lose nothing (issue 12, docs/reliability.md): damaged samples in a
 # FlyingChairs tree of ~3600 files are rejected naming the file, kill -9 at 20

@@ -1,5 +1,5 @@
 // Exactness of the core geometric conversions against the independent ray
-// caster (converters/ray_caster.h), which derives rays and projections from
+// caster (synth/ray_caster.h), which derives rays and projections from
 // the camera parameters by its own route (Cramer's rule on the world-frame ray
 // function, never K X / z or core's matrices).
 //
@@ -21,7 +21,6 @@
 //    exact to float precision.
 // Every comparison asserts that a substantial number of pixels was compared.
 
-#include "converters/ray_caster.h"
 #include "core/camera.h"
 #include "core/depth_flow.h"
 #include "core/disparity.h"
@@ -30,6 +29,7 @@
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
+#include "synth/ray_caster.h"
 #include <algorithm>
 #include <cmath>
 #include <cstdio>

@@ -6,7 +6,6 @@
 // a message when the folder is absent.
 
 #include "core/disparity.h"
-#include "core/matcher.h"
 #include "core/metrics.h"
 #include "formats/image.h"
 #include "formats/pfm.h"
@@ -16,6 +15,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
+#include "evaluate/matcher.h"
 #include <cmath>
 #include <iostream>
 #include <limits>

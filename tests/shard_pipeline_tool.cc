@@ -14,7 +14,6 @@
 // what a reader must decode (shapes and SHA-256 of the raw arrays), so the
 // Python consumer can check values without re-implementing the generator.
 
-#include "converters/shard_pipeline.h"
 #include "core/sha256.h"
 #include "formats/file_error.h"
 #include "formats/image.h"
@@ -27,6 +26,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "pipeline/shard_pipeline.h"
 #include <chrono>
 #include <cmath>
 #include <cstdio>

@@ -6,7 +6,7 @@ add_executable(shard_pipeline_tool shard_pipeline_tool.cc
                ${PROJECT_SOURCE_DIR}/tools/shard_commands.cc)
 target_compile_options(shard_pipeline_tool PRIVATE ${PANCONVERT_WARNING_FLAGS})
 panconvert_use_pch(shard_pipeline_tool)
-target_link_libraries(shard_pipeline_tool PRIVATE panconvert_cli panconvert_converters CLI11::CLI11
+target_link_libraries(shard_pipeline_tool PRIVATE panconvert_cli panconvert_pipeline panconvert_evaluate CLI11::CLI11
                                                   opencv_imgproc opencv_imgcodecs)
 
 # Debian's python3 (with python3-numpy, python3-torch, python3-h5py), not a

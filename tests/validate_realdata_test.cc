@@ -4,9 +4,6 @@
 // truth must pass, and each wrong convention injected into a copy must fail
 // and be named. Skips with a message when the folder is absent.
 
-#include "converters/dataset_reader.h"
-#include "converters/shard_pipeline.h"
-#include "converters/validation.h"
 #include "core/convention_check.h"
 #include "core/disparity.h"
 #include "formats/array.h"
@@ -20,6 +17,9 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
+#include "evaluate/validation.h"
+#include "pipeline/shard_pipeline.h"
+#include "readers/reader.h"
 #include <filesystem>
 #include <iostream>
 

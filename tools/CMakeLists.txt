@@ -11,7 +11,7 @@ add_library(panconvert_bench STATIC
 target_compile_options(panconvert_bench PRIVATE ${PANCONVERT_WARNING_FLAGS})
 panconvert_use_pch(panconvert_bench)
 target_include_directories(panconvert_bench PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(panconvert_bench PUBLIC panconvert_converters TBB::tbb
+target_link_libraries(panconvert_bench PUBLIC panconvert_corpus panconvert_evaluate TBB::tbb
                                               nlohmann_json::nlohmann_json)
 # What every command shares (validators, help examples, progress and
 # interrupts, typo detection); also linked by tests/shard_pipeline_tool.
@@ -43,7 +43,7 @@ add_executable(panconvert
 )
 target_compile_options(panconvert PRIVATE ${PANCONVERT_WARNING_FLAGS})
 panconvert_use_pch(panconvert)
-target_link_libraries(panconvert PRIVATE panconvert_cli panconvert_bench panconvert_converters opencv_imgcodecs CLI11::CLI11
+target_link_libraries(panconvert PRIVATE panconvert_cli panconvert_bench panconvert_corpus panconvert_evaluate opencv_imgcodecs CLI11::CLI11
                                          nlohmann_json::nlohmann_json)
 target_compile_definitions(panconvert PRIVATE PANCONVERT_VERSION="${PROJECT_VERSION}"
                                               PANCONVERT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

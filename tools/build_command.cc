@@ -1,9 +1,6 @@
 // `panconvert build RECIPE --out DIR`: a training corpus from a recipe, on one
 // machine or as one worker of a split build (docs/recipes.md, docs/slurm.md).
 
-#include "converters/corpus_build.h"
-#include "converters/recipe.h"
-#include "converters/recipe_check.h"
 #include "core/text.h"
 #include "tools/commands.h"
 #include "tools/interrupt.h"
@@ -11,6 +8,9 @@
 
 #include <nlohmann/json.hpp>
 
+#include "corpus/corpus_build.h"
+#include "corpus/recipe.h"
+#include "corpus/recipe_check.h"
 #include <iostream>
 #include <memory>
 #include <string>

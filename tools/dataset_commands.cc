@@ -1,12 +1,7 @@
 // panconvert <dataset> --root DIR --out SHARDS: one subcommand per dataset
-// whose reader exists (converters/dataset_registry.cc), all with the same
+// whose reader exists (readers/registry.cc), all with the same
 // options; the reader enumerates, converters/shard_pipeline writes shards.
 
-#include "converters/dataset_reader.h"
-#include "converters/dataset_registry.h"
-#include "converters/hypersim.h"
-#include "converters/megadepth.h"
-#include "converters/shard_pipeline.h"
 #include "core/text.h"
 #include "tools/commands.h"
 #include "tools/interrupt.h"
@@ -14,6 +9,11 @@
 
 #include <nlohmann/json.hpp>
 
+#include "pipeline/shard_pipeline.h"
+#include "readers/hypersim.h"
+#include "readers/megadepth.h"
+#include "readers/reader.h"
+#include "readers/registry.h"
 #include <chrono>
 #include <cstdint>
 #include <fstream>
@@ -204,7 +204,7 @@ CLI::App* AddDatasetCommand(CLI::App& app,
                   o->tasks,
                   "Comma-separated subset of flow,stereo,posed (default: all "
                   "the reader supports)");
-  // Only the choices this reader has (converters/dataset_registry.cc).
+  // Only the choices this reader has (readers/registry.cc).
   if (!reader.splits.empty()) {
     cmd->add_option("--split",
                     o->split,

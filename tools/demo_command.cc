@@ -2,7 +2,6 @@
 // it with the core kernels, checks the result against ray-cast ground truth
 // and prints a summary; --out writes pictures of the first posed pair.
 
-#include "converters/synthetic_check.h"
 #include "core/flow_color.h"
 #include "formats/file_error.h"
 #include "tools/commands.h"
@@ -10,6 +9,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "synth/synthetic_check.h"
 #include <filesystem>
 #include <iostream>
 #include <memory>

@@ -1,14 +1,14 @@
 // panconvert infer: reference inference on shards with metrics per dataset
 // and task, optionally writing the predictions as shards
-// (converters/inference.h, docs/inference.md).
+// (evaluate/inference.h, docs/inference.md).
 
-#include "converters/inference.h"
-#include "core/matcher.h"
 #include "core/sha256.h"
 #include "formats/binary_io.h"
 #include "tools/commands.h"
 #include "tools/progress.h"
 
+#include "evaluate/inference.h"
+#include "evaluate/matcher.h"
 #include <iostream>
 #include <memory>
 #include <stdexcept>

@@ -1,11 +1,11 @@
 // panconvert list: the dataset registry with tasks and reader status.
 
-#include "converters/dataset_reader.h"
-#include "converters/dataset_registry.h"
 #include "tools/commands.h"
 
 #include <nlohmann/json.hpp>
 
+#include "readers/reader.h"
+#include "readers/registry.h"
 #include <iomanip>
 #include <iostream>
 #include <memory>

@@ -2,9 +2,6 @@
 // among posed views, written as JSON lines with the scores (docs/
 // pair_selection.md). `panconvert hypersim --pairs-file` converts such a list.
 
-#include "converters/dataset_reader.h"
-#include "converters/hypersim.h"
-#include "converters/megadepth.h"
 #include "core/text.h"
 #include "formats/file_error.h"
 #include "tools/commands.h"
@@ -12,6 +9,9 @@
 
 #include <nlohmann/json.hpp>
 
+#include "readers/hypersim.h"
+#include "readers/megadepth.h"
+#include "readers/reader.h"
 #include <filesystem>
 #include <fstream>
 #include <iostream>

@@ -1,16 +1,16 @@
 // panconvert synth <dataset> --out DIR: a small dataset in the exact native
-// layout, rendered by the ray caster (converters/synth_scene.h), so readers
+// layout, rendered by the ray caster (synth/synth_scene.h), so readers
 // can be tried and tested without the real data.
 
-#include "converters/dataset_reader.h"
-#include "converters/dataset_registry.h"
-#include "converters/output_folder.h"
 #include "tools/commands.h"
 #include "tools/interrupt.h"
 #include "tools/progress.h"
 
 #include <nlohmann/json.hpp>
 
+#include "pipeline/output_folder.h"
+#include "readers/reader.h"
+#include "readers/registry.h"
 #include <filesystem>
 #include <iostream>
 #include <memory>

@@ -1,8 +1,6 @@
 // panconvert validate / show: validation of shards by warping and one sample
-// panel (converters/validation.h, docs/validation.md).
+// panel (evaluate/validation.h, docs/validation.md).
 
-#include "converters/panel.h"
-#include "converters/validation.h"
 #include "formats/binary_io.h"
 #include "formats/file_error.h"
 #include "formats/image.h"
@@ -11,6 +9,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "evaluate/panel.h"
+#include "evaluate/validation.h"
 #include <cstdint>
 #include <cstdio>
 #include <iostream>

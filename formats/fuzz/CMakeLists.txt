@@ -47,22 +47,22 @@ endforeach()
 # source is then never pulled in: the harness object already defines all of
 # its symbols.
 set(_converter_fuzzers
-    cvo_legacy=cvo
-    dynamic_replica=dynamic_replica
-    recipe=recipe)
+    cvo_legacy=readers/cvo
+    dynamic_replica=readers/dynamic_replica
+    recipe=corpus/recipe)
 foreach(pair ${_converter_fuzzers})
   string(REPLACE "=" ";" pair "${pair}")
   list(GET pair 0 name)
   list(GET pair 1 source)
   set(target panconvert_${name}_fuzzer)
   add_executable(${target} ${name}_fuzzer.cc
-                           ${PROJECT_SOURCE_DIR}/converters/${source}.cc)
+                           ${PROJECT_SOURCE_DIR}/${source}.cc)
   target_compile_options(${target} PRIVATE ${PANCONVERT_WARNING_FLAGS} -fsanitize=fuzzer)
   target_link_options(${target} PRIVATE -fsanitize=fuzzer)
   target_include_directories(${target} PRIVATE ${PROJECT_SOURCE_DIR})
   target_compile_definitions(${target} PRIVATE
     PANCONVERT_CONVERTER_VERSION="panconvert ${PROJECT_VERSION}")
-  target_link_libraries(${target} PRIVATE panconvert_converters)
+  target_link_libraries(${target} PRIVATE panconvert_corpus)
   add_test(NAME fuzz/${name}
            COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/run_fuzzer.sh $<TARGET_FILE:${target}>
                    ${name} ${PANCONVERT_FUZZ_SECONDS} ${PROJECT_SOURCE_DIR}

@@ -1,8 +1,9 @@
 // libFuzzer harness: CVO's pyarrow-legacy serialisation parsers
-// (converters/cvo.h ParseLegacyNdarray / IntList / StringList). They throw
+// (readers/cvo.h ParseLegacyNdarray / IntList / StringList). They throw
 // LegacyFormatError on anything they do not accept; everything else is a bug.
-#include "converters/cvo.h"
 #include "formats/fuzz/fuzz_util.h"
+
+#include "readers/cvo.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace panconvert;

@@ -4,9 +4,9 @@
 // (so mutations reach the record parser instead of dying in the gzip CRC)
 // and opens the reader through its public entry. Opening must give a source
 // or a FileError (naming the file) / std::invalid_argument.
-#include "converters/dynamic_replica.h"
 #include "formats/fuzz/fuzz_util.h"
 
+#include "readers/dynamic_replica.h"
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>

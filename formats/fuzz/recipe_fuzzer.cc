@@ -1,12 +1,12 @@
-// libFuzzer harness: recipe documents (converters/recipe.h ParseRecipe).
+// libFuzzer harness: recipe documents (corpus/recipe.h ParseRecipe).
 // Invalid JSON is not the recipe parser's business (nlohmann's parse fails
 // cleanly); every parsed document must give a Recipe or a
 // std::invalid_argument / FileError naming the field.
-#include "converters/recipe.h"
 #include "formats/fuzz/fuzz_util.h"
 
 #include <nlohmann/json.hpp>
 
+#include "corpus/recipe.h"
 #include <optional>
 #include <stdexcept>
 #include <string>

@@ -86,7 +86,7 @@ BenchScene MakeBenchScene(int width, int height) {
     scene.depth1.at<float>(y, x) = std::numeric_limits<float>::quiet_NaN();
   }
 
-  // The synth Hypersim scenes' lens (converters/hypersim.cc writes the same
+  // The synth Hypersim scenes' lens (readers/hypersim.cc writes the same
   // kind of M_cam_from_uv: a shifted, slightly tilted projective camera).
   scene.hypersim_camera.width = width;
   scene.hypersim_camera.height = height;

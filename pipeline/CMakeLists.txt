@@ -1,0 +1,20 @@
+# pipeline/: the shard conversion driver (DESIGN.md §3, docs/shards.md): a
+# SampleSource of planned samples in, verified shards, index and rejects out;
+# the output folder's ownership rules and the task vocabulary.
+panconvert_add_library(panconvert_pipeline
+  SRCS
+    task.h task.cc
+    shard_pipeline.h shard_pipeline.cc
+    output_folder.h output_folder.cc
+    decoded_map_cache.h decoded_map_cache.cc
+  PUBLIC_LINK_LIBS
+    panconvert_formats panconvert_core
+)
+set_source_files_properties(shard_pipeline.cc PROPERTIES
+  COMPILE_DEFINITIONS "PANCONVERT_VERSION=\"${PROJECT_VERSION}\"")
+
+if(PANCONVERT_TESTS)
+  foreach(name shard_pipeline output_folder decoded_map_cache)
+    panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_pipeline)
+  endforeach()
+endif()

@@ -1,0 +1,37 @@
+# readers/: the reader framework (reader.h), the registry of datasets
+# (registry.cc) and one reader per dataset (native layout -> samples).
+panconvert_add_library(panconvert_readers
+  SRCS
+    registry.h registry.cc
+    reader.h reader.cc
+  PUBLIC_LINK_LIBS
+    panconvert_pipeline panconvert_synth panconvert_formats panconvert_core
+    opencv_imgcodecs
+)
+target_compile_definitions(panconvert_readers PRIVATE
+  PANCONVERT_CONVERTER_VERSION="panconvert ${PROJECT_VERSION}")
+# CVO ships as an LMDB database: read natively through liblmdb (Debian liblmdb-dev).
+find_path(LMDB_INCLUDE_DIR lmdb.h REQUIRED)
+find_library(LMDB_LIBRARY lmdb REQUIRED)
+target_include_directories(panconvert_readers PRIVATE ${LMDB_INCLUDE_DIR})
+target_link_libraries(panconvert_readers PRIVATE ${LMDB_LIBRARY})
+# Dynamic Replica's frame_annotations_<split>.jgz is gzip JSON: read through
+# zlib (Debian zlib1g-dev).
+find_package(ZLIB REQUIRED)
+target_link_libraries(panconvert_readers PRIVATE ZLIB::ZLIB)
+
+# One reader + test per dataset (the registry lists them in registry.cc).
+set(PANCONVERT_DATASET_READERS
+  flyingchairs sceneflow tartanair vkitti2 crestereo fallingthings hypersim megadepth
+  autoflow dynamic_replica kubric cvo sintel kitti middlebury2014 eth3d spring booster)
+foreach(name ${PANCONVERT_DATASET_READERS})
+  target_sources(panconvert_readers PRIVATE ${name}.h ${name}.cc)
+endforeach()
+
+if(PANCONVERT_TESTS)
+  foreach(name registry reader planning_rejects ${PANCONVERT_DATASET_READERS})
+    # Tests also validate the converted shards by warping (evaluate/).
+    panconvert_add_test(${name}_test SRCS ${name}_test.cc
+                        LINK_LIBS panconvert_readers panconvert_evaluate)
+  endforeach()
+endif()

@@ -1,0 +1,498 @@
+#include "readers/cvo.h"
+
+#include "formats/file_error.h"
+#include "formats/image.h"
+#include "formats/shard_reader.h"
+
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+
+#include "pipeline/shard_pipeline.h"
+#include "readers/reader_test_util.h"
+#include "synth/ray_caster.h"
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <iterator>
+#include <lmdb.h>
+#include <map>
+#include <random>
+#include <set>
+#include <string>
+#include <unistd.h>
+#include <vector>
+
+namespace panconvert {
+namespace {
+
+namespace fs = std::filesystem;
+
+fs::path TempDir(const std::string& name) {
+  const fs::path dir =
+      fs::temp_directory_path() /
+      ("panconvert_cvo_" + name + "_" +
+       std::to_string(::testing::UnitTest::GetInstance()->random_seed()) + "_" +
+       std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
+uint32_t U32At(const Bytes& bytes, size_t pos) {
+  uint32_t value;
+  std::memcpy(&value, bytes.data() + pos, 4);
+  return value;
+}
+
+// ---------------------------------------------------------------------------
+// The legacy pyarrow serialisation: byte layout of SerializedPyObject::WriteTo
+// (serialize.cc) and the IPC framing (ipc/message.cc WriteMessage), asserted
+// on our writer's bytes by offsets computed here, then parsed back.
+
+TEST(CvoLegacyFormat, NdarrayByteLayoutFollowsWriteTo) {
+  std::vector<uint16_t> codes(4 * 5 * 6);
+  for (size_t i = 0; i < codes.size(); ++i)
+    codes[i] = static_cast<uint16_t>(i * 977);
+  const ByteSpan data(reinterpret_cast<const uint8_t*>(codes.data()),
+                      codes.size() * 2);
+  const Bytes bytes =
+      SerializeLegacyNdarray(LegacyDType::kUint16, {4, 5, 6}, data);
+  // Header: num_tensors, num_sparse_tensors, num_ndarrays, num_buffers.
+  EXPECT_EQ(U32At(bytes, 0), 0u);
+  EXPECT_EQ(U32At(bytes, 4), 0u);
+  EXPECT_EQ(U32At(bytes, 8), 1u);
+  EXPECT_EQ(U32At(bytes, 12), 0u);
+  // Schema message at 16 (already 8-aligned): continuation token, padded
+  // metadata length (8 + length is a multiple of 8).
+  size_t pos = 16;
+  ASSERT_EQ(U32At(bytes, pos), 0xFFFFFFFFu);
+  const uint32_t schema_length = U32At(bytes, pos + 4);
+  EXPECT_EQ((8 + schema_length) % 8, 0u);
+  pos += 8 + schema_length;  // schema messages have no body
+  ASSERT_EQ(U32At(bytes, pos), 0xFFFFFFFFu);
+  const uint32_t batch_length = U32At(bytes, pos + 4);
+  EXPECT_EQ((8 + batch_length) % 8, 0u);
+  // Record batch body: union type ids (1 byte -> 8), offsets (4 -> 8),
+  // int32 validity (0), int32 value (4 -> 8) = 24 bytes.
+  pos += 8 + batch_length + 24;
+  // End of stream: 0xFFFFFFFF 0x00000000, then padding to 64.
+  EXPECT_EQ(U32At(bytes, pos), 0xFFFFFFFFu);
+  EXPECT_EQ(U32At(bytes, pos + 4), 0u);
+  pos = (pos + 8 + 63) / 64 * 64;
+  // Tensor message, metadata padded so that the body starts 64-aligned.
+  ASSERT_EQ(U32At(bytes, pos), 0xFFFFFFFFu);
+  const uint32_t tensor_length = U32At(bytes, pos + 4);
+  EXPECT_EQ((8 + tensor_length) % 64, 0u);
+  const size_t body = pos + 8 + tensor_length;
+  EXPECT_EQ(body % 64, 0u);
+  ASSERT_EQ(bytes.size(), (body + data.size() + 63) / 64 * 64);
+  EXPECT_EQ(std::memcmp(bytes.data() + body, data.data(), data.size()), 0);
+
+  const LegacyNdarray array = ParseLegacyNdarray(bytes);
+  EXPECT_EQ(array.dtype, LegacyDType::kUint16);
+  EXPECT_EQ(array.shape, (std::vector<int64_t>{4, 5, 6}));
+  ASSERT_EQ(array.data.size(), data.size());
+  EXPECT_EQ(array.data.data(), bytes.data() + body);
+}
+
+TEST(CvoLegacyFormat, RoundTripsEveryDTypeAndLists) {
+  for (LegacyDType dtype : {LegacyDType::kInt8,
+                            LegacyDType::kUint8,
+                            LegacyDType::kInt16,
+                            LegacyDType::kUint16,
+                            LegacyDType::kInt32,
+                            LegacyDType::kUint32,
+                            LegacyDType::kInt64,
+                            LegacyDType::kUint64,
+                            LegacyDType::kFloat16,
+                            LegacyDType::kFloat32,
+                            LegacyDType::kFloat64}) {
+    Bytes data(static_cast<size_t>(3 * 2 * LegacyDTypeSize(dtype)));
+    for (size_t i = 0; i < data.size(); ++i)
+      data[i] = static_cast<uint8_t>(i * 31);
+    // The parsed array is a view into the serialised bytes: keep them.
+    const Bytes serialized = SerializeLegacyNdarray(dtype, {3, 2}, data);
+    const LegacyNdarray array = ParseLegacyNdarray(serialized);
+    EXPECT_EQ(array.dtype, dtype) << LegacyDTypeName(dtype);
+    EXPECT_EQ(array.shape, (std::vector<int64_t>{3, 2}));
+    EXPECT_TRUE(std::equal(
+        data.begin(), data.end(), array.data.begin(), array.data.end()));
+  }
+  const std::vector<int64_t> ints = {0, 1, 2, -5, int64_t{1} << 40};
+  EXPECT_EQ(ParseLegacyIntList(SerializeLegacyIntList(ints)), ints);
+  EXPECT_TRUE(ParseLegacyIntList(SerializeLegacyIntList({})).empty());
+  const std::vector<std::string> strings = {"imgs", "", "delta_bflows"};
+  EXPECT_EQ(ParseLegacyStringList(SerializeLegacyStringList(strings)), strings);
+  // A list is not an ndarray and vice versa.
+  EXPECT_THROW(ParseLegacyNdarray(SerializeLegacyIntList(ints)),
+               LegacyFormatError);
+  EXPECT_THROW(ParseLegacyIntList(SerializeLegacyStringList(strings)),
+               LegacyFormatError);
+  EXPECT_THROW(ParseLegacyIntList(
+                   SerializeLegacyNdarray(LegacyDType::kUint8, {1}, Bytes{7})),
+               LegacyFormatError);
+}
+
+// Every truncation and every single-byte corruption of a value either parses
+// to a consistent array or throws LegacyFormatError (never UB: run under
+// ASan/UBSan in CI).
+TEST(CvoLegacyFormat, CorruptBytesThrowOrStayInBounds) {
+  const Bytes data(2 * 3 * 4, 9);
+  const Bytes good =
+      SerializeLegacyNdarray(LegacyDType::kUint8, {2, 3, 4}, data);
+  // The array's last byte; only the zero padding after it may be cut.
+  const size_t data_end =
+      static_cast<size_t>(ParseLegacyNdarray(good).data.data() - good.data()) +
+      data.size();
+  for (size_t n = 0; n < good.size(); ++n) {
+    const Bytes cut(good.begin(), good.begin() + static_cast<long>(n));
+    if (n < data_end) {
+      EXPECT_THROW(ParseLegacyNdarray(cut), LegacyFormatError)
+          << "length " << n;
+    } else {
+      EXPECT_EQ(ParseLegacyNdarray(cut).data.size(), data.size());
+    }
+  }
+  std::mt19937 random(5);
+  for (size_t pos = 0; pos < good.size(); ++pos) {
+    for (int trial = 0; trial < 4; ++trial) {
+      Bytes bad = good;
+      bad[pos] = static_cast<uint8_t>(random());
+      try {
+        const LegacyNdarray array = ParseLegacyNdarray(bad);
+        uint64_t elements = 1;
+        for (int64_t s : array.shape) elements *= static_cast<uint64_t>(s);
+        EXPECT_EQ(array.data.size(), elements * LegacyDTypeSize(array.dtype));
+        EXPECT_GE(array.data.data(), bad.data());
+        EXPECT_LE(array.data.data() + array.data.size(),
+                  bad.data() + bad.size());
+      } catch (const LegacyFormatError&) {
+      }
+    }
+  }
+  const Bytes list = SerializeLegacyStringList({"a", "bc"});
+  for (size_t pos = 0; pos < list.size(); ++pos) {
+    Bytes bad = list;
+    bad[pos] ^= 0xA5;
+    try {
+      ParseLegacyStringList(bad);
+    } catch (const LegacyFormatError&) {
+    }
+  }
+}
+
+// ---------------------------------------------------------------------------
+// The reader on the synth dataset.
+
+fs::path SynthRoot(const std::string& name, int videos) {
+  const fs::path root = TempDir(name) / "CVO_full";
+  SynthOptions options;
+  options.out = root;
+  options.sequences = videos;
+  CvoReader().synth(options);
+  return root;
+}
+
+std::unique_ptr<SampleSource> Open(const fs::path& root,
+                                   const std::string& split = "",
+                                   const std::string& pass = "") {
+  ReaderOptions options;
+  options.root = root;
+  options.split = split;
+  options.pass = pass;
+  return CvoReader().open(options);
+}
+
+cv::Mat DecodePng(const Bytes& bytes) {
+  return cv::imdecode(cv::Mat(1,
+                              static_cast<int>(bytes.size()),
+                              CV_8UC1,
+                              const_cast<uint8_t*>(bytes.data())),
+                      cv::IMREAD_UNCHANGED);
+}
+
+// The uint16 code the dataset stores for a flow component, by the test's own
+// rounding: round(f * 128 + 32768) clamped to uint16.
+int Code(double f) {
+  return static_cast<int>(
+      std::clamp(std::round(f * 128.0 + 32768.0), 0.0, 65535.0));
+}
+
+TEST(Cvo, SynthConvertsToRayCastFlowBothDirectionsAndLongRange) {
+  const fs::path root = SynthRoot("exact", 1);
+  EXPECT_TRUE(fs::is_regular_file(root / "cvo_train.lmdb"));
+  EXPECT_TRUE(fs::is_regular_file(root / "cvo_train.lmdb-lock"));
+  EXPECT_TRUE(fs::is_regular_file(root / "cvo_test.lmdb"));
+  const auto source = Open(root, "train");
+  ASSERT_EQ(source->NumSamples(), 22u);  // 6 + 6 adjacent, 5 + 5 from frame 0
+
+  const Scene scene = MakeSynthScene(0);
+  const std::vector<Rigid3d> poses = SynthTrajectory(
+      0, CvoSynthSequence("train", 0), kCvoFrames, CvoSynthMotion());
+  std::vector<RayCastCamera> cameras;
+  std::vector<cv::Mat> frames;
+  for (const Rigid3d& pose : poses) {
+    cameras.emplace_back(CvoSynthCamera(), pose);
+    frames.push_back(Render(scene, cameras.back()).image);
+  }
+  // Quantisation bound of the stored flow against the exact geometry: half a
+  // code step, 0.5 / 128 px (+ float32 rounding of the decoded value).
+  const double bound = 0.5 / 128.0 + 1e-5;
+  size_t compared = 0;
+  double max_moved = 0.0;
+  for (size_t i = 0; i < source->NumSamples(); ++i) {
+    const Sample sample = source->Convert(i);
+    const int f0 = sample.meta["frame0"];
+    const int f1 = sample.meta["frame1"];
+    ASSERT_NE(f0, f1);
+    EXPECT_TRUE(std::abs(f1 - f0) == 1 || f0 == 0 || f1 == 0) << sample.key;
+    char key[64];
+    std::snprintf(key, sizeof(key), "cvo_train_clean_00000_%d_%d", f0, f1);
+    EXPECT_EQ(sample.key, key);
+    std::snprintf(key, sizeof(key), "cvo_train_clean_00000_%d_%d", f1, f0);
+    EXPECT_EQ(sample.meta["reverse_key"], key);
+    // Images: the rendered frames, RGB in the LMDB, back to BGR exactly.
+    const cv::Mat image0 = DecodePng(sample.image0);
+    const cv::Mat image1 = DecodePng(sample.image1);
+    ASSERT_EQ(image0.size(), frames[f0].size());
+    EXPECT_EQ(cv::norm(image0, frames[f0], cv::NORM_INF), 0.0) << sample.key;
+    EXPECT_EQ(cv::norm(image1, frames[f1], cv::NORM_INF), 0.0) << sample.key;
+
+    const CorrespondenceResult match =
+        Correspondence(scene, cameras[f0], cameras[f1]);
+    for (int y = 0; y < kCvoSynthSize; ++y) {
+      for (int x = 0; x < kCvoSynthSize; ++x) {
+        const auto status =
+            static_cast<CorrespondenceStatus>(match.status.at<uint8_t>(y, x));
+        const bool defined = status == CorrespondenceStatus::kValid ||
+                             status == CorrespondenceStatus::kOutOfView ||
+                             status == CorrespondenceStatus::kOccluded;
+        const cv::Vec2d exact =
+            defined ? match.flow.at<cv::Vec2d>(y, x) : cv::Vec2d(0, 0);
+        const int cu = Code(exact[0]);
+        const int cv_ = Code(exact[1]);
+        const bool saturated =
+            cu == 0 || cu == 65535 || cv_ == 0 || cv_ == 65535;
+        const bool valid = sample.flow.valid.at<uint8_t>(y, x) == kValid;
+        ASSERT_EQ(valid, !saturated) << sample.key << " at " << x << "," << y;
+        const cv::Vec2f got = sample.flow.flow.at<cv::Vec2f>(y, x);
+        if (!valid) {
+          EXPECT_EQ(got, cv::Vec2f(0, 0));
+          continue;
+        }
+        // From the stored codes: exact decode (v - 32768) / 128.
+        EXPECT_NEAR(got[0], (cu - 32768) / 128.0, 1e-4);
+        EXPECT_NEAR(got[1], (cv_ - 32768) / 128.0, 1e-4);
+        if (defined) {
+          ASSERT_LE(std::abs(got[0] - exact[0]), bound) << sample.key;
+          ASSERT_LE(std::abs(got[1] - exact[1]), bound) << sample.key;
+          max_moved = std::max(max_moved, std::hypot(exact[0], exact[1]));
+          ++compared;
+        }
+      }
+    }
+  }
+  EXPECT_GT(compared, 22u * kCvoSynthSize * kCvoSynthSize / 2);
+  EXPECT_GT(max_moved, 2.0);  // the frames really move
+}
+
+TEST(Cvo, EnumeratesSplitsPassesAndLimit) {
+  const fs::path root = SynthRoot("enum", 2);
+  const auto all = Open(root);
+  EXPECT_EQ(all->NumSamples(), 3u * 22u);  // 2 train videos + 1 test video
+  std::set<std::string> keys;
+  for (size_t i = 0; i < all->NumSamples(); ++i) {
+    const PlannedSample planned = all->Describe(i);
+    EXPECT_TRUE(IsValidSampleKey(planned.key)) << planned.key;
+    EXPECT_TRUE(keys.insert(planned.key).second) << planned.key;
+  }
+  // Every sample's reverse is a sample too.
+  for (const std::string& key : keys) {
+    const size_t cut = key.rfind('_');
+    const size_t cut2 = key.rfind('_', cut - 1);
+    const std::string reverse = key.substr(0, cut2) + "_" +
+                                key.substr(cut + 1) + "_" +
+                                key.substr(cut2 + 1, cut - cut2 - 1);
+    EXPECT_TRUE(keys.count(reverse)) << key;
+  }
+  EXPECT_TRUE(keys.count("cvo_train_clean_00001_5_6"));
+  EXPECT_TRUE(keys.count("cvo_train_clean_00001_6_0"));
+  EXPECT_TRUE(keys.count("cvo_test_clean_00000_0_6"));
+  EXPECT_FALSE(keys.count("cvo_train_clean_00000_1_3"));  // not shipped
+
+  EXPECT_EQ(Open(root, "test")->NumSamples(), 22u);
+  const auto final_pass = Open(root, "train", "final");
+  EXPECT_EQ(final_pass->NumSamples(), 44u);
+  EXPECT_EQ(final_pass->Describe(0).key, "cvo_train_final_00000_0_1");
+  const Sample blurred = final_pass->Convert(0);
+  const Sample clean = Open(root, "train")->Convert(0);
+  EXPECT_EQ(blurred.meta["pass"], "final");
+  EXPECT_NE(blurred.image0, clean.image0);  // imgs_blur, not imgs
+  EXPECT_EQ(cv::norm(blurred.flow.flow, clean.flow.flow, cv::NORM_INF), 0.0);
+
+  ReaderOptions options;
+  options.root = root;
+  options.limit = 5;
+  EXPECT_EQ(CvoReader().open(options)->NumSamples(), 5u);
+  options.limit = 0;
+  options.split = "val";
+  EXPECT_THROW(CvoReader().open(options), std::invalid_argument);
+  options.split = "";
+  options.pass = "albedo";
+  EXPECT_THROW(CvoReader().open(options), std::invalid_argument);
+  options.pass = "";
+  options.tasks = {TaskKind::kStereo};
+  EXPECT_THROW(CvoReader().open(options), std::invalid_argument);
+  options.tasks = {TaskKind::kPosed};
+  EXPECT_THROW(CvoReader().open(options), std::invalid_argument);
+}
+
+// Rewrites (or deletes, when `value` is empty) one key of an LMDB file.
+void RewriteKey(const fs::path& path,
+                const std::string& key,
+                const Bytes& value) {
+  MDB_env* env = nullptr;
+  ASSERT_EQ(mdb_env_create(&env), 0);
+  ASSERT_EQ(mdb_env_set_mapsize(env, size_t{64} << 20), 0);
+  ASSERT_EQ(mdb_env_open(env, path.c_str(), MDB_NOSUBDIR, 0644), 0);
+  MDB_txn* txn = nullptr;
+  MDB_dbi dbi = 0;
+  ASSERT_EQ(mdb_txn_begin(env, nullptr, 0, &txn), 0);
+  ASSERT_EQ(mdb_dbi_open(txn, nullptr, 0, &dbi), 0);
+  MDB_val k{key.size(), const_cast<char*>(key.data())};
+  if (value.empty()) {
+    ASSERT_EQ(mdb_del(txn, dbi, &k, nullptr), 0);
+  } else {
+    MDB_val v{value.size(), const_cast<uint8_t*>(value.data())};
+    ASSERT_EQ(mdb_put(txn, dbi, &k, &v, 0), 0);
+  }
+  ASSERT_EQ(mdb_txn_commit(txn), 0);
+  mdb_env_close(env);
+}
+
+void ExpectFileError(const std::function<void()>& run,
+                     const std::string& path_part,
+                     const std::string& reason_part) {
+  try {
+    run();
+    ADD_FAILURE() << "no FileError";
+  } catch (const FileError& error) {
+    EXPECT_NE(error.path().string().find(path_part), std::string::npos)
+        << error.what();
+    EXPECT_NE(std::string(error.what()).find(reason_part), std::string::npos)
+        << error.what();
+  }
+}
+
+// A database whose sample list cannot be read drops its split: one planned
+// reject names the file; the other split converts.
+TEST(Cvo, UnreadableDatabaseIsOneRejectOfItsSplit) {
+  const fs::path root = SynthRoot("unreadable", 1);
+  const fs::path train = root / "cvo_train.lmdb";
+  ASSERT_TRUE(fs::exists(train));
+  const size_t test_samples = Open(root, "test")->NumSamples();
+  WriteFileBytes(train, Bytes(8192, 0));
+  testing::ExpectPlanningReject(
+      [&] { return Open(root); }, "cvo_train.lmdb", "");
+  EXPECT_EQ(Open(root)->NumSamples(), test_samples + 1);
+  EXPECT_EQ(Open(root, "train")->Describe(0).key, "cvo_train_flow_unreadable");
+}
+
+TEST(Cvo, BadInputNamesFileAndKey) {
+  const fs::path missing = TempDir("missing") / "nothing";
+  ExpectFileError([&] { Open(missing); }, "nothing", "");
+  const fs::path empty = TempDir("empty");
+  ExpectFileError(
+      [&] { Open(empty); }, empty.filename().string(), "cvo_train.lmdb");
+
+  const fs::path root = SynthRoot("bad", 1);
+  const fs::path train = root / "cvo_train.lmdb";
+  const Bytes flow = [&] {
+    const Bytes data(2 * 2 * 12 * 2, 0);
+    return SerializeLegacyNdarray(LegacyDType::kUint16, {2, 2, 12}, data);
+  }();
+  // Truncated value.
+  RewriteKey(
+      train, "00000_delta_fflows", Bytes(flow.begin(), flow.begin() + 200));
+  // Deleted value.
+  RewriteKey(train, "00000_imgs_blur", {});
+  const auto source = Open(root, "train");
+  ASSERT_EQ(source->NumSamples(), 22u);
+  ExpectFileError(
+      [&] { source->Convert(0); }, "cvo_train.lmdb", "00000_delta_fflows");
+  ExpectFileError([&] { Open(root, "train", "final")->Convert(0); },
+                  "cvo_train.lmdb",
+                  "'00000_imgs_blur' not found");
+  // A valid array of another size than the frames: an inconsistent sample.
+  RewriteKey(train, "00000_delta_bflows", flow);
+  try {
+    source->Convert(1);
+    ADD_FAILURE() << "no SampleError";
+  } catch (const SampleError& error) {
+    EXPECT_NE(std::string(error.what()).find("00000_delta_bflows"),
+              std::string::npos)
+        << error.what();
+  }
+  // A list where an array belongs, and garbage bookkeeping.
+  RewriteKey(train, "00000_fflows", SerializeLegacyIntList({1, 2}));
+  ExpectFileError(
+      [&] { source->Convert(12); }, "cvo_train.lmdb", "00000_fflows");
+  // __samples__ as a 1-D integer array instead of a list: same count.
+  const Bytes one(8, 0);
+  RewriteKey(train,
+             "__samples__",
+             SerializeLegacyNdarray(LegacyDType::kInt64, {1}, one));
+  EXPECT_EQ(Open(root, "train")->NumSamples(), 22u);
+  // Unreadable bookkeeping or database: the split is one planned reject.
+  RewriteKey(train, "__samples__", Bytes(40, 0xEE));
+  testing::ExpectPlanningReject(
+      [&] { return Open(root, "train"); }, "cvo_train.lmdb", "__samples__");
+  // Not an LMDB file at all.
+  WriteFileBytes(root / "cvo_test.lmdb", AsBytes(std::string(5000, 'x')));
+  testing::ExpectPlanningReject(
+      [&] { return Open(root, "test"); }, "cvo_test.lmdb", "LMDB");
+}
+
+TEST(Cvo, PipelineWritesReadableShards) {
+  const fs::path root = SynthRoot("pipeline", 1);
+  const auto source = Open(root, "test");
+  PipelineOptions pipeline;
+  pipeline.out_dir = root.parent_path() / "shards";
+  pipeline.threads = 2;
+  const PipelineSummary summary = RunShardPipeline(*source, pipeline);
+  EXPECT_EQ(summary.written_samples, 22u);
+  EXPECT_EQ(summary.rejected_samples, 0u);
+  const auto shard = OpenShard(pipeline.out_dir / "shard-000000.tar");
+  ASSERT_EQ(shard->size(), 22u);
+  const Sample direct = source->Convert(3);
+  const Sample back = shard->GetSample(direct.key);
+  EXPECT_EQ(back.image0, direct.image0);
+  EXPECT_EQ(back.image1, direct.image1);
+  EXPECT_EQ(cv::norm(back.flow.flow, direct.flow.flow, cv::NORM_INF), 0.0);
+  EXPECT_EQ(back.meta["split"], "test");
+  EXPECT_EQ(back.meta["reverse_key"], direct.meta["reverse_key"]);
+}
+
+// Found by panconvert_cvo_legacy_fuzzer: a list whose child declares a huge
+// length made DecodeSequence reserve 128 GB before any element was checked.
+// The input (kept in the fuzz corpus) must now fail cleanly.
+TEST(CvoLegacy, ForgedChildLengthDoesNotDriveAllocation) {
+  const char* source = std::getenv("PANCONVERT_SOURCE_DIR");
+  if (source == nullptr) GTEST_SKIP() << "PANCONVERT_SOURCE_DIR is not set";
+  const std::filesystem::path path =
+      std::filesystem::path(source) /
+      "formats/fuzz/corpus/cvo_legacy/regression-reserve-forged-length";
+  std::ifstream in(path, std::ios::binary);
+  ASSERT_TRUE(in) << path;
+  const std::vector<uint8_t> bytes((std::istreambuf_iterator<char>(in)),
+                                   std::istreambuf_iterator<char>());
+  EXPECT_THROW(ParseLegacyNdarray(bytes), LegacyFormatError);
+}
+
+}  // namespace
+}  // namespace panconvert

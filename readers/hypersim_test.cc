@@ -1,0 +1,855 @@
+#include "readers/hypersim.h"
+
+#include "core/depth_flow.h"
+#include "formats/half.h"
+#include "formats/hdf5_dataset.h"
+#include "formats/hypersim_csv.h"
+#include "formats/npy.h"
+#include "formats/shard_reader.h"
+#include "formats/test_util.h"
+
+#include <gtest/gtest.h>
+
+#include "readers/reader_test_util.h"
+#include "synth/ray_caster.h"
+#include "synth/synth_scene.h"
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <limits>
+#include <sstream>
+#include <unistd.h>
+
+namespace panconvert {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::ExpectFileError;
+using testing::TestDir;
+
+constexpr uint64_t kSeed = 5;
+// Unit roundoff of IEEE binary16 (11 significant bits): a stored distance r
+// is within r * 2^-11 of the true one.
+constexpr double kHalfRoundoff = 1.0 / 2048.0;
+
+// The generator's cameras and motion (hypersim.cc), restated: scene s (from
+// 0) has M_cam_from_uv = diag(tan 30, 0.75 tan 30, -1), tilt-shifted for even
+// s; trajectory SynthTrajectory(seed, s, frames) with step 0.25, 2.5 degrees.
+Matrix3d CamFromUv(int scene_index) {
+  const double t = std::tan(M_PI / 6.0);
+  Matrix3d m = Vector3d(t, 0.75 * t, -1.0).asDiagonal();
+  if (scene_index % 2 == 0) {
+    m(0, 2) = -0.06;
+    m(1, 2) = 0.09;
+    m(2, 1) = 0.004;
+    m(2, 2) = -1.004;
+  }
+  return m;
+}
+
+SynthTrajectoryOptions Motion() {
+  SynthTrajectoryOptions motion;
+  motion.step = 0.25;
+  motion.turn_degrees = 2.5;
+  return motion;
+}
+
+// Two scenes (ai_001_001 tilt-shift, split train; ai_001_002 standard, split
+// val) of three frames, rendered once per test binary (1024x768 ray casting
+// takes seconds); each test works on its own copy.
+const fs::path& CachedSynth() {
+  static const fs::path dir = [] {
+    const fs::path out =
+        fs::temp_directory_path() /
+        ("panconvert_hypersim_synth_" + std::to_string(::getpid()));
+    fs::remove_all(out);
+    SynthOptions synth;
+    synth.out = out;
+    synth.seed = kSeed;
+    synth.sequences = 2;
+    synth.frames = 3;
+    HypersimReader().synth(synth);
+    return out;
+  }();
+  return dir;
+}
+
+// Removes the cached dataset when the binary ends.
+class SynthCacheCleanup : public ::testing::Environment {
+ public:
+  void TearDown() override {
+    std::error_code error;
+    fs::remove_all(fs::temp_directory_path() / ("panconvert_hypersim_synth_" +
+                                                std::to_string(::getpid())),
+                   error);
+  }
+};
+[[maybe_unused]] ::testing::Environment* const kSynthCacheCleanup =
+    ::testing::AddGlobalTestEnvironment(new SynthCacheCleanup);
+
+fs::path SynthRoot() {
+  const fs::path root = TestDir() / "hypersim";
+  fs::copy(CachedSynth(), root, fs::copy_options::recursive);
+  return root;
+}
+
+std::string ExactText(double value) {
+  char text[40];
+  std::snprintf(text, sizeof(text), "%.17g", value);
+  return text;
+}
+
+std::string ReadFileText(const fs::path& path) {
+  const Bytes bytes = ReadFileBytes(path);
+  return std::string(bytes.begin(), bytes.end());
+}
+
+std::vector<std::string> Keys(const SampleSource& source) {
+  std::vector<std::string> keys;
+  for (size_t i = 0; i < source.NumSamples(); ++i)
+    keys.push_back(source.Describe(i).key);
+  return keys;
+}
+
+void ExpectConvertFileError(const SampleSource& source,
+                            size_t index,
+                            const std::string& name,
+                            const std::string& reason) {
+  ExpectFileError([&] { source.Convert(index); }, name, reason);
+}
+
+std::unique_ptr<SampleSource> Open(const fs::path& root,
+                                   const std::string& split = "",
+                                   const std::string& camera = "") {
+  ReaderOptions options;
+  options.root = root;
+  options.split = split;
+  options.camera = camera;
+  return HypersimReader().open(options);
+}
+
+// Half-precision storage of a distance map, as written (NaN: no hit).
+cv::Mat StoredDistance(const cv::Mat& distance64) {
+  cv::Mat stored(distance64.size(), CV_32FC1);
+  for (int y = 0; y < distance64.rows; ++y) {
+    for (int x = 0; x < distance64.cols; ++x) {
+      const double d = distance64.at<double>(y, x);
+      stored.at<float>(y, x) =
+          std::isfinite(d) ? HalfToFloat(FloatToHalf(static_cast<float>(d)))
+                           : std::numeric_limits<float>::quiet_NaN();
+    }
+  }
+  return stored;
+}
+
+bool SameBits(const cv::Mat& a, const cv::Mat& b) {
+  if (a.size() != b.size() || a.type() != b.type()) return false;
+  for (int y = 0; y < a.rows; ++y) {
+    for (int x = 0; x < a.cols; ++x) {
+      const float p = a.at<float>(y, x), q = b.at<float>(y, x);
+      if (!(p == q || (std::isnan(p) && std::isnan(q)))) return false;
+    }
+  }
+  return true;
+}
+
+// Converted flow against (a) the flow ray-cast from the stored float16
+// distance (ProjectDepthMap, kRayDistance: the ray caster's own Hypersim ray
+// model) and (b) the exact geometry (Correspondence), within the float16
+// bound propagated per pixel: the flow moved by r -> r (1 +- 2^-11).
+TEST(Hypersim, SynthConvertsToTheStoredAndTheExactFlow) {
+  const fs::path root = SynthRoot();
+  const auto source = Open(root);
+  ASSERT_GT(source->NumSamples(), 0u);
+  const Scene scene = MakeSynthScene(kSeed);
+  int checked_scenes[2] = {0, 0};
+  double worst_stored = 0.0, largest_bound = 0.0, worst_exact = 0.0;
+  double worst_excess = -std::numeric_limits<double>::infinity();
+  double lowest_agreement = 1.0, largest_flow = 0.0;
+  for (size_t i = 0; i < source->NumSamples(); ++i) {
+    const Sample sample = source->Convert(i);
+    const int s = sample.meta["scene"] == "ai_001_001" ? 0 : 1;
+    // Two samples (one pair, both directions) per scene keep the test short.
+    if (checked_scenes[s] >= 2) continue;
+    ++checked_scenes[s];
+    const int frame0 = sample.meta["frame0"];
+    const int frame1 = sample.meta["frame1"];
+    EXPECT_EQ(sample.meta["tilt_shift"], s == 0);
+    EXPECT_EQ(sample.meta["camera_model"], "hypersim_projective");
+    EXPECT_EQ(sample.meta["split"], s == 0 ? "train" : "val");
+    EXPECT_EQ(sample.image0_ext, "jpg");
+    EXPECT_EQ(
+        sample.image0,
+        ReadFileBytes(root / sample.meta["scene"].get<std::string>() /
+                      "images/scene_cam_00_final_preview" /
+                      ("frame.000" + std::to_string(frame0) + ".tonemap.jpg")))
+        << "tonemap JPEG bytes kept as shipped";
+
+    const HypersimCamera model{1024, 768, CamFromUv(s)};
+    const std::vector<Rigid3d> poses = SynthTrajectory(kSeed, s, 3, Motion());
+    const RayCastCamera camera0(model, poses[frame0]);
+    const RayCastCamera camera1(model, poses[frame1]);
+    const RenderResult render0 = Render(scene, camera0, {false});
+    const cv::Mat stored = StoredDistance(render0.distance64);
+    EXPECT_TRUE(SameBits(
+        stored,
+        ReadHypersimDepth(
+            root / sample.meta["scene"].get<std::string>() /
+            "images/scene_cam_00_geometry_hdf5" /
+            ("frame.000" + std::to_string(frame0) + ".depth_meters.hdf5"))))
+        << "the file holds the float16 distance";
+    const DepthProjectionResult from_stored =
+        ProjectDepthMap(camera0, stored, DepthKind::kRayDistance, camera1);
+    cv::Mat up = stored * (1.0 + kHalfRoundoff);
+    cv::Mat down = stored * (1.0 - kHalfRoundoff);
+    const DepthProjectionResult high =
+        ProjectDepthMap(camera0, up, DepthKind::kRayDistance, camera1);
+    const DepthProjectionResult low =
+        ProjectDepthMap(camera0, down, DepthKind::kRayDistance, camera1);
+    const CorrespondenceResult exact = Correspondence(scene, camera0, camera1);
+
+    int agree = 0, valid_both = 0, valid_not_projected = 0;
+    double max_stored = 0.0, max_bound = 0.0;
+    double max_excess = -std::numeric_limits<double>::infinity();
+    for (int y = 0; y < 768; ++y) {
+      for (int x = 0; x < 1024; ++x) {
+        const bool ours = sample.flow.valid.at<uint8_t>(y, x) == kValid;
+        const bool truth = exact.valid.at<uint8_t>(y, x) == kValid;
+        agree += ours == truth ? 1 : 0;
+        if (!ours) continue;
+        const auto status = static_cast<CorrespondenceStatus>(
+            from_stored.status.at<uint8_t>(y, x));
+        if (status != CorrespondenceStatus::kValid) {
+          ++valid_not_projected;
+          continue;
+        }
+        const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
+        const cv::Vec2d g = from_stored.flow.at<cv::Vec2d>(y, x);
+        max_stored = std::max(
+            {max_stored, std::abs(f[0] - g[0]), std::abs(f[1] - g[1])});
+        if (!truth) continue;
+        ++valid_both;
+        const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
+        const cv::Vec2d h = high.flow.at<cv::Vec2d>(y, x);
+        const cv::Vec2d l = low.flow.at<cv::Vec2d>(y, x);
+        // Linear in r over the interval: the larger end moves the most.
+        const double bound = std::max(cv::norm(h - g), cv::norm(l - g));
+        max_bound = std::max(max_bound, bound);
+        largest_flow = std::max(largest_flow, cv::norm(e));
+        const double error_exact = cv::norm(cv::Vec2d(f[0], f[1]) - e);
+        worst_exact = std::max(worst_exact, error_exact);
+        max_excess = std::max(max_excess, error_exact - bound);
+      }
+    }
+    const double agreement = double(agree) / (1024.0 * 768.0);
+    EXPECT_EQ(valid_not_projected, 0);
+    EXPECT_GT(valid_both, 1024 * 768 / 3);
+    EXPECT_LE(max_stored, 1e-4) << sample.key << ": against the stored depth";
+    // Against the exact geometry: within the propagated float16 bound (plus
+    // the float32 rounding of the flow, 1e-4 px).
+    EXPECT_LE(max_excess, 1e-4) << sample.key << ": bound " << max_bound;
+    EXPECT_GE(agreement, 0.995) << sample.key << ": validity vs Correspondence";
+    worst_stored = std::max(worst_stored, max_stored);
+    worst_excess = std::max(worst_excess, max_excess);
+    largest_bound = std::max(largest_bound, max_bound);
+    lowest_agreement = std::min(lowest_agreement, agreement);
+  }
+  EXPECT_EQ(checked_scenes[0], 2) << "a tilt-shift pair was converted";
+  EXPECT_EQ(checked_scenes[1], 2) << "a standard pair was converted";
+  EXPECT_GT(largest_flow, 50.0) << "the pairs should move noticeably";
+  std::printf(
+      "hypersim synth: max |flow - stored-depth GT| %.3g px; max |flow - "
+      "exact| %.3g px, max (error - float16 bound) %.3g px (largest bound "
+      "%.3g px, largest flow %.1f px); validity agreement >= %.4f\n",
+      worst_stored,
+      worst_exact,
+      worst_excess,
+      largest_bound,
+      largest_flow,
+      lowest_agreement);
+}
+
+// Ray-cast covisibility of a pair (min of both directions): the fraction of
+// img0 pixels with geometry that Correspondence marks valid.
+double TrueCovisibility(const Scene& scene,
+                        const RayCastCamera& a,
+                        const RayCastCamera& b) {
+  auto fraction = [&](const RayCastCamera& c0, const RayCastCamera& c1) {
+    const CorrespondenceResult match = Correspondence(scene, c0, c1);
+    int with_geometry = 0, valid = 0;
+    for (int y = 0; y < c0.height(); ++y) {
+      for (int x = 0; x < c0.width(); ++x) {
+        const auto status =
+            static_cast<CorrespondenceStatus>(match.status.at<uint8_t>(y, x));
+        if (status == CorrespondenceStatus::kNoDepth) continue;
+        ++with_geometry;
+        valid += status == CorrespondenceStatus::kValid ? 1 : 0;
+      }
+    }
+    return with_geometry == 0 ? 0.0 : double(valid) / with_geometry;
+  };
+  return std::min(fraction(a, b), fraction(b, a));
+}
+
+TEST(Hypersim, PairSelectionKeepsTheTrulyCovisiblePairs) {
+  // A 12-frame trajectory of the tilt-shift camera at 256x192 (the same M,
+  // fewer pixels, to keep ray casting short), scored from float16 distance
+  // sampled every 4 pixels.
+  const Scene scene = MakeSynthScene(kSeed);
+  const HypersimCamera model{256, 192, CamFromUv(0)};
+  const int frames = 12;
+  const std::vector<Rigid3d> poses =
+      SynthTrajectory(kSeed, 0, frames, Motion());
+  std::vector<RayCastCamera> cameras;
+  for (const Rigid3d& pose : poses) cameras.emplace_back(model, pose);
+  PairSelectionOptions options;
+  options.sample_stride = 4;
+  options.pairs_per_frame = 100;  // the cap is tested in core
+  // A narrower range than the default [0.4, 0.95], so that this trajectory
+  // has pairs on both sides of it.
+  options.min_covisibility = 0.55;
+  options.max_covisibility = 0.85;
+  auto load = [&](int k) {
+    PosedView view;
+    view.camera = model;
+    view.cam_from_world = poses[k];
+    view.depth = StoredDistance(Render(scene, cameras[k], {false}).distance64);
+    view.kind = DepthKind::kRayDistance;
+    return view;
+  };
+  const std::vector<ScoredPair> scored = ScorePosedPairs(frames, load, options);
+  ASSERT_EQ(scored.size(), 65u)
+      << "window 10 over 12 frames: 10 + 10 + 9 + ... + 1";
+  int in_range = 0, out_of_range = 0;
+  double max_error = 0.0;
+  for (const ScoredPair& pair : scored) {
+    const double truth =
+        TrueCovisibility(scene, cameras[pair.frame0], cameras[pair.frame1]);
+    max_error = std::max(max_error, std::abs(truth - pair.covisibility));
+    // Decisions are checked away from the range ends by the score's error
+    // (margin 0.04: the sampled score runs 0.01 to 0.03 above the ray-cast
+    // value, as the coarse depth test lets some occluded samples through).
+    if (truth >= options.min_covisibility + 0.04 &&
+        truth <= options.max_covisibility - 0.04) {
+      ++in_range;
+      EXPECT_TRUE(pair.selected) << pair.frame0 << "-" << pair.frame1
+                                 << " true covisibility " << truth;
+    } else if (truth < options.min_covisibility - 0.04 ||
+               truth > options.max_covisibility + 0.04) {
+      ++out_of_range;
+      EXPECT_FALSE(pair.selected) << pair.frame0 << "-" << pair.frame1
+                                  << " true covisibility " << truth;
+    }
+  }
+  EXPECT_LE(max_error, 0.04) << "sampled score vs ray-cast covisibility";
+  EXPECT_GT(in_range, 5);
+  EXPECT_GT(out_of_range, 5);
+  std::printf(
+      "pair selection: %zu candidates, %d truly in range, %d out; max "
+      "|score - true covisibility| %.4f\n",
+      scored.size(),
+      in_range,
+      out_of_range,
+      max_error);
+}
+
+TEST(Hypersim, EnumeratesPairsBothDirectionsSplitsCamerasAndExclusions) {
+  const fs::path root = SynthRoot();
+  const auto all = Open(root);
+  const std::vector<std::string> keys = Keys(*all);
+  // Three frames per trajectory: candidates 0-1, 0-2, 1-2, each in range.
+  const std::vector<std::string> expected = {
+      "hypersim_ai_001_001_cam_00_0000_0001",
+      "hypersim_ai_001_001_cam_00_0001_0000",
+      "hypersim_ai_001_001_cam_00_0000_0002",
+      "hypersim_ai_001_001_cam_00_0002_0000",
+      "hypersim_ai_001_001_cam_00_0001_0002",
+      "hypersim_ai_001_001_cam_00_0002_0001",
+      "hypersim_ai_001_002_cam_00_0000_0001",
+      "hypersim_ai_001_002_cam_00_0001_0000",
+      "hypersim_ai_001_002_cam_00_0000_0002",
+      "hypersim_ai_001_002_cam_00_0002_0000",
+      "hypersim_ai_001_002_cam_00_0001_0002",
+      "hypersim_ai_001_002_cam_00_0002_0001"};
+  EXPECT_EQ(keys, expected);
+  const PlannedSample planned = all->Describe(1);
+  EXPECT_EQ(planned.task, TaskKind::kPosed);
+  EXPECT_EQ(planned.group, "train");
+  ASSERT_EQ(planned.source_paths.size(), 7u);
+  EXPECT_EQ(
+      planned.source_paths[0],
+      "ai_001_001/images/scene_cam_00_final_preview/frame.0001.tonemap.jpg");
+  EXPECT_EQ(planned.source_paths[3],
+            "ai_001_001/images/scene_cam_00_geometry_hdf5/"
+            "frame.0000.depth_meters.hdf5");
+  const Sample backward = all->Convert(1);
+  EXPECT_EQ(backward.meta["reverse_key"], keys[0]);
+  EXPECT_EQ(backward.meta["direction"], "backward");
+  EXPECT_EQ(backward.meta["depth_unit"], "m");
+  EXPECT_EQ(backward.meta["task"], "posed");
+  EXPECT_GT(backward.meta["covisibility"].get<double>(), 0.4);
+  // T_10 is cam1_from_cam0 in metres: the synthetic camera centres.
+  const std::vector<Rigid3d> poses = SynthTrajectory(kSeed, 0, 3, Motion());
+  const Matrix4d t10 = RelativePose(poses[0], poses[1]).ToMatrix();
+  for (int r = 0; r < 4; ++r) {
+    for (int c = 0; c < 4; ++c) {
+      EXPECT_NEAR(backward.meta["T_10"][r][c].get<double>(), t10(r, c), 1e-12);
+    }
+  }
+  // The standard scene carries K (fx = 512 / tan 30 = 886.81, centred).
+  const Sample standard = all->Convert(6);
+  ASSERT_TRUE(standard.meta.contains("K0"));
+  EXPECT_NEAR(
+      standard.meta["K0"][0][0].get<double>(), 512 / std::tan(M_PI / 6), 1e-9);
+  EXPECT_NEAR(standard.meta["K0"][0][2].get<double>(), 511.5, 1e-9);
+  EXPECT_NEAR(standard.meta["K0"][1][2].get<double>(), 383.5, 1e-9);
+  EXPECT_FALSE(backward.meta.contains("K0")) << "tilt-shift: no K";
+
+  EXPECT_EQ(Open(root, "val")->NumSamples(), 6u);
+  EXPECT_EQ(Open(root, "val")->Describe(0).key, expected[6]);
+  EXPECT_EQ(Open(root, "test")->NumSamples(), 0u);
+  EXPECT_EQ(Open(root, "", "cam_00")->NumSamples(), 12u);
+  EXPECT_EQ(Open(root, "", "cam_01")->NumSamples(), 0u);
+  EXPECT_THROW(Open(root, "", "left"), std::invalid_argument);
+  EXPECT_THROW(Open(root, "training"), std::invalid_argument);
+  ReaderOptions options;
+  options.root = root;
+  options.tasks = {TaskKind::kFlow};
+  EXPECT_THROW(HypersimReader().open(options), std::invalid_argument);
+  options.tasks = {TaskKind::kPosed};
+  options.limit = 3;
+  EXPECT_EQ(HypersimReader().open(options)->NumSamples(), 3u);
+
+  // Selection options: a window of 1 keeps consecutive frames only; a range
+  // that no pair reaches keeps nothing.
+  options.limit = 0;
+  HypersimOptions hypersim;
+  hypersim.pairs.window = 1;
+  EXPECT_EQ(OpenHypersim(options, hypersim)->NumSamples(), 8u);
+  hypersim.pairs.window = 10;
+  hypersim.pairs.min_covisibility = 0.99;
+  hypersim.pairs.max_covisibility = 1.0;
+  EXPECT_EQ(OpenHypersim(options, hypersim)->NumSamples(), 0u);
+
+  // The official split file excludes frame 1 of ai_001_001.
+  const fs::path split = root / "metadata_images_split_scene_v1.csv";
+  std::string text = ReadFileText(split);
+  const std::string row = "ai_001_001,cam_00,1,True,,train";
+  ASSERT_NE(text.find(row), std::string::npos);
+  text.replace(text.find(row),
+               row.size(),
+               "ai_001_001,cam_00,1,False,\"rendering artefacts, test\",");
+  WriteFileBytes(split, AsBytes(text));
+  const std::vector<std::string> excluded = Keys(*Open(root, "train"));
+  EXPECT_EQ(excluded,
+            (std::vector<std::string>{"hypersim_ai_001_001_cam_00_0000_0002",
+                                      "hypersim_ai_001_001_cam_00_0002_0000"}));
+  // Frames the split file does not list are not enumerated either.
+  text.erase(text.find("ai_001_002,cam_00,2"));
+  WriteFileBytes(split, AsBytes(text));
+  EXPECT_EQ(Open(root, "val")->NumSamples(), 2u);
+  // A bad partition name is the file's error.
+  WriteFileBytes(split, AsBytes(text + "ai_001_002,cam_00,2,True,,holdout\n"));
+  ExpectFileError(
+      [&] { Open(root); }, "metadata_images_split_scene_v1.csv", "holdout");
+
+  // Without the split file: every frame, split "unsplit"; --split fails.
+  fs::remove(split);
+  const auto unsplit = Open(root);
+  EXPECT_EQ(unsplit->NumSamples(), 12u);
+  EXPECT_EQ(unsplit->Describe(0).group, "unsplit");
+  EXPECT_EQ(unsplit->ByteOptions()["split_file"], "none");
+  ExpectFileError([&] { Open(root, "train"); },
+                  "metadata_images_split_scene_v1.csv",
+                  "needs the official split file");
+}
+
+TEST(Hypersim, PairsFileRoundTrip) {
+  const fs::path root = SynthRoot();
+  ReaderOptions options;
+  options.root = root;
+  std::ostringstream lines;
+  EXPECT_EQ(WriteHypersimPairs(options, {}, lines), 6u);
+  const std::string text = lines.str();
+  const nlohmann::json first =
+      nlohmann::json::parse(text.substr(0, text.find('\n')));
+  EXPECT_EQ(first["scene"], "ai_001_001");
+  EXPECT_EQ(first["frame0"], 0);
+  EXPECT_EQ(first["frame1"], 1);
+  EXPECT_GE(first["covisibility"].get<double>(), 0.4);
+  EXPECT_LE(first["covisibility"].get<double>(), 0.95);
+  EXPECT_NEAR(first["baseline_m"].get<double>(),
+              RelativePose(SynthTrajectory(kSeed, 0, 3, Motion())[1],
+                           SynthTrajectory(kSeed, 0, 3, Motion())[0])
+                  .translation.norm(),
+              1e-9);
+
+  const fs::path file = root.parent_path() / "pairs.jsonl";
+  WriteFileBytes(file, AsBytes(text));
+  const std::vector<HypersimPair> pairs = ReadHypersimPairs(file);
+  ASSERT_EQ(pairs.size(), 6u);
+  EXPECT_EQ(Keys(*OpenHypersim(options, {}, &pairs)), Keys(*Open(root)));
+  // Only one pair from the file: its two directions.
+  const std::vector<HypersimPair> one_pair = {pairs[4]};
+  const auto one = OpenHypersim(options, {}, &one_pair);
+  EXPECT_EQ(Keys(*one),
+            (std::vector<std::string>{"hypersim_ai_001_002_cam_00_0000_0002",
+                                      "hypersim_ai_001_002_cam_00_0002_0000"}));
+  // An empty list converts nothing (it does not fall back to selection).
+  const std::vector<HypersimPair> none;
+  EXPECT_EQ(OpenHypersim(options, {}, &none)->NumSamples(), 0u);
+  // A pair naming a frame that is not enumerated is refused.
+  HypersimPair missing = pairs[0];
+  missing.frame1 = 7;
+  const std::vector<HypersimPair> missing_pair = {missing};
+  EXPECT_THROW(OpenHypersim(options, {}, &missing_pair), std::invalid_argument);
+  WriteFileBytes(file, AsBytes(text + "{\"scene\": \"ai_001_001\"}\n"));
+  ExpectFileError([&] { ReadHypersimPairs(file); }, "pairs.jsonl", "line 7");
+  WriteFileBytes(file, AsBytes("not json\n"));
+  ExpectFileError([&] { ReadHypersimPairs(file); }, "pairs.jsonl", "line 1");
+}
+
+// Pair selection reads every depth map (hours on the real dataset): it
+// reports each view and stops when asked, before anything is converted.
+TEST(Hypersim, PlanningReportsViewsAndStopsWhenAsked) {
+  ReaderOptions options;
+  options.root = SynthRoot();
+  std::vector<ProgressUpdate> seen;
+  options.planning_progress = [&seen](const ProgressUpdate& update) {
+    seen.push_back(update);
+    return true;
+  };
+  const size_t samples = OpenHypersim(options, {})->NumSamples();
+  EXPECT_GT(samples, 0u);
+  ASSERT_FALSE(seen.empty());
+  EXPECT_EQ(seen.front().done, 0u);
+  EXPECT_EQ(seen.back().done, seen.back().total);
+  EXPECT_GT(seen.back().total, 0u);
+  options.planning_progress = [](const ProgressUpdate& update) {
+    return update.done < 1;
+  };
+  EXPECT_THROW(OpenHypersim(options, {}), ProgressCancelled);
+  // A pairs file needs no selection: nothing to report.
+  seen.clear();
+  options.planning_progress = [&seen](const ProgressUpdate& update) {
+    seen.push_back(update);
+    return true;
+  };
+  const std::vector<HypersimPair> none;
+  EXPECT_EQ(OpenHypersim(options, {}, &none)->NumSamples(), 0u);
+  EXPECT_TRUE(seen.empty());
+}
+
+TEST(Hypersim, BadInputNamesTheFile) {
+  const fs::path dir = TestDir();
+  ExpectFileError([&] { Open(dir / "missing"); }, "missing", "does not exist");
+  ExpectFileError([&] { Open(dir); }, dir.string(), "ai_VVV_NNN");
+
+  fs::path root = SynthRoot();
+  fs::remove(root / "metadata_camera_parameters.csv");
+  ExpectFileError(
+      [&] { Open(root); }, "metadata_camera_parameters.csv", "not found");
+
+  root = SynthRoot();
+  {
+    const fs::path csv = root / "metadata_camera_parameters.csv";
+    std::string text = ReadFileText(csv);
+    text.erase(text.find("ai_001_002"));
+    WriteFileBytes(csv, AsBytes(text));
+    testing::ExpectPlanningReject([&] { return Open(root); },
+                                  "metadata_camera_parameters.csv",
+                                  "no row for scene ai_001_002");
+  }
+
+  root = SynthRoot();
+  fs::remove(root / "ai_001_002/_detail/metadata_scene.csv");
+  testing::ExpectPlanningReject(
+      [&] { return Open(root); }, "ai_001_002/_detail/metadata_scene.csv", "");
+
+  root = SynthRoot();
+  {
+    // Positions with fewer rows than frames.
+    const fs::path positions =
+        root / "ai_001_001/_detail/cam_00/camera_keyframe_positions.hdf5";
+    Array array = ReadHdf5Dataset(positions, "dataset");
+    array.shape[0] = 2;
+    array.data.resize(2 * 3 * 8);
+    WriteHdf5Dataset(positions, "dataset", array);
+    testing::ExpectPlanningReject([&] { return Open(root); },
+                                  "camera_keyframe_positions.hdf5",
+                                  "orientations");
+  }
+
+  root = SynthRoot();
+  {
+    // A non-finite keyframe is not enumerated (frame 1 of ai_001_001); a
+    // matrix that is not a rotation is the file's error.
+    const fs::path positions =
+        root / "ai_001_001/_detail/cam_00/camera_keyframe_positions.hdf5";
+    Array array = ReadHdf5Dataset(positions, "dataset");
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    std::memcpy(array.data.data() + 3 * 8, &nan, 8);
+    WriteHdf5Dataset(positions, "dataset", array);
+    const std::vector<std::string> keys = Keys(*Open(root, "train"));
+    EXPECT_EQ(
+        keys,
+        (std::vector<std::string>{"hypersim_ai_001_001_cam_00_0000_0002",
+                                  "hypersim_ai_001_001_cam_00_0002_0000"}));
+    const fs::path orientations =
+        root / "ai_001_001/_detail/cam_00/camera_keyframe_orientations.hdf5";
+    array = ReadHdf5Dataset(orientations, "dataset");
+    const double scaled = 1.5 * array.GetAsDouble(9 * 2);
+    std::memcpy(array.data.data() + 9 * 2 * 8, &scaled, 8);
+    WriteHdf5Dataset(orientations, "dataset", array);
+    testing::ExpectPlanningReject([&] { return Open(root); },
+                                  "camera_keyframe_orientations.hdf5",
+                                  "row 2");
+  }
+
+  root = SynthRoot();
+  {
+    const auto source = Open(root);
+    ASSERT_GT(source->NumSamples(), 0u);
+    // Truncated depth of frame 0 and a corrupt JPEG of frame 1, after open.
+    const fs::path depth = root /
+                           "ai_001_001/images/scene_cam_00_geometry_hdf5/"
+                           "frame.0000.depth_meters.hdf5";
+    Bytes bytes = ReadFileBytes(depth);
+    bytes.resize(bytes.size() / 3);
+    WriteFileBytes(depth, bytes);
+    ExpectConvertFileError(*source, 0, "frame.0000.depth_meters.hdf5", "");
+    const fs::path jpeg = root /
+                          "ai_001_001/images/scene_cam_00_final_preview/"
+                          "frame.0002.tonemap.jpg";
+    WriteFileBytes(jpeg, AsBytes("not a jpeg"));
+    ExpectConvertFileError(*source, 5, "frame.0002.tonemap.jpg", "");
+    // A depth map of the wrong type (float32 instead of float16).
+    const fs::path depth2 = root /
+                            "ai_001_002/images/scene_cam_00_geometry_hdf5/"
+                            "frame.0001.depth_meters.hdf5";
+    WriteHdf5Dataset(depth2,
+                     "dataset",
+                     ArrayFromMat(cv::Mat(768, 1024, CV_32FC1, cv::Scalar(2))));
+    ExpectConvertFileError(*source, 6, "frame.0001.depth_meters.hdf5", "");
+  }
+}
+
+TEST(Hypersim, PipelineWritesReadableShards) {
+  const fs::path root = SynthRoot();
+  ReaderOptions options;
+  options.root = root;
+  options.split = "val";
+  const auto open_start = std::chrono::steady_clock::now();
+  const auto source = HypersimReader().open(options);
+  const double open_seconds = std::chrono::duration<double>(
+                                  std::chrono::steady_clock::now() - open_start)
+                                  .count();
+  std::printf("hypersim open (enumeration + pair scoring, 3 frames): %.3f s\n",
+              open_seconds);
+  ASSERT_EQ(source->NumSamples(), 6u);
+  PipelineOptions pipeline;
+  pipeline.out_dir = root.parent_path() / "shards";
+  pipeline.threads = 2;
+  pipeline.on_error = OnError::kFail;
+  const auto start = std::chrono::steady_clock::now();
+  const PipelineSummary summary = RunShardPipeline(*source, pipeline);
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+          .count();
+  EXPECT_EQ(summary.written_samples, 6u);
+  EXPECT_EQ(summary.rejected_samples, 0u);
+  std::printf(
+      "hypersim pipeline: %.2f samples/s (6 samples of 1024x768, 2 "
+      "threads, this build)\n",
+      6 / seconds);
+  const auto shard = OpenShard(pipeline.out_dir / "shard-000000.tar");
+  ASSERT_EQ(shard->size(), 6u);
+  const Sample direct = source->Convert(3);
+  const Sample back = shard->GetSample(direct.key);
+  EXPECT_EQ(back.image0, direct.image0);
+  cv::Mat diff;
+  cv::absdiff(back.flow.flow.reshape(1), direct.flow.flow.reshape(1), diff);
+  EXPECT_EQ(cv::norm(diff, cv::NORM_INF), 0.0);
+  EXPECT_EQ(back.meta["reverse_key"], direct.meta["reverse_key"]);
+  EXPECT_EQ(back.meta["split"], "val");
+}
+
+// The real scene ai_037_002 (tilt-shift; frame 0 depth, cam_00 poses, the
+// contrib camera CSV) laid out natively. Its metadata_scene.csv is not in the
+// source repository: meters_per_asset_unit is taken from the CSV's
+// settings_units_info_meters_scale (0.01 for this scene).
+TEST(Hypersim, RealSceneAgreesWithAnIndependentNumpyRoute) {
+  PANCONVERT_REAL_SAMPLE(real, "hypersim/ai_037_002");
+  if (std::system("/usr/bin/python3 -c 'import h5py, numpy' 2>/dev/null") !=
+      0) {
+    GTEST_SKIP() << "/usr/bin/python3 with h5py and numpy is not available";
+  }
+  const fs::path root = TestDir() / "hypersim";
+  const fs::path scene = root / "ai_037_002";
+  fs::create_directories(scene / "_detail/cam_00");
+  fs::create_directories(scene / "images/scene_cam_00_geometry_hdf5");
+  fs::copy_file(real / "../metadata_camera_parameters.csv",
+                root / "metadata_camera_parameters.csv");
+  for (const char* name : {"camera_keyframe_orientations.hdf5",
+                           "camera_keyframe_positions.hdf5"}) {
+    fs::copy_file(real / "_detail/cam_00" / name,
+                  scene / "_detail/cam_00" / name);
+  }
+  fs::copy_file(
+      real / "images/scene_cam_00_geometry_hdf5/frame.0000.depth_meters.hdf5",
+      scene / "images/scene_cam_00_geometry_hdf5/frame.0000.depth_meters.hdf5");
+  const HypersimSceneCamera row =
+      ReadHypersimCameraParameters(root / "metadata_camera_parameters.csv")
+          .at("ai_037_002");
+  WriteFileBytes(scene / "_detail/metadata_scene.csv",
+                 AsBytes("parameter_name,parameter_value\n"
+                         "meters_per_asset_unit," +
+                         ExactText(row.meters_scale) + "\n"));
+
+  const HypersimFrame frame =
+      ReadHypersimFrame(root, "ai_037_002", "cam_00", 0);
+  ASSERT_EQ(frame.distance.size(), cv::Size(1024, 768));
+  EXPECT_NE(RayFromPixelMatrix(frame.camera)(2, 1), 0.0)
+      << "ai_037_002 is a tilt-shift scene";
+  // Our route: world point (asset units) = (cam_from_world^-1 X_cam) / mpau,
+  // X_cam = Unproject(pixel centre, distance) in OpenCV axes.
+  const Rigid3d world_from_cam = frame.cam_from_world.Inverse();
+  cv::Mat ours(768, 1024, CV_64FC3);
+  int finite = 0;
+  for (int y = 0; y < 768; ++y) {
+    for (int x = 0; x < 1024; ++x) {
+      const float r = frame.distance.at<float>(y, x);
+      if (!std::isfinite(r)) {
+        ours.at<cv::Vec3d>(y, x) = cv::Vec3d::all(std::nan(""));
+        continue;
+      }
+      ++finite;
+      const Vector3d world =
+          world_from_cam *
+          Unproject(frame.camera, Vector2d(x, y), r, DepthKind::kRayDistance) /
+          frame.meters_per_asset_unit;
+      ours.at<cv::Vec3d>(y, x) = cv::Vec3d(world.x(), world.y(), world.z());
+    }
+  }
+  EXPECT_EQ(finite, 1024 * 768) << "this frame sees geometry everywhere";
+
+  // The numpy route of the authors' notebook 01 (contrib/mikeroberts3000):
+  // u, v at pixel centres, ray = M_cam_from_uv [u, v, 1] in Hypersim camera
+  // axes, point = R_world_from_cam (ray / |ray| * depth / mpau) + position.
+  // It also projects the points back with M_proj and reports the largest
+  // distance to the pixel centre (the pixel-centre convention check).
+  const fs::path script = root / "route.py";
+  const fs::path points = root / "points.npy";
+  const fs::path report = root / "report.txt";
+  WriteFileBytes(script, AsBytes(R"PY(
+import csv, sys
+import h5py, numpy as np
+root, out, report = sys.argv[1], sys.argv[2], sys.argv[3]
+with open(root + "/metadata_camera_parameters.csv") as f:
+    row = [r for r in csv.DictReader(f) if r["scene_name"] == "ai_037_002"][0]
+M = np.array([[float(row["M_cam_from_uv_%d%d" % (i, j)]) for j in range(3)] for i in range(3)])
+P = np.array([[float(row["M_proj_%d%d" % (i, j)]) for j in range(4)] for i in range(4)])
+mpau = float(row["settings_units_info_meters_scale"])
+d = root + "/ai_037_002/"
+depth = h5py.File(d + "images/scene_cam_00_geometry_hdf5/frame.0000.depth_meters.hdf5", "r")["dataset"][:].astype(np.float64)
+R = h5py.File(d + "_detail/cam_00/camera_keyframe_orientations.hdf5", "r")["dataset"][0]
+c = h5py.File(d + "_detail/cam_00/camera_keyframe_positions.hdf5", "r")["dataset"][0]
+H, W = depth.shape
+u = (2 * np.arange(W) + 1) / W - 1
+v = 1 - (2 * np.arange(H) + 1) / H
+uu, vv = np.meshgrid(u, v)
+uv1 = np.stack([uu, vv, np.ones_like(uu)], axis=-1)
+rays = uv1 @ M.T
+rays /= np.linalg.norm(rays, axis=-1, keepdims=True)
+cam = rays * (depth / mpau)[..., None]
+world = cam @ R.T + c
+np.save(out, world)
+clip = np.concatenate([cam, np.ones_like(cam[..., :1])], axis=-1) @ P.T
+ndc = clip[..., :2] / clip[..., 3:4]
+px = (ndc[..., 0] + 1) * W / 2 - 0.5
+py = (1 - ndc[..., 1]) * H / 2 - 0.5
+xx, yy = np.meshgrid(np.arange(W), np.arange(H))
+open(report, "w").write("%.17g\n" % max(np.abs(px - xx).max(), np.abs(py - yy).max()))
+)PY"));
+  const std::string command = "/usr/bin/python3 " + script.string() + " " +
+                              root.string() + " " + points.string() + " " +
+                              report.string();
+  ASSERT_EQ(std::system(command.c_str()), 0) << command;
+  const cv::Mat theirs = ArrayToMat(ReadNpy(points), points, CV_64F);
+  ASSERT_EQ(theirs.size(), ours.size());
+  double max_diff = 0.0, max_coordinate = 0.0;
+  for (int y = 0; y < 768; ++y) {
+    for (int x = 0; x < 1024; ++x) {
+      const cv::Vec3d a = ours.at<cv::Vec3d>(y, x);
+      const cv::Vec3d b = theirs.at<cv::Vec3d>(y, x);
+      max_diff = std::max(max_diff, cv::norm(a - b, cv::NORM_INF));
+      max_coordinate = std::max(max_coordinate, cv::norm(b, cv::NORM_INF));
+    }
+  }
+  // Both routes are double precision from the same float16 values. What
+  // separates them: the stored rotation is orthonormal only to about 1e-8
+  // (float32 origin), and our pose inverts it by transposition (cam_from_world
+  // = [R^T | -R^T c], world_from_cam = its inverse), which moves points by
+  // up to |R^T R - I| (|c| + |X|).
+  const Array orientations = ReadHdf5Dataset(
+      scene / "_detail/cam_00/camera_keyframe_orientations.hdf5", "dataset");
+  Matrix3d r0;
+  for (int k = 0; k < 9; ++k) r0(k / 3, k % 3) = orientations.GetAsDouble(k);
+  const double orthonormality =
+      (r0.transpose() * r0 - Matrix3d::Identity()).cwiseAbs().maxCoeff();
+  EXPECT_LE(orthonormality, 1e-6);
+  EXPECT_LE(max_diff, (6.0 * orthonormality + 1e-12) * 2.0 * max_coordinate)
+      << "asset units; |R^T R - I| = " << orthonormality;
+  const double reprojection = std::stod(ReadFileText(report));
+  EXPECT_LE(reprojection, 1e-6)
+      << "M_proj reprojects the points onto the pixel centres (2x+1)/W - 1";
+  std::printf(
+      "hypersim real ai_037_002: world points agree to %.3g asset "
+      "units (max |coordinate| %.1f, |R^T R - I| %.3g); M_proj reprojection "
+      "%.3g px\n",
+      max_diff,
+      max_coordinate,
+      orthonormality,
+      reprojection);
+
+  // Flow from the frame to itself: zero, valid wherever there is geometry.
+  const DepthToFlowResult self = DepthPoseToFlow(frame.camera,
+                                                 frame.distance,
+                                                 frame.camera,
+                                                 Rigid3d(),
+                                                 DepthKind::kRayDistance,
+                                                 frame.distance);
+  // Valid everywhere except where rounding puts the reprojection of a border
+  // pixel a hair outside [0, W - 1] x [0, H - 1]: core's in-view rule has no
+  // rounding guard (the ray caster's has 1e-9 px).
+  int border_out_of_view = 0;
+  for (int y = 0; y < 768; ++y) {
+    for (int x = 0; x < 1024; ++x) {
+      if (self.flow.valid.at<uint8_t>(y, x) == kValid) continue;
+      const bool border = x == 0 || y == 0 || x == 1023 || y == 767;
+      const bool out_of_view =
+          self.status.at<uint8_t>(y, x) ==
+          static_cast<uint8_t>(CorrespondenceStatus::kOutOfView);
+      EXPECT_TRUE(border && out_of_view) << x << "," << y;
+      ++border_out_of_view;
+    }
+  }
+  EXPECT_EQ(cv::countNonZero(self.flow.valid) + border_out_of_view, finite);
+  EXPECT_LE(cv::norm(self.flow.flow, cv::NORM_INF), 1e-6);
+  std::printf(
+      "hypersim real self-pair: %d of %d pixels valid (%d border "
+      "pixels out of view by rounding), max |flow| %.3g px\n",
+      cv::countNonZero(self.flow.valid),
+      finite,
+      border_out_of_view,
+      cv::norm(self.flow.flow, cv::NORM_INF));
+
+  // The reader enumerates the single frame but forms no pair from it.
+  EXPECT_EQ(Open(root)->NumSamples(), 0u);
+}
+
+}  // namespace
+}  // namespace panconvert

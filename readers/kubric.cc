@@ -1,0 +1,1038 @@
+#include "readers/kubric.h"
+
+#include "core/depth_flow.h"
+#include "core/pair_selection.h"
+#include "core/pose.h"
+#include "formats/file_error.h"
+#include "formats/image.h"
+#include "formats/json_metadata.h"
+#include "formats/png16.h"
+
+#include <Eigen/Geometry>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "synth/ray_caster.h"
+#include "synth/synth_scene.h"
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <limits>
+#include <map>
+#include <optional>
+#include <regex>
+#include <stdexcept>
+
+namespace panconvert {
+namespace {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+constexpr std::string_view kDataset = "kubric";
+
+// --pass values: how the unit of the stored flow is decided.
+constexpr std::string_view kPassAuto = "auto";
+constexpr std::string_view kPassPixels = "pixels";
+constexpr std::string_view kPassNormalized = "normalized";
+
+// Unit detection from data_ranges.json (largest |min|, |max| of both
+// directions). Normalised image units (kubric commit 4e92fba, 2021-09-06,
+// divided delta_row by H and delta_col by W; 47609db, 2022-02-16, removed
+// it) reach 1 only for motion of a whole image per frame; pixel renders stay
+// below 4 px only when the whole video is almost static. In between the unit
+// cannot be told and the reader asks for --pass.
+constexpr double kNormalizedMaxRange = 1.0;
+constexpr double kPixelMinRange = 4.0;
+
+// Blender writes 1e10 as the z of pixels without a surface, which Kubric's
+// z_to_depth scales by >= 1 (kubric/renderer/blender_utils.py comment);
+// anything this far is "no surface", never a real distance.
+constexpr float kBackgroundDistance = 1e9f;
+
+// Rendered depth (DESIGN.md §2).
+constexpr double kPosedOcclusionThreshold = 0.01;
+
+constexpr const char* kValidRuleFlow =
+    "Kubric flow is dense (Blender vector pass, every pixel): valid except "
+    "where depth_<img0 frame>.tiff is not finite or >= 1e9 (Blender's "
+    "background: no surface; applied when the depth file exists); finite; "
+    "|u|, |v| < flow_bound_px";
+constexpr const char* kValidRulePosed =
+    "posed: depth_*.tiff (Euclidean distance) + metadata.json camera "
+    "(c2w, Blender axes) -> flow by reprojection; invalid where distance0 is "
+    "not finite, <= 0 or >= 1e9 (background), the point is behind camera 1 "
+    "or out of view, or the target distance disagrees by more than 1 % "
+    "(occlusion); moving objects are NOT modelled (static scene assumed)";
+
+enum class FlowUnit { kPixels, kNormalized };
+enum class PairKind { kForward, kBackward, kPosed };
+
+struct KubricCamera {
+  double focal_length = 0.0;            // mm
+  double sensor_width = 0.0;            // mm
+  std::vector<Rigid3d> cam_from_world;  // OpenCV axes, one per frame
+};
+
+struct KubricEntry {
+  PlannedSample planned;
+  PairKind kind = PairKind::kForward;
+  SourcePath image0, image1;
+  SourcePath flow;    // forward / backward
+  KubricRange range;  // of `flow`
+  FlowUnit unit = FlowUnit::kPixels;
+  std::string unit_source;    // how the unit was decided
+  SourcePath depth0, depth1;  // depth of img0's (and img1's) frame; may be
+                              // empty for flow when not shipped
+  std::optional<KubricCamera> camera;  // intrinsics for K0/K1 when known
+  Rigid3d cam1_from_cam0;              // posed
+  double covisibility = 0.0;           // posed
+  std::string reverse_key;
+};
+
+struct Video {
+  fs::path dir;
+  std::string name;
+};
+
+std::string Frame(int f) {
+  char buffer[16];
+  std::snprintf(buffer, sizeof(buffer), "%05d", f);
+  return buffer;
+}
+
+fs::path RgbaPath(const fs::path& dir, int f) {
+  return dir / ("rgba_" + Frame(f) + ".png");
+}
+fs::path DepthPath(const fs::path& dir, int f) {
+  return dir / ("depth_" + Frame(f) + ".tiff");
+}
+fs::path ForwardFlowPath(const fs::path& dir, int f) {
+  return dir / ("forward_flow_" + Frame(f) + ".png");
+}
+fs::path BackwardFlowPath(const fs::path& dir, int f) {
+  return dir / ("backward_flow_" + Frame(f) + ".png");
+}
+
+// Frame numbers of rgba_NNNNN.png, sorted.
+std::vector<int> ListFrames(const fs::path& dir) {
+  static const std::regex pattern("rgba_([0-9]{5,9})\\.png");
+  std::vector<int> frames;
+  for (const fs::path& path : ListDirectory(dir)) {
+    std::smatch match;
+    const std::string name = path.filename().string();
+    if (std::regex_match(name, match, pattern)) {
+      frames.push_back(std::stoi(match[1].str()));
+    }
+  }
+  std::sort(frames.begin(), frames.end());
+  return frames;
+}
+
+bool IsVideoDir(const fs::path& dir) {
+  return IsDirectory(dir) && !ListFrames(dir).empty();
+}
+
+// The root is one video folder, or holds video folders (ptlflow's
+// KubricDataset layout: <root>/<video>/rgba_*.png).
+std::vector<Video> FindVideos(const fs::path& root) {
+  std::vector<Video> videos;
+  if (IsVideoDir(root)) {
+    videos.push_back(
+        {root, fs::absolute(root).lexically_normal().filename().string()});
+    return videos;
+  }
+  for (const fs::path& dir : ListDirectory(root)) {
+    if (IsVideoDir(dir)) videos.push_back({dir, dir.filename().string()});
+  }
+  return videos;
+}
+
+// Largest |min|, |max| of the flow ranges of a video.
+double LargestRange(const std::map<std::string, KubricRange>& ranges) {
+  double largest = 0.0;
+  for (const char* name : {"forward_flow", "backward_flow"}) {
+    const auto it = ranges.find(name);
+    if (it == ranges.end()) continue;
+    largest =
+        std::max({largest, std::abs(it->second.min), std::abs(it->second.max)});
+  }
+  return largest;
+}
+
+FlowUnit DecideFlowUnit(const std::map<std::string, KubricRange>& ranges,
+                        const fs::path& ranges_path,
+                        const std::string& pass,
+                        std::string& source) {
+  if (pass == kPassPixels) {
+    source = "--pass pixels";
+    return FlowUnit::kPixels;
+  }
+  if (pass == kPassNormalized) {
+    source = "--pass normalized";
+    return FlowUnit::kNormalized;
+  }
+  const double largest = LargestRange(ranges);
+  char text[64];
+  std::snprintf(text, sizeof(text), "%.6g", largest);
+  if (largest == 0.0 || largest >= kPixelMinRange) {
+    source = std::string("data_ranges.json: largest |flow| ") + text +
+             " >= 4 (pixels)";
+    return FlowUnit::kPixels;
+  }
+  if (largest <= kNormalizedMaxRange) {
+    source = std::string("data_ranges.json: largest |flow| ") + text +
+             " <= 1 (normalised image units)";
+    return FlowUnit::kNormalized;
+  }
+  throw FileError(ranges_path,
+                  std::string("flow ranges reach |") + text +
+                      "|: between 1 (normalised image units, Kubric renders "
+                      "of 2021-09-06 .. 2022-02-16) and 4 (pixels) the flow "
+                      "unit cannot be told from the ranges; say it with "
+                      "--pass pixels or --pass normalized");
+}
+
+// metadata.json "camera": focal_length, sensor_width, positions (N x 3) and
+// quaternions (N x 4, w x y z): c2w in Blender camera axes (x right, y up,
+// looking along -z; kubric/core/cameras.py, kubric/core/objects.py).
+KubricCamera ReadKubricCamera(const fs::path& path) {
+  std::ifstream in = OpenTextFile(path);
+  json doc;
+  try {
+    doc = json::parse(in);
+  } catch (const json::exception& e) {
+    throw FileError(path, std::string("not valid JSON: ") + e.what());
+  }
+  if (!doc.is_object() || !doc.contains("camera") ||
+      !doc["camera"].is_object()) {
+    throw FileError(path, "has no \"camera\" object (Kubric metadata.json)");
+  }
+  const json& camera = doc["camera"];
+  auto number = [&](const char* key) {
+    if (!camera.contains(key) || !camera[key].is_number()) {
+      throw FileError(path, std::string("camera.") + key + " is not a number");
+    }
+    const double value = camera[key].get<double>();
+    if (!std::isfinite(value) || value <= 0.0) {
+      throw FileError(path, std::string("camera.") + key + " must be > 0");
+    }
+    return value;
+  };
+  KubricCamera out;
+  out.focal_length = number("focal_length");
+  out.sensor_width = number("sensor_width");
+  const json& positions = camera.value("positions", json());
+  const json& quaternions = camera.value("quaternions", json());
+  if (!positions.is_array() || !quaternions.is_array() ||
+      positions.size() != quaternions.size()) {
+    throw FileError(path,
+                    "camera.positions and camera.quaternions must be arrays "
+                    "of the same length");
+  }
+  for (size_t i = 0; i < positions.size(); ++i) {
+    const json& p = positions[i];
+    const json& q = quaternions[i];
+    if (!p.is_array() || p.size() != 3 || !q.is_array() || q.size() != 4) {
+      throw FileError(path,
+                      "camera pose " + std::to_string(i) +
+                          ": position needs 3 and quaternion 4 numbers");
+    }
+    Vector3d position;
+    Vector4d coefficients;
+    for (int k = 0; k < 3; ++k) {
+      if (!p[k].is_number()) throw FileError(path, "position not a number");
+      position[k] = p[k].get<double>();
+    }
+    for (int k = 0; k < 4; ++k) {
+      if (!q[k].is_number()) throw FileError(path, "quaternion not a number");
+      coefficients[k] = q[k].get<double>();
+    }
+    if (!position.allFinite()) {
+      throw FileError(
+          path, "camera position " + std::to_string(i) + " is not finite");
+    }
+    Rigid3d world_from_blender;
+    try {
+      world_from_blender.rotation =
+          QuaternionFromCoefficients(coefficients, QuaternionOrder::kWXYZ)
+              .toRotationMatrix();
+    } catch (const std::invalid_argument& e) {
+      throw FileError(
+          path, "camera quaternion " + std::to_string(i) + ": " + e.what());
+    }
+    world_from_blender.translation = position;
+    out.cam_from_world.push_back(CamFromWorldFromNative(
+        world_from_blender, PoseDirection::kWorldFromCam, CameraAxes::kOpenGL));
+  }
+  return out;
+}
+
+// fx = fy = focal_length / sensor_width * W (the sensor height follows the
+// aspect ratio), principal point at the image centre: Kubric's pixel centres
+// are at (i + 0.5) / W of the unit image (cameras.py z_to_depth), i.e.
+// cx = (W - 1) / 2 in the integer-centre convention of DESIGN.md §2.
+PinholeCamera PixelCamera(const KubricCamera& camera, const cv::Size& size) {
+  PinholeCamera pinhole;
+  pinhole.width = size.width;
+  pinhole.height = size.height;
+  pinhole.fx = pinhole.fy =
+      camera.focal_length / camera.sensor_width * size.width;
+  pinhole.cx = (size.width - 1) / 2.0;
+  pinhole.cy = (size.height - 1) / 2.0;
+  return pinhole;
+}
+
+// Width and height of a classic TIFF's first image, checked to be one
+// float32 sample per pixel, before OpenCV allocates anything.
+struct TiffInfo {
+  int width = 0;
+  int height = 0;
+  int compression = 1;
+};
+
+TiffInfo ReadTiffInfo(ByteSpan bytes, const fs::path& path) {
+  if (bytes.size() < 8) throw FileError(path, "truncated TIFF header");
+  const bool little = bytes[0] == 'I' && bytes[1] == 'I';
+  const bool big = bytes[0] == 'M' && bytes[1] == 'M';
+  if (!little && !big) throw FileError(path, "not a TIFF file");
+  auto u16 = [&](size_t at) -> uint32_t {
+    if (at + 2 > bytes.size()) throw FileError(path, "truncated TIFF");
+    return little ? bytes[at] | (bytes[at + 1] << 8)
+                  : (bytes[at] << 8) | bytes[at + 1];
+  };
+  auto u32 = [&](size_t at) -> uint32_t {
+    if (at + 4 > bytes.size()) throw FileError(path, "truncated TIFF");
+    return little ? uint32_t{bytes[at]} | uint32_t{bytes[at + 1]} << 8 |
+                        uint32_t{bytes[at + 2]} << 16 |
+                        uint32_t{bytes[at + 3]} << 24
+                  : uint32_t{bytes[at]} << 24 | uint32_t{bytes[at + 1]} << 16 |
+                        uint32_t{bytes[at + 2]} << 8 | uint32_t{bytes[at + 3]};
+  };
+  if (u16(2) != 42) {
+    throw FileError(path, "not a classic TIFF (BigTIFF is not supported)");
+  }
+  const uint32_t ifd = u32(4);
+  const uint32_t count = u16(ifd);
+  TiffInfo info;
+  uint32_t bits = 0, samples = 1, format = 1;
+  for (uint32_t i = 0; i < count; ++i) {
+    const size_t at = size_t{ifd} + 2 + 12 * size_t{i};
+    const uint32_t tag = u16(at);
+    const uint32_t type = u16(at + 2);
+    // SHORT values sit in the first two bytes of the value field.
+    const uint32_t value = type == 3 ? u16(at + 8) : u32(at + 8);
+    switch (tag) {
+      case 256:
+        info.width = static_cast<int>(std::min(value, 1u << 30));
+        break;
+      case 257:
+        info.height = static_cast<int>(std::min(value, 1u << 30));
+        break;
+      case 258:
+        bits = value;
+        break;
+      case 259:
+        info.compression = static_cast<int>(value);
+        break;
+      case 277:
+        samples = value;
+        break;
+      case 339:
+        format = value;
+        break;
+      default:
+        break;
+    }
+  }
+  if (bits != 32 || samples != 1 || format != 3) {
+    throw FileError(path,
+                    "Kubric depth must be a one-channel float32 TIFF, file "
+                    "has " +
+                        std::to_string(samples) + " sample(s) of " +
+                        std::to_string(bits) + " bits, sample format " +
+                        std::to_string(format));
+  }
+  if (info.compression == 1 &&
+      bytes.size() < uint64_t{4} * info.width * info.height) {
+    throw FileError(path,
+                    "truncated TIFF: " + std::to_string(bytes.size()) +
+                        " bytes for " + std::to_string(info.width) + "x" +
+                        std::to_string(info.height) + " float32 samples");
+  }
+  return info;
+}
+
+// depth_NNNNN.tiff as float32 distance; the background (>= 1e9) and
+// non-finite values become NaN (no surface).
+cv::Mat ReadKubricDistance(const fs::path& path, const cv::Size& size) {
+  const Bytes bytes = ReadFileBytes(path);
+  const TiffInfo info = ReadTiffInfo(bytes, path);
+  if (info.width != size.width || info.height != size.height) {
+    throw FileError(path,
+                    "depth is " + std::to_string(info.width) + "x" +
+                        std::to_string(info.height) + " but the image is " +
+                        std::to_string(size.width) + "x" +
+                        std::to_string(size.height));
+  }
+  cv::Mat depth;
+  try {
+    depth = cv::imdecode(cv::Mat(1,
+                                 static_cast<int>(bytes.size()),
+                                 CV_8UC1,
+                                 const_cast<uint8_t*>(bytes.data())),
+                         cv::IMREAD_UNCHANGED);
+  } catch (const cv::Exception& e) {
+    throw FileError(path, std::string("corrupt TIFF: ") + e.what());
+  }
+  if (depth.empty() || depth.type() != CV_32FC1 || depth.size() != size) {
+    throw FileError(path, "corrupt or truncated float32 TIFF");
+  }
+  for (int y = 0; y < depth.rows; ++y) {
+    float* d = depth.ptr<float>(y);
+    for (int x = 0; x < depth.cols; ++x) {
+      if (!std::isfinite(d[x]) || d[x] >= kBackgroundDistance) {
+        d[x] = std::numeric_limits<float>::quiet_NaN();
+      }
+    }
+  }
+  return depth;
+}
+
+cv::Size ImageSize(const fs::path& path) {
+  const Bytes bytes = ReadFileBytes(path);
+  const ImageHeader header = CheckImage(bytes, path);
+  return {header.width, header.height};
+}
+
+class KubricSource : public EntrySampleSource<KubricEntry> {
+ public:
+  KubricSource(fs::path root,
+               std::vector<KubricEntry> entries,
+               json byte_options)
+      : EntrySampleSource(std::move(entries), std::move(byte_options)),
+        root_(std::move(root)) {}
+
+ protected:
+  Sample ConvertEntry(const KubricEntry& entry) const override {
+    SampleImage image0 = ReadSampleImage(entry.image0);
+    SampleImage image1 = ReadSampleImage(entry.image1);
+    CheckSameSize(
+        image1.size, image0.size, RelativeToRoot(root_, entry.image1));
+    const cv::Size size = image0.size;
+    Sample sample;
+    sample.key = entry.planned.key;
+    json extra;
+    std::string rule;
+    if (entry.kind == PairKind::kPosed) {
+      const PinholeCamera camera = PixelCamera(*entry.camera, size);
+      const cv::Mat depth0 = ReadKubricDistance(entry.depth0, size);
+      const cv::Mat depth1 = ReadKubricDistance(entry.depth1, size);
+      DepthToFlowOptions flow_options;
+      flow_options.occlusion_threshold = kPosedOcclusionThreshold;
+      sample.flow = DepthPoseToFlow(camera,
+                                    depth0,
+                                    camera,
+                                    entry.cam1_from_cam0,
+                                    DepthKind::kRayDistance,
+                                    depth1,
+                                    flow_options)
+                        .flow;
+      rule = kValidRulePosed;
+      extra["T_10"] = PoseMatrixJson(entry.cam1_from_cam0);
+      extra["depth_kind"] = "ray_distance";
+      extra["depth_unit"] = "scene units (m)";
+      extra["pose_unit"] = "scene units (m)";
+      extra["covisibility"] = entry.covisibility;
+      extra["occlusion_threshold"] = kPosedOcclusionThreshold;
+      extra["dynamic_objects"] = "not masked";
+    } else {
+      FlowField field = ReadKubricFlowPng(entry.flow, entry.range);
+      CheckSameSize(size, field.flow.size(), RelativeToRoot(root_, entry.flow));
+      // Stored (delta column, delta row) -> pixels; the backward file holds
+      // the motion t-1 -> t, so t -> t-1 is its negation (kubric#152).
+      const double su = entry.unit == FlowUnit::kNormalized ? size.width : 1.0;
+      const double sv = entry.unit == FlowUnit::kNormalized ? size.height : 1.0;
+      const double sign = entry.kind == PairKind::kBackward ? -1.0 : 1.0;
+      for (int y = 0; y < field.flow.rows; ++y) {
+        cv::Vec2f* f = field.flow.ptr<cv::Vec2f>(y);
+        for (int x = 0; x < field.flow.cols; ++x) {
+          f[x] = cv::Vec2f(static_cast<float>(sign * su * f[x][0]),
+                           static_cast<float>(sign * sv * f[x][1]));
+        }
+      }
+      if (!entry.depth0.empty()) {
+        const cv::Mat depth = ReadKubricDistance(entry.depth0, size);
+        for (int y = 0; y < depth.rows; ++y) {
+          const float* d = depth.ptr<float>(y);
+          uint8_t* v = field.valid.ptr<uint8_t>(y);
+          for (int x = 0; x < depth.cols; ++x) {
+            if (std::isnan(d[x])) v[x] = kInvalid;
+          }
+        }
+      }
+      sample.flow = std::move(field);
+      rule = kValidRuleFlow;
+      extra["direction"] =
+          entry.kind == PairKind::kForward ? "forward" : "backward";
+      extra["flow_file"] =
+          entry.kind == PairKind::kForward
+              ? "forward_flow (t -> t+1)"
+              : "negated backward_flow of img0's frame (t+1 -> t)";
+      extra["flow_unit_stored"] =
+          entry.unit == FlowUnit::kPixels ? "pixels" : "normalized";
+      extra["flow_unit_source"] = entry.unit_source;
+      extra["flow_range"] = {entry.range.min, entry.range.max};
+      extra["background_mask"] = entry.depth0.empty() ? "none" : "depth";
+    }
+    CheckSameSize(
+        size, sample.flow.flow.size(), RelativeToRoot(root_, entry.image0));
+    FinalizeFlowField(sample.flow);
+    sample.image0 = std::move(image0.bytes);
+    sample.image1 = std::move(image1.bytes);
+    sample.image0_ext = image0.ext;
+    sample.image1_ext = image1.ext;
+    sample.meta = BaseSampleMeta(
+        entry.planned, "unsplit", entry.reverse_key, size, size, rule);
+    for (auto it = extra.begin(); it != extra.end(); ++it) {
+      sample.meta[it.key()] = it.value();
+    }
+    sample.meta["camera"] = "rgba";
+    sample.meta["image_format"] = "rgba png (alpha kept as shipped)";
+    if (entry.camera) {
+      const PinholeCamera camera = PixelCamera(*entry.camera, size);
+      sample.meta["camera_model"] = "pinhole";
+      sample.meta["K0"] =
+          CameraMatrixJson(camera.fx, camera.fy, camera.cx, camera.cy);
+      sample.meta["K1"] = sample.meta["K0"];
+    }
+    return sample;
+  }
+
+ private:
+  fs::path root_;
+};
+
+uint64_t EstimatedBytes(const cv::Size& size) {
+  return uint64_t(size.width) * size.height * (2 * 4 + 9) + 20000;
+}
+
+void AppendPosedEntries(const fs::path& root,
+                        const Video& video,
+                        const std::vector<int>& frames,
+                        const KubricCamera& kubric_camera,
+                        const cv::Size& size,
+                        std::vector<KubricEntry>& entries) {
+  const fs::path metadata = video.dir / "metadata.json";
+  std::vector<int> posed;  // frames with an image, a depth and a pose
+  for (const int f : frames) {
+    if (f < static_cast<int>(kubric_camera.cam_from_world.size()) &&
+        IsRegularFile(DepthPath(video.dir, f))) {
+      posed.push_back(f);
+    }
+  }
+  const PinholeCamera camera = PixelCamera(kubric_camera, size);
+  const PosedPairSelection selection = SelectPosedPairsOfReadableViews(
+      static_cast<int>(posed.size()), [&](int i) {
+        return PosedView{
+            camera,
+            kubric_camera.cam_from_world[posed[i]],
+            ReadKubricDistance(DepthPath(video.dir, posed[i]), size),
+            DepthKind::kRayDistance};
+      });
+  const std::string prefix = std::string(kDataset) + "_" + video.name;
+  for (const ScoredPair& pair : selection.pairs) {
+    const int a = posed[pair.frame0];
+    const int b = posed[pair.frame1];
+    const std::string key_ab =
+        MakeSampleKey(prefix + "_posed_" + Frame(a) + "_" + Frame(b));
+    const std::string key_ba =
+        MakeSampleKey(prefix + "_posed_" + Frame(b) + "_" + Frame(a));
+    for (const bool forward : {true, false}) {
+      const int f0 = forward ? a : b;
+      const int f1 = forward ? b : a;
+      KubricEntry e;
+      e.kind = PairKind::kPosed;
+      e.image0 = RgbaPath(video.dir, f0);
+      e.image1 = RgbaPath(video.dir, f1);
+      e.depth0 = DepthPath(video.dir, f0);
+      e.depth1 = DepthPath(video.dir, f1);
+      e.camera = kubric_camera;
+      e.cam1_from_cam0 = kubric_camera.cam_from_world[f1] *
+                         kubric_camera.cam_from_world[f0].Inverse();
+      e.covisibility = pair.covisibility;
+      e.planned.key = forward ? key_ab : key_ba;
+      e.reverse_key = forward ? key_ba : key_ab;
+      e.planned.dataset = std::string(kDataset);
+      e.planned.task = TaskKind::kPosed;
+      e.planned.source_paths = {RelativeToRoot(root, e.image0),
+                                RelativeToRoot(root, e.image1),
+                                RelativeToRoot(root, e.depth0),
+                                RelativeToRoot(root, e.depth1),
+                                RelativeToRoot(root, metadata)};
+      e.planned.group = video.name;
+      e.planned.estimated_bytes = EstimatedBytes(size);
+      entries.push_back(std::move(e));
+    }
+  }
+  PlannedSample base;
+  base.dataset = std::string(kDataset);
+  base.task = TaskKind::kPosed;
+  base.group = video.name;
+  base.estimated_bytes = EstimatedBytes(size);
+  AppendPlanningRejects(
+      entries,
+      DroppedViewRejects(selection,
+                         base,
+                         root,
+                         prefix + "_posed_",
+                         static_cast<int>(posed.size()),
+                         [&](int i) { return Frame(posed[i]); }));
+}
+
+std::unique_ptr<SampleSource> OpenKubric(const ReaderOptions& options) {
+  CheckDatasetRoot(options.root, kDataset);
+  if (options.tasks.count(TaskKind::kStereo) > 0) {
+    throw std::invalid_argument(
+        "kubric has no stereo pairs (one camera); use --tasks flow,posed");
+  }
+  const DatasetReader& reader = KubricReader();
+  CheckChoice(kDataset, "split", options.split, reader.splits);
+  CheckChoice(kDataset, "pass", options.pass, reader.passes);
+  CheckChoice(kDataset, "camera", options.camera, reader.cameras);
+  const fs::path& root = options.root;
+  const std::vector<Video> videos = FindVideos(root);
+  if (videos.empty()) {
+    throw FileError(root,
+                    "holds no Kubric video folder (rgba_NNNNN.png in the root "
+                    "or in its sub-folders)");
+  }
+  std::vector<KubricEntry> entries;
+  std::map<std::string, fs::path> seen;
+  for (const Video& video : videos) {
+    const auto [previous, inserted] =
+        seen.emplace(MakeSampleKey(video.name), video.dir);
+    if (!inserted) {
+      throw FileError(video.dir,
+                      "has the same key name as " + previous->second.string());
+    }
+    const std::vector<int> frames = ListFrames(video.dir);
+    const fs::path metadata = video.dir / "metadata.json";
+    // Files every sample of the video shares: an unreadable one turns the
+    // samples that need it into rejects naming it, not the run into a stop.
+    std::optional<FileError> camera_error;  // the camera or the image size
+    cv::Size size;
+    std::optional<KubricCamera> camera;
+    try {
+      size = ImageSize(RgbaPath(video.dir, frames.front()));
+      if (IsRegularFile(metadata)) camera = ReadKubricCamera(metadata);
+    } catch (const FileError& e) {
+      camera_error = e;
+      camera.reset();
+    }
+    const std::string prefix = std::string(kDataset) + "_" + video.name;
+    auto relative = [&](const fs::path& path) {
+      return RelativeToRoot(root, path);
+    };
+
+    if (options.WantsTask(TaskKind::kFlow)) {
+      // Consecutive frames: forward_flow_t (t -> t+1) and backward_flow_(t+1)
+      // negated (t+1 -> t). The last forward and first backward files point
+      // at frames outside the video and are not used.
+      std::vector<std::pair<int, int>> consecutive;
+      for (size_t i = 0; i + 1 < frames.size(); ++i) {
+        if (frames[i + 1] == frames[i] + 1) {
+          consecutive.emplace_back(frames[i], frames[i + 1]);
+        }
+      }
+      bool any_flow = false;
+      for (const auto& [a, b] : consecutive) {
+        any_flow = any_flow || IsRegularFile(ForwardFlowPath(video.dir, a)) ||
+                   IsRegularFile(BackwardFlowPath(video.dir, b));
+      }
+      if (any_flow) {
+        const fs::path ranges_path = video.dir / "data_ranges.json";
+        std::optional<FileError> flow_error = camera_error;
+        std::map<std::string, KubricRange> ranges;
+        std::string unit_source;
+        FlowUnit unit{};
+        try {
+          ranges = ReadKubricDataRanges(ranges_path);
+          unit = DecideFlowUnit(ranges, ranges_path, options.pass, unit_source);
+        } catch (const FileError& e) {
+          if (!flow_error) flow_error = e;
+        }
+        auto range_of = [&](const char* name) {
+          const auto it = ranges.find(name);
+          if (it == ranges.end()) {
+            if (!flow_error) {
+              flow_error =
+                  FileError(ranges_path,
+                            std::string("has no \"") + name + "\" range but " +
+                                name + "_*.png files exist");
+            }
+            return KubricRange();
+          }
+          return it->second;
+        };
+        const size_t first_flow = entries.size();
+        for (const auto& [a, b] : consecutive) {
+          const bool has_forward = IsRegularFile(ForwardFlowPath(video.dir, a));
+          const bool has_backward =
+              IsRegularFile(BackwardFlowPath(video.dir, b));
+          const std::string key_ab =
+              MakeSampleKey(prefix + "_" + Frame(a) + "_" + Frame(b));
+          const std::string key_ba =
+              MakeSampleKey(prefix + "_" + Frame(b) + "_" + Frame(a));
+          for (const bool forward : {true, false}) {
+            if (forward ? !has_forward : !has_backward) continue;
+            KubricEntry e;
+            e.kind = forward ? PairKind::kForward : PairKind::kBackward;
+            const int f0 = forward ? a : b;
+            const int f1 = forward ? b : a;
+            e.image0 = RgbaPath(video.dir, f0);
+            e.image1 = RgbaPath(video.dir, f1);
+            e.flow = forward ? ForwardFlowPath(video.dir, a)
+                             : BackwardFlowPath(video.dir, b);
+            e.range = range_of(forward ? "forward_flow" : "backward_flow");
+            e.unit = unit;
+            e.unit_source = unit_source;
+            if (IsRegularFile(DepthPath(video.dir, f0))) {
+              e.depth0 = DepthPath(video.dir, f0);
+            }
+            e.camera = camera;
+            e.planned.key = forward ? key_ab : key_ba;
+            if (forward ? has_backward : has_forward) {
+              e.reverse_key = forward ? key_ba : key_ab;
+            }
+            e.planned.dataset = std::string(kDataset);
+            e.planned.task = TaskKind::kFlow;
+            e.planned.source_paths = {relative(e.image0),
+                                      relative(e.image1),
+                                      relative(e.flow),
+                                      relative(ranges_path)};
+            if (!e.depth0.empty()) {
+              e.planned.source_paths.push_back(relative(e.depth0));
+            }
+            e.planned.group = video.name;
+            e.planned.estimated_bytes = EstimatedBytes(size);
+            entries.push_back(std::move(e));
+          }
+        }
+        if (flow_error) {
+          RejectEntriesFrom(entries,
+                            first_flow,
+                            *flow_error,
+                            SourcePathForReject(root, flow_error->path()),
+                            "every flow pair of " + video.name + " needs it");
+        }
+      }
+    }
+    if (options.WantsTask(TaskKind::kPosed) && camera_error) {
+      // No camera, no posed pair of this video: one reject stands for them.
+      PlannedSample planned;
+      planned.key = MakeSampleKey(prefix + "_posed_unreadable");
+      planned.dataset = std::string(kDataset);
+      planned.task = TaskKind::kPosed;
+      planned.group = video.name;
+      planned.source_paths = {SourcePathForReject(root, camera_error->path())};
+      AppendPlanningRejects(
+          entries,
+          {PlanningReject(std::move(planned),
+                          *camera_error,
+                          "every posed pair of " + video.name +
+                              " is dropped: its pairs cannot be known "
+                              "without it, so this one reject stands for "
+                              "them")});
+    } else if (options.WantsTask(TaskKind::kPosed)) {
+      if (!camera) {
+        if (options.tasks.count(TaskKind::kPosed) > 0) {
+          throw FileError(metadata,
+                          "not found: posed pairs need the camera of "
+                          "metadata.json");
+        }
+      } else {
+        AppendPosedEntries(root, video, frames, *camera, size, entries);
+      }
+    }
+  }
+  if (entries.empty()) {
+    throw FileError(root,
+                    "holds no Kubric sample for the selected tasks (flow "
+                    "needs forward_flow_/backward_flow_*.png of consecutive "
+                    "frames; posed needs depth_*.tiff and metadata.json)");
+  }
+  ApplyLimit(entries, options.limit);
+  json tasks = json::array();
+  for (const TaskKind kind : {TaskKind::kFlow, TaskKind::kPosed}) {
+    if (options.WantsTask(kind)) tasks.push_back(TaskKindName(kind));
+  }
+  const PairSelectionOptions selection;
+  json byte_options = {
+      {"tasks", tasks},
+      {"pass", options.pass.empty() ? std::string(kPassAuto) : options.pass},
+      {"limit", options.limit},
+      {"posed",
+       {{"window", selection.window},
+        {"min_covisibility", selection.min_covisibility},
+        {"max_covisibility", selection.max_covisibility},
+        {"pairs_per_frame", selection.pairs_per_frame},
+        {"occlusion_threshold", kPosedOcclusionThreshold}}},
+  };
+  return std::make_unique<KubricSource>(
+      root, std::move(entries), std::move(byte_options));
+}
+
+// ---------------------------------------------------------------------------
+// Synthetic generator.
+
+constexpr int kSynthSize = 512;         // MOVi full resolution
+constexpr double kSynthFocalMm = 35.0;  // movi_def_worker.py camera
+constexpr double kSynthSensorMm = 32.0;
+
+// A pose as Kubric stores it (float32 position and w, x, y, z quaternion of
+// the Blender c2w), and the exact pose those stored values describe, so that
+// the rendering uses what the files say.
+struct StoredPose {
+  float position[3];
+  float quaternion[4];
+  Rigid3d cam_from_world;
+};
+
+StoredPose StorePose(const Rigid3d& cam_from_world) {
+  const Rigid3d world_from_cv = cam_from_world.Inverse();
+  // X_cv = S X_gl, so world_from_gl = world_from_cv * S (S = S^-1).
+  const Matrix3d world_from_gl =
+      world_from_cv.rotation * OpenCVFromCameraAxes(CameraAxes::kOpenGL);
+  Eigen::Quaterniond q(world_from_gl);
+  if (q.w() < 0) q.coeffs() *= -1.0;
+  StoredPose stored;
+  const double values[4] = {q.w(), q.x(), q.y(), q.z()};
+  for (int k = 0; k < 4; ++k)
+    stored.quaternion[k] = static_cast<float>(values[k]);
+  for (int k = 0; k < 3; ++k) {
+    stored.position[k] = static_cast<float>(world_from_cv.translation[k]);
+  }
+  Rigid3d world_from_blender;
+  world_from_blender.rotation =
+      QuaternionFromCoefficients(Vector4d(stored.quaternion[0],
+                                          stored.quaternion[1],
+                                          stored.quaternion[2],
+                                          stored.quaternion[3]),
+                                 QuaternionOrder::kWXYZ)
+          .toRotationMatrix();
+  world_from_blender.translation =
+      Vector3d(stored.position[0], stored.position[1], stored.position[2]);
+  stored.cam_from_world = CamFromWorldFromNative(
+      world_from_blender, PoseDirection::kWorldFromCam, CameraAxes::kOpenGL);
+  return stored;
+}
+
+// Kubric's (delta_row, delta_col) flow of a correspondence, float32 as
+// Blender gives it: the geometric flow wherever the point lies in front of
+// camera 1 (the vector pass is dense: occluded and out-of-view pixels
+// included), 0 where there is no surface. `sign` -1 gives backward_flow.
+cv::Mat KubricFlow(const CorrespondenceResult& match,
+                   double sign,
+                   double row_scale,
+                   double col_scale) {
+  cv::Mat out(match.flow.size(), CV_32FC2, cv::Scalar(0, 0));
+  for (int y = 0; y < out.rows; ++y) {
+    for (int x = 0; x < out.cols; ++x) {
+      const auto status =
+          static_cast<CorrespondenceStatus>(match.status.at<uint8_t>(y, x));
+      if (status == CorrespondenceStatus::kNoDepth ||
+          status == CorrespondenceStatus::kBehindTarget) {
+        continue;
+      }
+      const cv::Vec2d f = match.flow.at<cv::Vec2d>(y, x);
+      out.at<cv::Vec2f>(y, x) =
+          cv::Vec2f(static_cast<float>(sign * f[1] * row_scale),
+                    static_cast<float>(sign * f[0] * col_scale));
+    }
+  }
+  return out;
+}
+
+// kubric/file_io.py write_flow_batch: one (min, max) over the whole video,
+// stored = uint16((flow - min) * 65535 / (max - min)) in float32 as numpy
+// computes it (astype truncates), R = delta_row, G = delta_col, B = 0.
+void WriteFlowBatch(const fs::path& dir,
+                    const std::string& name,
+                    const std::vector<cv::Mat>& flows,
+                    json& ranges) {
+  float lo = std::numeric_limits<float>::infinity();
+  float hi = -std::numeric_limits<float>::infinity();
+  for (const cv::Mat& flow : flows) {
+    double mn = 0.0, mx = 0.0;
+    cv::minMaxLoc(flow.reshape(1), &mn, &mx);
+    lo = std::min(lo, static_cast<float>(mn));
+    hi = std::max(hi, static_cast<float>(mx));
+  }
+  const float span = hi - lo;
+  for (size_t f = 0; f < flows.size(); ++f) {
+    cv::Mat image(flows[f].size(), CV_16UC3);
+    for (int y = 0; y < image.rows; ++y) {
+      const cv::Vec2f* src = flows[f].ptr<cv::Vec2f>(y);
+      cv::Vec3w* dst = image.ptr<cv::Vec3w>(y);
+      for (int x = 0; x < image.cols; ++x) {
+        uint16_t raw[2];
+        for (int c = 0; c < 2; ++c) {
+          const float v =
+              span > 0.0f ? (src[x][c] - lo) * 65535.0f / span : 0.0f;
+          raw[c] = static_cast<uint16_t>(std::clamp(v, 0.0f, 65535.0f));
+        }
+        dst[x] = cv::Vec3w(0, raw[1], raw[0]);  // BGR: B = 0, G, R
+      }
+    }
+    WriteFileBytes(dir / (name + "_" + Frame(static_cast<int>(f)) + ".png"),
+                   EncodePng(image));
+  }
+  ranges[name] = {{"min", static_cast<double>(lo)},
+                  {"max", static_cast<double>(hi)}};
+}
+
+void SynthKubric(const SynthOptions& options) {
+  if (options.out.empty()) {
+    throw std::invalid_argument("synth kubric: --out is required");
+  }
+  if (options.sequences < 1 || options.frames < 2) {
+    throw std::invalid_argument(
+        "synth kubric needs at least 1 sequence and 2 frames");
+  }
+  const Scene scene = MakeSynthScene(options.seed);
+  PinholeCamera pinhole;
+  pinhole.width = pinhole.height = kSynthSize;
+  pinhole.fx = pinhole.fy = kSynthFocalMm / kSynthSensorMm * kSynthSize;
+  pinhole.cx = pinhole.cy = (kSynthSize - 1) / 2.0;
+  // Camera steps of 0.15 and 1.5 degrees: flows of tens of pixels (MOVi-F's
+  // moving camera), and posed pairs inside the covisibility range.
+  SynthTrajectoryOptions motion;
+  motion.step = 0.15;
+  motion.turn_degrees = 1.5;
+  SynthFrames frames_written(options,
+                             static_cast<uint64_t>(options.sequences) *
+                                 static_cast<uint64_t>(options.frames));
+  for (int s = 0; s < options.sequences; ++s) {
+    // Odd videos use the normalised flow unit of 2021-09 .. 2022-02 renders.
+    const bool normalized = s % 2 == 1;
+    const fs::path dir = options.out / ("video_" + Frame(s).substr(1));
+    std::error_code error;
+    fs::create_directories(dir, error);
+    if (error) throw FileError(dir, "cannot create folder: " + error.message());
+    // The worker moves the camera one frame beyond both ends so the first
+    // backward and last forward flows are defined: poses[0] is frame -1.
+    const std::vector<Rigid3d> trajectory =
+        SynthTrajectory(options.seed, s, options.frames + 2, motion);
+    std::vector<StoredPose> poses;
+    std::vector<RayCastCamera> cameras;
+    for (const Rigid3d& pose : trajectory) {
+      poses.push_back(StorePose(pose));
+      cameras.emplace_back(pinhole, poses.back().cam_from_world);
+    }
+    const double row_scale = normalized ? 1.0 / kSynthSize : 1.0;
+    const double col_scale = normalized ? 1.0 / kSynthSize : 1.0;
+    std::vector<cv::Mat> forward, backward;
+    json positions = json::array(), quaternions = json::array();
+    for (int f = 0; f < options.frames; ++f) {
+      const RayCastCamera& camera = cameras[f + 1];
+      const RenderResult render = Render(scene, camera);
+      cv::Mat rgba;
+      cv::cvtColor(render.image, rgba, cv::COLOR_BGR2BGRA);
+      WriteFileBytes(RgbaPath(dir, f), EncodePng(rgba));
+      // Distance to the camera centre; Blender's background z of 1e10
+      // scaled to a distance as z_to_depth does.
+      cv::Mat distance = render.distance.clone();
+      for (int y = 0; y < distance.rows; ++y) {
+        float* d = distance.ptr<float>(y);
+        for (int x = 0; x < distance.cols; ++x) {
+          if (std::isfinite(d[x])) continue;
+          const Vector3d ray = PixelToRay(pinhole, Vector2d(x, y));
+          d[x] = static_cast<float>(1e10 * ray.norm() / ray.z());
+        }
+      }
+      std::vector<uchar> tiff;
+      cv::imencode(".tiff", distance, tiff, {cv::IMWRITE_TIFF_COMPRESSION, 1});
+      WriteFileBytes(DepthPath(dir, f), ByteSpan(tiff.data(), tiff.size()));
+      forward.push_back(
+          KubricFlow(Correspondence(scene, camera, cameras[f + 2]),
+                     1.0,
+                     row_scale,
+                     col_scale));
+      backward.push_back(KubricFlow(Correspondence(scene, camera, cameras[f]),
+                                    -1.0,
+                                    row_scale,
+                                    col_scale));
+      const StoredPose& pose = poses[f + 1];
+      positions.push_back(
+          {pose.position[0], pose.position[1], pose.position[2]});
+      quaternions.push_back({pose.quaternion[0],
+                             pose.quaternion[1],
+                             pose.quaternion[2],
+                             pose.quaternion[3]});
+      frames_written.Written();
+    }
+    json ranges = json::object();
+    WriteFlowBatch(dir, "forward_flow", forward, ranges);
+    WriteFlowBatch(dir, "backward_flow", backward, ranges);
+    WriteFileBytes(dir / "data_ranges.json", AsBytes(ranges.dump(2)));
+
+    const double f_over_w = kSynthFocalMm / kSynthSensorMm;
+    const Rigid3d last = poses[options.frames].cam_from_world.Inverse();
+    const Matrix3d last_gl =
+        last.rotation * OpenCVFromCameraAxes(CameraAxes::kOpenGL);
+    json world = json::array();
+    for (int r = 0; r < 4; ++r) {
+      json row = json::array();
+      for (int c = 0; c < 4; ++c) {
+        row.push_back(r < 3 ? (c < 3 ? last_gl(r, c) : last.translation[r])
+                            : (c < 3 ? 0.0 : 1.0));
+      }
+      world.push_back(row);
+    }
+    const json metadata = {
+        {"flags",
+         {{"frame_start", 1},
+          {"frame_end", options.frames},
+          {"resolution", kSynthSize},
+          {"seed", options.seed}}},
+        {"metadata",
+         {{"resolution", {kSynthSize, kSynthSize}},
+          {"frame_rate", 12},
+          {"num_frames", options.frames},
+          {"flow_unit_note",
+           normalized ? "synthetic: normalised flow (Kubric 2021-09..2022-02)"
+                      : "synthetic: pixel flow"}}},
+        {"camera",
+         {{"focal_length", kSynthFocalMm},
+          {"sensor_width", kSynthSensorMm},
+          {"field_of_view",
+           2.0 * std::atan2(kSynthSensorMm / 2, kSynthFocalMm)},
+          {"positions", positions},
+          {"quaternions", quaternions},
+          {"K",
+           {{f_over_w, 0.0, -0.5}, {0.0, -f_over_w, -0.5}, {0.0, 0.0, -1.0}}},
+          {"R", world}}},
+        {"instances", json::array()},
+    };
+    WriteFileBytes(dir / "metadata.json", AsBytes(metadata.dump(2)));
+    WriteFileBytes(dir / "events.json",
+                   AsBytes(json{{"collisions", json::array()}}.dump(2)));
+  }
+}
+
+}  // namespace
+
+const DatasetReader& KubricReader() {
+  static const DatasetReader reader{OpenKubric,
+                                    SynthKubric,
+                                    {},
+                                    {kPassAuto, kPassPixels, kPassNormalized},
+                                    {},
+                                    "docs/datasets/kubric.md",
+                                    {TaskKind::kFlow, TaskKind::kPosed}};
+  return reader;
+}
+
+}  // namespace panconvert

@@ -1,0 +1,907 @@
+#include "readers/megadepth.h"
+
+#include "core/depth_flow.h"
+#include "core/random.h"
+#include "formats/array.h"
+#include "formats/binary_io.h"
+#include "formats/file_error.h"
+#include "formats/hdf5_dataset.h"
+
+#include <Eigen/Geometry>
+#include <opencv2/imgproc.hpp>
+
+#include "synth/ray_caster.h"
+#include "synth/synth_scene.h"
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <locale>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <system_error>
+#include <tuple>
+#include <unordered_map>
+#include <utility>
+#include <vector>
+
+namespace panconvert {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr std::string_view kDataset = "megadepth";
+constexpr const char* kSfmFolder = "Undistorted_SfM";
+constexpr const char* kDepthRoot = "phoenix/S6/zl548/MegaDepth_v1";
+// Undistorted_SfM comes from sparse/manhattan/0, whose MVS depth is dense0.
+constexpr const char* kDenseFolder = "dense0";
+constexpr std::string_view kValidRule =
+    "depth0 > 0 and finite (0 = MegaDepth hole); X in front of camera 1; p1 "
+    "inside img1 (0 <= x <= W-1, 0 <= y <= H-1); among the up to 4 img1 "
+    "pixels around p1 with depth > 0, the closest to z1 within "
+    "|z_map - z1| / z_map <= 0.05; |u|, |v| < flow_bound_px";
+
+fs::path ModelFile(const MegaDepthScene& scene, const std::string& stem) {
+  return scene.model_dir / (stem + (scene.binary_model ? ".bin" : ".txt"));
+}
+
+bool HoldsModel(const fs::path& scene_dir) {
+  std::error_code error;
+  return fs::is_regular_file(scene_dir / "sparse" / "images.bin", error) ||
+         fs::is_regular_file(scene_dir / "sparse-txt" / "images.txt", error);
+}
+
+// D2-Net: '%s.h5' % os.path.splitext(image_name)[0].
+fs::path DepthPathFor(const fs::path& root,
+                      const std::string& scene,
+                      const std::string& image_name) {
+  return root / kDepthRoot / scene / kDenseFolder / "depths" /
+         fs::path(image_name).replace_extension(".h5");
+}
+
+std::string StemOf(const std::string& image_name) {
+  return fs::path(image_name).replace_extension("").generic_string();
+}
+
+// Image names come from the model and become paths under root: refuse
+// anything that could leave images/ (absolute paths, "..").
+void CheckImageName(const fs::path& images_file, const ColmapImage& image) {
+  const fs::path name(image.name);
+  bool bad = image.name.empty() || name.is_absolute();
+  for (const fs::path& part : name) bad = bad || part == "..";
+  if (bad) {
+    throw FileError(images_file,
+                    "image " + std::to_string(image.image_id) + " has name '" +
+                        image.name + "', not a relative file name");
+  }
+}
+
+void CheckPairOptions(const MegaDepthPairOptions& options) {
+  if (!std::isfinite(options.min_overlap) ||
+      !std::isfinite(options.max_overlap) ||
+      options.min_overlap > options.max_overlap ||
+      options.max_pairs_per_image < 0) {
+    throw std::invalid_argument(
+        "megadepth pair options: need finite min_overlap <= max_overlap and "
+        "max_pairs_per_image >= 0");
+  }
+}
+
+struct MegaDepthEntry {
+  PlannedSample planned;
+  std::string scene;
+  std::string reverse_key;
+  PinholeCamera camera0, camera1;
+  Rigid3d cam1_from_cam0;
+  SourcePath image0, image1, depth0, depth1;
+  int64_t shared_points = 0, points0 = 0, points1 = 0;
+  double overlap_01 = 0.0, overlap_10 = 0.0, score = 0.0;
+};
+
+class MegaDepthSource : public EntrySampleSource<MegaDepthEntry> {
+ public:
+  using EntrySampleSource::EntrySampleSource;
+
+ protected:
+  Sample ConvertEntry(const MegaDepthEntry& entry) const override {
+    SampleImage image0 = ReadSampleImage(entry.image0);
+    SampleImage image1 = ReadSampleImage(entry.image1);
+    const cv::Mat depth0 = ReadMegaDepthDepth(entry.depth0);
+    const cv::Mat depth1 = ReadMegaDepthDepth(entry.depth1);
+    const std::string& key = entry.planned.key;
+    CheckSameSize(image0.size, depth0.size(), key + " img0 vs its depth");
+    CheckSameSize(image1.size, depth1.size(), key + " img1 vs its depth");
+    CheckSameSize(cv::Size(entry.camera0.width, entry.camera0.height),
+                  depth0.size(),
+                  key + " camera0 (model) vs depth0");
+    CheckSameSize(cv::Size(entry.camera1.width, entry.camera1.height),
+                  depth1.size(),
+                  key + " camera1 (model) vs depth1");
+
+    DepthToFlowOptions flow_options;
+    flow_options.occlusion_threshold = kMegaDepthOcclusionThreshold;
+    DepthToFlowResult result = DepthPoseToFlow(entry.camera0,
+                                               depth0,
+                                               entry.camera1,
+                                               entry.cam1_from_cam0,
+                                               DepthKind::kPlanarZ,
+                                               depth1,
+                                               flow_options);
+    FinalizeFlowField(result.flow);
+
+    Sample sample;
+    sample.key = key;
+    sample.image0 = std::move(image0.bytes);
+    sample.image1 = std::move(image1.bytes);
+    sample.image0_ext = image0.ext;
+    sample.image1_ext = image1.ext;
+    sample.flow = std::move(result.flow);
+    sample.meta = BaseSampleMeta(entry.planned,
+                                 "unsplit",
+                                 entry.reverse_key,
+                                 image0.size,
+                                 image1.size,
+                                 kValidRule);
+    sample.meta["scene"] = entry.scene;
+    sample.meta["camera_model"] = "pinhole";
+    sample.meta["K0"] = CameraMatrixJson(
+        entry.camera0.fx, entry.camera0.fy, entry.camera0.cx, entry.camera0.cy);
+    sample.meta["K1"] = CameraMatrixJson(
+        entry.camera1.fx, entry.camera1.fy, entry.camera1.cx, entry.camera1.cy);
+    sample.meta["T_10"] = PoseMatrixJson(entry.cam1_from_cam0);
+    sample.meta["depth_unit"] = "sfm";
+    sample.meta["depth_kind"] = "planar_z";
+    sample.meta["occlusion_threshold"] = kMegaDepthOcclusionThreshold;
+    sample.meta["overlap"] = {{"definition", "d2net_sfm_points"},
+                              {"shared_points", entry.shared_points},
+                              {"points0", entry.points0},
+                              {"points1", entry.points1},
+                              {"overlap_01", entry.overlap_01},
+                              {"overlap_10", entry.overlap_10},
+                              {"score", entry.score}};
+    return sample;
+  }
+};
+
+// Entries of both directions of every selected pair of one scene.
+// The scored pairs of `scene` that `listed` names (either order), in scored
+// order; throws FileError for a listed pair of this scene that is not among
+// them (unknown image or no shared SfM point).
+std::vector<MegaDepthPair> ListedScenePairs(
+    const std::vector<MegaDepthPair>& scored,
+    const std::string& scene,
+    const std::vector<MegaDepthListedPair>& listed) {
+  std::vector<const MegaDepthListedPair*> wanted;
+  for (const MegaDepthListedPair& pair : listed) {
+    if (pair.scene == scene) wanted.push_back(&pair);
+  }
+  std::vector<MegaDepthPair> kept;
+  std::vector<bool> found(wanted.size(), false);
+  for (const MegaDepthPair& pair : scored) {
+    bool keep = false;
+    for (size_t w = 0; w < wanted.size(); ++w) {
+      const MegaDepthListedPair& l = *wanted[w];
+      if ((l.image0 == pair.name0 && l.image1 == pair.name1) ||
+          (l.image0 == pair.name1 && l.image1 == pair.name0)) {
+        found[w] = true;
+        keep = true;
+      }
+    }
+    if (keep) kept.push_back(pair);
+  }
+  for (size_t w = 0; w < wanted.size(); ++w) {
+    if (found[w]) continue;
+    const MegaDepthListedPair& l = *wanted[w];
+    throw FileError(l.file,
+                    "line " + std::to_string(l.line) + ": pair " + l.image0 +
+                        " / " + l.image1 + " of scene " + scene +
+                        " is not a co-visible pair of images with "
+                        "depth in its model");
+  }
+  return kept;
+}
+
+void AppendSceneEntries(const fs::path& root,
+                        const MegaDepthScene& scene,
+                        const std::vector<MegaDepthPair>& pairs,
+                        std::vector<MegaDepthEntry>& entries) {
+  const std::string images_file =
+      RelativeToRoot(root, ModelFile(scene, "images"));
+  for (const MegaDepthPair& pair : pairs) {
+    const MegaDepthImage& a = scene.images.at(pair.index0);
+    const MegaDepthImage& b = scene.images.at(pair.index1);
+    const std::string key_ab =
+        MakeSampleKey("megadepth_" + scene.name + "_" + StemOf(a.image.name) +
+                      "_" + StemOf(b.image.name));
+    const std::string key_ba =
+        MakeSampleKey("megadepth_" + scene.name + "_" + StemOf(b.image.name) +
+                      "_" + StemOf(a.image.name));
+    for (int direction = 0; direction < 2; ++direction) {
+      const bool forward = direction == 0;
+      const MegaDepthImage& i0 = forward ? a : b;
+      const MegaDepthImage& i1 = forward ? b : a;
+      MegaDepthEntry entry;
+      entry.scene = scene.name;
+      entry.planned.key = forward ? key_ab : key_ba;
+      entry.reverse_key = forward ? key_ba : key_ab;
+      entry.planned.dataset = std::string(kDataset);
+      entry.planned.task = TaskKind::kPosed;
+      entry.camera0 = i0.camera;
+      entry.camera1 = i1.camera;
+      entry.cam1_from_cam0 = MegaDepthCam1FromCam0(i0.image, i1.image);
+      entry.image0 = i0.image_path;
+      entry.image1 = i1.image_path;
+      entry.depth0 = i0.depth_path;
+      entry.depth1 = i1.depth_path;
+      entry.shared_points = pair.shared_points;
+      entry.points0 = forward ? pair.points0 : pair.points1;
+      entry.points1 = forward ? pair.points1 : pair.points0;
+      entry.overlap_01 = forward ? pair.overlap_01 : pair.overlap_10;
+      entry.overlap_10 = forward ? pair.overlap_10 : pair.overlap_01;
+      entry.score = pair.score;
+      entry.planned.source_paths = {RelativeToRoot(root, entry.image0),
+                                    RelativeToRoot(root, entry.image1),
+                                    RelativeToRoot(root, entry.depth0),
+                                    RelativeToRoot(root, entry.depth1),
+                                    images_file};
+      // JPEGs (~0.4 byte per pixel each) + float32 flow and mask of img0.
+      const uint64_t pixels0 =
+          static_cast<uint64_t>(i0.camera.width) * i0.camera.height;
+      const uint64_t pixels1 =
+          static_cast<uint64_t>(i1.camera.width) * i1.camera.height;
+      entry.planned.estimated_bytes =
+          (pixels0 + pixels1) * 2 / 5 + pixels0 * 9 + 4096;
+      entries.push_back(std::move(entry));
+    }
+  }
+}
+
+std::unique_ptr<SampleSource> OpenMegaDepthDefault(
+    const ReaderOptions& options) {
+  return OpenMegaDepth(options, MegaDepthPairOptions{});
+}
+
+// ---------------------------------------------------------------------------
+// Synthetic MegaDepth.
+
+// COLMAP's text writer puts a count line at the end of the header of
+// images.txt and points3D.txt ("# Number of images: N, mean observations per
+// image: M"); D2-Net skips exactly 4 (images) and 3 (points3D) header lines,
+// so the synthetic files carry it too.
+std::string WithCountLine(const std::string& text, const std::string& line) {
+  size_t end = 0;
+  while (end < text.size() && text[end] == '#') {
+    const size_t newline = text.find('\n', end);
+    if (newline == std::string::npos) break;
+    end = newline + 1;
+  }
+  return text.substr(0, end) + line + "\n" + text.substr(end);
+}
+
+std::string MeanText(double value) {
+  std::ostringstream out;
+  out.imbue(std::locale::classic());
+  out << value;
+  return out.str();
+}
+
+// Synthetic image names in MegaDepth's Flickr style "<id>_<hash>_o.jpg".
+std::string SynthImageName(SplitMix64& random) {
+  char name[64];
+  std::snprintf(
+      name,
+      sizeof(name),
+      "%09llu_%010llx_o.jpg",
+      static_cast<unsigned long long>(random.Next() % 1000000000ULL),
+      static_cast<unsigned long long>(random.Next() & 0xffffffffffULL));
+  return name;
+}
+
+void CreateFolder(const fs::path& dir) {
+  std::error_code error;
+  fs::create_directories(dir, error);
+  if (error) throw FileError(dir, "cannot create folder: " + error.message());
+}
+
+// Scene primitives whose depth the synthetic MVS leaves empty: the tilted
+// rectangle (index 5 of MakeDemoScene, a "reflective" surface) and the back
+// wall (index 1) above y = -1.7 ("sky" seen over the scene).
+bool IsSynthHole(const RenderResult& render, int row, int col) {
+  const int primitive = render.primitive.at<int32_t>(row, col);
+  if (primitive < 0) return true;
+  if (primitive == 5) return true;
+  const cv::Vec3d point = render.points.at<cv::Vec3d>(row, col);
+  return primitive == 1 && point[1] < -1.7;
+}
+
+void SynthMegaDepth(const SynthOptions& options) {
+  if (options.out.empty()) {
+    throw std::invalid_argument("synth megadepth: --out is required");
+  }
+  if (options.sequences < 1 || options.frames < 2) {
+    throw std::invalid_argument(
+        "synth megadepth: sequences >= 1 and frames >= 2 are required");
+  }
+  // 4:3 like most MegaDepth photos (real ones are ~1600x1200); float32 depth
+  // is 1.2 MB, far above the 100 KiB rule.
+  constexpr int kWidth = 640;
+  constexpr int kHeight = 480;
+  constexpr double kPi = 3.14159265358979323846;
+  // Views spread over a fixed arc and pan whatever their number, so that
+  // wide pairs stay within what photometric validation can judge.
+  constexpr double kArcDegrees = 48.0;
+  constexpr double kPanSpan = 1.2;  // scene units, first to last view
+  constexpr double kMaxMatchDegrees = 40.0;
+  const Scene scene = MakeSynthScene(options.seed);
+
+  SynthFrames frames_written(options,
+                             static_cast<uint64_t>(options.sequences) *
+                                 static_cast<uint64_t>(options.frames + 1));
+  for (int s = 0; s < options.sequences; ++s) {
+    char scene_name[16];
+    std::snprintf(scene_name, sizeof(scene_name), "%04d", s);
+    const fs::path scene_dir = options.out / kSfmFolder / scene_name;
+    const fs::path images_dir = scene_dir / "images";
+    const fs::path depths_dir =
+        options.out / kDepthRoot / scene_name / kDenseFolder / "depths";
+    CreateFolder(images_dir);
+    CreateFolder(depths_dir);
+    SplitMix64 random = SplitMix64::FromSeedAndKey(
+        options.seed, "synth_megadepth_" + std::string(scene_name));
+
+    // `frames` views orbiting the scene centre over kArcDegrees, panning
+    // sideways and zooming in and out (as photos of a landmark do), so the
+    // SfM overlap falls with the distance between views; plus one more view
+    // whose depth file is an ordinal map (< 100 KiB) the reader must skip.
+    const int views = options.frames + 1;
+    const Vector3d target(0.0, -0.3, 2.0);
+    const Vector3d base_eye(0.0, -3.0, -1.5);
+    std::vector<ColmapCamera> cameras;
+    std::vector<ColmapImage> images;
+    std::vector<RayCastCamera> ray_cameras;
+    std::vector<RenderResult> renders;
+    for (int k = 0; k < views; ++k) {
+      const double spread = static_cast<double>(k) / (views - 1) - 0.5;
+      const double angle =
+          (kArcDegrees * spread + 2.0 * (random.UniformDouble() - 0.5)) * kPi /
+          180.0;
+      const Vector3d offset = base_eye - target;
+      const Vector3d eye =
+          target +
+          Vector3d(
+              std::cos(angle) * offset.x() + std::sin(angle) * offset.z(),
+              offset.y() * (1.0 + 0.05 * (k % 2)),
+              -std::sin(angle) * offset.x() + std::cos(angle) * offset.z());
+      const Vector3d pan(kPanSpan * spread, 0.0, 0.0);
+      const Rigid3d look = LookAt(eye, target + pan);
+      // Store the quaternion and render with the pose it encodes, so the
+      // model's values are exactly the rendered geometry.
+      Eigen::Quaterniond q(look.rotation);
+      if (q.w() < 0) q.coeffs() *= -1.0;
+      ColmapImage image;
+      image.image_id = static_cast<uint32_t>(k + 1);
+      image.camera_id = static_cast<uint32_t>(k + 1);
+      image.qvec_wxyz = Vector4d(q.w(), q.x(), q.y(), q.z());
+      image.tvec = look.translation;
+      image.name = SynthImageName(random);
+      const Rigid3d pose = image.CamFromWorld();
+
+      // One PINHOLE camera per image, as image_undistorter writes them;
+      // COLMAP's principal point is in half-pixel centres.
+      ColmapCamera camera;
+      camera.camera_id = image.camera_id;
+      camera.model = "PINHOLE";
+      camera.width = kWidth;
+      camera.height = kHeight;
+      const double f = 560.0 * (1.0 + 0.15 * (k % 3));
+      camera.params = {
+          f, f * 1.002, 320.0 + 1.5 * (k % 3), 240.0 - 1.0 * (k % 2)};
+      PinholeCamera pinhole;
+      pinhole.width = kWidth;
+      pinhole.height = kHeight;
+      pinhole.fx = camera.params[0];
+      pinhole.fy = camera.params[1];
+      pinhole.cx = camera.params[2] - 0.5;
+      pinhole.cy = camera.params[3] - 0.5;
+      ray_cameras.emplace_back(pinhole, pose);
+      renders.push_back(Render(scene, ray_cameras.back()));
+      cameras.push_back(camera);
+      images.push_back(image);
+      frames_written.Written();
+    }
+
+    // SfM points: hit points on a 20 px grid of every view, observed by every
+    // view that sees them unoccluded and within the point's matching range:
+    // features match only up to some change of viewing angle, drawn per point
+    // in [0, kMaxMatchDegrees) against the view that found it. So, as in real
+    // reconstructions, tracks thin out with the angle between views and the
+    // D2-Net overlap falls with it. Each image also has a few keypoints
+    // without a 3D point (POINT3D_ID -1).
+    std::vector<ColmapPoint3D> points;
+    for (int k = 0; k < views; ++k) {
+      for (int row = 10; row < kHeight; row += 20) {
+        for (int col = 10; col < kWidth; col += 20) {
+          if (renders[k].primitive.at<int32_t>(row, col) < 0) continue;
+          const cv::Vec3d p = renders[k].points.at<cv::Vec3d>(row, col);
+          ColmapPoint3D point;
+          point.point3D_id = points.size() + 1;
+          point.xyz = Vector3d(p[0], p[1], p[2]);
+          const cv::Vec3b bgr = renders[k].image.at<cv::Vec3b>(row, col);
+          point.rgb = {bgr[2], bgr[1], bgr[0]};
+          point.error = 0.5;
+          const double max_angle =
+              kMaxMatchDegrees * kPi / 180.0 * random.UniformDouble();
+          const Vector3d seen_from =
+              (point.xyz - ray_cameras[k].centre()).normalized();
+          for (int m = 0; m < views; ++m) {
+            const PointProjection projection =
+                ray_cameras[m].ProjectPoint(point.xyz);
+            if (!projection.in_front || !InView(kWidth,
+                                                kHeight,
+                                                projection.pixel.x(),
+                                                projection.pixel.y())) {
+              continue;
+            }
+            const Vector3d centre = ray_cameras[m].centre();
+            const std::optional<RayHit> hit =
+                CastRay(scene, centre, point.xyz - centre, 1e-9);
+            if (!hit || hit->t < 1.0 - 1e-6) continue;
+            const double cosine =
+                seen_from.dot((point.xyz - centre).normalized());
+            if (m != k && std::acos(std::min(1.0, cosine)) >= max_angle) {
+              continue;
+            }
+            ColmapImage& image = images[m];
+            point.track.push_back(
+                {image.image_id, static_cast<uint32_t>(image.points2D.size())});
+            image.points2D.push_back(projection.pixel + Vector2d(0.5, 0.5));
+            image.point3D_ids.push_back(point.point3D_id);
+          }
+          points.push_back(std::move(point));
+        }
+      }
+    }
+    size_t observations = 0;
+    for (ColmapImage& image : images) {
+      observations += image.points2D.size();
+      for (int j = 0; j < 4; ++j) {
+        image.points2D.push_back(Vector2d(40.5 + 140.0 * j, 60.5 + 80.0 * j));
+        image.point3D_ids.push_back(kColmapInvalidPoint3D);
+      }
+    }
+
+    // Images, depth (0 = hole) and the ordinal stand-in.
+    for (int k = 0; k < views; ++k) {
+      WriteFileBytes(images_dir / images[k].name, EncodeJpeg(renders[k].image));
+      const fs::path depth_path =
+          depths_dir / fs::path(images[k].name).replace_extension(".h5");
+      cv::Mat depth(kHeight, kWidth, CV_32FC1);
+      for (int row = 0; row < kHeight; ++row) {
+        for (int col = 0; col < kWidth; ++col) {
+          depth.at<float>(row, col) =
+              IsSynthHole(renders[k], row, col)
+                  ? 0.0f
+                  : renders[k].depth.at<float>(row, col);
+        }
+      }
+      if (k == views - 1) {
+        // Ordinal / foreground map under the same name: 0/1 values,
+        // compressed, far below 100 KiB.
+        cv::Mat ordinal;
+        cv::threshold(depth, ordinal, 3.0, 1.0, cv::THRESH_BINARY);
+        WriteHdf5Dataset(depth_path, "depth", ArrayFromMat(ordinal), 9);
+      } else {
+        WriteHdf5Dataset(depth_path, "depth", ArrayFromMat(depth), 0);
+      }
+    }
+
+    // The model: binary sparse/ for even scenes (image_undistorter's
+    // output), text sparse-txt/ for odd ones (D2-Net's model_converter copy).
+    if (s % 2 == 0) {
+      const fs::path sparse = scene_dir / "sparse";
+      CreateFolder(sparse);
+      WriteFileBytes(sparse / "cameras.bin",
+                     EncodeColmapCamerasBinary(cameras));
+      WriteFileBytes(sparse / "images.bin", EncodeColmapImagesBinary(images));
+      WriteFileBytes(sparse / "points3D.bin",
+                     EncodeColmapPoints3DBinary(points));
+    } else {
+      const fs::path sparse = scene_dir / "sparse-txt";
+      CreateFolder(sparse);
+      std::ostringstream cameras_text, images_text, points_text;
+      WriteColmapCamerasText(cameras_text, cameras);
+      WriteColmapImagesText(images_text, images);
+      WriteColmapPoints3DText(points_text, points);
+      WriteFileBytes(sparse / "cameras.txt", AsBytes(cameras_text.str()));
+      WriteFileBytes(
+          sparse / "images.txt",
+          AsBytes(WithCountLine(
+              images_text.str(),
+              "# Number of images: " + std::to_string(images.size()) +
+                  ", mean observations per image: " +
+                  MeanText(static_cast<double>(observations) /
+                           images.size()))));
+      WriteFileBytes(
+          sparse / "points3D.txt",
+          AsBytes(WithCountLine(
+              points_text.str(),
+              "# Number of points: " + std::to_string(points.size()) +
+                  ", mean track length: " +
+                  MeanText(points.empty() ? 0.0
+                                          : static_cast<double>(observations) /
+                                                points.size()))));
+    }
+  }
+}
+
+}  // namespace
+
+std::vector<std::string> ListMegaDepthScenes(const fs::path& root) {
+  CheckDatasetRoot(root, kDataset);
+  const fs::path sfm = root / kSfmFolder;
+  std::error_code error;
+  if (!fs::is_directory(sfm, error)) {
+    throw FileError(root,
+                    "holds no Undistorted_SfM folder (D2-Net undistorted "
+                    "MegaDepth layout)");
+  }
+  std::vector<std::string> scenes;
+  for (const fs::path& dir : ListDirectory(sfm)) {
+    if (fs::is_directory(dir, error) && HoldsModel(dir)) {
+      scenes.push_back(dir.filename().string());
+    }
+  }
+  if (scenes.empty()) {
+    throw FileError(sfm,
+                    "holds no scene with sparse/images.bin or "
+                    "sparse-txt/images.txt");
+  }
+  return scenes;
+}
+
+MegaDepthScene ReadMegaDepthScene(const fs::path& root,
+                                  const std::string& name) {
+  MegaDepthScene scene;
+  scene.name = name;
+  const fs::path scene_dir = root / kSfmFolder / name;
+  std::error_code error;
+  scene.binary_model =
+      fs::is_regular_file(scene_dir / "sparse" / "images.bin", error);
+  scene.model_dir = scene_dir / (scene.binary_model ? "sparse" : "sparse-txt");
+  const fs::path cameras_file = ModelFile(scene, "cameras");
+  const fs::path images_file = ModelFile(scene, "images");
+  const std::vector<ColmapCamera> cameras = ReadColmapCameras(cameras_file);
+  const std::vector<ColmapImage> images = ReadColmapImages(images_file);
+
+  std::unordered_map<uint32_t, PinholeCamera> pinholes;
+  for (const ColmapCamera& camera : cameras) {
+    const std::optional<PinholeCamera> pinhole = camera.ToPinhole();
+    if (!pinhole) {
+      throw FileError(cameras_file,
+                      "camera " + std::to_string(camera.camera_id) + " is " +
+                          camera.model +
+                          "; the undistorted layout has PINHOLE cameras "
+                          "(COLMAP image_undistorter)");
+    }
+    try {
+      CheckCamera(*pinhole);
+    } catch (const std::invalid_argument& e) {
+      throw FileError(
+          cameras_file,
+          "camera " + std::to_string(camera.camera_id) + ": " + e.what());
+    }
+    pinholes[camera.camera_id] = *pinhole;
+  }
+  for (const ColmapImage& image : images) {
+    CheckImageName(images_file, image);
+    const auto camera = pinholes.find(image.camera_id);
+    if (camera == pinholes.end()) {
+      throw FileError(images_file,
+                      "image " + std::to_string(image.image_id) + " '" +
+                          image.name + "' refers to camera " +
+                          std::to_string(image.camera_id) + ", which " +
+                          cameras_file.filename().string() + " does not list");
+    }
+    // D2-Net's rule: an image counts only with a depth file of at least
+    // 100 KiB; smaller files are ordinal depth / masks.
+    const fs::path depth = DepthPathFor(root, name, image.name);
+    const uintmax_t bytes = fs::file_size(depth, error);
+    if (error) {
+      ++scene.skipped_no_depth;
+      error.clear();
+      continue;
+    }
+    if (bytes < kMegaDepthMinDepthFileBytes) {
+      ++scene.skipped_small_depth;
+      continue;
+    }
+    MegaDepthImage usable;
+    usable.image = image;
+    usable.camera = camera->second;
+    usable.image_path = scene_dir / "images" / image.name;
+    usable.depth_path = depth;
+    scene.images.push_back(std::move(usable));
+  }
+  return scene;
+}
+
+std::vector<MegaDepthPair> ScoreD2NetOverlap(
+    const std::vector<ColmapImage>& images) {
+  // Distinct point ids per image and, per point, the images observing it.
+  std::vector<int64_t> counts(images.size(), 0);
+  std::unordered_map<uint64_t, std::vector<uint32_t>> observers;
+  for (size_t i = 0; i < images.size(); ++i) {
+    std::vector<uint64_t> ids;
+    ids.reserve(images[i].point3D_ids.size());
+    for (uint64_t id : images[i].point3D_ids) {
+      if (id != kColmapInvalidPoint3D) ids.push_back(id);
+    }
+    std::sort(ids.begin(), ids.end());
+    ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
+    counts[i] = static_cast<int64_t>(ids.size());
+    for (uint64_t id : ids) observers[id].push_back(static_cast<uint32_t>(i));
+  }
+  // Shared counts per pair: each point adds one to every pair of its
+  // observers (observer lists are ascending, images were visited in order).
+  // A dense upper triangle up to 4096 images (64 MiB of int32), a hash map
+  // beyond.
+  constexpr size_t kDenseLimit = 4096;
+  const size_t n = images.size();
+  const bool dense = n <= kDenseLimit;
+  std::vector<int32_t> dense_counts(dense ? n * n : 0, 0);
+  std::unordered_map<uint64_t, int64_t> sparse_counts;
+  for (const auto& [id, list] : observers) {
+    for (size_t a = 0; a < list.size(); ++a) {
+      for (size_t b = a + 1; b < list.size(); ++b) {
+        if (dense) {
+          ++dense_counts[size_t{list[a]} * n + list[b]];
+        } else {
+          ++sparse_counts[(uint64_t{list[a]} << 32) | list[b]];
+        }
+      }
+    }
+  }
+  std::vector<MegaDepthPair> pairs;
+  auto add = [&](size_t i, size_t j, int64_t shared) {
+    MegaDepthPair pair;
+    pair.index0 = i;
+    pair.index1 = j;
+    pair.name0 = images[i].name;
+    pair.name1 = images[j].name;
+    pair.image_id0 = images[i].image_id;
+    pair.image_id1 = images[j].image_id;
+    pair.shared_points = shared;
+    pair.points0 = counts[i];
+    pair.points1 = counts[j];
+    pair.overlap_01 = static_cast<double>(shared) / pair.points0;
+    pair.overlap_10 = static_cast<double>(shared) / pair.points1;
+    pair.score = std::min(pair.overlap_01, pair.overlap_10);
+    pairs.push_back(std::move(pair));
+  };
+  if (dense) {
+    for (size_t i = 0; i < n; ++i) {
+      for (size_t j = i + 1; j < n; ++j) {
+        if (dense_counts[i * n + j] > 0) add(i, j, dense_counts[i * n + j]);
+      }
+    }
+  } else {
+    pairs.reserve(sparse_counts.size());
+    for (const auto& [key, shared] : sparse_counts) {
+      add(static_cast<size_t>(key >> 32),
+          static_cast<size_t>(key & 0xffffffffu),
+          shared);
+    }
+    std::sort(pairs.begin(),
+              pairs.end(),
+              [](const MegaDepthPair& x, const MegaDepthPair& y) {
+                return std::tie(x.index0, x.index1) <
+                       std::tie(y.index0, y.index1);
+              });
+  }
+  return pairs;
+}
+
+std::vector<MegaDepthPair> SelectPairsByOverlap(
+    const std::vector<MegaDepthPair>& scored,
+    const MegaDepthPairOptions& options) {
+  CheckPairOptions(options);
+  std::vector<const MegaDepthPair*> candidates;
+  size_t max_index = 0;
+  for (const MegaDepthPair& pair : scored) {
+    if (pair.shared_points <= 0 || pair.score < options.min_overlap ||
+        pair.score > options.max_overlap) {
+      continue;
+    }
+    candidates.push_back(&pair);
+    max_index = std::max({max_index, pair.index0, pair.index1});
+  }
+  std::sort(candidates.begin(),
+            candidates.end(),
+            [](const MegaDepthPair* x, const MegaDepthPair* y) {
+              if (x->score != y->score) return x->score > y->score;
+              return std::tie(x->index0, x->index1) <
+                     std::tie(y->index0, y->index1);
+            });
+  std::vector<int> taken(candidates.empty() ? 0 : max_index + 1, 0);
+  std::vector<MegaDepthPair> selected;
+  for (const MegaDepthPair* pair : candidates) {
+    if (options.max_pairs_per_image > 0 &&
+        (taken[pair->index0] >= options.max_pairs_per_image ||
+         taken[pair->index1] >= options.max_pairs_per_image)) {
+      continue;
+    }
+    ++taken[pair->index0];
+    ++taken[pair->index1];
+    selected.push_back(*pair);
+  }
+  std::sort(selected.begin(),
+            selected.end(),
+            [](const MegaDepthPair& x, const MegaDepthPair& y) {
+              return std::tie(x.index0, x.index1) <
+                     std::tie(y.index0, y.index1);
+            });
+  return selected;
+}
+
+std::vector<MegaDepthPair> MegaDepthPairs(const fs::path& root,
+                                          const MegaDepthPairOptions& options,
+                                          const ProgressCallback& on_scene) {
+  CheckPairOptions(options);
+  std::vector<MegaDepthPair> all;
+  const std::vector<std::string> names = ListMegaDepthScenes(root);
+  ProgressCounter progress(on_scene, names.size());
+  for (const std::string& name : names) {
+    progress.ThrowIfStopped();
+    const MegaDepthScene scene = ReadMegaDepthScene(root, name);
+    std::vector<ColmapImage> images;
+    images.reserve(scene.images.size());
+    for (const MegaDepthImage& image : scene.images) {
+      images.push_back(image.image);
+    }
+    for (MegaDepthPair& pair :
+         SelectPairsByOverlap(ScoreD2NetOverlap(images), options)) {
+      pair.scene = name;
+      all.push_back(std::move(pair));
+    }
+    progress.Advance();
+  }
+  progress.ThrowIfStopped();
+  return all;
+}
+
+std::vector<MegaDepthListedPair> ReadMegaDepthPairsFile(const fs::path& path) {
+  std::ifstream file = OpenTextFile(path);
+  std::vector<MegaDepthListedPair> pairs;
+  std::string text;
+  int line = 0;
+  while (std::getline(file, text)) {
+    ++line;
+    if (text.find_first_not_of(" \t\r") == std::string::npos) continue;
+    const nlohmann::json doc = nlohmann::json::parse(text, nullptr, false);
+    auto field = [&](const char* name) {
+      if (!doc.is_object() || !doc.contains(name) || !doc[name].is_string() ||
+          doc[name].get<std::string>().empty()) {
+        throw FileError(path,
+                        "line " + std::to_string(line) +
+                            ": expected a JSON object with a string "
+                            "field '" +
+                            name + "'");
+      }
+      return doc[name].get<std::string>();
+    };
+    pairs.push_back(
+        {field("scene"), field("image0"), field("image1"), path, line});
+  }
+  if (file.bad()) throw FileError(path, "read error");
+  return pairs;
+}
+
+std::unique_ptr<SampleSource> OpenMegaDepth(
+    const ReaderOptions& options,
+    const MegaDepthPairOptions& pair_options,
+    const std::vector<MegaDepthListedPair>* listed) {
+  CheckDatasetRoot(options.root, kDataset);
+  if (options.tasks.count(TaskKind::kFlow) > 0 ||
+      options.tasks.count(TaskKind::kStereo) > 0) {
+    throw std::invalid_argument(
+        "megadepth ships neither optical flow nor stereo pairs, only posed "
+        "views (depth + SfM poses); use --tasks posed");
+  }
+  CheckChoice(kDataset, "split", options.split, {});
+  CheckChoice(kDataset, "pass", options.pass, {});
+  CheckChoice(kDataset, "camera", options.camera, {});
+
+  CheckPairOptions(pair_options);
+  std::vector<MegaDepthEntry> entries;
+  for (const std::string& name : ListMegaDepthScenes(options.root)) {
+    MegaDepthScene scene;
+    try {
+      scene = ReadMegaDepthScene(options.root, name);
+    } catch (const FileError& e) {
+      // No model, no pair of this scene: one reject stands for them.
+      PlannedSample planned;
+      planned.key =
+          MakeSampleKey(std::string(kDataset) + "_" + name + "_unreadable");
+      planned.dataset = std::string(kDataset);
+      planned.task = TaskKind::kPosed;
+      planned.source_paths = {SourcePathForReject(options.root, e.path())};
+      AppendPlanningRejects(
+          entries,
+          {PlanningReject(std::move(planned),
+                          e,
+                          "every posed pair of scene " + name +
+                              " is dropped: its pairs cannot be known "
+                              "without its SfM model, so this one reject "
+                              "stands for them")});
+      continue;
+    }
+    std::vector<ColmapImage> images;
+    images.reserve(scene.images.size());
+    for (const MegaDepthImage& image : scene.images) {
+      images.push_back(image.image);
+    }
+    std::vector<MegaDepthPair> pairs;
+    if (listed == nullptr) {
+      pairs = SelectPairsByOverlap(ScoreD2NetOverlap(images), pair_options);
+    } else {
+      pairs = ListedScenePairs(ScoreD2NetOverlap(images), name, *listed);
+    }
+    AppendSceneEntries(options.root, scene, pairs, entries);
+    if (options.limit > 0 && entries.size() >= options.limit) break;
+  }
+  if (listed != nullptr) {
+    const std::vector<std::string> scenes = ListMegaDepthScenes(options.root);
+    for (const MegaDepthListedPair& pair : *listed) {
+      if (std::find(scenes.begin(), scenes.end(), pair.scene) == scenes.end()) {
+        throw FileError(pair.file,
+                        "line " + std::to_string(pair.line) + ": scene '" +
+                            pair.scene + "' is not under " +
+                            options.root.string());
+      }
+    }
+  }
+  ApplyLimit(entries, options.limit);
+
+  nlohmann::json byte_options = {
+      {"tasks", {"posed"}},
+      {"pairs",
+       listed != nullptr
+           ? nlohmann::json{{"pairs_file",
+                             listed->empty() ? std::string()
+                                             : listed->front()
+                                                   .file.filename()
+                                                   .generic_string()},
+                            {"listed_pairs", listed->size()}}
+           : nlohmann::json{{"score", "min of D2-Net directed SfM overlaps"},
+                            {"min_overlap", pair_options.min_overlap},
+                            {"max_overlap", pair_options.max_overlap},
+                            {"max_pairs_per_image",
+                             pair_options.max_pairs_per_image}}},
+      {"depth_folder", kDenseFolder},
+      {"min_depth_file_bytes", kMegaDepthMinDepthFileBytes},
+      {"occlusion_threshold", kMegaDepthOcclusionThreshold},
+      {"model", "sparse/*.bin, else sparse-txt/*.txt"},
+      {"limit", options.limit},
+  };
+  return std::make_unique<MegaDepthSource>(std::move(entries),
+                                           std::move(byte_options));
+}
+
+Rigid3d MegaDepthCam1FromCam0(const ColmapImage& image0,
+                              const ColmapImage& image1) {
+  return RelativePose(image1.CamFromWorld(), image0.CamFromWorld());
+}
+
+const DatasetReader& MegaDepthReader() {
+  static const DatasetReader reader{&OpenMegaDepthDefault,
+                                    &SynthMegaDepth,
+                                    {},
+                                    {},
+                                    {},
+                                    "docs/datasets/megadepth.md",
+                                    {TaskKind::kPosed}};
+  return reader;
+}
+
+}  // namespace panconvert

@@ -1,0 +1,427 @@
+#include "readers/reader.h"
+
+#include "core/check.h"
+#include "core/sha256.h"
+#include "formats/file_error.h"
+#include "formats/image.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <optional>
+#include <stdexcept>
+#include <system_error>
+
+namespace panconvert {
+
+namespace fs = std::filesystem;
+
+void CheckChoice(std::string_view dataset,
+                 std::string_view option,
+                 const std::string& value,
+                 const std::vector<std::string_view>& accepted) {
+  if (value.empty()) return;
+  if (std::find(accepted.begin(), accepted.end(), value) != accepted.end()) {
+    return;
+  }
+  std::string list;
+  for (std::string_view name : accepted) {
+    if (!list.empty()) list += ", ";
+    list += name;
+  }
+  throw std::invalid_argument("unknown --" + std::string(option) + " '" +
+                              value + "' for " + std::string(dataset) +
+                              (list.empty()
+                                   ? std::string(" (it has no such choice)")
+                                   : " (accepted: " + list + ")"));
+}
+
+SampleImage ReadSampleImage(const fs::path& path) {
+  SampleImage image;
+  Bytes bytes = ReadFileBytes(path);
+  const ImageHeader header = CheckImage(bytes, path);
+  image.size = cv::Size(header.width, header.height);
+  if (header.codec == ImageCodec::kPng || header.codec == ImageCodec::kJpeg) {
+    image.ext = header.codec == ImageCodec::kPng ? "png" : "jpg";
+    image.bytes = std::move(bytes);
+    return image;
+  }
+  // PPM (FlyingChairs) and the like: not storable as is (DESIGN.md §3), so
+  // decoded and encoded once to PNG with the fixed settings.
+  const cv::Mat decoded = DecodeImage(bytes, path);
+  image.bytes = EncodePng(decoded);
+  image.ext = "png";
+  image.reencoded = true;
+  return image;
+}
+
+std::string RelativeToRoot(const fs::path& root, const fs::path& path) {
+  const fs::path relative =
+      path.lexically_normal().lexically_relative(root.lexically_normal());
+  const std::string text = relative.generic_string();
+  if (relative.empty() || relative.is_absolute() || text == "." ||
+      text == ".." || text.rfind("../", 0) == 0) {
+    throw FileError(path, "is not inside the dataset root " + root.string());
+  }
+  return text;
+}
+
+std::vector<fs::path> ListDirectory(
+    const fs::path& dir, const std::function<bool(const std::string&)>& keep) {
+  std::error_code error;
+  if (!fs::is_directory(dir, error)) {
+    throw FileError(dir, "is not a folder");
+  }
+  std::vector<fs::path> entries;
+  fs::directory_iterator it(dir, error);
+  if (error) throw FileError(dir, "cannot list folder: " + error.message());
+  for (const fs::directory_entry& entry : it) {
+    const std::string name = entry.path().filename().string();
+    if (!keep || keep(name)) entries.push_back(entry.path());
+  }
+  std::sort(
+      entries.begin(), entries.end(), [](const fs::path& a, const fs::path& b) {
+        return a.filename().string() < b.filename().string();
+      });
+  return entries;
+}
+
+namespace {
+
+// The real path of an existing root (FileError when it cannot be resolved).
+fs::path RealRoot(const fs::path& root) {
+  std::error_code error;
+  fs::path real = fs::canonical(root, error);
+  if (error) {
+    throw FileError(root,
+                    "cannot resolve the dataset root: " + error.message());
+  }
+  return real;
+}
+
+void CheckInsideRealRoot(const fs::path& real_root, const fs::path& path) {
+  std::error_code error;
+  const fs::path real = fs::weakly_canonical(path, error);
+  if (error) throw FileError(path, "cannot resolve: " + error.message());
+  const auto mismatch = std::mismatch(
+      real_root.begin(), real_root.end(), real.begin(), real.end());
+  if (mismatch.first != real_root.end()) {
+    throw FileError(path,
+                    "resolves to " + real.string() +
+                        ", outside the dataset root " + real_root.string() +
+                        " (a symbolic link?); pass --follow-symlinks to read "
+                        "files outside the root");
+  }
+}
+
+// ConfineToRoot's wrapper: checks a sample's source files, then converts.
+class RootConfinedSource : public SampleSource {
+ public:
+  RootConfinedSource(std::unique_ptr<SampleSource> source, fs::path root)
+      : source_(std::move(source)),
+        root_(std::move(root)),
+        real_root_(RealRoot(root_)) {}
+
+  size_t NumSamples() const override { return source_->NumSamples(); }
+  PlannedSample Describe(size_t i) const override {
+    return source_->Describe(i);
+  }
+  Sample Convert(size_t i) const override {
+    const PlannedSample planned = source_->Describe(i);
+    // A planned reject reads nothing: its own error is the reason.
+    if (planned.planning_error) throw *planned.planning_error;
+    for (const std::string& relative : planned.source_paths) {
+      CheckInsideRealRoot(real_root_, root_ / relative);
+    }
+    return source_->Convert(i);
+  }
+  nlohmann::json ByteOptions() const override { return source_->ByteOptions(); }
+
+ private:
+  std::unique_ptr<SampleSource> source_;
+  fs::path root_;
+  fs::path real_root_;
+};
+
+}  // namespace
+
+void CheckInsideRoot(const fs::path& root, const fs::path& path) {
+  CheckInsideRealRoot(RealRoot(root), path);
+}
+
+std::unique_ptr<SampleSource> ConfineToRoot(
+    std::unique_ptr<SampleSource> source, const ReaderOptions& options) {
+  if (options.follow_symlinks || source == nullptr) return source;
+  return std::make_unique<RootConfinedSource>(std::move(source), options.root);
+}
+
+namespace {
+
+// {"file": its name, "sha256": of its bytes}, or "" for none (where it lies
+// does not matter, what it holds does).
+nlohmann::json FileIdentityJson(const fs::path& path) {
+  if (path.empty()) return "";
+  const Bytes bytes = ReadFileBytes(path);
+  Sha256 hasher;
+  hasher.Update(bytes.data(), bytes.size());
+  return {{"file", path.filename().generic_string()},
+          {"sha256", Sha256DigestHex(hasher.Finish())}};
+}
+
+}  // namespace
+
+nlohmann::json ReaderIdentityJson(const ReaderOptions& options,
+                                  const fs::path& pairs_file) {
+  nlohmann::json tasks = nlohmann::json::array();
+  for (TaskKind task : options.tasks) tasks.push_back(TaskKindName(task));
+  return {{"follow_symlinks", options.follow_symlinks},
+          {"tasks", tasks},
+          {"split", options.split},
+          {"pass", options.pass},
+          {"camera", options.camera},
+          {"limit", options.limit},
+          {"seed", options.seed},
+          {"exclusion_file", FileIdentityJson(options.exclusion_file)},
+          {"split_file", FileIdentityJson(options.split_file)},
+          {"pairs_file", FileIdentityJson(pairs_file)}};
+}
+
+void CheckDatasetRoot(const fs::path& root, std::string_view dataset) {
+  std::error_code error;
+  if (root.empty()) {
+    throw std::invalid_argument("--root is required for " +
+                                std::string(dataset));
+  }
+  if (!fs::exists(root, error)) {
+    throw FileError(
+        root, "dataset root of " + std::string(dataset) + " does not exist");
+  }
+  if (!fs::is_directory(root, error)) {
+    throw FileError(
+        root, "dataset root of " + std::string(dataset) + " is not a folder");
+  }
+}
+
+void CheckSameSize(const cv::Size& image,
+                   const cv::Size& flow,
+                   const std::string& what) {
+  if (image != flow) {
+    throw SampleError(what + ": image is " + std::to_string(image.width) + "x" +
+                      std::to_string(image.height) +
+                      " but its ground truth is " + std::to_string(flow.width) +
+                      "x" + std::to_string(flow.height));
+  }
+}
+
+namespace {
+
+// One row of FinalizeFlowField without branches, so that it vectorises
+// (cloned for AVX-512 / AVX2 like the core kernels). |u| < max is false for
+// NaN and for infinities, so it also tests finiteness. Returns how many
+// pixels valid before and finite it invalidated (the bound's count).
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+__attribute__((target_clones("avx512f", "avx2", "default")))
+#endif
+int FinalizeFlowRow(float* __restrict flow,
+                    uint8_t* __restrict valid,
+                    int n,
+                    float max_abs_component) {
+  constexpr float kInfinity = std::numeric_limits<float>::infinity();
+  int beyond = 0;
+  for (int x = 0; x < n; ++x) {
+    const float u = flow[2 * x];
+    const float v = flow[2 * x + 1];
+    // int operands: '&' keeps the test branch-free ('&&' would not).
+    const int was_valid = static_cast<int>(valid[x] != kInvalid);
+    const int finite = static_cast<int>(std::fabs(u) < kInfinity) &
+                       static_cast<int>(std::fabs(v) < kInfinity);
+    const int within = static_cast<int>(std::fabs(u) < max_abs_component) &
+                       static_cast<int>(std::fabs(v) < max_abs_component);
+    const bool ok = (was_valid & within) != 0;
+    beyond += was_valid & finite & (within ^ 1);
+    valid[x] = ok ? kValid : kInvalid;
+    flow[2 * x] = ok ? u : 0.0f;
+    flow[2 * x + 1] = ok ? v : 0.0f;
+  }
+  return beyond;
+}
+
+}  // namespace
+
+void FinalizeFlowField(FlowField& field, float max_abs_component) {
+  PANCONVERT_CHECK_MSG(field.flow.type() == CV_32FC2,
+                       "FinalizeFlowField: flow must be CV_32FC2");
+  if (field.valid.empty()) {
+    field.valid = cv::Mat(field.flow.size(), CV_8UC1, cv::Scalar(kValid));
+  }
+  PANCONVERT_CHECK_MSG(
+      field.valid.type() == CV_8UC1 && field.valid.size() == field.flow.size(),
+      "FinalizeFlowField: valid must be CV_8UC1 of the flow's size");
+  const float bound = max_abs_component > 0.0f
+                          ? max_abs_component
+                          : FlowValidityBound(field.flow.cols, field.flow.rows);
+  for (int y = 0; y < field.flow.rows; ++y) {
+    field.bound_invalidated +=
+        static_cast<uint64_t>(FinalizeFlowRow(field.flow.ptr<float>(y),
+                                              field.valid.ptr<uint8_t>(y),
+                                              field.flow.cols,
+                                              bound));
+  }
+}
+
+nlohmann::json BaseSampleMeta(const PlannedSample& planned,
+                              std::string_view split,
+                              std::string_view reverse_key,
+                              const cv::Size& size0,
+                              const cv::Size& size1,
+                              std::string_view valid_rule) {
+  nlohmann::json meta = {
+      {"dataset", planned.dataset},
+      {"split", split},
+      {"task", TaskKindName(planned.task)},
+      {"key", planned.key},
+      {"sources", planned.source_paths},
+      {"size0", {size0.width, size0.height}},
+      {"size1", {size1.width, size1.height}},
+      {"valid_rule", valid_rule},
+      {"converter_version", PANCONVERT_CONVERTER_VERSION},
+  };
+  if (!reverse_key.empty()) meta["reverse_key"] = reverse_key;
+  return meta;
+}
+
+void RecordFlowBound(Sample& sample) {
+  sample.meta["flow_bound_px"] =
+      FlowValidityBound(sample.flow.flow.cols, sample.flow.flow.rows);
+  sample.meta["flow_bound_invalidated"] = sample.flow.bound_invalidated;
+}
+
+Sample MakeSample(const PlannedSample& planned,
+                  std::string_view split,
+                  std::string_view reverse_key,
+                  SampleImage image0,
+                  SampleImage image1,
+                  FlowField flow,
+                  std::string_view valid_rule) {
+  Sample sample;
+  sample.key = planned.key;
+  sample.image0 = std::move(image0.bytes);
+  sample.image1 = std::move(image1.bytes);
+  sample.image0_ext = image0.ext;
+  sample.image1_ext = image1.ext;
+  sample.flow = std::move(flow);
+  sample.meta = BaseSampleMeta(
+      planned, split, reverse_key, image0.size, image1.size, valid_rule);
+  return sample;
+}
+
+nlohmann::json PoseMatrixJson(const Rigid3d& pose) {
+  const Matrix4d m = pose.ToMatrix();
+  nlohmann::json rows = nlohmann::json::array();
+  for (int r = 0; r < 4; ++r) {
+    rows.push_back({m(r, 0), m(r, 1), m(r, 2), m(r, 3)});
+  }
+  return rows;
+}
+
+bool IsDirectory(const fs::path& path) {
+  std::error_code error;
+  return fs::is_directory(path, error);
+}
+
+bool IsRegularFile(const fs::path& path) {
+  std::error_code error;
+  return fs::is_regular_file(path, error);
+}
+
+nlohmann::json CameraMatrixJson(double fx, double fy, double cx, double cy) {
+  return {{fx, 0.0, cx}, {0.0, fy, cy}, {0.0, 0.0, 1.0}};
+}
+
+}  // namespace panconvert
+
+namespace panconvert {
+
+namespace fs = std::filesystem;
+
+PlannedSample PlanningReject(PlannedSample planned,
+                             const FileError& error,
+                             std::string_view consequence) {
+  planned.planning_error = std::make_shared<const FileError>(
+      consequence.empty()
+          ? error
+          : FileError(error.path(),
+                      error.reason() + "; " + std::string(consequence)));
+  return planned;
+}
+
+PosedPairSelection SelectPosedPairsOfReadableViews(
+    int num_frames,
+    const std::function<PosedView(int frame)>& load_view,
+    const PairSelectionOptions& options) {
+  // Each frame is loaded once (core/pair_selection.h), so frame i's slot is
+  // written by one thread only.
+  std::vector<std::optional<FileError>> errors(
+      static_cast<size_t>(std::max(num_frames, 0)));
+  PosedPairSelection selection;
+  selection.pairs = SelectPosedPairs(
+      num_frames,
+      [&](int frame) {
+        try {
+          return load_view(frame);
+        } catch (const FileError& e) {
+          errors[static_cast<size_t>(frame)] = e;
+          return PosedView();  // empty depth: takes no part
+        }
+      },
+      options);
+  for (int frame = 0; frame < num_frames; ++frame) {
+    if (errors[static_cast<size_t>(frame)]) {
+      selection.dropped.push_back(
+          {frame, std::move(*errors[static_cast<size_t>(frame)])});
+    }
+  }
+  return selection;
+}
+
+std::vector<PlannedSample> DroppedViewRejects(
+    const PosedPairSelection& selection,
+    const PlannedSample& base,
+    const fs::path& root,
+    std::string_view key_prefix,
+    int num_frames,
+    const std::function<std::string(int frame)>& frame_name,
+    int window) {
+  std::vector<PlannedSample> rejects;
+  for (const DroppedView& view : selection.dropped) {
+    std::string partners;
+    const int first = std::max(0, view.frame - window);
+    const int last = std::min(num_frames - 1, view.frame + window);
+    for (int frame = first; frame <= last; ++frame) {
+      if (frame == view.frame) continue;
+      partners += (partners.empty() ? "" : ", ") + frame_name(frame);
+    }
+    PlannedSample planned = base;
+    planned.key = MakeSampleKey(std::string(key_prefix) +
+                                frame_name(view.frame) + "_unreadable");
+    planned.source_paths = {SourcePathForReject(root, view.error.path())};
+    rejects.push_back(PlanningReject(
+        std::move(planned),
+        view.error,
+        "pair selection dropped frame " + frame_name(view.frame) +
+            ": the posed pairs it would have fed cannot be known without its "
+            "depth, so this one reject stands for them (candidate partners: " +
+            (partners.empty() ? std::string("none") : partners) + ")"));
+  }
+  return rejects;
+}
+
+std::string SourcePathForReject(const fs::path& root, const fs::path& path) {
+  try {
+    return RelativeToRoot(root, path);
+  } catch (const FileError&) {
+    return path.generic_string();  // a file given outside the root
+  }
+}
+
+}  // namespace panconvert

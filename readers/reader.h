@@ -1,0 +1,405 @@
+#pragma once
+
+// What every dataset reader shares: the options of `panconvert <dataset>`
+// and `panconvert synth <dataset>`, a SampleSource over a list of enumerated
+// entries, and the small helpers that keep readers short (original image
+// bytes, root-relative paths, sorted directory listings, base metadata).
+//
+// A reader enumerates every sample its dataset offers when it is opened
+// (cheap: file names only, no pixel is read), then converts each on request,
+// concurrently. Readers never re-encode PNG or JPEG source images; other
+// image formats (PPM) are encoded once to PNG with the fixed settings of
+// formats/image.h.
+
+#include "core/pair_selection.h"
+#include "core/pose.h"
+#include "core/progress.h"
+#include "formats/binary_io.h"
+#include "formats/file_error.h"
+#include "formats/shard_sample.h"
+
+#include <nlohmann/json.hpp>
+
+#include "pipeline/shard_pipeline.h"
+#include "readers/registry.h"
+#include <algorithm>
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <set>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace panconvert {
+
+// Options of `panconvert <dataset> --root DIR ...` that select samples.
+struct ReaderOptions {
+  std::filesystem::path root;  // the dataset's root folder, as shipped
+  // Tasks to emit; empty = every task the reader offers.
+  std::set<TaskKind> tasks;
+  std::string split;   // "" = every split; else one of DatasetReader::splits
+  std::string pass;    // "" = the reader's default pass (first of passes)
+  std::string camera;  // "" = every camera; else one of cameras
+  // Keep only the first `limit` samples in enumeration order (0 = all).
+  uint64_t limit = 0;
+  uint64_t seed = 0;
+  // The authors' exclusion list (FlyingThings3D all_unused_files.txt) or
+  // split file (FlyingChairs_train_val.txt); "" = the reader looks for it at
+  // its documented place under root and goes on without it when absent
+  // (saying so in its ByteOptions).
+  std::filesystem::path exclusion_file;
+  std::filesystem::path split_file;
+  // --follow-symlinks: read sample files whose real path (symbolic links
+  // resolved) lies outside the root. Off by default: ConfineToRoot rejects
+  // such samples, so a link planted in a downloaded dataset cannot make a
+  // conversion read and publish files from elsewhere (~/.ssh, /etc).
+  bool follow_symlinks = false;
+  // Progress of the planning that reads files (Hypersim's pair selection reads
+  // every depth map: hours on the real dataset), by view; returning false
+  // stops the open with ProgressCancelled. Not part of the plan's identity.
+  ProgressCallback planning_progress;
+
+  // True when `kind` is selected (empty tasks = all).
+  bool WantsTask(TaskKind kind) const {
+    return tasks.empty() || tasks.count(kind) > 0;
+  }
+};
+
+// The reader's options as a plan records them
+// (PipelineOptions::selection_options): every option that changes which
+// samples are converted or what they hold (root rule, tasks, split, pass,
+// camera, limit, seed, the exclusion / split / pairs files with the SHA-256
+// of their content), so that a resume under other options re-plans instead
+// of keeping shards converted under these. The root's path is not part of
+// it: a moved dataset resumes. `pairs_file`: hypersim / megadepth
+// --pairs-file ("" = none). Throws FileError when a named file cannot be
+// read.
+nlohmann::json ReaderIdentityJson(const ReaderOptions& options,
+                                  const std::filesystem::path& pairs_file = {});
+
+// Options of `panconvert synth <dataset> --out DIR`.
+struct SynthOptions {
+  std::filesystem::path out;  // created; the dataset root as the reader wants
+  uint64_t seed = 0;
+  // Small by default: a handful of frames per sequence, 1-2 sequences. The
+  // image size is the dataset's native one wherever the reader relies on
+  // fixed intrinsics.
+  int sequences = 1;
+  int frames = 3;
+  // Called as the generator writes its frames (SynthFrames); returning false
+  // stops it (ProgressCancelled), leaving a partial dataset in `out`.
+  ProgressCallback progress;
+};
+
+// A generator's progress in frames: one time step of a sequence, or one
+// pair / scene of a dataset made of those. Constructed with the number of
+// frames the generator writes (reports 0 of them); Written() after each
+// throws ProgressCancelled once the callback has asked to stop.
+class SynthFrames {
+ public:
+  SynthFrames(const SynthOptions& options, uint64_t total)
+      : counter_(options.progress, total), total_(total) {}
+  void Written() {
+    counter_.Advance();
+    if (counter_.done() < total_) counter_.ThrowIfStopped();
+  }
+
+ private:
+  ProgressCounter counter_;
+  uint64_t total_;
+};
+
+// A dataset reader: its entry in the registry (dataset_registry.cc).
+struct DatasetReader {
+  // Enumerates the samples under options.root. Throws FileError naming the
+  // path when the root is missing or holds nothing this reader recognises,
+  // std::invalid_argument for an unknown split / pass / camera / task.
+  std::unique_ptr<SampleSource> (*open)(const ReaderOptions& options) = nullptr;
+  // Writes a small dataset in the exact native layout, rendered by the ray
+  // caster (synth/ray_caster.h) so its ground truth is exact.
+  void (*synth)(const SynthOptions& options) = nullptr;
+  std::vector<std::string_view> splits;   // accepted --split values
+  std::vector<std::string_view> passes;   // accepted --pass values
+  std::vector<std::string_view> cameras;  // accepted --camera values
+  std::string_view docs;                  // e.g. "docs/datasets/tartanair.md"
+  // Tasks the reader emits today (a subset of DatasetInfo::tasks); empty =
+  // all of them.
+  std::vector<TaskKind> tasks;
+  // Whether ReaderOptions::exclusion_file / split_file apply (the authors'
+  // exclusion list or split file; `panconvert <dataset>` offers the flag only
+  // then).
+  bool exclusion_file = false;
+  bool split_file = false;
+};
+
+// Throws std::invalid_argument unless `value` is empty or one of `accepted`:
+// "unknown --split 'x' for tartanair (accepted: Easy, Hard)".
+void CheckChoice(std::string_view dataset,
+                 std::string_view option,
+                 const std::string& value,
+                 const std::vector<std::string_view>& accepted);
+
+// The path of one source file of an entry, held as its string alone. A
+// std::filesystem::path also keeps its parsed components: 560 heap bytes for
+// a 90-character path against 96 for the string. Entry lists hold several
+// paths per sample for the whole run, so with std::filesystem::path members
+// they were most of the memory that grows with a dataset (CREStereo: 3.4 KB
+// per sample). Converts to and from std::filesystem::path implicitly, so it
+// passes to every function that takes one.
+class SourcePath {
+ public:
+  SourcePath() = default;
+  SourcePath(const std::filesystem::path& path)  // NOLINT: implicit
+      : text_(path.native()) {}
+  operator std::filesystem::path() const { return path(); }  // NOLINT
+
+  std::filesystem::path path() const { return text_; }
+  const std::string& string() const { return text_; }
+  bool empty() const { return text_.empty(); }
+
+ private:
+  std::string text_;
+};
+
+// Records the flow validity bound in the sample's JSON: "flow_bound_px"
+// (FlowValidityBound of the flow's size, which is img0's) and
+// "flow_bound_invalidated" (sample.flow.bound_invalidated), summed per run
+// by the pipeline.
+void RecordFlowBound(Sample& sample);
+
+// ---------------------------------------------------------------------------
+// A SampleSource over a vector of reader-specific entries. Entry must have a
+// member `PlannedSample planned`; the reader implements ConvertEntry.
+
+template <typename Entry>
+class EntrySampleSource : public SampleSource {
+ public:
+  EntrySampleSource(std::vector<Entry> entries, nlohmann::json byte_options)
+      : entries_(std::move(entries)), byte_options_(std::move(byte_options)) {}
+
+  size_t NumSamples() const override { return entries_.size(); }
+  PlannedSample Describe(size_t i) const override {
+    return entries_.at(i).planned;
+  }
+  // A planned reject (PlanningReject) throws its recorded error.
+  Sample Convert(size_t i) const override {
+    const Entry& entry = entries_.at(i);
+    if (entry.planned.planning_error) throw *entry.planned.planning_error;
+    Sample sample = ConvertEntry(entry);
+    RecordFlowBound(sample);
+    return sample;
+  }
+  nlohmann::json ByteOptions() const override { return byte_options_; }
+
+  const std::vector<Entry>& entries() const { return entries_; }
+
+ protected:
+  virtual Sample ConvertEntry(const Entry& entry) const = 0;
+
+ private:
+  std::vector<Entry> entries_;
+  nlohmann::json byte_options_;
+};
+
+// Keeps the first `limit` entries (0 = all).
+template <typename Entry>
+void ApplyLimit(std::vector<Entry>& entries, uint64_t limit) {
+  if (limit > 0 && entries.size() > limit) entries.resize(limit);
+}
+
+// ---------------------------------------------------------------------------
+// Files that cannot be read while planning (docs/reliability.md, "Unreadable
+// files at planning time").
+//
+// Readers read some files before any sample is converted: depth maps for
+// pair selection, pose, calibration and annotation files. One damaged file
+// among tens of thousands must not stop the run, so the view or sequence it
+// belongs to is dropped and the samples it would have produced become
+// planned rejects: entries in plan order whose conversion throws the
+// recorded FileError. The pipeline then treats them like any other bad
+// sample (rejects.jsonl, --on-error fail exits 2 naming the file, converted +
+// rejected = enumerated). Where the samples cannot be known without the file
+// (pairs chosen by covisibility need the view's own depth), one reject per
+// dropped view or sequence and task stands for them, its reason saying so.
+
+// `planned` (key, dataset, task, group, source_paths filled in) made a
+// planned reject: converting it throws `error`, its reason followed by
+// "; " + `consequence` when that is not empty (what was dropped and why).
+PlannedSample PlanningReject(PlannedSample planned,
+                             const FileError& error,
+                             std::string_view consequence = {});
+
+// Appends one reader entry per planned reject (a default Entry whose planned
+// is the reject; EntrySampleSource never hands it to ConvertEntry).
+template <typename Entry>
+void AppendPlanningRejects(std::vector<Entry>& entries,
+                           std::vector<PlannedSample> rejects) {
+  for (PlannedSample& planned : rejects) {
+    Entry entry;
+    entry.planned = std::move(planned);
+    entries.push_back(std::move(entry));
+  }
+}
+
+// `path` relative to `root` as RelativeToRoot gives it, or as it is when it
+// lies outside the root (a file given by an option): a reject's source path.
+std::string SourcePathForReject(const std::filesystem::path& root,
+                                const std::filesystem::path& path);
+
+// Turns entries[first, end) into planned rejects of `error` (keys, tasks
+// and source paths kept, `source` added to the source paths when missing):
+// for the samples of a sequence whose shared file (calibration, value
+// ranges, annotations) cannot be read, when they are known without it.
+template <typename Entry>
+void RejectEntriesFrom(std::vector<Entry>& entries,
+                       size_t first,
+                       const FileError& error,
+                       const std::string& source,
+                       std::string_view consequence = {}) {
+  for (size_t i = first; i < entries.size(); ++i) {
+    PlannedSample planned = std::move(entries[i].planned);
+    if (std::find(planned.source_paths.begin(),
+                  planned.source_paths.end(),
+                  source) == planned.source_paths.end()) {
+      planned.source_paths.push_back(source);
+    }
+    entries[i] = Entry();
+    entries[i].planned = PlanningReject(std::move(planned), error, consequence);
+  }
+}
+
+// A view that pair selection could not read: its load threw `error`.
+struct DroppedView {
+  int frame = 0;  // index in the sequence
+  FileError error;
+};
+
+struct PosedPairSelection {
+  std::vector<ScoredPair> pairs;     // as SelectPosedPairs gives them
+  std::vector<DroppedView> dropped;  // in frame order
+};
+
+// SelectPosedPairs, except that a view whose `load_view` throws FileError is
+// dropped (recorded, and no candidate pair with it is scored or selected)
+// instead of ending the selection. Other exceptions propagate.
+PosedPairSelection SelectPosedPairsOfReadableViews(
+    int num_frames,
+    const std::function<PosedView(int frame)>& load_view,
+    const PairSelectionOptions& options = {});
+
+// One planned reject per dropped view of a sequence: `base` (dataset, task,
+// group, estimated_bytes) keyed MakeSampleKey(key_prefix + frame_name(frame)
+// + "_unreadable"), the unreadable file (relative to `root`) as its source
+// path, the reason naming the file and the frames within `window` of the
+// dropped one that it was a candidate partner of.
+std::vector<PlannedSample> DroppedViewRejects(
+    const PosedPairSelection& selection,
+    const PlannedSample& base,
+    const std::filesystem::path& root,
+    std::string_view key_prefix,
+    int num_frames,
+    const std::function<std::string(int frame)>& frame_name,
+    int window = PairSelectionOptions().window);
+
+// ---------------------------------------------------------------------------
+// Helpers.
+
+// An image as a sample stores it.
+struct SampleImage {
+  Bytes bytes;      // original PNG/JPEG bytes, or PNG encoded from PPM etc.
+  std::string ext;  // "png" or "jpg"
+  cv::Size size;    // from the header
+  bool reencoded = false;  // true when the source was not PNG/JPEG
+};
+
+// Reads an image file for a sample: PNG and JPEG bytes are kept as they are
+// (size from the header, after the truncation checks of formats/image.h);
+// other formats OpenCV decodes (PPM) are decoded and encoded to PNG once.
+// Throws FileError naming the path.
+SampleImage ReadSampleImage(const std::filesystem::path& path);
+
+// `path` relative to `root` with '/' separators (for metadata and rejects);
+// throws FileError when `path` is not inside `root`.
+std::string RelativeToRoot(const std::filesystem::path& root,
+                           const std::filesystem::path& path);
+
+// Entries of `dir` (files and folders) whose name satisfies `keep`, sorted by
+// name (byte order), so enumeration is deterministic. Throws FileError when
+// `dir` is not a readable folder.
+std::vector<std::filesystem::path> ListDirectory(
+    const std::filesystem::path& dir,
+    const std::function<bool(const std::string& name)>& keep = {});
+
+// Throws FileError naming `path` unless its real path (every symbolic link
+// resolved; missing trailing parts allowed) lies inside the real path of
+// `root`. The reason says where it resolves and names --follow-symlinks.
+void CheckInsideRoot(const std::filesystem::path& root,
+                     const std::filesystem::path& path);
+
+// The root rule of every reader (docs/cli.md, --follow-symlinks): returns
+// `source` itself when options.follow_symlinks is set; otherwise a source
+// whose Convert(i) first checks each of Describe(i).source_paths (relative
+// to options.root) with CheckInsideRoot, so a sample that would read a file
+// outside the root is rejected with a FileError naming that file (a reject,
+// or exit 2 with --on-error fail) instead of being read. Enumeration is not
+// affected: listing a linked folder reads names only.
+std::unique_ptr<SampleSource> ConfineToRoot(
+    std::unique_ptr<SampleSource> source, const ReaderOptions& options);
+
+// Throws FileError naming `root` unless it is an existing folder.
+void CheckDatasetRoot(const std::filesystem::path& root,
+                      std::string_view dataset);
+
+// Throws SampleError naming `what` unless `image` has the flow's size.
+void CheckSameSize(const cv::Size& image,
+                   const cv::Size& flow,
+                   const std::string& what);
+
+// The last step of every reader's valid rule: marks invalid each pixel whose
+// flow is not finite or has |u| or |v| >= max_abs_component (0 = the flow
+// validity bound of the field's size, FlowValidityBound: 2 max(W, H) of
+// img0), then sets the flow to (0, 0) at every invalid pixel, as a FlowField
+// must hold. Adds to field.bound_invalidated the pixels, valid before and
+// finite, that the bound invalidated. Throws std::invalid_argument on a
+// malformed field. DisparityToFlow's output with its default bound needs no
+// call: it already holds these rules (core/disparity.h).
+void FinalizeFlowField(FlowField& field, float max_abs_component = 0.0f);
+
+// The metadata every sample carries (DESIGN.md §3): dataset, split, task,
+// key, reverse_key (omitted when empty), source paths, size0 / size1 ([W,
+// H]), valid_rule and converter_version. Readers add camera, baseline, pass,
+// etc.
+nlohmann::json BaseSampleMeta(const PlannedSample& planned,
+                              std::string_view split,
+                              std::string_view reverse_key,
+                              const cv::Size& size0,
+                              const cv::Size& size1,
+                              std::string_view valid_rule);
+
+// A sample from its two images as ReadSampleImage gave them (bytes kept,
+// moved in), its flow field and BaseSampleMeta(planned, split, reverse_key,
+// image0.size, image1.size, valid_rule); readers then add their fields to
+// meta.
+Sample MakeSample(const PlannedSample& planned,
+                  std::string_view split,
+                  std::string_view reverse_key,
+                  SampleImage image0,
+                  SampleImage image1,
+                  FlowField flow,
+                  std::string_view valid_rule);
+
+// A pose (e.g. T_10 = cam1_from_cam0) as its 4x4 matrix, row-major nested
+// JSON arrays.
+nlohmann::json PoseMatrixJson(const Rigid3d& pose);
+
+// Existence tests that never throw (false on any error), for enumerating
+// dataset folders.
+bool IsDirectory(const std::filesystem::path& path);
+bool IsRegularFile(const std::filesystem::path& path);
+
+// [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] as nested JSON arrays.
+nlohmann::json CameraMatrixJson(double fx, double fy, double cx, double cy);
+
+}  // namespace panconvert
