@@ -113,20 +113,7 @@ std::string Fixed(double v, int digits = 2) {
   return s.str();
 }
 
-}  // namespace
-
-CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
-  auto o = std::make_shared<BenchCommandOptions>();
-  CLI::App* cmd = app.add_subcommand(
-      "bench",
-      "Measure speed side by side in one run: geometry kernels at 1024x768 "
-      "vs float32 and naive float64 numpy (1 and 2 threads), conversion per "
-      "dataset kind vs the I/O floor (read + decode + write with SHA-256), "
-      "peak RSS on a small vs a large dataset; see docs/benchmarks.md");
-  AddExamples(
-      cmd,
-      "Examples:\n  panconvert bench --quick\n  panconvert bench --check "
-      "--json > bench.json");
+void AddBenchOptions(CLI::App* cmd, BenchCommandOptions* o) {
   cmd->add_flag("--json", o->json, "Print one JSON document");
   cmd->add_flag("--check",
                 o->check,
@@ -162,224 +149,295 @@ CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
                   "Stereo pairs of the large memory dataset")
       ->check(CLI::Range(20, 1000000));
   AddProgressOption(cmd, &o->progress);
-  cmd->callback([o, exit_code] {
-    if (o->quick && o->check) {
-      throw std::invalid_argument(
-          "--check needs measurements; a --quick run makes none");
+}
+
+// The parts that --only names (kernels, e2e, memory).
+std::set<std::string> ParseParts(const std::string& only) {
+  std::set<std::string> parts;
+  std::stringstream list(only);
+  for (std::string part; std::getline(list, part, ',');) {
+    if (part != "kernels" && part != "e2e" && part != "memory") {
+      throw std::invalid_argument("--only: unknown part '" + part +
+                                  "' (kernels, e2e, memory)");
     }
-    std::set<std::string> parts;
-    std::stringstream list(o->only);
-    for (std::string part; std::getline(list, part, ',');) {
-      if (part != "kernels" && part != "e2e" && part != "memory") {
-        throw std::invalid_argument("--only: unknown part '" + part +
-                                    "' (kernels, e2e, memory)");
-      }
-      parts.insert(part);
-    }
-    const fs::path work = o->work_dir.empty()
-                              ? fs::temp_directory_path() / "panconvert-bench"
-                              : fs::path(o->work_dir);
-    fs::create_directories(work);
-    nlohmann::json report = {
-        {"machine",
-         {{"cpu", CpuModel()},
+    parts.insert(part);
+  }
+  return parts;
+}
+
+nlohmann::json MachineReport() {
+  return {{"cpu", CpuModel()},
           {"hardware_threads", std::thread::hardware_concurrency()},
           {"loadavg_before", ReadFirstLine("/proc/loadavg")},
-          {"depth_flow_kernel_level", internal::LimitKernelsForTesting(2)}}},
-        {"quick", o->quick}};
-    std::vector<Bar> bars;
+          {"depth_flow_kernel_level", internal::LimitKernelsForTesting(2)}};
+}
 
-    if (parts.count("kernels")) {
-      bench::KernelBenchOptions k;
-      if (o->quick) {
-        k.width = 256;
-        k.height = 192;
-      }
-      k.repeats = o->quick ? 3 : o->repeats;
-      if (o->quick) k.min_seconds = 0.0;
-      k.work_dir = work / "kernels";
-      k.python = o->python.empty() ? DefaultPython() : o->python;
-      k.numpy_script = o->numpy_script.empty() ? DefaultNumpyScript()
-                                               : fs::path(o->numpy_script);
-      const CommandProgress progress(
-          o->progress, "bench kernels", "kernel", "timed");
-      k.progress = progress.Callback();
-      const bench::KernelBenchResult r =
-          progress.Run([&] { return Interruptible(bench::RunKernelBench, k); });
-      report["kernels"] = r.ToJson();
-      report["kernels"]["size"] = {k.width, k.height};
-      for (const bench::KernelTiming& t : r.kernels) {
-        const bool numpy_ran = t.numpy_fast_ms > 0.0;
-        bars.push_back({t.name + ": speedup vs float32 numpy, 1 thread",
-                        t.SpeedupVsNumpy(),
-                        kMinSpeedupVsNumpy,
-                        true,
-                        numpy_ran});
-        bars.push_back({t.name + ": 1 -> 2 threads",
-                        t.ThreadScaling(),
-                        kMinThreadScaling,
-                        true});
-        bars.push_back({t.name + ": agrees with numpy",
-                        t.agrees ? 1.0 : 0.0,
-                        1.0,
-                        true,
-                        numpy_ran});
-      }
-    }
-    bench::PipelineBenchOptions p;
-    p.work_dir = work;
-    p.panconvert = bench::SelfExecutable();
-    const int cores =
-        static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-    // The bar is on the conversion as it runs by default (every core): the
-    // floor overlaps its three streams (sources, SHA-256, writes), and the
-    // point is that converting costs storage bandwidth, not compute.
-    // One thread is measured beside it (informative, no bar) unless
-    // --threads names one count.
-    const int bar_threads = o->threads > 0 ? o->threads : cores;
-    p.threads = o->threads > 0 ? o->threads : 1;
-    p.e2e_threads = {bar_threads};
-    if (o->threads == 0 && cores > 1) p.e2e_threads.push_back(1);
-    p.quick = o->quick;
-    p.e2e_repeats = o->quick ? 1 : 3;
-    if (parts.count("e2e")) {
-      nlohmann::json cases = nlohmann::json::array();
-      const CommandProgress progress(
-          o->progress, "bench end to end", "case", "measured");
-      p.progress = progress.Callback();
-      const std::vector<bench::EndToEndResult> results = progress.Run(
-          [&] { return Interruptible(bench::RunEndToEndBench, p); });
-      for (const bench::EndToEndResult& r : results) {
-        nlohmann::json c = r.ToJson();
-        c["bar"] = r.threads == bar_threads;
-        cases.push_back(c);
-        if (r.threads != bar_threads) continue;
-        bars.push_back({r.c.kind + " (" + r.c.dataset + ", " +
-                            std::to_string(r.threads) +
-                            " threads): conversion (net of startup) / I/O "
-                            "floor",
-                        r.NetRatio(),
-                        kMaxRatioToFloor,
-                        false});
-      }
-      report["end_to_end"] = cases;
-    }
-    if (parts.count("memory")) {
-      p.memory_large_sequences = o->quick ? 40 : o->memory_samples;
-      // A quarter of the large tree: a run of ~200 pairs ends (in ~1 s) while
-      // the pipeline and the allocator are still filling to their steady
-      // state (anonymous RSS climbs 42 -> 53 MB over the first ~600 pairs,
-      // then stays flat for the next 3,400), so it measured warm-up rather
-      // than dependence on the dataset's size.
-      p.memory_small_sequences = o->quick ? 4 : o->memory_samples / 4;
-      const CommandProgress progress(
-          o->progress, "bench memory", "conversion", "measured");
-      p.progress = progress.Callback();
-      const bench::MemoryResult m =
-          progress.Run([&] { return Interruptible(bench::RunMemoryBench, p); });
-      report["memory"] = m.ToJson();
-      bars.push_back({"peak RSS, " + std::to_string(m.large_samples) + " vs " +
-                          std::to_string(m.small_samples) + " samples",
-                      m.large_max_rss_kib / static_cast<double>(std::max(
-                                                1L, m.small_max_rss_kib)),
-                      kMaxRssGrowth,
-                      false});
-    }
-    report["machine"]["loadavg_after"] = ReadFirstLine("/proc/loadavg");
-    bool all_met = true;
-    nlohmann::json bar_json = nlohmann::json::array();
-    for (const Bar& b : bars) {
-      all_met = all_met && b.Met();
-      bar_json.push_back(
-          {{"bar", b.what},
-           {"value",
-            b.measured ? nlohmann::json(b.value) : nlohmann::json(nullptr)},
-           {"limit", b.limit},
-           {"higher_is_better", b.higher_is_better},
-           {"met", b.Met()}});
-    }
-    if (o->quick) {
-      // Nothing of a smoke run is a measurement: no bar is judged.
-      report["note"] = kQuickNote;
-    } else {
-      report["bars"] = bar_json;
-      report["all_bars_met"] = all_met;
-    }
+// Kernels against numpy: report["kernels"] and three bars per kernel.
+void RunKernelPart(const BenchCommandOptions& o,
+                   const fs::path& work,
+                   nlohmann::json* report,
+                   std::vector<Bar>* bars) {
+  bench::KernelBenchOptions k;
+  if (o.quick) {
+    k.width = 256;
+    k.height = 192;
+  }
+  k.repeats = o.quick ? 3 : o.repeats;
+  if (o.quick) k.min_seconds = 0.0;
+  k.work_dir = work / "kernels";
+  k.python = o.python.empty() ? DefaultPython() : o.python;
+  k.numpy_script =
+      o.numpy_script.empty() ? DefaultNumpyScript() : fs::path(o.numpy_script);
+  const CommandProgress progress(
+      o.progress, "bench kernels", "kernel", "timed");
+  k.progress = progress.Callback();
+  const bench::KernelBenchResult r =
+      progress.Run([&] { return Interruptible(bench::RunKernelBench, k); });
+  (*report)["kernels"] = r.ToJson();
+  (*report)["kernels"]["size"] = {k.width, k.height};
+  for (const bench::KernelTiming& t : r.kernels) {
+    const bool numpy_ran = t.numpy_fast_ms > 0.0;
+    bars->push_back({t.name + ": speedup vs float32 numpy, 1 thread",
+                     t.SpeedupVsNumpy(),
+                     kMinSpeedupVsNumpy,
+                     true,
+                     numpy_ran});
+    bars->push_back({t.name + ": 1 -> 2 threads",
+                     t.ThreadScaling(),
+                     kMinThreadScaling,
+                     true});
+    bars->push_back({t.name + ": agrees with numpy",
+                     t.agrees ? 1.0 : 0.0,
+                     1.0,
+                     true,
+                     numpy_ran});
+  }
+}
 
-    if (o->json) {
-      std::cout << report.dump(2) << "\n";
-    } else {
-      if (o->quick) std::cout << kQuickNote << "\n";
-      const nlohmann::json& m = report["machine"];
-      std::cout << "machine: " << m["cpu"].get<std::string>() << ", "
-                << m["hardware_threads"] << " threads, load "
-                << m["loadavg_before"].get<std::string>() << "\n";
-      if (report.contains("kernels")) {
-        std::cout << "kernels at " << report["kernels"]["size"][0] << "x"
-                  << report["kernels"]["size"][1]
-                  << " (ms, fastest call; numpy single-threaded):\n";
-        for (const auto& k : report["kernels"]["kernels"]) {
-          std::cout << "  " << std::left << std::setw(20)
-                    << k["name"].get<std::string>() << " C++ "
-                    << Fixed(k["cpp_ms_1_thread"]) << " (2 threads "
-                    << Fixed(k["cpp_ms_2_threads"]) << ")  numpy f32 "
-                    << Fixed(k["numpy_float32_ms"]) << "  naive f64 "
-                    << Fixed(k["numpy_naive_float64_ms"]) << "  -> "
-                    << Fixed(k["speedup_vs_numpy"], 1) << "x numpy, "
-                    << Fixed(k["thread_scaling"]) << "x on 2 threads"
-                    << (k["agrees"].get<bool>() ? "" : "  [DISAGREES]") << "\n";
-        }
-        if (!report["kernels"]["numpy"].value("ran", false)) {
-          std::cout << "  numpy did not run: "
-                    << report["kernels"]["numpy"].value("reason", "") << "\n";
-        }
-      }
-      if (report.contains("end_to_end")) {
-        std::cout << "end to end (threads of the conversion; the floor "
-                     "overlaps reading + decoding, SHA-256 and writing):\n";
-        for (const auto& e : report["end_to_end"]) {
-          std::cout << "  " << std::left << std::setw(7)
-                    << e["kind"].get<std::string>() << std::setw(15)
-                    << e["dataset"].get<std::string>() << e["threads"]
-                    << " thread(s), " << e["samples"]
-                    << " samples: " << Fixed(e["convert_samples_per_s"], 1)
-                    << " samples/s, " << Fixed(e["convert_mb_per_s"], 0)
-                    << " MB/s; floor " << Fixed(e["floor_samples_per_s"], 1)
-                    << " samples/s (read " << Fixed(e["floor_read_s"], 2)
-                    << " s, decode " << Fixed(e["floor_decode_s"], 2)
-                    << " s, write+sha256 "
-                    << Fixed(e["floor_write_sha256_s"], 2) << " s) -> "
-                    << Fixed(e["ratio_convert_over_floor"]) << "x floor, "
-                    << Fixed(e["net_ratio_convert_over_floor"])
-                    << "x net of the " << Fixed(e["startup_s"], 2)
-                    << " s startup; CPU " << Fixed(e["convert_cpu_s"], 2)
-                    << " s vs the floor's " << Fixed(e["floor_cpu_s"], 2)
-                    << " s -> " << Fixed(e["net_cpu_ratio_convert_over_floor"])
-                    << "x net\n";
-        }
-      }
-      if (report.contains("memory")) {
-        const auto& mem = report["memory"];
-        std::cout << "memory: peak RSS " << Fixed(mem["small_max_rss_mib"], 1)
-                  << " MiB (" << mem["small_samples"] << " samples) vs "
-                  << Fixed(mem["large_max_rss_mib"], 1) << " MiB ("
-                  << mem["large_samples"]
-                  << " samples): " << Fixed(mem["rss_bytes_per_sample"], 0)
-                  << " bytes per sample, "
-                  << Fixed(mem["projected_peak_rss_mib_1m_samples"], 0)
-                  << " MiB projected for 1M samples\n";
-      }
-      for (const auto& b : report.value("bars", nlohmann::json::array())) {
-        std::cout << (b["met"].get<bool>() ? "  ok    " : "  MISSED ")
-                  << b["bar"].get<std::string>() << ": "
-                  << (b["value"].is_null() ? std::string("not measured")
-                                           : Fixed(b["value"]))
-                  << (b["higher_is_better"].get<bool>() ? " >= " : " <= ")
-                  << Fixed(b["limit"]) << "\n";
-      }
-    }
-    *exit_code = o->check && !all_met ? kExitCheckFailed : kExitOk;
-  });
+// The conversions of the e2e and memory parts; *bar_threads is the thread
+// count their bar is judged on.
+bench::PipelineBenchOptions PipelineOptions(const BenchCommandOptions& o,
+                                            const fs::path& work,
+                                            int* bar_threads) {
+  bench::PipelineBenchOptions p;
+  p.work_dir = work;
+  p.panconvert = bench::SelfExecutable();
+  const int cores =
+      static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  // The bar is on the conversion as it runs by default (every core): the
+  // floor overlaps its three streams (sources, SHA-256, writes), and the
+  // point is that converting costs storage bandwidth, not compute.
+  // One thread is measured beside it (informative, no bar) unless
+  // --threads names one count.
+  *bar_threads = o.threads > 0 ? o.threads : cores;
+  p.threads = o.threads > 0 ? o.threads : 1;
+  p.e2e_threads = {*bar_threads};
+  if (o.threads == 0 && cores > 1) p.e2e_threads.push_back(1);
+  p.quick = o.quick;
+  p.e2e_repeats = o.quick ? 1 : 3;
+  return p;
+}
+
+// Conversions against the I/O floor: report["end_to_end"] and a bar per
+// dataset kind at bar_threads.
+void RunEndToEndPart(const BenchCommandOptions& o,
+                     bench::PipelineBenchOptions p,
+                     int bar_threads,
+                     nlohmann::json* report,
+                     std::vector<Bar>* bars) {
+  nlohmann::json cases = nlohmann::json::array();
+  const CommandProgress progress(
+      o.progress, "bench end to end", "case", "measured");
+  p.progress = progress.Callback();
+  const std::vector<bench::EndToEndResult> results =
+      progress.Run([&] { return Interruptible(bench::RunEndToEndBench, p); });
+  for (const bench::EndToEndResult& r : results) {
+    nlohmann::json c = r.ToJson();
+    c["bar"] = r.threads == bar_threads;
+    cases.push_back(c);
+    if (r.threads != bar_threads) continue;
+    bars->push_back({r.c.kind + " (" + r.c.dataset + ", " +
+                         std::to_string(r.threads) +
+                         " threads): conversion (net of startup) / I/O "
+                         "floor",
+                     r.NetRatio(),
+                     kMaxRatioToFloor,
+                     false});
+  }
+  (*report)["end_to_end"] = cases;
+}
+
+// Peak RSS on a small vs a large dataset: report["memory"] and its bar.
+void RunMemoryPart(const BenchCommandOptions& o,
+                   bench::PipelineBenchOptions p,
+                   nlohmann::json* report,
+                   std::vector<Bar>* bars) {
+  p.memory_large_sequences = o.quick ? 40 : o.memory_samples;
+  // A quarter of the large tree: a run of ~200 pairs ends (in ~1 s) while
+  // the pipeline and the allocator are still filling to their steady
+  // state (anonymous RSS climbs 42 -> 53 MB over the first ~600 pairs,
+  // then stays flat for the next 3,400), so it measured warm-up rather
+  // than dependence on the dataset's size.
+  p.memory_small_sequences = o.quick ? 4 : o.memory_samples / 4;
+  const CommandProgress progress(
+      o.progress, "bench memory", "conversion", "measured");
+  p.progress = progress.Callback();
+  const bench::MemoryResult m =
+      progress.Run([&] { return Interruptible(bench::RunMemoryBench, p); });
+  (*report)["memory"] = m.ToJson();
+  bars->push_back({"peak RSS, " + std::to_string(m.large_samples) + " vs " +
+                       std::to_string(m.small_samples) + " samples",
+                   m.large_max_rss_kib /
+                       static_cast<double>(std::max(1L, m.small_max_rss_kib)),
+                   kMaxRssGrowth,
+                   false});
+}
+
+// Puts the bars into the report, or for a quick run the note that nothing
+// is judged; returns whether every bar was met.
+bool JudgeBars(const std::vector<Bar>& bars,
+               bool quick,
+               nlohmann::json* report) {
+  bool all_met = true;
+  nlohmann::json bar_json = nlohmann::json::array();
+  for (const Bar& b : bars) {
+    all_met = all_met && b.Met();
+    bar_json.push_back(
+        {{"bar", b.what},
+         {"value",
+          b.measured ? nlohmann::json(b.value) : nlohmann::json(nullptr)},
+         {"limit", b.limit},
+         {"higher_is_better", b.higher_is_better},
+         {"met", b.Met()}});
+  }
+  if (quick) {
+    // Nothing of a smoke run is a measurement: no bar is judged.
+    (*report)["note"] = kQuickNote;
+  } else {
+    (*report)["bars"] = bar_json;
+    (*report)["all_bars_met"] = all_met;
+  }
+  return all_met;
+}
+
+void PrintKernels(const nlohmann::json& kernels) {
+  std::cout << "kernels at " << kernels["size"][0] << "x" << kernels["size"][1]
+            << " (ms, fastest call; numpy single-threaded):\n";
+  for (const auto& k : kernels["kernels"]) {
+    std::cout << "  " << std::left << std::setw(20)
+              << k["name"].get<std::string>() << " C++ "
+              << Fixed(k["cpp_ms_1_thread"]) << " (2 threads "
+              << Fixed(k["cpp_ms_2_threads"]) << ")  numpy f32 "
+              << Fixed(k["numpy_float32_ms"]) << "  naive f64 "
+              << Fixed(k["numpy_naive_float64_ms"]) << "  -> "
+              << Fixed(k["speedup_vs_numpy"], 1) << "x numpy, "
+              << Fixed(k["thread_scaling"]) << "x on 2 threads"
+              << (k["agrees"].get<bool>() ? "" : "  [DISAGREES]") << "\n";
+  }
+  if (!kernels["numpy"].value("ran", false)) {
+    std::cout << "  numpy did not run: " << kernels["numpy"].value("reason", "")
+              << "\n";
+  }
+}
+
+void PrintEndToEnd(const nlohmann::json& cases) {
+  std::cout << "end to end (threads of the conversion; the floor "
+               "overlaps reading + decoding, SHA-256 and writing):\n";
+  for (const auto& e : cases) {
+    std::cout << "  " << std::left << std::setw(7)
+              << e["kind"].get<std::string>() << std::setw(15)
+              << e["dataset"].get<std::string>() << e["threads"]
+              << " thread(s), " << e["samples"]
+              << " samples: " << Fixed(e["convert_samples_per_s"], 1)
+              << " samples/s, " << Fixed(e["convert_mb_per_s"], 0)
+              << " MB/s; floor " << Fixed(e["floor_samples_per_s"], 1)
+              << " samples/s (read " << Fixed(e["floor_read_s"], 2)
+              << " s, decode " << Fixed(e["floor_decode_s"], 2)
+              << " s, write+sha256 " << Fixed(e["floor_write_sha256_s"], 2)
+              << " s) -> " << Fixed(e["ratio_convert_over_floor"])
+              << "x floor, " << Fixed(e["net_ratio_convert_over_floor"])
+              << "x net of the " << Fixed(e["startup_s"], 2)
+              << " s startup; CPU " << Fixed(e["convert_cpu_s"], 2)
+              << " s vs the floor's " << Fixed(e["floor_cpu_s"], 2) << " s -> "
+              << Fixed(e["net_cpu_ratio_convert_over_floor"]) << "x net\n";
+  }
+}
+
+void PrintMemory(const nlohmann::json& mem) {
+  std::cout << "memory: peak RSS " << Fixed(mem["small_max_rss_mib"], 1)
+            << " MiB (" << mem["small_samples"] << " samples) vs "
+            << Fixed(mem["large_max_rss_mib"], 1) << " MiB ("
+            << mem["large_samples"]
+            << " samples): " << Fixed(mem["rss_bytes_per_sample"], 0)
+            << " bytes per sample, "
+            << Fixed(mem["projected_peak_rss_mib_1m_samples"], 0)
+            << " MiB projected for 1M samples\n";
+}
+
+// The human-readable report: machine, every part that ran, the bars.
+void PrintReport(const nlohmann::json& report, bool quick) {
+  if (quick) std::cout << kQuickNote << "\n";
+  const nlohmann::json& m = report["machine"];
+  std::cout << "machine: " << m["cpu"].get<std::string>() << ", "
+            << m["hardware_threads"] << " threads, load "
+            << m["loadavg_before"].get<std::string>() << "\n";
+  if (report.contains("kernels")) PrintKernels(report["kernels"]);
+  if (report.contains("end_to_end")) PrintEndToEnd(report["end_to_end"]);
+  if (report.contains("memory")) PrintMemory(report["memory"]);
+  for (const auto& b : report.value("bars", nlohmann::json::array())) {
+    std::cout << (b["met"].get<bool>() ? "  ok    " : "  MISSED ")
+              << b["bar"].get<std::string>() << ": "
+              << (b["value"].is_null() ? std::string("not measured")
+                                       : Fixed(b["value"]))
+              << (b["higher_is_better"].get<bool>() ? " >= " : " <= ")
+              << Fixed(b["limit"]) << "\n";
+  }
+}
+
+// The command's callback: the parts --only names, the report, the exit code.
+int RunBench(const BenchCommandOptions& o) {
+  if (o.quick && o.check) {
+    throw std::invalid_argument(
+        "--check needs measurements; a --quick run makes none");
+  }
+  const std::set<std::string> parts = ParseParts(o.only);
+  const fs::path work = o.work_dir.empty()
+                            ? fs::temp_directory_path() / "panconvert-bench"
+                            : fs::path(o.work_dir);
+  fs::create_directories(work);
+  nlohmann::json report = {{"machine", MachineReport()}, {"quick", o.quick}};
+  std::vector<Bar> bars;
+  if (parts.count("kernels")) RunKernelPart(o, work, &report, &bars);
+  int bar_threads = 0;
+  const bench::PipelineBenchOptions p = PipelineOptions(o, work, &bar_threads);
+  if (parts.count("e2e")) RunEndToEndPart(o, p, bar_threads, &report, &bars);
+  if (parts.count("memory")) RunMemoryPart(o, p, &report, &bars);
+  report["machine"]["loadavg_after"] = ReadFirstLine("/proc/loadavg");
+  const bool all_met = JudgeBars(bars, o.quick, &report);
+  if (o.json) {
+    std::cout << report.dump(2) << "\n";
+  } else {
+    PrintReport(report, o.quick);
+  }
+  return o.check && !all_met ? kExitCheckFailed : kExitOk;
+}
+
+}  // namespace
+
+CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
+  auto o = std::make_shared<BenchCommandOptions>();
+  CLI::App* cmd = app.add_subcommand(
+      "bench",
+      "Measure speed side by side in one run: geometry kernels at 1024x768 "
+      "vs float32 and naive float64 numpy (1 and 2 threads), conversion per "
+      "dataset kind vs the I/O floor (read + decode + write with SHA-256), "
+      "peak RSS on a small vs a large dataset; see docs/benchmarks.md");
+  AddExamples(
+      cmd,
+      "Examples:\n  panconvert bench --quick\n  panconvert bench --check "
+      "--json > bench.json");
+  AddBenchOptions(cmd, o.get());
+  cmd->callback([o, exit_code] { *exit_code = RunBench(*o); });
   return cmd;
 }
 
