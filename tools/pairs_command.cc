@@ -64,31 +64,8 @@ void WriteText(const std::filesystem::path& path, const std::string& text) {
   if (error) throw FileError(path, "cannot publish: " + error.message());
 }
 
-}  // namespace
-
-CLI::App* AddPairsCommand(CLI::App& app, int* exit_code) {
-  CLI::App* cmd = app.add_subcommand(
-      "pairs",
-      "Select pairs among posed views (hypersim: covisibility within a frame "
-      "window; megadepth: D2-Net SfM overlap) and write them with their "
-      "scores as JSON lines (docs/pair_selection.md)");
-  AddExamples(
-      cmd,
-      "Examples:\n  panconvert pairs hypersim --root /data/hypersim --out "
-      "pairs.jsonl\n  panconvert hypersim --root /data/hypersim "
-      "--pairs-file pairs.jsonl --out /data/hypersim-shards");
-  auto o = std::make_shared<PairsCommandOptions>();
-  cmd->add_option("DATASET", o->dataset, "hypersim or megadepth")->required();
-  cmd->add_option("--root", o->root, "Dataset root folder")->required();
-  cmd->add_option("--out", o->out, "pairs.jsonl to write")->required();
-  cmd->add_option("--split", o->split, "Split (as the dataset command)");
-  cmd->add_option("--camera", o->camera, "Camera (as the dataset command)");
-  cmd->add_option("--camera-parameters",
-                  o->camera_parameters,
-                  "hypersim: metadata_camera_parameters.csv (default: "
-                  "<root>/metadata_camera_parameters.csv)");
-  cmd->add_option("--limit", o->limit, "Keep the first N pairs (0 = all)")
-      ->check(NonNegative());
+// The options of both datasets' selections, in the order --help lists them.
+void AddSelectionOptions(CLI::App* cmd, PairsCommandOptions* o) {
   cmd->add_option("--window",
                   o->sequence.window,
                   "hypersim: candidate frames within +-N")
@@ -125,64 +102,106 @@ CLI::App* AddPairsCommand(CLI::App& app, int* exit_code) {
                   o->overlap.max_pairs_per_image,
                   "megadepth: pairs kept per image (0 = no cap)")
       ->check(NonNegative());
+}
+
+// Appends the selected Hypersim pairs to *lines as JSON lines; returns how
+// many.
+size_t SelectHypersim(const PairsCommandOptions& o, std::ostringstream* lines) {
+  ReaderOptions options;
+  options.root = o.root;
+  options.split = o.split;
+  options.camera = o.camera;
+  HypersimOptions hypersim;
+  hypersim.pairs = o.sequence;
+  hypersim.camera_parameters = o.camera_parameters;
+  const CommandProgress progress(o.progress, "pairs", "view", "scored");
+  std::vector<std::string> dropped;
+  std::vector<HypersimPair> pairs = progress.Run([&] {
+    return SelectHypersimPairs(
+        options, hypersim, &dropped, progress.Callback());
+  });
+  for (const std::string& message : dropped) {
+    std::cerr << "warning: " << message << "\n";
+  }
+  ApplyLimit(pairs, o.limit);
+  for (const HypersimPair& pair : pairs) {
+    *lines << HypersimPairJson(pair).dump() << "\n";
+  }
+  return pairs.size();
+}
+
+// Appends the selected MegaDepth pairs to *lines as JSON lines; returns how
+// many.
+size_t SelectMegaDepth(const PairsCommandOptions& o,
+                       std::ostringstream* lines) {
+  CheckDatasetRoot(o.root, "megadepth");
+  const CommandProgress progress(o.progress, "pairs", "scene", "scored");
+  std::vector<MegaDepthPair> pairs = progress.Run(
+      [&] { return MegaDepthPairs(o.root, o.overlap, progress.Callback()); });
+  ApplyLimit(pairs, o.limit);
+  for (const MegaDepthPair& pair : pairs) {
+    *lines << MegaDepthPairJson(pair) << "\n";
+  }
+  return pairs.size();
+}
+
+int RunPairs(const PairsCommandOptions& o) {
+  std::ostringstream lines;
+  size_t count = 0;
+  if (o.dataset == "hypersim") {
+    count = SelectHypersim(o, &lines);
+  } else if (o.dataset == "megadepth") {
+    count = SelectMegaDepth(o, &lines);
+  } else {
+    throw std::invalid_argument(
+        "pairs: dataset must be hypersim or "
+        "megadepth (the posed datasets with pair "
+        "selection), not '" +
+        o.dataset + "'");
+  }
+  WriteText(o.out, lines.str());
+  if (o.json) {
+    std::cout << nlohmann::json{{"dataset", o.dataset},
+                                {"pairs", count},
+                                {"out", o.out}}
+                     .dump(2)
+              << "\n";
+  } else {
+    std::cout << o.dataset << ": " << CountOf(count, "pair") << " -> " << o.out
+              << "\n";
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+CLI::App* AddPairsCommand(CLI::App& app, int* exit_code) {
+  CLI::App* cmd = app.add_subcommand(
+      "pairs",
+      "Select pairs among posed views (hypersim: covisibility within a frame "
+      "window; megadepth: D2-Net SfM overlap) and write them with their "
+      "scores as JSON lines (docs/pair_selection.md)");
+  AddExamples(
+      cmd,
+      "Examples:\n  panconvert pairs hypersim --root /data/hypersim --out "
+      "pairs.jsonl\n  panconvert hypersim --root /data/hypersim "
+      "--pairs-file pairs.jsonl --out /data/hypersim-shards");
+  auto o = std::make_shared<PairsCommandOptions>();
+  cmd->add_option("DATASET", o->dataset, "hypersim or megadepth")->required();
+  cmd->add_option("--root", o->root, "Dataset root folder")->required();
+  cmd->add_option("--out", o->out, "pairs.jsonl to write")->required();
+  cmd->add_option("--split", o->split, "Split (as the dataset command)");
+  cmd->add_option("--camera", o->camera, "Camera (as the dataset command)");
+  cmd->add_option("--camera-parameters",
+                  o->camera_parameters,
+                  "hypersim: metadata_camera_parameters.csv (default: "
+                  "<root>/metadata_camera_parameters.csv)");
+  cmd->add_option("--limit", o->limit, "Keep the first N pairs (0 = all)")
+      ->check(NonNegative());
+  AddSelectionOptions(cmd, o.get());
   cmd->add_flag("--json", o->json, "Print a JSON summary");
   AddProgressOption(cmd, &o->progress);
-  cmd->callback([o, exit_code] {
-    std::ostringstream lines;
-    size_t count = 0;
-    if (o->dataset == "hypersim") {
-      ReaderOptions options;
-      options.root = o->root;
-      options.split = o->split;
-      options.camera = o->camera;
-      HypersimOptions hypersim;
-      hypersim.pairs = o->sequence;
-      hypersim.camera_parameters = o->camera_parameters;
-      const CommandProgress progress(o->progress, "pairs", "view", "scored");
-      std::vector<std::string> dropped;
-      std::vector<HypersimPair> pairs = progress.Run([&] {
-        return SelectHypersimPairs(
-            options, hypersim, &dropped, progress.Callback());
-      });
-      for (const std::string& message : dropped) {
-        std::cerr << "warning: " << message << "\n";
-      }
-      ApplyLimit(pairs, o->limit);
-      for (const HypersimPair& pair : pairs) {
-        lines << HypersimPairJson(pair).dump() << "\n";
-      }
-      count = pairs.size();
-    } else if (o->dataset == "megadepth") {
-      CheckDatasetRoot(o->root, "megadepth");
-      const CommandProgress progress(o->progress, "pairs", "scene", "scored");
-      std::vector<MegaDepthPair> pairs = progress.Run([&] {
-        return MegaDepthPairs(o->root, o->overlap, progress.Callback());
-      });
-      ApplyLimit(pairs, o->limit);
-      for (const MegaDepthPair& pair : pairs) {
-        lines << MegaDepthPairJson(pair) << "\n";
-      }
-      count = pairs.size();
-    } else {
-      throw std::invalid_argument(
-          "pairs: dataset must be hypersim or "
-          "megadepth (the posed datasets with pair "
-          "selection), not '" +
-          o->dataset + "'");
-    }
-    WriteText(o->out, lines.str());
-    if (o->json) {
-      std::cout << nlohmann::json{{"dataset", o->dataset},
-                                  {"pairs", count},
-                                  {"out", o->out}}
-                       .dump(2)
-                << "\n";
-    } else {
-      std::cout << o->dataset << ": " << CountOf(count, "pair") << " -> "
-                << o->out << "\n";
-    }
-    *exit_code = kExitOk;
-  });
+  cmd->callback([o, exit_code] { *exit_code = RunPairs(*o); });
   return cmd;
 }
 
