@@ -81,21 +81,56 @@ int CheckOnly(const Recipe& recipe, const BuildCommandOptions& o) {
   return check.ok() ? kExitOk : kExitDataError;
 }
 
-}  // namespace
+// The corpus build's options from the flags (--index, --worker-index and
+// the rest); the progress reporters are the caller's.
+CorpusBuildOptions CorpusOptions(const BuildCommandOptions& o) {
+  CorpusBuildOptions options;
+  options.out_dir = o.out;
+  if (o.index && o.worker_index >= 0) {
+    throw std::invalid_argument(
+        "--index and --worker-index exclude each other");
+  }
+  if (o.index) {
+    options.step = CorpusBuildOptions::Step::kIndex;
+  } else if (o.worker_index >= 0) {
+    options.step = CorpusBuildOptions::Step::kWorker;
+    options.worker_index = static_cast<uint64_t>(o.worker_index);
+  }
+  options.num_workers = o.num_workers;
+  options.threads = o.threads;
+  options.on_error = ParseOnError(o.on_error);
+  options.force = o.force;
+  options.cancelled = [] { return InterruptRequested(); };
+  return options;
+}
 
-CLI::App* AddBuildCommand(CLI::App& app, int* exit_code) {
-  auto o = std::make_shared<BuildCommandOptions>();
-  CLI::App* cmd = app.add_subcommand(
-      "build",
-      "Build a training corpus from a recipe (manifests/panmatch.json): plan "
-      "every dataset, convert its shards (all, or one worker's share), write "
-      "DIR/<dataset>/index.json and DIR/corpus.json; see docs/recipes.md");
-  AddExamples(
-      cmd,
-      "Examples:\n  panconvert build manifests/panmatch.json --out "
-      "/data/corpus --check\n  panconvert build manifests/panmatch.json "
-      "--out /data/corpus\n  panconvert build manifests/panmatch.json --out "
-      "/data/corpus --worker-index 0 --num-workers 8  (docs/slurm.md)");
+int RunBuild(const BuildCommandOptions& o) {
+  const Recipe recipe = LoadRecipe(o.recipe);
+  if (o.check_only) return CheckOnly(recipe, o);
+  CorpusBuildOptions options = CorpusOptions(o);
+  const std::string progress = o.progress;
+  const CommandProgress planning(progress, "plan", "dataset", "planned");
+  options.plan_progress = planning.Callback();
+  options.make_progress = [progress](const std::string& dataset) {
+    return MakeProgressReporter(progress, dataset);
+  };
+  nlohmann::json summary;
+  try {
+    summary = BuildCorpus(recipe, options);
+  } catch (const PipelineCancelled& e) {
+    throw Interrupted(e.what());  // the corpus's shard counts
+  } catch (const ProgressCancelled&) {
+    throw Interrupted(planning.HowFar() + "; nothing converted yet");
+  }
+  if (o.json) {
+    std::cout << summary.dump(2) << "\n";
+  } else {
+    PrintHuman(summary);
+  }
+  return kExitOk;
+}
+
+void AddBuildOptions(CLI::App* cmd, BuildCommandOptions* o) {
   cmd->add_option("recipe", o->recipe, "Recipe JSON (manifests/*.json)")
       ->required();
   cmd->add_option("--out", o->out, "Output folder of the corpus")->required();
@@ -133,50 +168,25 @@ CLI::App* AddBuildCommand(CLI::App& app, int* exit_code) {
                 "Rewrite shards that verify, and replace the output of "
                 "another recipe or conversion that --out holds");
   cmd->add_flag("--json", o->json, "Print the summary as one JSON document");
-  cmd->callback([o, exit_code] {
-    const Recipe recipe = LoadRecipe(o->recipe);
-    if (o->check_only) {
-      *exit_code = CheckOnly(recipe, *o);
-      return;
-    }
-    CorpusBuildOptions options;
-    options.out_dir = o->out;
-    if (o->index && o->worker_index >= 0) {
-      throw std::invalid_argument(
-          "--index and --worker-index exclude each other");
-    }
-    if (o->index) {
-      options.step = CorpusBuildOptions::Step::kIndex;
-    } else if (o->worker_index >= 0) {
-      options.step = CorpusBuildOptions::Step::kWorker;
-      options.worker_index = static_cast<uint64_t>(o->worker_index);
-    }
-    options.num_workers = o->num_workers;
-    options.threads = o->threads;
-    options.on_error = ParseOnError(o->on_error);
-    options.force = o->force;
-    options.cancelled = [] { return InterruptRequested(); };
-    const std::string progress = o->progress;
-    const CommandProgress planning(progress, "plan", "dataset", "planned");
-    options.plan_progress = planning.Callback();
-    options.make_progress = [progress](const std::string& dataset) {
-      return MakeProgressReporter(progress, dataset);
-    };
-    nlohmann::json summary;
-    try {
-      summary = BuildCorpus(recipe, options);
-    } catch (const PipelineCancelled& e) {
-      throw Interrupted(e.what());  // the corpus's shard counts
-    } catch (const ProgressCancelled&) {
-      throw Interrupted(planning.HowFar() + "; nothing converted yet");
-    }
-    if (o->json) {
-      std::cout << summary.dump(2) << "\n";
-    } else {
-      PrintHuman(summary);
-    }
-    *exit_code = kExitOk;
-  });
+}
+
+}  // namespace
+
+CLI::App* AddBuildCommand(CLI::App& app, int* exit_code) {
+  auto o = std::make_shared<BuildCommandOptions>();
+  CLI::App* cmd = app.add_subcommand(
+      "build",
+      "Build a training corpus from a recipe (manifests/panmatch.json): plan "
+      "every dataset, convert its shards (all, or one worker's share), write "
+      "DIR/<dataset>/index.json and DIR/corpus.json; see docs/recipes.md");
+  AddExamples(
+      cmd,
+      "Examples:\n  panconvert build manifests/panmatch.json --out "
+      "/data/corpus --check\n  panconvert build manifests/panmatch.json "
+      "--out /data/corpus\n  panconvert build manifests/panmatch.json --out "
+      "/data/corpus --worker-index 0 --num-workers 8  (docs/slurm.md)");
+  AddBuildOptions(cmd, o.get());
+  cmd->callback([o, exit_code] { *exit_code = RunBuild(*o); });
   return cmd;
 }
 
