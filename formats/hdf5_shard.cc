@@ -155,6 +155,88 @@ Hdf5ShardWriter::~Hdf5ShardWriter() {
   handles_.reset();
 }
 
+namespace {
+
+// Grows the (N,) list `dataset` by one and writes `value` as its element
+// `index`; `memspace` is the one-element memory space of the write.
+void AppendToList(hid_t dataset,
+                  hid_t type,
+                  const void* value,
+                  hsize_t index,
+                  hid_t memspace,
+                  const fs::path& path,
+                  const char* what) {
+  const hsize_t new_size = index + 1;
+  const hsize_t one = 1;
+  CheckW(H5Dset_extent(dataset, &new_size),
+         path,
+         std::string("extend /") + what,
+         0);
+  const Hid filespace(H5Dget_space(dataset), H5Sclose);
+  CheckW(H5Sselect_hyperslab(
+             filespace, H5S_SELECT_SET, &index, nullptr, &one, nullptr),
+         path,
+         "select",
+         0);
+  CheckW(H5Dwrite(dataset, type, memspace, filespace, H5P_DEFAULT, value),
+         path,
+         std::string("write /") + what,
+         0);
+}
+
+// Writes one sample's array as the dataset /what/key (in `group`), one chunk
+// holding all of it.
+void WriteSampleArray(hid_t group,
+                      const std::string& key,
+                      int rank,
+                      const hsize_t* dims,
+                      hid_t file_type,
+                      hid_t mem_type,
+                      const void* data,
+                      const fs::path& path,
+                      const char* what) {
+  const Hid space(H5Screate_simple(rank, dims, nullptr), H5Sclose);
+  const Hid dcpl = NoTimesPlist(H5P_DATASET_CREATE);
+  H5Pset_chunk(dcpl, rank, dims);
+  H5Pset_fill_time(dcpl, H5D_FILL_TIME_NEVER);
+  const Hid dataset(CheckW(H5Dcreate2(group,
+                                      key.c_str(),
+                                      file_type,
+                                      space,
+                                      H5P_DEFAULT,
+                                      dcpl,
+                                      H5P_DEFAULT),
+                           path,
+                           std::string("create /") + what + "/" + key),
+                    H5Dclose);
+  CheckW(H5Dwrite(dataset, mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data),
+         path,
+         std::string("write /") + what + "/" + key,
+         0);
+}
+
+// Writes the scalar attribute `name` of `file`.
+void WriteScalarAttribute(hid_t file,
+                          const char* name,
+                          hid_t file_type,
+                          hid_t mem_type,
+                          const void* value,
+                          const fs::path& path) {
+  const Hid scalar(H5Screate(H5S_SCALAR), H5Sclose);
+  const Hid attr(
+      CheckW(
+          H5Acreate2(file, name, file_type, scalar, H5P_DEFAULT, H5P_DEFAULT),
+          path,
+          std::string("create attribute ") + name),
+      H5Aclose);
+  CheckW(H5Awrite(attr, mem_type, value),
+         path,
+         std::string("write attribute ") + name,
+         0);
+}
+
+}  // namespace
+
 void Hdf5ShardWriter::Add(const Sample& sample) {
   // Same checks (and the same JSON) as the tar members.
   const std::vector<ShardMember> members =
@@ -165,25 +247,11 @@ void Hdf5ShardWriter::Add(const Sample& sample) {
   if (!handles_) throw std::logic_error("Hdf5ShardWriter: Add after Close");
   Handles& h = *handles_;
   const hsize_t index = num_samples_;
-  const hsize_t new_size = index + 1;
   const hsize_t one = 1;
   const Hid memspace(H5Screate_simple(1, &one, nullptr), H5Sclose);
-  auto append =
+  const auto append =
       [&](hid_t dataset, hid_t type, const void* value, const char* what) {
-        CheckW(H5Dset_extent(dataset, &new_size),
-               path_,
-               std::string("extend /") + what,
-               0);
-        const Hid filespace(H5Dget_space(dataset), H5Sclose);
-        CheckW(H5Sselect_hyperslab(
-                   filespace, H5S_SELECT_SET, &index, nullptr, &one, nullptr),
-               path_,
-               "select",
-               0);
-        CheckW(H5Dwrite(dataset, type, memspace, filespace, H5P_DEFAULT, value),
-               path_,
-               std::string("write /") + what,
-               0);
+        AppendToList(dataset, type, value, index, memspace, path_, what);
       };
   const char* key = sample.key.c_str();
   append(h.keys, h.vlen_string, &key, "keys");
@@ -206,47 +274,28 @@ void Hdf5ShardWriter::Add(const Sample& sample) {
   const cv::Mat valid = sample.flow.valid.isContinuous()
                             ? sample.flow.valid
                             : sample.flow.valid.clone();
-  auto write_array = [&](hid_t group,
-                         int rank,
-                         const hsize_t* dims,
-                         hid_t file_type,
-                         hid_t mem_type,
-                         const void* data,
-                         const char* what) {
-    const Hid space(H5Screate_simple(rank, dims, nullptr), H5Sclose);
-    const Hid dcpl = NoTimesPlist(H5P_DATASET_CREATE);
-    H5Pset_chunk(dcpl, rank, dims);
-    H5Pset_fill_time(dcpl, H5D_FILL_TIME_NEVER);
-    const Hid dataset(
-        CheckW(
-            H5Dcreate2(
-                group, key, file_type, space, H5P_DEFAULT, dcpl, H5P_DEFAULT),
-            path_,
-            std::string("create /") + what + "/" + sample.key),
-        H5Dclose);
-    CheckW(H5Dwrite(dataset, mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data),
-           path_,
-           std::string("write /") + what + "/" + sample.key,
-           0);
-  };
   const hsize_t flow_dims[3] = {
       static_cast<hsize_t>(flow.rows), static_cast<hsize_t>(flow.cols), 2};
-  write_array(h.flow_group,
-              3,
-              flow_dims,
-              H5T_IEEE_F32LE,
-              H5T_NATIVE_FLOAT,
-              flow.data,
-              "flow");
+  WriteSampleArray(h.flow_group,
+                   sample.key,
+                   3,
+                   flow_dims,
+                   H5T_IEEE_F32LE,
+                   H5T_NATIVE_FLOAT,
+                   flow.data,
+                   path_,
+                   "flow");
   const hsize_t valid_dims[2] = {static_cast<hsize_t>(valid.rows),
                                  static_cast<hsize_t>(valid.cols)};
-  write_array(h.valid_group,
-              2,
-              valid_dims,
-              H5T_STD_U8LE,
-              H5T_NATIVE_UINT8,
-              valid.data,
-              "valid");
+  WriteSampleArray(h.valid_group,
+                   sample.key,
+                   2,
+                   valid_dims,
+                   H5T_STD_U8LE,
+                   H5T_NATIVE_UINT8,
+                   valid.data,
+                   path_,
+                   "valid");
   ++num_samples_;
 }
 
@@ -254,55 +303,23 @@ void Hdf5ShardWriter::Close() {
   std::lock_guard<std::recursive_mutex> lock(Hdf5ShardMutex());
   if (!handles_) return;
   Handles& h = *handles_;
-  const Hid scalar(H5Screate(H5S_SCALAR), H5Sclose);
-  {
-    const char* value = kFormatName;
-    const Hid attr(CheckW(H5Acreate2(h.file,
-                                     "format",
-                                     h.vlen_string,
-                                     scalar,
-                                     H5P_DEFAULT,
-                                     H5P_DEFAULT),
-                          path_,
-                          "create attribute format"),
-                   H5Aclose);
-    CheckW(H5Awrite(attr, h.vlen_string, &value),
-           path_,
-           "write attribute format",
-           0);
-  }
-  {
-    const int32_t value = kFormatVersion;
-    const Hid attr(CheckW(H5Acreate2(h.file,
-                                     "format_version",
-                                     H5T_STD_I32LE,
-                                     scalar,
-                                     H5P_DEFAULT,
-                                     H5P_DEFAULT),
-                          path_,
-                          "create attribute format_version"),
-                   H5Aclose);
-    CheckW(H5Awrite(attr, H5T_NATIVE_INT32, &value),
-           path_,
-           "write attribute format_version",
-           0);
-  }
-  {
-    const uint64_t value = num_samples_;
-    const Hid attr(CheckW(H5Acreate2(h.file,
-                                     "num_samples",
-                                     H5T_STD_U64LE,
-                                     scalar,
-                                     H5P_DEFAULT,
-                                     H5P_DEFAULT),
-                          path_,
-                          "create attribute num_samples"),
-                   H5Aclose);
-    CheckW(H5Awrite(attr, H5T_NATIVE_UINT64, &value),
-           path_,
-           "write attribute num_samples",
-           0);
-  }
+  const char* format = kFormatName;
+  WriteScalarAttribute(
+      h.file, "format", h.vlen_string, h.vlen_string, &format, path_);
+  const int32_t version = kFormatVersion;
+  WriteScalarAttribute(h.file,
+                       "format_version",
+                       H5T_STD_I32LE,
+                       H5T_NATIVE_INT32,
+                       &version,
+                       path_);
+  const uint64_t num_samples = num_samples_;
+  WriteScalarAttribute(h.file,
+                       "num_samples",
+                       H5T_STD_U64LE,
+                       H5T_NATIVE_UINT64,
+                       &num_samples,
+                       path_);
   h.keys.Reset();
   h.img0.Reset();
   h.img1.Reset();
