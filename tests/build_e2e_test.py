@@ -12,74 +12,35 @@ of bad recipes and a missing worker.
 """
 
 import argparse
-import hashlib
+import functools
 import json
 import os
 import random
-import shutil
 import signal
 import subprocess
-import sys
-import tempfile
 import time
-import unittest
 
-PANCONVERT = None
+import e2e_util
+from e2e_util import synth_datasets, tree_hashes
+
 SOURCE = None
+# A build of the whole recipe under the sanitizers takes minutes.
+run = functools.partial(e2e_util.run, timeout=900)
 
 
-
-def tool_for(args):
-    """The binary for a command: `synth` only writes test inputs (the ray
-    caster), so a sanitizer run may take it from PANCONVERT_SYNTH_TOOL (the
-    optimised build) and spend its time on the commands under test."""
-    if args and args[0] == "synth" and os.environ.get("PANCONVERT_SYNTH_TOOL"):
-        return os.environ["PANCONVERT_SYNTH_TOOL"]
-    return PANCONVERT
-
-def run(*args, expect=0, env=None):
-    proc = subprocess.run([tool_for(args), *map(str, args)], capture_output=True,
-                          text=True, timeout=900, env=env)
-    if expect is not None and proc.returncode != expect:
-        raise AssertionError(
-            f"panconvert {' '.join(map(str, args))}: exit {proc.returncode}, "
-            f"expected {expect}\nstdout:\n{proc.stdout[-3000:]}\n"
-            f"stderr:\n{proc.stderr[-3000:]}")
-    return proc
-
-
-def tree_hashes(root):
-    out = {}
-    for folder, _, files in os.walk(root):
-        for name in files:
-            if name == ".panconvert.lock":  # holds the running pid
-                continue
-            path = os.path.join(folder, name)
-            with open(path, "rb") as f:
-                out[os.path.relpath(path, root)] = hashlib.sha256(f.read()).hexdigest()
-    return out
-
-
-class BuildEndToEnd(unittest.TestCase):
+class BuildEndToEnd(e2e_util.ScratchTestCase):
     @classmethod
     def setUpClass(cls):
-        cls.tmp = tempfile.mkdtemp(prefix="panconvert_build_e2e_")
-        cls.data = os.path.join(cls.tmp, "data")
-        cls.env = dict(os.environ, PANCONVERT_DATA=cls.data)
+        super().setUpClass()
         cls.recipe = os.path.join(SOURCE, "manifests", "synthetic-mini.json")
         with open(cls.recipe) as f:
             cls.names = [d["name"] for d in json.load(f)["datasets"]]
-        for name in cls.names:
-            run("synth", name, "--out", os.path.join(cls.data, name), "--seed", 1)
+        cls.env = synth_datasets(os.path.join(cls.tmp, "data"), cls.names, seed=1)
         cls.single = os.path.join(cls.tmp, "single")
         start = time.monotonic()
         run("build", cls.recipe, "--out", cls.single, "--progress", "none",
             "--threads", 2, env=cls.env)
         cls.build_seconds = time.monotonic() - start
-
-    @classmethod
-    def tearDownClass(cls):
-        shutil.rmtree(cls.tmp, ignore_errors=True)
 
     def build(self, out, *extra, expect=0):
         return run("build", self.recipe, "--out", out, "--progress", "none",
@@ -116,8 +77,8 @@ class BuildEndToEnd(unittest.TestCase):
         rng = random.Random(3)
         for trial in range(3):
             proc = subprocess.Popen(
-                [PANCONVERT, "build", self.recipe, "--out", out, "--progress",
-                 "none", "--threads", "2"], env=self.env,
+                [e2e_util.PANCONVERT, "build", self.recipe, "--out", out,
+                 "--progress", "none", "--threads", "2"], env=self.env,
                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             time.sleep(rng.uniform(0.2, max(0.3, 0.8 * self.build_seconds)))
             proc.send_signal(signal.SIGKILL)
@@ -174,14 +135,12 @@ class BuildEndToEnd(unittest.TestCase):
 
 
 def main():
-    global PANCONVERT, SOURCE
+    global SOURCE
     parser = argparse.ArgumentParser()
-    parser.add_argument("--panconvert", required=True)
     parser.add_argument("--source", required=True)
-    args, rest = parser.parse_known_args()
-    PANCONVERT = os.path.abspath(args.panconvert)
+    args, rest = e2e_util.parse_arguments(parser, synth_from_env=True)
     SOURCE = os.path.abspath(args.source)
-    unittest.main(argv=[sys.argv[0], "-v", *rest])
+    e2e_util.run_tests(rest)
 
 
 if __name__ == "__main__":

@@ -9,37 +9,14 @@ word, help texts with defaults and examples, and summaries that read well
     python3 tests/cli_e2e_test.py --panconvert build/tools/panconvert
 """
 
-import argparse
 import json
 import os
 import re
-import shutil
 import signal
 import subprocess
-import sys
-import tempfile
-import unittest
 
-PANCONVERT = None
-
-
-def tool_for(args):
-    """`synth` only writes test inputs; a sanitizer run may take it from
-    PANCONVERT_SYNTH_TOOL (the optimised build)."""
-    if args and args[0] == "synth" and os.environ.get("PANCONVERT_SYNTH_TOOL"):
-        return os.environ["PANCONVERT_SYNTH_TOOL"]
-    return PANCONVERT
-
-
-def run(*args, expect=0):
-    proc = subprocess.run([tool_for(args), *map(str, args)], capture_output=True,
-                          text=True, timeout=300)
-    if expect is not None and proc.returncode != expect:
-        raise AssertionError(
-            f"panconvert {' '.join(map(str, args))}: exit {proc.returncode}, "
-            f"expected {expect}\nstdout:\n{proc.stdout[-3000:]}\n"
-            f"stderr:\n{proc.stderr[-3000:]}")
-    return proc
+import e2e_util
+from e2e_util import run, tool_for
 
 
 def progress_lines(stderr):
@@ -65,20 +42,16 @@ def interrupt_at_first_progress(args):
         return proc.wait(timeout=120), first + rest
 
 
-class Cli(unittest.TestCase):
+class Cli(e2e_util.ScratchTestCase):
     @classmethod
     def setUpClass(cls):
-        cls.tmp = tempfile.mkdtemp(prefix="panconvert-cli-e2e-")
+        super().setUpClass()
         cls.root = os.path.join(cls.tmp, "chairs")
         run("synth", "flyingchairs", "--out", cls.root, "--sequences", 4,
             "--frames", 4)
         cls.shards = os.path.join(cls.tmp, "shards")
         run("flyingchairs", "--root", cls.root, "--out", cls.shards,
             "--shard-samples", 4, "--progress", "none")
-
-    @classmethod
-    def tearDownClass(cls):
-        shutil.rmtree(cls.tmp, ignore_errors=True)
 
     def assert_progress(self, args, unit):
         lines = progress_lines(run(*args, "--progress", "json").stderr)
@@ -242,14 +215,5 @@ class Cli(unittest.TestCase):
         run("bench", "--quick", "--check", expect=1)
 
 
-def main():
-    global PANCONVERT
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--panconvert", required=True)
-    args, rest = parser.parse_known_args()
-    PANCONVERT = os.path.abspath(args.panconvert)
-    unittest.main(argv=[sys.argv[0], *rest])
-
-
 if __name__ == "__main__":
-    main()
+    e2e_util.main(synth_from_env=True)

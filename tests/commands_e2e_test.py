@@ -10,31 +10,16 @@ input path in every command that reads one.
     python3 tests/commands_e2e_test.py --panconvert build/tools/panconvert
 """
 
-import argparse
 import io
 import json
 import os
 import shutil
-import subprocess
-import sys
 import tarfile
-import tempfile
-import unittest
 
 import numpy as np
 
-PANCONVERT = None
-
-
-def run(*args, expect=0, env=None):
-    proc = subprocess.run([PANCONVERT, *map(str, args)], capture_output=True,
-                          text=True, timeout=300, env=env)
-    if expect is not None and proc.returncode != expect:
-        raise AssertionError(
-            f"panconvert {' '.join(map(str, args))}: exit {proc.returncode}, "
-            f"expected {expect}\nstdout:\n{proc.stdout[-3000:]}\n"
-            f"stderr:\n{proc.stderr[-3000:]}")
-    return proc
+import e2e_util
+from e2e_util import run, synth_datasets
 
 
 def recipe(datasets):
@@ -68,14 +53,12 @@ def negate_flow(shard):
             tar.addfile(member, io.BytesIO(data))
 
 
-class CommandsEndToEnd(unittest.TestCase):
+class CommandsEndToEnd(e2e_util.ScratchTestCase):
     @classmethod
     def setUpClass(cls):
-        cls.tmp = tempfile.mkdtemp(prefix="panconvert_commands_e2e_")
+        super().setUpClass()
         cls.data = os.path.join(cls.tmp, "data")
-        cls.env = dict(os.environ, PANCONVERT_DATA=cls.data)
-        for name in ("flyingchairs", "crestereo"):
-            run("synth", name, "--out", os.path.join(cls.data, name), "--seed", 3)
+        cls.env = synth_datasets(cls.data, ("flyingchairs", "crestereo"), seed=3)
         cls.recipe = cls.write_recipe("ok.json", recipe(["flyingchairs", "crestereo"]))
         cls.corpus = os.path.join(cls.tmp, "corpus")
         run("build", cls.recipe, "--out", cls.corpus, "--progress", "none",
@@ -83,10 +66,6 @@ class CommandsEndToEnd(unittest.TestCase):
         with open(os.path.join(cls.corpus, "flyingchairs", "index.json")) as f:
             url = json.load(f)["shardlist"][0]["url"]
         cls.shard = os.path.join(cls.corpus, "flyingchairs", url)
-
-    @classmethod
-    def tearDownClass(cls):
-        shutil.rmtree(cls.tmp, ignore_errors=True)
 
     @classmethod
     def write_recipe(cls, name, doc):
@@ -217,14 +196,5 @@ class CommandsEndToEnd(unittest.TestCase):
         self.assertFalse(os.path.exists(out))
 
 
-def main():
-    global PANCONVERT
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--panconvert", required=True)
-    args, rest = parser.parse_known_args()
-    PANCONVERT = os.path.abspath(args.panconvert)
-    unittest.main(argv=[sys.argv[0], "-v", *rest])
-
-
 if __name__ == "__main__":
-    main()
+    e2e_util.main()

@@ -18,36 +18,14 @@ import argparse
 import io
 import json
 import os
-import shutil
-import subprocess
-import sys
 import tarfile
-import tempfile
-import unittest
 
-PANCONVERT = None
+import e2e_util
+from e2e_util import run
+
+
 ONLY = None
 PART = (0, 1)  # (k, n): readers k, k + n, k + 2n, ... of the sorted list
-
-
-
-def tool_for(args):
-    """The binary for a command: `synth` only writes test inputs (the ray
-    caster), so a sanitizer run may take it from PANCONVERT_SYNTH_TOOL (the
-    optimised build) and spend its time on the commands under test."""
-    if args and args[0] == "synth" and os.environ.get("PANCONVERT_SYNTH_TOOL"):
-        return os.environ["PANCONVERT_SYNTH_TOOL"]
-    return PANCONVERT
-
-def run(*args, expect=0):
-    proc = subprocess.run([tool_for(args), *map(str, args)], capture_output=True,
-                          text=True, timeout=600)
-    if expect is not None and proc.returncode != expect:
-        raise AssertionError(
-            f"panconvert {' '.join(map(str, args))}: exit {proc.returncode}, "
-            f"expected {expect}\nstdout:\n{proc.stdout[-3000:]}\n"
-            f"stderr:\n{proc.stderr[-3000:]}")
-    return proc
 
 
 def readers():
@@ -60,15 +38,7 @@ def readers():
     return names[k::n]
 
 
-class DatasetsEndToEnd(unittest.TestCase):
-    @classmethod
-    def setUpClass(cls):
-        cls.tmp = tempfile.mkdtemp(prefix="panconvert_datasets_e2e_")
-
-    @classmethod
-    def tearDownClass(cls):
-        shutil.rmtree(cls.tmp, ignore_errors=True)
-
+class DatasetsEndToEnd(e2e_util.ScratchTestCase):
     def test_every_reader_synth_convert_verify_validate(self):
         names = readers()
         self.assertGreater(len(names), 0, "no reader with a synth generator")
@@ -226,15 +196,13 @@ class DatasetsEndToEnd(unittest.TestCase):
 
 
 def main():
-    global PANCONVERT, ONLY, PART
+    global ONLY, PART
     parser = argparse.ArgumentParser()
-    parser.add_argument("--panconvert", required=True)
     parser.add_argument("--only", nargs="*", help="dataset names")
     parser.add_argument("--part", default="0/1",
                         help="K/N: every N-th reader from the K-th (ctest "
                              "runs the parts in parallel)")
-    args, rest = parser.parse_known_args()
-    PANCONVERT = os.path.abspath(args.panconvert)
+    args, rest = e2e_util.parse_arguments(parser, synth_from_env=True)
     ONLY = args.only
     try:
         k, n = (int(v) for v in args.part.split("/"))
@@ -243,7 +211,7 @@ def main():
     if not 0 <= k < n:
         parser.error(f"--part {args.part}: need 0 <= K < N")
     PART = (k, n)
-    unittest.main(argv=[sys.argv[0], "-v", *rest])
+    e2e_util.run_tests(rest)
 
 
 if __name__ == "__main__":

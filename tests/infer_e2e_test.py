@@ -17,19 +17,17 @@ hold.
     python3 tests/infer_e2e_test.py --panconvert build/tools/panconvert
 """
 
-import argparse
 import hashlib
 import io
 import json
 import os
-import shutil
 import struct
-import subprocess
 import sys
 import tarfile
-import tempfile
-import unittest
 import zlib
+
+import e2e_util
+from e2e_util import run
 
 try:
     import numpy as np
@@ -39,28 +37,7 @@ except ImportError as e:  # pragma: no cover
     print("missing python module:", e)
     sys.exit(77)
 
-PANCONVERT = None
 CONSTANT_FLOW = (1.5, -0.5)
-
-
-
-def tool_for(args):
-    """The binary for a command: `synth` only writes test inputs (the ray
-    caster), so a sanitizer run may take it from PANCONVERT_SYNTH_TOOL (the
-    optimised build) and spend its time on the commands under test."""
-    if args and args[0] == "synth" and os.environ.get("PANCONVERT_SYNTH_TOOL"):
-        return os.environ["PANCONVERT_SYNTH_TOOL"]
-    return PANCONVERT
-
-def run(*args, expect=0):
-    proc = subprocess.run([tool_for(args), *map(str, args)], capture_output=True,
-                          text=True, timeout=600)
-    if expect is not None and proc.returncode != expect:
-        raise AssertionError(
-            f"panconvert {' '.join(map(str, args))}: exit {proc.returncode}, "
-            f"expected {expect}\nstdout:\n{proc.stdout[-3000:]}\n"
-            f"stderr:\n{proc.stderr[-3000:]}")
-    return proc
 
 
 def decode_gray_png(data):
@@ -164,10 +141,10 @@ def write_constant_model(path):
     onnx.save(model, path)
 
 
-class InferEndToEnd(unittest.TestCase):
+class InferEndToEnd(e2e_util.ScratchTestCase):
     @classmethod
     def setUpClass(cls):
-        cls.tmp = tempfile.mkdtemp(prefix="panconvert_infer_e2e_")
+        super().setUpClass()
         root = os.path.join(cls.tmp, "native")
         cls.shards = os.path.join(cls.tmp, "shards")
         run("synth", "kitti2015", "--out", root, "--sequences", "1",
@@ -190,10 +167,6 @@ class InferEndToEnd(unittest.TestCase):
         cls.pred_doc = json.loads(run(
             "infer", cls.shards, "--matcher", "onnx", "--model", cls.model,
             "--out", cls.pred, "--json", "--threads", "2").stdout)
-
-    @classmethod
-    def tearDownClass(cls):
-        shutil.rmtree(cls.tmp, ignore_errors=True)
 
     def test_onnx_metrics_equal_numpy_and_predictions_verify(self):
         out = self.pred
@@ -419,14 +392,5 @@ class InferEndToEnd(unittest.TestCase):
             "--model-tasks", "depth", expect=1)
 
 
-def main():
-    global PANCONVERT
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--panconvert", required=True)
-    args, rest = parser.parse_known_args()
-    PANCONVERT = os.path.abspath(args.panconvert)
-    unittest.main(argv=[sys.argv[0], *rest])
-
-
 if __name__ == "__main__":
-    main()
+    e2e_util.main(synth_from_env=True)

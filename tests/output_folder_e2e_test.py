@@ -27,7 +27,7 @@ What it proves:
     pairs file's content re-plans and keeps no shard converted under the old options.
 """
 
-import argparse
+import functools
 import hashlib
 import json
 import os
@@ -35,47 +35,17 @@ import re
 import shutil
 import signal
 import subprocess
-import sys
-import tempfile
 import time
-import unittest
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from reliability_e2e_test import write_tree  # noqa: E402  (same folder)
+import e2e_util
+from e2e_util import flyingchairs_args, run, tree_hashes
+from reliability_e2e_test import write_tree
 
-PANCONVERT = None
-LOCK = ".panconvert.lock"
 # A tree big enough that a single-threaded conversion runs for a few seconds.
 SLOW_PAIRS = 1200
 SLOW_SIZE = (64, 48)
 
-
-def run(*args, expect=0):
-    proc = subprocess.run([PANCONVERT, *map(str, args)], capture_output=True, text=True,
-                          timeout=600)
-    if expect is not None and proc.returncode != expect:
-        raise AssertionError(
-            f"panconvert {' '.join(map(str, args))}: exit {proc.returncode}, expected "
-            f"{expect}\nstdout:\n{proc.stdout[-3000:]}\nstderr:\n{proc.stderr[-3000:]}")
-    return proc
-
-
-def chairs(root, out, *extra, shard_samples=50, threads=1):
-    return ["flyingchairs", "--root", root, "--out", out, "--threads", threads,
-            "--shard-samples", shard_samples, "--progress", "none", "--json", *extra]
-
-
-def tree_hashes(root):
-    """sha256 of every file under root except the lock file (its text is the pid)."""
-    out = {}
-    for folder, _, files in os.walk(root):
-        for name in files:
-            if name == LOCK:
-                continue
-            path = os.path.join(folder, name)
-            with open(path, "rb") as f:
-                out[os.path.relpath(path, root)] = hashlib.sha256(f.read()).hexdigest()
-    return out
+chairs = functools.partial(flyingchairs_args, threads=1)
 
 
 def wait_for(predicate, proc, seconds=60):
@@ -108,10 +78,10 @@ def records_in(folder):
         return []
 
 
-class OutputFolderEndToEnd(unittest.TestCase):
+class OutputFolderEndToEnd(e2e_util.ScratchTestCase):
     @classmethod
     def setUpClass(cls):
-        cls.tmp = tempfile.mkdtemp(prefix="panconvert_output_folder_e2e_")
+        super().setUpClass()
         cls.small = os.path.join(cls.tmp, "small_tree")
         write_tree(cls.small, 30, (48, 32), 1)
         cls.slow = os.path.join(cls.tmp, "slow_tree")
@@ -123,22 +93,13 @@ class OutputFolderEndToEnd(unittest.TestCase):
         run("build", cls.slow_recipe, "--out", cls.build_reference, "--threads", 2,
             "--progress", "none")
 
-    @classmethod
-    def tearDownClass(cls):
-        shutil.rmtree(cls.tmp, ignore_errors=True)
-
-    def dir(self, name):
-        path = os.path.join(self.tmp, name)
-        shutil.rmtree(path, ignore_errors=True)
-        return path
-
     # --- ownership -------------------------------------------------------------
 
     def test_another_dataset_or_codec_is_refused_naming_both(self):
-        out = self.dir("two_datasets")
+        out = self.fresh("two_datasets")
         run(*chairs(self.small, out))
         before = tree_hashes(out)
-        autoflow = self.dir("autoflow_tree")
+        autoflow = self.fresh("autoflow_tree")
         run("synth", "autoflow", "--out", autoflow)
         proc = run("autoflow", "--root", autoflow, "--out", out, "--progress", "none",
                    expect=1)
@@ -161,7 +122,7 @@ class OutputFolderEndToEnd(unittest.TestCase):
         run("verify", out)
 
     def test_a_file_it_did_not_write_is_never_deleted(self):
-        out = self.dir("foreign")
+        out = self.fresh("foreign")
         os.makedirs(out)
         mine = os.path.join(out, "flyingchairs-000001.tar")
         with open(mine, "wb") as f:
@@ -180,7 +141,7 @@ class OutputFolderEndToEnd(unittest.TestCase):
         with open(os.path.join(out, "flyingchairs-000009.tar"), "rb") as f:
             self.assertEqual(f.read(), b"my own tar")
         # A plan.json panconvert did not write is refused too.
-        other = self.dir("foreign_plan")
+        other = self.fresh("foreign_plan")
         os.makedirs(other)
         with open(os.path.join(other, "plan.json"), "w") as f:
             f.write("my plan")
@@ -193,8 +154,8 @@ class OutputFolderEndToEnd(unittest.TestCase):
         reference = tree_hashes(self.slow_reference)
         shards = sum(n.endswith(".tar") for n in reference)
         for sig, code in ((signal.SIGINT, 130), (signal.SIGTERM, 143)):
-            out = self.dir(f"interrupted_{code}")
-            first = subprocess.Popen([PANCONVERT, *map(str, chairs(self.slow, out))],
+            out = self.fresh(f"interrupted_{code}")
+            first = subprocess.Popen([e2e_util.PANCONVERT, *map(str, chairs(self.slow, out))],
                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                      text=True)
             self.assertTrue(wait_for(lambda: records_in(out), first),
@@ -223,9 +184,9 @@ class OutputFolderEndToEnd(unittest.TestCase):
 
     def test_build_lock_interrupt_and_recipe_ownership(self):
         recipe, reference = self.slow_recipe, self.build_reference
-        out = self.dir("build_interrupted")
+        out = self.fresh("build_interrupted")
         first = subprocess.Popen(
-            [PANCONVERT, "build", recipe, "--out", out, "--threads", "1", "--progress",
+            [e2e_util.PANCONVERT, "build", recipe, "--out", out, "--threads", "1", "--progress",
              "none"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         self.assertTrue(wait_for(lambda: records_in(os.path.join(out, "flyingchairs")),
                                  first))
@@ -251,9 +212,9 @@ class OutputFolderEndToEnd(unittest.TestCase):
 
     def test_concurrent_workers_share_the_corpus(self):
         recipe, reference = self.slow_recipe, self.build_reference
-        out = self.dir("workers_out")
+        out = self.fresh("workers_out")
         workers = [subprocess.Popen(
-            [PANCONVERT, "build", recipe, "--out", out, "--threads", "1", "--progress",
+            [e2e_util.PANCONVERT, "build", recipe, "--out", out, "--threads", "1", "--progress",
              "none", "--worker-index", str(i), "--num-workers", "2"],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in (0, 1)]
         self.assertTrue(wait_for(lambda: records_in(os.path.join(out, "flyingchairs")),
@@ -271,12 +232,12 @@ class OutputFolderEndToEnd(unittest.TestCase):
         self.assertEqual(tree_hashes(out), tree_hashes(reference))
 
     def test_infer_out_never_replaces_what_it_did_not_write(self):
-        shards = self.dir("infer_shards")
+        shards = self.fresh("infer_shards")
         run(*chairs(self.small, shards, "--limit", 4))
         proc = run("infer", shards, "--matcher", "dis", "--out", shards, expect=1)
         self.assertIn("prefix flyingchairs (asked: pred)", proc.stderr)
         run("verify", shards)
-        out = self.dir("infer_out")
+        out = self.fresh("infer_out")
         os.makedirs(out)
         mine = os.path.join(out, "pred-000000.tar")
         with open(mine, "wb") as f:
@@ -291,9 +252,9 @@ class OutputFolderEndToEnd(unittest.TestCase):
         run("verify", out)
         # Predictions of other shards (another dataset) replace these only with
         # --force.
-        autoflow = self.dir("infer_autoflow_tree")
+        autoflow = self.fresh("infer_autoflow_tree")
         run("synth", "autoflow", "--out", autoflow)
-        other = self.dir("infer_autoflow_shards")
+        other = self.fresh("infer_autoflow_shards")
         run("autoflow", "--root", autoflow, "--out", other, "--progress", "none")
         proc = run("infer", other, "--matcher", "dis", "--out", out, expect=1)
         self.assertIn('datasets ["flyingchairs"] (asked: ["autoflow"])', proc.stderr)
@@ -303,7 +264,7 @@ class OutputFolderEndToEnd(unittest.TestCase):
     # --- synth -----------------------------------------------------------------
 
     def test_synth_refuses_folders_it_does_not_own(self):
-        out = self.dir("synth_out")
+        out = self.fresh("synth_out")
         os.makedirs(out)
         mine = os.path.join(out, "README.txt")
         with open(mine, "w") as f:
@@ -333,12 +294,12 @@ class OutputFolderEndToEnd(unittest.TestCase):
 
     def test_root_rule_change_replans(self):
         real = self.small
-        linked = self.dir("linked_tree")
+        linked = self.fresh("linked_tree")
         os.makedirs(os.path.join(linked, "data"))
         for name in os.listdir(os.path.join(real, "data")):
             os.symlink(os.path.join(real, "data", name), os.path.join(linked, "data", name))
         shutil.copy(os.path.join(real, "FlyingChairs_train_val.txt"), linked)
-        out = self.dir("linked_out")
+        out = self.fresh("linked_out")
         a, b = self.assert_replans(chairs(linked, out),
                                    chairs(linked, out, "--follow-symlinks"))
         self.assertEqual(a["rejected_samples"], a["planned_samples"])
@@ -346,10 +307,10 @@ class OutputFolderEndToEnd(unittest.TestCase):
         self.assertEqual(b["written_samples"], b["planned_samples"])
 
     def test_split_and_limit_changes_replan(self):
-        out = self.dir("split_out")
+        out = self.fresh("split_out")
         self.assert_replans(chairs(self.small, out, "--split", "train"),
                             chairs(self.small, out, "--split", "val"))
-        out = self.dir("limit_out")
+        out = self.fresh("limit_out")
         a, b = self.assert_replans(chairs(self.small, out, "--limit", 10),
                                    chairs(self.small, out, "--limit", 20))
         self.assertEqual(b["planned_samples"], 20)
@@ -358,15 +319,15 @@ class OutputFolderEndToEnd(unittest.TestCase):
                          ["shards_kept"], b["shards"])
 
     def test_pair_options_and_pairs_file_content_replan(self):
-        root = self.dir("megadepth_tree")
+        root = self.fresh("megadepth_tree")
         run("synth", "megadepth", "--out", root)
-        out = self.dir("megadepth_out")
+        out = self.fresh("megadepth_out")
         base = ["megadepth", "--root", root, "--out", out, "--progress", "none", "--json",
                 "--shard-samples", 2]
         self.assert_replans(base, base + ["--max-overlap", "0.95"])
         pairs = os.path.join(self.tmp, "pairs.jsonl")
         run("pairs", "megadepth", "--root", root, "--out", pairs)
-        out = self.dir("megadepth_pairs_out")
+        out = self.fresh("megadepth_pairs_out")
         base = ["megadepth", "--root", root, "--out", out, "--progress", "none", "--json",
                 "--shard-samples", 2, "--pairs-file", pairs]
         json.loads(run(*base).stdout)
@@ -386,14 +347,5 @@ class OutputFolderEndToEnd(unittest.TestCase):
                              hashlib.sha256(f.read()).hexdigest())
 
 
-def main():
-    global PANCONVERT
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--panconvert", required=True)
-    args, rest = parser.parse_known_args()
-    PANCONVERT = os.path.abspath(args.panconvert)
-    unittest.main(argv=[sys.argv[0], *rest], verbosity=2)
-
-
 if __name__ == "__main__":
-    main()
+    e2e_util.main()

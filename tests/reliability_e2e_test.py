@@ -35,6 +35,7 @@ budget of 90 s).
 """
 
 import argparse
+import functools
 import hashlib
 import json
 import os
@@ -45,16 +46,14 @@ import signal
 import subprocess
 import sys
 import tarfile
-import tempfile
 import time
-import unittest
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from shards_e2e_test import decode_png  # noqa: E402  (same folder)
+import e2e_util
+from e2e_util import flyingchairs_args, run, tree_hashes
+from shards_e2e_test import decode_png
 
-PANCONVERT = None
 LARGE = False
 SEED = 12
 
@@ -69,30 +68,7 @@ KILL_SHARD_SAMPLES = 6
 KILL_TRIALS = 20
 
 
-def run(*args, expect=0, preexec_fn=None):
-    proc = subprocess.run([PANCONVERT, *map(str, args)], capture_output=True, text=True,
-                          timeout=600, preexec_fn=preexec_fn)
-    if expect is not None and proc.returncode != expect:
-        raise AssertionError(
-            f"panconvert {' '.join(map(str, args))}: exit {proc.returncode}, expected "
-            f"{expect}\nstdout:\n{proc.stdout[-3000:]}\nstderr:\n{proc.stderr[-3000:]}")
-    return proc
-
-
-def convert_args(root, out, *extra, threads=2, shard_samples=50):
-    return ["flyingchairs", "--root", root, "--out", out, "--threads", threads,
-            "--shard-samples", shard_samples, "--progress", "none", "--json", *extra]
-
-
-def hash_folder(folder):
-    """sha256 per file, except the folder's lock (it holds the running pid)."""
-    out = {}
-    for name in sorted(os.listdir(folder)):
-        if name == ".panconvert.lock":
-            continue
-        with open(os.path.join(folder, name), "rb") as f:
-            out[name] = hashlib.sha256(f.read()).hexdigest()
-    return out
+convert_args = functools.partial(flyingchairs_args, threads=2)
 
 
 # --- The FlyingChairs native layout ------------------------------------------
@@ -222,30 +198,25 @@ def damage_tree(root, rng, per_kind, size):
     return damage, notes
 
 
-class ReliabilityEndToEnd(unittest.TestCase):
+class ReliabilityEndToEnd(e2e_util.ScratchTestCase):
     @classmethod
     def setUpClass(cls):
-        cls.tmp = tempfile.mkdtemp(prefix="panconvert_reliability_e2e_")
+        # The chmod 000 files of the bad-data tree stay removable (as their
+        # owner) when the scratch folder is removed.
+        super().setUpClass()
         cls.figures = {}
 
     @classmethod
     def tearDownClass(cls):
-        # chmod 000 files must be removable for rmtree (they are, as owner).
-        shutil.rmtree(cls.tmp, ignore_errors=True)
         print("\nfigures: " + json.dumps(cls.figures, indent=1, sort_keys=True),
               file=sys.stderr)
-
-    def dir(self, name):
-        path = os.path.join(self.tmp, name)
-        shutil.rmtree(path, ignore_errors=True)
-        return path
 
     # --- 1. Bad data -----------------------------------------------------------
 
     def test_bad_data_is_rejected_naming_the_file(self):
         pairs = BAD_PAIRS * (5 if LARGE else 1)
         per_kind = BAD_PER_KIND * (5 if LARGE else 1)
-        root = self.dir("bad_tree")
+        root = self.fresh("bad_tree")
         start = time.monotonic()
         write_tree(root, pairs, BAD_SIZE, SEED)
         rng = random.Random(SEED)
@@ -264,7 +235,7 @@ class ReliabilityEndToEnd(unittest.TestCase):
                          f"uid {NOBODY} (nobody)")
 
         def out_dir(name):
-            path = self.dir(name)
+            path = self.fresh(name)
             os.makedirs(path)
             os.chmod(path, 0o777)
             return path
@@ -334,11 +305,11 @@ class ReliabilityEndToEnd(unittest.TestCase):
         self.assertFalse(os.path.exists(os.path.join(failed_out, "index.json")))
         # It stopped there: only shards before the failing one are published,
         # and they equal the skip run's (same plan, same bytes).
-        skip_hashes = hash_folder(out)
+        skip_hashes = tree_hashes(out)
         published = [n for n in os.listdir(failed_out) if n.endswith(".tar")]
         self.assertLess(len(published), len(index["shardlist"]))
         for name in published:
-            self.assertEqual(hash_folder(failed_out)[name], skip_hashes[name], name)
+            self.assertEqual(tree_hashes(failed_out)[name], skip_hashes[name], name)
 
         kinds = {}
         for kind, _, outcome in damage.values():
@@ -354,13 +325,13 @@ class ReliabilityEndToEnd(unittest.TestCase):
 
     def test_kill_9_and_resume_is_byte_identical(self):
         trials = KILL_TRIALS * (5 if LARGE else 1)
-        root = self.dir("kill_tree")
+        root = self.fresh("kill_tree")
         write_tree(root, KILL_PAIRS, KILL_SIZE, SEED + 1)
-        reference = self.dir("kill_reference")
+        reference = self.fresh("kill_reference")
         start = time.monotonic()
         run(*convert_args(root, reference, shard_samples=KILL_SHARD_SAMPLES))
         run_seconds = time.monotonic() - start
-        reference_hashes = hash_folder(reference)
+        reference_hashes = tree_hashes(reference)
         shards = sum(n.endswith(".tar") for n in reference_hashes)
 
         rng = random.Random(SEED)
@@ -372,9 +343,10 @@ class ReliabilityEndToEnd(unittest.TestCase):
         # not count), at most 1.5x as many runs.
         while killed < trials and trial < trials * 3 // 2:
             trial += 1
-            out = self.dir("killed")
+            out = self.fresh("killed")
             proc = subprocess.Popen(
-                [PANCONVERT, *map(str, convert_args(root, out, shard_samples=KILL_SHARD_SAMPLES))],
+                [e2e_util.PANCONVERT,
+                 *map(str, convert_args(root, out, shard_samples=KILL_SHARD_SAMPLES))],
                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             time.sleep(rng.uniform(0.0, 0.9 * run_seconds))
             proc.send_signal(signal.SIGKILL)
@@ -386,7 +358,7 @@ class ReliabilityEndToEnd(unittest.TestCase):
                 partial += 0 < published < shards
                 mid_shard += any(n.startswith(".") and ".tar.tmp-" in n for n in names)
                 # What was published before the kill is already final.
-                for name, digest in hash_folder(out).items():
+                for name, digest in tree_hashes(out).items():
                     if ".tmp-" in name:
                         continue
                     self.assertIn(name, reference_hashes, f"trial {trial}: stray {name}")
@@ -394,7 +366,7 @@ class ReliabilityEndToEnd(unittest.TestCase):
                                      f"trial {trial}: {name} looks complete but differs")
             summary = json.loads(
                 run(*convert_args(root, out, shard_samples=KILL_SHARD_SAMPLES)).stdout)
-            self.assertEqual(hash_folder(out), reference_hashes, f"trial {trial}")
+            self.assertEqual(tree_hashes(out), reference_hashes, f"trial {trial}")
             self.assertEqual(summary["shards_kept"] + summary["shards_written"], shards)
         trial_seconds = time.monotonic() - start
         self.assertGreaterEqual(killed, trials, "too few kills landed mid-run")
@@ -429,17 +401,17 @@ class ReliabilityEndToEnd(unittest.TestCase):
         return sum(n.endswith(".tar") for n in names)
 
     def test_disk_full_exits_3_and_rerun_completes(self):
-        root = self.dir("full_tree")
+        root = self.fresh("full_tree")
         write_tree(root, 24, KILL_SIZE, SEED + 2)
         args = dict(shard_samples=4)
-        reference = self.dir("full_reference")
+        reference = self.fresh("full_reference")
         run(*convert_args(root, reference, **args))
-        reference_hashes = hash_folder(reference)
+        reference_hashes = tree_hashes(reference)
         total_bytes = sum(os.path.getsize(os.path.join(reference, n)) for n in reference_hashes)
         figures = {"output_bytes": total_bytes, "files": len(reference_hashes), "runs": []}
 
         # ENOSPC: tmpfs of a fraction of the output, remounted bigger.
-        mount_point = self.dir("tmpfs")
+        mount_point = self.fresh("tmpfs")
         os.makedirs(mount_point)
         mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", mount_point],
                                  capture_output=True, text=True)
@@ -454,7 +426,8 @@ class ReliabilityEndToEnd(unittest.TestCase):
                                                         "No space left on device")
                     subprocess.run(["mount", "-o", "remount,size=64m", mount_point], check=True)
                     run(*convert_args(root, out, **args))
-                    self.assertEqual(hash_folder(out), reference_hashes, f"tmpfs {size_kib} KiB")
+                    self.assertEqual(tree_hashes(out), reference_hashes,
+                                     f"tmpfs {size_kib} KiB")
                     figures["runs"].append({"how": f"tmpfs {size_kib} KiB", "exit": 3,
                                             "shards_published_before": published,
                                             "error": proc.stderr.strip()[-300:]})
@@ -473,11 +446,11 @@ class ReliabilityEndToEnd(unittest.TestCase):
             signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
             resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
 
-        out = self.dir("fsize_out")
+        out = self.fresh("fsize_out")
         proc = run(*convert_args(root, out, **args), expect=None, preexec_fn=limit_file_size)
         published = self.check_failed_write(proc, out, reference_hashes, "File too large")
         run(*convert_args(root, out, **args))
-        self.assertEqual(hash_folder(out), reference_hashes, "RLIMIT_FSIZE")
+        self.assertEqual(tree_hashes(out), reference_hashes, "RLIMIT_FSIZE")
         figures["runs"].append({"how": f"RLIMIT_FSIZE {limit} bytes", "exit": 3,
                                 "shards_published_before": published,
                                 "error": proc.stderr.strip()[-300:]})
@@ -491,12 +464,12 @@ class ReliabilityEndToEnd(unittest.TestCase):
         `keep_bytes` and convert: the run completes, the rejects name the file,
         converted + rejected = enumerated; --on-error fail exits 2 naming it;
         no HDF5 diagnostic reaches stderr."""
-        root = self.dir(dataset + "_planning_tree")
+        root = self.fresh(dataset + "_planning_tree")
         run("synth", dataset, "--out", root, "--seed", 7, *synth)
         path = os.path.join(root, damaged)
         self.assertTrue(os.path.isfile(path), damaged)
         os.truncate(path, keep_bytes)
-        out = self.dir(dataset + "_planning_out")
+        out = self.fresh(dataset + "_planning_out")
         proc = run(dataset, "--root", root, "--out", out, "--json", "--progress", "none",
                    *args)
         self.assertNotIn("HDF5-DIAG", proc.stderr)
@@ -510,7 +483,7 @@ class ReliabilityEndToEnd(unittest.TestCase):
             rejects = [json.loads(line) for line in f]
         naming = [r for r in rejects if damaged in r["reason"]]
         self.assertGreater(len(naming), 0, rejects)
-        fail = run(dataset, "--root", root, "--out", self.dir(dataset + "_planning_fail"),
+        fail = run(dataset, "--root", root, "--out", self.fresh(dataset + "_planning_fail"),
                    "--on-error", "fail", "--progress", "none", *args, expect=2)
         self.assertIn(damaged, fail.stderr)
         self.assertNotIn("HDF5-DIAG", fail.stderr)
@@ -539,7 +512,7 @@ class ReliabilityEndToEnd(unittest.TestCase):
                                    40, "--tasks", "posed", synth=("--frames", 4))
 
     def test_truncated_megadepth_depth_prints_no_hdf5_diagnostics(self):
-        root = self.dir("megadepth_probe")
+        root = self.fresh("megadepth_probe")
         run("synth", "megadepth", "--out", root, "--seed", 7)
         depths = sorted(
             os.path.relpath(os.path.join(d, f), root)
@@ -551,15 +524,13 @@ class ReliabilityEndToEnd(unittest.TestCase):
 
 
 def main():
-    global PANCONVERT, LARGE
+    global LARGE
     parser = argparse.ArgumentParser()
-    parser.add_argument("--panconvert", required=True)
     parser.add_argument("--large", action="store_true",
                         help="5x the pairs, damaged pairs and kill trials")
-    args, rest = parser.parse_known_args()
-    PANCONVERT = os.path.abspath(args.panconvert)
+    args, rest = e2e_util.parse_arguments(parser)
     LARGE = args.large
-    unittest.main(argv=[sys.argv[0], *rest], verbosity=2)
+    e2e_util.run_tests(rest)
 
 
 if __name__ == "__main__":

@@ -29,12 +29,13 @@ import struct
 import subprocess
 import sys
 import tarfile
-import tempfile
 import time
-import unittest
 import zlib
 
 import numpy as np
+
+import e2e_util
+from e2e_util import run_process, tree_hashes
 
 TOOL = None
 SAMPLES = 30
@@ -42,10 +43,7 @@ SHARD_SAMPLES = 4
 
 
 def run_tool(*args, check=True):
-    result = subprocess.run([TOOL, *map(str, args)], capture_output=True, text=True)
-    if check and result.returncode != 0:
-        raise AssertionError(f"{args}: exit {result.returncode}\n{result.stdout}\n{result.stderr}")
-    return result
+    return run_process(TOOL, *args, expect=0 if check else None, timeout=None)
 
 
 def convert(out, threads=1, extra=(), dump=None):
@@ -54,17 +52,6 @@ def convert(out, threads=1, extra=(), dump=None):
     if dump:
         args += ["--dump", dump]
     return run_tool(*args)
-
-
-def hash_folder(folder):
-    """sha256 per file, except the folder's lock (it holds the running pid)."""
-    out = {}
-    for name in sorted(os.listdir(folder)):
-        if name == ".panconvert.lock":
-            continue
-        with open(os.path.join(folder, name), "rb") as f:
-            out[name] = hashlib.sha256(f.read()).hexdigest()
-    return out
 
 
 def decode_png(data):
@@ -219,25 +206,16 @@ def _worker_id():
     return -1 if info is None else info.id
 
 
-class ShardsEndToEnd(unittest.TestCase):
+class ShardsEndToEnd(e2e_util.ScratchTestCase):
     @classmethod
     def setUpClass(cls):
-        cls.tmp = tempfile.mkdtemp(prefix="panconvert_shards_e2e_")
+        super().setUpClass()
         cls.reference = os.path.join(cls.tmp, "reference")
         cls.dump_path = os.path.join(cls.tmp, "dump.json")
         convert(cls.reference, threads=1, dump=cls.dump_path)
         with open(cls.dump_path) as f:
             cls.dump = json.load(f)
-        cls.reference_hashes = hash_folder(cls.reference)
-
-    @classmethod
-    def tearDownClass(cls):
-        shutil.rmtree(cls.tmp, ignore_errors=True)
-
-    def fresh(self, name):
-        path = os.path.join(self.tmp, name)
-        shutil.rmtree(path, ignore_errors=True)
-        return path
+        cls.reference_hashes = tree_hashes(cls.reference)
 
     def test_layout_index_and_rejects(self):
         names = sorted(self.reference_hashes)
@@ -282,7 +260,7 @@ class ShardsEndToEnd(unittest.TestCase):
     def test_thread_count_does_not_change_bytes(self):
         two = self.fresh("two_threads")
         convert(two, threads=2)
-        self.assertEqual(hash_folder(two), self.reference_hashes)
+        self.assertEqual(tree_hashes(two), self.reference_hashes)
 
     def test_kill_and_resume_is_byte_identical(self):
         rng = random.Random(1234)
@@ -317,7 +295,7 @@ class ShardsEndToEnd(unittest.TestCase):
                     partial += 1
                 if any(".tmp-" in n and ".tar" in n for n in names):
                     mid_shard += 1
-                for name, digest in hash_folder(out).items():
+                for name, digest in tree_hashes(out).items():
                     if ".tmp-" in name:
                         continue
                     self.assertIn(name, self.reference_hashes, f"trial {trials}: stray {name}")
@@ -325,7 +303,7 @@ class ShardsEndToEnd(unittest.TestCase):
                                      f"trial {trials}: {name} looks complete but differs")
             # Resume, possibly with another thread count.
             convert(out, threads=rng.choice([1, 2]))
-            self.assertEqual(hash_folder(out), self.reference_hashes, f"trial {trials}")
+            self.assertEqual(tree_hashes(out), self.reference_hashes, f"trial {trials}")
             shutil.rmtree(out)
         print(f"\nkill/resume: {trials} trials, {killed_mid_run} killed before exit, "
               f"{partial} with some shards published, {mid_shard} mid-shard", file=sys.stderr)
@@ -359,7 +337,7 @@ class ShardsEndToEnd(unittest.TestCase):
                          [truncated, flipped])
         # A resume repairs exactly those shards.
         convert(out, threads=2)
-        self.assertEqual(hash_folder(out), self.reference_hashes)
+        self.assertEqual(tree_hashes(out), self.reference_hashes)
 
     def test_inspect_json(self):
         report = json.loads(run_tool("inspect", self.reference, "--json").stdout)
@@ -424,7 +402,7 @@ class ShardsEndToEnd(unittest.TestCase):
         one, two = self.fresh("hdf5_one"), self.fresh("hdf5_two")
         convert(one, threads=1, extra=["--format", "hdf5"])
         convert(two, threads=2, extra=["--format", "hdf5"])
-        self.assertEqual(hash_folder(one), hash_folder(two))
+        self.assertEqual(tree_hashes(one), tree_hashes(two))
         self.assertEqual(run_tool("verify", one).returncode, 0)
         self.check_consumer(Hdf5ShardDataset(one), self.dump)
 
@@ -433,9 +411,9 @@ def main():
     global TOOL
     parser = argparse.ArgumentParser()
     parser.add_argument("--tool", required=True, help="path of shard_pipeline_tool")
-    args, rest = parser.parse_known_args()
+    args, rest = e2e_util.parse_arguments(parser, binary=False)
     TOOL = os.path.abspath(args.tool)
-    unittest.main(argv=[sys.argv[0], *rest], verbosity=2)
+    e2e_util.run_tests(rest)
 
 
 if __name__ == "__main__":

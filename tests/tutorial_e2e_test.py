@@ -23,26 +23,18 @@ import io
 import json
 import os
 import re
-import shutil
-import subprocess
 import sys
 import tarfile
-import tempfile
 import unittest
 
 import numpy as np
 
+import e2e_util
+from e2e_util import run_process
+
+
 ARGS = None
 SNIPPET_STEPS = 24
-
-
-def run(*args, env=None, expect=0):
-    proc = subprocess.run(list(map(str, args)), capture_output=True, text=True,
-                          timeout=600, env=env)
-    if expect is not None and proc.returncode != expect:
-        raise AssertionError(f"{' '.join(map(str, args))}: exit {proc.returncode}\n"
-                             f"stdout:\n{proc.stdout[-3000:]}\nstderr:\n{proc.stderr[-3000:]}")
-    return proc
 
 
 def tutorial_snippet(corpus):
@@ -120,23 +112,23 @@ def pil_rgb(data):
         return np.asarray(image.convert("RGB")), image.mode
 
 
-class TutorialEndToEnd(unittest.TestCase):
+class TutorialEndToEnd(e2e_util.ScratchTestCase):
     @classmethod
     def setUpClass(cls):
         for module in ("torch", "PIL"):
             if importlib.util.find_spec(module) is None:
                 raise unittest.SkipTest(f"{module} is not installed (python3-torch, python3-pil)")
-        cls.tmp = tempfile.mkdtemp(prefix="panconvert_tutorial_e2e_")
+        super().setUpClass()
         cls.prefix = os.path.join(cls.tmp, "prefix")
-        run(ARGS.cmake, "--install", ARGS.build_dir, "--prefix", cls.prefix)
+        run_process(ARGS.cmake, "--install", ARGS.build_dir, "--prefix", cls.prefix)
         cls.env = dict(os.environ,
                        PATH=os.path.join(cls.prefix, "bin") + os.pathsep + os.environ["PATH"],
                        PYTHONPATH=os.path.join(cls.prefix, "share", "panconvert"),
                        PANCONVERT_DATA=os.path.join(cls.tmp, "data"))
         data = cls.env["PANCONVERT_DATA"]
         for name, frames in (("flyingchairs", 3), ("flyingthings3d", 2), ("crestereo", 3)):
-            run("panconvert", "synth", name, "--out", os.path.join(data, name), "--seed", 4,
-                "--frames", frames, env=cls.env)
+            run_process("panconvert", "synth", name, "--out", os.path.join(data, name),
+                        "--seed", 4, "--frames", frames, env=cls.env)
         cls.resave_images(data)
         recipe = {"recipe_version": 1, "name": "tutorial", "shard_samples": 8,
                   "stages": ["stage2"],
@@ -150,13 +142,9 @@ class TutorialEndToEnd(unittest.TestCase):
             with open(path, "w") as f:
                 json.dump(dict(recipe, flow_codec=codec), f)
             corpus = os.path.join(cls.tmp, f"corpus_{codec}")
-            run("panconvert", "build", path, "--out", corpus, "--progress", "none",
-                "--threads", 2, env=cls.env)
+            run_process("panconvert", "build", path, "--out", corpus, "--progress", "none",
+                        "--threads", 2, env=cls.env)
             cls.corpora[codec] = corpus
-
-    @classmethod
-    def tearDownClass(cls):
-        shutil.rmtree(cls.tmp, ignore_errors=True)
 
     @staticmethod
     def resave_images(data):
@@ -179,8 +167,8 @@ class TutorialEndToEnd(unittest.TestCase):
         with open(snippet, "w") as f:
             f.write(tutorial_snippet(self.corpora[codec]))
         out = os.path.join(self.tmp, f"seen_{codec}.npz")
-        proc = run(sys.executable, os.path.abspath(__file__), "--child", snippet, out,
-                   env=self.env)
+        proc = run_process(sys.executable, os.path.abspath(__file__), "--child", snippet,
+                           out, env=self.env)
         self.assertNotIn("not writable", proc.stderr)  # torch on read-only arrays
         with open(out + ".json") as f:
             result = json.load(f)
@@ -210,8 +198,8 @@ class TutorialEndToEnd(unittest.TestCase):
 
     def test_installed_binary_runs(self):
         binary = os.path.join(self.prefix, "bin", "panconvert")
-        self.assertRegex(run(binary, "--version").stdout, r"panconvert \d+\.\d+")
-        self.assertIn("flyingchairs", run(binary, "list").stdout)
+        self.assertRegex(run_process(binary, "--version").stdout, r"panconvert \d+\.\d+")
+        self.assertIn("flyingchairs", run_process(binary, "list").stdout)
         with open(os.path.join(ARGS.source, "examples", "corpus_loader.py"), "rb") as f:
             source = f.read()
         with open(os.path.join(self.prefix, "share", "panconvert", "corpus_loader.py"), "rb") as f:
@@ -296,10 +284,10 @@ def main():
     parser.add_argument("--build-dir", required=True)
     parser.add_argument("--source", required=True)
     parser.add_argument("--cmake", default="cmake")
-    ARGS, rest = parser.parse_known_args()
+    ARGS, rest = e2e_util.parse_arguments(parser, binary=False)
     ARGS.build_dir = os.path.abspath(ARGS.build_dir)
     ARGS.source = os.path.abspath(ARGS.source)
-    unittest.main(argv=[sys.argv[0], "-v", *rest])
+    e2e_util.run_tests(rest)
 
 
 if __name__ == "__main__":
