@@ -126,3 +126,12 @@ if(PANCONVERT_SYSTEM_PYTHON)
                    --panconvert $<TARGET_FILE:panconvert>)
   set_tests_properties(tests/output_folder_e2e PROPERTIES TIMEOUT 600 LABELS "e2e")
 endif()
+
+# The helpers every Python end-to-end test imports (tests/e2e_util.py): exit
+# code checks, scratch folders removed also after a failed set-up, tree hashes
+# without the lock file, where `synth` may come from PANCONVERT_SYNTH_TOOL.
+if(PANCONVERT_SYSTEM_PYTHON)
+  add_test(NAME tests/e2e_util
+           COMMAND ${PANCONVERT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/e2e_util_test.py)
+  set_tests_properties(tests/e2e_util PROPERTIES TIMEOUT 60 LABELS "e2e")
+endif()
