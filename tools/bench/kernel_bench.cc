@@ -142,23 +142,25 @@ nlohmann::json KernelBenchResult::ToJson() const {
   return out;
 }
 
-KernelBenchResult RunKernelBench(const KernelBenchOptions& options) {
-  if (options.repeats < 1) throw std::invalid_argument("repeats must be >= 1");
-  const BenchScene scene = MakeBenchScene(options.width, options.height);
-  DepthToFlowOptions flow_options;
-  flow_options.occlusion_threshold = scene.occlusion_threshold;
-  const auto depth_flow = [&] {
-    return DepthPoseToFlow(scene.camera0,
-                           scene.depth0,
-                           scene.camera1,
-                           scene.cam1_from_cam0,
-                           DepthKind::kPlanarZ,
-                           scene.depth1,
-                           flow_options);
-  };
-  const DepthToFlowResult flow_result = depth_flow();
-  const cv::Mat& warp_flow = flow_result.flow.flow;
+namespace {
 
+DepthToFlowResult SceneDepthFlow(const BenchScene& scene,
+                                 const DepthToFlowOptions& flow_options) {
+  return DepthPoseToFlow(scene.camera0,
+                         scene.depth0,
+                         scene.camera1,
+                         scene.cam1_from_cam0,
+                         DepthKind::kPlanarZ,
+                         scene.depth1,
+                         flow_options);
+}
+
+// The C++ side: every kernel on 1 and on 2 threads; `warp_flow` is what
+// backward_warp warps by.
+std::vector<KernelTiming> TimeCppKernels(const BenchScene& scene,
+                                         const DepthToFlowOptions& flow_options,
+                                         const cv::Mat& warp_flow,
+                                         const KernelBenchOptions& options) {
   struct Kernel {
     std::string name;
     std::function<void()> run;
@@ -167,7 +169,8 @@ KernelBenchResult RunKernelBench(const KernelBenchOptions& options) {
   // does), so that the allocation cost is the same on both sides.
   cv::Mat sink;
   const std::vector<Kernel> kernels = {
-      {"depth_pose_to_flow", [&] { sink = depth_flow().flow.flow; }},
+      {"depth_pose_to_flow",
+       [&] { sink = SceneDepthFlow(scene, flow_options).flow.flow; }},
       {"distance_to_planar",
        [&] {
          sink = DistanceToPlanarDepth(scene.hypersim_camera, scene.distance);
@@ -180,7 +183,7 @@ KernelBenchResult RunKernelBench(const KernelBenchOptions& options) {
        [&] { sink = BackwardWarp(scene.image1, warp_flow).image; }},
   };
 
-  KernelBenchResult result;
+  std::vector<KernelTiming> timings;
   ProgressCounter progress(options.progress, kernels.size());
   for (const Kernel& k : kernels) {
     progress.ThrowIfStopped();
@@ -194,17 +197,41 @@ KernelBenchResult RunKernelBench(const KernelBenchOptions& options) {
     t.cpp_median_ms_1 = one.median_wall_ms;
     t.cpp_cpu_ms_1 = one.cpu_ms;
     t.cpp_ms_2 = two.wall_ms;
-    result.kernels.push_back(t);
+    timings.push_back(t);
     progress.Advance();
   }
   progress.ThrowIfStopped();
-  if (!options.run_numpy) {
-    result.numpy_info = {{"ran", false}, {"reason", "--no-numpy"}};
-    return result;
-  }
+  return timings;
+}
 
-  // Inputs and our outputs for the numpy side.
-  const std::filesystem::path& dir = options.work_dir;
+// The scene's cameras and pose as kernels_numpy.py reads them.
+nlohmann::json SceneJson(const BenchScene& scene) {
+  const auto camera_json = [](const PinholeCamera& c) {
+    return nlohmann::json{
+        {"width", c.width}, {"height", c.height}, {"K", MatrixJson(c.K())}};
+  };
+  return {
+      {"camera0", camera_json(scene.camera0)},
+      {"camera1", camera_json(scene.camera1)},
+      {"R_10", MatrixJson(scene.cam1_from_cam0.rotation)},
+      {"t_10",
+       {scene.cam1_from_cam0.translation.x(),
+        scene.cam1_from_cam0.translation.y(),
+        scene.cam1_from_cam0.translation.z()}},
+      {"occlusion_threshold", scene.occlusion_threshold},
+      {"hypersim_ray_from_pixel",
+       MatrixJson(RayFromPixelMatrix(scene.hypersim_camera))},
+      // DisparityToFlow's default ceiling: the flow bound of the map.
+      {"max_disparity",
+       FlowValidityBound(scene.disparity.cols, scene.disparity.rows)},
+  };
+}
+
+// Inputs and our outputs for the numpy side, in `dir`.
+void WriteNumpyInputs(const std::filesystem::path& dir,
+                      const BenchScene& scene,
+                      const DepthToFlowResult& flow_result) {
+  const cv::Mat& warp_flow = flow_result.flow.flow;
   std::filesystem::create_directories(dir);
   Save(dir / "depth0.npy", scene.depth0);
   Save(dir / "depth1.npy", scene.depth1);
@@ -223,27 +250,14 @@ KernelBenchResult RunKernelBench(const KernelBenchOptions& options) {
   const WarpResult warped = BackwardWarp(scene.image1, warp_flow);
   Save(dir / "cpp_warp.npy", warped.image);
   Save(dir / "cpp_warp_in_view.npy", warped.in_view);
-  const auto camera_json = [](const PinholeCamera& c) {
-    return nlohmann::json{
-        {"width", c.width}, {"height", c.height}, {"K", MatrixJson(c.K())}};
-  };
-  const nlohmann::json scene_json = {
-      {"camera0", camera_json(scene.camera0)},
-      {"camera1", camera_json(scene.camera1)},
-      {"R_10", MatrixJson(scene.cam1_from_cam0.rotation)},
-      {"t_10",
-       {scene.cam1_from_cam0.translation.x(),
-        scene.cam1_from_cam0.translation.y(),
-        scene.cam1_from_cam0.translation.z()}},
-      {"occlusion_threshold", scene.occlusion_threshold},
-      {"hypersim_ray_from_pixel",
-       MatrixJson(RayFromPixelMatrix(scene.hypersim_camera))},
-      // DisparityToFlow's default ceiling: the flow bound of the map.
-      {"max_disparity",
-       FlowValidityBound(scene.disparity.cols, scene.disparity.rows)},
-  };
-  std::ofstream(dir / "scene.json") << scene_json.dump(2);
+  std::ofstream(dir / "scene.json") << SceneJson(scene).dump(2);
+}
 
+// Runs kernels_numpy.py on what WriteNumpyInputs wrote: result->numpy_info
+// says whether it ran (and why not), the timings get the numpy side.
+void RunNumpyReference(const KernelBenchOptions& options,
+                       KernelBenchResult* result) {
+  const std::filesystem::path& dir = options.work_dir;
   ProcessResult py;
   try {
     py = RunProcess({options.python,
@@ -256,12 +270,12 @@ KernelBenchResult RunKernelBench(const KernelBenchOptions& options) {
                      std::to_string(options.min_seconds)},
                     dir / "numpy_run");
   } catch (const std::exception& e) {
-    result.numpy_info = {{"ran", false}, {"reason", e.what()}};
-    return result;
+    result->numpy_info = {{"ran", false}, {"reason", e.what()}};
+    return;
   }
   if (py.exit_code == 77) {  // the script's "numpy cannot be imported"
-    result.numpy_info = {{"ran", false}, {"reason", py.err}};
-    return result;
+    result->numpy_info = {{"ran", false}, {"reason", py.err}};
+    return;
   }
   if (py.exit_code != 0) {
     throw std::runtime_error("numpy reference " +
@@ -269,9 +283,9 @@ KernelBenchResult RunKernelBench(const KernelBenchOptions& options) {
                              std::to_string(py.exit_code) + "): " + py.err);
   }
   const nlohmann::json report = nlohmann::json::parse(py.out);
-  result.numpy_info = report.at("info");
-  result.numpy_info["ran"] = true;
-  for (KernelTiming& t : result.kernels) {
+  result->numpy_info = report.at("info");
+  result->numpy_info["ran"] = true;
+  for (KernelTiming& t : result->kernels) {
     const nlohmann::json& k = report.at("kernels").at(t.name);
     t.numpy_fast_ms = k.at("fast").at("min_ms");
     t.numpy_fast_median_ms = k.at("fast").at("median_ms");
@@ -280,6 +294,25 @@ KernelBenchResult RunKernelBench(const KernelBenchOptions& options) {
     t.agreement = k.at("agreement");
     t.agrees = Agrees(t.name, t.agreement);
   }
+}
+
+}  // namespace
+
+KernelBenchResult RunKernelBench(const KernelBenchOptions& options) {
+  if (options.repeats < 1) throw std::invalid_argument("repeats must be >= 1");
+  const BenchScene scene = MakeBenchScene(options.width, options.height);
+  DepthToFlowOptions flow_options;
+  flow_options.occlusion_threshold = scene.occlusion_threshold;
+  const DepthToFlowResult flow_result = SceneDepthFlow(scene, flow_options);
+  KernelBenchResult result;
+  result.kernels =
+      TimeCppKernels(scene, flow_options, flow_result.flow.flow, options);
+  if (!options.run_numpy) {
+    result.numpy_info = {{"ran", false}, {"reason", "--no-numpy"}};
+    return result;
+  }
+  WriteNumpyInputs(options.work_dir, scene, flow_result);
+  RunNumpyReference(options, &result);
   return result;
 }
 
