@@ -408,6 +408,122 @@ double MemoryResult::BytesPerSample() const {
              : 0.0;
 }
 
+namespace {
+
+struct StartupTiming {
+  double seconds = std::numeric_limits<double>::infinity();
+  double cpu_seconds = 0.0;  // of the fastest run
+};
+
+// The fastest of 5 runs of `panconvert --version` (the smallest amount to
+// subtract, as the conversions' fastest runs are kept).
+StartupTiming MeasureStartup(const PipelineBenchOptions& options) {
+  StartupTiming startup;
+  for (int i = 0; i < 5; ++i) {
+    const ProcessResult run =
+        RunTool(options, {"--version"}, options.work_dir / "startup-log");
+    if (run.seconds < startup.seconds) {
+      startup.seconds = run.seconds;
+      startup.cpu_seconds = run.cpu_seconds;
+    }
+  }
+  return startup;
+}
+
+struct BestFloor {
+  FloorTiming timing;
+  double seconds = std::numeric_limits<double>::infinity();
+};
+
+// Each repeat runs the floor and every conversion once, in an order
+// that rotates: the virtual disk is slower right after a burst of
+// writes, and a fixed order would hand that to the same side each time.
+// The floor needs the conversion's output files, so it runs first only
+// once they exist (the warm-up left them). It runs twice per repeat: it
+// is a burst of writes with nothing else to do, and this virtual disk
+// sometimes takes twice as long for one (0.41 - 0.91 s for the same 474
+// MB of flow shards, 2026-12-20), so the fastest of more runs is a
+// truer floor (and the bar a stricter one). A floor run costs about a
+// second. The floor writes to floor_dir (removed after each run). Keeps
+// each thread count's fastest conversion in *by_threads; returns the
+// fastest floor run.
+BestFloor TimeConversionsAndFloor(const PipelineBenchOptions& options,
+                                  const EndToEndCase& c,
+                                  const fs::path& root,
+                                  const fs::path& out,
+                                  const std::vector<FloorSample>& plan,
+                                  const fs::path& floor_dir,
+                                  std::vector<EndToEndResult>* by_threads) {
+  BestFloor best;
+  constexpr size_t kFloorRunsPerRepeat = 2;
+  const size_t runs = by_threads->size() + kFloorRunsPerRepeat;
+  for (int rep = 0; rep < options.e2e_repeats; ++rep) {
+    for (size_t k = 0; k < runs; ++k) {
+      const size_t which = (k + static_cast<size_t>(rep)) % runs;
+      if (which < by_threads->size()) {
+        EndToEndResult& r = (*by_threads)[which];
+        const ProcessResult run = Convert(options, c, root, out, r.threads);
+        if (run.seconds < r.convert_seconds) {
+          r.convert_seconds = run.seconds;
+          r.convert_cpu_seconds = run.cpu_seconds;
+          r.convert_max_rss_kib = run.max_rss_kib;
+        }
+        continue;
+      }
+      const FloorTiming floor = RunFloor(plan, out, floor_dir);
+      const double floor_seconds = floor.total;
+      if (floor_seconds < best.seconds) {
+        best.seconds = floor_seconds;
+        best.timing = floor;
+      }
+      fs::remove_all(floor_dir);
+    }
+  }
+  return best;
+}
+
+// One case: its synthetic tree, a warm-up conversion, then the timed runs;
+// one result per thread count, all against the same floor runs.
+std::vector<EndToEndResult> MeasureCase(const PipelineBenchOptions& options,
+                                        const EndToEndCase& c,
+                                        const StartupTiming& startup) {
+  const fs::path dir = options.work_dir / ("e2e-" + c.kind);
+  fs::create_directories(dir);
+  const fs::path root = dir / ("synth-" + std::to_string(c.sequences) + "x" +
+                               std::to_string(c.frames));
+  Synth(options, c.dataset, c.sequences, c.frames, root);
+  const fs::path out = dir / "converted";
+  // A warm-up conversion puts the inputs in the page cache (the floor
+  // reads them warm too) and is discarded.
+  Convert(options, c, root, out, options.e2e_threads.front());
+  EndToEndResult first;
+  first.c = c;
+  first.samples = CountSamples(out);
+  first.startup_seconds = startup.seconds;
+  first.startup_cpu_seconds = startup.cpu_seconds;
+  first.convert_seconds = std::numeric_limits<double>::infinity();
+  const std::vector<FloorSample> plan =
+      PlanFloor(root, out, &first.input_bytes);
+  std::vector<EndToEndResult> by_threads;
+  for (const int threads : options.e2e_threads) {
+    by_threads.push_back(first);
+    by_threads.back().threads = threads;
+  }
+  const BestFloor best = TimeConversionsAndFloor(
+      options, c, root, out, plan, dir / "floor", &by_threads);
+  for (EndToEndResult& r : by_threads) {
+    r.output_bytes = best.timing.output_bytes;
+    r.floor_read_seconds = best.timing.read;
+    r.floor_decode_seconds = best.timing.decode;
+    r.floor_write_seconds = best.timing.write;
+    r.floor_seconds = best.seconds;
+    r.floor_cpu_seconds = best.timing.cpu;
+  }
+  return by_threads;
+}
+
+}  // namespace
+
 std::vector<EndToEndResult> RunEndToEndBench(
     const PipelineBenchOptions& options) {
   if (options.e2e_repeats < 1) {
@@ -416,89 +532,13 @@ std::vector<EndToEndResult> RunEndToEndBench(
   if (options.e2e_threads.empty()) {
     throw std::invalid_argument("e2e_threads must not be empty");
   }
-  // Startup: the fastest of 5 runs of `panconvert --version` (the smallest
-  // amount to subtract, as the conversions' fastest runs are kept).
-  double startup = std::numeric_limits<double>::infinity();
-  double startup_cpu = 0.0;  // of the fastest run
-  for (int i = 0; i < 5; ++i) {
-    const ProcessResult run =
-        RunTool(options, {"--version"}, options.work_dir / "startup-log");
-    if (run.seconds < startup) {
-      startup = run.seconds;
-      startup_cpu = run.cpu_seconds;
-    }
-  }
+  const StartupTiming startup = MeasureStartup(options);
   std::vector<EndToEndResult> results;
   const std::vector<EndToEndCase> cases = DefaultEndToEndCases(options.quick);
   ProgressCounter progress(options.progress, cases.size());
   for (const EndToEndCase& c : cases) {
     progress.ThrowIfStopped();
-    const fs::path dir = options.work_dir / ("e2e-" + c.kind);
-    fs::create_directories(dir);
-    const fs::path root = dir / ("synth-" + std::to_string(c.sequences) + "x" +
-                                 std::to_string(c.frames));
-    Synth(options, c.dataset, c.sequences, c.frames, root);
-    const fs::path out = dir / "converted";
-    // A warm-up conversion puts the inputs in the page cache (the floor
-    // reads them warm too) and is discarded.
-    Convert(options, c, root, out, options.e2e_threads.front());
-    EndToEndResult first;
-    first.c = c;
-    first.samples = CountSamples(out);
-    first.startup_seconds = startup;
-    first.startup_cpu_seconds = startup_cpu;
-    first.convert_seconds = std::numeric_limits<double>::infinity();
-    const std::vector<FloorSample> plan =
-        PlanFloor(root, out, &first.input_bytes);
-    // One result per thread count, all against the same floor runs.
-    std::vector<EndToEndResult> by_threads;
-    for (const int threads : options.e2e_threads) {
-      by_threads.push_back(first);
-      by_threads.back().threads = threads;
-    }
-    FloorTiming best_floor;
-    double best_floor_seconds = std::numeric_limits<double>::infinity();
-    // Each repeat runs the floor and every conversion once, in an order
-    // that rotates: the virtual disk is slower right after a burst of
-    // writes, and a fixed order would hand that to the same side each time.
-    // The floor needs the conversion's output files, so it runs first only
-    // once they exist (the warm-up left them). It runs twice per repeat: it
-    // is a burst of writes with nothing else to do, and this virtual disk
-    // sometimes takes twice as long for one (0.41 - 0.91 s for the same 474
-    // MB of flow shards, 2026-12-20), so the fastest of more runs is a
-    // truer floor (and the bar a stricter one). A floor run costs about a
-    // second.
-    constexpr size_t kFloorRunsPerRepeat = 2;
-    const size_t runs = by_threads.size() + kFloorRunsPerRepeat;
-    for (int rep = 0; rep < options.e2e_repeats; ++rep) {
-      for (size_t k = 0; k < runs; ++k) {
-        const size_t which = (k + static_cast<size_t>(rep)) % runs;
-        if (which < by_threads.size()) {
-          EndToEndResult& r = by_threads[which];
-          const ProcessResult run = Convert(options, c, root, out, r.threads);
-          if (run.seconds < r.convert_seconds) {
-            r.convert_seconds = run.seconds;
-            r.convert_cpu_seconds = run.cpu_seconds;
-            r.convert_max_rss_kib = run.max_rss_kib;
-          }
-          continue;
-        }
-        const FloorTiming floor = RunFloor(plan, out, dir / "floor");
-        const double floor_seconds = floor.total;
-        if (floor_seconds < best_floor_seconds) {
-          best_floor_seconds = floor_seconds;
-          best_floor = floor;
-        }
-        fs::remove_all(dir / "floor");
-      }
-    }
-    for (EndToEndResult& r : by_threads) {
-      r.output_bytes = best_floor.output_bytes;
-      r.floor_read_seconds = best_floor.read;
-      r.floor_decode_seconds = best_floor.decode;
-      r.floor_write_seconds = best_floor.write;
-      r.floor_seconds = best_floor_seconds;
-      r.floor_cpu_seconds = best_floor.cpu;
+    for (const EndToEndResult& r : MeasureCase(options, c, startup)) {
       results.push_back(r);
     }
     progress.Advance();
