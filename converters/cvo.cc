@@ -1205,6 +1205,7 @@ class LmdbFile {
           path_,
           std::string("cannot open as an LMDB database: ") + mdb_strerror(rc));
     }
+    CheckNotTruncated(subdir ? path_ / "data.mdb" : path_);
     MDB_txn* txn = nullptr;
     int dbi_rc = mdb_txn_begin(env_, nullptr, MDB_RDONLY, &txn);
     if (dbi_rc == 0) {
@@ -1240,6 +1241,31 @@ class LmdbFile {
   }
 
  private:
+  // liblmdb maps the file and trusts its meta page: a page past the end of
+  // a truncated file is read as SIGBUS, which kills the whole run. The
+  // pages up to the last one the meta page names must all be there.
+  void CheckNotTruncated(const fs::path& data_file) {
+    MDB_envinfo info{};
+    MDB_stat stat{};
+    mdb_env_info(env_, &info);
+    mdb_env_stat(env_, &stat);
+    const uint64_t needed =
+        (static_cast<uint64_t>(info.me_last_pgno) + 1) * stat.ms_psize;
+    std::error_code error;
+    const uint64_t size = fs::file_size(data_file, error);
+    if (error || size < needed) {
+      mdb_env_close(env_);
+      env_ = nullptr;
+      throw FileError(path_,
+                      "truncated: its meta page names " +
+                          std::to_string(info.me_last_pgno + 1) + " pages of " +
+                          std::to_string(stat.ms_psize) + " bytes (" +
+                          std::to_string(needed) + " bytes), the file has " +
+                          (error ? std::string("no readable size")
+                                 : std::to_string(size) + " bytes"));
+    }
+  }
+
   fs::path path_;
   MDB_env* env_ = nullptr;
   MDB_dbi dbi_ = 0;
