@@ -406,6 +406,21 @@ cv::Size ImageSize(const fs::path& path) {
   return {header.width, header.height};
 }
 
+// The size of a video's images: its first readable frame's, so that a
+// damaged frame rejects only the samples that read it. Throws the first
+// frame's FileError when no frame is readable.
+cv::Size VideoImageSize(const fs::path& dir, const std::vector<int>& frames) {
+  std::optional<FileError> first_error;
+  for (const int frame : frames) {
+    try {
+      return ImageSize(RgbaPath(dir, frame));
+    } catch (const FileError& e) {
+      if (!first_error) first_error = e;
+    }
+  }
+  throw first_error.value_or(FileError(dir, "holds no rgba_*.png frame"));
+}
+
 class KubricSource : public EntrySampleSource<KubricEntry> {
  public:
   KubricSource(fs::path root,
@@ -625,7 +640,7 @@ std::unique_ptr<SampleSource> OpenKubric(const ReaderOptions& options) {
     cv::Size size;
     std::optional<KubricCamera> camera;
     try {
-      size = ImageSize(RgbaPath(video.dir, frames.front()));
+      size = VideoImageSize(video.dir, frames);
       if (IsRegularFile(metadata)) camera = ReadKubricCamera(metadata);
     } catch (const FileError& e) {
       camera_error = e;
