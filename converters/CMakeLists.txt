@@ -42,7 +42,7 @@ endforeach()
 if(PANCONVERT_TESTS)
   foreach(name dataset_registry dataset_reader decoded_map_cache ray_caster synthetic_check
                recipe stereo_augmentation corpus_build recipe_check
-               planning_rejects)
+               planning_rejects reader_conformance)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_converters)
   endforeach()
   foreach(name ${PANCONVERT_DATASET_READERS})

@@ -6,6 +6,7 @@
 
 #include "converters/dataset_reader.h"
 #include "converters/dataset_registry.h"
+#include "converters/reader_test_util.h"
 #include "converters/shard_pipeline.h"
 #include "formats/file_error.h"
 #include "formats/test_util.h"
@@ -15,7 +16,6 @@
 
 #include <filesystem>
 #include <fstream>
-#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -42,38 +42,17 @@ std::string Name(const ::testing::TestParamInfo<DamageCase>& info) {
   return name;
 }
 
-std::map<std::string, fs::path>& Trees() {
-  static std::map<std::string, fs::path> trees;
-  return trees;
-}
-
-// Removes the synthetic trees when the binary ends.
-class RemoveTrees : public ::testing::Environment {
- public:
-  void TearDown() override {
-    for (const auto& [dataset, dir] : Trees()) fs::remove_all(dir);
-  }
-};
-const auto* const kRemoveTrees =
-    ::testing::AddGlobalTestEnvironment(new RemoveTrees);
-
-// One synthetic tree per dataset for the whole binary (rendering is the
-// cost); each test damages a copy.
+// One synthetic tree per dataset for the whole binary; each test damages a
+// copy.
 const fs::path& SynthTree(const std::string& dataset) {
-  std::map<std::string, fs::path>& trees = Trees();
-  auto it = trees.find(dataset);
-  if (it != trees.end()) return it->second;
-  const fs::path dir =
-      fs::temp_directory_path() / ("panconvert_planning_rejects_" + dataset +
-                                   "_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  SynthOptions synth;
-  synth.out = dir;
-  synth.seed = 5;
-  synth.sequences = 1;
-  synth.frames = 4;
-  GetDataset(dataset).reader->synth(synth);
-  return trees.emplace(dataset, dir).first->second;
+  return testing::CachedSynthTree(dataset, [&](const fs::path& dir) {
+    SynthOptions synth;
+    synth.out = dir;
+    synth.seed = 5;
+    synth.sequences = 1;
+    synth.frames = 4;
+    GetDataset(dataset).reader->synth(synth);
+  });
 }
 
 class PlanningRejects : public ::testing::TestWithParam<DamageCase> {

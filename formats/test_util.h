@@ -8,6 +8,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <functional>
@@ -24,14 +25,16 @@ inline std::filesystem::path RealDataDir() {
   return std::filesystem::path(source) / ".." / "shared" / "realdata";
 }
 
-// A fresh directory named after the running test.
+// A fresh directory named after the running test (one folder: the '/' of a
+// parametrised test's name becomes '_').
 inline std::filesystem::path TestDir() {
   const ::testing::TestInfo* info =
       ::testing::UnitTest::GetInstance()->current_test_info();
+  std::string name = std::string(info->test_suite_name()) + "_" + info->name();
+  std::replace(name.begin(), name.end(), '/', '_');
   const std::filesystem::path dir =
       std::filesystem::temp_directory_path() /
-      ("panconvert_formats_" + std::string(info->test_suite_name()) + "_" +
-       info->name() + "_" + std::to_string(::getpid()));
+      ("panconvert_formats_" + name + "_" + std::to_string(::getpid()));
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   return dir;
