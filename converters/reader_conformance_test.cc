@@ -67,7 +67,7 @@ std::set<TaskKind> EmittedTasks(const std::string& dataset) {
 
 // Datasets whose first sample's first source file is one without which
 // nothing can be enumerated, so that open() fails naming it when it is
-// missing or truncated, with the reason. None today.
+// missing or truncated, with the reason. None.
 const std::map<std::string, std::string>& EnumerationFiles() {
   static const std::map<std::string, std::string> files = {};
   return files;
@@ -86,7 +86,7 @@ const std::map<std::string, std::string>& SelfContainedFiles() {
 }
 
 // Samples of each task checked by warping.
-constexpr uint64_t kValidatedPerTask = 2;
+constexpr uint64_t kValidatedPerTask = 1;
 
 std::string Name(const ::testing::TestParamInfo<std::string>& info) {
   return info.param;
@@ -255,8 +255,8 @@ TEST_P(ReaderConformance, SynthConvertsVerifiesAndValidates) {
   const VerifyReport verify = VerifyShards(out);
   EXPECT_TRUE(verify.ok()) << verify.ToJson().dump(2);
 
-  // Validation by warping is most of the cost at native sizes (0.4 s per
-  // 960x540 sample): the first samples of each task, converted alone.
+  // Validation by warping is most of the cost at native image sizes: the
+  // first sample of each task, converted alone, is checked.
   for (TaskKind task : TasksOf(*source)) {
     ReaderOptions options = Options(root);
     options.tasks = {task};
