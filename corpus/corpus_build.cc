@@ -1,14 +1,13 @@
 #include "corpus/corpus_build.h"
 
 #include "core/sha256.h"
+#include "corpus/stereo_augmentation.h"
 #include "formats/file_error.h"
 #include "formats/tar.h"
-
-#include "corpus/stereo_augmentation.h"
 #include "pipeline/output_folder.h"
-#include "readers/hypersim.h"
-#include "readers/megadepth.h"
 #include "readers/reader.h"
+#include "readers/registry.h"
+
 #include <fstream>
 #include <map>
 #include <optional>
@@ -50,6 +49,8 @@ ReaderOptions RecipeReaderOptions(const Recipe& recipe,
   reader.seed = recipe.seed;
   reader.exclusion_file = dataset.exclusion_file;
   reader.split_file = dataset.split_file;
+  reader.follow_symlinks = dataset.follow_symlinks;
+  reader.declared = dataset.options;
   return reader;
 }
 
@@ -68,8 +69,8 @@ PipelineOptions DatasetPipelineOptions(const Recipe& recipe,
   pipeline.cancelled = options.cancelled;
   pipeline.extra_options = {{"recipe", recipe.name},
                             {"recipe_seed", recipe.seed}};
-  pipeline.selection_options = ReaderIdentityJson(
-      RecipeReaderOptions(recipe, dataset), dataset.pairs_file);
+  pipeline.selection_options =
+      ReaderIdentityJson(RecipeReaderOptions(recipe, dataset));
   if (const std::string problem = pipeline.Check(); !problem.empty()) {
     throw std::invalid_argument(problem);
   }
@@ -241,25 +242,8 @@ std::string CorpusBuildOptions::Check() const {
 
 std::unique_ptr<SampleSource> OpenRecipeDataset(const Recipe& recipe,
                                                 const RecipeDataset& dataset) {
-  const DatasetInfo& info = GetDataset(dataset.name);
-  const ReaderOptions reader = RecipeReaderOptions(recipe, dataset);
-  std::unique_ptr<SampleSource> source;
-  if (dataset.name == "hypersim" && !dataset.pairs_file.empty()) {
-    const std::vector<HypersimPair> pairs =
-        ReadHypersimPairs(dataset.pairs_file);
-    source = OpenHypersim(reader, HypersimOptions{}, &pairs);
-  } else if (dataset.name == "megadepth" && !dataset.pairs_file.empty()) {
-    const std::vector<MegaDepthListedPair> pairs =
-        ReadMegaDepthPairsFile(dataset.pairs_file);
-    source = OpenMegaDepth(reader, MegaDepthPairOptions{}, &pairs);
-  } else {
-    if (info.reader == nullptr || info.reader->open == nullptr) {
-      throw std::invalid_argument("no reader for " + dataset.name);
-    }
-    source = info.reader->open(reader);
-  }
-  // The root rule of `panconvert <dataset>` (no recipe field relaxes it).
-  source = ConfineToRoot(std::move(source), reader);
+  std::unique_ptr<SampleSource> source =
+      GetReader(dataset.name).Open(RecipeReaderOptions(recipe, dataset));
   if (dataset.stereo_augmentation) {
     source = AugmentStereoSamples(
         std::move(source), *dataset.stereo_augmentation, recipe.seed);

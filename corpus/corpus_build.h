@@ -18,10 +18,11 @@
 // byte-identical files. Everything resumes: rerunning converts only shards
 // that do not verify.
 
-#include <nlohmann/json.hpp>
-
 #include "corpus/recipe.h"
 #include "pipeline/shard_pipeline.h"
+
+#include <nlohmann/json.hpp>
+
 #include <filesystem>
 #include <functional>
 #include <memory>

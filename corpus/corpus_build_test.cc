@@ -1,16 +1,16 @@
 #include "corpus/corpus_build.h"
 
 #include "core/sha256.h"
+#include "evaluate/validation.h"
 #include "formats/file_error.h"
 #include "formats/shard_reader.h"
 #include "formats/tar.h"
-
-#include <gtest/gtest.h>
-
-#include "evaluate/validation.h"
 #include "pipeline/output_folder.h"
 #include "readers/crestereo.h"
 #include "readers/flyingchairs.h"
+
+#include <gtest/gtest.h>
+
 #include <fstream>
 #include <map>
 #include <unistd.h>

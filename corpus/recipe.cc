@@ -1,8 +1,8 @@
 #include "corpus/recipe.h"
 
 #include "formats/file_error.h"
-
 #include "readers/reader.h"
+
 #include <algorithm>
 #include <cstdlib>
 #include <fstream>
@@ -94,6 +94,17 @@ class FieldChecker {
       Fail(Join(field, name), "must be >= " + std::to_string(minimum));
     }
     return v;
+  }
+
+  bool Bool(const json& object,
+            const std::string& field,
+            const std::string& name,
+            bool fallback) const {
+    if (!object.contains(name)) return fallback;
+    if (!object.at(name).is_boolean()) {
+      Fail(Join(field, name), "must be true or false");
+    }
+    return object.at(name).get<bool>();
   }
 
   int Integer(const json& object,
@@ -270,6 +281,8 @@ const std::vector<std::string>& RecipeDatasetFields() {
                                                   "exclusion_file",
                                                   "split_file",
                                                   "pairs_file",
+                                                  "follow_symlinks",
+                                                  "options",
                                                   "target_samples",
                                                   "weight",
                                                   "stages",
@@ -331,18 +344,13 @@ Recipe ParseRecipe(const nlohmann::json& document,
     check.OnlyKnownFields(d, field, RecipeDatasetFields());
     RecipeDataset out;
     out.name = check.String(d, field, "name", "", /*required=*/true);
-    const DatasetInfo* info = FindDataset(out.name);
-    if (info == nullptr)
+    const Reader* found = FindReader(out.name);
+    if (found == nullptr)
       check.Fail(field + ".name", "unknown dataset '" + out.name + "'");
     if (!seen.insert(out.name).second) {
       check.Fail(field + ".name", "dataset '" + out.name + "' listed twice");
     }
-    if (info->reader == nullptr) {
-      check.Fail(field + ".name",
-                 "no reader for '" + out.name + "' yet (" +
-                     std::string(info->planned_in) + ")");
-    }
-    const DatasetReader& reader = *info->reader;
+    const ReaderSpec& reader = found->spec();
     out.root =
         check.String(d, field, "root", "", /*required=*/true, /*expand=*/true);
     const std::vector<std::string> tasks = check.StringList(d, field, "tasks");
@@ -357,9 +365,7 @@ Recipe ParseRecipe(const nlohmann::json& document,
                    "unknown task '" + tasks[t] + "' (flow, stereo, posed)");
       }
       const TaskKind kind = *parsed.begin();
-      const std::vector<TaskKind> emits =
-          reader.tasks.empty() ? info->tasks : reader.tasks;
-      if (std::find(emits.begin(), emits.end(), kind) == emits.end()) {
+      if (!reader.Emits(kind)) {
         check.Fail(task_field, out.name + " does not emit '" + tasks[t] + "'");
       }
       out.tasks.insert(kind);
@@ -382,12 +388,22 @@ Recipe ParseRecipe(const nlohmann::json& document,
         check.String(d, field, "exclusion_file", "", false, /*expand=*/true);
     out.split_file =
         check.String(d, field, "split_file", "", false, /*expand=*/true);
-    out.pairs_file =
+    out.follow_symlinks = check.Bool(d, field, "follow_symlinks", false);
+    if (d.contains("options")) out.options = d.at("options");
+    const std::string pairs_file =
         check.String(d, field, "pairs_file", "", false, /*expand=*/true);
-    if (!out.pairs_file.empty() && out.name != "hypersim" &&
-        out.name != "megadepth") {
-      check.Fail(field + ".pairs_file",
-                 "only hypersim and megadepth take a pairs file");
+    if (!pairs_file.empty()) {
+      if (reader.FindOption("pairs_file") == nullptr) {
+        check.Fail(field + ".pairs_file", out.name + " takes no pairs file");
+      }
+      out.options["pairs_file"] = pairs_file;
+    }
+    try {
+      ReaderOptions declared;
+      declared.declared = out.options;
+      CheckReaderOptions(reader, declared);
+    } catch (const std::invalid_argument& e) {
+      check.Fail(field + ".options", e.what());
     }
     out.target_samples = check.Unsigned(d, field, "target_samples", 0);
     out.weight = check.Number(d, field, "weight", 1.0, 0.0, 1e6);

@@ -10,9 +10,10 @@
 // e.g. ${PANCONVERT_DATA}/hypersim), expanded on load; an unset variable is
 // an error naming the field and the variable.
 
+#include "readers/registry.h"
+
 #include <nlohmann/json.hpp>
 
-#include "readers/registry.h"
 #include <cstdint>
 #include <filesystem>
 #include <functional>
@@ -50,10 +51,13 @@ struct RecipeDataset {
   uint64_t limit = 0;  // 0 = all enumerated samples
   std::filesystem::path exclusion_file;
   std::filesystem::path split_file;
-  std::filesystem::path pairs_file;  // hypersim / megadepth pair lists
-  uint64_t target_samples = 0;       // the paper's count (reported, not forced)
-  double weight = 1.0;               // sampling weight in the mixture
-  std::vector<std::string> stages;   // e.g. {"stage2", "stage3"}
+  bool follow_symlinks = false;  // --follow-symlinks
+  // The reader's declared options (ReaderSpec::options), checked against
+  // its spec; the recipe's "pairs_file" is options["pairs_file"].
+  nlohmann::json options = nlohmann::json::object();
+  uint64_t target_samples = 0;      // the paper's count (reported, not forced)
+  double weight = 1.0;              // sampling weight in the mixture
+  std::vector<std::string> stages;  // e.g. {"stage2", "stage3"}
   // Applied to the stereo samples of this dataset when set.
   std::optional<StereoAugmentation> stereo_augmentation;
 };

@@ -1,10 +1,10 @@
 #include "corpus/recipe_check.h"
 
+#include "corpus/corpus_build.h"
 #include "formats/file_error.h"
 #include "formats/shard_sample.h"
-
-#include "corpus/corpus_build.h"
 #include "readers/registry.h"
+
 #include <algorithm>
 #include <fstream>
 #include <sstream>

@@ -6,9 +6,10 @@
 // enumerated on disk, without converting anything, so that every missing or
 // empty root is reported at once before hours are spent.
 
+#include "corpus/recipe.h"
+
 #include <nlohmann/json.hpp>
 
-#include "corpus/recipe.h"
 #include <cstdint>
 #include <filesystem>
 #include <functional>

@@ -1,8 +1,9 @@
 #include "corpus/recipe_check.h"
 
+#include "readers/flyingchairs.h"
+
 #include <gtest/gtest.h>
 
-#include "readers/flyingchairs.h"
 #include <fstream>
 #include <unistd.h>
 

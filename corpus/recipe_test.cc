@@ -128,7 +128,14 @@ TEST(Recipe, ErrorsNameTheField) {
   expect(doc, "recipe_version", "must be 1");
   doc = Minimal();
   doc["datasets"][1]["pairs_file"] = "p.jsonl";
-  expect(doc, "datasets[1].pairs_file", "only hypersim and megadepth");
+  expect(doc, "datasets[1].pairs_file", "flyingchairs takes no pairs file");
+  doc = Minimal();
+  doc["datasets"][1]["options"] = {{"window", 3}};
+  expect(
+      doc, "datasets[1].options", "unknown option 'window' for flyingchairs");
+  doc = Minimal();
+  doc["datasets"][1]["follow_symlinks"] = "yes";
+  expect(doc, "datasets[1].follow_symlinks", "must be true or false");
 }
 
 TEST(Recipe, HostileValuesAreRefusedNotWrapped) {
@@ -217,8 +224,8 @@ TEST(Recipe, SchemaListsTheLoadersFields) {
        schema["$defs"]["dataset"]["properties"]["name"]["enum"]) {
     names.insert(n.get<std::string>());
   }
-  for (const DatasetInfo& info : Datasets()) {
-    EXPECT_TRUE(names.count(std::string(info.name))) << info.name;
+  for (const Reader* reader : Readers()) {
+    EXPECT_TRUE(names.count(std::string(reader->name()))) << reader->name();
   }
 }
 
@@ -236,9 +243,9 @@ TEST(Recipe, ShippedRecipes) {
     }
   }
   EXPECT_EQ(names.size(), 13u);
-  for (const DatasetInfo& info : Datasets()) {
-    if (info.role == DatasetRole::kTraining) {
-      EXPECT_TRUE(names.count(std::string(info.name))) << info.name;
+  for (const Reader* reader : Readers()) {
+    if (reader->spec().role == DatasetRole::kTraining) {
+      EXPECT_TRUE(names.count(std::string(reader->name()))) << reader->name();
     }
   }
   EXPECT_EQ(

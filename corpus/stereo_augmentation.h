@@ -19,9 +19,9 @@
 // The same (seed, key) gives the same draws in any process or language.
 
 #include "core/augment.h"
-
 #include "corpus/recipe.h"
 #include "pipeline/shard_pipeline.h"
+
 #include <memory>
 #include <string_view>
 

@@ -2,12 +2,12 @@
 
 #include "core/disparity.h"
 #include "core/text.h"
+#include "evaluate/validation.h"
 #include "formats/file_error.h"
 
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
-#include "evaluate/validation.h"
 #include <algorithm>
 #include <chrono>
 #include <cmath>

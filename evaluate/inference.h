@@ -30,12 +30,12 @@
 #include "core/metrics.h"
 #include "core/relative_pose.h"
 #include "core/sparse_matches.h"
+#include "evaluate/matcher.h"
 #include "formats/shard_sample.h"
+#include "pipeline/shard_pipeline.h"
 
 #include <nlohmann/json.hpp>
 
-#include "evaluate/matcher.h"
-#include "pipeline/shard_pipeline.h"
 #include <cstdint>
 #include <filesystem>
 #include <limits>

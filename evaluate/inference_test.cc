@@ -2,14 +2,14 @@
 
 #include "formats/image.h"
 #include "formats/shard_reader.h"
+#include "pipeline/shard_pipeline.h"
+#include "readers/reader.h"
+#include "synth/ray_caster.h"
 
 #include <gtest/gtest.h>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include "pipeline/shard_pipeline.h"
-#include "readers/reader.h"
-#include "synth/ray_caster.h"
 #include <atomic>
 #include <cmath>
 #include <filesystem>

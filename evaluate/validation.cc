@@ -2,6 +2,7 @@
 
 #include "core/text.h"
 #include "core/warp.h"
+#include "evaluate/panel.h"
 #include "formats/binary_io.h"
 #include "formats/file_error.h"
 #include "formats/image.h"
@@ -12,7 +13,6 @@
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
-#include "evaluate/panel.h"
 #include <algorithm>
 #include <chrono>
 #include <cmath>

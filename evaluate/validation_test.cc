@@ -3,11 +3,11 @@
 #include "core/convention_check.h"
 #include "formats/image.h"
 #include "formats/test_util.h"
+#include "pipeline/shard_pipeline.h"
+#include "synth/ray_caster.h"
 
 #include <gtest/gtest.h>
 
-#include "pipeline/shard_pipeline.h"
-#include "synth/ray_caster.h"
 #include <chrono>
 #include <ctime>
 #include <filesystem>

@@ -5,12 +5,12 @@
 #include "formats/file_error.h"
 #include "formats/hdf5_shard.h"
 #include "formats/tar.h"
+#include "pipeline/output_folder.h"
 
 #include <opencv2/core/version.hpp>
 #include <tbb/parallel_pipeline.h>
 #include <tbb/task_arena.h>
 
-#include "pipeline/output_folder.h"
 #include <atomic>
 #include <chrono>
 #include <cstdio>

@@ -26,10 +26,10 @@
 #include "core/progress.h"
 #include "formats/shard_reader.h"
 #include "formats/shard_sample.h"
+#include "pipeline/task.h"
 
 #include <nlohmann/json.hpp>
 
-#include "pipeline/task.h"
 #include <cstdint>
 #include <filesystem>
 #include <functional>

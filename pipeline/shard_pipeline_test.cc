@@ -4,10 +4,10 @@
 #include "formats/file_error.h"
 #include "formats/image.h"
 #include "formats/tar.h"
+#include "pipeline/output_folder.h"
 
 #include <gtest/gtest.h>
 
-#include "pipeline/output_folder.h"
 #include <atomic>
 #include <filesystem>
 #include <fstream>

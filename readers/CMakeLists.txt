@@ -29,7 +29,8 @@ foreach(name ${PANCONVERT_DATASET_READERS})
 endforeach()
 
 if(PANCONVERT_TESTS)
-  foreach(name registry reader planning_rejects ${PANCONVERT_DATASET_READERS})
+  foreach(name registry reader planning_rejects reader_conformance
+               ${PANCONVERT_DATASET_READERS})
     # Tests also validate the converted shards by warping (evaluate/).
     panconvert_add_test(${name}_test SRCS ${name}_test.cc
                         LINK_LIBS panconvert_readers panconvert_evaluate)

@@ -4,9 +4,9 @@
 #include "formats/flo.h"
 #include "formats/image.h"
 #include "formats/text_util.h"
-
 #include "synth/ray_caster.h"
 #include "synth/synth_scene.h"
+
 #include <algorithm>
 #include <cstdio>
 #include <fstream>

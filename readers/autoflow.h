@@ -6,7 +6,7 @@
 // AutoFlowDataset reads it). The optional split file lists validation sample
 // names one per line (ptlflow's AutoFlow_val.txt format).
 
-#include "readers/reader.h"
+#include "readers/legacy_reader.h"
 
 namespace panconvert {
 

@@ -3,11 +3,11 @@
 #include "formats/file_error.h"
 #include "formats/shard_reader.h"
 #include "formats/test_util.h"
+#include "synth/ray_caster.h"
+#include "synth/synth_scene.h"
 
 #include <gtest/gtest.h>
 
-#include "synth/ray_caster.h"
-#include "synth/synth_scene.h"
 #include <cmath>
 #include <cstring>
 #include <fstream>

@@ -5,12 +5,12 @@
 #include "formats/file_error.h"
 #include "formats/image.h"
 #include "formats/npy.h"
+#include "synth/ray_caster.h"
+#include "synth/synth_scene.h"
 
 #include <opencv2/core/persistence.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include "synth/ray_caster.h"
-#include "synth/synth_scene.h"
 #include <algorithm>
 #include <cctype>
 #include <cmath>

@@ -6,7 +6,7 @@
 // left where shipped), calibration from calib_00-02.xml. See
 // docs/datasets/booster.md.
 
-#include "readers/reader.h"
+#include "readers/legacy_reader.h"
 
 namespace panconvert {
 

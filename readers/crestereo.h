@@ -12,7 +12,8 @@
 // above it); --split is a subset name; --camera left|right picks the
 // reference view (img0). Stereo both directions.
 
-#include "readers/reader.h"
+#include "readers/legacy_reader.h"
+
 #include <filesystem>
 
 namespace panconvert {

@@ -9,9 +9,9 @@
 
 #include "core/camera.h"
 #include "formats/binary_io.h"
-
-#include "readers/reader.h"
+#include "readers/legacy_reader.h"
 #include "synth/synth_scene.h"
+
 #include <cstdint>
 #include <stdexcept>
 #include <string>

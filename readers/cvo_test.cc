@@ -3,13 +3,13 @@
 #include "formats/file_error.h"
 #include "formats/image.h"
 #include "formats/shard_reader.h"
+#include "pipeline/shard_pipeline.h"
+#include "readers/reader_test_util.h"
+#include "synth/ray_caster.h"
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
-#include "pipeline/shard_pipeline.h"
-#include "readers/reader_test_util.h"
-#include "synth/ray_caster.h"
 #include <algorithm>
 #include <cmath>
 #include <cstdio>

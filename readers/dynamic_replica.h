@@ -8,9 +8,9 @@
 
 #include "core/camera.h"
 #include "core/types.h"
-
-#include "readers/reader.h"
+#include "readers/legacy_reader.h"
 #include "synth/synth_scene.h"
+
 #include <string_view>
 
 namespace panconvert {

@@ -16,6 +16,6 @@
 
 namespace panconvert {
 
-const DatasetReader& Eth3dReader();
+const Reader& Eth3dReader();
 
 }  // namespace panconvert

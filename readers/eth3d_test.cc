@@ -1,15 +1,15 @@
 #include "readers/eth3d.h"
 
+#include "evaluate/validation.h"
 #include "formats/image.h"
 #include "formats/shard_reader.h"
 #include "formats/test_util.h"
+#include "synth/ray_caster.h"
+#include "synth/synth_scene.h"
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
-#include "evaluate/validation.h"
-#include "synth/ray_caster.h"
-#include "synth/synth_scene.h"
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -24,7 +24,7 @@ using testing::TestDir;
 std::unique_ptr<SampleSource> Open(const fs::path& root) {
   ReaderOptions options;
   options.root = root;
-  return Eth3dReader().open(options);
+  return Eth3dReader().Open(options);
 }
 
 // An independent PFM parse ("Pf", negative scale, rows bottom-to-top).
@@ -53,7 +53,7 @@ TEST(Eth3d, SynthConvertsToTheStoredAndTheExactDisparity) {
   synth.out = root;
   synth.seed = 6;
   synth.frames = 2;
-  Eth3dReader().synth(synth);
+  Eth3dReader().Synth(synth);
   const auto source = Open(root);
   ASSERT_EQ(source->NumSamples(), 2u);
   const Scene scene = MakeSynthScene(6);
@@ -128,16 +128,16 @@ TEST(Eth3d, SynthConvertsToTheStoredAndTheExactDisparity) {
   ReaderOptions options;
   options.root = root;
   options.limit = 1;
-  EXPECT_EQ(Eth3dReader().open(options)->NumSamples(), 1u);
+  EXPECT_EQ(Eth3dReader().Open(options)->NumSamples(), 1u);
   options.limit = 0;
   options.camera = "right";
-  EXPECT_THROW(Eth3dReader().open(options), std::invalid_argument);
+  EXPECT_THROW(Eth3dReader().Open(options), std::invalid_argument);
   options.camera = "";
   options.pass = "Q";
-  EXPECT_THROW(Eth3dReader().open(options), std::invalid_argument);
+  EXPECT_THROW(Eth3dReader().Open(options), std::invalid_argument);
   options.pass = "";
   options.tasks = {TaskKind::kFlow};
-  EXPECT_THROW(Eth3dReader().open(options), std::invalid_argument);
+  EXPECT_THROW(Eth3dReader().Open(options), std::invalid_argument);
   // GT beside the images is accepted.
   fs::rename(root / "two_view_training_gt/synth_0/disp0GT.pfm",
              root / "two_view_training/synth_0/disp0GT.pfm");

@@ -4,9 +4,9 @@
 #include "formats/file_error.h"
 #include "formats/image.h"
 #include "formats/png16.h"
-
 #include "synth/ray_caster.h"
 #include "synth/synth_scene.h"
+
 #include <algorithm>
 #include <cctype>
 #include <cmath>

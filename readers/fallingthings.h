@@ -11,7 +11,8 @@
 // the right depth). --root is the fat folder (or its parent); --split is
 // mixed|single; --camera left|right picks the reference view (img0).
 
-#include "readers/reader.h"
+#include "readers/legacy_reader.h"
+
 #include <filesystem>
 
 namespace panconvert {

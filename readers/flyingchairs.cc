@@ -3,11 +3,11 @@
 #include "formats/file_error.h"
 #include "formats/flo.h"
 #include "formats/image.h"
+#include "synth/ray_caster.h"
+#include "synth/synth_scene.h"
 
 #include <opencv2/core.hpp>
 
-#include "synth/ray_caster.h"
-#include "synth/synth_scene.h"
 #include <algorithm>
 #include <cctype>
 #include <cmath>

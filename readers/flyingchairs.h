@@ -10,7 +10,8 @@
 // data/ by content. One forward flow sample per pair (img1 -> img2, dense);
 // PPM images are encoded once to PNG.
 
-#include "readers/reader.h"
+#include "readers/legacy_reader.h"
+
 #include <filesystem>
 
 namespace panconvert {

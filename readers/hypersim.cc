@@ -6,12 +6,12 @@
 #include "formats/hdf5_dataset.h"
 #include "formats/hypersim_csv.h"
 #include "formats/shard_sample.h"
-
-#include <tbb/parallel_for.h>
-
 #include "pipeline/decoded_map_cache.h"
 #include "synth/ray_caster.h"
 #include "synth/synth_scene.h"
+
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <atomic>
 #include <cctype>
@@ -1077,15 +1077,119 @@ std::vector<HypersimPair> ReadHypersimPairs(const fs::path& path) {
   return pairs;
 }
 
-const DatasetReader& HypersimReader() {
-  static const DatasetReader reader{
-      [](const ReaderOptions& options) { return OpenHypersim(options); },
-      &SynthHypersim,
-      {"train", "val", "test"},
-      {},
-      {},
-      "docs/datasets/hypersim.md",
-      {TaskKind::kPosed}};
+namespace {
+
+// Pairs chosen by covisibility, or exactly those of --pairs-file.
+class HypersimDatasetReader : public Reader {
+ public:
+  using Reader::Reader;
+
+ protected:
+  std::unique_ptr<SampleSource> Plan(
+      const ReaderOptions& options) const override {
+    const nlohmann::json& declared = options.declared;
+    HypersimOptions hypersim;
+    PairSelectionOptions& pairs = hypersim.pairs;
+    pairs.window = declared.at("window").get<int>();
+    pairs.min_covisibility = declared.at("min_covisibility").get<double>();
+    pairs.max_covisibility = declared.at("max_covisibility").get<double>();
+    pairs.max_rotation_degrees = declared.at("max_rotation").get<double>();
+    pairs.min_baseline = declared.at("min_baseline").get<double>();
+    pairs.pairs_per_frame = declared.at("pairs_per_frame").get<int>();
+    hypersim.occlusion_threshold =
+        declared.at("occlusion_threshold").get<double>();
+    if (declared.contains("camera_parameters")) {
+      hypersim.camera_parameters =
+          declared.at("camera_parameters").get<std::string>();
+    }
+    if (!declared.contains("pairs_file")) {
+      return OpenHypersim(options, hypersim);
+    }
+    const std::vector<HypersimPair> listed =
+        ReadHypersimPairs(declared.at("pairs_file").get<std::string>());
+    return OpenHypersim(options, hypersim, &listed);
+  }
+};
+
+}  // namespace
+
+const Reader& HypersimReader() {
+  using Kind = ReaderOptionSpec::Kind;
+  const HypersimOptions defaults;
+  const PairSelectionOptions& pairs = defaults.pairs;
+  static const HypersimDatasetReader reader(ReaderSpec{
+      .name = "hypersim",
+      .display_name = "Hypersim",
+      .role = DatasetRole::kTraining,
+      .tasks = {TaskKind::kPosed},
+      .layout = "ai_VVV_NNN: distance depth HDF5 (float16), keyframe poses "
+                "HDF5, per-scene M_cam_from_uv, tonemap JPG",
+      .docs = "docs/datasets/hypersim.md",
+      .splits = {"train", "val", "test"},
+      .passes = {},
+      .cameras = {},
+      .cameras_by_name = true,
+      .exclusion_file = false,
+      .split_file = true,
+      .options =
+          {{"camera_parameters",
+            Kind::kPath,
+            0.0,
+            0.0,
+            0.0,
+            "metadata_camera_parameters.csv of the dataset's contrib folder "
+            "(default: <root>/metadata_camera_parameters.csv)"},
+           {"pairs_file",
+            Kind::kPath,
+            0.0,
+            0.0,
+            0.0,
+            "Convert exactly these pairs (from `panconvert pairs hypersim`), "
+            "both directions"},
+           {"window",
+            Kind::kInteger,
+            static_cast<double>(pairs.window),
+            1.0,
+            1e6,
+            "Candidate frames within +-N"},
+           {"min_covisibility",
+            Kind::kNumber,
+            pairs.min_covisibility,
+            0.0,
+            1.0,
+            "Lower end of the covisibility range"},
+           {"max_covisibility",
+            Kind::kNumber,
+            pairs.max_covisibility,
+            0.0,
+            1.0,
+            "Upper end of the covisibility range"},
+           {"max_rotation",
+            Kind::kNumber,
+            pairs.max_rotation_degrees,
+            0.0,
+            360.0,
+            "Largest relative rotation, degrees"},
+           {"min_baseline",
+            Kind::kNumber,
+            pairs.min_baseline,
+            0.0,
+            1e9,
+            "Smallest baseline, metres"},
+           {"pairs_per_frame",
+            Kind::kInteger,
+            static_cast<double>(pairs.pairs_per_frame),
+            1.0,
+            1e6,
+            "Pairs kept per frame"},
+           {"occlusion_threshold",
+            Kind::kNumber,
+            defaults.occlusion_threshold,
+            0.0,
+            1e9,
+            "Relative depth tolerance of the occlusion test"}},
+      .synth = &SynthHypersim,
+  });
   return reader;
 }
 

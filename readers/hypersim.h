@@ -18,10 +18,10 @@
 
 #include "core/pair_selection.h"
 #include "core/progress.h"
+#include "readers/reader.h"
 
 #include <nlohmann/json.hpp>
 
-#include "readers/reader.h"
 #include <filesystem>
 #include <ostream>
 #include <string>
@@ -29,7 +29,7 @@
 
 namespace panconvert {
 
-const DatasetReader& HypersimReader();
+const Reader& HypersimReader();
 
 // Hypersim-specific options beyond ReaderOptions (the registry's open uses
 // the defaults).

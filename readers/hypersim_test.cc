@@ -7,12 +7,12 @@
 #include "formats/npy.h"
 #include "formats/shard_reader.h"
 #include "formats/test_util.h"
-
-#include <gtest/gtest.h>
-
 #include "readers/reader_test_util.h"
 #include "synth/ray_caster.h"
 #include "synth/synth_scene.h"
+
+#include <gtest/gtest.h>
+
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -71,7 +71,7 @@ const fs::path& CachedSynth() {
     synth.seed = kSeed;
     synth.sequences = 2;
     synth.frames = 3;
-    HypersimReader().synth(synth);
+    HypersimReader().Synth(synth);
     return out;
   }();
   return dir;
@@ -128,7 +128,7 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
   options.root = root;
   options.split = split;
   options.camera = camera;
-  return HypersimReader().open(options);
+  return HypersimReader().Open(options);
 }
 
 // Half-precision storage of a distance map, as written (NaN: no hit).
@@ -418,10 +418,10 @@ TEST(Hypersim, EnumeratesPairsBothDirectionsSplitsCamerasAndExclusions) {
   ReaderOptions options;
   options.root = root;
   options.tasks = {TaskKind::kFlow};
-  EXPECT_THROW(HypersimReader().open(options), std::invalid_argument);
+  EXPECT_THROW(HypersimReader().Open(options), std::invalid_argument);
   options.tasks = {TaskKind::kPosed};
   options.limit = 3;
-  EXPECT_EQ(HypersimReader().open(options)->NumSamples(), 3u);
+  EXPECT_EQ(HypersimReader().Open(options)->NumSamples(), 3u);
 
   // Selection options: a window of 1 keeps consecutive frames only; a range
   // that no pair reaches keeps nothing.
@@ -643,7 +643,7 @@ TEST(Hypersim, PipelineWritesReadableShards) {
   options.root = root;
   options.split = "val";
   const auto open_start = std::chrono::steady_clock::now();
-  const auto source = HypersimReader().open(options);
+  const auto source = HypersimReader().Open(options);
   const double open_seconds = std::chrono::duration<double>(
                                   std::chrono::steady_clock::now() - open_start)
                                   .count();

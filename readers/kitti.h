@@ -16,7 +16,7 @@
 // no right -> left sample. --pass occ (default: every pixel with ground truth)
 // or noc (non-occluded pixels only) picks the ground-truth folders.
 
-#include "readers/reader.h"
+#include "readers/legacy_reader.h"
 
 namespace panconvert {
 

@@ -1,17 +1,17 @@
 #include "readers/kitti.h"
 
+#include "evaluate/validation.h"
 #include "formats/camera_text.h"
 #include "formats/image.h"
 #include "formats/png16.h"
 #include "formats/shard_reader.h"
 #include "formats/test_util.h"
+#include "synth/ray_caster.h"
+#include "synth/synth_scene.h"
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
-#include "evaluate/validation.h"
-#include "synth/ray_caster.h"
-#include "synth/synth_scene.h"
 #include <chrono>
 #include <cmath>
 #include <cstdio>

@@ -16,7 +16,7 @@
 // detects the unit from data_ranges.json and refuses to guess when the range
 // is ambiguous: `--pass pixels` or `--pass normalized` then says it.
 
-#include "readers/reader.h"
+#include "readers/legacy_reader.h"
 
 namespace panconvert {
 

@@ -6,12 +6,12 @@
 #include "formats/binary_io.h"
 #include "formats/file_error.h"
 #include "formats/hdf5_dataset.h"
+#include "synth/ray_caster.h"
+#include "synth/synth_scene.h"
 
 #include <Eigen/Geometry>
 #include <opencv2/imgproc.hpp>
 
-#include "synth/ray_caster.h"
-#include "synth/synth_scene.h"
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -255,11 +255,6 @@ void AppendSceneEntries(const fs::path& root,
       entries.push_back(std::move(entry));
     }
   }
-}
-
-std::unique_ptr<SampleSource> OpenMegaDepthDefault(
-    const ReaderOptions& options) {
-  return OpenMegaDepth(options, MegaDepthPairOptions{});
 }
 
 // ---------------------------------------------------------------------------
@@ -893,14 +888,77 @@ Rigid3d MegaDepthCam1FromCam0(const ColmapImage& image0,
   return RelativePose(image1.CamFromWorld(), image0.CamFromWorld());
 }
 
-const DatasetReader& MegaDepthReader() {
-  static const DatasetReader reader{&OpenMegaDepthDefault,
-                                    &SynthMegaDepth,
-                                    {},
-                                    {},
-                                    {},
-                                    "docs/datasets/megadepth.md",
-                                    {TaskKind::kPosed}};
+namespace {
+
+// Pairs by the D2-Net SfM overlap, or exactly those of --pairs-file.
+class MegaDepthDatasetReader : public Reader {
+ public:
+  using Reader::Reader;
+
+ protected:
+  std::unique_ptr<SampleSource> Plan(
+      const ReaderOptions& options) const override {
+    MegaDepthPairOptions pairs;
+    pairs.min_overlap = options.declared.at("min_overlap").get<double>();
+    pairs.max_overlap = options.declared.at("max_overlap").get<double>();
+    pairs.max_pairs_per_image =
+        options.declared.at("pairs_per_image").get<int>();
+    if (!options.declared.contains("pairs_file")) {
+      return OpenMegaDepth(options, pairs);
+    }
+    const std::vector<MegaDepthListedPair> listed = ReadMegaDepthPairsFile(
+        options.declared.at("pairs_file").get<std::string>());
+    return OpenMegaDepth(options, pairs, &listed);
+  }
+};
+
+}  // namespace
+
+const Reader& MegaDepthReader() {
+  using Kind = ReaderOptionSpec::Kind;
+  const MegaDepthPairOptions defaults;
+  static const MegaDepthDatasetReader reader(ReaderSpec{
+      .name = "megadepth",
+      .display_name = "MegaDepth",
+      .role = DatasetRole::kTraining,
+      .tasks = {TaskKind::kPosed},
+      .layout = "Undistorted_SfM COLMAP model (bin/txt), dense0 depth .h5, "
+                "JPEG; D2-Net SfM-overlap pairs",
+      .docs = "docs/datasets/megadepth.md",
+      .splits = {},
+      .passes = {},
+      .cameras = {},
+      .cameras_by_name = false,
+      .exclusion_file = false,
+      .split_file = false,
+      .options =
+          {{"min_overlap",
+            Kind::kNumber,
+            defaults.min_overlap,
+            0.0,
+            1.0,
+            "Lower end of the D2-Net SfM overlap range"},
+           {"max_overlap",
+            Kind::kNumber,
+            defaults.max_overlap,
+            0.0,
+            1.0,
+            "Upper end of the D2-Net SfM overlap range"},
+           {"pairs_per_image",
+            Kind::kInteger,
+            static_cast<double>(defaults.max_pairs_per_image),
+            0.0,
+            1e9,
+            "Pairs kept per image (0 = no cap)"},
+           {"pairs_file",
+            Kind::kPath,
+            0.0,
+            0.0,
+            0.0,
+            "Convert exactly these pairs (from `panconvert pairs megadepth`), "
+            "both directions"}},
+      .synth = &SynthMegaDepth,
+  });
   return reader;
 }
 

@@ -19,8 +19,8 @@
 #include "core/pose.h"
 #include "core/progress.h"
 #include "formats/colmap_model.h"
-
 #include "readers/reader.h"
+
 #include <cstdint>
 #include <filesystem>
 #include <memory>
@@ -29,7 +29,7 @@
 
 namespace panconvert {
 
-const DatasetReader& MegaDepthReader();
+const Reader& MegaDepthReader();
 
 // D2-Net treats depth files below this size as ordinal depth / foreground
 // masks stored under the same names, not metric depth, and drops the image

@@ -3,13 +3,13 @@
 #include "formats/colmap_model.h"
 #include "formats/shard_reader.h"
 #include "formats/test_util.h"
+#include "readers/reader_test_util.h"
+#include "synth/ray_caster.h"
+#include "synth/synth_scene.h"
 
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
-#include "readers/reader_test_util.h"
-#include "synth/ray_caster.h"
-#include "synth/synth_scene.h"
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -54,7 +54,7 @@ fs::path SynthRoot(int sequences = 2, int frames = 4) {
   synth.seed = 11;
   synth.sequences = sequences;
   synth.frames = frames;
-  MegaDepthReader().synth(synth);
+  MegaDepthReader().Synth(synth);
   return root;
 }
 
@@ -380,20 +380,20 @@ TEST(MegaDepth, EnumeratesBothDirectionsAndSkipsOrdinalDepth) {
   EXPECT_EQ(OpenMegaDepth(limited, AllPairs())->NumSamples(), 3u);
   ReaderOptions defaults;
   defaults.root = root;
-  const auto by_default = MegaDepthReader().open(defaults);
+  const auto by_default = MegaDepthReader().Open(defaults);
   // The defaults (LoFTR's 0.1..0.7) keep some pairs and reject the
   // nearest ones.
   EXPECT_GT(by_default->NumSamples(), 0u);
   EXPECT_LT(by_default->NumSamples(), source->NumSamples());
   ReaderOptions bad = defaults;
   bad.split = "train";
-  EXPECT_THROW(MegaDepthReader().open(bad), std::invalid_argument);
+  EXPECT_THROW(MegaDepthReader().Open(bad), std::invalid_argument);
   bad = defaults;
   bad.tasks = {TaskKind::kFlow};
-  EXPECT_THROW(MegaDepthReader().open(bad), std::invalid_argument);
+  EXPECT_THROW(MegaDepthReader().Open(bad), std::invalid_argument);
   bad = defaults;
   bad.tasks = {TaskKind::kPosed};
-  EXPECT_NO_THROW(MegaDepthReader().open(bad));
+  EXPECT_NO_THROW(MegaDepthReader().Open(bad));
   MegaDepthPairOptions inverted;
   inverted.min_overlap = 0.8;
   inverted.max_overlap = 0.2;
@@ -575,15 +575,15 @@ TEST(MegaDepth, BadInputIsAFileErrorNamingTheFile) {
   const fs::path missing = TestDir() / "absent";
   ReaderOptions options;
   options.root = missing;
-  ExpectFileError([&] { MegaDepthReader().open(options); }, "absent", "");
+  ExpectFileError([&] { MegaDepthReader().Open(options); }, "absent", "");
   const fs::path empty = TestDir() / "empty";
   fs::create_directories(empty);
   options.root = empty;
   ExpectFileError(
-      [&] { MegaDepthReader().open(options); }, "empty", "Undistorted_SfM");
+      [&] { MegaDepthReader().Open(options); }, "empty", "Undistorted_SfM");
   fs::create_directories(empty / "Undistorted_SfM" / "0000" / "images");
   ExpectFileError(
-      [&] { MegaDepthReader().open(options); }, "Undistorted_SfM", "no scene");
+      [&] { MegaDepthReader().Open(options); }, "Undistorted_SfM", "no scene");
 
   const fs::path root = SynthRoot(2, 2);
   options.root = root;
@@ -600,7 +600,7 @@ TEST(MegaDepth, BadInputIsAFileErrorNamingTheFile) {
   const uintmax_t size = fs::file_size(images_bin);
   fs::resize_file(images_bin, size / 2);
   testing::ExpectPlanningReject(
-      [&] { return MegaDepthReader().open(options); }, "images.bin", "");
+      [&] { return MegaDepthReader().Open(options); }, "images.bin", "");
   fs::remove_all(root / "Undistorted_SfM/0000");
   // A distorted camera in the text model.
   const fs::path cameras_txt =
@@ -617,7 +617,7 @@ TEST(MegaDepth, BadInputIsAFileErrorNamingTheFile) {
   const size_t eol = content.find('\n', at);
   content.insert(eol, " 0 0 0 0");
   std::ofstream(cameras_txt) << content;
-  testing::ExpectPlanningReject([&] { return MegaDepthReader().open(options); },
+  testing::ExpectPlanningReject([&] { return MegaDepthReader().Open(options); },
                                 "cameras.txt",
                                 "PINHOLE");
 }

@@ -5,11 +5,11 @@
 #include "formats/file_error.h"
 #include "formats/image.h"
 #include "formats/pfm.h"
+#include "synth/ray_caster.h"
+#include "synth/synth_scene.h"
 
 #include <opencv2/imgcodecs.hpp>
 
-#include "synth/ray_caster.h"
-#include "synth/synth_scene.h"
 #include <cmath>
 #include <fstream>
 #include <limits>

@@ -13,7 +13,7 @@
 // --pass Q (default), H or F picks the resolution. Stereo l2r from disp0GT
 // (F = (-d, 0)); r2l from disp1GT where it is shipped (F = (+d, 0)).
 
-#include "readers/reader.h"
+#include "readers/legacy_reader.h"
 
 namespace panconvert {
 

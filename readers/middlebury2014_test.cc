@@ -1,15 +1,15 @@
 #include "readers/middlebury2014.h"
 
+#include "evaluate/validation.h"
 #include "formats/image.h"
 #include "formats/shard_reader.h"
 #include "formats/test_util.h"
+#include "synth/ray_caster.h"
+#include "synth/synth_scene.h"
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
-#include "evaluate/validation.h"
-#include "synth/ray_caster.h"
-#include "synth/synth_scene.h"
 #include <cmath>
 #include <cstdio>
 #include <cstring>

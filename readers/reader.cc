@@ -170,20 +170,35 @@ nlohmann::json FileIdentityJson(const fs::path& path) {
 
 }  // namespace
 
-nlohmann::json ReaderIdentityJson(const ReaderOptions& options,
-                                  const fs::path& pairs_file) {
+nlohmann::json ReaderIdentityJson(const ReaderOptions& options) {
   nlohmann::json tasks = nlohmann::json::array();
   for (TaskKind task : options.tasks) tasks.push_back(TaskKindName(task));
-  return {{"follow_symlinks", options.follow_symlinks},
-          {"tasks", tasks},
-          {"split", options.split},
-          {"pass", options.pass},
-          {"camera", options.camera},
-          {"limit", options.limit},
-          {"seed", options.seed},
-          {"exclusion_file", FileIdentityJson(options.exclusion_file)},
-          {"split_file", FileIdentityJson(options.split_file)},
-          {"pairs_file", FileIdentityJson(pairs_file)}};
+  // pairs_file (hypersim, megadepth) keeps its own key; the other declared
+  // options are recorded only when given, files by their content.
+  nlohmann::json declared = nlohmann::json::object();
+  fs::path pairs_file;
+  for (const auto& [name, value] : options.declared.items()) {
+    if (name == "pairs_file") {
+      pairs_file = value.get<std::string>();
+    } else {
+      declared[name] = value.is_string()
+                           ? FileIdentityJson(value.get<std::string>())
+                           : value;
+    }
+  }
+  nlohmann::json identity = {
+      {"follow_symlinks", options.follow_symlinks},
+      {"tasks", tasks},
+      {"split", options.split},
+      {"pass", options.pass},
+      {"camera", options.camera},
+      {"limit", options.limit},
+      {"seed", options.seed},
+      {"exclusion_file", FileIdentityJson(options.exclusion_file)},
+      {"split_file", FileIdentityJson(options.split_file)},
+      {"pairs_file", FileIdentityJson(pairs_file)}};
+  if (!declared.empty()) identity["options"] = declared;
+  return identity;
 }
 
 void CheckDatasetRoot(const fs::path& root, std::string_view dataset) {
@@ -422,6 +437,196 @@ std::string SourcePathForReject(const fs::path& root, const fs::path& path) {
   } catch (const FileError&) {
     return path.generic_string();  // a file given outside the root
   }
+}
+
+}  // namespace panconvert
+
+namespace panconvert {
+namespace {
+
+std::string JoinViews(const std::vector<std::string_view>& names) {
+  std::string text;
+  for (std::string_view name : names) {
+    text += (text.empty() ? "" : ", ") + std::string(name);
+  }
+  return text;
+}
+
+std::string TaskNames(const std::vector<TaskKind>& tasks) {
+  std::vector<std::string_view> names;
+  for (TaskKind task : tasks) names.push_back(TaskKindName(task));
+  return JoinViews(names);
+}
+
+// The value of declared option `spec` checked against its kind and range.
+nlohmann::json CheckDeclaredValue(std::string_view dataset,
+                                  const ReaderOptionSpec& spec,
+                                  const nlohmann::json& value) {
+  const std::string what =
+      "option " + std::string(spec.name) + " of " + std::string(dataset);
+  if (spec.kind == ReaderOptionSpec::Kind::kPath) {
+    if (!value.is_string()) {
+      throw std::invalid_argument(what + " must be a file path (a string)");
+    }
+    return value;
+  }
+  const bool integer = spec.kind == ReaderOptionSpec::Kind::kInteger;
+  if (!value.is_number() || (integer && !value.is_number_integer())) {
+    throw std::invalid_argument(what + " must be " +
+                                (integer ? "an integer" : "a number") +
+                                ", got " + value.dump());
+  }
+  const double number = value.get<double>();
+  if (!(number >= spec.min && number <= spec.max)) {
+    throw std::invalid_argument(
+        what + " must lie in [" + nlohmann::json(spec.min).dump() + ", " +
+        nlohmann::json(spec.max).dump() + "], got " + value.dump());
+  }
+  return value;
+}
+
+nlohmann::json CheckDeclaredOptions(const ReaderSpec& spec,
+                                    const nlohmann::json& given) {
+  if (!given.is_object()) {
+    throw std::invalid_argument("the options of " + std::string(spec.name) +
+                                " must be a JSON object");
+  }
+  nlohmann::json declared = nlohmann::json::object();
+  for (const auto& [key, value] : given.items()) {
+    const ReaderOptionSpec* option = spec.FindOption(key);
+    if (option == nullptr) {
+      std::vector<std::string_view> names;
+      for (const ReaderOptionSpec& o : spec.options) names.push_back(o.name);
+      throw std::invalid_argument(
+          "unknown option '" + key + "' for " + std::string(spec.name) +
+          (names.empty() ? std::string(" (it declares none)")
+                         : " (declared: " + JoinViews(names) + ")"));
+    }
+    declared[key] = CheckDeclaredValue(spec.name, *option, value);
+  }
+  for (const ReaderOptionSpec& option : spec.options) {
+    const std::string key(option.name);
+    if (declared.contains(key) ||
+        option.kind == ReaderOptionSpec::Kind::kPath) {
+      continue;
+    }
+    if (option.kind == ReaderOptionSpec::Kind::kInteger) {
+      declared[key] = static_cast<int64_t>(option.default_value);
+    } else {
+      declared[key] = option.default_value;
+    }
+  }
+  return declared;
+}
+
+}  // namespace
+
+const ReaderOptionSpec* ReaderSpec::FindOption(std::string_view option) const {
+  for (const ReaderOptionSpec& spec : options) {
+    if (spec.name == option) return &spec;
+  }
+  return nullptr;
+}
+
+std::string_view DatasetRoleName(DatasetRole role) {
+  return role == DatasetRole::kTraining ? "training" : "evaluation";
+}
+
+ReaderOptions CheckReaderOptions(const ReaderSpec& spec,
+                                 const ReaderOptions& options) {
+  for (TaskKind task : options.tasks) {
+    if (!spec.Emits(task)) {
+      throw std::invalid_argument(
+          std::string(spec.name) + " does not emit " +
+          std::string(TaskKindName(task)) +
+          " samples (it emits: " + TaskNames(spec.tasks) + ")");
+    }
+  }
+  CheckChoice(spec.name, "split", options.split, spec.splits);
+  CheckChoice(spec.name, "pass", options.pass, spec.passes);
+  if (!spec.cameras_by_name) {
+    CheckChoice(spec.name, "camera", options.camera, spec.cameras);
+  }
+  if (!options.exclusion_file.empty() && !spec.exclusion_file) {
+    throw std::invalid_argument("--exclusion-file does not apply to " +
+                                std::string(spec.name));
+  }
+  if (!options.split_file.empty() && !spec.split_file) {
+    throw std::invalid_argument("--split-file does not apply to " +
+                                std::string(spec.name));
+  }
+  ReaderOptions checked = options;
+  checked.declared = CheckDeclaredOptions(spec, options.declared);
+  return checked;
+}
+
+std::unique_ptr<SampleSource> Reader::Open(const ReaderOptions& options) const {
+  const ReaderOptions checked = CheckReaderOptions(spec_, options);
+  CheckDatasetRoot(checked.root, spec_.name);
+  return ConfineToRoot(Plan(checked), checked);
+}
+
+void Reader::Synth(const SynthOptions& options) const {
+  if (spec_.synth == nullptr) {
+    throw std::invalid_argument(std::string(spec_.name) +
+                                " has no synthetic generator");
+  }
+  if (options.out.empty()) {
+    throw std::invalid_argument("synth " + std::string(spec_.name) +
+                                ": --out is required");
+  }
+  if (options.sequences < 1 || options.frames < 1) {
+    throw std::invalid_argument("synth " + std::string(spec_.name) +
+                                ": sequences and frames must be >= 1");
+  }
+  spec_.synth(options);
+}
+
+Sample AssembleSample(const PlannedSample& planned, SampleParts parts) {
+  const cv::Size size = parts.flow.flow.size();
+  CheckSameSize(parts.image0.size, size, planned.key + " img0");
+  if (parts.same_size_images) {
+    CheckSameSize(parts.image1.size, size, planned.key + " img1");
+  }
+  if (!parts.flow_final) FinalizeFlowField(parts.flow);
+  Sample sample = MakeSample(planned,
+                             parts.split,
+                             parts.reverse_key,
+                             std::move(parts.image0),
+                             std::move(parts.image1),
+                             std::move(parts.flow),
+                             parts.valid_rule);
+  sample.meta.update(parts.meta);
+  RecordFlowBound(sample);
+  return sample;
+}
+
+nlohmann::json DefaultByteOptions(const ReaderSpec& spec,
+                                  const ReaderOptions& options) {
+  nlohmann::json tasks = nlohmann::json::array();
+  for (TaskKind task : spec.tasks) {
+    if (options.WantsTask(task)) tasks.push_back(TaskKindName(task));
+  }
+  nlohmann::json bytes = {{"tasks", tasks}, {"limit", options.limit}};
+  if (!spec.splits.empty()) {
+    bytes["split"] = options.split.empty() ? "all" : options.split;
+  }
+  if (!spec.passes.empty()) {
+    bytes["pass"] =
+        options.pass.empty() ? std::string(spec.passes.front()) : options.pass;
+  }
+  if (!spec.cameras.empty()) {
+    bytes["camera"] = options.camera.empty() ? "all" : options.camera;
+  }
+  return bytes;
+}
+
+FileError EmptyEnumerationError(const ReaderSpec& spec,
+                                const ReaderOptions& options) {
+  return FileError(options.root,
+                   "holds no " + std::string(spec.display_name) +
+                       " sample for the options given (expected layout: " +
+                       std::string(spec.layout) + ")");
 }
 
 }  // namespace panconvert

@@ -17,11 +17,12 @@
 #include "formats/binary_io.h"
 #include "formats/file_error.h"
 #include "formats/shard_sample.h"
+#include "pipeline/shard_pipeline.h"
+#include "pipeline/task.h"
+#include "synth/generator.h"
 
 #include <nlohmann/json.hpp>
 
-#include "pipeline/shard_pipeline.h"
-#include "readers/registry.h"
 #include <algorithm>
 #include <cstdint>
 #include <filesystem>
@@ -60,6 +61,9 @@ struct ReaderOptions {
   // every depth map: hours on the real dataset), by view; returning false
   // stops the open with ProgressCancelled. Not part of the plan's identity.
   ProgressCallback planning_progress;
+  // Values of the options the reader declares (ReaderSpec::options), by
+  // name; Open fills in the defaults of those not given.
+  nlohmann::json declared = nlohmann::json::object();
 
   // True when `kind` is selected (empty tasks = all).
   bool WantsTask(TaskKind kind) const {
@@ -71,68 +75,107 @@ struct ReaderOptions {
 // (PipelineOptions::selection_options): every option that changes which
 // samples are converted or what they hold (root rule, tasks, split, pass,
 // camera, limit, seed, the exclusion / split / pairs files with the SHA-256
-// of their content), so that a resume under other options re-plans instead
-// of keeping shards converted under these. The root's path is not part of
-// it: a moved dataset resumes. `pairs_file`: hypersim / megadepth
-// --pairs-file ("" = none). Throws FileError when a named file cannot be
-// read.
-nlohmann::json ReaderIdentityJson(const ReaderOptions& options,
-                                  const std::filesystem::path& pairs_file = {});
+// of their content, and the declared options given), so that a resume under
+// other options re-plans instead of keeping shards converted under these.
+// The root's path is not part of it: a moved dataset resumes. Throws
+// FileError when a named file cannot be read.
+nlohmann::json ReaderIdentityJson(const ReaderOptions& options);
 
-// Options of `panconvert synth <dataset> --out DIR`.
-struct SynthOptions {
-  std::filesystem::path out;  // created; the dataset root as the reader wants
-  uint64_t seed = 0;
-  // Small by default: a handful of frames per sequence, 1-2 sequences. The
-  // image size is the dataset's native one wherever the reader relies on
-  // fixed intrinsics.
-  int sequences = 1;
-  int frames = 3;
-  // Called as the generator writes its frames (SynthFrames); returning false
-  // stops it (ProgressCancelled), leaving a partial dataset in `out`.
-  ProgressCallback progress;
+enum class DatasetRole {
+  kTraining,    // part of the PanMatch training mixture
+  kEvaluation,  // benchmark used by reference inference
 };
 
-// A generator's progress in frames: one time step of a sequence, or one
-// pair / scene of a dataset made of those. Constructed with the number of
-// frames the generator writes (reports 0 of them); Written() after each
-// throws ProgressCancelled once the callback has asked to stop.
-class SynthFrames {
- public:
-  SynthFrames(const SynthOptions& options, uint64_t total)
-      : counter_(options.progress, total), total_(total) {}
-  void Written() {
-    counter_.Advance();
-    if (counter_.done() < total_) counter_.ThrowIfStopped();
-  }
-
- private:
-  ProgressCounter counter_;
-  uint64_t total_;
+// One option a reader declares beyond ReaderOptions' common ones. The
+// command line offers it as --NAME with '_' written '-' (--min-overlap), a
+// recipe as the dataset's "options": {"NAME": value}; both reach the reader
+// as ReaderOptions::declared["NAME"].
+struct ReaderOptionSpec {
+  enum class Kind {
+    kNumber,   // a double within [min, max]
+    kInteger,  // an integer within [min, max]
+    kPath,     // a file; the plan records its SHA-256
+  };
+  std::string_view name;  // "min_overlap"
+  Kind kind = Kind::kNumber;
+  double default_value = 0.0;  // kNumber / kInteger; a kPath has none
+  double min = 0.0;
+  double max = 1e300;
+  std::string_view help;
 };
 
-// A dataset reader: its entry in the registry (dataset_registry.cc).
-struct DatasetReader {
-  // Enumerates the samples under options.root. Throws FileError naming the
-  // path when the root is missing or holds nothing this reader recognises,
-  // std::invalid_argument for an unknown split / pass / camera / task.
-  std::unique_ptr<SampleSource> (*open)(const ReaderOptions& options) = nullptr;
-  // Writes a small dataset in the exact native layout, rendered by the ray
-  // caster (synth/ray_caster.h) so its ground truth is exact.
-  void (*synth)(const SynthOptions& options) = nullptr;
+// What a reader is, for the registry, the command line, recipes and
+// `panconvert list`: the one place each of these facts is stated.
+struct ReaderSpec {
+  std::string_view name;  // registry name: CLI subcommand and sample "dataset"
+  std::string_view display_name;
+  DatasetRole role = DatasetRole::kTraining;
+  std::vector<TaskKind> tasks;            // the tasks it emits
+  std::string_view layout;                // native layout in one line
+  std::string_view docs;                  // e.g. "docs/datasets/tartanair.md"
   std::vector<std::string_view> splits;   // accepted --split values
   std::vector<std::string_view> passes;   // accepted --pass values
   std::vector<std::string_view> cameras;  // accepted --camera values
-  std::string_view docs;                  // e.g. "docs/datasets/tartanair.md"
-  // Tasks the reader emits today (a subset of DatasetInfo::tasks); empty =
-  // all of them.
-  std::vector<TaskKind> tasks;
+  // --camera takes any camera name of the dataset (Hypersim's cam_NN),
+  // which the reader checks against the root.
+  bool cameras_by_name = false;
   // Whether ReaderOptions::exclusion_file / split_file apply (the authors'
-  // exclusion list or split file; `panconvert <dataset>` offers the flag only
-  // then).
+  // exclusion list or split file).
   bool exclusion_file = false;
   bool split_file = false;
+  std::vector<ReaderOptionSpec> options;  // reader-specific options
+  // Writes a small dataset in the exact native layout (synth/).
+  SynthGenerator synth = nullptr;
+
+  bool Emits(TaskKind kind) const {
+    return std::find(tasks.begin(), tasks.end(), kind) != tasks.end();
+  }
+  // nullptr when the reader declares no option `name`.
+  const ReaderOptionSpec* FindOption(std::string_view name) const;
 };
+
+// A dataset reader. The framework's Open checks the options against the
+// spec and the root, then the reader plans its samples; every reader is one
+// EntryReader (below), which enumerates the root into entries and converts
+// one entry into a sample's parts.
+class Reader {
+ public:
+  explicit Reader(ReaderSpec spec) : spec_(std::move(spec)) {}
+  virtual ~Reader() = default;
+  Reader(const Reader&) = delete;
+  Reader& operator=(const Reader&) = delete;
+
+  const ReaderSpec& spec() const { return spec_; }
+  std::string_view name() const { return spec_.name; }
+
+  // The samples under options.root: tasks, split, pass, camera, the
+  // exclusion / split files and the declared options are checked against
+  // the spec (std::invalid_argument naming the value), the root must be a
+  // folder (FileError naming it), declared options missing from
+  // options.declared take their defaults, and unless options.follow_symlinks
+  // every sample's files must lie inside the root (ConfineToRoot).
+  std::unique_ptr<SampleSource> Open(const ReaderOptions& options) const;
+
+  // Writes the reader's synthetic dataset (spec().synth); throws
+  // std::invalid_argument when it has none.
+  void Synth(const SynthOptions& options) const;
+
+ protected:
+  // Enumerates and plans, after Open's checks.
+  virtual std::unique_ptr<SampleSource> Plan(
+      const ReaderOptions& options) const = 0;
+
+ private:
+  ReaderSpec spec_;
+};
+
+// Throws std::invalid_argument unless every option of `options` fits `spec`
+// (what Open checks before planning); fills in declared defaults.
+ReaderOptions CheckReaderOptions(const ReaderSpec& spec,
+                                 const ReaderOptions& options);
+
+// "training" / "evaluation".
+std::string_view DatasetRoleName(DatasetRole role);
 
 // Throws std::invalid_argument unless `value` is empty or one of `accepted`:
 // "unknown --split 'x' for tartanair (accepted: Easy, Hard)".
@@ -401,5 +444,103 @@ bool IsRegularFile(const std::filesystem::path& path);
 
 // [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] as nested JSON arrays.
 nlohmann::json CameraMatrixJson(double fx, double fy, double cx, double cy);
+
+// ---------------------------------------------------------------------------
+// The reader framework: a reader enumerates entries and converts one entry
+// into SampleParts; EntryReader does the rest, once for every reader.
+
+// What a reader's conversion of one entry gives: the two images as stored,
+// the flow field of img0's size, the sample's split / reverse key / valid
+// rule and the metadata fields beyond BaseSampleMeta's.
+struct SampleParts {
+  SampleImage image0;
+  SampleImage image1;
+  FlowField flow;
+  std::string split;
+  std::string reverse_key;  // "" = none
+  std::string_view valid_rule;
+  nlohmann::json meta = nlohmann::json::object();  // added to the base meta
+  // DisparityToFlow's output already holds FinalizeFlowField's rules.
+  bool flow_final = false;
+  // img1 must have img0's size (rectified stereo, flow between frames of
+  // one camera); posed pairs of two cameras may differ.
+  bool same_size_images = true;
+};
+
+// The sample of `planned` from `parts`: img0 (and img1 when
+// parts.same_size_images) checked against the flow's size (SampleError),
+// the flow finalised (FinalizeFlowField) unless parts.flow_final, the base
+// metadata with parts.meta merged over it, and the flow bound recorded.
+Sample AssembleSample(const PlannedSample& planned, SampleParts parts);
+
+// The byte options most readers record: tasks (the spec's tasks that
+// options selects), split, pass, camera and limit, each when the spec has
+// the choice.
+nlohmann::json DefaultByteOptions(const ReaderSpec& spec,
+                                  const ReaderOptions& options);
+
+// FileError naming options.root: it holds no sample of the reader, whose
+// layout the reason quotes.
+FileError EmptyEnumerationError(const ReaderSpec& spec,
+                                const ReaderOptions& options);
+
+// A reader over entries of type Entry, each with a member
+// `PlannedSample planned` (key, task, group, source paths and estimated
+// bytes filled in by Enumerate; the framework sets the dataset).
+template <typename Entry>
+class EntryReader : public Reader {
+ public:
+  using Reader::Reader;
+
+ protected:
+  // Every sample under options.root in a deterministic order, planned
+  // rejects included (PlanningReject). Throws FileError naming the file or
+  // folder that makes the root unusable.
+  virtual std::vector<Entry> Enumerate(const ReaderOptions& options) const = 0;
+  // Reads and converts one entry; throws FileError / SampleError for bad
+  // input. Called concurrently.
+  virtual SampleParts Convert(const Entry& entry) const = 0;
+  // Recorded in plan.json and index.json (SampleSource::ByteOptions).
+  virtual nlohmann::json ByteOptions(const ReaderOptions& options) const {
+    return DefaultByteOptions(spec(), options);
+  }
+
+ private:
+  class Source : public SampleSource {
+   public:
+    Source(const EntryReader& reader,
+           std::vector<Entry> entries,
+           nlohmann::json byte_options)
+        : reader_(reader),
+          entries_(std::move(entries)),
+          byte_options_(std::move(byte_options)) {}
+    size_t NumSamples() const override { return entries_.size(); }
+    PlannedSample Describe(size_t i) const override {
+      return entries_.at(i).planned;
+    }
+    Sample Convert(size_t i) const override {
+      const Entry& entry = entries_.at(i);
+      if (entry.planned.planning_error) throw *entry.planned.planning_error;
+      return AssembleSample(entry.planned, reader_.Convert(entry));
+    }
+    nlohmann::json ByteOptions() const override { return byte_options_; }
+
+   private:
+    const EntryReader& reader_;
+    std::vector<Entry> entries_;
+    nlohmann::json byte_options_;
+  };
+
+  std::unique_ptr<SampleSource> Plan(const ReaderOptions& options) const final {
+    std::vector<Entry> entries = Enumerate(options);
+    if (entries.empty()) throw EmptyEnumerationError(spec(), options);
+    if (options.limit > 0 && entries.size() > options.limit) {
+      entries.resize(options.limit);
+    }
+    for (Entry& entry : entries) entry.planned.dataset = std::string(name());
+    return std::make_unique<Source>(
+        *this, std::move(entries), ByteOptions(options));
+  }
+};
 
 }  // namespace panconvert

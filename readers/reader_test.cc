@@ -4,11 +4,11 @@
 #include "formats/file_error.h"
 #include "formats/image.h"
 #include "formats/test_util.h"
+#include "readers/dynamic_replica.h"
+#include "readers/flyingchairs.h"
 
 #include <gtest/gtest.h>
 
-#include "readers/dynamic_replica.h"
-#include "readers/flyingchairs.h"
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -337,10 +337,16 @@ TEST(DatasetReader, IdentityRecordsEveryOptionAndFileContent) {
   EXPECT_TRUE(differs(
       [&](ReaderOptions& o) { o.exclusion_file = dir / "a" / "split.txt"; }));
   EXPECT_FALSE(differs([](ReaderOptions& o) { o.root = "/elsewhere"; }));
-  EXPECT_NE(ReaderIdentityJson(options, dir / "a" / "split.txt"), base);
+  ReaderOptions with_pairs = options;
+  with_pairs.declared["pairs_file"] = (dir / "a" / "split.txt").string();
+  EXPECT_NE(ReaderIdentityJson(with_pairs), base);
+  ReaderOptions with_window = options;
+  with_window.declared["window"] = 3;
+  EXPECT_EQ(ReaderIdentityJson(with_window).at("options").at("window"), 3);
   std::ofstream(dir / "b" / "split.txt") << "1\n1\n";
   EXPECT_NE(ReaderIdentityJson(options), base);  // other content
-  EXPECT_THROW(ReaderIdentityJson(options, dir / "missing.jsonl"), FileError);
+  with_pairs.declared["pairs_file"] = (dir / "missing.jsonl").string();
+  EXPECT_THROW(ReaderIdentityJson(with_pairs), FileError);
   fs::remove_all(dir);
 }
 

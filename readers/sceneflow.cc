@@ -8,11 +8,11 @@
 #include "formats/file_error.h"
 #include "formats/image.h"
 #include "formats/pfm.h"
+#include "synth/synth_scene.h"
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "synth/synth_scene.h"
 #include <algorithm>
 #include <cmath>
 #include <cstdio>

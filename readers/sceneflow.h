@@ -16,7 +16,7 @@
 // (nonzero = the pixel has no match in the other view), and for
 // FlyingThings3D the authors' exclusion list all_unused_files.txt.
 
-#include "readers/reader.h"
+#include "readers/legacy_reader.h"
 
 namespace panconvert {
 

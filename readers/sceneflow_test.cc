@@ -1,19 +1,19 @@
 #include "readers/sceneflow.h"
 
+#include "evaluate/validation.h"
 #include "formats/file_error.h"
 #include "formats/image.h"
 #include "formats/pfm.h"
 #include "formats/shard_reader.h"
 #include "formats/test_util.h"
-
-#include <gtest/gtest.h>
-#include <opencv2/imgcodecs.hpp>
-
-#include "evaluate/validation.h"
 #include "pipeline/shard_pipeline.h"
 #include "readers/reader_test_util.h"
 #include "synth/ray_caster.h"
 #include "synth/synth_scene.h"
+
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+
 #include <chrono>
 #include <cmath>
 #include <cstring>

@@ -3,12 +3,12 @@
 #include "formats/file_error.h"
 #include "formats/flo.h"
 #include "formats/image.h"
+#include "synth/ray_caster.h"
+#include "synth/synth_scene.h"
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "synth/ray_caster.h"
-#include "synth/synth_scene.h"
 #include <algorithm>
 #include <cctype>
 #include <cstdio>

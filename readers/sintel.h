@@ -15,7 +15,7 @@
 // pixels stay valid (Sintel's "all" EPE counts them); their count and the
 // mask path are recorded in the sample's JSON.
 
-#include "readers/reader.h"
+#include "readers/legacy_reader.h"
 
 namespace panconvert {
 

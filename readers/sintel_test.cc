@@ -1,16 +1,16 @@
 #include "readers/sintel.h"
 
+#include "evaluate/validation.h"
 #include "formats/flo.h"
 #include "formats/image.h"
 #include "formats/shard_reader.h"
 #include "formats/test_util.h"
+#include "synth/ray_caster.h"
+#include "synth/synth_scene.h"
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
-#include "evaluate/validation.h"
-#include "synth/ray_caster.h"
-#include "synth/synth_scene.h"
 #include <cmath>
 #include <cstdio>
 #include <cstring>

@@ -6,9 +6,9 @@
 #include "formats/file_error.h"
 #include "formats/hdf5_dataset.h"
 #include "formats/image.h"
-
 #include "synth/ray_caster.h"
 #include "synth/synth_scene.h"
+
 #include <algorithm>
 #include <cctype>
 #include <cmath>

@@ -7,7 +7,7 @@
 // (2x, 2y) for image pixel (x, y) as the authors' data loader does. See
 // docs/datasets/spring.md.
 
-#include "readers/reader.h"
+#include "readers/legacy_reader.h"
 
 namespace panconvert {
 

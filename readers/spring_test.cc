@@ -1,15 +1,15 @@
 #include "readers/spring.h"
 
+#include "evaluate/validation.h"
 #include "formats/array.h"
 #include "formats/hdf5_dataset.h"
 #include "formats/shard_reader.h"
 #include "formats/test_util.h"
+#include "synth/ray_caster.h"
+#include "synth/synth_scene.h"
 
 #include <gtest/gtest.h>
 
-#include "evaluate/validation.h"
-#include "synth/ray_caster.h"
-#include "synth/synth_scene.h"
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>

@@ -9,11 +9,11 @@
 #include "formats/file_error.h"
 #include "formats/image.h"
 #include "formats/npy.h"
+#include "synth/ray_caster.h"
+#include "synth/synth_scene.h"
 
 #include <Eigen/Geometry>
 
-#include "synth/ray_caster.h"
-#include "synth/synth_scene.h"
 #include <algorithm>
 #include <cmath>
 #include <cstdio>

@@ -3,7 +3,7 @@
 // TartanAir: reader of the native layout and its synthetic generator
 // (docs/datasets/tartanair.md).
 
-#include "readers/reader.h"
+#include "readers/legacy_reader.h"
 #include "synth/synth_scene.h"
 
 namespace panconvert {

@@ -6,11 +6,11 @@
 #include "formats/npy.h"
 #include "formats/shard_reader.h"
 #include "formats/test_util.h"
+#include "synth/ray_caster.h"
+#include "synth/synth_scene.h"
 
 #include <gtest/gtest.h>
 
-#include "synth/ray_caster.h"
-#include "synth/synth_scene.h"
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>

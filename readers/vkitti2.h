@@ -3,7 +3,7 @@
 // Virtual KITTI 2: reader of the native layout and its synthetic generator
 // (docs/datasets/vkitti2.md).
 
-#include "readers/reader.h"
+#include "readers/legacy_reader.h"
 #include "synth/synth_scene.h"
 
 namespace panconvert {

@@ -4,13 +4,13 @@
 #include "formats/image.h"
 #include "formats/shard_reader.h"
 #include "formats/test_util.h"
+#include "readers/reader_test_util.h"
+#include "synth/ray_caster.h"
+#include "synth/synth_scene.h"
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
-#include "readers/reader_test_util.h"
-#include "synth/ray_caster.h"
-#include "synth/synth_scene.h"
 #include <cmath>
 #include <cstdio>
 #include <fstream>

@@ -14,6 +14,13 @@ panconvert_add_library(panconvert_synth
 # time (Eigen's 3-vector products left as calls, each access checked). It reads
 # no input from outside, so the sanitizer build compiles it uninstrumented and
 # optimised; the GCC build tests it as it is (ray_caster_test).
+# One generator per dataset (or family of datasets sharing a layout).
+set(PANCONVERT_SYNTH_GENERATORS
+  eth3d)
+foreach(name ${PANCONVERT_SYNTH_GENERATORS})
+  target_sources(panconvert_synth PRIVATE ${name}.h ${name}.cc)
+endforeach()
+
 if(PANCONVERT_SANITIZE)
   set_source_files_properties(ray_caster.cc PROPERTIES
     SKIP_PRECOMPILE_HEADERS ON

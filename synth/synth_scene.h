@@ -9,8 +9,8 @@
 #include "core/disparity.h"
 #include "core/pose.h"
 #include "formats/binary_io.h"
-
 #include "synth/ray_caster.h"
+
 #include <cstdint>
 #include <filesystem>
 #include <vector>

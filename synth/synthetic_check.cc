@@ -3,8 +3,8 @@
 #include "core/check.h"
 #include "core/depth_flow.h"
 #include "core/disparity.h"
-
 #include "synth/ray_caster.h"
+
 #include <algorithm>
 #include <cmath>
 #include <iomanip>

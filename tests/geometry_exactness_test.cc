@@ -25,11 +25,11 @@
 #include "core/depth_flow.h"
 #include "core/disparity.h"
 #include "core/pose.h"
+#include "synth/ray_caster.h"
 
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
-#include "synth/ray_caster.h"
 #include <algorithm>
 #include <cmath>
 #include <cstdio>

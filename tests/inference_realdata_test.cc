@@ -7,6 +7,7 @@
 
 #include "core/disparity.h"
 #include "core/metrics.h"
+#include "evaluate/matcher.h"
 #include "formats/image.h"
 #include "formats/pfm.h"
 #include "formats/png16.h"
@@ -15,7 +16,6 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
-#include "evaluate/matcher.h"
 #include <cmath>
 #include <iostream>
 #include <limits>

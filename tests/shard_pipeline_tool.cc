@@ -19,6 +19,7 @@
 #include "formats/image.h"
 #include "formats/png16.h"
 #include "formats/tar.h"
+#include "pipeline/shard_pipeline.h"
 #include "tools/commands.h"
 
 #include <CLI/CLI.hpp>
@@ -26,7 +27,6 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "pipeline/shard_pipeline.h"
 #include <chrono>
 #include <cmath>
 #include <cstdio>

@@ -6,6 +6,7 @@
 
 #include "core/convention_check.h"
 #include "core/disparity.h"
+#include "evaluate/validation.h"
 #include "formats/array.h"
 #include "formats/flo.h"
 #include "formats/image.h"
@@ -13,13 +14,12 @@
 #include "formats/pfm.h"
 #include "formats/png16.h"
 #include "formats/test_util.h"
+#include "pipeline/shard_pipeline.h"
+#include "readers/reader.h"
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
-#include "evaluate/validation.h"
-#include "pipeline/shard_pipeline.h"
-#include "readers/reader.h"
 #include <filesystem>
 #include <iostream>
 

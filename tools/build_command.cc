@@ -2,15 +2,15 @@
 // machine or as one worker of a split build (docs/recipes.md, docs/slurm.md).
 
 #include "core/text.h"
+#include "corpus/corpus_build.h"
+#include "corpus/recipe.h"
+#include "corpus/recipe_check.h"
 #include "tools/commands.h"
 #include "tools/interrupt.h"
 #include "tools/progress.h"
 
 #include <nlohmann/json.hpp>
 
-#include "corpus/corpus_build.h"
-#include "corpus/recipe.h"
-#include "corpus/recipe_check.h"
 #include <iostream>
 #include <memory>
 #include <string>

@@ -42,5 +42,8 @@ CLI::App* AddBenchCommand(CLI::App& app, int* exit_code);
 // One `panconvert <dataset>` subcommand per registered reader; returns the
 // last one added.
 CLI::App* AddDatasetCommands(CLI::App& app, int* exit_code);
+// A declared reader option's flag name: '_' written '-' ("min_overlap" ->
+// "min-overlap").
+std::string FlagName(std::string_view option);
 
 }  // namespace panconvert::tools

@@ -1,23 +1,23 @@
-// panconvert <dataset> --root DIR --out SHARDS: one subcommand per dataset
-// whose reader exists (readers/registry.cc), all with the same
-// options; the reader enumerates, converters/shard_pipeline writes shards.
+// panconvert <dataset> --root DIR --out SHARDS: one subcommand per reader of
+// the registry (readers/registry.cc), with the common options, the choices
+// its spec offers and the options it declares; the reader enumerates,
+// pipeline/shard_pipeline writes shards.
 
 #include "core/text.h"
+#include "pipeline/shard_pipeline.h"
+#include "readers/registry.h"
 #include "tools/commands.h"
 #include "tools/interrupt.h"
 #include "tools/progress.h"
 
 #include <nlohmann/json.hpp>
 
-#include "pipeline/shard_pipeline.h"
-#include "readers/hypersim.h"
-#include "readers/megadepth.h"
-#include "readers/reader.h"
-#include "readers/registry.h"
+#include <algorithm>
 #include <chrono>
 #include <cstdint>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <memory>
 #include <string>
 #include <unistd.h>
@@ -66,40 +66,39 @@ struct DatasetCommandOptions {
   bool force = false;
   std::string progress = "auto";
   bool json = false;
-  // Posed datasets: pair selection (core/pair_selection.h, MegaDepth SfM
-  // overlap) and Hypersim's camera parameters.
-  HypersimOptions hypersim;
-  std::string pairs_file;
-  std::string camera_parameters;
-  MegaDepthPairOptions megadepth;
+  // The reader's declared options as given on the command line, by name.
+  std::map<std::string, std::string> declared;
 };
 
-// The posed readers take their pair-selection options; the others are
-// opened through the registry.
-std::unique_ptr<SampleSource> OpenDatasetSource(
-    const DatasetInfo& info,
-    const DatasetCommandOptions& o,
-    const ReaderOptions& reader_options) {
-  if (info.name == "hypersim") {
-    HypersimOptions hypersim = o.hypersim;
-    hypersim.camera_parameters = o.camera_parameters;
-    std::vector<HypersimPair> pairs;
-    if (!o.pairs_file.empty()) pairs = ReadHypersimPairs(o.pairs_file);
-    return OpenHypersim(
-        reader_options, hypersim, o.pairs_file.empty() ? nullptr : &pairs);
+// The declared options given, as JSON values of their kinds (a value that
+// does not parse is a usage error naming the flag).
+nlohmann::json DeclaredJson(const ReaderSpec& spec,
+                            const std::map<std::string, std::string>& given) {
+  nlohmann::json declared = nlohmann::json::object();
+  for (const auto& [name, text] : given) {
+    const ReaderOptionSpec& option = *spec.FindOption(name);
+    if (option.kind == ReaderOptionSpec::Kind::kPath) {
+      declared[name] = text;
+      continue;
+    }
+    try {
+      size_t used = 0;
+      if (option.kind == ReaderOptionSpec::Kind::kInteger) {
+        declared[name] = std::stoll(text, &used);
+      } else {
+        declared[name] = std::stod(text, &used);
+      }
+      if (used != text.size()) throw std::invalid_argument(text);
+    } catch (const std::logic_error&) {
+      throw std::invalid_argument("--" + FlagName(name) + ": '" + text +
+                                  "' is not a number");
+    }
   }
-  if (info.name == "megadepth") {
-    std::vector<MegaDepthListedPair> pairs;
-    if (!o.pairs_file.empty()) pairs = ReadMegaDepthPairsFile(o.pairs_file);
-    return OpenMegaDepth(
-        reader_options, o.megadepth, o.pairs_file.empty() ? nullptr : &pairs);
-  }
-  return info.reader->open(reader_options);
+  return declared;
 }
 
-void RunDatasetCommand(const DatasetInfo& info,
-                       const DatasetCommandOptions& o,
-                       int* exit_code) {
+ReaderOptions CommandReaderOptions(const ReaderSpec& spec,
+                                   const DatasetCommandOptions& o) {
   ReaderOptions reader_options;
   reader_options.root = o.root;
   if (!o.tasks.empty()) reader_options.tasks = ParseTaskList(o.tasks);
@@ -111,10 +110,16 @@ void RunDatasetCommand(const DatasetInfo& info,
   reader_options.exclusion_file = o.exclusion_file;
   reader_options.split_file = o.split_file;
   reader_options.follow_symlinks = o.follow_symlinks;
+  reader_options.declared = DeclaredJson(spec, o.declared);
+  return reader_options;
+}
 
+PipelineOptions CommandPipelineOptions(const Reader& reader,
+                                       const DatasetCommandOptions& o,
+                                       const ReaderOptions& reader_options) {
   PipelineOptions pipeline;
   pipeline.out_dir = o.out;
-  pipeline.prefix = o.prefix.empty() ? std::string(info.name) : o.prefix;
+  pipeline.prefix = o.prefix.empty() ? std::string(reader.name()) : o.prefix;
   pipeline.format = ParseShardFormat(o.format);
   pipeline.flow_codec = ParseFlowCodec(o.flow_codec);
   pipeline.shard_samples = o.shard_samples;
@@ -123,22 +128,58 @@ void RunDatasetCommand(const DatasetInfo& info,
   pipeline.on_error = ParseOnError(o.on_error);
   pipeline.force = o.force;
   pipeline.take_over = o.force;
-  pipeline.selection_options = ReaderIdentityJson(reader_options, o.pairs_file);
+  pipeline.selection_options = ReaderIdentityJson(reader_options);
   pipeline.cancelled = [] { return InterruptRequested(); };
-  pipeline.progress = MakeProgressReporter(o.progress, std::string(info.name));
+  pipeline.progress =
+      MakeProgressReporter(o.progress, std::string(reader.name()));
   if (const std::string problem = pipeline.Check(); !problem.empty()) {
     throw std::invalid_argument(problem);
   }
+  return pipeline;
+}
 
+void PrintSummary(const Reader& reader,
+                  const DatasetCommandOptions& o,
+                  const PipelineSummary& summary,
+                  double enumerate_seconds) {
+  if (o.json) {
+    nlohmann::json doc = summary.ToJson();
+    doc["dataset"] = reader.name();
+    doc["enumerate_seconds"] = enumerate_seconds;
+    if (const double peak = PeakResidentMib(); peak >= 0.0) {
+      doc["peak_rss_mib"] = peak;
+    }
+    std::cout << doc.dump(2) << "\n";
+    return;
+  }
+  std::cout << reader.name() << ": " << summary.BriefReport() << " -> "
+            << summary.index_path.string() << "\n";
+  if (summary.flow_bound_invalidated > 0) {
+    std::cout << CountOf(summary.flow_bound_invalidated, "flow pixel")
+              << " invalid for reaching the flow bound (2 max(W, H) of "
+                 "img0; flow_bound_px in each sample's JSON)\n";
+  }
+  if (summary.rejected_samples > 0) {
+    std::cout << "rejected samples are listed in "
+              << (std::filesystem::path(o.out) / "rejects.jsonl").string()
+              << "\n";
+  }
+}
+
+void RunDatasetCommand(const Reader& reader,
+                       const DatasetCommandOptions& o,
+                       int* exit_code) {
+  ReaderOptions reader_options = CommandReaderOptions(reader.spec(), o);
+  const PipelineOptions pipeline =
+      CommandPipelineOptions(reader, o, reader_options);
   // Readers that read files to plan (pair selection) report it by view.
   const CommandProgress planning(
-      o.progress, std::string(info.name) + " planning", "view", "scored");
+      o.progress, std::string(reader.name()) + " planning", "view", "scored");
   reader_options.planning_progress = planning.Callback();
   const auto start = std::chrono::steady_clock::now();
   std::unique_ptr<SampleSource> source = planning.Run(
-      [&] { return OpenDatasetSource(info, o, reader_options); },
+      [&] { return reader.Open(reader_options); },
       " while planning; nothing written, run the same command again");
-  source = ConfineToRoot(std::move(source), reader_options);
   const double enumerate_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
           .count();
@@ -148,104 +189,86 @@ void RunDatasetCommand(const DatasetInfo& info,
   } catch (const PipelineCancelled& e) {
     throw Interrupted(e.what());
   }
-  if (o.json) {
-    nlohmann::json doc = summary.ToJson();
-    doc["dataset"] = info.name;
-    doc["enumerate_seconds"] = enumerate_seconds;
-    if (const double peak = PeakResidentMib(); peak >= 0.0) {
-      doc["peak_rss_mib"] = peak;
-    }
-    std::cout << doc.dump(2) << "\n";
-  } else {
-    std::cout << info.name << ": " << summary.BriefReport() << " -> "
-              << summary.index_path.string() << "\n";
-    if (summary.flow_bound_invalidated > 0) {
-      std::cout << CountOf(summary.flow_bound_invalidated, "flow pixel")
-                << " invalid for reaching the flow bound (2 max(W, H) of "
-                   "img0; flow_bound_px in each sample's JSON)\n";
-    }
-    if (summary.rejected_samples > 0) {
-      std::cout << "rejected samples are listed in "
-                << (std::filesystem::path(o.out) / "rejects.jsonl").string()
-                << "\n";
-    }
-  }
+  PrintSummary(reader, o, summary, enumerate_seconds);
   *exit_code = kExitOk;
 }
 
-CLI::App* AddDatasetCommand(CLI::App& app,
-                            const DatasetInfo& info,
-                            int* exit_code) {
-  const DatasetReader& reader = *info.reader;
-  std::string help = "Convert " + std::string(info.display_name) +
-                     " from its native layout into shards (" +
-                     std::string(info.description) + ")";
-  if (!reader.docs.empty()) help += "; see " + std::string(reader.docs);
-  CLI::App* cmd = app.add_subcommand(std::string(info.name), help);
-  const std::string name(info.name);
-  AddExamples(cmd,
-              reader.synth != nullptr
-                  ? "Examples:\n  panconvert synth " + name + " --out /tmp/" +
-                        name + "\n  panconvert " + name + " --root /tmp/" +
-                        name + " --out /tmp/" + name + "-shards"
-                  : "Example:\n  panconvert " + name + " --root /data/" + name +
-                        " --out /data/" + name + "-shards");
-  auto o = std::make_shared<DatasetCommandOptions>();
-  auto list = [](const std::vector<std::string_view>& values) {
-    std::string text;
-    for (std::string_view v : values)
-      text += (text.empty() ? "" : ", ") + std::string(v);
-    return text.empty() ? std::string("none") : text;
-  };
-  cmd->add_option("--root", o->root, "Dataset root folder, as shipped")
-      ->required();
-  cmd->add_option("--out", o->out, "Output shard folder")->required();
+std::string Listed(const std::vector<std::string_view>& values) {
+  std::string text;
+  for (std::string_view v : values) {
+    text += (text.empty() ? "" : ", ") + std::string(v);
+  }
+  return text.empty() ? std::string("none") : text;
+}
+
+// --tasks, and --split / --pass / --camera / --exclusion-file /
+// --split-file where the spec has them.
+void AddSelectionOptions(CLI::App* cmd,
+                         const ReaderSpec& spec,
+                         DatasetCommandOptions* o) {
   cmd->add_option("--tasks",
                   o->tasks,
                   "Comma-separated subset of flow,stereo,posed (default: all "
                   "the reader supports)");
-  // Only the choices this reader has (readers/registry.cc).
-  if (!reader.splits.empty()) {
+  if (!spec.splits.empty()) {
     cmd->add_option("--split",
                     o->split,
-                    "Split: " + list(reader.splits) + " (default: all)");
+                    "Split: " + Listed(spec.splits) + " (default: all)");
   }
-  if (!reader.passes.empty()) {
+  if (!spec.passes.empty()) {
     cmd->add_option(
         "--pass",
         o->pass,
-        "Render pass: " + list(reader.passes) + " (default: the first)");
+        "Render pass: " + Listed(spec.passes) + " (default: the first)");
   }
-  if (!reader.cameras.empty()) {
+  if (!spec.cameras.empty()) {
     cmd->add_option("--camera",
                     o->camera,
-                    "Camera: " + list(reader.cameras) + " (default: all)");
+                    "Camera: " + Listed(spec.cameras) + " (default: all)");
+  } else if (spec.cameras_by_name) {
+    cmd->add_option(
+        "--camera", o->camera, "Camera name, e.g. cam_00 (default: all)");
   }
-  if (reader.exclusion_file) {
+  if (spec.exclusion_file) {
     cmd->add_option("--exclusion-file",
                     o->exclusion_file,
                     "The authors' exclusion list (default: its documented "
                     "place under --root)");
   }
-  if (reader.split_file) {
+  if (spec.split_file) {
     cmd->add_option("--split-file",
                     o->split_file,
                     "The authors' split file (default: its documented place "
                     "under --root)");
   }
-  cmd->add_flag("--follow-symlinks",
-                o->follow_symlinks,
-                "Read sample files whose real path lies outside --root "
-                "(default: such samples are rejected)");
-  cmd->add_option("--limit",
-                  o->limit,
-                  "Convert only the first N enumerated samples (0 = all)")
-      ->check(NonNegative());
-  cmd->add_option("--seed",
-                  o->seed,
-                  "Seed (recorded; changes bytes where "
-                  "the reader samples)")
-      ->check(NonNegative());
+}
+
+// One --NAME per option the reader declares; only the options given reach
+// ReaderOptions::declared (the reader's defaults apply to the others).
+void AddDeclaredOptions(CLI::App* cmd,
+                        const ReaderSpec& spec,
+                        DatasetCommandOptions* o) {
+  using Kind = ReaderOptionSpec::Kind;
+  for (const ReaderOptionSpec& option : spec.options) {
+    const std::string name(option.name);
+    std::string help(option.help);
+    if (option.kind == Kind::kInteger) {
+      help += " (default: " +
+              std::to_string(static_cast<int64_t>(option.default_value)) + ")";
+    } else if (option.kind == Kind::kNumber) {
+      help += " (default: " + nlohmann::json(option.default_value).dump() + ")";
+    }
+    cmd->add_option_function<std::string>(
+           "--" + FlagName(name),
+           [o, name](const std::string& value) { o->declared[name] = value; },
+           help)
+        ->type_name(option.kind == Kind::kPath      ? "FILE"
+                    : option.kind == Kind::kInteger ? "INT"
+                                                    : "FLOAT");
+  }
+}
+
+void AddOutputOptions(CLI::App* cmd, DatasetCommandOptions* o) {
   cmd->add_option("--threads", o->threads, "Worker threads (0 = all cores)")
       ->check(NonNegative());
   cmd->add_option("--on-error",
@@ -274,72 +297,64 @@ CLI::App* AddDatasetCommand(CLI::App& app,
                 "output of another conversion that --out holds");
   AddProgressOption(cmd, &o->progress);
   cmd->add_flag("--json", o->json, "Print one JSON document");
-  if (info.name == "hypersim") {
-    PairSelectionOptions& pairs = o->hypersim.pairs;
-    cmd->add_option("--camera-parameters",
-                    o->camera_parameters,
-                    "metadata_camera_parameters.csv of the dataset's contrib "
-                    "folder (default: <root>/metadata_camera_parameters.csv)");
-    cmd->add_option("--pairs-file",
-                    o->pairs_file,
-                    "Convert exactly these pairs (from `panconvert pairs "
-                    "hypersim`), both directions");
-    cmd->add_option("--window", pairs.window, "Candidate frames within +-N")
-        ->check(Positive());
-    cmd->add_option("--min-covisibility",
-                    pairs.min_covisibility,
-                    "Lower end of the covisibility range")
-        ->check(CLI::Range(0.0, 1.0));
-    cmd->add_option("--max-covisibility",
-                    pairs.max_covisibility,
-                    "Upper end of the covisibility range")
-        ->check(CLI::Range(0.0, 1.0));
-    cmd->add_option("--max-rotation",
-                    pairs.max_rotation_degrees,
-                    "Largest relative rotation, degrees")
-        ->check(NonNegative());
-    cmd->add_option(
-           "--min-baseline", pairs.min_baseline, "Smallest baseline, metres")
-        ->check(NonNegative());
-    cmd->add_option(
-           "--pairs-per-frame", pairs.pairs_per_frame, "Pairs kept per frame")
-        ->check(Positive());
-    cmd->add_option("--occlusion-threshold",
-                    o->hypersim.occlusion_threshold,
-                    "Relative depth tolerance of the occlusion test")
-        ->check(NonNegative());
-  } else if (info.name == "megadepth") {
-    cmd->add_option("--min-overlap",
-                    o->megadepth.min_overlap,
-                    "Lower end of the D2-Net SfM overlap range")
-        ->check(CLI::Range(0.0, 1.0));
-    cmd->add_option("--max-overlap",
-                    o->megadepth.max_overlap,
-                    "Upper end of the D2-Net SfM overlap range")
-        ->check(CLI::Range(0.0, 1.0));
-    cmd->add_option("--pairs-per-image",
-                    o->megadepth.max_pairs_per_image,
-                    "Pairs kept per image (0 = no cap)")
-        ->check(NonNegative());
-    cmd->add_option("--pairs-file",
-                    o->pairs_file,
-                    "Convert exactly these pairs (from `panconvert pairs "
-                    "megadepth`), both directions");
-  }
-  const DatasetInfo* info_ptr = &info;
-  cmd->callback([info_ptr, o, exit_code] {
-    RunDatasetCommand(*info_ptr, *o, exit_code);
+}
+
+CLI::App* AddDatasetCommand(CLI::App& app,
+                            const Reader& reader,
+                            int* exit_code) {
+  const ReaderSpec& spec = reader.spec();
+  const std::string name(spec.name);
+  std::string help = "Convert " + std::string(spec.display_name) +
+                     " from its native layout into shards (" +
+                     std::string(spec.layout) + ")";
+  if (!spec.docs.empty()) help += "; see " + std::string(spec.docs);
+  CLI::App* cmd = app.add_subcommand(name, help);
+  AddExamples(cmd,
+              spec.synth != nullptr
+                  ? "Examples:\n  panconvert synth " + name + " --out /tmp/" +
+                        name + "\n  panconvert " + name + " --root /tmp/" +
+                        name + " --out /tmp/" + name + "-shards"
+                  : "Example:\n  panconvert " + name + " --root /data/" + name +
+                        " --out /data/" + name + "-shards");
+  auto o = std::make_shared<DatasetCommandOptions>();
+  cmd->add_option("--root", o->root, "Dataset root folder, as shipped")
+      ->required();
+  cmd->add_option("--out", o->out, "Output shard folder")->required();
+  AddSelectionOptions(cmd, spec, o.get());
+  cmd->add_flag("--follow-symlinks",
+                o->follow_symlinks,
+                "Read sample files whose real path lies outside --root "
+                "(default: such samples are rejected)");
+  cmd->add_option("--limit",
+                  o->limit,
+                  "Convert only the first N enumerated samples (0 = all)")
+      ->check(NonNegative());
+  cmd->add_option("--seed",
+                  o->seed,
+                  "Seed (recorded; changes bytes where "
+                  "the reader samples)")
+      ->check(NonNegative());
+  AddOutputOptions(cmd, o.get());
+  AddDeclaredOptions(cmd, spec, o.get());
+  const Reader* reader_ptr = &reader;
+  cmd->callback([reader_ptr, o, exit_code] {
+    RunDatasetCommand(*reader_ptr, *o, exit_code);
   });
   return cmd;
 }
 
 }  // namespace
 
+std::string FlagName(std::string_view option) {
+  std::string flag(option);
+  std::replace(flag.begin(), flag.end(), '_', '-');
+  return flag;
+}
+
 CLI::App* AddDatasetCommands(CLI::App& app, int* exit_code) {
   CLI::App* last = nullptr;
-  for (const DatasetInfo& info : Datasets()) {
-    if (info.reader == nullptr || info.reader->open == nullptr) continue;
-    last = AddDatasetCommand(app, info, exit_code);
+  for (const Reader* reader : Readers()) {
+    last = AddDatasetCommand(app, *reader, exit_code);
   }
   return last;
 }

@@ -4,12 +4,12 @@
 
 #include "core/flow_color.h"
 #include "formats/file_error.h"
+#include "synth/synthetic_check.h"
 #include "tools/commands.h"
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include "synth/synthetic_check.h"
 #include <filesystem>
 #include <iostream>
 #include <memory>

@@ -3,12 +3,12 @@
 // (evaluate/inference.h, docs/inference.md).
 
 #include "core/sha256.h"
+#include "evaluate/inference.h"
+#include "evaluate/matcher.h"
 #include "formats/binary_io.h"
 #include "tools/commands.h"
 #include "tools/progress.h"
 
-#include "evaluate/inference.h"
-#include "evaluate/matcher.h"
 #include <iostream>
 #include <memory>
 #include <stdexcept>

@@ -1,11 +1,10 @@
 // panconvert list: the dataset registry with tasks and reader status.
 
+#include "readers/registry.h"
 #include "tools/commands.h"
 
 #include <nlohmann/json.hpp>
 
-#include "readers/reader.h"
-#include "readers/registry.h"
 #include <iomanip>
 #include <iostream>
 #include <memory>
@@ -14,121 +13,105 @@
 namespace panconvert::tools {
 namespace {
 
-std::string TaskList(const DatasetInfo& info) {
-  std::string tasks;
-  for (TaskKind kind : info.tasks) {
-    if (!tasks.empty()) tasks += ",";
-    tasks += TaskKindName(kind);
-  }
-  return tasks;
-}
-
-std::string Joined(const std::vector<std::string_view>& values) {
+std::string Joined(const std::vector<std::string_view>& values,
+                   std::string_view separator = ", ") {
   std::string text;
   for (std::string_view v : values) {
-    if (!text.empty()) text += ", ";
+    if (!text.empty()) text += separator;
     text += v;
   }
   return text;
 }
 
-// Tasks the reader emits today (all the dataset's when it does not say).
-std::vector<TaskKind> ReaderTasks(const DatasetInfo& info) {
-  if (info.reader == nullptr || info.reader->tasks.empty()) return info.tasks;
-  return info.reader->tasks;
+std::vector<std::string_view> TaskNames(const ReaderSpec& spec) {
+  std::vector<std::string_view> names;
+  for (TaskKind kind : spec.tasks) names.push_back(TaskKindName(kind));
+  return names;
 }
 
-// "splits: Easy, Hard; cameras: left, right; synth; docs/datasets/x.md".
-std::string ReaderText(const DatasetInfo& info) {
-  if (info.reader == nullptr) return "";
-  const DatasetReader& reader = *info.reader;
+// "emits flow; splits: Easy, Hard; cameras: left, right; synth;
+// docs/datasets/x.md".
+std::string ReaderText(const ReaderSpec& spec) {
   std::string text;
   auto add = [&text](const std::string& part) {
     if (part.empty()) return;
     if (!text.empty()) text += "; ";
     text += part;
   };
-  std::string emits;
-  for (TaskKind kind : ReaderTasks(info)) {
-    emits += (emits.empty() ? "" : ",") + std::string(TaskKindName(kind));
+  add("emits " + Joined(TaskNames(spec), ","));
+  if (!spec.splits.empty()) add("splits: " + Joined(spec.splits));
+  if (!spec.passes.empty()) add("passes: " + Joined(spec.passes));
+  if (!spec.cameras.empty()) add("cameras: " + Joined(spec.cameras));
+  if (!spec.options.empty()) {
+    std::vector<std::string_view> names;
+    for (const ReaderOptionSpec& option : spec.options) {
+      names.push_back(option.name);
+    }
+    add("options: " + Joined(names));
   }
-  add("emits " + emits);
-  if (!reader.splits.empty()) add("splits: " + Joined(reader.splits));
-  if (!reader.passes.empty()) add("passes: " + Joined(reader.passes));
-  if (!reader.cameras.empty()) add("cameras: " + Joined(reader.cameras));
-  if (reader.synth != nullptr) add("synth");
-  add(std::string(reader.docs));
+  if (spec.synth != nullptr) add("synth");
+  add(std::string(spec.docs));
   return text;
 }
 
-std::string StatusText(const DatasetInfo& info) {
-  return info.status == ReaderStatus::kAvailable
-             ? "available"
-             : "planned (" + std::string(info.planned_in) + ")";
+nlohmann::json SpecJson(const ReaderSpec& spec) {
+  auto strings = [](const std::vector<std::string_view>& values) {
+    return nlohmann::json(
+        std::vector<std::string>(values.begin(), values.end()));
+  };
+  nlohmann::json options = nlohmann::json::array();
+  for (const ReaderOptionSpec& option : spec.options) {
+    options.push_back({{"name", option.name}, {"help", option.help}});
+  }
+  const nlohmann::json tasks = strings(TaskNames(spec));
+  return {{"name", spec.name},
+          {"display_name", spec.display_name},
+          {"role", DatasetRoleName(spec.role)},
+          {"tasks", tasks},
+          {"description", spec.layout},
+          {"reader",
+           {{"emits", tasks},
+            {"splits", strings(spec.splits)},
+            {"passes", strings(spec.passes)},
+            {"cameras", strings(spec.cameras)},
+            {"options", options},
+            {"synth", spec.synth != nullptr},
+            {"docs", spec.docs}}}};
+}
+
+void PrintList() {
+  for (DatasetRole role : {DatasetRole::kTraining, DatasetRole::kEvaluation}) {
+    std::cout << (role == DatasetRole::kTraining ? "Training datasets:\n"
+                                                 : "\nEvaluation datasets:\n");
+    for (const Reader* reader : Readers()) {
+      const ReaderSpec& spec = reader->spec();
+      if (spec.role != role) continue;
+      std::cout << "  " << std::left << std::setw(16) << spec.name
+                << Joined(TaskNames(spec), ",") << "\n"
+                << "      " << spec.layout << "\n"
+                << "      " << ReaderText(spec) << "\n";
+    }
+  }
 }
 
 }  // namespace
 
 CLI::App* AddListCommand(CLI::App& app, int* exit_code) {
   CLI::App* cmd = app.add_subcommand(
-      "list", "List every registered dataset with its tasks and reader status");
+      "list",
+      "List every registered dataset with its tasks, choices and options");
   AddExamples(cmd, "Examples:\n  panconvert list\n  panconvert list --json");
   auto json = std::make_shared<bool>(false);
   cmd->add_flag("--json", *json, "Print one JSON document");
   cmd->callback([json, exit_code] {
     if (*json) {
       nlohmann::json doc = nlohmann::json::array();
-      for (const DatasetInfo& info : Datasets()) {
-        nlohmann::json tasks = nlohmann::json::array();
-        for (TaskKind kind : info.tasks) tasks.push_back(TaskKindName(kind));
-        doc.push_back(
-            {{"name", info.name},
-             {"display_name", info.display_name},
-             {"role",
-              info.role == DatasetRole::kTraining ? "training" : "evaluation"},
-             {"tasks", tasks},
-             {"description", info.description},
-             {"status",
-              info.status == ReaderStatus::kAvailable ? "available"
-                                                      : "planned"}});
-        nlohmann::json& entry = doc.back();
-        if (info.reader != nullptr) {
-          nlohmann::json emits = nlohmann::json::array();
-          for (TaskKind kind : ReaderTasks(info)) {
-            emits.push_back(TaskKindName(kind));
-          }
-          auto strings = [](const std::vector<std::string_view>& values) {
-            return nlohmann::json(
-                std::vector<std::string>(values.begin(), values.end()));
-          };
-          entry["reader"] = {{"emits", emits},
-                             {"splits", strings(info.reader->splits)},
-                             {"passes", strings(info.reader->passes)},
-                             {"cameras", strings(info.reader->cameras)},
-                             {"synth", info.reader->synth != nullptr},
-                             {"docs", info.reader->docs}};
-        } else {
-          entry["planned_in"] = info.planned_in;
-        }
+      for (const Reader* reader : Readers()) {
+        doc.push_back(SpecJson(reader->spec()));
       }
       std::cout << doc.dump(2) << "\n";
     } else {
-      for (DatasetRole role :
-           {DatasetRole::kTraining, DatasetRole::kEvaluation}) {
-        std::cout << (role == DatasetRole::kTraining
-                          ? "Training datasets:\n"
-                          : "\nEvaluation datasets:\n");
-        for (const DatasetInfo& info : Datasets()) {
-          if (info.role != role) continue;
-          std::cout << "  " << std::left << std::setw(16) << info.name
-                    << std::setw(20) << TaskList(info) << StatusText(info)
-                    << "\n"
-                    << "      " << info.description << "\n";
-          if (info.reader != nullptr) {
-            std::cout << "      " << ReaderText(info) << "\n";
-          }
-        }
-      }
+      PrintList();
     }
     *exit_code = kExitOk;
   });

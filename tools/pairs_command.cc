@@ -4,14 +4,14 @@
 
 #include "core/text.h"
 #include "formats/file_error.h"
+#include "readers/hypersim.h"
+#include "readers/megadepth.h"
+#include "readers/reader.h"
 #include "tools/commands.h"
 #include "tools/progress.h"
 
 #include <nlohmann/json.hpp>
 
-#include "readers/hypersim.h"
-#include "readers/megadepth.h"
-#include "readers/reader.h"
 #include <filesystem>
 #include <fstream>
 #include <iostream>

@@ -2,15 +2,15 @@
 // layout, rendered by the ray caster (synth/synth_scene.h), so readers
 // can be tried and tested without the real data.
 
+#include "pipeline/output_folder.h"
+#include "readers/reader.h"
+#include "readers/registry.h"
 #include "tools/commands.h"
 #include "tools/interrupt.h"
 #include "tools/progress.h"
 
 #include <nlohmann/json.hpp>
 
-#include "pipeline/output_folder.h"
-#include "readers/reader.h"
-#include "readers/registry.h"
 #include <filesystem>
 #include <iostream>
 #include <memory>
@@ -45,9 +45,9 @@ uint64_t CountFiles(const std::filesystem::path& dir, uint64_t* bytes) {
 
 CLI::App* AddSynthCommand(CLI::App& app, int* exit_code) {
   std::string names;
-  for (const DatasetInfo& info : Datasets()) {
-    if (info.reader == nullptr || info.reader->synth == nullptr) continue;
-    names += (names.empty() ? "" : ", ") + std::string(info.name);
+  for (const Reader* reader : Readers()) {
+    if (reader->spec().synth == nullptr) continue;
+    names += (names.empty() ? "" : ", ") + std::string(reader->name());
   }
   CLI::App* cmd = app.add_subcommand(
       "synth",
@@ -79,14 +79,7 @@ CLI::App* AddSynthCommand(CLI::App& app, int* exit_code) {
   cmd->add_flag("--json", o->json, "Print one JSON document");
   AddProgressOption(cmd, &o->progress);
   cmd->callback([o, exit_code] {
-    const DatasetInfo& info = GetDataset(o->dataset);
-    if (info.reader == nullptr || info.reader->synth == nullptr) {
-      throw std::invalid_argument(
-          "no synthetic generator for " + o->dataset + " yet" +
-          (info.planned_in.empty()
-               ? std::string()
-               : " (" + std::string(info.planned_in) + ")"));
-    }
+    const Reader& reader = GetReader(o->dataset);
     if (o->sequences < 1 || o->frames < 2) {
       throw std::invalid_argument("--sequences must be >= 1, --frames >= 2");
     }
@@ -96,7 +89,7 @@ CLI::App* AddSynthCommand(CLI::App& app, int* exit_code) {
     options.sequences = o->sequences;
     options.frames = o->frames;
     SynthMarker marker;
-    marker.dataset = std::string(info.name);
+    marker.dataset = std::string(reader.name());
     marker.options = {
         {"seed", o->seed}, {"sequences", o->sequences}, {"frames", o->frames}};
     const CommandProgress progress(
@@ -114,7 +107,7 @@ CLI::App* AddSynthCommand(CLI::App& app, int* exit_code) {
             SynthOptions staged = options;
             staged.out = staging;
             staged.progress = progress.Callback();
-            info.reader->synth(staged);
+            reader.Synth(staged);
           },
           [] { return InterruptRequested(); });
     } catch (const ProgressCancelled&) {
@@ -127,17 +120,18 @@ CLI::App* AddSynthCommand(CLI::App& app, int* exit_code) {
     uint64_t bytes = 0;
     const uint64_t files = CountFiles(options.out, &bytes);
     if (o->json) {
-      std::cout << nlohmann::json{{"dataset", info.name},
+      std::cout << nlohmann::json{{"dataset", reader.name()},
                                   {"root", options.out.string()},
                                   {"files", files},
                                   {"bytes", bytes}}
                        .dump(2)
                 << "\n";
     } else {
-      std::cout << "wrote a synthetic " << info.display_name << " (" << files
-                << " files, " << bytes << " bytes) to " << options.out.string()
-                << "; convert it with: panconvert " << info.name << " --root "
-                << options.out.string() << " --out SHARDS\n";
+      std::cout << "wrote a synthetic " << reader.spec().display_name << " ("
+                << files << " files, " << bytes << " bytes) to "
+                << options.out.string() << "; convert it with: panconvert "
+                << reader.name() << " --root " << options.out.string()
+                << " --out SHARDS\n";
     }
     *exit_code = kExitOk;
   });

@@ -1,6 +1,8 @@
 // panconvert validate / show: validation of shards by warping and one sample
 // panel (evaluate/validation.h, docs/validation.md).
 
+#include "evaluate/panel.h"
+#include "evaluate/validation.h"
 #include "formats/binary_io.h"
 #include "formats/file_error.h"
 #include "formats/image.h"
@@ -9,8 +11,6 @@
 
 #include <nlohmann/json.hpp>
 
-#include "evaluate/panel.h"
-#include "evaluate/validation.h"
 #include <cstdint>
 #include <cstdio>
 #include <iostream>

@@ -2,7 +2,6 @@
 // (readers/cvo.h ParseLegacyNdarray / IntList / StringList). They throw
 // LegacyFormatError on anything they do not accept; everything else is a bug.
 #include "formats/fuzz/fuzz_util.h"
-
 #include "readers/cvo.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {

@@ -5,8 +5,8 @@
 // and opens the reader through its public entry. Opening must give a source
 // or a FileError (naming the file) / std::invalid_argument.
 #include "formats/fuzz/fuzz_util.h"
-
 #include "readers/dynamic_replica.h"
+
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>

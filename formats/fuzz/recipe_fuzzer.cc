@@ -2,11 +2,11 @@
 // Invalid JSON is not the recipe parser's business (nlohmann's parse fails
 // cleanly); every parsed document must give a Recipe or a
 // std::invalid_argument / FileError naming the field.
+#include "corpus/recipe.h"
 #include "formats/fuzz/fuzz_util.h"
 
 #include <nlohmann/json.hpp>
 
-#include "corpus/recipe.h"
 #include <optional>
 #include <stdexcept>
 #include <string>
