@@ -1,7 +1,7 @@
 #pragma once
 
-// Pair selection among the posed views of a sequence (issue 7,
-// docs/pair_selection.md).
+// Pair selection among the posed views of a sequence
+// (docs/pair_selection.md).
 //
 // Candidates are the pairs (i, j), i < j <= i + window, of one sequence. Each
 // is scored by covisibility: the fraction of the valid depth samples of one

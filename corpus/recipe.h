@@ -1,6 +1,6 @@
 #pragma once
 
-// Corpus recipes (issue 9, docs/recipes.md): which datasets go into a
+// Corpus recipes (docs/recipes.md): which datasets go into a
 // training corpus, with which options, targets, stages and weights, and the
 // stereo augmentation materialised at build time. The schema is
 // manifests/recipe.schema.json; LoadRecipe checks the same rules and names

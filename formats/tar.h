@@ -141,10 +141,8 @@ std::vector<TarEntry> IndexTar(ByteSpan bytes,
 // What is durable is then dropped from the page cache (POSIX_FADV_DONTNEED
 // after each step, and for the whole of a large file at Publish): shards are
 // written once, and a page cache filling with them made every later write
-// take fresh pages, whose first use is expensive on a virtual machine. A
-// Hypersim conversion writing 675 MB took 1.70 - 1.74 s (1.2 - 1.3 s of system
-// time) when no recently freed pages were at hand, 1.12 - 1.26 s (0.4 - 0.55 s)
-// with its own pages recycled (docs/benchmarks.md, seventh round).
+// take fresh pages, whose first use is expensive on a virtual machine (the
+// measurement is in docs/benchmarks.md).
 class AtomicFileWriter {
  public:
   explicit AtomicFileWriter(const std::filesystem::path& final_path);

@@ -185,7 +185,7 @@ TEST(IndexTar, RejectsDuplicatesAndTrailingGarbage) {
       << ErrorOf(tar);
 }
 
-// Hostile archives (issue 12): each refusal is a FileError naming the archive
+// Hostile archives: each refusal is a FileError naming the archive
 // and saying why.
 
 bool Contains(const std::string& text, const std::string& part) {

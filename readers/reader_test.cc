@@ -110,7 +110,7 @@ TEST(DatasetReader, ListsFoldersSortedAndChecksRoots) {
   fs::remove_all(dir);
 }
 
-// The root rule (issue 12, --follow-symlinks): a dataset tree with a link to
+// The root rule (--follow-symlinks): a dataset tree with a link to
 // a file and a link to a folder outside it, and harmless links inside it.
 struct LinkedTree {
   fs::path root, outside;

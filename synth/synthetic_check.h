@@ -19,7 +19,7 @@ struct SyntheticCheckOptions {
   int height = 480;
   // Relative depth tolerance of the occlusion test on rendered depth.
   double occlusion_threshold = 0.01;
-  // Pass bars (DESIGN.md §7 and issue 2).
+  // Pass bars (DESIGN.md §7).
   double max_flow_error_px = 1e-4;
   double max_relative_depth_error = 1e-4;
   double min_status_agreement = 0.995;

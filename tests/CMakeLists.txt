@@ -90,7 +90,7 @@ endif()
 panconvert_add_test(inference_realdata_test SRCS inference_realdata_test.cc
                     LINK_LIBS panconvert_evaluate)
 
-# Faults lose nothing (issue 12, docs/reliability.md): damaged samples in a
+# Faults lose nothing (docs/reliability.md): damaged samples in a
 # FlyingChairs tree of ~3600 files are rejected naming the file, kill -9 at 20
 # random moments + resume is byte-identical, disk full (tmpfs, RLIMIT_FSIZE)
 # exits 3 and a rerun completes. Runs as root to mount the tmpfs (falls back

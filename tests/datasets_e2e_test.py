@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""End to end over every dataset reader, through the binary (issue 6).
+"""End to end over every dataset reader, through the binary.
 
 For each dataset whose reader has a synthetic generator (`panconvert list
 --json`): `panconvert synth` writes the native layout, `panconvert <dataset>`

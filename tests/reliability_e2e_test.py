@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Faults lose nothing: bad data, kill -9, disk full (issue 12, docs/reliability.md).
+"""Faults lose nothing: bad data, kill -9, disk full (docs/reliability.md).
 
 Drives the real binary on FlyingChairs trees in the native layout
 (data/NNNNN_img1.ppm, data/NNNNN_img2.ppm, data/NNNNN_flow.flo and the

@@ -26,7 +26,7 @@ namespace panconvert::tools {
 namespace fs = std::filesystem;
 namespace {
 
-// The bars of issue 11 (docs/benchmarks.md); --check exits 4 when one is
+// The bars of docs/benchmarks.md; --check exits 4 when one is
 // missed or could not be measured.
 constexpr double kMinSpeedupVsNumpy = 5.0;  // one core
 constexpr double kMinThreadScaling = 1.8;   // 1 -> 2 threads

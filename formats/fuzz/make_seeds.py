@@ -9,7 +9,7 @@ SerializeLegacyIntList / SerializeLegacyStringList (readers/cvo.h; a 2x3x3
 uint8 and a 2x2x2 float32 array, [0, 1, 2, 1000000], three keys), and
 corpus/recipe/panmatch.json and synthetic-mini.json are copies of manifests/.
 The files with 40-hex-digit names are fuzzer-generated inputs kept by the
-minimised long runs of issue 12 (docs/fuzzing.md), from these seeds only.
+minimised long runs (docs/fuzzing.md), from these seeds only.
 The seeds are tiny valid files of each format (plus a few edge cases); they
 are committed so the fuzz smoke run works without ../shared/realdata.
 """
