@@ -102,3 +102,53 @@ function(panconvert_add_test NAME)
     set_tests_properties(${FOLDER}/${NAME} PROPERTIES LABELS "${ARG_LABELS}")
   endif()
 endfunction()
+
+# panconvert_add_fuzz_library(LIB): LIB's own sources compiled a second time
+# with coverage instrumentation (-fsanitize=fuzzer-no-link) into LIB_fuzz, so
+# the harnesses beside LIB's sources see coverage there while the regular
+# library stays uninstrumented; LIB's dependencies are linked as they are.
+function(panconvert_add_fuzz_library LIB)
+  get_target_property(sources ${LIB} SOURCES)
+  get_target_property(dir ${LIB} SOURCE_DIR)
+  set(paths "")
+  foreach(source ${sources})
+    if(IS_ABSOLUTE "${source}")
+      list(APPEND paths "${source}")
+    else()
+      list(APPEND paths "${dir}/${source}")
+    endif()
+  endforeach()
+  add_library(${LIB}_fuzz STATIC ${paths})
+  target_compile_options(${LIB}_fuzz PRIVATE -fsanitize=fuzzer-no-link)
+  get_target_property(definitions ${LIB} COMPILE_DEFINITIONS)
+  if(definitions)
+    target_compile_definitions(${LIB}_fuzz PRIVATE ${definitions})
+  endif()
+  get_target_property(includes ${LIB} INCLUDE_DIRECTORIES)
+  target_include_directories(${LIB}_fuzz PRIVATE ${includes})
+  if(PANCONVERT_PCH)
+    # Its own precompiled header: the coverage flag differs from the libraries'.
+    target_precompile_headers(${LIB}_fuzz PRIVATE ${PANCONVERT_PCH_HEADERS})
+  endif()
+  target_include_directories(${LIB}_fuzz PUBLIC ${PROJECT_SOURCE_DIR})
+  get_target_property(libs ${LIB} LINK_LIBRARIES)
+  target_link_libraries(${LIB}_fuzz PUBLIC ${libs})
+endfunction()
+
+# panconvert_add_fuzzer(NAME LIB): the harness NAME_fuzzer.cc of the current
+# folder linked with LIB_fuzz; ctest fuzz/NAME runs it for
+# PANCONVERT_FUZZ_SECONDS on the committed seeds of corpus/NAME beside it
+# (formats/fuzz/run_fuzzer.sh, docs/fuzzing.md).
+function(panconvert_add_fuzzer NAME LIB)
+  set(target panconvert_${NAME}_fuzzer)
+  add_executable(${target} ${NAME}_fuzzer.cc)
+  target_compile_options(${target} PRIVATE ${PANCONVERT_WARNING_FLAGS} -fsanitize=fuzzer)
+  target_link_options(${target} PRIVATE -fsanitize=fuzzer)
+  target_link_libraries(${target} PRIVATE ${LIB}_fuzz)
+  add_test(NAME fuzz/${NAME}
+           COMMAND sh ${PROJECT_SOURCE_DIR}/formats/fuzz/run_fuzzer.sh $<TARGET_FILE:${target}>
+                   ${NAME} ${PANCONVERT_FUZZ_SECONDS} ${PROJECT_SOURCE_DIR}
+                   ${CMAKE_CURRENT_BINARY_DIR}/corpus/${NAME}
+                   ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${NAME})
+  set_tests_properties(fuzz/${NAME} PROPERTIES LABELS fuzz TIMEOUT 120)
+endfunction()

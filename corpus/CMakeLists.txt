@@ -15,3 +15,7 @@ if(PANCONVERT_TESTS)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_corpus panconvert_evaluate)
   endforeach()
 endif()
+
+if(PANCONVERT_FUZZERS)
+  add_subdirectory(fuzz)
+endif()

@@ -7,7 +7,8 @@ panconvert::EncodeExr (a 4x3 image with one half and one float channel).
 Likewise corpus/cvo_legacy/* were written once by SerializeLegacyNdarray /
 SerializeLegacyIntList / SerializeLegacyStringList (readers/cvo.h; a 2x3x3
 uint8 and a 2x2x2 float32 array, [0, 1, 2, 1000000], three keys), and
-corpus/recipe/panmatch.json and synthetic-mini.json are copies of manifests/.
+corpus/fuzz/corpus/recipe/panmatch.json and synthetic-mini.json (beside the recipe
+harness) are copies of manifests/.
 The files with 40-hex-digit names are fuzzer-generated inputs kept by the
 minimised long runs (docs/fuzzing.md), from these seeds only.
 The seeds are tiny valid files of each format (plus a few edge cases); they
@@ -17,11 +18,14 @@ import os
 import struct
 import zlib
 
-ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "corpus")
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.join(HERE, "corpus")
+# Harnesses that live beside their parser elsewhere keep their seeds there.
+ROOTS = {"recipe": os.path.join(HERE, "..", "..", "corpus", "fuzz", "corpus")}
 
 
 def put(parser, name, data):
-    folder = os.path.join(ROOT, parser)
+    folder = os.path.join(ROOTS.get(parser, ROOT), parser)
     os.makedirs(folder, exist_ok=True)
     if isinstance(data, str):
         data = data.encode()

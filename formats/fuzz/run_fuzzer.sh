@@ -1,7 +1,8 @@
 #!/bin/sh
 # Smoke run of one libFuzzer harness (ctest label "fuzz"); see docs/fuzzing.md.
-# usage: run_fuzzer.sh FUZZER NAME SECONDS SOURCE_DIR WORK_CORPUS_DIR
-# Seeds: the committed synthetic corpus formats/fuzz/corpus/NAME plus, when
+# usage: run_fuzzer.sh FUZZER NAME SECONDS SOURCE_DIR WORK_CORPUS_DIR [SEED_DIR]
+# Seeds: the committed synthetic corpus SEED_DIR (default
+# formats/fuzz/corpus/NAME) plus, when
 # ../shared/realdata exists beside the source tree, the real samples of the
 # matching kinds (copied to a temporary seed folder; never into the repo).
 set -eu
@@ -10,6 +11,7 @@ name=$2
 seconds=$3
 source_dir=$4
 work=$5
+committed=${6:-$source_dir/formats/fuzz/corpus/$name}
 seeds=$work.seeds
 mkdir -p "$work" "$seeds"
 realdata="$source_dir/../shared/realdata"
@@ -52,4 +54,4 @@ fi
 # shellcheck disable=SC2086
 exec "$fuzzer" -max_total_time="$seconds" $limits \
   -timeout=20 -max_len=65536 -print_final_stats=1 \
-  "$work" "$seeds" "$source_dir/formats/fuzz/corpus/$name"
+  "$work" "$seeds" "$committed"
