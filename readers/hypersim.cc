@@ -7,8 +7,7 @@
 #include "formats/hypersim_csv.h"
 #include "formats/shard_sample.h"
 #include "pipeline/decoded_map_cache.h"
-#include "synth/ray_caster.h"
-#include "synth/synth_scene.h"
+#include "synth/hypersim.h"
 
 #include <tbb/parallel_for.h>
 
@@ -244,7 +243,6 @@ PlannedSample TrajectoryReject(const fs::path& root,
   PlannedSample planned;
   planned.key = MakeSampleKey("hypersim_" + trajectory.scene + "_" +
                               trajectory.camera + "_unreadable");
-  planned.dataset = std::string(kDataset);
   planned.task = TaskKind::kPosed;
   planned.group = split;
   planned.source_paths = {SourcePathForReject(root, error.path())};
@@ -302,19 +300,97 @@ void ReadTrajectoryPoses(const fs::path& root,
   }
 }
 
+// The frames of one trajectory that the split rules keep (every frame
+// without a split file; else those the file lists as included, of
+// options.split when given), from the depth maps' file names alone, with
+// their splits.
+void ListTrajectoryFrames(const ReaderOptions& options,
+                          const std::optional<SplitTable>& split_table,
+                          const Trajectory& trajectory,
+                          const fs::path& depth_dir,
+                          std::vector<int>& frames,
+                          std::vector<std::string>& splits) {
+  for (const fs::path& depth : ListDirectory(depth_dir)) {
+    const int frame = DepthFrameId(depth.filename().string());
+    if (frame < 0) continue;
+    std::string split = "unsplit";
+    if (split_table) {
+      const auto it =
+          split_table->find({trajectory.scene, trajectory.camera, frame});
+      // Frames the official file does not list, or lists as excluded,
+      // are not enumerated.
+      if (it == split_table->end() || !it->second.included) continue;
+      split = it->second.partition;
+    }
+    if (!options.split.empty() && split != options.split) continue;
+    frames.push_back(frame);
+    splits.push_back(split);
+  }
+}
+
+// Adds the trajectory of `camera_dir` (<scene>/_detail/cam_XX) to `out`
+// when it has two usable frames, or its planned reject when its scene
+// metadata or poses cannot be read.
+void AddTrajectory(const ReaderOptions& options,
+                   const std::map<std::string, HypersimSceneCamera>& cameras,
+                   const std::optional<SplitTable>& split_table,
+                   const fs::path& camera_dir,
+                   Enumeration& out) {
+  const fs::path detail = camera_dir.parent_path();
+  Trajectory trajectory;
+  trajectory.scene_dir = detail.parent_path();
+  trajectory.scene = trajectory.scene_dir.filename().string();
+  trajectory.camera = camera_dir.filename().string();
+  trajectory.scene_metadata = detail / "metadata_scene.csv";
+  trajectory.orientations = camera_dir / "camera_keyframe_orientations.hdf5";
+  trajectory.positions = camera_dir / "camera_keyframe_positions.hdf5";
+  const fs::path depth_dir = trajectory.scene_dir / "images" /
+                             ("scene_" + trajectory.camera + "_geometry_hdf5");
+  std::error_code error;
+  if (!fs::is_directory(depth_dir, error)) return;
+  std::vector<int> frames;
+  std::vector<std::string> splits;
+  ListTrajectoryFrames(
+      options, split_table, trajectory, depth_dir, frames, splits);
+  if (frames.size() < 2) return;
+  try {
+    ReadSceneCamera(cameras,
+                    out.camera_parameters,
+                    trajectory.scene,
+                    trajectory.scene_metadata,
+                    trajectory);
+    ReadTrajectoryPoses(options.root, frames, splits, trajectory);
+  } catch (const FileError& e) {
+    out.rejects.push_back(TrajectoryReject(
+        options.root, trajectory, splits.front(), frames.size(), e));
+    out.rejected.insert({trajectory.scene, trajectory.camera});
+    return;
+  }
+  if (trajectory.frames.size() >= 2) {
+    out.trajectories.push_back(std::move(trajectory));
+  }
+}
+
+// The camera table: the declared camera_parameters, else the root's.
+fs::path CameraParametersPath(const fs::path& root,
+                              const HypersimOptions& hypersim) {
+  return hypersim.camera_parameters.empty() ? root / kCameraParametersName
+                                            : hypersim.camera_parameters;
+}
+
+// --split-file, else the official split file under the root when present,
+// else empty.
+fs::path SplitFilePath(const ReaderOptions& options) {
+  std::error_code error;
+  if (options.split_file.empty() &&
+      fs::exists(options.root / kSplitFileName, error)) {
+    return options.root / kSplitFileName;
+  }
+  return options.split_file;
+}
+
 Enumeration EnumerateTrajectories(const ReaderOptions& options,
                                   const HypersimOptions& hypersim) {
-  CheckDatasetRoot(options.root, kDataset);
-  if (!options.tasks.empty() && options.tasks.count(TaskKind::kPosed) == 0) {
-    throw std::invalid_argument(
-        "hypersim ships no optical flow or stereo: its pairs are posed "
-        "(depth + pose); use --tasks posed");
-  }
-  CheckChoice(kDataset,
-              "split",
-              options.split,
-              {std::begin(kSplits), std::end(kSplits)});
-  CheckChoice(kDataset, "pass", options.pass, {});
   if (!options.camera.empty() && !IsCameraName(options.camera)) {
     throw std::invalid_argument("unknown --camera '" + options.camera +
                                 "' for hypersim (accepted: cam_XX, e.g. "
@@ -331,9 +407,7 @@ Enumeration EnumerateTrajectories(const ReaderOptions& options,
     throw FileError(options.root,
                     "holds no ai_VVV_NNN scene folder (Hypersim layout)");
   }
-  out.camera_parameters = hypersim.camera_parameters.empty()
-                              ? options.root / kCameraParametersName
-                              : hypersim.camera_parameters;
+  out.camera_parameters = CameraParametersPath(options.root, hypersim);
   std::error_code error;
   if (!fs::exists(out.camera_parameters, error)) {
     throw FileError(out.camera_parameters,
@@ -346,21 +420,17 @@ Enumeration EnumerateTrajectories(const ReaderOptions& options,
   // nothing can be enumerated, so their errors end the run.
   const auto cameras = ReadHypersimCameraParameters(out.camera_parameters);
 
-  fs::path split_path = options.split_file;
-  if (split_path.empty() && fs::exists(options.root / kSplitFileName, error)) {
-    split_path = options.root / kSplitFileName;
-  }
+  const fs::path split_path = SplitFilePath(options);
   if (split_path.empty() && !options.split.empty()) {
     throw FileError(options.root / kSplitFileName,
                     "not found: --split " + options.split +
                         " needs the official split file (or --split-file)");
   }
-  SplitTable split_table;
+  std::optional<SplitTable> split_table;
   if (!split_path.empty()) split_table = ReadSplitTable(split_path);
   out.split_file = split_path;
 
   for (const fs::path& scene_dir : scenes) {
-    const std::string scene = scene_dir.filename().string();
     const fs::path detail = scene_dir / "_detail";
     std::vector<fs::path> camera_dirs;
     if (fs::is_directory(detail, error)) {
@@ -370,53 +440,7 @@ Enumeration EnumerateTrajectories(const ReaderOptions& options,
       });
     }
     for (const fs::path& camera_dir : camera_dirs) {
-      Trajectory trajectory;
-      trajectory.scene = scene;
-      trajectory.camera = camera_dir.filename().string();
-      trajectory.scene_dir = scene_dir;
-      trajectory.scene_metadata = detail / "metadata_scene.csv";
-      trajectory.orientations =
-          camera_dir / "camera_keyframe_orientations.hdf5";
-      trajectory.positions = camera_dir / "camera_keyframe_positions.hdf5";
-      const fs::path depth_dir =
-          scene_dir / "images" /
-          ("scene_" + trajectory.camera + "_geometry_hdf5");
-      if (!fs::is_directory(depth_dir, error)) continue;
-      // The frames the split rules keep, from file names alone.
-      std::vector<int> frames;
-      std::vector<std::string> splits;
-      for (const fs::path& depth : ListDirectory(depth_dir)) {
-        const int frame = DepthFrameId(depth.filename().string());
-        if (frame < 0) continue;
-        std::string split = "unsplit";
-        if (!split_path.empty()) {
-          const auto it = split_table.find({scene, trajectory.camera, frame});
-          // Frames the official file does not list, or lists as excluded,
-          // are not enumerated.
-          if (it == split_table.end() || !it->second.included) continue;
-          split = it->second.partition;
-        }
-        if (!options.split.empty() && split != options.split) continue;
-        frames.push_back(frame);
-        splits.push_back(split);
-      }
-      if (frames.size() < 2) continue;
-      try {
-        ReadSceneCamera(cameras,
-                        out.camera_parameters,
-                        scene,
-                        trajectory.scene_metadata,
-                        trajectory);
-        ReadTrajectoryPoses(options.root, frames, splits, trajectory);
-      } catch (const FileError& e) {
-        out.rejects.push_back(TrajectoryReject(
-            options.root, trajectory, splits.front(), frames.size(), e));
-        out.rejected.insert({scene, trajectory.camera});
-        continue;
-      }
-      if (trajectory.frames.size() >= 2) {
-        out.trajectories.push_back(std::move(trajectory));
-      }
+      AddTrajectory(options, cameras, split_table, camera_dir, out);
     }
   }
   return out;
@@ -491,7 +515,6 @@ std::vector<TrajectorySelection> SelectPairs(
       progress.Advance(trajectory.frames.size() - loaded.load());
     // One partition per scene in the official file: the first frame's.
     PlannedSample base;
-    base.dataset = std::string(kDataset);
     base.task = TaskKind::kPosed;
     base.group = trajectory.splits.front();
     per_trajectory[t].rejects = DroppedViewRejects(
@@ -530,10 +553,22 @@ nlohmann::json SelectionJson(const PairSelectionOptions& p) {
           {"sample_stride", p.sample_stride}};
 }
 
+// What the entries of one plan share: the enumerated trajectories and the
+// cache of decoded depth maps.
+struct HypersimPlan {
+  std::vector<Trajectory> trajectories;
+  double occlusion_threshold = 0.01;
+  // Both directions of a pair, and neighbouring pairs, read the same depth
+  // files; 8 maps (24 MB at 1024x768) cover the workers' neighbourhood.
+  mutable DecodedMapCache depth_cache{
+      8, [](const fs::path& path) { return ReadHypersimDepth(path); }};
+};
+
 struct HypersimEntry {
   PlannedSample planned;
-  const Trajectory* trajectory = nullptr;  // owned by the source
-  size_t index0 = 0, index1 = 0;           // positions in the trajectory
+  std::shared_ptr<const HypersimPlan> plan;  // keeps *trajectory alive
+  const Trajectory* trajectory = nullptr;    // in plan->trajectories
+  size_t index0 = 0, index1 = 0;             // positions in the trajectory
   std::string reverse_key;
   std::string split;
   double covisibility = 0.0;
@@ -545,297 +580,90 @@ std::string PairKey(const Trajectory& trajectory, int frame0, int frame1) {
                        FrameName(frame1));
 }
 
-class HypersimSource : public EntrySampleSource<HypersimEntry> {
- public:
-  // Entries point into *trajectories, which the source keeps alive.
-  HypersimSource(std::vector<HypersimEntry> entries,
-                 nlohmann::json byte_options,
-                 std::shared_ptr<const std::vector<Trajectory>> trajectories,
-                 double occlusion_threshold)
-      : EntrySampleSource(std::move(entries), std::move(byte_options)),
-        trajectories_(std::move(trajectories)),
-        occlusion_threshold_(occlusion_threshold) {}
-
- protected:
-  Sample ConvertEntry(const HypersimEntry& entry) const override {
-    const Trajectory& t = *entry.trajectory;
-    const int frame0 = t.frames[entry.index0];
-    const int frame1 = t.frames[entry.index1];
-    const fs::path depth0_path = DepthPath(t.scene_dir, t.camera, frame0);
-    const fs::path depth1_path = DepthPath(t.scene_dir, t.camera, frame1);
-    const cv::Mat depth0 = depth_cache_.Get(depth0_path);
-    const cv::Mat depth1 = depth_cache_.Get(depth1_path);
-    SampleImage image0 =
-        ReadSampleImage(ImagePath(t.scene_dir, t.camera, frame0));
-    SampleImage image1 =
-        ReadSampleImage(ImagePath(t.scene_dir, t.camera, frame1));
-    const cv::Size size(t.model.width, t.model.height);
-    CheckSameSize(depth0.size(), size, entry.planned.key + " depth0");
-    CheckSameSize(depth1.size(), size, entry.planned.key + " depth1");
-    CheckSameSize(image0.size, size, entry.planned.key + " img0");
-    CheckSameSize(image1.size, size, entry.planned.key + " img1");
-
-    const Rigid3d cam1_from_cam0 =
-        RelativePose(t.poses[entry.index1], t.poses[entry.index0]);
-    DepthToFlowOptions flow_options;
-    flow_options.occlusion_threshold = occlusion_threshold_;
-    DepthToFlowResult result = DepthPoseToFlow(t.model,
-                                               depth0,
-                                               t.model,
-                                               cam1_from_cam0,
-                                               DepthKind::kRayDistance,
-                                               depth1,
-                                               flow_options);
-    FinalizeFlowField(result.flow);
-
-    Sample sample;
-    sample.key = entry.planned.key;
-    sample.image0 = std::move(image0.bytes);
-    sample.image1 = std::move(image1.bytes);
-    sample.image0_ext = image0.ext;
-    sample.image1_ext = image1.ext;
-    sample.flow = std::move(result.flow);
-    nlohmann::json& meta = sample.meta;
-    meta = BaseSampleMeta(
-        entry.planned, entry.split, entry.reverse_key, size, size, kValidRule);
-    meta["scene"] = t.scene;
-    meta["camera"] = t.camera;
-    meta["frame0"] = frame0;
-    meta["frame1"] = frame1;
-    meta["camera_model"] = std::string(CameraModelName(t.model.kModelId));
-    meta["M_cam_from_uv"] = MatrixJson(t.model.cam_from_uv);
-    // The same camera in our convention: OpenCV-frame ray = ray_from_pixel
-    // [x, y, 1] at integer pixel centres (core/camera.h).
-    const Matrix3d ray_from_pixel = RayFromPixelMatrix(t.model);
-    meta["ray_from_pixel"] = MatrixJson(ray_from_pixel);
-    // A K exists only when the ray matrix is an axis-aligned pinhole (no
-    // tilt, no skew); tilt-shift scenes carry the ray matrix alone.
-    if (ray_from_pixel(2, 0) == 0.0 && ray_from_pixel(2, 1) == 0.0 &&
-        ray_from_pixel(0, 1) == 0.0 && ray_from_pixel(1, 0) == 0.0) {
-      const Matrix3d k = (ray_from_pixel / ray_from_pixel(2, 2)).inverse();
-      meta["K0"] = CameraMatrixJson(k(0, 0), k(1, 1), k(0, 2), k(1, 2));
-      meta["K1"] = meta["K0"];
-      meta["tilt_shift"] = false;
-    } else {
-      meta["tilt_shift"] = true;
-    }
-    meta["T_10"] = MatrixJson(cam1_from_cam0.ToMatrix());
-    meta["pose_unit"] = "m";
-    meta["depth_unit"] = "m";
-    meta["depth_kind"] = "ray_distance";
-    meta["meters_per_asset_unit"] = t.meters_per_asset_unit;
-    meta["occlusion_threshold"] = occlusion_threshold_;
-    meta["covisibility"] = entry.covisibility;
-    meta["direction"] = entry.index0 < entry.index1 ? "forward" : "backward";
-    return sample;
+// The camera of `model` in the sample's metadata: Hypersim's M_cam_from_uv,
+// our ray_from_pixel, and K0 / K1 where the camera is an axis-aligned
+// pinhole.
+void AddCameraMeta(const HypersimCamera& model, nlohmann::json& meta) {
+  meta["camera_model"] = std::string(CameraModelName(model.kModelId));
+  meta["M_cam_from_uv"] = MatrixJson(model.cam_from_uv);
+  // The same camera in our convention: OpenCV-frame ray = ray_from_pixel
+  // [x, y, 1] at integer pixel centres (core/camera.h).
+  const Matrix3d ray_from_pixel = RayFromPixelMatrix(model);
+  meta["ray_from_pixel"] = MatrixJson(ray_from_pixel);
+  // A K exists only when the ray matrix is an axis-aligned pinhole (no
+  // tilt, no skew); tilt-shift scenes carry the ray matrix alone.
+  if (ray_from_pixel(2, 0) == 0.0 && ray_from_pixel(2, 1) == 0.0 &&
+      ray_from_pixel(0, 1) == 0.0 && ray_from_pixel(1, 0) == 0.0) {
+    const Matrix3d k = (ray_from_pixel / ray_from_pixel(2, 2)).inverse();
+    meta["K0"] = CameraMatrixJson(k(0, 0), k(1, 1), k(0, 2), k(1, 2));
+    meta["K1"] = meta["K0"];
+    meta["tilt_shift"] = false;
+  } else {
+    meta["tilt_shift"] = true;
   }
-
- private:
-  std::shared_ptr<const std::vector<Trajectory>> trajectories_;
-  double occlusion_threshold_;
-  // Both directions of a pair, and neighbouring pairs, read the same depth
-  // files; 8 maps (24 MB at 1024x768) cover the workers' neighbourhood.
-  mutable DecodedMapCache depth_cache_{
-      8, [](const fs::path& path) { return ReadHypersimDepth(path); }};
-};
-
-// ---------------------------------------------------------------------------
-// Synthetic Hypersim.
-
-// meters_per_asset_unit of the synthetic scenes (inches, as ai_001_001).
-constexpr double kSynthMetersPerAssetUnit = 0.0254;
-
-// The ray caster's demo scene seen by Hypersim's 60-degree camera
-// (M_cam_from_uv = diag(tan 30, 0.75 tan 30, -1)); scene 0 (and every even
-// scene) is tilt-shifted like ai_037_002: a lens shift in the first two rows
-// and a tilt in the third (not (0, 0, -1)).
-Matrix3d SynthCamFromUv(int scene_index) {
-  const double t = std::tan(M_PI / 6.0);
-  Matrix3d m = Vector3d(t, 0.75 * t, -1.0).asDiagonal();
-  if (scene_index % 2 == 0) {
-    m(0, 2) = -0.06;
-    m(1, 2) = 0.09;
-    m(2, 1) = 0.004;
-    m(2, 2) = -1.004;
-  }
-  return m;
 }
 
-// An OpenGL-style M_proj consistent with M_cam_from_uv: clip (x, y, w) =
-// M_cam_from_uv^-1 X (so u = x / w, v = y / w), z from near 0.1, far 1000.
-Matrix4d SynthProj(const Matrix3d& cam_from_uv) {
-  const Matrix3d inverse = cam_from_uv.inverse();
-  const double near = 0.1, far = 1000.0;
-  Matrix4d proj = Matrix4d::Zero();
-  proj.block<1, 3>(0, 0) = inverse.row(0);
-  proj.block<1, 3>(1, 0) = inverse.row(1);
-  proj.block<1, 3>(3, 0) = inverse.row(2);
-  proj(2, 2) = -(far + near) / (far - near);
-  proj(2, 3) = -2.0 * far * near / (far - near);
-  return proj;
-}
+SampleParts ConvertHypersimEntry(const HypersimEntry& entry) {
+  const HypersimPlan& plan = *entry.plan;
+  const Trajectory& t = *entry.trajectory;
+  const int frame0 = t.frames[entry.index0];
+  const int frame1 = t.frames[entry.index1];
+  const cv::Mat depth0 =
+      plan.depth_cache.Get(DepthPath(t.scene_dir, t.camera, frame0));
+  const cv::Mat depth1 =
+      plan.depth_cache.Get(DepthPath(t.scene_dir, t.camera, frame1));
+  SampleParts parts;
+  parts.image0 = ReadSampleImage(ImagePath(t.scene_dir, t.camera, frame0));
+  parts.image1 = ReadSampleImage(ImagePath(t.scene_dir, t.camera, frame1));
+  const cv::Size size(t.model.width, t.model.height);
+  CheckSameSize(depth0.size(), size, entry.planned.key + " depth0");
+  CheckSameSize(depth1.size(), size, entry.planned.key + " depth1");
+  CheckSameSize(parts.image0.size, size, entry.planned.key + " img0");
+  CheckSameSize(parts.image1.size, size, entry.planned.key + " img1");
 
-SynthTrajectoryOptions SynthMotion() {
-  SynthTrajectoryOptions motion;
-  motion.step = 0.25;
-  motion.turn_degrees = 2.5;
-  return motion;
-}
-
-std::string Exact(double value) {
-  char text[40];
-  std::snprintf(text, sizeof(text), "%.17g", value);
-  return text;
-}
-
-Array DoubleArray(std::vector<int64_t> shape, const std::vector<double>& v) {
-  Array array;
-  array.shape = std::move(shape);
-  array.dtype = DType::kFloat64;
-  array.data.resize(v.size() * sizeof(double));
-  std::memcpy(array.data.data(), v.data(), array.data.size());
-  return array;
-}
-
-// Hypersim's depth_meters: float16 distance, NaN where the ray escapes.
-Array HalfDistance(const cv::Mat& distance64) {
-  Array array;
-  array.shape = {distance64.rows, distance64.cols};
-  array.dtype = DType::kFloat16;
-  array.data.resize(distance64.total() * 2);
-  size_t k = 0;
-  for (int y = 0; y < distance64.rows; ++y) {
-    for (int x = 0; x < distance64.cols; ++x, ++k) {
-      const double d = distance64.at<double>(y, x);
-      const uint16_t bits = FloatToHalf(
-          std::isfinite(d) ? static_cast<float>(d)
-                           : std::numeric_limits<float>::quiet_NaN());
-      array.data[2 * k] = static_cast<uint8_t>(bits & 0xff);
-      array.data[2 * k + 1] = static_cast<uint8_t>(bits >> 8);
-    }
-  }
-  return array;
-}
-
-void CreateFolder(const fs::path& dir) {
-  std::error_code error;
-  fs::create_directories(dir, error);
-  if (error) throw FileError(dir, "cannot create folder: " + error.message());
-}
-
-void SynthHypersim(const SynthOptions& options) {
-  if (options.out.empty()) {
-    throw std::invalid_argument("synth hypersim: --out is required");
-  }
-  if (options.sequences < 1 || options.frames < 1 || options.sequences > 999 ||
-      options.frames > 9999) {
-    throw std::invalid_argument(
-        "synth hypersim: sequences in [1, 999] and frames in [1, 9999]");
-  }
-  CreateFolder(options.out);
-  const Scene scene = MakeSynthScene(options.seed);
-  const std::string camera = "cam_00";
-  std::string camera_csv =
-      "scene_name,settings_output_img_height,settings_output_img_width,"
-      "settings_units_info_meters_scale";
-  for (int i = 0; i < 9; ++i)
-    camera_csv +=
-        ",M_cam_from_uv_" + std::to_string(i / 3) + std::to_string(i % 3);
-  for (int i = 0; i < 16; ++i)
-    camera_csv += ",M_proj_" + std::to_string(i / 4) + std::to_string(i % 4);
-  camera_csv += "\n";
-  std::string split_csv =
-      "scene_name,camera_name,frame_id,included_in_public_release,"
-      "exclude_reason,split_partition_name\n";
-
-  SynthFrames frames_written(options,
-                             static_cast<uint64_t>(options.sequences) *
-                                 static_cast<uint64_t>(options.frames));
-  for (int s = 0; s < options.sequences; ++s) {
-    char name[32];
-    std::snprintf(name, sizeof(name), "ai_001_%03d", s + 1);
-    const fs::path scene_dir = options.out / name;
-    const fs::path detail = scene_dir / "_detail";
-    CreateFolder(detail / camera);
-    const fs::path depth_dir =
-        scene_dir / "images" / ("scene_" + camera + "_geometry_hdf5");
-    const fs::path image_dir =
-        scene_dir / "images" / ("scene_" + camera + "_final_preview");
-    CreateFolder(depth_dir);
-    CreateFolder(image_dir);
-
-    const Matrix3d cam_from_uv = SynthCamFromUv(s);
-    const HypersimCamera model{1024, 768, cam_from_uv};
-    const Matrix4d proj = SynthProj(cam_from_uv);
-    camera_csv +=
-        std::string(name) + ",768.0,1024.0," + Exact(kSynthMetersPerAssetUnit);
-    // (Appended piecewise: GCC 12 warns falsely on "," + std::string.)
-    for (int i = 0; i < 9; ++i) {
-      camera_csv.append(",").append(Exact(cam_from_uv(i / 3, i % 3)));
-    }
-    for (int i = 0; i < 16; ++i) {
-      camera_csv.append(",").append(Exact(proj(i / 4, i % 4)));
-    }
-    camera_csv += "\n";
-
-    WriteFileBytes(detail / "metadata_scene.csv",
-                   AsBytes("parameter_name,parameter_value\n"
-                           "meters_per_asset_unit," +
-                           Exact(kSynthMetersPerAssetUnit) + "\n"));
-    WriteFileBytes(detail / "metadata_cameras.csv",
-                   AsBytes("camera_name\n" + camera + "\n"));
-
-    const std::vector<Rigid3d> poses =
-        SynthTrajectory(options.seed, s, options.frames, SynthMotion());
-    const Matrix3d opengl_to_opencv = OpenCVFromCameraAxes(CameraAxes::kOpenGL);
-    std::vector<double> orientations, positions;
-    for (int f = 0; f < options.frames; ++f) {
-      const Rigid3d& cam_from_world = poses[static_cast<size_t>(f)];
-      // X_world = R_wc_cv X_cv = R_wc_cv S X_gl: Hypersim's R_world_from_cam.
-      const Matrix3d world_from_cam =
-          cam_from_world.rotation.transpose() * opengl_to_opencv;
-      const Vector3d centre =
-          -(cam_from_world.rotation.transpose() * cam_from_world.translation);
-      for (int k = 0; k < 9; ++k)
-        orientations.push_back(world_from_cam(k / 3, k % 3));
-      for (int k = 0; k < 3; ++k)
-        positions.push_back(centre(k) / kSynthMetersPerAssetUnit);
-
-      const RenderResult render =
-          Render(scene, RayCastCamera(model, cam_from_world));
-      const std::string frame = "frame." + FrameName(f);
-      WriteHdf5Dataset(depth_dir / (frame + std::string(kDepthSuffix)),
-                       "dataset",
-                       HalfDistance(render.distance64),
-                       4);
-      WriteFileBytes(image_dir / (frame + ".tonemap.jpg"),
-                     EncodeJpeg(render.image));
-      split_csv += std::string(name) + "," + camera + "," + std::to_string(f) +
-                   ",True,," + std::string(kSplits[s % 3]) + "\n";
-      frames_written.Written();
-    }
-    WriteHdf5Dataset(detail / camera / "camera_keyframe_orientations.hdf5",
-                     "dataset",
-                     DoubleArray({options.frames, 3, 3}, orientations));
-    WriteHdf5Dataset(detail / camera / "camera_keyframe_positions.hdf5",
-                     "dataset",
-                     DoubleArray({options.frames, 3}, positions));
-  }
-  WriteFileBytes(options.out / kCameraParametersName, AsBytes(camera_csv));
-  WriteFileBytes(options.out / kSplitFileName, AsBytes(split_csv));
+  const Rigid3d cam1_from_cam0 =
+      RelativePose(t.poses[entry.index1], t.poses[entry.index0]);
+  DepthToFlowOptions flow_options;
+  flow_options.occlusion_threshold = plan.occlusion_threshold;
+  parts.flow = DepthPoseToFlow(t.model,
+                               depth0,
+                               t.model,
+                               cam1_from_cam0,
+                               DepthKind::kRayDistance,
+                               depth1,
+                               flow_options)
+                   .flow;
+  parts.split = entry.split;
+  parts.reverse_key = entry.reverse_key;
+  parts.valid_rule = kValidRule;
+  nlohmann::json& meta = parts.meta;
+  meta["scene"] = t.scene;
+  meta["camera"] = t.camera;
+  meta["frame0"] = frame0;
+  meta["frame1"] = frame1;
+  AddCameraMeta(t.model, meta);
+  meta["T_10"] = MatrixJson(cam1_from_cam0.ToMatrix());
+  meta["pose_unit"] = "m";
+  meta["depth_unit"] = "m";
+  meta["depth_kind"] = "ray_distance";
+  meta["meters_per_asset_unit"] = t.meters_per_asset_unit;
+  meta["occlusion_threshold"] = plan.occlusion_threshold;
+  meta["covisibility"] = entry.covisibility;
+  meta["direction"] = entry.index0 < entry.index1 ? "forward" : "backward";
+  return parts;
 }
 
 // The two entries (both directions) of `pair`; std::invalid_argument when it
 // does not name two enumerated frames of one trajectory.
 void AppendPairEntries(const fs::path& root,
-                       const std::vector<Trajectory>& trajectories,
+                       const std::shared_ptr<const HypersimPlan>& plan,
                        const std::map<std::pair<std::string, std::string>,
                                       size_t>& trajectory_index,
                        const HypersimPair& pair,
                        std::vector<HypersimEntry>& entries) {
   const auto it = trajectory_index.find({pair.scene, pair.camera});
   const Trajectory* trajectory =
-      it == trajectory_index.end() ? nullptr : &trajectories[it->second];
+      it == trajectory_index.end() ? nullptr : &plan->trajectories[it->second];
   auto position = [&](int frame) -> std::optional<size_t> {
     if (trajectory == nullptr) return std::nullopt;
     const std::vector<int>& frames = trajectory->frames;
@@ -854,6 +682,7 @@ void AppendPairEntries(const fs::path& root,
   }
   for (const bool forward : {true, false}) {
     HypersimEntry entry;
+    entry.plan = plan;
     entry.trajectory = trajectory;
     entry.index0 = forward ? *a : *b;
     entry.index1 = forward ? *b : *a;
@@ -861,7 +690,6 @@ void AppendPairEntries(const fs::path& root,
     const int frame1 = trajectory->frames[entry.index1];
     entry.planned.key = PairKey(*trajectory, frame0, frame1);
     entry.reverse_key = PairKey(*trajectory, frame1, frame0);
-    entry.planned.dataset = std::string(kDataset);
     entry.planned.task = TaskKind::kPosed;
     entry.split = trajectory->splits[std::min(*a, *b)];
     entry.planned.group = entry.split;
@@ -883,9 +711,11 @@ void AppendPairEntries(const fs::path& root,
   }
 }
 
-}  // namespace
-
-std::unique_ptr<SampleSource> OpenHypersim(
+// The entries of every pair: both directions of the pairs chosen by
+// covisibility, or of exactly `given_pairs` when not null. Planned rejects
+// first (unreadable trajectories), then per trajectory its pairs and its
+// dropped views.
+std::vector<HypersimEntry> HypersimEntries(
     const ReaderOptions& options,
     const HypersimOptions& hypersim,
     const std::vector<HypersimPair>* given_pairs) {
@@ -900,66 +730,186 @@ std::unique_ptr<SampleSource> OpenHypersim(
     selections = SelectPairs(
         options.root, enumeration, hypersim, options.planning_progress);
   }
-  const auto trajectories = std::make_shared<const std::vector<Trajectory>>(
-      std::move(enumeration.trajectories));
+  auto plan = std::make_shared<HypersimPlan>();
+  plan->trajectories = std::move(enumeration.trajectories);
+  plan->occlusion_threshold = hypersim.occlusion_threshold;
+  const std::shared_ptr<const HypersimPlan> shared = plan;
 
   // (scene, camera) -> trajectory.
   std::map<std::pair<std::string, std::string>, size_t> trajectory_index;
-  for (size_t t = 0; t < trajectories->size(); ++t) {
-    trajectory_index[{(*trajectories)[t].scene, (*trajectories)[t].camera}] = t;
+  for (size_t t = 0; t < plan->trajectories.size(); ++t) {
+    trajectory_index[{plan->trajectories[t].scene,
+                      plan->trajectories[t].camera}] = t;
   }
-  // Planned rejects first: unreadable trajectories, then per trajectory its
-  // pairs and its dropped views.
   std::vector<HypersimEntry> entries;
   AppendPlanningRejects(entries, std::move(enumeration.rejects));
   if (given_pairs != nullptr) {
     for (const HypersimPair& pair : *given_pairs) {
       // A pair of an unreadable trajectory: its reject stands for it.
       if (enumeration.rejected.count({pair.scene, pair.camera}) > 0) continue;
-      AppendPairEntries(
-          options.root, *trajectories, trajectory_index, pair, entries);
+      AppendPairEntries(options.root, shared, trajectory_index, pair, entries);
     }
   }
   for (TrajectorySelection& selection : selections) {
     for (const HypersimPair& pair : selection.pairs) {
-      AppendPairEntries(
-          options.root, *trajectories, trajectory_index, pair, entries);
+      AppendPairEntries(options.root, shared, trajectory_index, pair, entries);
     }
     AppendPlanningRejects(entries, std::move(selection.rejects));
   }
-  ApplyLimit(entries, options.limit);
-
-  const PairSelectionOptions& p = hypersim.pairs;
-  nlohmann::json byte_options = {
-      {"tasks", {"posed"}},
-      {"split", options.split.empty() ? "all" : options.split},
-      {"camera", options.camera.empty() ? "all" : options.camera},
-      {"split_file",
-       enumeration.split_file.empty()
-           ? std::string("none")
-           : enumeration.split_file.filename().generic_string()},
-      {"camera_parameters",
-       enumeration.camera_parameters.filename().generic_string()},
-      {"occlusion_threshold", hypersim.occlusion_threshold},
-      {"pairs",
-       given_pairs == nullptr ? SelectionJson(p)
-                              : nlohmann::json("pairs file")},
-      {"limit", options.limit},
-  };
-  return std::make_unique<HypersimSource>(std::move(entries),
-                                          std::move(byte_options),
-                                          trajectories,
-                                          hypersim.occlusion_threshold);
+  return entries;
 }
+
+// The reader's declared options (ReaderOptions::declared, defaults filled
+// in) as HypersimOptions.
+HypersimOptions HypersimOptionsFrom(const nlohmann::json& declared) {
+  HypersimOptions hypersim;
+  PairSelectionOptions& pairs = hypersim.pairs;
+  pairs.window = declared.at("window").get<int>();
+  pairs.min_covisibility = declared.at("min_covisibility").get<double>();
+  pairs.max_covisibility = declared.at("max_covisibility").get<double>();
+  pairs.max_rotation_degrees = declared.at("max_rotation").get<double>();
+  pairs.min_baseline = declared.at("min_baseline").get<double>();
+  pairs.pairs_per_frame = declared.at("pairs_per_frame").get<int>();
+  hypersim.occlusion_threshold =
+      declared.at("occlusion_threshold").get<double>();
+  if (declared.contains("camera_parameters")) {
+    hypersim.camera_parameters =
+        declared.at("camera_parameters").get<std::string>();
+  }
+  return hypersim;
+}
+
+ReaderSpec HypersimSpec() {
+  using Kind = ReaderOptionSpec::Kind;
+  const HypersimOptions defaults;
+  const PairSelectionOptions& pairs = defaults.pairs;
+  return ReaderSpec{
+      .name = kDataset,
+      .display_name = "Hypersim",
+      .role = DatasetRole::kTraining,
+      .tasks = {TaskKind::kPosed},
+      .layout =
+          "ai_VVV_NNN: distance depth HDF5 (float16), keyframe poses "
+          "HDF5, per-scene M_cam_from_uv, tonemap JPG",
+      .docs = "docs/datasets/hypersim.md",
+      .splits = {"train", "val", "test"},
+      .passes = {},
+      .cameras = {},
+      .cameras_by_name = true,
+      .exclusion_file = false,
+      .split_file = true,
+      .options =
+          {{"camera_parameters",
+            Kind::kPath,
+            0.0,
+            0.0,
+            0.0,
+            "metadata_camera_parameters.csv of the dataset's contrib folder "
+            "(default: <root>/metadata_camera_parameters.csv)"},
+           {"pairs_file",
+            Kind::kPath,
+            0.0,
+            0.0,
+            0.0,
+            "Convert exactly these pairs (from `panconvert pairs hypersim`), "
+            "both directions"},
+           {"window",
+            Kind::kInteger,
+            static_cast<double>(pairs.window),
+            1.0,
+            1e6,
+            "Candidate frames within +-N"},
+           {"min_covisibility",
+            Kind::kNumber,
+            pairs.min_covisibility,
+            0.0,
+            1.0,
+            "Lower end of the covisibility range"},
+           {"max_covisibility",
+            Kind::kNumber,
+            pairs.max_covisibility,
+            0.0,
+            1.0,
+            "Upper end of the covisibility range"},
+           {"max_rotation",
+            Kind::kNumber,
+            pairs.max_rotation_degrees,
+            0.0,
+            360.0,
+            "Largest relative rotation, degrees"},
+           {"min_baseline",
+            Kind::kNumber,
+            pairs.min_baseline,
+            0.0,
+            1e9,
+            "Smallest baseline, metres"},
+           {"pairs_per_frame",
+            Kind::kInteger,
+            static_cast<double>(pairs.pairs_per_frame),
+            1.0,
+            1e6,
+            "Pairs kept per frame"},
+           {"occlusion_threshold",
+            Kind::kNumber,
+            defaults.occlusion_threshold,
+            0.0,
+            1e9,
+            "Relative depth tolerance of the occlusion test"}},
+      .synth = &SynthHypersim,
+  };
+}
+
+// Pairs chosen by covisibility, or exactly those of the pairs_file.
+class Hypersim final : public EntryReader<HypersimEntry> {
+ public:
+  Hypersim() : EntryReader(HypersimSpec()) {}
+
+ protected:
+  std::vector<HypersimEntry> Enumerate(
+      const ReaderOptions& options) const override {
+    const HypersimOptions hypersim = HypersimOptionsFrom(options.declared);
+    if (!options.declared.contains("pairs_file")) {
+      return HypersimEntries(options, hypersim, nullptr);
+    }
+    const std::vector<HypersimPair> listed =
+        ReadHypersimPairs(options.declared.at("pairs_file").get<std::string>());
+    return HypersimEntries(options, hypersim, &listed);
+  }
+  SampleParts Convert(const HypersimEntry& entry) const override {
+    return ConvertHypersimEntry(entry);
+  }
+  nlohmann::json ByteOptions(const ReaderOptions& options) const override {
+    const HypersimOptions hypersim = HypersimOptionsFrom(options.declared);
+    const fs::path split_file = SplitFilePath(options);
+    return {
+        {"tasks", {"posed"}},
+        {"split", options.split.empty() ? "all" : options.split},
+        {"camera", options.camera.empty() ? "all" : options.camera},
+        {"split_file",
+         split_file.empty() ? std::string("none")
+                            : split_file.filename().generic_string()},
+        {"camera_parameters",
+         CameraParametersPath(options.root, hypersim)
+             .filename()
+             .generic_string()},
+        {"occlusion_threshold", hypersim.occlusion_threshold},
+        {"pairs",
+         options.declared.contains("pairs_file")
+             ? nlohmann::json("pairs file")
+             : SelectionJson(hypersim.pairs)},
+        {"limit", options.limit},
+    };
+  }
+};
+
+}  // namespace
 
 HypersimFrame ReadHypersimFrame(const fs::path& root,
                                 const std::string& scene,
                                 const std::string& camera,
                                 int frame,
                                 const HypersimOptions& hypersim) {
-  const fs::path parameters = hypersim.camera_parameters.empty()
-                                  ? root / kCameraParametersName
-                                  : hypersim.camera_parameters;
+  const fs::path parameters = CameraParametersPath(root, hypersim);
   const auto cameras = ReadHypersimCameraParameters(parameters);
   const auto row = cameras.find(scene);
   if (row == cameras.end()) {
@@ -990,6 +940,9 @@ std::vector<HypersimPair> SelectHypersimPairs(const ReaderOptions& options,
                                               const HypersimOptions& hypersim,
                                               std::vector<std::string>* dropped,
                                               const ProgressCallback& on_view) {
+  // What Open checks before planning (this runs without Open).
+  CheckReaderOptions(HypersimReader().spec(), options);
+  CheckDatasetRoot(options.root, kDataset);
   const Enumeration enumeration = EnumerateTrajectories(options, hypersim);
   std::vector<HypersimPair> pairs;
   const auto note = [&](const PlannedSample& reject) {
@@ -1077,119 +1030,8 @@ std::vector<HypersimPair> ReadHypersimPairs(const fs::path& path) {
   return pairs;
 }
 
-namespace {
-
-// Pairs chosen by covisibility, or exactly those of --pairs-file.
-class HypersimDatasetReader : public Reader {
- public:
-  using Reader::Reader;
-
- protected:
-  std::unique_ptr<SampleSource> Plan(
-      const ReaderOptions& options) const override {
-    const nlohmann::json& declared = options.declared;
-    HypersimOptions hypersim;
-    PairSelectionOptions& pairs = hypersim.pairs;
-    pairs.window = declared.at("window").get<int>();
-    pairs.min_covisibility = declared.at("min_covisibility").get<double>();
-    pairs.max_covisibility = declared.at("max_covisibility").get<double>();
-    pairs.max_rotation_degrees = declared.at("max_rotation").get<double>();
-    pairs.min_baseline = declared.at("min_baseline").get<double>();
-    pairs.pairs_per_frame = declared.at("pairs_per_frame").get<int>();
-    hypersim.occlusion_threshold =
-        declared.at("occlusion_threshold").get<double>();
-    if (declared.contains("camera_parameters")) {
-      hypersim.camera_parameters =
-          declared.at("camera_parameters").get<std::string>();
-    }
-    if (!declared.contains("pairs_file")) {
-      return OpenHypersim(options, hypersim);
-    }
-    const std::vector<HypersimPair> listed =
-        ReadHypersimPairs(declared.at("pairs_file").get<std::string>());
-    return OpenHypersim(options, hypersim, &listed);
-  }
-};
-
-}  // namespace
-
 const Reader& HypersimReader() {
-  using Kind = ReaderOptionSpec::Kind;
-  const HypersimOptions defaults;
-  const PairSelectionOptions& pairs = defaults.pairs;
-  static const HypersimDatasetReader reader(ReaderSpec{
-      .name = "hypersim",
-      .display_name = "Hypersim",
-      .role = DatasetRole::kTraining,
-      .tasks = {TaskKind::kPosed},
-      .layout = "ai_VVV_NNN: distance depth HDF5 (float16), keyframe poses "
-                "HDF5, per-scene M_cam_from_uv, tonemap JPG",
-      .docs = "docs/datasets/hypersim.md",
-      .splits = {"train", "val", "test"},
-      .passes = {},
-      .cameras = {},
-      .cameras_by_name = true,
-      .exclusion_file = false,
-      .split_file = true,
-      .options =
-          {{"camera_parameters",
-            Kind::kPath,
-            0.0,
-            0.0,
-            0.0,
-            "metadata_camera_parameters.csv of the dataset's contrib folder "
-            "(default: <root>/metadata_camera_parameters.csv)"},
-           {"pairs_file",
-            Kind::kPath,
-            0.0,
-            0.0,
-            0.0,
-            "Convert exactly these pairs (from `panconvert pairs hypersim`), "
-            "both directions"},
-           {"window",
-            Kind::kInteger,
-            static_cast<double>(pairs.window),
-            1.0,
-            1e6,
-            "Candidate frames within +-N"},
-           {"min_covisibility",
-            Kind::kNumber,
-            pairs.min_covisibility,
-            0.0,
-            1.0,
-            "Lower end of the covisibility range"},
-           {"max_covisibility",
-            Kind::kNumber,
-            pairs.max_covisibility,
-            0.0,
-            1.0,
-            "Upper end of the covisibility range"},
-           {"max_rotation",
-            Kind::kNumber,
-            pairs.max_rotation_degrees,
-            0.0,
-            360.0,
-            "Largest relative rotation, degrees"},
-           {"min_baseline",
-            Kind::kNumber,
-            pairs.min_baseline,
-            0.0,
-            1e9,
-            "Smallest baseline, metres"},
-           {"pairs_per_frame",
-            Kind::kInteger,
-            static_cast<double>(pairs.pairs_per_frame),
-            1.0,
-            1e6,
-            "Pairs kept per frame"},
-           {"occlusion_threshold",
-            Kind::kNumber,
-            defaults.occlusion_threshold,
-            0.0,
-            1e9,
-            "Relative depth tolerance of the occlusion test"}},
-      .synth = &SynthHypersim,
-  });
+  static const Hypersim reader;
   return reader;
 }
 

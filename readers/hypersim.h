@@ -31,8 +31,8 @@ namespace panconvert {
 
 const Reader& HypersimReader();
 
-// Hypersim-specific options beyond ReaderOptions (the registry's open uses
-// the defaults).
+// Hypersim-specific options beyond ReaderOptions: the reader's declared
+// options (ReaderOptions::declared) as pair selection and the tools use them.
 struct HypersimOptions {
   PairSelectionOptions pairs;
   // Relative tolerance of the per-pixel occlusion test against the target's
@@ -98,14 +98,5 @@ size_t WriteHypersimPairs(const ReaderOptions& options,
 // Reads a pairs.jsonl written by WriteHypersimPairs (scene, camera, frame0,
 // frame1 and split of each line). Throws FileError naming the file and line.
 std::vector<HypersimPair> ReadHypersimPairs(const std::filesystem::path& path);
-
-// Opens the reader with the given options. With `pairs` given (not null)
-// exactly those pairs are converted, both directions each (`--pairs-file`;
-// an empty list converts nothing) instead of running the selection; every
-// pair must name two enumerated frames (else std::invalid_argument).
-std::unique_ptr<SampleSource> OpenHypersim(
-    const ReaderOptions& options,
-    const HypersimOptions& hypersim = {},
-    const std::vector<HypersimPair>* pairs = nullptr);
 
 }  // namespace panconvert

@@ -6,8 +6,7 @@
 #include "formats/binary_io.h"
 #include "formats/file_error.h"
 #include "formats/hdf5_dataset.h"
-#include "synth/ray_caster.h"
-#include "synth/synth_scene.h"
+#include "synth/megadepth.h"
 
 #include <Eigen/Geometry>
 #include <opencv2/imgproc.hpp>
@@ -99,70 +98,57 @@ struct MegaDepthEntry {
   double overlap_01 = 0.0, overlap_10 = 0.0, score = 0.0;
 };
 
-class MegaDepthSource : public EntrySampleSource<MegaDepthEntry> {
- public:
-  using EntrySampleSource::EntrySampleSource;
+SampleParts ConvertMegaDepthEntry(const MegaDepthEntry& entry) {
+  SampleParts parts;
+  parts.image0 = ReadSampleImage(entry.image0);
+  parts.image1 = ReadSampleImage(entry.image1);
+  const cv::Mat depth0 = ReadMegaDepthDepth(entry.depth0);
+  const cv::Mat depth1 = ReadMegaDepthDepth(entry.depth1);
+  const std::string& key = entry.planned.key;
+  CheckSameSize(parts.image0.size, depth0.size(), key + " img0 vs its depth");
+  CheckSameSize(parts.image1.size, depth1.size(), key + " img1 vs its depth");
+  CheckSameSize(cv::Size(entry.camera0.width, entry.camera0.height),
+                depth0.size(),
+                key + " camera0 (model) vs depth0");
+  CheckSameSize(cv::Size(entry.camera1.width, entry.camera1.height),
+                depth1.size(),
+                key + " camera1 (model) vs depth1");
 
- protected:
-  Sample ConvertEntry(const MegaDepthEntry& entry) const override {
-    SampleImage image0 = ReadSampleImage(entry.image0);
-    SampleImage image1 = ReadSampleImage(entry.image1);
-    const cv::Mat depth0 = ReadMegaDepthDepth(entry.depth0);
-    const cv::Mat depth1 = ReadMegaDepthDepth(entry.depth1);
-    const std::string& key = entry.planned.key;
-    CheckSameSize(image0.size, depth0.size(), key + " img0 vs its depth");
-    CheckSameSize(image1.size, depth1.size(), key + " img1 vs its depth");
-    CheckSameSize(cv::Size(entry.camera0.width, entry.camera0.height),
-                  depth0.size(),
-                  key + " camera0 (model) vs depth0");
-    CheckSameSize(cv::Size(entry.camera1.width, entry.camera1.height),
-                  depth1.size(),
-                  key + " camera1 (model) vs depth1");
-
-    DepthToFlowOptions flow_options;
-    flow_options.occlusion_threshold = kMegaDepthOcclusionThreshold;
-    DepthToFlowResult result = DepthPoseToFlow(entry.camera0,
-                                               depth0,
-                                               entry.camera1,
-                                               entry.cam1_from_cam0,
-                                               DepthKind::kPlanarZ,
-                                               depth1,
-                                               flow_options);
-    FinalizeFlowField(result.flow);
-
-    Sample sample;
-    sample.key = key;
-    sample.image0 = std::move(image0.bytes);
-    sample.image1 = std::move(image1.bytes);
-    sample.image0_ext = image0.ext;
-    sample.image1_ext = image1.ext;
-    sample.flow = std::move(result.flow);
-    sample.meta = BaseSampleMeta(entry.planned,
-                                 "unsplit",
-                                 entry.reverse_key,
-                                 image0.size,
-                                 image1.size,
-                                 kValidRule);
-    sample.meta["scene"] = entry.scene;
-    sample.meta["camera_model"] = "pinhole";
-    sample.meta["K0"] = CameraMatrixJson(
-        entry.camera0.fx, entry.camera0.fy, entry.camera0.cx, entry.camera0.cy);
-    sample.meta["K1"] = CameraMatrixJson(
-        entry.camera1.fx, entry.camera1.fy, entry.camera1.cx, entry.camera1.cy);
-    sample.meta["T_10"] = PoseMatrixJson(entry.cam1_from_cam0);
-    sample.meta["depth_unit"] = "sfm";
-    sample.meta["depth_kind"] = "planar_z";
-    sample.meta["occlusion_threshold"] = kMegaDepthOcclusionThreshold;
-    sample.meta["overlap"] = {{"definition", "d2net_sfm_points"},
-                              {"shared_points", entry.shared_points},
-                              {"points0", entry.points0},
-                              {"points1", entry.points1},
-                              {"overlap_01", entry.overlap_01},
-                              {"overlap_10", entry.overlap_10},
-                              {"score", entry.score}};
-    return sample;
-  }
-};
+  DepthToFlowOptions flow_options;
+  flow_options.occlusion_threshold = kMegaDepthOcclusionThreshold;
+  parts.flow = DepthPoseToFlow(entry.camera0,
+                               depth0,
+                               entry.camera1,
+                               entry.cam1_from_cam0,
+                               DepthKind::kPlanarZ,
+                               depth1,
+                               flow_options)
+                   .flow;
+  // Two photos of one landmark: img1 has its own size.
+  parts.same_size_images = false;
+  parts.split = "unsplit";
+  parts.reverse_key = entry.reverse_key;
+  parts.valid_rule = kValidRule;
+  nlohmann::json& meta = parts.meta;
+  meta["scene"] = entry.scene;
+  meta["camera_model"] = "pinhole";
+  meta["K0"] = CameraMatrixJson(
+      entry.camera0.fx, entry.camera0.fy, entry.camera0.cx, entry.camera0.cy);
+  meta["K1"] = CameraMatrixJson(
+      entry.camera1.fx, entry.camera1.fy, entry.camera1.cx, entry.camera1.cy);
+  meta["T_10"] = PoseMatrixJson(entry.cam1_from_cam0);
+  meta["depth_unit"] = "sfm";
+  meta["depth_kind"] = "planar_z";
+  meta["occlusion_threshold"] = kMegaDepthOcclusionThreshold;
+  meta["overlap"] = {{"definition", "d2net_sfm_points"},
+                     {"shared_points", entry.shared_points},
+                     {"points0", entry.points0},
+                     {"points1", entry.points1},
+                     {"overlap_01", entry.overlap_01},
+                     {"overlap_10", entry.overlap_10},
+                     {"score", entry.score}};
+  return parts;
+}
 
 // Entries of both directions of every selected pair of one scene.
 // The scored pairs of `scene` that `listed` names (either order), in scored
@@ -225,7 +211,6 @@ void AppendSceneEntries(const fs::path& root,
       entry.scene = scene.name;
       entry.planned.key = forward ? key_ab : key_ba;
       entry.reverse_key = forward ? key_ba : key_ab;
-      entry.planned.dataset = std::string(kDataset);
       entry.planned.task = TaskKind::kPosed;
       entry.camera0 = i0.camera;
       entry.camera1 = i1.camera;
@@ -257,283 +242,9 @@ void AppendSceneEntries(const fs::path& root,
   }
 }
 
-// ---------------------------------------------------------------------------
-// Synthetic MegaDepth.
-
-// COLMAP's text writer puts a count line at the end of the header of
-// images.txt and points3D.txt ("# Number of images: N, mean observations per
-// image: M"); D2-Net skips exactly 4 (images) and 3 (points3D) header lines,
-// so the synthetic files carry it too.
-std::string WithCountLine(const std::string& text, const std::string& line) {
-  size_t end = 0;
-  while (end < text.size() && text[end] == '#') {
-    const size_t newline = text.find('\n', end);
-    if (newline == std::string::npos) break;
-    end = newline + 1;
-  }
-  return text.substr(0, end) + line + "\n" + text.substr(end);
-}
-
-std::string MeanText(double value) {
-  std::ostringstream out;
-  out.imbue(std::locale::classic());
-  out << value;
-  return out.str();
-}
-
-// Synthetic image names in MegaDepth's Flickr style "<id>_<hash>_o.jpg".
-std::string SynthImageName(SplitMix64& random) {
-  char name[64];
-  std::snprintf(
-      name,
-      sizeof(name),
-      "%09llu_%010llx_o.jpg",
-      static_cast<unsigned long long>(random.Next() % 1000000000ULL),
-      static_cast<unsigned long long>(random.Next() & 0xffffffffffULL));
-  return name;
-}
-
-void CreateFolder(const fs::path& dir) {
-  std::error_code error;
-  fs::create_directories(dir, error);
-  if (error) throw FileError(dir, "cannot create folder: " + error.message());
-}
-
-// Scene primitives whose depth the synthetic MVS leaves empty: the tilted
-// rectangle (index 5 of MakeDemoScene, a "reflective" surface) and the back
-// wall (index 1) above y = -1.7 ("sky" seen over the scene).
-bool IsSynthHole(const RenderResult& render, int row, int col) {
-  const int primitive = render.primitive.at<int32_t>(row, col);
-  if (primitive < 0) return true;
-  if (primitive == 5) return true;
-  const cv::Vec3d point = render.points.at<cv::Vec3d>(row, col);
-  return primitive == 1 && point[1] < -1.7;
-}
-
-void SynthMegaDepth(const SynthOptions& options) {
-  if (options.out.empty()) {
-    throw std::invalid_argument("synth megadepth: --out is required");
-  }
-  if (options.sequences < 1 || options.frames < 2) {
-    throw std::invalid_argument(
-        "synth megadepth: sequences >= 1 and frames >= 2 are required");
-  }
-  // 4:3 like most MegaDepth photos (real ones are ~1600x1200); float32 depth
-  // is 1.2 MB, far above the 100 KiB rule.
-  constexpr int kWidth = 640;
-  constexpr int kHeight = 480;
-  constexpr double kPi = 3.14159265358979323846;
-  // Views spread over a fixed arc and pan whatever their number, so that
-  // wide pairs stay within what photometric validation can judge.
-  constexpr double kArcDegrees = 48.0;
-  constexpr double kPanSpan = 1.2;  // scene units, first to last view
-  constexpr double kMaxMatchDegrees = 40.0;
-  const Scene scene = MakeSynthScene(options.seed);
-
-  SynthFrames frames_written(options,
-                             static_cast<uint64_t>(options.sequences) *
-                                 static_cast<uint64_t>(options.frames + 1));
-  for (int s = 0; s < options.sequences; ++s) {
-    char scene_name[16];
-    std::snprintf(scene_name, sizeof(scene_name), "%04d", s);
-    const fs::path scene_dir = options.out / kSfmFolder / scene_name;
-    const fs::path images_dir = scene_dir / "images";
-    const fs::path depths_dir =
-        options.out / kDepthRoot / scene_name / kDenseFolder / "depths";
-    CreateFolder(images_dir);
-    CreateFolder(depths_dir);
-    SplitMix64 random = SplitMix64::FromSeedAndKey(
-        options.seed, "synth_megadepth_" + std::string(scene_name));
-
-    // `frames` views orbiting the scene centre over kArcDegrees, panning
-    // sideways and zooming in and out (as photos of a landmark do), so the
-    // SfM overlap falls with the distance between views; plus one more view
-    // whose depth file is an ordinal map (< 100 KiB) the reader must skip.
-    const int views = options.frames + 1;
-    const Vector3d target(0.0, -0.3, 2.0);
-    const Vector3d base_eye(0.0, -3.0, -1.5);
-    std::vector<ColmapCamera> cameras;
-    std::vector<ColmapImage> images;
-    std::vector<RayCastCamera> ray_cameras;
-    std::vector<RenderResult> renders;
-    for (int k = 0; k < views; ++k) {
-      const double spread = static_cast<double>(k) / (views - 1) - 0.5;
-      const double angle =
-          (kArcDegrees * spread + 2.0 * (random.UniformDouble() - 0.5)) * kPi /
-          180.0;
-      const Vector3d offset = base_eye - target;
-      const Vector3d eye =
-          target +
-          Vector3d(
-              std::cos(angle) * offset.x() + std::sin(angle) * offset.z(),
-              offset.y() * (1.0 + 0.05 * (k % 2)),
-              -std::sin(angle) * offset.x() + std::cos(angle) * offset.z());
-      const Vector3d pan(kPanSpan * spread, 0.0, 0.0);
-      const Rigid3d look = LookAt(eye, target + pan);
-      // Store the quaternion and render with the pose it encodes, so the
-      // model's values are exactly the rendered geometry.
-      Eigen::Quaterniond q(look.rotation);
-      if (q.w() < 0) q.coeffs() *= -1.0;
-      ColmapImage image;
-      image.image_id = static_cast<uint32_t>(k + 1);
-      image.camera_id = static_cast<uint32_t>(k + 1);
-      image.qvec_wxyz = Vector4d(q.w(), q.x(), q.y(), q.z());
-      image.tvec = look.translation;
-      image.name = SynthImageName(random);
-      const Rigid3d pose = image.CamFromWorld();
-
-      // One PINHOLE camera per image, as image_undistorter writes them;
-      // COLMAP's principal point is in half-pixel centres.
-      ColmapCamera camera;
-      camera.camera_id = image.camera_id;
-      camera.model = "PINHOLE";
-      camera.width = kWidth;
-      camera.height = kHeight;
-      const double f = 560.0 * (1.0 + 0.15 * (k % 3));
-      camera.params = {
-          f, f * 1.002, 320.0 + 1.5 * (k % 3), 240.0 - 1.0 * (k % 2)};
-      PinholeCamera pinhole;
-      pinhole.width = kWidth;
-      pinhole.height = kHeight;
-      pinhole.fx = camera.params[0];
-      pinhole.fy = camera.params[1];
-      pinhole.cx = camera.params[2] - 0.5;
-      pinhole.cy = camera.params[3] - 0.5;
-      ray_cameras.emplace_back(pinhole, pose);
-      renders.push_back(Render(scene, ray_cameras.back()));
-      cameras.push_back(camera);
-      images.push_back(image);
-      frames_written.Written();
-    }
-
-    // SfM points: hit points on a 20 px grid of every view, observed by every
-    // view that sees them unoccluded and within the point's matching range:
-    // features match only up to some change of viewing angle, drawn per point
-    // in [0, kMaxMatchDegrees) against the view that found it. So, as in real
-    // reconstructions, tracks thin out with the angle between views and the
-    // D2-Net overlap falls with it. Each image also has a few keypoints
-    // without a 3D point (POINT3D_ID -1).
-    std::vector<ColmapPoint3D> points;
-    for (int k = 0; k < views; ++k) {
-      for (int row = 10; row < kHeight; row += 20) {
-        for (int col = 10; col < kWidth; col += 20) {
-          if (renders[k].primitive.at<int32_t>(row, col) < 0) continue;
-          const cv::Vec3d p = renders[k].points.at<cv::Vec3d>(row, col);
-          ColmapPoint3D point;
-          point.point3D_id = points.size() + 1;
-          point.xyz = Vector3d(p[0], p[1], p[2]);
-          const cv::Vec3b bgr = renders[k].image.at<cv::Vec3b>(row, col);
-          point.rgb = {bgr[2], bgr[1], bgr[0]};
-          point.error = 0.5;
-          const double max_angle =
-              kMaxMatchDegrees * kPi / 180.0 * random.UniformDouble();
-          const Vector3d seen_from =
-              (point.xyz - ray_cameras[k].centre()).normalized();
-          for (int m = 0; m < views; ++m) {
-            const PointProjection projection =
-                ray_cameras[m].ProjectPoint(point.xyz);
-            if (!projection.in_front || !InView(kWidth,
-                                                kHeight,
-                                                projection.pixel.x(),
-                                                projection.pixel.y())) {
-              continue;
-            }
-            const Vector3d centre = ray_cameras[m].centre();
-            const std::optional<RayHit> hit =
-                CastRay(scene, centre, point.xyz - centre, 1e-9);
-            if (!hit || hit->t < 1.0 - 1e-6) continue;
-            const double cosine =
-                seen_from.dot((point.xyz - centre).normalized());
-            if (m != k && std::acos(std::min(1.0, cosine)) >= max_angle) {
-              continue;
-            }
-            ColmapImage& image = images[m];
-            point.track.push_back(
-                {image.image_id, static_cast<uint32_t>(image.points2D.size())});
-            image.points2D.push_back(projection.pixel + Vector2d(0.5, 0.5));
-            image.point3D_ids.push_back(point.point3D_id);
-          }
-          points.push_back(std::move(point));
-        }
-      }
-    }
-    size_t observations = 0;
-    for (ColmapImage& image : images) {
-      observations += image.points2D.size();
-      for (int j = 0; j < 4; ++j) {
-        image.points2D.push_back(Vector2d(40.5 + 140.0 * j, 60.5 + 80.0 * j));
-        image.point3D_ids.push_back(kColmapInvalidPoint3D);
-      }
-    }
-
-    // Images, depth (0 = hole) and the ordinal stand-in.
-    for (int k = 0; k < views; ++k) {
-      WriteFileBytes(images_dir / images[k].name, EncodeJpeg(renders[k].image));
-      const fs::path depth_path =
-          depths_dir / fs::path(images[k].name).replace_extension(".h5");
-      cv::Mat depth(kHeight, kWidth, CV_32FC1);
-      for (int row = 0; row < kHeight; ++row) {
-        for (int col = 0; col < kWidth; ++col) {
-          depth.at<float>(row, col) =
-              IsSynthHole(renders[k], row, col)
-                  ? 0.0f
-                  : renders[k].depth.at<float>(row, col);
-        }
-      }
-      if (k == views - 1) {
-        // Ordinal / foreground map under the same name: 0/1 values,
-        // compressed, far below 100 KiB.
-        cv::Mat ordinal;
-        cv::threshold(depth, ordinal, 3.0, 1.0, cv::THRESH_BINARY);
-        WriteHdf5Dataset(depth_path, "depth", ArrayFromMat(ordinal), 9);
-      } else {
-        WriteHdf5Dataset(depth_path, "depth", ArrayFromMat(depth), 0);
-      }
-    }
-
-    // The model: binary sparse/ for even scenes (image_undistorter's
-    // output), text sparse-txt/ for odd ones (D2-Net's model_converter copy).
-    if (s % 2 == 0) {
-      const fs::path sparse = scene_dir / "sparse";
-      CreateFolder(sparse);
-      WriteFileBytes(sparse / "cameras.bin",
-                     EncodeColmapCamerasBinary(cameras));
-      WriteFileBytes(sparse / "images.bin", EncodeColmapImagesBinary(images));
-      WriteFileBytes(sparse / "points3D.bin",
-                     EncodeColmapPoints3DBinary(points));
-    } else {
-      const fs::path sparse = scene_dir / "sparse-txt";
-      CreateFolder(sparse);
-      std::ostringstream cameras_text, images_text, points_text;
-      WriteColmapCamerasText(cameras_text, cameras);
-      WriteColmapImagesText(images_text, images);
-      WriteColmapPoints3DText(points_text, points);
-      WriteFileBytes(sparse / "cameras.txt", AsBytes(cameras_text.str()));
-      WriteFileBytes(
-          sparse / "images.txt",
-          AsBytes(WithCountLine(
-              images_text.str(),
-              "# Number of images: " + std::to_string(images.size()) +
-                  ", mean observations per image: " +
-                  MeanText(static_cast<double>(observations) /
-                           images.size()))));
-      WriteFileBytes(
-          sparse / "points3D.txt",
-          AsBytes(WithCountLine(
-              points_text.str(),
-              "# Number of points: " + std::to_string(points.size()) +
-                  ", mean track length: " +
-                  MeanText(points.empty() ? 0.0
-                                          : static_cast<double>(observations) /
-                                                points.size()))));
-    }
-  }
-}
-
 }  // namespace
 
 std::vector<std::string> ListMegaDepthScenes(const fs::path& root) {
-  CheckDatasetRoot(root, kDataset);
   const fs::path sfm = root / kSfmFolder;
   std::error_code error;
   if (!fs::is_directory(sfm, error)) {
@@ -742,6 +453,7 @@ std::vector<MegaDepthPair> SelectPairsByOverlap(
 std::vector<MegaDepthPair> MegaDepthPairs(const fs::path& root,
                                           const MegaDepthPairOptions& options,
                                           const ProgressCallback& on_scene) {
+  CheckDatasetRoot(root, kDataset);
   CheckPairOptions(options);
   std::vector<MegaDepthPair> all;
   const std::vector<std::string> names = ListMegaDepthScenes(root);
@@ -792,43 +504,64 @@ std::vector<MegaDepthListedPair> ReadMegaDepthPairsFile(const fs::path& path) {
   return pairs;
 }
 
-std::unique_ptr<SampleSource> OpenMegaDepth(
+Rigid3d MegaDepthCam1FromCam0(const ColmapImage& image0,
+                              const ColmapImage& image1) {
+  return RelativePose(image1.CamFromWorld(), image0.CamFromWorld());
+}
+
+namespace {
+
+// The planned reject of a scene whose model cannot be read (`error` names
+// the file): it stands for every posed pair of the scene.
+PlannedSample SceneReject(const fs::path& root,
+                          const std::string& name,
+                          const FileError& error) {
+  PlannedSample planned;
+  planned.key =
+      MakeSampleKey(std::string(kDataset) + "_" + name + "_unreadable");
+  planned.task = TaskKind::kPosed;
+  planned.source_paths = {SourcePathForReject(root, error.path())};
+  return PlanningReject(std::move(planned),
+                        error,
+                        "every posed pair of scene " + name +
+                            " is dropped: its pairs cannot be known "
+                            "without its SfM model, so this one reject "
+                            "stands for them");
+}
+
+// FileError naming the pairs file and line of the first listed pair whose
+// scene is not among `scenes`.
+void CheckListedScenes(const fs::path& root,
+                       const std::vector<std::string>& scenes,
+                       const std::vector<MegaDepthListedPair>& listed) {
+  for (const MegaDepthListedPair& pair : listed) {
+    if (std::find(scenes.begin(), scenes.end(), pair.scene) == scenes.end()) {
+      throw FileError(pair.file,
+                      "line " + std::to_string(pair.line) + ": scene '" +
+                          pair.scene + "' is not under " + root.string());
+    }
+  }
+}
+
+// listed == nullptr: pairs chosen by SelectPairsByOverlap(pair_options);
+// else exactly the listed pairs (both directions), in the order of the
+// scene's scored pairs; a listed pair whose scene or images are not in the
+// root, or that shares no SfM point, is a FileError naming the pairs file
+// and line.
+std::vector<MegaDepthEntry> MegaDepthEntries(
     const ReaderOptions& options,
     const MegaDepthPairOptions& pair_options,
     const std::vector<MegaDepthListedPair>* listed) {
-  CheckDatasetRoot(options.root, kDataset);
-  if (options.tasks.count(TaskKind::kFlow) > 0 ||
-      options.tasks.count(TaskKind::kStereo) > 0) {
-    throw std::invalid_argument(
-        "megadepth ships neither optical flow nor stereo pairs, only posed "
-        "views (depth + SfM poses); use --tasks posed");
-  }
-  CheckChoice(kDataset, "split", options.split, {});
-  CheckChoice(kDataset, "pass", options.pass, {});
-  CheckChoice(kDataset, "camera", options.camera, {});
-
   CheckPairOptions(pair_options);
   std::vector<MegaDepthEntry> entries;
-  for (const std::string& name : ListMegaDepthScenes(options.root)) {
+  const std::vector<std::string> scenes = ListMegaDepthScenes(options.root);
+  for (const std::string& name : scenes) {
     MegaDepthScene scene;
     try {
       scene = ReadMegaDepthScene(options.root, name);
     } catch (const FileError& e) {
       // No model, no pair of this scene: one reject stands for them.
-      PlannedSample planned;
-      planned.key =
-          MakeSampleKey(std::string(kDataset) + "_" + name + "_unreadable");
-      planned.dataset = std::string(kDataset);
-      planned.task = TaskKind::kPosed;
-      planned.source_paths = {SourcePathForReject(options.root, e.path())};
-      AppendPlanningRejects(
-          entries,
-          {PlanningReject(std::move(planned),
-                          e,
-                          "every posed pair of scene " + name +
-                              " is dropped: its pairs cannot be known "
-                              "without its SfM model, so this one reject "
-                              "stands for them")});
+      AppendPlanningRejects(entries, {SceneReject(options.root, name, e)});
       continue;
     }
     std::vector<ColmapImage> images;
@@ -845,85 +578,47 @@ std::unique_ptr<SampleSource> OpenMegaDepth(
     AppendSceneEntries(options.root, scene, pairs, entries);
     if (options.limit > 0 && entries.size() >= options.limit) break;
   }
-  if (listed != nullptr) {
-    const std::vector<std::string> scenes = ListMegaDepthScenes(options.root);
-    for (const MegaDepthListedPair& pair : *listed) {
-      if (std::find(scenes.begin(), scenes.end(), pair.scene) == scenes.end()) {
-        throw FileError(pair.file,
-                        "line " + std::to_string(pair.line) + ": scene '" +
-                            pair.scene + "' is not under " +
-                            options.root.string());
-      }
-    }
-  }
-  ApplyLimit(entries, options.limit);
-
-  nlohmann::json byte_options = {
-      {"tasks", {"posed"}},
-      {"pairs",
-       listed != nullptr
-           ? nlohmann::json{{"pairs_file",
-                             listed->empty() ? std::string()
-                                             : listed->front()
-                                                   .file.filename()
-                                                   .generic_string()},
-                            {"listed_pairs", listed->size()}}
-           : nlohmann::json{{"score", "min of D2-Net directed SfM overlaps"},
-                            {"min_overlap", pair_options.min_overlap},
-                            {"max_overlap", pair_options.max_overlap},
-                            {"max_pairs_per_image",
-                             pair_options.max_pairs_per_image}}},
-      {"depth_folder", kDenseFolder},
-      {"min_depth_file_bytes", kMegaDepthMinDepthFileBytes},
-      {"occlusion_threshold", kMegaDepthOcclusionThreshold},
-      {"model", "sparse/*.bin, else sparse-txt/*.txt"},
-      {"limit", options.limit},
-  };
-  return std::make_unique<MegaDepthSource>(std::move(entries),
-                                           std::move(byte_options));
+  if (listed != nullptr) CheckListedScenes(options.root, scenes, *listed);
+  return entries;
 }
 
-Rigid3d MegaDepthCam1FromCam0(const ColmapImage& image0,
-                              const ColmapImage& image1) {
-  return RelativePose(image1.CamFromWorld(), image0.CamFromWorld());
+MegaDepthPairOptions MegaDepthPairOptionsFrom(const nlohmann::json& declared) {
+  MegaDepthPairOptions pairs;
+  pairs.min_overlap = declared.at("min_overlap").get<double>();
+  pairs.max_overlap = declared.at("max_overlap").get<double>();
+  pairs.max_pairs_per_image = declared.at("pairs_per_image").get<int>();
+  return pairs;
 }
 
-namespace {
-
-// Pairs by the D2-Net SfM overlap, or exactly those of --pairs-file.
-class MegaDepthDatasetReader : public Reader {
- public:
-  using Reader::Reader;
-
- protected:
-  std::unique_ptr<SampleSource> Plan(
-      const ReaderOptions& options) const override {
-    MegaDepthPairOptions pairs;
-    pairs.min_overlap = options.declared.at("min_overlap").get<double>();
-    pairs.max_overlap = options.declared.at("max_overlap").get<double>();
-    pairs.max_pairs_per_image =
-        options.declared.at("pairs_per_image").get<int>();
-    if (!options.declared.contains("pairs_file")) {
-      return OpenMegaDepth(options, pairs);
-    }
+// What the plan records of the pairs: the pairs file's name and size, or the
+// selection's options.
+nlohmann::json PairsByteOptions(const ReaderOptions& options) {
+  if (options.declared.contains("pairs_file")) {
     const std::vector<MegaDepthListedPair> listed = ReadMegaDepthPairsFile(
         options.declared.at("pairs_file").get<std::string>());
-    return OpenMegaDepth(options, pairs, &listed);
+    return {{"pairs_file",
+             listed.empty() ? std::string()
+                            : listed.front().file.filename().generic_string()},
+            {"listed_pairs", listed.size()}};
   }
-};
+  const MegaDepthPairOptions pairs = MegaDepthPairOptionsFrom(options.declared);
+  return {{"score", "min of D2-Net directed SfM overlaps"},
+          {"min_overlap", pairs.min_overlap},
+          {"max_overlap", pairs.max_overlap},
+          {"max_pairs_per_image", pairs.max_pairs_per_image}};
+}
 
-}  // namespace
-
-const Reader& MegaDepthReader() {
+ReaderSpec MegaDepthSpec() {
   using Kind = ReaderOptionSpec::Kind;
   const MegaDepthPairOptions defaults;
-  static const MegaDepthDatasetReader reader(ReaderSpec{
-      .name = "megadepth",
+  return ReaderSpec{
+      .name = kDataset,
       .display_name = "MegaDepth",
       .role = DatasetRole::kTraining,
       .tasks = {TaskKind::kPosed},
-      .layout = "Undistorted_SfM COLMAP model (bin/txt), dense0 depth .h5, "
-                "JPEG; D2-Net SfM-overlap pairs",
+      .layout =
+          "Undistorted_SfM COLMAP model (bin/txt), dense0 depth .h5, "
+          "JPEG; D2-Net SfM-overlap pairs",
       .docs = "docs/datasets/megadepth.md",
       .splits = {},
       .passes = {},
@@ -958,7 +653,46 @@ const Reader& MegaDepthReader() {
             "Convert exactly these pairs (from `panconvert pairs megadepth`), "
             "both directions"}},
       .synth = &SynthMegaDepth,
-  });
+  };
+}
+
+// Pairs by the D2-Net SfM overlap, or exactly those of the pairs_file.
+class MegaDepth final : public EntryReader<MegaDepthEntry> {
+ public:
+  MegaDepth() : EntryReader(MegaDepthSpec()) {}
+
+ protected:
+  std::vector<MegaDepthEntry> Enumerate(
+      const ReaderOptions& options) const override {
+    const MegaDepthPairOptions pairs =
+        MegaDepthPairOptionsFrom(options.declared);
+    if (!options.declared.contains("pairs_file")) {
+      return MegaDepthEntries(options, pairs, nullptr);
+    }
+    const std::vector<MegaDepthListedPair> listed = ReadMegaDepthPairsFile(
+        options.declared.at("pairs_file").get<std::string>());
+    return MegaDepthEntries(options, pairs, &listed);
+  }
+  SampleParts Convert(const MegaDepthEntry& entry) const override {
+    return ConvertMegaDepthEntry(entry);
+  }
+  nlohmann::json ByteOptions(const ReaderOptions& options) const override {
+    return {
+        {"tasks", {"posed"}},
+        {"pairs", PairsByteOptions(options)},
+        {"depth_folder", kDenseFolder},
+        {"min_depth_file_bytes", kMegaDepthMinDepthFileBytes},
+        {"occlusion_threshold", kMegaDepthOcclusionThreshold},
+        {"model", "sparse/*.bin, else sparse-txt/*.txt"},
+        {"limit", options.limit},
+    };
+  }
+};
+
+}  // namespace
+
+const Reader& MegaDepthReader() {
+  static const MegaDepth reader;
   return reader;
 }
 

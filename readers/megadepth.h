@@ -118,8 +118,6 @@ std::vector<MegaDepthPair> MegaDepthPairs(
     const MegaDepthPairOptions& options = {},
     const ProgressCallback& on_scene = {});
 
-// The reader's open() with explicit pair-selection options (open() uses the
-// defaults): both directions of every pair MegaDepthPairs selects.
 // One pair of a pairs.jsonl written by `panconvert pairs megadepth`.
 struct MegaDepthListedPair {
   std::string scene;
@@ -133,16 +131,6 @@ struct MegaDepthListedPair {
 // Throws FileError naming the file and line for a malformed line.
 std::vector<MegaDepthListedPair> ReadMegaDepthPairsFile(
     const std::filesystem::path& path);
-
-// listed == nullptr: pairs chosen by SelectPairsByOverlap(pair_options);
-// else exactly the listed pairs (both directions), in the order of the
-// scene's scored pairs; a listed pair whose scene or images are not in the
-// root, or that shares no SfM point, is a FileError naming the pairs file and
-// line.
-std::unique_ptr<SampleSource> OpenMegaDepth(
-    const ReaderOptions& options,
-    const MegaDepthPairOptions& pair_options,
-    const std::vector<MegaDepthListedPair>* listed = nullptr);
 
 // cam1_from_cam0 = T1 T0^-1 from COLMAP's world-to-camera poses.
 Rigid3d MegaDepthCam1FromCam0(const ColmapImage& image0,

@@ -1,0 +1,359 @@
+#include "synth/megadepth.h"
+
+#include "core/random.h"
+#include "formats/array.h"
+#include "formats/binary_io.h"
+#include "formats/colmap_model.h"
+#include "formats/file_error.h"
+#include "formats/hdf5_dataset.h"
+#include "formats/image.h"
+#include "synth/ray_caster.h"
+#include "synth/synth_scene.h"
+
+#include <Eigen/Geometry>
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <locale>
+#include <optional>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <system_error>
+#include <vector>
+
+namespace panconvert {
+namespace {
+
+namespace fs = std::filesystem;
+
+// The layout's folders, stated here independently of the reader (the
+// generator is its oracle).
+constexpr const char* kSfmFolder = "Undistorted_SfM";
+constexpr const char* kDepthRoot = "phoenix/S6/zl548/MegaDepth_v1";
+constexpr const char* kDenseFolder = "dense0";
+
+// 4:3 like most MegaDepth photos (real ones are ~1600x1200); float32 depth
+// is 1.2 MB, far above the 100 KiB rule.
+constexpr int kWidth = 640;
+constexpr int kHeight = 480;
+constexpr double kPi = 3.14159265358979323846;
+// Views spread over a fixed arc and pan whatever their number, so that
+// wide pairs stay within what photometric validation can judge.
+constexpr double kArcDegrees = 48.0;
+constexpr double kPanSpan = 1.2;  // scene units, first to last view
+constexpr double kMaxMatchDegrees = 40.0;
+
+// COLMAP's text writer puts a count line at the end of the header of
+// images.txt and points3D.txt ("# Number of images: N, mean observations per
+// image: M"); D2-Net skips exactly 4 (images) and 3 (points3D) header lines,
+// so the synthetic files carry it too.
+std::string WithCountLine(const std::string& text, const std::string& line) {
+  size_t end = 0;
+  while (end < text.size() && text[end] == '#') {
+    const size_t newline = text.find('\n', end);
+    if (newline == std::string::npos) break;
+    end = newline + 1;
+  }
+  return text.substr(0, end) + line + "\n" + text.substr(end);
+}
+
+std::string MeanText(double value) {
+  std::ostringstream out;
+  out.imbue(std::locale::classic());
+  out << value;
+  return out.str();
+}
+
+// Synthetic image names in MegaDepth's Flickr style "<id>_<hash>_o.jpg".
+std::string SynthImageName(SplitMix64& random) {
+  char name[64];
+  std::snprintf(
+      name,
+      sizeof(name),
+      "%09llu_%010llx_o.jpg",
+      static_cast<unsigned long long>(random.Next() % 1000000000ULL),
+      static_cast<unsigned long long>(random.Next() & 0xffffffffffULL));
+  return name;
+}
+
+void CreateFolder(const fs::path& dir) {
+  std::error_code error;
+  fs::create_directories(dir, error);
+  if (error) throw FileError(dir, "cannot create folder: " + error.message());
+}
+
+// Scene primitives whose depth the synthetic MVS leaves empty: the tilted
+// rectangle (index 5 of MakeDemoScene, a "reflective" surface) and the back
+// wall (index 1) above y = -1.7 ("sky" seen over the scene).
+bool IsSynthHole(const RenderResult& render, int row, int col) {
+  const int primitive = render.primitive.at<int32_t>(row, col);
+  if (primitive < 0) return true;
+  if (primitive == 5) return true;
+  const cv::Vec3d point = render.points.at<cv::Vec3d>(row, col);
+  return primitive == 1 && point[1] < -1.7;
+}
+
+// The rendered views of one scene with their model entries.
+struct SynthViews {
+  std::vector<ColmapCamera> cameras;
+  std::vector<ColmapImage> images;
+  std::vector<RayCastCamera> ray_cameras;
+  std::vector<RenderResult> renders;
+};
+
+// `views` views orbiting the scene centre over kArcDegrees, panning
+// sideways and zooming in and out (as photos of a landmark do), so the SfM
+// overlap falls with the distance between views.
+SynthViews RenderSynthViews(const Scene& scene,
+                            int views,
+                            SplitMix64& random,
+                            SynthFrames& frames_written) {
+  const Vector3d target(0.0, -0.3, 2.0);
+  const Vector3d base_eye(0.0, -3.0, -1.5);
+  SynthViews out;
+  for (int k = 0; k < views; ++k) {
+    const double spread = static_cast<double>(k) / (views - 1) - 0.5;
+    const double angle =
+        (kArcDegrees * spread + 2.0 * (random.UniformDouble() - 0.5)) * kPi /
+        180.0;
+    const Vector3d offset = base_eye - target;
+    const Vector3d eye =
+        target +
+        Vector3d(std::cos(angle) * offset.x() + std::sin(angle) * offset.z(),
+                 offset.y() * (1.0 + 0.05 * (k % 2)),
+                 -std::sin(angle) * offset.x() + std::cos(angle) * offset.z());
+    const Vector3d pan(kPanSpan * spread, 0.0, 0.0);
+    const Rigid3d look = LookAt(eye, target + pan);
+    // Store the quaternion and render with the pose it encodes, so the
+    // model's values are exactly the rendered geometry.
+    Eigen::Quaterniond q(look.rotation);
+    if (q.w() < 0) q.coeffs() *= -1.0;
+    ColmapImage image;
+    image.image_id = static_cast<uint32_t>(k + 1);
+    image.camera_id = static_cast<uint32_t>(k + 1);
+    image.qvec_wxyz = Vector4d(q.w(), q.x(), q.y(), q.z());
+    image.tvec = look.translation;
+    image.name = SynthImageName(random);
+    const Rigid3d pose = image.CamFromWorld();
+
+    // One PINHOLE camera per image, as image_undistorter writes them;
+    // COLMAP's principal point is in half-pixel centres.
+    ColmapCamera camera;
+    camera.camera_id = image.camera_id;
+    camera.model = "PINHOLE";
+    camera.width = kWidth;
+    camera.height = kHeight;
+    const double f = 560.0 * (1.0 + 0.15 * (k % 3));
+    camera.params = {
+        f, f * 1.002, 320.0 + 1.5 * (k % 3), 240.0 - 1.0 * (k % 2)};
+    PinholeCamera pinhole;
+    pinhole.width = kWidth;
+    pinhole.height = kHeight;
+    pinhole.fx = camera.params[0];
+    pinhole.fy = camera.params[1];
+    pinhole.cx = camera.params[2] - 0.5;
+    pinhole.cy = camera.params[3] - 0.5;
+    out.ray_cameras.emplace_back(pinhole, pose);
+    out.renders.push_back(Render(scene, out.ray_cameras.back()));
+    out.cameras.push_back(camera);
+    out.images.push_back(image);
+    frames_written.Written();
+  }
+  return out;
+}
+
+// Adds to `point` (seen by view k, matchable up to `max_angle` radians from
+// there) an observation in every view that sees it unoccluded and within
+// that angle.
+void ObservePoint(const Scene& scene,
+                  int k,
+                  double max_angle,
+                  ColmapPoint3D& point,
+                  SynthViews& views) {
+  const Vector3d seen_from =
+      (point.xyz - views.ray_cameras[k].centre()).normalized();
+  for (size_t m = 0; m < views.images.size(); ++m) {
+    const PointProjection projection =
+        views.ray_cameras[m].ProjectPoint(point.xyz);
+    if (!projection.in_front ||
+        !InView(kWidth, kHeight, projection.pixel.x(), projection.pixel.y())) {
+      continue;
+    }
+    const Vector3d centre = views.ray_cameras[m].centre();
+    const std::optional<RayHit> hit =
+        CastRay(scene, centre, point.xyz - centre, 1e-9);
+    if (!hit || hit->t < 1.0 - 1e-6) continue;
+    const double cosine = seen_from.dot((point.xyz - centre).normalized());
+    if (static_cast<int>(m) != k &&
+        std::acos(std::min(1.0, cosine)) >= max_angle) {
+      continue;
+    }
+    ColmapImage& image = views.images[m];
+    point.track.push_back(
+        {image.image_id, static_cast<uint32_t>(image.points2D.size())});
+    image.points2D.push_back(projection.pixel + Vector2d(0.5, 0.5));
+    image.point3D_ids.push_back(point.point3D_id);
+  }
+}
+
+// SfM points: hit points on a 20 px grid of every view, observed by every
+// view that sees them unoccluded and within the point's matching range:
+// features match only up to some change of viewing angle, drawn per point
+// in [0, kMaxMatchDegrees) against the view that found it. So, as in real
+// reconstructions, tracks thin out with the angle between views and the
+// D2-Net overlap falls with it.
+std::vector<ColmapPoint3D> MakeSynthPoints(const Scene& scene,
+                                           SplitMix64& random,
+                                           SynthViews& views) {
+  std::vector<ColmapPoint3D> points;
+  for (size_t k = 0; k < views.renders.size(); ++k) {
+    const RenderResult& render = views.renders[k];
+    for (int row = 10; row < kHeight; row += 20) {
+      for (int col = 10; col < kWidth; col += 20) {
+        if (render.primitive.at<int32_t>(row, col) < 0) continue;
+        const cv::Vec3d p = render.points.at<cv::Vec3d>(row, col);
+        ColmapPoint3D point;
+        point.point3D_id = points.size() + 1;
+        point.xyz = Vector3d(p[0], p[1], p[2]);
+        const cv::Vec3b bgr = render.image.at<cv::Vec3b>(row, col);
+        point.rgb = {bgr[2], bgr[1], bgr[0]};
+        point.error = 0.5;
+        const double max_angle =
+            kMaxMatchDegrees * kPi / 180.0 * random.UniformDouble();
+        ObservePoint(scene, static_cast<int>(k), max_angle, point, views);
+        points.push_back(std::move(point));
+      }
+    }
+  }
+  return points;
+}
+
+// Images, depth (0 = hole) and, for the last view, the ordinal stand-in.
+void WriteSynthImagesAndDepths(const fs::path& images_dir,
+                               const fs::path& depths_dir,
+                               const SynthViews& views) {
+  const size_t count = views.images.size();
+  for (size_t k = 0; k < count; ++k) {
+    const RenderResult& render = views.renders[k];
+    const std::string& name = views.images[k].name;
+    WriteFileBytes(images_dir / name, EncodeJpeg(render.image));
+    const fs::path depth_path =
+        depths_dir / fs::path(name).replace_extension(".h5");
+    cv::Mat depth(kHeight, kWidth, CV_32FC1);
+    for (int row = 0; row < kHeight; ++row) {
+      for (int col = 0; col < kWidth; ++col) {
+        depth.at<float>(row, col) = IsSynthHole(render, row, col)
+                                        ? 0.0f
+                                        : render.depth.at<float>(row, col);
+      }
+    }
+    if (k == count - 1) {
+      // Ordinal / foreground map under the same name: 0/1 values,
+      // compressed, far below 100 KiB.
+      cv::Mat ordinal;
+      cv::threshold(depth, ordinal, 3.0, 1.0, cv::THRESH_BINARY);
+      WriteHdf5Dataset(depth_path, "depth", ArrayFromMat(ordinal), 9);
+    } else {
+      WriteHdf5Dataset(depth_path, "depth", ArrayFromMat(depth), 0);
+    }
+  }
+}
+
+// The model as D2-Net's text copy (sparse-txt/), with COLMAP's count lines.
+void WriteSynthTextModel(const fs::path& sparse,
+                         const SynthViews& views,
+                         const std::vector<ColmapPoint3D>& points,
+                         size_t observations) {
+  std::ostringstream cameras_text, images_text, points_text;
+  WriteColmapCamerasText(cameras_text, views.cameras);
+  WriteColmapImagesText(images_text, views.images);
+  WriteColmapPoints3DText(points_text, points);
+  WriteFileBytes(sparse / "cameras.txt", AsBytes(cameras_text.str()));
+  const size_t images = views.images.size();
+  WriteFileBytes(
+      sparse / "images.txt",
+      AsBytes(WithCountLine(
+          images_text.str(),
+          "# Number of images: " + std::to_string(images) +
+              ", mean observations per image: " +
+              MeanText(static_cast<double>(observations) / images))));
+  WriteFileBytes(
+      sparse / "points3D.txt",
+      AsBytes(WithCountLine(
+          points_text.str(),
+          "# Number of points: " + std::to_string(points.size()) +
+              ", mean track length: " +
+              MeanText(points.empty() ? 0.0
+                                      : static_cast<double>(observations) /
+                                            points.size()))));
+}
+
+// Scene `s` of the dataset: its views, SfM model, images and depth files.
+void WriteSynthScene(const SynthOptions& options,
+                     const Scene& scene,
+                     int s,
+                     SynthFrames& frames_written) {
+  char scene_name[16];
+  std::snprintf(scene_name, sizeof(scene_name), "%04d", s);
+  const fs::path scene_dir = options.out / kSfmFolder / scene_name;
+  const fs::path images_dir = scene_dir / "images";
+  const fs::path depths_dir =
+      options.out / kDepthRoot / scene_name / kDenseFolder / "depths";
+  CreateFolder(images_dir);
+  CreateFolder(depths_dir);
+  SplitMix64 random = SplitMix64::FromSeedAndKey(
+      options.seed, "synth_megadepth_" + std::string(scene_name));
+  // `frames` views plus one more whose depth file is an ordinal map
+  // (< 100 KiB) the reader must skip.
+  SynthViews views =
+      RenderSynthViews(scene, options.frames + 1, random, frames_written);
+  const std::vector<ColmapPoint3D> points =
+      MakeSynthPoints(scene, random, views);
+  // Each image also has a few keypoints without a 3D point (POINT3D_ID -1).
+  size_t observations = 0;
+  for (ColmapImage& image : views.images) {
+    observations += image.points2D.size();
+    for (int j = 0; j < 4; ++j) {
+      image.points2D.push_back(Vector2d(40.5 + 140.0 * j, 60.5 + 80.0 * j));
+      image.point3D_ids.push_back(kColmapInvalidPoint3D);
+    }
+  }
+  WriteSynthImagesAndDepths(images_dir, depths_dir, views);
+  // The model: binary sparse/ for even scenes (image_undistorter's output),
+  // text sparse-txt/ for odd ones (D2-Net's model_converter copy).
+  if (s % 2 == 0) {
+    const fs::path sparse = scene_dir / "sparse";
+    CreateFolder(sparse);
+    WriteFileBytes(sparse / "cameras.bin",
+                   EncodeColmapCamerasBinary(views.cameras));
+    WriteFileBytes(sparse / "images.bin",
+                   EncodeColmapImagesBinary(views.images));
+    WriteFileBytes(sparse / "points3D.bin", EncodeColmapPoints3DBinary(points));
+  } else {
+    const fs::path sparse = scene_dir / "sparse-txt";
+    CreateFolder(sparse);
+    WriteSynthTextModel(sparse, views, points, observations);
+  }
+}
+
+}  // namespace
+
+void SynthMegaDepth(const SynthOptions& options) {
+  if (options.frames < 2) {
+    throw std::invalid_argument(
+        "synth megadepth: sequences >= 1 and frames >= 2 are required");
+  }
+  const Scene scene = MakeSynthScene(options.seed);
+  SynthFrames frames_written(options,
+                             static_cast<uint64_t>(options.sequences) *
+                                 static_cast<uint64_t>(options.frames + 1));
+  for (int s = 0; s < options.sequences; ++s) {
+    WriteSynthScene(options, scene, s, frames_written);
+  }
+}
+
+}  // namespace panconvert

@@ -1,0 +1,16 @@
+#pragma once
+
+// The synthetic MegaDepth layout (readers/megadepth.h): D2-Net's
+// Undistorted_SfM scenes (binary sparse/ model for even scenes, sparse-txt/
+// for odd ones) with one PINHOLE camera per Flickr-named JPEG, dense0 depth
+// .h5 files with MVS-like holes, and one extra view per scene whose depth
+// file is an ordinal map below 100 KiB.
+
+#include "synth/generator.h"
+
+namespace panconvert {
+
+// Needs options.frames >= 2 (std::invalid_argument).
+void SynthMegaDepth(const SynthOptions& options);
+
+}  // namespace panconvert
