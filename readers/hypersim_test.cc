@@ -131,6 +131,27 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
   return HypersimReader().Open(options);
 }
 
+// Opens with declared options, as --NAME or a recipe's "options" give them.
+std::unique_ptr<SampleSource> OpenDeclared(ReaderOptions options,
+                                           nlohmann::json declared) {
+  options.declared = std::move(declared);
+  return HypersimReader().Open(options);
+}
+
+// Writes `pairs` to `file` as `panconvert pairs hypersim` does and opens
+// with it as the pairs_file.
+std::unique_ptr<SampleSource> OpenPairs(
+    const ReaderOptions& options,
+    const fs::path& file,
+    const std::vector<HypersimPair>& pairs) {
+  std::string text;
+  for (const HypersimPair& pair : pairs) {
+    text += HypersimPairJson(pair).dump() + "\n";
+  }
+  WriteFileBytes(file, AsBytes(text));
+  return OpenDeclared(options, {{"pairs_file", file.string()}});
+}
+
 // Half-precision storage of a distance map, as written (NaN: no hit).
 cv::Mat StoredDistance(const cv::Mat& distance64) {
   cv::Mat stored(distance64.size(), CV_32FC1);
@@ -410,9 +431,11 @@ TEST(Hypersim, EnumeratesPairsBothDirectionsSplitsCamerasAndExclusions) {
 
   EXPECT_EQ(Open(root, "val")->NumSamples(), 6u);
   EXPECT_EQ(Open(root, "val")->Describe(0).key, expected[6]);
-  EXPECT_EQ(Open(root, "test")->NumSamples(), 0u);
+  // No sample: the framework's empty-enumeration error names the root.
+  ExpectFileError([&] { Open(root, "test"); }, root.filename().string(), "");
   EXPECT_EQ(Open(root, "", "cam_00")->NumSamples(), 12u);
-  EXPECT_EQ(Open(root, "", "cam_01")->NumSamples(), 0u);
+  ExpectFileError(
+      [&] { Open(root, "", "cam_01"); }, root.filename().string(), "");
   EXPECT_THROW(Open(root, "", "left"), std::invalid_argument);
   EXPECT_THROW(Open(root, "training"), std::invalid_argument);
   ReaderOptions options;
@@ -426,13 +449,14 @@ TEST(Hypersim, EnumeratesPairsBothDirectionsSplitsCamerasAndExclusions) {
   // Selection options: a window of 1 keeps consecutive frames only; a range
   // that no pair reaches keeps nothing.
   options.limit = 0;
-  HypersimOptions hypersim;
-  hypersim.pairs.window = 1;
-  EXPECT_EQ(OpenHypersim(options, hypersim)->NumSamples(), 8u);
-  hypersim.pairs.window = 10;
-  hypersim.pairs.min_covisibility = 0.99;
-  hypersim.pairs.max_covisibility = 1.0;
-  EXPECT_EQ(OpenHypersim(options, hypersim)->NumSamples(), 0u);
+  EXPECT_EQ(OpenDeclared(options, {{"window", 1}})->NumSamples(), 8u);
+  ExpectFileError(
+      [&] {
+        OpenDeclared(options,
+                     {{"min_covisibility", 0.99}, {"max_covisibility", 1.0}});
+      },
+      root.filename().string(),
+      "");
 
   // The official split file excludes frame 1 of ai_001_001.
   const fs::path split = root / "metadata_images_split_scene_v1.csv";
@@ -491,21 +515,21 @@ TEST(Hypersim, PairsFileRoundTrip) {
   WriteFileBytes(file, AsBytes(text));
   const std::vector<HypersimPair> pairs = ReadHypersimPairs(file);
   ASSERT_EQ(pairs.size(), 6u);
-  EXPECT_EQ(Keys(*OpenHypersim(options, {}, &pairs)), Keys(*Open(root)));
+  EXPECT_EQ(Keys(*OpenDeclared(options, {{"pairs_file", file.string()}})),
+            Keys(*Open(root)));
   // Only one pair from the file: its two directions.
-  const std::vector<HypersimPair> one_pair = {pairs[4]};
-  const auto one = OpenHypersim(options, {}, &one_pair);
+  const fs::path listed = root.parent_path() / "listed.jsonl";
+  const auto one = OpenPairs(options, listed, {pairs[4]});
   EXPECT_EQ(Keys(*one),
             (std::vector<std::string>{"hypersim_ai_001_002_cam_00_0000_0002",
                                       "hypersim_ai_001_002_cam_00_0002_0000"}));
-  // An empty list converts nothing (it does not fall back to selection).
-  const std::vector<HypersimPair> none;
-  EXPECT_EQ(OpenHypersim(options, {}, &none)->NumSamples(), 0u);
+  // An empty list converts nothing (it does not fall back to selection):
+  // the framework's empty-enumeration error.
+  EXPECT_THROW(OpenPairs(options, listed, {}), FileError);
   // A pair naming a frame that is not enumerated is refused.
   HypersimPair missing = pairs[0];
   missing.frame1 = 7;
-  const std::vector<HypersimPair> missing_pair = {missing};
-  EXPECT_THROW(OpenHypersim(options, {}, &missing_pair), std::invalid_argument);
+  EXPECT_THROW(OpenPairs(options, listed, {missing}), std::invalid_argument);
   WriteFileBytes(file, AsBytes(text + "{\"scene\": \"ai_001_001\"}\n"));
   ExpectFileError([&] { ReadHypersimPairs(file); }, "pairs.jsonl", "line 7");
   WriteFileBytes(file, AsBytes("not json\n"));
@@ -522,7 +546,7 @@ TEST(Hypersim, PlanningReportsViewsAndStopsWhenAsked) {
     seen.push_back(update);
     return true;
   };
-  const size_t samples = OpenHypersim(options, {})->NumSamples();
+  const size_t samples = HypersimReader().Open(options)->NumSamples();
   EXPECT_GT(samples, 0u);
   ASSERT_FALSE(seen.empty());
   EXPECT_EQ(seen.front().done, 0u);
@@ -531,15 +555,21 @@ TEST(Hypersim, PlanningReportsViewsAndStopsWhenAsked) {
   options.planning_progress = [](const ProgressUpdate& update) {
     return update.done < 1;
   };
-  EXPECT_THROW(OpenHypersim(options, {}), ProgressCancelled);
+  EXPECT_THROW(HypersimReader().Open(options), ProgressCancelled);
   // A pairs file needs no selection: nothing to report.
   seen.clear();
   options.planning_progress = [&seen](const ProgressUpdate& update) {
     seen.push_back(update);
     return true;
   };
-  const std::vector<HypersimPair> none;
-  EXPECT_EQ(OpenHypersim(options, {}, &none)->NumSamples(), 0u);
+  HypersimPair pair;
+  pair.scene = "ai_001_001";
+  pair.camera = "cam_00";
+  pair.frame0 = 0;
+  pair.frame1 = 1;
+  EXPECT_EQ(OpenPairs(options, options.root.parent_path() / "one.jsonl", {pair})
+                ->NumSamples(),
+            2u);
   EXPECT_TRUE(seen.empty());
 }
 

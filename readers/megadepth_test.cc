@@ -58,11 +58,17 @@ fs::path SynthRoot(int sequences = 2, int frames = 4) {
   return root;
 }
 
+// Opens with `pairs` as the declared options (--min-overlap etc.).
 std::unique_ptr<SampleSource> Open(const fs::path& root,
-                                   const MegaDepthPairOptions& pairs) {
+                                   const MegaDepthPairOptions& pairs,
+                                   uint64_t limit = 0) {
   ReaderOptions options;
   options.root = root;
-  return OpenMegaDepth(options, pairs);
+  options.limit = limit;
+  options.declared = {{"min_overlap", pairs.min_overlap},
+                      {"max_overlap", pairs.max_overlap},
+                      {"pairs_per_image", pairs.max_pairs_per_image}};
+  return MegaDepthReader().Open(options);
 }
 
 // Independent decode of the stored depth: h5py in one subprocess writes the
@@ -374,10 +380,7 @@ TEST(MegaDepth, EnumeratesBothDirectionsAndSkipsOrdinalDepth) {
   for (size_t i = 0; i < source->NumSamples(); ++i) {
     EXPECT_EQ(again->Describe(i).key, source->Describe(i).key);
   }
-  ReaderOptions limited;
-  limited.root = root;
-  limited.limit = 3;
-  EXPECT_EQ(OpenMegaDepth(limited, AllPairs())->NumSamples(), 3u);
+  EXPECT_EQ(Open(root, AllPairs(), 3)->NumSamples(), 3u);
   ReaderOptions defaults;
   defaults.root = root;
   const auto by_default = MegaDepthReader().Open(defaults);
