@@ -432,10 +432,13 @@ TEST(Hypersim, EnumeratesPairsBothDirectionsSplitsCamerasAndExclusions) {
   EXPECT_EQ(Open(root, "val")->NumSamples(), 6u);
   EXPECT_EQ(Open(root, "val")->Describe(0).key, expected[6]);
   // No sample: the framework's empty-enumeration error names the root.
-  ExpectFileError([&] { Open(root, "test"); }, root.filename().string(), "");
+  ExpectFileError([&] { Open(root, "test"); },
+                  root.filename().string(),
+                  "holds no Hypersim sample");
   EXPECT_EQ(Open(root, "", "cam_00")->NumSamples(), 12u);
-  ExpectFileError(
-      [&] { Open(root, "", "cam_01"); }, root.filename().string(), "");
+  ExpectFileError([&] { Open(root, "", "cam_01"); },
+                  root.filename().string(),
+                  "holds no Hypersim sample");
   EXPECT_THROW(Open(root, "", "left"), std::invalid_argument);
   EXPECT_THROW(Open(root, "training"), std::invalid_argument);
   ReaderOptions options;
@@ -456,7 +459,7 @@ TEST(Hypersim, EnumeratesPairsBothDirectionsSplitsCamerasAndExclusions) {
                      {{"min_covisibility", 0.99}, {"max_covisibility", 1.0}});
       },
       root.filename().string(),
-      "");
+      "holds no Hypersim sample");
 
   // The official split file excludes frame 1 of ai_001_001.
   const fs::path split = root / "metadata_images_split_scene_v1.csv";
@@ -877,8 +880,9 @@ open(report, "w").write("%.17g\n" % max(np.abs(px - xx).max(), np.abs(py - yy).m
       border_out_of_view,
       cv::norm(self.flow.flow, cv::NORM_INF));
 
-  // The reader enumerates the single frame but forms no pair from it.
-  EXPECT_EQ(Open(root)->NumSamples(), 0u);
+  // The reader enumerates the single frame but forms no pair from it: the
+  // framework's empty-enumeration error.
+  ExpectFileError([&] { Open(root); }, "hypersim", "holds no Hypersim sample");
 }
 
 }  // namespace
