@@ -625,6 +625,40 @@ TEST(MegaDepth, BadInputIsAFileErrorNamingTheFile) {
                                 "PINHOLE");
 }
 
+// The declared pairs_file (--pairs-file, a recipe's "pairs_file") converts
+// exactly the listed pairs, both directions, and the plan records the file.
+TEST(MegaDepth, PairsFileConvertsExactlyTheListedPairs) {
+  const fs::path root = SynthRoot(2, 3);
+  const std::vector<MegaDepthPair> selected = MegaDepthPairs(root, AllPairs());
+  ASSERT_GE(selected.size(), 2u);
+  const fs::path file = root.parent_path() / "pairs.jsonl";
+  const MegaDepthPair& pair = selected.back();
+  WriteFileBytes(file,
+                 AsBytes(nlohmann::json{{"scene", pair.scene},
+                                        {"image0", pair.name1},
+                                        {"image1", pair.name0}}
+                             .dump() +
+                         "\n"));
+  ReaderOptions options;
+  options.root = root;
+  options.declared = {{"pairs_file", file.string()}};
+  const auto source = MegaDepthReader().Open(options);
+  ASSERT_EQ(source->NumSamples(), 2u);
+  EXPECT_EQ(source->Describe(0).key,
+            MakeSampleKey("megadepth_" + pair.scene + "_" +
+                          fs::path(pair.name0).stem().string() + "_" +
+                          fs::path(pair.name1).stem().string()));
+  const nlohmann::json recorded = source->ByteOptions()["pairs"];
+  EXPECT_EQ(recorded["pairs_file"], "pairs.jsonl");
+  EXPECT_EQ(recorded["listed_pairs"], 1);
+  // A listed scene that is not under the root names the file and line.
+  WriteFileBytes(file,
+                 AsBytes("{\"scene\": \"9999\", \"image0\": \"a.jpg\", "
+                         "\"image1\": \"b.jpg\"}\n"));
+  ExpectFileError(
+      [&] { MegaDepthReader().Open(options); }, "pairs.jsonl", "line 1");
+}
+
 TEST(MegaDepth, PipelineWritesReadableShards) {
   const fs::path root = SynthRoot(1, 2);
   const auto source = Open(root, AllPairs());
