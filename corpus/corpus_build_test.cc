@@ -8,9 +8,12 @@
 #include "pipeline/output_folder.h"
 #include "readers/crestereo.h"
 #include "readers/flyingchairs.h"
+#include "readers/hypersim.h"
 
 #include <gtest/gtest.h>
 
+#include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <map>
 #include <unistd.h>
@@ -227,6 +230,59 @@ TEST_F(CorpusBuildTest, FolderIsLockedOwnedAndCancellable) {
         << e.what();
   }
   EXPECT_FALSE(fs::exists(options.out_dir / "build_plan.json"));
+}
+
+// A recipe's declared reader options reach the reader: Hypersim's "window"
+// changes the pairs the corpus plans (a window of 1 keeps consecutive
+// frames only), where the defaults alone would give the same plan for both.
+TEST_F(CorpusBuildTest, RecipeOptionsReachTheReader) {
+  SynthOptions synth;
+  synth.seed = 5;
+  synth.out = *data_ / "hypersim";
+  synth.sequences = 1;
+  synth.frames = 4;
+  HypersimReader().Synth(synth);
+  const auto recipe_with = [&](const json& options) {
+    json dataset = {{"name", "hypersim"},
+                    {"root", synth.out.string()},
+                    {"target_samples", 4},
+                    {"stages", {"stage2"}}};
+    if (!options.is_null()) dataset["options"] = options;
+    const json doc = {{"recipe_version", 1},
+                      {"name", "hypersim_options"},
+                      {"seed", 9},
+                      {"shard_samples", 2},
+                      {"stages", {"stage2"}},
+                      {"datasets", {dataset}}};
+    return ParseRecipe(doc, "hypersim_options", [](const std::string&) {
+      return std::optional<std::string>();
+    });
+  };
+  const Recipe defaults = recipe_with(json());
+  const Recipe window1 = recipe_with({{"window", 1}});
+  const auto by_default = OpenRecipeDataset(defaults, defaults.datasets.at(0));
+  const auto narrow = OpenRecipeDataset(window1, window1.datasets.at(0));
+  EXPECT_EQ(by_default->ByteOptions()["pairs"]["window"], 10);
+  EXPECT_EQ(narrow->ByteOptions()["pairs"]["window"], 1);
+  // 4 frames: pairs (i, i + 1) only, both directions, with window 1.
+  EXPECT_LE(narrow->NumSamples(), 6u);
+  EXPECT_LT(narrow->NumSamples(), by_default->NumSamples());
+  std::printf("hypersim recipe: %zu samples with window 1, %zu by default\n",
+              narrow->NumSamples(),
+              by_default->NumSamples());
+  for (size_t i = 0; i < narrow->NumSamples(); ++i) {
+    const std::string key = narrow->Describe(i).key;
+    const int frame0 = std::stoi(key.substr(key.size() - 9, 4));
+    const int frame1 = std::stoi(key.substr(key.size() - 4));
+    EXPECT_EQ(std::abs(frame0 - frame1), 1) << key;
+  }
+  // A name the reader does not declare is an error, not silently dropped.
+  EXPECT_THROW(
+      {
+        const Recipe misspelt = recipe_with({{"windw", 1}});
+        OpenRecipeDataset(misspelt, misspelt.datasets.at(0));
+      },
+      std::invalid_argument);
 }
 
 }  // namespace
