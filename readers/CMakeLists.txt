@@ -27,6 +27,9 @@ set(PANCONVERT_DATASET_READERS
 foreach(name ${PANCONVERT_DATASET_READERS})
   target_sources(panconvert_readers PRIVATE ${name}.h ${name}.cc)
 endforeach()
+# Hypersim's trajectories and pair selection, beside its reader.
+target_sources(panconvert_readers PRIVATE
+  hypersim_trajectories.h hypersim_trajectories.cc)
 
 if(PANCONVERT_TESTS)
   foreach(name registry reader planning_rejects reader_conformance

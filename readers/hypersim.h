@@ -18,6 +18,7 @@
 
 #include "core/pair_selection.h"
 #include "core/progress.h"
+#include "readers/hypersim_trajectories.h"
 #include "readers/reader.h"
 
 #include <nlohmann/json.hpp>
@@ -30,17 +31,6 @@
 namespace panconvert {
 
 const Reader& HypersimReader();
-
-// Hypersim-specific options beyond ReaderOptions: the reader's declared
-// options (ReaderOptions::declared) as pair selection and the tools use them.
-struct HypersimOptions {
-  PairSelectionOptions pairs;
-  // Relative tolerance of the per-pixel occlusion test against the target's
-  // distance map (DESIGN.md §2: 0.01 for rendered depth).
-  double occlusion_threshold = 0.01;
-  // "" = <root>/metadata_camera_parameters.csv.
-  std::filesystem::path camera_parameters;
-};
 
 // One frame of one trajectory as the reader sees it (for tests and tools).
 struct HypersimFrame {
@@ -57,16 +47,6 @@ HypersimFrame ReadHypersimFrame(const std::filesystem::path& root,
                                 const std::string& camera,
                                 int frame,
                                 const HypersimOptions& hypersim = {});
-
-// One chosen pair of one trajectory, with its scores.
-struct HypersimPair {
-  std::string scene;   // "ai_037_002"
-  std::string camera;  // "cam_00"
-  int frame0 = 0;      // Hypersim frame ids (frame.IIII), frame0 < frame1
-  int frame1 = 0;
-  ScoredPair score;   // frame0/frame1 there are positions in the trajectory
-  std::string split;  // split_partition_name, or "unsplit"
-};
 
 // Enumerates the scenes / cameras / frames of `options` (split, camera,
 // exclusions as the reader does) and selects pairs per trajectory. Reads
