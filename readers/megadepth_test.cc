@@ -58,11 +58,17 @@ fs::path SynthRoot(int sequences = 2, int frames = 4) {
   return root;
 }
 
+// Opens with `pairs` as the declared options (--min-overlap etc.).
 std::unique_ptr<SampleSource> Open(const fs::path& root,
-                                   const MegaDepthPairOptions& pairs) {
+                                   const MegaDepthPairOptions& pairs,
+                                   uint64_t limit = 0) {
   ReaderOptions options;
   options.root = root;
-  return OpenMegaDepth(options, pairs);
+  options.limit = limit;
+  options.declared = {{"min_overlap", pairs.min_overlap},
+                      {"max_overlap", pairs.max_overlap},
+                      {"pairs_per_image", pairs.max_pairs_per_image}};
+  return MegaDepthReader().Open(options);
 }
 
 // Independent decode of the stored depth: h5py in one subprocess writes the
@@ -374,10 +380,7 @@ TEST(MegaDepth, EnumeratesBothDirectionsAndSkipsOrdinalDepth) {
   for (size_t i = 0; i < source->NumSamples(); ++i) {
     EXPECT_EQ(again->Describe(i).key, source->Describe(i).key);
   }
-  ReaderOptions limited;
-  limited.root = root;
-  limited.limit = 3;
-  EXPECT_EQ(OpenMegaDepth(limited, AllPairs())->NumSamples(), 3u);
+  EXPECT_EQ(Open(root, AllPairs(), 3)->NumSamples(), 3u);
   ReaderOptions defaults;
   defaults.root = root;
   const auto by_default = MegaDepthReader().Open(defaults);
@@ -620,6 +623,40 @@ TEST(MegaDepth, BadInputIsAFileErrorNamingTheFile) {
   testing::ExpectPlanningReject([&] { return MegaDepthReader().Open(options); },
                                 "cameras.txt",
                                 "PINHOLE");
+}
+
+// The declared pairs_file (--pairs-file, a recipe's "pairs_file") converts
+// exactly the listed pairs, both directions, and the plan records the file.
+TEST(MegaDepth, PairsFileConvertsExactlyTheListedPairs) {
+  const fs::path root = SynthRoot(2, 3);
+  const std::vector<MegaDepthPair> selected = MegaDepthPairs(root, AllPairs());
+  ASSERT_GE(selected.size(), 2u);
+  const fs::path file = root.parent_path() / "pairs.jsonl";
+  const MegaDepthPair& pair = selected.back();
+  WriteFileBytes(file,
+                 AsBytes(nlohmann::json{{"scene", pair.scene},
+                                        {"image0", pair.name1},
+                                        {"image1", pair.name0}}
+                             .dump() +
+                         "\n"));
+  ReaderOptions options;
+  options.root = root;
+  options.declared = {{"pairs_file", file.string()}};
+  const auto source = MegaDepthReader().Open(options);
+  ASSERT_EQ(source->NumSamples(), 2u);
+  EXPECT_EQ(source->Describe(0).key,
+            MakeSampleKey("megadepth_" + pair.scene + "_" +
+                          fs::path(pair.name0).stem().string() + "_" +
+                          fs::path(pair.name1).stem().string()));
+  const nlohmann::json recorded = source->ByteOptions()["pairs"];
+  EXPECT_EQ(recorded["pairs_file"], "pairs.jsonl");
+  EXPECT_EQ(recorded["listed_pairs"], 1);
+  // A listed scene that is not under the root names the file and line.
+  WriteFileBytes(file,
+                 AsBytes("{\"scene\": \"9999\", \"image0\": \"a.jpg\", "
+                         "\"image1\": \"b.jpg\"}\n"));
+  ExpectFileError(
+      [&] { MegaDepthReader().Open(options); }, "pairs.jsonl", "line 1");
 }
 
 TEST(MegaDepth, PipelineWritesReadableShards) {
