@@ -32,10 +32,10 @@ class CorpusBuildTest : public ::testing::Test {
     synth.seed = 5;
     synth.out = *data_ / "flyingchairs";
     synth.sequences = 5;
-    FlyingChairsReader().synth(synth);
+    FlyingChairsReader().Synth(synth);
     synth.out = *data_ / "crestereo";
     synth.sequences = 2;
-    CreStereoReader().synth(synth);
+    CreStereoReader().Synth(synth);
   }
   static void TearDownTestSuite() {
     fs::remove_all(*data_);

@@ -23,7 +23,7 @@ TEST(RecipeCheck, ListsEveryMissingOrEmptyRootAtOnce) {
   synth.seed = 2;
   synth.out = data / "flyingchairs";
   synth.sequences = 3;
-  FlyingChairsReader().synth(synth);
+  FlyingChairsReader().Synth(synth);
   fs::create_directories(data / "fallingthings");
   const fs::path out = data / "corpus";
   fs::create_directories(out / "flyingchairs");

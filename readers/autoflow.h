@@ -4,12 +4,13 @@
 // static_40k_png_{1..4}_of_4/<sample>/im0.png, im1.png, forward.flo, one
 // forward pair im0 -> im1 per sample folder (layout as hmorimitsu/ptlflow's
 // AutoFlowDataset reads it). The optional split file lists validation sample
-// names one per line (ptlflow's AutoFlow_val.txt format).
+// names one per line (ptlflow's AutoFlow_val.txt format). Its generator is
+// synth/autoflow.h.
 
-#include "readers/legacy_reader.h"
+#include "readers/reader.h"
 
 namespace panconvert {
 
-const DatasetReader& AutoFlowReader();
+const Reader& AutoFlowReader();
 
 }  // namespace panconvert

@@ -27,7 +27,7 @@ fs::path Synth(const fs::path& dir, int pairs = 3) {
   options.seed = kSeed;
   options.sequences = 1;
   options.frames = pairs;
-  AutoFlowReader().synth(options);
+  AutoFlowReader().Synth(options);
   return options.out;
 }
 
@@ -38,7 +38,7 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
   options.root = root;
   options.split = split;
   options.tasks = std::move(tasks);
-  return AutoFlowReader().open(options);
+  return AutoFlowReader().Open(options);
 }
 
 // forward.flo parsed by hand: "PIEH", int32 W, H, then float32 (u, v).
@@ -139,7 +139,7 @@ TEST(AutoFlow, EnumerationSplitsAndOptions) {
   ReaderOptions limited;
   limited.root = root;
   limited.limit = 2;
-  EXPECT_EQ(AutoFlowReader().open(limited)->NumSamples(), 2u);
+  EXPECT_EQ(AutoFlowReader().Open(limited)->NumSamples(), 2u);
   EXPECT_THROW(Open(root, "test"), std::invalid_argument);
   EXPECT_THROW(Open(root, "", {TaskKind::kStereo}), std::invalid_argument);
   // A name in two parts is an error, not a silent overwrite.

@@ -1,7 +1,8 @@
 #pragma once
 
 // CREStereo synthetic stereo dataset (Li et al., CVPR 2022): reader of the
-// native layout and its synthetic generator (docs/datasets/crestereo.md).
+// native layout (docs/datasets/crestereo.md); its generator is
+// synth/crestereo.h.
 //
 //   stereo_trainset/crestereo/{tree,shapenet,reflective,hole}/
 //       <prefix>_left.jpg, <prefix>_right.jpg,
@@ -12,16 +13,10 @@
 // above it); --split is a subset name; --camera left|right picks the
 // reference view (img0). Stereo both directions.
 
-#include "readers/legacy_reader.h"
-
-#include <filesystem>
+#include "readers/reader.h"
 
 namespace panconvert {
 
-const DatasetReader& CreStereoReader();
-
-// The folder that holds the subset folders: root itself, else root/crestereo.
-// Throws FileError naming root when neither holds any subset folder.
-std::filesystem::path FindCreStereoFolder(const std::filesystem::path& root);
+const Reader& CreStereoReader();
 
 }  // namespace panconvert

@@ -27,7 +27,7 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
   options.root = root;
   options.split = split;
   options.camera = camera;
-  return CreStereoReader().open(options);
+  return CreStereoReader().Open(options);
 }
 
 // `pairs` pairs, pair i in subset i % 4 (tree, shapenet, reflective, hole).
@@ -37,7 +37,7 @@ fs::path SynthRoot(int pairs) {
   synth.out = root;
   synth.seed = 3;
   synth.frames = pairs;
-  CreStereoReader().synth(synth);
+  CreStereoReader().Synth(synth);
   return root;
 }
 
@@ -169,17 +169,17 @@ TEST(CreStereo, EnumeratesSubsetsCamerasAndKeys) {
   ReaderOptions options;
   options.root = root;
   options.limit = 3;
-  EXPECT_EQ(CreStereoReader().open(options)->NumSamples(), 3u);
+  EXPECT_EQ(CreStereoReader().Open(options)->NumSamples(), 3u);
   options.limit = 0;
   options.tasks = {TaskKind::kFlow};
-  EXPECT_THROW(CreStereoReader().open(options), std::invalid_argument);
+  EXPECT_THROW(CreStereoReader().Open(options), std::invalid_argument);
   options.tasks = {TaskKind::kStereo, TaskKind::kPosed};
-  EXPECT_THROW(CreStereoReader().open(options), std::invalid_argument);
+  EXPECT_THROW(CreStereoReader().Open(options), std::invalid_argument);
   options.tasks = {TaskKind::kFlow, TaskKind::kStereo};
-  EXPECT_EQ(CreStereoReader().open(options)->NumSamples(), 10u);
+  EXPECT_EQ(CreStereoReader().Open(options)->NumSamples(), 10u);
   options.tasks = {};
   options.pass = "final";
-  EXPECT_THROW(CreStereoReader().open(options), std::invalid_argument);
+  EXPECT_THROW(CreStereoReader().Open(options), std::invalid_argument);
   fs::remove_all(root / "hole");
   ExpectFileError(
       [&] { Open(root, "hole"); }, root.string(), "for --split hole");

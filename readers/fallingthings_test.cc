@@ -25,7 +25,7 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
   options.root = root;
   options.split = split;
   options.camera = camera;
-  return FallingThingsReader().open(options);
+  return FallingThingsReader().Open(options);
 }
 
 fs::path SynthRoot(int sequences, int frames) {
@@ -35,7 +35,7 @@ fs::path SynthRoot(int sequences, int frames) {
   synth.seed = 5;
   synth.sequences = sequences;
   synth.frames = frames;
-  FallingThingsReader().synth(synth);
+  FallingThingsReader().Synth(synth);
   return root;
 }
 
@@ -186,14 +186,14 @@ TEST(FallingThings, EnumeratesSplitsCamerasAndFrames) {
   ReaderOptions options;
   options.root = root;
   options.limit = 5;
-  EXPECT_EQ(FallingThingsReader().open(options)->NumSamples(), 5u);
+  EXPECT_EQ(FallingThingsReader().Open(options)->NumSamples(), 5u);
   options.limit = 0;
   options.tasks = {TaskKind::kFlow};
-  EXPECT_THROW(FallingThingsReader().open(options), std::invalid_argument);
+  EXPECT_THROW(FallingThingsReader().Open(options), std::invalid_argument);
   options.tasks = {TaskKind::kStereo, TaskKind::kPosed};
-  EXPECT_THROW(FallingThingsReader().open(options), std::invalid_argument);
+  EXPECT_THROW(FallingThingsReader().Open(options), std::invalid_argument);
   options.tasks = {TaskKind::kFlow, TaskKind::kStereo};
-  EXPECT_EQ(FallingThingsReader().open(options)->NumSamples(), 8u);
+  EXPECT_EQ(FallingThingsReader().Open(options)->NumSamples(), 8u);
   fs::remove_all(root / "single");
   ExpectFileError(
       [&] { Open(root, "single"); }, root.string(), "for --split single");

@@ -54,7 +54,7 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
   ReaderOptions options;
   options.root = root;
   options.split = split;
-  return FlyingChairsReader().open(options);
+  return FlyingChairsReader().Open(options);
 }
 
 // Synth writes 3 pairs (00001, 00002 train; 00003 val) by default.
@@ -65,7 +65,7 @@ fs::path SynthRoot(int sequences = 1, int frames = 3) {
   synth.seed = 7;
   synth.sequences = sequences;
   synth.frames = frames;
-  FlyingChairsReader().synth(synth);
+  FlyingChairsReader().Synth(synth);
   return root;
 }
 
@@ -184,42 +184,42 @@ TEST(FlyingChairs, EnumeratesSplitsLimitAndRootForms) {
   ReaderOptions options;
   options.root = root;
   options.limit = 2;
-  EXPECT_EQ(FlyingChairsReader().open(options)->NumSamples(), 2u);
+  EXPECT_EQ(FlyingChairsReader().Open(options)->NumSamples(), 2u);
   options.limit = 0;
   options.split = "test";
-  EXPECT_THROW(FlyingChairsReader().open(options), std::invalid_argument);
+  EXPECT_THROW(FlyingChairsReader().Open(options), std::invalid_argument);
   options.split = "";
   options.pass = "clean";
-  EXPECT_THROW(FlyingChairsReader().open(options), std::invalid_argument);
+  EXPECT_THROW(FlyingChairsReader().Open(options), std::invalid_argument);
   options.pass = "";
   options.tasks = {TaskKind::kStereo};
-  EXPECT_THROW(FlyingChairsReader().open(options), std::invalid_argument);
+  EXPECT_THROW(FlyingChairsReader().Open(options), std::invalid_argument);
   options.tasks = {TaskKind::kFlow, TaskKind::kPosed};
-  EXPECT_THROW(FlyingChairsReader().open(options), std::invalid_argument);
+  EXPECT_THROW(FlyingChairsReader().Open(options), std::invalid_argument);
   options.tasks = {TaskKind::kFlow};
-  EXPECT_EQ(FlyingChairsReader().open(options)->NumSamples(), 6u);
+  EXPECT_EQ(FlyingChairsReader().Open(options)->NumSamples(), 6u);
 
   // An explicit split file wins over the shipped one.
   const fs::path other = root.parent_path() / "chairs_split.txt";
   WriteFileBytes(other, AsBytes("2 2 2 2 2 1\n"));
   options.split_file = other;
   options.split = "train";
-  const auto train = FlyingChairsReader().open(options);
+  const auto train = FlyingChairsReader().Open(options);
   ASSERT_EQ(train->NumSamples(), 1u);
   EXPECT_EQ(train->Describe(0).key, "flyingchairs_00006_1_2");
   WriteFileBytes(other, AsBytes("1 1 1 1 1 1\n"));
   options.split = "val";
-  ExpectFileError([&] { FlyingChairsReader().open(options); },
+  ExpectFileError([&] { FlyingChairsReader().Open(options); },
                   "chairs_split.txt",
                   "lists no pair of data as --split val");
   options.split = "train";
   // Too short for pair 6: the file is named.
   WriteFileBytes(other, AsBytes("1 1 1\n"));
-  ExpectFileError([&] { FlyingChairsReader().open(options); },
+  ExpectFileError([&] { FlyingChairsReader().Open(options); },
                   "chairs_split.txt",
                   "holds 3 entries");
   WriteFileBytes(other, AsBytes("1 3 1 1 1 1\n"));
-  ExpectFileError([&] { FlyingChairsReader().open(options); },
+  ExpectFileError([&] { FlyingChairsReader().Open(options); },
                   "chairs_split.txt",
                   "entry 2 is '3'");
 

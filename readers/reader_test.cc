@@ -241,14 +241,13 @@ TEST(DatasetReader, ReadersRejectSamplesLinkedFromOutsideTheRoot) {
     SynthOptions synth;
     synth.out = root;
     synth.frames = 2;
-    FlyingChairsReader().synth(synth);
+    FlyingChairsReader().Synth(synth);
     fs::create_directories(base / "elsewhere");
     fs::rename(root / "data", base / "elsewhere" / "data");
     fs::create_directory_symlink(base / "elsewhere" / "data", root / "data");
     ReaderOptions options;
     options.root = base / "chairs";
-    const auto source =
-        ConfineToRoot(FlyingChairsReader().open(options), options);
+    const auto source = FlyingChairsReader().Open(options);
     ASSERT_GT(source->NumSamples(), 0u);
     for (size_t i = 0; i < source->NumSamples(); ++i) {
       try {
@@ -264,8 +263,7 @@ TEST(DatasetReader, ReadersRejectSamplesLinkedFromOutsideTheRoot) {
       }
     }
     options.follow_symlinks = true;
-    const auto followed =
-        ConfineToRoot(FlyingChairsReader().open(options), options);
+    const auto followed = FlyingChairsReader().Open(options);
     EXPECT_NO_THROW((void)followed->Convert(0));
   }
   {

@@ -61,13 +61,7 @@ const Reader* Legacy(const LegacyFacts& facts, const DatasetReader& reader) {
 // the evaluation sets: one line each.
 const std::vector<const Reader*>& Registry() {
   static const std::vector<const Reader*> readers = {
-      Legacy({"flyingchairs",
-              "FlyingChairs",
-              kTrain,
-              {kFlow},
-              "data/NNNNN_img1.ppm, _img2.ppm, _flow.flo; "
-              "FlyingChairs_train_val.txt split"},
-             FlyingChairsReader()),
+      &FlyingChairsReader(),
       Legacy({"flyingthings3d",
               "FlyingThings3D",
               kTrain,
@@ -82,12 +76,7 @@ const std::vector<const Reader*>& Registry() {
               "SceneFlow layout per scene: frames, optical_flow and disparity "
               "PFM, camera_data.txt"},
              MonkaaReader()),
-      Legacy({"autoflow",
-              "AutoFlow",
-              kTrain,
-              {kFlow},
-              "static_40k_png_<k>_of_4/<sample>/im0.png, im1.png, forward.flo"},
-             AutoFlowReader()),
+      &AutoFlowReader(),
       Legacy({"dynamic_replica",
               "Dynamic Replica",
               kTrain,
@@ -126,20 +115,8 @@ const std::vector<const Reader*>& Registry() {
              Vkitti2Reader()),
       &HypersimReader(),
       &MegaDepthReader(),
-      Legacy({"crestereo",
-              "CREStereo",
-              kTrain,
-              {kStereo},
-              "<subset>/<uuid>_left.jpg, _right.jpg, _left.disp.png, "
-              "_right.disp.png (uint16 / 32)"},
-             CreStereoReader()),
-      Legacy({"fallingthings",
-              "FallingThings",
-              kTrain,
-              {kStereo},
-              "<scene>/NNNNNN.left.jpg, .right.jpg, .left.depth.png, "
-              "_camera_settings.json"},
-             FallingThingsReader()),
+      &CreStereoReader(),
+      &FallingThingsReader(),
       Legacy({"sintel",
               "MPI Sintel",
               kEval,

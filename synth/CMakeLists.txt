@@ -5,6 +5,7 @@ panconvert_add_library(panconvert_synth
   SRCS
     ray_caster.h ray_caster.cc
     synth_scene.h synth_scene.cc
+    dense_flow.h dense_flow.cc
     synthetic_check.h synthetic_check.cc
   PUBLIC_LINK_LIBS
     panconvert_formats panconvert_core opencv_imgcodecs
@@ -16,7 +17,11 @@ panconvert_add_library(panconvert_synth
 # optimised; the GCC build tests it as it is (ray_caster_test).
 # One generator per dataset (or family of datasets sharing a layout).
 set(PANCONVERT_SYNTH_GENERATORS
-  eth3d)
+  autoflow
+  crestereo
+  eth3d
+  fallingthings
+  flyingchairs)
 foreach(name ${PANCONVERT_SYNTH_GENERATORS})
   target_sources(panconvert_synth PRIVATE ${name}.h ${name}.cc)
 endforeach()
