@@ -175,7 +175,10 @@ TEST(CreStereo, EnumeratesSubsetsCamerasAndKeys) {
   EXPECT_THROW(CreStereoReader().Open(options), std::invalid_argument);
   options.tasks = {TaskKind::kStereo, TaskKind::kPosed};
   EXPECT_THROW(CreStereoReader().Open(options), std::invalid_argument);
+  // A task the reader does not emit is an error even beside stereo.
   options.tasks = {TaskKind::kFlow, TaskKind::kStereo};
+  EXPECT_THROW(CreStereoReader().Open(options), std::invalid_argument);
+  options.tasks = {TaskKind::kStereo};
   EXPECT_EQ(CreStereoReader().Open(options)->NumSamples(), 10u);
   options.tasks = {};
   options.pass = "final";
@@ -217,6 +220,19 @@ TEST(CreStereo, BadInputNamesTheFile) {
   WriteFileBytes(right_disp,
                  EncodePng(cv::Mat(36, 64, CV_16UC1, cv::Scalar(64))));
   EXPECT_THROW(source->Convert(1), SampleError);
+}
+
+// A pair is found by any of its files: without its left image both its
+// samples are still enumerated and are rejects naming the missing file.
+TEST(CreStereo, MissingLeftImageIsRejectNamingIt) {
+  const fs::path root = SynthRoot(1);
+  const std::string left = Open(root)->Describe(0).source_paths[0];
+  ASSERT_NE(left.find("_left.jpg"), std::string::npos) << left;
+  fs::remove(root / left);
+  const auto source = Open(root);
+  ASSERT_EQ(source->NumSamples(), 2u);
+  ExpectFileError([&] { source->Convert(0); }, left, "");
+  ExpectFileError([&] { source->Convert(1); }, left, "");
 }
 
 TEST(CreStereo, PipelineWritesReadableShards) {

@@ -192,11 +192,27 @@ TEST(FallingThings, EnumeratesSplitsCamerasAndFrames) {
   EXPECT_THROW(FallingThingsReader().Open(options), std::invalid_argument);
   options.tasks = {TaskKind::kStereo, TaskKind::kPosed};
   EXPECT_THROW(FallingThingsReader().Open(options), std::invalid_argument);
+  // A task the reader does not emit is an error even beside stereo.
   options.tasks = {TaskKind::kFlow, TaskKind::kStereo};
+  EXPECT_THROW(FallingThingsReader().Open(options), std::invalid_argument);
+  options.tasks = {TaskKind::kStereo};
   EXPECT_EQ(FallingThingsReader().Open(options)->NumSamples(), 8u);
   fs::remove_all(root / "single");
   ExpectFileError(
       [&] { Open(root, "single"); }, root.string(), "for --split single");
+}
+
+// A frame is found by any of its files: without its left image both its
+// samples are still enumerated and are rejects naming the missing file.
+TEST(FallingThings, MissingLeftImageIsRejectNamingIt) {
+  const fs::path root = SynthRoot(1, 1);
+  const std::string left = "mixed/kitchen_0/000000.left.jpg";
+  ASSERT_EQ(Open(root)->Describe(0).source_paths[0], left);
+  fs::remove(root / left);
+  const auto source = Open(root);
+  ASSERT_EQ(source->NumSamples(), 2u);
+  ExpectFileError([&] { source->Convert(0); }, left, "");
+  ExpectFileError([&] { source->Convert(1); }, left, "");
 }
 
 TEST(FallingThings, BadInputNamesTheFile) {
