@@ -133,15 +133,12 @@ class AutoFlow final : public EntryReader<AutoFlowEntry> {
       const ReaderOptions& options) const override;
   SampleParts Convert(const AutoFlowEntry& entry) const override;
   nlohmann::json ByteOptions(const ReaderOptions& options) const override {
+    nlohmann::json bytes = DefaultByteOptions(spec(), options);
     const fs::path split_path = FindSplitFile(options);
-    return {
-        {"tasks", {"flow"}},
-        {"split", options.split.empty() ? "all" : options.split},
-        {"split_file",
-         split_path.empty() ? std::string("none")
-                            : split_path.filename().generic_string()},
-        {"limit", options.limit},
-    };
+    bytes["split_file"] = split_path.empty()
+                              ? std::string("none")
+                              : split_path.filename().generic_string();
+    return bytes;
   }
 };
 

@@ -105,18 +105,16 @@ CreStereoEntry MakeEntry(const ReaderOptions& options,
                          const std::string& stem,
                          StereoReference reference) {
   const bool left = reference == StereoReference::kLeft;
-  const std::string key_l2r = MakeSampleKey(stem + "_l2r");
-  const std::string key_r2l = MakeSampleKey(stem + "_r2l");
-  const std::string view0 = left ? "_left" : "_right";
-  const std::string view1 = left ? "_right" : "_left";
+  const std::string own = base.string() + (left ? "_left" : "_right");
+  const std::string other = base.string() + (left ? "_right" : "_left");
   CreStereoEntry entry;
   entry.reference = reference;
   entry.subset = subset;
-  entry.image0 = fs::path(base.string() + view0 + ".jpg");
-  entry.image1 = fs::path(base.string() + view1 + ".jpg");
-  entry.disparity = fs::path(base.string() + view0 + ".disp.png");
-  entry.reverse_key = left ? key_r2l : key_l2r;
-  entry.planned.key = left ? key_l2r : key_r2l;
+  entry.image0 = fs::path(own + ".jpg");
+  entry.image1 = fs::path(other + ".jpg");
+  entry.disparity = fs::path(own + ".disp.png");
+  entry.planned.key = MakeSampleKey(stem + (left ? "_l2r" : "_r2l"));
+  entry.reverse_key = MakeSampleKey(stem + (left ? "_r2l" : "_l2r"));
   entry.planned.task = TaskKind::kStereo;
   entry.planned.source_paths = {RelativeToRoot(options.root, entry.image0),
                                 RelativeToRoot(options.root, entry.image1),

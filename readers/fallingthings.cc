@@ -209,19 +209,17 @@ FatEntry MakeEntry(const ReaderOptions& options,
                    const std::string& stem,
                    StereoReference reference) {
   const bool left = reference == StereoReference::kLeft;
-  const std::string key_l2r = MakeSampleKey(stem + "_l2r");
-  const std::string key_r2l = MakeSampleKey(stem + "_r2l");
-  const std::string view0 = left ? ".left" : ".right";
-  const std::string view1 = left ? ".right" : ".left";
+  const fs::path own = folder / (frame + (left ? ".left" : ".right"));
+  const fs::path other = folder / (frame + (left ? ".right" : ".left"));
   FatEntry entry;
   entry.reference = reference;
   entry.split = split;
   entry.settings = folder / kSettingsName;
-  entry.image0 = folder / (frame + view0 + ".jpg");
-  entry.image1 = folder / (frame + view1 + ".jpg");
-  entry.depth = folder / (frame + view0 + ".depth.png");
-  entry.reverse_key = left ? key_r2l : key_l2r;
-  entry.planned.key = left ? key_l2r : key_r2l;
+  entry.image0 = fs::path(own.string() + ".jpg");
+  entry.image1 = fs::path(other.string() + ".jpg");
+  entry.depth = fs::path(own.string() + ".depth.png");
+  entry.planned.key = MakeSampleKey(stem + (left ? "_l2r" : "_r2l"));
+  entry.reverse_key = MakeSampleKey(stem + (left ? "_r2l" : "_l2r"));
   entry.planned.task = TaskKind::kStereo;
   entry.planned.source_paths = {RelativeToRoot(options.root, entry.image0),
                                 RelativeToRoot(options.root, entry.image1),

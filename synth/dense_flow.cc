@@ -1,5 +1,9 @@
 #include "synth/dense_flow.h"
 
+#include "synth/synth_scene.h"
+
+#include <vector>
+
 namespace panconvert {
 
 FlowField DenseRenderedFlow(const CorrespondenceResult& match) {
@@ -24,6 +28,31 @@ FlowField DenseRenderedFlow(const CorrespondenceResult& match) {
     }
   }
   return flo;
+}
+
+RenderedFlowPair RenderFlowPair(const Scene& scene,
+                                uint64_t seed,
+                                int index,
+                                int width,
+                                int height,
+                                double focal_px) {
+  PinholeCamera pinhole;
+  pinhole.width = width;
+  pinhole.height = height;
+  pinhole.fx = pinhole.fy = focal_px;
+  pinhole.cx = (width - 1) / 2.0;
+  pinhole.cy = (height - 1) / 2.0;
+  SynthTrajectoryOptions motion;
+  motion.step = 0.12;
+  motion.turn_degrees = 1.5;
+  const std::vector<Rigid3d> poses = SynthTrajectory(seed, index, 2, motion);
+  const RayCastCamera camera0(pinhole, poses[0]);
+  const RayCastCamera camera1(pinhole, poses[1]);
+  RenderedFlowPair pair;
+  pair.image0 = Render(scene, camera0).image;
+  pair.image1 = Render(scene, camera1).image;
+  pair.flow = DenseRenderedFlow(Correspondence(scene, camera0, camera1));
+  return pair;
 }
 
 }  // namespace panconvert

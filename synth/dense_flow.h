@@ -1,11 +1,15 @@
 #pragma once
 
-// The dense flow of rendered optical-flow datasets (FlyingChairs, AutoFlow):
-// their renderers give every pixel whose point lies in front of the second
-// camera a flow vector, occluded and out-of-view pixels included.
+// The independent pairs of rendered optical-flow datasets (FlyingChairs,
+// AutoFlow): two views of the synthetic scene a short camera move apart,
+// with the dense flow their renderers give, every pixel whose point lies in
+// front of the second camera holding a vector (occluded and out-of-view
+// pixels included).
 
 #include "core/types.h"
 #include "synth/ray_caster.h"
+
+#include <cstdint>
 
 namespace panconvert {
 
@@ -13,5 +17,21 @@ namespace panconvert {
 // kOccluded (float32); elsewhere (no surface, behind the target camera) the
 // pixel is invalid with flow (0, 0), a Middlebury unknown once written.
 FlowField DenseRenderedFlow(const CorrespondenceResult& match);
+
+struct RenderedFlowPair {
+  cv::Mat image0, image1;  // CV_8UC3 renders
+  FlowField flow;          // DenseRenderedFlow of image0 -> image1
+};
+
+// Pair `index` of `scene` (MakeSynthScene(seed)): its own two-pose camera
+// move, larger than the trajectory default as the objects of these datasets
+// move several pixels, seen by a centred pinhole of the given size and focal
+// length (these datasets ship no intrinsics).
+RenderedFlowPair RenderFlowPair(const Scene& scene,
+                                uint64_t seed,
+                                int index,
+                                int width,
+                                int height,
+                                double focal_px);
 
 }  // namespace panconvert
