@@ -10,11 +10,7 @@ panconvert_add_library(panconvert_synth
   PUBLIC_LINK_LIBS
     panconvert_formats panconvert_core opencv_imgcodecs
 )
-# The ray caster renders the synthetic scenes that the tests check conversions
-# against; under the sanitizers at -O1 it was two thirds of the converter tests'
-# time (Eigen's 3-vector products left as calls, each access checked). It reads
-# no input from outside, so the sanitizer build compiles it uninstrumented and
-# optimised; the GCC build tests it as it is (ray_caster_test).
+
 # One generator per dataset (or family of datasets sharing a layout).
 set(PANCONVERT_SYNTH_GENERATORS
   autoflow crestereo eth3d fallingthings flyingchairs hypersim megadepth)
@@ -22,6 +18,11 @@ foreach(name ${PANCONVERT_SYNTH_GENERATORS})
   target_sources(panconvert_synth PRIVATE ${name}.h ${name}.cc)
 endforeach()
 
+# The ray caster renders the synthetic scenes that the tests check conversions
+# against; under the sanitizers at -O1 it was two thirds of the converter tests'
+# time (Eigen's 3-vector products left as calls, each access checked). It reads
+# no input from outside, so the sanitizer build compiles it uninstrumented and
+# optimised; the GCC build tests it as it is (ray_caster_test).
 if(PANCONVERT_SANITIZE)
   set_source_files_properties(ray_caster.cc PROPERTIES
     SKIP_PRECOMPILE_HEADERS ON
