@@ -3,11 +3,13 @@ find_package(ZLIB REQUIRED)  # PNG chunk CRCs (Debian zlib1g-dev)
 panconvert_add_library(panconvert_formats
   SRCS
     array.h array.cc
+    arrow_ipc.h
     binary_io.h binary_io.cc
     camera_text.h camera_text.cc
     colmap_model.h colmap_model.cc
     exr.h exr.cc
     file_error.h file_error.cc
+    flatbuffer.h flatbuffer.cc
     flo.h flo.cc
     format_registry.h format_registry.cc
     half.h half.cc
@@ -19,6 +21,8 @@ panconvert_add_library(panconvert_formats
     json_metadata.h json_metadata.cc
     npy.h npy.cc
     pfm.h pfm.cc
+    pyarrow_legacy.h pyarrow_legacy.cc
+    pyarrow_legacy_writer.h pyarrow_legacy_writer.cc
     png16.h png16.cc
     png_decode.h png_decode.cc
     scalar_field.h
@@ -33,7 +37,8 @@ panconvert_add_library(panconvert_formats
 if(PANCONVERT_TESTS)
   foreach(name
       camera_text colmap_model corrupt_input exr flo format_registry half
-      hypersim_csv image json_metadata npy pfm png16 png_decode sintel)
+      hypersim_csv image json_metadata npy pfm png16 png_decode pyarrow_legacy
+      sintel)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_formats)
   endforeach()
   # Writes chunk layouts with the HDF5 API itself.

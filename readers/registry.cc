@@ -109,14 +109,7 @@ const std::vector<const Reader*>& Registry() {
               "MOVi-style exported frames: rgba PNG, uint16 flow PNG with "
               "data_ranges.json, distance depth, Blender cameras"},
              KubricReader()),
-      Legacy(
-          {"cvo",
-           "CVO",
-           kTrain,
-           {kFlow},
-           "LMDB cvo_train/cvo_test.lmdb, pyarrow-legacy arrays read natively; "
-           "adjacent + from-frame-0 flows, both directions; clean/final"},
-          CvoReader()),
+      &CvoReader(),
       Legacy({"vkitti2",
               "Virtual KITTI 2",
               kTrain,

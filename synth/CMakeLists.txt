@@ -16,10 +16,16 @@ panconvert_add_library(panconvert_synth
 # optimised; the GCC build tests it as it is (ray_caster_test).
 # One generator per dataset (or family of datasets sharing a layout).
 set(PANCONVERT_SYNTH_GENERATORS
-  eth3d)
+  cvo eth3d)
 foreach(name ${PANCONVERT_SYNTH_GENERATORS})
   target_sources(panconvert_synth PRIVATE ${name}.h ${name}.cc)
 endforeach()
+
+# The CVO generator writes LMDB files through liblmdb (Debian liblmdb-dev).
+find_path(LMDB_INCLUDE_DIR lmdb.h REQUIRED)
+find_library(LMDB_LIBRARY lmdb REQUIRED)
+target_include_directories(panconvert_synth PRIVATE ${LMDB_INCLUDE_DIR})
+target_link_libraries(panconvert_synth PRIVATE ${LMDB_LIBRARY})
 
 if(PANCONVERT_SANITIZE)
   set_source_files_properties(ray_caster.cc PROPERTIES

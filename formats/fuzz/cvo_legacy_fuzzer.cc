@@ -1,8 +1,9 @@
-// libFuzzer harness: CVO's pyarrow-legacy serialisation parsers
-// (readers/cvo.h ParseLegacyNdarray / IntList / StringList). They throw
-// LegacyFormatError on anything they do not accept; everything else is a bug.
+// libFuzzer harness: pyarrow's legacy serialisation parsers (CVO's values;
+// formats/pyarrow_legacy.h ParseLegacyNdarray / IntList / StringList). They
+// throw LegacyFormatError on anything they do not accept; anything else is a
+// bug.
 #include "formats/fuzz/fuzz_util.h"
-#include "readers/cvo.h"
+#include "formats/pyarrow_legacy.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace panconvert;

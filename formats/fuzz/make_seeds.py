@@ -5,7 +5,7 @@ Standard library only. Run from anywhere: python3 formats/fuzz/make_seeds.py
 corpus/exr/small.exr is not written here: it was produced once by
 panconvert::EncodeExr (a 4x3 image with one half and one float channel).
 Likewise corpus/cvo_legacy/* were written once by SerializeLegacyNdarray /
-SerializeLegacyIntList / SerializeLegacyStringList (readers/cvo.h; a 2x3x3
+SerializeLegacyIntList / SerializeLegacyStringList (formats/pyarrow_legacy_writer.h; a 2x3x3
 uint8 and a 2x2x2 float32 array, [0, 1, 2, 1000000], three keys), and
 corpus/recipe/panmatch.json and synthetic-mini.json are copies of manifests/.
 The files with 40-hex-digit names are fuzzer-generated inputs kept by the
