@@ -7,10 +7,8 @@
 #include "formats/image.h"
 #include "formats/json_metadata.h"
 #include "formats/png16.h"
-#include "synth/ray_caster.h"
-#include "synth/synth_scene.h"
+#include "synth/kubric.h"
 
-#include <Eigen/Geometry>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -22,6 +20,7 @@
 #include <map>
 #include <optional>
 #include <regex>
+#include <set>
 #include <stdexcept>
 
 namespace panconvert {
@@ -115,23 +114,33 @@ fs::path BackwardFlowPath(const fs::path& dir, int f) {
   return dir / ("backward_flow_" + Frame(f) + ".png");
 }
 
-// Frame numbers of rgba_NNNNN.png, sorted.
+// Frame numbers of a video: those of any of its per-frame files
+// (rgba_, forward_flow_, backward_flow_NNNNN.png, depth_NNNNN.tiff), sorted,
+// so that a frame whose image is missing is still planned and its samples
+// become rejects naming the image.
 std::vector<int> ListFrames(const fs::path& dir) {
-  static const std::regex pattern("rgba_([0-9]{5,9})\\.png");
-  std::vector<int> frames;
+  static const std::regex pattern(
+      "(?:rgba|forward_flow|backward_flow)_([0-9]{5,9})\\.png|"
+      "depth_([0-9]{5,9})\\.tiff");
+  std::set<int> frames;
   for (const fs::path& path : ListDirectory(dir)) {
     std::smatch match;
     const std::string name = path.filename().string();
     if (std::regex_match(name, match, pattern)) {
-      frames.push_back(std::stoi(match[1].str()));
+      frames.insert(std::stoi(match[match[1].matched ? 1 : 2].str()));
     }
   }
-  std::sort(frames.begin(), frames.end());
-  return frames;
+  return {frames.begin(), frames.end()};
 }
 
+// A video folder holds rgba_NNNNN.png frames.
 bool IsVideoDir(const fs::path& dir) {
-  return IsDirectory(dir) && !ListFrames(dir).empty();
+  static const std::regex pattern("rgba_[0-9]{5,9}\\.png");
+  if (!IsDirectory(dir)) return false;
+  const std::vector<fs::path> images = ListDirectory(
+      dir,
+      [](const std::string& name) { return std::regex_match(name, pattern); });
+  return !images.empty();
 }
 
 // The root is one video folder, or holds video folders (ptlflow's
@@ -421,114 +430,6 @@ cv::Size VideoImageSize(const fs::path& dir, const std::vector<int>& frames) {
   throw first_error.value_or(FileError(dir, "holds no rgba_*.png frame"));
 }
 
-class KubricSource : public EntrySampleSource<KubricEntry> {
- public:
-  KubricSource(fs::path root,
-               std::vector<KubricEntry> entries,
-               json byte_options)
-      : EntrySampleSource(std::move(entries), std::move(byte_options)),
-        root_(std::move(root)) {}
-
- protected:
-  Sample ConvertEntry(const KubricEntry& entry) const override {
-    SampleImage image0 = ReadSampleImage(entry.image0);
-    SampleImage image1 = ReadSampleImage(entry.image1);
-    CheckSameSize(
-        image1.size, image0.size, RelativeToRoot(root_, entry.image1));
-    const cv::Size size = image0.size;
-    Sample sample;
-    sample.key = entry.planned.key;
-    json extra;
-    std::string rule;
-    if (entry.kind == PairKind::kPosed) {
-      const PinholeCamera camera = PixelCamera(*entry.camera, size);
-      const cv::Mat depth0 = ReadKubricDistance(entry.depth0, size);
-      const cv::Mat depth1 = ReadKubricDistance(entry.depth1, size);
-      DepthToFlowOptions flow_options;
-      flow_options.occlusion_threshold = kPosedOcclusionThreshold;
-      sample.flow = DepthPoseToFlow(camera,
-                                    depth0,
-                                    camera,
-                                    entry.cam1_from_cam0,
-                                    DepthKind::kRayDistance,
-                                    depth1,
-                                    flow_options)
-                        .flow;
-      rule = kValidRulePosed;
-      extra["T_10"] = PoseMatrixJson(entry.cam1_from_cam0);
-      extra["depth_kind"] = "ray_distance";
-      extra["depth_unit"] = "scene units (m)";
-      extra["pose_unit"] = "scene units (m)";
-      extra["covisibility"] = entry.covisibility;
-      extra["occlusion_threshold"] = kPosedOcclusionThreshold;
-      extra["dynamic_objects"] = "not masked";
-    } else {
-      FlowField field = ReadKubricFlowPng(entry.flow, entry.range);
-      CheckSameSize(size, field.flow.size(), RelativeToRoot(root_, entry.flow));
-      // Stored (delta column, delta row) -> pixels; the backward file holds
-      // the motion t-1 -> t, so t -> t-1 is its negation (kubric#152).
-      const double su = entry.unit == FlowUnit::kNormalized ? size.width : 1.0;
-      const double sv = entry.unit == FlowUnit::kNormalized ? size.height : 1.0;
-      const double sign = entry.kind == PairKind::kBackward ? -1.0 : 1.0;
-      for (int y = 0; y < field.flow.rows; ++y) {
-        cv::Vec2f* f = field.flow.ptr<cv::Vec2f>(y);
-        for (int x = 0; x < field.flow.cols; ++x) {
-          f[x] = cv::Vec2f(static_cast<float>(sign * su * f[x][0]),
-                           static_cast<float>(sign * sv * f[x][1]));
-        }
-      }
-      if (!entry.depth0.empty()) {
-        const cv::Mat depth = ReadKubricDistance(entry.depth0, size);
-        for (int y = 0; y < depth.rows; ++y) {
-          const float* d = depth.ptr<float>(y);
-          uint8_t* v = field.valid.ptr<uint8_t>(y);
-          for (int x = 0; x < depth.cols; ++x) {
-            if (std::isnan(d[x])) v[x] = kInvalid;
-          }
-        }
-      }
-      sample.flow = std::move(field);
-      rule = kValidRuleFlow;
-      extra["direction"] =
-          entry.kind == PairKind::kForward ? "forward" : "backward";
-      extra["flow_file"] =
-          entry.kind == PairKind::kForward
-              ? "forward_flow (t -> t+1)"
-              : "negated backward_flow of img0's frame (t+1 -> t)";
-      extra["flow_unit_stored"] =
-          entry.unit == FlowUnit::kPixels ? "pixels" : "normalized";
-      extra["flow_unit_source"] = entry.unit_source;
-      extra["flow_range"] = {entry.range.min, entry.range.max};
-      extra["background_mask"] = entry.depth0.empty() ? "none" : "depth";
-    }
-    CheckSameSize(
-        size, sample.flow.flow.size(), RelativeToRoot(root_, entry.image0));
-    FinalizeFlowField(sample.flow);
-    sample.image0 = std::move(image0.bytes);
-    sample.image1 = std::move(image1.bytes);
-    sample.image0_ext = image0.ext;
-    sample.image1_ext = image1.ext;
-    sample.meta = BaseSampleMeta(
-        entry.planned, "unsplit", entry.reverse_key, size, size, rule);
-    for (auto it = extra.begin(); it != extra.end(); ++it) {
-      sample.meta[it.key()] = it.value();
-    }
-    sample.meta["camera"] = "rgba";
-    sample.meta["image_format"] = "rgba png (alpha kept as shipped)";
-    if (entry.camera) {
-      const PinholeCamera camera = PixelCamera(*entry.camera, size);
-      sample.meta["camera_model"] = "pinhole";
-      sample.meta["K0"] =
-          CameraMatrixJson(camera.fx, camera.fy, camera.cx, camera.cy);
-      sample.meta["K1"] = sample.meta["K0"];
-    }
-    return sample;
-  }
-
- private:
-  fs::path root_;
-};
-
 uint64_t EstimatedBytes(const cv::Size& size) {
   return uint64_t(size.width) * size.height * (2 * 4 + 9) + 20000;
 }
@@ -579,7 +480,6 @@ void AppendPosedEntries(const fs::path& root,
       e.covisibility = pair.covisibility;
       e.planned.key = forward ? key_ab : key_ba;
       e.reverse_key = forward ? key_ba : key_ab;
-      e.planned.dataset = std::string(kDataset);
       e.planned.task = TaskKind::kPosed;
       e.planned.source_paths = {RelativeToRoot(root, e.image0),
                                 RelativeToRoot(root, e.image1),
@@ -592,7 +492,6 @@ void AppendPosedEntries(const fs::path& root,
     }
   }
   PlannedSample base;
-  base.dataset = std::string(kDataset);
   base.task = TaskKind::kPosed;
   base.group = video.name;
   base.estimated_bytes = EstimatedBytes(size);
@@ -606,16 +505,292 @@ void AppendPosedEntries(const fs::path& root,
                          [&](int i) { return Frame(posed[i]); }));
 }
 
-std::unique_ptr<SampleSource> OpenKubric(const ReaderOptions& options) {
-  CheckDatasetRoot(options.root, kDataset);
-  if (options.tasks.count(TaskKind::kStereo) > 0) {
-    throw std::invalid_argument(
-        "kubric has no stereo pairs (one camera); use --tasks flow,posed");
+// The files every sample of a video shares, read once: an unreadable one
+// turns the samples that need it into rejects naming it, not the run into a
+// stop.
+struct VideoShared {
+  cv::Size size;
+  std::optional<KubricCamera> camera;
+  std::optional<FileError> camera_error;  // the camera or the image size
+};
+
+VideoShared ReadVideoShared(const Video& video,
+                            const std::vector<int>& frames) {
+  VideoShared shared;
+  try {
+    shared.size = VideoImageSize(video.dir, frames);
+    const fs::path metadata = video.dir / "metadata.json";
+    if (IsRegularFile(metadata)) shared.camera = ReadKubricCamera(metadata);
+  } catch (const FileError& e) {
+    shared.camera_error = e;
+    shared.camera.reset();
   }
-  const DatasetReader& reader = KubricReader();
-  CheckChoice(kDataset, "split", options.split, reader.splits);
-  CheckChoice(kDataset, "pass", options.pass, reader.passes);
-  CheckChoice(kDataset, "camera", options.camera, reader.cameras);
+  return shared;
+}
+
+// The flow unit and ranges of a video's data_ranges.json; `error` set (when
+// not already) when it cannot be read or decided.
+struct VideoFlowRanges {
+  std::map<std::string, KubricRange> ranges;
+  FlowUnit unit{};
+  std::string unit_source;
+};
+
+VideoFlowRanges ReadVideoFlowRanges(const fs::path& ranges_path,
+                                    const std::string& pass,
+                                    std::optional<FileError>& error) {
+  VideoFlowRanges out;
+  try {
+    out.ranges = ReadKubricDataRanges(ranges_path);
+    out.unit = DecideFlowUnit(out.ranges, ranges_path, pass, out.unit_source);
+  } catch (const FileError& e) {
+    if (!error) error = e;
+  }
+  return out;
+}
+
+// Consecutive frames: forward_flow_t (t -> t+1) and backward_flow_(t+1)
+// negated (t+1 -> t). The last forward and first backward files point at
+// frames outside the video and are not used.
+std::vector<std::pair<int, int>> ConsecutiveFrames(
+    const std::vector<int>& frames) {
+  std::vector<std::pair<int, int>> consecutive;
+  for (size_t i = 0; i + 1 < frames.size(); ++i) {
+    if (frames[i + 1] == frames[i] + 1) {
+      consecutive.emplace_back(frames[i], frames[i + 1]);
+    }
+  }
+  return consecutive;
+}
+
+// The flow entries of one video (rejects naming the shared file that
+// cannot be read).
+void AppendFlowEntries(const fs::path& root,
+                       const Video& video,
+                       const std::vector<int>& frames,
+                       const VideoShared& shared,
+                       const std::string& pass,
+                       std::vector<KubricEntry>& entries) {
+  const std::vector<std::pair<int, int>> consecutive =
+      ConsecutiveFrames(frames);
+  bool any_flow = false;
+  for (const auto& [a, b] : consecutive) {
+    any_flow = any_flow || IsRegularFile(ForwardFlowPath(video.dir, a)) ||
+               IsRegularFile(BackwardFlowPath(video.dir, b));
+  }
+  if (!any_flow) return;
+  const fs::path ranges_path = video.dir / "data_ranges.json";
+  std::optional<FileError> flow_error = shared.camera_error;
+  const VideoFlowRanges ranges =
+      ReadVideoFlowRanges(ranges_path, pass, flow_error);
+  auto range_of = [&](const char* name) {
+    const auto it = ranges.ranges.find(name);
+    if (it == ranges.ranges.end()) {
+      if (!flow_error) {
+        flow_error =
+            FileError(ranges_path,
+                      std::string("has no \"") + name + "\" range but " + name +
+                          "_*.png files exist");
+      }
+      return KubricRange();
+    }
+    return it->second;
+  };
+  auto relative = [&](const fs::path& path) {
+    return RelativeToRoot(root, path);
+  };
+  const std::string prefix = std::string(kDataset) + "_" + video.name;
+  const size_t first_flow = entries.size();
+  for (const auto& [a, b] : consecutive) {
+    const bool has_forward = IsRegularFile(ForwardFlowPath(video.dir, a));
+    const bool has_backward = IsRegularFile(BackwardFlowPath(video.dir, b));
+    const std::string key_ab =
+        MakeSampleKey(prefix + "_" + Frame(a) + "_" + Frame(b));
+    const std::string key_ba =
+        MakeSampleKey(prefix + "_" + Frame(b) + "_" + Frame(a));
+    for (const bool forward : {true, false}) {
+      if (forward ? !has_forward : !has_backward) continue;
+      KubricEntry e;
+      e.kind = forward ? PairKind::kForward : PairKind::kBackward;
+      const int f0 = forward ? a : b;
+      const int f1 = forward ? b : a;
+      e.image0 = RgbaPath(video.dir, f0);
+      e.image1 = RgbaPath(video.dir, f1);
+      e.flow = forward ? ForwardFlowPath(video.dir, a)
+                       : BackwardFlowPath(video.dir, b);
+      e.range = range_of(forward ? "forward_flow" : "backward_flow");
+      e.unit = ranges.unit;
+      e.unit_source = ranges.unit_source;
+      if (IsRegularFile(DepthPath(video.dir, f0))) {
+        e.depth0 = DepthPath(video.dir, f0);
+      }
+      e.camera = shared.camera;
+      e.planned.key = forward ? key_ab : key_ba;
+      if (forward ? has_backward : has_forward) {
+        e.reverse_key = forward ? key_ba : key_ab;
+      }
+      e.planned.task = TaskKind::kFlow;
+      e.planned.source_paths = {relative(e.image0),
+                                relative(e.image1),
+                                relative(e.flow),
+                                relative(ranges_path)};
+      if (!e.depth0.empty()) {
+        e.planned.source_paths.push_back(relative(e.depth0));
+      }
+      e.planned.group = video.name;
+      e.planned.estimated_bytes = EstimatedBytes(shared.size);
+      entries.push_back(std::move(e));
+    }
+  }
+  if (flow_error) {
+    RejectEntriesFrom(entries,
+                      first_flow,
+                      *flow_error,
+                      SourcePathForReject(root, flow_error->path()),
+                      "every flow pair of " + video.name + " needs it");
+  }
+}
+
+// The posed entries of one video, or the one reject that stands for them
+// when its camera cannot be read.
+void AppendPosedOrReject(const ReaderOptions& options,
+                         const Video& video,
+                         const std::vector<int>& frames,
+                         const VideoShared& shared,
+                         std::vector<KubricEntry>& entries) {
+  const fs::path& root = options.root;
+  if (shared.camera_error) {
+    PlannedSample planned;
+    planned.key = MakeSampleKey(std::string(kDataset) + "_" + video.name +
+                                "_posed_unreadable");
+    planned.task = TaskKind::kPosed;
+    planned.group = video.name;
+    planned.source_paths = {
+        SourcePathForReject(root, shared.camera_error->path())};
+    AppendPlanningRejects(
+        entries,
+        {PlanningReject(std::move(planned),
+                        *shared.camera_error,
+                        "every posed pair of " + video.name +
+                            " is dropped: its pairs cannot be known "
+                            "without it, so this one reject stands for "
+                            "them")});
+    return;
+  }
+  if (!shared.camera) {
+    if (options.tasks.count(TaskKind::kPosed) > 0) {
+      throw FileError(video.dir / "metadata.json",
+                      "not found: posed pairs need the camera of "
+                      "metadata.json");
+    }
+    return;
+  }
+  AppendPosedEntries(root, video, frames, *shared.camera, shared.size, entries);
+}
+
+// Stored (delta column, delta row) -> pixels; the backward file holds the
+// motion t-1 -> t, so t -> t-1 is its negation (kubric#152). Invalid where
+// depth0 (when shipped) has no surface.
+FlowField ReadPairFlow(const KubricEntry& entry, const cv::Size& size) {
+  FlowField field = ReadKubricFlowPng(entry.flow, entry.range);
+  CheckSameSize(size, field.flow.size(), entry.planned.source_paths.at(2));
+  const double su = entry.unit == FlowUnit::kNormalized ? size.width : 1.0;
+  const double sv = entry.unit == FlowUnit::kNormalized ? size.height : 1.0;
+  const double sign = entry.kind == PairKind::kBackward ? -1.0 : 1.0;
+  for (int y = 0; y < field.flow.rows; ++y) {
+    cv::Vec2f* f = field.flow.ptr<cv::Vec2f>(y);
+    for (int x = 0; x < field.flow.cols; ++x) {
+      f[x] = cv::Vec2f(static_cast<float>(sign * su * f[x][0]),
+                       static_cast<float>(sign * sv * f[x][1]));
+    }
+  }
+  if (!entry.depth0.empty()) {
+    const cv::Mat depth = ReadKubricDistance(entry.depth0, size);
+    for (int y = 0; y < depth.rows; ++y) {
+      const float* d = depth.ptr<float>(y);
+      uint8_t* v = field.valid.ptr<uint8_t>(y);
+      for (int x = 0; x < depth.cols; ++x) {
+        if (std::isnan(d[x])) v[x] = kInvalid;
+      }
+    }
+  }
+  return field;
+}
+
+void ConvertPosed(const KubricEntry& entry,
+                  const cv::Size& size,
+                  SampleParts& parts) {
+  const PinholeCamera camera = PixelCamera(*entry.camera, size);
+  const cv::Mat depth0 = ReadKubricDistance(entry.depth0, size);
+  const cv::Mat depth1 = ReadKubricDistance(entry.depth1, size);
+  DepthToFlowOptions flow_options;
+  flow_options.occlusion_threshold = kPosedOcclusionThreshold;
+  parts.flow = DepthPoseToFlow(camera,
+                               depth0,
+                               camera,
+                               entry.cam1_from_cam0,
+                               DepthKind::kRayDistance,
+                               depth1,
+                               flow_options)
+                   .flow;
+  parts.valid_rule = kValidRulePosed;
+  json& meta = parts.meta;
+  meta["T_10"] = PoseMatrixJson(entry.cam1_from_cam0);
+  meta["depth_kind"] = "ray_distance";
+  meta["depth_unit"] = "scene units (m)";
+  meta["pose_unit"] = "scene units (m)";
+  meta["covisibility"] = entry.covisibility;
+  meta["occlusion_threshold"] = kPosedOcclusionThreshold;
+  meta["dynamic_objects"] = "not masked";
+}
+
+void ConvertFlow(const KubricEntry& entry,
+                 const cv::Size& size,
+                 SampleParts& parts) {
+  parts.flow = ReadPairFlow(entry, size);
+  parts.valid_rule = kValidRuleFlow;
+  const bool forward = entry.kind == PairKind::kForward;
+  json& meta = parts.meta;
+  meta["direction"] = forward ? "forward" : "backward";
+  meta["flow_file"] = forward
+                          ? "forward_flow (t -> t+1)"
+                          : "negated backward_flow of img0's frame (t+1 -> t)";
+  meta["flow_unit_stored"] =
+      entry.unit == FlowUnit::kPixels ? "pixels" : "normalized";
+  meta["flow_unit_source"] = entry.unit_source;
+  meta["flow_range"] = {entry.range.min, entry.range.max};
+  meta["background_mask"] = entry.depth0.empty() ? "none" : "depth";
+}
+
+class Kubric final : public EntryReader<KubricEntry> {
+ public:
+  Kubric()
+      : EntryReader(ReaderSpec{
+            .name = kDataset,
+            .display_name = "Kubric",
+            .role = DatasetRole::kTraining,
+            .tasks = {TaskKind::kFlow, TaskKind::kPosed},
+            .layout = "MOVi-style exported frames: rgba PNG, uint16 flow PNG "
+                      "with data_ranges.json, distance depth, Blender cameras",
+            .docs = "docs/datasets/kubric.md",
+            .splits = {},
+            .passes = {kPassAuto, kPassPixels, kPassNormalized},
+            .cameras = {},
+            .cameras_by_name = false,
+            .exclusion_file = false,
+            .split_file = false,
+            .options = {},
+            .synth = &SynthKubric,
+        }) {}
+
+ protected:
+  std::vector<KubricEntry> Enumerate(
+      const ReaderOptions& options) const override;
+  SampleParts Convert(const KubricEntry& entry) const override;
+  json ByteOptions(const ReaderOptions& options) const override;
+};
+
+std::vector<KubricEntry> Kubric::Enumerate(const ReaderOptions& options) const {
   const fs::path& root = options.root;
   const std::vector<Video> videos = FindVideos(root);
   if (videos.empty()) {
@@ -633,143 +808,12 @@ std::unique_ptr<SampleSource> OpenKubric(const ReaderOptions& options) {
                       "has the same key name as " + previous->second.string());
     }
     const std::vector<int> frames = ListFrames(video.dir);
-    const fs::path metadata = video.dir / "metadata.json";
-    // Files every sample of the video shares: an unreadable one turns the
-    // samples that need it into rejects naming it, not the run into a stop.
-    std::optional<FileError> camera_error;  // the camera or the image size
-    cv::Size size;
-    std::optional<KubricCamera> camera;
-    try {
-      size = VideoImageSize(video.dir, frames);
-      if (IsRegularFile(metadata)) camera = ReadKubricCamera(metadata);
-    } catch (const FileError& e) {
-      camera_error = e;
-      camera.reset();
-    }
-    const std::string prefix = std::string(kDataset) + "_" + video.name;
-    auto relative = [&](const fs::path& path) {
-      return RelativeToRoot(root, path);
-    };
-
+    const VideoShared shared = ReadVideoShared(video, frames);
     if (options.WantsTask(TaskKind::kFlow)) {
-      // Consecutive frames: forward_flow_t (t -> t+1) and backward_flow_(t+1)
-      // negated (t+1 -> t). The last forward and first backward files point
-      // at frames outside the video and are not used.
-      std::vector<std::pair<int, int>> consecutive;
-      for (size_t i = 0; i + 1 < frames.size(); ++i) {
-        if (frames[i + 1] == frames[i] + 1) {
-          consecutive.emplace_back(frames[i], frames[i + 1]);
-        }
-      }
-      bool any_flow = false;
-      for (const auto& [a, b] : consecutive) {
-        any_flow = any_flow || IsRegularFile(ForwardFlowPath(video.dir, a)) ||
-                   IsRegularFile(BackwardFlowPath(video.dir, b));
-      }
-      if (any_flow) {
-        const fs::path ranges_path = video.dir / "data_ranges.json";
-        std::optional<FileError> flow_error = camera_error;
-        std::map<std::string, KubricRange> ranges;
-        std::string unit_source;
-        FlowUnit unit{};
-        try {
-          ranges = ReadKubricDataRanges(ranges_path);
-          unit = DecideFlowUnit(ranges, ranges_path, options.pass, unit_source);
-        } catch (const FileError& e) {
-          if (!flow_error) flow_error = e;
-        }
-        auto range_of = [&](const char* name) {
-          const auto it = ranges.find(name);
-          if (it == ranges.end()) {
-            if (!flow_error) {
-              flow_error =
-                  FileError(ranges_path,
-                            std::string("has no \"") + name + "\" range but " +
-                                name + "_*.png files exist");
-            }
-            return KubricRange();
-          }
-          return it->second;
-        };
-        const size_t first_flow = entries.size();
-        for (const auto& [a, b] : consecutive) {
-          const bool has_forward = IsRegularFile(ForwardFlowPath(video.dir, a));
-          const bool has_backward =
-              IsRegularFile(BackwardFlowPath(video.dir, b));
-          const std::string key_ab =
-              MakeSampleKey(prefix + "_" + Frame(a) + "_" + Frame(b));
-          const std::string key_ba =
-              MakeSampleKey(prefix + "_" + Frame(b) + "_" + Frame(a));
-          for (const bool forward : {true, false}) {
-            if (forward ? !has_forward : !has_backward) continue;
-            KubricEntry e;
-            e.kind = forward ? PairKind::kForward : PairKind::kBackward;
-            const int f0 = forward ? a : b;
-            const int f1 = forward ? b : a;
-            e.image0 = RgbaPath(video.dir, f0);
-            e.image1 = RgbaPath(video.dir, f1);
-            e.flow = forward ? ForwardFlowPath(video.dir, a)
-                             : BackwardFlowPath(video.dir, b);
-            e.range = range_of(forward ? "forward_flow" : "backward_flow");
-            e.unit = unit;
-            e.unit_source = unit_source;
-            if (IsRegularFile(DepthPath(video.dir, f0))) {
-              e.depth0 = DepthPath(video.dir, f0);
-            }
-            e.camera = camera;
-            e.planned.key = forward ? key_ab : key_ba;
-            if (forward ? has_backward : has_forward) {
-              e.reverse_key = forward ? key_ba : key_ab;
-            }
-            e.planned.dataset = std::string(kDataset);
-            e.planned.task = TaskKind::kFlow;
-            e.planned.source_paths = {relative(e.image0),
-                                      relative(e.image1),
-                                      relative(e.flow),
-                                      relative(ranges_path)};
-            if (!e.depth0.empty()) {
-              e.planned.source_paths.push_back(relative(e.depth0));
-            }
-            e.planned.group = video.name;
-            e.planned.estimated_bytes = EstimatedBytes(size);
-            entries.push_back(std::move(e));
-          }
-        }
-        if (flow_error) {
-          RejectEntriesFrom(entries,
-                            first_flow,
-                            *flow_error,
-                            SourcePathForReject(root, flow_error->path()),
-                            "every flow pair of " + video.name + " needs it");
-        }
-      }
+      AppendFlowEntries(root, video, frames, shared, options.pass, entries);
     }
-    if (options.WantsTask(TaskKind::kPosed) && camera_error) {
-      // No camera, no posed pair of this video: one reject stands for them.
-      PlannedSample planned;
-      planned.key = MakeSampleKey(prefix + "_posed_unreadable");
-      planned.dataset = std::string(kDataset);
-      planned.task = TaskKind::kPosed;
-      planned.group = video.name;
-      planned.source_paths = {SourcePathForReject(root, camera_error->path())};
-      AppendPlanningRejects(
-          entries,
-          {PlanningReject(std::move(planned),
-                          *camera_error,
-                          "every posed pair of " + video.name +
-                              " is dropped: its pairs cannot be known "
-                              "without it, so this one reject stands for "
-                              "them")});
-    } else if (options.WantsTask(TaskKind::kPosed)) {
-      if (!camera) {
-        if (options.tasks.count(TaskKind::kPosed) > 0) {
-          throw FileError(metadata,
-                          "not found: posed pairs need the camera of "
-                          "metadata.json");
-        }
-      } else {
-        AppendPosedEntries(root, video, frames, *camera, size, entries);
-      }
+    if (options.WantsTask(TaskKind::kPosed)) {
+      AppendPosedOrReject(options, video, frames, shared, entries);
     }
   }
   if (entries.empty()) {
@@ -778,13 +822,44 @@ std::unique_ptr<SampleSource> OpenKubric(const ReaderOptions& options) {
                     "needs forward_flow_/backward_flow_*.png of consecutive "
                     "frames; posed needs depth_*.tiff and metadata.json)");
   }
-  ApplyLimit(entries, options.limit);
+  return entries;
+}
+
+SampleParts Kubric::Convert(const KubricEntry& entry) const {
+  SampleParts parts;
+  parts.image0 = ReadSampleImage(entry.image0);
+  parts.image1 = ReadSampleImage(entry.image1);
+  // Before the depth maps are read against img0's size, so that a frame of
+  // another size is named as such.
+  CheckSameSize(
+      parts.image1.size, parts.image0.size, entry.planned.source_paths.at(1));
+  const cv::Size size = parts.image0.size;
+  if (entry.kind == PairKind::kPosed) {
+    ConvertPosed(entry, size, parts);
+  } else {
+    ConvertFlow(entry, size, parts);
+  }
+  parts.split = "unsplit";
+  parts.reverse_key = entry.reverse_key;
+  parts.meta["camera"] = "rgba";
+  parts.meta["image_format"] = "rgba png (alpha kept as shipped)";
+  if (entry.camera) {
+    const PinholeCamera camera = PixelCamera(*entry.camera, size);
+    parts.meta["camera_model"] = "pinhole";
+    parts.meta["K0"] =
+        CameraMatrixJson(camera.fx, camera.fy, camera.cx, camera.cy);
+    parts.meta["K1"] = parts.meta["K0"];
+  }
+  return parts;
+}
+
+json Kubric::ByteOptions(const ReaderOptions& options) const {
   json tasks = json::array();
   for (const TaskKind kind : {TaskKind::kFlow, TaskKind::kPosed}) {
     if (options.WantsTask(kind)) tasks.push_back(TaskKindName(kind));
   }
   const PairSelectionOptions selection;
-  json byte_options = {
+  return {
       {"tasks", tasks},
       {"pass", options.pass.empty() ? std::string(kPassAuto) : options.pass},
       {"limit", options.limit},
@@ -795,258 +870,12 @@ std::unique_ptr<SampleSource> OpenKubric(const ReaderOptions& options) {
         {"pairs_per_frame", selection.pairs_per_frame},
         {"occlusion_threshold", kPosedOcclusionThreshold}}},
   };
-  return std::make_unique<KubricSource>(
-      root, std::move(entries), std::move(byte_options));
-}
-
-// ---------------------------------------------------------------------------
-// Synthetic generator.
-
-constexpr int kSynthSize = 512;         // MOVi full resolution
-constexpr double kSynthFocalMm = 35.0;  // movi_def_worker.py camera
-constexpr double kSynthSensorMm = 32.0;
-
-// A pose as Kubric stores it (float32 position and w, x, y, z quaternion of
-// the Blender c2w), and the exact pose those stored values describe, so that
-// the rendering uses what the files say.
-struct StoredPose {
-  float position[3];
-  float quaternion[4];
-  Rigid3d cam_from_world;
-};
-
-StoredPose StorePose(const Rigid3d& cam_from_world) {
-  const Rigid3d world_from_cv = cam_from_world.Inverse();
-  // X_cv = S X_gl, so world_from_gl = world_from_cv * S (S = S^-1).
-  const Matrix3d world_from_gl =
-      world_from_cv.rotation * OpenCVFromCameraAxes(CameraAxes::kOpenGL);
-  Eigen::Quaterniond q(world_from_gl);
-  if (q.w() < 0) q.coeffs() *= -1.0;
-  StoredPose stored;
-  const double values[4] = {q.w(), q.x(), q.y(), q.z()};
-  for (int k = 0; k < 4; ++k)
-    stored.quaternion[k] = static_cast<float>(values[k]);
-  for (int k = 0; k < 3; ++k) {
-    stored.position[k] = static_cast<float>(world_from_cv.translation[k]);
-  }
-  Rigid3d world_from_blender;
-  world_from_blender.rotation =
-      QuaternionFromCoefficients(Vector4d(stored.quaternion[0],
-                                          stored.quaternion[1],
-                                          stored.quaternion[2],
-                                          stored.quaternion[3]),
-                                 QuaternionOrder::kWXYZ)
-          .toRotationMatrix();
-  world_from_blender.translation =
-      Vector3d(stored.position[0], stored.position[1], stored.position[2]);
-  stored.cam_from_world = CamFromWorldFromNative(
-      world_from_blender, PoseDirection::kWorldFromCam, CameraAxes::kOpenGL);
-  return stored;
-}
-
-// Kubric's (delta_row, delta_col) flow of a correspondence, float32 as
-// Blender gives it: the geometric flow wherever the point lies in front of
-// camera 1 (the vector pass is dense: occluded and out-of-view pixels
-// included), 0 where there is no surface. `sign` -1 gives backward_flow.
-cv::Mat KubricFlow(const CorrespondenceResult& match,
-                   double sign,
-                   double row_scale,
-                   double col_scale) {
-  cv::Mat out(match.flow.size(), CV_32FC2, cv::Scalar(0, 0));
-  for (int y = 0; y < out.rows; ++y) {
-    for (int x = 0; x < out.cols; ++x) {
-      const auto status =
-          static_cast<CorrespondenceStatus>(match.status.at<uint8_t>(y, x));
-      if (status == CorrespondenceStatus::kNoDepth ||
-          status == CorrespondenceStatus::kBehindTarget) {
-        continue;
-      }
-      const cv::Vec2d f = match.flow.at<cv::Vec2d>(y, x);
-      out.at<cv::Vec2f>(y, x) =
-          cv::Vec2f(static_cast<float>(sign * f[1] * row_scale),
-                    static_cast<float>(sign * f[0] * col_scale));
-    }
-  }
-  return out;
-}
-
-// kubric/file_io.py write_flow_batch: one (min, max) over the whole video,
-// stored = uint16((flow - min) * 65535 / (max - min)) in float32 as numpy
-// computes it (astype truncates), R = delta_row, G = delta_col, B = 0.
-void WriteFlowBatch(const fs::path& dir,
-                    const std::string& name,
-                    const std::vector<cv::Mat>& flows,
-                    json& ranges) {
-  float lo = std::numeric_limits<float>::infinity();
-  float hi = -std::numeric_limits<float>::infinity();
-  for (const cv::Mat& flow : flows) {
-    double mn = 0.0, mx = 0.0;
-    cv::minMaxLoc(flow.reshape(1), &mn, &mx);
-    lo = std::min(lo, static_cast<float>(mn));
-    hi = std::max(hi, static_cast<float>(mx));
-  }
-  const float span = hi - lo;
-  for (size_t f = 0; f < flows.size(); ++f) {
-    cv::Mat image(flows[f].size(), CV_16UC3);
-    for (int y = 0; y < image.rows; ++y) {
-      const cv::Vec2f* src = flows[f].ptr<cv::Vec2f>(y);
-      cv::Vec3w* dst = image.ptr<cv::Vec3w>(y);
-      for (int x = 0; x < image.cols; ++x) {
-        uint16_t raw[2];
-        for (int c = 0; c < 2; ++c) {
-          const float v =
-              span > 0.0f ? (src[x][c] - lo) * 65535.0f / span : 0.0f;
-          raw[c] = static_cast<uint16_t>(std::clamp(v, 0.0f, 65535.0f));
-        }
-        dst[x] = cv::Vec3w(0, raw[1], raw[0]);  // BGR: B = 0, G, R
-      }
-    }
-    WriteFileBytes(dir / (name + "_" + Frame(static_cast<int>(f)) + ".png"),
-                   EncodePng(image));
-  }
-  ranges[name] = {{"min", static_cast<double>(lo)},
-                  {"max", static_cast<double>(hi)}};
-}
-
-void SynthKubric(const SynthOptions& options) {
-  if (options.out.empty()) {
-    throw std::invalid_argument("synth kubric: --out is required");
-  }
-  if (options.sequences < 1 || options.frames < 2) {
-    throw std::invalid_argument(
-        "synth kubric needs at least 1 sequence and 2 frames");
-  }
-  const Scene scene = MakeSynthScene(options.seed);
-  PinholeCamera pinhole;
-  pinhole.width = pinhole.height = kSynthSize;
-  pinhole.fx = pinhole.fy = kSynthFocalMm / kSynthSensorMm * kSynthSize;
-  pinhole.cx = pinhole.cy = (kSynthSize - 1) / 2.0;
-  // Camera steps of 0.15 and 1.5 degrees: flows of tens of pixels (MOVi-F's
-  // moving camera), and posed pairs inside the covisibility range.
-  SynthTrajectoryOptions motion;
-  motion.step = 0.15;
-  motion.turn_degrees = 1.5;
-  SynthFrames frames_written(options,
-                             static_cast<uint64_t>(options.sequences) *
-                                 static_cast<uint64_t>(options.frames));
-  for (int s = 0; s < options.sequences; ++s) {
-    // Odd videos use the normalised flow unit of 2021-09 .. 2022-02 renders.
-    const bool normalized = s % 2 == 1;
-    const fs::path dir = options.out / ("video_" + Frame(s).substr(1));
-    std::error_code error;
-    fs::create_directories(dir, error);
-    if (error) throw FileError(dir, "cannot create folder: " + error.message());
-    // The worker moves the camera one frame beyond both ends so the first
-    // backward and last forward flows are defined: poses[0] is frame -1.
-    const std::vector<Rigid3d> trajectory =
-        SynthTrajectory(options.seed, s, options.frames + 2, motion);
-    std::vector<StoredPose> poses;
-    std::vector<RayCastCamera> cameras;
-    for (const Rigid3d& pose : trajectory) {
-      poses.push_back(StorePose(pose));
-      cameras.emplace_back(pinhole, poses.back().cam_from_world);
-    }
-    const double row_scale = normalized ? 1.0 / kSynthSize : 1.0;
-    const double col_scale = normalized ? 1.0 / kSynthSize : 1.0;
-    std::vector<cv::Mat> forward, backward;
-    json positions = json::array(), quaternions = json::array();
-    for (int f = 0; f < options.frames; ++f) {
-      const RayCastCamera& camera = cameras[f + 1];
-      const RenderResult render = Render(scene, camera);
-      cv::Mat rgba;
-      cv::cvtColor(render.image, rgba, cv::COLOR_BGR2BGRA);
-      WriteFileBytes(RgbaPath(dir, f), EncodePng(rgba));
-      // Distance to the camera centre; Blender's background z of 1e10
-      // scaled to a distance as z_to_depth does.
-      cv::Mat distance = render.distance.clone();
-      for (int y = 0; y < distance.rows; ++y) {
-        float* d = distance.ptr<float>(y);
-        for (int x = 0; x < distance.cols; ++x) {
-          if (std::isfinite(d[x])) continue;
-          const Vector3d ray = PixelToRay(pinhole, Vector2d(x, y));
-          d[x] = static_cast<float>(1e10 * ray.norm() / ray.z());
-        }
-      }
-      std::vector<uchar> tiff;
-      cv::imencode(".tiff", distance, tiff, {cv::IMWRITE_TIFF_COMPRESSION, 1});
-      WriteFileBytes(DepthPath(dir, f), ByteSpan(tiff.data(), tiff.size()));
-      forward.push_back(
-          KubricFlow(Correspondence(scene, camera, cameras[f + 2]),
-                     1.0,
-                     row_scale,
-                     col_scale));
-      backward.push_back(KubricFlow(Correspondence(scene, camera, cameras[f]),
-                                    -1.0,
-                                    row_scale,
-                                    col_scale));
-      const StoredPose& pose = poses[f + 1];
-      positions.push_back(
-          {pose.position[0], pose.position[1], pose.position[2]});
-      quaternions.push_back({pose.quaternion[0],
-                             pose.quaternion[1],
-                             pose.quaternion[2],
-                             pose.quaternion[3]});
-      frames_written.Written();
-    }
-    json ranges = json::object();
-    WriteFlowBatch(dir, "forward_flow", forward, ranges);
-    WriteFlowBatch(dir, "backward_flow", backward, ranges);
-    WriteFileBytes(dir / "data_ranges.json", AsBytes(ranges.dump(2)));
-
-    const double f_over_w = kSynthFocalMm / kSynthSensorMm;
-    const Rigid3d last = poses[options.frames].cam_from_world.Inverse();
-    const Matrix3d last_gl =
-        last.rotation * OpenCVFromCameraAxes(CameraAxes::kOpenGL);
-    json world = json::array();
-    for (int r = 0; r < 4; ++r) {
-      json row = json::array();
-      for (int c = 0; c < 4; ++c) {
-        row.push_back(r < 3 ? (c < 3 ? last_gl(r, c) : last.translation[r])
-                            : (c < 3 ? 0.0 : 1.0));
-      }
-      world.push_back(row);
-    }
-    const json metadata = {
-        {"flags",
-         {{"frame_start", 1},
-          {"frame_end", options.frames},
-          {"resolution", kSynthSize},
-          {"seed", options.seed}}},
-        {"metadata",
-         {{"resolution", {kSynthSize, kSynthSize}},
-          {"frame_rate", 12},
-          {"num_frames", options.frames},
-          {"flow_unit_note",
-           normalized ? "synthetic: normalised flow (Kubric 2021-09..2022-02)"
-                      : "synthetic: pixel flow"}}},
-        {"camera",
-         {{"focal_length", kSynthFocalMm},
-          {"sensor_width", kSynthSensorMm},
-          {"field_of_view",
-           2.0 * std::atan2(kSynthSensorMm / 2, kSynthFocalMm)},
-          {"positions", positions},
-          {"quaternions", quaternions},
-          {"K",
-           {{f_over_w, 0.0, -0.5}, {0.0, -f_over_w, -0.5}, {0.0, 0.0, -1.0}}},
-          {"R", world}}},
-        {"instances", json::array()},
-    };
-    WriteFileBytes(dir / "metadata.json", AsBytes(metadata.dump(2)));
-    WriteFileBytes(dir / "events.json",
-                   AsBytes(json{{"collisions", json::array()}}.dump(2)));
-  }
 }
 
 }  // namespace
 
-const DatasetReader& KubricReader() {
-  static const DatasetReader reader{OpenKubric,
-                                    SynthKubric,
-                                    {},
-                                    {kPassAuto, kPassPixels, kPassNormalized},
-                                    {},
-                                    "docs/datasets/kubric.md",
-                                    {TaskKind::kFlow, TaskKind::kPosed}};
+const Reader& KubricReader() {
+  static const Kubric reader;
   return reader;
 }
 

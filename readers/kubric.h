@@ -16,10 +16,10 @@
 // detects the unit from data_ranges.json and refuses to guess when the range
 // is ambiguous: `--pass pixels` or `--pass normalized` then says it.
 
-#include "readers/legacy_reader.h"
+#include "readers/reader.h"
 
 namespace panconvert {
 
-const DatasetReader& KubricReader();
+const Reader& KubricReader();
 
 }  // namespace panconvert

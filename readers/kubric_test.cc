@@ -42,7 +42,7 @@ class Kubric : public ::testing::Test {
     options.seed = kSeed;
     options.sequences = 2;  // video_0000 in pixels, video_0001 normalised
     options.frames = kFrames;
-    KubricReader().synth(options);
+    KubricReader().Synth(options);
   }
   static void TearDownTestSuite() {
     fs::remove_all(*dir_);
@@ -63,7 +63,7 @@ class Kubric : public ::testing::Test {
     options.root = root;
     options.tasks = std::move(tasks);
     options.pass = pass;
-    return KubricReader().open(options);
+    return KubricReader().Open(options);
   }
 
  private:
@@ -361,13 +361,13 @@ TEST_F(Kubric, EnumerationKeysTasksAndOptions) {
   limited.root = Root();
   limited.tasks = {TaskKind::kFlow};
   limited.limit = 3;
-  EXPECT_EQ(KubricReader().open(limited)->NumSamples(), 3u);
+  EXPECT_EQ(KubricReader().Open(limited)->NumSamples(), 3u);
   EXPECT_THROW(Open(Root(), {TaskKind::kStereo}), std::invalid_argument);
   EXPECT_THROW(Open(Root(), {}, "final"), std::invalid_argument);
   ReaderOptions split;
   split.root = Root();
   split.split = "train";
-  EXPECT_THROW(KubricReader().open(split), std::invalid_argument);
+  EXPECT_THROW(KubricReader().Open(split), std::invalid_argument);
   // Forcing the unit: normalised units scale the pixel video by W and H.
   const auto forced = Open(Root(), {TaskKind::kFlow}, "normalized");
   const Sample pixels = flow->Convert(0);

@@ -88,7 +88,6 @@ const std::map<std::string, std::string>& SelfContainedFiles() {
 const std::set<std::string>& FoundByFirstImage() {
   static const std::set<std::string> datasets = {"flyingthings3d",
                                                  "monkaa",
-                                                 "kubric",
                                                  "crestereo",
                                                  "fallingthings",
                                                  "spring",

@@ -102,13 +102,7 @@ const std::vector<const Reader*>& Registry() {
               "<env>/<Easy|Hard>/PNNN: image_left/right PNG, depth_left/right "
               ".npy (m), flow .npy + mask (left camera), pose_*.txt (c2w NED)"},
              TartanAirReader()),
-      Legacy({"kubric",
-              "Kubric",
-              kTrain,
-              {kFlow, kPosed},
-              "MOVi-style exported frames: rgba PNG, uint16 flow PNG with "
-              "data_ranges.json, distance depth, Blender cameras"},
-             KubricReader()),
+      &KubricReader(),
       &CvoReader(),
       Legacy({"vkitti2",
               "Virtual KITTI 2",
