@@ -10,6 +10,7 @@ panconvert_add_library(panconvert_formats
     exr.h exr.cc
     file_error.h file_error.cc
     flatbuffer.h flatbuffer.cc
+    float_tiff.h float_tiff.cc
     flo.h flo.cc
     format_registry.h format_registry.cc
     half.h half.cc
@@ -36,7 +37,7 @@ panconvert_add_library(panconvert_formats
 
 if(PANCONVERT_TESTS)
   foreach(name
-      camera_text colmap_model corrupt_input exr flo format_registry half
+      camera_text colmap_model corrupt_input exr float_tiff flo format_registry half
       hypersim_csv image json_metadata npy pfm png16 png_decode pyarrow_legacy
       sintel)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_formats)

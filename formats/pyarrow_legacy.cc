@@ -338,6 +338,23 @@ std::vector<PyValue> DecodeSequence(const Column& list,
   return items;
 }
 
+// Element `offset` of a Utf8 / Binary child: offsets buffer 1, data 2.
+std::string StringElement(const Column& child, int32_t offset) {
+  const int32_t begin =
+      BufferValue<int32_t>(child.buffers[1], offset, "string offset");
+  const int32_t end =
+      BufferValue<int32_t>(child.buffers[1], offset + 1, "string offset");
+  if (begin < 0 || end < begin ||
+      static_cast<size_t>(end) > child.buffers[2].size()) {
+    Fail("string element spans [" + std::to_string(begin) + ", " +
+         std::to_string(end) + ") of a " +
+         std::to_string(child.buffers[2].size()) + "-byte buffer");
+  }
+  return std::string(
+      reinterpret_cast<const char*>(child.buffers[2].data()) + begin,
+      static_cast<size_t>(end - begin));
+}
+
 PyValue DecodeUnionElement(const Column& column, int64_t index, int depth) {
   if (depth > kMaxDepth) Fail("value nests deeper than pyarrow writes");
   if (index < 0 || index >= column.length) {
@@ -391,21 +408,9 @@ PyValue DecodeUnionElement(const Column& column, int64_t index, int depth) {
                  tag == kTagString ? fb::kTypeUtf8 : fb::kTypeBinary,
                  0,
                  false);
-      const int32_t begin =
-          BufferValue<int32_t>(child.buffers[1], offset, "string offset");
-      const int32_t end =
-          BufferValue<int32_t>(child.buffers[1], offset + 1, "string offset");
-      if (begin < 0 || end < begin ||
-          static_cast<size_t>(end) > child.buffers[2].size()) {
-        Fail("string element spans [" + std::to_string(begin) + ", " +
-             std::to_string(end) + ") of a " +
-             std::to_string(child.buffers[2].size()) + "-byte buffer");
-      }
       value.kind =
           tag == kTagString ? PyValue::Kind::kString : PyValue::Kind::kBytes;
-      value.text.assign(
-          reinterpret_cast<const char*>(child.buffers[2].data()) + begin,
-          static_cast<size_t>(end - begin));
+      value.text = StringElement(child, offset);
       return value;
     }
     case kTagList:

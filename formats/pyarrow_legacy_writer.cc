@@ -97,6 +97,59 @@ struct WTensor {
   ByteSpan data;
 };
 
+// The Tensor message header of one ndarray: type, shape, row-major
+// strides and the body buffer.
+FbObjectPtr TensorHeader(const WTensor& tensor) {
+  const int64_t element_size = LegacyDTypeSize(tensor.dtype);
+  std::vector<FbObjectPtr> dims;
+  std::vector<int64_t> strides(tensor.shape.size());
+  int64_t stride = element_size;
+  for (size_t k = tensor.shape.size(); k-- > 0;) {
+    strides[k] = stride;
+    stride *= tensor.shape[k];
+  }
+  for (int64_t size : tensor.shape) {
+    dims.push_back(FbTable({FbScalar<int64_t>(fb::kDimSize, size),
+                            FbChild(fb::kDimName, FbString(""))}));
+  }
+  uint8_t type_type = fb::kTypeInt;
+  std::vector<FbField> type_fields;
+  switch (tensor.dtype) {
+    case LegacyDType::kFloat16:
+    case LegacyDType::kFloat32:
+    case LegacyDType::kFloat64:
+      type_type = fb::kTypeFloatingPoint;
+      type_fields.push_back(FbScalar<int16_t>(
+          fb::kFloatPrecision,
+          static_cast<int16_t>(tensor.dtype == LegacyDType::kFloat16   ? 0
+                               : tensor.dtype == LegacyDType::kFloat32 ? 1
+                                                                       : 2)));
+      break;
+    default: {
+      const bool is_signed = tensor.dtype == LegacyDType::kInt8 ||
+                             tensor.dtype == LegacyDType::kInt16 ||
+                             tensor.dtype == LegacyDType::kInt32 ||
+                             tensor.dtype == LegacyDType::kInt64;
+      type_fields.push_back(FbScalar<int32_t>(
+          fb::kIntBitWidth, static_cast<int32_t>(8 * element_size)));
+      type_fields.push_back(
+          FbScalar<uint8_t>(fb::kIntIsSigned, is_signed ? 1 : 0));
+    }
+  }
+  FbField data;  // struct Buffer {offset: long; length: long}
+  data.index = fb::kTensorData;
+  data.align = 8;
+  AppendU64LE(data.inline_bytes, 0);
+  AppendU64LE(data.inline_bytes, tensor.data.size());
+  return FbTable({
+      FbScalar<uint8_t>(fb::kTensorTypeType, type_type),
+      FbChild(fb::kTensorType, FbTable(std::move(type_fields))),
+      FbChild(fb::kTensorShape, FbTables(std::move(dims))),
+      FbChild(fb::kTensorStrides, FbInlineVector(strides, 8)),
+      data,
+  });
+}
+
 Bytes WriteLegacyObject(const WColumn& top,
                         const std::vector<WTensor>& ndarrays) {
   Bytes out;
@@ -132,54 +185,7 @@ Bytes WriteLegacyObject(const WColumn& top,
   PadTo(out, kTensorAlignment);
 
   for (const WTensor& tensor : ndarrays) {
-    const int64_t element_size = LegacyDTypeSize(tensor.dtype);
-    std::vector<FbObjectPtr> dims;
-    std::vector<int64_t> strides(tensor.shape.size());
-    int64_t stride = element_size;
-    for (size_t k = tensor.shape.size(); k-- > 0;) {
-      strides[k] = stride;
-      stride *= tensor.shape[k];
-    }
-    for (int64_t size : tensor.shape) {
-      dims.push_back(FbTable({FbScalar<int64_t>(fb::kDimSize, size),
-                              FbChild(fb::kDimName, FbString(""))}));
-    }
-    uint8_t type_type = fb::kTypeInt;
-    std::vector<FbField> type_fields;
-    switch (tensor.dtype) {
-      case LegacyDType::kFloat16:
-      case LegacyDType::kFloat32:
-      case LegacyDType::kFloat64:
-        type_type = fb::kTypeFloatingPoint;
-        type_fields.push_back(FbScalar<int16_t>(
-            fb::kFloatPrecision,
-            static_cast<int16_t>(tensor.dtype == LegacyDType::kFloat16   ? 0
-                                 : tensor.dtype == LegacyDType::kFloat32 ? 1
-                                                                         : 2)));
-        break;
-      default: {
-        const bool is_signed = tensor.dtype == LegacyDType::kInt8 ||
-                               tensor.dtype == LegacyDType::kInt16 ||
-                               tensor.dtype == LegacyDType::kInt32 ||
-                               tensor.dtype == LegacyDType::kInt64;
-        type_fields.push_back(FbScalar<int32_t>(
-            fb::kIntBitWidth, static_cast<int32_t>(8 * element_size)));
-        type_fields.push_back(
-            FbScalar<uint8_t>(fb::kIntIsSigned, is_signed ? 1 : 0));
-      }
-    }
-    FbField data;  // struct Buffer {offset: long; length: long}
-    data.index = fb::kTensorData;
-    data.align = 8;
-    AppendU64LE(data.inline_bytes, 0);
-    AppendU64LE(data.inline_bytes, tensor.data.size());
-    const FbObjectPtr header = FbTable({
-        FbScalar<uint8_t>(fb::kTensorTypeType, type_type),
-        FbChild(fb::kTensorType, FbTable(std::move(type_fields))),
-        FbChild(fb::kTensorShape, FbTables(std::move(dims))),
-        FbChild(fb::kTensorStrides, FbInlineVector(strides, 8)),
-        data,
-    });
+    const FbObjectPtr header = TensorHeader(tensor);
     AppendMessage(out,
                   fb::kHeaderTensor,
                   header,

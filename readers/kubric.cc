@@ -4,6 +4,7 @@
 #include "core/pair_selection.h"
 #include "core/pose.h"
 #include "formats/file_error.h"
+#include "formats/float_tiff.h"
 #include "formats/image.h"
 #include "formats/json_metadata.h"
 #include "formats/png16.h"
@@ -293,111 +294,19 @@ PinholeCamera PixelCamera(const KubricCamera& camera, const cv::Size& size) {
   return pinhole;
 }
 
-// Width and height of a classic TIFF's first image, checked to be one
-// float32 sample per pixel, before OpenCV allocates anything.
-struct TiffInfo {
-  int width = 0;
-  int height = 0;
-  int compression = 1;
-};
-
-TiffInfo ReadTiffInfo(ByteSpan bytes, const fs::path& path) {
-  if (bytes.size() < 8) throw FileError(path, "truncated TIFF header");
-  const bool little = bytes[0] == 'I' && bytes[1] == 'I';
-  const bool big = bytes[0] == 'M' && bytes[1] == 'M';
-  if (!little && !big) throw FileError(path, "not a TIFF file");
-  auto u16 = [&](size_t at) -> uint32_t {
-    if (at + 2 > bytes.size()) throw FileError(path, "truncated TIFF");
-    return little ? bytes[at] | (bytes[at + 1] << 8)
-                  : (bytes[at] << 8) | bytes[at + 1];
-  };
-  auto u32 = [&](size_t at) -> uint32_t {
-    if (at + 4 > bytes.size()) throw FileError(path, "truncated TIFF");
-    return little ? uint32_t{bytes[at]} | uint32_t{bytes[at + 1]} << 8 |
-                        uint32_t{bytes[at + 2]} << 16 |
-                        uint32_t{bytes[at + 3]} << 24
-                  : uint32_t{bytes[at]} << 24 | uint32_t{bytes[at + 1]} << 16 |
-                        uint32_t{bytes[at + 2]} << 8 | uint32_t{bytes[at + 3]};
-  };
-  if (u16(2) != 42) {
-    throw FileError(path, "not a classic TIFF (BigTIFF is not supported)");
-  }
-  const uint32_t ifd = u32(4);
-  const uint32_t count = u16(ifd);
-  TiffInfo info;
-  uint32_t bits = 0, samples = 1, format = 1;
-  for (uint32_t i = 0; i < count; ++i) {
-    const size_t at = size_t{ifd} + 2 + 12 * size_t{i};
-    const uint32_t tag = u16(at);
-    const uint32_t type = u16(at + 2);
-    // SHORT values sit in the first two bytes of the value field.
-    const uint32_t value = type == 3 ? u16(at + 8) : u32(at + 8);
-    switch (tag) {
-      case 256:
-        info.width = static_cast<int>(std::min(value, 1u << 30));
-        break;
-      case 257:
-        info.height = static_cast<int>(std::min(value, 1u << 30));
-        break;
-      case 258:
-        bits = value;
-        break;
-      case 259:
-        info.compression = static_cast<int>(value);
-        break;
-      case 277:
-        samples = value;
-        break;
-      case 339:
-        format = value;
-        break;
-      default:
-        break;
-    }
-  }
-  if (bits != 32 || samples != 1 || format != 3) {
-    throw FileError(path,
-                    "Kubric depth must be a one-channel float32 TIFF, file "
-                    "has " +
-                        std::to_string(samples) + " sample(s) of " +
-                        std::to_string(bits) + " bits, sample format " +
-                        std::to_string(format));
-  }
-  if (info.compression == 1 &&
-      bytes.size() < uint64_t{4} * info.width * info.height) {
-    throw FileError(path,
-                    "truncated TIFF: " + std::to_string(bytes.size()) +
-                        " bytes for " + std::to_string(info.width) + "x" +
-                        std::to_string(info.height) + " float32 samples");
-  }
-  return info;
-}
-
 // depth_NNNNN.tiff as float32 distance; the background (>= 1e9) and
 // non-finite values become NaN (no surface).
 cv::Mat ReadKubricDistance(const fs::path& path, const cv::Size& size) {
   const Bytes bytes = ReadFileBytes(path);
-  const TiffInfo info = ReadTiffInfo(bytes, path);
-  if (info.width != size.width || info.height != size.height) {
+  const cv::Size stored = Float32TiffSize(bytes, path);
+  if (stored != size) {
     throw FileError(path,
-                    "depth is " + std::to_string(info.width) + "x" +
-                        std::to_string(info.height) + " but the image is " +
+                    "depth is " + std::to_string(stored.width) + "x" +
+                        std::to_string(stored.height) + " but the image is " +
                         std::to_string(size.width) + "x" +
                         std::to_string(size.height));
   }
-  cv::Mat depth;
-  try {
-    depth = cv::imdecode(cv::Mat(1,
-                                 static_cast<int>(bytes.size()),
-                                 CV_8UC1,
-                                 const_cast<uint8_t*>(bytes.data())),
-                         cv::IMREAD_UNCHANGED);
-  } catch (const cv::Exception& e) {
-    throw FileError(path, std::string("corrupt TIFF: ") + e.what());
-  }
-  if (depth.empty() || depth.type() != CV_32FC1 || depth.size() != size) {
-    throw FileError(path, "corrupt or truncated float32 TIFF");
-  }
+  cv::Mat depth = DecodeFloat32Tiff(bytes, path, size);
   for (int y = 0; y < depth.rows; ++y) {
     float* d = depth.ptr<float>(y);
     for (int x = 0; x < depth.cols; ++x) {
@@ -563,6 +472,41 @@ std::vector<std::pair<int, int>> ConsecutiveFrames(
   return consecutive;
 }
 
+// The flow entry of consecutive frames a, b: forward (a -> b,
+// forward_flow_a) or backward (b -> a, backward_flow_b); its files and the
+// depth of img0's frame when shipped.
+KubricEntry FlowEntry(const fs::path& root,
+                      const Video& video,
+                      int a,
+                      int b,
+                      bool forward,
+                      const fs::path& ranges_path) {
+  auto relative = [&](const fs::path& path) {
+    return RelativeToRoot(root, path);
+  };
+  KubricEntry e;
+  e.kind = forward ? PairKind::kForward : PairKind::kBackward;
+  const int f0 = forward ? a : b;
+  const int f1 = forward ? b : a;
+  e.image0 = RgbaPath(video.dir, f0);
+  e.image1 = RgbaPath(video.dir, f1);
+  e.flow =
+      forward ? ForwardFlowPath(video.dir, a) : BackwardFlowPath(video.dir, b);
+  if (IsRegularFile(DepthPath(video.dir, f0))) {
+    e.depth0 = DepthPath(video.dir, f0);
+  }
+  e.planned.task = TaskKind::kFlow;
+  e.planned.source_paths = {relative(e.image0),
+                            relative(e.image1),
+                            relative(e.flow),
+                            relative(ranges_path)};
+  if (!e.depth0.empty()) {
+    e.planned.source_paths.push_back(relative(e.depth0));
+  }
+  e.planned.group = video.name;
+  return e;
+}
+
 // The flow entries of one video (rejects naming the shared file that
 // cannot be read).
 void AppendFlowEntries(const fs::path& root,
@@ -596,9 +540,6 @@ void AppendFlowEntries(const fs::path& root,
     }
     return it->second;
   };
-  auto relative = [&](const fs::path& path) {
-    return RelativeToRoot(root, path);
-  };
   const std::string prefix = std::string(kDataset) + "_" + video.name;
   const size_t first_flow = entries.size();
   for (const auto& [a, b] : consecutive) {
@@ -610,34 +551,15 @@ void AppendFlowEntries(const fs::path& root,
         MakeSampleKey(prefix + "_" + Frame(b) + "_" + Frame(a));
     for (const bool forward : {true, false}) {
       if (forward ? !has_forward : !has_backward) continue;
-      KubricEntry e;
-      e.kind = forward ? PairKind::kForward : PairKind::kBackward;
-      const int f0 = forward ? a : b;
-      const int f1 = forward ? b : a;
-      e.image0 = RgbaPath(video.dir, f0);
-      e.image1 = RgbaPath(video.dir, f1);
-      e.flow = forward ? ForwardFlowPath(video.dir, a)
-                       : BackwardFlowPath(video.dir, b);
+      KubricEntry e = FlowEntry(root, video, a, b, forward, ranges_path);
       e.range = range_of(forward ? "forward_flow" : "backward_flow");
       e.unit = ranges.unit;
       e.unit_source = ranges.unit_source;
-      if (IsRegularFile(DepthPath(video.dir, f0))) {
-        e.depth0 = DepthPath(video.dir, f0);
-      }
       e.camera = shared.camera;
       e.planned.key = forward ? key_ab : key_ba;
       if (forward ? has_backward : has_forward) {
         e.reverse_key = forward ? key_ba : key_ab;
       }
-      e.planned.task = TaskKind::kFlow;
-      e.planned.source_paths = {relative(e.image0),
-                                relative(e.image1),
-                                relative(e.flow),
-                                relative(ranges_path)};
-      if (!e.depth0.empty()) {
-        e.planned.source_paths.push_back(relative(e.depth0));
-      }
-      e.planned.group = video.name;
       e.planned.estimated_bytes = EstimatedBytes(shared.size);
       entries.push_back(std::move(e));
     }
