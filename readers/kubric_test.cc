@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -469,6 +470,30 @@ TEST_F(Kubric, BadInputNamesTheFile) {
   testing::ExpectPlanningReject([&] { return Open(root, {TaskKind::kPosed}); },
                                 "metadata.json",
                                 "camera");
+}
+
+// A frame whose image is missing stays a frame (its flow and depth files
+// name it): its pairs are planned and rejected naming the image, and no pair
+// skips over it.
+TEST_F(Kubric, MissingImageIsRejectNamingIt) {
+  const fs::path root = CopyRoot("missing_image");
+  fs::remove_all(root / "video_0001");
+  const size_t complete = Open(root)->NumSamples();
+  fs::remove(root / "video_0000" / "rgba_00000.png");
+  const auto source = Open(root);
+  EXPECT_EQ(source->NumSamples(), complete);
+  size_t naming = 0;
+  for (size_t i = 0; i < source->NumSamples(); ++i) {
+    const std::vector<std::string>& paths = source->Describe(i).source_paths;
+    const bool reads_it =
+        std::find(paths.begin(), paths.end(), "video_0000/rgba_00000.png") !=
+        paths.end();
+    if (!reads_it) continue;
+    ExpectFileError([&] { source->Convert(i); }, "rgba_00000.png", "");
+    ++naming;
+  }
+  // 00000 -> 00001 and back, and the posed pairs with frame 0.
+  EXPECT_GE(naming, 2u);
 }
 
 TEST_F(Kubric, PipelineWritesReadableShards) {
