@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -42,7 +43,7 @@ class Kubric : public ::testing::Test {
     options.seed = kSeed;
     options.sequences = 2;  // video_0000 in pixels, video_0001 normalised
     options.frames = kFrames;
-    KubricReader().synth(options);
+    KubricReader().Synth(options);
   }
   static void TearDownTestSuite() {
     fs::remove_all(*dir_);
@@ -63,7 +64,7 @@ class Kubric : public ::testing::Test {
     options.root = root;
     options.tasks = std::move(tasks);
     options.pass = pass;
-    return KubricReader().open(options);
+    return KubricReader().Open(options);
   }
 
  private:
@@ -361,13 +362,13 @@ TEST_F(Kubric, EnumerationKeysTasksAndOptions) {
   limited.root = Root();
   limited.tasks = {TaskKind::kFlow};
   limited.limit = 3;
-  EXPECT_EQ(KubricReader().open(limited)->NumSamples(), 3u);
+  EXPECT_EQ(KubricReader().Open(limited)->NumSamples(), 3u);
   EXPECT_THROW(Open(Root(), {TaskKind::kStereo}), std::invalid_argument);
   EXPECT_THROW(Open(Root(), {}, "final"), std::invalid_argument);
   ReaderOptions split;
   split.root = Root();
   split.split = "train";
-  EXPECT_THROW(KubricReader().open(split), std::invalid_argument);
+  EXPECT_THROW(KubricReader().Open(split), std::invalid_argument);
   // Forcing the unit: normalised units scale the pixel video by W and H.
   const auto forced = Open(Root(), {TaskKind::kFlow}, "normalized");
   const Sample pixels = flow->Convert(0);
@@ -469,6 +470,30 @@ TEST_F(Kubric, BadInputNamesTheFile) {
   testing::ExpectPlanningReject([&] { return Open(root, {TaskKind::kPosed}); },
                                 "metadata.json",
                                 "camera");
+}
+
+// A frame whose image is missing stays a frame (its flow and depth files
+// name it): its pairs are planned and rejected naming the image, and no pair
+// skips over it.
+TEST_F(Kubric, MissingImageIsRejectNamingIt) {
+  const fs::path root = CopyRoot("missing_image");
+  fs::remove_all(root / "video_0001");
+  const size_t complete = Open(root)->NumSamples();
+  fs::remove(root / "video_0000" / "rgba_00000.png");
+  const auto source = Open(root);
+  EXPECT_EQ(source->NumSamples(), complete);
+  size_t naming = 0;
+  for (size_t i = 0; i < source->NumSamples(); ++i) {
+    const std::vector<std::string>& paths = source->Describe(i).source_paths;
+    const bool reads_it =
+        std::find(paths.begin(), paths.end(), "video_0000/rgba_00000.png") !=
+        paths.end();
+    if (!reads_it) continue;
+    ExpectFileError([&] { source->Convert(i); }, "rgba_00000.png", "");
+    ++naming;
+  }
+  // 00000 -> 00001 and back, and the posed pairs with frame 0.
+  EXPECT_GE(naming, 2u);
 }
 
 TEST_F(Kubric, PipelineWritesReadableShards) {

@@ -87,7 +87,7 @@ const std::map<std::string, std::string>& SelfContainedFiles() {
 // reader removes its line here.
 const std::set<std::string>& FoundByFirstImage() {
   static const std::set<std::string> datasets = {
-      "flyingthings3d", "monkaa", "kubric", "spring", "booster"};
+      "flyingthings3d", "monkaa", "spring", "booster"};
   return datasets;
 }
 

@@ -91,21 +91,8 @@ const std::vector<const Reader*>& Registry() {
               "<env>/<Easy|Hard>/PNNN: image_left/right PNG, depth_left/right "
               ".npy (m), flow .npy + mask (left camera), pose_*.txt (c2w NED)"},
              TartanAirReader()),
-      Legacy({"kubric",
-              "Kubric",
-              kTrain,
-              {kFlow, kPosed},
-              "MOVi-style exported frames: rgba PNG, uint16 flow PNG with "
-              "data_ranges.json, distance depth, Blender cameras"},
-             KubricReader()),
-      Legacy(
-          {"cvo",
-           "CVO",
-           kTrain,
-           {kFlow},
-           "LMDB cvo_train/cvo_test.lmdb, pyarrow-legacy arrays read natively; "
-           "adjacent + from-frame-0 flows, both directions; clean/final"},
-          CvoReader()),
+      &KubricReader(),
+      &CvoReader(),
       Legacy({"vkitti2",
               "Virtual KITTI 2",
               kTrain,

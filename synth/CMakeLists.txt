@@ -13,7 +13,7 @@ panconvert_add_library(panconvert_synth
 
 # One generator per dataset (or family of datasets sharing a layout).
 set(PANCONVERT_SYNTH_GENERATORS
-  autoflow crestereo eth3d fallingthings flyingchairs hypersim megadepth)
+  autoflow crestereo cvo eth3d fallingthings flyingchairs hypersim kubric megadepth)
 foreach(name ${PANCONVERT_SYNTH_GENERATORS})
   target_sources(panconvert_synth PRIVATE ${name}.h ${name}.cc)
 endforeach()
@@ -23,6 +23,12 @@ endforeach()
 # time (Eigen's 3-vector products left as calls, each access checked). It reads
 # no input from outside, so the sanitizer build compiles it uninstrumented and
 # optimised; the GCC build tests it as it is (ray_caster_test).
+# The CVO generator writes LMDB files through liblmdb (Debian liblmdb-dev).
+find_path(LMDB_INCLUDE_DIR lmdb.h REQUIRED)
+find_library(LMDB_LIBRARY lmdb REQUIRED)
+target_include_directories(panconvert_synth PRIVATE ${LMDB_INCLUDE_DIR})
+target_link_libraries(panconvert_synth PRIVATE ${LMDB_LIBRARY})
+
 if(PANCONVERT_SANITIZE)
   set_source_files_properties(ray_caster.cc PROPERTIES
     SKIP_PRECOMPILE_HEADERS ON

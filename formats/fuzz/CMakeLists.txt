@@ -9,7 +9,8 @@ panconvert_add_fuzz_library(panconvert_formats)
 
 set(PANCONVERT_FUZZ_SECONDS 5 CACHE STRING "Seconds per harness in the ctest fuzz smoke run")
 
-foreach(name camera_text colmap_model exr flo hdf5 hypersim_csv image json_metadata npy pfm png16 sintel tar)
+foreach(name camera_text colmap_model cvo_legacy exr flo hdf5 hypersim_csv image json_metadata npy
+             pfm png16 sintel tar)
   panconvert_add_fuzzer(${name} panconvert_formats)
 endforeach()
 
@@ -19,7 +20,6 @@ endforeach()
 # source is then never pulled in: the harness object already defines all of
 # its symbols.
 set(_converter_fuzzers
-    cvo_legacy=readers/cvo
     dynamic_replica=readers/dynamic_replica)
 foreach(pair ${_converter_fuzzers})
   string(REPLACE "=" ";" pair "${pair}")
