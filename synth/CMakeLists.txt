@@ -18,17 +18,17 @@ foreach(name ${PANCONVERT_SYNTH_GENERATORS})
   target_sources(panconvert_synth PRIVATE ${name}.h ${name}.cc)
 endforeach()
 
-# The ray caster renders the synthetic scenes that the tests check conversions
-# against; under the sanitizers at -O1 it was two thirds of the converter tests'
-# time (Eigen's 3-vector products left as calls, each access checked). It reads
-# no input from outside, so the sanitizer build compiles it uninstrumented and
-# optimised; the GCC build tests it as it is (ray_caster_test).
 # The CVO generator writes LMDB files through liblmdb (Debian liblmdb-dev).
 find_path(LMDB_INCLUDE_DIR lmdb.h REQUIRED)
 find_library(LMDB_LIBRARY lmdb REQUIRED)
 target_include_directories(panconvert_synth PRIVATE ${LMDB_INCLUDE_DIR})
 target_link_libraries(panconvert_synth PRIVATE ${LMDB_LIBRARY})
 
+# The ray caster renders the synthetic scenes that the tests check conversions
+# against; under the sanitizers at -O1 it was two thirds of the converter tests'
+# time (Eigen's 3-vector products left as calls, each access checked). It reads
+# no input from outside, so the sanitizer build compiles it uninstrumented and
+# optimised; the GCC build tests it as it is (ray_caster_test).
 if(PANCONVERT_SANITIZE)
   set_source_files_properties(ray_caster.cc PROPERTIES
     SKIP_PRECOMPILE_HEADERS ON
