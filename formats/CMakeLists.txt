@@ -6,6 +6,7 @@ panconvert_add_library(panconvert_formats
     binary_io.h binary_io.cc
     camera_text.h camera_text.cc
     colmap_model.h colmap_model.cc
+    dynamic_replica_annotations.h dynamic_replica_annotations.cc
     exr.h exr.cc
     file_error.h file_error.cc
     flo.h flo.cc
@@ -32,7 +33,7 @@ panconvert_add_library(panconvert_formats
 
 if(PANCONVERT_TESTS)
   foreach(name
-      camera_text colmap_model corrupt_input exr flo format_registry half
+      camera_text colmap_model corrupt_input dynamic_replica_annotations exr flo format_registry half
       hypersim_csv image json_metadata npy pfm png16 png_decode sintel)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_formats)
   endforeach()

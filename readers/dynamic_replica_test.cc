@@ -5,6 +5,7 @@
 #include "formats/shard_reader.h"
 #include "formats/test_util.h"
 #include "readers/reader_test_util.h"
+#include "synth/dynamic_replica.h"
 #include "synth/ray_caster.h"
 #include "synth/synth_scene.h"
 
@@ -141,7 +142,7 @@ class SharedSynth {
     options.out = root_;
     options.seed = kSeed;
     options.frames = kFrames;
-    DynamicReplicaReader().synth(options);
+    DynamicReplicaReader().Synth(options);
   }
   ~SharedSynth() {
     std::error_code error;
@@ -175,7 +176,7 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
   options.split = split;
   options.camera = camera;
   options.limit = limit;
-  return DynamicReplicaReader().open(options);
+  return DynamicReplicaReader().Open(options);
 }
 
 std::vector<std::string> Keys(const SampleSource& source) {
@@ -205,50 +206,6 @@ class DynamicReplica : public ::testing::Test {
 };
 
 // ---------------------------------------------------------------------------
-
-// Hand-worked PyTorch3D NDC example, 1280 x 720, ndc_isotropic: s = 360,
-// f = 1.8 -> 648 px; p = (0.1, -0.05) -> PyTorch3D screen centre (640 - 36,
-// 360 + 18) = (604, 378), integer-centre (603.5, 377.5). ndc_norm_image_bounds
-// scales per axis: s = (640, 360).
-TEST(PinholeFromPyTorch3DNdc, HandWorkedIntrinsics) {
-  const PinholeCamera iso = PinholeFromPyTorch3DNdc(
-      Vector2d(1.8, 1.8), Vector2d(0.1, -0.05), "ndc_isotropic", 1280, 720);
-  EXPECT_DOUBLE_EQ(iso.fx, 648.0);
-  EXPECT_DOUBLE_EQ(iso.fy, 648.0);
-  EXPECT_DOUBLE_EQ(iso.cx, 603.5);
-  EXPECT_DOUBLE_EQ(iso.cy, 377.5);
-  const PinholeCamera bounds = PinholeFromPyTorch3DNdc(Vector2d(1.8, 1.8),
-                                                       Vector2d(0.1, -0.05),
-                                                       "ndc_norm_image_bounds",
-                                                       1280,
-                                                       720);
-  EXPECT_DOUBLE_EQ(bounds.fx, 1152.0);
-  EXPECT_DOUBLE_EQ(bounds.fy, 648.0);
-  EXPECT_DOUBLE_EQ(bounds.cx, 640.0 - 64.0 - 0.5);
-  EXPECT_DOUBLE_EQ(bounds.cy, 377.5);
-  EXPECT_THROW(PinholeFromPyTorch3DNdc(
-                   Vector2d(1, 1), Vector2d(0, 0), "screen", 640, 480),
-               std::invalid_argument);
-  EXPECT_THROW(PinholeFromPyTorch3DNdc(
-                   Vector2d(-1, 1), Vector2d(0, 0), "ndc_isotropic", 640, 480),
-               std::invalid_argument);
-}
-
-// A full PyTorch3D projection by hand: R = I, T = (0, 0, 5), world point
-// (0.5, -0.25, 1): view = X R + T = (0.5, -0.25, 6); NDC x = f X/Z + p =
-// 1.8 * 0.5 / 6 + 0.1 = 0.25, y = 1.8 * -0.25 / 6 - 0.05 = -0.125; screen
-// (+X left, +Y up flipped): x = 640 - 360 * 0.25 = 550, y = 360 + 360 * 0.125
-// = 405, i.e. pixel (549.5, 404.5) in the integer-centre convention. The
-// converted camera must project the point there.
-TEST(PinholeFromPyTorch3DNdc, ConvertedCameraReproducesAPyTorch3DProjection) {
-  const PinholeCamera k = PinholeFromPyTorch3DNdc(
-      Vector2d(1.8, 1.8), Vector2d(0.1, -0.05), "ndc_isotropic", 1280, 720);
-  const Rigid3d cam_from_world =
-      CamFromWorldFromPyTorch3D(Matrix3d::Identity(), Vector3d(0, 0, 5));
-  const Vector3d x = cam_from_world * Vector3d(0.5, -0.25, 1.0);
-  EXPECT_NEAR(k.fx * x.x() / x.z() + k.cx, 549.5, 1e-12);
-  EXPECT_NEAR(k.fy * x.y() / x.z() + k.cy, 404.5, 1e-12);
-}
 
 // The synthetic index mirrors the real records: field names of Implicitron's
 // FrameAnnotation plus camera_name and the flow fields of the notebook.

@@ -273,10 +273,10 @@ TEST(DatasetReader, ReadersRejectSamplesLinkedFromOutsideTheRoot) {
     SynthOptions synth;
     synth.out = root;
     synth.frames = 2;
-    DynamicReplicaReader().synth(synth);
+    DynamicReplicaReader().Synth(synth);
     ReaderOptions options;
     options.root = root;
-    auto source = DynamicReplicaReader().open(options);
+    auto source = DynamicReplicaReader().Open(options);
     ASSERT_GT(source->NumSamples(), 1u);
     const std::string linked = source->Describe(0).source_paths.at(0);
     fs::create_directories(base / "elsewhere_dr");

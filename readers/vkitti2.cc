@@ -7,8 +7,7 @@
 #include "formats/file_error.h"
 #include "formats/image.h"
 #include "formats/png16.h"
-#include "synth/ray_caster.h"
-#include "synth/synth_scene.h"
+#include "synth/vkitti2.h"
 
 #include <algorithm>
 #include <cmath>
@@ -17,7 +16,6 @@
 #include <optional>
 #include <regex>
 #include <set>
-#include <sstream>
 #include <stdexcept>
 #include <system_error>
 
@@ -32,31 +30,14 @@ constexpr std::string_view kDataset = "vkitti2";
 // page, as quoted by public loaders; unimatch utils/file_io.py uses the same
 // value for d = f B / depth).
 constexpr double kBaseline = 0.532725;
-// Native image size and intrinsics (intrinsic.txt rows of every scene:
-// 725.0087 725.0087 620.5 187); the reader takes fx from intrinsic.txt.
+// Native image size (the reader takes fx from intrinsic.txt).
 constexpr int kWidth = 1242;
 constexpr int kHeight = 375;
-constexpr double kFocal = 725.0087;
-constexpr double kCx = 620.5;
-constexpr double kCy = 187.0;
 // Depth PNG: uint16 centimetres of planar depth, 65535 = sky / far clip.
 constexpr uint16_t kSkyRaw = 65535;
 constexpr double kMetresPerRaw = 0.01;
 
 constexpr const char* kVersionedPrefix = "vkitti_2.0.3_";
-
-const char* const kScenes[] = {
-    "Scene01", "Scene02", "Scene06", "Scene18", "Scene20"};
-const char* const kVariations[] = {"clone",
-                                   "15-deg-left",
-                                   "15-deg-right",
-                                   "30-deg-left",
-                                   "30-deg-right",
-                                   "fog",
-                                   "morning",
-                                   "overcast",
-                                   "rain",
-                                   "sunset"};
 
 constexpr const char* kValidRuleFlow =
     "B != 0 (Virtual KITTI 2 marks pixels without flow, e.g. sky, with B = "
@@ -215,131 +196,6 @@ PinholeCamera IntrinsicsCamera(const Vkitti2Intrinsics& k,
   return camera;
 }
 
-class Vkitti2Source : public EntrySampleSource<Vkitti2Entry> {
- public:
-  Vkitti2Source(fs::path root,
-                std::vector<Vkitti2Entry> entries,
-                nlohmann::json byte_options)
-      : EntrySampleSource(std::move(entries), std::move(byte_options)),
-        root_(std::move(root)) {}
-
- protected:
-  Sample ConvertEntry(const Vkitti2Entry& entry) const override {
-    const SampleImage image0 = ReadSampleImage(entry.image0);
-    const SampleImage image1 = ReadSampleImage(entry.image1);
-    const IntrinsicsTable& table = *entry.intrinsics;
-    const bool stereo = entry.kind == PairKind::kLeftToRight ||
-                        entry.kind == PairKind::kRightToLeft;
-    const bool posed = entry.kind == PairKind::kPosed;
-    if ((stereo || posed) && !table.present) {
-      throw FileError(table.path,
-                      stereo ? "is missing: stereo needs fx from intrinsic.txt "
-                               "(vkitti_2.0.3_textgt)"
-                             : "is missing: posed pairs need the intrinsics "
-                               "of intrinsic.txt (vkitti_2.0.3_textgt)");
-    }
-    const Vkitti2Intrinsics* k0 =
-        FindIntrinsics(table, entry.frame0, entry.camera0);
-    const Vkitti2Intrinsics* k1 =
-        FindIntrinsics(table, entry.frame1, entry.camera1);
-    Sample sample;
-    sample.key = entry.planned.key;
-    nlohmann::json extra;
-    std::string rule;
-    if (posed) {
-      const cv::Mat depth0 = ReadDepthMetres(entry.depth);
-      const cv::Mat depth1 = ReadDepthMetres(entry.depth1);
-      CheckSameSize(image0.size, depth0.size(), entry.depth.string());
-      CheckSameSize(image1.size, depth1.size(), entry.depth1.string());
-      DepthToFlowOptions flow_options;
-      flow_options.occlusion_threshold = kPosedOcclusionThreshold;
-      sample.flow = DepthPoseToFlow(IntrinsicsCamera(*k0, depth0.size()),
-                                    depth0,
-                                    IntrinsicsCamera(*k1, depth1.size()),
-                                    entry.cam1_from_cam0,
-                                    DepthKind::kPlanarZ,
-                                    depth1,
-                                    flow_options)
-                        .flow;
-      rule = kValidRulePosed;
-      extra["T_10"] = PoseMatrixJson(entry.cam1_from_cam0);
-      extra["depth_unit"] = "cm";
-      extra["pose_unit"] = "m";
-      extra["depth_kind"] = "planar_z";
-      extra["pose_convention"] = "extrinsic.txt world-to-camera, OpenCV axes";
-      extra["pose_convention_confirmed"] = false;
-      extra["covisibility"] = entry.covisibility;
-      extra["occlusion_threshold"] = kPosedOcclusionThreshold;
-      extra["moving_objects"] = "not modelled (vehicles move)";
-    } else if (!stereo) {
-      sample.flow = ReadVkitti2FlowPng(entry.flow);
-      rule = kValidRuleFlow;
-      extra["direction"] =
-          entry.kind == PairKind::kForward ? "forward" : "backward";
-    } else {
-      const Bytes bytes = ReadFileBytes(entry.depth);
-      const cv::Mat raw =
-          DecodePng16(bytes, entry.depth, 1, "Virtual KITTI 2 depth PNG");
-      cv::Mat disparity(raw.size(), CV_64FC1);
-      const double focal_baseline = k0->fx * kBaseline;
-      for (int y = 0; y < raw.rows; ++y) {
-        const uint16_t* r = raw.ptr<uint16_t>(y);
-        double* d = disparity.ptr<double>(y);
-        for (int x = 0; x < raw.cols; ++x) {
-          // The sky code and 0 (no depth) carry no disparity: d = 0 is
-          // invalid in DisparityToFlow.
-          d[x] = r[x] == kSkyRaw || r[x] == 0
-                     ? 0.0
-                     : focal_baseline / (r[x] * kMetresPerRaw);
-        }
-      }
-      const bool left = entry.kind == PairKind::kLeftToRight;
-      sample.flow = DisparityToFlow(
-          disparity, left ? StereoReference::kLeft : StereoReference::kRight);
-      rule = kValidRuleStereo;
-      extra["reference"] = left ? "left" : "right";
-      extra["baseline"] = kBaseline;
-      extra["focal_px"] = k0->fx;
-      extra["disparity_source"] = "depth";
-      extra["depth_unit"] = "cm";
-    }
-    CheckSameSize(image0.size,
-                  sample.flow.flow.size(),
-                  RelativeToRoot(root_, entry.image0));
-    CheckSameSize(image1.size,
-                  sample.flow.flow.size(),
-                  RelativeToRoot(root_, entry.image1));
-    FinalizeFlowField(sample.flow);
-    sample.image0 = image0.bytes;
-    sample.image1 = image1.bytes;
-    sample.image0_ext = image0.ext;
-    sample.image1_ext = image1.ext;
-    sample.meta = BaseSampleMeta(entry.planned,
-                                 entry.scene,
-                                 entry.reverse_key,
-                                 image0.size,
-                                 image1.size,
-                                 rule);
-    for (auto it = extra.begin(); it != extra.end(); ++it) {
-      sample.meta[it.key()] = it.value();
-    }
-    sample.meta["pass"] = entry.variation;
-    sample.meta["camera"] = entry.camera0 == 0 ? "left" : "right";
-    sample.meta["camera_folder"] = "Camera_" + std::to_string(entry.camera0);
-    sample.meta["camera_model"] = "pinhole";
-    // intrinsic.txt gives cx = 620.5 = (W - 1) / 2 for W = 1242: the
-    // integer-centre convention of DESIGN.md §2, recorded as stored.
-    if (k0 != nullptr) {
-      sample.meta["K0"] = CameraMatrixJson(k0->fx, k0->fy, k0->cx, k0->cy);
-      sample.meta["K1"] = CameraMatrixJson(k1->fx, k1->fy, k1->cx, k1->cy);
-    }
-    return sample;
-  }
-
- private:
-  fs::path root_;
-};
-
 // cam_from_world per (frame, camera) of extrinsic.txt; FileError naming it.
 std::map<std::pair<int, int>, Rigid3d> ReadPoses(
     const fs::path& extrinsic_path) {
@@ -365,23 +221,356 @@ std::map<std::pair<int, int>, Rigid3d> ReadPoses(
   return poses;
 }
 
-std::unique_ptr<SampleSource> OpenVkitti2(const ReaderOptions& options) {
-  CheckDatasetRoot(options.root, kDataset);
-  const DatasetReader& reader = Vkitti2Reader();
-  CheckChoice(kDataset, "split", options.split, reader.splits);
-  CheckChoice(kDataset, "pass", options.pass, reader.passes);
-  CheckChoice(kDataset, "camera", options.camera, reader.cameras);
+std::string CameraFolder(int camera) {
+  return "Camera_" + std::to_string(camera);
+}
+
+bool WantsCamera(const ReaderOptions& options, int camera) {
+  return options.camera.empty() || options.camera == CameraFolder(camera);
+}
+
+// One scene/variation of the root: where its files are and what its entries
+// share.
+struct Sequence {
+  fs::path root;
+  std::string scene, variation;
+  fs::path rgb_dir;    // <rgb base>/<scene>/<variation>/frames/rgb
+  fs::path depth_dir;  // .../frames/depth
+  fs::path forward_dir, backward_dir;  // .../frames/forwardFlow etc.
+  fs::path extrinsic_path;
+  std::shared_ptr<const IntrinsicsTable> intrinsics;
+  std::string prefix;  // vkitti2_<scene>_<variation>
+
+  fs::path Rgb(int camera, int frame, int width) const {
+    return rgb_dir / CameraFolder(camera) /
+           ("rgb_" + Number(frame, width) + ".jpg");
+  }
+  fs::path Depth(int camera, int frame, int width) const {
+    return depth_dir / CameraFolder(camera) /
+           ("depth_" + Number(frame, width) + ".png");
+  }
+  std::string Relative(const fs::path& path) const {
+    return RelativeToRoot(root, path);
+  }
+  Vkitti2Entry Entry(PairKind kind, TaskKind task) const {
+    Vkitti2Entry e;
+    e.kind = kind;
+    e.scene = scene;
+    e.variation = variation;
+    e.intrinsics = intrinsics;
+    e.planned.task = task;
+    e.planned.estimated_bytes = uint64_t{kWidth} * kHeight * 9 + 2 * 150000;
+    return e;
+  }
+};
+
+// Forward flow_<f>: f -> f + 1; backward backwardFlow_<f>: f -> f - 1
+// (unimatch pairs backwardFlow of frame i + 1 with images (i + 1, i)).
+void AppendFlowEntries(const Sequence& seq,
+                       int camera,
+                       std::vector<Vkitti2Entry>& entries) {
+  const fs::path forward_dir = seq.forward_dir / CameraFolder(camera);
+  const fs::path backward_dir = seq.backward_dir / CameraFolder(camera);
+  const auto forward = ListFrames(forward_dir, "flow_", ".png");
+  const auto backward = ListFrames(backward_dir, "backwardFlow_", ".png");
+  std::set<int> forward_frames, backward_frames;
+  for (const auto& [f, w] : forward) forward_frames.insert(f);
+  for (const auto& [f, w] : backward) backward_frames.insert(f);
+  const std::string camera_prefix = seq.prefix + "_" + CameraFolder(camera);
+  auto key = [&](int a, int b, int width) {
+    return MakeSampleKey(camera_prefix + "_" + Number(a, width) + "_" +
+                         Number(b, width));
+  };
+  for (const bool is_forward : {true, false}) {
+    for (const auto& [f, width] : is_forward ? forward : backward) {
+      const int target = is_forward ? f + 1 : f - 1;
+      const fs::path file =
+          is_forward
+              ? forward_dir / ("flow_" + Number(f, width) + ".png")
+              : backward_dir / ("backwardFlow_" + Number(f, width) + ".png");
+      if (target < 0) {
+        throw FileError(file, "backward flow of frame 0 has no target");
+      }
+      Vkitti2Entry e =
+          seq.Entry(is_forward ? PairKind::kForward : PairKind::kBackward,
+                    TaskKind::kFlow);
+      e.camera0 = e.camera1 = camera;
+      e.frame0 = f;
+      e.frame1 = target;
+      e.image0 = seq.Rgb(camera, f, width);
+      e.image1 = seq.Rgb(camera, target, width);
+      e.flow = file;
+      e.planned.key = key(f, target, width);
+      e.planned.source_paths = {
+          seq.Relative(e.image0), seq.Relative(e.image1), seq.Relative(e.flow)};
+      if ((is_forward ? backward_frames : forward_frames).count(target)) {
+        e.reverse_key = key(target, f, width);
+      }
+      entries.push_back(std::move(e));
+    }
+  }
+}
+
+// The views of one camera that posed pairs are chosen from: frames with a
+// depth map and an image, their poses and intrinsics.
+struct PosedViews {
+  std::vector<std::pair<int, int>> frames;  // (frame, digit count)
+  std::vector<Rigid3d> cam_from_world;
+  std::vector<const Vkitti2Intrinsics*> ks;
+};
+
+// Throws FileError when extrinsic.txt or intrinsic.txt is unreadable or
+// lacks a row of a frame with a depth map.
+PosedViews LoadPosedViews(const Sequence& seq,
+                          int camera,
+                          const std::map<std::pair<int, int>, Rigid3d>& poses,
+                          const std::optional<FileError>& poses_error) {
+  PosedViews views;
+  for (const auto& [f, width] :
+       ListFrames(seq.depth_dir / CameraFolder(camera), "depth_", ".png")) {
+    if (IsRegularFile(seq.Rgb(camera, f, width))) {
+      views.frames.emplace_back(f, width);
+    }
+  }
+  if (poses_error) throw *poses_error;
+  for (const auto& [f, width] : views.frames) {
+    const auto it = poses.find({f, camera});
+    if (it == poses.end()) {
+      throw FileError(seq.extrinsic_path,
+                      "has no row for frame " + std::to_string(f) + " camera " +
+                          std::to_string(camera) + ", which has a depth map");
+    }
+    views.cam_from_world.push_back(it->second);
+    views.ks.push_back(FindIntrinsics(*seq.intrinsics, f, camera));
+  }
+  return views;
+}
+
+// Both directions of each selected pair, then one reject per dropped view.
+void AppendPosedPairs(const Sequence& seq,
+                      int camera,
+                      const PosedViews& views,
+                      std::vector<Vkitti2Entry>& entries) {
+  const auto& frames = views.frames;
+  const std::string camera_prefix =
+      seq.prefix + "_" + CameraFolder(camera) + "_posed_";
+  auto depth_path = [&](int i) {
+    return seq.Depth(camera, frames[i].first, frames[i].second);
+  };
+  const PosedPairSelection selection = SelectPosedPairsOfReadableViews(
+      static_cast<int>(frames.size()), [&](int i) {
+        cv::Mat depth = ReadDepthMetres(depth_path(i));
+        const PinholeCamera view_camera =
+            IntrinsicsCamera(*views.ks[i], depth.size());
+        return PosedView{view_camera,
+                         views.cam_from_world[i],
+                         std::move(depth),
+                         DepthKind::kPlanarZ};
+      });
+  auto frame_name = [&](int i) {
+    return Number(frames[i].first, frames[i].second);
+  };
+  for (const ScoredPair& pair : selection.pairs) {
+    const std::string key_ab =
+        MakeSampleKey(camera_prefix + frame_name(pair.frame0) + "_" +
+                      frame_name(pair.frame1));
+    const std::string key_ba =
+        MakeSampleKey(camera_prefix + frame_name(pair.frame1) + "_" +
+                      frame_name(pair.frame0));
+    for (const bool forward : {true, false}) {
+      const int i0 = forward ? pair.frame0 : pair.frame1;
+      const int i1 = forward ? pair.frame1 : pair.frame0;
+      Vkitti2Entry e = seq.Entry(PairKind::kPosed, TaskKind::kPosed);
+      e.camera0 = e.camera1 = camera;
+      e.frame0 = frames[i0].first;
+      e.frame1 = frames[i1].first;
+      e.image0 = seq.Rgb(camera, frames[i0].first, frames[i0].second);
+      e.image1 = seq.Rgb(camera, frames[i1].first, frames[i1].second);
+      e.depth = depth_path(i0);
+      e.depth1 = depth_path(i1);
+      e.cam1_from_cam0 =
+          views.cam_from_world[i1] * views.cam_from_world[i0].Inverse();
+      e.covisibility = pair.covisibility;
+      e.planned.key = forward ? key_ab : key_ba;
+      e.reverse_key = forward ? key_ba : key_ab;
+      e.planned.source_paths = {seq.Relative(e.image0),
+                                seq.Relative(e.image1),
+                                seq.Relative(e.depth),
+                                seq.Relative(e.depth1),
+                                seq.Relative(seq.extrinsic_path),
+                                seq.Relative(seq.intrinsics->path)};
+      entries.push_back(std::move(e));
+    }
+  }
+  AppendPlanningRejects(
+      entries,
+      DroppedViewRejects(selection,
+                         seq.Entry(PairKind::kPosed, TaskKind::kPosed).planned,
+                         seq.root,
+                         camera_prefix,
+                         static_cast<int>(frames.size()),
+                         frame_name));
+}
+
+// Posed pairs of each camera: depth + extrinsic.txt + intrinsic.txt, chosen
+// by covisibility (core/pair_selection.h defaults, DESIGN.md §5).
+void AppendPosedEntries(const Sequence& seq,
+                        const ReaderOptions& options,
+                        std::vector<Vkitti2Entry>& entries) {
+  if (!seq.intrinsics->present || !IsRegularFile(seq.extrinsic_path)) return;
+  std::map<std::pair<int, int>, Rigid3d> poses;  // (frame, camera)
+  std::optional<FileError> poses_error;
+  try {
+    poses = ReadPoses(seq.extrinsic_path);
+  } catch (const FileError& e) {
+    poses_error = e;
+  }
+  for (int camera = 0; camera < 2; ++camera) {
+    if (!WantsCamera(options, camera)) continue;
+    PosedViews views;
+    try {
+      views = LoadPosedViews(seq, camera, poses, poses_error);
+    } catch (const FileError& e) {
+      // No pose or camera, no posed pair of this camera: one reject stands
+      // for them.
+      PlannedSample planned =
+          seq.Entry(PairKind::kPosed, TaskKind::kPosed).planned;
+      planned.key = MakeSampleKey(seq.prefix + "_" + CameraFolder(camera) +
+                                  "_posed_unreadable");
+      planned.source_paths = {SourcePathForReject(seq.root, e.path())};
+      AppendPlanningRejects(
+          entries,
+          {PlanningReject(std::move(planned),
+                          e,
+                          "every posed pair of " + seq.scene + "/" +
+                              seq.variation + " " + CameraFolder(camera) +
+                              " is dropped: its pairs cannot be known "
+                              "without this file, so this one reject "
+                              "stands for them")});
+      continue;
+    }
+    AppendPosedPairs(seq, camera, views, entries);
+  }
+}
+
+// Stereo pairs l2r (Camera_0 -> Camera_1) and r2l of every frame with a
+// depth map of img0's camera.
+void AppendStereoEntries(const Sequence& seq,
+                         const ReaderOptions& options,
+                         std::vector<Vkitti2Entry>& entries) {
+  std::map<int, int> frames;  // frame -> digit count
+  std::set<int> has_depth[2];
+  for (const int camera : {0, 1}) {
+    for (const auto& [f, w] :
+         ListFrames(seq.depth_dir / CameraFolder(camera), "depth_", ".png")) {
+      frames[f] = w;
+      has_depth[camera].insert(f);
+    }
+  }
+  for (const auto& [f, width] : frames) {
+    const std::string l2r =
+        MakeSampleKey(seq.prefix + "_" + Number(f, width) + "_l2r");
+    const std::string r2l =
+        MakeSampleKey(seq.prefix + "_" + Number(f, width) + "_r2l");
+    for (const int camera : {0, 1}) {
+      if (has_depth[camera].count(f) == 0) continue;
+      if (!WantsCamera(options, camera)) continue;
+      Vkitti2Entry e = seq.Entry(
+          camera == 0 ? PairKind::kLeftToRight : PairKind::kRightToLeft,
+          TaskKind::kStereo);
+      e.camera0 = camera;
+      e.camera1 = 1 - camera;
+      e.frame0 = e.frame1 = f;
+      e.image0 = seq.Rgb(camera, f, width);
+      e.image1 = seq.Rgb(1 - camera, f, width);
+      e.depth = seq.Depth(camera, f, width);
+      e.planned.key = camera == 0 ? l2r : r2l;
+      e.planned.source_paths = {seq.Relative(e.image0),
+                                seq.Relative(e.image1),
+                                seq.Relative(e.depth)};
+      if (seq.intrinsics->present) {
+        e.planned.source_paths.push_back(seq.Relative(seq.intrinsics->path));
+      }
+      if (has_depth[0].count(f) && has_depth[1].count(f)) {
+        e.reverse_key = camera == 0 ? r2l : l2r;
+      }
+      entries.push_back(std::move(e));
+    }
+  }
+}
+
+// The scene/variation `scene_dir`/`variation` of the root's tarball folders.
+Sequence MakeSequence(const fs::path& root,
+                      const fs::path& scene_dir,
+                      const std::string& variation) {
+  Sequence seq;
+  seq.root = root;
+  seq.scene = scene_dir.filename().string();
+  seq.variation = variation;
+  const fs::path sequence = fs::path(seq.scene) / variation;
+  seq.rgb_dir = KindBase(root, "rgb") / sequence / "frames" / "rgb";
+  seq.depth_dir = KindBase(root, "depth") / sequence / "frames" / "depth";
+  seq.forward_dir =
+      KindBase(root, "forwardFlow") / sequence / "frames" / "forwardFlow";
+  seq.backward_dir =
+      KindBase(root, "backwardFlow") / sequence / "frames" / "backwardFlow";
+  const fs::path textgt = KindBase(root, "textgt") / sequence;
+  seq.extrinsic_path = textgt / "extrinsic.txt";
+  seq.intrinsics = LoadIntrinsics(textgt / "intrinsic.txt");
+  seq.prefix = std::string(kDataset) + "_" + seq.scene + "_" + variation;
+  return seq;
+}
+
+class Vkitti2 final : public EntryReader<Vkitti2Entry> {
+ public:
+  Vkitti2()
+      : EntryReader(ReaderSpec{
+            .name = kDataset,
+            .display_name = "Virtual KITTI 2",
+            .role = DatasetRole::kTraining,
+            .tasks = {TaskKind::kFlow, TaskKind::kStereo, TaskKind::kPosed},
+            .layout = "SceneXX/<variation>/frames: rgb JPG, depth PNG (cm), "
+                      "flow PNG, intrinsic.txt, extrinsic.txt",
+            .docs = "docs/datasets/vkitti2.md",
+            .splits = {"Scene01", "Scene02", "Scene06", "Scene18", "Scene20"},
+            .passes = {"clone",
+                       "15-deg-left",
+                       "15-deg-right",
+                       "30-deg-left",
+                       "30-deg-right",
+                       "fog",
+                       "morning",
+                       "overcast",
+                       "rain",
+                       "sunset"},
+            .cameras = {"Camera_0", "Camera_1"},
+            .cameras_by_name = false,
+            .exclusion_file = false,
+            .split_file = false,
+            .options = {},
+            .synth = &SynthVkitti2,
+        }) {}
+
+ protected:
+  std::vector<Vkitti2Entry> Enumerate(
+      const ReaderOptions& options) const override;
+  SampleParts Convert(const Vkitti2Entry& entry) const override;
+  nlohmann::json ByteOptions(const ReaderOptions& options) const override;
+
+ private:
+  std::string Variation(const ReaderOptions& options) const {
+    return options.pass.empty() ? std::string(spec().passes.front())
+                                : options.pass;
+  }
+};
+
+std::vector<Vkitti2Entry> Vkitti2::Enumerate(
+    const ReaderOptions& options) const {
   const fs::path& root = options.root;
-  const std::string variation =
-      options.pass.empty() ? std::string(reader.passes.front()) : options.pass;
-  const fs::path rgb_base = KindBase(root, "rgb");
-  const fs::path depth_base = KindBase(root, "depth");
-  const fs::path forward_base = KindBase(root, "forwardFlow");
-  const fs::path backward_base = KindBase(root, "backwardFlow");
-  const fs::path textgt_base = KindBase(root, "textgt");
+  const std::string variation = Variation(options);
   static const std::regex scene_pattern("Scene[0-9]+");
   const std::vector<fs::path> scenes =
-      ListDirectory(rgb_base, [](const std::string& name) {
+      ListDirectory(KindBase(root, "rgb"), [](const std::string& name) {
         return std::regex_match(name, scene_pattern);
       });
   if (scenes.empty()) {
@@ -389,254 +578,24 @@ std::unique_ptr<SampleSource> OpenVkitti2(const ReaderOptions& options) {
                     "holds no Virtual KITTI 2 scene (SceneXX/ under "
                     "vkitti_2.0.3_rgb/ or directly under the root)");
   }
-  const uint64_t estimated_bytes = uint64_t{kWidth} * kHeight * 9 + 2 * 150000;
   std::vector<Vkitti2Entry> entries;
   for (const fs::path& scene_dir : scenes) {
     const std::string scene = scene_dir.filename().string();
     if (!options.split.empty() && options.split != scene) continue;
-    const fs::path sequence = fs::path(scene) / variation;
-    if (!IsDirectory(rgb_base / sequence)) continue;  // variation not here
-    const auto intrinsics =
-        LoadIntrinsics(textgt_base / sequence / "intrinsic.txt");
-    auto rgb = [&](int camera, int frame, int width) {
-      return rgb_base / sequence / "frames" / "rgb" /
-             ("Camera_" + std::to_string(camera)) /
-             ("rgb_" + Number(frame, width) + ".jpg");
-    };
-    auto relative = [&](const fs::path& path) {
-      return RelativeToRoot(root, path);
-    };
-    const std::string prefix =
-        std::string(kDataset) + "_" + scene + "_" + variation;
-    auto base_entry = [&](PairKind kind, TaskKind task) {
-      Vkitti2Entry e;
-      e.kind = kind;
-      e.scene = scene;
-      e.variation = variation;
-      e.intrinsics = intrinsics;
-      e.planned.dataset = std::string(kDataset);
-      e.planned.task = task;
-      e.planned.estimated_bytes = estimated_bytes;
-      return e;
-    };
-    for (int camera = 0; camera < 2; ++camera) {
-      const std::string camera_folder = "Camera_" + std::to_string(camera);
-      if (!options.camera.empty() && options.camera != camera_folder) {
-        continue;
-      }
-      if (!options.WantsTask(TaskKind::kFlow)) continue;
-      const fs::path forward_dir =
-          forward_base / sequence / "frames" / "forwardFlow" / camera_folder;
-      const fs::path backward_dir =
-          backward_base / sequence / "frames" / "backwardFlow" / camera_folder;
-      const auto forward = ListFrames(forward_dir, "flow_", ".png");
-      const auto backward = ListFrames(backward_dir, "backwardFlow_", ".png");
-      std::set<int> forward_frames, backward_frames;
-      for (const auto& [f, w] : forward) forward_frames.insert(f);
-      for (const auto& [f, w] : backward) backward_frames.insert(f);
-      const std::string camera_prefix = prefix + "_" + camera_folder;
-      auto key = [&](int a, int b, int width) {
-        return MakeSampleKey(camera_prefix + "_" + Number(a, width) + "_" +
-                             Number(b, width));
-      };
-      // Forward flow_<f>: f -> f + 1; backward backwardFlow_<f>: f -> f - 1
-      // (unimatch pairs backwardFlow of frame i + 1 with images (i + 1, i)).
-      for (const bool is_forward : {true, false}) {
-        for (const auto& [f, width] : is_forward ? forward : backward) {
-          const int target = is_forward ? f + 1 : f - 1;
-          const fs::path file =
-              is_forward ? forward_dir / ("flow_" + Number(f, width) + ".png")
-                         : backward_dir /
-                               ("backwardFlow_" + Number(f, width) + ".png");
-          if (target < 0) {
-            throw FileError(file, "backward flow of frame 0 has no target");
-          }
-          Vkitti2Entry e =
-              base_entry(is_forward ? PairKind::kForward : PairKind::kBackward,
-                         TaskKind::kFlow);
-          e.camera0 = e.camera1 = camera;
-          e.frame0 = f;
-          e.frame1 = target;
-          e.image0 = rgb(camera, f, width);
-          e.image1 = rgb(camera, target, width);
-          e.flow = file;
-          e.planned.key = key(f, target, width);
-          e.planned.source_paths = {
-              relative(e.image0), relative(e.image1), relative(e.flow)};
-          if ((is_forward ? backward_frames : forward_frames).count(target)) {
-            e.reverse_key = key(target, f, width);
-          }
-          entries.push_back(std::move(e));
-        }
-      }
-    }
-    const fs::path depth_root = depth_base / sequence / "frames" / "depth";
-    // Posed pairs of each camera: depth + extrinsic.txt + intrinsic.txt,
-    // chosen by covisibility (core/pair_selection.h defaults, DESIGN.md §5).
-    const fs::path extrinsic_path = textgt_base / sequence / "extrinsic.txt";
-    if (options.WantsTask(TaskKind::kPosed) && intrinsics->present &&
-        IsRegularFile(extrinsic_path)) {
-      std::map<std::pair<int, int>, Rigid3d> poses;  // (frame, camera)
-      std::optional<FileError> poses_error;
-      try {
-        poses = ReadPoses(extrinsic_path);
-      } catch (const FileError& e) {
-        poses_error = e;
-      }
+    if (!IsDirectory(scene_dir / variation)) continue;  // variation not here
+    const Sequence seq = MakeSequence(root, scene_dir, variation);
+    if (options.WantsTask(TaskKind::kFlow)) {
       for (int camera = 0; camera < 2; ++camera) {
-        const std::string camera_folder = "Camera_" + std::to_string(camera);
-        if (!options.camera.empty() && options.camera != camera_folder) {
-          continue;
+        if (WantsCamera(options, camera)) {
+          AppendFlowEntries(seq, camera, entries);
         }
-        const fs::path depth_dir = depth_root / camera_folder;
-        std::vector<std::pair<int, int>> frames;
-        for (const auto& [f, width] : ListFrames(depth_dir, "depth_", ".png")) {
-          if (IsRegularFile(rgb(camera, f, width)))
-            frames.emplace_back(f, width);
-        }
-        const std::string camera_prefix =
-            prefix + "_" + camera_folder + "_posed_";
-        PlannedSample base =
-            base_entry(PairKind::kPosed, TaskKind::kPosed).planned;
-        std::vector<Rigid3d> cam_from_world;
-        std::vector<const Vkitti2Intrinsics*> ks;
-        try {
-          if (poses_error) throw *poses_error;
-          for (const auto& [f, width] : frames) {
-            const auto it = poses.find({f, camera});
-            if (it == poses.end()) {
-              throw FileError(extrinsic_path,
-                              "has no row for frame " + std::to_string(f) +
-                                  " camera " + std::to_string(camera) +
-                                  ", which has a depth map");
-            }
-            cam_from_world.push_back(it->second);
-            ks.push_back(FindIntrinsics(*intrinsics, f, camera));
-          }
-        } catch (const FileError& e) {
-          // No pose or camera, no posed pair of this camera: one reject
-          // stands for them.
-          PlannedSample planned = base;
-          planned.key = MakeSampleKey(camera_prefix + "unreadable");
-          planned.source_paths = {SourcePathForReject(root, e.path())};
-          AppendPlanningRejects(
-              entries,
-              {PlanningReject(std::move(planned),
-                              e,
-                              "every posed pair of " + scene + "/" + variation +
-                                  " " + camera_folder +
-                                  " is dropped: its pairs cannot be known "
-                                  "without this file, so this one reject "
-                                  "stands for them")});
-          continue;
-        }
-        auto depth_path = [&](int i) {
-          return depth_dir /
-                 ("depth_" + Number(frames[i].first, frames[i].second) +
-                  ".png");
-        };
-        const PosedPairSelection selection = SelectPosedPairsOfReadableViews(
-            static_cast<int>(frames.size()), [&](int i) {
-              cv::Mat depth = ReadDepthMetres(depth_path(i));
-              const PinholeCamera view_camera =
-                  IntrinsicsCamera(*ks[i], depth.size());
-              return PosedView{view_camera,
-                               cam_from_world[i],
-                               std::move(depth),
-                               DepthKind::kPlanarZ};
-            });
-        for (const ScoredPair& pair : selection.pairs) {
-          const auto& [a, wa] = frames[pair.frame0];
-          const auto& [b, wb] = frames[pair.frame1];
-          const std::string key_ab = MakeSampleKey(
-              camera_prefix + Number(a, wa) + "_" + Number(b, wb));
-          const std::string key_ba = MakeSampleKey(
-              camera_prefix + Number(b, wb) + "_" + Number(a, wa));
-          for (const bool forward : {true, false}) {
-            const int i0 = forward ? pair.frame0 : pair.frame1;
-            const int i1 = forward ? pair.frame1 : pair.frame0;
-            Vkitti2Entry e = base_entry(PairKind::kPosed, TaskKind::kPosed);
-            e.camera0 = e.camera1 = camera;
-            e.frame0 = frames[i0].first;
-            e.frame1 = frames[i1].first;
-            e.image0 = rgb(camera, frames[i0].first, frames[i0].second);
-            e.image1 = rgb(camera, frames[i1].first, frames[i1].second);
-            e.depth = depth_path(i0);
-            e.depth1 = depth_path(i1);
-            e.cam1_from_cam0 =
-                cam_from_world[i1] * cam_from_world[i0].Inverse();
-            e.covisibility = pair.covisibility;
-            e.planned.key = forward ? key_ab : key_ba;
-            e.reverse_key = forward ? key_ba : key_ab;
-            e.planned.source_paths = {relative(e.image0),
-                                      relative(e.image1),
-                                      relative(e.depth),
-                                      relative(e.depth1),
-                                      relative(extrinsic_path),
-                                      relative(intrinsics->path)};
-            entries.push_back(std::move(e));
-          }
-        }
-        AppendPlanningRejects(
-            entries,
-            DroppedViewRejects(selection,
-                               base,
-                               root,
-                               camera_prefix,
-                               static_cast<int>(frames.size()),
-                               [&](int i) {
-                                 return Number(frames[i].first,
-                                               frames[i].second);
-                               }));
       }
     }
-    if (!options.WantsTask(TaskKind::kStereo)) continue;
-    const auto left_depth =
-        ListFrames(depth_root / "Camera_0", "depth_", ".png");
-    const auto right_depth =
-        ListFrames(depth_root / "Camera_1", "depth_", ".png");
-    std::map<int, int> frames;  // frame -> digit count
-    std::set<int> has_left, has_right;
-    for (const auto& [f, w] : left_depth) {
-      frames[f] = w;
-      has_left.insert(f);
+    if (options.WantsTask(TaskKind::kPosed)) {
+      AppendPosedEntries(seq, options, entries);
     }
-    for (const auto& [f, w] : right_depth) {
-      frames[f] = w;
-      has_right.insert(f);
-    }
-    for (const auto& [f, width] : frames) {
-      const std::string l2r =
-          MakeSampleKey(prefix + "_" + Number(f, width) + "_l2r");
-      const std::string r2l =
-          MakeSampleKey(prefix + "_" + Number(f, width) + "_r2l");
-      for (const int camera : {0, 1}) {
-        const std::string camera_folder = "Camera_" + std::to_string(camera);
-        if ((camera == 0 ? has_left : has_right).count(f) == 0) continue;
-        if (!options.camera.empty() && options.camera != camera_folder) {
-          continue;
-        }
-        Vkitti2Entry e = base_entry(
-            camera == 0 ? PairKind::kLeftToRight : PairKind::kRightToLeft,
-            TaskKind::kStereo);
-        e.camera0 = camera;
-        e.camera1 = 1 - camera;
-        e.frame0 = e.frame1 = f;
-        e.image0 = rgb(camera, f, width);
-        e.image1 = rgb(1 - camera, f, width);
-        e.depth =
-            depth_root / camera_folder / ("depth_" + Number(f, width) + ".png");
-        e.planned.key = camera == 0 ? l2r : r2l;
-        e.planned.source_paths = {
-            relative(e.image0), relative(e.image1), relative(e.depth)};
-        if (intrinsics->present) {
-          e.planned.source_paths.push_back(relative(intrinsics->path));
-        }
-        if (has_left.count(f) && has_right.count(f)) {
-          e.reverse_key = camera == 0 ? r2l : l2r;
-        }
-        entries.push_back(std::move(e));
-      }
+    if (options.WantsTask(TaskKind::kStereo)) {
+      AppendStereoEntries(seq, options, entries);
     }
   }
   if (entries.empty()) {
@@ -648,17 +607,20 @@ std::unique_ptr<SampleSource> OpenVkitti2(const ReaderOptions& options) {
                         "stereo frames/depth, posed frames/depth with "
                         "intrinsic.txt and extrinsic.txt)");
   }
-  ApplyLimit(entries, options.limit);
+  return entries;
+}
+
+nlohmann::json Vkitti2::ByteOptions(const ReaderOptions& options) const {
   nlohmann::json tasks = nlohmann::json::array();
-  for (const TaskKind kind :
-       {TaskKind::kFlow, TaskKind::kStereo, TaskKind::kPosed}) {
+  for (const TaskKind kind : spec().tasks) {
     if (options.WantsTask(kind)) tasks.push_back(TaskKindName(kind));
   }
   const PairSelectionOptions selection;
-  nlohmann::json byte_options = {
+  // split and camera as given ("" = all); no limit: the keys say it.
+  return {
       {"tasks", tasks},
       {"split", options.split},
-      {"pass", variation},
+      {"pass", Variation(options)},
       {"camera", options.camera},
       {"posed",
        {{"window", selection.window},
@@ -667,168 +629,118 @@ std::unique_ptr<SampleSource> OpenVkitti2(const ReaderOptions& options) {
         {"pairs_per_frame", selection.pairs_per_frame},
         {"occlusion_threshold", kPosedOcclusionThreshold}}},
   };
-  return std::make_unique<Vkitti2Source>(
-      root, std::move(entries), std::move(byte_options));
 }
 
-// ---------------------------------------------------------------------------
-// Synthetic generator.
+void ConvertPosed(const Vkitti2Entry& entry,
+                  const Vkitti2Intrinsics& k0,
+                  const Vkitti2Intrinsics& k1,
+                  SampleParts& parts) {
+  const cv::Mat depth0 = ReadDepthMetres(entry.depth);
+  const cv::Mat depth1 = ReadDepthMetres(entry.depth1);
+  CheckSameSize(parts.image0.size, depth0.size(), entry.depth.string());
+  CheckSameSize(parts.image1.size, depth1.size(), entry.depth1.string());
+  DepthToFlowOptions flow_options;
+  flow_options.occlusion_threshold = kPosedOcclusionThreshold;
+  parts.flow = DepthPoseToFlow(IntrinsicsCamera(k0, depth0.size()),
+                               depth0,
+                               IntrinsicsCamera(k1, depth1.size()),
+                               entry.cam1_from_cam0,
+                               DepthKind::kPlanarZ,
+                               depth1,
+                               flow_options)
+                   .flow;
+  parts.valid_rule = kValidRulePosed;
+  nlohmann::json& meta = parts.meta;
+  meta["T_10"] = PoseMatrixJson(entry.cam1_from_cam0);
+  meta["depth_unit"] = "cm";
+  meta["pose_unit"] = "m";
+  meta["depth_kind"] = "planar_z";
+  meta["pose_convention"] = "extrinsic.txt world-to-camera, OpenCV axes";
+  meta["pose_convention_confirmed"] = false;
+  meta["covisibility"] = entry.covisibility;
+  meta["occlusion_threshold"] = kPosedOcclusionThreshold;
+  meta["moving_objects"] = "not modelled (vehicles move)";
+}
 
-// Planar depth in centimetres, clipped to the sky code as the renderer's far
-// plane at 655.35 m does.
-Bytes EncodeDepthPng(const cv::Mat& depth) {
-  cv::Mat raw(depth.size(), CV_16UC1);
-  for (int y = 0; y < depth.rows; ++y) {
-    const float* z = depth.ptr<float>(y);
-    uint16_t* r = raw.ptr<uint16_t>(y);
-    for (int x = 0; x < depth.cols; ++x) {
-      const double cm = static_cast<double>(z[x]) / kMetresPerRaw;
-      r[x] = std::isfinite(cm) && cm < kSkyRaw
-                 ? static_cast<uint16_t>(std::lround(std::max(cm, 1.0)))
-                 : kSkyRaw;
+void ConvertStereo(const Vkitti2Entry& entry,
+                   const Vkitti2Intrinsics& k0,
+                   SampleParts& parts) {
+  const cv::Mat raw = DecodePng16(
+      ReadFileBytes(entry.depth), entry.depth, 1, "Virtual KITTI 2 depth PNG");
+  cv::Mat disparity(raw.size(), CV_64FC1);
+  const double focal_baseline = k0.fx * kBaseline;
+  for (int y = 0; y < raw.rows; ++y) {
+    const uint16_t* r = raw.ptr<uint16_t>(y);
+    double* d = disparity.ptr<double>(y);
+    for (int x = 0; x < raw.cols; ++x) {
+      // The sky code and 0 (no depth) carry no disparity: d = 0 is invalid
+      // in DisparityToFlow.
+      d[x] = r[x] == kSkyRaw || r[x] == 0
+                 ? 0.0
+                 : focal_baseline / (r[x] * kMetresPerRaw);
     }
   }
-  return EncodePng(raw);
+  const bool left = entry.kind == PairKind::kLeftToRight;
+  parts.flow = DisparityToFlow(
+      disparity, left ? StereoReference::kLeft : StereoReference::kRight);
+  parts.valid_rule = kValidRuleStereo;
+  nlohmann::json& meta = parts.meta;
+  meta["reference"] = left ? "left" : "right";
+  meta["baseline"] = kBaseline;
+  meta["focal_px"] = k0.fx;
+  meta["disparity_source"] = "depth";
+  meta["depth_unit"] = "cm";
 }
 
-// Flow where the surface point lies in front of camera 1 (dense, as Virtual
-// KITTI 2 ships it, out-of-view and occluded targets included); B = 0 only
-// where the flow is undefined.
-Bytes EncodeFlow(const CorrespondenceResult& gt) {
-  FlowField field;
-  gt.flow.convertTo(field.flow, CV_32FC2);
-  field.valid.create(gt.flow.size(), CV_8UC1);
-  for (int y = 0; y < field.valid.rows; ++y) {
-    const uint8_t* status = gt.status.ptr<uint8_t>(y);
-    uint8_t* valid = field.valid.ptr<uint8_t>(y);
-    for (int x = 0; x < field.valid.cols; ++x) {
-      const auto s = static_cast<CorrespondenceStatus>(status[x]);
-      const bool defined = s != CorrespondenceStatus::kNoDepth &&
-                           s != CorrespondenceStatus::kBehindTarget;
-      valid[x] = defined ? kValid : kInvalid;
-      if (!defined) field.flow.at<cv::Vec2f>(y, x) = cv::Vec2f(0, 0);
-    }
+SampleParts Vkitti2::Convert(const Vkitti2Entry& entry) const {
+  SampleParts parts;
+  parts.image0 = ReadSampleImage(entry.image0);
+  parts.image1 = ReadSampleImage(entry.image1);
+  const IntrinsicsTable& table = *entry.intrinsics;
+  const bool stereo = entry.kind == PairKind::kLeftToRight ||
+                      entry.kind == PairKind::kRightToLeft;
+  const bool posed = entry.kind == PairKind::kPosed;
+  if ((stereo || posed) && !table.present) {
+    throw FileError(table.path,
+                    stereo ? "is missing: stereo needs fx from intrinsic.txt "
+                             "(vkitti_2.0.3_textgt)"
+                           : "is missing: posed pairs need the intrinsics "
+                             "of intrinsic.txt (vkitti_2.0.3_textgt)");
   }
-  return EncodeVkitti2FlowPng(field);
-}
-
-void WriteFile(const fs::path& path, const Bytes& bytes) {
-  fs::create_directories(path.parent_path());
-  WriteFileBytes(path, bytes);
+  const Vkitti2Intrinsics* k0 =
+      FindIntrinsics(table, entry.frame0, entry.camera0);
+  const Vkitti2Intrinsics* k1 =
+      FindIntrinsics(table, entry.frame1, entry.camera1);
+  if (posed) {
+    ConvertPosed(entry, *k0, *k1, parts);
+  } else if (stereo) {
+    ConvertStereo(entry, *k0, parts);
+  } else {
+    parts.flow = ReadVkitti2FlowPng(entry.flow);
+    parts.valid_rule = kValidRuleFlow;
+    parts.meta["direction"] =
+        entry.kind == PairKind::kForward ? "forward" : "backward";
+  }
+  parts.split = entry.scene;
+  parts.reverse_key = entry.reverse_key;
+  nlohmann::json& meta = parts.meta;
+  meta["pass"] = entry.variation;
+  meta["camera"] = entry.camera0 == 0 ? "left" : "right";
+  meta["camera_folder"] = CameraFolder(entry.camera0);
+  meta["camera_model"] = "pinhole";
+  // intrinsic.txt gives cx = 620.5 = (W - 1) / 2 for W = 1242: the
+  // integer-centre convention of DESIGN.md §2, recorded as stored.
+  if (k0 != nullptr) {
+    meta["K0"] = CameraMatrixJson(k0->fx, k0->fy, k0->cx, k0->cy);
+    meta["K1"] = CameraMatrixJson(k1->fx, k1->fy, k1->cx, k1->cy);
+  }
+  return parts;
 }
 
 }  // namespace
 
-SynthTrajectoryOptions Vkitti2SynthMotion() {
-  SynthTrajectoryOptions motion;
-  motion.step = 0.25;
-  motion.turn_degrees = 2.0;
-  return motion;
-}
-
-namespace {
-
-void SynthVkitti2(const SynthOptions& options) {
-  if (options.sequences < 1 || options.frames < 2) {
-    throw std::invalid_argument(
-        "synth vkitti2 needs at least 1 sequence and 2 frames");
-  }
-  if (options.sequences > 50) {
-    throw std::invalid_argument(
-        "synth vkitti2 has 5 scenes x 10 variations (at most 50 sequences)");
-  }
-  const Scene scene = MakeSynthScene(options.seed);
-  PinholeCamera camera;
-  camera.width = kWidth;
-  camera.height = kHeight;
-  camera.fx = camera.fy = kFocal;
-  camera.cx = kCx;
-  camera.cy = kCy;
-  const fs::path& out = options.out;
-  SynthFrames frames_written(options,
-                             static_cast<uint64_t>(options.sequences) *
-                                 static_cast<uint64_t>(options.frames));
-  for (int s = 0; s < options.sequences; ++s) {
-    const fs::path sequence =
-        fs::path(kScenes[s % 5]) / kVariations[(s / 5) % 10];
-    auto frames_dir = [&](const std::string& kind) {
-      return out / (kVersionedPrefix + kind) / sequence / "frames" / kind;
-    };
-    // Steps of 0.25 m and 2 degrees: flows of tens of pixels, and frames far
-    // enough apart that posed pairs have covisibility inside the default
-    // selection range [0.4, 0.95].
-    const std::vector<Rigid3d> poses =
-        SynthTrajectory(options.seed, s, options.frames, Vkitti2SynthMotion());
-    std::vector<std::vector<RayCastCamera>> cameras(2);  // [Camera_k][frame]
-    std::vector<Vkitti2Intrinsics> intrinsic_rows;
-    std::vector<Vkitti2Extrinsics> extrinsic_rows;
-    for (int f = 0; f < options.frames; ++f) {
-      StereoRig rig;
-      rig.camera = camera;
-      rig.left_from_world = poses[f];
-      rig.baseline = kBaseline;
-      cameras[0].push_back(rig.Left());
-      cameras[1].push_back(rig.Right());
-      for (int k = 0; k < 2; ++k) {
-        const RayCastCamera& cam = cameras[k].back();
-        const RenderResult render = Render(scene, cam);
-        const std::string folder = "Camera_" + std::to_string(k);
-        const std::string number = Number(f, 5);
-        WriteFile(frames_dir("rgb") / folder / ("rgb_" + number + ".jpg"),
-                  EncodeJpeg(render.image));
-        WriteFile(frames_dir("depth") / folder / ("depth_" + number + ".png"),
-                  EncodeDepthPng(render.depth));
-        intrinsic_rows.push_back({f, k, kFocal, kFocal, kCx, kCy});
-        extrinsic_rows.push_back({f, k, cam.cam_from_world().ToMatrix()});
-      }
-      frames_written.Written();
-    }
-    for (int k = 0; k < 2; ++k) {
-      const std::string folder = "Camera_" + std::to_string(k);
-      for (int f = 0; f + 1 < options.frames; ++f) {
-        WriteFile(frames_dir("forwardFlow") / folder /
-                      ("flow_" + Number(f, 5) + ".png"),
-                  EncodeFlow(
-                      Correspondence(scene, cameras[k][f], cameras[k][f + 1])));
-        WriteFile(frames_dir("backwardFlow") / folder /
-                      ("backwardFlow_" + Number(f + 1, 5) + ".png"),
-                  EncodeFlow(
-                      Correspondence(scene, cameras[k][f + 1], cameras[k][f])));
-      }
-    }
-    // Rows ordered by frame, then camera, as the shipped files.
-    const fs::path textgt =
-        out / (std::string(kVersionedPrefix) + "textgt") / sequence;
-    fs::create_directories(textgt);
-    std::ostringstream intrinsic;
-    WriteVkitti2Intrinsics(intrinsic, intrinsic_rows);
-    WriteFileBytes(textgt / "intrinsic.txt", AsBytes(intrinsic.str()));
-    std::ostringstream extrinsic;
-    WriteVkitti2Extrinsics(extrinsic, extrinsic_rows);
-    WriteFileBytes(textgt / "extrinsic.txt", AsBytes(extrinsic.str()));
-  }
-}
-
-}  // namespace
-
-const DatasetReader& Vkitti2Reader() {
-  static const DatasetReader reader{
-      OpenVkitti2,
-      SynthVkitti2,
-      {"Scene01", "Scene02", "Scene06", "Scene18", "Scene20"},
-      {"clone",
-       "15-deg-left",
-       "15-deg-right",
-       "30-deg-left",
-       "30-deg-right",
-       "fog",
-       "morning",
-       "overcast",
-       "rain",
-       "sunset"},
-      {"Camera_0", "Camera_1"},
-      "docs/datasets/vkitti2.md",
-      {TaskKind::kFlow, TaskKind::kStereo, TaskKind::kPosed}};
+const Reader& Vkitti2Reader() {
+  static const Vkitti2 reader;
   return reader;
 }
 

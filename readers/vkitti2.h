@@ -1,17 +1,15 @@
 #pragma once
 
-// Virtual KITTI 2: reader of the native layout and its synthetic generator
-// (docs/datasets/vkitti2.md).
+// Virtual KITTI 2 (docs/datasets/vkitti2.md): the per-tarball layout
+// vkitti_2.0.3_<kind>/SceneXX/<variation>/frames/... (rgb JPG, depth PNG in
+// cm, forward / backward flow PNG) with intrinsic.txt and extrinsic.txt in
+// vkitti_2.0.3_textgt, or the tarballs merged under the root. Flow pairs,
+// stereo pairs (disparity from depth) and posed pairs of one camera.
 
-#include "readers/legacy_reader.h"
-#include "synth/synth_scene.h"
+#include "readers/reader.h"
 
 namespace panconvert {
 
-const DatasetReader& Vkitti2Reader();
-
-// The camera motion `synth vkitti2` uses between frames (0.25 m and 2
-// degrees per frame), for tests that recompute the exact trajectory.
-SynthTrajectoryOptions Vkitti2SynthMotion();
+const Reader& Vkitti2Reader();
 
 }  // namespace panconvert

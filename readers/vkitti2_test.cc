@@ -7,6 +7,7 @@
 #include "readers/reader_test_util.h"
 #include "synth/ray_caster.h"
 #include "synth/synth_scene.h"
+#include "synth/vkitti2.h"
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
@@ -64,7 +65,7 @@ class SharedSynth {
     synth.seed = kSeed;
     synth.sequences = 1;
     synth.frames = 3;
-    Vkitti2Reader().synth(synth);
+    Vkitti2Reader().Synth(synth);
   }
   ~SharedSynth() {
     std::error_code error;
@@ -100,7 +101,7 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
   options.pass = pass;
   options.camera = camera;
   options.limit = limit;
-  return Vkitti2Reader().open(options);
+  return Vkitti2Reader().Open(options);
 }
 
 std::vector<std::string> Keys(const SampleSource& source) {
@@ -553,8 +554,8 @@ TEST_F(Vkitti2, PosedEnumerationKeysCamerasAndBadExtrinsics) {
   // Every task: flow (8) + stereo (6) + posed.
   ReaderOptions every;
   every.root = root;
-  EXPECT_EQ(Vkitti2Reader().open(every)->NumSamples(), 14u + keys.size());
-  EXPECT_EQ(Vkitti2Reader().open(every)->ByteOptions()["tasks"],
+  EXPECT_EQ(Vkitti2Reader().Open(every)->NumSamples(), 14u + keys.size());
+  EXPECT_EQ(Vkitti2Reader().Open(every)->ByteOptions()["tasks"],
             nlohmann::json({"flow", "stereo", "posed"}));
 
   const fs::path extrinsic =
