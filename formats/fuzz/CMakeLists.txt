@@ -28,7 +28,7 @@ target_link_libraries(panconvert_formats_fuzz
 
 set(PANCONVERT_FUZZ_SECONDS 5 CACHE STRING "Seconds per harness in the ctest fuzz smoke run")
 
-foreach(name camera_text colmap_model exr flo hdf5 hypersim_csv image json_metadata npy pfm png16 sintel tar)
+foreach(name camera_text colmap_model dynamic_replica exr flo hdf5 hypersim_csv image json_metadata npy pfm png16 sintel tar)
   set(target panconvert_${name}_fuzzer)
   add_executable(${target} ${name}_fuzzer.cc)
   target_compile_options(${target} PRIVATE ${PANCONVERT_WARNING_FLAGS} -fsanitize=fuzzer)
@@ -48,7 +48,6 @@ endforeach()
 # its symbols.
 set(_converter_fuzzers
     cvo_legacy=readers/cvo
-    dynamic_replica=readers/dynamic_replica
     recipe=corpus/recipe)
 foreach(pair ${_converter_fuzzers})
   string(REPLACE "=" ";" pair "${pair}")
@@ -69,5 +68,3 @@ foreach(pair ${_converter_fuzzers})
                    ${CMAKE_CURRENT_BINARY_DIR}/corpus/${name})
   set_tests_properties(fuzz/${name} PROPERTIES LABELS fuzz TIMEOUT 120)
 endforeach()
-find_package(ZLIB REQUIRED)
-target_link_libraries(panconvert_dynamic_replica_fuzzer PRIVATE ZLIB::ZLIB)

@@ -1,58 +1,43 @@
 // libFuzzer harness: Dynamic Replica's frame_annotations_<split>.jgz (a
-// gzip'd JSON list of frame records, parsed when the reader is opened). The
-// input is the JSON text; the harness gzips it into a scratch dataset root
-// (so mutations reach the record parser instead of dying in the gzip CRC)
-// and opens the reader through its public entry. Opening must give a source
-// or a FileError (naming the file) / std::invalid_argument.
+// gzip'd JSON list of frame records). The input is the JSON text; the
+// harness gzips it into a scratch file (so mutations reach the record parser
+// instead of dying in the gzip CRC) and reads it with
+// ReadDynamicReplicaAnnotations, which must return the records or throw
+// FileError naming the file.
+#include "formats/dynamic_replica_annotations.h"
 #include "formats/fuzz/fuzz_util.h"
-#include "readers/dynamic_replica.h"
 
-#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
-#include <stdexcept>
 #include <string>
 #include <unistd.h>
-#include <zlib.h>
 
 namespace {
 
 namespace fs = std::filesystem;
 
-const fs::path& ScratchRoot() {
-  static const fs::path root = [] {
+const fs::path& ScratchDir() {
+  static const fs::path dir = [] {
     const char* tmp = std::getenv("TMPDIR");
-    fs::path base = tmp ? fs::path(tmp) : fs::path("/tmp");
-    fs::path dir = base / ("panconvert_dr_fuzz_" + std::to_string(::getpid()));
-    fs::create_directories(dir / "train");
-    return dir;
+    const fs::path base = tmp ? fs::path(tmp) : fs::path("/tmp");
+    fs::path path = base / ("panconvert_dr_fuzz_" + std::to_string(::getpid()));
+    fs::create_directories(path / "train");
+    return path;
   }();
-  return root;
+  return dir;
 }
 
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace panconvert;
-  const fs::path index =
-      ScratchRoot() / "train" / "frame_annotations_train.jgz";
-  gzFile out = gzopen(index.c_str(), "wb1");
-  if (out == nullptr) std::abort();
-  if (size > 0 && gzwrite(out, data, static_cast<unsigned>(size)) !=
-                      static_cast<int>(size)) {
-    std::abort();
-  }
-  gzclose(out);
-  ReaderOptions options;
-  options.root = ScratchRoot();
-  options.split = "train";
-  try {
-    const auto source = DynamicReplicaReader().open(options);
-    for (size_t i = 0; i < source->NumSamples(); ++i) {
-      (void)source->Describe(i);
-    }
-  } catch (const FileError&) {
-  } catch (const std::invalid_argument&) {
-  }
+  const fs::path split_dir = ScratchDir() / "train";
+  const fs::path index = split_dir / "frame_annotations_train.jgz";
+  WriteFileBytes(index, GzipText(fuzz::AsString(data, size)));
+  PANCONVERT_FUZZ_TRY({
+    const DynamicReplicaSequences views =
+        ReadDynamicReplicaAnnotations(index, split_dir);
+    for (const auto& [key, frames] : views) (void)frames.size();
+  });
   return 0;
 }
