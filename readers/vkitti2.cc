@@ -186,14 +186,12 @@ cv::Mat ReadDepthMetres(const fs::path& path) {
 
 PinholeCamera IntrinsicsCamera(const Vkitti2Intrinsics& k,
                                const cv::Size& size) {
-  PinholeCamera camera;
-  camera.width = size.width;
-  camera.height = size.height;
-  camera.fx = k.fx;
-  camera.fy = k.fy;
-  camera.cx = k.cx;
-  camera.cy = k.cy;
-  return camera;
+  return {.width = size.width,
+          .height = size.height,
+          .fx = k.fx,
+          .fy = k.fy,
+          .cx = k.cx,
+          .cy = k.cy};
 }
 
 // cam_from_world per (frame, camera) of extrinsic.txt; FileError naming it.

@@ -95,10 +95,7 @@ Bytes EncodeFlow(const CorrespondenceResult& gt) {
 }  // namespace
 
 SynthTrajectoryOptions DynamicReplicaSynthMotion() {
-  SynthTrajectoryOptions motion;
-  motion.step = 0.2;
-  motion.turn_degrees = 2.0;
-  return motion;
+  return {.step = 0.2, .turn_degrees = 2.0, .distance_scale = 1.0};
 }
 
 namespace {
@@ -174,13 +171,14 @@ void SynthDynamicReplica(const SynthOptions& options) {
         "synth dynamic_replica needs at least 2 frames");
   }
   const Scene scene = MakeSynthScene(options.seed);
-  PinholeCamera camera;
-  camera.width = kSynthWidth;
-  camera.height = kSynthHeight;
-  camera.fx = camera.fy = kSynthFocalPx;
   const double scale = std::min(kSynthWidth, kSynthHeight) / 2.0;
-  camera.cx = kSynthWidth / 2.0 - kSynthPrincipalNdcX * scale - 0.5;
-  camera.cy = kSynthHeight / 2.0 - kSynthPrincipalNdcY * scale - 0.5;
+  const PinholeCamera camera{
+      .width = kSynthWidth,
+      .height = kSynthHeight,
+      .fx = kSynthFocalPx,
+      .fy = kSynthFocalPx,
+      .cx = kSynthWidth / 2.0 - kSynthPrincipalNdcX * scale - 0.5,
+      .cy = kSynthHeight / 2.0 - kSynthPrincipalNdcY * scale - 0.5};
   const std::string split = "valid";
   const fs::path split_dir = options.out / split;
   json records = json::array();

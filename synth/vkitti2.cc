@@ -99,10 +99,7 @@ void WriteFile(const fs::path& path, const Bytes& bytes) {
 }  // namespace
 
 SynthTrajectoryOptions Vkitti2SynthMotion() {
-  SynthTrajectoryOptions motion;
-  motion.step = 0.25;
-  motion.turn_degrees = 2.0;
-  return motion;
+  return {.step = 0.25, .turn_degrees = 2.0, .distance_scale = 1.0};
 }
 
 void SynthVkitti2(const SynthOptions& options) {
@@ -114,12 +111,12 @@ void SynthVkitti2(const SynthOptions& options) {
         "synth vkitti2 has 5 scenes x 10 variations (at most 50 sequences)");
   }
   const Scene scene = MakeSynthScene(options.seed);
-  PinholeCamera camera;
-  camera.width = kWidth;
-  camera.height = kHeight;
-  camera.fx = camera.fy = kFocal;
-  camera.cx = kCx;
-  camera.cy = kCy;
+  const PinholeCamera camera{.width = kWidth,
+                             .height = kHeight,
+                             .fx = kFocal,
+                             .fy = kFocal,
+                             .cx = kCx,
+                             .cy = kCy};
   const fs::path& out = options.out;
   SynthFrames frames_written(options,
                              static_cast<uint64_t>(options.sequences) *
