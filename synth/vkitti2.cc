@@ -102,6 +102,86 @@ SynthTrajectoryOptions Vkitti2SynthMotion() {
   return {.step = 0.25, .turn_degrees = 2.0, .distance_scale = 1.0};
 }
 
+namespace {
+
+// Forward and backward flow PNGs between the neighbouring frames of each
+// camera; `frames_dir(kind)` is the sequence's frames/<kind> folder.
+template <typename FramesDir>
+void WriteFlows(const Scene& scene,
+                const std::vector<std::vector<RayCastCamera>>& cameras,
+                const FramesDir& frames_dir) {
+  for (int k = 0; k < 2; ++k) {
+    const std::string folder = "Camera_" + std::to_string(k);
+    const int frames = static_cast<int>(cameras[k].size());
+    for (int f = 0; f + 1 < frames; ++f) {
+      WriteFile(
+          frames_dir("forwardFlow") / folder /
+              ("flow_" + Number(f, 5) + ".png"),
+          EncodeFlow(Correspondence(scene, cameras[k][f], cameras[k][f + 1])));
+      WriteFile(
+          frames_dir("backwardFlow") / folder /
+              ("backwardFlow_" + Number(f + 1, 5) + ".png"),
+          EncodeFlow(Correspondence(scene, cameras[k][f + 1], cameras[k][f])));
+    }
+  }
+}
+
+// Sequence `s` (scene s % 5, variation s / 5): images, depth, flows and
+// the textgt files.
+void WriteSequence(const SynthOptions& options,
+                   const Scene& scene,
+                   const PinholeCamera& camera,
+                   int s,
+                   SynthFrames& frames_written) {
+  const fs::path sequence =
+      fs::path(kScenes[s % 5]) / kVariations[(s / 5) % 10];
+  auto frames_dir = [&](const std::string& kind) {
+    return options.out / (kVersionedPrefix + kind) / sequence / "frames" / kind;
+  };
+  // Steps of 0.25 m and 2 degrees: flows of tens of pixels, and frames far
+  // enough apart that posed pairs have covisibility inside the default
+  // selection range [0.4, 0.95].
+  const std::vector<Rigid3d> poses =
+      SynthTrajectory(options.seed, s, options.frames, Vkitti2SynthMotion());
+  std::vector<std::vector<RayCastCamera>> cameras(2);  // [Camera_k][frame]
+  std::vector<Vkitti2Intrinsics> intrinsic_rows;
+  std::vector<Vkitti2Extrinsics> extrinsic_rows;
+  for (int f = 0; f < options.frames; ++f) {
+    StereoRig rig;
+    rig.camera = camera;
+    rig.left_from_world = poses[f];
+    rig.baseline = kBaseline;
+    cameras[0].push_back(rig.Left());
+    cameras[1].push_back(rig.Right());
+    for (int k = 0; k < 2; ++k) {
+      const RayCastCamera& cam = cameras[k].back();
+      const RenderResult render = Render(scene, cam);
+      const std::string folder = "Camera_" + std::to_string(k);
+      const std::string number = Number(f, 5);
+      WriteFile(frames_dir("rgb") / folder / ("rgb_" + number + ".jpg"),
+                EncodeJpeg(render.image));
+      WriteFile(frames_dir("depth") / folder / ("depth_" + number + ".png"),
+                EncodeDepthPng(render.depth));
+      intrinsic_rows.push_back({f, k, kFocal, kFocal, kCx, kCy});
+      extrinsic_rows.push_back({f, k, cam.cam_from_world().ToMatrix()});
+    }
+    frames_written.Written();
+  }
+  WriteFlows(scene, cameras, frames_dir);
+  // Rows ordered by frame, then camera, as the shipped files.
+  const fs::path textgt =
+      options.out / (std::string(kVersionedPrefix) + "textgt") / sequence;
+  fs::create_directories(textgt);
+  std::ostringstream intrinsic;
+  WriteVkitti2Intrinsics(intrinsic, intrinsic_rows);
+  WriteFileBytes(textgt / "intrinsic.txt", AsBytes(intrinsic.str()));
+  std::ostringstream extrinsic;
+  WriteVkitti2Extrinsics(extrinsic, extrinsic_rows);
+  WriteFileBytes(textgt / "extrinsic.txt", AsBytes(extrinsic.str()));
+}
+
+}  // namespace
+
 void SynthVkitti2(const SynthOptions& options) {
   if (options.frames < 2) {
     throw std::invalid_argument("synth vkitti2 needs at least 2 frames");
@@ -117,68 +197,11 @@ void SynthVkitti2(const SynthOptions& options) {
                              .fy = kFocal,
                              .cx = kCx,
                              .cy = kCy};
-  const fs::path& out = options.out;
   SynthFrames frames_written(options,
                              static_cast<uint64_t>(options.sequences) *
                                  static_cast<uint64_t>(options.frames));
   for (int s = 0; s < options.sequences; ++s) {
-    const fs::path sequence =
-        fs::path(kScenes[s % 5]) / kVariations[(s / 5) % 10];
-    auto frames_dir = [&](const std::string& kind) {
-      return out / (kVersionedPrefix + kind) / sequence / "frames" / kind;
-    };
-    // Steps of 0.25 m and 2 degrees: flows of tens of pixels, and frames far
-    // enough apart that posed pairs have covisibility inside the default
-    // selection range [0.4, 0.95].
-    const std::vector<Rigid3d> poses =
-        SynthTrajectory(options.seed, s, options.frames, Vkitti2SynthMotion());
-    std::vector<std::vector<RayCastCamera>> cameras(2);  // [Camera_k][frame]
-    std::vector<Vkitti2Intrinsics> intrinsic_rows;
-    std::vector<Vkitti2Extrinsics> extrinsic_rows;
-    for (int f = 0; f < options.frames; ++f) {
-      StereoRig rig;
-      rig.camera = camera;
-      rig.left_from_world = poses[f];
-      rig.baseline = kBaseline;
-      cameras[0].push_back(rig.Left());
-      cameras[1].push_back(rig.Right());
-      for (int k = 0; k < 2; ++k) {
-        const RayCastCamera& cam = cameras[k].back();
-        const RenderResult render = Render(scene, cam);
-        const std::string folder = "Camera_" + std::to_string(k);
-        const std::string number = Number(f, 5);
-        WriteFile(frames_dir("rgb") / folder / ("rgb_" + number + ".jpg"),
-                  EncodeJpeg(render.image));
-        WriteFile(frames_dir("depth") / folder / ("depth_" + number + ".png"),
-                  EncodeDepthPng(render.depth));
-        intrinsic_rows.push_back({f, k, kFocal, kFocal, kCx, kCy});
-        extrinsic_rows.push_back({f, k, cam.cam_from_world().ToMatrix()});
-      }
-      frames_written.Written();
-    }
-    for (int k = 0; k < 2; ++k) {
-      const std::string folder = "Camera_" + std::to_string(k);
-      for (int f = 0; f + 1 < options.frames; ++f) {
-        WriteFile(frames_dir("forwardFlow") / folder /
-                      ("flow_" + Number(f, 5) + ".png"),
-                  EncodeFlow(
-                      Correspondence(scene, cameras[k][f], cameras[k][f + 1])));
-        WriteFile(frames_dir("backwardFlow") / folder /
-                      ("backwardFlow_" + Number(f + 1, 5) + ".png"),
-                  EncodeFlow(
-                      Correspondence(scene, cameras[k][f + 1], cameras[k][f])));
-      }
-    }
-    // Rows ordered by frame, then camera, as the shipped files.
-    const fs::path textgt =
-        out / (std::string(kVersionedPrefix) + "textgt") / sequence;
-    fs::create_directories(textgt);
-    std::ostringstream intrinsic;
-    WriteVkitti2Intrinsics(intrinsic, intrinsic_rows);
-    WriteFileBytes(textgt / "intrinsic.txt", AsBytes(intrinsic.str()));
-    std::ostringstream extrinsic;
-    WriteVkitti2Extrinsics(extrinsic, extrinsic_rows);
-    WriteFileBytes(textgt / "extrinsic.txt", AsBytes(extrinsic.str()));
+    WriteSequence(options, scene, camera, s, frames_written);
   }
 }
 
