@@ -618,7 +618,8 @@ nlohmann::json DynamicReplica::ByteOptions(const ReaderOptions& options) const {
     if (options.WantsTask(kind)) tasks.push_back(TaskKindName(kind));
   }
   const PairSelectionOptions selection;
-  // split and camera as given ("" = all); no limit: the keys say it.
+  // split and camera as given ("" = all); the limit is recorded with the
+  // plan's selection options (ReaderIdentityJson), not here.
   return {
       {"tasks", tasks},
       {"split", options.split},

@@ -614,7 +614,8 @@ nlohmann::json Vkitti2::ByteOptions(const ReaderOptions& options) const {
     if (options.WantsTask(kind)) tasks.push_back(TaskKindName(kind));
   }
   const PairSelectionOptions selection;
-  // split and camera as given ("" = all); no limit: the keys say it.
+  // split and camera as given ("" = all); the limit is recorded with the
+  // plan's selection options (ReaderIdentityJson), not here.
   return {
       {"tasks", tasks},
       {"split", options.split},
