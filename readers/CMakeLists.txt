@@ -15,8 +15,9 @@ find_path(LMDB_INCLUDE_DIR lmdb.h REQUIRED)
 find_library(LMDB_LIBRARY lmdb REQUIRED)
 target_include_directories(panconvert_readers PRIVATE ${LMDB_INCLUDE_DIR})
 target_link_libraries(panconvert_readers PRIVATE ${LMDB_LIBRARY})
-# Dynamic Replica's frame_annotations_<split>.jgz is gzip JSON: read through
-# zlib (Debian zlib1g-dev).
+# dynamic_replica_test reads and writes frame_annotations_<split>.jgz through
+# zlib's gz* API, a route independent of formats/dynamic_replica_annotations
+# (Debian zlib1g-dev).
 find_package(ZLIB REQUIRED)
 target_link_libraries(panconvert_readers PRIVATE ZLIB::ZLIB)
 
