@@ -13,7 +13,8 @@ panconvert_add_library(panconvert_synth
 
 # One generator per dataset (or family of datasets sharing a layout).
 set(PANCONVERT_SYNTH_GENERATORS
-  autoflow crestereo cvo eth3d fallingthings flyingchairs hypersim kubric megadepth)
+  autoflow crestereo cvo dynamic_replica eth3d fallingthings flyingchairs hypersim kubric
+  megadepth vkitti2)
 foreach(name ${PANCONVERT_SYNTH_GENERATORS})
   target_sources(panconvert_synth PRIVATE ${name}.h ${name}.cc)
 endforeach()
