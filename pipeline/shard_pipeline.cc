@@ -650,421 +650,529 @@ nlohmann::json ShardLibraryVersions() {
   return versions;
 }
 
-PipelineSummary RunShardPipeline(const SampleSource& source,
-                                 const PipelineOptions& options) {
-  const auto start = std::chrono::steady_clock::now();
-  const ShardPlan plan = PlanShards(source, options);
-  const fs::path& dir = options.out_dir;
-  using IndexStep = PipelineOptions::IndexStep;
+namespace {
+
+using IndexStep = PipelineOptions::IndexStep;
+
+// What one run carries from step to step: its inputs, which shards it
+// handles and keeps, and the summary it fills.
+struct PipelineRun {
+  PipelineRun(const SampleSource& source_in,
+              const PipelineOptions& options_in,
+              const ShardPlan& plan_in)
+      : source(source_in),
+        options(options_in),
+        plan(plan_in),
+        dir(options_in.out_dir),
+        keep(plan_in.shards.size(), false) {
+    summary.planned_samples = source.NumSamples();
+    summary.shards = plan.shards.size();
+    summary.plan_sha256 = plan.sha256;
+    for (size_t s = 0; s < plan.shards.size(); ++s) shards_handled += owns(s);
+  }
+
   // A split worker shares the folder with the other workers; everyone else
   // (the index step too) has it alone.
-  const bool split = static_cast<bool>(options.owns_shard) ||
-                     options.index_step == IndexStep::kOnly;
-  const OutputFolderLock lock(dir,
-                              options.owns_shard
-                                  ? OutputFolderLock::Mode::kShared
-                                  : OutputFolderLock::Mode::kExclusive);
-  PipelineSummary summary;
-  summary.planned_samples = source.NumSamples();
-  summary.shards = plan.shards.size();
-
-  summary.plan_sha256 = plan.sha256;
-  const auto owns = [&](size_t s) {
+  bool split() const {
+    return static_cast<bool>(options.owns_shard) ||
+           options.index_step == IndexStep::kOnly;
+  }
+  // Whether this process converts shard position `s` (when not kept).
+  bool owns(size_t s) const {
     return options.index_step != IndexStep::kOnly &&
            (!options.owns_shard || options.owns_shard(plan.shards[s].index));
-  };
-  const auto cancelled = [&] {
-    return options.cancelled && options.cancelled();
-  };
+  }
+  bool cancelled() const { return options.cancelled && options.cancelled(); }
+
+  const SampleSource& source;
+  const PipelineOptions& options;
+  const ShardPlan& plan;
+  const fs::path& dir;
   uint64_t shards_handled = 0;  // kept or written by this process
-  for (size_t s = 0; s < plan.shards.size(); ++s) shards_handled += owns(s);
+  bool same_plan = false;       // plan.json holds this plan's exact bytes
+  std::vector<bool> keep;       // per shard position: kept from a run before
+  PipelineSummary summary;
+};
 
-  // 1. What the folder holds: only another conversion's output (refused) or
-  // files no record lists in the way (never touched) stop the run here.
-  const EarlierOutput earlier = ReadEarlierOutput(dir);
-  CheckSameConversion(dir, earlier, plan, options);
-  std::set<std::string> planned_names;
-  std::set<std::string> owned_names;
-  for (size_t s = 0; s < plan.shards.size(); ++s) {
-    planned_names.insert(plan.shards[s].url);
-    planned_names.insert(plan.shards[s].url + kRecordSuffix);
-    if (owns(s)) {
-      owned_names.insert(plan.shards[s].url);
-      owned_names.insert(plan.shards[s].url + kRecordSuffix);
+// The file names of the plan's shards and records, and of those this
+// process owns.
+struct ShardNames {
+  std::set<std::string> planned;
+  std::set<std::string> owned;
+};
+
+ShardNames NamesOf(const PipelineRun& run) {
+  ShardNames names;
+  for (size_t s = 0; s < run.plan.shards.size(); ++s) {
+    const std::string& url = run.plan.shards[s].url;
+    names.planned.insert(url);
+    names.planned.insert(url + kRecordSuffix);
+    if (run.owns(s)) {
+      names.owned.insert(url);
+      names.owned.insert(url + kRecordSuffix);
     }
   }
-  CheckNothingForeignInTheWay(dir, earlier, owned_names);
-  if (options.index_step != IndexStep::kSkip && !earlier.ours()) {
-    CheckNothingForeignInTheWay(dir, earlier, {kRejectsFile});
-  }
+  return names;
+}
 
-  // 2. Which shards survive from an earlier run.
-  const bool same_plan =
-      earlier.plan && ReadTextIfPresent(dir / kPlanFile) == plan.text;
-  std::vector<bool> keep(plan.shards.size(), false);
+// What the folder holds: only another conversion's output (refused) or files
+// no record lists in the way (never touched) stop the run here.
+ShardNames CheckFolder(const PipelineRun& run, const EarlierOutput& earlier) {
+  CheckSameConversion(run.dir, earlier, run.plan, run.options);
+  ShardNames names = NamesOf(run);
+  CheckNothingForeignInTheWay(run.dir, earlier, names.owned);
+  if (run.options.index_step != IndexStep::kSkip && !earlier.ours()) {
+    CheckNothingForeignInTheWay(run.dir, earlier, {kRejectsFile});
+  }
+  return names;
+}
+
+// The index step: every shard of the plan must verify, else an IoError
+// names the missing ones (the workers that have not run).
+void KeepEveryShardOrThrow(PipelineRun& run) {
+  const ShardPlan& plan = run.plan;
+  std::string missing;
+  size_t num_missing = 0;
+  for (size_t s = 0; s < plan.shards.size(); ++s) {
+    if (run.cancelled()) throw PipelineCancelled(0, plan.shards.size());
+    run.keep[s] =
+        run.same_plan && ShardVerifies(run.dir, plan.shards[s], plan.sha256);
+    if (!run.keep[s] && num_missing++ < 8) {
+      missing += (missing.empty() ? "" : ", ") + plan.shards[s].url;
+    }
+  }
+  if (num_missing > 0) {
+    throw IoError(run.dir,
+                  std::to_string(num_missing) + " of " +
+                      std::to_string(plan.shards.size()) +
+                      " planned shards are not published or do not "
+                      "verify (" +
+                      missing + (num_missing > 8 ? ", ..." : "") +
+                      "); run the missing workers first");
+  }
+}
+
+// Resume: which shards survive from an earlier run (run.keep).
+void FindKeptShards(PipelineRun& run, const EarlierOutput& earlier) {
+  run.same_plan =
+      earlier.plan && ReadTextIfPresent(run.dir / kPlanFile) == run.plan.text;
   uint64_t verified = 0;
-  if (options.index_step == IndexStep::kOnly) {
-    std::string missing;
-    size_t num_missing = 0;
-    for (size_t s = 0; s < plan.shards.size(); ++s) {
-      if (cancelled()) throw PipelineCancelled(0, plan.shards.size());
-      keep[s] = same_plan && ShardVerifies(dir, plan.shards[s], plan.sha256);
-      if (!keep[s] && num_missing++ < 8) {
-        missing += (missing.empty() ? "" : ", ") + plan.shards[s].url;
-      }
-    }
-    if (num_missing > 0) {
-      throw IoError(dir,
-                    std::to_string(num_missing) + " of " +
-                        std::to_string(plan.shards.size()) +
-                        " planned shards are not published or do not "
-                        "verify (" +
-                        missing + (num_missing > 8 ? ", ..." : "") +
-                        "); run the missing workers first");
-    }
-  } else if (same_plan && !options.force) {
-    for (size_t s = 0; s < plan.shards.size(); ++s) {
-      if (cancelled()) throw PipelineCancelled(verified, shards_handled);
-      if (owns(s)) {
-        keep[s] = ShardVerifies(dir, plan.shards[s], plan.sha256);
-        verified += keep[s];
+  if (run.options.index_step == IndexStep::kOnly) {
+    KeepEveryShardOrThrow(run);
+  } else if (run.same_plan && !run.options.force) {
+    for (size_t s = 0; s < run.plan.shards.size(); ++s) {
+      if (run.cancelled())
+        throw PipelineCancelled(verified, run.shards_handled);
+      if (run.owns(s)) {
+        run.keep[s] =
+            ShardVerifies(run.dir, run.plan.shards[s], run.plan.sha256);
+        verified += run.keep[s];
       }
     }
   }
-  if (cancelled()) throw PipelineCancelled(verified, shards_handled);
-  // 3. Invalidate the index before anything changes; remove what the earlier
-  // records list and this plan does not (before the plan that lists them is
-  // replaced, so a crash in between orphans nothing) and stale temporary
-  // files; then the plan; then the shards to rewrite.
-  // A split worker writes the plan only when it differs (identical bytes from
-  // every worker) and removes only its own shards' temp files; the index
-  // step runs after every worker, so all temp files are stale then.
-  if (options.index_step != IndexStep::kOnly) {
-    RemoveFileDurably(dir / kIndexFile);
-  }
-  RemoveStaleFiles(
-      dir,
-      earlier,
-      planned_names,
-      split && options.index_step != IndexStep::kOnly ? &owned_names : nullptr,
-      options.prefix);
-  if (!same_plan) WriteTextAtomically(dir / kPlanFile, plan.text);
+  if (run.cancelled()) throw PipelineCancelled(verified, run.shards_handled);
+}
+
+// Invalidates the index before anything changes; removes what the earlier
+// records list and this plan does not (before the plan that lists them is
+// replaced, so a crash in between orphans nothing) and stale temporary
+// files; then writes the plan; then removes the shards to rewrite, whose
+// positions it returns.
+// A split worker writes the plan only when it differs (identical bytes from
+// every worker) and removes only its own shards' temp files; the index step
+// runs after every worker, so all temp files are stale then.
+std::vector<size_t> PrepareFolder(PipelineRun& run,
+                                  const EarlierOutput& earlier,
+                                  const ShardNames& names) {
+  const fs::path& dir = run.dir;
+  const bool index_only = run.options.index_step == IndexStep::kOnly;
+  if (!index_only) RemoveFileDurably(dir / kIndexFile);
+  RemoveStaleFiles(dir,
+                   earlier,
+                   names.planned,
+                   run.split() && !index_only ? &names.owned : nullptr,
+                   run.options.prefix);
+  if (!run.same_plan) WriteTextAtomically(dir / kPlanFile, run.plan.text);
   std::vector<size_t> to_write;
-  for (size_t s = 0; s < plan.shards.size(); ++s) {
-    if (keep[s]) {
-      ++summary.shards_kept;
+  for (size_t s = 0; s < run.plan.shards.size(); ++s) {
+    if (run.keep[s]) {
+      ++run.summary.shards_kept;
       continue;
     }
-    if (!owns(s)) continue;
+    if (!run.owns(s)) continue;
     to_write.push_back(s);
-    RemoveFileDurably(RecordPath(dir, plan.shards[s].url));
-    RemoveFileDurably(dir / plan.shards[s].url);
+    RemoveFileDurably(RecordPath(dir, run.plan.shards[s].url));
+    RemoveFileDurably(dir / run.plan.shards[s].url);
+  }
+  return to_write;
+}
+
+// Publishes a shard that is written and hashed, then its record (so a record
+// never exists before its shard is durable).
+void PublishShard(const fs::path& dir,
+                  const ShardPlan& plan,
+                  const CompletedShard& completed) {
+  const PlannedShard& shard = *completed.shard;
+  const auto [sha, bytes] = completed.file->Publish();
+  const nlohmann::json record = {
+      {"record_version", kRecordVersion},
+      {"plan_sha256", plan.sha256},
+      {"shard", shard.index},
+      {"url", shard.url},
+      {"first", shard.first},
+      {"count", shard.count},
+      {"bytes", bytes},
+      {"sha256", sha},
+      {"nsamples", completed.nsamples},
+      {"samples", completed.counts},
+      {"rejects", completed.rejects},
+      {"flow_bound_invalidated", completed.flow_bound_invalidated}};
+  WriteTextAtomically(RecordPath(dir, shard.url), record.dump(1) + "\n");
+}
+
+// Converts and writes the shards to write, in plan order, converting in
+// parallel: a TBB pipeline of four stages (feed, convert, write, hash and
+// publish), each stage one method.
+class ShardWriter {
+ public:
+  ShardWriter(PipelineRun& run, const std::vector<size_t>& to_write)
+      : run_(run), options_(run.options), plan_(run.plan) {
+    for (size_t s : to_write) {
+      for (uint64_t i = 0; i < plan_.shards[s].count; ++i) {
+        work_.emplace_back(s, plan_.shards[s].first + i);
+      }
+    }
+    for (size_t s = 0; s < plan_.shards.size(); ++s) {
+      if (!run.owns(s) && !run.keep[s]) continue;
+      total_ += plan_.shards[s].count;
+      if (run.keep[s]) done_ += plan_.shards[s].count;
+    }
+    items_.resize(work_.size());
   }
 
-  // 4. Convert and write, in plan order, converting in parallel.
-  std::vector<std::pair<uint64_t, uint64_t>> work;  // (shard position, sample)
-  for (size_t s : to_write) {
-    for (uint64_t i = 0; i < plan.shards[s].count; ++i) {
-      work.emplace_back(s, plan.shards[s].first + i);
+  // Runs the pipeline; PipelineCancelled when asked to stop, after the
+  // shards completed before are published.
+  void Run() {
+    if ((options_.progress && !options_.progress({done_, total_, 0})) ||
+        run_.cancelled()) {
+      throw PipelineCancelled(run_.summary.shards_kept, run_.shards_handled);
+    }
+    const int threads = options_.threads > 0
+                            ? options_.threads
+                            : tbb::this_task_arena::max_concurrency();
+    tbb::task_arena arena(threads);
+    arena.execute([&] {
+      tbb::parallel_pipeline(
+          static_cast<size_t>(2 * threads + 1),
+          tbb::make_filter<void, Item*>(
+              tbb::filter_mode::serial_in_order,
+              [this](tbb::flow_control& control) { return Feed(control); }) &
+              tbb::make_filter<Item*, Item*>(tbb::filter_mode::parallel,
+                                             [this](Item* item) {
+                                               Convert(*item);
+                                               return item;
+                                             }) &
+              // The write stage puts the shard's bytes into its file in plan
+              // order; the hash stage (serial too, so in order) hashes them.
+              // The two run at once on different items, so a sample costs
+              // the longer of the two, not their sum, and no thread beyond
+              // --threads is kept busy hashing.
+              tbb::make_filter<Item*, Item*>(tbb::filter_mode::serial_in_order,
+                                             [this](Item* item) {
+                                               Write(*item);
+                                               return item;
+                                             }) &
+              tbb::make_filter<Item*, void>(
+                  tbb::filter_mode::serial_in_order,
+                  [this](Item* item) { HashAndPublish(*item); }));
+    });
+    if (publishing_.valid()) publishing_.get();
+    if (stopping_) {
+      open_.reset();  // the shard being written, and its temporary file
+      throw PipelineCancelled(run_.summary.shards_kept + published_,
+                              run_.shards_handled);
     }
   }
-  uint64_t done = 0;
-  uint64_t total = 0;
-  for (size_t s = 0; s < plan.shards.size(); ++s) {
-    if (!owns(s) && !keep[s]) continue;
-    total += plan.shards[s].count;
-    if (keep[s]) done += plan.shards[s].count;
+
+ private:
+  // The input stage: the next item of the work, or stop.
+  Item* Feed(tbb::flow_control& control) {
+    if (!stopping_ && run_.cancelled()) stopping_ = true;
+    if (next_ >= work_.size() || stopping_) {
+      control.stop();
+      return nullptr;
+    }
+    Item* item = &items_[next_];
+    item->shard = work_[next_].first;
+    item->sample = work_[next_].second;
+    ++next_;
+    return item;
   }
-  if ((options.progress && !options.progress({done, total, 0})) ||
-      cancelled()) {
-    throw PipelineCancelled(summary.shards_kept, shards_handled);
+
+  // The parallel stage: converts and encodes one sample; a data error makes
+  // it a reject (item.error).
+  void Convert(Item& item) const {
+    if (stopping_) return;
+    try {
+      Sample sample = run_.source.Convert(item.sample);
+      const std::string expected = run_.source.Describe(item.sample).key;
+      if (sample.key != expected) {
+        throw SampleError("converted sample has key '" + sample.key +
+                          "', planned '" + expected + "'");
+      }
+      item.flow_bound_invalidated =
+          sample.meta.value("flow_bound_invalidated", uint64_t{0});
+      if (options_.format == ShardFormat::kTar) {
+        item.members =
+            EncodeSampleMembers(std::move(sample), options_.flow_codec);
+      } else {
+        item.sample_data = std::move(sample);
+      }
+    } catch (const FileError& e) {
+      item.error = e.what();
+      item.data_error = std::current_exception();
+    } catch (const SampleError& e) {
+      item.error = e.what();
+      item.data_error = std::current_exception();
+    }
   }
+
+  // The write stage: appends the sample to its shard (opened by its first
+  // sample), counts it or its reject, and hands a full shard on.
+  void Write(Item& item) {
+    if (stopping_) return;
+    const PlannedShard& shard = plan_.shards[item.shard];
+    if (!open_) {
+      open_ = std::make_unique<ShardInProgress>(run_.dir, shard, options_);
+      rejects_ = nlohmann::json::array();
+      counts_.clear();
+      written_in_shard_ = 0;
+      bound_invalidated_in_shard_ = 0;
+    }
+    const PlannedSample planned = run_.source.Describe(item.sample);
+    if (item.error.empty()) {
+      try {
+        open_->Add(item);
+      } catch (const SampleError& e) {
+        item.error = e.what();
+        item.data_error = std::current_exception();
+      }
+    }
+    Count(item, planned);
+    // Release the sample's memory, except the bytes the hash stage still
+    // reads.
+    item.sample_data.reset();
+    item.members.clear();
+    item.error.clear();
+    item.data_error = nullptr;
+    if (options_.progress &&
+        !options_.progress({++done_, total_, run_.summary.rejected_samples})) {
+      stopping_ = true;
+    }
+    if (written_in_shard_ + rejects_.size() == shard.count) {
+      open_->FinishWriting(item);
+      item.completed = CompletedShard{std::move(open_),
+                                      &shard,
+                                      written_in_shard_,
+                                      std::move(counts_),
+                                      std::move(rejects_),
+                                      bound_invalidated_in_shard_};
+      open_.reset();
+      ++run_.summary.shards_written;
+    }
+  }
+
+  // Counts a written sample, or records its reject; with --on-error fail a
+  // reject is a data error (exit code 2) that names the file, or the sample
+  // when no file is to blame.
+  void Count(const Item& item, const PlannedSample& planned) {
+    if (item.error.empty()) {
+      ++counts_[planned.dataset][std::string(TaskKindName(planned.task))];
+      ++written_in_shard_;
+      ++run_.summary.written_samples;
+      bound_invalidated_in_shard_ += item.flow_bound_invalidated;
+      return;
+    }
+    if (options_.on_error == OnError::kFail) {
+      try {
+        std::rethrow_exception(item.data_error);
+      } catch (const SampleError& e) {
+        throw FileError(
+            planned.source_paths.empty() ? fs::path(planned.key)
+                                         : fs::path(planned.source_paths[0]),
+            std::string("sample '") + planned.key + "': " + e.what());
+      }
+    }
+    rejects_.push_back(RejectJson(planned, item.error));
+    ++run_.summary.rejected_samples;
+  }
+
+  // The hash stage: hashes what the write stage wrote; a completed shard is
+  // then published on another thread while the next shard is written, one
+  // at a time, so the pipeline does not wait for the disk once per shard.
+  void HashAndPublish(Item& item) {
+    if (item.hashed_into != nullptr) item.hashed_into->Hash(item.hash);
+    item.hash = HashJob();
+    item.hashed_into = nullptr;
+    if (!item.completed) return;
+    CompletedShard completed = std::move(*item.completed);
+    item.completed.reset();
+    if (publishing_.valid()) publishing_.get();
+    publishing_ = std::async(std::launch::async,
+                             [this, completed = std::move(completed)]() {
+                               PublishShard(run_.dir, plan_, completed);
+                               ++published_;
+                             });
+  }
+
+  PipelineRun& run_;
+  const PipelineOptions& options_;
+  const ShardPlan& plan_;
+  std::vector<std::pair<uint64_t, uint64_t>> work_;  // (shard position, sample)
+  uint64_t done_ = 0;   // samples done of those this process handles
+  uint64_t total_ = 0;  // samples this process handles
   // Set once the run is to stop: the input stage feeds nothing more, the
   // other stages pass the items in flight through untouched, and the shards
   // completed before are still published.
-  std::atomic<bool> stopping{false};
-  std::atomic<uint64_t> published{0};
-  // Tokens are raw pointers into `items` (owned here, so nothing leaks when
+  std::atomic<bool> stopping_{false};
+  std::atomic<uint64_t> published_{0};
+  // Tokens are raw pointers into items_ (owned here, so nothing leaks when
   // the pipeline is cancelled by an exception).
-  std::vector<Item> items(work.size());
+  std::vector<Item> items_;
   // The shard being published, if any. Its destructor waits for the
-  // publication when an exception unwinds this function (it refers to
-  // `dir` and `plan`, which outlive it).
-  std::future<void> publishing;
-  std::unique_ptr<ShardInProgress> open;
-  nlohmann::json rejects = nlohmann::json::array();
-  std::map<std::string, std::map<std::string, uint64_t>> counts;
-  uint64_t written_in_shard = 0;
-  uint64_t bound_invalidated_in_shard = 0;
-  size_t next = 0;
-  const int threads = options.threads > 0
-                          ? options.threads
-                          : tbb::this_task_arena::max_concurrency();
-  tbb::task_arena arena(threads);
-  arena.execute([&] {
-    tbb::parallel_pipeline(
-        static_cast<size_t>(2 * threads + 1),
-        tbb::make_filter<void, Item*>(tbb::filter_mode::serial_in_order,
-                                      [&](tbb::flow_control& control) -> Item* {
-                                        if (!stopping && cancelled()) {
-                                          stopping = true;
-                                        }
-                                        if (next >= work.size() || stopping) {
-                                          control.stop();
-                                          return nullptr;
-                                        }
-                                        Item* item = &items[next];
-                                        item->shard = work[next].first;
-                                        item->sample = work[next].second;
-                                        ++next;
-                                        return item;
-                                      }) &
-            tbb::make_filter<Item*, Item*>(
-                tbb::filter_mode::parallel,
-                [&](Item* item) {
-                  if (stopping) return item;
-                  try {
-                    Sample sample = source.Convert(item->sample);
-                    const std::string expected =
-                        source.Describe(item->sample).key;
-                    if (sample.key != expected) {
-                      throw SampleError("converted sample has key '" +
-                                        sample.key + "', planned '" + expected +
-                                        "'");
-                    }
-                    item->flow_bound_invalidated = sample.meta.value(
-                        "flow_bound_invalidated", uint64_t{0});
-                    if (options.format == ShardFormat::kTar) {
-                      item->members = EncodeSampleMembers(std::move(sample),
-                                                          options.flow_codec);
-                    } else {
-                      item->sample_data = std::move(sample);
-                    }
-                  } catch (const FileError& e) {
-                    item->error = e.what();
-                    item->data_error = std::current_exception();
-                  } catch (const SampleError& e) {
-                    item->error = e.what();
-                    item->data_error = std::current_exception();
-                  }
-                  return item;
-                }) &
-            // The write stage: the shard's bytes go to its file in plan
-            // order. Then the hash stage (serial too, so in order) hashes
-            // them: the two run at once on different items, so a sample
-            // costs the longer of the two, not their sum. (A hashing thread
-            // of its own was one busy thread more than --threads, which the
-            // pipeline's threads waited for when it fell behind;
-            // docs/benchmarks.md, ninth round.)
-            tbb::make_filter<Item*, Item*>(
-                tbb::filter_mode::serial_in_order,
-                [&](Item* item) {
-                  if (stopping) return item;
-                  const PlannedShard& shard = plan.shards[item->shard];
-                  if (!open) {
-                    open =
-                        std::make_unique<ShardInProgress>(dir, shard, options);
-                    rejects = nlohmann::json::array();
-                    counts.clear();
-                    written_in_shard = 0;
-                    bound_invalidated_in_shard = 0;
-                  }
-                  const PlannedSample planned = source.Describe(item->sample);
-                  if (item->error.empty()) {
-                    try {
-                      open->Add(*item);
-                    } catch (const SampleError& e) {
-                      item->error = e.what();
-                      item->data_error = std::current_exception();
-                    }
-                  }
-                  if (!item->error.empty()) {
-                    if (options.on_error == OnError::kFail) {
-                      // A data error (exit code 2) that names the file, or
-                      // the sample when no file is to blame.
-                      try {
-                        std::rethrow_exception(item->data_error);
-                      } catch (const SampleError& e) {
-                        throw FileError(planned.source_paths.empty()
-                                            ? fs::path(planned.key)
-                                            : fs::path(planned.source_paths[0]),
-                                        std::string("sample '") + planned.key +
-                                            "': " + e.what());
-                      }
-                    }
-                    rejects.push_back(RejectJson(planned, item->error));
-                    ++summary.rejected_samples;
-                  } else {
-                    ++counts[planned.dataset]
-                            [std::string(TaskKindName(planned.task))];
-                    ++written_in_shard;
-                    ++summary.written_samples;
-                    bound_invalidated_in_shard += item->flow_bound_invalidated;
-                  }
-                  // Release the sample's memory, except the bytes the hash
-                  // stage still reads.
-                  item->sample_data.reset();
-                  item->members.clear();
-                  item->error.clear();
-                  item->data_error = nullptr;
-                  if (options.progress &&
-                      !options.progress(
-                          {++done, total, summary.rejected_samples})) {
-                    stopping = true;
-                  }
-                  if (written_in_shard + rejects.size() == shard.count) {
-                    open->FinishWriting(*item);
-                    item->completed =
-                        CompletedShard{std::move(open),
-                                       &shard,
-                                       written_in_shard,
-                                       std::move(counts),
-                                       std::move(rejects),
-                                       bound_invalidated_in_shard};
-                    open.reset();
-                    ++summary.shards_written;
-                  }
-                  return item;
-                }) &
-            tbb::make_filter<Item*, void>(
-                tbb::filter_mode::serial_in_order, [&](Item* item) {
-                  if (item->hashed_into != nullptr) {
-                    item->hashed_into->Hash(item->hash);
-                  }
-                  item->hash = HashJob();
-                  item->hashed_into = nullptr;
-                  if (!item->completed) return;
-                  CompletedShard completed = std::move(*item->completed);
-                  item->completed.reset();
-                  // The shard is published (fsync, rename, folder fsync,
-                  // then its record) on another thread while the next shard
-                  // is written; one at a time, so a record still never
-                  // exists before its shard is durable. Waiting for the disk
-                  // here stalled the whole pipeline once per shard.
-                  if (publishing.valid()) publishing.get();
-                  publishing = std::async(
-                      std::launch::async,
-                      [&dir,
-                       &plan,
-                       &published,
-                       completed = std::move(completed)]() {
-                        const PlannedShard& shard = *completed.shard;
-                        const auto [sha, bytes] = completed.file->Publish();
-                        const nlohmann::json record = {
-                            {"record_version", kRecordVersion},
-                            {"plan_sha256", plan.sha256},
-                            {"shard", shard.index},
-                            {"url", shard.url},
-                            {"first", shard.first},
-                            {"count", shard.count},
-                            {"bytes", bytes},
-                            {"sha256", sha},
-                            {"nsamples", completed.nsamples},
-                            {"samples", completed.counts},
-                            {"rejects", completed.rejects},
-                            {"flow_bound_invalidated",
-                             completed.flow_bound_invalidated}};
-                        WriteTextAtomically(RecordPath(dir, shard.url),
-                                            record.dump(1) + "\n");
-                        ++published;
-                      });
-                }));
-  });
-  if (publishing.valid()) publishing.get();
-  if (stopping) {
-    open.reset();  // the shard being written, and its temporary file
-    throw PipelineCancelled(summary.shards_kept + published, shards_handled);
-  }
+  // publication when an exception unwinds the run (declared before open_,
+  // so it waits after the shard being written is discarded, as the
+  // members are destroyed in reverse order).
+  std::future<void> publishing_;
+  std::unique_ptr<ShardInProgress> open_;
+  nlohmann::json rejects_ = nlohmann::json::array();
+  std::map<std::string, std::map<std::string, uint64_t>> counts_;
+  uint64_t written_in_shard_ = 0;
+  uint64_t bound_invalidated_in_shard_ = 0;
+  size_t next_ = 0;
+};
 
-  if (options.index_step == IndexStep::kSkip) {
-    summary.seconds =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
-            .count();
-    return summary;
-  }
-
-  // 5. rejects.jsonl, then index.json, from the records on disk.
-  nlohmann::json shardlist = nlohmann::json::array();
-  struct DatasetTotals {
+// What the shard records say in sum: the index's shard list, totals per
+// dataset and task, and the rejects in plan order.
+struct RecordTotals {
+  struct Dataset {
     uint64_t samples = 0;
     uint64_t rejects = 0;
     std::map<std::string, uint64_t> tasks;
   };
-  std::map<std::string, DatasetTotals> totals;
-  std::map<std::string, uint64_t> task_totals;
+  nlohmann::json shardlist = nlohmann::json::array();
+  std::map<std::string, Dataset> datasets;
+  std::map<std::string, uint64_t> tasks;
   std::string rejects_text;
   uint64_t num_samples = 0;
   uint64_t num_rejects = 0;
   uint64_t flow_bound_invalidated = 0;
-  for (const PlannedShard& shard : plan.shards) {
-    const fs::path record_path = RecordPath(dir, shard.url);
-    const auto text = ReadTextIfPresent(record_path);
-    if (!text)
-      throw IoError(record_path, "shard record vanished during the run");
-    nlohmann::json record;
-    try {
-      record = nlohmann::json::parse(*text);
-    } catch (const nlohmann::json::exception& e) {
-      throw IoError(record_path,
-                    std::string("shard record does not parse: ") + e.what());
+  uint64_t kept_samples = 0;  // in shards kept from an earlier run
+
+  nlohmann::json DatasetsJson() const {
+    nlohmann::json json = nlohmann::json::object();
+    for (const auto& [name, total] : datasets) {
+      json[name] = {{"samples", total.samples},
+                    {"rejects", total.rejects},
+                    {"tasks", total.tasks}};
     }
+    return json;
+  }
+};
+
+nlohmann::json ReadShardRecord(const fs::path& record_path) {
+  const auto text = ReadTextIfPresent(record_path);
+  if (!text) throw IoError(record_path, "shard record vanished during the run");
+  try {
+    return nlohmann::json::parse(*text);
+  } catch (const nlohmann::json::exception& e) {
+    throw IoError(record_path,
+                  std::string("shard record does not parse: ") + e.what());
+  }
+}
+
+RecordTotals SumShardRecords(const PipelineRun& run) {
+  RecordTotals totals;
+  for (const PlannedShard& shard : run.plan.shards) {
+    const nlohmann::json record =
+        ReadShardRecord(RecordPath(run.dir, shard.url));
     const uint64_t nsamples = record.at("nsamples").get<uint64_t>();
-    shardlist.push_back({{"url", shard.url},
-                         {"nsamples", nsamples},
-                         {"filesize", record.at("bytes")},
-                         {"bytes", record.at("bytes")},
-                         {"sha256", record.at("sha256")}});
-    num_samples += nsamples;
-    if (keep[shard.index]) summary.kept_samples += nsamples;
-    flow_bound_invalidated +=
+    totals.shardlist.push_back({{"url", shard.url},
+                                {"nsamples", nsamples},
+                                {"filesize", record.at("bytes")},
+                                {"bytes", record.at("bytes")},
+                                {"sha256", record.at("sha256")}});
+    totals.num_samples += nsamples;
+    if (run.keep[shard.index]) totals.kept_samples += nsamples;
+    totals.flow_bound_invalidated +=
         record.value("flow_bound_invalidated", uint64_t{0});
     for (const auto& [dataset, tasks] : record.at("samples").items()) {
       for (const auto& [task, n] : tasks.items()) {
         const uint64_t count = n.get<uint64_t>();
-        totals[dataset].tasks[task] += count;
-        totals[dataset].samples += count;
-        task_totals[task] += count;
+        totals.datasets[dataset].tasks[task] += count;
+        totals.datasets[dataset].samples += count;
+        totals.tasks[task] += count;
       }
     }
     for (const nlohmann::json& reject : record.at("rejects")) {
-      rejects_text += reject.dump() + "\n";
-      ++num_rejects;
-      ++totals[reject.at("dataset").get<std::string>()].rejects;
+      totals.rejects_text += reject.dump() + "\n";
+      ++totals.num_rejects;
+      ++totals.datasets[reject.at("dataset").get<std::string>()].rejects;
     }
   }
-  nlohmann::json datasets = nlohmann::json::object();
-  for (const auto& [name, total] : totals) {
-    datasets[name] = {{"samples", total.samples},
-                      {"rejects", total.rejects},
-                      {"tasks", total.tasks}};
-  }
-  WriteTextAtomically(dir / kRejectsFile, rejects_text);
+  return totals;
+}
+
+// Writes rejects.jsonl, then index.json, from the records on disk.
+void WriteIndex(PipelineRun& run) {
+  const RecordTotals totals = SumShardRecords(run);
+  run.summary.kept_samples += totals.kept_samples;
+  WriteTextAtomically(run.dir / kRejectsFile, totals.rejects_text);
   const nlohmann::json index = {
       {"__kind__", "wids-shard-index-v1"},
       {"wids_version", 1},
       {"index_version", kIndexVersion},
-      {"name", options.prefix},
-      {"format", ShardFormatName(options.format)},
-      {"shardlist", shardlist},
-      {"num_samples", num_samples},
-      {"num_rejects", num_rejects},
-      {"num_planned", summary.planned_samples},
-      {"flow_bound_invalidated", flow_bound_invalidated},
-      {"datasets", datasets},
-      {"tasks", task_totals},
-      {"options", ByteOptionsJson(source, options)},
+      {"name", run.options.prefix},
+      {"format", ShardFormatName(run.options.format)},
+      {"shardlist", totals.shardlist},
+      {"num_samples", totals.num_samples},
+      {"num_rejects", totals.num_rejects},
+      {"num_planned", run.summary.planned_samples},
+      {"flow_bound_invalidated", totals.flow_bound_invalidated},
+      {"datasets", totals.DatasetsJson()},
+      {"tasks", totals.tasks},
+      {"options", ByteOptionsJson(run.source, run.options)},
       {"versions", ShardLibraryVersions()},
-      {"plan_sha256", plan.sha256},
+      {"plan_sha256", run.plan.sha256},
       {"rejects", kRejectsFile},
-      {"rejects_sha256", Sha256Of(rejects_text)}};
-  summary.rejected_samples = num_rejects;
-  summary.flow_bound_invalidated = flow_bound_invalidated;
-  summary.index_path = dir / kIndexFile;
-  WriteTextAtomically(summary.index_path, index.dump(1) + "\n");
-  summary.seconds =
+      {"rejects_sha256", Sha256Of(totals.rejects_text)}};
+  run.summary.rejected_samples = totals.num_rejects;
+  run.summary.flow_bound_invalidated = totals.flow_bound_invalidated;
+  run.summary.index_path = run.dir / kIndexFile;
+  WriteTextAtomically(run.summary.index_path, index.dump(1) + "\n");
+}
+
+}  // namespace
+
+PipelineSummary RunShardPipeline(const SampleSource& source,
+                                 const PipelineOptions& options) {
+  const auto start = std::chrono::steady_clock::now();
+  const ShardPlan plan = PlanShards(source, options);
+  const OutputFolderLock lock(options.out_dir,
+                              options.owns_shard
+                                  ? OutputFolderLock::Mode::kShared
+                                  : OutputFolderLock::Mode::kExclusive);
+  PipelineRun run(source, options, plan);
+  const EarlierOutput earlier = ReadEarlierOutput(run.dir);
+  const ShardNames names = CheckFolder(run, earlier);
+  FindKeptShards(run, earlier);
+  const std::vector<size_t> to_write = PrepareFolder(run, earlier, names);
+  ShardWriter(run, to_write).Run();
+  if (options.index_step != IndexStep::kSkip) WriteIndex(run);
+  run.summary.seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
           .count();
-  return summary;
+  return run.summary;
 }
 
 }  // namespace panconvert
