@@ -85,59 +85,58 @@ struct PlannedDataset {
   uint64_t first_global_shard = 0;
 };
 
-// corpus.json from the per-dataset index files (identical whoever wrote them).
-json CorpusIndex(const Recipe& recipe,
-                 const std::vector<PlannedDataset>& planned,
-                 const fs::path& out_dir) {
-  json datasets = json::array();
+// corpus.json's entry for one dataset, from its index.json.
+json CorpusDatasetEntry(const RecipeDataset& entry, const fs::path& out_dir) {
+  const fs::path index_path = out_dir / entry.name / "index.json";
+  json index;
+  try {
+    index = json::parse(ReadText(index_path));
+  } catch (const json::exception& e) {
+    throw IoError(index_path, std::string("does not parse: ") + e.what());
+  }
+  json shards = json::array();
+  for (const json& shard : index.at("shardlist")) {
+    shards.push_back(
+        {{"url", entry.name + "/" + shard.at("url").get<std::string>()},
+         {"nsamples", shard.at("nsamples")}});
+  }
+  const uint64_t samples = index.at("num_samples").get<uint64_t>();
+  const uint64_t rejects = index.at("num_rejects").get<uint64_t>();
+  json item = {{"name", entry.name},
+               {"index", entry.name + "/index.json"},
+               {"index_sha256", Sha256Hex(ReadText(index_path))},
+               {"shardlist", shards},
+               {"num_samples", samples},
+               {"num_rejects", rejects},
+               {"num_planned", index.at("num_planned")},
+               {"tasks", index.at("tasks")},
+               {"target_samples", entry.target_samples},
+               {"weight", entry.weight},
+               {"stages", entry.stages}};
+  item["target_fraction"] =
+      entry.target_samples > 0 ? json(static_cast<double>(samples) /
+                                      static_cast<double>(entry.target_samples))
+                               : json();
+  return item;
+}
+
+// Per stage: the datasets and the probability that a draw of the weighted
+// mixture comes from each (weight = per-sample repeat factor, as RAFT's
+// "100 * sintel"): p_d = w_d n_d / sum_e w_e n_e. `datasets` holds
+// CorpusDatasetEntry of each planned dataset, in the same order.
+json CorpusStages(const Recipe& recipe,
+                  const std::vector<PlannedDataset>& planned,
+                  const json& datasets) {
   std::map<std::string, json> stage_members;
   std::map<std::string, double> stage_mass;
-  uint64_t total_samples = 0, total_rejects = 0, total_target = 0;
-  for (const PlannedDataset& d : planned) {
-    const RecipeDataset& entry = *d.entry;
-    const fs::path index_path = out_dir / entry.name / "index.json";
-    json index;
-    try {
-      index = json::parse(ReadText(index_path));
-    } catch (const json::exception& e) {
-      throw IoError(index_path, std::string("does not parse: ") + e.what());
-    }
-    json shards = json::array();
-    for (const json& shard : index.at("shardlist")) {
-      shards.push_back(
-          {{"url", entry.name + "/" + shard.at("url").get<std::string>()},
-           {"nsamples", shard.at("nsamples")}});
-    }
-    const uint64_t samples = index.at("num_samples").get<uint64_t>();
-    const uint64_t rejects = index.at("num_rejects").get<uint64_t>();
-    total_samples += samples;
-    total_rejects += rejects;
-    total_target += entry.target_samples;
-    json item = {{"name", entry.name},
-                 {"index", entry.name + "/index.json"},
-                 {"index_sha256", Sha256Hex(ReadText(index_path))},
-                 {"shardlist", shards},
-                 {"num_samples", samples},
-                 {"num_rejects", rejects},
-                 {"num_planned", index.at("num_planned")},
-                 {"tasks", index.at("tasks")},
-                 {"target_samples", entry.target_samples},
-                 {"weight", entry.weight},
-                 {"stages", entry.stages}};
-    item["target_fraction"] =
-        entry.target_samples > 0
-            ? json(static_cast<double>(samples) /
-                   static_cast<double>(entry.target_samples))
-            : json();
-    datasets.push_back(item);
+  for (size_t k = 0; k < planned.size(); ++k) {
+    const RecipeDataset& entry = *planned[k].entry;
+    const auto samples = datasets[k]["num_samples"].get<uint64_t>();
     for (const std::string& stage : entry.stages) {
       stage_members[stage].push_back(entry.name);
       stage_mass[stage] += entry.weight * static_cast<double>(samples);
     }
   }
-  // Per stage: the datasets and the probability that a draw of the weighted
-  // mixture comes from each (weight = per-sample repeat factor, as RAFT's
-  // "100 * sintel"): p_d = w_d n_d / sum_e w_e n_e.
   json stages = json::object();
   for (const std::string& stage : recipe.stages) {
     json probabilities = json::object();
@@ -163,11 +162,27 @@ json CorpusIndex(const Recipe& recipe,
         {"num_samples", samples},
         {"probability", probabilities}};
   }
+  return stages;
+}
+
+// corpus.json from the per-dataset index files (identical whoever wrote them).
+json CorpusIndex(const Recipe& recipe,
+                 const std::vector<PlannedDataset>& planned,
+                 const fs::path& out_dir) {
+  json datasets = json::array();
+  uint64_t total_samples = 0, total_rejects = 0, total_target = 0;
+  for (const PlannedDataset& d : planned) {
+    json item = CorpusDatasetEntry(*d.entry, out_dir);
+    total_samples += item["num_samples"].get<uint64_t>();
+    total_rejects += item["num_rejects"].get<uint64_t>();
+    total_target += d.entry->target_samples;
+    datasets.push_back(std::move(item));
+  }
   return {{"corpus_version", kCorpusVersion},
           {"recipe", recipe.name},
           {"recipe_seed", recipe.seed},
           {"datasets", datasets},
-          {"stages", stages},
+          {"stages", CorpusStages(recipe, planned, datasets)},
           {"num_samples", total_samples},
           {"num_rejects", total_rejects},
           {"target_samples", total_target}};
@@ -251,30 +266,25 @@ std::unique_ptr<SampleSource> OpenRecipeDataset(const Recipe& recipe,
   return source;
 }
 
-nlohmann::json BuildCorpus(const Recipe& recipe,
-                           const CorpusBuildOptions& options) {
-  if (const std::string problem = options.Check(); !problem.empty()) {
-    throw std::invalid_argument(problem);
-  }
-  using Step = CorpusBuildOptions::Step;
-  using IndexStep = PipelineOptions::IndexStep;
-  const OutputFolderLock lock = LockCorpusFolder(recipe, options);
-  const fs::path plan_path = options.out_dir / "build_plan.json";
-  const fs::path corpus_path = options.out_dir / "corpus.json";
-  const auto cancelled = [&] {
-    return options.cancelled && options.cancelled();
-  };
+namespace {
 
-  // 1. Plan: every dataset enumerated, shards counted, global numbers.
-  std::vector<PlannedDataset> planned;
-  uint64_t global = 0;
+// Every dataset of the recipe enumerated and its shards planned, numbered
+// globally in recipe order (the workers' assignment).
+struct CorpusPlan {
+  std::vector<PlannedDataset> datasets;
+  uint64_t shards = 0;
+  json build_plan;  // build_plan.json
+};
+
+CorpusPlan PlanCorpus(const Recipe& recipe, const CorpusBuildOptions& options) {
+  CorpusPlan corpus;
   json plan_datasets = json::array();
   ProgressCounter planning(options.plan_progress, recipe.datasets.size());
   for (const RecipeDataset& entry : recipe.datasets) {
-    if (cancelled()) {
+    if (options.cancelled && options.cancelled()) {
       throw PipelineCancelled(
-          "stopped while planning (" + std::to_string(planned.size()) + " of " +
-          std::to_string(recipe.datasets.size()) +
+          "stopped while planning (" + std::to_string(corpus.datasets.size()) +
+          " of " + std::to_string(recipe.datasets.size()) +
           " datasets planned, nothing written yet); run the same command "
           "again to resume");
     }
@@ -285,58 +295,69 @@ nlohmann::json BuildCorpus(const Recipe& recipe,
     d.pipeline = DatasetPipelineOptions(recipe, entry, options);
     const ShardPlan plan = PlanShards(*d.source, d.pipeline);
     d.shards = plan.shards.size();
-    d.first_global_shard = global;
-    global += d.shards;
+    d.first_global_shard = corpus.shards;
+    corpus.shards += d.shards;
     plan_datasets.push_back({{"name", entry.name},
                              {"samples", d.source->NumSamples()},
                              {"shards", d.shards},
                              {"first_global_shard", d.first_global_shard},
                              {"plan_sha256", plan.sha256}});
-    planned.push_back(std::move(d));
+    corpus.datasets.push_back(std::move(d));
     planning.Advance();
   }
   planning.ThrowIfStopped();
-  const json build_plan = {{"corpus_version", kCorpusVersion},
-                           {"recipe", recipe.name},
-                           {"recipe_seed", recipe.seed},
-                           {"datasets", plan_datasets},
-                           {"shards", global},
-                           {"assignment", "global shard g -> worker g mod N"}};
-  const std::string plan_text = build_plan.dump(1) + "\n";
-  {
-    std::ifstream existing(plan_path, std::ios::binary);
-    std::ostringstream text;
-    if (existing) text << existing.rdbuf();
-    if (!existing || text.str() != plan_text) {
-      WriteAtomically(plan_path, plan_text);
-    }
-  }
-  if (options.step != Step::kIndex) {
-    std::error_code ignored;
-    if (fs::exists(corpus_path, ignored)) fs::remove(corpus_path, ignored);
-  }
+  corpus.build_plan = {{"corpus_version", kCorpusVersion},
+                       {"recipe", recipe.name},
+                       {"recipe_seed", recipe.seed},
+                       {"datasets", plan_datasets},
+                       {"shards", corpus.shards},
+                       {"assignment", "global shard g -> worker g mod N"}};
+  return corpus;
+}
 
-  // 2. Convert (or check, for the index step) dataset by dataset.
+// Writes `text` to `path` unless the file already holds exactly it (every
+// worker writes the same bytes).
+void WriteIfDifferent(const fs::path& path, const std::string& text) {
+  std::ifstream existing(path, std::ios::binary);
+  std::ostringstream held;
+  if (existing) held << existing.rdbuf();
+  if (!existing || held.str() != text) WriteAtomically(path, text);
+}
+
+// The pipeline options of `d` for this step: a worker converts its share
+// and writes no index; the index step only checks and indexes.
+PipelineOptions StepPipelineOptions(const PlannedDataset& d,
+                                    const CorpusBuildOptions& options) {
+  using Step = CorpusBuildOptions::Step;
+  using IndexStep = PipelineOptions::IndexStep;
+  PipelineOptions pipeline = d.pipeline;
+  if (options.step == Step::kWorker) {
+    const uint64_t base = d.first_global_shard;
+    const uint64_t n = options.num_workers, i = options.worker_index;
+    pipeline.owns_shard = [base, n, i](uint64_t s) {
+      return (base + s) % n == i;
+    };
+    pipeline.index_step = IndexStep::kSkip;
+  } else if (options.step == Step::kIndex) {
+    pipeline.index_step = IndexStep::kOnly;
+  }
+  if (options.make_progress && options.step != Step::kIndex) {
+    pipeline.progress = options.make_progress(d.entry->name);
+  }
+  return pipeline;
+}
+
+// Converts (or checks, for the index step) dataset by dataset; returns each
+// dataset's pipeline summary.
+json ConvertDatasets(std::vector<PlannedDataset>& planned,
+                     const CorpusBuildOptions& options) {
   json summary_datasets = json::array();
   uint64_t shards_total = 0;
   for (const PlannedDataset& d : planned)
     shards_total += ShardsHandled(d, options);
   uint64_t shards_done = 0;  // of the datasets finished so far
   for (PlannedDataset& d : planned) {
-    PipelineOptions pipeline = d.pipeline;
-    if (options.step == Step::kWorker) {
-      const uint64_t base = d.first_global_shard;
-      const uint64_t n = options.num_workers, i = options.worker_index;
-      pipeline.owns_shard = [base, n, i](uint64_t s) {
-        return (base + s) % n == i;
-      };
-      pipeline.index_step = IndexStep::kSkip;
-    } else if (options.step == Step::kIndex) {
-      pipeline.index_step = IndexStep::kOnly;
-    }
-    if (options.make_progress && options.step != Step::kIndex) {
-      pipeline.progress = options.make_progress(d.entry->name);
-    }
+    const PipelineOptions pipeline = StepPipelineOptions(d, options);
     PipelineSummary s;
     try {
       s = RunShardPipeline(*d.source, pipeline);
@@ -348,26 +369,46 @@ nlohmann::json BuildCorpus(const Recipe& recipe,
     item["dataset"] = d.entry->name;
     summary_datasets.push_back(item);
   }
+  return summary_datasets;
+}
 
+}  // namespace
+
+nlohmann::json BuildCorpus(const Recipe& recipe,
+                           const CorpusBuildOptions& options) {
+  if (const std::string problem = options.Check(); !problem.empty()) {
+    throw std::invalid_argument(problem);
+  }
+  using Step = CorpusBuildOptions::Step;
+  const OutputFolderLock lock = LockCorpusFolder(recipe, options);
+  const fs::path corpus_path = options.out_dir / "corpus.json";
+  CorpusPlan corpus = PlanCorpus(recipe, options);
+  WriteIfDifferent(options.out_dir / "build_plan.json",
+                   corpus.build_plan.dump(1) + "\n");
+  if (options.step != Step::kIndex) {
+    std::error_code ignored;
+    if (fs::exists(corpus_path, ignored)) fs::remove(corpus_path, ignored);
+  }
   json summary = {{"recipe", recipe.name},
                   {"step",
                    options.step == Step::kAll      ? "all"
                    : options.step == Step::kWorker ? "worker"
                                                    : "index"},
-                  {"datasets", summary_datasets},
-                  {"shards", global}};
+                  {"datasets", ConvertDatasets(corpus.datasets, options)},
+                  {"shards", corpus.shards}};
   if (options.step == Step::kWorker) {
     summary["worker_index"] = options.worker_index;
     summary["num_workers"] = options.num_workers;
     return summary;
   }
-  // 3. The corpus index, last.
-  const json corpus = CorpusIndex(recipe, planned, options.out_dir);
-  WriteAtomically(corpus_path, corpus.dump(1) + "\n");
+  // The corpus index, last.
+  const json corpus_index =
+      CorpusIndex(recipe, corpus.datasets, options.out_dir);
+  WriteAtomically(corpus_path, corpus_index.dump(1) + "\n");
   summary["corpus"] = corpus_path.string();
-  summary["num_samples"] = corpus["num_samples"];
-  summary["num_rejects"] = corpus["num_rejects"];
-  summary["target_samples"] = corpus["target_samples"];
+  summary["num_samples"] = corpus_index["num_samples"];
+  summary["num_rejects"] = corpus_index["num_rejects"];
+  summary["target_samples"] = corpus_index["target_samples"];
   return summary;
 }
 

@@ -301,6 +301,139 @@ const std::vector<std::string>& RecipeAugmentationFields() {
   return fields;
 }
 
+namespace {
+
+// The tasks a recipe dataset asks for; each must be one the reader emits.
+std::set<TaskKind> ParseDatasetTasks(const FieldChecker& check,
+                                     const json& d,
+                                     const std::string& field,
+                                     const RecipeDataset& out,
+                                     const ReaderSpec& reader) {
+  std::set<TaskKind> kinds;
+  const std::vector<std::string> tasks = check.StringList(d, field, "tasks");
+  for (size_t t = 0; t < tasks.size(); ++t) {
+    const std::string task_field = field + ".tasks[" + std::to_string(t) + "]";
+    std::set<TaskKind> parsed;
+    try {
+      parsed = ParseTaskList(tasks[t]);
+    } catch (const std::invalid_argument&) {
+      check.Fail(task_field,
+                 "unknown task '" + tasks[t] + "' (flow, stereo, posed)");
+    }
+    const TaskKind kind = *parsed.begin();
+    if (!reader.Emits(kind)) {
+      check.Fail(task_field, out.name + " does not emit '" + tasks[t] + "'");
+    }
+    kinds.insert(kind);
+  }
+  return kinds;
+}
+
+// The reader's declared options (and pairs_file, which is one of them),
+// checked against the reader's spec.
+void ParseDatasetOptions(const FieldChecker& check,
+                         const json& d,
+                         const std::string& field,
+                         const ReaderSpec& reader,
+                         RecipeDataset& out) {
+  if (d.contains("options")) out.options = d.at("options");
+  const std::string pairs_file =
+      check.String(d, field, "pairs_file", "", false, /*expand=*/true);
+  if (!pairs_file.empty()) {
+    if (reader.FindOption("pairs_file") == nullptr) {
+      check.Fail(field + ".pairs_file", out.name + " takes no pairs file");
+    }
+    out.options["pairs_file"] = pairs_file;
+  }
+  try {
+    ReaderOptions declared;
+    declared.declared = out.options;
+    CheckReaderOptions(reader, declared);
+  } catch (const std::invalid_argument& e) {
+    check.Fail(field + ".options", e.what());
+  }
+}
+
+// A dataset's augmentation: the name of a top-level block, or a block.
+std::optional<StereoAugmentation> ParseDatasetAugmentation(
+    const FieldChecker& check,
+    const json& d,
+    const std::string& field,
+    const std::map<std::string, StereoAugmentation>& named) {
+  if (!d.contains("augmentation")) return std::nullopt;
+  const json& a = d.at("augmentation");
+  if (a.is_string()) {
+    const auto it = named.find(a.get<std::string>());
+    if (it == named.end()) {
+      check.Fail(field + ".augmentation",
+                 "no augmentation block named '" + a.get<std::string>() + "'");
+    }
+    return it->second;
+  }
+  if (a.is_null()) return std::nullopt;
+  return ParseAugmentation(check, a, field + ".augmentation");
+}
+
+// datasets[i]; `seen` holds the names listed before it.
+RecipeDataset ParseRecipeDataset(
+    const FieldChecker& check,
+    const json& d,
+    const std::string& field,
+    const Recipe& recipe,
+    const std::map<std::string, StereoAugmentation>& named,
+    std::set<std::string>& seen) {
+  check.OnlyKnownFields(d, field, RecipeDatasetFields());
+  RecipeDataset out;
+  out.name = check.String(d, field, "name", "", /*required=*/true);
+  const Reader* found = FindReader(out.name);
+  if (found == nullptr)
+    check.Fail(field + ".name", "unknown dataset '" + out.name + "'");
+  if (!seen.insert(out.name).second) {
+    check.Fail(field + ".name", "dataset '" + out.name + "' listed twice");
+  }
+  const ReaderSpec& reader = found->spec();
+  out.root =
+      check.String(d, field, "root", "", /*required=*/true, /*expand=*/true);
+  out.tasks = ParseDatasetTasks(check, d, field, out, reader);
+  const auto choice = [&](const std::string& name,
+                          const std::vector<std::string_view>& accepted) {
+    const std::string value = check.String(d, field, name, "");
+    try {
+      CheckChoice(out.name, name, value, accepted);
+    } catch (const std::invalid_argument& e) {
+      check.Fail(field + "." + name, e.what());
+    }
+    return value;
+  };
+  out.split = choice("split", reader.splits);
+  out.pass = choice("pass", reader.passes);
+  out.camera = choice("camera", reader.cameras);
+  out.limit = check.Unsigned(d, field, "limit", 0);
+  out.exclusion_file =
+      check.String(d, field, "exclusion_file", "", false, /*expand=*/true);
+  out.split_file =
+      check.String(d, field, "split_file", "", false, /*expand=*/true);
+  out.follow_symlinks = check.Bool(d, field, "follow_symlinks", false);
+  ParseDatasetOptions(check, d, field, reader, out);
+  out.target_samples = check.Unsigned(d, field, "target_samples", 0);
+  out.weight = check.Number(d, field, "weight", 1.0, 0.0, 1e6);
+  out.stages = check.StringList(d, field, "stages");
+  for (size_t s = 0; s < out.stages.size(); ++s) {
+    if (std::find(recipe.stages.begin(), recipe.stages.end(), out.stages[s]) ==
+        recipe.stages.end()) {
+      check.Fail(field + ".stages[" + std::to_string(s) + "]",
+                 "stage '" + out.stages[s] + "' is not declared in 'stages'");
+    }
+  }
+  if (auto augmentation = ParseDatasetAugmentation(check, d, field, named)) {
+    out.stereo_augmentation = std::move(*augmentation);
+  }
+  check.String(d, field, "note", "");
+  return out;
+}
+
+}  // namespace
+
 Recipe ParseRecipe(const nlohmann::json& document,
                    const std::string& origin,
                    const RecipeEnvironment& environment) {
@@ -339,100 +472,13 @@ Recipe ParseRecipe(const nlohmann::json& document,
   const json& datasets = document.at("datasets");
   std::set<std::string> seen;
   for (size_t i = 0; i < datasets.size(); ++i) {
-    const std::string field = "datasets[" + std::to_string(i) + "]";
-    const json& d = datasets[i];
-    check.OnlyKnownFields(d, field, RecipeDatasetFields());
-    RecipeDataset out;
-    out.name = check.String(d, field, "name", "", /*required=*/true);
-    const Reader* found = FindReader(out.name);
-    if (found == nullptr)
-      check.Fail(field + ".name", "unknown dataset '" + out.name + "'");
-    if (!seen.insert(out.name).second) {
-      check.Fail(field + ".name", "dataset '" + out.name + "' listed twice");
-    }
-    const ReaderSpec& reader = found->spec();
-    out.root =
-        check.String(d, field, "root", "", /*required=*/true, /*expand=*/true);
-    const std::vector<std::string> tasks = check.StringList(d, field, "tasks");
-    for (size_t t = 0; t < tasks.size(); ++t) {
-      const std::string task_field =
-          field + ".tasks[" + std::to_string(t) + "]";
-      std::set<TaskKind> parsed;
-      try {
-        parsed = ParseTaskList(tasks[t]);
-      } catch (const std::invalid_argument&) {
-        check.Fail(task_field,
-                   "unknown task '" + tasks[t] + "' (flow, stereo, posed)");
-      }
-      const TaskKind kind = *parsed.begin();
-      if (!reader.Emits(kind)) {
-        check.Fail(task_field, out.name + " does not emit '" + tasks[t] + "'");
-      }
-      out.tasks.insert(kind);
-    }
-    const auto choice = [&](const std::string& name,
-                            const std::vector<std::string_view>& accepted) {
-      const std::string value = check.String(d, field, name, "");
-      try {
-        CheckChoice(out.name, name, value, accepted);
-      } catch (const std::invalid_argument& e) {
-        check.Fail(field + "." + name, e.what());
-      }
-      return value;
-    };
-    out.split = choice("split", reader.splits);
-    out.pass = choice("pass", reader.passes);
-    out.camera = choice("camera", reader.cameras);
-    out.limit = check.Unsigned(d, field, "limit", 0);
-    out.exclusion_file =
-        check.String(d, field, "exclusion_file", "", false, /*expand=*/true);
-    out.split_file =
-        check.String(d, field, "split_file", "", false, /*expand=*/true);
-    out.follow_symlinks = check.Bool(d, field, "follow_symlinks", false);
-    if (d.contains("options")) out.options = d.at("options");
-    const std::string pairs_file =
-        check.String(d, field, "pairs_file", "", false, /*expand=*/true);
-    if (!pairs_file.empty()) {
-      if (reader.FindOption("pairs_file") == nullptr) {
-        check.Fail(field + ".pairs_file", out.name + " takes no pairs file");
-      }
-      out.options["pairs_file"] = pairs_file;
-    }
-    try {
-      ReaderOptions declared;
-      declared.declared = out.options;
-      CheckReaderOptions(reader, declared);
-    } catch (const std::invalid_argument& e) {
-      check.Fail(field + ".options", e.what());
-    }
-    out.target_samples = check.Unsigned(d, field, "target_samples", 0);
-    out.weight = check.Number(d, field, "weight", 1.0, 0.0, 1e6);
-    out.stages = check.StringList(d, field, "stages");
-    for (size_t s = 0; s < out.stages.size(); ++s) {
-      if (std::find(recipe.stages.begin(),
-                    recipe.stages.end(),
-                    out.stages[s]) == recipe.stages.end()) {
-        check.Fail(field + ".stages[" + std::to_string(s) + "]",
-                   "stage '" + out.stages[s] + "' is not declared in 'stages'");
-      }
-    }
-    if (d.contains("augmentation")) {
-      const json& a = d.at("augmentation");
-      if (a.is_string()) {
-        const auto it = named.find(a.get<std::string>());
-        if (it == named.end()) {
-          check.Fail(
-              field + ".augmentation",
-              "no augmentation block named '" + a.get<std::string>() + "'");
-        }
-        out.stereo_augmentation = it->second;
-      } else if (!a.is_null()) {
-        out.stereo_augmentation =
-            ParseAugmentation(check, a, field + ".augmentation");
-      }
-    }
-    check.String(d, field, "note", "");
-    recipe.datasets.push_back(std::move(out));
+    recipe.datasets.push_back(
+        ParseRecipeDataset(check,
+                           datasets[i],
+                           "datasets[" + std::to_string(i) + "]",
+                           recipe,
+                           named,
+                           seen));
   }
   return recipe;
 }
