@@ -119,6 +119,123 @@ FlowField MatchOnCommonCanvas(const Matcher& matcher,
   return FlowField{full.flow(grid).clone(), full.valid(grid).clone()};
 }
 
+// The matcher for `sample` and, for a stereo sample, the reference view its
+// disparity is measured in (the disparity sign depends on it).
+const Matcher* ChooseMatcher(const Sample& sample,
+                             const std::string& key,
+                             const Matcher& matcher,
+                             const InferenceOptions& options,
+                             StereoReference* reference) {
+  *reference = StereoReference::kLeft;
+  if (StringField(sample.meta, "task", "") != "stereo") return &matcher;
+  const std::string side = StringField(sample.meta, "reference", "");
+  if (side == "right") {
+    *reference = StereoReference::kRight;
+    if (options.right_reference_matcher != nullptr)
+      return options.right_reference_matcher;
+  } else if (side != "left") {
+    throw SampleError(
+        "stereo sample without \"reference\": \"left\" or \"right\" in " + key +
+        ".json (the disparity sign depends on it)");
+  }
+  return &matcher;
+}
+
+void AddDisparityMetrics(const Sample& sample,
+                         const FlowField& predicted,
+                         const cv::Mat& mask,
+                         StereoReference reference,
+                         SampleInference& result) {
+  const FlowField& gt = sample.flow;
+  // A quarter-turned augmented sample (KEY.json augmentation.k odd) carries
+  // the disparity in v. Its sign then depends on the turn, but the metrics
+  // use only |d_pred - d_gt| and |d_gt|, which the sign does not change.
+  if (QuarterTurns(sample.meta) % 2 == 1) {
+    cv::Mat predicted_v, gt_v;
+    cv::extractChannel(predicted.flow, predicted_v, 1);
+    cv::extractChannel(gt.flow, gt_v, 1);
+    result.disparity.Add(predicted_v, gt_v, mask);
+  } else {
+    result.disparity.Add(FlowToDisparity(predicted.flow, reference),
+                         FlowToDisparity(gt.flow, reference),
+                         mask);
+  }
+}
+
+// Depth from the predicted and the true flow with the sample's cameras and
+// pose, and the relative pose from the matcher's sparse matches; nothing
+// when the sample holds no geometry.
+void AddPosedMetrics(const Sample& sample,
+                     const DecodedPair& images,
+                     const FlowField& predicted,
+                     const Matcher& chosen,
+                     const InferenceOptions& options,
+                     SampleInference& result) {
+  const std::optional<Camera> camera0 = CameraFromSampleMeta(sample.meta, 0);
+  const std::optional<Camera> camera1 = CameraFromSampleMeta(sample.meta, 1);
+  const std::optional<Rigid3d> pose = PoseFromSampleMeta(sample.meta);
+  if (!camera0 || !camera1 || !pose) return;
+  result.has_geometry = true;
+  const FlowField& gt = sample.flow;
+  const FlowToDepthResult gt_depth = FlowPoseToDepth(
+      gt.flow, gt.valid, *camera0, *camera1, *pose, options.flow_to_depth);
+  // An invalid predicted depth (0) where the prediction is defined is an
+  // error of the prediction: the metrics clamp it to min_depth.
+  const FlowToDepthResult predicted_depth =
+      FlowPoseToDepth(predicted.flow,
+                      predicted.valid,
+                      *camera0,
+                      *camera1,
+                      *pose,
+                      options.flow_to_depth);
+  cv::Mat depth_mask;
+  cv::bitwise_and(gt_depth.valid, predicted.valid, depth_mask);
+  result.depth.Add(predicted_depth.depth, gt_depth.depth, depth_mask);
+
+  // The reverse prediction: the matcher on the swapped images (what the
+  // reverse sample, KEY.json reverse_key, holds as its images).
+  const FlowField backward =
+      MatchOnCommonCanvas(chosen, images.image1, images.image0);
+  const SparseMatches matches =
+      ExtractSparseMatches(predicted, backward, options.sparse_matches);
+  result.pose_matches = static_cast<int>(matches.size());
+  if (pose->translation.norm() == 0.0) {
+    result.pose_error_deg = std::numeric_limits<double>::quiet_NaN();
+  } else {
+    const RelativePoseResult estimate = EstimateRelativePose(
+        matches, *camera0, *camera1, options.relative_pose);
+    result.pose_error_deg =
+        estimate.success
+            ? ComputeRelativePoseError(estimate.cam1_from_cam0, *pose).max_deg()
+            : std::numeric_limits<double>::infinity();
+  }
+}
+
+// The prediction as a sample: the images and meta of `sample` (moved from),
+// the predicted flow, and which matcher made it.
+void FillPrediction(Sample& sample,
+                    FlowField predicted,
+                    const Matcher& chosen,
+                    const InferenceOptions& options,
+                    Sample* prediction) {
+  prediction->key = sample.key;
+  prediction->image0 = std::move(sample.image0);
+  prediction->image1 = std::move(sample.image1);
+  prediction->image0_ext = sample.image0_ext;
+  prediction->image1_ext = sample.image1_ext;
+  // FlowField rule: invalid pixels hold (0, 0).
+  predicted.flow.setTo(cv::Scalar(0, 0), predicted.valid == 0);
+  prediction->flow = std::move(predicted);
+  prediction->meta = std::move(sample.meta);
+  prediction->meta["valid_rule"] = "where the matcher's prediction is defined";
+  prediction->meta["prediction"] = {
+      {"matcher", std::string(chosen.Name())},
+      {"model_sha256",
+       options.model_sha256.empty() ? nlohmann::json()
+                                    : nlohmann::json(options.model_sha256)},
+  };
+}
+
 // Evaluates one sample; fills *prediction when not null and the sample could
 // be matched.
 SampleInference EvaluateOne(const ShardSamples& store,
@@ -134,22 +251,9 @@ SampleInference EvaluateOne(const ShardSamples& store,
     result.dataset = StringField(sample.meta, "dataset", "unknown");
     result.task = StringField(sample.meta, "task", "");
     const DecodedPair images = DecodeSampleImages(sample);
-
-    const Matcher* chosen = &matcher;
     StereoReference reference = StereoReference::kLeft;
-    const bool stereo = result.task == "stereo";
-    if (stereo) {
-      const std::string side = StringField(sample.meta, "reference", "");
-      if (side == "right") {
-        reference = StereoReference::kRight;
-        if (options.right_reference_matcher != nullptr)
-          chosen = options.right_reference_matcher;
-      } else if (side != "left") {
-        throw SampleError(
-            "stereo sample without \"reference\": \"left\" or \"right\" in " +
-            key + ".json (the disparity sign depends on it)");
-      }
-    }
+    const Matcher* chosen =
+        ChooseMatcher(sample, key, matcher, options, &reference);
 
     FlowField predicted =
         MatchOnCommonCanvas(*chosen, images.image0, images.image1);
@@ -158,90 +262,15 @@ SampleInference EvaluateOne(const ShardSamples& store,
     cv::Mat mask;
     cv::bitwise_and(gt.valid, predicted.valid, mask);
     result.flow.Add(predicted.flow, gt.flow, mask);
-    if (stereo) {
-      // A quarter-turned augmented sample (KEY.json augmentation.k odd)
-      // carries the disparity in v. Its sign then depends on the turn, but
-      // the metrics use only |d_pred - d_gt| and |d_gt|, which the sign does
-      // not change.
-      if (QuarterTurns(sample.meta) % 2 == 1) {
-        cv::Mat predicted_v, gt_v;
-        cv::extractChannel(predicted.flow, predicted_v, 1);
-        cv::extractChannel(gt.flow, gt_v, 1);
-        result.disparity.Add(predicted_v, gt_v, mask);
-      } else {
-        result.disparity.Add(FlowToDisparity(predicted.flow, reference),
-                             FlowToDisparity(gt.flow, reference),
-                             mask);
-      }
+    if (result.task == "stereo") {
+      AddDisparityMetrics(sample, predicted, mask, reference, result);
     }
-
     if (result.task == "posed") {
-      const std::optional<Camera> camera0 =
-          CameraFromSampleMeta(sample.meta, 0);
-      const std::optional<Camera> camera1 =
-          CameraFromSampleMeta(sample.meta, 1);
-      const std::optional<Rigid3d> pose = PoseFromSampleMeta(sample.meta);
-      if (camera0 && camera1 && pose) {
-        result.has_geometry = true;
-        const FlowToDepthResult gt_depth =
-            FlowPoseToDepth(gt.flow,
-                            gt.valid,
-                            *camera0,
-                            *camera1,
-                            *pose,
-                            options.flow_to_depth);
-        // An invalid predicted depth (0) where the prediction is defined is an
-        // error of the prediction: the metrics clamp it to min_depth.
-        const FlowToDepthResult predicted_depth =
-            FlowPoseToDepth(predicted.flow,
-                            predicted.valid,
-                            *camera0,
-                            *camera1,
-                            *pose,
-                            options.flow_to_depth);
-        cv::Mat depth_mask;
-        cv::bitwise_and(gt_depth.valid, predicted.valid, depth_mask);
-        result.depth.Add(predicted_depth.depth, gt_depth.depth, depth_mask);
-
-        // The reverse prediction: the matcher on the swapped images (what the
-        // reverse sample, KEY.json reverse_key, holds as its images).
-        const FlowField backward =
-            MatchOnCommonCanvas(*chosen, images.image1, images.image0);
-        const SparseMatches matches =
-            ExtractSparseMatches(predicted, backward, options.sparse_matches);
-        result.pose_matches = static_cast<int>(matches.size());
-        if (pose->translation.norm() == 0.0) {
-          result.pose_error_deg = std::numeric_limits<double>::quiet_NaN();
-        } else {
-          const RelativePoseResult estimate = EstimateRelativePose(
-              matches, *camera0, *camera1, options.relative_pose);
-          result.pose_error_deg =
-              estimate.success
-                  ? ComputeRelativePoseError(estimate.cam1_from_cam0, *pose)
-                        .max_deg()
-                  : std::numeric_limits<double>::infinity();
-        }
-      }
+      AddPosedMetrics(sample, images, predicted, *chosen, options, result);
     }
-
     if (prediction != nullptr) {
-      prediction->key = sample.key;
-      prediction->image0 = std::move(sample.image0);
-      prediction->image1 = std::move(sample.image1);
-      prediction->image0_ext = sample.image0_ext;
-      prediction->image1_ext = sample.image1_ext;
-      // FlowField rule: invalid pixels hold (0, 0).
-      predicted.flow.setTo(cv::Scalar(0, 0), predicted.valid == 0);
-      prediction->flow = std::move(predicted);
-      prediction->meta = std::move(sample.meta);
-      prediction->meta["valid_rule"] =
-          "where the matcher's prediction is defined";
-      prediction->meta["prediction"] = {
-          {"matcher", std::string(chosen->Name())},
-          {"model_sha256",
-           options.model_sha256.empty() ? nlohmann::json()
-                                        : nlohmann::json(options.model_sha256)},
-      };
+      FillPrediction(
+          sample, std::move(predicted), *chosen, options, prediction);
     }
   } catch (const FileError& e) {
     result.error = e.what();
@@ -589,84 +618,95 @@ InferenceReport EvaluateShards(const fs::path& path,
   return report;
 }
 
+namespace {
+
+nlohmann::json GroupJson(const GroupInference& g) {
+  nlohmann::json j = {
+      {"dataset", g.dataset},
+      {"task", g.task},
+      {"samples", g.samples},
+      {"errors", g.errors},
+      {"gt_pixels", g.gt_pixels},
+      {"density", NumberOrNull(g.density)},
+      {"flow",
+       {{"pixels", g.flow.count},
+        {"epe", NumberOrNull(g.flow.epe)},
+        {"fl_all", NumberOrNull(g.flow.fl_all)},
+        {"accuracy_1px", NumberOrNull(g.flow.accuracy_1px)},
+        {"outlier_1px", NumberOrNull(g.flow.outlier_1px)},
+        {"outlier_3px", NumberOrNull(g.flow.outlier_3px)},
+        {"outlier_5px", NumberOrNull(g.flow.outlier_5px)}}},
+  };
+  if (g.disparity) {
+    const DisparityMetrics& d = *g.disparity;
+    j["disparity"] = {{"pixels", d.count},
+                      {"epe", NumberOrNull(d.epe)},
+                      {"d1", NumberOrNull(d.d1)},
+                      {"bad_1", NumberOrNull(d.bad_1)},
+                      {"bad_2", NumberOrNull(d.bad_2)},
+                      {"bad_3", NumberOrNull(d.bad_3)}};
+  }
+  if (g.depth) {
+    const DepthMetrics& d = *g.depth;
+    j["depth"] = {{"pixels", d.count},
+                  {"reference", "depth triangulated from the GT flow"},
+                  {"abs_rel", NumberOrNull(d.abs_rel)},
+                  {"sq_rel", NumberOrNull(d.sq_rel)},
+                  {"rmse", NumberOrNull(d.rmse)},
+                  {"rmse_log", NumberOrNull(d.rmse_log)},
+                  {"delta_1", NumberOrNull(d.delta_1)},
+                  {"delta_2", NumberOrNull(d.delta_2)},
+                  {"delta_3", NumberOrNull(d.delta_3)}};
+    j["without_geometry"] = g.without_geometry;
+  }
+  if (g.pose) {
+    j["pose"] = {{"pairs", g.pose->count},
+                 {"auc_5", NumberOrNull(g.pose->auc_5)},
+                 {"auc_10", NumberOrNull(g.pose->auc_10)},
+                 {"auc_20", NumberOrNull(g.pose->auc_20)},
+                 {"failures", g.pose_failures},
+                 {"undefined", g.pose_undefined}};
+  }
+  return j;
+}
+
+// A per_sample row of an evaluated sample.
+nlohmann::json SampleRowJson(const SampleInference& s) {
+  const FlowMetrics flow = s.flow.Result();
+  nlohmann::json row = {{"key", s.key},
+                        {"dataset", s.dataset},
+                        {"task", s.task},
+                        {"pixels", flow.count},
+                        {"epe", NumberOrNull(flow.epe)},
+                        {"fl_all", NumberOrNull(flow.fl_all)}};
+  if (s.task == "stereo") {
+    const DisparityMetrics d = s.disparity.Result();
+    row["disparity_epe"] = NumberOrNull(d.epe);
+    row["d1"] = NumberOrNull(d.d1);
+  }
+  if (s.has_geometry) {
+    row["abs_rel"] = NumberOrNull(s.depth.Result().abs_rel);
+    // null: undefined (no GT translation) or failed (+inf).
+    row["pose_error_deg"] = NumberOrNull(s.pose_error_deg);
+    row["pose_failed"] = std::isinf(s.pose_error_deg);
+    row["pose_matches"] = s.pose_matches;
+  }
+  return row;
+}
+
+}  // namespace
+
 nlohmann::json InferenceReport::ToJson() const {
   nlohmann::json groups_json = nlohmann::json::array();
-  for (const GroupInference& g : groups) {
-    nlohmann::json j = {
-        {"dataset", g.dataset},
-        {"task", g.task},
-        {"samples", g.samples},
-        {"errors", g.errors},
-        {"gt_pixels", g.gt_pixels},
-        {"density", NumberOrNull(g.density)},
-        {"flow",
-         {{"pixels", g.flow.count},
-          {"epe", NumberOrNull(g.flow.epe)},
-          {"fl_all", NumberOrNull(g.flow.fl_all)},
-          {"accuracy_1px", NumberOrNull(g.flow.accuracy_1px)},
-          {"outlier_1px", NumberOrNull(g.flow.outlier_1px)},
-          {"outlier_3px", NumberOrNull(g.flow.outlier_3px)},
-          {"outlier_5px", NumberOrNull(g.flow.outlier_5px)}}},
-    };
-    if (g.disparity) {
-      const DisparityMetrics& d = *g.disparity;
-      j["disparity"] = {{"pixels", d.count},
-                        {"epe", NumberOrNull(d.epe)},
-                        {"d1", NumberOrNull(d.d1)},
-                        {"bad_1", NumberOrNull(d.bad_1)},
-                        {"bad_2", NumberOrNull(d.bad_2)},
-                        {"bad_3", NumberOrNull(d.bad_3)}};
-    }
-    if (g.depth) {
-      const DepthMetrics& d = *g.depth;
-      j["depth"] = {{"pixels", d.count},
-                    {"reference", "depth triangulated from the GT flow"},
-                    {"abs_rel", NumberOrNull(d.abs_rel)},
-                    {"sq_rel", NumberOrNull(d.sq_rel)},
-                    {"rmse", NumberOrNull(d.rmse)},
-                    {"rmse_log", NumberOrNull(d.rmse_log)},
-                    {"delta_1", NumberOrNull(d.delta_1)},
-                    {"delta_2", NumberOrNull(d.delta_2)},
-                    {"delta_3", NumberOrNull(d.delta_3)}};
-      j["without_geometry"] = g.without_geometry;
-    }
-    if (g.pose) {
-      j["pose"] = {{"pairs", g.pose->count},
-                   {"auc_5", NumberOrNull(g.pose->auc_5)},
-                   {"auc_10", NumberOrNull(g.pose->auc_10)},
-                   {"auc_20", NumberOrNull(g.pose->auc_20)},
-                   {"failures", g.pose_failures},
-                   {"undefined", g.pose_undefined}};
-    }
-    groups_json.push_back(std::move(j));
-  }
+  for (const GroupInference& g : groups) groups_json.push_back(GroupJson(g));
   nlohmann::json errors_json = nlohmann::json::array();
   nlohmann::json per_sample = nlohmann::json::array();
   for (const SampleInference& s : samples) {
     if (!s.error.empty()) {
       errors_json.push_back({{"key", s.key}, {"error", s.error}});
-      continue;
+    } else {
+      per_sample.push_back(SampleRowJson(s));
     }
-    const FlowMetrics flow = s.flow.Result();
-    nlohmann::json row = {{"key", s.key},
-                          {"dataset", s.dataset},
-                          {"task", s.task},
-                          {"pixels", flow.count},
-                          {"epe", NumberOrNull(flow.epe)},
-                          {"fl_all", NumberOrNull(flow.fl_all)}};
-    if (s.task == "stereo") {
-      const DisparityMetrics d = s.disparity.Result();
-      row["disparity_epe"] = NumberOrNull(d.epe);
-      row["d1"] = NumberOrNull(d.d1);
-    }
-    if (s.has_geometry) {
-      row["abs_rel"] = NumberOrNull(s.depth.Result().abs_rel);
-      // null: undefined (no GT translation) or failed (+inf).
-      row["pose_error_deg"] = NumberOrNull(s.pose_error_deg);
-      row["pose_failed"] = std::isinf(s.pose_error_deg);
-      row["pose_matches"] = s.pose_matches;
-    }
-    per_sample.push_back(std::move(row));
   }
   nlohmann::json estimates_json = nlohmann::json::array();
   for (const char* task : {"flow", "stereo", "posed"})

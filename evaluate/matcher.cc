@@ -153,6 +153,76 @@ std::vector<std::pair<int, int>> TileWindows(int length,
   return windows;
 }
 
+// Blends the flow of overlapping tiles, each weighted by a Gaussian around
+// its centre: a streaming weighted mean in double with a per-pixel
+// log-weight offset (so that narrow Gaussians never underflow to a zero
+// weight sum). One tile (`tiled` false) gets weight 1.
+class TileBlend {
+ public:
+  TileBlend(int width, int height, double sigma, bool tiled)
+      : log_offset_(height,
+                    width,
+                    CV_64FC1,
+                    cv::Scalar(-std::numeric_limits<double>::infinity())),
+        weight_sum_(height, width, CV_64FC1, cv::Scalar(0.0)),
+        flow_sum_(height, width, CV_64FC2, cv::Scalar(0.0, 0.0)),
+        inv_two_sigma2_(1.0 / (2.0 * sigma * sigma)),
+        tiled_(tiled) {}
+
+  // Adds the network's (1, 2, h, w) output for `window`.
+  void Add(const cv::Mat& out, const cv::Rect& window) {
+    const int x0 = window.x, y0 = window.y;
+    const int tw = window.width, th = window.height;
+    const float* u = out.ptr<float>(0, 0);
+    const float* v = out.ptr<float>(0, 1);
+    for (int i = 0; i < th; ++i) {
+      const double dy = (i + 0.5) / th - 0.5;
+      double* offset = log_offset_.ptr<double>(y0 + i) + x0;
+      double* wsum = weight_sum_.ptr<double>(y0 + i) + x0;
+      cv::Vec2d* fsum = flow_sum_.ptr<cv::Vec2d>(y0 + i) + x0;
+      for (int j = 0; j < tw; ++j) {
+        const double dx = (j + 0.5) / tw - 0.5;
+        const double log_w =
+            tiled_ ? -(dx * dx + dy * dy) * inv_two_sigma2_ : 0.0;
+        if (log_w > offset[j]) {
+          const double scale = std::exp(offset[j] - log_w);
+          wsum[j] *= scale;
+          fsum[j] *= scale;
+          offset[j] = log_w;
+        }
+        const double w = std::exp(log_w - offset[j]);
+        const size_t k = static_cast<size_t>(i) * tw + j;
+        wsum[j] += w;
+        fsum[j][0] += w * static_cast<double>(u[k]);
+        fsum[j][1] += w * static_cast<double>(v[k]);
+      }
+    }
+  }
+
+  // The blended flow of the `size` region whose top-left corner is at
+  // (left, top).
+  cv::Mat Mean(const cv::Size& size, int top, int left) const {
+    cv::Mat flow(size, CV_32FC2);
+    for (int y = 0; y < size.height; ++y) {
+      const double* wsum = weight_sum_.ptr<double>(y + top) + left;
+      const cv::Vec2d* fsum = flow_sum_.ptr<cv::Vec2d>(y + top) + left;
+      cv::Vec2f* f = flow.ptr<cv::Vec2f>(y);
+      for (int x = 0; x < size.width; ++x) {
+        f[x] = cv::Vec2f(static_cast<float>(fsum[x][0] / wsum[x]),
+                         static_cast<float>(fsum[x][1] / wsum[x]));
+      }
+    }
+    return flow;
+  }
+
+ private:
+  cv::Mat log_offset_;
+  cv::Mat weight_sum_;
+  cv::Mat flow_sum_;
+  double inv_two_sigma2_;
+  bool tiled_;
+};
+
 class OnnxMatcher final : public Matcher {
  public:
   OnnxMatcher(cv::dnn::Net net, const OnnxMatcherOptions& options)
@@ -231,61 +301,17 @@ class OnnxMatcher final : public Matcher {
 
     const int width = padded0.cols;
     const int height = padded0.rows;
-    // Streaming weighted mean in double with a per-pixel log-weight offset
-    // (so that narrow Gaussians never underflow to a zero weight sum).
-    cv::Mat log_offset(height,
-                       width,
-                       CV_64FC1,
-                       cv::Scalar(-std::numeric_limits<double>::infinity()));
-    cv::Mat weight_sum(height, width, CV_64FC1, cv::Scalar(0.0));
-    cv::Mat flow_sum(height, width, CV_64FC2, cv::Scalar(0.0, 0.0));
-
     const auto xs = TileWindows(width, options_.tile, options_.tile_overlap);
     const auto ys = TileWindows(height, options_.tile, options_.tile_overlap);
-    const bool tiled = xs.size() > 1 || ys.size() > 1;
-    const double inv_two_sigma2 =
-        1.0 / (2.0 * options_.tile_sigma * options_.tile_sigma);
+    TileBlend blend(
+        width, height, options_.tile_sigma, xs.size() > 1 || ys.size() > 1);
     for (const auto& [y0, th] : ys) {
       for (const auto& [x0, tw] : xs) {
         const cv::Rect window(x0, y0, tw, th);
-        const cv::Mat out = Forward(padded0(window), padded1(window));
-        const float* u = out.ptr<float>(0, 0);
-        const float* v = out.ptr<float>(0, 1);
-        for (int i = 0; i < th; ++i) {
-          const double dy = (i + 0.5) / th - 0.5;
-          double* offset = log_offset.ptr<double>(y0 + i) + x0;
-          double* wsum = weight_sum.ptr<double>(y0 + i) + x0;
-          cv::Vec2d* fsum = flow_sum.ptr<cv::Vec2d>(y0 + i) + x0;
-          for (int j = 0; j < tw; ++j) {
-            const double dx = (j + 0.5) / tw - 0.5;
-            const double log_w =
-                tiled ? -(dx * dx + dy * dy) * inv_two_sigma2 : 0.0;
-            if (log_w > offset[j]) {
-              const double scale = std::exp(offset[j] - log_w);
-              wsum[j] *= scale;
-              fsum[j] *= scale;
-              offset[j] = log_w;
-            }
-            const double w = std::exp(log_w - offset[j]);
-            const size_t k = static_cast<size_t>(i) * tw + j;
-            wsum[j] += w;
-            fsum[j][0] += w * static_cast<double>(u[k]);
-            fsum[j][1] += w * static_cast<double>(v[k]);
-          }
-        }
+        blend.Add(Forward(padded0(window), padded1(window)), window);
       }
     }
-
-    cv::Mat flow(img0.size(), CV_32FC2);
-    for (int y = 0; y < img0.rows; ++y) {
-      const double* wsum = weight_sum.ptr<double>(y + top) + left;
-      const cv::Vec2d* fsum = flow_sum.ptr<cv::Vec2d>(y + top) + left;
-      cv::Vec2f* f = flow.ptr<cv::Vec2f>(y);
-      for (int x = 0; x < img0.cols; ++x) {
-        f[x] = cv::Vec2f(static_cast<float>(fsum[x][0] / wsum[x]),
-                         static_cast<float>(fsum[x][1] / wsum[x]));
-      }
-    }
+    const cv::Mat flow = blend.Mean(img0.size(), top, left);
     return DenseFlowField(flow);
   }
 

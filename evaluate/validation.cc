@@ -134,14 +134,10 @@ SampleValidation ValidateOne(const ShardSamples& store,
   return result;
 }
 
-DatasetValidation Aggregate(const std::string& name,
-                            uint64_t in_shards,
-                            const std::vector<const SampleValidation*>& rows,
-                            const ValidationOptions& options) {
-  DatasetValidation d;
-  d.name = name;
-  d.samples = in_shards;
-  d.checked = rows.size();
+// Counts the verdicts, the named failures and the forward-backward pairs of
+// `rows`, and the median ratio of each tested alternative.
+void CountVerdicts(const std::vector<const SampleValidation*>& rows,
+                   DatasetValidation& d) {
   std::map<std::string, std::vector<double>> ratios;
   double fb_sum = 0.0;
   for (const SampleValidation* s : rows) {
@@ -175,6 +171,14 @@ DatasetValidation Aggregate(const std::string& name,
   }
   for (auto& [id, values] : ratios) d.median_ratios[id] = Median(values);
   if (d.fb_pairs > 0) d.fb_consistent_fraction = fb_sum / d.fb_pairs;
+}
+
+// The dataset's verdict from its counts: fail when more than
+// max_fail_fraction of the decided samples fail (naming the most frequent
+// alternative), pass when some pass, else undecided.
+void DecideVerdict(const std::vector<const SampleValidation*>& rows,
+                   const ValidationOptions& options,
+                   DatasetValidation& d) {
   const uint64_t decided = d.passed + d.failed;
   if (d.failed > 0 &&
       static_cast<double>(d.failed) >
@@ -207,6 +211,12 @@ DatasetValidation Aggregate(const std::string& name,
     d.verdict = Verdict::kUndecided;
     d.verdict_text = "no sample could decide (small flow or few pixels)";
   }
+}
+
+// The keys of the `n` worst samples: unreadable first, then by the smallest
+// ratio (undecided ones last), ties in their order.
+std::vector<std::string> WorstKeys(
+    const std::vector<const SampleValidation*>& rows, int n) {
   std::vector<const SampleValidation*> sorted = rows;
   std::stable_sort(sorted.begin(),
                    sorted.end(),
@@ -219,10 +229,23 @@ DatasetValidation Aggregate(const std::string& name,
                      };
                      return rank(a) < rank(b);
                    });
-  for (size_t i = 0;
-       i < sorted.size() && i < static_cast<size_t>(options.panels_per_dataset);
-       ++i)
-    d.worst_keys.push_back(sorted[i]->key);
+  std::vector<std::string> keys;
+  for (size_t i = 0; i < sorted.size() && i < static_cast<size_t>(n); ++i)
+    keys.push_back(sorted[i]->key);
+  return keys;
+}
+
+DatasetValidation Aggregate(const std::string& name,
+                            uint64_t in_shards,
+                            const std::vector<const SampleValidation*>& rows,
+                            const ValidationOptions& options) {
+  DatasetValidation d;
+  d.name = name;
+  d.samples = in_shards;
+  d.checked = rows.size();
+  CountVerdicts(rows, d);
+  DecideVerdict(rows, options, d);
+  d.worst_keys = WorstKeys(rows, options.panels_per_dataset);
   return d;
 }
 
@@ -590,14 +613,10 @@ std::string ValidationReport::Summary() const {
 // ---------------------------------------------------------------------------
 // HTML report.
 
-void WriteValidationReport(const ValidationReport& report,
-                           const ShardSamples& samples,
-                           const fs::path& dir) {
-  std::error_code ec;
-  fs::create_directories(dir / "panels", ec);
-  if (ec)
-    throw IoError(dir / "panels", "cannot create folder: " + ec.message());
-  std::ostringstream html;
+namespace {
+
+// The page's head, style and the paragraph that says how to read it.
+void WriteReportHead(const ValidationReport& report, std::ostringstream& html) {
   html << "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\">"
           "<title>panconvert validate</title><style>"
           "body{font-family:sans-serif;margin:1em 2em}"
@@ -620,66 +639,91 @@ void WriteValidationReport(const ValidationReport& report,
          << " samples are a matcher's predictions): the ratios say how well "
             "the prediction explains the images, not the ground truth.</p>\n";
   }
+}
+
+// A dataset's heading, verdict, counts and per-alternative table.
+void WriteDatasetTables(const DatasetValidation& d, std::ostringstream& html) {
+  const std::string cls(VerdictName(d.verdict));
+  html << "<h2>" << HtmlEscape(d.name) << ": <span class=\"" << cls << "\">"
+       << cls << "</span></h2>\n<p>" << HtmlEscape(d.verdict_text) << "</p>\n";
+  html << "<table><tr><th>samples</th><th>checked</th><th>pass</th><th>fail</"
+          "th>"
+          "<th>undecided</th><th>forward-backward pairs</th>"
+          "<th>consistent pixels</th></tr><tr><td>"
+       << d.samples << "</td><td>" << d.checked << "</td><td>" << d.passed
+       << "</td><td>" << d.failed << "</td><td>" << d.undecided << "</td><td>"
+       << d.fb_pairs << "</td><td>"
+       << (d.fb_pairs > 0 ? Format("%.1f %%", 100.0 * d.fb_consistent_fraction)
+                          : std::string("-"))
+       << "</td></tr></table>\n";
+  html << "<table><tr><th>alternative</th><th>median ratio</th>"
+          "<th>failing samples naming it</th></tr>\n";
+  for (const Alternative a : kAllAlternatives) {
+    const std::string id(AlternativeId(a));
+    const auto it = d.median_ratios.find(id);
+    const auto named = d.named_failures.find(id);
+    html << "<tr><td class=\"l\">"
+         << HtmlEscape(std::string(AlternativeName(a))) << "</td><td>"
+         << (it == d.median_ratios.end() ? std::string("untested")
+                                         : Format("%.3f", it->second))
+         << "</td><td>" << (named == d.named_failures.end() ? 0 : named->second)
+         << "</td></tr>\n";
+  }
+  html << "</table>\n<h3>Worst samples</h3>\n";
+}
+
+// One of a dataset's worst samples: its verdict and, when it reads, its
+// panel written to DIR/panels/KEY.png.
+void WriteWorstSample(const ValidationReport& report,
+                      const ShardSamples& samples,
+                      const DatasetValidation& d,
+                      const SampleValidation& s,
+                      const fs::path& dir,
+                      std::ostringstream& html) {
+  const std::string& key = s.key;
+  html << "<p><b>" << HtmlEscape(key) << "</b>: <span class=\""
+       << VerdictName(s.check.verdict) << "\">" << VerdictName(s.check.verdict)
+       << "</span> - " << HtmlEscape(s.error.empty() ? s.check.reason : s.error)
+       << "</p>\n";
+  if (!s.error.empty()) return;
+  try {
+    const Sample sample = samples.GetSample(key);
+    const DecodedPair images = DecodeSampleImages(sample);
+    const ConventionCheck check = CheckConventions(
+        images.image0, images.image1, sample.flow, report.options.check);
+    PanelOptions panel_options;
+    panel_options.predicted_flow = !s.predicted_by.empty();
+    const cv::Mat panel = MakeSamplePanel(images.image0,
+                                          images.image1,
+                                          sample.flow,
+                                          check,
+                                          key + "  (" + d.name + ")",
+                                          panel_options);
+    WriteFileBytes(dir / "panels" / (key + ".png"), EncodePng(panel));
+    html << "<img src=\"panels/" << HtmlEscape(key) << ".png\" alt=\""
+         << HtmlEscape(key) << "\">\n";
+  } catch (const FileError& e) {
+    html << "<p>panel not drawn: " << HtmlEscape(e.what()) << "</p>\n";
+  }
+}
+
+}  // namespace
+
+void WriteValidationReport(const ValidationReport& report,
+                           const ShardSamples& samples,
+                           const fs::path& dir) {
+  std::error_code ec;
+  fs::create_directories(dir / "panels", ec);
+  if (ec)
+    throw IoError(dir / "panels", "cannot create folder: " + ec.message());
+  std::ostringstream html;
+  WriteReportHead(report, html);
   std::map<std::string, const SampleValidation*> by_key;
   for (const SampleValidation& s : report.samples) by_key[s.key] = &s;
   for (const DatasetValidation& d : report.datasets) {
-    const std::string cls(VerdictName(d.verdict));
-    html << "<h2>" << HtmlEscape(d.name) << ": <span class=\"" << cls << "\">"
-         << cls << "</span></h2>\n<p>" << HtmlEscape(d.verdict_text)
-         << "</p>\n";
-    html << "<table><tr><th>samples</th><th>checked</th><th>pass</th><th>fail</"
-            "th>"
-            "<th>undecided</th><th>forward-backward pairs</th>"
-            "<th>consistent pixels</th></tr><tr><td>"
-         << d.samples << "</td><td>" << d.checked << "</td><td>" << d.passed
-         << "</td><td>" << d.failed << "</td><td>" << d.undecided << "</td><td>"
-         << d.fb_pairs << "</td><td>"
-         << (d.fb_pairs > 0
-                 ? Format("%.1f %%", 100.0 * d.fb_consistent_fraction)
-                 : std::string("-"))
-         << "</td></tr></table>\n";
-    html << "<table><tr><th>alternative</th><th>median ratio</th>"
-            "<th>failing samples naming it</th></tr>\n";
-    for (const Alternative a : kAllAlternatives) {
-      const std::string id(AlternativeId(a));
-      const auto it = d.median_ratios.find(id);
-      const auto named = d.named_failures.find(id);
-      html << "<tr><td class=\"l\">"
-           << HtmlEscape(std::string(AlternativeName(a))) << "</td><td>"
-           << (it == d.median_ratios.end() ? std::string("untested")
-                                           : Format("%.3f", it->second))
-           << "</td><td>"
-           << (named == d.named_failures.end() ? 0 : named->second)
-           << "</td></tr>\n";
-    }
-    html << "</table>\n<h3>Worst samples</h3>\n";
+    WriteDatasetTables(d, html);
     for (const std::string& key : d.worst_keys) {
-      const SampleValidation* s = by_key.at(key);
-      html << "<p><b>" << HtmlEscape(key) << "</b>: <span class=\""
-           << VerdictName(s->check.verdict) << "\">"
-           << VerdictName(s->check.verdict) << "</span> - "
-           << HtmlEscape(s->error.empty() ? s->check.reason : s->error)
-           << "</p>\n";
-      if (!s->error.empty()) continue;
-      try {
-        const Sample sample = samples.GetSample(key);
-        const DecodedPair images = DecodeSampleImages(sample);
-        const ConventionCheck check = CheckConventions(
-            images.image0, images.image1, sample.flow, report.options.check);
-        PanelOptions panel_options;
-        panel_options.predicted_flow = !s->predicted_by.empty();
-        const cv::Mat panel = MakeSamplePanel(images.image0,
-                                              images.image1,
-                                              sample.flow,
-                                              check,
-                                              key + "  (" + d.name + ")",
-                                              panel_options);
-        WriteFileBytes(dir / "panels" / (key + ".png"), EncodePng(panel));
-        html << "<img src=\"panels/" << HtmlEscape(key) << ".png\" alt=\""
-             << HtmlEscape(key) << "\">\n";
-      } catch (const FileError& e) {
-        html << "<p>panel not drawn: " << HtmlEscape(e.what()) << "</p>\n";
-      }
+      WriteWorstSample(report, samples, d, *by_key.at(key), dir, html);
     }
   }
   html << "</body></html>\n";
