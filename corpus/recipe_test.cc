@@ -54,6 +54,15 @@ std::string ErrorOf(const json& doc) {
   return "";
 }
 
+// The recipe is refused with an error naming `field` and saying `reason`.
+void ExpectFieldError(const json& doc,
+                      const std::string& field,
+                      const std::string& reason) {
+  const std::string what = ErrorOf(doc);
+  EXPECT_NE(what.find("r.json: " + field + ": "), std::string::npos) << what;
+  EXPECT_NE(what.find(reason), std::string::npos) << what;
+}
+
 TEST(Recipe, ParsesFieldsVariablesAndNamedAugmentation) {
   const Recipe r = ParseRecipe(Minimal(), "r.json", Env());
   ASSERT_EQ(r.datasets.size(), 2u);
@@ -74,116 +83,106 @@ TEST(Recipe, ParsesFieldsVariablesAndNamedAugmentation) {
 }
 
 TEST(Recipe, ErrorsNameTheField) {
-  const auto expect = [](json doc,
-                         const std::string& field,
-                         const std::string& reason) {
-    const std::string what = ErrorOf(doc);
-    EXPECT_NE(what.find("r.json: " + field + ": "), std::string::npos) << what;
-    EXPECT_NE(what.find(reason), std::string::npos) << what;
-  };
   json doc = Minimal();
   doc["datasets"][0]["tasks"][1] = "pose";
-  expect(doc, "datasets[0].tasks[1]", "unknown task 'pose'");
+  ExpectFieldError(doc, "datasets[0].tasks[1]", "unknown task 'pose'");
   doc = Minimal();
   doc["datasets"][1]["tasks"] = {"stereo"};
-  expect(doc, "datasets[1].tasks[0]", "flyingchairs does not emit 'stereo'");
+  ExpectFieldError(
+      doc, "datasets[1].tasks[0]", "flyingchairs does not emit 'stereo'");
   doc = Minimal();
   doc["datasets"][0]["colour"] = 1;
-  expect(doc, "datasets[0].colour", "unknown field");
+  ExpectFieldError(doc, "datasets[0].colour", "unknown field");
   doc = Minimal();
   doc["datasets"][0]["root"] = "${NOT_SET_ANYWHERE}/x";
-  expect(doc, "datasets[0].root", "variable NOT_SET_ANYWHERE is not set");
+  ExpectFieldError(
+      doc, "datasets[0].root", "variable NOT_SET_ANYWHERE is not set");
   doc = Minimal();
   doc["datasets"][1]["name"] = "imagenet";
-  expect(doc, "datasets[1].name", "unknown dataset 'imagenet'");
+  ExpectFieldError(doc, "datasets[1].name", "unknown dataset 'imagenet'");
   doc = Minimal();
   doc["datasets"][1]["name"] = "tartanair";
-  expect(doc, "datasets[1].name", "listed twice");
+  ExpectFieldError(doc, "datasets[1].name", "listed twice");
   doc = Minimal();
   doc["datasets"][0]["stages"] = {"stage9"};
-  expect(doc, "datasets[0].stages[0]", "not declared");
+  ExpectFieldError(doc, "datasets[0].stages[0]", "not declared");
   doc = Minimal();
   doc["datasets"][0]["split"] = "Medium";
-  expect(doc, "datasets[0].split", "unknown --split 'Medium'");
+  ExpectFieldError(doc, "datasets[0].split", "unknown --split 'Medium'");
   doc = Minimal();
   doc["augmentation"]["stereo"]["rotation_k"] = {1, 4};
-  expect(doc, "augmentation.stereo.rotation_k[1]", "1, 2 or 3");
+  ExpectFieldError(doc, "augmentation.stereo.rotation_k[1]", "1, 2 or 3");
   doc = Minimal();
   doc["augmentation"]["stereo"]["dy_min"] = 9;
-  expect(doc, "augmentation.stereo.dy_min", "<= dy_max");
+  ExpectFieldError(doc, "augmentation.stereo.dy_min", "<= dy_max");
   doc = Minimal();
   doc["datasets"][0]["augmentation"] = "strong";
-  expect(doc, "datasets[0].augmentation", "no augmentation block named");
+  ExpectFieldError(
+      doc, "datasets[0].augmentation", "no augmentation block named");
   doc = Minimal();
   doc["datasets"][0]["weight"] = -1;
-  expect(doc, "datasets[0].weight", "must be in");
+  ExpectFieldError(doc, "datasets[0].weight", "must be in");
   doc = Minimal();
   doc["datasets"][0]["limit"] = "all";
-  expect(doc, "datasets[0].limit", "non-negative integer");
+  ExpectFieldError(doc, "datasets[0].limit", "non-negative integer");
   doc = Minimal();
   doc.erase("name");
-  expect(doc, "name", "missing");
+  ExpectFieldError(doc, "name", "missing");
   doc = Minimal();
   doc["recipe_version"] = 2;
-  expect(doc, "recipe_version", "must be 1");
+  ExpectFieldError(doc, "recipe_version", "must be 1");
   doc = Minimal();
   doc["datasets"][1]["pairs_file"] = "p.jsonl";
-  expect(doc, "datasets[1].pairs_file", "flyingchairs takes no pairs file");
+  ExpectFieldError(
+      doc, "datasets[1].pairs_file", "flyingchairs takes no pairs file");
   doc = Minimal();
   doc["datasets"][1]["options"] = {{"window", 3}};
-  expect(
+  ExpectFieldError(
       doc, "datasets[1].options", "unknown option 'window' for flyingchairs");
   doc = Minimal();
   doc["datasets"][1]["follow_symlinks"] = "yes";
-  expect(doc, "datasets[1].follow_symlinks", "must be true or false");
+  ExpectFieldError(doc, "datasets[1].follow_symlinks", "must be true or false");
 }
 
 TEST(Recipe, HostileValuesAreRefusedNotWrapped) {
-  const auto expect = [](json doc,
-                         const std::string& field,
-                         const std::string& reason) {
-    const std::string what = ErrorOf(doc);
-    EXPECT_NE(what.find("r.json: " + field + ": "), std::string::npos) << what;
-    EXPECT_NE(what.find(reason), std::string::npos) << what;
-  };
   // Integers that a plain get<int>() would wrap into accepted values:
   // 2^32 + 8 -> 8 (a valid crop), 2^64 - 1 -> -1 (a valid dy), 2^32 + 1 -> 1.
   const json wraps_to_8 = json::parse("4294967304");
   const json wraps_to_minus_1 = json::parse("18446744073709551615");
   json doc = Minimal();
   doc["augmentation"]["stereo"]["crop"] = {wraps_to_8, 64};
-  expect(doc, "augmentation.stereo.crop", "[8, 16384]");
+  ExpectFieldError(doc, "augmentation.stereo.crop", "[8, 16384]");
   doc = Minimal();
   doc["augmentation"]["stereo"]["dy_min"] = wraps_to_minus_1;
-  expect(doc, "augmentation.stereo.dy_min", "out of range");
+  ExpectFieldError(doc, "augmentation.stereo.dy_min", "out of range");
   doc = Minimal();
   // json::array: a braced list of one json is a copy under Clang, an array
   // under GCC.
   doc["augmentation"]["stereo"]["rotation_k"] =
       json::array({json::parse("4294967297")});
-  expect(doc, "augmentation.stereo.rotation_k[0]", "1, 2 or 3");
+  ExpectFieldError(doc, "augmentation.stereo.rotation_k[0]", "1, 2 or 3");
   // Negative counts, and a number beyond uint64 (parsed as floating point).
   doc = Minimal();
   doc["shard_samples"] = -5;
-  expect(doc, "shard_samples", "non-negative integer");
+  ExpectFieldError(doc, "shard_samples", "non-negative integer");
   doc = Minimal();
   doc["shard_samples"] = 0;
-  expect(doc, "shard_samples", ">= 1");
+  ExpectFieldError(doc, "shard_samples", ">= 1");
   doc = Minimal();
   doc["seed"] = json::parse("184467440737095516160");
-  expect(doc, "seed", "non-negative integer");
+  ExpectFieldError(doc, "seed", "non-negative integer");
   doc = Minimal();
   doc["datasets"][0]["limit"] = -1;
-  expect(doc, "datasets[0].limit", "non-negative integer");
+  ExpectFieldError(doc, "datasets[0].limit", "non-negative integer");
   doc = Minimal();
   doc["datasets"][0]["weight"] = 1e308;
-  expect(doc, "datasets[0].weight", "must be in");
+  ExpectFieldError(doc, "datasets[0].weight", "must be in");
   // Dataset names become output folders (OUT/<name>): only registry names.
   for (const std::string name :
        {"../tartanair", "/tmp/x", "tartanair/../../x", "tartanair/", "."}) {
     doc = Minimal();
     doc["datasets"][1]["name"] = name;
-    expect(doc, "datasets[1].name", "unknown dataset '" + name + "'");
+    ExpectFieldError(doc, "datasets[1].name", "unknown dataset '" + name + "'");
   }
 }
 

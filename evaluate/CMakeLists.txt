@@ -6,13 +6,14 @@ panconvert_add_library(panconvert_evaluate
     panel.h panel.cc
     matcher.h matcher.cc
     inference.h inference.cc
+    report_fields.h report_fields.cc
   PUBLIC_LINK_LIBS
     panconvert_pipeline panconvert_formats panconvert_core
     opencv_video opencv_calib3d opencv_dnn
 )
 
 if(PANCONVERT_TESTS)
-  foreach(name validation panel matcher inference)
+  foreach(name validation panel matcher inference report_fields)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc
                         LINK_LIBS panconvert_evaluate panconvert_readers)
   endforeach()

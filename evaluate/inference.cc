@@ -2,6 +2,7 @@
 
 #include "core/disparity.h"
 #include "core/text.h"
+#include "evaluate/report_fields.h"
 #include "evaluate/validation.h"
 #include "formats/file_error.h"
 
@@ -21,18 +22,6 @@ namespace panconvert {
 namespace {
 
 namespace fs = std::filesystem;
-
-std::string StringField(const nlohmann::json& meta,
-                        const char* name,
-                        const std::string& fallback) {
-  if (meta.is_object() && meta.contains(name) && meta[name].is_string())
-    return meta[name].get<std::string>();
-  return fallback;
-}
-
-nlohmann::json NumberOrNull(double value) {
-  return std::isfinite(value) ? nlohmann::json(value) : nlohmann::json();
-}
 
 // Reads a rows x cols matrix of finite numbers from nested JSON arrays.
 template <int Rows, int Cols>

@@ -3,6 +3,7 @@
 #include "core/text.h"
 #include "core/warp.h"
 #include "evaluate/panel.h"
+#include "evaluate/report_fields.h"
 #include "formats/binary_io.h"
 #include "formats/file_error.h"
 #include "formats/image.h"
@@ -49,22 +50,10 @@ double Median(std::vector<double> values) {
   return values[mid];
 }
 
-std::string StringField(const nlohmann::json& meta,
-                        const char* name,
-                        const std::string& fallback) {
-  if (meta.is_object() && meta.contains(name) && meta[name].is_string())
-    return meta[name].get<std::string>();
-  return fallback;
-}
-
 std::string Format(const char* format, double value) {
   char buffer[64];
   std::snprintf(buffer, sizeof(buffer), format, value);
   return buffer;
-}
-
-nlohmann::json NumberOrNull(double value) {
-  return std::isfinite(value) ? nlohmann::json(value) : nlohmann::json();
 }
 
 // Fraction of F's valid pixels, landing in view on a valid pixel of B, whose

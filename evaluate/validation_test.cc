@@ -66,6 +66,55 @@ struct SyntheticShards {
   std::map<std::string, std::string> expected;  // dataset -> alternative id
 };
 
+// Copies of the A -> B pair, each with one wrong convention injected, one
+// dataset per injection; `expected` gets the alternative each should name.
+void AddInjectedSamples(const CorrespondenceResult& ab,
+                        const CorrespondenceResult& ba,
+                        const cv::Mat& image_a,
+                        const cv::Mat& image_b,
+                        std::vector<Sample>& samples,
+                        std::map<std::string, std::string>& expected) {
+  const FlowField gt = ToField(ab);
+  const struct {
+    Alternative injected;
+    Alternative expected;
+  } flow_cases[] = {
+      {Alternative::kUSignFlipped, Alternative::kUSignFlipped},
+      {Alternative::kVSignFlipped, Alternative::kVSignFlipped},
+      {Alternative::kUvSwapped, Alternative::kUvSwapped},
+      {Alternative::kHalfPixelPlus, Alternative::kHalfPixelMinus},
+      {Alternative::kHalfPixelMinus, Alternative::kHalfPixelPlus},
+      {Alternative::kScaleTimesTwo, Alternative::kScaleHalf},
+      {Alternative::kScaleHalf, Alternative::kScaleTimesTwo},
+  };
+  for (const auto& c : flow_cases) {
+    const std::string name = "inject_" + std::string(AlternativeId(c.injected));
+    FlowField wrong{AlternativeFlow(gt.flow, c.injected), gt.valid.clone()};
+    samples.push_back(
+        MakeSample(name + "_ab", name, "flow", image_a, image_b, wrong));
+    expected[name] = AlternativeId(c.expected);
+  }
+  // Wrong direction: the B -> A field stored for A -> B.
+  samples.push_back(MakeSample("inject_reversed_ab",
+                               "inject_reversed",
+                               "flow",
+                               image_a,
+                               image_b,
+                               ToField(ba)));
+  expected["inject_reversed"] = AlternativeId(Alternative::kReversed);
+  // Inverted mask: the exact geometric flow kept where the mask was 0.
+  FlowField wrong;
+  wrong.valid = gt.valid == 0;
+  ab.flow.convertTo(wrong.flow, CV_32FC2);
+  samples.push_back(MakeSample("inject_mask_ab",
+                               "inject_mask_inverted",
+                               "flow",
+                               image_a,
+                               image_b,
+                               wrong));
+  expected["inject_mask_inverted"] = AlternativeId(Alternative::kMaskInverted);
+}
+
 SyntheticShards MakeSyntheticShards(const fs::path& dir,
                                     int width,
                                     int height,
@@ -105,50 +154,8 @@ SyntheticShards MakeSyntheticShards(const fs::path& dir,
 
   SyntheticShards out;
   out.dir = dir;
-  const FlowField gt = ToField(ab);
-  const struct {
-    Alternative injected;
-    Alternative expected;
-  } flow_cases[] = {
-      {Alternative::kUSignFlipped, Alternative::kUSignFlipped},
-      {Alternative::kVSignFlipped, Alternative::kVSignFlipped},
-      {Alternative::kUvSwapped, Alternative::kUvSwapped},
-      {Alternative::kHalfPixelPlus, Alternative::kHalfPixelMinus},
-      {Alternative::kHalfPixelMinus, Alternative::kHalfPixelPlus},
-      {Alternative::kScaleTimesTwo, Alternative::kScaleHalf},
-      {Alternative::kScaleHalf, Alternative::kScaleTimesTwo},
-  };
-  for (const auto& c : flow_cases) {
-    if (!injections) break;
-    const std::string name = "inject_" + std::string(AlternativeId(c.injected));
-    FlowField wrong{AlternativeFlow(gt.flow, c.injected), gt.valid.clone()};
-    samples.push_back(
-        MakeSample(name + "_ab", name, "flow", image_a, image_b, wrong));
-    out.expected[name] = AlternativeId(c.expected);
-  }
-  // Wrong direction: the B -> A field stored for A -> B.
   if (injections) {
-    samples.push_back(MakeSample("inject_reversed_ab",
-                                 "inject_reversed",
-                                 "flow",
-                                 image_a,
-                                 image_b,
-                                 ToField(ba)));
-    out.expected["inject_reversed"] = AlternativeId(Alternative::kReversed);
-  }
-  // Inverted mask: the exact geometric flow kept where the mask was 0.
-  if (injections) {
-    FlowField wrong;
-    wrong.valid = gt.valid == 0;
-    ab.flow.convertTo(wrong.flow, CV_32FC2);
-    samples.push_back(MakeSample("inject_mask_ab",
-                                 "inject_mask_inverted",
-                                 "flow",
-                                 image_a,
-                                 image_b,
-                                 wrong));
-    out.expected["inject_mask_inverted"] =
-        AlternativeId(Alternative::kMaskInverted);
+    AddInjectedSamples(ab, ba, image_a, image_b, samples, out.expected);
   }
   PipelineOptions options;
   options.out_dir = dir;
