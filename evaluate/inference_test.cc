@@ -2,6 +2,7 @@
 
 #include "formats/image.h"
 #include "formats/shard_reader.h"
+#include "pipeline/sample_list_source.h"
 #include "pipeline/shard_pipeline.h"
 #include "readers/reader.h"
 #include "synth/ray_caster.h"
@@ -84,28 +85,6 @@ class ZeroMatcher : public Matcher {
     return FlowField{cv::Mat(image0.size(), CV_32FC2, cv::Scalar(0, 0)),
                      cv::Mat(image0.size(), CV_8UC1, cv::Scalar(255))};
   }
-};
-
-class VectorSource : public SampleSource {
- public:
-  explicit VectorSource(std::vector<Sample> samples)
-      : samples_(std::move(samples)) {}
-  size_t NumSamples() const override { return samples_.size(); }
-  PlannedSample Describe(size_t i) const override {
-    PlannedSample p;
-    p.key = samples_[i].key;
-    p.dataset = samples_[i].meta["dataset"].get<std::string>();
-    const std::string task = samples_[i].meta["task"].get<std::string>();
-    p.task = task == "stereo"  ? TaskKind::kStereo
-             : task == "posed" ? TaskKind::kPosed
-                               : TaskKind::kFlow;
-    p.source_paths = {p.key};
-    return p;
-  }
-  Sample Convert(size_t i) const override { return samples_[i]; }
-
- private:
-  std::vector<Sample> samples_;
 };
 
 struct View {
@@ -234,7 +213,7 @@ fs::path WriteStore(const std::string& name, std::vector<Sample> samples) {
   options.shard_samples = 3;
   options.threads = 2;
   options.on_error = OnError::kFail;
-  RunShardPipeline(VectorSource(std::move(samples)), options);
+  RunShardPipeline(SampleListSource(std::move(samples)), options);
   return dir;
 }
 

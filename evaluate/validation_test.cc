@@ -3,6 +3,7 @@
 #include "core/convention_check.h"
 #include "formats/image.h"
 #include "formats/test_util.h"
+#include "pipeline/sample_list_source.h"
 #include "pipeline/shard_pipeline.h"
 #include "synth/ray_caster.h"
 
@@ -16,25 +17,6 @@ namespace panconvert {
 namespace {
 
 namespace fs = std::filesystem;
-
-class VectorSource : public SampleSource {
- public:
-  explicit VectorSource(std::vector<Sample> samples)
-      : samples_(std::move(samples)) {}
-  size_t NumSamples() const override { return samples_.size(); }
-  PlannedSample Describe(size_t i) const override {
-    PlannedSample planned;
-    planned.key = samples_[i].key;
-    planned.dataset = samples_[i].meta.at("dataset").get<std::string>();
-    planned.task = samples_[i].meta.at("task") == "stereo" ? TaskKind::kStereo
-                                                           : TaskKind::kFlow;
-    return planned;
-  }
-  Sample Convert(size_t i) const override { return samples_[i]; }
-
- private:
-  std::vector<Sample> samples_;
-};
 
 Sample MakeSample(const std::string& key,
                   const std::string& dataset,
@@ -162,7 +144,7 @@ SyntheticShards MakeSyntheticShards(const fs::path& dir,
   options.shard_samples = 5;
   options.threads = 2;
   options.on_error = OnError::kFail;
-  RunShardPipeline(VectorSource(std::move(samples)), options);
+  RunShardPipeline(SampleListSource(std::move(samples)), options);
   return out;
 }
 

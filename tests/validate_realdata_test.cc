@@ -14,6 +14,7 @@
 #include "formats/pfm.h"
 #include "formats/png16.h"
 #include "formats/test_util.h"
+#include "pipeline/sample_list_source.h"
 #include "pipeline/shard_pipeline.h"
 #include "readers/reader.h"
 
@@ -80,25 +81,6 @@ cv::Mat DenseStereoFlow(const cv::Mat& disparity) {
     }
   return flow;
 }
-
-class VectorSource : public SampleSource {
- public:
-  explicit VectorSource(std::vector<Sample> samples)
-      : samples_(std::move(samples)) {}
-  size_t NumSamples() const override { return samples_.size(); }
-  PlannedSample Describe(size_t i) const override {
-    PlannedSample planned;
-    planned.key = samples_[i].key;
-    planned.dataset = samples_[i].meta.at("dataset").get<std::string>();
-    planned.task = samples_[i].meta.at("task") == "stereo" ? TaskKind::kStereo
-                                                           : TaskKind::kFlow;
-    return planned;
-  }
-  Sample Convert(size_t i) const override { return samples_[i]; }
-
- private:
-  std::vector<Sample> samples_;
-};
 
 // The real pairs, each with a crop window (both images, same window).
 struct Case {
@@ -213,7 +195,7 @@ class ValidateRealDataTest : public ::testing::Test {
     options.out_dir = dir_;
     options.threads = 2;
     options.on_error = OnError::kFail;
-    RunShardPipeline(VectorSource(std::move(samples)), options);
+    RunShardPipeline(SampleListSource(std::move(samples)), options);
   }
   static void TearDownTestSuite() {
     if (!dir_.empty()) fs::remove_all(dir_);
