@@ -1,21 +1,10 @@
 #include "readers/eth3d.h"
 
-#include "core/disparity.h"
-#include "formats/camera_text.h"
 #include "formats/file_error.h"
-#include "formats/image.h"
-#include "formats/pfm.h"
+#include "readers/middlebury_style.h"
 #include "synth/eth3d.h"
 
-#include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
-
-#include <cmath>
-#include <fstream>
-#include <limits>
-#include <stdexcept>
 #include <string>
-#include <system_error>
 #include <vector>
 
 namespace panconvert {
@@ -32,7 +21,7 @@ constexpr std::string_view kValidRule =
 
 struct Eth3dEntry {
   PlannedSample planned;
-  SourcePath image0, image1, disparity, mask, calib;  // mask may be empty
+  MiddleburyStylePair pair;  // left reference
   std::string scene;
 };
 
@@ -68,49 +57,10 @@ class Eth3d final : public EntryReader<Eth3dEntry> {
 };
 
 SampleParts Eth3d::Convert(const Eth3dEntry& entry) const {
-  const PfmImage disparity = ReadPfm(entry.disparity);
-  if (disparity.header.channels != 1) {
-    throw FileError(entry.disparity,
-                    "has " + std::to_string(disparity.header.channels) +
-                        " channels, expected a 1-channel disparity (Pf)");
-  }
-  const MiddleburyCalib calib = ReadMiddleburyCalib(entry.calib);
-  SampleParts parts;
-  // Unknown = +inf: DisparityToFlow marks non-finite and d <= 0 invalid and
-  // holds FinalizeFlowField's rules.
-  parts.flow = DisparityToFlow(disparity.data, StereoReference::kLeft);
-  parts.flow_final = true;
-  int64_t nonoccluded = -1;
-  if (!entry.mask.empty()) {
-    const cv::Mat mask = ReadImage(entry.mask, cv::IMREAD_GRAYSCALE);
-    CheckSameSize(
-        mask.size(), parts.flow.flow.size(), entry.planned.key + " mask");
-    nonoccluded = cv::countNonZero(mask == 255);
-  }
-  parts.image0 = ReadSampleImage(entry.image0);
-  parts.image1 = ReadSampleImage(entry.image1);
-  parts.split = "training";
+  SampleParts parts = ConvertMiddleburyStylePair(
+      entry.pair, entry.planned.key, {255, "nonoccluded_pixels"});
   parts.valid_rule = kValidRule;
-  nlohmann::json& meta = parts.meta;
-  meta["role"] = "evaluation";
-  meta["scene"] = entry.scene;
-  meta["camera"] = "left";
-  meta["reference"] = "left";
-  meta["disparity_source"] = "disparity";
-  meta["camera_model"] = "pinhole";
-  // calib.txt as stored (Middlebury's pixel origin is not stated; the
-  // principal points are copied unchanged).
-  const Matrix3d& k0 = calib.cam0;
-  const Matrix3d& k1 = calib.cam1;
-  meta["K0"] = CameraMatrixJson(k0(0, 0), k0(1, 1), k0(0, 2), k0(1, 2));
-  meta["K1"] = CameraMatrixJson(k1(0, 0), k1(1, 1), k1(0, 2), k1(1, 2));
-  meta["focal_px"] = calib.cam0(0, 0);
-  meta["baseline"] = calib.baseline / 1000.0;  // mm -> m
-  meta["baseline_unit"] = "m";
-  // Z = baseline f / (d + doffs): doffs matters for depth only; the flow
-  // between the rectified images is (-d, 0).
-  meta["doffs"] = calib.doffs;
-  if (nonoccluded >= 0) meta["nonoccluded_pixels"] = nonoccluded;
+  parts.meta["scene"] = entry.scene;
   return parts;
 }
 
@@ -134,23 +84,17 @@ std::vector<Eth3dEntry> Eth3d::Enumerate(const ReaderOptions& options) const {
     if (!IsRegularFile(gt_dir / "disp0GT.pfm")) continue;
     Eth3dEntry entry;
     entry.scene = scene;
-    entry.image0 = scene_dir / "im0.png";
-    entry.image1 = scene_dir / "im1.png";
-    entry.disparity = gt_dir / "disp0GT.pfm";
-    entry.calib = scene_dir / "calib.txt";
+    MiddleburyStylePair& pair = entry.pair;
+    pair.image0 = scene_dir / "im0.png";
+    pair.image1 = scene_dir / "im1.png";
+    pair.disparity = gt_dir / "disp0GT.pfm";
+    pair.calib = scene_dir / "calib.txt";
     if (IsRegularFile(gt_dir / "mask0nocc.png")) {
-      entry.mask = gt_dir / "mask0nocc.png";
+      pair.mask = gt_dir / "mask0nocc.png";
     }
     entry.planned.key = MakeSampleKey("eth3d_" + scene + "_l2r");
     entry.planned.task = TaskKind::kStereo;
-    for (const SourcePath* path : {&entry.image0,
-                                   &entry.image1,
-                                   &entry.disparity,
-                                   &entry.calib,
-                                   &entry.mask}) {
-      if (path->empty()) continue;
-      entry.planned.source_paths.push_back(RelativeToRoot(options.root, *path));
-    }
+    entry.planned.source_paths = MiddleburyStyleSourcePaths(options.root, pair);
     // Two grey PNGs (~0.3 MB each) + float32 flow + mask of ~940x490.
     entry.planned.estimated_bytes = 600000 + 940ull * 490 * 9;
     entries.push_back(std::move(entry));

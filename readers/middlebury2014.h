@@ -13,10 +13,10 @@
 // --pass Q (default), H or F picks the resolution. Stereo l2r from disp0GT
 // (F = (-d, 0)); r2l from disp1GT where it is shipped (F = (+d, 0)).
 
-#include "readers/legacy_reader.h"
+#include "readers/reader.h"
 
 namespace panconvert {
 
-const DatasetReader& Middlebury2014Reader();
+const Reader& Middlebury2014Reader();
 
 }  // namespace panconvert

@@ -30,7 +30,7 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
   options.root = root;
   options.pass = pass;
   options.camera = camera;
-  return Middlebury2014Reader().open(options);
+  return Middlebury2014Reader().Open(options);
 }
 
 // An independent PFM parse ("Pf", W H, negative scale = little-endian, rows
@@ -61,7 +61,7 @@ TEST(Middlebury2014, SynthConvertsToTheStoredAndTheExactDisparity) {
   synth.out = root;
   synth.seed = 4;
   synth.frames = 1;
-  Middlebury2014Reader().synth(synth);
+  Middlebury2014Reader().Synth(synth);
   const auto source = Open(root);
   ASSERT_EQ(source->NumSamples(), 2u);
   StereoRig rig;
@@ -124,10 +124,10 @@ TEST(Middlebury2014, SynthConvertsToTheStoredAndTheExactDisparity) {
   ReaderOptions options;
   options.root = root;
   options.tasks = {TaskKind::kFlow};
-  EXPECT_THROW(Middlebury2014Reader().open(options), std::invalid_argument);
+  EXPECT_THROW(Middlebury2014Reader().Open(options), std::invalid_argument);
   options.tasks = {TaskKind::kStereo};
   options.limit = 1;
-  EXPECT_EQ(Middlebury2014Reader().open(options)->NumSamples(), 1u);
+  EXPECT_EQ(Middlebury2014Reader().Open(options)->NumSamples(), 1u);
   // Without disp1GT.pfm: l2r only, no reverse_key.
   fs::remove(root / "trainingQ/Synth0/disp1GT.pfm");
   const auto left_only = Open(root);

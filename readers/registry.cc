@@ -161,13 +161,7 @@ const std::vector<const Reader*>& Registry() {
               "training/image_2, flow_occ, disp_occ_0 16-bit PNG, "
               "calib_cam_to_cam/NNNNNN.txt (optional)"},
              Kitti2015Reader()),
-      Legacy({"middlebury2014",
-              "Middlebury 2014",
-              kEval,
-              {kStereo},
-              "trainingQ/H/<scene>/im0.png, im1.png, disp0GT.pfm, "
-              "mask0nocc.png, calib.txt"},
-             Middlebury2014Reader()),
+      &Middlebury2014Reader(),
       &Eth3dReader(),
       Legacy(
           {"spring",
