@@ -140,13 +140,7 @@ const std::vector<const Reader*>& Registry() {
               "<scene>/NNNNNN.left.jpg, .right.jpg, .left.depth.png, "
               "_camera_settings.json"},
              FallingThingsReader()),
-      Legacy({"sintel",
-              "MPI Sintel",
-              kEval,
-              {kFlow},
-              "training/<clean|final>/<scene>/frame_NNNN.png, flow .flo, "
-              "occlusions"},
-             SintelReader()),
+      &SintelReader(),
       Legacy({"kitti2012",
               "KITTI 2012",
               kEval,

@@ -15,10 +15,10 @@
 // pixels stay valid (Sintel's "all" EPE counts them); their count and the
 // mask path are recorded in the sample's JSON.
 
-#include "readers/legacy_reader.h"
+#include "readers/reader.h"
 
 namespace panconvert {
 
-const DatasetReader& SintelReader();
+const Reader& SintelReader();
 
 }  // namespace panconvert

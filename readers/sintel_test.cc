@@ -30,7 +30,7 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
   options.root = root;
   options.pass = pass;
   options.tasks = std::move(tasks);
-  return SintelReader().open(options);
+  return SintelReader().Open(options);
 }
 
 fs::path SynthRoot(int frames) {
@@ -39,7 +39,7 @@ fs::path SynthRoot(int frames) {
   synth.out = root;
   synth.seed = 2;
   synth.frames = frames;
-  SintelReader().synth(synth);
+  SintelReader().Synth(synth);
   return root;
 }
 
@@ -231,12 +231,12 @@ TEST(Sintel, EnumeratesScenesFramesAndPasses) {
   ReaderOptions options;
   options.root = root;
   options.limit = 2;
-  EXPECT_EQ(SintelReader().open(options)->NumSamples(), 2u);
+  EXPECT_EQ(SintelReader().Open(options)->NumSamples(), 2u);
   options.limit = 0;
   options.split = "test";
-  EXPECT_THROW(SintelReader().open(options), std::invalid_argument);
+  EXPECT_THROW(SintelReader().Open(options), std::invalid_argument);
   options.split = "training";
-  EXPECT_EQ(SintelReader().open(options)->NumSamples(), 3u);
+  EXPECT_EQ(SintelReader().Open(options)->NumSamples(), 3u);
   EXPECT_THROW(Open(root, "albedo"), std::invalid_argument);
   EXPECT_THROW(Open(root, "", {TaskKind::kStereo}), std::invalid_argument);
   EXPECT_THROW(Open(root, "", {TaskKind::kPosed}), std::invalid_argument);
