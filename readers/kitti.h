@@ -16,11 +16,11 @@
 // no right -> left sample. --pass occ (default: every pixel with ground truth)
 // or noc (non-occluded pixels only) picks the ground-truth folders.
 
-#include "readers/legacy_reader.h"
+#include "readers/reader.h"
 
 namespace panconvert {
 
-const DatasetReader& Kitti2012Reader();
-const DatasetReader& Kitti2015Reader();
+const Reader& Kitti2012Reader();
+const Reader& Kitti2015Reader();
 
 }  // namespace panconvert

@@ -26,7 +26,7 @@ using testing::ExpectFileError;
 using testing::TestDir;
 
 struct Variant {
-  const DatasetReader& (*reader)();
+  const Reader& (*reader)();
   const char* name;
   const char* left;
   const char* right;
@@ -68,7 +68,7 @@ std::unique_ptr<SampleSource> Open(const Variant& v,
   options.root = root;
   options.pass = pass;
   options.tasks = std::move(tasks);
-  return v.reader().open(options);
+  return v.reader().Open(options);
 }
 
 fs::path SynthRoot(const Variant& v, int frames, const std::string& sub) {
@@ -77,7 +77,7 @@ fs::path SynthRoot(const Variant& v, int frames, const std::string& sub) {
   synth.out = root;
   synth.seed = 5;
   synth.frames = frames;
-  v.reader().synth(synth);
+  v.reader().Synth(synth);
   return root;
 }
 
@@ -353,15 +353,15 @@ TEST(Kitti, EnumeratesPairsTasksAndPasses) {
   ReaderOptions options;
   options.root = root;
   options.limit = 2;
-  EXPECT_EQ(Kitti2015Reader().open(options)->NumSamples(), 2u);
+  EXPECT_EQ(Kitti2015Reader().Open(options)->NumSamples(), 2u);
   options.limit = 0;
   options.split = "training";
-  EXPECT_EQ(Kitti2015Reader().open(options)->NumSamples(), 5u);
+  EXPECT_EQ(Kitti2015Reader().Open(options)->NumSamples(), 5u);
   options.split = "testing";
-  EXPECT_THROW(Kitti2015Reader().open(options), std::invalid_argument);
+  EXPECT_THROW(Kitti2015Reader().Open(options), std::invalid_argument);
   options.split = "";
   options.camera = "right";
-  EXPECT_THROW(Kitti2015Reader().open(options), std::invalid_argument);
+  EXPECT_THROW(Kitti2015Reader().Open(options), std::invalid_argument);
   options.camera = "";
   EXPECT_THROW(Open(k2015, root, "final"), std::invalid_argument);
   EXPECT_THROW(Open(k2015, root, "", {TaskKind::kFlow, TaskKind::kPosed}),

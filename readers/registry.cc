@@ -141,20 +141,8 @@ const std::vector<const Reader*>& Registry() {
               "_camera_settings.json"},
              FallingThingsReader()),
       &SintelReader(),
-      Legacy({"kitti2012",
-              "KITTI 2012",
-              kEval,
-              {kFlow, kStereo},
-              "training/colored_0, flow_occ, disp_occ 16-bit PNG, "
-              "calib/NNNNNN.txt (optional)"},
-             Kitti2012Reader()),
-      Legacy({"kitti2015",
-              "KITTI 2015",
-              kEval,
-              {kFlow, kStereo},
-              "training/image_2, flow_occ, disp_occ_0 16-bit PNG, "
-              "calib_cam_to_cam/NNNNNN.txt (optional)"},
-             Kitti2015Reader()),
+      &Kitti2012Reader(),
+      &Kitti2015Reader(),
       &Middlebury2014Reader(),
       &Eth3dReader(),
       Legacy(
