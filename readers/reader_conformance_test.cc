@@ -91,7 +91,6 @@ const std::set<std::string>& FoundByFirstImage() {
                                                  "kubric",
                                                  "crestereo",
                                                  "fallingthings",
-                                                 "spring",
                                                  "booster"};
   return datasets;
 }

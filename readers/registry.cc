@@ -145,14 +145,7 @@ const std::vector<const Reader*>& Registry() {
       &Kitti2015Reader(),
       &Middlebury2014Reader(),
       &Eth3dReader(),
-      Legacy(
-          {"spring",
-           "Spring",
-           kEval,
-           {kFlow, kStereo},
-           "train/<scene>/frame_{left,right}, flow_{FW,BW}_<cam> .flo5, "
-           "disp1_<cam> .dsp5 (GT at 2x, [::2, ::2]), cam_data/intrinsics.txt"},
-          SpringReader()),
+      &SpringReader(),
       Legacy({"booster",
               "Booster",
               kEval,

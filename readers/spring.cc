@@ -1,25 +1,16 @@
 #include "readers/spring.h"
 
 #include "core/disparity.h"
-#include "formats/array.h"
 #include "formats/camera_text.h"
 #include "formats/file_error.h"
 #include "formats/hdf5_dataset.h"
-#include "formats/image.h"
-#include "synth/ray_caster.h"
-#include "synth/synth_scene.h"
+#include "synth/spring.h"
 
 #include <algorithm>
 #include <cctype>
-#include <cmath>
 #include <cstdio>
-#include <fstream>
-#include <limits>
-#include <map>
 #include <set>
-#include <stdexcept>
 #include <string>
-#include <system_error>
 #include <vector>
 
 namespace panconvert {
@@ -41,15 +32,6 @@ constexpr std::string_view kStereoValidRule =
     "disparity of GT pixel (2x, 2y) of the 2x-resolution .dsp5 finite (NaN = "
     "no ground truth) and >= 0; d = 0 is sky at infinite depth and is valid "
     "zero flow (the benchmark scores sky pixels); occluded pixels stay valid";
-
-const std::vector<std::string_view>& Splits() {
-  static const std::vector<std::string_view> splits = {"train"};
-  return splits;
-}
-const std::vector<std::string_view>& Cameras() {
-  static const std::vector<std::string_view> cameras = {"left", "right"};
-  return cameras;
-}
 
 enum class SpringKind { kForward, kBackward, kStereo };
 
@@ -136,109 +118,251 @@ SpringIntrinsics IntrinsicsOfFrame(const fs::path& path, int frame) {
   return rows[frame - 1];
 }
 
-class SpringSource : public EntrySampleSource<SpringEntry> {
+class Spring final : public EntryReader<SpringEntry> {
  public:
-  SpringSource(std::vector<SpringEntry> entries,
-               nlohmann::json byte_options,
-               fs::path root)
-      : EntrySampleSource(std::move(entries), std::move(byte_options)),
-        root_(std::move(root)) {}
+  Spring()
+      : EntryReader(ReaderSpec{
+            .name = kDataset,
+            .display_name = "Spring",
+            .role = DatasetRole::kEvaluation,
+            .tasks = {TaskKind::kFlow, TaskKind::kStereo},
+            .layout = "train/<scene>/frame_{left,right}, flow_{FW,BW}_<cam> "
+                      ".flo5, disp1_<cam> .dsp5 (GT at 2x, [::2, ::2]), "
+                      "cam_data/intrinsics.txt",
+            .docs = "docs/datasets/spring.md",
+            .splits = {"train"},
+            .passes = {},
+            .cameras = {"left", "right"},
+            .cameras_by_name = false,
+            .exclusion_file = false,
+            .split_file = false,
+            .options = {},
+            .synth = &SynthSpring,
+        }) {}
 
  protected:
-  Sample ConvertEntry(const SpringEntry& entry) const override {
-    SampleImage image0 = ReadSampleImage(entry.image0);
-    SampleImage image1 = ReadSampleImage(entry.image1);
-    CheckSameSize(image1.size, image0.size, entry.planned.key + " img1");
-    const bool stereo = entry.kind == SpringKind::kStereo;
-    const bool left = entry.camera == "left";
-    FlowField field;
-    if (stereo) {
-      const cv::Mat disparity =
-          Subsample2x(ReadSpringDisparity(entry.ground_truth),
-                      image0.size,
-                      entry.ground_truth);
-      // Stored positive for both cameras; the left view's flow to the right
-      // is (-d, 0), the right view's to the left (+d, 0) (dataloader.py:
-      // "left-to-right disparity should be negative, which is not encoded").
-      // d = 0 is sky at infinite depth: valid zero flow.
-      DisparityToFlowOptions rule;
-      rule.zero_is_valid = true;
-      field = DisparityToFlow(
-          disparity,
-          left ? StereoReference::kLeft : StereoReference::kRight,
-          rule);
-    } else {
-      field.flow = Subsample2x(
-          ReadSpringFlow(entry.ground_truth), image0.size, entry.ground_truth);
-      field.valid = cv::Mat(image0.size, CV_8UC1, cv::Scalar(kValid));
-    }
-    // NaN (no ground truth) and |u|, |v| >= flow_bound_px become invalid here.
-    FinalizeFlowField(field);
-
-    Sample sample = MakeSample(entry.planned,
-                               "train",
-                               entry.reverse_key,
-                               std::move(image0),
-                               std::move(image1),
-                               std::move(field),
-                               stereo ? kStereoValidRule : kFlowValidRule);
-    nlohmann::json& meta = sample.meta;
-    meta["role"] = "evaluation";
-    meta["scene"] = entry.scene;
-    meta["camera"] = entry.camera;
-    meta["frame0"] = entry.frame0;
-    meta["frame1"] = entry.frame1;
-    meta["camera_model"] = "pinhole";
-    meta["gt_resolution"] =
-        "2x per axis, vectors in image pixels; image pixel (x, y) = GT pixel "
-        "(2x, 2y) as in cv-stuttgart/spring_utils dataloader.py [::2, ::2] "
-        "(that GT pixel is centred at image position (x - 0.25, y - 0.25))";
-    if (!entry.intrinsics.empty()) {
-      const SpringIntrinsics k0 =
-          IntrinsicsOfFrame(entry.intrinsics, entry.frame0);
-      const SpringIntrinsics k1 =
-          IntrinsicsOfFrame(entry.intrinsics, entry.frame1);
-      // intrinsics.txt as stored (its pixel origin is not documented).
-      meta["K0"] = CameraMatrixJson(k0.fx, k0.fy, k0.cx, k0.cy);
-      meta["K1"] = CameraMatrixJson(k1.fx, k1.fy, k1.cx, k1.cy);
-      meta["intrinsics_source"] = RelativeToRoot(root_, entry.intrinsics);
-      if (stereo) meta["focal_px"] = k0.fx;
-    } else {
-      meta["intrinsics"] =
-          "absent: cam_data/intrinsics.txt not found, no K0/K1/focal_px";
-    }
-    if (stereo) {
-      meta["reference"] = entry.camera;
-      meta["disparity_source"] = "disparity";
-      meta["baseline"] = kBaseline;
-      meta["baseline_unit"] = "m";
-      // Orthoparallel rig: the right camera is the left one moved by the
-      // baseline along +x, so X_right = X_left - (B, 0, 0).
-      Rigid3d cam1_from_cam0;
-      cam1_from_cam0.translation =
-          Vector3d(left ? -kBaseline : kBaseline, 0, 0);
-      meta["T_10"] = PoseMatrixJson(cam1_from_cam0);
-      meta["pose_unit"] = "m";
-    } else {
-      meta["direction"] = entry.kind == SpringKind::kForward ? "FW" : "BW";
-    }
-    return sample;
+  std::vector<SpringEntry> Enumerate(
+      const ReaderOptions& options) const override;
+  SampleParts Convert(const SpringEntry& entry) const override;
+  nlohmann::json ByteOptions(const ReaderOptions& options) const override {
+    nlohmann::json bytes = DefaultByteOptions(spec(), options);
+    bytes["split"] = "train";
+    bytes["camera"] = options.camera.empty() ? "left,right" : options.camera;
+    return bytes;
   }
-
- private:
-  fs::path root_;
 };
 
-std::unique_ptr<SampleSource> OpenSpring(const ReaderOptions& options) {
-  CheckDatasetRoot(options.root, kDataset);
-  if (options.tasks.count(TaskKind::kPosed) > 0) {
-    throw std::invalid_argument(
-        "spring: posed pairs are not offered (extrinsics.txt's convention is "
-        "unconfirmed); use --tasks flow,stereo");
+// The flow or disparity field at image resolution, `size` = img0's.
+FlowField ReadGroundTruth(const SpringEntry& entry, const cv::Size& size) {
+  FlowField field;
+  if (entry.kind == SpringKind::kStereo) {
+    const cv::Mat disparity = Subsample2x(
+        ReadSpringDisparity(entry.ground_truth), size, entry.ground_truth);
+    // Stored positive for both cameras; the left view's flow to the right
+    // is (-d, 0), the right view's to the left (+d, 0) (dataloader.py:
+    // "left-to-right disparity should be negative, which is not encoded").
+    // d = 0 is sky at infinite depth: valid zero flow.
+    DisparityToFlowOptions rule;
+    rule.zero_is_valid = true;
+    field = DisparityToFlow(disparity,
+                            entry.camera == "left" ? StereoReference::kLeft
+                                                   : StereoReference::kRight,
+                            rule);
+  } else {
+    field.flow = Subsample2x(
+        ReadSpringFlow(entry.ground_truth), size, entry.ground_truth);
+    field.valid = cv::Mat(size, CV_8UC1, cv::Scalar(kValid));
   }
-  CheckChoice(kDataset, "split", options.split, Splits());
-  CheckChoice(kDataset, "pass", options.pass, {});
-  CheckChoice(kDataset, "camera", options.camera, Cameras());
+  // NaN (no ground truth) and |u|, |v| >= flow_bound_px become invalid in
+  // the framework's FinalizeFlowField.
+  return field;
+}
+
+// K0 / K1 of the pair's frames from cam_data/intrinsics.txt, or why none.
+void AddIntrinsicsMeta(const SpringEntry& entry, nlohmann::json& meta) {
+  if (entry.intrinsics.empty()) {
+    meta["intrinsics"] =
+        "absent: cam_data/intrinsics.txt not found, no K0/K1/focal_px";
+    return;
+  }
+  const SpringIntrinsics k0 = IntrinsicsOfFrame(entry.intrinsics, entry.frame0);
+  const SpringIntrinsics k1 = IntrinsicsOfFrame(entry.intrinsics, entry.frame1);
+  // intrinsics.txt as stored (its pixel origin is not documented).
+  meta["K0"] = CameraMatrixJson(k0.fx, k0.fy, k0.cx, k0.cy);
+  meta["K1"] = CameraMatrixJson(k1.fx, k1.fy, k1.cx, k1.cy);
+  // intrinsics.txt is the last source path.
+  meta["intrinsics_source"] = entry.planned.source_paths.back();
+  if (entry.kind == SpringKind::kStereo) meta["focal_px"] = k0.fx;
+}
+
+SampleParts Spring::Convert(const SpringEntry& entry) const {
+  SampleParts parts;
+  parts.image0 = ReadSampleImage(entry.image0);
+  parts.image1 = ReadSampleImage(entry.image1);
+  parts.flow = ReadGroundTruth(entry, parts.image0.size);
+  const bool stereo = entry.kind == SpringKind::kStereo;
+  parts.split = "train";
+  parts.reverse_key = entry.reverse_key;
+  parts.valid_rule = stereo ? kStereoValidRule : kFlowValidRule;
+  nlohmann::json& meta = parts.meta;
+  meta["role"] = "evaluation";
+  meta["scene"] = entry.scene;
+  meta["camera"] = entry.camera;
+  meta["frame0"] = entry.frame0;
+  meta["frame1"] = entry.frame1;
+  meta["camera_model"] = "pinhole";
+  meta["gt_resolution"] =
+      "2x per axis, vectors in image pixels; image pixel (x, y) = GT pixel "
+      "(2x, 2y) as in cv-stuttgart/spring_utils dataloader.py [::2, ::2] "
+      "(that GT pixel is centred at image position (x - 0.25, y - 0.25))";
+  AddIntrinsicsMeta(entry, meta);
+  if (stereo) {
+    meta["reference"] = entry.camera;
+    meta["disparity_source"] = "disparity";
+    meta["baseline"] = kBaseline;
+    meta["baseline_unit"] = "m";
+    // Orthoparallel rig: the right camera is the left one moved by the
+    // baseline along +x, so X_right = X_left - (B, 0, 0).
+    Rigid3d cam1_from_cam0;
+    cam1_from_cam0.translation =
+        Vector3d(entry.camera == "left" ? -kBaseline : kBaseline, 0, 0);
+    meta["T_10"] = PoseMatrixJson(cam1_from_cam0);
+    meta["pose_unit"] = "m";
+  } else {
+    meta["direction"] = entry.kind == SpringKind::kForward ? "FW" : "BW";
+  }
+  return parts;
+}
+
+// One scene folder train/<scene>/ being enumerated.
+struct SpringScene {
+  const ReaderOptions& options;
+  fs::path dir;
+  std::string name;
+  fs::path intrinsics;  // empty when absent
+
+  fs::path Image(const std::string& camera, int frame) const {
+    return dir / ("frame_" + camera) /
+           ("frame_" + camera + "_" + Frame4(frame) + ".png");
+  }
+  // A camera's frame_<camera>/ folder not downloaded: its samples are
+  // skipped. A frame missing from a folder that is there is a reject.
+  bool HasImages(const std::string& camera) const {
+    return IsDirectory(dir / ("frame_" + camera));
+  }
+  // Frames FFFF of <folder>/<folder>_FFFF<suffix>.
+  std::set<int> GroundTruthFrames(const std::string& folder,
+                                  std::string_view suffix) const {
+    return FramesIn(dir / folder, folder + "_", suffix);
+  }
+  fs::path GroundTruth(const std::string& folder,
+                       int frame,
+                       std::string_view suffix) const {
+    return dir / folder / (folder + "_" + Frame4(frame) + std::string(suffix));
+  }
+};
+
+SpringEntry MakeEntry(const SpringScene& scene,
+                      SpringKind kind,
+                      const std::string& camera,
+                      const std::string& other_camera,
+                      int frame0,
+                      int frame1,
+                      const fs::path& ground_truth) {
+  SpringEntry entry;
+  entry.kind = kind;
+  entry.scene = scene.name;
+  entry.camera = camera;
+  entry.frame0 = frame0;
+  entry.frame1 = frame1;
+  entry.image0 = scene.Image(camera, frame0);
+  entry.image1 = scene.Image(other_camera, frame1);
+  entry.ground_truth = ground_truth;
+  entry.intrinsics = scene.intrinsics;
+  entry.planned.task =
+      kind == SpringKind::kStereo ? TaskKind::kStereo : TaskKind::kFlow;
+  for (const SourcePath* path :
+       {&entry.image0, &entry.image1, &entry.ground_truth, &entry.intrinsics}) {
+    if (!path->empty()) {
+      entry.planned.source_paths.push_back(
+          RelativeToRoot(scene.options.root, *path));
+    }
+  }
+  // Two ~3.5 MB full-HD PNGs + float32 flow + mask of 1920x1080.
+  entry.planned.estimated_bytes = 7000000 + 1920ull * 1080 * 9;
+  return entry;
+}
+
+// FW of frame F (F -> F+1) and BW of F (F -> F-1), one per ground-truth
+// file; FW of F and BW of F+1 are each other's reverse.
+void AddFlowEntries(const SpringScene& scene,
+                    const std::string& cam,
+                    std::vector<SpringEntry>& entries) {
+  if (!scene.HasImages(cam)) return;
+  const std::string fw = "flow_FW_" + cam, bw = "flow_BW_" + cam;
+  const std::set<int> forward = scene.GroundTruthFrames(fw, ".flo5");
+  const std::set<int> backward = scene.GroundTruthFrames(bw, ".flo5");
+  std::set<int> frames = forward;
+  frames.insert(backward.begin(), backward.end());
+  auto key = [&](int a, int b) {
+    return MakeSampleKey("spring_" + scene.name + "_" + cam + "_" + Frame4(a) +
+                         "_" + Frame4(b));
+  };
+  for (const int f : frames) {
+    if (forward.count(f)) {
+      entries.push_back(MakeEntry(scene,
+                                  SpringKind::kForward,
+                                  cam,
+                                  cam,
+                                  f,
+                                  f + 1,
+                                  scene.GroundTruth(fw, f, ".flo5")));
+      entries.back().planned.key = key(f, f + 1);
+      if (backward.count(f + 1)) entries.back().reverse_key = key(f + 1, f);
+    }
+    if (backward.count(f) && f > 1) {
+      entries.push_back(MakeEntry(scene,
+                                  SpringKind::kBackward,
+                                  cam,
+                                  cam,
+                                  f,
+                                  f - 1,
+                                  scene.GroundTruth(bw, f, ".flo5")));
+      entries.back().planned.key = key(f, f - 1);
+      if (forward.count(f - 1)) entries.back().reverse_key = key(f - 1, f);
+    }
+  }
+}
+
+// The stereo pair of frame F seen from `cam`, one per disp1_<cam> file.
+void AddStereoEntries(const SpringScene& scene,
+                      const std::string& cam,
+                      std::vector<SpringEntry>& entries) {
+  const std::string other = cam == "left" ? "right" : "left";
+  if (!scene.HasImages(cam) || !scene.HasImages(other)) return;
+  const std::string disp = "disp1_" + cam;
+  const std::set<int> other_disparities =
+      scene.GroundTruthFrames("disp1_" + other, ".dsp5");
+  const std::string stem = "spring_" + scene.name + "_";
+  const std::string suffix = cam == "left" ? "_l2r" : "_r2l";
+  const std::string other_suffix = cam == "left" ? "_r2l" : "_l2r";
+  for (const int f : scene.GroundTruthFrames(disp, ".dsp5")) {
+    entries.push_back(MakeEntry(scene,
+                                SpringKind::kStereo,
+                                cam,
+                                other,
+                                f,
+                                f,
+                                scene.GroundTruth(disp, f, ".dsp5")));
+    entries.back().planned.key = MakeSampleKey(stem + Frame4(f) + suffix);
+    if (other_disparities.count(f)) {
+      entries.back().reverse_key =
+          MakeSampleKey(stem + Frame4(f) + other_suffix);
+    }
+  }
+}
+
+std::vector<SpringEntry> Spring::Enumerate(const ReaderOptions& options) const {
   const fs::path train = options.root / "train";
   if (!IsDirectory(train)) {
     throw FileError(options.root,
@@ -248,118 +372,20 @@ std::unique_ptr<SampleSource> OpenSpring(const ReaderOptions& options) {
                     "disp1_left/disp1_left_0001.dsp5; the test split ships "
                     "no ground truth)");
   }
-  const bool want_flow = options.WantsTask(TaskKind::kFlow);
-  const bool want_stereo = options.WantsTask(TaskKind::kStereo);
   std::vector<std::string> cameras = {"left", "right"};
   if (!options.camera.empty()) cameras = {options.camera};
-
   std::vector<SpringEntry> entries;
   for (const fs::path& scene_dir : ListDirectory(train)) {
     if (!IsDirectory(scene_dir)) continue;
-    const std::string scene = scene_dir.filename().string();
+    SpringScene scene{options, scene_dir, scene_dir.filename().string(), {}};
     const fs::path intrinsics = scene_dir / "cam_data" / "intrinsics.txt";
-    const bool has_intrinsics = IsRegularFile(intrinsics);
-    std::map<std::string, std::set<int>> images;
-    for (const std::string cam : {"left", "right"}) {
-      images[cam] =
-          FramesIn(scene_dir / ("frame_" + cam), "frame_" + cam + "_", ".png");
-    }
-    auto image = [&](const std::string& cam, int frame) {
-      return scene_dir / ("frame_" + cam) /
-             ("frame_" + cam + "_" + Frame4(frame) + ".png");
-    };
-    const std::string stem = "spring_" + scene + "_";
+    if (IsRegularFile(intrinsics)) scene.intrinsics = intrinsics;
     for (const std::string& cam : cameras) {
-      const std::set<int>& frames = images[cam];
-      auto add = [&](SpringKind kind,
-                     int frame0,
-                     int frame1,
-                     const std::string& other_camera,
-                     const fs::path& gt,
-                     const std::string& key,
-                     const std::string& reverse_key) {
-        SpringEntry entry;
-        entry.kind = kind;
-        entry.scene = scene;
-        entry.camera = cam;
-        entry.frame0 = frame0;
-        entry.frame1 = frame1;
-        entry.image0 = image(cam, frame0);
-        entry.image1 = image(other_camera, frame1);
-        entry.ground_truth = gt;
-        if (has_intrinsics) entry.intrinsics = intrinsics;
-        entry.reverse_key = reverse_key;
-        entry.planned.key = MakeSampleKey(key);
-        entry.planned.dataset = std::string(kDataset);
-        entry.planned.task =
-            kind == SpringKind::kStereo ? TaskKind::kStereo : TaskKind::kFlow;
-        entry.planned.source_paths = {
-            RelativeToRoot(options.root, entry.image0),
-            RelativeToRoot(options.root, entry.image1),
-            RelativeToRoot(options.root, gt)};
-        if (has_intrinsics) {
-          entry.planned.source_paths.push_back(
-              RelativeToRoot(options.root, intrinsics));
-        }
-        // Two ~3.5 MB full-HD PNGs + float32 flow + mask of 1920x1080.
-        entry.planned.estimated_bytes = 7000000 + 1920ull * 1080 * 9;
-        entries.push_back(std::move(entry));
-      };
-      if (want_flow) {
-        const std::string fw = "flow_FW_" + cam, bw = "flow_BW_" + cam;
-        const std::set<int> forward =
-            FramesIn(scene_dir / fw, fw + "_", ".flo5");
-        const std::set<int> backward =
-            FramesIn(scene_dir / bw, bw + "_", ".flo5");
-        auto key = [&](int a, int b) {
-          return stem + cam + "_" + Frame4(a) + "_" + Frame4(b);
-        };
-        for (const int f : frames) {
-          // FW of frame F (F -> F+1) and BW of frame F+1 (F+1 -> F) are each
-          // other's reverse.
-          if (forward.count(f) && frames.count(f + 1)) {
-            const bool reverse = backward.count(f + 1) > 0;
-            add(SpringKind::kForward,
-                f,
-                f + 1,
-                cam,
-                scene_dir / fw / (fw + "_" + Frame4(f) + ".flo5"),
-                key(f, f + 1),
-                reverse ? key(f + 1, f) : "");
-          }
-          if (backward.count(f) && frames.count(f - 1)) {
-            const bool reverse = forward.count(f - 1) > 0;
-            add(SpringKind::kBackward,
-                f,
-                f - 1,
-                cam,
-                scene_dir / bw / (bw + "_" + Frame4(f) + ".flo5"),
-                key(f, f - 1),
-                reverse ? key(f - 1, f) : "");
-          }
-        }
+      if (options.WantsTask(TaskKind::kFlow)) {
+        AddFlowEntries(scene, cam, entries);
       }
-      if (want_stereo) {
-        const std::string other = cam == "left" ? "right" : "left";
-        const std::string disp = "disp1_" + cam;
-        const std::string other_disp = "disp1_" + other;
-        const std::set<int> disparities =
-            FramesIn(scene_dir / disp, disp + "_", ".dsp5");
-        const std::set<int> other_disparities =
-            FramesIn(scene_dir / other_disp, other_disp + "_", ".dsp5");
-        const std::string suffix = cam == "left" ? "_l2r" : "_r2l";
-        const std::string other_suffix = cam == "left" ? "_r2l" : "_l2r";
-        for (const int f : frames) {
-          if (!disparities.count(f) || !images[other].count(f)) continue;
-          add(SpringKind::kStereo,
-              f,
-              f,
-              other,
-              scene_dir / disp / (disp + "_" + Frame4(f) + ".dsp5"),
-              stem + Frame4(f) + suffix,
-              other_disparities.count(f) ? stem + Frame4(f) + other_suffix
-                                         : "");
-        }
+      if (options.WantsTask(TaskKind::kStereo)) {
+        AddStereoEntries(scene, cam, entries);
       }
     }
   }
@@ -369,216 +395,13 @@ std::unique_ptr<SampleSource> OpenSpring(const ReaderOptions& options) {
                     "cameras (train/<scene>/flow_{FW,BW}_<camera>/*.flo5 or "
                     "disp1_<camera>/*.dsp5 beside frame_<camera>/*.png)");
   }
-  ApplyLimit(entries, options.limit);
-  nlohmann::json tasks = nlohmann::json::array();
-  if (want_flow) tasks.push_back("flow");
-  if (want_stereo) tasks.push_back("stereo");
-  nlohmann::json byte_options = {
-      {"tasks", tasks},
-      {"split", "train"},
-      {"camera", options.camera.empty() ? "left,right" : options.camera},
-      {"limit", options.limit},
-  };
-  return std::make_unique<SpringSource>(
-      std::move(entries), std::move(byte_options), options.root);
-}
-
-// ---------------------------------------------------------------------------
-// Synth.
-
-void CreateFolder(const fs::path& dir) {
-  std::error_code error;
-  fs::create_directories(dir, error);
-  if (error) throw FileError(dir, "cannot create folder: " + error.message());
-}
-
-// The synth rig at image resolution (a small stand-in for Spring's 1920x1080;
-// the reader takes the intrinsics from intrinsics.txt).
-PinholeCamera SynthImageCamera() {
-  PinholeCamera camera;
-  camera.width = 160;
-  camera.height = 120;
-  camera.fx = camera.fy = 150.0;
-  camera.cx = 79.5;
-  camera.cy = 59.5;
-  return camera;
-}
-
-// The same camera sampled at twice the resolution: image position u
-// (integer-centre) is GT position 2u + 0.5.
-PinholeCamera GroundTruthCamera(const PinholeCamera& image) {
-  PinholeCamera camera = image;
-  camera.width = 2 * image.width;
-  camera.height = 2 * image.height;
-  camera.fx = 2.0 * image.fx;
-  camera.fy = 2.0 * image.fy;
-  camera.cx = 2.0 * image.cx + 0.5;
-  camera.cy = 2.0 * image.cy + 0.5;
-  return camera;
-}
-
-// Spring's flow GT is dense: every pixel whose point lies in front of the
-// target camera has its flow (occluded and out-of-view included). Sky (no
-// hit) is at infinite distance: its flow is the rotation's, from the ray
-// direction. Returns the 2x flow in IMAGE pixel units (GT pixels / 2), NaN
-// where the point is behind the target camera.
-cv::Mat DenseFlowGroundTruth(const Scene& scene,
-                             const RayCastCamera& camera0,
-                             const RayCastCamera& camera1,
-                             const PinholeCamera& k1) {
-  const CorrespondenceResult result = Correspondence(scene, camera0, camera1);
-  const float nan = std::numeric_limits<float>::quiet_NaN();
-  cv::Mat flow(result.flow.size(), CV_32FC2, cv::Scalar(nan, nan));
-  for (int y = 0; y < flow.rows; ++y) {
-    for (int x = 0; x < flow.cols; ++x) {
-      const auto status =
-          static_cast<CorrespondenceStatus>(result.status.at<uint8_t>(y, x));
-      cv::Vec2d f;
-      if (status == CorrespondenceStatus::kValid ||
-          status == CorrespondenceStatus::kOutOfView ||
-          status == CorrespondenceStatus::kOccluded) {
-        f = result.flow.at<cv::Vec2d>(y, x);
-      } else if (status == CorrespondenceStatus::kNoDepth) {
-        const Vector3d d =
-            camera1.cam_from_world().rotation * camera0.Ray(x, y).world;
-        if (!(d.z() > 0.0)) continue;
-        f = cv::Vec2d(k1.fx * d.x() / d.z() + k1.cx - x,
-                      k1.fy * d.y() / d.z() + k1.cy - y);
-      } else {
-        continue;
-      }
-      flow.at<cv::Vec2f>(y, x) = cv::Vec2f(static_cast<float>(f[0] / 2.0),
-                                           static_cast<float>(f[1] / 2.0));
-    }
-  }
-  return flow;
-}
-
-// disp1 of one view at 2x: d in image pixels wherever the ray hits (occluded
-// and out-of-view included), 0 for sky (infinite depth), as Spring stores.
-cv::Mat DisparityGroundTruth(const Scene& scene,
-                             const StereoRig& rig,
-                             StereoReference reference) {
-  const StereoResult stereo = StereoDisparity(scene, rig, reference);
-  const cv::Mat& flow = stereo.correspondence.flow;
-  cv::Mat disparity(flow.size(), CV_32FC1, cv::Scalar(0));
-  const double sign = reference == StereoReference::kLeft ? -1.0 : 1.0;
-  for (int y = 0; y < flow.rows; ++y) {
-    for (int x = 0; x < flow.cols; ++x) {
-      const auto status = static_cast<CorrespondenceStatus>(
-          stereo.correspondence.status.at<uint8_t>(y, x));
-      if (status == CorrespondenceStatus::kValid ||
-          status == CorrespondenceStatus::kOutOfView ||
-          status == CorrespondenceStatus::kOccluded) {
-        disparity.at<float>(y, x) =
-            static_cast<float>(sign * flow.at<cv::Vec2d>(y, x)[0] / 2.0);
-      }
-    }
-  }
-  return disparity;
-}
-
-void SynthSpring(const SynthOptions& options) {
-  if (options.out.empty()) {
-    throw std::invalid_argument("synth spring: --out is required");
-  }
-  if (options.sequences < 1 || options.frames < 2 || options.frames > 9999 ||
-      options.sequences > 9999) {
-    throw std::invalid_argument(
-        "synth spring needs 1..9999 sequences and 2..9999 frames");
-  }
-  const Scene scene = MakeSynthScene(options.seed);
-  const PinholeCamera image_camera = SynthImageCamera();
-  StereoRig image_rig, gt_rig;
-  image_rig.camera = image_camera;
-  image_rig.baseline = kBaseline;
-  gt_rig.camera = GroundTruthCamera(image_camera);
-  gt_rig.baseline = kBaseline;
-  SynthFrames frames_written(options,
-                             static_cast<uint64_t>(options.sequences) *
-                                 static_cast<uint64_t>(options.frames));
-  for (int s = 0; s < options.sequences; ++s) {
-    const fs::path dir = options.out / "train" / Frame4(s + 1);
-    const std::vector<Rigid3d> poses =
-        SynthTrajectory(options.seed, s, options.frames);
-    const std::string cams[2] = {"left", "right"};
-    for (const std::string& cam : cams) {
-      for (const std::string& folder : {"frame_" + cam,
-                                        "flow_FW_" + cam,
-                                        "flow_BW_" + cam,
-                                        "disp1_" + cam}) {
-        CreateFolder(dir / folder);
-      }
-    }
-    CreateFolder(dir / "cam_data");
-    auto rig_at = [&](StereoRig rig, int f) {
-      rig.left_from_world = poses[f];
-      return rig;
-    };
-    for (int f = 0; f < options.frames; ++f) {
-      const std::string frame = Frame4(f + 1);
-      const StereoRig image = rig_at(image_rig, f);
-      const StereoRig gt = rig_at(gt_rig, f);
-      WritePng(dir / "frame_left" / ("frame_left_" + frame + ".png"),
-               Render(scene, image.Left()).image);
-      WritePng(dir / "frame_right" / ("frame_right_" + frame + ".png"),
-               Render(scene, image.Right()).image);
-      // The authors write gzip level 5 (flow_IO.py writeFlo5File).
-      WriteHdf5Dataset(
-          dir / "disp1_left" / ("disp1_left_" + frame + ".dsp5"),
-          "disparity",
-          ArrayFromMat(DisparityGroundTruth(scene, gt, StereoReference::kLeft)),
-          5);
-      WriteHdf5Dataset(dir / "disp1_right" / ("disp1_right_" + frame + ".dsp5"),
-                       "disparity",
-                       ArrayFromMat(DisparityGroundTruth(
-                           scene, gt, StereoReference::kRight)),
-                       5);
-      for (int side = 0; side < 2; ++side) {
-        const std::string& cam = cams[side];
-        auto view = [&](int g) {
-          const StereoRig r = rig_at(gt_rig, g);
-          return side == 0 ? r.Left() : r.Right();
-        };
-        if (f + 1 < options.frames) {
-          const std::string name = "flow_FW_" + cam;
-          WriteHdf5Dataset(dir / name / (name + "_" + frame + ".flo5"),
-                           "flow",
-                           ArrayFromMat(DenseFlowGroundTruth(
-                               scene, view(f), view(f + 1), gt_rig.camera)),
-                           5);
-        }
-        if (f > 0) {
-          const std::string name = "flow_BW_" + cam;
-          WriteHdf5Dataset(dir / name / (name + "_" + frame + ".flo5"),
-                           "flow",
-                           ArrayFromMat(DenseFlowGroundTruth(
-                               scene, view(f), view(f - 1), gt_rig.camera)),
-                           5);
-        }
-      }
-      frames_written.Written();
-    }
-    const std::vector<SpringIntrinsics> rows(
-        options.frames,
-        {image_camera.fx, image_camera.fy, image_camera.cx, image_camera.cy});
-    const fs::path intrinsics = dir / "cam_data" / "intrinsics.txt";
-    std::ofstream out(intrinsics);
-    WriteSpringIntrinsics(out, rows);
-    if (!out) throw FileError(intrinsics, "cannot write");
-  }
+  return entries;
 }
 
 }  // namespace
 
-const DatasetReader& SpringReader() {
-  static const DatasetReader reader{&OpenSpring,
-                                    &SynthSpring,
-                                    Splits(),
-                                    {},
-                                    Cameras(),
-                                    "docs/datasets/spring.md",
-                                    {TaskKind::kFlow, TaskKind::kStereo}};
+const Reader& SpringReader() {
+  static const Spring reader;
   return reader;
 }
 

@@ -7,10 +7,10 @@
 // (2x, 2y) for image pixel (x, y) as the authors' data loader does. See
 // docs/datasets/spring.md.
 
-#include "readers/legacy_reader.h"
+#include "readers/reader.h"
 
 namespace panconvert {
 
-const DatasetReader& SpringReader();
+const Reader& SpringReader();
 
 }  // namespace panconvert

@@ -39,7 +39,7 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
   options.root = root;
   options.camera = camera;
   options.tasks = std::move(tasks);
-  return SpringReader().open(options);
+  return SpringReader().Open(options);
 }
 
 bool HasPythonH5py() {
@@ -109,7 +109,7 @@ TEST(Spring, SynthConvertsToTheAuthorsSubsampleAndTheExactGeometry) {
   SynthOptions synth;
   synth.out = root;
   synth.seed = kSeed;
-  SpringReader().synth(synth);
+  SpringReader().Synth(synth);
   const auto source = Open(root);
   ASSERT_EQ(source->NumSamples(), 14u);
   bool python = HasPythonH5py();
@@ -252,7 +252,7 @@ TEST(Spring, EnumerationKeysReverseKeysAndOptions) {
   SynthOptions synth;
   synth.out = root;
   synth.seed = kSeed;
-  SpringReader().synth(synth);
+  SpringReader().Synth(synth);
   const auto source = Open(root);
   std::vector<std::string> keys;
   std::map<std::string, std::string> reverse;
@@ -296,16 +296,16 @@ TEST(Spring, EnumerationKeysReverseKeysAndOptions) {
   ReaderOptions options;
   options.root = root;
   options.limit = 3;
-  EXPECT_EQ(SpringReader().open(options)->NumSamples(), 3u);
+  EXPECT_EQ(SpringReader().Open(options)->NumSamples(), 3u);
   options.limit = 0;
   options.split = "test";
-  EXPECT_THROW(SpringReader().open(options), std::invalid_argument);
+  EXPECT_THROW(SpringReader().Open(options), std::invalid_argument);
   options.split = "";
   options.camera = "center";
-  EXPECT_THROW(SpringReader().open(options), std::invalid_argument);
+  EXPECT_THROW(SpringReader().Open(options), std::invalid_argument);
   options.camera = "";
   options.tasks = {TaskKind::kPosed};
-  EXPECT_THROW(SpringReader().open(options), std::invalid_argument);
+  EXPECT_THROW(SpringReader().Open(options), std::invalid_argument);
 
   // Edge frames: without BW of frame 2 the FW 1 -> 2 has no reverse; a
   // missing right disparity drops r2l and the l2r reverse key.
@@ -329,7 +329,7 @@ TEST(Spring, BadInput) {
   synth.out = root;
   synth.seed = kSeed;
   synth.frames = 2;
-  SpringReader().synth(synth);
+  SpringReader().Synth(synth);
   ExpectFileError([&] { Open(root / "missing"); }, "missing", "");
   fs::create_directories(root / "empty");
   ExpectFileError([&] { Open(root / "empty"); }, "empty", "no train/");
@@ -374,13 +374,25 @@ TEST(Spring, BadInput) {
   const Sample bare = Open(root)->Convert(0);
   EXPECT_FALSE(bare.meta.contains("K0"));
   EXPECT_TRUE(bare.meta.contains("intrinsics"));
-  // A missing image is a FileError naming it.
+  // A missing image is a FileError naming it: the samples that read it
+  // stay enumerated (found by their ground truth), so each becomes a reject.
+  const size_t enumerated = Open(root)->NumSamples();
   fs::remove(root / "train/0001/frame_right/frame_right_0002.png");
   const auto without = Open(root);
+  EXPECT_EQ(without->NumSamples(), enumerated);
+  size_t reading = 0;
   for (size_t i = 0; i < without->NumSamples(); ++i) {
-    EXPECT_EQ(without->Describe(i).source_paths[0].find("frame_right_0002"),
-              std::string::npos);
+    const std::vector<std::string> paths = without->Describe(i).source_paths;
+    if (paths[0].find("frame_right_0002") == std::string::npos &&
+        paths[1].find("frame_right_0002") == std::string::npos) {
+      continue;
+    }
+    ++reading;
+    ExpectFileError([&] { without->Convert(i); }, "frame_right_0002.png", "");
   }
+  // Of two frames: the right camera's FW 1->2 and BW 2->1, r2l and l2r of
+  // frame 2.
+  EXPECT_EQ(reading, 4u);
   fs::remove(root / "train/0001/frame_left/frame_left_0002.png");
   ExpectFileError([&] { source->Convert(0); }, "frame_left_0002.png", "");
 }
