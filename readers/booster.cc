@@ -5,8 +5,7 @@
 #include "formats/file_error.h"
 #include "formats/image.h"
 #include "formats/npy.h"
-#include "synth/ray_caster.h"
-#include "synth/synth_scene.h"
+#include "synth/booster.h"
 
 #include <opencv2/core/persistence.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -14,9 +13,8 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
-#include <stdexcept>
+#include <set>
 #include <string>
-#include <system_error>
 #include <vector>
 
 namespace panconvert {
@@ -30,15 +28,6 @@ constexpr std::string_view kValidRule =
     "evaluation keeps gt > 0) and < flow_bound_px; occluded pixels "
     "(mask_00.png = "
     "0) stay valid and are counted in nonoccluded_pixels";
-
-const std::vector<std::string_view>& Splits() {
-  static const std::vector<std::string_view> splits = {"train"};
-  return splits;
-}
-const std::vector<std::string_view>& Cameras() {
-  static const std::vector<std::string_view> cameras = {"left", "right"};
-  return cameras;
-}
 
 // "im<k>.png" -> k; -1 for any other name.
 int IlluminationOf(const std::string& name) {
@@ -132,83 +121,166 @@ struct BoosterEntry {
   std::string reverse_key;
 };
 
-class BoosterSource : public EntrySampleSource<BoosterEntry> {
+class Booster final : public EntryReader<BoosterEntry> {
  public:
-  using EntrySampleSource::EntrySampleSource;
+  Booster()
+      : EntryReader(ReaderSpec{
+            .name = kDataset,
+            .display_name = "Booster",
+            .role = DatasetRole::kEvaluation,
+            .tasks = {TaskKind::kStereo},
+            .layout = "train/balanced/<scene>/camera_00|02/im<k>.png, "
+                      "disp_00.npy, disp_02.npy, mask_00.png, calib_00-02.xml",
+            .docs = "docs/datasets/booster.md",
+            .splits = {"train"},
+            .passes = {},
+            .cameras = {"left", "right"},
+            .cameras_by_name = false,
+            .exclusion_file = false,
+            .split_file = false,
+            .options = {},
+            .synth = &SynthBooster,
+        }) {}
 
  protected:
-  Sample ConvertEntry(const BoosterEntry& entry) const override {
-    const Array array = ReadNpy(entry.disparity);
-    if (array.shape.size() != 2 || DTypeKind(array.dtype) != 'f') {
-      throw FileError(entry.disparity,
-                      "holds a " + std::string(DTypeName(array.dtype)) + " " +
-                          array.ShapeString() +
-                          " array, expected an HxW float disparity");
-    }
-    // CV_64F keeps float32 and float64 values exactly.
-    const cv::Mat disparity = ArrayToMat(array, entry.disparity, CV_64F);
-    FlowField field = DisparityToFlow(disparity, entry.reference);
-    // Already final (DisparityToFlow holds FinalizeFlowField's rules).
-    const cv::Size size = field.flow.size();
-    const BoosterCalib calib = ReadBoosterCalib(entry.calib);
-    SampleImage image0 = ReadSampleImage(entry.image0);
-    SampleImage image1 = ReadSampleImage(entry.image1);
-    CheckSameSize(image0.size, size, entry.planned.key + " img0");
-    CheckSameSize(image1.size, size, entry.planned.key + " img1");
-    int64_t nonoccluded = -1;
-    if (!entry.mask.empty()) {
-      const cv::Mat mask = ReadImage(entry.mask, cv::IMREAD_GRAYSCALE);
-      CheckSameSize(mask.size(), size, entry.planned.key + " mask_00.png");
-      nonoccluded = cv::countNonZero(mask);
-    }
-
-    const bool left = entry.reference == StereoReference::kLeft;
-    const Matrix3d& k0 = left ? calib.k0 : calib.k1;
-    const Matrix3d& k1 = left ? calib.k1 : calib.k0;
-    const double baseline = calib.baseline_mm / 1000.0;
-    Sample sample = MakeSample(entry.planned,
-                               "train",
-                               entry.reverse_key,
-                               std::move(image0),
-                               std::move(image1),
-                               std::move(field),
-                               kValidRule);
-    nlohmann::json& meta = sample.meta;
-    meta["role"] = "evaluation";
-    meta["scene"] = entry.scene;
-    meta["illumination"] = entry.illumination;
-    meta["setting"] = "balanced";
-    meta["camera"] = left ? "left" : "right";
-    meta["reference"] = left ? "left" : "right";
-    meta["disparity_source"] = "disparity";
-    meta["camera_model"] = "pinhole";
-    meta["K0"] = CameraMatrixJson(k0(0, 0), k0(1, 1), k0(0, 2), k0(1, 2));
-    meta["K1"] = CameraMatrixJson(k1(0, 0), k1(1, 1), k1(0, 2), k1(1, 2));
-    if (!calib.k1_from_right) {
-      meta["K1_source"] = "proj_matL (calib_00-02.xml has no proj_matR)";
-    }
-    meta["focal_px"] = k0(0, 0);
-    meta["baseline"] = baseline;
-    meta["baseline_unit"] = "m";
-    Rigid3d cam1_from_cam0;
-    cam1_from_cam0.translation = Vector3d(left ? -baseline : baseline, 0, 0);
-    meta["T_10"] = PoseMatrixJson(cam1_from_cam0);
-    meta["pose_unit"] = "m";
-    if (nonoccluded >= 0) meta["nonoccluded_pixels"] = nonoccluded;
-    return sample;
+  std::vector<BoosterEntry> Enumerate(
+      const ReaderOptions& options) const override;
+  SampleParts Convert(const BoosterEntry& entry) const override;
+  nlohmann::json ByteOptions(const ReaderOptions& options) const override {
+    return {
+        {"tasks", {"stereo"}},
+        {"split", "train"},
+        {"setting", "balanced"},
+        {"camera", options.camera.empty() ? "left,right" : options.camera},
+        {"limit", options.limit},
+    };
   }
 };
 
-std::unique_ptr<SampleSource> OpenBooster(const ReaderOptions& options) {
-  CheckDatasetRoot(options.root, kDataset);
-  if (options.tasks.count(TaskKind::kPosed) > 0 ||
-      (!options.tasks.empty() && !options.WantsTask(TaskKind::kStereo))) {
-    throw std::invalid_argument(
-        "booster ships stereo disparity only; use --tasks stereo");
+// The HxW float disparity of a .npy, as double (exact for float32 and
+// float64).
+cv::Mat ReadDisparityNpy(const fs::path& path) {
+  const Array array = ReadNpy(path);
+  if (array.shape.size() != 2 || DTypeKind(array.dtype) != 'f') {
+    throw FileError(path,
+                    "holds a " + std::string(DTypeName(array.dtype)) + " " +
+                        array.ShapeString() +
+                        " array, expected an HxW float disparity");
   }
-  CheckChoice(kDataset, "split", options.split, Splits());
-  CheckChoice(kDataset, "pass", options.pass, {});
-  CheckChoice(kDataset, "camera", options.camera, Cameras());
+  return ArrayToMat(array, path, CV_64F);
+}
+
+// K0 / K1 seen from the reference view, the baseline and T_10.
+void AddCalibrationMeta(const BoosterCalib& calib,
+                        bool left,
+                        nlohmann::json& meta) {
+  const Matrix3d& k0 = left ? calib.k0 : calib.k1;
+  const Matrix3d& k1 = left ? calib.k1 : calib.k0;
+  const double baseline = calib.baseline_mm / 1000.0;
+  meta["K0"] = CameraMatrixJson(k0(0, 0), k0(1, 1), k0(0, 2), k0(1, 2));
+  meta["K1"] = CameraMatrixJson(k1(0, 0), k1(1, 1), k1(0, 2), k1(1, 2));
+  if (!calib.k1_from_right) {
+    meta["K1_source"] = "proj_matL (calib_00-02.xml has no proj_matR)";
+  }
+  meta["focal_px"] = k0(0, 0);
+  meta["baseline"] = baseline;
+  meta["baseline_unit"] = "m";
+  Rigid3d cam1_from_cam0;
+  cam1_from_cam0.translation = Vector3d(left ? -baseline : baseline, 0, 0);
+  meta["T_10"] = PoseMatrixJson(cam1_from_cam0);
+  meta["pose_unit"] = "m";
+}
+
+SampleParts Booster::Convert(const BoosterEntry& entry) const {
+  SampleParts parts;
+  // DisparityToFlow holds FinalizeFlowField's rules.
+  parts.flow =
+      DisparityToFlow(ReadDisparityNpy(entry.disparity), entry.reference);
+  parts.flow_final = true;
+  const BoosterCalib calib = ReadBoosterCalib(entry.calib);
+  parts.image0 = ReadSampleImage(entry.image0);
+  parts.image1 = ReadSampleImage(entry.image1);
+  int64_t nonoccluded = -1;
+  if (!entry.mask.empty()) {
+    const cv::Mat mask = ReadImage(entry.mask, cv::IMREAD_GRAYSCALE);
+    CheckSameSize(mask.size(),
+                  parts.flow.flow.size(),
+                  entry.planned.key + " mask_00.png");
+    nonoccluded = cv::countNonZero(mask);
+  }
+  const bool left = entry.reference == StereoReference::kLeft;
+  parts.split = "train";
+  parts.reverse_key = entry.reverse_key;
+  parts.valid_rule = kValidRule;
+  nlohmann::json& meta = parts.meta;
+  meta["role"] = "evaluation";
+  meta["scene"] = entry.scene;
+  meta["illumination"] = entry.illumination;
+  meta["setting"] = "balanced";
+  meta["camera"] = left ? "left" : "right";
+  meta["reference"] = left ? "left" : "right";
+  meta["disparity_source"] = "disparity";
+  meta["camera_model"] = "pinhole";
+  AddCalibrationMeta(calib, left, meta);
+  if (nonoccluded >= 0) meta["nonoccluded_pixels"] = nonoccluded;
+  return parts;
+}
+
+// The illuminations k of a scene: every im<k>.png of camera_00 or camera_02
+// (the union, so that a frame missing from one camera is a reject naming it
+// rather than a pair silently not found).
+std::vector<int> Illuminations(const fs::path& scene_dir) {
+  std::set<int> found;
+  for (const char* camera : {"camera_00", "camera_02"}) {
+    if (!IsDirectory(scene_dir / camera)) continue;
+    for (const fs::path& file : ListDirectory(scene_dir / camera)) {
+      const int k = IlluminationOf(file.filename().string());
+      if (k >= 0) found.insert(k);
+    }
+  }
+  return {found.begin(), found.end()};
+}
+
+// The l2r (or r2l) entry of illumination k of a scene.
+BoosterEntry IlluminationEntry(const fs::path& root,
+                               const fs::path& scene_dir,
+                               int k,
+                               StereoReference reference) {
+  const bool left = reference == StereoReference::kLeft;
+  const std::string image = "im" + std::to_string(k) + ".png";
+  const fs::path left_image = scene_dir / "camera_00" / image;
+  const fs::path right_image = scene_dir / "camera_02" / image;
+  BoosterEntry entry;
+  entry.reference = reference;
+  entry.scene = scene_dir.filename().string();
+  entry.illumination = k;
+  entry.image0 = left ? left_image : right_image;
+  entry.image1 = left ? right_image : left_image;
+  entry.disparity = scene_dir / (left ? "disp_00.npy" : "disp_02.npy");
+  entry.calib = scene_dir / "calib_00-02.xml";
+  // mask_00.png belongs to the left view.
+  if (left && IsRegularFile(scene_dir / "mask_00.png")) {
+    entry.mask = scene_dir / "mask_00.png";
+  }
+  const std::string stem = "booster_" + entry.scene + "_" + std::to_string(k);
+  entry.planned.key = MakeSampleKey(stem + (left ? "_l2r" : "_r2l"));
+  entry.planned.task = TaskKind::kStereo;
+  for (const SourcePath* path : {&entry.image0,
+                                 &entry.image1,
+                                 &entry.disparity,
+                                 &entry.calib,
+                                 &entry.mask}) {
+    if (!path->empty()) {
+      entry.planned.source_paths.push_back(RelativeToRoot(root, *path));
+    }
+  }
+  // Two ~20 MB 12-Mpx PNGs + float32 flow + mask of 4112x3008.
+  entry.planned.estimated_bytes = 40000000 + 4112ull * 3008 * 9;
+  return entry;
+}
+
+std::vector<BoosterEntry> Booster::Enumerate(
+    const ReaderOptions& options) const {
   const fs::path balanced = options.root / "train" / "balanced";
   if (!IsDirectory(balanced)) {
     throw FileError(options.root,
@@ -221,63 +293,27 @@ std::unique_ptr<SampleSource> OpenBooster(const ReaderOptions& options) {
   std::vector<BoosterEntry> entries;
   for (const fs::path& scene_dir : ListDirectory(balanced)) {
     if (!IsDirectory(scene_dir)) continue;
-    const std::string scene = scene_dir.filename().string();
-    const fs::path disp0 = scene_dir / "disp_00.npy";
-    const fs::path disp1 = scene_dir / "disp_02.npy";
-    const bool has_left = IsRegularFile(disp0);
-    const bool has_right = IsRegularFile(disp1);
-    if (!has_left && !has_right) continue;
-    std::vector<int> illuminations;
-    if (IsDirectory(scene_dir / "camera_00")) {
-      for (const fs::path& file : ListDirectory(scene_dir / "camera_00")) {
-        const int k = IlluminationOf(file.filename().string());
-        if (k >= 0 &&
-            IsRegularFile(scene_dir / "camera_02" / file.filename())) {
-          illuminations.push_back(k);
+    const bool has_left = IsRegularFile(scene_dir / "disp_00.npy");
+    const bool has_right = IsRegularFile(scene_dir / "disp_02.npy");
+    for (const int k : Illuminations(scene_dir)) {
+      if (want_left && has_left) {
+        entries.push_back(IlluminationEntry(
+            options.root, scene_dir, k, StereoReference::kLeft));
+        if (has_right) {
+          entries.back().reverse_key =
+              MakeSampleKey("booster_" + entries.back().scene + "_" +
+                            std::to_string(k) + "_r2l");
         }
       }
-    }
-    std::sort(illuminations.begin(), illuminations.end());
-    const fs::path calib = scene_dir / "calib_00-02.xml";
-    const fs::path mask = scene_dir / "mask_00.png";
-    for (const int k : illuminations) {
-      const std::string image = "im" + std::to_string(k) + ".png";
-      const fs::path left_image = scene_dir / "camera_00" / image;
-      const fs::path right_image = scene_dir / "camera_02" / image;
-      const std::string stem = "booster_" + scene + "_" + std::to_string(k);
-      auto add = [&](StereoReference reference) {
-        const bool left = reference == StereoReference::kLeft;
-        BoosterEntry entry;
-        entry.reference = reference;
-        entry.scene = scene;
-        entry.illumination = k;
-        entry.image0 = left ? left_image : right_image;
-        entry.image1 = left ? right_image : left_image;
-        entry.disparity = left ? disp0 : disp1;
-        entry.calib = calib;
-        // mask_00.png belongs to the left view.
-        if (left && IsRegularFile(mask)) entry.mask = mask;
-        entry.planned.key = MakeSampleKey(stem + (left ? "_l2r" : "_r2l"));
-        if (left ? has_right : has_left) {
-          entry.reverse_key = MakeSampleKey(stem + (left ? "_r2l" : "_l2r"));
+      if (want_right && has_right) {
+        entries.push_back(IlluminationEntry(
+            options.root, scene_dir, k, StereoReference::kRight));
+        if (has_left) {
+          entries.back().reverse_key =
+              MakeSampleKey("booster_" + entries.back().scene + "_" +
+                            std::to_string(k) + "_l2r");
         }
-        entry.planned.dataset = std::string(kDataset);
-        entry.planned.task = TaskKind::kStereo;
-        entry.planned.source_paths = {
-            RelativeToRoot(options.root, entry.image0),
-            RelativeToRoot(options.root, entry.image1),
-            RelativeToRoot(options.root, entry.disparity),
-            RelativeToRoot(options.root, entry.calib)};
-        if (!entry.mask.empty()) {
-          entry.planned.source_paths.push_back(
-              RelativeToRoot(options.root, entry.mask));
-        }
-        // Two ~20 MB 12-Mpx PNGs + float32 flow + mask of 4112x3008.
-        entry.planned.estimated_bytes = 40000000 + 4112ull * 3008 * 9;
-        entries.push_back(std::move(entry));
-      };
-      if (want_left && has_left) add(StereoReference::kLeft);
-      if (want_right && has_right) add(StereoReference::kRight);
+      }
     }
   }
   if (entries.empty()) {
@@ -286,129 +322,13 @@ std::unique_ptr<SampleSource> OpenBooster(const ReaderOptions& options) {
                     "camera_02/im<k>.png and disp_00.npy (or disp_02.npy for "
                     "--camera right)");
   }
-  ApplyLimit(entries, options.limit);
-  nlohmann::json byte_options = {
-      {"tasks", {"stereo"}},
-      {"split", "train"},
-      {"setting", "balanced"},
-      {"camera", options.camera.empty() ? "left,right" : options.camera},
-      {"limit", options.limit},
-  };
-  return std::make_unique<BoosterSource>(std::move(entries),
-                                         std::move(byte_options));
-}
-
-// ---------------------------------------------------------------------------
-// Synth.
-
-void CreateFolder(const fs::path& dir) {
-  std::error_code error;
-  fs::create_directories(dir, error);
-  if (error) throw FileError(dir, "cannot create folder: " + error.message());
-}
-
-// float32 disparity of one view where the ray hits (occluded and out of view
-// included), 0 = no ground truth elsewhere.
-cv::Mat BoosterDisparity(const StereoResult& stereo,
-                         StereoReference reference) {
-  const cv::Mat& flow = stereo.correspondence.flow;
-  cv::Mat disparity(flow.size(), CV_32FC1, cv::Scalar(0));
-  const double sign = reference == StereoReference::kLeft ? -1.0 : 1.0;
-  for (int y = 0; y < flow.rows; ++y) {
-    for (int x = 0; x < flow.cols; ++x) {
-      const auto status = static_cast<CorrespondenceStatus>(
-          stereo.correspondence.status.at<uint8_t>(y, x));
-      if (status == CorrespondenceStatus::kValid ||
-          status == CorrespondenceStatus::kOutOfView ||
-          status == CorrespondenceStatus::kOccluded) {
-        const double d = sign * flow.at<cv::Vec2d>(y, x)[0];
-        if (d > 0.0) disparity.at<float>(y, x) = static_cast<float>(d);
-      }
-    }
-  }
-  return disparity;
-}
-
-void SynthBooster(const SynthOptions& options) {
-  if (options.out.empty()) {
-    throw std::invalid_argument("synth booster: --out is required");
-  }
-  if (options.sequences < 1 || options.frames < 1 || options.frames > 100) {
-    throw std::invalid_argument(
-        "synth booster needs sequences >= 1 and 1..100 frames (scenes x "
-        "illuminations: frames - 1 scenes of 2 illuminations, at least 1)");
-  }
-  // Scenes = sequences * max(1, frames - 1), each with two illuminations (the
-  // real scenes have several lighting conditions of one static view).
-  const int scenes = options.sequences * std::max(1, options.frames - 1);
-  StereoRig rig;
-  rig.camera.width = 64;
-  rig.camera.height = 48;
-  rig.camera.fx = rig.camera.fy = 60.0;
-  rig.camera.cx = 31.5;
-  rig.camera.cy = 23.5;
-  rig.baseline = 0.08;
-  const Scene scene = MakeSynthScene(options.seed);
-  SynthFrames frames_written(options, static_cast<uint64_t>(scenes));
-  for (int i = 0; i < scenes; ++i) {
-    const fs::path dir =
-        options.out / "train" / "balanced" / ("Synth" + std::to_string(i));
-    CreateFolder(dir / "camera_00");
-    CreateFolder(dir / "camera_02");
-    rig.left_from_world = SynthTrajectory(options.seed, i, 1)[0];
-    const cv::Mat left = Render(scene, rig.Left()).image;
-    const cv::Mat right = Render(scene, rig.Right()).image;
-    for (int k = 0; k < 2; ++k) {
-      // Illumination k: the same view under a dimmer light.
-      const double gain = k == 0 ? 1.0 : 0.6;
-      cv::Mat l, r;
-      left.convertTo(l, -1, gain);
-      right.convertTo(r, -1, gain);
-      const std::string name = "im" + std::to_string(k) + ".png";
-      WritePng(dir / "camera_00" / name, l);
-      WritePng(dir / "camera_02" / name, r);
-    }
-    const StereoResult left_gt =
-        StereoDisparity(scene, rig, StereoReference::kLeft);
-    const StereoResult right_gt =
-        StereoDisparity(scene, rig, StereoReference::kRight);
-    WriteNpy(dir / "disp_00.npy",
-             ArrayFromMat(BoosterDisparity(left_gt, StereoReference::kLeft)));
-    WriteNpy(dir / "disp_02.npy",
-             ArrayFromMat(BoosterDisparity(right_gt, StereoReference::kRight)));
-    // mask_00.png: 255 where the left pixel is visible in the right view, 0
-    // where occluded (the authors' loaders read 0 as occluded).
-    WritePng(dir / "mask_00.png", left_gt.valid);
-    cv::FileStorage storage(
-        (dir / "calib_00-02.xml").string(),
-        cv::FileStorage::WRITE | cv::FileStorage::FORMAT_XML);
-    cv::Mat proj_left = cv::Mat::zeros(3, 4, CV_64F);
-    proj_left.at<double>(0, 0) = rig.camera.fx;
-    proj_left.at<double>(1, 1) = rig.camera.fy;
-    proj_left.at<double>(0, 2) = rig.camera.cx;
-    proj_left.at<double>(1, 2) = rig.camera.cy;
-    proj_left.at<double>(2, 2) = 1.0;
-    cv::Mat proj_right = proj_left.clone();
-    // cv::stereoRectify's P2: [K | (-f B, 0, 0)], B in the calibration unit.
-    proj_right.at<double>(0, 3) = -rig.camera.fx * rig.baseline * 1000.0;
-    storage << "proj_matL" << proj_left;
-    storage << "proj_matR" << proj_right;
-    storage << "baselineLR" << rig.baseline * 1000.0;
-    storage.release();
-    frames_written.Written();
-  }
+  return entries;
 }
 
 }  // namespace
 
-const DatasetReader& BoosterReader() {
-  static const DatasetReader reader{&OpenBooster,
-                                    &SynthBooster,
-                                    Splits(),
-                                    {},
-                                    Cameras(),
-                                    "docs/datasets/booster.md",
-                                    {TaskKind::kStereo}};
+const Reader& BoosterReader() {
+  static const Booster reader;
   return reader;
 }
 

@@ -6,10 +6,10 @@
 // left where shipped), calibration from calib_00-02.xml. See
 // docs/datasets/booster.md.
 
-#include "readers/legacy_reader.h"
+#include "readers/reader.h"
 
 namespace panconvert {
 
-const DatasetReader& BoosterReader();
+const Reader& BoosterReader();
 
 }  // namespace panconvert

@@ -11,6 +11,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/core/persistence.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -30,7 +31,7 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
   ReaderOptions options;
   options.root = root;
   options.camera = camera;
-  return BoosterReader().open(options);
+  return BoosterReader().Open(options);
 }
 
 // An independent .npy parse: version 1.0, '<f4', C order, 2-D (what numpy
@@ -78,7 +79,7 @@ TEST(Booster, SynthConvertsToTheStoredAndTheExactDisparity) {
   SynthOptions synth;
   synth.out = root;
   synth.seed = kSeed;
-  BoosterReader().synth(synth);
+  BoosterReader().Synth(synth);
   const auto source = Open(root);
   ASSERT_EQ(source->NumSamples(), 8u);
   const Scene scene = MakeSynthScene(kSeed);
@@ -167,21 +168,21 @@ TEST(Booster, OptionsAndBadInput) {
   SynthOptions synth;
   synth.out = root;
   synth.seed = kSeed;
-  BoosterReader().synth(synth);
+  BoosterReader().Synth(synth);
   EXPECT_EQ(Open(root, "left")->NumSamples(), 4u);
   EXPECT_EQ(Open(root, "right")->NumSamples(), 4u);
   ReaderOptions options;
   options.root = root;
   options.limit = 3;
-  EXPECT_EQ(BoosterReader().open(options)->NumSamples(), 3u);
+  EXPECT_EQ(BoosterReader().Open(options)->NumSamples(), 3u);
   options.limit = 0;
   options.split = "test";
-  EXPECT_THROW(BoosterReader().open(options), std::invalid_argument);
+  EXPECT_THROW(BoosterReader().Open(options), std::invalid_argument);
   options.split = "";
   options.tasks = {TaskKind::kFlow};
-  EXPECT_THROW(BoosterReader().open(options), std::invalid_argument);
+  EXPECT_THROW(BoosterReader().Open(options), std::invalid_argument);
   options.tasks = {TaskKind::kPosed};
-  EXPECT_THROW(BoosterReader().open(options), std::invalid_argument);
+  EXPECT_THROW(BoosterReader().Open(options), std::invalid_argument);
 
   // Without disp_02.npy: l2r only, no reverse key.
   const fs::path scene = root / "train/balanced/Synth0";
@@ -234,8 +235,26 @@ TEST(Booster, OptionsAndBadInput) {
   ExpectFileError([&] { fewer->Convert(0); }, "disp_00.npy", "uint16");
   WriteFileBytes(npy, npy_bytes);
   EXPECT_NO_THROW(fewer->Convert(0));
+  // A frame missing from one camera: its pair stays enumerated (found by
+  // the other camera's frame), each sample that reads it a FileError naming
+  // it.
+  const size_t enumerated = Open(root)->NumSamples();
   fs::remove(scene / "camera_02/im1.png");
-  EXPECT_EQ(Open(root)->NumSamples(), 5u);
+  const auto without = Open(root);
+  EXPECT_EQ(without->NumSamples(), enumerated);
+  size_t reading = 0;
+  for (size_t i = 0; i < without->NumSamples(); ++i) {
+    const std::vector<std::string> paths = without->Describe(i).source_paths;
+    if (std::find(paths.begin(),
+                  paths.end(),
+                  RelativeToRoot(root, scene / "camera_02/im1.png")) ==
+        paths.end()) {
+      continue;
+    }
+    ++reading;
+    ExpectFileError([&] { without->Convert(i); }, "camera_02/im1.png", "");
+  }
+  EXPECT_EQ(reading, 1u);  // l2r of im1 (Synth0 has no disp_02.npy)
   fs::remove(scene / "camera_00/im0.png");
   ExpectFileError([&] { fewer->Convert(0); }, "im0.png", "");
 

@@ -146,13 +146,7 @@ const std::vector<const Reader*>& Registry() {
       &Middlebury2014Reader(),
       &Eth3dReader(),
       &SpringReader(),
-      Legacy({"booster",
-              "Booster",
-              kEval,
-              {kStereo},
-              "train/balanced/<scene>/camera_00|02/im<k>.png, disp_00.npy, "
-              "disp_02.npy, mask_00.png, calib_00-02.xml"},
-             BoosterReader()),
+      &BoosterReader(),
   };
   return readers;
 }
