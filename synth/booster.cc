@@ -27,24 +27,11 @@ void CreateFolder(const fs::path& dir) {
 }
 
 // float32 disparity of one view where the ray hits (occluded and out of view
-// included), 0 = no ground truth elsewhere.
+// included), 0 = no ground truth elsewhere (d <= 0 included).
 cv::Mat BoosterDisparity(const StereoResult& stereo,
                          StereoReference reference) {
-  const cv::Mat& flow = stereo.correspondence.flow;
-  cv::Mat disparity(flow.size(), CV_32FC1, cv::Scalar(0));
-  const double sign = reference == StereoReference::kLeft ? -1.0 : 1.0;
-  for (int y = 0; y < flow.rows; ++y) {
-    for (int x = 0; x < flow.cols; ++x) {
-      const auto status = static_cast<CorrespondenceStatus>(
-          stereo.correspondence.status.at<uint8_t>(y, x));
-      if (status == CorrespondenceStatus::kValid ||
-          status == CorrespondenceStatus::kOutOfView ||
-          status == CorrespondenceStatus::kOccluded) {
-        const double d = sign * flow.at<cv::Vec2d>(y, x)[0];
-        if (d > 0.0) disparity.at<float>(y, x) = static_cast<float>(d);
-      }
-    }
-  }
+  cv::Mat disparity = HitDisparity(stereo, reference);
+  disparity.setTo(0.0f, disparity <= 0.0f);
   return disparity;
 }
 

@@ -54,17 +54,7 @@ void SynthEth3d(const SynthOptions& options) {
                                     StereoReference::kLeft,
                                     gt / "disp0GT.pfm",
                                     gt / "mask0nocc.png");
-    MiddleburyCalib calib;
-    calib.cam0 = rig.camera.K();
-    calib.cam1 = rig.camera.K();
-    calib.doffs = 0.0;
-    calib.baseline = rig.baseline * 1000.0;
-    calib.width = rig.camera.width;
-    calib.height = rig.camera.height;
-    calib.ndisp = 64;
-    std::ofstream out(dir / "calib.txt");
-    WriteMiddleburyCalib(out, calib);
-    if (!out) throw FileError(dir / "calib.txt", "cannot write");
+    WriteSynthMiddleburyCalib(dir / "calib.txt", rig, 64);
     frames_written.Written();
   }
 }

@@ -47,17 +47,7 @@ void SynthMiddlebury2014(const SynthOptions& options) {
         StereoReference::kRight,
         dir / "disp1GT.pfm",
         dir / "mask1nocc.png");
-    MiddleburyCalib calib;
-    calib.cam0 = rig.camera.K();
-    calib.cam1 = rig.camera.K();
-    calib.doffs = 0.0;
-    calib.baseline = rig.baseline * 1000.0;
-    calib.width = rig.camera.width;
-    calib.height = rig.camera.height;
-    calib.ndisp = 128;
-    std::ofstream out(dir / "calib.txt");
-    WriteMiddleburyCalib(out, calib);
-    if (!out) throw FileError(dir / "calib.txt", "cannot write");
+    WriteSynthMiddleburyCalib(dir / "calib.txt", rig, 128);
     frames_written.Written();
   }
 }

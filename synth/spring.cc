@@ -106,23 +106,8 @@ cv::Mat DenseFlowGroundTruth(const Scene& scene,
 cv::Mat DisparityGroundTruth(const Scene& scene,
                              const StereoRig& rig,
                              StereoReference reference) {
-  const StereoResult stereo = StereoDisparity(scene, rig, reference);
-  const cv::Mat& flow = stereo.correspondence.flow;
-  cv::Mat disparity(flow.size(), CV_32FC1, cv::Scalar(0));
-  const double sign = reference == StereoReference::kLeft ? -1.0 : 1.0;
-  for (int y = 0; y < flow.rows; ++y) {
-    for (int x = 0; x < flow.cols; ++x) {
-      const auto status = static_cast<CorrespondenceStatus>(
-          stereo.correspondence.status.at<uint8_t>(y, x));
-      if (status == CorrespondenceStatus::kValid ||
-          status == CorrespondenceStatus::kOutOfView ||
-          status == CorrespondenceStatus::kOccluded) {
-        disparity.at<float>(y, x) =
-            static_cast<float>(sign * flow.at<cv::Vec2d>(y, x)[0] / 2.0);
-      }
-    }
-  }
-  return disparity;
+  // GT pixels are half image pixels.
+  return HitDisparity(StereoDisparity(scene, rig, reference), reference, 0.5);
 }
 
 }  // namespace

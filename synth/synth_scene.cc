@@ -2,12 +2,15 @@
 
 #include "core/check.h"
 #include "core/random.h"
+#include "formats/camera_text.h"
+#include "formats/file_error.h"
 #include "formats/image.h"
 #include "formats/pfm.h"
 
 #include <opencv2/imgcodecs.hpp>
 
 #include <cmath>
+#include <fstream>
 #include <limits>
 #include <string>
 
@@ -85,6 +88,43 @@ void WriteMiddleburyStyleGroundTruth(const StereoResult& stereo,
   }
   WritePfm(pfm, disparity);
   WritePng(mask_png, mask);
+}
+
+void WriteSynthMiddleburyCalib(const std::filesystem::path& path,
+                               const StereoRig& rig,
+                               int ndisp) {
+  MiddleburyCalib calib;
+  calib.cam0 = rig.camera.K();
+  calib.cam1 = rig.camera.K();
+  calib.doffs = 0.0;
+  calib.baseline = rig.baseline * 1000.0;
+  calib.width = rig.camera.width;
+  calib.height = rig.camera.height;
+  calib.ndisp = ndisp;
+  std::ofstream out(path);
+  WriteMiddleburyCalib(out, calib);
+  if (!out) throw FileError(path, "cannot write");
+}
+
+cv::Mat HitDisparity(const StereoResult& stereo,
+                     StereoReference reference,
+                     double scale) {
+  const cv::Mat& flow = stereo.correspondence.flow;
+  cv::Mat disparity(flow.size(), CV_32FC1, cv::Scalar(0));
+  const double sign = reference == StereoReference::kLeft ? -1.0 : 1.0;
+  for (int y = 0; y < flow.rows; ++y) {
+    for (int x = 0; x < flow.cols; ++x) {
+      const auto status = static_cast<CorrespondenceStatus>(
+          stereo.correspondence.status.at<uint8_t>(y, x));
+      if (status == CorrespondenceStatus::kValid ||
+          status == CorrespondenceStatus::kOutOfView ||
+          status == CorrespondenceStatus::kOccluded) {
+        disparity.at<float>(y, x) =
+            static_cast<float>(sign * flow.at<cv::Vec2d>(y, x)[0] * scale);
+      }
+    }
+  }
+  return disparity;
 }
 
 }  // namespace panconvert

@@ -53,4 +53,19 @@ void WriteMiddleburyStyleGroundTruth(const StereoResult& stereo,
                                      const std::filesystem::path& pfm,
                                      const std::filesystem::path& mask_png);
 
+// The Middlebury-style calib.txt of a synthetic rig: cam0 = cam1 = K,
+// doffs 0 (the rig shares K), baseline in mm, the image size and `ndisp`.
+// Throws FileError when it cannot be written.
+void WriteSynthMiddleburyCalib(const std::filesystem::path& path,
+                               const StereoRig& rig,
+                               int ndisp);
+
+// float32 disparity `scale` d of every pixel whose ray hits the scene
+// (visible, occluded or out of view in the other camera alike), d = -u of
+// the left view's flow to the right and +u of the right view's; 0 where the
+// ray hits nothing.
+cv::Mat HitDisparity(const StereoResult& stereo,
+                     StereoReference reference,
+                     double scale = 1.0);
+
 }  // namespace panconvert
