@@ -110,6 +110,63 @@ cv::Mat DisparityGroundTruth(const Scene& scene,
   return HitDisparity(StereoDisparity(scene, rig, reference), reference, 0.5);
 }
 
+// The FW and BW flow of frame f (0-based) of both cameras, as far as the
+// sequence has the frame after / before.
+void WriteFlowGroundTruth(const Scene& scene,
+                          const std::vector<StereoRig>& gt_rigs,
+                          const fs::path& dir,
+                          int f) {
+  const std::string frame = Frame4(f + 1);
+  const int frames = static_cast<int>(gt_rigs.size());
+  for (int side = 0; side < 2; ++side) {
+    const std::string cam = side == 0 ? "left" : "right";
+    auto view = [&](int g) {
+      return side == 0 ? gt_rigs[g].Left() : gt_rigs[g].Right();
+    };
+    const PinholeCamera& k = gt_rigs[f].camera;
+    // The authors write gzip level 5 (flow_IO.py writeFlo5File).
+    if (f + 1 < frames) {
+      const std::string name = "flow_FW_" + cam;
+      WriteHdf5Dataset(
+          dir / name / (name + "_" + frame + ".flo5"),
+          "flow",
+          ArrayFromMat(DenseFlowGroundTruth(scene, view(f), view(f + 1), k)),
+          5);
+    }
+    if (f > 0) {
+      const std::string name = "flow_BW_" + cam;
+      WriteHdf5Dataset(
+          dir / name / (name + "_" + frame + ".flo5"),
+          "flow",
+          ArrayFromMat(DenseFlowGroundTruth(scene, view(f), view(f - 1), k)),
+          5);
+    }
+  }
+}
+
+// Frame f (0-based) of one sequence: both images and both disparities.
+void WriteFrame(const Scene& scene,
+                const StereoRig& image,
+                const StereoRig& gt,
+                const fs::path& dir,
+                int f) {
+  const std::string frame = Frame4(f + 1);
+  WritePng(dir / "frame_left" / ("frame_left_" + frame + ".png"),
+           Render(scene, image.Left()).image);
+  WritePng(dir / "frame_right" / ("frame_right_" + frame + ".png"),
+           Render(scene, image.Right()).image);
+  WriteHdf5Dataset(
+      dir / "disp1_left" / ("disp1_left_" + frame + ".dsp5"),
+      "disparity",
+      ArrayFromMat(DisparityGroundTruth(scene, gt, StereoReference::kLeft)),
+      5);
+  WriteHdf5Dataset(
+      dir / "disp1_right" / ("disp1_right_" + frame + ".dsp5"),
+      "disparity",
+      ArrayFromMat(DisparityGroundTruth(scene, gt, StereoReference::kRight)),
+      5);
+}
+
 }  // namespace
 
 void SynthSpring(const SynthOptions& options) {
@@ -131,8 +188,7 @@ void SynthSpring(const SynthOptions& options) {
     const fs::path dir = options.out / "train" / Frame4(s + 1);
     const std::vector<Rigid3d> poses =
         SynthTrajectory(options.seed, s, options.frames);
-    const std::string cams[2] = {"left", "right"};
-    for (const std::string& cam : cams) {
+    for (const std::string cam : {"left", "right"}) {
       for (const std::string& folder : {"frame_" + cam,
                                         "flow_FW_" + cam,
                                         "flow_BW_" + cam,
@@ -141,52 +197,15 @@ void SynthSpring(const SynthOptions& options) {
       }
     }
     CreateFolder(dir / "cam_data");
-    auto rig_at = [&](StereoRig rig, int f) {
-      rig.left_from_world = poses[f];
-      return rig;
-    };
+    std::vector<StereoRig> gt_rigs(options.frames, gt_rig);
     for (int f = 0; f < options.frames; ++f) {
-      const std::string frame = Frame4(f + 1);
-      const StereoRig image = rig_at(image_rig, f);
-      const StereoRig gt = rig_at(gt_rig, f);
-      WritePng(dir / "frame_left" / ("frame_left_" + frame + ".png"),
-               Render(scene, image.Left()).image);
-      WritePng(dir / "frame_right" / ("frame_right_" + frame + ".png"),
-               Render(scene, image.Right()).image);
-      // The authors write gzip level 5 (flow_IO.py writeFlo5File).
-      WriteHdf5Dataset(
-          dir / "disp1_left" / ("disp1_left_" + frame + ".dsp5"),
-          "disparity",
-          ArrayFromMat(DisparityGroundTruth(scene, gt, StereoReference::kLeft)),
-          5);
-      WriteHdf5Dataset(dir / "disp1_right" / ("disp1_right_" + frame + ".dsp5"),
-                       "disparity",
-                       ArrayFromMat(DisparityGroundTruth(
-                           scene, gt, StereoReference::kRight)),
-                       5);
-      for (int side = 0; side < 2; ++side) {
-        const std::string& cam = cams[side];
-        auto view = [&](int g) {
-          const StereoRig r = rig_at(gt_rig, g);
-          return side == 0 ? r.Left() : r.Right();
-        };
-        if (f + 1 < options.frames) {
-          const std::string name = "flow_FW_" + cam;
-          WriteHdf5Dataset(dir / name / (name + "_" + frame + ".flo5"),
-                           "flow",
-                           ArrayFromMat(DenseFlowGroundTruth(
-                               scene, view(f), view(f + 1), gt_rig.camera)),
-                           5);
-        }
-        if (f > 0) {
-          const std::string name = "flow_BW_" + cam;
-          WriteHdf5Dataset(dir / name / (name + "_" + frame + ".flo5"),
-                           "flow",
-                           ArrayFromMat(DenseFlowGroundTruth(
-                               scene, view(f), view(f - 1), gt_rig.camera)),
-                           5);
-        }
-      }
+      gt_rigs[f].left_from_world = poses[f];
+    }
+    for (int f = 0; f < options.frames; ++f) {
+      StereoRig image = image_rig;
+      image.left_from_world = poses[f];
+      WriteFrame(scene, image, gt_rigs[f], dir, f);
+      WriteFlowGroundTruth(scene, gt_rigs, dir, f);
       frames_written.Written();
     }
     const std::vector<SpringIntrinsics> rows(
