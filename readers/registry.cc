@@ -92,50 +92,13 @@ const std::vector<const Reader*>& Registry() {
       &MegaDepthReader(),
       &CreStereoReader(),
       &FallingThingsReader(),
-      Legacy({"sintel",
-              "MPI Sintel",
-              kEval,
-              {kFlow},
-              "training/<clean|final>/<scene>/frame_NNNN.png, flow .flo, "
-              "occlusions"},
-             SintelReader()),
-      Legacy({"kitti2012",
-              "KITTI 2012",
-              kEval,
-              {kFlow, kStereo},
-              "training/colored_0, flow_occ, disp_occ 16-bit PNG, "
-              "calib/NNNNNN.txt (optional)"},
-             Kitti2012Reader()),
-      Legacy({"kitti2015",
-              "KITTI 2015",
-              kEval,
-              {kFlow, kStereo},
-              "training/image_2, flow_occ, disp_occ_0 16-bit PNG, "
-              "calib_cam_to_cam/NNNNNN.txt (optional)"},
-             Kitti2015Reader()),
-      Legacy({"middlebury2014",
-              "Middlebury 2014",
-              kEval,
-              {kStereo},
-              "trainingQ/H/<scene>/im0.png, im1.png, disp0GT.pfm, "
-              "mask0nocc.png, calib.txt"},
-             Middlebury2014Reader()),
+      &SintelReader(),
+      &Kitti2012Reader(),
+      &Kitti2015Reader(),
+      &Middlebury2014Reader(),
       &Eth3dReader(),
-      Legacy(
-          {"spring",
-           "Spring",
-           kEval,
-           {kFlow, kStereo},
-           "train/<scene>/frame_{left,right}, flow_{FW,BW}_<cam> .flo5, "
-           "disp1_<cam> .dsp5 (GT at 2x, [::2, ::2]), cam_data/intrinsics.txt"},
-          SpringReader()),
-      Legacy({"booster",
-              "Booster",
-              kEval,
-              {kStereo},
-              "train/balanced/<scene>/camera_00|02/im<k>.png, disp_00.npy, "
-              "disp_02.npy, mask_00.png, calib_00-02.xml"},
-             BoosterReader()),
+      &SpringReader(),
+      &BoosterReader(),
   };
   return readers;
 }
