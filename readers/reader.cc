@@ -370,6 +370,21 @@ PlannedSample PlanningReject(PlannedSample planned,
   return planned;
 }
 
+PlannedSample PosesUnreadableReject(PlannedSample base,
+                                    const std::string& key,
+                                    const fs::path& root,
+                                    const fs::path& pose_file,
+                                    const FileError& error,
+                                    std::string_view sequence) {
+  base.key = MakeSampleKey(key);
+  base.source_paths = {RelativeToRoot(root, pose_file)};
+  return PlanningReject(std::move(base),
+                        error,
+                        "every posed pair of " + std::string(sequence) +
+                            " is dropped: its pairs cannot be known without "
+                            "the poses, so this one reject stands for them");
+}
+
 PosedPairSelection SelectPosedPairsOfReadableViews(
     int num_frames,
     const std::function<PosedView(int frame)>& load_view,
@@ -619,6 +634,15 @@ nlohmann::json DefaultByteOptions(const ReaderSpec& spec,
     bytes["camera"] = options.camera.empty() ? "all" : options.camera;
   }
   return bytes;
+}
+
+nlohmann::json PosedSelectionByteOptions(double occlusion_threshold) {
+  const PairSelectionOptions selection;
+  return {{"window", selection.window},
+          {"min_covisibility", selection.min_covisibility},
+          {"max_covisibility", selection.max_covisibility},
+          {"pairs_per_frame", selection.pairs_per_frame},
+          {"occlusion_threshold", occlusion_threshold}};
 }
 
 FileError EmptyEnumerationError(const ReaderSpec& spec,

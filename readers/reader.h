@@ -313,6 +313,18 @@ void RejectEntriesFrom(std::vector<Entry>& entries,
   }
 }
 
+// The one planned reject that stands for every posed pair of a sequence
+// whose pose file cannot be read (its pairs cannot be known without the
+// poses): `base` (dataset, task, group, estimated_bytes) keyed
+// MakeSampleKey(key), `pose_file` (relative to `root`) as its source path,
+// the reason saying that every posed pair of `sequence` is dropped.
+PlannedSample PosesUnreadableReject(PlannedSample base,
+                                    const std::string& key,
+                                    const std::filesystem::path& root,
+                                    const std::filesystem::path& pose_file,
+                                    const FileError& error,
+                                    std::string_view sequence);
+
 // A view that pair selection could not read: its load threw `error`.
 struct DroppedView {
   int frame = 0;  // index in the sequence
@@ -479,6 +491,11 @@ Sample AssembleSample(const PlannedSample& planned, SampleParts parts);
 nlohmann::json DefaultByteOptions(const ReaderSpec& spec,
                                   const ReaderOptions& options);
 
+// The "posed" byte options of a reader whose posed pairs SelectPosedPairs
+// chooses with its defaults (window, covisibility range, pairs per frame)
+// and whose flow by reprojection uses `occlusion_threshold`.
+nlohmann::json PosedSelectionByteOptions(double occlusion_threshold);
+
 // FileError naming options.root: it holds no sample of the reader, whose
 // layout the reason quotes.
 FileError EmptyEnumerationError(const ReaderSpec& spec,
@@ -503,6 +520,17 @@ class EntryReader : public Reader {
   // Recorded in plan.json and index.json (SampleSource::ByteOptions).
   virtual nlohmann::json ByteOptions(const ReaderOptions& options) const {
     return DefaultByteOptions(spec(), options);
+  }
+  // What the byte options record of the enumeration itself (how many
+  // samples an exclusion list removed), which `options` alone cannot say.
+  struct Enumeration {
+    std::vector<Entry> entries;
+    // Merged over ByteOptions(options), key by key.
+    nlohmann::json byte_facts = nlohmann::json::object();
+  };
+  // Enumerate(options) with no facts; a reader with facts overrides this.
+  virtual Enumeration EnumerateWithFacts(const ReaderOptions& options) const {
+    return {Enumerate(options), nlohmann::json::object()};
   }
 
  private:
@@ -532,14 +560,17 @@ class EntryReader : public Reader {
   };
 
   std::unique_ptr<SampleSource> Plan(const ReaderOptions& options) const final {
-    std::vector<Entry> entries = Enumerate(options);
+    Enumeration enumeration = EnumerateWithFacts(options);
+    std::vector<Entry>& entries = enumeration.entries;
     if (entries.empty()) throw EmptyEnumerationError(spec(), options);
     if (options.limit > 0 && entries.size() > options.limit) {
       entries.resize(options.limit);
     }
     for (Entry& entry : entries) entry.planned.dataset = std::string(name());
+    nlohmann::json byte_options = ByteOptions(options);
+    byte_options.update(enumeration.byte_facts);
     return std::make_unique<Source>(
-        *this, std::move(entries), ByteOptions(options));
+        *this, std::move(entries), std::move(byte_options));
   }
 };
 

@@ -86,13 +86,8 @@ const std::map<std::string, std::string>& SelfContainedFiles() {
 // must still convert). A known gap, asserted as it is so that the fix of a
 // reader removes its line here.
 const std::set<std::string>& FoundByFirstImage() {
-  static const std::set<std::string> datasets = {"flyingthings3d",
-                                                 "monkaa",
-                                                 "kubric",
-                                                 "crestereo",
-                                                 "fallingthings",
-                                                 "spring",
-                                                 "booster"};
+  static const std::set<std::string> datasets = {
+      "kubric", "crestereo", "fallingthings", "spring", "booster"};
   return datasets;
 }
 

@@ -68,20 +68,8 @@ const std::vector<const Reader*>& Registry() {
               "data/NNNNN_img1.ppm, _img2.ppm, _flow.flo; "
               "FlyingChairs_train_val.txt split"},
              FlyingChairsReader()),
-      Legacy({"flyingthings3d",
-              "FlyingThings3D",
-              kTrain,
-              {kFlow, kStereo, kPosed},
-              "SceneFlow frames_cleanpass/finalpass PNG, optical_flow and "
-              "disparity PFM, camera_data.txt"},
-             FlyingThings3DReader()),
-      Legacy({"monkaa",
-              "Monkaa",
-              kTrain,
-              {kFlow, kStereo, kPosed},
-              "SceneFlow layout per scene: frames, optical_flow and disparity "
-              "PFM, camera_data.txt"},
-             MonkaaReader()),
+      &FlyingThings3DReader(),
+      &MonkaaReader(),
       Legacy({"autoflow",
               "AutoFlow",
               kTrain,
@@ -95,13 +83,7 @@ const std::vector<const Reader*>& Registry() {
               "<split>/frame_annotations_<split>.jgz index; float16-in-PNG "
               "depth and flow (2W wide) with masks; PyTorch3D cameras"},
              DynamicReplicaReader()),
-      Legacy({"tartanair",
-              "TartanAir",
-              kTrain,
-              {kFlow, kStereo, kPosed},
-              "<env>/<Easy|Hard>/PNNN: image_left/right PNG, depth_left/right "
-              ".npy (m), flow .npy + mask (left camera), pose_*.txt (c2w NED)"},
-             TartanAirReader()),
+      &TartanAirReader(),
       Legacy({"kubric",
               "Kubric",
               kTrain,

@@ -1,8 +1,9 @@
 #pragma once
 
 // SceneFlow (FlyingThings3D and Monkaa): one reader of the native layout of
-// the full release, parameterised by how scenes are nested, and its synthetic
-// generator. docs/datasets/flyingthings3d.md, docs/datasets/monkaa.md.
+// the full release, parameterised by how scenes are nested (its synthetic
+// generator: synth/sceneflow.h). docs/datasets/flyingthings3d.md,
+// docs/datasets/monkaa.md.
 //
 //   FlyingThings3D  frames_{cleanpass,finalpass}/{TRAIN,TEST}/{A,B,C}/NNNN/
 //                   {left,right}/FFFF.png, disparity/<same>/{left,right}/
@@ -16,7 +17,7 @@
 // (nonzero = the pixel has no match in the other view), and for
 // FlyingThings3D the authors' exclusion list all_unused_files.txt.
 
-#include "readers/legacy_reader.h"
+#include "readers/reader.h"
 
 namespace panconvert {
 
@@ -31,7 +32,7 @@ inline constexpr double kSceneFlowBaseline = 1.0;
 inline constexpr int kSceneFlowWidth = 960;
 inline constexpr int kSceneFlowHeight = 540;
 
-const DatasetReader& FlyingThings3DReader();
-const DatasetReader& MonkaaReader();
+const Reader& FlyingThings3DReader();
+const Reader& MonkaaReader();
 
 }  // namespace panconvert

@@ -111,11 +111,11 @@ class SceneFlowSynth : public ::testing::Test {
     SynthOptions options;
     options.out = *things_;
     options.frames = 2;
-    FlyingThings3DReader().synth(options);
+    FlyingThings3DReader().Synth(options);
     const auto middle = std::chrono::steady_clock::now();
     options.out = *monkaa_;
     options.frames = 2;
-    MonkaaReader().synth(options);
+    MonkaaReader().Synth(options);
     const auto end = std::chrono::steady_clock::now();
     std::printf(
         "synth: flyingthings3d 2 frames %.2f s, monkaa 2 frames %.2f s\n",
@@ -152,7 +152,7 @@ StereoRig SynthRig(int pose_index) {
 }
 
 TEST_F(SceneFlowSynth, EnumeratesShippedPairsSkippingEdgeFlows) {
-  const auto source = FlyingThings3DReader().open(Options(*things_));
+  const auto source = FlyingThings3DReader().Open(Options(*things_));
   const std::vector<std::string> keys = Keys(*source);
   // 2 frames x (l2r, r2l) + per camera 1 forward + 1 backward flow; the
   // forward flow of 0007 and the backward flow of 0006 point at frames that
@@ -209,16 +209,16 @@ TEST_F(SceneFlowSynth, EnumeratesShippedPairsSkippingEdgeFlows) {
 }
 
 TEST_F(SceneFlowSynth, OptionsSelectTasksSplitsPassesCamerasAndLimit) {
-  const DatasetReader& reader = FlyingThings3DReader();
+  const Reader& reader = FlyingThings3DReader();
   ReaderOptions options = Options(*things_);
   options.tasks = {TaskKind::kFlow};
-  EXPECT_EQ(reader.open(options)->NumSamples(), 4u);
+  EXPECT_EQ(reader.Open(options)->NumSamples(), 4u);
   options.tasks = {TaskKind::kStereo};
-  EXPECT_EQ(reader.open(options)->NumSamples(), 4u);
+  EXPECT_EQ(reader.Open(options)->NumSamples(), 4u);
   options.tasks = {TaskKind::kFlow, TaskKind::kStereo};
   options.camera = "right";
   {
-    const auto source = reader.open(options);
+    const auto source = reader.Open(options);
     const std::vector<std::string> keys = Keys(*source);
     EXPECT_EQ(keys.size(), 2u + 2u);
     EXPECT_FALSE(Contains(keys, "flyingthings3d_train_a_0000_clean_0006_l2r"));
@@ -228,22 +228,22 @@ TEST_F(SceneFlowSynth, OptionsSelectTasksSplitsPassesCamerasAndLimit) {
     EXPECT_FALSE(r2l.meta.contains("reverse_key"));
   }
   options.camera = "centre";
-  EXPECT_THROW(reader.open(options), std::invalid_argument);
+  EXPECT_THROW(reader.Open(options), std::invalid_argument);
   options.camera = "";
-  options.split = "TRAIN";
-  EXPECT_EQ(reader.open(options)->NumSamples(), 8u);
+  options.split = "TRAIN";  // the folder's name, not a --split value
+  EXPECT_THROW(reader.Open(options), std::invalid_argument);
   options.split = "train";
-  EXPECT_EQ(reader.open(options)->NumSamples(), 8u);
+  EXPECT_EQ(reader.Open(options)->NumSamples(), 8u);
   options.split = "val";
-  EXPECT_THROW(reader.open(options), std::invalid_argument);
+  EXPECT_THROW(reader.Open(options), std::invalid_argument);
   options.split = "test";  // valid choice, but the synth tree has no TEST
-  testing::ExpectFileError([&] { reader.open(options); },
+  testing::ExpectFileError([&] { reader.Open(options); },
                            things_->string(),
                            "holds no flyingthings3d sample");
   options.split = "";
   options.pass = "final";
   {
-    const auto source = reader.open(options);
+    const auto source = reader.Open(options);
     EXPECT_EQ(source->NumSamples(), 8u);
     const Sample sample = source->Convert(
         IndexOf(*source, "flyingthings3d_train_a_0000_final_0006_l2r"));
@@ -254,10 +254,10 @@ TEST_F(SceneFlowSynth, OptionsSelectTasksSplitsPassesCamerasAndLimit) {
     EXPECT_EQ(source->ByteOptions()["pass"], "final");
   }
   options.pass = "albedo";
-  EXPECT_THROW(reader.open(options), std::invalid_argument);
+  EXPECT_THROW(reader.Open(options), std::invalid_argument);
   options.pass = "";
   options.limit = 3;
-  EXPECT_EQ(reader.open(options)->NumSamples(), 3u);
+  EXPECT_EQ(reader.Open(options)->NumSamples(), 3u);
 }
 
 TEST_F(SceneFlowSynth, ExclusionListDropsTheListedReferenceImages) {
@@ -269,7 +269,7 @@ TEST_F(SceneFlowSynth, ExclusionListDropsTheListedReferenceImages) {
   }
   ReaderOptions options = Options(*things_);
   options.exclusion_file = list;
-  const auto source = FlyingThings3DReader().open(options);
+  const auto source = FlyingThings3DReader().Open(options);
   const std::vector<std::string> keys = Keys(*source);
   // Left frame 0007 is img0 of l2r 0007 and of the left flow 0007 -> 0006.
   EXPECT_EQ(keys.size(), 8u - 2u);
@@ -289,7 +289,7 @@ TEST_F(SceneFlowSynth, ExclusionListDropsTheListedReferenceImages) {
   const fs::path root = TempDir("exclusions_root");
   fs::copy(*things_, root, fs::copy_options::recursive);
   fs::copy_file(list, root / "all_unused_files.txt");
-  EXPECT_EQ(FlyingThings3DReader().open(Options(root))->NumSamples(), 6u);
+  EXPECT_EQ(FlyingThings3DReader().Open(Options(root))->NumSamples(), 6u);
 
   // A malformed line names the file and the line.
   {
@@ -297,20 +297,20 @@ TEST_F(SceneFlowSynth, ExclusionListDropsTheListedReferenceImages) {
     out << "TRAIN/A/0000/left/0007.png\nTRAIN/A/0000/0007.png\n";
   }
   testing::ExpectFileError(
-      [&] { FlyingThings3DReader().open(options); }, list.string(), "line 2");
+      [&] { FlyingThings3DReader().Open(options); }, list.string(), "line 2");
   options.exclusion_file = dir / "missing.txt";
-  testing::ExpectFileError([&] { FlyingThings3DReader().open(options); },
+  testing::ExpectFileError([&] { FlyingThings3DReader().Open(options); },
                            "missing.txt",
                            "does not exist");
   options.exclusion_file = list;
   options.root = *monkaa_;
-  EXPECT_THROW(MonkaaReader().open(options), std::invalid_argument);
+  EXPECT_THROW(MonkaaReader().Open(options), std::invalid_argument);
   fs::remove_all(dir);
   fs::remove_all(root);
 }
 
 TEST_F(SceneFlowSynth, ConvertedFlowMatchesStoredValuesAndRayCastGeometry) {
-  const auto source = FlyingThings3DReader().open(Options(*things_));
+  const auto source = FlyingThings3DReader().Open(Options(*things_));
   const Scene scene = MakeSynthScene(0);
   size_t checked_geometry = 0;
   for (size_t i = 0; i < source->NumSamples(); ++i) {
@@ -518,7 +518,7 @@ TEST_F(SceneFlowSynth, PosedPairsMatchTheProjectionOfTheStoredDisparity) {
   ReaderOptions options = Options(*things_);
   options.tasks = {TaskKind::kPosed};
   options.camera = "left";
-  const auto source = FlyingThings3DReader().open(options);
+  const auto source = FlyingThings3DReader().Open(options);
   ASSERT_EQ(source->NumSamples(), 2u);
   EXPECT_EQ(Keys(*source),
             (std::vector<std::string>{
@@ -619,7 +619,7 @@ TEST_F(SceneFlowSynth, PosedPairsMatchTheProjectionOfTheStoredDisparity) {
 TEST_F(SceneFlowSynth, PosedEnumerationAndBadCameraData) {
   ReaderOptions every;
   every.root = *things_;
-  const auto all = FlyingThings3DReader().open(every);
+  const auto all = FlyingThings3DReader().Open(every);
   EXPECT_EQ(all->NumSamples(), 8u + 4u);
   EXPECT_EQ(all->ByteOptions()["tasks"], "flow,stereo,posed");
   const std::vector<std::string> keys = Keys(*all);
@@ -627,7 +627,7 @@ TEST_F(SceneFlowSynth, PosedEnumerationAndBadCameraData) {
       keys, "flyingthings3d_train_a_0000_clean_right_posed_0007_0006"));
   every.root = *monkaa_;
   every.tasks = {TaskKind::kPosed};
-  const auto monkaa = MonkaaReader().open(every);
+  const auto monkaa = MonkaaReader().Open(every);
   EXPECT_EQ(Keys(*monkaa),
             (std::vector<std::string>{
                 "monkaa_synth_scene_0_x2_clean_left_posed_0000_0001",
@@ -651,7 +651,7 @@ TEST_F(SceneFlowSynth, PosedEnumerationAndBadCameraData) {
   // Frame 7 missing from the camera file: no pair is left.
   std::ofstream(camera_file, std::ios::trunc)
       << text.substr(0, text.find("Frame 7")) << std::flush;
-  testing::ExpectFileError([&] { FlyingThings3DReader().open(options); },
+  testing::ExpectFileError([&] { FlyingThings3DReader().Open(options); },
                            root.string(),
                            "holds no flyingthings3d sample");
   // A truncated R row.
@@ -661,17 +661,17 @@ TEST_F(SceneFlowSynth, PosedEnumerationAndBadCameraData) {
             bad.find('\n', r_row) - bad.rfind(' ', bad.find('\n', r_row)));
   std::ofstream(camera_file, std::ios::trunc) << bad << std::flush;
   testing::ExpectPlanningReject(
-      [&] { return FlyingThings3DReader().open(options); },
+      [&] { return FlyingThings3DReader().Open(options); },
       "camera_data.txt",
       "line 3: expected 'R' and 16 numbers for frame 6");
   // Flow and stereo do not read it.
   options.tasks = {TaskKind::kFlow, TaskKind::kStereo};
-  EXPECT_EQ(FlyingThings3DReader().open(options)->NumSamples(), 8u);
+  EXPECT_EQ(FlyingThings3DReader().Open(options)->NumSamples(), 8u);
   fs::remove_all(root);
 }
 
 TEST_F(SceneFlowSynth, MonkaaEnumeratesScenesFromFrameZero) {
-  const auto source = MonkaaReader().open(Options(*monkaa_));
+  const auto source = MonkaaReader().Open(Options(*monkaa_));
   const std::vector<std::string> keys = Keys(*source);
   // 2 frames: 2 x (l2r, r2l) + per camera 0000 -> 0001 and 0001 -> 0000.
   EXPECT_EQ(keys.size(), 4u + 4u);
@@ -680,7 +680,7 @@ TEST_F(SceneFlowSynth, MonkaaEnumeratesScenesFromFrameZero) {
   EXPECT_TRUE(Contains(keys, "monkaa_synth_scene_0_x2_clean_right_0001_0000"));
   ReaderOptions options = Options(*monkaa_);
   options.split = "test";
-  EXPECT_THROW(MonkaaReader().open(options), std::invalid_argument);
+  EXPECT_THROW(MonkaaReader().Open(options), std::invalid_argument);
   const Sample sample = source->Convert(
       IndexOf(*source, "monkaa_synth_scene_0_x2_clean_left_0000_0001"));
   EXPECT_EQ(sample.meta["dataset"], "monkaa");
@@ -695,7 +695,7 @@ TEST_F(SceneFlowSynth, MonkaaEnumeratesScenesFromFrameZero) {
 }
 
 TEST_F(SceneFlowSynth, ShardPipelineWritesReadableSamples) {
-  const auto source = FlyingThings3DReader().open(Options(*things_));
+  const auto source = FlyingThings3DReader().Open(Options(*things_));
   const fs::path out = TempDir("shards");
   PipelineOptions options;
   options.out_dir = out;
@@ -768,17 +768,17 @@ void WriteTinyThings(const fs::path& root, int width = 8, int height = 6) {
 TEST(SceneFlowBadInput, MissingOrEmptyRootNamesThePath) {
   const fs::path dir = TempDir("bad_root");
   testing::ExpectFileError(
-      [&] { FlyingThings3DReader().open(Options(dir / "absent")); },
+      [&] { FlyingThings3DReader().Open(Options(dir / "absent")); },
       "absent",
       "does not exist");
-  testing::ExpectFileError([&] { FlyingThings3DReader().open(Options(dir)); },
+  testing::ExpectFileError([&] { FlyingThings3DReader().Open(Options(dir)); },
                            dir.string(),
                            "holds no frames_cleanpass folder");
   fs::create_directories(dir / "frames_cleanpass_webp/TRAIN/A/0000/left");
   testing::ExpectFileError(
-      [&] { MonkaaReader().open(Options(dir)); }, dir.string(), "WebP");
+      [&] { MonkaaReader().Open(Options(dir)); }, dir.string(), "WebP");
   fs::create_directories(dir / "frames_cleanpass");
-  testing::ExpectFileError([&] { FlyingThings3DReader().open(Options(dir)); },
+  testing::ExpectFileError([&] { FlyingThings3DReader().Open(Options(dir)); },
                            dir.string(),
                            "holds no flyingthings3d sample");
   fs::remove_all(dir);
@@ -791,7 +791,7 @@ TEST(SceneFlowBadInput, CorruptFilesAreFileErrorsNamingTheFile) {
   const std::string key_flow =
       "flyingthings3d_train_a_0000_clean_left_0006_0007";
   auto convert = [&](const std::string& key) {
-    const auto source = FlyingThings3DReader().open(Options(root));
+    const auto source = FlyingThings3DReader().Open(Options(root));
     return source->Convert(IndexOf(*source, key));
   };
   // Sanity: the tiny tree converts.
@@ -844,7 +844,7 @@ TEST(SceneFlowBadInput, CorruptFilesAreFileErrorsNamingTheFile) {
 
   // Through the pipeline the two bad samples (l2r with its bad occlusion
   // map, the left flow with its 1-channel PFM) are rejected, the rest kept.
-  const auto source = FlyingThings3DReader().open(Options(root));
+  const auto source = FlyingThings3DReader().Open(Options(root));
   PipelineOptions options;
   options.out_dir = root / "shards";
   options.threads = 1;
@@ -866,7 +866,7 @@ TEST(SceneFlowBadInput, OcclusionMapMarksInvalidForItsView) {
   ASSERT_TRUE(
       cv::imencode(".png", occlusion, png, {cv::IMWRITE_PNG_BILEVEL, 1}));
   WriteFileBytes(path, ByteSpan(png.data(), png.size()));
-  const auto source = FlyingThings3DReader().open(Options(root));
+  const auto source = FlyingThings3DReader().Open(Options(root));
   const Sample l2r = source->Convert(
       IndexOf(*source, "flyingthings3d_train_a_0000_clean_0006_l2r"));
   EXPECT_EQ(cv::countNonZero(l2r.flow.valid), 6 * 5);
@@ -906,7 +906,7 @@ TEST(SceneFlowRealData, LeftStereoSampleIsBitExact) {
     fs::create_directories((root / to).parent_path());
     fs::copy_file(real / from, root / to);
   }
-  const auto source = FlyingThings3DReader().open(Options(root));
+  const auto source = FlyingThings3DReader().Open(Options(root));
   // Only the left disparity is in the sample: l2r, no r2l, no flow.
   ASSERT_EQ(
       Keys(*source),

@@ -9,8 +9,7 @@
 #include "formats/file_error.h"
 #include "formats/image.h"
 #include "formats/npy.h"
-#include "synth/ray_caster.h"
-#include "synth/synth_scene.h"
+#include "synth/tartanair.h"
 
 #include <Eigen/Geometry>
 
@@ -316,114 +315,106 @@ nlohmann::json IntrinsicsJson() {
   return CameraMatrixJson(kFocal, kFocal, kCx, kCy);
 }
 
-class TartanAirSource : public EntrySampleSource<TartanAirEntry> {
- public:
-  TartanAirSource(fs::path root,
-                  std::vector<TartanAirEntry> entries,
-                  nlohmann::json byte_options)
-      : EntrySampleSource(std::move(entries), std::move(byte_options)),
-        root_(std::move(root)) {}
-
- protected:
-  Sample ConvertEntry(const TartanAirEntry& entry) const override {
-    const SampleImage image0 = ReadSampleImage(entry.image0);
-    const SampleImage image1 = ReadSampleImage(entry.image1);
-    Sample sample;
-    sample.key = entry.planned.key;
-    std::string rule;
-    nlohmann::json extra;
-    if (entry.kind == PairKind::kFlow) {
-      sample.flow.flow = ReadFlowArray(entry.flow);
-      if (entry.mask.empty()) {
-        sample.flow.valid = OutOfViewValid(sample.flow.flow);
-        rule = kValidRuleNoMask;
-        extra["flow_mask"] = "absent";
-      } else {
-        sample.flow.valid = ReadMaskValid(entry.mask, sample.flow.flow.size());
-        rule = kValidRuleMask;
-        extra["flow_mask"] = "mask.npy";
-      }
-      extra["camera"] = "left";
-    } else if (entry.kind == PairKind::kPosed) {
-      const cv::Mat depth0 = ReadDepthArray(entry.depth);
-      const cv::Mat depth1 = ReadDepthArray(entry.depth1);
-      const Camera camera = TartanAirCamera();
-      DepthToFlowOptions flow_options;
-      flow_options.occlusion_threshold = kPosedOcclusionThreshold;
-      if (depth0.size() != cv::Size(kWidth, kHeight)) {
-        throw FileError(entry.depth, "TartanAir depth must be 640x480");
-      }
-      if (depth1.size() != cv::Size(kWidth, kHeight)) {
-        throw FileError(entry.depth1, "TartanAir depth must be 640x480");
-      }
-      sample.flow = DepthPoseToFlow(camera,
-                                    depth0,
-                                    camera,
-                                    entry.cam1_from_cam0,
-                                    DepthKind::kPlanarZ,
-                                    depth1,
-                                    flow_options)
-                        .flow;
-      rule = kValidRulePosed;
-      extra["camera"] = "left";
-      extra["T_10"] = PoseMatrixJson(entry.cam1_from_cam0);
-      extra["depth_unit"] = "m";
-      extra["pose_unit"] = "m";
-      extra["depth_kind"] = "planar_z";
-      extra["covisibility"] = entry.covisibility;
-      extra["occlusion_threshold"] = kPosedOcclusionThreshold;
-    } else {
-      const cv::Mat depth = ReadDepthArray(entry.depth);
-      cv::Mat disparity(depth.size(), CV_64FC1);
-      for (int y = 0; y < depth.rows; ++y) {
-        const double* z = depth.ptr<double>(y);
-        double* d = disparity.ptr<double>(y);
-        // No disparity where the depth is not positive (NaN compares false);
-        // infinite depth gives d = 0, which DisparityToFlow marks invalid.
-        for (int x = 0; x < depth.cols; ++x) {
-          d[x] = z[x] > 0.0 ? kFocal * kBaseline / z[x]
-                            : std::numeric_limits<double>::quiet_NaN();
-        }
-      }
-      const bool left = entry.kind == PairKind::kLeftToRight;
-      sample.flow = DisparityToFlow(
-          disparity, left ? StereoReference::kLeft : StereoReference::kRight);
-      rule = kValidRuleStereo;
-      extra["camera"] = left ? "left" : "right";
-      extra["reference"] = left ? "left" : "right";
-      extra["baseline"] = kBaseline;
-      extra["focal_px"] = kFocal;
-      extra["disparity_source"] = "depth";
-      extra["depth_unit"] = "m";
-    }
-    const std::string what = RelativeToRoot(root_, entry.image0);
-    CheckSameSize(image0.size, sample.flow.flow.size(), what);
-    CheckSameSize(image1.size,
-                  sample.flow.flow.size(),
-                  RelativeToRoot(root_, entry.image1));
-    FinalizeFlowField(sample.flow);
-    sample.image0 = image0.bytes;
-    sample.image1 = image1.bytes;
-    sample.image0_ext = image0.ext;
-    sample.image1_ext = image1.ext;
-    sample.meta = BaseSampleMeta(entry.planned,
-                                 entry.split,
-                                 entry.reverse_key,
-                                 image0.size,
-                                 image1.size,
-                                 rule);
-    for (auto it = extra.begin(); it != extra.end(); ++it) {
-      sample.meta[it.key()] = it.value();
-    }
-    sample.meta["camera_model"] = "pinhole";
-    sample.meta["K0"] = IntrinsicsJson();
-    sample.meta["K1"] = IntrinsicsJson();
-    return sample;
+// Flow of flow/<a>_<b>_flow.npy, valid by its mask when shipped, else by
+// the authors' out-of-view test.
+void ReadFlowParts(const TartanAirEntry& entry, SampleParts& parts) {
+  parts.flow.flow = ReadFlowArray(entry.flow);
+  if (entry.mask.empty()) {
+    parts.flow.valid = OutOfViewValid(parts.flow.flow);
+    parts.valid_rule = kValidRuleNoMask;
+    parts.meta["flow_mask"] = "absent";
+  } else {
+    parts.flow.valid = ReadMaskValid(entry.mask, parts.flow.flow.size());
+    parts.valid_rule = kValidRuleMask;
+    parts.meta["flow_mask"] = "mask.npy";
   }
+  parts.meta["camera"] = "left";
+}
 
- private:
-  fs::path root_;
-};
+void ReadPosedParts(const TartanAirEntry& entry, SampleParts& parts) {
+  const cv::Mat depth0 = ReadDepthArray(entry.depth);
+  const cv::Mat depth1 = ReadDepthArray(entry.depth1);
+  const Camera camera = TartanAirCamera();
+  DepthToFlowOptions flow_options;
+  flow_options.occlusion_threshold = kPosedOcclusionThreshold;
+  if (depth0.size() != cv::Size(kWidth, kHeight)) {
+    throw FileError(entry.depth, "TartanAir depth must be 640x480");
+  }
+  if (depth1.size() != cv::Size(kWidth, kHeight)) {
+    throw FileError(entry.depth1, "TartanAir depth must be 640x480");
+  }
+  parts.flow = DepthPoseToFlow(camera,
+                               depth0,
+                               camera,
+                               entry.cam1_from_cam0,
+                               DepthKind::kPlanarZ,
+                               depth1,
+                               flow_options)
+                   .flow;
+  parts.valid_rule = kValidRulePosed;
+  nlohmann::json& meta = parts.meta;
+  meta["camera"] = "left";
+  meta["T_10"] = PoseMatrixJson(entry.cam1_from_cam0);
+  meta["depth_unit"] = "m";
+  meta["pose_unit"] = "m";
+  meta["depth_kind"] = "planar_z";
+  meta["covisibility"] = entry.covisibility;
+  meta["occlusion_threshold"] = kPosedOcclusionThreshold;
+}
+
+void ReadStereoParts(const TartanAirEntry& entry, SampleParts& parts) {
+  const cv::Mat depth = ReadDepthArray(entry.depth);
+  cv::Mat disparity(depth.size(), CV_64FC1);
+  for (int y = 0; y < depth.rows; ++y) {
+    const double* z = depth.ptr<double>(y);
+    double* d = disparity.ptr<double>(y);
+    // No disparity where the depth is not positive (NaN compares false);
+    // infinite depth gives d = 0, which DisparityToFlow marks invalid.
+    for (int x = 0; x < depth.cols; ++x) {
+      d[x] = z[x] > 0.0 ? kFocal * kBaseline / z[x]
+                        : std::numeric_limits<double>::quiet_NaN();
+    }
+  }
+  const bool left = entry.kind == PairKind::kLeftToRight;
+  parts.flow = DisparityToFlow(
+      disparity, left ? StereoReference::kLeft : StereoReference::kRight);
+  parts.valid_rule = kValidRuleStereo;
+  nlohmann::json& meta = parts.meta;
+  meta["camera"] = left ? "left" : "right";
+  meta["reference"] = left ? "left" : "right";
+  meta["baseline"] = kBaseline;
+  meta["focal_px"] = kFocal;
+  meta["disparity_source"] = "depth";
+  meta["depth_unit"] = "m";
+}
+
+// The entry of a trajectory's pair: split, images, key (reverse key when
+// given) and source paths relative to `root`.
+TartanAirEntry MakeEntry(const fs::path& root,
+                         const Trajectory& t,
+                         PairKind kind,
+                         TaskKind task,
+                         const fs::path& image0,
+                         const fs::path& image1,
+                         std::vector<fs::path> ground_truth,
+                         uint64_t estimated_bytes) {
+  TartanAirEntry e;
+  e.kind = kind;
+  e.split = t.split;
+  e.image0 = image0;
+  e.image1 = image1;
+  e.planned.task = task;
+  e.planned.source_paths = {RelativeToRoot(root, image0),
+                            RelativeToRoot(root, image1)};
+  for (const fs::path& path : ground_truth) {
+    e.planned.source_paths.push_back(RelativeToRoot(root, path));
+  }
+  e.planned.estimated_bytes = estimated_bytes;
+  return e;
+}
+
+// PNG pair as shipped + float32 flow (8 bytes/px) and its mask.
+constexpr uint64_t kEstimatedBytes = uint64_t{kWidth} * kHeight * 9 + 1200000;
 
 // Posed pairs of one trajectory's left camera, both directions: frames with
 // an image, a depth map and a pose line, scored and selected by
@@ -431,7 +422,6 @@ class TartanAirSource : public EntrySampleSource<TartanAirEntry> {
 void AppendPosedEntries(const fs::path& root,
                         const Trajectory& t,
                         const std::string& prefix,
-                        uint64_t estimated_bytes,
                         std::vector<TartanAirEntry>& entries) {
   const fs::path pose_path = t.dir / "pose_left.txt";
   std::vector<std::string> frames;
@@ -441,9 +431,8 @@ void AppendPosedEntries(const fs::path& root,
     }
   }
   PlannedSample base;
-  base.dataset = std::string(kDataset);
   base.task = TaskKind::kPosed;
-  base.estimated_bytes = estimated_bytes;
+  base.estimated_bytes = kEstimatedBytes;
   std::vector<Rigid3d> cam_from_world;
   try {
     const std::vector<TartanAirPose> poses = ReadTartanAirPoses(pose_path);
@@ -458,23 +447,23 @@ void AppendPosedEntries(const fs::path& root,
     }
   } catch (const FileError& e) {
     // No poses, no posed pair of this trajectory: one reject stands for them.
-    PlannedSample planned = base;
-    planned.key = MakeSampleKey(prefix + "_posed_unreadable");
-    planned.source_paths = {RelativeToRoot(root, pose_path)};
     AppendPlanningRejects(
         entries,
-        {PlanningReject(std::move(planned),
-                        e,
-                        "every posed pair of " + prefix + " (" +
-                            std::to_string(frames.size()) +
-                            " frames) is dropped: its pairs cannot be known "
-                            "without the poses, so this one reject stands "
-                            "for them")});
+        {PosesUnreadableReject(
+            base,
+            prefix + "_posed_unreadable",
+            root,
+            pose_path,
+            e,
+            prefix + " (" + std::to_string(frames.size()) + " frames)")});
     return;
   }
   const Camera camera = TartanAirCamera();
   auto depth_path = [&](int i) {
     return t.dir / "depth_left" / (frames[i] + "_left_depth.npy");
+  };
+  auto image_path = [&](int i) {
+    return t.dir / "image_left" / (frames[i] + "_left.png");
   };
   const PosedPairSelection selection = SelectPosedPairsOfReadableViews(
       static_cast<int>(frames.size()), [&](int i) {
@@ -491,25 +480,20 @@ void AppendPosedEntries(const fs::path& root,
     for (const bool forward : {true, false}) {
       const int i0 = forward ? pair.frame0 : pair.frame1;
       const int i1 = forward ? pair.frame1 : pair.frame0;
-      TartanAirEntry e;
-      e.kind = PairKind::kPosed;
-      e.split = t.split;
-      e.image0 = t.dir / "image_left" / (frames[i0] + "_left.png");
-      e.image1 = t.dir / "image_left" / (frames[i1] + "_left.png");
+      TartanAirEntry e = MakeEntry(root,
+                                   t,
+                                   PairKind::kPosed,
+                                   TaskKind::kPosed,
+                                   image_path(i0),
+                                   image_path(i1),
+                                   {depth_path(i0), depth_path(i1), pose_path},
+                                   kEstimatedBytes);
       e.depth = depth_path(i0);
       e.depth1 = depth_path(i1);
       e.cam1_from_cam0 = cam_from_world[i1] * cam_from_world[i0].Inverse();
       e.covisibility = pair.covisibility;
       e.planned.key = forward ? key_ab : key_ba;
       e.reverse_key = forward ? key_ba : key_ab;
-      e.planned.dataset = std::string(kDataset);
-      e.planned.task = TaskKind::kPosed;
-      e.planned.source_paths = {RelativeToRoot(root, e.image0),
-                                RelativeToRoot(root, e.image1),
-                                RelativeToRoot(root, e.depth),
-                                RelativeToRoot(root, e.depth1),
-                                RelativeToRoot(root, pose_path)};
-      e.planned.estimated_bytes = estimated_bytes;
       entries.push_back(std::move(e));
     }
   }
@@ -522,12 +506,139 @@ void AppendPosedEntries(const fs::path& root,
                                            [&](int i) { return frames[i]; }));
 }
 
-std::unique_ptr<SampleSource> OpenTartanAir(const ReaderOptions& options) {
-  CheckDatasetRoot(options.root, kDataset);
-  const DatasetReader& reader = TartanAirReader();
-  CheckChoice(kDataset, "split", options.split, reader.splits);
-  CheckChoice(kDataset, "pass", options.pass, reader.passes);
-  CheckChoice(kDataset, "camera", options.camera, reader.cameras);
+// Temporal flow: left camera only, as shipped.
+void AppendFlowEntries(const fs::path& root,
+                       const Trajectory& t,
+                       const std::string& prefix,
+                       std::vector<TartanAirEntry>& entries) {
+  const fs::path flow_dir = t.dir / "flow";
+  const auto pairs = ListFlowPairs(flow_dir);
+  const std::set<std::pair<std::string, std::string>> shipped(pairs.begin(),
+                                                              pairs.end());
+  for (const auto& [a, b] : pairs) {
+    const fs::path flow = flow_dir / (a + "_" + b + "_flow.npy");
+    const fs::path mask = flow_dir / (a + "_" + b + "_mask.npy");
+    const bool has_mask = IsRegularFile(mask);
+    std::vector<fs::path> ground_truth = {flow};
+    if (has_mask) ground_truth.push_back(mask);
+    TartanAirEntry e = MakeEntry(root,
+                                 t,
+                                 PairKind::kFlow,
+                                 TaskKind::kFlow,
+                                 t.dir / "image_left" / (a + "_left.png"),
+                                 t.dir / "image_left" / (b + "_left.png"),
+                                 ground_truth,
+                                 kEstimatedBytes);
+    e.flow = flow;
+    if (has_mask) e.mask = mask;
+    e.planned.key = MakeSampleKey(prefix + "_" + a + "_" + b);
+    if (shipped.count({b, a}) > 0) {
+      e.reverse_key = MakeSampleKey(prefix + "_" + b + "_" + a);
+    }
+    entries.push_back(std::move(e));
+  }
+}
+
+std::set<std::string> DepthFrames(const Trajectory& t,
+                                  const std::string& side) {
+  const fs::path dir = t.dir / ("depth_" + side);
+  if (!IsDirectory(dir)) return {};
+  const std::vector<std::string> frames = ListDepthFrames(dir, side);
+  return {frames.begin(), frames.end()};
+}
+
+// Stereo from depth, both references, where both image folders exist.
+void AppendStereoEntries(const fs::path& root,
+                         const Trajectory& t,
+                         const std::string& prefix,
+                         bool want_left,
+                         bool want_right,
+                         std::vector<TartanAirEntry>& entries) {
+  const std::set<std::string> left_frames = DepthFrames(t, "left");
+  const std::set<std::string> right_frames = DepthFrames(t, "right");
+  std::set<std::string> frames = left_frames;
+  frames.insert(right_frames.begin(), right_frames.end());
+  for (const std::string& f : frames) {
+    const fs::path left_image = t.dir / "image_left" / (f + "_left.png");
+    const fs::path right_image = t.dir / "image_right" / (f + "_right.png");
+    const std::string l2r = MakeSampleKey(prefix + "_" + f + "_l2r");
+    const std::string r2l = MakeSampleKey(prefix + "_" + f + "_r2l");
+    const bool has_left = left_frames.count(f) > 0;
+    const bool has_right = right_frames.count(f) > 0;
+    for (const bool left : {true, false}) {
+      if (left ? !(has_left && want_left) : !(has_right && want_right)) {
+        continue;
+      }
+      const fs::path depth =
+          left ? t.dir / "depth_left" / (f + "_left_depth.npy")
+               : t.dir / "depth_right" / (f + "_right_depth.npy");
+      TartanAirEntry e =
+          MakeEntry(root,
+                    t,
+                    left ? PairKind::kLeftToRight : PairKind::kRightToLeft,
+                    TaskKind::kStereo,
+                    left ? left_image : right_image,
+                    left ? right_image : left_image,
+                    {depth},
+                    kEstimatedBytes);
+      e.depth = depth;
+      e.planned.key = left ? l2r : r2l;
+      if (has_left && has_right) e.reverse_key = left ? r2l : l2r;
+      entries.push_back(std::move(e));
+    }
+  }
+}
+
+class TartanAir final : public EntryReader<TartanAirEntry> {
+ public:
+  TartanAir()
+      : EntryReader(ReaderSpec{
+            .name = kDataset,
+            .display_name = "TartanAir",
+            .role = DatasetRole::kTraining,
+            .tasks = {TaskKind::kFlow, TaskKind::kStereo, TaskKind::kPosed},
+            .layout = "<env>/<Easy|Hard>/PNNN: image_left/right PNG, "
+                      "depth_left/right .npy (m), flow .npy + mask (left "
+                      "camera), pose_*.txt (c2w NED)",
+            .docs = "docs/datasets/tartanair.md",
+            .splits = {"Easy", "Hard"},
+            .passes = {},
+            .cameras = {"left", "right"},
+            .cameras_by_name = false,
+            .exclusion_file = false,
+            .split_file = false,
+            .options = {},
+            .synth = &SynthTartanAir,
+        }) {}
+
+ protected:
+  std::vector<TartanAirEntry> Enumerate(
+      const ReaderOptions& options) const override;
+  SampleParts Convert(const TartanAirEntry& entry) const override;
+  nlohmann::json ByteOptions(const ReaderOptions& options) const override;
+};
+
+SampleParts TartanAir::Convert(const TartanAirEntry& entry) const {
+  SampleParts parts;
+  parts.image0 = ReadSampleImage(entry.image0);
+  parts.image1 = ReadSampleImage(entry.image1);
+  if (entry.kind == PairKind::kFlow) {
+    ReadFlowParts(entry, parts);
+  } else if (entry.kind == PairKind::kPosed) {
+    ReadPosedParts(entry, parts);
+  } else {
+    ReadStereoParts(entry, parts);
+  }
+  parts.split = entry.split;
+  parts.reverse_key = entry.reverse_key;
+  parts.meta["camera_model"] = "pinhole";
+  parts.meta["K0"] = IntrinsicsJson();
+  parts.meta["K1"] = IntrinsicsJson();
+  return parts;
+}
+
+std::vector<TartanAirEntry> TartanAir::Enumerate(
+    const ReaderOptions& options) const {
   const fs::path& root = options.root;
   const std::vector<Trajectory> trajectories = FindTrajectories(root);
   if (trajectories.empty()) {
@@ -539,7 +650,6 @@ std::unique_ptr<SampleSource> OpenTartanAir(const ReaderOptions& options) {
   std::map<std::string, fs::path> seen;  // key prefix -> folder
   const bool want_left = options.camera.empty() || options.camera == "left";
   const bool want_right = options.camera.empty() || options.camera == "right";
-  const uint64_t flow_bytes = uint64_t{kWidth} * kHeight * 9 + 1200000;
   std::vector<TartanAirEntry> entries;
   for (const Trajectory& t : trajectories) {
     if (!options.split.empty() && options.split != t.split) continue;
@@ -552,90 +662,21 @@ std::unique_ptr<SampleSource> OpenTartanAir(const ReaderOptions& options) {
                           previous->second.string() +
                           "; keep one copy under the root");
     }
-    auto relative = [&](const fs::path& path) {
-      return RelativeToRoot(root, path);
-    };
-    // Temporal flow: left camera only, as shipped.
-    const fs::path flow_dir = t.dir / "flow";
     if (options.WantsTask(TaskKind::kFlow) && want_left &&
-        IsDirectory(flow_dir)) {
-      const auto pairs = ListFlowPairs(flow_dir);
-      const std::set<std::pair<std::string, std::string>> shipped(pairs.begin(),
-                                                                  pairs.end());
-      for (const auto& [a, b] : pairs) {
-        TartanAirEntry e;
-        e.kind = PairKind::kFlow;
-        e.split = t.split;
-        e.image0 = t.dir / "image_left" / (a + "_left.png");
-        e.image1 = t.dir / "image_left" / (b + "_left.png");
-        e.flow = flow_dir / (a + "_" + b + "_flow.npy");
-        const fs::path mask = flow_dir / (a + "_" + b + "_mask.npy");
-        if (IsRegularFile(mask)) e.mask = mask;
-        e.planned.key = MakeSampleKey(prefix + "_" + a + "_" + b);
-        e.planned.dataset = std::string(kDataset);
-        e.planned.task = TaskKind::kFlow;
-        e.planned.source_paths = {
-            relative(e.image0), relative(e.image1), relative(e.flow)};
-        if (!e.mask.empty()) e.planned.source_paths.push_back(relative(mask));
-        e.planned.estimated_bytes = flow_bytes;
-        if (shipped.count({b, a}) > 0) {
-          e.reverse_key = MakeSampleKey(prefix + "_" + b + "_" + a);
-        }
-        entries.push_back(std::move(e));
-      }
+        IsDirectory(t.dir / "flow")) {
+      AppendFlowEntries(root, t, prefix, entries);
     }
     // Posed pairs of the left camera: depth_left + pose_left.txt, chosen by
     // covisibility (core/pair_selection.h defaults, DESIGN.md §5).
     if (options.WantsTask(TaskKind::kPosed) && want_left &&
         IsDirectory(t.dir / "depth_left") &&
         IsRegularFile(t.dir / "pose_left.txt")) {
-      AppendPosedEntries(root, t, prefix, flow_bytes, entries);
+      AppendPosedEntries(root, t, prefix, entries);
     }
-    // Stereo from depth, both references, where both image folders exist.
-    if (!options.WantsTask(TaskKind::kStereo) ||
-        !IsDirectory(t.dir / "image_left") ||
-        !IsDirectory(t.dir / "image_right")) {
-      continue;
-    }
-    std::set<std::string> left_frames, right_frames;
-    if (IsDirectory(t.dir / "depth_left")) {
-      for (const std::string& f : ListDepthFrames(t.dir / "depth_left", "left"))
-        left_frames.insert(f);
-    }
-    if (IsDirectory(t.dir / "depth_right")) {
-      for (const std::string& f :
-           ListDepthFrames(t.dir / "depth_right", "right"))
-        right_frames.insert(f);
-    }
-    std::set<std::string> frames = left_frames;
-    frames.insert(right_frames.begin(), right_frames.end());
-    for (const std::string& f : frames) {
-      const fs::path left_image = t.dir / "image_left" / (f + "_left.png");
-      const fs::path right_image = t.dir / "image_right" / (f + "_right.png");
-      const std::string l2r = MakeSampleKey(prefix + "_" + f + "_l2r");
-      const std::string r2l = MakeSampleKey(prefix + "_" + f + "_r2l");
-      const bool has_left = left_frames.count(f) > 0;
-      const bool has_right = right_frames.count(f) > 0;
-      for (const bool left : {true, false}) {
-        if (left ? !(has_left && want_left) : !(has_right && want_right)) {
-          continue;
-        }
-        TartanAirEntry e;
-        e.kind = left ? PairKind::kLeftToRight : PairKind::kRightToLeft;
-        e.split = t.split;
-        e.image0 = left ? left_image : right_image;
-        e.image1 = left ? right_image : left_image;
-        e.depth = left ? t.dir / "depth_left" / (f + "_left_depth.npy")
-                       : t.dir / "depth_right" / (f + "_right_depth.npy");
-        e.planned.key = left ? l2r : r2l;
-        e.planned.dataset = std::string(kDataset);
-        e.planned.task = TaskKind::kStereo;
-        e.planned.source_paths = {
-            relative(e.image0), relative(e.image1), relative(e.depth)};
-        e.planned.estimated_bytes = flow_bytes;
-        if (has_left && has_right) e.reverse_key = left ? r2l : l2r;
-        entries.push_back(std::move(e));
-      }
+    if (options.WantsTask(TaskKind::kStereo) &&
+        IsDirectory(t.dir / "image_left") &&
+        IsDirectory(t.dir / "image_right")) {
+      AppendStereoEntries(root, t, prefix, want_left, want_right, entries);
     }
   }
   if (entries.empty()) {
@@ -644,189 +685,26 @@ std::unique_ptr<SampleSource> OpenTartanAir(const ReaderOptions& options) {
                     "and camera (flow needs flow/*_flow.npy; stereo needs "
                     "image_left/, image_right/ and depth_<side>/)");
   }
-  ApplyLimit(entries, options.limit);
+  return entries;
+}
+
+nlohmann::json TartanAir::ByteOptions(const ReaderOptions& options) const {
   nlohmann::json tasks = nlohmann::json::array();
-  for (const TaskKind kind :
-       {TaskKind::kFlow, TaskKind::kStereo, TaskKind::kPosed}) {
+  for (const TaskKind kind : spec().tasks) {
     if (options.WantsTask(kind)) tasks.push_back(TaskKindName(kind));
   }
-  const PairSelectionOptions selection;
-  nlohmann::json byte_options = {
+  return {
       {"tasks", tasks},
       {"split", options.split},
       {"camera", options.camera},
-      {"posed",
-       {{"window", selection.window},
-        {"min_covisibility", selection.min_covisibility},
-        {"max_covisibility", selection.max_covisibility},
-        {"pairs_per_frame", selection.pairs_per_frame},
-        {"occlusion_threshold", kPosedOcclusionThreshold}}},
+      {"posed", PosedSelectionByteOptions(kPosedOcclusionThreshold)},
   };
-  return std::make_unique<TartanAirSource>(
-      root, std::move(entries), std::move(byte_options));
-}
-
-// ---------------------------------------------------------------------------
-// Synthetic generator.
-
-// One pose line: position and scalar-last orientation of the camera in the
-// world frame (c2w) with NED camera axes, printed as numpy.savetxt does.
-std::string PoseLine(const Rigid3d& cam_from_world) {
-  const Rigid3d world_from_cam = cam_from_world.Inverse();
-  // X_opencv = S X_ned, so world_from_ned = world_from_opencv * S.
-  const Matrix3d rotation =
-      world_from_cam.rotation * OpenCVFromCameraAxes(CameraAxes::kNED);
-  const Eigen::Quaterniond q(rotation);
-  const double values[7] = {world_from_cam.translation.x(),
-                            world_from_cam.translation.y(),
-                            world_from_cam.translation.z(),
-                            q.x(),
-                            q.y(),
-                            q.z(),
-                            q.w()};
-  std::string line;
-  char buffer[64];
-  for (int i = 0; i < 7; ++i) {
-    std::snprintf(buffer, sizeof(buffer), "%.18e", values[i]);
-    if (i > 0) line += ' ';
-    line += buffer;
-  }
-  return line + "\n";
-}
-
-void WriteText(const fs::path& path, const std::string& text) {
-  WriteFileBytes(path, AsBytes(text));
-}
-
-void WriteDepth(const fs::path& path, const cv::Mat& rendered_depth) {
-  cv::Mat depth = rendered_depth.clone();
-  for (int y = 0; y < depth.rows; ++y) {
-    float* z = depth.ptr<float>(y);
-    for (int x = 0; x < depth.cols; ++x) {
-      if (!std::isfinite(z[x])) z[x] = kSkyDepth;
-    }
-  }
-  WriteNpy(path, ArrayFromMat(depth));
-}
-
-std::string Frame(int f) {
-  char buffer[16];
-  std::snprintf(buffer, sizeof(buffer), "%06d", f);
-  return buffer;
 }
 
 }  // namespace
 
-SynthTrajectoryOptions TartanAirSynthMotion() {
-  SynthTrajectoryOptions motion;
-  motion.step = 0.25;
-  motion.turn_degrees = 2.0;
-  return motion;
-}
-
-namespace {
-
-void SynthTartanAir(const SynthOptions& options) {
-  if (options.sequences < 1 || options.frames < 2) {
-    throw std::invalid_argument(
-        "synth tartanair needs at least 1 sequence and 2 frames");
-  }
-  const Scene scene = MakeSynthScene(options.seed);
-  PinholeCamera camera;
-  camera.width = kWidth;
-  camera.height = kHeight;
-  camera.fx = camera.fy = kFocal;
-  camera.cx = kCx;
-  camera.cy = kCy;
-  SynthFrames frames_written(options,
-                             static_cast<uint64_t>(options.sequences) *
-                                 static_cast<uint64_t>(options.frames));
-  for (int s = 0; s < options.sequences; ++s) {
-    // Even sequences go to Easy/, odd ones to Hard/, so both splits exist.
-    const fs::path dir = options.out / "raycastdemo" /
-                         (s % 2 == 0 ? "Easy" : "Hard") /
-                         ("P" + Frame(s / 2).substr(3));
-    for (const char* sub :
-         {"image_left", "image_right", "depth_left", "depth_right", "flow"}) {
-      fs::create_directories(dir / sub);
-    }
-    // Steps of 0.25 m and 2 degrees: flows of tens of pixels as in
-    // TartanAir, and frames far enough apart that posed pairs have
-    // covisibility inside the default range [0.4, 0.95].
-    const std::vector<Rigid3d> poses = SynthTrajectory(
-        options.seed, s, options.frames, TartanAirSynthMotion());
-    std::string pose_left, pose_right;
-    std::vector<RayCastCamera> lefts;
-    for (int f = 0; f < options.frames; ++f) {
-      StereoRig rig;
-      rig.camera = camera;
-      rig.left_from_world = poses[f];
-      rig.baseline = kBaseline;
-      const RayCastCamera left = rig.Left();
-      const RayCastCamera right = rig.Right();
-      const RenderResult left_render = Render(scene, left);
-      const RenderResult right_render = Render(scene, right);
-      const std::string name = Frame(f);
-      WriteFileBytes(dir / "image_left" / (name + "_left.png"),
-                     EncodePng(left_render.image));
-      WriteFileBytes(dir / "image_right" / (name + "_right.png"),
-                     EncodePng(right_render.image));
-      WriteDepth(dir / "depth_left" / (name + "_left_depth.npy"),
-                 left_render.depth);
-      WriteDepth(dir / "depth_right" / (name + "_right_depth.npy"),
-                 right_render.depth);
-      pose_left += PoseLine(left.cam_from_world());
-      pose_right += PoseLine(right.cam_from_world());
-      lefts.push_back(left);
-      frames_written.Written();
-    }
-    WriteText(dir / "pose_left.txt", pose_left);
-    WriteText(dir / "pose_right.txt", pose_right);
-    // Flow i -> i + 1 of the left camera: dense geometric flow wherever the
-    // surface point lies in front of camera 1 (TartanAir computes it from
-    // depth and pose everywhere), and the mask codes of the authors'
-    // generator for what it marks.
-    for (int f = 0; f + 1 < options.frames; ++f) {
-      const CorrespondenceResult gt =
-          Correspondence(scene, lefts[f], lefts[f + 1]);
-      cv::Mat flow;
-      gt.flow.convertTo(flow, CV_32FC2);
-      cv::Mat mask(flow.size(), CV_8UC1);
-      for (int y = 0; y < mask.rows; ++y) {
-        const uint8_t* status = gt.status.ptr<uint8_t>(y);
-        uint8_t* code = mask.ptr<uint8_t>(y);
-        for (int x = 0; x < mask.cols; ++x) {
-          switch (static_cast<CorrespondenceStatus>(status[x])) {
-            case CorrespondenceStatus::kValid:
-              code[x] = kMaskValid;
-              break;
-            case CorrespondenceStatus::kOccluded:
-              code[x] = kMaskCrossOcclusion;
-              break;
-            default:  // out of view, behind camera 1, no surface
-              code[x] = kMaskOutOfView;
-              break;
-          }
-        }
-      }
-      const std::string base = Frame(f) + "_" + Frame(f + 1);
-      WriteNpy(dir / "flow" / (base + "_flow.npy"), ArrayFromMat(flow));
-      WriteNpy(dir / "flow" / (base + "_mask.npy"), ArrayFromMat(mask));
-    }
-  }
-}
-
-}  // namespace
-
-const DatasetReader& TartanAirReader() {
-  static const DatasetReader reader{
-      OpenTartanAir,
-      SynthTartanAir,
-      {"Easy", "Hard"},
-      {},
-      {"left", "right"},
-      "docs/datasets/tartanair.md",
-      {TaskKind::kFlow, TaskKind::kStereo, TaskKind::kPosed}};
+const Reader& TartanAirReader() {
+  static const TartanAir reader;
   return reader;
 }
 

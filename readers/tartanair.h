@@ -1,17 +1,12 @@
 #pragma once
 
-// TartanAir: reader of the native layout and its synthetic generator
-// (docs/datasets/tartanair.md).
+// TartanAir: reader of the native layout (docs/datasets/tartanair.md; its
+// synthetic generator: synth/tartanair.h).
 
-#include "readers/legacy_reader.h"
-#include "synth/synth_scene.h"
+#include "readers/reader.h"
 
 namespace panconvert {
 
-const DatasetReader& TartanAirReader();
-
-// The camera motion `synth tartanair` uses between frames (0.25 m and 2
-// degrees per frame), for tests that recompute the exact trajectory.
-SynthTrajectoryOptions TartanAirSynthMotion();
+const Reader& TartanAirReader();
 
 }  // namespace panconvert

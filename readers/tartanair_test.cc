@@ -8,6 +8,7 @@
 #include "formats/test_util.h"
 #include "synth/ray_caster.h"
 #include "synth/synth_scene.h"
+#include "synth/tartanair.h"
 
 #include <gtest/gtest.h>
 
@@ -118,7 +119,7 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
   options.split = split;
   options.camera = camera;
   options.limit = limit;
-  return TartanAirReader().open(options);
+  return TartanAirReader().Open(options);
 }
 
 constexpr uint64_t kSeed = 11;
@@ -137,7 +138,7 @@ class SharedSynth {
     synth.seed = kSeed;
     synth.sequences = 2;
     synth.frames = 3;
-    TartanAirReader().synth(synth);
+    TartanAirReader().Synth(synth);
   }
   ~SharedSynth() {
     std::error_code error;
@@ -474,7 +475,7 @@ TEST_F(TartanAir, EnumeratesKeysSplitsCamerasAndLimits) {
   ReaderOptions pass;
   pass.root = root;
   pass.pass = "clean";
-  EXPECT_THROW(TartanAirReader().open(pass), std::invalid_argument);
+  EXPECT_THROW(TartanAirReader().Open(pass), std::invalid_argument);
 
   // A shipped reverse flow file is paired by reverse_key.
   const fs::path flow = root / kTrajectory / "flow";

@@ -16,7 +16,9 @@ panconvert_add_library(panconvert_synth
 # optimised; the GCC build tests it as it is (ray_caster_test).
 # One generator per dataset (or family of datasets sharing a layout).
 set(PANCONVERT_SYNTH_GENERATORS
-  eth3d)
+  eth3d
+  sceneflow
+  tartanair)
 foreach(name ${PANCONVERT_SYNTH_GENERATORS})
   target_sources(panconvert_synth PRIVATE ${name}.h ${name}.cc)
 endforeach()
