@@ -27,6 +27,8 @@ set(PANCONVERT_DATASET_READERS
 foreach(name ${PANCONVERT_DATASET_READERS})
   target_sources(panconvert_readers PRIVATE ${name}.h ${name}.cc)
 endforeach()
+# The SceneFlow layout shared by its two readers.
+target_sources(panconvert_readers PRIVATE sceneflow_layout.h sceneflow_layout.cc)
 
 if(PANCONVERT_TESTS)
   foreach(name registry reader planning_rejects reader_conformance

@@ -8,6 +8,7 @@
 #include "formats/file_error.h"
 #include "formats/image.h"
 #include "formats/pfm.h"
+#include "readers/sceneflow_layout.h"
 #include "synth/sceneflow.h"
 
 #include <opencv2/imgcodecs.hpp>
@@ -31,21 +32,15 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// How a SceneFlow subset nests its scenes below frames_*pass/, disparity/ and
-// optical_flow/.
-enum class SceneNesting {
-  kSplitLetterSequence,  // FlyingThings3D: {TRAIN,TEST}/{A,B,C}/NNNN
-  kSceneName,            // Monkaa: <scene>
-};
-
-struct SceneFlowLayout {
-  std::string_view dataset;  // registry name
-  SceneNesting nesting;
-  bool has_exclusion_list;  // all_unused_files.txt (FlyingThings3D only)
-  // What synth writes: the first frame number of a sequence (FlyingThings3D
-  // ships frames 0006-0015, Monkaa starts at 0000).
-  int synth_first_frame;
-};
+using sceneflow::ExclusionList;
+using sceneflow::IsDigits;
+using sceneflow::ListFrames;
+using sceneflow::ListScenes;
+using sceneflow::NeighbourFrame;
+using sceneflow::ReadExclusionList;
+using sceneflow::SceneDir;
+using sceneflow::SceneFlowLayout;
+using sceneflow::SceneNesting;
 
 constexpr SceneFlowLayout kFlyingThings3D{
     "flyingthings3d", SceneNesting::kSplitLetterSequence, true, 6};
@@ -74,14 +69,6 @@ constexpr std::string_view kCameraDataName = "camera_data.txt";
 // (DESIGN.md §2).
 constexpr double kPosedOcclusionThreshold = 0.01;
 
-// One scene: its path below frames_<pass>pass/ ("TRAIN/A/0000" or
-// "<scene>"), the split it belongs to and the key parts naming it.
-struct SceneDir {
-  std::string relative;
-  std::string split;      // "train" / "test"
-  std::string key_parts;  // "train_a_0000" / "<scene>"
-};
-
 enum class SampleKind { kTemporalFlow, kStereo, kPosed };
 
 struct SceneFlowEntry {
@@ -103,159 +90,14 @@ struct SceneFlowEntry {
   std::string reverse_key;
 };
 
-std::string ToLower(std::string text) {
-  for (char& c : text) {
-    if (c >= 'A' && c <= 'Z') c = static_cast<char>(c - 'A' + 'a');
-  }
-  return text;
-}
-
-bool IsDigits(std::string_view text) {
-  return !text.empty() && std::all_of(text.begin(), text.end(), [](char c) {
-    return c >= '0' && c <= '9';
-  });
-}
-
 uint64_t FileSizeOrZero(const fs::path& path) {
   std::error_code error;
   const uintmax_t size = fs::file_size(path, error);
   return error ? 0 : static_cast<uint64_t>(size);
 }
 
-// Frame `frame` moved by `delta`, zero-padded to the same width ("0015" + 1
-// = "0016"); empty when it would become negative or `frame` is not a frame
-// number.
-std::string NeighbourFrame(const std::string& frame, int delta) {
-  // Frame names are short digit strings; a longer one is no frame of ours.
-  if (!IsDigits(frame) || frame.size() > 9) return {};
-  const long value = std::stol(frame) + delta;
-  if (value < 0) return {};
-  std::string text = std::to_string(value);
-  if (text.size() < frame.size()) {
-    text.insert(0, frame.size() - text.size(), '0');
-  }
-  return text;
-}
-
 std::string OtherCamera(const std::string& camera) {
   return camera == "left" ? "right" : "left";
-}
-
-// The frames shipped as PNG in one camera folder ("0006.png" -> "0006").
-// Other files (the WebP release's .webp, stray files) are not frames of this
-// reader.
-std::set<std::string> ListFrames(const fs::path& dir) {
-  std::set<std::string> frames;
-  if (!IsDirectory(dir)) return frames;
-  for (const fs::path& path : ListDirectory(dir)) {
-    const std::string name = path.filename().string();
-    if (name.size() > 4 && name.compare(name.size() - 4, 4, ".png") == 0 &&
-        IsDigits(std::string_view(name).substr(0, name.size() - 4))) {
-      frames.insert(name.substr(0, name.size() - 4));
-    }
-  }
-  return frames;
-}
-
-// ---------------------------------------------------------------------------
-// The authors' exclusion list (lmb-freiburg/flownet2#154): one image per
-// line, relative to frames_<pass>pass/, e.g. "TRAIN/A/0004/left/0006.png".
-
-struct ExclusionList {
-  bool used = false;
-  std::string sha256;
-  std::set<std::string> images;  // "TRAIN/A/0004/left/0006"
-};
-
-ExclusionList ReadExclusionList(const fs::path& path) {
-  const Bytes bytes = ReadFileBytes(path);
-  const std::string text(bytes.begin(), bytes.end());
-  ExclusionList list;
-  list.used = true;
-  list.sha256 = Sha256Hex(text);
-  size_t begin = 0;
-  int line_number = 0;
-  while (begin < text.size()) {
-    size_t end = text.find('\n', begin);
-    if (end == std::string::npos) end = text.size();
-    std::string line = text.substr(begin, end - begin);
-    begin = end + 1;
-    ++line_number;
-    while (!line.empty() &&
-           (line.back() == '\r' || line.back() == ' ' || line.back() == '\t')) {
-      line.pop_back();
-    }
-    size_t first = 0;
-    while (first < line.size() && (line[first] == ' ' || line[first] == '\t')) {
-      ++first;
-    }
-    line.erase(0, first);
-    if (line.empty() || line[0] == '#') continue;
-    std::vector<std::string> parts;
-    size_t part_begin = 0;
-    while (true) {
-      const size_t slash = line.find('/', part_begin);
-      parts.push_back(line.substr(part_begin, slash - part_begin));
-      if (slash == std::string::npos) break;
-      part_begin = slash + 1;
-    }
-    const bool ok =
-        parts.size() == 5 && (parts[0] == "TRAIN" || parts[0] == "TEST") &&
-        !parts[1].empty() && IsDigits(parts[2]) &&
-        (parts[3] == "left" || parts[3] == "right") && parts[4].size() > 4 &&
-        parts[4].compare(parts[4].size() - 4, 4, ".png") == 0 &&
-        IsDigits(std::string_view(parts[4]).substr(0, parts[4].size() - 4));
-    if (!ok) {
-      throw FileError(path,
-                      "line " + std::to_string(line_number) + " '" + line +
-                          "' is not an image path of the form "
-                          "TRAIN/A/0004/left/0006.png");
-    }
-    list.images.insert(line.substr(0, line.size() - 4));
-  }
-  return list;
-}
-
-// ---------------------------------------------------------------------------
-// Enumeration.
-
-std::vector<SceneDir> ListScenes(const SceneFlowLayout& layout,
-                                 const fs::path& frames_root,
-                                 const std::string& split) {
-  std::vector<SceneDir> scenes;
-  auto is_dir = [&](const fs::path& path) { return IsDirectory(path); };
-  if (layout.nesting == SceneNesting::kSceneName) {
-    for (const fs::path& scene : ListDirectory(frames_root)) {
-      if (!is_dir(scene)) continue;
-      const std::string name = scene.filename().string();
-      scenes.push_back({name, "train", name});
-    }
-    return scenes;
-  }
-  for (const std::string folder : {"TEST", "TRAIN"}) {
-    const std::string split_name = ToLower(folder);
-    if (!split.empty() && split != split_name) continue;
-    const fs::path split_dir = frames_root / folder;
-    if (!is_dir(split_dir)) continue;
-    for (const fs::path& letter : ListDirectory(split_dir)) {
-      if (!is_dir(letter)) continue;
-      for (const fs::path& sequence : ListDirectory(letter)) {
-        if (!is_dir(sequence)) continue;
-        const std::string letter_name = letter.filename().string();
-        const std::string sequence_name = sequence.filename().string();
-        scenes.push_back(
-            {folder + "/" + letter_name + "/" + sequence_name,
-             split_name,
-             split_name + "_" + letter_name + "_" + sequence_name});
-      }
-    }
-  }
-  // Sorted by relative path (byte order), like every listing.
-  std::sort(
-      scenes.begin(), scenes.end(), [](const SceneDir& a, const SceneDir& b) {
-        return a.relative < b.relative;
-      });
-  return scenes;
 }
 
 struct EnumerationCounts {
