@@ -416,6 +416,23 @@ TartanAirEntry MakeEntry(const fs::path& root,
 // PNG pair as shipped + float32 flow (8 bytes/px) and its mask.
 constexpr uint64_t kEstimatedBytes = uint64_t{kWidth} * kHeight * 9 + 1200000;
 
+// The pose of each of `frames` (line = frame number) in pose_left.txt.
+std::vector<Rigid3d> CamFromWorldOfFrames(
+    const fs::path& pose_path, const std::vector<std::string>& frames) {
+  const std::vector<TartanAirPose> poses = ReadTartanAirPoses(pose_path);
+  std::vector<Rigid3d> cam_from_world;
+  for (const std::string& f : frames) {
+    const size_t index = std::stoul(f);
+    if (index >= poses.size()) {
+      throw FileError(pose_path,
+                      "has " + std::to_string(poses.size()) +
+                          " poses but frame " + f + " has a depth map");
+    }
+    cam_from_world.push_back(poses[index].CamFromWorld());
+  }
+  return cam_from_world;
+}
+
 // Posed pairs of one trajectory's left camera, both directions: frames with
 // an image, a depth map and a pose line, scored and selected by
 // SelectPosedPairs (reads each depth map once, downsampled).
@@ -435,16 +452,7 @@ void AppendPosedEntries(const fs::path& root,
   base.estimated_bytes = kEstimatedBytes;
   std::vector<Rigid3d> cam_from_world;
   try {
-    const std::vector<TartanAirPose> poses = ReadTartanAirPoses(pose_path);
-    for (const std::string& f : frames) {
-      const size_t index = std::stoul(f);
-      if (index >= poses.size()) {
-        throw FileError(pose_path,
-                        "has " + std::to_string(poses.size()) +
-                            " poses but frame " + f + " has a depth map");
-      }
-      cam_from_world.push_back(poses[index].CamFromWorld());
-    }
+    cam_from_world = CamFromWorldOfFrames(pose_path, frames);
   } catch (const FileError& e) {
     // No poses, no posed pair of this trajectory: one reject stands for them.
     AppendPlanningRejects(
