@@ -32,6 +32,8 @@ endforeach()
 # Hypersim's trajectories and pair selection, beside its reader.
 target_sources(panconvert_readers PRIVATE
   hypersim_trajectories.h hypersim_trajectories.cc)
+# The SceneFlow layout shared by its two readers.
+target_sources(panconvert_readers PRIVATE sceneflow_layout.h sceneflow_layout.cc)
 
 if(PANCONVERT_TESTS)
   foreach(name registry reader planning_rejects reader_conformance

@@ -212,40 +212,6 @@ class SourcePath {
 // by the pipeline.
 void RecordFlowBound(Sample& sample);
 
-// ---------------------------------------------------------------------------
-// A SampleSource over a vector of reader-specific entries. Entry must have a
-// member `PlannedSample planned`; the reader implements ConvertEntry.
-
-template <typename Entry>
-class EntrySampleSource : public SampleSource {
- public:
-  EntrySampleSource(std::vector<Entry> entries, nlohmann::json byte_options)
-      : entries_(std::move(entries)), byte_options_(std::move(byte_options)) {}
-
-  size_t NumSamples() const override { return entries_.size(); }
-  PlannedSample Describe(size_t i) const override {
-    return entries_.at(i).planned;
-  }
-  // A planned reject (PlanningReject) throws its recorded error.
-  Sample Convert(size_t i) const override {
-    const Entry& entry = entries_.at(i);
-    if (entry.planned.planning_error) throw *entry.planned.planning_error;
-    Sample sample = ConvertEntry(entry);
-    RecordFlowBound(sample);
-    return sample;
-  }
-  nlohmann::json ByteOptions() const override { return byte_options_; }
-
-  const std::vector<Entry>& entries() const { return entries_; }
-
- protected:
-  virtual Sample ConvertEntry(const Entry& entry) const = 0;
-
- private:
-  std::vector<Entry> entries_;
-  nlohmann::json byte_options_;
-};
-
 // Keeps the first `limit` entries (0 = all).
 template <typename Entry>
 void ApplyLimit(std::vector<Entry>& entries, uint64_t limit) {
@@ -275,7 +241,7 @@ PlannedSample PlanningReject(PlannedSample planned,
                              std::string_view consequence = {});
 
 // Appends one reader entry per planned reject (a default Entry whose planned
-// is the reject; EntrySampleSource never hands it to ConvertEntry).
+// is the reject; EntryReader never hands it to Convert).
 template <typename Entry>
 void AppendPlanningRejects(std::vector<Entry>& entries,
                            std::vector<PlannedSample> rejects) {
@@ -312,6 +278,18 @@ void RejectEntriesFrom(std::vector<Entry>& entries,
     entries[i].planned = PlanningReject(std::move(planned), error, consequence);
   }
 }
+
+// The one planned reject that stands for every posed pair of a sequence
+// whose pose file cannot be read (its pairs cannot be known without the
+// poses): `base` (dataset, task, group, estimated_bytes) keyed
+// MakeSampleKey(key), `pose_file` (relative to `root`) as its source path,
+// the reason saying that every posed pair of `sequence` is dropped.
+PlannedSample PosesUnreadableReject(PlannedSample base,
+                                    const std::string& key,
+                                    const std::filesystem::path& root,
+                                    const std::filesystem::path& pose_file,
+                                    const FileError& error,
+                                    std::string_view sequence);
 
 // A view that pair selection could not read: its load threw `error`.
 struct DroppedView {
@@ -479,6 +457,11 @@ Sample AssembleSample(const PlannedSample& planned, SampleParts parts);
 nlohmann::json DefaultByteOptions(const ReaderSpec& spec,
                                   const ReaderOptions& options);
 
+// The "posed" byte options of a reader whose posed pairs SelectPosedPairs
+// chooses with its defaults (window, covisibility range, pairs per frame)
+// and whose flow by reprojection uses `occlusion_threshold`.
+nlohmann::json PosedSelectionByteOptions(double occlusion_threshold);
+
 // FileError naming options.root: it holds no sample of the reader, whose
 // layout the reason quotes.
 FileError EmptyEnumerationError(const ReaderSpec& spec,
@@ -503,6 +486,17 @@ class EntryReader : public Reader {
   // Recorded in plan.json and index.json (SampleSource::ByteOptions).
   virtual nlohmann::json ByteOptions(const ReaderOptions& options) const {
     return DefaultByteOptions(spec(), options);
+  }
+  // What the byte options record of the enumeration itself (how many
+  // samples an exclusion list removed), which `options` alone cannot say.
+  struct Enumeration {
+    std::vector<Entry> entries;
+    // Merged over ByteOptions(options), key by key.
+    nlohmann::json byte_facts = nlohmann::json::object();
+  };
+  // Enumerate(options) with no facts; a reader with facts overrides this.
+  virtual Enumeration EnumerateWithFacts(const ReaderOptions& options) const {
+    return {Enumerate(options), nlohmann::json::object()};
   }
 
  private:
@@ -532,14 +526,15 @@ class EntryReader : public Reader {
   };
 
   std::unique_ptr<SampleSource> Plan(const ReaderOptions& options) const final {
-    std::vector<Entry> entries = Enumerate(options);
+    Enumeration enumeration = EnumerateWithFacts(options);
+    std::vector<Entry>& entries = enumeration.entries;
     if (entries.empty()) throw EmptyEnumerationError(spec(), options);
-    if (options.limit > 0 && entries.size() > options.limit) {
-      entries.resize(options.limit);
-    }
+    ApplyLimit(entries, options.limit);
     for (Entry& entry : entries) entry.planned.dataset = std::string(name());
+    nlohmann::json byte_options = ByteOptions(options);
+    byte_options.update(enumeration.byte_facts);
     return std::make_unique<Source>(
-        *this, std::move(entries), ByteOptions(options));
+        *this, std::move(entries), std::move(byte_options));
   }
 };
 

@@ -81,15 +81,6 @@ const std::map<std::string, std::string>& SelfContainedFiles() {
   return files;
 }
 
-// Readers that find a sample by its first image: when that file is missing
-// the sample is not enumerated and no reject names it (the other samples
-// must still convert). A known gap, asserted as it is so that the fix of a
-// reader removes its line here.
-const std::set<std::string>& FoundByFirstImage() {
-  static const std::set<std::string> datasets = {"flyingthings3d", "monkaa"};
-  return datasets;
-}
-
 // Samples of each task checked by warping.
 constexpr uint64_t kValidatedPerTask = 1;
 
@@ -367,11 +358,7 @@ void ReaderConformance::ExpectDamageNamed(Damage damage) {
   }
   const bool traceless =
       damage == Damage::kRemoved && SelfContainedFiles().count(dataset()) > 0;
-  if (damage == Damage::kRemoved && FoundByFirstImage().count(dataset()) > 0) {
-    EXPECT_EQ(naming, 0u) << dataset() << " now rejects a sample whose first "
-                          << "image is missing: remove it from "
-                          << "FoundByFirstImage()";
-  } else if (!traceless) {
+  if (!traceless) {
     EXPECT_GE(naming, 1u) << "no reject names " << file
                           << "; rejects:" << reasons;
   }

@@ -450,17 +450,41 @@ TEST(DatasetReader, PlanningRejectsThrowTheirRecordedError) {
   struct Entry {
     PlannedSample planned;
   };
-  class Source : public EntrySampleSource<Entry> {
+  // A reader whose enumeration is a fixed list and whose samples are all
+  // zero flow at 3x4.
+  class ListReader final : public EntryReader<Entry> {
    public:
-    using EntrySampleSource::EntrySampleSource;
+    explicit ListReader(std::vector<Entry> entries)
+        : EntryReader(ReaderSpec{.name = "list",
+                                 .display_name = "List",
+                                 .role = DatasetRole::kTraining,
+                                 .tasks = {TaskKind::kFlow},
+                                 .layout = "a list",
+                                 .docs = "",
+                                 .splits = {},
+                                 .passes = {},
+                                 .cameras = {},
+                                 .cameras_by_name = false,
+                                 .exclusion_file = false,
+                                 .split_file = false,
+                                 .options = {},
+                                 .synth = nullptr}),
+          entries_(std::move(entries)) {}
 
    protected:
-    Sample ConvertEntry(const Entry& entry) const override {
-      Sample sample;
-      sample.key = entry.planned.key;
-      sample.flow.flow = cv::Mat(4, 3, CV_32FC2, cv::Scalar(0.0f, 0.0f));
-      return sample;
+    std::vector<Entry> Enumerate(const ReaderOptions&) const override {
+      return entries_;
     }
+    SampleParts Convert(const Entry&) const override {
+      SampleParts parts;
+      parts.flow.flow = cv::Mat(4, 3, CV_32FC2, cv::Scalar(0.0f, 0.0f));
+      parts.flow.valid = cv::Mat(4, 3, CV_8UC1, cv::Scalar(255));
+      parts.image0.size = parts.image1.size = cv::Size(3, 4);
+      return parts;
+    }
+
+   private:
+    std::vector<Entry> entries_;
   };
   std::vector<Entry> entries(3);
   entries[0].planned.key = "a";
@@ -473,25 +497,27 @@ TEST(DatasetReader, PlanningRejectsThrowTheirRecordedError) {
   AppendPlanningRejects(
       entries,
       {PlanningReject(lost, FileError("x/pose.txt", "truncated"), "lost")});
-  const std::vector<Entry> copy = entries;
-  const Source source(std::move(entries), nlohmann::json::object());
-  const Sample a = source.Convert(0);
-  EXPECT_EQ(a.meta["flow_bound_px"], 8.0);
-  EXPECT_EQ(a.meta["flow_bound_invalidated"], 0);
-  EXPECT_NO_THROW(source.Convert(1));
-  testing::ExpectFileError([&] { source.Convert(2); }, "x/calib.txt", "bad");
-  EXPECT_EQ(source.Describe(2).key, "c");
-  EXPECT_EQ(source.Describe(2).source_paths,
-            std::vector<std::string>{"calib.txt"});
-  testing::ExpectFileError(
-      [&] { source.Convert(3); }, "x/pose.txt", "truncated; lost");
-  // The root rule does not mask a planned reject's own reason.
+  const ListReader reader(std::move(entries));
   ReaderOptions options;
   options.root = fs::temp_directory_path();
-  const auto confined = ConfineToRoot(
-      std::make_unique<Source>(copy, nlohmann::json::object()), options);
+  // Open confines to the root: that must not mask a planned reject's own
+  // reason.
+  const std::unique_ptr<SampleSource> source = reader.Open(options);
+  const Sample a = source->Convert(0);
+  EXPECT_EQ(a.meta["dataset"], "list");
+  EXPECT_EQ(a.meta["flow_bound_px"], 8.0);
+  EXPECT_EQ(a.meta["flow_bound_invalidated"], 0);
+  EXPECT_NO_THROW(source->Convert(1));
+  testing::ExpectFileError([&] { source->Convert(2); }, "x/calib.txt", "bad");
+  EXPECT_EQ(source->Describe(2).key, "c");
+  EXPECT_EQ(source->Describe(2).source_paths,
+            std::vector<std::string>{"calib.txt"});
   testing::ExpectFileError(
-      [&] { confined->Convert(3); }, "x/pose.txt", "truncated; lost");
+      [&] { source->Convert(3); }, "x/pose.txt", "truncated; lost");
+  // An enumeration that finds nothing is a FileError naming the root.
+  testing::ExpectFileError([&] { ListReader({}).Open(options); },
+                           options.root.string(),
+                           "holds no List sample");
 }
 
 // A view whose load throws FileError takes no part in pair selection; its

@@ -11,7 +11,6 @@
 #include "readers/hypersim.h"
 #include "readers/kitti.h"
 #include "readers/kubric.h"
-#include "readers/legacy_reader.h"
 #include "readers/megadepth.h"
 #include "readers/middlebury2014.h"
 #include "readers/sceneflow.h"
@@ -22,83 +21,25 @@
 
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace panconvert {
 namespace {
-
-using enum TaskKind;
-constexpr auto kTrain = DatasetRole::kTraining;
-constexpr auto kEval = DatasetRole::kEvaluation;
-
-// What the registry still states for a reader not yet written as an
-// EntryReader (readers/legacy_reader.h).
-struct LegacyFacts {
-  std::string_view name;
-  std::string_view display_name;
-  DatasetRole role;
-  std::vector<TaskKind> tasks;
-  std::string_view layout;
-};
-
-const Reader* Legacy(const LegacyFacts& facts, const DatasetReader& reader) {
-  ReaderSpec spec;
-  spec.name = facts.name;
-  spec.display_name = facts.display_name;
-  spec.role = facts.role;
-  spec.tasks = reader.tasks.empty() ? facts.tasks : reader.tasks;
-  spec.layout = facts.layout;
-  spec.docs = reader.docs;
-  spec.splits = reader.splits;
-  spec.passes = reader.passes;
-  spec.cameras = reader.cameras;
-  spec.exclusion_file = reader.exclusion_file;
-  spec.split_file = reader.split_file;
-  spec.synth = reader.synth;
-  return new LegacyReader(std::move(spec), reader);
-}
 
 // Every reader, training sets first in the order of the paper's table, then
 // the evaluation sets: one line each.
 const std::vector<const Reader*>& Registry() {
   static const std::vector<const Reader*> readers = {
-      &FlyingChairsReader(),
-      Legacy({"flyingthings3d",
-              "FlyingThings3D",
-              kTrain,
-              {kFlow, kStereo, kPosed},
-              "SceneFlow frames_cleanpass/finalpass PNG, optical_flow and "
-              "disparity PFM, camera_data.txt"},
-             FlyingThings3DReader()),
-      Legacy({"monkaa",
-              "Monkaa",
-              kTrain,
-              {kFlow, kStereo, kPosed},
-              "SceneFlow layout per scene: frames, optical_flow and disparity "
-              "PFM, camera_data.txt"},
-             MonkaaReader()),
-      &AutoFlowReader(),
-      &DynamicReplicaReader(),
-      Legacy({"tartanair",
-              "TartanAir",
-              kTrain,
-              {kFlow, kStereo, kPosed},
-              "<env>/<Easy|Hard>/PNNN: image_left/right PNG, depth_left/right "
-              ".npy (m), flow .npy + mask (left camera), pose_*.txt (c2w NED)"},
-             TartanAirReader()),
-      &KubricReader(),
-      &CvoReader(),
-      &Vkitti2Reader(),
-      &HypersimReader(),
-      &MegaDepthReader(),
-      &CreStereoReader(),
-      &FallingThingsReader(),
-      &SintelReader(),
-      &Kitti2012Reader(),
-      &Kitti2015Reader(),
-      &Middlebury2014Reader(),
-      &Eth3dReader(),
-      &SpringReader(),
-      &BoosterReader(),
+      &FlyingChairsReader(),   &FlyingThings3DReader(),
+      &MonkaaReader(),         &AutoFlowReader(),
+      &DynamicReplicaReader(), &TartanAirReader(),
+      &KubricReader(),         &CvoReader(),
+      &Vkitti2Reader(),        &HypersimReader(),
+      &MegaDepthReader(),      &CreStereoReader(),
+      &FallingThingsReader(),  &SintelReader(),
+      &Kitti2012Reader(),      &Kitti2015Reader(),
+      &Middlebury2014Reader(), &Eth3dReader(),
+      &SpringReader(),         &BoosterReader(),
   };
   return readers;
 }

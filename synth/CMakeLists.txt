@@ -14,7 +14,7 @@ panconvert_add_library(panconvert_synth
 # One generator per dataset (or family of datasets sharing a layout).
 set(PANCONVERT_SYNTH_GENERATORS
   autoflow booster crestereo cvo dynamic_replica eth3d fallingthings flyingchairs hypersim
-  kitti kubric megadepth middlebury2014 sintel spring vkitti2)
+  kitti kubric megadepth middlebury2014 sceneflow sintel spring tartanair vkitti2)
 foreach(name ${PANCONVERT_SYNTH_GENERATORS})
   target_sources(panconvert_synth PRIVATE ${name}.h ${name}.cc)
 endforeach()
