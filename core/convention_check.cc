@@ -248,10 +248,12 @@ std::string CheckConventionOptions(const ConventionCheckOptions& o) {
   return "";
 }
 
-ConventionCheck CheckConventions(const cv::Mat& image0,
-                                 const cv::Mat& image1,
-                                 const FlowField& flow,
-                                 const ConventionCheckOptions& options) {
+namespace {
+
+// Rejects what the check cannot measure before any work is done.
+void ValidateCheckInputs(const cv::Mat& image0,
+                         const FlowField& flow,
+                         const ConventionCheckOptions& options) {
   if (const std::string problem = CheckConventionOptions(options);
       !problem.empty()) {
     throw std::invalid_argument("CheckConventions: " + problem);
@@ -265,169 +267,231 @@ ConventionCheck CheckConventions(const cv::Mat& image0,
     throw std::invalid_argument(
         "CheckConventions: image0 and flow differ in size");
   }
-  const cv::Mat gray0 = PhotometricGray(image0);
-  const cv::Mat gray1 = PhotometricGray(image1);
-  const CensusSignature signature0 =
-      ComputeCensus(gray0, cv::Mat(), options.census);
-  const auto error_of = [&](const cv::Mat& field, cv::Mat* warped) {
-    WarpResult warp = BackwardWarp(gray1, field);
-    cv::Mat error = CensusDistance(signature0, warp.image, warp.in_view);
-    if (warped != nullptr) *warped = warp.image;
-    return error;
-  };
+}
 
-  ConventionCheck check;
-  const cv::Mat valid = flow.valid != 0;
-  check.valid_pixels = cv::countNonZero(valid);
-  cv::Mat magnitude = DifferenceMagnitude(
-      flow.flow, cv::Mat::zeros(flow.flow.size(), CV_32FC2));
-  check.median_flow_px =
-      check.valid_pixels > 0 ? MaskedMedian(magnitude, valid) : 0.0;
-  check.error_map = error_of(flow.flow, &check.warped_gray);
-  const cv::Mat tested = FiniteMask(check.error_map, valid);
-  check.gt_error = MaskedMean(check.error_map, tested, &check.tested_pixels);
-  // Untested pixels are NaN in the map the pictures show.
-  check.error_map.setTo(std::numeric_limits<float>::quiet_NaN(), tested == 0);
+// What every alternative is measured against: the photometric images, img0's
+// census signature and the GT's per-pixel error, computed once per pair.
+struct GtMeasurement {
+  cv::Mat gray0;
+  cv::Mat gray1;
+  CensusSignature signature0;
+  cv::Mat valid;      // GT mask as 0/255
+  cv::Mat magnitude;  // |F| per pixel
+  cv::Mat tested;     // valid and in view under the GT
+};
 
-  for (const Alternative alternative : kAllAlternatives) {
-    AlternativeResult r;
-    r.alternative = alternative;
-    r.ratio = kNaN;
-    cv::Mat common;
-    cv::Mat alternative_error;
-    if (alternative == Alternative::kMaskInverted) {
-      if (check.valid_pixels == static_cast<int64_t>(valid.total()) ||
-          check.valid_pixels == 0) {
-        r.reason =
-            check.valid_pixels == 0 ? "no valid pixels" : "no invalid pixels";
-        check.alternatives.push_back(r);
-        continue;
-      }
-      cv::Mat band;
-      const cv::Mat filled =
-          FillFromNearestValid(flow.flow, valid, options.mask_band_px, &band);
-      alternative_error = error_of(filled, nullptr);
-      r.alternative_error = MaskedMean(alternative_error, band, &r.pixels);
-      r.gt_error = check.gt_error;
-      r.difference_px = kNaN;
-      SetRatio(&r);
-      // Sparse GT (KITTI's lidar): the invalid pixels are gaps among valid
-      // ones, not occluded regions, so the nearest valid flow fits them and
-      // the test says nothing about the mask. Where invalid pixels form
-      // regions, the band (<= mask_band_px from a valid pixel) is a thin
-      // edge of them: of the invalid pixels within 10 px of a valid one,
-      // about 3 in 10 lie in the band; among gaps almost all do.
-      cv::Mat distance;
-      cv::distanceTransform(valid == 0, distance, cv::DIST_L2, 3);
-      const int64_t near = cv::countNonZero((distance > 0) & (distance <= 10));
-      const int64_t in_band =
-          cv::countNonZero((distance > 0) & (distance <= options.mask_band_px));
-      const double interleaved =
-          near > 0 ? static_cast<double>(in_band) / static_cast<double>(near)
-                   : 0.0;
-      if (r.pixels < options.min_mask_pixels ||
-          check.tested_pixels < options.min_mask_pixels) {
-        r.reason = "too few invalid pixels near valid ones";
-      } else if (interleaved > options.mask_sparse_fraction) {
-        char reason[128];
-        std::snprintf(reason,
-                      sizeof(reason),
-                      "sparse mask: invalid pixels lie among valid ones "
-                      "(%.0f %% of those within 10 px are within %d px)",
-                      100.0 * interleaved,
-                      options.mask_band_px);
-        r.reason = reason;
-      } else {
-        Decide(options, &r);
-      }
-      check.alternatives.push_back(r);
-      continue;
-    }
-    if (alternative == Alternative::kReversed) {
-      if (image1.size() != image0.size()) {
-        r.reason = "img0 and img1 differ in size";
-        check.alternatives.push_back(r);
-        continue;
-      }
-      // F read as a flow on img1's grid: img0 sampled at q + F(q) against
-      // img1's signature at q.
-      const CensusSignature signature1 =
-          ComputeCensus(gray1, cv::Mat(), options.census);
-      WarpResult warp = BackwardWarp(gray0, flow.flow);
-      alternative_error = CensusDistance(signature1, warp.image, warp.in_view);
-      common = FiniteMask(alternative_error, tested);
-      r.difference_px = 2.0 * MaskedMedian(magnitude, common);
-    } else {
-      const cv::Mat field = AlternativeFlow(flow.flow, alternative);
-      alternative_error = error_of(field, nullptr);
-      common = FiniteMask(alternative_error, tested);
-      r.difference_px =
-          MaskedMedian(DifferenceMagnitude(field, flow.flow), common);
-    }
-    r.alternative_error = MaskedMean(alternative_error, common, &r.pixels);
-    r.gt_error = MaskedMean(check.error_map, common, nullptr);
-    SetRatio(&r);
-    const bool half_pixel = alternative == Alternative::kHalfPixelPlus ||
-                            alternative == Alternative::kHalfPixelMinus;
-    if (r.pixels < options.min_pixels) {
-      r.reason = "too few pixels in view under both";
-    } else if (!half_pixel && !(r.difference_px >= options.min_difference_px)) {
-      r.reason = "moves the flow by less than min_difference_px";
-    } else {
-      Decide(options, &r);
-    }
-    check.alternatives.push_back(r);
+// Census distance of img0 to img1 warped back by `field` (NaN out of view).
+cv::Mat CensusErrorOf(const GtMeasurement& gt,
+                      const cv::Mat& field,
+                      cv::Mat* warped) {
+  WarpResult warp = BackwardWarp(gt.gray1, field);
+  cv::Mat error = CensusDistance(gt.signature0, warp.image, warp.in_view);
+  if (warped != nullptr) *warped = warp.image;
+  return error;
+}
+
+// Fraction of the invalid pixels within 10 px of a valid one that lie within
+// mask_band_px of it. Sparse GT (KITTI's lidar): the invalid pixels are gaps
+// among valid ones, not occluded regions, so the nearest valid flow fits them
+// and the test says nothing about the mask. Where invalid pixels form
+// regions, the band is a thin edge of them: about 3 in 10 lie in the band;
+// among gaps almost all do.
+double InterleavedFraction(const cv::Mat& valid, int mask_band_px) {
+  cv::Mat distance;
+  cv::distanceTransform(valid == 0, distance, cv::DIST_L2, 3);
+  const int64_t near = cv::countNonZero((distance > 0) & (distance <= 10));
+  const int64_t in_band =
+      cv::countNonZero((distance > 0) & (distance <= mask_band_px));
+  return near > 0 ? static_cast<double>(in_band) / static_cast<double>(near)
+                  : 0.0;
+}
+
+// The mask-inverted test: fill the invalid band next to valid pixels with
+// the nearest valid flow and see whether it explains the images as well as
+// the GT does where it is valid.
+AlternativeResult TestMaskInverted(const GtMeasurement& gt,
+                                   const FlowField& flow,
+                                   const ConventionCheck& check,
+                                   const ConventionCheckOptions& options) {
+  AlternativeResult r;
+  r.alternative = Alternative::kMaskInverted;
+  r.ratio = kNaN;
+  if (check.valid_pixels == static_cast<int64_t>(gt.valid.total()) ||
+      check.valid_pixels == 0) {
+    r.reason =
+        check.valid_pixels == 0 ? "no valid pixels" : "no invalid pixels";
+    return r;
   }
+  cv::Mat band;
+  const cv::Mat filled =
+      FillFromNearestValid(flow.flow, gt.valid, options.mask_band_px, &band);
+  const cv::Mat alternative_error = CensusErrorOf(gt, filled, nullptr);
+  r.alternative_error = MaskedMean(alternative_error, band, &r.pixels);
+  r.gt_error = check.gt_error;
+  r.difference_px = kNaN;
+  SetRatio(&r);
+  const double interleaved =
+      InterleavedFraction(gt.valid, options.mask_band_px);
+  if (r.pixels < options.min_mask_pixels ||
+      check.tested_pixels < options.min_mask_pixels) {
+    r.reason = "too few invalid pixels near valid ones";
+  } else if (interleaved > options.mask_sparse_fraction) {
+    char reason[128];
+    std::snprintf(reason,
+                  sizeof(reason),
+                  "sparse mask: invalid pixels lie among valid ones "
+                  "(%.0f %% of those within 10 px are within %d px)",
+                  100.0 * interleaved,
+                  options.mask_band_px);
+    r.reason = reason;
+  } else {
+    Decide(options, &r);
+  }
+  return r;
+}
 
-  if (check.tested_pixels < options.min_pixels) {
-    check.verdict = Verdict::kUndecided;
-    check.reason = "too few valid pixels in view (" +
-                   std::to_string(check.tested_pixels) + ")";
-    return check;
+// A flow-convention alternative: the same F read another way, compared with
+// the GT on the pixels both keep in view.
+AlternativeResult TestFlowAlternative(Alternative alternative,
+                                      const GtMeasurement& gt,
+                                      const cv::Mat& image0,
+                                      const cv::Mat& image1,
+                                      const FlowField& flow,
+                                      const ConventionCheck& check,
+                                      const ConventionCheckOptions& options) {
+  AlternativeResult r;
+  r.alternative = alternative;
+  r.ratio = kNaN;
+  cv::Mat common;
+  cv::Mat alternative_error;
+  if (alternative == Alternative::kReversed) {
+    if (image1.size() != image0.size()) {
+      r.reason = "img0 and img1 differ in size";
+      return r;
+    }
+    // F read as a flow on img1's grid: img0 sampled at q + F(q) against
+    // img1's signature at q.
+    const CensusSignature signature1 =
+        ComputeCensus(gt.gray1, cv::Mat(), options.census);
+    WarpResult warp = BackwardWarp(gt.gray0, flow.flow);
+    alternative_error = CensusDistance(signature1, warp.image, warp.in_view);
+    common = FiniteMask(alternative_error, gt.tested);
+    r.difference_px = 2.0 * MaskedMedian(gt.magnitude, common);
+  } else {
+    const cv::Mat field = AlternativeFlow(flow.flow, alternative);
+    alternative_error = CensusErrorOf(gt, field, nullptr);
+    common = FiniteMask(alternative_error, gt.tested);
+    r.difference_px =
+        MaskedMedian(DifferenceMagnitude(field, flow.flow), common);
+  }
+  r.alternative_error = MaskedMean(alternative_error, common, &r.pixels);
+  r.gt_error = MaskedMean(check.error_map, common, nullptr);
+  SetRatio(&r);
+  const bool half_pixel = alternative == Alternative::kHalfPixelPlus ||
+                          alternative == Alternative::kHalfPixelMinus;
+  if (r.pixels < options.min_pixels) {
+    r.reason = "too few pixels in view under both";
+  } else if (!half_pixel && !(r.difference_px >= options.min_difference_px)) {
+    r.reason = "moves the flow by less than min_difference_px";
+  } else {
+    Decide(options, &r);
+  }
+  return r;
+}
+
+// The pair passes only when the GT clearly beats every coarse alternative
+// that could be decided (fine tests may stay undecided), given that it
+// passed its own test. Sets `reason` when it passes.
+bool ClearlyPasses(const ConventionCheck& check, std::string* reason) {
+  if (check.alternatives.front().verdict != Verdict::kPass) return false;
+  int fine_undecided = 0;
+  for (const AlternativeResult& r : check.alternatives) {
+    if (!r.tested || r.verdict != Verdict::kUndecided) continue;
+    if (!IsFineTest(r.alternative)) return false;
+    ++fine_undecided;
+  }
+  *reason = fine_undecided == 0
+                ? "GT clearly beats every decidable alternative"
+                : "GT clearly beats every coarse alternative; " +
+                      std::to_string(fine_undecided) +
+                      " fine test(s) undecided";
+  return true;
+}
+
+// Sets the pair's verdict from the alternatives: any clear failure wins
+// (the most convincing one is named), then the reasons a pass is withheld.
+void DecideOverall(const ConventionCheckOptions& options,
+                   ConventionCheck* check) {
+  if (check->tested_pixels < options.min_pixels) {
+    check->verdict = Verdict::kUndecided;
+    check->reason = "too few valid pixels in view (" +
+                    std::to_string(check->tested_pixels) + ")";
+    return;
   }
   const AlternativeResult* worst = nullptr;
-  for (const AlternativeResult& r : check.alternatives) {
+  for (const AlternativeResult& r : check->alternatives) {
     if (r.verdict == Verdict::kFail &&
         (worst == nullptr || r.ratio < worst->ratio))
       worst = &r;
   }
   if (worst != nullptr) {
-    check.verdict = Verdict::kFail;
-    check.most_likely = worst->alternative;
+    check->verdict = Verdict::kFail;
+    check->most_likely = worst->alternative;
     char ratio[32];
     std::snprintf(ratio, sizeof(ratio), "%.3f", worst->ratio);
-    check.reason = std::string(AlternativeName(worst->alternative)) +
-                   " clearly explains the images better (ratio " + ratio + ")";
-    return check;
+    check->reason = std::string(AlternativeName(worst->alternative)) +
+                    " clearly explains the images better (ratio " + ratio + ")";
+    return;
   }
-  if (!(check.median_flow_px >= options.min_flow_px)) {
-    check.verdict = Verdict::kUndecided;
-    check.reason = "median |flow| below min_flow_px: too small to pass";
-    return check;
+  if (!(check->median_flow_px >= options.min_flow_px)) {
+    check->verdict = Verdict::kUndecided;
+    check->reason = "median |flow| below min_flow_px: too small to pass";
+    return;
   }
-  if (check.alternatives.front().verdict == Verdict::kPass) {
-    bool coarse_clear = true;
-    int fine_undecided = 0;
-    for (const AlternativeResult& r : check.alternatives) {
-      if (!r.tested || r.verdict != Verdict::kUndecided) continue;
-      if (IsFineTest(r.alternative)) {
-        ++fine_undecided;
-      } else {
-        coarse_clear = false;
-      }
-    }
-    if (coarse_clear) {
-      check.verdict = Verdict::kPass;
-      check.reason = fine_undecided == 0
-                         ? "GT clearly beats every decidable alternative"
-                         : "GT clearly beats every coarse alternative; " +
-                               std::to_string(fine_undecided) +
-                               " fine test(s) undecided";
-      return check;
-    }
+  std::string pass_reason;
+  if (ClearlyPasses(*check, &pass_reason)) {
+    check->verdict = Verdict::kPass;
+    check->reason = pass_reason;
+    return;
   }
-  check.verdict = Verdict::kUndecided;
-  check.reason = "some alternative is not clearly beaten";
+  check->verdict = Verdict::kUndecided;
+  check->reason = "some alternative is not clearly beaten";
+}
+
+}  // namespace
+
+ConventionCheck CheckConventions(const cv::Mat& image0,
+                                 const cv::Mat& image1,
+                                 const FlowField& flow,
+                                 const ConventionCheckOptions& options) {
+  ValidateCheckInputs(image0, flow, options);
+  GtMeasurement gt;
+  gt.gray0 = PhotometricGray(image0);
+  gt.gray1 = PhotometricGray(image1);
+  gt.signature0 = ComputeCensus(gt.gray0, cv::Mat(), options.census);
+
+  ConventionCheck check;
+  gt.valid = flow.valid != 0;
+  check.valid_pixels = cv::countNonZero(gt.valid);
+  gt.magnitude = DifferenceMagnitude(
+      flow.flow, cv::Mat::zeros(flow.flow.size(), CV_32FC2));
+  check.median_flow_px =
+      check.valid_pixels > 0 ? MaskedMedian(gt.magnitude, gt.valid) : 0.0;
+  check.error_map = CensusErrorOf(gt, flow.flow, &check.warped_gray);
+  gt.tested = FiniteMask(check.error_map, gt.valid);
+  check.gt_error = MaskedMean(check.error_map, gt.tested, &check.tested_pixels);
+  // Untested pixels are NaN in the map the pictures show.
+  check.error_map.setTo(std::numeric_limits<float>::quiet_NaN(),
+                        gt.tested == 0);
+
+  for (const Alternative alternative : kAllAlternatives) {
+    check.alternatives.push_back(
+        alternative == Alternative::kMaskInverted
+            ? TestMaskInverted(gt, flow, check, options)
+            : TestFlowAlternative(
+                  alternative, gt, image0, image1, flow, check, options));
+  }
+  DecideOverall(options, &check);
   return check;
 }
 
