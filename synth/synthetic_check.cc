@@ -71,6 +71,157 @@ SyntheticCheckCase MakeCase(std::string name,
   return c;
 }
 
+// A flow case passes when the error is within the bar, the validity masks
+// agree and enough pixels were compared for that to mean something.
+bool FlowCasePassed(const SyntheticCheckCase& c,
+                    const SyntheticCheckOptions& options) {
+  return c.max_error <= options.max_flow_error_px &&
+         c.status_agreement >= options.min_status_agreement &&
+         c.valid_both > c.pixels / 4;
+}
+
+// Principal point off centre so that a cx/cy mix-up shows.
+PinholeCamera CheckPinhole(const SyntheticCheckOptions& options) {
+  const int w = options.width;
+  const int h = options.height;
+  const double f = 0.9 * w;
+  return PinholeCamera{w, h, f, f, 0.5 * (w - 1) + 3.25, 0.5 * (h - 1) - 2.5};
+}
+
+Rigid3d ReferenceCamFromWorld() {
+  return LookAt(Vector3d(0.0, -3.0, -1.5), Vector3d(0.0, 0.0, 2.0));
+}
+
+// Both depth kinds, a forward and a sideways motion, and a camera whose
+// projection is not a plain pinhole.
+std::vector<PosedCase> PosedCases(const SyntheticCheckOptions& options,
+                                  const PinholeCamera& pinhole,
+                                  const Rigid3d& cam0) {
+  const Rigid3d forward =
+      LookAt(Vector3d(0.25, -2.8, -0.9), Vector3d(0.1, -0.1, 2.0));
+  const Rigid3d sideways =
+      LookAt(Vector3d(-0.6, -3.1, -1.4), Vector3d(0.2, 0.1, 2.0));
+  return {
+      {"posed/pinhole/planar", pinhole, cam0, forward, DepthKind::kPlanarZ},
+      {"posed/pinhole/distance",
+       pinhole,
+       cam0,
+       sideways,
+       DepthKind::kRayDistance},
+      {"posed/hypersim_tiltshift/distance",
+       TiltShiftCamera(options.width, options.height),
+       cam0,
+       forward,
+       DepthKind::kRayDistance},
+  };
+}
+
+// Flow -> depth with the exact flow, compared with the rendered depth.
+SyntheticCheckCase FlowToDepthCase(const PosedCase& p,
+                                   const CorrespondenceResult& truth,
+                                   const RenderResult& r0,
+                                   const Rigid3d& cam1_from_cam0,
+                                   const SyntheticCheckOptions& options) {
+  FlowToDepthOptions lenient;
+  lenient.min_parallax_factor = 0.0;
+  const FlowToDepthResult depth = FlowPoseToDepth(truth.MaskedFlow(),
+                                                  truth.valid,
+                                                  p.camera,
+                                                  p.camera,
+                                                  cam1_from_cam0,
+                                                  lenient);
+  SyntheticCheckCase dc =
+      MakeCase(p.name + "/flow_to_depth", "FlowPoseToDepth", "relative depth");
+  const int w = options.width;
+  const int h = options.height;
+  dc.pixels = w * h;
+  int agree = 0;
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      const bool a = depth.valid.at<uint8_t>(y, x) != 0;
+      const bool b = truth.valid.at<uint8_t>(y, x) != 0;
+      agree += a == b;
+      if (!a || !b) continue;
+      ++dc.valid_both;
+      const double exact = r0.depth64.at<double>(y, x);
+      const double rel = std::abs(depth.depth.at<float>(y, x) - exact) / exact;
+      dc.max_error = std::max(dc.max_error, rel);
+      dc.max_error_exact = dc.max_error;
+    }
+  }
+  dc.status_agreement = static_cast<double>(agree) / dc.pixels;
+  dc.passed = dc.max_error <= options.max_relative_depth_error &&
+              dc.valid_both > dc.pixels / 4;
+  return dc;
+}
+
+// Depth + pose -> flow against the ray-cast correspondence; the planar case
+// also runs the inverse conversion. The first pair rendered is kept for the
+// pictures.
+void RunPosedCase(const Scene& scene,
+                  const PosedCase& p,
+                  const SyntheticCheckOptions& options,
+                  SyntheticCheckSummary* summary) {
+  DepthToFlowOptions depth_options;
+  depth_options.occlusion_threshold = options.occlusion_threshold;
+  const RayCastCamera rc0(p.camera, p.cam0_from_world);
+  const RayCastCamera rc1(p.camera, p.cam1_from_world);
+  const RenderResult r0 = Render(scene, rc0);
+  const RenderResult r1 = Render(scene, rc1);
+  const cv::Mat& d0 = p.kind == DepthKind::kPlanarZ ? r0.depth : r0.distance;
+  const cv::Mat& d1 = p.kind == DepthKind::kPlanarZ ? r1.depth : r1.distance;
+  const Rigid3d cam1_from_cam0 =
+      RelativePose(p.cam1_from_world, p.cam0_from_world);
+  const DepthToFlowResult converted = DepthPoseToFlow(
+      p.camera, d0, p.camera, cam1_from_cam0, p.kind, d1, depth_options);
+  const CorrespondenceResult truth = Correspondence(scene, rc0, rc1);
+  const DepthProjectionResult stored = ProjectDepthMap(rc0, d0, p.kind, rc1);
+
+  SyntheticCheckCase c = MakeCase(p.name, "DepthPoseToFlow", "px");
+  CompareFlow(converted.flow, truth.valid, stored.flow, truth.flow, &c);
+  c.passed = FlowCasePassed(c, options);
+  summary->cases.push_back(c);
+  if (summary->image0.empty()) {
+    summary->image0 = r0.image;
+    summary->image1 = r1.image;
+    summary->flow = converted.flow;
+  }
+  if (p.kind == DepthKind::kPlanarZ) {
+    summary->cases.push_back(
+        FlowToDepthCase(p, truth, r0, cam1_from_cam0, options));
+  }
+}
+
+// Rectified stereo disparity -> flow for one reference side.
+SyntheticCheckCase StereoCase(const Scene& scene,
+                              const StereoRig& rig,
+                              StereoReference ref,
+                              const SyntheticCheckOptions& options) {
+  const int w = options.width;
+  const int h = options.height;
+  const StereoResult stereo = StereoDisparity(scene, rig, ref);
+  cv::Mat disparity32;
+  stereo.disparity.convertTo(disparity32, CV_32F);
+  disparity32.setTo(0.0f, stereo.valid == 0);
+  const FlowField converted = DisparityToFlow(disparity32, ref);
+  // Ground truth from the stored float32 disparity: (-d, 0) / (+d, 0) in
+  // double, so the bar checks the conversion, not the storage.
+  cv::Mat stored(h, w, CV_64FC2);
+  const double sign = ref == StereoReference::kLeft ? -1.0 : 1.0;
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      stored.at<cv::Vec2d>(y, x) = {sign * disparity32.at<float>(y, x), 0.0};
+    }
+  }
+  SyntheticCheckCase c =
+      MakeCase(ref == StereoReference::kLeft ? "stereo/left" : "stereo/right",
+               "DisparityToFlow",
+               "px");
+  CompareFlow(converted, stereo.valid, stored, stereo.correspondence.flow, &c);
+  c.passed = FlowCasePassed(c, options);
+  return c;
+}
+
 }  // namespace
 
 bool SyntheticCheckSummary::AllPassed() const {
@@ -100,124 +251,18 @@ SyntheticCheckSummary RunSyntheticCheck(const SyntheticCheckOptions& options) {
                        "image size must be at least 16x16, got "
                            << options.width << "x" << options.height);
   const Scene scene = MakeDemoScene();
-  const int w = options.width;
-  const int h = options.height;
-  const double f = 0.9 * w;
-  const PinholeCamera pinhole{
-      w, h, f, f, 0.5 * (w - 1) + 3.25, 0.5 * (h - 1) - 2.5};
-  const Rigid3d cam0 =
-      LookAt(Vector3d(0.0, -3.0, -1.5), Vector3d(0.0, 0.0, 2.0));
-  const Rigid3d forward =
-      LookAt(Vector3d(0.25, -2.8, -0.9), Vector3d(0.1, -0.1, 2.0));
-  const Rigid3d sideways =
-      LookAt(Vector3d(-0.6, -3.1, -1.4), Vector3d(0.2, 0.1, 2.0));
-
-  const std::vector<PosedCase> posed = {
-      {"posed/pinhole/planar", pinhole, cam0, forward, DepthKind::kPlanarZ},
-      {"posed/pinhole/distance",
-       pinhole,
-       cam0,
-       sideways,
-       DepthKind::kRayDistance},
-      {"posed/hypersim_tiltshift/distance",
-       TiltShiftCamera(w, h),
-       cam0,
-       forward,
-       DepthKind::kRayDistance},
-  };
+  const PinholeCamera pinhole = CheckPinhole(options);
+  const Rigid3d cam0 = ReferenceCamFromWorld();
 
   SyntheticCheckSummary summary;
-  DepthToFlowOptions depth_options;
-  depth_options.occlusion_threshold = options.occlusion_threshold;
-  for (const PosedCase& p : posed) {
-    const RayCastCamera rc0(p.camera, p.cam0_from_world);
-    const RayCastCamera rc1(p.camera, p.cam1_from_world);
-    const RenderResult r0 = Render(scene, rc0);
-    const RenderResult r1 = Render(scene, rc1);
-    const cv::Mat& d0 = p.kind == DepthKind::kPlanarZ ? r0.depth : r0.distance;
-    const cv::Mat& d1 = p.kind == DepthKind::kPlanarZ ? r1.depth : r1.distance;
-    const Rigid3d cam1_from_cam0 =
-        RelativePose(p.cam1_from_world, p.cam0_from_world);
-    const DepthToFlowResult converted = DepthPoseToFlow(
-        p.camera, d0, p.camera, cam1_from_cam0, p.kind, d1, depth_options);
-    const CorrespondenceResult truth = Correspondence(scene, rc0, rc1);
-    const DepthProjectionResult stored = ProjectDepthMap(rc0, d0, p.kind, rc1);
-
-    SyntheticCheckCase c = MakeCase(p.name, "DepthPoseToFlow", "px");
-    CompareFlow(converted.flow, truth.valid, stored.flow, truth.flow, &c);
-    c.passed = c.max_error <= options.max_flow_error_px &&
-               c.status_agreement >= options.min_status_agreement &&
-               c.valid_both > c.pixels / 4;
-    summary.cases.push_back(c);
-    if (summary.image0.empty()) {
-      summary.image0 = r0.image;
-      summary.image1 = r1.image;
-      summary.flow = converted.flow;
-    }
-
-    // Flow -> depth with the exact flow, then depth -> flow again.
-    if (p.kind == DepthKind::kPlanarZ) {
-      FlowToDepthOptions lenient;
-      lenient.min_parallax_factor = 0.0;
-      const FlowToDepthResult depth = FlowPoseToDepth(truth.MaskedFlow(),
-                                                      truth.valid,
-                                                      p.camera,
-                                                      p.camera,
-                                                      cam1_from_cam0,
-                                                      lenient);
-      SyntheticCheckCase dc = MakeCase(
-          p.name + "/flow_to_depth", "FlowPoseToDepth", "relative depth");
-      dc.pixels = w * h;
-      int agree = 0;
-      for (int y = 0; y < h; ++y) {
-        for (int x = 0; x < w; ++x) {
-          const bool a = depth.valid.at<uint8_t>(y, x) != 0;
-          const bool b = truth.valid.at<uint8_t>(y, x) != 0;
-          agree += a == b;
-          if (!a || !b) continue;
-          ++dc.valid_both;
-          const double exact = r0.depth64.at<double>(y, x);
-          const double rel =
-              std::abs(depth.depth.at<float>(y, x) - exact) / exact;
-          dc.max_error = std::max(dc.max_error, rel);
-          dc.max_error_exact = dc.max_error;
-        }
-      }
-      dc.status_agreement = static_cast<double>(agree) / dc.pixels;
-      dc.passed = dc.max_error <= options.max_relative_depth_error &&
-                  dc.valid_both > dc.pixels / 4;
-      summary.cases.push_back(dc);
-    }
+  for (const PosedCase& p : PosedCases(options, pinhole, cam0)) {
+    RunPosedCase(scene, p, options, &summary);
   }
-
   // Rectified stereo, both reference sides.
   const StereoRig rig{pinhole, cam0, 0.12};
   for (StereoReference ref :
        {StereoReference::kLeft, StereoReference::kRight}) {
-    const StereoResult stereo = StereoDisparity(scene, rig, ref);
-    cv::Mat disparity32;
-    stereo.disparity.convertTo(disparity32, CV_32F);
-    disparity32.setTo(0.0f, stereo.valid == 0);
-    const FlowField converted = DisparityToFlow(disparity32, ref);
-    // Ground truth from the stored float32 disparity: (-d, 0) / (+d, 0) in
-    // double, so the bar checks the conversion, not the storage.
-    cv::Mat stored(h, w, CV_64FC2);
-    const double sign = ref == StereoReference::kLeft ? -1.0 : 1.0;
-    for (int y = 0; y < h; ++y) {
-      for (int x = 0; x < w; ++x) {
-        stored.at<cv::Vec2d>(y, x) = {sign * disparity32.at<float>(y, x), 0.0};
-      }
-    }
-    SyntheticCheckCase c =
-        MakeCase(ref == StereoReference::kLeft ? "stereo/left" : "stereo/right",
-                 "DisparityToFlow",
-                 "px");
-    CompareFlow(
-        converted, stereo.valid, stored, stereo.correspondence.flow, &c);
-    c.passed = c.max_error <= options.max_flow_error_px &&
-               c.status_agreement >= options.min_status_agreement &&
-               c.valid_both > c.pixels / 4;
-    summary.cases.push_back(c);
+    summary.cases.push_back(StereoCase(scene, rig, ref, options));
   }
   return summary;
 }
