@@ -41,25 +41,17 @@ uint64_t CountFiles(const std::filesystem::path& dir, uint64_t* bytes) {
   return files;
 }
 
-}  // namespace
-
-CLI::App* AddSynthCommand(CLI::App& app, int* exit_code) {
+// The datasets that have a generator, for the command's help text.
+std::string SynthDatasetNames() {
   std::string names;
   for (const Reader* reader : Readers()) {
     if (reader->spec().synth == nullptr) continue;
     names += (names.empty() ? "" : ", ") + std::string(reader->name());
   }
-  CLI::App* cmd = app.add_subcommand(
-      "synth",
-      "Write a small dataset in a dataset's exact native layout and "
-      "encodings, rendered by the ray caster (exact ground truth); then "
-      "`panconvert <dataset> --root DIR` reads it. Datasets: " +
-          names);
-  AddExamples(
-      cmd,
-      "Examples:\n  panconvert synth sintel --out /tmp/sintel\n  panconvert "
-      "synth tartanair --out /tmp/tartanair --sequences 2 --frames 5");
-  auto o = std::make_shared<SynthCommandOptions>();
+  return names;
+}
+
+void AddSynthOptions(CLI::App* cmd, SynthCommandOptions* o) {
   cmd->add_option("DATASET", o->dataset, "Registry name (panconvert list)")
       ->required();
   cmd->add_option("--out", o->out, "Folder to write (the dataset root)")
@@ -78,61 +70,89 @@ CLI::App* AddSynthCommand(CLI::App& app, int* exit_code) {
                 "replaced)");
   cmd->add_flag("--json", o->json, "Print one JSON document");
   AddProgressOption(cmd, &o->progress);
+}
+
+// What was written and how to convert it, as one JSON document or a line.
+void PrintSynthResult(const Reader& reader,
+                      const std::filesystem::path& root,
+                      bool json) {
+  uint64_t bytes = 0;
+  const uint64_t files = CountFiles(root, &bytes);
+  if (json) {
+    std::cout << nlohmann::json{{"dataset", reader.name()},
+                                {"root", root.string()},
+                                {"files", files},
+                                {"bytes", bytes}}
+                     .dump(2)
+              << "\n";
+  } else {
+    std::cout << "wrote a synthetic " << reader.spec().display_name << " ("
+              << files << " files, " << bytes << " bytes) to " << root.string()
+              << "; convert it with: panconvert " << reader.name() << " --root "
+              << root.string() << " --out SHARDS\n";
+  }
+}
+
+void RunSynth(const SynthCommandOptions& o) {
+  const Reader& reader = GetReader(o.dataset);
+  if (o.sequences < 1 || o.frames < 2) {
+    throw std::invalid_argument("--sequences must be >= 1, --frames >= 2");
+  }
+  SynthOptions options;
+  options.out = o.out;
+  options.seed = o.seed;
+  options.sequences = o.sequences;
+  options.frames = o.frames;
+  SynthMarker marker;
+  marker.dataset = std::string(reader.name());
+  marker.options = {
+      {"seed", o.seed}, {"sequences", o.sequences}, {"frames", o.frames}};
+  const CommandProgress progress(
+      o.progress, "synth " + o.dataset, "frame", "written");
+  // The generator writes into a staging folder inside --out that
+  // PublishSynthTree removes however it ends: an interrupted synth leaves
+  // nothing behind.
+  bool published = false;
+  try {
+    published = PublishSynthTree(
+        options.out,
+        marker,
+        o.force,
+        [&](const std::filesystem::path& staging) {
+          SynthOptions staged = options;
+          staged.out = staging;
+          staged.progress = progress.Callback();
+          reader.Synth(staged);
+        },
+        [] { return InterruptRequested(); });
+  } catch (const ProgressCancelled&) {
+    published = false;
+  }
+  if (!published) {
+    throw Interrupted(progress.HowFar() + "; nothing written to " +
+                      options.out.string() + "; run the same command again");
+  }
+  PrintSynthResult(reader, options.out, o.json);
+}
+
+}  // namespace
+
+CLI::App* AddSynthCommand(CLI::App& app, int* exit_code) {
+  CLI::App* cmd = app.add_subcommand(
+      "synth",
+      "Write a small dataset in a dataset's exact native layout and "
+      "encodings, rendered by the ray caster (exact ground truth); then "
+      "`panconvert <dataset> --root DIR` reads it. Datasets: " +
+          SynthDatasetNames());
+  AddExamples(
+      cmd,
+      "Examples:\n  panconvert synth sintel --out /tmp/sintel\n  panconvert "
+      "synth tartanair --out /tmp/tartanair --sequences 2 --frames 5");
+  // Shared with the callback, which runs after AddSynthCommand returns.
+  auto o = std::make_shared<SynthCommandOptions>();
+  AddSynthOptions(cmd, o.get());
   cmd->callback([o, exit_code] {
-    const Reader& reader = GetReader(o->dataset);
-    if (o->sequences < 1 || o->frames < 2) {
-      throw std::invalid_argument("--sequences must be >= 1, --frames >= 2");
-    }
-    SynthOptions options;
-    options.out = o->out;
-    options.seed = o->seed;
-    options.sequences = o->sequences;
-    options.frames = o->frames;
-    SynthMarker marker;
-    marker.dataset = std::string(reader.name());
-    marker.options = {
-        {"seed", o->seed}, {"sequences", o->sequences}, {"frames", o->frames}};
-    const CommandProgress progress(
-        o->progress, "synth " + o->dataset, "frame", "written");
-    // The generator writes into a staging folder inside --out that
-    // PublishSynthTree removes however it ends: an interrupted synth leaves
-    // nothing behind.
-    bool published = false;
-    try {
-      published = PublishSynthTree(
-          options.out,
-          marker,
-          o->force,
-          [&](const std::filesystem::path& staging) {
-            SynthOptions staged = options;
-            staged.out = staging;
-            staged.progress = progress.Callback();
-            reader.Synth(staged);
-          },
-          [] { return InterruptRequested(); });
-    } catch (const ProgressCancelled&) {
-      published = false;
-    }
-    if (!published) {
-      throw Interrupted(progress.HowFar() + "; nothing written to " +
-                        options.out.string() + "; run the same command again");
-    }
-    uint64_t bytes = 0;
-    const uint64_t files = CountFiles(options.out, &bytes);
-    if (o->json) {
-      std::cout << nlohmann::json{{"dataset", reader.name()},
-                                  {"root", options.out.string()},
-                                  {"files", files},
-                                  {"bytes", bytes}}
-                       .dump(2)
-                << "\n";
-    } else {
-      std::cout << "wrote a synthetic " << reader.spec().display_name << " ("
-                << files << " files, " << bytes << " bytes) to "
-                << options.out.string() << "; convert it with: panconvert "
-                << reader.name() << " --root " << options.out.string()
-                << " --out SHARDS\n";
-    }
+    RunSynth(*o);
     *exit_code = kExitOk;
   });
   return cmd;
