@@ -25,12 +25,10 @@ double MeanFocal(const Camera& camera) {
 
 double Degrees(double radians) { return radians * 180.0 / std::numbers::pi; }
 
-}  // namespace
-
-RelativePoseResult EstimateRelativePose(const SparseMatches& matches,
-                                        const Camera& camera0,
-                                        const Camera& camera1,
-                                        const RelativePoseOptions& options) {
+void CheckRelativePoseInputs(const SparseMatches& matches,
+                             const Camera& camera0,
+                             const Camera& camera1,
+                             const RelativePoseOptions& options) {
   CheckCamera(camera0);
   CheckCamera(camera1);
   PANCONVERT_CHECK_MSG(matches.points1.size() == matches.points0.size(),
@@ -44,12 +42,23 @@ RelativePoseResult EstimateRelativePose(const SparseMatches& matches,
                        "confidence must be in (0, 1)");
   PANCONVERT_CHECK_MSG(options.max_iterations >= 1,
                        "max_iterations must be >= 1");
+}
 
+// Matches as points on the z = 1 plane of each camera, so that one
+// essential-matrix solve covers any pair of projective cameras. Matches whose
+// rays do not point forward are dropped; `index` maps back to the input.
+struct NormalisedMatches {
+  std::vector<cv::Point2d> points0;
+  std::vector<cv::Point2d> points1;
+  std::vector<size_t> index;
+};
+
+NormalisedMatches NormaliseMatches(const SparseMatches& matches,
+                                   const Camera& camera0,
+                                   const Camera& camera1) {
   const Matrix3d ray0_from_pixel = RayFromPixelMatrix(camera0);
   const Matrix3d ray1_from_pixel = RayFromPixelMatrix(camera1);
-  std::vector<cv::Point2d> normalised0;
-  std::vector<cv::Point2d> normalised1;
-  std::vector<size_t> index;  // into matches
+  NormalisedMatches out;
   for (size_t i = 0; i < matches.size(); ++i) {
     const Vector2d& p0 = matches.points0[i];
     const Vector2d& p1 = matches.points1[i];
@@ -58,25 +67,28 @@ RelativePoseResult EstimateRelativePose(const SparseMatches& matches,
     if (!(r0.z() > 0.0 && r1.z() > 0.0) || !r0.allFinite() || !r1.allFinite()) {
       continue;
     }
-    normalised0.emplace_back(r0.x() / r0.z(), r0.y() / r0.z());
-    normalised1.emplace_back(r1.x() / r1.z(), r1.y() / r1.z());
-    index.push_back(i);
+    out.points0.emplace_back(r0.x() / r0.z(), r0.y() / r0.z());
+    out.points1.emplace_back(r1.x() / r1.z(), r1.y() / r1.z());
+    out.index.push_back(i);
   }
+  return out;
+}
 
-  RelativePoseResult result;
-  if (normalised0.size() < 5) return result;
-  const double threshold = options.ransac_threshold_px /
-                           (0.5 * (MeanFocal(camera0) + MeanFocal(camera1)));
-  cv::Mat rotation;
-  cv::Mat translation;
-  cv::Mat pose_mask;
-  int inliers = 0;
+// RANSAC essential matrix and its decomposition. Returns the number of
+// inliers of the recovered pose (0 when OpenCV finds none); `pose_mask`
+// marks them per normalised match.
+int RecoverPose(const NormalisedMatches& normalised,
+                double threshold,
+                const RelativePoseOptions& options,
+                cv::Mat* rotation,
+                cv::Mat* translation,
+                cv::Mat* pose_mask) {
   try {
     // points2^T E points1 = 0 with points1 in camera 0: E = [t]x R for
     // X1 = R X0 + t, so R, t from recoverPose are cam1_from_cam0.
     cv::Mat ransac_mask;
-    const cv::Mat essential = cv::findEssentialMat(normalised0,
-                                                   normalised1,
+    const cv::Mat essential = cv::findEssentialMat(normalised.points0,
+                                                   normalised.points1,
                                                    cv::Mat::eye(3, 3, CV_64F),
                                                    cv::RANSAC,
                                                    options.confidence,
@@ -85,20 +97,42 @@ RelativePoseResult EstimateRelativePose(const SparseMatches& matches,
                                                    ransac_mask);
     // findEssentialMat may stack several 3x3 solutions; the first has the
     // most RANSAC inliers.
-    if (essential.rows < 3 || essential.cols != 3) return result;
-    pose_mask = ransac_mask.clone();
-    inliers = cv::recoverPose(essential.rowRange(0, 3),
-                              normalised0,
-                              normalised1,
-                              cv::Mat::eye(3, 3, CV_64F),
-                              rotation,
-                              translation,
-                              pose_mask);
+    if (essential.rows < 3 || essential.cols != 3) return 0;
+    *pose_mask = ransac_mask.clone();
+    return cv::recoverPose(essential.rowRange(0, 3),
+                           normalised.points0,
+                           normalised.points1,
+                           cv::Mat::eye(3, 3, CV_64F),
+                           *rotation,
+                           *translation,
+                           *pose_mask);
   } catch (const cv::Exception&) {
     // Degenerate configurations (e.g. all matches identical) make OpenCV
     // give up: no pose, as when RANSAC finds none.
-    return result;
+    return 0;
   }
+}
+
+}  // namespace
+
+RelativePoseResult EstimateRelativePose(const SparseMatches& matches,
+                                        const Camera& camera0,
+                                        const Camera& camera1,
+                                        const RelativePoseOptions& options) {
+  CheckRelativePoseInputs(matches, camera0, camera1, options);
+  const NormalisedMatches normalised =
+      NormaliseMatches(matches, camera0, camera1);
+
+  RelativePoseResult result;
+  if (normalised.points0.size() < 5) return result;
+  // The pixel threshold on the z = 1 plane, through the mean focal length.
+  const double threshold = options.ransac_threshold_px /
+                           (0.5 * (MeanFocal(camera0) + MeanFocal(camera1)));
+  cv::Mat rotation;
+  cv::Mat translation;
+  cv::Mat pose_mask;
+  const int inliers = RecoverPose(
+      normalised, threshold, options, &rotation, &translation, &pose_mask);
   if (inliers < 5) return result;
 
   Matrix3d r;
@@ -112,9 +146,9 @@ RelativePoseResult EstimateRelativePose(const SparseMatches& matches,
   result.cam1_from_cam0 = Rigid3d{r, t.normalized()};
   result.num_inliers = inliers;
   result.inlier_mask.assign(matches.size(), 0);
-  for (size_t k = 0; k < index.size(); ++k) {
+  for (size_t k = 0; k < normalised.index.size(); ++k) {
     if (pose_mask.at<uint8_t>(static_cast<int>(k)) != 0) {
-      result.inlier_mask[index[k]] = 1;
+      result.inlier_mask[normalised.index[k]] = 1;
     }
   }
   return result;
