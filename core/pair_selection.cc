@@ -159,6 +159,105 @@ double RotationAngleDegrees(const Matrix3d& rotation) {
   return std::acos(cosine) * 180.0 / M_PI;
 }
 
+namespace {
+
+// The sampled views of frames [first, first + size) of a sequence. Frames
+// enter in increasing order, a batch of window + 1 at a time loaded in
+// parallel, and leave once no later candidate needs them: loading (decoding
+// a depth map) runs on all cores even when a dataset has fewer sequences
+// than cores.
+class ViewWindow {
+ public:
+  ViewWindow(int num_frames,
+             const std::function<PosedView(int frame)>& load_view,
+             const PairSelectionOptions& options)
+      : num_frames_(num_frames), load_view_(load_view), options_(options) {}
+
+  // Frames before `frame` are no longer needed.
+  void DropBefore(int frame) {
+    while (first_ < frame) {
+      views_.pop_front();
+      ++first_;
+    }
+  }
+
+  void EnsureLoaded(int frame) {
+    const int loaded_end = first_ + static_cast<int>(views_.size());
+    if (frame < loaded_end) return;
+    const int batch_end = std::min(num_frames_, frame + options_.window + 1);
+    std::vector<SampledView> batch(static_cast<size_t>(batch_end - loaded_end));
+    std::vector<std::exception_ptr> errors(batch.size());
+    tbb::parallel_for(size_t{0}, batch.size(), [&](size_t k) {
+      try {
+        batch[k] = SampleView(load_view_(loaded_end + static_cast<int>(k)),
+                              options_.sample_stride);
+      } catch (...) {
+        errors[k] = std::current_exception();
+      }
+    });
+    // The first failing frame's error, whatever the thread timing.
+    for (const std::exception_ptr& error : errors) {
+      if (error) std::rethrow_exception(error);
+    }
+    for (SampledView& v : batch) views_.push_back(std::move(v));
+  }
+
+  const SampledView& At(int frame) const {
+    return views_[static_cast<size_t>(frame - first_)];
+  }
+
+ private:
+  const int num_frames_;
+  const std::function<PosedView(int frame)>& load_view_;
+  const PairSelectionOptions& options_;
+  std::deque<SampledView> views_;
+  int first_ = 0;
+};
+
+// Pose tests first (cheap), covisibility only for pairs that pass them.
+ScoredPair ScorePair(int frame0,
+                     int frame1,
+                     const SampledView& view0,
+                     const SampledView& view1,
+                     const PairSelectionOptions& options) {
+  ScoredPair pair;
+  pair.frame0 = frame0;
+  pair.frame1 = frame1;
+  const Rigid3d cam1_from_cam0 =
+      RelativePose(view1.cam_from_world, view0.cam_from_world);
+  pair.rotation_degrees = RotationAngleDegrees(cam1_from_cam0.rotation);
+  // Centre of camera 0 in camera 1's frame is t_10: the baseline.
+  pair.baseline = cam1_from_cam0.translation.norm();
+  if (pair.rotation_degrees <= options.max_rotation_degrees &&
+      pair.baseline >= options.min_baseline && !view0.samples.empty() &&
+      !view1.samples.empty()) {
+    pair.covisibility_01 = Covisibility(view0, view1, options.depth_tolerance);
+    pair.covisibility_10 = Covisibility(view1, view0, options.depth_tolerance);
+    pair.covisibility = std::min(pair.covisibility_01, pair.covisibility_10);
+    pair.selected = pair.covisibility >= options.min_covisibility &&
+                    pair.covisibility <= options.max_covisibility;
+  }
+  return pair;
+}
+
+// Keep at most pairs_per_frame of the passing candidates: the lowest
+// covisibility first, then the nearer partner.
+void KeepLowestCovisibility(int pairs_per_frame,
+                            std::vector<ScoredPair>* candidates) {
+  std::vector<size_t> order;
+  for (size_t k = 0; k < candidates->size(); ++k) {
+    if ((*candidates)[k].selected) order.push_back(k);
+  }
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) {
+    return (*candidates)[a].covisibility < (*candidates)[b].covisibility;
+  });
+  for (size_t k = static_cast<size_t>(pairs_per_frame); k < order.size(); ++k) {
+    (*candidates)[order[k]].selected = false;
+  }
+}
+
+}  // namespace
+
 std::vector<ScoredPair> ScorePosedPairs(
     int num_frames,
     const std::function<PosedView(int frame)>& load_view,
@@ -168,84 +267,18 @@ std::vector<ScoredPair> ScorePosedPairs(
     throw std::invalid_argument("ScorePosedPairs: num_frames must be >= 0");
   }
   std::vector<ScoredPair> pairs;
-  // views[k] is frame (first + k); frames enter in increasing order, a batch
-  // of window + 1 at a time loaded in parallel, and leave once no later
-  // candidate needs them. Loading (decoding a depth map) and scoring were
-  // one frame and one candidate at a time: the readers run sequences in
-  // parallel, so a dataset with fewer sequences than cores left cores idle.
-  std::deque<SampledView> views;
-  int first = 0;
-  auto ensure_loaded = [&](int frame) {
-    const int loaded_end = first + static_cast<int>(views.size());
-    if (frame < loaded_end) return;
-    const int batch_end = std::min(num_frames, frame + options.window + 1);
-    std::vector<SampledView> batch(static_cast<size_t>(batch_end - loaded_end));
-    std::vector<std::exception_ptr> errors(batch.size());
-    tbb::parallel_for(size_t{0}, batch.size(), [&](size_t k) {
-      try {
-        batch[k] = SampleView(load_view(loaded_end + static_cast<int>(k)),
-                              options.sample_stride);
-      } catch (...) {
-        errors[k] = std::current_exception();
-      }
-    });
-    // The first failing frame's error, whatever the thread timing.
-    for (const std::exception_ptr& error : errors) {
-      if (error) std::rethrow_exception(error);
-    }
-    for (SampledView& v : batch) views.push_back(std::move(v));
-  };
-  auto view = [&](int frame) -> const SampledView& {
-    return views[static_cast<size_t>(frame - first)];
-  };
+  ViewWindow views(num_frames, load_view, options);
   for (int i = 0; i < num_frames; ++i) {
-    while (first < i) {
-      views.pop_front();
-      ++first;
-    }
+    views.DropBefore(i);
     const int last = std::min(num_frames - 1, i + options.window);
-    ensure_loaded(last);
+    views.EnsureLoaded(last);
     std::vector<ScoredPair> candidates(static_cast<size_t>(last - i));
     // Each candidate's score depends on its two views only.
     tbb::parallel_for(size_t{0}, candidates.size(), [&](size_t k) {
       const int j = i + 1 + static_cast<int>(k);
-      const SampledView& view0 = view(i);
-      const SampledView& view1 = view(j);
-      ScoredPair& pair = candidates[k];
-      pair.frame0 = i;
-      pair.frame1 = j;
-      const Rigid3d cam1_from_cam0 =
-          RelativePose(view1.cam_from_world, view0.cam_from_world);
-      pair.rotation_degrees = RotationAngleDegrees(cam1_from_cam0.rotation);
-      // Centre of camera 0 in camera 1's frame is t_10: the baseline.
-      pair.baseline = cam1_from_cam0.translation.norm();
-      if (pair.rotation_degrees <= options.max_rotation_degrees &&
-          pair.baseline >= options.min_baseline && !view0.samples.empty() &&
-          !view1.samples.empty()) {
-        pair.covisibility_01 =
-            Covisibility(view0, view1, options.depth_tolerance);
-        pair.covisibility_10 =
-            Covisibility(view1, view0, options.depth_tolerance);
-        pair.covisibility =
-            std::min(pair.covisibility_01, pair.covisibility_10);
-        pair.selected = pair.covisibility >= options.min_covisibility &&
-                        pair.covisibility <= options.max_covisibility;
-      }
+      candidates[k] = ScorePair(i, j, views.At(i), views.At(j), options);
     });
-    // Keep at most pairs_per_frame of the passing candidates: the lowest
-    // covisibility first, then the nearer partner.
-    std::vector<size_t> order;
-    for (size_t k = 0; k < candidates.size(); ++k) {
-      if (candidates[k].selected) order.push_back(k);
-    }
-    std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) {
-      return candidates[a].covisibility < candidates[b].covisibility;
-    });
-    for (size_t k = static_cast<size_t>(options.pairs_per_frame);
-         k < order.size();
-         ++k) {
-      candidates[order[k]].selected = false;
-    }
+    KeepLowestCovisibility(options.pairs_per_frame, &candidates);
     pairs.insert(pairs.end(), candidates.begin(), candidates.end());
   }
   return pairs;
