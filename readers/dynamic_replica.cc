@@ -617,7 +617,6 @@ nlohmann::json DynamicReplica::ByteOptions(const ReaderOptions& options) const {
   for (const TaskKind kind : spec().tasks) {
     if (options.WantsTask(kind)) tasks.push_back(TaskKindName(kind));
   }
-  const PairSelectionOptions selection;
   // split and camera as given ("" = all); the limit is recorded with the
   // plan's selection options (ReaderIdentityJson), not here.
   return {
@@ -626,12 +625,7 @@ nlohmann::json DynamicReplica::ByteOptions(const ReaderOptions& options) const {
       {"camera", options.camera},
       {"depth_eps", kDepthEps},
       {"max_stereo_disparity", kMaxStereoDisparity},
-      {"posed",
-       {{"window", selection.window},
-        {"min_covisibility", selection.min_covisibility},
-        {"max_covisibility", selection.max_covisibility},
-        {"pairs_per_frame", selection.pairs_per_frame},
-        {"occlusion_threshold", kPosedOcclusionThreshold}}},
+      {"posed", PosedSelectionByteOptions(kPosedOcclusionThreshold)},
   };
 }
 

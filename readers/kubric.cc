@@ -780,17 +780,11 @@ json Kubric::ByteOptions(const ReaderOptions& options) const {
   for (const TaskKind kind : {TaskKind::kFlow, TaskKind::kPosed}) {
     if (options.WantsTask(kind)) tasks.push_back(TaskKindName(kind));
   }
-  const PairSelectionOptions selection;
   return {
       {"tasks", tasks},
       {"pass", options.pass.empty() ? std::string(kPassAuto) : options.pass},
       {"limit", options.limit},
-      {"posed",
-       {{"window", selection.window},
-        {"min_covisibility", selection.min_covisibility},
-        {"max_covisibility", selection.max_covisibility},
-        {"pairs_per_frame", selection.pairs_per_frame},
-        {"occlusion_threshold", kPosedOcclusionThreshold}}},
+      {"posed", PosedSelectionByteOptions(kPosedOcclusionThreshold)},
   };
 }
 

@@ -613,7 +613,6 @@ nlohmann::json Vkitti2::ByteOptions(const ReaderOptions& options) const {
   for (const TaskKind kind : spec().tasks) {
     if (options.WantsTask(kind)) tasks.push_back(TaskKindName(kind));
   }
-  const PairSelectionOptions selection;
   // split and camera as given ("" = all); the limit is recorded with the
   // plan's selection options (ReaderIdentityJson), not here.
   return {
@@ -621,12 +620,7 @@ nlohmann::json Vkitti2::ByteOptions(const ReaderOptions& options) const {
       {"split", options.split},
       {"pass", Variation(options)},
       {"camera", options.camera},
-      {"posed",
-       {{"window", selection.window},
-        {"min_covisibility", selection.min_covisibility},
-        {"max_covisibility", selection.max_covisibility},
-        {"pairs_per_frame", selection.pairs_per_frame},
-        {"occlusion_threshold", kPosedOcclusionThreshold}}},
+      {"posed", PosedSelectionByteOptions(kPosedOcclusionThreshold)},
   };
 }
 

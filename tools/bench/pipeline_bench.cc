@@ -230,10 +230,10 @@ struct FloorTiming {
   uint64_t output_bytes = 0;
 };
 
-FloorTiming RunFloor(const std::vector<FloorSample>& samples,
-                     const fs::path& out,
-                     const fs::path& floor_dir) {
-  // The conversion's output files, loaded before the clock starts.
+// The conversion's output files in `out`, loaded (before the clock starts)
+// under their names in `floor_dir`, which is emptied.
+std::vector<std::pair<fs::path, Bytes>> LoadOutputs(const fs::path& out,
+                                                    const fs::path& floor_dir) {
   std::vector<std::pair<fs::path, Bytes>> outputs;
   for (const auto& entry : fs::directory_iterator(out)) {
     if (!entry.is_regular_file()) continue;
@@ -243,6 +243,37 @@ FloorTiming RunFloor(const std::vector<FloorSample>& samples,
   std::sort(outputs.begin(), outputs.end());
   fs::remove_all(floor_dir);
   fs::create_directories(floor_dir);
+  return outputs;
+}
+
+// Reads every source of `samples` and decodes those a conversion decodes,
+// adding the times to timing->read and timing->decode.
+void ReadAndDecodeSources(const std::vector<FloorSample>& samples,
+                          FloorTiming* timing) {
+  for (const FloorSample& s : samples) {
+    auto begin = Clock::now();
+    std::vector<Bytes> decode_bytes;
+    for (const fs::path& p : s.read_only) {
+      const Bytes b = ReadFileBytes(p);
+      if (b.empty()) throw std::runtime_error("empty source " + p.string());
+    }
+    for (const DecodeItem& d : s.decode) {
+      decode_bytes.push_back(ReadFileBytes(d.path));
+    }
+    timing->read += Since(begin);
+    begin = Clock::now();
+    for (size_t i = 0; i < s.decode.size(); ++i) {
+      DecodeSource(decode_bytes[i], s.decode[i]);
+    }
+    timing->decode += Since(begin);
+  }
+}
+
+FloorTiming RunFloor(const std::vector<FloorSample>& samples,
+                     const fs::path& out,
+                     const fs::path& floor_dir) {
+  const std::vector<std::pair<fs::path, Bytes>> outputs =
+      LoadOutputs(out, floor_dir);
   QuietDisk();
 
   // Three streams at once, as a pipelined conversion can run them: one
@@ -258,25 +289,7 @@ FloorTiming RunFloor(const std::vector<FloorSample>& samples,
   std::exception_ptr sourcing_error;
   std::thread sourcing([&] {
     try {
-      for (const FloorSample& s : samples) {
-        auto begin = Clock::now();
-        std::vector<Bytes> decode_bytes;
-        for (const fs::path& p : s.read_only) {
-          const Bytes b = ReadFileBytes(p);
-          if (b.empty()) {
-            throw std::runtime_error("empty source " + p.string());
-          }
-        }
-        for (const DecodeItem& d : s.decode) {
-          decode_bytes.push_back(ReadFileBytes(d.path));
-        }
-        t.read += Since(begin);
-        begin = Clock::now();
-        for (size_t i = 0; i < s.decode.size(); ++i) {
-          DecodeSource(decode_bytes[i], s.decode[i]);
-        }
-        t.decode += Since(begin);
-      }
+      ReadAndDecodeSources(samples, &t);
     } catch (...) {
       sourcing_error = std::current_exception();
     }
