@@ -5,6 +5,12 @@ panconvert_add_library(panconvert_pipeline
   SRCS
     task.h task.cc
     shard_pipeline.h shard_pipeline.cc
+    pipeline_run.h
+    shard_plan.h shard_plan.cc
+    earlier_output.h earlier_output.cc
+    shard_writer.h shard_writer.cc
+    shard_index.h shard_index.cc
+    folder_files.h folder_files.cc
     output_folder.h output_folder.cc
     decoded_map_cache.h decoded_map_cache.cc
   PUBLIC_LINK_LIBS
