@@ -20,7 +20,8 @@ set_source_files_properties(shard_pipeline.cc PROPERTIES
   COMPILE_DEFINITIONS "PANCONVERT_VERSION=\"${PROJECT_VERSION}\"")
 
 if(PANCONVERT_TESTS)
-  foreach(name shard_pipeline output_folder decoded_map_cache)
+  foreach(name shard_pipeline output_folder decoded_map_cache earlier_output
+      folder_files)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_pipeline)
   endforeach()
 endif()

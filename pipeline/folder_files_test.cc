@@ -1,0 +1,81 @@
+#include "pipeline/folder_files.h"
+
+#include "core/sha256.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <unistd.h>
+
+namespace panconvert {
+namespace {
+
+namespace fs = std::filesystem;
+
+fs::path TestDir(const std::string& name) {
+  const fs::path dir =
+      fs::temp_directory_path() /
+      ("panconvert_folder_files_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
+void WriteText(const fs::path& path, const std::string& text) {
+  std::ofstream(path, std::ios::binary) << text;
+}
+
+TEST(FolderFiles, FileSha256HashesEveryByteAndEmptyFiles) {
+  const fs::path dir = TestDir("sha");
+  WriteText(dir / "empty", "");
+  WriteText(dir / "text", "shard bytes");
+  uint64_t size = 99;
+  EXPECT_EQ(FileSha256(dir / "empty", &size), Sha256Hex(""));
+  EXPECT_EQ(size, 0u);
+  EXPECT_EQ(FileSha256(dir / "text", &size), Sha256Hex("shard bytes"));
+  EXPECT_EQ(size, 11u);
+  EXPECT_EQ(ReadTextIfPresent(dir / "text"), "shard bytes");
+  EXPECT_EQ(ReadTextIfPresent(dir / "missing"), std::nullopt);
+  EXPECT_EQ(ReadTextIfPresent(dir), std::nullopt);
+  fs::remove_all(dir);
+}
+
+TEST(FolderFiles, ShardVerifiesOnlyAgainstAMatchingRecord) {
+  const fs::path dir = TestDir("verify");
+  PlannedShard shard;
+  shard.index = 3;
+  shard.url = "shard-000003.tar";
+  shard.first = 30;
+  shard.count = 10;
+  const std::string bytes = "the shard's bytes";
+  WriteText(dir / shard.url, bytes);
+  EXPECT_FALSE(ShardVerifies(dir, shard, "plan"));  // no record yet
+  const nlohmann::json record = {{"record_version", kRecordVersion},
+                                 {"plan_sha256", "plan"},
+                                 {"shard", 3},
+                                 {"url", shard.url},
+                                 {"first", 30},
+                                 {"count", 10},
+                                 {"bytes", bytes.size()},
+                                 {"sha256", Sha256Hex(bytes)}};
+  WriteTextAtomically(RecordPath(dir, shard.url), record.dump());
+  EXPECT_EQ(RecordPath(dir, shard.url), dir / "shard-000003.tar.record.json");
+  EXPECT_TRUE(ShardVerifies(dir, shard, "plan"));
+  EXPECT_FALSE(ShardVerifies(dir, shard, "another plan"));
+  PlannedShard moved = shard;
+  moved.first = 31;
+  EXPECT_FALSE(ShardVerifies(dir, moved, "plan"));
+
+  WriteText(dir / shard.url, "the shard's bytez");  // same size, altered
+  EXPECT_FALSE(ShardVerifies(dir, shard, "plan"));
+  WriteText(dir / shard.url, "the shard");  // truncated
+  EXPECT_FALSE(ShardVerifies(dir, shard, "plan"));
+  WriteText(RecordPath(dir, shard.url), "{not json");
+  WriteText(dir / shard.url, bytes);
+  EXPECT_FALSE(ShardVerifies(dir, shard, "plan"));
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace panconvert
