@@ -1,40 +1,21 @@
 #include "pipeline/earlier_output.h"
 
+#include "formats/test_util.h"
+#include "pipeline/folder_test_util.h"
 #include "pipeline/output_folder.h"
 
 #include <gtest/gtest.h>
 
 #include <filesystem>
-#include <fstream>
-#include <unistd.h>
 
 namespace panconvert {
 namespace {
 
 namespace fs = std::filesystem;
 
-fs::path TestDir(const std::string& name) {
-  const fs::path dir =
-      fs::temp_directory_path() /
-      ("panconvert_earlier_output_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
-
-void WriteText(const fs::path& path, const std::string& text) {
-  std::ofstream(path, std::ios::binary) << text;
-}
-
-template <typename F>
-std::string MessageOf(F&& f) {
-  try {
-    f();
-  } catch (const std::exception& e) {
-    return e.what();
-  }
-  return "(nothing thrown)";
-}
+using testing::MessageOf;
+using testing::TestDir;
+using testing::WriteText;
 
 // A plan.json as the pipeline writes it, listing `urls`.
 std::string PlanText(const std::vector<std::string>& urls,
@@ -49,7 +30,7 @@ std::string PlanText(const std::vector<std::string>& urls,
 }
 
 TEST(ReadEarlierOutput, ListsOnlyPlainNamesOfItsOwnDocuments) {
-  const fs::path dir = TestDir("lists");
+  const fs::path dir = TestDir();
   EXPECT_FALSE(ReadEarlierOutput(dir).ours());
 
   WriteText(dir / "plan.json",
@@ -73,7 +54,7 @@ TEST(ReadEarlierOutput, ListsOnlyPlainNamesOfItsOwnDocuments) {
 }
 
 TEST(ReadEarlierOutput, ADocumentPanconvertDidNotWriteIsInTheWay) {
-  const fs::path dir = TestDir("foreign");
+  const fs::path dir = TestDir();
   WriteText(dir / "plan.json", "my own notes");
   const std::string plan_message = MessageOf([&] { ReadEarlierOutput(dir); });
   EXPECT_NE(plan_message.find("plan.json"), std::string::npos) << plan_message;
@@ -93,7 +74,7 @@ TEST(ReadEarlierOutput, ADocumentPanconvertDidNotWriteIsInTheWay) {
 }
 
 TEST(CheckSameConversion, AnotherPrefixIsRefusedUnlessTakenOver) {
-  const fs::path dir = TestDir("same");
+  const fs::path dir = TestDir();
   WriteText(dir / "plan.json", PlanText({}, "chairs"));
   const EarlierOutput earlier = ReadEarlierOutput(dir);
   ShardPlan plan;
@@ -114,7 +95,7 @@ TEST(CheckSameConversion, AnotherPrefixIsRefusedUnlessTakenOver) {
 }
 
 TEST(CheckNothingForeignInTheWay, OnlyAnUnlistedExistingFileIsInTheWay) {
-  const fs::path dir = TestDir("foreign_names");
+  const fs::path dir = TestDir();
   WriteText(dir / "plan.json", PlanText({"shard-000000.tar"}));
   WriteText(dir / "shard-000000.tar", "listed");
   WriteText(dir / "shard-000001.tar", "not listed");
@@ -129,7 +110,7 @@ TEST(CheckNothingForeignInTheWay, OnlyAnUnlistedExistingFileIsInTheWay) {
 }
 
 TEST(RemoveStaleFiles, RemovesOnlyWhatTheRecordsListAndOwnTemporaryFiles) {
-  const fs::path dir = TestDir("stale");
+  const fs::path dir = TestDir();
   WriteText(dir / "plan.json",
             PlanText({"shard-000000.tar", "old-000000.tar"}));
   for (const char* name : {"shard-000000.tar",

@@ -1,33 +1,23 @@
 #include "pipeline/folder_files.h"
 
 #include "core/sha256.h"
+#include "formats/test_util.h"
+#include "pipeline/folder_test_util.h"
 
 #include <gtest/gtest.h>
 
 #include <filesystem>
-#include <fstream>
-#include <unistd.h>
 
 namespace panconvert {
 namespace {
 
 namespace fs = std::filesystem;
 
-fs::path TestDir(const std::string& name) {
-  const fs::path dir =
-      fs::temp_directory_path() /
-      ("panconvert_folder_files_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
-
-void WriteText(const fs::path& path, const std::string& text) {
-  std::ofstream(path, std::ios::binary) << text;
-}
+using testing::TestDir;
+using testing::WriteText;
 
 TEST(FolderFiles, FileSha256HashesEveryByteAndEmptyFiles) {
-  const fs::path dir = TestDir("sha");
+  const fs::path dir = TestDir();
   WriteText(dir / "empty", "");
   WriteText(dir / "text", "shard bytes");
   uint64_t size = 99;
@@ -42,7 +32,7 @@ TEST(FolderFiles, FileSha256HashesEveryByteAndEmptyFiles) {
 }
 
 TEST(FolderFiles, ShardVerifiesOnlyAgainstAMatchingRecord) {
-  const fs::path dir = TestDir("verify");
+  const fs::path dir = TestDir();
   PlannedShard shard;
   shard.index = 3;
   shard.url = "shard-000003.tar";

@@ -2,6 +2,7 @@
 
 #include "formats/binary_io.h"
 #include "formats/tar.h"
+#include "pipeline/folder_test_util.h"
 
 #include <gtest/gtest.h>
 
@@ -27,20 +28,8 @@ std::string ReadText(const fs::path& path) {
   return std::string(bytes.begin(), bytes.end());
 }
 
-void WriteText(const fs::path& path, const std::string& text) {
-  fs::create_directories(path.parent_path());
-  std::ofstream(path, std::ios::binary) << text;
-}
-
-template <typename F>
-std::string MessageOf(F&& f) {
-  try {
-    f();
-  } catch (const std::exception& e) {
-    return e.what();
-  }
-  return "(nothing thrown)";
-}
+using testing::MessageOf;
+using testing::WriteText;
 
 // Open file description locks conflict within one process too, so a second
 // lock object stands for a second run.
