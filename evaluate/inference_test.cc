@@ -208,12 +208,7 @@ const SyntheticStore& Store() {
 fs::path WriteStore(const std::string& name, std::vector<Sample> samples) {
   const fs::path dir = fs::path(::testing::TempDir()) / ("inference_" + name);
   fs::remove_all(dir);
-  PipelineOptions options;
-  options.out_dir = dir;
-  options.shard_samples = 3;
-  options.threads = 2;
-  options.on_error = OnError::kFail;
-  RunShardPipeline(SampleListSource(std::move(samples)), options);
+  WriteSampleShards(std::move(samples), dir, 3);
   return dir;
 }
 

@@ -139,12 +139,7 @@ SyntheticShards MakeSyntheticShards(const fs::path& dir,
   if (injections) {
     AddInjectedSamples(ab, ba, image_a, image_b, samples, out.expected);
   }
-  PipelineOptions options;
-  options.out_dir = dir;
-  options.shard_samples = 5;
-  options.threads = 2;
-  options.on_error = OnError::kFail;
-  RunShardPipeline(SampleListSource(std::move(samples)), options);
+  WriteSampleShards(std::move(samples), dir, 5);
   return out;
 }
 

@@ -1,10 +1,13 @@
 #pragma once
 
 // For tests: a SampleSource over samples already in memory, planned from
-// each sample's own key and meta (dataset, task).
+// each sample's own key and meta (dataset, task), and the shards of such
+// samples as a test's fixture.
 
 #include "pipeline/shard_pipeline.h"
 
+#include <cstdint>
+#include <filesystem>
 #include <string>
 #include <utility>
 #include <vector>
@@ -36,5 +39,18 @@ class SampleListSource : public SampleSource {
  private:
   std::vector<Sample> samples_;
 };
+
+// Converts `samples` into shards in `dir` on two threads, stopping at the
+// first bad sample (a fixture converts whole or the test fails there).
+inline PipelineSummary WriteSampleShards(std::vector<Sample> samples,
+                                         const std::filesystem::path& dir,
+                                         uint64_t shard_samples = 1000) {
+  PipelineOptions options;
+  options.out_dir = dir;
+  options.shard_samples = shard_samples;
+  options.threads = 2;
+  options.on_error = OnError::kFail;
+  return RunShardPipeline(SampleListSource(std::move(samples)), options);
+}
 
 }  // namespace panconvert

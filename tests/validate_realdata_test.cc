@@ -191,11 +191,7 @@ class ValidateRealDataTest : public ::testing::Test {
     std::vector<Sample> samples;
     for (const Case& c : *cases_)
       samples.push_back(ToSample(c.pair, c.pair.dataset, c.roi, c.pair.flow));
-    PipelineOptions options;
-    options.out_dir = dir_;
-    options.threads = 2;
-    options.on_error = OnError::kFail;
-    RunShardPipeline(SampleListSource(std::move(samples)), options);
+    WriteSampleShards(std::move(samples), dir_);
   }
   static void TearDownTestSuite() {
     if (!dir_.empty()) fs::remove_all(dir_);
