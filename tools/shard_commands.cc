@@ -31,6 +31,15 @@ void PrintKeys(const ShardTarget& target, bool json) {
   if (json) std::cout << all.dump(2) << "\n";
 }
 
+// The SHARDS argument of verify and inspect: what ResolveShardTarget takes.
+void AddShardsArgument(CLI::App* cmd, std::string* dir) {
+  cmd->add_option("SHARDS",
+                  *dir,
+                  "Shard folder (or its index.json), corpus folder or one "
+                  "shard file")
+      ->required();
+}
+
 }  // namespace
 
 CLI::App* AddVerifyCommand(CLI::App& app, int* exit_code) {
@@ -46,11 +55,7 @@ CLI::App* AddVerifyCommand(CLI::App& app, int* exit_code) {
   auto json = std::make_shared<bool>(false);
   auto quick = std::make_shared<bool>(false);
   auto progress_mode = std::make_shared<std::string>("auto");
-  cmd->add_option("SHARDS",
-                  *dir,
-                  "Shard folder (or its index.json), corpus folder or one "
-                  "shard file")
-      ->required();
+  AddShardsArgument(cmd, dir.get());
   cmd->add_flag("--json", *json, "Print one JSON document");
   cmd->add_flag("--checksums-only",
                 *quick,
@@ -103,11 +108,7 @@ CLI::App* AddInspectCommand(CLI::App& app, int* exit_code) {
   auto limit = std::make_shared<uint64_t>(0);
   auto keys = std::make_shared<bool>(false);
   auto progress_mode = std::make_shared<std::string>("auto");
-  cmd->add_option("SHARDS",
-                  *dir,
-                  "Shard folder (or its index.json), corpus folder or one "
-                  "shard file")
-      ->required();
+  AddShardsArgument(cmd, dir.get());
   cmd->add_flag("--json", *json, "Print one JSON document");
   cmd->add_option("--limit", *limit, "Decode at most N samples (0 = all)")
       ->check(NonNegative());
