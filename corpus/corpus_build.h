@@ -1,6 +1,6 @@
 #pragma once
 
-// Building a training corpus from a recipe (issue 9, DESIGN.md §3,
+// Building a training corpus from a recipe (DESIGN.md §3,
 // docs/recipes.md), on one machine or split over workers (Slurm job array,
 // docs/slurm.md).
 //

@@ -1,6 +1,6 @@
 #pragma once
 
-// Stereo augmentation materialised at build time (issue 9, DESIGN.md §2 and
+// Stereo augmentation materialised at build time (DESIGN.md §2 and
 // §5, docs/recipes.md): a crop of img0, img1's crop window dy rows lower
 // (GT v = -dy), then k counter-clockwise quarter turns of both images and
 // the flow (vectors turned with them). core/augment.h does the exact

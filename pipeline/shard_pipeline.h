@@ -55,7 +55,7 @@ struct PlannedSample {
   uint64_t estimated_bytes = 0;
   // Set when planning already found that this entry cannot be converted (a
   // file read while planning failed): the reader's Convert throws it, so it
-  // is rejected like any other sample (PlanningReject, dataset_reader.h).
+  // is rejected like any other sample (PlanningReject, readers/reader.h).
   std::shared_ptr<const FileError> planning_error;
 };
 

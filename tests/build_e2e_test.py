@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""End to end of a corpus build through the binary (issue 9).
+"""End to end of a corpus build through the binary.
 
 Synthesises every dataset of manifests/synthetic-mini.json, builds the recipe
 in one process and as 3 workers + the index step (byte-identical trees), kills

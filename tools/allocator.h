@@ -2,9 +2,9 @@
 
 #include <cstddef>
 
-// The process's allocator settings for conversions (docs/benchmarks.md,
-// "Sixth round"). Called once, first thing in main(), before any thread
-// exists.
+// The process's allocator settings for conversions (docs/benchmarks.md
+// measures what they change). Called once, first thing in main(), before
+// any thread exists.
 
 namespace panconvert::tools {
 
