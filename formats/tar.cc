@@ -118,6 +118,101 @@ uint64_t PaddedSize(uint64_t size) {
   return (size + kTarBlockSize - 1) / kTarBlockSize * kTarBlockSize;
 }
 
+// Checks the end of the archive at offset, where a zero block starts: a
+// second zero block, then at most one record of zero padding.
+template <typename ReadFn>
+void CheckEndOfArchive(uint64_t offset,
+                       uint64_t file_size,
+                       const fs::path& name,
+                       ReadFn& read) {
+  uint8_t header[kTarBlockSize];
+  if (offset + 2 * kTarBlockSize > file_size) {
+    throw FileError(name, "truncated tar: end marker has one zero block");
+  }
+  read(offset + kTarBlockSize, header, kTarBlockSize);
+  if (!IsZeroBlock(header)) {
+    throw FileError(name,
+                    "tar: a zero block at offset " + std::to_string(offset) +
+                        " followed by a non-zero block");
+  }
+  // Trailing record padding must be zeros (at most one 10240-byte record).
+  uint64_t tail = offset + 2 * kTarBlockSize;
+  if (file_size - tail > 20 * kTarBlockSize) {
+    throw FileError(name,
+                    "tar: " + std::to_string(file_size - tail) +
+                        " bytes of trailing data after the end marker");
+  }
+  for (; tail < file_size; tail += kTarBlockSize) {
+    read(tail, header, kTarBlockSize);
+    if (!IsZeroBlock(header)) {
+      throw FileError(name,
+                      "tar: non-zero data after the end marker at offset " +
+                          std::to_string(tail));
+    }
+  }
+}
+
+// The member whose (non-zero) header block at offset is header: checksum,
+// ustar magic, regular-file type, name, size, all checked.
+TarEntry ParseMemberHeader(const uint8_t* header,
+                           uint64_t offset,
+                           uint64_t file_size,
+                           const fs::path& name) {
+  const std::string member_name_field = FieldString(header, 100);
+  const std::string where = "tar member at offset " + std::to_string(offset) +
+                            " ('" + QuotedTarName(member_name_field) + "')";
+  uint64_t stored_checksum = 0;
+  if (!ParseOctal(header + 148, 8, &stored_checksum) ||
+      stored_checksum != HeaderChecksum(header)) {
+    throw FileError(name, where + ": bad header checksum");
+  }
+  const bool posix = std::memcmp(header + 257,
+                                 "ustar\0"
+                                 "00",
+                                 8) == 0;
+  const bool gnu = std::memcmp(header + 257, "ustar  \0", 8) == 0;
+  if (!posix && !gnu) throw FileError(name, where + ": not a ustar header");
+  const uint8_t type = header[156];
+  if (type != '0' && type != 0) {
+    // Refused, not interpreted: hard and symbolic links ('1', '2'),
+    // devices and FIFOs ('3', '4', '6'), folders ('5'), and the extension
+    // headers that would rename the next member ('L'/'K' GNU long names,
+    // 'x'/'g' pax headers), so no name can be smuggled past the checks.
+    throw FileError(
+        name,
+        where + ": type '" +
+            QuotedTarName(std::string(1, static_cast<char>(type))) +
+            "' is not a regular file (links, devices, folders and "
+            "extension headers such as GNU long names and pax headers are "
+            "refused)");
+  }
+  std::string member_name = member_name_field;
+  if (posix) {
+    const std::string prefix = FieldString(header + 345, 155);
+    if (!prefix.empty()) member_name = prefix + "/" + member_name;
+  }
+  CheckMemberName(member_name, true, name);
+  uint64_t size = 0;
+  if (!ParseOctal(header + 124, 12, &size)) {
+    // Also base-256 sizes (GNU, first byte 0x80 or 0xff for negative).
+    throw FileError(name,
+                    where + ": bad size field (not octal digits: '" +
+                        QuotedTarName(std::string_view(
+                            reinterpret_cast<const char*>(header + 124), 12)) +
+                        "')");
+  }
+  const uint64_t data_offset = offset + kTarBlockSize;
+  if (size > file_size - data_offset ||
+      PaddedSize(size) > file_size - data_offset) {
+    throw FileError(name,
+                    "tar member '" + QuotedTarName(member_name) + "': size " +
+                        std::to_string(size) +
+                        " runs past the end of the file (" +
+                        std::to_string(file_size) + " bytes; truncated?)");
+  }
+  return {member_name, offset, data_offset, size};
+}
+
 // Shared strict indexer over a positional reader.
 template <typename ReadFn>
 std::vector<TarEntry> IndexTarImpl(uint64_t file_size,
@@ -144,93 +239,16 @@ std::vector<TarEntry> IndexTarImpl(uint64_t file_size,
     }
     read(offset, header, kTarBlockSize);
     if (IsZeroBlock(header)) {
-      if (offset + 2 * kTarBlockSize > file_size) {
-        throw FileError(name, "truncated tar: end marker has one zero block");
-      }
-      read(offset + kTarBlockSize, header, kTarBlockSize);
-      if (!IsZeroBlock(header)) {
-        throw FileError(name,
-                        "tar: a zero block at offset " +
-                            std::to_string(offset) +
-                            " followed by a non-zero block");
-      }
-      // Trailing record padding must be zeros (at most one 10240-byte record).
-      uint64_t tail = offset + 2 * kTarBlockSize;
-      if (file_size - tail > 20 * kTarBlockSize) {
-        throw FileError(name,
-                        "tar: " + std::to_string(file_size - tail) +
-                            " bytes of trailing data after the end marker");
-      }
-      for (; tail < file_size; tail += kTarBlockSize) {
-        read(tail, header, kTarBlockSize);
-        if (!IsZeroBlock(header)) {
-          throw FileError(name,
-                          "tar: non-zero data after the end marker at offset " +
-                              std::to_string(tail));
-        }
-      }
+      CheckEndOfArchive(offset, file_size, name, read);
       return entries;
     }
-    const std::string member_name_field = FieldString(header, 100);
-    const std::string where = "tar member at offset " + std::to_string(offset) +
-                              " ('" + QuotedTarName(member_name_field) + "')";
-    uint64_t stored_checksum = 0;
-    if (!ParseOctal(header + 148, 8, &stored_checksum) ||
-        stored_checksum != HeaderChecksum(header)) {
-      throw FileError(name, where + ": bad header checksum");
-    }
-    const bool posix = std::memcmp(header + 257,
-                                   "ustar\0"
-                                   "00",
-                                   8) == 0;
-    const bool gnu = std::memcmp(header + 257, "ustar  \0", 8) == 0;
-    if (!posix && !gnu) throw FileError(name, where + ": not a ustar header");
-    const uint8_t type = header[156];
-    if (type != '0' && type != 0) {
-      // Refused, not interpreted: hard and symbolic links ('1', '2'),
-      // devices and FIFOs ('3', '4', '6'), folders ('5'), and the extension
-      // headers that would rename the next member ('L'/'K' GNU long names,
-      // 'x'/'g' pax headers), so no name can be smuggled past the checks.
+    TarEntry entry = ParseMemberHeader(header, offset, file_size, name);
+    if (!seen.insert(entry.name).second) {
       throw FileError(
-          name,
-          where + ": type '" +
-              QuotedTarName(std::string(1, static_cast<char>(type))) +
-              "' is not a regular file (links, devices, folders and "
-              "extension headers such as GNU long names and pax headers are "
-              "refused)");
+          name, "tar member '" + QuotedTarName(entry.name) + "' appears twice");
     }
-    std::string member_name = member_name_field;
-    if (posix) {
-      const std::string prefix = FieldString(header + 345, 155);
-      if (!prefix.empty()) member_name = prefix + "/" + member_name;
-    }
-    CheckMemberName(member_name, true, name);
-    uint64_t size = 0;
-    if (!ParseOctal(header + 124, 12, &size)) {
-      // Also base-256 sizes (GNU, first byte 0x80 or 0xff for negative).
-      throw FileError(
-          name,
-          where + ": bad size field (not octal digits: '" +
-              QuotedTarName(std::string_view(
-                  reinterpret_cast<const char*>(header + 124), 12)) +
-              "')");
-    }
-    const uint64_t data_offset = offset + kTarBlockSize;
-    if (size > file_size - data_offset ||
-        PaddedSize(size) > file_size - data_offset) {
-      throw FileError(name,
-                      "tar member '" + QuotedTarName(member_name) + "': size " +
-                          std::to_string(size) +
-                          " runs past the end of the file (" +
-                          std::to_string(file_size) + " bytes; truncated?)");
-    }
-    if (!seen.insert(member_name).second) {
-      throw FileError(
-          name,
-          "tar member '" + QuotedTarName(member_name) + "' appears twice");
-    }
-    entries.push_back({member_name, offset, data_offset, size});
-    offset = data_offset + PaddedSize(size);
+    offset = entry.data_offset + PaddedSize(entry.size);
+    entries.push_back(std::move(entry));
   }
 }
 
