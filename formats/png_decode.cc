@@ -421,15 +421,40 @@ bool Unfilter(int bpp, uint8_t* raw, size_t stride, int height) {
   }
 }
 
-}  // namespace
-
-std::optional<cv::Mat> DecodePngDirect(ByteSpan bytes, int flags) {
-  // Walk the chunks: IHDR first, consecutive IDATs, IEND; the rest must be
-  // inert. Lengths are checked against the buffer even though CheckImage
-  // walked it already.
-  size_t at = 8;
+// What the chunk walk finds: the IHDR fields and the IDAT payloads.
+struct PngChunks {
   int width = 0, height = 0, bit_depth = 0, colour_type = -1;
   std::vector<ByteSpan> idat;
+};
+
+// Reads the IHDR payload into *chunks; false where the direct decoder does
+// not handle the image (OpenCV decides).
+bool ParseIhdr(ByteSpan data, PngChunks* chunks) {
+  const uint32_t w = LoadU32BE(data.data());
+  const uint32_t h = LoadU32BE(data.data() + 4);
+  // Compression 0, filter method 0, no interlacing.
+  if (w == 0 || h == 0 || w > (1u << 24) || h > (1u << 24) || data[10] != 0 ||
+      data[11] != 0 || data[12] != 0) {
+    return false;
+  }
+  // cv::imdecode refuses images over 2^30 pixels (CV_IO_MAX_IMAGE_PIXELS):
+  // leave them to it rather than allocate for them here.
+  if (uint64_t{w} * h > (uint64_t{1} << 30)) return false;
+  chunks->width = static_cast<int>(w);
+  chunks->height = static_cast<int>(h);
+  chunks->bit_depth = data[8];
+  chunks->colour_type = data[9];
+  return (chunks->bit_depth == 8 || chunks->bit_depth == 16) &&
+         (chunks->colour_type == 0 || chunks->colour_type == 2 ||
+          chunks->colour_type == 6);
+}
+
+// Walks the chunks: IHDR first, consecutive IDATs, IEND; the rest must be
+// inert. Lengths are checked against the buffer even though CheckImage
+// walked it already.
+std::optional<PngChunks> WalkPngChunks(ByteSpan bytes) {
+  size_t at = 8;
+  PngChunks chunks;
   bool idat_ended = false;
   bool seen_iend = false;
   while (!seen_iend) {
@@ -440,42 +465,66 @@ std::optional<cv::Mat> DecodePngDirect(ByteSpan bytes, int flags) {
     if (length > bytes.size() - at - 12) return std::nullopt;
     const ByteSpan data = bytes.subspan(at + 8, length);
     at += 12 + size_t{length};
-    if (colour_type < 0) {
+    if (chunks.colour_type < 0) {
       if (type != "IHDR" || length != 13) return std::nullopt;
-      const uint32_t w = LoadU32BE(data.data());
-      const uint32_t h = LoadU32BE(data.data() + 4);
-      // Compression 0, filter method 0, no interlacing.
-      if (w == 0 || h == 0 || w > (1u << 24) || h > (1u << 24) ||
-          data[10] != 0 || data[11] != 0 || data[12] != 0) {
-        return std::nullopt;
-      }
-      // cv::imdecode refuses images over 2^30 pixels (CV_IO_MAX_IMAGE_PIXELS):
-      // leave them to it rather than allocate for them here.
-      if (uint64_t{w} * h > (uint64_t{1} << 30)) return std::nullopt;
-      width = static_cast<int>(w);
-      height = static_cast<int>(h);
-      bit_depth = data[8];
-      colour_type = data[9];
-      if ((bit_depth != 8 && bit_depth != 16) ||
-          (colour_type != 0 && colour_type != 2 && colour_type != 6)) {
-        return std::nullopt;
-      }
+      if (!ParseIhdr(data, &chunks)) return std::nullopt;
       continue;
     }
     if (type == "IDAT") {
       if (idat_ended) return std::nullopt;
-      idat.push_back(data);
+      chunks.idat.push_back(data);
       continue;
     }
-    if (!idat.empty()) idat_ended = true;
+    if (!chunks.idat.empty()) idat_ended = true;
     if (type == "IEND") {
       seen_iend = true;
-    } else if (!IsInertChunk(type) && !(type == "PLTE" && colour_type != 0)) {
+    } else if (!IsInertChunk(type) &&
+               !(type == "PLTE" && chunks.colour_type != 0)) {
       return std::nullopt;  // tRNS, eXIf, unknown chunks: OpenCV decides
     }
   }
-  if (idat.empty()) return std::nullopt;
+  if (chunks.idat.empty()) return std::nullopt;
+  return chunks;
+}
 
+// The zlib stream of the IDAT payloads: the one payload itself, or their
+// concatenation in *joined.
+ByteSpan JoinIdat(const std::vector<ByteSpan>& idat, Bytes* joined) {
+  if (idat.size() == 1) return idat.front();
+  size_t total = 0;
+  for (const ByteSpan& part : idat) total += part.size();
+  joined->reserve(total);
+  for (const ByteSpan& part : idat) {
+    joined->insert(joined->end(), part.begin(), part.end());
+  }
+  return *joined;
+}
+
+// The unfiltered scanlines (stride bytes each, filter byte first) as a Mat.
+cv::Mat StoreImage(const uint8_t* raw,
+                   size_t stride,
+                   const PngChunks& chunks,
+                   int channels) {
+  const int depth = chunks.bit_depth == 16 ? CV_16U : CV_8U;
+  cv::Mat image(chunks.height, chunks.width, CV_MAKETYPE(depth, channels));
+  for (int y = 0; y < chunks.height; ++y) {
+    const uint8_t* line = raw + static_cast<size_t>(y) * stride + 1;
+    if (chunks.bit_depth == 16) {
+      StoreRow<uint16_t>(line, chunks.width, channels, image.ptr<uint16_t>(y));
+    } else {
+      StoreRow<uint8_t>(line, chunks.width, channels, image.ptr<uint8_t>(y));
+    }
+  }
+  return image;
+}
+
+}  // namespace
+
+std::optional<cv::Mat> DecodePngDirect(ByteSpan bytes, int flags) {
+  const std::optional<PngChunks> chunks = WalkPngChunks(bytes);
+  if (!chunks) return std::nullopt;
+  const int colour_type = chunks->colour_type;
+  const int bit_depth = chunks->bit_depth;
   const int channels = colour_type == 0 ? 1 : colour_type == 2 ? 3 : 4;
   const bool unchanged = flags < 0;
   const bool same_as_unchanged =
@@ -487,43 +536,23 @@ std::optional<cv::Mat> DecodePngDirect(ByteSpan bytes, int flags) {
   // libpng, rejects distances beyond a smaller declared window, which
   // libdeflate would accept.)
   Bytes joined;
-  ByteSpan stream = idat.front();
-  if (idat.size() > 1) {
-    size_t total = 0;
-    for (const ByteSpan& part : idat) total += part.size();
-    joined.reserve(total);
-    for (const ByteSpan& part : idat) {
-      joined.insert(joined.end(), part.begin(), part.end());
-    }
-    stream = joined;
-  }
+  const ByteSpan stream = JoinIdat(chunks->idat, &joined);
   if (stream.size() < 2 || stream[0] != 0x78 || (stream[1] & 0x20) != 0) {
     return std::nullopt;
   }
   const int bytes_per_sample = bit_depth / 8;
   const int bpp = channels * bytes_per_sample;
-  const size_t stride = 1 + static_cast<size_t>(width) * bpp;
+  const size_t stride = 1 + static_cast<size_t>(chunks->width) * bpp;
   // Every byte is written by the inflate: no zero fill.
-  const size_t raw_size = stride * static_cast<size_t>(height);
+  const size_t raw_size = stride * static_cast<size_t>(chunks->height);
   const std::unique_ptr<uint8_t[]> buffer(
       new uint8_t[raw_size + 2 * kUnfilterPad]);
   std::memset(buffer.get(), 0, kUnfilterPad);
   std::memset(buffer.get() + kUnfilterPad + raw_size, 0, kUnfilterPad);
   uint8_t* const raw = buffer.get() + kUnfilterPad;
   if (!InflateZlibExact(stream, raw, raw_size)) return std::nullopt;
-  if (!Unfilter(bpp, raw, stride, height)) return std::nullopt;
-
-  const int depth = bit_depth == 16 ? CV_16U : CV_8U;
-  cv::Mat image(height, width, CV_MAKETYPE(depth, channels));
-  for (int y = 0; y < height; ++y) {
-    const uint8_t* line = raw + static_cast<size_t>(y) * stride + 1;
-    if (bit_depth == 16) {
-      StoreRow<uint16_t>(line, width, channels, image.ptr<uint16_t>(y));
-    } else {
-      StoreRow<uint8_t>(line, width, channels, image.ptr<uint8_t>(y));
-    }
-  }
-  return image;
+  if (!Unfilter(bpp, raw, stride, chunks->height)) return std::nullopt;
+  return StoreImage(raw, stride, *chunks, channels);
 }
 
 namespace internal {
