@@ -151,9 +151,13 @@ Array ArrayFromMat(const cv::Mat& mat) {
   return a;
 }
 
-cv::Mat ArrayToMat(const Array& array,
-                   const std::filesystem::path& name,
-                   int cv_depth) {
+namespace {
+
+// ArrayToMat's input checks (rank, size, channels, byte count) and its
+// output Mat, not yet filled.
+cv::Mat CheckedMatForArray(const Array& array,
+                           const std::filesystem::path& name,
+                           int cv_depth) {
   if (cv_depth != CV_32F && cv_depth != CV_64F) {
     throw std::invalid_argument(
         "ArrayToMat: cv_depth must be CV_32F or CV_64F");
@@ -183,61 +187,79 @@ cv::Mat ArrayToMat(const Array& array,
                         std::string(DTypeName(array.dtype)) + " holds " +
                         std::to_string(array.data.size()) + " bytes");
   }
-  const size_t n = static_cast<size_t>(w * c);
-  // Typed loops the compiler vectorises (and F16C for float16): every value
-  // is the same as GetAsDouble's narrowed to the output type, since each of
-  // these source types widens to double exactly.
-  const auto typed = [&](auto tag) {
-    using T = decltype(tag);
-    for (int y = 0; y < out.rows; ++y) {
-      const uint8_t* src = array.data.data() + y * n * sizeof(T);
-      const auto convert = [&](auto* dst) {
-        using Out = std::remove_pointer_t<decltype(dst)>;
-        for (size_t i = 0; i < n; ++i) {
-          T v;
-          std::memcpy(&v, src + i * sizeof(T), sizeof(T));
-          dst[i] = static_cast<Out>(v);
-        }
-      };
-      if (cv_depth == CV_32F) {
-        convert(out.ptr<float>(y));
-      } else {
-        convert(out.ptr<double>(y));
+  return out;
+}
+
+// A typed loop the compiler vectorises: every value is the same as
+// GetAsDouble's narrowed to the output type, since each of these source
+// types widens to double exactly. n = values per row.
+template <typename T>
+void ConvertTypedRows(const Array& array, size_t n, cv::Mat& out) {
+  for (int y = 0; y < out.rows; ++y) {
+    const uint8_t* src = array.data.data() + y * n * sizeof(T);
+    const auto convert = [&](auto* dst) {
+      using Out = std::remove_pointer_t<decltype(dst)>;
+      for (size_t i = 0; i < n; ++i) {
+        T v;
+        std::memcpy(&v, src + i * sizeof(T), sizeof(T));
+        dst[i] = static_cast<Out>(v);
       }
+    };
+    if (out.depth() == CV_32F) {
+      convert(out.ptr<float>(y));
+    } else {
+      convert(out.ptr<double>(y));
     }
-  };
+  }
+}
+
+// The typed loops (and F16C for float16 into float32); false for the
+// element types left to the element-by-element path.
+bool ConvertFast(const Array& array, size_t n, cv::Mat& out) {
   switch (array.dtype) {
     case DType::kFloat16:
-      if (cv_depth == CV_32F) {
+      if (out.depth() == CV_32F) {
         std::vector<uint16_t> bits(n);
         for (int y = 0; y < out.rows; ++y) {
           std::memcpy(bits.data(), array.data.data() + y * n * 2, n * 2);
           HalfToFloat(bits.data(), out.ptr<float>(y), n);
         }
-        return out;
+        return true;
       }
-      break;
+      return false;
     case DType::kFloat32:
-      typed(float{});
-      return out;
+      ConvertTypedRows<float>(array, n, out);
+      return true;
     case DType::kFloat64:
-      typed(double{});
-      return out;
+      ConvertTypedRows<double>(array, n, out);
+      return true;
     case DType::kUInt8:
-      typed(uint8_t{});
-      return out;
+      ConvertTypedRows<uint8_t>(array, n, out);
+      return true;
     case DType::kUInt16:
-      typed(uint16_t{});
-      return out;
+      ConvertTypedRows<uint16_t>(array, n, out);
+      return true;
     case DType::kInt16:
-      typed(int16_t{});
-      return out;
+      ConvertTypedRows<int16_t>(array, n, out);
+      return true;
     case DType::kInt32:
-      typed(int32_t{});
-      return out;
+      ConvertTypedRows<int32_t>(array, n, out);
+      return true;
     default:  // bool, int8, uint32, 64-bit integers: element by element
-      break;
+      return false;
   }
+}
+
+}  // namespace
+
+cv::Mat ArrayToMat(const Array& array,
+                   const std::filesystem::path& name,
+                   int cv_depth) {
+  cv::Mat out = CheckedMatForArray(array, name, cv_depth);
+  const int64_t w = out.cols;
+  const int64_t c = out.channels();
+  const size_t n = static_cast<size_t>(w * c);
+  if (ConvertFast(array, n, out)) return out;
   int64_t index = 0;
   for (int y = 0; y < out.rows; ++y) {
     if (cv_depth == CV_32F) {
