@@ -97,22 +97,17 @@ std::string ChunkName(const RawChunks& raw, size_t index) {
   return text + ")";
 }
 
-// Reads the raw chunks into *raw when the dataset is chunked with deflate as
-// its only filter, stored little-endian (the memory order: the bytes need no
-// conversion) and has every chunk allocated (no fill values to supply).
-// Returns false, touching nothing, where H5Dread must do the work.
-bool ReadRawChunks(hid_t dset,
-                   hid_t type,
-                   const std::vector<hsize_t>& dims,
-                   uint64_t array_bytes,
-                   uint64_t file_size,
-                   const fs::path& name,
-                   const std::string& dataset,
-                   RawChunks* raw) {
-  if (!direct_chunk_reads.load(std::memory_order_relaxed) || dims.empty() ||
-      array_bytes == 0) {
-    return false;
-  }
+// The chunk layout of a dataset that is chunked with deflate as its only
+// filter, stored little-endian (the memory order: the bytes need no
+// conversion), with chunks and a chunk count inside the direct-read limits:
+// *raw gets dims, chunk, element_size and chunk_bytes, *n_chunks the count.
+// Returns false where H5Dread must do the work.
+bool DirectChunkLayout(hid_t dset,
+                       hid_t type,
+                       const std::vector<hsize_t>& dims,
+                       uint64_t array_bytes,
+                       RawChunks* raw,
+                       uint64_t* n_chunks) {
   const size_t element_size = H5Tget_size(type);
   if (element_size > 1 && H5Tget_order(type) != H5T_ORDER_LE) return false;
   Handle dcpl(H5Dget_create_plist(dset), H5Pclose);
@@ -140,26 +135,38 @@ bool ReadRawChunks(hid_t dset,
     return false;
   }
   uint64_t chunk_bytes = element_size;
-  uint64_t n_chunks = 1;
+  uint64_t count = 1;
   for (size_t d = 0; d < rank; ++d) {
     if (chunk[d] == 0 || chunk[d] > kMaxDirectChunkBytes) return false;
     chunk_bytes *= chunk[d];
-    n_chunks *= (dims[d] + chunk[d] - 1) / chunk[d];
-    if (chunk_bytes > kMaxDirectChunkBytes || n_chunks > kMaxDirectChunks) {
+    count *= (dims[d] + chunk[d] - 1) / chunk[d];
+    if (chunk_bytes > kMaxDirectChunkBytes || count > kMaxDirectChunks) {
       return false;
     }
   }
   if (chunk_bytes > std::max<uint64_t>(array_bytes, uint64_t{1} << 20)) {
     return false;
   }
-  RawChunks r;
-  r.dims = dims;
-  r.chunk = chunk;
-  r.element_size = element_size;
-  r.chunk_bytes = chunk_bytes;
-  r.offsets.reserve(n_chunks * rank);
-  r.stored.reserve(n_chunks);
-  r.filter_masks.reserve(n_chunks);
+  raw->dims = dims;
+  raw->chunk = chunk;
+  raw->element_size = element_size;
+  raw->chunk_bytes = chunk_bytes;
+  *n_chunks = count;
+  return true;
+}
+
+// Reads the n_chunks stored chunks of the layout in *raw, in C order.
+// Returns false at the first unallocated chunk (fill values to supply).
+bool ReadStoredChunks(hid_t dset,
+                      uint64_t n_chunks,
+                      uint64_t file_size,
+                      const fs::path& name,
+                      const std::string& dataset,
+                      RawChunks* raw) {
+  const size_t rank = raw->dims.size();
+  raw->offsets.reserve(n_chunks * rank);
+  raw->stored.reserve(n_chunks);
+  raw->filter_masks.reserve(n_chunks);
   std::vector<hsize_t> offset(rank, 0);
   uint64_t stored_total = 0;
   for (uint64_t i = 0; i < n_chunks; ++i) {
@@ -183,15 +190,39 @@ bool ReadRawChunks(hid_t dset,
                           "': cannot read a stored chunk (corrupt or "
                           "truncated)");
     }
-    r.offsets.insert(r.offsets.end(), offset.begin(), offset.end());
-    r.stored.push_back(std::move(bytes));
-    r.filter_masks.push_back(mask);
+    raw->offsets.insert(raw->offsets.end(), offset.begin(), offset.end());
+    raw->stored.push_back(std::move(bytes));
+    raw->filter_masks.push_back(mask);
     // Next chunk in C order.
     for (size_t d = rank; d-- > 0;) {
-      offset[d] += chunk[d];
-      if (offset[d] < dims[d]) break;
+      offset[d] += raw->chunk[d];
+      if (offset[d] < raw->dims[d]) break;
       offset[d] = 0;
     }
+  }
+  return true;
+}
+
+// Reads the raw chunks into *raw when the dataset's layout allows it
+// (DirectChunkLayout) and every chunk is allocated. Returns false, touching
+// nothing, where H5Dread must do the work.
+bool ReadRawChunks(hid_t dset,
+                   hid_t type,
+                   const std::vector<hsize_t>& dims,
+                   uint64_t array_bytes,
+                   uint64_t file_size,
+                   const fs::path& name,
+                   const std::string& dataset,
+                   RawChunks* raw) {
+  if (!direct_chunk_reads.load(std::memory_order_relaxed) || dims.empty() ||
+      array_bytes == 0) {
+    return false;
+  }
+  RawChunks r;
+  uint64_t n_chunks = 0;
+  if (!DirectChunkLayout(dset, type, dims, array_bytes, &r, &n_chunks) ||
+      !ReadStoredChunks(dset, n_chunks, file_size, name, dataset, &r)) {
+    return false;
   }
   *raw = std::move(r);
   return true;
@@ -267,6 +298,80 @@ void InflateChunks(const fs::path& name,
       });
 }
 
+// The array element type of a dataset's stored type: integers of 1 to 8
+// bytes and IEEE binary16 / 32 / 64.
+DType ElementDType(hid_t type,
+                   const fs::path& name,
+                   const std::string& dataset) {
+  const H5T_class_t type_class = H5Tget_class(type);
+  const size_t size = H5Tget_size(type);
+  std::optional<DType> dtype;
+  if (type_class == H5T_INTEGER) {
+    const bool is_signed = H5Tget_sign(type) == H5T_SGN_2;
+    dtype = DTypeFromKind(is_signed ? 'i' : 'u', size);
+  } else if (type_class == H5T_FLOAT) {
+    if ((size == 2 && IsIeeeHalf(type)) ||
+        ((size == 4 || size == 8) && IsIeeeFloat(type, size))) {
+      dtype = DTypeFromKind('f', size);
+    }
+  }
+  if (!dtype) {
+    throw FileError(name,
+                    "HDF5 dataset '" + dataset +
+                        "' has an unsupported element type (class " +
+                        std::to_string(static_cast<int>(type_class)) + ", " +
+                        std::to_string(size) + " bytes)");
+  }
+  return *dtype;
+}
+
+// The dataset's shape (at most kMaxRank dimensions) into *dims and
+// array->shape; returns the array's size in bytes, checked against the
+// limit and against what the stored bytes can expand to.
+uint64_t CheckedShape(hid_t dset,
+                      hid_t space,
+                      size_t element_size,
+                      uint64_t file_size,
+                      const fs::path& name,
+                      const std::string& dataset,
+                      std::vector<hsize_t>* dims,
+                      Array* array) {
+  const int rank = H5Sget_simple_extent_ndims(space);
+  if (rank < 0 || rank > kMaxRank) {
+    throw FileError(name,
+                    "HDF5 dataset '" + dataset + "' has rank " +
+                        std::to_string(rank) + ", at most 8 supported");
+  }
+  dims->resize(static_cast<size_t>(rank));
+  if (rank > 0 && H5Sget_simple_extent_dims(space, dims->data(), nullptr) < 0) {
+    throw FileError(name, "HDF5 dataset '" + dataset + "': unreadable shape");
+  }
+  uint64_t bytes = element_size;
+  for (hsize_t d : *dims) {
+    if (d != 0 && bytes > kMaxArrayBytes / d) {
+      bytes = kMaxArrayBytes + 1;
+      break;
+    }
+    bytes *= d;
+    array->shape.push_back(static_cast<int64_t>(d));
+  }
+  const uint64_t stored = H5Dget_storage_size(dset);
+  const uint64_t justified = std::min(stored, file_size) * kMaxExpansion + 4096;
+  if (bytes > kMaxArrayBytes || bytes > justified) {
+    std::string shape;
+    for (size_t i = 0; i < dims->size(); ++i) {
+      if (i > 0) shape += "x";
+      shape += std::to_string((*dims)[i]);
+    }
+    throw FileError(name,
+                    "HDF5 dataset '" + dataset + "' declares shape " + shape +
+                        " (" + std::to_string(bytes) +
+                        " bytes), more than its " + std::to_string(stored) +
+                        " stored bytes can hold");
+  }
+  return bytes;
+}
+
 Array ReadFromFile(hid_t file,
                    const fs::path& name,
                    const std::string& dataset,
@@ -286,61 +391,17 @@ Array ReadFromFile(hid_t file,
     throw FileError(name,
                     "HDF5 dataset '" + dataset + "': unreadable type or shape");
   }
-  const H5T_class_t type_class = H5Tget_class(type.get());
-  const size_t size = H5Tget_size(type.get());
   Array array;
-  std::optional<DType> dtype;
-  if (type_class == H5T_INTEGER) {
-    const bool is_signed = H5Tget_sign(type.get()) == H5T_SGN_2;
-    dtype = DTypeFromKind(is_signed ? 'i' : 'u', size);
-  } else if (type_class == H5T_FLOAT) {
-    if ((size == 2 && IsIeeeHalf(type.get())) ||
-        ((size == 4 || size == 8) && IsIeeeFloat(type.get(), size))) {
-      dtype = DTypeFromKind('f', size);
-    }
-  }
-  if (!dtype) {
-    throw FileError(name,
-                    "HDF5 dataset '" + dataset +
-                        "' has an unsupported element type (class " +
-                        std::to_string(static_cast<int>(type_class)) + ", " +
-                        std::to_string(size) + " bytes)");
-  }
-  array.dtype = *dtype;
-  const int rank = H5Sget_simple_extent_ndims(space.get());
-  if (rank < 0 || rank > kMaxRank) {
-    throw FileError(name,
-                    "HDF5 dataset '" + dataset + "' has rank " +
-                        std::to_string(rank) + ", at most 8 supported");
-  }
-  std::vector<hsize_t> dims(static_cast<size_t>(rank));
-  if (rank > 0 &&
-      H5Sget_simple_extent_dims(space.get(), dims.data(), nullptr) < 0) {
-    throw FileError(name, "HDF5 dataset '" + dataset + "': unreadable shape");
-  }
-  uint64_t bytes = size;
-  for (hsize_t d : dims) {
-    if (d != 0 && bytes > kMaxArrayBytes / d) {
-      bytes = kMaxArrayBytes + 1;
-      break;
-    }
-    bytes *= d;
-    array.shape.push_back(static_cast<int64_t>(d));
-  }
-  const uint64_t stored = H5Dget_storage_size(dset.get());
-  const uint64_t justified = std::min(stored, file_size) * kMaxExpansion + 4096;
-  if (bytes > kMaxArrayBytes || bytes > justified) {
-    std::string shape;
-    for (size_t i = 0; i < dims.size(); ++i) {
-      if (i > 0) shape += "x";
-      shape += std::to_string(dims[i]);
-    }
-    throw FileError(name,
-                    "HDF5 dataset '" + dataset + "' declares shape " + shape +
-                        " (" + std::to_string(bytes) +
-                        " bytes), more than its " + std::to_string(stored) +
-                        " stored bytes can hold");
-  }
+  array.dtype = ElementDType(type.get(), name, dataset);
+  std::vector<hsize_t> dims;
+  const uint64_t bytes = CheckedShape(dset.get(),
+                                      space.get(),
+                                      H5Tget_size(type.get()),
+                                      file_size,
+                                      name,
+                                      dataset,
+                                      &dims,
+                                      &array);
   // Memory type = the stored type in little-endian order: no value conversion.
   Handle mem_type(H5Tcopy(type.get()), H5Tclose);
   if (!mem_type.ok() || H5Tset_order(mem_type.get(), H5T_ORDER_LE) < 0) {
@@ -485,22 +546,13 @@ std::vector<std::string> ListHdf5Datasets(const fs::path& path) {
   return names;
 }
 
-void WriteHdf5Dataset(const fs::path& path,
-                      const std::string& dataset,
-                      const Array& array,
-                      int gzip_level) {
-  if (array.data.size() !=
-      static_cast<size_t>(array.NumElements()) * DTypeSize(array.dtype)) {
-    throw std::invalid_argument(
-        "WriteHdf5Dataset: data size does not match shape");
-  }
-  std::lock_guard<std::mutex> lock(Hdf5Mutex());
-  SilenceHdf5Errors();
-  Handle file(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT),
-              H5Fclose);
-  if (!file.ok()) throw FileError(path, "cannot create HDF5 file");
+namespace {
+
+// The little-endian file type an array's element type is written as
+// (float16 starts from float32 and gets binary16's fields).
+hid_t FileBaseType(DType dtype) {
   hid_t base = H5T_STD_U8LE;
-  switch (array.dtype) {
+  switch (dtype) {
     case DType::kBool:
     case DType::kUInt8:
       base = H5T_STD_U8LE;
@@ -534,6 +586,26 @@ void WriteHdf5Dataset(const fs::path& path,
       base = H5T_IEEE_F64LE;
       break;
   }
+  return base;
+}
+
+}  // namespace
+
+void WriteHdf5Dataset(const fs::path& path,
+                      const std::string& dataset,
+                      const Array& array,
+                      int gzip_level) {
+  if (array.data.size() !=
+      static_cast<size_t>(array.NumElements()) * DTypeSize(array.dtype)) {
+    throw std::invalid_argument(
+        "WriteHdf5Dataset: data size does not match shape");
+  }
+  std::lock_guard<std::mutex> lock(Hdf5Mutex());
+  SilenceHdf5Errors();
+  Handle file(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT),
+              H5Fclose);
+  if (!file.ok()) throw FileError(path, "cannot create HDF5 file");
+  const hid_t base = FileBaseType(array.dtype);
   Handle type(H5Tcopy(base), H5Tclose);
   if (array.dtype == DType::kFloat16) {
     // IEEE binary16: sign 15, exponent 10..14 (bias 15), mantissa 0..9.
