@@ -117,32 +117,36 @@ Bytes FortranToC(const Bytes& in,
   return out;
 }
 
-}  // namespace
-
-NpyHeader ReadNpyHeader(ByteSpan bytes, const fs::path& name) {
-  ByteReader in(bytes, name);
+// The magic, the version into *h and the header text that follows them.
+std::string_view ReadHeaderText(ByteReader& in, ByteSpan bytes, NpyHeader* h) {
   if (bytes.empty()) in.Fail("empty file, expected a .npy header");
   ByteSpan magic = in.Take(6, ".npy magic");
   static constexpr uint8_t kMagic[6] = {0x93, 'N', 'U', 'M', 'P', 'Y'};
   if (!std::equal(magic.begin(), magic.end(), kMagic)) {
     in.Fail("bad magic: expected \"\\x93NUMPY\"");
   }
-  NpyHeader h;
-  h.major_version = in.U8(".npy version");
-  h.minor_version = in.U8(".npy version");
+  h->major_version = in.U8(".npy version");
+  h->minor_version = in.U8(".npy version");
   uint64_t header_len = 0;
-  if (h.major_version == 1 && h.minor_version == 0) {
+  if (h->major_version == 1 && h->minor_version == 0) {
     header_len = in.U16LE(".npy header length");
-  } else if ((h.major_version == 2 || h.major_version == 3) &&
-             h.minor_version == 0) {
+  } else if ((h->major_version == 2 || h->major_version == 3) &&
+             h->minor_version == 0) {
     header_len = in.U32LE(".npy header length");
   } else {
-    in.Fail("unsupported .npy version " + std::to_string(h.major_version) +
-            "." + std::to_string(h.minor_version));
+    in.Fail("unsupported .npy version " + std::to_string(h->major_version) +
+            "." + std::to_string(h->minor_version));
   }
   ByteSpan text_bytes = in.Take(header_len, ".npy header");
-  const std::string_view text(reinterpret_cast<const char*>(text_bytes.data()),
-                              text_bytes.size());
+  return std::string_view(reinterpret_cast<const char*>(text_bytes.data()),
+                          text_bytes.size());
+}
+
+// The header dict {'descr': ..., 'fortran_order': ..., 'shape': ...} into
+// h's descr, fortran_order and shape; every key once, no others.
+void ParseHeaderDict(std::string_view text,
+                     const fs::path& name,
+                     NpyHeader* h) {
   HeaderParser p(text, name);
   p.Expect('{', "at the start of the header dict");
   bool have_descr = false, have_order = false, have_shape = false;
@@ -150,13 +154,13 @@ NpyHeader ReadNpyHeader(ByteSpan bytes, const fs::path& name) {
     const std::string key = p.String();
     p.Expect(':', "after key '" + key + "'");
     if (key == "descr") {
-      h.descr = p.String();
+      h->descr = p.String();
       have_descr = true;
     } else if (key == "fortran_order") {
-      h.fortran_order = p.Bool();
+      h->fortran_order = p.Bool();
       have_order = true;
     } else if (key == "shape") {
-      h.shape = p.Shape();
+      h->shape = p.Shape();
       have_shape = true;
     } else {
       p.Fail("unknown key '" + key + "'");
@@ -169,31 +173,40 @@ NpyHeader ReadNpyHeader(ByteSpan bytes, const fs::path& name) {
   if (!have_descr || !have_order || !have_shape) {
     p.Fail("missing descr, fortran_order or shape");
   }
-  // descr: byte-order char, kind char, item size.
-  if (h.descr.size() < 3 || h.descr.size() > 4) {
-    in.Fail("unsupported .npy dtype '" + h.descr + "'");
+}
+
+// h->descr (byte-order char, kind char, item size) into h's dtype and
+// big_endian; returns the item size.
+size_t ParseDescr(const ByteReader& in, NpyHeader* h) {
+  if (h->descr.size() < 3 || h->descr.size() > 4) {
+    in.Fail("unsupported .npy dtype '" + h->descr + "'");
   }
-  const char order = h.descr[0];
-  const char kind = h.descr[1];
-  const std::string size_text = h.descr.substr(2);
+  const char order = h->descr[0];
+  const char kind = h->descr[1];
+  const std::string size_text = h->descr.substr(2);
   if (!std::all_of(size_text.begin(), size_text.end(), [](char c) {
         return c >= '0' && c <= '9';
       })) {
-    in.Fail("unsupported .npy dtype '" + h.descr + "'");
+    in.Fail("unsupported .npy dtype '" + h->descr + "'");
   }
   const size_t item = std::stoul(size_text);
   const std::optional<DType> dtype = DTypeFromKind(kind, item);
   if (!dtype ||
       (order != '<' && order != '>' && order != '|' && order != '=')) {
-    in.Fail("unsupported .npy dtype '" + h.descr +
+    in.Fail("unsupported .npy dtype '" + h->descr +
             "' (supported: b1, u1-u8, i1-i8, f2, f4, f8)");
   }
   if (order == '|' && item != 1) {
-    in.Fail("bad .npy dtype '" + h.descr + "': '|' needs a 1-byte type");
+    in.Fail("bad .npy dtype '" + h->descr + "': '|' needs a 1-byte type");
   }
-  h.dtype = *dtype;
-  h.big_endian = order == '>';
-  // Payload size, with overflow-safe multiplication bounded by the file.
+  h->dtype = *dtype;
+  h->big_endian = order == '>';
+  return item;
+}
+
+// The payload the header declares is exactly the rest of the file (with
+// overflow-safe multiplication bounded by the file).
+void CheckPayloadSize(const ByteReader& in, const NpyHeader& h, size_t item) {
   uint64_t count = 1;
   const uint64_t available = in.remaining();
   for (int64_t d : h.shape) {
@@ -213,6 +226,17 @@ NpyHeader ReadNpyHeader(ByteSpan bytes, const fs::path& name) {
             " (" + std::to_string(expected) + " bytes), file has " +
             std::to_string(available) + " data bytes");
   }
+}
+
+}  // namespace
+
+NpyHeader ReadNpyHeader(ByteSpan bytes, const fs::path& name) {
+  ByteReader in(bytes, name);
+  NpyHeader h;
+  const std::string_view text = ReadHeaderText(in, bytes, &h);
+  ParseHeaderDict(text, name, &h);
+  const size_t item = ParseDescr(in, &h);
+  CheckPayloadSize(in, h, item);
   h.data_offset = in.offset();
   return h;
 }
