@@ -6,6 +6,7 @@ panconvert_add_library(panconvert_core
     convention_check.h convention_check.cc
     check.h check.cc
     depth_flow.h depth_flow.cc
+    depth_flow_rows.h depth_flow_rows.cc
     disparity.h disparity.cc
     float_image.h float_image.cc
     flow_color.h flow_color.cc
@@ -28,10 +29,11 @@ panconvert_add_library(panconvert_core
 # -fno-math-errno (the ray-distance kernels' std::sqrt loops vectorise) is
 # set for the whole project in the top-level CMakeLists.txt: one precompiled
 # header serves every target, and Clang refuses it across that option.
-# depth_flow.cc's vector and scalar kernels must round identically: no fused
+# depth_flow_rows.cc's vector and scalar kernels must round identically, and
+# so must the per-row coefficients depth_flow.cc computes for them: no fused
 # multiply-adds (also not under -march=native or Clang's default contraction).
-set_source_files_properties(depth_flow.cc PROPERTIES COMPILE_OPTIONS
-                            -ffp-contract=off)
+set_source_files_properties(depth_flow.cc depth_flow_rows.cc PROPERTIES
+                            COMPILE_OPTIONS -ffp-contract=off)
 
 if(PANCONVERT_TESTS)
   foreach(name augment camera depth_flow disparity flow_color metrics pair_selection pose progress random relative_pose sha256
