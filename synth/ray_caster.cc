@@ -179,6 +179,45 @@ void ForEachRow(int rows, const Fn& fn) {
                     });
 }
 
+// The model parameters the ray function divides by or multiplies with:
+// finite, and non-zero focal lengths.
+void CheckModelParameters(const Camera& camera) {
+  std::visit(Overloaded{[](const PinholeCamera& c) {
+                          PANCONVERT_CHECK_MSG(
+                              std::isfinite(c.fx) && std::isfinite(c.fy) &&
+                                  std::isfinite(c.cx) && std::isfinite(c.cy),
+                              "ray caster: pinhole parameters must be finite");
+                          PANCONVERT_CHECK_MSG(
+                              c.fx != 0.0 && c.fy != 0.0,
+                              "ray caster: zero focal length (fx "
+                                  << c.fx << ", fy " << c.fy << ")");
+                        },
+                        [](const HypersimCamera& c) {
+                          PANCONVERT_CHECK_MSG(
+                              c.cam_from_uv.allFinite(),
+                              "ray caster: M_cam_from_uv must be finite");
+                        }},
+             camera);
+}
+
+// The ray through pixel (x, y) in the camera's OpenCV frame (x right, y
+// down, z forward), unnormalised: z = 1 for a pinhole.
+Vector3d CameraFrameRay(const Camera& camera, double x, double y) {
+  return std::visit(
+      Overloaded{[&](const PinholeCamera& c) {
+                   return Vector3d((x - c.cx) / c.fx, (y - c.cy) / c.fy, 1.0);
+                 },
+                 [&](const HypersimCamera& c) {
+                   const double u = (2.0 * x + 1.0) / c.width - 1.0;
+                   const double v = 1.0 - (2.0 * y + 1.0) / c.height;
+                   const Vector3d hypersim =
+                       c.cam_from_uv * Vector3d(u, v, 1.0);
+                   // Hypersim axes (x right, y up, z back) -> OpenCV axes.
+                   return Vector3d(hypersim.x(), -hypersim.y(), -hypersim.z());
+                 }},
+      camera);
+}
+
 }  // namespace
 
 // ---------------------------------------------------------------------------
@@ -313,22 +352,7 @@ std::optional<RayHit> CastRay(const Scene& scene,
 RayCastCamera::RayCastCamera(const Camera& camera,
                              const Rigid3d& cam_from_world)
     : camera_(camera), cam_from_world_(cam_from_world) {
-  std::visit(Overloaded{[](const PinholeCamera& c) {
-                          PANCONVERT_CHECK_MSG(
-                              std::isfinite(c.fx) && std::isfinite(c.fy) &&
-                                  std::isfinite(c.cx) && std::isfinite(c.cy),
-                              "ray caster: pinhole parameters must be finite");
-                          PANCONVERT_CHECK_MSG(
-                              c.fx != 0.0 && c.fy != 0.0,
-                              "ray caster: zero focal length (fx "
-                                  << c.fx << ", fy " << c.fy << ")");
-                        },
-                        [](const HypersimCamera& c) {
-                          PANCONVERT_CHECK_MSG(
-                              c.cam_from_uv.allFinite(),
-                              "ray caster: M_cam_from_uv must be finite");
-                        }},
-             camera_);
+  CheckModelParameters(camera_);
   width_ = std::visit([](const auto& c) { return c.width; }, camera_);
   height_ = std::visit([](const auto& c) { return c.height; }, camera_);
   PANCONVERT_CHECK_MSG(width_ > 0 && height_ > 0,
@@ -358,19 +382,7 @@ RayCastCamera::RayCastCamera(const Camera& camera,
 }
 
 PixelRay RayCastCamera::Ray(double x, double y) const {
-  const Vector3d camera_dir = std::visit(
-      Overloaded{[&](const PinholeCamera& c) {
-                   return Vector3d((x - c.cx) / c.fx, (y - c.cy) / c.fy, 1.0);
-                 },
-                 [&](const HypersimCamera& c) {
-                   const double u = (2.0 * x + 1.0) / c.width - 1.0;
-                   const double v = 1.0 - (2.0 * y + 1.0) / c.height;
-                   const Vector3d hypersim =
-                       c.cam_from_uv * Vector3d(u, v, 1.0);
-                   // Hypersim axes (x right, y up, z back) -> OpenCV axes.
-                   return Vector3d(hypersim.x(), -hypersim.y(), -hypersim.z());
-                 }},
-      camera_);
+  const Vector3d camera_dir = CameraFrameRay(camera_, x, y);
   return {cam_from_world_.rotation.transpose() * camera_dir, camera_dir};
 }
 
@@ -464,6 +476,33 @@ cv::Mat CorrespondenceResult::MaskedFlow() const {
   return out;
 }
 
+namespace {
+
+// Where camera1 sees the world point seen at (col, row) of the source view:
+// kBehindTarget, kOutOfView, or kValid (before any occlusion test). Unless
+// behind camera 1, *flow = the point's image in camera 1 minus (col, row).
+// Shared by the ray-cast correspondences and the depth-map projection so that
+// both judge a target pixel the same way.
+CorrespondenceStatus ProjectIntoTarget(const RayCastCamera& camera1,
+                                       const Vector3d& point,
+                                       int col,
+                                       int row,
+                                       const CorrespondenceOptions& options,
+                                       cv::Vec2d* flow) {
+  const PointProjection proj = camera1.ProjectPoint(point);
+  if (!proj.in_front) return CorrespondenceStatus::kBehindTarget;
+  *flow = cv::Vec2d(proj.pixel.x() - col, proj.pixel.y() - row);
+  if (!InImage(camera1.width(),
+               camera1.height(),
+               proj.pixel,
+               options.in_view_tolerance)) {
+    return CorrespondenceStatus::kOutOfView;
+  }
+  return CorrespondenceStatus::kValid;
+}
+
+}  // namespace
+
 CorrespondenceResult Correspondence(const Scene& scene,
                                     const RayCastCamera& camera0,
                                     const RayCastCamera& camera1,
@@ -484,25 +523,19 @@ CorrespondenceResult Correspondence(const Scene& scene,
       if (!hit) {
         status = CorrespondenceStatus::kNoDepth;
       } else {
-        const PointProjection proj = camera1.ProjectPoint(hit->point);
-        if (!proj.in_front) {
-          status = CorrespondenceStatus::kBehindTarget;
-        } else {
-          out.flow.at<cv::Vec2d>(row, col) =
-              cv::Vec2d(proj.pixel.x() - col, proj.pixel.y() - row);
-          if (!InImage(camera1.width(),
-                       camera1.height(),
-                       proj.pixel,
-                       options.in_view_tolerance)) {
-            status = CorrespondenceStatus::kOutOfView;
-          } else {
-            // Parametrised so that t = 1 is X itself.
-            const Vector3d toward = hit->point - camera1.centre();
-            const std::optional<RayHit> first =
-                CastRay(scene, camera1.centre(), toward, 0.0);
-            if (first && first->t < 1.0 - options.relative_epsilon) {
-              status = CorrespondenceStatus::kOccluded;
-            }
+        status = ProjectIntoTarget(camera1,
+                                   hit->point,
+                                   col,
+                                   row,
+                                   options,
+                                   &out.flow.at<cv::Vec2d>(row, col));
+        if (status == CorrespondenceStatus::kValid) {
+          // Parametrised so that t = 1 is X itself.
+          const Vector3d toward = hit->point - camera1.centre();
+          const std::optional<RayHit> first =
+              CastRay(scene, camera1.centre(), toward, 0.0);
+          if (first && first->t < 1.0 - options.relative_epsilon) {
+            status = CorrespondenceStatus::kOccluded;
           }
         }
       }
@@ -540,20 +573,13 @@ DepthProjectionResult ProjectDepthMap(const RayCastCamera& camera0,
       if (!std::isfinite(value) || !(value > 0.0)) {
         status = CorrespondenceStatus::kNoDepth;
       } else {
-        const PointProjection proj =
-            camera1.ProjectPoint(camera0.PointFromDepth(col, row, value, kind));
-        if (!proj.in_front) {
-          status = CorrespondenceStatus::kBehindTarget;
-        } else {
-          out.flow.at<cv::Vec2d>(row, col) =
-              cv::Vec2d(proj.pixel.x() - col, proj.pixel.y() - row);
-          if (!InImage(camera1.width(),
-                       camera1.height(),
-                       proj.pixel,
-                       options.in_view_tolerance)) {
-            status = CorrespondenceStatus::kOutOfView;
-          }
-        }
+        status =
+            ProjectIntoTarget(camera1,
+                              camera0.PointFromDepth(col, row, value, kind),
+                              col,
+                              row,
+                              options,
+                              &out.flow.at<cv::Vec2d>(row, col));
       }
       out.status.at<uint8_t>(row, col) = static_cast<uint8_t>(status);
     }
