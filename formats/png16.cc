@@ -61,6 +61,65 @@ void ScaleRawRowTwoCodes(const uint16_t* __restrict src,
   });
 }
 
+// The PNG of a CV_32FC1 map whose pixels encode(value) maps to Pixel
+// values of an image_type image: what the float-map encoders share
+// (function names the encoder in the type error).
+template <typename Pixel, typename Encode>
+Bytes EncodeFloatMapPng(const cv::Mat& values,
+                        const char* function,
+                        int image_type,
+                        Encode encode) {
+  if (values.empty() || values.type() != CV_32FC1) {
+    throw std::invalid_argument(std::string(function) + " needs CV_32FC1");
+  }
+  cv::Mat image(values.rows, values.cols, image_type);
+  for (int y = 0; y < values.rows; ++y) {
+    for (int x = 0; x < values.cols; ++x) {
+      image.at<Pixel>(y, x) = encode(values.at<float>(y, x));
+    }
+  }
+  return EncodePng(image);
+}
+
+// The flow of a 16-bit BGR flow PNG whose B channel is the valid flag (KITTI
+// and Virtual KITTI 2, which differ only in how R and G encode u and v):
+// decode(bgr) where B != 0, else 0 and invalid.
+template <typename Decode>
+FlowField FlaggedFlowFromImage(const cv::Mat& image, Decode decode) {
+  FlowField out;
+  out.flow.create(image.rows, image.cols, CV_32FC2);
+  out.valid.create(image.rows, image.cols, CV_8UC1);
+  for (int y = 0; y < image.rows; ++y) {
+    const cv::Vec3w* src = image.ptr<cv::Vec3w>(y);
+    cv::Vec2f* flow = out.flow.ptr<cv::Vec2f>(y);
+    uint8_t* valid = out.valid.ptr<uint8_t>(y);
+    for (int x = 0; x < image.cols; ++x) {
+      const bool ok = src[x][0] != 0;
+      flow[x] = ok ? decode(src[x]) : cv::Vec2f(0.f, 0.f);
+      valid[x] = ok ? kValid : kInvalid;
+    }
+  }
+  return out;
+}
+
+// The PNG of a flow field as a 16-bit BGR image, pixel = encode(flow, valid)
+// (valid: the field's mask, all valid without one); the encoders of
+// FlaggedFlowFromImage's formats.
+template <typename Encode>
+Bytes EncodeFlowImagePng(const FlowField& flow, Encode encode) {
+  cv::Mat image(flow.flow.rows, flow.flow.cols, CV_16UC3);
+  for (int y = 0; y < image.rows; ++y) {
+    const cv::Vec2f* src = flow.flow.ptr<cv::Vec2f>(y);
+    const uint8_t* valid =
+        flow.valid.empty() ? nullptr : flow.valid.ptr<uint8_t>(y);
+    cv::Vec3w* dst = image.ptr<cv::Vec3w>(y);
+    for (int x = 0; x < image.cols; ++x) {
+      dst[x] = encode(src[x], valid == nullptr || valid[x] != 0);
+    }
+  }
+  return EncodePng(image);
+}
+
 }  // namespace
 
 cv::Mat DecodePng16(ByteSpan bytes,
@@ -89,23 +148,10 @@ cv::Mat DecodePng16(ByteSpan bytes,
 
 FlowField ReadKittiFlowPng(ByteSpan bytes, const fs::path& name) {
   const cv::Mat image = DecodePng16(bytes, name, 3, "KITTI flow PNG");
-  FlowField out;
-  out.flow.create(image.rows, image.cols, CV_32FC2);
-  out.valid.create(image.rows, image.cols, CV_8UC1);
-  for (int y = 0; y < image.rows; ++y) {
-    const cv::Vec3w* src = image.ptr<cv::Vec3w>(y);
-    cv::Vec2f* flow = out.flow.ptr<cv::Vec2f>(y);
-    uint8_t* valid = out.valid.ptr<uint8_t>(y);
-    for (int x = 0; x < image.cols; ++x) {
-      // BGR: [2] = R = u, [1] = G = v, [0] = B = valid flag.
-      const bool ok = src[x][0] != 0;
-      flow[x] = ok ? cv::Vec2f((src[x][2] - 32768.0f) / 64.0f,
-                               (src[x][1] - 32768.0f) / 64.0f)
-                   : cv::Vec2f(0.f, 0.f);
-      valid[x] = ok ? kValid : kInvalid;
-    }
-  }
-  return out;
+  return FlaggedFlowFromImage(image, [](const cv::Vec3w& bgr) {
+    // BGR: [2] = R = u, [1] = G = v.
+    return cv::Vec2f((bgr[2] - 32768.0f) / 64.0f, (bgr[1] - 32768.0f) / 64.0f);
+  });
 }
 
 FlowField ReadKittiFlowPng(const fs::path& path) {
@@ -115,24 +161,15 @@ FlowField ReadKittiFlowPng(const fs::path& path) {
 
 Bytes EncodeKittiFlowPng(const FlowField& flow) {
   CheckFlowField(flow);
-  cv::Mat image(flow.flow.rows, flow.flow.cols, CV_16UC3);
-  for (int y = 0; y < image.rows; ++y) {
-    const cv::Vec2f* src = flow.flow.ptr<cv::Vec2f>(y);
-    const uint8_t* valid =
-        flow.valid.empty() ? nullptr : flow.valid.ptr<uint8_t>(y);
-    cv::Vec3w* dst = image.ptr<cv::Vec3w>(y);
-    for (int x = 0; x < image.cols; ++x) {
-      const float u = src[x][0];
-      const float v = src[x][1];
-      const bool ok = (valid == nullptr || valid[x] != 0) &&
-                      std::fabs(u) <= 511.0f && std::fabs(v) <= 511.0f;
-      // Invalid pixels as KITTI's own files store them: (32768, 32768, 0).
-      dst[x] = ok ? cv::Vec3w(
-                        1, ToRaw(64.0 * v + 32768.0), ToRaw(64.0 * u + 32768.0))
-                  : cv::Vec3w(0, 32768, 32768);
-    }
-  }
-  return EncodePng(image);
+  return EncodeFlowImagePng(flow, [](const cv::Vec2f& f, bool valid) {
+    const float u = f[0];
+    const float v = f[1];
+    const bool ok = valid && std::fabs(u) <= 511.0f && std::fabs(v) <= 511.0f;
+    // Invalid pixels as KITTI's own files store them: (32768, 32768, 0).
+    return ok ? cv::Vec3w(
+                    1, ToRaw(64.0 * v + 32768.0), ToRaw(64.0 * u + 32768.0))
+              : cv::Vec3w(0, 32768, 32768);
+  });
 }
 
 void WriteKittiFlowPng(const fs::path& path, const FlowField& flow) {
@@ -222,24 +259,10 @@ FlowField ReadVkitti2FlowPng(ByteSpan bytes, const fs::path& name) {
   const cv::Mat image = DecodePng16(bytes, name, 3, "Virtual KITTI 2 flow PNG");
   const double sx = image.cols - 1.0;
   const double sy = image.rows - 1.0;
-  FlowField out;
-  out.flow.create(image.rows, image.cols, CV_32FC2);
-  out.valid.create(image.rows, image.cols, CV_8UC1);
-  for (int y = 0; y < image.rows; ++y) {
-    const cv::Vec3w* src = image.ptr<cv::Vec3w>(y);
-    cv::Vec2f* flow = out.flow.ptr<cv::Vec2f>(y);
-    uint8_t* valid = out.valid.ptr<uint8_t>(y);
-    for (int x = 0; x < image.cols; ++x) {
-      const bool ok = src[x][0] != 0;
-      flow[x] =
-          ok ? cv::Vec2f(
-                   static_cast<float>((2.0 / 65535.0 * src[x][2] - 1.0) * sx),
-                   static_cast<float>((2.0 / 65535.0 * src[x][1] - 1.0) * sy))
-             : cv::Vec2f(0.f, 0.f);
-      valid[x] = ok ? kValid : kInvalid;
-    }
-  }
-  return out;
+  return FlaggedFlowFromImage(image, [sx, sy](const cv::Vec3w& bgr) {
+    return cv::Vec2f(static_cast<float>((2.0 / 65535.0 * bgr[2] - 1.0) * sx),
+                     static_cast<float>((2.0 / 65535.0 * bgr[1] - 1.0) * sy));
+  });
 }
 
 FlowField ReadVkitti2FlowPng(const fs::path& path) {
@@ -255,21 +278,12 @@ Bytes EncodeVkitti2FlowPng(const FlowField& flow) {
     throw std::invalid_argument(
         "EncodeVkitti2FlowPng needs at least 2x2 pixels");
   }
-  cv::Mat image(flow.flow.rows, flow.flow.cols, CV_16UC3);
-  for (int y = 0; y < image.rows; ++y) {
-    const cv::Vec2f* src = flow.flow.ptr<cv::Vec2f>(y);
-    const uint8_t* valid =
-        flow.valid.empty() ? nullptr : flow.valid.ptr<uint8_t>(y);
-    cv::Vec3w* dst = image.ptr<cv::Vec3w>(y);
-    for (int x = 0; x < image.cols; ++x) {
-      const bool ok = valid == nullptr || valid[x] != 0;
-      dst[x] = ok ? cv::Vec3w(65535,
-                              ToRaw((src[x][1] / sy + 1.0) * 65535.0 / 2.0),
-                              ToRaw((src[x][0] / sx + 1.0) * 65535.0 / 2.0))
-                  : cv::Vec3w(0, 0, 0);
-    }
-  }
-  return EncodePng(image);
+  return EncodeFlowImagePng(flow, [sx, sy](const cv::Vec2f& f, bool valid) {
+    return valid ? cv::Vec3w(65535,
+                             ToRaw((f[1] / sy + 1.0) * 65535.0 / 2.0),
+                             ToRaw((f[0] / sx + 1.0) * 65535.0 / 2.0))
+                 : cv::Vec3w(0, 0, 0);
+  });
 }
 
 cv::Mat ReadDynamicReplicaDepthPng(ByteSpan bytes, const fs::path& name) {
@@ -322,16 +336,10 @@ FlowField ReadDynamicReplicaFlowPng(const fs::path& path) {
 }
 
 Bytes EncodeDynamicReplicaDepthPng(const cv::Mat& depth) {
-  if (depth.empty() || depth.type() != CV_32FC1) {
-    throw std::invalid_argument("EncodeDynamicReplicaDepthPng needs CV_32FC1");
-  }
-  cv::Mat image(depth.rows, depth.cols, CV_16UC1);
-  for (int y = 0; y < depth.rows; ++y) {
-    for (int x = 0; x < depth.cols; ++x) {
-      image.at<uint16_t>(y, x) = FloatToHalf(depth.at<float>(y, x));
-    }
-  }
-  return EncodePng(image);
+  return EncodeFloatMapPng<uint16_t>(
+      depth, "EncodeDynamicReplicaDepthPng", CV_16UC1, [](float value) {
+        return FloatToHalf(value);
+      });
 }
 
 Bytes EncodeDynamicReplicaFlowPng(const cv::Mat& flow) {
@@ -385,27 +393,20 @@ ScalarField ReadSintelDisparityPng(const fs::path& path) {
 }
 
 Bytes EncodeSintelDisparityPng(const cv::Mat& disparity) {
-  if (disparity.empty() || disparity.type() != CV_32FC1) {
-    throw std::invalid_argument("EncodeSintelDisparityPng needs CV_32FC1");
-  }
-  cv::Mat image(disparity.rows, disparity.cols, CV_8UC3);
-  for (int y = 0; y < disparity.rows; ++y) {
-    for (int x = 0; x < disparity.cols; ++x) {
-      const double d = disparity.at<float>(y, x);
-      if (!(d >= 0.0 && d < 1024.0)) {
-        throw std::invalid_argument(
-            "EncodeSintelDisparityPng: value outside [0, 1024)");
-      }
-      // 18-bit fixed point with 14 fractional bits: R holds bits 16..23 of
-      // d * 2^14 / 4, i.e. code = round(d * 2^14), R = code >> 16, ...
-      const long code = std::min(std::lround(d * 16384.0), (1l << 24) - 1);
-      image.at<cv::Vec3b>(y, x) =
-          cv::Vec3b(static_cast<uint8_t>(code & 0xff),
-                    static_cast<uint8_t>((code >> 8) & 0xff),
-                    static_cast<uint8_t>(code >> 16));
-    }
-  }
-  return EncodePng(image);
+  return EncodeFloatMapPng<cv::Vec3b>(
+      disparity, "EncodeSintelDisparityPng", CV_8UC3, [](float value) {
+        const double d = value;
+        if (!(d >= 0.0 && d < 1024.0)) {
+          throw std::invalid_argument(
+              "EncodeSintelDisparityPng: value outside [0, 1024)");
+        }
+        // 18-bit fixed point with 14 fractional bits: R holds bits 16..23 of
+        // d * 2^14 / 4, i.e. code = round(d * 2^14), R = code >> 16, ...
+        const long code = std::min(std::lround(d * 16384.0), (1l << 24) - 1);
+        return cv::Vec3b(static_cast<uint8_t>(code & 0xff),
+                         static_cast<uint8_t>((code >> 8) & 0xff),
+                         static_cast<uint8_t>(code >> 16));
+      });
 }
 
 FlowField ReadKubricFlowPng(ByteSpan bytes,
