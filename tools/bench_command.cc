@@ -1,443 +1,78 @@
-// `panconvert bench [--json] [--check]`: kernels against numpy, conversions
-// against the I/O floor, peak memory against dataset size, side by side in
-// one run on this machine (docs/benchmarks.md).
+// `panconvert bench ...`: runs the benchmark program (tools/bench/, its own
+// target) with the same arguments, so that this binary carries none of the
+// benchmark code. The program times this binary's conversions (--panconvert).
 
-#include "core/depth_flow.h"
-#include "tools/bench/kernel_bench.h"
-#include "tools/bench/pipeline_bench.h"
-#include "tools/bench/subprocess.h"
 #include "tools/commands.h"
-#include "tools/progress.h"
 
-#include <nlohmann/json.hpp>
-
-#include <algorithm>
+#include <cerrno>
+#include <cstring>
 #include <filesystem>
-#include <fstream>
-#include <iomanip>
-#include <iostream>
-#include <memory>
-#include <set>
-#include <sstream>
+#include <stdexcept>
 #include <string>
-#include <thread>
+#include <unistd.h>
+#include <vector>
 
 namespace panconvert::tools {
 namespace fs = std::filesystem;
 namespace {
 
-// The bars of docs/benchmarks.md; --check exits 4 when one is
-// missed or could not be measured.
-constexpr double kMinSpeedupVsNumpy = 5.0;  // one core
-constexpr double kMinThreadScaling = 1.8;   // 1 -> 2 threads
-constexpr double kMaxRatioToFloor = 1.3;    // conversion / I/O floor
-constexpr double kMaxRssGrowth = 1.25;      // large / small dataset
+constexpr const char* kBenchProgram = "panconvert_bench";
 
-constexpr const char* kQuickNote =
-    "quick run: tiny sizes and few repeats check that every part runs; its "
-    "timings are not measurements and no bar is judged";
-
-struct BenchCommandOptions {
-  bool json = false;
-  bool check = false;
-  bool quick = false;
-  std::string only = "kernels,e2e,memory";
-  std::string work_dir;
-  std::string python;
-  std::string numpy_script;
-  int repeats = 25;
-  int threads = 0;  // 0: the e2e cases on 1 thread and on every core
-  int memory_samples = 2000;
-  std::string progress = "auto";
-};
-
-std::string ReadFirstLine(const fs::path& path) {
-  std::ifstream in(path);
-  std::string line;
-  std::getline(in, line);
-  return line;
+// Where the benchmark program is looked for, in this order: beside this
+// binary (an install puts both in PREFIX/bin), in the build tree's
+// tools/bench/, in PREFIX/libexec/panconvert/.
+std::vector<fs::path> BenchProgramCandidates(const fs::path& self) {
+  const fs::path dir = self.parent_path();
+  return {dir / kBenchProgram,
+          dir / "bench" / kBenchProgram,
+          dir.parent_path() / "libexec" / "panconvert" / kBenchProgram};
 }
 
-std::string CpuModel() {
-  std::ifstream in("/proc/cpuinfo");
-  for (std::string line; std::getline(in, line);) {
-    if (line.rfind("model name", 0) == 0) {
-      return line.substr(line.find(':') + 2);
-    }
+// The first candidate that is an executable file; throws (exit 3) naming
+// every place looked at.
+fs::path FindBenchProgram(const fs::path& self) {
+  std::string looked;
+  for (const fs::path& candidate : BenchProgramCandidates(self)) {
+    if (::access(candidate.c_str(), X_OK) == 0) return candidate;
+    looked += (looked.empty() ? "" : ", ") + candidate.string();
   }
-  return "unknown";
+  throw std::runtime_error(
+      std::string("bench: the benchmark program ") + kBenchProgram +
+      " is not installed (looked for " + looked +
+      "; build it with `cmake --build build --target panconvert_bench`)");
 }
 
-std::string DefaultPython() {
-  // Debian's interpreter has python3-numpy; a python3 earlier on PATH (a
-  // virtualenv) may not.
-  return fs::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
-}
-
-fs::path DefaultNumpyScript() {
-  const fs::path in_source =
-      fs::path(PANCONVERT_SOURCE_DIR) / "tools/bench/kernels_numpy.py";
-  if (fs::exists(in_source)) return in_source;
-  return bench::SelfExecutable().parent_path() / "kernels_numpy.py";
-}
-
-struct Bar {
-  std::string what;
-  double value;
-  double limit;
-  bool higher_is_better;
-  bool measured = true;
-  bool Met() const {
-    return measured && (higher_is_better ? value >= limit : value <= limit);
-  }
-};
-
-// Runs one part of the bench. Ctrl-C reaches the tools it runs (one process
-// group) first, and a tool that exits 130 is a failed run to the bench: with
-// a signal pending, that failure is the interruption.
-template <typename Part, typename Options>
-auto Interruptible(Part part, const Options& options) {
-  try {
-    return part(options);
-  } catch (const ProgressCancelled&) {
-    throw;
-  } catch (const std::exception&) {
-    if (InterruptRequested()) throw ProgressCancelled("interrupted");
-    throw;
-  }
-}
-
-std::string Fixed(double v, int digits = 2) {
-  std::ostringstream s;
-  s << std::fixed << std::setprecision(digits) << v;
-  return s.str();
-}
-
-void AddBenchOptions(CLI::App* cmd, BenchCommandOptions* o) {
-  cmd->add_flag("--json", o->json, "Print one JSON document");
-  cmd->add_flag("--check",
-                o->check,
-                "Exit 4 when a bar of docs/benchmarks.md is missed (or "
-                "cannot be measured)");
-  cmd->add_flag("--quick",
-                o->quick,
-                "Tiny sizes and few repeats (a smoke run: the numbers are "
-                "not meaningful)");
-  cmd->add_option("--only", o->only, "Comma list of kernels, e2e, memory");
-  cmd->add_option("--work-dir",
-                  o->work_dir,
-                  "Scratch folder (synthetic datasets are kept there and "
-                  "reused; default: <tmp>/panconvert-bench)");
-  cmd->add_option("--python",
-                  o->python,
-                  "Interpreter with numpy (default /usr/bin/python3)");
-  cmd->add_option("--numpy-script",
-                  o->numpy_script,
-                  "tools/bench/kernels_numpy.py (default: found in the "
-                  "source tree)");
-  cmd->add_option("--repeats", o->repeats, "Timed calls per kernel and side")
-      ->check(CLI::Range(1, 1000));
-  cmd->add_option("--threads",
-                  o->threads,
-                  "Threads of the end-to-end conversions (the floor overlaps "
-                  "reading, hashing and writing); default 0: 1 thread and "
-                  "every core, the bar on every core, as the command runs by "
-                  "default")
-      ->check(CLI::Range(0, 256));
-  cmd->add_option("--memory-samples",
-                  o->memory_samples,
-                  "Stereo pairs of the large memory dataset")
-      ->check(CLI::Range(20, 1000000));
-  AddProgressOption(cmd, &o->progress);
-}
-
-// The parts that --only names (kernels, e2e, memory).
-std::set<std::string> ParseParts(const std::string& only) {
-  std::set<std::string> parts;
-  std::stringstream list(only);
-  for (std::string part; std::getline(list, part, ',');) {
-    if (part != "kernels" && part != "e2e" && part != "memory") {
-      throw std::invalid_argument("--only: unknown part '" + part +
-                                  "' (kernels, e2e, memory)");
-    }
-    parts.insert(part);
-  }
-  return parts;
-}
-
-nlohmann::json MachineReport() {
-  return {{"cpu", CpuModel()},
-          {"hardware_threads", std::thread::hardware_concurrency()},
-          {"loadavg_before", ReadFirstLine("/proc/loadavg")},
-          {"depth_flow_kernel_level", internal::LimitKernelsForTesting(2)}};
-}
-
-// Kernels against numpy: report["kernels"] and three bars per kernel.
-void RunKernelPart(const BenchCommandOptions& o,
-                   const fs::path& work,
-                   nlohmann::json* report,
-                   std::vector<Bar>* bars) {
-  bench::KernelBenchOptions k;
-  if (o.quick) {
-    k.width = 256;
-    k.height = 192;
-  }
-  k.repeats = o.quick ? 3 : o.repeats;
-  if (o.quick) k.min_seconds = 0.0;
-  k.work_dir = work / "kernels";
-  k.python = o.python.empty() ? DefaultPython() : o.python;
-  k.numpy_script =
-      o.numpy_script.empty() ? DefaultNumpyScript() : fs::path(o.numpy_script);
-  const CommandProgress progress(
-      o.progress, "bench kernels", "kernel", "timed");
-  k.progress = progress.Callback();
-  const bench::KernelBenchResult r =
-      progress.Run([&] { return Interruptible(bench::RunKernelBench, k); });
-  (*report)["kernels"] = r.ToJson();
-  (*report)["kernels"]["size"] = {k.width, k.height};
-  for (const bench::KernelTiming& t : r.kernels) {
-    const bool numpy_ran = t.numpy_fast_ms > 0.0;
-    bars->push_back({t.name + ": speedup vs float32 numpy, 1 thread",
-                     t.SpeedupVsNumpy(),
-                     kMinSpeedupVsNumpy,
-                     true,
-                     numpy_ran});
-    bars->push_back({t.name + ": 1 -> 2 threads",
-                     t.ThreadScaling(),
-                     kMinThreadScaling,
-                     true});
-    bars->push_back({t.name + ": agrees with numpy",
-                     t.agrees ? 1.0 : 0.0,
-                     1.0,
-                     true,
-                     numpy_ran});
-  }
-}
-
-// The conversions of the e2e and memory parts; *bar_threads is the thread
-// count their bar is judged on.
-bench::PipelineBenchOptions PipelineOptions(const BenchCommandOptions& o,
-                                            const fs::path& work,
-                                            int* bar_threads) {
-  bench::PipelineBenchOptions p;
-  p.work_dir = work;
-  p.panconvert = bench::SelfExecutable();
-  const int cores =
-      static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  // The bar is on the conversion as it runs by default (every core): the
-  // floor overlaps its three streams (sources, SHA-256, writes), and the
-  // point is that converting costs storage bandwidth, not compute.
-  // One thread is measured beside it (informative, no bar) unless
-  // --threads names one count.
-  *bar_threads = o.threads > 0 ? o.threads : cores;
-  p.threads = o.threads > 0 ? o.threads : 1;
-  p.e2e_threads = {*bar_threads};
-  if (o.threads == 0 && cores > 1) p.e2e_threads.push_back(1);
-  p.quick = o.quick;
-  p.e2e_repeats = o.quick ? 1 : 3;
-  return p;
-}
-
-// Conversions against the I/O floor: report["end_to_end"] and a bar per
-// dataset kind at bar_threads.
-void RunEndToEndPart(const BenchCommandOptions& o,
-                     bench::PipelineBenchOptions p,
-                     int bar_threads,
-                     nlohmann::json* report,
-                     std::vector<Bar>* bars) {
-  nlohmann::json cases = nlohmann::json::array();
-  const CommandProgress progress(
-      o.progress, "bench end to end", "case", "measured");
-  p.progress = progress.Callback();
-  const std::vector<bench::EndToEndResult> results =
-      progress.Run([&] { return Interruptible(bench::RunEndToEndBench, p); });
-  for (const bench::EndToEndResult& r : results) {
-    nlohmann::json c = r.ToJson();
-    c["bar"] = r.threads == bar_threads;
-    cases.push_back(c);
-    if (r.threads != bar_threads) continue;
-    bars->push_back({r.c.kind + " (" + r.c.dataset + ", " +
-                         std::to_string(r.threads) +
-                         " threads): conversion (net of startup) / I/O "
-                         "floor",
-                     r.NetRatio(),
-                     kMaxRatioToFloor,
-                     false});
-  }
-  (*report)["end_to_end"] = cases;
-}
-
-// Peak RSS on a small vs a large dataset: report["memory"] and its bar.
-void RunMemoryPart(const BenchCommandOptions& o,
-                   bench::PipelineBenchOptions p,
-                   nlohmann::json* report,
-                   std::vector<Bar>* bars) {
-  p.memory_large_sequences = o.quick ? 40 : o.memory_samples;
-  // A quarter of the large tree: a run of ~200 pairs ends (in ~1 s) while
-  // the pipeline and the allocator are still filling to their steady
-  // state (anonymous RSS climbs 42 -> 53 MB over the first ~600 pairs,
-  // then stays flat for the next 3,400), so it measured warm-up rather
-  // than dependence on the dataset's size.
-  p.memory_small_sequences = o.quick ? 4 : o.memory_samples / 4;
-  const CommandProgress progress(
-      o.progress, "bench memory", "conversion", "measured");
-  p.progress = progress.Callback();
-  const bench::MemoryResult m =
-      progress.Run([&] { return Interruptible(bench::RunMemoryBench, p); });
-  (*report)["memory"] = m.ToJson();
-  bars->push_back({"peak RSS, " + std::to_string(m.large_samples) + " vs " +
-                       std::to_string(m.small_samples) + " samples",
-                   m.large_max_rss_kib /
-                       static_cast<double>(std::max(1L, m.small_max_rss_kib)),
-                   kMaxRssGrowth,
-                   false});
-}
-
-// Puts the bars into the report, or for a quick run the note that nothing
-// is judged; returns whether every bar was met.
-bool JudgeBars(const std::vector<Bar>& bars,
-               bool quick,
-               nlohmann::json* report) {
-  bool all_met = true;
-  nlohmann::json bar_json = nlohmann::json::array();
-  for (const Bar& b : bars) {
-    all_met = all_met && b.Met();
-    bar_json.push_back(
-        {{"bar", b.what},
-         {"value",
-          b.measured ? nlohmann::json(b.value) : nlohmann::json(nullptr)},
-         {"limit", b.limit},
-         {"higher_is_better", b.higher_is_better},
-         {"met", b.Met()}});
-  }
-  if (quick) {
-    // Nothing of a smoke run is a measurement: no bar is judged.
-    (*report)["note"] = kQuickNote;
-  } else {
-    (*report)["bars"] = bar_json;
-    (*report)["all_bars_met"] = all_met;
-  }
-  return all_met;
-}
-
-void PrintKernels(const nlohmann::json& kernels) {
-  std::cout << "kernels at " << kernels["size"][0] << "x" << kernels["size"][1]
-            << " (ms, fastest call; numpy single-threaded):\n";
-  for (const auto& k : kernels["kernels"]) {
-    std::cout << "  " << std::left << std::setw(20)
-              << k["name"].get<std::string>() << " C++ "
-              << Fixed(k["cpp_ms_1_thread"]) << " (2 threads "
-              << Fixed(k["cpp_ms_2_threads"]) << ")  numpy f32 "
-              << Fixed(k["numpy_float32_ms"]) << "  naive f64 "
-              << Fixed(k["numpy_naive_float64_ms"]) << "  -> "
-              << Fixed(k["speedup_vs_numpy"], 1) << "x numpy, "
-              << Fixed(k["thread_scaling"]) << "x on 2 threads"
-              << (k["agrees"].get<bool>() ? "" : "  [DISAGREES]") << "\n";
-  }
-  if (!kernels["numpy"].value("ran", false)) {
-    std::cout << "  numpy did not run: " << kernels["numpy"].value("reason", "")
-              << "\n";
-  }
-}
-
-void PrintEndToEnd(const nlohmann::json& cases) {
-  std::cout << "end to end (threads of the conversion; the floor "
-               "overlaps reading + decoding, SHA-256 and writing):\n";
-  for (const auto& e : cases) {
-    std::cout << "  " << std::left << std::setw(7)
-              << e["kind"].get<std::string>() << std::setw(15)
-              << e["dataset"].get<std::string>() << e["threads"]
-              << " thread(s), " << e["samples"]
-              << " samples: " << Fixed(e["convert_samples_per_s"], 1)
-              << " samples/s, " << Fixed(e["convert_mb_per_s"], 0)
-              << " MB/s; floor " << Fixed(e["floor_samples_per_s"], 1)
-              << " samples/s (read " << Fixed(e["floor_read_s"], 2)
-              << " s, decode " << Fixed(e["floor_decode_s"], 2)
-              << " s, write+sha256 " << Fixed(e["floor_write_sha256_s"], 2)
-              << " s) -> " << Fixed(e["ratio_convert_over_floor"])
-              << "x floor, " << Fixed(e["net_ratio_convert_over_floor"])
-              << "x net of the " << Fixed(e["startup_s"], 2)
-              << " s startup; CPU " << Fixed(e["convert_cpu_s"], 2)
-              << " s vs the floor's " << Fixed(e["floor_cpu_s"], 2) << " s -> "
-              << Fixed(e["net_cpu_ratio_convert_over_floor"]) << "x net\n";
-  }
-}
-
-void PrintMemory(const nlohmann::json& mem) {
-  std::cout << "memory: peak RSS " << Fixed(mem["small_max_rss_mib"], 1)
-            << " MiB (" << mem["small_samples"] << " samples) vs "
-            << Fixed(mem["large_max_rss_mib"], 1) << " MiB ("
-            << mem["large_samples"]
-            << " samples): " << Fixed(mem["rss_bytes_per_sample"], 0)
-            << " bytes per sample, "
-            << Fixed(mem["projected_peak_rss_mib_1m_samples"], 0)
-            << " MiB projected for 1M samples\n";
-}
-
-// The human-readable report: machine, every part that ran, the bars.
-void PrintReport(const nlohmann::json& report, bool quick) {
-  if (quick) std::cout << kQuickNote << "\n";
-  const nlohmann::json& m = report["machine"];
-  std::cout << "machine: " << m["cpu"].get<std::string>() << ", "
-            << m["hardware_threads"] << " threads, load "
-            << m["loadavg_before"].get<std::string>() << "\n";
-  if (report.contains("kernels")) PrintKernels(report["kernels"]);
-  if (report.contains("end_to_end")) PrintEndToEnd(report["end_to_end"]);
-  if (report.contains("memory")) PrintMemory(report["memory"]);
-  for (const auto& b : report.value("bars", nlohmann::json::array())) {
-    std::cout << (b["met"].get<bool>() ? "  ok    " : "  MISSED ")
-              << b["bar"].get<std::string>() << ": "
-              << (b["value"].is_null() ? std::string("not measured")
-                                       : Fixed(b["value"]))
-              << (b["higher_is_better"].get<bool>() ? " >= " : " <= ")
-              << Fixed(b["limit"]) << "\n";
-  }
-}
-
-// The command's callback: the parts --only names, the report, the exit code.
-int RunBench(const BenchCommandOptions& o) {
-  if (o.quick && o.check) {
-    throw std::invalid_argument(
-        "--check needs measurements; a --quick run makes none");
-  }
-  const std::set<std::string> parts = ParseParts(o.only);
-  const fs::path work = o.work_dir.empty()
-                            ? fs::temp_directory_path() / "panconvert-bench"
-                            : fs::path(o.work_dir);
-  fs::create_directories(work);
-  nlohmann::json report = {{"machine", MachineReport()}, {"quick", o.quick}};
-  std::vector<Bar> bars;
-  if (parts.count("kernels")) RunKernelPart(o, work, &report, &bars);
-  int bar_threads = 0;
-  const bench::PipelineBenchOptions p = PipelineOptions(o, work, &bar_threads);
-  if (parts.count("e2e")) RunEndToEndPart(o, p, bar_threads, &report, &bars);
-  if (parts.count("memory")) RunMemoryPart(o, p, &report, &bars);
-  report["machine"]["loadavg_after"] = ReadFirstLine("/proc/loadavg");
-  const bool all_met = JudgeBars(bars, o.quick, &report);
-  if (o.json) {
-    std::cout << report.dump(2) << "\n";
-  } else {
-    PrintReport(report, o.quick);
-  }
-  return o.check && !all_met ? kExitCheckFailed : kExitOk;
+// Replaces this process with the benchmark program; returns only by
+// throwing.
+[[noreturn]] void ExecBench(const std::vector<std::string>& args) {
+  const fs::path self = fs::read_symlink("/proc/self/exe");
+  const fs::path program = FindBenchProgram(self);
+  // Arguments after this one win (CLI11 keeps the last --panconvert).
+  std::vector<std::string> argv = {
+      program.string(), "--panconvert", self.string()};
+  argv.insert(argv.end(), args.begin(), args.end());
+  std::vector<char*> c_argv;
+  for (std::string& a : argv) c_argv.push_back(a.data());
+  c_argv.push_back(nullptr);
+  ::execv(program.c_str(), c_argv.data());
+  throw std::runtime_error("bench: cannot run " + program.string() + ": " +
+                           std::strerror(errno));
 }
 
 }  // namespace
 
-CLI::App* AddBenchCommand(CLI::App& app, int* exit_code) {
-  auto o = std::make_shared<BenchCommandOptions>();
+CLI::App* AddBenchCommand(CLI::App& app, int* /*exit_code*/) {
   CLI::App* cmd = app.add_subcommand(
       "bench",
-      "Measure speed side by side in one run: geometry kernels at 1024x768 "
-      "vs float32 and naive float64 numpy (1 and 2 threads), conversion per "
-      "dataset kind vs the I/O floor (read + decode + write with SHA-256), "
-      "peak RSS on a small vs a large dataset; see docs/benchmarks.md");
-  AddExamples(
-      cmd,
-      "Examples:\n  panconvert bench --quick\n  panconvert bench --check "
-      "--json > bench.json");
-  AddBenchOptions(cmd, o.get());
-  cmd->callback([o, exit_code] { *exit_code = RunBench(*o); });
+      "Measure speed side by side in one run: geometry kernels vs numpy, "
+      "conversion per dataset kind vs the I/O floor and vs a torchvision "
+      "peer, peak RSS on a small vs a large dataset (runs the "
+      "panconvert_bench program with these arguments; `panconvert bench "
+      "--help` lists its options; docs/benchmarks.md)");
+  // Every argument, --help included, goes to the benchmark program.
+  cmd->prefix_command();
+  cmd->set_help_flag();
+  cmd->callback([cmd] { ExecBench(cmd->remaining()); });
   return cmd;
 }
 

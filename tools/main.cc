@@ -1,16 +1,11 @@
 // panconvert: one binary, a table of subcommands (tools/commands.h).
 
-#include "core/progress.h"
-#include "formats/file_error.h"
 #include "tools/allocator.h"
+#include "tools/command_line.h"
 #include "tools/commands.h"
 #include "tools/interrupt.h"
-#include "tools/unknown_words.h"
 
-#include <exception>
-#include <iostream>
 #include <string>
-#include <vector>
 
 namespace {
 
@@ -60,35 +55,5 @@ int main(int argc, char** argv) {
       "panconvert COMMAND --help shows a command's options.");
   int exit_code = kExitOk;
   for (const CommandEntry& entry : kCommands) entry.add(app, &exit_code);
-  const std::string unknown =
-      FindUnknownWord(app, std::vector<std::string>(argv + 1, argv + argc));
-  if (!unknown.empty()) {
-    std::cerr << "error: " << unknown << "\n";
-    return kExitUsage;
-  }
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    // --help and --version are "errors" with exit code 0.
-    const int code = app.exit(e);
-    return code == 0 ? kExitOk : kExitUsage;
-  } catch (const Interrupted& e) {
-    std::cerr << "interrupted: " << e.what() << "\n";
-    return InterruptExitCode();
-  } catch (const panconvert::ProgressCancelled& e) {
-    // A library loop stopped by a signal whose command did not say how far
-    // (a command normally turns this into Interrupted first).
-    std::cerr << "interrupted: " << e.what() << "\n";
-    return InterruptExitCode();
-  } catch (const panconvert::FileError& e) {
-    std::cerr << "error: " << e.what() << "\n";
-    return kExitDataError;
-  } catch (const std::invalid_argument& e) {
-    std::cerr << "error: " << e.what() << "\n";
-    return kExitUsage;
-  } catch (const std::exception& e) {
-    std::cerr << "error: " << e.what() << "\n";
-    return kExitIoError;
-  }
-  return exit_code;
+  return ParseAndRun(app, argc, argv, exit_code);
 }

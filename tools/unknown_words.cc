@@ -40,7 +40,8 @@ std::string FindUnknownWord(const CLI::App& app,
   for (const CLI::App* sub : app.get_subcommands({})) {
     commands.push_back(sub->get_name());
   }
-  const CLI::App* command = nullptr;
+  // An app without subcommands (the benchmark program) is its own command.
+  const CLI::App* command = commands.empty() ? &app : nullptr;
   for (const std::string& word : args) {
     if (word == "--") return "";
     const std::string name = word.substr(0, word.find('='));
@@ -58,12 +59,17 @@ std::string FindUnknownWord(const CLI::App& app,
         return "unknown command '" + word + "'" + Suggestion(word, commands) +
                " (panconvert --help lists the commands)";
       }
+      // A command that hands its arguments to another program (bench) has
+      // them judged there.
+      if (command->get_prefix_command()) return "";
       continue;
     }
     if (!is_option || command->get_option_no_throw(name) != nullptr) continue;
+    const std::string named =
+        command == &app ? app.get_name() : "panconvert " + command->get_name();
     return "unknown option '" + name + "' for '" + command->get_name() + "'" +
-           Suggestion(name, OptionNames(*command)) + " (panconvert " +
-           command->get_name() + " --help lists its options)";
+           Suggestion(name, OptionNames(*command)) + " (" + named +
+           " --help lists its options)";
   }
   return "";
 }

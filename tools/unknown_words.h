@@ -18,7 +18,9 @@ namespace panconvert::tools {
 // suggestion when nothing is close) for the first word of `args` (argv
 // without the program name) that is no subcommand of `app` / no option of
 // the chosen subcommand; "" when every word is known. Values (words after
-// an option, negative numbers) and everything after "--" are not judged.
+// an option, negative numbers), everything after "--" and the arguments of
+// a prefix command (one that passes them on to another program) are not
+// judged.
 std::string FindUnknownWord(const CLI::App& app,
                             const std::vector<std::string>& args);
 

@@ -16,6 +16,7 @@ class UnknownWords : public ::testing::Test {
     chairs->add_flag("--json", flag_);
     CLI::App* verify = app_.add_subcommand("verify", "");
     verify->add_option("SHARDS", text_);
+    app_.add_subcommand("bench", "")->prefix_command();
   }
   std::string Find(std::vector<std::string> args) {
     return FindUnknownWord(app_, args);
@@ -52,6 +53,24 @@ TEST_F(UnknownWords, AcceptsKnownWordsValuesNegativeNumbersAndHelp) {
   EXPECT_EQ(Find({"--version"}), "");
   EXPECT_EQ(Find({}), "");
   EXPECT_EQ(Find({"flyingchairs", "--", "--anything"}), "");
+}
+
+TEST(UnknownWordsOfAProgram, JudgesTheOptionsOfAnAppWithoutSubcommands) {
+  CLI::App app{"", "panconvert bench"};
+  bool flag = false;
+  std::string text;
+  app.add_flag("--json", flag);
+  app.add_option("--panconvert", text);
+  EXPECT_EQ(FindUnknownWord(app, {"--panconvert", "/bin/x", "--json"}), "");
+  EXPECT_EQ(FindUnknownWord(app, {"--jsn"}),
+            "unknown option '--jsn' for 'panconvert bench'; did you mean "
+            "'--json'? (panconvert bench --help lists its options)");
+}
+
+TEST_F(UnknownWords, LeavesTheArgumentsOfAPrefixCommandToItsProgram) {
+  EXPECT_EQ(Find({"bench", "--json", "--quick", "extra"}), "");
+  EXPECT_EQ(Find({"flyingchairs", "--quick"}).substr(0, 25),
+            "unknown option '--quick' ");
 }
 
 }  // namespace

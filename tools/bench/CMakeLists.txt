@@ -1,3 +1,57 @@
+# The benchmark program panconvert_bench (run by `panconvert bench`, or
+# directly): kernels vs numpy, conversions vs the I/O floor and vs the
+# torchvision peer, peak memory (docs/benchmarks.md). Its own target, so that
+# the panconvert binary carries none of it.
+add_library(panconvert_bench_parts STATIC
+  bench_scene.h bench_scene.cc
+  kernel_bench.h kernel_bench.cc
+  peer_bench.h peer_bench.cc
+  pipeline_bench.h pipeline_bench.cc
+  subprocess.h subprocess.cc
+)
+target_compile_options(panconvert_bench_parts PRIVATE ${PANCONVERT_WARNING_FLAGS})
+panconvert_use_pch(panconvert_bench_parts)
+target_include_directories(panconvert_bench_parts PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(panconvert_bench_parts PUBLIC panconvert_corpus panconvert_evaluate
+                                                    TBB::tbb nlohmann_json::nlohmann_json)
+add_executable(panconvert_bench bench_main.cc ../allocator.h ../allocator.cc)
+target_compile_options(panconvert_bench PRIVATE ${PANCONVERT_WARNING_FLAGS})
+target_link_libraries(panconvert_bench PRIVATE panconvert_bench_parts panconvert_cli)
+target_compile_definitions(panconvert_bench PRIVATE
+                           PANCONVERT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# Beside panconvert, which looks for it there; its Python scripts where it
+# looks for them (PREFIX/share/panconvert/bench).
+include(GNUInstallDirs)
+install(TARGETS panconvert_bench OPTIONAL RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(FILES kernels_numpy.py peer_torchvision.py
+        DESTINATION ${CMAKE_INSTALL_DATADIR}/panconvert/bench)
+
+# `panconvert bench --quick`: the numpy references compute what the kernels
+# compute (agreement within the documented tolerances) and the command runs
+# end to end; timings at these sizes mean nothing and are not checked.
+find_program(PANCONVERT_SYSTEM_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(PANCONVERT_TESTS AND PANCONVERT_SYSTEM_PYTHON)
+  add_test(NAME cli/bench_quick
+           COMMAND panconvert bench --quick --only kernels --json
+                   --python ${PANCONVERT_SYSTEM_PYTHON}
+                   --work-dir ${CMAKE_CURRENT_BINARY_DIR}/bench_quick)
+  set_tests_properties(cli/bench_quick PROPERTIES
+    PASS_REGULAR_EXPRESSION "\"agrees\": true"
+    FAIL_REGULAR_EXPRESSION "\"agrees\": false;numpy did not run")
+endif()
+# The end-to-end part at toy sizes: synth, conversions on 1 thread and on
+# every core against one floor, the torchvision peer, the JSON report
+# (timings not checked).
+if(PANCONVERT_TESTS)
+  add_test(NAME cli/bench_quick_e2e
+           COMMAND panconvert bench --quick --only e2e --json
+                   --work-dir ${CMAKE_CURRENT_BINARY_DIR}/bench_quick_e2e)
+  set_tests_properties(cli/bench_quick_e2e PROPERTIES
+    PASS_REGULAR_EXPRESSION "\"bar\": true,[^}]*\"net_ratio_convert_over_floor\"")
+  add_test(NAME cli/help_bench COMMAND panconvert bench --help)
+  set_tests_properties(cli/help_bench PROPERTIES PASS_REGULAR_EXPRESSION "Usage")
+endif()
+
 # Benchmarks (Google Benchmark) and their numpy references.
 #
 # depth_flow_benchmark: DepthPoseToFlow with the occlusion test at 1024x768,
@@ -12,7 +66,7 @@ endif()
 
 add_executable(depth_flow_benchmark depth_flow_benchmark.cc)
 target_compile_options(depth_flow_benchmark PRIVATE ${PANCONVERT_WARNING_FLAGS})
-target_link_libraries(depth_flow_benchmark PRIVATE panconvert_bench panconvert_core
+target_link_libraries(depth_flow_benchmark PRIVATE panconvert_bench_parts panconvert_core
                                                    benchmark::benchmark TBB::tbb)
 
 find_package(Python3 COMPONENTS Interpreter)

@@ -511,6 +511,8 @@ std::vector<EndToEndResult> MeasureCase(const PipelineBenchOptions& options,
   Convert(options, c, root, out, options.e2e_threads.front());
   EndToEndResult first;
   first.c = c;
+  first.root = root;
+  first.converted = out;
   first.samples = CountSamples(out);
   first.startup_seconds = startup.seconds;
   first.startup_cpu_seconds = startup.cpu_seconds;

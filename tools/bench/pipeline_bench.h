@@ -40,6 +40,8 @@ std::vector<EndToEndCase> DefaultEndToEndCases(bool quick);
 
 struct EndToEndResult {
   EndToEndCase c;
+  std::filesystem::path root;       // the synthetic tree converted
+  std::filesystem::path converted;  // the last conversion's output folder
   int threads = 1;
   uint64_t samples = 0;
   uint64_t input_bytes = 0;          // bytes of the sources read (per sample)
