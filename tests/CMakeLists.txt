@@ -72,6 +72,25 @@ if(PANCONVERT_SYSTEM_PYTHON)
                    --panconvert $<TARGET_FILE:panconvert>)
   set_tests_properties(tests/cli_e2e PROPERTIES TIMEOUT 300 LABELS "e2e")
 endif()
+# The torchvision peer of `panconvert bench` on the bench's quick trees: the
+# members panconvert writes (same names, image and flow bytes; Hypersim's flow
+# from depth + pose equal where both call it valid), its JSON (samples, bytes,
+# SHA-256), a module that does not import is a skip. bench_peer_skip runs the
+# bench's quick end-to-end part with torchvision and h5py blocked: one
+# "peer: skipped" line per reason, every case reported (about a minute, so
+# labelled heavy: `ctest -L bench`).
+if(PANCONVERT_SYSTEM_PYTHON AND PANCONVERT_BENCHMARKS)
+  set(PANCONVERT_PEER_TEST ${PANCONVERT_SYSTEM_PYTHON}
+      ${CMAKE_CURRENT_SOURCE_DIR}/bench_peer_e2e_test.py
+      --panconvert $<TARGET_FILE:panconvert>
+      --peer ${PROJECT_SOURCE_DIR}/tools/bench/peer_torchvision.py)
+  add_test(NAME tests/bench_peer_e2e COMMAND ${PANCONVERT_PEER_TEST})
+  set_tests_properties(tests/bench_peer_e2e PROPERTIES TIMEOUT 300 LABELS "e2e")
+  add_test(NAME tests/bench_peer_skip_e2e
+           COMMAND ${PANCONVERT_PEER_TEST} --slow
+                   PeerTest.test_bench_goes_on_with_one_line_per_skip)
+  set_tests_properties(tests/bench_peer_skip_e2e PROPERTIES TIMEOUT 600 LABELS "bench;heavy")
+endif()
 add_test(NAME cli/help_build COMMAND panconvert build --help)
 set_tests_properties(cli/help_build PROPERTIES PASS_REGULAR_EXPRESSION "Usage")
 

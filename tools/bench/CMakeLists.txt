@@ -46,8 +46,10 @@ if(PANCONVERT_TESTS)
   add_test(NAME cli/bench_quick_e2e
            COMMAND panconvert bench --quick --only e2e --json
                    --work-dir ${CMAKE_CURRENT_BINARY_DIR}/bench_quick_e2e)
+  # The peer's fields (non-negative where it ran) follow the floor's.
   set_tests_properties(cli/bench_quick_e2e PROPERTIES
-    PASS_REGULAR_EXPRESSION "\"bar\": true,[^}]*\"net_ratio_convert_over_floor\"")
+    PASS_REGULAR_EXPRESSION "\"bar\": true,[^}]*\"net_ratio_convert_over_floor\"[^}]*(\"ours_samples_per_cpu_s\": [0-9][^}]*\"peer_samples_per_cpu_s\": [0-9][^}]*\"ratio_ours_over_peer_per_cpu_s\": [0-9]|\"peer_skipped\")"
+    FAIL_REGULAR_EXPRESSION "_per_cpu_s\": -")
   add_test(NAME cli/help_bench COMMAND panconvert bench --help)
   set_tests_properties(cli/help_bench PROPERTIES PASS_REGULAR_EXPRESSION "Usage")
 endif()
