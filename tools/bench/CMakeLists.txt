@@ -26,6 +26,11 @@ install(TARGETS panconvert_bench OPTIONAL RUNTIME DESTINATION ${CMAKE_INSTALL_BI
 install(FILES kernels_numpy.py peer_torchvision.py
         DESTINATION ${CMAKE_INSTALL_DATADIR}/panconvert/bench)
 
+if(PANCONVERT_TESTS)
+  panconvert_add_test(peer_bench_test SRCS peer_bench_test.cc
+                      LINK_LIBS panconvert_bench_parts)
+endif()
+
 # `panconvert bench --quick`: the numpy references compute what the kernels
 # compute (agreement within the documented tolerances) and the command runs
 # end to end; timings at these sizes mean nothing and are not checked.

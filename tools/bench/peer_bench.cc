@@ -59,7 +59,15 @@ PeerResult RunPeer(const PeerOptions& options, const EndToEndResult& ours) {
     WriteConvertedSamples(ours.converted, dir / "pairs.jsonl");
     argv.insert(argv.end(), {"--pairs", (dir / "pairs.jsonl").string()});
   }
-  const ProcessResult run = RunProcess(argv, dir / "log");
+  ProcessResult run;
+  try {
+    run = RunProcess(argv, dir / "log");
+  } catch (const std::runtime_error& e) {
+    // No such interpreter: the peer is optional, as numpy for the kernels.
+    PeerResult peer;
+    peer.skipped = e.what();
+    return peer;
+  }
   nlohmann::json report;
   try {
     report = nlohmann::json::parse(run.out);

@@ -36,8 +36,9 @@ struct PeerResult {
 };
 
 // Runs the peer on `ours`' tree for ours.samples samples (posed: the pairs
-// of ours.converted). Throws std::runtime_error when the peer fails for any
-// other reason than a missing module.
+// of ours.converted). A module that does not import or an interpreter that
+// cannot be started is a skip (PeerResult::skipped); throws
+// std::runtime_error when the peer fails otherwise.
 PeerResult RunPeer(const PeerOptions& options, const EndToEndResult& ours);
 
 // The fields the end-to-end case reports beside its own:
