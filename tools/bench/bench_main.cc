@@ -278,8 +278,8 @@ bench::PipelineBenchOptions PipelineOptions(const BenchCommandOptions& o,
   return p;
 }
 
-// The torchvision peer once per case (on the tree its conversions read),
-// by kind.
+// The peer (torchvision, or h5py + numpy for posed) once per case, on the
+// tree its conversions read; by kind.
 std::map<std::string, bench::PeerResult> RunPeers(
     const BenchCommandOptions& o,
     const fs::path& work,
@@ -292,6 +292,7 @@ std::map<std::string, bench::PeerResult> RunPeers(
   std::map<std::string, bench::PeerResult> by_kind;
   for (const bench::EndToEndResult& r : results) {
     if (by_kind.count(r.c.kind)) continue;
+    if (InterruptRequested()) throw ProgressCancelled("interrupted");
     by_kind[r.c.kind] = Interruptible(
         [&](const bench::PeerOptions& options) {
           return bench::RunPeer(options, r);

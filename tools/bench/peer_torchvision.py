@@ -35,7 +35,7 @@ REQUIRED = {"flow": ["torchvision", "numpy", "PIL"],
             "posed": ["h5py", "numpy", "PIL"]}
 
 # Hypersim's relative occlusion threshold on ray distance (panconvert's
-# posed default) and the flow bound of every kind: twice the image width.
+# posed default).
 OCCLUSION_THRESHOLD = 0.01
 
 
