@@ -79,7 +79,7 @@ endif()
 # bench's quick end-to-end part with torchvision and h5py blocked: one
 # "peer: skipped" line per reason, every case reported (about a minute, so
 # labelled heavy: `ctest -L bench`).
-if(PANCONVERT_SYSTEM_PYTHON AND PANCONVERT_BENCHMARKS)
+if(PANCONVERT_SYSTEM_PYTHON)
   set(PANCONVERT_PEER_TEST ${PANCONVERT_SYSTEM_PYTHON}
       ${CMAKE_CURRENT_SOURCE_DIR}/bench_peer_e2e_test.py
       --panconvert $<TARGET_FILE:panconvert>

@@ -43,6 +43,4 @@ if(PANCONVERT_TESTS)
                       LINK_LIBS panconvert_cli)
 endif()
 
-if(PANCONVERT_BENCHMARKS)
-  add_subdirectory(bench)
-endif()
+add_subdirectory(bench)

@@ -65,6 +65,9 @@ endif()
 # 1 and 2 TBB threads. bench_geometry: runs it next to the float32 numpy
 # implementation of the same math (depth_flow_numpy.py, needs python3-numpy)
 # and prints both times, the ratio and the agreement of the two outputs.
+if(NOT PANCONVERT_BENCHMARKS)
+  return()
+endif()
 find_package(benchmark QUIET)
 if(NOT benchmark_FOUND)
   message(STATUS "Google Benchmark not found: benchmarks are not built")
