@@ -1,17 +1,15 @@
 #include "readers/booster.h"
 
-#include "evaluate/validation.h"
 #include "formats/array.h"
 #include "formats/npy.h"
-#include "formats/shard_reader.h"
 #include "formats/test_util.h"
+#include "readers/reader_test_util.h"
 #include "synth/ray_caster.h"
 #include "synth/synth_scene.h"
 
 #include <gtest/gtest.h>
 #include <opencv2/core/persistence.hpp>
 
-#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -27,11 +25,14 @@ using testing::TestDir;
 constexpr uint64_t kSeed = 8;
 
 std::unique_ptr<SampleSource> Open(const fs::path& root,
-                                   const std::string& camera = "") {
-  ReaderOptions options;
-  options.root = root;
-  options.camera = camera;
-  return BoosterReader().Open(options);
+                                   const testing::Choices& choices = {}) {
+  return testing::OpenReader(BoosterReader(), root, choices);
+}
+
+// Synth (2 scenes x 2 illuminations).
+fs::path SynthRoot() {
+  return testing::CopyOfSynthTree(
+      BoosterReader(), TestDir() / "booster", kSeed, 3);
 }
 
 // An independent .npy parse: version 1.0, '<f4', C order, 2-D (what numpy
@@ -59,15 +60,9 @@ cv::Mat ParseNpyFloat32(const fs::path& path) {
 }
 
 StereoRig SynthRig(int scene) {
-  StereoRig rig;
-  rig.camera.width = 64;
-  rig.camera.height = 48;
-  rig.camera.fx = rig.camera.fy = 60.0;
-  rig.camera.cx = 31.5;
-  rig.camera.cy = 23.5;
-  rig.baseline = 0.08;
-  rig.left_from_world = SynthTrajectory(kSeed, scene, 1)[0];
-  return rig;
+  return {testing::SquarePixelCamera(64, 48, 60.0, 31.5, 23.5),
+          SynthTrajectory(kSeed, scene, 1)[0],
+          0.08};
 }
 
 // Synth (2 scenes x 2 illuminations): 8 samples (l2r and r2l per image
@@ -75,11 +70,7 @@ StereoRig SynthRig(int scene) {
 // for bit, valid iff d > 0; exact geometry within float32 rounding (1e-4 px);
 // both illuminations share the one GT; images kept as shipped.
 TEST(Booster, SynthConvertsToTheStoredAndTheExactDisparity) {
-  const fs::path root = TestDir() / "booster";
-  SynthOptions synth;
-  synth.out = root;
-  synth.seed = kSeed;
-  BoosterReader().Synth(synth);
+  const fs::path root = SynthRoot();
   const auto source = Open(root);
   ASSERT_EQ(source->NumSamples(), 8u);
   const Scene scene = MakeSynthScene(kSeed);
@@ -94,6 +85,7 @@ TEST(Booster, SynthConvertsToTheStoredAndTheExactDisparity) {
     EXPECT_EQ(planned.key, stem + (left ? "_l2r" : "_r2l"));
     EXPECT_EQ(sample.meta["reverse_key"], stem + (left ? "_r2l" : "_l2r"));
     EXPECT_EQ(sample.meta["illumination"], k);
+    EXPECT_EQ(sample.meta["scene"], "Synth" + std::to_string(scene_index));
     EXPECT_EQ(planned.source_paths[0],
               "train/balanced/Synth" + std::to_string(scene_index) +
                   (left ? "/camera_00/im" : "/camera_02/im") +
@@ -112,25 +104,15 @@ TEST(Booster, SynthConvertsToTheStoredAndTheExactDisparity) {
         scene,
         SynthRig(scene_index),
         left ? StereoReference::kLeft : StereoReference::kRight);
-    int mismatches = 0, valid = 0;
-    double max_exact = 0.0;
-    for (int y = 0; y < stored.rows; ++y) {
-      for (int x = 0; x < stored.cols; ++x) {
-        const float d = stored.at<float>(y, x);
-        const bool ok = sample.flow.valid.at<uint8_t>(y, x) == kValid;
-        const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
-        if (ok != (std::isfinite(d) && d > 0.0f && d < 1000.0f)) ++mismatches;
-        if (!ok) continue;
-        ++valid;
-        if (f[0] != (left ? -d : d) || f[1] != 0.0f) ++mismatches;
-        max_exact = std::max(
-            max_exact,
-            std::abs(f[0] - exact.correspondence.flow.at<cv::Vec2d>(y, x)[0]));
-      }
-    }
-    EXPECT_EQ(mismatches, 0) << planned.key;
-    EXPECT_GT(valid, stored.rows * stored.cols * 8 / 10) << planned.key;
-    EXPECT_LE(max_exact, 1e-4) << planned.key;
+    const testing::DisparityAgreement agreement =
+        testing::CompareWithStoredDisparity(
+            sample.flow, stored, exact.correspondence.flow, left, [](float d) {
+              return std::isfinite(d) && d > 0.0f && d < 1000.0f;
+            });
+    EXPECT_EQ(agreement.mismatches, 0) << planned.key;
+    EXPECT_GT(agreement.valid, stored.rows * stored.cols * 8 / 10)
+        << planned.key;
+    EXPECT_LE(agreement.max_exact_error, 1e-4) << planned.key;
     if (left) {
       EXPECT_EQ(sample.meta["nonoccluded_pixels"],
                 cv::countNonZero(exact.valid));
@@ -143,46 +125,16 @@ TEST(Booster, SynthConvertsToTheStoredAndTheExactDisparity) {
                      source->Convert(2).flow.flow,
                      cv::NORM_INF),
             0.0);
-
-  PipelineOptions pipeline;
-  pipeline.out_dir = root.parent_path() / "shards";
-  pipeline.threads = 2;
-  const PipelineSummary summary = RunShardPipeline(*source, pipeline);
-  std::printf("pipeline: %llu samples in %.2f s\n",
-              static_cast<unsigned long long>(summary.written_samples),
-              summary.seconds);
-  EXPECT_EQ(summary.written_samples, 8u);
-  const auto shard = OpenShard(pipeline.out_dir / "shard-000000.tar");
-  EXPECT_EQ(shard->GetSample("booster_synth1_1_r2l").meta["scene"], "Synth1");
-  ValidationOptions validation;
-  validation.threads = 2;
-  const ValidationReport report = ValidateShards(pipeline.out_dir, validation);
-  std::printf("%s", report.Text().c_str());
-  ASSERT_EQ(report.datasets.size(), 1u);
-  EXPECT_EQ(report.datasets[0].failed, 0u);
-  EXPECT_FALSE(report.any_failed());
 }
 
 TEST(Booster, OptionsAndBadInput) {
-  const fs::path root = TestDir() / "booster";
-  SynthOptions synth;
-  synth.out = root;
-  synth.seed = kSeed;
-  BoosterReader().Synth(synth);
-  EXPECT_EQ(Open(root, "left")->NumSamples(), 4u);
-  EXPECT_EQ(Open(root, "right")->NumSamples(), 4u);
-  ReaderOptions options;
-  options.root = root;
-  options.limit = 3;
-  EXPECT_EQ(BoosterReader().Open(options)->NumSamples(), 3u);
-  options.limit = 0;
-  options.split = "test";
-  EXPECT_THROW(BoosterReader().Open(options), std::invalid_argument);
-  options.split = "";
-  options.tasks = {TaskKind::kFlow};
-  EXPECT_THROW(BoosterReader().Open(options), std::invalid_argument);
-  options.tasks = {TaskKind::kPosed};
-  EXPECT_THROW(BoosterReader().Open(options), std::invalid_argument);
+  const fs::path root = SynthRoot();
+  EXPECT_EQ(Open(root, testing::Choices().Camera("left"))->NumSamples(), 4u);
+  EXPECT_EQ(Open(root, testing::Choices().Camera("right"))->NumSamples(), 4u);
+  testing::ExpectLimitKeepsTheFirst(BoosterReader(), root, 3);
+  // The test split ships without ground truth: not offered.
+  EXPECT_THROW(Open(root, testing::Choices().Split("test")),
+               std::invalid_argument);
 
   // Without disp_02.npy: l2r only, no reverse key.
   const fs::path scene = root / "train/balanced/Synth0";
@@ -242,23 +194,11 @@ TEST(Booster, OptionsAndBadInput) {
   fs::remove(scene / "camera_02/im1.png");
   const auto without = Open(root);
   EXPECT_EQ(without->NumSamples(), enumerated);
-  size_t reading = 0;
-  for (size_t i = 0; i < without->NumSamples(); ++i) {
-    const std::vector<std::string> paths = without->Describe(i).source_paths;
-    if (std::find(paths.begin(),
-                  paths.end(),
-                  RelativeToRoot(root, scene / "camera_02/im1.png")) ==
-        paths.end()) {
-      continue;
-    }
-    ++reading;
-    ExpectFileError([&] { without->Convert(i); }, "camera_02/im1.png", "");
-  }
-  EXPECT_EQ(reading, 1u);  // l2r of im1 (Synth0 has no disp_02.npy)
-  fs::remove(scene / "camera_00/im0.png");
-  ExpectFileError([&] { fewer->Convert(0); }, "im0.png", "");
+  // l2r of im1 (Synth0 has no disp_02.npy).
+  EXPECT_EQ(testing::ExpectReadersOfFileFail(
+                *without, "train/balanced/Synth0/camera_02/im1.png"),
+            1u);
 
-  ExpectFileError([&] { Open(root / "missing"); }, "missing", "");
   fs::create_directories(root / "empty");
   ExpectFileError([&] { Open(root / "empty"); }, "empty", "train/balanced/");
   fs::create_directories(root / "empty/train/balanced/Scene");

@@ -1,21 +1,88 @@
 #pragma once
 
-// Test helpers of the reader tests: synthetic trees shared by the tests of
-// one binary, and files read while planning that become planned rejects
-// (dataset_reader.h, PlanningReject) instead of errors of open().
+// Test helpers of the reader tests. First the pieces every dataset reader's
+// test repeats (opening the reader under some choices, a synthetic tree to
+// damage, the independent parses of the shipped formats, comparing a
+// conversion with what the dataset stores and with the shards written from
+// it), then the synthetic trees shared by the tests of one binary, and
+// files read while planning that become planned rejects (reader.h,
+// PlanningReject) instead of errors of open().
 
+#include "core/camera.h"
+#include "formats/binary_io.h"
 #include "formats/file_error.h"
+#include "formats/shard_reader.h"
+#include "formats/test_util.h"
+#include "pipeline/shard_pipeline.h"
+#include "readers/reader.h"
+#include "synth/ray_caster.h"
 
 #include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
 
+#include <algorithm>
+#include <cmath>
+#include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <functional>
 #include <map>
 #include <memory>
+#include <set>
 #include <string>
 #include <unistd.h>
+#include <utility>
+#include <vector>
 
 namespace panconvert::testing {
+
+// ---------------------------------------------------------------------------
+// Shared by the dataset readers' tests.
+
+// The command line's choices beside the root, set by name: a reader's test
+// opens its reader under many combinations of them, and a positional list
+// of empty strings hides which one a call sets.
+struct Choices {
+  Choices& Split(std::string value) {
+    split = std::move(value);
+    return *this;
+  }
+  Choices& Pass(std::string value) {
+    pass = std::move(value);
+    return *this;
+  }
+  Choices& Camera(std::string value) {
+    camera = std::move(value);
+    return *this;
+  }
+  Choices& Tasks(std::set<TaskKind> value) {
+    tasks = std::move(value);
+    return *this;
+  }
+  Choices& Limit(uint64_t value) {
+    limit = value;
+    return *this;
+  }
+  std::string split, pass, camera;
+  std::set<TaskKind> tasks;
+  uint64_t limit = 0;
+};
+
+// `reader` opened on `root` under `choices` (what `panconvert <dataset>
+// --root ROOT --split ... --limit N` opens).
+inline std::unique_ptr<SampleSource> OpenReader(
+    const Reader& reader,
+    const std::filesystem::path& root,
+    const Choices& choices = {}) {
+  ReaderOptions options;
+  options.root = root;
+  options.split = choices.split;
+  options.pass = choices.pass;
+  options.camera = choices.camera;
+  options.tasks = choices.tasks;
+  options.limit = choices.limit;
+  return reader.Open(options);
+}
 
 // The synthetic tree called `name`, written by `synth(dir)` on first use and
 // shared by every later test of the binary (rendering is the cost; tests
@@ -40,6 +107,244 @@ inline const std::filesystem::path& CachedSynthTree(
   synth(dir);
   return trees.dirs.emplace(name, dir).first->second;
 }
+
+// A copy at `dest` (created; its parents too) of the reader's synthetic tree
+// for `seed`, `frames` and `sequences`, rendered once per test binary: tests
+// damage and extend their trees, and rendering is most of their time.
+inline std::filesystem::path CopyOfSynthTree(const Reader& reader,
+                                             const std::filesystem::path& dest,
+                                             uint64_t seed,
+                                             int frames,
+                                             int sequences = 1) {
+  const std::string name =
+      std::string(reader.name()) + "_seed" + std::to_string(seed) + "_frames" +
+      std::to_string(frames) + "_sequences" + std::to_string(sequences);
+  const std::filesystem::path& tree =
+      CachedSynthTree(name, [&](const std::filesystem::path& dir) {
+        SynthOptions synth;
+        synth.out = dir;
+        synth.seed = seed;
+        synth.frames = frames;
+        synth.sequences = sequences;
+        reader.Synth(synth);
+      });
+  std::filesystem::create_directories(dest.parent_path());
+  std::filesystem::copy(tree, dest, std::filesystem::copy_options::recursive);
+  return dest;
+}
+
+// The keys `source` enumerates, in order.
+inline std::vector<std::string> KeysOf(const SampleSource& source) {
+  std::vector<std::string> keys;
+  for (size_t i = 0; i < source.NumSamples(); ++i) {
+    keys.push_back(source.Describe(i).key);
+  }
+  return keys;
+}
+
+// --limit N keeps the first N samples of the enumeration (the conformance
+// suite converts under a limit but does not check what it keeps).
+inline void ExpectLimitKeepsTheFirst(const Reader& reader,
+                                     const std::filesystem::path& root,
+                                     uint64_t limit) {
+  std::vector<std::string> first = KeysOf(*OpenReader(reader, root));
+  ASSERT_GT(first.size(), limit);
+  first.resize(limit);
+  EXPECT_EQ(KeysOf(*OpenReader(reader, root, Choices().Limit(limit))), first);
+}
+
+// A --tasks set that adds a task the reader does not emit to one it emits is
+// an error too, and its own tasks select every sample: the conformance suite
+// asks for each task the reader does not emit alone.
+inline void ExpectTasksBesideEmittedRejected(
+    const Reader& reader, const std::filesystem::path& root) {
+  const std::vector<TaskKind>& emitted = reader.spec().tasks;
+  for (TaskKind task : {TaskKind::kFlow, TaskKind::kStereo, TaskKind::kPosed}) {
+    if (std::find(emitted.begin(), emitted.end(), task) != emitted.end()) {
+      continue;
+    }
+    for (TaskKind own : emitted) {
+      EXPECT_THROW(OpenReader(reader, root, Choices().Tasks({own, task})),
+                   std::invalid_argument)
+          << TaskKindName(own) << " + " << TaskKindName(task);
+    }
+  }
+  EXPECT_EQ(
+      KeysOf(*OpenReader(
+          reader, root, Choices().Tasks({emitted.begin(), emitted.end()}))),
+      KeysOf(*OpenReader(reader, root)));
+}
+
+// The samples of `source` that read `file` (a source path as Describe lists
+// it): each must be a FileError naming the file. Returns how many there are,
+// so that a test can say which samples a missing file takes with it.
+inline size_t ExpectReadersOfFileFail(const SampleSource& source,
+                                      const std::string& file) {
+  size_t reading = 0;
+  for (size_t i = 0; i < source.NumSamples(); ++i) {
+    const std::vector<std::string> paths = source.Describe(i).source_paths;
+    if (std::find(paths.begin(), paths.end(), file) == paths.end()) continue;
+    ++reading;
+    ExpectFileError([&] { source.Convert(i); }, file, "");
+  }
+  return reading;
+}
+
+// A pinhole camera with square pixels, as every synthetic rig here has.
+inline PinholeCamera SquarePixelCamera(
+    int width, int height, double focal, double cx, double cy) {
+  PinholeCamera camera;
+  camera.width = width;
+  camera.height = height;
+  camera.fx = camera.fy = focal;
+  camera.cx = cx;
+  camera.cy = cy;
+  return camera;
+}
+
+// True where the ray caster found a surface whose point lies in front of the
+// other camera (in view, out of view or occluded): where a dense ground
+// truth is defined.
+inline bool HitsSurface(uint8_t status) {
+  const auto s = static_cast<CorrespondenceStatus>(status);
+  return s == CorrespondenceStatus::kValid ||
+         s == CorrespondenceStatus::kOutOfView ||
+         s == CorrespondenceStatus::kOccluded;
+}
+
+// An independent PFM parse ("Pf" one channel or "PF" three, W H, negative
+// scale = little-endian, rows bottom-to-top), top row first; empty when the
+// file is not such a PFM. Not formats/pfm.cc: the oracle of the readers'.
+inline cv::Mat ParsePfmIndependently(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::string magic;
+  int w = 0, h = 0;
+  double scale = 0.0;
+  in >> magic >> w >> h >> scale;
+  in.get();  // the single whitespace byte after the scale
+  if ((magic != "Pf" && magic != "PF") || scale >= 0.0 || w <= 0 || h <= 0) {
+    return {};
+  }
+  const int channels = magic == "PF" ? 3 : 1;
+  cv::Mat data(h, w, CV_32FC(channels));
+  for (int y = h - 1; y >= 0; --y) {
+    in.read(reinterpret_cast<char*>(data.ptr<float>(y)), 4ll * w * channels);
+  }
+  if (!in) return {};
+  return data;
+}
+
+// An independent .flo parse ("PIEH", int32 W and H, then float32 (u, v)
+// pairs, little-endian), empty when the file is not such a .flo. Not
+// formats/flo.cc: the oracle of the readers'.
+inline cv::Mat ParseFloIndependently(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  char tag[4] = {};
+  int32_t w = 0, h = 0;
+  in.read(tag, 4);
+  in.read(reinterpret_cast<char*>(&w), 4);
+  in.read(reinterpret_cast<char*>(&h), 4);
+  if (!in || std::memcmp(tag, "PIEH", 4) != 0 || w <= 0 || h <= 0 ||
+      w > 10000 || h > 10000) {
+    return {};
+  }
+  cv::Mat flow(h, w, CV_32FC2);
+  in.read(reinterpret_cast<char*>(flow.data), 8ll * w * h);
+  if (!in) return {};
+  return flow;
+}
+
+// Encoded image bytes (a sample's image0 / image1) decoded as stored.
+inline cv::Mat DecodeImageBytes(const Bytes& bytes) {
+  return cv::imdecode(cv::Mat(1,
+                              static_cast<int>(bytes.size()),
+                              CV_8UC1,
+                              const_cast<uint8_t*>(bytes.data())),
+                      cv::IMREAD_UNCHANGED);
+}
+
+// How a converted stereo sample agrees with the disparity map the dataset
+// stores (parsed by the test) and with the exact ray-cast flow: the flow must
+// be (-d, 0) for a left reference and (+d, 0) for a right one, bit for bit,
+// and valid exactly where `stored_valid(d)`. The stereo readers share this
+// rule and differ in the format of d and in which d they call valid.
+struct DisparityAgreement {
+  int mismatches = 0;            // pixels breaking the rule
+  int valid = 0;                 // pixels valid in the conversion
+  int stored_invalid = 0;        // pixels whose stored d is not valid
+  double max_exact_error = 0.0;  // max |u - exact u| over valid pixels
+};
+
+// `exact_flow`: CV_64FC2 of the exact geometry, or empty for real data.
+inline DisparityAgreement CompareWithStoredDisparity(
+    const FlowField& converted,
+    const cv::Mat& stored,
+    const cv::Mat& exact_flow,
+    bool left_reference,
+    const std::function<bool(float)>& stored_valid) {
+  DisparityAgreement agreement;
+  for (int y = 0; y < stored.rows; ++y) {
+    for (int x = 0; x < stored.cols; ++x) {
+      const float d = stored.at<float>(y, x);
+      const bool ok = converted.valid.at<uint8_t>(y, x) == kValid;
+      const cv::Vec2f f = converted.flow.at<cv::Vec2f>(y, x);
+      if (!stored_valid(d)) ++agreement.stored_invalid;
+      if (ok != stored_valid(d)) ++agreement.mismatches;
+      if (!ok) continue;
+      ++agreement.valid;
+      if (f[0] != (left_reference ? -d : d) || f[1] != 0.0f) {
+        ++agreement.mismatches;
+      }
+      if (exact_flow.empty()) continue;
+      agreement.max_exact_error =
+          std::max(agreement.max_exact_error,
+                   std::abs(f[0] - exact_flow.at<cv::Vec2d>(y, x)[0]));
+    }
+  }
+  return agreement;
+}
+
+// Converts every sample of `source` into tar shards at `out` (failing on the
+// first error) and returns the pipeline's summary.
+inline PipelineSummary ConvertToShards(const SampleSource& source,
+                                       const std::filesystem::path& out,
+                                       int threads = 2) {
+  PipelineOptions pipeline;
+  pipeline.out_dir = out;
+  pipeline.threads = threads;
+  pipeline.on_error = OnError::kFail;
+  return RunShardPipeline(source, pipeline);
+}
+
+inline bool SameBits(const cv::Mat& a, const cv::Mat& b) {
+  return a.size() == b.size() && a.type() == b.type() && a.isContinuous() &&
+         b.isContinuous() &&
+         std::memcmp(a.data, b.data, a.total() * a.elemSize()) == 0;
+}
+
+// Every sample of `source` reads back from the shards at `out` as converted:
+// the same image bytes, flow and validity bit for bit, and every field of
+// its JSON (the shards may add fields).
+inline void ExpectShardsHoldTheConversion(const SampleSource& source,
+                                          const std::filesystem::path& out) {
+  const ShardDataset shards(out);
+  EXPECT_EQ(shards.size(), source.NumSamples());
+  for (size_t i = 0; i < source.NumSamples(); ++i) {
+    const Sample direct = source.Convert(i);
+    ASSERT_TRUE(shards.Contains(direct.key)) << direct.key;
+    const Sample back = shards.GetSample(direct.key);
+    EXPECT_EQ(back.image0, direct.image0) << direct.key;
+    EXPECT_EQ(back.image1, direct.image1) << direct.key;
+    EXPECT_EQ(back.image0_ext, direct.image0_ext) << direct.key;
+    EXPECT_TRUE(SameBits(back.flow.flow, direct.flow.flow)) << direct.key;
+    EXPECT_TRUE(SameBits(back.flow.valid, direct.flow.valid)) << direct.key;
+    for (const auto& [field, value] : direct.meta.items()) {
+      EXPECT_EQ(back.meta[field], value) << direct.key << " " << field;
+    }
+  }
+}
+
+// ---------------------------------------------------------------------------
 
 // Expects `open()` to succeed and to give a planned reject whose conversion
 // throws a FileError whose message holds `name` and `reason`.

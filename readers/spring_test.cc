@@ -1,10 +1,9 @@
 #include "readers/spring.h"
 
-#include "evaluate/validation.h"
 #include "formats/array.h"
 #include "formats/hdf5_dataset.h"
-#include "formats/shard_reader.h"
 #include "formats/test_util.h"
+#include "readers/reader_test_util.h"
 #include "synth/ray_caster.h"
 #include "synth/synth_scene.h"
 
@@ -24,6 +23,7 @@ namespace panconvert {
 namespace {
 
 namespace fs = std::filesystem;
+using testing::Choices;
 using testing::ExpectFileError;
 using testing::TestDir;
 
@@ -33,13 +33,14 @@ constexpr int kWidth = 160, kHeight = 120;
 constexpr double kFocal = 150.0, kCx = 79.5, kCy = 59.5;
 
 std::unique_ptr<SampleSource> Open(const fs::path& root,
-                                   const std::string& camera = "",
-                                   std::set<TaskKind> tasks = {}) {
-  ReaderOptions options;
-  options.root = root;
-  options.camera = camera;
-  options.tasks = std::move(tasks);
-  return SpringReader().Open(options);
+                                   const Choices& choices = {}) {
+  return testing::OpenReader(SpringReader(), root, choices);
+}
+
+// Synth: 1 scene of `frames` frames.
+fs::path SynthRoot(int frames = 3) {
+  return testing::CopyOfSynthTree(
+      SpringReader(), TestDir() / "spring", kSeed, frames);
 }
 
 bool HasPythonH5py() {
@@ -78,22 +79,10 @@ cv::Mat ReadSubsample(const fs::path& file, int rows, int cols, int channels) {
 // it measures is unchanged by the common shift. An independent route to the
 // exact value at the GT pixel the authors sample.
 StereoRig ShiftedImageRig(int frame) {
-  StereoRig rig;
-  rig.camera.width = kWidth;
-  rig.camera.height = kHeight;
-  rig.camera.fx = rig.camera.fy = kFocal;
-  rig.camera.cx = kCx + 0.25;
-  rig.camera.cy = kCy + 0.25;
-  rig.baseline = 0.065;
-  rig.left_from_world = SynthTrajectory(kSeed, 0, 3)[frame - 1];
-  return rig;
-}
-
-bool Hits(uint8_t status) {
-  const auto s = static_cast<CorrespondenceStatus>(status);
-  return s == CorrespondenceStatus::kValid ||
-         s == CorrespondenceStatus::kOutOfView ||
-         s == CorrespondenceStatus::kOccluded;
+  return {testing::SquarePixelCamera(
+              kWidth, kHeight, kFocal, kCx + 0.25, kCy + 0.25),
+          SynthTrajectory(kSeed, 0, 3)[frame - 1],
+          0.065};
 }
 
 // Synth (1 scene x 3 frames, 160x120 images, 320x240 GT): 8 flow + 6 stereo
@@ -105,11 +94,7 @@ bool Hits(uint8_t status) {
 // hits the scene is valid (the GT is dense); flow sky pixels carry the
 // rotation-only flow and are valid too.
 TEST(Spring, SynthConvertsToTheAuthorsSubsampleAndTheExactGeometry) {
-  const fs::path root = TestDir() / "spring";
-  SynthOptions synth;
-  synth.out = root;
-  synth.seed = kSeed;
-  SpringReader().Synth(synth);
+  const fs::path root = SynthRoot();
   const auto source = Open(root);
   ASSERT_EQ(source->NumSamples(), 14u);
   bool python = HasPythonH5py();
@@ -200,7 +185,7 @@ TEST(Spring, SynthConvertsToTheAuthorsSubsampleAndTheExactGeometry) {
             EXPECT_EQ(sample.flow.flow.at<cv::Vec2f>(y, x)[0], 0.0f);
           }
         }
-        if (!Hits(status)) continue;
+        if (!testing::HitsSurface(status)) continue;
         if (!ok) {
           ++hit_but_invalid;
           continue;
@@ -225,34 +210,10 @@ TEST(Spring, SynthConvertsToTheAuthorsSubsampleAndTheExactGeometry) {
   }
   EXPECT_EQ(flow_samples, 8);
   EXPECT_EQ(stereo_samples, 6);
-
-  PipelineOptions pipeline;
-  pipeline.out_dir = root.parent_path() / "shards";
-  pipeline.threads = 2;
-  const PipelineSummary summary = RunShardPipeline(*source, pipeline);
-  std::printf("pipeline: %llu samples in %.2f s\n",
-              static_cast<unsigned long long>(summary.written_samples),
-              summary.seconds);
-  EXPECT_EQ(summary.written_samples, 14u);
-  const auto shard = OpenShard(pipeline.out_dir / "shard-000000.tar");
-  const Sample back = shard->GetSample("spring_0001_0002_r2l");
-  EXPECT_EQ(back.meta["reverse_key"], "spring_0001_0002_l2r");
-  EXPECT_EQ(back.meta["T_10"][0][3], 0.065);
-  ValidationOptions validation;
-  validation.threads = 2;
-  const ValidationReport report = ValidateShards(pipeline.out_dir, validation);
-  std::printf("%s", report.Text().c_str());
-  ASSERT_EQ(report.datasets.size(), 1u);
-  EXPECT_EQ(report.datasets[0].failed, 0u);
-  EXPECT_FALSE(report.any_failed());
 }
 
 TEST(Spring, EnumerationKeysReverseKeysAndOptions) {
-  const fs::path root = TestDir() / "spring";
-  SynthOptions synth;
-  synth.out = root;
-  synth.seed = kSeed;
-  SpringReader().Synth(synth);
+  const fs::path root = SynthRoot();
   const auto source = Open(root);
   std::vector<std::string> keys;
   std::map<std::string, std::string> reverse;
@@ -290,22 +251,18 @@ TEST(Spring, EnumerationKeysReverseKeysAndOptions) {
   EXPECT_EQ(source->Describe(11).source_paths[1],
             "train/0001/frame_left/frame_left_0001.png");
 
-  EXPECT_EQ(Open(root, "right")->NumSamples(), 7u);
-  EXPECT_EQ(Open(root, "", {TaskKind::kStereo})->NumSamples(), 6u);
-  EXPECT_EQ(Open(root, "left", {TaskKind::kFlow})->NumSamples(), 4u);
-  ReaderOptions options;
-  options.root = root;
-  options.limit = 3;
-  EXPECT_EQ(SpringReader().Open(options)->NumSamples(), 3u);
-  options.limit = 0;
-  options.split = "test";
-  EXPECT_THROW(SpringReader().Open(options), std::invalid_argument);
-  options.split = "";
-  options.camera = "center";
-  EXPECT_THROW(SpringReader().Open(options), std::invalid_argument);
-  options.camera = "";
-  options.tasks = {TaskKind::kPosed};
-  EXPECT_THROW(SpringReader().Open(options), std::invalid_argument);
+  // The r2l sample's reverse and the right camera's offset.
+  EXPECT_EQ(r2l.meta["reverse_key"], "spring_0001_0001_l2r");
+  EXPECT_EQ(r2l.meta["T_10"][0][3], 0.065);
+
+  EXPECT_EQ(Open(root, Choices().Camera("right"))->NumSamples(), 7u);
+  EXPECT_EQ(Open(root, Choices().Tasks({TaskKind::kStereo}))->NumSamples(), 6u);
+  EXPECT_EQ(Open(root, Choices().Camera("left").Tasks({TaskKind::kFlow}))
+                ->NumSamples(),
+            4u);
+  testing::ExpectLimitKeepsTheFirst(SpringReader(), root, 3);
+  // The test split ships without ground truth: not offered.
+  EXPECT_THROW(Open(root, Choices().Split("test")), std::invalid_argument);
 
   // Edge frames: without BW of frame 2 the FW 1 -> 2 has no reverse; a
   // missing right disparity drops r2l and the l2r reverse key.
@@ -324,13 +281,7 @@ TEST(Spring, EnumerationKeysReverseKeysAndOptions) {
 }
 
 TEST(Spring, BadInput) {
-  const fs::path root = TestDir() / "spring";
-  SynthOptions synth;
-  synth.out = root;
-  synth.seed = kSeed;
-  synth.frames = 2;
-  SpringReader().Synth(synth);
-  ExpectFileError([&] { Open(root / "missing"); }, "missing", "");
+  const fs::path root = SynthRoot(2);
   fs::create_directories(root / "empty");
   ExpectFileError([&] { Open(root / "empty"); }, "empty", "no train/");
   fs::create_directories(root / "empty/train");
@@ -380,19 +331,11 @@ TEST(Spring, BadInput) {
   fs::remove(root / "train/0001/frame_right/frame_right_0002.png");
   const auto without = Open(root);
   EXPECT_EQ(without->NumSamples(), enumerated);
-  size_t reading = 0;
-  for (size_t i = 0; i < without->NumSamples(); ++i) {
-    const std::vector<std::string> paths = without->Describe(i).source_paths;
-    if (paths[0].find("frame_right_0002") == std::string::npos &&
-        paths[1].find("frame_right_0002") == std::string::npos) {
-      continue;
-    }
-    ++reading;
-    ExpectFileError([&] { without->Convert(i); }, "frame_right_0002.png", "");
-  }
   // Of two frames: the right camera's FW 1->2 and BW 2->1, r2l and l2r of
   // frame 2.
-  EXPECT_EQ(reading, 4u);
+  EXPECT_EQ(testing::ExpectReadersOfFileFail(
+                *without, "train/0001/frame_right/frame_right_0002.png"),
+            4u);
   fs::remove(root / "train/0001/frame_left/frame_left_0002.png");
   ExpectFileError([&] { source->Convert(0); }, "frame_left_0002.png", "");
 }
