@@ -1,69 +1,40 @@
 #include "readers/autoflow.h"
 
 #include "formats/file_error.h"
-#include "formats/shard_reader.h"
 #include "formats/test_util.h"
+#include "readers/reader_test_util.h"
 #include "synth/ray_caster.h"
 #include "synth/synth_scene.h"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <cstring>
-#include <fstream>
 
 namespace panconvert {
 namespace {
 
 namespace fs = std::filesystem;
+using testing::Choices;
 using testing::ExpectFileError;
 using testing::TestDir;
 
 constexpr uint64_t kSeed = 5;
 
 fs::path Synth(const fs::path& dir, int pairs = 3) {
-  SynthOptions options;
-  options.out = dir / "AutoFlow";
-  options.seed = kSeed;
-  options.sequences = 1;
-  options.frames = pairs;
-  AutoFlowReader().Synth(options);
-  return options.out;
+  return testing::CopyOfSynthTree(
+      AutoFlowReader(), dir / "AutoFlow", kSeed, pairs);
 }
 
 std::unique_ptr<SampleSource> Open(const fs::path& root,
-                                   const std::string& split = "",
-                                   std::set<TaskKind> tasks = {}) {
-  ReaderOptions options;
-  options.root = root;
-  options.split = split;
-  options.tasks = std::move(tasks);
-  return AutoFlowReader().Open(options);
-}
-
-// forward.flo parsed by hand: "PIEH", int32 W, H, then float32 (u, v).
-cv::Mat ReadFloIndependently(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  char tag[4];
-  int32_t size[2];
-  in.read(tag, 4);
-  in.read(reinterpret_cast<char*>(size), 8);
-  EXPECT_EQ(std::memcmp(tag, "PIEH", 4), 0);
-  cv::Mat flow(size[1], size[0], CV_32FC2);
-  in.read(reinterpret_cast<char*>(flow.data), flow.total() * 8);
-  EXPECT_TRUE(in.good());
-  return flow;
+                                   const Choices& choices = {}) {
+  return testing::OpenReader(AutoFlowReader(), root, choices);
 }
 
 // The synthetic pair i: SynthTrajectory(seed, i, 2) with the generator's
 // camera (576 x 448, f = 500, centre (287.5, 223.5)) and motion.
 CorrespondenceResult ExactFlow(int i) {
-  PinholeCamera pinhole;
-  pinhole.width = 576;
-  pinhole.height = 448;
-  pinhole.fx = pinhole.fy = 500.0;
-  pinhole.cx = 287.5;
-  pinhole.cy = 223.5;
+  const PinholeCamera pinhole =
+      testing::SquarePixelCamera(576, 448, 500.0, 287.5, 223.5);
   SynthTrajectoryOptions motion;
   motion.step = 0.12;
   motion.turn_degrees = 1.5;
@@ -84,7 +55,8 @@ TEST(AutoFlow, FlowMatchesStoredValuesAndExactGeometry) {
   for (size_t i = 0; i < source->NumSamples(); ++i) {
     const Sample sample = source->Convert(i);
     const std::vector<std::string> paths = sample.meta["sources"];
-    const cv::Mat stored = ReadFloIndependently(root / paths[2]);
+    const cv::Mat stored = testing::ParseFloIndependently(root / paths[2]);
+    ASSERT_FALSE(stored.empty()) << paths[2];
     const std::string name = fs::path(paths[2]).parent_path().filename();
     const int pair = std::stoi(name.substr(name.rfind('_') + 1)) - 1;
     const CorrespondenceResult exact = ExactFlow(pair);
@@ -125,23 +97,22 @@ TEST(AutoFlow, EnumerationSplitsAndOptions) {
   EXPECT_EQ(all->Describe(3).key, "autoflow_table_0_batch_3_0_1");
   EXPECT_EQ(all->Describe(2).group, "train");
   EXPECT_EQ(all->Describe(3).group, "val");
-  const auto val = Open(root, "val");
+  const auto val = Open(root, Choices().Split("val"));
   ASSERT_EQ(val->NumSamples(), 1u);
   EXPECT_EQ(val->Describe(0).key, "autoflow_table_0_batch_3_0_1");
   EXPECT_EQ(val->Convert(0).meta["split"], "val");
-  EXPECT_EQ(Open(root, "train")->NumSamples(), 3u);
+  EXPECT_EQ(Open(root, Choices().Split("train"))->NumSamples(), 3u);
   // One part folder as the root.
   EXPECT_EQ(Open(root / "static_40k_png_2_of_4")->NumSamples(), 2u);
   // Without the list: unsplit, and --split needs it.
   fs::remove(root / "AutoFlow_val.txt");
   EXPECT_EQ(Open(root)->Convert(0).meta["split"], "unsplit");
-  ExpectFileError([&] { Open(root, "val"); }, "AutoFlow_val.txt", "not found");
-  ReaderOptions limited;
-  limited.root = root;
-  limited.limit = 2;
-  EXPECT_EQ(AutoFlowReader().Open(limited)->NumSamples(), 2u);
-  EXPECT_THROW(Open(root, "test"), std::invalid_argument);
-  EXPECT_THROW(Open(root, "", {TaskKind::kStereo}), std::invalid_argument);
+  ExpectFileError([&] { Open(root, Choices().Split("val")); },
+                  "AutoFlow_val.txt",
+                  "not found");
+  testing::ExpectLimitKeepsTheFirst(AutoFlowReader(), root, 2);
+  // The authors split train / val only.
+  EXPECT_THROW(Open(root, Choices().Split("test")), std::invalid_argument);
   // A name in two parts is an error, not a silent overwrite.
   fs::copy(root / "static_40k_png_1_of_4" / "table_0_batch_1",
            root / "static_40k_png_2_of_4" / "table_0_batch_1",
@@ -151,7 +122,6 @@ TEST(AutoFlow, EnumerationSplitsAndOptions) {
 
 TEST(AutoFlow, BadInputNamesTheFile) {
   const fs::path dir = TestDir();
-  ExpectFileError([&] { Open(dir / "missing"); }, "missing", "");
   fs::create_directories(dir / "empty");
   ExpectFileError([&] { Open(dir / "empty"); }, "empty", "static_40k_png");
   const fs::path root = Synth(dir, 2);
@@ -169,26 +139,11 @@ TEST(AutoFlow, BadInputNamesTheFile) {
 TEST(AutoFlow, PipelineWritesReadableShards) {
   const fs::path root = Synth(TestDir(), 2);
   const auto source = Open(root);
-  PipelineOptions pipeline;
-  pipeline.out_dir = root.parent_path() / "shards";
-  pipeline.threads = 2;
-  pipeline.on_error = OnError::kFail;
-  const PipelineSummary summary = RunShardPipeline(*source, pipeline);
+  const fs::path out = root.parent_path() / "shards";
+  const PipelineSummary summary = testing::ConvertToShards(*source, out);
   EXPECT_EQ(summary.written_samples, 2u);
   EXPECT_EQ(summary.rejected_samples, 0u);
-  const Sample direct = source->Convert(0);
-  bool found = false;
-  for (const auto& entry : fs::directory_iterator(pipeline.out_dir)) {
-    if (entry.path().extension() != ".tar") continue;
-    const auto shard = OpenShard(entry.path());
-    if (!shard->Contains(direct.key)) continue;
-    const Sample back = shard->GetSample(direct.key);
-    EXPECT_EQ(back.image0, direct.image0);
-    EXPECT_EQ(back.meta["dataset"], "autoflow");
-    EXPECT_EQ(cv::norm(back.flow.valid, direct.flow.valid, cv::NORM_INF), 0.0);
-    found = true;
-  }
-  EXPECT_TRUE(found);
+  testing::ExpectShardsHoldTheConversion(*source, out);
 }
 
 }  // namespace

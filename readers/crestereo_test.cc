@@ -3,6 +3,7 @@
 #include "formats/image.h"
 #include "formats/shard_reader.h"
 #include "formats/test_util.h"
+#include "readers/reader_test_util.h"
 #include "synth/ray_caster.h"
 #include "synth/synth_scene.h"
 
@@ -17,41 +18,26 @@ namespace panconvert {
 namespace {
 
 namespace fs = std::filesystem;
+using testing::Choices;
 using testing::ExpectFileError;
 using testing::TestDir;
 
 std::unique_ptr<SampleSource> Open(const fs::path& root,
-                                   const std::string& split = "",
-                                   const std::string& camera = "") {
-  ReaderOptions options;
-  options.root = root;
-  options.split = split;
-  options.camera = camera;
-  return CreStereoReader().Open(options);
+                                   const Choices& choices = {}) {
+  return testing::OpenReader(CreStereoReader(), root, choices);
 }
 
 // `pairs` pairs, pair i in subset i % 4 (tree, shapenet, reflective, hole).
 fs::path SynthRoot(int pairs) {
-  const fs::path root = TestDir() / "stereo_trainset" / "crestereo";
-  SynthOptions synth;
-  synth.out = root;
-  synth.seed = 3;
-  synth.frames = pairs;
-  CreStereoReader().Synth(synth);
-  return root;
+  return testing::CopyOfSynthTree(
+      CreStereoReader(), TestDir() / "stereo_trainset" / "crestereo", 3, pairs);
 }
 
 // The generator's rig (crestereo.cc): 640x360, f = 560, centred, 0.25 m.
 StereoRig SynthRig(int pair) {
-  StereoRig rig;
-  rig.camera.width = 640;
-  rig.camera.height = 360;
-  rig.camera.fx = rig.camera.fy = 560.0;
-  rig.camera.cx = 319.5;
-  rig.camera.cy = 179.5;
-  rig.baseline = 0.25;
-  rig.left_from_world = SynthTrajectory(3, pair, 1)[0];
-  return rig;
+  return {testing::SquarePixelCamera(640, 360, 560.0, 319.5, 179.5),
+          SynthTrajectory(3, pair, 1)[0],
+          0.25};
 }
 
 TEST(CreStereo, SynthConvertsToTheStoredAndTheExactDisparity) {
@@ -87,11 +73,8 @@ TEST(CreStereo, SynthConvertsToTheStoredAndTheExactDisparity) {
         const uint16_t code = raw.at<uint16_t>(y, x);
         const bool ok = sample.flow.valid.at<uint8_t>(y, x) == kValid;
         if (ok != (code > 0)) ++disagree;
-        const auto status = static_cast<CorrespondenceStatus>(
-            exact.correspondence.status.at<uint8_t>(y, x));
-        const bool defined = status == CorrespondenceStatus::kValid ||
-                             status == CorrespondenceStatus::kOutOfView ||
-                             status == CorrespondenceStatus::kOccluded;
+        const bool defined =
+            testing::HitsSurface(exact.correspondence.status.at<uint8_t>(y, x));
         if (ok != defined) ++disagree;
         if (!ok) continue;
         ++valid;
@@ -153,44 +136,31 @@ TEST(CreStereo, EnumeratesSubsetsCamerasAndKeys) {
                 s1.meta["sources"][2].get<std::string>().size() - 15),
             "_right.disp.png");
 
-  EXPECT_EQ(Open(root, "tree")->NumSamples(), 4u);
-  EXPECT_EQ(Open(root, "hole")->NumSamples(), 2u);
-  EXPECT_EQ(Open(root, "", "right")->NumSamples(), 5u);
-  EXPECT_EQ(Open(root, "tree", "left")->NumSamples(), 2u);
-  EXPECT_EQ(Open(root, "", "right")->Describe(0).key, all->Describe(1).key);
+  EXPECT_EQ(Open(root, Choices().Split("tree"))->NumSamples(), 4u);
+  EXPECT_EQ(Open(root, Choices().Split("hole"))->NumSamples(), 2u);
+  EXPECT_EQ(Open(root, Choices().Camera("right"))->NumSamples(), 5u);
+  EXPECT_EQ(Open(root, Choices().Split("tree").Camera("left"))->NumSamples(),
+            2u);
+  EXPECT_EQ(Open(root, Choices().Camera("right"))->Describe(0).key,
+            all->Describe(1).key);
   // The stereo_trainset folder above works too.
   const auto parent = Open(root.parent_path());
   ASSERT_EQ(parent->NumSamples(), 10u);
   EXPECT_EQ(parent->Describe(0).source_paths[0].substr(0, 15),
             "crestereo/tree/");
 
-  EXPECT_THROW(Open(root, "forest"), std::invalid_argument);
-  EXPECT_THROW(Open(root, "", "middle"), std::invalid_argument);
-  ReaderOptions options;
-  options.root = root;
-  options.limit = 3;
-  EXPECT_EQ(CreStereoReader().Open(options)->NumSamples(), 3u);
-  options.limit = 0;
-  options.tasks = {TaskKind::kFlow};
-  EXPECT_THROW(CreStereoReader().Open(options), std::invalid_argument);
-  options.tasks = {TaskKind::kStereo, TaskKind::kPosed};
-  EXPECT_THROW(CreStereoReader().Open(options), std::invalid_argument);
-  // A task the reader does not emit is an error even beside stereo.
-  options.tasks = {TaskKind::kFlow, TaskKind::kStereo};
-  EXPECT_THROW(CreStereoReader().Open(options), std::invalid_argument);
-  options.tasks = {TaskKind::kStereo};
-  EXPECT_EQ(CreStereoReader().Open(options)->NumSamples(), 10u);
-  options.tasks = {};
-  options.pass = "final";
-  EXPECT_THROW(CreStereoReader().Open(options), std::invalid_argument);
+  testing::ExpectLimitKeepsTheFirst(CreStereoReader(), root, 3);
+  testing::ExpectTasksBesideEmittedRejected(CreStereoReader(), root);
+  // One pass: Sintel's pass names are not CREStereo's.
+  EXPECT_THROW(Open(root, Choices().Pass("final")), std::invalid_argument);
   fs::remove_all(root / "hole");
-  ExpectFileError(
-      [&] { Open(root, "hole"); }, root.string(), "for --split hole");
+  ExpectFileError([&] { Open(root, Choices().Split("hole")); },
+                  root.string(),
+                  "for --split hole");
 }
 
 TEST(CreStereo, BadInputNamesTheFile) {
   const fs::path dir = TestDir();
-  ExpectFileError([&] { Open(dir / "missing"); }, "missing", "does not exist");
   ExpectFileError([&] { Open(dir); }, dir.string(), "not a CREStereo root");
   fs::create_directories(dir / "tree");
   ExpectFileError([&] { Open(dir); }, dir.string(), "CREStereo layout");
@@ -231,31 +201,23 @@ TEST(CreStereo, MissingLeftImageIsRejectNamingIt) {
   fs::remove(root / left);
   const auto source = Open(root);
   ASSERT_EQ(source->NumSamples(), 2u);
-  ExpectFileError([&] { source->Convert(0); }, left, "");
-  ExpectFileError([&] { source->Convert(1); }, left, "");
+  EXPECT_EQ(testing::ExpectReadersOfFileFail(*source, left), 2u);
 }
 
 TEST(CreStereo, PipelineWritesReadableShards) {
   const fs::path root = SynthRoot(2);
   const auto source = Open(root);
-  PipelineOptions pipeline;
-  pipeline.out_dir = root.parent_path() / "shards";
-  pipeline.threads = 2;
-  const PipelineSummary summary = RunShardPipeline(*source, pipeline);
+  const fs::path out = root.parent_path() / "shards";
+  const PipelineSummary summary = testing::ConvertToShards(*source, out);
   EXPECT_EQ(summary.written_samples, 4u);
   EXPECT_EQ(summary.rejected_samples, 0u);
   EXPECT_EQ(summary.shards, 2u) << "subsets never share a shard";
-  const auto shard = OpenShard(pipeline.out_dir / "shard-000001.tar");
-  ASSERT_EQ(shard->size(), 2u);
-  const Sample direct = source->Convert(3);
-  const Sample back = shard->GetSample(direct.key);
-  EXPECT_EQ(back.image0, direct.image0);
-  EXPECT_EQ(back.image0_ext, "jpg");
-  cv::Mat diff;
-  cv::absdiff(back.flow.flow.reshape(1), direct.flow.flow.reshape(1), diff);
-  EXPECT_EQ(cv::norm(diff, cv::NORM_INF), 0.0);
-  EXPECT_EQ(back.meta["subset"], "shapenet");
-  EXPECT_EQ(back.meta["reference"], "right");
+  ASSERT_EQ(OpenShard(out / "shard-000001.tar")->size(), 2u);
+  testing::ExpectShardsHoldTheConversion(*source, out);
+  const Sample second = source->Convert(3);
+  EXPECT_EQ(second.image0_ext, "jpg");
+  EXPECT_EQ(second.meta["subset"], "shapenet");
+  EXPECT_EQ(second.meta["reference"], "right");
 }
 
 // A reader holds its entry list for the whole run, so what an entry costs

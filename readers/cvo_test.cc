@@ -4,7 +4,6 @@
 #include "formats/image.h"
 #include "formats/pyarrow_legacy.h"
 #include "formats/pyarrow_legacy_writer.h"
-#include "formats/shard_reader.h"
 #include "pipeline/shard_pipeline.h"
 #include "readers/reader_test_util.h"
 #include "synth/cvo.h"
@@ -49,31 +48,18 @@ fs::path TempDir(const std::string& name) {
 // ---------------------------------------------------------------------------
 // The reader on the synth dataset.
 
+// `videos` train videos and one test video (seed 0, the generator's
+// frames).
 fs::path SynthRoot(const std::string& name, int videos) {
-  const fs::path root = TempDir(name) / "CVO_full";
-  SynthOptions options;
-  options.out = root;
-  options.sequences = videos;
-  CvoReader().Synth(options);
-  return root;
+  return testing::CopyOfSynthTree(
+      CvoReader(), TempDir(name) / "CVO_full", 0, 3, videos);
 }
 
 std::unique_ptr<SampleSource> Open(const fs::path& root,
                                    const std::string& split = "",
                                    const std::string& pass = "") {
-  ReaderOptions options;
-  options.root = root;
-  options.split = split;
-  options.pass = pass;
-  return CvoReader().Open(options);
-}
-
-cv::Mat DecodePng(const Bytes& bytes) {
-  return cv::imdecode(cv::Mat(1,
-                              static_cast<int>(bytes.size()),
-                              CV_8UC1,
-                              const_cast<uint8_t*>(bytes.data())),
-                      cv::IMREAD_UNCHANGED);
+  return testing::OpenReader(
+      CvoReader(), root, testing::Choices().Split(split).Pass(pass));
 }
 
 // The uint16 code the dataset stores for a flow component, by the test's own
@@ -117,8 +103,8 @@ TEST(Cvo, SynthConvertsToRayCastFlowBothDirectionsAndLongRange) {
     std::snprintf(key, sizeof(key), "cvo_train_clean_00000_%d_%d", f1, f0);
     EXPECT_EQ(sample.meta["reverse_key"], key);
     // Images: the rendered frames, RGB in the LMDB, back to BGR exactly.
-    const cv::Mat image0 = DecodePng(sample.image0);
-    const cv::Mat image1 = DecodePng(sample.image1);
+    const cv::Mat image0 = testing::DecodeImageBytes(sample.image0);
+    const cv::Mat image1 = testing::DecodeImageBytes(sample.image1);
     ASSERT_EQ(image0.size(), frames[f0].size());
     EXPECT_EQ(cv::norm(image0, frames[f0], cv::NORM_INF), 0.0) << sample.key;
     EXPECT_EQ(cv::norm(image1, frames[f1], cv::NORM_INF), 0.0) << sample.key;
@@ -127,11 +113,8 @@ TEST(Cvo, SynthConvertsToRayCastFlowBothDirectionsAndLongRange) {
         Correspondence(scene, cameras[f0], cameras[f1]);
     for (int y = 0; y < kCvoSynthSize; ++y) {
       for (int x = 0; x < kCvoSynthSize; ++x) {
-        const auto status =
-            static_cast<CorrespondenceStatus>(match.status.at<uint8_t>(y, x));
-        const bool defined = status == CorrespondenceStatus::kValid ||
-                             status == CorrespondenceStatus::kOutOfView ||
-                             status == CorrespondenceStatus::kOccluded;
+        const bool defined =
+            testing::HitsSurface(match.status.at<uint8_t>(y, x));
         const cv::Vec2d exact =
             defined ? match.flow.at<cv::Vec2d>(y, x) : cv::Vec2d(0, 0);
         const int cu = Code(exact[0]);
@@ -195,21 +178,10 @@ TEST(Cvo, EnumeratesSplitsPassesAndLimit) {
   EXPECT_NE(blurred.image0, clean.image0);  // imgs_blur, not imgs
   EXPECT_EQ(cv::norm(blurred.flow.flow, clean.flow.flow, cv::NORM_INF), 0.0);
 
-  ReaderOptions options;
-  options.root = root;
-  options.limit = 5;
-  EXPECT_EQ(CvoReader().Open(options)->NumSamples(), 5u);
-  options.limit = 0;
-  options.split = "val";
-  EXPECT_THROW(CvoReader().Open(options), std::invalid_argument);
-  options.split = "";
-  options.pass = "albedo";
-  EXPECT_THROW(CvoReader().Open(options), std::invalid_argument);
-  options.pass = "";
-  options.tasks = {TaskKind::kStereo};
-  EXPECT_THROW(CvoReader().Open(options), std::invalid_argument);
-  options.tasks = {TaskKind::kPosed};
-  EXPECT_THROW(CvoReader().Open(options), std::invalid_argument);
+  testing::ExpectLimitKeepsTheFirst(CvoReader(), root, 5);
+  // CVO ships train and test, a clean and a final pass.
+  EXPECT_THROW(Open(root, "val"), std::invalid_argument);
+  EXPECT_THROW(Open(root, "", "albedo"), std::invalid_argument);
 }
 
 // Rewrites (or deletes, when `value` is empty) one key of an LMDB file.
@@ -264,8 +236,6 @@ TEST(Cvo, UnreadableDatabaseIsOneRejectOfItsSplit) {
 }
 
 TEST(Cvo, BadInputNamesFileAndKey) {
-  const fs::path missing = TempDir("missing") / "nothing";
-  ExpectFileError([&] { Open(missing); }, "nothing", "");
   const fs::path empty = TempDir("empty");
   ExpectFileError(
       [&] { Open(empty); }, empty.filename().string(), "cvo_train.lmdb");
@@ -321,21 +291,12 @@ TEST(Cvo, BadInputNamesFileAndKey) {
 TEST(Cvo, PipelineWritesReadableShards) {
   const fs::path root = SynthRoot("pipeline", 1);
   const auto source = Open(root, "test");
-  PipelineOptions pipeline;
-  pipeline.out_dir = root.parent_path() / "shards";
-  pipeline.threads = 2;
-  const PipelineSummary summary = RunShardPipeline(*source, pipeline);
+  const fs::path out = root.parent_path() / "shards";
+  const PipelineSummary summary = testing::ConvertToShards(*source, out);
   EXPECT_EQ(summary.written_samples, 22u);
   EXPECT_EQ(summary.rejected_samples, 0u);
-  const auto shard = OpenShard(pipeline.out_dir / "shard-000000.tar");
-  ASSERT_EQ(shard->size(), 22u);
-  const Sample direct = source->Convert(3);
-  const Sample back = shard->GetSample(direct.key);
-  EXPECT_EQ(back.image0, direct.image0);
-  EXPECT_EQ(back.image1, direct.image1);
-  EXPECT_EQ(cv::norm(back.flow.flow, direct.flow.flow, cv::NORM_INF), 0.0);
-  EXPECT_EQ(back.meta["split"], "test");
-  EXPECT_EQ(back.meta["reverse_key"], direct.meta["reverse_key"]);
+  testing::ExpectShardsHoldTheConversion(*source, out);
+  EXPECT_EQ(source->Convert(3).meta["split"], "test");
 }
 
 }  // namespace

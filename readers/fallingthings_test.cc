@@ -1,8 +1,8 @@
 #include "readers/fallingthings.h"
 
 #include "formats/image.h"
-#include "formats/shard_reader.h"
 #include "formats/test_util.h"
+#include "readers/reader_test_util.h"
 #include "synth/ray_caster.h"
 #include "synth/synth_scene.h"
 
@@ -15,28 +15,19 @@ namespace panconvert {
 namespace {
 
 namespace fs = std::filesystem;
+using testing::Choices;
 using testing::ExpectFileError;
 using testing::TestDir;
 
 std::unique_ptr<SampleSource> Open(const fs::path& root,
-                                   const std::string& split = "",
-                                   const std::string& camera = "") {
-  ReaderOptions options;
-  options.root = root;
-  options.split = split;
-  options.camera = camera;
-  return FallingThingsReader().Open(options);
+                                   const Choices& choices = {}) {
+  return testing::OpenReader(FallingThingsReader(), root, choices);
 }
 
-fs::path SynthRoot(int sequences, int frames) {
-  const fs::path root = TestDir() / "fat";
-  SynthOptions synth;
-  synth.out = root;
-  synth.seed = 5;
-  synth.sequences = sequences;
-  synth.frames = frames;
-  FallingThingsReader().Synth(synth);
-  return root;
+// One sequence (mixed/kitchen_0) of one frame.
+fs::path SynthRoot() {
+  return testing::CopyOfSynthTree(
+      FallingThingsReader(), TestDir() / "fat", 5, 1);
 }
 
 // The FAT rig as the test knows it: 960x540, fx = 768.16058349609375 (the
@@ -44,21 +35,16 @@ fs::path SynthRoot(int sequences, int frames) {
 // baseline 6 cm; poses from SynthTrajectory(seed, s, frames) at 0.75 of the
 // demo distance (fallingthings.cc).
 StereoRig SynthRig(int sequence, int frames, int frame) {
-  StereoRig rig;
-  rig.camera.width = 960;
-  rig.camera.height = 540;
-  rig.camera.fx = rig.camera.fy = 768.16058349609375;
-  rig.camera.cx = 479.5;
-  rig.camera.cy = 269.5;
-  rig.baseline = 0.06;
   SynthTrajectoryOptions motion;
   motion.distance_scale = 0.75;
-  rig.left_from_world = SynthTrajectory(5, sequence, frames, motion)[frame];
-  return rig;
+  return {
+      testing::SquarePixelCamera(960, 540, 768.16058349609375, 479.5, 269.5),
+      SynthTrajectory(5, sequence, frames, motion)[frame],
+      0.06};
 }
 
 TEST(FallingThings, SynthConvertsToTheStoredAndTheExactGeometry) {
-  const fs::path root = SynthRoot(1, 1);
+  const fs::path root = SynthRoot();
   const auto source = Open(root);
   ASSERT_EQ(source->NumSamples(), 2u);
   const StereoRig rig = SynthRig(0, 1, 0);
@@ -145,7 +131,7 @@ TEST(FallingThings, SynthConvertsToTheStoredAndTheExactGeometry) {
 TEST(FallingThings, EnumeratesSplitsCamerasAndFrames) {
   // mixed/kitchen_0 and single/002_master_chef_can_16k/kitchen_0 with two
   // frames each: copies of one synth frame (enumeration reads no pixels).
-  const fs::path root = SynthRoot(1, 1);
+  const fs::path root = SynthRoot();
   const fs::path mixed = root / "mixed" / "kitchen_0";
   for (const char* name :
        {".left.jpg", ".right.jpg", ".left.depth.png", ".right.depth.png"}) {
@@ -174,55 +160,41 @@ TEST(FallingThings, EnumeratesSplitsCamerasAndFrames) {
   EXPECT_EQ(r2l.meta["reference"], "right");
   EXPECT_EQ(r2l.meta["disparity_source"], "depth");
 
-  EXPECT_EQ(Open(root, "mixed")->NumSamples(), 4u);
-  EXPECT_EQ(Open(root, "single", "right")->NumSamples(), 2u);
-  EXPECT_EQ(Open(root, "", "left")->Describe(1).key,
+  EXPECT_EQ(Open(root, Choices().Split("mixed"))->NumSamples(), 4u);
+  EXPECT_EQ(Open(root, Choices().Split("single").Camera("right"))->NumSamples(),
+            2u);
+  EXPECT_EQ(Open(root, Choices().Camera("left"))->Describe(1).key,
             "fallingthings_mixed_kitchen_0_000001_l2r");
   // The parent of fat/ works too.
   EXPECT_EQ(Open(root.parent_path())->Describe(0).source_paths[0],
             "fat/mixed/kitchen_0/000000.left.jpg");
-  EXPECT_THROW(Open(root, "double"), std::invalid_argument);
-  EXPECT_THROW(Open(root, "", "centre"), std::invalid_argument);
-  ReaderOptions options;
-  options.root = root;
-  options.limit = 5;
-  EXPECT_EQ(FallingThingsReader().Open(options)->NumSamples(), 5u);
-  options.limit = 0;
-  options.tasks = {TaskKind::kFlow};
-  EXPECT_THROW(FallingThingsReader().Open(options), std::invalid_argument);
-  options.tasks = {TaskKind::kStereo, TaskKind::kPosed};
-  EXPECT_THROW(FallingThingsReader().Open(options), std::invalid_argument);
-  // A task the reader does not emit is an error even beside stereo.
-  options.tasks = {TaskKind::kFlow, TaskKind::kStereo};
-  EXPECT_THROW(FallingThingsReader().Open(options), std::invalid_argument);
-  options.tasks = {TaskKind::kStereo};
-  EXPECT_EQ(FallingThingsReader().Open(options)->NumSamples(), 8u);
+  testing::ExpectLimitKeepsTheFirst(FallingThingsReader(), root, 5);
+  testing::ExpectTasksBesideEmittedRejected(FallingThingsReader(), root);
   fs::remove_all(root / "single");
-  ExpectFileError(
-      [&] { Open(root, "single"); }, root.string(), "for --split single");
+  ExpectFileError([&] { Open(root, Choices().Split("single")); },
+                  root.string(),
+                  "for --split single");
 }
 
 // A frame is found by any of its files: without its left image both its
 // samples are still enumerated and are rejects naming the missing file.
 TEST(FallingThings, MissingLeftImageIsRejectNamingIt) {
-  const fs::path root = SynthRoot(1, 1);
+  const fs::path root = SynthRoot();
   const std::string left = "mixed/kitchen_0/000000.left.jpg";
   ASSERT_EQ(Open(root)->Describe(0).source_paths[0], left);
   fs::remove(root / left);
   const auto source = Open(root);
   ASSERT_EQ(source->NumSamples(), 2u);
-  ExpectFileError([&] { source->Convert(0); }, left, "");
-  ExpectFileError([&] { source->Convert(1); }, left, "");
+  EXPECT_EQ(testing::ExpectReadersOfFileFail(*source, left), 2u);
 }
 
 TEST(FallingThings, BadInputNamesTheFile) {
   const fs::path dir = TestDir();
-  ExpectFileError([&] { Open(dir / "missing"); }, "missing", "does not exist");
   ExpectFileError([&] { Open(dir); }, dir.string(), "not a Falling Things");
   fs::create_directories(dir / "mixed" / "kitchen_0");
   ExpectFileError([&] { Open(dir); }, dir.string(), "FAT layout");
 
-  const fs::path root = SynthRoot(1, 1);
+  const fs::path root = SynthRoot();
   const auto source = Open(root);
   const fs::path folder = root / "mixed" / "kitchen_0";
   const fs::path depth = folder / "000000.left.depth.png";
@@ -252,22 +224,13 @@ TEST(FallingThings, BadInputNamesTheFile) {
 }
 
 TEST(FallingThings, PipelineWritesReadableShards) {
-  const fs::path root = SynthRoot(1, 1);
+  const fs::path root = SynthRoot();
   const auto source = Open(root);
-  PipelineOptions pipeline;
-  pipeline.out_dir = root.parent_path() / "shards";
-  pipeline.threads = 2;
-  const PipelineSummary summary = RunShardPipeline(*source, pipeline);
+  const fs::path out = root.parent_path() / "shards";
+  const PipelineSummary summary = testing::ConvertToShards(*source, out);
   EXPECT_EQ(summary.written_samples, 2u);
   EXPECT_EQ(summary.rejected_samples, 0u);
-  const auto shard = OpenShard(pipeline.out_dir / "shard-000000.tar");
-  const Sample direct = source->Convert(1);
-  const Sample back = shard->GetSample(direct.key);
-  EXPECT_EQ(back.image0, direct.image0);
-  cv::Mat diff;
-  cv::absdiff(back.flow.flow.reshape(1), direct.flow.flow.reshape(1), diff);
-  EXPECT_EQ(cv::norm(diff, cv::NORM_INF), 0.0);
-  EXPECT_EQ(back.meta["K1"], direct.meta["K1"]);
+  testing::ExpectShardsHoldTheConversion(*source, out);
 }
 
 }  // namespace

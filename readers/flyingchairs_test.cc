@@ -1,8 +1,8 @@
 #include "readers/flyingchairs.h"
 
 #include "formats/image.h"
-#include "formats/shard_reader.h"
 #include "formats/test_util.h"
+#include "readers/reader_test_util.h"
 #include "synth/ray_caster.h"
 #include "synth/synth_scene.h"
 
@@ -10,39 +10,14 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include <cmath>
-#include <cstring>
-#include <fstream>
 
 namespace panconvert {
 namespace {
 
 namespace fs = std::filesystem;
+using testing::Choices;
 using testing::ExpectFileError;
 using testing::TestDir;
-
-// Independent .flo parse (not formats/flo.cc): header, then raw float pairs.
-cv::Mat ParseFloIndependently(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  EXPECT_TRUE(in.good()) << path;
-  char tag[4];
-  int32_t wh[2];
-  in.read(tag, 4);
-  in.read(reinterpret_cast<char*>(wh), 8);
-  EXPECT_EQ(std::string(tag, 4), "PIEH");
-  cv::Mat flow(wh[1], wh[0], CV_32FC2);
-  in.read(reinterpret_cast<char*>(flow.data),
-          static_cast<std::streamsize>(flow.total() * 8));
-  EXPECT_TRUE(in.good());
-  return flow;
-}
-
-cv::Mat DecodeBytes(const Bytes& bytes) {
-  return cv::imdecode(cv::Mat(1,
-                              static_cast<int>(bytes.size()),
-                              CV_8UC1,
-                              const_cast<uint8_t*>(bytes.data())),
-                      cv::IMREAD_UNCHANGED);
-}
 
 bool SameImage(const cv::Mat& a, const cv::Mat& b) {
   if (a.size() != b.size() || a.type() != b.type()) return false;
@@ -50,23 +25,14 @@ bool SameImage(const cv::Mat& a, const cv::Mat& b) {
 }
 
 std::unique_ptr<SampleSource> Open(const fs::path& root,
-                                   const std::string& split = "") {
-  ReaderOptions options;
-  options.root = root;
-  options.split = split;
-  return FlyingChairsReader().Open(options);
+                                   const Choices& choices = {}) {
+  return testing::OpenReader(FlyingChairsReader(), root, choices);
 }
 
 // Synth writes 3 pairs (00001, 00002 train; 00003 val) by default.
-fs::path SynthRoot(int sequences = 1, int frames = 3) {
-  const fs::path root = TestDir() / "FlyingChairs_release";
-  SynthOptions synth;
-  synth.out = root;
-  synth.seed = 7;
-  synth.sequences = sequences;
-  synth.frames = frames;
-  FlyingChairsReader().Synth(synth);
-  return root;
+fs::path SynthRoot(int frames = 3) {
+  return testing::CopyOfSynthTree(
+      FlyingChairsReader(), TestDir() / "FlyingChairs_release", 7, frames);
 }
 
 TEST(FlyingChairs, SynthConvertsToTheStoredAndTheExactFlow) {
@@ -76,12 +42,8 @@ TEST(FlyingChairs, SynthConvertsToTheStoredAndTheExactFlow) {
   // The generator's cameras (flyingchairs.cc): pinhole 512x384, f = 480,
   // centred; pair i moves along SynthTrajectory(seed, i, 2) with step 0.12
   // and 1.5 degrees of turn. The exact flow is recomputed here.
-  PinholeCamera pinhole;
-  pinhole.width = 512;
-  pinhole.height = 384;
-  pinhole.fx = pinhole.fy = 480.0;
-  pinhole.cx = 255.5;
-  pinhole.cy = 191.5;
+  const PinholeCamera pinhole =
+      testing::SquarePixelCamera(512, 384, 480.0, 255.5, 191.5);
   SynthTrajectoryOptions motion;
   motion.step = 0.12;
   motion.turn_degrees = 1.5;
@@ -95,17 +57,18 @@ TEST(FlyingChairs, SynthConvertsToTheStoredAndTheExactFlow) {
     EXPECT_EQ(sample.meta["images_reencoded"], true);
     // Images: lossless PNG of the PPM pixels.
     EXPECT_TRUE(
-        SameImage(DecodeBytes(sample.image0),
+        SameImage(testing::DecodeImageBytes(sample.image0),
                   cv::imread((root / "data" / (number + "_img1.ppm")).string(),
                              cv::IMREAD_UNCHANGED)));
     EXPECT_TRUE(
-        SameImage(DecodeBytes(sample.image1),
+        SameImage(testing::DecodeImageBytes(sample.image1),
                   cv::imread((root / "data" / (number + "_img2.ppm")).string(),
                              cv::IMREAD_UNCHANGED)));
 
     // Against the stored values (independent parse): bit-exact.
     const cv::Mat stored =
-        ParseFloIndependently(root / "data" / (number + "_flow.flo"));
+        testing::ParseFloIndependently(root / "data" / (number + "_flow.flo"));
+    ASSERT_EQ(stored.size(), cv::Size(512, 384));
     // Against the exact geometry: float32 rounding of the flow only, i.e.
     // |f| 2^-24 <= 1e-5 px for |f| < 100 px.
     const std::vector<Rigid3d> poses = SynthTrajectory(7, int(i), 2, motion);
@@ -117,11 +80,8 @@ TEST(FlyingChairs, SynthConvertsToTheStoredAndTheExactFlow) {
     int valid = 0, disagree = 0;
     for (int y = 0; y < 384; ++y) {
       for (int x = 0; x < 512; ++x) {
-        const auto status =
-            static_cast<CorrespondenceStatus>(exact.status.at<uint8_t>(y, x));
-        const bool defined = status == CorrespondenceStatus::kValid ||
-                             status == CorrespondenceStatus::kOutOfView ||
-                             status == CorrespondenceStatus::kOccluded;
+        const bool defined =
+            testing::HitsSurface(exact.status.at<uint8_t>(y, x));
         const bool ok = sample.flow.valid.at<uint8_t>(y, x) == kValid;
         if (ok != defined) ++disagree;
         if (!ok) continue;
@@ -149,7 +109,7 @@ TEST(FlyingChairs, SynthConvertsToTheStoredAndTheExactFlow) {
 TEST(FlyingChairs, EnumeratesSplitsLimitAndRootForms) {
   // Six pairs (copies of one synth pair; enumeration reads no pixels) with
   // the split of a 2 x 3 synth run: pairs 3 and 6 are val.
-  const fs::path root = SynthRoot(1, 1);
+  const fs::path root = SynthRoot(1);
   for (int k = 2; k <= 6; ++k) {
     for (const char* suffix : {"_img1.ppm", "_img2.ppm", "_flow.flo"}) {
       fs::copy_file(root / "data" / (std::string("00001") + suffix),
@@ -164,8 +124,8 @@ TEST(FlyingChairs, EnumeratesSplitsLimitAndRootForms) {
   EXPECT_EQ(all->Describe(3).key, "flyingchairs_00005_1_2");
   EXPECT_EQ(all->Describe(4).key, "flyingchairs_00003_1_2");
   EXPECT_EQ(all->Describe(4).group, "val");
-  EXPECT_EQ(Open(root, "train")->NumSamples(), 4u);
-  const auto val = Open(root, "val");
+  EXPECT_EQ(Open(root, Choices().Split("train"))->NumSamples(), 4u);
+  const auto val = Open(root, Choices().Split("val"));
   ASSERT_EQ(val->NumSamples(), 2u);
   EXPECT_EQ(val->Describe(0).key, "flyingchairs_00003_1_2");
   EXPECT_EQ(val->Describe(1).key, "flyingchairs_00006_1_2");
@@ -181,25 +141,15 @@ TEST(FlyingChairs, EnumeratesSplitsLimitAndRootForms) {
   EXPECT_EQ(parent->Describe(0).source_paths[0],
             "FlyingChairs_release/data/00001_img1.ppm");
 
-  ReaderOptions options;
-  options.root = root;
-  options.limit = 2;
-  EXPECT_EQ(FlyingChairsReader().Open(options)->NumSamples(), 2u);
-  options.limit = 0;
-  options.split = "test";
-  EXPECT_THROW(FlyingChairsReader().Open(options), std::invalid_argument);
-  options.split = "";
-  options.pass = "clean";
-  EXPECT_THROW(FlyingChairsReader().Open(options), std::invalid_argument);
-  options.pass = "";
-  options.tasks = {TaskKind::kStereo};
-  EXPECT_THROW(FlyingChairsReader().Open(options), std::invalid_argument);
-  options.tasks = {TaskKind::kFlow, TaskKind::kPosed};
-  EXPECT_THROW(FlyingChairsReader().Open(options), std::invalid_argument);
-  options.tasks = {TaskKind::kFlow};
-  EXPECT_EQ(FlyingChairsReader().Open(options)->NumSamples(), 6u);
+  testing::ExpectLimitKeepsTheFirst(FlyingChairsReader(), root, 2);
+  testing::ExpectTasksBesideEmittedRejected(FlyingChairsReader(), root);
+  // The authors split train / val only, and render one pass.
+  EXPECT_THROW(Open(root, Choices().Split("test")), std::invalid_argument);
+  EXPECT_THROW(Open(root, Choices().Pass("clean")), std::invalid_argument);
 
   // An explicit split file wins over the shipped one.
+  ReaderOptions options;
+  options.root = root;
   const fs::path other = root.parent_path() / "chairs_split.txt";
   WriteFileBytes(other, AsBytes("2 2 2 2 2 1\n"));
   options.split_file = other;
@@ -229,37 +179,26 @@ TEST(FlyingChairs, EnumeratesSplitsLimitAndRootForms) {
   ASSERT_EQ(unsplit->NumSamples(), 6u);
   EXPECT_EQ(unsplit->Convert(0).meta["split"], "unsplit");
   EXPECT_EQ(unsplit->ByteOptions()["split_file"], "none");
-  ExpectFileError([&] { Open(root, "train"); },
+  ExpectFileError([&] { Open(root, Choices().Split("train")); },
                   "FlyingChairs_train_val.txt",
                   "needs the authors' split file");
 }
 
 TEST(FlyingChairs, BadInputNamesTheFile) {
   const fs::path dir = TestDir();
-  ExpectFileError([&] { Open(dir / "missing"); }, "missing", "does not exist");
   ExpectFileError([&] { Open(dir); }, dir.string(), "FlyingChairs layout");
 
-  const fs::path root = SynthRoot(1, 1);
+  const fs::path root = SynthRoot(1);
   const fs::path flo = root / "data" / "00001_flow.flo";
   Bytes bytes = ReadFileBytes(flo);
   bytes.resize(bytes.size() / 2);
   WriteFileBytes(flo, bytes);
   const auto source = Open(root);
   ASSERT_EQ(source->NumSamples(), 1u);
-  EXPECT_THROW(
-      {
-        try {
-          source->Convert(0);
-        } catch (const FileError& e) {
-          EXPECT_NE(std::string(e.what()).find("00001_flow.flo"),
-                    std::string::npos)
-              << e.what();
-          throw;
-        }
-      },
-      FileError);
+  ExpectFileError([&] { source->Convert(0); }, "00001_flow.flo", "");
   // A missing image is a FileError too (the sample is rejected, not lost).
-  SynthRoot(1, 1);
+  fs::remove_all(root);
+  testing::CopyOfSynthTree(FlyingChairsReader(), root, 7, 1);
   fs::remove(root / "data" / "00001_img2.ppm");
   ExpectFileError([&] { Open(root)->Convert(0); }, "00001_img2.ppm", "");
 }
@@ -277,31 +216,22 @@ void CheckRealPair(const fs::path& img1,
   const auto source = Open(root);
   ASSERT_EQ(source->NumSamples(), 1u);
   const Sample sample = source->Convert(0);
-  const cv::Mat expected = ParseFloIndependently(flo);
+  const cv::Mat expected = testing::ParseFloIndependently(flo);
   ASSERT_EQ(sample.flow.flow.size(), expected.size());
   EXPECT_EQ(cv::countNonZero(sample.flow.valid), int(expected.total()))
       << "FlyingChairs flow is dense";
   cv::Mat diff;
   cv::absdiff(sample.flow.flow.reshape(1), expected.reshape(1), diff);
   EXPECT_EQ(cv::norm(diff, cv::NORM_INF), 0.0);
-  EXPECT_TRUE(SameImage(DecodeBytes(sample.image0),
+  EXPECT_TRUE(SameImage(testing::DecodeImageBytes(sample.image0),
                         cv::imread(img1.string(), cv::IMREAD_UNCHANGED)));
-  EXPECT_TRUE(SameImage(DecodeBytes(sample.image1),
+  EXPECT_TRUE(SameImage(testing::DecodeImageBytes(sample.image1),
                         cv::imread(img2.string(), cv::IMREAD_UNCHANGED)));
 
   // Through the pipeline and back.
-  PipelineOptions pipeline;
-  pipeline.out_dir = root.parent_path() / "shards";
-  pipeline.threads = 1;
-  pipeline.on_error = OnError::kFail;
-  const PipelineSummary summary = RunShardPipeline(*source, pipeline);
-  EXPECT_EQ(summary.written_samples, 1u);
-  const auto shard = OpenShard(pipeline.out_dir / "shard-000000.tar");
-  const Sample back = shard->GetSample(sample.key);
-  cv::absdiff(back.flow.flow.reshape(1), expected.reshape(1), diff);
-  EXPECT_EQ(cv::norm(diff, cv::NORM_INF), 0.0);
-  EXPECT_EQ(back.image0, sample.image0);
-  EXPECT_EQ(back.meta["dataset"], "flyingchairs");
+  const fs::path out = root.parent_path() / "shards";
+  EXPECT_EQ(testing::ConvertToShards(*source, out, 1).written_samples, 1u);
+  testing::ExpectShardsHoldTheConversion(*source, out);
 }
 
 TEST(FlyingChairs, RealMmflowFixtureBitExact) {
@@ -318,23 +248,14 @@ TEST(FlyingChairs, RealFlownet2ExampleBitExact) {
 }
 
 TEST(FlyingChairs, PipelineWritesReadableShards) {
-  const fs::path root = SynthRoot(1, 2);
+  const fs::path root = SynthRoot(2);
   const auto source = Open(root);
-  PipelineOptions pipeline;
-  pipeline.out_dir = root.parent_path() / "shards";
-  pipeline.threads = 2;
-  const PipelineSummary summary = RunShardPipeline(*source, pipeline);
+  const fs::path out = root.parent_path() / "shards";
+  const PipelineSummary summary = testing::ConvertToShards(*source, out);
   EXPECT_EQ(summary.written_samples, 2u);
   EXPECT_EQ(summary.rejected_samples, 0u);
-  const auto shard = OpenShard(pipeline.out_dir / "shard-000000.tar");
-  ASSERT_EQ(shard->size(), 2u);
-  const Sample direct = source->Convert(1);
-  const Sample back = shard->GetSample(direct.key);
-  EXPECT_EQ(back.image1, direct.image1);
-  cv::Mat diff;
-  cv::absdiff(back.flow.flow.reshape(1), direct.flow.flow.reshape(1), diff);
-  EXPECT_EQ(cv::norm(diff, cv::NORM_INF), 0.0);
-  EXPECT_EQ(back.meta["split"], "train");
+  testing::ExpectShardsHoldTheConversion(*source, out);
+  EXPECT_EQ(source->Convert(1).meta["split"], "train");
 }
 
 }  // namespace

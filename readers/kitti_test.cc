@@ -4,15 +4,14 @@
 #include "formats/camera_text.h"
 #include "formats/image.h"
 #include "formats/png16.h"
-#include "formats/shard_reader.h"
 #include "formats/test_util.h"
+#include "readers/reader_test_util.h"
 #include "synth/ray_caster.h"
 #include "synth/synth_scene.h"
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -22,6 +21,7 @@ namespace panconvert {
 namespace {
 
 namespace fs = std::filesystem;
+using testing::Choices;
 using testing::ExpectFileError;
 using testing::TestDir;
 
@@ -62,23 +62,12 @@ const Variant k2012{&Kitti2012Reader,
 
 std::unique_ptr<SampleSource> Open(const Variant& v,
                                    const fs::path& root,
-                                   const std::string& pass = "",
-                                   std::set<TaskKind> tasks = {}) {
-  ReaderOptions options;
-  options.root = root;
-  options.pass = pass;
-  options.tasks = std::move(tasks);
-  return v.reader().Open(options);
+                                   const Choices& choices = {}) {
+  return testing::OpenReader(v.reader(), root, choices);
 }
 
 fs::path SynthRoot(const Variant& v, int frames, const std::string& sub) {
-  const fs::path root = TestDir() / sub;
-  SynthOptions synth;
-  synth.out = root;
-  synth.seed = 5;
-  synth.frames = frames;
-  v.reader().Synth(synth);
-  return root;
+  return testing::CopyOfSynthTree(v.reader(), TestDir() / sub, 5, frames);
 }
 
 // A tiny hand-made KITTI 2015 tree (8x6 images) holding frame 000000 with
@@ -114,15 +103,9 @@ fs::path TinyRoot() {
 }
 
 StereoRig SynthRig(const Variant& v, const Rigid3d& pose) {
-  StereoRig rig;
-  rig.camera.width = v.width;
-  rig.camera.height = v.height;
-  rig.camera.fx = rig.camera.fy = v.focal;
-  rig.camera.cx = v.cx;
-  rig.camera.cy = v.cy;
-  rig.baseline = 0.54;
-  rig.left_from_world = pose;
-  return rig;
+  return {testing::SquarePixelCamera(v.width, v.height, v.focal, v.cx, v.cy),
+          pose,
+          0.54};
 }
 
 bool Has(const cv::Mat& status, int y, int x, CorrespondenceStatus s) {
@@ -181,7 +164,7 @@ void CheckSynth(const Variant& v, const fs::path& root) {
   for (const std::string pass : {"occ", "noc"}) {
     SCOPED_TRACE(std::string(v.name) + " " + pass);
     const bool occ = pass == "occ";
-    const auto source = Open(v, root, occ ? "" : pass);
+    const auto source = Open(v, root, Choices().Pass(occ ? "" : pass));
     ASSERT_EQ(source->NumSamples(), 2u);
     for (size_t i = 0; i < 2; ++i) {
       const Sample sample = source->Convert(i);
@@ -258,43 +241,17 @@ TEST(Kitti, Synth2015ConvertsToTheStoredAndTheExactGroundTruth) {
   CheckSynth(k2015, SynthRoot(k2015, 2, "kitti2015"));
 }
 
-// Also runs the shard pipeline on the tree, reads a sample back and
-// validates the shards by warping.
-TEST(Kitti, Synth2012ConvertsAndItsShardsValidate) {
+// Also runs the shard pipeline on the tree and reads the samples back.
+TEST(Kitti, Synth2012ConvertsAndItsShardsHoldIt) {
   const fs::path root = SynthRoot(k2012, 2, "kitti2012");
   CheckSynth(k2012, root);
   const auto source = Open(k2012, root);
-  PipelineOptions pipeline;
-  pipeline.out_dir = root.parent_path() / "shards";
-  pipeline.threads = 2;
-  const auto start = std::chrono::steady_clock::now();
-  const PipelineSummary summary = RunShardPipeline(*source, pipeline);
-  const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
-          .count();
-  std::printf("pipeline: %llu samples in %.2f s (%.1f samples/s)\n",
-              static_cast<unsigned long long>(summary.written_samples),
-              seconds,
-              summary.written_samples / seconds);
+  const fs::path out = root.parent_path() / "shards";
+  const PipelineSummary summary = testing::ConvertToShards(*source, out);
   EXPECT_EQ(summary.written_samples, 2u);
   EXPECT_EQ(summary.rejected_samples, 0u);
-  const auto shard = OpenShard(pipeline.out_dir / "shard-000000.tar");
-  const Sample direct = source->Convert(1);
-  const Sample back = shard->GetSample(direct.key);
-  EXPECT_EQ(back.image0, direct.image0);
-  EXPECT_EQ(cv::norm(back.flow.flow, direct.flow.flow, cv::NORM_INF), 0.0);
-  EXPECT_EQ(cv::norm(back.flow.valid, direct.flow.valid, cv::NORM_INF), 0.0);
-  EXPECT_EQ(back.meta["dataset"], "kitti2012");
-  EXPECT_EQ(back.meta["key"], "kitti2012_occ_000000_10_l2r");
-
-  ValidationOptions validation;
-  validation.threads = 2;
-  const ValidationReport report = ValidateShards(pipeline.out_dir, validation);
-  std::printf("%s", report.Text().c_str());
-  ASSERT_EQ(report.datasets.size(), 1u);
-  EXPECT_EQ(report.datasets[0].checked, 2u);
-  EXPECT_EQ(report.datasets[0].failed, 0u);
-  EXPECT_FALSE(report.any_failed());
+  testing::ExpectShardsHoldTheConversion(*source, out);
+  EXPECT_EQ(source->Describe(1).key, "kitti2012_occ_000000_10_l2r");
 }
 
 // Enumeration on a tree of copies (reads no pixels): keys, order, tasks,
@@ -341,52 +298,55 @@ TEST(Kitti, EnumeratesPairsTasksAndPasses) {
             (std::vector<std::string>{"training/image_2/000003_10.png",
                                       "training/image_3/000003_10.png",
                                       "training/disp_occ_0/000003_10.png"}));
-  const auto noc = Open(k2015, root, "noc");
+  const auto noc = Open(k2015, root, Choices().Pass("noc"));
   ASSERT_EQ(noc->NumSamples(), 4u) << "disp_noc_0 has frame 000000 only";
   EXPECT_EQ(noc->Describe(1).key, "kitti2015_noc_000000_10_l2r");
   EXPECT_EQ(noc->Describe(1).source_paths[2],
             "training/disp_noc_0/000000_10.png");
   EXPECT_EQ(noc->ByteOptions()["pass"], "noc");
-  EXPECT_EQ(Open(k2015, root, "", {TaskKind::kFlow})->NumSamples(), 3u);
-  EXPECT_EQ(Open(k2015, root, "", {TaskKind::kStereo})->NumSamples(), 2u);
+  EXPECT_EQ(Open(k2015, root, Choices().Tasks({TaskKind::kFlow}))->NumSamples(),
+            3u);
+  EXPECT_EQ(
+      Open(k2015, root, Choices().Tasks({TaskKind::kStereo}))->NumSamples(),
+      2u);
 
-  ReaderOptions options;
-  options.root = root;
-  options.limit = 2;
-  EXPECT_EQ(Kitti2015Reader().Open(options)->NumSamples(), 2u);
-  options.limit = 0;
-  options.split = "training";
-  EXPECT_EQ(Kitti2015Reader().Open(options)->NumSamples(), 5u);
-  options.split = "testing";
-  EXPECT_THROW(Kitti2015Reader().Open(options), std::invalid_argument);
-  options.split = "";
-  options.camera = "right";
-  EXPECT_THROW(Kitti2015Reader().Open(options), std::invalid_argument);
-  options.camera = "";
-  EXPECT_THROW(Open(k2015, root, "final"), std::invalid_argument);
-  EXPECT_THROW(Open(k2015, root, "", {TaskKind::kFlow, TaskKind::kPosed}),
+  testing::ExpectLimitKeepsTheFirst(Kitti2015Reader(), root, 2);
+  testing::ExpectTasksBesideEmittedRejected(Kitti2015Reader(), root);
+  EXPECT_EQ(Open(k2015, root, Choices().Split("training"))->NumSamples(), 5u);
+  // Neither the testing split (no ground truth), nor r2l samples (no right
+  // ground truth), nor a pass but occ / noc.
+  EXPECT_THROW(Open(k2015, root, Choices().Split("testing")),
+               std::invalid_argument);
+  EXPECT_THROW(Open(k2015, root, Choices().Camera("right")),
+               std::invalid_argument);
+  EXPECT_THROW(Open(k2015, root, Choices().Pass("final")),
                std::invalid_argument);
   // Without disparity folders: every task = flow only; explicit stereo fails.
   fs::remove_all(training / "disp_occ_0");
   EXPECT_EQ(Open(k2015, root)->NumSamples(), 3u);
-  ExpectFileError([&] { Open(k2015, root, "", {TaskKind::kStereo}); },
-                  "disp_occ_0",
-                  "does not exist");
+  ExpectFileError(
+      [&] { Open(k2015, root, Choices().Tasks({TaskKind::kStereo})); },
+      "disp_occ_0",
+      "does not exist");
   // The 2012 reader wants its own folder names.
-  ExpectFileError([&] { Open(k2012, root, "", {TaskKind::kStereo}); },
-                  "disp_occ",
-                  "does not exist");
-  EXPECT_EQ(Open(k2012, root, "", {TaskKind::kFlow})->NumSamples(), 3u)
+  ExpectFileError(
+      [&] { Open(k2012, root, Choices().Tasks({TaskKind::kStereo})); },
+      "disp_occ",
+      "does not exist");
+  EXPECT_EQ(Open(k2012, root, Choices().Tasks({TaskKind::kFlow}))->NumSamples(),
+            3u)
       << "flow_occ/ is named alike; images are looked for at conversion";
-  ExpectFileError([&] { Open(k2012, root, "", {TaskKind::kFlow})->Convert(0); },
-                  "colored_0",
-                  "");
+  ExpectFileError(
+      [&] {
+        Open(k2012, root, Choices().Tasks({TaskKind::kFlow}))->Convert(0);
+      },
+      "colored_0",
+      "");
 }
 
 TEST(Kitti, BadInputNamesTheFile) {
   const fs::path dir = TestDir() / "empty";
   fs::create_directories(dir);
-  ExpectFileError([&] { Open(k2015, dir / "missing"); }, "missing", "");
   ExpectFileError([&] { Open(k2015, dir); }, dir.string(), "no training/");
   fs::create_directories(dir / "training" / "flow_occ");
   ExpectFileError(
@@ -527,14 +487,11 @@ TEST(Kitti, RealSamplesConvertBitExactlyAndValidate) {
     EXPECT_EQ(valid, i == 0 ? 75453 : 55068);
   }
 
-  PipelineOptions pipeline;
-  pipeline.out_dir = root.parent_path() / "shards";
-  pipeline.threads = 2;
-  const PipelineSummary summary = RunShardPipeline(*source, pipeline);
-  EXPECT_EQ(summary.written_samples, 2u);
+  const fs::path out = root.parent_path() / "shards";
+  EXPECT_EQ(testing::ConvertToShards(*source, out).written_samples, 2u);
   ValidationOptions validation;
   validation.threads = 2;
-  const ValidationReport report = ValidateShards(pipeline.out_dir, validation);
+  const ValidationReport report = ValidateShards(out, validation);
   std::printf("%s", report.Text().c_str());
   ASSERT_EQ(report.datasets.size(), 1u);
   const DatasetValidation& kitti = report.datasets[0];

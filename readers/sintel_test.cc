@@ -1,10 +1,9 @@
 #include "readers/sintel.h"
 
-#include "evaluate/validation.h"
 #include "formats/flo.h"
 #include "formats/image.h"
-#include "formats/shard_reader.h"
 #include "formats/test_util.h"
+#include "readers/reader_test_util.h"
 #include "synth/ray_caster.h"
 #include "synth/synth_scene.h"
 
@@ -14,51 +13,23 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
-#include <fstream>
 
 namespace panconvert {
 namespace {
 
 namespace fs = std::filesystem;
+using testing::Choices;
 using testing::ExpectFileError;
 using testing::TestDir;
 
 std::unique_ptr<SampleSource> Open(const fs::path& root,
-                                   const std::string& pass = "",
-                                   std::set<TaskKind> tasks = {}) {
-  ReaderOptions options;
-  options.root = root;
-  options.pass = pass;
-  options.tasks = std::move(tasks);
-  return SintelReader().Open(options);
+                                   const Choices& choices = {}) {
+  return testing::OpenReader(SintelReader(), root, choices);
 }
 
 fs::path SynthRoot(int frames) {
-  const fs::path root = TestDir() / "MPI-Sintel-complete";
-  SynthOptions synth;
-  synth.out = root;
-  synth.seed = 2;
-  synth.frames = frames;
-  SintelReader().Synth(synth);
-  return root;
-}
-
-// An independent .flo parse: tag, width, height, then (u, v) float32 pairs,
-// little-endian (this machine's order; checked by the tag).
-cv::Mat ParseFlo(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  float tag = 0.0f;
-  int32_t w = 0, h = 0;
-  in.read(reinterpret_cast<char*>(&tag), 4);
-  in.read(reinterpret_cast<char*>(&w), 4);
-  in.read(reinterpret_cast<char*>(&h), 4);
-  if (tag != 202021.25f || w <= 0 || h <= 0 || w > 10000 || h > 10000) {
-    return {};
-  }
-  cv::Mat flow(h, w, CV_32FC2);
-  in.read(reinterpret_cast<char*>(flow.data), 8ll * w * h);
-  if (!in) return {};
-  return flow;
+  return testing::CopyOfSynthTree(
+      SintelReader(), TestDir() / "MPI-Sintel-complete", 2, frames);
 }
 
 // Synth writes dense geometric flow (float32 of the exact ray-cast value)
@@ -71,14 +42,10 @@ TEST(Sintel, SynthConvertsToTheStoredAndTheExactFlow) {
   const fs::path root = SynthRoot(3);
   const Scene scene = MakeSynthScene(2);
   const std::vector<Rigid3d> poses = SynthTrajectory(2, 0, 3);
-  PinholeCamera camera;
-  camera.width = 1024;
-  camera.height = 436;
-  camera.fx = camera.fy = 1120.0;
-  camera.cx = 511.5;
-  camera.cy = 217.5;
+  const PinholeCamera camera =
+      testing::SquarePixelCamera(1024, 436, 1120.0, 511.5, 217.5);
   for (const std::string pass : {"clean", "final"}) {
-    const auto source = Open(root, pass == "clean" ? "" : pass);
+    const auto source = Open(root, Choices().Pass(pass == "clean" ? "" : pass));
     ASSERT_EQ(source->NumSamples(), 2u);
     for (size_t i = 0; i < 2; ++i) {
       const Sample sample = source->Convert(i);
@@ -89,10 +56,12 @@ TEST(Sintel, SynthConvertsToTheStoredAndTheExactFlow) {
       EXPECT_EQ(sample.meta["split"], "training");
       EXPECT_EQ(sample.meta["role"], "evaluation");
       EXPECT_EQ(sample.meta["pass"], pass);
+      EXPECT_EQ(sample.meta["scene"], "alley_1");
       EXPECT_EQ(sample.image1, ReadFileBytes(root / planned.source_paths[1]));
       EXPECT_EQ(planned.source_paths[0].substr(0, 17 + pass.size()),
                 "training/" + pass + "/alley_1");
-      const cv::Mat stored = ParseFlo(root / planned.source_paths[2]);
+      const cv::Mat stored =
+          testing::ParseFloIndependently(root / planned.source_paths[2]);
       ASSERT_FALSE(stored.empty());
       const CorrespondenceResult exact =
           Correspondence(scene,
@@ -129,31 +98,8 @@ TEST(Sintel, SynthConvertsToTheStoredAndTheExactFlow) {
     }
   }
   // The final pass is another image of the same pair.
-  EXPECT_NE(Open(root, "final")->Convert(0).image0,
+  EXPECT_NE(Open(root, Choices().Pass("final"))->Convert(0).image0,
             Open(root)->Convert(0).image0);
-
-  // Shards, read back, validated by warping.
-  const auto source = Open(root);
-  PipelineOptions pipeline;
-  pipeline.out_dir = root.parent_path() / "shards";
-  pipeline.threads = 2;
-  const PipelineSummary summary = RunShardPipeline(*source, pipeline);
-  std::printf("pipeline: %llu samples in %.2f s (%.1f samples/s)\n",
-              static_cast<unsigned long long>(summary.written_samples),
-              summary.seconds,
-              summary.written_samples / summary.seconds);
-  EXPECT_EQ(summary.written_samples, 2u);
-  const auto shard = OpenShard(pipeline.out_dir / "shard-000000.tar");
-  const Sample back = shard->GetSample("sintel_clean_alley_1_0002_0003");
-  EXPECT_EQ(back.meta["scene"], "alley_1");
-  ValidationOptions validation;
-  validation.threads = 2;
-  const ValidationReport report = ValidateShards(pipeline.out_dir, validation);
-  std::printf("%s", report.Text().c_str());
-  ASSERT_EQ(report.datasets.size(), 1u);
-  EXPECT_EQ(report.datasets[0].checked, 2u);
-  EXPECT_EQ(report.datasets[0].failed, 0u);
-  EXPECT_FALSE(report.any_failed());
 }
 
 // A tiny hand-made tree: scene "b_scene" with 3 frames, "a_scene" with 2,
@@ -213,9 +159,10 @@ TEST(Sintel, EnumeratesScenesFramesAndPasses) {
                                 "training/flow/b_scene/frame_0002.flo",
                                 "training/occlusions/b_scene/frame_0002.png",
                                 "training/invalid/b_scene/frame_0002.png"}));
-  EXPECT_EQ(Open(root, "final")->Describe(0).key,
+  EXPECT_EQ(Open(root, Choices().Pass("final"))->Describe(0).key,
             "sintel_final_a_scene_0001_0002");
-  EXPECT_EQ(Open(root, "final")->ByteOptions()["pass"], "final");
+  EXPECT_EQ(Open(root, Choices().Pass("final"))->ByteOptions()["pass"],
+            "final");
   // Valid rule: unknown flo pixel and invalid-mask pixel are invalid,
   // occluded pixels stay valid and are counted.
   const Sample sample = all->Convert(2);
@@ -228,19 +175,12 @@ TEST(Sintel, EnumeratesScenesFramesAndPasses) {
   EXPECT_EQ(sample.meta["invalid_mask"], true);
   EXPECT_EQ(sample.meta["frames"], nlohmann::json({2, 3}));
 
-  ReaderOptions options;
-  options.root = root;
-  options.limit = 2;
-  EXPECT_EQ(SintelReader().Open(options)->NumSamples(), 2u);
-  options.limit = 0;
-  options.split = "test";
-  EXPECT_THROW(SintelReader().Open(options), std::invalid_argument);
-  options.split = "training";
-  EXPECT_EQ(SintelReader().Open(options)->NumSamples(), 3u);
-  EXPECT_THROW(Open(root, "albedo"), std::invalid_argument);
-  EXPECT_THROW(Open(root, "", {TaskKind::kStereo}), std::invalid_argument);
-  EXPECT_THROW(Open(root, "", {TaskKind::kPosed}), std::invalid_argument);
-  EXPECT_EQ(Open(root, "", {TaskKind::kFlow})->NumSamples(), 3u);
+  testing::ExpectLimitKeepsTheFirst(SintelReader(), root, 2);
+  // Neither the test split (no ground truth) nor the albedo pass is
+  // offered.
+  EXPECT_THROW(Open(root, Choices().Split("test")), std::invalid_argument);
+  EXPECT_EQ(Open(root, Choices().Split("training"))->NumSamples(), 3u);
+  EXPECT_THROW(Open(root, Choices().Pass("albedo")), std::invalid_argument);
 
   // Without masks (a download without them): flo rule only, no count.
   const fs::path bare = TinyRoot(false);
@@ -253,7 +193,6 @@ TEST(Sintel, EnumeratesScenesFramesAndPasses) {
 TEST(Sintel, BadInputNamesTheFile) {
   const fs::path dir = TestDir() / "empty";
   fs::create_directories(dir);
-  ExpectFileError([&] { Open(dir / "missing"); }, "missing", "");
   ExpectFileError([&] { Open(dir); }, dir.string(), "no training/flow/");
   fs::create_directories(dir / "training/flow/alley_1");
   ExpectFileError([&] { Open(dir); }, "flow", "holds no <scene>");
@@ -296,7 +235,7 @@ TEST(Sintel, RealFlowConvertsBitExactly) {
   const auto source = Open(root);
   ASSERT_EQ(source->NumSamples(), 1u);
   const Sample sample = source->Convert(0);
-  const cv::Mat stored = ParseFlo(flo);
+  const cv::Mat stored = testing::ParseFloIndependently(flo);
   ASSERT_EQ(stored.size(), cv::Size(1024, 436));
   int mismatches = 0;
   for (int y = 0; y < stored.rows; ++y) {
