@@ -25,10 +25,7 @@ fs::path Synth(const fs::path& dir, int pairs = 3) {
       AutoFlowReader(), dir / "AutoFlow", kSeed, pairs);
 }
 
-std::unique_ptr<SampleSource> Open(const fs::path& root,
-                                   const Choices& choices = {}) {
-  return testing::OpenReader(AutoFlowReader(), root, choices);
-}
+constexpr testing::ReaderOpener Open(&AutoFlowReader);
 
 // The synthetic pair i: SynthTrajectory(seed, i, 2) with the generator's
 // camera (576 x 448, f = 500, centre (287.5, 223.5)) and motion.
@@ -140,10 +137,8 @@ TEST(AutoFlow, PipelineWritesReadableShards) {
   const fs::path root = Synth(TestDir(), 2);
   const auto source = Open(root);
   const fs::path out = root.parent_path() / "shards";
-  const PipelineSummary summary = testing::ConvertToShards(*source, out);
-  EXPECT_EQ(summary.written_samples, 2u);
-  EXPECT_EQ(summary.rejected_samples, 0u);
-  testing::ExpectShardsHoldTheConversion(*source, out);
+  ASSERT_EQ(source->NumSamples(), 2u);
+  testing::ConvertAndReadBack(*source, out);
 }
 
 }  // namespace

@@ -24,10 +24,7 @@ using testing::TestDir;
 
 constexpr uint64_t kSeed = 8;
 
-std::unique_ptr<SampleSource> Open(const fs::path& root,
-                                   const testing::Choices& choices = {}) {
-  return testing::OpenReader(BoosterReader(), root, choices);
-}
+constexpr testing::ReaderOpener Open(&BoosterReader);
 
 // Synth (2 scenes x 2 illuminations).
 fs::path SynthRoot() {
@@ -190,15 +187,11 @@ TEST(Booster, OptionsAndBadInput) {
   // A frame missing from one camera: its pair stays enumerated (found by
   // the other camera's frame), each sample that reads it a FileError naming
   // it.
-  const size_t enumerated = Open(root)->NumSamples();
-  fs::remove(scene / "camera_02/im1.png");
-  const auto without = Open(root);
-  EXPECT_EQ(without->NumSamples(), enumerated);
   // l2r of im1 (Synth0 has no disp_02.npy).
-  EXPECT_EQ(testing::ExpectReadersOfFileFail(
-                *without, "train/balanced/Synth0/camera_02/im1.png"),
-            1u);
-
+  EXPECT_EQ(
+      testing::ExpectRemovedFileRejectsItsReaders(
+          BoosterReader(), root, "train/balanced/Synth0/camera_02/im1.png"),
+      1u);
   fs::create_directories(root / "empty");
   ExpectFileError([&] { Open(root / "empty"); }, "empty", "train/balanced/");
   fs::create_directories(root / "empty/train/balanced/Scene");

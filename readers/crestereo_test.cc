@@ -22,10 +22,7 @@ using testing::Choices;
 using testing::ExpectFileError;
 using testing::TestDir;
 
-std::unique_ptr<SampleSource> Open(const fs::path& root,
-                                   const Choices& choices = {}) {
-  return testing::OpenReader(CreStereoReader(), root, choices);
-}
+constexpr testing::ReaderOpener Open(&CreStereoReader);
 
 // `pairs` pairs, pair i in subset i % 4 (tree, shapenet, reflective, hole).
 fs::path SynthRoot(int pairs) {
@@ -198,22 +195,19 @@ TEST(CreStereo, MissingLeftImageIsRejectNamingIt) {
   const fs::path root = SynthRoot(1);
   const std::string left = Open(root)->Describe(0).source_paths[0];
   ASSERT_NE(left.find("_left.jpg"), std::string::npos) << left;
-  fs::remove(root / left);
-  const auto source = Open(root);
-  ASSERT_EQ(source->NumSamples(), 2u);
-  EXPECT_EQ(testing::ExpectReadersOfFileFail(*source, left), 2u);
+  EXPECT_EQ(testing::ExpectRemovedFileRejectsItsReaders(
+                CreStereoReader(), root, left),
+            2u);
 }
 
 TEST(CreStereo, PipelineWritesReadableShards) {
   const fs::path root = SynthRoot(2);
   const auto source = Open(root);
   const fs::path out = root.parent_path() / "shards";
-  const PipelineSummary summary = testing::ConvertToShards(*source, out);
-  EXPECT_EQ(summary.written_samples, 4u);
-  EXPECT_EQ(summary.rejected_samples, 0u);
+  ASSERT_EQ(source->NumSamples(), 4u);
+  const PipelineSummary summary = testing::ConvertAndReadBack(*source, out);
   EXPECT_EQ(summary.shards, 2u) << "subsets never share a shard";
-  ASSERT_EQ(OpenShard(out / "shard-000001.tar")->size(), 2u);
-  testing::ExpectShardsHoldTheConversion(*source, out);
+  EXPECT_EQ(OpenShard(out / "shard-000001.tar")->size(), 2u);
   const Sample second = source->Convert(3);
   EXPECT_EQ(second.image0_ext, "jpg");
   EXPECT_EQ(second.meta["subset"], "shapenet");

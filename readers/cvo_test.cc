@@ -35,14 +35,9 @@ namespace {
 namespace fs = std::filesystem;
 
 fs::path TempDir(const std::string& name) {
-  const fs::path dir =
-      fs::temp_directory_path() /
-      ("panconvert_cvo_" + name + "_" +
-       std::to_string(::testing::UnitTest::GetInstance()->random_seed()) + "_" +
-       std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
+  return testing::FreshTempDir(
+      "cvo_" + name + "_" +
+      std::to_string(::testing::UnitTest::GetInstance()->random_seed()));
 }
 
 // ---------------------------------------------------------------------------
@@ -292,10 +287,8 @@ TEST(Cvo, PipelineWritesReadableShards) {
   const fs::path root = SynthRoot("pipeline", 1);
   const auto source = Open(root, "test");
   const fs::path out = root.parent_path() / "shards";
-  const PipelineSummary summary = testing::ConvertToShards(*source, out);
-  EXPECT_EQ(summary.written_samples, 22u);
-  EXPECT_EQ(summary.rejected_samples, 0u);
-  testing::ExpectShardsHoldTheConversion(*source, out);
+  ASSERT_EQ(source->NumSamples(), 22u);
+  testing::ConvertAndReadBack(*source, out);
   EXPECT_EQ(source->Convert(3).meta["split"], "test");
 }
 

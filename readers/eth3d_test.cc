@@ -19,9 +19,7 @@ using testing::Choices;
 using testing::ExpectFileError;
 using testing::TestDir;
 
-std::unique_ptr<SampleSource> Open(const fs::path& root) {
-  return testing::OpenReader(Eth3dReader(), root);
-}
+constexpr testing::ReaderOpener Open(&Eth3dReader);
 
 // Synth (2 scenes): flow = -d of the stored PFM parsed here, bit for bit,
 // valid iff finite; exact geometry within float32 rounding (<= 1e-4 px);
@@ -75,11 +73,8 @@ TEST(Eth3d, OptionsGroundTruthPlacesAndBadInput) {
   const fs::path root =
       testing::CopyOfSynthTree(Eth3dReader(), TestDir() / "eth3d", 6, 2);
   testing::ExpectLimitKeepsTheFirst(Eth3dReader(), root, 1);
-  EXPECT_THROW(
-      testing::OpenReader(Eth3dReader(), root, Choices().Camera("right")),
-      std::invalid_argument);
-  EXPECT_THROW(testing::OpenReader(Eth3dReader(), root, Choices().Pass("Q")),
-               std::invalid_argument);
+  EXPECT_THROW(Open(root, Choices().Camera("right")), std::invalid_argument);
+  EXPECT_THROW(Open(root, Choices().Pass("Q")), std::invalid_argument);
   // GT beside the images is accepted.
   fs::rename(root / "two_view_training_gt/synth_0/disp0GT.pfm",
              root / "two_view_training/synth_0/disp0GT.pfm");

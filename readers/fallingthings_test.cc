@@ -19,10 +19,7 @@ using testing::Choices;
 using testing::ExpectFileError;
 using testing::TestDir;
 
-std::unique_ptr<SampleSource> Open(const fs::path& root,
-                                   const Choices& choices = {}) {
-  return testing::OpenReader(FallingThingsReader(), root, choices);
-}
+constexpr testing::ReaderOpener Open(&FallingThingsReader);
 
 // One sequence (mixed/kitchen_0) of one frame.
 fs::path SynthRoot() {
@@ -182,10 +179,9 @@ TEST(FallingThings, MissingLeftImageIsRejectNamingIt) {
   const fs::path root = SynthRoot();
   const std::string left = "mixed/kitchen_0/000000.left.jpg";
   ASSERT_EQ(Open(root)->Describe(0).source_paths[0], left);
-  fs::remove(root / left);
-  const auto source = Open(root);
-  ASSERT_EQ(source->NumSamples(), 2u);
-  EXPECT_EQ(testing::ExpectReadersOfFileFail(*source, left), 2u);
+  EXPECT_EQ(testing::ExpectRemovedFileRejectsItsReaders(
+                FallingThingsReader(), root, left),
+            2u);
 }
 
 TEST(FallingThings, BadInputNamesTheFile) {
@@ -227,10 +223,8 @@ TEST(FallingThings, PipelineWritesReadableShards) {
   const fs::path root = SynthRoot();
   const auto source = Open(root);
   const fs::path out = root.parent_path() / "shards";
-  const PipelineSummary summary = testing::ConvertToShards(*source, out);
-  EXPECT_EQ(summary.written_samples, 2u);
-  EXPECT_EQ(summary.rejected_samples, 0u);
-  testing::ExpectShardsHoldTheConversion(*source, out);
+  ASSERT_EQ(source->NumSamples(), 2u);
+  testing::ConvertAndReadBack(*source, out);
 }
 
 }  // namespace

@@ -24,10 +24,7 @@ bool SameImage(const cv::Mat& a, const cv::Mat& b) {
   return cv::norm(a, b, cv::NORM_INF) == 0.0;
 }
 
-std::unique_ptr<SampleSource> Open(const fs::path& root,
-                                   const Choices& choices = {}) {
-  return testing::OpenReader(FlyingChairsReader(), root, choices);
-}
+constexpr testing::ReaderOpener Open(&FlyingChairsReader);
 
 // Synth writes 3 pairs (00001, 00002 train; 00003 val) by default.
 fs::path SynthRoot(int frames = 3) {
@@ -230,8 +227,8 @@ void CheckRealPair(const fs::path& img1,
 
   // Through the pipeline and back.
   const fs::path out = root.parent_path() / "shards";
-  EXPECT_EQ(testing::ConvertToShards(*source, out, 1).written_samples, 1u);
-  testing::ExpectShardsHoldTheConversion(*source, out);
+  ASSERT_EQ(source->NumSamples(), 1u);
+  testing::ConvertAndReadBack(*source, out, 1);
 }
 
 TEST(FlyingChairs, RealMmflowFixtureBitExact) {
@@ -251,10 +248,8 @@ TEST(FlyingChairs, PipelineWritesReadableShards) {
   const fs::path root = SynthRoot(2);
   const auto source = Open(root);
   const fs::path out = root.parent_path() / "shards";
-  const PipelineSummary summary = testing::ConvertToShards(*source, out);
-  EXPECT_EQ(summary.written_samples, 2u);
-  EXPECT_EQ(summary.rejected_samples, 0u);
-  testing::ExpectShardsHoldTheConversion(*source, out);
+  ASSERT_EQ(source->NumSamples(), 2u);
+  testing::ConvertAndReadBack(*source, out);
   EXPECT_EQ(source->Convert(1).meta["split"], "train");
 }
 

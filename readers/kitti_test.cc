@@ -247,10 +247,8 @@ TEST(Kitti, Synth2012ConvertsAndItsShardsHoldIt) {
   CheckSynth(k2012, root);
   const auto source = Open(k2012, root);
   const fs::path out = root.parent_path() / "shards";
-  const PipelineSummary summary = testing::ConvertToShards(*source, out);
-  EXPECT_EQ(summary.written_samples, 2u);
-  EXPECT_EQ(summary.rejected_samples, 0u);
-  testing::ExpectShardsHoldTheConversion(*source, out);
+  ASSERT_EQ(source->NumSamples(), 2u);
+  testing::ConvertAndReadBack(*source, out);
   EXPECT_EQ(source->Describe(1).key, "kitti2012_occ_000000_10_l2r");
 }
 

@@ -21,10 +21,7 @@ using testing::Choices;
 using testing::ExpectFileError;
 using testing::TestDir;
 
-std::unique_ptr<SampleSource> Open(const fs::path& root,
-                                   const Choices& choices = {}) {
-  return testing::OpenReader(Middlebury2014Reader(), root, choices);
-}
+constexpr testing::ReaderOpener Open(&Middlebury2014Reader);
 
 // Synth: 1 scene, both views. (a) converted flow = -d (l2r) / +d (r2l) of
 // the stored PFM parsed here, bit for bit, valid iff finite; (b) against
@@ -133,8 +130,8 @@ TEST(Middlebury2014, RealMotorcycleConvertsBitExactlyAndValidates) {
   EXPECT_EQ(sample.meta["K1"][0][2], 326.96);
 
   const fs::path out = root.parent_path() / "shards";
-  EXPECT_EQ(testing::ConvertToShards(*source, out).written_samples, 1u);
-  testing::ExpectShardsHoldTheConversion(*source, out);
+  ASSERT_EQ(source->NumSamples(), 1u);
+  testing::ConvertAndReadBack(*source, out);
   ValidationOptions validation;
   validation.threads = 2;
   const ValidationReport report = ValidateShards(out, validation);

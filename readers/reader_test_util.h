@@ -84,6 +84,33 @@ inline std::unique_ptr<SampleSource> OpenReader(
   return reader.Open(options);
 }
 
+// OpenReader bound to one reader, called like a function: a reader's test
+// opens its own reader under many choices. The reader is looked up when
+// called (the registry's readers are function-local statics).
+class ReaderOpener {
+ public:
+  constexpr explicit ReaderOpener(const Reader& (*reader)())
+      : reader_(reader) {}
+  std::unique_ptr<SampleSource> operator()(const std::filesystem::path& root,
+                                           const Choices& choices = {}) const {
+    return OpenReader(reader_(), root, choices);
+  }
+
+ private:
+  const Reader& (*reader_)();
+};
+
+// A fresh, empty folder under the temporary directory, for trees made
+// outside a test (a suite's set-up) or shared by the tests of a suite.
+inline std::filesystem::path FreshTempDir(const std::string& name) {
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() /
+      ("panconvert_" + name + "_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir;
+}
+
 // The synthetic tree called `name`, written by `synth(dir)` on first use and
 // shared by every later test of the binary (rendering is the cost; tests
 // that damage it work on a copy). The trees are removed when the binary
@@ -188,6 +215,22 @@ inline size_t ExpectReadersOfFileFail(const SampleSource& source,
     ExpectFileError([&] { source.Convert(i); }, file, "");
   }
   return reading;
+}
+
+// Removes `file` (a source path relative to `root`) and expects the samples
+// that read it to stay enumerated (a sample is found by any of its files),
+// each a FileError naming the file. Returns how many samples read it. The
+// conformance suite removes the first sample's first file and checks only
+// that some reject names it.
+inline size_t ExpectRemovedFileRejectsItsReaders(
+    const Reader& reader,
+    const std::filesystem::path& root,
+    const std::string& file) {
+  const std::vector<std::string> keys = KeysOf(*OpenReader(reader, root));
+  EXPECT_TRUE(std::filesystem::remove(root / file)) << file;
+  const std::unique_ptr<SampleSource> without = OpenReader(reader, root);
+  EXPECT_EQ(KeysOf(*without), keys) << "without " << file;
+  return ExpectReadersOfFileFail(*without, file);
 }
 
 // A pinhole camera with square pixels, as every synthetic rig here has.
@@ -322,16 +365,24 @@ inline bool SameBits(const cv::Mat& a, const cv::Mat& b) {
          std::memcmp(a.data, b.data, a.total() * a.elemSize()) == 0;
 }
 
-// Every sample of `source` reads back from the shards at `out` as converted:
-// the same image bytes, flow and validity bit for bit, and every field of
-// its JSON (the shards may add fields).
-inline void ExpectShardsHoldTheConversion(const SampleSource& source,
-                                          const std::filesystem::path& out) {
+// Converts `source` into shards at `out` (every sample written, none
+// rejected) and expects every sample to read back as converted: the same
+// image bytes, flow and validity bit for bit, and every field of its JSON
+// (the shards may add fields). Returns the pipeline's summary.
+inline PipelineSummary ConvertAndReadBack(const SampleSource& source,
+                                          const std::filesystem::path& out,
+                                          int threads = 2) {
+  const PipelineSummary summary = ConvertToShards(source, out, threads);
+  EXPECT_EQ(summary.written_samples, source.NumSamples());
+  EXPECT_EQ(summary.rejected_samples, 0u);
   const ShardDataset shards(out);
   EXPECT_EQ(shards.size(), source.NumSamples());
   for (size_t i = 0; i < source.NumSamples(); ++i) {
     const Sample direct = source.Convert(i);
-    ASSERT_TRUE(shards.Contains(direct.key)) << direct.key;
+    if (!shards.Contains(direct.key)) {
+      ADD_FAILURE() << direct.key << " is not in the shards";
+      continue;
+    }
     const Sample back = shards.GetSample(direct.key);
     EXPECT_EQ(back.image0, direct.image0) << direct.key;
     EXPECT_EQ(back.image1, direct.image1) << direct.key;
@@ -342,6 +393,7 @@ inline void ExpectShardsHoldTheConversion(const SampleSource& source,
       EXPECT_EQ(back.meta[field], value) << direct.key << " " << field;
     }
   }
+  return summary;
 }
 
 // ---------------------------------------------------------------------------

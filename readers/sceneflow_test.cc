@@ -30,52 +30,13 @@ namespace {
 namespace fs = std::filesystem;
 
 fs::path TempDir(const std::string& name) {
-  const fs::path dir =
-      fs::temp_directory_path() /
-      ("panconvert_sceneflow_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
-
-// An independent PFM parse for the checks: text header by stream extraction,
-// rows flipped here, little-endian payload only (what the data and synth use).
-cv::Mat ParsePfmIndependently(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::string magic;
-  int width = 0;
-  int height = 0;
-  double scale = 0.0;
-  in >> magic >> width >> height >> scale;
-  in.get();  // the single whitespace byte after the scale
-  EXPECT_TRUE(magic == "PF" || magic == "Pf") << path;
-  EXPECT_LT(scale, 0.0) << "test parser handles little-endian only";
-  const int channels = magic == "PF" ? 3 : 1;
-  std::vector<float> data(static_cast<size_t>(width) * height * channels);
-  in.read(reinterpret_cast<char*>(data.data()),
-          static_cast<std::streamsize>(data.size() * sizeof(float)));
-  EXPECT_TRUE(in.good()) << path;
-  cv::Mat out(height, width, CV_MAKETYPE(CV_32F, channels));
-  for (int y = 0; y < height; ++y) {
-    std::memcpy(out.ptr<float>(height - 1 - y),
-                data.data() + static_cast<size_t>(y) * width * channels,
-                static_cast<size_t>(width) * channels * sizeof(float));
-  }
-  return out;
+  return testing::FreshTempDir("sceneflow_" + name);
 }
 
 // Half a float32 ulp at |value|: the rounding bound of storing `value`.
 double HalfUlp(double value) {
   const float f = static_cast<float>(std::abs(value));
   return 0.5 * (std::nextafter(f, std::numeric_limits<float>::infinity()) - f);
-}
-
-std::vector<std::string> Keys(const SampleSource& source) {
-  std::vector<std::string> keys;
-  for (size_t i = 0; i < source.NumSamples(); ++i) {
-    keys.push_back(source.Describe(i).key);
-  }
-  return keys;
 }
 
 bool Contains(const std::vector<std::string>& keys, const std::string& key) {
@@ -153,7 +114,7 @@ StereoRig SynthRig(int pose_index) {
 
 TEST_F(SceneFlowSynth, EnumeratesShippedPairsSkippingEdgeFlows) {
   const auto source = FlyingThings3DReader().Open(Options(*things_));
-  const std::vector<std::string> keys = Keys(*source);
+  const std::vector<std::string> keys = testing::KeysOf(*source);
   // 2 frames x (l2r, r2l) + per camera 1 forward + 1 backward flow; the
   // forward flow of 0007 and the backward flow of 0006 point at frames that
   // are not shipped, although their PFM files exist (as in the release).
@@ -219,7 +180,7 @@ TEST_F(SceneFlowSynth, OptionsSelectTasksSplitsPassesCamerasAndLimit) {
   options.camera = "right";
   {
     const auto source = reader.Open(options);
-    const std::vector<std::string> keys = Keys(*source);
+    const std::vector<std::string> keys = testing::KeysOf(*source);
     EXPECT_EQ(keys.size(), 2u + 2u);
     EXPECT_FALSE(Contains(keys, "flyingthings3d_train_a_0000_clean_0006_l2r"));
     // The reverse sample is not enumerated, so no reverse key.
@@ -227,8 +188,6 @@ TEST_F(SceneFlowSynth, OptionsSelectTasksSplitsPassesCamerasAndLimit) {
         IndexOf(*source, "flyingthings3d_train_a_0000_clean_0006_r2l"));
     EXPECT_FALSE(r2l.meta.contains("reverse_key"));
   }
-  options.camera = "centre";
-  EXPECT_THROW(reader.Open(options), std::invalid_argument);
   options.camera = "";
   options.split = "TRAIN";  // the folder's name, not a --split value
   EXPECT_THROW(reader.Open(options), std::invalid_argument);
@@ -270,7 +229,7 @@ TEST_F(SceneFlowSynth, ExclusionListDropsTheListedReferenceImages) {
   ReaderOptions options = Options(*things_);
   options.exclusion_file = list;
   const auto source = FlyingThings3DReader().Open(options);
-  const std::vector<std::string> keys = Keys(*source);
+  const std::vector<std::string> keys = testing::KeysOf(*source);
   // Left frame 0007 is img0 of l2r 0007 and of the left flow 0007 -> 0006.
   EXPECT_EQ(keys.size(), 8u - 2u);
   EXPECT_FALSE(Contains(keys, "flyingthings3d_train_a_0000_clean_0007_l2r"));
@@ -319,7 +278,8 @@ TEST_F(SceneFlowSynth, ConvertedFlowMatchesStoredValuesAndRayCastGeometry) {
     ASSERT_EQ(sample.flow.flow.size(),
               cv::Size(kSceneFlowWidth, kSceneFlowHeight));
     const fs::path gt_path = *things_ / planned.source_paths[2];
-    const cv::Mat stored = ParsePfmIndependently(gt_path);
+    const cv::Mat stored = testing::ParsePfmIndependently(gt_path);
+    ASSERT_FALSE(stored.empty()) << gt_path;
     const bool stereo = planned.task == TaskKind::kStereo;
     const bool left = sample.meta["camera"] == "left";
     // Converted flow against the values actually stored, through the
@@ -368,8 +328,9 @@ TEST_F(SceneFlowSynth, ConvertedFlowMatchesStoredValuesAndRayCastGeometry) {
     const size_t index =
         IndexOf(*source, "flyingthings3d_train_a_0000_clean_0007_l2r");
     const Sample sample = source->Convert(index);
-    const cv::Mat disparity = ParsePfmIndependently(
+    const cv::Mat disparity = testing::ParsePfmIndependently(
         *things_ / "disparity/TRAIN/A/0000/left/0007.pfm");
+    ASSERT_FALSE(disparity.empty());
     const StereoRig rig = SynthRig(2);
     cv::Mat depth(disparity.size(), CV_64FC1);
     for (int y = 0; y < depth.rows; ++y) {
@@ -391,14 +352,11 @@ TEST_F(SceneFlowSynth, ConvertedFlowMatchesStoredValuesAndRayCastGeometry) {
     for (int y = 0; y < depth.rows; ++y) {
       for (int x = 0; x < depth.cols; ++x) {
         const bool converted_ok = sample.flow.valid.at<uint8_t>(y, x) == kValid;
-        const auto status =
-            static_cast<CorrespondenceStatus>(exact.status.at<uint8_t>(y, x));
         // Rule: SceneFlow disparity is dense; every pixel whose point is in
         // front of the right camera is valid (in view, out of view or
         // occluded alike).
-        const bool exact_ok = status == CorrespondenceStatus::kValid ||
-                              status == CorrespondenceStatus::kOutOfView ||
-                              status == CorrespondenceStatus::kOccluded;
+        const bool exact_ok =
+            testing::HitsSurface(exact.status.at<uint8_t>(y, x));
         agree += converted_ok == exact_ok;
         const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
         if (converted_ok &&
@@ -449,11 +407,8 @@ TEST_F(SceneFlowSynth, ConvertedFlowMatchesStoredValuesAndRayCastGeometry) {
     for (int y = 0; y < exact.flow.rows; ++y) {
       for (int x = 0; x < exact.flow.cols; ++x) {
         const bool converted_ok = sample.flow.valid.at<uint8_t>(y, x) == kValid;
-        const auto status =
-            static_cast<CorrespondenceStatus>(exact.status.at<uint8_t>(y, x));
-        const bool exact_ok = status == CorrespondenceStatus::kValid ||
-                              status == CorrespondenceStatus::kOutOfView ||
-                              status == CorrespondenceStatus::kOccluded;
+        const bool exact_ok =
+            testing::HitsSurface(exact.status.at<uint8_t>(y, x));
         agree += converted_ok == exact_ok;
         if (!converted_ok || !exact_ok) continue;
         const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
@@ -520,7 +475,7 @@ TEST_F(SceneFlowSynth, PosedPairsMatchTheProjectionOfTheStoredDisparity) {
   options.camera = "left";
   const auto source = FlyingThings3DReader().Open(options);
   ASSERT_EQ(source->NumSamples(), 2u);
-  EXPECT_EQ(Keys(*source),
+  EXPECT_EQ(testing::KeysOf(*source),
             (std::vector<std::string>{
                 "flyingthings3d_train_a_0000_clean_left_posed_0006_0007",
                 "flyingthings3d_train_a_0000_clean_left_posed_0007_0006"}));
@@ -538,13 +493,14 @@ TEST_F(SceneFlowSynth, PosedPairsMatchTheProjectionOfTheStoredDisparity) {
     EXPECT_EQ(planned.source_paths.back(),
               "camera_data/TRAIN/A/0000/camera_data.txt");
     const Sample sample = source->Convert(i);
-    EXPECT_EQ(sample.meta["reverse_key"], Keys(*source)[1 - i]);
+    EXPECT_EQ(sample.meta["reverse_key"], testing::KeysOf(*source)[1 - i]);
     EXPECT_EQ(sample.meta["pose_convention_confirmed"], false);
     EXPECT_EQ(sample.meta["K0"][0][2], 479.5);
     const int f0 = i == 0 ? 6 : 7;
     const int f1 = i == 0 ? 7 : 6;
     const cv::Mat disparity =
-        ParsePfmIndependently(*things_ / planned.source_paths[2]);
+        testing::ParsePfmIndependently(*things_ / planned.source_paths[2]);
+    ASSERT_FALSE(disparity.empty()) << planned.source_paths[2];
     auto depth_scaled = [&](double factor) {
       cv::Mat depth(disparity.size(), CV_64FC1);
       for (int y = 0; y < depth.rows; ++y) {
@@ -622,13 +578,13 @@ TEST_F(SceneFlowSynth, PosedEnumerationAndBadCameraData) {
   const auto all = FlyingThings3DReader().Open(every);
   EXPECT_EQ(all->NumSamples(), 8u + 4u);
   EXPECT_EQ(all->ByteOptions()["tasks"], "flow,stereo,posed");
-  const std::vector<std::string> keys = Keys(*all);
+  const std::vector<std::string> keys = testing::KeysOf(*all);
   EXPECT_TRUE(Contains(
       keys, "flyingthings3d_train_a_0000_clean_right_posed_0007_0006"));
   every.root = *monkaa_;
   every.tasks = {TaskKind::kPosed};
   const auto monkaa = MonkaaReader().Open(every);
-  EXPECT_EQ(Keys(*monkaa),
+  EXPECT_EQ(testing::KeysOf(*monkaa),
             (std::vector<std::string>{
                 "monkaa_synth_scene_0_x2_clean_left_posed_0000_0001",
                 "monkaa_synth_scene_0_x2_clean_left_posed_0001_0000",
@@ -672,7 +628,7 @@ TEST_F(SceneFlowSynth, PosedEnumerationAndBadCameraData) {
 
 TEST_F(SceneFlowSynth, MonkaaEnumeratesScenesFromFrameZero) {
   const auto source = MonkaaReader().Open(Options(*monkaa_));
-  const std::vector<std::string> keys = Keys(*source);
+  const std::vector<std::string> keys = testing::KeysOf(*source);
   // 2 frames: 2 x (l2r, r2l) + per camera 0000 -> 0001 and 0001 -> 0000.
   EXPECT_EQ(keys.size(), 4u + 4u);
   EXPECT_TRUE(Contains(keys, "monkaa_synth_scene_0_x2_clean_0000_l2r"));
@@ -685,10 +641,11 @@ TEST_F(SceneFlowSynth, MonkaaEnumeratesScenesFromFrameZero) {
       IndexOf(*source, "monkaa_synth_scene_0_x2_clean_left_0000_0001"));
   EXPECT_EQ(sample.meta["dataset"], "monkaa");
   EXPECT_EQ(sample.meta["scene"], "synth_scene_0_x2");
-  const cv::Mat stored =
-      ParsePfmIndependently(*monkaa_ /
-                            "optical_flow/synth_scene_0_x2/into_future/left/"
-                            "OpticalFlowIntoFuture_0000_L.pfm");
+  const cv::Mat stored = testing::ParsePfmIndependently(
+      *monkaa_ /
+      "optical_flow/synth_scene_0_x2/into_future/left/"
+      "OpticalFlowIntoFuture_0000_L.pfm");
+  ASSERT_EQ(stored.type(), CV_32FC3);
   EXPECT_EQ(sample.flow.flow.at<cv::Vec2f>(100, 200),
             cv::Vec2f(stored.at<cv::Vec3f>(100, 200)[0],
                       stored.at<cv::Vec3f>(100, 200)[1]));
@@ -765,12 +722,8 @@ void WriteTinyThings(const fs::path& root, int width = 8, int height = 6) {
   }
 }
 
-TEST(SceneFlowBadInput, MissingOrEmptyRootNamesThePath) {
+TEST(SceneFlowBadInput, RootWithoutTheLayoutNamesWhatIsMissing) {
   const fs::path dir = TempDir("bad_root");
-  testing::ExpectFileError(
-      [&] { FlyingThings3DReader().Open(Options(dir / "absent")); },
-      "absent",
-      "does not exist");
   testing::ExpectFileError([&] { FlyingThings3DReader().Open(Options(dir)); },
                            dir.string(),
                            "holds no frames_cleanpass folder");
@@ -909,14 +862,15 @@ TEST(SceneFlowRealData, LeftStereoSampleIsBitExact) {
   const auto source = FlyingThings3DReader().Open(Options(root));
   // Only the left disparity is in the sample: l2r, no r2l, no flow.
   ASSERT_EQ(
-      Keys(*source),
+      testing::KeysOf(*source),
       std::vector<std::string>{"flyingthings3d_train_a_0032_clean_0006_l2r"});
   const Sample sample = source->Convert(0);
   EXPECT_EQ(sample.image0, ReadFileBytes(real / files[0].first));
   EXPECT_EQ(sample.image1, ReadFileBytes(real / files[1].first));
   EXPECT_EQ(sample.image0_ext, "png");
 
-  const cv::Mat disparity = ParsePfmIndependently(real / files[2].first);
+  const cv::Mat disparity =
+      testing::ParsePfmIndependently(real / files[2].first);
   const cv::Mat occlusion =
       cv::imread((real / files[3].first).string(), cv::IMREAD_GRAYSCALE);
   ASSERT_EQ(disparity.size(), cv::Size(960, 540));

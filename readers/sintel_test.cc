@@ -22,10 +22,7 @@ using testing::Choices;
 using testing::ExpectFileError;
 using testing::TestDir;
 
-std::unique_ptr<SampleSource> Open(const fs::path& root,
-                                   const Choices& choices = {}) {
-  return testing::OpenReader(SintelReader(), root, choices);
-}
+constexpr testing::ReaderOpener Open(&SintelReader);
 
 fs::path SynthRoot(int frames) {
   return testing::CopyOfSynthTree(

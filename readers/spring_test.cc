@@ -32,10 +32,7 @@ constexpr uint64_t kSeed = 4;
 constexpr int kWidth = 160, kHeight = 120;
 constexpr double kFocal = 150.0, kCx = 79.5, kCy = 59.5;
 
-std::unique_ptr<SampleSource> Open(const fs::path& root,
-                                   const Choices& choices = {}) {
-  return testing::OpenReader(SpringReader(), root, choices);
-}
+constexpr testing::ReaderOpener Open(&SpringReader);
 
 // Synth: 1 scene of `frames` frames.
 fs::path SynthRoot(int frames = 3) {
@@ -327,15 +324,12 @@ TEST(Spring, BadInput) {
   EXPECT_TRUE(bare.meta.contains("intrinsics"));
   // A missing image is a FileError naming it: the samples that read it
   // stay enumerated (found by their ground truth), so each becomes a reject.
-  const size_t enumerated = Open(root)->NumSamples();
-  fs::remove(root / "train/0001/frame_right/frame_right_0002.png");
-  const auto without = Open(root);
-  EXPECT_EQ(without->NumSamples(), enumerated);
   // Of two frames: the right camera's FW 1->2 and BW 2->1, r2l and l2r of
   // frame 2.
-  EXPECT_EQ(testing::ExpectReadersOfFileFail(
-                *without, "train/0001/frame_right/frame_right_0002.png"),
-            4u);
+  EXPECT_EQ(
+      testing::ExpectRemovedFileRejectsItsReaders(
+          SpringReader(), root, "train/0001/frame_right/frame_right_0002.png"),
+      4u);
   fs::remove(root / "train/0001/frame_left/frame_left_0002.png");
   ExpectFileError([&] { source->Convert(0); }, "frame_left_0002.png", "");
 }
