@@ -285,11 +285,10 @@ TEST(Cvo, BadInputNamesFileAndKey) {
 
 TEST(Cvo, PipelineWritesReadableShards) {
   const fs::path root = SynthRoot("pipeline", 1);
-  const auto source = Open(root, "test");
-  const fs::path out = root.parent_path() / "shards";
-  ASSERT_EQ(source->NumSamples(), 22u);
-  testing::ConvertAndReadBack(*source, out);
-  EXPECT_EQ(source->Convert(3).meta["split"], "test");
+  const PipelineSummary summary = testing::ConvertAndReadBack(
+      *Open(root, "test"), root.parent_path() / "shards");
+  EXPECT_EQ(summary.written_samples, 22u);
+  EXPECT_EQ(Open(root, "test")->Convert(3).meta["split"], "test");
 }
 
 }  // namespace

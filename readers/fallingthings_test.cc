@@ -221,10 +221,9 @@ TEST(FallingThings, BadInputNamesTheFile) {
 
 TEST(FallingThings, PipelineWritesReadableShards) {
   const fs::path root = SynthRoot();
-  const auto source = Open(root);
-  const fs::path out = root.parent_path() / "shards";
-  ASSERT_EQ(source->NumSamples(), 2u);
-  testing::ConvertAndReadBack(*source, out);
+  const PipelineSummary summary =
+      testing::ConvertAndReadBack(*Open(root), root.parent_path() / "shards");
+  EXPECT_EQ(summary.written_samples, 2u);
 }
 
 }  // namespace

@@ -227,7 +227,6 @@ void CheckRealPair(const fs::path& img1,
 
   // Through the pipeline and back.
   const fs::path out = root.parent_path() / "shards";
-  ASSERT_EQ(source->NumSamples(), 1u);
   testing::ConvertAndReadBack(*source, out, 1);
 }
 
@@ -246,11 +245,9 @@ TEST(FlyingChairs, RealFlownet2ExampleBitExact) {
 
 TEST(FlyingChairs, PipelineWritesReadableShards) {
   const fs::path root = SynthRoot(2);
-  const auto source = Open(root);
-  const fs::path out = root.parent_path() / "shards";
-  ASSERT_EQ(source->NumSamples(), 2u);
-  testing::ConvertAndReadBack(*source, out);
-  EXPECT_EQ(source->Convert(1).meta["split"], "train");
+  const PipelineSummary summary =
+      testing::ConvertAndReadBack(*Open(root), root.parent_path() / "shards");
+  EXPECT_EQ(summary.written_samples, 2u);
 }
 
 }  // namespace

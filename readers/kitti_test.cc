@@ -245,11 +245,10 @@ TEST(Kitti, Synth2015ConvertsToTheStoredAndTheExactGroundTruth) {
 TEST(Kitti, Synth2012ConvertsAndItsShardsHoldIt) {
   const fs::path root = SynthRoot(k2012, 2, "kitti2012");
   CheckSynth(k2012, root);
-  const auto source = Open(k2012, root);
-  const fs::path out = root.parent_path() / "shards";
-  ASSERT_EQ(source->NumSamples(), 2u);
-  testing::ConvertAndReadBack(*source, out);
-  EXPECT_EQ(source->Describe(1).key, "kitti2012_occ_000000_10_l2r");
+  const PipelineSummary summary = testing::ConvertAndReadBack(
+      *Open(k2012, root), root.parent_path() / "shards");
+  EXPECT_EQ(summary.written_samples, 2u);
+  EXPECT_EQ(Open(k2012, root)->Describe(1).key, "kitti2012_occ_000000_10_l2r");
 }
 
 // Enumeration on a tree of copies (reads no pixels): keys, order, tasks,

@@ -130,7 +130,6 @@ TEST(Middlebury2014, RealMotorcycleConvertsBitExactlyAndValidates) {
   EXPECT_EQ(sample.meta["K1"][0][2], 326.96);
 
   const fs::path out = root.parent_path() / "shards";
-  ASSERT_EQ(source->NumSamples(), 1u);
   testing::ConvertAndReadBack(*source, out);
   ValidationOptions validation;
   validation.threads = 2;

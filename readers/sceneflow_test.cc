@@ -98,12 +98,11 @@ fs::path* SceneFlowSynth::monkaa_ = nullptr;
 // The rig and poses the generator used, rebuilt from its contract (fixed
 // intrinsics, baseline 1, SynthTrajectory with pose i + 1 = shipped frame i).
 StereoRig SynthRig(int pose_index) {
-  PinholeCamera camera;
-  camera.width = kSceneFlowWidth;
-  camera.height = kSceneFlowHeight;
-  camera.fx = camera.fy = kSceneFlowFocalPx;
-  camera.cx = kSceneFlowCx;
-  camera.cy = kSceneFlowCy;
+  const PinholeCamera camera = testing::SquarePixelCamera(kSceneFlowWidth,
+                                                          kSceneFlowHeight,
+                                                          kSceneFlowFocalPx,
+                                                          kSceneFlowCx,
+                                                          kSceneFlowCy);
   SynthTrajectoryOptions trajectory;
   trajectory.distance_scale = 3.0;
   trajectory.step = 1.3;
