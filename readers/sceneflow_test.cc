@@ -267,10 +267,8 @@ TEST_F(SceneFlowSynth, ExclusionListDropsTheListedReferenceImages) {
   fs::remove_all(root);
 }
 
-TEST_F(SceneFlowSynth, ConvertedFlowMatchesStoredValuesAndRayCastGeometry) {
+TEST_F(SceneFlowSynth, ConvertedFlowMatchesStoredValues) {
   const auto source = FlyingThings3DReader().Open(Options(*things_));
-  const Scene scene = MakeSynthScene(0);
-  size_t checked_geometry = 0;
   for (size_t i = 0; i < source->NumSamples(); ++i) {
     const PlannedSample planned = source->Describe(i);
     const Sample sample = source->Convert(i);
@@ -316,115 +314,117 @@ TEST_F(SceneFlowSynth, ConvertedFlowMatchesStoredValuesAndRayCastGeometry) {
     // The synth stores dense geometry: every pixel sees the scene.
     EXPECT_EQ(valid, stored.rows * stored.cols) << planned.key;
   }
+}
 
-  // Against the ray caster by its own routes, for one sample of each kind.
-  // (1) Stereo from the stored disparity: depth Z = f B / d, reprojected
-  // into the right camera by ProjectDepthMap, must land at x - d (1e-4 px).
-  // (2) Exact geometry: StereoDisparity / Correspondence before float32
-  // storage; the propagated bound is float32 rounding, half an ulp of the
-  // value (|d| < 200 px -> < 8e-6 px).
-  {
-    const size_t index =
-        IndexOf(*source, "flyingthings3d_train_a_0000_clean_0007_l2r");
-    const Sample sample = source->Convert(index);
-    const cv::Mat disparity = testing::ParsePfmIndependently(
-        *things_ / "disparity/TRAIN/A/0000/left/0007.pfm");
-    ASSERT_FALSE(disparity.empty());
-    const StereoRig rig = SynthRig(2);
-    cv::Mat depth(disparity.size(), CV_64FC1);
-    for (int y = 0; y < depth.rows; ++y) {
-      for (int x = 0; x < depth.cols; ++x) {
-        depth.at<double>(y, x) =
-            kSceneFlowFocalPx * kSceneFlowBaseline / disparity.at<float>(y, x);
-      }
+// Against the ray caster by its own routes, one sample of each kind.
+// Stereo from the stored disparity: depth Z = f B / d, reprojected into the
+// right camera by ProjectDepthMap, must land at x - d (1e-4 px); against
+// the exact geometry (StereoDisparity before float32 storage) within half
+// an ulp of the value (|d| < 200 px -> < 8e-6 px).
+TEST_F(SceneFlowSynth, StereoMatchesStoredDepthAndRayCastGeometry) {
+  const auto source = FlyingThings3DReader().Open(Options(*things_));
+  const Scene scene = MakeSynthScene(0);
+  const size_t index =
+      IndexOf(*source, "flyingthings3d_train_a_0000_clean_0007_l2r");
+  const Sample sample = source->Convert(index);
+  const cv::Mat disparity = testing::ParsePfmIndependently(
+      *things_ / "disparity/TRAIN/A/0000/left/0007.pfm");
+  ASSERT_FALSE(disparity.empty());
+  const StereoRig rig = SynthRig(2);
+  cv::Mat depth(disparity.size(), CV_64FC1);
+  for (int y = 0; y < depth.rows; ++y) {
+    for (int x = 0; x < depth.cols; ++x) {
+      depth.at<double>(y, x) =
+          kSceneFlowFocalPx * kSceneFlowBaseline / disparity.at<float>(y, x);
     }
-    const DepthProjectionResult projected =
-        ProjectDepthMap(rig.Left(), depth, DepthKind::kPlanarZ, rig.Right());
-    const StereoResult exact =
-        StereoDisparity(scene, rig, StereoReference::kLeft);
-    double max_from_stored = 0.0;
-    double max_exact_excess = 0.0;
-    double min_d = 1e9;
-    double max_d = 0.0;
-    int both = 0;
-    int agree = 0;
-    for (int y = 0; y < depth.rows; ++y) {
-      for (int x = 0; x < depth.cols; ++x) {
-        const bool converted_ok = sample.flow.valid.at<uint8_t>(y, x) == kValid;
-        // Rule: SceneFlow disparity is dense; every pixel whose point is in
-        // front of the right camera is valid (in view, out of view or
-        // occluded alike).
-        const bool exact_ok =
-            testing::HitsSurface(exact.status.at<uint8_t>(y, x));
-        agree += converted_ok == exact_ok;
-        const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
-        if (converted_ok &&
-            projected.status.at<uint8_t>(y, x) ==
-                static_cast<uint8_t>(CorrespondenceStatus::kValid)) {
-          ++both;
-          const cv::Vec2d p = projected.flow.at<cv::Vec2d>(y, x);
-          max_from_stored = std::max(
-              {max_from_stored, std::abs(p[0] - f[0]), std::abs(p[1] - f[1])});
-        }
-        if (converted_ok && exact_ok) {
-          const double exact_u =
-              exact.correspondence.flow.at<cv::Vec2d>(y, x)[0];
-          max_exact_excess = std::max(
-              max_exact_excess, std::abs(exact_u - f[0]) - HalfUlp(exact_u));
-          min_d = std::min(min_d, -exact_u);
-          max_d = std::max(max_d, -exact_u);
-        }
-      }
-    }
-    std::printf(
-        "stereo 0007 l2r: d in [%.1f, %.1f] px, %d px compared, max "
-        "error vs stored %.3g px\n",
-        min_d,
-        max_d,
-        both,
-        max_from_stored);
-    EXPECT_GT(both, depth.rows * depth.cols / 2);
-    EXPECT_LE(max_from_stored, 1e-4);
-    EXPECT_LE(max_exact_excess, 1e-12);
-    EXPECT_EQ(agree, depth.rows * depth.cols);
-    // Realistic FlyingThings3D disparities (the real sample: 1.2-130 px).
-    EXPECT_GT(min_d, 10.0);
-    EXPECT_LT(max_d, 250.0);
-    ++checked_geometry;
   }
-  {
-    // Right camera, into the past: frame 0007 -> 0006 (poses 2 -> 1).
-    const size_t index =
-        IndexOf(*source, "flyingthings3d_train_a_0000_clean_right_0007_0006");
-    const Sample sample = source->Convert(index);
-    const RayCastCamera camera0 = SynthRig(2).Right();
-    const RayCastCamera camera1 = SynthRig(1).Right();
-    const CorrespondenceResult exact = Correspondence(scene, camera0, camera1);
-    double max_excess = 0.0;
-    double max_flow = 0.0;
-    int agree = 0;
-    for (int y = 0; y < exact.flow.rows; ++y) {
-      for (int x = 0; x < exact.flow.cols; ++x) {
-        const bool converted_ok = sample.flow.valid.at<uint8_t>(y, x) == kValid;
-        const bool exact_ok =
-            testing::HitsSurface(exact.status.at<uint8_t>(y, x));
-        agree += converted_ok == exact_ok;
-        if (!converted_ok || !exact_ok) continue;
-        const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
-        const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
-        max_excess = std::max({max_excess,
-                               std::abs(e[0] - f[0]) - HalfUlp(e[0]),
-                               std::abs(e[1] - f[1]) - HalfUlp(e[1])});
-        max_flow = std::max({max_flow, std::abs(e[0]), std::abs(e[1])});
+  const DepthProjectionResult projected =
+      ProjectDepthMap(rig.Left(), depth, DepthKind::kPlanarZ, rig.Right());
+  const StereoResult exact =
+      StereoDisparity(scene, rig, StereoReference::kLeft);
+  double max_from_stored = 0.0;
+  double max_exact_excess = 0.0;
+  double min_d = 1e9;
+  double max_d = 0.0;
+  int both = 0;
+  int agree = 0;
+  for (int y = 0; y < depth.rows; ++y) {
+    for (int x = 0; x < depth.cols; ++x) {
+      const bool converted_ok = sample.flow.valid.at<uint8_t>(y, x) == kValid;
+      // Rule: SceneFlow disparity is dense; every pixel whose point is in
+      // front of the right camera is valid (in view, out of view or
+      // occluded alike).
+      const bool exact_ok =
+          testing::HitsSurface(exact.status.at<uint8_t>(y, x));
+      agree += converted_ok == exact_ok;
+      const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
+      if (converted_ok &&
+          projected.status.at<uint8_t>(y, x) ==
+              static_cast<uint8_t>(CorrespondenceStatus::kValid)) {
+        ++both;
+        const cv::Vec2d p = projected.flow.at<cv::Vec2d>(y, x);
+        max_from_stored = std::max(
+            {max_from_stored, std::abs(p[0] - f[0]), std::abs(p[1] - f[1])});
+      }
+      if (converted_ok && exact_ok) {
+        const double exact_u = exact.correspondence.flow.at<cv::Vec2d>(y, x)[0];
+        max_exact_excess = std::max(
+            max_exact_excess, std::abs(exact_u - f[0]) - HalfUlp(exact_u));
+        min_d = std::min(min_d, -exact_u);
+        max_d = std::max(max_d, -exact_u);
       }
     }
-    std::printf("flow right 0007->0006: max |flow| %.1f px\n", max_flow);
-    EXPECT_LE(max_excess, 1e-12);
-    EXPECT_EQ(agree, exact.flow.rows * exact.flow.cols);
-    EXPECT_GT(max_flow, 1.0);  // the camera moves
-    ++checked_geometry;
   }
-  EXPECT_EQ(checked_geometry, 2u);
+  std::printf(
+      "stereo 0007 l2r: d in [%.1f, %.1f] px, %d px compared, max "
+      "error vs stored %.3g px\n",
+      min_d,
+      max_d,
+      both,
+      max_from_stored);
+  EXPECT_GT(both, depth.rows * depth.cols / 2);
+  EXPECT_LE(max_from_stored, 1e-4);
+  EXPECT_LE(max_exact_excess, 1e-12);
+  EXPECT_EQ(agree, depth.rows * depth.cols);
+  // Realistic FlyingThings3D disparities (the real sample: 1.2-130 px).
+  EXPECT_GT(min_d, 10.0);
+  EXPECT_LT(max_d, 250.0);
+}
+
+// Flow against the exact geometry (Correspondence before float32 storage)
+// within half an ulp of the value.
+TEST_F(SceneFlowSynth, FlowMatchesRayCastGeometry) {
+  const auto source = FlyingThings3DReader().Open(Options(*things_));
+  const Scene scene = MakeSynthScene(0);
+  // Right camera, into the past: frame 0007 -> 0006 (poses 2 -> 1).
+  const size_t index =
+      IndexOf(*source, "flyingthings3d_train_a_0000_clean_right_0007_0006");
+  const Sample sample = source->Convert(index);
+  const RayCastCamera camera0 = SynthRig(2).Right();
+  const RayCastCamera camera1 = SynthRig(1).Right();
+  const CorrespondenceResult exact = Correspondence(scene, camera0, camera1);
+  double max_excess = 0.0;
+  double max_flow = 0.0;
+  int agree = 0;
+  for (int y = 0; y < exact.flow.rows; ++y) {
+    for (int x = 0; x < exact.flow.cols; ++x) {
+      const bool converted_ok = sample.flow.valid.at<uint8_t>(y, x) == kValid;
+      const bool exact_ok =
+          testing::HitsSurface(exact.status.at<uint8_t>(y, x));
+      agree += converted_ok == exact_ok;
+      if (!converted_ok || !exact_ok) continue;
+      const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
+      const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
+      max_excess = std::max({max_excess,
+                             std::abs(e[0] - f[0]) - HalfUlp(e[0]),
+                             std::abs(e[1] - f[1]) - HalfUlp(e[1])});
+      max_flow = std::max({max_flow, std::abs(e[0]), std::abs(e[1])});
+    }
+  }
+  std::printf("flow right 0007->0006: max |flow| %.1f px\n", max_flow);
+  EXPECT_LE(max_excess, 1e-12);
+  EXPECT_EQ(agree, exact.flow.rows * exact.flow.cols);
+  EXPECT_GT(max_flow, 1.0);  // the camera moves
 }
 
 // camera_data.txt parsed here by stream extraction (not formats/

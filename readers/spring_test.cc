@@ -82,6 +82,91 @@ StereoRig ShiftedImageRig(int frame) {
           0.065};
 }
 
+// Pixels where a converted sample breaks the authors' rule applied to their
+// [::2, ::2] subsample `stored` of the GT: stereo (-d, 0) / (+d, 0), valid
+// iff finite, 0 <= d < 1000; flow copied, valid iff finite and |.| < 1000.
+int SubsampleMismatches(const Sample& sample,
+                        const cv::Mat& stored,
+                        bool stereo,
+                        bool left) {
+  int mismatches = 0;
+  for (int y = 0; y < kHeight; ++y) {
+    for (int x = 0; x < kWidth; ++x) {
+      const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
+      const bool ok = sample.flow.valid.at<uint8_t>(y, x) == kValid;
+      cv::Vec2f expected;
+      bool expected_ok;
+      if (stereo) {
+        const float d = stored.at<float>(y, x);
+        expected_ok = std::isfinite(d) && d >= 0.0f && d < 1000.0f;
+        expected = cv::Vec2f(left ? -d : d, 0.0f);
+      } else {
+        expected = stored.at<cv::Vec2f>(y, x);
+        expected_ok =
+            std::isfinite(expected[0]) && std::isfinite(expected[1]) &&
+            std::abs(expected[0]) < 1000.0f && std::abs(expected[1]) < 1000.0f;
+      }
+      if (ok != expected_ok) ++mismatches;
+      if (ok && expected_ok && f != expected) ++mismatches;
+    }
+  }
+  return mismatches;
+}
+
+// A converted sample against the exact flow of the shifted rigs: where the
+// ray hits the scene the GT is dense, so every such pixel must be valid.
+struct GeometryAgreement {
+  double max_error = 0.0;  // over valid pixels whose ray hits
+  int compared = 0;
+  int hit_but_invalid = 0;
+  int sky = 0;  // rays that hit nothing
+};
+
+GeometryAgreement CompareWithExactGeometry(const Sample& sample,
+                                           const Scene& scene,
+                                           bool stereo,
+                                           bool left,
+                                           int frame0,
+                                           int frame1) {
+  const StereoRig rig0 = ShiftedImageRig(frame0);
+  const StereoRig rig1 = ShiftedImageRig(frame1);
+  const CorrespondenceResult exact =
+      stereo ? StereoDisparity(
+                   scene,
+                   rig0,
+                   left ? StereoReference::kLeft : StereoReference::kRight)
+                   .correspondence
+             : Correspondence(scene,
+                              left ? rig0.Left() : rig0.Right(),
+                              left ? rig1.Left() : rig1.Right());
+  GeometryAgreement agreement;
+  for (int y = 0; y < kHeight; ++y) {
+    for (int x = 0; x < kWidth; ++x) {
+      const bool ok = sample.flow.valid.at<uint8_t>(y, x) == kValid;
+      const uint8_t status = exact.status.at<uint8_t>(y, x);
+      if (static_cast<CorrespondenceStatus>(status) ==
+          CorrespondenceStatus::kNoDepth) {
+        ++agreement.sky;
+        if (stereo && ok) {
+          // Sky: d = 0 stored, valid zero flow.
+          EXPECT_EQ(sample.flow.flow.at<cv::Vec2f>(y, x)[0], 0.0f);
+        }
+      }
+      if (!testing::HitsSurface(status)) continue;
+      if (!ok) {
+        ++agreement.hit_but_invalid;
+        continue;
+      }
+      ++agreement.compared;
+      const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
+      const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
+      agreement.max_error = std::max(
+          {agreement.max_error, std::abs(f[0] - e[0]), std::abs(f[1] - e[1])});
+    }
+  }
+  return agreement;
+}
+
 // Synth (1 scene x 3 frames, 160x120 images, 320x240 GT): 8 flow + 6 stereo
 // samples. Each converted field equals the authors' [::2, ::2] of the stored
 // 2x GT bit for bit (h5py + numpy in a subprocess), sky (d = 0) included as
@@ -128,81 +213,22 @@ TEST(Spring, SynthConvertsToTheAuthorsSubsampleAndTheExactGeometry) {
       const cv::Mat stored = ReadSubsample(
           root / planned.source_paths[2], kHeight, kWidth, stereo ? 1 : 2);
       ASSERT_FALSE(stored.empty()) << planned.source_paths[2];
-      int mismatches = 0;
-      for (int y = 0; y < kHeight; ++y) {
-        for (int x = 0; x < kWidth; ++x) {
-          const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
-          const bool ok = sample.flow.valid.at<uint8_t>(y, x) == kValid;
-          cv::Vec2f expected;
-          bool expected_ok;
-          if (stereo) {
-            const float d = stored.at<float>(y, x);
-            expected_ok = std::isfinite(d) && d >= 0.0f && d < 1000.0f;
-            expected = cv::Vec2f(left ? -d : d, 0.0f);
-          } else {
-            expected = stored.at<cv::Vec2f>(y, x);
-            expected_ok = std::isfinite(expected[0]) &&
-                          std::isfinite(expected[1]) &&
-                          std::abs(expected[0]) < 1000.0f &&
-                          std::abs(expected[1]) < 1000.0f;
-          }
-          if (ok != expected_ok) ++mismatches;
-          if (ok && expected_ok && f != expected) ++mismatches;
-        }
-      }
+      const int mismatches = SubsampleMismatches(sample, stored, stereo, left);
       EXPECT_EQ(mismatches, 0) << planned.key;
     }
 
     // Exact geometry at the centre of GT pixel (2x, 2y).
-    const StereoRig rig0 = ShiftedImageRig(frame0);
-    const StereoRig rig1 = ShiftedImageRig(frame1);
-    CorrespondenceResult exact;
-    if (stereo) {
-      exact = StereoDisparity(
-                  scene,
-                  rig0,
-                  left ? StereoReference::kLeft : StereoReference::kRight)
-                  .correspondence;
-    } else {
-      exact = Correspondence(scene,
-                             left ? rig0.Left() : rig0.Right(),
-                             left ? rig1.Left() : rig1.Right());
-    }
-    double max_error = 0.0;
-    int compared = 0, hit_but_invalid = 0, sky = 0;
-    for (int y = 0; y < kHeight; ++y) {
-      for (int x = 0; x < kWidth; ++x) {
-        const bool ok = sample.flow.valid.at<uint8_t>(y, x) == kValid;
-        const uint8_t status = exact.status.at<uint8_t>(y, x);
-        if (static_cast<CorrespondenceStatus>(status) ==
-            CorrespondenceStatus::kNoDepth) {
-          ++sky;
-          if (stereo && ok) {
-            // Sky: d = 0 stored, valid zero flow.
-            EXPECT_EQ(sample.flow.flow.at<cv::Vec2f>(y, x)[0], 0.0f);
-          }
-        }
-        if (!testing::HitsSurface(status)) continue;
-        if (!ok) {
-          ++hit_but_invalid;
-          continue;
-        }
-        ++compared;
-        const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
-        const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
-        max_error =
-            std::max({max_error, std::abs(f[0] - e[0]), std::abs(f[1] - e[1])});
-      }
-    }
-    EXPECT_EQ(hit_but_invalid, 0) << planned.key;
-    EXPECT_GT(compared, kWidth * kHeight / 2) << planned.key;
-    EXPECT_LE(max_error, 1e-4) << planned.key;
+    const GeometryAgreement geometry =
+        CompareWithExactGeometry(sample, scene, stereo, left, frame0, frame1);
+    EXPECT_EQ(geometry.hit_but_invalid, 0) << planned.key;
+    EXPECT_GT(geometry.compared, kWidth * kHeight / 2) << planned.key;
+    EXPECT_LE(geometry.max_error, 1e-4) << planned.key;
     if (i == 0) {
       std::printf("%s: %d px compared, max |error| %.2e px, %d sky px\n",
                   planned.key.c_str(),
-                  compared,
-                  max_error,
-                  sky);
+                  geometry.compared,
+                  geometry.max_error,
+                  geometry.sky);
     }
   }
   EXPECT_EQ(flow_samples, 8);
