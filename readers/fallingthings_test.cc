@@ -40,6 +40,19 @@ StereoRig SynthRig(int sequence, int frames, int frame) {
       0.06};
 }
 
+// FAT's depth PNG decoded here: 0.1 mm per code; 0 (no hit) and 65535
+// (saturated) are no measurement, 0 m.
+cv::Mat DepthInMetres(const cv::Mat& raw) {
+  cv::Mat depth(raw.size(), CV_64FC1);
+  for (int y = 0; y < raw.rows; ++y) {
+    for (int x = 0; x < raw.cols; ++x) {
+      const uint16_t code = raw.at<uint16_t>(y, x);
+      depth.at<double>(y, x) = code == 0 || code == 65535 ? 0.0 : code * 1e-4;
+    }
+  }
+  return depth;
+}
+
 TEST(FallingThings, SynthConvertsToTheStoredAndTheExactGeometry) {
   const fs::path root = SynthRoot();
   const auto source = Open(root);
@@ -63,13 +76,7 @@ TEST(FallingThings, SynthConvertsToTheStoredAndTheExactGeometry) {
     const cv::Mat raw = cv::imread((root / planned.source_paths[2]).string(),
                                    cv::IMREAD_UNCHANGED);
     ASSERT_EQ(raw.type(), CV_16UC1);
-    cv::Mat depth(raw.size(), CV_64FC1);
-    for (int y = 0; y < raw.rows; ++y) {
-      for (int x = 0; x < raw.cols; ++x) {
-        const uint16_t code = raw.at<uint16_t>(y, x);
-        depth.at<double>(y, x) = code == 0 || code == 65535 ? 0.0 : code * 1e-4;
-      }
-    }
+    const cv::Mat depth = DepthInMetres(raw);
     // Ground truth from the stored values by the ray caster's own route
     // (unproject with the stored planar depth, project into the other view):
     // checks d = fx B / Z, the side of the baseline and the sign.

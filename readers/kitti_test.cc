@@ -251,12 +251,12 @@ TEST(Kitti, Synth2012ConvertsAndItsShardsHoldIt) {
   EXPECT_EQ(Open(k2012, root)->Describe(1).key, "kitti2012_occ_000000_10_l2r");
 }
 
-// Enumeration on a tree of copies (reads no pixels): keys, order, tasks,
-// passes, limit and rejected options.
-TEST(Kitti, EnumeratesPairsTasksAndPasses) {
+// TinyRoot with copies of its frame: 000003 with both tasks, 000007 with flow
+// only (no disparity), and a flow file under a name that is not ground
+// truth's (000000_11).
+fs::path TinyRootOfThreeFrames() {
   const fs::path root = TinyRoot();
   const fs::path training = root / "training";
-  // Frame 000007: flow only (no disparity), frame 000003: both.
   for (const char* folder : {"image_2", "image_3"}) {
     for (const char* frame : {"000003", "000007"}) {
       for (const char* suffix : {"_10.png", "_11.png"}) {
@@ -276,14 +276,22 @@ TEST(Kitti, EnumeratesPairsTasksAndPasses) {
   }
   fs::copy_file(training / "disp_occ_0" / "000000_10.png",
                 training / "disp_occ_0" / "000003_10.png");
+  return root;
+}
+
+// Enumeration on a tree of copies (reads no pixels): keys, order, tasks,
+// passes, limit and rejected options.
+TEST(Kitti, EnumeratesPairsTasksAndPasses) {
+  const fs::path root = TinyRootOfThreeFrames();
+  const fs::path training = root / "training";
   const auto all = Open(k2015, root);
   ASSERT_EQ(all->NumSamples(), 5u);
-  const char* keys[] = {"kitti2015_occ_000000_10_11",
-                        "kitti2015_occ_000000_10_l2r",
-                        "kitti2015_occ_000003_10_11",
-                        "kitti2015_occ_000003_10_l2r",
-                        "kitti2015_occ_000007_10_11"};
-  for (size_t i = 0; i < 5; ++i) EXPECT_EQ(all->Describe(i).key, keys[i]);
+  EXPECT_EQ(testing::KeysOf(*all),
+            (std::vector<std::string>{"kitti2015_occ_000000_10_11",
+                                      "kitti2015_occ_000000_10_l2r",
+                                      "kitti2015_occ_000003_10_11",
+                                      "kitti2015_occ_000003_10_l2r",
+                                      "kitti2015_occ_000007_10_11"}));
   const PlannedSample flow = all->Describe(2), stereo = all->Describe(3);
   EXPECT_EQ(flow.task, TaskKind::kFlow);
   EXPECT_EQ(flow.source_paths,
@@ -424,6 +432,39 @@ TEST(Kitti, CalibrationIsOptionalAndCheckedWhenPresent) {
       [&] { source->Convert(1); }, "000000.txt", "has no 'P_rect_03' row");
 }
 
+// Pixels where `sample` differs from the devkit's decode of the stored PNG
+// `raw` (flow: u = (R - 2^15) / 64, v = (G - 2^15) / 64, valid = B > 0;
+// disparity: u = -raw / 256, valid = raw > 0); `valid` counts the valid.
+int DevkitMismatches(const Sample& sample,
+                     const cv::Mat& raw,
+                     bool disparity,
+                     int* valid) {
+  int mismatches = 0;
+  for (int y = 0; y < raw.rows; ++y) {
+    for (int x = 0; x < raw.cols; ++x) {
+      float u = 0.0f, v = 0.0f;
+      bool ok;
+      if (disparity) {
+        const uint16_t code = raw.at<uint16_t>(y, x);
+        ok = code > 0;
+        if (ok) u = -static_cast<float>(code) / 256.0f;
+      } else {
+        const cv::Vec3w bgr = raw.at<cv::Vec3w>(y, x);
+        ok = bgr[0] > 0;
+        if (ok) {
+          u = (static_cast<float>(bgr[2]) - 32768.0f) / 64.0f;
+          v = (static_cast<float>(bgr[1]) - 32768.0f) / 64.0f;
+        }
+      }
+      const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
+      const bool converted = sample.flow.valid.at<uint8_t>(y, x) == kValid;
+      if (converted != ok || f[0] != u || f[1] != v) ++mismatches;
+      *valid += ok;
+    }
+  }
+  return mismatches;
+}
+
 // The real KITTI 2015 files of ../shared/realdata, laid out natively: pair
 // 000000 (flow, from OpticalFlowToolkit's example, filed as flow_occ) and
 // frame 000046 (stereo). Values are checked bit-exactly against cv::imread
@@ -456,29 +497,8 @@ TEST(Kitti, RealSamplesConvertBitExactlyAndValidate) {
     const cv::Mat raw = cv::imread((root / planned.source_paths[2]).string(),
                                    cv::IMREAD_UNCHANGED);
     ASSERT_EQ(raw.size(), sample.flow.flow.size());
-    int mismatches = 0, valid = 0;
-    for (int y = 0; y < raw.rows; ++y) {
-      for (int x = 0; x < raw.cols; ++x) {
-        float u = 0.0f, v = 0.0f;
-        bool ok;
-        if (i == 1) {
-          const uint16_t code = raw.at<uint16_t>(y, x);
-          ok = code > 0;
-          if (ok) u = -static_cast<float>(code) / 256.0f;
-        } else {
-          const cv::Vec3w bgr = raw.at<cv::Vec3w>(y, x);
-          ok = bgr[0] > 0;
-          if (ok) {
-            u = (static_cast<float>(bgr[2]) - 32768.0f) / 64.0f;
-            v = (static_cast<float>(bgr[1]) - 32768.0f) / 64.0f;
-          }
-        }
-        const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
-        const bool converted = sample.flow.valid.at<uint8_t>(y, x) == kValid;
-        if (converted != ok || f[0] != u || f[1] != v) ++mismatches;
-        valid += ok;
-      }
-    }
+    int valid = 0;
+    const int mismatches = DevkitMismatches(sample, raw, i == 1, &valid);
     EXPECT_EQ(mismatches, 0);
     // SOURCES.md: 75453 valid flow pixels; 55068 non-zero disparities.
     EXPECT_EQ(valid, i == 0 ? 75453 : 55068);
