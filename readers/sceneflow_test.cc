@@ -458,6 +458,71 @@ std::map<int, std::pair<Rigid3d, Rigid3d>> CameraDataIndependently(
   return poses;
 }
 
+// Depth Z = factor * f B / d (f B = 1050) of a stored disparity map, NaN
+// where d is no measurement.
+cv::Mat DepthOfDisparity(const cv::Mat& disparity, double factor) {
+  cv::Mat depth(disparity.size(), CV_64FC1);
+  for (int y = 0; y < depth.rows; ++y) {
+    for (int x = 0; x < depth.cols; ++x) {
+      const double d = disparity.at<float>(y, x);
+      depth.at<double>(y, x) = std::isfinite(d) && d > 0
+                                   ? factor * 1050.0 / d
+                                   : std::numeric_limits<double>::quiet_NaN();
+    }
+  }
+  return depth;
+}
+
+// A posed sample against the projection of the stored depth (`stored`, and
+// the same with the depth scaled by 1 -+ 2^-23: `nearer`, `farther`) and the
+// exact correspondence, over its valid pixels.
+struct PosedAgreement {
+  double max_stored = 0.0;   // |flow - stored projection|
+  double max_exact = 0.0;    // |flow - exact| where exact is in view
+  double max_excess = -1.0;  // of that error over the propagated bound
+  int64_t valid = 0;
+  int64_t compared = 0;           // valid and exact in view
+  int64_t valid_unprojected = 0;  // valid where the projection is not
+};
+
+PosedAgreement ComparePosed(const Sample& sample,
+                            const DepthProjectionResult& stored,
+                            const DepthProjectionResult& nearer,
+                            const DepthProjectionResult& farther,
+                            const CorrespondenceResult& exact) {
+  PosedAgreement agreement;
+  for (int y = 0; y < exact.flow.rows; ++y) {
+    for (int x = 0; x < exact.flow.cols; ++x) {
+      if (sample.flow.valid.at<uint8_t>(y, x) != kValid) continue;
+      ++agreement.valid;
+      if (static_cast<CorrespondenceStatus>(stored.status.at<uint8_t>(y, x)) !=
+          CorrespondenceStatus::kValid) {
+        ++agreement.valid_unprojected;
+        continue;
+      }
+      const cv::Vec2f got = sample.flow.flow.at<cv::Vec2f>(y, x);
+      const cv::Vec2d want = stored.flow.at<cv::Vec2d>(y, x);
+      agreement.max_stored = std::max({agreement.max_stored,
+                                       std::abs(got[0] - want[0]),
+                                       std::abs(got[1] - want[1])});
+      if (static_cast<CorrespondenceStatus>(exact.status.at<uint8_t>(y, x)) !=
+          CorrespondenceStatus::kValid) {
+        continue;
+      }
+      ++agreement.compared;
+      const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
+      const double bound =
+          std::max(cv::norm(nearer.flow.at<cv::Vec2d>(y, x) - want),
+                   cv::norm(farther.flow.at<cv::Vec2d>(y, x) - want)) +
+          1e-4;
+      const double error = std::hypot(got[0] - e[0], got[1] - e[1]);
+      agreement.max_exact = std::max(agreement.max_exact, error);
+      agreement.max_excess = std::max(agreement.max_excess, error - bound);
+    }
+  }
+  return agreement;
+}
+
 // Posed pairs (one camera, frames chosen by pair selection, both
 // directions): flow from depth = 1050 / stored disparity + camera_data.txt
 // against the ray caster's projection of that depth (disparity parsed here)
@@ -501,17 +566,7 @@ TEST_F(SceneFlowSynth, PosedPairsMatchTheProjectionOfTheStoredDisparity) {
         testing::ParsePfmIndependently(*things_ / planned.source_paths[2]);
     ASSERT_FALSE(disparity.empty()) << planned.source_paths[2];
     auto depth_scaled = [&](double factor) {
-      cv::Mat depth(disparity.size(), CV_64FC1);
-      for (int y = 0; y < depth.rows; ++y) {
-        for (int x = 0; x < depth.cols; ++x) {
-          const double d = disparity.at<float>(y, x);
-          depth.at<double>(y, x) =
-              std::isfinite(d) && d > 0
-                  ? factor * 1050.0 / d
-                  : std::numeric_limits<double>::quiet_NaN();
-        }
-      }
-      return depth;
+      return DepthOfDisparity(disparity, factor);
     };
     const RayCastCamera camera0(camera, poses.at(f0).first);
     const RayCastCamera camera1(camera, poses.at(f1).first);
@@ -524,47 +579,21 @@ TEST_F(SceneFlowSynth, PosedPairsMatchTheProjectionOfTheStoredDisparity) {
         camera0, depth_scaled(1.0 + relative), DepthKind::kPlanarZ, camera1);
     const CorrespondenceResult exact =
         Correspondence(scene, SynthRig(f0 - 5).Left(), SynthRig(f1 - 5).Left());
-    double max_stored = 0.0, max_exact = 0.0, max_excess = -1.0;
-    int64_t valid = 0, compared = 0;
-    for (int y = 0; y < disparity.rows; ++y) {
-      for (int x = 0; x < disparity.cols; ++x) {
-        if (sample.flow.valid.at<uint8_t>(y, x) != kValid) continue;
-        ++valid;
-        ASSERT_EQ(
-            static_cast<CorrespondenceStatus>(stored.status.at<uint8_t>(y, x)),
-            CorrespondenceStatus::kValid)
-            << x << "," << y;
-        const cv::Vec2f got = sample.flow.flow.at<cv::Vec2f>(y, x);
-        const cv::Vec2d want = stored.flow.at<cv::Vec2d>(y, x);
-        max_stored = std::max({max_stored,
-                               std::abs(got[0] - want[0]),
-                               std::abs(got[1] - want[1])});
-        if (static_cast<CorrespondenceStatus>(exact.status.at<uint8_t>(y, x)) !=
-            CorrespondenceStatus::kValid) {
-          continue;
-        }
-        ++compared;
-        const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
-        const double bound =
-            std::max(cv::norm(nearer.flow.at<cv::Vec2d>(y, x) - want),
-                     cv::norm(farther.flow.at<cv::Vec2d>(y, x) - want)) +
-            1e-4;
-        const double error = std::hypot(got[0] - e[0], got[1] - e[1]);
-        max_exact = std::max(max_exact, error);
-        max_excess = std::max(max_excess, error - bound);
-      }
-    }
-    EXPECT_GT(valid, kSceneFlowWidth * kSceneFlowHeight / 3) << planned.key;
-    EXPECT_GT(compared, valid / 2) << planned.key;
-    EXPECT_LE(max_stored, 1e-4) << planned.key;
-    EXPECT_LE(max_excess, 0.0) << planned.key;
+    const PosedAgreement agreement =
+        ComparePosed(sample, stored, nearer, farther, exact);
+    EXPECT_EQ(agreement.valid_unprojected, 0) << planned.key;
+    EXPECT_GT(agreement.valid, kSceneFlowWidth * kSceneFlowHeight / 3)
+        << planned.key;
+    EXPECT_GT(agreement.compared, agreement.valid / 2) << planned.key;
+    EXPECT_LE(agreement.max_stored, 1e-4) << planned.key;
+    EXPECT_LE(agreement.max_excess, 0.0) << planned.key;
     std::printf(
         "%s: covisibility %.3f, max |error| %.3g px vs stored, %.3g "
         "px vs exact\n",
         planned.key.c_str(),
         sample.meta["covisibility"].get<double>(),
-        max_stored,
-        max_exact);
+        agreement.max_stored,
+        agreement.max_exact);
   }
 }
 
