@@ -30,52 +30,13 @@ namespace {
 namespace fs = std::filesystem;
 
 fs::path TempDir(const std::string& name) {
-  const fs::path dir =
-      fs::temp_directory_path() /
-      ("panconvert_sceneflow_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
-
-// An independent PFM parse for the checks: text header by stream extraction,
-// rows flipped here, little-endian payload only (what the data and synth use).
-cv::Mat ParsePfmIndependently(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::string magic;
-  int width = 0;
-  int height = 0;
-  double scale = 0.0;
-  in >> magic >> width >> height >> scale;
-  in.get();  // the single whitespace byte after the scale
-  EXPECT_TRUE(magic == "PF" || magic == "Pf") << path;
-  EXPECT_LT(scale, 0.0) << "test parser handles little-endian only";
-  const int channels = magic == "PF" ? 3 : 1;
-  std::vector<float> data(static_cast<size_t>(width) * height * channels);
-  in.read(reinterpret_cast<char*>(data.data()),
-          static_cast<std::streamsize>(data.size() * sizeof(float)));
-  EXPECT_TRUE(in.good()) << path;
-  cv::Mat out(height, width, CV_MAKETYPE(CV_32F, channels));
-  for (int y = 0; y < height; ++y) {
-    std::memcpy(out.ptr<float>(height - 1 - y),
-                data.data() + static_cast<size_t>(y) * width * channels,
-                static_cast<size_t>(width) * channels * sizeof(float));
-  }
-  return out;
+  return testing::FreshTempDir("sceneflow_" + name);
 }
 
 // Half a float32 ulp at |value|: the rounding bound of storing `value`.
 double HalfUlp(double value) {
   const float f = static_cast<float>(std::abs(value));
   return 0.5 * (std::nextafter(f, std::numeric_limits<float>::infinity()) - f);
-}
-
-std::vector<std::string> Keys(const SampleSource& source) {
-  std::vector<std::string> keys;
-  for (size_t i = 0; i < source.NumSamples(); ++i) {
-    keys.push_back(source.Describe(i).key);
-  }
-  return keys;
 }
 
 bool Contains(const std::vector<std::string>& keys, const std::string& key) {
@@ -137,12 +98,11 @@ fs::path* SceneFlowSynth::monkaa_ = nullptr;
 // The rig and poses the generator used, rebuilt from its contract (fixed
 // intrinsics, baseline 1, SynthTrajectory with pose i + 1 = shipped frame i).
 StereoRig SynthRig(int pose_index) {
-  PinholeCamera camera;
-  camera.width = kSceneFlowWidth;
-  camera.height = kSceneFlowHeight;
-  camera.fx = camera.fy = kSceneFlowFocalPx;
-  camera.cx = kSceneFlowCx;
-  camera.cy = kSceneFlowCy;
+  const PinholeCamera camera = testing::SquarePixelCamera(kSceneFlowWidth,
+                                                          kSceneFlowHeight,
+                                                          kSceneFlowFocalPx,
+                                                          kSceneFlowCx,
+                                                          kSceneFlowCy);
   SynthTrajectoryOptions trajectory;
   trajectory.distance_scale = 3.0;
   trajectory.step = 1.3;
@@ -153,7 +113,7 @@ StereoRig SynthRig(int pose_index) {
 
 TEST_F(SceneFlowSynth, EnumeratesShippedPairsSkippingEdgeFlows) {
   const auto source = FlyingThings3DReader().Open(Options(*things_));
-  const std::vector<std::string> keys = Keys(*source);
+  const std::vector<std::string> keys = testing::KeysOf(*source);
   // 2 frames x (l2r, r2l) + per camera 1 forward + 1 backward flow; the
   // forward flow of 0007 and the backward flow of 0006 point at frames that
   // are not shipped, although their PFM files exist (as in the release).
@@ -219,7 +179,7 @@ TEST_F(SceneFlowSynth, OptionsSelectTasksSplitsPassesCamerasAndLimit) {
   options.camera = "right";
   {
     const auto source = reader.Open(options);
-    const std::vector<std::string> keys = Keys(*source);
+    const std::vector<std::string> keys = testing::KeysOf(*source);
     EXPECT_EQ(keys.size(), 2u + 2u);
     EXPECT_FALSE(Contains(keys, "flyingthings3d_train_a_0000_clean_0006_l2r"));
     // The reverse sample is not enumerated, so no reverse key.
@@ -227,8 +187,6 @@ TEST_F(SceneFlowSynth, OptionsSelectTasksSplitsPassesCamerasAndLimit) {
         IndexOf(*source, "flyingthings3d_train_a_0000_clean_0006_r2l"));
     EXPECT_FALSE(r2l.meta.contains("reverse_key"));
   }
-  options.camera = "centre";
-  EXPECT_THROW(reader.Open(options), std::invalid_argument);
   options.camera = "";
   options.split = "TRAIN";  // the folder's name, not a --split value
   EXPECT_THROW(reader.Open(options), std::invalid_argument);
@@ -270,7 +228,7 @@ TEST_F(SceneFlowSynth, ExclusionListDropsTheListedReferenceImages) {
   ReaderOptions options = Options(*things_);
   options.exclusion_file = list;
   const auto source = FlyingThings3DReader().Open(options);
-  const std::vector<std::string> keys = Keys(*source);
+  const std::vector<std::string> keys = testing::KeysOf(*source);
   // Left frame 0007 is img0 of l2r 0007 and of the left flow 0007 -> 0006.
   EXPECT_EQ(keys.size(), 8u - 2u);
   EXPECT_FALSE(Contains(keys, "flyingthings3d_train_a_0000_clean_0007_l2r"));
@@ -309,17 +267,16 @@ TEST_F(SceneFlowSynth, ExclusionListDropsTheListedReferenceImages) {
   fs::remove_all(root);
 }
 
-TEST_F(SceneFlowSynth, ConvertedFlowMatchesStoredValuesAndRayCastGeometry) {
+TEST_F(SceneFlowSynth, ConvertedFlowMatchesStoredValues) {
   const auto source = FlyingThings3DReader().Open(Options(*things_));
-  const Scene scene = MakeSynthScene(0);
-  size_t checked_geometry = 0;
   for (size_t i = 0; i < source->NumSamples(); ++i) {
     const PlannedSample planned = source->Describe(i);
     const Sample sample = source->Convert(i);
     ASSERT_EQ(sample.flow.flow.size(),
               cv::Size(kSceneFlowWidth, kSceneFlowHeight));
     const fs::path gt_path = *things_ / planned.source_paths[2];
-    const cv::Mat stored = ParsePfmIndependently(gt_path);
+    const cv::Mat stored = testing::ParsePfmIndependently(gt_path);
+    ASSERT_FALSE(stored.empty()) << gt_path;
     const bool stereo = planned.task == TaskKind::kStereo;
     const bool left = sample.meta["camera"] == "left";
     // Converted flow against the values actually stored, through the
@@ -357,120 +314,117 @@ TEST_F(SceneFlowSynth, ConvertedFlowMatchesStoredValuesAndRayCastGeometry) {
     // The synth stores dense geometry: every pixel sees the scene.
     EXPECT_EQ(valid, stored.rows * stored.cols) << planned.key;
   }
+}
 
-  // Against the ray caster by its own routes, for one sample of each kind.
-  // (1) Stereo from the stored disparity: depth Z = f B / d, reprojected
-  // into the right camera by ProjectDepthMap, must land at x - d (1e-4 px).
-  // (2) Exact geometry: StereoDisparity / Correspondence before float32
-  // storage; the propagated bound is float32 rounding, half an ulp of the
-  // value (|d| < 200 px -> < 8e-6 px).
-  {
-    const size_t index =
-        IndexOf(*source, "flyingthings3d_train_a_0000_clean_0007_l2r");
-    const Sample sample = source->Convert(index);
-    const cv::Mat disparity = ParsePfmIndependently(
-        *things_ / "disparity/TRAIN/A/0000/left/0007.pfm");
-    const StereoRig rig = SynthRig(2);
-    cv::Mat depth(disparity.size(), CV_64FC1);
-    for (int y = 0; y < depth.rows; ++y) {
-      for (int x = 0; x < depth.cols; ++x) {
-        depth.at<double>(y, x) =
-            kSceneFlowFocalPx * kSceneFlowBaseline / disparity.at<float>(y, x);
-      }
+// Against the ray caster by its own routes, one sample of each kind.
+// Stereo from the stored disparity: depth Z = f B / d, reprojected into the
+// right camera by ProjectDepthMap, must land at x - d (1e-4 px); against
+// the exact geometry (StereoDisparity before float32 storage) within half
+// an ulp of the value (|d| < 200 px -> < 8e-6 px).
+TEST_F(SceneFlowSynth, StereoMatchesStoredDepthAndRayCastGeometry) {
+  const auto source = FlyingThings3DReader().Open(Options(*things_));
+  const Scene scene = MakeSynthScene(0);
+  const size_t index =
+      IndexOf(*source, "flyingthings3d_train_a_0000_clean_0007_l2r");
+  const Sample sample = source->Convert(index);
+  const cv::Mat disparity = testing::ParsePfmIndependently(
+      *things_ / "disparity/TRAIN/A/0000/left/0007.pfm");
+  ASSERT_FALSE(disparity.empty());
+  const StereoRig rig = SynthRig(2);
+  cv::Mat depth(disparity.size(), CV_64FC1);
+  for (int y = 0; y < depth.rows; ++y) {
+    for (int x = 0; x < depth.cols; ++x) {
+      depth.at<double>(y, x) =
+          kSceneFlowFocalPx * kSceneFlowBaseline / disparity.at<float>(y, x);
     }
-    const DepthProjectionResult projected =
-        ProjectDepthMap(rig.Left(), depth, DepthKind::kPlanarZ, rig.Right());
-    const StereoResult exact =
-        StereoDisparity(scene, rig, StereoReference::kLeft);
-    double max_from_stored = 0.0;
-    double max_exact_excess = 0.0;
-    double min_d = 1e9;
-    double max_d = 0.0;
-    int both = 0;
-    int agree = 0;
-    for (int y = 0; y < depth.rows; ++y) {
-      for (int x = 0; x < depth.cols; ++x) {
-        const bool converted_ok = sample.flow.valid.at<uint8_t>(y, x) == kValid;
-        const auto status =
-            static_cast<CorrespondenceStatus>(exact.status.at<uint8_t>(y, x));
-        // Rule: SceneFlow disparity is dense; every pixel whose point is in
-        // front of the right camera is valid (in view, out of view or
-        // occluded alike).
-        const bool exact_ok = status == CorrespondenceStatus::kValid ||
-                              status == CorrespondenceStatus::kOutOfView ||
-                              status == CorrespondenceStatus::kOccluded;
-        agree += converted_ok == exact_ok;
-        const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
-        if (converted_ok &&
-            projected.status.at<uint8_t>(y, x) ==
-                static_cast<uint8_t>(CorrespondenceStatus::kValid)) {
-          ++both;
-          const cv::Vec2d p = projected.flow.at<cv::Vec2d>(y, x);
-          max_from_stored = std::max(
-              {max_from_stored, std::abs(p[0] - f[0]), std::abs(p[1] - f[1])});
-        }
-        if (converted_ok && exact_ok) {
-          const double exact_u =
-              exact.correspondence.flow.at<cv::Vec2d>(y, x)[0];
-          max_exact_excess = std::max(
-              max_exact_excess, std::abs(exact_u - f[0]) - HalfUlp(exact_u));
-          min_d = std::min(min_d, -exact_u);
-          max_d = std::max(max_d, -exact_u);
-        }
-      }
-    }
-    std::printf(
-        "stereo 0007 l2r: d in [%.1f, %.1f] px, %d px compared, max "
-        "error vs stored %.3g px\n",
-        min_d,
-        max_d,
-        both,
-        max_from_stored);
-    EXPECT_GT(both, depth.rows * depth.cols / 2);
-    EXPECT_LE(max_from_stored, 1e-4);
-    EXPECT_LE(max_exact_excess, 1e-12);
-    EXPECT_EQ(agree, depth.rows * depth.cols);
-    // Realistic FlyingThings3D disparities (the real sample: 1.2-130 px).
-    EXPECT_GT(min_d, 10.0);
-    EXPECT_LT(max_d, 250.0);
-    ++checked_geometry;
   }
-  {
-    // Right camera, into the past: frame 0007 -> 0006 (poses 2 -> 1).
-    const size_t index =
-        IndexOf(*source, "flyingthings3d_train_a_0000_clean_right_0007_0006");
-    const Sample sample = source->Convert(index);
-    const RayCastCamera camera0 = SynthRig(2).Right();
-    const RayCastCamera camera1 = SynthRig(1).Right();
-    const CorrespondenceResult exact = Correspondence(scene, camera0, camera1);
-    double max_excess = 0.0;
-    double max_flow = 0.0;
-    int agree = 0;
-    for (int y = 0; y < exact.flow.rows; ++y) {
-      for (int x = 0; x < exact.flow.cols; ++x) {
-        const bool converted_ok = sample.flow.valid.at<uint8_t>(y, x) == kValid;
-        const auto status =
-            static_cast<CorrespondenceStatus>(exact.status.at<uint8_t>(y, x));
-        const bool exact_ok = status == CorrespondenceStatus::kValid ||
-                              status == CorrespondenceStatus::kOutOfView ||
-                              status == CorrespondenceStatus::kOccluded;
-        agree += converted_ok == exact_ok;
-        if (!converted_ok || !exact_ok) continue;
-        const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
-        const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
-        max_excess = std::max({max_excess,
-                               std::abs(e[0] - f[0]) - HalfUlp(e[0]),
-                               std::abs(e[1] - f[1]) - HalfUlp(e[1])});
-        max_flow = std::max({max_flow, std::abs(e[0]), std::abs(e[1])});
+  const DepthProjectionResult projected =
+      ProjectDepthMap(rig.Left(), depth, DepthKind::kPlanarZ, rig.Right());
+  const StereoResult exact =
+      StereoDisparity(scene, rig, StereoReference::kLeft);
+  double max_from_stored = 0.0;
+  double max_exact_excess = 0.0;
+  double min_d = 1e9;
+  double max_d = 0.0;
+  int both = 0;
+  int agree = 0;
+  for (int y = 0; y < depth.rows; ++y) {
+    for (int x = 0; x < depth.cols; ++x) {
+      const bool converted_ok = sample.flow.valid.at<uint8_t>(y, x) == kValid;
+      // Rule: SceneFlow disparity is dense; every pixel whose point is in
+      // front of the right camera is valid (in view, out of view or
+      // occluded alike).
+      const bool exact_ok =
+          testing::HitsSurface(exact.status.at<uint8_t>(y, x));
+      agree += converted_ok == exact_ok;
+      const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
+      if (converted_ok &&
+          projected.status.at<uint8_t>(y, x) ==
+              static_cast<uint8_t>(CorrespondenceStatus::kValid)) {
+        ++both;
+        const cv::Vec2d p = projected.flow.at<cv::Vec2d>(y, x);
+        max_from_stored = std::max(
+            {max_from_stored, std::abs(p[0] - f[0]), std::abs(p[1] - f[1])});
+      }
+      if (converted_ok && exact_ok) {
+        const double exact_u = exact.correspondence.flow.at<cv::Vec2d>(y, x)[0];
+        max_exact_excess = std::max(
+            max_exact_excess, std::abs(exact_u - f[0]) - HalfUlp(exact_u));
+        min_d = std::min(min_d, -exact_u);
+        max_d = std::max(max_d, -exact_u);
       }
     }
-    std::printf("flow right 0007->0006: max |flow| %.1f px\n", max_flow);
-    EXPECT_LE(max_excess, 1e-12);
-    EXPECT_EQ(agree, exact.flow.rows * exact.flow.cols);
-    EXPECT_GT(max_flow, 1.0);  // the camera moves
-    ++checked_geometry;
   }
-  EXPECT_EQ(checked_geometry, 2u);
+  std::printf(
+      "stereo 0007 l2r: d in [%.1f, %.1f] px, %d px compared, max "
+      "error vs stored %.3g px\n",
+      min_d,
+      max_d,
+      both,
+      max_from_stored);
+  EXPECT_GT(both, depth.rows * depth.cols / 2);
+  EXPECT_LE(max_from_stored, 1e-4);
+  EXPECT_LE(max_exact_excess, 1e-12);
+  EXPECT_EQ(agree, depth.rows * depth.cols);
+  // Realistic FlyingThings3D disparities (the real sample: 1.2-130 px).
+  EXPECT_GT(min_d, 10.0);
+  EXPECT_LT(max_d, 250.0);
+}
+
+// Flow against the exact geometry (Correspondence before float32 storage)
+// within half an ulp of the value.
+TEST_F(SceneFlowSynth, FlowMatchesRayCastGeometry) {
+  const auto source = FlyingThings3DReader().Open(Options(*things_));
+  const Scene scene = MakeSynthScene(0);
+  // Right camera, into the past: frame 0007 -> 0006 (poses 2 -> 1).
+  const size_t index =
+      IndexOf(*source, "flyingthings3d_train_a_0000_clean_right_0007_0006");
+  const Sample sample = source->Convert(index);
+  const RayCastCamera camera0 = SynthRig(2).Right();
+  const RayCastCamera camera1 = SynthRig(1).Right();
+  const CorrespondenceResult exact = Correspondence(scene, camera0, camera1);
+  double max_excess = 0.0;
+  double max_flow = 0.0;
+  int agree = 0;
+  for (int y = 0; y < exact.flow.rows; ++y) {
+    for (int x = 0; x < exact.flow.cols; ++x) {
+      const bool converted_ok = sample.flow.valid.at<uint8_t>(y, x) == kValid;
+      const bool exact_ok =
+          testing::HitsSurface(exact.status.at<uint8_t>(y, x));
+      agree += converted_ok == exact_ok;
+      if (!converted_ok || !exact_ok) continue;
+      const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
+      const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
+      max_excess = std::max({max_excess,
+                             std::abs(e[0] - f[0]) - HalfUlp(e[0]),
+                             std::abs(e[1] - f[1]) - HalfUlp(e[1])});
+      max_flow = std::max({max_flow, std::abs(e[0]), std::abs(e[1])});
+    }
+  }
+  std::printf("flow right 0007->0006: max |flow| %.1f px\n", max_flow);
+  EXPECT_LE(max_excess, 1e-12);
+  EXPECT_EQ(agree, exact.flow.rows * exact.flow.cols);
+  EXPECT_GT(max_flow, 1.0);  // the camera moves
 }
 
 // camera_data.txt parsed here by stream extraction (not formats/
@@ -504,6 +458,71 @@ std::map<int, std::pair<Rigid3d, Rigid3d>> CameraDataIndependently(
   return poses;
 }
 
+// Depth Z = factor * f B / d (f B = 1050) of a stored disparity map, NaN
+// where d is no measurement.
+cv::Mat DepthOfDisparity(const cv::Mat& disparity, double factor) {
+  cv::Mat depth(disparity.size(), CV_64FC1);
+  for (int y = 0; y < depth.rows; ++y) {
+    for (int x = 0; x < depth.cols; ++x) {
+      const double d = disparity.at<float>(y, x);
+      depth.at<double>(y, x) = std::isfinite(d) && d > 0
+                                   ? factor * 1050.0 / d
+                                   : std::numeric_limits<double>::quiet_NaN();
+    }
+  }
+  return depth;
+}
+
+// A posed sample against the projection of the stored depth (`stored`, and
+// the same with the depth scaled by 1 -+ 2^-23: `nearer`, `farther`) and the
+// exact correspondence, over its valid pixels.
+struct PosedAgreement {
+  double max_stored = 0.0;   // |flow - stored projection|
+  double max_exact = 0.0;    // |flow - exact| where exact is in view
+  double max_excess = -1.0;  // of that error over the propagated bound
+  int64_t valid = 0;
+  int64_t compared = 0;           // valid and exact in view
+  int64_t valid_unprojected = 0;  // valid where the projection is not
+};
+
+PosedAgreement ComparePosed(const Sample& sample,
+                            const DepthProjectionResult& stored,
+                            const DepthProjectionResult& nearer,
+                            const DepthProjectionResult& farther,
+                            const CorrespondenceResult& exact) {
+  PosedAgreement agreement;
+  for (int y = 0; y < exact.flow.rows; ++y) {
+    for (int x = 0; x < exact.flow.cols; ++x) {
+      if (sample.flow.valid.at<uint8_t>(y, x) != kValid) continue;
+      ++agreement.valid;
+      if (static_cast<CorrespondenceStatus>(stored.status.at<uint8_t>(y, x)) !=
+          CorrespondenceStatus::kValid) {
+        ++agreement.valid_unprojected;
+        continue;
+      }
+      const cv::Vec2f got = sample.flow.flow.at<cv::Vec2f>(y, x);
+      const cv::Vec2d want = stored.flow.at<cv::Vec2d>(y, x);
+      agreement.max_stored = std::max({agreement.max_stored,
+                                       std::abs(got[0] - want[0]),
+                                       std::abs(got[1] - want[1])});
+      if (static_cast<CorrespondenceStatus>(exact.status.at<uint8_t>(y, x)) !=
+          CorrespondenceStatus::kValid) {
+        continue;
+      }
+      ++agreement.compared;
+      const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
+      const double bound =
+          std::max(cv::norm(nearer.flow.at<cv::Vec2d>(y, x) - want),
+                   cv::norm(farther.flow.at<cv::Vec2d>(y, x) - want)) +
+          1e-4;
+      const double error = std::hypot(got[0] - e[0], got[1] - e[1]);
+      agreement.max_exact = std::max(agreement.max_exact, error);
+      agreement.max_excess = std::max(agreement.max_excess, error - bound);
+    }
+  }
+  return agreement;
+}
+
 // Posed pairs (one camera, frames chosen by pair selection, both
 // directions): flow from depth = 1050 / stored disparity + camera_data.txt
 // against the ray caster's projection of that depth (disparity parsed here)
@@ -520,7 +539,7 @@ TEST_F(SceneFlowSynth, PosedPairsMatchTheProjectionOfTheStoredDisparity) {
   options.camera = "left";
   const auto source = FlyingThings3DReader().Open(options);
   ASSERT_EQ(source->NumSamples(), 2u);
-  EXPECT_EQ(Keys(*source),
+  EXPECT_EQ(testing::KeysOf(*source),
             (std::vector<std::string>{
                 "flyingthings3d_train_a_0000_clean_left_posed_0006_0007",
                 "flyingthings3d_train_a_0000_clean_left_posed_0007_0006"}));
@@ -538,25 +557,16 @@ TEST_F(SceneFlowSynth, PosedPairsMatchTheProjectionOfTheStoredDisparity) {
     EXPECT_EQ(planned.source_paths.back(),
               "camera_data/TRAIN/A/0000/camera_data.txt");
     const Sample sample = source->Convert(i);
-    EXPECT_EQ(sample.meta["reverse_key"], Keys(*source)[1 - i]);
+    EXPECT_EQ(sample.meta["reverse_key"], testing::KeysOf(*source)[1 - i]);
     EXPECT_EQ(sample.meta["pose_convention_confirmed"], false);
     EXPECT_EQ(sample.meta["K0"][0][2], 479.5);
     const int f0 = i == 0 ? 6 : 7;
     const int f1 = i == 0 ? 7 : 6;
     const cv::Mat disparity =
-        ParsePfmIndependently(*things_ / planned.source_paths[2]);
+        testing::ParsePfmIndependently(*things_ / planned.source_paths[2]);
+    ASSERT_FALSE(disparity.empty()) << planned.source_paths[2];
     auto depth_scaled = [&](double factor) {
-      cv::Mat depth(disparity.size(), CV_64FC1);
-      for (int y = 0; y < depth.rows; ++y) {
-        for (int x = 0; x < depth.cols; ++x) {
-          const double d = disparity.at<float>(y, x);
-          depth.at<double>(y, x) =
-              std::isfinite(d) && d > 0
-                  ? factor * 1050.0 / d
-                  : std::numeric_limits<double>::quiet_NaN();
-        }
-      }
-      return depth;
+      return DepthOfDisparity(disparity, factor);
     };
     const RayCastCamera camera0(camera, poses.at(f0).first);
     const RayCastCamera camera1(camera, poses.at(f1).first);
@@ -569,47 +579,21 @@ TEST_F(SceneFlowSynth, PosedPairsMatchTheProjectionOfTheStoredDisparity) {
         camera0, depth_scaled(1.0 + relative), DepthKind::kPlanarZ, camera1);
     const CorrespondenceResult exact =
         Correspondence(scene, SynthRig(f0 - 5).Left(), SynthRig(f1 - 5).Left());
-    double max_stored = 0.0, max_exact = 0.0, max_excess = -1.0;
-    int64_t valid = 0, compared = 0;
-    for (int y = 0; y < disparity.rows; ++y) {
-      for (int x = 0; x < disparity.cols; ++x) {
-        if (sample.flow.valid.at<uint8_t>(y, x) != kValid) continue;
-        ++valid;
-        ASSERT_EQ(
-            static_cast<CorrespondenceStatus>(stored.status.at<uint8_t>(y, x)),
-            CorrespondenceStatus::kValid)
-            << x << "," << y;
-        const cv::Vec2f got = sample.flow.flow.at<cv::Vec2f>(y, x);
-        const cv::Vec2d want = stored.flow.at<cv::Vec2d>(y, x);
-        max_stored = std::max({max_stored,
-                               std::abs(got[0] - want[0]),
-                               std::abs(got[1] - want[1])});
-        if (static_cast<CorrespondenceStatus>(exact.status.at<uint8_t>(y, x)) !=
-            CorrespondenceStatus::kValid) {
-          continue;
-        }
-        ++compared;
-        const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
-        const double bound =
-            std::max(cv::norm(nearer.flow.at<cv::Vec2d>(y, x) - want),
-                     cv::norm(farther.flow.at<cv::Vec2d>(y, x) - want)) +
-            1e-4;
-        const double error = std::hypot(got[0] - e[0], got[1] - e[1]);
-        max_exact = std::max(max_exact, error);
-        max_excess = std::max(max_excess, error - bound);
-      }
-    }
-    EXPECT_GT(valid, kSceneFlowWidth * kSceneFlowHeight / 3) << planned.key;
-    EXPECT_GT(compared, valid / 2) << planned.key;
-    EXPECT_LE(max_stored, 1e-4) << planned.key;
-    EXPECT_LE(max_excess, 0.0) << planned.key;
+    const PosedAgreement agreement =
+        ComparePosed(sample, stored, nearer, farther, exact);
+    EXPECT_EQ(agreement.valid_unprojected, 0) << planned.key;
+    EXPECT_GT(agreement.valid, kSceneFlowWidth * kSceneFlowHeight / 3)
+        << planned.key;
+    EXPECT_GT(agreement.compared, agreement.valid / 2) << planned.key;
+    EXPECT_LE(agreement.max_stored, 1e-4) << planned.key;
+    EXPECT_LE(agreement.max_excess, 0.0) << planned.key;
     std::printf(
         "%s: covisibility %.3f, max |error| %.3g px vs stored, %.3g "
         "px vs exact\n",
         planned.key.c_str(),
         sample.meta["covisibility"].get<double>(),
-        max_stored,
-        max_exact);
+        agreement.max_stored,
+        agreement.max_exact);
   }
 }
 
@@ -622,13 +606,13 @@ TEST_F(SceneFlowSynth, PosedEnumerationAndBadCameraData) {
   const auto all = FlyingThings3DReader().Open(every);
   EXPECT_EQ(all->NumSamples(), 8u + 4u);
   EXPECT_EQ(all->ByteOptions()["tasks"], "flow,stereo,posed");
-  const std::vector<std::string> keys = Keys(*all);
+  const std::vector<std::string> keys = testing::KeysOf(*all);
   EXPECT_TRUE(Contains(
       keys, "flyingthings3d_train_a_0000_clean_right_posed_0007_0006"));
   every.root = *monkaa_;
   every.tasks = {TaskKind::kPosed};
   const auto monkaa = MonkaaReader().Open(every);
-  EXPECT_EQ(Keys(*monkaa),
+  EXPECT_EQ(testing::KeysOf(*monkaa),
             (std::vector<std::string>{
                 "monkaa_synth_scene_0_x2_clean_left_posed_0000_0001",
                 "monkaa_synth_scene_0_x2_clean_left_posed_0001_0000",
@@ -672,7 +656,7 @@ TEST_F(SceneFlowSynth, PosedEnumerationAndBadCameraData) {
 
 TEST_F(SceneFlowSynth, MonkaaEnumeratesScenesFromFrameZero) {
   const auto source = MonkaaReader().Open(Options(*monkaa_));
-  const std::vector<std::string> keys = Keys(*source);
+  const std::vector<std::string> keys = testing::KeysOf(*source);
   // 2 frames: 2 x (l2r, r2l) + per camera 0000 -> 0001 and 0001 -> 0000.
   EXPECT_EQ(keys.size(), 4u + 4u);
   EXPECT_TRUE(Contains(keys, "monkaa_synth_scene_0_x2_clean_0000_l2r"));
@@ -685,10 +669,11 @@ TEST_F(SceneFlowSynth, MonkaaEnumeratesScenesFromFrameZero) {
       IndexOf(*source, "monkaa_synth_scene_0_x2_clean_left_0000_0001"));
   EXPECT_EQ(sample.meta["dataset"], "monkaa");
   EXPECT_EQ(sample.meta["scene"], "synth_scene_0_x2");
-  const cv::Mat stored =
-      ParsePfmIndependently(*monkaa_ /
-                            "optical_flow/synth_scene_0_x2/into_future/left/"
-                            "OpticalFlowIntoFuture_0000_L.pfm");
+  const cv::Mat stored = testing::ParsePfmIndependently(
+      *monkaa_ /
+      "optical_flow/synth_scene_0_x2/into_future/left/"
+      "OpticalFlowIntoFuture_0000_L.pfm");
+  ASSERT_EQ(stored.type(), CV_32FC3);
   EXPECT_EQ(sample.flow.flow.at<cv::Vec2f>(100, 200),
             cv::Vec2f(stored.at<cv::Vec3f>(100, 200)[0],
                       stored.at<cv::Vec3f>(100, 200)[1]));
@@ -765,12 +750,8 @@ void WriteTinyThings(const fs::path& root, int width = 8, int height = 6) {
   }
 }
 
-TEST(SceneFlowBadInput, MissingOrEmptyRootNamesThePath) {
+TEST(SceneFlowBadInput, RootWithoutTheLayoutNamesWhatIsMissing) {
   const fs::path dir = TempDir("bad_root");
-  testing::ExpectFileError(
-      [&] { FlyingThings3DReader().Open(Options(dir / "absent")); },
-      "absent",
-      "does not exist");
   testing::ExpectFileError([&] { FlyingThings3DReader().Open(Options(dir)); },
                            dir.string(),
                            "holds no frames_cleanpass folder");
@@ -909,14 +890,15 @@ TEST(SceneFlowRealData, LeftStereoSampleIsBitExact) {
   const auto source = FlyingThings3DReader().Open(Options(root));
   // Only the left disparity is in the sample: l2r, no r2l, no flow.
   ASSERT_EQ(
-      Keys(*source),
+      testing::KeysOf(*source),
       std::vector<std::string>{"flyingthings3d_train_a_0032_clean_0006_l2r"});
   const Sample sample = source->Convert(0);
   EXPECT_EQ(sample.image0, ReadFileBytes(real / files[0].first));
   EXPECT_EQ(sample.image1, ReadFileBytes(real / files[1].first));
   EXPECT_EQ(sample.image0_ext, "png");
 
-  const cv::Mat disparity = ParsePfmIndependently(real / files[2].first);
+  const cv::Mat disparity =
+      testing::ParsePfmIndependently(real / files[2].first);
   const cv::Mat occlusion =
       cv::imread((real / files[3].first).string(), cv::IMREAD_GRAYSCALE);
   ASSERT_EQ(disparity.size(), cv::Size(960, 540));

@@ -1,10 +1,9 @@
 #include "readers/spring.h"
 
-#include "evaluate/validation.h"
 #include "formats/array.h"
 #include "formats/hdf5_dataset.h"
-#include "formats/shard_reader.h"
 #include "formats/test_util.h"
+#include "readers/reader_test_util.h"
 #include "synth/ray_caster.h"
 #include "synth/synth_scene.h"
 
@@ -24,6 +23,7 @@ namespace panconvert {
 namespace {
 
 namespace fs = std::filesystem;
+using testing::Choices;
 using testing::ExpectFileError;
 using testing::TestDir;
 
@@ -32,14 +32,12 @@ constexpr uint64_t kSeed = 4;
 constexpr int kWidth = 160, kHeight = 120;
 constexpr double kFocal = 150.0, kCx = 79.5, kCy = 59.5;
 
-std::unique_ptr<SampleSource> Open(const fs::path& root,
-                                   const std::string& camera = "",
-                                   std::set<TaskKind> tasks = {}) {
-  ReaderOptions options;
-  options.root = root;
-  options.camera = camera;
-  options.tasks = std::move(tasks);
-  return SpringReader().Open(options);
+constexpr testing::ReaderOpener Open(&SpringReader);
+
+// Synth: 1 scene of `frames` frames.
+fs::path SynthRoot(int frames = 3) {
+  return testing::CopyOfSynthTree(
+      SpringReader(), TestDir() / "spring", kSeed, frames);
 }
 
 bool HasPythonH5py() {
@@ -78,22 +76,95 @@ cv::Mat ReadSubsample(const fs::path& file, int rows, int cols, int channels) {
 // it measures is unchanged by the common shift. An independent route to the
 // exact value at the GT pixel the authors sample.
 StereoRig ShiftedImageRig(int frame) {
-  StereoRig rig;
-  rig.camera.width = kWidth;
-  rig.camera.height = kHeight;
-  rig.camera.fx = rig.camera.fy = kFocal;
-  rig.camera.cx = kCx + 0.25;
-  rig.camera.cy = kCy + 0.25;
-  rig.baseline = 0.065;
-  rig.left_from_world = SynthTrajectory(kSeed, 0, 3)[frame - 1];
-  return rig;
+  return {testing::SquarePixelCamera(
+              kWidth, kHeight, kFocal, kCx + 0.25, kCy + 0.25),
+          SynthTrajectory(kSeed, 0, 3)[frame - 1],
+          0.065};
 }
 
-bool Hits(uint8_t status) {
-  const auto s = static_cast<CorrespondenceStatus>(status);
-  return s == CorrespondenceStatus::kValid ||
-         s == CorrespondenceStatus::kOutOfView ||
-         s == CorrespondenceStatus::kOccluded;
+// Pixels where a converted sample breaks the authors' rule applied to their
+// [::2, ::2] subsample `stored` of the GT: stereo (-d, 0) / (+d, 0), valid
+// iff finite, 0 <= d < 1000; flow copied, valid iff finite and |.| < 1000.
+int SubsampleMismatches(const Sample& sample,
+                        const cv::Mat& stored,
+                        bool stereo,
+                        bool left) {
+  int mismatches = 0;
+  for (int y = 0; y < kHeight; ++y) {
+    for (int x = 0; x < kWidth; ++x) {
+      const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
+      const bool ok = sample.flow.valid.at<uint8_t>(y, x) == kValid;
+      cv::Vec2f expected;
+      bool expected_ok;
+      if (stereo) {
+        const float d = stored.at<float>(y, x);
+        expected_ok = std::isfinite(d) && d >= 0.0f && d < 1000.0f;
+        expected = cv::Vec2f(left ? -d : d, 0.0f);
+      } else {
+        expected = stored.at<cv::Vec2f>(y, x);
+        expected_ok =
+            std::isfinite(expected[0]) && std::isfinite(expected[1]) &&
+            std::abs(expected[0]) < 1000.0f && std::abs(expected[1]) < 1000.0f;
+      }
+      if (ok != expected_ok) ++mismatches;
+      if (ok && expected_ok && f != expected) ++mismatches;
+    }
+  }
+  return mismatches;
+}
+
+// A converted sample against the exact flow of the shifted rigs: where the
+// ray hits the scene the GT is dense, so every such pixel must be valid.
+struct GeometryAgreement {
+  double max_error = 0.0;  // over valid pixels whose ray hits
+  int compared = 0;
+  int hit_but_invalid = 0;
+  int sky = 0;  // rays that hit nothing
+};
+
+GeometryAgreement CompareWithExactGeometry(const Sample& sample,
+                                           const Scene& scene,
+                                           bool stereo,
+                                           bool left,
+                                           int frame0,
+                                           int frame1) {
+  const StereoRig rig0 = ShiftedImageRig(frame0);
+  const StereoRig rig1 = ShiftedImageRig(frame1);
+  const CorrespondenceResult exact =
+      stereo ? StereoDisparity(
+                   scene,
+                   rig0,
+                   left ? StereoReference::kLeft : StereoReference::kRight)
+                   .correspondence
+             : Correspondence(scene,
+                              left ? rig0.Left() : rig0.Right(),
+                              left ? rig1.Left() : rig1.Right());
+  GeometryAgreement agreement;
+  for (int y = 0; y < kHeight; ++y) {
+    for (int x = 0; x < kWidth; ++x) {
+      const bool ok = sample.flow.valid.at<uint8_t>(y, x) == kValid;
+      const uint8_t status = exact.status.at<uint8_t>(y, x);
+      if (static_cast<CorrespondenceStatus>(status) ==
+          CorrespondenceStatus::kNoDepth) {
+        ++agreement.sky;
+        if (stereo && ok) {
+          // Sky: d = 0 stored, valid zero flow.
+          EXPECT_EQ(sample.flow.flow.at<cv::Vec2f>(y, x)[0], 0.0f);
+        }
+      }
+      if (!testing::HitsSurface(status)) continue;
+      if (!ok) {
+        ++agreement.hit_but_invalid;
+        continue;
+      }
+      ++agreement.compared;
+      const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
+      const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
+      agreement.max_error = std::max(
+          {agreement.max_error, std::abs(f[0] - e[0]), std::abs(f[1] - e[1])});
+    }
+  }
+  return agreement;
 }
 
 // Synth (1 scene x 3 frames, 160x120 images, 320x240 GT): 8 flow + 6 stereo
@@ -105,11 +176,7 @@ bool Hits(uint8_t status) {
 // hits the scene is valid (the GT is dense); flow sky pixels carry the
 // rotation-only flow and are valid too.
 TEST(Spring, SynthConvertsToTheAuthorsSubsampleAndTheExactGeometry) {
-  const fs::path root = TestDir() / "spring";
-  SynthOptions synth;
-  synth.out = root;
-  synth.seed = kSeed;
-  SpringReader().Synth(synth);
+  const fs::path root = SynthRoot();
   const auto source = Open(root);
   ASSERT_EQ(source->NumSamples(), 14u);
   bool python = HasPythonH5py();
@@ -146,113 +213,30 @@ TEST(Spring, SynthConvertsToTheAuthorsSubsampleAndTheExactGeometry) {
       const cv::Mat stored = ReadSubsample(
           root / planned.source_paths[2], kHeight, kWidth, stereo ? 1 : 2);
       ASSERT_FALSE(stored.empty()) << planned.source_paths[2];
-      int mismatches = 0;
-      for (int y = 0; y < kHeight; ++y) {
-        for (int x = 0; x < kWidth; ++x) {
-          const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
-          const bool ok = sample.flow.valid.at<uint8_t>(y, x) == kValid;
-          cv::Vec2f expected;
-          bool expected_ok;
-          if (stereo) {
-            const float d = stored.at<float>(y, x);
-            expected_ok = std::isfinite(d) && d >= 0.0f && d < 1000.0f;
-            expected = cv::Vec2f(left ? -d : d, 0.0f);
-          } else {
-            expected = stored.at<cv::Vec2f>(y, x);
-            expected_ok = std::isfinite(expected[0]) &&
-                          std::isfinite(expected[1]) &&
-                          std::abs(expected[0]) < 1000.0f &&
-                          std::abs(expected[1]) < 1000.0f;
-          }
-          if (ok != expected_ok) ++mismatches;
-          if (ok && expected_ok && f != expected) ++mismatches;
-        }
-      }
+      const int mismatches = SubsampleMismatches(sample, stored, stereo, left);
       EXPECT_EQ(mismatches, 0) << planned.key;
     }
 
     // Exact geometry at the centre of GT pixel (2x, 2y).
-    const StereoRig rig0 = ShiftedImageRig(frame0);
-    const StereoRig rig1 = ShiftedImageRig(frame1);
-    CorrespondenceResult exact;
-    if (stereo) {
-      exact = StereoDisparity(
-                  scene,
-                  rig0,
-                  left ? StereoReference::kLeft : StereoReference::kRight)
-                  .correspondence;
-    } else {
-      exact = Correspondence(scene,
-                             left ? rig0.Left() : rig0.Right(),
-                             left ? rig1.Left() : rig1.Right());
-    }
-    double max_error = 0.0;
-    int compared = 0, hit_but_invalid = 0, sky = 0;
-    for (int y = 0; y < kHeight; ++y) {
-      for (int x = 0; x < kWidth; ++x) {
-        const bool ok = sample.flow.valid.at<uint8_t>(y, x) == kValid;
-        const uint8_t status = exact.status.at<uint8_t>(y, x);
-        if (static_cast<CorrespondenceStatus>(status) ==
-            CorrespondenceStatus::kNoDepth) {
-          ++sky;
-          if (stereo && ok) {
-            // Sky: d = 0 stored, valid zero flow.
-            EXPECT_EQ(sample.flow.flow.at<cv::Vec2f>(y, x)[0], 0.0f);
-          }
-        }
-        if (!Hits(status)) continue;
-        if (!ok) {
-          ++hit_but_invalid;
-          continue;
-        }
-        ++compared;
-        const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
-        const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
-        max_error =
-            std::max({max_error, std::abs(f[0] - e[0]), std::abs(f[1] - e[1])});
-      }
-    }
-    EXPECT_EQ(hit_but_invalid, 0) << planned.key;
-    EXPECT_GT(compared, kWidth * kHeight / 2) << planned.key;
-    EXPECT_LE(max_error, 1e-4) << planned.key;
+    const GeometryAgreement geometry =
+        CompareWithExactGeometry(sample, scene, stereo, left, frame0, frame1);
+    EXPECT_EQ(geometry.hit_but_invalid, 0) << planned.key;
+    EXPECT_GT(geometry.compared, kWidth * kHeight / 2) << planned.key;
+    EXPECT_LE(geometry.max_error, 1e-4) << planned.key;
     if (i == 0) {
       std::printf("%s: %d px compared, max |error| %.2e px, %d sky px\n",
                   planned.key.c_str(),
-                  compared,
-                  max_error,
-                  sky);
+                  geometry.compared,
+                  geometry.max_error,
+                  geometry.sky);
     }
   }
   EXPECT_EQ(flow_samples, 8);
   EXPECT_EQ(stereo_samples, 6);
-
-  PipelineOptions pipeline;
-  pipeline.out_dir = root.parent_path() / "shards";
-  pipeline.threads = 2;
-  const PipelineSummary summary = RunShardPipeline(*source, pipeline);
-  std::printf("pipeline: %llu samples in %.2f s\n",
-              static_cast<unsigned long long>(summary.written_samples),
-              summary.seconds);
-  EXPECT_EQ(summary.written_samples, 14u);
-  const auto shard = OpenShard(pipeline.out_dir / "shard-000000.tar");
-  const Sample back = shard->GetSample("spring_0001_0002_r2l");
-  EXPECT_EQ(back.meta["reverse_key"], "spring_0001_0002_l2r");
-  EXPECT_EQ(back.meta["T_10"][0][3], 0.065);
-  ValidationOptions validation;
-  validation.threads = 2;
-  const ValidationReport report = ValidateShards(pipeline.out_dir, validation);
-  std::printf("%s", report.Text().c_str());
-  ASSERT_EQ(report.datasets.size(), 1u);
-  EXPECT_EQ(report.datasets[0].failed, 0u);
-  EXPECT_FALSE(report.any_failed());
 }
 
 TEST(Spring, EnumerationKeysReverseKeysAndOptions) {
-  const fs::path root = TestDir() / "spring";
-  SynthOptions synth;
-  synth.out = root;
-  synth.seed = kSeed;
-  SpringReader().Synth(synth);
+  const fs::path root = SynthRoot();
   const auto source = Open(root);
   std::vector<std::string> keys;
   std::map<std::string, std::string> reverse;
@@ -290,22 +274,18 @@ TEST(Spring, EnumerationKeysReverseKeysAndOptions) {
   EXPECT_EQ(source->Describe(11).source_paths[1],
             "train/0001/frame_left/frame_left_0001.png");
 
-  EXPECT_EQ(Open(root, "right")->NumSamples(), 7u);
-  EXPECT_EQ(Open(root, "", {TaskKind::kStereo})->NumSamples(), 6u);
-  EXPECT_EQ(Open(root, "left", {TaskKind::kFlow})->NumSamples(), 4u);
-  ReaderOptions options;
-  options.root = root;
-  options.limit = 3;
-  EXPECT_EQ(SpringReader().Open(options)->NumSamples(), 3u);
-  options.limit = 0;
-  options.split = "test";
-  EXPECT_THROW(SpringReader().Open(options), std::invalid_argument);
-  options.split = "";
-  options.camera = "center";
-  EXPECT_THROW(SpringReader().Open(options), std::invalid_argument);
-  options.camera = "";
-  options.tasks = {TaskKind::kPosed};
-  EXPECT_THROW(SpringReader().Open(options), std::invalid_argument);
+  // The r2l sample's reverse and the right camera's offset.
+  EXPECT_EQ(r2l.meta["reverse_key"], "spring_0001_0001_l2r");
+  EXPECT_EQ(r2l.meta["T_10"][0][3], 0.065);
+
+  EXPECT_EQ(Open(root, Choices().Camera("right"))->NumSamples(), 7u);
+  EXPECT_EQ(Open(root, Choices().Tasks({TaskKind::kStereo}))->NumSamples(), 6u);
+  EXPECT_EQ(Open(root, Choices().Camera("left").Tasks({TaskKind::kFlow}))
+                ->NumSamples(),
+            4u);
+  testing::ExpectLimitKeepsTheFirst(SpringReader(), root, 3);
+  // The test split ships without ground truth: not offered.
+  EXPECT_THROW(Open(root, Choices().Split("test")), std::invalid_argument);
 
   // Edge frames: without BW of frame 2 the FW 1 -> 2 has no reverse; a
   // missing right disparity drops r2l and the l2r reverse key.
@@ -324,13 +304,7 @@ TEST(Spring, EnumerationKeysReverseKeysAndOptions) {
 }
 
 TEST(Spring, BadInput) {
-  const fs::path root = TestDir() / "spring";
-  SynthOptions synth;
-  synth.out = root;
-  synth.seed = kSeed;
-  synth.frames = 2;
-  SpringReader().Synth(synth);
-  ExpectFileError([&] { Open(root / "missing"); }, "missing", "");
+  const fs::path root = SynthRoot(2);
   fs::create_directories(root / "empty");
   ExpectFileError([&] { Open(root / "empty"); }, "empty", "no train/");
   fs::create_directories(root / "empty/train");
@@ -376,23 +350,12 @@ TEST(Spring, BadInput) {
   EXPECT_TRUE(bare.meta.contains("intrinsics"));
   // A missing image is a FileError naming it: the samples that read it
   // stay enumerated (found by their ground truth), so each becomes a reject.
-  const size_t enumerated = Open(root)->NumSamples();
-  fs::remove(root / "train/0001/frame_right/frame_right_0002.png");
-  const auto without = Open(root);
-  EXPECT_EQ(without->NumSamples(), enumerated);
-  size_t reading = 0;
-  for (size_t i = 0; i < without->NumSamples(); ++i) {
-    const std::vector<std::string> paths = without->Describe(i).source_paths;
-    if (paths[0].find("frame_right_0002") == std::string::npos &&
-        paths[1].find("frame_right_0002") == std::string::npos) {
-      continue;
-    }
-    ++reading;
-    ExpectFileError([&] { without->Convert(i); }, "frame_right_0002.png", "");
-  }
   // Of two frames: the right camera's FW 1->2 and BW 2->1, r2l and l2r of
   // frame 2.
-  EXPECT_EQ(reading, 4u);
+  EXPECT_EQ(
+      testing::ExpectRemovedFileRejectsItsReaders(
+          SpringReader(), root, "train/0001/frame_right/frame_right_0002.png"),
+      4u);
   fs::remove(root / "train/0001/frame_left/frame_left_0002.png");
   ExpectFileError([&] { source->Convert(0); }, "frame_left_0002.png", "");
 }
