@@ -208,7 +208,9 @@ class Cli(e2e_util.ScratchTestCase):
                    "/nonexistent/python3", "--work-dir",
                    os.path.join(self.tmp, "bench"), "--progress", "json")
         self.assertIn("timings are not measurements", proc.stdout)
-        self.assertNotIn("MISSED", proc.stdout)
+        # No bar line, met or missed: nothing of a smoke run is judged.
+        self.assertNotRegex(proc.stdout, r"(?m)^  (ok|MISSED) ")
+        self.assertNotRegex(proc.stdout, r" (<=|>=) \d")
         lines = progress_lines(proc.stderr)
         self.assertEqual(lines[-1]["unit"], "kernels")
         self.assertEqual(lines[-1]["done"], lines[-1]["total"])

@@ -29,6 +29,8 @@ install(FILES kernels_numpy.py peer_torchvision.py
 if(PANCONVERT_TESTS)
   panconvert_add_test(peer_bench_test SRCS peer_bench_test.cc
                       LINK_LIBS panconvert_bench_parts)
+  panconvert_add_test(pipeline_bench_test SRCS pipeline_bench_test.cc
+                      LINK_LIBS panconvert_bench_parts)
 endif()
 
 # `panconvert bench --quick`: the numpy references compute what the kernels
@@ -42,19 +44,20 @@ if(PANCONVERT_TESTS AND PANCONVERT_SYSTEM_PYTHON)
                    --work-dir ${CMAKE_CURRENT_BINARY_DIR}/bench_quick)
   set_tests_properties(cli/bench_quick PROPERTIES
     PASS_REGULAR_EXPRESSION "\"agrees\": true"
-    FAIL_REGULAR_EXPRESSION "\"agrees\": false;numpy did not run")
+    FAIL_REGULAR_EXPRESSION "\"agrees\": false;numpy did not run;\"bars\":")
 endif()
-# The end-to-end part at toy sizes: synth, conversions on 1 thread and on
-# every core against one floor, the torchvision peer, the JSON report
-# (timings not checked).
+# The end-to-end part at toy sizes: synth, conversions on 2 threads (the
+# bar's) and on 1 thread against one floor, the torchvision peer, the JSON
+# report with no bars (timings not checked).
 if(PANCONVERT_TESTS)
   add_test(NAME cli/bench_quick_e2e
            COMMAND panconvert bench --quick --only e2e --json
                    --work-dir ${CMAKE_CURRENT_BINARY_DIR}/bench_quick_e2e)
-  # The peer's fields (non-negative where it ran) follow the floor's.
+  # The bar's case holds the CPU ratio (non-negative) and the wall ratios;
+  # the peer's fields (non-negative where it ran) follow them.
   set_tests_properties(cli/bench_quick_e2e PROPERTIES
-    PASS_REGULAR_EXPRESSION "\"bar\": true,[^}]*\"net_ratio_convert_over_floor\"[^}]*(\"ours_samples_per_cpu_s\": [0-9][^}]*\"peer_samples_per_cpu_s\": [0-9][^}]*\"ratio_ours_over_peer_per_cpu_s\": [0-9]|\"peer_skipped\")"
-    FAIL_REGULAR_EXPRESSION "_per_cpu_s\": -")
+    PASS_REGULAR_EXPRESSION "\"bar\": true,[^}]*\"net_cpu_ratio_convert_over_floor\": [0-9][^}]*\"net_ratio_convert_over_floor\"[^}]*(\"ours_samples_per_cpu_s\": [0-9][^}]*\"peer_samples_per_cpu_s\": [0-9][^}]*\"ratio_ours_over_peer_per_cpu_s\": [0-9]|\"peer_skipped\")"
+    FAIL_REGULAR_EXPRESSION "_per_cpu_s\": -;\"bars\":;\"all_bars_met\"")
   add_test(NAME cli/help_bench COMMAND panconvert bench --help)
   set_tests_properties(cli/help_bench PROPERTIES PASS_REGULAR_EXPRESSION "Usage")
 endif()

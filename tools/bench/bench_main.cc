@@ -33,11 +33,13 @@ namespace fs = std::filesystem;
 namespace {
 
 // The bars of docs/benchmarks.md; --check exits 4 when one is
-// missed or could not be measured.
+// missed or could not be measured. The end-to-end bars, per dataset kind,
+// are bench::MaxNetCpuRatio.
 constexpr double kMinSpeedupVsNumpy = 5.0;  // one core
 constexpr double kMinThreadScaling = 1.8;   // 1 -> 2 threads
-constexpr double kMaxRatioToFloor = 1.3;    // conversion / I/O floor
 constexpr double kMaxRssGrowth = 1.25;      // large / small dataset
+// Conversion threads of the end-to-end bar unless --threads names a count.
+constexpr int kBarThreads = 2;
 
 constexpr const char* kQuickNote =
     "quick run: tiny sizes and few repeats check that every part runs; its "
@@ -54,7 +56,7 @@ struct BenchCommandOptions {
   std::string peer_script;
   std::string panconvert;
   int repeats = 25;
-  int threads = 0;  // 0: the e2e cases on 1 thread and on every core
+  int threads = 0;  // 0: the e2e cases on kBarThreads and on 1 thread
   int memory_samples = 2000;
   std::string progress = "auto";
 };
@@ -115,6 +117,7 @@ struct Bar {
   double limit;
   bool higher_is_better;
   bool measured = true;
+  std::string metric;  // the JSON field of its part that `value` is
   bool Met() const {
     return measured && (higher_is_better ? value >= limit : value <= limit);
   }
@@ -179,10 +182,9 @@ void AddBenchOptions(CLI::App* cmd, BenchCommandOptions* o) {
       ->check(CLI::Range(1, 1000));
   cmd->add_option("--threads",
                   o->threads,
-                  "Threads of the end-to-end conversions (the floor overlaps "
-                  "reading, hashing and writing); default 0: 1 thread and "
-                  "every core, the bar on every core, as the command runs by "
-                  "default")
+                  "Threads of the end-to-end conversions, the bar judged on "
+                  "them; default 0: 2 threads (the bar) and 1 thread beside "
+                  "them")
       ->check(CLI::Range(0, 256));
   cmd->add_option("--memory-samples",
                   o->memory_samples,
@@ -241,16 +243,20 @@ void RunKernelPart(const BenchCommandOptions& o,
                      t.SpeedupVsNumpy(),
                      kMinSpeedupVsNumpy,
                      true,
-                     numpy_ran});
+                     numpy_ran,
+                     "speedup_vs_numpy"});
     bars->push_back({t.name + ": 1 -> 2 threads",
                      t.ThreadScaling(),
                      kMinThreadScaling,
-                     true});
+                     true,
+                     true,
+                     "thread_scaling"});
     bars->push_back({t.name + ": agrees with numpy",
                      t.agrees ? 1.0 : 0.0,
                      1.0,
                      true,
-                     numpy_ran});
+                     numpy_ran,
+                     "agrees"});
   }
 }
 
@@ -262,17 +268,15 @@ bench::PipelineBenchOptions PipelineOptions(const BenchCommandOptions& o,
   bench::PipelineBenchOptions p;
   p.work_dir = work;
   p.panconvert = PanconvertBinary(o.panconvert);
-  const int cores =
-      static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  // The bar is on the conversion as it runs by default (every core): the
-  // floor overlaps its three streams (sources, SHA-256, writes), and the
-  // point is that converting costs storage bandwidth, not compute.
-  // One thread is measured beside it (informative, no bar) unless
-  // --threads names one count.
-  *bar_threads = o.threads > 0 ? o.threads : cores;
+  // The bar is in CPU time, which does not depend on the core count, at a
+  // fixed thread count: a conversion's CPU grows with its threads (they
+  // contend for memory bandwidth), so the bar names the count it holds for.
+  // One thread is measured beside it (no bar) unless --threads names one
+  // count.
+  *bar_threads = o.threads > 0 ? o.threads : kBarThreads;
   p.threads = o.threads > 0 ? o.threads : 1;
   p.e2e_threads = {*bar_threads};
-  if (o.threads == 0 && cores > 1) p.e2e_threads.push_back(1);
+  if (o.threads == 0) p.e2e_threads.push_back(1);
   p.quick = o.quick;
   p.e2e_repeats = o.quick ? 1 : 3;
   return p;
@@ -303,7 +307,8 @@ std::map<std::string, bench::PeerResult> RunPeers(
 }
 
 // Conversions against the I/O floor and the peer: report["end_to_end"] and
-// a bar per dataset kind at bar_threads.
+// a bar per dataset kind at bar_threads, on the CPU ratio (the wall-time
+// ratios are reported without a bar).
 void RunEndToEndPart(const BenchCommandOptions& o,
                      bench::PipelineBenchOptions p,
                      int bar_threads,
@@ -323,15 +328,19 @@ void RunEndToEndPart(const BenchCommandOptions& o,
     c["bar"] = r.threads == bar_threads;
     cases.push_back(c);
     if (r.threads != bar_threads) continue;
+    const double cpu_ratio = r.NetCpuRatio();
     bars->push_back({r.c.kind + " (" + r.c.dataset + ", " +
                          std::to_string(r.threads) +
-                         " threads): conversion (net of startup) / I/O "
-                         "floor",
-                     r.NetRatio(),
-                     kMaxRatioToFloor,
-                     false});
+                         " threads): conversion CPU (net of startup) / I/O "
+                         "floor CPU",
+                     cpu_ratio,
+                     bench::MaxNetCpuRatio(r.c.kind),
+                     false,
+                     cpu_ratio >= 0.0,
+                     "net_cpu_ratio_convert_over_floor"});
   }
   (*report)["end_to_end"] = cases;
+  (*report)["end_to_end_bar_threads"] = bar_threads;
 }
 
 // Peak RSS on a small vs a large dataset: report["memory"] and its bar.
@@ -357,7 +366,9 @@ void RunMemoryPart(const BenchCommandOptions& o,
                    m.large_max_rss_kib /
                        static_cast<double>(std::max(1L, m.small_max_rss_kib)),
                    kMaxRssGrowth,
-                   false});
+                   false,
+                   true,
+                   "rss_growth"});
 }
 
 // Puts the bars into the report, or for a quick run the note that nothing
@@ -376,6 +387,7 @@ bool JudgeBars(const std::vector<Bar>& bars,
          {"limit", b.limit},
          {"higher_is_better", b.higher_is_better},
          {"met", b.Met()}});
+    bar_json.back()["metric"] = b.metric;
   }
   if (quick) {
     // Nothing of a smoke run is a measurement: no bar is judged.
@@ -434,24 +446,26 @@ void PrintPeers(const nlohmann::json& cases) {
 
 void PrintEndToEnd(const nlohmann::json& cases) {
   std::cout << "end to end (threads of the conversion; the floor "
-               "overlaps reading + decoding, SHA-256 and writing):\n";
+               "overlaps reading + decoding, SHA-256 and writing; the bar "
+               "is on the CPU ratio, the wall ratios have none):\n";
   for (const auto& e : cases) {
     std::cout << "  " << std::left << std::setw(7)
               << e["kind"].get<std::string>() << std::setw(15)
               << e["dataset"].get<std::string>() << e["threads"]
-              << " thread(s), " << e["samples"]
-              << " samples: " << Fixed(e["convert_samples_per_s"], 1)
-              << " samples/s, " << Fixed(e["convert_mb_per_s"], 0)
-              << " MB/s; floor " << Fixed(e["floor_samples_per_s"], 1)
-              << " samples/s (read " << Fixed(e["floor_read_s"], 2)
-              << " s, decode " << Fixed(e["floor_decode_s"], 2)
-              << " s, write+sha256 " << Fixed(e["floor_write_sha256_s"], 2)
-              << " s) -> " << Fixed(e["ratio_convert_over_floor"])
-              << "x floor, " << Fixed(e["net_ratio_convert_over_floor"])
-              << "x net of the " << Fixed(e["startup_s"], 2)
-              << " s startup; CPU " << Fixed(e["convert_cpu_s"], 2)
-              << " s vs the floor's " << Fixed(e["floor_cpu_s"], 2) << " s -> "
-              << Fixed(e["net_cpu_ratio_convert_over_floor"]) << "x net\n";
+              << " thread(s), " << e["samples"] << " samples: CPU "
+              << Fixed(e["convert_cpu_s"], 2) << " s vs the floor's "
+              << Fixed(e["floor_cpu_s"], 2) << " s -> "
+              << Fixed(e["net_cpu_ratio_convert_over_floor"]) << "x net of the "
+              << Fixed(e["startup_cpu_s"], 2) << " s startup CPU; wall "
+              << Fixed(e["convert_samples_per_s"], 1) << " samples/s, "
+              << Fixed(e["convert_mb_per_s"], 0) << " MB/s; floor "
+              << Fixed(e["floor_samples_per_s"], 1) << " samples/s (read "
+              << Fixed(e["floor_read_s"], 2) << " s, decode "
+              << Fixed(e["floor_decode_s"], 2) << " s, write+sha256 "
+              << Fixed(e["floor_write_sha256_s"], 2) << " s) -> "
+              << Fixed(e["ratio_convert_over_floor"]) << "x floor, "
+              << Fixed(e["net_ratio_convert_over_floor"]) << "x net of the "
+              << Fixed(e["startup_s"], 2) << " s startup\n";
   }
   PrintPeers(cases);
 }
@@ -525,9 +539,10 @@ int main(int argc, char** argv) {
   CLI::App app{
       "panconvert_bench (also run as `panconvert bench`): measure speed side "
       "by side in one run: geometry kernels at 1024x768 vs float32 and naive "
-      "float64 numpy (1 and 2 threads), conversion per dataset kind vs the "
-      "I/O floor (read + decode + write with SHA-256) and vs a torchvision "
-      "peer, peak RSS on a small vs a large dataset; see docs/benchmarks.md",
+      "float64 numpy (1 and 2 threads), conversion CPU and wall time per "
+      "dataset kind vs the I/O floor (read + decode + write with SHA-256) "
+      "and vs a torchvision peer, peak RSS on a small vs a large dataset; "
+      "see docs/benchmarks.md",
       "panconvert bench"};
   app.option_defaults()->always_capture_default();
   AddExamples(&app,

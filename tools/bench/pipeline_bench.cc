@@ -348,6 +348,15 @@ std::vector<EndToEndCase> DefaultEndToEndCases(bool quick) {
   };
 }
 
+double MaxNetCpuRatio(const std::string& kind) {
+  // Flow and stereo read and write about what the floor does and add their
+  // checks and encodings; posed also computes its flow from depth and pose
+  // and selects its pairs, work the floor has no counterpart for.
+  if (kind == "flow" || kind == "stereo") return 1.5;
+  if (kind == "posed") return 2.0;
+  throw std::invalid_argument("no end-to-end bar for kind '" + kind + "'");
+}
+
 double EndToEndResult::Ratio() const {
   return floor_seconds > 0.0 ? convert_seconds / floor_seconds : -1.0;
 }

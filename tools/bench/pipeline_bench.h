@@ -38,6 +38,13 @@ struct EndToEndCase {
 // The cases `panconvert bench` runs (one per kind).
 std::vector<EndToEndCase> DefaultEndToEndCases(bool quick);
 
+// The end-to-end bar of a dataset kind (docs/benchmarks.md): the most CPU
+// time a conversion may spend, net of startup, per CPU second of the I/O
+// floor of the same work (EndToEndResult::NetCpuRatio). CPU time, unlike
+// wall time, does not depend on how many cores share the work. Throws
+// std::invalid_argument for a kind without a case.
+double MaxNetCpuRatio(const std::string& kind);
+
 struct EndToEndResult {
   EndToEndCase c;
   std::filesystem::path root;       // the synthetic tree converted
@@ -60,9 +67,8 @@ struct EndToEndResult {
   double floor_write_seconds = 0.0;
   double Ratio() const;     // convert_seconds / floor_seconds
   double NetRatio() const;  // (convert_seconds - startup) / floor_seconds
-  // (convert CPU - startup CPU) / floor CPU: where the floor's wall time is
-  // bound by its CPU (one SHA-256 stream on few cores), the wall ratio can
-  // only reach the bar if the conversion's own work costs this little.
+  // (convert CPU - startup CPU) / floor CPU, the figure the bar judges;
+  // -1 when the floor's CPU time was not measured.
   double NetCpuRatio() const;
   nlohmann::json ToJson() const;
 };

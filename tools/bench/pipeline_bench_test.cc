@@ -1,0 +1,48 @@
+#include "tools/bench/pipeline_bench.h"
+
+#include <gtest/gtest.h>
+
+#include <stdexcept>
+
+namespace panconvert::bench {
+namespace {
+
+TEST(EndToEndBar, IsStatedInCpuPerDatasetKind) {
+  EXPECT_DOUBLE_EQ(MaxNetCpuRatio("flow"), 1.5);
+  EXPECT_DOUBLE_EQ(MaxNetCpuRatio("stereo"), 1.5);
+  EXPECT_DOUBLE_EQ(MaxNetCpuRatio("posed"), 2.0);
+  EXPECT_THROW(MaxNetCpuRatio("depth"), std::invalid_argument);
+}
+
+TEST(EndToEndBar, EveryCaseHasOne) {
+  for (const bool quick : {false, true}) {
+    for (const EndToEndCase& c : DefaultEndToEndCases(quick)) {
+      EXPECT_NO_THROW(MaxNetCpuRatio(c.kind)) << c.kind;
+    }
+  }
+}
+
+TEST(EndToEndBar, CpuRatioSubtractsStartupCpuOnly) {
+  EndToEndResult r;
+  r.convert_seconds = 1.0;
+  r.startup_seconds = 0.2;
+  r.floor_seconds = 0.5;
+  r.convert_cpu_seconds = 1.6;
+  r.startup_cpu_seconds = 0.1;
+  r.floor_cpu_seconds = 1.0;
+  EXPECT_DOUBLE_EQ(r.NetCpuRatio(), 1.5);
+  EXPECT_DOUBLE_EQ(r.NetRatio(), 1.6);
+  EXPECT_DOUBLE_EQ(r.Ratio(), 2.0);
+  const nlohmann::json j = r.ToJson();
+  EXPECT_DOUBLE_EQ(j.at("net_cpu_ratio_convert_over_floor").get<double>(), 1.5);
+  EXPECT_DOUBLE_EQ(j.at("net_ratio_convert_over_floor").get<double>(), 1.6);
+}
+
+TEST(EndToEndBar, UnmeasuredFloorCpuIsNoRatio) {
+  EndToEndResult r;
+  r.convert_cpu_seconds = 1.0;
+  EXPECT_LT(r.NetCpuRatio(), 0.0);
+}
+
+}  // namespace
+}  // namespace panconvert::bench
