@@ -36,7 +36,7 @@ if [[ ${PANCONVERT_SKIP_SANITIZER:-0} != 1 ]]; then
   stamp "clang asan+ubsan build (with fuzzers)"
   # -O1 with line tables only, as the sanitizer documentation suggests:
   # stack traces keep file:line, and the build takes about half the time of
-  # -O2 -g (one converter: 58 s -> 29 s).
+  # -O2 -g (one converter: 29 s against 58 s).
   cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
     -DCMAKE_C_FLAGS_RELWITHDEBINFO="-O1 -gline-tables-only -DNDEBUG" \
     -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -gline-tables-only -DNDEBUG" \

@@ -32,8 +32,8 @@ endif()
 
 # Every dataset reader through the binary: synth -> convert -> verify ->
 # validate -> resume, and the CLI's exit codes. In three parts (every third
-# reader) so that ctest -j runs them side by side: one test was the longest
-# step of CI under the sanitizers.
+# reader) so that ctest -j runs them side by side: as one test it would be
+# the longest step of CI under the sanitizers.
 if(PANCONVERT_SYSTEM_PYTHON)
   foreach(part 0 1 2)
     add_test(NAME tests/datasets_e2e_${part}

@@ -40,10 +40,10 @@ AllocatorTuning TuneAllocator() {
       (defaults != nullptr && std::strcmp(defaults, "1") == 0)) {
     return tuning;
   }
-  // With glibc's defaults every buffer above a (dynamic) threshold was a
-  // fresh mmap and the heap was trimmed, so a conversion spent about half
-  // its CPU time in page faults (38k faults for 6 Hypersim samples, 10.7k
-  // with these two settings).
+  // With glibc's defaults every buffer above a (dynamic) threshold is a
+  // fresh mmap and the heap is trimmed, so a conversion spends about half
+  // its CPU time in page faults (38k faults for 6 Hypersim samples against
+  // 10.7k with these two settings).
   tuning.keeps_freed_memory =
       mallopt(M_MMAP_THRESHOLD, static_cast<int>(kMmapThreshold)) == 1 &&
       mallopt(M_TRIM_THRESHOLD, static_cast<int>(kTrimThreshold)) == 1;

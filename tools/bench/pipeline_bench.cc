@@ -108,8 +108,7 @@ ProcessResult Convert(const PipelineBenchOptions& options,
       options, args, out.parent_path() / (out.filename().string() + "-log"));
   // The conversion's own peak (VmHWM): wait4's ru_maxrss of a child started
   // by posix_spawn also counts this process's peak (the floor holds the
-  // whole output in memory), which made the memory bench report 744 MiB
-  // for both dataset sizes.
+  // whole output in memory), which would hide the conversion's behind it.
   try {
     const nlohmann::json summary = nlohmann::json::parse(r.out);
     if (summary.contains("peak_rss_mib")) {
@@ -464,7 +463,7 @@ struct BestFloor {
 // once they exist (the warm-up left them). It runs twice per repeat: it
 // is a burst of writes with nothing else to do, and this virtual disk
 // sometimes takes twice as long for one (0.41 - 0.91 s for the same 474
-// MB of flow shards, 2026-12-20), so the fastest of more runs is a
+// MB of flow shards within a day), so the fastest of more runs is a
 // truer floor (and the bar a stricter one). A floor run costs about a
 // second. The floor writes to floor_dir (removed after each run). Keeps
 // each thread count's fastest conversion in *by_threads; returns the
