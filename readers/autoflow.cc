@@ -98,9 +98,8 @@ AutoFlowEntry MakeEntry(const ReaderOptions& options,
   e.planned.key = MakeSampleKey(std::string(kDataset) + "_" +
                                 dir.filename().string() + "_0_1");
   e.planned.task = TaskKind::kFlow;
-  e.planned.source_paths = {RelativeToRoot(options.root, e.image0),
-                            RelativeToRoot(options.root, e.image1),
-                            RelativeToRoot(options.root, e.flow)};
+  e.planned.source_paths =
+      RootRelativeSourcePaths(options.root, {e.image0, e.image1, e.flow});
   e.planned.group = split;
   // Two ~0.5 MB PNGs + float32 flow + mask at 576 x 448.
   e.planned.estimated_bytes = 2 * 500000 + 576 * 448 * 9 + 20000;
@@ -119,12 +118,7 @@ class AutoFlow final : public EntryReader<AutoFlowEntry> {
                       "forward.flo",
             .docs = "docs/datasets/autoflow.md",
             .splits = {"train", "val"},
-            .passes = {},
-            .cameras = {},
-            .cameras_by_name = false,
-            .exclusion_file = false,
             .split_file = true,
-            .options = {},
             .synth = &SynthAutoFlow,
         }) {}
 
@@ -134,10 +128,7 @@ class AutoFlow final : public EntryReader<AutoFlowEntry> {
   SampleParts Convert(const AutoFlowEntry& entry) const override;
   nlohmann::json ByteOptions(const ReaderOptions& options) const override {
     nlohmann::json bytes = DefaultByteOptions(spec(), options);
-    const fs::path split_path = FindSplitFile(options);
-    bytes["split_file"] = split_path.empty()
-                              ? std::string("none")
-                              : split_path.filename().generic_string();
+    bytes["split_file"] = SplitFileByteOption(FindSplitFile(options));
     return bytes;
   }
 };

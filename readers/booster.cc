@@ -133,12 +133,7 @@ class Booster final : public EntryReader<BoosterEntry> {
                       "disp_00.npy, disp_02.npy, mask_00.png, calib_00-02.xml",
             .docs = "docs/datasets/booster.md",
             .splits = {"train"},
-            .passes = {},
             .cameras = {"left", "right"},
-            .cameras_by_name = false,
-            .exclusion_file = false,
-            .split_file = false,
-            .options = {},
             .synth = &SynthBooster,
         }) {}
 
@@ -241,7 +236,7 @@ std::vector<int> Illuminations(const fs::path& scene_dir) {
   return {found.begin(), found.end()};
 }
 
-// The l2r (or r2l) entry of illumination k of a scene.
+// The l2r (or r2l) entry of illumination k of a scene, keyed by the caller.
 BoosterEntry IlluminationEntry(const fs::path& root,
                                const fs::path& scene_dir,
                                int k,
@@ -262,18 +257,10 @@ BoosterEntry IlluminationEntry(const fs::path& root,
   if (left && IsRegularFile(scene_dir / "mask_00.png")) {
     entry.mask = scene_dir / "mask_00.png";
   }
-  const std::string stem = "booster_" + entry.scene + "_" + std::to_string(k);
-  entry.planned.key = MakeSampleKey(stem + (left ? "_l2r" : "_r2l"));
   entry.planned.task = TaskKind::kStereo;
-  for (const SourcePath* path : {&entry.image0,
-                                 &entry.image1,
-                                 &entry.disparity,
-                                 &entry.calib,
-                                 &entry.mask}) {
-    if (!path->empty()) {
-      entry.planned.source_paths.push_back(RelativeToRoot(root, *path));
-    }
-  }
+  entry.planned.source_paths = RootRelativeSourcePaths(
+      root,
+      {entry.image0, entry.image1, entry.disparity, entry.calib, entry.mask});
   // Two ~20 MB 12-Mpx PNGs + float32 flow + mask of 4112x3008.
   entry.planned.estimated_bytes = 40000000 + 4112ull * 3008 * 9;
   return entry;
@@ -288,32 +275,22 @@ std::vector<BoosterEntry> Booster::Enumerate(
                     "train/balanced/<scene>/camera_00/im0.png, "
                     "camera_02/im0.png, disp_00.npy, calib_00-02.xml)");
   }
-  const bool want_left = options.camera.empty() || options.camera == "left";
-  const bool want_right = options.camera.empty() || options.camera == "right";
   std::vector<BoosterEntry> entries;
   for (const fs::path& scene_dir : ListDirectory(balanced)) {
     if (!IsDirectory(scene_dir)) continue;
+    const std::string scene = scene_dir.filename().string();
     const bool has_left = IsRegularFile(scene_dir / "disp_00.npy");
     const bool has_right = IsRegularFile(scene_dir / "disp_02.npy");
     for (const int k : Illuminations(scene_dir)) {
-      if (want_left && has_left) {
-        entries.push_back(IlluminationEntry(
-            options.root, scene_dir, k, StereoReference::kLeft));
-        if (has_right) {
-          entries.back().reverse_key =
-              MakeSampleKey("booster_" + entries.back().scene + "_" +
-                            std::to_string(k) + "_r2l");
-        }
-      }
-      if (want_right && has_right) {
-        entries.push_back(IlluminationEntry(
-            options.root, scene_dir, k, StereoReference::kRight));
-        if (has_left) {
-          entries.back().reverse_key =
-              MakeSampleKey("booster_" + entries.back().scene + "_" +
-                            std::to_string(k) + "_l2r");
-        }
-      }
+      AppendStereoViews(entries,
+                        options,
+                        "booster_" + scene + "_" + std::to_string(k),
+                        has_left,
+                        has_right,
+                        [&](StereoReference reference) {
+                          return IlluminationEntry(
+                              options.root, scene_dir, k, reference);
+                        });
     }
   }
   if (entries.empty()) {

@@ -98,11 +98,10 @@ struct CreStereoEntry {
   std::string reverse_key;
 };
 
-// The entry of one pair's `reference` view (img0).
+// The entry of one pair's `reference` view (img0), keyed by the caller.
 CreStereoEntry MakeEntry(const ReaderOptions& options,
                          const std::string& subset,
                          const fs::path& base,
-                         const std::string& stem,
                          StereoReference reference) {
   const bool left = reference == StereoReference::kLeft;
   const std::string own = base.string() + (left ? "_left" : "_right");
@@ -113,12 +112,9 @@ CreStereoEntry MakeEntry(const ReaderOptions& options,
   entry.image0 = fs::path(own + ".jpg");
   entry.image1 = fs::path(other + ".jpg");
   entry.disparity = fs::path(own + ".disp.png");
-  entry.planned.key = MakeSampleKey(stem + (left ? "_l2r" : "_r2l"));
-  entry.reverse_key = MakeSampleKey(stem + (left ? "_r2l" : "_l2r"));
   entry.planned.task = TaskKind::kStereo;
-  entry.planned.source_paths = {RelativeToRoot(options.root, entry.image0),
-                                RelativeToRoot(options.root, entry.image1),
-                                RelativeToRoot(options.root, entry.disparity)};
+  entry.planned.source_paths = RootRelativeSourcePaths(
+      options.root, {entry.image0, entry.image1, entry.disparity});
   entry.planned.group = subset;
   // Two 1920x1080 JPEGs (~0.6 MB each) + float32 flow + mask.
   entry.planned.estimated_bytes = 1200000 + 1920ull * 1080 * 8 + 50000;
@@ -137,12 +133,7 @@ class CreStereo final : public EntryReader<CreStereoEntry> {
                       "_right.disp.png (uint16 / 32)",
             .docs = "docs/datasets/crestereo.md",
             .splits = Subsets(),
-            .passes = {},
             .cameras = {"left", "right"},
-            .cameras_by_name = false,
-            .exclusion_file = false,
-            .split_file = false,
-            .options = {},
             .synth = &SynthCreStereo,
         }) {}
 
@@ -180,8 +171,6 @@ SampleParts CreStereo::Convert(const CreStereoEntry& entry) const {
 std::vector<CreStereoEntry> CreStereo::Enumerate(
     const ReaderOptions& options) const {
   const fs::path folder = FindCreStereoFolder(options.root);
-  const bool want_left = options.camera.empty() || options.camera == "left";
-  const bool want_right = options.camera.empty() || options.camera == "right";
   std::vector<CreStereoEntry> entries;
   for (std::string_view subset_view : Subsets()) {
     const std::string subset(subset_view);
@@ -190,14 +179,15 @@ std::vector<CreStereoEntry> CreStereo::Enumerate(
     if (!IsDirectory(subset_dir)) continue;
     for (const std::string& prefix : PairPrefixes(subset_dir)) {
       const fs::path base = subset_dir / prefix;
-      const std::string stem = "crestereo_" + subset + "_" + prefix;
-      for (StereoReference reference :
-           {StereoReference::kLeft, StereoReference::kRight}) {
-        if (reference == StereoReference::kLeft ? !want_left : !want_right) {
-          continue;
-        }
-        entries.push_back(MakeEntry(options, subset, base, stem, reference));
-      }
+      // Both views have ground truth (_left.disp.png, _right.disp.png).
+      AppendStereoViews(entries,
+                        options,
+                        "crestereo_" + subset + "_" + prefix,
+                        true,
+                        true,
+                        [&](StereoReference reference) {
+                          return MakeEntry(options, subset, base, reference);
+                        });
     }
   }
   if (entries.empty()) {

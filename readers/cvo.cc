@@ -388,11 +388,6 @@ class Cvo final : public EntryReader<CvoEntry> {
             .docs = "docs/datasets/cvo.md",
             .splits = {"train", "test"},
             .passes = {"clean", "final"},
-            .cameras = {},
-            .cameras_by_name = false,
-            .exclusion_file = false,
-            .split_file = false,
-            .options = {},
             .synth = &SynthCvo,
         }) {}
 

@@ -37,12 +37,7 @@ class Eth3d final : public EntryReader<Eth3dEntry> {
                       "disp0GT.pfm, mask0nocc.png",
             .docs = "docs/datasets/eth3d.md",
             .splits = {"training"},
-            .passes = {},
             .cameras = {"left"},
-            .cameras_by_name = false,
-            .exclusion_file = false,
-            .split_file = false,
-            .options = {},
             .synth = &SynthEth3d,
         }) {}
 

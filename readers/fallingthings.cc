@@ -201,12 +201,11 @@ std::vector<std::string> FrameNumbers(const fs::path& folder) {
   return frames;
 }
 
-// The entry of one frame's `reference` view (img0); `stem` names the frame.
+// The entry of one frame's `reference` view (img0), keyed by the caller.
 FatEntry MakeEntry(const ReaderOptions& options,
                    const std::string& split,
                    const fs::path& folder,
                    const std::string& frame,
-                   const std::string& stem,
                    StereoReference reference) {
   const bool left = reference == StereoReference::kLeft;
   const fs::path own = folder / (frame + (left ? ".left" : ".right"));
@@ -218,13 +217,9 @@ FatEntry MakeEntry(const ReaderOptions& options,
   entry.image0 = fs::path(own.string() + ".jpg");
   entry.image1 = fs::path(other.string() + ".jpg");
   entry.depth = fs::path(own.string() + ".depth.png");
-  entry.planned.key = MakeSampleKey(stem + (left ? "_l2r" : "_r2l"));
-  entry.reverse_key = MakeSampleKey(stem + (left ? "_r2l" : "_l2r"));
   entry.planned.task = TaskKind::kStereo;
-  entry.planned.source_paths = {RelativeToRoot(options.root, entry.image0),
-                                RelativeToRoot(options.root, entry.image1),
-                                RelativeToRoot(options.root, entry.depth),
-                                RelativeToRoot(options.root, entry.settings)};
+  entry.planned.source_paths = RootRelativeSourcePaths(
+      options.root, {entry.image0, entry.image1, entry.depth, entry.settings});
   entry.planned.group = split;
   // Two 960x540 JPEGs (~0.1 MB each) + float32 flow + mask.
   entry.planned.estimated_bytes = 200000 + 960ull * 540 * 8 + 20000;
@@ -243,12 +238,7 @@ class FallingThings final : public EntryReader<FatEntry> {
                       "_camera_settings.json",
             .docs = "docs/datasets/fallingthings.md",
             .splits = {"mixed", "single"},
-            .passes = {},
             .cameras = {"left", "right"},
-            .cameras_by_name = false,
-            .exclusion_file = false,
-            .split_file = false,
-            .options = {},
             .synth = &SynthFallingThings,
         }) {}
 
@@ -312,8 +302,6 @@ SampleParts FallingThings::Convert(const FatEntry& entry) const {
 std::vector<FatEntry> FallingThings::Enumerate(
     const ReaderOptions& options) const {
   const fs::path fat = FindFallingThingsFolder(options.root);
-  const bool want_left = options.camera.empty() || options.camera == "left";
-  const bool want_right = options.camera.empty() || options.camera == "right";
   std::vector<FatEntry> entries;
   for (const std::string split : {"mixed", "single"}) {
     if (!options.split.empty() && options.split != split) continue;
@@ -322,15 +310,16 @@ std::vector<FatEntry> FallingThings::Enumerate(
       // "mixed/kitchen_0" -> "mixed_kitchen_0"; single adds the object.
       const std::string parts = RelativeToRoot(fat, folder);
       for (const std::string& frame : FrameNumbers(folder)) {
-        const std::string stem = "fallingthings_" + parts + "_" + frame;
-        if (want_left) {
-          entries.push_back(MakeEntry(
-              options, split, folder, frame, stem, StereoReference::kLeft));
-        }
-        if (want_right) {
-          entries.push_back(MakeEntry(
-              options, split, folder, frame, stem, StereoReference::kRight));
-        }
+        // Both views have ground truth (.left.depth.png, .right.depth.png).
+        AppendStereoViews(entries,
+                          options,
+                          "fallingthings_" + parts + "_" + frame,
+                          true,
+                          true,
+                          [&](StereoReference reference) {
+                            return MakeEntry(
+                                options, split, folder, frame, reference);
+                          });
       }
     }
   }

@@ -159,9 +159,8 @@ ChairsEntry MakeEntry(const ReaderOptions& options,
   entry.split = split;
   entry.planned.key = MakeSampleKey("flyingchairs_" + number + "_1_2");
   entry.planned.task = TaskKind::kFlow;
-  entry.planned.source_paths = {RelativeToRoot(options.root, entry.image1),
-                                RelativeToRoot(options.root, entry.image2),
-                                RelativeToRoot(options.root, entry.flow)};
+  entry.planned.source_paths = RootRelativeSourcePaths(
+      options.root, {entry.image1, entry.image2, entry.flow});
   entry.planned.group = split;
   // Two PNGs of 512x384 RGB (~0.45 MB each) + float32 flow + mask.
   entry.planned.estimated_bytes = 2 * 450000 + kWidth * kHeight * 8 + 20000;
@@ -180,12 +179,7 @@ class FlyingChairs final : public EntryReader<ChairsEntry> {
                       "FlyingChairs_train_val.txt split",
             .docs = "docs/datasets/flyingchairs.md",
             .splits = {"train", "val"},
-            .passes = {},
-            .cameras = {},
-            .cameras_by_name = false,
-            .exclusion_file = false,
             .split_file = true,
-            .options = {},
             .synth = &SynthFlyingChairs,
         }) {}
 
@@ -195,11 +189,8 @@ class FlyingChairs final : public EntryReader<ChairsEntry> {
   SampleParts Convert(const ChairsEntry& entry) const override;
   nlohmann::json ByteOptions(const ReaderOptions& options) const override {
     nlohmann::json bytes = DefaultByteOptions(spec(), options);
-    const fs::path split_path =
-        FindSplitFile(options, FindFlyingChairsRelease(options.root));
-    bytes["split_file"] = split_path.empty()
-                              ? std::string("none")
-                              : split_path.filename().generic_string();
+    bytes["split_file"] = SplitFileByteOption(
+        FindSplitFile(options, FindFlyingChairsRelease(options.root)));
     return bytes;
   }
 };

@@ -176,10 +176,6 @@ class Kitti final : public EntryReader<KittiEntry> {
             .splits = {"training"},
             .passes = {"occ", "noc"},
             .cameras = {"left"},
-            .cameras_by_name = false,
-            .exclusion_file = false,
-            .split_file = false,
-            .options = {},
             .synth = layout.synth,
         }),
         layout_(layout) {}

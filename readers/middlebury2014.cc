@@ -40,10 +40,6 @@ class Middlebury2014 final : public EntryReader<MiddleburyEntry> {
             .splits = {"training"},
             .passes = {"Q", "H", "F"},
             .cameras = {"left", "right"},
-            .cameras_by_name = false,
-            .exclusion_file = false,
-            .split_file = false,
-            .options = {},
             .synth = &SynthMiddlebury2014,
         }) {}
 
@@ -68,7 +64,7 @@ SampleParts Middlebury2014::Convert(const MiddleburyEntry& entry) const {
   return parts;
 }
 
-// The l2r (or r2l) entry of one scene folder.
+// The l2r (or r2l) entry of one scene folder, keyed by the caller.
 MiddleburyEntry SceneEntry(const fs::path& root,
                            const fs::path& scene_dir,
                            const std::string& pass,
@@ -103,28 +99,19 @@ std::vector<MiddleburyEntry> Middlebury2014::Enumerate(
                         "/ folder (MiddEval3 layout: training{Q,H,F}/<Scene>/"
                         "im0.png ...; --pass picks Q, H or F)");
   }
-  const bool want_left = options.camera.empty() || options.camera == "left";
-  const bool want_right = options.camera.empty() || options.camera == "right";
   std::vector<MiddleburyEntry> entries;
   for (const fs::path& scene_dir : ListDirectory(folder)) {
+    // disp0GT.pfm makes a scene; disp1GT.pfm (right view) is optional.
     if (!IsRegularFile(scene_dir / "disp0GT.pfm")) continue;
-    const std::string stem =
-        "middlebury2014_" + pass + "_" + scene_dir.filename().string();
-    const std::string key_l2r = MakeSampleKey(stem + "_l2r");
-    const std::string key_r2l = MakeSampleKey(stem + "_r2l");
-    const bool has_right = IsRegularFile(scene_dir / "disp1GT.pfm");
-    if (want_left) {
-      entries.push_back(
-          SceneEntry(options.root, scene_dir, pass, StereoReference::kLeft));
-      entries.back().planned.key = key_l2r;
-      if (has_right) entries.back().reverse_key = key_r2l;
-    }
-    if (want_right && has_right) {
-      entries.push_back(
-          SceneEntry(options.root, scene_dir, pass, StereoReference::kRight));
-      entries.back().planned.key = key_r2l;
-      entries.back().reverse_key = key_l2r;
-    }
+    AppendStereoViews(
+        entries,
+        options,
+        "middlebury2014_" + pass + "_" + scene_dir.filename().string(),
+        true,
+        IsRegularFile(scene_dir / "disp1GT.pfm"),
+        [&](StereoReference reference) {
+          return SceneEntry(options.root, scene_dir, pass, reference);
+        });
   }
   if (entries.empty()) {
     throw FileError(folder,

@@ -311,23 +311,19 @@ void RecordFlowBound(Sample& sample) {
   sample.meta["flow_bound_invalidated"] = sample.flow.bound_invalidated;
 }
 
-Sample MakeSample(const PlannedSample& planned,
-                  std::string_view split,
-                  std::string_view reverse_key,
-                  SampleImage image0,
-                  SampleImage image1,
-                  FlowField flow,
-                  std::string_view valid_rule) {
-  Sample sample;
-  sample.key = planned.key;
-  sample.image0 = std::move(image0.bytes);
-  sample.image1 = std::move(image1.bytes);
-  sample.image0_ext = image0.ext;
-  sample.image1_ext = image1.ext;
-  sample.flow = std::move(flow);
-  sample.meta = BaseSampleMeta(
-      planned, split, reverse_key, image0.size, image1.size, valid_rule);
-  return sample;
+std::vector<std::string> RootRelativeSourcePaths(
+    const fs::path& root, std::initializer_list<fs::path> paths) {
+  std::vector<std::string> relative;
+  relative.reserve(paths.size());
+  for (const fs::path& path : paths) {
+    if (!path.empty()) relative.push_back(RelativeToRoot(root, path));
+  }
+  return relative;
+}
+
+std::string SplitFileByteOption(const fs::path& split_file) {
+  return split_file.empty() ? std::string("none")
+                            : split_file.filename().generic_string();
 }
 
 nlohmann::json PoseMatrixJson(const Rigid3d& pose) {
@@ -604,13 +600,19 @@ Sample AssembleSample(const PlannedSample& planned, SampleParts parts) {
     CheckSameSize(parts.image1.size, size, planned.key + " img1");
   }
   if (!parts.flow_final) FinalizeFlowField(parts.flow);
-  Sample sample = MakeSample(planned,
-                             parts.split,
-                             parts.reverse_key,
-                             std::move(parts.image0),
-                             std::move(parts.image1),
-                             std::move(parts.flow),
-                             parts.valid_rule);
+  Sample sample;
+  sample.key = planned.key;
+  sample.image0 = std::move(parts.image0.bytes);
+  sample.image1 = std::move(parts.image1.bytes);
+  sample.image0_ext = parts.image0.ext;
+  sample.image1_ext = parts.image1.ext;
+  sample.flow = std::move(parts.flow);
+  sample.meta = BaseSampleMeta(planned,
+                               parts.split,
+                               parts.reverse_key,
+                               parts.image0.size,
+                               parts.image1.size,
+                               parts.valid_rule);
   sample.meta.update(parts.meta);
   RecordFlowBound(sample);
   return sample;

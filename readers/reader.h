@@ -11,6 +11,7 @@
 // image formats (PPM) are encoded once to PNG with the fixed settings of
 // formats/image.h.
 
+#include "core/disparity.h"
 #include "core/pair_selection.h"
 #include "core/pose.h"
 #include "core/progress.h"
@@ -27,6 +28,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <initializer_list>
 #include <memory>
 #include <set>
 #include <string>
@@ -69,6 +71,10 @@ struct ReaderOptions {
   bool WantsTask(TaskKind kind) const {
     return tasks.empty() || tasks.count(kind) > 0;
   }
+  // True when `name` is selected (empty camera = all).
+  bool WantsCamera(std::string_view name) const {
+    return camera.empty() || camera == name;
+  }
 };
 
 // The reader's options as a plan records them
@@ -105,17 +111,20 @@ struct ReaderOptionSpec {
 };
 
 // What a reader is, for the registry, the command line, recipes and
-// `panconvert list`: the one place each of these facts is stated.
+// `panconvert list`: the one place each of these facts is stated. Every
+// member has a default, so a reader's designated initialiser states only
+// what it has (-Wmissing-field-initializers accepts an omitted member only
+// when it has a default member initialiser).
 struct ReaderSpec {
-  std::string_view name;  // registry name: CLI subcommand and sample "dataset"
-  std::string_view display_name;
+  std::string_view name = {};  // registry name: CLI subcommand, "dataset"
+  std::string_view display_name = {};
   DatasetRole role = DatasetRole::kTraining;
-  std::vector<TaskKind> tasks;            // the tasks it emits
-  std::string_view layout;                // native layout in one line
-  std::string_view docs;                  // e.g. "docs/datasets/tartanair.md"
-  std::vector<std::string_view> splits;   // accepted --split values
-  std::vector<std::string_view> passes;   // accepted --pass values
-  std::vector<std::string_view> cameras;  // accepted --camera values
+  std::vector<TaskKind> tasks = {};            // the tasks it emits
+  std::string_view layout = {};                // native layout in one line
+  std::string_view docs = {};                  // "docs/datasets/tartanair.md"
+  std::vector<std::string_view> splits = {};   // accepted --split values
+  std::vector<std::string_view> passes = {};   // accepted --pass values
+  std::vector<std::string_view> cameras = {};  // accepted --camera values
   // --camera takes any camera name of the dataset (Hypersim's cam_NN),
   // which the reader checks against the root.
   bool cameras_by_name = false;
@@ -123,7 +132,7 @@ struct ReaderSpec {
   // exclusion list or split file).
   bool exclusion_file = false;
   bool split_file = false;
-  std::vector<ReaderOptionSpec> options;  // reader-specific options
+  std::vector<ReaderOptionSpec> options = {};  // reader-specific options
   // Writes a small dataset in the exact native layout (synth/).
   SynthGenerator synth = nullptr;
 
@@ -399,18 +408,6 @@ nlohmann::json BaseSampleMeta(const PlannedSample& planned,
                               const cv::Size& size1,
                               std::string_view valid_rule);
 
-// A sample from its two images as ReadSampleImage gave them (bytes kept,
-// moved in), its flow field and BaseSampleMeta(planned, split, reverse_key,
-// image0.size, image1.size, valid_rule); readers then add their fields to
-// meta.
-Sample MakeSample(const PlannedSample& planned,
-                  std::string_view split,
-                  std::string_view reverse_key,
-                  SampleImage image0,
-                  SampleImage image1,
-                  FlowField flow,
-                  std::string_view valid_rule);
-
 // A pose (e.g. T_10 = cam1_from_cam0) as its 4x4 matrix, row-major nested
 // JSON arrays.
 nlohmann::json PoseMatrixJson(const Rigid3d& pose);
@@ -422,6 +419,47 @@ bool IsRegularFile(const std::filesystem::path& path);
 
 // [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] as nested JSON arrays.
 nlohmann::json CameraMatrixJson(double fx, double fy, double cx, double cy);
+
+// ---------------------------------------------------------------------------
+// Entry building that several readers share.
+
+// An entry's planned source paths: each of `paths` RelativeToRoot, in the
+// order given; an empty one (an optional file that is absent) is left out.
+std::vector<std::string> RootRelativeSourcePaths(
+    const std::filesystem::path& root,
+    std::initializer_list<std::filesystem::path> paths);
+
+// Appends the samples of one rectified stereo pair, left view first: each
+// view that has ground truth (`has_left`, `has_right`) and that --camera
+// selects, as `make_entry(reference)` builds it, keyed MakeSampleKey(stem +
+// "_l2r") for the left view (img0 = left) and stem + "_r2l" for the right
+// one; its reverse_key is the other view's key when the other view has
+// ground truth, selected or not (the key names the sample a conversion of
+// both cameras holds). Entry has the members `planned` and `reverse_key`.
+template <typename Entry, typename MakeEntry>
+void AppendStereoViews(std::vector<Entry>& entries,
+                       const ReaderOptions& options,
+                       const std::string& stem,
+                       bool has_left,
+                       bool has_right,
+                       const MakeEntry& make_entry) {
+  for (const StereoReference reference :
+       {StereoReference::kLeft, StereoReference::kRight}) {
+    const bool left = reference == StereoReference::kLeft;
+    if (!(left ? has_left : has_right)) continue;
+    if (!options.WantsCamera(left ? "left" : "right")) continue;
+    Entry entry = make_entry(reference);
+    entry.planned.key = MakeSampleKey(stem + (left ? "_l2r" : "_r2l"));
+    if (left ? has_right : has_left) {
+      entry.reverse_key = MakeSampleKey(stem + (left ? "_r2l" : "_l2r"));
+    }
+    entries.push_back(std::move(entry));
+  }
+}
+
+// The "split_file" byte option of a reader with an authors' split file:
+// the file's name, or "none" when the reader found none.
+std::string SplitFileByteOption(const std::filesystem::path& split_file);
 
 // ---------------------------------------------------------------------------
 // The reader framework: a reader enumerates entries and converts one entry

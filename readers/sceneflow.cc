@@ -760,10 +760,7 @@ const Reader& FlyingThings3DReader() {
           .splits = {"train", "test"},
           .passes = {"clean", "final"},
           .cameras = {"left", "right"},
-          .cameras_by_name = false,
           .exclusion_file = true,
-          .split_file = false,
-          .options = {},
           .synth = &SynthFlyingThings3D,
       });
   return reader;
@@ -783,10 +780,6 @@ const Reader& MonkaaReader() {
           .splits = {"train"},
           .passes = {"clean", "final"},
           .cameras = {"left", "right"},
-          .cameras_by_name = false,
-          .exclusion_file = false,
-          .split_file = false,
-          .options = {},
           .synth = &SynthMonkaa,
       });
   return reader;

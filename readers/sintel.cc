@@ -66,11 +66,6 @@ class Sintel final : public EntryReader<SintelEntry> {
             .docs = "docs/datasets/sintel.md",
             .splits = {"training"},
             .passes = {"clean", "final"},
-            .cameras = {},
-            .cameras_by_name = false,
-            .exclusion_file = false,
-            .split_file = false,
-            .options = {},
             .synth = &SynthSintel,
         }) {}
 

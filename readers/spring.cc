@@ -131,12 +131,7 @@ class Spring final : public EntryReader<SpringEntry> {
                       "cam_data/intrinsics.txt",
             .docs = "docs/datasets/spring.md",
             .splits = {"train"},
-            .passes = {},
             .cameras = {"left", "right"},
-            .cameras_by_name = false,
-            .exclusion_file = false,
-            .split_file = false,
-            .options = {},
             .synth = &SynthSpring,
         }) {}
 
@@ -281,13 +276,9 @@ SpringEntry MakeEntry(const SpringScene& scene,
   entry.intrinsics = scene.intrinsics;
   entry.planned.task =
       kind == SpringKind::kStereo ? TaskKind::kStereo : TaskKind::kFlow;
-  for (const SourcePath* path :
-       {&entry.image0, &entry.image1, &entry.ground_truth, &entry.intrinsics}) {
-    if (!path->empty()) {
-      entry.planned.source_paths.push_back(
-          RelativeToRoot(scene.options.root, *path));
-    }
-  }
+  entry.planned.source_paths = RootRelativeSourcePaths(
+      scene.options.root,
+      {entry.image0, entry.image1, entry.ground_truth, entry.intrinsics});
   // Two ~3.5 MB full-HD PNGs + float32 flow + mask of 1920x1080.
   entry.planned.estimated_bytes = 7000000 + 1920ull * 1080 * 9;
   return entry;
