@@ -290,15 +290,11 @@ KittiEntry Kitti::Entry(const ReaderOptions& options,
       MakeSampleKey(std::string(layout_.dataset) + "_" + selection.pass + "_" +
                     frame + (stereo ? "_10_l2r" : "_10_11"));
   entry.planned.task = task;
-  entry.planned.source_paths = {
-      RelativeToRoot(options.root, entry.image0),
-      RelativeToRoot(options.root, entry.image1),
-      RelativeToRoot(options.root, entry.ground_truth)};
   const fs::path calib = training / layout_.calib_folder / (frame + ".txt");
-  if (IsRegularFile(calib)) {
-    entry.calib = calib;
-    entry.planned.source_paths.push_back(RelativeToRoot(options.root, calib));
-  }
+  if (IsRegularFile(calib)) entry.calib = calib;
+  entry.planned.source_paths = RootRelativeSourcePaths(
+      options.root,
+      {entry.image0, entry.image1, entry.ground_truth, entry.calib});
   // Two ~0.9 MB PNGs + float32 flow + mask of a 1242x375 frame.
   entry.planned.estimated_bytes = 1800000 + 1242ull * 375 * 9;
   return entry;

@@ -12,12 +12,8 @@ namespace panconvert {
 
 std::vector<std::string> MiddleburyStyleSourcePaths(
     const std::filesystem::path& root, const MiddleburyStylePair& pair) {
-  std::vector<std::string> paths;
-  for (const SourcePath* path :
-       {&pair.image0, &pair.image1, &pair.disparity, &pair.calib, &pair.mask}) {
-    if (!path->empty()) paths.push_back(RelativeToRoot(root, *path));
-  }
-  return paths;
+  return RootRelativeSourcePaths(
+      root, {pair.image0, pair.image1, pair.disparity, pair.calib, pair.mask});
 }
 
 SampleParts ConvertMiddleburyStylePair(const MiddleburyStylePair& pair,

@@ -116,7 +116,8 @@ struct ReaderOptionSpec {
 // what it has (-Wmissing-field-initializers accepts an omitted member only
 // when it has a default member initialiser).
 struct ReaderSpec {
-  std::string_view name = {};  // registry name: CLI subcommand, "dataset"
+  // Registry name: the CLI subcommand and the samples' "dataset".
+  std::string_view name = {};
   std::string_view display_name = {};
   DatasetRole role = DatasetRole::kTraining;
   std::vector<TaskKind> tasks = {};            // the tasks it emits

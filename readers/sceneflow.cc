@@ -346,7 +346,7 @@ Selection Select(const SceneFlowLayout& layout,
   selection.split = options.split;
   selection.pass = options.pass.empty() ? "clean" : options.pass;
   for (std::string_view camera : spec.cameras) {
-    if (options.camera.empty() || options.camera == camera) {
+    if (options.WantsCamera(camera)) {
       selection.cameras.emplace_back(camera);
     }
   }

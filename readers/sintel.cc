@@ -143,15 +143,12 @@ SintelEntry FlowEntry(const ReaderOptions& options,
   entry.planned.key = MakeSampleKey(std::string(kDataset) + "_" + pass + "_" +
                                     scene + "_" + frames);
   entry.planned.task = TaskKind::kFlow;
-  for (const SourcePath* path : {&entry.image0,
-                                 &entry.image1,
-                                 &entry.flow,
-                                 &entry.occlusions,
-                                 &entry.invalid}) {
-    if (!path->empty()) {
-      entry.planned.source_paths.push_back(RelativeToRoot(options.root, *path));
-    }
-  }
+  entry.planned.source_paths = RootRelativeSourcePaths(options.root,
+                                                       {entry.image0,
+                                                        entry.image1,
+                                                        entry.flow,
+                                                        entry.occlusions,
+                                                        entry.invalid});
   // Two ~0.5 MB PNGs + float32 flow + mask of 1024x436.
   entry.planned.estimated_bytes = 1000000 + 1024ull * 436 * 9;
   return entry;
