@@ -66,11 +66,6 @@ class Sintel final : public EntryReader<SintelEntry> {
             .docs = "docs/datasets/sintel.md",
             .splits = {"training"},
             .passes = {"clean", "final"},
-            .cameras = {},
-            .cameras_by_name = false,
-            .exclusion_file = false,
-            .split_file = false,
-            .options = {},
             .synth = &SynthSintel,
         }) {}
 
@@ -148,15 +143,12 @@ SintelEntry FlowEntry(const ReaderOptions& options,
   entry.planned.key = MakeSampleKey(std::string(kDataset) + "_" + pass + "_" +
                                     scene + "_" + frames);
   entry.planned.task = TaskKind::kFlow;
-  for (const SourcePath* path : {&entry.image0,
-                                 &entry.image1,
-                                 &entry.flow,
-                                 &entry.occlusions,
-                                 &entry.invalid}) {
-    if (!path->empty()) {
-      entry.planned.source_paths.push_back(RelativeToRoot(options.root, *path));
-    }
-  }
+  entry.planned.source_paths = RootRelativeSourcePaths(options.root,
+                                                       {entry.image0,
+                                                        entry.image1,
+                                                        entry.flow,
+                                                        entry.occlusions,
+                                                        entry.invalid});
   // Two ~0.5 MB PNGs + float32 flow + mask of 1024x436.
   entry.planned.estimated_bytes = 1000000 + 1024ull * 436 * 9;
   return entry;
