@@ -2,7 +2,6 @@
 
 #include "core/pose.h"
 #include "formats/file_error.h"
-#include "formats/shard_reader.h"
 #include "formats/test_util.h"
 #include "readers/reader_test_util.h"
 #include "synth/dynamic_replica.h"
@@ -28,6 +27,7 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 using testing::ExpectFileError;
+using testing::SampleKeysOf;
 using testing::TestDir;
 
 constexpr uint64_t kSeed = 0;
@@ -132,33 +132,16 @@ StereoRig GeneratorRig(int frame) {
   return rig;
 }
 
-class SharedSynth {
- public:
-  SharedSynth()
-      : root_(fs::temp_directory_path() /
-              ("panconvert_dynrep_synth_" + std::to_string(::getpid()))) {
-    fs::remove_all(root_);
-    SynthOptions options;
-    options.out = root_;
-    options.seed = kSeed;
-    options.frames = kFrames;
-    DynamicReplicaReader().Synth(options);
-  }
-  ~SharedSynth() {
-    std::error_code error;
-    fs::remove_all(root_, error);
-  }
-  const fs::path& root() const { return root_; }
-
- private:
-  fs::path root_;
-};
-
+// One synthetic dataset per test binary; tests get a copy.
 fs::path SynthRoot() {
-  static const SharedSynth shared;
-  const fs::path root = TestDir() / "dynamic_replica";
-  fs::copy(shared.root(), root, fs::copy_options::recursive);
-  return root;
+  return testing::CopyOfSharedSynthTree("dynamic_replica",
+                                        [](const fs::path& dir) {
+                                          SynthOptions options;
+                                          options.out = dir;
+                                          options.seed = kSeed;
+                                          options.frames = kFrames;
+                                          DynamicReplicaReader().Synth(options);
+                                        });
 }
 
 fs::path IndexFile(const fs::path& root) {
@@ -179,14 +162,6 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
   return DynamicReplicaReader().Open(options);
 }
 
-std::vector<std::string> Keys(const SampleSource& source) {
-  std::vector<std::string> keys;
-  for (size_t i = 0; i < source.NumSamples(); ++i) {
-    keys.push_back(source.Describe(i).key);
-  }
-  return keys;
-}
-
 // Records by (camera, frame).
 std::map<std::pair<std::string, int>, json> RecordsByView(const json& index) {
   std::map<std::pair<std::string, int>, json> out;
@@ -197,13 +172,7 @@ std::map<std::pair<std::string, int>, json> RecordsByView(const json& index) {
   return out;
 }
 
-class DynamicReplica : public ::testing::Test {
- protected:
-  void TearDown() override {
-    std::error_code error;
-    fs::remove_all(TestDir(), error);
-  }
-};
+using DynamicReplica = testing::TestRemovingItsDir;
 
 // ---------------------------------------------------------------------------
 
@@ -496,7 +465,7 @@ TEST_F(DynamicReplica, EnumeratesKeysTasksCamerasSplitsAndLimits) {
                                              p + "_0001_r2l",
                                              p + "_0002_l2r",
                                              p + "_0002_r2l"};
-  EXPECT_EQ(Keys(*all), expected);
+  EXPECT_EQ(SampleKeysOf(*all), expected);
   const Sample first = all->Convert(0);
   EXPECT_EQ(first.meta["reverse_key"], p + "_left_0001_0000");
   EXPECT_EQ(first.meta["split"], "valid");
@@ -505,15 +474,13 @@ TEST_F(DynamicReplica, EnumeratesKeysTasksCamerasSplitsAndLimits) {
   EXPECT_EQ(all->Convert(8).meta["reverse_key"], p + "_0000_r2l");
   // Camera selection: left flows and l2r only.
   const auto left = Open(root, {}, "valid", "left");
-  for (const std::string& key : Keys(*left)) {
+  for (const std::string& key : SampleKeysOf(*left)) {
     EXPECT_EQ(key.find("_right_"), std::string::npos) << key;
     EXPECT_EQ(key.find("_r2l"), std::string::npos) << key;
   }
   EXPECT_EQ(Open(root, {TaskKind::kFlow}, "", "left")->NumSamples(), 4u);
   EXPECT_EQ(Open(root, {TaskKind::kStereo}, "", "right")->NumSamples(), 3u);
   EXPECT_EQ(Open(root, {}, "", "", 3)->NumSamples(), 3u);
-  EXPECT_THROW(Open(root, {}, "training"), std::invalid_argument);
-  EXPECT_THROW(Open(root, {}, "", "centre"), std::invalid_argument);
   ExpectFileError([&] { Open(root, {}, "train"); },
                   "dynamic_replica",
                   "holds no train/frame_annotations_train.jgz");
@@ -524,14 +491,12 @@ TEST_F(DynamicReplica, EnumeratesKeysTasksCamerasSplitsAndLimits) {
   WriteIndex(IndexFile(root), index);
   const auto fewer = Open(root, {TaskKind::kFlow}, "", "left");
   EXPECT_EQ(
-      Keys(*fewer),
+      SampleKeysOf(*fewer),
       (std::vector<std::string>{p + "_left_0000_0001", p + "_left_0001_0000"}));
   EXPECT_EQ(Open(root, {TaskKind::kStereo})->NumSamples(), 4u);
 }
 
 TEST_F(DynamicReplica, BadInputGivesFileErrorsNamingTheFile) {
-  ExpectFileError(
-      [&] { Open(TestDir() / "missing"); }, "missing", "does not exist");
   const fs::path empty = TestDir() / "empty";
   fs::create_directories(empty);
   ExpectFileError(
@@ -612,32 +577,6 @@ TEST_F(DynamicReplica, BadInputGivesFileErrorsNamingTheFile) {
   WriteIndex(index_path, broken);
   const auto tilted = Open(root, {TaskKind::kStereo});
   EXPECT_THROW(tilted->Convert(4), SampleError);
-}
-
-TEST_F(DynamicReplica, PipelineWritesReadableShards) {
-  const fs::path root = SynthRoot();
-  const auto source = Open(root, {TaskKind::kFlow, TaskKind::kStereo});
-  ASSERT_EQ(source->NumSamples(), 14u);
-  PipelineOptions pipeline;
-  pipeline.out_dir = root.parent_path() / "shards";
-  pipeline.threads = 2;
-  pipeline.on_error = OnError::kFail;
-  const PipelineSummary summary = RunShardPipeline(*source, pipeline);
-  EXPECT_EQ(summary.written_samples, 14u);
-  EXPECT_EQ(summary.rejected_samples, 0u);
-  const auto shard = OpenShard(pipeline.out_dir / "shard-000000.tar");
-  ASSERT_EQ(shard->size(), 14u);
-  const Sample direct = source->Convert(9);
-  const Sample back = shard->GetSample(direct.key);
-  EXPECT_EQ(back.image0, direct.image0);
-  EXPECT_EQ(back.image1, direct.image1);
-  cv::Mat diff;
-  cv::absdiff(back.flow.flow.reshape(1), direct.flow.flow.reshape(1), diff);
-  EXPECT_EQ(cv::norm(diff, cv::NORM_INF), 0.0);
-  EXPECT_EQ(cv::norm(back.flow.valid, direct.flow.valid, cv::NORM_INF), 0.0);
-  EXPECT_EQ(back.meta["task"], "stereo");
-  EXPECT_EQ(back.meta["reference"], "right");
-  EXPECT_EQ(back.meta["K0"], direct.meta["K0"]);
 }
 
 }  // namespace

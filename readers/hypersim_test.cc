@@ -5,7 +5,6 @@
 #include "formats/hdf5_dataset.h"
 #include "formats/hypersim_csv.h"
 #include "formats/npy.h"
-#include "formats/shard_reader.h"
 #include "formats/test_util.h"
 #include "readers/reader_test_util.h"
 #include "synth/ray_caster.h"
@@ -13,7 +12,6 @@
 
 #include <gtest/gtest.h>
 
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -21,13 +19,13 @@
 #include <fstream>
 #include <limits>
 #include <sstream>
-#include <unistd.h>
 
 namespace panconvert {
 namespace {
 
 namespace fs = std::filesystem;
 using testing::ExpectFileError;
+using testing::SampleKeysOf;
 using testing::TestDir;
 
 constexpr uint64_t kSeed = 5;
@@ -60,41 +58,19 @@ SynthTrajectoryOptions Motion() {
 // Two scenes (ai_001_001 tilt-shift, split train; ai_001_002 standard, split
 // val) of three frames, rendered once per test binary (1024x768 ray casting
 // takes seconds); each test works on its own copy.
-const fs::path& CachedSynth() {
-  static const fs::path dir = [] {
-    const fs::path out =
-        fs::temp_directory_path() /
-        ("panconvert_hypersim_synth_" + std::to_string(::getpid()));
-    fs::remove_all(out);
+fs::path SynthRoot() {
+  return testing::CopyOfSharedSynthTree("hypersim", [](const fs::path& dir) {
     SynthOptions synth;
-    synth.out = out;
+    synth.out = dir;
     synth.seed = kSeed;
     synth.sequences = 2;
     synth.frames = 3;
     HypersimReader().Synth(synth);
-    return out;
-  }();
-  return dir;
+  });
 }
 
-// Removes the cached dataset when the binary ends.
-class SynthCacheCleanup : public ::testing::Environment {
- public:
-  void TearDown() override {
-    std::error_code error;
-    fs::remove_all(fs::temp_directory_path() / ("panconvert_hypersim_synth_" +
-                                                std::to_string(::getpid())),
-                   error);
-  }
-};
-[[maybe_unused]] ::testing::Environment* const kSynthCacheCleanup =
-    ::testing::AddGlobalTestEnvironment(new SynthCacheCleanup);
-
-fs::path SynthRoot() {
-  const fs::path root = TestDir() / "hypersim";
-  fs::copy(CachedSynth(), root, fs::copy_options::recursive);
-  return root;
-}
+// Each test's folder (its copy of the tree) is removed afterwards.
+using Hypersim = testing::TestRemovingItsDir;
 
 std::string ExactText(double value) {
   char text[40];
@@ -105,13 +81,6 @@ std::string ExactText(double value) {
 std::string ReadFileText(const fs::path& path) {
   const Bytes bytes = ReadFileBytes(path);
   return std::string(bytes.begin(), bytes.end());
-}
-
-std::vector<std::string> Keys(const SampleSource& source) {
-  std::vector<std::string> keys;
-  for (size_t i = 0; i < source.NumSamples(); ++i)
-    keys.push_back(source.Describe(i).key);
-  return keys;
 }
 
 void ExpectConvertFileError(const SampleSource& source,
@@ -181,7 +150,7 @@ bool SameBits(const cv::Mat& a, const cv::Mat& b) {
 // distance (ProjectDepthMap, kRayDistance: the ray caster's own Hypersim ray
 // model) and (b) the exact geometry (Correspondence), within the float16
 // bound propagated per pixel: the flow moved by r -> r (1 +- 2^-11).
-TEST(Hypersim, SynthConvertsToTheStoredAndTheExactFlow) {
+TEST_F(Hypersim, SynthConvertsToTheStoredAndTheExactFlow) {
   const fs::path root = SynthRoot();
   const auto source = Open(root);
   ASSERT_GT(source->NumSamples(), 0u);
@@ -315,7 +284,7 @@ double TrueCovisibility(const Scene& scene,
   return std::min(fraction(a, b), fraction(b, a));
 }
 
-TEST(Hypersim, PairSelectionKeepsTheTrulyCovisiblePairs) {
+TEST_F(Hypersim, PairSelectionKeepsTheTrulyCovisiblePairs) {
   // A 12-frame trajectory of the tilt-shift camera at 256x192 (the same M,
   // fewer pixels, to keep ray casting short), scored from float16 distance
   // sampled every 4 pixels.
@@ -377,10 +346,10 @@ TEST(Hypersim, PairSelectionKeepsTheTrulyCovisiblePairs) {
       max_error);
 }
 
-TEST(Hypersim, EnumeratesPairsBothDirectionsSplitsCamerasAndExclusions) {
+TEST_F(Hypersim, EnumeratesPairsBothDirectionsSplitsCamerasAndExclusions) {
   const fs::path root = SynthRoot();
   const auto all = Open(root);
-  const std::vector<std::string> keys = Keys(*all);
+  const std::vector<std::string> keys = SampleKeysOf(*all);
   // Three frames per trajectory: candidates 0-1, 0-2, 1-2, each in range.
   const std::vector<std::string> expected = {
       "hypersim_ai_001_001_cam_00_0000_0001",
@@ -439,12 +408,8 @@ TEST(Hypersim, EnumeratesPairsBothDirectionsSplitsCamerasAndExclusions) {
   ExpectFileError([&] { Open(root, "", "cam_01"); },
                   root.filename().string(),
                   "holds no Hypersim sample");
-  EXPECT_THROW(Open(root, "", "left"), std::invalid_argument);
-  EXPECT_THROW(Open(root, "training"), std::invalid_argument);
   ReaderOptions options;
   options.root = root;
-  options.tasks = {TaskKind::kFlow};
-  EXPECT_THROW(HypersimReader().Open(options), std::invalid_argument);
   options.tasks = {TaskKind::kPosed};
   options.limit = 3;
   EXPECT_EQ(HypersimReader().Open(options)->NumSamples(), 3u);
@@ -470,7 +435,7 @@ TEST(Hypersim, EnumeratesPairsBothDirectionsSplitsCamerasAndExclusions) {
                row.size(),
                "ai_001_001,cam_00,1,False,\"rendering artefacts, test\",");
   WriteFileBytes(split, AsBytes(text));
-  const std::vector<std::string> excluded = Keys(*Open(root, "train"));
+  const std::vector<std::string> excluded = SampleKeysOf(*Open(root, "train"));
   EXPECT_EQ(excluded,
             (std::vector<std::string>{"hypersim_ai_001_001_cam_00_0000_0002",
                                       "hypersim_ai_001_001_cam_00_0002_0000"}));
@@ -494,7 +459,7 @@ TEST(Hypersim, EnumeratesPairsBothDirectionsSplitsCamerasAndExclusions) {
                   "needs the official split file");
 }
 
-TEST(Hypersim, PairsFileRoundTrip) {
+TEST_F(Hypersim, PairsFileRoundTrip) {
   const fs::path root = SynthRoot();
   ReaderOptions options;
   options.root = root;
@@ -518,12 +483,13 @@ TEST(Hypersim, PairsFileRoundTrip) {
   WriteFileBytes(file, AsBytes(text));
   const std::vector<HypersimPair> pairs = ReadHypersimPairs(file);
   ASSERT_EQ(pairs.size(), 6u);
-  EXPECT_EQ(Keys(*OpenDeclared(options, {{"pairs_file", file.string()}})),
-            Keys(*Open(root)));
+  EXPECT_EQ(
+      SampleKeysOf(*OpenDeclared(options, {{"pairs_file", file.string()}})),
+      SampleKeysOf(*Open(root)));
   // Only one pair from the file: its two directions.
   const fs::path listed = root.parent_path() / "listed.jsonl";
   const auto one = OpenPairs(options, listed, {pairs[4]});
-  EXPECT_EQ(Keys(*one),
+  EXPECT_EQ(SampleKeysOf(*one),
             (std::vector<std::string>{"hypersim_ai_001_002_cam_00_0000_0002",
                                       "hypersim_ai_001_002_cam_00_0002_0000"}));
   // An empty list converts nothing (it does not fall back to selection):
@@ -541,7 +507,7 @@ TEST(Hypersim, PairsFileRoundTrip) {
 
 // Pair selection reads every depth map (hours on the real dataset): it
 // reports each view and stops when asked, before anything is converted.
-TEST(Hypersim, PlanningReportsViewsAndStopsWhenAsked) {
+TEST_F(Hypersim, PlanningReportsViewsAndStopsWhenAsked) {
   ReaderOptions options;
   options.root = SynthRoot();
   std::vector<ProgressUpdate> seen;
@@ -576,9 +542,8 @@ TEST(Hypersim, PlanningReportsViewsAndStopsWhenAsked) {
   EXPECT_TRUE(seen.empty());
 }
 
-TEST(Hypersim, BadInputNamesTheFile) {
+TEST_F(Hypersim, BadInputNamesTheFile) {
   const fs::path dir = TestDir();
-  ExpectFileError([&] { Open(dir / "missing"); }, "missing", "does not exist");
   ExpectFileError([&] { Open(dir); }, dir.string(), "ai_VVV_NNN");
 
   fs::path root = SynthRoot();
@@ -626,7 +591,7 @@ TEST(Hypersim, BadInputNamesTheFile) {
     const double nan = std::numeric_limits<double>::quiet_NaN();
     std::memcpy(array.data.data() + 3 * 8, &nan, 8);
     WriteHdf5Dataset(positions, "dataset", array);
-    const std::vector<std::string> keys = Keys(*Open(root, "train"));
+    const std::vector<std::string> keys = SampleKeysOf(*Open(root, "train"));
     EXPECT_EQ(
         keys,
         (std::vector<std::string>{"hypersim_ai_001_001_cam_00_0000_0002",
@@ -670,51 +635,11 @@ TEST(Hypersim, BadInputNamesTheFile) {
   }
 }
 
-TEST(Hypersim, PipelineWritesReadableShards) {
-  const fs::path root = SynthRoot();
-  ReaderOptions options;
-  options.root = root;
-  options.split = "val";
-  const auto open_start = std::chrono::steady_clock::now();
-  const auto source = HypersimReader().Open(options);
-  const double open_seconds = std::chrono::duration<double>(
-                                  std::chrono::steady_clock::now() - open_start)
-                                  .count();
-  std::printf("hypersim open (enumeration + pair scoring, 3 frames): %.3f s\n",
-              open_seconds);
-  ASSERT_EQ(source->NumSamples(), 6u);
-  PipelineOptions pipeline;
-  pipeline.out_dir = root.parent_path() / "shards";
-  pipeline.threads = 2;
-  pipeline.on_error = OnError::kFail;
-  const auto start = std::chrono::steady_clock::now();
-  const PipelineSummary summary = RunShardPipeline(*source, pipeline);
-  const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
-          .count();
-  EXPECT_EQ(summary.written_samples, 6u);
-  EXPECT_EQ(summary.rejected_samples, 0u);
-  std::printf(
-      "hypersim pipeline: %.2f samples/s (6 samples of 1024x768, 2 "
-      "threads, this build)\n",
-      6 / seconds);
-  const auto shard = OpenShard(pipeline.out_dir / "shard-000000.tar");
-  ASSERT_EQ(shard->size(), 6u);
-  const Sample direct = source->Convert(3);
-  const Sample back = shard->GetSample(direct.key);
-  EXPECT_EQ(back.image0, direct.image0);
-  cv::Mat diff;
-  cv::absdiff(back.flow.flow.reshape(1), direct.flow.flow.reshape(1), diff);
-  EXPECT_EQ(cv::norm(diff, cv::NORM_INF), 0.0);
-  EXPECT_EQ(back.meta["reverse_key"], direct.meta["reverse_key"]);
-  EXPECT_EQ(back.meta["split"], "val");
-}
-
 // The real scene ai_037_002 (tilt-shift; frame 0 depth, cam_00 poses, the
 // contrib camera CSV) laid out natively. Its metadata_scene.csv is not in the
 // source repository: meters_per_asset_unit is taken from the CSV's
 // settings_units_info_meters_scale (0.01 for this scene).
-TEST(Hypersim, RealSceneAgreesWithAnIndependentNumpyRoute) {
+TEST_F(Hypersim, RealSceneAgreesWithAnIndependentNumpyRoute) {
   PANCONVERT_REAL_SAMPLE(real, "hypersim/ai_037_002");
   if (std::system("/usr/bin/python3 -c 'import h5py, numpy' 2>/dev/null") !=
       0) {

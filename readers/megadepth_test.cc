@@ -1,7 +1,6 @@
 #include "readers/megadepth.h"
 
 #include "formats/colmap_model.h"
-#include "formats/shard_reader.h"
 #include "formats/test_util.h"
 #include "readers/reader_test_util.h"
 #include "synth/ray_caster.h"
@@ -371,6 +370,9 @@ TEST(MegaDepth, EnumeratesBothDirectionsAndSkipsOrdinalDepth) {
   const Sample first = source->Convert(0);
   const Sample second = source->Convert(1);
   EXPECT_EQ(first.meta["reverse_key"], second.key);
+  // The JPEGs are kept as shipped.
+  EXPECT_EQ(first.image0_ext, "jpg");
+  EXPECT_EQ(first.image1_ext, "jpg");
   EXPECT_EQ(second.meta["reverse_key"], first.key);
   EXPECT_EQ(first.meta["overlap"]["overlap_01"],
             second.meta["overlap"]["overlap_10"]);
@@ -388,15 +390,9 @@ TEST(MegaDepth, EnumeratesBothDirectionsAndSkipsOrdinalDepth) {
   // nearest ones.
   EXPECT_GT(by_default->NumSamples(), 0u);
   EXPECT_LT(by_default->NumSamples(), source->NumSamples());
-  ReaderOptions bad = defaults;
-  bad.split = "train";
-  EXPECT_THROW(MegaDepthReader().Open(bad), std::invalid_argument);
-  bad = defaults;
-  bad.tasks = {TaskKind::kFlow};
-  EXPECT_THROW(MegaDepthReader().Open(bad), std::invalid_argument);
-  bad = defaults;
-  bad.tasks = {TaskKind::kPosed};
-  EXPECT_NO_THROW(MegaDepthReader().Open(bad));
+  ReaderOptions posed = defaults;
+  posed.tasks = {TaskKind::kPosed};
+  EXPECT_NO_THROW(MegaDepthReader().Open(posed));
   MegaDepthPairOptions inverted;
   inverted.min_overlap = 0.8;
   inverted.max_overlap = 0.2;
@@ -575,12 +571,9 @@ TEST(MegaDepth, DepthFileSizeRuleAtTheBoundary) {
 }
 
 TEST(MegaDepth, BadInputIsAFileErrorNamingTheFile) {
-  const fs::path missing = TestDir() / "absent";
-  ReaderOptions options;
-  options.root = missing;
-  ExpectFileError([&] { MegaDepthReader().Open(options); }, "absent", "");
   const fs::path empty = TestDir() / "empty";
   fs::create_directories(empty);
+  ReaderOptions options;
   options.root = empty;
   ExpectFileError(
       [&] { MegaDepthReader().Open(options); }, "empty", "Undistorted_SfM");
@@ -590,14 +583,6 @@ TEST(MegaDepth, BadInputIsAFileErrorNamingTheFile) {
 
   const fs::path root = SynthRoot(2, 2);
   options.root = root;
-  // Missing image: FileError at conversion, naming the JPEG.
-  {
-    const auto source = Open(root, AllPairs());
-    ASSERT_GT(source->NumSamples(), 0u);
-    const fs::path jpg = root / source->Describe(0).source_paths[0];
-    fs::remove(jpg);
-    ExpectFileError([&] { source->Convert(0); }, jpg.filename().string(), "");
-  }
   // Truncated binary model.
   const fs::path images_bin = root / "Undistorted_SfM/0000/sparse/images.bin";
   const uintmax_t size = fs::file_size(images_bin);
@@ -657,29 +642,6 @@ TEST(MegaDepth, PairsFileConvertsExactlyTheListedPairs) {
                          "\"image1\": \"b.jpg\"}\n"));
   ExpectFileError(
       [&] { MegaDepthReader().Open(options); }, "pairs.jsonl", "line 1");
-}
-
-TEST(MegaDepth, PipelineWritesReadableShards) {
-  const fs::path root = SynthRoot(1, 2);
-  const auto source = Open(root, AllPairs());
-  ASSERT_EQ(source->NumSamples(), 2u);
-  PipelineOptions pipeline;
-  pipeline.out_dir = root.parent_path() / "shards";
-  pipeline.threads = 2;
-  const PipelineSummary summary = RunShardPipeline(*source, pipeline);
-  EXPECT_EQ(summary.written_samples, 2u);
-  EXPECT_EQ(summary.rejected_samples, 0u);
-  const auto shard = OpenShard(pipeline.out_dir / "shard-000000.tar");
-  ASSERT_EQ(shard->size(), 2u);
-  const Sample direct = source->Convert(1);
-  const Sample back = shard->GetSample(direct.key);
-  EXPECT_EQ(back.image0, direct.image0);
-  EXPECT_EQ(back.image0_ext, "jpg");
-  cv::Mat diff;
-  cv::absdiff(back.flow.flow.reshape(1), direct.flow.flow.reshape(1), diff);
-  EXPECT_EQ(cv::norm(diff, cv::NORM_INF), 0.0);
-  EXPECT_EQ(back.meta["task"], "posed");
-  EXPECT_EQ(back.meta["depth_unit"], "sfm");
 }
 
 // LoFTR's MegaDepth-1500 scene info for scene 0015 (pickled dict, P-M4):

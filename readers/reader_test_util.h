@@ -5,6 +5,8 @@
 // (dataset_reader.h, PlanningReject) instead of errors of open().
 
 #include "formats/file_error.h"
+#include "formats/test_util.h"
+#include "pipeline/shard_pipeline.h"
 
 #include <gtest/gtest.h>
 
@@ -13,7 +15,9 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <system_error>
 #include <unistd.h>
+#include <vector>
 
 namespace panconvert::testing {
 
@@ -71,6 +75,53 @@ inline void ExpectPlanningReject(
   }
   ADD_FAILURE() << "no planned reject naming '" << name << "' with '" << reason
                 << "'; planned rejects:" << seen;
+}
+
+// ---------------------------------------------------------------------------
+// The posed readers' tests (Dynamic Replica, Hypersim, TartanAir, Virtual
+// KITTI 2): each renders one synthetic tree per binary, hands every test a
+// copy of it to change, and removes the test's folder afterwards (the copies
+// are tens of MB).
+
+// A copy, at TestDir() / name, of the synthetic tree `name` that
+// CachedSynthTree renders once per binary with `synth(dir)`.
+inline std::filesystem::path CopyOfSharedSynthTree(
+    const std::string& name,
+    const std::function<void(const std::filesystem::path& dir)>& synth) {
+  const std::filesystem::path copy = TestDir() / name;
+  std::filesystem::copy(CachedSynthTree(name, synth),
+                        copy,
+                        std::filesystem::copy_options::recursive);
+  return copy;
+}
+
+// A test fixture that removes the test's folder (TestDir()) after each test.
+class TestRemovingItsDir : public ::testing::Test {
+ protected:
+  void TearDown() override {
+    std::error_code error;
+    std::filesystem::remove_all(TestDir(), error);
+  }
+};
+
+// The keys of `source`'s samples in enumeration order.
+inline std::vector<std::string> SampleKeysOf(const SampleSource& source) {
+  std::vector<std::string> keys;
+  for (size_t i = 0; i < source.NumSamples(); ++i) {
+    keys.push_back(source.Describe(i).key);
+  }
+  return keys;
+}
+
+// The index of the sample called `key`; a test failure (and 0) when there is
+// none.
+inline size_t SampleIndexOf(const SampleSource& source,
+                            const std::string& key) {
+  for (size_t i = 0; i < source.NumSamples(); ++i) {
+    if (source.Describe(i).key == key) return i;
+  }
+  ADD_FAILURE() << "no sample " << key;
+  return 0;
 }
 
 }  // namespace panconvert::testing

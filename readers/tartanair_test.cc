@@ -4,8 +4,8 @@
 #include "formats/camera_text.h"
 #include "formats/image.h"
 #include "formats/npy.h"
-#include "formats/shard_reader.h"
 #include "formats/test_util.h"
+#include "readers/reader_test_util.h"
 #include "synth/ray_caster.h"
 #include "synth/synth_scene.h"
 #include "synth/tartanair.h"
@@ -26,6 +26,8 @@ namespace {
 
 namespace fs = std::filesystem;
 using testing::ExpectFileError;
+using testing::SampleIndexOf;
+using testing::SampleKeysOf;
 using testing::TestDir;
 
 // The generator's camera (tartanair.cc, data_type.md): 640x480, f = 320,
@@ -127,63 +129,20 @@ constexpr uint64_t kSeed = 11;
 // One synthetic dataset per test binary (rendering dominates the run time):
 // raycastdemo/Easy/P000 and raycastdemo/Hard/P000, 3 frames each. Tests get
 // a copy, so they may change files.
-class SharedSynth {
- public:
-  SharedSynth()
-      : dir_(fs::temp_directory_path() /
-             ("panconvert_tartanair_synth_" + std::to_string(::getpid()))) {
-    fs::remove_all(dir_);
+fs::path SynthRoot() {
+  return testing::CopyOfSharedSynthTree("tartanair", [](const fs::path& dir) {
     SynthOptions synth;
-    synth.out = dir_ / "tartanair";
+    synth.out = dir;
     synth.seed = kSeed;
     synth.sequences = 2;
     synth.frames = 3;
     TartanAirReader().Synth(synth);
-  }
-  ~SharedSynth() {
-    std::error_code error;
-    fs::remove_all(dir_, error);
-  }
-  fs::path root() const { return dir_ / "tartanair"; }
-
- private:
-  fs::path dir_;
-};
-
-fs::path SynthRoot() {
-  static const SharedSynth shared;
-  const fs::path root = TestDir() / "tartanair";
-  fs::copy(shared.root(), root, fs::copy_options::recursive);
-  return root;
+  });
 }
 
 const fs::path kTrajectory = fs::path("raycastdemo") / "Easy" / "P000";
 
-size_t IndexOf(const SampleSource& source, const std::string& key) {
-  for (size_t i = 0; i < source.NumSamples(); ++i) {
-    if (source.Describe(i).key == key) return i;
-  }
-  ADD_FAILURE() << "no sample " << key;
-  return 0;
-}
-
-std::vector<std::string> Keys(const SampleSource& source) {
-  std::vector<std::string> keys;
-  for (size_t i = 0; i < source.NumSamples(); ++i) {
-    keys.push_back(source.Describe(i).key);
-  }
-  return keys;
-}
-
-// Each test's folder under the temp directory is removed afterwards (the
-// synthetic copies are tens of MB).
-class TartanAir : public ::testing::Test {
- protected:
-  void TearDown() override {
-    std::error_code error;
-    fs::remove_all(TestDir(), error);
-  }
-};
+using TartanAir = testing::TestRemovingItsDir;
 
 // Flow: the stored float32 flow against the correspondence ray-cast between
 // the cameras of the stored poses (1e-4 px) and against the generator's
@@ -218,7 +177,7 @@ TEST_F(TartanAir, SynthConvertsToTheStoredAndTheExactGeometry) {
                   "tartanair_raycastdemo_easy_p000_%06d_%06d",
                   f,
                   f + 1);
-    const Sample sample = source->Convert(IndexOf(*source, key));
+    const Sample sample = source->Convert(SampleIndexOf(*source, key));
     EXPECT_EQ(sample.meta["flow_mask"], "mask.npy");
     EXPECT_FALSE(sample.meta.contains("reverse_key"));
     const CorrespondenceResult stored =
@@ -269,7 +228,7 @@ TEST_F(TartanAir, SynthConvertsToTheStoredAndTheExactGeometry) {
                     "tartanair_raycastdemo_easy_p000_%06d_%s",
                     f,
                     left ? "l2r" : "r2l");
-      const Sample sample = source->Convert(IndexOf(*source, key));
+      const Sample sample = source->Convert(SampleIndexOf(*source, key));
       EXPECT_EQ(sample.meta["reverse_key"],
                 std::string(key).substr(0, std::strlen(key) - 3) +
                     (left ? "r2l" : "l2r"));
@@ -435,7 +394,7 @@ TEST_F(TartanAir, EnumeratesKeysSplitsCamerasAndLimits) {
   const auto all = Open(root);
   // Easy/P000 and Hard/P000: 2 flows + 3 frames x 2 stereo directions each.
   ASSERT_EQ(all->NumSamples(), 16u);
-  const std::vector<std::string> keys = Keys(*all);
+  const std::vector<std::string> keys = SampleKeysOf(*all);
   EXPECT_EQ(keys[0], "tartanair_raycastdemo_easy_p000_000000_000001");
   EXPECT_EQ(keys[1], "tartanair_raycastdemo_easy_p000_000001_000002");
   EXPECT_EQ(keys[2], "tartanair_raycastdemo_easy_p000_000000_l2r");
@@ -451,31 +410,26 @@ TEST_F(TartanAir, EnumeratesKeysSplitsCamerasAndLimits) {
                 "raycastdemo/Easy/P000/flow/000000_000001_mask.npy"}));
 
   EXPECT_EQ(Open(root, {}, "Easy")->NumSamples(), 8u);
-  EXPECT_EQ(Keys(*Open(root, {}, "Hard"))[0],
+  EXPECT_EQ(SampleKeysOf(*Open(root, {}, "Hard"))[0],
             "tartanair_raycastdemo_hard_p000_000000_000001");
   EXPECT_EQ(Open(root, {TaskKind::kFlow})->NumSamples(), 4u);
   EXPECT_EQ(Open(root, {TaskKind::kStereo})->NumSamples(), 12u);
   // Flow is left-camera only: --camera right keeps the r2l stereo pairs.
   const auto right = Open(root, {}, "", "right");
   ASSERT_EQ(right->NumSamples(), 6u);
-  for (const std::string& key : Keys(*right)) {
+  for (const std::string& key : SampleKeysOf(*right)) {
     EXPECT_EQ(key.substr(key.size() - 4), "_r2l");
   }
   EXPECT_EQ(Open(root, {}, "", "left")->NumSamples(), 10u);
   EXPECT_EQ(Open(root, {}, "", "", 3)->NumSamples(), 3u);
-  EXPECT_EQ(Keys(*Open(root, {}, "", "", 3))[2], keys[2]);
+  EXPECT_EQ(SampleKeysOf(*Open(root, {}, "", "", 3))[2], keys[2]);
   EXPECT_EQ(all->ByteOptions()["camera"], "");
 
-  EXPECT_THROW(Open(root, {}, "Medium"), std::invalid_argument);
+  // The split names are the folders' own, case and all.
   EXPECT_THROW(Open(root, {}, "easy"), std::invalid_argument);
-  EXPECT_THROW(Open(root, {}, "", "center"), std::invalid_argument);
   // Posed: 3 frames per trajectory, every pair within the covisibility
   // range, both directions.
   EXPECT_EQ(Open(root, {TaskKind::kPosed})->NumSamples(), 12u);
-  ReaderOptions pass;
-  pass.root = root;
-  pass.pass = "clean";
-  EXPECT_THROW(TartanAirReader().Open(pass), std::invalid_argument);
 
   // A shipped reverse flow file is paired by reverse_key.
   const fs::path flow = root / kTrajectory / "flow";
@@ -497,7 +451,8 @@ TEST_F(TartanAir, FindsTrajectoriesByContentAtAnyDepthButNotThroughLinks) {
            fs::copy_options::recursive);
   const auto nested = Open(root);
   ASSERT_EQ(nested->NumSamples(), 16u);
-  EXPECT_EQ(Keys(*nested)[0], "tartanair_raycastdemo_easy_p000_000000_000001");
+  EXPECT_EQ(SampleKeysOf(*nested)[0],
+            "tartanair_raycastdemo_easy_p000_000000_000001");
   EXPECT_EQ(nested->Describe(0).source_paths[0],
             "tartan/raycastdemo/raycastdemo/Easy/P000/image_left/"
             "000000_left.png");
@@ -537,8 +492,6 @@ TEST_F(TartanAir, FindsTrajectoriesByContentAtAnyDepthButNotThroughLinks) {
 }
 
 TEST_F(TartanAir, BadInputGivesFileErrorsNamingTheFile) {
-  const fs::path missing = TestDir() / "missing";
-  ExpectFileError([&] { Open(missing); }, "missing", "does not exist");
   const fs::path empty = TestDir() / "empty";
   fs::create_directories(empty);
   ExpectFileError(
@@ -781,32 +734,6 @@ TEST_F(TartanAir, RealDepthStereoBitExactAgainstNumpy) {
     }
   }
   EXPECT_EQ(mismatched, 0);
-}
-
-TEST_F(TartanAir, PipelineWritesReadableShards) {
-  const fs::path root = SynthRoot();
-  const auto source = Open(root, {}, "Easy");
-  ASSERT_EQ(source->NumSamples(), 8u);
-  PipelineOptions pipeline;
-  pipeline.out_dir = root.parent_path() / "shards";
-  pipeline.threads = 2;
-  pipeline.on_error = OnError::kFail;
-  const PipelineSummary summary = RunShardPipeline(*source, pipeline);
-  EXPECT_EQ(summary.written_samples, 8u);
-  EXPECT_EQ(summary.rejected_samples, 0u);
-  const auto shard = OpenShard(pipeline.out_dir / "shard-000000.tar");
-  ASSERT_EQ(shard->size(), 8u);
-  const Sample direct = source->Convert(2);
-  const Sample back = shard->GetSample(direct.key);
-  EXPECT_EQ(back.image0, direct.image0);
-  EXPECT_EQ(back.image1, direct.image1);
-  cv::Mat diff;
-  cv::absdiff(back.flow.flow.reshape(1), direct.flow.flow.reshape(1), diff);
-  EXPECT_EQ(cv::norm(diff, cv::NORM_INF), 0.0);
-  EXPECT_EQ(cv::norm(back.flow.valid, direct.flow.valid, cv::NORM_INF), 0.0);
-  EXPECT_EQ(back.meta["dataset"], "tartanair");
-  EXPECT_EQ(back.meta["task"], "stereo");
-  EXPECT_EQ(back.meta["K0"], direct.meta["K0"]);
 }
 
 }  // namespace

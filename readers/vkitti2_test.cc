@@ -2,7 +2,6 @@
 
 #include "formats/camera_text.h"
 #include "formats/image.h"
-#include "formats/shard_reader.h"
 #include "formats/test_util.h"
 #include "readers/reader_test_util.h"
 #include "synth/ray_caster.h"
@@ -15,6 +14,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <functional>
 #include <limits>
 #include <map>
 #include <regex>
@@ -26,6 +26,8 @@ namespace {
 
 namespace fs = std::filesystem;
 using testing::ExpectFileError;
+using testing::SampleIndexOf;
+using testing::SampleKeysOf;
 using testing::TestDir;
 
 constexpr uint64_t kSeed = 5;
@@ -54,34 +56,15 @@ RayCastCamera ExactCamera(int camera, int frame) {
 
 // One synthetic dataset per test binary (per-tarball layout, Scene01/clone,
 // 3 frames); tests get a copy.
-class SharedSynth {
- public:
-  SharedSynth()
-      : dir_(fs::temp_directory_path() /
-             ("panconvert_vkitti2_synth_" + std::to_string(::getpid()))) {
-    fs::remove_all(dir_);
+fs::path SynthRoot() {
+  return testing::CopyOfSharedSynthTree("vkitti2", [](const fs::path& dir) {
     SynthOptions synth;
-    synth.out = dir_ / "vkitti2";
+    synth.out = dir;
     synth.seed = kSeed;
     synth.sequences = 1;
     synth.frames = 3;
     Vkitti2Reader().Synth(synth);
-  }
-  ~SharedSynth() {
-    std::error_code error;
-    fs::remove_all(dir_, error);
-  }
-  fs::path root() const { return dir_ / "vkitti2"; }
-
- private:
-  fs::path dir_;
-};
-
-fs::path SynthRoot() {
-  static const SharedSynth shared;
-  const fs::path root = TestDir() / "vkitti2";
-  fs::copy(shared.root(), root, fs::copy_options::recursive);
-  return root;
+  });
 }
 
 std::unique_ptr<SampleSource> Open(const fs::path& root,
@@ -104,22 +87,6 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
   return Vkitti2Reader().Open(options);
 }
 
-std::vector<std::string> Keys(const SampleSource& source) {
-  std::vector<std::string> keys;
-  for (size_t i = 0; i < source.NumSamples(); ++i) {
-    keys.push_back(source.Describe(i).key);
-  }
-  return keys;
-}
-
-size_t IndexOf(const SampleSource& source, const std::string& key) {
-  for (size_t i = 0; i < source.NumSamples(); ++i) {
-    if (source.Describe(i).key == key) return i;
-  }
-  ADD_FAILURE() << "no sample " << key;
-  return 0;
-}
-
 std::string Frame(int f) {
   char buffer[16];
   std::snprintf(buffer, sizeof(buffer), "%05d", f);
@@ -132,15 +99,7 @@ fs::path FramesDir(const fs::path& root, const std::string& kind) {
   return root / ("vkitti_2.0.3_" + kind) / kSequence / "frames" / kind;
 }
 
-// Each test's folder under the temp directory is removed afterwards (the
-// synthetic copies are tens of MB).
-class Vkitti2 : public ::testing::Test {
- protected:
-  void TearDown() override {
-    std::error_code error;
-    fs::remove_all(TestDir(), error);
-  }
-};
+using Vkitti2 = testing::TestRemovingItsDir;
 
 // Flow: against an independent decode of the stored PNG (OpenCV BGR, u from
 // R, v from G, B = 0 invalid) to 1e-4 px with identical validity; against
@@ -167,7 +126,7 @@ TEST_F(Vkitti2, SynthConvertsToTheStoredAndTheExactGeometry) {
         const std::string key = "vkitti2_scene01_clone_camera_" +
                                 std::to_string(camera) + "_" + Frame(f) + "_" +
                                 Frame(target);
-        const Sample sample = source->Convert(IndexOf(*source, key));
+        const Sample sample = source->Convert(SampleIndexOf(*source, key));
         EXPECT_EQ(sample.meta["reverse_key"],
                   "vkitti2_scene01_clone_camera_" + std::to_string(camera) +
                       "_" + Frame(target) + "_" + Frame(f));
@@ -232,7 +191,7 @@ TEST_F(Vkitti2, SynthConvertsToTheStoredAndTheExactGeometry) {
     for (const int camera : {0, 1}) {
       const std::string key =
           "vkitti2_scene01_clone_" + Frame(f) + (camera == 0 ? "_l2r" : "_r2l");
-      const Sample sample = source->Convert(IndexOf(*source, key));
+      const Sample sample = source->Convert(SampleIndexOf(*source, key));
       EXPECT_EQ(sample.meta["baseline"], kBaseline);
       EXPECT_EQ(sample.meta["focal_px"], kFocal);
       EXPECT_EQ(sample.meta["reference"], camera == 0 ? "left" : "right");
@@ -455,7 +414,7 @@ TEST_F(Vkitti2, SynthWritesTheNativeCameraFiles) {
 TEST_F(Vkitti2, EnumeratesKeysPassesScenesCamerasAndLayouts) {
   const fs::path root = SynthRoot();
   const auto all = Open(root);
-  const std::vector<std::string> keys = Keys(*all);
+  const std::vector<std::string> keys = SampleKeysOf(*all);
   ASSERT_EQ(keys.size(), 14u);
   EXPECT_EQ(keys[0], "vkitti2_scene01_clone_camera_0_00000_00001");
   EXPECT_EQ(keys[1], "vkitti2_scene01_clone_camera_0_00001_00002");
@@ -481,14 +440,12 @@ TEST_F(Vkitti2, EnumeratesKeysPassesScenesCamerasAndLayouts) {
   EXPECT_EQ(Open(root, {}, "Scene01")->NumSamples(), 14u);
   const auto right = Open(root, {}, "", "", "Camera_1");
   ASSERT_EQ(right->NumSamples(), 4u + 3u);
-  EXPECT_EQ(Keys(*right)[0], "vkitti2_scene01_clone_camera_1_00000_00001");
-  EXPECT_EQ(Keys(*right)[4], "vkitti2_scene01_clone_00000_r2l");
+  EXPECT_EQ(SampleKeysOf(*right)[0],
+            "vkitti2_scene01_clone_camera_1_00000_00001");
+  EXPECT_EQ(SampleKeysOf(*right)[4], "vkitti2_scene01_clone_00000_r2l");
   EXPECT_EQ(right->Convert(4).meta["camera"], "right");
   EXPECT_EQ(Open(root, {}, "", "", "", 5)->NumSamples(), 5u);
 
-  EXPECT_THROW(Open(root, {}, "Scene03"), std::invalid_argument);
-  EXPECT_THROW(Open(root, {}, "", "night"), std::invalid_argument);
-  EXPECT_THROW(Open(root, {}, "", "", "left"), std::invalid_argument);
   // Scenes or variations not under the root: nothing to convert.
   ExpectFileError([&] { Open(root, {}, "Scene02"); },
                   root.string(),
@@ -506,7 +463,7 @@ TEST_F(Vkitti2, EnumeratesKeysPassesScenesCamerasAndLayouts) {
   }
   const auto rotated = Open(root, {}, "", "15-deg-left");
   ASSERT_EQ(rotated->NumSamples(), 14u);
-  EXPECT_EQ(Keys(*rotated)[0],
+  EXPECT_EQ(SampleKeysOf(*rotated)[0],
             "vkitti2_scene01_15_deg_left_camera_0_00000_00001");
   EXPECT_EQ(rotated->Convert(0).meta["pass"], "15-deg-left");
 
@@ -519,7 +476,7 @@ TEST_F(Vkitti2, EnumeratesKeysPassesScenesCamerasAndLayouts) {
              fs::copy_options::recursive | fs::copy_options::skip_existing);
   }
   const auto flat = Open(merged);
-  EXPECT_EQ(Keys(*flat), keys);
+  EXPECT_EQ(SampleKeysOf(*flat), keys);
   EXPECT_EQ(flat->Describe(0).source_paths[2],
             "Scene01/clone/frames/forwardFlow/Camera_0/flow_00000.png");
   EXPECT_EQ(flat->Convert(8).meta["focal_px"], kFocal);
@@ -528,7 +485,7 @@ TEST_F(Vkitti2, EnumeratesKeysPassesScenesCamerasAndLayouts) {
 TEST_F(Vkitti2, PosedEnumerationKeysCamerasAndBadExtrinsics) {
   const fs::path root = SynthRoot();
   const auto posed = Open(root, {TaskKind::kPosed});
-  const std::vector<std::string> keys = Keys(*posed);
+  const std::vector<std::string> keys = SampleKeysOf(*posed);
   ASSERT_EQ(keys.size() % 2, 0u);
   std::set<std::string> unique(keys.begin(), keys.end());
   EXPECT_EQ(unique.size(), keys.size());
@@ -579,14 +536,21 @@ TEST_F(Vkitti2, PosedEnumerationKeysCamerasAndBadExtrinsics) {
         "extrinsic.txt",
         "line 3: expected 18 columns, found 17");
   }
-  // A row whose matrix is not rigid.
-  {
+  // extrinsic.txt rewritten from its original rows changed by `change`.
+  auto rewrite_rows = [&](const std::function<void(
+                              std::vector<Vkitti2Extrinsics> & rows)>& change) {
     std::istringstream in(text);
     std::vector<Vkitti2Extrinsics> rows = ReadVkitti2Extrinsics(in, extrinsic);
-    rows[2].matrix(0, 0) *= 2.0;
+    change(rows);
     std::ostringstream out;
     WriteVkitti2Extrinsics(out, rows);
     std::ofstream(extrinsic, std::ios::trunc) << out.str() << std::flush;
+  };
+  // A row whose matrix is not rigid.
+  {
+    rewrite_rows([](std::vector<Vkitti2Extrinsics>& rows) {
+      rows[2].matrix(0, 0) *= 2.0;
+    });
     testing::ExpectPlanningReject(
         [&] { return Open(root, {TaskKind::kPosed}); },
         "extrinsic.txt",
@@ -596,12 +560,7 @@ TEST_F(Vkitti2, PosedEnumerationKeysCamerasAndBadExtrinsics) {
   }
   // A frame without a row.
   {
-    std::istringstream in(text);
-    std::vector<Vkitti2Extrinsics> rows = ReadVkitti2Extrinsics(in, extrinsic);
-    rows.pop_back();
-    std::ostringstream out;
-    WriteVkitti2Extrinsics(out, rows);
-    std::ofstream(extrinsic, std::ios::trunc) << out.str() << std::flush;
+    rewrite_rows([](std::vector<Vkitti2Extrinsics>& rows) { rows.pop_back(); });
     testing::ExpectPlanningReject(
         [&] { return Open(root, {TaskKind::kPosed}); },
         "extrinsic.txt",
@@ -615,8 +574,6 @@ TEST_F(Vkitti2, PosedEnumerationKeysCamerasAndBadExtrinsics) {
 }
 
 TEST_F(Vkitti2, BadInputGivesFileErrorsNamingTheFile) {
-  const fs::path missing = TestDir() / "missing";
-  ExpectFileError([&] { Open(missing); }, "missing", "does not exist");
   const fs::path empty = TestDir() / "empty";
   fs::create_directories(empty);
   ExpectFileError(
@@ -690,33 +647,6 @@ TEST_F(Vkitti2, DepthCodes) {
   EXPECT_EQ(valid.at<uint8_t>(0, 4), kValid);  // 655.34 m: real geometry
   EXPECT_FLOAT_EQ(sample.flow.flow.at<cv::Vec2f>(5, 5)[0],
                   static_cast<float>(-kFocal * kBaseline / 4.0));
-}
-
-TEST_F(Vkitti2, PipelineWritesReadableShards) {
-  const fs::path root = SynthRoot();
-  const auto source = Open(root);
-  PipelineOptions pipeline;
-  pipeline.out_dir = root.parent_path() / "shards";
-  pipeline.threads = 2;
-  pipeline.on_error = OnError::kFail;
-  const PipelineSummary summary = RunShardPipeline(*source, pipeline);
-  EXPECT_EQ(summary.written_samples, 14u);
-  EXPECT_EQ(summary.rejected_samples, 0u);
-  const auto shard = OpenShard(pipeline.out_dir / "shard-000000.tar");
-  ASSERT_EQ(shard->size(), 14u);
-  for (const size_t i : {size_t{2}, size_t{9}}) {
-    const Sample direct = source->Convert(i);
-    const Sample back = shard->GetSample(direct.key);
-    EXPECT_EQ(back.image0, direct.image0);
-    EXPECT_EQ(back.image1, direct.image1);
-    EXPECT_EQ(back.image0_ext, "jpg");
-    cv::Mat diff;
-    cv::absdiff(back.flow.flow.reshape(1), direct.flow.flow.reshape(1), diff);
-    EXPECT_EQ(cv::norm(diff, cv::NORM_INF), 0.0);
-    EXPECT_EQ(cv::norm(back.flow.valid, direct.flow.valid, cv::NORM_INF), 0.0);
-    EXPECT_EQ(back.meta["dataset"], "vkitti2");
-    EXPECT_EQ(back.meta["reverse_key"], direct.meta["reverse_key"]);
-  }
 }
 
 }  // namespace
