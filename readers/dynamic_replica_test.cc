@@ -416,28 +416,13 @@ TEST_F(DynamicReplica, PosedPairsMatchTheRayCastProjectionOfTheStoredDepth) {
     const DepthProjectionResult stored =
         ProjectDepthMap(camera0, depth0, DepthKind::kPlanarZ, camera1);
     const CorrespondenceResult truth = Correspondence(scene, camera0, camera1);
-    double max_error = 0.0;
-    for (int y = 0; y < depth0.rows; ++y) {
-      for (int x = 0; x < depth0.cols; ++x) {
-        const bool valid = sample.flow.valid.at<uint8_t>(y, x) == kValid;
-        if (valid) {
-          ASSERT_EQ(static_cast<CorrespondenceStatus>(
-                        stored.status.at<uint8_t>(y, x)),
-                    CorrespondenceStatus::kValid);
-          const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
-          const cv::Vec2d g = stored.flow.at<cv::Vec2d>(y, x);
-          max_error = std::max(
-              {max_error, std::abs(f[0] - g[0]), std::abs(f[1] - g[1])});
-          ++compared;
-        }
-        const auto true_status =
-            static_cast<CorrespondenceStatus>(truth.status.at<uint8_t>(y, x));
-        if (true_status == CorrespondenceStatus::kNoDepth) continue;
-        ++geometry;
-        agree += valid == (true_status == CorrespondenceStatus::kValid);
-      }
-    }
-    EXPECT_LE(max_error, 1e-4) << planned.key;
+    const testing::PosedFlowAgreement agreement =
+        testing::ComparePosedFlow(sample.flow, stored, truth);
+    EXPECT_EQ(agreement.valid_not_in_view, 0) << planned.key;
+    EXPECT_LE(agreement.max_error, 1e-4) << planned.key;
+    compared += agreement.compared;
+    geometry += agreement.geometry;
+    agree += agreement.agree;
   }
   std::printf(
       "posed: %zu samples, %lld valid pixels, occlusion agreement %.5f\n",

@@ -24,16 +24,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-fs::path TempDir(const std::string& name) {
-  const fs::path dir =
-      fs::temp_directory_path() /
-      ("panconvert_dataset_reader_" + name + "_" +
-       std::to_string(::testing::UnitTest::GetInstance()->random_seed()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
-
 TEST(DatasetReader, ParsesTaskLists) {
   EXPECT_EQ(ParseTaskList("flow"), std::set<TaskKind>{TaskKind::kFlow});
   EXPECT_EQ(ParseTaskList("stereo,posed,flow"),
@@ -58,7 +48,7 @@ TEST(DatasetReader, ChecksChoicesAndNamesTheAcceptedOnes) {
 }
 
 TEST(DatasetReader, KeepsPngBytesAndEncodesPpmToPng) {
-  const fs::path dir = TempDir("images");
+  const fs::path dir = testing::TestDir();
   cv::Mat image(5, 7, CV_8UC3);
   cv::randu(image, 0, 255);
   const Bytes png = EncodePng(image);
@@ -91,7 +81,7 @@ TEST(DatasetReader, RelativePathsStayInsideTheRoot) {
 }
 
 TEST(DatasetReader, ListsFoldersSortedAndChecksRoots) {
-  const fs::path dir = TempDir("list");
+  const fs::path dir = testing::TestDir();
   for (const char* name : {"b.txt", "a.txt", "c.png"}) {
     std::ofstream(dir / name) << "x";
   }
@@ -138,7 +128,7 @@ std::string InsideRootError(const fs::path& root, const fs::path& path) {
 }
 
 TEST(DatasetReader, RootRuleRefusesLinksThatLeaveTheRoot) {
-  const fs::path base = TempDir("links");
+  const fs::path base = testing::TestDir();
   const LinkedTree tree(base);
   // The directory walk lists names only: links are listed like any entry.
   const auto entries = ListDirectory(tree.root);
@@ -199,7 +189,7 @@ class ListedSource : public SampleSource {
 };
 
 TEST(DatasetReader, ConfineToRootRejectsSamplesThatReadOutside) {
-  const fs::path base = TempDir("confine");
+  const fs::path base = testing::TestDir();
   const LinkedTree tree(base);
   ReaderOptions options;
   options.root = tree.root;
@@ -235,7 +225,7 @@ TEST(DatasetReader, ConfineToRootRejectsSamplesThatReadOutside) {
 // Replica (image paths listed in frame_annotations_<split>.jgz) with one
 // listed image linked to a file outside.
 TEST(DatasetReader, ReadersRejectSamplesLinkedFromOutsideTheRoot) {
-  const fs::path base = TempDir("readers");
+  const fs::path base = testing::TestDir();
   {
     const fs::path root = base / "chairs" / "FlyingChairs_release";
     SynthOptions synth;
@@ -307,7 +297,7 @@ TEST(DatasetReader, ReadersRejectSamplesLinkedFromOutsideTheRoot) {
 // Every reader option that selects samples is in the identity a plan
 // records, files by the hash of their content (not where they lie).
 TEST(DatasetReader, IdentityRecordsEveryOptionAndFileContent) {
-  const fs::path dir = TempDir("identity");
+  const fs::path dir = testing::TestDir();
   fs::create_directories(dir / "a");
   fs::create_directories(dir / "b");
   std::ofstream(dir / "a" / "split.txt") << "1\n2\n";
@@ -455,23 +445,18 @@ TEST(DatasetReader, PlanningRejectsThrowTheirRecordedError) {
   class ListReader final : public EntryReader<Entry> {
    public:
     explicit ListReader(std::vector<Entry> entries)
-        : EntryReader(ReaderSpec{.name = "list",
-                                 .display_name = "List",
-                                 .role = DatasetRole::kTraining,
-                                 .tasks = {TaskKind::kFlow},
-                                 .layout = "a list",
-                                 .docs = "",
-                                 .splits = {},
-                                 .passes = {},
-                                 .cameras = {},
-                                 .cameras_by_name = false,
-                                 .exclusion_file = false,
-                                 .split_file = false,
-                                 .options = {},
-                                 .synth = nullptr}),
-          entries_(std::move(entries)) {}
+        : EntryReader(Spec()), entries_(std::move(entries)) {}
 
    protected:
+    // A flow reader with no choices, options or generator.
+    static ReaderSpec Spec() {
+      ReaderSpec spec;
+      spec.name = "list";
+      spec.display_name = "List";
+      spec.tasks = {TaskKind::kFlow};
+      spec.layout = "a list";
+      return spec;
+    }
     std::vector<Entry> Enumerate(const ReaderOptions&) const override {
       return entries_;
     }

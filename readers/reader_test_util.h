@@ -4,12 +4,18 @@
 // one binary, and files read while planning that become planned rejects
 // (dataset_reader.h, PlanningReject) instead of errors of open().
 
+#include "core/depth_flow.h"
+#include "core/types.h"
 #include "formats/file_error.h"
 #include "formats/test_util.h"
 #include "pipeline/shard_pipeline.h"
+#include "synth/ray_caster.h"
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
 #include <filesystem>
 #include <functional>
 #include <map>
@@ -122,6 +128,45 @@ inline size_t SampleIndexOf(const SampleSource& source,
   }
   ADD_FAILURE() << "no sample " << key;
   return 0;
+}
+
+// A posed sample's flow against the ray caster's projection of the stored
+// depth between the stored cameras (`stored`), and its validity against the
+// exact visibility (`truth`) on the pixels that see geometry: the check of
+// the readers whose posed flow is the projection of their stored depth.
+struct PosedFlowAgreement {
+  double max_error = 0.0;         // px, over the valid pixels, against `stored`
+  int64_t compared = 0;           // valid pixels
+  int64_t valid_not_in_view = 0;  // valid pixels `stored` does not call kValid
+  int64_t geometry = 0;           // pixels that see geometry in `truth`
+  int64_t agree = 0;  // of those, valid exactly where `truth` is kValid
+};
+
+inline PosedFlowAgreement ComparePosedFlow(const FlowField& flow,
+                                           const DepthProjectionResult& stored,
+                                           const CorrespondenceResult& truth) {
+  PosedFlowAgreement result;
+  for (int y = 0; y < flow.flow.rows; ++y) {
+    for (int x = 0; x < flow.flow.cols; ++x) {
+      const bool valid = flow.valid.at<uint8_t>(y, x) == kValid;
+      if (valid) {
+        const auto status =
+            static_cast<CorrespondenceStatus>(stored.status.at<uint8_t>(y, x));
+        result.valid_not_in_view += status != CorrespondenceStatus::kValid;
+        const cv::Vec2f f = flow.flow.at<cv::Vec2f>(y, x);
+        const cv::Vec2d g = stored.flow.at<cv::Vec2d>(y, x);
+        result.max_error = std::max(
+            {result.max_error, std::abs(f[0] - g[0]), std::abs(f[1] - g[1])});
+        ++result.compared;
+      }
+      const auto true_status =
+          static_cast<CorrespondenceStatus>(truth.status.at<uint8_t>(y, x));
+      if (true_status == CorrespondenceStatus::kNoDepth) continue;
+      ++result.geometry;
+      result.agree += valid == (true_status == CorrespondenceStatus::kValid);
+    }
+  }
+  return result;
 }
 
 }  // namespace panconvert::testing
