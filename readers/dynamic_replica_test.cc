@@ -134,14 +134,8 @@ StereoRig GeneratorRig(int frame) {
 
 // One synthetic dataset per test binary; tests get a copy.
 fs::path SynthRoot() {
-  return testing::CopyOfSharedSynthTree("dynamic_replica",
-                                        [](const fs::path& dir) {
-                                          SynthOptions options;
-                                          options.out = dir;
-                                          options.seed = kSeed;
-                                          options.frames = kFrames;
-                                          DynamicReplicaReader().Synth(options);
-                                        });
+  return testing::CopyOfSharedSynthTree(
+      DynamicReplicaReader(), kSeed, /*sequences=*/1, kFrames);
 }
 
 fs::path IndexFile(const fs::path& root) {

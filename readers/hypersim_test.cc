@@ -59,14 +59,8 @@ SynthTrajectoryOptions Motion() {
 // val) of three frames, rendered once per test binary (1024x768 ray casting
 // takes seconds); each test works on its own copy.
 fs::path SynthRoot() {
-  return testing::CopyOfSharedSynthTree("hypersim", [](const fs::path& dir) {
-    SynthOptions synth;
-    synth.out = dir;
-    synth.seed = kSeed;
-    synth.sequences = 2;
-    synth.frames = 3;
-    HypersimReader().Synth(synth);
-  });
+  return testing::CopyOfSharedSynthTree(
+      HypersimReader(), kSeed, /*sequences=*/2, /*frames=*/3);
 }
 
 // Each test's folder (its copy of the tree) is removed afterwards.

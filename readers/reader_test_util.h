@@ -9,6 +9,7 @@
 #include "formats/file_error.h"
 #include "formats/test_util.h"
 #include "pipeline/shard_pipeline.h"
+#include "readers/reader.h"
 #include "synth/ray_caster.h"
 
 #include <gtest/gtest.h>
@@ -20,6 +21,7 @@
 #include <functional>
 #include <map>
 #include <memory>
+#include <set>
 #include <string>
 #include <system_error>
 #include <unistd.h>
@@ -89,16 +91,49 @@ inline void ExpectPlanningReject(
 // copy of it to change, and removes the test's folder afterwards (the copies
 // are tens of MB).
 
-// A copy, at TestDir() / name, of the synthetic tree `name` that
-// CachedSynthTree renders once per binary with `synth(dir)`.
-inline std::filesystem::path CopyOfSharedSynthTree(
-    const std::string& name,
-    const std::function<void(const std::filesystem::path& dir)>& synth) {
+// A copy, at TestDir() / reader.name(), of `reader`'s synthetic tree of
+// `sequences` x `frames` from `seed`, which CachedSynthTree renders once per
+// binary.
+inline std::filesystem::path CopyOfSharedSynthTree(const Reader& reader,
+                                                   uint64_t seed,
+                                                   int sequences,
+                                                   int frames) {
+  const std::string name(reader.name());
+  const std::filesystem::path& tree =
+      CachedSynthTree(name, [&](const std::filesystem::path& dir) {
+        SynthOptions synth;
+        synth.out = dir;
+        synth.seed = seed;
+        synth.sequences = sequences;
+        synth.frames = frames;
+        reader.Synth(synth);
+      });
   const std::filesystem::path copy = TestDir() / name;
-  std::filesystem::copy(CachedSynthTree(name, synth),
-                        copy,
-                        std::filesystem::copy_options::recursive);
+  std::filesystem::copy(tree, copy, std::filesystem::copy_options::recursive);
   return copy;
+}
+
+// The reader opened on `root` with these choices; no `tasks` = flow and
+// stereo: the posed samples need pair selection, which costs time, so the
+// tests that want them ask for them.
+inline std::unique_ptr<SampleSource> OpenFlowAndStereoByDefault(
+    const Reader& reader,
+    const std::filesystem::path& root,
+    std::set<TaskKind> tasks,
+    const std::string& split,
+    const std::string& pass,
+    const std::string& camera,
+    uint64_t limit) {
+  ReaderOptions options;
+  options.root = root;
+  options.tasks = tasks.empty()
+                      ? std::set<TaskKind>{TaskKind::kFlow, TaskKind::kStereo}
+                      : std::move(tasks);
+  options.split = split;
+  options.pass = pass;
+  options.camera = camera;
+  options.limit = limit;
+  return reader.Open(options);
 }
 
 // A test fixture that removes the test's folder (TestDir()) after each test.

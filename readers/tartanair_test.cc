@@ -111,17 +111,8 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
                                    const std::string& split = "",
                                    const std::string& camera = "",
                                    uint64_t limit = 0) {
-  ReaderOptions options;
-  options.root = root;
-  // Most tests here were written for the flow and stereo samples; posed
-  // samples (which need pair selection) are opened explicitly.
-  options.tasks = tasks.empty()
-                      ? std::set<TaskKind>{TaskKind::kFlow, TaskKind::kStereo}
-                      : std::move(tasks);
-  options.split = split;
-  options.camera = camera;
-  options.limit = limit;
-  return TartanAirReader().Open(options);
+  return testing::OpenFlowAndStereoByDefault(
+      TartanAirReader(), root, std::move(tasks), split, "", camera, limit);
 }
 
 constexpr uint64_t kSeed = 11;
@@ -130,14 +121,8 @@ constexpr uint64_t kSeed = 11;
 // raycastdemo/Easy/P000 and raycastdemo/Hard/P000, 3 frames each. Tests get
 // a copy, so they may change files.
 fs::path SynthRoot() {
-  return testing::CopyOfSharedSynthTree("tartanair", [](const fs::path& dir) {
-    SynthOptions synth;
-    synth.out = dir;
-    synth.seed = kSeed;
-    synth.sequences = 2;
-    synth.frames = 3;
-    TartanAirReader().Synth(synth);
-  });
+  return testing::CopyOfSharedSynthTree(
+      TartanAirReader(), kSeed, /*sequences=*/2, /*frames=*/3);
 }
 
 const fs::path kTrajectory = fs::path("raycastdemo") / "Easy" / "P000";

@@ -57,14 +57,8 @@ RayCastCamera ExactCamera(int camera, int frame) {
 // One synthetic dataset per test binary (per-tarball layout, Scene01/clone,
 // 3 frames); tests get a copy.
 fs::path SynthRoot() {
-  return testing::CopyOfSharedSynthTree("vkitti2", [](const fs::path& dir) {
-    SynthOptions synth;
-    synth.out = dir;
-    synth.seed = kSeed;
-    synth.sequences = 1;
-    synth.frames = 3;
-    Vkitti2Reader().Synth(synth);
-  });
+  return testing::CopyOfSharedSynthTree(
+      Vkitti2Reader(), kSeed, /*sequences=*/1, /*frames=*/3);
 }
 
 std::unique_ptr<SampleSource> Open(const fs::path& root,
@@ -73,18 +67,8 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
                                    const std::string& pass = "",
                                    const std::string& camera = "",
                                    uint64_t limit = 0) {
-  ReaderOptions options;
-  options.root = root;
-  // Most tests here were written for the flow and stereo samples; posed
-  // samples (which need pair selection) are opened explicitly.
-  options.tasks = tasks.empty()
-                      ? std::set<TaskKind>{TaskKind::kFlow, TaskKind::kStereo}
-                      : std::move(tasks);
-  options.split = split;
-  options.pass = pass;
-  options.camera = camera;
-  options.limit = limit;
-  return Vkitti2Reader().Open(options);
+  return testing::OpenFlowAndStereoByDefault(
+      Vkitti2Reader(), root, std::move(tasks), split, pass, camera, limit);
 }
 
 std::string Frame(int f) {
