@@ -390,7 +390,7 @@ TEST_F(DynamicReplica, PosedPairsMatchTheRayCastProjectionOfTheStoredDepth) {
   ASSERT_GT(source->NumSamples(), 0u);
   EXPECT_EQ(source->NumSamples() % 2, 0u);
   const Scene scene = MakeSynthScene(kSeed);
-  int64_t compared = 0, agree = 0, geometry = 0;
+  testing::PosedFlowAgreement total;
   for (size_t i = 0; i < source->NumSamples(); ++i) {
     const PlannedSample planned = source->Describe(i);
     EXPECT_EQ(planned.task, TaskKind::kPosed);
@@ -407,23 +407,15 @@ TEST_F(DynamicReplica, PosedPairsMatchTheRayCastProjectionOfTheStoredDepth) {
         HalfPng(root / "valid" / r0["depth"]["path"].get<std::string>());
     const RayCastCamera camera0 = AuthorsCamera(r0);
     const RayCastCamera camera1 = AuthorsCamera(r1);
-    const DepthProjectionResult stored =
-        ProjectDepthMap(camera0, depth0, DepthKind::kPlanarZ, camera1);
-    const CorrespondenceResult truth = Correspondence(scene, camera0, camera1);
-    const testing::PosedFlowAgreement agreement =
-        testing::ComparePosedFlow(sample.flow, stored, truth);
-    EXPECT_EQ(agreement.valid_not_in_view, 0) << planned.key;
-    EXPECT_LE(agreement.max_error, 1e-4) << planned.key;
-    compared += agreement.compared;
-    geometry += agreement.geometry;
-    agree += agreement.agree;
+    total += testing::ExpectPosedFlowIsTheStoredDepthProjection(
+        sample.flow, planned.key, scene, depth0, camera0, camera1);
   }
   std::printf(
       "posed: %zu samples, %lld valid pixels, occlusion agreement %.5f\n",
       source->NumSamples(),
-      static_cast<long long>(compared),
-      static_cast<double>(agree) / geometry);
-  EXPECT_GE(static_cast<double>(agree) / geometry, 0.99);
+      static_cast<long long>(total.compared),
+      static_cast<double>(total.agree) / total.geometry);
+  EXPECT_GE(static_cast<double>(total.agree) / total.geometry, 0.99);
 }
 
 TEST_F(DynamicReplica, EnumeratesKeysTasksCamerasSplitsAndLimits) {

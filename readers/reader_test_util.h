@@ -165,33 +165,49 @@ inline size_t SampleIndexOf(const SampleSource& source,
   return 0;
 }
 
-// A posed sample's flow against the ray caster's projection of the stored
-// depth between the stored cameras (`stored`), and its validity against the
-// exact visibility (`truth`) on the pixels that see geometry: the check of
-// the readers whose posed flow is the projection of their stored depth.
+// A posed sample's flow checked against the ray caster's projection of the
+// stored planar depth `depth0` from `camera0` into `camera1`: valid only
+// where that projection is in view and in front, and equal to it within
+// 1e-4 px. Returns how far its validity agrees with the exact visibility of
+// `scene` on the pixels that see geometry: the check of the readers whose
+// posed flow is that projection (Dynamic Replica, TartanAir).
 struct PosedFlowAgreement {
-  double max_error = 0.0;         // px, over the valid pixels, against `stored`
-  int64_t compared = 0;           // valid pixels
-  int64_t valid_not_in_view = 0;  // valid pixels `stored` does not call kValid
-  int64_t geometry = 0;           // pixels that see geometry in `truth`
-  int64_t agree = 0;  // of those, valid exactly where `truth` is kValid
+  int64_t compared = 0;  // valid pixels
+  int64_t geometry = 0;  // pixels that see geometry
+  int64_t agree = 0;     // of those, valid exactly where the scene's is
+
+  PosedFlowAgreement& operator+=(const PosedFlowAgreement& other) {
+    compared += other.compared;
+    geometry += other.geometry;
+    agree += other.agree;
+    return *this;
+  }
 };
 
-inline PosedFlowAgreement ComparePosedFlow(const FlowField& flow,
-                                           const DepthProjectionResult& stored,
-                                           const CorrespondenceResult& truth) {
+inline PosedFlowAgreement ExpectPosedFlowIsTheStoredDepthProjection(
+    const FlowField& flow,
+    const std::string& key,
+    const Scene& scene,
+    const cv::Mat& depth0,
+    const RayCastCamera& camera0,
+    const RayCastCamera& camera1) {
+  const DepthProjectionResult stored =
+      ProjectDepthMap(camera0, depth0, DepthKind::kPlanarZ, camera1);
+  const CorrespondenceResult truth = Correspondence(scene, camera0, camera1);
   PosedFlowAgreement result;
+  double max_error = 0.0;
+  int64_t valid_not_in_view = 0;
   for (int y = 0; y < flow.flow.rows; ++y) {
     for (int x = 0; x < flow.flow.cols; ++x) {
       const bool valid = flow.valid.at<uint8_t>(y, x) == kValid;
       if (valid) {
         const auto status =
             static_cast<CorrespondenceStatus>(stored.status.at<uint8_t>(y, x));
-        result.valid_not_in_view += status != CorrespondenceStatus::kValid;
+        valid_not_in_view += status != CorrespondenceStatus::kValid;
         const cv::Vec2f f = flow.flow.at<cv::Vec2f>(y, x);
         const cv::Vec2d g = stored.flow.at<cv::Vec2d>(y, x);
-        result.max_error = std::max(
-            {result.max_error, std::abs(f[0] - g[0]), std::abs(f[1] - g[1])});
+        max_error =
+            std::max({max_error, std::abs(f[0] - g[0]), std::abs(f[1] - g[1])});
         ++result.compared;
       }
       const auto true_status =
@@ -201,6 +217,8 @@ inline PosedFlowAgreement ComparePosedFlow(const FlowField& flow,
       result.agree += valid == (true_status == CorrespondenceStatus::kValid);
     }
   }
+  EXPECT_EQ(valid_not_in_view, 0) << key;
+  EXPECT_LE(max_error, 1e-4) << key;
   return result;
 }
 

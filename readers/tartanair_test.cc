@@ -326,7 +326,7 @@ TEST_F(TartanAir, PosedPairsMatchTheRayCastProjectionOfTheStoredDepth) {
   const fs::path dir = root / kTrajectory;
   const std::vector<Rigid3d> poses = ReadPosesAsStored(dir / "pose_left.txt");
   const Scene scene = MakeSynthScene(kSeed);
-  int64_t compared = 0, agree = 0, geometry = 0;
+  testing::PosedFlowAgreement total;
   for (size_t i = 0; i < source->NumSamples(); ++i) {
     const PlannedSample planned = source->Describe(i);
     EXPECT_EQ(planned.task, TaskKind::kPosed);
@@ -340,23 +340,15 @@ TEST_F(TartanAir, PosedPairsMatchTheRayCastProjectionOfTheStoredDepth) {
     const cv::Mat depth0 = NpyDepth(root / planned.source_paths[2]);
     const RayCastCamera camera0(TartanAirCamera(), poses[f0]);
     const RayCastCamera camera1(TartanAirCamera(), poses[f1]);
-    const DepthProjectionResult stored =
-        ProjectDepthMap(camera0, depth0, DepthKind::kPlanarZ, camera1);
-    const CorrespondenceResult truth = Correspondence(scene, camera0, camera1);
-    const testing::PosedFlowAgreement agreement =
-        testing::ComparePosedFlow(sample.flow, stored, truth);
-    EXPECT_EQ(agreement.valid_not_in_view, 0) << planned.key;
-    EXPECT_LE(agreement.max_error, 1e-4) << planned.key;
-    compared += agreement.compared;
-    geometry += agreement.geometry;
-    agree += agreement.agree;
+    total += testing::ExpectPosedFlowIsTheStoredDepthProjection(
+        sample.flow, planned.key, scene, depth0, camera0, camera1);
   }
-  EXPECT_GT(compared, 6 * 640 * 480 / 2);
+  EXPECT_GT(total.compared, 6 * 640 * 480 / 2);
   std::printf("posed: %lld valid pixels compared, occlusion agreement %.5f\n",
-              static_cast<long long>(compared),
-              static_cast<double>(agree) / geometry);
-  EXPECT_GE(static_cast<double>(agree) / geometry, 0.995)
-      << agree << " of " << geometry;
+              static_cast<long long>(total.compared),
+              static_cast<double>(total.agree) / total.geometry);
+  EXPECT_GE(static_cast<double>(total.agree) / total.geometry, 0.995)
+      << total.agree << " of " << total.geometry;
 }
 
 TEST_F(TartanAir, EnumeratesKeysSplitsCamerasAndLimits) {
