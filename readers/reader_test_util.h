@@ -17,6 +17,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <filesystem>
 #include <functional>
 #include <map>
@@ -220,6 +221,114 @@ inline PosedFlowAgreement ExpectPosedFlowIsTheStoredDepthProjection(
   EXPECT_EQ(valid_not_in_view, 0) << key;
   EXPECT_LE(max_error, 1e-4) << key;
   return result;
+}
+
+// A stereo sample made from stored depth (TartanAir, Virtual KITTI 2)
+// checked against the ray caster's projection of that
+// depth `depth` from `reference_camera` into `other_camera`: valid exactly
+// where the projection lies in front (in view or not: stereo validity is
+// "disparity defined") and equal to it within 1e-4 px on more than half the
+// pixels; and against the exact disparity of `rig` in `scene` within
+// `bound(d)` px of the dataset's depth storage.
+inline void ExpectStereoIsTheStoredDepthProjection(
+    const FlowField& flow,
+    const std::string& key,
+    const cv::Mat& depth,
+    const RayCastCamera& reference_camera,
+    const RayCastCamera& other_camera,
+    const Scene& scene,
+    const StereoRig& rig,
+    StereoReference reference,
+    const std::function<double(double disparity)>& bound) {
+  const DepthProjectionResult projected = ProjectDepthMap(
+      reference_camera, depth, DepthKind::kPlanarZ, other_camera);
+  const StereoResult truth = StereoDisparity(scene, rig, reference);
+  const bool left = reference == StereoReference::kLeft;
+  double max_stored = 0.0, max_exact_excess = 0.0, max_exact = 0.0;
+  int disagree = 0, compared_exact = 0;
+  for (int y = 0; y < flow.flow.rows; ++y) {
+    for (int x = 0; x < flow.flow.cols; ++x) {
+      const auto status =
+          static_cast<CorrespondenceStatus>(projected.status.at<uint8_t>(y, x));
+      const bool defined = status == CorrespondenceStatus::kValid ||
+                           status == CorrespondenceStatus::kOutOfView;
+      const bool ours = flow.valid.at<uint8_t>(y, x) == kValid;
+      if (ours != defined) ++disagree;
+      if (!ours || !defined) continue;
+      const cv::Vec2f got = flow.flow.at<cv::Vec2f>(y, x);
+      const cv::Vec2d want = projected.flow.at<cv::Vec2d>(y, x);
+      max_stored = std::max(
+          {max_stored, std::abs(got[0] - want[0]), std::abs(got[1] - want[1])});
+      if (truth.valid.at<uint8_t>(y, x) != kValid) continue;
+      ++compared_exact;
+      const double d = truth.disparity.at<double>(y, x);
+      const double d_ours = left ? -got[0] : got[0];
+      max_exact = std::max(max_exact, std::abs(d_ours - d));
+      max_exact_excess =
+          std::max(max_exact_excess, std::abs(d_ours - d) - bound(d));
+    }
+  }
+  EXPECT_EQ(disagree, 0) << key;
+  EXPECT_LE(max_stored, 1e-4) << key;
+  EXPECT_GT(compared_exact, flow.flow.rows * flow.flow.cols / 2) << key;
+  EXPECT_LE(max_exact_excess, 0.0) << key;
+  std::printf("%s: max |error| %.3g px vs stored, %.3g px vs exact\n",
+              key.c_str(),
+              max_stored,
+              max_exact);
+}
+
+// A posed sample's flow against the projection of its stored depth
+// (`stored`), of that depth moved by its quantisation step nearer and
+// farther (`nearer`, `farther`) and against the exact correspondence: where
+// both are valid, the error against `exact` lies within the larger distance
+// of the shifted projections from `stored` + 1e-4 px (the projection is
+// monotonic in depth along the epipolar line). Virtual KITTI 2's centimetre
+// depth; SceneFlow's float32 disparity is the same check.
+struct QuantisedDepthFlowErrors {
+  int64_t valid = 0;             // valid pixels
+  int64_t valid_off_stored = 0;  // of those, not kValid in `stored`
+  int64_t compared = 0;          // of those, kValid in `exact`
+  double max_stored = 0.0;       // px, against `stored`
+  double max_exact = 0.0;        // px, against `exact`
+  double max_excess = -1.0;      // px beyond the bound
+};
+
+inline QuantisedDepthFlowErrors CompareWithQuantisedDepthProjection(
+    const FlowField& flow,
+    const DepthProjectionResult& stored,
+    const DepthProjectionResult& nearer,
+    const DepthProjectionResult& farther,
+    const CorrespondenceResult& exact) {
+  QuantisedDepthFlowErrors errors;
+  for (int y = 0; y < flow.flow.rows; ++y) {
+    for (int x = 0; x < flow.flow.cols; ++x) {
+      if (flow.valid.at<uint8_t>(y, x) != kValid) continue;
+      ++errors.valid;
+      errors.valid_off_stored +=
+          static_cast<CorrespondenceStatus>(stored.status.at<uint8_t>(y, x)) !=
+          CorrespondenceStatus::kValid;
+      const cv::Vec2f got = flow.flow.at<cv::Vec2f>(y, x);
+      const cv::Vec2d want = stored.flow.at<cv::Vec2d>(y, x);
+      errors.max_stored = std::max({errors.max_stored,
+                                    std::abs(got[0] - want[0]),
+                                    std::abs(got[1] - want[1])});
+      if (static_cast<CorrespondenceStatus>(exact.status.at<uint8_t>(y, x)) !=
+          CorrespondenceStatus::kValid) {
+        continue;
+      }
+      ++errors.compared;
+      const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
+      const double bound =
+          std::max(cv::norm(nearer.flow.at<cv::Vec2d>(y, x) - want),
+                   cv::norm(farther.flow.at<cv::Vec2d>(y, x) - want)) +
+          1e-4;
+      const double error = std::hypot(got[0] - e[0], got[1] - e[1]);
+      errors.max_exact = std::max(errors.max_exact, error);
+      errors.max_excess = std::max(errors.max_excess, error - bound);
+    }
+  }
+  return errors;
 }
 
 }  // namespace panconvert::testing

@@ -230,47 +230,21 @@ TEST_F(TartanAir, SynthConvertsToTheStoredAndTheExactGeometry) {
           NpyDepth(dir / (left ? "depth_left" : "depth_right") / depth_name);
       const RayCastCamera ref(camera, left ? left_poses[f] : right_poses[f]);
       const RayCastCamera other(camera, left ? right_poses[f] : left_poses[f]);
-      const DepthProjectionResult projected =
-          ProjectDepthMap(ref, depth, DepthKind::kPlanarZ, other);
       StereoRig rig;
       rig.camera = camera;
       rig.left_from_world = exact[f];
       rig.baseline = 0.25;
-      const StereoResult truth = StereoDisparity(
-          scene, rig, left ? StereoReference::kLeft : StereoReference::kRight);
-      double max_stored = 0.0, max_exact_excess = 0.0, max_exact = 0.0;
-      int disagree = 0, compared_exact = 0;
-      for (int y = 0; y < 480; ++y) {
-        for (int x = 0; x < 640; ++x) {
-          const auto status = static_cast<CorrespondenceStatus>(
-              projected.status.at<uint8_t>(y, x));
-          const bool defined = status == CorrespondenceStatus::kValid ||
-                               status == CorrespondenceStatus::kOutOfView;
-          const bool ours = sample.flow.valid.at<uint8_t>(y, x) == kValid;
-          if (ours != defined) ++disagree;
-          if (!ours || !defined) continue;
-          const cv::Vec2f got = sample.flow.flow.at<cv::Vec2f>(y, x);
-          const cv::Vec2d want = projected.flow.at<cv::Vec2d>(y, x);
-          max_stored = std::max(max_stored, std::abs(got[0] - want[0]));
-          max_stored = std::max(max_stored, std::abs(got[1] - want[1]));
-          if (truth.valid.at<uint8_t>(y, x) != kValid) continue;
-          ++compared_exact;
-          const double d = truth.disparity.at<double>(y, x);
-          const double d_ours = left ? -got[0] : got[0];
-          max_exact = std::max(max_exact, std::abs(d_ours - d));
-          max_exact_excess =
-              std::max(max_exact_excess,
-                       std::abs(d_ours - d) - d * std::ldexp(1.0, -22));
-        }
-      }
-      EXPECT_EQ(disagree, 0) << key;
-      EXPECT_LE(max_stored, 1e-4) << key;
-      EXPECT_GT(compared_exact, 640 * 480 / 2) << key;
-      EXPECT_LE(max_exact_excess, 0.0) << key;
-      std::printf("%s: max |error| %.3g px vs stored, %.3g px vs exact\n",
-                  key,
-                  max_stored,
-                  max_exact);
+      // float32 depth and float32 flow: d 2^-22.
+      testing::ExpectStereoIsTheStoredDepthProjection(
+          sample.flow,
+          key,
+          depth,
+          ref,
+          other,
+          scene,
+          rig,
+          left ? StereoReference::kLeft : StereoReference::kRight,
+          [](double d) { return d * std::ldexp(1.0, -22); });
     }
   }
 }

@@ -195,52 +195,26 @@ TEST_F(Vkitti2, SynthConvertsToTheStoredAndTheExactGeometry) {
       }
       const RayCastCamera ref = ExactCamera(camera, f);
       const RayCastCamera other = ExactCamera(1 - camera, f);
-      const DepthProjectionResult projected =
-          ProjectDepthMap(ref, depth, DepthKind::kPlanarZ, other);
       StereoRig rig;
       rig.camera = Vkitti2Camera();
       rig.left_from_world =
           SynthTrajectory(kSeed, 0, 3, Vkitti2SynthMotion())[f];
       rig.baseline = kBaseline;
-      const StereoResult truth = StereoDisparity(
+      // Centimetre depth: f B 0.005 / (z (z - 0.005)) + 1e-5 px.
+      const double fb = kFocal * kBaseline;
+      testing::ExpectStereoIsTheStoredDepthProjection(
+          sample.flow,
+          key,
+          depth,
+          ref,
+          other,
           scene,
           rig,
-          camera == 0 ? StereoReference::kLeft : StereoReference::kRight);
-      double max_stored = 0.0, max_excess = 0.0, max_exact = 0.0;
-      int disagree = 0, compared = 0;
-      const double fb = kFocal * kBaseline;
-      for (int y = 0; y < h; ++y) {
-        for (int x = 0; x < w; ++x) {
-          const auto status = static_cast<CorrespondenceStatus>(
-              projected.status.at<uint8_t>(y, x));
-          const bool defined = status == CorrespondenceStatus::kValid ||
-                               status == CorrespondenceStatus::kOutOfView;
-          const bool ours = sample.flow.valid.at<uint8_t>(y, x) == kValid;
-          if (ours != defined) ++disagree;
-          if (!ours || !defined) continue;
-          const cv::Vec2f got = sample.flow.flow.at<cv::Vec2f>(y, x);
-          const cv::Vec2d want = projected.flow.at<cv::Vec2d>(y, x);
-          max_stored = std::max({max_stored,
-                                 std::abs(got[0] - want[0]),
-                                 std::abs(got[1] - want[1])});
-          if (truth.valid.at<uint8_t>(y, x) != kValid) continue;
-          ++compared;
-          const double d = truth.disparity.at<double>(y, x);
-          const double z = fb / d;
-          const double bound = fb * 0.005 / (z * (z - 0.005)) + 1e-5;
-          const double d_ours = camera == 0 ? -got[0] : got[0];
-          max_exact = std::max(max_exact, std::abs(d_ours - d));
-          max_excess = std::max(max_excess, std::abs(d_ours - d) - bound);
-        }
-      }
-      EXPECT_EQ(disagree, 0) << key;
-      EXPECT_LE(max_stored, 1e-4) << key;
-      EXPECT_GT(compared, w * h / 2) << key;
-      EXPECT_LE(max_excess, 0.0) << key;
-      std::printf("%s: max |error| %.3g px vs stored, %.3g px vs exact\n",
-                  key.c_str(),
-                  max_stored,
-                  max_exact);
+          camera == 0 ? StereoReference::kLeft : StereoReference::kRight,
+          [fb](double d) {
+            const double z = fb / d;
+            return fb * 0.005 / (z * (z - 0.005)) + 1e-5;
+          });
     }
   }
 }
@@ -319,47 +293,22 @@ TEST_F(Vkitti2, PosedPairsMatchTheProjectionOfTheStoredDepth) {
         camera0, StoredDepth(png0, 0.005), DepthKind::kPlanarZ, camera1);
     const CorrespondenceResult exact =
         Correspondence(scene, ExactCamera(camera, f0), ExactCamera(camera, f1));
-    double max_stored = 0.0, max_excess = -1.0, max_exact = 0.0;
-    int64_t valid = 0;
-    for (int y = 0; y < sample.flow.flow.rows; ++y) {
-      for (int x = 0; x < sample.flow.flow.cols; ++x) {
-        if (sample.flow.valid.at<uint8_t>(y, x) != kValid) continue;
-        ++valid;
-        ASSERT_EQ(
-            static_cast<CorrespondenceStatus>(stored.status.at<uint8_t>(y, x)),
-            CorrespondenceStatus::kValid)
-            << x << "," << y;
-        const cv::Vec2f got = sample.flow.flow.at<cv::Vec2f>(y, x);
-        const cv::Vec2d want = stored.flow.at<cv::Vec2d>(y, x);
-        max_stored = std::max({max_stored,
-                               std::abs(got[0] - want[0]),
-                               std::abs(got[1] - want[1])});
-        if (static_cast<CorrespondenceStatus>(exact.status.at<uint8_t>(y, x)) !=
-            CorrespondenceStatus::kValid) {
-          continue;
-        }
-        const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
-        const cv::Vec2d n = nearer.flow.at<cv::Vec2d>(y, x);
-        const cv::Vec2d f = farther.flow.at<cv::Vec2d>(y, x);
-        const double bound =
-            std::max(cv::norm(n - want), cv::norm(f - want)) + 1e-4;
-        const double error = std::hypot(got[0] - e[0], got[1] - e[1]);
-        max_exact = std::max(max_exact, error);
-        max_excess = std::max(max_excess, error - bound);
-        ++compared;
-      }
-    }
-    EXPECT_GT(valid, 1242 * 375 / 3) << planned.key;
-    EXPECT_LE(max_stored, 1e-4) << planned.key;
-    EXPECT_LE(max_excess, 0.0) << planned.key;
-    worst_exact = std::max(worst_exact, max_exact);
+    const testing::QuantisedDepthFlowErrors errors =
+        testing::CompareWithQuantisedDepthProjection(
+            sample.flow, stored, nearer, farther, exact);
+    EXPECT_EQ(errors.valid_off_stored, 0) << planned.key;
+    EXPECT_GT(errors.valid, 1242 * 375 / 3) << planned.key;
+    EXPECT_LE(errors.max_stored, 1e-4) << planned.key;
+    EXPECT_LE(errors.max_excess, 0.0) << planned.key;
+    compared += errors.compared;
+    worst_exact = std::max(worst_exact, errors.max_exact);
     std::printf(
         "%s: covisibility %.3f, max |error| %.3g px vs stored, %.3g "
         "px vs exact\n",
         planned.key.c_str(),
         sample.meta["covisibility"].get<double>(),
-        max_stored,
-        max_exact);
+        errors.max_stored,
+        errors.max_exact);
   }
   EXPECT_GT(compared, 0);
   EXPECT_GT(worst_exact, 0.0);  // the centimetre rounding is visible
