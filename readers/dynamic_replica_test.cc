@@ -147,13 +147,8 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
                                    const std::string& split = "",
                                    const std::string& camera = "",
                                    uint64_t limit = 0) {
-  ReaderOptions options;
-  options.root = root;
-  options.tasks = std::move(tasks);
-  options.split = split;
-  options.camera = camera;
-  options.limit = limit;
-  return DynamicReplicaReader().Open(options);
+  return testing::OpenWithChoices(
+      DynamicReplicaReader(), root, std::move(tasks), split, "", camera, limit);
 }
 
 // Records by (camera, frame).

@@ -87,11 +87,8 @@ void ExpectConvertFileError(const SampleSource& source,
 std::unique_ptr<SampleSource> Open(const fs::path& root,
                                    const std::string& split = "",
                                    const std::string& camera = "") {
-  ReaderOptions options;
-  options.root = root;
-  options.split = split;
-  options.camera = camera;
-  return HypersimReader().Open(options);
+  return testing::OpenWithChoices(
+      HypersimReader(), root, {}, split, "", camera, 0);
 }
 
 // Opens with declared options, as --NAME or a recipe's "options" give them.

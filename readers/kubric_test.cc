@@ -59,11 +59,8 @@ class Kubric : public ::testing::Test {
   static std::unique_ptr<SampleSource> Open(const fs::path& root,
                                             std::set<TaskKind> tasks = {},
                                             const std::string& pass = "") {
-    ReaderOptions options;
-    options.root = root;
-    options.tasks = std::move(tasks);
-    options.pass = pass;
-    return KubricReader().Open(options);
+    return testing::OpenWithChoices(
+        KubricReader(), root, std::move(tasks), "", pass, "", 0);
   }
 
  private:

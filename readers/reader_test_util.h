@@ -114,10 +114,9 @@ inline std::filesystem::path CopyOfSharedSynthTree(const Reader& reader,
   return copy;
 }
 
-// The reader opened on `root` with these choices; no `tasks` = flow and
-// stereo: the posed samples need pair selection, which costs time, so the
-// tests that want them ask for them.
-inline std::unique_ptr<SampleSource> OpenFlowAndStereoByDefault(
+// `reader` opened on `root` with these choices ("", empty, 0: the
+// reader's default).
+inline std::unique_ptr<SampleSource> OpenWithChoices(
     const Reader& reader,
     const std::filesystem::path& root,
     std::set<TaskKind> tasks,
@@ -127,14 +126,28 @@ inline std::unique_ptr<SampleSource> OpenFlowAndStereoByDefault(
     uint64_t limit) {
   ReaderOptions options;
   options.root = root;
-  options.tasks = tasks.empty()
-                      ? std::set<TaskKind>{TaskKind::kFlow, TaskKind::kStereo}
-                      : std::move(tasks);
+  options.tasks = std::move(tasks);
   options.split = split;
   options.pass = pass;
   options.camera = camera;
   options.limit = limit;
   return reader.Open(options);
+}
+
+// OpenWithChoices where no `tasks` = flow and stereo: the posed samples need
+// pair selection, which costs time, so the tests that want them ask for
+// them.
+inline std::unique_ptr<SampleSource> OpenFlowAndStereoByDefault(
+    const Reader& reader,
+    const std::filesystem::path& root,
+    std::set<TaskKind> tasks,
+    const std::string& split,
+    const std::string& pass,
+    const std::string& camera,
+    uint64_t limit) {
+  if (tasks.empty()) tasks = {TaskKind::kFlow, TaskKind::kStereo};
+  return OpenWithChoices(
+      reader, root, std::move(tasks), split, pass, camera, limit);
 }
 
 // A test fixture that removes the test's folder (TestDir()) after each test.
