@@ -27,7 +27,6 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 using testing::ExpectFileError;
-using testing::SampleKeysOf;
 using testing::TestDir;
 
 constexpr uint64_t kSeed = 0;
@@ -431,7 +430,7 @@ TEST_F(DynamicReplica, EnumeratesKeysTasksCamerasSplitsAndLimits) {
                                              p + "_0001_r2l",
                                              p + "_0002_l2r",
                                              p + "_0002_r2l"};
-  EXPECT_EQ(SampleKeysOf(*all), expected);
+  EXPECT_EQ(testing::SampleKeysOf(*all), expected);
   const Sample first = all->Convert(0);
   EXPECT_EQ(first.meta["reverse_key"], p + "_left_0001_0000");
   EXPECT_EQ(first.meta["split"], "valid");
@@ -440,7 +439,7 @@ TEST_F(DynamicReplica, EnumeratesKeysTasksCamerasSplitsAndLimits) {
   EXPECT_EQ(all->Convert(8).meta["reverse_key"], p + "_0000_r2l");
   // Camera selection: left flows and l2r only.
   const auto left = Open(root, {}, "valid", "left");
-  for (const std::string& key : SampleKeysOf(*left)) {
+  for (const std::string& key : testing::SampleKeysOf(*left)) {
     EXPECT_EQ(key.find("_right_"), std::string::npos) << key;
     EXPECT_EQ(key.find("_r2l"), std::string::npos) << key;
   }
@@ -457,7 +456,7 @@ TEST_F(DynamicReplica, EnumeratesKeysTasksCamerasSplitsAndLimits) {
   WriteIndex(IndexFile(root), index);
   const auto fewer = Open(root, {TaskKind::kFlow}, "", "left");
   EXPECT_EQ(
-      SampleKeysOf(*fewer),
+      testing::SampleKeysOf(*fewer),
       (std::vector<std::string>{p + "_left_0000_0001", p + "_left_0001_0000"}));
   EXPECT_EQ(Open(root, {TaskKind::kStereo})->NumSamples(), 4u);
 }

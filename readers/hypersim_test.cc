@@ -25,7 +25,6 @@ namespace {
 
 namespace fs = std::filesystem;
 using testing::ExpectFileError;
-using testing::SampleKeysOf;
 using testing::TestDir;
 
 constexpr uint64_t kSeed = 5;
@@ -340,7 +339,7 @@ TEST_F(Hypersim, PairSelectionKeepsTheTrulyCovisiblePairs) {
 TEST_F(Hypersim, EnumeratesPairsBothDirectionsSplitsCamerasAndExclusions) {
   const fs::path root = SynthRoot();
   const auto all = Open(root);
-  const std::vector<std::string> keys = SampleKeysOf(*all);
+  const std::vector<std::string> keys = testing::SampleKeysOf(*all);
   // Three frames per trajectory: candidates 0-1, 0-2, 1-2, each in range.
   const std::vector<std::string> expected = {
       "hypersim_ai_001_001_cam_00_0000_0001",
@@ -426,7 +425,8 @@ TEST_F(Hypersim, EnumeratesPairsBothDirectionsSplitsCamerasAndExclusions) {
                row.size(),
                "ai_001_001,cam_00,1,False,\"rendering artefacts, test\",");
   WriteFileBytes(split, AsBytes(text));
-  const std::vector<std::string> excluded = SampleKeysOf(*Open(root, "train"));
+  const std::vector<std::string> excluded =
+      testing::SampleKeysOf(*Open(root, "train"));
   EXPECT_EQ(excluded,
             (std::vector<std::string>{"hypersim_ai_001_001_cam_00_0000_0002",
                                       "hypersim_ai_001_001_cam_00_0002_0000"}));
@@ -474,13 +474,13 @@ TEST_F(Hypersim, PairsFileRoundTrip) {
   WriteFileBytes(file, AsBytes(text));
   const std::vector<HypersimPair> pairs = ReadHypersimPairs(file);
   ASSERT_EQ(pairs.size(), 6u);
-  EXPECT_EQ(
-      SampleKeysOf(*OpenDeclared(options, {{"pairs_file", file.string()}})),
-      SampleKeysOf(*Open(root)));
+  EXPECT_EQ(testing::SampleKeysOf(
+                *OpenDeclared(options, {{"pairs_file", file.string()}})),
+            testing::SampleKeysOf(*Open(root)));
   // Only one pair from the file: its two directions.
   const fs::path listed = root.parent_path() / "listed.jsonl";
   const auto one = OpenPairs(options, listed, {pairs[4]});
-  EXPECT_EQ(SampleKeysOf(*one),
+  EXPECT_EQ(testing::SampleKeysOf(*one),
             (std::vector<std::string>{"hypersim_ai_001_002_cam_00_0000_0002",
                                       "hypersim_ai_001_002_cam_00_0002_0000"}));
   // An empty list converts nothing (it does not fall back to selection):
@@ -582,7 +582,8 @@ TEST_F(Hypersim, BadInputNamesTheFile) {
     const double nan = std::numeric_limits<double>::quiet_NaN();
     std::memcpy(array.data.data() + 3 * 8, &nan, 8);
     WriteHdf5Dataset(positions, "dataset", array);
-    const std::vector<std::string> keys = SampleKeysOf(*Open(root, "train"));
+    const std::vector<std::string> keys =
+        testing::SampleKeysOf(*Open(root, "train"));
     EXPECT_EQ(
         keys,
         (std::vector<std::string>{"hypersim_ai_001_001_cam_00_0000_0002",

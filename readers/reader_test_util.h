@@ -134,22 +134,6 @@ inline std::unique_ptr<SampleSource> OpenWithChoices(
   return reader.Open(options);
 }
 
-// OpenWithChoices where no `tasks` = flow and stereo: the posed samples need
-// pair selection, which costs time, so the tests that want them ask for
-// them.
-inline std::unique_ptr<SampleSource> OpenFlowAndStereoByDefault(
-    const Reader& reader,
-    const std::filesystem::path& root,
-    std::set<TaskKind> tasks,
-    const std::string& split,
-    const std::string& pass,
-    const std::string& camera,
-    uint64_t limit) {
-  if (tasks.empty()) tasks = {TaskKind::kFlow, TaskKind::kStereo};
-  return OpenWithChoices(
-      reader, root, std::move(tasks), split, pass, camera, limit);
-}
-
 // A test fixture that removes the test's folder (TestDir()) after each test.
 class TestRemovingItsDir : public ::testing::Test {
  protected:

@@ -26,8 +26,6 @@ namespace {
 
 namespace fs = std::filesystem;
 using testing::ExpectFileError;
-using testing::SampleIndexOf;
-using testing::SampleKeysOf;
 using testing::TestDir;
 
 // The generator's camera (tartanair.cc, data_type.md): 640x480, f = 320,
@@ -111,7 +109,10 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
                                    const std::string& split = "",
                                    const std::string& camera = "",
                                    uint64_t limit = 0) {
-  return testing::OpenFlowAndStereoByDefault(
+  // No tasks = flow and stereo: the posed samples need pair selection,
+  // which costs time, so the tests that want them ask for them.
+  if (tasks.empty()) tasks = {TaskKind::kFlow, TaskKind::kStereo};
+  return testing::OpenWithChoices(
       TartanAirReader(), root, std::move(tasks), split, "", camera, limit);
 }
 
@@ -162,7 +163,7 @@ TEST_F(TartanAir, SynthConvertsToTheStoredAndTheExactGeometry) {
                   "tartanair_raycastdemo_easy_p000_%06d_%06d",
                   f,
                   f + 1);
-    const Sample sample = source->Convert(SampleIndexOf(*source, key));
+    const Sample sample = source->Convert(testing::SampleIndexOf(*source, key));
     EXPECT_EQ(sample.meta["flow_mask"], "mask.npy");
     EXPECT_FALSE(sample.meta.contains("reverse_key"));
     const CorrespondenceResult stored =
@@ -213,7 +214,8 @@ TEST_F(TartanAir, SynthConvertsToTheStoredAndTheExactGeometry) {
                     "tartanair_raycastdemo_easy_p000_%06d_%s",
                     f,
                     left ? "l2r" : "r2l");
-      const Sample sample = source->Convert(SampleIndexOf(*source, key));
+      const Sample sample =
+          source->Convert(testing::SampleIndexOf(*source, key));
       EXPECT_EQ(sample.meta["reverse_key"],
                 std::string(key).substr(0, std::strlen(key) - 3) +
                     (left ? "r2l" : "l2r"));
@@ -330,7 +332,7 @@ TEST_F(TartanAir, EnumeratesKeysSplitsCamerasAndLimits) {
   const auto all = Open(root);
   // Easy/P000 and Hard/P000: 2 flows + 3 frames x 2 stereo directions each.
   ASSERT_EQ(all->NumSamples(), 16u);
-  const std::vector<std::string> keys = SampleKeysOf(*all);
+  const std::vector<std::string> keys = testing::SampleKeysOf(*all);
   EXPECT_EQ(keys[0], "tartanair_raycastdemo_easy_p000_000000_000001");
   EXPECT_EQ(keys[1], "tartanair_raycastdemo_easy_p000_000001_000002");
   EXPECT_EQ(keys[2], "tartanair_raycastdemo_easy_p000_000000_l2r");
@@ -346,19 +348,19 @@ TEST_F(TartanAir, EnumeratesKeysSplitsCamerasAndLimits) {
                 "raycastdemo/Easy/P000/flow/000000_000001_mask.npy"}));
 
   EXPECT_EQ(Open(root, {}, "Easy")->NumSamples(), 8u);
-  EXPECT_EQ(SampleKeysOf(*Open(root, {}, "Hard"))[0],
+  EXPECT_EQ(testing::SampleKeysOf(*Open(root, {}, "Hard"))[0],
             "tartanair_raycastdemo_hard_p000_000000_000001");
   EXPECT_EQ(Open(root, {TaskKind::kFlow})->NumSamples(), 4u);
   EXPECT_EQ(Open(root, {TaskKind::kStereo})->NumSamples(), 12u);
   // Flow is left-camera only: --camera right keeps the r2l stereo pairs.
   const auto right = Open(root, {}, "", "right");
   ASSERT_EQ(right->NumSamples(), 6u);
-  for (const std::string& key : SampleKeysOf(*right)) {
+  for (const std::string& key : testing::SampleKeysOf(*right)) {
     EXPECT_EQ(key.substr(key.size() - 4), "_r2l");
   }
   EXPECT_EQ(Open(root, {}, "", "left")->NumSamples(), 10u);
   EXPECT_EQ(Open(root, {}, "", "", 3)->NumSamples(), 3u);
-  EXPECT_EQ(SampleKeysOf(*Open(root, {}, "", "", 3))[2], keys[2]);
+  EXPECT_EQ(testing::SampleKeysOf(*Open(root, {}, "", "", 3))[2], keys[2]);
   EXPECT_EQ(all->ByteOptions()["camera"], "");
 
   // The split names are the folders' own, case and all.
@@ -387,7 +389,7 @@ TEST_F(TartanAir, FindsTrajectoriesByContentAtAnyDepthButNotThroughLinks) {
            fs::copy_options::recursive);
   const auto nested = Open(root);
   ASSERT_EQ(nested->NumSamples(), 16u);
-  EXPECT_EQ(SampleKeysOf(*nested)[0],
+  EXPECT_EQ(testing::SampleKeysOf(*nested)[0],
             "tartanair_raycastdemo_easy_p000_000000_000001");
   EXPECT_EQ(nested->Describe(0).source_paths[0],
             "tartan/raycastdemo/raycastdemo/Easy/P000/image_left/"

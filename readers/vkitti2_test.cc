@@ -26,8 +26,6 @@ namespace {
 
 namespace fs = std::filesystem;
 using testing::ExpectFileError;
-using testing::SampleIndexOf;
-using testing::SampleKeysOf;
 using testing::TestDir;
 
 constexpr uint64_t kSeed = 5;
@@ -45,12 +43,18 @@ PinholeCamera Vkitti2Camera() {
   return camera;
 }
 
-RayCastCamera ExactCamera(int camera, int frame) {
+// The generator's rig at `frame` (Camera_0 left, Camera_1 right).
+StereoRig ExactRig(int frame) {
   StereoRig rig;
   rig.camera = Vkitti2Camera();
   rig.left_from_world =
       SynthTrajectory(kSeed, 0, 3, Vkitti2SynthMotion())[frame];
   rig.baseline = kBaseline;
+  return rig;
+}
+
+RayCastCamera ExactCamera(int camera, int frame) {
+  const StereoRig rig = ExactRig(frame);
   return camera == 0 ? rig.Left() : rig.Right();
 }
 
@@ -67,7 +71,10 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
                                    const std::string& pass = "",
                                    const std::string& camera = "",
                                    uint64_t limit = 0) {
-  return testing::OpenFlowAndStereoByDefault(
+  // No tasks = flow and stereo: the posed samples need pair selection,
+  // which costs time, so the tests that want them ask for them.
+  if (tasks.empty()) tasks = {TaskKind::kFlow, TaskKind::kStereo};
+  return testing::OpenWithChoices(
       Vkitti2Reader(), root, std::move(tasks), split, pass, camera, limit);
 }
 
@@ -110,7 +117,8 @@ TEST_F(Vkitti2, SynthConvertsToTheStoredAndTheExactGeometry) {
         const std::string key = "vkitti2_scene01_clone_camera_" +
                                 std::to_string(camera) + "_" + Frame(f) + "_" +
                                 Frame(target);
-        const Sample sample = source->Convert(SampleIndexOf(*source, key));
+        const Sample sample =
+            source->Convert(testing::SampleIndexOf(*source, key));
         EXPECT_EQ(sample.meta["reverse_key"],
                   "vkitti2_scene01_clone_camera_" + std::to_string(camera) +
                       "_" + Frame(target) + "_" + Frame(f));
@@ -175,7 +183,8 @@ TEST_F(Vkitti2, SynthConvertsToTheStoredAndTheExactGeometry) {
     for (const int camera : {0, 1}) {
       const std::string key =
           "vkitti2_scene01_clone_" + Frame(f) + (camera == 0 ? "_l2r" : "_r2l");
-      const Sample sample = source->Convert(SampleIndexOf(*source, key));
+      const Sample sample =
+          source->Convert(testing::SampleIndexOf(*source, key));
       EXPECT_EQ(sample.meta["baseline"], kBaseline);
       EXPECT_EQ(sample.meta["focal_px"], kFocal);
       EXPECT_EQ(sample.meta["reference"], camera == 0 ? "left" : "right");
@@ -195,11 +204,6 @@ TEST_F(Vkitti2, SynthConvertsToTheStoredAndTheExactGeometry) {
       }
       const RayCastCamera ref = ExactCamera(camera, f);
       const RayCastCamera other = ExactCamera(1 - camera, f);
-      StereoRig rig;
-      rig.camera = Vkitti2Camera();
-      rig.left_from_world =
-          SynthTrajectory(kSeed, 0, 3, Vkitti2SynthMotion())[f];
-      rig.baseline = kBaseline;
       // Centimetre depth: f B 0.005 / (z (z - 0.005)) + 1e-5 px.
       const double fb = kFocal * kBaseline;
       testing::ExpectStereoIsTheStoredDepthProjection(
@@ -209,7 +213,7 @@ TEST_F(Vkitti2, SynthConvertsToTheStoredAndTheExactGeometry) {
           ref,
           other,
           scene,
-          rig,
+          ExactRig(f),
           camera == 0 ? StereoReference::kLeft : StereoReference::kRight,
           [fb](double d) {
             const double z = fb / d;
@@ -347,7 +351,7 @@ TEST_F(Vkitti2, SynthWritesTheNativeCameraFiles) {
 TEST_F(Vkitti2, EnumeratesKeysPassesScenesCamerasAndLayouts) {
   const fs::path root = SynthRoot();
   const auto all = Open(root);
-  const std::vector<std::string> keys = SampleKeysOf(*all);
+  const std::vector<std::string> keys = testing::SampleKeysOf(*all);
   ASSERT_EQ(keys.size(), 14u);
   EXPECT_EQ(keys[0], "vkitti2_scene01_clone_camera_0_00000_00001");
   EXPECT_EQ(keys[1], "vkitti2_scene01_clone_camera_0_00001_00002");
@@ -373,9 +377,10 @@ TEST_F(Vkitti2, EnumeratesKeysPassesScenesCamerasAndLayouts) {
   EXPECT_EQ(Open(root, {}, "Scene01")->NumSamples(), 14u);
   const auto right = Open(root, {}, "", "", "Camera_1");
   ASSERT_EQ(right->NumSamples(), 4u + 3u);
-  EXPECT_EQ(SampleKeysOf(*right)[0],
+  EXPECT_EQ(testing::SampleKeysOf(*right)[0],
             "vkitti2_scene01_clone_camera_1_00000_00001");
-  EXPECT_EQ(SampleKeysOf(*right)[4], "vkitti2_scene01_clone_00000_r2l");
+  EXPECT_EQ(testing::SampleKeysOf(*right)[4],
+            "vkitti2_scene01_clone_00000_r2l");
   EXPECT_EQ(right->Convert(4).meta["camera"], "right");
   EXPECT_EQ(Open(root, {}, "", "", "", 5)->NumSamples(), 5u);
 
@@ -396,7 +401,7 @@ TEST_F(Vkitti2, EnumeratesKeysPassesScenesCamerasAndLayouts) {
   }
   const auto rotated = Open(root, {}, "", "15-deg-left");
   ASSERT_EQ(rotated->NumSamples(), 14u);
-  EXPECT_EQ(SampleKeysOf(*rotated)[0],
+  EXPECT_EQ(testing::SampleKeysOf(*rotated)[0],
             "vkitti2_scene01_15_deg_left_camera_0_00000_00001");
   EXPECT_EQ(rotated->Convert(0).meta["pass"], "15-deg-left");
 
@@ -409,7 +414,7 @@ TEST_F(Vkitti2, EnumeratesKeysPassesScenesCamerasAndLayouts) {
              fs::copy_options::recursive | fs::copy_options::skip_existing);
   }
   const auto flat = Open(merged);
-  EXPECT_EQ(SampleKeysOf(*flat), keys);
+  EXPECT_EQ(testing::SampleKeysOf(*flat), keys);
   EXPECT_EQ(flat->Describe(0).source_paths[2],
             "Scene01/clone/frames/forwardFlow/Camera_0/flow_00000.png");
   EXPECT_EQ(flat->Convert(8).meta["focal_px"], kFocal);
@@ -418,7 +423,7 @@ TEST_F(Vkitti2, EnumeratesKeysPassesScenesCamerasAndLayouts) {
 TEST_F(Vkitti2, PosedEnumerationKeysCamerasAndBadExtrinsics) {
   const fs::path root = SynthRoot();
   const auto posed = Open(root, {TaskKind::kPosed});
-  const std::vector<std::string> keys = SampleKeysOf(*posed);
+  const std::vector<std::string> keys = testing::SampleKeysOf(*posed);
   ASSERT_EQ(keys.size() % 2, 0u);
   std::set<std::string> unique(keys.begin(), keys.end());
   EXPECT_EQ(unique.size(), keys.size());
