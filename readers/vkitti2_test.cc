@@ -92,6 +92,57 @@ fs::path FramesDir(const fs::path& root, const std::string& kind) {
 
 using Vkitti2 = testing::TestRemovingItsDir;
 
+// The flow of sample `key` against an independent decode of its stored PNG
+// `png` and against the exact correspondence (the bounds are the test's
+// below).
+void ExpectFlowIsTheStoredPngAndTheExactFlow(
+    const FlowField& flow,
+    const std::string& key,
+    const fs::path& png,
+    const CorrespondenceResult& exact) {
+  const cv::Mat bgr = cv::imread(png.string(), cv::IMREAD_UNCHANGED);
+  ASSERT_EQ(bgr.type(), CV_16UC3) << png;
+  const int w = bgr.cols, h = bgr.rows;
+  double max_stored = 0.0, max_excess = 0.0, max_exact = 0.0;
+  int disagree_stored = 0, disagree_exact = 0, valid = 0;
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      const cv::Vec3w raw = bgr.at<cv::Vec3w>(y, x);
+      const bool ours = flow.valid.at<uint8_t>(y, x) == kValid;
+      const auto status =
+          static_cast<CorrespondenceStatus>(exact.status.at<uint8_t>(y, x));
+      const bool defined = status != CorrespondenceStatus::kNoDepth &&
+                           status != CorrespondenceStatus::kBehindTarget;
+      if (ours != (raw[0] != 0)) ++disagree_stored;
+      if (ours != defined) ++disagree_exact;
+      if (!ours) continue;
+      ++valid;
+      const cv::Vec2f got = flow.flow.at<cv::Vec2f>(y, x);
+      const double u = (2.0 / 65535.0 * raw[2] - 1.0) * (w - 1);
+      const double v = (2.0 / 65535.0 * raw[1] - 1.0) * (h - 1);
+      max_stored =
+          std::max({max_stored, std::abs(got[0] - u), std::abs(got[1] - v)});
+      if (!defined) continue;
+      const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
+      max_exact = std::max(
+          {max_exact, std::abs(got[0] - e[0]), std::abs(got[1] - e[1])});
+      max_excess =
+          std::max({max_excess,
+                    std::abs(got[0] - e[0]) - ((w - 1) / 65535.0 + 1e-5),
+                    std::abs(got[1] - e[1]) - ((h - 1) / 65535.0 + 1e-5)});
+    }
+  }
+  EXPECT_EQ(disagree_stored, 0) << key;
+  EXPECT_EQ(disagree_exact, 0) << key;
+  EXPECT_GT(valid, w * h / 2) << key;
+  EXPECT_LE(max_stored, 1e-4) << key;
+  EXPECT_LE(max_excess, 0.0) << key;
+  std::printf("%s: max |error| %.3g px vs stored, %.3g px vs exact\n",
+              key.c_str(),
+              max_stored,
+              max_exact);
+}
+
 // Flow: against an independent decode of the stored PNG (OpenCV BGR, u from
 // R, v from G, B = 0 invalid) to 1e-4 px with identical validity; against
 // the exact correspondence within the 16-bit quantisation, half a step:
@@ -108,7 +159,6 @@ TEST_F(Vkitti2, SynthConvertsToTheStoredAndTheExactGeometry) {
   // 2 cameras x (2 forward + 2 backward) + 3 frames x 2 directions.
   ASSERT_EQ(source->NumSamples(), 14u);
   const Scene scene = MakeSynthScene(kSeed);
-  const int w = 1242, h = 375;
   for (int camera = 0; camera < 2; ++camera) {
     for (int f = 0; f < 3; ++f) {
       for (const int target : {f + 1, f - 1}) {
@@ -133,48 +183,12 @@ TEST_F(Vkitti2, SynthConvertsToTheStoredAndTheExactGeometry) {
                                  : FramesDir(root, "backwardFlow") /
                                        ("Camera_" + std::to_string(camera)) /
                                        ("backwardFlow_" + Frame(f) + ".png");
-        const cv::Mat bgr = cv::imread(png.string(), cv::IMREAD_UNCHANGED);
-        ASSERT_EQ(bgr.type(), CV_16UC3) << png;
-        const CorrespondenceResult exact = Correspondence(
-            scene, ExactCamera(camera, f), ExactCamera(camera, target));
-        double max_stored = 0.0, max_excess = 0.0, max_exact = 0.0;
-        int disagree_stored = 0, disagree_exact = 0, valid = 0;
-        for (int y = 0; y < h; ++y) {
-          for (int x = 0; x < w; ++x) {
-            const cv::Vec3w raw = bgr.at<cv::Vec3w>(y, x);
-            const bool ours = sample.flow.valid.at<uint8_t>(y, x) == kValid;
-            const auto status = static_cast<CorrespondenceStatus>(
-                exact.status.at<uint8_t>(y, x));
-            const bool defined = status != CorrespondenceStatus::kNoDepth &&
-                                 status != CorrespondenceStatus::kBehindTarget;
-            if (ours != (raw[0] != 0)) ++disagree_stored;
-            if (ours != defined) ++disagree_exact;
-            if (!ours) continue;
-            ++valid;
-            const cv::Vec2f got = sample.flow.flow.at<cv::Vec2f>(y, x);
-            const double u = (2.0 / 65535.0 * raw[2] - 1.0) * (w - 1);
-            const double v = (2.0 / 65535.0 * raw[1] - 1.0) * (h - 1);
-            max_stored = std::max(
-                {max_stored, std::abs(got[0] - u), std::abs(got[1] - v)});
-            if (!defined) continue;
-            const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
-            max_exact = std::max(
-                {max_exact, std::abs(got[0] - e[0]), std::abs(got[1] - e[1])});
-            max_excess = std::max(
-                {max_excess,
-                 std::abs(got[0] - e[0]) - ((w - 1) / 65535.0 + 1e-5),
-                 std::abs(got[1] - e[1]) - ((h - 1) / 65535.0 + 1e-5)});
-          }
-        }
-        EXPECT_EQ(disagree_stored, 0) << key;
-        EXPECT_EQ(disagree_exact, 0) << key;
-        EXPECT_GT(valid, w * h / 2) << key;
-        EXPECT_LE(max_stored, 1e-4) << key;
-        EXPECT_LE(max_excess, 0.0) << key;
-        std::printf("%s: max |error| %.3g px vs stored, %.3g px vs exact\n",
-                    key.c_str(),
-                    max_stored,
-                    max_exact);
+        ExpectFlowIsTheStoredPngAndTheExactFlow(
+            sample.flow,
+            key,
+            png,
+            Correspondence(
+                scene, ExactCamera(camera, f), ExactCamera(camera, target)));
       }
     }
   }
