@@ -130,6 +130,46 @@ const fs::path kTrajectory = fs::path("raycastdemo") / "Easy" / "P000";
 
 using TartanAir = testing::TestRemovingItsDir;
 
+// The flow of sample `key` against the correspondence ray-cast between the
+// cameras of the stored poses (`stored`) and between the generator's exact
+// cameras (`geometry`); the bounds are the test's below.
+void ExpectFlowIsTheStoredAndTheExactFlow(
+    const FlowField& flow,
+    const std::string& key,
+    const CorrespondenceResult& stored,
+    const CorrespondenceResult& geometry) {
+  double max_stored = 0.0, max_exact_excess = 0.0, max_exact = 0.0;
+  int disagree = 0, valid = 0;
+  for (int y = 0; y < 480; ++y) {
+    for (int x = 0; x < 640; ++x) {
+      const bool ours = flow.valid.at<uint8_t>(y, x) == kValid;
+      const bool truth = stored.valid.at<uint8_t>(y, x) == kValid;
+      if (ours != truth) ++disagree;
+      if (!ours || !truth) continue;
+      ++valid;
+      const cv::Vec2f got = flow.flow.at<cv::Vec2f>(y, x);
+      const cv::Vec2d want = stored.flow.at<cv::Vec2d>(y, x);
+      const cv::Vec2d exact_flow = geometry.flow.at<cv::Vec2d>(y, x);
+      for (int c = 0; c < 2; ++c) {
+        max_stored = std::max(max_stored, std::abs(got[c] - want[c]));
+        const double bound =
+            std::abs(exact_flow[c]) * std::ldexp(1.0, -24) + 1e-9;
+        max_exact = std::max(max_exact, std::abs(got[c] - exact_flow[c]));
+        max_exact_excess = std::max(max_exact_excess,
+                                    std::abs(got[c] - exact_flow[c]) - bound);
+      }
+    }
+  }
+  EXPECT_EQ(disagree, 0) << key;
+  EXPECT_GT(valid, 640 * 480 / 2) << key;
+  EXPECT_LE(max_stored, 1e-4) << key;
+  EXPECT_LE(max_exact_excess, 0.0) << key;
+  std::printf("%s: max |error| %.3g px vs stored, %.3g px vs exact\n",
+              key.c_str(),
+              max_stored,
+              max_exact);
+}
+
 // Flow: the stored float32 flow against the correspondence ray-cast between
 // the cameras of the stored poses (1e-4 px) and against the generator's
 // exact trajectory (the float32 rounding of the flow, |F| 2^-24 + 1e-9 px).
@@ -166,44 +206,15 @@ TEST_F(TartanAir, SynthConvertsToTheStoredAndTheExactGeometry) {
     const Sample sample = source->Convert(testing::SampleIndexOf(*source, key));
     EXPECT_EQ(sample.meta["flow_mask"], "mask.npy");
     EXPECT_FALSE(sample.meta.contains("reverse_key"));
-    const CorrespondenceResult stored =
+    ExpectFlowIsTheStoredAndTheExactFlow(
+        sample.flow,
+        key,
         Correspondence(scene,
                        RayCastCamera(camera, left_poses[f]),
-                       RayCastCamera(camera, left_poses[f + 1]));
-    const CorrespondenceResult geometry =
+                       RayCastCamera(camera, left_poses[f + 1])),
         Correspondence(scene,
                        RayCastCamera(camera, exact[f]),
-                       RayCastCamera(camera, exact[f + 1]));
-    double max_stored = 0.0, max_exact_excess = 0.0, max_exact = 0.0;
-    int disagree = 0, valid = 0;
-    for (int y = 0; y < 480; ++y) {
-      for (int x = 0; x < 640; ++x) {
-        const bool ours = sample.flow.valid.at<uint8_t>(y, x) == kValid;
-        const bool truth = stored.valid.at<uint8_t>(y, x) == kValid;
-        if (ours != truth) ++disagree;
-        if (!ours || !truth) continue;
-        ++valid;
-        const cv::Vec2f got = sample.flow.flow.at<cv::Vec2f>(y, x);
-        const cv::Vec2d want = stored.flow.at<cv::Vec2d>(y, x);
-        const cv::Vec2d exact_flow = geometry.flow.at<cv::Vec2d>(y, x);
-        for (int c = 0; c < 2; ++c) {
-          max_stored = std::max(max_stored, std::abs(got[c] - want[c]));
-          const double bound =
-              std::abs(exact_flow[c]) * std::ldexp(1.0, -24) + 1e-9;
-          max_exact = std::max(max_exact, std::abs(got[c] - exact_flow[c]));
-          max_exact_excess = std::max(max_exact_excess,
-                                      std::abs(got[c] - exact_flow[c]) - bound);
-        }
-      }
-    }
-    EXPECT_EQ(disagree, 0) << key;
-    EXPECT_GT(valid, 640 * 480 / 2) << key;
-    EXPECT_LE(max_stored, 1e-4) << key;
-    EXPECT_LE(max_exact_excess, 0.0) << key;
-    std::printf("%s: max |error| %.3g px vs stored, %.3g px vs exact\n",
-                key,
-                max_stored,
-                max_exact);
+                       RayCastCamera(camera, exact[f + 1])));
   }
 
   for (int f = 0; f < 3; ++f) {
