@@ -92,6 +92,23 @@ fs::path FramesDir(const fs::path& root, const std::string& kind) {
 
 using Vkitti2 = testing::TestRemovingItsDir;
 
+// Stored depth decoded independently of the reader (OpenCV imread): metres,
+// NaN for the sky code and 0; `offset` metres added to every valid pixel.
+cv::Mat StoredDepth(const fs::path& png, double offset = 0.0) {
+  const cv::Mat raw = cv::imread(png.string(), cv::IMREAD_UNCHANGED);
+  EXPECT_EQ(raw.type(), CV_16UC1) << png;
+  cv::Mat depth(raw.size(), CV_64FC1);
+  for (int y = 0; y < raw.rows; ++y) {
+    for (int x = 0; x < raw.cols; ++x) {
+      const uint16_t r = raw.at<uint16_t>(y, x);
+      depth.at<double>(y, x) = r == 65535 || r == 0
+                                   ? std::numeric_limits<double>::quiet_NaN()
+                                   : r * 0.01 + offset;
+    }
+  }
+  return depth;
+}
+
 // The flow of sample `key` against an independent decode of its stored PNG
 // `png` and against the exact correspondence (the bounds are the test's
 // below).
@@ -206,16 +223,6 @@ TEST_F(Vkitti2, SynthConvertsToTheStoredAndTheExactGeometry) {
       const fs::path png = FramesDir(root, "depth") /
                            ("Camera_" + std::to_string(camera)) /
                            ("depth_" + Frame(f) + ".png");
-      const cv::Mat raw = cv::imread(png.string(), cv::IMREAD_UNCHANGED);
-      ASSERT_EQ(raw.type(), CV_16UC1) << png;
-      cv::Mat depth(raw.size(), CV_64FC1);
-      for (int y = 0; y < raw.rows; ++y) {
-        for (int x = 0; x < raw.cols; ++x) {
-          const uint16_t r = raw.at<uint16_t>(y, x);
-          depth.at<double>(y, x) =
-              r == 65535 ? std::numeric_limits<double>::quiet_NaN() : r * 0.01;
-        }
-      }
       const RayCastCamera ref = ExactCamera(camera, f);
       const RayCastCamera other = ExactCamera(1 - camera, f);
       // Centimetre depth: f B 0.005 / (z (z - 0.005)) + 1e-5 px.
@@ -223,7 +230,7 @@ TEST_F(Vkitti2, SynthConvertsToTheStoredAndTheExactGeometry) {
       testing::ExpectStereoIsTheStoredDepthProjection(
           sample.flow,
           key,
-          depth,
+          StoredDepth(png),
           ref,
           other,
           scene,
@@ -235,23 +242,6 @@ TEST_F(Vkitti2, SynthConvertsToTheStoredAndTheExactGeometry) {
           });
     }
   }
-}
-
-// Stored depth decoded independently of the reader (OpenCV imread): metres,
-// NaN for the sky code and 0; `offset` metres added to every valid pixel.
-cv::Mat StoredDepth(const fs::path& png, double offset = 0.0) {
-  const cv::Mat raw = cv::imread(png.string(), cv::IMREAD_UNCHANGED);
-  EXPECT_EQ(raw.type(), CV_16UC1) << png;
-  cv::Mat depth(raw.size(), CV_64FC1);
-  for (int y = 0; y < raw.rows; ++y) {
-    for (int x = 0; x < raw.cols; ++x) {
-      const uint16_t r = raw.at<uint16_t>(y, x);
-      depth.at<double>(y, x) = r == 65535 || r == 0
-                                   ? std::numeric_limits<double>::quiet_NaN()
-                                   : r * 0.01 + offset;
-    }
-  }
-  return depth;
 }
 
 // Posed pairs (per camera, frames chosen by pair selection, both
