@@ -277,9 +277,7 @@ TEST_F(DynamicReplica, FlowMatchesTheStoredHalfsAndTheExactGeometry) {
 // authors' formulas (AuthorsCamera, restated independently of the reader)
 // matches the synth's exact stereo ground truth (StereoDisparity) within the
 // float16 depth bound |delta d| <= d 2^-11 / (1 - 2^-11), and the reader's
-// l2r / r2l flow equals that reprojection to 1e-4 px. The third-party
-// reading without the PyTorch3D axis flips (monst3r: c2w = [R^T | -R^T T])
-// misses by pixels.
+// l2r / r2l flow equals that reprojection to 1e-4 px.
 TEST_F(DynamicReplica, StereoMatchesTheAuthorsCamerasAndTheExactDisparity) {
   const fs::path root = SynthRoot();
   const auto records = RecordsByView(ReadIndexIndependently(IndexFile(root)));
@@ -347,8 +345,14 @@ TEST_F(DynamicReplica, StereoMatchesTheAuthorsCamerasAndTheExactDisparity) {
     EXPECT_LE(max_excess, 0.0) << planned.key;
     EXPECT_GT(compared, 640 * 360 / 2) << planned.key;
   }
-  // The unflipped reading of the same record (monst3r: c2w = [R^T | -R^T T],
-  // i.e. w2c = [R | T] used as OpenCV) does not reproduce the rig.
+}
+
+// The unflipped reading of the records (monst3r: c2w = [R^T | -R^T T], i.e.
+// w2c = [R | T] used as OpenCV) does not reproduce the rig the authors'
+// formulas give.
+TEST_F(DynamicReplica, TheUnflippedCameraReadingMissesTheRig) {
+  const fs::path root = SynthRoot();
+  const auto records = RecordsByView(ReadIndexIndependently(IndexFile(root)));
   const json& r0 = records.at({"left", 0});
   const json& r1 = records.at({"right", 0});
   auto unflipped = [](const json& record, const RayCastCamera& reference) {
