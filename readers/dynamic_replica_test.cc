@@ -27,7 +27,6 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 using testing::ExpectFileError;
-using testing::TestDir;
 
 constexpr uint64_t kSeed = 0;
 constexpr int kFrames = 3;
@@ -466,10 +465,8 @@ TEST_F(DynamicReplica, EnumeratesKeysTasksCamerasSplitsAndLimits) {
 }
 
 TEST_F(DynamicReplica, BadInputGivesFileErrorsNamingTheFile) {
-  const fs::path empty = TestDir() / "empty";
-  fs::create_directories(empty);
-  ExpectFileError(
-      [&] { Open(empty); }, "empty", "holds no Dynamic Replica index");
+  testing::ExpectEmptyRootFileError(DynamicReplicaReader(),
+                                    "holds no Dynamic Replica index");
 
   const fs::path root = SynthRoot();
   const fs::path index_path = IndexFile(root);

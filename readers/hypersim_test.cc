@@ -534,8 +534,7 @@ TEST_F(Hypersim, PlanningReportsViewsAndStopsWhenAsked) {
 }
 
 TEST_F(Hypersim, BadInputNamesTheFile) {
-  const fs::path dir = TestDir();
-  ExpectFileError([&] { Open(dir); }, dir.string(), "ai_VVV_NNN");
+  testing::ExpectEmptyRootFileError(HypersimReader(), "ai_VVV_NNN");
 
   fs::path root = SynthRoot();
   fs::remove(root / "metadata_camera_parameters.csv");

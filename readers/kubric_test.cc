@@ -433,9 +433,7 @@ TEST_F(Kubric, BackgroundDepthMarksFlowInvalid) {
 }
 
 TEST_F(Kubric, BadInputNamesTheFile) {
-  const fs::path empty = Root().parent_path() / "empty";
-  fs::create_directories(empty);
-  ExpectFileError([&] { Open(empty); }, "empty", "no Kubric video folder");
+  testing::ExpectEmptyRootFileError(KubricReader(), "no Kubric video folder");
 
   const fs::path root = CopyRoot("bad");
   fs::remove_all(root / "video_0001");

@@ -134,6 +134,20 @@ inline std::unique_ptr<SampleSource> OpenWithChoices(
   return reader.Open(options);
 }
 
+// Opening an empty folder with `reader` is a FileError naming the folder
+// and saying, in `reason`, what of the reader's layout it lacks (the
+// conformance suite checks the naming for every reader; the reason is the
+// reader's own).
+inline void ExpectEmptyRootFileError(const Reader& reader,
+                                     const std::string& reason) {
+  const std::filesystem::path empty = TestDir() / "empty_root";
+  std::filesystem::create_directories(empty);
+  ReaderOptions options;
+  options.root = empty;
+  ExpectFileError([&] { reader.Open(options); }, empty.string(), reason);
+  std::filesystem::remove_all(empty);
+}
+
 // A test fixture that removes the test's folder (TestDir()) after each test.
 class TestRemovingItsDir : public ::testing::Test {
  protected:

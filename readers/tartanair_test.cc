@@ -441,10 +441,8 @@ TEST_F(TartanAir, FindsTrajectoriesByContentAtAnyDepthButNotThroughLinks) {
 }
 
 TEST_F(TartanAir, BadInputGivesFileErrorsNamingTheFile) {
-  const fs::path empty = TestDir() / "empty";
-  fs::create_directories(empty);
-  ExpectFileError(
-      [&] { Open(empty); }, "empty", "holds no TartanAir trajectory folder");
+  testing::ExpectEmptyRootFileError(TartanAirReader(),
+                                    "holds no TartanAir trajectory folder");
 
   const fs::path root = SynthRoot();
   const fs::path dir = root / kTrajectory;

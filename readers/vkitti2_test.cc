@@ -26,7 +26,6 @@ namespace {
 
 namespace fs = std::filesystem;
 using testing::ExpectFileError;
-using testing::TestDir;
 
 constexpr uint64_t kSeed = 5;
 constexpr double kBaseline = 0.532725;
@@ -516,10 +515,8 @@ TEST_F(Vkitti2, PosedEnumerationKeysCamerasAndBadExtrinsics) {
 }
 
 TEST_F(Vkitti2, BadInputGivesFileErrorsNamingTheFile) {
-  const fs::path empty = TestDir() / "empty";
-  fs::create_directories(empty);
-  ExpectFileError(
-      [&] { Open(empty); }, "empty", "holds no Virtual KITTI 2 scene");
+  testing::ExpectEmptyRootFileError(Vkitti2Reader(),
+                                    "holds no Virtual KITTI 2 scene");
 
   const fs::path root = SynthRoot();
   const auto source = Open(root);
