@@ -2,7 +2,6 @@
 
 #include "core/pose.h"
 #include "formats/file_error.h"
-#include "formats/shard_reader.h"
 #include "formats/test_util.h"
 #include "readers/reader_test_util.h"
 #include "synth/dynamic_replica.h"
@@ -28,7 +27,6 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 using testing::ExpectFileError;
-using testing::TestDir;
 
 constexpr uint64_t kSeed = 0;
 constexpr int kFrames = 3;
@@ -132,33 +130,14 @@ StereoRig GeneratorRig(int frame) {
   return rig;
 }
 
-class SharedSynth {
- public:
-  SharedSynth()
-      : root_(fs::temp_directory_path() /
-              ("panconvert_dynrep_synth_" + std::to_string(::getpid()))) {
-    fs::remove_all(root_);
-    SynthOptions options;
-    options.out = root_;
-    options.seed = kSeed;
-    options.frames = kFrames;
-    DynamicReplicaReader().Synth(options);
-  }
-  ~SharedSynth() {
-    std::error_code error;
-    fs::remove_all(root_, error);
-  }
-  const fs::path& root() const { return root_; }
-
- private:
-  fs::path root_;
-};
-
+// One synthetic dataset per test binary; tests get a copy.
 fs::path SynthRoot() {
-  static const SharedSynth shared;
-  const fs::path root = TestDir() / "dynamic_replica";
-  fs::copy(shared.root(), root, fs::copy_options::recursive);
-  return root;
+  return testing::CopyOfSynthTree(
+      DynamicReplicaReader(),
+      testing::TestDir() / DynamicReplicaReader().name(),
+      kSeed,
+      /*frames=*/kFrames,
+      /*sequences=*/1);
 }
 
 fs::path IndexFile(const fs::path& root) {
@@ -170,21 +149,13 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
                                    const std::string& split = "",
                                    const std::string& camera = "",
                                    uint64_t limit = 0) {
-  ReaderOptions options;
-  options.root = root;
-  options.tasks = std::move(tasks);
-  options.split = split;
-  options.camera = camera;
-  options.limit = limit;
-  return DynamicReplicaReader().Open(options);
-}
-
-std::vector<std::string> Keys(const SampleSource& source) {
-  std::vector<std::string> keys;
-  for (size_t i = 0; i < source.NumSamples(); ++i) {
-    keys.push_back(source.Describe(i).key);
-  }
-  return keys;
+  return testing::OpenReader(DynamicReplicaReader(),
+                             root,
+                             testing::Choices{}
+                                 .Tasks(std::move(tasks))
+                                 .Split(split)
+                                 .Camera(camera)
+                                 .Limit(limit));
 }
 
 // Records by (camera, frame).
@@ -197,13 +168,7 @@ std::map<std::pair<std::string, int>, json> RecordsByView(const json& index) {
   return out;
 }
 
-class DynamicReplica : public ::testing::Test {
- protected:
-  void TearDown() override {
-    std::error_code error;
-    fs::remove_all(TestDir(), error);
-  }
-};
+using DynamicReplica = testing::TestRemovingItsDir;
 
 // ---------------------------------------------------------------------------
 
@@ -320,9 +285,7 @@ TEST_F(DynamicReplica, FlowMatchesTheStoredHalfsAndTheExactGeometry) {
 // authors' formulas (AuthorsCamera, restated independently of the reader)
 // matches the synth's exact stereo ground truth (StereoDisparity) within the
 // float16 depth bound |delta d| <= d 2^-11 / (1 - 2^-11), and the reader's
-// l2r / r2l flow equals that reprojection to 1e-4 px. The third-party
-// reading without the PyTorch3D axis flips (monst3r: c2w = [R^T | -R^T T])
-// misses by pixels.
+// l2r / r2l flow equals that reprojection to 1e-4 px.
 TEST_F(DynamicReplica, StereoMatchesTheAuthorsCamerasAndTheExactDisparity) {
   const fs::path root = SynthRoot();
   const auto records = RecordsByView(ReadIndexIndependently(IndexFile(root)));
@@ -390,8 +353,14 @@ TEST_F(DynamicReplica, StereoMatchesTheAuthorsCamerasAndTheExactDisparity) {
     EXPECT_LE(max_excess, 0.0) << planned.key;
     EXPECT_GT(compared, 640 * 360 / 2) << planned.key;
   }
-  // The unflipped reading of the same record (monst3r: c2w = [R^T | -R^T T],
-  // i.e. w2c = [R | T] used as OpenCV) does not reproduce the rig.
+}
+
+// The unflipped reading of the records (monst3r: c2w = [R^T | -R^T T], i.e.
+// w2c = [R | T] used as OpenCV) does not reproduce the rig the authors'
+// formulas give.
+TEST_F(DynamicReplica, TheUnflippedCameraReadingMissesTheRig) {
+  const fs::path root = SynthRoot();
+  const auto records = RecordsByView(ReadIndexIndependently(IndexFile(root)));
   const json& r0 = records.at({"left", 0});
   const json& r1 = records.at({"right", 0});
   auto unflipped = [](const json& record, const RayCastCamera& reference) {
@@ -427,7 +396,7 @@ TEST_F(DynamicReplica, PosedPairsMatchTheRayCastProjectionOfTheStoredDepth) {
   ASSERT_GT(source->NumSamples(), 0u);
   EXPECT_EQ(source->NumSamples() % 2, 0u);
   const Scene scene = MakeSynthScene(kSeed);
-  int64_t compared = 0, agree = 0, geometry = 0;
+  testing::PosedFlowAgreement total;
   for (size_t i = 0; i < source->NumSamples(); ++i) {
     const PlannedSample planned = source->Describe(i);
     EXPECT_EQ(planned.task, TaskKind::kPosed);
@@ -444,38 +413,15 @@ TEST_F(DynamicReplica, PosedPairsMatchTheRayCastProjectionOfTheStoredDepth) {
         HalfPng(root / "valid" / r0["depth"]["path"].get<std::string>());
     const RayCastCamera camera0 = AuthorsCamera(r0);
     const RayCastCamera camera1 = AuthorsCamera(r1);
-    const DepthProjectionResult stored =
-        ProjectDepthMap(camera0, depth0, DepthKind::kPlanarZ, camera1);
-    const CorrespondenceResult truth = Correspondence(scene, camera0, camera1);
-    double max_error = 0.0;
-    for (int y = 0; y < depth0.rows; ++y) {
-      for (int x = 0; x < depth0.cols; ++x) {
-        const bool valid = sample.flow.valid.at<uint8_t>(y, x) == kValid;
-        if (valid) {
-          ASSERT_EQ(static_cast<CorrespondenceStatus>(
-                        stored.status.at<uint8_t>(y, x)),
-                    CorrespondenceStatus::kValid);
-          const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
-          const cv::Vec2d g = stored.flow.at<cv::Vec2d>(y, x);
-          max_error = std::max(
-              {max_error, std::abs(f[0] - g[0]), std::abs(f[1] - g[1])});
-          ++compared;
-        }
-        const auto true_status =
-            static_cast<CorrespondenceStatus>(truth.status.at<uint8_t>(y, x));
-        if (true_status == CorrespondenceStatus::kNoDepth) continue;
-        ++geometry;
-        agree += valid == (true_status == CorrespondenceStatus::kValid);
-      }
-    }
-    EXPECT_LE(max_error, 1e-4) << planned.key;
+    total += testing::ExpectPosedFlowIsTheStoredDepthProjection(
+        sample.flow, planned.key, scene, depth0, camera0, camera1);
   }
   std::printf(
       "posed: %zu samples, %lld valid pixels, occlusion agreement %.5f\n",
       source->NumSamples(),
-      static_cast<long long>(compared),
-      static_cast<double>(agree) / geometry);
-  EXPECT_GE(static_cast<double>(agree) / geometry, 0.99);
+      static_cast<long long>(total.compared),
+      static_cast<double>(total.agree) / total.geometry);
+  EXPECT_GE(static_cast<double>(total.agree) / total.geometry, 0.99);
 }
 
 TEST_F(DynamicReplica, EnumeratesKeysTasksCamerasSplitsAndLimits) {
@@ -496,7 +442,7 @@ TEST_F(DynamicReplica, EnumeratesKeysTasksCamerasSplitsAndLimits) {
                                              p + "_0001_r2l",
                                              p + "_0002_l2r",
                                              p + "_0002_r2l"};
-  EXPECT_EQ(Keys(*all), expected);
+  EXPECT_EQ(testing::KeysOf(*all), expected);
   const Sample first = all->Convert(0);
   EXPECT_EQ(first.meta["reverse_key"], p + "_left_0001_0000");
   EXPECT_EQ(first.meta["split"], "valid");
@@ -505,15 +451,13 @@ TEST_F(DynamicReplica, EnumeratesKeysTasksCamerasSplitsAndLimits) {
   EXPECT_EQ(all->Convert(8).meta["reverse_key"], p + "_0000_r2l");
   // Camera selection: left flows and l2r only.
   const auto left = Open(root, {}, "valid", "left");
-  for (const std::string& key : Keys(*left)) {
+  for (const std::string& key : testing::KeysOf(*left)) {
     EXPECT_EQ(key.find("_right_"), std::string::npos) << key;
     EXPECT_EQ(key.find("_r2l"), std::string::npos) << key;
   }
   EXPECT_EQ(Open(root, {TaskKind::kFlow}, "", "left")->NumSamples(), 4u);
   EXPECT_EQ(Open(root, {TaskKind::kStereo}, "", "right")->NumSamples(), 3u);
   EXPECT_EQ(Open(root, {}, "", "", 3)->NumSamples(), 3u);
-  EXPECT_THROW(Open(root, {}, "training"), std::invalid_argument);
-  EXPECT_THROW(Open(root, {}, "", "centre"), std::invalid_argument);
   ExpectFileError([&] { Open(root, {}, "train"); },
                   "dynamic_replica",
                   "holds no train/frame_annotations_train.jgz");
@@ -524,18 +468,14 @@ TEST_F(DynamicReplica, EnumeratesKeysTasksCamerasSplitsAndLimits) {
   WriteIndex(IndexFile(root), index);
   const auto fewer = Open(root, {TaskKind::kFlow}, "", "left");
   EXPECT_EQ(
-      Keys(*fewer),
+      testing::KeysOf(*fewer),
       (std::vector<std::string>{p + "_left_0000_0001", p + "_left_0001_0000"}));
   EXPECT_EQ(Open(root, {TaskKind::kStereo})->NumSamples(), 4u);
 }
 
 TEST_F(DynamicReplica, BadInputGivesFileErrorsNamingTheFile) {
-  ExpectFileError(
-      [&] { Open(TestDir() / "missing"); }, "missing", "does not exist");
-  const fs::path empty = TestDir() / "empty";
-  fs::create_directories(empty);
-  ExpectFileError(
-      [&] { Open(empty); }, "empty", "holds no Dynamic Replica index");
+  testing::ExpectEmptyRootFileError(DynamicReplicaReader(),
+                                    "holds no Dynamic Replica index");
 
   const fs::path root = SynthRoot();
   const fs::path index_path = IndexFile(root);
@@ -612,32 +552,6 @@ TEST_F(DynamicReplica, BadInputGivesFileErrorsNamingTheFile) {
   WriteIndex(index_path, broken);
   const auto tilted = Open(root, {TaskKind::kStereo});
   EXPECT_THROW(tilted->Convert(4), SampleError);
-}
-
-TEST_F(DynamicReplica, PipelineWritesReadableShards) {
-  const fs::path root = SynthRoot();
-  const auto source = Open(root, {TaskKind::kFlow, TaskKind::kStereo});
-  ASSERT_EQ(source->NumSamples(), 14u);
-  PipelineOptions pipeline;
-  pipeline.out_dir = root.parent_path() / "shards";
-  pipeline.threads = 2;
-  pipeline.on_error = OnError::kFail;
-  const PipelineSummary summary = RunShardPipeline(*source, pipeline);
-  EXPECT_EQ(summary.written_samples, 14u);
-  EXPECT_EQ(summary.rejected_samples, 0u);
-  const auto shard = OpenShard(pipeline.out_dir / "shard-000000.tar");
-  ASSERT_EQ(shard->size(), 14u);
-  const Sample direct = source->Convert(9);
-  const Sample back = shard->GetSample(direct.key);
-  EXPECT_EQ(back.image0, direct.image0);
-  EXPECT_EQ(back.image1, direct.image1);
-  cv::Mat diff;
-  cv::absdiff(back.flow.flow.reshape(1), direct.flow.flow.reshape(1), diff);
-  EXPECT_EQ(cv::norm(diff, cv::NORM_INF), 0.0);
-  EXPECT_EQ(cv::norm(back.flow.valid, direct.flow.valid, cv::NORM_INF), 0.0);
-  EXPECT_EQ(back.meta["task"], "stereo");
-  EXPECT_EQ(back.meta["reference"], "right");
-  EXPECT_EQ(back.meta["K0"], direct.meta["K0"]);
 }
 
 }  // namespace

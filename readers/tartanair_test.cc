@@ -4,8 +4,8 @@
 #include "formats/camera_text.h"
 #include "formats/image.h"
 #include "formats/npy.h"
-#include "formats/shard_reader.h"
 #include "formats/test_util.h"
+#include "readers/reader_test_util.h"
 #include "synth/ray_caster.h"
 #include "synth/synth_scene.h"
 #include "synth/tartanair.h"
@@ -109,17 +109,16 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
                                    const std::string& split = "",
                                    const std::string& camera = "",
                                    uint64_t limit = 0) {
-  ReaderOptions options;
-  options.root = root;
-  // Most tests here were written for the flow and stereo samples; posed
-  // samples (which need pair selection) are opened explicitly.
-  options.tasks = tasks.empty()
-                      ? std::set<TaskKind>{TaskKind::kFlow, TaskKind::kStereo}
-                      : std::move(tasks);
-  options.split = split;
-  options.camera = camera;
-  options.limit = limit;
-  return TartanAirReader().Open(options);
+  // No tasks = flow and stereo: the posed samples need pair selection,
+  // which costs time, so the tests that want them ask for them.
+  if (tasks.empty()) tasks = {TaskKind::kFlow, TaskKind::kStereo};
+  return testing::OpenReader(TartanAirReader(),
+                             root,
+                             testing::Choices{}
+                                 .Tasks(std::move(tasks))
+                                 .Split(split)
+                                 .Camera(camera)
+                                 .Limit(limit));
 }
 
 constexpr uint64_t kSeed = 11;
@@ -127,63 +126,57 @@ constexpr uint64_t kSeed = 11;
 // One synthetic dataset per test binary (rendering dominates the run time):
 // raycastdemo/Easy/P000 and raycastdemo/Hard/P000, 3 frames each. Tests get
 // a copy, so they may change files.
-class SharedSynth {
- public:
-  SharedSynth()
-      : dir_(fs::temp_directory_path() /
-             ("panconvert_tartanair_synth_" + std::to_string(::getpid()))) {
-    fs::remove_all(dir_);
-    SynthOptions synth;
-    synth.out = dir_ / "tartanair";
-    synth.seed = kSeed;
-    synth.sequences = 2;
-    synth.frames = 3;
-    TartanAirReader().Synth(synth);
-  }
-  ~SharedSynth() {
-    std::error_code error;
-    fs::remove_all(dir_, error);
-  }
-  fs::path root() const { return dir_ / "tartanair"; }
-
- private:
-  fs::path dir_;
-};
-
 fs::path SynthRoot() {
-  static const SharedSynth shared;
-  const fs::path root = TestDir() / "tartanair";
-  fs::copy(shared.root(), root, fs::copy_options::recursive);
-  return root;
+  return testing::CopyOfSynthTree(TartanAirReader(),
+                                  testing::TestDir() / TartanAirReader().name(),
+                                  kSeed,
+                                  /*frames=*/3,
+                                  /*sequences=*/2);
 }
 
 const fs::path kTrajectory = fs::path("raycastdemo") / "Easy" / "P000";
 
-size_t IndexOf(const SampleSource& source, const std::string& key) {
-  for (size_t i = 0; i < source.NumSamples(); ++i) {
-    if (source.Describe(i).key == key) return i;
-  }
-  ADD_FAILURE() << "no sample " << key;
-  return 0;
-}
+using TartanAir = testing::TestRemovingItsDir;
 
-std::vector<std::string> Keys(const SampleSource& source) {
-  std::vector<std::string> keys;
-  for (size_t i = 0; i < source.NumSamples(); ++i) {
-    keys.push_back(source.Describe(i).key);
+// The flow of sample `key` against the correspondence ray-cast between the
+// cameras of the stored poses (`stored`) and between the generator's exact
+// cameras (`geometry`); the bounds are the test's below.
+void ExpectFlowIsTheStoredAndTheExactFlow(
+    const FlowField& flow,
+    const std::string& key,
+    const CorrespondenceResult& stored,
+    const CorrespondenceResult& geometry) {
+  double max_stored = 0.0, max_exact_excess = 0.0, max_exact = 0.0;
+  int disagree = 0, valid = 0;
+  for (int y = 0; y < 480; ++y) {
+    for (int x = 0; x < 640; ++x) {
+      const bool ours = flow.valid.at<uint8_t>(y, x) == kValid;
+      const bool truth = stored.valid.at<uint8_t>(y, x) == kValid;
+      if (ours != truth) ++disagree;
+      if (!ours || !truth) continue;
+      ++valid;
+      const cv::Vec2f got = flow.flow.at<cv::Vec2f>(y, x);
+      const cv::Vec2d want = stored.flow.at<cv::Vec2d>(y, x);
+      const cv::Vec2d exact_flow = geometry.flow.at<cv::Vec2d>(y, x);
+      for (int c = 0; c < 2; ++c) {
+        max_stored = std::max(max_stored, std::abs(got[c] - want[c]));
+        const double bound =
+            std::abs(exact_flow[c]) * std::ldexp(1.0, -24) + 1e-9;
+        max_exact = std::max(max_exact, std::abs(got[c] - exact_flow[c]));
+        max_exact_excess = std::max(max_exact_excess,
+                                    std::abs(got[c] - exact_flow[c]) - bound);
+      }
+    }
   }
-  return keys;
+  EXPECT_EQ(disagree, 0) << key;
+  EXPECT_GT(valid, 640 * 480 / 2) << key;
+  EXPECT_LE(max_stored, 1e-4) << key;
+  EXPECT_LE(max_exact_excess, 0.0) << key;
+  std::printf("%s: max |error| %.3g px vs stored, %.3g px vs exact\n",
+              key.c_str(),
+              max_stored,
+              max_exact);
 }
-
-// Each test's folder under the temp directory is removed afterwards (the
-// synthetic copies are tens of MB).
-class TartanAir : public ::testing::Test {
- protected:
-  void TearDown() override {
-    std::error_code error;
-    fs::remove_all(TestDir(), error);
-  }
-};
 
 // Flow: the stored float32 flow against the correspondence ray-cast between
 // the cameras of the stored poses (1e-4 px) and against the generator's
@@ -218,47 +211,18 @@ TEST_F(TartanAir, SynthConvertsToTheStoredAndTheExactGeometry) {
                   "tartanair_raycastdemo_easy_p000_%06d_%06d",
                   f,
                   f + 1);
-    const Sample sample = source->Convert(IndexOf(*source, key));
+    const Sample sample = source->Convert(testing::SampleIndexOf(*source, key));
     EXPECT_EQ(sample.meta["flow_mask"], "mask.npy");
     EXPECT_FALSE(sample.meta.contains("reverse_key"));
-    const CorrespondenceResult stored =
+    ExpectFlowIsTheStoredAndTheExactFlow(
+        sample.flow,
+        key,
         Correspondence(scene,
                        RayCastCamera(camera, left_poses[f]),
-                       RayCastCamera(camera, left_poses[f + 1]));
-    const CorrespondenceResult geometry =
+                       RayCastCamera(camera, left_poses[f + 1])),
         Correspondence(scene,
                        RayCastCamera(camera, exact[f]),
-                       RayCastCamera(camera, exact[f + 1]));
-    double max_stored = 0.0, max_exact_excess = 0.0, max_exact = 0.0;
-    int disagree = 0, valid = 0;
-    for (int y = 0; y < 480; ++y) {
-      for (int x = 0; x < 640; ++x) {
-        const bool ours = sample.flow.valid.at<uint8_t>(y, x) == kValid;
-        const bool truth = stored.valid.at<uint8_t>(y, x) == kValid;
-        if (ours != truth) ++disagree;
-        if (!ours || !truth) continue;
-        ++valid;
-        const cv::Vec2f got = sample.flow.flow.at<cv::Vec2f>(y, x);
-        const cv::Vec2d want = stored.flow.at<cv::Vec2d>(y, x);
-        const cv::Vec2d exact_flow = geometry.flow.at<cv::Vec2d>(y, x);
-        for (int c = 0; c < 2; ++c) {
-          max_stored = std::max(max_stored, std::abs(got[c] - want[c]));
-          const double bound =
-              std::abs(exact_flow[c]) * std::ldexp(1.0, -24) + 1e-9;
-          max_exact = std::max(max_exact, std::abs(got[c] - exact_flow[c]));
-          max_exact_excess = std::max(max_exact_excess,
-                                      std::abs(got[c] - exact_flow[c]) - bound);
-        }
-      }
-    }
-    EXPECT_EQ(disagree, 0) << key;
-    EXPECT_GT(valid, 640 * 480 / 2) << key;
-    EXPECT_LE(max_stored, 1e-4) << key;
-    EXPECT_LE(max_exact_excess, 0.0) << key;
-    std::printf("%s: max |error| %.3g px vs stored, %.3g px vs exact\n",
-                key,
-                max_stored,
-                max_exact);
+                       RayCastCamera(camera, exact[f + 1])));
   }
 
   for (int f = 0; f < 3; ++f) {
@@ -269,7 +233,8 @@ TEST_F(TartanAir, SynthConvertsToTheStoredAndTheExactGeometry) {
                     "tartanair_raycastdemo_easy_p000_%06d_%s",
                     f,
                     left ? "l2r" : "r2l");
-      const Sample sample = source->Convert(IndexOf(*source, key));
+      const Sample sample =
+          source->Convert(testing::SampleIndexOf(*source, key));
       EXPECT_EQ(sample.meta["reverse_key"],
                 std::string(key).substr(0, std::strlen(key) - 3) +
                     (left ? "r2l" : "l2r"));
@@ -286,47 +251,21 @@ TEST_F(TartanAir, SynthConvertsToTheStoredAndTheExactGeometry) {
           NpyDepth(dir / (left ? "depth_left" : "depth_right") / depth_name);
       const RayCastCamera ref(camera, left ? left_poses[f] : right_poses[f]);
       const RayCastCamera other(camera, left ? right_poses[f] : left_poses[f]);
-      const DepthProjectionResult projected =
-          ProjectDepthMap(ref, depth, DepthKind::kPlanarZ, other);
       StereoRig rig;
       rig.camera = camera;
       rig.left_from_world = exact[f];
       rig.baseline = 0.25;
-      const StereoResult truth = StereoDisparity(
-          scene, rig, left ? StereoReference::kLeft : StereoReference::kRight);
-      double max_stored = 0.0, max_exact_excess = 0.0, max_exact = 0.0;
-      int disagree = 0, compared_exact = 0;
-      for (int y = 0; y < 480; ++y) {
-        for (int x = 0; x < 640; ++x) {
-          const auto status = static_cast<CorrespondenceStatus>(
-              projected.status.at<uint8_t>(y, x));
-          const bool defined = status == CorrespondenceStatus::kValid ||
-                               status == CorrespondenceStatus::kOutOfView;
-          const bool ours = sample.flow.valid.at<uint8_t>(y, x) == kValid;
-          if (ours != defined) ++disagree;
-          if (!ours || !defined) continue;
-          const cv::Vec2f got = sample.flow.flow.at<cv::Vec2f>(y, x);
-          const cv::Vec2d want = projected.flow.at<cv::Vec2d>(y, x);
-          max_stored = std::max(max_stored, std::abs(got[0] - want[0]));
-          max_stored = std::max(max_stored, std::abs(got[1] - want[1]));
-          if (truth.valid.at<uint8_t>(y, x) != kValid) continue;
-          ++compared_exact;
-          const double d = truth.disparity.at<double>(y, x);
-          const double d_ours = left ? -got[0] : got[0];
-          max_exact = std::max(max_exact, std::abs(d_ours - d));
-          max_exact_excess =
-              std::max(max_exact_excess,
-                       std::abs(d_ours - d) - d * std::ldexp(1.0, -22));
-        }
-      }
-      EXPECT_EQ(disagree, 0) << key;
-      EXPECT_LE(max_stored, 1e-4) << key;
-      EXPECT_GT(compared_exact, 640 * 480 / 2) << key;
-      EXPECT_LE(max_exact_excess, 0.0) << key;
-      std::printf("%s: max |error| %.3g px vs stored, %.3g px vs exact\n",
-                  key,
-                  max_stored,
-                  max_exact);
+      // float32 depth and float32 flow: d 2^-22.
+      testing::ExpectStereoIsTheStoredDepthProjection(
+          sample.flow,
+          key,
+          depth,
+          ref,
+          other,
+          scene,
+          rig,
+          left ? StereoReference::kLeft : StereoReference::kRight,
+          [](double d) { return d * std::ldexp(1.0, -22); });
     }
   }
 }
@@ -382,7 +321,7 @@ TEST_F(TartanAir, PosedPairsMatchTheRayCastProjectionOfTheStoredDepth) {
   const fs::path dir = root / kTrajectory;
   const std::vector<Rigid3d> poses = ReadPosesAsStored(dir / "pose_left.txt");
   const Scene scene = MakeSynthScene(kSeed);
-  int64_t compared = 0, agree = 0, geometry = 0;
+  testing::PosedFlowAgreement total;
   for (size_t i = 0; i < source->NumSamples(); ++i) {
     const PlannedSample planned = source->Describe(i);
     EXPECT_EQ(planned.task, TaskKind::kPosed);
@@ -396,38 +335,15 @@ TEST_F(TartanAir, PosedPairsMatchTheRayCastProjectionOfTheStoredDepth) {
     const cv::Mat depth0 = NpyDepth(root / planned.source_paths[2]);
     const RayCastCamera camera0(TartanAirCamera(), poses[f0]);
     const RayCastCamera camera1(TartanAirCamera(), poses[f1]);
-    const DepthProjectionResult stored =
-        ProjectDepthMap(camera0, depth0, DepthKind::kPlanarZ, camera1);
-    const CorrespondenceResult truth = Correspondence(scene, camera0, camera1);
-    double max_error = 0.0;
-    for (int y = 0; y < depth0.rows; ++y) {
-      for (int x = 0; x < depth0.cols; ++x) {
-        const bool valid = sample.flow.valid.at<uint8_t>(y, x) == kValid;
-        const auto status =
-            static_cast<CorrespondenceStatus>(stored.status.at<uint8_t>(y, x));
-        if (valid) {
-          ASSERT_EQ(status, CorrespondenceStatus::kValid) << x << "," << y;
-          const cv::Vec2f f = sample.flow.flow.at<cv::Vec2f>(y, x);
-          const cv::Vec2d g = stored.flow.at<cv::Vec2d>(y, x);
-          max_error = std::max(
-              {max_error, std::abs(f[0] - g[0]), std::abs(f[1] - g[1])});
-          ++compared;
-        }
-        const auto true_status =
-            static_cast<CorrespondenceStatus>(truth.status.at<uint8_t>(y, x));
-        if (true_status == CorrespondenceStatus::kNoDepth) continue;
-        ++geometry;
-        agree += valid == (true_status == CorrespondenceStatus::kValid);
-      }
-    }
-    EXPECT_LE(max_error, 1e-4) << planned.key;
+    total += testing::ExpectPosedFlowIsTheStoredDepthProjection(
+        sample.flow, planned.key, scene, depth0, camera0, camera1);
   }
-  EXPECT_GT(compared, 6 * 640 * 480 / 2);
+  EXPECT_GT(total.compared, 6 * 640 * 480 / 2);
   std::printf("posed: %lld valid pixels compared, occlusion agreement %.5f\n",
-              static_cast<long long>(compared),
-              static_cast<double>(agree) / geometry);
-  EXPECT_GE(static_cast<double>(agree) / geometry, 0.995)
-      << agree << " of " << geometry;
+              static_cast<long long>(total.compared),
+              static_cast<double>(total.agree) / total.geometry);
+  EXPECT_GE(static_cast<double>(total.agree) / total.geometry, 0.995)
+      << total.agree << " of " << total.geometry;
 }
 
 TEST_F(TartanAir, EnumeratesKeysSplitsCamerasAndLimits) {
@@ -435,7 +351,7 @@ TEST_F(TartanAir, EnumeratesKeysSplitsCamerasAndLimits) {
   const auto all = Open(root);
   // Easy/P000 and Hard/P000: 2 flows + 3 frames x 2 stereo directions each.
   ASSERT_EQ(all->NumSamples(), 16u);
-  const std::vector<std::string> keys = Keys(*all);
+  const std::vector<std::string> keys = testing::KeysOf(*all);
   EXPECT_EQ(keys[0], "tartanair_raycastdemo_easy_p000_000000_000001");
   EXPECT_EQ(keys[1], "tartanair_raycastdemo_easy_p000_000001_000002");
   EXPECT_EQ(keys[2], "tartanair_raycastdemo_easy_p000_000000_l2r");
@@ -451,31 +367,26 @@ TEST_F(TartanAir, EnumeratesKeysSplitsCamerasAndLimits) {
                 "raycastdemo/Easy/P000/flow/000000_000001_mask.npy"}));
 
   EXPECT_EQ(Open(root, {}, "Easy")->NumSamples(), 8u);
-  EXPECT_EQ(Keys(*Open(root, {}, "Hard"))[0],
+  EXPECT_EQ(testing::KeysOf(*Open(root, {}, "Hard"))[0],
             "tartanair_raycastdemo_hard_p000_000000_000001");
   EXPECT_EQ(Open(root, {TaskKind::kFlow})->NumSamples(), 4u);
   EXPECT_EQ(Open(root, {TaskKind::kStereo})->NumSamples(), 12u);
   // Flow is left-camera only: --camera right keeps the r2l stereo pairs.
   const auto right = Open(root, {}, "", "right");
   ASSERT_EQ(right->NumSamples(), 6u);
-  for (const std::string& key : Keys(*right)) {
+  for (const std::string& key : testing::KeysOf(*right)) {
     EXPECT_EQ(key.substr(key.size() - 4), "_r2l");
   }
   EXPECT_EQ(Open(root, {}, "", "left")->NumSamples(), 10u);
   EXPECT_EQ(Open(root, {}, "", "", 3)->NumSamples(), 3u);
-  EXPECT_EQ(Keys(*Open(root, {}, "", "", 3))[2], keys[2]);
+  EXPECT_EQ(testing::KeysOf(*Open(root, {}, "", "", 3))[2], keys[2]);
   EXPECT_EQ(all->ByteOptions()["camera"], "");
 
-  EXPECT_THROW(Open(root, {}, "Medium"), std::invalid_argument);
+  // The split names are the folders' own, case and all.
   EXPECT_THROW(Open(root, {}, "easy"), std::invalid_argument);
-  EXPECT_THROW(Open(root, {}, "", "center"), std::invalid_argument);
   // Posed: 3 frames per trajectory, every pair within the covisibility
   // range, both directions.
   EXPECT_EQ(Open(root, {TaskKind::kPosed})->NumSamples(), 12u);
-  ReaderOptions pass;
-  pass.root = root;
-  pass.pass = "clean";
-  EXPECT_THROW(TartanAirReader().Open(pass), std::invalid_argument);
 
   // A shipped reverse flow file is paired by reverse_key.
   const fs::path flow = root / kTrajectory / "flow";
@@ -497,7 +408,8 @@ TEST_F(TartanAir, FindsTrajectoriesByContentAtAnyDepthButNotThroughLinks) {
            fs::copy_options::recursive);
   const auto nested = Open(root);
   ASSERT_EQ(nested->NumSamples(), 16u);
-  EXPECT_EQ(Keys(*nested)[0], "tartanair_raycastdemo_easy_p000_000000_000001");
+  EXPECT_EQ(testing::KeysOf(*nested)[0],
+            "tartanair_raycastdemo_easy_p000_000000_000001");
   EXPECT_EQ(nested->Describe(0).source_paths[0],
             "tartan/raycastdemo/raycastdemo/Easy/P000/image_left/"
             "000000_left.png");
@@ -537,12 +449,8 @@ TEST_F(TartanAir, FindsTrajectoriesByContentAtAnyDepthButNotThroughLinks) {
 }
 
 TEST_F(TartanAir, BadInputGivesFileErrorsNamingTheFile) {
-  const fs::path missing = TestDir() / "missing";
-  ExpectFileError([&] { Open(missing); }, "missing", "does not exist");
-  const fs::path empty = TestDir() / "empty";
-  fs::create_directories(empty);
-  ExpectFileError(
-      [&] { Open(empty); }, "empty", "holds no TartanAir trajectory folder");
+  testing::ExpectEmptyRootFileError(TartanAirReader(),
+                                    "holds no TartanAir trajectory folder");
 
   const fs::path root = SynthRoot();
   const fs::path dir = root / kTrajectory;
@@ -781,32 +689,6 @@ TEST_F(TartanAir, RealDepthStereoBitExactAgainstNumpy) {
     }
   }
   EXPECT_EQ(mismatched, 0);
-}
-
-TEST_F(TartanAir, PipelineWritesReadableShards) {
-  const fs::path root = SynthRoot();
-  const auto source = Open(root, {}, "Easy");
-  ASSERT_EQ(source->NumSamples(), 8u);
-  PipelineOptions pipeline;
-  pipeline.out_dir = root.parent_path() / "shards";
-  pipeline.threads = 2;
-  pipeline.on_error = OnError::kFail;
-  const PipelineSummary summary = RunShardPipeline(*source, pipeline);
-  EXPECT_EQ(summary.written_samples, 8u);
-  EXPECT_EQ(summary.rejected_samples, 0u);
-  const auto shard = OpenShard(pipeline.out_dir / "shard-000000.tar");
-  ASSERT_EQ(shard->size(), 8u);
-  const Sample direct = source->Convert(2);
-  const Sample back = shard->GetSample(direct.key);
-  EXPECT_EQ(back.image0, direct.image0);
-  EXPECT_EQ(back.image1, direct.image1);
-  cv::Mat diff;
-  cv::absdiff(back.flow.flow.reshape(1), direct.flow.flow.reshape(1), diff);
-  EXPECT_EQ(cv::norm(diff, cv::NORM_INF), 0.0);
-  EXPECT_EQ(cv::norm(back.flow.valid, direct.flow.valid, cv::NORM_INF), 0.0);
-  EXPECT_EQ(back.meta["dataset"], "tartanair");
-  EXPECT_EQ(back.meta["task"], "stereo");
-  EXPECT_EQ(back.meta["K0"], direct.meta["K0"]);
 }
 
 }  // namespace

@@ -2,7 +2,6 @@
 
 #include "formats/camera_text.h"
 #include "formats/image.h"
-#include "formats/shard_reader.h"
 #include "formats/test_util.h"
 #include "readers/reader_test_util.h"
 #include "synth/ray_caster.h"
@@ -15,6 +14,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <functional>
 #include <limits>
 #include <map>
 #include <regex>
@@ -26,7 +26,6 @@ namespace {
 
 namespace fs = std::filesystem;
 using testing::ExpectFileError;
-using testing::TestDir;
 
 constexpr uint64_t kSeed = 5;
 constexpr double kBaseline = 0.532725;
@@ -43,45 +42,29 @@ PinholeCamera Vkitti2Camera() {
   return camera;
 }
 
-RayCastCamera ExactCamera(int camera, int frame) {
+// The generator's rig at `frame` (Camera_0 left, Camera_1 right).
+StereoRig ExactRig(int frame) {
   StereoRig rig;
   rig.camera = Vkitti2Camera();
   rig.left_from_world =
       SynthTrajectory(kSeed, 0, 3, Vkitti2SynthMotion())[frame];
   rig.baseline = kBaseline;
+  return rig;
+}
+
+RayCastCamera ExactCamera(int camera, int frame) {
+  const StereoRig rig = ExactRig(frame);
   return camera == 0 ? rig.Left() : rig.Right();
 }
 
 // One synthetic dataset per test binary (per-tarball layout, Scene01/clone,
 // 3 frames); tests get a copy.
-class SharedSynth {
- public:
-  SharedSynth()
-      : dir_(fs::temp_directory_path() /
-             ("panconvert_vkitti2_synth_" + std::to_string(::getpid()))) {
-    fs::remove_all(dir_);
-    SynthOptions synth;
-    synth.out = dir_ / "vkitti2";
-    synth.seed = kSeed;
-    synth.sequences = 1;
-    synth.frames = 3;
-    Vkitti2Reader().Synth(synth);
-  }
-  ~SharedSynth() {
-    std::error_code error;
-    fs::remove_all(dir_, error);
-  }
-  fs::path root() const { return dir_ / "vkitti2"; }
-
- private:
-  fs::path dir_;
-};
-
 fs::path SynthRoot() {
-  static const SharedSynth shared;
-  const fs::path root = TestDir() / "vkitti2";
-  fs::copy(shared.root(), root, fs::copy_options::recursive);
-  return root;
+  return testing::CopyOfSynthTree(Vkitti2Reader(),
+                                  testing::TestDir() / Vkitti2Reader().name(),
+                                  kSeed,
+                                  /*frames=*/3,
+                                  /*sequences=*/1);
 }
 
 std::unique_ptr<SampleSource> Open(const fs::path& root,
@@ -90,34 +73,17 @@ std::unique_ptr<SampleSource> Open(const fs::path& root,
                                    const std::string& pass = "",
                                    const std::string& camera = "",
                                    uint64_t limit = 0) {
-  ReaderOptions options;
-  options.root = root;
-  // Most tests here were written for the flow and stereo samples; posed
-  // samples (which need pair selection) are opened explicitly.
-  options.tasks = tasks.empty()
-                      ? std::set<TaskKind>{TaskKind::kFlow, TaskKind::kStereo}
-                      : std::move(tasks);
-  options.split = split;
-  options.pass = pass;
-  options.camera = camera;
-  options.limit = limit;
-  return Vkitti2Reader().Open(options);
-}
-
-std::vector<std::string> Keys(const SampleSource& source) {
-  std::vector<std::string> keys;
-  for (size_t i = 0; i < source.NumSamples(); ++i) {
-    keys.push_back(source.Describe(i).key);
-  }
-  return keys;
-}
-
-size_t IndexOf(const SampleSource& source, const std::string& key) {
-  for (size_t i = 0; i < source.NumSamples(); ++i) {
-    if (source.Describe(i).key == key) return i;
-  }
-  ADD_FAILURE() << "no sample " << key;
-  return 0;
+  // No tasks = flow and stereo: the posed samples need pair selection,
+  // which costs time, so the tests that want them ask for them.
+  if (tasks.empty()) tasks = {TaskKind::kFlow, TaskKind::kStereo};
+  return testing::OpenReader(Vkitti2Reader(),
+                             root,
+                             testing::Choices{}
+                                 .Tasks(std::move(tasks))
+                                 .Split(split)
+                                 .Pass(pass)
+                                 .Camera(camera)
+                                 .Limit(limit));
 }
 
 std::string Frame(int f) {
@@ -132,15 +98,75 @@ fs::path FramesDir(const fs::path& root, const std::string& kind) {
   return root / ("vkitti_2.0.3_" + kind) / kSequence / "frames" / kind;
 }
 
-// Each test's folder under the temp directory is removed afterwards (the
-// synthetic copies are tens of MB).
-class Vkitti2 : public ::testing::Test {
- protected:
-  void TearDown() override {
-    std::error_code error;
-    fs::remove_all(TestDir(), error);
+using Vkitti2 = testing::TestRemovingItsDir;
+
+// Stored depth decoded independently of the reader (OpenCV imread): metres,
+// NaN for the sky code and 0; `offset` metres added to every valid pixel.
+cv::Mat StoredDepth(const fs::path& png, double offset = 0.0) {
+  const cv::Mat raw = cv::imread(png.string(), cv::IMREAD_UNCHANGED);
+  EXPECT_EQ(raw.type(), CV_16UC1) << png;
+  cv::Mat depth(raw.size(), CV_64FC1);
+  for (int y = 0; y < raw.rows; ++y) {
+    for (int x = 0; x < raw.cols; ++x) {
+      const uint16_t r = raw.at<uint16_t>(y, x);
+      depth.at<double>(y, x) = r == 65535 || r == 0
+                                   ? std::numeric_limits<double>::quiet_NaN()
+                                   : r * 0.01 + offset;
+    }
   }
-};
+  return depth;
+}
+
+// The flow of sample `key` against an independent decode of its stored PNG
+// `png` and against the exact correspondence (the bounds are the test's
+// below).
+void ExpectFlowIsTheStoredPngAndTheExactFlow(
+    const FlowField& flow,
+    const std::string& key,
+    const fs::path& png,
+    const CorrespondenceResult& exact) {
+  const cv::Mat bgr = cv::imread(png.string(), cv::IMREAD_UNCHANGED);
+  ASSERT_EQ(bgr.type(), CV_16UC3) << png;
+  const int w = bgr.cols, h = bgr.rows;
+  double max_stored = 0.0, max_excess = 0.0, max_exact = 0.0;
+  int disagree_stored = 0, disagree_exact = 0, valid = 0;
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      const cv::Vec3w raw = bgr.at<cv::Vec3w>(y, x);
+      const bool ours = flow.valid.at<uint8_t>(y, x) == kValid;
+      const auto status =
+          static_cast<CorrespondenceStatus>(exact.status.at<uint8_t>(y, x));
+      const bool defined = status != CorrespondenceStatus::kNoDepth &&
+                           status != CorrespondenceStatus::kBehindTarget;
+      if (ours != (raw[0] != 0)) ++disagree_stored;
+      if (ours != defined) ++disagree_exact;
+      if (!ours) continue;
+      ++valid;
+      const cv::Vec2f got = flow.flow.at<cv::Vec2f>(y, x);
+      const double u = (2.0 / 65535.0 * raw[2] - 1.0) * (w - 1);
+      const double v = (2.0 / 65535.0 * raw[1] - 1.0) * (h - 1);
+      max_stored =
+          std::max({max_stored, std::abs(got[0] - u), std::abs(got[1] - v)});
+      if (!defined) continue;
+      const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
+      max_exact = std::max(
+          {max_exact, std::abs(got[0] - e[0]), std::abs(got[1] - e[1])});
+      max_excess =
+          std::max({max_excess,
+                    std::abs(got[0] - e[0]) - ((w - 1) / 65535.0 + 1e-5),
+                    std::abs(got[1] - e[1]) - ((h - 1) / 65535.0 + 1e-5)});
+    }
+  }
+  EXPECT_EQ(disagree_stored, 0) << key;
+  EXPECT_EQ(disagree_exact, 0) << key;
+  EXPECT_GT(valid, w * h / 2) << key;
+  EXPECT_LE(max_stored, 1e-4) << key;
+  EXPECT_LE(max_excess, 0.0) << key;
+  std::printf("%s: max |error| %.3g px vs stored, %.3g px vs exact\n",
+              key.c_str(),
+              max_stored,
+              max_exact);
+}
 
 // Flow: against an independent decode of the stored PNG (OpenCV BGR, u from
 // R, v from G, B = 0 invalid) to 1e-4 px with identical validity; against
@@ -158,7 +184,6 @@ TEST_F(Vkitti2, SynthConvertsToTheStoredAndTheExactGeometry) {
   // 2 cameras x (2 forward + 2 backward) + 3 frames x 2 directions.
   ASSERT_EQ(source->NumSamples(), 14u);
   const Scene scene = MakeSynthScene(kSeed);
-  const int w = 1242, h = 375;
   for (int camera = 0; camera < 2; ++camera) {
     for (int f = 0; f < 3; ++f) {
       for (const int target : {f + 1, f - 1}) {
@@ -167,7 +192,8 @@ TEST_F(Vkitti2, SynthConvertsToTheStoredAndTheExactGeometry) {
         const std::string key = "vkitti2_scene01_clone_camera_" +
                                 std::to_string(camera) + "_" + Frame(f) + "_" +
                                 Frame(target);
-        const Sample sample = source->Convert(IndexOf(*source, key));
+        const Sample sample =
+            source->Convert(testing::SampleIndexOf(*source, key));
         EXPECT_EQ(sample.meta["reverse_key"],
                   "vkitti2_scene01_clone_camera_" + std::to_string(camera) +
                       "_" + Frame(target) + "_" + Frame(f));
@@ -182,48 +208,12 @@ TEST_F(Vkitti2, SynthConvertsToTheStoredAndTheExactGeometry) {
                                  : FramesDir(root, "backwardFlow") /
                                        ("Camera_" + std::to_string(camera)) /
                                        ("backwardFlow_" + Frame(f) + ".png");
-        const cv::Mat bgr = cv::imread(png.string(), cv::IMREAD_UNCHANGED);
-        ASSERT_EQ(bgr.type(), CV_16UC3) << png;
-        const CorrespondenceResult exact = Correspondence(
-            scene, ExactCamera(camera, f), ExactCamera(camera, target));
-        double max_stored = 0.0, max_excess = 0.0, max_exact = 0.0;
-        int disagree_stored = 0, disagree_exact = 0, valid = 0;
-        for (int y = 0; y < h; ++y) {
-          for (int x = 0; x < w; ++x) {
-            const cv::Vec3w raw = bgr.at<cv::Vec3w>(y, x);
-            const bool ours = sample.flow.valid.at<uint8_t>(y, x) == kValid;
-            const auto status = static_cast<CorrespondenceStatus>(
-                exact.status.at<uint8_t>(y, x));
-            const bool defined = status != CorrespondenceStatus::kNoDepth &&
-                                 status != CorrespondenceStatus::kBehindTarget;
-            if (ours != (raw[0] != 0)) ++disagree_stored;
-            if (ours != defined) ++disagree_exact;
-            if (!ours) continue;
-            ++valid;
-            const cv::Vec2f got = sample.flow.flow.at<cv::Vec2f>(y, x);
-            const double u = (2.0 / 65535.0 * raw[2] - 1.0) * (w - 1);
-            const double v = (2.0 / 65535.0 * raw[1] - 1.0) * (h - 1);
-            max_stored = std::max(
-                {max_stored, std::abs(got[0] - u), std::abs(got[1] - v)});
-            if (!defined) continue;
-            const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
-            max_exact = std::max(
-                {max_exact, std::abs(got[0] - e[0]), std::abs(got[1] - e[1])});
-            max_excess = std::max(
-                {max_excess,
-                 std::abs(got[0] - e[0]) - ((w - 1) / 65535.0 + 1e-5),
-                 std::abs(got[1] - e[1]) - ((h - 1) / 65535.0 + 1e-5)});
-          }
-        }
-        EXPECT_EQ(disagree_stored, 0) << key;
-        EXPECT_EQ(disagree_exact, 0) << key;
-        EXPECT_GT(valid, w * h / 2) << key;
-        EXPECT_LE(max_stored, 1e-4) << key;
-        EXPECT_LE(max_excess, 0.0) << key;
-        std::printf("%s: max |error| %.3g px vs stored, %.3g px vs exact\n",
-                    key.c_str(),
-                    max_stored,
-                    max_exact);
+        ExpectFlowIsTheStoredPngAndTheExactFlow(
+            sample.flow,
+            key,
+            png,
+            Correspondence(
+                scene, ExactCamera(camera, f), ExactCamera(camera, target)));
       }
     }
   }
@@ -232,7 +222,8 @@ TEST_F(Vkitti2, SynthConvertsToTheStoredAndTheExactGeometry) {
     for (const int camera : {0, 1}) {
       const std::string key =
           "vkitti2_scene01_clone_" + Frame(f) + (camera == 0 ? "_l2r" : "_r2l");
-      const Sample sample = source->Convert(IndexOf(*source, key));
+      const Sample sample =
+          source->Convert(testing::SampleIndexOf(*source, key));
       EXPECT_EQ(sample.meta["baseline"], kBaseline);
       EXPECT_EQ(sample.meta["focal_px"], kFocal);
       EXPECT_EQ(sample.meta["reference"], camera == 0 ? "left" : "right");
@@ -240,83 +231,25 @@ TEST_F(Vkitti2, SynthConvertsToTheStoredAndTheExactGeometry) {
       const fs::path png = FramesDir(root, "depth") /
                            ("Camera_" + std::to_string(camera)) /
                            ("depth_" + Frame(f) + ".png");
-      const cv::Mat raw = cv::imread(png.string(), cv::IMREAD_UNCHANGED);
-      ASSERT_EQ(raw.type(), CV_16UC1) << png;
-      cv::Mat depth(raw.size(), CV_64FC1);
-      for (int y = 0; y < raw.rows; ++y) {
-        for (int x = 0; x < raw.cols; ++x) {
-          const uint16_t r = raw.at<uint16_t>(y, x);
-          depth.at<double>(y, x) =
-              r == 65535 ? std::numeric_limits<double>::quiet_NaN() : r * 0.01;
-        }
-      }
       const RayCastCamera ref = ExactCamera(camera, f);
       const RayCastCamera other = ExactCamera(1 - camera, f);
-      const DepthProjectionResult projected =
-          ProjectDepthMap(ref, depth, DepthKind::kPlanarZ, other);
-      StereoRig rig;
-      rig.camera = Vkitti2Camera();
-      rig.left_from_world =
-          SynthTrajectory(kSeed, 0, 3, Vkitti2SynthMotion())[f];
-      rig.baseline = kBaseline;
-      const StereoResult truth = StereoDisparity(
-          scene,
-          rig,
-          camera == 0 ? StereoReference::kLeft : StereoReference::kRight);
-      double max_stored = 0.0, max_excess = 0.0, max_exact = 0.0;
-      int disagree = 0, compared = 0;
+      // Centimetre depth: f B 0.005 / (z (z - 0.005)) + 1e-5 px.
       const double fb = kFocal * kBaseline;
-      for (int y = 0; y < h; ++y) {
-        for (int x = 0; x < w; ++x) {
-          const auto status = static_cast<CorrespondenceStatus>(
-              projected.status.at<uint8_t>(y, x));
-          const bool defined = status == CorrespondenceStatus::kValid ||
-                               status == CorrespondenceStatus::kOutOfView;
-          const bool ours = sample.flow.valid.at<uint8_t>(y, x) == kValid;
-          if (ours != defined) ++disagree;
-          if (!ours || !defined) continue;
-          const cv::Vec2f got = sample.flow.flow.at<cv::Vec2f>(y, x);
-          const cv::Vec2d want = projected.flow.at<cv::Vec2d>(y, x);
-          max_stored = std::max({max_stored,
-                                 std::abs(got[0] - want[0]),
-                                 std::abs(got[1] - want[1])});
-          if (truth.valid.at<uint8_t>(y, x) != kValid) continue;
-          ++compared;
-          const double d = truth.disparity.at<double>(y, x);
-          const double z = fb / d;
-          const double bound = fb * 0.005 / (z * (z - 0.005)) + 1e-5;
-          const double d_ours = camera == 0 ? -got[0] : got[0];
-          max_exact = std::max(max_exact, std::abs(d_ours - d));
-          max_excess = std::max(max_excess, std::abs(d_ours - d) - bound);
-        }
-      }
-      EXPECT_EQ(disagree, 0) << key;
-      EXPECT_LE(max_stored, 1e-4) << key;
-      EXPECT_GT(compared, w * h / 2) << key;
-      EXPECT_LE(max_excess, 0.0) << key;
-      std::printf("%s: max |error| %.3g px vs stored, %.3g px vs exact\n",
-                  key.c_str(),
-                  max_stored,
-                  max_exact);
+      testing::ExpectStereoIsTheStoredDepthProjection(
+          sample.flow,
+          key,
+          StoredDepth(png),
+          ref,
+          other,
+          scene,
+          ExactRig(f),
+          camera == 0 ? StereoReference::kLeft : StereoReference::kRight,
+          [fb](double d) {
+            const double z = fb / d;
+            return fb * 0.005 / (z * (z - 0.005)) + 1e-5;
+          });
     }
   }
-}
-
-// Stored depth decoded independently of the reader (OpenCV imread): metres,
-// NaN for the sky code and 0; `offset` metres added to every valid pixel.
-cv::Mat StoredDepth(const fs::path& png, double offset = 0.0) {
-  const cv::Mat raw = cv::imread(png.string(), cv::IMREAD_UNCHANGED);
-  EXPECT_EQ(raw.type(), CV_16UC1) << png;
-  cv::Mat depth(raw.size(), CV_64FC1);
-  for (int y = 0; y < raw.rows; ++y) {
-    for (int x = 0; x < raw.cols; ++x) {
-      const uint16_t r = raw.at<uint16_t>(y, x);
-      depth.at<double>(y, x) = r == 65535 || r == 0
-                                   ? std::numeric_limits<double>::quiet_NaN()
-                                   : r * 0.01 + offset;
-    }
-  }
-  return depth;
 }
 
 // Posed pairs (per camera, frames chosen by pair selection, both
@@ -376,47 +309,22 @@ TEST_F(Vkitti2, PosedPairsMatchTheProjectionOfTheStoredDepth) {
         camera0, StoredDepth(png0, 0.005), DepthKind::kPlanarZ, camera1);
     const CorrespondenceResult exact =
         Correspondence(scene, ExactCamera(camera, f0), ExactCamera(camera, f1));
-    double max_stored = 0.0, max_excess = -1.0, max_exact = 0.0;
-    int64_t valid = 0;
-    for (int y = 0; y < sample.flow.flow.rows; ++y) {
-      for (int x = 0; x < sample.flow.flow.cols; ++x) {
-        if (sample.flow.valid.at<uint8_t>(y, x) != kValid) continue;
-        ++valid;
-        ASSERT_EQ(
-            static_cast<CorrespondenceStatus>(stored.status.at<uint8_t>(y, x)),
-            CorrespondenceStatus::kValid)
-            << x << "," << y;
-        const cv::Vec2f got = sample.flow.flow.at<cv::Vec2f>(y, x);
-        const cv::Vec2d want = stored.flow.at<cv::Vec2d>(y, x);
-        max_stored = std::max({max_stored,
-                               std::abs(got[0] - want[0]),
-                               std::abs(got[1] - want[1])});
-        if (static_cast<CorrespondenceStatus>(exact.status.at<uint8_t>(y, x)) !=
-            CorrespondenceStatus::kValid) {
-          continue;
-        }
-        const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
-        const cv::Vec2d n = nearer.flow.at<cv::Vec2d>(y, x);
-        const cv::Vec2d f = farther.flow.at<cv::Vec2d>(y, x);
-        const double bound =
-            std::max(cv::norm(n - want), cv::norm(f - want)) + 1e-4;
-        const double error = std::hypot(got[0] - e[0], got[1] - e[1]);
-        max_exact = std::max(max_exact, error);
-        max_excess = std::max(max_excess, error - bound);
-        ++compared;
-      }
-    }
-    EXPECT_GT(valid, 1242 * 375 / 3) << planned.key;
-    EXPECT_LE(max_stored, 1e-4) << planned.key;
-    EXPECT_LE(max_excess, 0.0) << planned.key;
-    worst_exact = std::max(worst_exact, max_exact);
+    const testing::QuantisedDepthFlowErrors errors =
+        testing::CompareWithQuantisedDepthProjection(
+            sample.flow, stored, nearer, farther, exact);
+    EXPECT_EQ(errors.valid_off_stored, 0) << planned.key;
+    EXPECT_GT(errors.valid, 1242 * 375 / 3) << planned.key;
+    EXPECT_LE(errors.max_stored, 1e-4) << planned.key;
+    EXPECT_LE(errors.max_excess, 0.0) << planned.key;
+    compared += errors.compared;
+    worst_exact = std::max(worst_exact, errors.max_exact);
     std::printf(
         "%s: covisibility %.3f, max |error| %.3g px vs stored, %.3g "
         "px vs exact\n",
         planned.key.c_str(),
         sample.meta["covisibility"].get<double>(),
-        max_stored,
-        max_exact);
+        errors.max_stored,
+        errors.max_exact);
   }
   EXPECT_GT(compared, 0);
   EXPECT_GT(worst_exact, 0.0);  // the centimetre rounding is visible
@@ -455,7 +363,7 @@ TEST_F(Vkitti2, SynthWritesTheNativeCameraFiles) {
 TEST_F(Vkitti2, EnumeratesKeysPassesScenesCamerasAndLayouts) {
   const fs::path root = SynthRoot();
   const auto all = Open(root);
-  const std::vector<std::string> keys = Keys(*all);
+  const std::vector<std::string> keys = testing::KeysOf(*all);
   ASSERT_EQ(keys.size(), 14u);
   EXPECT_EQ(keys[0], "vkitti2_scene01_clone_camera_0_00000_00001");
   EXPECT_EQ(keys[1], "vkitti2_scene01_clone_camera_0_00001_00002");
@@ -481,14 +389,12 @@ TEST_F(Vkitti2, EnumeratesKeysPassesScenesCamerasAndLayouts) {
   EXPECT_EQ(Open(root, {}, "Scene01")->NumSamples(), 14u);
   const auto right = Open(root, {}, "", "", "Camera_1");
   ASSERT_EQ(right->NumSamples(), 4u + 3u);
-  EXPECT_EQ(Keys(*right)[0], "vkitti2_scene01_clone_camera_1_00000_00001");
-  EXPECT_EQ(Keys(*right)[4], "vkitti2_scene01_clone_00000_r2l");
+  EXPECT_EQ(testing::KeysOf(*right)[0],
+            "vkitti2_scene01_clone_camera_1_00000_00001");
+  EXPECT_EQ(testing::KeysOf(*right)[4], "vkitti2_scene01_clone_00000_r2l");
   EXPECT_EQ(right->Convert(4).meta["camera"], "right");
   EXPECT_EQ(Open(root, {}, "", "", "", 5)->NumSamples(), 5u);
 
-  EXPECT_THROW(Open(root, {}, "Scene03"), std::invalid_argument);
-  EXPECT_THROW(Open(root, {}, "", "night"), std::invalid_argument);
-  EXPECT_THROW(Open(root, {}, "", "", "left"), std::invalid_argument);
   // Scenes or variations not under the root: nothing to convert.
   ExpectFileError([&] { Open(root, {}, "Scene02"); },
                   root.string(),
@@ -506,7 +412,7 @@ TEST_F(Vkitti2, EnumeratesKeysPassesScenesCamerasAndLayouts) {
   }
   const auto rotated = Open(root, {}, "", "15-deg-left");
   ASSERT_EQ(rotated->NumSamples(), 14u);
-  EXPECT_EQ(Keys(*rotated)[0],
+  EXPECT_EQ(testing::KeysOf(*rotated)[0],
             "vkitti2_scene01_15_deg_left_camera_0_00000_00001");
   EXPECT_EQ(rotated->Convert(0).meta["pass"], "15-deg-left");
 
@@ -519,7 +425,7 @@ TEST_F(Vkitti2, EnumeratesKeysPassesScenesCamerasAndLayouts) {
              fs::copy_options::recursive | fs::copy_options::skip_existing);
   }
   const auto flat = Open(merged);
-  EXPECT_EQ(Keys(*flat), keys);
+  EXPECT_EQ(testing::KeysOf(*flat), keys);
   EXPECT_EQ(flat->Describe(0).source_paths[2],
             "Scene01/clone/frames/forwardFlow/Camera_0/flow_00000.png");
   EXPECT_EQ(flat->Convert(8).meta["focal_px"], kFocal);
@@ -528,7 +434,7 @@ TEST_F(Vkitti2, EnumeratesKeysPassesScenesCamerasAndLayouts) {
 TEST_F(Vkitti2, PosedEnumerationKeysCamerasAndBadExtrinsics) {
   const fs::path root = SynthRoot();
   const auto posed = Open(root, {TaskKind::kPosed});
-  const std::vector<std::string> keys = Keys(*posed);
+  const std::vector<std::string> keys = testing::KeysOf(*posed);
   ASSERT_EQ(keys.size() % 2, 0u);
   std::set<std::string> unique(keys.begin(), keys.end());
   EXPECT_EQ(unique.size(), keys.size());
@@ -579,14 +485,21 @@ TEST_F(Vkitti2, PosedEnumerationKeysCamerasAndBadExtrinsics) {
         "extrinsic.txt",
         "line 3: expected 18 columns, found 17");
   }
-  // A row whose matrix is not rigid.
-  {
+  // extrinsic.txt rewritten from its original rows changed by `change`.
+  auto rewrite_rows = [&](const std::function<void(
+                              std::vector<Vkitti2Extrinsics> & rows)>& change) {
     std::istringstream in(text);
     std::vector<Vkitti2Extrinsics> rows = ReadVkitti2Extrinsics(in, extrinsic);
-    rows[2].matrix(0, 0) *= 2.0;
+    change(rows);
     std::ostringstream out;
     WriteVkitti2Extrinsics(out, rows);
     std::ofstream(extrinsic, std::ios::trunc) << out.str() << std::flush;
+  };
+  // A row whose matrix is not rigid.
+  {
+    rewrite_rows([](std::vector<Vkitti2Extrinsics>& rows) {
+      rows[2].matrix(0, 0) *= 2.0;
+    });
     testing::ExpectPlanningReject(
         [&] { return Open(root, {TaskKind::kPosed}); },
         "extrinsic.txt",
@@ -596,12 +509,7 @@ TEST_F(Vkitti2, PosedEnumerationKeysCamerasAndBadExtrinsics) {
   }
   // A frame without a row.
   {
-    std::istringstream in(text);
-    std::vector<Vkitti2Extrinsics> rows = ReadVkitti2Extrinsics(in, extrinsic);
-    rows.pop_back();
-    std::ostringstream out;
-    WriteVkitti2Extrinsics(out, rows);
-    std::ofstream(extrinsic, std::ios::trunc) << out.str() << std::flush;
+    rewrite_rows([](std::vector<Vkitti2Extrinsics>& rows) { rows.pop_back(); });
     testing::ExpectPlanningReject(
         [&] { return Open(root, {TaskKind::kPosed}); },
         "extrinsic.txt",
@@ -615,12 +523,8 @@ TEST_F(Vkitti2, PosedEnumerationKeysCamerasAndBadExtrinsics) {
 }
 
 TEST_F(Vkitti2, BadInputGivesFileErrorsNamingTheFile) {
-  const fs::path missing = TestDir() / "missing";
-  ExpectFileError([&] { Open(missing); }, "missing", "does not exist");
-  const fs::path empty = TestDir() / "empty";
-  fs::create_directories(empty);
-  ExpectFileError(
-      [&] { Open(empty); }, "empty", "holds no Virtual KITTI 2 scene");
+  testing::ExpectEmptyRootFileError(Vkitti2Reader(),
+                                    "holds no Virtual KITTI 2 scene");
 
   const fs::path root = SynthRoot();
   const auto source = Open(root);
@@ -690,33 +594,6 @@ TEST_F(Vkitti2, DepthCodes) {
   EXPECT_EQ(valid.at<uint8_t>(0, 4), kValid);  // 655.34 m: real geometry
   EXPECT_FLOAT_EQ(sample.flow.flow.at<cv::Vec2f>(5, 5)[0],
                   static_cast<float>(-kFocal * kBaseline / 4.0));
-}
-
-TEST_F(Vkitti2, PipelineWritesReadableShards) {
-  const fs::path root = SynthRoot();
-  const auto source = Open(root);
-  PipelineOptions pipeline;
-  pipeline.out_dir = root.parent_path() / "shards";
-  pipeline.threads = 2;
-  pipeline.on_error = OnError::kFail;
-  const PipelineSummary summary = RunShardPipeline(*source, pipeline);
-  EXPECT_EQ(summary.written_samples, 14u);
-  EXPECT_EQ(summary.rejected_samples, 0u);
-  const auto shard = OpenShard(pipeline.out_dir / "shard-000000.tar");
-  ASSERT_EQ(shard->size(), 14u);
-  for (const size_t i : {size_t{2}, size_t{9}}) {
-    const Sample direct = source->Convert(i);
-    const Sample back = shard->GetSample(direct.key);
-    EXPECT_EQ(back.image0, direct.image0);
-    EXPECT_EQ(back.image1, direct.image1);
-    EXPECT_EQ(back.image0_ext, "jpg");
-    cv::Mat diff;
-    cv::absdiff(back.flow.flow.reshape(1), direct.flow.flow.reshape(1), diff);
-    EXPECT_EQ(cv::norm(diff, cv::NORM_INF), 0.0);
-    EXPECT_EQ(cv::norm(back.flow.valid, direct.flow.valid, cv::NORM_INF), 0.0);
-    EXPECT_EQ(back.meta["dataset"], "vkitti2");
-    EXPECT_EQ(back.meta["reverse_key"], direct.meta["reverse_key"]);
-  }
 }
 
 }  // namespace
