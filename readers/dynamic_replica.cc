@@ -8,6 +8,7 @@
 #include "formats/file_error.h"
 #include "formats/image.h"
 #include "formats/png16.h"
+#include "readers/posed_conversion.h"
 #include "synth/dynamic_replica.h"
 
 #include <algorithm>
@@ -54,6 +55,9 @@ constexpr const char* kValidRulePosed =
     "reprojection; invalid where depth0 < 1e-5, the point is behind camera 1 "
     "or out of view, or depth1 disagrees by more than 1 % (occlusion); "
     "moving objects are not modelled";
+
+constexpr PosedFlowRule kPosedRule{
+    DepthKind::kPlanarZ, kPosedOcclusionThreshold, kValidRulePosed, "m", "m"};
 
 enum class PairKind { kFlow, kLeftToRight, kRightToLeft, kPosed };
 
@@ -323,51 +327,36 @@ void AppendPosedEntries(const fs::path& root,
     if (v.has_viewpoint && !v.depth.empty()) frames.push_back(&v);
   }
   if (frames.size() < 2) return;
-  const PosedPairSelection selection = SelectPosedPairsOfReadableViews(
-      static_cast<int>(frames.size()), [&](int i) {
-        const DynamicReplicaFrame& v = *frames[i];
-        return PosedView{
-            v.camera,
-            v.cam_from_world,
-            ApplyDepthEps(ReadDepth(v.depth, v.depth_scale, v.size)),
-            DepthKind::kPlanarZ};
-      });
   const DynamicReplicaFrame& first = *frames.front();
-  const std::string prefix =
+  PosedSequence sequence;
+  sequence.num_views = static_cast<int>(frames.size());
+  sequence.load_view = [&](int i) {
+    const DynamicReplicaFrame& v = *frames[i];
+    return PosedView{v.camera,
+                     v.cam_from_world,
+                     ApplyDepthEps(ReadDepth(v.depth, v.depth_scale, v.size)),
+                     DepthKind::kPlanarZ};
+  };
+  sequence.view_name = [&](int i) { return Frame(frames[i]->frame); };
+  sequence.key_prefix =
       KeyPrefix(first.sequence) + "_" + first.camera_name + "_posed_";
-  for (const ScoredPair& pair : selection.pairs) {
-    const DynamicReplicaFrame& a = *frames[pair.frame0];
-    const DynamicReplicaFrame& b = *frames[pair.frame1];
-    const std::string key_ab =
-        MakeSampleKey(prefix + Frame(a.frame) + "_" + Frame(b.frame));
-    const std::string key_ba =
-        MakeSampleKey(prefix + Frame(b.frame) + "_" + Frame(a.frame));
-    for (const bool forward : {true, false}) {
-      DynamicReplicaEntry e = PairEntry(root,
-                                        split,
-                                        PairKind::kPosed,
-                                        TaskKind::kPosed,
-                                        forward ? a : b,
-                                        forward ? b : a);
-      e.covisibility = pair.covisibility;
-      e.planned.key = forward ? key_ab : key_ba;
-      e.reverse_key = forward ? key_ba : key_ab;
-      e.planned.source_paths = RelativePaths(
-          root, {&e.image0, &e.image1, &e.depth0, &e.depth1, &e.index});
-      entries.push_back(std::move(e));
-    }
-  }
-  PlannedSample base;
-  base.task = TaskKind::kPosed;
-  base.estimated_bytes = EstimatedBytes(first.size);
-  AppendPlanningRejects(
-      entries,
-      DroppedViewRejects(selection,
-                         base,
-                         root,
-                         prefix,
-                         static_cast<int>(frames.size()),
-                         [&](int i) { return Frame(frames[i]->frame); }));
+  sequence.root = root;
+  sequence.reject_base.task = TaskKind::kPosed;
+  sequence.reject_base.estimated_bytes = EstimatedBytes(first.size);
+  AppendPosedPairEntries(
+      sequence,
+      [&](int i0, int i1) {
+        DynamicReplicaEntry e = PairEntry(root,
+                                          split,
+                                          PairKind::kPosed,
+                                          TaskKind::kPosed,
+                                          *frames[i0],
+                                          *frames[i1]);
+        e.planned.source_paths = RelativePaths(
+            root, {&e.image0, &e.image1, &e.depth0, &e.depth1, &e.index});
+        return e;
+      },
+      entries);
 }
 
 // One planned reject per wanted task of a split whose annotation index
@@ -459,24 +448,12 @@ void ConvertPosed(const DynamicReplicaEntry& entry, SampleParts& parts) {
       ApplyDepthEps(ReadDepth(entry.depth1, entry.depth_scale1, entry.size1));
   const Rigid3d cam1_from_cam0 =
       entry.cam1_from_world * entry.cam0_from_world.Inverse();
-  DepthToFlowOptions options;
-  options.occlusion_threshold = kPosedOcclusionThreshold;
-  parts.flow = DepthPoseToFlow(entry.camera0,
-                               depth0,
-                               entry.camera1,
-                               cam1_from_cam0,
-                               DepthKind::kPlanarZ,
-                               depth1,
-                               options)
-                   .flow;
-  parts.valid_rule = kValidRulePosed;
-  nlohmann::json& meta = parts.meta;
-  meta["T_10"] = PoseMatrixJson(cam1_from_cam0);
-  meta["depth_unit"] = "m";
-  meta["pose_unit"] = "m";
-  meta["depth_kind"] = "planar_z";
-  meta["covisibility"] = entry.covisibility;
-  meta["occlusion_threshold"] = kPosedOcclusionThreshold;
+  ReprojectPosedPair({entry.camera0, entry.camera1, cam1_from_cam0},
+                     depth0,
+                     depth1,
+                     kPosedRule,
+                     parts);
+  parts.meta["covisibility"] = entry.covisibility;
 }
 
 void ConvertStereo(const DynamicReplicaEntry& entry, SampleParts& parts) {
@@ -534,9 +511,6 @@ class DynamicReplica final : public EntryReader<DynamicReplicaEntry> {
             .splits = {"train", "valid", "test", "real"},
             .passes = {},
             .cameras = {"left", "right"},
-            .cameras_by_name = false,
-            .exclusion_file = false,
-            .split_file = false,
             .options = {},
             .synth = &SynthDynamicReplica,
         }) {}
@@ -547,6 +521,19 @@ class DynamicReplica final : public EntryReader<DynamicReplicaEntry> {
   SampleParts Convert(const DynamicReplicaEntry& entry) const override;
   nlohmann::json ByteOptions(const ReaderOptions& options) const override;
 };
+
+nlohmann::json DynamicReplica::ByteOptions(const ReaderOptions& options) const {
+  // split and camera as given ("" = all); the limit is recorded with the
+  // plan's selection options (ReaderIdentityJson), not here.
+  return {
+      {"tasks", SelectedTaskNames(spec(), options)},
+      {"split", options.split},
+      {"camera", options.camera},
+      {"depth_eps", kDepthEps},
+      {"max_stereo_disparity", kMaxStereoDisparity},
+      {"posed", PosedSelectionByteOptions(kPosedOcclusionThreshold)},
+  };
+}
 
 std::vector<DynamicReplicaEntry> DynamicReplica::Enumerate(
     const ReaderOptions& options) const {
@@ -610,23 +597,6 @@ SampleParts DynamicReplica::Convert(const DynamicReplicaEntry& entry) const {
     meta["K1"] = Intrinsics(entry.camera1);
   }
   return parts;
-}
-
-nlohmann::json DynamicReplica::ByteOptions(const ReaderOptions& options) const {
-  nlohmann::json tasks = nlohmann::json::array();
-  for (const TaskKind kind : spec().tasks) {
-    if (options.WantsTask(kind)) tasks.push_back(TaskKindName(kind));
-  }
-  // split and camera as given ("" = all); the limit is recorded with the
-  // plan's selection options (ReaderIdentityJson), not here.
-  return {
-      {"tasks", tasks},
-      {"split", options.split},
-      {"camera", options.camera},
-      {"depth_eps", kDepthEps},
-      {"max_stereo_disparity", kMaxStereoDisparity},
-      {"posed", PosedSelectionByteOptions(kPosedOcclusionThreshold)},
-  };
 }
 
 }  // namespace

@@ -6,6 +6,7 @@
 #include "formats/hypersim_csv.h"
 #include "formats/shard_sample.h"
 #include "pipeline/decoded_map_cache.h"
+#include "readers/posed_conversion.h"
 #include "synth/hypersim.h"
 
 #include <algorithm>
@@ -128,31 +129,19 @@ SampleParts ConvertHypersimEntry(const HypersimEntry& entry) {
 
   const Rigid3d cam1_from_cam0 =
       RelativePose(t.poses[entry.index1], t.poses[entry.index0]);
-  DepthToFlowOptions flow_options;
-  flow_options.occlusion_threshold = plan.occlusion_threshold;
-  parts.flow = DepthPoseToFlow(t.model,
-                               depth0,
-                               t.model,
-                               cam1_from_cam0,
-                               DepthKind::kRayDistance,
-                               depth1,
-                               flow_options)
-                   .flow;
+  const PosedFlowRule rule{
+      DepthKind::kRayDistance, plan.occlusion_threshold, kValidRule, "m", "m"};
+  ReprojectPosedPair(
+      {t.model, t.model, cam1_from_cam0}, depth0, depth1, rule, parts);
   parts.split = entry.split;
   parts.reverse_key = entry.reverse_key;
-  parts.valid_rule = kValidRule;
   nlohmann::json& meta = parts.meta;
   meta["scene"] = t.scene;
   meta["camera"] = t.camera;
   meta["frame0"] = frame0;
   meta["frame1"] = frame1;
   AddCameraMeta(t.model, meta);
-  meta["T_10"] = MatrixJson(cam1_from_cam0.ToMatrix());
-  meta["pose_unit"] = "m";
-  meta["depth_unit"] = "m";
-  meta["depth_kind"] = "ray_distance";
   meta["meters_per_asset_unit"] = t.meters_per_asset_unit;
-  meta["occlusion_threshold"] = plan.occlusion_threshold;
   meta["covisibility"] = entry.covisibility;
   meta["direction"] = entry.index0 < entry.index1 ? "forward" : "backward";
   return parts;

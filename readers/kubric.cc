@@ -8,6 +8,7 @@
 #include "formats/image.h"
 #include "formats/json_metadata.h"
 #include "formats/png16.h"
+#include "readers/posed_conversion.h"
 #include "synth/kubric.h"
 
 #include <opencv2/imgcodecs.hpp>
@@ -65,6 +66,12 @@ constexpr const char* kValidRulePosed =
     "not finite, <= 0 or >= 1e9 (background), the point is behind camera 1 "
     "or out of view, or the target distance disagrees by more than 1 % "
     "(occlusion); moving objects are NOT modelled (static scene assumed)";
+
+constexpr PosedFlowRule kPosedRule{DepthKind::kRayDistance,
+                                   kPosedOcclusionThreshold,
+                                   kValidRulePosed,
+                                   "scene units (m)",
+                                   "scene units (m)"};
 
 enum class FlowUnit { kPixels, kNormalized };
 enum class PairKind { kForward, kBackward, kPosed };
@@ -358,60 +365,45 @@ void AppendPosedEntries(const fs::path& root,
     }
   }
   const PinholeCamera camera = PixelCamera(kubric_camera, size);
-  const PosedPairSelection selection = SelectPosedPairsOfReadableViews(
-      static_cast<int>(posed.size()), [&](int i) {
-        return PosedView{
-            camera,
-            kubric_camera.cam_from_world[posed[i]],
-            ReadKubricDistance(DepthPath(video.dir, posed[i]), size),
-            DepthKind::kRayDistance};
-      });
-  const std::string prefix = std::string(kDataset) + "_" + video.name;
-  for (const ScoredPair& pair : selection.pairs) {
-    const int a = posed[pair.frame0];
-    const int b = posed[pair.frame1];
-    const std::string key_ab =
-        MakeSampleKey(prefix + "_posed_" + Frame(a) + "_" + Frame(b));
-    const std::string key_ba =
-        MakeSampleKey(prefix + "_posed_" + Frame(b) + "_" + Frame(a));
-    for (const bool forward : {true, false}) {
-      const int f0 = forward ? a : b;
-      const int f1 = forward ? b : a;
-      KubricEntry e;
-      e.kind = PairKind::kPosed;
-      e.image0 = RgbaPath(video.dir, f0);
-      e.image1 = RgbaPath(video.dir, f1);
-      e.depth0 = DepthPath(video.dir, f0);
-      e.depth1 = DepthPath(video.dir, f1);
-      e.camera = kubric_camera;
-      e.cam1_from_cam0 = kubric_camera.cam_from_world[f1] *
-                         kubric_camera.cam_from_world[f0].Inverse();
-      e.covisibility = pair.covisibility;
-      e.planned.key = forward ? key_ab : key_ba;
-      e.reverse_key = forward ? key_ba : key_ab;
-      e.planned.task = TaskKind::kPosed;
-      e.planned.source_paths = {RelativeToRoot(root, e.image0),
-                                RelativeToRoot(root, e.image1),
-                                RelativeToRoot(root, e.depth0),
-                                RelativeToRoot(root, e.depth1),
-                                RelativeToRoot(root, metadata)};
-      e.planned.group = video.name;
-      e.planned.estimated_bytes = EstimatedBytes(size);
-      entries.push_back(std::move(e));
-    }
-  }
-  PlannedSample base;
-  base.task = TaskKind::kPosed;
-  base.group = video.name;
-  base.estimated_bytes = EstimatedBytes(size);
-  AppendPlanningRejects(
-      entries,
-      DroppedViewRejects(selection,
-                         base,
-                         root,
-                         prefix + "_posed_",
-                         static_cast<int>(posed.size()),
-                         [&](int i) { return Frame(posed[i]); }));
+  PosedSequence sequence;
+  sequence.num_views = static_cast<int>(posed.size());
+  sequence.load_view = [&](int i) {
+    return PosedView{camera,
+                     kubric_camera.cam_from_world[posed[i]],
+                     ReadKubricDistance(DepthPath(video.dir, posed[i]), size),
+                     DepthKind::kRayDistance};
+  };
+  sequence.view_name = [&](int i) { return Frame(posed[i]); };
+  sequence.key_prefix = std::string(kDataset) + "_" + video.name + "_posed_";
+  sequence.root = root;
+  sequence.reject_base.task = TaskKind::kPosed;
+  sequence.reject_base.group = video.name;
+  sequence.reject_base.estimated_bytes = EstimatedBytes(size);
+  AppendPosedPairEntries(
+      sequence,
+      [&](int i0, int i1) {
+        const int f0 = posed[i0];
+        const int f1 = posed[i1];
+        KubricEntry e;
+        e.kind = PairKind::kPosed;
+        e.image0 = RgbaPath(video.dir, f0);
+        e.image1 = RgbaPath(video.dir, f1);
+        e.depth0 = DepthPath(video.dir, f0);
+        e.depth1 = DepthPath(video.dir, f1);
+        e.camera = kubric_camera;
+        e.cam1_from_cam0 = kubric_camera.cam_from_world[f1] *
+                           kubric_camera.cam_from_world[f0].Inverse();
+        e.planned.task = TaskKind::kPosed;
+        e.planned.source_paths = {RelativeToRoot(root, e.image0),
+                                  RelativeToRoot(root, e.image1),
+                                  RelativeToRoot(root, e.depth0),
+                                  RelativeToRoot(root, e.depth1),
+                                  RelativeToRoot(root, metadata)};
+        e.planned.group = video.name;
+        e.planned.estimated_bytes = EstimatedBytes(size);
+        return e;
+      },
+      entries);
 }
 
 // The files every sample of a video shares, read once: an unreadable one
@@ -645,24 +637,13 @@ void ConvertPosed(const KubricEntry& entry,
   const PinholeCamera camera = PixelCamera(*entry.camera, size);
   const cv::Mat depth0 = ReadKubricDistance(entry.depth0, size);
   const cv::Mat depth1 = ReadKubricDistance(entry.depth1, size);
-  DepthToFlowOptions flow_options;
-  flow_options.occlusion_threshold = kPosedOcclusionThreshold;
-  parts.flow = DepthPoseToFlow(camera,
-                               depth0,
-                               camera,
-                               entry.cam1_from_cam0,
-                               DepthKind::kRayDistance,
-                               depth1,
-                               flow_options)
-                   .flow;
-  parts.valid_rule = kValidRulePosed;
+  ReprojectPosedPair({camera, camera, entry.cam1_from_cam0},
+                     depth0,
+                     depth1,
+                     kPosedRule,
+                     parts);
   json& meta = parts.meta;
-  meta["T_10"] = PoseMatrixJson(entry.cam1_from_cam0);
-  meta["depth_kind"] = "ray_distance";
-  meta["depth_unit"] = "scene units (m)";
-  meta["pose_unit"] = "scene units (m)";
   meta["covisibility"] = entry.covisibility;
-  meta["occlusion_threshold"] = kPosedOcclusionThreshold;
   meta["dynamic_objects"] = "not masked";
 }
 
@@ -698,9 +679,6 @@ class Kubric final : public EntryReader<KubricEntry> {
             .splits = {},
             .passes = {kPassAuto, kPassPixels, kPassNormalized},
             .cameras = {},
-            .cameras_by_name = false,
-            .exclusion_file = false,
-            .split_file = false,
             .options = {},
             .synth = &SynthKubric,
         }) {}
@@ -711,6 +689,15 @@ class Kubric final : public EntryReader<KubricEntry> {
   SampleParts Convert(const KubricEntry& entry) const override;
   json ByteOptions(const ReaderOptions& options) const override;
 };
+
+json Kubric::ByteOptions(const ReaderOptions& options) const {
+  return {
+      {"tasks", SelectedTaskNames(spec(), options)},
+      {"pass", options.pass.empty() ? std::string(kPassAuto) : options.pass},
+      {"limit", options.limit},
+      {"posed", PosedSelectionByteOptions(kPosedOcclusionThreshold)},
+  };
+}
 
 std::vector<KubricEntry> Kubric::Enumerate(const ReaderOptions& options) const {
   const fs::path& root = options.root;
@@ -773,19 +760,6 @@ SampleParts Kubric::Convert(const KubricEntry& entry) const {
     parts.meta["K1"] = parts.meta["K0"];
   }
   return parts;
-}
-
-json Kubric::ByteOptions(const ReaderOptions& options) const {
-  json tasks = json::array();
-  for (const TaskKind kind : {TaskKind::kFlow, TaskKind::kPosed}) {
-    if (options.WantsTask(kind)) tasks.push_back(TaskKindName(kind));
-  }
-  return {
-      {"tasks", tasks},
-      {"pass", options.pass.empty() ? std::string(kPassAuto) : options.pass},
-      {"limit", options.limit},
-      {"posed", PosedSelectionByteOptions(kPosedOcclusionThreshold)},
-  };
 }
 
 }  // namespace

@@ -6,6 +6,7 @@
 #include "formats/binary_io.h"
 #include "formats/file_error.h"
 #include "formats/hdf5_dataset.h"
+#include "readers/posed_conversion.h"
 #include "synth/megadepth.h"
 
 #include <Eigen/Geometry>
@@ -40,6 +41,9 @@ constexpr std::string_view kValidRule =
     "inside img1 (0 <= x <= W-1, 0 <= y <= H-1); among the up to 4 img1 "
     "pixels around p1 with depth > 0, the closest to z1 within "
     "|z_map - z1| / z_map <= 0.05; |u|, |v| < flow_bound_px";
+// SfM depth has no metric unit, and no pose unit is recorded.
+constexpr PosedFlowRule kPosedRule{
+    DepthKind::kPlanarZ, kMegaDepthOcclusionThreshold, kValidRule, "sfm", ""};
 
 fs::path ModelFile(const MegaDepthScene& scene, const std::string& stem) {
   return scene.model_dir / (stem + (scene.binary_model ? ".bin" : ".txt"));
@@ -114,21 +118,15 @@ SampleParts ConvertMegaDepthEntry(const MegaDepthEntry& entry) {
                 depth1.size(),
                 key + " camera1 (model) vs depth1");
 
-  DepthToFlowOptions flow_options;
-  flow_options.occlusion_threshold = kMegaDepthOcclusionThreshold;
-  parts.flow = DepthPoseToFlow(entry.camera0,
-                               depth0,
-                               entry.camera1,
-                               entry.cam1_from_cam0,
-                               DepthKind::kPlanarZ,
-                               depth1,
-                               flow_options)
-                   .flow;
+  ReprojectPosedPair({entry.camera0, entry.camera1, entry.cam1_from_cam0},
+                     depth0,
+                     depth1,
+                     kPosedRule,
+                     parts);
   // Two photos of one landmark: img1 has its own size.
   parts.same_size_images = false;
   parts.split = "unsplit";
   parts.reverse_key = entry.reverse_key;
-  parts.valid_rule = kValidRule;
   nlohmann::json& meta = parts.meta;
   meta["scene"] = entry.scene;
   meta["camera_model"] = "pinhole";
@@ -136,10 +134,6 @@ SampleParts ConvertMegaDepthEntry(const MegaDepthEntry& entry) {
       entry.camera0.fx, entry.camera0.fy, entry.camera0.cx, entry.camera0.cy);
   meta["K1"] = CameraMatrixJson(
       entry.camera1.fx, entry.camera1.fy, entry.camera1.cx, entry.camera1.cy);
-  meta["T_10"] = PoseMatrixJson(entry.cam1_from_cam0);
-  meta["depth_unit"] = "sfm";
-  meta["depth_kind"] = "planar_z";
-  meta["occlusion_threshold"] = kMegaDepthOcclusionThreshold;
   meta["overlap"] = {{"definition", "d2net_sfm_points"},
                      {"shared_points", entry.shared_points},
                      {"points0", entry.points0},

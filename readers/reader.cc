@@ -616,13 +616,19 @@ Sample AssembleSample(const PlannedSample& planned, SampleParts parts) {
   return sample;
 }
 
-nlohmann::json DefaultByteOptions(const ReaderSpec& spec,
-                                  const ReaderOptions& options) {
+nlohmann::json SelectedTaskNames(const ReaderSpec& spec,
+                                 const ReaderOptions& options) {
   nlohmann::json tasks = nlohmann::json::array();
   for (TaskKind task : spec.tasks) {
     if (options.WantsTask(task)) tasks.push_back(TaskKindName(task));
   }
-  nlohmann::json bytes = {{"tasks", tasks}, {"limit", options.limit}};
+  return tasks;
+}
+
+nlohmann::json DefaultByteOptions(const ReaderSpec& spec,
+                                  const ReaderOptions& options) {
+  nlohmann::json bytes = {{"tasks", SelectedTaskNames(spec, options)},
+                          {"limit", options.limit}};
   if (!spec.splits.empty()) {
     bytes["split"] = options.split.empty() ? "all" : options.split;
   }

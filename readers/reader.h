@@ -451,6 +451,11 @@ struct SampleParts {
 // metadata with parts.meta merged over it, and the flow bound recorded.
 Sample AssembleSample(const PlannedSample& planned, SampleParts parts);
 
+// The names of the spec's tasks that `options` selects, in the spec's
+// order: the byte options' "tasks" of every reader.
+nlohmann::json SelectedTaskNames(const ReaderSpec& spec,
+                                 const ReaderOptions& options);
+
 // The byte options most readers record: tasks (the spec's tasks that
 // options selects), split, pass, camera and limit, each when the spec has
 // the choice.

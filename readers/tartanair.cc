@@ -9,6 +9,7 @@
 #include "formats/file_error.h"
 #include "formats/image.h"
 #include "formats/npy.h"
+#include "readers/posed_conversion.h"
 #include "synth/tartanair.h"
 
 #include <Eigen/Geometry>
@@ -37,24 +38,23 @@ constexpr std::string_view kDataset = "tartanair";
 // (processing/flow_generate) projects pixel (column j, row i) with
 // x = (j - 320) / 320, i.e. cx = 320 in the integer-centre convention of
 // DESIGN.md §2, which is how K0/K1 are recorded.
-constexpr int kWidth = 640;
-constexpr int kHeight = 480;
-constexpr double kFocal = 320.0;
-constexpr double kCx = 320.0;
-constexpr double kCy = 240.0;
+constexpr PinholeCamera kCamera{.width = 640,
+                                .height = 480,
+                                .fx = 320.0,
+                                .fy = 320.0,
+                                .cx = 320.0,
+                                .cy = 240.0};
 constexpr double kBaseline = 0.25;
 
 // Mask codes of flow/<a>_<b>_mask.npy, from the generator that wrote them
 // (tartanair_tools processing/flow_generate/flow_and_warping_error.py:
 // CROSS_OCC = 1, SELF_OCC = 10, OUT_OF_FOV = 100, 0 elsewhere).
-constexpr uint8_t kMaskValid = 0;
-constexpr uint8_t kMaskCrossOcclusion = 1;
-constexpr uint8_t kMaskSelfOcclusion = 10;
-constexpr uint8_t kMaskOutOfView = 100;
-
-// The sky sphere: rendered depth without a hit is written as this (finite)
-// value, as Unreal's sky in TartanAir (data_type.md: "e.g. 10000").
-constexpr float kSkyDepth = 10000.0f;
+enum MaskCode : uint8_t {
+  kMaskValid = 0,
+  kMaskCrossOcclusion = 1,
+  kMaskSelfOcclusion = 10,
+  kMaskOutOfView = 100,
+};
 
 // Extracted archives nest trajectories a few levels below the root
 // (<root>/<env>/<env>/<Easy|Hard>/<PNNN>); deeper folders are not searched.
@@ -85,6 +85,8 @@ constexpr const char* kValidRulePosed =
 // Relative depth tolerance of the posed occlusion test: rendered depth
 // (DESIGN.md §2).
 constexpr double kPosedOcclusionThreshold = 0.01;
+constexpr PosedFlowRule kPosedRule{
+    DepthKind::kPlanarZ, kPosedOcclusionThreshold, kValidRulePosed, "m", "m"};
 
 enum class PairKind { kFlow, kLeftToRight, kRightToLeft, kPosed };
 
@@ -300,19 +302,8 @@ cv::Mat ReadDepthArray(const fs::path& path) {
   return ArrayToMat(array, path, CV_64F);
 }
 
-PinholeCamera TartanAirCamera() {
-  PinholeCamera camera;
-  camera.width = kWidth;
-  camera.height = kHeight;
-  camera.fx = kFocal;
-  camera.fy = kFocal;
-  camera.cx = kCx;
-  camera.cy = kCy;
-  return camera;
-}
-
 nlohmann::json IntrinsicsJson() {
-  return CameraMatrixJson(kFocal, kFocal, kCx, kCy);
+  return CameraMatrixJson(kCamera.fx, kCamera.fy, kCamera.cx, kCamera.cy);
 }
 
 // Flow of flow/<a>_<b>_flow.npy, valid by its mask when shipped, else by
@@ -334,32 +325,19 @@ void ReadFlowParts(const TartanAirEntry& entry, SampleParts& parts) {
 void ReadPosedParts(const TartanAirEntry& entry, SampleParts& parts) {
   const cv::Mat depth0 = ReadDepthArray(entry.depth);
   const cv::Mat depth1 = ReadDepthArray(entry.depth1);
-  const Camera camera = TartanAirCamera();
-  DepthToFlowOptions flow_options;
-  flow_options.occlusion_threshold = kPosedOcclusionThreshold;
-  if (depth0.size() != cv::Size(kWidth, kHeight)) {
+  if (depth0.size() != cv::Size(kCamera.width, kCamera.height)) {
     throw FileError(entry.depth, "TartanAir depth must be 640x480");
   }
-  if (depth1.size() != cv::Size(kWidth, kHeight)) {
+  if (depth1.size() != cv::Size(kCamera.width, kCamera.height)) {
     throw FileError(entry.depth1, "TartanAir depth must be 640x480");
   }
-  parts.flow = DepthPoseToFlow(camera,
-                               depth0,
-                               camera,
-                               entry.cam1_from_cam0,
-                               DepthKind::kPlanarZ,
-                               depth1,
-                               flow_options)
-                   .flow;
-  parts.valid_rule = kValidRulePosed;
-  nlohmann::json& meta = parts.meta;
-  meta["camera"] = "left";
-  meta["T_10"] = PoseMatrixJson(entry.cam1_from_cam0);
-  meta["depth_unit"] = "m";
-  meta["pose_unit"] = "m";
-  meta["depth_kind"] = "planar_z";
-  meta["covisibility"] = entry.covisibility;
-  meta["occlusion_threshold"] = kPosedOcclusionThreshold;
+  ReprojectPosedPair({kCamera, kCamera, entry.cam1_from_cam0},
+                     depth0,
+                     depth1,
+                     kPosedRule,
+                     parts);
+  parts.meta["camera"] = "left";
+  parts.meta["covisibility"] = entry.covisibility;
 }
 
 void ReadStereoParts(const TartanAirEntry& entry, SampleParts& parts) {
@@ -371,7 +349,7 @@ void ReadStereoParts(const TartanAirEntry& entry, SampleParts& parts) {
     // No disparity where the depth is not positive (NaN compares false);
     // infinite depth gives d = 0, which DisparityToFlow marks invalid.
     for (int x = 0; x < depth.cols; ++x) {
-      d[x] = z[x] > 0.0 ? kFocal * kBaseline / z[x]
+      d[x] = z[x] > 0.0 ? kCamera.fx * kBaseline / z[x]
                         : std::numeric_limits<double>::quiet_NaN();
     }
   }
@@ -383,7 +361,7 @@ void ReadStereoParts(const TartanAirEntry& entry, SampleParts& parts) {
   meta["camera"] = left ? "left" : "right";
   meta["reference"] = left ? "left" : "right";
   meta["baseline"] = kBaseline;
-  meta["focal_px"] = kFocal;
+  meta["focal_px"] = kCamera.fx;
   meta["disparity_source"] = "depth";
   meta["depth_unit"] = "m";
 }
@@ -414,7 +392,8 @@ TartanAirEntry MakeEntry(const fs::path& root,
 }
 
 // PNG pair as shipped + float32 flow (8 bytes/px) and its mask.
-constexpr uint64_t kEstimatedBytes = uint64_t{kWidth} * kHeight * 9 + 1200000;
+constexpr uint64_t kEstimatedBytes =
+    uint64_t{kCamera.width} * kCamera.height * 9 + 1200000;
 
 // The pose of each of `frames` (line = frame number) in pose_left.txt.
 std::vector<Rigid3d> CamFromWorldOfFrames(
@@ -466,52 +445,42 @@ void AppendPosedEntries(const fs::path& root,
             prefix + " (" + std::to_string(frames.size()) + " frames)")});
     return;
   }
-  const Camera camera = TartanAirCamera();
   auto depth_path = [&](int i) {
     return t.dir / "depth_left" / (frames[i] + "_left_depth.npy");
   };
   auto image_path = [&](int i) {
     return t.dir / "image_left" / (frames[i] + "_left.png");
   };
-  const PosedPairSelection selection = SelectPosedPairsOfReadableViews(
-      static_cast<int>(frames.size()), [&](int i) {
-        return PosedView{camera,
-                         cam_from_world[i],
-                         ReadDepthArray(depth_path(i)),
-                         DepthKind::kPlanarZ};
-      });
-  for (const ScoredPair& pair : selection.pairs) {
-    const std::string& a = frames[pair.frame0];
-    const std::string& b = frames[pair.frame1];
-    const std::string key_ab = MakeSampleKey(prefix + "_posed_" + a + "_" + b);
-    const std::string key_ba = MakeSampleKey(prefix + "_posed_" + b + "_" + a);
-    for (const bool forward : {true, false}) {
-      const int i0 = forward ? pair.frame0 : pair.frame1;
-      const int i1 = forward ? pair.frame1 : pair.frame0;
-      TartanAirEntry e = MakeEntry(root,
-                                   t,
-                                   PairKind::kPosed,
-                                   TaskKind::kPosed,
-                                   image_path(i0),
-                                   image_path(i1),
-                                   {depth_path(i0), depth_path(i1), pose_path},
-                                   kEstimatedBytes);
-      e.depth = depth_path(i0);
-      e.depth1 = depth_path(i1);
-      e.cam1_from_cam0 = cam_from_world[i1] * cam_from_world[i0].Inverse();
-      e.covisibility = pair.covisibility;
-      e.planned.key = forward ? key_ab : key_ba;
-      e.reverse_key = forward ? key_ba : key_ab;
-      entries.push_back(std::move(e));
-    }
-  }
-  AppendPlanningRejects(entries,
-                        DroppedViewRejects(selection,
-                                           base,
-                                           root,
-                                           prefix + "_posed_",
-                                           static_cast<int>(frames.size()),
-                                           [&](int i) { return frames[i]; }));
+  PosedSequence sequence;
+  sequence.num_views = static_cast<int>(frames.size());
+  sequence.load_view = [&](int i) {
+    return PosedView{kCamera,
+                     cam_from_world[i],
+                     ReadDepthArray(depth_path(i)),
+                     DepthKind::kPlanarZ};
+  };
+  sequence.view_name = [&](int i) { return frames[i]; };
+  sequence.key_prefix = prefix + "_posed_";
+  sequence.root = root;
+  sequence.reject_base = base;
+  AppendPosedPairEntries(
+      sequence,
+      [&](int i0, int i1) {
+        TartanAirEntry e =
+            MakeEntry(root,
+                      t,
+                      PairKind::kPosed,
+                      TaskKind::kPosed,
+                      image_path(i0),
+                      image_path(i1),
+                      {depth_path(i0), depth_path(i1), pose_path},
+                      kEstimatedBytes);
+        e.depth = depth_path(i0);
+        e.depth1 = depth_path(i1);
+        e.cam1_from_cam0 = cam_from_world[i1] * cam_from_world[i0].Inverse();
+        return e;
+      },
+      entries);
 }
 
 // Temporal flow: left camera only, as shipped.
@@ -612,9 +581,6 @@ class TartanAir final : public EntryReader<TartanAirEntry> {
             .splits = {"Easy", "Hard"},
             .passes = {},
             .cameras = {"left", "right"},
-            .cameras_by_name = false,
-            .exclusion_file = false,
-            .split_file = false,
             .options = {},
             .synth = &SynthTartanAir,
         }) {}
@@ -697,12 +663,8 @@ std::vector<TartanAirEntry> TartanAir::Enumerate(
 }
 
 nlohmann::json TartanAir::ByteOptions(const ReaderOptions& options) const {
-  nlohmann::json tasks = nlohmann::json::array();
-  for (const TaskKind kind : spec().tasks) {
-    if (options.WantsTask(kind)) tasks.push_back(TaskKindName(kind));
-  }
   return {
-      {"tasks", tasks},
+      {"tasks", SelectedTaskNames(spec(), options)},
       {"split", options.split},
       {"camera", options.camera},
       {"posed", PosedSelectionByteOptions(kPosedOcclusionThreshold)},

@@ -7,6 +7,7 @@
 #include "formats/file_error.h"
 #include "formats/image.h"
 #include "formats/png16.h"
+#include "readers/posed_conversion.h"
 #include "synth/vkitti2.h"
 
 #include <algorithm>
@@ -58,6 +59,9 @@ constexpr const char* kValidRulePosed =
 // Relative depth tolerance of the posed occlusion test: rendered depth
 // (DESIGN.md §2). Centimetre rounding is below 1 % beyond 0.5 m.
 constexpr double kPosedOcclusionThreshold = 0.01;
+
+constexpr PosedFlowRule kPosedRule{
+    DepthKind::kPlanarZ, kPosedOcclusionThreshold, kValidRulePosed, "cm", "m"};
 
 enum class PairKind { kForward, kBackward, kLeftToRight, kRightToLeft, kPosed };
 
@@ -350,64 +354,48 @@ void AppendPosedPairs(const Sequence& seq,
                       const PosedViews& views,
                       std::vector<Vkitti2Entry>& entries) {
   const auto& frames = views.frames;
-  const std::string camera_prefix =
-      seq.prefix + "_" + CameraFolder(camera) + "_posed_";
   auto depth_path = [&](int i) {
     return seq.Depth(camera, frames[i].first, frames[i].second);
   };
-  const PosedPairSelection selection = SelectPosedPairsOfReadableViews(
-      static_cast<int>(frames.size()), [&](int i) {
-        cv::Mat depth = ReadDepthMetres(depth_path(i));
-        const PinholeCamera view_camera =
-            IntrinsicsCamera(*views.ks[i], depth.size());
-        return PosedView{view_camera,
-                         views.cam_from_world[i],
-                         std::move(depth),
-                         DepthKind::kPlanarZ};
-      });
-  auto frame_name = [&](int i) {
+  PosedSequence sequence;
+  sequence.num_views = static_cast<int>(frames.size());
+  sequence.load_view = [&](int i) {
+    cv::Mat depth = ReadDepthMetres(depth_path(i));
+    const PinholeCamera view_camera =
+        IntrinsicsCamera(*views.ks[i], depth.size());
+    return PosedView{view_camera,
+                     views.cam_from_world[i],
+                     std::move(depth),
+                     DepthKind::kPlanarZ};
+  };
+  sequence.view_name = [&](int i) {
     return Number(frames[i].first, frames[i].second);
   };
-  for (const ScoredPair& pair : selection.pairs) {
-    const std::string key_ab =
-        MakeSampleKey(camera_prefix + frame_name(pair.frame0) + "_" +
-                      frame_name(pair.frame1));
-    const std::string key_ba =
-        MakeSampleKey(camera_prefix + frame_name(pair.frame1) + "_" +
-                      frame_name(pair.frame0));
-    for (const bool forward : {true, false}) {
-      const int i0 = forward ? pair.frame0 : pair.frame1;
-      const int i1 = forward ? pair.frame1 : pair.frame0;
-      Vkitti2Entry e = seq.Entry(PairKind::kPosed, TaskKind::kPosed);
-      e.camera0 = e.camera1 = camera;
-      e.frame0 = frames[i0].first;
-      e.frame1 = frames[i1].first;
-      e.image0 = seq.Rgb(camera, frames[i0].first, frames[i0].second);
-      e.image1 = seq.Rgb(camera, frames[i1].first, frames[i1].second);
-      e.depth = depth_path(i0);
-      e.depth1 = depth_path(i1);
-      e.cam1_from_cam0 =
-          views.cam_from_world[i1] * views.cam_from_world[i0].Inverse();
-      e.covisibility = pair.covisibility;
-      e.planned.key = forward ? key_ab : key_ba;
-      e.reverse_key = forward ? key_ba : key_ab;
-      e.planned.source_paths = {seq.Relative(e.image0),
-                                seq.Relative(e.image1),
-                                seq.Relative(e.depth),
-                                seq.Relative(e.depth1),
-                                seq.Relative(seq.extrinsic_path),
-                                seq.Relative(seq.intrinsics->path)};
-      entries.push_back(std::move(e));
-    }
-  }
-  AppendPlanningRejects(
-      entries,
-      DroppedViewRejects(selection,
-                         seq.Entry(PairKind::kPosed, TaskKind::kPosed).planned,
-                         seq.root,
-                         camera_prefix,
-                         static_cast<int>(frames.size()),
-                         frame_name));
+  sequence.key_prefix = seq.prefix + "_" + CameraFolder(camera) + "_posed_";
+  sequence.root = seq.root;
+  sequence.reject_base = seq.Entry(PairKind::kPosed, TaskKind::kPosed).planned;
+  AppendPosedPairEntries(
+      sequence,
+      [&](int i0, int i1) {
+        Vkitti2Entry e = seq.Entry(PairKind::kPosed, TaskKind::kPosed);
+        e.camera0 = e.camera1 = camera;
+        e.frame0 = frames[i0].first;
+        e.frame1 = frames[i1].first;
+        e.image0 = seq.Rgb(camera, frames[i0].first, frames[i0].second);
+        e.image1 = seq.Rgb(camera, frames[i1].first, frames[i1].second);
+        e.depth = depth_path(i0);
+        e.depth1 = depth_path(i1);
+        e.cam1_from_cam0 =
+            views.cam_from_world[i1] * views.cam_from_world[i0].Inverse();
+        e.planned.source_paths = {seq.Relative(e.image0),
+                                  seq.Relative(e.image1),
+                                  seq.Relative(e.depth),
+                                  seq.Relative(e.depth1),
+                                  seq.Relative(seq.extrinsic_path),
+                                  seq.Relative(seq.intrinsics->path)};
+        return e;
+      },
+      entries);
 }
 
 // Posed pairs of each camera: depth + extrinsic.txt + intrinsic.txt, chosen
@@ -542,9 +530,6 @@ class Vkitti2 final : public EntryReader<Vkitti2Entry> {
                        "rain",
                        "sunset"},
             .cameras = {"Camera_0", "Camera_1"},
-            .cameras_by_name = false,
-            .exclusion_file = false,
-            .split_file = false,
             .options = {},
             .synth = &SynthVkitti2,
         }) {}
@@ -609,14 +594,10 @@ std::vector<Vkitti2Entry> Vkitti2::Enumerate(
 }
 
 nlohmann::json Vkitti2::ByteOptions(const ReaderOptions& options) const {
-  nlohmann::json tasks = nlohmann::json::array();
-  for (const TaskKind kind : spec().tasks) {
-    if (options.WantsTask(kind)) tasks.push_back(TaskKindName(kind));
-  }
   // split and camera as given ("" = all); the limit is recorded with the
   // plan's selection options (ReaderIdentityJson), not here.
   return {
-      {"tasks", tasks},
+      {"tasks", SelectedTaskNames(spec(), options)},
       {"split", options.split},
       {"pass", Variation(options)},
       {"camera", options.camera},
@@ -632,26 +613,14 @@ void ConvertPosed(const Vkitti2Entry& entry,
   const cv::Mat depth1 = ReadDepthMetres(entry.depth1);
   CheckSameSize(parts.image0.size, depth0.size(), entry.depth.string());
   CheckSameSize(parts.image1.size, depth1.size(), entry.depth1.string());
-  DepthToFlowOptions flow_options;
-  flow_options.occlusion_threshold = kPosedOcclusionThreshold;
-  parts.flow = DepthPoseToFlow(IntrinsicsCamera(k0, depth0.size()),
-                               depth0,
-                               IntrinsicsCamera(k1, depth1.size()),
-                               entry.cam1_from_cam0,
-                               DepthKind::kPlanarZ,
-                               depth1,
-                               flow_options)
-                   .flow;
-  parts.valid_rule = kValidRulePosed;
+  const PosedPairCameras cameras{IntrinsicsCamera(k0, depth0.size()),
+                                 IntrinsicsCamera(k1, depth1.size()),
+                                 entry.cam1_from_cam0};
+  ReprojectPosedPair(cameras, depth0, depth1, kPosedRule, parts);
   nlohmann::json& meta = parts.meta;
-  meta["T_10"] = PoseMatrixJson(entry.cam1_from_cam0);
-  meta["depth_unit"] = "cm";
-  meta["pose_unit"] = "m";
-  meta["depth_kind"] = "planar_z";
   meta["pose_convention"] = "extrinsic.txt world-to-camera, OpenCV axes";
   meta["pose_convention_confirmed"] = false;
   meta["covisibility"] = entry.covisibility;
-  meta["occlusion_threshold"] = kPosedOcclusionThreshold;
   meta["moving_objects"] = "not modelled (vehicles move)";
 }
 
