@@ -100,14 +100,17 @@ const DynamicReplicaFrame* FindFrame(
   return it != list.end() && it->frame == frame ? &*it : nullptr;
 }
 
+// "WxH", as errors name sizes.
+std::string SizeText(const cv::Size& size) {
+  return std::to_string(size.width) + "x" + std::to_string(size.height);
+}
+
 cv::Mat ReadDepth(const fs::path& path, double scale, const cv::Size& size) {
   cv::Mat depth = ReadDynamicReplicaDepthPng(path);
   if (depth.size() != size) {
     throw FileError(path,
-                    "depth is " + std::to_string(depth.cols) + "x" +
-                        std::to_string(depth.rows) + " but image.size says " +
-                        std::to_string(size.width) + "x" +
-                        std::to_string(size.height));
+                    "depth is " + SizeText(depth.size()) +
+                        " but image.size says " + SizeText(size));
   }
   cv::Mat out;
   depth.convertTo(out, CV_64F, scale);
@@ -136,10 +139,8 @@ cv::Mat ReadFlowMaskValid(const fs::path& path, const cv::Size& size) {
   }
   if (mask.size() != size) {
     throw FileError(path,
-                    "flow mask is " + std::to_string(mask.cols) + "x" +
-                        std::to_string(mask.rows) + " but the flow is " +
-                        std::to_string(size.width) + "x" +
-                        std::to_string(size.height));
+                    "flow mask is " + SizeText(mask.size()) +
+                        " but the flow is " + SizeText(size));
   }
   cv::Mat valid;
   cv::compare(mask, 0, valid, cv::CMP_NE);  // 255 where != 0
@@ -535,6 +536,34 @@ nlohmann::json DynamicReplica::ByteOptions(const ReaderOptions& options) const {
   };
 }
 
+SampleParts DynamicReplica::Convert(const DynamicReplicaEntry& entry) const {
+  SampleParts parts = ReadImagePair(entry.image0, entry.image1);
+  if (entry.kind == PairKind::kFlow) {
+    ConvertFlow(entry, parts);
+  } else if (entry.kind == PairKind::kPosed) {
+    ConvertPosed(entry, parts);
+  } else {
+    ConvertStereo(entry, parts);
+  }
+  if (parts.image0.size != entry.size0 || parts.image1.size != entry.size1) {
+    // source_paths start with the two images, relative to the root.
+    throw SampleError(entry.planned.source_paths.at(0) + " / " +
+                      entry.planned.source_paths.at(1) +
+                      ": an image does not have its record's image.size");
+  }
+  parts.split = entry.split;
+  parts.reverse_key = entry.reverse_key;
+  nlohmann::json& meta = parts.meta;
+  meta["camera"] = entry.camera;
+  meta["sequence"] = entry.sequence;
+  if (entry.has_cameras) {
+    meta["camera_model"] = "pinhole";
+    meta["K0"] = Intrinsics(entry.camera0);
+    meta["K1"] = Intrinsics(entry.camera1);
+  }
+  return parts;
+}
+
 std::vector<DynamicReplicaEntry> DynamicReplica::Enumerate(
     const ReaderOptions& options) const {
   const fs::path& root = options.root;
@@ -567,36 +596,6 @@ std::vector<DynamicReplicaEntry> DynamicReplica::Enumerate(
                     "with depth and viewpoint)");
   }
   return entries;
-}
-
-SampleParts DynamicReplica::Convert(const DynamicReplicaEntry& entry) const {
-  SampleParts parts;
-  parts.image0 = ReadSampleImage(entry.image0);
-  parts.image1 = ReadSampleImage(entry.image1);
-  if (entry.kind == PairKind::kFlow) {
-    ConvertFlow(entry, parts);
-  } else if (entry.kind == PairKind::kPosed) {
-    ConvertPosed(entry, parts);
-  } else {
-    ConvertStereo(entry, parts);
-  }
-  if (parts.image0.size != entry.size0 || parts.image1.size != entry.size1) {
-    // source_paths start with the two images, relative to the root.
-    throw SampleError(entry.planned.source_paths.at(0) + " / " +
-                      entry.planned.source_paths.at(1) +
-                      ": an image does not have its record's image.size");
-  }
-  parts.split = entry.split;
-  parts.reverse_key = entry.reverse_key;
-  nlohmann::json& meta = parts.meta;
-  meta["camera"] = entry.camera;
-  meta["sequence"] = entry.sequence;
-  if (entry.has_cameras) {
-    meta["camera_model"] = "pinhole";
-    meta["K0"] = Intrinsics(entry.camera0);
-    meta["K1"] = Intrinsics(entry.camera1);
-  }
-  return parts;
 }
 
 }  // namespace

@@ -735,9 +735,7 @@ std::vector<KubricEntry> Kubric::Enumerate(const ReaderOptions& options) const {
 }
 
 SampleParts Kubric::Convert(const KubricEntry& entry) const {
-  SampleParts parts;
-  parts.image0 = ReadSampleImage(entry.image0);
-  parts.image1 = ReadSampleImage(entry.image1);
+  SampleParts parts = ReadImagePair(entry.image0, entry.image1);
   // Before the depth maps are read against img0's size, so that a frame of
   // another size is named as such.
   CheckSameSize(

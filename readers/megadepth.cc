@@ -103,9 +103,7 @@ struct MegaDepthEntry {
 };
 
 SampleParts ConvertMegaDepthEntry(const MegaDepthEntry& entry) {
-  SampleParts parts;
-  parts.image0 = ReadSampleImage(entry.image0);
-  parts.image1 = ReadSampleImage(entry.image1);
+  SampleParts parts = ReadImagePair(entry.image0, entry.image1);
   const cv::Mat depth0 = ReadMegaDepthDepth(entry.depth0);
   const cv::Mat depth1 = ReadMegaDepthDepth(entry.depth1);
   const std::string& key = entry.planned.key;

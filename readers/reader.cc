@@ -616,6 +616,13 @@ Sample AssembleSample(const PlannedSample& planned, SampleParts parts) {
   return sample;
 }
 
+SampleParts ReadImagePair(const fs::path& image0, const fs::path& image1) {
+  SampleParts parts;
+  parts.image0 = ReadSampleImage(image0);
+  parts.image1 = ReadSampleImage(image1);
+  return parts;
+}
+
 nlohmann::json SelectedTaskNames(const ReaderSpec& spec,
                                  const ReaderOptions& options) {
   nlohmann::json tasks = nlohmann::json::array();

@@ -445,6 +445,11 @@ struct SampleParts {
   bool same_size_images = true;
 };
 
+// Parts holding the two images of a pair as ReadSampleImage reads them: the
+// first step of a reader's Convert.
+SampleParts ReadImagePair(const std::filesystem::path& image0,
+                          const std::filesystem::path& image1);
+
 // The sample of `planned` from `parts`: img0 (and img1 when
 // parts.same_size_images) checked against the flow's size (SampleError),
 // the flow finalised (FinalizeFlowField) unless parts.flow_final, the base

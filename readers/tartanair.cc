@@ -593,9 +593,7 @@ class TartanAir final : public EntryReader<TartanAirEntry> {
 };
 
 SampleParts TartanAir::Convert(const TartanAirEntry& entry) const {
-  SampleParts parts;
-  parts.image0 = ReadSampleImage(entry.image0);
-  parts.image1 = ReadSampleImage(entry.image1);
+  SampleParts parts = ReadImagePair(entry.image0, entry.image1);
   if (entry.kind == PairKind::kFlow) {
     ReadFlowParts(entry, parts);
   } else if (entry.kind == PairKind::kPosed) {

@@ -655,9 +655,7 @@ void ConvertStereo(const Vkitti2Entry& entry,
 }
 
 SampleParts Vkitti2::Convert(const Vkitti2Entry& entry) const {
-  SampleParts parts;
-  parts.image0 = ReadSampleImage(entry.image0);
-  parts.image1 = ReadSampleImage(entry.image1);
+  SampleParts parts = ReadImagePair(entry.image0, entry.image1);
   const IntrinsicsTable& table = *entry.intrinsics;
   const bool stereo = entry.kind == PairKind::kLeftToRight ||
                       entry.kind == PairKind::kRightToLeft;
