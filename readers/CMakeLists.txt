@@ -33,6 +33,8 @@ endforeach()
 # Hypersim's trajectories and pair selection, beside its reader.
 target_sources(panconvert_readers PRIVATE
   hypersim_trajectories.h hypersim_trajectories.cc)
+# Kubric's metadata.json camera, beside its reader.
+target_sources(panconvert_readers PRIVATE kubric_camera.h kubric_camera.cc)
 # The SceneFlow layout shared by its two readers.
 target_sources(panconvert_readers PRIVATE sceneflow_layout.h sceneflow_layout.cc)
 

@@ -8,6 +8,7 @@
 #include "formats/image.h"
 #include "formats/json_metadata.h"
 #include "formats/png16.h"
+#include "readers/kubric_camera.h"
 #include "readers/posed_conversion.h"
 #include "synth/kubric.h"
 
@@ -75,12 +76,6 @@ constexpr PosedFlowRule kPosedRule{DepthKind::kRayDistance,
 
 enum class FlowUnit { kPixels, kNormalized };
 enum class PairKind { kForward, kBackward, kPosed };
-
-struct KubricCamera {
-  double focal_length = 0.0;            // mm
-  double sensor_width = 0.0;            // mm
-  std::vector<Rigid3d> cam_from_world;  // OpenCV axes, one per frame
-};
 
 struct KubricEntry {
   PlannedSample planned;
@@ -209,96 +204,6 @@ FlowUnit DecideFlowUnit(const std::map<std::string, KubricRange>& ranges,
                       "of 2021-09-06 .. 2022-02-16) and 4 (pixels) the flow "
                       "unit cannot be told from the ranges; say it with "
                       "--pass pixels or --pass normalized");
-}
-
-// metadata.json "camera": focal_length, sensor_width, positions (N x 3) and
-// quaternions (N x 4, w x y z): c2w in Blender camera axes (x right, y up,
-// looking along -z; kubric/core/cameras.py, kubric/core/objects.py).
-KubricCamera ReadKubricCamera(const fs::path& path) {
-  std::ifstream in = OpenTextFile(path);
-  json doc;
-  try {
-    doc = json::parse(in);
-  } catch (const json::exception& e) {
-    throw FileError(path, std::string("not valid JSON: ") + e.what());
-  }
-  if (!doc.is_object() || !doc.contains("camera") ||
-      !doc["camera"].is_object()) {
-    throw FileError(path, "has no \"camera\" object (Kubric metadata.json)");
-  }
-  const json& camera = doc["camera"];
-  auto number = [&](const char* key) {
-    if (!camera.contains(key) || !camera[key].is_number()) {
-      throw FileError(path, std::string("camera.") + key + " is not a number");
-    }
-    const double value = camera[key].get<double>();
-    if (!std::isfinite(value) || value <= 0.0) {
-      throw FileError(path, std::string("camera.") + key + " must be > 0");
-    }
-    return value;
-  };
-  KubricCamera out;
-  out.focal_length = number("focal_length");
-  out.sensor_width = number("sensor_width");
-  const json& positions = camera.value("positions", json());
-  const json& quaternions = camera.value("quaternions", json());
-  if (!positions.is_array() || !quaternions.is_array() ||
-      positions.size() != quaternions.size()) {
-    throw FileError(path,
-                    "camera.positions and camera.quaternions must be arrays "
-                    "of the same length");
-  }
-  for (size_t i = 0; i < positions.size(); ++i) {
-    const json& p = positions[i];
-    const json& q = quaternions[i];
-    if (!p.is_array() || p.size() != 3 || !q.is_array() || q.size() != 4) {
-      throw FileError(path,
-                      "camera pose " + std::to_string(i) +
-                          ": position needs 3 and quaternion 4 numbers");
-    }
-    Vector3d position;
-    Vector4d coefficients;
-    for (int k = 0; k < 3; ++k) {
-      if (!p[k].is_number()) throw FileError(path, "position not a number");
-      position[k] = p[k].get<double>();
-    }
-    for (int k = 0; k < 4; ++k) {
-      if (!q[k].is_number()) throw FileError(path, "quaternion not a number");
-      coefficients[k] = q[k].get<double>();
-    }
-    if (!position.allFinite()) {
-      throw FileError(
-          path, "camera position " + std::to_string(i) + " is not finite");
-    }
-    Rigid3d world_from_blender;
-    try {
-      world_from_blender.rotation =
-          QuaternionFromCoefficients(coefficients, QuaternionOrder::kWXYZ)
-              .toRotationMatrix();
-    } catch (const std::invalid_argument& e) {
-      throw FileError(
-          path, "camera quaternion " + std::to_string(i) + ": " + e.what());
-    }
-    world_from_blender.translation = position;
-    out.cam_from_world.push_back(CamFromWorldFromNative(
-        world_from_blender, PoseDirection::kWorldFromCam, CameraAxes::kOpenGL));
-  }
-  return out;
-}
-
-// fx = fy = focal_length / sensor_width * W (the sensor height follows the
-// aspect ratio), principal point at the image centre: Kubric's pixel centres
-// are at (i + 0.5) / W of the unit image (cameras.py z_to_depth), i.e.
-// cx = (W - 1) / 2 in the integer-centre convention of DESIGN.md §2.
-PinholeCamera PixelCamera(const KubricCamera& camera, const cv::Size& size) {
-  PinholeCamera pinhole;
-  pinhole.width = size.width;
-  pinhole.height = size.height;
-  pinhole.fx = pinhole.fy =
-      camera.focal_length / camera.sensor_width * size.width;
-  pinhole.cx = (size.width - 1) / 2.0;
-  pinhole.cy = (size.height - 1) / 2.0;
-  return pinhole;
 }
 
 // depth_NNNNN.tiff as float32 distance; the background (>= 1e9) and

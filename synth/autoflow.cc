@@ -20,27 +20,24 @@ void SynthAutoFlow(const SynthOptions& options) {
   // reader takes the size from the files.
   constexpr int kWidth = 576;
   constexpr int kHeight = 448;
-  const Scene scene = MakeSynthScene(options.seed);
-  const int pairs = options.sequences * options.frames;
   std::string val_text;
-  SynthFrames frames_written(options, static_cast<uint64_t>(pairs));
-  for (int i = 0; i < pairs; ++i) {
-    // AutoFlow's flow is dense (rendered layers).
-    const RenderedFlowPair pair =
-        RenderFlowPair(scene, options.seed, i, kWidth, kHeight, 500.0);
+  // AutoFlow's flow is dense (rendered layers).
+  auto write = [&](int i, const RenderedFlowPair& pair) {
     char part[32], name[48];
     std::snprintf(part, sizeof(part), "static_40k_png_%d_of_4", i % 2 + 1);
     std::snprintf(name, sizeof(name), "table_%d_batch_%d", i / 4, i + 1);
     const fs::path dir = options.out / part / name;
     std::error_code error;
     fs::create_directories(dir, error);
-    if (error) throw FileError(dir, "cannot create folder: " + error.message());
+    if (error) {
+      throw FileError(dir, "cannot create folder: " + error.message());
+    }
     WriteFileBytes(dir / "im0.png", EncodePng(pair.image0));
     WriteFileBytes(dir / "im1.png", EncodePng(pair.image1));
     WriteFlo(dir / "forward.flo", pair.flow);
     if (i % 3 == 2) val_text += std::string(name) + "\n";
-    frames_written.Written();
-  }
+  };
+  RenderFlowPairs(options, kWidth, kHeight, 500.0, write);
   if (val_text.empty()) val_text = "table_0_batch_0\n";  // a name not shipped
   WriteFileBytes(options.out / "AutoFlow_val.txt", AsBytes(val_text));
 }

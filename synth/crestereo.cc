@@ -46,27 +46,12 @@ std::string SynthPrefix(uint64_t seed, int index) {
 // lies in front of the other camera gets a value; 0 only where none exists.
 cv::Mat QuantisedDisparity(const StereoResult& stereo,
                            StereoReference reference) {
-  const cv::Mat& flow = stereo.correspondence.flow;
-  const cv::Mat& status = stereo.correspondence.status;
-  cv::Mat raw(flow.size(), CV_16UC1, cv::Scalar(0));
-  for (int y = 0; y < flow.rows; ++y) {
-    for (int x = 0; x < flow.cols; ++x) {
-      const auto s =
-          static_cast<CorrespondenceStatus>(status.at<uint8_t>(y, x));
-      if (s != CorrespondenceStatus::kValid &&
-          s != CorrespondenceStatus::kOutOfView &&
-          s != CorrespondenceStatus::kOccluded) {
-        continue;
-      }
-      const double u = flow.at<cv::Vec2d>(y, x)[0];
-      const double d = reference == StereoReference::kLeft ? -u : u;
-      const double code = std::round(d * 32.0);
-      if (code >= 1.0 && code <= 65535.0) {
-        raw.at<uint16_t>(y, x) = static_cast<uint16_t>(code);
-      }
-    }
-  }
-  return raw;
+  return QuantisedDisparityCodes(
+      stereo, reference, 32.0, [](CorrespondenceStatus s) {
+        return s == CorrespondenceStatus::kValid ||
+               s == CorrespondenceStatus::kOutOfView ||
+               s == CorrespondenceStatus::kOccluded;
+      });
 }
 
 }  // namespace

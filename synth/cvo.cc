@@ -230,19 +230,12 @@ void SynthCvo(const SynthOptions& options) {
 }
 
 PinholeCamera CvoSynthCamera() {
-  PinholeCamera camera;
-  camera.width = kCvoSynthSize;
-  camera.height = kCvoSynthSize;
-  camera.fx = camera.fy = 140.0;
-  camera.cx = camera.cy = (kCvoSynthSize - 1) / 2.0;
-  return camera;
+  const double centre = (kCvoSynthSize - 1) / 2.0;
+  return SynthPinhole(kCvoSynthSize, kCvoSynthSize, 140.0, centre, centre);
 }
 
 SynthTrajectoryOptions CvoSynthMotion() {
-  SynthTrajectoryOptions motion;
-  motion.step = 0.06;
-  motion.turn_degrees = 1.0;
-  return motion;
+  return {.step = 0.06, .turn_degrees = 1.0};
 }
 
 int CvoSynthSequence(const std::string& split, int index) {

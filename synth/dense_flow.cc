@@ -55,4 +55,19 @@ RenderedFlowPair RenderFlowPair(const Scene& scene,
   return pair;
 }
 
+void RenderFlowPairs(
+    const SynthOptions& options,
+    int width,
+    int height,
+    double focal_px,
+    const std::function<void(int index, const RenderedFlowPair& pair)>& write) {
+  const Scene scene = MakeSynthScene(options.seed);
+  const int pairs = options.sequences * options.frames;
+  SynthFrames frames_written(options, static_cast<uint64_t>(pairs));
+  for (int i = 0; i < pairs; ++i) {
+    write(i, RenderFlowPair(scene, options.seed, i, width, height, focal_px));
+    frames_written.Written();
+  }
+}
+
 }  // namespace panconvert

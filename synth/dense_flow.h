@@ -7,9 +7,11 @@
 // pixels included).
 
 #include "core/types.h"
+#include "synth/generator.h"
 #include "synth/ray_caster.h"
 
 #include <cstdint>
+#include <functional>
 
 namespace panconvert {
 
@@ -33,5 +35,15 @@ RenderedFlowPair RenderFlowPair(const Scene& scene,
                                 int width,
                                 int height,
                                 double focal_px);
+
+// Pairs 0 .. options.sequences x options.frames - 1 of
+// MakeSynthScene(options.seed), rendered in order (RenderFlowPair) and each
+// handed to `write`, then counted as a written frame (SynthFrames).
+void RenderFlowPairs(
+    const SynthOptions& options,
+    int width,
+    int height,
+    double focal_px,
+    const std::function<void(int index, const RenderedFlowPair& pair)>& write);
 
 }  // namespace panconvert

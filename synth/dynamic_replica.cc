@@ -193,10 +193,7 @@ void SynthDynamicReplica(const SynthOptions& options) {
         options.seed, s, options.frames, DynamicReplicaSynthMotion());
     std::map<std::string, std::vector<RayCastCamera>> cameras;
     for (int f = 0; f < options.frames; ++f) {
-      StereoRig rig;
-      rig.camera = camera;
-      rig.left_from_world = poses[f];
-      rig.baseline = kSynthBaseline;
+      const StereoRig rig = SynthStereoRig(camera, poses[f], kSynthBaseline);
       cameras["left"].push_back(rig.Left());
       cameras["right"].push_back(rig.Right());
     }

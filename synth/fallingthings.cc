@@ -99,9 +99,7 @@ void SynthFallingThings(const SynthOptions& options) {
   SynthTrajectoryOptions motion;
   motion.distance_scale = 0.75;
   const std::string settings = CameraSettingsJson();
-  SynthFrames frames_written(options,
-                             static_cast<uint64_t>(options.sequences) *
-                                 static_cast<uint64_t>(options.frames));
+  SynthFrames frames_written = SynthSequenceFrames(options);
   for (int s = 0; s < options.sequences; ++s) {
     // Even sequences go to mixed/, odd ones to single/<object>/.
     const fs::path folder =

@@ -26,14 +26,9 @@ void SynthFlyingChairs(const SynthOptions& options) {
   fs::create_directories(data, error);
   if (error) throw FileError(data, "cannot create folder: " + error.message());
 
-  const Scene scene = MakeSynthScene(options.seed);
-  const int pairs = options.sequences * options.frames;
   std::string split_text;
-  SynthFrames frames_written(options, static_cast<uint64_t>(pairs));
-  for (int i = 0; i < pairs; ++i) {
-    // FlyingChairs ships no intrinsics; any pinhole of the native size works.
-    const RenderedFlowPair pair =
-        RenderFlowPair(scene, options.seed, i, kWidth, kHeight, 480.0);
+  // FlyingChairs ships no intrinsics; any pinhole of the native size works.
+  auto write = [&](int i, const RenderedFlowPair& pair) {
     char number[16];
     std::snprintf(number, sizeof(number), "%05d", i + 1);
     const std::string base = (data / number).string();
@@ -43,8 +38,8 @@ void SynthFlyingChairs(const SynthOptions& options) {
     // Every third pair is validation, as a small stand-in for the 640 / 22872
     // of the authors' file.
     split_text += (i % 3 == 2) ? "2\n" : "1\n";
-    frames_written.Written();
-  }
+  };
+  RenderFlowPairs(options, kWidth, kHeight, 480.0, write);
   WriteFileBytes(options.out / "FlyingChairs_train_val.txt",
                  AsBytes(split_text));
 }

@@ -75,10 +75,7 @@ Matrix4d SynthProj(const Matrix3d& cam_from_uv) {
 }
 
 SynthTrajectoryOptions SynthMotion() {
-  SynthTrajectoryOptions motion;
-  motion.step = 0.25;
-  motion.turn_degrees = 2.5;
-  return motion;
+  return {.step = 0.25, .turn_degrees = 2.5};
 }
 
 std::string Exact(double value) {
@@ -233,9 +230,7 @@ void SynthHypersim(const SynthOptions& options) {
   std::string split_csv =
       "scene_name,camera_name,frame_id,included_in_public_release,"
       "exclude_reason,split_partition_name\n";
-  SynthFrames frames_written(options,
-                             static_cast<uint64_t>(options.sequences) *
-                                 static_cast<uint64_t>(options.frames));
+  SynthFrames frames_written = SynthSequenceFrames(options);
   for (int s = 0; s < options.sequences; ++s) {
     char name[32];
     std::snprintf(name, sizeof(name), "ai_001_%03d", s + 1);

@@ -99,22 +99,11 @@ FlowField KittiFlowGroundTruth(const CorrespondenceResult& result,
 // round(256 d) of the left disparity, 0 where KITTI has no ground truth.
 cv::Mat KittiDisparityGroundTruth(const StereoResult& stereo,
                                   bool with_occluded) {
-  const cv::Mat& flow = stereo.correspondence.flow;
-  const cv::Mat& status = stereo.correspondence.status;
-  cv::Mat raw(flow.size(), CV_16UC1, cv::Scalar(0));
-  for (int y = 0; y < flow.rows; ++y) {
-    for (int x = 0; x < flow.cols; ++x) {
-      const bool ok = IsStatus(status, y, x, CorrespondenceStatus::kValid) ||
-                      (with_occluded &&
-                       IsStatus(status, y, x, CorrespondenceStatus::kOccluded));
-      if (!ok) continue;
-      const double code = std::round(-flow.at<cv::Vec2d>(y, x)[0] * 256.0);
-      if (code >= 1.0 && code <= 65535.0) {
-        raw.at<uint16_t>(y, x) = static_cast<uint16_t>(code);
-      }
-    }
-  }
-  return raw;
+  return QuantisedDisparityCodes(
+      stereo, StereoReference::kLeft, 256.0, [&](CorrespondenceStatus s) {
+        return s == CorrespondenceStatus::kValid ||
+               (with_occluded && s == CorrespondenceStatus::kOccluded);
+      });
 }
 
 // The synth rig's calibration file: P = K [I | t] for the grey cameras 0/1

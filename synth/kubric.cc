@@ -277,13 +277,14 @@ void WriteVideo(const SynthOptions& options,
 
 void SynthKubric(const SynthOptions& options) {
   const Scene scene = MakeSynthScene(options.seed);
-  PinholeCamera pinhole;
-  pinhole.width = pinhole.height = kSynthSize;
-  pinhole.fx = pinhole.fy = kSynthFocalMm / kSynthSensorMm * kSynthSize;
-  pinhole.cx = pinhole.cy = (kSynthSize - 1) / 2.0;
-  SynthFrames frames_written(options,
-                             static_cast<uint64_t>(options.sequences) *
-                                 static_cast<uint64_t>(options.frames));
+  const double centre = (kSynthSize - 1) / 2.0;
+  const PinholeCamera pinhole =
+      SynthPinhole(kSynthSize,
+                   kSynthSize,
+                   kSynthFocalMm / kSynthSensorMm * kSynthSize,
+                   centre,
+                   centre);
+  SynthFrames frames_written = SynthSequenceFrames(options);
   for (int s = 0; s < options.sequences; ++s) {
     WriteVideo(options, scene, pinhole, s, frames_written);
   }

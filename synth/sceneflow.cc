@@ -187,20 +187,14 @@ void WriteView(const Scene& scene,
 
 void SynthSceneFlow(const SynthLayout& layout, const SynthOptions& options) {
   const Scene scene = MakeSynthScene(options.seed);
-  PinholeCamera camera;
-  camera.width = kWidth;
-  camera.height = kHeight;
-  camera.fx = camera.fy = kFocalPx;
-  camera.cx = kCx;
-  camera.cy = kCy;
+  const PinholeCamera camera =
+      SynthPinhole(kWidth, kHeight, kFocalPx, kCx, kCy);
   SynthTrajectoryOptions trajectory;
   trajectory.distance_scale = kSynthDistanceScale;
   trajectory.step = kSynthStep;
   trajectory.turn_degrees = kSynthTurnDegrees;
   const fs::path& out = options.out;
-  SynthFrames frames_written(options,
-                             static_cast<uint64_t>(options.sequences) *
-                                 static_cast<uint64_t>(options.frames));
+  SynthFrames frames_written = SynthSequenceFrames(options);
   for (int s = 0; s < options.sequences; ++s) {
     const std::string scene_dir =
         layout.split_letter_sequence

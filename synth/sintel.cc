@@ -46,17 +46,10 @@ void SynthSintel(const SynthOptions& options) {
   }
   // Sintel's frames are 1024x436; its focal length varies per shot (about
   // 1120 px in many .cam files), which the flow reader does not rely on.
-  PinholeCamera camera;
-  camera.width = 1024;
-  camera.height = 436;
-  camera.fx = camera.fy = 1120.0;
-  camera.cx = 511.5;
-  camera.cy = 217.5;
+  const PinholeCamera camera = SynthPinhole(1024, 436, 1120.0, 511.5, 217.5);
   const Scene scene = MakeSynthScene(options.seed);
   const fs::path training = options.out / "training";
-  SynthFrames frames_written(options,
-                             static_cast<uint64_t>(options.sequences) *
-                                 static_cast<uint64_t>(options.frames));
+  SynthFrames frames_written = SynthSequenceFrames(options);
   for (int s = 0; s < options.sequences; ++s) {
     const std::string name = kScenes[s];
     for (const char* folder :

@@ -42,13 +42,7 @@ void CreateFolder(const fs::path& dir) {
 // The synth rig at image resolution (a small stand-in for Spring's 1920x1080;
 // the reader takes the intrinsics from intrinsics.txt).
 PinholeCamera SynthImageCamera() {
-  PinholeCamera camera;
-  camera.width = 160;
-  camera.height = 120;
-  camera.fx = camera.fy = 150.0;
-  camera.cx = 79.5;
-  camera.cy = 59.5;
-  return camera;
+  return SynthPinhole(160, 120, 150.0, 79.5, 59.5);
 }
 
 // The same camera sampled at twice the resolution: image position u
@@ -181,9 +175,7 @@ void SynthSpring(const SynthOptions& options) {
   image_rig.baseline = kBaseline;
   gt_rig.camera = GroundTruthCamera(image_camera);
   gt_rig.baseline = kBaseline;
-  SynthFrames frames_written(options,
-                             static_cast<uint64_t>(options.sequences) *
-                                 static_cast<uint64_t>(options.frames));
+  SynthFrames frames_written = SynthSequenceFrames(options);
   for (int s = 0; s < options.sequences; ++s) {
     const fs::path dir = options.out / "train" / Frame4(s + 1);
     const std::vector<Rigid3d> poses =

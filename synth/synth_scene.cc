@@ -127,4 +127,55 @@ cv::Mat HitDisparity(const StereoResult& stereo,
   return disparity;
 }
 
+cv::Mat QuantisedDisparityCodes(
+    const StereoResult& stereo,
+    StereoReference reference,
+    double scale,
+    const std::function<bool(CorrespondenceStatus)>& keep) {
+  const cv::Mat& flow = stereo.correspondence.flow;
+  const cv::Mat& status = stereo.correspondence.status;
+  cv::Mat raw(flow.size(), CV_16UC1, cv::Scalar(0));
+  for (int y = 0; y < flow.rows; ++y) {
+    for (int x = 0; x < flow.cols; ++x) {
+      if (!keep(static_cast<CorrespondenceStatus>(status.at<uint8_t>(y, x)))) {
+        continue;
+      }
+      const double u = flow.at<cv::Vec2d>(y, x)[0];
+      const double d = reference == StereoReference::kLeft ? -u : u;
+      const double code = std::round(d * scale);
+      if (code >= 1.0 && code <= 65535.0) {
+        raw.at<uint16_t>(y, x) = static_cast<uint16_t>(code);
+      }
+    }
+  }
+  return raw;
+}
+
+SynthFrames SynthSequenceFrames(const SynthOptions& options) {
+  return SynthFrames(options,
+                     static_cast<uint64_t>(options.sequences) *
+                         static_cast<uint64_t>(options.frames));
+}
+
+PinholeCamera SynthPinhole(
+    int width, int height, double focal, double cx, double cy) {
+  PinholeCamera camera;
+  camera.width = width;
+  camera.height = height;
+  camera.fx = camera.fy = focal;
+  camera.cx = cx;
+  camera.cy = cy;
+  return camera;
+}
+
+StereoRig SynthStereoRig(const PinholeCamera& camera,
+                         const Rigid3d& left_from_world,
+                         double baseline) {
+  StereoRig rig;
+  rig.camera = camera;
+  rig.left_from_world = left_from_world;
+  rig.baseline = baseline;
+  return rig;
+}
+
 }  // namespace panconvert

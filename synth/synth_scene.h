@@ -9,10 +9,12 @@
 #include "core/disparity.h"
 #include "core/pose.h"
 #include "formats/binary_io.h"
+#include "synth/generator.h"
 #include "synth/ray_caster.h"
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <vector>
 
 namespace panconvert {
@@ -39,6 +41,31 @@ std::vector<Rigid3d> SynthTrajectory(
     int sequence,
     int frames,
     const SynthTrajectoryOptions& options = {});
+
+// The uint16 disparity codes of KITTI (scale 256) and CREStereo (scale 32):
+// round(scale d) of `reference`'s disparity (d = -u of the left view's flow
+// to the right, +u of the right view's) wherever `keep` accepts the pixel's
+// correspondence status and the code lies in [1, 65535]; 0 elsewhere.
+cv::Mat QuantisedDisparityCodes(
+    const StereoResult& stereo,
+    StereoReference reference,
+    double scale,
+    const std::function<bool(CorrespondenceStatus)>& keep);
+
+// Progress over every frame of every sequence (options.sequences x
+// options.frames): what most generators count.
+SynthFrames SynthSequenceFrames(const SynthOptions& options);
+
+// A pinhole of `width` x `height` with fx = fy = `focal`: the synthetic
+// cameras have square pixels.
+PinholeCamera SynthPinhole(
+    int width, int height, double focal, double cx, double cy);
+
+// The stereo rig of one frame: `camera` for both eyes, the left one at
+// `left_from_world`, the right one `baseline` to its right.
+StereoRig SynthStereoRig(const PinholeCamera& camera,
+                         const Rigid3d& left_from_world,
+                         double baseline);
 
 // JPEG with a fixed quality and no metadata (deterministic bytes for a given
 // libjpeg); `image` CV_8UC3 BGR.

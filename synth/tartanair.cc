@@ -140,15 +140,8 @@ void SynthTartanAir(const SynthOptions& options) {
     throw std::invalid_argument("synth tartanair needs at least 2 frames");
   }
   const Scene scene = MakeSynthScene(options.seed);
-  PinholeCamera camera;
-  camera.width = kWidth;
-  camera.height = kHeight;
-  camera.fx = camera.fy = kFocal;
-  camera.cx = kCx;
-  camera.cy = kCy;
-  SynthFrames frames_written(options,
-                             static_cast<uint64_t>(options.sequences) *
-                                 static_cast<uint64_t>(options.frames));
+  const PinholeCamera camera = SynthPinhole(kWidth, kHeight, kFocal, kCx, kCy);
+  SynthFrames frames_written = SynthSequenceFrames(options);
   for (int s = 0; s < options.sequences; ++s) {
     // Even sequences go to Easy/, odd ones to Hard/, so both splits exist.
     const fs::path dir = options.out / "raycastdemo" /
@@ -166,10 +159,7 @@ void SynthTartanAir(const SynthOptions& options) {
     std::string pose_left, pose_right;
     std::vector<RayCastCamera> lefts;
     for (int f = 0; f < options.frames; ++f) {
-      StereoRig rig;
-      rig.camera = camera;
-      rig.left_from_world = poses[f];
-      rig.baseline = kBaseline;
+      const StereoRig rig = SynthStereoRig(camera, poses[f], kBaseline);
       const RayCastCamera left = rig.Left();
       const RayCastCamera right = rig.Right();
       const RenderResult left_render = Render(scene, left);

@@ -147,10 +147,7 @@ void WriteSequence(const SynthOptions& options,
   std::vector<Vkitti2Intrinsics> intrinsic_rows;
   std::vector<Vkitti2Extrinsics> extrinsic_rows;
   for (int f = 0; f < options.frames; ++f) {
-    StereoRig rig;
-    rig.camera = camera;
-    rig.left_from_world = poses[f];
-    rig.baseline = kBaseline;
+    const StereoRig rig = SynthStereoRig(camera, poses[f], kBaseline);
     cameras[0].push_back(rig.Left());
     cameras[1].push_back(rig.Right());
     for (int k = 0; k < 2; ++k) {
@@ -197,9 +194,7 @@ void SynthVkitti2(const SynthOptions& options) {
                              .fy = kFocal,
                              .cx = kCx,
                              .cy = kCy};
-  SynthFrames frames_written(options,
-                             static_cast<uint64_t>(options.sequences) *
-                                 static_cast<uint64_t>(options.frames));
+  SynthFrames frames_written = SynthSequenceFrames(options);
   for (int s = 0; s < options.sequences; ++s) {
     WriteSequence(options, scene, camera, s, frames_written);
   }
