@@ -8,6 +8,8 @@
 #include "formats/image.h"
 #include "formats/json_metadata.h"
 #include "formats/png16.h"
+#include "readers/kubric_camera.h"
+#include "readers/posed_conversion.h"
 #include "synth/kubric.h"
 
 #include <opencv2/imgcodecs.hpp>
@@ -66,14 +68,14 @@ constexpr const char* kValidRulePosed =
     "or out of view, or the target distance disagrees by more than 1 % "
     "(occlusion); moving objects are NOT modelled (static scene assumed)";
 
+constexpr PosedFlowRule kPosedRule{DepthKind::kRayDistance,
+                                   kPosedOcclusionThreshold,
+                                   kValidRulePosed,
+                                   "scene units (m)",
+                                   "scene units (m)"};
+
 enum class FlowUnit { kPixels, kNormalized };
 enum class PairKind { kForward, kBackward, kPosed };
-
-struct KubricCamera {
-  double focal_length = 0.0;            // mm
-  double sensor_width = 0.0;            // mm
-  std::vector<Rigid3d> cam_from_world;  // OpenCV axes, one per frame
-};
 
 struct KubricEntry {
   PlannedSample planned;
@@ -204,96 +206,6 @@ FlowUnit DecideFlowUnit(const std::map<std::string, KubricRange>& ranges,
                       "--pass pixels or --pass normalized");
 }
 
-// metadata.json "camera": focal_length, sensor_width, positions (N x 3) and
-// quaternions (N x 4, w x y z): c2w in Blender camera axes (x right, y up,
-// looking along -z; kubric/core/cameras.py, kubric/core/objects.py).
-KubricCamera ReadKubricCamera(const fs::path& path) {
-  std::ifstream in = OpenTextFile(path);
-  json doc;
-  try {
-    doc = json::parse(in);
-  } catch (const json::exception& e) {
-    throw FileError(path, std::string("not valid JSON: ") + e.what());
-  }
-  if (!doc.is_object() || !doc.contains("camera") ||
-      !doc["camera"].is_object()) {
-    throw FileError(path, "has no \"camera\" object (Kubric metadata.json)");
-  }
-  const json& camera = doc["camera"];
-  auto number = [&](const char* key) {
-    if (!camera.contains(key) || !camera[key].is_number()) {
-      throw FileError(path, std::string("camera.") + key + " is not a number");
-    }
-    const double value = camera[key].get<double>();
-    if (!std::isfinite(value) || value <= 0.0) {
-      throw FileError(path, std::string("camera.") + key + " must be > 0");
-    }
-    return value;
-  };
-  KubricCamera out;
-  out.focal_length = number("focal_length");
-  out.sensor_width = number("sensor_width");
-  const json& positions = camera.value("positions", json());
-  const json& quaternions = camera.value("quaternions", json());
-  if (!positions.is_array() || !quaternions.is_array() ||
-      positions.size() != quaternions.size()) {
-    throw FileError(path,
-                    "camera.positions and camera.quaternions must be arrays "
-                    "of the same length");
-  }
-  for (size_t i = 0; i < positions.size(); ++i) {
-    const json& p = positions[i];
-    const json& q = quaternions[i];
-    if (!p.is_array() || p.size() != 3 || !q.is_array() || q.size() != 4) {
-      throw FileError(path,
-                      "camera pose " + std::to_string(i) +
-                          ": position needs 3 and quaternion 4 numbers");
-    }
-    Vector3d position;
-    Vector4d coefficients;
-    for (int k = 0; k < 3; ++k) {
-      if (!p[k].is_number()) throw FileError(path, "position not a number");
-      position[k] = p[k].get<double>();
-    }
-    for (int k = 0; k < 4; ++k) {
-      if (!q[k].is_number()) throw FileError(path, "quaternion not a number");
-      coefficients[k] = q[k].get<double>();
-    }
-    if (!position.allFinite()) {
-      throw FileError(
-          path, "camera position " + std::to_string(i) + " is not finite");
-    }
-    Rigid3d world_from_blender;
-    try {
-      world_from_blender.rotation =
-          QuaternionFromCoefficients(coefficients, QuaternionOrder::kWXYZ)
-              .toRotationMatrix();
-    } catch (const std::invalid_argument& e) {
-      throw FileError(
-          path, "camera quaternion " + std::to_string(i) + ": " + e.what());
-    }
-    world_from_blender.translation = position;
-    out.cam_from_world.push_back(CamFromWorldFromNative(
-        world_from_blender, PoseDirection::kWorldFromCam, CameraAxes::kOpenGL));
-  }
-  return out;
-}
-
-// fx = fy = focal_length / sensor_width * W (the sensor height follows the
-// aspect ratio), principal point at the image centre: Kubric's pixel centres
-// are at (i + 0.5) / W of the unit image (cameras.py z_to_depth), i.e.
-// cx = (W - 1) / 2 in the integer-centre convention of DESIGN.md §2.
-PinholeCamera PixelCamera(const KubricCamera& camera, const cv::Size& size) {
-  PinholeCamera pinhole;
-  pinhole.width = size.width;
-  pinhole.height = size.height;
-  pinhole.fx = pinhole.fy =
-      camera.focal_length / camera.sensor_width * size.width;
-  pinhole.cx = (size.width - 1) / 2.0;
-  pinhole.cy = (size.height - 1) / 2.0;
-  return pinhole;
-}
-
 // depth_NNNNN.tiff as float32 distance; the background (>= 1e9) and
 // non-finite values become NaN (no surface).
 cv::Mat ReadKubricDistance(const fs::path& path, const cv::Size& size) {
@@ -358,60 +270,45 @@ void AppendPosedEntries(const fs::path& root,
     }
   }
   const PinholeCamera camera = PixelCamera(kubric_camera, size);
-  const PosedPairSelection selection = SelectPosedPairsOfReadableViews(
-      static_cast<int>(posed.size()), [&](int i) {
-        return PosedView{
-            camera,
-            kubric_camera.cam_from_world[posed[i]],
-            ReadKubricDistance(DepthPath(video.dir, posed[i]), size),
-            DepthKind::kRayDistance};
-      });
-  const std::string prefix = std::string(kDataset) + "_" + video.name;
-  for (const ScoredPair& pair : selection.pairs) {
-    const int a = posed[pair.frame0];
-    const int b = posed[pair.frame1];
-    const std::string key_ab =
-        MakeSampleKey(prefix + "_posed_" + Frame(a) + "_" + Frame(b));
-    const std::string key_ba =
-        MakeSampleKey(prefix + "_posed_" + Frame(b) + "_" + Frame(a));
-    for (const bool forward : {true, false}) {
-      const int f0 = forward ? a : b;
-      const int f1 = forward ? b : a;
-      KubricEntry e;
-      e.kind = PairKind::kPosed;
-      e.image0 = RgbaPath(video.dir, f0);
-      e.image1 = RgbaPath(video.dir, f1);
-      e.depth0 = DepthPath(video.dir, f0);
-      e.depth1 = DepthPath(video.dir, f1);
-      e.camera = kubric_camera;
-      e.cam1_from_cam0 = kubric_camera.cam_from_world[f1] *
-                         kubric_camera.cam_from_world[f0].Inverse();
-      e.covisibility = pair.covisibility;
-      e.planned.key = forward ? key_ab : key_ba;
-      e.reverse_key = forward ? key_ba : key_ab;
-      e.planned.task = TaskKind::kPosed;
-      e.planned.source_paths = {RelativeToRoot(root, e.image0),
-                                RelativeToRoot(root, e.image1),
-                                RelativeToRoot(root, e.depth0),
-                                RelativeToRoot(root, e.depth1),
-                                RelativeToRoot(root, metadata)};
-      e.planned.group = video.name;
-      e.planned.estimated_bytes = EstimatedBytes(size);
-      entries.push_back(std::move(e));
-    }
-  }
-  PlannedSample base;
-  base.task = TaskKind::kPosed;
-  base.group = video.name;
-  base.estimated_bytes = EstimatedBytes(size);
-  AppendPlanningRejects(
-      entries,
-      DroppedViewRejects(selection,
-                         base,
-                         root,
-                         prefix + "_posed_",
-                         static_cast<int>(posed.size()),
-                         [&](int i) { return Frame(posed[i]); }));
+  PosedSequence sequence;
+  sequence.num_views = static_cast<int>(posed.size());
+  sequence.load_view = [&](int i) {
+    return PosedView{camera,
+                     kubric_camera.cam_from_world[posed[i]],
+                     ReadKubricDistance(DepthPath(video.dir, posed[i]), size),
+                     DepthKind::kRayDistance};
+  };
+  sequence.view_name = [&](int i) { return Frame(posed[i]); };
+  sequence.key_prefix = std::string(kDataset) + "_" + video.name + "_posed_";
+  sequence.root = root;
+  sequence.reject_base.task = TaskKind::kPosed;
+  sequence.reject_base.group = video.name;
+  sequence.reject_base.estimated_bytes = EstimatedBytes(size);
+  AppendPosedPairEntries(
+      sequence,
+      [&](int i0, int i1) {
+        const int f0 = posed[i0];
+        const int f1 = posed[i1];
+        KubricEntry e;
+        e.kind = PairKind::kPosed;
+        e.image0 = RgbaPath(video.dir, f0);
+        e.image1 = RgbaPath(video.dir, f1);
+        e.depth0 = DepthPath(video.dir, f0);
+        e.depth1 = DepthPath(video.dir, f1);
+        e.camera = kubric_camera;
+        e.cam1_from_cam0 = kubric_camera.cam_from_world[f1] *
+                           kubric_camera.cam_from_world[f0].Inverse();
+        e.planned.task = TaskKind::kPosed;
+        e.planned.source_paths = {RelativeToRoot(root, e.image0),
+                                  RelativeToRoot(root, e.image1),
+                                  RelativeToRoot(root, e.depth0),
+                                  RelativeToRoot(root, e.depth1),
+                                  RelativeToRoot(root, metadata)};
+        e.planned.group = video.name;
+        e.planned.estimated_bytes = EstimatedBytes(size);
+        return e;
+      },
+      entries);
 }
 
 // The files every sample of a video shares, read once: an unreadable one
@@ -645,24 +542,13 @@ void ConvertPosed(const KubricEntry& entry,
   const PinholeCamera camera = PixelCamera(*entry.camera, size);
   const cv::Mat depth0 = ReadKubricDistance(entry.depth0, size);
   const cv::Mat depth1 = ReadKubricDistance(entry.depth1, size);
-  DepthToFlowOptions flow_options;
-  flow_options.occlusion_threshold = kPosedOcclusionThreshold;
-  parts.flow = DepthPoseToFlow(camera,
-                               depth0,
-                               camera,
-                               entry.cam1_from_cam0,
-                               DepthKind::kRayDistance,
-                               depth1,
-                               flow_options)
-                   .flow;
-  parts.valid_rule = kValidRulePosed;
+  ReprojectPosedPair({camera, camera, entry.cam1_from_cam0},
+                     depth0,
+                     depth1,
+                     kPosedRule,
+                     parts);
   json& meta = parts.meta;
-  meta["T_10"] = PoseMatrixJson(entry.cam1_from_cam0);
-  meta["depth_kind"] = "ray_distance";
-  meta["depth_unit"] = "scene units (m)";
-  meta["pose_unit"] = "scene units (m)";
   meta["covisibility"] = entry.covisibility;
-  meta["occlusion_threshold"] = kPosedOcclusionThreshold;
   meta["dynamic_objects"] = "not masked";
 }
 
@@ -698,9 +584,6 @@ class Kubric final : public EntryReader<KubricEntry> {
             .splits = {},
             .passes = {kPassAuto, kPassPixels, kPassNormalized},
             .cameras = {},
-            .cameras_by_name = false,
-            .exclusion_file = false,
-            .split_file = false,
             .options = {},
             .synth = &SynthKubric,
         }) {}
@@ -711,6 +594,15 @@ class Kubric final : public EntryReader<KubricEntry> {
   SampleParts Convert(const KubricEntry& entry) const override;
   json ByteOptions(const ReaderOptions& options) const override;
 };
+
+json Kubric::ByteOptions(const ReaderOptions& options) const {
+  return {
+      {"tasks", SelectedTaskNames(spec(), options)},
+      {"pass", options.pass.empty() ? std::string(kPassAuto) : options.pass},
+      {"limit", options.limit},
+      {"posed", PosedSelectionByteOptions(kPosedOcclusionThreshold)},
+  };
+}
 
 std::vector<KubricEntry> Kubric::Enumerate(const ReaderOptions& options) const {
   const fs::path& root = options.root;
@@ -748,9 +640,7 @@ std::vector<KubricEntry> Kubric::Enumerate(const ReaderOptions& options) const {
 }
 
 SampleParts Kubric::Convert(const KubricEntry& entry) const {
-  SampleParts parts;
-  parts.image0 = ReadSampleImage(entry.image0);
-  parts.image1 = ReadSampleImage(entry.image1);
+  SampleParts parts = ReadImagePair(entry.image0, entry.image1);
   // Before the depth maps are read against img0's size, so that a frame of
   // another size is named as such.
   CheckSameSize(
@@ -773,19 +663,6 @@ SampleParts Kubric::Convert(const KubricEntry& entry) const {
     parts.meta["K1"] = parts.meta["K0"];
   }
   return parts;
-}
-
-json Kubric::ByteOptions(const ReaderOptions& options) const {
-  json tasks = json::array();
-  for (const TaskKind kind : {TaskKind::kFlow, TaskKind::kPosed}) {
-    if (options.WantsTask(kind)) tasks.push_back(TaskKindName(kind));
-  }
-  return {
-      {"tasks", tasks},
-      {"pass", options.pass.empty() ? std::string(kPassAuto) : options.pass},
-      {"limit", options.limit},
-      {"posed", PosedSelectionByteOptions(kPosedOcclusionThreshold)},
-  };
 }
 
 }  // namespace

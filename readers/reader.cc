@@ -618,13 +618,26 @@ Sample AssembleSample(const PlannedSample& planned, SampleParts parts) {
   return sample;
 }
 
-nlohmann::json DefaultByteOptions(const ReaderSpec& spec,
-                                  const ReaderOptions& options) {
+SampleParts ReadImagePair(const fs::path& image0, const fs::path& image1) {
+  SampleParts parts;
+  parts.image0 = ReadSampleImage(image0);
+  parts.image1 = ReadSampleImage(image1);
+  return parts;
+}
+
+nlohmann::json SelectedTaskNames(const ReaderSpec& spec,
+                                 const ReaderOptions& options) {
   nlohmann::json tasks = nlohmann::json::array();
   for (TaskKind task : spec.tasks) {
     if (options.WantsTask(task)) tasks.push_back(TaskKindName(task));
   }
-  nlohmann::json bytes = {{"tasks", tasks}, {"limit", options.limit}};
+  return tasks;
+}
+
+nlohmann::json DefaultByteOptions(const ReaderSpec& spec,
+                                  const ReaderOptions& options) {
+  nlohmann::json bytes = {{"tasks", SelectedTaskNames(spec, options)},
+                          {"limit", options.limit}};
   if (!spec.splits.empty()) {
     bytes["split"] = options.split.empty() ? "all" : options.split;
   }

@@ -484,11 +484,21 @@ struct SampleParts {
   bool same_size_images = true;
 };
 
+// Parts holding the two images of a pair as ReadSampleImage reads them: the
+// first step of a reader's Convert.
+SampleParts ReadImagePair(const std::filesystem::path& image0,
+                          const std::filesystem::path& image1);
+
 // The sample of `planned` from `parts`: img0 (and img1 when
 // parts.same_size_images) checked against the flow's size (SampleError),
 // the flow finalised (FinalizeFlowField) unless parts.flow_final, the base
 // metadata with parts.meta merged over it, and the flow bound recorded.
 Sample AssembleSample(const PlannedSample& planned, SampleParts parts);
+
+// The names of the spec's tasks that `options` selects, in the spec's
+// order: the byte options' "tasks" of every reader.
+nlohmann::json SelectedTaskNames(const ReaderSpec& spec,
+                                 const ReaderOptions& options);
 
 // The byte options most readers record: tasks (the spec's tasks that
 // options selects), split, pass, camera and limit, each when the spec has
