@@ -7,7 +7,7 @@
 //   /keys        (N,) variable-length UTF-8 strings, the sample keys
 //   /img0        (N,) variable-length uint8: img0's encoded bytes (as in tar)
 //   /img1        (N,) variable-length uint8
-//   /img0_ext    (N,) variable-length strings, "png" or "jpg"
+//   /img0_ext    (N,) variable-length strings, "png", "jpg" or "ppm"
 //   /img1_ext    (N,) variable-length strings
 //   /meta        (N,) variable-length strings: KEY.json, compact, sorted keys
 //   /flow/KEY    (H, W, 2) float32, one chunk of the whole sample, no filter

@@ -226,33 +226,48 @@ int64_t PnmNumber(ByteReader& in, const std::string& what) {
   return value;
 }
 
-ImageHeader CheckPnm(ByteSpan bytes, const fs::path& name) {
+// A PNM header, what it declares and what the file holds after it.
+struct PnmLayout {
+  ImageHeader header;
+  int64_t maxval = 0;
+  uint64_t payload = 0;       // bytes the header declares
+  uint64_t after_header = 0;  // bytes the file holds after the header
+};
+
+// Throws FileError on a malformed header or a payload shorter than declared.
+PnmLayout ParsePnm(ByteSpan bytes, const fs::path& name) {
   ByteReader in(bytes, name);
   in.Skip(1, "PNM magic");
   const uint8_t kind = in.U8("PNM magic");
-  ImageHeader h;
+  PnmLayout pnm;
+  ImageHeader& h = pnm.header;
   h.codec = ImageCodec::kPnm;
   h.channels = kind == '6' ? 3 : 1;
   const int64_t width = PnmNumber(in, "width");
   const int64_t height = PnmNumber(in, "height");
   CheckImageSize(name, width, height, "PNM header");
-  const int64_t maxval = PnmNumber(in, "maxval");
-  if (maxval < 1 || maxval > 65535) {
-    in.Fail("bad PNM header: maxval " + std::to_string(maxval));
+  pnm.maxval = PnmNumber(in, "maxval");
+  if (pnm.maxval < 1 || pnm.maxval > 65535) {
+    in.Fail("bad PNM header: maxval " + std::to_string(pnm.maxval));
   }
   if (!IsSpace(in.U8("PNM header end"))) in.Fail("bad PNM header end");
   h.width = static_cast<int>(width);
   h.height = static_cast<int>(height);
-  h.bit_depth = maxval < 256 ? 8 : 16;
-  const uint64_t payload =
+  h.bit_depth = pnm.maxval < 256 ? 8 : 16;
+  pnm.payload =
       static_cast<uint64_t>(width) * height * h.channels * (h.bit_depth / 8);
-  if (in.remaining() < payload) {
+  pnm.after_header = in.remaining();
+  if (pnm.after_header < pnm.payload) {
     in.Fail("truncated: PNM header declares " + std::to_string(width) + "x" +
             std::to_string(height) + "x" + std::to_string(h.channels) + " (" +
-            std::to_string(payload) + " bytes), file has " +
-            std::to_string(in.remaining()) + " bytes after the header");
+            std::to_string(pnm.payload) + " bytes), file has " +
+            std::to_string(pnm.after_header) + " bytes after the header");
   }
-  return h;
+  return pnm;
+}
+
+ImageHeader CheckPnm(ByteSpan bytes, const fs::path& name) {
+  return ParsePnm(bytes, name).header;
 }
 
 ImageHeader CheckWebp(ByteSpan bytes, const fs::path& name) {
@@ -365,6 +380,26 @@ ImageHeader CheckImage(ByteSpan bytes, const fs::path& name) {
       return CheckWebp(bytes, name);
   }
   throw FileError(name, "unsupported image codec");
+}
+
+ImageHeader CheckStorablePpm(ByteSpan bytes, const fs::path& name) {
+  if (DetectImageCodec(bytes, name) != ImageCodec::kPnm || bytes[1] != '6') {
+    throw FileError(name, "not a binary PPM (P6)");
+  }
+  const PnmLayout ppm = ParsePnm(bytes, name);
+  if (ppm.maxval != 255) {
+    throw FileError(name,
+                    "PPM maxval " + std::to_string(ppm.maxval) +
+                        ": only 8-bit PPM (maxval 255) is stored as "
+                        "it is");
+  }
+  if (ppm.after_header != ppm.payload) {
+    throw FileError(name,
+                    std::to_string(ppm.after_header - ppm.payload) +
+                        " bytes after the " + std::to_string(ppm.payload) +
+                        "-byte PPM payload the header declares");
+  }
+  return ppm.header;
 }
 
 cv::Mat DecodeImage(ByteSpan bytes, const fs::path& name, int flags) {

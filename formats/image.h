@@ -39,6 +39,12 @@ ImageCodec DetectImageCodec(ByteSpan bytes, const std::filesystem::path& name);
 // FileError("truncated ...", "bad CRC ...", ...) naming the file.
 ImageHeader CheckImage(ByteSpan bytes, const std::filesystem::path& name);
 
+// The header of a binary PPM that a shard stores as it is (KEY.img0.ppm):
+// magic P6, maxval 255 and exactly width x height x 3 payload bytes after
+// the header (nothing trailing, so the member holds the image and only the
+// image). Throws FileError naming the file otherwise.
+ImageHeader CheckStorablePpm(ByteSpan bytes, const std::filesystem::path& name);
+
 // The header of bytes that CheckImage accepted before (the shard encoder's
 // size check of images a reader already checked): for PNG the IHDR alone,
 // without another CRC pass over the file; other codecs go through CheckImage.

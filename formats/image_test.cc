@@ -197,6 +197,47 @@ TEST(Image, PnmErrors) {
                   "maxval");
 }
 
+TEST(Image, StorablePpmIsExactlyAnEightBitP6) {
+  const Bytes good = EncodePnm(Pattern(8, 6, CV_8UC3));
+  const ImageHeader header = CheckStorablePpm(good, "a.ppm");
+  EXPECT_EQ(header.width, 8);
+  EXPECT_EQ(header.height, 6);
+  EXPECT_EQ(header.channels, 3);
+  // The real files' header, "P6 \n512 384 \n255\n", parses the same way.
+  const auto with_header = [&](const std::string& header) {
+    Bytes bytes(header.begin(), header.end());
+    bytes.insert(bytes.end(), good.end() - 8 * 6 * 3, good.end());
+    return bytes;
+  };
+  EXPECT_EQ(CheckStorablePpm(with_header("P6 \n8 6 \n255\n"), "s.ppm").width,
+            8);
+
+  Bytes trailing = good;
+  trailing.push_back('\n');
+  ExpectFileError([&] { CheckStorablePpm(trailing, "t.ppm"); },
+                  "t.ppm",
+                  "1 bytes after the 144-byte PPM payload");
+  const Bytes cut(good.begin(), good.end() - 1);
+  ExpectFileError(
+      [&] { CheckStorablePpm(cut, "c.ppm"); }, "c.ppm", "truncated");
+  ExpectFileError(
+      [&] { CheckStorablePpm(EncodePnm(Pattern(8, 6, CV_16UC3)), "d.ppm"); },
+      "d.ppm",
+      "maxval 65535");
+  ExpectFileError(
+      [&] { CheckStorablePpm(with_header("P6\n8 6\n200\n"), "m.ppm"); },
+      "m.ppm",
+      "maxval 200");
+  ExpectFileError(
+      [&] { CheckStorablePpm(EncodePnm(Pattern(8, 6, CV_8UC1)), "g.pgm"); },
+      "g.pgm",
+      "not a binary PPM");
+  ExpectFileError(
+      [&] { CheckStorablePpm(EncodePng(Pattern(8, 6, CV_8UC3)), "p.png"); },
+      "p.png",
+      "not a binary PPM");
+}
+
 TEST(Image, EmptyMissingDirectory) {
   ExpectFileError(
       [&] { DecodeImage(Bytes{}, "e.png"); }, "e.png", "empty file");

@@ -175,8 +175,17 @@ std::string ImageExtension(ByteSpan bytes, const std::string& what) {
   }
   if (codec == ImageCodec::kPng) return "png";
   if (codec == ImageCodec::kJpeg) return "jpg";
-  throw SampleError(what + ": only PNG and JPEG bytes can be stored (got " +
-                    std::string(ImageCodecName(codec)) + "; encode it to PNG)");
+  if (codec == ImageCodec::kPnm && bytes[1] == '6') {
+    try {
+      CheckStorablePpm(bytes, what);
+    } catch (const FileError& e) {
+      throw SampleError(what + ": " + e.reason());
+    }
+    return "ppm";
+  }
+  throw SampleError(
+      what + ": only PNG, JPEG and binary PPM bytes can be stored (got " +
+      std::string(ImageCodecName(codec)) + "; encode it to PNG)");
 }
 
 std::vector<std::string> SampleMemberNames(const Sample& sample,
@@ -285,12 +294,17 @@ Sample DecodeSampleMembers(const std::string& key,
   Sample sample;
   sample.key = key;
   for (const char* which : {"img0", "img1"}) {
-    const bool png = members.count(std::string(which) + ".png") > 0;
-    const bool jpg = members.count(std::string(which) + ".jpg") > 0;
-    if (png == jpg)
-      fail(png ? std::string("two ") + which + " members"
-               : std::string("no ") + which + " member");
-    const std::string ext = png ? "png" : "jpg";
+    std::string ext;
+    int found = 0;
+    for (const char* candidate : kImageMemberExtensions) {
+      if (members.count(std::string(which) + "." + candidate) > 0) {
+        ext = candidate;
+        ++found;
+      }
+    }
+    if (found != 1)
+      fail(found > 1 ? std::string("two ") + which + " members"
+                     : std::string("no ") + which + " member");
     const Bytes& bytes = members.at(std::string(which) + "." + ext);
     (std::string(which) == "img0" ? sample.image0 : sample.image1) = bytes;
     (std::string(which) == "img0" ? sample.image0_ext : sample.image1_ext) =

@@ -3,8 +3,9 @@
 // A sample as stored in a shard (DESIGN.md §3) and its tar members.
 //
 // Members of one sample, always in this order:
-//   KEY.img0.<jpg|png>  the reference image's bytes as given (never re-encoded)
-//   KEY.img1.<jpg|png>  the target image's bytes
+//   KEY.img0.<jpg|png|ppm>  the reference image's bytes as given (never
+//                           re-encoded; ppm: 8-bit binary P6)
+//   KEY.img1.<jpg|png|ppm>  the target image's bytes
 //   KEY.flow.npy        float32 (H, W, 2), C order, little-endian, npy v1.0
 //                       (codec npy, the default, lossless), or
 //   KEY.flow.png        KITTI 16-bit PNG: R = round(64 u + 32768),
@@ -51,9 +52,9 @@ FlowCodec ParseFlowCodec(std::string_view name);
 
 struct Sample {
   std::string key;
-  Bytes image0;  // encoded image bytes (PNG or JPEG)
+  Bytes image0;  // encoded image bytes (PNG, JPEG or 8-bit binary PPM)
   Bytes image1;
-  std::string image0_ext = "png";  // "png" or "jpg"; must match the bytes
+  std::string image0_ext = "png";  // "png", "jpg" or "ppm"; match the bytes
   std::string image1_ext = "png";
   FlowField flow;  // img0's size; CV_32FC2 + CV_8UC1 (255/0)
   nlohmann::json meta = nlohmann::json::object();  // KEY.json
@@ -87,8 +88,11 @@ bool IsValidSampleKey(std::string_view key);
 // of SHA-256 of the original text (deterministic and collision-resistant).
 std::string MakeSampleKey(std::string_view text);
 
-// "png" / "jpg" from the image bytes' signature; throws SampleError for
-// anything else.
+// The extensions of the image members, KEY.img0.EXT and KEY.img1.EXT.
+inline constexpr const char* kImageMemberExtensions[] = {"png", "jpg", "ppm"};
+
+// "png" / "jpg" / "ppm" from the image bytes' signature (a PPM must pass
+// CheckStorablePpm of formats/image.h); throws SampleError for anything else.
 std::string ImageExtension(ByteSpan bytes, const std::string& what);
 
 // Checks a sample (key, image extensions against their bytes and img0's size

@@ -155,6 +155,41 @@ TEST(SampleMembers, NpyRoundtripIsExact) {
   EXPECT_EQ(cv::norm(back.flow.valid, s.flow.valid, cv::NORM_INF), 0.0);
 }
 
+// An 8-bit binary PPM is stored as it is, as KEY.img0.ppm, and decodes
+// back to the same bytes and extension; one with bytes after its pixels is
+// not a storable image.
+TEST(SampleMembers, PpmBytesAreStoredAsTheyAre) {
+  Sample s = MakeSample(16, 12);
+  const cv::Mat image = DecodeImage(s.image0, "img0.png");
+  s.image0 = EncodePnm(image);
+  s.image0_ext = "ppm";
+  const auto members = EncodeSampleMembers(s, FlowCodec::kNpy);
+  EXPECT_EQ(members[0].name, s.key + ".img0.ppm");
+  EXPECT_EQ(members[0].data, s.image0);
+  const Sample back = DecodeSampleMembers(s.key, ByExtension(members), "x.tar");
+  EXPECT_EQ(back.image0_ext, "ppm");
+  EXPECT_EQ(back.image0, s.image0);
+  EXPECT_EQ(cv::norm(DecodeImage(back.image0, "img0.ppm"), image, cv::NORM_INF),
+            0.0);
+
+  Sample png_named = s;
+  png_named.image0_ext = "png";
+  EXPECT_THROW(EncodeSampleMembers(png_named, FlowCodec::kNpy), SampleError);
+  Sample trailing = s;
+  trailing.image0.push_back(0);
+  try {
+    EncodeSampleMembers(trailing, FlowCodec::kNpy);
+    FAIL() << "a PPM with a trailing byte was stored";
+  } catch (const SampleError& e) {
+    EXPECT_NE(std::string(e.what()).find("after the"), std::string::npos)
+        << e.what();
+  }
+  // Two img0 members (ppm and png) are an error of the shard.
+  auto both = ByExtension(members);
+  both["img0.png"] = EncodePng(image);
+  EXPECT_THROW(DecodeSampleMembers(s.key, both, "x.tar"), FileError);
+}
+
 TEST(SampleMembers, NpyMemberSharesTheFieldOnlyWhenTheSampleIsGivenUp) {
   Sample s = MakeSample(16, 12);
   const uint8_t* field = s.flow.flow.data;

@@ -163,8 +163,9 @@ ChairsEntry MakeEntry(const ReaderOptions& options,
                                 RelativeToRoot(options.root, entry.image2),
                                 RelativeToRoot(options.root, entry.flow)};
   entry.planned.group = split;
-  // Two PNGs of 512x384 RGB (~0.45 MB each) + float32 flow + mask.
-  entry.planned.estimated_bytes = 2 * 450000 + kWidth * kHeight * 8 + 20000;
+  // Two PPMs of 512x384 RGB (stored as they are) + float32 flow + mask.
+  entry.planned.estimated_bytes =
+      2 * (kWidth * kHeight * 3 + 17) + kWidth * kHeight * 8 + 20000;
   return entry;
 }
 
@@ -228,7 +229,7 @@ SampleParts FlyingChairs::Convert(const ChairsEntry& entry) const {
   parts.split = entry.split;
   parts.valid_rule = kValidRule;
   parts.meta["direction"] = "forward";
-  // PPM is not storable as is (DESIGN.md §3): encoded once to PNG.
+  // The PPM bytes are stored as they are (ReadSampleImage).
   parts.meta["image_source_format"] =
       parts.image0.reencoded ? "ppm" : parts.image0.ext;
   parts.meta["images_reencoded"] =

@@ -8,7 +8,7 @@
 //
 // --root is the FlyingChairs_release folder or its parent; the reader finds
 // data/ by content. One forward flow sample per pair (img1 -> img2, dense);
-// PPM images are encoded once to PNG.
+// the PPM images are stored as they are (KEY.img0.ppm, KEY.img1.ppm).
 
 #include "readers/reader.h"
 

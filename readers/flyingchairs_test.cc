@@ -91,17 +91,15 @@ TEST(FlyingChairs, SynthConvertsToTheStoredAndTheExactFlow) {
     const std::string number = "0000" + std::to_string(i + 1);
     EXPECT_EQ(sample.key, "flyingchairs_" + number + "_1_2");
     EXPECT_EQ(sample.meta["split"], i == 2 ? "val" : "train");
-    EXPECT_EQ(sample.image0_ext, "png");
-    EXPECT_EQ(sample.meta["images_reencoded"], true);
-    // Images: lossless PNG of the PPM pixels.
-    EXPECT_TRUE(
-        SameImage(DecodeBytes(sample.image0),
-                  cv::imread((root / "data" / (number + "_img1.ppm")).string(),
-                             cv::IMREAD_UNCHANGED)));
-    EXPECT_TRUE(
-        SameImage(DecodeBytes(sample.image1),
-                  cv::imread((root / "data" / (number + "_img2.ppm")).string(),
-                             cv::IMREAD_UNCHANGED)));
+    EXPECT_EQ(sample.image0_ext, "ppm");
+    EXPECT_EQ(sample.image1_ext, "ppm");
+    EXPECT_EQ(sample.meta["image_source_format"], "ppm");
+    EXPECT_EQ(sample.meta["images_reencoded"], false);
+    // Images: the PPM files' bytes as they are.
+    EXPECT_EQ(sample.image0,
+              ReadFileBytes(root / "data" / (number + "_img1.ppm")));
+    EXPECT_EQ(sample.image1,
+              ReadFileBytes(root / "data" / (number + "_img2.ppm")));
 
     // Against the stored values (independent parse): bit-exact.
     const cv::Mat stored =
@@ -284,6 +282,8 @@ void CheckRealPair(const fs::path& img1,
   cv::Mat diff;
   cv::absdiff(sample.flow.flow.reshape(1), expected.reshape(1), diff);
   EXPECT_EQ(cv::norm(diff, cv::NORM_INF), 0.0);
+  EXPECT_EQ(sample.image0, ReadFileBytes(img1));  // stored as they are
+  EXPECT_EQ(sample.image1, ReadFileBytes(img2));
   EXPECT_TRUE(SameImage(DecodeBytes(sample.image0),
                         cv::imread(img1.string(), cv::IMREAD_UNCHANGED)));
   EXPECT_TRUE(SameImage(DecodeBytes(sample.image1),

@@ -46,8 +46,19 @@ SampleImage ReadSampleImage(const fs::path& path) {
     image.bytes = std::move(bytes);
     return image;
   }
-  // PPM (FlyingChairs) and the like: not storable as is (DESIGN.md §3), so
-  // decoded and encoded once to PNG with the fixed settings.
+  // 8-bit binary PPM (FlyingChairs): stored as it is, like PNG and JPEG
+  // (docs/shards.md: a deviation from DESIGN.md §3, which encodes it to
+  // PNG). Encoding was 80 % of a FlyingChairs conversion's CPU time, and
+  // every shard reader (PIL, OpenCV, WebDataset's decoders) reads PPM.
+  if (header.codec == ImageCodec::kPnm && header.channels == 3 &&
+      header.bit_depth == 8) {
+    CheckStorablePpm(bytes, path);
+    image.ext = "ppm";
+    image.bytes = std::move(bytes);
+    return image;
+  }
+  // PGM, 16-bit PPM, WebP: decoded and encoded once to PNG with the fixed
+  // settings.
   const cv::Mat decoded = DecodeImage(bytes, path);
   image.bytes = EncodePng(decoded);
   image.ext = "png";

@@ -7,9 +7,9 @@
 //
 // A reader enumerates every sample its dataset offers when it is opened
 // (cheap: file names only, no pixel is read), then converts each on request,
-// concurrently. Readers never re-encode PNG or JPEG source images; other
-// image formats (PPM) are encoded once to PNG with the fixed settings of
-// formats/image.h.
+// concurrently. Readers never re-encode PNG, JPEG or 8-bit binary PPM source
+// images; other image formats (PGM, 16-bit PPM, WebP) are encoded once to PNG
+// with the fixed settings of formats/image.h.
 
 #include "core/pair_selection.h"
 #include "core/pose.h"
@@ -329,15 +329,16 @@ std::vector<PlannedSample> DroppedViewRejects(
 
 // An image as a sample stores it.
 struct SampleImage {
-  Bytes bytes;      // original PNG/JPEG bytes, or PNG encoded from PPM etc.
-  std::string ext;  // "png" or "jpg"
+  Bytes bytes;      // original PNG/JPEG/PPM bytes, or PNG encoded from PGM etc.
+  std::string ext;  // "png", "jpg" or "ppm"
   cv::Size size;    // from the header
-  bool reencoded = false;  // true when the source was not PNG/JPEG
+  bool reencoded = false;  // true when the source bytes were not kept
 };
 
-// Reads an image file for a sample: PNG and JPEG bytes are kept as they are
-// (size from the header, after the truncation checks of formats/image.h);
-// other formats OpenCV decodes (PPM) are decoded and encoded to PNG once.
+// Reads an image file for a sample: PNG, JPEG and 8-bit binary PPM bytes are
+// kept as they are (size from the header, after the truncation checks of
+// formats/image.h; a P6 file must pass CheckStorablePpm); other formats
+// OpenCV decodes (PGM, 16-bit PPM, WebP) are decoded and encoded to PNG once.
 // Throws FileError naming the path.
 SampleImage ReadSampleImage(const std::filesystem::path& path);
 

@@ -57,13 +57,17 @@ TEST(DatasetReader, ChecksChoicesAndNamesTheAcceptedOnes) {
   }
 }
 
-TEST(DatasetReader, KeepsPngBytesAndEncodesPpmToPng) {
+TEST(DatasetReader, KeepsPngAndPpmBytesAndEncodesPgmToPng) {
   const fs::path dir = TempDir("images");
   cv::Mat image(5, 7, CV_8UC3);
   cv::randu(image, 0, 255);
   const Bytes png = EncodePng(image);
   WriteFileBytes(dir / "a.png", png);
-  WriteFileBytes(dir / "a.ppm", EncodePnm(image));
+  const Bytes ppm = EncodePnm(image);
+  WriteFileBytes(dir / "a.ppm", ppm);
+  cv::Mat gray;
+  cv::extractChannel(image, gray, 0);
+  WriteFileBytes(dir / "a.pgm", EncodePnm(gray));
 
   const SampleImage kept = ReadSampleImage(dir / "a.png");
   EXPECT_EQ(kept.bytes, png);
@@ -71,15 +75,28 @@ TEST(DatasetReader, KeepsPngBytesAndEncodesPpmToPng) {
   EXPECT_EQ(kept.size, cv::Size(7, 5));
   EXPECT_FALSE(kept.reencoded);
 
-  const SampleImage converted = ReadSampleImage(dir / "a.ppm");
+  const SampleImage kept_ppm = ReadSampleImage(dir / "a.ppm");
+  EXPECT_EQ(kept_ppm.bytes, ppm);
+  EXPECT_EQ(kept_ppm.ext, "ppm");
+  EXPECT_EQ(kept_ppm.size, cv::Size(7, 5));
+  EXPECT_FALSE(kept_ppm.reencoded);
+
+  const SampleImage converted = ReadSampleImage(dir / "a.pgm");
   EXPECT_EQ(converted.ext, "png");
   EXPECT_TRUE(converted.reencoded);
   const cv::Mat decoded = DecodeImage(converted.bytes, "a.png");
-  EXPECT_EQ(cv::norm(decoded, image, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(decoded, gray, cv::NORM_INF), 0.0);
 
   WriteFileBytes(dir / "bad.png", Bytes(png.begin(), png.begin() + 20));
   EXPECT_THROW(ReadSampleImage(dir / "bad.png"), FileError);
   EXPECT_THROW(ReadSampleImage(dir / "missing.png"), FileError);
+  // A PPM stored as it is holds nothing but the pixels after its header.
+  Bytes trailing = ppm;
+  trailing.push_back(0);
+  WriteFileBytes(dir / "trailing.ppm", trailing);
+  testing::ExpectFileError([&] { ReadSampleImage(dir / "trailing.ppm"); },
+                           "trailing.ppm",
+                           "1 bytes after the 105-byte PPM payload");
   fs::remove_all(dir);
 }
 

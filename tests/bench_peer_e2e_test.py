@@ -31,6 +31,7 @@ PEER = None
 # The bench's quick cases (tools/bench/pipeline_bench.cc): kind, dataset,
 # synth sequences and frames, extra conversion arguments.
 CASES = {"flow": ("flyingthings3d", 1, 3, ["--tasks", "flow"]),
+         "flow-chairs": ("flyingchairs", 1, 3, []),
          "stereo": ("crestereo", 2, 3, []),
          "posed": ("hypersim", 1, 3, [])}
 
@@ -128,6 +129,12 @@ class PeerTest(e2e_util.ScratchTestCase):
     def test_flow_peer_writes_panconverts_members(self):
         self.check_peer("flow", ["torchvision", "numpy", "PIL"])
 
+    def test_chairs_peer_writes_panconverts_members(self):
+        # The PPM members too: both store the source bytes.
+        theirs, _ = self.check_peer("flow-chairs",
+                                    ["torchvision", "numpy", "PIL"])
+        self.assertTrue(any(name.endswith(".img0.ppm") for name in theirs))
+
     def test_stereo_peer_writes_panconverts_members(self):
         self.check_peer("stereo", ["torchvision", "numpy", "PIL"])
 
@@ -171,7 +178,7 @@ class PeerTest(e2e_util.ScratchTestCase):
         self.assertEqual(skips, [
             "peer: skipped (h5py not importable: blocked by the test)",
             "peer: skipped (torchvision not importable: blocked by the test)"])
-        for dataset in ("flyingthings3d", "crestereo", "hypersim"):
+        for dataset in ("flyingthings3d", "flyingchairs", "crestereo", "hypersim"):
             self.assertTrue(any(dataset in line and "x floor" in line
                                 for line in lines), dataset)
 

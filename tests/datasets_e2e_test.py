@@ -68,6 +68,7 @@ class DatasetsEndToEnd(e2e_util.ScratchTestCase):
                 # below this machine's memory for these small trees.
                 self.assertGreater(summary["peak_rss_mib"], 4.0)
                 self.assertLess(summary["peak_rss_mib"], 4096.0)
+                self.check_ppm_members(name, root, out)
                 run("verify", out)
                 validation = run("validate", out, "--json", expect=None)
                 self.assertEqual(
@@ -80,6 +81,27 @@ class DatasetsEndToEnd(e2e_util.ScratchTestCase):
                         "--shard-samples", 4, "--progress", "none").stdout)
                 self.assertEqual(again["shards_written"], 0)
                 self.assertEqual(again["shards_kept"], summary["shards"])
+
+    def check_ppm_members(self, name, root, out):
+        """KEY.img0.ppm / KEY.img1.ppm hold the bytes of their source files
+        (the first two sources of KEY.json): PPM is stored as it is
+        (docs/shards.md); FlyingChairs has such members."""
+        count = 0
+        for url in sorted(f for f in os.listdir(out) if f.endswith(".tar")):
+            with tarfile.open(os.path.join(out, url)) as tar:
+                members = {m.name: tar.extractfile(m).read()
+                           for m in tar.getmembers()}
+            for member, data in members.items():
+                key, _, ext = member.partition(".")
+                if ext not in ("img0.ppm", "img1.ppm"):
+                    continue
+                sources = json.loads(members[key + ".json"])["sources"]
+                source = os.path.join(root, sources[ext == "img1.ppm"])
+                with open(source, "rb") as f:
+                    self.assertEqual(data, f.read(), f"{member} vs {source}")
+                count += 1
+        if name == "flyingchairs":
+            self.assertGreater(count, 0, "no KEY.img0.ppm member")
 
     def test_posed_pairs_file_and_selection_flags(self):
         # `pairs` writes the selection; `--pairs-file` converts exactly it

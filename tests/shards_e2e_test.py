@@ -107,6 +107,13 @@ def decode_png(data):
     return array[:, :, 0] if channels == 1 else array
 
 
+def image_ext(members, which):
+    """The extension of the one KEY.img0 / KEY.img1 member (docs/shards.md)."""
+    found = [e for e in ("png", "jpg", "ppm") if f"{which}.{e}" in members]
+    assert len(found) == 1, (which, sorted(members))
+    return found[0]
+
+
 def sha(array):
     return hashlib.sha256(np.ascontiguousarray(array).tobytes()).hexdigest()
 
@@ -144,8 +151,8 @@ class TarShardDataset:
         members = {m.name.split(".", 1)[1]: tar.extractfile(m).read()
                    for m in tar.getmembers() if m.name.split(".", 1)[0] == key}
         out = {"key": key, "meta": json.loads(members["json"])}
-        img0_ext = "png" if "img0.png" in members else "jpg"
-        img1_ext = "png" if "img1.png" in members else "jpg"
+        img0_ext = image_ext(members, "img0")
+        img1_ext = image_ext(members, "img1")
         img0 = members["img0." + img0_ext]
         out["img0_sha256"] = hashlib.sha256(img0).hexdigest()
         out["img1_sha256"] = hashlib.sha256(members["img1." + img1_ext]).hexdigest()

@@ -6,6 +6,8 @@ samples (docs/benchmarks.md).
   flow    FlyingThings3D through torchvision.datasets.FlyingThings3D (clean
           pass, both cameras, both directions: the samples panconvert's
           `--tasks flow` converts);
+  flow-chairs  FlyingChairs through torchvision.datasets.FlyingChairs
+          (train pairs, then val pairs, as panconvert orders them);
   stereo  CREStereo through torchvision.datasets.CREStereo (left to right
           from the class, right to left from its right disparity);
   posed   Hypersim with h5py + numpy: flow from ray distance + pose for the
@@ -31,6 +33,7 @@ import tarfile
 
 # The module each kind needs first: its absence is a skip, not a failure.
 REQUIRED = {"flow": ["torchvision", "numpy", "PIL"],
+            "flow-chairs": ["torchvision", "numpy", "PIL"],
             "stereo": ["torchvision", "numpy", "PIL"],
             "posed": ["h5py", "numpy", "PIL"]}
 
@@ -170,6 +173,23 @@ def flow_samples(args, scratch):
         yield key, img0, img1, flow, bounded(flow), sources
 
 
+def chairs_samples(args, scratch):
+    """FlyingChairs: the train pairs, then the val pairs."""
+    from torchvision.datasets import FlyingChairs
+
+    staged = staged_root(args.root, "FlyingChairs", scratch)
+    base = os.path.join(staged, "FlyingChairs")
+    for split in ("train", "val"):
+        ds = FlyingChairs(staged, split=split)
+        for i in range(len(ds)):
+            _, _, flow = ds[i]  # decoded images and (2, H, W) flow
+            flow = flow.transpose(1, 2, 0)
+            img0, img1 = ds._image_list[i]
+            key = key_of("flyingchairs", os.path.basename(img0)[:5], "1", "2")
+            sources = relative([img0, img1, ds._flow_list[i]], base)
+            yield key, img0, img1, flow, bounded(flow), sources
+
+
 def disparity_flow(disparity, sign):
     """Flow of a rectified pair from a (H, W) disparity: u = sign d, v = 0
     (sign -1 from the left image to the right one)."""
@@ -288,7 +308,8 @@ def posed_samples(args, scratch):
                relative(jpgs + depths, args.root))
 
 
-SAMPLES = {"flow": flow_samples, "stereo": stereo_samples,
+SAMPLES = {"flow": flow_samples, "flow-chairs": chairs_samples,
+           "stereo": stereo_samples,
            "posed": posed_samples}
 
 

@@ -336,13 +336,17 @@ std::vector<EndToEndCase> DefaultEndToEndCases(bool quick) {
   // flow: FlyingThings3D's PFM flow (960x540), the largest flow set;
   // stereo: CREStereo's 16-bit PNG disparity (1920x1080 native; the synth
   // writes 640x360); posed: Hypersim's float16 HDF5 depth at 1024x768, the
-  // main use case (pair selection included: it is part of the command).
+  // main use case (pair selection included: it is part of the command);
+  // flow-chairs: FlyingChairs' 512x384 PPM pairs (stored as they are) and
+  // .flo, the dataset where the peer's plain copy of the images is hardest
+  // to beat.
   return {
       {"flow",
        "flyingthings3d",
        {"--tasks", "flow"},
        quick ? 1 : 3,
        quick ? 3 : 8},
+      {"flow-chairs", "flyingchairs", {}, 1, quick ? 3 : 100},
       {"stereo", "crestereo", {}, quick ? 2 : 36, 3},
       {"posed", "hypersim", {}, quick ? 1 : 3, quick ? 3 : 10},
   };

@@ -28,8 +28,8 @@
 namespace panconvert::bench {
 
 struct EndToEndCase {
-  std::string kind;                       // "flow", "stereo", "posed"
-  std::string dataset;                    // registry name
+  std::string kind;     // "flow", "flow-chairs", "stereo", "posed"
+  std::string dataset;  // registry name
   std::vector<std::string> convert_args;  // extra arguments (--tasks ...)
   int sequences = 1;                      // synth size
   int frames = 3;
