@@ -57,7 +57,7 @@ class ShardMemberError(ValueError):
 
 def read_shard(path):
     """Yields one dict per sample: shard, key and its members' bytes by
-    extension ("img0.png", "flow.npy", "json", ...)."""
+    extension ("img0.png" or .jpg / .ppm, "flow.npy", "json", ...)."""
     sample, key = None, None
     with tarfile.open(path, "r") as tar:
         for member in tar:

@@ -48,8 +48,8 @@ SampleImage ReadSampleImage(const fs::path& path) {
   }
   // 8-bit binary PPM (FlyingChairs): stored as it is, like PNG and JPEG
   // (docs/shards.md: a deviation from DESIGN.md §3, which encodes it to
-  // PNG). Encoding was 80 % of a FlyingChairs conversion's CPU time, and
-  // every shard reader (PIL, OpenCV, WebDataset's decoders) reads PPM.
+  // PNG): encoding them costs ~20x the rest of a FlyingChairs conversion,
+  // and every shard reader (PIL, OpenCV, WebDataset's decoders) reads PPM.
   if (header.codec == ImageCodec::kPnm && header.channels == 3 &&
       header.bit_depth == 8) {
     CheckStorablePpm(bytes, path);
