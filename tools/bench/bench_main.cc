@@ -417,7 +417,7 @@ void PrintPeers(const nlohmann::json& cases) {
       continue;
     }
     if (!e.value("bar", false)) continue;
-    std::cout << "  peer   " << std::left << std::setw(15)
+    std::cout << "  peer        " << std::left << std::setw(15)
               << e["dataset"].get<std::string>() << e["peer_samples"]
               << " samples by " << e["peer"].get<std::string>() << ": "
               << Fixed(e["peer_samples_per_cpu_s"], 1) << " samples per CPU-s ("
@@ -436,7 +436,7 @@ void PrintEndToEnd(const nlohmann::json& cases) {
   std::cout << "end to end (threads of the conversion; the floor "
                "overlaps reading + decoding, SHA-256 and writing):\n";
   for (const auto& e : cases) {
-    std::cout << "  " << std::left << std::setw(7)
+    std::cout << "  " << std::left << std::setw(12)
               << e["kind"].get<std::string>() << std::setw(15)
               << e["dataset"].get<std::string>() << e["threads"]
               << " thread(s), " << e["samples"]
