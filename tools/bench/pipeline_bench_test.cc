@@ -9,6 +9,7 @@ namespace {
 
 TEST(EndToEndBar, IsStatedInCpuPerDatasetKind) {
   EXPECT_DOUBLE_EQ(MaxNetCpuRatio("flow"), 1.5);
+  EXPECT_DOUBLE_EQ(MaxNetCpuRatio("flow-chairs"), 1.5);
   EXPECT_DOUBLE_EQ(MaxNetCpuRatio("stereo"), 1.5);
   EXPECT_DOUBLE_EQ(MaxNetCpuRatio("posed"), 2.0);
   EXPECT_THROW(MaxNetCpuRatio("depth"), std::invalid_argument);
