@@ -510,9 +510,7 @@ class DynamicReplica final : public EntryReader<DynamicReplicaEntry> {
                       "PyTorch3D cameras",
             .docs = "docs/datasets/dynamic_replica.md",
             .splits = {"train", "valid", "test", "real"},
-            .passes = {},
             .cameras = {"left", "right"},
-            .options = {},
             .synth = &SynthDynamicReplica,
         }) {}
 

@@ -288,10 +288,7 @@ ReaderSpec HypersimSpec() {
           "HDF5, per-scene M_cam_from_uv, tonemap JPG",
       .docs = "docs/datasets/hypersim.md",
       .splits = {"train", "val", "test"},
-      .passes = {},
-      .cameras = {},
       .cameras_by_name = true,
-      .exclusion_file = false,
       .split_file = true,
       .options =
           {{"camera_parameters",

@@ -581,10 +581,7 @@ class Kubric final : public EntryReader<KubricEntry> {
             .layout = "MOVi-style exported frames: rgba PNG, uint16 flow PNG "
                       "with data_ranges.json, distance depth, Blender cameras",
             .docs = "docs/datasets/kubric.md",
-            .splits = {},
             .passes = {kPassAuto, kPassPixels, kPassNormalized},
-            .cameras = {},
-            .options = {},
             .synth = &SynthKubric,
         }) {}
 

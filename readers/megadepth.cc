@@ -612,12 +612,6 @@ ReaderSpec MegaDepthSpec() {
           "Undistorted_SfM COLMAP model (bin/txt), dense0 depth .h5, "
           "JPEG; D2-Net SfM-overlap pairs",
       .docs = "docs/datasets/megadepth.md",
-      .splits = {},
-      .passes = {},
-      .cameras = {},
-      .cameras_by_name = false,
-      .exclusion_file = false,
-      .split_file = false,
       .options =
           {{"min_overlap",
             Kind::kNumber,

@@ -579,9 +579,7 @@ class TartanAir final : public EntryReader<TartanAirEntry> {
                       "camera), pose_*.txt (c2w NED)",
             .docs = "docs/datasets/tartanair.md",
             .splits = {"Easy", "Hard"},
-            .passes = {},
             .cameras = {"left", "right"},
-            .options = {},
             .synth = &SynthTartanAir,
         }) {}
 

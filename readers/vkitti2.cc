@@ -530,7 +530,6 @@ class Vkitti2 final : public EntryReader<Vkitti2Entry> {
                        "rain",
                        "sunset"},
             .cameras = {"Camera_0", "Camera_1"},
-            .options = {},
             .synth = &SynthVkitti2,
         }) {}
 
