@@ -473,56 +473,6 @@ cv::Mat DepthOfDisparity(const cv::Mat& disparity, double factor) {
   return depth;
 }
 
-// A posed sample against the projection of the stored depth (`stored`, and
-// the same with the depth scaled by 1 -+ 2^-23: `nearer`, `farther`) and the
-// exact correspondence, over its valid pixels.
-struct PosedAgreement {
-  double max_stored = 0.0;   // |flow - stored projection|
-  double max_exact = 0.0;    // |flow - exact| where exact is in view
-  double max_excess = -1.0;  // of that error over the propagated bound
-  int64_t valid = 0;
-  int64_t compared = 0;           // valid and exact in view
-  int64_t valid_unprojected = 0;  // valid where the projection is not
-};
-
-PosedAgreement ComparePosed(const Sample& sample,
-                            const DepthProjectionResult& stored,
-                            const DepthProjectionResult& nearer,
-                            const DepthProjectionResult& farther,
-                            const CorrespondenceResult& exact) {
-  PosedAgreement agreement;
-  for (int y = 0; y < exact.flow.rows; ++y) {
-    for (int x = 0; x < exact.flow.cols; ++x) {
-      if (sample.flow.valid.at<uint8_t>(y, x) != kValid) continue;
-      ++agreement.valid;
-      if (static_cast<CorrespondenceStatus>(stored.status.at<uint8_t>(y, x)) !=
-          CorrespondenceStatus::kValid) {
-        ++agreement.valid_unprojected;
-        continue;
-      }
-      const cv::Vec2f got = sample.flow.flow.at<cv::Vec2f>(y, x);
-      const cv::Vec2d want = stored.flow.at<cv::Vec2d>(y, x);
-      agreement.max_stored = std::max({agreement.max_stored,
-                                       std::abs(got[0] - want[0]),
-                                       std::abs(got[1] - want[1])});
-      if (static_cast<CorrespondenceStatus>(exact.status.at<uint8_t>(y, x)) !=
-          CorrespondenceStatus::kValid) {
-        continue;
-      }
-      ++agreement.compared;
-      const cv::Vec2d e = exact.flow.at<cv::Vec2d>(y, x);
-      const double bound =
-          std::max(cv::norm(nearer.flow.at<cv::Vec2d>(y, x) - want),
-                   cv::norm(farther.flow.at<cv::Vec2d>(y, x) - want)) +
-          1e-4;
-      const double error = std::hypot(got[0] - e[0], got[1] - e[1]);
-      agreement.max_exact = std::max(agreement.max_exact, error);
-      agreement.max_excess = std::max(agreement.max_excess, error - bound);
-    }
-  }
-  return agreement;
-}
-
 // Posed pairs (one camera, frames chosen by pair selection, both
 // directions): flow from depth = 1050 / stored disparity + camera_data.txt
 // against the ray caster's projection of that depth (disparity parsed here)
@@ -579,9 +529,10 @@ TEST_F(SceneFlowSynth, PosedPairsMatchTheProjectionOfTheStoredDisparity) {
         camera0, depth_scaled(1.0 + relative), DepthKind::kPlanarZ, camera1);
     const CorrespondenceResult exact =
         Correspondence(scene, SynthRig(f0 - 5).Left(), SynthRig(f1 - 5).Left());
-    const PosedAgreement agreement =
-        ComparePosed(sample, stored, nearer, farther, exact);
-    EXPECT_EQ(agreement.valid_unprojected, 0) << planned.key;
+    const testing::QuantisedDepthFlowErrors agreement =
+        testing::CompareWithQuantisedDepthProjection(
+            sample.flow, stored, nearer, farther, exact);
+    EXPECT_EQ(agreement.valid_off_stored, 0) << planned.key;
     EXPECT_GT(agreement.valid, kSceneFlowWidth * kSceneFlowHeight / 3)
         << planned.key;
     EXPECT_GT(agreement.compared, agreement.valid / 2) << planned.key;
