@@ -1,6 +1,9 @@
 # Integration and end-to-end tests.
-panconvert_add_test(geometry_exactness_test SRCS geometry_exactness_test.cc
-                    LINK_LIBS panconvert_readers panconvert_evaluate)
+# Core's geometric conversions against the ray caster (geometry_exactness_util.h).
+foreach(name geometry_exactness_depth_to_flow geometry_exactness_disparity_and_flow_to_depth)
+  panconvert_add_test(${name}_test SRCS ${name}_test.cc geometry_exactness_util.h
+                      LINK_LIBS panconvert_readers panconvert_evaluate)
+endforeach()
 
 # The binary: version, help of every command, list, the main job, usage errors.
 add_test(NAME cli/version COMMAND panconvert --version)
