@@ -8,6 +8,7 @@
 #include "formats/test_util.h"
 #include "pipeline/shard_pipeline.h"
 #include "readers/reader_test_util.h"
+#include "readers/sceneflow_test_util.h"
 #include "synth/ray_caster.h"
 #include "synth/synth_scene.h"
 
@@ -27,88 +28,18 @@
 namespace panconvert {
 namespace {
 
-namespace fs = std::filesystem;
+using testing::Contains;
+using testing::Options;
+using testing::SceneFlowSynth;
+using testing::SynthRig;
+using testing::TempDir;
 
-fs::path TempDir(const std::string& name) {
-  return testing::FreshTempDir("sceneflow_" + name);
-}
+namespace fs = std::filesystem;
 
 // Half a float32 ulp at |value|: the rounding bound of storing `value`.
 double HalfUlp(double value) {
   const float f = static_cast<float>(std::abs(value));
   return 0.5 * (std::nextafter(f, std::numeric_limits<float>::infinity()) - f);
-}
-
-bool Contains(const std::vector<std::string>& keys, const std::string& key) {
-  return std::find(keys.begin(), keys.end(), key) != keys.end();
-}
-
-size_t IndexOf(const SampleSource& source, const std::string& key) {
-  for (size_t i = 0; i < source.NumSamples(); ++i) {
-    if (source.Describe(i).key == key) return i;
-  }
-  ADD_FAILURE() << "no sample " << key;
-  return 0;
-}
-
-// Most tests here were written for the flow and stereo samples; posed
-// samples (which need pair selection) are asked for explicitly.
-ReaderOptions Options(const fs::path& root) {
-  ReaderOptions options;
-  options.root = root;
-  options.tasks = {TaskKind::kFlow, TaskKind::kStereo};
-  return options;
-}
-
-// One synthetic FlyingThings3D tree and one Monkaa tree, 2 frames each (the
-// generator's default is 3), for the whole suite: rendering at 960x540 is the
-// expensive part.
-class SceneFlowSynth : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    things_ = new fs::path(TempDir("things_synth"));
-    monkaa_ = new fs::path(TempDir("monkaa_synth"));
-    const auto start = std::chrono::steady_clock::now();
-    SynthOptions options;
-    options.out = *things_;
-    options.frames = 2;
-    FlyingThings3DReader().Synth(options);
-    const auto middle = std::chrono::steady_clock::now();
-    options.out = *monkaa_;
-    options.frames = 2;
-    MonkaaReader().Synth(options);
-    const auto end = std::chrono::steady_clock::now();
-    std::printf(
-        "synth: flyingthings3d 2 frames %.2f s, monkaa 2 frames %.2f s\n",
-        std::chrono::duration<double>(middle - start).count(),
-        std::chrono::duration<double>(end - middle).count());
-  }
-  static void TearDownTestSuite() {
-    fs::remove_all(*things_);
-    fs::remove_all(*monkaa_);
-    delete things_;
-    delete monkaa_;
-  }
-  static fs::path* things_;
-  static fs::path* monkaa_;
-};
-fs::path* SceneFlowSynth::things_ = nullptr;
-fs::path* SceneFlowSynth::monkaa_ = nullptr;
-
-// The rig and poses the generator used, rebuilt from its contract (fixed
-// intrinsics, baseline 1, SynthTrajectory with pose i + 1 = shipped frame i).
-StereoRig SynthRig(int pose_index) {
-  const PinholeCamera camera = testing::SquarePixelCamera(kSceneFlowWidth,
-                                                          kSceneFlowHeight,
-                                                          kSceneFlowFocalPx,
-                                                          kSceneFlowCx,
-                                                          kSceneFlowCy);
-  SynthTrajectoryOptions trajectory;
-  trajectory.distance_scale = 3.0;
-  trajectory.step = 1.3;
-  trajectory.turn_degrees = 2.0;
-  const std::vector<Rigid3d> poses = SynthTrajectory(0, 0, 4, trajectory);
-  return StereoRig{camera, poses.at(pose_index), kSceneFlowBaseline};
 }
 
 TEST_F(SceneFlowSynth, EnumeratesShippedPairsSkippingEdgeFlows) {
@@ -139,8 +70,8 @@ TEST_F(SceneFlowSynth, EnumeratesShippedPairsSkippingEdgeFlows) {
   std::set<std::string> unique(keys.begin(), keys.end());
   EXPECT_EQ(unique.size(), keys.size());
 
-  const Sample forward = source->Convert(
-      IndexOf(*source, "flyingthings3d_train_a_0000_clean_left_0006_0007"));
+  const Sample forward = source->Convert(testing::SampleIndexOf(
+      *source, "flyingthings3d_train_a_0000_clean_left_0006_0007"));
   EXPECT_EQ(forward.meta["reverse_key"],
             "flyingthings3d_train_a_0000_clean_left_0007_0006");
   EXPECT_EQ(forward.meta["direction"], "into_future");
@@ -150,8 +81,8 @@ TEST_F(SceneFlowSynth, EnumeratesShippedPairsSkippingEdgeFlows) {
   EXPECT_EQ(forward.meta["sources"][2],
             "optical_flow/TRAIN/A/0000/into_future/left/"
             "OpticalFlowIntoFuture_0006_L.pfm");
-  const Sample stereo = source->Convert(
-      IndexOf(*source, "flyingthings3d_train_a_0000_clean_0007_r2l"));
+  const Sample stereo = source->Convert(testing::SampleIndexOf(
+      *source, "flyingthings3d_train_a_0000_clean_0007_r2l"));
   EXPECT_EQ(stereo.meta["reverse_key"],
             "flyingthings3d_train_a_0000_clean_0007_l2r");
   EXPECT_EQ(stereo.meta["reference"], "right");
@@ -183,8 +114,8 @@ TEST_F(SceneFlowSynth, OptionsSelectTasksSplitsPassesCamerasAndLimit) {
     EXPECT_EQ(keys.size(), 2u + 2u);
     EXPECT_FALSE(Contains(keys, "flyingthings3d_train_a_0000_clean_0006_l2r"));
     // The reverse sample is not enumerated, so no reverse key.
-    const Sample r2l = source->Convert(
-        IndexOf(*source, "flyingthings3d_train_a_0000_clean_0006_r2l"));
+    const Sample r2l = source->Convert(testing::SampleIndexOf(
+        *source, "flyingthings3d_train_a_0000_clean_0006_r2l"));
     EXPECT_FALSE(r2l.meta.contains("reverse_key"));
   }
   options.camera = "";
@@ -203,8 +134,8 @@ TEST_F(SceneFlowSynth, OptionsSelectTasksSplitsPassesCamerasAndLimit) {
   {
     const auto source = reader.Open(options);
     EXPECT_EQ(source->NumSamples(), 8u);
-    const Sample sample = source->Convert(
-        IndexOf(*source, "flyingthings3d_train_a_0000_final_0006_l2r"));
+    const Sample sample = source->Convert(testing::SampleIndexOf(
+        *source, "flyingthings3d_train_a_0000_final_0006_l2r"));
     EXPECT_EQ(sample.image0,
               ReadFileBytes(*things_ / "frames_finalpass/TRAIN/A/0000/left/"
                                        "0006.png"));
@@ -239,8 +170,8 @@ TEST_F(SceneFlowSynth, ExclusionListDropsTheListedReferenceImages) {
   EXPECT_EQ(byte_options["exclusion_list"]["used"], true);
   EXPECT_EQ(byte_options["exclusion_list"]["entries"], 2);
   EXPECT_EQ(byte_options["exclusion_list"]["excluded_samples"], 2);
-  const Sample forward = source->Convert(
-      IndexOf(*source, "flyingthings3d_train_a_0000_clean_left_0006_0007"));
+  const Sample forward = source->Convert(testing::SampleIndexOf(
+      *source, "flyingthings3d_train_a_0000_clean_left_0006_0007"));
   EXPECT_FALSE(forward.meta.contains("reverse_key"));
 
   // Found at root/all_unused_files.txt without the option.
@@ -324,8 +255,8 @@ TEST_F(SceneFlowSynth, ConvertedFlowMatchesStoredValues) {
 TEST_F(SceneFlowSynth, StereoMatchesStoredDepthAndRayCastGeometry) {
   const auto source = FlyingThings3DReader().Open(Options(*things_));
   const Scene scene = MakeSynthScene(0);
-  const size_t index =
-      IndexOf(*source, "flyingthings3d_train_a_0000_clean_0007_l2r");
+  const size_t index = testing::SampleIndexOf(
+      *source, "flyingthings3d_train_a_0000_clean_0007_l2r");
   const Sample sample = source->Convert(index);
   const cv::Mat disparity = testing::ParsePfmIndependently(
       *things_ / "disparity/TRAIN/A/0000/left/0007.pfm");
@@ -397,8 +328,8 @@ TEST_F(SceneFlowSynth, FlowMatchesRayCastGeometry) {
   const auto source = FlyingThings3DReader().Open(Options(*things_));
   const Scene scene = MakeSynthScene(0);
   // Right camera, into the past: frame 0007 -> 0006 (poses 2 -> 1).
-  const size_t index =
-      IndexOf(*source, "flyingthings3d_train_a_0000_clean_right_0007_0006");
+  const size_t index = testing::SampleIndexOf(
+      *source, "flyingthings3d_train_a_0000_clean_right_0007_0006");
   const Sample sample = source->Convert(index);
   const RayCastCamera camera0 = SynthRig(2).Right();
   const RayCastCamera camera1 = SynthRig(1).Right();
@@ -427,184 +358,6 @@ TEST_F(SceneFlowSynth, FlowMatchesRayCastGeometry) {
   EXPECT_GT(max_flow, 1.0);  // the camera moves
 }
 
-// camera_data.txt parsed here by stream extraction (not formats/
-// camera_text): per frame the L and R c2w matrices with Blender camera axes,
-// converted by hand to cam_from_world in OpenCV axes (flip camera y and z:
-// R_cv = R_blender diag(1, -1, -1); cam_from_world = (R_cv^T, -R_cv^T C)).
-std::map<int, std::pair<Rigid3d, Rigid3d>> CameraDataIndependently(
-    const fs::path& path) {
-  std::ifstream in(path);
-  EXPECT_TRUE(in.good()) << path;
-  std::map<int, std::pair<Rigid3d, Rigid3d>> poses;
-  std::string word;
-  int frame = 0;
-  while (in >> word >> frame) {
-    EXPECT_EQ(word, "Frame");
-    Rigid3d views[2];
-    for (int v = 0; v < 2; ++v) {
-      std::string tag;
-      double m[16];
-      in >> tag;
-      EXPECT_EQ(tag, v == 0 ? "L" : "R");
-      for (double& value : m) in >> value;
-      Matrix3d r;
-      r << m[0], -m[1], -m[2], m[4], -m[5], -m[6], m[8], -m[9], -m[10];
-      const Vector3d centre(m[3], m[7], m[11]);
-      views[v].rotation = r.transpose();
-      views[v].translation = -(r.transpose() * centre);
-    }
-    poses[frame] = {views[0], views[1]};
-  }
-  return poses;
-}
-
-// Depth Z = factor * f B / d (f B = 1050) of a stored disparity map, NaN
-// where d is no measurement.
-cv::Mat DepthOfDisparity(const cv::Mat& disparity, double factor) {
-  cv::Mat depth(disparity.size(), CV_64FC1);
-  for (int y = 0; y < depth.rows; ++y) {
-    for (int x = 0; x < depth.cols; ++x) {
-      const double d = disparity.at<float>(y, x);
-      depth.at<double>(y, x) = std::isfinite(d) && d > 0
-                                   ? factor * 1050.0 / d
-                                   : std::numeric_limits<double>::quiet_NaN();
-    }
-  }
-  return depth;
-}
-
-// Posed pairs (one camera, frames chosen by pair selection, both
-// directions): flow from depth = 1050 / stored disparity + camera_data.txt
-// against the ray caster's projection of that depth (disparity parsed here)
-// between the cameras of the stored poses, to 1e-4 px; valid only where the
-// projection is in view and in front. Against the exact geometry (ray-cast
-// Correspondence of the generator's rig) within the propagated float32
-// bound: the stored disparity and the reader's float32 depth each round by
-// at most 2^-24 relative, so the depth is within (1 +- 2^-23) of the exact
-// one; the projection is monotonic in depth, so |error| <= max of
-// |p(Z (1 +- 2^-23)) - p(Z)| (projected per pixel) + 1e-4 px.
-TEST_F(SceneFlowSynth, PosedPairsMatchTheProjectionOfTheStoredDisparity) {
-  ReaderOptions options = Options(*things_);
-  options.tasks = {TaskKind::kPosed};
-  options.camera = "left";
-  const auto source = FlyingThings3DReader().Open(options);
-  ASSERT_EQ(source->NumSamples(), 2u);
-  EXPECT_EQ(testing::KeysOf(*source),
-            (std::vector<std::string>{
-                "flyingthings3d_train_a_0000_clean_left_posed_0006_0007",
-                "flyingthings3d_train_a_0000_clean_left_posed_0007_0006"}));
-  const auto poses = CameraDataIndependently(
-      *things_ / "camera_data/TRAIN/A/0000/camera_data.txt");
-  ASSERT_EQ(poses.size(), 2u);
-  const Scene scene = MakeSynthScene(0);
-  const PinholeCamera camera = SynthRig(1).camera;
-  for (size_t i = 0; i < source->NumSamples(); ++i) {
-    const PlannedSample planned = source->Describe(i);
-    EXPECT_EQ(planned.task, TaskKind::kPosed);
-    EXPECT_EQ(planned.source_paths[2],
-              "disparity/TRAIN/A/0000/left/" +
-                  std::string(i == 0 ? "0006" : "0007") + ".pfm");
-    EXPECT_EQ(planned.source_paths.back(),
-              "camera_data/TRAIN/A/0000/camera_data.txt");
-    const Sample sample = source->Convert(i);
-    EXPECT_EQ(sample.meta["reverse_key"], testing::KeysOf(*source)[1 - i]);
-    EXPECT_EQ(sample.meta["pose_convention_confirmed"], false);
-    EXPECT_EQ(sample.meta["K0"][0][2], 479.5);
-    const int f0 = i == 0 ? 6 : 7;
-    const int f1 = i == 0 ? 7 : 6;
-    const cv::Mat disparity =
-        testing::ParsePfmIndependently(*things_ / planned.source_paths[2]);
-    ASSERT_FALSE(disparity.empty()) << planned.source_paths[2];
-    auto depth_scaled = [&](double factor) {
-      return DepthOfDisparity(disparity, factor);
-    };
-    const RayCastCamera camera0(camera, poses.at(f0).first);
-    const RayCastCamera camera1(camera, poses.at(f1).first);
-    const double relative = std::ldexp(1.0, -23);
-    const DepthProjectionResult stored = ProjectDepthMap(
-        camera0, depth_scaled(1.0), DepthKind::kPlanarZ, camera1);
-    const DepthProjectionResult nearer = ProjectDepthMap(
-        camera0, depth_scaled(1.0 - relative), DepthKind::kPlanarZ, camera1);
-    const DepthProjectionResult farther = ProjectDepthMap(
-        camera0, depth_scaled(1.0 + relative), DepthKind::kPlanarZ, camera1);
-    const CorrespondenceResult exact =
-        Correspondence(scene, SynthRig(f0 - 5).Left(), SynthRig(f1 - 5).Left());
-    const testing::QuantisedDepthFlowErrors agreement =
-        testing::CompareWithQuantisedDepthProjection(
-            sample.flow, stored, nearer, farther, exact);
-    EXPECT_EQ(agreement.valid_off_stored, 0) << planned.key;
-    EXPECT_GT(agreement.valid, kSceneFlowWidth * kSceneFlowHeight / 3)
-        << planned.key;
-    EXPECT_GT(agreement.compared, agreement.valid / 2) << planned.key;
-    EXPECT_LE(agreement.max_stored, 1e-4) << planned.key;
-    EXPECT_LE(agreement.max_excess, 0.0) << planned.key;
-    std::printf(
-        "%s: covisibility %.3f, max |error| %.3g px vs stored, %.3g "
-        "px vs exact\n",
-        planned.key.c_str(),
-        sample.meta["covisibility"].get<double>(),
-        agreement.max_stored,
-        agreement.max_exact);
-  }
-}
-
-// Posed enumeration: every task by default, cameras, Monkaa's
-// camera_data/<scene>/camera_data.txt, frames missing from the camera file,
-// and a bad camera file as a FileError naming it.
-TEST_F(SceneFlowSynth, PosedEnumerationAndBadCameraData) {
-  ReaderOptions every;
-  every.root = *things_;
-  const auto all = FlyingThings3DReader().Open(every);
-  EXPECT_EQ(all->NumSamples(), 8u + 4u);
-  EXPECT_EQ(all->ByteOptions()["tasks"], "flow,stereo,posed");
-  const std::vector<std::string> keys = testing::KeysOf(*all);
-  EXPECT_TRUE(Contains(
-      keys, "flyingthings3d_train_a_0000_clean_right_posed_0007_0006"));
-  every.root = *monkaa_;
-  every.tasks = {TaskKind::kPosed};
-  const auto monkaa = MonkaaReader().Open(every);
-  EXPECT_EQ(testing::KeysOf(*monkaa),
-            (std::vector<std::string>{
-                "monkaa_synth_scene_0_x2_clean_left_posed_0000_0001",
-                "monkaa_synth_scene_0_x2_clean_left_posed_0001_0000",
-                "monkaa_synth_scene_0_x2_clean_right_posed_0000_0001",
-                "monkaa_synth_scene_0_x2_clean_right_posed_0001_0000"}));
-  EXPECT_EQ(monkaa->Describe(0).source_paths.back(),
-            "camera_data/synth_scene_0_x2/camera_data.txt");
-
-  const fs::path root = TempDir("posed_camera_data");
-  fs::copy(*things_, root, fs::copy_options::recursive);
-  const fs::path camera_file =
-      root / "camera_data/TRAIN/A/0000/camera_data.txt";
-  std::string text;
-  {
-    std::ifstream in(camera_file);
-    text.assign(std::istreambuf_iterator<char>(in), {});
-  }
-  ReaderOptions options = Options(root);
-  options.tasks = {TaskKind::kPosed};
-  // Frame 7 missing from the camera file: no pair is left.
-  std::ofstream(camera_file, std::ios::trunc)
-      << text.substr(0, text.find("Frame 7")) << std::flush;
-  testing::ExpectFileError([&] { FlyingThings3DReader().Open(options); },
-                           root.string(),
-                           "holds no flyingthings3d sample");
-  // A truncated R row.
-  std::string bad = text;
-  const size_t r_row = bad.find("\nR ") + 1;
-  bad.erase(bad.rfind(' ', bad.find('\n', r_row)),
-            bad.find('\n', r_row) - bad.rfind(' ', bad.find('\n', r_row)));
-  std::ofstream(camera_file, std::ios::trunc) << bad << std::flush;
-  testing::ExpectPlanningReject(
-      [&] { return FlyingThings3DReader().Open(options); },
-      "camera_data.txt",
-      "line 3: expected 'R' and 16 numbers for frame 6");
-  // Flow and stereo do not read it.
-  options.tasks = {TaskKind::kFlow, TaskKind::kStereo};
-  EXPECT_EQ(FlyingThings3DReader().Open(options)->NumSamples(), 8u);
-  fs::remove_all(root);
-}
-
 TEST_F(SceneFlowSynth, MonkaaEnumeratesScenesFromFrameZero) {
   const auto source = MonkaaReader().Open(Options(*monkaa_));
   const std::vector<std::string> keys = testing::KeysOf(*source);
@@ -616,8 +369,8 @@ TEST_F(SceneFlowSynth, MonkaaEnumeratesScenesFromFrameZero) {
   ReaderOptions options = Options(*monkaa_);
   options.split = "test";
   EXPECT_THROW(MonkaaReader().Open(options), std::invalid_argument);
-  const Sample sample = source->Convert(
-      IndexOf(*source, "monkaa_synth_scene_0_x2_clean_left_0000_0001"));
+  const Sample sample = source->Convert(testing::SampleIndexOf(
+      *source, "monkaa_synth_scene_0_x2_clean_left_0000_0001"));
   EXPECT_EQ(sample.meta["dataset"], "monkaa");
   EXPECT_EQ(sample.meta["scene"], "synth_scene_0_x2");
   const cv::Mat stored = testing::ParsePfmIndependently(
@@ -654,7 +407,8 @@ TEST_F(SceneFlowSynth, ShardPipelineWritesReadableSamples) {
   ASSERT_GT(shard->size(), 0u);
   const std::string key = shard->keys().front();
   const Sample read = shard->GetSample(key);
-  const Sample converted = source->Convert(IndexOf(*source, key));
+  const Sample converted =
+      source->Convert(testing::SampleIndexOf(*source, key));
   EXPECT_EQ(read.image0, converted.image0);
   EXPECT_EQ(cv::norm(read.flow.flow, converted.flow.flow, cv::NORM_INF), 0.0);
   EXPECT_EQ(cv::norm(read.flow.valid, converted.flow.valid, cv::NORM_INF), 0.0);
@@ -724,7 +478,7 @@ TEST(SceneFlowBadInput, CorruptFilesAreFileErrorsNamingTheFile) {
       "flyingthings3d_train_a_0000_clean_left_0006_0007";
   auto convert = [&](const std::string& key) {
     const auto source = FlyingThings3DReader().Open(Options(root));
-    return source->Convert(IndexOf(*source, key));
+    return source->Convert(testing::SampleIndexOf(*source, key));
   };
   // Sanity: the tiny tree converts.
   EXPECT_EQ(convert(key_l2r).flow.flow.at<cv::Vec2f>(0, 0),
@@ -799,16 +553,16 @@ TEST(SceneFlowBadInput, OcclusionMapMarksInvalidForItsView) {
       cv::imencode(".png", occlusion, png, {cv::IMWRITE_PNG_BILEVEL, 1}));
   WriteFileBytes(path, ByteSpan(png.data(), png.size()));
   const auto source = FlyingThings3DReader().Open(Options(root));
-  const Sample l2r = source->Convert(
-      IndexOf(*source, "flyingthings3d_train_a_0000_clean_0006_l2r"));
+  const Sample l2r = source->Convert(testing::SampleIndexOf(
+      *source, "flyingthings3d_train_a_0000_clean_0006_l2r"));
   EXPECT_EQ(cv::countNonZero(l2r.flow.valid), 6 * 5);
   EXPECT_EQ(l2r.flow.valid.at<uint8_t>(2, 2), kInvalid);
   EXPECT_EQ(l2r.flow.flow.at<cv::Vec2f>(2, 2), cv::Vec2f(0.0f, 0.0f));
   EXPECT_EQ(l2r.meta["occlusion_source"],
             "disparity_occlusions/TRAIN/A/0000/left/0006.png");
   // The right view has no map: all valid.
-  const Sample r2l = source->Convert(
-      IndexOf(*source, "flyingthings3d_train_a_0000_clean_0006_r2l"));
+  const Sample r2l = source->Convert(testing::SampleIndexOf(
+      *source, "flyingthings3d_train_a_0000_clean_0006_r2l"));
   EXPECT_EQ(cv::countNonZero(r2l.flow.valid), 6 * 8);
   EXPECT_FALSE(r2l.meta.contains("occlusion_source"));
   fs::remove_all(root);
