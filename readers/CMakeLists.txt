@@ -45,4 +45,11 @@ if(PANCONVERT_TESTS)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc
                         LINK_LIBS panconvert_readers panconvert_evaluate)
   endforeach()
+  # Tests split by concept beside their dataset's test: SceneFlow's posed
+  # samples (sceneflow_test_util.h holds the synthetic trees both use) and
+  # Hypersim's checks on the shipped real sample.
+  foreach(name sceneflow_posed hypersim_realdata)
+    panconvert_add_test(${name}_test SRCS ${name}_test.cc
+                        LINK_LIBS panconvert_readers panconvert_evaluate)
+  endforeach()
 endif()
