@@ -26,6 +26,7 @@ namespace {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
+using testing::Choices;
 using testing::ExpectFileError;
 
 constexpr uint64_t kSeed = 0;
@@ -144,19 +145,7 @@ fs::path IndexFile(const fs::path& root) {
   return root / "valid" / "frame_annotations_valid.jgz";
 }
 
-std::unique_ptr<SampleSource> Open(const fs::path& root,
-                                   std::set<TaskKind> tasks = {},
-                                   const std::string& split = "",
-                                   const std::string& camera = "",
-                                   uint64_t limit = 0) {
-  return testing::OpenReader(DynamicReplicaReader(),
-                             root,
-                             testing::Choices{}
-                                 .Tasks(std::move(tasks))
-                                 .Split(split)
-                                 .Camera(camera)
-                                 .Limit(limit));
-}
+constexpr testing::ReaderOpener Open(&DynamicReplicaReader);
 
 // Records by (camera, frame).
 std::map<std::pair<std::string, int>, json> RecordsByView(const json& index) {
@@ -218,7 +207,7 @@ TEST_F(DynamicReplica, SynthWritesTheNativeIndex) {
 // the validity is exactly the ray caster's kValid (the generator's mask).
 TEST_F(DynamicReplica, FlowMatchesTheStoredHalfsAndTheExactGeometry) {
   const fs::path root = SynthRoot();
-  const auto source = Open(root, {TaskKind::kFlow});
+  const auto source = Open(root, Choices().Tasks({TaskKind::kFlow}));
   ASSERT_EQ(source->NumSamples(), 2u * 2u * (kFrames - 1));
   const Scene scene = MakeSynthScene(kSeed);
   int64_t compared = 0;
@@ -289,7 +278,7 @@ TEST_F(DynamicReplica, FlowMatchesTheStoredHalfsAndTheExactGeometry) {
 TEST_F(DynamicReplica, StereoMatchesTheAuthorsCamerasAndTheExactDisparity) {
   const fs::path root = SynthRoot();
   const auto records = RecordsByView(ReadIndexIndependently(IndexFile(root)));
-  const auto source = Open(root, {TaskKind::kStereo});
+  const auto source = Open(root, Choices().Tasks({TaskKind::kStereo}));
   ASSERT_EQ(source->NumSamples(), 2u * kFrames);
   const Scene scene = MakeSynthScene(kSeed);
   const double half_bound = std::ldexp(1.0, -11) / (1.0 - std::ldexp(1.0, -11));
@@ -392,7 +381,7 @@ TEST_F(DynamicReplica, TheUnflippedCameraReadingMissesTheRig) {
 TEST_F(DynamicReplica, PosedPairsMatchTheRayCastProjectionOfTheStoredDepth) {
   const fs::path root = SynthRoot();
   const auto records = RecordsByView(ReadIndexIndependently(IndexFile(root)));
-  const auto source = Open(root, {TaskKind::kPosed});
+  const auto source = Open(root, Choices().Tasks({TaskKind::kPosed}));
   ASSERT_GT(source->NumSamples(), 0u);
   EXPECT_EQ(source->NumSamples() % 2, 0u);
   const Scene scene = MakeSynthScene(kSeed);
@@ -426,7 +415,8 @@ TEST_F(DynamicReplica, PosedPairsMatchTheRayCastProjectionOfTheStoredDepth) {
 
 TEST_F(DynamicReplica, EnumeratesKeysTasksCamerasSplitsAndLimits) {
   const fs::path root = SynthRoot();
-  const auto all = Open(root, {TaskKind::kFlow, TaskKind::kStereo});
+  const auto all =
+      Open(root, Choices().Tasks({TaskKind::kFlow, TaskKind::kStereo}));
   const std::string p = kPrefix;
   const std::vector<std::string> expected = {p + "_left_0000_0001",
                                              p + "_left_0001_0002",
@@ -450,15 +440,19 @@ TEST_F(DynamicReplica, EnumeratesKeysTasksCamerasSplitsAndLimits) {
   EXPECT_EQ(first.image0_ext, "png");
   EXPECT_EQ(all->Convert(8).meta["reverse_key"], p + "_0000_r2l");
   // Camera selection: left flows and l2r only.
-  const auto left = Open(root, {}, "valid", "left");
+  const auto left = Open(root, Choices().Split("valid").Camera("left"));
   for (const std::string& key : testing::KeysOf(*left)) {
     EXPECT_EQ(key.find("_right_"), std::string::npos) << key;
     EXPECT_EQ(key.find("_r2l"), std::string::npos) << key;
   }
-  EXPECT_EQ(Open(root, {TaskKind::kFlow}, "", "left")->NumSamples(), 4u);
-  EXPECT_EQ(Open(root, {TaskKind::kStereo}, "", "right")->NumSamples(), 3u);
-  EXPECT_EQ(Open(root, {}, "", "", 3)->NumSamples(), 3u);
-  ExpectFileError([&] { Open(root, {}, "train"); },
+  EXPECT_EQ(Open(root, Choices().Tasks({TaskKind::kFlow}).Camera("left"))
+                ->NumSamples(),
+            4u);
+  EXPECT_EQ(Open(root, Choices().Tasks({TaskKind::kStereo}).Camera("right"))
+                ->NumSamples(),
+            3u);
+  EXPECT_EQ(Open(root, Choices().Limit(3))->NumSamples(), 3u);
+  ExpectFileError([&] { Open(root, Choices().Split("train")); },
                   "dynamic_replica",
                   "holds no train/frame_annotations_train.jgz");
   // A record without flow fields (the last frame) yields no flow; a forward
@@ -466,11 +460,12 @@ TEST_F(DynamicReplica, EnumeratesKeysTasksCamerasSplitsAndLimits) {
   json index = ReadIndexIndependently(IndexFile(root));
   index.erase(index.begin() + 2);  // left frame 2
   WriteIndex(IndexFile(root), index);
-  const auto fewer = Open(root, {TaskKind::kFlow}, "", "left");
+  const auto fewer =
+      Open(root, Choices().Tasks({TaskKind::kFlow}).Camera("left"));
   EXPECT_EQ(
       testing::KeysOf(*fewer),
       (std::vector<std::string>{p + "_left_0000_0001", p + "_left_0001_0000"}));
-  EXPECT_EQ(Open(root, {TaskKind::kStereo})->NumSamples(), 4u);
+  EXPECT_EQ(Open(root, Choices().Tasks({TaskKind::kStereo}))->NumSamples(), 4u);
 }
 
 TEST_F(DynamicReplica, BadInputGivesFileErrorsNamingTheFile) {
@@ -533,7 +528,8 @@ TEST_F(DynamicReplica, BadInputGivesFileErrorsNamingTheFile) {
   // Through Convert: truncated flow PNG, a mask of the wrong size, a missing
   // right image, a non-rectified rig.
   WriteIndex(index_path, index);
-  const auto source = Open(root, {TaskKind::kFlow, TaskKind::kStereo});
+  const auto source =
+      Open(root, Choices().Tasks({TaskKind::kFlow, TaskKind::kStereo}));
   const fs::path flow = root / source->Describe(0).source_paths[2];
   const fs::path mask = root / source->Describe(1).source_paths[3];
   fs::resize_file(flow, fs::file_size(flow) / 2);
@@ -550,7 +546,7 @@ TEST_F(DynamicReplica, BadInputGivesFileErrorsNamingTheFile) {
   broken[kFrames + 2]["viewpoint"]["T"][1] =
       broken[kFrames + 2]["viewpoint"]["T"][1].get<double>() + 0.05;
   WriteIndex(index_path, broken);
-  const auto tilted = Open(root, {TaskKind::kStereo});
+  const auto tilted = Open(root, Choices().Tasks({TaskKind::kStereo}));
   EXPECT_THROW(tilted->Convert(4), SampleError);
 }
 
