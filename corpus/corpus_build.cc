@@ -2,8 +2,8 @@
 
 #include "core/sha256.h"
 #include "corpus/stereo_augmentation.h"
+#include "formats/atomic_file.h"
 #include "formats/file_error.h"
-#include "formats/tar.h"
 #include "pipeline/output_folder.h"
 #include "readers/reader.h"
 #include "readers/registry.h"

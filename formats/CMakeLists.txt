@@ -3,6 +3,7 @@ find_package(ZLIB REQUIRED)  # PNG chunk CRCs (Debian zlib1g-dev)
 panconvert_add_library(panconvert_formats
   SRCS
     array.h array.cc
+    atomic_file.h atomic_file.cc
     arrow_ipc.h
     binary_io.h binary_io.cc
     camera_text.h camera_text.cc
@@ -38,7 +39,7 @@ panconvert_add_library(panconvert_formats
 
 if(PANCONVERT_TESTS)
   foreach(name
-      camera_text colmap_model corrupt_input dynamic_replica_annotations exr float_tiff flo
+      atomic_file camera_text colmap_model corrupt_input dynamic_replica_annotations exr float_tiff flo
       format_registry half hypersim_csv image json_metadata npy pfm png16 png_decode
       pyarrow_legacy sintel)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_formats)

@@ -8,4 +8,7 @@ FileError::FileError(const std::filesystem::path& path,
       path_(path),
       reason_(reason) {}
 
+IoError::IoError(const std::filesystem::path& path, const std::string& reason)
+    : std::runtime_error(path.string() + ": " + reason), path_(path) {}
+
 }  // namespace panconvert

@@ -1,6 +1,7 @@
 #include "formats/shard_reader.h"
 
 #include "core/sha256.h"
+#include "formats/atomic_file.h"
 #include "formats/file_error.h"
 #include "formats/image.h"
 

@@ -1,7 +1,7 @@
 #include "pipeline/earlier_output.h"
 
+#include "formats/atomic_file.h"
 #include "formats/file_error.h"
-#include "formats/tar.h"
 #include "pipeline/folder_files.h"
 #include "pipeline/output_folder.h"
 

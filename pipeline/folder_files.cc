@@ -1,6 +1,7 @@
 #include "pipeline/folder_files.h"
 
 #include "core/sha256.h"
+#include "formats/atomic_file.h"
 #include "formats/binary_io.h"
 #include "formats/file_error.h"
 #include "formats/tar.h"

@@ -1,6 +1,6 @@
 #include "pipeline/output_folder.h"
 
-#include "formats/tar.h"
+#include "formats/atomic_file.h"
 
 #include <algorithm>
 #include <cerrno>

@@ -1,8 +1,8 @@
 #include "pipeline/shard_pipeline.h"
 
 #include "core/text.h"
+#include "formats/atomic_file.h"
 #include "formats/hdf5_shard.h"
-#include "formats/tar.h"
 #include "pipeline/earlier_output.h"
 #include "pipeline/folder_files.h"
 #include "pipeline/output_folder.h"

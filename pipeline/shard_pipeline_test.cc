@@ -1,9 +1,9 @@
 #include "pipeline/shard_pipeline.h"
 
 #include "core/sha256.h"
+#include "formats/atomic_file.h"
 #include "formats/file_error.h"
 #include "formats/image.h"
-#include "formats/tar.h"
 #include "pipeline/output_folder.h"
 
 #include <gtest/gtest.h>

@@ -1,6 +1,7 @@
 #include "pipeline/shard_writer.h"
 
 #include "core/sha256.h"
+#include "formats/atomic_file.h"
 #include "formats/file_error.h"
 #include "formats/hdf5_shard.h"
 #include "formats/shard_sample.h"

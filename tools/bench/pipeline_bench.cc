@@ -1,6 +1,7 @@
 #include "tools/bench/pipeline_bench.h"
 
 #include "core/sha256.h"
+#include "formats/atomic_file.h"
 #include "formats/binary_io.h"
 #include "formats/flo.h"
 #include "formats/hdf5_dataset.h"
@@ -8,7 +9,6 @@
 #include "formats/npy.h"
 #include "formats/pfm.h"
 #include "formats/shard_reader.h"
-#include "formats/tar.h"
 #include "tools/bench/subprocess.h"
 
 #include <opencv2/imgcodecs.hpp>
