@@ -30,6 +30,7 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(OpenEXR REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS C CXX)
 find_package(Threads REQUIRED)
+find_package(OpenSSL REQUIRED)  # SHA-256 (Debian libssl-dev)
 # libdeflate (Debian libdeflate-dev) inflates HDF5 chunks, ~3x zlib's speed.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBDEFLATE REQUIRED IMPORTED_TARGET libdeflate)

@@ -24,6 +24,8 @@ panconvert_add_library(panconvert_core
     warp.h warp.cc
   PUBLIC_LINK_LIBS
     Eigen3::Eigen opencv_core opencv_imgproc opencv_calib3d TBB::tbb
+  PRIVATE_LINK_LIBS
+    OpenSSL::Crypto
 )
 
 # -fno-math-errno (the ray-distance kernels' std::sqrt loops vectorise) is

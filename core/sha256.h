@@ -1,8 +1,9 @@
 #pragma once
 
-// SHA-256 (FIPS 180-4), streaming, portable C++ (no external code, no
-// OpenSSL). Used for shard checksums and for seeding the project's random
-// generator (core/random.h).
+// SHA-256 (FIPS 180-4), streaming, computed by OpenSSL's EVP interface
+// (which picks the processor's SHA extensions where it has them). Used for
+// shard checksums and for seeding the project's random generator
+// (core/random.h).
 //
 //   Sha256 hasher;
 //   hasher.Update(bytes, size);  // any number of times, any chunk sizes
@@ -16,6 +17,9 @@
 #include <string>
 #include <string_view>
 
+// OpenSSL's EVP_MD_CTX, declared here so that users need no OpenSSL header.
+struct evp_md_ctx_st;
+
 namespace panconvert {
 
 using Sha256Digest = std::array<uint8_t, 32>;
@@ -23,6 +27,13 @@ using Sha256Digest = std::array<uint8_t, 32>;
 class Sha256 {
  public:
   Sha256();
+  ~Sha256();
+  // A copy continues from the same message so far.
+  Sha256(const Sha256& other);
+  Sha256& operator=(const Sha256& other);
+  // A moved-from hasher may only be assigned to or destroyed.
+  Sha256(Sha256&& other) noexcept;
+  Sha256& operator=(Sha256&& other) noexcept;
 
   // Appends `size` bytes at `data` (data may be null when size is 0).
   void Update(const void* data, size_t size);
@@ -37,12 +48,7 @@ class Sha256 {
   void Reset();
 
  private:
-  void Compress(const uint8_t* blocks, size_t num_blocks);
-
-  std::array<uint32_t, 8> state_;
-  std::array<uint8_t, 64> buffer_{};
-  size_t buffered_ = 0;       // bytes in buffer_, < 64
-  uint64_t total_bytes_ = 0;  // message length so far
+  evp_md_ctx_st* context_;  // OpenSSL's EVP_MD_CTX, owned
 };
 
 // Lowercase hexadecimal of a digest (64 characters).
@@ -50,11 +56,5 @@ std::string Sha256DigestHex(const Sha256Digest& digest);
 
 // Lowercase hexadecimal SHA-256 of `bytes`.
 std::string Sha256Hex(std::string_view bytes);
-
-namespace internal {
-// Tests only: use the SHA extensions (when the processor has them) or the
-// portable code; returns whether the extensions are now in use.
-bool UseShaExtensionsForTesting(bool use);
-}  // namespace internal
 
 }  // namespace panconvert

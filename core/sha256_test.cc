@@ -131,39 +131,29 @@ TEST(Sha256, DigestBytesAreBigEndianWords) {
   EXPECT_EQ(digest[31], 0xad);
 }
 
-// The SHA-extension code and the portable code give the same digest for
-// every length around the block boundaries and for long random messages fed
-// in pieces.
-TEST(Sha256, ShaExtensionsMatchPortableCode) {
-  if (!internal::UseShaExtensionsForTesting(true)) {
-    internal::UseShaExtensionsForTesting(false);
-    GTEST_SKIP() << "this processor has no SHA extensions";
-  }
+// A long pseudo-random message fed in pieces, and a copy taken half way
+// that continues on its own; reference digest from Python's hashlib.
+TEST(Sha256, LongMessageInPiecesAndCopies) {
   std::string message;
   uint32_t state = 12345;
   for (int i = 0; i < 5000; ++i) {
     state = state * 1664525u + 1013904223u;
     message.push_back(static_cast<char>(state >> 24));
   }
-  for (size_t n = 0; n <= 300; ++n) {
-    internal::UseShaExtensionsForTesting(true);
-    const std::string fast = Sha256Hex(std::string_view(message).substr(0, n));
-    internal::UseShaExtensionsForTesting(false);
-    const std::string portable =
-        Sha256Hex(std::string_view(message).substr(0, n));
-    ASSERT_EQ(fast, portable) << "length " << n;
-  }
-  internal::UseShaExtensionsForTesting(true);
+  const std::string expected =
+      "79242cf0e12e4514692dbf9426708cf5940e2a93fab55f1869bd86aa3cf1b38c";
+  EXPECT_EQ(Sha256Hex(message), expected);
   Sha256 hasher;
-  for (size_t offset = 0; offset < message.size(); offset += 777) {
+  for (size_t offset = 0; offset < 2331; offset += 777) {
     hasher.Update(std::string_view(message).substr(offset, 777));
   }
-  const std::string fast = Sha256DigestHex(hasher.Finish());
-  internal::UseShaExtensionsForTesting(false);
-  EXPECT_EQ(fast, Sha256Hex(message));
-  internal::UseShaExtensionsForTesting(true);
-  EXPECT_EQ(Sha256Hex(std::string(1000000, 'a')),
-            "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0");
+  Sha256 copy = hasher;
+  hasher.Update(std::string_view(message).substr(2331));
+  EXPECT_EQ(Sha256DigestHex(hasher.Finish()), expected);
+  copy.Update(std::string_view(message).substr(2331));
+  const Sha256 moved = std::move(copy);
+  Sha256 finished = moved;
+  EXPECT_EQ(Sha256DigestHex(finished.Finish()), expected);
 }
 
 }  // namespace
