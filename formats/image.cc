@@ -472,38 +472,24 @@ Bytes EncodeMaskPng(const cv::Mat& mask) {
   if (mask.empty() || mask.type() != CV_8UC1) {
     throw std::invalid_argument("EncodeMaskPng needs a non-empty CV_8UC1 mask");
   }
-  // zlib deflates the rows raw (window bits -15) and the zlib wrapper
-  // (RFC 1950) is written here, with libdeflate's Adler-32: zlib 1.2.13's
-  // ran at 3.6 GB/s against 65 GB/s, and was half of the mask's encoding
-  // time. The deflate stream does not depend on the wrapper, so the bytes
-  // are those zlib's own wrapper gives.
   z_stream z{};
-  if (deflateInit2(&z, 1, Z_DEFLATED, -15, 8, Z_RLE) != Z_OK) {
+  if (deflateInit2(&z, 1, Z_DEFLATED, 15, 8, Z_RLE) != Z_OK) {
     throw std::runtime_error("EncodeMaskPng: deflateInit2 failed");
   }
   const size_t raw = static_cast<size_t>(mask.rows) * (mask.cols + 1);
-  // CMF 0x78: deflate, 32 KiB window; FLG 0x01: level flags 0 (zlib's for
-  // level 1 and for Z_RLE) and the check bits that make 0x7801 % 31 == 0.
-  constexpr size_t kHeader = 2, kTrailer = 4;
-  Bytes idat(kHeader + deflateBound(&z, static_cast<uLong>(raw)) + kTrailer);
-  idat[0] = 0x78;
-  idat[1] = 0x01;
-  z.next_out = idat.data() + kHeader;
-  z.avail_out = static_cast<uInt>(idat.size() - kHeader - kTrailer);
+  Bytes idat(deflateBound(&z, static_cast<uLong>(raw)));
+  z.next_out = idat.data();
+  z.avail_out = static_cast<uInt>(idat.size());
   // deflateBound covers the whole stream, so every call finds room and the
   // last one must end it.
   const uint8_t filter_none = 0;
-  uint32_t adler = 1;
   int status = Z_OK;
   for (int y = 0; y < mask.rows && status == Z_OK; ++y) {
-    const uint8_t* row = mask.ptr<uint8_t>(y);
-    adler = libdeflate_adler32(adler, &filter_none, 1);
-    adler = libdeflate_adler32(adler, row, mask.cols);
     z.next_in = const_cast<uint8_t*>(&filter_none);
     z.avail_in = 1;
     status = deflate(&z, Z_NO_FLUSH);
     if (status != Z_OK) break;
-    z.next_in = const_cast<uint8_t*>(row);
+    z.next_in = const_cast<uint8_t*>(mask.ptr<uint8_t>(y));
     z.avail_in = static_cast<uInt>(mask.cols);
     status = deflate(&z, y + 1 == mask.rows ? Z_FINISH : Z_NO_FLUSH);
   }
@@ -513,8 +499,7 @@ Bytes EncodeMaskPng(const cv::Mat& mask) {
     throw std::runtime_error("EncodeMaskPng: deflate failed (status " +
                              std::to_string(status) + ")");
   }
-  idat.resize(kHeader + written);
-  AppendU32BE(idat, adler);
+  idat.resize(written);
 
   Bytes ihdr;
   AppendU32BE(ihdr, static_cast<uint32_t>(mask.cols));

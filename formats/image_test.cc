@@ -48,9 +48,8 @@ TEST(Image, PngRoundTripBitExact) {
 // Our own mask encoder: libpng (through cv::imdecode) and CheckImage must
 // read it back exactly, for masks of runs, of noise, of one row or column and
 // of a row wider than zlib's window.
-// EncodeMaskPng writes the zlib wrapper itself around a raw deflate: its
-// IDAT must be what zlib's own wrapper makes of the same rows (level 1,
-// Z_RLE), Adler-32 included.
+// The mask's IDAT is zlib's stream (level 1, Z_RLE) of the filter-0 rows
+// deflated in one piece: fed row by row, the stream must not change.
 TEST(Image, MaskPngIdatIsZlibsOwnStream) {
   cv::Mat mask(97, 131, CV_8UC1);
   cv::randu(mask, 0, 2);
