@@ -57,46 +57,6 @@ int DisparityRowPortable(const float* src,
 // interleaved (u, 0) store together with the byte mask (measured 0.55 ms per
 // 1024x768 map, against 0.13 ms here, which is memcpy speed). Same compares
 // and the same multiply as the portable row, so the bits are identical.
-__attribute__((target("avx512f"))) int DisparityRowAvx512(
-    const float* src,
-    float* flow,
-    uint8_t* valid,
-    int n,
-    const DisparityRowParams& p) {
-  const __m512 lowest = _mm512_set1_ps(p.lowest);
-  const __m512 highest = _mm512_set1_ps(p.max_disparity);
-  const __m512 sign = _mm512_set1_ps(p.sign);
-  const __m512 zero = _mm512_setzero_ps();
-  const __m512 infinity = _mm512_set1_ps(kInfinity);
-  int beyond = 0;
-  // u_i from the first operand, 0 from the second, alternating.
-  const __m512i first_half =
-      _mm512_set_epi32(23, 7, 22, 6, 21, 5, 20, 4, 19, 3, 18, 2, 17, 1, 16, 0);
-  const __m512i second_half = _mm512_set_epi32(
-      31, 15, 30, 14, 29, 13, 28, 12, 27, 11, 26, 10, 25, 9, 24, 8);
-  // Plain stores: non-temporal ones were slower in the bench (0.16 -> 0.26
-  // ms), the output stays in the shared cache for the shard writer.
-  int x = 0;
-  for (; x + 16 <= n; x += 16) {
-    const __m512 d = _mm512_loadu_ps(src + x);
-    const __mmask16 ok = _mm512_cmp_ps_mask(d, lowest, _CMP_GE_OQ) &
-                         _mm512_cmp_ps_mask(d, highest, _CMP_LT_OQ);
-    beyond += __builtin_popcount(_mm512_cmp_ps_mask(d, highest, _CMP_GE_OQ) &
-                                 _mm512_cmp_ps_mask(d, infinity, _CMP_LT_OQ));
-    const __m512 u = _mm512_maskz_mul_ps(ok, d, sign);
-    const __m512 pixels_0_7 = _mm512_permutex2var_ps(u, first_half, zero);
-    const __m512 pixels_8_15 = _mm512_permutex2var_ps(u, second_half, zero);
-    _mm512_storeu_ps(flow + 2 * x, pixels_0_7);
-    _mm512_storeu_ps(flow + 2 * x + 16, pixels_8_15);
-    // The storing form of vpmovdb (GCC 12 warns on the register form's
-    // _mm_undefined_si128).
-    _mm512_mask_cvtepi32_storeu_epi8(
-        valid + x, 0xffff, _mm512_maskz_set1_epi32(ok, kValid));
-  }
-  return beyond +
-         DisparityRowPortable(src + x, flow + 2 * x, valid + x, n - x, p);
-}
-
 __attribute__((target("avx2"))) int DisparityRowAvx2(
     const float* src,
     float* flow,
@@ -137,12 +97,9 @@ __attribute__((target("avx2"))) int DisparityRowAvx2(
 using DisparityRowFn =
     int (*)(const float*, float*, uint8_t*, int, const DisparityRowParams&);
 
-// Widest row function this CPU runs, by level: 2 AVX-512, 1 AVX2, 0 portable.
+// Widest row function this CPU runs, by level: 1 AVX2, 0 portable.
 DisparityRowFn RowForLevel(int level) {
 #ifdef PANCONVERT_HAVE_SIMD_DISPARITY
-  if (level >= 2 && __builtin_cpu_supports("avx512f")) {
-    return DisparityRowAvx512;
-  }
   if (level >= 1 && __builtin_cpu_supports("avx2")) return DisparityRowAvx2;
 #else
   (void)level;
@@ -152,7 +109,6 @@ DisparityRowFn RowForLevel(int level) {
 
 int LevelOf(DisparityRowFn row) {
 #ifdef PANCONVERT_HAVE_SIMD_DISPARITY
-  if (row == DisparityRowAvx512) return 2;
   if (row == DisparityRowAvx2) return 1;
 #endif
   (void)row;
@@ -160,7 +116,7 @@ int LevelOf(DisparityRowFn row) {
 }
 
 DisparityRowFn& ActiveRow() {
-  static DisparityRowFn row = RowForLevel(2);
+  static DisparityRowFn row = RowForLevel(1);
   return row;
 }
 

@@ -44,7 +44,7 @@ FlowField DisparityToFlow(const cv::Mat& disparity,
 cv::Mat FlowToDisparity(const cv::Mat& flow, StereoReference reference);
 
 namespace internal {
-// DisparityToFlow's row function: 2 = AVX-512, 1 = AVX2, 0 = portable, capped
+// DisparityToFlow's row function: 1 = AVX2, 0 = portable, capped
 // by what the CPU has. Returns the level now in use (tests compare levels).
 int UseDisparitySimdLevelForTesting(int level);
 }  // namespace internal

@@ -68,8 +68,8 @@ TEST(DisparityToFlow, AcceptsFloat64AndRejectsBadInput) {
                std::invalid_argument);
 }
 
-// The SIMD rows must give the portable row's bits, including the row tails
-// (widths that are not multiples of 8 or 16) and every special value.
+// The SIMD row must give the portable row's bits, including the row tails
+// (widths that are not multiples of 8) and every special value.
 TEST(DisparityToFlow, SimdRowsMatchThePortableRowBitForBit) {
   const float specials[] = {0.0f,
                             -0.0f,
@@ -104,23 +104,17 @@ TEST(DisparityToFlow, SimdRowsMatchThePortableRowBitForBit) {
         options.zero_is_valid = zero_is_valid;
         ASSERT_EQ(internal::UseDisparitySimdLevelForTesting(0), 0);
         const FlowField portable = DisparityToFlow(d, reference, options);
-        for (const int level : {1, 2}) {
-          const int used = internal::UseDisparitySimdLevelForTesting(level);
-          if (used != level) {
-            std::printf(
-                "level %d not available on this CPU (using %d)\n", level, used);
-          }
-          const FlowField simd = DisparityToFlow(d, reference, options);
-          EXPECT_TRUE(same_bits(portable.flow, simd.flow)) << "level " << used;
-          EXPECT_TRUE(same_bits(portable.valid, simd.valid))
-              << "level " << used;
-          EXPECT_EQ(portable.bound_invalidated, simd.bound_invalidated)
-              << "level " << used;
+        if (internal::UseDisparitySimdLevelForTesting(1) != 1) {
+          std::printf("level 1 (AVX2) not available on this CPU\n");
         }
+        const FlowField simd = DisparityToFlow(d, reference, options);
+        EXPECT_TRUE(same_bits(portable.flow, simd.flow));
+        EXPECT_TRUE(same_bits(portable.valid, simd.valid));
+        EXPECT_EQ(portable.bound_invalidated, simd.bound_invalidated);
       }
     }
   }
-  internal::UseDisparitySimdLevelForTesting(2);
+  internal::UseDisparitySimdLevelForTesting(1);
 }
 
 // The bound is 2 max(W, H) of the map: at 1920x1080 a close object's 1500
@@ -139,7 +133,7 @@ TEST(DisparityToFlow, BoundIsTwiceTheLargerSideAndCountsWhatItDrops) {
   d.at<float>(3, 3) = std::numeric_limits<float>::infinity();
   d.at<float>(3, 4) = std::numeric_limits<float>::quiet_NaN();
   d.at<float>(3, 5) = -2.0f;
-  for (const int level : {0, 1, 2}) {
+  for (const int level : {0, 1}) {
     internal::UseDisparitySimdLevelForTesting(level);
     const FlowField f = DisparityToFlow(d, StereoReference::kLeft);
     EXPECT_EQ(f.valid.at<uint8_t>(0, 0), kValid);
@@ -160,7 +154,7 @@ TEST(DisparityToFlow, BoundIsTwiceTheLargerSideAndCountsWhatItDrops) {
         DisparityToFlow(d, StereoReference::kLeft, capped).bound_invalidated,
         5u);  // 1500 and 3840 - 1 ulp as well
   }
-  internal::UseDisparitySimdLevelForTesting(2);
+  internal::UseDisparitySimdLevelForTesting(1);
 }
 
 }  // namespace
