@@ -6,10 +6,6 @@
 #include <stdexcept>
 #include <string>
 
-#ifdef __SSE2__
-#include <immintrin.h>
-#endif
-
 namespace panconvert {
 
 namespace fs = std::filesystem;
@@ -61,44 +57,7 @@ Bytes& FileBytesScratch() {
 // little-endian host).
 void FlowRowFromPfm(
     const uint8_t* src, int width, bool swap, float* dst, uint8_t* valid) {
-  int x = 0;
-#ifdef __SSE2__
-  // Little-endian files (all of FlyingThings3D, Monkaa, Driving): four
-  // pixels at a time, the same bits as the loop below. The scalar loop
-  // was 12 % of a FlyingThings3D flow conversion's CPU.
-  if (!swap) {
-    const __m128i exponent = _mm_set1_epi32(0x7f800000);
-    for (; x + 4 <= width; x += 4) {
-      const uint8_t* p = src + 12 * static_cast<size_t>(x);
-      // a = u0 v0 w0 u1, b = v1 w1 u2 v2, c = w2 u3 v3 w3.
-      const __m128 a = _mm_loadu_ps(reinterpret_cast<const float*>(p));
-      const __m128 b = _mm_loadu_ps(reinterpret_cast<const float*>(p + 16));
-      const __m128 c = _mm_loadu_ps(reinterpret_cast<const float*>(p + 32));
-      const __m128 a3b0 = _mm_shuffle_ps(a, b, _MM_SHUFFLE(0, 0, 3, 3));
-      const __m128 uv01 = _mm_shuffle_ps(a, a3b0, _MM_SHUFFLE(2, 0, 1, 0));
-      const __m128 uv23 = _mm_shuffle_ps(b, c, _MM_SHUFFLE(2, 1, 3, 2));
-      // A lane is not finite when its exponent bits are all ones; a pixel
-      // is invalid when either of its two lanes is.
-      auto invalid_pairs = [&](__m128 uv) {
-        const __m128i bits = _mm_castps_si128(uv);
-        const __m128i not_finite =
-            _mm_cmpeq_epi32(_mm_and_si128(bits, exponent), exponent);
-        return _mm_castsi128_ps(_mm_or_si128(
-            not_finite,
-            _mm_shuffle_epi32(not_finite, _MM_SHUFFLE(2, 3, 0, 1))));
-      };
-      const __m128 bad01 = invalid_pairs(uv01);
-      const __m128 bad23 = invalid_pairs(uv23);
-      _mm_storeu_ps(dst + 2 * x, _mm_andnot_ps(bad01, uv01));
-      _mm_storeu_ps(dst + 2 * x + 4, _mm_andnot_ps(bad23, uv23));
-      const int bad = _mm_movemask_ps(bad01) | (_mm_movemask_ps(bad23) << 4);
-      for (int k = 0; k < 4; ++k) {
-        valid[x + k] = (bad >> (2 * k)) & 1 ? kInvalid : kValid;
-      }
-    }
-  }
-#endif
-  for (; x < width; ++x) {
+  for (int x = 0; x < width; ++x) {
     uint32_t words[2];
     std::memcpy(words, src + 12 * static_cast<size_t>(x), 8);
     if (swap) {

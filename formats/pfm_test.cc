@@ -81,7 +81,7 @@ TEST(Pfm, OnePassFlowDecodeMatchesImageThenFlow) {
   image.at<cv::Vec3f>(0, 0)[0] = std::numeric_limits<float>::quiet_NaN();
   image.at<cv::Vec3f>(3, 12)[1] = std::numeric_limits<float>::infinity();
   image.at<cv::Vec3f>(6, 5)[2] = std::numeric_limits<float>::quiet_NaN();
-  // Every position of a 4-pixel block (the vector loop), in u and in v, with
+  // Pixels at several positions of a row, in u and in v, with
   // NaN, +-inf, -0.0 (kept as is) and the largest finite value.
   const float specials[] = {std::numeric_limits<float>::quiet_NaN(),
                             std::numeric_limits<float>::infinity(),
