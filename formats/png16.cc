@@ -43,24 +43,6 @@ inline void ScaleRawRow(const uint16_t* __restrict src,
   }
 }
 
-// The row for up to two invalid codes. Cloned for AVX-512 / AVX2 like the
-// core kernels: the int -> double -> float conversions of the baseline
-// build's SSE2 code were 2.5 % of a CREStereo conversion's CPU.
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
-__attribute__((target_clones("avx512f", "avx2", "default")))
-#endif
-void ScaleRawRowTwoCodes(const uint16_t* __restrict src,
-                         float* __restrict values,
-                         uint8_t* __restrict valid,
-                         int cols,
-                         double scale,
-                         int code0,
-                         int code1) {
-  ScaleRawRow(src, values, valid, cols, scale, [code0, code1](int raw) {
-    return (raw != code0) & (raw != code1);
-  });
-}
-
 // The PNG of a CV_32FC1 map whose pixels encode(value) maps to Pixel
 // values of an image_type image: what the float-map encoders share
 // (function names the encoder in the type error).
@@ -196,8 +178,13 @@ ScalarField ReadScaledPng(ByteSpan bytes,
     float* values = out.values.ptr<float>(y);
     uint8_t* valid = out.valid.ptr<uint8_t>(y);
     if (two_codes) {
-      ScaleRawRowTwoCodes(
-          src, values, valid, image.cols, encoding.scale, code0, code1);
+      ScaleRawRow(
+          src,
+          values,
+          valid,
+          image.cols,
+          encoding.scale,
+          [code0, code1](int raw) { return (raw != code0) & (raw != code1); });
     } else {
       ScaleRawRow(
           src, values, valid, image.cols, encoding.scale, [&invalid](int raw) {
