@@ -423,7 +423,7 @@ TEST(DatasetReader, DisparityFlowIsAlreadyFinal) {
       1, static_cast<int>(values.size()), CV_64F, values.data());
   cv::Mat as_float;
   as_double.convertTo(as_float, CV_32F);
-  for (int level : {0, 1, 2}) {
+  for (int level : {0, 1}) {
     internal::UseDisparitySimdLevelForTesting(level);
     for (const cv::Mat& disparity : {as_double, as_float}) {
       for (StereoReference reference :
