@@ -43,7 +43,7 @@ from reliability_e2e_test import write_tree
 
 # A tree big enough that a single-threaded conversion runs for a few seconds.
 SLOW_PAIRS = 1200
-SLOW_SIZE = (64, 48)
+SLOW_SIZE = (160, 120)
 
 chairs = functools.partial(flyingchairs_args, threads=1)
 
