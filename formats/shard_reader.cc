@@ -21,21 +21,6 @@ namespace {
 constexpr double kBinsPerPixel = 64.0;
 constexpr double kMaxHistogramPixels = 2048.0;
 
-std::string FileSha256(const fs::path& path, uint64_t* size) {
-  RandomAccessFile file(path);
-  *size = file.size();
-  Sha256 hasher;
-  std::vector<uint8_t> buffer(std::min<uint64_t>(file.size(), 4u << 20));
-  for (uint64_t offset = 0; offset < file.size();) {
-    const size_t n = static_cast<size_t>(
-        std::min<uint64_t>(buffer.size(), file.size() - offset));
-    file.ReadAt(offset, buffer.data(), n);
-    hasher.Update(buffer.data(), n);
-    offset += n;
-  }
-  return Sha256DigestHex(hasher.Finish());
-}
-
 // Subfolders of `dir` holding an index.json, sorted.
 std::vector<fs::path> IndexedSubfolders(const fs::path& dir) {
   std::vector<fs::path> out;

@@ -1,5 +1,7 @@
 #include "formats/tar.h"
 
+#include "core/sha256.h"
+
 #include <algorithm>
 #include <cerrno>
 #include <cstring>
@@ -389,6 +391,22 @@ std::vector<TarEntry> IndexTar(ByteSpan bytes, const fs::path& name) {
                       [&bytes](uint64_t offset, uint8_t* out, size_t count) {
                         std::memcpy(out, bytes.data() + offset, count);
                       });
+}
+
+std::string FileSha256(const fs::path& path, uint64_t* size) {
+  RandomAccessFile file(path);
+  *size = file.size();
+  Sha256 hasher;
+  std::vector<uint8_t> buffer(
+      std::min<uint64_t>(std::max<uint64_t>(file.size(), 1), 4u << 20));
+  for (uint64_t offset = 0; offset < file.size();) {
+    const size_t n = static_cast<size_t>(
+        std::min<uint64_t>(buffer.size(), file.size() - offset));
+    file.ReadAt(offset, buffer.data(), n);
+    hasher.Update(buffer.data(), n);
+    offset += n;
+  }
+  return Sha256DigestHex(hasher.Finish());
 }
 
 }  // namespace panconvert

@@ -101,6 +101,10 @@ class RandomAccessFile {
   uint64_t size_ = 0;
 };
 
+// SHA-256 of the file's bytes (hex), read in pieces of at most 4 MiB; its
+// size into `size`. FileError when it cannot be read.
+std::string FileSha256(const std::filesystem::path& path, uint64_t* size);
+
 // A member name as the reader's error messages quote it: bytes outside
 // printable ASCII (control characters, non-UTF-8 bytes of a hostile archive)
 // and the backslash become \xNN, so messages stay one readable line and

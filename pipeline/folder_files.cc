@@ -17,22 +17,6 @@ fs::path RecordPath(const fs::path& dir, const std::string& url) {
   return dir / (url + kRecordSuffix);
 }
 
-std::string FileSha256(const fs::path& path, uint64_t* size) {
-  RandomAccessFile file(path);
-  *size = file.size();
-  Sha256 hasher;
-  std::vector<uint8_t> buffer(
-      std::min<uint64_t>(std::max<uint64_t>(file.size(), 1), 4u << 20));
-  for (uint64_t offset = 0; offset < file.size();) {
-    const size_t n = static_cast<size_t>(
-        std::min<uint64_t>(buffer.size(), file.size() - offset));
-    file.ReadAt(offset, buffer.data(), n);
-    hasher.Update(buffer.data(), n);
-    offset += n;
-  }
-  return Sha256DigestHex(hasher.Finish());
-}
-
 std::optional<std::string> ReadTextIfPresent(const fs::path& path) {
   std::error_code error;
   if (!fs::is_regular_file(path, error)) return std::nullopt;

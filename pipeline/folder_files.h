@@ -29,10 +29,6 @@ inline constexpr const char* kRecordSuffix = ".record.json";
 std::filesystem::path RecordPath(const std::filesystem::path& dir,
                                  const std::string& url);
 
-// SHA-256 of the file's bytes (hex), read in pieces; its size into `size`.
-// FileError when it cannot be read.
-std::string FileSha256(const std::filesystem::path& path, uint64_t* size);
-
 // The file's bytes as text; nullopt when it is not a regular file or cannot
 // be read (the caller treats it as absent).
 std::optional<std::string> ReadTextIfPresent(const std::filesystem::path& path);

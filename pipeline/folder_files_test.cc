@@ -1,6 +1,7 @@
 #include "pipeline/folder_files.h"
 
 #include "core/sha256.h"
+#include "formats/tar.h"
 #include "formats/test_util.h"
 #include "pipeline/folder_test_util.h"
 

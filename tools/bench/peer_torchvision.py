@@ -133,9 +133,10 @@ def bounded(flow):
 
 
 def staged_root(root, name, scratch):
-    """torchvision wants ROOT/<name>/...: SCRATCH/root/<name>, a link to
-    `root` (the dataset's folder as panconvert takes it)."""
-    staged = os.path.join(scratch, "root")
+    """torchvision wants a parent folder holding <name>/...: a folder
+    "staged" in `scratch` with <name> linked to `root` (the dataset's folder
+    as panconvert takes it)."""
+    staged = os.path.join(scratch, "staged")
     os.makedirs(staged, exist_ok=True)
     link = os.path.join(staged, name)
     if os.path.islink(link):
