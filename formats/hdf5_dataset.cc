@@ -325,6 +325,11 @@ DType ElementDType(hid_t type,
   return *dtype;
 }
 
+H5D_layout_t StorageLayout(hid_t dset) {
+  Handle dcpl(H5Dget_create_plist(dset), H5Pclose);
+  return dcpl.ok() ? H5Pget_layout(dcpl.get()) : H5D_LAYOUT_ERROR;
+}
+
 // The dataset's shape (at most kMaxRank dimensions) into *dims and
 // array->shape; returns the array's size in bytes, checked against the
 // limit and against what the stored bytes can expand to.
@@ -357,7 +362,10 @@ uint64_t CheckedShape(hid_t dset,
   }
   const uint64_t stored = H5Dget_storage_size(dset);
   const uint64_t justified = std::min(stored, file_size) * kMaxExpansion + 4096;
-  if (bytes > kMaxArrayBytes || bytes > justified) {
+  // Compact data lives in the object header and libhdf5 1.10 copies the
+  // declared size out of it unchecked, so it must hold every byte.
+  if (bytes > kMaxArrayBytes || bytes > justified ||
+      (StorageLayout(dset) == H5D_COMPACT && stored < bytes)) {
     std::string shape;
     for (size_t i = 0; i < dims->size(); ++i) {
       if (i > 0) shape += "x";

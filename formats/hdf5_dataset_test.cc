@@ -267,6 +267,51 @@ TEST(Hdf5Dataset, CorruptInputs) {
                   "not an HDF5 file");
 }
 
+// A compact dataset (data inside the object header) whose dataspace is
+// patched to declare more elements than the header holds: an error, never a
+// copy past the header's buffer.
+TEST(Hdf5Dataset, CompactDataShorterThanItsShape) {
+  const auto dir = testing::TestDir();
+  const auto path = dir / "compact.h5";
+  const hsize_t dims[2] = {2, 4};
+  const uint8_t values[8] = {1, 2, 3, 4, 5, 6, 7, 8};
+  const hid_t file =
+      H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  const hid_t space = H5Screate_simple(2, dims, nullptr);
+  const hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
+  H5Pset_layout(dcpl, H5D_COMPACT);
+  const hid_t dset = H5Dcreate2(
+      file, "dataset", H5T_STD_U8LE, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
+  ASSERT_GE(
+      H5Dwrite(dset, H5T_NATIVE_UINT8, H5S_ALL, H5S_ALL, H5P_DEFAULT, values),
+      0);
+  H5Dclose(dset);
+  H5Pclose(dcpl);
+  H5Sclose(space);
+  H5Fclose(file);
+  EXPECT_EQ(ReadHdf5Dataset(path, "dataset").data, Bytes(values, values + 8));
+
+  // Current and maximum dimensions are 64-bit lengths: 2, 4 -> 30, 60.
+  Bytes bytes = ReadFileBytes(path);
+  const uint8_t old_dims[16] = {2, 0, 0, 0, 0, 0, 0, 0, 4, 0, 0, 0, 0, 0, 0, 0};
+  int patched = 0;
+  for (auto it = bytes.begin();
+       (it = std::search(it, bytes.end(), old_dims, old_dims + 16)) !=
+       bytes.end();
+       ++patched) {
+    it[0] = 30;
+    it[8] = 60;
+  }
+  ASSERT_GE(patched, 1);
+  ExpectFileError([&] { ReadHdf5Dataset(bytes, "c.h5", "dataset"); },
+                  "c.h5",
+                  "more than its 8 stored bytes");
+  WriteFileBytes(path, bytes);
+  ExpectFileError([&] { ReadHdf5Dataset(path, "dataset"); },
+                  "compact.h5",
+                  "more than its 8 stored bytes");
+}
+
 // libhdf5 is thread-safe here, so its error printing is per thread: a
 // truncated file read from a fresh thread prints no HDF5-DIAG stack, and the
 // FileError carries HDF5's innermost message instead.
