@@ -338,6 +338,17 @@ void RunEndToEndPart(const BenchCommandOptions& o,
                      false,
                      cpu_ratio >= 0.0,
                      "net_cpu_ratio_convert_over_floor"});
+    if (r.c.kind == "posed") {
+      const double share = r.RedecodeShare();
+      bars->push_back({"posed (" + r.c.dataset +
+                           "): second decode of the depth maps / conversion "
+                           "CPU (net of startup)",
+                       share,
+                       bench::kMaxRedecodeShare,
+                       false,
+                       share >= 0.0,
+                       "redecode_share_of_convert_cpu"});
+    }
   }
   (*report)["end_to_end"] = cases;
   (*report)["end_to_end_bar_threads"] = bar_threads;

@@ -377,6 +377,13 @@ double EndToEndResult::NetCpuRatio() const {
              : -1.0;
 }
 
+double EndToEndResult::RedecodeShare() const {
+  const double net_cpu = convert_cpu_seconds - startup_cpu_seconds;
+  return net_cpu > 0.0 && floor_cpu_seconds > 0.0
+             ? floor_decode_seconds / net_cpu
+             : -1.0;
+}
+
 nlohmann::json EndToEndResult::ToJson() const {
   const double mb = 1e-6;
   return {
@@ -401,7 +408,9 @@ nlohmann::json EndToEndResult::ToJson() const {
       {"startup_cpu_s", startup_cpu_seconds},
       {"ratio_convert_over_floor", Ratio()},
       {"net_ratio_convert_over_floor", NetRatio()},
-      {"net_cpu_ratio_convert_over_floor", NetCpuRatio()}};
+      {"net_cpu_ratio_convert_over_floor", NetCpuRatio()},
+      {"redecode_share_of_convert_cpu",
+       c.kind == "posed" ? nlohmann::json(RedecodeShare()) : nullptr}};
 }
 
 nlohmann::json MemoryResult::ToJson() const {

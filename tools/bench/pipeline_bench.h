@@ -70,8 +70,19 @@ struct EndToEndResult {
   // (convert CPU - startup CPU) / floor CPU, the figure the bar judges;
   // -1 when the floor's CPU time was not measured.
   double NetCpuRatio() const;
+  // Posed readers decode each depth map once to select pairs and once more
+  // to convert (their decoded-map cache makes it exactly once). The floor
+  // decodes each source once with the same decoders, so floor_decode_seconds
+  // is what the second decode costs: its share of the conversion's net CPU
+  // (-1 when not measured). Keeping planning's decoded maps for conversion
+  // would save at most this share.
+  double RedecodeShare() const;
   nlohmann::json ToJson() const;
 };
+
+// The most a posed conversion's second decode of its depth maps may cost,
+// as a share of its net CPU, before decoding once pays.
+inline constexpr double kMaxRedecodeShare = 0.05;
 
 struct MemoryResult {
   std::string dataset;

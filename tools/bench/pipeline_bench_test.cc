@@ -15,6 +15,22 @@ TEST(EndToEndBar, IsStatedInCpuPerDatasetKind) {
   EXPECT_THROW(MaxNetCpuRatio("depth"), std::invalid_argument);
 }
 
+TEST(EndToEndBar, RedecodeShareIsTheFloorDecodeOverNetCpu) {
+  EndToEndResult r;
+  r.c.kind = "posed";
+  r.convert_cpu_seconds = 2.1;
+  r.startup_cpu_seconds = 0.1;
+  r.floor_cpu_seconds = 1.0;
+  r.floor_decode_seconds = 0.05;
+  EXPECT_DOUBLE_EQ(r.RedecodeShare(), 0.025);
+  EXPECT_DOUBLE_EQ(r.ToJson().at("redecode_share_of_convert_cpu").get<double>(),
+                   0.025);
+  r.floor_cpu_seconds = 0.0;  // floor not measured
+  EXPECT_DOUBLE_EQ(r.RedecodeShare(), -1.0);
+  r.c.kind = "stereo";  // no depth maps decoded twice
+  EXPECT_TRUE(r.ToJson().at("redecode_share_of_convert_cpu").is_null());
+}
+
 TEST(EndToEndBar, EveryCaseHasOne) {
   for (const bool quick : {false, true}) {
     for (const EndToEndCase& c : DefaultEndToEndCases(quick)) {
