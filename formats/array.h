@@ -64,4 +64,10 @@ cv::Mat ArrayToMat(const Array& array,
                    const std::filesystem::path& name,
                    int cv_depth = CV_32F);
 
+// The C-order copy of a Fortran-order buffer of `item`-byte elements
+// (.npy fortran_order, pickled numpy arrays with the Fortran flag).
+Bytes FortranToC(const Bytes& in,
+                 const std::vector<int64_t>& shape,
+                 size_t item);
+
 }  // namespace panconvert

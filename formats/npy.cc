@@ -96,27 +96,6 @@ class HeaderParser {
   size_t pos_ = 0;
 };
 
-// Converts a Fortran-order buffer to C order.
-Bytes FortranToC(const Bytes& in,
-                 const std::vector<int64_t>& shape,
-                 size_t item) {
-  Bytes out(in.size());
-  const size_t rank = shape.size();
-  const int64_t n = static_cast<int64_t>(in.size() / item);
-  std::vector<int64_t> index(rank, 0);
-  // Iterate in Fortran order (first index fastest) over source elements.
-  for (int64_t f = 0; f < n; ++f) {
-    int64_t c = 0;
-    for (size_t d = 0; d < rank; ++d) c = c * shape[d] + index[d];
-    std::memcpy(out.data() + c * item, in.data() + f * item, item);
-    for (size_t d = 0; d < rank; ++d) {
-      if (++index[d] < shape[d]) break;
-      index[d] = 0;
-    }
-  }
-  return out;
-}
-
 // The magic, the version into *h and the header text that follows them.
 std::string_view ReadHeaderText(ByteReader& in, ByteSpan bytes, NpyHeader* h) {
   if (bytes.empty()) in.Fail("empty file, expected a .npy header");

@@ -7,6 +7,9 @@ panconvert::EncodeExr (a 4x3 image with one half and one float channel).
 Likewise corpus/cvo_legacy/* were written once by SerializeLegacyNdarray /
 SerializeLegacyIntList / SerializeLegacyStringList (formats/pyarrow_legacy_writer.h; a 2x3x3
 uint8 and a 2x2x2 float32 array, [0, 1, 2, 1000000], three keys), and
+corpus/pickle/numpy_*.pkl were written once by pickle.dumps (Python 3.11, numpy 1.24.2) of
+the dict in formats/pickle_test.cc (protocols 3, 4, 5) and of a big-endian Fortran-order
+int16 array (protocol 4); the numpy-free pickle seeds are written here.
 corpus/fuzz/corpus/recipe/panmatch.json and synthetic-mini.json (beside the recipe
 harness) are copies of manifests/.
 The files with 40-hex-digit names are fuzzer-generated inputs kept by the
@@ -15,6 +18,7 @@ The seeds are tiny valid files of each format (plus a few edge cases); they
 are committed so the fuzz smoke run works without ../shared/realdata.
 """
 import os
+import pickle
 import struct
 import zlib
 
@@ -51,6 +55,9 @@ def main():
     put("sintel", "2x1.dpt", tag + struct.pack("<ii", 2, 1) + struct.pack("<2f", 1.0, 2.5))
     put("sintel", "identity.cam", tag + struct.pack("<21d", *([1, 0, 0, 0, 1, 0, 0, 0, 1] +
                                                         [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0])))
+    plain = {"pair_infos": [((1, 2), 0.25, None)], "b": b"\x00x", "s": "\u00e9", "t": True}
+    put("pickle", "plain_p4.pkl", pickle.dumps(plain, protocol=4))
+    put("pickle", "plain_p2.pkl", pickle.dumps([1, -70000, 2 ** 40, 1.5, "a"], protocol=2))
     put("pfm", "gray_le.pfm", b"Pf\n2 2\n-1.0\n" + struct.pack("<4f", 1, 2, 3, float("inf")))
     put("pfm", "color_be.pfm", b"PF\n1 2\n1.0\n" + struct.pack(">6f", 1, 2, 0, 3, 4, 0))
 
