@@ -23,6 +23,7 @@ panconvert_add_library(panconvert_formats
     info.h info.cc
     json_metadata.h json_metadata.cc
     npy.h npy.cc
+    npz.h npz.cc
     pfm.h pfm.cc
     pickle.h pickle.cc
     pyarrow_legacy.h pyarrow_legacy.cc
@@ -41,7 +42,7 @@ panconvert_add_library(panconvert_formats
 if(PANCONVERT_TESTS)
   foreach(name
       atomic_file camera_text colmap_model corrupt_input dynamic_replica_annotations exr float_tiff flo
-      format_registry half hypersim_csv image json_metadata npy pfm pickle png16 png_decode
+      format_registry half hypersim_csv image json_metadata npy npz pfm pickle png16 png_decode
       pyarrow_legacy sintel)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_formats)
   endforeach()

@@ -220,6 +220,15 @@ NpyHeader ReadNpyHeader(ByteSpan bytes, const fs::path& name) {
   return h;
 }
 
+NpyHeader ReadNpyHeaderDict(ByteSpan bytes, const fs::path& name) {
+  ByteReader in(bytes, name);
+  NpyHeader h;
+  const std::string_view text = ReadHeaderText(in, bytes, &h);
+  ParseHeaderDict(text, name, &h);
+  h.data_offset = in.offset();
+  return h;
+}
+
 Array ReadNpy(ByteSpan bytes, const fs::path& name) {
   const NpyHeader h = ReadNpyHeader(bytes, name);
   Array a;
@@ -243,8 +252,11 @@ Array ReadNpy(const fs::path& path) {
   return ReadNpy(bytes, path);
 }
 
-Bytes EncodeNpyHeader(DType dtype, const std::vector<int64_t>& shape) {
-  const size_t item = DTypeSize(dtype);
+namespace {
+
+// The v1.0 header of a C-order array with this descr and shape.
+Bytes EncodeHeaderWithDescr(const std::string& descr,
+                            const std::vector<int64_t>& shape) {
   std::string shape_text = "(";
   for (size_t i = 0; i < shape.size(); ++i) {
     if (i) shape_text += ", ";
@@ -252,8 +264,6 @@ Bytes EncodeNpyHeader(DType dtype, const std::vector<int64_t>& shape) {
   }
   if (shape.size() == 1) shape_text += ",";
   shape_text += ")";
-  const std::string descr = std::string(item == 1 ? "|" : "<") +
-                            DTypeKind(dtype) + std::to_string(item);
   std::string header = "{'descr': '" + descr +
                        "', 'fortran_order': False, 'shape': " + shape_text +
                        ", }";
@@ -267,6 +277,19 @@ Bytes EncodeNpyHeader(DType dtype, const std::vector<int64_t>& shape) {
   AppendU16LE(out, static_cast<uint16_t>(header.size()));
   AppendString(out, header);
   return out;
+}
+
+}  // namespace
+
+Bytes EncodeNpyHeader(DType dtype, const std::vector<int64_t>& shape) {
+  const size_t item = DTypeSize(dtype);
+  return EncodeHeaderWithDescr(std::string(item == 1 ? "|" : "<") +
+                                   DTypeKind(dtype) + std::to_string(item),
+                               shape);
+}
+
+Bytes EncodeNpyObjectHeader(const std::vector<int64_t>& shape) {
+  return EncodeHeaderWithDescr("|O", shape);
 }
 
 Bytes EncodeNpy(const Array& array) {

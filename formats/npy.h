@@ -31,11 +31,19 @@ struct NpyHeader {
 // Parses the header and checks the payload size; no allocation of the data.
 NpyHeader ReadNpyHeader(ByteSpan bytes, const std::filesystem::path& name);
 Array ReadNpy(ByteSpan bytes, const std::filesystem::path& name);
+// The magic, version and header dict only: descr is not interpreted and the
+// payload not checked (dtype, big_endian are left at their defaults). An
+// object array's .npy (descr '|O', what np.save writes with allow_pickle)
+// holds from data_offset on a pickle of the array (formats/pickle.h).
+NpyHeader ReadNpyHeaderDict(ByteSpan bytes, const std::filesystem::path& name);
 Array ReadNpy(const std::filesystem::path& path);
 
 // The .npy v1.0 header (magic, version, padded dict) of a C-order array of
 // this dtype and shape; the little-endian payload follows it.
 Bytes EncodeNpyHeader(DType dtype, const std::vector<int64_t>& shape);
+// The header np.save writes for an object array (descr '|O'); the pickle of
+// the array follows it.
+Bytes EncodeNpyObjectHeader(const std::vector<int64_t>& shape);
 Bytes EncodeNpy(const Array& array);
 void WriteNpy(const std::filesystem::path& path, const Array& array);
 
