@@ -35,6 +35,9 @@ target_sources(panconvert_readers PRIVATE
   hypersim_trajectories.h hypersim_trajectories.cc)
 # Kubric's metadata.json camera, beside its reader.
 target_sources(panconvert_readers PRIVATE kubric_camera.h kubric_camera.cc)
+# MegaDepth's scene-info indices (LoFTR), beside its reader.
+target_sources(panconvert_readers PRIVATE
+  megadepth_scene_info.h megadepth_scene_info.cc)
 # The SceneFlow layout shared by its two readers.
 target_sources(panconvert_readers PRIVATE sceneflow_layout.h sceneflow_layout.cc)
 
@@ -48,7 +51,7 @@ if(PANCONVERT_TESTS)
   # Tests split by concept beside their dataset's test: SceneFlow's posed
   # samples (sceneflow_test_util.h holds the synthetic trees both use) and
   # Hypersim's checks on the shipped real sample.
-  foreach(name sceneflow_posed hypersim_realdata)
+  foreach(name sceneflow_posed hypersim_realdata megadepth_scene_info)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc
                         LINK_LIBS panconvert_readers panconvert_evaluate)
   endforeach()

@@ -7,6 +7,8 @@
 #include "formats/file_error.h"
 #include "formats/hdf5_dataset.h"
 #include "formats/image.h"
+#include "formats/npz.h"
+#include "formats/pickle.h"
 #include "synth/ray_caster.h"
 #include "synth/synth_scene.h"
 
@@ -17,6 +19,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <iterator>
 #include <locale>
 #include <optional>
 #include <sstream>
@@ -35,6 +38,8 @@ namespace fs = std::filesystem;
 constexpr const char* kSfmFolder = "Undistorted_SfM";
 constexpr const char* kDepthRoot = "phoenix/S6/zl548/MegaDepth_v1";
 constexpr const char* kDenseFolder = "dense0";
+// Where the LoFTR-style index of every scene goes (one file per scene).
+constexpr const char* kSceneInfoFolder = "scene_info_0.0_1.0";
 
 // 4:3 like most MegaDepth photos (real ones are ~1600x1200); float32 depth
 // is 1.2 MB, far above the 100 KiB rule.
@@ -292,6 +297,114 @@ void WriteSynthTextModel(const fs::path& sparse,
                                             points.size()))));
 }
 
+// Float64 array of `shape` from row-major values.
+Array Float64Array(std::vector<int64_t> shape, const std::vector<double>& v) {
+  Array array;
+  array.dtype = DType::kFloat64;
+  array.shape = std::move(shape);
+  for (double x : v) AppendF64LE(array.data, x);
+  return array;
+}
+
+// LoFTR's scene-info index of the scene, written independently of the
+// reader: image_paths / depth_paths / intrinsics / poses per view (None for
+// the view D2-Net drops, whose depth is the ordinal map), pair_infos for
+// every co-visible pair of the others with the D2-Net score (the min of the
+// two directed overlaps: shared distinct points / points of each view) and
+// a central-matches placeholder. Even scenes: a raw pickle named .npz (as
+// LoFTR ships them), odd scenes: a real np.savez archive.
+void WriteSynthSceneInfo(const fs::path& out,
+                         const std::string& scene_name,
+                         int s,
+                         const SynthViews& views) {
+  using Kind = PickleValue::Kind;
+  const size_t usable = views.images.size() - 1;
+  std::vector<PickleValue> images, depths, intrinsics, poses, pairs;
+  std::vector<std::vector<uint64_t>> points(views.images.size());
+  for (size_t k = 0; k < views.images.size(); ++k) {
+    const ColmapImage& image = views.images[k];
+    if (k == usable) {
+      for (auto* list : {&images, &depths, &intrinsics, &poses}) {
+        list->emplace_back();  // None
+      }
+      continue;
+    }
+    images.push_back(PickleStr(std::string(kSfmFolder) + "/" + scene_name +
+                               "/images/" + image.name));
+    depths.push_back(PickleStr(
+        std::string(kDepthRoot) + "/" + scene_name + "/" + kDenseFolder +
+        "/depths/" + fs::path(image.name).replace_extension(".h5").string()));
+    const std::vector<double>& p = views.cameras[k].params;
+    intrinsics.push_back(PickleArray(
+        Float64Array({3, 3}, {p[0], 0, p[2], 0, p[1], p[3], 0, 0, 1})));
+    const Eigen::Matrix4d pose = image.CamFromWorld().ToMatrix();
+    std::vector<double> pose_values;
+    for (int r = 0; r < 4; ++r) {
+      for (int c = 0; c < 4; ++c) pose_values.push_back(pose(r, c));
+    }
+    poses.push_back(PickleArray(Float64Array({4, 4}, pose_values)));
+    for (uint64_t id : image.point3D_ids) {
+      if (id != kColmapInvalidPoint3D) points[k].push_back(id);
+    }
+    std::sort(points[k].begin(), points[k].end());
+    points[k].erase(std::unique(points[k].begin(), points[k].end()),
+                    points[k].end());
+  }
+  for (size_t i = 0; i < usable; ++i) {
+    for (size_t j = i + 1; j < usable; ++j) {
+      std::vector<uint64_t> shared;
+      std::set_intersection(points[i].begin(),
+                            points[i].end(),
+                            points[j].begin(),
+                            points[j].end(),
+                            std::back_inserter(shared));
+      if (shared.empty()) continue;
+      const double n = static_cast<double>(shared.size());
+      const double score = std::min(n / points[i].size(), n / points[j].size());
+      Array ij;
+      ij.dtype = DType::kInt64;
+      ij.shape = {2};
+      AppendU64LE(ij.data, i);
+      AppendU64LE(ij.data, j);
+      pairs.push_back(
+          PickleSequence(Kind::kTuple,
+                         {PickleArray(std::move(ij)),
+                          PickleFloat(score),
+                          PickleArray(Float64Array({4}, {0, 0, 0, 0}))}));
+    }
+  }
+  std::vector<std::pair<std::string, PickleValue>> members = {
+      {"image_paths", PickleSequence(Kind::kObjectArray, std::move(images))},
+      {"depth_paths", PickleSequence(Kind::kObjectArray, std::move(depths))},
+      {"intrinsics", PickleSequence(Kind::kObjectArray, std::move(intrinsics))},
+      {"poses", PickleSequence(Kind::kObjectArray, std::move(poses))},
+      {"pair_infos", PickleSequence(Kind::kList, std::move(pairs))}};
+  const fs::path folder = out / kSceneInfoFolder;
+  CreateFolder(folder);
+  const fs::path file = folder / (scene_name + "_0.0_1.0.npz");
+  if (s % 2 == 1) {
+    // np.savez(pair_infos=<list of tuples>) stores the object array numpy
+    // makes of the list: (pairs, 3), one column per tuple field.
+    PickleValue& pair_infos = members.back().second;
+    std::vector<PickleValue> cells;
+    for (PickleValue& row : pair_infos.items) {
+      for (PickleValue& cell : row.items) cells.push_back(std::move(cell));
+    }
+    const auto rows = static_cast<int64_t>(pair_infos.items.size());
+    pair_infos = PickleSequence(Kind::kObjectArray, std::move(cells));
+    pair_infos.array.shape = {rows, 3};
+    WriteFileBytes(file, EncodeNpz(members));
+    return;
+  }
+  PickleValue dict;
+  dict.kind = Kind::kDict;
+  for (auto& [key, value] : members) {
+    dict.items.push_back(PickleStr(key));
+    dict.items.push_back(std::move(value));
+  }
+  WriteFileBytes(file, EncodePickle(dict));
+}
+
 // Scene `s` of the dataset: its views, SfM model, images and depth files.
 void WriteSynthScene(const SynthOptions& options,
                      const Scene& scene,
@@ -323,6 +436,7 @@ void WriteSynthScene(const SynthOptions& options,
     }
   }
   WriteSynthImagesAndDepths(images_dir, depths_dir, views);
+  WriteSynthSceneInfo(options.out, scene_name, s, views);
   // The model: binary sparse/ for even scenes (image_undistorter's output),
   // text sparse-txt/ for odd ones (D2-Net's model_converter copy).
   if (s % 2 == 0) {

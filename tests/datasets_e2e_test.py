@@ -103,6 +103,41 @@ class DatasetsEndToEnd(e2e_util.ScratchTestCase):
         if name == "flyingchairs":
             self.assertGreater(count, 0, "no KEY.img0.ppm member")
 
+    def test_megadepth_scene_info_index(self):
+        # --scene-info converts the pairs of one LoFTR index (synth writes
+        # one per scene beside the models); a pickle naming any other global
+        # than numpy's reconstructors is refused, nothing of it executed.
+        if "megadepth" not in readers():
+            self.skipTest("megadepth not in this part")
+        root = os.path.join(self.tmp, "megadepth_index")
+        run("synth", "megadepth", "--out", root, "--seed", 5)
+        index = os.path.join(root, "scene_info_0.0_1.0", "0000_0.0_1.0.npz")
+        out = os.path.join(self.tmp, "megadepth_index_shards")
+        summary = json.loads(
+            run("megadepth", "--root", root, "--out", out, "--json",
+                "--progress", "none", "--scene-info", index,
+                "--min-overlap", 0, "--max-overlap", 1).stdout)
+        self.assertGreater(summary["planned_samples"], 0)
+        self.assertEqual(summary["written_samples"], summary["planned_samples"])
+        run("verify", out)
+        evil = os.path.join(self.tmp, "evil_0.1_0.3.npz")
+        marker = os.path.join(self.tmp, "executed")
+        with open(evil, "wb") as f:
+            # pickle.dumps of os.system('touch MARKER'), by hand: GLOBAL
+            # posix.system, the argument, REDUCE (protocol 2).
+            f.write(b"\x80\x02cposix\nsystem\nX" +
+                    len("touch " + marker).to_bytes(4, "little") +
+                    ("touch " + marker).encode() + b"\x85R.")
+        refused = json.loads(
+            run("megadepth", "--root", root, "--out", out + "_evil", "--json",
+                "--progress", "none", "--scene-info", evil).stdout)
+        self.assertEqual(refused["written_samples"], 0)
+        self.assertFalse(os.path.exists(marker))
+        with open(os.path.join(out + "_evil", "rejects.jsonl")) as f:
+            reason = json.loads(f.readline())["reason"]
+        self.assertIn("global posix.system is not accepted", reason)
+        self.assertIn("evil_0.1_0.3.npz", reason)
+
     def test_posed_pairs_file_and_selection_flags(self):
         # `pairs` writes the selection; `--pairs-file` converts exactly it
         # (both directions); the selection flags reach the reader.
