@@ -2,14 +2,17 @@
 
 #include "formats/file_error.h"
 #include "formats/image.h"
+#include "formats/pickle.h"
 #include "formats/pyarrow_legacy.h"
 #include "synth/cvo.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <lmdb.h>
 #include <memory>
+#include <optional>
 #include <string>
 #include <system_error>
 #include <utility>
@@ -200,17 +203,119 @@ std::string ValueKey(int index, const char* what) {
   return text;
 }
 
-LegacyNdarray ReadArray(const LmdbRead& read,
-                        const LmdbFile& file,
-                        const std::string& key) {
-  const ByteSpan value = read.Get(key);
+// True for a pickle (DOT's and DELTA's re-export of the test file): PROTO
+// 2..5 first. A pa.serialize value starts with its int32 tensor count,
+// which is 0 for every value CVO holds.
+bool IsPickled(ByteSpan value) {
+  return value.size() >= 2 && value[0] == 0x80 && value[1] >= 2 &&
+         value[1] <= 5;
+}
+
+// The value of `key` decoded by the strict pickle reader; FileError naming
+// the LMDB file and the key.
+PickleValue ReadPickledValue(ByteSpan value,
+                             const LmdbFile& file,
+                             const std::string& key) {
   try {
-    return ParseLegacyNdarray(value);
+    return ReadPickle(value, file.path());
+  } catch (const FileError& e) {
+    throw FileError(file.path(), "key '" + key + "': " + e.reason());
+  }
+}
+
+std::optional<LegacyDType> LegacyDTypeOf(DType dtype) {
+  switch (dtype) {
+    case DType::kInt8:
+      return LegacyDType::kInt8;
+    case DType::kUInt8:
+      return LegacyDType::kUint8;
+    case DType::kInt16:
+      return LegacyDType::kInt16;
+    case DType::kUInt16:
+      return LegacyDType::kUint16;
+    case DType::kInt32:
+      return LegacyDType::kInt32;
+    case DType::kUInt32:
+      return LegacyDType::kUint32;
+    case DType::kInt64:
+      return LegacyDType::kInt64;
+    case DType::kUInt64:
+      return LegacyDType::kUint64;
+    case DType::kFloat16:
+      return LegacyDType::kFloat16;
+    case DType::kFloat32:
+      return LegacyDType::kFloat32;
+    case DType::kFloat64:
+      return LegacyDType::kFloat64;
+    case DType::kBool:
+      return std::nullopt;
+  }
+  return std::nullopt;
+}
+
+// A value's numpy array: a view into the LMDB map (pa.serialize) or into
+// `owned` (unpickled; moving keeps the view valid, copying is refused).
+struct CvoArray {
+  LegacyNdarray view;
+  Bytes owned;
+
+  CvoArray() = default;
+  CvoArray(CvoArray&&) = default;
+  CvoArray(const CvoArray&) = delete;
+};
+
+CvoArray ReadArray(const LmdbRead& read,
+                   const LmdbFile& file,
+                   const std::string& key) {
+  const ByteSpan value = read.Get(key);
+  CvoArray out;
+  if (IsPickled(value)) {
+    PickleValue array = ReadPickledValue(value, file, key);
+    const std::optional<LegacyDType> dtype =
+        array.kind == PickleValue::Kind::kArray
+            ? LegacyDTypeOf(array.array.dtype)
+            : std::nullopt;
+    if (!dtype) {
+      throw FileError(file.path(),
+                      "key '" + key + "': a pickled " +
+                          std::string(PickleKindName(array.kind)) +
+                          ", not a numeric numpy array");
+    }
+    out.owned = std::move(array.array.data);
+    out.view = {*dtype, array.array.shape, ByteSpan(out.owned)};
+    return out;
+  }
+  try {
+    out.view = ParseLegacyNdarray(value);
   } catch (const LegacyFormatError& error) {
     throw FileError(
         file.path(),
         "key '" + key + "': not a pa.serialize numpy array: " + error.what());
   }
+  return out;
+}
+
+// __samples__ unpickled: a list (or tuple) of ints, or a 1-D integer array;
+// its length is what the loaders use.
+size_t PickledSampleCount(ByteSpan value, const LmdbFile& file) {
+  const PickleValue samples = ReadPickledValue(value, file, "__samples__");
+  using Kind = PickleValue::Kind;
+  if ((samples.kind == Kind::kList || samples.kind == Kind::kTuple) &&
+      std::all_of(
+          samples.items.begin(),
+          samples.items.end(),
+          [](const PickleValue& item) { return item.kind == Kind::kInt; })) {
+    return samples.items.size();
+  }
+  if (samples.kind == Kind::kArray && samples.array.shape.size() == 1 &&
+      (DTypeKind(samples.array.dtype) == 'i' ||
+       DTypeKind(samples.array.dtype) == 'u')) {
+    return static_cast<size_t>(samples.array.shape[0]);
+  }
+  throw FileError(file.path(),
+                  "key '__samples__': a pickled " +
+                      std::string(PickleKindName(samples.kind)) +
+                      ", not a list of ints");
 }
 
 // The frames value: uint8 H x W x 21 (7 RGB frames), FileError otherwise.
@@ -297,6 +402,9 @@ std::vector<int64_t> ReadSampleList(const LmdbFile& lmdb_file,
   {
     const LmdbRead read(lmdb_file);
     const ByteSpan value = read.Get("__samples__");
+    if (IsPickled(value)) {
+      return std::vector<int64_t>(PickledSampleCount(value, lmdb_file));
+    }
     try {
       samples = ParseLegacyIntList(value);
     } catch (const LegacyFormatError& e) {
@@ -382,8 +490,9 @@ class Cvo final : public EntryReader<CvoEntry> {
             .display_name = "CVO",
             .role = DatasetRole::kTraining,
             .tasks = {TaskKind::kFlow},
-            .layout = "LMDB cvo_train/cvo_test.lmdb, pyarrow-legacy arrays "
-                      "read natively; adjacent + from-frame-0 flows, both "
+            .layout = "LMDB cvo_train/cvo_test.lmdb, pyarrow-legacy or "
+                      "pickled arrays read natively; adjacent + from-frame-0 "
+                      "flows, both "
                       "directions; clean/final",
             .docs = "docs/datasets/cvo.md",
             .splits = {"train", "test"},
@@ -436,8 +545,10 @@ SampleParts Cvo::Convert(const CvoEntry& entry) const {
   const std::string image_key =
       ValueKey(entry.index, entry.pass == "final" ? "imgs_blur" : "imgs");
   const std::string flow_key = ValueKey(entry.index, entry.flow.key);
-  const LegacyNdarray images = ReadArray(read, file, image_key);
-  const LegacyNdarray flows = ReadArray(read, file, flow_key);
+  const CvoArray image_value = ReadArray(read, file, image_key);
+  const CvoArray flow_value = ReadArray(read, file, flow_key);
+  const LegacyNdarray& images = image_value.view;
+  const LegacyNdarray& flows = flow_value.view;
   CheckFrames(images, file, image_key);
   const int flow_channels =
       2 * (entry.flow.key[0] == 'd' ? kFrames - 1 : kFrames - 2);

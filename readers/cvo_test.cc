@@ -2,6 +2,7 @@
 
 #include "formats/file_error.h"
 #include "formats/image.h"
+#include "formats/pickle.h"
 #include "formats/pyarrow_legacy.h"
 #include "formats/pyarrow_legacy_writer.h"
 #include "pipeline/shard_pipeline.h"
@@ -281,6 +282,58 @@ TEST(Cvo, BadInputNamesFileAndKey) {
   WriteFileBytes(root / "cvo_test.lmdb", AsBytes(std::string(5000, 'x')));
   testing::ExpectPlanningReject(
       [&] { return Open(root, "test"); }, "cvo_test.lmdb", "LMDB");
+}
+
+// DOT's and DELTA's cvo_test.lmdb holds pickle.dumps values (their loaders
+// call pickle.loads): the same video written both ways converts to the same
+// samples.
+TEST(Cvo, PickledTestDatabaseReadsLikeThePyarrowOne) {
+  const fs::path pickled = TempDir("pickled") / "CVO_full";
+  const fs::path arrow = TempDir("arrow") / "CVO_full";
+  fs::create_directories(pickled);
+  fs::create_directories(arrow);
+  WriteCvoLmdb(
+      pickled / "cvo_test.lmdb", "test", 1, 0, CvoValueEncoding::kPickle);
+  WriteCvoLmdb(
+      arrow / "cvo_test.lmdb", "test", 1, 0, CvoValueEncoding::kPyarrowLegacy);
+  for (const std::string pass : {"clean", "final"}) {
+    const auto a = Open(pickled, "test", pass);
+    const auto b = Open(arrow, "test", pass);
+    ASSERT_EQ(a->NumSamples(), 22u);
+    ASSERT_EQ(b->NumSamples(), 22u);
+    for (size_t i = 0; i < a->NumSamples(); ++i) {
+      const Sample x = a->Convert(i);
+      const Sample y = b->Convert(i);
+      EXPECT_EQ(x.key, y.key);
+      EXPECT_EQ(x.image0, y.image0);
+      EXPECT_EQ(x.image1, y.image1);
+      EXPECT_TRUE(testing::SameBits(x.flow.flow, y.flow.flow)) << x.key;
+      EXPECT_TRUE(testing::SameBits(x.flow.valid, y.flow.valid)) << x.key;
+      EXPECT_EQ(x.meta, y.meta);
+    }
+  }
+  const fs::path db = pickled / "cvo_test.lmdb";
+  // A pickled value naming another global: refused, naming file and key.
+  const std::string exploit =
+      std::string("\x80\x04\x8c\x05posix\x94\x8c\x06system\x94\x93\x94.");
+  RewriteKey(db, "00000_fflows", Bytes(exploit.begin(), exploit.end()));
+  const auto source = Open(pickled, "test");
+  ExpectFileError([&] { source->Convert(12); },
+                  "cvo_test.lmdb",
+                  "key '00000_fflows': pickle byte 19: opcode 0x93 "
+                  "STACK_GLOBAL: global posix.system is not accepted");
+  // A pickled str where the frames belong.
+  RewriteKey(db, "00000_imgs", EncodePickle(PickleStr("frames")));
+  ExpectFileError([&] { source->Convert(0); },
+                  "cvo_test.lmdb",
+                  "key '00000_imgs': a pickled str, not a numeric numpy array");
+  // A pickled dict as the sample list: the split is one planned reject.
+  PickleValue dict;
+  dict.kind = PickleValue::Kind::kDict;
+  RewriteKey(db, "__samples__", EncodePickle(dict));
+  testing::ExpectPlanningReject([&] { return Open(pickled, "test"); },
+                                "cvo_test.lmdb",
+                                "a pickled dict, not a list of ints");
 }
 
 TEST(Cvo, PipelineWritesReadableShards) {

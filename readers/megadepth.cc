@@ -792,7 +792,7 @@ ReaderSpec MegaDepthSpec() {
       .tasks = {TaskKind::kPosed},
       .layout =
           "Undistorted_SfM COLMAP model (bin/txt), dense0 depth .h5, "
-          "JPEG; D2-Net SfM-overlap pairs",
+          "JPEG; D2-Net SfM-overlap pairs, or LoFTR scene_info indices",
       .docs = "docs/datasets/megadepth.md",
       .options =
           {{"min_overlap",

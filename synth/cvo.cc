@@ -2,6 +2,7 @@
 
 #include "formats/binary_io.h"
 #include "formats/file_error.h"
+#include "formats/pickle.h"
 #include "formats/pyarrow_legacy_writer.h"
 #include "synth/ray_caster.h"
 
@@ -74,9 +75,48 @@ void PutValue(MDB_txn* txn,
 
 using LmdbValues = std::map<std::string, Bytes>;
 
+// A uint8 / uint16 array as the value bytes of `encoding`: pa.serialize
+// (AccFlow's files) or pickle.dumps (DOT's and DELTA's cvo_test.lmdb).
+Bytes EncodeArray(CvoValueEncoding encoding,
+                  LegacyDType dtype,
+                  const std::vector<int64_t>& shape,
+                  ByteSpan data) {
+  if (encoding == CvoValueEncoding::kPyarrowLegacy) {
+    return SerializeLegacyNdarray(dtype, shape, data);
+  }
+  Array array;
+  array.dtype = dtype == LegacyDType::kUint8 ? DType::kUInt8 : DType::kUInt16;
+  array.shape = shape;
+  array.data.assign(data.begin(), data.end());
+  return EncodePickle(PickleArray(std::move(array)));
+}
+
+Bytes EncodeIntList(CvoValueEncoding encoding,
+                    const std::vector<int64_t>& values) {
+  if (encoding == CvoValueEncoding::kPyarrowLegacy) {
+    return SerializeLegacyIntList(values);
+  }
+  std::vector<PickleValue> items;
+  for (int64_t v : values) items.push_back(PickleInt(v));
+  return EncodePickle(
+      PickleSequence(PickleValue::Kind::kList, std::move(items)));
+}
+
+Bytes EncodeStringList(CvoValueEncoding encoding,
+                       const std::vector<std::string>& values) {
+  if (encoding == CvoValueEncoding::kPyarrowLegacy) {
+    return SerializeLegacyStringList(values);
+  }
+  std::vector<PickleValue> items;
+  for (const std::string& v : values) items.push_back(PickleStr(v));
+  return EncodePickle(
+      PickleSequence(PickleValue::Kind::kList, std::move(items)));
+}
+
 // "imgs" and "imgs_blur" of one video: its 7 frames as uint8 H x W x 21 RGB.
 void AddFrames(const Scene& scene,
                const std::vector<RayCastCamera>& cameras,
+               CvoValueEncoding encoding,
                int index,
                LmdbValues& values) {
   const int size = kCvoSynthSize;
@@ -102,9 +142,9 @@ void AddFrames(const Scene& scene,
   }
   const std::vector<int64_t> image_shape = {size, size, 3 * kCvoFrames};
   values[ValueKey(index, "imgs")] =
-      SerializeLegacyNdarray(LegacyDType::kUint8, image_shape, imgs);
+      EncodeArray(encoding, LegacyDType::kUint8, image_shape, imgs);
   values[ValueKey(index, "imgs_blur")] =
-      SerializeLegacyNdarray(LegacyDType::kUint8, image_shape, blur);
+      EncodeArray(encoding, LegacyDType::kUint8, image_shape, blur);
 }
 
 // The four flow values of one video: dense geometric flow wherever the point
@@ -112,6 +152,7 @@ void AddFrames(const Scene& scene,
 // codes.
 void AddFlows(const Scene& scene,
               const std::vector<RayCastCamera>& cameras,
+              CvoValueEncoding encoding,
               int index,
               LmdbValues& values) {
   const int size = kCvoSynthSize;
@@ -134,11 +175,12 @@ void AddFlows(const Scene& scene,
   }
   for (const auto& [name, codes] : flows) {
     const int count = static_cast<int>(codes.size() / (size * size * 2));
-    values[ValueKey(index, name.c_str())] = SerializeLegacyNdarray(
-        LegacyDType::kUint16,
-        {size, size, 2 * count},
-        ByteSpan(reinterpret_cast<const uint8_t*>(codes.data()),
-                 codes.size() * 2));
+    values[ValueKey(index, name.c_str())] =
+        EncodeArray(encoding,
+                    LegacyDType::kUint16,
+                    {size, size, 2 * count},
+                    ByteSpan(reinterpret_cast<const uint8_t*>(codes.data()),
+                             codes.size() * 2));
   }
 }
 
@@ -179,10 +221,13 @@ void WriteLmdb(const fs::path& path, const LmdbValues& values) {
   }
 }
 
+}  // namespace
+
 void WriteCvoLmdb(const fs::path& path,
                   const std::string& split,
                   int videos,
-                  uint64_t seed) {
+                  uint64_t seed,
+                  CvoValueEncoding encoding) {
   const Scene scene = MakeSynthScene(seed);
   const PinholeCamera pinhole = CvoSynthCamera();
   LmdbValues values;
@@ -194,23 +239,22 @@ void WriteCvoLmdb(const fs::path& path,
     std::vector<RayCastCamera> cameras;
     for (int t = 0; t < kCvoFrames; ++t)
       cameras.emplace_back(pinhole, poses[t]);
-    AddFrames(scene, cameras, index, values);
-    AddFlows(scene, cameras, index, values);
+    AddFrames(scene, cameras, encoding, index, values);
+    AddFlows(scene, cameras, encoding, index, values);
   }
   std::vector<std::string> keys;
   for (const auto& [key, value] : values) keys.push_back(key);
-  values["__samples__"] = SerializeLegacyIntList(samples);
-  values["__valid_keys__"] = SerializeLegacyStringList({"imgs",
-                                                        "imgs_blur",
-                                                        "fflows",
-                                                        "bflows",
-                                                        "delta_fflows",
-                                                        "delta_bflows"});
-  values["__keys__"] = SerializeLegacyStringList(keys);
+  values["__samples__"] = EncodeIntList(encoding, samples);
+  values["__valid_keys__"] = EncodeStringList(encoding,
+                                              {"imgs",
+                                               "imgs_blur",
+                                               "fflows",
+                                               "bflows",
+                                               "delta_fflows",
+                                               "delta_bflows"});
+  values["__keys__"] = EncodeStringList(encoding, keys);
   WriteLmdb(path, values);
 }
-
-}  // namespace
 
 void SynthCvo(const SynthOptions& options) {
   std::error_code error;
@@ -222,10 +266,17 @@ void SynthCvo(const SynthOptions& options) {
   // not apply. Train: `sequences` videos; test: one.
   // Progress by database (a video is written in one go).
   SynthFrames frames_written(options, 2);
-  WriteCvoLmdb(
-      options.out / "cvo_train.lmdb", "train", options.sequences, options.seed);
+  WriteCvoLmdb(options.out / "cvo_train.lmdb",
+               "train",
+               options.sequences,
+               options.seed,
+               CvoValueEncoding::kPyarrowLegacy);
   frames_written.Written();
-  WriteCvoLmdb(options.out / "cvo_test.lmdb", "test", 1, options.seed);
+  WriteCvoLmdb(options.out / "cvo_test.lmdb",
+               "test",
+               1,
+               options.seed,
+               CvoValueEncoding::kPyarrowLegacy);
   frames_written.Written();
 }
 

@@ -10,11 +10,26 @@
 #include "synth/generator.h"
 #include "synth/synth_scene.h"
 
+#include <cstdint>
+#include <filesystem>
 #include <string>
 
 namespace panconvert {
 
 void SynthCvo(const SynthOptions& options);
+
+// How the values of a CVO database are serialised: pa.serialize (the
+// authors' release, what SynthCvo writes) or pickle.dumps (the
+// cvo_test.lmdb DOT and DELTA distribute, whose loaders call pickle.loads).
+enum class CvoValueEncoding { kPyarrowLegacy, kPickle };
+
+// One database of `videos` videos of `split` ("train" or "test"), the same
+// frames and flows SynthCvo writes, values in `encoding`.
+void WriteCvoLmdb(const std::filesystem::path& path,
+                  const std::string& split,
+                  int videos,
+                  uint64_t seed,
+                  CvoValueEncoding encoding);
 
 inline constexpr int kCvoSynthSize = 128;
 inline constexpr int kCvoFrames = 7;
