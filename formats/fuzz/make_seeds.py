@@ -9,7 +9,8 @@ SerializeLegacyIntList / SerializeLegacyStringList (formats/pyarrow_legacy_write
 uint8 and a 2x2x2 float32 array, [0, 1, 2, 1000000], three keys), and
 corpus/pickle/numpy_*.pkl were written once by pickle.dumps (Python 3.11, numpy 1.24.2) of
 the dict in formats/pickle_test.cc (protocols 3, 4, 5) and of a big-endian Fortran-order
-int16 array (protocol 4); the numpy-free pickle seeds are written here.
+int16 array (protocol 4); the numpy-free pickle seeds are written here. corpus/npz/*.npz
+are np.savez / np.savez_compressed (numpy 1.24.2) of the arrays in formats/npz_test.cc.
 corpus/fuzz/corpus/recipe/panmatch.json and synthetic-mini.json (beside the recipe
 harness) are copies of manifests/.
 The files with 40-hex-digit names are fuzzer-generated inputs kept by the
