@@ -224,6 +224,13 @@ MegaDepthSceneInfo ReadMegaDepthSceneInfo(const fs::path& path) {
       Entries(path, Member(path, dict, "intrinsics"), "intrinsics", count);
   const auto& poses =
       Entries(path, Member(path, dict, "poses"), "poses", count);
+  if (dict.Find("pair_infos") == nullptr &&
+      dict.Find("overlap_matrix") != nullptr) {
+    throw FileError(path,
+                    "a D2-Net scene_info (overlap_matrix, no pair_infos) is "
+                    "not read: its versions define the overlap differently; "
+                    "convert the scene from its Undistorted_SfM model");
+  }
   const std::vector<PickleValue> rows =
       PairRows(path, Member(path, dict, "pair_infos"));
   MegaDepthSceneInfo info;

@@ -93,6 +93,12 @@ TEST(MegaDepthSceneInfoTest, RefusesMalformedIndices) {
   ExpectFileError([&] { ReadMegaDepthSceneInfo(write("nopairs.npz", dict)); },
                   "nopairs.npz",
                   "has no 'pair_infos'");
+  PickleValue d2net = dict;
+  d2net.items.push_back(PickleStr("overlap_matrix"));
+  d2net.items.push_back(PickleValue());
+  ExpectFileError([&] { ReadMegaDepthSceneInfo(write("d2net.npz", d2net)); },
+                  "d2net.npz",
+                  "a D2-Net scene_info (overlap_matrix, no pair_infos)");
   dict.items.push_back(PickleStr("pair_infos"));
   Array ij;
   ij.dtype = DType::kInt64;
