@@ -212,7 +212,8 @@ struct PairImage {
 
 // The entries of both directions of the pair (a, b) of `scene`; `fill`
 // completes each with its pair's overlap fields (forward = a to b).
-// `pairs_source` (the model's images file or the index) ends the sources.
+// `pairs_source` (the model's images file or the index inside the root)
+// ends the sources when not empty: every source must lie in the root.
 void AppendBothDirections(
     const fs::path& root,
     const std::string& scene,
@@ -245,8 +246,10 @@ void AppendBothDirections(
     entry.planned.source_paths = {RelativeToRoot(root, entry.image0),
                                   RelativeToRoot(root, entry.image1),
                                   RelativeToRoot(root, entry.depth0),
-                                  RelativeToRoot(root, entry.depth1),
-                                  pairs_source};
+                                  RelativeToRoot(root, entry.depth1)};
+    if (!pairs_source.empty()) {
+      entry.planned.source_paths.push_back(pairs_source);
+    }
     // JPEGs (~0.4 byte per pixel each) + float32 flow and mask of img0.
     entry.planned.estimated_bytes =
         (i0.pixels + i1.pixels) * 2 / 5 + i0.pixels * 9 + 4096;
@@ -629,12 +632,17 @@ std::vector<MegaDepthEntry> MegaDepthEntries(
 }
 
 // How an index file is named in sources and metadata: relative to the root
-// when inside it (scene_info_*/), else as given (the scene_info option).
+// when inside it (scene_info_*/), else its absolute path (the scene_info
+// option may name an index beside the root, as LoFTR's layout has it).
 std::string IndexSource(const fs::path& root, const fs::path& file) {
+  std::error_code error;
+  const fs::path absolute = fs::absolute(file, error);
+  const fs::path absolute_root = fs::absolute(root, error);
+  if (error) return file.generic_string();
   try {
-    return RelativeToRoot(root, file);
+    return RelativeToRoot(absolute_root, absolute);
   } catch (const FileError&) {
-    return file.generic_string();
+    return absolute.generic_string();
   }
 }
 
@@ -688,6 +696,7 @@ std::vector<MegaDepthEntry> SceneInfoEntries(
       continue;
     }
     const std::string source = IndexSource(options.root, file);
+    const bool inside = !fs::path(source).is_absolute();
     for (const MegaDepthIndexPair& pair : info.pairs) {
       if (pair.score < pair_options.min_overlap ||
           pair.score > pair_options.max_overlap) {
@@ -699,7 +708,7 @@ std::vector<MegaDepthEntry> SceneInfoEntries(
       AppendBothDirections(
           options.root,
           a.scene,
-          source,
+          inside ? source : std::string(),
           IndexPairImage(options.root, a),
           IndexPairImage(options.root, b),
           [&](MegaDepthEntry& entry, bool) {

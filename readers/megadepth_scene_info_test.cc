@@ -67,6 +67,21 @@ TEST(MegaDepthSceneInfoTest, RealLoFTRIndex) {
   // COLMAP's pixel-centre principal point becomes ours (- 0.5).
   EXPECT_GT(image.camera.fx, 0.0);
   EXPECT_EQ(image.camera.width, 0);
+
+  // Through the reader on a root without the photos: 300 pairs in [0, 1],
+  // both directions, but the index lists images 1854 and 2162 twice, in both
+  // orders (scores 0.2161 and 0.2082: pickle.load, numpy 1.24), planned once:
+  // 598 samples. Converting one is a FileError naming the missing image.
+  const fs::path root = TestDir() / "empty_root";
+  fs::create_directories(root);
+  const auto source = Open(root, path.string());
+  ASSERT_EQ(source->NumSamples(), 598u);
+  const PlannedSample first = source->Describe(0);
+  EXPECT_EQ(first.source_paths[0], info.images[580]->image_path);
+  // The index lies outside the root: not a source (sources are confined to
+  // the root), but named in the overlap record.
+  EXPECT_EQ(first.source_paths.size(), 4u);
+  ExpectFileError([&] { source->Convert(0); }, first.source_paths[0], "");
 }
 
 TEST(MegaDepthSceneInfoTest, RefusesMalformedIndices) {
