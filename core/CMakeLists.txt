@@ -6,6 +6,7 @@ panconvert_add_library(panconvert_core
     convention_check.h convention_check.cc
     check.h check.cc
     depth_flow.h depth_flow.cc
+    depth_flow_levels.h
     depth_flow_rows.h depth_flow_rows.cc
     disparity.h disparity.cc
     float_image.h float_image.cc

@@ -1,12 +1,14 @@
 #include "core/depth_flow.h"
 
 #include "core/check.h"
+#include "core/depth_flow_levels.h"
 #include "core/depth_flow_rows.h"
 #include "core/float_image.h"
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
 #include <cmath>
 
 namespace panconvert {
@@ -174,6 +176,28 @@ DepthToFlowResult DepthPoseToFlow(const Camera& camera0,
                                   DepthKind kind,
                                   const cv::Mat& depth1,
                                   const DepthToFlowOptions& options) {
+  return internal::DepthPoseToFlowAtKernelLevel(
+      internal::WidestDepthFlowKernelLevel(),
+      camera0,
+      depth0,
+      camera1,
+      cam1_from_cam0,
+      kind,
+      depth1,
+      options);
+}
+
+namespace internal {
+
+DepthToFlowResult DepthPoseToFlowAtKernelLevel(
+    int max_level,
+    const Camera& camera0,
+    const cv::Mat& depth0,
+    const Camera& camera1,
+    const Rigid3d& cam1_from_cam0,
+    DepthKind kind,
+    const cv::Mat& depth1,
+    const DepthToFlowOptions& options) {
   CheckPosedPair(camera0, camera1, cam1_from_cam0);
   cv::Mat d1;
   const cv::Mat d0 =
@@ -186,6 +210,8 @@ DepthToFlowResult DepthPoseToFlow(const Camera& camera0,
           ChooseGeometry(projection, kind == DepthKind::kPlanarZ), !d1.empty());
   const RowCoefficients constant = ConstantCoefficients(
       projection, camera1, d1, options.occlusion_threshold);
+  const int level = std::clamp(
+      max_level, kScalarDepthFlowKernel, WidestDepthFlowKernelLevel());
 
   DepthToFlowResult result;
   result.flow.flow.create(d0.size(), CV_32FC2);
@@ -199,6 +225,7 @@ DepthToFlowResult DepthPoseToFlow(const Camera& camera0,
                         row_kernel(d0.ptr<float>(y),
                                    d0.cols,
                                    c,
+                                   level,
                                    result.flow.flow.ptr<float>(y),
                                    result.flow.valid.ptr<uint8_t>(y),
                                    result.status.ptr<uint8_t>(y));
@@ -206,6 +233,8 @@ DepthToFlowResult DepthPoseToFlow(const Camera& camera0,
                     });
   return result;
 }
+
+}  // namespace internal
 
 cv::Mat DistanceToPlanarDepth(const Camera& camera, const cv::Mat& distance) {
   CheckCamera(camera);

@@ -85,19 +85,4 @@ FlowToDepthResult FlowPoseToDepth(const cv::Mat& flow,
                                   const Rigid3d& cam1_from_cam0,
                                   const FlowToDepthOptions& options = {});
 
-namespace internal {
-
-// Tests only: when true, DepthPoseToFlow uses the portable scalar row kernel
-// even where a vector one would run, so that a test can check they give
-// byte-identical results.
-void ForceScalarKernelsForTesting(bool force);
-
-// Tests and benchmarks only: the widest row kernel DepthPoseToFlow may use,
-// 0 the portable scalar one, 1 AVX2, 2 AVX-512 (F, VL, DQ, BW); all give
-// byte-identical results. Returns the level that will actually run (the
-// processor may lack the wider ones).
-int LimitKernelsForTesting(int max_level);
-
-}  // namespace internal
-
 }  // namespace panconvert

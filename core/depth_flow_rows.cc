@@ -1,13 +1,13 @@
 #include "core/depth_flow_rows.h"
 
 #include "core/depth_flow.h"
+#include "core/depth_flow_levels.h"
 
 #if defined(__x86_64__)
 #include <immintrin.h>
 #endif
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <limits>
 
@@ -28,26 +28,6 @@ namespace {
 #define PANCONVERT_HAVE_AVX2_KERNELS 1
 #endif
 #endif
-
-// Kernel levels: 0 RowScalar, 1 RowAvx2, 2 RowAvx512.
-constexpr int kWidestKernel = 2;
-std::atomic<int> max_kernel_level{kWidestKernel};
-
-// The widest kernel the processor (and the build) can run.
-int SupportedKernelLevel() {
-#ifdef PANCONVERT_HAVE_AVX2_KERNELS
-  static const int level = __builtin_cpu_supports("avx512f") &&
-                                   __builtin_cpu_supports("avx512vl") &&
-                                   __builtin_cpu_supports("avx512dq") &&
-                                   __builtin_cpu_supports("avx512bw")
-                               ? 2
-                           : __builtin_cpu_supports("avx2") ? 1
-                                                            : 0;
-  return level;
-#else
-  return 0;
-#endif
-}
 
 static_assert(static_cast<int>(CorrespondenceStatus::kNoDepth) == 1 &&
                   static_cast<int>(CorrespondenceStatus::kBehindTarget) == 2 &&
@@ -673,22 +653,20 @@ __attribute__((target("avx512f,avx512vl,avx512dq,avx512bw"))) int RowAvx512(
 #endif
 #endif
 
-// One row of DepthPoseToFlow with the fastest kernel the processor has.
+// One row of DepthPoseToFlow with the kernel of `level`: the vector kernel
+// does the row's 8-pixel blocks, the scalar one the rest.
 template <Geometry kGeometry, bool kOcclusion>
 void Row(const float* depth,
          int width,
          const RowCoefficients& c,
+         int level,
          float* flow,
          uint8_t* valid,
          uint8_t* status) {
   int begin = 0;
 #ifdef PANCONVERT_HAVE_AVX2_KERNELS
   // width1 >= 2: the pair loads of the vector kernels need a left neighbour.
-  const int level =
-      !kOcclusion || c.width1 >= 2
-          ? std::min(SupportedKernelLevel(),
-                     max_kernel_level.load(std::memory_order_relaxed))
-          : 0;
+  if (kOcclusion && c.width1 < 2) level = 0;
   if (level == 2) {
     begin =
         RowAvx512<kGeometry, kOcclusion>(depth, width, c, flow, valid, status);
@@ -696,6 +674,8 @@ void Row(const float* depth,
     begin =
         RowAvx2<kGeometry, kOcclusion>(depth, width, c, flow, valid, status);
   }
+#else
+  (void)level;
 #endif
   // kPinholePlanar gives the same bytes as kPlanar (see Geometry).
   RowScalar<kGeometry != Geometry::kDistance, kOcclusion>(
@@ -723,17 +703,19 @@ RowKernel SelectRowKernel(Geometry geometry, bool occlusion_test) {
 
 namespace internal {
 
-using depth_flow_rows::kWidestKernel;
-using depth_flow_rows::max_kernel_level;
-using depth_flow_rows::SupportedKernelLevel;
-
-void ForceScalarKernelsForTesting(bool force) {
-  LimitKernelsForTesting(force ? 0 : kWidestKernel);
-}
-
-int LimitKernelsForTesting(int max_level) {
-  max_kernel_level.store(max_level, std::memory_order_relaxed);
-  return std::min(SupportedKernelLevel(), max_level);
+int WidestDepthFlowKernelLevel() {
+#ifdef PANCONVERT_HAVE_AVX2_KERNELS
+  static const int level =
+      __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&
+              __builtin_cpu_supports("avx512dq") &&
+              __builtin_cpu_supports("avx512bw")
+          ? kAvx512DepthFlowKernel
+      : __builtin_cpu_supports("avx2") ? kAvx2DepthFlowKernel
+                                       : kScalarDepthFlowKernel;
+  return level;
+#else
+  return kScalarDepthFlowKernel;
+#endif
 }
 
 }  // namespace internal

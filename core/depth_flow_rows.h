@@ -4,7 +4,8 @@
 // one row of depth0 into camera 1, its flow, validity and status codes, in
 // a portable scalar version and AVX2 / AVX-512 twins that give identical
 // bytes. DepthPoseToFlow computes the per-row coefficients and runs the
-// kernel SelectRowKernel picks on every row.
+// kernel SelectRowKernel picks on every row, at the kernel level
+// (core/depth_flow_levels.h) it was given.
 
 #include <cstdint>
 
@@ -37,17 +38,17 @@ struct RowCoefficients {
 enum class Geometry { kPinholePlanar, kPlanar, kDistance };
 
 // One row: width pixels of depth0 into flow (2 floats a pixel), valid and
-// status.
+// status, with the kernel of `level` (0 scalar, 1 AVX2, 2 AVX-512; at most
+// internal::WidestDepthFlowKernelLevel()).
 using RowKernel = void (*)(const float* depth,
                            int width,
                            const RowCoefficients& c,
+                           int level,
                            float* flow,
                            uint8_t* valid,
                            uint8_t* status);
 
-// The row kernel of a geometry, with or without the occlusion test; each
-// row it runs on takes the widest vector kernel the processor has (within
-// internal::LimitKernelsForTesting).
+// The row kernel of a geometry, with or without the occlusion test.
 RowKernel SelectRowKernel(Geometry geometry, bool occlusion_test);
 
 }  // namespace depth_flow_rows

@@ -1,8 +1,11 @@
 #include "core/depth_flow.h"
 
+#include "core/depth_flow_levels.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <limits>
 #include <string>
@@ -220,13 +223,23 @@ bool RunAtKernelLevel(int level,
                       const cv::Mat& depth1,
                       const DepthToFlowOptions& options,
                       DepthToFlowResult* result) {
-  const bool available = internal::LimitKernelsForTesting(level) == level;
-  if (available) {
-    *result = DepthPoseToFlow(
-        camera0, depth0, camera1, cam1_from_cam0, kind, depth1, options);
+  if (level > internal::WidestDepthFlowKernelLevel()) return false;
+  *result = internal::DepthPoseToFlowAtKernelLevel(
+      level, camera0, depth0, camera1, cam1_from_cam0, kind, depth1, options);
+  return true;
+}
+
+// Prints the vector levels this processor (or build) cannot run, which the
+// byte comparisons then leave out.
+void PrintLevelsNotRun() {
+  const char* names[] = {"scalar", "AVX2", "AVX-512"};
+  for (int level = internal::WidestDepthFlowKernelLevel() + 1;
+       level <= internal::kAvx512DepthFlowKernel;
+       ++level) {
+    std::printf("kernel level %d (%s) not available here: not compared\n",
+                level,
+                names[level]);
   }
-  internal::LimitKernelsForTesting(2);
-  return available;
 }
 
 void ExpectByteIdentical(const DepthToFlowResult& a,
@@ -264,6 +277,7 @@ TEST(DepthPoseToFlow, VectorAndScalarKernelsAreByteIdentical) {
           .toRotationMatrix(),
       Vector3d(-0.2, 0.05, 0.1)};
   cv::RNG rng(12345);
+  PrintLevelsNotRun();
   int vector_runs = 0;
   for (const auto& [camera0, camera1] : pairs) {
     cv::Mat depth0(Height(camera0), Width(camera0), CV_32FC1);
@@ -374,6 +388,7 @@ TEST(DepthPoseToFlow, VectorKernelsHandleTargetsOnTheLastColumn) {
     }
   }
   EXPECT_GT(exact_hits, 0);
+  PrintLevelsNotRun();
   for (int level : {1, 2}) {
     DepthToFlowResult vector;
     if (RunAtKernelLevel(level,

@@ -3,7 +3,7 @@
 // torchvision peer, peak memory against dataset size, side by side in one
 // run on this machine (docs/benchmarks.md).
 
-#include "core/depth_flow.h"
+#include "core/depth_flow_levels.h"
 #include "tools/allocator.h"
 #include "tools/bench/kernel_bench.h"
 #include "tools/bench/peer_bench.h"
@@ -211,7 +211,7 @@ nlohmann::json MachineReport() {
   return {{"cpu", CpuModel()},
           {"hardware_threads", std::thread::hardware_concurrency()},
           {"loadavg_before", ReadFirstLine("/proc/loadavg")},
-          {"depth_flow_kernel_level", internal::LimitKernelsForTesting(2)}};
+          {"depth_flow_kernel_level", internal::WidestDepthFlowKernelLevel()}};
 }
 
 // Kernels against numpy: report["kernels"] and three bars per kernel.

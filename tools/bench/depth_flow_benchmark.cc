@@ -5,8 +5,10 @@
 // The scene is tools/bench/bench_scene.h's (the one `panconvert bench`
 // uses).
 //
-// --kernel_level=N caps the row kernel DepthPoseToFlow uses (0 scalar,
-// 1 AVX2, 2 AVX-512; internal::LimitKernelsForTesting), to compare them.
+// --kernel_level=N caps the row kernel level (0 scalar, 1 AVX2, 2 AVX-512;
+// internal::DepthPoseToFlowAtKernelLevel, core/depth_flow_levels.h), to
+// compare them; without it the widest the processor has runs, as in
+// DepthPoseToFlow.
 // --write_inputs=DIR (or env PANCONVERT_BENCH_DIR=DIR) writes, before the
 // benchmarks run: depth0.npy, depth1.npy (float32, H x W), scene.json
 // (cameras, cam1_from_cam0, occlusion threshold) and the C++ result
@@ -15,6 +17,7 @@
 
 #include "core/camera.h"
 #include "core/depth_flow.h"
+#include "core/depth_flow_levels.h"
 #include "core/pose.h"
 #include "tools/bench/bench_scene.h"
 
@@ -47,6 +50,9 @@ constexpr double kOcclusionThreshold = 0.01;
 // The scene of `panconvert bench` (tools/bench/bench_scene.h).
 using Scene = bench::BenchScene;
 
+// The cap of --kernel_level; main() sets it before any benchmark runs.
+int max_kernel_level = internal::kAvx512DepthFlowKernel;
+
 const Scene& GetScene() {
   static const Scene scene = bench::MakeBenchScene(kWidth, kHeight);
   return scene;
@@ -57,13 +63,15 @@ DepthToFlowResult Run(const Scene& scene,
                       DepthKind kind = DepthKind::kPlanarZ) {
   DepthToFlowOptions options;
   options.occlusion_threshold = kOcclusionThreshold;
-  return DepthPoseToFlow(scene.camera0,
-                         scene.depth0,
-                         scene.camera1,
-                         scene.cam1_from_cam0,
-                         kind,
-                         occlusion_test ? scene.depth1 : cv::Mat(),
-                         options);
+  return internal::DepthPoseToFlowAtKernelLevel(
+      max_kernel_level,
+      scene.camera0,
+      scene.depth0,
+      scene.camera1,
+      scene.cam1_from_cam0,
+      kind,
+      occlusion_test ? scene.depth1 : cv::Mat(),
+      options);
 }
 
 void BM_DepthPoseToFlow(benchmark::State& state) {
@@ -239,9 +247,11 @@ int main(int argc, char** argv) {
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
   if (kernel_level >= 0) {
-    const int level =
-        panconvert::internal::LimitKernelsForTesting(kernel_level);
-    std::fprintf(stderr, "depth_flow_benchmark: kernel level %d\n", level);
+    panconvert::max_kernel_level = kernel_level;
+    std::fprintf(stderr,
+                 "depth_flow_benchmark: kernel level %d\n",
+                 std::min(kernel_level,
+                          panconvert::internal::WidestDepthFlowKernelLevel()));
   }
   if (!inputs_dir.empty()) panconvert::WriteInputs(inputs_dir);
   benchmark::RunSpecifiedBenchmarks();
