@@ -9,6 +9,7 @@ panconvert_add_library(panconvert_core
     depth_flow_levels.h
     depth_flow_rows.h depth_flow_rows.cc
     disparity.h disparity.cc
+    disparity_levels.h
     float_image.h float_image.cc
     flow_color.h flow_color.cc
     metrics.h metrics.cc

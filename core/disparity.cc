@@ -1,6 +1,7 @@
 #include "core/disparity.h"
 
 #include "core/check.h"
+#include "core/disparity_levels.h"
 #include "core/float_image.h"
 
 #include <tbb/blocked_range.h>
@@ -97,27 +98,18 @@ __attribute__((target("avx2"))) int DisparityRowAvx2(
 using DisparityRowFn =
     int (*)(const float*, float*, uint8_t*, int, const DisparityRowParams&);
 
-// Widest row function this CPU runs, by level: 1 AVX2, 0 portable.
-DisparityRowFn RowForLevel(int level) {
+// The widest row function this CPU runs up to `max_level`.
+DisparityRowFn RowForLevel(int max_level) {
 #ifdef PANCONVERT_HAVE_SIMD_DISPARITY
-  if (level >= 1 && __builtin_cpu_supports("avx2")) return DisparityRowAvx2;
+  if (max_level >= internal::kAvx2DisparityKernel &&
+      internal::WidestDisparityKernelLevel() >=
+          internal::kAvx2DisparityKernel) {
+    return DisparityRowAvx2;
+  }
 #else
-  (void)level;
+  (void)max_level;
 #endif
   return DisparityRowPortable;
-}
-
-int LevelOf(DisparityRowFn row) {
-#ifdef PANCONVERT_HAVE_SIMD_DISPARITY
-  if (row == DisparityRowAvx2) return 1;
-#endif
-  (void)row;
-  return 0;
-}
-
-DisparityRowFn& ActiveRow() {
-  static DisparityRowFn row = RowForLevel(1);
-  return row;
 }
 
 }  // namespace
@@ -125,6 +117,27 @@ DisparityRowFn& ActiveRow() {
 FlowField DisparityToFlow(const cv::Mat& disparity,
                           StereoReference reference,
                           const DisparityToFlowOptions& options) {
+  return internal::DisparityToFlowAtKernelLevel(
+      internal::WidestDisparityKernelLevel(), disparity, reference, options);
+}
+
+namespace internal {
+
+int WidestDisparityKernelLevel() {
+#ifdef PANCONVERT_HAVE_SIMD_DISPARITY
+  static const int level = __builtin_cpu_supports("avx2")
+                               ? kAvx2DisparityKernel
+                               : kPortableDisparityKernel;
+  return level;
+#else
+  return kPortableDisparityKernel;
+#endif
+}
+
+FlowField DisparityToFlowAtKernelLevel(int max_level,
+                                       const cv::Mat& disparity,
+                                       StereoReference reference,
+                                       const DisparityToFlowOptions& options) {
   const cv::Mat d = SingleChannelAsFloat32(disparity, "disparity");
   const float sign = reference == StereoReference::kLeft ? -1.0f : 1.0f;
   FlowField out{cv::Mat(d.size(), CV_32FC2), cv::Mat(d.size(), CV_8UC1)};
@@ -133,7 +146,7 @@ FlowField DisparityToFlow(const cv::Mat& disparity,
       options.zero_is_valid ? 0.0f : std::nextafter(0.0f, 1.0f),
       options.max_disparity > 0.0 ? static_cast<float>(options.max_disparity)
                                   : FlowValidityBound(d.cols, d.rows)};
-  const DisparityRowFn row = ActiveRow();
+  const DisparityRowFn row = RowForLevel(max_level);
   std::atomic<uint64_t> beyond{0};
   // Rows in parallel (memory-bound).
   tbb::parallel_for(tbb::blocked_range<int>(0, d.rows, 16),
@@ -153,6 +166,8 @@ FlowField DisparityToFlow(const cv::Mat& disparity,
   return out;
 }
 
+}  // namespace internal
+
 cv::Mat FlowToDisparity(const cv::Mat& flow, StereoReference reference) {
   PANCONVERT_CHECK_MSG(!flow.empty() && flow.type() == CV_32FC2,
                        "flow must be a non-empty CV_32FC2 matrix");
@@ -166,12 +181,4 @@ cv::Mat FlowToDisparity(const cv::Mat& flow, StereoReference reference) {
   return disparity;
 }
 
-namespace internal {
-
-int UseDisparitySimdLevelForTesting(int level) {
-  ActiveRow() = RowForLevel(level);
-  return LevelOf(ActiveRow());
-}
-
-}  // namespace internal
 }  // namespace panconvert

@@ -43,10 +43,4 @@ FlowField DisparityToFlow(const cv::Mat& disparity,
 // reference, d = +u for a right one. The v component is ignored.
 cv::Mat FlowToDisparity(const cv::Mat& flow, StereoReference reference);
 
-namespace internal {
-// DisparityToFlow's row function: 1 = AVX2, 0 = portable, capped
-// by what the CPU has. Returns the level now in use (tests compare levels).
-int UseDisparitySimdLevelForTesting(int level);
-}  // namespace internal
-
 }  // namespace panconvert

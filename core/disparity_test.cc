@@ -1,5 +1,7 @@
 #include "core/disparity.h"
 
+#include "core/disparity_levels.h"
+
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -71,6 +73,9 @@ TEST(DisparityToFlow, AcceptsFloat64AndRejectsBadInput) {
 // The SIMD row must give the portable row's bits, including the row tails
 // (widths that are not multiples of 8) and every special value.
 TEST(DisparityToFlow, SimdRowsMatchThePortableRowBitForBit) {
+  if (internal::WidestDisparityKernelLevel() < internal::kAvx2DisparityKernel) {
+    GTEST_SKIP() << "level 1 (AVX2) not available on this processor or build";
+  }
   const float specials[] = {0.0f,
                             -0.0f,
                             std::nextafter(0.0f, 1.0f),
@@ -102,19 +107,16 @@ TEST(DisparityToFlow, SimdRowsMatchThePortableRowBitForBit) {
       for (const bool zero_is_valid : {false, true}) {
         DisparityToFlowOptions options;
         options.zero_is_valid = zero_is_valid;
-        ASSERT_EQ(internal::UseDisparitySimdLevelForTesting(0), 0);
-        const FlowField portable = DisparityToFlow(d, reference, options);
-        if (internal::UseDisparitySimdLevelForTesting(1) != 1) {
-          std::printf("level 1 (AVX2) not available on this CPU\n");
-        }
-        const FlowField simd = DisparityToFlow(d, reference, options);
+        const FlowField portable = internal::DisparityToFlowAtKernelLevel(
+            internal::kPortableDisparityKernel, d, reference, options);
+        const FlowField simd = internal::DisparityToFlowAtKernelLevel(
+            internal::kAvx2DisparityKernel, d, reference, options);
         EXPECT_TRUE(same_bits(portable.flow, simd.flow));
         EXPECT_TRUE(same_bits(portable.valid, simd.valid));
         EXPECT_EQ(portable.bound_invalidated, simd.bound_invalidated);
       }
     }
   }
-  internal::UseDisparitySimdLevelForTesting(1);
 }
 
 // The bound is 2 max(W, H) of the map: at 1920x1080 a close object's 1500
@@ -134,8 +136,12 @@ TEST(DisparityToFlow, BoundIsTwiceTheLargerSideAndCountsWhatItDrops) {
   d.at<float>(3, 4) = std::numeric_limits<float>::quiet_NaN();
   d.at<float>(3, 5) = -2.0f;
   for (const int level : {0, 1}) {
-    internal::UseDisparitySimdLevelForTesting(level);
-    const FlowField f = DisparityToFlow(d, StereoReference::kLeft);
+    if (level > internal::WidestDisparityKernelLevel()) {
+      std::printf("level %d not available on this processor or build\n", level);
+      continue;
+    }
+    const FlowField f = internal::DisparityToFlowAtKernelLevel(
+        level, d, StereoReference::kLeft);
     EXPECT_EQ(f.valid.at<uint8_t>(0, 0), kValid);
     EXPECT_EQ(f.flow.at<cv::Vec2f>(0, 0)[0], -1500.0f);
     EXPECT_EQ(f.valid.at<uint8_t>(5, 17), kValid);
@@ -150,11 +156,11 @@ TEST(DisparityToFlow, BoundIsTwiceTheLargerSideAndCountsWhatItDrops) {
     EXPECT_EQ(f.bound_invalidated, 3u) << "level " << level;
     DisparityToFlowOptions capped;
     capped.max_disparity = 1000.0;  // a reader's own ceiling replaces it
-    EXPECT_EQ(
-        DisparityToFlow(d, StereoReference::kLeft, capped).bound_invalidated,
-        5u);  // 1500 and 3840 - 1 ulp as well
+    EXPECT_EQ(internal::DisparityToFlowAtKernelLevel(
+                  level, d, StereoReference::kLeft, capped)
+                  .bound_invalidated,
+              5u);  // 1500 and 3840 - 1 ulp as well
   }
-  internal::UseDisparitySimdLevelForTesting(1);
 }
 
 }  // namespace

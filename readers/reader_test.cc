@@ -1,6 +1,7 @@
 #include "readers/reader.h"
 
 #include "core/disparity.h"
+#include "core/disparity_levels.h"
 #include "formats/file_error.h"
 #include "formats/image.h"
 #include "formats/test_util.h"
@@ -11,6 +12,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -424,15 +426,18 @@ TEST(DatasetReader, DisparityFlowIsAlreadyFinal) {
   cv::Mat as_float;
   as_double.convertTo(as_float, CV_32F);
   for (int level : {0, 1}) {
-    internal::UseDisparitySimdLevelForTesting(level);
+    if (level > internal::WidestDisparityKernelLevel()) {
+      std::printf("level %d not available on this processor or build\n", level);
+      continue;
+    }
     for (const cv::Mat& disparity : {as_double, as_float}) {
       for (StereoReference reference :
            {StereoReference::kLeft, StereoReference::kRight}) {
         for (bool zero_is_valid : {false, true}) {
           DisparityToFlowOptions options;
           options.zero_is_valid = zero_is_valid;
-          const FlowField converted =
-              DisparityToFlow(disparity, reference, options);
+          const FlowField converted = internal::DisparityToFlowAtKernelLevel(
+              level, disparity, reference, options);
           FlowField finalized{converted.flow.clone(), converted.valid.clone()};
           FinalizeFlowField(finalized);
           EXPECT_EQ(std::memcmp(converted.flow.data,
@@ -448,7 +453,6 @@ TEST(DatasetReader, DisparityFlowIsAlreadyFinal) {
       }
     }
   }
-  internal::UseDisparitySimdLevelForTesting(2);
 }
 
 // An entry made a planned reject converts by throwing the recorded error,
