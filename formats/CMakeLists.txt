@@ -28,6 +28,7 @@ panconvert_add_library(panconvert_formats
     pyarrow_legacy_writer.h pyarrow_legacy_writer.cc
     png16.h png16.cc
     png_decode.h png_decode.cc
+    png_decode_internal.h
     scalar_field.h
     sintel.h sintel.cc
     text_util.h text_util.cc

@@ -1,9 +1,10 @@
 #include "formats/png_decode.h"
 
+#include "formats/png_decode_internal.h"
+
 #include <opencv2/imgcodecs.hpp>
 
 #include <algorithm>
-#include <atomic>
 #include <bit>
 #include <cstdint>
 #include <cstring>
@@ -169,10 +170,6 @@ void StoreRow(const uint8_t* line, int width, int channels, T* out) {
 // the unfilterer works on: the wavefront's skewed loads reach up to 15
 // pixels (<= 120 bytes) before a row and <= 150 bytes past its end.
 constexpr size_t kUnfilterPad = 256;
-
-// Which unfilterer runs: the wavefront where the processor has AVX2 (and
-// the build has it), else the row loop. Tests switch between them.
-std::atomic<bool> use_wavefront{true};
 
 #ifdef PANCONVERT_HAVE_PNG_WAVEFRONT
 // The longest row the wavefront unfilters (see UnfilterPadded).
@@ -379,17 +376,20 @@ __attribute__((target("avx2"))) void UnfilterWavefront(
 }
 #endif
 
-// Unfilters the rows with the wavefront where it runs; false (for OpenCV
-// to report) when a row's filter type is not 0 - 4. The padding is
-// kUnfilterPad, as UnfilterWavefront needs.
+// Unfilters the rows with `unfilter` (the wavefront where it runs); false
+// (for OpenCV to report) when a row's filter type is not 0 - 4. The padding
+// is kUnfilterPad, as UnfilterWavefront needs.
 template <int kBpp>
-bool UnfilterPadded(uint8_t* raw, size_t stride, int height) {
+bool UnfilterPadded(internal::PngUnfilter unfilter,
+                    uint8_t* raw,
+                    size_t stride,
+                    int height) {
 #ifdef PANCONVERT_HAVE_PNG_WAVEFRONT
   // Its buffers take 48 bytes per byte of a row: rows beyond 1 MiB (a
   // 65536-pixel 16-bit RGBA row; no dataset comes near) go row by row, so a
   // small file that declares a very wide image cannot make it allocate
   // gigabytes.
-  if (use_wavefront.load(std::memory_order_relaxed) &&
+  if (unfilter == internal::PngUnfilter::kWavefront &&
       stride - 1 <= kMaxWavefrontRowBytes && __builtin_cpu_supports("avx2")) {
     for (int y = 0; y < height; ++y) {
       if (raw[static_cast<size_t>(y) * stride] > 4) return false;
@@ -398,24 +398,30 @@ bool UnfilterPadded(uint8_t* raw, size_t stride, int height) {
     UnfilterWavefront<kBpp>(raw, stride, height, zero_line.data());
     return true;
   }
+#else
+  (void)unfilter;
 #endif
   return UnfilterImage<kBpp>(raw, stride, height);
 }
 
-bool Unfilter(int bpp, uint8_t* raw, size_t stride, int height) {
+bool Unfilter(internal::PngUnfilter unfilter,
+              int bpp,
+              uint8_t* raw,
+              size_t stride,
+              int height) {
   switch (bpp) {
     case 1:
-      return UnfilterPadded<1>(raw, stride, height);
+      return UnfilterPadded<1>(unfilter, raw, stride, height);
     case 2:
-      return UnfilterPadded<2>(raw, stride, height);
+      return UnfilterPadded<2>(unfilter, raw, stride, height);
     case 3:
-      return UnfilterPadded<3>(raw, stride, height);
+      return UnfilterPadded<3>(unfilter, raw, stride, height);
     case 4:
-      return UnfilterPadded<4>(raw, stride, height);
+      return UnfilterPadded<4>(unfilter, raw, stride, height);
     case 6:
-      return UnfilterPadded<6>(raw, stride, height);
+      return UnfilterPadded<6>(unfilter, raw, stride, height);
     case 8:
-      return UnfilterPadded<8>(raw, stride, height);
+      return UnfilterPadded<8>(unfilter, raw, stride, height);
     default:
       return false;
   }
@@ -551,16 +557,23 @@ std::optional<cv::Mat> DecodePngDirect(ByteSpan bytes, int flags) {
   std::memset(buffer.get() + kUnfilterPad + raw_size, 0, kUnfilterPad);
   uint8_t* const raw = buffer.get() + kUnfilterPad;
   if (!InflateZlibExact(stream, raw, raw_size)) return std::nullopt;
-  if (!Unfilter(bpp, raw, stride, chunks->height)) return std::nullopt;
+  if (!Unfilter(internal::PngUnfilter::kWavefront,
+                bpp,
+                raw,
+                stride,
+                chunks->height)) {
+    return std::nullopt;
+  }
   return StoreImage(raw, stride, *chunks, channels);
 }
 
 namespace internal {
 
-bool UsePngWavefrontForTesting(bool use) { return use_wavefront.exchange(use); }
-
-std::optional<std::vector<uint8_t>> UnfilterPngForTesting(
-    int bpp, const std::vector<uint8_t>& rows, int height) {
+std::optional<std::vector<uint8_t>> UnfilterPng(
+    PngUnfilter unfilter,
+    int bpp,
+    const std::vector<uint8_t>& rows,
+    int height) {
   if (height < 1 || rows.size() % static_cast<size_t>(height) != 0) {
     return std::nullopt;
   }
@@ -569,7 +582,7 @@ std::optional<std::vector<uint8_t>> UnfilterPngForTesting(
   std::vector<uint8_t> buffer(rows.size() + 2 * kUnfilterPad, 0);
   std::copy(rows.begin(), rows.end(), buffer.begin() + kUnfilterPad);
   uint8_t* raw = buffer.data() + kUnfilterPad;
-  if (!Unfilter(bpp, raw, stride, height)) return std::nullopt;
+  if (!Unfilter(unfilter, bpp, raw, stride, height)) return std::nullopt;
   std::vector<uint8_t> result;
   result.reserve(rows.size() - static_cast<size_t>(height));
   for (int y = 0; y < height; ++y) {

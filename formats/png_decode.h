@@ -36,18 +36,4 @@ namespace panconvert {
 // (0) for 8-bit greyscale, where OpenCV returns the stored samples as well.
 std::optional<cv::Mat> DecodePngDirect(ByteSpan bytes, int flags);
 
-namespace internal {
-// The Paeth predictor as the decoder computes it (for the exhaustive test).
-int PngPaeth(int a, int b, int c);
-// Selects the unfilterer: true (the default) the AVX2 wavefront where the
-// processor has it, false the row loop. Returns the previous choice.
-bool UsePngWavefrontForTesting(bool use);
-// Unfilters `height` rows of a PNG's inflated data (a filter type byte and
-// then the row's bytes each; bpp 1, 2, 3, 4, 6 or 8) with the selected
-// unfilterer, returning the rows without their filter bytes; nullopt when a
-// filter type is not 0 - 4 (or bpp is none of those).
-std::optional<std::vector<uint8_t>> UnfilterPngForTesting(
-    int bpp, const std::vector<uint8_t>& rows, int height);
-}  // namespace internal
-
 }  // namespace panconvert

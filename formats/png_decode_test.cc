@@ -1,6 +1,7 @@
 #include "formats/png_decode.h"
 
 #include "formats/image.h"
+#include "formats/png_decode_internal.h"
 #include "formats/test_util.h"
 
 #include <gtest/gtest.h>
@@ -313,11 +314,10 @@ TEST(PngDecode, WavefrontUnfilterEqualsTheRowLoop) {
         std::vector<uint8_t> rows(stride * height);
         for (size_t i = 0; i < rows.size(); ++i) rows[i] = random() & 0xff;
         for (int y = 0; y < height; ++y) rows[y * stride] = random() % 5;
-        internal::UsePngWavefrontForTesting(false);
-        const auto expected =
-            internal::UnfilterPngForTesting(bpp, rows, height);
-        internal::UsePngWavefrontForTesting(true);
-        const auto actual = internal::UnfilterPngForTesting(bpp, rows, height);
+        const auto expected = internal::UnfilterPng(
+            internal::PngUnfilter::kRowLoop, bpp, rows, height);
+        const auto actual = internal::UnfilterPng(
+            internal::PngUnfilter::kWavefront, bpp, rows, height);
         ASSERT_TRUE(expected.has_value());
         ASSERT_TRUE(actual.has_value());
         ASSERT_EQ(*actual, *expected)
@@ -334,21 +334,21 @@ TEST(PngDecode, WavefrontUnfilterEqualsTheRowLoop) {
     std::vector<uint8_t> rows(stride * height);
     for (size_t i = 0; i < rows.size(); ++i) rows[i] = random() & 0xff;
     for (int y = 0; y < height; ++y) rows[y * stride] = type;
-    internal::UsePngWavefrontForTesting(false);
-    const auto expected = internal::UnfilterPngForTesting(bpp, rows, height);
-    internal::UsePngWavefrontForTesting(true);
-    EXPECT_EQ(internal::UnfilterPngForTesting(bpp, rows, height), expected)
+    const auto expected = internal::UnfilterPng(
+        internal::PngUnfilter::kRowLoop, bpp, rows, height);
+    EXPECT_EQ(internal::UnfilterPng(
+                  internal::PngUnfilter::kWavefront, bpp, rows, height),
+              expected)
         << "filter type " << type;
   }
   // A filter type above 4 is left to OpenCV (libpng reports it), with
   // either unfilterer.
   std::vector<uint8_t> bad(3 * 20, 1);
   bad[2 * 20] = 5;
-  for (const bool wavefront : {false, true}) {
-    internal::UsePngWavefrontForTesting(wavefront);
-    EXPECT_FALSE(internal::UnfilterPngForTesting(1, bad, 3).has_value());
+  for (const internal::PngUnfilter unfilter :
+       {internal::PngUnfilter::kRowLoop, internal::PngUnfilter::kWavefront}) {
+    EXPECT_FALSE(internal::UnfilterPng(unfilter, 1, bad, 3).has_value());
   }
-  internal::UsePngWavefrontForTesting(true);
 }
 
 // Real dataset PNGs (16-bit KITTI flow and disparity, 8-bit images): the
