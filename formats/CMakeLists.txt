@@ -17,6 +17,7 @@ panconvert_add_library(panconvert_formats
     format_registry.h format_registry.cc
     half.h half.cc
     hdf5_dataset.h hdf5_dataset.cc
+    hdf5_dataset_internal.h
     hdf5_errors.h hdf5_errors.cc
     hypersim_csv.h hypersim_csv.cc
     image.h image.cc

@@ -1,12 +1,12 @@
 #include "formats/hdf5_dataset.h"
 
+#include "formats/hdf5_dataset_internal.h"
 #include "formats/hdf5_errors.h"
 
 #include <hdf5.h>
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
-#include <atomic>
 #include <cstring>
 #include <memory>
 #include <mutex>
@@ -26,8 +26,6 @@ constexpr uint64_t kMaxArrayBytes = uint64_t{2} << 30;
 // the dataset's size); anything else goes through H5Dread.
 constexpr uint64_t kMaxDirectChunks = uint64_t{1} << 20;
 constexpr uint64_t kMaxDirectChunkBytes = uint64_t{64} << 20;
-
-std::atomic<bool> direct_chunk_reads{true};
 
 // The HDF5 library is not thread-safe in Debian's serial build; serialise.
 std::mutex& Hdf5Mutex() {
@@ -205,7 +203,7 @@ bool ReadStoredChunks(hid_t dset,
 
 // Reads the raw chunks into *raw when the dataset's layout allows it
 // (DirectChunkLayout) and every chunk is allocated. Returns false, touching
-// nothing, where H5Dread must do the work.
+// nothing, where H5Dread must do the work (always when raw is null).
 bool ReadRawChunks(hid_t dset,
                    hid_t type,
                    const std::vector<hsize_t>& dims,
@@ -214,8 +212,7 @@ bool ReadRawChunks(hid_t dset,
                    const fs::path& name,
                    const std::string& dataset,
                    RawChunks* raw) {
-  if (!direct_chunk_reads.load(std::memory_order_relaxed) || dims.empty() ||
-      array_bytes == 0) {
+  if (raw == nullptr || dims.empty() || array_bytes == 0) {
     return false;
   }
   RawChunks r;
@@ -380,6 +377,8 @@ uint64_t CheckedShape(hid_t dset,
   return bytes;
 }
 
+// The dataset's array; chunks read directly are left in *raw for the caller
+// to inflate after the lock (with raw null, H5Dread reads everything).
 Array ReadFromFile(hid_t file,
                    const fs::path& name,
                    const std::string& dataset,
@@ -497,6 +496,15 @@ bool HasHdf5Signature(ByteSpan bytes) {
 }
 
 Array ReadHdf5Dataset(const fs::path& path, const std::string& dataset) {
+  return internal::ReadHdf5Dataset(
+      path, dataset, internal::Hdf5Reads::kDirectChunks);
+}
+
+namespace internal {
+
+Array ReadHdf5Dataset(const fs::path& path,
+                      const std::string& dataset,
+                      Hdf5Reads reads) {
   CheckRegularFile(path);
   std::error_code ec;
   const uint64_t file_size = fs::file_size(path, ec);
@@ -505,11 +513,17 @@ Array ReadHdf5Dataset(const fs::path& path, const std::string& dataset) {
   {
     std::lock_guard<std::mutex> lock(Hdf5Mutex());
     const Handle file = OpenHdf5File(path);
-    array = ReadFromFile(file.get(), path, dataset, file_size, &raw);
+    array = ReadFromFile(file.get(),
+                         path,
+                         dataset,
+                         file_size,
+                         reads == Hdf5Reads::kDirectChunks ? &raw : nullptr);
   }
   InflateChunks(path, dataset, raw, array);
   return array;
 }
+
+}  // namespace internal
 
 Array ReadHdf5Dataset(ByteSpan bytes,
                       const fs::path& name,
@@ -650,12 +664,6 @@ void WriteHdf5Dataset(const fs::path& path,
     throw FileError(path, "cannot write HDF5 dataset '" + dataset + "'");
   }
 }
-
-namespace internal {
-void EnableDirectChunkReadsForTesting(bool enable) {
-  direct_chunk_reads.store(enable);
-}
-}  // namespace internal
 
 cv::Mat ReadHypersimDepth(const fs::path& path) {
   return ToMatChecked(ReadHdf5Dataset(path, "dataset"),

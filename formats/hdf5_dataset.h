@@ -54,9 +54,4 @@ cv::Mat ReadMegaDepthDepth(const std::filesystem::path& path);
 cv::Mat ReadSpringFlow(const std::filesystem::path& path);
 cv::Mat ReadSpringDisparity(const std::filesystem::path& path);
 
-namespace internal {
-// false: every read goes through H5Dread (tests compare the two paths).
-void EnableDirectChunkReadsForTesting(bool enable);
-}  // namespace internal
-
 }  // namespace panconvert

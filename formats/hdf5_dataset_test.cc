@@ -1,6 +1,7 @@
 #include "formats/hdf5_dataset.h"
 
 #include "formats/half.h"
+#include "formats/hdf5_dataset_internal.h"
 #include "formats/test_util.h"
 
 #include <gtest/gtest.h>
@@ -62,16 +63,8 @@ TEST(Hdf5Dataset, RoundTripStoredTypesBitExact) {
 // Reads through H5Dread alone (no direct chunk reads), to compare with.
 Array ReadThroughLibrary(const std::filesystem::path& path,
                          const std::string& dataset) {
-  internal::EnableDirectChunkReadsForTesting(false);
-  Array a;
-  try {
-    a = ReadHdf5Dataset(path, dataset);
-  } catch (...) {
-    internal::EnableDirectChunkReadsForTesting(true);
-    throw;
-  }
-  internal::EnableDirectChunkReadsForTesting(true);
-  return a;
+  return internal::ReadHdf5Dataset(
+      path, dataset, internal::Hdf5Reads::kLibraryOnly);
 }
 
 // Writes `a` (uint16, rank 2) with the HDF5 API itself: chunk shape, filters
