@@ -8,6 +8,11 @@ headers and those of any lower layer, never a higher one or a peer:
 
 Tests (*_test.cc, tests/) may also include the oracles above them (synth,
 readers, evaluate) but never tools/ headers other than their own folder's.
+
+A seam header (foo_levels.h, foo_internal.h: the internal entry points that
+take a kernel level or a read path as a parameter) is for foo's own sources,
+tests, fuzzers and the benchmarks (tools/bench/) only: production code cannot
+choose a variant.
 """
 import pathlib
 import re
@@ -24,6 +29,31 @@ LAYERS = {
     "tools": 6,
 }
 INCLUDE = re.compile(r'^\s*#\s*include\s+"([a-z_]+)/[^"]+"', re.M)
+SEAM = re.compile(r'^\s*#\s*include\s+"(([a-z_]+/[a-z0-9_]+?)_(?:levels|internal)\.h)"',
+                  re.M)
+
+
+def is_test_source(path):
+    return path.name.endswith("_test.cc") or "fuzz" in path.parts
+
+
+def seam_violations(root):
+    """Includes of a seam header from outside its concept, tests and benchmarks."""
+    paths = [p for folder in [*LAYERS, "tests"] for p in (root / folder).rglob("*")]
+    for path in sorted(paths):
+        if path.suffix not in (".h", ".cc"):
+            continue
+        relative = path.relative_to(root).as_posix()
+        if is_test_source(path) or relative.startswith(("tests/", "tools/bench/")):
+            continue
+        text = path.read_text(encoding="utf-8")
+        for match in SEAM.finditer(text):
+            header, concept = match.group(1), match.group(2)
+            if relative == header or relative.startswith(concept):
+                continue
+            line = text[: match.start()].count("\n") + 1
+            yield (f"{relative}:{line}: includes the seam header {header}, "
+                   f"which only {concept}*, tests and tools/bench/ may include")
 
 
 def violations(root):
@@ -31,7 +61,7 @@ def violations(root):
         for path in sorted((root / module).rglob("*")):
             if path.suffix not in (".h", ".cc"):
                 continue
-            is_test = path.name.endswith("_test.cc") or "fuzz" in path.parts
+            is_test = is_test_source(path)
             for match in INCLUDE.finditer(path.read_text(encoding="utf-8")):
                 target = match.group(1)
                 if target not in LAYERS or target == module:
@@ -58,8 +88,14 @@ def self_test():
         upward = list(violations(tree))
         (tree / "formats" / "y.h").write_text('#include "core/z.h"\n')
         clean = list(violations(tree))
-    ok = len(upward) == 1 and "formats/y.h:1" in upward[0] and not clean
-    print("self-test", "passed" if ok else f"failed: {upward} {clean}")
+        (tree / "formats" / "z.cc").write_text('#include "core/k_levels.h"\n')
+        (tree / "core").mkdir()
+        (tree / "core" / "k_rows.cc").write_text('#include "core/k_levels.h"\n')
+        (tree / "core" / "k_test.cc").write_text('#include "core/k_levels.h"\n')
+        seam = list(seam_violations(tree))
+    ok = (len(upward) == 1 and "formats/y.h:1" in upward[0] and not clean and
+          len(seam) == 1 and "formats/z.cc:1" in seam[0])
+    print("self-test", "passed" if ok else f"failed: {upward} {clean} {seam}")
     return 0 if ok else 1
 
 
@@ -68,12 +104,12 @@ def main():
         return self_test()
     root = pathlib.Path(sys.argv[1] if len(sys.argv) > 1 else
                         pathlib.Path(__file__).resolve().parent.parent)
-    found = list(violations(root))
+    found = list(violations(root)) + list(seam_violations(root))
     for line in found:
         print(line)
     if found:
-        print(f"{len(found)} include(s) against the layer directions "
-              "(docs/architecture.md)")
+        print(f"{len(found)} include(s) against the layer directions or of a "
+              "seam header (docs/architecture.md)")
         return 1
     print("layers: every include points down")
     return 0
