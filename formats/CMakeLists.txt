@@ -31,6 +31,8 @@ panconvert_add_library(panconvert_formats
     scalar_field.h
     sintel.h sintel.cc
     text_util.h text_util.cc
+    tf_example.h tf_example.cc
+    tfrecord.h tfrecord.cc
   PUBLIC_LINK_LIBS
     panconvert_core opencv_core opencv_imgcodecs nlohmann_json::nlohmann_json
   PRIVATE_LINK_LIBS
@@ -41,7 +43,7 @@ if(PANCONVERT_TESTS)
   foreach(name
       atomic_file camera_text colmap_model corrupt_input dynamic_replica_annotations exr float_tiff flo
       format_registry half hypersim_csv image json_metadata npy pfm png16 png_decode
-      pyarrow_legacy sintel)
+      pyarrow_legacy sintel tf_example tfrecord)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_formats)
   endforeach()
   # Writes chunk layouts with the HDF5 API itself.

@@ -24,6 +24,56 @@ ROOT = os.path.join(HERE, "corpus")
 ROOTS = {"recipe": os.path.join(HERE, "..", "..", "corpus", "fuzz", "corpus")}
 
 
+def crc32c(data):
+    crc = 0xFFFFFFFF
+    for b in data:
+        crc ^= b
+        for _ in range(8):
+            crc = (crc >> 1) ^ (0x82F63B78 if crc & 1 else 0)
+    return crc ^ 0xFFFFFFFF
+
+
+def masked_crc32c(data):
+    crc = crc32c(data)
+    return (((crc >> 15) | (crc << 17)) + 0xA282EAD8) & 0xFFFFFFFF
+
+
+def tfrecord(records):
+    out = b""
+    for data in records:
+        length = struct.pack("<Q", len(data))
+        out += length + struct.pack("<I", masked_crc32c(length)) + data
+        out += struct.pack("<I", masked_crc32c(data))
+    return out
+
+
+def varint(value):
+    out = b""
+    while value >= 0x80:
+        out += bytes([(value & 0x7F) | 0x80])
+        value >>= 7
+    return out + bytes([value])
+
+
+def pb_field(number, payload):
+    return varint(number << 3 | 2) + varint(len(payload)) + payload
+
+
+def tf_example(features):
+    """features: {name: ("bytes", [b..]) | ("float", [f..]) | ("int64", [i..])}"""
+    body = b""
+    for name, (kind, values) in features.items():
+        if kind == "bytes":
+            lst, field = b"".join(pb_field(1, v) for v in values), 1
+        elif kind == "float":
+            lst, field = pb_field(1, b"".join(struct.pack("<f", v) for v in values)), 2
+        else:
+            lst, field = pb_field(1, b"".join(varint(v & (2**64 - 1)) for v in values)), 3
+        entry = pb_field(1, name.encode()) + pb_field(2, pb_field(field, lst))
+        body += pb_field(1, entry)
+    return pb_field(1, body)
+
+
 def put(parser, name, data):
     folder = os.path.join(ROOTS.get(parser, ROOT), parser)
     os.makedirs(folder, exist_ok=True)
@@ -191,6 +241,15 @@ def main():
                       "tasks": ["flow", "stereo"], "split": "Easy", "stages": ["stage2"],
                       "augmentation": "stereo", "target_samples": 10, "weight": 2.5},
                      {"name": "flyingchairs", "root": "/x$$y", "limit": 3}]}))
+
+    # TFRecord framing and tf.train.Example (Kubric's TFDS form).
+    example = tf_example({"video": ("bytes", [b"\x89PNG", b""]),
+                          "metadata/forward_flow_range": ("float", [-1.5, 2.0]),
+                          "forward_flow": ("int64", [0, 65535, 300, -1])})
+    put("tf_example", "small.pb", example)
+    put("tf_example", "empty.pb", b"")
+    put("tfrecord", "two_records.tfrecord", tfrecord([example, b""]))
+    put("tfrecord", "empty.tfrecord", b"")
 
 
 if __name__ == "__main__":
