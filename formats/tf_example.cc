@@ -2,6 +2,7 @@
 
 #include "formats/file_error.h"
 
+#include <algorithm>
 #include <bit>
 #include <cstring>
 #include <utility>
@@ -37,6 +38,9 @@ class WireReader {
     }
     Fail("varint longer than 10 bytes");
   }
+
+  // How many bytes have been consumed (the length of a varint read first).
+  size_t VarintLengthRead() const { return offset_; }
 
   // The bytes of the next varint (checked), consumed.
   ByteSpan VarintBytes() {
@@ -267,7 +271,153 @@ void AppendEntry(Bytes& features,
   AppendField(features, 1, entry);
 }
 
+// A cursor over a message read piecewise through a TfReadFn: varints and
+// short fields only, values skipped by position.
+class SparseReader {
+ public:
+  SparseReader(const TfReadFn& read,
+               uint64_t begin,
+               uint64_t end,
+               const fs::path& name,
+               std::string what)
+      : read_(read), pos_(begin), end_(end), name_(name), what_(what) {}
+
+  bool done() const { return pos_ == end_; }
+  uint64_t pos() const { return pos_; }
+
+  uint64_t Varint() {
+    uint8_t buffer[10];
+    const size_t n = static_cast<size_t>(std::min<uint64_t>(10, end_ - pos_));
+    read_(pos_, buffer, n);
+    WireReader in(ByteSpan(buffer, n), name_, what_);
+    const uint64_t value = in.Varint();
+    pos_ += in.VarintLengthRead();
+    return value;
+  }
+
+  std::pair<uint64_t, uint8_t> Tag() {
+    const uint64_t tag = Varint();
+    const auto type = static_cast<uint8_t>(tag & 7u);
+    if ((tag >> 3) == 0) Fail("field number 0");
+    if (type != kVarint && type != kFixed64 && type != kLengthDelimited &&
+        type != kFixed32) {
+      Fail("wire type " + std::to_string(type));
+    }
+    return {tag >> 3, type};
+  }
+
+  // The range of a length-delimited value, skipped.
+  TfFeatureRange LengthDelimited() {
+    const uint64_t length = Varint();
+    if (length > end_ - pos_) {
+      Fail("length-delimited field of " + std::to_string(length) +
+           " bytes runs past the " + std::to_string(end_ - pos_) +
+           " bytes left");
+    }
+    const TfFeatureRange range{pos_, length};
+    pos_ += length;
+    return range;
+  }
+
+  void Skip(uint8_t type) {
+    if (type == kVarint) {
+      (void)Varint();
+    } else if (type == kLengthDelimited) {
+      (void)LengthDelimited();
+    } else {
+      const uint64_t n = type == kFixed64 ? 8 : 4;
+      if (n > end_ - pos_) Fail("truncated fixed-size field");
+      pos_ += n;
+    }
+  }
+
+  [[noreturn]] void Fail(const std::string& reason) const {
+    throw FileError(name_,
+                    "tf.train.Example: " + what_ + ": " + reason +
+                        " (at byte " + std::to_string(pos_) + ")");
+  }
+
+ private:
+  const TfReadFn& read_;
+  uint64_t pos_;
+  uint64_t end_;
+  const fs::path& name_;
+  std::string what_;
+};
+
+// Longest feature name the sparse index reads (TFDS names are short paths).
+constexpr uint64_t kMaxFeatureName = 4096;
+
+// One map entry: its key read, its value's range recorded.
+void IndexEntry(const TfReadFn& read,
+                const TfFeatureRange& entry,
+                const fs::path& name,
+                std::map<std::string, TfFeatureRange>& out) {
+  SparseReader in(read,
+                  entry.offset,
+                  entry.offset + entry.length,
+                  name,
+                  "feature map entry");
+  std::string key;
+  TfFeatureRange value;
+  while (!in.done()) {
+    const auto [field, type] = in.Tag();
+    if ((field == 1 || field == 2) && type != kLengthDelimited) {
+      in.Fail("key or value not length-delimited");
+    }
+    if (field == 1) {
+      const TfFeatureRange k = in.LengthDelimited();
+      if (k.length > kMaxFeatureName) in.Fail("feature name over 4096 bytes");
+      key.resize(k.length);
+      read(k.offset, reinterpret_cast<uint8_t*>(key.data()), k.length);
+    } else if (field == 2) {
+      value = in.LengthDelimited();
+    } else {
+      in.Skip(type);
+    }
+  }
+  if (!out.emplace(key, value).second) {
+    in.Fail("feature \"" + key + "\" appears twice");
+  }
+}
+
 }  // namespace
+
+TfFeature DecodeTfFeature(ByteSpan message,
+                          const fs::path& name,
+                          const std::string& key) {
+  return DecodeFeature(message, name, key);
+}
+
+std::map<std::string, TfFeatureRange> IndexTfExampleFeatures(
+    uint64_t size, const TfReadFn& read, const fs::path& name) {
+  std::map<std::string, TfFeatureRange> out;
+  SparseReader example(read, 0, size, name, "Example");
+  while (!example.done()) {
+    const auto [field, type] = example.Tag();
+    if (field != 1) {
+      example.Skip(type);
+      continue;
+    }
+    if (type != kLengthDelimited) example.Fail("features not length-delimited");
+    const TfFeatureRange features = example.LengthDelimited();
+    SparseReader in(read,
+                    features.offset,
+                    features.offset + features.length,
+                    name,
+                    "Features");
+    while (!in.done()) {
+      const auto [f, t] = in.Tag();
+      if (f != 1) {
+        in.Skip(t);
+        continue;
+      }
+      if (t != kLengthDelimited) in.Fail("entry not length-delimited");
+      IndexEntry(read, in.LengthDelimited(), name, out);
+    }
+  }
+  return out;
+}
 
 TfExample DecodeTfExample(ByteSpan record, const fs::path& name) {
   TfExample out;

@@ -24,6 +24,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <string>
 #include <vector>
@@ -46,6 +47,24 @@ using TfExample = std::map<std::string, TfFeature>;
 // Decodes one serialized Example. `name` names the record in errors (e.g.
 // "movi_f-train.tfrecord-00000-of-00001 record 3").
 TfExample DecodeTfExample(ByteSpan record, const std::filesystem::path& name);
+
+// One Feature message (the value of a map entry) on its own.
+TfFeature DecodeTfFeature(ByteSpan message,
+                          const std::filesystem::path& name,
+                          const std::string& key);
+
+// Where each feature's Feature message lies in a record of `size` bytes,
+// found by reading only the message headers and names through `read`
+// (offset, out, count): the values are skipped, so a 100 MB record is
+// indexed with a few hundred small reads. The same checks as
+// DecodeTfExample on everything it reads.
+struct TfFeatureRange {
+  uint64_t offset = 0;  // within the record
+  uint64_t length = 0;
+};
+using TfReadFn = std::function<void(uint64_t offset, uint8_t* out, size_t n)>;
+std::map<std::string, TfFeatureRange> IndexTfExampleFeatures(
+    uint64_t size, const TfReadFn& read, const std::filesystem::path& name);
 
 // The values of a float / int64 feature (FileError naming `name` and the
 // feature when the kind differs). Int64Values decodes values

@@ -68,6 +68,35 @@ TEST(TfExample, WriterRoundTrip) {
                   "holds 4 values, not [3, 5)");
 }
 
+// The sparse index finds each Feature message without reading the values,
+// and a Feature decoded from its range equals the one of the full decode.
+TEST(TfExample, SparseIndexMatchesFullDecode) {
+  TfExampleWriter writer;
+  writer.bytes["metadata/video_name"] = {Bytes{'v', '7'}};
+  writer.bytes["video"] = {Bytes(5000, 0xab), Bytes(300, 1)};
+  writer.int64s["forward_flow"] = std::vector<int64_t>(10000, 65535);
+  const Bytes record = writer.Encode();
+  size_t reads = 0, bytes_read = 0;
+  const TfReadFn read = [&](uint64_t offset, uint8_t* out, size_t n) {
+    ASSERT_LE(offset + n, record.size());
+    std::copy_n(record.begin() + static_cast<ptrdiff_t>(offset), n, out);
+    ++reads;
+    bytes_read += n;
+  };
+  const auto ranges = IndexTfExampleFeatures(record.size(), read, "r");
+  ASSERT_EQ(ranges.size(), 3u);
+  EXPECT_LT(bytes_read, 400u);  // of a record of ~35 KB
+  const TfExample full = DecodeTfExample(record, "r");
+  for (const auto& [key, range] : ranges) {
+    const TfFeature one = DecodeTfFeature(
+        ByteSpan(record.data() + range.offset, range.length), "r", key);
+    EXPECT_EQ(one.kind, full.at(key).kind) << key;
+    EXPECT_EQ(one.count, full.at(key).count) << key;
+  }
+  // A truncated record fails the same way as the full decode.
+  EXPECT_THROW(IndexTfExampleFeatures(record.size() - 3, read, "r"), FileError);
+}
+
 TEST(TfExample, RefusesMalformedMessages) {
   const Bytes good = HandEncoded(B({0x0a, 0x03, 0x01, 0xac, 0x02}));
   // Every truncation is a FileError, never a crash.

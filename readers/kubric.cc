@@ -317,13 +317,38 @@ void AppendPosedEntries(const fs::path& root,
 struct VideoShared {
   cv::Size size;
   std::optional<KubricCamera> camera;
-  std::optional<FileError> camera_error;  // the camera or the image size
+  // The camera, the image size or a legacy render (RefuseLegacyRender).
+  std::optional<FileError> camera_error;
 };
+
+// Renders older than google-research/kubric 866c37d (2021-09-06) wrote
+// data_ranges.json through utils.write_image_dict, which recorded the range
+// of every float layer ("uv" and "normal" too; later writers record the flow
+// ranges only). Their flow is Blender's raw (-delta_col, delta_row) (the
+// format change 4e92fba came after) and their depth Blender's z (8689f6e,
+// 2021-09-07, made it the distance): refused rather than read wrong.
+void RefuseLegacyRender(const fs::path& ranges_path) {
+  if (!IsRegularFile(ranges_path)) return;
+  const std::map<std::string, KubricRange> ranges =
+      ReadKubricDataRanges(ranges_path);
+  for (const char* layer : {"uv", "normal"}) {
+    if (ranges.count(layer) == 0) continue;
+    throw FileError(
+        ranges_path,
+        std::string("holds a \"") + layer +
+            "\" range: a Kubric render older than the flow format change "
+            "of 2021-09-06 (google-research/kubric 4e92fba), whose flow "
+            "PNGs hold Blender's raw (-delta_col, delta_row) and whose depth "
+            "is Blender's z, not the distance; not read (re-render with a "
+            "current Kubric)");
+  }
+}
 
 VideoShared ReadVideoShared(const Video& video,
                             const std::vector<int>& frames) {
   VideoShared shared;
   try {
+    RefuseLegacyRender(video.dir / "data_ranges.json");
     shared.size = VideoImageSize(video.dir, frames);
     const fs::path metadata = video.dir / "metadata.json";
     if (IsRegularFile(metadata)) shared.camera = ReadKubricCamera(metadata);

@@ -434,6 +434,23 @@ TEST_F(Kubric, BackgroundDepthMarksFlowInvalid) {
   EXPECT_EQ(cv::countNonZero(dense.flow.valid), kSize * kSize);
 }
 
+// Renders older than kubric 866c37d record "uv" and "normal" ranges too;
+// their flow is Blender's raw format and their depth z: both tasks refuse
+// them, naming data_ranges.json and why.
+TEST_F(Kubric, LegacyRenderIsRefused) {
+  const fs::path root = CopyRoot("legacy");
+  fs::remove_all(root / "video_0001");
+  json ranges = ReadRanges(root / "video_0000");
+  ranges["uv"] = {{"min", 0.0}, {"max", 1.0}};
+  ranges["normal"] = {{"min", -1.0}, {"max", 1.0}};
+  std::ofstream(root / "video_0000" / "data_ranges.json") << ranges.dump();
+  for (const TaskKind task : {TaskKind::kFlow, TaskKind::kPosed}) {
+    testing::ExpectPlanningReject([&] { return Open(root, {task}); },
+                                  "data_ranges.json",
+                                  "raw (-delta_col, delta_row)");
+  }
+}
+
 TEST_F(Kubric, BadInputNamesTheFile) {
   testing::ExpectEmptyRootFileError(KubricReader(), "no Kubric video folder");
 
