@@ -35,6 +35,8 @@ target_sources(panconvert_readers PRIVATE
   hypersim_trajectories.h hypersim_trajectories.cc)
 # Kubric's metadata.json camera, beside its reader.
 target_sources(panconvert_readers PRIVATE kubric_camera.h kubric_camera.cc)
+# Kubric's TFDS form (TFRecord shards of tf.train.Example), beside its reader.
+target_sources(panconvert_readers PRIVATE kubric_tfds.h kubric_tfds.cc)
 # The SceneFlow layout shared by its two readers.
 target_sources(panconvert_readers PRIVATE sceneflow_layout.h sceneflow_layout.cc)
 

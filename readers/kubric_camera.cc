@@ -15,6 +15,39 @@ namespace panconvert {
 using json = nlohmann::json;
 namespace fs = std::filesystem;
 
+namespace {
+
+// One c2w pose in Blender camera axes -> cam_from_world in OpenCV axes.
+Rigid3d CamFromWorld(const Vector3d& position,
+                     const Vector4d& wxyz,
+                     size_t i,
+                     const fs::path& name) {
+  if (!position.allFinite()) {
+    throw FileError(name,
+                    "camera position " + std::to_string(i) + " is not finite");
+  }
+  Rigid3d world_from_blender;
+  try {
+    world_from_blender.rotation =
+        QuaternionFromCoefficients(wxyz, QuaternionOrder::kWXYZ)
+            .toRotationMatrix();
+  } catch (const std::invalid_argument& e) {
+    throw FileError(name,
+                    "camera quaternion " + std::to_string(i) + ": " + e.what());
+  }
+  world_from_blender.translation = position;
+  return CamFromWorldFromNative(
+      world_from_blender, PoseDirection::kWorldFromCam, CameraAxes::kOpenGL);
+}
+
+void CheckPositive(double value, const char* key, const fs::path& name) {
+  if (!std::isfinite(value) || value <= 0.0) {
+    throw FileError(name, std::string("camera.") + key + " must be > 0");
+  }
+}
+
+}  // namespace
+
 KubricCamera ReadKubricCamera(const fs::path& path) {
   std::ifstream in = OpenTextFile(path);
   json doc;
@@ -32,15 +65,11 @@ KubricCamera ReadKubricCamera(const fs::path& path) {
     if (!camera.contains(key) || !camera[key].is_number()) {
       throw FileError(path, std::string("camera.") + key + " is not a number");
     }
-    const double value = camera[key].get<double>();
-    if (!std::isfinite(value) || value <= 0.0) {
-      throw FileError(path, std::string("camera.") + key + " must be > 0");
-    }
-    return value;
+    return camera[key].get<double>();
   };
-  KubricCamera out;
-  out.focal_length = number("focal_length");
-  out.sensor_width = number("sensor_width");
+  const double focal_length = number("focal_length");
+  CheckPositive(focal_length, "focal_length", path);
+  const double sensor_width = number("sensor_width");
   const json& positions = camera.value("positions", json());
   const json& quaternions = camera.value("quaternions", json());
   if (!positions.is_array() || !quaternions.is_array() ||
@@ -49,6 +78,7 @@ KubricCamera ReadKubricCamera(const fs::path& path) {
                     "camera.positions and camera.quaternions must be arrays "
                     "of the same length");
   }
+  std::vector<double> p_values, q_values;
   for (size_t i = 0; i < positions.size(); ++i) {
     const json& p = positions[i];
     const json& q = quaternions[i];
@@ -57,32 +87,46 @@ KubricCamera ReadKubricCamera(const fs::path& path) {
                       "camera pose " + std::to_string(i) +
                           ": position needs 3 and quaternion 4 numbers");
     }
-    Vector3d position;
-    Vector4d coefficients;
     for (int k = 0; k < 3; ++k) {
       if (!p[k].is_number()) throw FileError(path, "position not a number");
-      position[k] = p[k].get<double>();
+      p_values.push_back(p[k].get<double>());
     }
     for (int k = 0; k < 4; ++k) {
       if (!q[k].is_number()) throw FileError(path, "quaternion not a number");
-      coefficients[k] = q[k].get<double>();
+      q_values.push_back(q[k].get<double>());
     }
-    if (!position.allFinite()) {
-      throw FileError(
-          path, "camera position " + std::to_string(i) + " is not finite");
-    }
-    Rigid3d world_from_blender;
-    try {
-      world_from_blender.rotation =
-          QuaternionFromCoefficients(coefficients, QuaternionOrder::kWXYZ)
-              .toRotationMatrix();
-    } catch (const std::invalid_argument& e) {
-      throw FileError(
-          path, "camera quaternion " + std::to_string(i) + ": " + e.what());
-    }
-    world_from_blender.translation = position;
-    out.cam_from_world.push_back(CamFromWorldFromNative(
-        world_from_blender, PoseDirection::kWorldFromCam, CameraAxes::kOpenGL));
+  }
+  return KubricCameraFromValues(
+      focal_length, sensor_width, p_values, q_values, path);
+}
+
+KubricCamera KubricCameraFromValues(double focal_length,
+                                    double sensor_width,
+                                    const std::vector<double>& positions,
+                                    const std::vector<double>& quaternions,
+                                    const fs::path& name) {
+  CheckPositive(focal_length, "focal_length", name);
+  CheckPositive(sensor_width, "sensor_width", name);
+  if (positions.size() % 3 != 0 || quaternions.size() % 4 != 0 ||
+      positions.size() / 3 != quaternions.size() / 4) {
+    throw FileError(name,
+                    "camera: " + std::to_string(positions.size()) +
+                        " position values and " +
+                        std::to_string(quaternions.size()) +
+                        " quaternion values are not N x 3 and N x 4");
+  }
+  KubricCamera out;
+  out.focal_length = focal_length;
+  out.sensor_width = sensor_width;
+  for (size_t i = 0; i < positions.size() / 3; ++i) {
+    out.cam_from_world.push_back(CamFromWorld(
+        Vector3d(positions[3 * i], positions[3 * i + 1], positions[3 * i + 2]),
+        Vector4d(quaternions[4 * i],
+                 quaternions[4 * i + 1],
+                 quaternions[4 * i + 2],
+                 quaternions[4 * i + 3]),
+        i,
+        name));
   }
   return out;
 }

@@ -25,6 +25,17 @@ struct KubricCamera {
 // Throws FileError naming `path` for a missing or malformed camera.
 KubricCamera ReadKubricCamera(const std::filesystem::path& path);
 
+// The same camera from its values (the TFDS form stores them as float
+// lists): positions N x 3 and quaternions N x 4 (w, x, y, z) row-major.
+// Throws FileError naming `name` for counts that do not match, non-finite
+// or non-positive focal length / sensor width, non-finite positions and
+// degenerate quaternions.
+KubricCamera KubricCameraFromValues(double focal_length,
+                                    double sensor_width,
+                                    const std::vector<double>& positions,
+                                    const std::vector<double>& quaternions,
+                                    const std::filesystem::path& name);
+
 // fx = fy = focal_length / sensor_width * W (the sensor height follows the
 // aspect ratio), principal point at the image centre: Kubric's pixel centres
 // are at (i + 0.5) / W of the unit image (cameras.py z_to_depth), i.e.

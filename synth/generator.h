@@ -22,6 +22,9 @@ struct SynthOptions {
   // fixed intrinsics.
   int sequences = 1;
   int frames = 3;
+  // Write the dataset's published TFDS form instead of its raw layout
+  // (`panconvert synth kubric --tfds`; only generators that have one).
+  bool tfds = false;
   // Called as the generator writes its frames (SynthFrames); returning false
   // stops it (ProgressCancelled), leaving a partial dataset in `out`.
   ProgressCallback progress;

@@ -4,6 +4,8 @@
 #include "formats/binary_io.h"
 #include "formats/file_error.h"
 #include "formats/image.h"
+#include "formats/tf_example.h"
+#include "formats/tfrecord.h"
 #include "synth/ray_caster.h"
 #include "synth/synth_scene.h"
 
@@ -15,6 +17,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <limits>
 #include <string>
@@ -273,9 +276,301 @@ void WriteVideo(const SynthOptions& options,
                  AsBytes(json{{"collisions", json::array()}}.dump(2)));
 }
 
+// ---- The TFDS form (WriteKubricTfds).
+
+namespace tfds {
+
+// numpy's np.round: halves to even (the default rounding mode).
+double RoundHalfEven(double v) { return std::nearbyint(v); }
+
+// kubric subsample_nearest_neighbor: sample floor((step - 1) / 2) of each
+// step x step block.
+cv::Mat SubsampleNearest(const cv::Mat& image, int step) {
+  if (step == 1) return image;
+  const int offset = (step - 1) / 2;
+  cv::Mat out(image.rows / step, image.cols / step, image.type());
+  const size_t pixel = image.elemSize();
+  for (int y = 0; y < out.rows; ++y) {
+    for (int x = 0; x < out.cols; ++x) {
+      std::memcpy(out.ptr(y, x),
+                  image.ptr(y * step + offset, x * step + offset),
+                  pixel);
+    }
+  }
+  return out;
+}
+
+// kubric subsample_avg of the RGB channels: block mean, np.round, uint8
+// (BGR in, BGR out).
+cv::Mat SubsampleAverage(const cv::Mat& bgra, int step) {
+  cv::Mat out(bgra.rows / step, bgra.cols / step, CV_8UC3);
+  for (int y = 0; y < out.rows; ++y) {
+    for (int x = 0; x < out.cols; ++x) {
+      for (int c = 0; c < 3; ++c) {
+        double sum = 0.0;
+        for (int dy = 0; dy < step; ++dy) {
+          for (int dx = 0; dx < step; ++dx) {
+            sum += bgra.at<cv::Vec4b>(y * step + dy, x * step + dx)[c];
+          }
+        }
+        out.at<cv::Vec3b>(y, x)[c] =
+            static_cast<uint8_t>(RoundHalfEven(sum / (step * step)));
+      }
+    }
+  }
+  return out;
+}
+
+cv::Mat ReadUnchanged(const fs::path& path) {
+  cv::Mat image = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
+  if (image.empty()) throw FileError(path, "cannot be read back");
+  return image;
+}
+
+json ReadJson(const fs::path& path) {
+  const Bytes bytes = ReadFileBytes(path);
+  return json::parse(bytes.begin(), bytes.end());
+}
+
+// forward_flow / backward_flow codes (R = delta_row, G = delta_col of the
+// raw PNGs) of every frame, subsampled, as one int64 list.
+std::vector<int64_t> FlowCodes(const fs::path& video,
+                               const std::string& name,
+                               int frames,
+                               int step) {
+  std::vector<int64_t> codes;
+  for (int f = 0; f < frames; ++f) {
+    const cv::Mat png = SubsampleNearest(
+        ReadUnchanged(video / (name + "_" + Frame(f) + ".png")), step);
+    for (int y = 0; y < png.rows; ++y) {
+      for (int x = 0; x < png.cols; ++x) {
+        const cv::Vec3w bgr = png.at<cv::Vec3w>(y, x);
+        codes.push_back(bgr[2]);
+        codes.push_back(bgr[1]);
+      }
+    }
+  }
+  return codes;
+}
+
+// depth: subsampled float32 distances re-quantised over the video's range
+// (convert_float_to_uint16 in float32 as numpy computes it).
+void AddDepth(const fs::path& video,
+              int frames,
+              int step,
+              TfExampleWriter& example) {
+  std::vector<cv::Mat> depth;
+  float lo = std::numeric_limits<float>::infinity();
+  float hi = -lo;
+  for (int f = 0; f < frames; ++f) {
+    depth.push_back(SubsampleNearest(ReadUnchanged(DepthPath(video, f)), step));
+    double mn = 0.0, mx = 0.0;
+    cv::minMaxLoc(depth.back(), &mn, &mx);
+    lo = std::min(lo, static_cast<float>(mn));
+    hi = std::max(hi, static_cast<float>(mx));
+  }
+  for (const cv::Mat& d : depth) {
+    cv::Mat codes(d.size(), CV_16UC1);
+    for (int y = 0; y < d.rows; ++y) {
+      for (int x = 0; x < d.cols; ++x) {
+        const float v = (d.at<float>(y, x) - lo) / (hi - lo) * 65535.0f;
+        codes.at<uint16_t>(y, x) = static_cast<uint16_t>(RoundHalfEven(v));
+      }
+    }
+    example.bytes["depth"].push_back(EncodePng(codes));
+  }
+  example.floats["metadata/depth_range"] = {lo, hi};
+}
+
+std::vector<float> FloatList(const json& rows) {
+  std::vector<float> out;
+  for (const json& row : rows) {
+    for (const json& v : row) out.push_back(v.get<float>());
+  }
+  return out;
+}
+
+// One video's record, as load_scene_directory and the TFDS encoders make
+// it.
+Bytes VideoRecord(const fs::path& video, int size) {
+  const json metadata = ReadJson(video / "metadata.json");
+  const json ranges = ReadJson(video / "data_ranges.json");
+  const int frames = metadata["metadata"]["num_frames"].get<int>();
+  const int rendered = metadata["metadata"]["resolution"][0].get<int>();
+  const int step = rendered / size;
+  const bool normalized =
+      metadata["metadata"]["flow_unit_note"].get<std::string>().find(
+          "normalised") != std::string::npos;
+  TfExampleWriter example;
+  const std::string name = video.filename().string();
+  example.bytes["metadata/video_name"] = {Bytes(name.begin(), name.end())};
+  example.int64s["metadata/width"] = {size};
+  example.int64s["metadata/height"] = {size};
+  example.int64s["metadata/num_frames"] = {frames};
+  example.int64s["metadata/num_instances"] = {0};
+  for (int f = 0; f < frames; ++f) {
+    example.bytes["video"].push_back(
+        EncodePng(SubsampleAverage(ReadUnchanged(RgbaPath(video, f)), step)));
+  }
+  for (const std::string name : {"forward_flow", "backward_flow"}) {
+    const double factor = normalized ? 512.0 / step : 1.0 / step;
+    example.floats["metadata/" + name + "_range"] = {
+        static_cast<float>(ranges[name]["min"].get<double>() * factor),
+        static_cast<float>(ranges[name]["max"].get<double>() * factor)};
+    example.int64s[name] = FlowCodes(video, name, frames, step);
+  }
+  AddDepth(video, frames, step, example);
+  const json& camera = metadata["camera"];
+  for (const char* key : {"focal_length", "sensor_width", "field_of_view"}) {
+    example.floats[std::string("camera/") + key] = {camera[key].get<float>()};
+  }
+  example.floats["camera/positions"] = FloatList(camera["positions"]);
+  example.floats["camera/quaternions"] = FloatList(camera["quaternions"]);
+  return example.Encode();
+}
+
+json Shape(std::initializer_list<int> dims) {
+  json out = json::array();
+  for (const int d : dims) out.push_back(std::to_string(d));
+  return {{"dimensions", out}};
+}
+
+json Feature(const std::string& module, const std::string& cls, json body) {
+  const std::string key = body.begin().key();
+  return {{"pythonClassName",
+           "tensorflow_datasets.core.features." + module + "." + cls},
+          {key, body.begin().value()}};
+}
+
+json TensorFeature(std::initializer_list<int> shape, const std::string& dtype) {
+  return Feature(
+      "tensor_feature",
+      "Tensor",
+      {{"tensor",
+        {{"shape", Shape(shape)}, {"dtype", dtype}, {"encoding", "none"}}}});
+}
+
+json SequenceFeature(json inner, int length) {
+  return Feature(
+      "sequence_feature",
+      "Sequence",
+      {{"sequence",
+        {{"feature", std::move(inner)}, {"length", std::to_string(length)}}}});
+}
+
+json DictFeature(json features) {
+  return Feature("features_dict",
+                 "FeaturesDict",
+                 {{"featuresDict", {{"features", std::move(features)}}}});
+}
+
+// features.json of the fields written (a subset of movi_f.py's), in the
+// proto-JSON layout of current TFDS.
+json FeaturesJson(int frames, int size) {
+  const json text = Feature("text_feature", "Text", {{"text", json::object()}});
+  const json range = TensorFeature({2}, "float32");
+  return DictFeature({
+      {"metadata",
+       DictFeature({{"video_name", text},
+                    {"width", TensorFeature({}, "int32")},
+                    {"height", TensorFeature({}, "int32")},
+                    {"num_frames", TensorFeature({}, "int32")},
+                    {"num_instances", TensorFeature({}, "uint16")},
+                    {"depth_range", range},
+                    {"forward_flow_range", range},
+                    {"backward_flow_range", range}})},
+      {"camera",
+       DictFeature({{"focal_length", TensorFeature({}, "float32")},
+                    {"sensor_width", TensorFeature({}, "float32")},
+                    {"field_of_view", TensorFeature({}, "float32")},
+                    {"positions", TensorFeature({frames, 3}, "float32")},
+                    {"quaternions", TensorFeature({frames, 4}, "float32")}})},
+      {"video",
+       Feature("video_feature",
+               "Video",
+               {{"video",
+                 {{"shape", Shape({frames, size, size, 3})},
+                  {"dtype", "uint8"},
+                  {"encodingFormat", "png"}}}})},
+      {"forward_flow",
+       SequenceFeature(TensorFeature({size, size, 2}, "uint16"), frames)},
+      {"backward_flow",
+       SequenceFeature(TensorFeature({size, size, 2}, "uint16"), frames)},
+      {"depth",
+       SequenceFeature(Feature("image_feature",
+                               "Image",
+                               {{"image",
+                                 {{"shape", Shape({size, size, 1})},
+                                  {"dtype", "uint16"},
+                                  {"encodingFormat", "png"}}}}),
+                       frames)},
+  });
+}
+
+}  // namespace tfds
+
 }  // namespace
 
+void WriteKubricTfds(const fs::path& raw_root,
+                     const fs::path& dir,
+                     int size,
+                     const std::string& dataset) {
+  std::vector<fs::path> videos;
+  for (const auto& entry : fs::directory_iterator(raw_root)) {
+    if (entry.is_directory()) videos.push_back(entry.path());
+  }
+  std::sort(videos.begin(), videos.end());
+  std::error_code error;
+  fs::create_directories(dir, error);
+  if (error) throw FileError(dir, "cannot create folder: " + error.message());
+  const int shards = videos.size() > 1 ? 2 : 1;
+  std::vector<Bytes> shard_bytes(shards);
+  std::vector<int> shard_lengths(shards, 0);
+  int frames = 0;
+  for (size_t v = 0; v < videos.size(); ++v) {
+    AppendTfRecord(shard_bytes[v % shards], tfds::VideoRecord(videos[v], size));
+    ++shard_lengths[v % shards];
+    frames =
+        tfds::ReadJson(videos[v] / "metadata.json")["metadata"]["num_frames"]
+            .get<int>();
+  }
+  json lengths = json::array();
+  uint64_t total = 0;
+  for (int k = 0; k < shards; ++k) {
+    char name[64];
+    std::snprintf(
+        name, sizeof(name), "-train.tfrecord-%05d-of-%05d", k, shards);
+    WriteFileBytes(dir / (dataset + name), shard_bytes[k]);
+    lengths.push_back(std::to_string(shard_lengths[k]));
+    total += shard_bytes[k].size();
+  }
+  WriteFileBytes(dir / "features.json",
+                 AsBytes(tfds::FeaturesJson(frames, size).dump(4)));
+  const std::string config = std::to_string(size) + "x" + std::to_string(size);
+  const json info = {{"name", dataset},
+                     {"configName", config},
+                     {"version", "1.0.0"},
+                     {"fileFormat", "tfrecord"},
+                     {"splits",
+                      {{{"name", "train"},
+                        {"shardLengths", lengths},
+                        {"numBytes", std::to_string(total)}}}}};
+  WriteFileBytes(dir / "dataset_info.json", AsBytes(info.dump(4)));
+}
+
 void SynthKubric(const SynthOptions& options) {
+  if (options.tfds) {
+    // The raw videos first, in a scratch folder of the output that is
+    // removed once their TFDS form is written.
+    SynthOptions raw = options;
+    raw.tfds = false;
+    raw.out = options.out / ".raw_videos";
+    SynthKubric(raw);
+    WriteKubricTfds(
+        raw.out, options.out / "movi_f" / "512x512" / "1.0.0", kSynthSize);
+    fs::remove_all(raw.out);
+    return;
+  }
   const Scene scene = MakeSynthScene(options.seed);
   const double centre = (kSynthSize - 1) / 2.0;
   const PinholeCamera pinhole =

@@ -26,6 +26,7 @@ struct SynthCommandOptions {
   int sequences = 1;
   int frames = 3;
   bool force = false;
+  bool tfds = false;
   bool json = false;
   std::string progress = "auto";
 };
@@ -68,6 +69,10 @@ void AddSynthOptions(CLI::App* cmd, SynthCommandOptions* o) {
                 "Write into a folder that is not empty and holds no synthetic "
                 "tree of DATASET (files synth did not write are never "
                 "replaced)");
+  cmd->add_flag("--tfds",
+                o->tfds,
+                "Write the dataset's published TensorFlow Datasets form "
+                "instead of its raw layout (kubric: MOVi's TFRecord shards)");
   cmd->add_flag("--json", o->json, "Print one JSON document");
   AddProgressOption(cmd, &o->progress);
 }
@@ -98,7 +103,11 @@ void RunSynth(const SynthCommandOptions& o) {
   if (o.sequences < 1 || o.frames < 2) {
     throw std::invalid_argument("--sequences must be >= 1, --frames >= 2");
   }
+  if (o.tfds && reader.name() != "kubric") {
+    throw std::invalid_argument("--tfds applies to kubric only");
+  }
   SynthOptions options;
+  options.tfds = o.tfds;
   options.out = o.out;
   options.seed = o.seed;
   options.sequences = o.sequences;
@@ -107,6 +116,7 @@ void RunSynth(const SynthCommandOptions& o) {
   marker.dataset = std::string(reader.name());
   marker.options = {
       {"seed", o.seed}, {"sequences", o.sequences}, {"frames", o.frames}};
+  if (o.tfds) marker.options["tfds"] = true;
   const CommandProgress progress(
       o.progress, "synth " + o.dataset, "frame", "written");
   // The generator writes into a staging folder inside --out that
