@@ -335,8 +335,12 @@ struct VideoShared {
 // 2021-09-07, made it the distance): refused rather than read wrong.
 void RefuseLegacyRender(const fs::path& ranges_path) {
   if (!IsRegularFile(ranges_path)) return;
-  const std::map<std::string, KubricRange> ranges =
-      ReadKubricDataRanges(ranges_path);
+  std::map<std::string, KubricRange> ranges;
+  try {
+    ranges = ReadKubricDataRanges(ranges_path);
+  } catch (const FileError&) {
+    return;  // the flow pairs, which need the file, report it
+  }
   for (const char* layer : {"uv", "normal"}) {
     if (ranges.count(layer) == 0) continue;
     throw FileError(
