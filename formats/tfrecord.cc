@@ -3,6 +3,7 @@
 #include "formats/file_error.h"
 
 #include <array>
+#include <cstring>
 #include <functional>
 #include <string>
 
@@ -88,13 +89,44 @@ void CheckDataCrc(ByteSpan data,
   }
 }
 
+uint32_t Crc32cTable(ByteSpan bytes, uint32_t crc) {
+  static const std::array<uint32_t, 256> table = MakeCrc32cTable();
+  for (const uint8_t b : bytes) crc = table[(crc ^ b) & 0xffu] ^ (crc >> 8);
+  return crc;
+}
+
+#if defined(__x86_64__)
+// SSE4.2's crc32 instruction computes CRC-32C: 8 bytes per instruction
+// instead of one table step per byte (a 100 MB MOVi record: ~0.6 s -> tens of
+// ms on this machine).
+__attribute__((target("sse4.2"))) uint32_t Crc32cSse42(ByteSpan bytes,
+                                                       uint32_t crc) {
+  const uint8_t* p = bytes.data();
+  size_t n = bytes.size();
+  uint64_t c = crc;
+  for (; n >= 8; p += 8, n -= 8) {
+    uint64_t word = 0;
+    std::memcpy(&word, p, 8);
+    c = __builtin_ia32_crc32di(c, word);
+  }
+  crc = static_cast<uint32_t>(c);
+  for (; n > 0; ++p, --n) crc = __builtin_ia32_crc32qi(crc, *p);
+  return crc;
+}
+#endif
+
 }  // namespace
 
 uint32_t Crc32c(ByteSpan bytes, uint32_t crc) {
-  static const std::array<uint32_t, 256> table = MakeCrc32cTable();
-  crc = ~crc;
-  for (const uint8_t b : bytes) crc = table[(crc ^ b) & 0xffu] ^ (crc >> 8);
-  return ~crc;
+#if defined(__x86_64__)
+  static const bool sse42 = __builtin_cpu_supports("sse4.2");
+  if (sse42) return ~Crc32cSse42(bytes, ~crc);
+#endif
+  return ~Crc32cTable(bytes, ~crc);
+}
+
+uint32_t Crc32cPortable(ByteSpan bytes, uint32_t crc) {
+  return ~Crc32cTable(bytes, ~crc);
 }
 
 uint32_t MaskedCrc32c(ByteSpan bytes) {

@@ -26,7 +26,10 @@ namespace panconvert {
 
 // CRC-32C (Castagnoli, reflected polynomial 0x82f63b78), continuing `crc`
 // (0 for a new checksum): Crc32c("123456789") = 0xe3069283.
+// Uses SSE4.2's crc32 instruction where the CPU has it.
 uint32_t Crc32c(ByteSpan bytes, uint32_t crc = 0);
+// The byte-table computation on every host (tests compare the two).
+uint32_t Crc32cPortable(ByteSpan bytes, uint32_t crc = 0);
 // TFRecord's masked CRC-32C of `bytes`.
 uint32_t MaskedCrc32c(ByteSpan bytes);
 

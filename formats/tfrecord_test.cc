@@ -31,6 +31,22 @@ TEST(Crc32c, KnownVectors) {
   EXPECT_EQ(Crc32c(AsBytes("6789"), Crc32c(AsBytes("12345"))), 0xe3069283u);
 }
 
+// The hardware path (where taken) equals the table path at every length and
+// alignment.
+TEST(Crc32c, HardwareEqualsPortable) {
+  Bytes data(1000);
+  for (size_t i = 0; i < data.size(); ++i) {
+    data[i] = static_cast<uint8_t>(i * 131 + 7);
+  }
+  for (size_t start = 0; start < 9; ++start) {
+    for (size_t n = 0; n + start < 300; n += 7) {
+      const ByteSpan piece(data.data() + start, n);
+      EXPECT_EQ(Crc32c(piece, 0x1234u), Crc32cPortable(piece, 0x1234u));
+    }
+  }
+  EXPECT_EQ(Crc32cPortable(AsBytes("123456789")), 0xe3069283u);
+}
+
 TEST(Crc32c, MaskIsTensorFlows) {
   // mask(c) = rotate-right-15(c) + 0xa282ead8 (tensorflow crc32c.h Mask).
   const uint32_t crc = Crc32c(AsBytes("123456789"));

@@ -197,6 +197,47 @@ class DatasetsEndToEnd(e2e_util.ScratchTestCase):
             self.assertEqual(meta["flow_bound_invalidated"], 0 if big else 100, key)
             self.assertEqual(sample["invalid"], 0 if big else 100, key)
 
+    def test_kubric_tfds_form(self):
+        """`synth kubric --tfds` writes MOVi's TFDS form; the reader finds it
+        under the root, converts the samples of the raw form (same keys),
+        verify and validate pass; a corrupt record is a data error naming
+        shard and record; --tfds is a usage error for other datasets."""
+        if "kubric" not in readers():
+            self.skipTest("kubric is in another part")
+        raw = os.path.join(self.tmp, "kubric_raw")
+        tfds = os.path.join(self.tmp, "kubric_tfds")
+        run("synth", "kubric", "--out", raw, "--seed", 3, "--sequences", 2)
+        run("synth", "kubric", "--out", tfds, "--seed", 3, "--sequences", 2,
+            "--tfds")
+        data = os.path.join(tfds, "movi_f", "512x512", "1.0.0")
+        self.assertTrue(os.path.isfile(os.path.join(data, "features.json")))
+        keys = {}
+        for name, root in (("raw", raw), ("tfds", tfds)):
+            out = os.path.join(self.tmp, "kubric_" + name + "_shards")
+            summary = json.loads(run("kubric", "--root", root, "--out", out,
+                                     "--json", "--progress", "none").stdout)
+            self.assertEqual(summary["rejected_samples"], 0)
+            with open(os.path.join(out, "plan.json")) as f:
+                plan = json.load(f)
+            keys[name] = (plan["keys_sha256"], summary["written_samples"])
+            run("verify", out)
+            run("validate", out)
+        # The same sample keys (plan.json hashes them) and counts.
+        self.assertEqual(keys["raw"], keys["tfds"])
+        run("synth", "flyingchairs", "--out",
+            os.path.join(self.tmp, "chairs_tfds"), "--tfds", expect=1)
+        shard = os.path.join(data, "movi_f-train.tfrecord-00000-of-00002")
+        with open(shard, "r+b") as f:
+            f.seek(os.path.getsize(shard) // 2)
+            byte = f.read(1)
+            f.seek(os.path.getsize(shard) // 2)
+            f.write(bytes([byte[0] ^ 1]))
+        proc = run("kubric", "--root", tfds, "--out",
+                   os.path.join(self.tmp, "kubric_bad_shards"),
+                   "--on-error", "fail", "--progress", "none", expect=2)
+        self.assertIn("movi_f-train.tfrecord-00000-of-00002", proc.stderr)
+        self.assertIn("record 0", proc.stderr)
+
     def test_usage_and_data_errors(self):
         if PART[0] != 0:
             self.skipTest("run by part 0")
