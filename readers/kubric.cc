@@ -854,6 +854,25 @@ std::vector<KubricEntry> EnumerateTfds(const ReaderOptions& options,
   return entries;
 }
 
+// The builders store pixel ranges (movi_f.py scales normalised renders by
+// 512); a range of more than 8 image sizes per frame is not one: refused
+// rather than converted into flow that is invalid everywhere.
+void CheckTfdsFlowRange(const KubricTfdsVideo& video,
+                        const std::string& field,
+                        const KubricRange& range,
+                        const KubricTfdsSpec& spec) {
+  const double largest = std::max(std::abs(range.min), std::abs(range.max));
+  if (largest <= 8.0 * std::max(spec.width, spec.height)) return;
+  char text[64];
+  std::snprintf(text, sizeof(text), "%.6g", largest);
+  throw FileError(video.name(),
+                  "metadata/" + field + "_range reaches " + text + " px at " +
+                      std::to_string(spec.width) + "x" +
+                      std::to_string(spec.height) +
+                      ": not a pixel range (a render whose flow was not in "
+                      "the units its builder assumed?)");
+}
+
 void ConvertTfdsFlow(const KubricEntry& entry,
                      const KubricTfdsVideo& video,
                      SampleParts& parts) {
@@ -869,6 +888,7 @@ void ConvertTfdsFlow(const KubricEntry& entry,
       MaskSubsampleDiscontinuities(spec.gt_offset_px, parts.flow);
   parts.valid_rule = kValidRuleTfdsFlow;
   const KubricRange range = video.Range(field);
+  CheckTfdsFlowRange(video, field, range, spec);
   json& meta = parts.meta;
   meta["direction"] = forward ? "forward" : "backward";
   meta["flow_file"] = forward ? "forward_flow[t] of the record (t -> t+1)"

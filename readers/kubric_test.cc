@@ -2,6 +2,8 @@
 
 #include "formats/file_error.h"
 #include "formats/test_util.h"
+#include "formats/tf_example.h"
+#include "formats/tfrecord.h"
 #include "readers/reader_test_util.h"
 #include "synth/kubric.h"
 #include "synth/ray_caster.h"
@@ -15,6 +17,7 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <limits>
 #include <map>
 
@@ -612,6 +615,88 @@ TEST_F(Kubric, TfdsCorruptRecordsNameShardAndRecord) {
   ExpectFileError([&] { Open(Root().parent_path() / "tfds_two"); },
                   "tfds_two",
                   "several TFDS data folders");
+}
+
+// Rewrites every record of `shard` through `edit` (a decode and re-encode).
+void RewriteRecords(const fs::path& shard,
+                    const std::function<void(TfExampleWriter&)>& edit) {
+  const Bytes file = ReadFileBytes(shard);
+  Bytes out;
+  for (const TfRecordEntry& entry : IndexTfRecords(file, shard)) {
+    const TfExample example =
+        DecodeTfExample(TfRecordData(file, shard, entry), shard);
+    TfExampleWriter writer;
+    for (const auto& [key, f] : example) {
+      if (f.kind == TfFeatureKind::kBytes) {
+        for (const ByteSpan b : f.bytes) {
+          writer.bytes[key].emplace_back(b.begin(), b.end());
+        }
+      } else if (f.kind == TfFeatureKind::kFloat) {
+        writer.floats[key] = FloatValues(f, shard, key);
+      } else {
+        writer.int64s[key] = Int64Values(f, 0, f.count, shard, key);
+      }
+    }
+    edit(writer);
+    AppendTfRecord(out, writer.Encode());
+  }
+  WriteFileBytes(shard, out);
+}
+
+// features.json in TFDS's older {"type", "content"} layout.
+json LegacyFeature(const json& node) {
+  const std::string cls = node["pythonClassName"];
+  json content = json::object();
+  if (node.contains("featuresDict")) {
+    for (const auto& [name, child] : node["featuresDict"]["features"].items()) {
+      content[name] = LegacyFeature(child);
+    }
+  } else if (node.contains("sequence")) {
+    content = {
+        {"feature", LegacyFeature(node["sequence"]["feature"])},
+        {"length", std::stoi(node["sequence"]["length"].get<std::string>())}};
+  } else {
+    for (const char* body : {"tensor", "image", "video"}) {
+      if (!node.contains(body)) continue;
+      const json& b = node[body];
+      json shape = json::array();
+      for (const json& d : b["shape"]["dimensions"]) {
+        shape.push_back(std::stoi(d.get<std::string>()));
+      }
+      content = {{"shape", shape}, {"dtype", b["dtype"]}};
+      if (b.contains("encoding")) content["encoding"] = b["encoding"];
+      if (b.contains("encodingFormat"))
+        content["encoding_format"] = b["encodingFormat"];
+    }
+  }
+  return {{"type", cls}, {"content", content}};
+}
+
+// The older features.json layout reads the same; values the builders never
+// store are refused naming the record: a flow range of thousands of image
+// sizes (not pixels) and a flow code beyond uint16.
+TEST_F(Kubric, TfdsLegacySpecAndImplausibleValues) {
+  const fs::path dir = TfdsCopy(Root(), "tfds_legacy", kSize);
+  const Sample before = Open(dir, {TaskKind::kFlow})->Convert(0);
+  std::ifstream in(dir / "features.json");
+  const json legacy = LegacyFeature(json::parse(in));
+  std::ofstream(dir / "features.json") << legacy.dump(2);
+  const auto source = Open(dir, {TaskKind::kFlow});
+  EXPECT_EQ(MaxFlowDifference(before.flow, source->Convert(0).flow), 0.0);
+
+  const fs::path shard = dir / "movi_f-train.tfrecord-00000-of-00002";
+  RewriteRecords(shard, [](TfExampleWriter& w) {
+    for (float& v : w.floats["metadata/forward_flow_range"]) v *= 4096.0f;
+    w.int64s["backward_flow"][2 * kSize * kSize + 7] = 70000;  // frame 1
+  });
+  const auto bad = Open(dir, {TaskKind::kFlow});
+  ASSERT_EQ(bad->Describe(0).key, "kubric_video_0000_00000_00001");
+  ExpectFileError([&] { bad->Convert(0); },
+                  "movi_f-train.tfrecord-00000-of-00002 record 0",
+                  "not a pixel range");
+  ExpectFileError([&] { bad->Convert(1); },
+                  "movi_f-train.tfrecord-00000-of-00002 record 0",
+                  "70000, not a uint16 code");
 }
 
 TEST_F(Kubric, BadInputNamesTheFile) {

@@ -584,21 +584,32 @@ KubricCamera KubricTfdsVideo::Camera() const {
 
 std::shared_ptr<const KubricTfdsVideo> LoadKubricTfdsVideo(
     const KubricTfdsRecord& record, const KubricTfdsSpec& spec) {
+  // Keyed by the record's stored data CRC too (4 bytes read per call), so a
+  // shard rewritten in place is read again (file times can be too coarse
+  // to tell).
   struct Cached {
     fs::path shard;
     uint64_t offset = 0;
+    uint64_t length = 0;
+    uint32_t crc = 0;
     std::shared_ptr<const KubricTfdsVideo> video;
   };
   thread_local Cached last;
+  uint32_t crc = 0;
+  InRecord(record, [&] {
+    const RandomAccessFile file(record.shard);
+    file.ReadAt(record.entry.offset + record.entry.length, &crc, sizeof(crc));
+    return 0;
+  });
   if (last.video && last.shard == record.shard &&
-      last.offset == record.entry.offset) {
+      last.offset == record.entry.offset &&
+      last.length == record.entry.length && last.crc == crc) {
     return last.video;
   }
   last.video.reset();  // the previous record's memory first
-  last.video = std::make_shared<const KubricTfdsVideo>(record, spec);
-  last.shard = record.shard;
-  last.offset = record.entry.offset;
-  return last.video;
+  auto video = std::make_shared<const KubricTfdsVideo>(record, spec);
+  last = {record.shard, record.entry.offset, record.entry.length, crc, video};
+  return video;
 }
 
 }  // namespace panconvert
