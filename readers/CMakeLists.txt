@@ -38,6 +38,8 @@ target_sources(panconvert_readers PRIVATE kubric_camera.h kubric_camera.cc)
 # MegaDepth's scene-info indices (LoFTR), beside its reader.
 target_sources(panconvert_readers PRIVATE
   megadepth_scene_info.h megadepth_scene_info.cc)
+# Kubric's TFDS form (TFRecord shards of tf.train.Example), beside its reader.
+target_sources(panconvert_readers PRIVATE kubric_tfds.h kubric_tfds.cc)
 # The SceneFlow layout shared by its two readers.
 target_sources(panconvert_readers PRIVATE sceneflow_layout.h sceneflow_layout.cc)
 
