@@ -2,7 +2,7 @@ cmake_minimum_required(VERSION 3.25)
 project(panconvert VERSION 0.1.0 LANGUAGES C CXX)
 
 # Layers (dependencies point down only, docs/architecture.md):
-# core <- formats <- pipeline <- synth <- readers <- corpus, evaluate <- tools.
+# core <- formats <- pipeline <- synth <- readers <- corpus, evaluate <- tools, python.
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -35,6 +35,34 @@ find_package(OpenSSL REQUIRED)  # SHA-256 (Debian libssl-dev)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBDEFLATE REQUIRED IMPORTED_TARGET libdeflate)
 
+# The Python module (python/, docs/python.md): Debian's python3-dev and
+# pybind11-dev. Debian's interpreter first (its numpy and torch are the ones
+# the module and its tests use), not a python3 earlier on PATH. Off by
+# default in the sanitizer build: an ASan-instrumented extension cannot be
+# imported by an uninstrumented interpreter without LD_PRELOAD of the ASan
+# runtime.
+if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python3_EXECUTABLE /usr/bin/python3)
+endif()
+find_package(Python3 COMPONENTS Interpreter Development.Module)
+find_package(pybind11 CONFIG QUIET)
+set(panconvert_python_default OFF)
+if(Python3_FOUND AND pybind11_FOUND AND NOT PANCONVERT_SANITIZE)
+  set(panconvert_python_default ON)
+endif()
+option(PANCONVERT_PYTHON "Build the Python module panconvert (pybind11)"
+       ${panconvert_python_default})
+if(PANCONVERT_PYTHON)
+  if(NOT Python3_FOUND OR NOT pybind11_FOUND)
+    message(FATAL_ERROR "PANCONVERT_PYTHON needs python3-dev and pybind11-dev")
+  endif()
+  # The static libraries go into the extension (a shared object): position
+  # independent code, without semantic interposition so that the compiler
+  # inlines and optimises exactly as in the default PIE build.
+  set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+  add_compile_options(-fno-semantic-interposition)
+endif()
+
 # Math functions never report through errno here (nothing reads errno after
 # them), which lets the compiler vectorise loops that call std::sqrt (the
 # ray-distance kernels in core/). Project-wide, so that every target can
@@ -66,6 +94,9 @@ add_subdirectory(readers)
 add_subdirectory(corpus)
 add_subdirectory(evaluate)
 add_subdirectory(tools)
+if(PANCONVERT_PYTHON)
+  add_subdirectory(python)
+endif()
 if(PANCONVERT_TESTS)
   add_subdirectory(tests)
 endif()

@@ -1,9 +1,13 @@
 #!/usr/bin/env python3
 """A PyTorch DataLoader over a panconvert corpus with weighted mixing.
 
-Reads DIR/corpus.json, opens every dataset's shards with the standard library
-(tarfile) and mixes datasets with the per-stage probabilities of corpus.json
-(docs/tutorial_training.md). Every sample is a dict of
+With the Python module panconvert installed (docs/python.md), the stream is
+panconvert.ShardDataset(DIR, stage=..., seed=...): the C++ shard reader and
+decoders, the same mixing. Without it (or with --pure-python), the
+pure-Python fallback below: it reads DIR/corpus.json, opens every dataset's
+shards with the standard library (tarfile) and mixes datasets with the
+per-stage probabilities of corpus.json (docs/tutorial_training.md); both
+draw the same samples in the same order for a seed. Every sample is a dict of
 
     img0, img1  uint8 (H, W, 3), RGB (grey and RGBA sources converted)
     flow        float32 (H, W, 2), u then v, in pixels, (0, 0) where invalid
@@ -14,7 +18,7 @@ Reads DIR/corpus.json, opens every dataset's shards with the standard library
 
     python3 examples/corpus_loader.py /corpus --stage stage2 --batches 3
 
-Needs numpy and torch, and to decode images OpenCV (cv2) or Pillow (PIL),
+The fallback needs numpy and torch, and to decode images OpenCV (cv2) or Pillow (PIL),
 whichever is installed (cv2 first). The kitti16 flow codec's 16-bit RGB PNG is
 decoded with cv2 or, without it, with Pillow asked for the high and the low
 bytes in turn (Pillow alone reduces 16-bit colour to 8 bits), else with the
@@ -43,6 +47,11 @@ try:
     from PIL import Image  # optional, used when cv2 is absent
 except ImportError:
     Image = None
+
+try:
+    import panconvert  # optional: the C++ reader (docs/python.md)
+except ImportError:
+    panconvert = None
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 IMAGE_MEMBERS = ("img0", "img1")
@@ -311,13 +320,24 @@ class WeightedCorpus(IterableDataset):
             yield decode(next(streams[name]))
 
 
+def corpus_stream(root, stage, seed=0, pure_python=False):
+    """The stage's endless weighted stream: panconvert.ShardDataset when the
+    module imports (and not pure_python), else the WeightedCorpus fallback."""
+    if panconvert is not None and not pure_python:
+        return panconvert.ShardDataset(root, stage=stage, seed=seed)
+    return WeightedCorpus(root, stage, seed=seed)
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("corpus")
     parser.add_argument("--stage", default="stage2")
     parser.add_argument("--batches", type=int, default=2)
+    parser.add_argument("--pure-python", action="store_true",
+                        help="the fallback even when panconvert imports")
     args = parser.parse_args()
-    loader = DataLoader(WeightedCorpus(args.corpus, args.stage), batch_size=None)
+    stream = corpus_stream(args.corpus, args.stage, pure_python=args.pure_python)
+    loader = DataLoader(stream, batch_size=None)
     counts = {}
     for i, sample in enumerate(loader):
         if i >= args.batches:

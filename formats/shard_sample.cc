@@ -199,17 +199,7 @@ std::vector<std::string> SampleMemberNames(const Sample& sample,
   return names;
 }
 
-namespace {
-
-// image0/image1: the sample's image bytes, copied or moved by the caller
-// (the checks below read them from `sample` before they move).
-// `flow` is the sample's field when it may be shared (continuous, and the
-// caller gives the sample up), else a continuous copy of it.
-std::vector<ShardMember> EncodeMembers(const Sample& sample,
-                                       FlowCodec codec,
-                                       Bytes& image0,
-                                       Bytes& image1,
-                                       bool share_flow) {
+void CheckSampleForShard(const Sample& sample) {
   if (!IsValidSampleKey(sample.key)) {
     throw SampleError(
         "sample key '" + sample.key +
@@ -226,7 +216,20 @@ std::vector<ShardMember> EncodeMembers(const Sample& sample,
   CheckFlowField(sample);
   CheckSampleImage(sample, sample.image0, sample.image0_ext, "img0", true);
   CheckSampleImage(sample, sample.image1, sample.image1_ext, "img1", false);
+}
 
+namespace {
+
+// image0/image1: the sample's image bytes, copied or moved by the caller
+// (the checks below read them from `sample` before they move).
+// `flow` is the sample's field when it may be shared (continuous, and the
+// caller gives the sample up), else a continuous copy of it.
+std::vector<ShardMember> EncodeMembers(const Sample& sample,
+                                       FlowCodec codec,
+                                       Bytes& image0,
+                                       Bytes& image1,
+                                       bool share_flow) {
+  CheckSampleForShard(sample);
   const std::vector<std::string> names = SampleMemberNames(sample, codec);
   std::vector<ShardMember> members;
   members.reserve(names.size());

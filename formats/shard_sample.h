@@ -95,9 +95,16 @@ inline constexpr const char* kImageMemberExtensions[] = {"png", "jpg", "ppm"};
 // CheckStorablePpm of formats/image.h); throws SampleError for anything else.
 std::string ImageExtension(ByteSpan bytes, const std::string& what);
 
-// Checks a sample (key, image extensions against their bytes and img0's size
-// against the flow, flow type, finite values, mask 0/255, (0, 0) at invalid
-// pixels) and encodes its members in the fixed order. Throws SampleError.
+// The checks EncodeSampleMembers makes before encoding: the key, meta a JSON
+// object whose "key" (when present) is the key, image extensions against
+// their bytes and img0's size against the flow, flow type, finite values,
+// mask 0/255, (0, 0) at invalid pixels. Throws SampleError. What a sample
+// read without writing it (the Python module) must pass to be the sample a
+// shard would hold.
+void CheckSampleForShard(const Sample& sample);
+
+// CheckSampleForShard, then encodes its members in the fixed order. Throws
+// SampleError.
 std::vector<ShardMember> EncodeSampleMembers(const Sample& sample,
                                              FlowCodec codec);
 // The same, moving the image bytes into the members and sharing the flow

@@ -4,7 +4,7 @@
 The layers (docs/architecture.md), lowest first; a module may include its own
 headers and those of any lower layer, never a higher one or a peer:
 
-  core < formats < pipeline < synth < readers < corpus | evaluate < tools
+  core < formats < pipeline < synth < readers < corpus | evaluate < tools | python
 
 Tests (*_test.cc, tests/) may also include the oracles above them (synth,
 readers, evaluate) but never tools/ headers other than their own folder's.
@@ -22,6 +22,7 @@ LAYERS = {
     "corpus": 5,
     "evaluate": 5,
     "tools": 6,
+    "python": 6,
 }
 INCLUDE = re.compile(r'^\s*#\s*include\s+"([a-z_]+)/[^"]+"', re.M)
 

@@ -10,13 +10,13 @@ packages=(
   libopenexr-dev libhdf5-dev libdeflate-dev libtbb-dev
   libcli11-dev nlohmann-json3-dev liblmdb-dev libssl-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  python3 python3-numpy
+  python3 python3-numpy python3-dev pybind11-dev
 )
 if [[ ${PANCONVERT_DEV_TOOLS:-0} == 1 ]]; then
   # Only the test/CI path needs the clang toolchain (sanitizers, libFuzzer,
   # clang-format) and the Python consumers of the shards (torch, h5py, Pillow
   # for examples/corpus_loader.py without OpenCV).
-  packages+=(clang-14 clang-format-14 libclang-rt-14-dev python3-torch python3-h5py python3-onnx
+  packages+=(clang-14 clang-format-14 libclang-rt-14-dev python3-torch python3-h5py python3-onnx python3-pytest
     python3-pil
     slurm-wlm munge)
 fi
