@@ -17,13 +17,19 @@ target_link_libraries(panconvert_bench_parts PUBLIC panconvert_corpus panconvert
 add_executable(panconvert_bench bench_main.cc ../allocator.h ../allocator.cc)
 target_compile_options(panconvert_bench PRIVATE ${PANCONVERT_WARNING_FLAGS})
 target_link_libraries(panconvert_bench PRIVATE panconvert_bench_parts panconvert_cli)
+# The Python module's build folder for the python_module case ("" = none).
+set(panconvert_bench_python_dir "")
+if(PANCONVERT_PYTHON)
+  set(panconvert_bench_python_dir "${PROJECT_BINARY_DIR}/python")
+endif()
 target_compile_definitions(panconvert_bench PRIVATE
-                           PANCONVERT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+                           PANCONVERT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                           PANCONVERT_PYTHON_DIR="${panconvert_bench_python_dir}")
 # Beside panconvert, which looks for it there; its Python scripts where it
 # looks for them (PREFIX/share/panconvert/bench).
 include(GNUInstallDirs)
 install(TARGETS panconvert_bench OPTIONAL RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
-install(FILES kernels_numpy.py peer_torchvision.py
+install(FILES kernels_numpy.py peer_torchvision.py python_module_bench.py
         DESTINATION ${CMAKE_INSTALL_DATADIR}/panconvert/bench)
 
 if(PANCONVERT_TESTS)

@@ -306,6 +306,44 @@ std::map<std::string, bench::PeerResult> RunPeers(
   return by_kind;
 }
 
+// panconvert.open(...)[i] (the Python module, docs/python.md) against
+// torchvision's dataset classes on the flow (FlyingThings3D) and stereo
+// (CREStereo) trees of the end-to-end cases, in one Python process
+// (tools/bench/python_module_bench.py): report["python_module"], or its
+// "skipped" when the build has no module or the script fails.
+nlohmann::json RunPythonModuleCase(
+    const BenchCommandOptions& o,
+    const fs::path& work,
+    const std::vector<bench::EndToEndResult>& results) {
+  const std::string module_dir = PANCONVERT_PYTHON_DIR;
+  if (module_dir.empty())
+    return {{"skipped", "built without PANCONVERT_PYTHON"}};
+  std::map<std::string, fs::path> roots;
+  for (const bench::EndToEndResult& r : results)
+    roots.emplace(r.c.kind, r.root);
+  if (!roots.count("flow") || !roots.count("stereo")) {
+    return {{"skipped", "no flow and stereo case ran"}};
+  }
+  const bench::ProcessResult run =
+      bench::RunProcess({"env",
+                         "PYTHONPATH=" + module_dir,
+                         o.python.empty() ? DefaultPython() : o.python,
+                         DefaultScript("python_module_bench.py").string(),
+                         "--things",
+                         roots["flow"].string(),
+                         "--crestereo",
+                         roots["stereo"].string()},
+                        work / "python_module");
+  if (run.exit_code != 0) {
+    return {
+        {"skipped",
+         "python_module_bench.py exited " + std::to_string(run.exit_code) +
+             ": " +
+             run.err.substr(run.err.size() > 400 ? run.err.size() - 400 : 0)}};
+  }
+  return nlohmann::json::parse(run.out);
+}
+
 // Conversions against the I/O floor and the peer: report["end_to_end"] and
 // a bar per dataset kind at bar_threads, on the CPU ratio (the wall-time
 // ratios are reported without a bar).
@@ -341,6 +379,7 @@ void RunEndToEndPart(const BenchCommandOptions& o,
   }
   (*report)["end_to_end"] = cases;
   (*report)["end_to_end_bar_threads"] = bar_threads;
+  (*report)["python_module"] = RunPythonModuleCase(o, p.work_dir, results);
 }
 
 // Peak RSS on a small vs a large dataset: report["memory"] and its bar.
@@ -470,6 +509,27 @@ void PrintEndToEnd(const nlohmann::json& cases) {
   PrintPeers(cases);
 }
 
+void PrintPythonModule(const nlohmann::json& module) {
+  if (module.contains("skipped")) {
+    std::cout << "python module: skipped ("
+              << module["skipped"].get<std::string>() << ")\n";
+    return;
+  }
+  for (const auto& [kind, e] : module.items()) {
+    std::cout << "  python      " << std::left << std::setw(15)
+              << e["dataset"].get<std::string>() << "panconvert.open()[i] "
+              << Fixed(e["ours_samples_per_cpu_s"], 1) << " samples per CPU-s";
+    if (e.contains("peer_skipped")) {
+      std::cout << "; peer skipped (" << e["peer_skipped"].get<std::string>()
+                << ")\n";
+      continue;
+    }
+    std::cout << ", " << e["peer"].get<std::string>() << " "
+              << Fixed(e["peer_samples_per_cpu_s"], 1) << " -> "
+              << Fixed(e["ratio_ours_over_peer_per_cpu_s"]) << "x per CPU-s\n";
+  }
+}
+
 void PrintMemory(const nlohmann::json& mem) {
   std::cout << "memory: peak RSS " << Fixed(mem["small_max_rss_mib"], 1)
             << " MiB (" << mem["small_samples"] << " samples) vs "
@@ -490,6 +550,9 @@ void PrintReport(const nlohmann::json& report, bool quick) {
             << m["loadavg_before"].get<std::string>() << "\n";
   if (report.contains("kernels")) PrintKernels(report["kernels"]);
   if (report.contains("end_to_end")) PrintEndToEnd(report["end_to_end"]);
+  if (report.contains("python_module")) {
+    PrintPythonModule(report["python_module"]);
+  }
   if (report.contains("memory")) PrintMemory(report["memory"]);
   for (const auto& b : report.value("bars", nlohmann::json::array())) {
     std::cout << (b["met"].get<bool>() ? "  ok    " : "  MISSED ")
