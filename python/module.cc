@@ -5,6 +5,7 @@
 
 #include "python/bindings.h"
 #include <exception>
+#include <malloc.h>
 #include <pybind11/pybind11.h>
 
 namespace py = pybind11;
@@ -31,6 +32,23 @@ PYBIND11_MODULE(_core, m) {
       PyErr_SetString(PyExc_OSError, e.what());
     }
   });
+  // The heap part of the CLI's allocator tuning (tools/allocator.h): every
+  // sample allocates and frees buffers of a few megabytes, which glibc by
+  // default maps fresh (and faults in page by page) each time. Opt-in: it
+  // changes the whole process's malloc. Measured in docs/benchmarks.md.
+  m.def(
+      "tune_allocator",
+      [] {
+#if defined(__GLIBC__) && !defined(__SANITIZE_ADDRESS__)
+        return mallopt(M_MMAP_THRESHOLD, 256 << 20) == 1 &&
+               mallopt(M_TRIM_THRESHOLD, 512 << 20) == 1;
+#else
+        return false;
+#endif
+      },
+      "Keeps freed buffers in the heap (glibc mallopt: no mmap below 256 "
+      "MiB, no trimming below 512 MiB free), as the panconvert binary does; "
+      "True when applied. Call once, first thing.");
   panconvert::python::BindReaders(m);
   panconvert::python::BindGeometry(m);
   panconvert::python::BindShards(m);

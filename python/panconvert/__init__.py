@@ -18,6 +18,7 @@ from panconvert._core import (
     flow_to_color,
     flow_to_depth,
     flow_to_disparity,
+    tune_allocator,
     warp,
 )
 from panconvert._dataset import Dataset, open  # noqa: A004 (panconvert.open)
@@ -26,5 +27,6 @@ from panconvert._shards import ShardDataset
 __all__ = [
     "Dataset", "InputError", "ShardDataset", "check_conventions", "datasets",
     "depth_pose_to_flow", "disparity_to_flow", "distance_to_planar",
-    "flow_to_color", "flow_to_depth", "flow_to_disparity", "open", "warp",
+    "flow_to_color", "flow_to_depth", "flow_to_disparity", "open",
+    "tune_allocator", "warp",
 ]

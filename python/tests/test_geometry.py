@@ -133,3 +133,7 @@ def test_argument_checks_name_the_argument():
         panconvert.flow_to_color(flow, valid=np.ones((4, 5, 1), bool))
     with pytest.raises(ValueError, match="image1: dtype"):
         panconvert.warp(np.zeros((4, 5), np.float64), flow)
+
+
+def test_tune_allocator_applies():
+    assert panconvert.tune_allocator() is True

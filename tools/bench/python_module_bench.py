@@ -5,7 +5,9 @@ in one process: FlyingThings3D (flow, clean pass, both cameras) and
 CREStereo (stereo). Both sides decode the two images to numpy arrays and
 give the flow field; torchvision's images are PIL images, made arrays with
 numpy.asarray as a training loop would. CPU time is the process's
-(time.process_time); panconvert converts on one thread (threads=1).
+(time.process_time); panconvert converts on one thread (threads=1). The
+process's malloc is tuned first (panconvert.tune_allocator(), as the
+binary's), which speeds both sides.
 
     PYTHONPATH=build/python python3 tools/bench/python_module_bench.py \\
         --things T --crestereo C [--samples 40]
@@ -83,12 +85,16 @@ def main():
     parser.add_argument("--crestereo", required=True)
     parser.add_argument("--samples", type=int, default=40)
     args = parser.parse_args()
+    # As the panconvert binary runs; it speeds both sides of the process.
+    tuned = panconvert.tune_allocator()
     with tempfile.TemporaryDirectory() as scratch:
         report = {
             "flow": case("flow", "flyingthings3d", args.things, "flow", args.samples, scratch),
             "stereo": case("stereo", "crestereo", args.crestereo, "stereo", args.samples,
                            scratch),
         }
+    for result in report.values():
+        result["allocator_tuned"] = tuned
     print(json.dumps(report, indent=1, sort_keys=True))
 
 
