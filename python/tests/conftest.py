@@ -69,3 +69,11 @@ def chairs(tmp_path_factory):
 def things(tmp_path_factory):
     """A FlyingThings3D tree and its conversion (first LIMIT samples)."""
     return synth_and_convert(str(tmp_path_factory.mktemp("things")), "flyingthings3d")
+
+
+@pytest.fixture(scope="session")
+def tartanair(tmp_path_factory):
+    """A TartanAir tree (posed pairs: planar depth .npy, poses, K in meta)."""
+    root = str(tmp_path_factory.mktemp("tartanair") / "root")
+    run("synth", "tartanair", "--out", root, *SYNTH_ARGS)
+    return root

@@ -137,3 +137,25 @@ def test_argument_checks_name_the_argument():
 
 def test_tune_allocator_applies():
     assert panconvert.tune_allocator() is True
+
+
+def test_depth_pose_to_flow_equals_the_posed_reader(tartanair):
+    # The reader's flow of each posed pair from the same depth maps and the
+    # K0, K1, T_10 and threshold its JSON records.
+    ds = panconvert.open("tartanair", tartanair, tasks="posed", limit=4)
+    assert len(ds) > 0
+    for i in range(len(ds)):
+        sample, meta = ds[i], ds[i]["meta"]
+        depth0, depth1 = [np.load(os.path.join(tartanair, p))
+                          for p in ds.describe(i)["source_paths"] if p.endswith(".npy")]
+        assert meta["depth_kind"] == "planar_z"
+        K0, K1, T = (np.array(meta[k]) for k in ("K0", "K1", "T_10"))
+        flow, valid = panconvert.depth_pose_to_flow(
+            depth0, K0, K1, T, depth1=depth1,
+            occlusion_threshold=meta["occlusion_threshold"])
+        assert flow.tobytes() == sample["flow"].tobytes(), sample["key"]
+        assert valid.tobytes() == sample["valid"].tobytes(), sample["key"]
+        z, z_valid = panconvert.flow_to_depth(flow, K0, K1, T, valid=valid)
+        assert not (z_valid & ~valid).any()
+        if z_valid.any():
+            assert np.allclose(z[z_valid], depth0[z_valid], rtol=1e-3)
