@@ -10,3 +10,5 @@ foreach(name readers dataloader errors geometry shards install)
     TIMEOUT 300 LABELS "e2e;python"
     ENVIRONMENT "PYTHONDONTWRITEBYTECODE=1;PYTHONPATH=${PROJECT_BINARY_DIR}/python;PANCONVERT=$<TARGET_FILE:panconvert>;PANCONVERT_BUILD_DIR=${PROJECT_BINARY_DIR};PANCONVERT_CMAKE=${CMAKE_COMMAND}")
 endforeach()
+# The registry comparison is the longest: ctest -j starts it first.
+set_tests_properties(python/readers PROPERTIES COST 100)

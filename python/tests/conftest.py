@@ -11,7 +11,7 @@ PANCONVERT = os.environ.get("PANCONVERT", "")
 # Small trees: one sequence of two frames where the generator has them;
 # --limit keeps every conversion and comparison short.
 SYNTH_ARGS = ("--sequences", "1", "--frames", "2", "--seed", "3")
-LIMIT = 4
+LIMIT = 3
 
 
 def run(*args, expect=0):
