@@ -213,7 +213,7 @@ void ConvertTypedRows(const Array& array, size_t n, cv::Mat& out) {
   }
 }
 
-// The typed loops (and F16C for float16 into float32); false for the
+// The typed loops; false for the
 // element types left to the element-by-element path.
 bool ConvertFast(const Array& array, size_t n, cv::Mat& out) {
   switch (array.dtype) {

@@ -1,10 +1,5 @@
 #include "formats/half.h"
 
-#if defined(__x86_64__)
-#include <cpuid.h>
-#include <immintrin.h>
-#endif
-
 #include <bit>
 #include <cmath>
 
@@ -15,8 +10,8 @@ float HalfToFloat(uint16_t bits) {
   const uint32_t exponent = (bits >> 10) & 0x1f;
   const uint32_t mantissa = bits & 0x3ffu;
   if (exponent == 0x1f) {  // Inf / NaN
-    // NaN comes out quiet (payload kept), as the F16C instruction gives it,
-    // so that both paths of the batch version agree bit for bit.
+    // NaN comes out quiet (payload kept), as the F16C instruction and
+    // numpy's float16 -> float32 give it.
     const uint32_t quiet = mantissa != 0 ? 0x00400000u : 0u;
     return std::bit_cast<float>(sign | 0x7f800000u | quiet | (mantissa << 13));
   }
@@ -29,38 +24,7 @@ float HalfToFloat(uint16_t bits) {
                               (mantissa << 13));
 }
 
-#if defined(__x86_64__) && !defined(PANCONVERT_NO_SIMD_KERNELS)
-namespace {
-
-__attribute__((target("avx,f16c"))) void HalfToFloatF16c(const uint16_t* bits,
-                                                         float* out,
-                                                         size_t n) {
-  size_t i = 0;
-  for (; i + 8 <= n; i += 8) {
-    const __m128i h =
-        _mm_loadu_si128(reinterpret_cast<const __m128i*>(bits + i));
-    _mm256_storeu_ps(out + i, _mm256_cvtph_ps(h));
-  }
-  for (; i < n; ++i) out[i] = HalfToFloat(bits[i]);
-}
-
-}  // namespace
-#endif
-
 void HalfToFloat(const uint16_t* bits, float* out, size_t n) {
-#if defined(__x86_64__) && !defined(PANCONVERT_NO_SIMD_KERNELS)
-  // CPUID.1:ECX bit 29 = F16C; "avx" also checks that the OS saves the YMM
-  // registers. (Clang 14's __builtin_cpu_supports does not know "f16c".)
-  static const bool has_f16c = [] {
-    unsigned eax = 0, ebx = 0, ecx = 0, edx = 0;
-    return __builtin_cpu_supports("avx") &&
-           __get_cpuid(1, &eax, &ebx, &ecx, &edx) && (ecx & (1u << 29)) != 0;
-  }();
-  if (has_f16c) {
-    HalfToFloatF16c(bits, out, n);
-    return;
-  }
-#endif
   for (size_t i = 0; i < n; ++i) out[i] = HalfToFloat(bits[i]);
 }
 

@@ -10,9 +10,7 @@
 namespace panconvert {
 
 float HalfToFloat(uint16_t bits);
-// Widens n values; the same results as HalfToFloat element by element, with
-// F16C instructions where the processor has them (Hypersim depth maps are
-// 786k halves each).
+// Widens n values: HalfToFloat element by element.
 void HalfToFloat(const uint16_t* bits, float* out, size_t n);
 uint16_t FloatToHalf(float value);
 
