@@ -34,6 +34,8 @@ find_package(OpenSSL REQUIRED)  # SHA-256 (Debian libssl-dev)
 # libdeflate (Debian libdeflate-dev) inflates HDF5 chunks, ~3x zlib's speed.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBDEFLATE REQUIRED IMPORTED_TARGET libdeflate)
+# libzip (Debian libzip-dev) reads dataset zips in place (formats/archive.h).
+pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
 
 # Math functions never report through errno here (nothing reads errno after
 # them), which lets the compiler vectorise loops that call std::sqrt (the

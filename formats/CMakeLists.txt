@@ -2,6 +2,8 @@
 find_package(ZLIB REQUIRED)  # PNG chunk CRCs (Debian zlib1g-dev)
 panconvert_add_library(panconvert_formats
   SRCS
+    archive.h archive.cc
+    archive_writer.h archive_writer.cc
     array.h array.cc
     atomic_file.h atomic_file.cc
     arrow_ipc.h
@@ -30,18 +32,19 @@ panconvert_add_library(panconvert_formats
     png_decode.h png_decode.cc
     scalar_field.h
     sintel.h sintel.cc
+    source_tree.h source_tree.cc
     text_util.h text_util.cc
   PUBLIC_LINK_LIBS
     panconvert_core opencv_core opencv_imgcodecs nlohmann_json::nlohmann_json
   PRIVATE_LINK_LIBS
-    hdf5::hdf5 OpenEXR::OpenEXR ZLIB::ZLIB PkgConfig::LIBDEFLATE TBB::tbb
+    hdf5::hdf5 OpenEXR::OpenEXR ZLIB::ZLIB PkgConfig::LIBDEFLATE PkgConfig::LIBZIP TBB::tbb
 )
 
 if(PANCONVERT_TESTS)
   foreach(name
-      atomic_file camera_text colmap_model corrupt_input dynamic_replica_annotations exr float_tiff flo
+      archive atomic_file camera_text colmap_model corrupt_input dynamic_replica_annotations exr float_tiff flo
       format_registry half hypersim_csv image json_metadata npy pfm png16 png_decode
-      pyarrow_legacy sintel)
+      pyarrow_legacy sintel source_tree)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc LINK_LIBS panconvert_formats)
   endforeach()
   # Writes chunk layouts with the HDF5 API itself.

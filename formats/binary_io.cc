@@ -1,11 +1,15 @@
 #include "formats/binary_io.h"
 
+#include "formats/source_tree.h"
+
 #include <cerrno>
 #include <cstring>
 #include <libdeflate.h>
 #include <locale>
 #include <memory>
 #include <new>
+#include <optional>
+#include <sstream>
 #include <system_error>
 
 namespace panconvert {
@@ -16,6 +20,8 @@ void CheckRegularFile(const fs::path& path) {
   std::error_code ec;
   const fs::file_status status = fs::status(path, ec);
   if (ec || !fs::exists(status)) {
+    // On disk first: the archives a source tree opens are files on disk.
+    if (ResolveArchiveMember(path)) return;
     throw FileError(path, "no such file");
   }
   if (fs::is_directory(status)) {
@@ -33,6 +39,11 @@ Bytes ReadFileBytes(const fs::path& path) {
 }
 
 void ReadFileBytesInto(const fs::path& path, Bytes* buffer) {
+  if (const std::optional<ArchiveMemberRef> member =
+          ResolveArchiveMember(path)) {
+    member->archive->Read(*member->file, buffer);
+    return;
+  }
   CheckRegularFile(path);
   std::error_code ec;
   const uintmax_t size = fs::file_size(path, ec);
@@ -74,15 +85,31 @@ void WriteFileBytes(const fs::path& path, ByteSpan bytes) {
   }
 }
 
-std::ifstream OpenTextFile(const fs::path& path) {
+TextFile::TextFile(std::unique_ptr<std::streambuf> buffer)
+    : std::istream(buffer.get()), buffer_(std::move(buffer)) {
+  imbue(std::locale::classic());
+}
+
+TextFile::TextFile(TextFile&& other) noexcept
+    : std::istream(std::move(other)), buffer_(std::move(other.buffer_)) {
+  set_rdbuf(buffer_.get());
+}
+
+TextFile OpenTextFile(const fs::path& path) {
+  if (const std::optional<ArchiveMemberRef> member =
+          ResolveArchiveMember(path)) {
+    Bytes bytes;
+    member->archive->Read(*member->file, &bytes);
+    return TextFile(std::make_unique<std::stringbuf>(
+        std::string(bytes.begin(), bytes.end()), std::ios::in));
+  }
   CheckRegularFile(path);
-  std::ifstream in(path);
-  if (!in) {
+  auto file = std::make_unique<std::filebuf>();
+  if (file->open(path, std::ios::in) == nullptr) {
     throw FileError(
         path, std::string("cannot open for reading: ") + std::strerror(errno));
   }
-  in.imbue(std::locale::classic());
-  return in;
+  return TextFile(std::move(file));
 }
 
 void CheckImageSize(const fs::path& name,

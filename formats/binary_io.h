@@ -11,6 +11,8 @@
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
+#include <istream>
+#include <memory>
 #include <span>
 #include <string>
 #include <vector>
@@ -42,8 +44,19 @@ void ReadFileBytesInto(const std::filesystem::path& path, Bytes* buffer);
 // Writes `bytes` to `path` (truncating). Throws FileError on failure.
 void WriteFileBytes(const std::filesystem::path& path, ByteSpan bytes);
 
-// Opens a text file for parsing (classic locale). Same errors as above.
-std::ifstream OpenTextFile(const std::filesystem::path& path);
+// A text file open for parsing (classic locale): streamed from disk, or
+// from memory for an archive member (formats/source_tree.h).
+class TextFile : public std::istream {
+ public:
+  explicit TextFile(std::unique_ptr<std::streambuf> buffer);
+  TextFile(TextFile&& other) noexcept;
+
+ private:
+  std::unique_ptr<std::streambuf> buffer_;
+};
+
+// Opens a text file for parsing. Same errors as above.
+TextFile OpenTextFile(const std::filesystem::path& path);
 
 // Throws FileError unless 1 <= width, height <= kMaxImageSide.
 void CheckImageSize(const std::filesystem::path& name,

@@ -129,7 +129,7 @@ MiddleburyCalib ReadMiddleburyCalib(std::istream& in, const fs::path& name) {
 }
 
 MiddleburyCalib ReadMiddleburyCalib(const fs::path& path) {
-  std::ifstream in = OpenTextFile(path);
+  TextFile in = OpenTextFile(path);
   return ReadMiddleburyCalib(in, path);
 }
 
@@ -201,7 +201,7 @@ std::vector<TartanAirPose> ReadTartanAirPoses(std::istream& in,
 }
 
 std::vector<TartanAirPose> ReadTartanAirPoses(const fs::path& path) {
-  std::ifstream in = OpenTextFile(path);
+  TextFile in = OpenTextFile(path);
   return ReadTartanAirPoses(in, path);
 }
 
@@ -281,7 +281,7 @@ std::vector<Vkitti2Intrinsics> ReadVkitti2Intrinsics(std::istream& in,
 }
 
 std::vector<Vkitti2Intrinsics> ReadVkitti2Intrinsics(const fs::path& path) {
-  std::ifstream in = OpenTextFile(path);
+  TextFile in = OpenTextFile(path);
   return ReadVkitti2Intrinsics(in, path);
 }
 
@@ -305,7 +305,7 @@ std::vector<Vkitti2Extrinsics> ReadVkitti2Extrinsics(std::istream& in,
 }
 
 std::vector<Vkitti2Extrinsics> ReadVkitti2Extrinsics(const fs::path& path) {
-  std::ifstream in = OpenTextFile(path);
+  TextFile in = OpenTextFile(path);
   return ReadVkitti2Extrinsics(in, path);
 }
 
@@ -442,7 +442,7 @@ std::vector<SceneFlowCameraFrame> ReadSceneFlowCameraData(
 
 std::vector<SceneFlowCameraFrame> ReadSceneFlowCameraData(
     const fs::path& path) {
-  std::ifstream in = OpenTextFile(path);
+  TextFile in = OpenTextFile(path);
   return ReadSceneFlowCameraData(in, path);
 }
 
@@ -495,7 +495,7 @@ std::vector<SpringIntrinsics> ReadSpringIntrinsics(std::istream& in,
 }
 
 std::vector<SpringIntrinsics> ReadSpringIntrinsics(const fs::path& path) {
-  std::ifstream in = OpenTextFile(path);
+  TextFile in = OpenTextFile(path);
   return ReadSpringIntrinsics(in, path);
 }
 
@@ -533,7 +533,7 @@ KittiCalib ReadKittiCalib(std::istream& in, const fs::path& name) {
 }
 
 KittiCalib ReadKittiCalib(const fs::path& path) {
-  std::ifstream in = OpenTextFile(path);
+  TextFile in = OpenTextFile(path);
   return ReadKittiCalib(in, path);
 }
 

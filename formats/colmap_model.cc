@@ -364,20 +364,20 @@ bool IsBinary(const fs::path& path) { return path.extension() == ".bin"; }
 
 std::vector<ColmapCamera> ReadColmapCameras(const fs::path& path) {
   if (IsBinary(path)) return ReadColmapCamerasBinary(ReadFileBytes(path), path);
-  std::ifstream in = OpenTextFile(path);
+  TextFile in = OpenTextFile(path);
   return ReadColmapCamerasText(in, path);
 }
 
 std::vector<ColmapImage> ReadColmapImages(const fs::path& path) {
   if (IsBinary(path)) return ReadColmapImagesBinary(ReadFileBytes(path), path);
-  std::ifstream in = OpenTextFile(path);
+  TextFile in = OpenTextFile(path);
   return ReadColmapImagesText(in, path);
 }
 
 std::vector<ColmapPoint3D> ReadColmapPoints3D(const fs::path& path) {
   if (IsBinary(path))
     return ReadColmapPoints3DBinary(ReadFileBytes(path), path);
-  std::ifstream in = OpenTextFile(path);
+  TextFile in = OpenTextFile(path);
   return ReadColmapPoints3DText(in, path);
 }
 

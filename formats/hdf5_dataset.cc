@@ -1,6 +1,7 @@
 #include "formats/hdf5_dataset.h"
 
 #include "formats/hdf5_errors.h"
+#include "formats/source_tree.h"
 
 #include <hdf5.h>
 #include <tbb/parallel_for.h>
@@ -497,6 +498,10 @@ bool HasHdf5Signature(ByteSpan bytes) {
 }
 
 Array ReadHdf5Dataset(const fs::path& path, const std::string& dataset) {
+  // An archive member (formats/source_tree.h) is read as an in-memory image.
+  if (ResolveArchiveMember(path)) {
+    return ReadHdf5Dataset(ReadFileBytes(path), path, dataset);
+  }
   CheckRegularFile(path);
   std::error_code ec;
   const uint64_t file_size = fs::file_size(path, ec);

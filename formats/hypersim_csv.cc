@@ -85,7 +85,7 @@ CsvTable ReadCsv(std::istream& in, const fs::path& name) {
 }
 
 CsvTable ReadCsv(const fs::path& path) {
-  std::ifstream in = OpenTextFile(path);
+  TextFile in = OpenTextFile(path);
   return ReadCsv(in, path);
 }
 
@@ -141,7 +141,7 @@ std::map<std::string, HypersimSceneCamera> ReadHypersimCameraParameters(
 
 std::map<std::string, HypersimSceneCamera> ReadHypersimCameraParameters(
     const fs::path& path) {
-  std::ifstream in = OpenTextFile(path);
+  TextFile in = OpenTextFile(path);
   return ReadHypersimCameraParameters(in, path);
 }
 
@@ -158,7 +158,7 @@ std::map<std::string, std::string> ReadHypersimSceneMetadata(
 
 std::map<std::string, std::string> ReadHypersimSceneMetadata(
     const fs::path& path) {
-  std::ifstream in = OpenTextFile(path);
+  TextFile in = OpenTextFile(path);
   return ReadHypersimSceneMetadata(in, path);
 }
 

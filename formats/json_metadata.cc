@@ -89,7 +89,7 @@ std::vector<FallingThingsCamera> ReadFallingThingsCameraSettings(
 
 std::vector<FallingThingsCamera> ReadFallingThingsCameraSettings(
     const fs::path& path) {
-  std::ifstream in = OpenTextFile(path);
+  TextFile in = OpenTextFile(path);
   return ReadFallingThingsCameraSettings(in, path);
 }
 
@@ -127,7 +127,7 @@ std::map<std::string, KubricRange> ReadKubricDataRanges(std::istream& in,
 }
 
 std::map<std::string, KubricRange> ReadKubricDataRanges(const fs::path& path) {
-  std::ifstream in = OpenTextFile(path);
+  TextFile in = OpenTextFile(path);
   return ReadKubricDataRanges(in, path);
 }
 

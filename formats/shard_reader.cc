@@ -45,7 +45,7 @@ bool IsRelativeInside(const std::string& text) {
 }
 
 nlohmann::json ReadJsonFile(const fs::path& file) {
-  std::ifstream in = OpenTextFile(file);
+  TextFile in = OpenTextFile(file);
   try {
     return nlohmann::json::parse(in);
   } catch (const nlohmann::json::exception& e) {

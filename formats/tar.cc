@@ -6,6 +6,7 @@
 #include <cerrno>
 #include <cstring>
 #include <fcntl.h>
+#include <optional>
 #include <set>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -150,56 +151,57 @@ void CheckEndOfArchive(uint64_t offset,
   }
 }
 
-// The member whose (non-zero) header block at offset is header: checksum,
-// ustar magic, regular-file type, name, size, all checked.
-TarEntry ParseMemberHeader(const uint8_t* header,
-                           uint64_t offset,
-                           uint64_t file_size,
-                           const fs::path& name) {
-  const std::string member_name_field = FieldString(header, 100);
-  const std::string where = "tar member at offset " + std::to_string(offset) +
-                            " ('" + QuotedTarName(member_name_field) + "')";
+// The fields of a (non-zero) header block at offset, its checksum and ustar
+// magic checked: type, name (with the POSIX prefix), size.
+struct TarHeaderFields {
+  uint8_t type = 0;
+  std::string name;
+  uint64_t size = 0;
+  std::string where;  // "tar member at offset N ('name')" for errors
+};
+
+TarHeaderFields ParseHeaderFields(const uint8_t* header,
+                                  uint64_t offset,
+                                  const fs::path& name) {
+  TarHeaderFields fields;
+  fields.name = FieldString(header, 100);
+  fields.where = "tar member at offset " + std::to_string(offset) + " ('" +
+                 QuotedTarName(fields.name) + "')";
   uint64_t stored_checksum = 0;
   if (!ParseOctal(header + 148, 8, &stored_checksum) ||
       stored_checksum != HeaderChecksum(header)) {
-    throw FileError(name, where + ": bad header checksum");
+    throw FileError(name, fields.where + ": bad header checksum");
   }
   const bool posix = std::memcmp(header + 257,
                                  "ustar\0"
                                  "00",
                                  8) == 0;
   const bool gnu = std::memcmp(header + 257, "ustar  \0", 8) == 0;
-  if (!posix && !gnu) throw FileError(name, where + ": not a ustar header");
-  const uint8_t type = header[156];
-  if (type != '0' && type != 0) {
-    // Refused, not interpreted: hard and symbolic links ('1', '2'),
-    // devices and FIFOs ('3', '4', '6'), folders ('5'), and the extension
-    // headers that would rename the next member ('L'/'K' GNU long names,
-    // 'x'/'g' pax headers), so no name can be smuggled past the checks.
-    throw FileError(
-        name,
-        where + ": type '" +
-            QuotedTarName(std::string(1, static_cast<char>(type))) +
-            "' is not a regular file (links, devices, folders and "
-            "extension headers such as GNU long names and pax headers are "
-            "refused)");
+  if (!posix && !gnu) {
+    throw FileError(name, fields.where + ": not a ustar header");
   }
-  std::string member_name = member_name_field;
+  fields.type = header[156];
   if (posix) {
     const std::string prefix = FieldString(header + 345, 155);
-    if (!prefix.empty()) member_name = prefix + "/" + member_name;
+    if (!prefix.empty()) fields.name = prefix + "/" + fields.name;
   }
-  CheckMemberName(member_name, true, name);
-  uint64_t size = 0;
-  if (!ParseOctal(header + 124, 12, &size)) {
+  if (!ParseOctal(header + 124, 12, &fields.size)) {
     // Also base-256 sizes (GNU, first byte 0x80 or 0xff for negative).
     throw FileError(name,
-                    where + ": bad size field (not octal digits: '" +
+                    fields.where + ": bad size field (not octal digits: '" +
                         QuotedTarName(std::string_view(
                             reinterpret_cast<const char*>(header + 124), 12)) +
                         "')");
   }
-  const uint64_t data_offset = offset + kTarBlockSize;
+  return fields;
+}
+
+// Throws unless `size` data bytes (padded) at data_offset fit in the file.
+void CheckDataFits(const std::string& member_name,
+                   uint64_t size,
+                   uint64_t data_offset,
+                   uint64_t file_size,
+                   const fs::path& name) {
   if (size > file_size - data_offset ||
       PaddedSize(size) > file_size - data_offset) {
     throw FileError(name,
@@ -208,13 +210,167 @@ TarEntry ParseMemberHeader(const uint8_t* header,
                         " runs past the end of the file (" +
                         std::to_string(file_size) + " bytes; truncated?)");
   }
-  return {member_name, offset, data_offset, size};
+}
+
+// A shard member: regular-file type, name and size checked.
+TarEntry ShardMember(const TarHeaderFields& fields,
+                     uint64_t offset,
+                     uint64_t file_size,
+                     const fs::path& name) {
+  if (fields.type != '0' && fields.type != 0) {
+    // Refused, not interpreted: hard and symbolic links ('1', '2'),
+    // devices and FIFOs ('3', '4', '6'), folders ('5'), and the extension
+    // headers that would rename the next member ('L'/'K' GNU long names,
+    // 'x'/'g' pax headers), so no name can be smuggled past the checks.
+    throw FileError(
+        name,
+        fields.where + ": type '" +
+            QuotedTarName(std::string(1, static_cast<char>(fields.type))) +
+            "' is not a regular file (links, devices, folders and "
+            "extension headers such as GNU long names and pax headers are "
+            "refused)");
+  }
+  CheckMemberName(fields.name, true, name);
+  const uint64_t data_offset = offset + kTarBlockSize;
+  CheckDataFits(fields.name, fields.size, data_offset, file_size, name);
+  return {fields.name, offset, data_offset, fields.size, false};
+}
+
+// Longest GNU long name or pax header a dataset archive may hold.
+constexpr uint64_t kMaxTarExtensionBytes = uint64_t{1} << 20;
+
+// What the extension headers before a member ('L', 'x') say about it.
+struct PendingExtension {
+  std::optional<std::string> name;
+  std::optional<uint64_t> size;
+};
+
+// Parses pax records "LEN key=value\n" into `pending` (path and size only).
+void ApplyPaxRecords(const std::string& data,
+                     const std::string& where,
+                     const fs::path& name,
+                     PendingExtension* pending) {
+  size_t start = 0;
+  while (start < data.size()) {
+    const size_t space = data.find(' ', start);
+    uint64_t length = 0;
+    for (size_t i = start; space != std::string::npos && i < space; ++i) {
+      const char c = data[i];
+      if (c < '0' || c > '9' || length > kMaxTarExtensionBytes) {
+        length = 0;
+        break;
+      }
+      length = length * 10 + static_cast<uint64_t>(c - '0');
+    }
+    if (space == std::string::npos || length <= space - start + 1 ||
+        length > data.size() - start || data[start + length - 1] != '\n') {
+      throw FileError(name, where + ": malformed pax extended header");
+    }
+    const std::string record =
+        data.substr(space + 1, start + length - 1 - (space + 1));
+    const size_t equals = record.find('=');
+    if (equals == std::string::npos) {
+      throw FileError(name, where + ": pax record without '='");
+    }
+    const std::string key = record.substr(0, equals);
+    const std::string value = record.substr(equals + 1);
+    if (key == "path") pending->name = value;
+    if (key == "size") {
+      uint64_t size = 0;
+      if (value.empty() || value.size() > 19 ||
+          value.find_first_not_of("0123456789") != std::string::npos) {
+        throw FileError(name, where + ": bad pax size '" + value + "'");
+      }
+      for (const char c : value) size = size * 10 + (c - '0');
+      pending->size = size;
+    }
+    start += length;
+  }
+}
+
+// A dataset archive's member name: leading "./" removed; whether it names a
+// folder (trailing '/') into `directory`, the '/' removed.
+std::string NormalizeDatasetMemberName(std::string member, bool* directory) {
+  while (member.rfind("./", 0) == 0) member.erase(0, 2);
+  if (member == ".") member.clear();
+  while (!member.empty() && member.back() == '/') {
+    *directory = true;
+    member.pop_back();
+  }
+  return member;
+}
+
+// What a header block of a dataset archive was.
+enum class DatasetHeader {
+  kMember,     // a file or folder: `entry` filled in
+  kExtension,  // 'L', 'x' or 'g': applies to the next member (`pending`)
+  kTopFolder,  // "./" itself: nothing to record
+};
+
+// Reads the header block `header` at `offset` of a dataset archive and
+// advances `offset` past its data.
+template <typename ReadFn>
+DatasetHeader ReadDatasetHeader(const uint8_t* header,
+                                uint64_t* offset,
+                                uint64_t file_size,
+                                const fs::path& name,
+                                ReadFn& read,
+                                PendingExtension* pending,
+                                TarEntry* entry) {
+  const TarHeaderFields fields = ParseHeaderFields(header, *offset, name);
+  const uint64_t data_offset = *offset + kTarBlockSize;
+  CheckDataFits(fields.name, fields.size, data_offset, file_size, name);
+  *offset = data_offset + PaddedSize(fields.size);
+  const uint8_t type = fields.type;
+  if (type == 'L' || type == 'x' || type == 'g') {
+    if (fields.size > kMaxTarExtensionBytes) {
+      throw FileError(name, fields.where + ": extension header too large");
+    }
+    std::string data(fields.size, '\0');
+    read(data_offset, reinterpret_cast<uint8_t*>(data.data()), data.size());
+    if (type == 'L') {
+      pending->name = data.substr(0, data.find('\0'));
+    } else if (type == 'x') {
+      ApplyPaxRecords(data, fields.where, name, pending);
+    }
+    return DatasetHeader::kExtension;
+  }
+  const std::string member = pending->name.value_or(fields.name);
+  if (type == '1' || type == '2') {
+    throw FileError(name,
+                    "tar member '" + QuotedTarName(member) +
+                        "': " + (type == '1' ? "hard" : "symbolic") +
+                        " link (links are refused: a dataset archive holds "
+                        "files and folders only)");
+  }
+  if (type != '0' && type != 0 && type != '5' && type != '7') {
+    throw FileError(
+        name,
+        "tar member '" + QuotedTarName(member) + "': type '" +
+            QuotedTarName(std::string(1, static_cast<char>(type))) +
+            "' is neither a file nor a folder (devices and FIFOs are "
+            "refused)");
+  }
+  bool directory = type == '5';
+  const std::string normalized = NormalizeDatasetMemberName(member, &directory);
+  const uint64_t size = pending->size.value_or(fields.size);
+  *pending = {};
+  if (normalized.empty() && directory) return DatasetHeader::kTopFolder;
+  CheckMemberName(normalized, true, name);
+  if (size != fields.size) {
+    CheckDataFits(normalized, size, data_offset, file_size, name);
+    *offset = data_offset + PaddedSize(size);
+  }
+  *entry = {
+      normalized, data_offset - kTarBlockSize, data_offset, size, directory};
+  return DatasetHeader::kMember;
 }
 
 // Shared strict indexer over a positional reader.
 template <typename ReadFn>
 std::vector<TarEntry> IndexTarImpl(uint64_t file_size,
                                    const fs::path& name,
+                                   TarIndexMode mode,
                                    ReadFn read) {
   std::vector<TarEntry> entries;
   std::set<std::string> seen;
@@ -225,6 +381,7 @@ std::vector<TarEntry> IndexTarImpl(uint64_t file_size,
                     "tar size " + std::to_string(file_size) +
                         " is not a multiple of 512 (truncated?)");
   }
+  PendingExtension pending;
   while (true) {
     if (offset + kTarBlockSize > file_size) {
       throw FileError(
@@ -237,15 +394,28 @@ std::vector<TarEntry> IndexTarImpl(uint64_t file_size,
     }
     read(offset, header, kTarBlockSize);
     if (IsZeroBlock(header)) {
+      if (pending.name || pending.size) {
+        throw FileError(name, "tar: extension header before the end marker");
+      }
       CheckEndOfArchive(offset, file_size, name, read);
       return entries;
     }
-    TarEntry entry = ParseMemberHeader(header, offset, file_size, name);
+    TarEntry entry;
+    if (mode == TarIndexMode::kShard) {
+      entry = ShardMember(
+          ParseHeaderFields(header, offset, name), offset, file_size, name);
+      offset = entry.data_offset + PaddedSize(entry.size);
+    } else if (ReadDatasetHeader(
+                   header, &offset, file_size, name, read, &pending, &entry) !=
+               DatasetHeader::kMember) {
+      continue;
+    }
     if (!seen.insert(entry.name).second) {
+      // A folder listed twice (GNU tar's incremental form) is harmless.
+      if (entry.directory) continue;
       throw FileError(
           name, "tar member '" + QuotedTarName(entry.name) + "' appears twice");
     }
-    offset = entry.data_offset + PaddedSize(entry.size);
     entries.push_back(std::move(entry));
   }
 }
@@ -372,22 +542,27 @@ Bytes RandomAccessFile::ReadAt(uint64_t offset, size_t count) const {
   return out;
 }
 
-std::vector<TarEntry> IndexTar(const RandomAccessFile& file) {
+std::vector<TarEntry> IndexTar(const RandomAccessFile& file,
+                               TarIndexMode mode) {
   return IndexTarImpl(file.size(),
                       file.path(),
+                      mode,
                       [&file](uint64_t offset, uint8_t* out, size_t count) {
                         file.ReadAt(offset, out, count);
                       });
 }
 
-std::vector<TarEntry> IndexTar(const fs::path& path) {
+std::vector<TarEntry> IndexTar(const fs::path& path, TarIndexMode mode) {
   RandomAccessFile file(path);
-  return IndexTar(file);
+  return IndexTar(file, mode);
 }
 
-std::vector<TarEntry> IndexTar(ByteSpan bytes, const fs::path& name) {
+std::vector<TarEntry> IndexTar(ByteSpan bytes,
+                               const fs::path& name,
+                               TarIndexMode mode) {
   return IndexTarImpl(bytes.size(),
                       name,
+                      mode,
                       [&bytes](uint64_t offset, uint8_t* out, size_t count) {
                         std::memcpy(out, bytes.data() + offset, count);
                       });

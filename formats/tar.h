@@ -17,6 +17,13 @@
 // absolute names, ".." components, names ending in '/', duplicate names, sizes
 // that run past the end of the file, a missing end marker and non-zero bytes
 // after it. Errors are FileError naming the file and the member.
+//
+// IndexTar with TarIndexMode::kDatasetArchive reads the tars datasets ship
+// (GNU tar, bsdtar, Python's tarfile): it also accepts folder members
+// (typeflag '5', or a name ending in '/'), GNU long names ('L'), pax
+// extended headers ('x': their "path" and "size" records; other records are
+// ignored, as are global headers 'g') and names starting "./". Links,
+// devices and every other type are still refused, naming the member.
 
 #include "formats/binary_io.h"
 
@@ -78,6 +85,12 @@ struct TarEntry {
   uint64_t header_offset = 0;  // offset of the 512-byte header
   uint64_t data_offset = 0;    // offset of the first data byte
   uint64_t size = 0;           // data bytes (without padding)
+  bool directory = false;      // a folder member (kDatasetArchive only)
+};
+
+enum class TarIndexMode {
+  kShard,           // our shards: regular files only
+  kDatasetArchive,  // a dataset's download: folders and long names too
 };
 
 // A read-only file read at arbitrary offsets. Throws FileError naming the
@@ -112,10 +125,13 @@ std::string FileSha256(const std::filesystem::path& path, uint64_t* size);
 std::string QuotedTarName(std::string_view name);
 
 // Indexes every member of a tar archive by reading its headers only.
-std::vector<TarEntry> IndexTar(const RandomAccessFile& file);
-std::vector<TarEntry> IndexTar(const std::filesystem::path& path);
+std::vector<TarEntry> IndexTar(const RandomAccessFile& file,
+                               TarIndexMode mode = TarIndexMode::kShard);
+std::vector<TarEntry> IndexTar(const std::filesystem::path& path,
+                               TarIndexMode mode = TarIndexMode::kShard);
 // The same checks on an archive held in memory; `name` is used in errors.
 std::vector<TarEntry> IndexTar(ByteSpan bytes,
-                               const std::filesystem::path& name);
+                               const std::filesystem::path& name,
+                               TarIndexMode mode = TarIndexMode::kShard);
 
 }  // namespace panconvert

@@ -44,7 +44,7 @@ struct AutoFlowEntry {
 
 // Validation sample names, one per line (blank lines ignored).
 std::set<std::string> ReadValidationNames(const fs::path& path) {
-  std::ifstream in = OpenTextFile(path);
+  TextFile in = OpenTextFile(path);
   std::set<std::string> names;
   std::string line;
   while (std::getline(in, line)) {

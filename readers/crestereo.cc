@@ -7,6 +7,7 @@
 #include "synth/crestereo.h"
 
 #include <algorithm>
+#include <map>
 #include <stdexcept>
 #include <string>
 #include <system_error>
@@ -38,9 +39,8 @@ bool EndsWith(const std::string& text, std::string_view suffix) {
 }
 
 bool HoldsSubsets(const fs::path& folder) {
-  std::error_code error;
   for (std::string_view subset : Subsets()) {
-    if (fs::is_directory(folder / subset, error)) return true;
+    if (IsDirectory(folder / subset)) return true;
   }
   return false;
 }
@@ -62,18 +62,10 @@ fs::path FindCreStereoFolder(const fs::path& root) {
 // naming it instead of vanishing from the count.
 std::vector<std::string> PairPrefixes(const fs::path& subset_dir) {
   std::vector<fs::path> lefts;
-  std::error_code error;
-  fs::recursive_directory_iterator it(subset_dir, error), end;
-  if (error) {
-    throw FileError(subset_dir, "cannot list folder: " + error.message());
-  }
-  for (; it != end; it.increment(error)) {
-    if (error) {
-      throw FileError(subset_dir, "cannot list folder: " + error.message());
-    }
-    const std::string path = it->path().string();
+  for (const fs::path& file : ListFilesRecursively(subset_dir)) {
+    const std::string path = file.string();
     for (std::string_view suffix : kPairSuffixes) {
-      if (!EndsWith(it->path().filename().string(), suffix)) continue;
+      if (!EndsWith(file.filename().string(), suffix)) continue;
       lefts.push_back(path.substr(0, path.size() - suffix.size()) +
                       std::string(kLeftSuffix));
       break;
@@ -88,6 +80,34 @@ std::vector<std::string> PairPrefixes(const fs::path& subset_dir) {
         relative.substr(0, relative.size() - kLeftSuffix.size()));
   }
   return prefixes;
+}
+
+// The official download (docs/datasets/crestereo.md): SUBSET/0.tar ...
+// SUBSET/9.tar per subset, each unpacking flat into SUBSET/. The synthetic
+// pairs of a subset go to tar (pair number mod 10), the four files of a
+// pair together.
+std::vector<OfficialArchive> CreStereoOfficialArchives(const fs::path& root) {
+  std::vector<OfficialArchive> archives;
+  for (std::string_view subset : Subsets()) {
+    const fs::path subset_dir = root / subset;
+    if (!IsDirectory(subset_dir)) continue;
+    std::map<int, OfficialArchive> tars;
+    int pair = 0;
+    for (const std::string& prefix : PairPrefixes(subset_dir)) {
+      OfficialArchive& tar = tars[pair++ % 10];
+      for (std::string_view suffix : kPairSuffixes) {
+        const std::string file = prefix + std::string(suffix);
+        if (IsRegularFile(subset_dir / file)) {
+          tar.entries.push_back(std::string(subset) + "/" + file);
+        }
+      }
+    }
+    for (auto& [number, tar] : tars) {
+      tar.name = std::string(subset) + "/" + std::to_string(number) + ".tar";
+      archives.push_back(std::move(tar));
+    }
+  }
+  return archives;
 }
 
 struct CreStereoEntry {
@@ -135,6 +155,7 @@ class CreStereo final : public EntryReader<CreStereoEntry> {
             .splits = Subsets(),
             .cameras = {"left", "right"},
             .synth = &SynthCreStereo,
+            .official_archives = &CreStereoOfficialArchives,
         }) {}
 
  protected:

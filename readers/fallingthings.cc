@@ -81,7 +81,7 @@ double PositiveNumber(const nlohmann::json& object,
 // right (index 1 / name "Right") camera. A file with a single entry serves
 // both views (the loaders read entry 0 only).
 FatIntrinsics ReadCameraSettings(const fs::path& path, bool left) {
-  std::ifstream in = OpenTextFile(path);
+  TextFile in = OpenTextFile(path);
   nlohmann::json json;
   try {
     json = nlohmann::json::parse(in);

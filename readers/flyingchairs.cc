@@ -64,14 +64,9 @@ std::string PairNumberOf(const std::string& name) {
 }
 
 bool HoldsChairsData(const fs::path& release) {
-  std::error_code error;
   const fs::path data = release / "data";
-  if (!fs::is_directory(data, error)) return false;
-  for (fs::directory_iterator it(data, error), end; !error && it != end;
-       it.increment(error)) {
-    if (IsFlowName(it->path().filename().string())) return true;
-  }
-  return false;
+  if (!IsDirectory(data)) return false;
+  return !ListDirectory(data, IsFlowName).empty();
 }
 
 // The FlyingChairs_release folder under `root`: root itself when it holds
@@ -91,7 +86,7 @@ fs::path FindFlyingChairsRelease(const fs::path& root) {
 // same file by position in the sorted list of flows, which is the same thing
 // for the complete release (00001 ... 22872).
 std::vector<int> ReadSplitFile(const fs::path& path) {
-  std::ifstream in = OpenTextFile(path);
+  TextFile in = OpenTextFile(path);
   std::vector<int> values;
   std::string token;
   while (in >> token) {
@@ -115,8 +110,7 @@ fs::path FindSplitFile(const ReaderOptions& options, const fs::path& release) {
   if (!options.split_file.empty()) return options.split_file;
   for (const fs::path& shipped :
        {release / kSplitFileName, options.root / kSplitFileName}) {
-    std::error_code error;
-    if (fs::exists(shipped, error)) return shipped;
+    if (IsRegularFile(shipped)) return shipped;
   }
   return {};
 }
@@ -168,6 +162,15 @@ ChairsEntry MakeEntry(const ReaderOptions& options,
   return entry;
 }
 
+// The official download (docs/datasets/flyingchairs.md): FlyingChairs.zip
+// holding FlyingChairs_release/data/...; the split file is a separate
+// download, kept beside the zip.
+std::vector<OfficialArchive> OfficialArchives(const fs::path& /*root*/) {
+  return {{.name = "FlyingChairs.zip",
+           .entries = {"data"},
+           .prefix = "FlyingChairs_release/"}};
+}
+
 class FlyingChairs final : public EntryReader<ChairsEntry> {
  public:
   FlyingChairs()
@@ -182,6 +185,7 @@ class FlyingChairs final : public EntryReader<ChairsEntry> {
             .splits = {"train", "val"},
             .split_file = true,
             .synth = &SynthFlyingChairs,
+            .official_archives = &OfficialArchives,
         }) {}
 
  protected:

@@ -191,13 +191,13 @@ void AppendPairEntries(const fs::path& root,
     const fs::path& dir = trajectory->scene_dir;
     const std::string& camera = trajectory->camera;
     entry.planned.source_paths = {
-        RelativeToRoot(root, HypersimImagePath(dir, camera, frame0)),
-        RelativeToRoot(root, HypersimImagePath(dir, camera, frame1)),
-        RelativeToRoot(root, HypersimDepthPath(dir, camera, frame0)),
-        RelativeToRoot(root, HypersimDepthPath(dir, camera, frame1)),
-        RelativeToRoot(root, trajectory->orientations),
-        RelativeToRoot(root, trajectory->positions),
-        RelativeToRoot(root, trajectory->scene_metadata)};
+        SourceNameUnderRoot(root, HypersimImagePath(dir, camera, frame0)),
+        SourceNameUnderRoot(root, HypersimImagePath(dir, camera, frame1)),
+        SourceNameUnderRoot(root, HypersimDepthPath(dir, camera, frame0)),
+        SourceNameUnderRoot(root, HypersimDepthPath(dir, camera, frame1)),
+        SourceNameUnderRoot(root, trajectory->orientations),
+        SourceNameUnderRoot(root, trajectory->positions),
+        SourceNameUnderRoot(root, trajectory->scene_metadata)};
     // Two tonemap JPEGs (~150 kB each) + float32 flow + valid PNG.
     entry.planned.estimated_bytes =
         2 * 150000 + uint64_t{1024} * 768 * 8 + 20000;
@@ -274,6 +274,19 @@ HypersimOptions HypersimOptionsFrom(const nlohmann::json& declared) {
   return hypersim;
 }
 
+// The official download (docs/datasets/hypersim.md): one zip per scene,
+// ai_VVV_NNN.zip holding ai_VVV_NNN/...; the camera-parameter and split
+// tables come from the GitHub repository and stay beside the zips.
+std::vector<OfficialArchive> HypersimOfficialArchives(const fs::path& root) {
+  std::vector<OfficialArchive> archives;
+  for (const fs::path& scene : ListDirectory(root, IsHypersimSceneName)) {
+    const std::string name = scene.filename().string();
+    archives.push_back(
+        {.name = name + ".zip", .entries = {name}, .prefix = ""});
+  }
+  return archives;
+}
+
 ReaderSpec HypersimSpec() {
   using Kind = ReaderOptionSpec::Kind;
   const HypersimOptions defaults;
@@ -348,6 +361,7 @@ ReaderSpec HypersimSpec() {
             1e9,
             "Relative depth tolerance of the occlusion test"}},
       .synth = &SynthHypersim,
+      .official_archives = &HypersimOfficialArchives,
   };
 }
 
@@ -479,7 +493,7 @@ size_t WriteHypersimPairs(const ReaderOptions& options,
 }
 
 std::vector<HypersimPair> ReadHypersimPairs(const fs::path& path) {
-  std::ifstream in = OpenTextFile(path);
+  TextFile in = OpenTextFile(path);
   std::vector<HypersimPair> pairs;
   std::string line;
   size_t number = 0;

@@ -323,8 +323,7 @@ void AddTrajectory(const ReaderOptions& options,
   trajectory.positions = camera_dir / "camera_keyframe_positions.hdf5";
   const fs::path depth_dir = trajectory.scene_dir / "images" /
                              ("scene_" + trajectory.camera + "_geometry_hdf5");
-  std::error_code error;
-  if (!fs::is_directory(depth_dir, error)) return;
+  if (!IsDirectory(depth_dir)) return;
   std::vector<int> frames;
   std::vector<std::string> splits;
   ListTrajectoryFrames(
@@ -360,9 +359,8 @@ fs::path HypersimCameraParametersPath(const fs::path& root,
 // --split-file, else the official split file under the root when present,
 // else empty.
 fs::path HypersimSplitFilePath(const ReaderOptions& options) {
-  std::error_code error;
   if (options.split_file.empty() &&
-      fs::exists(options.root / kSplitFileName, error)) {
+      IsRegularFile(options.root / kSplitFileName)) {
     return options.root / kSplitFileName;
   }
   return options.split_file;
@@ -380,16 +378,14 @@ HypersimEnumeration EnumerateHypersimTrajectories(
   HypersimEnumeration out;
   const std::vector<fs::path> scenes =
       ListDirectory(options.root, [&](const std::string& name) {
-        return IsHypersimSceneName(name) &&
-               fs::is_directory(options.root / name);
+        return IsHypersimSceneName(name) && IsDirectory(options.root / name);
       });
   if (scenes.empty()) {
     throw FileError(options.root,
                     "holds no ai_VVV_NNN scene folder (Hypersim layout)");
   }
   out.camera_parameters = HypersimCameraParametersPath(options.root, hypersim);
-  std::error_code error;
-  if (!fs::exists(out.camera_parameters, error)) {
+  if (!IsRegularFile(out.camera_parameters)) {
     throw FileError(out.camera_parameters,
                     "not found: Hypersim's per-scene cameras "
                     "(contrib/mikeroberts3000/metadata_camera_parameters.csv) "
@@ -413,9 +409,9 @@ HypersimEnumeration EnumerateHypersimTrajectories(
   for (const fs::path& scene_dir : scenes) {
     const fs::path detail = scene_dir / "_detail";
     std::vector<fs::path> camera_dirs;
-    if (fs::is_directory(detail, error)) {
+    if (IsDirectory(detail)) {
       camera_dirs = ListDirectory(detail, [&](const std::string& name) {
-        return IsHypersimCameraName(name) && fs::is_directory(detail / name) &&
+        return IsHypersimCameraName(name) && IsDirectory(detail / name) &&
                (options.camera.empty() || name == options.camera);
       });
     }

@@ -16,7 +16,7 @@ using json = nlohmann::json;
 namespace fs = std::filesystem;
 
 KubricCamera ReadKubricCamera(const fs::path& path) {
-  std::ifstream in = OpenTextFile(path);
+  TextFile in = OpenTextFile(path);
   json doc;
   try {
     doc = json::parse(in);

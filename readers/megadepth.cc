@@ -470,7 +470,7 @@ std::vector<MegaDepthPair> MegaDepthPairs(const fs::path& root,
 }
 
 std::vector<MegaDepthListedPair> ReadMegaDepthPairsFile(const fs::path& path) {
-  std::ifstream file = OpenTextFile(path);
+  TextFile file = OpenTextFile(path);
   std::vector<MegaDepthListedPair> pairs;
   std::string text;
   int line = 0;

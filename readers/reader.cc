@@ -2,8 +2,10 @@
 
 #include "core/check.h"
 #include "core/sha256.h"
+#include "formats/archive_writer.h"
 #include "formats/file_error.h"
 #include "formats/image.h"
+#include "formats/source_tree.h"
 
 #include <algorithm>
 #include <cmath>
@@ -66,6 +68,13 @@ SampleImage ReadSampleImage(const fs::path& path) {
   return image;
 }
 
+std::string SourceNameUnderRoot(const fs::path& root, const fs::path& path) {
+  if (std::optional<std::string> member = ArchiveSourceName(root, path)) {
+    return *member;
+  }
+  return RelativeToRoot(root, path);
+}
+
 std::string RelativeToRoot(const fs::path& root, const fs::path& path) {
   const fs::path relative =
       path.lexically_normal().lexically_relative(root.lexically_normal());
@@ -79,22 +88,26 @@ std::string RelativeToRoot(const fs::path& root, const fs::path& path) {
 
 std::vector<fs::path> ListDirectory(
     const fs::path& dir, const std::function<bool(const std::string&)>& keep) {
-  std::error_code error;
-  if (!fs::is_directory(dir, error)) {
-    throw FileError(dir, "is not a folder");
-  }
-  std::vector<fs::path> entries;
-  fs::directory_iterator it(dir, error);
-  if (error) throw FileError(dir, "cannot list folder: " + error.message());
-  for (const fs::directory_entry& entry : it) {
-    const std::string name = entry.path().filename().string();
-    if (!keep || keep(name)) entries.push_back(entry.path());
-  }
+  std::vector<fs::path> entries = ListSourceFolder(dir, keep);
   std::sort(
       entries.begin(), entries.end(), [](const fs::path& a, const fs::path& b) {
         return a.filename().string() < b.filename().string();
       });
   return entries;
+}
+
+std::vector<fs::path> ListFilesRecursively(const fs::path& dir) {
+  std::vector<fs::path> files;
+  std::vector<fs::path> pending = {dir};
+  while (!pending.empty()) {
+    const fs::path folder = std::move(pending.back());
+    pending.pop_back();
+    for (SourceEntry& entry : ListSourceFolderEntries(folder)) {
+      (entry.folder ? pending : files).push_back(std::move(entry.path));
+    }
+  }
+  std::sort(files.begin(), files.end());
+  return files;
 }
 
 namespace {
@@ -131,7 +144,8 @@ class RootConfinedSource : public SampleSource {
   RootConfinedSource(std::unique_ptr<SampleSource> source, fs::path root)
       : source_(std::move(source)),
         root_(std::move(root)),
-        real_root_(RealRoot(root_)) {}
+        real_root_(RealRoot(root_)),
+        root_is_archive_(IsMountableArchive(root_)) {}
 
   size_t NumSamples() const override { return source_->NumSamples(); }
   PlannedSample Describe(size_t i) const override {
@@ -141,8 +155,12 @@ class RootConfinedSource : public SampleSource {
     const PlannedSample planned = source_->Describe(i);
     // A planned reject reads nothing: its own error is the reason.
     if (planned.planning_error) throw *planned.planning_error;
-    for (const std::string& relative : planned.source_paths) {
-      CheckInsideRealRoot(real_root_, root_ / relative);
+    // Members of a root that is an archive lie in it by construction; a
+    // member of an archive under the root is checked by the archive's path.
+    if (!root_is_archive_) {
+      for (const std::string& relative : planned.source_paths) {
+        CheckInsideRealRoot(real_root_, root_ / ArchiveOfSourceName(relative));
+      }
     }
     return source_->Convert(i);
   }
@@ -152,6 +170,26 @@ class RootConfinedSource : public SampleSource {
   std::unique_ptr<SampleSource> source_;
   fs::path root_;
   fs::path real_root_;
+  bool root_is_archive_ = false;
+};
+
+// A source whose root stays mounted (formats/source_tree.h) while it lives.
+class MountedSource : public SampleSource {
+ public:
+  MountedSource(std::shared_ptr<SourceMount> mount,
+                std::unique_ptr<SampleSource> source)
+      : mount_(std::move(mount)), source_(std::move(source)) {}
+
+  size_t NumSamples() const override { return source_->NumSamples(); }
+  PlannedSample Describe(size_t i) const override {
+    return source_->Describe(i);
+  }
+  Sample Convert(size_t i) const override { return source_->Convert(i); }
+  nlohmann::json ByteOptions() const override { return source_->ByteOptions(); }
+
+ private:
+  std::shared_ptr<SourceMount> mount_;  // destroyed after source_
+  std::unique_ptr<SampleSource> source_;
 };
 
 }  // namespace
@@ -222,9 +260,10 @@ void CheckDatasetRoot(const fs::path& root, std::string_view dataset) {
     throw FileError(
         root, "dataset root of " + std::string(dataset) + " does not exist");
   }
-  if (!fs::is_directory(root, error)) {
-    throw FileError(
-        root, "dataset root of " + std::string(dataset) + " is not a folder");
+  if (!fs::is_directory(root, error) && !IsMountableArchive(root)) {
+    throw FileError(root,
+                    "dataset root of " + std::string(dataset) +
+                        " is neither a folder nor an archive (.zip, .tar)");
   }
 }
 
@@ -327,7 +366,7 @@ std::vector<std::string> RootRelativeSourcePaths(
   std::vector<std::string> relative;
   relative.reserve(paths.size());
   for (const fs::path& path : paths) {
-    if (!path.empty()) relative.push_back(RelativeToRoot(root, path));
+    if (!path.empty()) relative.push_back(SourceNameUnderRoot(root, path));
   }
   return relative;
 }
@@ -347,13 +386,11 @@ nlohmann::json PoseMatrixJson(const Rigid3d& pose) {
 }
 
 bool IsDirectory(const fs::path& path) {
-  std::error_code error;
-  return fs::is_directory(path, error);
+  return SourceStatus(path) == SourceKind::kFolder;
 }
 
 bool IsRegularFile(const fs::path& path) {
-  std::error_code error;
-  return fs::is_regular_file(path, error);
+  return SourceStatus(path) == SourceKind::kFile;
 }
 
 nlohmann::json CameraMatrixJson(double fx, double fy, double cx, double cy) {
@@ -384,7 +421,7 @@ PlannedSample PosesUnreadableReject(PlannedSample base,
                                     const FileError& error,
                                     std::string_view sequence) {
   base.key = MakeSampleKey(key);
-  base.source_paths = {RelativeToRoot(root, pose_file)};
+  base.source_paths = {SourceNameUnderRoot(root, pose_file)};
   return PlanningReject(std::move(base),
                         error,
                         "every posed pair of " + std::string(sequence) +
@@ -455,7 +492,7 @@ std::vector<PlannedSample> DroppedViewRejects(
 
 std::string SourcePathForReject(const fs::path& root, const fs::path& path) {
   try {
-    return RelativeToRoot(root, path);
+    return SourceNameUnderRoot(root, path);
   } catch (const FileError&) {
     return path.generic_string();  // a file given outside the root
   }
@@ -585,7 +622,9 @@ ReaderOptions CheckReaderOptions(const ReaderSpec& spec,
 std::unique_ptr<SampleSource> Reader::Open(const ReaderOptions& options) const {
   const ReaderOptions checked = CheckReaderOptions(spec_, options);
   CheckDatasetRoot(checked.root, spec_.name);
-  return ConfineToRoot(Plan(checked), checked);
+  std::shared_ptr<SourceMount> mount = MountSourceTree(checked.root);
+  return std::make_unique<MountedSource>(std::move(mount),
+                                         ConfineToRoot(Plan(checked), checked));
 }
 
 void Reader::Synth(const SynthOptions& options) const {
@@ -601,7 +640,47 @@ void Reader::Synth(const SynthOptions& options) const {
     throw std::invalid_argument("synth " + std::string(spec_.name) +
                                 ": sequences and frames must be >= 1");
   }
+  if (options.archive && spec_.official_archives == nullptr) {
+    throw std::invalid_argument("synth " + std::string(spec_.name) +
+                                ": --archive is not offered (no archived "
+                                "form of this dataset is supported)");
+  }
   spec_.synth(options);
+  if (options.archive) {
+    PackOfficialArchives(options.out, spec_.official_archives(options.out));
+  }
+}
+
+void PackOfficialArchives(const fs::path& root,
+                          const std::vector<OfficialArchive>& archives) {
+  for (const OfficialArchive& archive : archives) {
+    ArchiveMembers members;
+    const fs::path folder = fs::path(archive.name).parent_path();
+    for (const std::string& entry : archive.entries) {
+      const fs::path path = root / entry;
+      const std::string name =
+          archive.prefix +
+          (folder.empty()
+               ? entry
+               : fs::path(entry).lexically_relative(folder).generic_string());
+      if (IsDirectory(path)) {
+        ArchiveMembers files = CollectFolderMembers(path, name + "/");
+        std::move(files.begin(), files.end(), std::back_inserter(members));
+      } else {
+        members.emplace_back(name, ReadFileBytes(path));
+      }
+    }
+    const fs::path target = root / archive.name;
+    if (ArchiveKindOf(target) == ArchiveKind::kZip) {
+      WriteZipArchive(target, members);
+    } else {
+      WriteTarArchive(target, members);
+    }
+    // The generator wrote these files; the archive now holds them.
+    for (const std::string& entry : archive.entries) {
+      fs::remove_all(root / entry);
+    }
+  }
 }
 
 Sample AssembleSample(const PlannedSample& planned, SampleParts parts) {

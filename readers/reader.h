@@ -110,6 +110,21 @@ struct ReaderOptionSpec {
   std::string_view help;
 };
 
+// One archive of a dataset's official download, as `panconvert synth
+// DATASET --archive` packs the synthetic tree into it: the archive `name`
+// (a path relative to the root) holds the files and folders `entries`
+// (relative to the root), each member named `prefix` + its path relative
+// to the archive's folder.
+struct OfficialArchive {
+  std::string name;                  // "FlyingChairs.zip", "tree/0.tar"
+  std::vector<std::string> entries;  // {"data"}, {"tree/x_left.jpg", ...}
+  std::string prefix;                // "FlyingChairs_release/" or ""
+};
+
+// The official archives of the synthetic tree at `root` (docs/archives.md).
+using OfficialArchiveLayout =
+    std::vector<OfficialArchive> (*)(const std::filesystem::path& root);
+
 // What a reader is, for the registry, the command line, recipes and
 // `panconvert list`: the one place each of these facts is stated. Every
 // member has a default, so a reader's designated initialiser states only
@@ -136,6 +151,9 @@ struct ReaderSpec {
   std::vector<ReaderOptionSpec> options = {};  // reader-specific options
   // Writes a small dataset in the exact native layout (synth/).
   SynthGenerator synth = nullptr;
+  // How the official download packs that layout (synth --archive); nullptr
+  // when the reader has no archived form.
+  OfficialArchiveLayout official_archives = nullptr;
 
   bool Emits(TaskKind kind) const {
     return std::find(tasks.begin(), tasks.end(), kind) != tasks.end();
@@ -166,8 +184,10 @@ class Reader {
   // every sample's files must lie inside the root (ConfineToRoot).
   std::unique_ptr<SampleSource> Open(const ReaderOptions& options) const;
 
-  // Writes the reader's synthetic dataset (spec().synth); throws
-  // std::invalid_argument when it has none.
+  // Writes the reader's synthetic dataset (spec().synth), packed as the
+  // official archives when options.archive (spec().official_archives: the
+  // packed files are removed, the archives written in their place); throws
+  // std::invalid_argument when it has no generator or no archived form.
   void Synth(const SynthOptions& options) const;
 
  protected:
@@ -178,6 +198,11 @@ class Reader {
  private:
   ReaderSpec spec_;
 };
+
+// Packs the synthetic tree at `root` as `archives` (synth --archive): each
+// archive written, then the entries it holds removed.
+void PackOfficialArchives(const std::filesystem::path& root,
+                          const std::vector<OfficialArchive>& archives);
 
 // Throws std::invalid_argument unless every option of `options` fits `spec`
 // (what Open checks before planning); fills in declared defaults.
@@ -357,12 +382,24 @@ SampleImage ReadSampleImage(const std::filesystem::path& path);
 std::string RelativeToRoot(const std::filesystem::path& root,
                            const std::filesystem::path& path);
 
+// A sample source's name for `path`: RelativeToRoot, except that a member
+// of an archive under the root is named "ARCHIVE!MEMBER" with ARCHIVE
+// relative to the root (formats/source_tree.h, ArchiveSourceName).
+std::string SourceNameUnderRoot(const std::filesystem::path& root,
+                                const std::filesystem::path& path);
+
 // Entries of `dir` (files and folders) whose name satisfies `keep`, sorted by
 // name (byte order), so enumeration is deterministic. Throws FileError when
 // `dir` is not a readable folder.
 std::vector<std::filesystem::path> ListDirectory(
     const std::filesystem::path& dir,
     const std::function<bool(const std::string& name)>& keep = {});
+
+// Every file under `dir` in its source tree (folders walked recursively,
+// archives under it mounted as formats/source_tree.h says), sorted by path.
+// Throws FileError when `dir` is not a readable folder.
+std::vector<std::filesystem::path> ListFilesRecursively(
+    const std::filesystem::path& dir);
 
 // Throws FileError naming `path` unless its real path (every symbolic link
 // resolved; missing trailing parts allowed) lies inside the real path of

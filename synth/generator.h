@@ -25,6 +25,8 @@ struct SynthOptions {
   // Called as the generator writes its frames (SynthFrames); returning false
   // stops it (ProgressCancelled), leaving a partial dataset in `out`.
   ProgressCallback progress;
+  // Pack the tree as the dataset's official archives (Reader::Synth).
+  bool archive = false;
 };
 
 // A generator: writes the dataset under options.out.

@@ -161,6 +161,14 @@ if(PANCONVERT_SYSTEM_PYTHON)
   set_tests_properties(tests/output_folder_e2e PROPERTIES TIMEOUT 600 LABELS "e2e")
 endif()
 
+# Dataset roots as downloaded: archives read in place (docs/archives.md).
+if(PANCONVERT_SYSTEM_PYTHON)
+  add_test(NAME tests/archives_e2e
+           COMMAND ${PANCONVERT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/archives_e2e_test.py
+                   --panconvert $<TARGET_FILE:panconvert>)
+  set_tests_properties(tests/archives_e2e PROPERTIES TIMEOUT 300 LABELS "e2e")
+endif()
+
 # The helpers every Python end-to-end test imports (tests/e2e_util.py): exit
 # code checks, scratch folders removed also after a failed set-up, tree hashes
 # without the lock file, where `synth` may come from PANCONVERT_SYNTH_TOOL.

@@ -4,6 +4,7 @@
 
 #include "core/text.h"
 #include "formats/file_error.h"
+#include "formats/source_tree.h"
 #include "readers/hypersim.h"
 #include "readers/megadepth.h"
 #include "readers/reader.h"
@@ -114,6 +115,8 @@ size_t SelectHypersim(const PairsCommandOptions& o, std::ostringstream* lines) {
   HypersimOptions hypersim;
   hypersim.pairs = o.sequence;
   hypersim.camera_parameters = o.camera_parameters;
+  // Scene zips under the root are read in place, as by the conversion.
+  const std::shared_ptr<SourceMount> mount = MountSourceTree(options.root);
   const CommandProgress progress(o.progress, "pairs", "view", "scored");
   std::vector<std::string> dropped;
   std::vector<HypersimPair> pairs = progress.Run([&] {

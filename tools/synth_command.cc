@@ -26,6 +26,7 @@ struct SynthCommandOptions {
   int sequences = 1;
   int frames = 3;
   bool force = false;
+  bool archive = false;
   bool json = false;
   std::string progress = "auto";
 };
@@ -68,6 +69,10 @@ void AddSynthOptions(CLI::App* cmd, SynthCommandOptions* o) {
                 "Write into a folder that is not empty and holds no synthetic "
                 "tree of DATASET (files synth did not write are never "
                 "replaced)");
+  cmd->add_flag("--archive",
+                o->archive,
+                "Pack the tree as the dataset's official archives (names and "
+                "inner paths as shipped; docs/archives.md)");
   cmd->add_flag("--json", o->json, "Print one JSON document");
   AddProgressOption(cmd, &o->progress);
 }
@@ -103,10 +108,12 @@ void RunSynth(const SynthCommandOptions& o) {
   options.seed = o.seed;
   options.sequences = o.sequences;
   options.frames = o.frames;
+  options.archive = o.archive;
   SynthMarker marker;
   marker.dataset = std::string(reader.name());
   marker.options = {
       {"seed", o.seed}, {"sequences", o.sequences}, {"frames", o.frames}};
+  if (o.archive) marker.options["archive"] = true;
   const CommandProgress progress(
       o.progress, "synth " + o.dataset, "frame", "written");
   // The generator writes into a staging folder inside --out that

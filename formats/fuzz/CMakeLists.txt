@@ -9,7 +9,7 @@ panconvert_add_fuzz_library(panconvert_formats)
 
 set(PANCONVERT_FUZZ_SECONDS 5 CACHE STRING "Seconds per harness in the ctest fuzz smoke run")
 
-foreach(name camera_text colmap_model cvo_legacy dynamic_replica exr flo hdf5 hypersim_csv image
+foreach(name archive camera_text colmap_model cvo_legacy dynamic_replica exr flo hdf5 hypersim_csv image
              json_metadata npy pfm png16 sintel tar)
   panconvert_add_fuzzer(${name} panconvert_formats)
 endforeach()

@@ -192,6 +192,42 @@ def main():
                       "augmentation": "stereo", "target_samples": 10, "weight": 2.5},
                      {"name": "flyingchairs", "root": "/x$$y", "limit": 3}]}))
 
+    archive_seeds()
+
+
+def archive_seeds():
+    """Dataset archives (archive harness): byte 0 picks zip (even) or tar (odd)."""
+    import io
+    import tarfile
+    import zipfile
+
+    def zipped(compression):
+        out = io.BytesIO()
+        with zipfile.ZipFile(out, "w", compression) as z:
+            z.writestr(zipfile.ZipInfo("top/", (1980, 1, 1, 0, 0, 0)), b"")
+            for name, data in [("top/a.txt", b"hello" * 50), ("top/sub/b.bin", bytes(range(256)))]:
+                info = zipfile.ZipInfo(name, (1980, 1, 1, 0, 0, 0))
+                info.compress_type = compression
+                info.external_attr = 0o100644 << 16
+                z.writestr(info, data)
+        return out.getvalue()
+    put("archive", "stored.zip", b"\x00" + zipped(zipfile.ZIP_STORED))
+    put("archive", "deflated.zip", b"\x00" + zipped(zipfile.ZIP_DEFLATED))
+
+    def tarred(format):
+        out = io.BytesIO()
+        with tarfile.open(fileobj=out, mode="w", format=format) as t:
+            folder = tarfile.TarInfo("./top")
+            folder.type = tarfile.DIRTYPE
+            t.addfile(folder)
+            for name, data in [("./top/a.txt", b"hello"), ("top/" + "n" * 120 + ".txt", b"long")]:
+                info = tarfile.TarInfo(name)
+                info.size = len(data)
+                t.addfile(info, io.BytesIO(data))
+        return out.getvalue()
+    put("archive", "gnu.tar", b"\x01" + tarred(tarfile.GNU_FORMAT))
+    put("archive", "pax.tar", b"\x01" + tarred(tarfile.PAX_FORMAT))
+
 
 if __name__ == "__main__":
     main()

@@ -1,0 +1,116 @@
+#include "formats/source_tree.h"
+
+#include "formats/archive_writer.h"
+#include "formats/test_util.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+namespace panconvert {
+namespace {
+
+namespace fs = std::filesystem;
+using ::testing::HasSubstr;
+
+Bytes B(const std::string& text) { return Bytes(text.begin(), text.end()); }
+
+std::vector<std::string> Names(const std::vector<fs::path>& paths) {
+  std::vector<std::string> names;
+  for (const fs::path& path : paths) names.push_back(path.filename().string());
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+// root/A.zip holding top/x.txt and top/sub/y.txt, root/top/z.txt extracted,
+// root/deeper/B.tar holding inner/w.txt.
+fs::path MixedRoot() {
+  const fs::path root = testing::TestDir();
+  WriteZipArchive(root / "A.zip",
+                  {{"top/x.txt", B("x")}, {"top/sub/y.txt", B("y")}});
+  fs::create_directories(root / "top");
+  WriteFileBytes(root / "top" / "z.txt", B("z"));
+  fs::create_directories(root / "deeper");
+  WriteTarArchive(root / "deeper" / "B.tar", {{"inner/w.txt", B("w")}});
+  return root;
+}
+
+TEST(SourceTree, MountedRootSeesArchivesWhereTheyWouldBeExtracted) {
+  const fs::path root = MixedRoot();
+  // Not mounted: the members are invisible.
+  EXPECT_EQ(SourceStatus(root / "top" / "x.txt"), SourceKind::kMissing);
+  {
+    const auto mount = MountSourceTree(root);
+    EXPECT_EQ(SourceStatus(root / "top" / "x.txt"), SourceKind::kFile);
+    EXPECT_EQ(SourceStatus(root / "top" / "sub"), SourceKind::kFolder);
+    EXPECT_EQ(SourceStatus(root / "top" / "nope"), SourceKind::kMissing);
+    EXPECT_EQ(ReadFileBytes(root / "top" / "sub" / "y.txt"), B("y"));
+    EXPECT_EQ(ReadFileBytes(root / "top" / "z.txt"), B("z"));
+    EXPECT_EQ(ReadFileBytes(root / "deeper" / "inner" / "w.txt"), B("w"));
+    EXPECT_EQ(Names(ListSourceFolder(root, {})),
+              (std::vector<std::string>{"deeper", "top"}));
+    EXPECT_EQ(Names(ListSourceFolder(root / "top", {})),
+              (std::vector<std::string>{"sub", "x.txt", "z.txt"}));
+    EXPECT_EQ(ArchiveSourceName(root, root / "top" / "x.txt"),
+              std::optional<std::string>("A.zip!top/x.txt"));
+    EXPECT_EQ(ArchiveSourceName(root, root / "deeper" / "inner" / "w.txt"),
+              std::optional<std::string>("deeper/B.tar!inner/w.txt"));
+    EXPECT_EQ(ArchiveSourceName(root, root / "top" / "z.txt"), std::nullopt);
+    std::string line;
+    std::getline(OpenTextFile(root / "top" / "x.txt"), line);
+    EXPECT_EQ(line, "x");
+  }
+  EXPECT_EQ(SourceStatus(root / "top" / "x.txt"), SourceKind::kMissing);
+}
+
+TEST(SourceTree, ExtractedFileWinsOverTheArchiveMember) {
+  const fs::path root = MixedRoot();
+  WriteFileBytes(root / "top" / "x.txt", B("extracted"));
+  const auto mount = MountSourceTree(root);
+  EXPECT_EQ(ReadFileBytes(root / "top" / "x.txt"), B("extracted"));
+  EXPECT_EQ(ArchiveSourceName(root, root / "top" / "x.txt"), std::nullopt);
+}
+
+TEST(SourceTree, RootThatIsAnArchive) {
+  const fs::path root = MixedRoot() / "A.zip";
+  const auto mount = MountSourceTree(root);
+  EXPECT_EQ(SourceStatus(root), SourceKind::kFolder);
+  EXPECT_EQ(Names(ListSourceFolder(root, {})), std::vector<std::string>{"top"});
+  EXPECT_EQ(ReadFileBytes(root / "top" / "x.txt"), B("x"));
+  EXPECT_EQ(ArchiveSourceName(root, root / "top" / "x.txt"),
+            std::optional<std::string>("A.zip!top/x.txt"));
+}
+
+TEST(SourceTree, TwoArchivesHoldingOneFileIsAnError) {
+  const fs::path root = MixedRoot();
+  WriteZipArchive(root / "C.zip", {{"top/x.txt", B("other")}});
+  const auto mount = MountSourceTree(root);
+  testing::ExpectFileError([&] { ReadFileBytes(root / "top" / "x.txt"); },
+                           "x.txt",
+                           "is held by two archives");
+}
+
+TEST(SourceTree, CompressedTarRootSaysToExtractIt) {
+  const fs::path root = testing::TestDir() / "tree.tar.gz";
+  WriteFileBytes(root, B("not really"));
+  testing::ExpectFileError([&] { MountSourceTree(root); },
+                           "tree.tar.gz",
+                           "cannot be read at random");
+}
+
+TEST(SourceTree, DamagedArchiveInTheTreeNamesIt) {
+  const fs::path root = testing::TestDir();
+  WriteFileBytes(root / "bad.zip", B("PK garbage"));
+  const auto mount = MountSourceTree(root);
+  testing::ExpectFileError([&] { SourceStatus(root / "x"); },
+                           "bad.zip",
+                           "not a readable zip archive");
+}
+
+TEST(SourceTree, ArchiveOfSourceName) {
+  EXPECT_EQ(ArchiveOfSourceName("sub/A.tar!b!c.png"), "sub/A.tar");
+  EXPECT_EQ(ArchiveOfSourceName("a!b/A.zip!x"), "a!b/A.zip");
+  EXPECT_EQ(ArchiveOfSourceName("plain/file.png"), "plain/file.png");
+}
+
+}  // namespace
+}  // namespace panconvert
