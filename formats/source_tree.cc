@@ -217,16 +217,17 @@ std::shared_ptr<SourceMount> MountSourceTree(const fs::path& root) {
   if (ArchiveKindOf(root) == ArchiveKind::kCompressedTar) {
     (void)OpenArchive(root);  // throws the compressed-tar error
   }
+  std::shared_ptr<SourceTree> live;
   {
     Registry& registry = TheRegistry();
     std::lock_guard<std::mutex> lock(registry.mutex);
     for (const std::shared_ptr<SourceTree>& tree : registry.trees) {
-      if (tree->root_text() == NormalText(root)) {
-        return std::make_shared<SourceMount>(tree);
-      }
+      if (tree->root_text() == NormalText(root)) live = tree;
     }
   }
-  return std::make_shared<SourceMount>(std::make_shared<SourceTree>(root));
+  // SourceMount registers itself: constructed outside the registry's lock.
+  return std::make_shared<SourceMount>(
+      live != nullptr ? live : std::make_shared<SourceTree>(root));
 }
 
 bool IsMountableArchive(const fs::path& root) {

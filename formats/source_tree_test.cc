@@ -62,6 +62,13 @@ TEST(SourceTree, MountedRootSeesArchivesWhereTheyWouldBeExtracted) {
   EXPECT_EQ(SourceStatus(root / "top" / "x.txt"), SourceKind::kMissing);
 }
 
+TEST(SourceTree, TwoMountsOfOneRootShareItsTree) {
+  const fs::path root = MixedRoot();
+  const auto first = MountSourceTree(root);
+  const auto second = MountSourceTree(root);
+  EXPECT_EQ(ReadFileBytes(root / "top" / "x.txt"), B("x"));
+}
+
 TEST(SourceTree, ExtractedFileWinsOverTheArchiveMember) {
   const fs::path root = MixedRoot();
   WriteFileBytes(root / "top" / "x.txt", B("extracted"));
