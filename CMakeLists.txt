@@ -34,6 +34,8 @@ find_package(OpenSSL REQUIRED)  # SHA-256 (Debian libssl-dev)
 # libdeflate (Debian libdeflate-dev) inflates HDF5 chunks, ~3x zlib's speed.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBDEFLATE REQUIRED IMPORTED_TARGET libdeflate)
+# libzip (Debian libzip-dev) reads dataset zips in place (formats/archive.h).
+pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
 
 # The Python module (python/, docs/python.md): Debian's python3-dev and
 # pybind11-dev. Debian's interpreter first (its numpy and torch are the ones

@@ -2,6 +2,7 @@
 
 #include "formats/hdf5_dataset_internal.h"
 #include "formats/hdf5_errors.h"
+#include "formats/source_tree.h"
 
 #include <hdf5.h>
 #include <tbb/parallel_for.h>
@@ -496,6 +497,10 @@ bool HasHdf5Signature(ByteSpan bytes) {
 }
 
 Array ReadHdf5Dataset(const fs::path& path, const std::string& dataset) {
+  // An archive member (formats/source_tree.h) is read as an in-memory image.
+  if (ResolveArchiveMember(path)) {
+    return ReadHdf5Dataset(ReadFileBytes(path), path, dataset);
+  }
   return internal::ReadHdf5Dataset(
       path, dataset, internal::Hdf5Reads::kDirectChunks);
 }

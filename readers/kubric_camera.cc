@@ -49,7 +49,7 @@ void CheckPositive(double value, const char* key, const fs::path& name) {
 }  // namespace
 
 KubricCamera ReadKubricCamera(const fs::path& path) {
-  std::ifstream in = OpenTextFile(path);
+  TextFile in = OpenTextFile(path);
   json doc;
   try {
     doc = json::parse(in);

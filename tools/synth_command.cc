@@ -27,6 +27,7 @@ struct SynthCommandOptions {
   int frames = 3;
   bool force = false;
   bool tfds = false;
+  bool archive = false;
   bool json = false;
   std::string progress = "auto";
 };
@@ -73,6 +74,10 @@ void AddSynthOptions(CLI::App* cmd, SynthCommandOptions* o) {
                 o->tfds,
                 "Write the dataset's published TensorFlow Datasets form "
                 "instead of its raw layout (kubric: MOVi's TFRecord shards)");
+  cmd->add_flag("--archive",
+                o->archive,
+                "Pack the tree as the dataset's official archives (names and "
+                "inner paths as shipped; docs/archives.md)");
   cmd->add_flag("--json", o->json, "Print one JSON document");
   AddProgressOption(cmd, &o->progress);
 }
@@ -112,11 +117,13 @@ void RunSynth(const SynthCommandOptions& o) {
   options.seed = o.seed;
   options.sequences = o.sequences;
   options.frames = o.frames;
+  options.archive = o.archive;
   SynthMarker marker;
   marker.dataset = std::string(reader.name());
   marker.options = {
       {"seed", o.seed}, {"sequences", o.sequences}, {"frames", o.frames}};
   if (o.tfds) marker.options["tfds"] = true;
+  if (o.archive) marker.options["archive"] = true;
   const CommandProgress progress(
       o.progress, "synth " + o.dataset, "frame", "written");
   // The generator writes into a staging folder inside --out that
