@@ -50,16 +50,21 @@ class SourceTree {
   bool root_is_archive() const { return root_archive_ != nullptr; }
 
   // What the archives hold at `relative` (a file member or a folder).
+  // `listing`: `relative` is a folder to list, so the archives in it count
+  // too (their tops); without it only folders above it are scanned, so
+  // that resolving a file caches nothing per file.
   struct Lookup {
     std::vector<ArchiveMemberRef> files;
     // (archive, folder member) of each archive holding it as a folder.
     std::vector<std::pair<const Archive*, std::string>> folders;
   };
-  Lookup Find(const std::string& relative) {
+  Lookup Find(const std::string& relative, bool listing) {
     Lookup lookup;
     const std::vector<std::string> parts = SplitComponents(relative);
     std::string folder;
-    for (size_t k = 0; k <= parts.size(); ++k) {
+    const size_t last =
+        listing || parts.empty() ? parts.size() : parts.size() - 1;
+    for (size_t k = 0; k <= last; ++k) {
       const Mounts* mounts = MountsAt(folder);
       if (mounts == nullptr) break;  // no such folder on disk
       std::string member;
@@ -244,7 +249,7 @@ SourceKind SourceStatus(const fs::path& path) {
   SourceTree::Lookup lookup;
   if (tree != nullptr) {
     if (relative.empty() && tree->root_is_archive()) return SourceKind::kFolder;
-    lookup = tree->Find(relative);
+    lookup = tree->Find(relative, false);
   }
   fs::file_status status;
   if (OnDisk(path, &status)) {
@@ -260,7 +265,7 @@ std::optional<ArchiveMemberRef> ResolveArchiveMember(const fs::path& path) {
   std::string relative;
   const std::shared_ptr<SourceTree> tree = TreeOf(path, &relative);
   if (tree == nullptr) return std::nullopt;
-  const SourceTree::Lookup lookup = tree->Find(relative);
+  const SourceTree::Lookup lookup = tree->Find(relative, false);
   if (lookup.files.empty()) return std::nullopt;
   fs::file_status status;
   if (!tree->root_is_archive() && OnDisk(path, &status)) return std::nullopt;
@@ -274,7 +279,7 @@ std::map<std::string, bool> SourceFolderNames(const fs::path& dir) {
   std::string relative;
   const std::shared_ptr<SourceTree> tree = TreeOf(dir, &relative);
   SourceTree::Lookup lookup;
-  if (tree != nullptr) lookup = tree->Find(relative);
+  if (tree != nullptr) lookup = tree->Find(relative, true);
   std::map<std::string, bool> names;
   std::error_code error;
   const bool on_disk = (tree == nullptr || !tree->root_is_archive()) &&

@@ -62,10 +62,15 @@ fs::path FindCreStereoFolder(const fs::path& root) {
 // naming it instead of vanishing from the count.
 std::vector<std::string> PairPrefixes(const fs::path& subset_dir) {
   std::vector<fs::path> lefts;
-  for (const fs::path& file : ListFilesRecursively(subset_dir)) {
-    const std::string path = file.string();
+  const auto is_pair_file = [](const std::string& name) {
+    return std::any_of(std::begin(kPairSuffixes),
+                       std::end(kPairSuffixes),
+                       [&](std::string_view s) { return EndsWith(name, s); });
+  };
+  for (const std::string& path :
+       ListFilesRecursively(subset_dir, is_pair_file)) {
     for (std::string_view suffix : kPairSuffixes) {
-      if (!EndsWith(file.filename().string(), suffix)) continue;
+      if (!EndsWith(path, suffix)) continue;
       lefts.push_back(path.substr(0, path.size() - suffix.size()) +
                       std::string(kLeftSuffix));
       break;

@@ -96,14 +96,19 @@ std::vector<fs::path> ListDirectory(
   return entries;
 }
 
-std::vector<fs::path> ListFilesRecursively(const fs::path& dir) {
-  std::vector<fs::path> files;
+std::vector<std::string> ListFilesRecursively(
+    const fs::path& dir, const std::function<bool(const std::string&)>& keep) {
+  std::vector<std::string> files;
   std::vector<fs::path> pending = {dir};
   while (!pending.empty()) {
     const fs::path folder = std::move(pending.back());
     pending.pop_back();
     for (SourceEntry& entry : ListSourceFolderEntries(folder)) {
-      (entry.folder ? pending : files).push_back(std::move(entry.path));
+      if (entry.folder) {
+        pending.push_back(std::move(entry.path));
+      } else if (!keep || keep(entry.path.filename().string())) {
+        files.push_back(entry.path.string());
+      }
     }
   }
   std::sort(files.begin(), files.end());

@@ -396,10 +396,13 @@ std::vector<std::filesystem::path> ListDirectory(
     const std::function<bool(const std::string& name)>& keep = {});
 
 // Every file under `dir` in its source tree (folders walked recursively,
-// archives under it mounted as formats/source_tree.h says), sorted by path.
-// Throws FileError when `dir` is not a readable folder.
-std::vector<std::filesystem::path> ListFilesRecursively(
-    const std::filesystem::path& dir);
+// archives under it mounted as formats/source_tree.h says) whose name
+// satisfies `keep`, as path strings (a fraction of a std::filesystem::path's
+// memory, for folders of 10^5 files), sorted. Throws FileError when `dir`
+// is not a readable folder.
+std::vector<std::string> ListFilesRecursively(
+    const std::filesystem::path& dir,
+    const std::function<bool(const std::string& name)>& keep = {});
 
 // Throws FileError naming `path` unless its real path (every symbolic link
 // resolved; missing trailing parts allowed) lies inside the real path of
