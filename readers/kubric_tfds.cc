@@ -232,7 +232,7 @@ int RenderedSize(const std::string& dataset) {
 void ReadDatasetInfo(KubricTfdsSpec& spec) {
   const fs::path path = spec.dir / "dataset_info.json";
   if (!IsRegularFile(path)) return;
-  std::ifstream in = OpenTextFile(path);
+  TextFile in = OpenTextFile(path);
   json info;
   try {
     info = json::parse(in);
@@ -322,7 +322,7 @@ KubricTfdsSpec ReadKubricTfdsSpec(const fs::path& dir) {
   KubricTfdsSpec spec;
   spec.dir = dir;
   const fs::path file = dir / "features.json";
-  std::ifstream in = OpenTextFile(file);
+  TextFile in = OpenTextFile(file);
   json root;
   try {
     root = json::parse(in);
