@@ -60,9 +60,10 @@ if(PANCONVERT_PYTHON)
   endif()
   # The static libraries go into the extension (a shared object): position
   # independent code, without semantic interposition so that the compiler
-  # inlines and optimises exactly as in the default PIE build.
-  set(CMAKE_POSITION_INDEPENDENT_CODE ON)
-  add_compile_options(-fno-semantic-interposition)
+  # inlines and optimises exactly as in the default PIE build. -fPIC for
+  # every target alike, executables included: a precompiled header is only
+  # reused by code compiled with the same -fpic / -fpie setting.
+  add_compile_options(-fPIC -fno-semantic-interposition)
 endif()
 
 # Math functions never report through errno here (nothing reads errno after
