@@ -225,7 +225,8 @@ TEST(PickleTest, BoundsNestingCyclesAndReuse) {
       "already inside another");
   // A 1000-byte bytes object referenced 40 times by the memo: 40 kB from ~1 kB.
   std::string reuse("\x80\x04", 2);
-  reuse += std::string("B\xe8\x03\x00\x00", 5) + std::string(1000, 'x');
+  reuse.append("B\xe8\x03\x00\x00", 5);
+  reuse.append(1000, 'x');
   reuse +=
       "\x94"
       "0(";  // memoize, pop, mark
