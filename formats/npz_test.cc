@@ -9,6 +9,8 @@
 namespace panconvert {
 namespace {
 
+using testing::FromHex;
+
 using testing::ExpectFileError;
 using Kind = PickleValue::Kind;
 
@@ -51,15 +53,6 @@ constexpr const char* kcNpzHex =
     "050000000000000000000000800100000000702e6e7079504b0102140314000000080000"
     "002100fe741ed44e0000009000000005000000000000000000000080010f0100006d2e6e"
     "7079504b0506000000000200020066000000940100000000";
-
-Bytes FromHex(std::string_view hex) {
-  Bytes out;
-  for (size_t i = 0; i + 1 < hex.size(); i += 2) {
-    out.push_back(static_cast<uint8_t>(
-        std::stoi(std::string(hex.substr(i, 2)), nullptr, 16)));
-  }
-  return out;
-}
 
 void ExpectSample(const PickleValue& d) {
   ASSERT_EQ(d.kind, Kind::kDict);

@@ -10,6 +10,8 @@
 namespace panconvert {
 namespace {
 
+using testing::FromHex;
+
 using testing::ExpectFileError;
 using Kind = PickleValue::Kind;
 
@@ -77,15 +79,6 @@ constexpr const char* kp2Hex =
     "7108527109284b014b0385710a636e756d70790a64747970650a710b5802000000753271"
     "0c898887710d52710e284b0358010000003c710f4e4e4e4affffffff4affffffff4b0074"
     "711062896803580600000000000100020071116805867112527113747114622e";
-
-Bytes FromHex(std::string_view hex) {
-  Bytes out;
-  for (size_t i = 0; i + 1 < hex.size(); i += 2) {
-    out.push_back(static_cast<uint8_t>(
-        std::stoi(std::string(hex.substr(i, 2)), nullptr, 16)));
-  }
-  return out;
-}
 
 void ExpectSampleDict(const PickleValue& d) {
   ASSERT_EQ(d.kind, Kind::kDict);

@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <functional>
 #include <string>
+#include <string_view>
 #include <unistd.h>
 
 namespace panconvert::testing {
@@ -52,6 +53,17 @@ inline void ExpectFileError(const std::function<void()>& fn,
     EXPECT_NE(what.find(name), std::string::npos) << what;
     EXPECT_NE(what.find(reason), std::string::npos) << what;
   }
+}
+
+// Bytes from a hex string ("80 04" written "8004"), for inputs captured from
+// Python.
+inline Bytes FromHex(std::string_view hex) {
+  Bytes out;
+  for (size_t i = 0; i + 1 < hex.size(); i += 2) {
+    out.push_back(static_cast<uint8_t>(
+        std::stoi(std::string(hex.substr(i, 2)), nullptr, 16)));
+  }
+  return out;
 }
 
 }  // namespace panconvert::testing
