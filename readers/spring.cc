@@ -353,11 +353,20 @@ void AddStereoEntries(const SpringScene& scene,
   }
 }
 
+// The folder of the training scenes: train/ under the root, or under its
+// spring/ where only that exists, as when the downloaded zips hold their
+// members below a top spring/ folder (docs/datasets/spring.md).
+fs::path TrainFolder(const fs::path& root) {
+  const fs::path nested = root / "spring" / "train";
+  if (!IsDirectory(root / "train") && IsDirectory(nested)) return nested;
+  return root / "train";
+}
+
 std::vector<SpringEntry> Spring::Enumerate(const ReaderOptions& options) const {
-  const fs::path train = options.root / "train";
+  const fs::path train = TrainFolder(options.root);
   if (!IsDirectory(train)) {
     throw FileError(options.root,
-                    "holds no train/ folder (Spring layout: "
+                    "holds no train/ or spring/train/ folder (Spring layout: "
                     "train/<scene>/frame_left/frame_left_0001.png, "
                     "flow_FW_left/flow_FW_left_0001.flo5, "
                     "disp1_left/disp1_left_0001.dsp5; the test split ships "

@@ -1,5 +1,6 @@
 #include "readers/spring.h"
 
+#include "formats/archive_writer.h"
 #include "formats/array.h"
 #include "formats/hdf5_dataset.h"
 #include "formats/test_util.h"
@@ -303,10 +304,55 @@ TEST(Spring, EnumerationKeysReverseKeysAndOptions) {
   }
 }
 
+// Zips whose members sit below a top spring/ folder, one per modality and
+// camera as the download ships them, and that tree extracted: the reader
+// finds spring/train/ and gives the samples of the plain tree.
+TEST(Spring, TreeBelowATopSpringFolderExtractedOrZipped) {
+  const fs::path root = SynthRoot(2);
+  const auto plain = Open(root);
+  const fs::path dir = root.parent_path();  // TestDir() would empty it
+  const fs::path zipped = dir / "spring_zipped";
+  fs::create_directories(zipped);
+  std::map<std::string, ArchiveMembers> zips;
+  for (auto& [name, bytes] : CollectFolderMembers(root, "spring/")) {
+    // spring/train/<scene>/<modality>/<file>: train_<modality>.zip
+    const fs::path path(name);
+    auto part = path.begin();
+    std::advance(part, 3);
+    zips["train_" + part->string() + ".zip"].emplace_back(name,
+                                                          std::move(bytes));
+  }
+  ASSERT_GE(zips.size(), 4u);
+  for (const auto& [zip, members] : zips) {
+    WriteZipArchive(zipped / zip, members);
+  }
+  const fs::path extracted = dir / "spring_extracted";
+  fs::create_directories(extracted / "spring");
+  fs::copy(root / "train",
+           extracted / "spring" / "train",
+           fs::copy_options::recursive);
+  for (const fs::path& other : {zipped, extracted}) {
+    const auto source = Open(other);
+    ASSERT_EQ(source->NumSamples(), plain->NumSamples()) << other;
+    for (size_t i = 0; i < plain->NumSamples(); ++i) {
+      EXPECT_EQ(source->Describe(i).key, plain->Describe(i).key);
+    }
+    const Sample a = plain->Convert(0), b = source->Convert(0);
+    EXPECT_EQ(cv::norm(a.flow.flow, b.flow.flow, cv::NORM_INF), 0.0);
+    EXPECT_EQ(cv::countNonZero(a.flow.valid != b.flow.valid), 0);
+  }
+  EXPECT_EQ(Open(extracted)->Describe(0).source_paths[0],
+            "spring/train/0001/frame_left/frame_left_0001.png");
+  EXPECT_EQ(Open(zipped)->Describe(0).source_paths[0],
+            "train_frame_left.zip!spring/train/0001/frame_left/"
+            "frame_left_0001.png");
+}
+
 TEST(Spring, BadInput) {
   const fs::path root = SynthRoot(2);
   fs::create_directories(root / "empty");
-  ExpectFileError([&] { Open(root / "empty"); }, "empty", "no train/");
+  ExpectFileError(
+      [&] { Open(root / "empty"); }, "empty", "no train/ or spring/train/");
   fs::create_directories(root / "empty/train");
   ExpectFileError(
       [&] { Open(root / "empty"); }, "train", "holds no Spring ground truth");
