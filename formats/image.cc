@@ -1,5 +1,6 @@
 #include "formats/image.h"
 
+#include "core/types.h"
 #include "formats/jpeg_decode.h"
 #include "formats/png_decode.h"
 
@@ -8,6 +9,8 @@
 #include <array>
 #include <cstring>
 #include <libdeflate.h>
+#include <map>
+#include <mutex>
 #include <string>
 #include <utility>
 #include <zlib.h>
@@ -561,15 +564,10 @@ void AppendPngChunk(Bytes& out, const char (&type)[5], ByteSpan data) {
   AppendU32BE(out, Crc32(ByteSpan(out.data() + type_offset, 4 + data.size())));
 }
 
-}  // namespace
-
 // Written here rather than through cv::imencode: libpng's adaptive filter
 // search was most of the encoding time, and these bytes must not change with
 // the OpenCV build. One IDAT of filter-0 rows, zlib level 1 + Z_RLE.
-Bytes EncodeMaskPng(const cv::Mat& mask) {
-  if (mask.empty() || mask.type() != CV_8UC1) {
-    throw std::invalid_argument("EncodeMaskPng needs a non-empty CV_8UC1 mask");
-  }
+Bytes DeflateMaskPng(const cv::Mat& mask) {
   z_stream z{};
   if (deflateInit2(&z, 1, Z_DEFLATED, 15, 8, Z_RLE) != Z_OK) {
     throw std::runtime_error("EncodeMaskPng: deflateInit2 failed");
@@ -610,6 +608,42 @@ Bytes EncodeMaskPng(const cv::Mat& mask) {
   AppendPngChunk(out, "IDAT", idat);
   AppendPngChunk(out, "IEND", {});
   return out;
+}
+
+// Whether every pixel is kValid: an AND over each row, which vectorises.
+bool AllValid(const cv::Mat& mask) {
+  for (int y = 0; y < mask.rows; ++y) {
+    const uint8_t* row = mask.ptr<uint8_t>(y);
+    uint8_t all = kValid;
+    for (int x = 0; x < mask.cols; ++x) all &= row[x];
+    if (all != kValid) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+// Dense ground truth (the flow of most synthetic datasets) gives masks valid
+// at every pixel, whose PNG is the same for every mask of one size:
+// deflating it costs ~0.5 ms at 960x540, about 5 % of such a sample's
+// conversion, so it is encoded once per size and its bytes kept. A run
+// meets few sizes; past kMaxKeptSizes they are encoded each time.
+Bytes EncodeMaskPng(const cv::Mat& mask) {
+  if (mask.empty() || mask.type() != CV_8UC1) {
+    throw std::invalid_argument("EncodeMaskPng needs a non-empty CV_8UC1 mask");
+  }
+  if (!AllValid(mask)) return DeflateMaskPng(mask);
+  constexpr size_t kMaxKeptSizes = 64;
+  static std::mutex mutex;
+  static std::map<std::pair<int, int>, Bytes> all_valid;
+  const std::lock_guard<std::mutex> lock(mutex);
+  const auto size = std::make_pair(mask.cols, mask.rows);
+  if (const auto kept = all_valid.find(size); kept != all_valid.end()) {
+    return kept->second;
+  }
+  Bytes png = DeflateMaskPng(mask);
+  if (all_valid.size() < kMaxKeptSizes) all_valid.emplace(size, png);
+  return png;
 }
 
 void WritePng(const fs::path& path,

@@ -71,8 +71,9 @@ cv::Mat ReadImage(const std::filesystem::path& path,
 // Accepts CV_8U / CV_16U with 1, 3 or 4 channels (BGR order).
 Bytes EncodePng(const cv::Mat& image, int compression_level = 6);
 // PNG of a CV_8UC1 mask or label map: zlib level 1 with the run-length
-// strategy (deterministic too). On a 960x540 valid mask it takes 1.3 ms and
-// 11 KB against 6.4 ms and 14 KB for EncodePng's level 6 (long runs).
+// strategy (deterministic too; long runs make it several times faster than
+// EncodePng's level 6 at about the same size). A mask valid everywhere is
+// deflated once per size and its bytes reused (thread-safe).
 Bytes EncodeMaskPng(const cv::Mat& mask);
 void WritePng(const std::filesystem::path& path,
               const cv::Mat& image,

@@ -52,11 +52,7 @@ TEST(Image, PngRoundTripBitExact) {
 // of a row wider than zlib's window.
 // The mask's IDAT is zlib's stream (level 1, Z_RLE) of the filter-0 rows
 // deflated in one piece: fed row by row, the stream must not change.
-TEST(Image, MaskPngIdatIsZlibsOwnStream) {
-  cv::Mat mask(97, 131, CV_8UC1);
-  cv::randu(mask, 0, 2);
-  mask *= 255;
-  mask(cv::Rect(10, 10, 80, 40)).setTo(255);
+void ExpectZlibsOwnStream(const cv::Mat& mask) {
   std::vector<uint8_t> rows;
   for (int y = 0; y < mask.rows; ++y) {
     rows.push_back(0);  // filter type None
@@ -83,6 +79,27 @@ TEST(Image, MaskPngIdatIsZlibsOwnStream) {
   ASSERT_EQ(std::memcmp(png.data() + idat + 4, "IDAT", 4), 0);
   ASSERT_EQ(length, expected.size());
   EXPECT_EQ(std::memcmp(png.data() + idat + 8, expected.data(), length), 0);
+}
+
+// Masks valid everywhere are deflated once per size and their bytes kept:
+// the kept bytes too are zlib's stream, and one size's are never another's
+// (131x97 after 97x131: the same pixel count).
+TEST(Image, MaskPngIdatIsZlibsOwnStream) {
+  cv::Mat mask(97, 131, CV_8UC1);
+  cv::randu(mask, 0, 2);
+  mask *= 255;
+  mask(cv::Rect(10, 10, 80, 40)).setTo(255);
+  ExpectZlibsOwnStream(mask);
+  const cv::Mat valid(97, 131, CV_8UC1, cv::Scalar(255));
+  const cv::Mat transposed(131, 97, CV_8UC1, cv::Scalar(255));
+  for (const cv::Mat& all_valid : {valid, valid, transposed, valid}) {
+    ExpectZlibsOwnStream(all_valid);
+  }
+  // One invalid pixel: not the kept bytes.
+  cv::Mat almost = valid.clone();
+  almost.at<uint8_t>(96, 130) = 0;
+  ExpectZlibsOwnStream(almost);
+  EXPECT_TRUE(SameBits(DecodeImage(EncodeMaskPng(almost), "mask.png"), almost));
 }
 
 TEST(Image, MaskPngDecodesExactlyAndIsDeterministic) {
