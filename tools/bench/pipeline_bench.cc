@@ -498,29 +498,30 @@ double MemoryResult::BytesPerSample() const {
 
 namespace {
 
+constexpr double kUnmeasured = std::numeric_limits<double>::infinity();
+
 struct StartupTiming {
-  double seconds = std::numeric_limits<double>::infinity();
-  double cpu_seconds = 0.0;  // of the fastest run
+  double seconds = kUnmeasured;      // the fastest run's
+  double cpu_seconds = kUnmeasured;  // the least of any run
 };
 
-// The fastest of 5 runs of `panconvert --version` (the smallest amount to
-// subtract, as the conversions' fastest runs are kept).
+// 5 runs of `panconvert --version`: the fastest and the least CPU time (the
+// smallest amounts to subtract, as the conversions' are kept).
 StartupTiming MeasureStartup(const PipelineBenchOptions& options) {
   StartupTiming startup;
   for (int i = 0; i < 5; ++i) {
     const ProcessResult run =
         RunTool(options, {"--version"}, options.work_dir / "startup-log");
-    if (run.seconds < startup.seconds) {
-      startup.seconds = run.seconds;
-      startup.cpu_seconds = run.cpu_seconds;
-    }
+    startup.seconds = std::min(startup.seconds, run.seconds);
+    startup.cpu_seconds = std::min(startup.cpu_seconds, run.cpu_seconds);
   }
   return startup;
 }
 
 struct BestFloor {
-  FloorTiming timing;
-  double seconds = std::numeric_limits<double>::infinity();
+  FloorTiming timing;  // of the fastest run
+  double seconds = kUnmeasured;
+  double cpu_seconds = kUnmeasured;  // the least of any run
 };
 
 // Each repeat runs the floor and every conversion once, in an order
@@ -534,8 +535,11 @@ struct BestFloor {
 // truer floor (and the bar a stricter one). A floor run costs about a
 // second. The floor writes to floor_dir (removed after each run). The
 // conversions of the archived tree (when the results have one) join the
-// rotation, writing to archived_out. Keeps each thread count's fastest
-// conversion of each tree in *by_threads; returns the fastest floor run.
+// rotation, writing to archived_out. Keeps in *by_threads, per thread
+// count and tree, the fastest wall time and the least CPU time of its
+// conversions (from their own runs: the bars judge CPU, and the fastest run
+// need not be the one that spent least); returns the floor's fastest run and
+// its least CPU time.
 BestFloor TimeConversionsAndFloor(const PipelineBenchOptions& options,
                                   const EndToEndCase& c,
                                   const fs::path& root,
@@ -558,19 +562,20 @@ BestFloor TimeConversionsAndFloor(const PipelineBenchOptions& options,
         const ProcessResult run = Convert(options, c, root, out, r.threads);
         if (run.seconds < r.convert_seconds) {
           r.convert_seconds = run.seconds;
-          r.convert_cpu_seconds = run.cpu_seconds;
           r.convert_max_rss_kib = run.max_rss_kib;
         }
+        r.convert_cpu_seconds =
+            std::min(r.convert_cpu_seconds, run.cpu_seconds);
         continue;
       }
       if (which < conversions + archived) {
         EndToEndResult& r = (*by_threads)[which - conversions];
         const ProcessResult run =
             Convert(options, c, r.archived_root, archived_out, r.threads);
-        if (run.seconds < r.archived_convert_seconds) {
-          r.archived_convert_seconds = run.seconds;
-          r.archived_convert_cpu_seconds = run.cpu_seconds;
-        }
+        r.archived_convert_seconds =
+            std::min(r.archived_convert_seconds, run.seconds);
+        r.archived_convert_cpu_seconds =
+            std::min(r.archived_convert_cpu_seconds, run.cpu_seconds);
         continue;
       }
       const FloorTiming floor = RunFloor(plan, out, floor_dir);
@@ -579,6 +584,7 @@ BestFloor TimeConversionsAndFloor(const PipelineBenchOptions& options,
         best.seconds = floor_seconds;
         best.timing = floor;
       }
+      best.cpu_seconds = std::min(best.cpu_seconds, floor.cpu);
       fs::remove_all(floor_dir);
     }
   }
@@ -606,7 +612,8 @@ std::vector<EndToEndResult> MeasureCase(const PipelineBenchOptions& options,
   first.samples = CountSamples(out);
   first.startup_seconds = startup.seconds;
   first.startup_cpu_seconds = startup.cpu_seconds;
-  first.convert_seconds = std::numeric_limits<double>::infinity();
+  first.convert_seconds = kUnmeasured;
+  first.convert_cpu_seconds = kUnmeasured;
   first.archived_root = PackedCopy(
       c.dataset, root, dir / (root.filename().string() + "-archived"));
   const fs::path archived_out = dir / "converted-archived";
@@ -621,7 +628,8 @@ std::vector<EndToEndResult> MeasureCase(const PipelineBenchOptions& options,
                                first.archived_root.string() +
                                " converts to a different number of samples");
     }
-    first.archived_convert_seconds = std::numeric_limits<double>::infinity();
+    first.archived_convert_seconds = kUnmeasured;
+    first.archived_convert_cpu_seconds = kUnmeasured;
   }
   const std::vector<FloorSample> plan =
       PlanFloor(root, out, &first.input_bytes);
@@ -638,7 +646,7 @@ std::vector<EndToEndResult> MeasureCase(const PipelineBenchOptions& options,
     r.floor_decode_seconds = best.timing.decode;
     r.floor_write_seconds = best.timing.write;
     r.floor_seconds = best.seconds;
-    r.floor_cpu_seconds = best.timing.cpu;
+    r.floor_cpu_seconds = best.cpu_seconds;
   }
   return by_threads;
 }

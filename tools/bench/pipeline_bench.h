@@ -55,22 +55,26 @@ struct EndToEndResult {
   std::filesystem::path converted;  // the last conversion's output folder
   int threads = 1;
   uint64_t samples = 0;
-  uint64_t input_bytes = 0;          // bytes of the sources read (per sample)
-  uint64_t output_bytes = 0;         // bytes of the files written
-  double convert_seconds = 0.0;      // wall time of the command
-  double convert_cpu_seconds = 0.0;  // its user + system time
+  uint64_t input_bytes = 0;   // bytes of the sources read (per sample)
+  uint64_t output_bytes = 0;  // bytes of the files written
+  // The command's fastest wall time and its least user + system time, each
+  // over the repeats.
+  double convert_seconds = 0.0;
+  double convert_cpu_seconds = 0.0;
   long convert_max_rss_kib = 0;
   // Wall time of `panconvert --version` (loading the binary and its shared
   // libraries), paid once per command: subtracted for the net ratio.
   double startup_seconds = 0.0;
-  double startup_cpu_seconds = 0.0;  // user + system time of that run
-  double floor_seconds = 0.0;      // wall time of the floor (read+decode+write)
-  double floor_cpu_seconds = 0.0;  // user + system time of its threads
+  double startup_cpu_seconds = 0.0;  // the least user + system time
+  double floor_seconds =
+      0.0;  // fastest wall time of the floor (read+decode+write)
+  double floor_cpu_seconds = 0.0;  // least user + system time of its threads
   double floor_read_seconds = 0.0;
   double floor_decode_seconds = 0.0;
   double floor_write_seconds = 0.0;
-  // The tree packed as the dataset's official archives and its fastest
-  // conversion; archived_root is empty when the dataset has none.
+  // The tree packed as the dataset's official archives and its conversion's
+  // fastest wall and least CPU time; archived_root is empty when the dataset
+  // has none.
   std::filesystem::path archived_root;
   double archived_convert_seconds = 0.0;
   double archived_convert_cpu_seconds = 0.0;
