@@ -10,9 +10,12 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <mutex>
 #include <optional>
 #include <stdexcept>
+#include <sys/stat.h>
 #include <system_error>
+#include <unordered_set>
 
 namespace panconvert {
 
@@ -143,6 +146,44 @@ void CheckInsideRealRoot(const fs::path& real_root, const fs::path& path) {
   }
 }
 
+// Whether a file at `relative` below `root` exists and is reached through
+// folders and a file none of which is a symbolic link (no "." or ".."
+// either): then it lies inside the root without resolving its path, which
+// costs a readlink per component of the absolute path (a metadata round
+// trip each on a network file system). Folders found plain are added to
+// `plain_folders` (guarded by `mutex`), so a file in a known folder costs
+// one lstat. False means "resolve it" (CheckInsideRealRoot), not "outside".
+bool PlainPathBelow(const fs::path& root,
+                    const fs::path& relative,
+                    std::mutex& mutex,
+                    std::unordered_set<std::string>& plain_folders) {
+  if (relative.empty() || relative.is_absolute()) return false;
+  for (const fs::path& part : relative) {
+    if (part.empty() || part == "." || part == "..") return false;
+  }
+  auto plain = [&root](const fs::path& below, bool folder) {
+    struct stat st;
+    if (::lstat((root / below).c_str(), &st) != 0) return false;
+    return folder ? S_ISDIR(st.st_mode) : !S_ISLNK(st.st_mode);
+  };
+  const fs::path parent = relative.parent_path();
+  bool known = parent.empty();
+  if (!known) {
+    const std::lock_guard<std::mutex> lock(mutex);
+    known = plain_folders.count(parent.native()) != 0;
+  }
+  if (!known) {
+    fs::path folder;
+    for (const fs::path& part : parent) {
+      folder /= part;
+      if (!plain(folder, true)) return false;
+    }
+    const std::lock_guard<std::mutex> lock(mutex);
+    plain_folders.insert(parent.native());
+  }
+  return plain(relative, false);
+}
+
 // ConfineToRoot's wrapper: checks a sample's source files, then converts.
 class RootConfinedSource : public SampleSource {
  public:
@@ -164,7 +205,10 @@ class RootConfinedSource : public SampleSource {
     // member of an archive under the root is checked by the archive's path.
     if (!root_is_archive_) {
       for (const std::string& relative : planned.source_paths) {
-        CheckInsideRealRoot(real_root_, root_ / ArchiveOfSourceName(relative));
+        const fs::path file = ArchiveOfSourceName(relative);
+        if (!PlainPathBelow(root_, file, mutex_, plain_folders_)) {
+          CheckInsideRealRoot(real_root_, root_ / file);
+        }
       }
     }
     return source_->Convert(i);
@@ -176,6 +220,8 @@ class RootConfinedSource : public SampleSource {
   fs::path root_;
   fs::path real_root_;
   bool root_is_archive_ = false;
+  mutable std::mutex mutex_;
+  mutable std::unordered_set<std::string> plain_folders_;  // below root_
 };
 
 // The damaged archives that planning found under `root` (archives are

@@ -18,6 +18,7 @@
 #include <fstream>
 #include <limits>
 #include <memory>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -236,6 +237,48 @@ TEST(DatasetReader, ConfineToRootRejectsSamplesThatReadOutside) {
   const auto followed = ConfineToRoot(std::move(raw), options);
   EXPECT_EQ(followed.get(), raw_pointer);
   EXPECT_EQ(followed->Convert(0).key, "s0");
+  fs::remove_all(base);
+}
+
+// Files in plain folders are checked without resolving their paths, and a
+// folder known to be plain does not vouch for the files in it: a link in a
+// folder checked before is still resolved, and refused when it leaves.
+TEST(DatasetReader, ConfineToRootChecksEachFileOfAKnownFolder) {
+  const fs::path base = testing::TestDir();
+  const LinkedTree tree(base);
+  fs::create_directories(tree.root / "sub" / "deeper");
+  std::ofstream(tree.root / "sub" / "plain.txt") << "x";
+  std::ofstream(tree.root / "sub" / "deeper" / "plain.txt") << "x";
+  fs::create_symlink(tree.outside / "secret.txt", tree.root / "sub" / "out");
+  fs::create_symlink(tree.outside / "dir", tree.root / "sub" / "out_dir");
+  ReaderOptions options;
+  options.root = tree.root;
+  const std::vector<std::string> files = {"sub/plain.txt",
+                                          "sub/deeper/plain.txt",
+                                          "sub/out",
+                                          "sub/out_dir/f.txt",
+                                          "link_sub/plain.txt",
+                                          "sub/../link_file",
+                                          "sub/not_there.png",
+                                          "sub/deeper/../plain.txt"};
+  const auto source =
+      ConfineToRoot(std::make_unique<ListedSource>(files), options);
+  const std::set<size_t> outside = {2, 3, 5};
+  for (size_t i = 0; i < files.size(); ++i) {
+    if (outside.count(i) == 0) {
+      EXPECT_NO_THROW((void)source->Convert(i)) << files[i];
+      continue;
+    }
+    try {
+      (void)source->Convert(i);
+      ADD_FAILURE() << files[i] << " was read";
+    } catch (const FileError& e) {
+      EXPECT_EQ(e.path(), tree.root / files[i]);
+      EXPECT_NE(std::string(e.what()).find("outside the dataset root"),
+                std::string::npos)
+          << e.what();
+    }
+  }
   fs::remove_all(base);
 }
 
