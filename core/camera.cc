@@ -61,6 +61,17 @@ Matrix3d PinholeCamera::K() const {
   return k;
 }
 
+PinholeCamera PinholeCamera::SquarePixels(
+    int width, int height, double focal, double cx, double cy) {
+  PinholeCamera camera;
+  camera.width = width;
+  camera.height = height;
+  camera.fx = camera.fy = focal;
+  camera.cx = cx;
+  camera.cy = cy;
+  return camera;
+}
+
 PinholeCamera PinholeCamera::FromK(const Matrix3d& K, int width, int height) {
   PANCONVERT_CHECK_MSG(K(0, 1) == 0.0 && K(1, 0) == 0.0 && K(2, 0) == 0.0 &&
                            K(2, 1) == 0.0 && K(2, 2) == 1.0,

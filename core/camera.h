@@ -55,6 +55,10 @@ struct PinholeCamera {
 
   Matrix3d K() const;
   static PinholeCamera FromK(const Matrix3d& K, int width, int height);
+  // fx = fy = `focal` (square pixels, as the synthetic rigs and Scene Flow's
+  // camera have).
+  static PinholeCamera SquarePixels(
+      int width, int height, double focal, double cx, double cy);
 };
 
 // Hypersim's projective camera, per scene (see the header comment).

@@ -31,7 +31,7 @@ constexpr testing::ReaderOpener Open(&AutoFlowReader);
 // camera (576 x 448, f = 500, centre (287.5, 223.5)) and motion.
 CorrespondenceResult ExactFlow(int i) {
   const PinholeCamera pinhole =
-      testing::SquarePixelCamera(576, 448, 500.0, 287.5, 223.5);
+      PinholeCamera::SquarePixels(576, 448, 500.0, 287.5, 223.5);
   SynthTrajectoryOptions motion;
   motion.step = 0.12;
   motion.turn_degrees = 1.5;

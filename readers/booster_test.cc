@@ -57,7 +57,7 @@ cv::Mat ParseNpyFloat32(const fs::path& path) {
 }
 
 StereoRig SynthRig(int scene) {
-  return {testing::SquarePixelCamera(64, 48, 60.0, 31.5, 23.5),
+  return {PinholeCamera::SquarePixels(64, 48, 60.0, 31.5, 23.5),
           SynthTrajectory(kSeed, scene, 1)[0],
           0.08};
 }

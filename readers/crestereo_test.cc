@@ -32,7 +32,7 @@ fs::path SynthRoot(int pairs) {
 
 // The generator's rig (crestereo.cc): 640x360, f = 560, centred, 0.25 m.
 StereoRig SynthRig(int pair) {
-  return {testing::SquarePixelCamera(640, 360, 560.0, 319.5, 179.5),
+  return {PinholeCamera::SquarePixels(640, 360, 560.0, 319.5, 179.5),
           SynthTrajectory(3, pair, 1)[0],
           0.25};
 }

@@ -47,7 +47,7 @@ TEST(Eth3d, SynthConvertsToTheStoredAndTheExactDisparity) {
                   .channels(),
               1);
     const StereoRig rig{
-        testing::SquarePixelCamera(752, 480, 540.0, 375.5, 239.5),
+        PinholeCamera::SquarePixels(752, 480, 540.0, 375.5, 239.5),
         SynthTrajectory(6, static_cast<int>(i), 1)[0],
         0.06};
     const StereoResult exact =

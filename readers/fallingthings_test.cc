@@ -35,7 +35,7 @@ StereoRig SynthRig(int sequence, int frames, int frame) {
   SynthTrajectoryOptions motion;
   motion.distance_scale = 0.75;
   return {
-      testing::SquarePixelCamera(960, 540, 768.16058349609375, 479.5, 269.5),
+      PinholeCamera::SquarePixels(960, 540, 768.16058349609375, 479.5, 269.5),
       SynthTrajectory(5, sequence, frames, motion)[frame],
       0.06};
 }

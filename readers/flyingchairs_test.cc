@@ -40,7 +40,7 @@ TEST(FlyingChairs, SynthConvertsToTheStoredAndTheExactFlow) {
   // centred; pair i moves along SynthTrajectory(seed, i, 2) with step 0.12
   // and 1.5 degrees of turn. The exact flow is recomputed here.
   const PinholeCamera pinhole =
-      testing::SquarePixelCamera(512, 384, 480.0, 255.5, 191.5);
+      PinholeCamera::SquarePixels(512, 384, 480.0, 255.5, 191.5);
   SynthTrajectoryOptions motion;
   motion.step = 0.12;
   motion.turn_degrees = 1.5;

@@ -103,7 +103,7 @@ fs::path TinyRoot() {
 }
 
 StereoRig SynthRig(const Variant& v, const Rigid3d& pose) {
-  return {testing::SquarePixelCamera(v.width, v.height, v.focal, v.cx, v.cy),
+  return {PinholeCamera::SquarePixels(v.width, v.height, v.focal, v.cx, v.cy),
           pose,
           0.54};
 }

@@ -33,7 +33,7 @@ TEST(Middlebury2014, SynthConvertsToTheStoredAndTheExactDisparity) {
   const auto source = Open(root);
   ASSERT_EQ(source->NumSamples(), 2u);
   const StereoRig rig{
-      testing::SquarePixelCamera(741, 497, 999.421, 294.182, 252.932),
+      PinholeCamera::SquarePixels(741, 497, 999.421, 294.182, 252.932),
       SynthTrajectory(4, 0, 1)[0],
       0.193001};
   const Scene scene = MakeSynthScene(4);

@@ -238,18 +238,6 @@ inline size_t ExpectRemovedFileRejectsItsReaders(
   return ExpectReadersOfFileFail(*without, file);
 }
 
-// A pinhole camera with square pixels, as every synthetic rig here has.
-inline PinholeCamera SquarePixelCamera(
-    int width, int height, double focal, double cx, double cy) {
-  PinholeCamera camera;
-  camera.width = width;
-  camera.height = height;
-  camera.fx = camera.fy = focal;
-  camera.cx = cx;
-  camera.cy = cy;
-  return camera;
-}
-
 // True where the ray caster found a surface whose point lies in front of the
 // other camera (in view, out of view or occluded): where a dense ground
 // truth is defined.

@@ -19,13 +19,11 @@ constexpr std::string_view kCameraDataFolder = "camera_data";
 constexpr std::string_view kCameraDataName = "camera_data.txt";
 
 PinholeCamera SceneFlowCamera() {
-  PinholeCamera camera;
-  camera.width = kSceneFlowWidth;
-  camera.height = kSceneFlowHeight;
-  camera.fx = camera.fy = kSceneFlowFocalPx;
-  camera.cx = kSceneFlowCx;
-  camera.cy = kSceneFlowCy;
-  return camera;
+  return PinholeCamera::SquarePixels(kSceneFlowWidth,
+                                     kSceneFlowHeight,
+                                     kSceneFlowFocalPx,
+                                     kSceneFlowCx,
+                                     kSceneFlowCy);
 }
 
 // Planar depth (CV_32F, scene units) Z = f B / d from a disparity PFM; 0

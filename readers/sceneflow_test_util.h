@@ -76,11 +76,11 @@ class SceneFlowSynth : public ::testing::Test {
 // The rig and poses the generator used, rebuilt from its contract (fixed
 // intrinsics, baseline 1, SynthTrajectory with pose i + 1 = shipped frame i).
 inline StereoRig SynthRig(int pose_index) {
-  const PinholeCamera camera = SquarePixelCamera(kSceneFlowWidth,
-                                                 kSceneFlowHeight,
-                                                 kSceneFlowFocalPx,
-                                                 kSceneFlowCx,
-                                                 kSceneFlowCy);
+  const PinholeCamera camera = PinholeCamera::SquarePixels(kSceneFlowWidth,
+                                                           kSceneFlowHeight,
+                                                           kSceneFlowFocalPx,
+                                                           kSceneFlowCx,
+                                                           kSceneFlowCy);
   SynthTrajectoryOptions trajectory;
   trajectory.distance_scale = 3.0;
   trajectory.step = 1.3;

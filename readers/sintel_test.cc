@@ -40,7 +40,7 @@ TEST(Sintel, SynthConvertsToTheStoredAndTheExactFlow) {
   const Scene scene = MakeSynthScene(2);
   const std::vector<Rigid3d> poses = SynthTrajectory(2, 0, 3);
   const PinholeCamera camera =
-      testing::SquarePixelCamera(1024, 436, 1120.0, 511.5, 217.5);
+      PinholeCamera::SquarePixels(1024, 436, 1120.0, 511.5, 217.5);
   for (const std::string pass : {"clean", "final"}) {
     const auto source = Open(root, Choices().Pass(pass == "clean" ? "" : pass));
     ASSERT_EQ(source->NumSamples(), 2u);

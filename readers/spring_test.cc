@@ -77,7 +77,7 @@ cv::Mat ReadSubsample(const fs::path& file, int rows, int cols, int channels) {
 // it measures is unchanged by the common shift. An independent route to the
 // exact value at the GT pixel the authors sample.
 StereoRig ShiftedImageRig(int frame) {
-  return {testing::SquarePixelCamera(
+  return {PinholeCamera::SquarePixels(
               kWidth, kHeight, kFocal, kCx + 0.25, kCy + 0.25),
           SynthTrajectory(kSeed, 0, 3)[frame - 1],
           0.065};

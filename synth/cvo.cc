@@ -283,7 +283,8 @@ void SynthCvo(const SynthOptions& options) {
 
 PinholeCamera CvoSynthCamera() {
   const double centre = (kCvoSynthSize - 1) / 2.0;
-  return SynthPinhole(kCvoSynthSize, kCvoSynthSize, 140.0, centre, centre);
+  return PinholeCamera::SquarePixels(
+      kCvoSynthSize, kCvoSynthSize, 140.0, centre, centre);
 }
 
 SynthTrajectoryOptions CvoSynthMotion() {

@@ -36,12 +36,8 @@ RenderedFlowPair RenderFlowPair(const Scene& scene,
                                 int width,
                                 int height,
                                 double focal_px) {
-  PinholeCamera pinhole;
-  pinhole.width = width;
-  pinhole.height = height;
-  pinhole.fx = pinhole.fy = focal_px;
-  pinhole.cx = (width - 1) / 2.0;
-  pinhole.cy = (height - 1) / 2.0;
+  const PinholeCamera pinhole = PinholeCamera::SquarePixels(
+      width, height, focal_px, (width - 1) / 2.0, (height - 1) / 2.0);
   SynthTrajectoryOptions motion;
   motion.step = 0.12;
   motion.turn_degrees = 1.5;

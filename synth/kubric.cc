@@ -574,11 +574,11 @@ void SynthKubric(const SynthOptions& options) {
   const Scene scene = MakeSynthScene(options.seed);
   const double centre = (kSynthSize - 1) / 2.0;
   const PinholeCamera pinhole =
-      SynthPinhole(kSynthSize,
-                   kSynthSize,
-                   kSynthFocalMm / kSynthSensorMm * kSynthSize,
-                   centre,
-                   centre);
+      PinholeCamera::SquarePixels(kSynthSize,
+                                  kSynthSize,
+                                  kSynthFocalMm / kSynthSensorMm * kSynthSize,
+                                  centre,
+                                  centre);
   SynthFrames frames_written = SynthSequenceFrames(options);
   for (int s = 0; s < options.sequences; ++s) {
     WriteVideo(options, scene, pinhole, s, frames_written);

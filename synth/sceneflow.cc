@@ -188,7 +188,7 @@ void WriteView(const Scene& scene,
 void SynthSceneFlow(const SynthLayout& layout, const SynthOptions& options) {
   const Scene scene = MakeSynthScene(options.seed);
   const PinholeCamera camera =
-      SynthPinhole(kWidth, kHeight, kFocalPx, kCx, kCy);
+      PinholeCamera::SquarePixels(kWidth, kHeight, kFocalPx, kCx, kCy);
   SynthTrajectoryOptions trajectory;
   trajectory.distance_scale = kSynthDistanceScale;
   trajectory.step = kSynthStep;

@@ -46,7 +46,8 @@ void SynthSintel(const SynthOptions& options) {
   }
   // Sintel's frames are 1024x436; its focal length varies per shot (about
   // 1120 px in many .cam files), which the flow reader does not rely on.
-  const PinholeCamera camera = SynthPinhole(1024, 436, 1120.0, 511.5, 217.5);
+  const PinholeCamera camera =
+      PinholeCamera::SquarePixels(1024, 436, 1120.0, 511.5, 217.5);
   const Scene scene = MakeSynthScene(options.seed);
   const fs::path training = options.out / "training";
   SynthFrames frames_written = SynthSequenceFrames(options);

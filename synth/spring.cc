@@ -42,7 +42,7 @@ void CreateFolder(const fs::path& dir) {
 // The synth rig at image resolution (a small stand-in for Spring's 1920x1080;
 // the reader takes the intrinsics from intrinsics.txt).
 PinholeCamera SynthImageCamera() {
-  return SynthPinhole(160, 120, 150.0, 79.5, 59.5);
+  return PinholeCamera::SquarePixels(160, 120, 150.0, 79.5, 59.5);
 }
 
 // The same camera sampled at twice the resolution: image position u

@@ -157,17 +157,6 @@ SynthFrames SynthSequenceFrames(const SynthOptions& options) {
                          static_cast<uint64_t>(options.frames));
 }
 
-PinholeCamera SynthPinhole(
-    int width, int height, double focal, double cx, double cy) {
-  PinholeCamera camera;
-  camera.width = width;
-  camera.height = height;
-  camera.fx = camera.fy = focal;
-  camera.cx = cx;
-  camera.cy = cy;
-  return camera;
-}
-
 StereoRig SynthStereoRig(const PinholeCamera& camera,
                          const Rigid3d& left_from_world,
                          double baseline) {

@@ -56,11 +56,6 @@ cv::Mat QuantisedDisparityCodes(
 // options.frames): what most generators count.
 SynthFrames SynthSequenceFrames(const SynthOptions& options);
 
-// A pinhole of `width` x `height` with fx = fy = `focal`: the synthetic
-// cameras have square pixels.
-PinholeCamera SynthPinhole(
-    int width, int height, double focal, double cx, double cy);
-
 // The stereo rig of one frame: `camera` for both eyes, the left one at
 // `left_from_world`, the right one `baseline` to its right.
 StereoRig SynthStereoRig(const PinholeCamera& camera,

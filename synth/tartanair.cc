@@ -140,7 +140,8 @@ void SynthTartanAir(const SynthOptions& options) {
     throw std::invalid_argument("synth tartanair needs at least 2 frames");
   }
   const Scene scene = MakeSynthScene(options.seed);
-  const PinholeCamera camera = SynthPinhole(kWidth, kHeight, kFocal, kCx, kCy);
+  const PinholeCamera camera =
+      PinholeCamera::SquarePixels(kWidth, kHeight, kFocal, kCx, kCy);
   SynthFrames frames_written = SynthSequenceFrames(options);
   for (int s = 0; s < options.sequences; ++s) {
     // Even sequences go to Easy/, odd ones to Hard/, so both splits exist.
