@@ -123,6 +123,11 @@ std::map<std::string, HypersimSceneCamera> ReadHypersimCameraParameters(
     if (w != std::floor(w) || h != std::floor(h)) {
       FailAtLine(name, line, "image size is not integral");
     }
+    // Bounded before the casts below (CheckImageSize holds the real limit).
+    constexpr double kMaxSide = 1e9;
+    if (std::fabs(w) > kMaxSide || std::fabs(h) > kMaxSide) {
+      FailAtLine(name, line, "image size is out of range");
+    }
     CheckImageSize(name,
                    static_cast<int64_t>(w),
                    static_cast<int64_t>(h),
