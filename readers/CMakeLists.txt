@@ -62,12 +62,14 @@ if(PANCONVERT_TESTS)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc
                         LINK_LIBS panconvert_readers panconvert_evaluate)
   endforeach()
-  # Tests split by concept beside their dataset's test: SceneFlow's posed
+  # Tests split by concept: the posed readers' shared reprojection
+  # (posed_conversion), and beside their dataset's test: SceneFlow's posed
   # samples (sceneflow_test_util.h holds the synthetic trees both use),
   # Hypersim's checks on the shipped real sample, Kubric's flow units and TFDS
   # form (kubric_test_util.h: the synthetic videos), MegaDepth's scenes, pairs
   # and index (megadepth_test_util.h: the synthetic scenes).
-  foreach(name sceneflow_posed hypersim_realdata megadepth_scene_info
+  foreach(name posed_conversion sceneflow_posed hypersim_realdata
+               megadepth_scene_info
                kubric_data_ranges kubric_tfds_samples megadepth_model
                megadepth_pairs)
     panconvert_add_test(${name}_test SRCS ${name}_test.cc

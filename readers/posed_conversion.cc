@@ -2,6 +2,8 @@
 
 #include "core/depth_flow.h"
 
+#include <algorithm>
+
 namespace panconvert {
 
 void ReprojectPosedPair(const PosedPairCameras& cameras,
@@ -19,6 +21,14 @@ void ReprojectPosedPair(const PosedPairCameras& cameras,
                                depth1,
                                options)
                    .flow;
+  // DepthPoseToFlow zeroes the flow of every invalid pixel, and a valid one
+  // moves a pixel of img0 onto img1, so |u| <= max(W0, W1) - 1 and
+  // |v| <= max(H0, H1) - 1. Within img0's validity bound, 2 max(W0, H0),
+  // FinalizeFlowField would change nothing; only an img1 over twice img0's
+  // larger side can move a pixel beyond it.
+  const int side0 = std::max(Width(cameras.camera0), Height(cameras.camera0));
+  const int side1 = std::max(Width(cameras.camera1), Height(cameras.camera1));
+  parts.flow_final = side1 <= 2 * side0;
   parts.valid_rule = rule.valid_rule;
   nlohmann::json& meta = parts.meta;
   meta["T_10"] = PoseMatrixJson(cameras.cam1_from_cam0);

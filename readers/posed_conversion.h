@@ -39,6 +39,8 @@ struct PosedPairCameras {
 // parts.flow = DepthPoseToFlow of the pair (depth1 as the occlusion test's
 // target depth, the rule's depth kind and threshold), parts.valid_rule, and
 // the meta T_10, depth_kind, depth_unit, pose_unit and occlusion_threshold.
+// parts.flow_final is set where FinalizeFlowField could not change the flow
+// (img1 at most twice img0's larger side).
 void ReprojectPosedPair(const PosedPairCameras& cameras,
                         const cv::Mat& depth0,
                         const cv::Mat& depth1,

@@ -413,7 +413,8 @@ struct SampleParts {
   std::string reverse_key;  // "" = none
   std::string_view valid_rule;
   nlohmann::json meta = nlohmann::json::object();  // added to the base meta
-  // DisparityToFlow's output already holds FinalizeFlowField's rules.
+  // DisparityToFlow's output already holds FinalizeFlowField's rules, and
+  // so does DepthPoseToFlow's where ReprojectPosedPair says so.
   bool flow_final = false;
   // img1 must have img0's size (rectified stereo, flow between frames of
   // one camera); posed pairs of two cameras may differ.
