@@ -5,23 +5,31 @@
 
 namespace panconvert {
 
+// Branch-free, so that the batch loop below vectorises: the exponent and
+// mantissa move to float32's positions, the exponent is rebiased by
+// 127 - 15 (twice for Inf / NaN, whose exponent is all ones), and a zero or
+// subnormal, m * 2^-24, is 2^-14 (1 + m / 1024) - 2^-14, exact in float.
 float HalfToFloat(uint16_t bits) {
+  constexpr uint32_t kExponent = 0x7c00u << 13;
+  constexpr uint32_t kRebias = (127u - 15u) << 23;
   const uint32_t sign = (uint32_t{bits} & 0x8000u) << 16;
-  const uint32_t exponent = (bits >> 10) & 0x1f;
-  const uint32_t mantissa = bits & 0x3ffu;
-  if (exponent == 0x1f) {  // Inf / NaN
-    // NaN comes out quiet (payload kept), as the F16C instruction and
-    // numpy's float16 -> float32 give it.
-    const uint32_t quiet = mantissa != 0 ? 0x00400000u : 0u;
-    return std::bit_cast<float>(sign | 0x7f800000u | quiet | (mantissa << 13));
-  }
-  if (exponent == 0) {
-    // Zero or subnormal: mantissa * 2^-24, exact in float.
-    const float magnitude = std::ldexp(static_cast<float>(mantissa), -24);
-    return sign ? -magnitude : magnitude;
-  }
-  return std::bit_cast<float>(sign | ((exponent + 112) << 23) |
-                              (mantissa << 13));
+  const uint32_t magnitude = (uint32_t{bits} & 0x7fffu) << 13;
+  const uint32_t exponent = magnitude & kExponent;
+  const uint32_t normal = magnitude + kRebias;
+  // NaN comes out quiet (payload kept), as the F16C instruction and
+  // numpy's float16 -> float32 give it.
+  const uint32_t quiet = (magnitude & ~kExponent) != 0 ? 0x00400000u : 0u;
+  const uint32_t special = (normal + kRebias) | quiet;
+  const float two_to_minus_14 = std::bit_cast<float>(113u << 23);
+  const uint32_t small = std::bit_cast<uint32_t>(
+      std::bit_cast<float>(magnitude + (113u << 23)) - two_to_minus_14);
+  // Selected with masks: a conditional would move the float subtraction into
+  // a branch, which the compiler then cannot vectorise.
+  const uint32_t is_special = 0u - static_cast<uint32_t>(exponent == kExponent);
+  const uint32_t is_small = 0u - static_cast<uint32_t>(exponent == 0);
+  const uint32_t widened = (special & is_special) | (small & is_small) |
+                           (normal & ~(is_special | is_small));
+  return std::bit_cast<float>(sign | widened);
 }
 
 void HalfToFloat(const uint16_t* bits, float* out, size_t n) {

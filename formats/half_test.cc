@@ -5,6 +5,7 @@
 #include <bit>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 namespace panconvert {
@@ -30,6 +31,26 @@ TEST(Half, EveryBitPatternRoundTrips) {
     } else {
       EXPECT_EQ(back, bits) << bits;
     }
+  }
+}
+
+// Every finite or infinite half against its value computed from the
+// binary16 definition in double arithmetic: (-1)^s m 2^-24 for exponent 0,
+// (-1)^s (1024 + m) 2^(e - 25) otherwise.
+TEST(Half, EveryHalfHasItsDefinedValue) {
+  for (uint32_t bits = 0; bits <= 0xffff; ++bits) {
+    const int e = static_cast<int>((bits >> 10) & 0x1f);
+    const int m = static_cast<int>(bits & 0x3ff);
+    if (e == 0x1f && m != 0) continue;  // NaN: BatchWidensEveryHalfExactly
+    double value = e == 0 ? std::ldexp(static_cast<double>(m), -24)
+                   : e == 0x1f
+                       ? std::numeric_limits<double>::infinity()
+                       : std::ldexp(static_cast<double>(1024 + m), e - 25);
+    if (bits & 0x8000u) value = -value;
+    const float expected = static_cast<float>(value);  // exact in float
+    ASSERT_EQ(std::bit_cast<uint32_t>(HalfToFloat(static_cast<uint16_t>(bits))),
+              std::bit_cast<uint32_t>(expected))
+        << "half bits 0x" << std::hex << bits;
   }
 }
 
