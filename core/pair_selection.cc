@@ -6,7 +6,6 @@
 #include <cmath>
 #include <deque>
 #include <exception>
-#include <limits>
 #include <stdexcept>
 #include <string>
 
@@ -141,14 +140,18 @@ double Covisibility(const SampledView& source,
       const int r0 = std::clamp(static_cast<int>(std::floor(gy)), 0, rows - 1);
       const int c1 = std::min(c0 + 1, cols - 1);
       const int r1 = std::min(r0 + 1, rows - 1);
-      double best = std::numeric_limits<double>::infinity();
+      // Seen when the nearest of them (in relative difference) is within the
+      // tolerance, that is when any of them is: the first one that is ends
+      // the test.
+      bool near = false;
       for (const int rr : {r0, r1}) {
         for (const int cc : {c0, c1}) {
           const double map = target.samples.at<float>(rr, cc);
-          if (map > 0.0) best = std::min(best, std::abs(map - predicted) / map);
+          near = near || (map > 0.0 &&
+                          std::abs(map - predicted) / map <= depth_tolerance);
         }
       }
-      if (best <= depth_tolerance) ++seen;
+      if (near) ++seen;
     }
   }
   return valid == 0 ? 0.0 : static_cast<double>(seen) / valid;
