@@ -41,7 +41,7 @@ import e2e_util
 from e2e_util import flyingchairs_args, run, tree_hashes
 from reliability_e2e_test import write_tree
 
-# A tree big enough that a single-threaded conversion runs for a few seconds.
+# A tree of 24 shards: a run stopped after its first shard is still mid-way.
 SLOW_PAIRS = 1200
 SLOW_SIZE = (160, 120)
 
@@ -57,6 +57,24 @@ def wait_for(predicate, proc, seconds=60):
             return False
         time.sleep(0.01)
     return False
+
+
+def pause_after_first_record(proc, folder):
+    """Stops PROC (SIGSTOP) once FOLDER holds a shard record: the run stays
+    mid-way, holding its lock, however fast it converts and however loaded the
+    machine is. Returns False when it ended before its first record."""
+    if not wait_for(lambda: records_in(folder), proc):
+        return False
+    proc.send_signal(signal.SIGSTOP)
+    return True
+
+
+def interrupt_paused(proc, sig):
+    """Sends SIG to the stopped PROC, then resumes it: the signal is pending
+    when it continues, so it lands before the run can finish."""
+    proc.send_signal(sig)
+    proc.send_signal(signal.SIGCONT)
+    return proc.communicate(timeout=60)
 
 
 def write_recipe(folder, name, root, samples):
@@ -158,15 +176,14 @@ class OutputFolderEndToEnd(e2e_util.ScratchTestCase):
             first = subprocess.Popen([e2e_util.PANCONVERT, *map(str, chairs(self.slow, out))],
                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                      text=True)
-            self.assertTrue(wait_for(lambda: records_in(out), first),
+            self.assertTrue(pause_after_first_record(first, out),
                             "the conversion ended before its first shard")
             second = run(*chairs(self.slow, out), expect=3)
             self.assertRegex(
                 second.stderr,
                 re.escape(f"{out} is being written by another panconvert (pid {first.pid}, "
                           "since ") + r"\d{4}-\d\d-\d\dT")
-            first.send_signal(sig)
-            _, stderr = first.communicate(timeout=60)
+            _, stderr = interrupt_paused(first, sig)
             self.assertEqual(first.returncode, code, stderr)
             match = re.search(r"interrupted: (\d+) of (\d+) shards complete; run the same "
                               r"command again to resume", stderr)
@@ -188,16 +205,14 @@ class OutputFolderEndToEnd(e2e_util.ScratchTestCase):
         first = subprocess.Popen(
             [e2e_util.PANCONVERT, "build", recipe, "--out", out, "--threads", "1", "--progress",
              "none"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        self.assertTrue(wait_for(lambda: records_in(os.path.join(out, "flyingchairs")),
-                                 first))
+        self.assertTrue(pause_after_first_record(first, os.path.join(out, "flyingchairs")))
         second = run("build", recipe, "--out", out, "--progress", "none", expect=3)
         self.assertIn(f"{out} is being written by another panconvert (pid {first.pid}",
                       second.stderr)
         worker = run("build", recipe, "--out", out, "--worker-index", 0, "--num-workers", 2,
                      "--progress", "none", expect=3)
         self.assertIn("is being written by another panconvert", worker.stderr)
-        first.send_signal(signal.SIGINT)
-        _, stderr = first.communicate(timeout=60)
+        _, stderr = interrupt_paused(first, signal.SIGINT)
         self.assertEqual(first.returncode, 130, stderr)
         self.assertRegex(stderr, r"interrupted: \d+ of \d+ shards complete; run the same "
                                  r"command again to resume")
