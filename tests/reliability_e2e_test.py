@@ -46,6 +46,7 @@ import signal
 import subprocess
 import sys
 import tarfile
+import tempfile
 import time
 
 import numpy as np
@@ -323,14 +324,38 @@ class ReliabilityEndToEnd(e2e_util.ScratchTestCase):
 
     # --- 2. Crashes --------------------------------------------------------------
 
+    @staticmethod
+    def timed_reference_run(args, out):
+        """Runs the conversion of ARGS into OUT; returns (seconds until its
+        first shard file appeared, seconds until it exited)."""
+        with tempfile.TemporaryFile() as stderr:  # a pipe could fill up
+            start = time.monotonic()
+            proc = subprocess.Popen([e2e_util.PANCONVERT, *map(str, args)],
+                                    stdout=subprocess.DEVNULL, stderr=stderr)
+            first_write = None
+            while proc.poll() is None:
+                if first_write is None and os.path.isdir(out) and any(
+                        ".tar" in n for n in os.listdir(out)):
+                    first_write = time.monotonic() - start
+                time.sleep(0.001)
+            seconds = time.monotonic() - start
+            if proc.returncode != 0:
+                stderr.seek(0)
+                raise AssertionError(f"reference run exited {proc.returncode}: "
+                                     f"{stderr.read().decode()}")
+        return (seconds if first_write is None else first_write), seconds
+
     def test_kill_9_and_resume_is_byte_identical(self):
         trials = KILL_TRIALS * (5 if LARGE else 1)
         root = self.fresh("kill_tree")
         write_tree(root, KILL_PAIRS, KILL_SIZE, SEED + 1)
         reference = self.fresh("kill_reference")
-        start = time.monotonic()
-        run(*convert_args(root, reference, shard_samples=KILL_SHARD_SAMPLES))
-        run_seconds = reference_seconds = time.monotonic() - start
+        # Kills are drawn from halfway to the first shard file until 90 % of
+        # the run: most of a short run is its start (loading the binary,
+        # planning), where a kill leaves little to check.
+        first_write, reference_seconds = self.timed_reference_run(
+            convert_args(root, reference, shard_samples=KILL_SHARD_SAMPLES), reference)
+        run_seconds = reference_seconds
         reference_hashes = tree_hashes(reference)
         shards = sum(n.endswith(".tar") for n in reference_hashes)
 
@@ -349,7 +374,7 @@ class ReliabilityEndToEnd(e2e_util.ScratchTestCase):
                 [e2e_util.PANCONVERT,
                  *map(str, convert_args(root, out, shard_samples=KILL_SHARD_SAMPLES))],
                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            time.sleep(rng.uniform(0.0, 0.9 * run_seconds))
+            time.sleep(rng.uniform(min(first_write / 2, 0.9 * run_seconds), 0.9 * run_seconds))
             proc.send_signal(signal.SIGKILL)
             if proc.wait() == -signal.SIGKILL:
                 killed += 1
