@@ -1,12 +1,14 @@
 #include "readers/posed_conversion.h"
 
+#include "readers/reader_test_util.h"
+
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <cstdint>
-#include <cstring>
 #include <limits>
+#include <string>
 
 namespace panconvert {
 namespace {
@@ -45,19 +47,6 @@ Rigid3d TiltedPose() {
   return pose;
 }
 
-// The flow with FinalizeFlowField applied once more: identical when
-// ReprojectPosedPair says it is final.
-void ExpectFinalizeChangesNothing(const SampleParts& parts) {
-  FlowField finalized{parts.flow.flow.clone(), parts.flow.valid.clone()};
-  FinalizeFlowField(finalized);
-  EXPECT_EQ(std::memcmp(parts.flow.flow.data,
-                        finalized.flow.data,
-                        parts.flow.flow.total() * 8),
-            0);
-  EXPECT_EQ(cv::countNonZero(parts.flow.valid != finalized.valid), 0);
-  EXPECT_EQ(finalized.bound_invalidated, 0u);
-}
-
 // AssembleSample skips FinalizeFlowField after ReprojectPosedPair where the
 // flow cannot leave img0's bound: for both depth kinds, cameras of one size
 // and an img1 of exactly twice img0's larger side, every kind of depth value.
@@ -84,7 +73,8 @@ TEST(PosedConversion, ReprojectedFlowIsAlreadyFinal) {
         EXPECT_TRUE(parts.flow_final) << camera1.width;
         EXPECT_GT(cv::countNonZero(parts.flow.valid),
                   threshold > 1.0 ? 64 * 48 / 2 : 20);
-        ExpectFinalizeChangesNothing(parts);
+        testing::ExpectFinalizeChangesNothing(
+            parts.flow, "camera1 " + std::to_string(camera1.width));
       }
     }
   }
@@ -108,8 +98,7 @@ TEST(PosedConversion, FlowOntoAMuchLargerImageIsFinalized) {
                      {DepthKind::kPlanarZ, 0.01, "test rule", "m", ""},
                      parts);
   EXPECT_FALSE(parts.flow_final);
-  FlowField finalized{parts.flow.flow.clone(), parts.flow.valid.clone()};
-  FinalizeFlowField(finalized);
+  const FlowField finalized = testing::FinalizedCopy(parts.flow);
   EXPECT_GT(cv::countNonZero(parts.flow.valid), 0);
   EXPECT_EQ(finalized.bound_invalidated,
             static_cast<uint64_t>(cv::countNonZero(parts.flow.valid)));

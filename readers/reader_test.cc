@@ -7,13 +7,13 @@
 #include "formats/test_util.h"
 #include "readers/dynamic_replica.h"
 #include "readers/flyingchairs.h"
+#include "readers/reader_test_util.h"
 
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -506,16 +506,10 @@ TEST(DatasetReader, DisparityFlowIsAlreadyFinal) {
           options.zero_is_valid = zero_is_valid;
           const FlowField converted = internal::DisparityToFlowAtKernelLevel(
               level, disparity, reference, options);
-          FlowField finalized{converted.flow.clone(), converted.valid.clone()};
-          FinalizeFlowField(finalized);
-          EXPECT_EQ(std::memcmp(converted.flow.data,
-                                finalized.flow.data,
-                                converted.flow.total() * 8),
-                    0)
-              << "level " << level << ", " << disparity.depth();
-          EXPECT_EQ(cv::countNonZero(converted.valid != finalized.valid), 0)
-              << "level " << level << ", " << disparity.depth();
-          EXPECT_EQ(finalized.bound_invalidated, 0u);
+          testing::ExpectFinalizeChangesNothing(
+              converted,
+              "level " + std::to_string(level) + ", " +
+                  std::to_string(disparity.depth()));
           EXPECT_GT(converted.bound_invalidated, 0u);
         }
       }

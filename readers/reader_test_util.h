@@ -238,6 +238,27 @@ inline size_t ExpectRemovedFileRejectsItsReaders(
   return ExpectReadersOfFileFail(*without, file);
 }
 
+// A copy of `field` with FinalizeFlowField applied.
+inline FlowField FinalizedCopy(const FlowField& field) {
+  FlowField finalized{field.flow.clone(), field.valid.clone()};
+  FinalizeFlowField(finalized);
+  return finalized;
+}
+
+// A field a reader marks final (SampleParts::flow_final): FinalizeFlowField
+// must change no bit of its flow or mask and invalidate nothing.
+inline void ExpectFinalizeChangesNothing(const FlowField& field,
+                                         const std::string& what) {
+  const FlowField finalized = FinalizedCopy(field);
+  EXPECT_EQ(std::memcmp(field.flow.data,
+                        finalized.flow.data,
+                        field.flow.total() * field.flow.elemSize()),
+            0)
+      << what;
+  EXPECT_EQ(cv::countNonZero(field.valid != finalized.valid), 0) << what;
+  EXPECT_EQ(finalized.bound_invalidated, 0u) << what;
+}
+
 // True where the ray caster found a surface whose point lies in front of the
 // other camera (in view, out of view or occluded): where a dense ground
 // truth is defined.
